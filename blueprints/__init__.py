@@ -1,0 +1,44 @@
+"""Rerun blueprints, one per kind of recording, and the .rbl files made from them.
+
+``python -m rollo.blueprints`` rewrites the .rbl files in this folder from the code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import rerun.blueprint as rrb
+from rollo.blueprints.square import square_blueprint
+
+from rollo.record import paths
+
+#: Application id → blueprint factory. A .rbl applies only to recordings of its application id.
+BLUEPRINTS = {
+    paths.APP_SQUARE: square_blueprint,
+    paths.APP_SIM: square_blueprint,
+}
+
+RBL_DIR = Path(__file__).parent
+
+
+def blueprint_for(application_id: str) -> rrb.Blueprint:
+    """The blueprint of a kind of recording (KeyError if the id is not rollo's)."""
+    return BLUEPRINTS[application_id]()
+
+
+def rbl_file(application_id: str) -> Path:
+    """The shipped .rbl of an application id."""
+    return RBL_DIR / f"{application_id}.rbl"
+
+
+def write_all(folder: Path = RBL_DIR) -> list[Path]:
+    """Write one .rbl per application id into ``folder``."""
+    written = []
+    for application_id, factory in BLUEPRINTS.items():
+        target = folder / f"{application_id}.rbl"
+        factory().save(application_id, str(target))
+        written.append(target)
+    return written
+
+
+__all__ = ["BLUEPRINTS", "blueprint_for", "rbl_file", "square_blueprint", "write_all"]

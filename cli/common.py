@@ -1,0 +1,152 @@
+"""What the commands share: error handling, simulator and recording options."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+
+from rollo.record.recorder import display_available
+from rollo.runner import ViewerOptions
+from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+#: Simulator defaults of the commands: a perfect robot with a little wheel noise and
+#: OptiTrack-like mocap noise. The library's SimConfig() is noise-free.
+DEFAULT_WHEEL_NOISE = 0.02
+DEFAULT_MOCAP_POSITION_NOISE_M = 0.0005
+DEFAULT_MOCAP_HEADING_NOISE_DEG = 0.2
+
+
+def sim_options(func: F) -> F:
+    """Options that shape the simulated robot and its mocap."""
+    options = [
+        click.option("--seed", type=int, default=0, show_default=True, help="Seed of the simulator's noise."),
+        click.option(
+            "--radius-ratio",
+            type=float,
+            default=1.0,
+            show_default=True,
+            help="Systematic error E_d: right/left wheel radius ratio of the simulated robot.",
+        ),
+        click.option(
+            "--axle-length",
+            type=float,
+            default=None,
+            help="Effective axle length of the simulated robot in metres [default: nominal 0.0205].",
+        ),
+        click.option(
+            "--wheel-noise",
+            type=float,
+            default=DEFAULT_WHEEL_NOISE,
+            show_default=True,
+            help="Relative std of each wheel's speed, drawn every 1/120 s.",
+        ),
+        click.option(
+            "--mocap-noise",
+            type=float,
+            default=DEFAULT_MOCAP_POSITION_NOISE_M,
+            show_default=True,
+            help="Mocap position noise std (m).",
+        ),
+        click.option(
+            "--mocap-heading-noise",
+            type=float,
+            default=DEFAULT_MOCAP_HEADING_NOISE_DEG,
+            show_default=True,
+            help="Mocap heading noise std (degrees).",
+        ),
+        click.option(
+            "--mocap-dropout",
+            type=float,
+            default=0.0,
+            show_default=True,
+            help="Fraction of mocap samples lost, in bursts of about 0.25 s.",
+        ),
+        click.option("--mocap-latency", type=float, default=0.0, show_default=True, help="Mocap delivery latency (s)."),
+        click.option(
+            "--mocap-rate",
+            type=float,
+            default=DEFAULT_MOCAP_RATE_HZ,
+            show_default=True,
+            help="Mocap rate (Hz).",
+        ),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def sim_config(params: dict[str, Any]) -> SimConfig:
+    """SimConfig from the values of :func:`sim_options`; bad values are usage errors."""
+    kwargs: dict[str, Any] = {
+        "seed": params["seed"],
+        "radius_ratio": params["radius_ratio"],
+        "wheel_noise": params["wheel_noise"],
+        "mocap_position_noise_m": params["mocap_noise"],
+        "mocap_heading_noise_rad": math.radians(params["mocap_heading_noise"]),
+        "mocap_dropout": params["mocap_dropout"],
+        "mocap_latency_s": params["mocap_latency"],
+        "mocap_rate_hz": params["mocap_rate"],
+    }
+    if params["axle_length"] is not None:
+        kwargs["axle_length_m"] = params["axle_length"]
+    try:
+        return SimConfig(**kwargs)
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
+
+
+def viewer_options(func: F) -> F:
+    func = click.option(
+        "--connect",
+        "connect_url",
+        metavar="URL",
+        default=None,
+        help="Also stream live to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.",
+    )(func)
+    return click.option(
+        "--view", is_flag=True, help="Also spawn a Rerun viewer and stream to it live (needs a display)."
+    )(func)
+
+
+def viewer_settings(view: bool, connect_url: str | None) -> ViewerOptions:
+    if view and not display_available():
+        raise click.UsageError(
+            "--view needs a display (DISPLAY or WAYLAND_DISPLAY); use --connect URL or rollo view later"
+        )
+    return ViewerOptions(spawn=view, connect_url=connect_url)
+
+
+def output_option(func: F) -> F:
+    return click.option(
+        "-o",
+        "--output",
+        type=click.Path(dir_okay=False, path_type=Path),
+        default=None,
+        help="Recording to write (.rrd; a .rbl blueprint goes beside it) [default: rollo-<command>-<time>.rrd].",
+    )(func)
+
+
+def positive_seconds(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    if value is not None and (not math.isfinite(value) or value <= 0.0):
+        raise click.BadParameter(f"must be a positive number of seconds, got {value:g}")
+    return value
+
+
+def status_line(text: str) -> None:
+    """Redraw one status line in place on stderr (only on a terminal)."""
+    if sys.stderr.isatty():
+        sys.stderr.write("\r\x1b[2K" + text)
+        sys.stderr.flush()
+
+
+def end_status_line() -> None:
+    if sys.stderr.isatty():
+        sys.stderr.write("\r\x1b[2K")
+        sys.stderr.flush()

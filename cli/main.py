@@ -1,0 +1,80 @@
+"""The ``rollo`` command: a click group whose errors are one line and a non-zero exit code."""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Any
+
+import click
+from rollo.cli.sim import sim
+from rollo.cli.square import square
+from rollo.cli.view import view
+
+from rollo import __version__
+from rollo.errors import Interrupted, RolloError
+
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class RolloGroup(click.Group):
+    """Click group that reports every failure on one line (``ROLLO_DEBUG=1`` for a traceback)."""
+
+    def main(self, *args: Any, **kwargs: Any) -> Any:
+        kwargs["standalone_mode"] = False
+        prog = "rollo"
+        try:
+            result = super().main(*args, **kwargs)
+        except click.exceptions.Exit as exc:
+            sys.exit(exc.exit_code)
+        except click.exceptions.Abort:
+            click.echo(f"{prog}: aborted", err=True)
+            sys.exit(EXIT_INTERRUPTED)
+        except click.UsageError as exc:
+            command = exc.ctx.command_path if exc.ctx is not None else prog
+            click.echo(f"{command}: error: {exc.format_message()} (see --help)", err=True)
+            sys.exit(EXIT_USAGE)
+        except click.ClickException as exc:
+            click.echo(f"{prog}: error: {exc.format_message()}", err=True)
+            sys.exit(exc.exit_code)
+        except Interrupted as exc:
+            click.echo(f"{prog}: {exc}", err=True)
+            sys.exit(EXIT_INTERRUPTED)
+        except KeyboardInterrupt:
+            click.echo(f"{prog}: interrupted", err=True)
+            sys.exit(EXIT_INTERRUPTED)
+        except RolloError as exc:
+            click.echo(f"{prog}: error: {exc}", err=True)
+            sys.exit(EXIT_ERROR)
+        except Exception as exc:
+            if os.environ.get("ROLLO_DEBUG"):
+                raise
+            click.echo(
+                f"{prog}: internal error: {type(exc).__name__}: {exc} (ROLLO_DEBUG=1 shows a traceback)",
+                err=True,
+            )
+            sys.exit(EXIT_ERROR)
+        if isinstance(result, int) and result:
+            sys.exit(result)
+        return result
+
+
+@click.group(cls=RolloGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.version_option(__version__, prog_name="rollo")
+def cli() -> None:
+    """Drive, localize and record Rollo, a small two-wheeled robot.
+
+    Every command targets the built-in simulator unless --robot HOST[:PORT] names a real robot.
+    Runs are recorded to Rerun (.rrd, with a .rbl blueprint beside it); open them with rollo view.
+    """
+
+
+cli.add_command(square)
+cli.add_command(sim)
+cli.add_command(view)
+
+
+def main() -> None:
+    cli.main(prog_name="rollo")

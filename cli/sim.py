@@ -1,0 +1,55 @@
+"""``rollo sim``: the simulated Rollo as a UDP service for other programs."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+from rollo.cli.common import (
+    output_option,
+    positive_seconds,
+    sim_config,
+    sim_options,
+    viewer_options,
+    viewer_settings,
+)
+
+from rollo.link import LOOPBACK_HOST, parse_endpoint
+from rollo.record.recorder import default_output
+from rollo.runner import SimSettings, run_sim
+
+DEFAULT_SIM_PORT = 9900
+
+
+@click.command()
+@click.option(
+    "--listen",
+    metavar="HOST:PORT",
+    default=f"{LOOPBACK_HOST}:{DEFAULT_SIM_PORT}",
+    show_default=True,
+    help="UDP address to receive Rollo datagrams on.",
+)
+@click.option(
+    "--duration",
+    type=float,
+    default=None,
+    callback=positive_seconds,
+    help="Stop after this many seconds [default: run until Ctrl-C].",
+)
+@output_option
+@viewer_options
+@sim_options
+def sim(**params: Any) -> None:
+    """Serve a simulated Rollo on a UDP port, on the wall clock.
+
+    It speaks the robot's 3-byte protocol: point any program (or rollo square --robot HOST:PORT)
+    at it. Each datagram is printed, and recorded with the true pose and mocap.
+    """
+    settings = SimSettings(
+        listen=parse_endpoint(params["listen"], DEFAULT_SIM_PORT),
+        sim=sim_config(params),
+        duration_s=params["duration"],
+        output=params["output"] or default_output("sim"),
+        viewer=viewer_settings(params["view"], params["connect_url"]),
+    )
+    run_sim(settings, report=lambda line: click.echo(line, err=True))

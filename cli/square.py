@@ -1,0 +1,98 @@
+"""``rollo square``: the UMBmark-like square test of order N."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+from rollo.cli.common import (
+    end_status_line,
+    output_option,
+    positive_seconds,
+    sim_config,
+    sim_options,
+    status_line,
+    viewer_options,
+    viewer_settings,
+)
+
+from rollo.errors import PlanError
+from rollo.record.recorder import default_output
+from rollo.runner import SquareSettings, describe_outcome, run_square
+from rollo.square import DEFAULT_FORWARD_TIME_S, DEFAULT_TURN_TIME_S, parse_speed
+
+
+@click.command()
+@click.option(
+    "--order",
+    "-n",
+    type=int,
+    default=1,
+    show_default=True,
+    help="Number of squares (turn direction alternates).",
+)
+@click.option(
+    "--forward-time",
+    type=float,
+    default=DEFAULT_FORWARD_TIME_S,
+    show_default=True,
+    callback=positive_seconds,
+    help="Seconds of each straight leg.",
+)
+@click.option(
+    "--turn-time",
+    type=float,
+    default=DEFAULT_TURN_TIME_S,
+    show_default=True,
+    callback=positive_seconds,
+    help="Seconds of each on-the-spot turn (the turn-around between squares takes twice this).",
+)
+@click.option(
+    "--speed",
+    default="12",
+    show_default=True,
+    help="Forward speed level in %, or a left/right pair like 12/19.",
+)
+@click.option(
+    "--robot",
+    metavar="HOST[:PORT]",
+    default=None,
+    help="Drive a real robot (port 900 by default). Without it: the simulator.",
+)
+@click.option("--realtime", is_flag=True, help="Run the simulator on the wall clock instead of the virtual clock.")
+@output_option
+@viewer_options
+@sim_options
+def square(**params: Any) -> None:
+    """Run the square test of order N and print a UMBmark-style summary.
+
+    Forward for --forward-time, turn on the spot for --turn-time, four legs a square; every command
+    is sent 3 times, the final stop 10 times. By default the built-in simulator runs on a virtual
+    clock, so the test takes a few seconds. With --robot it runs on the wall clock and shows the
+    leg and the time left. Ctrl-C stops the robot and keeps the recording.
+    """
+    if params["order"] < 1:
+        raise click.BadParameter(f"must be at least 1, got {params['order']}", param_hint="'--order'")
+    try:
+        speed = parse_speed(params["speed"])
+    except PlanError as exc:
+        raise click.BadParameter(str(exc), param_hint="'--speed'") from None
+    output: Path = params["output"] or default_output("square")
+    settings = SquareSettings(
+        order=params["order"],
+        forward_time_s=params["forward_time"],
+        turn_time_s=params["turn_time"],
+        speed=speed,
+        robot=params["robot"],
+        realtime=params["realtime"] or params["robot"] is not None,
+        sim=sim_config(params),
+        output=output,
+        viewer=viewer_settings(params["view"], params["connect_url"]),
+    )
+    outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=status_line)
+    end_status_line()
+    for line in describe_outcome(outcome, settings.turn_time_s):
+        click.echo(line)
+    if outcome.interrupted is not None:
+        raise click.exceptions.Exit(130)

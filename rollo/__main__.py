@@ -1,0 +1,5 @@
+"""``python -m rollo`` is the ``rollo`` command."""
+
+from rollo.cli.main import main
+
+main()

@@ -1,0 +1,36 @@
+"""Named errors of rollo. Every error a user can cause derives from :class:`RolloError`.
+
+The CLI prints ``error: <message>`` for these, on one line, and exits non-zero.
+"""
+
+
+class RolloError(Exception):
+    """Base class of every error rollo reports to a user."""
+
+
+class MalformedDatagramError(RolloError, ValueError):
+    """A byte string is not a valid 3-byte Rollo datagram."""
+
+
+class EndpointError(RolloError, ValueError):
+    """A ``HOST[:PORT]`` string cannot be parsed or resolved."""
+
+
+class UnsafeTargetError(RolloError):
+    """Traffic would leave the machine although no ``--robot`` was given."""
+
+
+class RecordingError(RolloError):
+    """A recording cannot be written or read."""
+
+
+class PlanError(RolloError, ValueError):
+    """A square-test plan was asked for with invalid parameters."""
+
+
+class Interrupted(RolloError):  # noqa: N818 - it is a signal, not a failure
+    """The run was stopped by a signal (SIGINT, SIGTERM or SIGHUP)."""
+
+    def __init__(self, signal_name: str) -> None:
+        super().__init__(f"interrupted by {signal_name}")
+        self.signal_name = signal_name

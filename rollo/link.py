@@ -1,0 +1,98 @@
+"""The UDP robot link: datagrams to ``HOST:PORT`` over IPv4 or IPv6, nothing received back.
+
+Safety: a link opened without ``explicit_robot`` (the user's ``--robot``) refuses any address
+that is not loopback, so defaults, tests and the simulator can never reach a real robot.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+from dataclasses import dataclass
+
+from rollo.errors import EndpointError, UnsafeTargetError
+
+LOOPBACK_HOST = "127.0.0.1"
+
+
+@dataclass(frozen=True, slots=True)
+class Endpoint:
+    """A host and a UDP port as the user wrote them."""
+
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"[{self.host}]:{self.port}" if ":" in self.host else f"{self.host}:{self.port}"
+
+
+def parse_endpoint(text: str, default_port: int) -> Endpoint:
+    """Parse ``HOST``, ``HOST:PORT``, ``[V6]``, ``[V6]:PORT`` or a bare IPv6 address."""
+    text = text.strip()
+    if not text:
+        raise EndpointError("empty address: expected HOST[:PORT]")
+    host, port_text = text, ""
+    if text.startswith("["):
+        close = text.find("]")
+        if close < 0:
+            raise EndpointError(f"bad address {text!r}: missing ']' after the IPv6 address")
+        host, rest = text[1:close], text[close + 1 :]
+        if rest:
+            if not rest.startswith(":"):
+                raise EndpointError(f"bad address {text!r}: expected [V6]:PORT")
+            port_text = rest[1:]
+    elif text.count(":") == 1:
+        host, port_text = text.split(":")
+    if not host:
+        raise EndpointError(f"bad address {text!r}: no host")
+    port = default_port
+    if port_text:
+        if not port_text.isdigit() or not 0 < int(port_text) < 65536:
+            raise EndpointError(f"bad port {port_text!r} in {text!r}: expected 1..65535")
+        port = int(port_text)
+    return Endpoint(host, port)
+
+
+def resolve(endpoint: Endpoint) -> tuple[socket.AddressFamily, tuple[str, int] | tuple[str, int, int, int]]:
+    """Address family and socket address of an endpoint (first UDP result of getaddrinfo)."""
+    try:
+        infos = socket.getaddrinfo(endpoint.host, endpoint.port, type=socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise EndpointError(f"cannot resolve host {endpoint.host!r}: {exc}") from None
+    family, _, _, _, address = infos[0]
+    return family, address  # type: ignore[return-value]
+
+
+def is_loopback(address: str) -> bool:
+    """True for 127.0.0.0/8 and ::1 (and IPv4-mapped loopback)."""
+    ip = ipaddress.ip_address(address.split("%", maxsplit=1)[0])
+    if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped is not None:
+        return ip.ipv4_mapped.is_loopback
+    return ip.is_loopback
+
+
+class UdpLink:
+    """Sends datagrams to one endpoint. Counts what it sent."""
+
+    def __init__(self, endpoint: Endpoint, *, explicit_robot: bool = False) -> None:
+        family, address = resolve(endpoint)
+        if not explicit_robot and not is_loopback(address[0]):
+            raise UnsafeTargetError(f"refusing to send to {endpoint} ({address[0]}): not loopback and no --robot given")
+        self.endpoint = endpoint
+        self.address = address
+        self.sent = 0
+        self._socket = socket.socket(family, socket.SOCK_DGRAM)
+
+    def send(self, datagram: bytes) -> None:
+        """Send one datagram."""
+        self._socket.sendto(datagram, self.address)
+        self.sent += 1
+
+    def close(self) -> None:
+        self._socket.close()
+
+    def __enter__(self) -> UdpLink:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()

@@ -1,0 +1,88 @@
+"""Reading recordings back with Rerun's own reader (``rerun.chunk.RrdReader``).
+
+:func:`read_recording` gathers every chunk of the first recording store into one table per
+entity path, rows in stored order (so a check can tell whether time ever went backwards).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+from rerun.chunk import RrdReader
+
+from rollo.errors import RecordingError
+from rollo.record import paths
+
+
+@dataclass(frozen=True, slots=True)
+class Recording:
+    """One recording store read back."""
+
+    application_id: str
+    recording_id: str
+    blueprint_application_ids: tuple[str, ...]
+    tables: dict[str, pa.Table]  # entity path (without the leading '/') → rows
+
+    def entity_paths(self) -> list[str]:
+        return sorted(self.tables)
+
+    def rows(self, entity: str) -> int:
+        table = self.tables.get(entity)
+        return 0 if table is None else table.num_rows
+
+    def times_s(self, entity: str) -> np.ndarray:
+        """Row times on the ``time`` timeline as float seconds since the epoch."""
+        table = self.tables[entity]
+        ns = np.asarray(table.column(paths.TIMELINE).cast(pa.int64()).to_numpy(), dtype=np.int64)
+        return ns.astype(np.float64) * 1e-9
+
+    def column(self, entity: str, name: str) -> list[Any]:
+        """Values of a component column, one list per row."""
+        table = self.tables[entity]
+        matches = [c for c in table.column_names if c == name or c.endswith(f":{name}")]
+        if not matches:
+            raise KeyError(f"{entity} has no column {name!r} (columns: {', '.join(table.column_names)})")
+        values: list[Any] = table.column(matches[0]).to_pylist()
+        return values
+
+    def scalars(self, entity: str) -> np.ndarray:
+        return np.array([row[0] for row in self.column(entity, "scalars")], dtype=np.float64)
+
+
+def read_recording(path: Path) -> Recording:
+    """Read a .rrd; :class:`RecordingError` if it is not a readable recording."""
+    try:
+        reader = RrdReader(path)
+        stores = reader.recordings()
+        if not stores:
+            raise RecordingError(f"{path}: no recording in the file")
+        store = stores[0]
+        blueprints = tuple(b.application_id for b in reader.blueprints())
+        batches: dict[str, list[pa.RecordBatch]] = {}
+        for chunk in reader.stream(store=store):
+            if chunk.is_static or paths.TIMELINE not in chunk.timeline_names:
+                continue
+            batches.setdefault(chunk.entity_path.lstrip("/"), []).append(chunk.to_record_batch())
+    except RecordingError:
+        raise
+    except Exception as exc:
+        raise RecordingError(f"cannot read {path}: {exc}") from None
+    tables = {}
+    for entity, parts in batches.items():
+        tables[entity] = pa.concat_tables([pa.Table.from_batches([p]) for p in parts], promote_options="default")
+    return Recording(store.application_id, store.recording_id, blueprints, tables)
+
+
+def application_id_of(path: Path) -> str:
+    """Application id of the first recording in a .rrd."""
+    try:
+        stores = RrdReader(path).recordings()
+    except Exception as exc:
+        raise RecordingError(f"cannot read {path}: {exc}") from None
+    if not stores:
+        raise RecordingError(f"{path}: no recording in the file")
+    return stores[0].application_id

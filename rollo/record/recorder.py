@@ -1,0 +1,265 @@
+"""The Rerun recorder: one .rrd per run with its default blueprint embedded and a .rbl beside it.
+
+Live samples (datagrams, events) are logged one by one; simulator output arrives as arrays and
+goes out with ``send_columns``. The file sink writes as it goes, so a run that stops early
+(Ctrl-C, an error) still leaves a readable recording once :meth:`Recorder.close` has run.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from rollo.errors import RecordingError
+from rollo.protocol import decode_datagram, hex_string
+from rollo.record import paths
+from rollo.robot import datagram_wheel_speeds
+from rollo.sim.robot import SimSamples
+from rollo.square import UmbmarkSummary, format_summary
+
+#: Length of the heading arrow on the map (m).
+ARROW_LENGTH_M = 0.15
+#: Simulator samples are buffered and sent in columns of at least this much time (s).
+FLUSH_SPAN_S = 0.25
+#: Trajectories are drawn from points this far apart in time (s).
+TRAIL_STEP_S = 0.1
+#: A trajectory is re-logged whole at most every this long, or 2 % of the time elapsed when
+#: that is longer, so its cost stays linear-ish in the run length (s).
+TRAIL_SNAPSHOT_S = 1.0
+TRAIL_SNAPSHOT_FRACTION = 0.02
+
+DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
+
+
+def default_output(kind: str, now: datetime | None = None) -> Path:
+    """``rollo-<kind>-YYYYmmdd-HHMMSS.rrd`` in the current directory."""
+    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+    return Path(f"rollo-{kind}-{stamp}.rrd")
+
+
+def blueprint_path(rrd_path: Path) -> Path:
+    """The .rbl written beside a recording."""
+    return rrd_path.with_suffix(".rbl")
+
+
+def prepare_output(path: Path) -> Path:
+    """Fail early, before anything is sent, if ``path`` cannot be written."""
+    if path.suffix != ".rrd":
+        raise RecordingError(f"output {str(path)!r} must end in .rrd")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise RecordingError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
+    if path.is_dir():
+        raise RecordingError(f"cannot write {str(path)!r}: it is a folder")
+    try:
+        with path.open("wb"):
+            pass
+        with blueprint_path(path).open("wb"):
+            pass
+    except OSError as exc:
+        raise RecordingError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
+    return path
+
+
+def display_available() -> bool:
+    """True when a viewer window can be opened here."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _times(t_s: np.ndarray) -> rr.TimeColumn:
+    return rr.TimeColumn(paths.TIMELINE, timestamp=np.asarray(t_s, dtype=np.float64))
+
+
+def _xyz(x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
+    return np.column_stack([x_m, y_m, np.zeros_like(x_m)])
+
+
+class _Trail:
+    """A path decimated to :data:`TRAIL_STEP_S`, re-logged whole at growing intervals."""
+
+    def __init__(self) -> None:
+        self._points: list[tuple[float, float, float]] = []
+        self._start_s: float | None = None
+        self._last_point_s = -math.inf
+        self._last_snapshot_s = -math.inf
+
+    def extend(self, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> list[tuple[float, np.ndarray]]:
+        """Add samples; return the (time, strip) snapshots that fall due."""
+        snapshots = []
+        last = len(t_s) - 1
+        for i, (t, x, y) in enumerate(zip(t_s.tolist(), x_m.tolist(), y_m.tolist(), strict=True)):
+            if self._start_s is None:
+                self._start_s = t
+            if t - self._last_point_s >= TRAIL_STEP_S - 1e-9 or i == last:
+                self._points.append((x, y, 0.0))
+                self._last_point_s = t
+            interval = max(TRAIL_SNAPSHOT_S, TRAIL_SNAPSHOT_FRACTION * (t - self._start_s))
+            if t - self._last_snapshot_s >= interval - 1e-9 or i == last:
+                snapshots.append((t, np.array(self._points)))
+                self._last_snapshot_s = t
+        return snapshots
+
+
+class Recorder:
+    """Writes one recording. Thread-safe: the real-time simulator logs from its own thread."""
+
+    def __init__(
+        self,
+        path: Path,
+        application_id: str,
+        blueprint: rrb.Blueprint,
+        *,
+        spawn_viewer: bool = False,
+        connect_url: str | None = None,
+    ) -> None:
+        self.path = path
+        self.blueprint_path = blueprint_path(path)
+        self.datagrams = 0
+        self._lock = threading.Lock()
+        self._buffer: list[SimSamples] = []
+        self._truth_trail = _Trail()
+        self._mocap_trail = _Trail()
+        self._closed = False
+        blueprint.save(application_id, str(self.blueprint_path))
+        self._rec = rr.RecordingStream(application_id)
+        sinks: list[rr.FileSink | rr.GrpcSink] = [rr.FileSink(str(path))]
+        if spawn_viewer:
+            rr.spawn(connect=False)
+            sinks.append(rr.GrpcSink(DEFAULT_VIEWER_URL))
+        if connect_url is not None:
+            sinks.append(rr.GrpcSink(connect_url))
+        self._rec.set_sinks(*sinks, default_blueprint=blueprint)
+        self._rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+
+    # --- live samples ---------------------------------------------------------------------
+
+    def datagram(self, t_s: float, datagram: bytes) -> None:
+        """One datagram sent: its row, the commanded levels and the modelled wheel speeds."""
+        decoded = decode_datagram(datagram)
+        speeds = datagram_wheel_speeds(datagram)
+        with self._lock:
+            self.datagrams += 1
+            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
+            self._rec.log(
+                paths.DATAGRAM,
+                rr.AnyValues(
+                    hex=hex_string(datagram),
+                    mode=decoded.mode.name.lower(),
+                    left_pct=decoded.left_pct,
+                    right_pct=decoded.right_pct,
+                ),
+            )
+            self._rec.log(paths.COMMAND_LEFT_PCT, rr.Scalars(decoded.left_pct))
+            self._rec.log(paths.COMMAND_RIGHT_PCT, rr.Scalars(decoded.right_pct))
+            self._rec.log(paths.WHEEL_SPEED_LEFT, rr.Scalars(speeds.left_rad_s))
+            self._rec.log(paths.WHEEL_SPEED_RIGHT, rr.Scalars(speeds.right_rad_s))
+
+    def event(self, t_s: float, text: str, level: str = "INFO") -> None:
+        with self._lock:
+            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
+            self._rec.log(paths.EVENTS, rr.TextLog(text, level=level))
+
+    def summary(self, t_s: float, summary: UmbmarkSummary) -> None:
+        """The UMBmark summary, as text and as numbers."""
+        with self._lock:
+            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
+            self._rec.log(paths.SUMMARY, rr.TextDocument(format_summary(summary)))
+            squares = summary.squares
+            if squares:
+                self._rec.log(
+                    paths.SUMMARY_SQUARES,
+                    rr.AnyValues(
+                        square=[s.square for s in squares],
+                        direction=[s.direction.value for s in squares],
+                        error_x_m=[s.error_x_m for s in squares],
+                        error_y_m=[s.error_y_m for s in squares],
+                        heading_error_rad=[s.heading_error_rad for s in squares],
+                    ),
+                )
+            if summary.centroids:
+                e_max = summary.e_max_syst_m
+                self._rec.log(
+                    paths.SUMMARY_CENTROIDS,
+                    rr.AnyValues(
+                        direction=[c.direction.value for c in summary.centroids],
+                        x_m=[c.x_m for c in summary.centroids],
+                        y_m=[c.y_m for c in summary.centroids],
+                        radius_m=[c.radius_m for c in summary.centroids],
+                        e_max_syst_m=math.nan if e_max is None else e_max,
+                    ),
+                )
+
+    def text_summary(self, t_s: float, text: str) -> None:
+        with self._lock:
+            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
+            self._rec.log(paths.SUMMARY, rr.TextDocument(text))
+
+    # --- simulator output (columnar) ------------------------------------------------------
+
+    def sim_samples(self, samples: SimSamples) -> None:
+        """Buffer simulator output; it is sent in columns every :data:`FLUSH_SPAN_S`."""
+        if not len(samples.t_s) and not len(samples.mocap_t_s):
+            return
+        with self._lock:
+            self._buffer.append(samples)
+            first = self._buffer[0]
+            span = (samples.t_s[-1] if len(samples.t_s) else 0.0) - (first.t_s[0] if len(first.t_s) else 0.0)
+            if span >= FLUSH_SPAN_S:
+                self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        if not self._buffer:
+            return
+        merged = SimSamples.concatenate(self._buffer)
+        self._buffer = []
+        if len(merged.t_s):
+            t = merged.t_s
+            self._rec.send_columns(
+                paths.TRUTH_POSE,
+                indexes=[_times(t)],
+                columns=rr.Arrows3D.columns(
+                    origins=_xyz(merged.x_m, merged.y_m),
+                    vectors=_xyz(ARROW_LENGTH_M * np.cos(merged.theta_rad), ARROW_LENGTH_M * np.sin(merged.theta_rad)),
+                ),
+            )
+            self._rec.send_columns(
+                paths.HEADING_TRUTH, indexes=[_times(t)], columns=rr.Scalars.columns(scalars=merged.theta_rad)
+            )
+            self._log_trail(paths.TRUTH_TRAJECTORY, self._truth_trail, t, merged.x_m, merged.y_m)
+        valid = merged.mocap_valid
+        if np.any(valid):
+            mt = merged.mocap_t_s[valid]
+            mx, my, mth = merged.mocap_x_m[valid], merged.mocap_y_m[valid], merged.mocap_theta_rad[valid]
+            self._rec.send_columns(
+                paths.MOCAP_POSE, indexes=[_times(mt)], columns=rr.Points3D.columns(positions=_xyz(mx, my))
+            )
+            self._rec.send_columns(paths.HEADING_MOCAP, indexes=[_times(mt)], columns=rr.Scalars.columns(scalars=mth))
+            self._log_trail(paths.MOCAP_TRAIL, self._mocap_trail, mt, mx, my)
+
+    def _log_trail(self, entity: str, trail: _Trail, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> None:
+        for snapshot_t, points in trail.extend(t_s, x_m, y_m):
+            self._rec.set_time(paths.TIMELINE, timestamp=snapshot_t)
+            self._rec.log(entity, rr.LineStrips3D([points]))
+
+    # --- end ------------------------------------------------------------------------------
+
+    def flush(self) -> None:
+        with self._lock:
+            self._flush_locked()
+
+    def close(self) -> None:
+        """Flush everything and close the file; safe to call twice."""
+        with self._lock:
+            if self._closed:
+                return
+            self._flush_locked()
+            self._closed = True
+        self._rec.flush()
+        self._rec.disconnect()

@@ -1,0 +1,309 @@
+"""Runs wired from the parts: the square test and the stand-alone simulator.
+
+These are what the CLI calls after parsing options; they hold no click and print only through
+the ``report`` and ``status`` callbacks they are given.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rollo.blueprints import blueprint_for
+from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
+from rollo.errors import Interrupted
+from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
+from rollo.protocol import decode_datagram, hex_string
+from rollo.record import paths
+from rollo.record.recorder import Recorder, prepare_output
+from rollo.robot import (
+    ROBOT_PORT,
+    ROTATE_LEFT_YAW_RATE_RAD_S,
+    ROTATE_RIGHT_YAW_RATE_RAD_S,
+)
+from rollo.safety import SignalGuard, stop_robot
+from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
+from rollo.sim.server import DatagramServer, Received, SimHarness
+from rollo.square import (
+    DEFAULT_FORWARD_TIME_S,
+    DEFAULT_SPEED,
+    DEFAULT_TURN_TIME_S,
+    Step,
+    StepTiming,
+    UmbmarkSummary,
+    format_summary,
+    plan_duration_s,
+    run_plan,
+    square_plan,
+    umbmark,
+)
+
+#: Simulated time let pass after the final stop, so the recording shows the robot at rest (s).
+SETTLE_S = 0.5
+
+Report = Callable[[str], None]
+
+
+@dataclass(frozen=True, slots=True)
+class ViewerOptions:
+    spawn: bool = False
+    connect_url: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SquareSettings:
+    order: int = 1
+    forward_time_s: float = DEFAULT_FORWARD_TIME_S
+    turn_time_s: float = DEFAULT_TURN_TIME_S
+    speed: tuple[int, int] = DEFAULT_SPEED
+    robot: str | None = None  # HOST[:PORT] of a real robot; None = the built-in simulator
+    realtime: bool = False
+    sim: SimConfig = field(default_factory=SimConfig)
+    output: Path = Path("run.rrd")
+    viewer: ViewerOptions = field(default_factory=ViewerOptions)
+
+
+@dataclass(frozen=True, slots=True)
+class SquareOutcome:
+    output: Path
+    datagrams: int
+    timings: tuple[StepTiming, ...]
+    summary: UmbmarkSummary | None
+    interrupted: str | None
+    target: str
+
+
+class _Truth:
+    """Collects simulator output for the analysis while the recorder logs it."""
+
+    def __init__(self) -> None:
+        self.parts: list[SimSamples] = []
+
+    def add(self, samples: SimSamples) -> None:
+        self.parts.append(samples)
+
+    def merged(self) -> SimSamples:
+        return SimSamples.concatenate(self.parts) if self.parts else SimSamples()
+
+
+def turn_note(turn_time_s: float) -> str:
+    """What the model's on-spot turns do in ``turn_time_s``: the 90° times differ per direction."""
+    ccw = math.degrees(ROTATE_LEFT_YAW_RATE_RAD_S * turn_time_s)
+    cw = math.degrees(-ROTATE_RIGHT_YAW_RATE_RAD_S * turn_time_s)
+    return (
+        f"model turns in {turn_time_s:g} s: ccw {ccw:.1f}°, cw {cw:.1f}°; a 90° turn takes "
+        f"{math.pi / 2 / ROTATE_LEFT_YAW_RATE_RAD_S:.2f} s ccw, {math.pi / 2 / -ROTATE_RIGHT_YAW_RATE_RAD_S:.2f} s cw"
+    )
+
+
+def run_square(settings: SquareSettings, report: Report, status: Report | None = None) -> SquareOutcome:
+    """Run a square test; every way out sends the stop datagram and closes the recording."""
+    plan = square_plan(settings.order, settings.forward_time_s, settings.turn_time_s, settings.speed)
+    output = prepare_output(settings.output)
+    simulated = settings.robot is None
+    server: DatagramServer | None = None
+    harness: SimHarness | None = None
+    clock: Clock
+    if simulated:
+        server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
+        link = UdpLink(server.endpoint)
+        clock = WallClock() if settings.realtime else VirtualClock(start_s=wall_time_s())
+        target = f"simulator ({'wall clock' if settings.realtime else 'virtual clock'}, {server.endpoint})"
+    else:
+        assert settings.robot is not None
+        link = UdpLink(parse_endpoint(settings.robot, ROBOT_PORT), explicit_robot=True)
+        clock = WallClock()
+        target = f"robot {link.endpoint}"
+    recorder = Recorder(
+        output,
+        paths.APP_SQUARE,
+        blueprint_for(paths.APP_SQUARE),
+        spawn_viewer=settings.viewer.spawn,
+        connect_url=settings.viewer.connect_url,
+    )
+    truth = _Truth()
+    if server is not None:
+        robot = SimulatedRollo(settings.sim, clock.now_s())
+
+        def on_samples(samples: SimSamples) -> None:
+            truth.add(samples)
+            recorder.sim_samples(samples)
+
+        harness = SimHarness(robot, server, on_samples=on_samples)
+        if isinstance(clock, VirtualClock):
+            harness.attach(clock, lambda: link.sent)
+        else:
+            harness.start(clock)
+
+    guard = SignalGuard()
+
+    def send(datagram: bytes) -> None:
+        with guard.critical():
+            link.send(datagram)
+            recorder.datagram(clock.now_s(), datagram)
+
+    def on_step(step: Step, t_s: float) -> None:
+        recorder.event(t_s, f"{step.label} ({hex_string(step.datagram)} ×{step.repeats}, {step.duration_s:g} s)")
+
+    total_s = plan_duration_s(plan)
+    run_start_s = clock.now_s()
+
+    def on_wait(step: Step, remaining_s: float) -> None:
+        if status is not None:
+            left_s = max(0.0, total_s - (clock.now_s() - run_start_s))
+            status(f"{step.label}: {remaining_s:4.1f} s left of this step, {left_s:5.1f} s left in total")
+
+    report(f"square test of order {settings.order} on {target}, {total_s:g} s of commands")
+    timings: list[StepTiming] = []
+    interrupted: str | None = None
+    completed = False
+    summary: UmbmarkSummary | None = None
+    with guard:
+        try:
+            recorder.event(clock.now_s(), f"start: order {settings.order} on {target}")
+            run_plan(plan, send, clock, on_step=on_step, on_wait=on_wait, timings=timings)
+            completed = True
+        except Interrupted as exc:
+            interrupted = exc.signal_name
+        finally:
+            with guard.shield():
+                summary = _finish_square(completed, interrupted, link, recorder, clock, harness, truth, timings, server)
+    return SquareOutcome(output, recorder.datagrams, tuple(timings), summary, interrupted, target)
+
+
+def _finish_square(
+    completed: bool,
+    interrupted: str | None,
+    link: UdpLink,
+    recorder: Recorder,
+    clock: Clock,
+    harness: SimHarness | None,
+    truth: _Truth,
+    timings: list[StepTiming],
+    server: DatagramServer | None,
+) -> UmbmarkSummary | None:
+    """Stop the robot if the plan did not, settle the simulator, summarise, close everything."""
+    summary = None
+    if not completed:
+        stop_robot(lambda datagram: _send_then_record(link, recorder, clock, datagram))
+        with contextlib.suppress(Exception):  # the recording must still be closed
+            recorder.event(clock.now_s(), f"stopped early ({interrupted or 'error'}): stop sent", "WARN")
+    try:
+        if harness is not None:
+            if isinstance(clock, VirtualClock):
+                harness.settle(clock.now_s() + SETTLE_S)
+            else:
+                harness.stop(clock)
+        if truth.parts and timings:
+            merged = truth.merged()
+            summary = umbmark(timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, "simulator")
+            recorder.summary(clock.now_s(), summary)
+        elif completed:
+            recorder.text_summary(clock.now_s(), "no ground truth (no simulator, no mocap): no UMBmark summary")
+    finally:
+        recorder.close()
+        link.close()
+        if server is not None:
+            server.close()
+    return summary
+
+
+def _send_then_record(link: UdpLink, recorder: Recorder, clock: Clock, datagram: bytes) -> None:
+    """Send first; a broken recorder must not keep the stop from going out."""
+    link.send(datagram)
+    with contextlib.suppress(Exception):
+        recorder.datagram(clock.now_s(), datagram)
+
+
+def describe_outcome(outcome: SquareOutcome, turn_time_s: float) -> list[str]:
+    """The lines printed at the end of a square run."""
+    lines = []
+    if outcome.summary is not None:
+        lines.append(format_summary(outcome.summary))
+        lines.append(turn_note(turn_time_s))
+    else:
+        lines.append("no ground truth (no simulator, no mocap): no UMBmark summary")
+    lines.append(
+        f"recording: {outcome.output} ({outcome.datagrams} datagrams); blueprint: {outcome.output.with_suffix('.rbl')}"
+    )
+    lines.append(f"open it with: rollo view {outcome.output}")
+    return lines
+
+
+# --- stand-alone simulator ------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class SimSettings:
+    listen: Endpoint
+    sim: SimConfig = field(default_factory=SimConfig)
+    duration_s: float | None = None
+    output: Path | None = None
+    viewer: ViewerOptions = field(default_factory=ViewerOptions)
+
+
+def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint], None] | None = None) -> int:
+    """Serve a simulated Rollo on the wall clock until the duration ends or a signal arrives.
+    Returns the number of datagrams received."""
+    output = prepare_output(settings.output) if settings.output is not None else None
+    server = DatagramServer(settings.listen)
+    clock = WallClock()
+    recorder = (
+        Recorder(
+            output,
+            paths.APP_SIM,
+            blueprint_for(paths.APP_SIM),
+            spawn_viewer=settings.viewer.spawn,
+            connect_url=settings.viewer.connect_url,
+        )
+        if output is not None
+        else None
+    )
+    start_s = clock.now_s()
+    robot = SimulatedRollo(settings.sim, start_s)
+
+    def on_datagram(received: Received) -> None:
+        offset = received.t_s - start_s
+        if received.error is not None:
+            report(f"+{offset:8.3f} s  ignored from {received.sender}: {received.error}")
+            if recorder is not None:
+                recorder.event(received.t_s, f"ignored datagram from {received.sender}: {received.error}", "WARN")
+            return
+        decoded = decode_datagram(received.datagram)
+        report(
+            f"+{offset:8.3f} s  {hex_string(received.datagram)}  {decoded.mode.name.lower()}"
+            f" {decoded.left_pct}/{decoded.right_pct} %  from {received.sender}"
+        )
+        if recorder is not None:
+            recorder.datagram(received.t_s, received.datagram)
+
+    harness = SimHarness(
+        robot,
+        server,
+        on_samples=recorder.sim_samples if recorder is not None else None,
+        on_datagram=on_datagram,
+    )
+    report(f"simulated Rollo listening on udp {server.endpoint}" + (f", recording to {output}" if output else ""))
+    if on_ready is not None:
+        on_ready(server.endpoint)
+    until = None if settings.duration_s is None else start_s + settings.duration_s
+    reason = "duration reached"
+    try:
+        with SignalGuard():
+            harness.run(clock, until)
+    except Interrupted as exc:
+        reason = f"interrupted by {exc.signal_name}"
+    finally:
+        harness.stop(clock)
+        x, y, theta = robot.pose
+        report(
+            f"{reason}: {robot.datagrams} datagrams; final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
+        )
+        if recorder is not None:
+            recorder.event(clock.now_s(), reason)
+            recorder.close()
+        server.close()
+    return robot.datagrams

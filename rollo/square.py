@@ -1,0 +1,318 @@
+"""Square test of order n (UMBmark-like): the plan (pure), its runner, and the analysis.
+
+Plan, as the original: forward for ``forward_time_s``, turn on the spot for ``turn_time_s``,
+four times per square; each command sent 3 times; for n > 1 a turn-around of 2·turn_time
+between squares, and the next square in the other direction (the remaining order's parity picks
+it: odd turns left/CCW, even right/CW); finally stop, sent 10 times. Fixed here: durations are
+fractional, and the forward speed is a parameter.
+
+The turn-around rotates in the direction of the square it follows.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+
+from rollo.clock import Clock
+from rollo.errors import PlanError
+from rollo.protocol import STOP, Mode, encode, level_index
+
+COMMAND_REPEATS = 3
+STOP_REPEATS = 10
+#: Gap between the repeats of one command (s). The robot's Wi-Fi bridge drops back-to-back bursts.
+REPEAT_GAP_S = 0.01
+
+DEFAULT_FORWARD_TIME_S = 25.0
+DEFAULT_TURN_TIME_S = 6.0
+DEFAULT_SPEED = (12, 12)
+
+
+class Direction(StrEnum):
+    """Turn direction of a square, as UMBmark names it."""
+
+    CCW = "ccw"  # left turns
+    CW = "cw"  # right turns
+
+
+class Phase(StrEnum):
+    FORWARD = "forward"
+    TURN = "turn"
+    TURN_AROUND = "turn-around"
+    STOP = "stop"
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """One command of the plan, held for ``duration_s`` from its first send."""
+
+    phase: Phase
+    square: int  # 1-based; 0 for the final stop
+    leg: int  # 1..4 for legs; 0 otherwise
+    direction: Direction | None
+    datagram: bytes
+    repeats: int
+    duration_s: float
+
+    @property
+    def label(self) -> str:
+        if self.phase is Phase.STOP:
+            return "stop"
+        if self.phase is Phase.TURN_AROUND:
+            return f"square {self.square}: turn-around"
+        direction = self.direction.value if self.direction else ""
+        return f"square {self.square} ({direction}): leg {self.leg} {self.phase.value}"
+
+
+def parse_speed(text: str) -> tuple[int, int]:
+    """``"12"`` → (12, 12); ``"12/19"`` → (12, 19). Levels must be Rollo's."""
+    parts = text.replace(",", "/").split("/")
+    try:
+        values = tuple(int(p) for p in parts)
+    except ValueError:
+        raise PlanError(f"bad speed {text!r}: expected a level like 12 or a pair like 12/19") from None
+    if len(values) == 1:
+        values = (values[0], values[0])
+    if len(values) != 2:
+        raise PlanError(f"bad speed {text!r}: expected a level like 12 or a pair like 12/19")
+    for value in values:
+        try:
+            level_index(value)
+        except ValueError as exc:
+            raise PlanError(str(exc)) from None
+    return values[0], values[1]
+
+
+def direction_of(remaining_order: int) -> Direction:
+    """Odd remaining order turns left (CCW), even turns right (CW)."""
+    return Direction.CCW if remaining_order % 2 == 1 else Direction.CW
+
+
+def _rotation(direction: Direction) -> bytes:
+    return encode(Mode.ROTATE_LEFT if direction is Direction.CCW else Mode.ROTATE_RIGHT, 6, 6)
+
+
+def square_plan(
+    order: int,
+    forward_time_s: float = DEFAULT_FORWARD_TIME_S,
+    turn_time_s: float = DEFAULT_TURN_TIME_S,
+    speed: tuple[int, int] = DEFAULT_SPEED,
+) -> list[Step]:
+    """The command sequence of a square test of order ``order``."""
+    if order < 1:
+        raise PlanError(f"order must be at least 1, got {order}")
+    for name, value in (("forward time", forward_time_s), ("turn time", turn_time_s)):
+        if not math.isfinite(value) or value <= 0.0:
+            raise PlanError(f"{name} must be a positive number of seconds, got {value}")
+    forward = encode(Mode.FORWARD, *speed)
+    steps: list[Step] = []
+    for square in range(1, order + 1):
+        direction = direction_of(order - square + 1)
+        turn = _rotation(direction)
+        for leg in range(1, 5):
+            steps.append(Step(Phase.FORWARD, square, leg, direction, forward, COMMAND_REPEATS, forward_time_s))
+            steps.append(Step(Phase.TURN, square, leg, direction, turn, COMMAND_REPEATS, turn_time_s))
+        if square < order:
+            steps.append(Step(Phase.TURN_AROUND, square, 0, direction, turn, COMMAND_REPEATS, 2.0 * turn_time_s))
+    steps.append(Step(Phase.STOP, 0, 0, None, STOP, STOP_REPEATS, 0.0))
+    return steps
+
+
+def plan_duration_s(plan: Sequence[Step]) -> float:
+    """Total time the plan holds its commands (s)."""
+    return sum(step.duration_s for step in plan)
+
+
+@dataclass(frozen=True, slots=True)
+class StepTiming:
+    """When a step of the plan started and ended on the run's clock (s)."""
+
+    step: Step
+    start_s: float
+    end_s: float
+
+
+def run_plan(
+    plan: Sequence[Step],
+    send: Callable[[bytes], None],
+    clock: Clock,
+    *,
+    on_step: Callable[[Step, float], None] | None = None,
+    on_wait: Callable[[Step, float], None] | None = None,
+    wait_slice_s: float = 0.5,
+    timings: list[StepTiming] | None = None,
+) -> list[StepTiming]:
+    """Send the plan on ``clock``. Step k starts at the run start plus the durations before it,
+    so waits never accumulate drift. ``on_wait(step, remaining_s)`` is called about every
+    ``wait_slice_s`` on a real-time clock, for progress display. Completed steps are appended
+    to ``timings`` (if given) as they finish, so an interrupted run keeps what it did.
+    """
+    timings = [] if timings is None else timings
+    start_s = clock.now_s()
+    offset_s = 0.0
+    for step in plan:
+        step_start_s = max(start_s + offset_s, clock.now_s())
+        clock.sleep_until(step_start_s)
+        if on_step is not None:
+            on_step(step, step_start_s)
+        for repeat in range(step.repeats):
+            if repeat:
+                clock.sleep_until(step_start_s + repeat * REPEAT_GAP_S)
+            send(step.datagram)
+        offset_s += step.duration_s
+        step_end_s = max(start_s + offset_s, clock.now_s())
+        if on_wait is not None and clock.realtime:
+            while (remaining := step_end_s - clock.now_s()) > 0.0:
+                on_wait(step, remaining)
+                clock.sleep_until(min(step_end_s, clock.now_s() + wait_slice_s))
+        clock.sleep_until(step_end_s)
+        timings.append(StepTiming(step, step_start_s, step_end_s))
+    return timings
+
+
+# --- UMBmark analysis -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class SquareResult:
+    """Return error of one square, in the frame of its start pose (x ahead, y to the left)."""
+
+    square: int
+    direction: Direction
+    start_s: float
+    end_s: float
+    error_x_m: float
+    error_y_m: float
+    heading_error_rad: float
+
+    @property
+    def position_error_m(self) -> float:
+        return math.hypot(self.error_x_m, self.error_y_m)
+
+
+@dataclass(frozen=True, slots=True)
+class Centroid:
+    direction: Direction
+    x_m: float
+    y_m: float
+    count: int
+
+    @property
+    def radius_m(self) -> float:
+        return math.hypot(self.x_m, self.y_m)
+
+
+@dataclass(frozen=True, slots=True)
+class UmbmarkSummary:
+    squares: tuple[SquareResult, ...]
+    centroids: tuple[Centroid, ...]
+    source: str  # where the ground truth came from
+
+    @property
+    def e_max_syst_m(self) -> float | None:
+        """E_max,syst = max(r_c.g.,cw, r_c.g.,ccw) (Borenstein & Feng 1996); needs both directions."""
+        if len(self.centroids) < 2:
+            return None
+        return max(c.radius_m for c in self.centroids)
+
+
+def wrap_angle(angle_rad: float) -> float:
+    """Angle wrapped into (−π, π]."""
+    wrapped = math.remainder(angle_rad, math.tau)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+def pose_at(
+    t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, theta_rad: np.ndarray, at_s: float
+) -> tuple[float, float, float]:
+    """Pose interpolated at ``at_s`` from samples (heading interpolated unwrapped)."""
+    theta = np.unwrap(theta_rad)
+    return (
+        float(np.interp(at_s, t_s, x_m)),
+        float(np.interp(at_s, t_s, y_m)),
+        float(np.interp(at_s, t_s, theta)),
+    )
+
+
+def square_windows(timings: Sequence[StepTiming]) -> list[tuple[int, Direction, float, float]]:
+    """(square, direction, start_s, end_s) of each completed square: first forward leg to the end
+    of the 4th turn."""
+    windows: dict[int, list[float]] = {}
+    directions: dict[int, Direction] = {}
+    steps_done: dict[int, int] = {}
+    for timing in timings:
+        step = timing.step
+        if step.phase in (Phase.FORWARD, Phase.TURN) and step.direction is not None:
+            window = windows.setdefault(step.square, [timing.start_s, timing.end_s])
+            window[1] = timing.end_s
+            directions[step.square] = step.direction
+            steps_done[step.square] = steps_done.get(step.square, 0) + 1
+    complete = [k for k in sorted(windows) if steps_done[k] == 8]
+    return [(k, directions[k], windows[k][0], windows[k][1]) for k in complete]
+
+
+def umbmark(
+    timings: Sequence[StepTiming],
+    t_s: np.ndarray,
+    x_m: np.ndarray,
+    y_m: np.ndarray,
+    theta_rad: np.ndarray,
+    source: str,
+) -> UmbmarkSummary:
+    """Return errors of each square and, per direction, the centre of gravity of the end points."""
+    results: list[SquareResult] = []
+    for square, direction, start_s, end_s in square_windows(timings):
+        x0, y0, th0 = pose_at(t_s, x_m, y_m, theta_rad, start_s)
+        x1, y1, th1 = pose_at(t_s, x_m, y_m, theta_rad, end_s)
+        dx, dy = x1 - x0, y1 - y0
+        cos0, sin0 = math.cos(th0), math.sin(th0)
+        results.append(
+            SquareResult(
+                square=square,
+                direction=direction,
+                start_s=start_s,
+                end_s=end_s,
+                error_x_m=cos0 * dx + sin0 * dy,
+                error_y_m=-sin0 * dx + cos0 * dy,
+                heading_error_rad=wrap_angle(th1 - th0),
+            )
+        )
+    centroids = []
+    for direction in (Direction.CW, Direction.CCW):
+        members = [r for r in results if r.direction is direction]
+        if members:
+            centroids.append(
+                Centroid(
+                    direction,
+                    float(np.mean([r.error_x_m for r in members])),
+                    float(np.mean([r.error_y_m for r in members])),
+                    len(members),
+                )
+            )
+    return UmbmarkSummary(tuple(results), tuple(centroids), source)
+
+
+def format_summary(summary: UmbmarkSummary) -> str:
+    """Plain-text table of a summary, for the terminal and the recording."""
+    lines = [f"UMBmark summary (ground truth: {summary.source})"]
+    lines.append("square  dir  error x (mm)  error y (mm)  |error| (mm)  heading error (deg)")
+    for r in summary.squares:
+        lines.append(
+            f"{r.square:>6}  {r.direction.value:<3}  {r.error_x_m * 1e3:>12.1f}  {r.error_y_m * 1e3:>12.1f}"
+            f"  {r.position_error_m * 1e3:>12.1f}  {math.degrees(r.heading_error_rad):>19.2f}"
+        )
+    for c in summary.centroids:
+        lines.append(
+            f"centre of gravity {c.direction.value:<3} ({c.count} run{'s' if c.count > 1 else ''}):"
+            f" x {c.x_m * 1e3:.1f} mm, y {c.y_m * 1e3:.1f} mm, r {c.radius_m * 1e3:.1f} mm"
+        )
+    e_max = summary.e_max_syst_m
+    if e_max is not None:
+        lines.append(f"E_max,syst = {e_max * 1e3:.1f} mm")
+    else:
+        lines.append("E_max,syst needs both directions: run --order 2 or more")
+    return "\n".join(lines)

@@ -1,0 +1,98 @@
+"""Shared test helpers: a loopback UDP receiver and a way to run the real ``rollo`` command.
+
+Every loop here is bounded in count and in time; every socket is on 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import rerun as rr
+
+ROOT = Path(__file__).resolve().parents[1]
+DATASETS = Path(os.environ.get("ROLLO_DATASETS", ROOT.parent / "shared" / "datasets"))
+
+
+@pytest.fixture(autouse=True)
+def _strict_rerun() -> None:
+    rr.set_strict_mode(True)
+
+
+@dataclass(frozen=True)
+class Arrival:
+    t_s: float  # time.monotonic() at receipt
+    data: bytes
+
+
+class Receiver:
+    """A UDP socket on 127.0.0.1 that records what arrives, with arrival times."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.port: int = self.sock.getsockname()[1]
+        self.arrivals: list[Arrival] = []
+
+    def collect(
+        self, *, count: int, timeout_s: float, until: bytes | None = None, until_repeats: int = 1
+    ) -> list[Arrival]:
+        """Receive until ``count`` datagrams in total, or ``until`` seen ``until_repeats`` times, or timeout."""
+        deadline = time.monotonic() + timeout_s
+        while len(self.arrivals) < count and time.monotonic() < deadline:
+            if until is not None and sum(a.data == until for a in self.arrivals) >= until_repeats:
+                break
+            ready, _, _ = select.select([self.sock], [], [], min(0.05, max(0.0, deadline - time.monotonic())))
+            if ready:
+                data = self.sock.recv(2048)
+                self.arrivals.append(Arrival(time.monotonic(), data))
+        return self.arrivals
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+@pytest.fixture
+def receiver() -> Iterator[Receiver]:
+    rx = Receiver()
+    yield rx
+    rx.close()
+
+
+def rollo_command(*args: str) -> list[str]:
+    return [sys.executable, "-m", "rollo", *args]
+
+
+def run_rollo(
+    args: Sequence[str], *, timeout_s: float = 60.0, cwd: Path | None = None
+) -> subprocess.CompletedProcess[str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    return subprocess.run(
+        rollo_command(*args), capture_output=True, text=True, timeout=timeout_s, cwd=cwd, env=env, check=False
+    )
+
+
+def start_rollo(args: Sequence[str], *, cwd: Path | None = None) -> subprocess.Popen[str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    return subprocess.Popen(
+        rollo_command(*args),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=cwd,
+        env=env,
+    )
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
