@@ -200,9 +200,9 @@ def _finish_square(
         if truth.parts and timings:
             merged = truth.merged()
             summary = umbmark(timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, "simulator")
-            recorder.summary(clock.now_s(), summary)
+            recorder.summary(summary)
         elif completed:
-            recorder.text_summary(clock.now_s(), "no ground truth (no simulator, no mocap): no UMBmark summary")
+            recorder.text_summary("no ground truth (no simulator, no mocap): no UMBmark summary")
     finally:
         recorder.close()
         link.close()
@@ -300,7 +300,7 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
         harness.stop(clock)
         x, y, theta = robot.pose
         report(
-            f"{reason}: {robot.datagrams} datagrams; final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
+            f"{reason}: {robot.datagrams} datagrams, {harness.ignored} ignored; final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
         )
         if recorder is not None:
             recorder.event(clock.now_s(), reason)

@@ -15,6 +15,7 @@ APP_SIM = "rollo_sim"
 WORLD = "world"
 TRUTH_POSE = "world/truth/pose"
 TRUTH_TRAJECTORY = "world/truth/trajectory"
+TRUTH_WHOLE_RUN = "world/truth/whole_run"
 MOCAP_POSE = "world/mocap/pose"
 MOCAP_TRAIL = "world/mocap/trail"
 
@@ -43,18 +44,18 @@ ENTITY_TABLE: tuple[tuple[str, str, str], ...] = (
     (MOCAP_POSE, "Points2D", "mocap samples (valid ones; position only)"),
     (MOCAP_TRAIL, "LineStrips2D", "mocap trail so far"),
     (DATAGRAM, "AnyValues hex, mode, left_pct, right_pct", "every datagram sent (one row each)"),
-    (COMMAND_LEFT_PCT, "Scalars", "commanded left wheel level (%) at each datagram"),
-    (COMMAND_RIGHT_PCT, "Scalars", "commanded right wheel level (%) at each datagram"),
-    (WHEEL_SPEED_LEFT, "Scalars", "modelled left wheel speed (rad/s) at each datagram"),
-    (WHEEL_SPEED_RIGHT, "Scalars", "modelled right wheel speed (rad/s) at each datagram"),
+    (COMMAND_LEFT_PCT, "Scalars", "commanded left level (%): each datagram, and the old value again at a change"),
+    (COMMAND_RIGHT_PCT, "Scalars", "commanded right level (%), as left"),
+    (WHEEL_SPEED_LEFT, "Scalars", "modelled left wheel speed (rad/s), as the levels"),
+    (WHEEL_SPEED_RIGHT, "Scalars", "modelled right wheel speed (rad/s), as the levels"),
     (HEADING_TRUTH, "Scalars", "true heading (rad, wrapped to (−π, π])"),
     (HEADING_MOCAP, "Scalars", "mocap heading (rad)"),
     (EVENTS, "TextLog", "phases (leg k of square n, turn-around, stop), interruptions"),
-    (SUMMARY, "TextDocument", "UMBmark summary as text"),
-    (SUMMARY_SQUARES, "AnyValues square, direction, error_x_m, error_y_m, heading_error_rad", "per square"),
+    (SUMMARY, "TextDocument, static", "UMBmark summary as printed"),
+    (SUMMARY_SQUARES, "AnyValues, static: square, direction, error_x_m, error_y_m, heading_error_rad", "per square"),
     (
         SUMMARY_CENTROIDS,
-        "AnyValues direction, x_m, y_m, radius_m, e_max_syst_m",
+        "AnyValues, static: direction, x_m, y_m, radius_m, e_max_syst_m",
         "per direction; e_max_syst_m NaN with one direction",
     ),
 )

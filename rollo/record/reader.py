@@ -25,14 +25,16 @@ class Recording:
     application_id: str
     recording_id: str
     blueprint_application_ids: tuple[str, ...]
-    tables: dict[str, pa.Table]  # entity path (without the leading '/') → rows
+    tables: dict[str, pa.Table]  # entity path (without the leading '/') → rows on the timeline
+    static: dict[str, pa.Table]  # entity path → static rows
 
     def entity_paths(self) -> list[str]:
-        return sorted(self.tables)
+        return sorted(set(self.tables) | set(self.static))
 
     def rows(self, entity: str) -> int:
-        table = self.tables.get(entity)
-        return 0 if table is None else table.num_rows
+        """Rows on the timeline, or static rows for a static entity."""
+        table = self.tables.get(entity, self.static.get(entity))
+        return 0 if table is None else int(table.num_rows)
 
     def times_s(self, entity: str) -> np.ndarray:
         """Row times on the ``time`` timeline as float seconds since the epoch."""
@@ -41,8 +43,10 @@ class Recording:
         return ns.astype(np.float64) * 1e-9
 
     def column(self, entity: str, name: str) -> list[Any]:
-        """Values of a component column, one list per row."""
-        table = self.tables[entity]
+        """Values of a component column, one list per row (timeline rows, else static ones)."""
+        table = self.tables.get(entity)
+        if table is None:
+            table = self.static[entity]
         matches = [c for c in table.column_names if c == name or c.endswith(f":{name}")]
         if not matches:
             raise KeyError(f"{entity} has no column {name!r} (columns: {', '.join(table.column_names)})")
@@ -63,18 +67,26 @@ def read_recording(path: Path) -> Recording:
         store = stores[0]
         blueprints = tuple(b.application_id for b in reader.blueprints())
         batches: dict[str, list[pa.RecordBatch]] = {}
+        static_batches: dict[str, list[pa.RecordBatch]] = {}
         for chunk in reader.stream(store=store):
-            if chunk.is_static or paths.TIMELINE not in chunk.timeline_names:
-                continue
-            batches.setdefault(chunk.entity_path.lstrip("/"), []).append(chunk.to_record_batch())
+            entity = chunk.entity_path.lstrip("/")
+            if chunk.is_static:
+                if not entity.startswith("__"):
+                    static_batches.setdefault(entity, []).append(chunk.to_record_batch())
+            elif paths.TIMELINE in chunk.timeline_names:
+                batches.setdefault(entity, []).append(chunk.to_record_batch())
     except RecordingError:
         raise
     except Exception as exc:
         raise RecordingError(f"cannot read {path}: {exc}") from None
-    tables = {}
-    for entity, parts in batches.items():
-        tables[entity] = pa.concat_tables([pa.Table.from_batches([p]) for p in parts], promote_options="default")
-    return Recording(store.application_id, store.recording_id, blueprints, tables)
+    return Recording(store.application_id, store.recording_id, blueprints, _tables(batches), _tables(static_batches))
+
+
+def _tables(batches: dict[str, list[pa.RecordBatch]]) -> dict[str, pa.Table]:
+    return {
+        entity: pa.concat_tables([pa.Table.from_batches([p]) for p in parts], promote_options="default")
+        for entity, parts in batches.items()
+    }
 
 
 def application_id_of(path: Path) -> str:

@@ -81,6 +81,14 @@ def _xyz(x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
     return np.column_stack([x_m, y_m, np.zeros_like(x_m)])
 
 
+_COMMAND_SERIES = (
+    paths.COMMAND_LEFT_PCT,
+    paths.COMMAND_RIGHT_PCT,
+    paths.WHEEL_SPEED_LEFT,
+    paths.WHEEL_SPEED_RIGHT,
+)
+
+
 class _Trail:
     """A path decimated to :data:`TRAIL_STEP_S`, re-logged whole at growing intervals."""
 
@@ -89,6 +97,9 @@ class _Trail:
         self._start_s: float | None = None
         self._last_point_s = -math.inf
         self._last_snapshot_s = -math.inf
+
+    def points(self) -> np.ndarray:
+        return np.array(self._points)
 
     def extend(self, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> list[tuple[float, np.ndarray]]:
         """Add samples; return the (time, strip) snapshots that fall due."""
@@ -124,6 +135,7 @@ class Recorder:
         self.datagrams = 0
         self._lock = threading.Lock()
         self._buffer: list[SimSamples] = []
+        self._last_command: tuple[float, float, float, float] | None = None
         self._truth_trail = _Trail()
         self._mocap_trail = _Trail()
         self._closed = False
@@ -156,21 +168,27 @@ class Recorder:
                     right_pct=decoded.right_pct,
                 ),
             )
-            self._rec.log(paths.COMMAND_LEFT_PCT, rr.Scalars(decoded.left_pct))
-            self._rec.log(paths.COMMAND_RIGHT_PCT, rr.Scalars(decoded.right_pct))
-            self._rec.log(paths.WHEEL_SPEED_LEFT, rr.Scalars(speeds.left_rad_s))
-            self._rec.log(paths.WHEEL_SPEED_RIGHT, rr.Scalars(speeds.right_rad_s))
+            values = (float(decoded.left_pct), float(decoded.right_pct), speeds.left_rad_s, speeds.right_rad_s)
+            # A command holds until the next one: log the old value again at the instant of a
+            # change, so the series draw steps instead of ramps.
+            if self._last_command is not None and self._last_command != values:
+                self._log_command(self._last_command)
+            self._log_command(values)
+            self._last_command = values
+
+    def _log_command(self, values: tuple[float, float, float, float]) -> None:
+        for entity, value in zip(_COMMAND_SERIES, values, strict=True):
+            self._rec.log(entity, rr.Scalars(value))
 
     def event(self, t_s: float, text: str, level: str = "INFO") -> None:
         with self._lock:
             self._rec.set_time(paths.TIMELINE, timestamp=t_s)
             self._rec.log(paths.EVENTS, rr.TextLog(text, level=level))
 
-    def summary(self, t_s: float, summary: UmbmarkSummary) -> None:
-        """The UMBmark summary, as text and as numbers."""
+    def summary(self, summary: UmbmarkSummary) -> None:
+        """The UMBmark summary, as text and as numbers (static: it is about the whole run)."""
         with self._lock:
-            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
-            self._rec.log(paths.SUMMARY, rr.TextDocument(format_summary(summary)))
+            self._rec.log(paths.SUMMARY, rr.TextDocument(format_summary(summary)), static=True)
             squares = summary.squares
             if squares:
                 self._rec.log(
@@ -182,6 +200,7 @@ class Recorder:
                         error_y_m=[s.error_y_m for s in squares],
                         heading_error_rad=[s.heading_error_rad for s in squares],
                     ),
+                    static=True,
                 )
             if summary.centroids:
                 e_max = summary.e_max_syst_m
@@ -194,12 +213,12 @@ class Recorder:
                         radius_m=[c.radius_m for c in summary.centroids],
                         e_max_syst_m=math.nan if e_max is None else e_max,
                     ),
+                    static=True,
                 )
 
-    def text_summary(self, t_s: float, text: str) -> None:
+    def text_summary(self, text: str) -> None:
         with self._lock:
-            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
-            self._rec.log(paths.SUMMARY, rr.TextDocument(text))
+            self._rec.log(paths.SUMMARY, rr.TextDocument(text), static=True)
 
     # --- simulator output (columnar) ------------------------------------------------------
 
@@ -260,6 +279,11 @@ class Recorder:
             if self._closed:
                 return
             self._flush_locked()
+            whole = self._truth_trail.points()
+            if len(whole) > 1:
+                self._rec.log(
+                    paths.TRUTH_WHOLE_RUN, rr.LineStrips3D([whole], colors=[(128, 128, 128, 160)]), static=True
+                )
             self._closed = True
         self._rec.flush()
         self._rec.disconnect()

@@ -90,6 +90,7 @@ class SimHarness:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
+        self.ignored = 0
 
     # --- shared ---------------------------------------------------------------------------
 
@@ -100,6 +101,7 @@ class SimHarness:
                 self.robot.command(data)
             except MalformedDatagramError as exc:
                 error = str(exc)
+                self.ignored += 1
             if self._on_datagram is not None:
                 self._on_datagram(Received(t_s, data, sender, error))
 

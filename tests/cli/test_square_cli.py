@@ -90,11 +90,20 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     assert recording.rows(paths.DATAGRAM) == 61
     assert [row[0] for row in recording.column(paths.DATAGRAM, "hex")] == [d.hex(" ").upper() for d in expected_wire(2)]
     assert [row[0] for row in recording.column(paths.DATAGRAM, "left_pct")][:3] == [12, 12, 12]
-    assert recording.rows(paths.COMMAND_LEFT_PCT) == 61
-    assert recording.rows(paths.WHEEL_SPEED_RIGHT) == 61
-    assert recording.scalars(paths.WHEEL_SPEED_LEFT)[0] == pytest.approx(9.530818)
+    # the series hold each command until the next: one row per datagram, plus the old value
+    # again at each change so the plot steps
+    wire = expected_wire(2)
+    changes = sum(a != b for a, b in itertools.pairwise(wire))
+    assert changes == 16  # the turn-around repeats the last turn
+    assert recording.rows(paths.COMMAND_LEFT_PCT) == 61 + changes
+    assert recording.rows(paths.WHEEL_SPEED_RIGHT) == 61 + changes
+    left = recording.scalars(paths.WHEEL_SPEED_LEFT)
+    assert left[:5].tolist() == pytest.approx([9.530818, 9.530818, 9.530818, 9.530818, 0.4504605])
+    assert recording.times_s(paths.WHEEL_SPEED_LEFT)[3] == recording.times_s(paths.WHEEL_SPEED_LEFT)[4]
+    assert recording.scalars(paths.COMMAND_RIGHT_PCT)[-1] == 6.0
     # timestamps never go backwards within an entity, in stored order
-    for entity in recording.entity_paths():
+    assert len(recording.tables) >= 12
+    for entity in recording.tables:
         times = recording.times_s(entity)
         assert (times[1:] >= times[:-1]).all(), entity
     # 120 Hz truth over 260 s of commands, the stop burst (9 × 10 ms) and 0.5 s of settling
@@ -108,6 +117,7 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     assert any(t.startswith("stop") for t in texts)
     # the summary, as text and numbers that match what was printed
     assert recording.rows(paths.SUMMARY) == 1
+    assert "UMBmark summary" in recording.column(paths.SUMMARY, "text")[0][0]
     e_max = recording.column(paths.SUMMARY_CENTROIDS, "e_max_syst_m")[0][0]
     printed = float(re.search(r"E_max,syst = (\d+\.\d) mm", out).group(1))  # type: ignore[union-attr]
     assert e_max * 1e3 == pytest.approx(printed, abs=0.05)

@@ -1,0 +1,126 @@
+"""``rollo sim`` as a UDP service, ``rollo square`` against it, and ``rollo view``."""
+
+from __future__ import annotations
+
+import re
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rollo.protocol import STOP
+from rollo.record import paths
+from rollo.record.reader import read_recording
+from rollo.robot import WHEEL_RADIUS_M, forward_wheel_speeds
+from tests.conftest import free_udp_port, run_rollo, start_rollo
+
+FORWARD_19 = bytes.fromhex("7C 56 25")
+
+
+def wait_for_line(stream: object, pattern: str, timeout_s: float) -> str:
+    """Read lines from a process pipe until one matches (bounded by time)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        line = stream.readline()  # type: ignore[attr-defined]
+        if re.search(pattern, line):
+            return str(line)
+        if not line:
+            time.sleep(0.01)
+    raise AssertionError(f"no line matching {pattern!r} within {timeout_s} s")
+
+
+def test_sim_service_moves_ignores_garbage_and_records(tmp_path: Path) -> None:
+    port = free_udp_port()
+    output = tmp_path / "sim.rrd"
+    process = start_rollo(
+        ["sim", "--listen", f"127.0.0.1:{port}", "--duration", "2.5", "--wheel-noise", "0", "-o", str(output)]
+    )
+    try:
+        wait_for_line(process.stderr, "listening on udp 127.0.0.1", 20.0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            tx.sendto(FORWARD_19, ("127.0.0.1", port))
+            time.sleep(1.0)
+            tx.sendto(STOP, ("127.0.0.1", port))
+            tx.sendto(b"\x7c\x56", ("127.0.0.1", port))
+        _, err = process.communicate(timeout=20.0)
+    finally:
+        process.kill()
+    assert process.returncode == 0, err
+    assert "7C 56 25  forward 19/19 %" in err
+    assert "ignored from 127.0.0.1" in err and "3 bytes, got 2" in err
+    assert "duration reached: 2 datagrams, 1 ignored" in err
+    recording = read_recording(output)
+    assert recording.application_id == paths.APP_SIM
+    assert recording.rows(paths.DATAGRAM) == 2  # the malformed one is an event, not a datagram
+    x = recording.column(paths.TRUTH_POSE, "origins")
+    travelled = float(np.ptp([row[0][0] for row in x]))
+    expected = 1.0 * forward_wheel_speeds(19, 19).left_rad_s * WHEEL_RADIUS_M  # ~1 s at 19 %
+    assert travelled == pytest.approx(expected, rel=0.1)
+    texts = [row[0] for row in recording.column(paths.EVENTS, "text")]
+    assert any("ignored datagram" in t for t in texts)
+
+
+def test_square_against_the_sim_service_over_ipv6(tmp_path: Path) -> None:
+    try:
+        with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as probe:
+            probe.bind(("::1", 0))
+            port = probe.getsockname()[1]
+    except OSError as exc:
+        pytest.skip(f"no IPv6 loopback: {exc}")
+    process = start_rollo(["sim", "--listen", f"[::1]:{port}", "--duration", "6", "-o", str(tmp_path / "s.rrd")])
+    try:
+        wait_for_line(process.stderr, r"listening on udp \[::1\]", 20.0)
+        result = run_rollo(
+            [
+                "square",
+                "--robot",
+                f"[::1]:{port}",
+                "--forward-time",
+                "0.2",
+                "--turn-time",
+                "0.1",
+                "-o",
+                str(tmp_path / "q.rrd"),
+            ]
+        )
+        assert result.returncode == 0, result.stderr
+        process.terminate()
+        _, err = process.communicate(timeout=20.0)
+    finally:
+        process.kill()
+    assert "interrupted by SIGTERM: 34 datagrams, 0 ignored" in err  # 8 commands × 3 + the stop × 10
+    assert err.count("stop 6/6 %") == 10
+
+
+def test_realtime_simulated_square(tmp_path: Path) -> None:
+    started = time.monotonic()
+    result = run_rollo(
+        ["square", "--realtime", "--forward-time", "0.25", "--turn-time", "0.1", "-o", str(tmp_path / "rt.rrd")]
+    )
+    elapsed = time.monotonic() - started
+    assert result.returncode == 0, result.stderr
+    assert elapsed > 1.4  # 4 × 0.35 s on the wall clock
+    assert "wall clock" in result.stderr
+    recording = read_recording(tmp_path / "rt.rrd")
+    assert recording.rows(paths.DATAGRAM) == 34
+    assert recording.rows(paths.TRUTH_POSE) > 120
+    assert "UMBmark summary (ground truth: simulator)" in result.stdout
+
+
+def test_view_without_display_says_how(tmp_path: Path) -> None:
+    output = tmp_path / "v.rrd"
+    assert run_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
+    result = run_rollo(["view", str(output)])
+    assert result.returncode == 1
+    assert result.stderr.strip() == (
+        "no display here (DISPLAY and WAYLAND_DISPLAY are unset); on a machine with one run: "
+        f"rerun {output} {output.with_suffix('.rbl')}"
+    )
+
+
+def test_view_missing_file_is_one_line() -> None:
+    result = run_rollo(["view", "/nonexistent/run.rrd"])
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1

@@ -1,0 +1,39 @@
+"""Blueprints: shipped .rbl files match their application ids; README lists every entity path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rerun.chunk import RrdReader
+
+from rollo.blueprints import BLUEPRINTS, rbl_file, write_all
+from rollo.record import paths
+from tests.conftest import ROOT
+
+
+def test_shipped_rbl_files_are_blueprints_of_their_application() -> None:
+    for application_id in BLUEPRINTS:
+        reader = RrdReader(rbl_file(application_id))
+        assert [b.application_id for b in reader.blueprints()] == [application_id]
+        assert reader.recordings() == []
+
+
+def test_write_all(tmp_path: Path) -> None:
+    written = write_all(tmp_path)
+    assert sorted(p.name for p in written) == sorted(f"{a}.rbl" for a in BLUEPRINTS)
+    assert all(p.stat().st_size > 0 for p in written)
+
+
+def test_readme_lists_every_entity_path_and_the_timeline() -> None:
+    readme = (ROOT / "README.md").read_text()
+    for entity, _, _ in paths.ENTITY_TABLE:
+        assert f"`{entity}`" in readme or entity.rsplit("/", 1)[-1] in readme, entity
+    assert f"`{paths.TIMELINE}`" in readme
+    assert paths.APP_SQUARE in readme
+
+
+def test_readme_opens_with_the_two_commands() -> None:
+    readme = (ROOT / "README.md").read_text()
+    blocks = [b.split("```", 1)[0].strip() for b in readme.split("```sh")[1:3]]
+    assert blocks[0].startswith("pip install -e . && rollo square")
+    assert blocks[1] == "pip install -e '.[test]' && pytest"
