@@ -8,8 +8,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import rerun.blueprint as rrb
-from rollo.blueprints.square import square_blueprint
 
+from rollo.blueprints.square import square_blueprint
 from rollo.record import paths
 
 #: Application id → blueprint factory. A .rbl applies only to recordings of its application id.

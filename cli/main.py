@@ -7,11 +7,11 @@ import sys
 from typing import Any
 
 import click
+
+from rollo import __version__
 from rollo.cli.sim import sim
 from rollo.cli.square import square
 from rollo.cli.view import view
-
-from rollo import __version__
 from rollo.errors import Interrupted, RolloError
 
 EXIT_ERROR = 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import click
+
 from rollo.cli.common import (
     output_option,
     positive_seconds,
@@ -13,7 +14,6 @@ from rollo.cli.common import (
     viewer_options,
     viewer_settings,
 )
-
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.record.recorder import default_output
 from rollo.runner import SimSettings, run_sim

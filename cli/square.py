@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import click
+
 from rollo.cli.common import (
     end_status_line,
     output_option,
@@ -16,7 +17,6 @@ from rollo.cli.common import (
     viewer_options,
     viewer_settings,
 )
-
 from rollo.errors import PlanError
 from rollo.record.recorder import default_output
 from rollo.runner import SquareSettings, describe_outcome, run_square

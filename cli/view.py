@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 import click
-from rollo.blueprints import BLUEPRINTS, rbl_file
 
+from rollo.blueprints import BLUEPRINTS, rbl_file
 from rollo.errors import RecordingError
 from rollo.record.reader import application_id_of
 from rollo.record.recorder import blueprint_path, display_available

@@ -300,7 +300,8 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
         harness.stop(clock)
         x, y, theta = robot.pose
         report(
-            f"{reason}: {robot.datagrams} datagrams, {harness.ignored} ignored; final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
+            f"{reason}: {robot.datagrams} datagrams, {harness.ignored} ignored;"
+            f" final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
         )
         if recorder is not None:
             recorder.event(clock.now_s(), reason)
