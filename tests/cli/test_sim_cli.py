@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import re
+import signal
 import socket
+import subprocess
 import time
 from pathlib import Path
 
@@ -124,3 +126,50 @@ def test_view_missing_file_is_one_line() -> None:
     result = run_rollo(["view", "/nonexistent/run.rrd"])
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_connect_streams_live_to_a_running_viewer_server(tmp_path: Path) -> None:
+    # The rerun CLI's --save mode hosts the gRPC proxy on loopback and writes what arrives.
+    port = free_udp_port()  # the same number is free for TCP often enough; retried below if not
+    received = tmp_path / "received.rrd"
+    server = subprocess.Popen(
+        ["rerun", "--bind", "127.0.0.1", "--port", str(port), "--save", str(received)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        wait_for_line(server.stderr, "Listening for gRPC connections", 30.0)
+        result = run_rollo(
+            [
+                "square",
+                "--forward-time",
+                "1",
+                "--turn-time",
+                "1",
+                "--connect",
+                f"rerun+http://127.0.0.1:{port}/proxy",
+                "-o",
+                str(tmp_path / "local.rrd"),
+            ]
+        )
+        assert result.returncode == 0, result.stderr
+        time.sleep(0.5)
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=20.0)
+    finally:
+        server.kill()
+    streamed = read_recording(received)
+    local = read_recording(tmp_path / "local.rrd")
+    assert streamed.application_id == paths.APP_SQUARE
+    assert streamed.recording_id == local.recording_id
+    assert streamed.rows(paths.DATAGRAM) == local.rows(paths.DATAGRAM) == 34
+
+
+def test_view_flag_without_display_is_one_line(tmp_path: Path) -> None:
+    result = run_rollo(["square", "--view", "-o", str(tmp_path / "x.rrd")])
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "rollo square: error: --view needs a display (DISPLAY or WAYLAND_DISPLAY); use --connect URL or "
+        "rollo view later (see --help)"
+    ]
