@@ -24,7 +24,7 @@ from rollo.robot import (
     ROTATE_LEFT_YAW_RATE_RAD_S,
     ROTATE_RIGHT_YAW_RATE_RAD_S,
 )
-from rollo.safety import SignalGuard, stop_robot
+from rollo.safety import STOP_BURST, SignalGuard, stop_robot
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
 from rollo.sim.server import DatagramServer, Received, SimHarness
 from rollo.square import (
@@ -221,6 +221,8 @@ def _send_then_record(link: UdpLink, recorder: Recorder, clock: Clock, datagram:
 def describe_outcome(outcome: SquareOutcome, turn_time_s: float) -> list[str]:
     """The lines printed at the end of a square run."""
     lines = []
+    if outcome.interrupted is not None:
+        lines.append(f"interrupted by {outcome.interrupted}: stop datagram sent {STOP_BURST} times, recording kept")
     if outcome.summary is not None:
         lines.append(format_summary(outcome.summary))
         lines.append(turn_note(turn_time_s))

@@ -24,7 +24,8 @@ from rollo.protocol import STOP, Mode, encode, level_index
 
 COMMAND_REPEATS = 3
 STOP_REPEATS = 10
-#: Gap between the repeats of one command (s). The robot's Wi-Fi bridge drops back-to-back bursts.
+#: Gap between the repeats of one command (s): spread a little, so that one burst of Wi-Fi loss
+#: does not take all three. The original sent them back to back.
 REPEAT_GAP_S = 0.01
 
 DEFAULT_FORWARD_TIME_S = 25.0

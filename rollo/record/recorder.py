@@ -135,7 +135,6 @@ class Recorder:
         self.datagrams = 0
         self._lock = threading.Lock()
         self._buffer: list[SimSamples] = []
-        self._last_command: tuple[float, float, float, float] | None = None
         self._truth_trail = _Trail()
         self._mocap_trail = _Trail()
         self._closed = False
@@ -149,6 +148,15 @@ class Recorder:
             sinks.append(rr.GrpcSink(connect_url))
         self._rec.set_sinks(*sinks, default_blueprint=blueprint)
         self._rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        # A command holds until the next one: draw steps, and every point (no pixel averaging).
+        for entity in _COMMAND_SERIES:
+            self._rec.log(
+                entity,
+                rr.SeriesLines(
+                    names=entity.rsplit("/", 1)[-1], interpolation_mode="StepAfter", aggregation_policy="Off"
+                ),
+                static=True,
+            )
 
     # --- live samples ---------------------------------------------------------------------
 
@@ -169,16 +177,8 @@ class Recorder:
                 ),
             )
             values = (float(decoded.left_pct), float(decoded.right_pct), speeds.left_rad_s, speeds.right_rad_s)
-            # A command holds until the next one: log the old value again at the instant of a
-            # change, so the series draw steps instead of ramps.
-            if self._last_command is not None and self._last_command != values:
-                self._log_command(self._last_command)
-            self._log_command(values)
-            self._last_command = values
-
-    def _log_command(self, values: tuple[float, float, float, float]) -> None:
-        for entity, value in zip(_COMMAND_SERIES, values, strict=True):
-            self._rec.log(entity, rr.Scalars(value))
+            for entity, value in zip(_COMMAND_SERIES, values, strict=True):
+                self._rec.log(entity, rr.Scalars(value))
 
     def event(self, t_s: float, text: str, level: str = "INFO") -> None:
         with self._lock:

@@ -90,17 +90,12 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     assert recording.rows(paths.DATAGRAM) == 61
     assert [row[0] for row in recording.column(paths.DATAGRAM, "hex")] == [d.hex(" ").upper() for d in expected_wire(2)]
     assert [row[0] for row in recording.column(paths.DATAGRAM, "left_pct")][:3] == [12, 12, 12]
-    # the series hold each command until the next: one row per datagram, plus the old value
-    # again at each change so the plot steps
-    wire = expected_wire(2)
-    changes = sum(a != b for a, b in itertools.pairwise(wire))
-    assert changes == 16  # the turn-around repeats the last turn
-    assert recording.rows(paths.COMMAND_LEFT_PCT) == 61 + changes
-    assert recording.rows(paths.WHEEL_SPEED_RIGHT) == 61 + changes
-    left = recording.scalars(paths.WHEEL_SPEED_LEFT)
-    assert left[:5].tolist() == pytest.approx([9.530818, 9.530818, 9.530818, 9.530818, 0.4504605])
-    assert recording.times_s(paths.WHEEL_SPEED_LEFT)[3] == recording.times_s(paths.WHEEL_SPEED_LEFT)[4]
+    # the series: one row per datagram, drawn as steps (a command holds until the next)
+    assert recording.rows(paths.COMMAND_LEFT_PCT) == 61
+    assert recording.rows(paths.WHEEL_SPEED_RIGHT) == 61
+    assert recording.scalars(paths.WHEEL_SPEED_LEFT)[:4].tolist() == pytest.approx([9.530818] * 3 + [0.4504605])
     assert recording.scalars(paths.COMMAND_RIGHT_PCT)[-1] == 6.0
+    assert recording.static[paths.COMMAND_LEFT_PCT].column("SeriesLines:interpolation_mode").to_pylist() == [[2]]
     # timestamps never go backwards within an entity, in stored order
     assert len(recording.tables) >= 12
     for entity in recording.tables:
@@ -200,10 +195,11 @@ def test_signal_stops_the_robot_and_keeps_the_recording(signame: str, receiver: 
         assert len(receiver.arrivals) == 3  # first command sent, now holding for 20 s
         process.send_signal(getattr(signal, signame))
         receiver.collect(count=13, timeout_s=10.0)
-        _, err = process.communicate(timeout=20.0)
+        out, err = process.communicate(timeout=20.0)
     finally:
         process.kill()
     assert [a.data for a in receiver.arrivals[3:]] == [STOP] * 10
+    assert f"interrupted by {signame}: stop datagram sent 10 times, recording kept" in out
     assert process.returncode == 130
     assert "Traceback" not in err
     recording = read_recording(output)
