@@ -139,11 +139,22 @@ def positive_seconds(ctx: click.Context, param: click.Parameter, value: float | 
     return value
 
 
-def status_line(text: str) -> None:
-    """Redraw one status line in place on stderr (only on a terminal)."""
-    if sys.stderr.isatty():
-        sys.stderr.write("\r\x1b[2K" + text)
-        sys.stderr.flush()
+class StatusLine:
+    """One status line redrawn in place on a terminal; elsewhere (a log, a pipe) a line is
+    printed only when the part before the first " | " changes (for the square test: the step)."""
+
+    def __init__(self) -> None:
+        self._last_topic: str | None = None
+
+    def __call__(self, text: str) -> None:
+        if sys.stderr.isatty():
+            sys.stderr.write("\r\x1b[2K" + text)
+            sys.stderr.flush()
+            return
+        topic = text.split(" | ", 1)[0]
+        if topic != self._last_topic:
+            self._last_topic = topic
+            print(text, file=sys.stderr, flush=True)
 
 
 def end_status_line() -> None:

@@ -8,12 +8,12 @@ from typing import Any
 import click
 
 from rollo.cli.common import (
+    StatusLine,
     end_status_line,
     output_option,
     positive_seconds,
     sim_config,
     sim_options,
-    status_line,
     viewer_options,
     viewer_settings,
 )
@@ -90,7 +90,7 @@ def square(**params: Any) -> None:
         output=output,
         viewer=viewer_settings(params["view"], params["connect_url"]),
     )
-    outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=status_line)
+    outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=StatusLine())
     end_status_line()
     for line in describe_outcome(outcome, settings.turn_time_s):
         click.echo(line)

@@ -154,7 +154,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     def on_wait(step: Step, remaining_s: float) -> None:
         if status is not None:
             left_s = max(0.0, total_s - (clock.now_s() - run_start_s))
-            status(f"{step.label}: {remaining_s:4.1f} s left of this step, {left_s:5.1f} s left in total")
+            status(f"{step.label} | {remaining_s:4.1f} s left of this step, {left_s:5.1f} s left in total")
 
     report(f"square test of order {settings.order} on {target}, {total_s:g} s of commands")
     timings: list[StepTiming] = []

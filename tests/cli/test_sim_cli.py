@@ -173,3 +173,14 @@ def test_view_flag_without_display_is_one_line(tmp_path: Path) -> None:
         "rollo square: error: --view needs a display (DISPLAY or WAYLAND_DISPLAY); use --connect URL or "
         "rollo view later (see --help)"
     ]
+
+
+def test_viewer_command_prefers_the_blueprint_beside_then_the_shipped_one(tmp_path: Path) -> None:
+    from rollo.blueprints import rbl_file
+    from rollo.cli.view import viewer_command
+
+    output = tmp_path / "b.rrd"
+    assert run_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
+    assert viewer_command(output) == ["rerun", str(output), str(output.with_suffix(".rbl"))]
+    output.with_suffix(".rbl").unlink()
+    assert viewer_command(output) == ["rerun", str(output), str(rbl_file(paths.APP_SQUARE))]

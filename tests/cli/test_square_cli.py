@@ -53,6 +53,11 @@ def test_order_2_on_the_wire_with_timing(receiver: Receiver, tmp_path: Path) -> 
     assert arrivals[1].t_s - arrivals[0].t_s == pytest.approx(0.01, abs=0.008)
     assert "no ground truth" in out
     assert "61 datagrams" in out
+    # not a terminal: one progress line per step
+    progress = [line for line in err.splitlines() if "s left of this step" in line]
+    assert len(progress) == 17
+    assert progress[0].startswith("square 1 (cw): leg 1 forward | ")
+    assert progress[8].startswith("square 1: turn-around | ")
     recording = read_recording(tmp_path / "wire.rrd")
     assert recording.rows(paths.DATAGRAM) == 61
 
