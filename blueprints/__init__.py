@@ -10,12 +10,15 @@ from pathlib import Path
 import rerun.blueprint as rrb
 
 from rollo.blueprints.square import square_blueprint
+from rollo.blueprints.teleop import teleop_blueprint
 from rollo.record import paths
 
 #: Application id → blueprint factory. A .rbl applies only to recordings of its application id.
 BLUEPRINTS = {
     paths.APP_SQUARE: square_blueprint,
     paths.APP_SIM: square_blueprint,
+    paths.APP_TELEOP: teleop_blueprint,
+    paths.APP_DRIVE: teleop_blueprint,
 }
 
 RBL_DIR = Path(__file__).parent
@@ -41,4 +44,4 @@ def write_all(folder: Path = RBL_DIR) -> list[Path]:
     return written
 
 
-__all__ = ["BLUEPRINTS", "blueprint_for", "rbl_file", "square_blueprint", "write_all"]
+__all__ = ["BLUEPRINTS", "blueprint_for", "rbl_file", "square_blueprint", "teleop_blueprint", "write_all"]

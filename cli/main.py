@@ -9,8 +9,10 @@ from typing import Any
 import click
 
 from rollo import __version__
+from rollo.cli.drive import drive
 from rollo.cli.sim import sim
 from rollo.cli.square import square
+from rollo.cli.teleop import teleop
 from rollo.cli.view import view
 from rollo.errors import Interrupted, RolloError
 
@@ -74,6 +76,8 @@ def cli() -> None:
 cli.add_command(square)
 cli.add_command(sim)
 cli.add_command(view)
+cli.add_command(teleop)
+cli.add_command(drive)
 
 
 def main() -> None:

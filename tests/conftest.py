@@ -10,6 +10,7 @@ import select
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -34,29 +35,42 @@ class Arrival:
 
 
 class Receiver:
-    """A UDP socket on 127.0.0.1 that records what arrives, with arrival times."""
+    """A UDP socket on 127.0.0.1 that records what arrives, stamped on arrival by its own thread."""
 
     def __init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.port: int = self.sock.getsockname()[1]
-        self.arrivals: list[Arrival] = []
+        self._arrivals: list[Arrival] = []
+        self._lock = threading.Lock()
+        self._closed = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
 
-    def collect(
-        self, *, count: int, timeout_s: float, until: bytes | None = None, until_repeats: int = 1
-    ) -> list[Arrival]:
-        """Receive until ``count`` datagrams in total, or ``until`` seen ``until_repeats`` times, or timeout."""
-        deadline = time.monotonic() + timeout_s
-        while len(self.arrivals) < count and time.monotonic() < deadline:
-            if until is not None and sum(a.data == until for a in self.arrivals) >= until_repeats:
-                break
-            ready, _, _ = select.select([self.sock], [], [], min(0.05, max(0.0, deadline - time.monotonic())))
+    def _run(self) -> None:
+        while not self._closed.is_set():
+            ready, _, _ = select.select([self.sock], [], [], 0.05)
             if ready:
                 data = self.sock.recv(2048)
-                self.arrivals.append(Arrival(time.monotonic(), data))
+                arrival = Arrival(time.monotonic(), data)
+                with self._lock:
+                    self._arrivals.append(arrival)
+
+    @property
+    def arrivals(self) -> list[Arrival]:
+        with self._lock:
+            return list(self._arrivals)
+
+    def collect(self, *, count: int, timeout_s: float) -> list[Arrival]:
+        """Wait until ``count`` datagrams have arrived in total, or ``timeout_s`` has passed."""
+        deadline = time.monotonic() + timeout_s
+        while len(self.arrivals) < count and time.monotonic() < deadline:
+            time.sleep(0.005)
         return self.arrivals
 
     def close(self) -> None:
+        self._closed.set()
+        self._thread.join(timeout=2.0)
         self.sock.close()
 
 

@@ -26,8 +26,7 @@ def test_write_all(tmp_path: Path) -> None:
 
 def test_readme_lists_every_entity_path_and_the_timeline() -> None:
     readme = (ROOT / "README.md").read_text()
-    for entity, _, _ in paths.ENTITY_TABLE:
-        assert f"`{entity}`" in readme or entity.rsplit("/", 1)[-1] in readme, entity
+    assert paths.markdown_table() in readme  # python -m rollo.record.paths prints it
     assert f"`{paths.TIMELINE}`" in readme
     assert paths.APP_SQUARE in readme
 

@@ -11,6 +11,8 @@ TIMELINE = "time"
 #: Application ids, one per kind of recording. A blueprint (.rbl) applies only to its own.
 APP_SQUARE = "rollo_square"
 APP_SIM = "rollo_sim"
+APP_TELEOP = "rollo_teleop"
+APP_DRIVE = "rollo_drive"
 
 WORLD = "world"
 TRUTH_POSE = "world/truth/pose"
@@ -20,6 +22,8 @@ MOCAP_POSE = "world/mocap/pose"
 MOCAP_TRAIL = "world/mocap/trail"
 
 DATAGRAM = "robot/datagram"
+COMMAND = "robot/command"
+KEY = "teleop/key"
 
 PLOTS = "plots"
 COMMAND_PCT = "plots/command_pct"
@@ -31,31 +35,69 @@ WHEEL_SPEED_RIGHT = "plots/wheel_speed_rad_s/right"
 HEADING = "plots/heading_rad"
 HEADING_TRUTH = "plots/heading_rad/truth"
 HEADING_MOCAP = "plots/heading_rad/mocap"
+TWIST = "plots/twist"
+TWIST_LINEAR = "plots/twist/linear"
+TWIST_ANGULAR = "plots/twist/angular"
+EMERGENCY = "plots/emergency"
 
 EVENTS = "events"
 SUMMARY = "summary"
 SUMMARY_SQUARES = "summary/squares"
 SUMMARY_CENTROIDS = "summary/centroids"
 
-#: (path, archetype or fields, what it holds) for the README and ``rollo paths``.
-ENTITY_TABLE: tuple[tuple[str, str, str], ...] = (
-    (TRUTH_POSE, "Arrows2D", "simulator's true pose, heading arrow (120 Hz)"),
-    (TRUTH_TRAJECTORY, "LineStrips2D", "true trajectory so far"),
-    (MOCAP_POSE, "Points2D", "mocap samples (valid ones; position only)"),
-    (MOCAP_TRAIL, "LineStrips2D", "mocap trail so far"),
-    (DATAGRAM, "AnyValues hex, mode, left_pct, right_pct", "every datagram sent (one row each)"),
-    (COMMAND_LEFT_PCT, "Scalars (step lines)", "commanded left wheel level (%) at each datagram"),
-    (COMMAND_RIGHT_PCT, "Scalars (step lines)", "commanded right wheel level (%) at each datagram"),
-    (WHEEL_SPEED_LEFT, "Scalars (step lines)", "modelled left wheel speed (rad/s) at each datagram"),
-    (WHEEL_SPEED_RIGHT, "Scalars (step lines)", "modelled right wheel speed (rad/s) at each datagram"),
-    (HEADING_TRUTH, "Scalars", "true heading (rad, wrapped to (−π, π])"),
-    (HEADING_MOCAP, "Scalars", "mocap heading (rad)"),
-    (EVENTS, "TextLog", "phases (leg k of square n, turn-around, stop), interruptions"),
-    (SUMMARY, "TextDocument, static", "UMBmark summary as printed"),
-    (SUMMARY_SQUARES, "AnyValues, static: square, direction, error_x_m, error_y_m, heading_error_rad", "per square"),
+SQUARE, SIM, TELEOP, DRIVE = "square", "sim", "teleop", "drive"
+_ALL = (SQUARE, SIM, TELEOP, DRIVE)
+_SIMULATED = _ALL  # truth and mocap: whenever the simulator runs
+_LIVE = (TELEOP, DRIVE)
+
+#: (path, archetype or fields, what it holds, kinds of recording that hold it) for the README,
+#: the checks and the tests. Truth and mocap appear only when the simulator runs.
+ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
+    (TRUTH_POSE, "Arrows3D (z = 0)", "simulator's true pose with heading arrow, 120 Hz", _SIMULATED),
+    (TRUTH_TRAJECTORY, "LineStrips3D", "true trajectory so far", _SIMULATED),
+    (TRUTH_WHOLE_RUN, "LineStrips3D, static", "the whole true trajectory in grey, visible at any time", _SIMULATED),
+    (MOCAP_POSE, "Points3D", "mocap samples (tracked ones)", _SIMULATED),
+    (MOCAP_TRAIL, "LineStrips3D", "mocap trail so far", _SIMULATED),
+    (DATAGRAM, "AnyValues hex, mode, left_pct, right_pct", "one row per datagram sent (received, for sim)", _ALL),
+    (COMMAND, "AnyValues linear, angular, source", "every velocity command the driver took", _LIVE),
+    (KEY, "TextLog + AnyValues key, speed, turn", "every key and the speed/turn it gave", (TELEOP,)),
+    (COMMAND_LEFT_PCT, "Scalars, steps", "commanded left wheel level (%) at each datagram", _ALL),
+    (COMMAND_RIGHT_PCT, "Scalars, steps", "commanded right wheel level (%) at each datagram", _ALL),
+    (WHEEL_SPEED_LEFT, "Scalars, steps", "modelled left wheel speed (rad/s): per datagram; driver: per tick", _ALL),
+    (WHEEL_SPEED_RIGHT, "Scalars, steps", "modelled right wheel speed (rad/s), as left", _ALL),
+    (TWIST_LINEAR, "Scalars, steps", "commanded linear velocity (unit range)", _LIVE),
+    (TWIST_ANGULAR, "Scalars, steps", "commanded angular velocity (unit range)", _LIVE),
+    (EMERGENCY, "Scalars, steps", "1 while the watchdog holds the robot stopped, 0 after", _LIVE),
+    (HEADING_TRUTH, "Scalars", "true heading (rad, wrapped to (−π, π])", _SIMULATED),
+    (HEADING_MOCAP, "Scalars", "mocap heading (rad)", _SIMULATED),
+    (EVENTS, "TextLog", "phases (leg k of square n, turn-around, stop), emergencies, rejected commands", _ALL),
+    (SUMMARY, "TextDocument, static", "the UMBmark summary as printed", (SQUARE,)),
+    (
+        SUMMARY_SQUARES,
+        "AnyValues, static: square, direction, error_x_m, error_y_m, heading_error_rad",
+        "one row, a list per field, per square",
+        (SQUARE,),
+    ),
     (
         SUMMARY_CENTROIDS,
         "AnyValues, static: direction, x_m, y_m, radius_m, e_max_syst_m",
-        "per direction; e_max_syst_m NaN with one direction",
+        "per direction (e_max_syst_m NaN with one direction)",
+        (SQUARE,),
     ),
 )
+
+
+def entities_of(kind: str) -> set[str]:
+    """Entity paths a recording of ``kind`` holds (with the simulator)."""
+    return {row[0] for row in ENTITY_TABLE if kind in row[3]}
+
+
+def markdown_table() -> str:
+    """The README's entity table (``python -m rollo.record.paths`` prints it)."""
+    lines = ["| entity path | type | contents | in |", "|---|---|---|---|"]
+    lines += [f"| `{path}` | {kind} | {what} | {', '.join(kinds)} |" for path, kind, what, kinds in ENTITY_TABLE]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(markdown_table())

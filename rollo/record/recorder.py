@@ -20,7 +20,7 @@ import rerun.blueprint as rrb
 from rollo.errors import RecordingError
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
-from rollo.robot import datagram_wheel_speeds
+from rollo.robot import WheelSpeeds, datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
 from rollo.square import UmbmarkSummary, format_summary
 
@@ -81,11 +81,14 @@ def _xyz(x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
     return np.column_stack([x_m, y_m, np.zeros_like(x_m)])
 
 
-_COMMAND_SERIES = (
+_STEP_SERIES = (
     paths.COMMAND_LEFT_PCT,
     paths.COMMAND_RIGHT_PCT,
     paths.WHEEL_SPEED_LEFT,
     paths.WHEEL_SPEED_RIGHT,
+    paths.TWIST_LINEAR,
+    paths.TWIST_ANGULAR,
+    paths.EMERGENCY,
 )
 
 
@@ -148,8 +151,13 @@ class Recorder:
             sinks.append(rr.GrpcSink(connect_url))
         self._rec.set_sinks(*sinks, default_blueprint=blueprint)
         self._rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        # A command holds until the next one: draw steps, and every point (no pixel averaging).
-        for entity in _COMMAND_SERIES:
+        self._styled: set[str] = set()
+
+    def _scalar(self, entity: str, value: float) -> None:
+        """Log one scalar; step series get their style (steps, no pixel averaging) on first use."""
+        if entity in _STEP_SERIES and entity not in self._styled:
+            self._styled.add(entity)
+            # A command holds until the next one: draw steps, and every point.
             self._rec.log(
                 entity,
                 rr.SeriesLines(
@@ -157,11 +165,13 @@ class Recorder:
                 ),
                 static=True,
             )
+        self._rec.log(entity, rr.Scalars(value))
 
     # --- live samples ---------------------------------------------------------------------
 
-    def datagram(self, t_s: float, datagram: bytes) -> None:
-        """One datagram sent: its row, the commanded levels and the modelled wheel speeds."""
+    def datagram(self, t_s: float, datagram: bytes, *, with_wheel_speeds: bool = True) -> None:
+        """One datagram sent: its row, the commanded levels and (unless the caller publishes them
+        itself, as the driver does at every tick) the modelled wheel speeds."""
         decoded = decode_datagram(datagram)
         speeds = datagram_wheel_speeds(datagram)
         with self._lock:
@@ -176,9 +186,42 @@ class Recorder:
                     right_pct=decoded.right_pct,
                 ),
             )
-            values = (float(decoded.left_pct), float(decoded.right_pct), speeds.left_rad_s, speeds.right_rad_s)
-            for entity, value in zip(_COMMAND_SERIES, values, strict=True):
-                self._rec.log(entity, rr.Scalars(value))
+            self._scalar(paths.COMMAND_LEFT_PCT, decoded.left_pct)
+            self._scalar(paths.COMMAND_RIGHT_PCT, decoded.right_pct)
+            if with_wheel_speeds:
+                self._scalar(paths.WHEEL_SPEED_LEFT, speeds.left_rad_s)
+                self._scalar(paths.WHEEL_SPEED_RIGHT, speeds.right_rad_s)
+
+    def wheel_speeds(self, t_s: float, speeds: WheelSpeeds) -> None:
+        """Modelled wheel speeds published by the driver (rad/s)."""
+        with self._lock:
+            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
+            self._scalar(paths.WHEEL_SPEED_LEFT, speeds.left_rad_s)
+            self._scalar(paths.WHEEL_SPEED_RIGHT, speeds.right_rad_s)
+
+    def command(self, t_s: float, linear: float, angular: float, source: str) -> None:
+        """A velocity command taken by the driver."""
+        with self._lock:
+            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
+            self._rec.log(paths.COMMAND, rr.AnyValues(linear=linear, angular=angular, source=source))
+            self._scalar(paths.TWIST_LINEAR, linear)
+            self._scalar(paths.TWIST_ANGULAR, angular)
+
+    def key(self, t_s: float, key: str, speed: float, turn: float) -> None:
+        """A key pressed in teleop and the speed/turn it gave."""
+        with self._lock:
+            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
+            self._rec.log(
+                paths.KEY,
+                rr.TextLog(f"{key} → speed {speed:+.1f}, turn {turn:+.1f}", level="INFO"),
+                rr.AnyValues(key=key, speed=speed, turn=turn),
+            )
+
+    def emergency(self, t_s: float, active: bool, text: str) -> None:
+        with self._lock:
+            self._rec.set_time(paths.TIMELINE, timestamp=t_s)
+            self._scalar(paths.EMERGENCY, 1.0 if active else 0.0)
+            self._rec.log(paths.EVENTS, rr.TextLog(text, level="WARN" if active else "INFO"))
 
     def event(self, t_s: float, text: str, level: str = "INFO") -> None:
         with self._lock:

@@ -89,8 +89,7 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     recording = read_recording(path)
     assert recording.application_id == paths.APP_SQUARE
     assert paths.APP_SQUARE in recording.blueprint_application_ids  # default blueprint embedded
-    documented = {entity for entity, _, _ in paths.ENTITY_TABLE}
-    assert documented <= set(recording.entity_paths())
+    assert paths.entities_of(paths.SQUARE) <= set(recording.entity_paths())
     # one row per datagram sent, and the hex matches the bytes of the plan
     assert recording.rows(paths.DATAGRAM) == 61
     assert [row[0] for row in recording.column(paths.DATAGRAM, "hex")] == [d.hex(" ").upper() for d in expected_wire(2)]

@@ -1,0 +1,469 @@
+"""Live runs on the wall clock: ``rollo teleop`` and ``rollo drive``.
+
+Both are one select loop: the driver's deadline (next tick or watchdog) is the timeout, and
+keys or command datagrams wake it at once, so a new command goes out without waiting for a tick.
+Every way out (quit, a signal, a lost terminal, an exception) sends the stop datagram, restores
+the terminal and closes the recording.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol, TextIO
+
+from rollo.blueprints import blueprint_for
+from rollo.clock import WallClock, wait_readable
+from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
+from rollo.driver import DriverConfig, DriverCore, EventKind, Step
+from rollo.errors import EndpointError, Interrupted, RolloError, UnsafeTargetError
+from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
+from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, is_loopback, parse_endpoint, resolve
+from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
+from rollo.record import paths
+from rollo.record.recorder import Recorder, prepare_output
+from rollo.robot import ROBOT_PORT
+from rollo.runner import ViewerOptions
+from rollo.safety import STOP_BURST, SignalGuard, stop_robot
+from rollo.sim.robot import SimConfig, SimulatedRollo
+from rollo.sim.server import DatagramServer, SimHarness
+from rollo.terminal import ESCAPE_WAIT_S, KeyReader
+
+DEFAULT_DRIVE_PORT = 9910
+#: How many times a remote-driver client repeats its final stop command.
+REMOTE_STOP_REPEATS = 3
+
+Report = Callable[[str], None]
+
+
+class EmergencyStopError(RolloError):
+    """The watchdog fired with ``--em < 0``: the run ends with an error after its stop burst."""
+
+
+class Quit(Exception):  # noqa: N818 - control flow, not an error
+    """The user quit (Ctrl-C read as a key, or the terminal went away)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+# --- where commands go ------------------------------------------------------------------------
+
+
+class Target:
+    """The robot end: a real robot (``--robot``) or the simulator behind a loopback port."""
+
+    def __init__(self, robot: str | None, sim: SimConfig, clock: WallClock, recorder: Recorder) -> None:
+        self.server: DatagramServer | None = None
+        self.harness: SimHarness | None = None
+        if robot is None:
+            self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
+            self.link = UdpLink(self.server.endpoint)
+            self.harness = SimHarness(SimulatedRollo(sim, clock.now_s()), self.server, on_samples=recorder.sim_samples)
+            self.harness.start(clock)
+            self.description = f"simulator (wall clock, {self.server.endpoint})"
+        else:
+            self.link = UdpLink(parse_endpoint(robot, ROBOT_PORT), explicit_robot=True)
+            self.description = f"robot {self.link.endpoint}"
+
+    def close(self, clock: WallClock) -> None:
+        if self.harness is not None:
+            self.harness.stop(clock)
+        self.link.close()
+        if self.server is not None:
+            self.server.close()
+
+
+class CommandSink(Protocol):
+    """Where teleop's twists go: a driver in this process, or a ``rollo drive`` elsewhere."""
+
+    def command(self, t_s: float, twist: Twist, source: str) -> None: ...
+    def advance(self, t_s: float) -> None: ...
+    def deadline_s(self) -> float: ...
+    def stop(self) -> None: ...
+    def status(self) -> str: ...
+
+
+class InProcessDriver:
+    """The driver loop in this process: datagrams to the target, watchdog, recording."""
+
+    def __init__(
+        self,
+        config: DriverConfig,
+        target: Target,
+        clock: WallClock,
+        recorder: Recorder,
+        guard: SignalGuard,
+        report: Report,
+    ) -> None:
+        self.core = DriverCore(config, clock.now_s())
+        self.target = target
+        self.clock = clock
+        self.recorder = recorder
+        self.guard = guard
+        self.report = report
+        self.sent = 0
+
+    def _apply(self, step: Step) -> None:
+        for datagram in step.send:
+            with self.guard.critical():
+                self.target.link.send(datagram)
+                self.sent += 1
+                self.recorder.datagram(self.clock.now_s(), datagram, with_wheel_speeds=False)
+        if step.wheel_speeds is not None:
+            self.recorder.wheel_speeds(self.clock.now_s(), step.wheel_speeds)
+        for event in step.events:
+            self.report(event.text)
+            self.recorder.emergency(event.t_s, event.kind is not EventKind.RESUMED, event.text)
+            if event.kind is EventKind.EXIT:
+                raise EmergencyStopError(event.text)
+
+    def command(self, t_s: float, twist: Twist, source: str) -> None:
+        self.recorder.command(t_s, twist.linear, twist.angular, source)
+        self._apply(self.core.command(t_s, velocities_to_datagram(twist.linear, twist.angular)))
+
+    def refresh(self, t_s: float, twist: Twist) -> None:
+        """Re-publish the current twist (the original's control node did so every tick)."""
+        self._apply(self.core.command(t_s, velocities_to_datagram(twist.linear, twist.angular)))
+
+    def advance(self, t_s: float) -> None:
+        self._apply(self.core.advance(t_s))
+
+    def deadline_s(self) -> float:
+        return self.core.deadline_s()
+
+    def stop(self) -> None:
+        """The stop burst, recorded."""
+
+        def send(datagram: bytes) -> None:
+            self.target.link.send(datagram)
+            self.sent += 1
+            with contextlib.suppress(Exception):
+                self.recorder.datagram(self.clock.now_s(), datagram, with_wheel_speeds=False)
+
+        stop_robot(send)
+
+    def status(self) -> str:
+        decoded = decode_datagram(self.core.current)
+        state = "EMERGENCY STOP" if self.core.emergency else "ok"
+        return (
+            f"{hex_string(self.core.current)} {decoded.mode.name.lower()} {decoded.left_pct}/{decoded.right_pct} %"
+            f" | sent {self.sent} | {state}"
+        )
+
+
+class RemoteDriver:
+    """Twists as text to a ``rollo drive`` on loopback, at once on change and every tick."""
+
+    def __init__(self, endpoint: Endpoint, rate_hz: float, clock: WallClock, recorder: Recorder) -> None:
+        self.link = UdpLink(endpoint)  # loopback only: a driver is a local service
+        self.period_s = 1.0 / rate_hz
+        self.next_tick_s = clock.now_s()
+        self.current = STOP_TWIST
+        self.recorder = recorder
+        self.sent = 0
+
+    def _send(self, twist: Twist) -> None:
+        self.link.send(twist.to_text().encode())
+        self.sent += 1
+
+    def command(self, t_s: float, twist: Twist, source: str) -> None:
+        self.recorder.command(t_s, twist.linear, twist.angular, source)
+        if twist != self.current:
+            self.current = twist
+            self._send(twist)
+
+    def refresh(self, t_s: float, twist: Twist) -> None:
+        self.current = twist
+
+    def advance(self, t_s: float) -> None:
+        if t_s >= self.next_tick_s:
+            self.next_tick_s = max(self.next_tick_s + self.period_s, t_s)
+            self._send(self.current)
+
+    def deadline_s(self) -> float:
+        return self.next_tick_s
+
+    def stop(self) -> None:
+        for _ in range(REMOTE_STOP_REPEATS):
+            with contextlib.suppress(OSError):
+                self._send(STOP_TWIST)
+        self.link.close()
+
+    def status(self) -> str:
+        return f"to driver {self.link.endpoint} | sent {self.sent}"
+
+
+# --- teleop -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class TeleopSettings:
+    robot: str | None = None
+    driver: str | None = None  # HOST:PORT of a rollo drive
+    driver_config: DriverConfig = field(default_factory=DriverConfig)
+    deadman_s: float | None = None
+    sim: SimConfig = field(default_factory=SimConfig)
+    output: Path = Path("teleop.rrd")
+    viewer: ViewerOptions = field(default_factory=ViewerOptions)
+
+
+class StatusLine:
+    """The teleop screen: key help once, then one status line redrawn in place."""
+
+    def __init__(self, out: TextIO) -> None:
+        self.out = out
+
+    def help(self, text: str) -> None:
+        self.out.write(text + "\r\n")
+        self.out.flush()
+
+    def draw(self, text: str) -> None:
+        self.out.write("\r\x1b[2K" + text)
+        self.out.flush()
+
+    def end(self) -> None:
+        self.out.write("\r\n")
+        self.out.flush()
+
+
+def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, screen: TextIO | None = None) -> str:
+    """Drive from the keyboard until Ctrl-C; returns why it ended."""
+    reader = KeyReader(stdin_fd)  # refuses without a terminal, before anything else happens
+    output = prepare_output(settings.output)
+    if settings.driver is not None and settings.robot is not None:
+        raise UnsafeTargetError("give --robot to the rollo drive that drives it, not to teleop --driver")
+    clock = WallClock()
+    recorder = Recorder(
+        output,
+        paths.APP_TELEOP,
+        blueprint_for(paths.APP_TELEOP),
+        spawn_viewer=settings.viewer.spawn,
+        connect_url=settings.viewer.connect_url,
+    )
+    guard = SignalGuard()
+    status = StatusLine(screen or sys.stdout)
+    target: Target | None = None
+    sink: InProcessDriver | RemoteDriver
+    try:
+        if settings.driver is None:
+            target = Target(settings.robot, settings.sim, clock, recorder)
+            sink = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report=lambda _: None)
+            where = target.description
+        else:
+            sink = RemoteDriver(
+                parse_endpoint(settings.driver, DEFAULT_DRIVE_PORT), settings.driver_config.rate_hz, clock, recorder
+            )
+            where = f"driver {sink.link.endpoint}"
+    except BaseException:
+        recorder.close()
+        raise
+    recorder.event(clock.now_s(), f"teleop start: {where}")
+    state = KeyState()
+    twist = STOP_TWIST
+    last_key_s = clock.now_s()
+    reason = "quit"
+    escape_deadline: float | None = None
+
+    def redraw() -> None:
+        status.draw(f"speed {state.speed:+.1f} turn {state.turn:+.1f} | {sink.status()} | rec {output.name}")
+
+    with guard, reader:
+        try:
+            status.help(f"rollo teleop → {where}")
+            status.help(KEY_HELP)
+            redraw()
+            while True:
+                now = clock.now_s()
+                if now >= sink.deadline_s() and (
+                    settings.deadman_s is not None and now - last_key_s >= settings.deadman_s and not state.stopped
+                ):
+                    state = ramp_down(state)
+                    twist = Twist(state.speed, state.turn)
+                    sink.command(now, twist, "deadman")
+                if now >= sink.deadline_s():
+                    sink.refresh(now, twist)
+                sink.advance(now)
+                redraw()
+                until = sink.deadline_s()
+                if escape_deadline is not None:
+                    until = min(until, escape_deadline)
+                ready = wait_readable(clock, [stdin_fd], until)
+                now = clock.now_s()
+                keys: list[str] = []
+                if ready:
+                    read = reader.read()
+                    if read is None:
+                        raise Quit("terminal lost")
+                    keys = read
+                    escape_deadline = now + ESCAPE_WAIT_S if reader.has_pending else None
+                elif escape_deadline is not None and now >= escape_deadline:
+                    keys = reader.flush_pending()
+                    escape_deadline = None
+                for key in keys:
+                    if key == QUIT:
+                        raise Quit("quit")
+                    state = press(state, key)
+                    last_key_s = now
+                    twist = Twist(state.speed, state.turn)
+                    recorder.key(now, key_name(key), state.speed, state.turn)
+                    sink.command(now, twist, "key")
+                if keys:
+                    redraw()
+        except Quit as exc:
+            reason = exc.reason
+        except Interrupted as exc:
+            # Ctrl-C is how teleop is quit; SIGTERM and SIGHUP interrupt it.
+            reason = "quit" if exc.signal_name == "SIGINT" else f"interrupted by {exc.signal_name}"
+        except EmergencyStopError as exc:
+            reason = str(exc)
+            raise
+        finally:
+            with guard.shield():
+                try:
+                    sink.stop()
+                finally:
+                    reader.restore()
+                    status.end()
+                    with contextlib.suppress(Exception):
+                        recorder.event(clock.now_s(), f"teleop end ({reason}): stop sent", "WARN")
+                    if target is not None:
+                        target.close(clock)
+                    recorder.close()
+    return reason
+
+
+# --- drive ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class DriveSettings:
+    listen: Endpoint
+    robot: str | None = None
+    driver_config: DriverConfig = field(default_factory=DriverConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    output: Path = Path("drive.rrd")
+    duration_s: float | None = None
+    viewer: ViewerOptions = field(default_factory=ViewerOptions)
+
+
+class CommandServer:
+    """Loopback UDP port for velocity commands."""
+
+    def __init__(self, endpoint: Endpoint) -> None:
+        family, address = resolve(endpoint)
+        if not is_loopback(address[0]):
+            raise UnsafeTargetError(f"rollo drive listens on loopback only, not {endpoint}")
+        self.socket = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            self.socket.bind(address)
+        except OSError as exc:
+            self.socket.close()
+            raise EndpointError(f"cannot listen on {endpoint}: {exc.strerror or exc}") from None
+        self.socket.setblocking(False)
+
+    @property
+    def endpoint(self) -> Endpoint:
+        host, port = self.socket.getsockname()[:2]
+        return Endpoint(host, port)
+
+    def receive(self) -> list[tuple[bytes, str]]:
+        out: list[tuple[bytes, str]] = []
+        while True:
+            try:
+                data, sender = self.socket.recvfrom(4096)
+            except BlockingIOError:
+                return out
+            out.append((data, f"{sender[0]}:{sender[1]}"))
+
+    def close(self) -> None:
+        self.socket.close()
+
+
+def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpoint], None] | None = None) -> str:
+    """Serve velocity commands until a signal, the duration, or an ``--em < 0`` emergency."""
+    output = prepare_output(settings.output)
+    server = CommandServer(settings.listen)
+    clock = WallClock()
+    try:
+        recorder = Recorder(
+            output,
+            paths.APP_DRIVE,
+            blueprint_for(paths.APP_DRIVE),
+            spawn_viewer=settings.viewer.spawn,
+            connect_url=settings.viewer.connect_url,
+        )
+    except BaseException:
+        server.close()
+        raise
+    guard = SignalGuard()
+    reason = "duration reached"
+    try:
+        target = Target(settings.robot, settings.sim, clock, recorder)
+    except BaseException:
+        recorder.close()
+        server.close()
+        raise
+    driver = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report)
+    config = settings.driver_config
+    report(
+        f"rollo drive: commands on udp {server.endpoint} → {target.description};"
+        f" {config.rate_hz:g} Hz, watchdog {config.timeout_s:g} s ({'exit' if config.em_s < 0 else 'wait'})"
+    )
+    recorder.event(clock.now_s(), f"drive start: {target.description}")
+    if on_ready is not None:
+        on_ready(server.endpoint)
+    until = None if settings.duration_s is None else clock.now_s() + settings.duration_s
+    last: Twist | None = None
+    with guard:
+        try:
+            while until is None or clock.now_s() < until:
+                driver.advance(clock.now_s())
+                deadline = driver.deadline_s() if until is None else min(driver.deadline_s(), until)
+                if wait_readable(clock, [server.socket.fileno()], deadline):
+                    now = clock.now_s()
+                    for data, sender in server.receive():
+                        try:
+                            twist = parse_command(data)
+                        except CommandError as exc:
+                            text = f"rejected command from {sender}: {exc}"
+                            report(text)
+                            recorder.event(now, text, "WARN")
+                            continue
+                        if twist != last:
+                            report(f"command {twist.to_text()} from {sender}")
+                            last = twist
+                        driver.command(now, twist, sender)
+        except Interrupted as exc:
+            reason = f"interrupted by {exc.signal_name}"
+        except EmergencyStopError as exc:
+            reason = str(exc)
+            raise
+        finally:
+            with guard.shield():
+                try:
+                    if not driver.core.exit_requested:
+                        driver.stop()
+                finally:
+                    with contextlib.suppress(Exception):
+                        recorder.event(clock.now_s(), f"drive end ({reason})", "WARN")
+                    target.close(clock)
+                    recorder.close()
+                    server.close()
+                    report(f"drive end ({reason}): {driver.sent} datagrams sent; recording {output}")
+    return reason
+
+
+__all__ = [
+    "STOP_BURST",
+    "DriveSettings",
+    "EmergencyStopError",
+    "TeleopSettings",
+    "run_drive",
+    "run_teleop",
+]
