@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from typing import Any
 
@@ -52,6 +53,7 @@ def teleop(**params: Any) -> None:
         viewer=viewer_settings(params["view"], params["connect_url"]),
     )
     reason = run_teleop(settings, report=lambda line: click.echo(line, err=True), stdin_fd=sys.stdin.fileno())
-    click.echo(f"teleop ended ({reason}): stop sent; recording {settings.output}")
+    with contextlib.suppress(OSError):  # the terminal may be gone
+        click.echo(f"teleop ended ({reason}): stop sent; recording {settings.output}")
     if reason.startswith("interrupted"):
         raise click.exceptions.Exit(130)

@@ -214,22 +214,25 @@ class TeleopSettings:
 
 
 class StatusLine:
-    """The teleop screen: key help once, then one status line redrawn in place."""
+    """The teleop screen: key help once, then one status line redrawn in place. A terminal that
+    is gone (hung up) is ignored: the run must still stop the robot and close the recording."""
 
     def __init__(self, out: TextIO) -> None:
         self.out = out
 
+    def _write(self, text: str) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            self.out.write(text)
+            self.out.flush()
+
     def help(self, text: str) -> None:
-        self.out.write(text + "\r\n")
-        self.out.flush()
+        self._write(text + "\r\n")
 
     def draw(self, text: str) -> None:
-        self.out.write("\r\x1b[2K" + text)
-        self.out.flush()
+        self._write("\r\x1b[2K" + text)
 
     def end(self) -> None:
-        self.out.write("\r\n")
-        self.out.flush()
+        self._write("\r\n")
 
 
 def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, screen: TextIO | None = None) -> str:

@@ -93,7 +93,7 @@ def test_watchdog_burst_then_resume_then_sigterm(receiver: Receiver, tmp_path: P
 
 
 def test_negative_em_exits_non_zero_after_the_burst(receiver: Receiver, tmp_path: Path) -> None:
-    process, port = start_drive(receiver, tmp_path, "--em", "-0.4")
+    process, port = start_drive(receiver, tmp_path, "--em", "-1")
     try:
         last = send_commands(port, "0.3 0", count=3, every_s=0.05)
         _, err = process.communicate(timeout=20)  # type: ignore[attr-defined]
@@ -103,9 +103,9 @@ def test_negative_em_exits_non_zero_after_the_burst(receiver: Receiver, tmp_path
     assert process.returncode == 1  # type: ignore[attr-defined]
     arrivals = receiver.arrivals
     i = burst_start(arrivals, last)
-    assert 0.395 <= arrivals[i].t_s - last <= 0.4 + TICK_S + 0.02
+    assert 0.995 <= arrivals[i].t_s - last <= 1.0 + TICK_S + 0.02
     assert len(arrivals) == i + 10  # nothing after the burst: it exited
-    assert err.strip().splitlines()[-1].startswith("rollo: error: emergency stop: no command for 0.4")
+    assert err.strip().splitlines()[-1].startswith("rollo: error: emergency stop: no command for 1.0")
 
 
 def test_teleop_through_a_running_driver(receiver: Receiver, tmp_path: Path) -> None:

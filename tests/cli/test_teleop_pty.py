@@ -6,6 +6,7 @@ import fcntl
 import itertools
 import os
 import shutil
+import signal
 import subprocess
 import termios
 import threading
@@ -177,3 +178,54 @@ def test_same_scenario_under_tmux(receiver: Receiver, tmp_path: Path) -> None:
     ]
     assert [a.data for a in receiver.arrivals][-10:] == [STOP] * 10
     assert "speed +0.1 turn +0.0" in screen
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGHUP", "terminal closed"])
+def test_every_way_out_stops_and_restores(how: str, receiver: Receiver, tmp_path: Path) -> None:
+    output = tmp_path / "out.rrd"
+    teleop = PtyTeleop(["--robot", f"127.0.0.1:{receiver.port}", "-o", str(output)])
+    try:
+        receiver.collect(count=2, timeout_s=30.0)
+        teleop.type("i")  # speed 0.4: 7C 57 13, moving
+        receiver.collect(count=len(receiver.arrivals) + 3, timeout_s=2.0)
+        moving = len(receiver.arrivals)
+        if how == "terminal closed":
+            os.close(teleop.master)
+            teleop.master = os.open(os.devnull, os.O_RDONLY)  # so close() has something to close
+        else:
+            teleop.process.send_signal(getattr(signal, how))
+        teleop.process.wait(timeout=20)
+        receiver.collect(count=moving + 10, timeout_s=2.0)
+        # a hung-up terminal has no settings left to restore (tcgetattr fails with EIO)
+        restored = teleop.saved if how == "terminal closed" else termios.tcgetattr(teleop.slave)
+    finally:
+        teleop.close()
+    assert [a.data for a in receiver.arrivals][-10:] == [STOP] * 10
+    assert bytes.fromhex("7C 57 13") in [a.data for a in receiver.arrivals]
+    assert restored == teleop.saved
+    # a closed terminal is a hang-up: SIGHUP (130) or end of input (0), whichever comes first
+    assert teleop.process.returncode in ((0, 130) if how == "terminal closed" else (130,))
+    texts = [row[0] for row in read_recording(output).column(paths.EVENTS, "text")]
+    assert any(t.startswith("teleop end") and "stop sent" in t for t in texts)
+
+
+def test_deadman_ramps_to_stop(receiver: Receiver, tmp_path: Path) -> None:
+    teleop = PtyTeleop(["--robot", f"127.0.0.1:{receiver.port}", "--deadman", "0.3", "-o", str(tmp_path / "d.rrd")])
+    try:
+        receiver.collect(count=2, timeout_s=30.0)
+        t_key = teleop.type("www")  # speed 0.3
+        receiver.collect(count=10_000, timeout_s=1.2)
+        teleop.type("\x03")
+        teleop.process.wait(timeout=20)
+    finally:
+        teleop.close()
+    after = [a for a in receiver.arrivals if a.t_s >= t_key]
+    changes: list[tuple[float, str]] = []
+    for arrival in after:
+        if not changes or changes[-1][1] != arrival.data.hex(" ").upper():
+            changes.append((arrival.t_s - t_key, arrival.data.hex(" ").upper()))
+    # 0.3 → 0.2 → 0.1 → 0, one step per tick once 0.3 s passed without a key
+    assert [c[1] for c in changes][:5] == ["7C 50 10", "7C 55 11", "7C 56 25", "7C 55 11", "7C 50 10"]
+    assert changes[5][1] == "7B 50 10"
+    assert 0.3 <= changes[3][0] <= 0.45
+    assert changes[5][0] - changes[3][0] == pytest.approx(0.2, abs=0.03)
