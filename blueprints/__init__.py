@@ -9,7 +9,8 @@ from pathlib import Path
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.square import square_blueprint
+from rollo.blueprints.filter import filter_blueprint
+from rollo.blueprints.square import Focus, square_blueprint
 from rollo.blueprints.teleop import teleop_blueprint
 from rollo.record import paths
 
@@ -19,14 +20,16 @@ BLUEPRINTS = {
     paths.APP_SIM: square_blueprint,
     paths.APP_TELEOP: teleop_blueprint,
     paths.APP_DRIVE: teleop_blueprint,
+    paths.APP_REPLAY: filter_blueprint,
 }
 
 RBL_DIR = Path(__file__).parent
 
 
-def blueprint_for(application_id: str) -> rrb.Blueprint:
-    """The blueprint of a kind of recording (KeyError if the id is not rollo's)."""
-    return BLUEPRINTS[application_id]()
+def blueprint_for(application_id: str, focus: Focus | None = None) -> rrb.Blueprint:
+    """The blueprint of a kind of recording (KeyError if the id is not rollo's); ``focus``
+    (centre x, centre y, extent, metres) frames the top-down map on the run's data."""
+    return BLUEPRINTS[application_id](focus)
 
 
 def rbl_file(application_id: str) -> Path:
@@ -44,4 +47,12 @@ def write_all(folder: Path = RBL_DIR) -> list[Path]:
     return written
 
 
-__all__ = ["BLUEPRINTS", "blueprint_for", "rbl_file", "square_blueprint", "teleop_blueprint", "write_all"]
+__all__ = [
+    "BLUEPRINTS",
+    "blueprint_for",
+    "filter_blueprint",
+    "rbl_file",
+    "square_blueprint",
+    "teleop_blueprint",
+    "write_all",
+]

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.square import map_view
+from rollo.blueprints.square import Focus, map_view
 from rollo.record import paths
 
 
-def teleop_blueprint() -> rrb.Blueprint:
+def teleop_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
-            map_view(),
+            map_view(focus=focus),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="Command (unit range)", origin=paths.TWIST),
                 rrb.TimeSeriesView(name="Commanded level (%)", origin=paths.COMMAND_PCT),

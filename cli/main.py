@@ -10,6 +10,7 @@ import click
 
 from rollo import __version__
 from rollo.cli.drive import drive
+from rollo.cli.replay import replay
 from rollo.cli.sim import sim
 from rollo.cli.square import square
 from rollo.cli.teleop import teleop
@@ -78,6 +79,7 @@ cli.add_command(sim)
 cli.add_command(view)
 cli.add_command(teleop)
 cli.add_command(drive)
+cli.add_command(replay)
 
 
 def main() -> None:

@@ -68,6 +68,15 @@ class Receiver:
             time.sleep(0.005)
         return self.arrivals
 
+    def wait_for(self, data: bytes, *, timeout_s: float, after_s: float = 0.0) -> Arrival | None:
+        """The first arrival of ``data`` at or after ``after_s``, waiting up to ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            hit = next((a for a in self.arrivals if a.t_s >= after_s and a.data == data), None)
+            if hit is not None or time.monotonic() >= deadline:
+                return hit
+            time.sleep(0.005)
+
     def close(self) -> None:
         self._closed.set()
         self._thread.join(timeout=2.0)

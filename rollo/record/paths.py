@@ -13,6 +13,7 @@ APP_SQUARE = "rollo_square"
 APP_SIM = "rollo_sim"
 APP_TELEOP = "rollo_teleop"
 APP_DRIVE = "rollo_drive"
+APP_REPLAY = "rollo_replay"
 
 WORLD = "world"
 TRUTH_POSE = "world/truth/pose"
@@ -20,6 +21,16 @@ TRUTH_TRAJECTORY = "world/truth/trajectory"
 TRUTH_WHOLE_RUN = "world/truth/whole_run"
 MOCAP_POSE = "world/mocap/pose"
 MOCAP_TRAIL = "world/mocap/trail"
+
+ESTIMATE = "world/estimate"
+ESTIMATE_POSE = "world/estimate/pose"
+ESTIMATE_ELLIPSE = "world/estimate/ellipse"
+ESTIMATE_TRAIL = "world/estimate/trail"
+DEAD_RECKONING_POSE = "world/dead_reckoning/pose"
+DEAD_RECKONING_TRAIL = "world/dead_reckoning/trail"
+MEASUREMENT = "world/measurement"
+LOGGED_POSE = "world/logged/pose"
+LOGGED_TRAIL = "world/logged/trail"
 
 DATAGRAM = "robot/datagram"
 COMMAND = "robot/command"
@@ -40,12 +51,30 @@ TWIST_LINEAR = "plots/twist/linear"
 TWIST_ANGULAR = "plots/twist/angular"
 EMERGENCY = "plots/emergency"
 
+STATE = "plots/state"
+INNOVATION = "plots/innovation"
+NIS = "plots/nis"
+NIS_VALUE = "plots/nis/nis"
+NIS_LOWER = "plots/nis/lower_2.5%"
+NIS_UPPER = "plots/nis/upper_97.5%"
+STATE_AXES = ("x_m", "y_m", "theta_rad")
+
+
+def state_series(axis: str, part: str) -> str:
+    """``plots/state/<axis>/<part>``: part is estimate, plus_2sigma, minus_2sigma or logged."""
+    return f"{STATE}/{axis}/{part}"
+
+
+def innovation_series(axis: str) -> str:
+    return f"{INNOVATION}/{axis}"
+
+
 EVENTS = "events"
 SUMMARY = "summary"
 SUMMARY_SQUARES = "summary/squares"
 SUMMARY_CENTROIDS = "summary/centroids"
 
-SQUARE, SIM, TELEOP, DRIVE = "square", "sim", "teleop", "drive"
+SQUARE, SIM, TELEOP, DRIVE, REPLAY = "square", "sim", "teleop", "drive", "replay"
 _ALL = (SQUARE, SIM, TELEOP, DRIVE)
 _SIMULATED = _ALL  # truth and mocap: whenever the simulator runs
 _LIVE = (TELEOP, DRIVE)
@@ -58,6 +87,23 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (TRUTH_WHOLE_RUN, "LineStrips3D, static", "the whole true trajectory in grey, visible at any time", _SIMULATED),
     (MOCAP_POSE, "Points3D", "mocap samples (tracked ones)", _SIMULATED),
     (MOCAP_TRAIL, "LineStrips3D", "mocap trail so far", _SIMULATED),
+    (ESTIMATE_POSE, "Arrows3D", "filter estimate with heading arrow, one row per update", (REPLAY,)),
+    (ESTIMATE_ELLIPSE, "LineStrips3D", "k-sigma position covariance ellipse (default k = 2) per update", (REPLAY,)),
+    (ESTIMATE_TRAIL, "LineStrips3D, static", "the whole estimated trajectory", (REPLAY,)),
+    (DEAD_RECKONING_POSE, "Points3D", "dead-reckoning pose (same control, no correction)", (REPLAY,)),
+    (DEAD_RECKONING_TRAIL, "LineStrips3D, static", "the whole dead-reckoning trajectory", (REPLAY,)),
+    (MEASUREMENT, "Points3D", "measurement used at each update (interpolated as the policy says)", (REPLAY,)),
+    (LOGGED_POSE, "Points3D", "the original's logged estimate (rollo-ekf-run input)", (REPLAY,)),
+    (LOGGED_TRAIL, "LineStrips3D, static", "the original's logged estimate, whole run", (REPLAY,)),
+    (
+        "plots/state/<x_m|y_m|theta_rad>/<estimate|plus_2sigma|minus_2sigma|logged>",
+        "Scalars",
+        "each state with its ±2σ band (and the logged estimate)",
+        (REPLAY,),
+    ),
+    ("plots/innovation/<x_m|y_m|theta_rad>", "Scalars", "innovation z − x̂⁻ per update", (REPLAY,)),
+    (NIS_VALUE, "Scalars", "normalised innovation squared, 3 DOF", (REPLAY,)),
+    (f"{NIS_LOWER}, {NIS_UPPER}", "Scalars", "χ²(3) 2.5 % and 97.5 % bounds", (REPLAY,)),
     (DATAGRAM, "AnyValues hex, mode, left_pct, right_pct", "one row per datagram sent (received, for sim)", _ALL),
     (COMMAND, "AnyValues linear, angular, source", "every velocity command the driver took", _LIVE),
     (KEY, "TextLog + AnyValues key, speed, turn", "every key and the speed/turn it gave", (TELEOP,)),
@@ -70,7 +116,12 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (EMERGENCY, "Scalars, steps", "1 while the watchdog holds the robot stopped, 0 after", _LIVE),
     (HEADING_TRUTH, "Scalars", "true heading (rad, wrapped to (−π, π])", _SIMULATED),
     (HEADING_MOCAP, "Scalars", "mocap heading (rad)", _SIMULATED),
-    (EVENTS, "TextLog", "phases (leg k of square n, turn-around, stop), emergencies, rejected commands", _ALL),
+    (
+        EVENTS,
+        "TextLog",
+        "phases (leg k of square n, turn-around, stop), emergencies, rejected commands; replay settings",
+        (*_ALL, REPLAY),
+    ),
     (SUMMARY, "TextDocument, static", "the UMBmark summary as printed", (SQUARE,)),
     (
         SUMMARY_SQUARES,
@@ -88,8 +139,8 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
 
 
 def entities_of(kind: str) -> set[str]:
-    """Entity paths a recording of ``kind`` holds (with the simulator)."""
-    return {row[0] for row in ENTITY_TABLE if kind in row[3]}
+    """Entity paths a recording of ``kind`` holds (with the simulator); patterns left out."""
+    return {row[0] for row in ENTITY_TABLE if kind in row[3] and "<" not in row[0] and "," not in row[0]}
 
 
 def markdown_table() -> str:

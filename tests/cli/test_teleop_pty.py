@@ -187,7 +187,7 @@ def test_every_way_out_stops_and_restores(how: str, receiver: Receiver, tmp_path
     try:
         receiver.collect(count=2, timeout_s=30.0)
         teleop.type("i")  # speed 0.4: 7C 57 13, moving
-        receiver.collect(count=len(receiver.arrivals) + 3, timeout_s=2.0)
+        assert receiver.wait_for(bytes.fromhex("7C 57 13"), timeout_s=10.0) is not None
         moving = len(receiver.arrivals)
         if how == "terminal closed":
             os.close(teleop.master)

@@ -1,0 +1,1 @@
+"""The filter: the seed EKF model (pure), timing policies, dead reckoning."""

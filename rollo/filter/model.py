@@ -1,0 +1,118 @@
+"""The seed model of the original EKF, as pure functions on numpy arrays.
+
+State (x m, y m, θ rad). Control from wheel speeds over dt: S_L = dt·ω_L·r, S_R = dt·ω_R·r,
+ΔS = (S_L + S_R)/2, Δθ = (S_L − S_R)/L (a faster left wheel turns clockwise). Prediction
+x += ΔS·cos(θ − Δθ/2), y += ΔS·sin(θ − Δθ/2), θ −= Δθ, with Jacobian I plus
+F[0,2] = −ΔS·sin(θ − Δθ/2), F[1,2] = ΔS·cos(θ − Δθ/2). Measurement z = (x, y, θ), H = I,
+Q = q²·I, R = r²·I.
+
+``wrap=True`` (rollo's default) wraps angles in the state and the innovation; ``wrap=False`` is
+the original, which never wrapped (a ±π crossing made θ jump). ``joseph=True`` uses the Joseph
+form of the covariance update, which stays symmetric and positive definite.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
+
+#: Chi-square quantiles of 3 degrees of freedom, for NIS bounds in plots (95 % two-sided).
+CHI2_3DOF_2P5 = 0.2157952826238981
+CHI2_3DOF_97P5 = 9.348403604496148
+
+
+@dataclass(frozen=True, slots=True)
+class Noise:
+    """Process and measurement noise std per axis (x, y, θ): Q = diag(q²), R = diag(r²)."""
+
+    q: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    r: tuple[float, float, float] = (0.1, 0.1, 0.1)
+
+    @classmethod
+    def uniform(cls, q: float, r: float) -> Noise:
+        return cls((q, q, q), (r, r, r))
+
+    @property
+    def Q(self) -> np.ndarray:  # noqa: N802 - the filter's own name
+        return np.diag(np.square(self.q))
+
+    @property
+    def R(self) -> np.ndarray:  # noqa: N802
+        return np.diag(np.square(self.r))
+
+
+def wrap_angle(theta: np.ndarray | float) -> np.ndarray:
+    """Angles wrapped to (−π, π]."""
+    wrapped = np.remainder(np.asarray(theta, dtype=np.float64) + np.pi, 2.0 * np.pi) - np.pi
+    return np.where(wrapped == -np.pi, np.pi, wrapped)
+
+
+def control(
+    dt_s: np.ndarray | float,
+    left_rad_s: np.ndarray | float,
+    right_rad_s: np.ndarray | float,
+    wheel_radius_m: float = WHEEL_RADIUS_M,
+    axle_length_m: float = AXLE_LENGTH_M,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(ΔS m, Δθ rad) of wheel speeds held for dt (arrays broadcast)."""
+    s_left = np.asarray(dt_s) * np.asarray(left_rad_s) * wheel_radius_m
+    s_right = np.asarray(dt_s) * np.asarray(right_rad_s) * wheel_radius_m
+    return (s_left + s_right) / 2.0, (s_left - s_right) / axle_length_m
+
+
+def predict(
+    x: np.ndarray, P: np.ndarray, ds_m: float, dtheta_rad: float, Q: np.ndarray, *, wrap: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """One prediction step (the original's FSTATE and Jacobian)."""
+    heading = x[2] - dtheta_rad / 2.0
+    cos_h, sin_h = np.cos(heading), np.sin(heading)
+    x_new = np.array([x[0] + ds_m * cos_h, x[1] + ds_m * sin_h, x[2] - dtheta_rad])
+    if wrap:
+        x_new[2] = float(wrap_angle(x_new[2]))
+    F = np.eye(3)
+    F[0, 2] = -ds_m * sin_h
+    F[1, 2] = ds_m * cos_h
+    return x_new, F @ P @ F.T + Q
+
+
+@dataclass(frozen=True, slots=True)
+class Update:
+    x: np.ndarray
+    P: np.ndarray
+    innovation: np.ndarray
+    nis: float
+
+
+def update(
+    x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray, *, wrap: bool = True, joseph: bool = True
+) -> Update:
+    """Measurement update with H = I."""
+    innovation = z - x
+    if wrap:
+        innovation[2] = float(wrap_angle(innovation[2]))
+    S = P + R
+    S_inv = np.linalg.inv(S)
+    K = P @ S_inv
+    x_new = x + K @ innovation
+    if wrap:
+        x_new[2] = float(wrap_angle(x_new[2]))
+    identity_minus_k = np.eye(3) - K
+    if joseph:
+        P_new = identity_minus_k @ P @ identity_minus_k.T + K @ R @ K.T
+        P_new = 0.5 * (P_new + P_new.T)  # symmetric to the last bit
+    else:
+        P_new = identity_minus_k @ P
+    return Update(x_new, P_new, innovation, float(innovation @ S_inv @ innovation))
+
+
+def steady_state_variance(q: float, r: float) -> float:
+    """Posterior variance p of the scalar random walk with H = 1: p = (p + q²)·r²/(p + q² + r²).
+
+    The seed filter's axes are all but decoupled (F ≈ I), so P∞ ≈ p·I. Used for ``--init logged``:
+    the logged runs start mid-stream, long after P0 = I was forgotten.
+    """
+    q2, r2 = q * q, r * r
+    return float((-q2 + np.sqrt(q2 * q2 + 4.0 * q2 * r2)) / 2.0)

@@ -1,0 +1,135 @@
+"""The original's timing policy (``--timing seed``), replayed on arrays.
+
+The original's filter loop ran at the wheel-speed rate. At loop time t_k + phase (t_k: the
+newest wheel-speed stamp; phase: a fixed delay the logs do not record) it used the newest
+measurement stamped at or before that moment. An update ran only when both streams had a newer
+sample than at the previous update, at the older of the two newest stamps; the other stream was
+interpolated linearly between the sample used at the previous update and its newest sample.
+The prediction held the wheel speeds for the time since the previous update.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollo.filter.model import Noise, control, predict, update
+
+
+@dataclass(frozen=True, slots=True)
+class Odometry:
+    """Wheel speeds (rad/s) with their stamps (s), sorted."""
+
+    t_s: np.ndarray
+    left_rad_s: np.ndarray
+    right_rad_s: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class Measurements:
+    """Pose measurements (x m, y m, θ rad) with their stamps (s), sorted."""
+
+    t_s: np.ndarray
+    xyz: np.ndarray  # (n, 3)
+
+
+@dataclass(frozen=True, slots=True)
+class FilterResult:
+    """One row per update."""
+
+    t_s: np.ndarray
+    x: np.ndarray  # (n, 3)
+    P: np.ndarray  # (n, 3, 3)
+    z: np.ndarray  # (n, 3) the measurement used (interpolated)
+    innovation: np.ndarray  # (n, 3)
+    nis: np.ndarray  # (n,)
+    accepted: np.ndarray  # (n,) bool
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+@dataclass(frozen=True, slots=True)
+class SeedInit:
+    t_s: float
+    x: np.ndarray
+    P: np.ndarray
+
+
+def run_seed(
+    odometry: Odometry,
+    measurements: Measurements,
+    noise: Noise,
+    init: SeedInit,
+    loop_phase_s: float,
+    *,
+    wrap: bool = False,
+    joseph: bool = False,
+) -> FilterResult:
+    """Re-run the original filter from ``init`` (defaults are the original: no wrapping, the
+    plain (I − K)P update)."""
+    Q, R = noise.Q, noise.R
+    x, P = init.x.astype(np.float64).copy(), init.P.astype(np.float64).copy()
+    mt, mz = measurements.t_s, measurements.xyz
+    ot = odometry.t_s
+    wheels = np.column_stack([odometry.left_rad_s, odometry.right_rad_s])
+    t_prev = init.t_s
+    i_prev = int(np.searchsorted(mt, t_prev + loop_phase_s, side="right")) - 1
+    k_prev = int(np.searchsorted(ot, t_prev, side="right")) - 1
+    rows: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]] = []
+    start = int(np.searchsorted(ot, init.t_s, side="right"))
+    for k in range(start, len(ot)):
+        i_new = int(np.searchsorted(mt, ot[k] + loop_phase_s, side="right")) - 1
+        if i_new < 0 or i_new <= i_prev:
+            continue  # no newer measurement: no update
+        s_new = mt[i_new]
+        if s_new >= ot[k]:
+            t_update = float(ot[k])
+            if i_prev >= 0 and mt[i_new] > mt[i_prev]:
+                a = (t_update - mt[i_prev]) / (mt[i_new] - mt[i_prev])
+                z = mz[i_prev] + a * (mz[i_new] - mz[i_prev])
+            else:
+                z = mz[i_new].copy()
+            w = wheels[k]
+        else:
+            t_update = float(s_new)
+            z = mz[i_new].copy()
+            if k_prev >= 0 and ot[k] > ot[k_prev]:
+                a = (t_update - ot[k_prev]) / (ot[k] - ot[k_prev])
+                w = wheels[k_prev] + a * (wheels[k] - wheels[k_prev])
+            else:
+                w = wheels[k]
+        ds, dtheta = control(t_update - t_prev, w[0], w[1])
+        x, P = predict(x, P, float(ds), float(dtheta), Q, wrap=wrap)
+        result = update(x, P, z, R, wrap=wrap, joseph=joseph)
+        x, P = result.x, result.P
+        rows.append((t_update, x, P, z, result.innovation, result.nis))
+        t_prev, i_prev, k_prev = t_update, i_new, k
+    n = len(rows)
+    return FilterResult(
+        t_s=np.array([r[0] for r in rows]),
+        x=np.array([r[1] for r in rows]).reshape(n, 3),
+        P=np.array([r[2] for r in rows]).reshape(n, 3, 3),
+        z=np.array([r[3] for r in rows]).reshape(n, 3),
+        innovation=np.array([r[4] for r in rows]).reshape(n, 3),
+        nis=np.array([r[5] for r in rows]),
+        accepted=np.ones(n, dtype=bool),
+    )
+
+
+def dead_reckoning(odometry: Odometry, x0: np.ndarray, t0_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The filter's dead-reckoning pose: the same control, no correction, from (t0, x0).
+
+    Vectorised: θ is a cumulative sum, and each step's displacement uses its mid-step heading.
+    Returns (t_s, poses (n, 3)) at the odometry stamps after t0, θ not wrapped (as the original).
+    """
+    keep = odometry.t_s > t0_s
+    t = odometry.t_s[keep]
+    dt = np.diff(np.concatenate([[t0_s], t]))
+    ds, dtheta = control(dt, odometry.left_rad_s[keep], odometry.right_rad_s[keep])
+    theta = x0[2] - np.cumsum(dtheta)
+    heading = theta + dtheta / 2.0  # θ before the step minus Δθ/2
+    x = x0[0] + np.cumsum(ds * np.cos(heading))
+    y = x0[1] + np.cumsum(ds * np.sin(heading))
+    return t, np.column_stack([x, y, theta])

@@ -1,0 +1,104 @@
+"""Files of the original package (2016): EKF test runs (``ekf_runs_280216/*.csv``).
+
+An EKF run has rows ``series, t_rel_s, x_m, y_m, theta_rad`` for three series: ``meas`` (the
+preprocessor's output, the filter's measurement), ``ekf`` (the logged estimate) and ``odom`` (the
+filter's dead-reckoning pose). Wheel speeds were not logged; they are worked back from
+consecutive ``odom`` samples: Δθ = −(θ_k − θ_{k−1}), ΔS = |Δp|,
+ω_L,R = (ΔS ± L·Δθ/2)/(dt·r). ``odom`` θ was wrapped once for plotting, so it is unwrapped first.
+The file name carries q and r: ``…-EKF-q0-1-r100…`` is q = 0.1, r = 100.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rollo.errors import RolloError
+from rollo.filter.seed import Measurements, Odometry
+from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
+
+SERIES = ("meas", "ekf", "odom")
+
+
+class FormatError(RolloError, ValueError):
+    """A file is not in the format it was given as."""
+
+
+@dataclass(frozen=True, slots=True)
+class Series:
+    t_s: np.ndarray
+    xyz: np.ndarray  # (n, 3)
+
+
+@dataclass(frozen=True, slots=True)
+class EkfRun:
+    name: str
+    meas: Series
+    ekf: Series
+    odom: Series
+    q: float | None  # from the file name, when it says
+    r: float | None
+
+
+def _number(token: str) -> float:
+    """``0-1`` → 0.1, ``-1-0`` → 1.0, ``100`` → 100 (dashes stand for the decimal point)."""
+    return float(token.strip("-").replace("-", ".", 1).replace("-", ""))
+
+
+def noise_from_name(name: str) -> tuple[float | None, float | None]:
+    match = re.search(r"-q(-?[\d-]+?)-r([\d-]+?)(?:wrttime|$|\.)", name)
+    if match is None:
+        return None, None
+    return _number(match.group(1)), _number(match.group(2))
+
+
+def read_ekf_run(path: Path) -> EkfRun:
+    rows: dict[str, list[tuple[float, float, float, float]]] = {s: [] for s in SERIES}
+    try:
+        with path.open(newline="") as handle:
+            reader = csv.reader(handle)
+            header = next(reader, None)
+            if header is None or [h.strip() for h in header[:2]] != ["series", "t_rel_s"]:
+                raise FormatError(f"{path}: not a rollo-ekf-run file (expected a 'series,t_rel_s,…' header)")
+            for number, row in enumerate(reader, start=2):
+                if not row:
+                    continue
+                if len(row) != 5 or row[0] not in rows:
+                    raise FormatError(f"{path}:{number}: expected 'series,t,x,y,theta' with series in {SERIES}")
+                try:
+                    rows[row[0]].append((float(row[1]), float(row[2]), float(row[3]), float(row[4])))
+                except ValueError:
+                    raise FormatError(f"{path}:{number}: not a number in {row!r}") from None
+    except OSError as exc:
+        raise FormatError(f"cannot read {path}: {exc.strerror or exc}") from None
+    series = {}
+    for name, values in rows.items():
+        if len(values) < 2:
+            raise FormatError(f"{path}: series {name!r} has {len(values)} rows, needs at least 2")
+        array = np.array(values)
+        order = np.argsort(array[:, 0], kind="stable")
+        series[name] = Series(array[order, 0], array[order, 1:])
+    q, r = noise_from_name(path.name)
+    return EkfRun(path.stem, series["meas"], series["ekf"], series["odom"], q, r)
+
+
+def odometry_from_odom(odom: Series) -> Odometry:
+    """Wheel speeds worked back from the dead-reckoning pose, stamped at the later sample."""
+    t = odom.t_s
+    theta = np.unwrap(odom.xyz[:, 2])
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        raise FormatError("odom stamps must increase")
+    dtheta = -np.diff(theta)
+    ds = np.hypot(np.diff(odom.xyz[:, 0]), np.diff(odom.xyz[:, 1]))
+    left = (ds + AXLE_LENGTH_M * dtheta / 2.0) / (dt * WHEEL_RADIUS_M)
+    right = (ds - AXLE_LENGTH_M * dtheta / 2.0) / (dt * WHEEL_RADIUS_M)
+    return Odometry(t[1:], left, right)
+
+
+def measurements(meas: Series, offset_s: float = 0.0) -> Measurements:
+    return Measurements(meas.t_s + offset_s, meas.xyz)

@@ -1,0 +1,23 @@
+"""TUM trajectory files: ``t x y z qx qy qz qw`` per line, for evo and other tools."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def write_tum(path: Path, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, theta_rad: np.ndarray) -> None:
+    """A planar trajectory as TUM: z = 0, rotation about z by θ."""
+    half = np.asarray(theta_rad) / 2.0
+    table = np.column_stack(
+        [t_s, x_m, y_m, np.zeros_like(half), np.zeros_like(half), np.zeros_like(half), np.sin(half), np.cos(half)]
+    )
+    np.savetxt(path, table, fmt="%.9f", delimiter=" ")
+
+
+def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t, x, y, θ) of a planar TUM file (θ from the quaternion's rotation about z)."""
+    table = np.loadtxt(path, ndmin=2)
+    theta = 2.0 * np.arctan2(table[:, 6], table[:, 7])
+    return table[:, 0], table[:, 1], table[:, 2], np.remainder(theta + np.pi, 2 * np.pi) - np.pi

@@ -1,0 +1,81 @@
+"""Columnar logging of filter output (offline paths): arrays in, ``send_columns`` out."""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from rollo.filter.model import CHI2_3DOF_2P5, CHI2_3DOF_97P5
+from rollo.filter.seed import FilterResult
+from rollo.record import paths
+from rollo.record.ellipse import DEFAULT_K_SIGMA, ellipse_polygons
+
+ARROW_LENGTH_M = 0.05
+
+
+def _times(t_s: np.ndarray) -> list[rr.TimeColumn]:
+    return [rr.TimeColumn(paths.TIMELINE, timestamp=np.asarray(t_s, dtype=np.float64))]
+
+
+def _xyz(xy: np.ndarray) -> np.ndarray:
+    return np.column_stack([xy[:, 0], xy[:, 1], np.zeros(len(xy))])
+
+
+def _series(rec: rr.RecordingStream, entity: str, t_s: np.ndarray, values: np.ndarray) -> None:
+    rec.send_columns(
+        entity, indexes=_times(t_s), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64))
+    )
+
+
+def log_filter(
+    rec: rr.RecordingStream,
+    result: FilterResult,
+    dead_reckoning: tuple[np.ndarray, np.ndarray] | None = None,
+    logged: tuple[np.ndarray, np.ndarray] | None = None,
+    k_sigma: float = DEFAULT_K_SIGMA,
+) -> None:
+    """Estimate, ellipse, measurements, state bands, innovations, NIS (and the logged estimate)."""
+    if len(result):
+        t, x = result.t_s, result.x
+        rec.send_columns(
+            paths.ESTIMATE_POSE,
+            indexes=_times(t),
+            columns=rr.Arrows3D.columns(
+                origins=_xyz(x[:, :2]),
+                vectors=_xyz(ARROW_LENGTH_M * np.column_stack([np.cos(x[:, 2]), np.sin(x[:, 2])])),
+            ),
+        )
+        polygons = ellipse_polygons(x[:, :2], result.P[:, :2, :2], k_sigma)
+        strips = np.concatenate([polygons, np.zeros((*polygons.shape[:2], 1))], axis=2)
+        rec.send_columns(
+            paths.ESTIMATE_ELLIPSE,
+            indexes=_times(t),
+            columns=rr.LineStrips3D.columns(strips=list(strips)).partition(np.ones(len(t), dtype=np.int64)),
+        )
+        rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])]), static=True)
+        rec.send_columns(
+            paths.MEASUREMENT, indexes=_times(t), columns=rr.Points3D.columns(positions=_xyz(result.z[:, :2]))
+        )
+        sigma = np.sqrt(np.clip(np.diagonal(result.P, axis1=1, axis2=2), 0.0, None))
+        for i, axis in enumerate(paths.STATE_AXES):
+            _series(rec, paths.state_series(axis, "estimate"), t, x[:, i])
+            _series(rec, paths.state_series(axis, "plus_2sigma"), t, x[:, i] + 2 * sigma[:, i])
+            _series(rec, paths.state_series(axis, "minus_2sigma"), t, x[:, i] - 2 * sigma[:, i])
+            _series(rec, paths.innovation_series(axis), t, result.innovation[:, i])
+        _series(rec, paths.NIS_VALUE, t, result.nis)
+        _series(rec, paths.NIS_LOWER, t[[0, -1]], np.full(2, CHI2_3DOF_2P5))
+        _series(rec, paths.NIS_UPPER, t[[0, -1]], np.full(2, CHI2_3DOF_97P5))
+    if dead_reckoning is not None and len(dead_reckoning[0]):
+        t_dr, pose = dead_reckoning
+        rec.send_columns(
+            paths.DEAD_RECKONING_POSE, indexes=_times(t_dr), columns=rr.Points3D.columns(positions=_xyz(pose[:, :2]))
+        )
+        rec.log(paths.DEAD_RECKONING_TRAIL, rr.LineStrips3D([_xyz(pose[:, :2])]), static=True)
+    if logged is not None and len(logged[0]):
+        t_log, pose = logged
+        rec.send_columns(
+            paths.LOGGED_POSE, indexes=_times(t_log), columns=rr.Points3D.columns(positions=_xyz(pose[:, :2]))
+        )
+        rec.log(paths.LOGGED_TRAIL, rr.LineStrips3D([_xyz(pose[:, :2])], colors=[(255, 170, 0)]), static=True)
+        for i, axis in enumerate(paths.STATE_AXES):
+            _series(rec, paths.state_series(axis, "logged"), t_log, pose[:, i])
