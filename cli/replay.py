@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
 import click
 
+from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, MODES
 from rollo.replay import FORMATS, INITS, TIMINGS, ReplaySettings, run_replay
 
 
@@ -40,7 +43,13 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.command()
 @click.argument("input_path", metavar="INPUT", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--format", "input_format", type=click.Choice(FORMATS), default="rollo-ekf-run", show_default=True)
-@click.option("--timing", type=click.Choice(TIMINGS), default="seed", show_default=True, help="Timing policy.")
+@click.option(
+    "--timing",
+    type=click.Choice(TIMINGS),
+    default="ordered",
+    show_default=True,
+    help="ordered: each measurement at its own stamp, with the fixes; seed: the original's policy, as it was.",
+)
 @click.option(
     "--q",
     "q",
@@ -51,9 +60,9 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.option(
     "--init",
     type=click.Choice(INITS),
-    default="logged",
-    show_default=True,
-    help="logged: start at the first logged estimate with the steady-state covariance; first: the original's start.",
+    default=None,
+    help="logged: start at the first logged estimate with the steady-state covariance; first: at the first"
+    " measurement, P0 = I [default: logged for rollo-ekf-run, else first].",
 )
 @click.option(
     "--loop-phase",
@@ -75,24 +84,69 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     help="Write the estimate as a TUM trajectory.",
 )
 @click.option("--k-sigma", type=float, default=2.0, show_default=True, help="Size of the drawn covariance ellipse.")
+@click.option(
+    "--gate",
+    type=float,
+    default=DEFAULT_GATE_PROBABILITY,
+    show_default=True,
+    help="χ² innovation gate as a probability (ordered timing); 1 turns it off.",
+)
+@click.option(
+    "--q-mode",
+    type=click.Choice(["step", "time"]),
+    default="step",
+    show_default=True,
+    help="Q per odometry step or per second.",
+)
+@click.option(
+    "--mocap-rate", type=float, default=DEFAULT_RATE_HZ, show_default=True, help="Preprocessor rate (Hz), rrd input."
+)
+@click.option(
+    "--mocap-mode",
+    type=click.Choice(MODES),
+    default="latest",
+    show_default=True,
+    help="Preprocessor: latest sample or mean.",
+)
+@click.option(
+    "--samplesize",
+    type=int,
+    default=DEFAULT_SAMPLESIZE,
+    show_default=True,
+    help="Samples per mean (--mocap-mode mean).",
+)
+@click.option(
+    "--mocap-yaw-offset", type=float, default=0.0, show_default=True, help="Added to mocap headings (degrees)."
+)
 def replay(**params: Any) -> None:
     """Re-run the filter on recorded data and compare it with the logged estimate.
 
-    INPUT is one of the original's EKF runs (ekf_runs_280216/*.csv): wheel speeds are worked back
-    from its odom series, q and r come from its name.
+    INPUT is one of the original's EKF runs (ekf_runs_280216/*.csv; wheel speeds worked back from
+    its odom series, q and r from its name), or a rollo recording (--format rrd: its modelled wheel
+    speeds and mocap samples). The estimate is compared with the logged one, or the simulator's truth.
     """
+    gate = params["gate"]
+    if not 0.0 < gate <= 1.0:
+        raise click.BadParameter(f"must be a probability in (0, 1], got {gate:g}", param_hint="'--gate'")
+    init = params["init"] or ("logged" if params["input_format"] == "rollo-ekf-run" else "first")
     settings = ReplaySettings(
         input=params["input_path"],
         format=params["input_format"],
         timing=params["timing"],
         q=params["q"],
         r=params["r"],
-        init=params["init"],
+        init=init,
         loop_phase_s=params["loop_phase"],
         meas_offset_s=params["meas_offset"],
         output=params["output"],
         tum=params["tum"],
         k_sigma=params["k_sigma"],
+        gate_probability=None if gate == 1.0 else gate,
+        q_mode=params["q_mode"],
+        mocap_rate_hz=params["mocap_rate"],
+        mocap_mode=params["mocap_mode"],
+        samplesize=params["samplesize"],
+        mocap_yaw_offset_rad=math.radians(params["mocap_yaw_offset"]),
     )
     outcome = run_replay(settings, report=click.echo)
     if outcome.output is not None:

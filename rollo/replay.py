@@ -1,8 +1,10 @@
 """``rollo replay``: the filter re-run on recorded data, columnar from file to recording.
 
-Inputs so far: ``rollo-ekf-run`` (the original's ``ekf_runs_280216`` files). The logged estimate
-in those files is the regression oracle: :func:`compare` matches rows by stamp and reports
-coverage and mean errors, and :func:`choose_loop_phase` finds the original's unknown loop delay.
+Inputs: ``rollo-ekf-run`` (the original's ``ekf_runs_280216`` files) and ``rrd`` (rollo's own
+recordings: the modelled wheel speeds and the mocap samples, through the preprocessor). The
+logged estimate of an EKF run is the regression oracle: :func:`compare` matches rows by stamp and
+reports coverage and mean errors, and :func:`choose_loop_phase` finds the original's unknown loop
+delay. For a simulated rollo recording the comparison is against the simulator's truth.
 """
 
 from __future__ import annotations
@@ -17,17 +19,21 @@ import rerun as rr
 
 from rollo.blueprints import blueprint_for
 from rollo.errors import RolloError
+from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance, wrap_angle
+from rollo.filter.ordered import FilterConfig, FilterEvent, run_ordered
 from rollo.filter.seed import FilterResult, Measurements, Odometry, SeedInit, dead_reckoning, run_seed
-from rollo.formats.rollo2016 import EkfRun, Series, measurements, odometry_from_odom, read_ekf_run
+from rollo.formats.rollo2016 import Series, measurements, odometry_from_odom, odometry_held, read_ekf_run
 from rollo.formats.tum import write_tum
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, preprocess
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.filter_log import log_filter
+from rollo.record.reader import read_recording
 from rollo.record.recorder import blueprint_path, prepare_output
 
-FORMATS = ("rollo-ekf-run",)
-TIMINGS = ("seed",)
+FORMATS = ("rollo-ekf-run", "rrd")
+TIMINGS = ("ordered", "seed")
 INITS = ("logged", "first")
 #: The 2016 runs carry times relative to their first sample; on the recording's timeline they
 #: start at the day they were recorded (2016-02-28, 00:00 UTC), since the hour is not known.
@@ -49,7 +55,7 @@ class ReplayError(RolloError):
 class ReplaySettings:
     input: Path
     format: str = "rollo-ekf-run"
-    timing: str = "seed"
+    timing: str = "ordered"
     q: tuple[float, float, float] | None = None  # None: from the file name, else 0.1
     r: tuple[float, float, float] | None = None
     init: str = "logged"
@@ -58,6 +64,12 @@ class ReplaySettings:
     output: Path | None = None
     tum: Path | None = None
     k_sigma: float = DEFAULT_K_SIGMA
+    gate_probability: float | None = DEFAULT_GATE_PROBABILITY
+    q_mode: str = "step"
+    mocap_rate_hz: float = DEFAULT_RATE_HZ
+    mocap_mode: str = "latest"
+    samplesize: int = DEFAULT_SAMPLESIZE
+    mocap_yaw_offset_rad: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,7 +88,7 @@ class Comparison:
 
     def describe(self) -> str:
         return (
-            f"reproduced {self.matched}/{self.logged} logged estimates ({100 * self.coverage:.0f} %):"
+            f"compared at {self.matched}/{self.logged} stamps ({100 * self.coverage:.0f} %):"
             f" mean position error {self.mean_position_error_m * 1e3:.4f} mm"
             f" (max {self.max_position_error_m * 1e3:.4f} mm),"
             f" mean heading error {self.mean_heading_error_rad * 1e3:.4f} mrad"
@@ -135,64 +147,166 @@ def choose_loop_phase(
     return best[1], best[2], best[3]
 
 
-def noise_for(settings: ReplaySettings, run: EkfRun) -> Noise:
-    default_q = run.q if run.q is not None else 0.1
-    default_r = run.r if run.r is not None else 0.1
+@dataclass(frozen=True, slots=True)
+class ReplayInput:
+    """Arrays of one input, whatever its format."""
+
+    name: str
+    odometry_stamped_after: Odometry  # speeds stamped at the end of their interval (seed)
+    odometry_held: Odometry  # speeds held from their stamp (ordered)
+    measurements: Measurements
+    reference: Series | None  # what to compare with: the logged estimate, or the simulator's truth
+    reference_label: str
+    epoch_s: float  # added to the input's times on the recording's timeline
+    q: float | None
+    r: float | None
+
+
+def load_input(settings: ReplaySettings) -> ReplayInput:
+    if settings.format == "rollo-ekf-run":
+        run = read_ekf_run(settings.input)
+        return ReplayInput(
+            run.name,
+            odometry_from_odom(run.odom),
+            odometry_held(run.odom),
+            measurements(run.meas, settings.meas_offset_s),
+            run.ekf,
+            "logged estimate",
+            EKF_RUN_EPOCH_S,
+            run.q,
+            run.r,
+        )
+    recording = read_recording(settings.input)
+    needed = [paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT, paths.MOCAP_POSE, paths.HEADING_MOCAP]
+    missing = [entity for entity in needed if recording.rows(entity) == 0]
+    if missing:
+        raise ReplayError(f"{settings.input}: the recording has no {', '.join(missing)} to filter")
+    t_w = recording.times_s(paths.WHEEL_SPEED_LEFT)
+    odometry = Odometry(t_w, recording.scalars(paths.WHEEL_SPEED_LEFT), recording.scalars(paths.WHEEL_SPEED_RIGHT))
+    positions = np.array([row[0] for row in recording.column(paths.MOCAP_POSE, "positions")])
+    mocap_t = recording.times_s(paths.MOCAP_POSE)
+    heading = recording.scalars(paths.HEADING_MOCAP)
+    xyz = np.column_stack([positions[:, 0], positions[:, 1], heading])
+    meas = preprocess(
+        mocap_t + settings.meas_offset_s,
+        xyz,
+        rate_hz=settings.mocap_rate_hz,
+        mode=settings.mocap_mode,
+        samplesize=settings.samplesize,
+        yaw_offset_rad=settings.mocap_yaw_offset_rad,
+    )
+    reference = None
+    if recording.rows(paths.TRUTH_POSE):
+        origins = np.array([row[0] for row in recording.column(paths.TRUTH_POSE, "origins")])
+        reference = Series(
+            recording.times_s(paths.TRUTH_POSE),
+            np.column_stack([origins[:, 0], origins[:, 1], recording.scalars(paths.HEADING_TRUTH)]),
+        )
+    # wheel speeds in a rollo recording are the commands in effect from their stamp on
+    return ReplayInput(settings.input.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
+
+
+def noise_for(settings: ReplaySettings, data: ReplayInput) -> Noise:
+    default_q = data.q if data.q is not None else 0.1
+    default_r = data.r if data.r is not None else 0.1
     return Noise(settings.q or (default_q,) * 3, settings.r or (default_r,) * 3)
 
 
-def seed_init(settings: ReplaySettings, run: EkfRun, meas: Measurements, noise: Noise) -> SeedInit:
+def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> SeedInit:
     if settings.init == "logged":
+        if data.reference is None or data.reference_label != "logged estimate":
+            raise ReplayError("--init logged needs an input with a logged estimate (rollo-ekf-run)")
         variance = [steady_state_variance(q, r) for q, r in zip(noise.q, noise.r, strict=True)]
-        return SeedInit(float(run.ekf.t_s[0]), run.ekf.xyz[0].copy(), np.diag(variance))
+        return SeedInit(float(data.reference.t_s[0]), data.reference.xyz[0].copy(), np.diag(variance))
     # the original: x0 = first measurement, P0 = I
-    return SeedInit(float(meas.t_s[0]), meas.xyz[0].copy(), np.eye(3))
+    return SeedInit(float(data.measurements.t_s[0]), data.measurements.xyz[0].copy(), np.eye(3))
+
+
+def compare_to_truth(result: FilterResult, truth: Series) -> Comparison:
+    """Errors against a reference interpolated at the update stamps (accepted updates only)."""
+    inside = (result.t_s >= truth.t_s[0]) & (result.t_s <= truth.t_s[-1]) & (result.status == 0)
+    if not inside.any():
+        return Comparison(0, len(result), np.nan, np.nan, np.nan)
+    t = result.t_s[inside]
+    x = np.interp(t, truth.t_s, truth.xyz[:, 0])
+    y = np.interp(t, truth.t_s, truth.xyz[:, 1])
+    theta = np.interp(t, truth.t_s, np.unwrap(truth.xyz[:, 2]))
+    est = result.x[inside]
+    position = np.hypot(est[:, 0] - x, est[:, 1] - y)
+    heading = np.abs(wrap_angle(est[:, 2] - theta))
+    return Comparison(
+        int(inside.sum()), len(result), float(position.mean()), float(heading.mean()), float(position.max())
+    )
 
 
 def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
     if settings.format not in FORMATS:
-        raise ReplayError(f"format {settings.format!r} is not supported yet (supported: {', '.join(FORMATS)})")
+        raise ReplayError(f"format {settings.format!r} is not supported (supported: {', '.join(FORMATS)})")
     if settings.timing not in TIMINGS:
-        raise ReplayError(f"timing {settings.timing!r} is not available yet (available: {', '.join(TIMINGS)})")
+        raise ReplayError(f"timing {settings.timing!r} is not available (available: {', '.join(TIMINGS)})")
     output = prepare_output(settings.output) if settings.output is not None else None
-    run = read_ekf_run(settings.input)
-    odometry = odometry_from_odom(run.odom)
-    meas = measurements(run.meas, settings.meas_offset_s)
-    noise = noise_for(settings, run)
-    init = seed_init(settings, run, meas, noise)
-    if settings.loop_phase_s is None:
-        phase, result, comparison = choose_loop_phase(odometry, meas, noise, init, run.ekf)
-        report(f"loop phase: auto → {phase * 1e3:.0f} ms after each wheel-speed stamp")
+    data = load_input(settings)
+    if not len(data.measurements.t_s):
+        raise ReplayError(f"{settings.input}: no measurements to filter")
+    noise = noise_for(settings, data)
+    events: list[FilterEvent] = []
+    phase = 0.0
+    comparison: Comparison | None = None
+    if settings.timing == "seed":
+        init = seed_init(settings, data, noise)
+        logged = data.reference if data.reference_label == "logged estimate" else None
+        if settings.loop_phase_s is None and logged is not None:
+            phase, result, comparison = choose_loop_phase(
+                data.odometry_stamped_after, data.measurements, noise, init, logged
+            )
+            report(f"loop phase: auto → {phase * 1e3:.0f} ms after each wheel-speed stamp")
+        else:
+            phase = settings.loop_phase_s or 0.0
+            result = run_seed(data.odometry_stamped_after, data.measurements, noise, init, phase)
+        start = (init.t_s, init.x)
     else:
-        phase = settings.loop_phase_s
-        result = run_seed(odometry, meas, noise, init, phase)
-        comparison = compare(result, run.ekf)
+        config = FilterConfig(noise=noise, q_mode=settings.q_mode, gate_probability=settings.gate_probability)
+        ordered_init = None
+        if settings.init == "logged":
+            seeded = seed_init(settings, data, noise)
+            ordered_init = (seeded.t_s, seeded.x, seeded.P)
+        result, events = run_ordered(data.odometry_held, data.measurements, config, ordered_init)
+        start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
+    rejected = int((result.status == 1).sum())
     report(
-        f"{run.name}: {len(result)} updates, timing seed, q {'/'.join(f'{v:g}' for v in noise.q)},"
-        f" r {'/'.join(f'{v:g}' for v in noise.r)}, init {settings.init}"
+        f"{data.name}: {len(result)} rows, timing {settings.timing}, q {'/'.join(f'{v:g}' for v in noise.q)},"
+        f" r {'/'.join(f'{v:g}' for v in noise.r)}, init {settings.init}; {rejected} measurements rejected"
     )
-    report(comparison.describe())
+    if comparison is None and data.reference is not None:
+        # the seed policy updates at the logged stamps; the ordered one at the measurements', so
+        # the reference is interpolated there
+        if settings.timing == "seed" and data.reference_label == "logged estimate":
+            comparison = compare(result, data.reference)
+        else:
+            comparison = compare_to_truth(result, data.reference)
+    if comparison is not None:
+        report(f"against the {data.reference_label}: {comparison.describe()}")
     if settings.tum is not None:
         try:
             write_tum(settings.tum, result.t_s, result.x[:, 0], result.x[:, 1], wrap_angle(result.x[:, 2]))
         except OSError as exc:
             raise ReplayError(f"cannot write {settings.tum}: {exc.strerror or exc}") from None
     if output is not None:
-        _record(output, settings, run, result, odometry, init, phase, comparison)
+        _record(output, settings, data, result, events, start, phase, comparison)
     return ReplayOutcome(result, phase, noise, comparison, output, settings.tum)
 
 
 def _record(
     output: Path,
     settings: ReplaySettings,
-    run: EkfRun,
+    data: ReplayInput,
     result: FilterResult,
-    odometry: Odometry,
-    init: SeedInit,
+    events: list[FilterEvent],
+    start: tuple[float, np.ndarray],
     phase: float,
-    comparison: Comparison,
+    comparison: Comparison | None,
 ) -> None:
-    xy = result.x[:, :2] if len(result) else run.ekf.xyz[:, :2]
+    xy = result.x[:, :2]
     centre = (xy.min(axis=0) + xy.max(axis=0)) / 2.0
     extent = max(float(np.ptp(xy[:, 0])), float(np.ptp(xy[:, 1])), 0.1) * 1.5
     blueprint = blueprint_for(paths.APP_REPLAY, (float(centre[0]), float(centre[1]), extent))
@@ -201,21 +315,31 @@ def _record(
     rec.save(str(output), default_blueprint=blueprint)
     try:
         rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        epoch = EKF_RUN_EPOCH_S
-
-        def shifted(r: FilterResult) -> FilterResult:
-            return FilterResult(r.t_s + epoch, r.x, r.P, r.z, r.innovation, r.nis, r.accepted)
-
-        t_dr, dr = dead_reckoning(odometry, init.x, init.t_s)
-        log_filter(rec, shifted(result), (t_dr + epoch, dr), (run.ekf.t_s + epoch, run.ekf.xyz), settings.k_sigma)
-        rec.set_time(paths.TIMELINE, timestamp=epoch + float(init.t_s))
-        rec.log(
-            paths.EVENTS,
-            rr.TextLog(
-                f"replay of {run.name}: timing seed, loop phase {phase * 1e3:.0f} ms, init {settings.init};"
-                f" {comparison.describe()}"
-            ),
+        epoch = data.epoch_s
+        shifted = FilterResult(
+            result.t_s + epoch,
+            result.x,
+            result.P,
+            result.z,
+            result.innovation,
+            result.nis,
+            result.accepted,
+            result.status,
         )
+        t_dr, dr = dead_reckoning(data.odometry_stamped_after, start[1], start[0])
+        reference = None if data.reference is None else (data.reference.t_s + epoch, data.reference.xyz)
+        log_filter(rec, shifted, (t_dr + epoch, dr), reference, settings.k_sigma)
+        rec.set_time(paths.TIMELINE, timestamp=epoch + float(start[0]))
+        timing = f"timing {settings.timing}" + (
+            f", loop phase {phase * 1e3:.0f} ms" if settings.timing == "seed" else ""
+        )
+        summary = f"replay of {data.name}: {timing}, init {settings.init}"
+        if comparison is not None:
+            summary += f"; against the {data.reference_label}: {comparison.describe()}"
+        rec.log(paths.EVENTS, rr.TextLog(summary))
+        for event in events:
+            rec.set_time(paths.TIMELINE, timestamp=epoch + event.t_s)
+            rec.log(paths.EVENTS, rr.TextLog(event.text, level="WARN"))
     finally:
         rec.flush()
         rec.disconnect()

@@ -45,6 +45,7 @@ class FilterResult:
     innovation: np.ndarray  # (n, 3)
     nis: np.ndarray  # (n,)
     accepted: np.ndarray  # (n,) bool
+    status: np.ndarray  # (n,) int8: 0 update, 1 rejected by the gate, 2 prediction only
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -115,6 +116,7 @@ def run_seed(
         innovation=np.array([r[4] for r in rows]).reshape(n, 3),
         nis=np.array([r[5] for r in rows]),
         accepted=np.ones(n, dtype=bool),
+        status=np.zeros(n, dtype=np.int8),
     )
 
 

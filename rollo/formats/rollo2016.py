@@ -100,5 +100,12 @@ def odometry_from_odom(odom: Series) -> Odometry:
     return Odometry(t[1:], left, right)
 
 
+def odometry_held(odom: Series) -> Odometry:
+    """The same wheel speeds stamped at the start of their interval (held forward), for the
+    ordered policy."""
+    worked = odometry_from_odom(odom)
+    return Odometry(odom.t_s[:-1], worked.left_rad_s, worked.right_rad_s)
+
+
 def measurements(meas: Series, offset_s: float = 0.0) -> Measurements:
     return Measurements(meas.t_s + offset_s, meas.xyz)

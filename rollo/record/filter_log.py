@@ -53,16 +53,38 @@ def log_filter(
             columns=rr.LineStrips3D.columns(strips=list(strips)).partition(np.ones(len(t), dtype=np.int64)),
         )
         rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])]), static=True)
-        rec.send_columns(
-            paths.MEASUREMENT, indexes=_times(t), columns=rr.Points3D.columns(positions=_xyz(result.z[:, :2]))
-        )
+        used = result.status == 0
+        measured = result.status != 2
+        if used.any():
+            rec.send_columns(
+                paths.MEASUREMENT,
+                indexes=_times(t[used]),
+                columns=rr.Points3D.columns(positions=_xyz(result.z[used, :2])),
+            )
+        rejected = result.status == 1
+        if rejected.any():
+            count = int(rejected.sum())
+            rec.send_columns(
+                paths.MEASUREMENT_REJECTED,
+                indexes=_times(t[rejected]),
+                columns=rr.Points3D.columns(
+                    positions=_xyz(result.z[rejected, :2]), colors=[(255, 40, 40)] * count, radii=[0.01] * count
+                ),
+            )
+            rec.send_columns(
+                paths.REJECTED_NIS,
+                indexes=_times(t[rejected]),
+                columns=rr.Scalars.columns(scalars=result.nis[rejected]),
+            )
         sigma = np.sqrt(np.clip(np.diagonal(result.P, axis1=1, axis2=2), 0.0, None))
         for i, axis in enumerate(paths.STATE_AXES):
             _series(rec, paths.state_series(axis, "estimate"), t, x[:, i])
             _series(rec, paths.state_series(axis, "plus_2sigma"), t, x[:, i] + 2 * sigma[:, i])
             _series(rec, paths.state_series(axis, "minus_2sigma"), t, x[:, i] - 2 * sigma[:, i])
-            _series(rec, paths.innovation_series(axis), t, result.innovation[:, i])
-        _series(rec, paths.NIS_VALUE, t, result.nis)
+            if measured.any():
+                _series(rec, paths.innovation_series(axis), t[measured], result.innovation[measured, i])
+        if measured.any():
+            _series(rec, paths.NIS_VALUE, t[measured], result.nis[measured])
         _series(rec, paths.NIS_LOWER, t[[0, -1]], np.full(2, CHI2_3DOF_2P5))
         _series(rec, paths.NIS_UPPER, t[[0, -1]], np.full(2, CHI2_3DOF_97P5))
     if dead_reckoning is not None and len(dead_reckoning[0]):

@@ -29,6 +29,7 @@ ESTIMATE_TRAIL = "world/estimate/trail"
 DEAD_RECKONING_POSE = "world/dead_reckoning/pose"
 DEAD_RECKONING_TRAIL = "world/dead_reckoning/trail"
 MEASUREMENT = "world/measurement"
+MEASUREMENT_REJECTED = "world/rejected"
 LOGGED_POSE = "world/logged/pose"
 LOGGED_TRAIL = "world/logged/trail"
 
@@ -57,6 +58,7 @@ NIS = "plots/nis"
 NIS_VALUE = "plots/nis/nis"
 NIS_LOWER = "plots/nis/lower_2.5%"
 NIS_UPPER = "plots/nis/upper_97.5%"
+REJECTED_NIS = "plots/nis/rejected"
 STATE_AXES = ("x_m", "y_m", "theta_rad")
 
 
@@ -93,6 +95,8 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (DEAD_RECKONING_POSE, "Points3D", "dead-reckoning pose (same control, no correction)", (REPLAY,)),
     (DEAD_RECKONING_TRAIL, "LineStrips3D, static", "the whole dead-reckoning trajectory", (REPLAY,)),
     (MEASUREMENT, "Points3D", "measurement used at each update (interpolated as the policy says)", (REPLAY,)),
+    (MEASUREMENT_REJECTED, "Points3D, red", "measurements the χ² gate rejected (ordered timing)", ()),
+    (REJECTED_NIS, "Scalars", "NIS of each rejected measurement", ()),
     (LOGGED_POSE, "Points3D", "the original's logged estimate (rollo-ekf-run input)", (REPLAY,)),
     (LOGGED_TRAIL, "LineStrips3D, static", "the original's logged estimate, whole run", (REPLAY,)),
     (

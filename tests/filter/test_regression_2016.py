@@ -83,12 +83,13 @@ def test_the_ambiguous_run_is_reported(tmp_path: Path) -> None:
     out, tum = replay("03fL12R19-EKF-q0-1-r100wrttime", "0.1", "100", tmp_path, "--meas-offset", "-1")
     coverage, _, _ = score("03fL12R19-EKF-q0-1-r100wrttime", tum)
     assert coverage >= 0.85
-    assert "reproduced" in out
+    assert "compared at" in out
 
 
 def test_replay_recording_holds_the_filter_streams(tmp_path: Path) -> None:
     output = tmp_path / "replay.rrd"
-    result = run_rollo(["replay", str(EKF_RUNS / f"{REQUIRED[0][0]}.csv"), "--loop-phase", "0.065", "-o", str(output)])
+    run = str(EKF_RUNS / f"{REQUIRED[0][0]}.csv")
+    result = run_rollo(["replay", run, "--timing", "seed", "--loop-phase", "0.065", "-o", str(output)])
     assert result.returncode == 0, result.stderr
     recording = read_recording(output)
     assert recording.application_id == paths.APP_REPLAY

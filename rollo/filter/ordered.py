@@ -1,0 +1,299 @@
+"""Timing policy ``ordered`` (rollo's default) with the fixes of the original's bugs.
+
+Every measurement is used at its own stamp, the odometry integrated up to it in closed form
+(:mod:`rollo.filter.segment`). Wheel speeds hold from their stamp to the next one. Fixes, on by
+default: angles wrapped in state and innovation; duplicate and non-increasing stamps handled
+(exact duplicates dropped, dt = 0 updates allowed); a sensor timeout (no measurement for
+``timeout_s``: the filter predicts on odometry alone, emits prediction rows so the growing
+covariance shows, and says so in ``events``; the first measurement after it is gated like any
+other); a χ² innovation gate given as a probability (3 DOF) with every rejection kept; Q per step
+or per second; the Joseph-form update.
+
+:func:`run_ordered` filters sorted arrays. :class:`OrderedFilter` takes measurements as they
+arrive; one that arrives late is inserted by re-filtering from a bounded history.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rollo.filter.gate import DEFAULT_GATE_PROBABILITY, chi2_quantile
+from rollo.filter.model import Noise, update, wrap_angle
+from rollo.filter.seed import FilterResult, Measurements, Odometry
+from rollo.filter.segment import propagate
+
+STATUS_UPDATE = 0
+STATUS_REJECTED = 1
+STATUS_PREDICTION = 2  # odometry only: no measurement for longer than the timeout
+
+DEFAULT_TIMEOUT_S = 0.5
+DEFAULT_OUTPUT_RATE_HZ = 10.0
+#: How far back a late measurement may be inserted (s).
+DEFAULT_HISTORY_S = 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class FilterConfig:
+    noise: Noise = field(default_factory=Noise)
+    q_mode: str = "step"  # "step": Q per odometry step (the original); "time": Q per second
+    gate_probability: float | None = DEFAULT_GATE_PROBABILITY  # None: no gate
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    output_rate_hz: float = DEFAULT_OUTPUT_RATE_HZ  # prediction rows during an outage
+    wrap: bool = True
+    joseph: bool = True
+    initial_variance: tuple[float, float, float] = (1.0, 1.0, 1.0)  # P0 (the original: I)
+
+    def __post_init__(self) -> None:
+        if self.q_mode not in ("step", "time"):
+            raise ValueError(f"q mode must be 'step' or 'time', got {self.q_mode!r}")
+        if self.timeout_s <= 0 or self.output_rate_hz <= 0:
+            raise ValueError("timeout and output rate must be positive")
+
+    @property
+    def gate(self) -> float:
+        """NIS threshold (inf without a gate)."""
+        return np.inf if self.gate_probability is None else chi2_quantile(self.gate_probability, 3)
+
+
+@dataclass(frozen=True, slots=True)
+class FilterEvent:
+    t_s: float
+    text: str
+
+
+@dataclass(slots=True)
+class _Rows:
+    t: list[float] = field(default_factory=list)
+    x: list[np.ndarray] = field(default_factory=list)
+    P: list[np.ndarray] = field(default_factory=list)
+    z: list[np.ndarray] = field(default_factory=list)
+    nu: list[np.ndarray] = field(default_factory=list)
+    nis: list[float] = field(default_factory=list)
+    status: list[int] = field(default_factory=list)
+
+    def add(
+        self, t: float, x: np.ndarray, P: np.ndarray, z: np.ndarray, nu: np.ndarray, nis: float, status: int
+    ) -> None:
+        self.t.append(t)
+        self.x.append(x)
+        self.P.append(P)
+        self.z.append(z)
+        self.nu.append(nu)
+        self.nis.append(nis)
+        self.status.append(status)
+
+    def result(self) -> FilterResult:
+        n = len(self.t)
+        status = np.array(self.status, dtype=np.int8)
+        return FilterResult(
+            t_s=np.array(self.t),
+            x=np.array(self.x).reshape(n, 3),
+            P=np.array(self.P).reshape(n, 3, 3),
+            z=np.array(self.z).reshape(n, 3),
+            innovation=np.array(self.nu).reshape(n, 3),
+            nis=np.array(self.nis),
+            accepted=status == STATUS_UPDATE,
+            status=status,
+        )
+
+
+def clean_odometry(odometry: Odometry) -> Odometry:
+    """Sorted by stamp; of samples with the same stamp the last one counts."""
+    order = np.argsort(odometry.t_s, kind="stable")
+    t = odometry.t_s[order]
+    keep = np.append(t[1:] != t[:-1], True) if len(t) else np.zeros(0, dtype=bool)
+    return Odometry(t[keep], odometry.left_rad_s[order][keep], odometry.right_rad_s[order][keep])
+
+
+def clean_measurements(measurements: Measurements) -> tuple[Measurements, int]:
+    """Sorted by stamp, exact duplicates (same stamp, same pose) dropped; returns the count dropped."""
+    order = np.argsort(measurements.t_s, kind="stable")
+    t, z = measurements.t_s[order], measurements.xyz[order]
+    if len(t) < 2:
+        return Measurements(t, z), 0
+    duplicate = np.append(False, (t[1:] == t[:-1]) & np.all(z[1:] == z[:-1], axis=1))
+    return Measurements(t[~duplicate], z[~duplicate]), int(duplicate.sum())
+
+
+def segment_inputs(odometry: Odometry, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(dt, ω_L, ω_R) pieces covering [t_a, t_b) with forward-held wheel speeds (zero before the
+    first sample)."""
+    if t_b <= t_a:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    ot = odometry.t_s
+    j0 = int(np.searchsorted(ot, t_a, side="right")) - 1
+    j1 = int(np.searchsorted(ot, t_b, side="left")) - 1
+    inner = ot[j0 + 1 : j1 + 1]
+    boundaries = np.concatenate([[t_a], inner, [t_b]])
+    dt = np.diff(boundaries)
+    index = np.arange(j0, j1 + 1)
+    valid = index >= 0
+    left = np.where(valid, odometry.left_rad_s[np.clip(index, 0, None)], 0.0) if len(ot) else np.zeros(len(dt))
+    right = np.where(valid, odometry.right_rad_s[np.clip(index, 0, None)], 0.0) if len(ot) else np.zeros(len(dt))
+    return dt, left, right
+
+
+@dataclass(slots=True)
+class _State:
+    t: float
+    x: np.ndarray
+    P: np.ndarray
+    last_measurement_s: float
+    timed_out: bool = False
+
+
+class _Core:
+    """The per-measurement step shared by the batch and the incremental filter."""
+
+    def __init__(self, odometry: Odometry, config: FilterConfig) -> None:
+        self.odometry = odometry
+        self.config = config
+        self.Q = config.noise.Q
+        self.R = config.noise.R
+        self.gate = config.gate
+        self.nan3 = np.full(3, np.nan)
+
+    def advance(self, state: _State, t: float) -> None:
+        dt, left, right = segment_inputs(self.odometry, state.t, t)
+        x, P = propagate(state.x, state.P, dt, left, right, self.Q, q_mode=self.config.q_mode)
+        if self.config.wrap:
+            x[2] = float(wrap_angle(x[2]))
+        state.t, state.x, state.P = max(state.t, t), x, P
+
+    def outage_rows(self, state: _State, until_s: float, rows: _Rows, events: list[FilterEvent]) -> None:
+        """Prediction rows while no measurement came for longer than the timeout."""
+        start = state.last_measurement_s + self.config.timeout_s
+        if until_s <= start:
+            return
+        if not state.timed_out:
+            state.timed_out = True
+            events.append(
+                FilterEvent(start, f"no measurement for {self.config.timeout_s:g} s: predicting on odometry alone")
+            )
+        step = 1.0 / self.config.output_rate_hz
+        t = max(start, state.t)
+        while t < until_s:
+            self.advance(state, t)
+            rows.add(t, state.x.copy(), state.P.copy(), self.nan3, self.nan3, np.nan, STATUS_PREDICTION)
+            t += step
+
+    def measure(self, state: _State, t: float, z: np.ndarray, rows: _Rows, events: list[FilterEvent]) -> None:
+        self.outage_rows(state, t, rows, events)
+        self.advance(state, t)
+        result = update(state.x, state.P, z, self.R, wrap=self.config.wrap, joseph=self.config.joseph)
+        if result.nis > self.gate:
+            rows.add(t, state.x.copy(), state.P.copy(), z, result.innovation, result.nis, STATUS_REJECTED)
+            events.append(FilterEvent(t, f"measurement rejected: NIS {result.nis:.1f} > {self.gate:.2f}"))
+            return
+        if state.timed_out:
+            events.append(FilterEvent(t, f"measurements back after {t - state.last_measurement_s:.2f} s"))
+            state.timed_out = False
+        state.x, state.P, state.last_measurement_s = result.x, result.P, t
+        rows.add(t, result.x.copy(), result.P.copy(), z, result.innovation, result.nis, STATUS_UPDATE)
+
+
+def _initial_state(config: FilterConfig, t: float, z: np.ndarray) -> _State:
+    x = z.astype(np.float64).copy()
+    if config.wrap:
+        x[2] = float(wrap_angle(x[2]))
+    return _State(t, x, np.diag(config.initial_variance).astype(np.float64), t)
+
+
+def run_ordered(
+    odometry: Odometry,
+    measurements: Measurements,
+    config: FilterConfig,
+    init: tuple[float, np.ndarray, np.ndarray] | None = None,
+) -> tuple[FilterResult, list[FilterEvent]]:
+    """Filter sorted (or unsorted: they are sorted first) arrays. The filter starts at ``init``
+    (t, x, P) when given, measurements before it skipped; else at the first measurement with
+    P0 = diag(initial_variance)."""
+    odometry = clean_odometry(odometry)
+    measurements, duplicates = clean_measurements(measurements)
+    rows, events = _Rows(), []
+    if duplicates:
+        events.append(FilterEvent(float(measurements.t_s[0]), f"{duplicates} duplicate measurements dropped"))
+    if not len(measurements.t_s):
+        return rows.result(), events
+    core = _Core(odometry, config)
+    if init is None:
+        t0, z0 = float(measurements.t_s[0]), measurements.xyz[0]
+        state = _initial_state(config, t0, z0)
+        rows.add(t0, state.x.copy(), state.P.copy(), z0, np.zeros(3), 0.0, STATUS_UPDATE)
+        first = 1
+    else:
+        t0 = float(init[0])
+        state = _State(t0, init[1].astype(np.float64).copy(), init[2].astype(np.float64).copy(), t0)
+        first = int(np.searchsorted(measurements.t_s, t0, side="right"))
+    for t, z in zip(measurements.t_s[first:], measurements.xyz[first:], strict=True):
+        core.measure(state, float(t), z, rows, events)
+    if len(odometry.t_s) and odometry.t_s[-1] > state.t:
+        core.outage_rows(state, float(odometry.t_s[-1]), rows, events)
+    return rows.result(), events
+
+
+class OrderedFilter:
+    """Measurements as they arrive (odometry given up front). A measurement older than the last
+    one used is inserted by re-filtering from the snapshot before it, within ``history_s``."""
+
+    def __init__(self, odometry: Odometry, config: FilterConfig, history_s: float = DEFAULT_HISTORY_S) -> None:
+        self.core = _Core(clean_odometry(odometry), config)
+        self.config = config
+        self.history_s = history_s
+        self._state: _State | None = None
+        self._history: list[tuple[float, np.ndarray, _State]] = []  # (t, z, state before it)
+        self.dropped_late = 0
+        self.events: list[FilterEvent] = []
+        self._rows: dict[float, tuple[np.ndarray, np.ndarray, int]] = {}
+
+    def add(self, t_s: float, z: np.ndarray) -> None:
+        if self._state is None:
+            self._state = _initial_state(self.config, t_s, z)
+            self._rows[t_s] = (self._state.x.copy(), self._state.P.copy(), STATUS_UPDATE)
+            self._history.append((t_s, z, _copy(self._state)))
+            return
+        if t_s >= self._state.t:
+            self._step(t_s, z)
+            return
+        start = next((i for i, (t, _, _) in enumerate(self._history) if t > t_s), None)
+        if start is None or self._history[-1][0] - t_s > self.history_s:
+            self.dropped_late += 1
+            self.events.append(FilterEvent(t_s, "measurement too late for the history: dropped"))
+            return
+        replay = sorted([(t_s, z), *[(t, zz) for t, zz, _ in self._history[start:]]], key=lambda item: item[0])
+        if start == 0:  # older than the first measurement: the filter starts from it instead
+            self._rows.clear()
+            self._history.clear()
+            self._state = None
+            for t, zz in replay:
+                self.add(t, zz)
+            return
+        self._state = _copy(self._history[start][2])
+        del self._history[start:]
+        for t, zz in replay:
+            self._step(t, zz)
+
+    def _step(self, t_s: float, z: np.ndarray) -> None:
+        assert self._state is not None
+        before = _copy(self._state)
+        rows = _Rows()
+        self.core.measure(self._state, t_s, z, rows, self.events)
+        for t, x, P, status in zip(rows.t, rows.x, rows.P, rows.status, strict=True):
+            self._rows[t] = (x, P, status)
+        self._history.append((t_s, z, before))
+        horizon = t_s - self.history_s
+        while len(self._history) > 1 and self._history[0][0] < horizon:
+            self._history.pop(0)
+
+    def estimates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, x, status) of every row so far, by stamp."""
+        times = np.array(sorted(self._rows))
+        x = np.array([self._rows[t][0] for t in times]).reshape(len(times), 3)
+        status = np.array([self._rows[t][2] for t in times], dtype=np.int8)
+        return times, x, status
+
+
+def _copy(state: _State) -> _State:
+    return _State(state.t, state.x.copy(), state.P.copy(), state.last_measurement_s, state.timed_out)

@@ -1,0 +1,1 @@
+"""Motion capture: the preprocessor (mocap samples → filter measurements)."""

@@ -1,0 +1,146 @@
+"""The ordered policy and the fixes: ±π, outages, outliers, late measurements, closed-form segments."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rollo.filter.gate import chi2_quantile
+from rollo.filter.model import Noise, wrap_angle
+from rollo.filter.ordered import (
+    STATUS_PREDICTION,
+    STATUS_REJECTED,
+    STATUS_UPDATE,
+    FilterConfig,
+    OrderedFilter,
+    run_ordered,
+)
+from rollo.filter.seed import Measurements, Odometry
+from rollo.filter.segment import propagate, propagate_steps
+from rollo.protocol import Mode, encode
+from rollo.robot import datagram_wheel_speeds
+from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
+
+CONFIG = FilterConfig(noise=Noise.uniform(0.05, 0.01))
+
+
+def simulate(commands: list[tuple[bytes, float]], seed: int = 0, theta0: float = 0.0) -> tuple[Odometry, SimSamples]:
+    """Drive the simulator; odometry = the modelled wheel speeds at 100 Hz, mocap at 120 Hz."""
+    robot = SimulatedRollo(
+        SimConfig(mocap_position_noise_m=0.001, mocap_heading_noise_rad=0.002, seed=seed, theta0_rad=theta0), 0.0
+    )
+    parts, t_odo, left, right = [], [], [], []
+    for datagram, duration in commands:
+        speeds = datagram_wheel_speeds(datagram)
+        robot.command(datagram)
+        start = robot.t_s
+        for t in np.arange(start, start + duration, 0.01):
+            t_odo.append(t)
+            left.append(speeds.left_rad_s)
+            right.append(speeds.right_rad_s)
+        parts.append(robot.advance_to(start + duration))
+    return Odometry(np.array(t_odo), np.array(left), np.array(right)), SimSamples.concatenate(parts)
+
+
+def mocap(samples: SimSamples, keep: np.ndarray | None = None) -> Measurements:
+    mask = np.ones(len(samples.mocap_t_s), dtype=bool) if keep is None else keep
+    xyz = np.column_stack([samples.mocap_x_m, samples.mocap_y_m, samples.mocap_theta_rad])[mask]
+    return Measurements(samples.mocap_t_s[mask], xyz)
+
+
+def test_closed_form_segment_equals_the_step_recursion() -> None:
+    rng = np.random.default_rng(4)
+    n = 500
+    dt, left, right = rng.uniform(0.005, 0.02, n), rng.uniform(-5, 20, n), rng.uniform(-5, 20, n)
+    a = rng.normal(size=(3, 3))
+    x0, P0 = np.array([1.0, -2.0, 3.0]), a @ a.T
+    Q = np.array([[1e-4, 2e-5, 1e-5], [2e-5, 2e-4, 3e-5], [1e-5, 3e-5, 5e-5]])
+    for mode in ("step", "time"):
+        x_fast, P_fast = propagate(x0, P0, dt, left, right, Q, q_mode=mode)
+        x_ref, P_ref = propagate_steps(x0, P0, dt, left, right, Q, q_mode=mode)
+        assert np.abs(x_fast - x_ref).max() < 1e-12
+        assert np.abs(P_fast - P_ref).max() < 1e-10
+
+
+def test_gate_threshold_is_the_chi2_quantile() -> None:
+    assert chi2_quantile(0.999, 3) == pytest.approx(16.266236, abs=1e-6)
+    assert chi2_quantile(0.95, 1) == pytest.approx(3.841459, abs=1e-6)
+    assert FilterConfig(gate_probability=0.999).gate == pytest.approx(16.266236, abs=1e-6)
+
+
+def test_crossing_pi_gives_no_jump() -> None:
+    # rotating left on the spot from θ = 3.0 rad: the heading crosses +π after about 0.5 s
+    odometry, truth = simulate([(encode(Mode.ROTATE_LEFT, 6, 6), 3.0)], theta0=3.0)
+    result, _ = run_ordered(odometry, mocap(truth), CONFIG)
+    steps = np.abs(wrap_angle(np.diff(result.x[:, 2])))
+    assert steps.max() < 0.02  # never a 2π (or 0.888 rad) jump
+    truth_at = np.interp(result.t_s, truth.t_s, np.unwrap(truth.theta_rad))
+    assert np.abs(wrap_angle(result.x[:, 2] - truth_at)).max() < 0.01
+    assert (result.x[:, 2] < 0).any() and (result.x[:, 2] > 3.0).any()  # it did cross
+
+
+def test_outage_grows_the_covariance_and_the_estimate_recovers() -> None:
+    forward = encode(Mode.FORWARD, 25, 25)
+    odometry, truth = simulate([(forward, 20.0)], seed=2)
+    keep = (truth.mocap_t_s < 8.0) | (truth.mocap_t_s >= 13.0)  # 5 s without mocap
+    result, events = run_ordered(odometry, mocap(truth, keep), CONFIG)
+    outage = result.status == STATUS_PREDICTION
+    assert outage.any()
+    t_out = result.t_s[outage]
+    assert t_out[0] == pytest.approx(8.0 + CONFIG.timeout_s, abs=0.01) and t_out[-1] < 13.0
+    trace = np.trace(result.P[outage][:, :2, :2], axis1=1, axis2=2)
+    assert np.all(np.diff(trace) > 0)  # the position uncertainty grows through the outage
+    steady = (~outage) & (result.t_s > 1.0) & (result.t_s < 8.0)
+    assert trace[-1] > 10 * np.trace(result.P[steady][:, :2, :2], axis1=1, axis2=2).max()
+    assert any("predicting on odometry alone" in e.text for e in events)
+    assert any(e.text.startswith("measurements back after 5.0") for e in events)
+    back = result.t_s >= 14.0
+    error = np.hypot(result.x[back, 0] - np.interp(result.t_s[back], truth.t_s, truth.x_m), result.x[back, 1])
+    assert error.max() < 0.005
+    assert (result.status[result.t_s >= 13.0] == STATUS_UPDATE).all()  # mocap back: accepted
+
+
+def test_outlier_is_rejected_and_recorded() -> None:
+    odometry, truth = simulate([(encode(Mode.FORWARD, 19, 19), 6.0)], seed=3)
+    clean = mocap(truth)
+    bad = Measurements(clean.t_s.copy(), clean.xyz.copy())
+    i = int(np.searchsorted(bad.t_s, 3.0))
+    bad.xyz[i, 1] += 1.0  # one sample 1 m off
+    result, events = run_ordered(odometry, bad, CONFIG)
+    reference, _ = run_ordered(odometry, clean, CONFIG)
+    rejected = np.flatnonzero(result.status == STATUS_REJECTED)
+    assert rejected.tolist() == [i]
+    assert result.nis[i] > CONFIG.gate
+    assert any(e.text.startswith("measurement rejected: NIS") for e in events)
+    assert np.abs(result.x[i + 1 :] - reference.x[i + 1 :]).max() < 2e-3  # the estimate kept its course
+    ungated, _ = run_ordered(odometry, bad, FilterConfig(noise=CONFIG.noise, gate_probability=None))
+    assert np.abs(ungated.x[i, 1] - reference.x[i, 1]) > 0.1  # without the gate it would have jumped
+
+
+def test_late_measurements_give_the_sorted_stream_estimate() -> None:
+    odometry, truth = simulate([(encode(Mode.FORWARD, 12, 19), 4.0), (encode(Mode.ROTATE_RIGHT, 6, 6), 2.0)], seed=5)
+    stream = mocap(truth)
+    rng = np.random.default_rng(9)
+    arrival = stream.t_s + rng.uniform(0.0, 0.2, len(stream.t_s))  # up to 200 ms late, shuffled
+    live = OrderedFilter(odometry, CONFIG)
+    for k in np.argsort(arrival, kind="stable"):
+        live.add(float(stream.t_s[k]), stream.xyz[k])
+    batch, _ = run_ordered(odometry, stream, CONFIG)
+    t, x, status = live.estimates()
+    assert live.dropped_late == 0
+    assert np.array_equal(t, batch.t_s)
+    assert np.abs(x - batch.x).max() < 1e-12
+    assert np.array_equal(status, batch.status)
+
+
+def test_duplicates_and_unsorted_input() -> None:
+    odometry, truth = simulate([(encode(Mode.FORWARD, 12, 12), 1.0)])
+    stream = mocap(truth)
+    doubled = Measurements(np.concatenate([stream.t_s, stream.t_s[:10]]), np.concatenate([stream.xyz, stream.xyz[:10]]))
+    result, events = run_ordered(odometry, doubled, CONFIG)
+    reference, _ = run_ordered(odometry, stream, CONFIG)
+    assert np.array_equal(result.t_s, reference.t_s)
+    assert any("10 duplicate measurements dropped" in e.text for e in events)
+    assert math.isfinite(result.x.sum())

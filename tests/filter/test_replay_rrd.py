@@ -1,0 +1,62 @@
+"""``rollo replay --format rrd``: the ordered filter on rollo's own recordings."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from rollo.formats.tum import read_tum
+from rollo.record import paths
+from rollo.record.reader import read_recording
+from tests.conftest import run_rollo
+
+
+def test_replay_of_a_simulated_square_tracks_the_truth(tmp_path: Path) -> None:
+    square = tmp_path / "square.rrd"
+    made = run_rollo(["square", "--forward-time", "5", "--turn-time", "5.86", "--speed", "25", "-o", str(square)])
+    assert made.returncode == 0, made.stderr
+    out = tmp_path / "replay.rrd"
+    result = run_rollo(["replay", str(square), "--format", "rrd", "-o", str(out), "--tum", str(tmp_path / "est.txt")])
+    assert result.returncode == 0, result.stderr
+    found = re.search(r"against the simulator truth: .* mean position error ([\d.]+) mm", result.stdout)
+    assert found is not None, result.stdout
+    error_mm = float(found.group(1))
+    assert error_mm < 2.0
+    recording = read_recording(out)
+    assert recording.application_id == paths.APP_REPLAY
+    rows = recording.rows(paths.ESTIMATE_POSE)
+    t, *_ = read_tum(tmp_path / "est.txt")
+    assert rows == len(t)
+    # 25 Hz measurements from 120 Hz mocap over the run (44 s of commands + settling)
+    assert abs(rows - 25 * 44.5) < 30
+    assert np.all(np.diff(recording.times_s(paths.ESTIMATE_POSE)) > 0)
+
+
+def test_replay_of_a_recording_without_mocap_is_one_line(tmp_path: Path) -> None:
+    square = tmp_path / "robot.rrd"
+    from tests.conftest import Receiver
+
+    receiver = Receiver()
+    try:
+        made = run_rollo(
+            [
+                "square",
+                "--robot",
+                f"127.0.0.1:{receiver.port}",
+                "--forward-time",
+                "0.1",
+                "--turn-time",
+                "0.1",
+                "-o",
+                str(square),
+            ]
+        )
+    finally:
+        receiver.close()
+    assert made.returncode == 0, made.stderr
+    result = run_rollo(["replay", str(square), "--format", "rrd"])
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "has no world/mocap/pose" in lines[0]
