@@ -19,9 +19,10 @@ import rerun as rr
 
 from rollo.blueprints import blueprint_for
 from rollo.errors import RolloError
+from rollo.filter.batch import run_batch
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance, wrap_angle
-from rollo.filter.ordered import FilterConfig, FilterEvent, run_ordered
+from rollo.filter.ordered import FilterConfig, FilterEvent
 from rollo.filter.seed import FilterResult, Measurements, Odometry, SeedInit, dead_reckoning, run_seed
 from rollo.formats.rollo2016 import Series, measurements, odometry_from_odom, odometry_held, read_ekf_run
 from rollo.formats.tum import write_tum
@@ -183,7 +184,7 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
         raise ReplayError(f"{settings.input}: the recording has no {', '.join(missing)} to filter")
     t_w = recording.times_s(paths.WHEEL_SPEED_LEFT)
     odometry = Odometry(t_w, recording.scalars(paths.WHEEL_SPEED_LEFT), recording.scalars(paths.WHEEL_SPEED_RIGHT))
-    positions = np.array([row[0] for row in recording.column(paths.MOCAP_POSE, "positions")])
+    positions = recording.vectors(paths.MOCAP_POSE, "positions")
     mocap_t = recording.times_s(paths.MOCAP_POSE)
     heading = recording.scalars(paths.HEADING_MOCAP)
     xyz = np.column_stack([positions[:, 0], positions[:, 1], heading])
@@ -197,7 +198,7 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
     )
     reference = None
     if recording.rows(paths.TRUTH_POSE):
-        origins = np.array([row[0] for row in recording.column(paths.TRUTH_POSE, "origins")])
+        origins = recording.vectors(paths.TRUTH_POSE, "origins")
         reference = Series(
             recording.times_s(paths.TRUTH_POSE),
             np.column_stack([origins[:, 0], origins[:, 1], recording.scalars(paths.HEADING_TRUTH)]),
@@ -270,7 +271,7 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
         if settings.init == "logged":
             seeded = seed_init(settings, data, noise)
             ordered_init = (seeded.t_s, seeded.x, seeded.P)
-        result, events = run_ordered(data.odometry_held, data.measurements, config, ordered_init)
+        result, events = run_batch(data.odometry_held, data.measurements, config, ordered_init)
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
     rejected = int((result.status == 1).sum())
     report(

@@ -173,24 +173,27 @@ class _Core:
                 FilterEvent(start, f"no measurement for {self.config.timeout_s:g} s: predicting on odometry alone")
             )
         step = 1.0 / self.config.output_rate_hz
-        t = max(start, state.t)
-        while t < until_s:
+        for j in range(int(np.ceil((until_s - start) / step - 1e-12))):
+            t = start + step * j
+            if t < state.t:
+                continue
             self.advance(state, t)
             rows.add(t, state.x.copy(), state.P.copy(), self.nan3, self.nan3, np.nan, STATUS_PREDICTION)
-            t += step
 
     def measure(self, state: _State, t: float, z: np.ndarray, rows: _Rows, events: list[FilterEvent]) -> None:
         self.outage_rows(state, t, rows, events)
         self.advance(state, t)
         result = update(state.x, state.P, z, self.R, wrap=self.config.wrap, joseph=self.config.joseph)
+        # the timeout watches the sensor: any measurement, accepted or not, ends an outage
+        if state.timed_out:
+            events.append(FilterEvent(t, f"measurements back after {t - state.last_measurement_s:.2f} s"))
+            state.timed_out = False
+        state.last_measurement_s = t
         if result.nis > self.gate:
             rows.add(t, state.x.copy(), state.P.copy(), z, result.innovation, result.nis, STATUS_REJECTED)
             events.append(FilterEvent(t, f"measurement rejected: NIS {result.nis:.1f} > {self.gate:.2f}"))
             return
-        if state.timed_out:
-            events.append(FilterEvent(t, f"measurements back after {t - state.last_measurement_s:.2f} s"))
-            state.timed_out = False
-        state.x, state.P, state.last_measurement_s = result.x, result.P, t
+        state.x, state.P = result.x, result.P
         rows.add(t, result.x.copy(), result.P.copy(), z, result.innovation, result.nis, STATUS_UPDATE)
 
 

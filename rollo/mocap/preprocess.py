@@ -44,7 +44,7 @@ def preprocess(
     order = np.argsort(t, kind="stable")
     t, pose = t[order], pose[order]
     ticks = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1) / rate_hz
-    newest = np.searchsorted(t, ticks + 1e-12, side="right") - 1  # latest sample at each tick
+    newest = np.searchsorted(t, ticks + 1e-6, side="right") - 1  # latest sample at each tick (1 µs slack)
     fresh = np.append(True, newest[1:] != newest[:-1])
     newest = newest[fresh]
     if mode == "latest":

@@ -11,6 +11,10 @@ from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA, ellipse_polygons
 
 ARROW_LENGTH_M = 0.05
+#: Covariance ellipses are drawn at most this often (s of data).
+ELLIPSE_STEP_S = 0.1
+#: The dead-reckoning pose is drawn at most this often (s of data); its trail keeps every sample.
+DEAD_RECKONING_STEP_S = 0.04
 
 
 def _times(t_s: np.ndarray) -> list[rr.TimeColumn]:
@@ -19,6 +23,12 @@ def _times(t_s: np.ndarray) -> list[rr.TimeColumn]:
 
 def _xyz(xy: np.ndarray) -> np.ndarray:
     return np.column_stack([xy[:, 0], xy[:, 1], np.zeros(len(xy))])
+
+
+def _thinned(t_s: np.ndarray, step_s: float) -> np.ndarray:
+    """Indices of the first sample in each ``step_s`` slot."""
+    slot = np.floor((t_s - t_s[0]) / step_s)
+    return np.flatnonzero(np.append(True, slot[1:] != slot[:-1]))
 
 
 def _series(rec: rr.RecordingStream, entity: str, t_s: np.ndarray, values: np.ndarray) -> None:
@@ -45,12 +55,14 @@ def log_filter(
                 vectors=_xyz(ARROW_LENGTH_M * np.column_stack([np.cos(x[:, 2]), np.sin(x[:, 2])])),
             ),
         )
-        polygons = ellipse_polygons(x[:, :2], result.P[:, :2, :2], k_sigma)
+        # the ellipse at most every ELLIPSE_STEP_S: enough to see it, cheap for hour-long runs
+        drawn = _thinned(t, ELLIPSE_STEP_S)
+        polygons = ellipse_polygons(x[drawn, :2], result.P[drawn, :2, :2], k_sigma)
         strips = np.concatenate([polygons, np.zeros((*polygons.shape[:2], 1))], axis=2)
         rec.send_columns(
             paths.ESTIMATE_ELLIPSE,
-            indexes=_times(t),
-            columns=rr.LineStrips3D.columns(strips=list(strips)).partition(np.ones(len(t), dtype=np.int64)),
+            indexes=_times(t[drawn]),
+            columns=rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(drawn), dtype=np.int64)),
         )
         rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])]), static=True)
         used = result.status == 0

@@ -53,8 +53,31 @@ class Recording:
         values: list[Any] = table.column(matches[0]).to_pylist()
         return values
 
+    def _arrow_column(self, entity: str, name: str) -> pa.ChunkedArray:
+        table = self.tables.get(entity)
+        if table is None:
+            table = self.static[entity]
+        matches = [c for c in table.column_names if c == name or c.endswith(f":{name}")]
+        if not matches:
+            raise KeyError(f"{entity} has no column {name!r} (columns: {', '.join(table.column_names)})")
+        return table.column(matches[0])
+
     def scalars(self, entity: str) -> np.ndarray:
-        return np.array([row[0] for row in self.column(entity, "scalars")], dtype=np.float64)
+        """The first value of each row of a Scalars entity, as floats (columnar)."""
+        column = self._arrow_column(entity, "scalars").combine_chunks()
+        starts = column.offsets.to_numpy()[:-1]
+        values = column.values.to_numpy(zero_copy_only=False)
+        return np.asarray(values[starts], dtype=np.float64)
+
+    def vectors(self, entity: str, name: str) -> np.ndarray:
+        """The first vector of each row (e.g. Points3D positions, Arrows3D origins), (rows, dim)."""
+        column = self._arrow_column(entity, name).combine_chunks()
+        starts = column.offsets.to_numpy()[:-1]
+        fixed = column.values  # fixed_size_list<float>[dim]
+        dim = fixed.type.list_size
+        flat = np.asarray(fixed.values.to_numpy(zero_copy_only=False), dtype=np.float64).reshape(-1, dim)
+        first: np.ndarray = flat[starts]
+        return first
 
 
 def read_recording(path: Path) -> Recording:

@@ -96,7 +96,9 @@ def test_replay_recording_holds_the_filter_streams(tmp_path: Path) -> None:
     assert paths.entities_of(paths.REPLAY) <= set(recording.entity_paths())
     updates = recording.rows(paths.ESTIMATE_POSE)
     assert updates == 91
-    assert recording.rows(paths.ESTIMATE_ELLIPSE) == updates
+    t = recording.times_s(paths.ESTIMATE_POSE)
+    slots = np.floor((t - t[0]) / 0.1)  # ellipses are drawn at most every 0.1 s of data
+    assert recording.rows(paths.ESTIMATE_ELLIPSE) == len(np.unique(slots))
     strip = np.array(recording.column(paths.ESTIMATE_ELLIPSE, "strips")[0][0])
     assert strip.shape == (37, 3)
     for axis in paths.STATE_AXES:

@@ -1,0 +1,190 @@
+"""rollo's offline filter against FilterPy's ExtendedKalmanFilter, same model, same inputs.
+
+Part 1, the filter alone: N odometry steps at 100 Hz (wheel speeds wandering as a robot's do)
+with a measurement every 4th step (25 Hz). FilterPy is written the way its users write an EKF:
+``predict()`` at every odometry step with F and the state set from the seed model, ``update()``
+with H = I at every measurement (FilterPy's update is the Joseph form, so rollo runs with the
+Joseph form too, no angle wrapping, no gate, no timeout: the same filter). The estimates must
+agree to 1e-9; the throughputs are printed side by side.
+
+Part 2, end to end: an hour of 100 Hz odometry and 25 Hz mocap written as a rollo recording,
+then ``rollo replay hour.rrd --format rrd -o out.rrd`` timed as a process (file → filter → .rrd),
+beside FilterPy's filter loop alone on the same inputs (no I/O at all).
+
+Run: ``python benchmarks/filter_speed.py [--steps 100000] [--hour-s 3600]``. Single core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from rollo.filter.batch import run_batch  # noqa: E402
+from rollo.filter.model import Noise, control  # noqa: E402
+from rollo.filter.ordered import FilterConfig  # noqa: E402
+from rollo.filter.seed import Measurements, Odometry  # noqa: E402
+from rollo.record import paths  # noqa: E402
+
+ODOMETRY_HZ, MOCAP_EVERY = 100.0, 4
+
+
+def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Measurements]:
+    rng = np.random.default_rng(seed)
+    t = np.arange(steps + 1) / ODOMETRY_HZ
+    mean = np.clip(15.0 + np.cumsum(rng.normal(0, 0.2, steps + 1)), 0.0, 32.0)
+    diff = np.clip(np.cumsum(rng.normal(0, 0.05, steps + 1)), -3.0, 3.0)
+    odometry = Odometry(t, mean - diff / 2, mean + diff / 2)
+    # truth by the same model (any path will do); measurements = truth + noise, on odometry stamps
+    ds, dtheta = control(np.diff(t), odometry.left_rad_s[:-1], odometry.right_rad_s[:-1])
+    theta = np.concatenate([[0.0], -np.cumsum(dtheta)])
+    heading = theta[:-1] - dtheta / 2
+    x = np.concatenate([[0.0], np.cumsum(ds * np.cos(heading))])
+    y = np.concatenate([[0.0], np.cumsum(ds * np.sin(heading))])
+    k = np.arange(0, steps + 1, MOCAP_EVERY)
+    z = np.column_stack([x[k], y[k], theta[k]]) + rng.normal(0, [0.002, 0.002, 0.004], (len(k), 3))
+    return odometry, Measurements(t[k], z)
+
+
+CONFIG = FilterConfig(noise=Noise.uniform(0.05, 0.01), gate_probability=None, timeout_s=1e9, wrap=False, joseph=True)
+
+
+def filterpy_loop(odometry: Odometry, meas: Measurements) -> np.ndarray:
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3)
+    ekf.x = meas.xyz[0].copy()
+    ekf.P = np.eye(3)
+    ekf.Q = CONFIG.noise.Q
+    ekf.R = CONFIG.noise.R
+    identity = np.eye(3)
+
+    def h_jacobian(_x: np.ndarray) -> np.ndarray:
+        return identity
+
+    def hx(x: np.ndarray) -> np.ndarray:
+        return x
+
+    state: dict[str, float] = {}
+
+    def predict_x(u: object = 0) -> None:
+        ds, dtheta = state["ds"], state["dtheta"]
+        h = ekf.x[2] - dtheta / 2.0
+        ekf.x = ekf.x + np.array([ds * np.cos(h), ds * np.sin(h), -dtheta])
+
+    ekf.predict_x = predict_x
+    t, left, right = odometry.t_s, odometry.left_rad_s, odometry.right_rad_s
+    out = np.empty((len(meas.t_s), 3))
+    out[0] = ekf.x
+    m = 1
+    for j in range(len(t) - 1):
+        ds, dtheta = control(t[j + 1] - t[j], left[j], right[j])
+        state["ds"], state["dtheta"] = float(ds), float(dtheta)
+        h = ekf.x[2] - dtheta / 2.0
+        jacobian = np.eye(3)
+        jacobian[0, 2] = -ds * np.sin(h)
+        jacobian[1, 2] = ds * np.cos(h)
+        ekf.F = jacobian
+        ekf.predict()
+        if (j + 1) % MOCAP_EVERY == 0:
+            ekf.update(meas.xyz[m], h_jacobian, hx)
+            out[m] = ekf.x
+            m += 1
+    return out
+
+
+def best_of(repeats: int, func, *args):  # type: ignore[no-untyped-def]
+    best, value = np.inf, None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        value = func(*args)
+        best = min(best, time.perf_counter() - start)
+    return best, value
+
+
+def write_hour(path: Path, odometry: Odometry, meas: Measurements) -> None:
+    rec = rr.RecordingStream(paths.APP_SQUARE)
+    rec.save(str(path))
+    epoch = 1.8e9
+    t_odo = [rr.TimeColumn(paths.TIMELINE, timestamp=odometry.t_s + epoch)]
+    rec.send_columns(paths.WHEEL_SPEED_LEFT, indexes=t_odo, columns=rr.Scalars.columns(scalars=odometry.left_rad_s))
+    rec.send_columns(paths.WHEEL_SPEED_RIGHT, indexes=t_odo, columns=rr.Scalars.columns(scalars=odometry.right_rad_s))
+    t_m = [rr.TimeColumn(paths.TIMELINE, timestamp=meas.t_s + epoch)]
+    xyz = np.column_stack([meas.xyz[:, :2], np.zeros(len(meas.t_s))])
+    rec.send_columns(paths.MOCAP_POSE, indexes=t_m, columns=rr.Points3D.columns(positions=xyz))
+    rec.send_columns(paths.HEADING_MOCAP, indexes=t_m, columns=rr.Scalars.columns(scalars=meas.xyz[:, 2]))
+    rec.flush()
+    rec.disconnect()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--hour-s", type=float, default=3600.0)
+    args = parser.parse_args()
+
+    odometry, meas = inputs(args.steps)
+    rollo_s, (result, _) = best_of(3, run_batch, odometry, meas, CONFIG)
+    filterpy_s, reference = best_of(1, filterpy_loop, odometry, meas)
+    agree = float(np.abs(result.x - reference).max())
+    print(f"filter alone: {args.steps} odometry steps at 100 Hz, {len(meas.t_s)} measurements at 25 Hz")
+    print(f"{'':<34}{'seconds':>10}{'steps/s':>14}")
+    print(f"{'FilterPy ExtendedKalmanFilter':<34}{filterpy_s:>10.3f}{args.steps / filterpy_s:>14,.0f}")
+    print(f"{'rollo run_batch (ordered)':<34}{rollo_s:>10.3f}{args.steps / rollo_s:>14,.0f}")
+    print(f"ratio rollo / FilterPy: {filterpy_s / rollo_s:.1f}x   max |estimate difference|: {agree:.2e}")
+    if agree > 1e-9:
+        print("ERROR: the estimates disagree by more than 1e-9")
+        sys.exit(1)
+
+    steps = int(args.hour_s * ODOMETRY_HZ)
+    odometry, meas = inputs(steps, seed=2)
+    with tempfile.TemporaryDirectory() as folder:
+        hour = Path(folder) / "hour.rrd"
+        write_hour(hour, odometry, meas)
+        start = time.perf_counter()
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "rollo",
+                "replay",
+                str(hour),
+                "--format",
+                "rrd",
+                "--mocap-rate",
+                "25",
+                "-o",
+                str(Path(folder) / "out.rrd"),
+            ],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        end_to_end_s = time.perf_counter() - start
+        if done.returncode:
+            print(done.stderr)
+            sys.exit(1)
+    loop_s, _ = best_of(1, filterpy_loop, odometry, meas)
+    samples = steps + len(meas.t_s)
+    print()
+    print(f"end to end: {args.hour_s:g} s of 100 Hz odometry and 25 Hz mocap ({samples:,} samples)")
+    print(f"{'':<44}{'seconds':>10}{'samples/s':>14}{'x real time':>13}")
+    for name, seconds in (
+        ("rollo replay (file → filter → .rrd)", end_to_end_s),
+        ("FilterPy filter loop alone (no I/O)", loop_s),
+    ):
+        print(f"{name:<44}{seconds:>10.2f}{samples / seconds:>14,.0f}{args.hour_s / seconds:>13.0f}")
+    print(f"ratio FilterPy loop / rollo end to end: {loop_s / end_to_end_s:.1f}x")
+
+
+if __name__ == "__main__":
+    main()

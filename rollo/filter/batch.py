@@ -1,0 +1,382 @@
+"""The ordered policy on whole arrays, fast: one short scalar loop per measurement.
+
+Offline, every segment between two filter events (measurements, outage prediction rows) is known
+in advance. Within a segment the headings are the segment's start heading θ_s plus a local part
+that does not depend on the filter, so every sum the closed-form propagation needs
+(:mod:`rollo.filter.segment`) is computed for all segments at once, vectorised, in the frame of
+the segment start. The sequential loop then only rotates those sums by θ_s, propagates the
+covariance and runs the update, in plain floats. Same numbers as the step-by-step filter to
+rounding (tested).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rollo.filter.model import control
+from rollo.filter.ordered import (
+    STATUS_PREDICTION,
+    STATUS_REJECTED,
+    STATUS_UPDATE,
+    FilterConfig,
+    FilterEvent,
+    clean_measurements,
+    clean_odometry,
+)
+from rollo.filter.seed import FilterResult, Measurements, Odometry
+
+_TAU = 2.0 * math.pi
+
+
+def _event_times(t_meas: np.ndarray, end_s: float, config: FilterConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Event times (measurements and outage prediction rows) and which ones are measurements."""
+    step = 1.0 / config.output_rate_hz
+    bounds = t_meas if end_s <= t_meas[-1] else np.append(t_meas, end_s)
+    extra = []
+    for k in np.flatnonzero(np.diff(bounds) > config.timeout_s):
+        first = bounds[k] + config.timeout_s
+        count = math.ceil((bounds[k + 1] - first) / step - 1e-12)
+        extra.append(first + step * np.arange(count))
+    predictions = np.concatenate(extra) if extra else np.zeros(0)
+    times = np.concatenate([t_meas, predictions])
+    is_meas = np.concatenate([np.ones(len(t_meas), dtype=bool), np.zeros(len(predictions), dtype=bool)])
+    order = np.argsort(times, kind="stable")
+    return times[order], is_meas[order]
+
+
+def _segment_sums(odometry: Odometry, events: np.ndarray, q_mode: str) -> dict[str, np.ndarray]:
+    """Per segment k (from event k to event k+1): the sums of the closed form, local frame."""
+    ot = odometry.t_s
+    start, end = events[0], events[-1]
+    inner = ot[(ot > start) & (ot < end)]
+    breaks = np.union1d(events, inner)
+    piece_start, piece_dt = breaks[:-1], np.diff(breaks)
+    sample = np.searchsorted(ot, piece_start, side="right") - 1
+    moving = sample >= 0
+    index = np.clip(sample, 0, None)
+    left = np.where(moving, odometry.left_rad_s[index], 0.0) if len(ot) else np.zeros(len(piece_dt))
+    right = np.where(moving, odometry.right_rad_s[index], 0.0) if len(ot) else np.zeros(len(piece_dt))
+    ds, dtheta = control(piece_dt, left, right)
+    weight = np.ones(len(piece_dt)) if q_mode == "step" else piece_dt
+    segment = np.searchsorted(events, piece_start, side="right") - 1  # piece → segment
+    n_seg = len(events) - 1
+    first = np.searchsorted(segment, np.arange(n_seg), side="left")
+    last = np.searchsorted(segment, np.arange(n_seg), side="right")
+
+    def seg_sum(values: np.ndarray) -> np.ndarray:
+        csum = np.concatenate([[0.0], np.cumsum(values)])
+        sums: np.ndarray = csum[last] - csum[first]
+        return sums
+
+    def local_cumsum(values: np.ndarray) -> np.ndarray:
+        """Inclusive cumulative sum restarting at each segment."""
+        csum = np.concatenate([[0.0], np.cumsum(values)])
+        running: np.ndarray = csum[1:] - csum[first[segment]]
+        return running
+
+    theta_before = local_cumsum(dtheta) - dtheta
+    heading = -theta_before - dtheta / 2.0
+    a, b = ds * np.cos(heading), ds * np.sin(heading)
+    ux, uy = -b, a
+    cx, cy = local_cumsum(ux), local_cumsum(uy)
+    return {
+        "A": seg_sum(a),
+        "B": seg_sum(b),
+        "Dtheta": seg_sum(dtheta),
+        "W": seg_sum(weight),
+        "Wcx": seg_sum(weight * cx),
+        "Wcy": seg_sum(weight * cy),
+        "Wcxx": seg_sum(weight * cx * cx),
+        "Wcxy": seg_sum(weight * cx * cy),
+        "Wcyy": seg_sum(weight * cy * cy),
+    }
+
+
+def _wrap(angle: float) -> float:
+    wrapped = angle - _TAU * math.floor((angle + math.pi) / _TAU)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+def _kernel(
+    a_sum: np.ndarray,
+    b_sum: np.ndarray,
+    dtheta_sum: np.ndarray,
+    w_sum: np.ndarray,
+    wcx: np.ndarray,
+    wcy: np.ndarray,
+    wcxx: np.ndarray,
+    wcxy: np.ndarray,
+    wcyy: np.ndarray,
+    is_meas: np.ndarray,
+    z: np.ndarray,
+    q: np.ndarray,
+    r: np.ndarray,
+    p0: np.ndarray,
+    gate: float,
+    wrap: bool,
+    joseph: bool,
+    out_x: np.ndarray,
+    out_p: np.ndarray,
+    out_z: np.ndarray,
+    out_nu: np.ndarray,
+    out_nis: np.ndarray,
+    status: np.ndarray,
+) -> None:
+    """The sequential part, in scalars: rotate each segment's sums by its start heading,
+    propagate, gate, update. Row 0 is the start (z[0], p0). Compiled by numba when available."""
+    qxx, qyy, qtt = q[0] * q[0], q[1] * q[1], q[2] * q[2]
+    rxx, ryy, rtt = r[0] * r[0], r[1] * r[1], r[2] * r[2]
+    x, y, th = z[0, 0], z[0, 1], z[0, 2]
+    if wrap:
+        th = _wrap(th)
+    pxx, pxy, pxt, pyy, pyt, ptt = p0[0, 0], p0[0, 1], p0[0, 2], p0[1, 1], p0[1, 2], p0[2, 2]
+    out_x[0, 0], out_x[0, 1], out_x[0, 2] = x, y, th
+    out_p[0, 0], out_p[0, 1], out_p[0, 2], out_p[0, 3], out_p[0, 4], out_p[0, 5] = pxx, pxy, pxt, pyy, pyt, ptt
+    out_z[0, 0], out_z[0, 1], out_z[0, 2] = z[0, 0], z[0, 1], z[0, 2]
+    out_nu[0, 0], out_nu[0, 1], out_nu[0, 2] = 0.0, 0.0, 0.0
+    out_nis[0] = 0.0
+    status[0] = 0
+    m = 1
+    for k in range(1, len(is_meas)):
+        s = k - 1
+        c, sn = math.cos(th), math.sin(th)
+        a, b = a_sum[s], b_sum[s]
+        x += c * a - sn * b
+        y += sn * a + c * b
+        th -= dtheta_sum[s]
+        if wrap:
+            th = _wrap(th)
+        # T = R(θs)·(−B, A); Σ wU = R·(W·T_loc − Σ w c); Σ w U Uᵀ = R·M·Rᵀ
+        tlx, tly = -b, a
+        tx, ty = c * tlx - sn * tly, sn * tlx + c * tly
+        w = w_sum[s]
+        wux_l, wuy_l = w * tlx - wcx[s], w * tly - wcy[s]
+        wux, wuy = c * wux_l - sn * wuy_l, sn * wux_l + c * wuy_l
+        mxx = w * tlx * tlx - 2.0 * tlx * wcx[s] + wcxx[s]
+        mxy = w * tlx * tly - tlx * wcy[s] - tly * wcx[s] + wcxy[s]
+        myy = w * tly * tly - 2.0 * tly * wcy[s] + wcyy[s]
+        uxx = c * c * mxx - 2.0 * c * sn * mxy + sn * sn * myy
+        uxy = c * sn * (mxx - myy) + (c * c - sn * sn) * mxy
+        uyy = sn * sn * mxx + 2.0 * c * sn * mxy + c * c * myy
+        # Φ P Φᵀ with Φ = I + T e₃ᵀ, plus the Σ w Q terms (diagonal Q)
+        nxx = pxx + 2.0 * tx * pxt + tx * tx * ptt
+        nxy = pxy + tx * pyt + ty * pxt + tx * ty * ptt
+        nyy = pyy + 2.0 * ty * pyt + ty * ty * ptt
+        nxt = pxt + tx * ptt
+        nyt = pyt + ty * ptt
+        pxx = nxx + w * qxx + qtt * uxx
+        pxy = nxy + qtt * uxy
+        pyy = nyy + w * qyy + qtt * uyy
+        pxt = nxt + qtt * wux
+        pyt = nyt + qtt * wuy
+        ptt = ptt + w * qtt
+        if is_meas[k]:
+            zx, zy, zt = z[m, 0], z[m, 1], z[m, 2]
+            m += 1
+            nu_x, nu_y, nu_t = zx - x, zy - y, zt - th
+            if wrap:
+                nu_t = _wrap(nu_t)
+            # S = P + R and its inverse (symmetric 3×3, by cofactors)
+            sxx, sxy, sxt, syy, syt, stt = pxx + rxx, pxy, pxt, pyy + ryy, pyt, ptt + rtt
+            c00 = syy * stt - syt * syt
+            c01 = sxt * syt - sxy * stt
+            c02 = sxy * syt - sxt * syy
+            c11 = sxx * stt - sxt * sxt
+            c12 = sxy * sxt - sxx * syt
+            c22 = sxx * syy - sxy * sxy
+            det = sxx * c00 + sxy * c01 + sxt * c02
+            i00, i01, i02, i11, i12, i22 = c00 / det, c01 / det, c02 / det, c11 / det, c12 / det, c22 / det
+            si_x = i00 * nu_x + i01 * nu_y + i02 * nu_t
+            si_y = i01 * nu_x + i11 * nu_y + i12 * nu_t
+            si_t = i02 * nu_x + i12 * nu_y + i22 * nu_t
+            nis = nu_x * si_x + nu_y * si_y + nu_t * si_t
+            out_z[k, 0], out_z[k, 1], out_z[k, 2] = zx, zy, zt
+            out_nu[k, 0], out_nu[k, 1], out_nu[k, 2] = nu_x, nu_y, nu_t
+            out_nis[k] = nis
+            if nis > gate:
+                status[k] = 1
+            else:
+                status[k] = 0
+                # K = P S⁻¹
+                k00 = pxx * i00 + pxy * i01 + pxt * i02
+                k01 = pxx * i01 + pxy * i11 + pxt * i12
+                k02 = pxx * i02 + pxy * i12 + pxt * i22
+                k10 = pxy * i00 + pyy * i01 + pyt * i02
+                k11 = pxy * i01 + pyy * i11 + pyt * i12
+                k12 = pxy * i02 + pyy * i12 + pyt * i22
+                k20 = pxt * i00 + pyt * i01 + ptt * i02
+                k21 = pxt * i01 + pyt * i11 + ptt * i12
+                k22 = pxt * i02 + pyt * i12 + ptt * i22
+                x += k00 * nu_x + k01 * nu_y + k02 * nu_t
+                y += k10 * nu_x + k11 * nu_y + k12 * nu_t
+                th += k20 * nu_x + k21 * nu_y + k22 * nu_t
+                if wrap:
+                    th = _wrap(th)
+                if joseph:
+                    # (I − K) P (I − K)ᵀ + K R Kᵀ, with M = I − K
+                    m00, m01, m02 = 1.0 - k00, -k01, -k02
+                    m10, m11, m12 = -k10, 1.0 - k11, -k12
+                    m20, m21, m22 = -k20, -k21, 1.0 - k22
+                    a00 = m00 * pxx + m01 * pxy + m02 * pxt
+                    a01 = m00 * pxy + m01 * pyy + m02 * pyt
+                    a02 = m00 * pxt + m01 * pyt + m02 * ptt
+                    a10 = m10 * pxx + m11 * pxy + m12 * pxt
+                    a11 = m10 * pxy + m11 * pyy + m12 * pyt
+                    a12 = m10 * pxt + m11 * pyt + m12 * ptt
+                    a20 = m20 * pxx + m21 * pxy + m22 * pxt
+                    a21 = m20 * pxy + m21 * pyy + m22 * pyt
+                    a22 = m20 * pxt + m21 * pyt + m22 * ptt
+                    pxx = a00 * m00 + a01 * m01 + a02 * m02 + k00 * k00 * rxx + k01 * k01 * ryy + k02 * k02 * rtt
+                    pxy = a00 * m10 + a01 * m11 + a02 * m12 + k00 * k10 * rxx + k01 * k11 * ryy + k02 * k12 * rtt
+                    pxt = a00 * m20 + a01 * m21 + a02 * m22 + k00 * k20 * rxx + k01 * k21 * ryy + k02 * k22 * rtt
+                    pyy = a10 * m10 + a11 * m11 + a12 * m12 + k10 * k10 * rxx + k11 * k11 * ryy + k12 * k12 * rtt
+                    pyt = a10 * m20 + a11 * m21 + a12 * m22 + k10 * k20 * rxx + k11 * k21 * ryy + k12 * k22 * rtt
+                    ptt = a20 * m20 + a21 * m21 + a22 * m22 + k20 * k20 * rxx + k21 * k21 * ryy + k22 * k22 * rtt
+                else:
+                    nxx = pxx - (k00 * pxx + k01 * pxy + k02 * pxt)
+                    nxy = pxy - (k00 * pxy + k01 * pyy + k02 * pyt)
+                    nxt = pxt - (k00 * pxt + k01 * pyt + k02 * ptt)
+                    nyy = pyy - (k10 * pxy + k11 * pyy + k12 * pyt)
+                    nyt = pyt - (k10 * pxt + k11 * pyt + k12 * ptt)
+                    ntt = ptt - (k20 * pxt + k21 * pyt + k22 * ptt)
+                    pxx, pxy, pxt, pyy, pyt, ptt = nxx, nxy, nxt, nyy, nyt, ntt
+        else:
+            status[k] = 2
+        out_x[k, 0], out_x[k, 1], out_x[k, 2] = x, y, th
+        out_p[k, 0], out_p[k, 1], out_p[k, 2], out_p[k, 3], out_p[k, 4], out_p[k, 5] = pxx, pxy, pxt, pyy, pyt, ptt
+
+
+try:  # numba compiles the loop when it is installed (it is a dependency); plain Python otherwise
+    import numba
+
+    _wrap = numba.njit(cache=True)(_wrap)
+    _kernel = numba.njit(cache=True)(_kernel)
+    COMPILED = True
+except ImportError:  # pragma: no cover - exotic platforms without numba wheels
+    COMPILED = False
+
+
+def run_batch(
+    odometry: Odometry,
+    measurements: Measurements,
+    config: FilterConfig,
+    init: tuple[float, np.ndarray, np.ndarray] | None = None,
+) -> tuple[FilterResult, list[FilterEvent]]:
+    """The ordered filter (see :func:`rollo.filter.ordered.run_ordered`, whose step-by-step
+    reference this equals, ``init`` included)."""
+    odometry = clean_odometry(odometry)
+    measurements, duplicates = clean_measurements(measurements)
+    if init is None:
+        return _run(odometry, measurements, config, None, duplicates)
+    # the start is the first row (as if measured), dropped from the output
+    t0 = float(init[0])
+    after = measurements.t_s > t0
+    seeded = Measurements(np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.xyz[after]]))
+    result, events = _run(odometry, seeded, config, np.asarray(init[2], dtype=np.float64), duplicates)
+    return (
+        FilterResult(
+            result.t_s[1:],
+            result.x[1:],
+            result.P[1:],
+            result.z[1:],
+            result.innovation[1:],
+            result.nis[1:],
+            result.accepted[1:],
+            result.status[1:],
+        ),
+        events,
+    )
+
+
+def _run(
+    odometry: Odometry,
+    measurements: Measurements,
+    config: FilterConfig,
+    p0: np.ndarray | None,
+    duplicates: int,
+) -> tuple[FilterResult, list[FilterEvent]]:
+    events_out: list[FilterEvent] = []
+    if duplicates:
+        events_out.append(FilterEvent(float(measurements.t_s[0]), f"{duplicates} duplicate measurements dropped"))
+    n_meas = len(measurements.t_s)
+    if not n_meas:
+        empty = np.zeros(0)
+        nothing = FilterResult(
+            empty,
+            np.zeros((0, 3)),
+            np.zeros((0, 3, 3)),
+            np.zeros((0, 3)),
+            np.zeros((0, 3)),
+            empty,
+            empty.astype(bool),
+            empty.astype(np.int8),
+        )
+        return nothing, events_out
+    end_s = float(odometry.t_s[-1]) if len(odometry.t_s) else float(measurements.t_s[-1])
+    times, is_meas = _event_times(measurements.t_s, end_s, config)
+    sums = _segment_sums(odometry, times, config.q_mode)
+    n = len(times)
+    out_x = np.empty((n, 3))
+    out_p = np.empty((n, 6))
+    out_z = np.full((n, 3), np.nan)
+    out_nu = np.full((n, 3), np.nan)
+    out_nis = np.full(n, np.nan)
+    status = np.empty(n, dtype=np.int8)
+    start_p = np.diag(np.asarray(config.initial_variance, dtype=np.float64)) if p0 is None else p0
+    _kernel(
+        sums["A"],
+        sums["B"],
+        sums["Dtheta"],
+        sums["W"],
+        sums["Wcx"],
+        sums["Wcy"],
+        sums["Wcxx"],
+        sums["Wcxy"],
+        sums["Wcyy"],
+        is_meas,
+        np.ascontiguousarray(measurements.xyz, dtype=np.float64),
+        np.asarray(config.noise.q, dtype=np.float64),
+        np.asarray(config.noise.r, dtype=np.float64),
+        np.ascontiguousarray(start_p, dtype=np.float64),
+        float(config.gate),
+        config.wrap,
+        config.joseph,
+        out_x,
+        out_p,
+        out_z,
+        out_nu,
+        out_nis,
+        status,
+    )
+    events_out.extend(_events(times, status, out_nis, config))
+    covariance = out_p[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(n, 3, 3)
+    result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, status == STATUS_UPDATE, status)
+    return result, events_out
+
+
+def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: FilterConfig) -> list[FilterEvent]:
+    """What the filter says, from its rows: outages, returns, rejections (in time order)."""
+    events: list[FilterEvent] = []
+    gate = config.gate
+    previous_measured_s = float(times[0])
+    in_outage = False
+    for t, code, value in zip(times.tolist(), status.tolist(), nis.tolist(), strict=True):
+        if code == STATUS_PREDICTION:
+            if not in_outage:
+                in_outage = True
+                events.append(
+                    FilterEvent(
+                        previous_measured_s + config.timeout_s,
+                        f"no measurement for {config.timeout_s:g} s: predicting on odometry alone",
+                    )
+                )
+            continue
+        if in_outage:
+            events.append(FilterEvent(t, f"measurements back after {t - previous_measured_s:.2f} s"))
+            in_outage = False
+        previous_measured_s = t
+        if code == STATUS_REJECTED:
+            events.append(FilterEvent(t, f"measurement rejected: NIS {value:.1f} > {gate:.2f}"))
+    return events

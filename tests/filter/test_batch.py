@@ -1,0 +1,52 @@
+"""The fast batch filter equals the step-by-step reference, and FilterPy on the same model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rollo.filter.batch import run_batch
+from rollo.filter.model import Noise
+from rollo.filter.ordered import FilterConfig, run_ordered
+from rollo.protocol import Mode, encode
+from tests.filter.test_ordered import mocap, simulate
+
+CONFIGS = [
+    FilterConfig(noise=Noise.uniform(0.05, 0.01)),
+    FilterConfig(noise=Noise((0.05, 0.04, 0.02), (0.01, 0.02, 0.005)), q_mode="time", joseph=False),
+    FilterConfig(noise=Noise.uniform(0.05, 0.01), wrap=False, gate_probability=None, timeout_s=0.2),
+]
+
+
+@pytest.mark.parametrize("config", CONFIGS)
+def test_batch_equals_the_reference(config: FilterConfig) -> None:
+    commands = [
+        (encode(Mode.FORWARD, 25, 25), 5.0),
+        (encode(Mode.ROTATE_LEFT, 6, 6), 4.0),
+        (encode(Mode.FORWARD, 12, 19), 5.0),
+        (encode(Mode.STOP, 6, 6), 1.0),
+    ]
+    odometry, truth = simulate(commands, seed=7, theta0=2.9)
+    keep = (truth.mocap_t_s < 4.0) | (truth.mocap_t_s >= 6.5)
+    stream = mocap(truth, keep)
+    stream.xyz[700, 0] += 1.0  # an outlier for the gate
+    reference, ref_events = run_ordered(odometry, stream, config)
+    fast, events = run_batch(odometry, stream, config)
+    assert np.array_equal(fast.t_s, reference.t_s)
+    assert np.array_equal(fast.status, reference.status)
+    assert np.abs(fast.x - reference.x).max() < 1e-12
+    assert np.abs(fast.P - reference.P).max() < 1e-12
+    assert [e.text for e in events] == [e.text for e in ref_events]
+    init = (3.0, reference.x[50] + 0.01, np.diag([0.01, 0.02, 0.03]))
+    ref_init, _ = run_ordered(odometry, stream, config, init)
+    fast_init, _ = run_batch(odometry, stream, config, init)
+    assert np.abs(fast_init.x - ref_init.x).max() < 1e-12
+
+
+def test_batch_agrees_with_filterpy() -> None:
+    pytest.importorskip("filterpy")
+    from benchmarks.filter_speed import CONFIG, filterpy_loop, inputs
+
+    odometry, meas = inputs(4000)
+    fast, _ = run_batch(odometry, meas, CONFIG)
+    assert np.abs(fast.x - filterpy_loop(odometry, meas)).max() < 1e-9
