@@ -21,15 +21,16 @@ from rollo.clock import WallClock, wait_readable
 from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
 from rollo.errors import EndpointError, Interrupted, RolloError, UnsafeTargetError
+from rollo.filter.live import LiveLocalizer
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, is_loopback, parse_endpoint, resolve
 from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import ROBOT_PORT
-from rollo.runner import ViewerOptions
+from rollo.runner import LIVE_FILTER, ViewerOptions, finish_localizer, localize
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
-from rollo.sim.robot import SimConfig, SimulatedRollo
+from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
 from rollo.sim.server import DatagramServer, SimHarness
 from rollo.terminal import ESCAPE_WAIT_S, KeyReader
 
@@ -61,19 +62,30 @@ class Target:
     def __init__(self, robot: str | None, sim: SimConfig, clock: WallClock, recorder: Recorder) -> None:
         self.server: DatagramServer | None = None
         self.harness: SimHarness | None = None
+        # the live filter runs where there is mocap: the simulator's, for now
+        self.localizer: LiveLocalizer | None = None
         if robot is None:
             self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
             self.link = UdpLink(self.server.endpoint)
-            self.harness = SimHarness(SimulatedRollo(sim, clock.now_s()), self.server, on_samples=recorder.sim_samples)
+            self.localizer = LiveLocalizer(LIVE_FILTER)
+            localizer = self.localizer
+
+            def on_samples(samples: SimSamples) -> None:
+                recorder.sim_samples(samples)
+                localize(localizer, recorder, samples)
+
+            self.harness = SimHarness(SimulatedRollo(sim, clock.now_s()), self.server, on_samples=on_samples)
             self.harness.start(clock)
             self.description = f"simulator (wall clock, {self.server.endpoint})"
         else:
             self.link = UdpLink(parse_endpoint(robot, ROBOT_PORT), explicit_robot=True)
             self.description = f"robot {self.link.endpoint}"
 
-    def close(self, clock: WallClock) -> None:
+    def close(self, clock: WallClock, recorder: Recorder) -> None:
         if self.harness is not None:
             self.harness.stop(clock)
+        if self.localizer is not None:
+            finish_localizer(self.localizer, recorder)
         self.link.close()
         if self.server is not None:
             self.server.close()
@@ -116,7 +128,11 @@ class InProcessDriver:
                 self.sent += 1
                 self.recorder.datagram(self.clock.now_s(), datagram, with_wheel_speeds=False)
         if step.wheel_speeds is not None:
-            self.recorder.wheel_speeds(self.clock.now_s(), step.wheel_speeds)
+            now = self.clock.now_s()
+            self.recorder.wheel_speeds(now, step.wheel_speeds)
+            if self.target.localizer is not None:
+                speeds = step.wheel_speeds
+                self.target.localizer.odometry_sample(now, speeds.left_rad_s, speeds.right_rad_s)
         for event in step.events:
             self.report(event.text)
             self.recorder.emergency(event.t_s, event.kind is not EventKind.RESUMED, event.text)
@@ -336,7 +352,7 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
                     with contextlib.suppress(Exception):
                         recorder.event(clock.now_s(), f"teleop end ({reason}): stop sent", "WARN")
                     if target is not None:
-                        target.close(clock)
+                        target.close(clock, recorder)
                     recorder.close()
     return reason
 
@@ -455,7 +471,7 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
                 finally:
                     with contextlib.suppress(Exception):
                         recorder.event(clock.now_s(), f"drive end ({reason})", "WARN")
-                    target.close(clock)
+                    target.close(clock, recorder)
                     recorder.close()
                     server.close()
                     report(f"drive end ({reason}): {driver.sent} datagrams sent; recording {output}")

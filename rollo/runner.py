@@ -12,9 +12,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from rollo.blueprints import blueprint_for
 from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
+from rollo.filter.live import LiveLocalizer
+from rollo.filter.ordered import FilterConfig
+from rollo.filter.seed import Odometry, dead_reckoning_held
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
@@ -23,6 +28,7 @@ from rollo.robot import (
     ROBOT_PORT,
     ROTATE_LEFT_YAW_RATE_RAD_S,
     ROTATE_RIGHT_YAW_RATE_RAD_S,
+    datagram_wheel_speeds,
 )
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
@@ -125,12 +131,14 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
         connect_url=settings.viewer.connect_url,
     )
     truth = _Truth()
+    localizer = LiveLocalizer(LIVE_FILTER) if server is not None else None
     if server is not None:
         robot = SimulatedRollo(settings.sim, clock.now_s())
 
         def on_samples(samples: SimSamples) -> None:
             truth.add(samples)
             recorder.sim_samples(samples)
+            localize(localizer, recorder, samples)
 
         harness = SimHarness(robot, server, on_samples=on_samples)
         if isinstance(clock, VirtualClock):
@@ -143,7 +151,11 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     def send(datagram: bytes) -> None:
         with guard.critical():
             link.send(datagram)
-            recorder.datagram(clock.now_s(), datagram)
+            now = clock.now_s()
+            recorder.datagram(now, datagram)
+        if localizer is not None:
+            speeds = datagram_wheel_speeds(datagram)
+            localizer.odometry_sample(now, speeds.left_rad_s, speeds.right_rad_s)
 
     def on_step(step: Step, t_s: float) -> None:
         recorder.event(t_s, f"{step.label} ({hex_string(step.datagram)} ×{step.repeats}, {step.duration_s:g} s)")
@@ -170,7 +182,9 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
             interrupted = exc.signal_name
         finally:
             with guard.shield():
-                summary = _finish_square(completed, interrupted, link, recorder, clock, harness, truth, timings, server)
+                summary = _finish_square(
+                    completed, interrupted, link, recorder, clock, harness, truth, timings, server, localizer
+                )
     return SquareOutcome(output, recorder.datagrams, tuple(timings), summary, interrupted, target)
 
 
@@ -184,6 +198,7 @@ def _finish_square(
     truth: _Truth,
     timings: list[StepTiming],
     server: DatagramServer | None,
+    localizer: LiveLocalizer | None = None,
 ) -> UmbmarkSummary | None:
     """Stop the robot if the plan did not, settle the simulator, summarise, close everything."""
     summary = None
@@ -197,6 +212,8 @@ def _finish_square(
                 harness.settle(clock.now_s() + SETTLE_S)
             else:
                 harness.stop(clock)
+        if localizer is not None:
+            finish_localizer(localizer, recorder)
         if truth.parts and timings:
             merged = truth.merged()
             summary = umbmark(timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, "simulator")
@@ -209,6 +226,36 @@ def _finish_square(
         if server is not None:
             server.close()
     return summary
+
+
+#: The live filter of simulated runs: the original's noise (q = r = 0.1), rollo's fixes.
+LIVE_FILTER = FilterConfig()
+
+
+def localize(localizer: LiveLocalizer | None, recorder: Recorder, samples: SimSamples) -> None:
+    """Feed simulator mocap to the live filter and record the rows it produces."""
+    if localizer is None or not len(samples.mocap_t_s):
+        return
+    xyz = np.column_stack([samples.mocap_x_m, samples.mocap_y_m, samples.mocap_theta_rad])
+    rows = localizer.mocap_samples(samples.mocap_t_s, xyz, samples.mocap_valid)
+    if rows is not None and len(rows):
+        recorder.filter_rows(rows)
+    predicted = localizer.advance(float(samples.mocap_t_s[-1]))
+    if predicted is not None and len(predicted):
+        recorder.filter_rows(predicted)
+
+
+def finish_localizer(localizer: LiveLocalizer, recorder: Recorder) -> None:
+    """At the end of a run: the dead-reckoning pose from the filter's start, and the events."""
+    times, x, _ = localizer.filter.estimates()
+    if len(times):
+        odometry = Odometry(
+            localizer.odometry.t_s.copy(), localizer.odometry.left_rad_s.copy(), localizer.odometry.right_rad_s.copy()
+        )
+        held = Odometry(odometry.t_s, odometry.left_rad_s, odometry.right_rad_s)
+        recorder.dead_reckoning(*dead_reckoning_held(held, x[0], float(times[0])))
+    for event in localizer.filter.events:
+        recorder.event(event.t_s, f"filter: {event.text}", "WARN")
 
 
 def _send_then_record(link: UdpLink, recorder: Recorder, clock: Clock, datagram: bytes) -> None:

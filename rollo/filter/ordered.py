@@ -241,20 +241,25 @@ class OrderedFilter:
     """Measurements as they arrive (odometry given up front). A measurement older than the last
     one used is inserted by re-filtering from the snapshot before it, within ``history_s``."""
 
-    def __init__(self, odometry: Odometry, config: FilterConfig, history_s: float = DEFAULT_HISTORY_S) -> None:
-        self.core = _Core(clean_odometry(odometry), config)
+    def __init__(
+        self, odometry: Odometry, config: FilterConfig, history_s: float = DEFAULT_HISTORY_S, *, live: bool = False
+    ) -> None:
+        # live: the odometry object grows while the filter runs (rollo.filter.live.GrowingOdometry)
+        self.core = _Core(odometry if live else clean_odometry(odometry), config)
         self.config = config
         self.history_s = history_s
         self._state: _State | None = None
         self._history: list[tuple[float, np.ndarray, _State]] = []  # (t, z, state before it)
         self.dropped_late = 0
         self.events: list[FilterEvent] = []
-        self._rows: dict[float, tuple[np.ndarray, np.ndarray, int]] = {}
+        self._rows: dict[float, tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray, float]] = {}
+        self._touched: list[float] = []
 
     def add(self, t_s: float, z: np.ndarray) -> None:
         if self._state is None:
             self._state = _initial_state(self.config, t_s, z)
-            self._rows[t_s] = (self._state.x.copy(), self._state.P.copy(), STATUS_UPDATE)
+            self._rows[t_s] = (self._state.x.copy(), self._state.P.copy(), STATUS_UPDATE, z.copy(), np.zeros(3), 0.0)
+            self._touched.append(t_s)
             self._history.append((t_s, z, _copy(self._state)))
             return
         if t_s >= self._state.t:
@@ -283,12 +288,48 @@ class OrderedFilter:
         before = _copy(self._state)
         rows = _Rows()
         self.core.measure(self._state, t_s, z, rows, self.events)
-        for t, x, P, status in zip(rows.t, rows.x, rows.P, rows.status, strict=True):
-            self._rows[t] = (x, P, status)
+        self._store(rows)
         self._history.append((t_s, z, before))
         horizon = t_s - self.history_s
         while len(self._history) > 1 and self._history[0][0] < horizon:
             self._history.pop(0)
+
+    def _store(self, rows: _Rows) -> None:
+        for t, x, P, z, nu, nis, status in zip(
+            rows.t, rows.x, rows.P, rows.z, rows.nu, rows.nis, rows.status, strict=True
+        ):
+            self._rows[t] = (x, P, status, z, nu, nis)
+            self._touched.append(t)
+
+    def add_live(self, t_s: float, z: np.ndarray) -> list[float]:
+        """:meth:`add`, returning the stamps of the rows it added or revised."""
+        self._touched = []
+        self.add(t_s, z)
+        return self._touched
+
+    def predict_until(self, t_s: float) -> list[float]:
+        """Prediction rows up to ``t_s`` when the measurements have been silent past the timeout."""
+        if self._state is None:
+            return []
+        rows = _Rows()
+        self.core.outage_rows(self._state, t_s, rows, self.events)
+        fresh = _Rows()
+        for t, x, P, z, nu, nis, status in zip(
+            rows.t, rows.x, rows.P, rows.z, rows.nu, rows.nis, rows.status, strict=True
+        ):
+            if t not in self._rows:
+                fresh.add(t, x, P, z, nu, nis, status)
+        self._touched = []
+        self._store(fresh)
+        return self._touched
+
+    def rows_at(self, stamps: list[float]) -> FilterResult:
+        """The rows at these stamps, as a FilterResult."""
+        rows = _Rows()
+        for t in stamps:
+            x, P, status, z, nu, nis = self._rows[t]
+            rows.add(t, x, P, z, nu, nis, status)
+        return rows.result()
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t, x, status) of every row so far, by stamp."""

@@ -135,3 +135,22 @@ def dead_reckoning(odometry: Odometry, x0: np.ndarray, t0_s: float) -> tuple[np.
     x = x0[0] + np.cumsum(ds * np.cos(heading))
     y = x0[1] + np.cumsum(ds * np.sin(heading))
     return t, np.column_stack([x, y, theta])
+
+
+def dead_reckoning_held(odometry: Odometry, x0: np.ndarray, t0_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Dead reckoning with wheel speeds held from their stamp to the next (live odometry), from
+    (t0, x0), at the odometry stamps after t0 and at the last stamp."""
+    t = odometry.t_s
+    if not len(t) or t[-1] <= t0_s:
+        return np.zeros(0), np.zeros((0, 3))
+    k0 = max(int(np.searchsorted(t, t0_s, side="right")) - 1, 0)
+    stamps = np.concatenate([[t0_s], t[k0 + 1 :]])
+    speeds_left = odometry.left_rad_s[k0:]
+    speeds_right = odometry.right_rad_s[k0:]
+    dt = np.diff(stamps)
+    ds, dtheta = control(dt, speeds_left[: len(dt)], speeds_right[: len(dt)])
+    theta = x0[2] - np.cumsum(dtheta)
+    heading = theta + dtheta / 2.0
+    x = x0[0] + np.cumsum(ds * np.cos(heading))
+    y = x0[1] + np.cumsum(ds * np.sin(heading))
+    return stamps[1:], np.column_stack([x, y, theta])

@@ -43,8 +43,11 @@ def log_filter(
     dead_reckoning: tuple[np.ndarray, np.ndarray] | None = None,
     logged: tuple[np.ndarray, np.ndarray] | None = None,
     k_sigma: float = DEFAULT_K_SIGMA,
+    *,
+    trails: bool = True,
 ) -> None:
-    """Estimate, ellipse, measurements, state bands, innovations, NIS (and the logged estimate)."""
+    """Estimate, ellipse, measurements, state bands, innovations, NIS (and the logged estimate).
+    ``trails=False`` leaves out the static whole-run trails (a live run logs them at its end)."""
     if len(result):
         t, x = result.t_s, result.x
         rec.send_columns(
@@ -64,7 +67,8 @@ def log_filter(
             indexes=_times(t[drawn]),
             columns=rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(drawn), dtype=np.int64)),
         )
-        rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])]), static=True)
+        if trails:
+            rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])]), static=True)
         used = result.status == 0
         measured = result.status != 2
         if used.any():

@@ -56,8 +56,8 @@ STATE = "plots/state"
 INNOVATION = "plots/innovation"
 NIS = "plots/nis"
 NIS_VALUE = "plots/nis/nis"
-NIS_LOWER = "plots/nis/lower_2.5%"
-NIS_UPPER = "plots/nis/upper_97.5%"
+NIS_LOWER = "plots/nis/chi2_lower_2.5pct"
+NIS_UPPER = "plots/nis/chi2_upper_97.5pct"
 REJECTED_NIS = "plots/nis/rejected"
 STATE_AXES = ("x_m", "y_m", "theta_rad")
 
@@ -80,6 +80,7 @@ SQUARE, SIM, TELEOP, DRIVE, REPLAY = "square", "sim", "teleop", "drive", "replay
 _ALL = (SQUARE, SIM, TELEOP, DRIVE)
 _SIMULATED = _ALL  # truth and mocap: whenever the simulator runs
 _LIVE = (TELEOP, DRIVE)
+_FILTERED = (SQUARE, TELEOP, DRIVE, REPLAY)  # live runs: when the simulator gives mocap
 
 #: (path, archetype or fields, what it holds, kinds of recording that hold it) for the README,
 #: the checks and the tests. Truth and mocap appear only when the simulator runs.
@@ -89,25 +90,25 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (TRUTH_WHOLE_RUN, "LineStrips3D, static", "the whole true trajectory in grey, visible at any time", _SIMULATED),
     (MOCAP_POSE, "Points3D", "mocap samples (tracked ones)", _SIMULATED),
     (MOCAP_TRAIL, "LineStrips3D", "mocap trail so far", _SIMULATED),
-    (ESTIMATE_POSE, "Arrows3D", "filter estimate with heading arrow, one row per update", (REPLAY,)),
-    (ESTIMATE_ELLIPSE, "LineStrips3D", "k-sigma position covariance ellipse (default k = 2) per update", (REPLAY,)),
-    (ESTIMATE_TRAIL, "LineStrips3D, static", "the whole estimated trajectory", (REPLAY,)),
-    (DEAD_RECKONING_POSE, "Points3D", "dead-reckoning pose (same control, no correction)", (REPLAY,)),
-    (DEAD_RECKONING_TRAIL, "LineStrips3D, static", "the whole dead-reckoning trajectory", (REPLAY,)),
-    (MEASUREMENT, "Points3D", "measurement used at each update (interpolated as the policy says)", (REPLAY,)),
-    (MEASUREMENT_REJECTED, "Points3D, red", "measurements the χ² gate rejected (ordered timing)", ()),
-    (REJECTED_NIS, "Scalars", "NIS of each rejected measurement", ()),
+    (ESTIMATE_POSE, "Arrows3D", "filter estimate with heading arrow, one row per update", _FILTERED),
+    (ESTIMATE_ELLIPSE, "LineStrips3D", "k-sigma position covariance ellipse (default k = 2) per update", _FILTERED),
+    (ESTIMATE_TRAIL, "LineStrips3D, static", "the whole estimated trajectory", _FILTERED),
+    (DEAD_RECKONING_POSE, "Points3D", "dead-reckoning pose (same control, no correction)", _FILTERED),
+    (DEAD_RECKONING_TRAIL, "LineStrips3D, static", "the whole dead-reckoning trajectory", _FILTERED),
+    (MEASUREMENT, "Points3D", "measurement used at each update (interpolated as the policy says)", _FILTERED),
+    (MEASUREMENT_REJECTED, "Points3D, red", "measurements the χ² gate rejected (ordered timing), when any", ()),
+    (REJECTED_NIS, "Scalars", "NIS of each rejected measurement, when any", ()),
     (LOGGED_POSE, "Points3D", "the original's logged estimate (rollo-ekf-run input)", (REPLAY,)),
     (LOGGED_TRAIL, "LineStrips3D, static", "the original's logged estimate, whole run", (REPLAY,)),
     (
         "plots/state/<x_m|y_m|theta_rad>/<estimate|plus_2sigma|minus_2sigma|logged>",
         "Scalars",
-        "each state with its ±2σ band (and the logged estimate)",
-        (REPLAY,),
+        "each state with its ±2σ band (and, replaying an EKF run, the logged estimate)",
+        _FILTERED,
     ),
-    ("plots/innovation/<x_m|y_m|theta_rad>", "Scalars", "innovation z − x̂⁻ per update", (REPLAY,)),
-    (NIS_VALUE, "Scalars", "normalised innovation squared, 3 DOF", (REPLAY,)),
-    (f"{NIS_LOWER}, {NIS_UPPER}", "Scalars", "χ²(3) 2.5 % and 97.5 % bounds", (REPLAY,)),
+    ("plots/innovation/<x_m|y_m|theta_rad>", "Scalars", "innovation z − x̂⁻ per update", _FILTERED),
+    (NIS_VALUE, "Scalars", "normalised innovation squared, 3 DOF", _FILTERED),
+    (f"{NIS_LOWER}, {NIS_UPPER}", "Scalars", "χ²(3) 2.5 % and 97.5 % bounds", _FILTERED),
     (DATAGRAM, "AnyValues hex, mode, left_pct, right_pct", "one row per datagram sent (received, for sim)", _ALL),
     (COMMAND, "AnyValues linear, angular, source", "every velocity command the driver took", _LIVE),
     (KEY, "TextLog + AnyValues key, speed, turn", "every key and the speed/turn it gave", (TELEOP,)),

@@ -18,8 +18,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from rollo.errors import RecordingError
+from rollo.filter.seed import FilterResult
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
+from rollo.record.filter_log import log_filter
 from rollo.robot import WheelSpeeds, datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
 from rollo.square import UmbmarkSummary, format_summary
@@ -81,6 +83,18 @@ def _xyz(x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
     return np.column_stack([x_m, y_m, np.zeros_like(x_m)])
 
 
+_FILTER_FIELDS = ("t_s", "x", "P", "z", "innovation", "nis", "accepted", "status")
+_EMPTY_RESULT = FilterResult(
+    np.zeros(0),
+    np.zeros((0, 3)),
+    np.zeros((0, 3, 3)),
+    np.zeros((0, 3)),
+    np.zeros((0, 3)),
+    np.zeros(0),
+    np.zeros(0, dtype=bool),
+    np.zeros(0, dtype=np.int8),
+)
+
 _STEP_SERIES = (
     paths.COMMAND_LEFT_PCT,
     paths.COMMAND_RIGHT_PCT,
@@ -138,6 +152,9 @@ class Recorder:
         self.datagrams = 0
         self._lock = threading.Lock()
         self._buffer: list[SimSamples] = []
+        self._filter_buffer: list[FilterResult] = []
+        self._estimate_trail: list[np.ndarray] = []
+        self._dead_reckoning: tuple[np.ndarray, np.ndarray] | None = None
         self._truth_trail = _Trail()
         self._mocap_trail = _Trail()
         self._closed = False
@@ -310,6 +327,27 @@ class Recorder:
             self._rec.set_time(paths.TIMELINE, timestamp=snapshot_t)
             self._rec.log(entity, rr.LineStrips3D([points]))
 
+    # --- live filter ----------------------------------------------------------------------
+
+    def filter_rows(self, rows: FilterResult) -> None:
+        """Rows of the live filter, buffered and sent in columns."""
+        with self._lock:
+            self._filter_buffer.append(rows)
+            if rows.t_s[-1] - self._filter_buffer[0].t_s[0] >= FLUSH_SPAN_S:
+                self._flush_filter_locked()
+
+    def _flush_filter_locked(self) -> None:
+        if not self._filter_buffer:
+            return
+        parts, self._filter_buffer = self._filter_buffer, []
+        chunk = FilterResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FILTER_FIELDS))
+        log_filter(self._rec, chunk, trails=False)
+        self._estimate_trail.append(chunk.x[:, :2])
+
+    def dead_reckoning(self, t_s: np.ndarray, poses: np.ndarray) -> None:
+        with self._lock:
+            self._dead_reckoning = (t_s, poses)
+
     # --- end ------------------------------------------------------------------------------
 
     def flush(self) -> None:
@@ -322,6 +360,13 @@ class Recorder:
             if self._closed:
                 return
             self._flush_locked()
+            self._flush_filter_locked()
+            if self._estimate_trail:
+                trail = np.concatenate(self._estimate_trail)
+                xyz = np.column_stack([trail, np.zeros(len(trail))])
+                self._rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([xyz], colors=[(80, 200, 255)]), static=True)
+            if self._dead_reckoning is not None and len(self._dead_reckoning[0]):
+                log_filter(self._rec, _EMPTY_RESULT, self._dead_reckoning, trails=False)
             whole = self._truth_trail.points()
             if len(whole) > 1:
                 self._rec.log(

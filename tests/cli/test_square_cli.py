@@ -9,6 +9,7 @@ import signal
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rollo.record import paths
@@ -123,6 +124,14 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     directions = recording.column(paths.SUMMARY_SQUARES, "direction")[0]
     assert directions == ["cw", "ccw"]
     assert path.with_suffix(".rbl").stat().st_size > 0
+    # the live filter: an estimate at every 25 Hz measurement, tracking the truth
+    t_est = recording.times_s(paths.ESTIMATE_POSE)
+    assert len(t_est) == pytest.approx(260.5 * 25, abs=5)
+    est = recording.vectors(paths.ESTIMATE_POSE, "origins")
+    t_true, true = recording.times_s(paths.TRUTH_POSE), recording.vectors(paths.TRUTH_POSE, "origins")
+    error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
+    assert error.mean() < 0.002
+    assert recording.rows(paths.DEAD_RECKONING_POSE) > 0
 
 
 def test_same_seed_same_run(tmp_path: Path) -> None:

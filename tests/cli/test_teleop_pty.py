@@ -229,3 +229,25 @@ def test_deadman_ramps_to_stop(receiver: Receiver, tmp_path: Path) -> None:
     assert changes[5][1] == "7B 50 10"
     assert 0.3 <= changes[3][0] <= 0.45
     assert changes[5][0] - changes[3][0] == pytest.approx(0.2, abs=0.03)
+
+
+def test_teleop_on_the_simulator_records_truth_and_the_live_filter(tmp_path: Path) -> None:
+    output = tmp_path / "sim-teleop.rrd"
+    teleop = PtyTeleop(["-o", str(output), "--wheel-noise", "0"])
+    try:
+        deadline = time.monotonic() + 30.0
+        while b"rollo teleop" not in teleop.output and time.monotonic() < deadline:
+            time.sleep(0.05)
+        teleop.type("www")
+        time.sleep(2.0)
+        teleop.type("\x03")
+        teleop.process.wait(timeout=20)
+    finally:
+        teleop.close()
+    assert teleop.process.returncode == 0
+    recording = read_recording(output)
+    assert recording.rows(paths.TRUTH_POSE) > 120 * 1.5
+    estimates = recording.rows(paths.ESTIMATE_POSE)
+    assert estimates > 25 * 1.5
+    moved = recording.vectors(paths.ESTIMATE_POSE, "origins")[:, 0]
+    assert moved[-1] - moved[0] > 0.1  # 2 s at 19 %: about a quarter metre

@@ -1,0 +1,147 @@
+"""The filter on live streams: wheel speeds and mocap samples as they come, rows out as they happen.
+
+:class:`GrowingOdometry` is an append-only odometry log the ordered filter reads in place.
+:class:`LivePreprocessor` is the preprocessor of :mod:`rollo.mocap.preprocess` one sample at a
+time (same output: at each tick the latest valid sample, published when a later sample shows the
+tick has passed). :class:`LiveLocalizer` ties them to an :class:`OrderedFilter` and is
+thread-safe: the real-time simulator feeds mocap from its own thread.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+
+import numpy as np
+
+from rollo.filter.model import wrap_angle
+from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig, OrderedFilter
+from rollo.filter.seed import FilterResult, Odometry
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE
+
+_TICK_SLACK_S = 1e-6
+
+
+class GrowingOdometry:
+    """Wheel speeds appended in time order; ``t_s`` etc. are views of what is filled."""
+
+    def __init__(self, capacity: int = 1024) -> None:
+        self._data = np.empty((3, capacity))
+        self._n = 0
+
+    def append(self, t_s: float, left_rad_s: float, right_rad_s: float) -> None:
+        if self._n and t_s < self._data[0, self._n - 1]:
+            return  # out of order odometry is dropped; the driver's clock does not step back
+        if self._n and t_s == self._data[0, self._n - 1]:
+            self._n -= 1  # the same stamp again: the last one counts
+        if self._n == self._data.shape[1]:
+            grown = np.empty((3, 2 * self._n))
+            grown[:, : self._n] = self._data[:, : self._n]
+            self._data = grown
+        self._data[:, self._n] = (t_s, left_rad_s, right_rad_s)
+        self._n += 1
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return self._data[0, : self._n]
+
+    @property
+    def left_rad_s(self) -> np.ndarray:
+        return self._data[1, : self._n]
+
+    @property
+    def right_rad_s(self) -> np.ndarray:
+        return self._data[2, : self._n]
+
+
+class LivePreprocessor:
+    """Mocap samples one by one → measurements at ``rate_hz`` (latest or mean of ``samplesize``)."""
+
+    def __init__(
+        self,
+        rate_hz: float = DEFAULT_RATE_HZ,
+        mode: str = "latest",
+        samplesize: int = DEFAULT_SAMPLESIZE,
+        yaw_offset_rad: float = 0.0,
+    ) -> None:
+        self.period_s = 1.0 / rate_hz
+        self.mode = mode
+        self.yaw_offset_rad = yaw_offset_rad
+        self._window: deque[tuple[float, float, float, float]] = deque(maxlen=samplesize)
+        self._first_s: float | None = None
+        self._tick = 0  # index of the next tick to publish
+        self._published_sample = -1
+        self._count = 0
+
+    def _tick_s(self, k: int) -> float:
+        assert self._first_s is not None
+        return self._first_s + k * self.period_s
+
+    def _emit(self) -> tuple[float, np.ndarray]:
+        if self.mode == "latest":
+            t, x, y, th = self._window[-1]
+        else:
+            t = sum(s[0] for s in self._window) / len(self._window)
+            x = sum(s[1] for s in self._window) / len(self._window)
+            y = sum(s[2] for s in self._window) / len(self._window)
+            th = math.atan2(sum(math.sin(s[3]) for s in self._window), sum(math.cos(s[3]) for s in self._window))
+        return t, np.array([x, y, float(wrap_angle(th + self.yaw_offset_rad))])
+
+    def add(self, t_s: float, xyz: np.ndarray, valid: bool = True) -> list[tuple[float, np.ndarray]]:
+        """Measurements that fall due with this sample (usually none or one)."""
+        if not valid or not np.all(np.isfinite(xyz)):
+            return []
+        out: list[tuple[float, np.ndarray]] = []
+        if self._first_s is None:
+            self._first_s = t_s
+        # ticks passed before this sample: the latest sample then was the previous one
+        while self._window and self._tick_s(self._tick) < t_s - _TICK_SLACK_S:
+            if self._published_sample != self._count - 1:
+                out.append(self._emit())
+                self._published_sample = self._count - 1
+            self._tick += 1
+        self._window.append((t_s, float(xyz[0]), float(xyz[1]), float(xyz[2])))
+        self._count += 1
+        if abs(self._tick_s(self._tick) - t_s) <= _TICK_SLACK_S:  # a sample right on its tick
+            out.append(self._emit())
+            self._published_sample = self._count - 1
+            self._tick += 1
+        return out
+
+
+class LiveLocalizer:
+    """The live filter of a run: odometry and mocap in, new rows out (thread-safe)."""
+
+    def __init__(self, config: FilterConfig, preprocessor: LivePreprocessor | None = None) -> None:
+        self.odometry = GrowingOdometry()
+        self.filter = OrderedFilter(self.odometry, config, live=True)  # type: ignore[arg-type]
+        self.preprocessor = preprocessor or LivePreprocessor()
+        self._lock = threading.Lock()
+        self._emitted: set[float] = set()
+
+    def odometry_sample(self, t_s: float, left_rad_s: float, right_rad_s: float) -> None:
+        with self._lock:
+            self.odometry.append(t_s, left_rad_s, right_rad_s)
+
+    def mocap_samples(self, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> FilterResult | None:
+        """Feed mocap samples; returns the filter rows they produced (or revised), if any."""
+        with self._lock:
+            touched: list[float] = []
+            for t, pose, ok in zip(t_s.tolist(), xyz, valid.tolist(), strict=True):
+                for stamp, z in self.preprocessor.add(t, pose, ok):
+                    touched.extend(self.filter.add_live(stamp, z))
+            return self.filter.rows_at(sorted(set(touched))) if touched else None
+
+    def advance(self, t_s: float) -> FilterResult | None:
+        """Let time pass: prediction rows when mocap has been silent for longer than the timeout."""
+        with self._lock:
+            rows = self.filter.predict_until(t_s)
+            return self.filter.rows_at(rows) if rows else None
+
+
+def is_prediction(result: FilterResult) -> np.ndarray:
+    return np.asarray(result.status == STATUS_PREDICTION)
+
+
+__all__ = ["GrowingOdometry", "LiveLocalizer", "LivePreprocessor", "Odometry", "is_prediction"]

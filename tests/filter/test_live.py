@@ -1,0 +1,49 @@
+"""The live filter equals the offline one on the same streams."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rollo.filter.live import LiveLocalizer, LivePreprocessor
+from rollo.filter.model import Noise
+from rollo.filter.ordered import FilterConfig, run_ordered
+from rollo.filter.seed import Measurements
+from rollo.mocap.preprocess import preprocess
+from rollo.protocol import Mode, encode
+from tests.filter.test_ordered import simulate
+
+
+def test_live_preprocessor_matches_the_batch_one() -> None:
+    rng = np.random.default_rng(3)
+    t = np.sort(10.0 + rng.uniform(0, 3, 400))
+    xyz = rng.normal(size=(400, 3))
+    valid = rng.random(400) > 0.1
+    for mode in ("latest", "mean"):
+        batch = preprocess(t, xyz, valid, mode=mode)
+        live = LivePreprocessor(mode=mode)
+        out = [m for k in range(400) for m in live.add(float(t[k]), xyz[k], bool(valid[k]))]
+        n = len(out)
+        assert n >= len(batch.t_s) - 1  # the last tick waits for a later sample
+        assert np.allclose([m[0] for m in out], batch.t_s[:n])
+        assert np.allclose(np.array([m[1] for m in out]), batch.xyz[:n])
+
+
+def test_live_localizer_equals_offline() -> None:
+    odometry, truth = simulate([(encode(Mode.FORWARD, 19, 19), 3.0), (encode(Mode.ROTATE_LEFT, 6, 6), 2.0)], seed=4)
+    config = FilterConfig(noise=Noise.uniform(0.05, 0.01))
+    live = LiveLocalizer(config)
+    for t, left, right in zip(odometry.t_s, odometry.left_rad_s, odometry.right_rad_s, strict=True):
+        live.odometry_sample(float(t), float(left), float(right))
+    xyz = np.column_stack([truth.mocap_x_m, truth.mocap_y_m, truth.mocap_theta_rad])
+    rows = []
+    for start in range(0, len(truth.mocap_t_s), 37):  # in chunks, as the simulator hands them over
+        chunk = slice(start, start + 37)
+        result = live.mocap_samples(truth.mocap_t_s[chunk], xyz[chunk], truth.mocap_valid[chunk])
+        if result is not None:
+            rows.append(result)
+    t_live = np.concatenate([r.t_s for r in rows])
+    x_live = np.concatenate([r.x for r in rows])
+    measured = preprocess(truth.mocap_t_s, xyz, truth.mocap_valid)
+    offline, _ = run_ordered(odometry, Measurements(measured.t_s[: len(t_live)], measured.xyz[: len(t_live)]), config)
+    assert np.array_equal(t_live, offline.t_s)
+    assert np.abs(x_live - offline.x).max() < 1e-12
