@@ -96,3 +96,23 @@ class UdpLink:
 
     def __exit__(self, *_: object) -> None:
         self.close()
+
+
+def bind_udp(endpoint: Endpoint, *, loopback_only: bool = False) -> socket.socket:
+    """A non-blocking UDP socket bound to ``endpoint`` (a clear error when it cannot be)."""
+    family, address = resolve(endpoint)
+    if loopback_only and not is_loopback(address[0]):
+        raise UnsafeTargetError(f"listens on loopback only, not {endpoint}")
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        sock.bind(address)
+    except OSError as exc:
+        sock.close()
+        raise EndpointError(f"cannot listen on {endpoint}: {exc.strerror or exc}") from None
+    sock.setblocking(False)
+    return sock
+
+
+def bound_endpoint(sock: socket.socket) -> Endpoint:
+    host, port = sock.getsockname()[:2]
+    return Endpoint(host, port)

@@ -9,26 +9,24 @@ the terminal and closes the recording.
 from __future__ import annotations
 
 import contextlib
-import socket
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol, TextIO
 
-from rollo.blueprints import blueprint_for
 from rollo.clock import WallClock, wait_readable
 from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
-from rollo.errors import EndpointError, Interrupted, RolloError, UnsafeTargetError
+from rollo.errors import Interrupted, RolloError, UnsafeTargetError
 from rollo.filter.live import LiveLocalizer
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
-from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, is_loopback, parse_endpoint, resolve
+from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, bind_udp, bound_endpoint, parse_endpoint
 from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import ROBOT_PORT
-from rollo.runner import LIVE_FILTER, ViewerOptions, finish_localizer, localize
+from rollo.runner import LIVE_FILTER, ViewerOptions, finish_localizer, localize, open_recorder
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
 from rollo.sim.server import DatagramServer, SimHarness
@@ -258,13 +256,7 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
     if settings.driver is not None and settings.robot is not None:
         raise UnsafeTargetError("give --robot to the rollo drive that drives it, not to teleop --driver")
     clock = WallClock()
-    recorder = Recorder(
-        output,
-        paths.APP_TELEOP,
-        blueprint_for(paths.APP_TELEOP),
-        spawn_viewer=settings.viewer.spawn,
-        connect_url=settings.viewer.connect_url,
-    )
+    recorder = open_recorder(output, paths.APP_TELEOP, settings.viewer)
     guard = SignalGuard()
     status = StatusLine(screen or sys.stdout)
     target: Target | None = None
@@ -375,21 +367,14 @@ class CommandServer:
     """Loopback UDP port for velocity commands."""
 
     def __init__(self, endpoint: Endpoint) -> None:
-        family, address = resolve(endpoint)
-        if not is_loopback(address[0]):
-            raise UnsafeTargetError(f"rollo drive listens on loopback only, not {endpoint}")
-        self.socket = socket.socket(family, socket.SOCK_DGRAM)
         try:
-            self.socket.bind(address)
-        except OSError as exc:
-            self.socket.close()
-            raise EndpointError(f"cannot listen on {endpoint}: {exc.strerror or exc}") from None
-        self.socket.setblocking(False)
+            self.socket = bind_udp(endpoint, loopback_only=True)
+        except UnsafeTargetError:
+            raise UnsafeTargetError(f"rollo drive listens on loopback only, not {endpoint}") from None
 
     @property
     def endpoint(self) -> Endpoint:
-        host, port = self.socket.getsockname()[:2]
-        return Endpoint(host, port)
+        return bound_endpoint(self.socket)
 
     def receive(self) -> list[tuple[bytes, str]]:
         out: list[tuple[bytes, str]] = []
@@ -410,13 +395,7 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
     server = CommandServer(settings.listen)
     clock = WallClock()
     try:
-        recorder = Recorder(
-            output,
-            paths.APP_DRIVE,
-            blueprint_for(paths.APP_DRIVE),
-            spawn_viewer=settings.viewer.spawn,
-            connect_url=settings.viewer.connect_url,
-        )
+        recorder = open_recorder(output, paths.APP_DRIVE, settings.viewer)
     except BaseException:
         server.close()
         raise

@@ -59,6 +59,17 @@ class ViewerOptions:
     connect_url: str | None = None
 
 
+def open_recorder(output: Path, application_id: str, viewer: ViewerOptions) -> Recorder:
+    """The recording of a run, with its kind's blueprint and the viewer options."""
+    return Recorder(
+        output,
+        application_id,
+        blueprint_for(application_id),
+        spawn_viewer=viewer.spawn,
+        connect_url=viewer.connect_url,
+    )
+
+
 @dataclass(frozen=True, slots=True)
 class SquareSettings:
     order: int = 1
@@ -123,13 +134,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
         link = UdpLink(parse_endpoint(settings.robot, ROBOT_PORT), explicit_robot=True)
         clock = WallClock()
         target = f"robot {link.endpoint}"
-    recorder = Recorder(
-        output,
-        paths.APP_SQUARE,
-        blueprint_for(paths.APP_SQUARE),
-        spawn_viewer=settings.viewer.spawn,
-        connect_url=settings.viewer.connect_url,
-    )
+    recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer)
     truth = _Truth()
     localizer = LiveLocalizer(LIVE_FILTER) if server is not None else None
     if server is not None:
@@ -300,17 +305,7 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
     output = prepare_output(settings.output) if settings.output is not None else None
     server = DatagramServer(settings.listen)
     clock = WallClock()
-    recorder = (
-        Recorder(
-            output,
-            paths.APP_SIM,
-            blueprint_for(paths.APP_SIM),
-            spawn_viewer=settings.viewer.spawn,
-            connect_url=settings.viewer.connect_url,
-        )
-        if output is not None
-        else None
-    )
+    recorder = open_recorder(output, paths.APP_SIM, settings.viewer) if output is not None else None
     start_s = clock.now_s()
     robot = SimulatedRollo(settings.sim, start_s)
 

@@ -8,15 +8,14 @@ deterministic) or on the wall clock (a background thread).
 from __future__ import annotations
 
 import select
-import socket
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from rollo.clock import Clock, VirtualClock
-from rollo.errors import EndpointError, MalformedDatagramError
-from rollo.link import Endpoint, resolve
+from rollo.errors import MalformedDatagramError
+from rollo.link import Endpoint, bind_udp, bound_endpoint
 from rollo.sim.robot import SimSamples, SimulatedRollo
 
 #: How long the virtual-clock harness waits for a datagram known to be in flight (s).
@@ -38,20 +37,12 @@ class DatagramServer:
     """A bound UDP socket; :meth:`receive` returns what has arrived."""
 
     def __init__(self, endpoint: Endpoint) -> None:
-        family, address = resolve(endpoint)
-        self._socket = socket.socket(family, socket.SOCK_DGRAM)
-        try:
-            self._socket.bind(address)
-        except OSError as exc:
-            self._socket.close()
-            raise EndpointError(f"cannot listen on {endpoint}: {exc.strerror or exc}") from None
-        self._socket.setblocking(False)
+        self._socket = bind_udp(endpoint)
         self.received = 0
 
     @property
     def endpoint(self) -> Endpoint:
-        host, port = self._socket.getsockname()[:2]
-        return Endpoint(host, port)
+        return bound_endpoint(self._socket)
 
     def receive(self, timeout_s: float = 0.0) -> list[tuple[bytes, str]]:
         """Everything queued, waiting up to ``timeout_s`` for the first datagram."""
