@@ -21,6 +21,7 @@ BLUEPRINTS = {
     paths.APP_TELEOP: teleop_blueprint,
     paths.APP_DRIVE: teleop_blueprint,
     paths.APP_REPLAY: filter_blueprint,
+    paths.APP_LOCALIZE: filter_blueprint,
 }
 
 RBL_DIR = Path(__file__).parent

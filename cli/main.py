@@ -10,6 +10,7 @@ import click
 
 from rollo import __version__
 from rollo.cli.drive import drive
+from rollo.cli.localize import localize
 from rollo.cli.replay import replay
 from rollo.cli.sim import sim
 from rollo.cli.square import square
@@ -80,6 +81,7 @@ cli.add_command(view)
 cli.add_command(teleop)
 cli.add_command(drive)
 cli.add_command(replay)
+cli.add_command(localize)
 
 
 def main() -> None:

@@ -118,12 +118,18 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.option(
     "--mocap-yaw-offset", type=float, default=0.0, show_default=True, help="Added to mocap headings (degrees)."
 )
+@click.option(
+    "--command",
+    default=None,
+    help="rollo-mocap-log: the command held through the log, e.g. forward:12/19 [default: from the file name].",
+)
 def replay(**params: Any) -> None:
     """Re-run the filter on recorded data and compare it with the logged estimate.
 
     INPUT is one of the original's EKF runs (ekf_runs_280216/*.csv; wheel speeds worked back from
     its odom series, q and r from its name), or a rollo recording (--format rrd: its modelled wheel
-    speeds and mocap samples). The estimate is compared with the logged one, or the simulator's truth.
+    speeds and mocap samples), or a mocap log of the original (--format rollo-mocap-log; the command
+    from its name or --command). The estimate is compared with the logged one, or the simulator's truth.
     """
     gate = params["gate"]
     if not 0.0 < gate <= 1.0:
@@ -147,6 +153,7 @@ def replay(**params: Any) -> None:
         mocap_mode=params["mocap_mode"],
         samplesize=params["samplesize"],
         mocap_yaw_offset_rad=math.radians(params["mocap_yaw_offset"]),
+        command=params["command"],
     )
     outcome = run_replay(settings, report=click.echo)
     if outcome.output is not None:

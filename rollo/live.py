@@ -18,7 +18,7 @@ from typing import Protocol, TextIO
 from rollo.clock import WallClock, wait_readable
 from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
-from rollo.errors import Interrupted, RolloError, UnsafeTargetError
+from rollo.errors import Interrupted, MalformedDatagramError, RolloError, UnsafeTargetError
 from rollo.filter.live import LiveLocalizer
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, bind_udp, bound_endpoint, parse_endpoint
@@ -140,6 +140,10 @@ class InProcessDriver:
     def command(self, t_s: float, twist: Twist, source: str) -> None:
         self.recorder.command(t_s, twist.linear, twist.angular, source)
         self._apply(self.core.command(t_s, velocities_to_datagram(twist.linear, twist.angular)))
+
+    def forward(self, t_s: float, datagram: bytes) -> None:
+        """A datagram from another program, driven on as a command (``rollo localize``)."""
+        self._apply(self.core.command(t_s, datagram))
 
     def refresh(self, t_s: float, twist: Twist) -> None:
         """Re-publish the current twist (the original's control node did so every tick)."""
@@ -361,6 +365,8 @@ class DriveSettings:
     output: Path = Path("drive.rrd")
     duration_s: float | None = None
     viewer: ViewerOptions = field(default_factory=ViewerOptions)
+    accepts: str = "twist"  # "twist" (rollo drive) or "datagram" (rollo localize: raw robot datagrams)
+    application_id: str = paths.APP_DRIVE
 
 
 class CommandServer:
@@ -395,7 +401,7 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
     server = CommandServer(settings.listen)
     clock = WallClock()
     try:
-        recorder = open_recorder(output, paths.APP_DRIVE, settings.viewer)
+        recorder = open_recorder(output, settings.application_id, settings.viewer)
     except BaseException:
         server.close()
         raise
@@ -410,7 +416,8 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
     driver = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report)
     config = settings.driver_config
     report(
-        f"rollo drive: commands on udp {server.endpoint} → {target.description};"
+        f"rollo {'localize' if settings.accepts == 'datagram' else 'drive'}: commands on udp {server.endpoint}"
+        f" → {target.description};"
         f" {config.rate_hz:g} Hz, watchdog {config.timeout_s:g} s ({'exit' if config.em_s < 0 else 'wait'})"
     )
     recorder.event(clock.now_s(), f"drive start: {target.description}")
@@ -418,6 +425,7 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
         on_ready(server.endpoint)
     until = None if settings.duration_s is None else clock.now_s() + settings.duration_s
     last: Twist | None = None
+    last_seen: bytes | None = None
     with guard:
         try:
             while until is None or clock.now_s() < until:
@@ -426,6 +434,9 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
                 if wait_readable(clock, [server.socket.fileno()], deadline):
                     now = clock.now_s()
                     for data, sender in server.receive():
+                        if settings.accepts == "datagram":
+                            last_seen = _take_datagram(driver, recorder, report, now, data, sender, last_seen)
+                            continue
                         try:
                             twist = parse_command(data)
                         except CommandError as exc:
@@ -455,6 +466,30 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
                     server.close()
                     report(f"drive end ({reason}): {driver.sent} datagrams sent; recording {output}")
     return reason
+
+
+def _take_datagram(
+    driver: InProcessDriver,
+    recorder: Recorder,
+    report: Report,
+    now: float,
+    data: bytes,
+    sender: str,
+    last_seen: bytes | None,
+) -> bytes | None:
+    """One raw datagram for ``rollo localize``: checked, then driven on."""
+    try:
+        decoded = decode_datagram(data)
+    except MalformedDatagramError as exc:
+        text = f"rejected datagram from {sender}: {exc}"
+        report(text)
+        recorder.event(now, text, "WARN")
+        return last_seen
+    if data != last_seen:
+        levels = f"{decoded.left_pct}/{decoded.right_pct} %"
+        report(f"datagram {hex_string(data)} ({decoded.mode.name.lower()} {levels}) from {sender}")
+    driver.forward(now, data)
+    return data
 
 
 __all__ = [

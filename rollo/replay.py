@@ -24,7 +24,16 @@ from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance, wrap_angle
 from rollo.filter.ordered import FilterConfig, FilterEvent
 from rollo.filter.seed import FilterResult, Measurements, Odometry, SeedInit, dead_reckoning, run_seed
-from rollo.formats.rollo2016 import Series, measurements, odometry_from_odom, odometry_held, read_ekf_run
+from rollo.formats.rollo2016 import (
+    Series,
+    command_from_name,
+    measurements,
+    odometry_from_odom,
+    odometry_held,
+    read_ekf_run,
+    read_mocap_log,
+)
+from rollo.formats.rollo2016 import parse_command as parse_log_command
 from rollo.formats.tum import write_tum
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, preprocess
 from rollo.record import paths
@@ -32,8 +41,9 @@ from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.filter_log import log_filter
 from rollo.record.reader import read_recording
 from rollo.record.recorder import blueprint_path, prepare_output
+from rollo.robot import datagram_wheel_speeds
 
-FORMATS = ("rollo-ekf-run", "rrd")
+FORMATS = ("rollo-ekf-run", "rollo-mocap-log", "rrd")
 TIMINGS = ("ordered", "seed")
 INITS = ("logged", "first")
 #: The 2016 runs carry times relative to their first sample; on the recording's timeline they
@@ -71,6 +81,7 @@ class ReplaySettings:
     mocap_mode: str = "latest"
     samplesize: int = DEFAULT_SAMPLESIZE
     mocap_yaw_offset_rad: float = 0.0
+    command: str | None = None  # rollo-mocap-log: the command held through the log
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,6 +188,8 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
             run.q,
             run.r,
         )
+    if settings.format == "rollo-mocap-log":
+        return _mocap_log_input(settings)
     recording = read_recording(settings.input)
     needed = [paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT, paths.MOCAP_POSE, paths.HEADING_MOCAP]
     missing = [entity for entity in needed if recording.rows(entity) == 0]
@@ -205,6 +218,26 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
         )
     # wheel speeds in a rollo recording are the commands in effect from their stamp on
     return ReplayInput(settings.input.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
+
+
+def _mocap_log_input(settings: ReplaySettings) -> ReplayInput:
+    log = read_mocap_log(settings.input)
+    datagram = parse_log_command(settings.command) if settings.command else command_from_name(log.name)
+    if datagram is None:
+        raise ReplayError(f"{settings.input}: no command in the file name; give --command, e.g. forward:12")
+    speeds = datagram_wheel_speeds(datagram)
+    # the command is held through the whole log (its manoeuvres are not labelled)
+    odometry = Odometry(log.t_s[:1].copy(), np.array([speeds.left_rad_s]), np.array([speeds.right_rad_s]))
+    meas = preprocess(
+        log.t_s + settings.meas_offset_s,
+        log.xyz,
+        log.valid,
+        rate_hz=settings.mocap_rate_hz,
+        mode=settings.mocap_mode,
+        samplesize=settings.samplesize,
+        yaw_offset_rad=settings.mocap_yaw_offset_rad,
+    )
+    return ReplayInput(log.name, odometry, odometry, meas, None, "", 0.0, None, None)
 
 
 def noise_for(settings: ReplaySettings, data: ReplayInput) -> Noise:

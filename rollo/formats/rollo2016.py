@@ -1,4 +1,5 @@
-"""Files of the original package (2016): EKF test runs (``ekf_runs_280216/*.csv``).
+"""Files of the original package (2016): EKF test runs (``ekf_runs_280216/*.csv``) and mocap logs
+(``mocap_logs/ros.T*.csv``).
 
 An EKF run has rows ``series, t_rel_s, x_m, y_m, theta_rad`` for three series: ``meas`` (the
 preprocessor's output, the filter's measurement), ``ekf`` (the logged estimate) and ``odom`` (the
@@ -17,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rollo.errors import RolloError
+from rollo.errors import MalformedDatagramError, RolloError
 from rollo.filter.seed import Measurements, Odometry
+from rollo.protocol import Mode, encode
 from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
 
 SERIES = ("meas", "ekf", "odom")
@@ -109,3 +111,77 @@ def odometry_held(odom: Series) -> Odometry:
 
 def measurements(meas: Series, offset_s: float = 0.0) -> Measurements:
     return Measurements(meas.t_s + offset_s, meas.xyz)
+
+
+# --- mocap logs (mocap_logs/ros.T*.csv) -------------------------------------------------------
+
+#: Keys 0..9 of the original's keyboard levels (9 = 56 % again).
+KEY_LEVELS_PCT = (6, 12, 19, 25, 31, 38, 44, 50, 56, 56)
+_MODES = {
+    "forward": Mode.FORWARD,
+    "backward": Mode.BACKWARD,
+    "left": Mode.ROTATE_LEFT,
+    "right": Mode.ROTATE_RIGHT,
+    "stop": Mode.STOP,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class MocapLog:
+    name: str
+    t_s: np.ndarray
+    xyz: np.ndarray  # (n, 3)
+    valid: np.ndarray  # False where a sample repeats the previous one exactly (tracking lost)
+
+
+def read_mocap_log(path: Path) -> MocapLog:
+    """``t_callback_s, x_m, y_m, theta_rad, theta_deg_logged`` rows (the preprocessor's log)."""
+    try:
+        with path.open(newline="") as handle:
+            header = handle.readline().strip().split(",")
+            if header[:4] != ["t_callback_s", "x_m", "y_m", "theta_rad"]:
+                raise FormatError(
+                    f"{path}: not a rollo-mocap-log file (expected a 't_callback_s,x_m,y_m,theta_rad' header)"
+                )
+            table = np.loadtxt(handle, delimiter=",", ndmin=2)
+    except FormatError:
+        raise
+    except OSError as exc:
+        raise FormatError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise FormatError(f"{path}: {exc}") from None
+    t, xyz = table[:, 0], table[:, 1:4]
+    repeated = np.append(False, np.all(xyz[1:] == xyz[:-1], axis=1))
+    return MocapLog(path.stem, t, xyz, ~repeated)
+
+
+def command_from_name(name: str) -> bytes | None:
+    """The command a mocap log's file name gives (its suffix is authoritative): ``.F1`` forward
+    at key 1 (12 %) on both wheels, ``.B9`` backward, ``.R0``/``.L0`` rotation right/left,
+    ``.f5-4`` forward with left key 5 and right key 4."""
+    match = re.search(r"\.(?:([FB])(\d)|([RL])0|f(\d)-(\d))\.", name + ".")
+    if match is None:
+        return None
+    if match.group(1):
+        level = KEY_LEVELS_PCT[int(match.group(2))]
+        return encode(Mode.FORWARD if match.group(1) == "F" else Mode.BACKWARD, level, level)
+    if match.group(3):
+        return encode(Mode.ROTATE_RIGHT if match.group(3) == "R" else Mode.ROTATE_LEFT, 6, 6)
+    return encode(Mode.FORWARD, KEY_LEVELS_PCT[int(match.group(4))], KEY_LEVELS_PCT[int(match.group(5))])
+
+
+def parse_command(text: str) -> bytes:
+    """``forward:12/19``, ``backward:12``, ``left``, ``right``, ``stop`` → a datagram."""
+    mode_text, _, levels = text.partition(":")
+    mode = _MODES.get(mode_text.strip().lower())
+    if mode is None:
+        raise FormatError(f"bad command {text!r}: expected forward|backward|left|right|stop[:L[/R]]")
+    if not levels:
+        return encode(mode, 6, 6)
+    parts = levels.split("/")
+    try:
+        left = int(parts[0])
+        right = int(parts[1]) if len(parts) > 1 else left
+        return encode(mode, left, right)
+    except (ValueError, MalformedDatagramError) as exc:
+        raise FormatError(f"bad command {text!r}: {exc}") from None

@@ -14,6 +14,7 @@ APP_SIM = "rollo_sim"
 APP_TELEOP = "rollo_teleop"
 APP_DRIVE = "rollo_drive"
 APP_REPLAY = "rollo_replay"
+APP_LOCALIZE = "rollo_localize"
 
 WORLD = "world"
 TRUTH_POSE = "world/truth/pose"

@@ -87,3 +87,58 @@ def test_ellipse_polygons() -> None:
     assert np.allclose(polygons[0, 0], polygons[0, -1])  # closed
     assert np.abs(polygons[1, :, 0]).max() == pytest.approx(0.6)  # 2 × 0.3 along x
     assert np.abs(polygons[1, :, 1]).max() == pytest.approx(0.2, abs=1e-9)  # 2 × 0.1 along y
+
+
+MOCAP_LOGS = DATASETS / "rollo_2016" / "mocap_logs"
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"),
+    [
+        ("ros.T02V12.F1.230216.234303", "7C 55 11"),
+        ("ros.T31V56.B9.240216.055807", "7D 62 24"),
+        ("ros.T07R.R0.230216.235520", "7F 50 10"),
+        ("ros.T10L.L0.230216.235846", "7E 50 10"),
+        ("ros.T41VL31VR38.f5-4.240216.060346", "7C 5F 1A"),  # the suffix wins: 38/31
+        ("ros.T20VL12VR19.f1-2.240216.055158", "7C 55 25"),
+        ("16.02.12_OSR1v1CW", None),
+    ],
+)
+def test_command_from_a_mocap_log_name(name: str, expected: str | None) -> None:
+    from rollo.formats.rollo2016 import command_from_name
+
+    command = command_from_name(name)
+    assert (command.hex(" ").upper() if command else None) == expected
+
+
+def test_parse_command() -> None:
+    from rollo.formats.rollo2016 import parse_command
+
+    assert parse_command("forward:12/19") == bytes.fromhex("7C 55 25")
+    assert parse_command("backward:56") == bytes.fromhex("7D 62 24")
+    assert parse_command("left") == bytes.fromhex("7E 50 10")
+    with pytest.raises(FormatError, match="bad command"):
+        parse_command("sideways")
+    with pytest.raises(FormatError, match="13 % is not a Rollo speed level"):
+        parse_command("forward:13")
+
+
+@pytest.mark.skipif(not MOCAP_LOGS.is_dir(), reason=f"2016 mocap logs not found at {MOCAP_LOGS}")
+def test_replay_a_mocap_log(tmp_path: Path) -> None:
+    from tests.conftest import run_rollo
+
+    log = MOCAP_LOGS / "ros.T02V12.F1.230216.234303.csv"
+    tum = tmp_path / "est.txt"
+    result = run_rollo(
+        ["replay", str(log), "--format", "rollo-mocap-log", "--mocap-yaw-offset", "159", "--tum", str(tum)]
+    )
+    assert result.returncode == 0, result.stderr
+    assert "timing ordered" in result.stdout
+    t, x, y, _ = read_tum(tum)
+    assert len(t) > 1000 and np.all(np.diff(t) > 0)
+    table = np.loadtxt(log, delimiter=",", skiprows=1)
+    # the estimate stays with the mocap (r = 0.1 m is loose, so within a few centimetres)
+    near = np.hypot(x - np.interp(t, table[:, 0], table[:, 1]), y - np.interp(t, table[:, 0], table[:, 2]))
+    assert np.median(near) < 0.05
+    bad = run_rollo(["replay", str(MOCAP_LOGS / "16.02.12_OSR1v1CW.csv"), "--format", "rollo-mocap-log"])
+    assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1

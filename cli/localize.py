@@ -1,0 +1,63 @@
+"""``rollo localize``: the filter on the live streams, in the path of the datagrams."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+
+from rollo.cli.common import output_option, positive_seconds, sim_config, sim_options, viewer_options, viewer_settings
+from rollo.cli.drive_options import driver_config, driver_options
+from rollo.link import LOOPBACK_HOST, parse_endpoint
+from rollo.live import DriveSettings, run_drive
+from rollo.record import paths
+from rollo.record.recorder import default_output
+
+DEFAULT_LOCALIZE_PORT = 9920
+MOCAP_SOURCES = ("sim",)
+
+
+@click.command()
+@click.option(
+    "--listen",
+    metavar="HOST:PORT",
+    default=f"{LOOPBACK_HOST}:{DEFAULT_LOCALIZE_PORT}",
+    show_default=True,
+    help="Loopback UDP address that takes Rollo datagrams (point teleop or square --robot here).",
+)
+@click.option("--robot", metavar="HOST[:PORT]", default=None, help="Pass the datagrams on to a real robot.")
+@click.option(
+    "--mocap",
+    type=click.Choice(MOCAP_SOURCES),
+    default="sim",
+    show_default=True,
+    help="Where the poses come from: the built-in simulator (NatNet comes next).",
+)
+@driver_options
+@click.option("--duration", type=float, default=None, callback=positive_seconds, help="Stop after this many seconds.")
+@output_option
+@viewer_options
+@sim_options
+def localize(**params: Any) -> None:
+    """Run the filter on the live streams and record it.
+
+    It takes Rollo datagrams from other programs on a loopback port (e.g. rollo teleop --robot
+    127.0.0.1:9920), drives them on to the robot (the simulator by default) through the driver
+    loop and its watchdog, and fuses the wheel speeds they command with the mocap poses.
+    """
+    if params["robot"] is not None and params["mocap"] == "sim":
+        raise click.UsageError("the simulator's mocap cannot localize a real robot: give --mocap natnet://… (issue 5)")
+    settings = DriveSettings(
+        listen=parse_endpoint(params["listen"], DEFAULT_LOCALIZE_PORT),
+        robot=params["robot"],
+        driver_config=driver_config(params),
+        sim=sim_config(params),
+        output=params["output"] or default_output("localize"),
+        duration_s=params["duration"],
+        viewer=viewer_settings(params["view"], params["connect_url"]),
+        accepts="datagram",
+        application_id=paths.APP_LOCALIZE,
+    )
+    reason = run_drive(settings, report=lambda line: click.echo(line, err=True))
+    if reason.startswith("interrupted"):
+        raise click.exceptions.Exit(130)

@@ -1,0 +1,53 @@
+"""``rollo localize``: datagrams in, driven on to the simulator, the live filter recorded."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rollo.record import paths
+from rollo.record.reader import read_recording
+from tests.cli.test_sim_cli import wait_for_line
+from tests.conftest import free_udp_port, run_rollo, start_rollo
+
+
+def test_localize_filters_what_it_drives(tmp_path: Path) -> None:
+    port = free_udp_port()
+    output = tmp_path / "loc.rrd"
+    process = start_rollo(["localize", "--listen", f"127.0.0.1:{port}", "--wheel-noise", "0", "-o", str(output)])
+    try:
+        wait_for_line(process.stderr, "rollo localize: commands on udp", 30.0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            for _ in range(20):  # 2 s forward at 19 %, at 10 Hz like a driver
+                tx.sendto(bytes.fromhex("7C 56 25"), ("127.0.0.1", port))
+                time.sleep(0.1)
+            tx.sendto(b"\x7c\x56", ("127.0.0.1", port))
+            tx.sendto(bytes.fromhex("7B 50 10"), ("127.0.0.1", port))
+            time.sleep(0.5)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=20)
+    finally:
+        process.kill()
+    assert process.returncode == 130
+    assert "datagram 7C 56 25 (forward 19/19 %)" in err
+    assert "rejected datagram from 127.0.0.1" in err
+    recording = read_recording(output)
+    assert recording.application_id == paths.APP_LOCALIZE
+    t_est = recording.times_s(paths.ESTIMATE_POSE)
+    assert len(t_est) > 25 * 2
+    est = recording.vectors(paths.ESTIMATE_POSE, "origins")
+    t_true, true = recording.times_s(paths.TRUTH_POSE), recording.vectors(paths.TRUTH_POSE, "origins")
+    error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
+    assert error.mean() < 0.003
+    assert true[-1, 0] > 0.2  # it drove about 2 s × 0.127 m/s
+
+
+def test_localize_needs_real_mocap_for_a_real_robot(tmp_path: Path) -> None:
+    result = run_rollo(["localize", "--robot", "127.0.0.1:9", "-o", str(tmp_path / "x.rrd")])
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot localize a real robot" in lines[0]
