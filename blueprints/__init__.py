@@ -10,8 +10,9 @@ from pathlib import Path
 import rerun.blueprint as rrb
 
 from rollo.blueprints.filter import filter_blueprint
-from rollo.blueprints.square import Focus, square_blueprint
+from rollo.blueprints.square import square_blueprint
 from rollo.blueprints.teleop import teleop_blueprint
+from rollo.blueprints.views import Focus
 from rollo.record import paths
 
 #: Application id → blueprint factory. A .rbl applies only to recordings of its application id.

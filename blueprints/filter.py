@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.square import Focus, map_view
+from rollo.blueprints.views import Focus, filter_views, map_view
 from rollo.record import paths
 
 
@@ -12,12 +12,7 @@ def filter_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             map_view("Map: estimate, 2σ ellipse, measurements, dead reckoning", focus),
-            rrb.Vertical(
-                *[
-                    rrb.TimeSeriesView(name=f"{axis} with ±2σ", origin=f"{paths.STATE}/{axis}")
-                    for axis in paths.STATE_AXES
-                ],
-            ),
+            rrb.Vertical(*filter_views()[:3]),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="Innovation", origin=paths.INNOVATION),
                 rrb.TimeSeriesView(name="NIS and χ²(3) bounds", origin=paths.NIS),

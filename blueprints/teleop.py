@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.square import Focus, map_view
+from rollo.blueprints.views import Focus, filter_views, map_view
 from rollo.record import paths
 
 
@@ -12,12 +12,16 @@ def teleop_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             map_view(focus=focus),
-            rrb.Vertical(
-                rrb.TimeSeriesView(name="Command (unit range)", origin=paths.TWIST),
-                rrb.TimeSeriesView(name="Commanded level (%)", origin=paths.COMMAND_PCT),
-                rrb.TimeSeriesView(name="Wheel speeds (rad/s, modelled)", origin=paths.WHEEL_SPEED),
-                rrb.TimeSeriesView(name="Emergency stop", origin=paths.EMERGENCY),
-                row_shares=[2, 2, 2, 1],
+            rrb.Tabs(
+                rrb.Vertical(
+                    rrb.TimeSeriesView(name="Command (unit range)", origin=paths.TWIST),
+                    rrb.TimeSeriesView(name="Commanded level (%)", origin=paths.COMMAND_PCT),
+                    rrb.TimeSeriesView(name="Wheel speeds (rad/s, modelled)", origin=paths.WHEEL_SPEED),
+                    rrb.TimeSeriesView(name="Emergency stop", origin=paths.EMERGENCY),
+                    row_shares=[2, 2, 2, 1],
+                    name="Robot",
+                ),
+                rrb.Vertical(*filter_views(), name="Filter"),
             ),
             rrb.Vertical(
                 rrb.TextLogView(name="Keys", origin=paths.KEY),

@@ -10,8 +10,12 @@ from typing import Any, TypeVar
 
 import click
 
+from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
+from rollo.filter.model import Noise
+from rollo.filter.ordered import FilterConfig
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.record.recorder import display_available
-from rollo.runner import ViewerOptions
+from rollo.runner import LiveFilterSettings, ViewerOptions
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -70,11 +74,12 @@ def sim_options(func: F) -> F:
         ),
         click.option("--mocap-latency", type=float, default=0.0, show_default=True, help="Mocap delivery latency (s)."),
         click.option(
-            "--mocap-rate",
+            "--sim-mocap-rate",
+            "mocap_rate",
             type=float,
             default=DEFAULT_MOCAP_RATE_HZ,
             show_default=True,
-            help="Mocap rate (Hz).",
+            help="Rate of the simulated mocap (Hz); also the simulator's integration grid.",
         ),
     ]
     for option in reversed(options):
@@ -161,3 +166,68 @@ def end_status_line() -> None:
     if sys.stderr.isatty():
         sys.stderr.write("\r\x1b[2K")
         sys.stderr.flush()
+
+
+def live_filter_options(func: F) -> F:
+    """Options of the live filter (square, teleop, drive, localize)."""
+    options = [
+        click.option(
+            "--q", "filter_q", callback=per_axis, help="Process noise std, one value or x,y,theta [default: 0.1]."
+        ),
+        click.option(
+            "--r", "filter_r", callback=per_axis, help="Measurement noise std, one value or x,y,theta [default: 0.1]."
+        ),
+        click.option(
+            "--gate",
+            type=float,
+            default=DEFAULT_GATE_PROBABILITY,
+            show_default=True,
+            help="χ² innovation gate as a probability; 1 turns it off.",
+        ),
+        click.option(
+            "--mocap-rate",
+            "filter_mocap_rate",
+            type=float,
+            default=DEFAULT_RATE_HZ,
+            show_default=True,
+            help="Preprocessor rate (Hz).",
+        ),
+        click.option(
+            "--mocap-yaw-offset", type=float, default=0.0, show_default=True, help="Added to mocap headings (degrees)."
+        ),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def per_axis(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, float, float] | None:
+    """``0.1`` or ``0.1,0.1,0.05`` (x, y, θ)."""
+    if value is None:
+        return None
+    try:
+        numbers = [float(v) for v in value.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"expected a number or three numbers x,y,theta, got {value!r}") from None
+    if len(numbers) == 1:
+        numbers *= 3
+    if len(numbers) != 3 or not all(n > 0 for n in numbers):
+        raise click.BadParameter(f"expected one or three positive numbers, got {value!r}")
+    return (numbers[0], numbers[1], numbers[2])
+
+
+def gate_probability(value: float) -> float | None:
+    if not 0.0 < value <= 1.0:
+        raise click.BadParameter(f"must be a probability in (0, 1], got {value:g}", param_hint="'--gate'")
+    return None if value == 1.0 else value
+
+
+def live_filter_settings(params: dict[str, Any]) -> LiveFilterSettings:
+    noise = Noise(params["filter_q"] or (0.1, 0.1, 0.1), params["filter_r"] or (0.1, 0.1, 0.1))
+    if params["filter_mocap_rate"] <= 0:
+        raise click.BadParameter("must be positive", param_hint="'--mocap-rate'")
+    return LiveFilterSettings(
+        FilterConfig(noise=noise, gate_probability=gate_probability(params["gate"])),
+        params["filter_mocap_rate"],
+        math.radians(params["mocap_yaw_offset"]),
+    )

@@ -6,7 +6,16 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import output_option, positive_seconds, sim_config, sim_options, viewer_options, viewer_settings
+from rollo.cli.common import (
+    live_filter_options,
+    live_filter_settings,
+    output_option,
+    positive_seconds,
+    sim_config,
+    sim_options,
+    viewer_options,
+    viewer_settings,
+)
 from rollo.cli.drive_options import driver_config, driver_options
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.live import DEFAULT_DRIVE_PORT, DriveSettings, run_drive
@@ -27,6 +36,7 @@ from rollo.record.recorder import default_output
 @output_option
 @viewer_options
 @sim_options
+@live_filter_options
 def drive(**params: Any) -> None:
     """Accept velocity commands on a loopback UDP port and drive Rollo with them.
 
@@ -42,6 +52,7 @@ def drive(**params: Any) -> None:
         output=params["output"] or default_output("drive"),
         duration_s=params["duration"],
         viewer=viewer_settings(params["view"], params["connect_url"]),
+        live_filter=live_filter_settings(params),
     )
     reason = run_drive(settings, report=lambda line: click.echo(line, err=True))
     if reason.startswith("interrupted"):

@@ -6,7 +6,16 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import output_option, positive_seconds, sim_config, sim_options, viewer_options, viewer_settings
+from rollo.cli.common import (
+    live_filter_options,
+    live_filter_settings,
+    output_option,
+    positive_seconds,
+    sim_config,
+    sim_options,
+    viewer_options,
+    viewer_settings,
+)
 from rollo.cli.drive_options import driver_config, driver_options
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.live import DriveSettings, run_drive
@@ -38,6 +47,7 @@ MOCAP_SOURCES = ("sim",)
 @output_option
 @viewer_options
 @sim_options
+@live_filter_options
 def localize(**params: Any) -> None:
     """Run the filter on the live streams and record it.
 
@@ -55,6 +65,7 @@ def localize(**params: Any) -> None:
         output=params["output"] or default_output("localize"),
         duration_s=params["duration"],
         viewer=viewer_settings(params["view"], params["connect_url"]),
+        live_filter=live_filter_settings(params),
         accepts="datagram",
         application_id=paths.APP_LOCALIZE,
     )

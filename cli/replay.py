@@ -8,24 +8,10 @@ from typing import Any
 
 import click
 
+from rollo.cli.common import gate_probability, per_axis
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, MODES
 from rollo.replay import FORMATS, INITS, TIMINGS, ReplaySettings, run_replay
-
-
-def _per_axis(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, float, float] | None:
-    """``0.1`` or ``0.1,0.1,0.05`` (x, y, θ)."""
-    if value is None:
-        return None
-    try:
-        numbers = [float(v) for v in value.split(",")]
-    except ValueError:
-        raise click.BadParameter(f"expected a number or three numbers x,y,theta, got {value!r}") from None
-    if len(numbers) == 1:
-        numbers *= 3
-    if len(numbers) != 3 or not all(n > 0 for n in numbers):
-        raise click.BadParameter(f"expected one or three positive numbers, got {value!r}")
-    return (numbers[0], numbers[1], numbers[2])
 
 
 def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | None:
@@ -53,10 +39,10 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.option(
     "--q",
     "q",
-    callback=_per_axis,
+    callback=per_axis,
     help="Process noise std, one value or x,y,theta [default: from the file name, else 0.1].",
 )
-@click.option("--r", "r", callback=_per_axis, help="Measurement noise std, one value or x,y,theta [default: as --q].")
+@click.option("--r", "r", callback=per_axis, help="Measurement noise std, one value or x,y,theta [default: as --q].")
 @click.option(
     "--init",
     type=click.Choice(INITS),
@@ -131,9 +117,6 @@ def replay(**params: Any) -> None:
     speeds and mocap samples), or a mocap log of the original (--format rollo-mocap-log; the command
     from its name or --command). The estimate is compared with the logged one, or the simulator's truth.
     """
-    gate = params["gate"]
-    if not 0.0 < gate <= 1.0:
-        raise click.BadParameter(f"must be a probability in (0, 1], got {gate:g}", param_hint="'--gate'")
     init = params["init"] or ("logged" if params["input_format"] == "rollo-ekf-run" else "first")
     settings = ReplaySettings(
         input=params["input_path"],
@@ -147,7 +130,7 @@ def replay(**params: Any) -> None:
         output=params["output"],
         tum=params["tum"],
         k_sigma=params["k_sigma"],
-        gate_probability=None if gate == 1.0 else gate,
+        gate_probability=gate_probability(params["gate"]),
         q_mode=params["q_mode"],
         mocap_rate_hz=params["mocap_rate"],
         mocap_mode=params["mocap_mode"],

@@ -10,6 +10,8 @@ import click
 from rollo.cli.common import (
     StatusLine,
     end_status_line,
+    live_filter_options,
+    live_filter_settings,
     output_option,
     positive_seconds,
     sim_config,
@@ -64,6 +66,7 @@ from rollo.square import DEFAULT_FORWARD_TIME_S, DEFAULT_TURN_TIME_S, parse_spee
 @output_option
 @viewer_options
 @sim_options
+@live_filter_options
 def square(**params: Any) -> None:
     """Run the square test of order N and print a UMBmark-style summary.
 
@@ -89,6 +92,7 @@ def square(**params: Any) -> None:
         sim=sim_config(params),
         output=output,
         viewer=viewer_settings(params["view"], params["connect_url"]),
+        live_filter=live_filter_settings(params),
     )
     outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=StatusLine())
     end_status_line()

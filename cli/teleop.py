@@ -8,7 +8,16 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import output_option, positive_seconds, sim_config, sim_options, viewer_options, viewer_settings
+from rollo.cli.common import (
+    live_filter_options,
+    live_filter_settings,
+    output_option,
+    positive_seconds,
+    sim_config,
+    sim_options,
+    viewer_options,
+    viewer_settings,
+)
 from rollo.cli.drive_options import driver_config, driver_options
 from rollo.live import TeleopSettings, run_teleop
 from rollo.record.recorder import default_output
@@ -34,6 +43,7 @@ from rollo.terminal import TerminalError
 @output_option
 @viewer_options
 @sim_options
+@live_filter_options
 def teleop(**params: Any) -> None:
     """Drive Rollo from the keyboard (keys act at once; no Enter).
 
@@ -51,6 +61,7 @@ def teleop(**params: Any) -> None:
         sim=sim_config(params),
         output=params["output"] or default_output("teleop"),
         viewer=viewer_settings(params["view"], params["connect_url"]),
+        live_filter=live_filter_settings(params),
     )
     reason = run_teleop(settings, report=lambda line: click.echo(line, err=True), stdin_fd=sys.stdin.fileno())
     with contextlib.suppress(OSError):  # the terminal may be gone

@@ -26,7 +26,7 @@ from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import ROBOT_PORT
-from rollo.runner import LIVE_FILTER, ViewerOptions, finish_localizer, localize, open_recorder
+from rollo.runner import LiveFilterSettings, ViewerOptions, finish_localizer, localize, open_recorder
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
 from rollo.sim.server import DatagramServer, SimHarness
@@ -57,7 +57,14 @@ class Quit(Exception):  # noqa: N818 - control flow, not an error
 class Target:
     """The robot end: a real robot (``--robot``) or the simulator behind a loopback port."""
 
-    def __init__(self, robot: str | None, sim: SimConfig, clock: WallClock, recorder: Recorder) -> None:
+    def __init__(
+        self,
+        robot: str | None,
+        sim: SimConfig,
+        clock: WallClock,
+        recorder: Recorder,
+        live_filter: LiveFilterSettings | None = None,
+    ) -> None:
         self.server: DatagramServer | None = None
         self.harness: SimHarness | None = None
         # the live filter runs where there is mocap: the simulator's, for now
@@ -65,7 +72,7 @@ class Target:
         if robot is None:
             self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
             self.link = UdpLink(self.server.endpoint)
-            self.localizer = LiveLocalizer(LIVE_FILTER)
+            self.localizer = (live_filter or LiveFilterSettings()).localizer()
             localizer = self.localizer
 
             def on_samples(samples: SimSamples) -> None:
@@ -229,6 +236,7 @@ class TeleopSettings:
     sim: SimConfig = field(default_factory=SimConfig)
     output: Path = Path("teleop.rrd")
     viewer: ViewerOptions = field(default_factory=ViewerOptions)
+    live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
 
 
 class StatusLine:
@@ -267,7 +275,7 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
     sink: InProcessDriver | RemoteDriver
     try:
         if settings.driver is None:
-            target = Target(settings.robot, settings.sim, clock, recorder)
+            target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter)
             sink = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report=lambda _: None)
             where = target.description
         else:
@@ -367,6 +375,7 @@ class DriveSettings:
     viewer: ViewerOptions = field(default_factory=ViewerOptions)
     accepts: str = "twist"  # "twist" (rollo drive) or "datagram" (rollo localize: raw robot datagrams)
     application_id: str = paths.APP_DRIVE
+    live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
 
 
 class CommandServer:
@@ -408,7 +417,7 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
     guard = SignalGuard()
     reason = "duration reached"
     try:
-        target = Target(settings.robot, settings.sim, clock, recorder)
+        target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter)
     except BaseException:
         recorder.close()
         server.close()

@@ -17,10 +17,11 @@ import numpy as np
 from rollo.blueprints import blueprint_for
 from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
-from rollo.filter.live import LiveLocalizer
+from rollo.filter.live import LiveLocalizer, LivePreprocessor
 from rollo.filter.ordered import FilterConfig
 from rollo.filter.seed import Odometry, dead_reckoning_held
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
@@ -71,6 +72,20 @@ def open_recorder(output: Path, application_id: str, viewer: ViewerOptions) -> R
 
 
 @dataclass(frozen=True, slots=True)
+class LiveFilterSettings:
+    """The live filter of a run and its preprocessor."""
+
+    config: FilterConfig = field(default_factory=FilterConfig)
+    mocap_rate_hz: float = DEFAULT_RATE_HZ
+    mocap_yaw_offset_rad: float = 0.0
+
+    def localizer(self) -> LiveLocalizer:
+        return LiveLocalizer(
+            self.config, LivePreprocessor(self.mocap_rate_hz, yaw_offset_rad=self.mocap_yaw_offset_rad)
+        )
+
+
+@dataclass(frozen=True, slots=True)
 class SquareSettings:
     order: int = 1
     forward_time_s: float = DEFAULT_FORWARD_TIME_S
@@ -81,6 +96,7 @@ class SquareSettings:
     sim: SimConfig = field(default_factory=SimConfig)
     output: Path = Path("run.rrd")
     viewer: ViewerOptions = field(default_factory=ViewerOptions)
+    live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,7 +152,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
         target = f"robot {link.endpoint}"
     recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer)
     truth = _Truth()
-    localizer = LiveLocalizer(LIVE_FILTER) if server is not None else None
+    localizer = settings.live_filter.localizer() if server is not None else None
     if server is not None:
         robot = SimulatedRollo(settings.sim, clock.now_s())
 
@@ -231,10 +247,6 @@ def _finish_square(
         if server is not None:
             server.close()
     return summary
-
-
-#: The live filter of simulated runs: the original's noise (q = r = 0.1), rollo's fixes.
-LIVE_FILTER = FilterConfig()
 
 
 def localize(localizer: LiveLocalizer | None, recorder: Recorder, samples: SimSamples) -> None:

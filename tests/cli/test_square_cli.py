@@ -220,3 +220,35 @@ def test_signal_stops_the_robot_and_keeps_the_recording(signame: str, receiver: 
     texts = [row[0] for row in recording.column(paths.EVENTS, "text")]
     assert any(f"stopped early ({signame})" in t for t in texts)
     assert not math.isnan(recording.times_s(paths.DATAGRAM)[-1])
+
+
+def test_live_filter_options(tmp_path: Path) -> None:
+    rows = {}
+    for rate in ("25", "50"):
+        out = tmp_path / f"f{rate}.rrd"
+        result = run_rollo(
+            [
+                "square",
+                "--forward-time",
+                "2",
+                "--turn-time",
+                "2",
+                "--q",
+                "0.05",
+                "--r",
+                "0.01,0.01,0.02",
+                "--mocap-rate",
+                rate,
+                "-o",
+                str(out),
+            ]
+        )
+        assert result.returncode == 0, result.stderr
+        rows[rate] = read_recording(out).rows(paths.ESTIMATE_POSE)
+    assert rows["25"] == pytest.approx((16.0 + 0.09 + 0.5) * 25, abs=3)  # commands, stop burst, settling
+    assert rows["50"] == pytest.approx(2 * rows["25"], abs=3)
+    for bad, hint in ((["--gate", "0"], "--gate"), (["--q", "-1"], "--q"), (["--r", "1,2"], "--r")):
+        result = run_rollo(["square", *bad, "-o", str(tmp_path / "bad.rrd")])
+        assert result.returncode == 2
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and hint in lines[0], result.stderr
