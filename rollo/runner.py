@@ -19,7 +19,6 @@ from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
 from rollo.filter.ordered import FilterConfig
-from rollo.filter.seed import Odometry, dead_reckoning_held
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.protocol import decode_datagram, hex_string
@@ -260,17 +259,16 @@ def localize(localizer: LiveLocalizer | None, recorder: Recorder, samples: SimSa
     predicted = localizer.advance(float(samples.mocap_t_s[-1]))
     if predicted is not None and len(predicted):
         recorder.filter_rows(predicted)
+    dead_reckoning = localizer.dead_reckoning(float(samples.mocap_t_s[-1]))
+    if dead_reckoning is not None:
+        recorder.dead_reckoning(*dead_reckoning)
 
 
 def finish_localizer(localizer: LiveLocalizer, recorder: Recorder) -> None:
-    """At the end of a run: the dead-reckoning pose from the filter's start, and the events."""
-    times, x, _ = localizer.filter.estimates()
-    if len(times):
-        odometry = Odometry(
-            localizer.odometry.t_s.copy(), localizer.odometry.left_rad_s.copy(), localizer.odometry.right_rad_s.copy()
-        )
-        held = Odometry(odometry.t_s, odometry.left_rad_s, odometry.right_rad_s)
-        recorder.dead_reckoning(*dead_reckoning_held(held, x[0], float(times[0])))
+    """At the end of a run: the last dead-reckoning poses, and what the filter said."""
+    dead_reckoning = localizer.dead_reckoning()
+    if dead_reckoning is not None:
+        recorder.dead_reckoning(*dead_reckoning)
     for event in localizer.filter.events:
         recorder.event(event.t_s, f"filter: {event.text}", "WARN")
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from rollo.filter.model import wrap_angle
 from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig, OrderedFilter
-from rollo.filter.seed import FilterResult, Odometry
+from rollo.filter.seed import FilterResult, Odometry, dead_reckoning_held
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE
 
 _TICK_SLACK_S = 1e-6
@@ -118,7 +118,8 @@ class LiveLocalizer:
         self.filter = OrderedFilter(self.odometry, config, live=True)  # type: ignore[arg-type]
         self.preprocessor = preprocessor or LivePreprocessor()
         self._lock = threading.Lock()
-        self._emitted: set[float] = set()
+        self._dr_pose: np.ndarray | None = None  # dead reckoning: last pose and its stamp
+        self._dr_t = 0.0
 
     def odometry_sample(self, t_s: float, left_rad_s: float, right_rad_s: float) -> None:
         with self._lock:
@@ -132,6 +133,34 @@ class LiveLocalizer:
                 for stamp, z in self.preprocessor.add(t, pose, ok):
                     touched.extend(self.filter.add_live(stamp, z))
             return self.filter.rows_at(sorted(set(touched))) if touched else None
+
+    def dead_reckoning(self, now_s: float | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+        """New dead-reckoning poses (same control, no correction) since the last call, from the
+        filter's first estimate: at the odometry stamps known so far, and at ``now_s`` with the
+        last wheel speeds held (that last pose is shown, not built on)."""
+        with self._lock:
+            if self._dr_pose is None:
+                times, x, _ = self.filter.estimates()
+                if not len(times):
+                    return None
+                self._dr_t, self._dr_pose = float(times[0]), x[0].copy()
+            odometry = Odometry(self.odometry.t_s, self.odometry.left_rad_s, self.odometry.right_rad_s)
+            t, poses = dead_reckoning_held(odometry, self._dr_pose, self._dr_t)
+            if len(t):
+                self._dr_t, self._dr_pose = float(t[-1]), poses[-1].copy()
+            if now_s is not None and now_s > self._dr_t and len(odometry.t_s):
+                held = Odometry(
+                    np.array([self._dr_t]), odometry.left_rad_s[-1:].copy(), odometry.right_rad_s[-1:].copy()
+                )
+                extra_t, extra = dead_reckoning_held(
+                    Odometry(
+                        np.append(held.t_s, now_s), np.append(held.left_rad_s, 0.0), np.append(held.right_rad_s, 0.0)
+                    ),
+                    self._dr_pose,
+                    self._dr_t,
+                )
+                t, poses = np.append(t, extra_t), np.vstack([poses, extra]) if len(t) else extra
+            return (t, poses) if len(t) else None
 
     def advance(self, t_s: float) -> FilterResult | None:
         """Let time pass: prediction rows when mocap has been silent for longer than the timeout."""

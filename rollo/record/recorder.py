@@ -84,17 +84,6 @@ def _xyz(x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
 
 
 _FILTER_FIELDS = ("t_s", "x", "P", "z", "innovation", "nis", "accepted", "status")
-_EMPTY_RESULT = FilterResult(
-    np.zeros(0),
-    np.zeros((0, 3)),
-    np.zeros((0, 3, 3)),
-    np.zeros((0, 3)),
-    np.zeros((0, 3)),
-    np.zeros(0),
-    np.zeros(0, dtype=bool),
-    np.zeros(0, dtype=np.int8),
-)
-
 _STEP_SERIES = (
     paths.COMMAND_LEFT_PCT,
     paths.COMMAND_RIGHT_PCT,
@@ -154,7 +143,7 @@ class Recorder:
         self._buffer: list[SimSamples] = []
         self._filter_buffer: list[FilterResult] = []
         self._estimate_trail: list[np.ndarray] = []
-        self._dead_reckoning: tuple[np.ndarray, np.ndarray] | None = None
+        self._dead_reckoning_parts: list[np.ndarray] = []
         self._truth_trail = _Trail()
         self._mocap_trail = _Trail()
         self._closed = False
@@ -345,8 +334,14 @@ class Recorder:
         self._estimate_trail.append(chunk.x[:, :2])
 
     def dead_reckoning(self, t_s: np.ndarray, poses: np.ndarray) -> None:
+        """Dead-reckoning poses as they come (columnar); the trail is drawn whole at the end."""
         with self._lock:
-            self._dead_reckoning = (t_s, poses)
+            self._rec.send_columns(
+                paths.DEAD_RECKONING_POSE,
+                indexes=[_times(t_s)],
+                columns=rr.Points3D.columns(positions=_xyz(poses[:, 0], poses[:, 1])),
+            )
+            self._dead_reckoning_parts.append(poses[:, :2])
 
     # --- end ------------------------------------------------------------------------------
 
@@ -365,8 +360,10 @@ class Recorder:
                 trail = np.concatenate(self._estimate_trail)
                 xyz = np.column_stack([trail, np.zeros(len(trail))])
                 self._rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([xyz], colors=[(80, 200, 255)]), static=True)
-            if self._dead_reckoning is not None and len(self._dead_reckoning[0]):
-                log_filter(self._rec, _EMPTY_RESULT, self._dead_reckoning, trails=False)
+            if self._dead_reckoning_parts:
+                trail = np.concatenate(self._dead_reckoning_parts)
+                xyz = np.column_stack([trail, np.zeros(len(trail))])
+                self._rec.log(paths.DEAD_RECKONING_TRAIL, rr.LineStrips3D([xyz], colors=[(255, 120, 200)]), static=True)
             whole = self._truth_trail.points()
             if len(whole) > 1:
                 self._rec.log(
