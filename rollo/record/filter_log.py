@@ -105,8 +105,11 @@ def log_filter(
         _series(rec, paths.NIS_UPPER, t[[0, -1]], np.full(2, CHI2_3DOF_97P5))
     if dead_reckoning is not None and len(dead_reckoning[0]):
         t_dr, pose = dead_reckoning
+        shown = _thinned(t_dr, DEAD_RECKONING_STEP_S)
         rec.send_columns(
-            paths.DEAD_RECKONING_POSE, indexes=_times(t_dr), columns=rr.Points3D.columns(positions=_xyz(pose[:, :2]))
+            paths.DEAD_RECKONING_POSE,
+            indexes=_times(t_dr[shown]),
+            columns=rr.Points3D.columns(positions=_xyz(pose[shown, :2])),
         )
         rec.log(paths.DEAD_RECKONING_TRAIL, rr.LineStrips3D([_xyz(pose[:, :2])]), static=True)
     if logged is not None and len(logged[0]):
