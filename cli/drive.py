@@ -19,6 +19,7 @@ from rollo.cli.common import (
 from rollo.cli.drive_options import driver_config, driver_options
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.live import DEFAULT_DRIVE_PORT, DriveSettings, run_drive
+from rollo.record import paths
 from rollo.record.recorder import default_output
 
 
@@ -44,15 +45,22 @@ def drive(**params: Any) -> None:
     JSON {"linear": V, "angular": W}. Malformed commands are rejected with a reason. The driver
     sends at --rate, a new command at once, and stops the robot when commands stop for --em s.
     """
+    serve(params, DEFAULT_DRIVE_PORT, "twist", paths.APP_DRIVE)
+
+
+def serve(params: dict[str, Any], default_port: int, accepts: str, application_id: str) -> None:
+    """Run the driver service (drive, localize) with the parsed options."""
     settings = DriveSettings(
-        listen=parse_endpoint(params["listen"], DEFAULT_DRIVE_PORT),
+        listen=parse_endpoint(params["listen"], default_port),
         robot=params["robot"],
         driver_config=driver_config(params),
         sim=sim_config(params),
-        output=params["output"] or default_output("drive"),
+        output=params["output"] or default_output(application_id.removeprefix("rollo_")),
         duration_s=params["duration"],
         viewer=viewer_settings(params["view"], params["connect_url"]),
         live_filter=live_filter_settings(params),
+        accepts=accepts,
+        application_id=application_id,
     )
     reason = run_drive(settings, report=lambda line: click.echo(line, err=True))
     if reason.startswith("interrupted"):

@@ -8,19 +8,15 @@ import click
 
 from rollo.cli.common import (
     live_filter_options,
-    live_filter_settings,
     output_option,
     positive_seconds,
-    sim_config,
     sim_options,
     viewer_options,
-    viewer_settings,
 )
-from rollo.cli.drive_options import driver_config, driver_options
-from rollo.link import LOOPBACK_HOST, parse_endpoint
-from rollo.live import DriveSettings, run_drive
+from rollo.cli.drive import serve
+from rollo.cli.drive_options import driver_options
+from rollo.link import LOOPBACK_HOST
 from rollo.record import paths
-from rollo.record.recorder import default_output
 
 DEFAULT_LOCALIZE_PORT = 9920
 MOCAP_SOURCES = ("sim",)
@@ -57,18 +53,4 @@ def localize(**params: Any) -> None:
     """
     if params["robot"] is not None and params["mocap"] == "sim":
         raise click.UsageError("the simulator's mocap cannot localize a real robot: give --mocap natnet://… (issue 5)")
-    settings = DriveSettings(
-        listen=parse_endpoint(params["listen"], DEFAULT_LOCALIZE_PORT),
-        robot=params["robot"],
-        driver_config=driver_config(params),
-        sim=sim_config(params),
-        output=params["output"] or default_output("localize"),
-        duration_s=params["duration"],
-        viewer=viewer_settings(params["view"], params["connect_url"]),
-        live_filter=live_filter_settings(params),
-        accepts="datagram",
-        application_id=paths.APP_LOCALIZE,
-    )
-    reason = run_drive(settings, report=lambda line: click.echo(line, err=True))
-    if reason.startswith("interrupted"):
-        raise click.exceptions.Exit(130)
+    serve(params, DEFAULT_LOCALIZE_PORT, "datagram", paths.APP_LOCALIZE)
