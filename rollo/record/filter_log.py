@@ -61,7 +61,8 @@ def log_filter(
         # the ellipse at most every ELLIPSE_STEP_S: enough to see it, cheap for hour-long runs
         drawn = _thinned(t, ELLIPSE_STEP_S)
         polygons = ellipse_polygons(x[drawn, :2], result.P[drawn, :2, :2], k_sigma)
-        strips = np.concatenate([polygons, np.zeros((*polygons.shape[:2], 1))], axis=2)
+        strips = np.zeros((*polygons.shape[:2], 3))
+        strips[:, :, :2] = polygons
         rec.send_columns(
             paths.ESTIMATE_ELLIPSE,
             indexes=_times(t[drawn]),
