@@ -16,7 +16,7 @@ from collections import deque
 import numpy as np
 
 from rollo.filter.model import wrap_angle
-from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig, OrderedFilter
+from rollo.filter.ordered import FilterConfig, OrderedFilter
 from rollo.filter.seed import FilterResult, Odometry, dead_reckoning_held
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE
 
@@ -169,8 +169,4 @@ class LiveLocalizer:
             return self.filter.rows_at(rows) if rows else None
 
 
-def is_prediction(result: FilterResult) -> np.ndarray:
-    return np.asarray(result.status == STATUS_PREDICTION)
-
-
-__all__ = ["GrowingOdometry", "LiveLocalizer", "LivePreprocessor", "Odometry", "is_prediction"]
+__all__ = ["GrowingOdometry", "LiveLocalizer", "LivePreprocessor"]
