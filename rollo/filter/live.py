@@ -115,7 +115,7 @@ class LiveLocalizer:
 
     def __init__(self, config: FilterConfig, preprocessor: LivePreprocessor | None = None) -> None:
         self.odometry = GrowingOdometry()
-        self.filter = OrderedFilter(self.odometry, config, live=True)  # type: ignore[arg-type]
+        self.filter = OrderedFilter(self.odometry, config, live=True)
         self.preprocessor = preprocessor or LivePreprocessor()
         self._lock = threading.Lock()
         self._dr_pose: np.ndarray | None = None  # dead reckoning: last pose and its stamp

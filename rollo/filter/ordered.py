@@ -21,7 +21,7 @@ import numpy as np
 
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY, chi2_quantile
 from rollo.filter.model import Noise, update, wrap_angle
-from rollo.filter.seed import FilterResult, Measurements, Odometry
+from rollo.filter.seed import FilterResult, Measurements, Odometry, OdometryLike
 from rollo.filter.segment import propagate
 
 STATUS_UPDATE = 0
@@ -117,7 +117,7 @@ def clean_measurements(measurements: Measurements) -> tuple[Measurements, int]:
     return Measurements(t[~duplicate], z[~duplicate]), int(duplicate.sum())
 
 
-def segment_inputs(odometry: Odometry, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def segment_inputs(odometry: OdometryLike, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(dt, ω_L, ω_R) pieces covering [t_a, t_b) with forward-held wheel speeds (zero before the
     first sample)."""
     if t_b <= t_a:
@@ -147,7 +147,7 @@ class _State:
 class _Core:
     """The per-measurement step shared by the batch and the incremental filter."""
 
-    def __init__(self, odometry: Odometry, config: FilterConfig) -> None:
+    def __init__(self, odometry: OdometryLike, config: FilterConfig) -> None:
         self.odometry = odometry
         self.config = config
         self.Q = config.noise.Q
@@ -242,10 +242,13 @@ class OrderedFilter:
     one used is inserted by re-filtering from the snapshot before it, within ``history_s``."""
 
     def __init__(
-        self, odometry: Odometry, config: FilterConfig, history_s: float = DEFAULT_HISTORY_S, *, live: bool = False
+        self, odometry: OdometryLike, config: FilterConfig, history_s: float = DEFAULT_HISTORY_S, *, live: bool = False
     ) -> None:
         # live: the odometry object grows while the filter runs (rollo.filter.live.GrowingOdometry)
-        self.core = _Core(odometry if live else clean_odometry(odometry), config)
+        self.core = _Core(
+            odometry if live else clean_odometry(Odometry(odometry.t_s, odometry.left_rad_s, odometry.right_rad_s)),
+            config,
+        )
         self.config = config
         self.history_s = history_s
         self._state: _State | None = None

@@ -11,10 +11,22 @@ The prediction held the wheel speeds for the time since the previous update.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from rollo.filter.model import Noise, control, predict, update
+
+
+class OdometryLike(Protocol):
+    """What the filter reads of odometry: stamps and wheel speeds as arrays."""
+
+    @property
+    def t_s(self) -> np.ndarray: ...
+    @property
+    def left_rad_s(self) -> np.ndarray: ...
+    @property
+    def right_rad_s(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True, slots=True)
