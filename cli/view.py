@@ -43,5 +43,8 @@ def view(recording: Path) -> None:
     executable = shutil.which("rerun")
     if executable is None:
         raise RecordingError("the rerun viewer is not on PATH (it comes with rerun-sdk)")
-    subprocess.Popen([executable, *command[1:]], start_new_session=True)
+    try:
+        subprocess.Popen([executable, *command[1:]], start_new_session=True)
+    except OSError as exc:
+        raise RecordingError(f"cannot start the viewer {executable}: {exc.strerror or exc}") from None
     click.echo(f"viewer started: {' '.join(command)}")

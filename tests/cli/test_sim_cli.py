@@ -6,6 +6,7 @@ import re
 import signal
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -184,3 +185,32 @@ def test_viewer_command_prefers_the_blueprint_beside_then_the_shipped_one(tmp_pa
     assert viewer_command(output) == ["rerun", str(output), str(output.with_suffix(".rbl"))]
     output.with_suffix(".rbl").unlink()
     assert viewer_command(output) == ["rerun", str(output), str(rbl_file(paths.APP_SQUARE))]
+
+
+def test_view_with_a_display_starts_the_viewer_with_the_blueprint(tmp_path: Path) -> None:
+    # A stand-in `rerun` on PATH records how it was started (no window is opened in tests).
+    output = tmp_path / "shown.rrd"
+    assert run_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    seen = tmp_path / "argv.txt"
+    fake = bin_dir / "rerun"
+    fake.write_text(f'#!/bin/sh\necho "$@" > {seen}\n')
+    fake.chmod(0o755)
+    import os
+
+    env = {**os.environ, "DISPLAY": ":99", "PATH": f"{bin_dir}:{os.environ['PATH']}"}
+    result = subprocess.run(
+        [sys.executable, "-m", "rollo", "view", str(output)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == f"viewer started: rerun {output} {output.with_suffix('.rbl')}"
+    deadline = time.monotonic() + 10.0
+    while not seen.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert seen.read_text().split() == [str(output), str(output.with_suffix(".rbl"))]
