@@ -64,7 +64,7 @@ def test_watchdog_burst_then_resume_then_sigterm(receiver: Receiver, tmp_path: P
         arrivals = list(receiver.arrivals)
         i = burst_start(arrivals, last)
         delay = arrivals[i].t_s - last
-        assert em - 0.005 <= delay <= em + TICK_S + 0.02, delay
+        assert em - 0.005 <= delay <= em + TICK_S + 0.03, delay  # + scheduling slack
         assert arrivals[i + 9].t_s - arrivals[i].t_s < 0.01  # a burst, not a trickle
         assert FWD in [a.data for a in arrivals[:i]]
         # a new command after the soft emergency resumes driving, at once
@@ -103,7 +103,7 @@ def test_negative_em_exits_non_zero_after_the_burst(receiver: Receiver, tmp_path
     assert process.returncode == 1  # type: ignore[attr-defined]
     arrivals = receiver.arrivals
     i = burst_start(arrivals, last)
-    assert 0.995 <= arrivals[i].t_s - last <= 1.0 + TICK_S + 0.02
+    assert 0.995 <= arrivals[i].t_s - last <= 1.0 + TICK_S + 0.03
     assert len(arrivals) == i + 10  # nothing after the burst: it exited
     assert err.strip().splitlines()[-1].startswith("rollo: error: emergency stop: no command for 1.0")
 

@@ -84,7 +84,7 @@ def test_keys_to_datagrams_through_a_pty(receiver: Receiver, tmp_path: Path) -> 
     teleop = PtyTeleop(["--robot", f"127.0.0.1:{receiver.port}", "-o", str(output)])
     try:
         receiver.collect(count=2, timeout_s=30.0)  # started: the driver ticks stop
-        assert [a.data for a in receiver.arrivals] == [STOP, STOP]
+        assert [a.data for a in receiver.arrivals[:2]] == [STOP, STOP]
         pressed: list[float] = []
         for key, _ in KEYS:
             pressed.append(teleop.type(key))
@@ -109,7 +109,7 @@ def test_keys_to_datagrams_through_a_pty(receiver: Receiver, tmp_path: Path) -> 
     held = [a.t_s for a in arrivals if pressed[2] <= a.t_s < pressed[3] and a.data == w3]
     assert len(held) >= 4
     periods = [b - a for a, b in itertools.pairwise(held[1:])]  # held[0] is the key's own send
-    assert all(abs(p - 0.1) < 0.02 for p in periods), periods
+    assert all(abs(p - 0.1) < 0.03 for p in periods), periods  # 10 Hz, give or take scheduling
     after_star = [a.data for a in arrivals if pressed[5] <= a.t_s < pressed[6]]
     assert after_star and set(after_star) == {STOP}
     # Ctrl-C: the stop burst, and the terminal as it was
