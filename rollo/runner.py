@@ -346,8 +346,8 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
     until = None if settings.duration_s is None else start_s + settings.duration_s
     reason = "duration reached"
     try:
-        with SignalGuard():
-            harness.run(clock, until)
+        with SignalGuard() as guard:
+            harness.run(clock, until, critical=guard.critical)
     except Interrupted as exc:
         reason = f"interrupted by {exc.signal_name}"
     finally:

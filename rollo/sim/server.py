@@ -11,6 +11,7 @@ import select
 import threading
 import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 
 from rollo.clock import Clock, VirtualClock
@@ -135,23 +136,36 @@ class SimHarness:
         self._thread = threading.Thread(target=self._run, args=(clock,), name="rollo-sim", daemon=True)
         self._thread.start()
 
-    def run(self, clock: Clock, until_s: float | None = None) -> None:
-        """Run on the wall clock in this thread until ``until_s`` or :meth:`stop`."""
+    def run(
+        self,
+        clock: Clock,
+        until_s: float | None = None,
+        critical: Callable[[], AbstractContextManager[None]] | None = None,
+    ) -> None:
+        """Run on the wall clock in this thread until ``until_s`` or :meth:`stop`. ``critical``
+        (a signal guard's) makes each receive-and-apply step whole, so a signal never drops a
+        datagram that was already taken off the socket."""
         self._advance(clock.now_s())
-        self._run(clock, until_s)
+        self._run(clock, until_s, critical)
 
-    def _run(self, clock: Clock, until_s: float | None = None) -> None:
+    def _run(
+        self,
+        clock: Clock,
+        until_s: float | None = None,
+        critical: Callable[[], AbstractContextManager[None]] | None = None,
+    ) -> None:
         step_s = self.robot.step_s
         while not self._stop.is_set():
             now = clock.now_s()
             if until_s is not None and now >= until_s:
                 break
             timeout = step_s if until_s is None else min(step_s, until_s - now)
-            batch = self.server.receive(timeout)
-            now = clock.now_s()
-            with self._lock:
-                self._advance(now)
-                self._apply(batch, now)
+            with critical() if critical is not None else nullcontext():
+                batch = self.server.receive(timeout)
+                now = clock.now_s()
+                with self._lock:
+                    self._advance(now)
+                    self._apply(batch, now)
 
     def stop(self, clock: Clock | None = None) -> None:
         """Stop the background thread and take the last datagrams (e.g. the final stop burst)."""
