@@ -17,11 +17,12 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from rollo.angles import wrap_angle
 from rollo.blueprints import blueprint_for
 from rollo.errors import RolloError
 from rollo.filter.batch import run_batch
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
-from rollo.filter.model import Noise, steady_state_variance, wrap_angle
+from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import FilterConfig, FilterEvent
 from rollo.filter.seed import FilterResult, Measurements, Odometry, SeedInit, dead_reckoning, run_seed
 from rollo.formats.rollo2016 import (

@@ -18,6 +18,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from rollo.angles import wrap_angle
 from rollo.clock import Clock
 from rollo.errors import PlanError
 from rollo.protocol import STOP, Mode, encode, level_index
@@ -221,12 +222,6 @@ class UmbmarkSummary:
         return max(c.radius_m for c in self.centroids)
 
 
-def wrap_angle(angle_rad: float) -> float:
-    """Angle wrapped into (−π, π]."""
-    wrapped = math.remainder(angle_rad, math.tau)
-    return math.pi if wrapped == -math.pi else wrapped
-
-
 def pose_at(
     t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, theta_rad: np.ndarray, at_s: float
 ) -> tuple[float, float, float]:
@@ -279,7 +274,7 @@ def umbmark(
                 end_s=end_s,
                 error_x_m=cos0 * dx + sin0 * dy,
                 error_y_m=-sin0 * dx + cos0 * dy,
-                heading_error_rad=wrap_angle(th1 - th0),
+                heading_error_rad=float(wrap_angle(th1 - th0)),
             )
         )
     centroids = []

@@ -15,7 +15,7 @@ from collections import deque
 
 import numpy as np
 
-from rollo.filter.model import wrap_angle
+from rollo.angles import wrap_angle
 from rollo.filter.ordered import FilterConfig, OrderedFilter
 from rollo.filter.seed import FilterResult, Odometry, dead_reckoning_held
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rollo.angles import wrap_angle
 from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
 
 #: Chi-square quantiles of 3 degrees of freedom, for NIS bounds in plots (95 % two-sided).
@@ -42,12 +43,6 @@ class Noise:
     @property
     def R(self) -> np.ndarray:  # noqa: N802
         return np.diag(np.square(self.r))
-
-
-def wrap_angle(theta: np.ndarray | float) -> np.ndarray:
-    """Angles wrapped to (−π, π]."""
-    wrapped = np.remainder(np.asarray(theta, dtype=np.float64) + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
 def control(

@@ -19,8 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rollo.angles import wrap_angle
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY, chi2_quantile
-from rollo.filter.model import Noise, update, wrap_angle
+from rollo.filter.model import Noise, update
 from rollo.filter.seed import FilterResult, Measurements, Odometry, OdometryLike
 from rollo.filter.segment import propagate
 

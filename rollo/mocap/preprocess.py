@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rollo.filter.model import wrap_angle
+from rollo.angles import wrap_angle
 from rollo.filter.seed import Measurements
 
 DEFAULT_RATE_HZ = 25.0

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rollo.angles import wrap_angle
 from rollo.robot import AXLE_LENGTH_M, WheelSpeeds, datagram_wheel_speeds
 from rollo.sim.kinematics import Geometry, integrate
 
@@ -83,12 +84,6 @@ class SimSamples:
         return SimSamples(**{n: np.concatenate([getattr(p, n) for p in parts]) for n in names})
 
 
-def wrap(theta_rad: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (−π, π]."""
-    wrapped = np.remainder(theta_rad + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(wrapped == -np.pi, np.pi, wrapped)
-
-
 class SimulatedRollo:
     """State of one simulated robot. Feed it datagrams with :meth:`command` and move it with
     :meth:`advance_to`; both are deterministic for a given config and call sequence."""
@@ -113,7 +108,7 @@ class SimulatedRollo:
     @property
     def pose(self) -> tuple[float, float, float]:
         """Current true pose (x m, y m, θ rad wrapped)."""
-        return self._x, self._y, float(wrap(np.array([self._theta]))[0])
+        return self._x, self._y, float(wrap_angle(self._theta))
 
     def command(self, datagram: bytes) -> WheelSpeeds:
         """Apply a datagram at the current time. Raises ``MalformedDatagramError`` on a bad one
@@ -162,7 +157,7 @@ class SimulatedRollo:
         self.t_s = t_s
         self._next_k = last_k + 1
         n = len(grid_t)
-        truth = SimSamples(t_s=grid_t, x_m=x[:n], y_m=y[:n], theta_rad=wrap(theta[:n]))
+        truth = SimSamples(t_s=grid_t, x_m=x[:n], y_m=y[:n], theta_rad=wrap_angle(theta[:n]))
         return self._with_mocap(truth, theta[:n])
 
     def _with_mocap(self, truth: SimSamples, theta: np.ndarray) -> SimSamples:
@@ -179,7 +174,7 @@ class SimulatedRollo:
             mocap_arrival_s=truth.t_s + cfg.mocap_latency_s,
             mocap_x_m=truth.x_m + cfg.mocap_position_noise_m * noise[:, 0],
             mocap_y_m=truth.y_m + cfg.mocap_position_noise_m * noise[:, 1],
-            mocap_theta_rad=wrap(theta + cfg.mocap_heading_noise_rad * noise[:, 2]),
+            mocap_theta_rad=wrap_angle(theta + cfg.mocap_heading_noise_rad * noise[:, 2]),
             mocap_valid=valid,
         )
 

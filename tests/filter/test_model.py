@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from rollo.filter.model import Noise, control, predict, steady_state_variance, update, wrap_angle
+from rollo.angles import wrap_angle
+from rollo.filter.model import Noise, control, predict, steady_state_variance, update
 
 
 def reference_unit_step() -> tuple[list[float], list[float]]:

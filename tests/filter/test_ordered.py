@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from rollo.angles import wrap_angle
 from rollo.filter.gate import chi2_quantile
-from rollo.filter.model import Noise, wrap_angle
+from rollo.filter.model import Noise
 from rollo.filter.ordered import (
     STATUS_PREDICTION,
     STATUS_REJECTED,
