@@ -174,7 +174,10 @@ class _Core:
                 FilterEvent(start, f"no measurement for {self.config.timeout_s:g} s: predicting on odometry alone")
             )
         step = 1.0 / self.config.output_rate_hz
-        for j in range(int(np.ceil((until_s - start) / step - 1e-12))):
+        # live, this runs again at every mocap batch: start at the first row not yet behind the
+        # state instead of walking the whole outage each time
+        first = max(0, int(np.floor((state.t - start) / step)))
+        for j in range(first, int(np.ceil((until_s - start) / step - 1e-12))):
             t = start + step * j
             if t < state.t:
                 continue
