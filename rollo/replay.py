@@ -15,7 +15,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
-import rerun as rr
 
 from rollo.angles import wrap_angle
 from rollo.blueprints import blueprint_for
@@ -41,7 +40,7 @@ from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.filter_log import log_filter
 from rollo.record.reader import read_recording
-from rollo.record.recorder import blueprint_path, prepare_output
+from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import datagram_wheel_speeds
 
 FORMATS = ("rollo-ekf-run", "rollo-mocap-log", "rrd")
@@ -345,11 +344,8 @@ def _record(
     centre = (xy.min(axis=0) + xy.max(axis=0)) / 2.0
     extent = max(float(np.ptp(xy[:, 0])), float(np.ptp(xy[:, 1])), 0.1) * 1.5
     blueprint = blueprint_for(paths.APP_REPLAY, (float(centre[0]), float(centre[1]), extent))
-    blueprint.save(paths.APP_REPLAY, str(blueprint_path(output)))
-    rec = rr.RecordingStream(paths.APP_REPLAY)
-    rec.save(str(output), default_blueprint=blueprint)
+    recorder = Recorder(output, paths.APP_REPLAY, blueprint)
     try:
-        rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         epoch = data.epoch_s
         shifted = FilterResult(
             result.t_s + epoch,
@@ -363,18 +359,15 @@ def _record(
         )
         t_dr, dr = dead_reckoning(data.odometry_stamped_after, start[1], start[0])
         reference = None if data.reference is None else (data.reference.t_s + epoch, data.reference.xyz)
-        log_filter(rec, shifted, (t_dr + epoch, dr), reference, settings.k_sigma)
-        rec.set_time(paths.TIMELINE, timestamp=epoch + float(start[0]))
+        log_filter(recorder.stream, shifted, (t_dr + epoch, dr), reference, settings.k_sigma)
         timing = f"timing {settings.timing}" + (
             f", loop phase {phase * 1e3:.0f} ms" if settings.timing == "seed" else ""
         )
         summary = f"replay of {data.name}: {timing}, init {settings.init}"
         if comparison is not None:
             summary += f"; against the {data.reference_label}: {comparison.describe()}"
-        rec.log(paths.EVENTS, rr.TextLog(summary))
+        recorder.event(epoch + float(start[0]), summary, level=None)
         for event in events:
-            rec.set_time(paths.TIMELINE, timestamp=epoch + event.t_s)
-            rec.log(paths.EVENTS, rr.TextLog(event.text, level="WARN"))
+            recorder.event(epoch + event.t_s, event.text, "WARN")
     finally:
-        rec.flush()
-        rec.disconnect()
+        recorder.close()

@@ -229,7 +229,12 @@ class Recorder:
             self._scalar(paths.EMERGENCY, 1.0 if active else 0.0)
             self._rec.log(paths.EVENTS, rr.TextLog(text, level="WARN" if active else "INFO"))
 
-    def event(self, t_s: float, text: str, level: str = "INFO") -> None:
+    @property
+    def stream(self) -> rr.RecordingStream:
+        """The recording stream, for columnar logging by offline paths (:mod:`rollo.record.filter_log`)."""
+        return self._rec
+
+    def event(self, t_s: float, text: str, level: str | None = "INFO") -> None:
         with self._lock:
             self._rec.set_time(paths.TIMELINE, timestamp=t_s)
             self._rec.log(paths.EVENTS, rr.TextLog(text, level=level))
