@@ -44,16 +44,11 @@ class Recording:
 
     def column(self, entity: str, name: str) -> list[Any]:
         """Values of a component column, one list per row (timeline rows, else static ones)."""
-        table = self.tables.get(entity)
-        if table is None:
-            table = self.static[entity]
-        matches = [c for c in table.column_names if c == name or c.endswith(f":{name}")]
-        if not matches:
-            raise KeyError(f"{entity} has no column {name!r} (columns: {', '.join(table.column_names)})")
-        values: list[Any] = table.column(matches[0]).to_pylist()
+        values: list[Any] = self._arrow_column(entity, name).to_pylist()
         return values
 
     def _arrow_column(self, entity: str, name: str) -> pa.ChunkedArray:
+        """A component column by its name (``hex``) or its archetype-qualified one (``Scalars:scalars``)."""
         table = self.tables.get(entity)
         if table is None:
             table = self.static[entity]
