@@ -141,12 +141,18 @@ def dead_reckoning(odometry: Odometry, x0: np.ndarray, t0_s: float) -> tuple[np.
     keep = odometry.t_s > t0_s
     t = odometry.t_s[keep]
     dt = np.diff(np.concatenate([[t0_s], t]))
-    ds, dtheta = control(dt, odometry.left_rad_s[keep], odometry.right_rad_s[keep])
+    return t, _integrate(x0, dt, odometry.left_rad_s[keep], odometry.right_rad_s[keep])
+
+
+def _integrate(x0: np.ndarray, dt_s: np.ndarray, left_rad_s: np.ndarray, right_rad_s: np.ndarray) -> np.ndarray:
+    """Poses after each step of the seed model's prediction (θ a cumulative sum, each step along
+    its mid-step heading), θ not wrapped."""
+    ds, dtheta = control(dt_s, left_rad_s, right_rad_s)
     theta = x0[2] - np.cumsum(dtheta)
     heading = theta + dtheta / 2.0  # θ before the step minus Δθ/2
     x = x0[0] + np.cumsum(ds * np.cos(heading))
     y = x0[1] + np.cumsum(ds * np.sin(heading))
-    return t, np.column_stack([x, y, theta])
+    return np.column_stack([x, y, theta])
 
 
 def dead_reckoning_held(odometry: Odometry, x0: np.ndarray, t0_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -160,9 +166,4 @@ def dead_reckoning_held(odometry: Odometry, x0: np.ndarray, t0_s: float) -> tupl
     speeds_left = odometry.left_rad_s[k0:]
     speeds_right = odometry.right_rad_s[k0:]
     dt = np.diff(stamps)
-    ds, dtheta = control(dt, speeds_left[: len(dt)], speeds_right[: len(dt)])
-    theta = x0[2] - np.cumsum(dtheta)
-    heading = theta + dtheta / 2.0
-    x = x0[0] + np.cumsum(ds * np.cos(heading))
-    y = x0[1] + np.cumsum(ds * np.sin(heading))
-    return stamps[1:], np.column_stack([x, y, theta])
+    return stamps[1:], _integrate(x0, dt, speeds_left[: len(dt)], speeds_right[: len(dt)])
