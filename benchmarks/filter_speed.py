@@ -9,9 +9,10 @@ agree to 1e-9; the throughputs are printed side by side.
 
 Part 2, end to end: an hour of 100 Hz odometry and 25 Hz mocap written as a rollo recording,
 then ``rollo replay hour.rrd --format rrd -o out.rrd`` timed as a process (file → filter → .rrd),
-beside FilterPy's filter loop alone on the same inputs (no I/O at all).
+beside FilterPy's filter loop alone on the same inputs (no I/O at all); the two alternate
+``--repeats`` times and the best of each is kept, so both see the same machine load.
 
-Run: ``python benchmarks/filter_speed.py [--steps 100000] [--hour-s 3600]``. Single core.
+Run: ``python benchmarks/filter_speed.py [--steps 100000] [--hour-s 3600] [--repeats 3]``. Single core.
 """
 
 from __future__ import annotations
@@ -130,6 +131,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=100_000)
     parser.add_argument("--hour-s", type=float, default=3600.0)
+    parser.add_argument("--repeats", type=int, default=3, help="end-to-end runs of each side (best is kept)")
     args = parser.parse_args()
 
     odometry, meas = inputs(args.steps)
@@ -147,33 +149,21 @@ def main() -> None:
 
     steps = int(args.hour_s * ODOMETRY_HZ)
     odometry, meas = inputs(steps, seed=2)
+    end_to_end_s = loop_s = np.inf
     with tempfile.TemporaryDirectory() as folder:
         hour = Path(folder) / "hour.rrd"
         write_hour(hour, odometry, meas)
-        start = time.perf_counter()
-        done = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "rollo",
-                "replay",
-                str(hour),
-                "--format",
-                "rrd",
-                "--mocap-rate",
-                "25",
-                "-o",
-                str(Path(folder) / "out.rrd"),
-            ],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        end_to_end_s = time.perf_counter() - start
-        if done.returncode:
-            print(done.stderr)
-            sys.exit(1)
-    loop_s, _ = best_of(1, filterpy_loop, odometry, meas)
+        command = [sys.executable, "-m", "rollo", "replay", str(hour), "--format", "rrd", "--mocap-rate", "25"]
+        command += ["-o", str(Path(folder) / "out.rrd")]
+        # interleaved, best of each: both sides see the same machine load
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            done = subprocess.run(command, capture_output=True, text=True, check=False)
+            end_to_end_s = min(end_to_end_s, time.perf_counter() - start)
+            if done.returncode:
+                print(done.stderr)
+                sys.exit(1)
+            loop_s = min(loop_s, best_of(1, filterpy_loop, odometry, meas)[0])
     samples = steps + len(meas.t_s)
     print()
     print(f"end to end: {args.hour_s:g} s of 100 Hz odometry and 25 Hz mocap ({samples:,} samples)")
@@ -183,7 +173,7 @@ def main() -> None:
         ("FilterPy filter loop alone (no I/O)", loop_s),
     ):
         print(f"{name:<44}{seconds:>10.2f}{samples / seconds:>14,.0f}{args.hour_s / seconds:>13.0f}")
-    print(f"ratio FilterPy loop / rollo end to end: {loop_s / end_to_end_s:.1f}x")
+    print(f"ratio FilterPy loop / rollo end to end: {loop_s / end_to_end_s:.1f}x (best of {args.repeats} each)")
 
 
 if __name__ == "__main__":

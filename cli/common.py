@@ -13,6 +13,7 @@ import click
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
+from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.record.recorder import display_available
 from rollo.runner import LiveFilterSettings, ViewerOptions
@@ -74,6 +75,12 @@ def sim_options(func: F) -> F:
         ),
         click.option("--mocap-latency", type=float, default=0.0, show_default=True, help="Mocap delivery latency (s)."),
         click.option(
+            "--mocap-outage",
+            metavar="START,LENGTH",
+            default=None,
+            help="Mocap untracked from START for LENGTH seconds after the simulator starts.",
+        ),
+        click.option(
             "--sim-mocap-rate",
             "mocap_rate",
             type=float,
@@ -87,6 +94,16 @@ def sim_options(func: F) -> F:
     return func
 
 
+def _outage(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    try:
+        start, length = (float(part) for part in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected START,LENGTH in seconds, got {text!r}", param_hint="'--mocap-outage'") from None
+    return start, length
+
+
 def sim_config(params: dict[str, Any]) -> SimConfig:
     """SimConfig from the values of :func:`sim_options`; bad values are usage errors."""
     kwargs: dict[str, Any] = {
@@ -98,6 +115,7 @@ def sim_config(params: dict[str, Any]) -> SimConfig:
         "mocap_dropout": params["mocap_dropout"],
         "mocap_latency_s": params["mocap_latency"],
         "mocap_rate_hz": params["mocap_rate"],
+        "mocap_outage": _outage(params["mocap_outage"]),
     }
     if params["axle_length"] is not None:
         kwargs["axle_length_m"] = params["axle_length"]
@@ -195,6 +213,42 @@ def live_filter_options(func: F) -> F:
         click.option(
             "--mocap-yaw-offset", type=float, default=0.0, show_default=True, help="Added to mocap headings (degrees)."
         ),
+        click.option(
+            "--mocap",
+            "mocap_source",
+            metavar="sim|natnet://HOST[:PORT]",
+            default="sim",
+            show_default=True,
+            help="Where the poses come from: the built-in simulator's mocap (served over NatNet on loopback), or"
+            " OptiTrack Motive's NatNet stream (command port 1510 by default).",
+        ),
+        click.option(
+            "--rigid-body",
+            metavar="ID|NAME",
+            default=None,
+            help="The robot's rigid body in the NatNet stream [default: the only one there].",
+        ),
+        click.option(
+            "--multicast",
+            "mocap_multicast",
+            metavar="GROUP",
+            default=None,
+            help="Join this multicast group for NatNet frames (e.g. 239.255.42.99) [default: unicast, no group].",
+        ),
+        click.option(
+            "--interface",
+            "mocap_interface",
+            metavar="ADDR",
+            default=None,
+            help="Local address for NatNet [default: the one the route to the server uses].",
+        ),
+        click.option(
+            "--up-axis",
+            type=click.Choice(UP_AXES),
+            default="y",
+            show_default=True,
+            help="Motive's up axis (Y is its default; the floor pose is then x, -z, yaw about Y).",
+        ),
     ]
     for option in reversed(options):
         func = option(func)
@@ -230,4 +284,26 @@ def live_filter_settings(params: dict[str, Any]) -> LiveFilterSettings:
         FilterConfig(noise=noise, gate_probability=gate_probability(params["gate"])),
         params["filter_mocap_rate"],
         math.radians(params["mocap_yaw_offset"]),
+        mocap_settings(params),
     )
+
+
+def mocap_settings(params: dict[str, Any]) -> NatNetSettings | None:
+    """``--mocap`` and the NatNet options; None for the simulator's own mocap."""
+    source = params["mocap_source"]
+    natnet_only = {"--rigid-body": params["rigid_body"], "--multicast": params["mocap_multicast"]}
+    natnet_only["--interface"] = params["mocap_interface"]
+    if source == "sim":
+        given = [name for name, value in natnet_only.items() if value is not None]
+        if given:
+            raise click.UsageError(f"{', '.join(given)} need --mocap natnet://HOST[:PORT]")
+        return None
+    settings = NatNetSettings(
+        parse_mocap_url(source),
+        rigid_body=params["rigid_body"],
+        multicast_group=params["mocap_multicast"],
+        interface=params["mocap_interface"],
+        up_axis=params["up_axis"],
+    )
+    check_safe(settings)
+    return settings

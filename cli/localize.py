@@ -19,7 +19,6 @@ from rollo.link import LOOPBACK_HOST
 from rollo.record import paths
 
 DEFAULT_LOCALIZE_PORT = 9920
-MOCAP_SOURCES = ("sim",)
 
 
 @click.command()
@@ -31,13 +30,6 @@ MOCAP_SOURCES = ("sim",)
     help="Loopback UDP address that takes Rollo datagrams (point teleop or square --robot here).",
 )
 @click.option("--robot", metavar="HOST[:PORT]", default=None, help="Pass the datagrams on to a real robot.")
-@click.option(
-    "--mocap",
-    type=click.Choice(MOCAP_SOURCES),
-    default="sim",
-    show_default=True,
-    help="Where the poses come from: the built-in simulator (NatNet comes next).",
-)
 @driver_options
 @click.option("--duration", type=float, default=None, callback=positive_seconds, help="Stop after this many seconds.")
 @output_option
@@ -51,6 +43,8 @@ def localize(**params: Any) -> None:
     127.0.0.1:9920), drives them on to the robot (the simulator by default) through the driver
     loop and its watchdog, and fuses the wheel speeds they command with the mocap poses.
     """
-    if params["robot"] is not None and params["mocap"] == "sim":
-        raise click.UsageError("the simulator's mocap cannot localize a real robot: give --mocap natnet://… (issue 5)")
+    if params["robot"] is not None and params["mocap_source"] == "sim":
+        raise click.UsageError(
+            "the built-in simulator's mocap cannot localize a robot it does not simulate: give --mocap natnet://HOST"
+        )
     serve(params, DEFAULT_LOCALIZE_PORT, "datagram", paths.APP_LOCALIZE)

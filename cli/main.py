@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 from typing import Any
@@ -85,4 +86,9 @@ cli.add_command(localize)
 
 
 def main() -> None:
-    cli.main(prog_name="rollo")
+    try:
+        cli.main(prog_name="rollo")
+    finally:
+        # Everything is closed by now. Frozen objects are skipped by the collections of interpreter
+        # shutdown, which would otherwise walk every object the imports made (rerun, numba): ~0.2 s.
+        gc.freeze()

@@ -22,12 +22,14 @@ from rollo.errors import Interrupted, MalformedDatagramError, RolloError, Unsafe
 from rollo.filter.live import LiveLocalizer
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, bind_udp, bound_endpoint, parse_endpoint
+from rollo.mocap.client import NatNetSettings
 from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import ROBOT_PORT
-from rollo.runner import LiveFilterSettings, ViewerOptions, finish_localizer, localize, open_recorder
+from rollo.runner import LiveFilterSettings, NatNetFeed, ViewerOptions, finish_localizer, open_recorder
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
+from rollo.sim.natnet_server import NatNetServer
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
 from rollo.sim.server import DatagramServer, SimHarness
 from rollo.terminal import ESCAPE_WAIT_S, KeyReader
@@ -55,7 +57,9 @@ class Quit(Exception):  # noqa: N818 - control flow, not an error
 
 
 class Target:
-    """The robot end: a real robot (``--robot``) or the simulator behind a loopback port."""
+    """The robot end: a real robot (``--robot``) or the simulator behind a loopback port, and
+    the mocap the live filter fuses: the simulator's, served as NatNet on loopback the way Motive
+    serves it, or a NatNet server given with ``--mocap natnet://…``."""
 
     def __init__(
         self,
@@ -64,36 +68,66 @@ class Target:
         clock: WallClock,
         recorder: Recorder,
         live_filter: LiveFilterSettings | None = None,
+        report: Report | None = None,
     ) -> None:
         self.server: DatagramServer | None = None
         self.harness: SimHarness | None = None
-        # the live filter runs where there is mocap: the simulator's, for now
+        self.natnet_server: NatNetServer | None = None
+        self.feed: NatNetFeed | None = None
         self.localizer: LiveLocalizer | None = None
-        if robot is None:
-            self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
-            self.link = UdpLink(self.server.endpoint)
-            self.localizer = (live_filter or LiveFilterSettings()).localizer()
-            localizer = self.localizer
+        settings = live_filter or LiveFilterSettings()
+        mocap = settings.mocap
+        try:
+            if robot is None:
+                self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
+                self.link = UdpLink(self.server.endpoint)
+                if mocap is None:
+                    self.natnet_server = NatNetServer(Endpoint(LOOPBACK_HOST, 0), clock=clock.now_s)
+                    mocap = NatNetSettings(self.natnet_server.endpoint)
+                natnet_server = self.natnet_server
 
-            def on_samples(samples: SimSamples) -> None:
-                recorder.sim_samples(samples)
-                localize(localizer, recorder, samples)
+                def on_samples(samples: SimSamples) -> None:
+                    recorder.sim_samples(samples)
+                    if natnet_server is not None:
+                        natnet_server.publish(samples)
 
-            self.harness = SimHarness(SimulatedRollo(sim, clock.now_s()), self.server, on_samples=on_samples)
-            self.harness.start(clock)
-            self.description = f"simulator (wall clock, {self.server.endpoint})"
-        else:
-            self.link = UdpLink(parse_endpoint(robot, ROBOT_PORT), explicit_robot=True)
-            self.description = f"robot {self.link.endpoint}"
+                self.harness = SimHarness(SimulatedRollo(sim, clock.now_s()), self.server, on_samples=on_samples)
+                self.harness.start(clock)
+                if self.natnet_server is not None:
+                    self.natnet_server.start()
+                self.description = f"simulator (wall clock, {self.server.endpoint})"
+            else:
+                self.link = UdpLink(parse_endpoint(robot, ROBOT_PORT), explicit_robot=True)
+                self.description = f"robot {self.link.endpoint}"
+            if mocap is not None:
+                self.localizer = settings.localizer()
+                self.feed = NatNetFeed(mocap, clock, recorder, self.localizer, report or (lambda _: None))
+                # the simulator's mocap is recorded with its truth already
+                self.feed.record_poses = self.natnet_server is None
+                self.feed.start()
+                self.description += f"; mocap {self.feed.client.describe()}"
+        except BaseException:
+            self.close(clock, recorder)
+            raise
 
     def close(self, clock: WallClock, recorder: Recorder) -> None:
+        if self.feed is not None:
+            self.feed.close()
+            self.feed = None
         if self.harness is not None:
             self.harness.stop(clock)
+            self.harness = None
+        if self.natnet_server is not None:
+            self.natnet_server.close()
+            self.natnet_server = None
         if self.localizer is not None:
             finish_localizer(self.localizer, recorder)
-        self.link.close()
+            self.localizer = None
+        if hasattr(self, "link"):
+            self.link.close()
         if self.server is not None:
             self.server.close()
+            self.server = None
 
 
 class CommandSink(Protocol):
@@ -275,7 +309,7 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
     sink: InProcessDriver | RemoteDriver
     try:
         if settings.driver is None:
-            target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter)
+            target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
             sink = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report=lambda _: None)
             where = target.description
         else:
@@ -417,7 +451,7 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
     guard = SignalGuard()
     reason = "duration reached"
     try:
-        target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter)
+        target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
     except BaseException:
         recorder.close()
         server.close()

@@ -20,6 +20,7 @@ from rollo.errors import Interrupted
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
 from rollo.filter.ordered import FilterConfig
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
+from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
@@ -31,6 +32,7 @@ from rollo.robot import (
     datagram_wheel_speeds,
 )
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
+from rollo.sim.natnet_server import NatNetServer, NatNetServerConfig
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
 from rollo.sim.server import DatagramServer, Received, SimHarness
 from rollo.square import (
@@ -77,6 +79,9 @@ class LiveFilterSettings:
     config: FilterConfig = field(default_factory=FilterConfig)
     mocap_rate_hz: float = DEFAULT_RATE_HZ
     mocap_yaw_offset_rad: float = 0.0
+    #: Where the poses come from: None = the simulator's own (served over NatNet on loopback by a
+    #: wall-clock simulator), or a NatNet server (``--mocap natnet://…``).
+    mocap: NatNetSettings | None = None
 
     def localizer(self) -> LiveLocalizer:
         return LiveLocalizer(
@@ -149,22 +154,43 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
         link = UdpLink(parse_endpoint(settings.robot, ROBOT_PORT), explicit_robot=True)
         clock = WallClock()
         target = f"robot {link.endpoint}"
+    mocap = settings.live_filter.mocap
+    if mocap is not None and isinstance(clock, VirtualClock):
+        link.close()
+        if server is not None:
+            server.close()
+        raise MocapError("--mocap natnet://… needs a run on the wall clock: add --realtime (or --robot)")
     recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer)
     truth = _Truth()
-    localizer = settings.live_filter.localizer() if server is not None else None
+    localizer = settings.live_filter.localizer() if server is not None or mocap is not None else None
+    feed: NatNetFeed | None = None
+    if mocap is not None:
+        assert localizer is not None
+        try:
+            feed = NatNetFeed(mocap, clock, recorder, localizer, report)
+        except BaseException:
+            recorder.close()
+            link.close()
+            if server is not None:
+                server.close()
+            raise
+        target += f"; mocap {feed.client.describe()}"
     if server is not None:
         robot = SimulatedRollo(settings.sim, clock.now_s())
 
         def on_samples(samples: SimSamples) -> None:
             truth.add(samples)
             recorder.sim_samples(samples)
-            localize(localizer, recorder, samples)
+            if feed is None:
+                localize(localizer, recorder, samples)
 
         harness = SimHarness(robot, server, on_samples=on_samples)
         if isinstance(clock, VirtualClock):
             harness.attach(clock, lambda: link.sent)
         else:
             harness.start(clock)
+    if feed is not None:
+        feed.start()
 
     guard = SignalGuard()
 
@@ -202,6 +228,9 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
             interrupted = exc.signal_name
         finally:
             with guard.shield():
+                if feed is not None:
+                    with contextlib.suppress(Exception):  # nothing may keep the stop from going out
+                        feed.close()
                 summary = _finish_square(
                     completed, interrupted, link, recorder, clock, harness, truth, timings, server, localizer
                 )
@@ -253,15 +282,63 @@ def localize(localizer: LiveLocalizer | None, recorder: Recorder, samples: SimSa
     if localizer is None or not len(samples.mocap_t_s):
         return
     xyz = np.column_stack([samples.mocap_x_m, samples.mocap_y_m, samples.mocap_theta_rad])
-    rows = localizer.mocap_samples(samples.mocap_t_s, xyz, samples.mocap_valid)
+    localize_samples(localizer, recorder, samples.mocap_t_s, xyz, samples.mocap_valid)
+
+
+def localize_samples(
+    localizer: LiveLocalizer, recorder: Recorder, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray
+) -> None:
+    """Mocap samples (t, (n, 3) ground poses, valid) into the live filter; its rows recorded."""
+    rows = localizer.mocap_samples(t_s, xyz, valid)
     if rows is not None and len(rows):
         recorder.filter_rows(rows)
-    predicted = localizer.advance(float(samples.mocap_t_s[-1]))
+    localize_tick(localizer, recorder, float(t_s[-1]))
+
+
+def localize_tick(localizer: LiveLocalizer, recorder: Recorder, now_s: float) -> None:
+    """Let time pass: prediction rows while mocap is silent, the dead-reckoning pose."""
+    predicted = localizer.advance(now_s)
     if predicted is not None and len(predicted):
         recorder.filter_rows(predicted)
-    dead_reckoning = localizer.dead_reckoning(float(samples.mocap_t_s[-1]))
+    dead_reckoning = localizer.dead_reckoning(now_s)
     if dead_reckoning is not None:
         recorder.dead_reckoning(*dead_reckoning)
+
+
+class NatNetFeed:
+    """A NatNet client feeding a run: poses recorded and fused, stream events recorded and told."""
+
+    def __init__(
+        self, settings: NatNetSettings, clock: Clock, recorder: Recorder, localizer: LiveLocalizer, report: Report
+    ) -> None:
+        self.recorder = recorder
+        self.localizer = localizer
+        self.record_poses = True
+
+        def on_samples(t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
+            if self.record_poses:
+                recorder.mocap(t_s, xyz, valid)
+            localize_samples(localizer, recorder, t_s, xyz, valid)
+
+        def on_report(t_s: float, text: str) -> None:
+            report(text)
+            recorder.event(t_s, text, "WARN")
+
+        self.client = NatNetClient(settings, clock.now_s, on_samples, on_report, on_idle=self._idle)
+        try:
+            self.client.connect()
+        except BaseException:
+            self.client.close()
+            raise
+
+    def _idle(self, now_s: float) -> None:
+        localize_tick(self.localizer, self.recorder, now_s)
+
+    def start(self) -> None:
+        self.client.start()
+
+    def close(self) -> None:
+        self.client.close()
 
 
 def finish_localizer(localizer: LiveLocalizer, recorder: Recorder) -> None:
@@ -307,6 +384,8 @@ class SimSettings:
     duration_s: float | None = None
     output: Path | None = None
     viewer: ViewerOptions = field(default_factory=ViewerOptions)
+    natnet: Endpoint | None = None  # serve the mocap as NatNet (a Motive stand-in) on this command port
+    natnet_version: tuple[int, int] = (3, 0)
 
 
 def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint], None] | None = None) -> int:
@@ -334,13 +413,31 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
         if recorder is not None:
             recorder.datagram(received.t_s, received.datagram)
 
-    harness = SimHarness(
-        robot,
-        server,
-        on_samples=recorder.sim_samples if recorder is not None else None,
-        on_datagram=on_datagram,
-    )
+    natnet: NatNetServer | None = None
+    if settings.natnet is not None:
+        try:
+            natnet = NatNetServer(settings.natnet, NatNetServerConfig(settings.natnet_version), clock.now_s)
+        except BaseException:
+            server.close()
+            if recorder is not None:
+                recorder.close()
+            raise
+
+    def on_samples(samples: SimSamples) -> None:
+        if recorder is not None:
+            recorder.sim_samples(samples)
+        if natnet is not None:
+            natnet.publish(samples)
+
+    harness = SimHarness(robot, server, on_samples=on_samples, on_datagram=on_datagram)
     report(f"simulated Rollo listening on udp {server.endpoint}" + (f", recording to {output}" if output else ""))
+    if natnet is not None:
+        natnet.start()
+        report(
+            f"NatNet {'.'.join(map(str, settings.natnet_version))} (Motive stand-in) on udp {natnet.endpoint},"
+            f" frames to each client's port {natnet.data_port}; rigid body {natnet.config.body_id}"
+            f" {natnet.config.body_name!r}, Y up"
+        )
     if on_ready is not None:
         on_ready(server.endpoint)
     until = None if settings.duration_s is None else start_s + settings.duration_s
@@ -357,6 +454,8 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
             f"{reason}: {robot.datagrams} datagrams, {harness.ignored} ignored;"
             f" final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
         )
+        if natnet is not None:
+            natnet.close()
         if recorder is not None:
             recorder.event(clock.now_s(), reason)
             recorder.close()

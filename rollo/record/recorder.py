@@ -283,9 +283,27 @@ class Recorder:
         with self._lock:
             self._buffer.append(samples)
             first = self._buffer[0]
-            span = (samples.t_s[-1] if len(samples.t_s) else 0.0) - (first.t_s[0] if len(first.t_s) else 0.0)
+            if len(samples.t_s) and len(first.t_s):
+                span = samples.t_s[-1] - first.t_s[0]
+            elif len(samples.mocap_t_s) and len(first.mocap_t_s):
+                span = samples.mocap_t_s[-1] - first.mocap_t_s[0]
+            else:
+                span = 0.0
             if span >= FLUSH_SPAN_S:
                 self._flush_locked()
+
+    def mocap(self, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
+        """Mocap poses from a live stream (NatNet): the valid ones are recorded like the simulator's."""
+        self.sim_samples(
+            SimSamples(
+                mocap_t_s=t_s,
+                mocap_arrival_s=t_s,
+                mocap_x_m=xyz[:, 0],
+                mocap_y_m=xyz[:, 1],
+                mocap_theta_rad=xyz[:, 2],
+                mocap_valid=valid,
+            )
+        )
 
     def _flush_locked(self) -> None:
         if not self._buffer:

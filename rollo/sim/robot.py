@@ -34,6 +34,7 @@ class SimConfig:
     mocap_dropout: float = 0.0  # long-run fraction of mocap samples lost
     mocap_dropout_mean_s: float = 0.25  # mean length of a dropout burst
     mocap_latency_s: float = 0.0  # delivery delay of each mocap sample
+    mocap_outage: tuple[float, float] | None = None  # (start, length) s after the start: untracked
     seed: int = 0
     x0_m: float = 0.0
     y0_m: float = 0.0
@@ -50,6 +51,7 @@ class SimConfig:
             "mocap dropout": 0.0 <= self.mocap_dropout < 1.0,
             "mocap dropout length": self.mocap_dropout_mean_s > 0.0,
             "mocap latency": self.mocap_latency_s >= 0.0,
+            "mocap outage": self.mocap_outage is None or (self.mocap_outage[0] >= 0.0 and self.mocap_outage[1] > 0.0),
         }
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
@@ -165,6 +167,10 @@ class SimulatedRollo:
         cfg = self.config
         noise = self._mocap_rng.standard_normal((n, 3))
         valid = self._dropout_mask(n)
+        if cfg.mocap_outage is not None:
+            since = truth.t_s - self._start_s
+            start, length = cfg.mocap_outage
+            valid &= ~((since >= start) & (since < start + length))
         return SimSamples(
             t_s=truth.t_s,
             x_m=truth.x_m,

@@ -50,4 +50,4 @@ def test_localize_needs_real_mocap_for_a_real_robot(tmp_path: Path) -> None:
     result = run_rollo(["localize", "--robot", "127.0.0.1:9", "-o", str(tmp_path / "x.rrd")])
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "cannot localize a real robot" in lines[0]
+    assert len(lines) == 1 and "cannot localize a robot it does not simulate" in lines[0]

@@ -1,0 +1,402 @@
+"""The NatNet client: a Motive (or ``rollo sim --natnet``) stream → ground poses on the host clock.
+
+It connects the way Motive expects (connect → server info, model definitions for names), then
+reads frames on the data port announced in the server info (unicast, the default) or on a
+multicast group the user names; frames that come on the command socket are read as well. Only the
+chosen rigid body is kept. Untracked frames are dropouts (``valid`` false), never zeros.
+
+Time: each pose is stamped with the mocap's own mid-exposure time (high-resolution ticks, or
+Motive's timestamp without a clock frequency) mapped onto the host clock by the smallest
+``host receive − mocap transmit`` seen since connecting: the latency fields put the pose at its
+exposure, the minimum removes the network's jitter.
+
+A stream that goes quiet is reported once, the client keeps asking the server to connect, and the
+stream coming back is picked up without a restart.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollo.errors import EndpointError, RolloError, UnsafeTargetError
+from rollo.link import Endpoint, is_loopback, parse_endpoint, resolve
+from rollo.mocap.natnet import (
+    COMMAND_PORT,
+    NAT_FRAMEOFDATA,
+    NAT_KEEPALIVE,
+    NAT_MODELDEF,
+    NAT_REQUEST_MODELDEF,
+    NAT_SERVERINFO,
+    Frame,
+    ModelDefinitions,
+    NatNetError,
+    RigidBody,
+    ServerInfo,
+    check_version,
+    connect_request,
+    decode_packet,
+    message,
+)
+
+SCHEME = "natnet://"
+UP_AXES = ("y", "z")
+DEFAULT_CONNECT_TIMEOUT_S = 3.0
+#: No frame of the rigid body for this long: the stream is reported lost.
+DEFAULT_LOST_AFTER_S = 0.5
+_RETRY_S = 0.5
+_KEEPALIVE_S = 1.0
+_MAX_PACKET = 65536
+
+
+class MocapError(RolloError):
+    """The mocap stream cannot be used: no server, no such rigid body, an unsafe address."""
+
+
+Clock = Callable[[], float]
+Samples = Callable[[np.ndarray, np.ndarray, np.ndarray], None]
+Report = Callable[[float, str], None]
+
+
+@dataclass(frozen=True, slots=True)
+class NatNetSettings:
+    """Where the stream is and what to take from it."""
+
+    server: Endpoint
+    rigid_body: str | None = None  # id or name; None: the only one in the stream
+    multicast_group: str | None = None  # None: unicast (nothing joins a group unless named)
+    interface: str | None = None  # local address; None: the one the route to the server uses
+    up_axis: str = "y"
+    connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S
+    lost_after_s: float = DEFAULT_LOST_AFTER_S
+
+    def __str__(self) -> str:
+        return f"{SCHEME}{self.server}"
+
+
+def parse_mocap_url(text: str) -> Endpoint:
+    """``natnet://HOST[:PORT]`` → the server's command endpoint (port 1510 by default)."""
+    if not text.startswith(SCHEME):
+        raise EndpointError(f"bad mocap source {text!r}: expected sim or natnet://HOST[:PORT]")
+    return parse_endpoint(text[len(SCHEME) :].rstrip("/"), COMMAND_PORT)
+
+
+def ground_pose(body: RigidBody, up_axis: str = "y") -> tuple[float, float, float]:
+    """(x, y, θ) on the floor. Y up (Motive's default): x = x, y = −z, θ = yaw about +Y (the
+    original's convention); Z up: x = x, y = y, θ = yaw about +Z. θ is the heading of the body's
+    x axis projected on the floor."""
+    qx, qy, qz, qw = body.orientation
+    x, y, z = body.position
+    if up_axis == "y":
+        return x, -z, math.atan2(2.0 * (qw * qy - qx * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
+    if up_axis == "z":
+        return x, y, math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    raise MocapError(f"up axis must be one of {', '.join(UP_AXES)}, not {up_axis!r}")
+
+
+def mocap_time_s(frame: Frame, clock_frequency_hz: int) -> tuple[float, float]:
+    """(exposure, transmit) on the mocap's clock, s."""
+    if clock_frequency_hz > 0 and frame.transmit_ticks:
+        return frame.mid_exposure_ticks / clock_frequency_hz, frame.transmit_ticks / clock_frequency_hz
+    return frame.timestamp_s, frame.timestamp_s
+
+
+class ClockMap:
+    """Mocap clock → host clock: the smallest host-receive − mocap-transmit seen so far."""
+
+    def __init__(self) -> None:
+        self.offset_s = math.inf
+
+    def reset(self) -> None:
+        self.offset_s = math.inf
+
+    def host_time_s(self, frame: Frame, clock_frequency_hz: int, received_host_s: float) -> float:
+        exposure, transmit = mocap_time_s(frame, clock_frequency_hz)
+        self.offset_s = min(self.offset_s, received_host_s - transmit)
+        return exposure + self.offset_s
+
+
+def _local_address(server: tuple[str, int] | tuple[str, int, int, int], family: socket.AddressFamily) -> str:
+    """The local address the route to ``server`` uses (a connected UDP socket; nothing is sent)."""
+    probe = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        probe.connect(server)
+        return str(probe.getsockname()[0])
+    finally:
+        probe.close()
+
+
+def choose_rigid_body(wanted: str | None, definitions: ModelDefinitions | None, seen: set[int]) -> int:
+    """The id of the rigid body to track (by id or name), or a MocapError saying what there is."""
+    known = definitions.names() if definitions is not None else {}
+    listing = ", ".join(f"{i} {n!r}" for i, n in sorted(known.items())) or "none described"
+    if wanted is None:
+        ids = set(known) | seen
+        if len(ids) == 1:
+            return next(iter(ids))
+        raise MocapError(f"the stream has {len(ids)} rigid bodies ({listing}): choose one with --rigid-body ID|NAME")
+    if wanted.lstrip("-").isdigit():
+        body_id = int(wanted)
+        if definitions is not None and known and body_id not in known and body_id not in seen:
+            raise MocapError(f"rigid body {body_id} is not in the stream (it has: {listing})")
+        return body_id
+    for body_id, name in known.items():
+        if name == wanted:
+            return body_id
+    raise MocapError(f"rigid body {wanted!r} is not in the stream (it has: {listing})")
+
+
+class NatNetClient:
+    """Connects, then (in a thread of its own) turns frames into pose samples for ``on_samples``
+    (t_s, (n, 3) ground poses, valid) and says what happens to the stream through ``report``."""
+
+    def __init__(
+        self,
+        settings: NatNetSettings,
+        clock: Clock,
+        on_samples: Samples,
+        report: Report,
+        on_idle: Callable[[float], None] | None = None,
+    ) -> None:
+        self.settings = settings
+        self.on_idle = on_idle
+        self.clock = clock
+        self.on_samples = on_samples
+        self.report = report
+        family, address = resolve(settings.server)
+        self._server_address = address
+        self._family = family
+        local = settings.interface or _local_address(address, family)
+        self.interface = local
+        self._command = socket.socket(family, socket.SOCK_DGRAM)
+        self._command.bind((local, 0))
+        self._command.setblocking(False)
+        self._data: socket.socket | None = None
+        self.info: ServerInfo | None = None
+        self.definitions: ModelDefinitions | None = None
+        self.body_id: int | None = None
+        self.frames = 0
+        self.samples = 0
+        self.dropouts = 0
+        self._clock_map = ClockMap()
+        self._last_frame_host_s: float | None = None
+        self._lost = False
+        self._failed = False
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # --- connecting ---------------------------------------------------------------------------
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self._command.sendto(data, self._server_address)
+        except OSError as exc:  # e.g. no route: reported by the timeout that follows
+            del exc
+
+    def _receive(self, timeout_s: float) -> list[tuple[bytes, socket.socket]]:
+        sockets = [self._command] + ([self._data] if self._data is not None else [])
+        ready, _, _ = select.select(sockets, [], [], max(0.0, timeout_s))
+        out: list[tuple[bytes, socket.socket]] = []
+        for sock in ready:
+            while True:
+                try:
+                    data, _ = sock.recvfrom(_MAX_PACKET)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    break
+                out.append((data, sock))
+        return out
+
+    def _await(self, message_id: int, request: bytes, timeout_s: float) -> bytes | None:
+        deadline = time.monotonic() + timeout_s
+        next_send = 0.0
+        while (now := time.monotonic()) < deadline:
+            if now >= next_send:
+                self._send(request)
+                next_send = now + _RETRY_S
+            for data, _ in self._receive(min(next_send, deadline) - now):
+                try:
+                    if struct.unpack_from("<H", data)[0] == message_id:
+                        return data
+                except struct.error:
+                    continue
+        return None
+
+    def connect(self) -> None:
+        """Server info, model definitions, the rigid body, the data socket: or a MocapError."""
+        s = self.settings
+        answer = self._await(NAT_SERVERINFO, connect_request(), s.connect_timeout_s)
+        if answer is None:
+            raise MocapError(
+                f"no answer from {s} within {s.connect_timeout_s:g} s (is Motive streaming there, and is its"
+                " command port right?)"
+            )
+        try:
+            info = decode_packet(answer).body
+            assert isinstance(info, ServerInfo)
+            check_version(info.protocol)
+        except NatNetError as exc:
+            raise MocapError(f"{s}: {exc}") from None
+        self.info = info
+        definitions = self._await(NAT_MODELDEF, message(NAT_REQUEST_MODELDEF), min(1.0, s.connect_timeout_s))
+        if definitions is not None:
+            try:
+                body = decode_packet(definitions, info.protocol).body
+                self.definitions = body if isinstance(body, ModelDefinitions) else None
+            except NatNetError as exc:
+                self.report(self.clock(), f"mocap: model definitions not readable ({exc}); names unknown")
+        self.body_id = choose_rigid_body(s.rigid_body, self.definitions, set())
+        self._data = self._open_data_socket(info)
+
+    def _open_data_socket(self, info: ServerInfo) -> socket.socket:
+        s = self.settings
+        sock = socket.socket(self._family, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            if s.multicast_group is not None:
+                sock.bind(("", info.data_port))
+                membership = socket.inet_aton(s.multicast_group) + socket.inet_aton(self.interface)
+                sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
+            else:
+                sock.bind((self.interface, info.data_port))
+        except OSError as exc:
+            sock.close()
+            reason = exc.strerror or exc
+            raise MocapError(f"cannot listen for mocap frames on port {info.data_port}: {reason}") from None
+        sock.setblocking(False)
+        return sock
+
+    @property
+    def body_name(self) -> str:
+        names = self.definitions.names() if self.definitions is not None else {}
+        return names.get(self.body_id or -1, "")
+
+    def describe(self) -> str:
+        info = self.info
+        assert info is not None
+        name = f" {self.body_name!r}" if self.body_name else ""
+        mode = f"multicast {self.settings.multicast_group}" if self.settings.multicast_group else "unicast"
+        return (
+            f"{self.settings} ({info.application} {'.'.join(map(str, info.application_version[:2]))}, NatNet"
+            f" {info.protocol[0]}.{info.protocol[1]}, {mode} on port {info.data_port}), rigid body {self.body_id}{name}"
+        )
+
+    # --- streaming ----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="rollo-natnet", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        next_keepalive = time.monotonic() + _KEEPALIVE_S
+        next_reconnect = 0.0
+        while not self._stop.is_set():
+            batch = self._receive(0.05)
+            now_host = self.clock()
+            try:
+                self.handle([data for data, _ in batch], now_host)
+                if not batch and self.on_idle is not None:
+                    self.on_idle(now_host)
+            except Exception as exc:  # a failing consumer must not end the stream silently
+                if not self._failed:
+                    self._failed = True
+                    self.report(now_host, f"mocap: samples not delivered: {type(exc).__name__}: {exc}")
+            now = time.monotonic()
+            if self.settings.multicast_group is None and now >= next_keepalive:
+                self._send(message(NAT_KEEPALIVE))
+                next_keepalive = now + _KEEPALIVE_S
+            if self._lost and now >= next_reconnect:
+                self._send(connect_request())  # a restarted server takes us back
+                next_reconnect = now + _KEEPALIVE_S
+
+    def handle(self, packets: list[bytes], received_host_s: float) -> None:
+        """Decode packets received at ``received_host_s``; deliver samples; notice losses."""
+        assert self.info is not None and self.body_id is not None
+        t_out: list[float] = []
+        poses: list[tuple[float, float, float]] = []
+        valid: list[bool] = []
+        for packet in packets:
+            try:
+                decoded = decode_packet(packet, self.info.protocol)
+            except NatNetError as exc:
+                self.report(received_host_s, f"mocap: packet ignored: {exc}")
+                continue
+            if decoded.message_id == NAT_SERVERINFO and isinstance(decoded.body, ServerInfo):
+                self.info = decoded.body
+                continue
+            if decoded.message_id != NAT_FRAMEOFDATA or not isinstance(decoded.body, Frame):
+                continue
+            self.frames += 1
+            body = decoded.body.rigid_body(self.body_id)
+            if body is None:
+                continue
+            stamp = self._clock_map.host_time_s(decoded.body, self.info.clock_frequency_hz, received_host_s)
+            self._last_frame_host_s = received_host_s
+            if self._lost:
+                self._lost = False
+                self.report(received_host_s, "mocap: stream back")
+            t_out.append(stamp)
+            if body.tracking_valid:
+                poses.append(ground_pose(body, self.settings.up_axis))
+                valid.append(True)
+            else:
+                poses.append((math.nan, math.nan, math.nan))
+                valid.append(False)
+                self.dropouts += 1
+        if t_out:
+            self.samples += len(t_out)
+            self.on_samples(np.array(t_out), np.array(poses), np.array(valid, dtype=bool))
+        last = self._last_frame_host_s
+        if not self._lost and last is not None and received_host_s - last > self.settings.lost_after_s:
+            self._lost = True
+            self._clock_map.reset()
+            self.report(
+                received_host_s,
+                f"mocap: stream lost (no frame of rigid body {self.body_id} for {received_host_s - last:.2f} s);"
+                " filtering on odometry until it comes back",
+            )
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._command.close()
+        if self._data is not None:
+            self._data.close()
+
+
+def check_safe(settings: NatNetSettings) -> None:
+    """A natnet:// URL is the user naming its host; a multicast group only when given."""
+    if settings.multicast_group is not None:
+        try:
+            socket.inet_aton(settings.multicast_group)
+        except OSError:
+            raise MocapError(f"bad multicast group {settings.multicast_group!r}: expected an IPv4 address") from None
+        if not 224 <= int(settings.multicast_group.split(".")[0]) <= 239:
+            raise MocapError(f"{settings.multicast_group} is not a multicast group (224.0.0.0–239.255.255.255)")
+    if settings.interface is not None:
+        try:
+            is_loopback(settings.interface)
+        except ValueError:
+            raise UnsafeTargetError(f"bad interface address {settings.interface!r}") from None
+
+
+__all__ = [
+    "ClockMap",
+    "MocapError",
+    "NatNetClient",
+    "NatNetSettings",
+    "choose_rigid_body",
+    "ground_pose",
+    "mocap_time_s",
+    "parse_mocap_url",
+]

@@ -1,0 +1,240 @@
+"""The simulator as a Motive stand-in: its mocap samples as NatNet frames on loopback unicast.
+
+Like Motive: requests on the command port (connect → server info, model definitions, keep-alive,
+echo; anything else → "unrecognized request"), frames sent to each connected client's address at
+the data port announced in the server info, Y up, one frame per mocap sample (120 Hz by default)
+at the sample's arrival time on the wall clock. A dropout is an untracked frame. The mocap clock
+starts at zero when the server starts and ticks at :data:`CLOCK_HZ`.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import struct
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from rollo.link import Endpoint, bind_udp, bound_endpoint
+from rollo.mocap.natnet import (
+    NAT_CONNECT,
+    NAT_DISCONNECT,
+    NAT_ECHOREQUEST,
+    NAT_ECHORESPONSE,
+    NAT_KEEPALIVE,
+    NAT_REQUEST_MODELDEF,
+    NAT_UNRECOGNIZED_REQUEST,
+    Frame,
+    ModelDefinitions,
+    NatNetError,
+    RigidBody,
+    RigidBodyDescription,
+    ServerInfo,
+    encode_frame,
+    encode_model_definitions,
+    encode_server_info,
+    message,
+    split_message,
+)
+from rollo.sim.robot import SimSamples
+
+CLOCK_HZ = 10_000_000
+DEFAULT_BODY_ID = 1
+DEFAULT_BODY_NAME = "Rollo"
+#: Height of the rigid body's origin above the floor (m), Motive's y.
+BODY_HEIGHT_M = 0.12
+#: Camera readout before Motive has the data (s): received − mid-exposure.
+CAMERA_LATENCY_S = 0.004
+
+
+@dataclass(frozen=True, slots=True)
+class NatNetServerConfig:
+    version: tuple[int, int] = (3, 0)
+    body_id: int = DEFAULT_BODY_ID
+    body_name: str = DEFAULT_BODY_NAME
+    data_port: int = 0  # 0: the command port + 1 (Motive's 1510/1511 pattern), or any free port
+
+
+def motive_body(body_id: int, x_m: float, y_m: float, theta_rad: float, valid: bool) -> RigidBody:
+    """A ground pose as Motive streams it with Y up: (x, height, −y), yaw θ about +Y."""
+    if not valid:
+        return RigidBody(body_id, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, False)
+    half = theta_rad / 2.0
+    return RigidBody(body_id, (x_m, BODY_HEIGHT_M, -y_m), (0.0, math.sin(half), 0.0, math.cos(half)), 0.0002, True)
+
+
+def _free_port_pair(host: str) -> tuple[socket.socket, int]:
+    """A command socket on an ephemeral port whose next port is free for data."""
+    for _ in range(50):
+        command = bind_udp(Endpoint(host, 0), loopback_only=True)
+        port = bound_endpoint(command).port
+        if port < 65535:
+            probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                probe.bind((host, port + 1))
+                return command, port + 1
+            except OSError:
+                pass
+            finally:
+                probe.close()
+        command.close()
+    raise OSError("no free pair of UDP ports on loopback")
+
+
+class NatNetServer:
+    """Serves queued mocap samples to connected clients from a thread (loopback only)."""
+
+    def __init__(
+        self,
+        endpoint: Endpoint,
+        config: NatNetServerConfig = NatNetServerConfig(),
+        clock: Callable[[], float] = time.time,
+    ) -> None:
+        self.config = config
+        self.clock = clock
+        if endpoint.port == 0 and config.data_port == 0:
+            self._socket, self.data_port = _free_port_pair(endpoint.host)
+        else:
+            self._socket = bind_udp(endpoint, loopback_only=True)
+            self.data_port = config.data_port or bound_endpoint(self._socket).port + 1
+        self.start_s = clock()
+        self.info = ServerInfo("Motive", (2, 1, 0, 0), (*config.version, 0, 0), CLOCK_HZ, self.data_port, False,
+                               "239.255.42.99")  # fmt: skip
+        self.definitions = ModelDefinitions((RigidBodyDescription(config.body_id, config.body_name, -1),), ())
+        self.clients: dict[tuple[str, int], float] = {}  # command address → last heard (s)
+        self.frames_sent = 0
+        self.requests = 0
+        self._queue: deque[tuple[float, float, RigidBody]] = deque()  # (arrival, stamp, body)
+        self._lock = threading.Lock()
+        self._frame_number = 0
+        self._paused = False
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @property
+    def endpoint(self) -> Endpoint:
+        return bound_endpoint(self._socket)
+
+    def ticks(self, t_s: float) -> int:
+        return max(0, round((t_s - self.start_s) * CLOCK_HZ))
+
+    # --- what to send -------------------------------------------------------------------------
+
+    def publish(self, samples: SimSamples) -> None:
+        """Queue the mocap samples of a simulator step (sent at their arrival times)."""
+        with self._lock:
+            for arrival, stamp, x, y, th, ok in zip(
+                samples.mocap_arrival_s.tolist(),
+                samples.mocap_t_s.tolist(),
+                samples.mocap_x_m.tolist(),
+                samples.mocap_y_m.tolist(),
+                samples.mocap_theta_rad.tolist(),
+                samples.mocap_valid.tolist(),
+                strict=True,
+            ):
+                self._queue.append((arrival, stamp, motive_body(self.config.body_id, x, y, th, ok)))
+
+    def pause(self, paused: bool) -> None:
+        """Stop (or resume) sending frames, as if Motive's streaming were switched off."""
+        self._paused = paused
+
+    def frame(self, stamp_s: float, body: RigidBody, transmit_s: float) -> bytes:
+        self._frame_number += 1
+        mid = self.ticks(stamp_s)
+        frame = Frame(
+            self._frame_number,
+            (body,),
+            stamp_s - self.start_s,
+            mid,
+            mid + round(CAMERA_LATENCY_S * CLOCK_HZ),
+            max(mid, self.ticks(transmit_s)),
+            0,
+        )
+        return encode_frame(frame, self.config.version)
+
+    # --- requests -----------------------------------------------------------------------------
+
+    def answer(self, packet: bytes, sender: tuple[str, int]) -> bytes | None:
+        """The reply to one request (None for keep-alives and disconnects)."""
+        self.requests += 1
+        try:
+            message_id, payload = split_message(packet)
+        except NatNetError:
+            return message(NAT_UNRECOGNIZED_REQUEST)
+        if message_id == NAT_CONNECT:
+            self.clients[sender] = self.clock()
+            return encode_server_info(self.info)
+        if message_id == NAT_REQUEST_MODELDEF:
+            return encode_model_definitions(self.definitions, self.config.version)
+        if message_id == NAT_KEEPALIVE:
+            if sender in self.clients:
+                self.clients[sender] = self.clock()
+            return None
+        if message_id == NAT_DISCONNECT:
+            self.clients.pop(sender, None)
+            return None
+        if message_id == NAT_ECHOREQUEST and len(payload) >= 8:
+            return message(NAT_ECHORESPONSE, payload[:8] + struct.pack("<Q", self.ticks(self.clock())))
+        return message(NAT_UNRECOGNIZED_REQUEST)
+
+    # --- the thread ---------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="rollo-natnet-server", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            with self._lock:
+                next_due = self._queue[0][0] if self._queue else None
+            now = self.clock()
+            timeout = 0.01 if next_due is None else min(0.01, max(0.0, next_due - now))
+            ready, _, _ = select.select([self._socket], [], [], timeout)
+            if ready:
+                self._serve_requests()
+            self._send_due(self.clock())
+
+    def _serve_requests(self) -> None:
+        while True:
+            try:
+                packet, sender = self._socket.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            reply = self.answer(packet, sender[:2])
+            if reply is not None:
+                self._socket.sendto(reply, sender[:2])
+
+    def _send_due(self, now_s: float) -> None:
+        due: list[tuple[float, float, RigidBody]] = []
+        with self._lock:
+            while self._queue and self._queue[0][0] <= now_s:
+                due.append(self._queue.popleft())
+        if self._paused or not self.clients:
+            return
+        for _, stamp, body in due:
+            packet = self.frame(stamp, body, now_s)
+            for host, _port in list(self.clients):
+                try:
+                    self._socket.sendto(packet, (host, self.data_port))
+                    self.frames_sent += 1
+                except OSError:
+                    pass
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    def close(self) -> None:
+        self.stop()
+        self._socket.close()
+
+
+__all__ = ["CLOCK_HZ", "NatNetServer", "NatNetServerConfig", "motive_body"]
