@@ -100,7 +100,9 @@ def _outage(text: str | None) -> tuple[float, float] | None:
     try:
         start, length = (float(part) for part in text.split(","))
     except ValueError:
-        raise click.BadParameter(f"expected START,LENGTH in seconds, got {text!r}", param_hint="'--mocap-outage'") from None
+        raise click.BadParameter(
+            f"expected START,LENGTH in seconds, got {text!r}", param_hint="'--mocap-outage'"
+        ) from None
     return start, length
 
 

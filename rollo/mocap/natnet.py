@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from typing import Any
 
 from rollo.errors import RolloError
 
@@ -70,6 +71,7 @@ _NAME_BYTES = 256
 _RIGID_BODY = struct.Struct("<i3f4ffh")  # id, position, orientation xyzw, mean error, params
 _SUFFIX_3 = struct.Struct("<IIdQQQ")  # timecode, subframe, timestamp, mid-exposure, received, transmit
 _PRECISION = struct.Struct("<II")
+_VERSION = struct.Struct("<4B")
 
 
 class NatNetError(RolloError):
@@ -164,7 +166,7 @@ class _Reader:
                 f"truncated {self.what}: needs {count} more bytes at byte {self.offset} of {len(self.data)}"
             )
 
-    def unpack(self, layout: struct.Struct) -> tuple[object, ...]:
+    def unpack(self, layout: struct.Struct) -> tuple[Any, ...]:
         self.need(layout.size)
         values = layout.unpack_from(self.data, self.offset)
         self.offset += layout.size
@@ -245,20 +247,20 @@ def decode_packet(packet: bytes, version: tuple[int, int] = OLDEST) -> Packet:
 def decode_server_info(payload: bytes) -> ServerInfo:
     r = _Reader(payload, "server info")
     application = r.fixed_string(_NAME_BYTES)
-    app_version = r.unpack(struct.Struct("<4B"))
-    natnet_version = r.unpack(struct.Struct("<4B"))
+    a0, a1, a2, a3 = r.unpack(_VERSION)
+    n0, n1, n2, n3 = r.unpack(_VERSION)
     frequency, data_port, multicast = 0, DATA_PORT, False
     group = MULTICAST_GROUP
     if r.left >= 15:  # NatNet 3.0+: the connection info
         frequency, data_port, multicast_flag, *address = r.unpack(struct.Struct("<QHB4B"))
         multicast = bool(multicast_flag)
-        group = ".".join(str(int(part)) for part in address)  # type: ignore[call-overload]
+        group = ".".join(str(int(part)) for part in address)
     return ServerInfo(
         application,
-        tuple(int(v) for v in app_version),  # type: ignore[arg-type, call-overload]
-        tuple(int(v) for v in natnet_version),  # type: ignore[arg-type, call-overload]
-        int(frequency),  # type: ignore[call-overload]
-        int(data_port),  # type: ignore[call-overload]
+        (a0, a1, a2, a3),
+        (n0, n1, n2, n3),
+        int(frequency),
+        int(data_port),
         multicast,
         group,
     )
@@ -294,11 +296,11 @@ def decode_frame(payload: bytes, version: tuple[int, int]) -> Frame:
         body_id, x, y, z, qx, qy, qz, qw, error, params = r.unpack(_RIGID_BODY)
         bodies.append(
             RigidBody(
-                int(body_id),  # type: ignore[call-overload]
-                (float(x), float(y), float(z)),  # type: ignore[arg-type]
-                (float(qx), float(qy), float(qz), float(qw)),  # type: ignore[arg-type]
-                float(error),  # type: ignore[arg-type]
-                bool(int(params) & 0x01),  # type: ignore[call-overload]
+                int(body_id),
+                (float(x), float(y), float(z)),
+                (float(qx), float(qy), float(qz), float(qw)),
+                float(error),
+                bool(int(params) & 0x01),
             )
         )
     if size is not None and r.offset - start != size:
@@ -340,10 +342,10 @@ def decode_frame(payload: bytes, version: tuple[int, int]) -> Frame:
     return Frame(
         frame_number,
         tuple(bodies),
-        float(timestamp),  # type: ignore[arg-type]
-        int(mid),  # type: ignore[call-overload]
-        int(received),  # type: ignore[call-overload]
-        int(transmit),  # type: ignore[call-overload]
+        float(timestamp),
+        int(mid),
+        int(received),
+        int(transmit),
         int(params),
     )
 

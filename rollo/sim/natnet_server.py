@@ -49,6 +49,7 @@ DEFAULT_BODY_NAME = "Rollo"
 BODY_HEIGHT_M = 0.12
 #: Camera readout before Motive has the data (s): received − mid-exposure.
 CAMERA_LATENCY_S = 0.004
+_FLOAT32 = struct.Struct("<6f")
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,11 +61,14 @@ class NatNetServerConfig:
 
 
 def motive_body(body_id: int, x_m: float, y_m: float, theta_rad: float, valid: bool) -> RigidBody:
-    """A ground pose as Motive streams it with Y up: (x, height, −y), yaw θ about +Y."""
+    """A ground pose as Motive streams it with Y up: (x, height, −y), yaw θ about +Y, in float32."""
     if not valid:
         return RigidBody(body_id, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, False)
     half = theta_rad / 2.0
-    return RigidBody(body_id, (x_m, BODY_HEIGHT_M, -y_m), (0.0, math.sin(half), 0.0, math.cos(half)), 0.0002, True)
+    x, y, z, qy, qw, error = _FLOAT32.unpack(
+        _FLOAT32.pack(x_m, BODY_HEIGHT_M, -y_m, math.sin(half), math.cos(half), 2e-4)
+    )
+    return RigidBody(body_id, (x, y, z), (0.0, qy, 0.0, qw), error, True)
 
 
 def _free_port_pair(host: str) -> tuple[socket.socket, int]:

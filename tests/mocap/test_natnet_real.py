@@ -6,7 +6,6 @@ import re
 import struct
 from dataclasses import dataclass
 from decimal import ROUND_HALF_UP, Decimal
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -108,7 +107,7 @@ def test_garbled_counts_and_unknown_ids_are_clear_errors() -> None:
         decode_packet(bytes(whole), V3)
     with pytest.raises(NatNetError, match="unknown NatNet message id 77"):
         decode_packet(struct.pack("<HH", 77, 2) + b"\0\0")
-    with pytest.raises(NatNetError, match="NatNet 2.9 is not supported"):
+    with pytest.raises(NatNetError, match=r"NatNet 2\.9 is not supported"):
         decode_packet(packet("mocapframe_packet_v3.bin"), (2, 9))
 
 

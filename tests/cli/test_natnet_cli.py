@@ -1,0 +1,134 @@
+"""End to end on loopback: ``rollo sim`` serving the robot protocol and NatNet, ``rollo localize``
+reading both, the estimate against the simulator's truth. Every socket is on 127.0.0.1."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rollo.record import paths
+from rollo.record.reader import read_recording
+from tests.cli.test_sim_cli import wait_for_line
+from tests.conftest import free_udp_port, run_rollo, start_rollo
+
+OUTAGE_START_S, OUTAGE_S = 2.5, 1.5
+
+
+def free_port_pair() -> int:
+    """A UDP port whose next port is free too (NatNet: command port, data port = +1)."""
+    for _ in range(50):
+        port = free_udp_port()
+        with (
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as a,
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as b,
+        ):
+            try:
+                a.bind(("127.0.0.1", port))
+                b.bind(("127.0.0.1", port + 1))
+            except OSError:
+                continue
+        return port
+    raise RuntimeError("no free pair of UDP ports")
+
+
+def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: Path) -> None:
+    robot_port, natnet_port, listen_port = free_udp_port(), free_port_pair(), free_udp_port()
+    sim_out, loc_out = tmp_path / "sim.rrd", tmp_path / "loc.rrd"
+    sim = start_rollo(
+        ["sim", "--listen", f"127.0.0.1:{robot_port}", "--natnet", f"127.0.0.1:{natnet_port}", "--wheel-noise", "0",
+         "--mocap-outage", f"{OUTAGE_START_S},{OUTAGE_S}", "--duration", "30", "-o", str(sim_out)]
+    )  # fmt: skip
+    localize = None
+    try:
+        wait_for_line(sim.stderr, "Motive stand-in", 30.0)
+        localize = start_rollo(
+            ["localize", "--listen", f"127.0.0.1:{listen_port}", "--robot", f"127.0.0.1:{robot_port}",
+             "--mocap", f"natnet://127.0.0.1:{natnet_port}", "-o", str(loc_out)]
+        )  # fmt: skip
+        line = wait_for_line(localize.stderr, "rollo localize: commands on udp", 30.0)
+        assert f"mocap natnet://127.0.0.1:{natnet_port} (Motive 2.1, NatNet 3.0, unicast" in line
+        assert "rigid body 1 'Rollo'" in line
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            end = time.monotonic() + 5.0
+            while time.monotonic() < end:  # forward, left wheel faster: a gentle arc
+                tx.sendto(bytes.fromhex("7C 5F 1B"), ("127.0.0.1", listen_port))
+                time.sleep(0.1)
+            tx.sendto(bytes.fromhex("7B 50 10"), ("127.0.0.1", listen_port))
+            time.sleep(0.3)
+        localize.send_signal(signal.SIGINT)
+        _, loc_err = localize.communicate(timeout=20)
+        sim.send_signal(signal.SIGINT)
+        sim.communicate(timeout=20)
+    finally:
+        for process in (sim, localize):
+            if process is not None:
+                process.kill()
+    assert localize.returncode == 130, loc_err
+    assert "mocap: stream lost (no frame" not in loc_err  # untracked frames still come: a dropout, not a loss
+
+    truth = read_recording(sim_out)
+    t_true, true = truth.times_s(paths.TRUTH_POSE), truth.vectors(paths.TRUTH_POSE, "origins")
+    start_s = float(t_true[0])
+    outage = (start_s + OUTAGE_START_S, start_s + OUTAGE_START_S + OUTAGE_S)
+    rec = read_recording(loc_out)
+    assert rec.application_id == paths.APP_LOCALIZE
+
+    # the mocap that came over NatNet: 120 Hz, a gap where the simulator was untracked, no zeros
+    t_mocap, mocap = rec.times_s(paths.MOCAP_POSE), rec.vectors(paths.MOCAP_POSE, "positions")
+    inside = (t_mocap >= outage[0]) & (t_mocap < outage[1])
+    assert not inside.any()
+    assert not np.any(np.all(mocap[:, :2] == 0.0, axis=1))
+    steady = t_mocap[(t_mocap > start_s + 1.0) & (t_mocap < outage[0])]
+    assert abs(np.median(np.diff(steady)) - 1 / 120) < 1e-3
+
+    # the estimate tracks the truth, before and after the outage
+    t_est, est = rec.times_s(paths.ESTIMATE_POSE), rec.vectors(paths.ESTIMATE_POSE, "origins")
+    error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
+    measured = (t_est < outage[0]) | (t_est > outage[1] + 0.5)
+    assert true[-1, 0] > 0.4  # it drove
+    assert error[measured].mean() < 0.005
+
+    # during the outage the filter predicts on odometry: rows keep coming, the covariance grows
+    during = (t_est > outage[0] + 0.6) & (t_est < outage[1])
+    assert during.sum() >= 5
+    t_band = rec.times_s("plots/state/x_m/plus_2sigma")
+    sigma = (rec.scalars("plots/state/x_m/plus_2sigma") - rec.scalars("plots/state/x_m/estimate")) / 2.0
+    before = sigma[(t_band > outage[0] - 0.5) & (t_band < outage[0])]
+    late = sigma[(t_band > outage[1] - 0.3) & (t_band < outage[1])]
+    after = sigma[(t_band > outage[1] + 1.0) & (t_band < outage[1] + 1.5)]
+    assert late.min() > 1.5 * before.max()
+    assert after.max() < late.min()  # and shrinks back once mocap returns
+
+
+def test_localize_with_no_natnet_server_fails_in_one_line(tmp_path: Path) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", 0))
+        port = silent.getsockname()[1]
+        result = run_rollo(
+            ["localize", "--listen", f"127.0.0.1:{free_udp_port()}", "--mocap", f"natnet://127.0.0.1:{port}",
+             "--duration", "5", "-o", str(tmp_path / "x.rrd")]
+        )  # fmt: skip
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0] == (
+        f"rollo: error: no answer from natnet://127.0.0.1:{port} within 3 s (is Motive streaming there, and is its"
+        " command port right?)"
+    )
+
+
+def test_natnet_options_need_a_natnet_source(tmp_path: Path) -> None:
+    result = run_rollo(["localize", "--rigid-body", "Rollo", "-o", str(tmp_path / "x.rrd")])
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "rollo localize: error: --rigid-body need --mocap natnet://HOST[:PORT] (see --help)"
+    ]
+    result = run_rollo(
+        ["localize", "--mocap", "natnet://127.0.0.1", "--multicast", "10.0.0.1", "-o", str(tmp_path / "y.rrd")]
+    )
+    assert result.returncode == 1
+    assert "10.0.0.1 is not a multicast group" in result.stderr
