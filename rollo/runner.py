@@ -119,8 +119,15 @@ class _Truth:
     def __init__(self) -> None:
         self.parts: list[SimSamples] = []
 
+    source = "simulator"
+
     def add(self, samples: SimSamples) -> None:
         self.parts.append(samples)
+
+    def add_mocap(self, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
+        """Tracked mocap poses as the reference (a run without a simulator)."""
+        self.source = "mocap"
+        self.parts.append(SimSamples(t_s=t_s[valid], x_m=xyz[valid, 0], y_m=xyz[valid, 1], theta_rad=xyz[valid, 2]))
 
     def merged(self) -> SimSamples:
         return SimSamples.concatenate(self.parts) if self.parts else SimSamples()
@@ -167,7 +174,9 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     if mocap is not None:
         assert localizer is not None
         try:
-            feed = NatNetFeed(mocap, clock, recorder, localizer, report)
+            # without a simulator the mocap is the reference of the UMBmark summary
+            on_poses = truth.add_mocap if server is None else None
+            feed = NatNetFeed(mocap, clock, recorder, localizer, report, on_poses)
         except BaseException:
             recorder.close()
             link.close()
@@ -265,7 +274,7 @@ def _finish_square(
             finish_localizer(localizer, recorder)
         if truth.parts and timings:
             merged = truth.merged()
-            summary = umbmark(timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, "simulator")
+            summary = umbmark(timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, truth.source)
             recorder.summary(summary)
         elif completed:
             recorder.text_summary("no ground truth (no simulator, no mocap): no UMBmark summary")
@@ -309,7 +318,13 @@ class NatNetFeed:
     """A NatNet client feeding a run: poses recorded and fused, stream events recorded and told."""
 
     def __init__(
-        self, settings: NatNetSettings, clock: Clock, recorder: Recorder, localizer: LiveLocalizer, report: Report
+        self,
+        settings: NatNetSettings,
+        clock: Clock,
+        recorder: Recorder,
+        localizer: LiveLocalizer,
+        report: Report,
+        on_poses: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None = None,
     ) -> None:
         self.recorder = recorder
         self.localizer = localizer
@@ -318,6 +333,8 @@ class NatNetFeed:
         def on_samples(t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
             if self.record_poses:
                 recorder.mocap(t_s, xyz, valid)
+            if on_poses is not None:
+                on_poses(t_s, xyz, valid)
             localize_samples(localizer, recorder, t_s, xyz, valid)
 
         def on_report(t_s: float, text: str) -> None:

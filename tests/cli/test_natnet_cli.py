@@ -132,3 +132,32 @@ def test_natnet_options_need_a_natnet_source(tmp_path: Path) -> None:
     )
     assert result.returncode == 1
     assert "10.0.0.1 is not a multicast group" in result.stderr
+
+
+def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Path) -> None:
+    robot_port, natnet_port = free_udp_port(), free_port_pair()
+    sim_out, square_out = tmp_path / "sim.rrd", tmp_path / "square.rrd"
+    sim = start_rollo(
+        ["sim", "--listen", f"127.0.0.1:{robot_port}", "--natnet", f"127.0.0.1:{natnet_port}",
+         "--natnet-version", "4.1", "--duration", "30", "-o", str(sim_out)]
+    )  # fmt: skip
+    try:
+        wait_for_line(sim.stderr, "Motive stand-in", 30.0)
+        result = run_rollo(
+            ["square", "--robot", f"127.0.0.1:{robot_port}", "--mocap", f"natnet://127.0.0.1:{natnet_port}",
+             "--forward-time", "0.5", "--turn-time", "0.5", "-o", str(square_out)]
+        )  # fmt: skip
+        sim.send_signal(signal.SIGINT)
+        sim.communicate(timeout=20)
+    finally:
+        sim.kill()
+    assert result.returncode == 0, result.stderr
+    assert "UMBmark summary (ground truth: mocap)" in result.stdout
+    assert "NatNet 4.1, unicast" in result.stderr
+    truth = read_recording(sim_out)
+    t_true, true = truth.times_s(paths.TRUTH_POSE), truth.vectors(paths.TRUTH_POSE, "origins")
+    rec = read_recording(square_out)
+    t_est, est = rec.times_s(paths.ESTIMATE_POSE), rec.vectors(paths.ESTIMATE_POSE, "origins")
+    assert len(t_est) > 25 * 3
+    error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
+    assert error.mean() < 0.005
