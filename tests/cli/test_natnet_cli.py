@@ -161,3 +161,25 @@ def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Pa
     assert len(t_est) > 25 * 3
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
     assert error.mean() < 0.005
+
+
+def test_a_rigid_body_not_in_the_stream_fails_in_one_line(tmp_path: Path) -> None:
+    natnet_port = free_port_pair()
+    sim = start_rollo(
+        ["sim", "--listen", f"127.0.0.1:{free_udp_port()}", "--natnet", f"127.0.0.1:{natnet_port}", "--duration", "30"]
+    )
+    try:
+        wait_for_line(sim.stderr, "Motive stand-in", 30.0)
+        for wanted, shown in (("Quad", "'Quad'"), ("7", "7")):
+            result = run_rollo(
+                ["localize", "--listen", f"127.0.0.1:{free_udp_port()}", "--mocap", f"natnet://127.0.0.1:{natnet_port}",
+                 "--rigid-body", wanted, "--duration", "5", "-o", str(tmp_path / f"{wanted}.rrd")]
+            )  # fmt: skip
+            assert result.returncode == 1
+            assert result.stderr.strip().splitlines() == [
+                f"rollo: error: rigid body {shown} is not in the stream (it has: 1 'Rollo')"
+            ]
+    finally:
+        sim.send_signal(signal.SIGINT)
+        sim.communicate(timeout=20)
+        sim.kill()

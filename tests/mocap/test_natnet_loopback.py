@@ -292,3 +292,42 @@ def test_the_server_answers_like_motive(server: NatNetServer) -> None:
         assert split_message(sock.recv(65536))[0] == NAT_UNRECOGNIZED_REQUEST
         sock.sendto(b"\x01", address)
         assert split_message(sock.recv(65536))[0] == NAT_UNRECOGNIZED_REQUEST
+
+
+def test_a_restarted_server_is_picked_up_without_a_restart_of_the_client() -> None:
+    first = NatNetServer(Endpoint("127.0.0.1", 0))
+    first.start()
+    endpoint = first.endpoint
+    got = Collected()
+    client = NatNetClient(NatNetSettings(endpoint, lost_after_s=0.3), time.time, got.samples, got.report)
+    second: NatNetServer | None = None
+    try:
+        client.connect()
+        # unicast by default: the data socket listens on loopback at the announced port, no group joined
+        assert client._data is not None and client._data.getsockname() == ("127.0.0.1", first.data_port)
+        client.start()
+        first.publish(samples(time.time() + np.arange(3) / 120.0, np.zeros(3), np.ones(3, dtype=bool)))
+        assert got.wait(3, 3.0) == 3
+        first.close()  # Motive quits: the client only notices the silence
+        deadline = time.monotonic() + 3.0
+        while not any("stream lost" in e for e in got.events) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert any("stream lost" in e for e in got.events)
+        second = NatNetServer(endpoint, NatNetServerConfig(data_port=first.data_port))
+        second.start()
+        deadline = time.monotonic() + 5.0
+        while not second.clients and time.monotonic() < deadline:  # the client asks again by itself
+            time.sleep(0.02)
+        assert second.clients
+        second.publish(samples(time.time() + np.arange(3) / 120.0, np.ones(3), np.ones(3, dtype=bool)))
+        assert got.wait(6, 3.0) == 6
+        _, xyz, ok = got.arrays()
+        assert list(xyz[3:, 0]) == [1.0, 1.0, 1.0] and ok.all()
+        deadline = time.monotonic() + 2.0
+        while "mocap: stream back" not in got.events and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert "mocap: stream back" in got.events
+    finally:
+        client.close()
+        if second is not None:
+            second.close()
