@@ -17,6 +17,7 @@ independent parser the tests check the simulator's frames against.
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -270,68 +271,58 @@ def _section_size(r: _Reader, version: tuple[int, int]) -> int | None:
     return r.int32() if version >= (4, 1) else None
 
 
+def _skip_section(
+    r: _Reader, version: tuple[int, int], label: str, item_bytes: int, skip_item: Callable[[], None]
+) -> None:
+    """A section rollo does not use: by its byte count (4.1+) or item by item."""
+    count = r.count(item_bytes, label)
+    size = _section_size(r, version)
+    if size is not None:
+        r.skip(size)
+        return
+    for _ in range(count):
+        skip_item()
+
+
 def decode_frame(payload: bytes, version: tuple[int, int]) -> Frame:
     check_version(version)
     r = _Reader(payload, "frame of data")
     frame_number = r.int32()
-    # marker sets
-    count = r.count(5, "marker set")
-    size = _section_size(r, version)
-    if size is not None:
-        r.skip(size)
-    else:
-        for _ in range(count):
-            r.cstring()
-            r.skip(12 * r.count(12, "marker"))
-    # unlabeled ("other") markers
-    count = r.count(12, "unlabeled marker")
-    size = _section_size(r, version)
-    r.skip(size if size is not None else 12 * count)
-    # rigid bodies
+
+    def marker_set() -> None:
+        r.cstring()
+        r.skip(12 * r.count(12, "marker"))
+
+    def skeleton() -> None:
+        r.int32()
+        r.skip(_RIGID_BODY.size * r.count(_RIGID_BODY.size, "skeleton bone"))
+
+    def channels(label: str) -> Callable[[], None]:
+        def skip() -> None:
+            r.int32()
+            for _ in range(r.count(4, f"{label} channel")):
+                r.skip(4 * r.count(4, f"{label} channel frame"))
+
+        return skip
+
+    _skip_section(r, version, "marker set", 5, marker_set)
+    _skip_section(r, version, "unlabeled marker", 12, lambda: r.skip(12))
     count = r.count(_RIGID_BODY.size, "rigid body")
     size = _section_size(r, version)
     start = r.offset
     bodies = []
     for _ in range(count):
         body_id, x, y, z, qx, qy, qz, qw, error, params = r.unpack(_RIGID_BODY)
-        bodies.append(
-            RigidBody(
-                int(body_id),
-                (float(x), float(y), float(z)),
-                (float(qx), float(qy), float(qz), float(qw)),
-                float(error),
-                bool(int(params) & 0x01),
-            )
-        )
+        bodies.append(RigidBody(int(body_id), (x, y, z), (qx, qy, qz, qw), float(error), bool(int(params) & 0x01)))
     if size is not None and r.offset - start != size:
         raise NatNetError(f"garbled frame of data: rigid bodies take {r.offset - start} bytes, the section says {size}")
-    # skeletons: rigid bodies again, per skeleton
-    count = r.count(8, "skeleton")
-    size = _section_size(r, version)
-    if size is not None:
-        r.skip(size)
-    else:
-        for _ in range(count):
-            r.int32()
-            r.skip(_RIGID_BODY.size * r.count(_RIGID_BODY.size, "skeleton bone"))
+    _skip_section(r, version, "skeleton", 8, skeleton)
     if version >= (4, 1):  # assets
         r.count(0, "asset")
         r.skip(r.int32())
-    # labeled markers: id, position, size, params, residual
-    count = r.count(26, "labeled marker")
-    size = _section_size(r, version)
-    r.skip(size if size is not None else 26 * count)
-    # force plates and devices: id, channels of frames of floats
-    for label in ("force plate", "device"):
-        count = r.count(8, label)
-        size = _section_size(r, version)
-        if size is not None:
-            r.skip(size)
-            continue
-        for _ in range(count):
-            r.int32()
-            for _ in range(r.count(4, f"{label} channel")):
-                r.skip(4 * r.count(4, f"{label} channel frame"))
+    _skip_section(r, version, "labeled marker", 26, lambda: r.skip(26))  # id, position, size, params, residual
+    _skip_section(r, version, "force plate", 8, channels("force plate"))
+    _skip_section(r, version, "device", 8, channels("device"))
     timecode, subframe, timestamp, mid, received, transmit = r.unpack(_SUFFIX_3)
     del timecode, subframe
     # 4.1+ adds a precision timestamp; what is left (params + end tag) tells either way
