@@ -11,6 +11,7 @@ import click
 
 from rollo import __version__
 from rollo.cli.drive import drive
+from rollo.cli.eval import eval_command
 from rollo.cli.localize import localize
 from rollo.cli.replay import replay
 from rollo.cli.sim import sim
@@ -83,6 +84,7 @@ cli.add_command(teleop)
 cli.add_command(drive)
 cli.add_command(replay)
 cli.add_command(localize)
+cli.add_command(eval_command)
 
 
 def main() -> None:

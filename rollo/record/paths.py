@@ -72,6 +72,13 @@ def innovation_series(axis: str) -> str:
     return f"{INNOVATION}/{axis}"
 
 
+#: the estimate's full covariance (x, y, θ; upper triangle) per row: what NEES needs
+ESTIMATE_COVARIANCE = "filter/covariance"
+COVARIANCE_FIELDS = ("xx", "xy", "xt", "yy", "yt", "tt")
+
+#: what ``rollo eval`` writes beside a run (same application and recording id)
+EVAL = "eval"
+
 EVENTS = "events"
 SUMMARY = "summary"
 SUMMARY_SQUARES = "summary/squares"
@@ -108,6 +115,12 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         _FILTERED,
     ),
     ("plots/innovation/<x_m|y_m|theta_rad>", "Scalars", "innovation z − x̂⁻ per update", _FILTERED),
+    (
+        ESTIMATE_COVARIANCE,
+        "AnyValues xx, xy, xt, yy, yt, tt",
+        "the estimate's covariance (m², m·rad, rad²), upper triangle, per row",
+        _FILTERED,
+    ),
     (NIS_VALUE, "Scalars", "normalised innovation squared, 3 DOF", _FILTERED),
     (f"{NIS_LOWER}, {NIS_UPPER}", "Scalars", "χ²(3) 2.5 % and 97.5 % bounds", _FILTERED),
     (DATAGRAM, "AnyValues hex, mode, left_pct, right_pct", "one row per datagram sent (received, for sim)", _ALL),

@@ -1,0 +1,387 @@
+"""``rollo eval``: a recording's estimate and dead reckoning against ground truth.
+
+Tool layer over :mod:`rollo.metrics` (the pure maths): it finds the trajectories in a recording
+(or a truth file), computes APE, RPE per metre and per second, NEES and NIS with their χ² bands
+and an outage-drift curve (the filter re-run on the recording's own inputs with mocap withheld in
+windows), and renders the result as a table, JSON, CSV or series in a recording beside the run.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from rollo.errors import RolloError
+from rollo.filter.batch import run_batch
+from rollo.filter.model import Noise
+from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig
+from rollo.filter.seed import Measurements, Odometry, dead_reckoning_held
+from rollo.formats.mrclam import read_groundtruth
+from rollo.formats.tum import read_tum
+from rollo.metrics.consistency import Consistency, nees
+from rollo.metrics.errors import PoseErrors, Stats, ape, best_time_offset, rpe
+from rollo.metrics.trajectory import MetricsError, Trajectory, align, associate, interpolate
+from rollo.mocap.preprocess import preprocess
+from rollo.record import paths
+from rollo.record.reader import Recording, read_recording
+
+#: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
+OUTAGE_LENGTHS_S = (1.0, 2.0, 5.0, 10.0, 20.0)
+#: After an outage the filter gets this long with mocap before the next one starts (s).
+RECOVERY_S = 10.0
+SUBJECTS = ("estimate", "dead_reckoning")
+
+
+class EvalError(RolloError):
+    """The recording cannot be evaluated (no estimate, no truth, no overlap)."""
+
+
+@dataclass(frozen=True, slots=True)
+class EvalSettings:
+    truth: Path | None = None
+    alignment: str = "none"
+    max_offset_s: float = 0.0  # > 0: search the time offset in ±this
+    rpe_delta_m: float = 1.0
+    rpe_delta_s: float = 1.0
+    max_gap_s: float = 0.5
+    noise: Noise = field(default_factory=lambda: Noise.uniform(0.1, 0.1))  # for the outage-drift re-runs
+    mocap_rate_hz: float = 25.0
+    outage_lengths_s: tuple[float, ...] = OUTAGE_LENGTHS_S
+
+
+@dataclass(frozen=True, slots=True)
+class SubjectResult:
+    name: str
+    ape: PoseErrors
+    rpe_per_m: PoseErrors
+    rpe_per_s: PoseErrors
+
+
+@dataclass(frozen=True, slots=True)
+class DriftPoint:
+    outage_s: float
+    windows: int
+    mean_m: float
+    max_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class EvalReport:
+    run: str
+    truth_label: str
+    alignment: str
+    offset_s: float
+    subjects: tuple[SubjectResult, ...]
+    nees: Consistency | None
+    nees_series: tuple[np.ndarray, np.ndarray] | None  # (t, nees)
+    nis: Consistency | None
+    drift: tuple[DriftPoint, ...]
+
+    def rows(self) -> list[dict[str, object]]:
+        """One flat row per (subject, metric, part): what JSON and CSV carry."""
+        out: list[dict[str, object]] = []
+        for subject in self.subjects:
+            for metric, errors in (("ape", subject.ape), ("rpe_per_m", subject.rpe_per_m)):
+                for part, stats in (("translation_m", errors.translation), ("rotation_rad", errors.rotation)):
+                    out.append({"subject": subject.name, "metric": metric, "part": part, **stats.as_dict()})
+            for part, stats in (
+                ("translation_m", subject.rpe_per_s.translation),
+                ("rotation_rad", subject.rpe_per_s.rotation),
+            ):
+                out.append({"subject": subject.name, "metric": "rpe_per_s", "part": part, **stats.as_dict()})
+        return out
+
+    def as_json(self) -> str:
+        def consistency(c: Consistency | None) -> dict[str, object] | None:
+            if c is None:
+                return None
+            return {
+                "mean": c.mean,
+                "inside_fraction": c.inside_fraction,
+                "sample_band": list(c.sample_band),
+                "mean_band": list(c.mean_band),
+                "n": c.n,
+            }
+
+        document = {
+            "run": self.run,
+            "truth": self.truth_label,
+            "alignment": self.alignment,
+            "time_offset_s": self.offset_s,
+            "errors": self.rows(),
+            "nees": consistency(self.nees),
+            "nis": consistency(self.nis),
+            "outage_drift": [
+                {"outage_s": d.outage_s, "windows": d.windows, "mean_m": d.mean_m, "max_m": d.max_m} for d in self.drift
+            ],
+        }
+        return json.dumps(document, indent=2, allow_nan=True)
+
+    def as_csv(self) -> str:
+        buffer = io.StringIO()
+        fields = ["subject", "metric", "part", *Stats.__dataclass_fields__]
+        writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
+        writer.writeheader()
+        for row in self.rows():
+            writer.writerow(row)
+        for d in self.drift:
+            writer.writerow(
+                {
+                    "subject": "estimate",
+                    "metric": f"outage_drift_{d.outage_s:g}s",
+                    "part": "translation_m",
+                    "mean": d.mean_m,
+                    "max": d.max_m,
+                    "n": d.windows,
+                }
+            )
+        return buffer.getvalue()
+
+    def table(self) -> str:
+        lines = [
+            f"{self.run}: against {self.truth_label}, alignment {self.alignment},"
+            f" time offset {self.offset_s * 1e3:.1f} ms",
+            f"{'':<16}{'APE rmse':>10}{'mean':>9}{'max':>9}{'APE θ rmse':>12}"
+            f"{'RPE/m rmse':>12}{'RPE/m θ':>10}{'RPE/s rmse':>12}{'RPE/s θ':>10}",
+        ]
+        for s in self.subjects:
+            lines.append(
+                f"{s.name:<16}{s.ape.translation.rmse * 1e3:>8.1f}mm{s.ape.translation.mean * 1e3:>7.1f}mm"
+                f"{s.ape.translation.max * 1e3:>7.1f}mm{math.degrees(s.ape.rotation.rmse):>11.2f}°"
+                f"{s.rpe_per_m.translation.rmse * 1e3:>10.1f}mm{math.degrees(s.rpe_per_m.rotation.rmse):>9.2f}°"
+                f"{s.rpe_per_s.translation.rmse * 1e3:>10.1f}mm{math.degrees(s.rpe_per_s.rotation.rmse):>9.2f}°"
+            )
+        for label, c in (("NEES", self.nees), ("NIS", self.nis)):
+            if c is not None and c.n:
+                lines.append(
+                    f"{label}: mean {c.mean:.2f} (band of the mean {c.mean_band[0]:.2f}–{c.mean_band[1]:.2f},"
+                    f" {'inside' if c.mean_inside else 'outside'}), {c.inside_fraction * 100:.1f} % of {c.n} samples"
+                    f" inside the 95 % band {c.sample_band[0]:.3f}–{c.sample_band[1]:.2f}"
+                )
+        if self.drift:
+            lines.append("outage drift (mocap withheld, estimate error at the end of the outage):")
+            for d in self.drift:
+                lines.append(
+                    f"  {d.outage_s:>5g} s: mean {d.mean_m * 1e3:7.1f} mm, max {d.max_m * 1e3:7.1f} mm"
+                    f" over {d.windows} windows"
+                )
+        return "\n".join(lines)
+
+
+# --- finding the trajectories ---------------------------------------------------------------
+
+
+def _poses(recording: Recording, entity: str, heading_entity: str | None, field_name: str) -> Trajectory:
+    t = recording.times_s(entity)
+    xy = recording.vectors(entity, field_name)[:, :2]
+    if heading_entity is not None and recording.rows(heading_entity) == len(t):
+        theta = recording.scalars(heading_entity)
+    elif field_name == "origins":
+        vectors = recording.vectors(entity, "vectors")
+        theta = np.arctan2(vectors[:, 1], vectors[:, 0])
+    else:
+        theta = np.full(len(t), np.nan)
+    return Trajectory.of(t, np.column_stack([xy, theta]))
+
+
+def load_truth(recording: Recording, truth_path: Path | None) -> tuple[Trajectory, str]:
+    """The truth file, else the recording's simulator/Vicon truth, else its full-rate mocap."""
+    if truth_path is not None:
+        try:
+            if truth_path.suffix == ".dat":
+                t, poses = read_groundtruth(truth_path)
+                return Trajectory.of(t, poses), f"truth file {truth_path.name}"
+            t, x, y, theta = read_tum(truth_path)
+        except (OSError, ValueError) as exc:
+            raise EvalError(f"cannot read the truth file {truth_path}: {exc}") from None
+        return Trajectory.of(t, np.column_stack([x, y, theta])), f"truth file {truth_path.name}"
+    if recording.rows(paths.TRUTH_POSE) >= 2:
+        return _poses(recording, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"), "the recorded truth"
+    if recording.rows(paths.MOCAP_POSE) >= 2:
+        return _poses(recording, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"), "the full-rate mocap"
+    raise EvalError("no ground truth: the recording has no truth or mocap; give --truth FILE (TUM or MRCLAM .dat)")
+
+
+def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
+    if recording.rows(paths.ESTIMATE_POSE) < 2:
+        raise EvalError("the recording has no filter estimate to evaluate")
+    theta_entity = paths.state_series("theta_rad", "estimate")
+    estimate = _poses(recording, paths.ESTIMATE_POSE, theta_entity, "origins")
+    covariance = None
+    if recording.rows(paths.ESTIMATE_COVARIANCE) == recording.rows(paths.ESTIMATE_POSE):
+        t = recording.times_s(paths.ESTIMATE_COVARIANCE)
+        upper = np.column_stack(
+            [
+                np.asarray([r[0] for r in recording.column(paths.ESTIMATE_COVARIANCE, f)])
+                for f in paths.COVARIANCE_FIELDS
+            ]
+        )
+        order = np.argsort(t, kind="stable")
+        t, upper = t[order], upper[order]
+        keep = np.append(t[1:] != t[:-1], True)
+        upper = upper[keep]
+        if len(upper) == len(estimate):
+            covariance = upper[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
+    return estimate, covariance
+
+
+def _odometry(recording: Recording) -> Odometry | None:
+    if not recording.rows(paths.WHEEL_SPEED_LEFT):
+        return None
+    return Odometry(
+        recording.times_s(paths.WHEEL_SPEED_LEFT),
+        recording.scalars(paths.WHEEL_SPEED_LEFT),
+        recording.scalars(paths.WHEEL_SPEED_RIGHT),
+    )
+
+
+def dead_reckoning(recording: Recording, estimate: Trajectory) -> Trajectory | None:
+    """Dead reckoning from the estimate's first pose on the recorded wheel speeds (held from their
+    stamps, as the filter used them), at the estimate's stamps; else the recorded positions."""
+    odometry = _odometry(recording)
+    if odometry is not None and len(odometry.t_s):
+        start = np.array([estimate.xy[0, 0], estimate.xy[0, 1], estimate.theta[0]])
+        t_dr, poses = dead_reckoning_held(odometry, start, float(estimate.t_s[0]))
+        if len(t_dr) >= 2:
+            trajectory = Trajectory.of(np.append(estimate.t_s[0], t_dr), np.vstack([start, poses]))
+            inside = estimate.t_s[(estimate.t_s >= trajectory.t_s[0]) & (estimate.t_s <= trajectory.t_s[-1])]
+            sampled = interpolate(trajectory, inside)
+            return Trajectory.of(inside, sampled)
+    if recording.rows(paths.DEAD_RECKONING_POSE) >= 2:
+        return _poses(recording, paths.DEAD_RECKONING_POSE, None, "positions")
+    return None
+
+
+# --- the evaluation -------------------------------------------------------------------------
+
+
+def _subject(
+    name: str, trajectory: Trajectory, truth: Trajectory, settings: EvalSettings, offset: float
+) -> SubjectResult:
+    _, est, ref = associate(trajectory, truth, settings.max_gap_s, offset)
+    moved, _, _ = align(est, ref, settings.alignment)
+    return SubjectResult(
+        name,
+        ape(moved, ref),
+        rpe(moved, ref, settings.rpe_delta_m, "m"),
+        rpe(moved, ref, settings.rpe_delta_s, "s"),
+    )
+
+
+def outage_drift(
+    odometry: Odometry, measurements: Measurements, truth: Trajectory, settings: EvalSettings
+) -> tuple[DriftPoint, ...]:
+    """The filter re-run with mocap withheld in windows of each length: position error at the
+    end of each window, against the truth."""
+    if len(measurements.t_s) < 2:
+        return ()
+    start, end = float(measurements.t_s[0]), float(measurements.t_s[-1])
+    config = FilterConfig(noise=settings.noise, timeout_s=max(0.5, 2.5 / settings.mocap_rate_hz))
+    points = []
+    for length in settings.outage_lengths_s:
+        if length > (end - start) / 3.0:
+            continue
+        period = length + RECOVERY_S
+        starts = start + RECOVERY_S + period * np.arange(int((end - start - RECOVERY_S) // period))
+        starts = starts[starts + length < end]
+        if not len(starts):
+            continue
+        window = np.searchsorted(starts, measurements.t_s, side="right") - 1
+        withheld = (window >= 0) & (measurements.t_s < starts[np.clip(window, 0, None)] + length)
+        kept = Measurements(measurements.t_s[~withheld], measurements.xyz[~withheld])
+        result, _ = run_batch(odometry, kept, config)
+        # the last prediction row of each window: the estimate before mocap returns
+        predicted = result.status == STATUS_PREDICTION
+        rows = np.searchsorted(result.t_s, starts + length, side="left") - 1  # one per window
+        usable = rows >= 0
+        safe = np.clip(rows, 0, None)
+        usable &= predicted[safe] & (result.t_s[safe] >= starts)
+        usable &= (result.t_s[safe] >= truth.t_s[0]) & (result.t_s[safe] <= truth.t_s[-1])
+        rows = rows[usable]
+        if not len(rows):
+            continue
+        true_end = interpolate(truth, result.t_s[rows])
+        error = np.hypot(result.x[rows, 0] - true_end[:, 0], result.x[rows, 1] - true_end[:, 1])
+        points.append(DriftPoint(length, len(rows), float(error.mean()), float(error.max())))
+    return tuple(points)
+
+
+def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
+    recording = read_recording(path)
+    truth, truth_label = load_truth(recording, settings.truth)
+    estimate, covariance = load_estimate(recording)
+    try:
+        offset = 0.0
+        if settings.max_offset_s > 0:
+            offset = best_time_offset(estimate, truth, settings.max_offset_s, settings.alignment, settings.max_gap_s)
+        subjects = [_subject("estimate", estimate, truth, settings, offset)]
+        dr = dead_reckoning(recording, estimate)
+        if dr is not None and len(dr) >= 2:
+            subjects.append(_subject("dead_reckoning", dr, truth, settings, offset))
+        nees_result = None
+        nees_series = None
+        if covariance is not None:
+            index, est, ref = associate(estimate, truth, settings.max_gap_s, offset)
+            values = nees(est.poses(), covariance[index], ref.poses())
+            nees_result = Consistency.of(values)
+            nees_series = (est.t_s, values)
+    except MetricsError as exc:
+        raise EvalError(str(exc)) from None
+    nis_result = Consistency.of(recording.scalars(paths.NIS_VALUE)) if recording.rows(paths.NIS_VALUE) else None
+    drift: tuple[DriftPoint, ...] = ()
+    odometry = _odometry(recording)
+    if odometry is not None and recording.rows(paths.MOCAP_POSE) and recording.rows(paths.HEADING_MOCAP):
+        mocap_t = recording.times_s(paths.MOCAP_POSE)
+        positions = recording.vectors(paths.MOCAP_POSE, "positions")
+        measurements = preprocess(
+            mocap_t,
+            np.column_stack([positions[:, 0], positions[:, 1], recording.scalars(paths.HEADING_MOCAP)]),
+            rate_hz=settings.mocap_rate_hz,
+        )
+        drift = outage_drift(odometry, measurements, truth, settings)
+    return EvalReport(
+        path.stem, truth_label, settings.alignment, offset, tuple(subjects), nees_result, nees_series, nis_result, drift
+    )
+
+
+def write_series(report: EvalReport, recording: Recording, output: Path) -> None:
+    """The errors over time as series in a recording with the run's application and recording id:
+    opened together with the run, the viewer shows them beside it."""
+    rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)
+    rec.save(str(output))
+    for subject in report.subjects:
+        for name, errors in (("ape", subject.ape), ("rpe_per_m", subject.rpe_per_m)):
+            if len(errors.t_s):
+                times = [rr.TimeColumn(paths.TIMELINE, timestamp=errors.t_s)]
+                rec.send_columns(
+                    f"{paths.EVAL}/{name}_m/{subject.name}",
+                    indexes=times,
+                    columns=rr.Scalars.columns(scalars=errors.translation_m),
+                )
+    if report.nees_series is not None:
+        t, values = report.nees_series
+        rec.send_columns(
+            f"{paths.EVAL}/nees/nees",
+            indexes=[rr.TimeColumn(paths.TIMELINE, timestamp=t)],
+            columns=rr.Scalars.columns(scalars=values),
+        )
+        if report.nees is not None:
+            for label, value in zip(("lower_2.5pct", "upper_97.5pct"), report.nees.sample_band, strict=True):
+                rec.send_columns(
+                    f"{paths.EVAL}/nees/{label}",
+                    indexes=[rr.TimeColumn(paths.TIMELINE, timestamp=t[[0, -1]])],
+                    columns=rr.Scalars.columns(scalars=np.full(2, value)),
+                )
+    rec.log(f"{paths.EVAL}/summary", rr.TextDocument(report.table()), static=True)
+    rec.flush()
+    rec.disconnect()
+
+
+__all__ = ["EvalError", "EvalReport", "EvalSettings", "evaluate", "outage_drift", "write_series"]

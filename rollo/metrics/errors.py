@@ -1,0 +1,172 @@
+"""Absolute and relative pose errors of an associated pair of trajectories (pure, arrays).
+
+The definitions are evo's (and the TUM RGB-D benchmark's) in the plane: APE is the error of each
+pose, E = Q⁻¹P; RPE is the error of each relative motion, E = (Qᵢ⁻¹Qⱼ)⁻¹(Pᵢ⁻¹Pⱼ), over pairs
+(i, j) that are ``delta`` apart: path length on the estimate (metres, consecutive pairs as evo
+makes them) or time (seconds). Translation errors are |E|'s translation (m), rotation errors
+|E|'s angle (rad).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollo.angles import wrap_angle
+from rollo.metrics.trajectory import MetricsError, Trajectory, align, associate
+
+DELTA_UNITS = ("m", "s")
+
+
+@dataclass(frozen=True, slots=True)
+class Stats:
+    """evo's statistics of an error array."""
+
+    rmse: float
+    mean: float
+    median: float
+    std: float
+    min: float
+    max: float
+    sse: float
+    n: int
+
+    @staticmethod
+    def of(values: np.ndarray) -> Stats:
+        v = np.asarray(values, dtype=np.float64)
+        if not len(v):
+            nan = float("nan")
+            return Stats(nan, nan, nan, nan, nan, nan, nan, 0)
+        return Stats(
+            float(np.sqrt(np.mean(v * v))),
+            float(np.mean(v)),
+            float(np.median(v)),
+            float(np.std(v)),
+            float(np.min(v)),
+            float(np.max(v)),
+            float(np.sum(v * v)),
+            len(v),
+        )
+
+    def as_dict(self) -> dict[str, float | int]:
+        return {f: getattr(self, f) for f in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True, slots=True)
+class PoseErrors:
+    """Per-pose (or per-pair) translation (m) and rotation (rad) errors, at ``t_s``."""
+
+    t_s: np.ndarray
+    translation_m: np.ndarray
+    rotation_rad: np.ndarray
+
+    @property
+    def translation(self) -> Stats:
+        return Stats.of(self.translation_m)
+
+    @property
+    def rotation(self) -> Stats:
+        return Stats.of(self.rotation_rad)
+
+
+def ape(estimate: Trajectory, reference: Trajectory) -> PoseErrors:
+    """Absolute pose errors of associated trajectories (same stamps, already aligned)."""
+    _same_length(estimate, reference)
+    translation = np.hypot(*(estimate.xy - reference.xy).T)
+    return PoseErrors(estimate.t_s, translation, np.abs(wrap_angle(estimate.theta - reference.theta)))
+
+
+def _same_length(estimate: Trajectory, reference: Trajectory) -> None:
+    if len(estimate) != len(reference):
+        raise MetricsError("associate the trajectories first: they differ in length")
+
+
+def pairs_by_path(trajectory: Trajectory, delta_m: float) -> np.ndarray:
+    """evo's consecutive pairs by path length: a new pair end whenever ≥ ``delta_m`` was travelled."""
+    steps = np.hypot(*np.diff(trajectory.xy, axis=0).T)
+    ids = [0]
+    travelled = 0.0
+    for i, step in enumerate(steps.tolist(), start=1):  # sequential by definition (the sum restarts)
+        travelled += step
+        if travelled >= delta_m:
+            ids.append(i)
+            travelled = 0.0
+    return np.column_stack([ids[:-1], ids[1:]]).astype(np.int64) if len(ids) > 1 else np.zeros((0, 2), np.int64)
+
+
+def pairs_by_time(trajectory: Trajectory, delta_s: float) -> np.ndarray:
+    """Consecutive pairs by time: a new pair end at the first stamp ≥ ``delta_s`` after the last."""
+    t = trajectory.t_s
+    ids = [0]
+    while True:
+        nxt = int(np.searchsorted(t, t[ids[-1]] + delta_s - 1e-12, side="left"))
+        if nxt >= len(t):
+            break
+        ids.append(nxt)
+    return np.column_stack([ids[:-1], ids[1:]]).astype(np.int64) if len(ids) > 1 else np.zeros((0, 2), np.int64)
+
+
+def _relative(poses_xy: np.ndarray, theta: np.ndarray, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pᵢ⁻¹Pⱼ for each pair: translation in frame i, angle."""
+    d = poses_xy[j] - poses_xy[i]
+    c, s = np.cos(theta[i]), np.sin(theta[i])
+    local = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+    return local, theta[j] - theta[i]
+
+
+def rpe(estimate: Trajectory, reference: Trajectory, delta: float, unit: str = "m") -> PoseErrors:
+    """Relative pose errors over pairs ``delta`` apart (metres of estimate path, or seconds).
+    Each error is stamped with the pair's end."""
+    _same_length(estimate, reference)
+    if unit not in DELTA_UNITS or delta <= 0:
+        raise MetricsError(f"RPE needs a positive delta in {' or '.join(DELTA_UNITS)}, not {delta:g} {unit}")
+    pairs = pairs_by_path(estimate, delta) if unit == "m" else pairs_by_time(estimate, delta)
+    if not len(pairs):
+        empty = np.zeros(0)
+        return PoseErrors(empty, empty, empty)
+    i, j = pairs[:, 0], pairs[:, 1]
+    q_t, q_a = _relative(reference.xy, reference.theta, i, j)
+    p_t, p_a = _relative(estimate.xy, estimate.theta, i, j)
+    # E = Q_rel⁻¹ P_rel: translation R(q_a)ᵀ(p_t − q_t), angle p_a − q_a; a rotation keeps the norm
+    return PoseErrors(estimate.t_s[j], np.hypot(*(p_t - q_t).T), np.abs(wrap_angle(p_a - q_a)))
+
+
+def best_time_offset(
+    estimate: Trajectory,
+    reference: Trajectory,
+    max_offset_s: float,
+    alignment: str = "none",
+    max_gap_s: float = 0.5,
+) -> float:
+    """The offset (added to the estimate's stamps) in ±``max_offset_s`` with the smallest APE
+    RMSE: a grid of 1 % of the range, then golden-section refinement to 0.1 ms."""
+
+    def cost(offset: float) -> float:
+        try:
+            _, est, ref = associate(estimate, reference, max_gap_s, offset)
+        except MetricsError:
+            return float("inf")
+        moved, _, _ = align(est, ref, alignment)
+        return ape(moved, ref).translation.rmse
+
+    grid = np.linspace(-max_offset_s, max_offset_s, 201)
+    costs = [cost(float(o)) for o in grid]
+    k = int(np.argmin(costs))
+    low, high = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, len(grid) - 1)])
+    ratio = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b = high - ratio * (high - low), low + ratio * (high - low)
+    fa, fb = cost(a), cost(b)
+    while high - low > 1e-4:
+        if fa < fb:
+            high, b, fb = b, a, fa
+            a = high - ratio * (high - low)
+            fa = cost(a)
+        else:
+            low, a, fa = a, b, fb
+            b = low + ratio * (high - low)
+            fb = cost(b)
+    return 0.5 * (low + high)
+
+
+__all__ = ["DELTA_UNITS", "PoseErrors", "Stats", "ape", "best_time_offset", "pairs_by_path", "pairs_by_time", "rpe"]

@@ -1,0 +1,122 @@
+"""Planar trajectories, their association in time and their alignment (pure, arrays).
+
+Association is by interpolation: the reference is interpolated (headings unwrapped) at the
+estimate's stamps that fall inside it, never across a reference gap longer than ``max_gap_s``;
+no nearest-neighbour search, so it is linear in the lengths (two sorted arrays).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollo.angles import wrap_angle
+from rollo.errors import RolloError
+
+ALIGNMENTS = ("none", "origin", "se2")
+
+
+class MetricsError(RolloError):
+    """The trajectories cannot be compared (no overlap, too few poses, bad options)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """Poses (x m, y m, θ rad) at increasing stamps (s)."""
+
+    t_s: np.ndarray
+    xy: np.ndarray  # (n, 2)
+    theta: np.ndarray  # (n,)
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @staticmethod
+    def of(t_s: np.ndarray, poses: np.ndarray) -> Trajectory:
+        """From (n, 3) poses; sorted by time, repeated stamps keep their last pose."""
+        t = np.asarray(t_s, dtype=np.float64)
+        poses = np.asarray(poses, dtype=np.float64)
+        order = np.argsort(t, kind="stable")
+        t, poses = t[order], poses[order]
+        keep = np.append(t[1:] != t[:-1], True)
+        return Trajectory(t[keep], poses[keep, :2], poses[keep, 2])
+
+    def poses(self) -> np.ndarray:
+        return np.column_stack([self.xy, self.theta])
+
+    def select(self, mask: np.ndarray) -> Trajectory:
+        return Trajectory(self.t_s[mask], self.xy[mask], self.theta[mask])
+
+    def shifted(self, offset_s: float) -> Trajectory:
+        return Trajectory(self.t_s + offset_s, self.xy, self.theta)
+
+    def path_length_m(self) -> float:
+        return float(np.hypot(*np.diff(self.xy, axis=0).T).sum()) if len(self) > 1 else 0.0
+
+
+def interpolate(reference: Trajectory, t_s: np.ndarray) -> np.ndarray:
+    """Reference poses at ``t_s`` (inside its span), heading interpolated on the unwrapped angle."""
+    unwrapped = np.unwrap(reference.theta)
+    return np.column_stack(
+        [
+            np.interp(t_s, reference.t_s, reference.xy[:, 0]),
+            np.interp(t_s, reference.t_s, reference.xy[:, 1]),
+            wrap_angle(np.interp(t_s, reference.t_s, unwrapped)),
+        ]
+    )
+
+
+def associate(
+    estimate: Trajectory, reference: Trajectory, max_gap_s: float = 0.5, offset_s: float = 0.0
+) -> tuple[np.ndarray, Trajectory, Trajectory]:
+    """(indices into ``estimate``, the estimate there, the reference interpolated there).
+    ``offset_s`` is added to the estimate's stamps first."""
+    if len(reference) < 2:
+        raise MetricsError("the reference has fewer than 2 poses")
+    t = estimate.t_s + offset_s
+    inside = (t >= reference.t_s[0]) & (t <= reference.t_s[-1])
+    after = np.clip(np.searchsorted(reference.t_s, t, side="left"), 1, len(reference) - 1)
+    gap = reference.t_s[after] - reference.t_s[after - 1]
+    exact = reference.t_s[np.clip(np.searchsorted(reference.t_s, t), 0, len(reference) - 1)] == t
+    inside &= (gap <= max_gap_s) | exact
+    index = np.flatnonzero(inside)
+    if not len(index):
+        raise MetricsError("the estimate and the reference do not overlap in time")
+    est = estimate.select(inside)
+    ref_poses = interpolate(reference, t[inside])
+    return index, est, Trajectory(est.t_s.copy(), ref_poses[:, :2], ref_poses[:, 2])
+
+
+def _apply(trajectory: Trajectory, angle: float, translation: np.ndarray) -> Trajectory:
+    c, s = math.cos(angle), math.sin(angle)
+    rotation = np.array([[c, -s], [s, c]])
+    return Trajectory(trajectory.t_s, trajectory.xy @ rotation.T + translation, wrap_angle(trajectory.theta + angle))
+
+
+def align(estimate: Trajectory, reference: Trajectory, mode: str) -> tuple[Trajectory, float, np.ndarray]:
+    """The estimate moved onto the reference (same length, associated): ``none``; ``origin``
+    (its first pose onto the reference's first pose); ``se2`` (the rotation and translation with
+    the least squared position error, Umeyama in the plane, no scale). Returns the moved
+    trajectory, the rotation (rad) and the translation (m)."""
+    if mode not in ALIGNMENTS:
+        raise MetricsError(f"alignment must be one of {', '.join(ALIGNMENTS)}, not {mode!r}")
+    if mode == "none":
+        return estimate, 0.0, np.zeros(2)
+    if mode == "origin":
+        angle = float(reference.theta[0] - estimate.theta[0])
+        c, s = math.cos(angle), math.sin(angle)
+        translation = reference.xy[0] - np.array([[c, -s], [s, c]]) @ estimate.xy[0]
+        return _apply(estimate, angle, translation), angle, translation
+    if len(estimate) < 2:
+        raise MetricsError("se2 alignment needs at least 2 poses")
+    mean_e, mean_r = estimate.xy.mean(axis=0), reference.xy.mean(axis=0)
+    e, r = estimate.xy - mean_e, reference.xy - mean_r
+    angle = math.atan2(float(np.sum(e[:, 0] * r[:, 1] - e[:, 1] * r[:, 0])), float(np.sum(e * r)))
+    c, s = math.cos(angle), math.sin(angle)
+    translation = mean_r - np.array([[c, -s], [s, c]]) @ mean_e
+    return _apply(estimate, angle, translation), angle, translation
+
+
+__all__ = ["ALIGNMENTS", "MetricsError", "Trajectory", "align", "associate", "interpolate"]
