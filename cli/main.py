@@ -10,6 +10,7 @@ from typing import Any
 import click
 
 from rollo import __version__
+from rollo.cli.check import check
 from rollo.cli.drive import drive
 from rollo.cli.eval import eval_command
 from rollo.cli.localize import localize
@@ -85,6 +86,7 @@ cli.add_command(drive)
 cli.add_command(replay)
 cli.add_command(localize)
 cli.add_command(eval_command)
+cli.add_command(check)
 
 
 def main() -> None:

@@ -97,7 +97,9 @@ def log_filter(
         rec.send_columns(
             paths.ESTIMATE_COVARIANCE,
             indexes=_times(t),
-            columns=rr.AnyValues.columns(**{name: upper[:, k] for k, name in enumerate(paths.COVARIANCE_FIELDS)}),
+            columns=rr.AnyValues.columns(
+                drop_untyped_nones=True, **{name: upper[:, k] for k, name in enumerate(paths.COVARIANCE_FIELDS)}
+            ),
         )
         sigma = np.sqrt(np.clip(np.diagonal(result.P, axis1=1, axis2=2), 0.0, None))
         for i, axis in enumerate(paths.STATE_AXES):

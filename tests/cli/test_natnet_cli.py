@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rollo.check import check_recording, passed, report_text
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.cli.test_sim_cli import wait_for_line
@@ -76,6 +77,8 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
     outage = (start_s + OUTAGE_START_S, start_s + OUTAGE_START_S + OUTAGE_S)
     rec = read_recording(loc_out)
     assert rec.application_id == paths.APP_LOCALIZE
+    _, checks = check_recording(loc_out)
+    assert passed(checks), report_text(loc_out, "localize", checks)
 
     # the mocap that came over NatNet: 120 Hz, a gap where the simulator was untracked, no zeros
     t_mocap, mocap = rec.times_s(paths.MOCAP_POSE), rec.vectors(paths.MOCAP_POSE, "positions")
@@ -157,6 +160,8 @@ def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Pa
     truth = read_recording(sim_out)
     t_true, true = truth.times_s(paths.TRUTH_POSE), truth.vectors(paths.TRUTH_POSE, "origins")
     rec = read_recording(square_out)
+    _, checks = check_recording(square_out)
+    assert passed(checks), report_text(square_out, "square", checks)
     t_est, est = rec.times_s(paths.ESTIMATE_POSE), rec.vectors(paths.ESTIMATE_POSE, "origins")
     assert len(t_est) > 25 * 3
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))

@@ -1,0 +1,151 @@
+"""``rollo check``: good recordings pass; recordings broken on purpose fail, each for its reason."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from rollo.check import FAIL, PASS, check_recording, passed
+from rollo.filter.seed import FilterResult
+from rollo.protocol import STOP
+from rollo.record import paths
+from rollo.record.filter_log import log_filter
+from tests.conftest import run_rollo
+
+EPOCH = 1.8e9
+
+
+def write_run(
+    path: Path,
+    *,
+    reverse_at: int | None = None,
+    nan_at: int | None = None,
+    gap: tuple[float, float] | None = None,
+    drop: str | None = None,
+    bad_covariance_at: int | None = None,
+    stop_burst: int = 10,
+) -> Path:
+    """A square-kind recording: 25 Hz estimate with covariance and NIS, 120 Hz truth and mocap,
+    datagrams ending with a stop burst; each keyword breaks one thing."""
+    rec = rr.RecordingStream(paths.APP_SQUARE)
+    rec.save(str(path))
+    t = np.arange(0, 10, 1 / 120.0)
+    if gap is not None:
+        t = t[(t < gap[0]) | (t >= gap[0] + gap[1])]
+    poses = np.column_stack([0.1 * t, np.zeros_like(t), np.zeros_like(t)])
+    stamps = t + EPOCH
+    index = [rr.TimeColumn(paths.TIMELINE, timestamp=stamps)]
+    xyz = np.column_stack([poses[:, :2], np.zeros(len(t))])
+    if drop != paths.TRUTH_POSE:
+        rec.send_columns(
+            paths.TRUTH_POSE,
+            indexes=index,
+            columns=rr.Arrows3D.columns(origins=xyz, vectors=np.tile([0.05, 0, 0], (len(t), 1))),
+        )
+    heading = poses[:, 2].copy()
+    if nan_at is not None:
+        heading[nan_at] = np.nan
+    rec.send_columns(paths.HEADING_TRUTH, indexes=index, columns=rr.Scalars.columns(scalars=heading))
+    rec.send_columns(paths.MOCAP_POSE, indexes=index, columns=rr.Points3D.columns(positions=xyz))
+    k = np.arange(0, len(t), 5)
+    n = len(k)
+    covariance = np.tile(np.diag([1e-4, 1e-4, 1e-4]), (n, 1, 1))
+    if bad_covariance_at is not None:
+        covariance[bad_covariance_at] = np.diag([1e-4, -1e-6, 1e-4])
+    nis = np.random.default_rng(1).chisquare(3, n)
+    result = FilterResult(
+        t[k] + EPOCH, poses[k], covariance, poses[k], np.zeros((n, 3)), nis, np.ones(n, bool), np.zeros(n, np.int8)
+    )
+    log_filter(rec, result)
+    datagrams = [bytes.fromhex("7C 56 25")] * 20 + [STOP] * stop_burst
+    t_d = EPOCH + np.arange(len(datagrams)) * 0.1
+    rec.send_columns(
+        paths.DATAGRAM,
+        indexes=[rr.TimeColumn(paths.TIMELINE, timestamp=t_d)],
+        columns=rr.AnyValues.columns(drop_untyped_nones=True, hex=[d.hex(" ").upper() for d in datagrams]),
+    )
+    rec.set_time(paths.TIMELINE, timestamp=EPOCH)
+    rec.log(paths.EVENTS, rr.TextLog("start"))
+    if reverse_at is not None:  # the clock stepped back: one more pose, stamped in the past
+        rec.set_time(paths.TIMELINE, timestamp=stamps[reverse_at])
+        rec.log(paths.MOCAP_POSE, rr.Points3D([[0.0, 0.0, 0.0]]))
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
+def failures(path: Path, expect: Path | None = None) -> list[tuple[str, str]]:
+    _, results = check_recording(path, expect)
+    return [(r.name, r.entity) for r in results if r.status == FAIL]
+
+
+def test_a_good_recording_passes(tmp_path: Path) -> None:
+    kind, results = check_recording(write_run(tmp_path / "good.rrd"))
+    assert kind == "square" and passed(results)
+    by_name = {(r.name, r.entity): r for r in results}
+    assert by_name[("rate", paths.TRUTH_POSE)].status == PASS
+    assert by_name[("stop burst", paths.DATAGRAM)].detail.startswith("ends with 10 stop datagrams")
+
+
+def test_a_reversed_timestamp_fails(tmp_path: Path) -> None:
+    assert failures(write_run(tmp_path / "back.rrd", reverse_at=300)) == [("monotonic", paths.MOCAP_POSE)]
+
+
+def test_a_nan_fails(tmp_path: Path) -> None:
+    assert failures(write_run(tmp_path / "nan.rrd", nan_at=42)) == [("finite", paths.HEADING_TRUTH)]
+
+
+def test_a_missing_stream_fails(tmp_path: Path) -> None:
+    # without truth the simulator streams are not expected; the estimate is required for a square run
+    path = write_run(tmp_path / "missing.rrd")
+    toml = tmp_path / "expect.toml"
+    toml.write_text('[streams."world/truth/pose"]\nrequired = true\nrate_hz = 120\n')
+    assert failures(write_run(tmp_path / "no-truth.rrd", drop=paths.TRUTH_POSE), toml) == [
+        ("present", paths.TRUTH_POSE)
+    ]
+    assert failures(path, toml) == []
+
+
+def test_a_gap_fails(tmp_path: Path) -> None:
+    found = failures(write_run(tmp_path / "gap.rrd", gap=(4.0, 1.5)))
+    assert ("gap", paths.TRUTH_POSE) in found and ("gap", paths.ESTIMATE_POSE) in found
+    assert ("rate", paths.TRUTH_POSE) in found  # 15 % of the samples are missing
+
+
+def test_a_bad_covariance_and_a_missing_stop_burst_fail(tmp_path: Path) -> None:
+    assert failures(write_run(tmp_path / "cov.rrd", bad_covariance_at=7)) == [("covariance", paths.ESTIMATE_COVARIANCE)]
+    assert failures(write_run(tmp_path / "nostop.rrd", stop_burst=3)) == [("stop burst", paths.DATAGRAM)]
+
+
+def test_expectations_override_the_defaults(tmp_path: Path) -> None:
+    path = write_run(tmp_path / "good.rrd")
+    toml = tmp_path / "strict.toml"
+    toml.write_text('[streams."world/estimate/pose"]\nrate_hz = 50\ntolerance = 0.05\n\n[nis]\nmin_inside = 0.99\n')
+    assert failures(path, toml) == [("rate", paths.ESTIMATE_POSE), ("nis band", paths.NIS_VALUE)]
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[streamz]\n")
+    result = run_rollo(["check", str(path), "--expect", str(bad)])
+    assert result.returncode == 1
+    assert result.stderr.strip() == f"rollo: error: {bad}: unknown section(s) streamz (streams, nis, datagrams)"
+
+
+def test_the_command_reports_and_exits_non_zero_on_failure(tmp_path: Path) -> None:
+    good = run_rollo(["check", str(write_run(tmp_path / "good.rrd"))])
+    assert good.returncode == 0 and "0 failed" in good.stdout.splitlines()[0]
+    bad = run_rollo(["check", str(write_run(tmp_path / "nan.rrd", nan_at=3)), "--json"])
+    assert bad.returncode == 1
+    report = json.loads(bad.stdout)
+    assert report["passed"] is False and report["kind"] == "square"
+    assert [c["entity"] for c in report["checks"] if c["status"] == "fail"] == [paths.HEADING_TRUTH]
+
+
+@pytest.mark.parametrize("args", [["square", "--order", "1"], ["square", "--order", "2", "--mocap-dropout", "0.1"]])
+def test_recordings_the_commands_make_pass(tmp_path: Path, args: list[str]) -> None:
+    out = tmp_path / "run.rrd"
+    assert run_rollo([*args, "-o", str(out)]).returncode == 0
+    result = run_rollo(["check", str(out)])
+    assert result.returncode == 0, result.stdout
