@@ -1,0 +1,106 @@
+"""``rollo eval`` on recordings: the estimate against the simulator's truth, JSON/CSV, the series
+recording beside the run, the outage-drift curve, and clear errors."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rollo.evaluation import EvalSettings, evaluate
+from rollo.formats.tum import write_tum
+from rollo.metrics.errors import ape
+from rollo.metrics.trajectory import Trajectory, associate
+from rollo.record import paths
+from rollo.record.reader import read_recording
+from tests.conftest import free_udp_port, run_rollo
+
+
+@pytest.fixture(scope="module")
+def square_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("eval") / "square.rrd"
+    result = run_rollo(
+        ["square", "--order", "1", "--q", "0.002,0.002,0.004", "--r", "0.001,0.001,0.004", "-o", str(out)]
+    )
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_eval_scores_the_estimate_against_the_recorded_truth(square_run: Path) -> None:
+    report = evaluate(square_run, EvalSettings())
+    estimate = next(s for s in report.subjects if s.name == "estimate")
+    dead = next(s for s in report.subjects if s.name == "dead_reckoning")
+    # the same numbers by hand from the recording: estimate rows against the interpolated truth
+    rec = read_recording(square_run)
+    est = Trajectory.of(
+        rec.times_s(paths.ESTIMATE_POSE),
+        np.column_stack(
+            [rec.vectors(paths.ESTIMATE_POSE, "origins")[:, :2], rec.scalars("plots/state/theta_rad/estimate")]
+        ),
+    )
+    truth = Trajectory.of(
+        rec.times_s(paths.TRUTH_POSE),
+        np.column_stack([rec.vectors(paths.TRUTH_POSE, "origins")[:, :2], rec.scalars(paths.HEADING_TRUTH)]),
+    )
+    _, e, r = associate(est, truth)
+    assert estimate.ape.translation.rmse == pytest.approx(ape(e, r).translation.rmse, abs=1e-12)
+    assert estimate.ape.translation.rmse < 0.002  # mocap-corrected: about a millimetre
+    assert dead.ape.translation.rmse > 5 * estimate.ape.translation.rmse  # odometry alone drifts
+    assert report.nees is not None and report.nees.n == len(e)
+    assert report.nis is not None and report.nis.n > 100
+    assert [d.outage_s for d in report.drift] == [1.0, 2.0, 5.0, 10.0, 20.0]  # the run is over 60 s
+    drifts = [d.mean_m for d in report.drift]
+    assert drifts[-1] > drifts[0]  # longer outages drift further
+
+
+def test_eval_outputs(square_run: Path, tmp_path: Path) -> None:
+    series = tmp_path / "series.rrd"
+    result = run_rollo(["eval", str(square_run), "--json", "--series", str(series)])
+    assert result.returncode == 0, result.stderr
+    document = json.loads(result.stdout)
+    assert document["truth"] == "the recorded truth" and document["alignment"] == "none"
+    subjects = {(row["subject"], row["metric"], row["part"]) for row in document["errors"]}
+    assert ("estimate", "ape", "translation_m") in subjects and (
+        "dead_reckoning",
+        "rpe_per_s",
+        "rotation_rad",
+    ) in subjects
+    run = read_recording(square_run)
+    written = read_recording(series)
+    assert (written.application_id, written.recording_id) == (run.application_id, run.recording_id)
+    assert written.rows(f"{paths.EVAL}/ape_m/estimate") == document["errors"][0]["n"]
+    assert written.rows(f"{paths.EVAL}/nees/nees") == document["nees"]["n"]
+    table = run_rollo(["eval", str(square_run), "--csv", "--no-series", "--align", "se2"])
+    rows = list(csv.DictReader(io.StringIO(table.stdout)))
+    assert rows[0]["subject"] == "estimate" and rows[0]["metric"] == "ape" and float(rows[0]["rmse"]) > 0
+    text = run_rollo(["eval", str(square_run), "--no-series"])
+    assert text.stdout.splitlines()[0].startswith("square: against the recorded truth, alignment none")
+    assert "NEES: mean" in text.stdout and "outage drift" in text.stdout
+
+
+def test_eval_with_a_truth_file_and_an_offset_search(square_run: Path, tmp_path: Path) -> None:
+    rec = read_recording(square_run)
+    t = rec.times_s(paths.TRUTH_POSE)
+    xy = rec.vectors(paths.TRUTH_POSE, "origins")
+    truth_file = tmp_path / "truth.txt"
+    write_tum(truth_file, t + 0.25, xy[:, 0], xy[:, 1], rec.scalars(paths.HEADING_TRUTH))  # truth clock 250 ms ahead
+    report = evaluate(square_run, EvalSettings(truth=truth_file, max_offset_s=0.5))
+    assert report.truth_label == "truth file truth.txt"
+    assert report.offset_s == pytest.approx(0.25, abs=0.01)
+
+
+def test_eval_errors_are_one_line(tmp_path: Path) -> None:
+    sim = tmp_path / "sim.rrd"
+    assert (
+        run_rollo(["sim", "--listen", f"127.0.0.1:{free_udp_port()}", "--duration", "0.3", "-o", str(sim)]).returncode
+        == 0
+    )
+    result = run_rollo(["eval", str(sim)])
+    assert result.returncode == 1
+    assert result.stderr.strip() == "rollo: error: the recording has no filter estimate to evaluate"
+    both = run_rollo(["eval", str(sim), "--json", "--csv"])
+    assert both.returncode == 2 and "give --json or --csv, not both" in both.stderr
