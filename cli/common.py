@@ -94,16 +94,17 @@ def sim_options(func: F) -> F:
     return func
 
 
-def _outage(text: str | None) -> tuple[float, float] | None:
-    if text is None:
-        return None
+def number_pair(text: str, option: str, form: str) -> tuple[float, float]:
+    """``A,B`` as two floats, or a usage error naming the option and the form."""
     try:
-        start, length = (float(part) for part in text.split(","))
+        first, second = (float(part) for part in text.split(","))
     except ValueError:
-        raise click.BadParameter(
-            f"expected START,LENGTH in seconds, got {text!r}", param_hint="'--mocap-outage'"
-        ) from None
-    return start, length
+        raise click.BadParameter(f"expected {form}, got {text!r}", param_hint=f"'{option}'") from None
+    return first, second
+
+
+def _outage(text: str | None) -> tuple[float, float] | None:
+    return None if text is None else number_pair(text, "--mocap-outage", "START,LENGTH in seconds")
 
 
 def sim_config(params: dict[str, Any]) -> SimConfig:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import importlib
 import os
 import sys
 from typing import Any
@@ -10,16 +11,21 @@ from typing import Any
 import click
 
 from rollo import __version__
-from rollo.cli.check import check
-from rollo.cli.drive import drive
-from rollo.cli.eval import eval_command
-from rollo.cli.localize import localize
-from rollo.cli.replay import replay
-from rollo.cli.sim import sim
-from rollo.cli.square import square
-from rollo.cli.teleop import teleop
-from rollo.cli.view import view
 from rollo.errors import Interrupted, RolloError
+
+#: Each command's module and function, imported when the command runs (or --help lists them):
+#: ``rollo replay`` does not pay for the imports of ``rollo eval``.
+COMMANDS = {
+    "square": ("rollo.cli.square", "square"),
+    "sim": ("rollo.cli.sim", "sim"),
+    "view": ("rollo.cli.view", "view"),
+    "teleop": ("rollo.cli.teleop", "teleop"),
+    "drive": ("rollo.cli.drive", "drive"),
+    "localize": ("rollo.cli.localize", "localize"),
+    "replay": ("rollo.cli.replay", "replay"),
+    "eval": ("rollo.cli.eval", "eval_command"),
+    "check": ("rollo.cli.check", "check"),
+}
 
 EXIT_ERROR = 1
 EXIT_USAGE = 2
@@ -27,7 +33,19 @@ EXIT_INTERRUPTED = 130
 
 
 class RolloGroup(click.Group):
-    """Click group that reports every failure on one line (``ROLLO_DEBUG=1`` for a traceback)."""
+    """Click group that reports every failure on one line (``ROLLO_DEBUG=1`` for a traceback)
+    and imports a command only when it is used."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(COMMANDS)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in COMMANDS:
+            return None
+        module, name = COMMANDS[cmd_name]
+        command = getattr(importlib.import_module(module), name)
+        assert isinstance(command, click.Command)
+        return command
 
     def main(self, *args: Any, **kwargs: Any) -> Any:
         kwargs["standalone_mode"] = False
@@ -76,17 +94,6 @@ def cli() -> None:
     Every command targets the built-in simulator unless --robot HOST[:PORT] names a real robot.
     Runs are recorded to Rerun (.rrd, with a .rbl blueprint beside it); open them with rollo view.
     """
-
-
-cli.add_command(square)
-cli.add_command(sim)
-cli.add_command(view)
-cli.add_command(teleop)
-cli.add_command(drive)
-cli.add_command(replay)
-cli.add_command(localize)
-cli.add_command(eval_command)
-cli.add_command(check)
 
 
 def main() -> None:

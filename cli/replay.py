@@ -8,8 +8,9 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import gate_probability, per_axis
+from rollo.cli.common import gate_probability, number_pair, per_axis
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
+from rollo.filter.params import read_params
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, MODES
 from rollo.replay import FORMATS, INITS, TIMINGS, ReplaySettings, run_replay
 
@@ -27,7 +28,7 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 
 
 @click.command()
-@click.argument("input_path", metavar="INPUT", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("input_path", metavar="INPUT", type=click.Path(exists=True, path_type=Path))
 @click.option("--format", "input_format", type=click.Choice(FORMATS), default="rollo-ekf-run", show_default=True)
 @click.option(
     "--timing",
@@ -109,6 +110,28 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     default=None,
     help="rollo-mocap-log: the command held through the log, e.g. forward:12/19 [default: from the file name].",
 )
+@click.option("--robot-id", type=click.IntRange(1, 5), default=1, show_default=True, help="mrclam: which robot.")
+@click.option(
+    "--mocap-noise",
+    metavar="M,DEG",
+    default="0,0",
+    show_default=True,
+    help="mrclam: std of the noise added to the decimated Vicon poses (m, degrees).",
+)
+@click.option(
+    "--outage",
+    metavar="EVERY,LENGTH",
+    default=None,
+    help="mrclam: withhold mocap for LENGTH s centred in every EVERY s from the first odometry sample.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="mrclam: seed of the mocap noise.")
+@click.option(
+    "--params",
+    "params_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="Fitted odometry and noise parameters (rollo calibrate -o FILE).",
+)
 def replay(**params: Any) -> None:
     """Re-run the filter on recorded data and compare it with the logged estimate.
 
@@ -117,7 +140,18 @@ def replay(**params: Any) -> None:
     speeds and mocap samples), or a mocap log of the original (--format rollo-mocap-log; the command
     from its name or --command). The estimate is compared with the logged one, or the simulator's truth.
     """
+    is_dir = params["input_path"].is_dir()
+    if is_dir != (params["input_format"] == "mrclam"):
+        raise click.UsageError(
+            "--format mrclam takes a dataset folder"
+            if is_dir is False
+            else f"{params['input_path']} is a folder: give --format mrclam"
+        )
     init = params["init"] or ("logged" if params["input_format"] == "rollo-ekf-run" else "first")
+    noise_m, noise_deg = number_pair(params["mocap_noise"], "--mocap-noise", "M,DEG")
+    outage = number_pair(params["outage"], "--outage", "EVERY,LENGTH") if params["outage"] is not None else None
+    if noise_m < 0 or noise_deg < 0 or (outage is not None and not 0 < outage[1] < outage[0]):
+        raise click.UsageError("--mocap-noise must not be negative; --outage needs 0 < LENGTH < EVERY")
     settings = ReplaySettings(
         input=params["input_path"],
         format=params["input_format"],
@@ -137,6 +171,11 @@ def replay(**params: Any) -> None:
         samplesize=params["samplesize"],
         mocap_yaw_offset_rad=math.radians(params["mocap_yaw_offset"]),
         command=params["command"],
+        robot_id=params["robot_id"],
+        mocap_noise=(noise_m, math.radians(noise_deg)),
+        outage=outage,
+        seed=params["seed"],
+        params=read_params(params["params_file"]) if params["params_file"] is not None else None,
     )
     outcome = run_replay(settings, report=click.echo)
     if outcome.output is not None:

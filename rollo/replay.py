@@ -15,15 +15,18 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+import rerun as rr
 
 from rollo.angles import wrap_angle
 from rollo.blueprints import blueprint_for
 from rollo.errors import RolloError
 from rollo.filter.batch import run_batch
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
-from rollo.filter.model import Noise, steady_state_variance
-from rollo.filter.ordered import FilterConfig, FilterEvent
+from rollo.filter.model import Noise, steady_state_variance, unicycle_wheel_speeds
+from rollo.filter.ordered import DEFAULT_TIMEOUT_S, FilterConfig, FilterEvent
+from rollo.filter.params import Params
 from rollo.filter.seed import FilterResult, Measurements, Odometry, SeedInit, dead_reckoning, run_seed
+from rollo.formats.mrclam import read_groundtruth, read_odometry, robot_files
 from rollo.formats.rollo2016 import (
     Series,
     command_from_name,
@@ -42,8 +45,11 @@ from rollo.record.filter_log import log_filter
 from rollo.record.reader import read_recording
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import datagram_wheel_speeds
+from rollo.sim.robot import SimSamples
 
-FORMATS = ("rollo-ekf-run", "rollo-mocap-log", "rrd")
+FORMATS = ("rollo-ekf-run", "rollo-mocap-log", "rrd", "mrclam")
+#: MRCLAM replays have estimate rows on this grid (s) between measurements too, to score them.
+MRCLAM_GRID_S = 0.1
 TIMINGS = ("ordered", "seed")
 INITS = ("logged", "first")
 #: The 2016 runs carry times relative to their first sample; on the recording's timeline they
@@ -82,6 +88,11 @@ class ReplaySettings:
     samplesize: int = DEFAULT_SAMPLESIZE
     mocap_yaw_offset_rad: float = 0.0
     command: str | None = None  # rollo-mocap-log: the command held through the log
+    robot_id: int = 1  # mrclam
+    mocap_noise: tuple[float, float] = (0.0, 0.0)  # mrclam: σ of the decimated Vicon poses (m, rad)
+    outage: tuple[float, float] | None = None  # mrclam: (every, length) s, mocap withheld mid-period
+    seed: int = 0  # mrclam: noise seed
+    params: Params | None = None  # fitted odometry and noise (rollo calibrate)
 
 
 @dataclass(frozen=True, slots=True)
@@ -190,6 +201,8 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
         )
     if settings.format == "rollo-mocap-log":
         return _mocap_log_input(settings)
+    if settings.format == "mrclam":
+        return mrclam_input(settings)
     recording = read_recording(settings.input)
     needed = [paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT, paths.MOCAP_POSE, paths.HEADING_MOCAP]
     missing = [entity for entity in needed if recording.rows(entity) == 0]
@@ -220,6 +233,39 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
     return ReplayInput(settings.input.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
 
 
+def outage_mask(t_s: np.ndarray, start_s: float, every_s: float, length_s: float) -> np.ndarray:
+    """True inside the outages: ``length_s`` centred in every ``every_s`` period from ``start_s``
+    (30, 10 → [10, 20) of each period)."""
+    phase = np.mod(np.asarray(t_s) - start_s, every_s)
+    low = (every_s - length_s) / 2.0
+    return (phase >= low) & (phase < low + length_s)
+
+
+def mrclam_input(settings: ReplaySettings) -> ReplayInput:
+    """A MRCLAM robot: its commands (v, w) as odometry through the unicycle mapping, its Vicon
+    poses decimated to the mocap rate and noised as the measurements, the full rate as truth."""
+    odometry_file, truth_file = robot_files(settings.input, settings.robot_id)
+    t, v, w = read_odometry(odometry_file)
+    left, right = unicycle_wheel_speeds(v, w)
+    odometry = Odometry(t, left, right)
+    yaw_offset = settings.mocap_yaw_offset_rad
+    if settings.params is not None:
+        odometry = settings.params.odometry.apply(odometry)
+        yaw_offset += settings.params.odometry.heading_offset_rad
+    t_true, poses = read_groundtruth(truth_file)
+    decimated = preprocess(t_true, poses, rate_hz=settings.mocap_rate_hz)
+    rng = np.random.default_rng(settings.seed)
+    sigma_m, sigma_rad = settings.mocap_noise
+    xyz = decimated.xyz + rng.standard_normal(decimated.xyz.shape) * np.array([sigma_m, sigma_m, sigma_rad])
+    xyz[:, 2] = wrap_angle(xyz[:, 2] + yaw_offset)
+    keep = np.ones(len(decimated.t_s), dtype=bool)
+    if settings.outage is not None:
+        keep = ~outage_mask(decimated.t_s, float(t[0]), *settings.outage)
+    meas = Measurements(decimated.t_s[keep], xyz[keep])
+    name = f"{settings.input.name} robot {settings.robot_id}"
+    return ReplayInput(name, odometry, odometry, meas, Series(t_true, poses), "Vicon truth", 0.0, None, None)
+
+
 def _mocap_log_input(settings: ReplaySettings) -> ReplayInput:
     log = read_mocap_log(settings.input)
     datagram = parse_log_command(settings.command) if settings.command else command_from_name(log.name)
@@ -241,6 +287,9 @@ def _mocap_log_input(settings: ReplaySettings) -> ReplayInput:
 
 
 def noise_for(settings: ReplaySettings, data: ReplayInput) -> Noise:
+    if settings.params is not None and settings.params.noise is not None:
+        fitted = settings.params.noise
+        return Noise(settings.q or fitted.q, settings.r or fitted.r)
     default_q = data.q if data.q is not None else 0.1
     default_r = data.r if data.r is not None else 0.1
     return Noise(settings.q or (default_q,) * 3, settings.r or (default_r,) * 3)
@@ -273,6 +322,19 @@ def compare_to_truth(result: FilterResult, truth: Series) -> Comparison:
     )
 
 
+def replay_config(settings: ReplaySettings, noise: Noise) -> FilterConfig:
+    """The ordered filter of a replay: a sensor timeout of at least 1.5 mocap periods, and for
+    MRCLAM rows on a grid between the (sparse) measurements."""
+    q_mode = settings.params.q_mode if settings.params is not None and settings.q_mode == "step" else settings.q_mode
+    return FilterConfig(
+        noise=noise,
+        q_mode=q_mode,
+        gate_probability=settings.gate_probability,
+        timeout_s=max(DEFAULT_TIMEOUT_S, 1.5 / settings.mocap_rate_hz),
+        grid_s=MRCLAM_GRID_S if settings.format == "mrclam" else None,
+    )
+
+
 def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
     if settings.format not in FORMATS:
         raise ReplayError(f"format {settings.format!r} is not supported (supported: {', '.join(FORMATS)})")
@@ -299,7 +361,7 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
             result = run_seed(data.odometry_stamped_after, data.measurements, noise, init, phase)
         start = (init.t_s, init.x)
     else:
-        config = FilterConfig(noise=noise, q_mode=settings.q_mode, gate_probability=settings.gate_probability)
+        config = replay_config(settings, noise)
         ordered_init = None
         if settings.init == "logged":
             seeded = seed_init(settings, data, noise)
@@ -358,8 +420,25 @@ def _record(
             result.status,
         )
         t_dr, dr = dead_reckoning(data.odometry_stamped_after, start[1], start[0])
-        reference = None if data.reference is None else (data.reference.t_s + epoch, data.reference.xyz)
-        log_filter(recorder.stream, shifted, (t_dr + epoch, dr), reference, settings.k_sigma)
+        logged = None
+        if data.reference is not None and data.reference_label == "logged estimate":
+            logged = (data.reference.t_s + epoch, data.reference.xyz)
+        elif data.reference is not None:  # a truth: where the simulator's goes
+            truth = data.reference
+            recorder.sim_samples(
+                SimSamples(t_s=truth.t_s + epoch, x_m=truth.xyz[:, 0], y_m=truth.xyz[:, 1], theta_rad=truth.xyz[:, 2])
+            )
+        # the inputs, so that eval and calibrate can re-run the filter on this recording
+        odometry = data.odometry_held
+        wheel_times = [rr.TimeColumn(paths.TIMELINE, timestamp=odometry.t_s + epoch)]
+        for entity, speeds in (
+            (paths.WHEEL_SPEED_LEFT, odometry.left_rad_s),
+            (paths.WHEEL_SPEED_RIGHT, odometry.right_rad_s),
+        ):
+            recorder.stream.send_columns(entity, indexes=wheel_times, columns=rr.Scalars.columns(scalars=speeds))
+        meas = data.measurements
+        recorder.mocap(meas.t_s + epoch, meas.xyz, np.ones(len(meas.t_s), dtype=bool))
+        log_filter(recorder.stream, shifted, (t_dr + epoch, dr), logged, settings.k_sigma)
         timing = f"timing {settings.timing}" + (
             f", loop phase {phase * 1e3:.0f} ms" if settings.timing == "seed" else ""
         )

@@ -19,6 +19,7 @@ from rollo.filter.model import control
 from rollo.filter.ordered import (
     STATUS_PREDICTION,
     STATUS_REJECTED,
+    STATUS_RESET,
     STATUS_UPDATE,
     FilterConfig,
     FilterEvent,
@@ -39,7 +40,11 @@ def _event_times(t_meas: np.ndarray, end_s: float, config: FilterConfig) -> tupl
         first = bounds[k] + config.timeout_s
         count = math.ceil((bounds[k + 1] - first) / step - 1e-12)
         extra.append(first + step * np.arange(count))
+    if config.grid_s is not None:
+        first = math.ceil(t_meas[0] / config.grid_s) * config.grid_s
+        extra.append(first + config.grid_s * np.arange(max(0, math.ceil((bounds[-1] - first) / config.grid_s))))
     predictions = np.concatenate(extra) if extra else np.zeros(0)
+    predictions = np.setdiff1d(predictions[(predictions > t_meas[0]) & (predictions <= bounds[-1])], t_meas)
     times = np.concatenate([t_meas, predictions])
     is_meas = np.concatenate([np.ones(len(t_meas), dtype=bool), np.zeros(len(predictions), dtype=bool)])
     order = np.argsort(times, kind="stable")
@@ -117,6 +122,7 @@ def _kernel(
     gate: float,
     wrap: bool,
     joseph: bool,
+    reset_after: int,
     out_x: np.ndarray,
     out_p: np.ndarray,
     out_z: np.ndarray,
@@ -139,6 +145,7 @@ def _kernel(
     out_nis[0] = 0.0
     status[0] = 0
     m = 1
+    rejected_in_a_row = 0
     for k in range(1, len(is_meas)):
         s = k - 1
         c, sn = math.cos(th), math.sin(th)
@@ -196,8 +203,18 @@ def _kernel(
             out_nu[k, 0], out_nu[k, 1], out_nu[k, 2] = nu_x, nu_y, nu_t
             out_nis[k] = nis
             if nis > gate:
-                status[k] = 1
+                rejected_in_a_row += 1
+                if reset_after > 0 and rejected_in_a_row >= reset_after:
+                    status[k] = 3  # lost: re-start at the measurement, P = R
+                    rejected_in_a_row = 0
+                    x, y, th = zx, zy, zt
+                    if wrap:
+                        th = _wrap(th)
+                    pxx, pxy, pxt, pyy, pyt, ptt = rxx, 0.0, 0.0, ryy, 0.0, rtt
+                else:
+                    status[k] = 1
             else:
+                rejected_in_a_row = 0
                 status[k] = 0
                 # K = P S⁻¹
                 k00 = pxx * i00 + pxy * i01 + pxt * i02
@@ -343,6 +360,7 @@ def _run(
         float(config.gate),
         config.wrap,
         config.joseph,
+        config.reset_after,
         out_x,
         out_p,
         out_z,
@@ -352,7 +370,8 @@ def _run(
     )
     events_out.extend(_events(times, status, out_nis, config))
     covariance = out_p[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(n, 3, 3)
-    result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, status == STATUS_UPDATE, status)
+    accepted = (status == STATUS_UPDATE) | (status == STATUS_RESET)
+    result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, accepted, status)
     return result, events_out
 
 
@@ -364,6 +383,8 @@ def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: Filt
     in_outage = False
     for t, code, value in zip(times.tolist(), status.tolist(), nis.tolist(), strict=True):
         if code == STATUS_PREDICTION:
+            if t - previous_measured_s < config.timeout_s - 1e-9:
+                continue  # a grid row between measurements, not an outage
             if not in_outage:
                 in_outage = True
                 events.append(
@@ -379,4 +400,8 @@ def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: Filt
         previous_measured_s = t
         if code == STATUS_REJECTED:
             events.append(FilterEvent(t, f"measurement rejected: NIS {value:.1f} > {gate:.2f}"))
+        elif code == STATUS_RESET:
+            events.append(
+                FilterEvent(t, f"estimate re-started at the measurement after {config.reset_after} rejections")
+            )
     return events

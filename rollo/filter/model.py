@@ -45,6 +45,31 @@ class Noise:
         return np.diag(np.square(self.r))
 
 
+def unicycle_wheel_speeds(
+    v_m_s: np.ndarray,
+    w_rad_s: np.ndarray,
+    wheel_radius_m: float = WHEEL_RADIUS_M,
+    axle_length_m: float = AXLE_LENGTH_M,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Wheel speeds (rad/s) whose :func:`control` is (v·dt, −w·dt): a unicycle command (v forward,
+    w counter-clockwise) through Rollo's model, which turns clockwise for a faster left wheel."""
+    v, w = np.asarray(v_m_s, dtype=np.float64), np.asarray(w_rad_s, dtype=np.float64)
+    left = (2.0 * v - w * axle_length_m) / (2.0 * wheel_radius_m)
+    right = (2.0 * v + w * axle_length_m) / (2.0 * wheel_radius_m)
+    return left, right
+
+
+def unicycle_of_wheel_speeds(
+    left_rad_s: np.ndarray,
+    right_rad_s: np.ndarray,
+    wheel_radius_m: float = WHEEL_RADIUS_M,
+    axle_length_m: float = AXLE_LENGTH_M,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(v m/s, w rad/s counter-clockwise) of wheel speeds: the inverse of :func:`unicycle_wheel_speeds`."""
+    left, right = np.asarray(left_rad_s, dtype=np.float64), np.asarray(right_rad_s, dtype=np.float64)
+    return wheel_radius_m * (left + right) / 2.0, wheel_radius_m * (right - left) / axle_length_m
+
+
 def control(
     dt_s: np.ndarray | float,
     left_rad_s: np.ndarray | float,

@@ -28,6 +28,9 @@ from rollo.filter.segment import propagate
 STATUS_UPDATE = 0
 STATUS_REJECTED = 1
 STATUS_PREDICTION = 2  # odometry only: no measurement for longer than the timeout
+STATUS_RESET = 3  # the estimate re-started at the measurement after ``reset_after`` rejections in a row
+#: Consecutive rejections after which the gate gives way (the estimate is lost, not the sensor).
+DEFAULT_RESET_AFTER = 3
 
 DEFAULT_TIMEOUT_S = 0.5
 DEFAULT_OUTPUT_RATE_HZ = 10.0
@@ -42,15 +45,17 @@ class FilterConfig:
     gate_probability: float | None = DEFAULT_GATE_PROBABILITY  # None: no gate
     timeout_s: float = DEFAULT_TIMEOUT_S
     output_rate_hz: float = DEFAULT_OUTPUT_RATE_HZ  # prediction rows during an outage
+    grid_s: float | None = None  # offline (batch) only: prediction rows on this grid between measurements too
     wrap: bool = True
     joseph: bool = True
     initial_variance: tuple[float, float, float] = (1.0, 1.0, 1.0)  # P0 (the original: I)
+    reset_after: int = DEFAULT_RESET_AFTER  # re-start at the measurement after this many rejections in a row; 0: never
 
     def __post_init__(self) -> None:
         if self.q_mode not in ("step", "time"):
             raise ValueError(f"q mode must be 'step' or 'time', got {self.q_mode!r}")
-        if self.timeout_s <= 0 or self.output_rate_hz <= 0:
-            raise ValueError("timeout and output rate must be positive")
+        if self.timeout_s <= 0 or self.output_rate_hz <= 0 or (self.grid_s is not None and self.grid_s <= 0):
+            raise ValueError("timeout, output rate and grid must be positive")
 
     @property
     def gate(self) -> float:
@@ -95,7 +100,7 @@ class _Rows:
             z=np.array(self.z).reshape(n, 3),
             innovation=np.array(self.nu).reshape(n, 3),
             nis=np.array(self.nis),
-            accepted=status == STATUS_UPDATE,
+            accepted=(status == STATUS_UPDATE) | (status == STATUS_RESET),
             status=status,
         )
 
@@ -143,6 +148,7 @@ class _State:
     P: np.ndarray
     last_measurement_s: float
     timed_out: bool = False
+    rejected_in_a_row: int = 0
 
 
 class _Core:
@@ -194,9 +200,22 @@ class _Core:
             state.timed_out = False
         state.last_measurement_s = t
         if result.nis > self.gate:
+            state.rejected_in_a_row += 1
+            reset_after = self.config.reset_after
+            if reset_after and state.rejected_in_a_row >= reset_after:
+                # the measurements agree with each other, not with the estimate: the estimate is lost
+                state.x = z.astype(np.float64).copy()
+                if self.config.wrap:
+                    state.x[2] = float(wrap_angle(state.x[2]))
+                state.P = self.R.copy()
+                state.rejected_in_a_row = 0
+                rows.add(t, state.x.copy(), state.P.copy(), z, result.innovation, result.nis, STATUS_RESET)
+                events.append(FilterEvent(t, f"estimate re-started at the measurement after {reset_after} rejections"))
+                return
             rows.add(t, state.x.copy(), state.P.copy(), z, result.innovation, result.nis, STATUS_REJECTED)
             events.append(FilterEvent(t, f"measurement rejected: NIS {result.nis:.1f} > {self.gate:.2f}"))
             return
+        state.rejected_in_a_row = 0
         state.x, state.P = result.x, result.P
         rows.add(t, result.x.copy(), result.P.copy(), z, result.innovation, result.nis, STATUS_UPDATE)
 
@@ -347,4 +366,6 @@ class OrderedFilter:
 
 
 def _copy(state: _State) -> _State:
-    return _State(state.t, state.x.copy(), state.P.copy(), state.last_measurement_s, state.timed_out)
+    return _State(
+        state.t, state.x.copy(), state.P.copy(), state.last_measurement_s, state.timed_out, state.rejected_in_a_row
+    )

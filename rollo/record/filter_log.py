@@ -70,7 +70,7 @@ def log_filter(
         )
         if trails:
             rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])]), static=True)
-        used = result.status == 0
+        used = (result.status == 0) | (result.status == 3)  # updates and re-starts
         measured = result.status != 2
         if used.any():
             rec.send_columns(

@@ -89,15 +89,32 @@ _ALL = (SQUARE, SIM, TELEOP, DRIVE)
 _SIMULATED = _ALL  # truth and mocap: whenever the simulator runs
 _LIVE = (TELEOP, DRIVE)
 _FILTERED = (SQUARE, TELEOP, DRIVE, REPLAY)  # live runs: when the simulator gives mocap
+REPLAY_WITH_TRUTH = "replay with a truth"  # of a simulator recording or MRCLAM
+_SIMULATED_OR_REPLAYED = (*_SIMULATED, REPLAY_WITH_TRUTH)
 
 #: (path, archetype or fields, what it holds, kinds of recording that hold it) for the README,
 #: the checks and the tests. Truth and mocap appear only when the simulator runs.
 ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
-    (TRUTH_POSE, "Arrows3D (z = 0)", "simulator's true pose with heading arrow, 120 Hz", _SIMULATED),
-    (TRUTH_TRAJECTORY, "LineStrips3D", "true trajectory so far", _SIMULATED),
-    (TRUTH_WHOLE_RUN, "LineStrips3D, static", "the whole true trajectory in grey, visible at any time", _SIMULATED),
-    (MOCAP_POSE, "Points3D", "mocap samples (tracked ones)", _SIMULATED),
-    (MOCAP_TRAIL, "LineStrips3D", "mocap trail so far", _SIMULATED),
+    (
+        TRUTH_POSE,
+        "Arrows3D (z = 0)",
+        "true pose with heading arrow: the simulator's (120 Hz), or a replay's truth (simulator, Vicon)",
+        _SIMULATED_OR_REPLAYED,
+    ),
+    (TRUTH_TRAJECTORY, "LineStrips3D", "true trajectory so far", _SIMULATED_OR_REPLAYED),
+    (
+        TRUTH_WHOLE_RUN,
+        "LineStrips3D, static",
+        "the whole true trajectory in grey, visible at any time",
+        _SIMULATED_OR_REPLAYED,
+    ),
+    (
+        MOCAP_POSE,
+        "Points3D",
+        "mocap samples (tracked ones); a replay's: the filter's measurements",
+        _SIMULATED_OR_REPLAYED,
+    ),
+    (MOCAP_TRAIL, "LineStrips3D", "mocap trail so far", _SIMULATED_OR_REPLAYED),
     (ESTIMATE_POSE, "Arrows3D", "filter estimate with heading arrow, one row per update", _FILTERED),
     (ESTIMATE_ELLIPSE, "LineStrips3D", "k-sigma position covariance ellipse (default k = 2) per update", _FILTERED),
     (ESTIMATE_TRAIL, "LineStrips3D, static", "the whole estimated trajectory", _FILTERED),
@@ -128,13 +145,18 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (KEY, "TextLog + AnyValues key, speed, turn", "every key and the speed/turn it gave", (TELEOP,)),
     (COMMAND_LEFT_PCT, "Scalars, steps", "commanded left wheel level (%) at each datagram", _ALL),
     (COMMAND_RIGHT_PCT, "Scalars, steps", "commanded right wheel level (%) at each datagram", _ALL),
-    (WHEEL_SPEED_LEFT, "Scalars, steps", "modelled left wheel speed (rad/s): per datagram; driver: per tick", _ALL),
-    (WHEEL_SPEED_RIGHT, "Scalars, steps", "modelled right wheel speed (rad/s), as left", _ALL),
+    (
+        WHEEL_SPEED_LEFT,
+        "Scalars, steps",
+        "modelled left wheel speed (rad/s): per datagram; driver: per tick; replay: the filter's odometry",
+        (*_ALL, REPLAY),
+    ),
+    (WHEEL_SPEED_RIGHT, "Scalars, steps", "modelled right wheel speed (rad/s), as left", (*_ALL, REPLAY)),
     (TWIST_LINEAR, "Scalars, steps", "commanded linear velocity (unit range)", _LIVE),
     (TWIST_ANGULAR, "Scalars, steps", "commanded angular velocity (unit range)", _LIVE),
     (EMERGENCY, "Scalars, steps", "1 while the watchdog holds the robot stopped, 0 after", _LIVE),
-    (HEADING_TRUTH, "Scalars", "true heading (rad, wrapped to (−π, π])", _SIMULATED),
-    (HEADING_MOCAP, "Scalars", "mocap heading (rad)", _SIMULATED),
+    (HEADING_TRUTH, "Scalars", "true heading (rad, wrapped to (−π, π])", _SIMULATED_OR_REPLAYED),
+    (HEADING_MOCAP, "Scalars", "mocap heading (rad)", (*_SIMULATED, REPLAY)),
     (
         EVENTS,
         "TextLog",

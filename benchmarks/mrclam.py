@@ -1,0 +1,271 @@
+"""MRCLAM Dataset 6, robots 1–5: how well each localizer does with sparse mocap and outages.
+
+Mocap: the Vicon poses decimated to 1 Hz with σ 1 cm and 1°, withheld for 10 s in the middle of
+every 30 s (``--outage 30,10``). Each run is scored on its second half, on a 10 Hz grid, against
+the full-rate Vicon truth: position and heading RMSE overall and inside the outages, and NEES
+(mean, and the fraction inside the χ²(3) 95 % band).
+
+* dead reckoning: the commands integrated from the true pose at the start of the second half;
+* plain EKF: FilterPy's ``ExtendedKalmanFilter`` written the way its users write one: unicycle
+  model on the commands, predict at every command, a fixed Q per step, R from the mocap's σ;
+* rollo uncalibrated: rollo's filter on the same inputs with the same Q (per step) and R;
+* rollo calibrated: ``rollo calibrate``'s fit (speed and turn-rate scale, lag; Q and R per axis)
+  on the first half of the run, then the whole run filtered with it and scored on the second half.
+
+Then ``rollo replay`` of one robot into a recording, timed end to end against real time.
+
+Run: ``python benchmarks/mrclam.py [--robots 1,2,3,4,5]`` (needs ``filterpy``, in the test extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from rollo.angles import wrap_angle  # noqa: E402
+from rollo.calibration import calibrate_arrays  # noqa: E402
+from rollo.filter.batch import run_batch  # noqa: E402
+from rollo.filter.model import Noise  # noqa: E402
+from rollo.filter.ordered import FilterConfig  # noqa: E402
+from rollo.filter.seed import Odometry, dead_reckoning_held  # noqa: E402
+from rollo.metrics.consistency import band, nees  # noqa: E402
+from rollo.metrics.trajectory import Trajectory, interpolate  # noqa: E402
+from rollo.replay import ReplaySettings, mrclam_input, outage_mask, replay_config  # noqa: E402
+
+DATASET = ROOT.parent / "shared" / "datasets" / "MRCLAM" / "MRCLAM_Dataset6"
+MOCAP_HZ, SIGMA_M, SIGMA_DEG, OUTAGE = 1.0, 0.01, 1.0, (30.0, 10.0)
+GRID_S = 0.1
+#: The plain EKF's fixed process noise per predict step (std x, y, θ), as a user would set it.
+PLAIN_Q_STEP = (0.002, 0.002, 0.004)
+
+
+@dataclass
+class Score:
+    rmse_m: float
+    rmse_outage_m: float
+    rmse_rad: float
+    rmse_outage_rad: float
+    nees_mean: float
+    nees_inside: float
+
+
+def score(t: np.ndarray, x: np.ndarray, P: np.ndarray | None, truth: Trajectory, outage: np.ndarray) -> Score:
+    true = interpolate(truth, t)
+    position = np.hypot(x[:, 0] - true[:, 0], x[:, 1] - true[:, 1])
+    heading = np.abs(wrap_angle(x[:, 2] - true[:, 2]))
+
+    def rms(v: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(v * v))) if len(v) else float("nan")
+
+    nees_mean = nees_inside = float("nan")
+    if P is not None:
+        values = nees(x, P, true)
+        low, high = band(3)
+        nees_mean, nees_inside = float(values.mean()), float(np.mean((values >= low) & (values <= high)))
+    return Score(rms(position), rms(position[outage]), rms(heading), rms(heading[outage]), nees_mean, nees_inside)
+
+
+def on_grid(t: np.ndarray) -> np.ndarray:
+    k = np.round(t / GRID_S)
+    return np.abs(t - k * GRID_S) < 1e-6
+
+
+def plain_ekf(odometry: Odometry, meas_t: np.ndarray, meas: np.ndarray, grid: np.ndarray, x0: np.ndarray):  # type: ignore[no-untyped-def]
+    """FilterPy's EKF as its users write it: predict per command, update per fix; the estimate is
+    read at the grid times (extrapolated from the last predict along the current command)."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    from rollo.filter.model import unicycle_of_wheel_speeds
+
+    v_all, w_all = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
+    ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3)
+    ekf.x = x0.copy()
+    ekf.P = np.diag([SIGMA_M**2, SIGMA_M**2, math.radians(SIGMA_DEG) ** 2])
+    ekf.Q = np.diag(np.square(PLAIN_Q_STEP))
+    ekf.R = np.diag([SIGMA_M**2, SIGMA_M**2, math.radians(SIGMA_DEG) ** 2])
+    step = {"v": 0.0, "w": 0.0, "dt": 0.0}
+
+    def predict_x(u: object = 0) -> None:
+        th = ekf.x[2]
+        dt = step["dt"]
+        ekf.x = ekf.x + np.array([step["v"] * dt * math.cos(th), step["v"] * dt * math.sin(th), step["w"] * dt])
+
+    ekf.predict_x = predict_x
+
+    def h_jacobian(_x: np.ndarray) -> np.ndarray:
+        return np.eye(3)
+
+    def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        d = a - b
+        d[2] = wrap_angle(d[2])
+        return d
+
+    events = sorted(
+        [(float(t), 0, k) for k, t in enumerate(odometry.t_s)]
+        + [(float(t), 1, k) for k, t in enumerate(meas_t)]
+        + [(float(t), 2, k) for k, t in enumerate(grid)]
+    )
+    out_x = np.full((len(grid), 3), np.nan)
+    out_p = np.full((len(grid), 3, 3), np.nan)
+    t_now = events[0][0]
+    v = w = 0.0
+    for t, kind, k in events:
+        if t < meas_t[0]:
+            if kind == 0:
+                v, w = float(v_all[k]), float(w_all[k])
+            t_now = t
+            continue
+        if kind == 0:
+            dt = t - t_now
+            if dt > 0:
+                step.update(v=v, w=w, dt=dt)
+                th = ekf.x[2]
+                ekf.F = np.array([[1, 0, -v * dt * math.sin(th)], [0, 1, v * dt * math.cos(th)], [0, 0, 1]])
+                ekf.predict()
+                t_now = t
+            v, w = float(v_all[k]), float(w_all[k])
+        elif kind == 1:
+            ekf.update(meas[k], h_jacobian, lambda x: x, residual=residual)
+            ekf.x[2] = wrap_angle(ekf.x[2])
+        else:
+            dt = t - t_now
+            th = ekf.x[2]
+            out_x[k] = ekf.x + np.array([v * dt * math.cos(th), v * dt * math.sin(th), w * dt])
+            out_p[k] = ekf.P
+    return out_x, out_p
+
+
+def robot(robot_id: int) -> dict[str, Score]:
+    settings = ReplaySettings(
+        input=DATASET,
+        format="mrclam",
+        robot_id=robot_id,
+        mocap_rate_hz=MOCAP_HZ,
+        mocap_noise=(SIGMA_M, math.radians(SIGMA_DEG)),
+        outage=OUTAGE,
+        seed=robot_id,
+        init="first",
+    )
+    data = mrclam_input(settings)
+    assert data.reference is not None
+    truth = Trajectory.of(data.reference.t_s, data.reference.xyz)
+    odometry, meas = data.odometry_held, data.measurements
+    t_start, t_end = float(odometry.t_s[0]), float(min(odometry.t_s[-1], truth.t_s[-1]))
+    half = (t_start + t_end) / 2.0
+    grid = np.arange(math.ceil(half / GRID_S) * GRID_S, t_end, GRID_S)
+    outage = outage_mask(grid, t_start, *OUTAGE)
+    results: dict[str, Score] = {}
+
+    # dead reckoning from the true pose at the half
+    start_pose = interpolate(truth, np.array([half]))[0]
+    t_dr, dr = dead_reckoning_held(odometry, start_pose, half)
+    dr_traj = Trajectory.of(np.append(half, t_dr), np.vstack([start_pose, dr]))
+    results["dead reckoning"] = score(grid, interpolate(dr_traj, grid), None, truth, outage)
+
+    x0 = meas.xyz[0]
+    px, pp = plain_ekf(odometry, meas.t_s, meas.xyz, grid, x0)
+    results["plain EKF (FilterPy)"] = score(grid, px, pp, truth, outage)
+
+    r = (SIGMA_M, SIGMA_M, math.radians(SIGMA_DEG))
+    base = replay_config(settings, Noise(PLAIN_Q_STEP, r))
+    uncalibrated = FilterConfig(
+        noise=base.noise, q_mode="step", timeout_s=base.timeout_s, grid_s=GRID_S, initial_variance=tuple(np.square(r))
+    )
+    result, _ = run_batch(odometry, meas, uncalibrated)
+    rows = on_grid(result.t_s) & (result.t_s >= grid[0]) & (result.t_s <= grid[-1] + 1e-9)
+    results["rollo uncalibrated"] = _rollo_score(result, rows, grid, truth, outage)
+
+    fitted = calibrate_arrays(odometry, meas, truth, (t_start, half), uncalibrated)
+    calibrated_odometry = fitted.params.odometry.apply(odometry)
+    assert fitted.params.noise is not None
+    calibrated = FilterConfig(
+        noise=fitted.params.noise,
+        q_mode="time",
+        timeout_s=base.timeout_s,
+        grid_s=GRID_S,
+        initial_variance=tuple(np.square(r)),
+    )
+    result, _ = run_batch(calibrated_odometry, meas, calibrated)
+    rows = on_grid(result.t_s) & (result.t_s >= grid[0]) & (result.t_s <= grid[-1] + 1e-9)
+    results["rollo calibrated"] = _rollo_score(result, rows, grid, truth, outage)
+    return results
+
+
+def _rollo_score(result, rows, grid, truth, outage) -> Score:  # type: ignore[no-untyped-def]
+    t = result.t_s[rows]
+    k = np.round((t - grid[0]) / GRID_S).astype(int)
+    return score(t, result.x[rows], result.P[rows], truth, outage[np.clip(k, 0, len(grid) - 1)])
+
+
+def replay_speed(robot_id: int) -> tuple[float, float]:
+    with tempfile.TemporaryDirectory() as folder:
+        command = [sys.executable, "-m", "rollo", "replay", str(DATASET), "--format", "mrclam", "--robot-id",
+                   str(robot_id), "--mocap-rate", "1", "--mocap-noise", "0.01,1", "--outage", "30,10",
+                   "-o", str(Path(folder) / "run.rrd")]  # fmt: skip
+        start = time.perf_counter()
+        done = subprocess.run(command, capture_output=True, text=True, check=False)
+        seconds = time.perf_counter() - start
+        if done.returncode:
+            raise SystemExit(done.stderr)
+    settings = ReplaySettings(input=DATASET, format="mrclam", robot_id=robot_id)
+    data = mrclam_input(settings)
+    return seconds, float(data.odometry_held.t_s[-1] - data.odometry_held.t_s[0])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", default="1,2,3,4,5")
+    parser.add_argument("--dataset", type=Path, default=DATASET)
+    args = parser.parse_args()
+    if not args.dataset.is_dir():
+        raise SystemExit(f"MRCLAM Dataset 6 not found at {args.dataset}")
+    robots = [int(r) for r in args.robots.split(",")]
+    names = ["dead reckoning", "plain EKF (FilterPy)", "rollo uncalibrated", "rollo calibrated"]
+    table: dict[str, list[Score]] = {n: [] for n in names}
+    for robot_id in robots:
+        for name, s in robot(robot_id).items():
+            table[name].append(s)
+    print(f"MRCLAM Dataset 6, robots {args.robots}: mocap {MOCAP_HZ:g} Hz, σ {SIGMA_M * 100:g} cm / {SIGMA_DEG:g}°,")
+    print("outage 30,10; scored on each run's second half at 10 Hz (mean over robots)")
+    header = f"{'':<24}{'pos RMSE':>10}{'in outage':>11}{'θ RMSE':>9}{'in outage':>11}{'NEES':>8}{'in band':>9}"
+    print(header)
+    for name in names:
+        rows = table[name]
+
+        def mean(field: str, rows: list[Score] = rows) -> float:
+            return float(np.mean([getattr(r, field) for r in rows]))
+
+        nees_text = "—" if math.isnan(mean("nees_mean")) else f"{mean('nees_mean'):.2f}"
+        inside_text = "—" if math.isnan(mean("nees_inside")) else f"{mean('nees_inside') * 100:.1f} %"
+        print(
+            f"{name:<24}{mean('rmse_m') * 1e3:>8.1f}mm{mean('rmse_outage_m') * 1e3:>9.1f}mm"
+            f"{math.degrees(mean('rmse_rad')):>8.2f}°{math.degrees(mean('rmse_outage_rad')):>10.2f}°"
+            f"{nees_text:>8}{inside_text:>9}"
+        )
+    plain, calibrated = table["plain EKF (FilterPy)"], table["rollo calibrated"]
+    gain = 1.0 - np.mean([c.rmse_outage_m for c in calibrated]) / np.mean([p.rmse_outage_m for p in plain])
+    print(f"rollo calibrated vs plain EKF, position RMSE inside outages: {gain * 100:.0f} % lower (target ≥ 30 %)")
+    print("per robot (calibrated): " + ", ".join(
+        f"{r}: {c.rmse_outage_m * 1e3:.0f} vs {p.rmse_outage_m * 1e3:.0f} mm, NEES {c.nees_mean:.2f} {c.nees_inside * 100:.0f} %"
+        for r, c, p in zip(robots, calibrated, plain, strict=True)
+    ))  # fmt: skip
+    seconds, span = replay_speed(robots[0])
+    print(
+        f"rollo replay of robot {robots[0]} ({span:.0f} s of data) into a recording: {seconds:.2f} s end to end,"
+        f" {span / seconds:.0f}× real time (target ≥ 300×)"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,135 @@
+"""``rollo calibrate``: fit the odometry model and tune the filter on a run with ground truth.
+
+Tool layer over :mod:`rollo.filter.fit`: the run's odometry (recorded wheel speeds), its
+measurements (mocap) and a truth (the recording's, a truth file, or the mocap itself) in; a
+:class:`~rollo.filter.params.Params` and the evidence (residuals, consistency before and after)
+out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from rollo.errors import RolloError
+from rollo.filter.fit import (
+    NoiseFit,
+    OdometryFit,
+    fit_heading_offset,
+    fit_odometry,
+    heading_offset_against_truth,
+    measurement_noise,
+    tune_noise,
+)
+from rollo.filter.model import Noise
+from rollo.filter.ordered import FilterConfig
+from rollo.filter.params import Params
+from rollo.filter.seed import Measurements, Odometry
+from rollo.metrics.trajectory import MetricsError, Trajectory
+from rollo.mocap.preprocess import preprocess
+from rollo.record import paths
+from rollo.record.reader import read_recording
+
+
+class CalibrationError(RolloError):
+    """The run cannot be calibrated (no odometry, no truth, too short)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Calibration:
+    params: Params
+    odometry: OdometryFit
+    noise: NoiseFit
+    truth_label: str
+    window: tuple[float, float]
+
+    def report(self) -> str:
+        o, n = self.odometry, self.noise
+        p = self.params.odometry
+        assert self.params.noise is not None
+        q, r = self.params.noise.q, self.params.noise.r
+        lines = [
+            f"fitted on {self.window[1] - self.window[0]:.0f} s against {self.truth_label}"
+            f" ({o.windows} windows of 1 s):",
+            f"  speed scale {p.speed_scale:.4f}, turn-rate scale {p.turn_scale:.4f}, lag {p.lag_s * 1e3:.0f} ms,"
+            f" mocap heading offset {math.degrees(p.heading_offset_rad):.2f}°",
+            f"  residual per window: forward {o.rms_before[0] * 1e3:.1f} → {o.rms_after[0] * 1e3:.1f} mm,"
+            f" heading {math.degrees(o.rms_before[1]):.2f} → {math.degrees(o.rms_after[1]):.2f}°",
+            f"  R (std): x {r[0] * 1e3:.1f} mm, y {r[1] * 1e3:.1f} mm, θ {math.degrees(r[2]):.2f}°;"
+            f" Q (std per √s): x/y {q[0] * 1e3:.1f} mm, θ {math.degrees(q[2]):.2f}° ({n.runs} filter runs)",
+            f"  consistency ({n.objective}): mean {n.before.mean:.2f} → {n.after.mean:.2f} (3 is consistent),"
+            f" inside the 95 % band {n.before.inside_fraction * 100:.1f} → {n.after.inside_fraction * 100:.1f} %",
+        ]
+        return "\n".join(lines)
+
+
+def calibrate_arrays(
+    odometry: Odometry,
+    measurements: Measurements,
+    truth: Trajectory | None,
+    window: tuple[float, float],
+    base: FilterConfig,
+    truth_label: str = "the truth",
+) -> Calibration:
+    """Fit inside ``window`` (s): odometry against the truth (or the measurements without one),
+    the mocap heading offset, R against the truth, then Q for consistency."""
+    inside = (measurements.t_s >= window[0]) & (measurements.t_s <= window[1])
+    if inside.sum() < 5:
+        raise CalibrationError("fewer than 5 measurements in the calibration window")
+    reference = truth if truth is not None else Trajectory.of(measurements.t_s[inside], measurements.xyz[inside])
+    try:
+        odometry_fit = fit_odometry(odometry, reference, window)
+    except MetricsError as exc:
+        raise CalibrationError(str(exc)) from None
+    fitted = odometry_fit.params
+    window_meas = Measurements(measurements.t_s[inside], measurements.xyz[inside])
+    if truth is not None:
+        offset = heading_offset_against_truth(window_meas, truth)
+    else:  # the lab: the rigid body against the direction of travel
+        offset = fit_heading_offset(fitted.apply(odometry), Trajectory.of(window_meas.t_s, window_meas.xyz))
+    fitted = replace(fitted, heading_offset_rad=offset)
+    corrected = Measurements(measurements.t_s, measurements.xyz + np.array([0.0, 0.0, offset]))
+    r = measurement_noise(Measurements(corrected.t_s[inside], corrected.xyz[inside]), truth) if truth else base.noise.r
+    noise_fit = tune_noise(
+        fitted.apply(odometry), corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window
+    )
+    # the consistency "before" is that of the filter as it was given, not with the fitted odometry
+    return Calibration(Params(fitted, noise_fit.noise, "time"), odometry_fit, noise_fit, truth_label, window)
+
+
+def calibrate_recording(path: Path, truth_file: Path | None, fraction: float, base: FilterConfig) -> Calibration:
+    """Calibrate on the first ``fraction`` of a recording's run."""
+    from rollo.evaluation import EvalError, load_truth
+
+    recording = read_recording(path)
+    if not recording.rows(paths.WHEEL_SPEED_LEFT):
+        raise CalibrationError(f"{path}: no wheel speeds (odometry) in the recording")
+    if not recording.rows(paths.MOCAP_POSE) or not recording.rows(paths.HEADING_MOCAP):
+        raise CalibrationError(f"{path}: no mocap in the recording")
+    odometry = Odometry(
+        recording.times_s(paths.WHEEL_SPEED_LEFT),
+        recording.scalars(paths.WHEEL_SPEED_LEFT),
+        recording.scalars(paths.WHEEL_SPEED_RIGHT),
+    )
+    t = recording.times_s(paths.MOCAP_POSE)
+    positions = recording.vectors(paths.MOCAP_POSE, "positions")
+    measurements = preprocess(
+        t, np.column_stack([positions[:, :2], recording.scalars(paths.HEADING_MOCAP)]), rate_hz=25.0
+    )
+    truth: Trajectory | None
+    try:
+        truth, label = load_truth(recording, truth_file)
+    except EvalError:
+        truth, label = None, "the mocap (no separate truth)"
+    if truth is not None and label == "the full-rate mocap":
+        truth, label = None, "the mocap (no separate truth)"
+    start = float(max(odometry.t_s[0], measurements.t_s[0]))
+    end = float(min(odometry.t_s[-1], measurements.t_s[-1]))
+    window = (start, start + fraction * (end - start))
+    return calibrate_arrays(odometry, measurements, truth, window, base, label)
+
+
+__all__ = ["Calibration", "CalibrationError", "calibrate_arrays", "calibrate_recording"]

@@ -1,0 +1,203 @@
+"""Fitting the odometry model and tuning the filter's noise against ground truth (pure, arrays).
+
+Odometry: over consecutive 1 s windows the true forward displacement and heading change are
+regressed on the integrals of the commanded forward speed and turn rate, shifted by a lag:
+``ds = speed_scale · ∫v``, ``dθ = turn_scale · ∫w`` (closed-form least squares for each lag of a
+grid, the lag with the smallest normalised residual kept, refined by a parabola). The heading
+offset of the mocap rigid body is the circular mean of (direction of travel − mocap heading)
+while driving forward and nearly straight.
+
+Noise: R per axis from the measurements' errors against the truth; Q per axis (per second) from a
+grid search that makes the filter consistent on the run: mean NEES near 3 with 95 % of the
+samples inside the χ²(3) band (or, without a truth, mean NIS near 3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollo.angles import wrap_angle
+from rollo.filter.batch import run_batch
+from rollo.filter.model import Noise, unicycle_of_wheel_speeds
+from rollo.filter.ordered import FilterConfig
+from rollo.filter.params import OdometryParams
+from rollo.filter.seed import FilterResult, Measurements, Odometry
+from rollo.metrics.consistency import Consistency, nees
+from rollo.metrics.trajectory import MetricsError, Trajectory, interpolate
+
+WINDOW_S = 1.0
+LAGS_S = np.round(np.arange(-0.1, 0.6001, 0.01), 10)
+Q_GRID = np.geomspace(3e-4, 0.3, 13)
+
+
+@dataclass(frozen=True, slots=True)
+class OdometryFit:
+    params: OdometryParams
+    windows: int
+    rms_before: tuple[float, float]  # (m, rad) per window with the nominal model
+    rms_after: tuple[float, float]
+
+
+def _integral(t_s: np.ndarray, values: np.ndarray, at_s: np.ndarray) -> np.ndarray:
+    """∫ values dt from t_s[0] to each ``at_s``, the values held from their stamps (0 before)."""
+    cumulative = np.concatenate([[0.0], np.cumsum(values[:-1] * np.diff(t_s))])
+    k = np.clip(np.searchsorted(t_s, at_s, side="right") - 1, 0, len(t_s) - 1)
+    inside = at_s >= t_s[0]
+    return np.where(inside, cumulative[k] + values[k] * (at_s - t_s[k]), 0.0)
+
+
+def _windows(truth: Trajectory, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Window bounds in [t0, t1] and the true forward displacement and heading change in each."""
+    bounds = np.arange(max(t0, truth.t_s[0]), min(t1, truth.t_s[-1]), WINDOW_S)
+    if len(bounds) < 3:
+        raise MetricsError("too little overlap of odometry and truth to fit (fewer than 2 windows)")
+    poses = interpolate(truth, bounds)
+    heading = np.unwrap(poses[:, 2])
+    mid = (heading[1:] + heading[:-1]) / 2.0
+    dx, dy = np.diff(poses[:, 0]), np.diff(poses[:, 1])
+    return bounds, dx * np.cos(mid) + dy * np.sin(mid), np.diff(heading)
+
+
+def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, float] | None = None) -> OdometryFit:
+    """Speed scale, turn-rate scale and lag of the commands against the truth (inside ``window``)."""
+    v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
+    t0, t1 = window if window is not None else (float(odometry.t_s[0]), float(odometry.t_s[-1]))
+    bounds, ds, dth = _windows(truth, max(t0, float(odometry.t_s[0])), min(t1, float(odometry.t_s[-1])))
+    var_s, var_t = max(float(np.var(ds)), 1e-12), max(float(np.var(dth)), 1e-12)
+
+    def solve(lag: float) -> tuple[float, float, float, np.ndarray, np.ndarray]:
+        sv = np.diff(_integral(odometry.t_s, v, bounds - lag))
+        sw = np.diff(_integral(odometry.t_s, w, bounds - lag))
+        a = float(ds @ sv / max(sv @ sv, 1e-12))
+        b = float(dth @ sw / max(sw @ sw, 1e-12))
+        rs, rt = ds - a * sv, dth - b * sw
+        return a, b, float(rs @ rs / var_s + rt @ rt / var_t), rs, rt
+
+    costs = np.array([solve(float(lag))[2] for lag in LAGS_S])
+    k = int(np.argmin(costs))
+    lag = float(LAGS_S[k])
+    if 0 < k < len(LAGS_S) - 1:  # parabola through the three best
+        c0, c1, c2 = costs[k - 1], costs[k], costs[k + 1]
+        denominator = c0 - 2 * c1 + c2
+        if denominator > 0:
+            lag += 0.5 * (c0 - c2) / denominator * float(LAGS_S[1] - LAGS_S[0])
+    a, b, _, rs, rt = solve(lag)
+    sv0 = np.diff(_integral(odometry.t_s, v, bounds))
+    sw0 = np.diff(_integral(odometry.t_s, w, bounds))
+    before = (float(np.sqrt(np.mean((ds - sv0) ** 2))), float(np.sqrt(np.mean((dth - sw0) ** 2))))
+    after = (float(np.sqrt(np.mean(rs**2))), float(np.sqrt(np.mean(rt**2))))
+    return OdometryFit(OdometryParams(a, b, lag), len(ds), before, after)
+
+
+def fit_heading_offset(odometry: Odometry, mocap: Trajectory, min_speed_m_s: float = 0.05) -> float:
+    """Circular mean of (direction of travel − mocap heading) over 1 s windows driven forward
+    and nearly straight (|w| < 0.1 rad/s); 0 when there are none."""
+    v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
+    bounds = np.arange(max(mocap.t_s[0], odometry.t_s[0]), min(mocap.t_s[-1], odometry.t_s[-1]), WINDOW_S)
+    if len(bounds) < 2:
+        return 0.0
+    poses = interpolate(mocap, bounds)
+    speed = np.diff(_integral(odometry.t_s, v, bounds)) / WINDOW_S
+    turn = np.diff(_integral(odometry.t_s, w, bounds)) / WINDOW_S
+    dx, dy = np.diff(poses[:, 0]), np.diff(poses[:, 1])
+    straight = (speed > min_speed_m_s) & (np.abs(turn) < 0.1) & (np.hypot(dx, dy) > 0.5 * min_speed_m_s * WINDOW_S)
+    if not straight.any():
+        return 0.0
+    heading = np.unwrap(poses[:, 2])
+    mid = (heading[1:] + heading[:-1]) / 2.0
+    offsets = wrap_angle(np.arctan2(dy, dx) - mid)[straight]
+    return float(math.atan2(np.sin(offsets).mean(), np.cos(offsets).mean()))
+
+
+def heading_offset_against_truth(measurements: Measurements, truth: Trajectory) -> float:
+    """The offset that brings the mocap headings onto the true ones: circular mean of (true − mocap)."""
+    inside = (measurements.t_s >= truth.t_s[0]) & (measurements.t_s <= truth.t_s[-1])
+    if not inside.any():
+        return 0.0
+    difference = wrap_angle(interpolate(truth, measurements.t_s[inside])[:, 2] - measurements.xyz[inside, 2])
+    return float(math.atan2(np.sin(difference).mean(), np.cos(difference).mean()))
+
+
+def measurement_noise(measurements: Measurements, truth: Trajectory) -> tuple[float, float, float]:
+    """Std per axis of the measurements' errors against the truth (heading wrapped)."""
+    inside = (measurements.t_s >= truth.t_s[0]) & (measurements.t_s <= truth.t_s[-1])
+    true = interpolate(truth, measurements.t_s[inside])
+    error = measurements.xyz[inside] - true
+    error[:, 2] = wrap_angle(error[:, 2])
+    spread = np.sqrt(np.mean(error**2, axis=0))
+    return (max(float(spread[0]), 1e-4), max(float(spread[1]), 1e-4), max(float(spread[2]), 1e-4))
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseFit:
+    noise: Noise
+    before: Consistency
+    after: Consistency
+    objective: str  # "NEES" or "NIS"
+    runs: int
+
+
+def consistency_of(result: FilterResult, truth: Trajectory | None, window: tuple[float, float] | None) -> Consistency:
+    """NEES of the rows against the truth (inside ``window``), or NIS of the updates without one."""
+    rows = np.ones(len(result), dtype=bool)
+    if window is not None:
+        rows &= (result.t_s >= window[0]) & (result.t_s <= window[1])
+    if truth is None:
+        return Consistency.of(result.nis[rows & (result.status == 0)])
+    rows &= (result.t_s >= truth.t_s[0]) & (result.t_s <= truth.t_s[-1])
+    return Consistency.of(nees(result.x[rows], result.P[rows], interpolate(truth, result.t_s[rows])))
+
+
+def _score(c: Consistency) -> float:
+    if not c.n or not math.isfinite(c.mean) or c.mean <= 0:
+        return math.inf
+    return abs(math.log(c.mean / 3.0)) + 4.0 * max(0.0, 0.95 - c.inside_fraction)
+
+
+def tune_noise(
+    odometry: Odometry,
+    measurements: Measurements,
+    base: FilterConfig,
+    r: tuple[float, float, float],
+    truth: Trajectory | None,
+    window: tuple[float, float] | None = None,
+) -> NoiseFit:
+    """Q per axis (x = y, θ; per second) on a grid, R given: the most consistent filter."""
+    before_result, _ = run_batch(odometry, measurements, base)
+    before = consistency_of(before_result, truth, window)
+    best: tuple[float, Noise, Consistency] | None = None
+    runs = 0
+    for q_xy in Q_GRID:
+        for q_t in Q_GRID:
+            noise = Noise((float(q_xy), float(q_xy), float(q_t)), r)
+            config = FilterConfig(
+                noise=noise,
+                q_mode="time",
+                gate_probability=base.gate_probability,
+                timeout_s=base.timeout_s,
+                output_rate_hz=base.output_rate_hz,
+                grid_s=base.grid_s,
+            )
+            result, _ = run_batch(odometry, measurements, config)
+            runs += 1
+            c = consistency_of(result, truth, window)
+            score = _score(c)
+            if best is None or score < best[0]:
+                best = (score, noise, c)
+    assert best is not None
+    return NoiseFit(best[1], before, best[2], "NEES" if truth is not None else "NIS", runs)
+
+
+__all__ = [
+    "NoiseFit",
+    "OdometryFit",
+    "consistency_of",
+    "fit_heading_offset",
+    "fit_odometry",
+    "heading_offset_against_truth",
+    "measurement_noise",
+    "tune_noise",
+]

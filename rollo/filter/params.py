@@ -1,0 +1,124 @@
+"""Fitted parameters of a robot and its filter, and their TOML file (``rollo calibrate -o``).
+
+.. code-block:: toml
+
+    [odometry]             # applied to the commanded motion before the filter sees it
+    speed_scale = 1.0      # actual / commanded forward speed
+    turn_scale = 0.75      # actual / commanded turn rate
+    lag_s = 0.2            # the motion follows the command this much later
+    heading_offset_deg = 0.0  # added to every mocap heading (rigid body vs direction of travel)
+
+    [filter]
+    q = [0.01, 0.01, 0.02]  # process noise std per axis (per second with q_mode = "time")
+    r = [0.01, 0.01, 0.017]
+    q_mode = "time"
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rollo.errors import RolloError
+from rollo.filter.model import Noise, unicycle_of_wheel_speeds, unicycle_wheel_speeds
+from rollo.filter.seed import Odometry
+
+
+class ParamsError(RolloError):
+    """A parameter file that cannot be used."""
+
+
+@dataclass(frozen=True, slots=True)
+class OdometryParams:
+    speed_scale: float = 1.0
+    turn_scale: float = 1.0
+    lag_s: float = 0.0
+    heading_offset_rad: float = 0.0
+
+    def apply(self, odometry: Odometry) -> Odometry:
+        """The odometry as the robot executed it: scaled in (v, w), stamped ``lag_s`` later."""
+        v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
+        left, right = unicycle_wheel_speeds(self.speed_scale * v, self.turn_scale * w)
+        return Odometry(odometry.t_s + self.lag_s, left, right)
+
+
+@dataclass(frozen=True, slots=True)
+class Params:
+    odometry: OdometryParams = field(default_factory=OdometryParams)
+    noise: Noise | None = None
+    q_mode: str = "step"
+
+
+def _triple(value: object, name: str, path: Path) -> tuple[float, float, float]:
+    if isinstance(value, (int, float)):
+        return (float(value),) * 3
+    if isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) and v > 0 for v in value):
+        return (float(value[0]), float(value[1]), float(value[2]))
+    raise ParamsError(f"{path}: [filter] {name} must be a positive number or a list of three")
+
+
+def read_params(path: Path) -> Params:
+    try:
+        document = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ParamsError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParamsError(f"{path}: not valid TOML ({exc})") from None
+    unknown = set(document) - {"odometry", "filter"}
+    if unknown:
+        raise ParamsError(f"{path}: unknown section(s) {', '.join(sorted(unknown))} (odometry, filter)")
+    odo = document.get("odometry", {})
+    known = {"speed_scale", "turn_scale", "lag_s", "heading_offset_deg"}
+    if set(odo) - known:
+        raise ParamsError(f"{path}: [odometry] takes {', '.join(sorted(known))}")
+    try:
+        odometry = OdometryParams(
+            float(odo.get("speed_scale", 1.0)),
+            float(odo.get("turn_scale", 1.0)),
+            float(odo.get("lag_s", 0.0)),
+            math.radians(float(odo.get("heading_offset_deg", 0.0))),
+        )
+    except (TypeError, ValueError):
+        raise ParamsError(f"{path}: [odometry] values must be numbers") from None
+    flt = document.get("filter", {})
+    if set(flt) - {"q", "r", "q_mode"}:
+        raise ParamsError(f"{path}: [filter] takes q, r, q_mode")
+    noise = None
+    if "q" in flt or "r" in flt:
+        noise = Noise(_triple(flt.get("q", 0.1), "q", path), _triple(flt.get("r", 0.1), "r", path))
+    q_mode = str(flt.get("q_mode", "step"))
+    if q_mode not in ("step", "time"):
+        raise ParamsError(f"{path}: [filter] q_mode must be step or time, not {q_mode!r}")
+    return Params(odometry, noise, q_mode)
+
+
+def params_toml(params: Params, comment: str = "") -> str:
+    o = params.odometry
+    lines = [f"# {line}" for line in comment.splitlines()] + [
+        "[odometry]",
+        f"speed_scale = {o.speed_scale:.6f}",
+        f"turn_scale = {o.turn_scale:.6f}",
+        f"lag_s = {o.lag_s:.4f}",
+        f"heading_offset_deg = {math.degrees(o.heading_offset_rad):.4f}",
+    ]
+    if params.noise is not None:
+        lines += [
+            "",
+            "[filter]",
+            f"q = [{', '.join(f'{v:.6g}' for v in params.noise.q)}]",
+            f"r = [{', '.join(f'{v:.6g}' for v in params.noise.r)}]",
+            f'q_mode = "{params.q_mode}"',
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def write_params(path: Path, params: Params, comment: str = "") -> None:
+    try:
+        path.write_text(params_toml(params, comment))
+    except OSError as exc:
+        raise ParamsError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+__all__ = ["OdometryParams", "Params", "ParamsError", "read_params", "write_params"]
