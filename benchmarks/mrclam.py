@@ -60,7 +60,7 @@ class Score:
     nees_inside: float
 
 
-def score(t: np.ndarray, x: np.ndarray, P: np.ndarray | None, truth: Trajectory, outage: np.ndarray) -> Score:
+def score(t: np.ndarray, x: np.ndarray, cov: np.ndarray | None, truth: Trajectory, outage: np.ndarray) -> Score:
     true = interpolate(truth, t)
     position = np.hypot(x[:, 0] - true[:, 0], x[:, 1] - true[:, 1])
     heading = np.abs(wrap_angle(x[:, 2] - true[:, 2]))
@@ -69,8 +69,8 @@ def score(t: np.ndarray, x: np.ndarray, P: np.ndarray | None, truth: Trajectory,
         return float(np.sqrt(np.mean(v * v))) if len(v) else float("nan")
 
     nees_mean = nees_inside = float("nan")
-    if P is not None:
-        values = nees(x, P, true)
+    if cov is not None:
+        values = nees(x, cov, true)
         low, high = band(3)
         nees_mean, nees_inside = float(values.mean()), float(np.mean((values >= low) & (values <= high)))
     return Score(rms(position), rms(position[outage]), rms(heading), rms(heading[outage]), nees_mean, nees_inside)
@@ -256,10 +256,12 @@ def main() -> None:
     plain, calibrated = table["plain EKF (FilterPy)"], table["rollo calibrated"]
     gain = 1.0 - np.mean([c.rmse_outage_m for c in calibrated]) / np.mean([p.rmse_outage_m for p in plain])
     print(f"rollo calibrated vs plain EKF, position RMSE inside outages: {gain * 100:.0f} % lower (target ≥ 30 %)")
-    print("per robot (calibrated): " + ", ".join(
-        f"{r}: {c.rmse_outage_m * 1e3:.0f} vs {p.rmse_outage_m * 1e3:.0f} mm, NEES {c.nees_mean:.2f} {c.nees_inside * 100:.0f} %"
+    per_robot = [
+        f"{r}: {c.rmse_outage_m * 1e3:.0f} vs {p.rmse_outage_m * 1e3:.0f} mm, NEES {c.nees_mean:.2f}"
+        f" {c.nees_inside * 100:.0f} %"
         for r, c, p in zip(robots, calibrated, plain, strict=True)
-    ))  # fmt: skip
+    ]
+    print("per robot, rollo calibrated vs plain EKF inside outages: " + "; ".join(per_robot))
     seconds, span = replay_speed(robots[0])
     print(
         f"rollo replay of robot {robots[0]} ({span:.0f} s of data) into a recording: {seconds:.2f} s end to end,"

@@ -13,6 +13,7 @@ import click
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
+from rollo.filter.params import Params, read_params
 from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.record.recorder import display_available
@@ -217,6 +218,13 @@ def live_filter_options(func: F) -> F:
             "--mocap-yaw-offset", type=float, default=0.0, show_default=True, help="Added to mocap headings (degrees)."
         ),
         click.option(
+            "--params",
+            "params_file",
+            type=click.Path(exists=True, dir_okay=False, path_type=Path),
+            default=None,
+            help="Fitted odometry and noise parameters (rollo calibrate -o FILE); --q/--r still win.",
+        ),
+        click.option(
             "--mocap",
             "mocap_source",
             metavar="sim|natnet://HOST[:PORT]",
@@ -280,14 +288,17 @@ def gate_probability(value: float) -> float | None:
 
 
 def live_filter_settings(params: dict[str, Any]) -> LiveFilterSettings:
-    noise = Noise(params["filter_q"] or (0.1, 0.1, 0.1), params["filter_r"] or (0.1, 0.1, 0.1))
+    fitted = read_params(params["params_file"]) if params.get("params_file") is not None else Params()
+    base = fitted.noise or Noise()
+    noise = Noise(params["filter_q"] or base.q, params["filter_r"] or base.r)
     if params["filter_mocap_rate"] <= 0:
         raise click.BadParameter("must be positive", param_hint="'--mocap-rate'")
     return LiveFilterSettings(
-        FilterConfig(noise=noise, gate_probability=gate_probability(params["gate"])),
+        FilterConfig(noise=noise, q_mode=fitted.q_mode, gate_probability=gate_probability(params["gate"])),
         params["filter_mocap_rate"],
-        math.radians(params["mocap_yaw_offset"]),
+        math.radians(params["mocap_yaw_offset"]) + fitted.odometry.heading_offset_rad,
         mocap_settings(params),
+        fitted.odometry,
     )
 
 

@@ -25,6 +25,7 @@ COMMANDS = {
     "replay": ("rollo.cli.replay", "replay"),
     "eval": ("rollo.cli.eval", "eval_command"),
     "check": ("rollo.cli.check", "check"),
+    "calibrate": ("rollo.cli.calibrate", "calibrate"),
 }
 
 EXIT_ERROR = 1

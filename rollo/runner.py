@@ -19,6 +19,7 @@ from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
 from rollo.filter.ordered import FilterConfig
+from rollo.filter.params import OdometryParams
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
@@ -82,10 +83,13 @@ class LiveFilterSettings:
     #: Where the poses come from: None = the simulator's own (served over NatNet on loopback by a
     #: wall-clock simulator), or a NatNet server (``--mocap natnet://…``).
     mocap: NatNetSettings | None = None
+    odometry: OdometryParams = field(default_factory=OdometryParams)  # fitted (rollo calibrate)
 
     def localizer(self) -> LiveLocalizer:
         return LiveLocalizer(
-            self.config, LivePreprocessor(self.mocap_rate_hz, yaw_offset_rad=self.mocap_yaw_offset_rad)
+            self.config,
+            LivePreprocessor(self.mocap_rate_hz, yaw_offset_rad=self.mocap_yaw_offset_rad),
+            self.odometry,
         )
 
 

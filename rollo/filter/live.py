@@ -17,6 +17,7 @@ import numpy as np
 
 from rollo.angles import wrap_angle
 from rollo.filter.ordered import FilterConfig, OrderedFilter
+from rollo.filter.params import OdometryParams
 from rollo.filter.seed import FilterResult, Odometry, dead_reckoning_held
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE
 
@@ -113,7 +114,13 @@ class LivePreprocessor:
 class LiveLocalizer:
     """The live filter of a run: odometry and mocap in, new rows out (thread-safe)."""
 
-    def __init__(self, config: FilterConfig, preprocessor: LivePreprocessor | None = None) -> None:
+    def __init__(
+        self,
+        config: FilterConfig,
+        preprocessor: LivePreprocessor | None = None,
+        odometry_params: OdometryParams | None = None,
+    ) -> None:
+        self.odometry_params = odometry_params or OdometryParams()
         self.odometry = GrowingOdometry()
         self.filter = OrderedFilter(self.odometry, config, live=True)
         self.preprocessor = preprocessor or LivePreprocessor()
@@ -122,6 +129,11 @@ class LiveLocalizer:
         self._dr_t = 0.0
 
     def odometry_sample(self, t_s: float, left_rad_s: float, right_rad_s: float) -> None:
+        """A commanded wheel-speed pair, taken as the robot executes it (fitted scales and lag)."""
+        p = self.odometry_params
+        if p != OdometryParams():
+            moved = p.apply(Odometry(np.array([t_s]), np.array([left_rad_s]), np.array([right_rad_s])))
+            t_s, left_rad_s, right_rad_s = float(moved.t_s[0]), float(moved.left_rad_s[0]), float(moved.right_rad_s[0])
         with self._lock:
             self.odometry.append(t_s, left_rad_s, right_rad_s)
 

@@ -1,0 +1,47 @@
+"""``rollo calibrate``: fit the odometry model and tune the filter on a run with ground truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from rollo.calibration import calibrate_recording
+from rollo.filter.model import Noise
+from rollo.filter.ordered import FilterConfig
+from rollo.filter.params import write_params
+
+
+@click.command()
+@click.argument("run", metavar="RUN.rrd", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Parameter file to write (TOML).",
+)
+@click.option(
+    "--truth",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="Ground truth file (TUM or MRCLAM .dat) [default: the recording's truth, else its mocap].",
+)
+@click.option(
+    "--fraction",
+    type=click.FloatRange(0.05, 1.0),
+    default=1.0,
+    show_default=True,
+    help="Fit on this first fraction of the run (e.g. 0.5: fit on the first half, check on the second).",
+)
+def calibrate(run: Path, output: Path, truth: Path | None, fraction: float) -> None:
+    """Fit Rollo's (or any unicycle's) odometry to a run with ground truth: forward-speed scale,
+    turn-rate scale, command-to-motion lag and the mocap heading offset; then tune the filter's
+    process and measurement noise per axis so that it is consistent on the run (NEES against the
+    truth, or NIS without one). Prints the fit with its residuals and the consistency before and
+    after; the file is taken by replay, localize, teleop, square and drive (--params FILE)."""
+    base = FilterConfig(noise=Noise.uniform(0.1, 0.1), timeout_s=1.5, grid_s=0.1)
+    result = calibrate_recording(run, truth, fraction, base)
+    click.echo(result.report())
+    write_params(output, result.params, f"rollo calibrate {run.name} (fraction {fraction:g})\n{result.report()}")
+    click.echo(f"parameters: {output} (use with --params {output})")

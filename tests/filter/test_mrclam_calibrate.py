@@ -1,0 +1,159 @@
+"""MRCLAM replay (commands through the unicycle mapping, decimated and noised Vicon, outages),
+calibration and parameter files, the gate's recovery after repeated rejections."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rollo.filter.batch import run_batch
+from rollo.filter.model import Noise, control, unicycle_of_wheel_speeds, unicycle_wheel_speeds
+from rollo.filter.ordered import STATUS_REJECTED, STATUS_RESET, FilterConfig, run_ordered
+from rollo.filter.params import OdometryParams, Params, ParamsError, read_params, write_params
+from rollo.filter.seed import Measurements, Odometry
+from rollo.formats.mrclam import read_groundtruth, read_odometry
+from rollo.record import paths
+from rollo.record.reader import read_recording
+from rollo.replay import ReplaySettings, mrclam_input, outage_mask
+from tests.conftest import DATASETS, run_rollo
+
+MRCLAM = DATASETS / "MRCLAM" / "MRCLAM_Dataset6"
+needs_mrclam = pytest.mark.skipif(not MRCLAM.is_dir(), reason=f"MRCLAM Dataset 6 not found at {MRCLAM}")
+
+
+def test_the_unicycle_mapping_is_exact_through_rollos_model() -> None:
+    v, w = np.array([0.086, 0.0, -0.05, 0.2]), np.array([-0.398, 0.408, 0.0, 1.5])
+    left, right = unicycle_wheel_speeds(v, w)
+    ds, dtheta = control(0.01, left, right)
+    assert ds == pytest.approx(v * 0.01, abs=1e-15)
+    assert -dtheta == pytest.approx(w * 0.01, abs=1e-15)  # Rollo's θ −= Δθ: counter-clockwise w
+    back_v, back_w = unicycle_of_wheel_speeds(left, right)
+    assert back_v == pytest.approx(v, abs=1e-15) and back_w == pytest.approx(w, abs=1e-15)
+
+
+def test_odometry_params_scale_and_delay() -> None:
+    left, right = unicycle_wheel_speeds(np.array([0.1]), np.array([0.4]))
+    moved = OdometryParams(0.9, 0.75, 0.2).apply(Odometry(np.array([5.0]), left, right))
+    v, w = unicycle_of_wheel_speeds(moved.left_rad_s, moved.right_rad_s)
+    assert moved.t_s[0] == 5.2 and v[0] == pytest.approx(0.09, abs=1e-15) and w[0] == pytest.approx(0.3, abs=1e-15)
+
+
+def test_outages_are_centred_in_each_period() -> None:
+    t = 100.0 + np.array([0.0, 9.99, 10.0, 19.99, 20.0, 40.0, 49.99, 50.0])
+    assert outage_mask(t, 100.0, 30.0, 10.0).tolist() == [False, False, True, True, False, True, True, False]
+
+
+def test_params_files_round_trip_and_refuse_nonsense(tmp_path: Path) -> None:
+    params = Params(
+        OdometryParams(0.95, 0.9, 0.23, math.radians(1.5)), Noise((0.01, 0.01, 0.03), (0.01, 0.01, 0.02)), "time"
+    )
+    path = tmp_path / "p.toml"
+    write_params(path, params, "fitted\non robot 1")
+    back = read_params(path)
+    assert back.odometry.lag_s == pytest.approx(0.23) and back.odometry.heading_offset_rad == pytest.approx(
+        math.radians(1.5)
+    )
+    assert back.noise == params.noise and back.q_mode == "time"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[odometry]\nspeed = 1\n")
+    with pytest.raises(ParamsError, match=r"\[odometry\] takes heading_offset_deg, lag_s, speed_scale, turn_scale"):
+        read_params(bad)
+    bad.write_text("[filter]\nq = [1, 2]\n")
+    with pytest.raises(ParamsError, match="q must be a positive number or a list of three"):
+        read_params(bad)
+
+
+def test_the_gate_gives_way_to_measurements_that_agree_with_each_other() -> None:
+    # still robot; the mocap jumps by 1 m at t = 2 s and stays there (the estimate, not the sensor, is wrong)
+    odometry = Odometry(np.array([0.0]), np.array([0.0]), np.array([0.0]))
+    t = np.arange(0.0, 5.0, 0.1)
+    z = np.zeros((len(t), 3))
+    z[t >= 2.0, 0] = 1.0
+    config = FilterConfig(noise=Noise.uniform(0.001, 0.01))
+    for run in (run_batch, run_ordered):
+        result, events = run(odometry, Measurements(t, z), config)
+        jump = int(np.flatnonzero(t >= 2.0)[0])
+        assert result.status[jump : jump + 3].tolist() == [STATUS_REJECTED, STATUS_REJECTED, STATUS_RESET]
+        assert result.x[jump + 2, 0] == 1.0 and result.x[-1, 0] == pytest.approx(1.0, abs=1e-9)
+        assert any("re-started at the measurement after 3 rejections" in e.text for e in events)
+    never = FilterConfig(noise=Noise.uniform(0.001, 0.01), reset_after=0)
+    result, _ = run_batch(odometry, Measurements(t, z), never)
+    assert result.x[-1, 0] == pytest.approx(0.0, abs=1e-9)  # without it the filter stays lost
+
+
+@needs_mrclam
+def test_mrclam_replay_inputs() -> None:
+    settings = ReplaySettings(
+        input=MRCLAM,
+        format="mrclam",
+        robot_id=3,
+        mocap_rate_hz=1.0,
+        mocap_noise=(0.01, math.radians(1.0)),
+        outage=(30.0, 10.0),
+        seed=4,
+    )
+    data = mrclam_input(settings)
+    t_cmd, v, w = read_odometry(MRCLAM / "Robot3_Odometry.dat")
+    assert len(np.unique(t_cmd)) == len(t_cmd)  # duplicate stamps dropped
+    back_v, back_w = unicycle_of_wheel_speeds(data.odometry_held.left_rad_s, data.odometry_held.right_rad_s)
+    assert back_v == pytest.approx(v, abs=1e-12) and back_w == pytest.approx(w, abs=1e-12)
+    meas = data.measurements
+    assert not outage_mask(meas.t_s, float(t_cmd[0]), 30.0, 10.0).any()
+    steps = np.diff(meas.t_s)
+    assert np.median(steps) == pytest.approx(1.0, abs=0.02)  # decimated to 1 Hz
+    assert data.reference is not None
+    true = np.column_stack([np.interp(meas.t_s, data.reference.t_s, data.reference.xyz[:, i]) for i in range(2)])
+    error = meas.xyz[:, :2] - true
+    assert error.std() == pytest.approx(0.01, rel=0.1)  # σ 1 cm
+    again = mrclam_input(settings)
+    assert np.array_equal(again.measurements.xyz, meas.xyz)  # seeded
+
+
+@needs_mrclam
+def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> None:
+    run, fitted, calibrated = tmp_path / "r1.rrd", tmp_path / "p.toml", tmp_path / "r1c.rrd"
+    common = [
+        str(MRCLAM),
+        "--format",
+        "mrclam",
+        "--robot-id",
+        "1",
+        "--mocap-rate",
+        "1",
+        "--mocap-noise",
+        "0.01,1",
+        "--outage",
+        "30,10",
+    ]
+    result = run_rollo(["replay", *common, "-o", str(run)])
+    assert result.returncode == 0, result.stderr
+    recording = read_recording(run)
+    t_true, _ = read_groundtruth(MRCLAM / "Robot1_Groundtruth.dat")
+    assert recording.rows(paths.TRUTH_POSE) == len(t_true)  # the full-rate Vicon kept as the truth
+    assert recording.rows(paths.WHEEL_SPEED_LEFT) == len(read_odometry(MRCLAM / "Robot1_Odometry.dat")[0])
+    result = run_rollo(["calibrate", str(run), "-o", str(fitted), "--fraction", "0.5"])
+    assert result.returncode == 0, result.stderr
+    params = read_params(fitted)
+    assert 0.15 < params.odometry.lag_s < 0.35  # the robots lag their commands by about 0.2 s
+    assert 0.85 < params.odometry.turn_scale < 1.0 and 0.85 < params.odometry.speed_scale < 1.0
+    assert abs(params.odometry.heading_offset_rad) < math.radians(0.3)  # Vicon is the mocap here
+    assert params.noise is not None and params.noise.r[0] == pytest.approx(0.01, rel=0.15)
+    assert "consistency (NEES): mean" in result.stdout
+    result = run_rollo(["replay", *common, "--params", str(fitted), "-o", str(calibrated)])
+    assert result.returncode == 0, result.stderr
+    before = run_rollo(["eval", str(run), "--json", "--no-series"])
+    after = run_rollo(["eval", str(calibrated), "--json", "--no-series"])
+    import json
+
+    rmse = [
+        next(
+            r["rmse"]
+            for r in json.loads(x.stdout)["errors"]
+            if r["subject"] == "estimate" and r["metric"] == "ape" and r["part"] == "translation_m"
+        )
+        for x in (before, after)
+    ]
+    assert rmse[1] < rmse[0]
