@@ -10,6 +10,7 @@ from typing import Any, TypeVar
 
 import click
 
+from rollo.cli.options import gate_probability, number_pair, per_axis
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
@@ -95,15 +96,6 @@ def sim_options(func: F) -> F:
     return func
 
 
-def number_pair(text: str, option: str, form: str) -> tuple[float, float]:
-    """``A,B`` as two floats, or a usage error naming the option and the form."""
-    try:
-        first, second = (float(part) for part in text.split(","))
-    except ValueError:
-        raise click.BadParameter(f"expected {form}, got {text!r}", param_hint=f"'{option}'") from None
-    return first, second
-
-
 def _outage(text: str | None) -> tuple[float, float] | None:
     return None if text is None else number_pair(text, "--mocap-outage", "START,LENGTH in seconds")
 
@@ -158,12 +150,6 @@ def output_option(func: F) -> F:
         default=None,
         help="Recording to write (.rrd; a .rbl blueprint goes beside it) [default: rollo-<command>-<time>.rrd].",
     )(func)
-
-
-def positive_seconds(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
-    if value is not None and (not math.isfinite(value) or value <= 0.0):
-        raise click.BadParameter(f"must be a positive number of seconds, got {value:g}")
-    return value
 
 
 class StatusLine:
@@ -264,27 +250,6 @@ def live_filter_options(func: F) -> F:
     for option in reversed(options):
         func = option(func)
     return func
-
-
-def per_axis(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, float, float] | None:
-    """``0.1`` or ``0.1,0.1,0.05`` (x, y, θ)."""
-    if value is None:
-        return None
-    try:
-        numbers = [float(v) for v in value.split(",")]
-    except ValueError:
-        raise click.BadParameter(f"expected a number or three numbers x,y,theta, got {value!r}") from None
-    if len(numbers) == 1:
-        numbers *= 3
-    if len(numbers) != 3 or not all(n > 0 for n in numbers):
-        raise click.BadParameter(f"expected one or three positive numbers, got {value!r}")
-    return (numbers[0], numbers[1], numbers[2])
-
-
-def gate_probability(value: float) -> float | None:
-    if not 0.0 < value <= 1.0:
-        raise click.BadParameter(f"must be a probability in (0, 1], got {value:g}", param_hint="'--gate'")
-    return None if value == 1.0 else value
 
 
 def live_filter_settings(params: dict[str, Any]) -> LiveFilterSettings:

@@ -10,13 +10,13 @@ from rollo.cli.common import (
     live_filter_options,
     live_filter_settings,
     output_option,
-    positive_seconds,
     sim_config,
     sim_options,
     viewer_options,
     viewer_settings,
 )
 from rollo.cli.drive_options import driver_config, driver_options
+from rollo.cli.options import positive_seconds
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.live import DEFAULT_DRIVE_PORT, DriveSettings, run_drive
 from rollo.record import paths

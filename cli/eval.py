@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import per_axis
+from rollo.cli.options import per_axis
 from rollo.evaluation import EvalSettings, evaluate, write_series
 from rollo.filter.model import Noise
 from rollo.metrics.trajectory import ALIGNMENTS

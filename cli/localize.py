@@ -9,12 +9,12 @@ import click
 from rollo.cli.common import (
     live_filter_options,
     output_option,
-    positive_seconds,
     sim_options,
     viewer_options,
 )
 from rollo.cli.drive import serve
 from rollo.cli.drive_options import driver_options
+from rollo.cli.options import positive_seconds
 from rollo.link import LOOPBACK_HOST
 from rollo.record import paths
 

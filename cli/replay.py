@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import gate_probability, number_pair, per_axis
+from rollo.cli.options import gate_probability, number_pair, per_axis
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.params import read_params
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, MODES

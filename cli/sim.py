@@ -8,12 +8,12 @@ import click
 
 from rollo.cli.common import (
     output_option,
-    positive_seconds,
     sim_config,
     sim_options,
     viewer_options,
     viewer_settings,
 )
+from rollo.cli.options import positive_seconds
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.mocap.natnet import COMMAND_PORT
 from rollo.record.recorder import default_output

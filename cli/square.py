@@ -13,12 +13,12 @@ from rollo.cli.common import (
     live_filter_options,
     live_filter_settings,
     output_option,
-    positive_seconds,
     sim_config,
     sim_options,
     viewer_options,
     viewer_settings,
 )
+from rollo.cli.options import positive_seconds
 from rollo.errors import PlanError
 from rollo.record.recorder import default_output
 from rollo.runner import SquareSettings, describe_outcome, run_square

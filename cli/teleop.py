@@ -12,13 +12,13 @@ from rollo.cli.common import (
     live_filter_options,
     live_filter_settings,
     output_option,
-    positive_seconds,
     sim_config,
     sim_options,
     viewer_options,
     viewer_settings,
 )
 from rollo.cli.drive_options import driver_config, driver_options
+from rollo.cli.options import positive_seconds
 from rollo.live import TeleopSettings, run_teleop
 from rollo.record.recorder import default_output
 from rollo.terminal import TerminalError

@@ -331,12 +331,7 @@ def check_recording(path: Path, expectations_file: Path | None = None) -> tuple[
         if checked:
             results.append(check_finite(entity, checked, bad_rows))
     if recording.rows(paths.ESTIMATE_COVARIANCE):
-        upper = np.column_stack(
-            [
-                np.asarray([r[0] for r in recording.column(paths.ESTIMATE_COVARIANCE, f)], dtype=np.float64)
-                for f in paths.COVARIANCE_FIELDS
-            ]
-        )
+        upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
         results.append(check_covariances(upper))
     if recording.rows(paths.NIS_VALUE):
         results.extend(check_nis(recording.scalars(paths.NIS_VALUE), expect))

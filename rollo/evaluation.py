@@ -217,12 +217,7 @@ def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
     covariance = None
     if recording.rows(paths.ESTIMATE_COVARIANCE) == recording.rows(paths.ESTIMATE_POSE):
         t = recording.times_s(paths.ESTIMATE_COVARIANCE)
-        upper = np.column_stack(
-            [
-                np.asarray([r[0] for r in recording.column(paths.ESTIMATE_COVARIANCE, f)])
-                for f in paths.COVARIANCE_FIELDS
-            ]
-        )
+        upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
         order = np.argsort(t, kind="stable")
         t, upper = t[order], upper[order]
         keep = np.append(t[1:] != t[:-1], True)

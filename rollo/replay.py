@@ -392,6 +392,18 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
     return ReplayOutcome(result, phase, noise, comparison, output, settings.tum)
 
 
+def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
+    odometry = data.odometry_held
+    wheel_times = [rr.TimeColumn(paths.TIMELINE, timestamp=odometry.t_s + epoch)]
+    for entity, speeds in (
+        (paths.WHEEL_SPEED_LEFT, odometry.left_rad_s),
+        (paths.WHEEL_SPEED_RIGHT, odometry.right_rad_s),
+    ):
+        recorder.stream.send_columns(entity, indexes=wheel_times, columns=rr.Scalars.columns(scalars=speeds))
+    meas = data.measurements
+    recorder.mocap(meas.t_s + epoch, meas.xyz, np.ones(len(meas.t_s), dtype=bool))
+
+
 def _record(
     output: Path,
     settings: ReplaySettings,
@@ -428,16 +440,10 @@ def _record(
             recorder.sim_samples(
                 SimSamples(t_s=truth.t_s + epoch, x_m=truth.xyz[:, 0], y_m=truth.xyz[:, 1], theta_rad=truth.xyz[:, 2])
             )
-        # the inputs, so that eval and calibrate can re-run the filter on this recording
-        odometry = data.odometry_held
-        wheel_times = [rr.TimeColumn(paths.TIMELINE, timestamp=odometry.t_s + epoch)]
-        for entity, speeds in (
-            (paths.WHEEL_SPEED_LEFT, odometry.left_rad_s),
-            (paths.WHEEL_SPEED_RIGHT, odometry.right_rad_s),
-        ):
-            recorder.stream.send_columns(entity, indexes=wheel_times, columns=rr.Scalars.columns(scalars=speeds))
-        meas = data.measurements
-        recorder.mocap(meas.t_s + epoch, meas.xyz, np.ones(len(meas.t_s), dtype=bool))
+        # the inputs, so that eval and calibrate can re-run the filter on this recording (a rollo
+        # recording given as input has them already)
+        if settings.format != "rrd":
+            _record_inputs(recorder, data, epoch)
         log_filter(recorder.stream, shifted, (t_dr + epoch, dr), logged, settings.k_sigma)
         timing = f"timing {settings.timing}" + (
             f", loop phase {phase * 1e3:.0f} ms" if settings.timing == "seed" else ""

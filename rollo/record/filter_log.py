@@ -93,13 +93,11 @@ def log_filter(
                 indexes=_times(t[rejected]),
                 columns=rr.Scalars.columns(scalars=result.nis[rejected]),
             )
-        upper = result.P[:, [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]]
+        upper = np.ascontiguousarray(result.P[:, [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]])
         rec.send_columns(
             paths.ESTIMATE_COVARIANCE,
             indexes=_times(t),
-            columns=rr.AnyValues.columns(
-                drop_untyped_nones=True, **{name: upper[:, k] for k, name in enumerate(paths.COVARIANCE_FIELDS)}
-            ),
+            columns=rr.Scalars.columns(scalars=upper.ravel()).partition(np.full(len(t), 6)),
         )
         sigma = np.sqrt(np.clip(np.diagonal(result.P, axis1=1, axis2=2), 0.0, None))
         for i, axis in enumerate(paths.STATE_AXES):

@@ -134,7 +134,7 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ("plots/innovation/<x_m|y_m|theta_rad>", "Scalars", "innovation z − x̂⁻ per update", _FILTERED),
     (
         ESTIMATE_COVARIANCE,
-        "AnyValues xx, xy, xt, yy, yt, tt",
+        "Scalars, 6 per row: xx, xy, xt, yy, yt, tt",
         "the estimate's covariance (m², m·rad, rad²), upper triangle, per row",
         _FILTERED,
     ),

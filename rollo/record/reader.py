@@ -64,6 +64,14 @@ class Recording:
         values = column.values.to_numpy(zero_copy_only=False)
         return np.asarray(values[starts], dtype=np.float64)
 
+    def scalar_rows(self, entity: str, width: int) -> np.ndarray:
+        """A Scalars entity with ``width`` values per row, as (rows, width) floats."""
+        column = self._arrow_column(entity, "scalars").combine_chunks()
+        values = np.asarray(column.values.to_numpy(zero_copy_only=False), dtype=np.float64)
+        if len(values) != width * len(column):
+            raise RecordingError(f"{entity}: expected {width} values per row")
+        return values.reshape(len(column), width)
+
     def vectors(self, entity: str, name: str) -> np.ndarray:
         """The first vector of each row (e.g. Points3D positions, Arrows3D origins), (rows, dim)."""
         column = self._arrow_column(entity, name).combine_chunks()

@@ -1,0 +1,44 @@
+"""Small option parsers shared by the commands: no imports beyond click, so that a command
+that needs only these (``rollo replay``, ``eval``) does not load the live-run machinery."""
+
+from __future__ import annotations
+
+import math
+
+import click
+
+
+def number_pair(text: str, option: str, form: str) -> tuple[float, float]:
+    """``A,B`` as two floats, or a usage error naming the option and the form."""
+    try:
+        first, second = (float(part) for part in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected {form}, got {text!r}", param_hint=f"'{option}'") from None
+    return first, second
+
+
+def per_axis(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, float, float] | None:
+    """``0.1`` or ``0.1,0.1,0.05`` (x, y, θ)."""
+    if value is None:
+        return None
+    try:
+        numbers = [float(v) for v in value.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"expected a number or three numbers x,y,theta, got {value!r}") from None
+    if len(numbers) == 1:
+        numbers *= 3
+    if len(numbers) != 3 or not all(n > 0 for n in numbers):
+        raise click.BadParameter(f"expected one or three positive numbers, got {value!r}")
+    return (numbers[0], numbers[1], numbers[2])
+
+
+def gate_probability(value: float) -> float | None:
+    if not 0.0 < value <= 1.0:
+        raise click.BadParameter(f"must be a probability in (0, 1], got {value:g}", param_hint="'--gate'")
+    return None if value == 1.0 else value
+
+
+def positive_seconds(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    if value is not None and (not math.isfinite(value) or value <= 0.0):
+        raise click.BadParameter(f"must be a positive number of seconds, got {value:g}")
+    return value
