@@ -8,8 +8,8 @@ offset of the mocap rigid body is the circular mean of (direction of travel − 
 while driving forward and nearly straight.
 
 Noise: R per axis from the measurements' errors against the truth; Q per axis (per second) from a
-grid search that makes the filter consistent on the run: mean NEES near 3 with 95 % of the
-samples inside the χ²(3) band (or, without a truth, mean NIS near 3).
+grid search that makes the filter consistent on the run: as many NEES samples as possible inside
+the χ²(3) 95 % band, then the mean nearest 3 (NIS without a truth).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 from rollo.angles import wrap_angle
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds
-from rollo.filter.ordered import FilterConfig
+from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig
 from rollo.filter.params import OdometryParams
 from rollo.filter.seed import FilterResult, Measurements, Odometry
 from rollo.metrics.consistency import Consistency, nees
@@ -148,13 +148,17 @@ def consistency_of(result: FilterResult, truth: Trajectory | None, window: tuple
     if truth is None:
         return Consistency.of(result.nis[rows & (result.status == 0)])
     rows &= (result.t_s >= truth.t_s[0]) & (result.t_s <= truth.t_s[-1])
+    if np.any(rows & (result.status == STATUS_PREDICTION)):
+        rows &= result.status == STATUS_PREDICTION  # between measurements, as the estimate is used
     return Consistency.of(nees(result.x[rows], result.P[rows], interpolate(truth, result.t_s[rows])))
 
 
 def _score(c: Consistency) -> float:
+    """Most samples inside the 95 % band first (the NEES of real odometry is heavy-tailed, so the
+    best band coverage comes with a mean a little under 3), then the mean nearest 3."""
     if not c.n or not math.isfinite(c.mean) or c.mean <= 0:
         return math.inf
-    return abs(math.log(c.mean / 3.0)) + 4.0 * max(0.0, 0.95 - c.inside_fraction)
+    return (1.0 - c.inside_fraction) + 0.02 * abs(math.log(c.mean / 3.0))
 
 
 def tune_noise(
@@ -168,7 +172,7 @@ def tune_noise(
     """Q per axis (x = y, θ; per second) on a grid, R given: the most consistent filter."""
     before_result, _ = run_batch(odometry, measurements, base)
     before = consistency_of(before_result, truth, window)
-    best: tuple[float, Noise, Consistency] | None = None
+    scored: list[tuple[float, Noise, Consistency]] = []
     runs = 0
     for q_xy in Q_GRID:
         for q_t in Q_GRID:
@@ -184,10 +188,12 @@ def tune_noise(
             result, _ = run_batch(odometry, measurements, config)
             runs += 1
             c = consistency_of(result, truth, window)
-            score = _score(c)
-            if best is None or score < best[0]:
-                best = (score, noise, c)
-    assert best is not None
+            scored.append((_score(c), noise, c))
+    # of the near-best (band coverage within a point of the best), the most cautious: the run the
+    # parameters are used on next will not be easier than the one they were fitted on
+    top = min(s for s, _, _ in scored)
+    near = [item for item in scored if item[0] <= top + 0.01]
+    best = max(near, key=lambda item: item[1].q[0] * item[1].q[2])
     return NoiseFit(best[1], before, best[2], "NEES" if truth is not None else "NIS", runs)
 
 
