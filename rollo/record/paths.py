@@ -165,6 +165,14 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (SUMMARY, "TextDocument, static", "the UMBmark summary as printed", (SQUARE,)),
     (
+        f"{EVAL}/<ape_m|rpe_per_m_m>/<estimate|dead_reckoning>",
+        "Scalars",
+        "translation error over time (rollo eval, in RUN.eval.rrd beside the run)",
+        ("eval",),
+    ),
+    (f"{EVAL}/nees/<nees|lower_2.5pct|upper_97.5pct>", "Scalars", "NEES of the estimate and its χ²(3) band", ("eval",)),
+    (f"{EVAL}/summary", "TextDocument, static", "the eval table as printed", ("eval",)),
+    (
         SUMMARY_SQUARES,
         "AnyValues, static: square, direction, error_x_m, error_y_m, heading_error_rad",
         "one row, a list per field, per square",
