@@ -24,7 +24,6 @@ from the kind of recording (its application id) and can be overridden by a TOML 
 from __future__ import annotations
 
 import json
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -39,6 +38,7 @@ from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.reader import Recording, read_recording
 from rollo.safety import STOP_BURST
+from rollo.tomlfile import read_toml
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"
 
@@ -107,12 +107,7 @@ def default_expectations(kind: str, recording: Recording) -> Expectations:
 
 def load_expectations(path: Path, base: Expectations) -> Expectations:
     """The TOML file's values over ``base``."""
-    try:
-        document = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise CheckError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CheckError(f"{path}: not valid TOML ({exc})") from None
+    document = read_toml(path, CheckError)
     streams = dict(base.streams)
     known = {"rate_hz", "tolerance", "max_gap_s", "required"}
     for entity, values in document.get("streams", {}).items():

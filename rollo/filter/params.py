@@ -17,13 +17,13 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from rollo.errors import RolloError
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds, unicycle_wheel_speeds
 from rollo.filter.seed import Odometry
+from rollo.tomlfile import read_toml
 
 
 class ParamsError(RolloError):
@@ -60,12 +60,7 @@ def _triple(value: object, name: str, path: Path) -> tuple[float, float, float]:
 
 
 def read_params(path: Path) -> Params:
-    try:
-        document = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ParamsError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParamsError(f"{path}: not valid TOML ({exc})") from None
+    document = read_toml(path, ParamsError)
     unknown = set(document) - {"odometry", "filter"}
     if unknown:
         raise ParamsError(f"{path}: unknown section(s) {', '.join(sorted(unknown))} (odometry, filter)")
