@@ -2,8 +2,10 @@
 
 Odometry: over consecutive 1 s windows the true forward displacement and heading change are
 regressed on the integrals of the commanded forward speed and turn rate, shifted by a lag:
-``ds = speed_scale · ∫v``, ``dθ = turn_scale · ∫w`` (closed-form least squares for each lag of a
-grid, the lag with the smallest normalised residual kept, refined by a parabola). The heading
+``ds = speed_scale · ∫v``, ``dθ = turn_scale · ∫w + turn_per_m · ∫v`` (closed-form least squares
+for each lag of a grid, the lag with the smallest normalised residual kept, refined by a
+parabola). For Rollo the turn-rate scale and the curve per metre are its two UMBmark errors, the
+effective axle length and the wheel radius ratio (:meth:`OdometryParams.rollo_wheels`). The heading
 offset of the mocap rigid body is the circular mean of (direction of travel − mocap heading)
 while driving forward and nearly straight.
 
@@ -68,15 +70,20 @@ def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, flo
     bounds, ds, dth = _windows(truth, max(t0, float(odometry.t_s[0])), min(t1, float(odometry.t_s[-1])))
     var_s, var_t = max(float(np.var(ds)), 1e-12), max(float(np.var(dth)), 1e-12)
 
-    def solve(lag: float) -> tuple[float, float, float, np.ndarray, np.ndarray]:
+    def solve(lag: float) -> tuple[float, float, float, float, np.ndarray, np.ndarray]:
         sv = np.diff(_integral(odometry.t_s, v, bounds - lag))
         sw = np.diff(_integral(odometry.t_s, w, bounds - lag))
         a = float(ds @ sv / max(sv @ sv, 1e-12))
-        b = float(dth @ sw / max(sw @ sw, 1e-12))
-        rs, rt = ds - a * sv, dth - b * sw
-        return a, b, float(rs @ rs / var_s + rt @ rt / var_t), rs, rt
+        # dθ = b·∫w + d·∫v: the turn-rate scale and the curve per metre (unequal wheels)
+        design = np.column_stack([sw, sv])
+        if np.linalg.matrix_rank(design) == 2:
+            b, d = (float(c) for c in np.linalg.lstsq(design, dth, rcond=None)[0])
+        else:
+            b, d = float(dth @ sw / max(sw @ sw, 1e-12)), 0.0
+        rs, rt = ds - a * sv, dth - b * sw - d * sv
+        return a, b, d, float(rs @ rs / var_s + rt @ rt / var_t), rs, rt
 
-    costs = np.array([solve(float(lag))[2] for lag in LAGS_S])
+    costs = np.array([solve(float(lag))[3] for lag in LAGS_S])
     k = int(np.argmin(costs))
     lag = float(LAGS_S[k])
     if 0 < k < len(LAGS_S) - 1:  # parabola through the three best
@@ -84,12 +91,12 @@ def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, flo
         denominator = c0 - 2 * c1 + c2
         if denominator > 0:
             lag += 0.5 * (c0 - c2) / denominator * float(LAGS_S[1] - LAGS_S[0])
-    a, b, _, rs, rt = solve(lag)
+    a, b, d, _, rs, rt = solve(lag)
     sv0 = np.diff(_integral(odometry.t_s, v, bounds))
     sw0 = np.diff(_integral(odometry.t_s, w, bounds))
     before = (float(np.sqrt(np.mean((ds - sv0) ** 2))), float(np.sqrt(np.mean((dth - sw0) ** 2))))
     after = (float(np.sqrt(np.mean(rs**2))), float(np.sqrt(np.mean(rt**2))))
-    return OdometryFit(OdometryParams(a, b, lag), len(ds), before, after)
+    return OdometryFit(OdometryParams(a, b, lag, 0.0, d), len(ds), before, after)
 
 
 def fit_heading_offset(odometry: Odometry, mocap: Trajectory, min_speed_m_s: float = 0.05) -> float:

@@ -7,6 +7,7 @@
     turn_scale = 0.75      # actual / commanded turn rate
     lag_s = 0.2            # the motion follows the command this much later
     heading_offset_deg = 0.0  # added to every mocap heading (rigid body vs direction of travel)
+    turn_per_m = 0.0       # rad per metre: the curve of unequal wheels when driving straight
 
     [filter]
     q = [0.01, 0.01, 0.02]  # process noise std per axis (per second with q_mode = "time")
@@ -23,6 +24,7 @@ from pathlib import Path
 from rollo.errors import RolloError
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds, unicycle_wheel_speeds
 from rollo.filter.seed import Odometry
+from rollo.robot import AXLE_LENGTH_M
 from rollo.tomlfile import read_toml
 
 
@@ -36,12 +38,21 @@ class OdometryParams:
     turn_scale: float = 1.0
     lag_s: float = 0.0
     heading_offset_rad: float = 0.0
+    turn_per_m: float = 0.0  # rad per metre driven: a curve when driving straight (unequal wheels)
 
     def apply(self, odometry: Odometry) -> Odometry:
-        """The odometry as the robot executed it: scaled in (v, w), stamped ``lag_s`` later."""
+        """The odometry as the robot executed it: v' = speed_scale·v, w' = turn_scale·w +
+        turn_per_m·v, stamped ``lag_s`` later."""
         v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
-        left, right = unicycle_wheel_speeds(self.speed_scale * v, self.turn_scale * w)
+        left, right = unicycle_wheel_speeds(self.speed_scale * v, self.turn_scale * w + self.turn_per_m * v)
         return Odometry(odometry.t_s + self.lag_s, left, right)
+
+    def rollo_wheels(self, axle_length_m: float = AXLE_LENGTH_M) -> tuple[float, float]:
+        """Rollo's two UMBmark errors behind this fit: (wheel radius ratio E_d = r_R/r_L, effective
+        axle length m). With r_R,L = r(1 ± ε): w' = (L/L')·w + (2ε/L')·v."""
+        effective = axle_length_m / self.turn_scale
+        epsilon = self.turn_per_m * effective / 2.0
+        return (1.0 + epsilon) / (1.0 - epsilon), effective
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,7 +76,7 @@ def read_params(path: Path) -> Params:
     if unknown:
         raise ParamsError(f"{path}: unknown section(s) {', '.join(sorted(unknown))} (odometry, filter)")
     odo = document.get("odometry", {})
-    known = {"speed_scale", "turn_scale", "lag_s", "heading_offset_deg"}
+    known = {"speed_scale", "turn_scale", "lag_s", "heading_offset_deg", "turn_per_m"}
     if set(odo) - known:
         raise ParamsError(f"{path}: [odometry] takes {', '.join(sorted(known))}")
     try:
@@ -74,6 +85,7 @@ def read_params(path: Path) -> Params:
             float(odo.get("turn_scale", 1.0)),
             float(odo.get("lag_s", 0.0)),
             math.radians(float(odo.get("heading_offset_deg", 0.0))),
+            float(odo.get("turn_per_m", 0.0)),
         )
     except (TypeError, ValueError):
         raise ParamsError(f"{path}: [odometry] values must be numbers") from None
@@ -97,6 +109,7 @@ def params_toml(params: Params, comment: str = "") -> str:
         f"turn_scale = {o.turn_scale:.6f}",
         f"lag_s = {o.lag_s:.4f}",
         f"heading_offset_deg = {math.degrees(o.heading_offset_rad):.4f}",
+        f"turn_per_m = {o.turn_per_m:.6f}",
     ]
     if params.noise is not None:
         lines += [

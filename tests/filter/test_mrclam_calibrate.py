@@ -59,7 +59,9 @@ def test_params_files_round_trip_and_refuse_nonsense(tmp_path: Path) -> None:
     assert back.noise == params.noise and back.q_mode == "time"
     bad = tmp_path / "bad.toml"
     bad.write_text("[odometry]\nspeed = 1\n")
-    with pytest.raises(ParamsError, match=r"\[odometry\] takes heading_offset_deg, lag_s, speed_scale, turn_scale"):
+    with pytest.raises(
+        ParamsError, match=r"\[odometry\] takes heading_offset_deg, lag_s, speed_scale, turn_per_m, turn_scale"
+    ):
         read_params(bad)
     bad.write_text("[filter]\nq = [1, 2]\n")
     with pytest.raises(ParamsError, match="q must be a positive number or a list of three"):
@@ -148,12 +150,38 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     after = run_rollo(["eval", str(calibrated), "--json", "--no-series"])
     import json
 
-    rmse = [
-        next(
-            r["rmse"]
-            for r in json.loads(x.stdout)["errors"]
-            if r["subject"] == "estimate" and r["metric"] == "ape" and r["part"] == "translation_m"
+    def ape(report: str, part: str) -> float:
+        rows = json.loads(report)["errors"]
+        return float(
+            next(r["rmse"] for r in rows if (r["subject"], r["metric"], r["part"]) == ("estimate", "ape", part))
         )
-        for x in (before, after)
-    ]
-    assert rmse[1] < rmse[0]
+
+    # the fitted turn rate and lag show first in the heading (robot 1: about 3.1° → 2.6° rms)
+    assert ape(after.stdout, "rotation_rad") < 0.9 * ape(before.stdout, "rotation_rad")
+
+
+def test_calibrate_recovers_rollos_umbmark_errors_from_a_square_run(tmp_path: Path) -> None:
+    run, fitted = tmp_path / "square.rrd", tmp_path / "p.toml"
+    made = run_rollo(
+        [
+            "square",
+            "--order",
+            "2",
+            "--radius-ratio",
+            "1.02",
+            "--axle-length",
+            "0.022",
+            "--wheel-noise",
+            "0",
+            "-o",
+            str(run),
+        ]
+    )
+    assert made.returncode == 0, made.stderr
+    result = run_rollo(["calibrate", str(run), "-o", str(fitted)])
+    assert result.returncode == 0, result.stderr
+    params = read_params(fitted)
+    ratio, axle = params.odometry.rollo_wheels()
+    assert ratio == pytest.approx(1.02, abs=2e-4) and axle == pytest.approx(0.022, abs=2e-5)
+    assert params.odometry.speed_scale == pytest.approx(1.0, abs=1e-3) and abs(params.odometry.lag_s) < 0.005
+    assert "wheel radius ratio E_d 1.0200, effective axle length 22.00 mm" in result.stdout
