@@ -192,6 +192,8 @@ def robot(robot_id: int) -> dict[str, Score]:
     calibrated = FilterConfig(
         noise=fitted.params.noise,
         q_mode="time",
+        q_turn=fitted.params.q_turn,
+        q_drive=fitted.params.q_drive,
         timeout_s=base.timeout_s,
         grid_s=GRID_S,
         initial_variance=tuple(np.square(r)),

@@ -259,7 +259,13 @@ def live_filter_settings(params: dict[str, Any]) -> LiveFilterSettings:
     if params["filter_mocap_rate"] <= 0:
         raise click.BadParameter("must be positive", param_hint="'--mocap-rate'")
     return LiveFilterSettings(
-        FilterConfig(noise=noise, q_mode=fitted.q_mode, gate_probability=gate_probability(params["gate"])),
+        FilterConfig(
+            noise=noise,
+            q_mode=fitted.q_mode,
+            q_turn=fitted.q_turn,
+            q_drive=fitted.q_drive,
+            gate_probability=gate_probability(params["gate"]),
+        ),
         params["filter_mocap_rate"],
         math.radians(params["mocap_yaw_offset"]) + fitted.odometry.heading_offset_rad,
         mocap_settings(params),

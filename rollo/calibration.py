@@ -62,7 +62,8 @@ class Calibration:
             f"  residual per window: forward {o.rms_before[0] * 1e3:.1f} → {o.rms_after[0] * 1e3:.1f} mm,"
             f" heading {math.degrees(o.rms_before[1]):.2f} → {math.degrees(o.rms_after[1]):.2f}°",
             f"  R (std): x {r[0] * 1e3:.1f} mm, y {r[1] * 1e3:.1f} mm, θ {math.degrees(r[2]):.2f}°;"
-            f" Q (std per √s): x/y {q[0] * 1e3:.1f} mm, θ {math.degrees(q[2]):.2f}° ({n.runs} filter runs)",
+            f" Q (std per √s): x/y {q[0] * 1e3:.1f} mm, θ {math.degrees(q[2]):.2f}°; per √rad turned"
+            f" {math.degrees(n.q_turn):.2f}°, per √m driven {n.q_drive * 1e3:.0f} mm ({n.runs} filter runs)",
             f"  consistency ({n.objective}): mean {n.before.mean:.2f} → {n.after.mean:.2f} (3 is consistent),"
             f" inside the 95 % band {n.before.inside_fraction * 100:.1f} → {n.after.inside_fraction * 100:.1f} %",
         ]
@@ -100,7 +101,8 @@ def calibrate_arrays(
         fitted.apply(odometry), corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window
     )
     # the consistency "before" is that of the filter as it was given, not with the fitted odometry
-    return Calibration(Params(fitted, noise_fit.noise, "time"), odometry_fit, noise_fit, truth_label, window)
+    params = Params(fitted, noise_fit.noise, "time", noise_fit.q_turn, noise_fit.q_drive)
+    return Calibration(params, odometry_fit, noise_fit, truth_label, window)
 
 
 def calibrate_recording(path: Path, truth_file: Path | None, fraction: float, base: FilterConfig) -> Calibration:

@@ -325,10 +325,13 @@ def compare_to_truth(result: FilterResult, truth: Series) -> Comparison:
 def replay_config(settings: ReplaySettings, noise: Noise) -> FilterConfig:
     """The ordered filter of a replay: a sensor timeout of at least 1.5 mocap periods, and for
     MRCLAM rows on a grid between the (sparse) measurements."""
-    q_mode = settings.params.q_mode if settings.params is not None and settings.q_mode == "step" else settings.q_mode
+    fitted = settings.params
+    q_mode = fitted.q_mode if fitted is not None and settings.q_mode == "step" else settings.q_mode
     return FilterConfig(
         noise=noise,
         q_mode=q_mode,
+        q_turn=fitted.q_turn if fitted is not None else 0.0,
+        q_drive=fitted.q_drive if fitted is not None else 0.0,
         gate_probability=settings.gate_probability,
         timeout_s=max(DEFAULT_TIMEOUT_S, 1.5 / settings.mocap_rate_hz),
         grid_s=MRCLAM_GRID_S if settings.format == "mrclam" else None,

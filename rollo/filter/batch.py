@@ -86,10 +86,18 @@ def _segment_sums(odometry: Odometry, events: np.ndarray, q_mode: str) -> dict[s
     a, b = ds * np.cos(heading), ds * np.sin(heading)
     ux, uy = -b, a
     cx, cy = local_cumsum(ux), local_cumsum(uy)
+    turned = np.abs(dtheta)  # weights of the motion-proportional heading noise (q_turn)
     return {
         "A": seg_sum(a),
         "B": seg_sum(b),
         "Dtheta": seg_sum(dtheta),
+        "Driven": seg_sum(np.abs(ds)),
+        "E": seg_sum(turned),
+        "Ecx": seg_sum(turned * cx),
+        "Ecy": seg_sum(turned * cy),
+        "Ecxx": seg_sum(turned * cx * cx),
+        "Ecxy": seg_sum(turned * cx * cy),
+        "Ecyy": seg_sum(turned * cy * cy),
         "W": seg_sum(weight),
         "Wcx": seg_sum(weight * cx),
         "Wcy": seg_sum(weight * cy),
@@ -114,6 +122,15 @@ def _kernel(
     wcxx: np.ndarray,
     wcxy: np.ndarray,
     wcyy: np.ndarray,
+    driven: np.ndarray,
+    e_sum: np.ndarray,
+    ecx: np.ndarray,
+    ecy: np.ndarray,
+    ecxx: np.ndarray,
+    ecxy: np.ndarray,
+    ecyy: np.ndarray,
+    q_drive2: float,
+    q_turn2: float,
     is_meas: np.ndarray,
     z: np.ndarray,
     q: np.ndarray,
@@ -179,6 +196,24 @@ def _kernel(
         pxt = nxt + qtt * wux
         pyt = nyt + qtt * wuy
         ptt = ptt + w * qtt
+        if q_drive2 > 0.0 or q_turn2 > 0.0:
+            # motion-proportional noise: x, y variance per metre driven, θ variance per radian
+            # turned, the latter carried into x, y like Q₃₃ (same sums, other weights)
+            e = e_sum[s]
+            eux_l, euy_l = e * tlx - ecx[s], e * tly - ecy[s]
+            eux, euy = c * eux_l - sn * euy_l, sn * eux_l + c * euy_l
+            exx = e * tlx * tlx - 2.0 * tlx * ecx[s] + ecxx[s]
+            exy = e * tlx * tly - tlx * ecy[s] - tly * ecx[s] + ecxy[s]
+            eyy = e * tly * tly - 2.0 * tly * ecy[s] + ecyy[s]
+            vxx = c * c * exx - 2.0 * c * sn * exy + sn * sn * eyy
+            vxy = c * sn * (exx - eyy) + (c * c - sn * sn) * exy
+            vyy = sn * sn * exx + 2.0 * c * sn * exy + c * c * eyy
+            pxx += q_drive2 * driven[s] + q_turn2 * vxx
+            pxy += q_turn2 * vxy
+            pyy += q_drive2 * driven[s] + q_turn2 * vyy
+            pxt += q_turn2 * eux
+            pyt += q_turn2 * euy
+            ptt += q_turn2 * e
         if is_meas[k]:
             zx, zy, zt = z[m, 0], z[m, 1], z[m, 2]
             m += 1
@@ -352,6 +387,15 @@ def _run(
         sums["Wcxx"],
         sums["Wcxy"],
         sums["Wcyy"],
+        sums["Driven"],
+        sums["E"],
+        sums["Ecx"],
+        sums["Ecy"],
+        sums["Ecxx"],
+        sums["Ecxy"],
+        sums["Ecyy"],
+        float(config.q_drive**2),
+        float(config.q_turn**2),
         is_meas,
         np.ascontiguousarray(measurements.xyz, dtype=np.float64),
         np.asarray(config.noise.q, dtype=np.float64),

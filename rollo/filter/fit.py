@@ -9,7 +9,8 @@ effective axle length and the wheel radius ratio (:meth:`OdometryParams.rollo_wh
 offset of the mocap rigid body is the circular mean of (direction of travel − mocap heading)
 while driving forward and nearly straight.
 
-Noise: R per axis from the measurements' errors against the truth; Q per axis (per second) from a
+Noise: R per axis from the measurements' errors against the truth; Q per axis (per second) and
+the motion-proportional terms (θ variance per radian turned, x/y variance per metre driven) from a
 grid search that makes the filter consistent on the run: as many NEES samples as possible inside
 the χ²(3) 95 % band, then the mean nearest 3 (NIS without a truth).
 """
@@ -17,7 +18,7 @@ the χ²(3) 95 % band, then the mean nearest 3 (NIS without a truth).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -32,7 +33,15 @@ from rollo.metrics.trajectory import MetricsError, Trajectory, interpolate
 
 WINDOW_S = 1.0
 LAGS_S = np.round(np.arange(-0.1, 0.6001, 0.01), 10)
-Q_GRID = np.geomspace(3e-4, 0.3, 13)
+Q_GRID = np.geomspace(1e-3, 0.1, 7)  # per √s, x = y and θ
+Q_TURN_GRID = (0.0, 0.03, 0.06, 0.1, 0.15)  # rad per √rad turned
+Q_DRIVE_GRID = (0.0, 0.02, 0.05)  # m per √m driven
+
+
+def _caution(config: FilterConfig) -> float:
+    """How much process noise a configuration assumes (to prefer the cautious of equals)."""
+    q = config.noise.q
+    return q[0] * q[2] + config.q_turn**2 + config.q_drive**2
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,6 +154,8 @@ class NoiseFit:
     after: Consistency
     objective: str  # "NEES" or "NIS"
     runs: int
+    q_turn: float = 0.0
+    q_drive: float = 0.0
 
 
 def consistency_of(result: FilterResult, truth: Trajectory | None, window: tuple[float, float] | None) -> Consistency:
@@ -179,29 +190,32 @@ def tune_noise(
     """Q per axis (x = y, θ; per second) on a grid, R given: the most consistent filter."""
     before_result, _ = run_batch(odometry, measurements, base)
     before = consistency_of(before_result, truth, window)
-    scored: list[tuple[float, Noise, Consistency]] = []
+    scored: list[tuple[float, FilterConfig, Consistency]] = []
     runs = 0
-    for q_xy in Q_GRID:
-        for q_t in Q_GRID:
-            noise = Noise((float(q_xy), float(q_xy), float(q_t)), r)
-            config = FilterConfig(
-                noise=noise,
-                q_mode="time",
-                gate_probability=base.gate_probability,
-                timeout_s=base.timeout_s,
-                output_rate_hz=base.output_rate_hz,
-                grid_s=base.grid_s,
-            )
-            result, _ = run_batch(odometry, measurements, config)
-            runs += 1
-            c = consistency_of(result, truth, window)
-            scored.append((_score(c), noise, c))
+    for q_turn in Q_TURN_GRID:
+        for q_drive in Q_DRIVE_GRID:
+            for q_xy in Q_GRID:
+                for q_t in Q_GRID:
+                    config = replace(
+                        base,
+                        noise=Noise((float(q_xy), float(q_xy), float(q_t)), r),
+                        q_mode="time",
+                        q_turn=float(q_turn),
+                        q_drive=float(q_drive),
+                    )
+                    result, _ = run_batch(odometry, measurements, config)
+                    runs += 1
+                    c = consistency_of(result, truth, window)
+                    scored.append((_score(c), config, c))
     # of the near-best (band coverage within a point of the best), the most cautious: the run the
     # parameters are used on next will not be easier than the one they were fitted on
     top = min(s for s, _, _ in scored)
     near = [item for item in scored if item[0] <= top + 0.01]
-    best = max(near, key=lambda item: item[1].q[0] * item[1].q[2])
-    return NoiseFit(best[1], before, best[2], "NEES" if truth is not None else "NIS", runs)
+    best = max(near, key=lambda item: _caution(item[1]))
+    chosen = best[1]
+    return NoiseFit(
+        chosen.noise, before, best[2], "NEES" if truth is not None else "NIS", runs, chosen.q_turn, chosen.q_drive
+    )
 
 
 __all__ = [

@@ -45,6 +45,8 @@ class FilterConfig:
     gate_probability: float | None = DEFAULT_GATE_PROBABILITY  # None: no gate
     timeout_s: float = DEFAULT_TIMEOUT_S
     output_rate_hz: float = DEFAULT_OUTPUT_RATE_HZ  # prediction rows during an outage
+    q_drive: float = 0.0  # m per √m driven: x and y variance q_drive²·|ΔS| per step
+    q_turn: float = 0.0  # rad per √rad turned: θ variance q_turn²·|Δθ| per step
     grid_s: float | None = None  # offline (batch) only: prediction rows on this grid between measurements too
     wrap: bool = True
     joseph: bool = True
@@ -164,7 +166,17 @@ class _Core:
 
     def advance(self, state: _State, t: float) -> None:
         dt, left, right = segment_inputs(self.odometry, state.t, t)
-        x, P = propagate(state.x, state.P, dt, left, right, self.Q, q_mode=self.config.q_mode)
+        x, P = propagate(
+            state.x,
+            state.P,
+            dt,
+            left,
+            right,
+            self.Q,
+            q_mode=self.config.q_mode,
+            q_drive=self.config.q_drive,
+            q_turn=self.config.q_turn,
+        )
         if self.config.wrap:
             x[2] = float(wrap_angle(x[2]))
         state.t, state.x, state.P = max(state.t, t), x, P

@@ -13,6 +13,8 @@
     q = [0.01, 0.01, 0.02]  # process noise std per axis (per second with q_mode = "time")
     r = [0.01, 0.01, 0.017]
     q_mode = "time"
+    q_turn = 0.06           # rad per √rad turned (heading noise that grows with turning)
+    q_drive = 0.0           # m per √m driven
 """
 
 from __future__ import annotations
@@ -60,6 +62,8 @@ class Params:
     odometry: OdometryParams = field(default_factory=OdometryParams)
     noise: Noise | None = None
     q_mode: str = "step"
+    q_turn: float = 0.0  # rad per √rad turned
+    q_drive: float = 0.0  # m per √m driven
 
 
 def _triple(value: object, name: str, path: Path) -> tuple[float, float, float]:
@@ -90,15 +94,21 @@ def read_params(path: Path) -> Params:
     except (TypeError, ValueError):
         raise ParamsError(f"{path}: [odometry] values must be numbers") from None
     flt = document.get("filter", {})
-    if set(flt) - {"q", "r", "q_mode"}:
-        raise ParamsError(f"{path}: [filter] takes q, r, q_mode")
+    if set(flt) - {"q", "r", "q_mode", "q_turn", "q_drive"}:
+        raise ParamsError(f"{path}: [filter] takes q, r, q_mode, q_turn, q_drive")
     noise = None
     if "q" in flt or "r" in flt:
         noise = Noise(_triple(flt.get("q", 0.1), "q", path), _triple(flt.get("r", 0.1), "r", path))
     q_mode = str(flt.get("q_mode", "step"))
     if q_mode not in ("step", "time"):
         raise ParamsError(f"{path}: [filter] q_mode must be step or time, not {q_mode!r}")
-    return Params(odometry, noise, q_mode)
+    try:
+        q_turn, q_drive = float(flt.get("q_turn", 0.0)), float(flt.get("q_drive", 0.0))
+    except (TypeError, ValueError):
+        raise ParamsError(f"{path}: [filter] q_turn and q_drive must be numbers") from None
+    if q_turn < 0 or q_drive < 0:
+        raise ParamsError(f"{path}: [filter] q_turn and q_drive must not be negative")
+    return Params(odometry, noise, q_mode, q_turn, q_drive)
 
 
 def params_toml(params: Params, comment: str = "") -> str:
@@ -118,6 +128,8 @@ def params_toml(params: Params, comment: str = "") -> str:
             f"q = [{', '.join(f'{v:.6g}' for v in params.noise.q)}]",
             f"r = [{', '.join(f'{v:.6g}' for v in params.noise.r)}]",
             f'q_mode = "{params.q_mode}"',
+            f"q_turn = {params.q_turn:.6g}",
+            f"q_drive = {params.q_drive:.6g}",
         ]
     return "\n".join(lines) + "\n"
 

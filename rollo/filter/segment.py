@@ -28,8 +28,11 @@ def propagate(
     Q: np.ndarray,
     *,
     q_mode: str = "step",
+    q_drive: float = 0.0,
+    q_turn: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """State and covariance after the steps (dt_i, ω_L,i, ω_R,i), θ not wrapped."""
+    """State and covariance after the steps (dt_i, ω_L,i, ω_R,i), θ not wrapped. ``q_drive`` and
+    ``q_turn`` add diag(q_drive²|ΔS_i|, q_drive²|ΔS_i|, q_turn²|Δθ_i|) to each step's Q."""
     if len(dt_s) == 0:
         return x0.copy(), P0.copy()
     ds, dtheta = control(dt_s, left_rad_s, right_rad_s)
@@ -53,6 +56,15 @@ def propagate(
     wu3 = np.array([wu[0], wu[1], 0.0])
     P = P + w_sum * Q + np.outer(wu3, q_row) + np.outer(q_col, wu3)
     P[0:2, 0:2] += Q[2, 2] * wuu
+    if q_drive or q_turn:
+        turned = q_turn * q_turn * np.abs(dtheta)
+        eu = turned @ suffix
+        P[0, 0] += q_drive * q_drive * np.abs(ds).sum()
+        P[1, 1] += q_drive * q_drive * np.abs(ds).sum()
+        P[0:2, 2] += eu
+        P[2, 0:2] += eu
+        P[2, 2] += turned.sum()
+        P[0:2, 0:2] += np.einsum("i,ij,ik->jk", turned, suffix, suffix)
     return x, P
 
 
@@ -65,6 +77,8 @@ def propagate_steps(
     Q: np.ndarray,
     *,
     q_mode: str = "step",
+    q_drive: float = 0.0,
+    q_turn: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The same, step by step (the reference the closed form is tested against)."""
     from rollo.filter.model import predict
@@ -72,5 +86,8 @@ def propagate_steps(
     x, P = x0.copy(), P0.copy()
     for dt, left, right in zip(dt_s, left_rad_s, right_rad_s, strict=True):
         ds, dtheta = control(dt, left, right)
-        x, P = predict(x, P, float(ds), float(dtheta), Q if q_mode == "step" else Q * dt, wrap=False)
+        step_q = (Q if q_mode == "step" else Q * dt) + np.diag(
+            [q_drive**2 * abs(float(ds)), q_drive**2 * abs(float(ds)), q_turn**2 * abs(float(dtheta))]
+        )
+        x, P = predict(x, P, float(ds), float(dtheta), step_q, wrap=False)
     return x, P

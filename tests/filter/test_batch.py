@@ -15,6 +15,7 @@ CONFIGS = [
     FilterConfig(noise=Noise.uniform(0.05, 0.01)),
     FilterConfig(noise=Noise((0.05, 0.04, 0.02), (0.01, 0.02, 0.005)), q_mode="time", joseph=False),
     FilterConfig(noise=Noise.uniform(0.05, 0.01), wrap=False, gate_probability=None, timeout_s=0.2),
+    FilterConfig(noise=Noise.uniform(0.01, 0.01), q_mode="time", q_drive=0.02, q_turn=0.05),
 ]
 
 

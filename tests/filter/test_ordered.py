@@ -58,9 +58,9 @@ def test_closed_form_segment_equals_the_step_recursion() -> None:
     a = rng.normal(size=(3, 3))
     x0, P0 = np.array([1.0, -2.0, 3.0]), a @ a.T
     Q = np.array([[1e-4, 2e-5, 1e-5], [2e-5, 2e-4, 3e-5], [1e-5, 3e-5, 5e-5]])
-    for mode in ("step", "time"):
-        x_fast, P_fast = propagate(x0, P0, dt, left, right, Q, q_mode=mode)
-        x_ref, P_ref = propagate_steps(x0, P0, dt, left, right, Q, q_mode=mode)
+    for mode, q_drive, q_turn in (("step", 0.0, 0.0), ("time", 0.0, 0.0), ("time", 0.03, 0.07)):
+        x_fast, P_fast = propagate(x0, P0, dt, left, right, Q, q_mode=mode, q_drive=q_drive, q_turn=q_turn)
+        x_ref, P_ref = propagate_steps(x0, P0, dt, left, right, Q, q_mode=mode, q_drive=q_drive, q_turn=q_turn)
         assert np.abs(x_fast - x_ref).max() < 1e-12
         assert np.abs(P_fast - P_ref).max() < 1e-10
 
