@@ -57,6 +57,7 @@ def test_params_files_round_trip_and_refuse_nonsense(tmp_path: Path) -> None:
         math.radians(1.5)
     )
     assert back.noise == params.noise and back.q_mode == "time"
+    assert (back.q_turn, back.q_drive, back.odometry.turn_per_m) == (0.06, 0.02, 0.02)
     bad = tmp_path / "bad.toml"
     bad.write_text("[odometry]\nspeed = 1\n")
     with pytest.raises(
