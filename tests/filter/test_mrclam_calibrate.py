@@ -48,7 +48,11 @@ def test_outages_are_centred_in_each_period() -> None:
 
 def test_params_files_round_trip_and_refuse_nonsense(tmp_path: Path) -> None:
     params = Params(
-        OdometryParams(0.95, 0.9, 0.23, math.radians(1.5)), Noise((0.01, 0.01, 0.03), (0.01, 0.01, 0.02)), "time"
+        OdometryParams(0.95, 0.9, 0.23, math.radians(1.5), 0.02),
+        Noise((0.01, 0.01, 0.03), (0.01, 0.01, 0.02)),
+        "time",
+        0.06,
+        0.02,
     )
     path = tmp_path / "p.toml"
     write_params(path, params, "fitted\non robot 1")
