@@ -112,6 +112,24 @@ def _wrap(angle: float) -> float:
     return math.pi if wrapped == -math.pi else wrapped
 
 
+def _moments(
+    w: float, wcx: float, wcy: float, wcxx: float, wcxy: float, wcyy: float, tlx: float, tly: float, c: float, sn: float
+) -> tuple[float, float, float, float, float]:
+    """Σ w U and Σ w U Uᵀ of a segment (U_i = T − c_i) from its local-frame sums, rotated by the
+    segment's start heading (cos c, sin sn): (ux, uy, uxx, uxy, uyy)."""
+    ux_l, uy_l = w * tlx - wcx, w * tly - wcy
+    mxx = w * tlx * tlx - 2.0 * tlx * wcx + wcxx
+    mxy = w * tlx * tly - tlx * wcy - tly * wcx + wcxy
+    myy = w * tly * tly - 2.0 * tly * wcy + wcyy
+    return (
+        c * ux_l - sn * uy_l,
+        sn * ux_l + c * uy_l,
+        c * c * mxx - 2.0 * c * sn * mxy + sn * sn * myy,
+        c * sn * (mxx - myy) + (c * c - sn * sn) * mxy,
+        sn * sn * mxx + 2.0 * c * sn * mxy + c * c * myy,
+    )
+
+
 def _kernel(
     a_sum: np.ndarray,
     b_sum: np.ndarray,
@@ -176,14 +194,7 @@ def _kernel(
         tlx, tly = -b, a
         tx, ty = c * tlx - sn * tly, sn * tlx + c * tly
         w = w_sum[s]
-        wux_l, wuy_l = w * tlx - wcx[s], w * tly - wcy[s]
-        wux, wuy = c * wux_l - sn * wuy_l, sn * wux_l + c * wuy_l
-        mxx = w * tlx * tlx - 2.0 * tlx * wcx[s] + wcxx[s]
-        mxy = w * tlx * tly - tlx * wcy[s] - tly * wcx[s] + wcxy[s]
-        myy = w * tly * tly - 2.0 * tly * wcy[s] + wcyy[s]
-        uxx = c * c * mxx - 2.0 * c * sn * mxy + sn * sn * myy
-        uxy = c * sn * (mxx - myy) + (c * c - sn * sn) * mxy
-        uyy = sn * sn * mxx + 2.0 * c * sn * mxy + c * c * myy
+        wux, wuy, uxx, uxy, uyy = _moments(w, wcx[s], wcy[s], wcxx[s], wcxy[s], wcyy[s], tlx, tly, c, sn)
         # Φ P Φᵀ with Φ = I + T e₃ᵀ, plus the Σ w Q terms (diagonal Q)
         nxx = pxx + 2.0 * tx * pxt + tx * tx * ptt
         nxy = pxy + tx * pyt + ty * pxt + tx * ty * ptt
@@ -200,14 +211,7 @@ def _kernel(
             # motion-proportional noise: x, y variance per metre driven, θ variance per radian
             # turned, the latter carried into x, y like Q₃₃ (same sums, other weights)
             e = e_sum[s]
-            eux_l, euy_l = e * tlx - ecx[s], e * tly - ecy[s]
-            eux, euy = c * eux_l - sn * euy_l, sn * eux_l + c * euy_l
-            exx = e * tlx * tlx - 2.0 * tlx * ecx[s] + ecxx[s]
-            exy = e * tlx * tly - tlx * ecy[s] - tly * ecx[s] + ecxy[s]
-            eyy = e * tly * tly - 2.0 * tly * ecy[s] + ecyy[s]
-            vxx = c * c * exx - 2.0 * c * sn * exy + sn * sn * eyy
-            vxy = c * sn * (exx - eyy) + (c * c - sn * sn) * exy
-            vyy = sn * sn * exx + 2.0 * c * sn * exy + c * c * eyy
+            eux, euy, vxx, vxy, vyy = _moments(e, ecx[s], ecy[s], ecxx[s], ecxy[s], ecyy[s], tlx, tly, c, sn)
             pxx += q_drive2 * driven[s] + q_turn2 * vxx
             pxy += q_turn2 * vxy
             pyy += q_drive2 * driven[s] + q_turn2 * vyy
@@ -304,6 +308,7 @@ try:  # numba compiles the loop when it is installed (it is a dependency); plain
     import numba
 
     _wrap = numba.njit(cache=True)(_wrap)
+    _moments = numba.njit(cache=True)(_moments)
     _kernel = numba.njit(cache=True)(_kernel)
     COMPILED = True
 except ImportError:  # pragma: no cover - exotic platforms without numba wheels
