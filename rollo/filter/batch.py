@@ -86,25 +86,16 @@ def _segment_sums(odometry: Odometry, events: np.ndarray, q_mode: str) -> dict[s
     a, b = ds * np.cos(heading), ds * np.sin(heading)
     ux, uy = -b, a
     cx, cy = local_cumsum(ux), local_cumsum(uy)
-    turned = np.abs(dtheta)  # weights of the motion-proportional heading noise (q_turn)
-    return {
-        "A": seg_sum(a),
-        "B": seg_sum(b),
-        "Dtheta": seg_sum(dtheta),
-        "Driven": seg_sum(np.abs(ds)),
-        "E": seg_sum(turned),
-        "Ecx": seg_sum(turned * cx),
-        "Ecy": seg_sum(turned * cy),
-        "Ecxx": seg_sum(turned * cx * cx),
-        "Ecxy": seg_sum(turned * cx * cy),
-        "Ecyy": seg_sum(turned * cy * cy),
-        "W": seg_sum(weight),
-        "Wcx": seg_sum(weight * cx),
-        "Wcy": seg_sum(weight * cy),
-        "Wcxx": seg_sum(weight * cx * cx),
-        "Wcxy": seg_sum(weight * cx * cy),
-        "Wcyy": seg_sum(weight * cy * cy),
-    }
+
+    def moments(name: str, weights: np.ndarray) -> dict[str, np.ndarray]:
+        """The weighted sums a segment's heading noise needs (see :func:`_moments`)."""
+        products = {"": weights, "cx": weights * cx, "cy": weights * cy}
+        products |= {"cxx": weights * cx * cx, "cxy": weights * cx * cy, "cyy": weights * cy * cy}
+        return {name + suffix: seg_sum(values) for suffix, values in products.items()}
+
+    sums = {"A": seg_sum(a), "B": seg_sum(b), "Dtheta": seg_sum(dtheta), "Driven": seg_sum(np.abs(ds))}
+    # Q per step or per second (W), and the heading noise per radian turned (E, q_turn)
+    return sums | moments("W", weight) | moments("E", np.abs(dtheta))
 
 
 def _wrap(angle: float) -> float:
