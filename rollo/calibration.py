@@ -30,7 +30,7 @@ from rollo.filter.params import Params
 from rollo.filter.seed import Measurements, Odometry
 from rollo.metrics.trajectory import MetricsError, Trajectory
 from rollo.mocap.preprocess import preprocess
-from rollo.record import paths
+from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
 
 
@@ -110,26 +110,16 @@ def calibrate_recording(path: Path, truth_file: Path | None, fraction: float, ba
     from rollo.evaluation import EvalError, load_truth
 
     recording = read_recording(path)
-    if not recording.rows(paths.WHEEL_SPEED_LEFT):
+    odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
+    if odometry is None:
         raise CalibrationError(f"{path}: no wheel speeds (odometry) in the recording")
-    if not recording.rows(paths.MOCAP_POSE) or not recording.rows(paths.HEADING_MOCAP):
+    if mocap is None:
         raise CalibrationError(f"{path}: no mocap in the recording")
-    odometry = Odometry(
-        recording.times_s(paths.WHEEL_SPEED_LEFT),
-        recording.scalars(paths.WHEEL_SPEED_LEFT),
-        recording.scalars(paths.WHEEL_SPEED_RIGHT),
-    )
-    t = recording.times_s(paths.MOCAP_POSE)
-    positions = recording.vectors(paths.MOCAP_POSE, "positions")
-    measurements = preprocess(
-        t, np.column_stack([positions[:, :2], recording.scalars(paths.HEADING_MOCAP)]), rate_hz=25.0
-    )
+    measurements = preprocess(*mocap, rate_hz=25.0)
     truth: Trajectory | None
-    try:
-        truth, label = load_truth(recording, truth_file)
+    try:  # the mocap is what is fitted against it, not a truth
+        truth, label = load_truth(recording, truth_file, mocap_as_truth=False)
     except EvalError:
-        truth, label = None, "the mocap (no separate truth)"
-    if truth is not None and label == "the full-rate mocap":
         truth, label = None, "the mocap (no separate truth)"
     start = float(max(odometry.t_s[0], measurements.t_s[0]))
     end = float(min(odometry.t_s[-1], measurements.t_s[-1]))

@@ -30,6 +30,7 @@ from rollo.metrics.errors import PoseErrors, Stats, ape, best_time_offset, rpe
 from rollo.metrics.trajectory import MetricsError, Trajectory, align, associate, interpolate
 from rollo.mocap.preprocess import preprocess
 from rollo.record import paths
+from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
@@ -191,8 +192,9 @@ def _poses(recording: Recording, entity: str, heading_entity: str | None, field_
     return Trajectory.of(t, np.column_stack([xy, theta]))
 
 
-def load_truth(recording: Recording, truth_path: Path | None) -> tuple[Trajectory, str]:
-    """The truth file, else the recording's simulator/Vicon truth, else its full-rate mocap."""
+def load_truth(recording: Recording, truth_path: Path | None, mocap_as_truth: bool = True) -> tuple[Trajectory, str]:
+    """The truth file, else the recording's simulator/Vicon truth, else (``mocap_as_truth``) its
+    full-rate mocap."""
     if truth_path is not None:
         try:
             if truth_path.suffix == ".dat":
@@ -204,7 +206,7 @@ def load_truth(recording: Recording, truth_path: Path | None) -> tuple[Trajector
         return Trajectory.of(t, np.column_stack([x, y, theta])), f"truth file {truth_path.name}"
     if recording.rows(paths.TRUTH_POSE) >= 2:
         return _poses(recording, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"), "the recorded truth"
-    if recording.rows(paths.MOCAP_POSE) >= 2:
+    if mocap_as_truth and recording.rows(paths.MOCAP_POSE) >= 2:
         return _poses(recording, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"), "the full-rate mocap"
     raise EvalError("no ground truth: the recording has no truth or mocap; give --truth FILE (TUM or MRCLAM .dat)")
 
@@ -227,20 +229,10 @@ def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
     return estimate, covariance
 
 
-def _odometry(recording: Recording) -> Odometry | None:
-    if not recording.rows(paths.WHEEL_SPEED_LEFT):
-        return None
-    return Odometry(
-        recording.times_s(paths.WHEEL_SPEED_LEFT),
-        recording.scalars(paths.WHEEL_SPEED_LEFT),
-        recording.scalars(paths.WHEEL_SPEED_RIGHT),
-    )
-
-
 def dead_reckoning(recording: Recording, estimate: Trajectory) -> Trajectory | None:
     """Dead reckoning from the estimate's first pose on the recorded wheel speeds (held from their
     stamps, as the filter used them), at the estimate's stamps; else the recorded positions."""
-    odometry = _odometry(recording)
+    odometry = recorded_odometry(recording)
     if odometry is not None and len(odometry.t_s):
         start = np.array([estimate.xy[0, 0], estimate.xy[0, 1], estimate.theta[0]])
         t_dr, poses = dead_reckoning_held(odometry, start, float(estimate.t_s[0]))
@@ -331,16 +323,9 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         raise EvalError(str(exc)) from None
     nis_result = Consistency.of(recording.scalars(paths.NIS_VALUE)) if recording.rows(paths.NIS_VALUE) else None
     drift: tuple[DriftPoint, ...] = ()
-    odometry = _odometry(recording)
-    if odometry is not None and recording.rows(paths.MOCAP_POSE) and recording.rows(paths.HEADING_MOCAP):
-        mocap_t = recording.times_s(paths.MOCAP_POSE)
-        positions = recording.vectors(paths.MOCAP_POSE, "positions")
-        measurements = preprocess(
-            mocap_t,
-            np.column_stack([positions[:, 0], positions[:, 1], recording.scalars(paths.HEADING_MOCAP)]),
-            rate_hz=settings.mocap_rate_hz,
-        )
-        drift = outage_drift(odometry, measurements, truth, settings)
+    odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
+    if odometry is not None and mocap is not None:
+        drift = outage_drift(odometry, preprocess(*mocap, rate_hz=settings.mocap_rate_hz), truth, settings)
     return EvalReport(
         path.stem, truth_label, settings.alignment, offset, tuple(subjects), nees_result, nees_series, nis_result, drift
     )

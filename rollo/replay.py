@@ -42,6 +42,7 @@ from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, preproce
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.filter_log import log_filter
+from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import datagram_wheel_speeds
@@ -208,12 +209,9 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
     missing = [entity for entity in needed if recording.rows(entity) == 0]
     if missing:
         raise ReplayError(f"{settings.input}: the recording has no {', '.join(missing)} to filter")
-    t_w = recording.times_s(paths.WHEEL_SPEED_LEFT)
-    odometry = Odometry(t_w, recording.scalars(paths.WHEEL_SPEED_LEFT), recording.scalars(paths.WHEEL_SPEED_RIGHT))
-    positions = recording.vectors(paths.MOCAP_POSE, "positions")
-    mocap_t = recording.times_s(paths.MOCAP_POSE)
-    heading = recording.scalars(paths.HEADING_MOCAP)
-    xyz = np.column_stack([positions[:, 0], positions[:, 1], heading])
+    odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
+    assert odometry is not None and mocap is not None
+    mocap_t, xyz = mocap
     meas = preprocess(
         mocap_t + settings.meas_offset_s,
         xyz,

@@ -1,0 +1,36 @@
+"""A recording's filter inputs as arrays: the wheel speeds (odometry) and the mocap poses.
+
+What ``rollo replay`` (of a rollo recording), ``rollo eval`` (dead reckoning, outage drift) and
+``rollo calibrate`` re-run the filter on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rollo.filter.seed import Odometry
+from rollo.record import paths
+from rollo.record.reader import Recording
+
+
+def recorded_odometry(recording: Recording) -> Odometry | None:
+    """The wheel speeds, held from their stamps (None: the recording has none)."""
+    if not recording.rows(paths.WHEEL_SPEED_LEFT) or not recording.rows(paths.WHEEL_SPEED_RIGHT):
+        return None
+    return Odometry(
+        recording.times_s(paths.WHEEL_SPEED_LEFT),
+        recording.scalars(paths.WHEEL_SPEED_LEFT),
+        recording.scalars(paths.WHEEL_SPEED_RIGHT),
+    )
+
+
+def recorded_mocap(recording: Recording) -> tuple[np.ndarray, np.ndarray] | None:
+    """The mocap samples: (t, (n, 3) poses x, y, θ), before the preprocessor (None: none)."""
+    if not recording.rows(paths.MOCAP_POSE) or not recording.rows(paths.HEADING_MOCAP):
+        return None
+    positions = recording.vectors(paths.MOCAP_POSE, "positions")
+    heading = recording.scalars(paths.HEADING_MOCAP)
+    return recording.times_s(paths.MOCAP_POSE), np.column_stack([positions[:, 0], positions[:, 1], heading])
+
+
+__all__ = ["recorded_mocap", "recorded_odometry"]
