@@ -33,7 +33,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from rollo.errors import RolloError
-from rollo.filter.model import CHI2_3DOF_2P5, CHI2_3DOF_97P5
+from rollo.filter.model import CHI2_3DOF_2P5, CHI2_3DOF_97P5, covariance_from_upper
 from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.reader import Recording, read_recording
@@ -187,7 +187,7 @@ def check_finite(entity: str, checked: int, bad_rows: np.ndarray) -> CheckResult
 
 def check_covariances(upper: np.ndarray) -> CheckResult:
     """(n, 6) upper triangles (xx, xy, xt, yy, yt, tt): symmetric by construction, positive definite?"""
-    full = upper[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
+    full = covariance_from_upper(upper)
     finite = np.all(np.isfinite(full), axis=(1, 2))
     eig = np.full((len(full), 3), np.nan)
     if finite.any():

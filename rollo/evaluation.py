@@ -20,7 +20,7 @@ import rerun as rr
 
 from rollo.errors import RolloError
 from rollo.filter.batch import run_batch
-from rollo.filter.model import Noise
+from rollo.filter.model import Noise, covariance_from_upper
 from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig
 from rollo.filter.seed import Measurements, Odometry, dead_reckoning_held
 from rollo.formats.mrclam import read_groundtruth
@@ -225,7 +225,7 @@ def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
         keep = np.append(t[1:] != t[:-1], True)
         upper = upper[keep]
         if len(upper) == len(estimate):
-            covariance = upper[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
+            covariance = covariance_from_upper(upper)
     return estimate, covariance
 
 

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from rollo.filter.model import control
+from rollo.filter.model import control, covariance_from_upper
 from rollo.filter.ordered import (
     STATUS_PREDICTION,
     STATUS_REJECTED,
@@ -409,7 +409,7 @@ def _run(
         status,
     )
     events_out.extend(_events(times, status, out_nis, config))
-    covariance = out_p[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(n, 3, 3)
+    covariance = covariance_from_upper(out_p)
     accepted = (status == STATUS_UPDATE) | (status == STATUS_RESET)
     result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, accepted, status)
     return result, events_out

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
-from rollo.filter.model import CHI2_3DOF_2P5, CHI2_3DOF_97P5
+from rollo.filter.model import CHI2_3DOF_2P5, CHI2_3DOF_97P5, covariance_upper
 from rollo.filter.seed import FilterResult
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA, ellipse_polygons
@@ -93,7 +93,7 @@ def log_filter(
                 indexes=_times(t[rejected]),
                 columns=rr.Scalars.columns(scalars=result.nis[rejected]),
             )
-        upper = np.ascontiguousarray(result.P[:, [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]])
+        upper = covariance_upper(result.P)
         rec.send_columns(
             paths.ESTIMATE_COVARIANCE,
             indexes=_times(t),
