@@ -9,6 +9,7 @@ from __future__ import annotations
 import ipaddress
 import socket
 from dataclasses import dataclass
+from typing import Any
 
 from rollo.errors import EndpointError, UnsafeTargetError
 
@@ -111,6 +112,21 @@ def bind_udp(endpoint: Endpoint, *, loopback_only: bool = False) -> socket.socke
         raise EndpointError(f"cannot listen on {endpoint}: {exc.strerror or exc}") from None
     sock.setblocking(False)
     return sock
+
+
+def drain(sock: socket.socket, max_bytes: int) -> list[tuple[bytes, Any]]:
+    """Every datagram queued on a non-blocking socket, with its sender's address. A "port
+    unreachable" report of an earlier send (ConnectionRefusedError on Linux) is not a datagram:
+    it is skipped."""
+    out: list[tuple[bytes, Any]] = []
+    while True:
+        try:
+            data, sender = sock.recvfrom(max_bytes)
+        except BlockingIOError:
+            return out
+        except ConnectionRefusedError:
+            continue
+        out.append((data, sender))
 
 
 def bound_endpoint(sock: socket.socket) -> Endpoint:

@@ -21,7 +21,7 @@ from rollo.driver import DriverConfig, DriverCore, EventKind, Step
 from rollo.errors import Interrupted, MalformedDatagramError, RolloError, UnsafeTargetError
 from rollo.filter.live import LiveLocalizer
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
-from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, bind_udp, bound_endpoint, parse_endpoint
+from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, bind_udp, bound_endpoint, drain, parse_endpoint
 from rollo.mocap.client import NatNetSettings
 from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
@@ -426,13 +426,7 @@ class CommandServer:
         return bound_endpoint(self.socket)
 
     def receive(self) -> list[tuple[bytes, str]]:
-        out: list[tuple[bytes, str]] = []
-        while True:
-            try:
-                data, sender = self.socket.recvfrom(4096)
-            except BlockingIOError:
-                return out
-            out.append((data, f"{sender[0]}:{sender[1]}"))
+        return [(data, f"{sender[0]}:{sender[1]}") for data, sender in drain(self.socket, 4096)]
 
     def close(self) -> None:
         self.socket.close()

@@ -16,6 +16,7 @@ stream coming back is picked up without a restart.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import select
 import socket
@@ -28,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.errors import EndpointError, RolloError, UnsafeTargetError
-from rollo.link import Endpoint, is_loopback, parse_endpoint, resolve
+from rollo.link import Endpoint, drain, is_loopback, parse_endpoint, resolve
 from rollo.mocap.natnet import (
     COMMAND_PORT,
     NAT_FRAMEOFDATA,
@@ -134,18 +135,18 @@ def _local_address(server: tuple[str, int] | tuple[str, int, int, int], family: 
         probe.close()
 
 
-def choose_rigid_body(wanted: str | None, definitions: ModelDefinitions | None, seen: set[int]) -> int:
+def choose_rigid_body(wanted: str | None, definitions: ModelDefinitions | None) -> int:
     """The id of the rigid body to track (by id or name), or a MocapError saying what there is."""
     known = definitions.names() if definitions is not None else {}
     listing = ", ".join(f"{i} {n!r}" for i, n in sorted(known.items())) or "none described"
     if wanted is None:
-        ids = set(known) | seen
+        ids = set(known)
         if len(ids) == 1:
             return next(iter(ids))
         raise MocapError(f"the stream has {len(ids)} rigid bodies ({listing}): choose one with --rigid-body ID|NAME")
     if wanted.lstrip("-").isdigit():
         body_id = int(wanted)
-        if definitions is not None and known and body_id not in known and body_id not in seen:
+        if definitions is not None and known and body_id not in known:
             raise MocapError(f"rigid body {body_id} is not in the stream (it has: {listing})")
         return body_id
     for body_id, name in known.items():
@@ -183,9 +184,6 @@ class NatNetClient:
         self.info: ServerInfo | None = None
         self.definitions: ModelDefinitions | None = None
         self.body_id: int | None = None
-        self.frames = 0
-        self.samples = 0
-        self.dropouts = 0
         self._clock_map = ClockMap()
         self._last_frame_host_s: float | None = None
         self._lost = False
@@ -196,25 +194,13 @@ class NatNetClient:
     # --- connecting ---------------------------------------------------------------------------
 
     def _send(self, data: bytes) -> None:
-        try:
+        with contextlib.suppress(OSError):  # e.g. no route: reported by the timeout that follows
             self._command.sendto(data, self._server_address)
-        except OSError as exc:  # e.g. no route: reported by the timeout that follows
-            del exc
 
-    def _receive(self, timeout_s: float) -> list[tuple[bytes, socket.socket]]:
+    def _receive(self, timeout_s: float) -> list[bytes]:
         sockets = [self._command] + ([self._data] if self._data is not None else [])
         ready, _, _ = select.select(sockets, [], [], max(0.0, timeout_s))
-        out: list[tuple[bytes, socket.socket]] = []
-        for sock in ready:
-            while True:
-                try:
-                    data, _ = sock.recvfrom(_MAX_PACKET)
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError:
-                    break
-                out.append((data, sock))
-        return out
+        return [data for sock in ready for data, _ in drain(sock, _MAX_PACKET)]
 
     def _await(self, message_id: int, request: bytes, timeout_s: float) -> bytes | None:
         deadline = time.monotonic() + timeout_s
@@ -223,7 +209,7 @@ class NatNetClient:
             if now >= next_send:
                 self._send(request)
                 next_send = now + _RETRY_S
-            for data, _ in self._receive(min(next_send, deadline) - now):
+            for data in self._receive(min(next_send, deadline) - now):
                 try:
                     if struct.unpack_from("<H", data)[0] == message_id:
                         return data
@@ -254,7 +240,7 @@ class NatNetClient:
                 self.definitions = body if isinstance(body, ModelDefinitions) else None
             except NatNetError as exc:
                 self.report(self.clock(), f"mocap: model definitions not readable ({exc}); names unknown")
-        self.body_id = choose_rigid_body(s.rigid_body, self.definitions, set())
+        self.body_id = choose_rigid_body(s.rigid_body, self.definitions)
         self._data = self._open_data_socket(info)
 
     def _open_data_socket(self, info: ServerInfo) -> socket.socket:
@@ -303,7 +289,7 @@ class NatNetClient:
             batch = self._receive(0.05)
             now_host = self.clock()
             try:
-                self.handle([data for data, _ in batch], now_host)
+                self.handle(batch, now_host)
                 if not batch and self.on_idle is not None:
                     self.on_idle(now_host)
             except Exception as exc:  # a failing consumer must not end the stream silently
@@ -335,7 +321,6 @@ class NatNetClient:
                 continue
             if decoded.message_id != NAT_FRAMEOFDATA or not isinstance(decoded.body, Frame):
                 continue
-            self.frames += 1
             body = decoded.body.rigid_body(self.body_id)
             if body is None:
                 continue
@@ -351,9 +336,7 @@ class NatNetClient:
             else:
                 poses.append((math.nan, math.nan, math.nan))
                 valid.append(False)
-                self.dropouts += 1
         if t_out:
-            self.samples += len(t_out)
             self.on_samples(np.array(t_out), np.array(poses), np.array(valid, dtype=bool))
         last = self._last_frame_host_s
         if not self._lost and last is not None and received_host_s - last > self.settings.lost_after_s:

@@ -9,6 +9,7 @@ starts at zero when the server starts and ticks at :data:`CLOCK_HZ`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import select
 import socket
@@ -19,7 +20,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from rollo.link import Endpoint, bind_udp, bound_endpoint
+from rollo.link import Endpoint, bind_udp, bound_endpoint, drain
 from rollo.mocap.natnet import (
     NAT_CONNECT,
     NAT_DISCONNECT,
@@ -110,8 +111,6 @@ class NatNetServer:
                                "239.255.42.99")  # fmt: skip
         self.definitions = ModelDefinitions((RigidBodyDescription(config.body_id, config.body_name, -1),), ())
         self.clients: dict[tuple[str, int], float] = {}  # command address → last heard (s)
-        self.frames_sent = 0
-        self.requests = 0
         self._queue: deque[tuple[float, float, RigidBody]] = deque()  # (arrival, stamp, body)
         self._lock = threading.Lock()
         self._frame_number = 0
@@ -164,7 +163,6 @@ class NatNetServer:
 
     def answer(self, packet: bytes, sender: tuple[str, int]) -> bytes | None:
         """The reply to one request (None for keep-alives and disconnects)."""
-        self.requests += 1
         try:
             message_id, payload = split_message(packet)
         except NatNetError:
@@ -203,13 +201,7 @@ class NatNetServer:
             self._send_due(self.clock())
 
     def _serve_requests(self) -> None:
-        while True:
-            try:
-                packet, sender = self._socket.recvfrom(65536)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError:
-                return
+        for packet, sender in drain(self._socket, 65536):
             reply = self.answer(packet, sender[:2])
             if reply is not None:
                 self._socket.sendto(reply, sender[:2])
@@ -224,11 +216,8 @@ class NatNetServer:
         for _, stamp, body in due:
             packet = self.frame(stamp, body, now_s)
             for host, _port in list(self.clients):
-                try:
+                with contextlib.suppress(OSError):  # a client gone: Motive keeps streaming
                     self._socket.sendto(packet, (host, self.data_port))
-                    self.frames_sent += 1
-                except OSError:
-                    pass
 
     def stop(self) -> None:
         self._stop.set()

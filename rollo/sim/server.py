@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from rollo.clock import Clock, VirtualClock
 from rollo.errors import MalformedDatagramError
-from rollo.link import Endpoint, bind_udp, bound_endpoint
+from rollo.link import Endpoint, bind_udp, bound_endpoint, drain
 from rollo.sim.robot import SimSamples, SimulatedRollo
 
 #: How long the virtual-clock harness waits for a datagram known to be in flight (s).
@@ -51,13 +51,10 @@ class DatagramServer:
         out: list[tuple[bytes, str]] = []
         if not ready:
             return out
-        while True:
-            try:
-                data, sender = self._socket.recvfrom(MAX_DATAGRAM_BYTES)
-            except BlockingIOError:
-                return out
+        for data, sender in drain(self._socket, MAX_DATAGRAM_BYTES):
             self.received += 1
             out.append((data, f"{sender[0]}:{sender[1]}"))
+        return out
 
     def close(self) -> None:
         self._socket.close()

@@ -84,15 +84,15 @@ def test_clock_map_takes_the_smallest_transit() -> None:
 
 def test_choosing_the_rigid_body() -> None:
     defs = ModelDefinitions((RigidBodyDescription(2, "RaceQuad", -1), RigidBodyDescription(5, "Rollo", -1)), ())
-    assert choose_rigid_body("Rollo", defs, set()) == 5
-    assert choose_rigid_body("2", defs, set()) == 2
+    assert choose_rigid_body("Rollo", defs) == 5
+    assert choose_rigid_body("2", defs) == 2
     with pytest.raises(MocapError, match=r"rigid body 'Nope' is not in the stream \(it has: 2 'RaceQuad', 5 'Rollo'\)"):
-        choose_rigid_body("Nope", defs, set())
+        choose_rigid_body("Nope", defs)
     with pytest.raises(MocapError, match="rigid body 9 is not in the stream"):
-        choose_rigid_body("9", defs, set())
+        choose_rigid_body("9", defs)
     with pytest.raises(MocapError, match=r"the stream has 2 rigid bodies .*choose one with --rigid-body"):
-        choose_rigid_body(None, defs, set())
-    assert choose_rigid_body(None, ModelDefinitions((RigidBodyDescription(7, "", -1),), ()), set()) == 7
+        choose_rigid_body(None, defs)
+    assert choose_rigid_body(None, ModelDefinitions((RigidBodyDescription(7, "", -1),), ())) == 7
 
 
 def test_mocap_urls() -> None:
