@@ -27,10 +27,10 @@ from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import ROBOT_PORT
-from rollo.runner import LiveFilterSettings, NatNetFeed, ViewerOptions, finish_localizer, open_recorder
+from rollo.runner import LiveFilterSettings, NatNetFeed, ViewerOptions, finish_localizer, open_recorder, sim_output
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
 from rollo.sim.natnet_server import NatNetServer
-from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
+from rollo.sim.robot import SimConfig, SimulatedRollo
 from rollo.sim.server import DatagramServer, SimHarness
 from rollo.terminal import ESCAPE_WAIT_S, KeyReader
 
@@ -84,14 +84,8 @@ class Target:
                 if mocap is None:
                     self.natnet_server = NatNetServer(Endpoint(LOOPBACK_HOST, 0), clock=clock.now_s)
                     mocap = NatNetSettings(self.natnet_server.endpoint)
-                natnet_server = self.natnet_server
-
-                def on_samples(samples: SimSamples) -> None:
-                    recorder.sim_samples(samples)
-                    if natnet_server is not None:
-                        natnet_server.publish(samples)
-
-                self.harness = SimHarness(SimulatedRollo(sim, clock.now_s()), self.server, on_samples=on_samples)
+                robot_sim = SimulatedRollo(sim, clock.now_s())
+                self.harness = SimHarness(robot_sim, self.server, on_samples=sim_output(recorder, self.natnet_server))
                 self.harness.start(clock)
                 if self.natnet_server is not None:
                     self.natnet_server.start()

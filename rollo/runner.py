@@ -318,6 +318,18 @@ def localize_tick(localizer: LiveLocalizer, recorder: Recorder, now_s: float) ->
         recorder.dead_reckoning(*dead_reckoning)
 
 
+def sim_output(recorder: Recorder | None, natnet: NatNetServer | None) -> Callable[[SimSamples], None]:
+    """Where a wall-clock simulator's samples go: the recording, and its Motive stand-in."""
+
+    def on_samples(samples: SimSamples) -> None:
+        if recorder is not None:
+            recorder.sim_samples(samples)
+        if natnet is not None:
+            natnet.publish(samples)
+
+    return on_samples
+
+
 class NatNetFeed:
     """A NatNet client feeding a run: poses recorded and fused, stream events recorded and told."""
 
@@ -444,13 +456,7 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
                 recorder.close()
             raise
 
-    def on_samples(samples: SimSamples) -> None:
-        if recorder is not None:
-            recorder.sim_samples(samples)
-        if natnet is not None:
-            natnet.publish(samples)
-
-    harness = SimHarness(robot, server, on_samples=on_samples, on_datagram=on_datagram)
+    harness = SimHarness(robot, server, on_samples=sim_output(recorder, natnet), on_datagram=on_datagram)
     report(f"simulated Rollo listening on udp {server.endpoint}" + (f", recording to {output}" if output else ""))
     if natnet is not None:
         natnet.start()
