@@ -122,8 +122,7 @@ class _Truth:
 
     def __init__(self) -> None:
         self.parts: list[SimSamples] = []
-
-    source = "simulator"
+        self.source = "simulator"  # what the UMBmark summary is scored against
 
     def add(self, samples: SimSamples) -> None:
         self.parts.append(samples)
