@@ -32,6 +32,7 @@ from rollo.mocap.preprocess import preprocess
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
+from rollo.timeseries import last_per_stamp
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
 OUTAGE_LENGTHS_S = (1.0, 2.0, 5.0, 10.0, 20.0)
@@ -220,10 +221,7 @@ def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
     if recording.rows(paths.ESTIMATE_COVARIANCE) == recording.rows(paths.ESTIMATE_POSE):
         t = recording.times_s(paths.ESTIMATE_COVARIANCE)
         upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
-        order = np.argsort(t, kind="stable")
-        t, upper = t[order], upper[order]
-        keep = np.append(t[1:] != t[:-1], True)
-        upper = upper[keep]
+        upper = upper[last_per_stamp(t)]  # the rows Trajectory.of keeps of the estimate
         if len(upper) == len(estimate):
             covariance = covariance_from_upper(upper)
     return estimate, covariance

@@ -24,6 +24,7 @@ from rollo.filter.gate import DEFAULT_GATE_PROBABILITY, chi2_quantile
 from rollo.filter.model import Noise, update
 from rollo.filter.seed import FilterResult, Measurements, Odometry, OdometryLike
 from rollo.filter.segment import propagate
+from rollo.timeseries import last_per_stamp
 
 STATUS_UPDATE = 0
 STATUS_REJECTED = 1
@@ -109,10 +110,8 @@ class _Rows:
 
 def clean_odometry(odometry: Odometry) -> Odometry:
     """Sorted by stamp; of samples with the same stamp the last one counts."""
-    order = np.argsort(odometry.t_s, kind="stable")
-    t = odometry.t_s[order]
-    keep = np.append(t[1:] != t[:-1], True) if len(t) else np.zeros(0, dtype=bool)
-    return Odometry(t[keep], odometry.left_rad_s[order][keep], odometry.right_rad_s[order][keep])
+    keep = last_per_stamp(odometry.t_s)
+    return Odometry(odometry.t_s[keep], odometry.left_rad_s[keep], odometry.right_rad_s[keep])
 
 
 def clean_measurements(measurements: Measurements) -> tuple[Measurements, int]:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rollo.errors import RolloError
+from rollo.timeseries import last_per_stamp
 
 
 class MrclamError(RolloError):
@@ -29,20 +30,14 @@ def _table(path: Path, columns: int) -> np.ndarray:
 def read_odometry(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t, v, w), sorted; a repeated stamp keeps its last command."""
     table = _table(path, 3)
-    order = np.argsort(table[:, 0], kind="stable")
-    table = table[order]
-    keep = np.append(table[1:, 0] != table[:-1, 0], True)
-    table = table[keep]
+    table = table[last_per_stamp(table[:, 0])]
     return table[:, 0], table[:, 1], table[:, 2]
 
 
 def read_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(t, (n, 3) poses x, y, θ), sorted, repeated stamps dropped."""
     table = _table(path, 4)
-    order = np.argsort(table[:, 0], kind="stable")
-    table = table[order]
-    keep = np.append(table[1:, 0] != table[:-1, 0], True)
-    table = table[keep]
+    table = table[last_per_stamp(table[:, 0])]
     return table[:, 0], table[:, 1:4]
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from rollo.angles import wrap_angle
 from rollo.errors import RolloError
+from rollo.timeseries import last_per_stamp
 
 ALIGNMENTS = ("none", "origin", "se2")
 
@@ -38,9 +39,7 @@ class Trajectory:
         """From (n, 3) poses; sorted by time, repeated stamps keep their last pose."""
         t = np.asarray(t_s, dtype=np.float64)
         poses = np.asarray(poses, dtype=np.float64)
-        order = np.argsort(t, kind="stable")
-        t, poses = t[order], poses[order]
-        keep = np.append(t[1:] != t[:-1], True)
+        keep = last_per_stamp(t)
         return Trajectory(t[keep], poses[keep, :2], poses[keep, 2])
 
     def poses(self) -> np.ndarray:
