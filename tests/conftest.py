@@ -5,11 +5,14 @@ Every loop here is bounded in count and in time; every socket is on 127.0.0.1.
 
 from __future__ import annotations
 
+import atexit
 import os
 import select
+import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator, Sequence
@@ -94,12 +97,29 @@ def rollo_command(*args: str) -> list[str]:
     return [sys.executable, "-m", "rollo", *args]
 
 
+_SCRATCH: list[Path] = []
+
+
+def _scratch_folder() -> Path:
+    """Where a ``rollo`` started without ``cwd`` runs: a forgotten ``-o`` lands there, not in the clone."""
+    if not _SCRATCH:
+        _SCRATCH.append(Path(tempfile.mkdtemp(prefix="rollo-tests-")))
+        atexit.register(shutil.rmtree, _SCRATCH[0], True)
+    return _SCRATCH[0]
+
+
 def run_rollo(
     args: Sequence[str], *, timeout_s: float = 60.0, cwd: Path | None = None
 ) -> subprocess.CompletedProcess[str]:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     return subprocess.run(
-        rollo_command(*args), capture_output=True, text=True, timeout=timeout_s, cwd=cwd, env=env, check=False
+        rollo_command(*args),
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        cwd=cwd or _scratch_folder(),
+        env=env,
+        check=False,
     )
 
 
@@ -110,7 +130,7 @@ def start_rollo(args: Sequence[str], *, cwd: Path | None = None) -> subprocess.P
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        cwd=cwd,
+        cwd=cwd or _scratch_folder(),
         env=env,
     )
 

@@ -170,9 +170,8 @@ def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Pa
 
 def test_a_rigid_body_not_in_the_stream_fails_in_one_line(tmp_path: Path) -> None:
     natnet_port = free_port_pair()
-    sim = start_rollo(
-        ["sim", "--listen", f"127.0.0.1:{free_udp_port()}", "--natnet", f"127.0.0.1:{natnet_port}", "--duration", "30"]
-    )
+    sim_args = ["sim", "--listen", f"127.0.0.1:{free_udp_port()}", "--natnet", f"127.0.0.1:{natnet_port}"]
+    sim = start_rollo([*sim_args, "--duration", "30", "-o", str(tmp_path / "sim.rrd")])
     try:
         wait_for_line(sim.stderr, "Motive stand-in", 30.0)
         for wanted, shown in (("Quad", "'Quad'"), ("7", "7")):
