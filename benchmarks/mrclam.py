@@ -12,6 +12,11 @@ the full-rate Vicon truth: position and heading RMSE overall and inside the outa
 * rollo calibrated: ``rollo calibrate``'s fit (speed and turn-rate scale, lag; Q and R per axis)
   on the first half of the run, then the whole run filtered with it and scored on the second half.
 
+* oracle (calibrated / nominal): no filter; at the start of every outage the *true* pose, then the
+  commands (with the calibrated fit, or as logged) integrated through the outage. Scored inside the
+  outages only: no causal estimator on these inputs starts an outage better than at the true pose,
+  so this is the floor for the in-outage RMSE that the commands allow.
+
 Then ``rollo replay`` of one robot into a recording, timed end to end against real time.
 
 Run: ``python benchmarks/mrclam.py [--robots 1,2,3,4,5]`` (needs ``filterpy``, in the test extra).
@@ -201,7 +206,25 @@ def robot(robot_id: int) -> dict[str, Score]:
     result, _ = run_batch(calibrated_odometry, meas, calibrated)
     rows = on_grid(result.t_s) & (result.t_s >= grid[0]) & (result.t_s <= grid[-1] + 1e-9)
     results["rollo calibrated"] = _rollo_score(result, rows, grid, truth, outage)
+    results["oracle, calibrated"] = oracle(calibrated_odometry, truth, grid, outage)
+    results["oracle, nominal"] = oracle(odometry, truth, grid, outage)
     return results
+
+
+def oracle(odometry: Odometry, truth: Trajectory, grid: np.ndarray, outage: np.ndarray) -> Score:
+    """Dead reckoning restarted from the true pose at the first grid time of every outage run,
+    scored at the outage's grid times."""
+    x = np.full((len(grid), 3), np.nan)
+    starts = np.flatnonzero(outage & ~np.concatenate([[False], outage[:-1]]))
+    for start in starts:
+        stop = start + int(np.argmin(outage[start:])) if not outage[start:].all() else len(grid)
+        t0 = float(grid[start])
+        pose = interpolate(truth, np.array([t0]))[0]
+        t_dr, dr = dead_reckoning_held(odometry, pose, t0)
+        track = Trajectory.of(np.append(t0, t_dr), np.vstack([pose, dr]))
+        x[start:stop] = interpolate(track, grid[start:stop])
+    inside = score(grid[outage], x[outage], None, truth, np.ones(int(outage.sum()), bool))
+    return Score(float("nan"), inside.rmse_outage_m, float("nan"), inside.rmse_outage_rad, float("nan"), float("nan"))
 
 
 def _rollo_score(result, rows, grid, truth, outage) -> Score:  # type: ignore[no-untyped-def]
@@ -233,7 +256,8 @@ def main() -> None:
     if not args.dataset.is_dir():
         raise SystemExit(f"MRCLAM Dataset 6 not found at {args.dataset}")
     robots = [int(r) for r in args.robots.split(",")]
-    names = ["dead reckoning", "plain EKF (FilterPy)", "rollo uncalibrated", "rollo calibrated"]
+    names = ["dead reckoning", "plain EKF (FilterPy)", "rollo uncalibrated", "rollo calibrated", "oracle, calibrated",
+             "oracle, nominal"]  # fmt: skip
     table: dict[str, list[Score]] = {n: [] for n in names}
     for robot_id in robots:
         for name, s in robot(robot_id).items():
@@ -248,16 +272,25 @@ def main() -> None:
         def mean(field: str, rows: list[Score] = rows) -> float:
             return float(np.mean([getattr(r, field) for r in rows]))
 
-        nees_text = "—" if math.isnan(mean("nees_mean")) else f"{mean('nees_mean'):.2f}"
-        inside_text = "—" if math.isnan(mean("nees_inside")) else f"{mean('nees_inside') * 100:.1f} %"
+        def cell(value: float, form: str, unit: str, width: int) -> str:
+            return ("—" if math.isnan(value) else format(value, form) + unit).rjust(width)
+
         print(
-            f"{name:<24}{mean('rmse_m') * 1e3:>8.1f}mm{mean('rmse_outage_m') * 1e3:>9.1f}mm"
-            f"{math.degrees(mean('rmse_rad')):>8.2f}°{math.degrees(mean('rmse_outage_rad')):>10.2f}°"
-            f"{nees_text:>8}{inside_text:>9}"
+            f"{name:<24}{cell(mean('rmse_m') * 1e3, '.1f', 'mm', 10)}"
+            f"{cell(mean('rmse_outage_m') * 1e3, '.1f', 'mm', 11)}"
+            f"{cell(math.degrees(mean('rmse_rad')), '.2f', '°', 9)}"
+            f"{cell(math.degrees(mean('rmse_outage_rad')), '.2f', '°', 11)}"
+            f"{cell(mean('nees_mean'), '.2f', '', 8)}{cell(mean('nees_inside') * 100, '.1f', ' %', 9)}"
         )
     plain, calibrated = table["plain EKF (FilterPy)"], table["rollo calibrated"]
     gain = 1.0 - np.mean([c.rmse_outage_m for c in calibrated]) / np.mean([p.rmse_outage_m for p in plain])
     print(f"rollo calibrated vs plain EKF, position RMSE inside outages: {gain * 100:.0f} % lower (target ≥ 30 %)")
+    goal_m = 0.7 * np.mean([p.rmse_outage_m for p in plain])
+    floor = [o.rmse_outage_m for o in table["oracle, calibrated"]]
+    print(
+        f"30 % below the plain EKF is {goal_m * 1e3:.1f} mm; the oracle (true pose at every outage start, calibrated"
+        f" commands) has {np.mean(floor) * 1e3:.1f} mm (per robot {', '.join(f'{f * 1e3:.0f}' for f in floor)} mm)"
+    )
     per_robot = [
         f"{r}: {c.rmse_outage_m * 1e3:.0f} vs {p.rmse_outage_m * 1e3:.0f} mm, NEES {c.nees_mean:.2f}"
         f" {c.nees_inside * 100:.0f} %"

@@ -40,7 +40,7 @@ def calibrate(run: Path, output: Path, truth: Path | None, fraction: float) -> N
     process and measurement noise per axis so that it is consistent on the run (NEES against the
     truth, or NIS without one). Prints the fit with its residuals and the consistency before and
     after; the file is taken by replay, localize, teleop, square and drive (--params FILE)."""
-    base = FilterConfig(noise=Noise.uniform(0.1, 0.1), timeout_s=1.5, grid_s=0.1)
+    base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
     result = calibrate_recording(run, truth, fraction, base)
     click.echo(result.report())
     write_params(output, result.params, f"rollo calibrate {run.name} (fraction {fraction:g})\n{result.report()}")

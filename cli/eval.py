@@ -11,6 +11,7 @@ from rollo.cli.options import per_axis
 from rollo.evaluation import EvalSettings, evaluate, write_series
 from rollo.filter.model import Noise
 from rollo.metrics.trajectory import ALIGNMENTS
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.record.reader import read_recording
 
 
@@ -35,7 +36,9 @@ from rollo.record.reader import read_recording
 @click.option("--rpe-delta-s", type=float, default=1.0, show_default=True, help="RPE pair interval (s).")
 @click.option("--q", "filter_q", callback=per_axis, help="Process noise std of the outage-drift re-runs [0.1].")
 @click.option("--r", "filter_r", callback=per_axis, help="Measurement noise std of the outage-drift re-runs [0.1].")
-@click.option("--mocap-rate", type=float, default=25.0, show_default=True, help="Preprocessor rate of the re-runs.")
+@click.option(
+    "--mocap-rate", type=float, default=DEFAULT_RATE_HZ, show_default=True, help="Preprocessor rate of the re-runs."
+)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of the table.")
 @click.option("--csv", "as_csv", is_flag=True, help="Print CSV instead of the table.")
 @click.option(

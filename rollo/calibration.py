@@ -25,11 +25,11 @@ from rollo.filter.fit import (
     tune_noise,
 )
 from rollo.filter.model import Noise
-from rollo.filter.ordered import FilterConfig
+from rollo.filter.ordered import FilterConfig, sensor_timeout_s, stream_rate_hz
 from rollo.filter.params import Params
 from rollo.filter.seed import Measurements, Odometry
 from rollo.metrics.trajectory import MetricsError, Trajectory
-from rollo.mocap.preprocess import preprocess
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
 
@@ -106,7 +106,8 @@ def calibrate_arrays(
 
 
 def calibrate_recording(path: Path, truth_file: Path | None, fraction: float, base: FilterConfig) -> Calibration:
-    """Calibrate on the first ``fraction`` of a recording's run."""
+    """Calibrate on the first ``fraction`` of a recording's run, with the sensor timeout of its
+    mocap rate."""
     from rollo.evaluation import EvalError, load_truth
 
     recording = read_recording(path)
@@ -115,7 +116,8 @@ def calibrate_recording(path: Path, truth_file: Path | None, fraction: float, ba
         raise CalibrationError(f"{path}: no wheel speeds (odometry) in the recording")
     if mocap is None:
         raise CalibrationError(f"{path}: no mocap in the recording")
-    measurements = preprocess(*mocap, rate_hz=25.0)
+    measurements = preprocess(*mocap, rate_hz=DEFAULT_RATE_HZ)
+    base = replace(base, timeout_s=sensor_timeout_s(stream_rate_hz(measurements.t_s, DEFAULT_RATE_HZ)))
     truth: Trajectory | None
     try:  # the mocap is what is fitted against it, not a truth
         truth, label = load_truth(recording, truth_file, mocap_as_truth=False)

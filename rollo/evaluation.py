@@ -21,14 +21,14 @@ import rerun as rr
 from rollo.errors import RolloError
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise, covariance_from_upper
-from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig
+from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig, sensor_timeout_s, stream_rate_hz
 from rollo.filter.seed import Measurements, Odometry, dead_reckoning_held
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.metrics.consistency import Consistency, nees
 from rollo.metrics.errors import PoseErrors, Stats, ape, best_time_offset, rpe
 from rollo.metrics.trajectory import MetricsError, Trajectory, align, associate, interpolate
-from rollo.mocap.preprocess import preprocess
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
@@ -54,7 +54,7 @@ class EvalSettings:
     rpe_delta_s: float = 1.0
     max_gap_s: float = 0.5
     noise: Noise = field(default_factory=lambda: Noise.uniform(0.1, 0.1))  # for the outage-drift re-runs
-    mocap_rate_hz: float = 25.0
+    mocap_rate_hz: float = DEFAULT_RATE_HZ
     outage_lengths_s: tuple[float, ...] = OUTAGE_LENGTHS_S
 
 
@@ -268,7 +268,8 @@ def outage_drift(
     if len(measurements.t_s) < 2:
         return ()
     start, end = float(measurements.t_s[0]), float(measurements.t_s[-1])
-    config = FilterConfig(noise=settings.noise, timeout_s=max(0.5, 2.5 / settings.mocap_rate_hz))
+    timeout_s = sensor_timeout_s(stream_rate_hz(measurements.t_s, settings.mocap_rate_hz))
+    config = FilterConfig(noise=settings.noise, timeout_s=timeout_s)
     points = []
     for length in settings.outage_lengths_s:
         if length > (end - start) / 3.0:

@@ -23,7 +23,7 @@ from rollo.errors import RolloError
 from rollo.filter.batch import run_batch
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance, unicycle_wheel_speeds
-from rollo.filter.ordered import DEFAULT_TIMEOUT_S, FilterConfig, FilterEvent
+from rollo.filter.ordered import FilterConfig, FilterEvent, sensor_timeout_s
 from rollo.filter.params import Params
 from rollo.filter.seed import FilterResult, Measurements, Odometry, SeedInit, dead_reckoning, run_seed
 from rollo.formats.mrclam import read_groundtruth, read_odometry, robot_files
@@ -321,7 +321,7 @@ def compare_to_truth(result: FilterResult, truth: Series) -> Comparison:
 
 
 def replay_config(settings: ReplaySettings, noise: Noise) -> FilterConfig:
-    """The ordered filter of a replay: a sensor timeout of at least 1.5 mocap periods, and for
+    """The ordered filter of a replay: the sensor timeout of its mocap rate, and for
     MRCLAM rows on a grid between the (sparse) measurements."""
     fitted = settings.params
     q_mode = fitted.q_mode if fitted is not None and settings.q_mode == "step" else settings.q_mode
@@ -331,7 +331,7 @@ def replay_config(settings: ReplaySettings, noise: Noise) -> FilterConfig:
         q_turn=fitted.q_turn if fitted is not None else 0.0,
         q_drive=fitted.q_drive if fitted is not None else 0.0,
         gate_probability=settings.gate_probability,
-        timeout_s=max(DEFAULT_TIMEOUT_S, 1.5 / settings.mocap_rate_hz),
+        timeout_s=sensor_timeout_s(settings.mocap_rate_hz),
         grid_s=MRCLAM_GRID_S if settings.format == "mrclam" else None,
     )
 

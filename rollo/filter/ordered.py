@@ -34,9 +34,23 @@ STATUS_RESET = 3  # the estimate re-started at the measurement after ``reset_aft
 DEFAULT_RESET_AFTER = 3
 
 DEFAULT_TIMEOUT_S = 0.5
+#: Mocap periods without a fix before the filter says it is predicting: one fix missed is enough.
+TIMEOUT_PERIODS = 1.5
 DEFAULT_OUTPUT_RATE_HZ = 10.0
 #: How far back a late measurement may be inserted (s).
 DEFAULT_HISTORY_S = 2.0
+
+
+def sensor_timeout_s(mocap_rate_hz: float) -> float:
+    """The sensor timeout for mocap at this rate: 1.5 periods, never below ``DEFAULT_TIMEOUT_S``."""
+    return max(DEFAULT_TIMEOUT_S, TIMEOUT_PERIODS / mocap_rate_hz)
+
+
+def stream_rate_hz(t_s: np.ndarray, at_most_hz: float) -> float:
+    """A stream's rate from its median interval (robust to gaps), capped at ``at_most_hz``."""
+    steps = np.diff(t_s)
+    steps = steps[steps > 0]
+    return min(at_most_hz, 1.0 / float(np.median(steps))) if len(steps) else at_most_hz
 
 
 @dataclass(frozen=True, slots=True)

@@ -145,3 +145,34 @@ def test_duplicates_and_unsorted_input() -> None:
     assert np.array_equal(result.t_s, reference.t_s)
     assert any("10 duplicate measurements dropped" in e.text for e in events)
     assert math.isfinite(result.x.sum())
+
+
+def test_the_sensor_timeout_is_one_rule_of_the_mocap_rate() -> None:
+    from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
+
+    assert sensor_timeout_s(1.0) == 1.5  # one 1 Hz fix missed
+    assert sensor_timeout_s(2.0) == 0.75
+    assert sensor_timeout_s(3.0) == 0.5 and sensor_timeout_s(120.0) == 0.5  # never below the default
+    stamps = np.array([0.0, 1.0, 2.0, 2.0, 3.0, 13.0, 14.0])  # a duplicate and a 10 s gap
+    assert stream_rate_hz(stamps, 25.0) == 1.0
+    assert stream_rate_hz(np.arange(0.0, 1.0, 0.01), 25.0) == 25.0  # capped at the preprocessor's rate
+    assert stream_rate_hz(np.array([4.0]), 25.0) == 25.0
+
+
+def test_the_outage_drift_of_1_hz_mocap_has_its_1_s_point() -> None:
+    """With the timeout of the measured 1 Hz rate, a 1 s window shows as prediction rows: the
+    curve starts at 1 s, and a straight run at the commanded speed drifts by nothing."""
+    from rollo.evaluation import EvalSettings, outage_drift
+    from rollo.filter.model import unicycle_of_wheel_speeds
+    from rollo.metrics.trajectory import Trajectory
+
+    t = np.arange(0.0, 120.0, 0.01)
+    odometry = Odometry(t, np.full(len(t), 2.0), np.full(len(t), 2.0))
+    speed = float(unicycle_of_wheel_speeds(np.array([2.0]), np.array([2.0]))[0][0])
+    t_fix = np.arange(0.0, 120.0, 1.0)
+    fixes = Measurements(t_fix, np.column_stack([speed * t_fix, np.zeros(len(t_fix)), np.zeros(len(t_fix))]))
+    truth = Trajectory.of(t, np.column_stack([speed * t, np.zeros(len(t)), np.zeros(len(t))]))
+    points = outage_drift(odometry, fixes, truth, EvalSettings(truth=None, mocap_rate_hz=25.0))
+    assert [p.outage_s for p in points] == [1.0, 2.0, 5.0, 10.0, 20.0]
+    assert [p.windows for p in points] == [9, 9, 7, 5, 3]  # (119 s - 10 s) // (length + 10 s recovery)
+    assert max(p.max_m for p in points) < 1e-9
