@@ -292,3 +292,11 @@ def mocap_settings(params: dict[str, Any]) -> NatNetSettings | None:
     )
     check_safe(settings)
     return settings
+
+
+def run_options(func: F) -> F:
+    """What every command that drives Rollo takes: the recording, the viewer, the simulator and
+    the live filter."""
+    for option in (live_filter_options, sim_options, viewer_options, output_option):
+        func = option(func)
+    return func

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import click
 
 from rollo.cli.common import (
-    live_filter_options,
+    F,
     live_filter_settings,
-    output_option,
+    run_options,
     sim_config,
-    sim_options,
-    viewer_options,
     viewer_settings,
 )
 from rollo.cli.drive_options import driver_config, driver_options
@@ -23,21 +22,31 @@ from rollo.record import paths
 from rollo.record.recorder import default_output
 
 
+def service_options(default_port: int, listen_help: str, robot_help: str) -> Callable[[F], F]:
+    """The options of a driver service (drive, localize): where it listens, the robot, the driver
+    loop, how long."""
+
+    def decorate(func: F) -> F:
+        func = run_options(func)
+        func = click.option(
+            "--duration", type=float, default=None, callback=positive_seconds, help="Stop after this many seconds."
+        )(func)
+        func = driver_options(func)
+        func = click.option("--robot", metavar="HOST[:PORT]", default=None, help=robot_help)(func)
+        return click.option(
+            "--listen", metavar="HOST:PORT", default=f"{LOOPBACK_HOST}:{default_port}", show_default=True,
+            help=listen_help,
+        )(func)  # fmt: skip
+
+    return decorate
+
+
 @click.command()
-@click.option(
-    "--listen",
-    metavar="HOST:PORT",
-    default=f"{LOOPBACK_HOST}:{DEFAULT_DRIVE_PORT}",
-    show_default=True,
-    help="Loopback UDP address for velocity commands.",
+@service_options(
+    DEFAULT_DRIVE_PORT,
+    "Loopback UDP address for velocity commands.",
+    "Drive a real robot. Without it: the simulator.",
 )
-@click.option("--robot", metavar="HOST[:PORT]", default=None, help="Drive a real robot. Without it: the simulator.")
-@driver_options
-@click.option("--duration", type=float, default=None, callback=positive_seconds, help="Stop after this many seconds.")
-@output_option
-@viewer_options
-@sim_options
-@live_filter_options
 def drive(**params: Any) -> None:
     """Accept velocity commands on a loopback UDP port and drive Rollo with them.
 

@@ -6,36 +6,18 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import (
-    live_filter_options,
-    output_option,
-    sim_options,
-    viewer_options,
-)
-from rollo.cli.drive import serve
-from rollo.cli.drive_options import driver_options
-from rollo.cli.options import positive_seconds
-from rollo.link import LOOPBACK_HOST
+from rollo.cli.drive import serve, service_options
 from rollo.record import paths
 
 DEFAULT_LOCALIZE_PORT = 9920
 
 
 @click.command()
-@click.option(
-    "--listen",
-    metavar="HOST:PORT",
-    default=f"{LOOPBACK_HOST}:{DEFAULT_LOCALIZE_PORT}",
-    show_default=True,
-    help="Loopback UDP address that takes Rollo datagrams (point teleop or square --robot here).",
+@service_options(
+    DEFAULT_LOCALIZE_PORT,
+    "Loopback UDP address that takes Rollo datagrams (point teleop or square --robot here).",
+    "Pass the datagrams on to a real robot.",
 )
-@click.option("--robot", metavar="HOST[:PORT]", default=None, help="Pass the datagrams on to a real robot.")
-@driver_options
-@click.option("--duration", type=float, default=None, callback=positive_seconds, help="Stop after this many seconds.")
-@output_option
-@viewer_options
-@sim_options
-@live_filter_options
 def localize(**params: Any) -> None:
     """Run the filter on the live streams and record it.
 

@@ -10,12 +10,9 @@ import click
 from rollo.cli.common import (
     StatusLine,
     end_status_line,
-    live_filter_options,
     live_filter_settings,
-    output_option,
+    run_options,
     sim_config,
-    sim_options,
-    viewer_options,
     viewer_settings,
 )
 from rollo.cli.options import positive_seconds
@@ -63,10 +60,7 @@ from rollo.square import DEFAULT_FORWARD_TIME_S, DEFAULT_TURN_TIME_S, parse_spee
     help="Drive a real robot (port 900 by default). Without it: the simulator.",
 )
 @click.option("--realtime", is_flag=True, help="Run the simulator on the wall clock instead of the virtual clock.")
-@output_option
-@viewer_options
-@sim_options
-@live_filter_options
+@run_options
 def square(**params: Any) -> None:
     """Run the square test of order N and print a UMBmark-style summary.
 

@@ -9,12 +9,9 @@ from typing import Any
 import click
 
 from rollo.cli.common import (
-    live_filter_options,
     live_filter_settings,
-    output_option,
+    run_options,
     sim_config,
-    sim_options,
-    viewer_options,
     viewer_settings,
 )
 from rollo.cli.drive_options import driver_config, driver_options
@@ -40,10 +37,7 @@ from rollo.terminal import TerminalError
     callback=positive_seconds,
     help="Ramp to stop when no key came for this many seconds (for key auto-repeat) [default: off].",
 )
-@output_option
-@viewer_options
-@sim_options
-@live_filter_options
+@run_options
 def teleop(**params: Any) -> None:
     """Drive Rollo from the keyboard (keys act at once; no Enter).
 
