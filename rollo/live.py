@@ -75,12 +75,13 @@ class Target:
         self.natnet_server: NatNetServer | None = None
         self.feed: NatNetFeed | None = None
         self.localizer: LiveLocalizer | None = None
+        self._link: UdpLink | None = None
         settings = live_filter or LiveFilterSettings()
         mocap = settings.mocap
         try:
             if robot is None:
                 self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
-                self.link = UdpLink(self.server.endpoint)
+                self._link = UdpLink(self.server.endpoint)
                 if mocap is None:
                     self.natnet_server = NatNetServer(Endpoint(LOOPBACK_HOST, 0), clock=clock.now_s)
                     mocap = NatNetSettings(self.natnet_server.endpoint)
@@ -91,8 +92,8 @@ class Target:
                     self.natnet_server.start()
                 self.description = f"simulator (wall clock, {self.server.endpoint})"
             else:
-                self.link = UdpLink(parse_endpoint(robot, ROBOT_PORT), explicit_robot=True)
-                self.description = f"robot {self.link.endpoint}"
+                self._link = UdpLink(parse_endpoint(robot, ROBOT_PORT), explicit_robot=True)
+                self.description = f"robot {self._link.endpoint}"
             if mocap is not None:
                 self.localizer = settings.localizer()
                 self.feed = NatNetFeed(mocap, clock, recorder, self.localizer, report or (lambda _: None))
@@ -103,6 +104,13 @@ class Target:
         except BaseException:
             self.close(clock, recorder)
             raise
+
+    @property
+    def link(self) -> UdpLink:
+        """The link to the robot (or the simulator's port), open until ``close``."""
+        if self._link is None:
+            raise RuntimeError("the target is closed")
+        return self._link
 
     def close(self, clock: WallClock, recorder: Recorder) -> None:
         if self.feed is not None:
@@ -117,8 +125,9 @@ class Target:
         if self.localizer is not None:
             finish_localizer(self.localizer, recorder)
             self.localizer = None
-        if hasattr(self, "link"):
-            self.link.close()
+        if self._link is not None:
+            self._link.close()
+            self._link = None
         if self.server is not None:
             self.server.close()
             self.server = None
