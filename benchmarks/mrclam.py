@@ -9,7 +9,8 @@ the full-rate Vicon truth: position and heading RMSE overall and inside the outa
 * plain EKF: FilterPy's ``ExtendedKalmanFilter`` written the way its users write one: unicycle
   model on the commands, predict at every command, a fixed Q per step, R from the mocap's σ;
 * rollo uncalibrated: rollo's filter on the same inputs with the same Q (per step) and R;
-* rollo calibrated: ``rollo calibrate``'s fit (speed and turn-rate scale, lag; Q and R per axis)
+* rollo calibrated: ``rollo calibrate``'s fit (speed scale and speed lost in curves, turn-rate
+  scale and curve, lag; Q and R per axis, heading noise per radian turned, position per metre)
   on the first half of the run, then the whole run filtered with it and scored on the second half.
 
 * oracle (calibrated / nominal): no filter; at the start of every outage the *true* pose, then the

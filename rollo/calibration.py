@@ -54,7 +54,8 @@ class Calibration:
         lines = [
             f"fitted on {self.window[1] - self.window[0]:.0f} s against {self.truth_label}"
             f" ({o.windows} windows of 1 s):",
-            f"  speed scale {p.speed_scale:.4f}, turn-rate scale {p.turn_scale:.4f}, curve"
+            f"  speed scale {p.speed_scale:.4f} ({p.speed_per_turn * 1e3:+.1f} mm/s per rad/s turned),"
+            f" turn-rate scale {p.turn_scale:.4f}, curve"
             f" {math.degrees(p.turn_per_m):.2f}°/m, lag {p.lag_s * 1e3 + 0.0:.0f} ms, mocap heading offset"
             f" {math.degrees(p.heading_offset_rad):.2f}°",
             f"  as Rollo's UMBmark errors: wheel radius ratio E_d {p.rollo_wheels()[0]:.4f},"

@@ -2,7 +2,8 @@
 
 Odometry: over consecutive 1 s windows the true forward displacement and heading change are
 regressed on the integrals of the commanded forward speed and turn rate, shifted by a lag:
-``ds = speed_scale · ∫v``, ``dθ = turn_scale · ∫w + turn_per_m · ∫v`` (closed-form least squares
+``ds = speed_scale · ∫v + speed_per_turn · ∫sign(v)·|w|`` (robots slow down in curves),
+``dθ = turn_scale · ∫w + turn_per_m · ∫v`` (closed-form least squares
 for each lag of a grid, the lag with the smallest normalised residual kept, refined by a
 parabola). For Rollo the turn-rate scale and the curve per metre are its two UMBmark errors, the
 effective axle length and the wheel radius ratio (:meth:`OdometryParams.rollo_wheels`). The heading
@@ -34,7 +35,7 @@ from rollo.metrics.trajectory import MetricsError, Trajectory, interpolate
 WINDOW_S = 1.0
 LAGS_S = np.round(np.arange(-0.1, 0.6001, 0.01), 10)
 Q_GRID = np.geomspace(1e-3, 0.1, 7)  # per √s, x = y and θ
-Q_TURN_GRID = (0.0, 0.03, 0.06, 0.1, 0.15)  # rad per √rad turned
+Q_TURN_GRID = (0.0, 0.03, 0.06, 0.1, 0.15, 0.22)  # rad per √rad turned
 Q_DRIVE_GRID = (0.0, 0.02, 0.05)  # m per √m driven
 
 
@@ -73,26 +74,35 @@ def _windows(truth: Trajectory, t0: float, t1: float) -> tuple[np.ndarray, np.nd
 
 
 def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, float] | None = None) -> OdometryFit:
-    """Speed scale, turn-rate scale and lag of the commands against the truth (inside ``window``)."""
+    """Speed scale, speed lost in curves, turn-rate scale, curve and lag of the commands against
+    the truth (inside ``window``)."""
     v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
     t0, t1 = window if window is not None else (float(odometry.t_s[0]), float(odometry.t_s[-1]))
     bounds, ds, dth = _windows(truth, max(t0, float(odometry.t_s[0])), min(t1, float(odometry.t_s[-1])))
     var_s, var_t = max(float(np.var(ds)), 1e-12), max(float(np.var(dth)), 1e-12)
 
-    def solve(lag: float) -> tuple[float, float, float, float, np.ndarray, np.ndarray]:
+    turning = np.sign(v) * np.abs(w)
+
+    def solve(lag: float) -> tuple[float, float, float, float, float, np.ndarray, np.ndarray]:
         sv = np.diff(_integral(odometry.t_s, v, bounds - lag))
         sw = np.diff(_integral(odometry.t_s, w, bounds - lag))
-        a = float(ds @ sv / max(sv @ sv, 1e-12))
+        # ds = a·∫v + c·∫sign(v)|w|: the speed scale and the speed lost in curves
+        su = np.diff(_integral(odometry.t_s, turning, bounds - lag))
+        forward = np.column_stack([sv, su])
+        if np.linalg.matrix_rank(forward) == 2:
+            a, c = (float(x) for x in np.linalg.lstsq(forward, ds, rcond=None)[0])
+        else:  # no turning while driving (Rollo's square: on-the-spot turns)
+            a, c = float(ds @ sv / max(sv @ sv, 1e-12)), 0.0
         # dθ = b·∫w + d·∫v: the turn-rate scale and the curve per metre (unequal wheels)
         design = np.column_stack([sw, sv])
         if np.linalg.matrix_rank(design) == 2:
             b, d = (float(c) for c in np.linalg.lstsq(design, dth, rcond=None)[0])
         else:
             b, d = float(dth @ sw / max(sw @ sw, 1e-12)), 0.0
-        rs, rt = ds - a * sv, dth - b * sw - d * sv
-        return a, b, d, float(rs @ rs / var_s + rt @ rt / var_t), rs, rt
+        rs, rt = ds - a * sv - c * su, dth - b * sw - d * sv
+        return a, b, c, d, float(rs @ rs / var_s + rt @ rt / var_t), rs, rt
 
-    costs = np.array([solve(float(lag))[3] for lag in LAGS_S])
+    costs = np.array([solve(float(lag))[4] for lag in LAGS_S])
     k = int(np.argmin(costs))
     lag = float(LAGS_S[k])
     if 0 < k < len(LAGS_S) - 1:  # parabola through the three best
@@ -100,12 +110,12 @@ def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, flo
         denominator = c0 - 2 * c1 + c2
         if denominator > 0:
             lag += 0.5 * (c0 - c2) / denominator * float(LAGS_S[1] - LAGS_S[0])
-    a, b, d, _, rs, rt = solve(lag)
+    a, b, c, d, _, rs, rt = solve(lag)
     sv0 = np.diff(_integral(odometry.t_s, v, bounds))
     sw0 = np.diff(_integral(odometry.t_s, w, bounds))
     before = (float(np.sqrt(np.mean((ds - sv0) ** 2))), float(np.sqrt(np.mean((dth - sw0) ** 2))))
     after = (float(np.sqrt(np.mean(rs**2))), float(np.sqrt(np.mean(rt**2))))
-    return OdometryFit(OdometryParams(a, b, lag, 0.0, d), len(ds), before, after)
+    return OdometryFit(OdometryParams(a, b, lag, 0.0, d, c), len(ds), before, after)
 
 
 def fit_heading_offset(odometry: Odometry, mocap: Trajectory, min_speed_m_s: float = 0.05) -> float:

@@ -8,6 +8,7 @@
     lag_s = 0.2            # the motion follows the command this much later
     heading_offset_deg = 0.0  # added to every mocap heading (rigid body vs direction of travel)
     turn_per_m = 0.0       # rad per metre: the curve of unequal wheels when driving straight
+    speed_per_turn = -0.07 # m per rad: forward speed lost per rad/s of turning (slower in curves)
 
     [filter]
     q = [0.01, 0.01, 0.02]  # process noise std per axis (per second with q_mode = "time")
@@ -22,6 +23,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from rollo.errors import RolloError
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds, unicycle_wheel_speeds
@@ -41,12 +44,17 @@ class OdometryParams:
     lag_s: float = 0.0
     heading_offset_rad: float = 0.0
     turn_per_m: float = 0.0  # rad per metre driven: a curve when driving straight (unequal wheels)
+    speed_per_turn: float = 0.0  # m per rad: forward speed change per rad/s of turn (< 0: slower in curves)
 
     def apply(self, odometry: Odometry) -> Odometry:
-        """The odometry as the robot executed it: v' = speed_scale·v, w' = turn_scale·w +
-        turn_per_m·v, stamped ``lag_s`` later."""
+        """The odometry as the robot executed it: v' = sign(v)·max(speed_scale·|v| +
+        speed_per_turn·|w|, 0) (a turn slows the robot down, never reverses it), w' = turn_scale·w
+        + turn_per_m·v, stamped ``lag_s`` later."""
         v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
-        left, right = unicycle_wheel_speeds(self.speed_scale * v, self.turn_scale * w + self.turn_per_m * v)
+        forward = self.speed_scale * v
+        if self.speed_per_turn:
+            forward = np.sign(v) * np.maximum(self.speed_scale * np.abs(v) + self.speed_per_turn * np.abs(w), 0.0)
+        left, right = unicycle_wheel_speeds(forward, self.turn_scale * w + self.turn_per_m * v)
         return Odometry(odometry.t_s + self.lag_s, left, right)
 
     def rollo_wheels(self, axle_length_m: float = AXLE_LENGTH_M) -> tuple[float, float]:
@@ -80,7 +88,7 @@ def read_params(path: Path) -> Params:
     if unknown:
         raise ParamsError(f"{path}: unknown section(s) {', '.join(sorted(unknown))} (odometry, filter)")
     odo = document.get("odometry", {})
-    known = {"speed_scale", "turn_scale", "lag_s", "heading_offset_deg", "turn_per_m"}
+    known = {"speed_scale", "turn_scale", "lag_s", "heading_offset_deg", "turn_per_m", "speed_per_turn"}
     if set(odo) - known:
         raise ParamsError(f"{path}: [odometry] takes {', '.join(sorted(known))}")
     try:
@@ -90,6 +98,7 @@ def read_params(path: Path) -> Params:
             float(odo.get("lag_s", 0.0)),
             math.radians(float(odo.get("heading_offset_deg", 0.0))),
             float(odo.get("turn_per_m", 0.0)),
+            float(odo.get("speed_per_turn", 0.0)),
         )
     except (TypeError, ValueError):
         raise ParamsError(f"{path}: [odometry] values must be numbers") from None
@@ -120,6 +129,7 @@ def params_toml(params: Params, comment: str = "") -> str:
         f"lag_s = {o.lag_s:.4f}",
         f"heading_offset_deg = {math.degrees(o.heading_offset_rad):.4f}",
         f"turn_per_m = {o.turn_per_m:.6f}",
+        f"speed_per_turn = {o.speed_per_turn:.6f}",
     ]
     if params.noise is not None:
         lines += [

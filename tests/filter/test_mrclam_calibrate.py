@@ -41,6 +41,39 @@ def test_odometry_params_scale_and_delay() -> None:
     assert moved.t_s[0] == 5.2 and v[0] == pytest.approx(0.09, abs=1e-15) and w[0] == pytest.approx(0.3, abs=1e-15)
 
 
+def test_odometry_params_slow_down_in_curves_and_never_reverse() -> None:
+    v, w = np.array([0.1, 0.1, -0.1, 0.01, 0.0, 0.1]), np.array([0.0, 0.5, -0.5, 0.5, 0.5, -1.0])
+    left, right = unicycle_wheel_speeds(v, w)
+    moved = OdometryParams(1.1, 1.0, speed_per_turn=-0.06).apply(Odometry(np.arange(6.0), left, right))
+    back_v, back_w = unicycle_of_wheel_speeds(moved.left_rad_s, moved.right_rad_s)
+    # 1.1·|v| − 0.06·|w|, with v's sign, clipped at 0; the turn rate untouched
+    assert back_v == pytest.approx([0.11, 0.08, -0.08, 0.0, 0.0, 0.05], abs=1e-15)
+    assert back_w == pytest.approx(w, abs=1e-15)
+
+
+def test_the_odometry_fit_recovers_a_known_robot() -> None:
+    """Commands like MRCLAM's (straight legs, curves, stops) executed by a robot that is 7 %
+    faster, loses 80 mm/s per rad/s in curves, turns at 0.92, curves 0.05 rad/m and lags 0.25 s."""
+    from rollo.filter.fit import fit_odometry
+    from rollo.filter.seed import dead_reckoning_held
+    from rollo.metrics.trajectory import Trajectory
+
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 600.0, 0.02)
+    segment = (t // 2.5).astype(int)
+    level_v = rng.choice([0.0, 0.04, 0.067, 0.086], size=segment[-1] + 1, p=[0.1, 0.2, 0.4, 0.3])
+    level_w = rng.choice([0.0, 0.0, -0.4, 0.4, 0.2], size=segment[-1] + 1)
+    v, w = level_v[segment], level_w[segment]
+    commands = Odometry(t, *unicycle_wheel_speeds(v, w))
+    robot = OdometryParams(1.07, 0.92, 0.25, 0.0, 0.05, -0.08)
+    executed = robot.apply(commands)
+    t_true, poses = dead_reckoning_held(executed, np.zeros(3), 0.0)
+    fit = fit_odometry(commands, Trajectory.of(t_true, poses), (1.0, 590.0)).params
+    assert fit.speed_scale == pytest.approx(1.07, abs=2e-3) and fit.speed_per_turn == pytest.approx(-0.08, abs=2e-3)
+    assert fit.turn_scale == pytest.approx(0.92, abs=2e-3) and fit.turn_per_m == pytest.approx(0.05, abs=5e-3)
+    assert fit.lag_s == pytest.approx(0.25, abs=0.01)
+
+
 def test_outages_are_centred_in_each_period() -> None:
     t = 100.0 + np.array([0.0, 9.99, 10.0, 19.99, 20.0, 40.0, 49.99, 50.0])
     assert outage_mask(t, 100.0, 30.0, 10.0).tolist() == [False, False, True, True, False, True, True, False]
@@ -48,7 +81,7 @@ def test_outages_are_centred_in_each_period() -> None:
 
 def test_params_files_round_trip_and_refuse_nonsense(tmp_path: Path) -> None:
     params = Params(
-        OdometryParams(0.95, 0.9, 0.23, math.radians(1.5), 0.02),
+        OdometryParams(0.95, 0.9, 0.23, math.radians(1.5), 0.02, -0.07),
         Noise((0.01, 0.01, 0.03), (0.01, 0.01, 0.02)),
         "time",
         0.06,
@@ -61,11 +94,17 @@ def test_params_files_round_trip_and_refuse_nonsense(tmp_path: Path) -> None:
         math.radians(1.5)
     )
     assert back.noise == params.noise and back.q_mode == "time"
-    assert (back.q_turn, back.q_drive, back.odometry.turn_per_m) == (0.06, 0.02, 0.02)
+    assert (back.q_turn, back.q_drive, back.odometry.turn_per_m, back.odometry.speed_per_turn) == (
+        0.06,
+        0.02,
+        0.02,
+        -0.07,
+    )
     bad = tmp_path / "bad.toml"
     bad.write_text("[odometry]\nspeed = 1\n")
     with pytest.raises(
-        ParamsError, match=r"\[odometry\] takes heading_offset_deg, lag_s, speed_scale, turn_per_m, turn_scale"
+        ParamsError,
+        match=r"\[odometry\] takes heading_offset_deg, lag_s, speed_per_turn, speed_scale, turn_per_m, turn_scale",
     ):
         read_params(bad)
     bad.write_text("[filter]\nq = [1, 2]\n")
@@ -145,7 +184,8 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     assert result.returncode == 0, result.stderr
     params = read_params(fitted)
     assert 0.15 < params.odometry.lag_s < 0.35  # the robots lag their commands by about 0.2 s
-    assert 0.85 < params.odometry.turn_scale < 1.0 and 0.85 < params.odometry.speed_scale < 1.0
+    assert 0.85 < params.odometry.turn_scale < 1.0 and 0.95 < params.odometry.speed_scale < 1.1
+    assert -0.1 < params.odometry.speed_per_turn < -0.04  # about 70 mm/s slower per rad/s of turn
     assert abs(params.odometry.heading_offset_rad) < math.radians(0.3)  # Vicon is the mocap here
     assert params.noise is not None and params.noise.r[0] == pytest.approx(0.01, rel=0.15)
     assert "consistency (NEES): mean" in result.stdout
@@ -161,7 +201,8 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
             next(r["rmse"] for r in rows if (r["subject"], r["metric"], r["part"]) == ("estimate", "ape", part))
         )
 
-    # the fitted turn rate and lag show first in the heading (robot 1: about 3.1° → 2.6° rms)
+    # robot 1, fitted on the first half: about 37 → 21 mm and 2.9° → 2.5° rms over the whole run
+    assert ape(after.stdout, "translation_m") < 0.7 * ape(before.stdout, "translation_m")
     assert ape(after.stdout, "rotation_rad") < 0.9 * ape(before.stdout, "rotation_rad")
 
 
