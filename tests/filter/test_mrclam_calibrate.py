@@ -230,4 +230,5 @@ def test_calibrate_recovers_rollos_umbmark_errors_from_a_square_run(tmp_path: Pa
     ratio, axle = params.odometry.rollo_wheels()
     assert ratio == pytest.approx(1.02, abs=2e-4) and axle == pytest.approx(0.022, abs=2e-5)
     assert params.odometry.speed_scale == pytest.approx(1.0, abs=1e-3) and abs(params.odometry.lag_s) < 0.005
+    assert abs(params.odometry.speed_per_turn) < 1e-4  # the simulated Rollo loses no speed in turns
     assert "wheel radius ratio E_d 1.0200, effective axle length 22.00 mm" in result.stdout
