@@ -18,8 +18,9 @@ from rollo.filter.params import Params, read_params
 from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.record.recorder import display_available
-from rollo.runner import LiveFilterSettings, ViewerOptions
+from rollo.runner import ViewerOptions
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
+from rollo.target import LiveFilterSettings
 
 F = TypeVar("F", bound=Callable[..., Any])
 

@@ -19,19 +19,15 @@ from rollo.clock import WallClock, wait_readable
 from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
 from rollo.errors import Interrupted, MalformedDatagramError, RolloError, UnsafeTargetError
-from rollo.filter.live import LiveLocalizer
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
-from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, bind_udp, bound_endpoint, drain, parse_endpoint
-from rollo.mocap.client import NatNetSettings
+from rollo.link import Endpoint, UdpLink, bind_udp, bound_endpoint, drain, parse_endpoint
 from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
-from rollo.robot import ROBOT_PORT
-from rollo.runner import LiveFilterSettings, NatNetFeed, ViewerOptions, finish_localizer, open_recorder, sim_output
+from rollo.runner import ViewerOptions, open_recorder
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
-from rollo.sim.natnet_server import NatNetServer
-from rollo.sim.robot import SimConfig, SimulatedRollo
-from rollo.sim.server import DatagramServer, SimHarness
+from rollo.sim.robot import SimConfig
+from rollo.target import LiveFilterSettings, Target
 from rollo.terminal import ESCAPE_WAIT_S, KeyReader
 
 DEFAULT_DRIVE_PORT = 9910
@@ -51,86 +47,6 @@ class Quit(Exception):  # noqa: N818 - control flow, not an error
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
         self.reason = reason
-
-
-# --- where commands go ------------------------------------------------------------------------
-
-
-class Target:
-    """The robot end: a real robot (``--robot``) or the simulator behind a loopback port, and
-    the mocap the live filter fuses: the simulator's, served as NatNet on loopback the way Motive
-    serves it, or a NatNet server given with ``--mocap natnet://…``."""
-
-    def __init__(
-        self,
-        robot: str | None,
-        sim: SimConfig,
-        clock: WallClock,
-        recorder: Recorder,
-        live_filter: LiveFilterSettings | None = None,
-        report: Report | None = None,
-    ) -> None:
-        self.server: DatagramServer | None = None
-        self.harness: SimHarness | None = None
-        self.natnet_server: NatNetServer | None = None
-        self.feed: NatNetFeed | None = None
-        self.localizer: LiveLocalizer | None = None
-        self._link: UdpLink | None = None
-        settings = live_filter or LiveFilterSettings()
-        mocap = settings.mocap
-        try:
-            if robot is None:
-                self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
-                self._link = UdpLink(self.server.endpoint)
-                if mocap is None:
-                    self.natnet_server = NatNetServer(Endpoint(LOOPBACK_HOST, 0), clock=clock.now_s)
-                    mocap = NatNetSettings(self.natnet_server.endpoint)
-                robot_sim = SimulatedRollo(sim, clock.now_s())
-                self.harness = SimHarness(robot_sim, self.server, on_samples=sim_output(recorder, self.natnet_server))
-                self.harness.start(clock)
-                if self.natnet_server is not None:
-                    self.natnet_server.start()
-                self.description = f"simulator (wall clock, {self.server.endpoint})"
-            else:
-                self._link = UdpLink(parse_endpoint(robot, ROBOT_PORT), explicit_robot=True)
-                self.description = f"robot {self._link.endpoint}"
-            if mocap is not None:
-                self.localizer = settings.localizer()
-                self.feed = NatNetFeed(mocap, clock, recorder, self.localizer, report or (lambda _: None))
-                # the simulator's mocap is recorded with its truth already
-                self.feed.record_poses = self.natnet_server is None
-                self.feed.start()
-                self.description += f"; mocap {self.feed.client.describe()}"
-        except BaseException:
-            self.close(clock, recorder)
-            raise
-
-    @property
-    def link(self) -> UdpLink:
-        """The link to the robot (or the simulator's port), open until ``close``."""
-        if self._link is None:
-            raise RuntimeError("the target is closed")
-        return self._link
-
-    def close(self, clock: WallClock, recorder: Recorder) -> None:
-        if self.feed is not None:
-            self.feed.close()
-            self.feed = None
-        if self.harness is not None:
-            self.harness.stop(clock)
-            self.harness = None
-        if self.natnet_server is not None:
-            self.natnet_server.close()
-            self.natnet_server = None
-        if self.localizer is not None:
-            finish_localizer(self.localizer, recorder)
-            self.localizer = None
-        if self._link is not None:
-            self._link.close()
-            self._link = None
-        if self.server is not None:
-            self.server.close()
-            self.server = None
 
 
 class CommandSink(Protocol):

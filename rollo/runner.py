@@ -17,17 +17,11 @@ import numpy as np
 from rollo.blueprints import blueprint_for
 from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
-from rollo.filter.live import LiveLocalizer, LivePreprocessor
-from rollo.filter.ordered import FilterConfig
-from rollo.filter.params import OdometryParams
-from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
-from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
-from rollo.mocap.preprocess import DEFAULT_RATE_HZ
+from rollo.link import Endpoint, UdpLink
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import (
-    ROBOT_PORT,
     ROTATE_LEFT_YAW_RATE_RAD_S,
     ROTATE_RIGHT_YAW_RATE_RAD_S,
     datagram_wheel_speeds,
@@ -49,9 +43,7 @@ from rollo.square import (
     square_plan,
     umbmark,
 )
-
-#: Simulated time let pass after the final stop, so the recording shows the robot at rest (s).
-SETTLE_S = 0.5
+from rollo.target import LiveFilterSettings, Target, require_wall_clock, sim_output
 
 Report = Callable[[str], None]
 
@@ -71,26 +63,6 @@ def open_recorder(output: Path, application_id: str, viewer: ViewerOptions) -> R
         spawn_viewer=viewer.spawn,
         connect_url=viewer.connect_url,
     )
-
-
-@dataclass(frozen=True, slots=True)
-class LiveFilterSettings:
-    """The live filter of a run and its preprocessor."""
-
-    config: FilterConfig = field(default_factory=FilterConfig)
-    mocap_rate_hz: float = DEFAULT_RATE_HZ
-    mocap_yaw_offset_rad: float = 0.0
-    #: Where the poses come from: None = the simulator's own (served over NatNet on loopback by a
-    #: wall-clock simulator), or a NatNet server (``--mocap natnet://…``).
-    mocap: NatNetSettings | None = None
-    odometry: OdometryParams = field(default_factory=OdometryParams)  # fitted (rollo calibrate)
-
-    def localizer(self) -> LiveLocalizer:
-        return LiveLocalizer(
-            self.config,
-            LivePreprocessor(self.mocap_rate_hz, yaw_offset_rad=self.mocap_yaw_offset_rad),
-            self.odometry,
-        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,60 +122,26 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     """Run a square test; every way out sends the stop datagram and closes the recording."""
     plan = square_plan(settings.order, settings.forward_time_s, settings.turn_time_s, settings.speed)
     output = prepare_output(settings.output)
-    simulated = settings.robot is None
-    server: DatagramServer | None = None
-    harness: SimHarness | None = None
-    clock: Clock
-    if simulated:
-        server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
-        link = UdpLink(server.endpoint)
-        clock = WallClock() if settings.realtime else VirtualClock(start_s=wall_time_s())
-        target = f"simulator ({'wall clock' if settings.realtime else 'virtual clock'}, {server.endpoint})"
-    else:
-        assert settings.robot is not None
-        link = UdpLink(parse_endpoint(settings.robot, ROBOT_PORT), explicit_robot=True)
-        clock = WallClock()
-        target = f"robot {link.endpoint}"
-    mocap = settings.live_filter.mocap
-    if mocap is not None and isinstance(clock, VirtualClock):
-        link.close()
-        if server is not None:
-            server.close()
-        raise MocapError("--mocap natnet://… needs a run on the wall clock: add --realtime (or --robot)")
+    virtual = settings.robot is None and not settings.realtime
+    clock: Clock = VirtualClock(start_s=wall_time_s()) if virtual else WallClock()
+    require_wall_clock(settings.live_filter, clock)  # before a recording exists
     recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer)
     truth = _Truth()
-    localizer = settings.live_filter.localizer() if server is not None or mocap is not None else None
-    feed: NatNetFeed | None = None
-    if mocap is not None:
-        assert localizer is not None
-        try:
-            # without a simulator the mocap is the reference of the UMBmark summary
-            on_poses = truth.add_mocap if server is None else None
-            feed = NatNetFeed(mocap, clock, recorder, localizer, report, on_poses)
-        except BaseException:
-            recorder.close()
-            link.close()
-            if server is not None:
-                server.close()
-            raise
-        target += f"; mocap {feed.client.describe()}"
-    if server is not None:
-        robot = SimulatedRollo(settings.sim, clock.now_s())
-
-        def on_samples(samples: SimSamples) -> None:
-            truth.add(samples)
-            recorder.sim_samples(samples)
-            if feed is None:
-                localize(localizer, recorder, samples)
-
-        harness = SimHarness(robot, server, on_samples=on_samples)
-        if isinstance(clock, VirtualClock):
-            harness.attach(clock, lambda: link.sent)
-        else:
-            harness.start(clock)
-    if feed is not None:
-        feed.start()
-
+    try:
+        target = Target(
+            settings.robot,
+            settings.sim,
+            clock,
+            recorder,
+            settings.live_filter,
+            report,
+            on_truth=truth.add,
+            on_mocap_truth=truth.add_mocap,
+        )
+    except BaseException:
+        recorder.close()
+        raise
+    link, localizer = target.link, target.localizer
     guard = SignalGuard()
 
     def send(datagram: bytes) -> None:
@@ -226,160 +164,53 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
             left_s = max(0.0, total_s - (clock.now_s() - run_start_s))
             status(f"{step.label} | {remaining_s:4.1f} s left of this step, {left_s:5.1f} s left in total")
 
-    report(f"square test of order {settings.order} on {target}, {total_s:g} s of commands")
+    report(f"square test of order {settings.order} on {target.description}, {total_s:g} s of commands")
     timings: list[StepTiming] = []
     interrupted: str | None = None
     completed = False
     summary: UmbmarkSummary | None = None
     with guard:
         try:
-            recorder.event(clock.now_s(), f"start: order {settings.order} on {target}")
+            recorder.event(clock.now_s(), f"start: order {settings.order} on {target.description}")
             run_plan(plan, send, clock, on_step=on_step, on_wait=on_wait, timings=timings)
             completed = True
         except Interrupted as exc:
             interrupted = exc.signal_name
         finally:
             with guard.shield():
-                if feed is not None:
-                    with contextlib.suppress(Exception):  # nothing may keep the stop from going out
-                        feed.close()
-                summary = _finish_square(
-                    completed, interrupted, link, recorder, clock, harness, truth, timings, server, localizer
-                )
-    return SquareOutcome(output, recorder.datagrams, tuple(timings), summary, interrupted, target)
+                summary = _finish_square(completed, interrupted, target, recorder, clock, truth, timings)
+    return SquareOutcome(output, recorder.datagrams, tuple(timings), summary, interrupted, target.description)
 
 
 def _finish_square(
     completed: bool,
     interrupted: str | None,
-    link: UdpLink,
+    target: Target,
     recorder: Recorder,
     clock: Clock,
-    harness: SimHarness | None,
     truth: _Truth,
     timings: list[StepTiming],
-    server: DatagramServer | None,
-    localizer: LiveLocalizer | None = None,
 ) -> UmbmarkSummary | None:
     """Stop the robot if the plan did not, settle the simulator, summarise, close everything."""
     summary = None
-    if not completed:
-        stop_robot(lambda datagram: _send_then_record(link, recorder, clock, datagram))
-        with contextlib.suppress(Exception):  # the recording must still be closed
-            recorder.event(clock.now_s(), f"stopped early ({interrupted or 'error'}): stop sent", "WARN")
     try:
-        if harness is not None:
-            if isinstance(clock, VirtualClock):
-                harness.settle(clock.now_s() + SETTLE_S)
-            else:
-                harness.stop(clock)
-        if localizer is not None:
-            finish_localizer(localizer, recorder)
-        if truth.parts and timings:
-            merged = truth.merged()
-            summary = umbmark(timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, truth.source)
-            recorder.summary(summary)
-        elif completed:
-            recorder.text_summary("no ground truth (no simulator, no mocap): no UMBmark summary")
+        if not completed:
+            link = target.link
+            stop_robot(lambda datagram: _send_then_record(link, recorder, clock, datagram))
+            with contextlib.suppress(Exception):  # the recording must still be closed
+                recorder.event(clock.now_s(), f"stopped early ({interrupted or 'error'}): stop sent", "WARN")
     finally:
-        recorder.close()
-        link.close()
-        if server is not None:
-            server.close()
-    return summary
-
-
-def localize(localizer: LiveLocalizer | None, recorder: Recorder, samples: SimSamples) -> None:
-    """Feed simulator mocap to the live filter and record the rows it produces."""
-    if localizer is None or not len(samples.mocap_t_s):
-        return
-    xyz = np.column_stack([samples.mocap_x_m, samples.mocap_y_m, samples.mocap_theta_rad])
-    localize_samples(localizer, recorder, samples.mocap_t_s, xyz, samples.mocap_valid)
-
-
-def localize_samples(
-    localizer: LiveLocalizer, recorder: Recorder, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray
-) -> None:
-    """Mocap samples (t, (n, 3) ground poses, valid) into the live filter; its rows recorded."""
-    rows = localizer.mocap_samples(t_s, xyz, valid)
-    if rows is not None and len(rows):
-        recorder.filter_rows(rows)
-    localize_tick(localizer, recorder, float(t_s[-1]))
-
-
-def localize_tick(localizer: LiveLocalizer, recorder: Recorder, now_s: float) -> None:
-    """Let time pass: prediction rows while mocap is silent, the dead-reckoning pose."""
-    predicted = localizer.advance(now_s)
-    if predicted is not None and len(predicted):
-        recorder.filter_rows(predicted)
-    dead_reckoning = localizer.dead_reckoning(now_s)
-    if dead_reckoning is not None:
-        recorder.dead_reckoning(*dead_reckoning)
-
-
-def sim_output(recorder: Recorder | None, natnet: NatNetServer | None) -> Callable[[SimSamples], None]:
-    """Where a wall-clock simulator's samples go: the recording, and its Motive stand-in."""
-
-    def on_samples(samples: SimSamples) -> None:
-        if recorder is not None:
-            recorder.sim_samples(samples)
-        if natnet is not None:
-            natnet.publish(samples)
-
-    return on_samples
-
-
-class NatNetFeed:
-    """A NatNet client feeding a run: poses recorded and fused, stream events recorded and told."""
-
-    def __init__(
-        self,
-        settings: NatNetSettings,
-        clock: Clock,
-        recorder: Recorder,
-        localizer: LiveLocalizer,
-        report: Report,
-        on_poses: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None = None,
-    ) -> None:
-        self.recorder = recorder
-        self.localizer = localizer
-        self.record_poses = True
-
-        def on_samples(t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
-            if self.record_poses:
-                recorder.mocap(t_s, xyz, valid)
-            if on_poses is not None:
-                on_poses(t_s, xyz, valid)
-            localize_samples(localizer, recorder, t_s, xyz, valid)
-
-        def on_report(t_s: float, text: str) -> None:
-            report(text)
-            recorder.event(t_s, text, "WARN")
-
-        self.client = NatNetClient(settings, clock.now_s, on_samples, on_report, on_idle=self._idle)
         try:
-            self.client.connect()
-        except BaseException:
-            self.client.close()
-            raise
-
-    def _idle(self, now_s: float) -> None:
-        localize_tick(self.localizer, self.recorder, now_s)
-
-    def start(self) -> None:
-        self.client.start()
-
-    def close(self) -> None:
-        self.client.close()
-
-
-def finish_localizer(localizer: LiveLocalizer, recorder: Recorder) -> None:
-    """At the end of a run: the last dead-reckoning poses, and what the filter said."""
-    dead_reckoning = localizer.dead_reckoning()
-    if dead_reckoning is not None:
-        recorder.dead_reckoning(*dead_reckoning)
-    for event in localizer.filter.events:
-        recorder.event(event.t_s, f"filter: {event.text}", "WARN")
+            target.close(clock, recorder)
+            if truth.parts and timings:
+                merged = truth.merged()
+                summary = umbmark(timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, truth.source)
+                recorder.summary(summary)
+            elif completed:
+                recorder.text_summary("no ground truth (no simulator, no mocap): no UMBmark summary")
+        finally:
+            recorder.close()
+    return summary
 
 
 def _send_then_record(link: UdpLink, recorder: Recorder, clock: Clock, datagram: bytes) -> None:

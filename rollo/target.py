@@ -1,0 +1,269 @@
+"""The robot end of a run and the live filter on it: the robot or the built-in simulator, the
+mocap (NatNet, or the simulator's own), and where their samples go."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rollo.clock import Clock, VirtualClock
+from rollo.filter.live import LiveLocalizer, LivePreprocessor
+from rollo.filter.ordered import FilterConfig
+from rollo.filter.params import OdometryParams
+from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
+from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ
+from rollo.record.recorder import Recorder
+from rollo.robot import ROBOT_PORT
+from rollo.sim.natnet_server import NatNetServer
+from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
+from rollo.sim.server import DatagramServer, SimHarness
+
+#: Simulated time let pass after the final stop, so the recording shows the robot at rest (s).
+SETTLE_S = 0.5
+
+Report = Callable[[str], None]
+
+
+@dataclass(frozen=True, slots=True)
+class LiveFilterSettings:
+    """The live filter of a run and its preprocessor."""
+
+    config: FilterConfig = field(default_factory=FilterConfig)
+    mocap_rate_hz: float = DEFAULT_RATE_HZ
+    mocap_yaw_offset_rad: float = 0.0
+    #: Where the poses come from: None = the simulator's own (served over NatNet on loopback by a
+    #: wall-clock simulator), or a NatNet server (``--mocap natnet://…``).
+    mocap: NatNetSettings | None = None
+    odometry: OdometryParams = field(default_factory=OdometryParams)  # fitted (rollo calibrate)
+
+    def localizer(self) -> LiveLocalizer:
+        return LiveLocalizer(
+            self.config,
+            LivePreprocessor(self.mocap_rate_hz, yaw_offset_rad=self.mocap_yaw_offset_rad),
+            self.odometry,
+        )
+
+
+def localize(localizer: LiveLocalizer | None, recorder: Recorder, samples: SimSamples) -> None:
+    """Feed simulator mocap to the live filter and record the rows it produces."""
+    if localizer is None or not len(samples.mocap_t_s):
+        return
+    xyz = np.column_stack([samples.mocap_x_m, samples.mocap_y_m, samples.mocap_theta_rad])
+    localize_samples(localizer, recorder, samples.mocap_t_s, xyz, samples.mocap_valid)
+
+
+def localize_samples(
+    localizer: LiveLocalizer, recorder: Recorder, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray
+) -> None:
+    """Mocap samples (t, (n, 3) ground poses, valid) into the live filter; its rows recorded."""
+    rows = localizer.mocap_samples(t_s, xyz, valid)
+    if rows is not None and len(rows):
+        recorder.filter_rows(rows)
+    localize_tick(localizer, recorder, float(t_s[-1]))
+
+
+def localize_tick(localizer: LiveLocalizer, recorder: Recorder, now_s: float) -> None:
+    """Let time pass: prediction rows while mocap is silent, the dead-reckoning pose."""
+    predicted = localizer.advance(now_s)
+    if predicted is not None and len(predicted):
+        recorder.filter_rows(predicted)
+    dead_reckoning = localizer.dead_reckoning(now_s)
+    if dead_reckoning is not None:
+        recorder.dead_reckoning(*dead_reckoning)
+
+
+def sim_output(recorder: Recorder | None, natnet: NatNetServer | None) -> Callable[[SimSamples], None]:
+    """Where a wall-clock simulator's samples go: the recording, and its Motive stand-in."""
+
+    def on_samples(samples: SimSamples) -> None:
+        if recorder is not None:
+            recorder.sim_samples(samples)
+        if natnet is not None:
+            natnet.publish(samples)
+
+    return on_samples
+
+
+class NatNetFeed:
+    """A NatNet client feeding a run: poses recorded and fused, stream events recorded and told."""
+
+    def __init__(
+        self,
+        settings: NatNetSettings,
+        clock: Clock,
+        recorder: Recorder,
+        localizer: LiveLocalizer,
+        report: Report,
+        on_poses: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None = None,
+    ) -> None:
+        self.recorder = recorder
+        self.localizer = localizer
+        self.record_poses = True
+
+        def on_samples(t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
+            if self.record_poses:
+                recorder.mocap(t_s, xyz, valid)
+            if on_poses is not None:
+                on_poses(t_s, xyz, valid)
+            localize_samples(localizer, recorder, t_s, xyz, valid)
+
+        def on_report(t_s: float, text: str) -> None:
+            report(text)
+            recorder.event(t_s, text, "WARN")
+
+        self.client = NatNetClient(settings, clock.now_s, on_samples, on_report, on_idle=self._idle)
+        try:
+            self.client.connect()
+        except BaseException:
+            self.client.close()
+            raise
+
+    def _idle(self, now_s: float) -> None:
+        localize_tick(self.localizer, self.recorder, now_s)
+
+    def start(self) -> None:
+        self.client.start()
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def finish_localizer(localizer: LiveLocalizer, recorder: Recorder) -> None:
+    """At the end of a run: the last dead-reckoning poses, and what the filter said."""
+    dead_reckoning = localizer.dead_reckoning()
+    if dead_reckoning is not None:
+        recorder.dead_reckoning(*dead_reckoning)
+    for event in localizer.filter.events:
+        recorder.event(event.t_s, f"filter: {event.text}", "WARN")
+
+
+def require_wall_clock(settings: LiveFilterSettings, clock: Clock) -> None:
+    """A NatNet stream is on the wall clock: a virtual-clock run cannot read one."""
+    if settings.mocap is not None and isinstance(clock, VirtualClock):
+        raise MocapError("--mocap natnet://… needs a run on the wall clock: add --realtime (or --robot)")
+
+
+class Target:
+    """The robot end of a run: a real robot (``--robot``) or the simulator behind a loopback
+    port, and the mocap the live filter fuses: on the wall clock the simulator's, served as NatNet
+    on loopback the way Motive serves it, or a NatNet server given with ``--mocap natnet://…``; on
+    a virtual clock (the square test) the simulator's samples go to the filter directly.
+
+    ``on_truth`` sees the simulator's samples, ``on_mocap_truth`` the tracked poses of a run
+    without a simulator (the reference of the square test's summary)."""
+
+    def __init__(
+        self,
+        robot: str | None,
+        sim: SimConfig,
+        clock: Clock,
+        recorder: Recorder,
+        live_filter: LiveFilterSettings | None = None,
+        report: Report | None = None,
+        *,
+        on_truth: Callable[[SimSamples], None] | None = None,
+        on_mocap_truth: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None = None,
+    ) -> None:
+        self.server: DatagramServer | None = None
+        self.harness: SimHarness | None = None
+        self.natnet_server: NatNetServer | None = None
+        self.feed: NatNetFeed | None = None
+        self.localizer: LiveLocalizer | None = None
+        self._link: UdpLink | None = None
+        settings = live_filter or LiveFilterSettings()
+        mocap = settings.mocap
+        virtual = isinstance(clock, VirtualClock)
+        require_wall_clock(settings, clock)
+        try:
+            if robot is None:
+                self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
+                self._link = UdpLink(self.server.endpoint)
+                if mocap is None and not virtual:
+                    self.natnet_server = NatNetServer(Endpoint(LOOPBACK_HOST, 0), clock=clock.now_s)
+                    mocap = NatNetSettings(self.natnet_server.endpoint)
+                self.localizer = settings.localizer()
+                self.harness = SimHarness(
+                    SimulatedRollo(sim, clock.now_s()),
+                    self.server,
+                    on_samples=self._sim_output(recorder, on_truth, direct=virtual),
+                )
+                if isinstance(clock, VirtualClock):
+                    link = self._link
+                    self.harness.attach(clock, lambda: link.sent)
+                else:
+                    self.harness.start(clock)
+                if self.natnet_server is not None:
+                    self.natnet_server.start()
+                self.description = f"simulator ({'virtual' if virtual else 'wall'} clock, {self.server.endpoint})"
+            else:
+                self._link = UdpLink(parse_endpoint(robot, ROBOT_PORT), explicit_robot=True)
+                self.description = f"robot {self._link.endpoint}"
+            if mocap is not None:
+                self.localizer = self.localizer or settings.localizer()
+                # without a simulator the mocap is the reference of a run's summary
+                on_poses = on_mocap_truth if self.server is None else None
+                self.feed = NatNetFeed(mocap, clock, recorder, self.localizer, report or (lambda _: None), on_poses)
+                # the simulator's mocap is recorded with its truth already
+                self.feed.record_poses = self.natnet_server is None
+                self.feed.start()
+                self.description += f"; mocap {self.feed.client.describe()}"
+        except BaseException:
+            self.close(clock, recorder)
+            raise
+
+    def _sim_output(
+        self, recorder: Recorder, on_truth: Callable[[SimSamples], None] | None, *, direct: bool
+    ) -> Callable[[SimSamples], None]:
+        """The simulator's samples: to the recording and its Motive stand-in, to ``on_truth``,
+        and (``direct``: a virtual clock, which no NatNet stream can follow) into the filter."""
+        served = sim_output(recorder, self.natnet_server)
+        localizer = self.localizer
+
+        def on_samples(samples: SimSamples) -> None:
+            if on_truth is not None:
+                on_truth(samples)
+            served(samples)
+            if direct:
+                localize(localizer, recorder, samples)
+
+        return on_samples
+
+    @property
+    def link(self) -> UdpLink:
+        """The link to the robot (or the simulator's port), open until ``close``."""
+        if self._link is None:
+            raise RuntimeError("the target is closed")
+        return self._link
+
+    def close(self, clock: Clock, recorder: Recorder) -> None:
+        """Everything but the recording, in order: the mocap, the simulator (its last datagrams
+        taken), the filter's last words, the link; each part even if an earlier one fails. The
+        caller has sent the stop already. Closing twice is a no-op."""
+        feed, harness, natnet, localizer = self.feed, self.harness, self.natnet_server, self.localizer
+        link, server = self._link, self.server
+        self.feed, self.harness, self.natnet_server, self.localizer = None, None, None, None
+        self._link, self.server = None, None
+        with contextlib.ExitStack() as parts:  # callbacks run last-in first-out
+            if server is not None:
+                parts.callback(server.close)
+            if link is not None:
+                parts.callback(link.close)
+            if localizer is not None:
+                parts.callback(finish_localizer, localizer, recorder)
+            if natnet is not None:
+                parts.callback(natnet.close)
+            if harness is not None:
+                parts.callback(_stop_harness, harness, clock)
+            if feed is not None:
+                parts.callback(feed.close)
+
+
+def _stop_harness(harness: SimHarness, clock: Clock) -> None:
+    if isinstance(clock, VirtualClock):
+        harness.settle(clock.now_s() + SETTLE_S)  # the recording ends with the robot at rest
+    else:
+        harness.stop(clock)
