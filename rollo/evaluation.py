@@ -154,12 +154,17 @@ class EvalReport:
             f"{'RPE/m rmse':>12}{'RPE/m θ':>10}{'RPE/s rmse':>12}{'RPE/s θ':>10}",
         ]
         for s in self.subjects:
-            lines.append(
-                f"{s.name:<16}{s.ape.translation.rmse * 1e3:>8.1f}mm{s.ape.translation.mean * 1e3:>7.1f}mm"
-                f"{s.ape.translation.max * 1e3:>7.1f}mm{math.degrees(s.ape.rotation.rmse):>11.2f}°"
-                f"{s.rpe_per_m.translation.rmse * 1e3:>10.1f}mm{math.degrees(s.rpe_per_m.rotation.rmse):>9.2f}°"
-                f"{s.rpe_per_s.translation.rmse * 1e3:>10.1f}mm{math.degrees(s.rpe_per_s.rotation.rmse):>9.2f}°"
+            cells = (
+                (s.ape.translation.rmse * 1e3, "mm", 10),
+                (s.ape.translation.mean * 1e3, "mm", 9),
+                (s.ape.translation.max * 1e3, "mm", 9),
+                (math.degrees(s.ape.rotation.rmse), "°", 12),
+                (s.rpe_per_m.translation.rmse * 1e3, "mm", 12),
+                (math.degrees(s.rpe_per_m.rotation.rmse), "°", 10),
+                (s.rpe_per_s.translation.rmse * 1e3, "mm", 12),
+                (math.degrees(s.rpe_per_s.rotation.rmse), "°", 10),
             )
+            lines.append(f"{s.name:<16}" + "".join(_cell(value, unit, width) for value, unit, width in cells))
         for label, c in (("NEES", self.nees), ("NIS", self.nis)):
             if c is not None and c.n:
                 lines.append(
@@ -175,6 +180,14 @@ class EvalReport:
                     f" over {d.windows} windows"
                 )
         return "\n".join(lines)
+
+
+def _cell(value: float, unit: str, width: int) -> str:
+    """A table cell: mm to 0.1, degrees to 0.01, "—" where there is no value (e.g. RPE per metre
+    of a run shorter than a metre); at least one space before it."""
+    if not math.isfinite(value):
+        return " —".rjust(width)
+    return f" {value:.{1 if unit == 'mm' else 2}f}{unit}".rjust(width)
 
 
 # --- finding the trajectories ---------------------------------------------------------------

@@ -104,3 +104,11 @@ def test_eval_errors_are_one_line(tmp_path: Path) -> None:
     assert result.stderr.strip() == "rollo: error: the recording has no filter estimate to evaluate"
     both = run_rollo(["eval", str(sim), "--json", "--csv"])
     assert both.returncode == 2 and "give --json or --csv, not both" in both.stderr
+
+
+def test_the_table_says_dash_for_no_value_and_keeps_columns_apart() -> None:
+    from rollo.evaluation import _cell
+
+    assert _cell(float("nan"), "mm", 12) == "           —"  # RPE per metre of a run under a metre
+    assert _cell(18126.44, "mm", 9) == " 18126.4mm"  # wider than its column: still one space before
+    assert _cell(2.854, "°", 10) == "     2.85°"
