@@ -59,7 +59,9 @@ class Calibration:
             f" {math.degrees(p.turn_per_m):.2f}°/m, lag {p.lag_s * 1e3 + 0.0:.0f} ms, mocap heading offset"
             f" {math.degrees(p.heading_offset_rad):.2f}°",
             f"  as Rollo's UMBmark errors: wheel radius ratio E_d {p.rollo_wheels()[0]:.4f},"
-            f" effective axle length {p.rollo_wheels()[1] * 1e3:.2f} mm",
+            f" effective axle length {p.rollo_wheels()[1] * 1e3:.2f} mm"
+            if p.turn_scale > 0
+            else "  (a turn-rate scale ≤ 0 has no UMBmark reading)",
             f"  residual per window: forward {o.rms_before[0] * 1e3:.1f} → {o.rms_after[0] * 1e3:.1f} mm,"
             f" heading {math.degrees(o.rms_before[1]):.2f} → {math.degrees(o.rms_after[1]):.2f}°",
             f"  R (std): x {r[0] * 1e3:.1f} mm, y {r[1] * 1e3:.1f} mm, θ {math.degrees(r[2]):.2f}°;"

@@ -37,6 +37,11 @@ LAGS_S = np.round(np.arange(-0.1, 0.6001, 0.01), 10)
 Q_GRID = np.geomspace(1e-3, 0.1, 7)  # per √s, x = y and θ
 Q_TURN_GRID = (0.0, 0.03, 0.06, 0.1, 0.15, 0.22)  # rad per √rad turned
 Q_DRIVE_GRID = (0.0, 0.02, 0.05)  # m per √m driven
+#: Commanded motion under which a scale is not fitted (kept at 1): nothing to see it in.
+MIN_MOTION_M = 0.05
+MIN_TURN_RAD = math.radians(10.0)
+#: Two regressors this close to multiples of each other (|cos|) are not fitted apart.
+MAX_COSINE = 0.98
 
 
 def _caution(config: FilterConfig) -> float:
@@ -62,7 +67,7 @@ def _integral(t_s: np.ndarray, values: np.ndarray, at_s: np.ndarray) -> np.ndarr
 
 
 def _windows(truth: Trajectory, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Window bounds in [t0, t1] and the true forward displacement and heading change in each."""
+    """Window bounds in [t0, t1] and the true forward path (arc) and heading change in each."""
     bounds = np.arange(max(t0, truth.t_s[0]), min(t1, truth.t_s[-1]), WINDOW_S)
     if len(bounds) < 3:
         raise MetricsError("too little overlap of odometry and truth to fit (fewer than 2 windows)")
@@ -70,7 +75,11 @@ def _windows(truth: Trajectory, t0: float, t1: float) -> tuple[np.ndarray, np.nd
     heading = np.unwrap(poses[:, 2])
     mid = (heading[1:] + heading[:-1]) / 2.0
     dx, dy = np.diff(poses[:, 0]), np.diff(poses[:, 1])
-    return bounds, dx * np.cos(mid) + dy * np.sin(mid), np.diff(heading)
+    turned = np.diff(heading)
+    # the chord along the mean heading, made the arc of a constant-curvature window
+    half = turned / 2.0
+    arc = np.where(np.abs(half) > 1e-9, half / np.sin(np.where(np.abs(half) > 1e-9, half, 1.0)), 1.0)
+    return bounds, (dx * np.cos(mid) + dy * np.sin(mid)) * arc, turned
 
 
 def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, float] | None = None) -> OdometryFit:
@@ -82,23 +91,36 @@ def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, flo
     var_s, var_t = max(float(np.var(ds)), 1e-12), max(float(np.var(dth)), 1e-12)
 
     turning = np.sign(v) * np.abs(w)
+    sv0 = np.diff(_integral(odometry.t_s, v, bounds))
+    sw0 = np.diff(_integral(odometry.t_s, w, bounds))
+    su0 = np.diff(_integral(odometry.t_s, turning, bounds))
+    commanded_m, moved_m = float(np.abs(sv0).sum()), float(np.abs(ds).sum())
+    commanded_rad, turned_rad = float(np.abs(sw0).sum()), float(np.abs(dth).sum())
+    if commanded_m >= MIN_MOTION_M and moved_m < 0.1 * commanded_m:
+        raise MetricsError(
+            f"the reference moved {moved_m * 1e3:.0f} mm where the commands ask for {commanded_m * 1e3:.0f} mm:"
+            " the robot did not move (or the mocap is not on it), nothing to fit"
+        )
+    if commanded_rad >= MIN_TURN_RAD and turned_rad < 0.1 * commanded_rad:
+        raise MetricsError(
+            f"the reference turned {math.degrees(turned_rad):.0f}° where the commands ask for"
+            f" {math.degrees(commanded_rad):.0f}°: the robot did not turn (or the mocap is not on it), nothing to fit"
+        )
+    # What the run shows, decided once: a term is fitted only when the commands excite it and it
+    # is not a multiple of another term (a constant curve cannot tell turn scale from curve).
+    fit_speed = commanded_m >= MIN_MOTION_M
+    fit_speed_turn = fit_speed and float(np.abs(su0).sum()) >= MIN_TURN_RAD and _separable(sv0, su0)
+    fit_turn = commanded_rad >= MIN_TURN_RAD
+    fit_curve = fit_speed and (not fit_turn or _separable(sw0, sv0))
 
     def solve(lag: float) -> tuple[float, float, float, float, float, np.ndarray, np.ndarray]:
         sv = np.diff(_integral(odometry.t_s, v, bounds - lag))
         sw = np.diff(_integral(odometry.t_s, w, bounds - lag))
-        # ds = a·∫v + c·∫sign(v)|w|: the speed scale and the speed lost in curves
         su = np.diff(_integral(odometry.t_s, turning, bounds - lag))
-        forward = np.column_stack([sv, su])
-        if np.linalg.matrix_rank(forward) == 2:
-            a, c = (float(x) for x in np.linalg.lstsq(forward, ds, rcond=None)[0])
-        else:  # no turning while driving (Rollo's square: on-the-spot turns)
-            a, c = float(ds @ sv / max(sv @ sv, 1e-12)), 0.0
+        # ds = a·∫v + c·∫sign(v)|w|: the speed scale and the speed lost in curves
+        a, c = _least_squares(ds, (sv, fit_speed, 1.0), (su, fit_speed_turn, 0.0))
         # dθ = b·∫w + d·∫v: the turn-rate scale and the curve per metre (unequal wheels)
-        design = np.column_stack([sw, sv])
-        if np.linalg.matrix_rank(design) == 2:
-            b, d = (float(c) for c in np.linalg.lstsq(design, dth, rcond=None)[0])
-        else:
-            b, d = float(dth @ sw / max(sw @ sw, 1e-12)), 0.0
+        b, d = _least_squares(dth, (sw, fit_turn, 1.0), (sv, fit_curve, 0.0))
         rs, rt = ds - a * sv - c * su, dth - b * sw - d * sv
         return a, b, c, d, float(rs @ rs / var_s + rt @ rt / var_t), rs, rt
 
@@ -111,11 +133,24 @@ def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, flo
         if denominator > 0:
             lag += 0.5 * (c0 - c2) / denominator * float(LAGS_S[1] - LAGS_S[0])
     a, b, c, d, _, rs, rt = solve(lag)
-    sv0 = np.diff(_integral(odometry.t_s, v, bounds))
-    sw0 = np.diff(_integral(odometry.t_s, w, bounds))
     before = (float(np.sqrt(np.mean((ds - sv0) ** 2))), float(np.sqrt(np.mean((dth - sw0) ** 2))))
     after = (float(np.sqrt(np.mean(rs**2))), float(np.sqrt(np.mean(rt**2))))
     return OdometryFit(OdometryParams(a, b, lag, 0.0, d, c), len(ds), before, after)
+
+
+def _separable(first: np.ndarray, second: np.ndarray) -> bool:
+    """Whether two regressors are far enough from multiples of each other to be fitted apart."""
+    norms = float(np.sqrt((first @ first) * (second @ second)))
+    return norms > 0 and abs(float(first @ second)) / norms < MAX_COSINE
+
+
+def _least_squares(y: np.ndarray, *terms: tuple[np.ndarray, bool, float]) -> tuple[float, ...]:
+    """y ≈ Σ kᵢ·xᵢ over the terms (x, fitted, default): the fitted coefficients by least squares
+    on what the others leave, the rest at their defaults."""
+    rest = y - sum((default * x for x, fitted, default in terms if not fitted), np.zeros_like(y))
+    fitted = [x for x, on, _ in terms if on]
+    solved = iter(np.linalg.lstsq(np.column_stack(fitted), rest, rcond=None)[0] if fitted else ())
+    return tuple(float(next(solved)) if on else default for _, on, default in terms)
 
 
 def fit_heading_offset(odometry: Odometry, mocap: Trajectory, min_speed_m_s: float = 0.05) -> float:

@@ -69,12 +69,16 @@ def test_watchdog_burst_then_resume_then_sigterm(receiver: Receiver, tmp_path: P
         assert FWD in [a.data for a in arrivals[:i]]
         # a new command after the soft emergency resumes driving, at once
         resumed_at = send_commands(port, '{"linear": 0.3, "angular": 0}', count=1, every_s=0.0)
-        receiver.collect(count=len(receiver.arrivals) + 3, timeout_s=1.0)
+        for _ in range(20):  # at most 1 s for the resumed command to arrive
+            if any(a.t_s >= resumed_at and a.data == FWD for a in receiver.arrivals):
+                break
+            receiver.collect(count=len(receiver.arrivals) + 1, timeout_s=0.05)
         first = next(a for a in receiver.arrivals if a.t_s >= resumed_at and a.data == FWD)
         assert first.t_s - resumed_at < 0.02
-        # garbage is rejected with a reason
+        # garbage is rejected with a reason; SIGTERM well inside --em of the resume (no second
+        # emergency on a loaded machine)
         send_commands(port, "fast", count=1, every_s=0.0)
-        time.sleep(0.2)
+        time.sleep(0.1)
         process.send_signal(signal.SIGTERM)  # type: ignore[attr-defined]
         _, err = process.communicate(timeout=20)  # type: ignore[attr-defined]
         receiver.collect(count=10_000, timeout_s=0.3)

@@ -74,6 +74,46 @@ def test_the_odometry_fit_recovers_a_known_robot() -> None:
     assert fit.lag_s == pytest.approx(0.25, abs=0.01)
 
 
+def _executed(robot: OdometryParams, v: np.ndarray, w: np.ndarray, dt_s: float = 0.02) -> tuple[Odometry, object]:
+    """Commands (v, w) every dt_s, and the truth of a robot that executes them as ``robot``."""
+    from rollo.filter.seed import dead_reckoning_held
+    from rollo.metrics.trajectory import Trajectory
+
+    t = np.arange(len(v)) * dt_s
+    commands = Odometry(t, *unicycle_wheel_speeds(v, w))
+    t_true, poses = dead_reckoning_held(robot.apply(commands), np.zeros(3), 0.0)
+    return commands, Trajectory.of(t_true, poses)
+
+
+def test_the_fit_leaves_what_a_run_cannot_show_at_its_default() -> None:
+    from rollo.filter.fit import fit_odometry
+
+    n = 3000  # 60 s
+    robot = OdometryParams(1.1, 0.9, 0.0, 0.0, 0.05, -0.08)
+    # one constant curve: turn scale, curve and speed lost in curves are not told apart
+    commands, truth = _executed(robot, np.full(n, 0.08), np.full(n, 0.3))
+    fit = fit_odometry(commands, truth, (1.0, 59.0)).params
+    assert (fit.turn_per_m, fit.speed_per_turn) == (0.0, 0.0)
+    assert fit.speed_scale == pytest.approx((1.1 * 0.08 - 0.08 * 0.3) / 0.08, rel=1e-5)  # all in the scale
+    assert fit.turn_scale == pytest.approx((0.9 * 0.3 + 0.05 * 0.08) / 0.3, rel=1e-5)
+    # straight only: no turn to see the turn-rate scale in; the curve per metre is fitted
+    commands, truth = _executed(robot, np.full(n, 0.08), np.zeros(n))
+    fit = fit_odometry(commands, truth, (1.0, 59.0)).params
+    assert fit.turn_scale == 1.0 and fit.speed_per_turn == 0.0
+    assert fit.turn_per_m == pytest.approx(0.05, rel=1e-5)  # rad per commanded metre
+    assert fit.speed_scale == pytest.approx(1.1, rel=1e-5)
+
+
+def test_the_fit_refuses_a_robot_that_did_not_move() -> None:
+    from rollo.filter.fit import fit_odometry
+    from rollo.metrics.trajectory import MetricsError, Trajectory
+
+    commands, _ = _executed(OdometryParams(), np.full(1000, 0.08), np.zeros(1000))
+    still = Trajectory.of(commands.t_s, np.zeros((1000, 3)))
+    with pytest.raises(MetricsError, match="the reference moved 0 mm where the commands ask for 1360 mm"):
+        fit_odometry(commands, still, (1.0, 19.0))
+
+
 def test_outages_are_centred_in_each_period() -> None:
     t = 100.0 + np.array([0.0, 9.99, 10.0, 19.99, 20.0, 40.0, 49.99, 50.0])
     assert outage_mask(t, 100.0, 30.0, 10.0).tolist() == [False, False, True, True, False, True, True, False]
@@ -232,3 +272,20 @@ def test_calibrate_recovers_rollos_umbmark_errors_from_a_square_run(tmp_path: Pa
     assert params.odometry.speed_scale == pytest.approx(1.0, abs=1e-3) and abs(params.odometry.lag_s) < 0.005
     assert abs(params.odometry.speed_per_turn) < 1e-4  # the simulated Rollo loses no speed in turns
     assert "wheel radius ratio E_d 1.0200, effective axle length 22.00 mm" in result.stdout
+
+
+EKF_RUNS = DATASETS / "rollo_2016" / "ekf_runs_280216"
+
+
+@pytest.mark.skipif(not EKF_RUNS.is_dir(), reason=f"the 2016 EKF runs not found at {EKF_RUNS}")
+def test_calibrate_on_a_2016_run_where_the_robot_stood_still_is_a_one_line_error(tmp_path: Path) -> None:
+    run = tmp_path / "03.rrd"
+    made = run_rollo(["replay", str(EKF_RUNS / "03fL12R19-EKF-q0-1-r100wrttime.csv"), "-o", str(run)])
+    assert made.returncode == 0, made.stderr
+    result = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml")])
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines() == [
+        "rollo: error: the reference moved 0 mm where the commands ask for 723 mm: the robot did not move"
+        " (or the mocap is not on it), nothing to fit"
+    ]
+    assert not (tmp_path / "p.toml").exists()
