@@ -15,6 +15,7 @@ from rollo.filter.ordered import STATUS_REJECTED, STATUS_RESET, FilterConfig, ru
 from rollo.filter.params import OdometryParams, Params, ParamsError, read_params, write_params
 from rollo.filter.seed import Measurements, Odometry
 from rollo.formats.mrclam import read_groundtruth, read_odometry
+from rollo.metrics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.replay import ReplaySettings, mrclam_input, outage_mask
@@ -74,10 +75,9 @@ def test_the_odometry_fit_recovers_a_known_robot() -> None:
     assert fit.lag_s == pytest.approx(0.25, abs=0.01)
 
 
-def _executed(robot: OdometryParams, v: np.ndarray, w: np.ndarray, dt_s: float = 0.02) -> tuple[Odometry, object]:
+def _executed(robot: OdometryParams, v: np.ndarray, w: np.ndarray, dt_s: float = 0.02) -> tuple[Odometry, Trajectory]:
     """Commands (v, w) every dt_s, and the truth of a robot that executes them as ``robot``."""
     from rollo.filter.seed import dead_reckoning_held
-    from rollo.metrics.trajectory import Trajectory
 
     t = np.arange(len(v)) * dt_s
     commands = Odometry(t, *unicycle_wheel_speeds(v, w))
@@ -106,7 +106,7 @@ def test_the_fit_leaves_what_a_run_cannot_show_at_its_default() -> None:
 
 def test_the_fit_refuses_a_robot_that_did_not_move() -> None:
     from rollo.filter.fit import fit_odometry
-    from rollo.metrics.trajectory import MetricsError, Trajectory
+    from rollo.metrics.trajectory import MetricsError
 
     commands, _ = _executed(OdometryParams(), np.full(1000, 0.08), np.zeros(1000))
     still = Trajectory.of(commands.t_s, np.zeros((1000, 3)))
