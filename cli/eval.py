@@ -34,6 +34,13 @@ from rollo.record.reader import read_recording
 )
 @click.option("--rpe-delta", type=float, default=1.0, show_default=True, help="RPE pair distance (m of path).")
 @click.option("--rpe-delta-s", type=float, default=1.0, show_default=True, help="RPE pair interval (s).")
+@click.option(
+    "--rpe-pairs",
+    type=click.Choice(["estimate", "reference"]),
+    default="estimate",
+    show_default=True,
+    help="Cut the RPE's pairs on this trajectory's path (evo: estimate; --pairs_from_reference: reference).",
+)
 @click.option("--q", "filter_q", callback=per_axis, help="Process noise std of the outage-drift re-runs [0.1].")
 @click.option("--r", "filter_r", callback=per_axis, help="Measurement noise std of the outage-drift re-runs [0.1].")
 @click.option(
@@ -62,6 +69,7 @@ def eval_command(**params: Any) -> None:
         alignment=params["alignment"],
         max_offset_s=params["offset_search"],
         rpe_delta_m=params["rpe_delta"],
+        rpe_pairs_from_reference=params["rpe_pairs"] == "reference",
         rpe_delta_s=params["rpe_delta_s"],
         noise=Noise(params["filter_q"] or (0.1, 0.1, 0.1), params["filter_r"] or (0.1, 0.1, 0.1)),
         mocap_rate_hz=params["mocap_rate"],

@@ -51,6 +51,7 @@ class EvalSettings:
     alignment: str = "none"
     max_offset_s: float = 0.0  # > 0: search the time offset in ±this
     rpe_delta_m: float = 1.0
+    rpe_pairs_from_reference: bool = False  # evo's --pairs_from_reference
     rpe_delta_s: float = 1.0
     max_gap_s: float = 0.5
     noise: Noise = field(default_factory=lambda: Noise.uniform(0.1, 0.1))  # for the outage-drift re-runs
@@ -268,7 +269,7 @@ def _subject(
     return SubjectResult(
         name,
         ape(moved, ref),
-        rpe(moved, ref, settings.rpe_delta_m, "m"),
+        rpe(moved, ref, settings.rpe_delta_m, "m", pairs_from_reference=settings.rpe_pairs_from_reference),
         rpe(moved, ref, settings.rpe_delta_s, "s"),
     )
 

@@ -115,13 +115,17 @@ def _relative(poses_xy: np.ndarray, theta: np.ndarray, i: np.ndarray, j: np.ndar
     return local, theta[j] - theta[i]
 
 
-def rpe(estimate: Trajectory, reference: Trajectory, delta: float, unit: str = "m") -> PoseErrors:
-    """Relative pose errors over pairs ``delta`` apart (metres of estimate path, or seconds).
-    Each error is stamped with the pair's end."""
+def rpe(
+    estimate: Trajectory, reference: Trajectory, delta: float, unit: str = "m", *, pairs_from_reference: bool = False
+) -> PoseErrors:
+    """Relative pose errors over pairs ``delta`` apart (metres of path, or seconds). The pairs
+    are cut on the estimate's path (evo's default) or on the reference's. Each error is stamped
+    with the pair's end."""
     _same_length(estimate, reference)
     if unit not in DELTA_UNITS or delta <= 0:
         raise MetricsError(f"RPE needs a positive delta in {' or '.join(DELTA_UNITS)}, not {delta:g} {unit}")
-    pairs = pairs_by_path(estimate, delta) if unit == "m" else pairs_by_time(estimate, delta)
+    paired = reference if pairs_from_reference else estimate
+    pairs = pairs_by_path(paired, delta) if unit == "m" else pairs_by_time(paired, delta)
     if not len(pairs):
         empty = np.zeros(0)
         return PoseErrors(empty, empty, empty)

@@ -183,8 +183,8 @@ def test_ape_agrees_with_evo(tmp_path: Path, mode: str) -> None:
             assert getattr(Stats.of(ours), name) == pytest.approx(stats[name], abs=1e-6)
 
 
-@pytest.mark.parametrize("delta", [0.5, 1.0, 2.0])
-def test_rpe_per_metre_agrees_with_evo(tmp_path: Path, delta: float) -> None:
+@pytest.mark.parametrize(("delta", "from_reference"), [(0.5, False), (1.0, False), (2.0, False), (1.0, True)])
+def test_rpe_per_metre_agrees_with_evo(tmp_path: Path, delta: float, from_reference: bool) -> None:
     pytest.importorskip("evo")
     from evo.core import metrics
     from evo.core.units import Unit
@@ -192,12 +192,12 @@ def test_rpe_per_metre_agrees_with_evo(tmp_path: Path, delta: float) -> None:
     est, ref = noisy_estimate()
     traj_est, traj_ref = evo_trajectories(tmp_path, est, ref)
     ours_est, ours_ref = tum_rounded(est, tmp_path, "e"), tum_rounded(ref, tmp_path, "r")
-    ours = rpe(ours_est, ours_ref, delta, "m")
+    ours = rpe(ours_est, ours_ref, delta, "m", pairs_from_reference=from_reference)
     for relation, values in (
         (metrics.PoseRelation.translation_part, ours.translation_m),
         (metrics.PoseRelation.rotation_angle_rad, ours.rotation_rad),
     ):
-        metric = metrics.RPE(relation, delta, Unit.meters, all_pairs=False)
+        metric = metrics.RPE(relation, delta, Unit.meters, all_pairs=False, pairs_from_reference=from_reference)
         metric.process_data((traj_ref, traj_est))
         assert len(values) == len(metric.error)
         assert values == pytest.approx(metric.error, abs=1e-6)
