@@ -10,7 +10,7 @@ from typing import Any, TypeVar
 
 import click
 
-from rollo.cli.options import gate_probability, number_pair, per_axis
+from rollo.cli.options import gate_probability, number_pair, per_axis, positive_rate
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
@@ -198,6 +198,7 @@ def live_filter_options(func: F) -> F:
             "filter_mocap_rate",
             type=float,
             default=DEFAULT_RATE_HZ,
+            callback=positive_rate,
             show_default=True,
             help="Preprocessor rate (Hz).",
         ),

@@ -7,12 +7,13 @@ from typing import Any
 
 import click
 
-from rollo.cli.options import per_axis
+from rollo.cli.options import per_axis, positive_rate
 from rollo.evaluation import EvalSettings, evaluate, write_series
 from rollo.filter.model import Noise
 from rollo.metrics.trajectory import ALIGNMENTS
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.record.reader import read_recording
+from rollo.record.recorder import check_output
 
 
 @click.command("eval")
@@ -44,7 +45,12 @@ from rollo.record.reader import read_recording
 @click.option("--q", "filter_q", callback=per_axis, help="Process noise std of the outage-drift re-runs [0.1].")
 @click.option("--r", "filter_r", callback=per_axis, help="Measurement noise std of the outage-drift re-runs [0.1].")
 @click.option(
-    "--mocap-rate", type=float, default=DEFAULT_RATE_HZ, show_default=True, help="Preprocessor rate of the re-runs."
+    "--mocap-rate",
+    type=float,
+    default=DEFAULT_RATE_HZ,
+    show_default=True,
+    callback=positive_rate,
+    help="Preprocessor rate of the re-runs.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of the table.")
 @click.option("--csv", "as_csv", is_flag=True, help="Print CSV instead of the table.")
@@ -74,6 +80,9 @@ def eval_command(**params: Any) -> None:
         noise=Noise(params["filter_q"] or (0.1, 0.1, 0.1), params["filter_r"] or (0.1, 0.1, 0.1)),
         mocap_rate_hz=params["mocap_rate"],
     )
+    output: Path | None = None
+    if not params["no_series"]:  # before the work: a path that cannot be written fails at once, untouched
+        output = check_output(params["series"] or run.with_suffix(".eval.rrd"))
     report = evaluate(run, settings)
     if params["as_json"]:
         click.echo(report.as_json())
@@ -81,7 +90,6 @@ def eval_command(**params: Any) -> None:
         click.echo(report.as_csv(), nl=False)
     else:
         click.echo(report.table())
-    if not params["no_series"]:
-        output = params["series"] or run.with_suffix(".eval.rrd")
+    if output is not None:
         write_series(report, read_recording(run), output)
         click.echo(f"series: {output} (open with: rollo view {run} {output})", err=True)

@@ -38,6 +38,12 @@ def gate_probability(value: float) -> float | None:
     return None if value == 1.0 else value
 
 
+def positive_rate(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    if value is not None and (not math.isfinite(value) or value <= 0.0):
+        raise click.BadParameter(f"must be a positive rate in Hz, got {value:g}")
+    return value
+
+
 def positive_seconds(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
     if value is not None and (not math.isfinite(value) or value <= 0.0):
         raise click.BadParameter(f"must be a positive number of seconds, got {value:g}")

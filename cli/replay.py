@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from rollo.cli.options import gate_probability, number_pair, per_axis
+from rollo.cli.options import gate_probability, number_pair, per_axis, positive_rate
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.params import read_params
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, MODES
@@ -86,7 +86,12 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     help="Q per odometry step or per second.",
 )
 @click.option(
-    "--mocap-rate", type=float, default=DEFAULT_RATE_HZ, show_default=True, help="Preprocessor rate (Hz), rrd input."
+    "--mocap-rate",
+    type=float,
+    default=DEFAULT_RATE_HZ,
+    show_default=True,
+    callback=positive_rate,
+    help="Preprocessor rate (Hz), rrd input.",
 )
 @click.option(
     "--mocap-mode",
@@ -150,8 +155,10 @@ def replay(**params: Any) -> None:
     init = params["init"] or ("logged" if params["input_format"] == "rollo-ekf-run" else "first")
     noise_m, noise_deg = number_pair(params["mocap_noise"], "--mocap-noise", "M,DEG")
     outage = number_pair(params["outage"], "--outage", "EVERY,LENGTH") if params["outage"] is not None else None
-    if noise_m < 0 or noise_deg < 0 or (outage is not None and not 0 < outage[1] < outage[0]):
-        raise click.UsageError("--mocap-noise must not be negative; --outage needs 0 < LENGTH < EVERY")
+    if noise_m < 0 or noise_deg < 0:
+        raise click.UsageError(f"--mocap-noise must not be negative, got {params['mocap_noise']}")
+    if outage is not None and not 0 < outage[1] < outage[0]:
+        raise click.UsageError(f"--outage needs 0 < LENGTH < EVERY, got {params['outage']}")
     settings = ReplaySettings(
         input=params["input_path"],
         format=params["input_format"],

@@ -348,7 +348,10 @@ def write_series(report: EvalReport, recording: Recording, output: Path) -> None
     """The errors over time as series in a recording with the run's application and recording id:
     opened together with the run, the viewer shows them beside it."""
     rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)
-    rec.save(str(output))
+    try:
+        rec.save(str(output))
+    except (RuntimeError, OSError) as exc:
+        raise EvalError(f"cannot write {output}: {exc}") from None
     for subject in report.subjects:
         for name, errors in (("ape", subject.ape), ("rpe_per_m", subject.rpe_per_m)):
             if len(errors.t_s):

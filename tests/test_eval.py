@@ -104,6 +104,31 @@ def test_eval_errors_are_one_line(tmp_path: Path) -> None:
     assert result.stderr.strip() == "rollo: error: the recording has no filter estimate to evaluate"
     both = run_rollo(["eval", str(sim), "--json", "--csv"])
     assert both.returncode == 2 and "give --json or --csv, not both" in both.stderr
+    assert not sim.with_suffix(".eval.rrd").exists()  # a failed eval writes no series
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "message"),
+    [
+        (
+            ["--truth", "{bad}"],
+            1,
+            "cannot read the truth file {bad}: a TUM line has 8 numbers (t x y z qx qy qz qw), this file has 3",
+        ),
+        (["--truth", "{empty}"], 1, "cannot read the truth file {empty}: no poses in the file"),
+        (["--series", "{missing}/s.rrd"], 1, "folder '{missing}' does not exist"),
+        (["--series", "/proc/s.rrd"], 1, "cannot write"),
+        (["--mocap-rate", "0"], 2, "Invalid value for '--mocap-rate': must be a positive rate in Hz, got 0"),
+    ],
+)
+def test_eval_bad_input_is_one_line(square_run: Path, tmp_path: Path, args: list[str], code: int, message: str) -> None:
+    (tmp_path / "bad.tum").write_text("1 2 3\n4 5 6\n")
+    (tmp_path / "empty.tum").write_text("")
+    names = {"bad": tmp_path / "bad.tum", "empty": tmp_path / "empty.tum", "missing": tmp_path / "missing"}
+    result = run_rollo(["eval", str(square_run), *(a.format(**names) for a in args)])
+    assert result.returncode == code
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message.format(**names) in lines[0], result.stderr
 
 
 def test_the_table_says_dash_for_no_value_and_keeps_columns_apart() -> None:

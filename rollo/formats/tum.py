@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
+
+TUM_COLUMNS = 8
 
 
 def write_tum(path: Path, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, theta_rad: np.ndarray) -> None:
@@ -17,7 +20,16 @@ def write_tum(path: Path, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, the
 
 
 def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(t, x, y, θ) of a planar TUM file (θ from the quaternion's rotation about z)."""
-    table = np.loadtxt(path, ndmin=2)
+    """(t, x, y, θ) of a planar TUM file (θ from the quaternion's rotation about z). A file that
+    is not one is a ValueError that says why."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # numpy warns about an empty file; the check below says it
+        table = np.loadtxt(path, ndmin=2)
+    if table.size == 0:
+        raise ValueError("no poses in the file")
+    if table.shape[1] != TUM_COLUMNS:
+        raise ValueError(f"a TUM line has {TUM_COLUMNS} numbers (t x y z qx qy qz qw), this file has {table.shape[1]}")
+    if len(table) < 2:
+        raise ValueError(f"a trajectory needs at least 2 poses, this file has {len(table)}")
     theta = 2.0 * np.arctan2(table[:, 6], table[:, 7])
     return table[:, 0], table[:, 1], table[:, 2], np.remainder(theta + np.pi, 2 * np.pi) - np.pi

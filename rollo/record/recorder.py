@@ -51,8 +51,8 @@ def blueprint_path(rrd_path: Path) -> Path:
     return rrd_path.with_suffix(".rbl")
 
 
-def prepare_output(path: Path) -> Path:
-    """Fail early, before anything is sent, if ``path`` cannot be written."""
+def check_output(path: Path) -> Path:
+    """Fail early if ``path`` cannot be written as a recording; nothing is created or truncated."""
     if path.suffix != ".rrd":
         raise RecordingError(f"output {str(path)!r} must end in .rrd")
     parent = path.parent if str(path.parent) else Path(".")
@@ -60,6 +60,14 @@ def prepare_output(path: Path) -> Path:
         raise RecordingError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
     if path.is_dir():
         raise RecordingError(f"cannot write {str(path)!r}: it is a folder")
+    if not os.access(path if path.exists() else parent, os.W_OK):
+        raise RecordingError(f"cannot write {str(path)!r}: permission denied")
+    return path
+
+
+def prepare_output(path: Path) -> Path:
+    """Fail early, before anything is sent, if ``path`` or its blueprint cannot be written."""
+    check_output(path)
     try:
         with path.open("wb"):
             pass

@@ -117,3 +117,19 @@ def test_replay_bad_input_is_one_line(tmp_path: Path) -> None:
     ]
     result = run_rollo(["replay", str(bad), "--q", "-1"])
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--mocap-rate", "0"], "Invalid value for '--mocap-rate': must be a positive rate in Hz, got 0"),
+        (["--mocap-noise", "-1,1"], "--mocap-noise must not be negative, got -1,1"),
+        (["--outage", "10,20"], "--outage needs 0 < LENGTH < EVERY, got 10,20"),
+    ],
+)
+def test_replay_bad_numbers_say_which(tmp_path: Path, args: list[str], message: str) -> None:
+    run = EKF_RUNS / "05fL19R12-EKF-q-1-0-r10wrttime.csv"
+    result = run_rollo(["replay", str(run), *args, "-o", str(tmp_path / "r.rrd")])
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
