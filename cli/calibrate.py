@@ -10,6 +10,7 @@ from rollo.calibration import calibrate_recording
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import write_params
+from rollo.record.recorder import refuse_input_as_output
 
 
 @click.command()
@@ -35,11 +36,15 @@ from rollo.filter.params import write_params
     help="Fit on this first fraction of the run (e.g. 0.5: fit on the first half, check on the second).",
 )
 def calibrate(run: Path, output: Path, truth: Path | None, fraction: float) -> None:
-    """Fit Rollo's (or any unicycle's) odometry to a run with ground truth: forward-speed scale,
-    turn-rate scale, command-to-motion lag and the mocap heading offset; then tune the filter's
+    """Fit Rollo's (or any unicycle's) odometry to a run with ground truth: forward-speed scale and
+    the speed lost in curves, turn-rate scale and curve, command-to-motion lag and the mocap
+    heading offset; then tune the filter's
     process and measurement noise per axis so that it is consistent on the run (NEES against the
     truth, or NIS without one). Prints the fit with its residuals and the consistency before and
     after; the file is taken by replay, localize, teleop, square and drive (--params FILE)."""
+    if output.suffix != ".toml":
+        raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
+    refuse_input_as_output(output, run, *([truth] if truth is not None else []))
     base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
     result = calibrate_recording(run, truth, fraction, base)
     click.echo(result.report())

@@ -13,7 +13,7 @@ from rollo.filter.model import Noise
 from rollo.metrics.trajectory import ALIGNMENTS
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.record.reader import read_recording
-from rollo.record.recorder import check_output
+from rollo.record.recorder import check_output, refuse_input_as_output
 
 
 @click.command("eval")
@@ -83,6 +83,7 @@ def eval_command(**params: Any) -> None:
     output: Path | None = None
     if not params["no_series"]:  # before the work: a path that cannot be written fails at once, untouched
         output = check_output(params["series"] or run.with_suffix(".eval.rrd"))
+        refuse_input_as_output(output, run)
     report = evaluate(run, settings)
     if params["as_json"]:
         click.echo(report.as_json())

@@ -124,7 +124,9 @@ def calibrate_recording(path: Path, truth_file: Path | None, fraction: float, ba
     truth: Trajectory | None
     try:  # the mocap is what is fitted against it, not a truth
         truth, label = load_truth(recording, truth_file, mocap_as_truth=False)
-    except EvalError:
+    except EvalError as exc:
+        if truth_file is not None:  # a truth asked for and not read is an error, not the mocap
+            raise CalibrationError(str(exc)) from None
         truth, label = None, "the mocap (no separate truth)"
     start = float(max(odometry.t_s[0], measurements.t_s[0]))
     end = float(min(odometry.t_s[-1], measurements.t_s[-1]))

@@ -105,25 +105,47 @@ def default_expectations(kind: str, recording: Recording) -> Expectations:
     return Expectations(streams=streams, stop_burst=STOP_BURST if kind in _DRIVING else 0)
 
 
+def _number(path: Path, section: str, key: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
+        raise CheckError(f"{path}: [{section}] {key} must be a number ≥ 0, not {value!r}")
+    return float(value)
+
+
 def load_expectations(path: Path, base: Expectations) -> Expectations:
     """The TOML file's values over ``base``."""
     document = read_toml(path, CheckError)
-    streams = dict(base.streams)
-    known = {"rate_hz", "tolerance", "max_gap_s", "required"}
-    for entity, values in document.get("streams", {}).items():
-        if not isinstance(values, dict) or set(values) - known:
-            raise CheckError(f'{path}: [streams."{entity}"] takes {", ".join(sorted(known))}')
-        streams[entity.lstrip("/")] = replace(streams.get(entity.lstrip("/"), StreamExpectation()), **values)
-    nis: dict[str, Any] = document.get("nis", {})
-    datagrams: dict[str, Any] = document.get("datagrams", {})
     unknown = set(document) - {"streams", "nis", "datagrams"}
     if unknown:
         raise CheckError(f"{path}: unknown section(s) {', '.join(sorted(unknown))} (streams, nis, datagrams)")
+    streams = dict(base.streams)
+    known = {"rate_hz", "tolerance", "max_gap_s", "required"}
+    for entity, values in document.get("streams", {}).items():
+        section = f'streams."{entity}"'
+        if not isinstance(values, dict) or set(values) - known:
+            raise CheckError(f"{path}: [{section}] takes {', '.join(sorted(known))}")
+        if "required" in values and not isinstance(values["required"], bool):
+            raise CheckError(f"{path}: [{section}] required must be true or false, not {values['required']!r}")
+        numbers = {k: _number(path, section, k, v) for k, v in values.items() if k != "required"}
+        given = {**values, **numbers}
+        streams[entity.lstrip("/")] = replace(streams.get(entity.lstrip("/"), StreamExpectation()), **given)
+    nis: dict[str, Any] = document.get("nis", {})
+    datagrams: dict[str, Any] = document.get("datagrams", {})
+    for section, table, keys in (
+        ("nis", nis, {"max_above_upper", "min_inside"}),
+        ("datagrams", datagrams, {"stop_burst"}),
+    ):
+        if not isinstance(table, dict) or set(table) - keys:
+            raise CheckError(f"{path}: [{section}] takes {', '.join(sorted(keys))}")
+    burst = datagrams.get("stop_burst", base.stop_burst)
+    if isinstance(burst, bool) or not isinstance(burst, int) or burst < 0:
+        raise CheckError(f"{path}: [datagrams] stop_burst must be a whole number ≥ 0, not {burst!r}")
     return Expectations(
         streams=streams,
-        nis_max_above_upper=float(nis.get("max_above_upper", base.nis_max_above_upper)),
-        nis_min_inside=float(nis.get("min_inside", base.nis_min_inside)),
-        stop_burst=int(datagrams.get("stop_burst", base.stop_burst)),
+        nis_max_above_upper=_number(
+            path, "nis", "max_above_upper", nis.get("max_above_upper", base.nis_max_above_upper)
+        ),
+        nis_min_inside=_number(path, "nis", "min_inside", nis.get("min_inside", base.nis_min_inside)),
+        stop_burst=burst,
     )
 
 

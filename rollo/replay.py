@@ -44,7 +44,7 @@ from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.filter_log import log_filter
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
-from rollo.record.recorder import Recorder, prepare_output
+from rollo.record.recorder import Recorder, prepare_output, refuse_input_as_output
 from rollo.robot import datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
 
@@ -341,6 +341,9 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
         raise ReplayError(f"format {settings.format!r} is not supported (supported: {', '.join(FORMATS)})")
     if settings.timing not in TIMINGS:
         raise ReplayError(f"timing {settings.timing!r} is not available (available: {', '.join(TIMINGS)})")
+    for written in (settings.output, settings.tum):
+        if written is not None:
+            refuse_input_as_output(written, settings.input)
     output = prepare_output(settings.output) if settings.output is not None else None
     data = load_input(settings)
     if not len(data.measurements.t_s):

@@ -133,6 +133,31 @@ def test_expectations_override_the_defaults(tmp_path: Path) -> None:
     assert result.stderr.strip() == f"rollo: error: {bad}: unknown section(s) streamz (streams, nis, datagrams)"
 
 
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('[nis]\nmax_above_upper = "a"\n', "[nis] max_above_upper must be a number ≥ 0, not 'a'"),
+        ("[nis]\nfoo = 1\n", "[nis] takes max_above_upper, min_inside"),
+        (
+            '[streams."world/truth/pose"]\nrate_hz = true\n',
+            '[streams."world/truth/pose"] rate_hz must be a number ≥ 0, not True',
+        ),
+        (
+            '[streams."world/truth/pose"]\nrequired = 1\n',
+            '[streams."world/truth/pose"] required must be true or false, not 1',
+        ),
+        ("[datagrams]\nstop_burst = 2.5\n", "[datagrams] stop_burst must be a whole number ≥ 0, not 2.5"),
+    ],
+)
+def test_an_expectations_file_of_the_wrong_types_is_one_line(tmp_path: Path, text: str, message: str) -> None:
+    path = write_run(tmp_path / "good.rrd")
+    toml = tmp_path / "x.toml"
+    toml.write_text(text)
+    result = run_rollo(["check", str(path), "--expect", str(toml)])
+    assert result.returncode == 1
+    assert result.stderr.strip() == f"rollo: error: {toml}: {message}"
+
+
 def test_the_command_reports_and_exits_non_zero_on_failure(tmp_path: Path) -> None:
     good = run_rollo(["check", str(write_run(tmp_path / "good.rrd"))])
     assert good.returncode == 0 and "0 failed" in good.stdout.splitlines()[0]

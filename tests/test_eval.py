@@ -119,16 +119,19 @@ def test_eval_errors_are_one_line(tmp_path: Path) -> None:
         (["--series", "{missing}/s.rrd"], 1, "folder '{missing}' does not exist"),
         (["--series", "/proc/s.rrd"], 1, "cannot write"),
         (["--mocap-rate", "0"], 2, "Invalid value for '--mocap-rate': must be a positive rate in Hz, got 0"),
+        (["--series", "{run}"], 1, "{run} is the input: give another output file"),
     ],
 )
 def test_eval_bad_input_is_one_line(square_run: Path, tmp_path: Path, args: list[str], code: int, message: str) -> None:
     (tmp_path / "bad.tum").write_text("1 2 3\n4 5 6\n")
     (tmp_path / "empty.tum").write_text("")
     names = {"bad": tmp_path / "bad.tum", "empty": tmp_path / "empty.tum", "missing": tmp_path / "missing"}
+    names["run"] = square_run
     result = run_rollo(["eval", str(square_run), *(a.format(**names) for a in args)])
     assert result.returncode == code
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message.format(**names) in lines[0], result.stderr
+    assert read_recording(square_run).rows(paths.ESTIMATE_POSE) > 0  # the run is intact
 
 
 def test_the_table_says_dash_for_no_value_and_keeps_columns_apart() -> None:

@@ -51,6 +51,13 @@ def blueprint_path(rrd_path: Path) -> Path:
     return rrd_path.with_suffix(".rbl")
 
 
+def refuse_input_as_output(output: Path, *inputs: Path) -> None:
+    """An output that is one of the inputs would be emptied before it is read."""
+    for source in inputs:
+        if output.resolve() == source.resolve():
+            raise RecordingError(f"{output} is the input: give another output file")
+
+
 def check_output(path: Path) -> Path:
     """Fail early if ``path`` cannot be written as a recording; nothing is created or truncated."""
     if path.suffix != ".rrd":

@@ -119,6 +119,21 @@ def test_replay_bad_input_is_one_line(tmp_path: Path) -> None:
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
 
 
+def test_replay_never_writes_over_its_input(tmp_path: Path) -> None:
+    run = tmp_path / "r.rrd"
+    assert run_rollo(["replay", str(EKF_RUNS / "05fL19R12-EKF-q-1-0-r10wrttime.csv"), "-o", str(run)]).returncode == 0
+    size = run.stat().st_size
+    for args in (["-o", str(run)], ["-o", str(tmp_path / "s.rrd"), "--tum", str(run)]):
+        result = run_rollo(["replay", str(run), "--format", "rrd", *args])
+        assert result.returncode == 1
+        assert result.stderr.strip() == f"rollo: error: {run} is the input: give another output file"
+    assert run.stat().st_size == size
+    for output, message in ((run, "ends in .toml"), (tmp_path / "p.txt", "ends in .toml")):
+        result = run_rollo(["calibrate", str(run), "-o", str(output)])
+        assert result.returncode == 2 and message in result.stderr
+    assert run.stat().st_size == size
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
