@@ -289,3 +289,14 @@ def test_calibrate_on_a_2016_run_where_the_robot_stood_still_is_a_one_line_error
         " (or the mocap is not on it), nothing to fit"
     ]
     assert not (tmp_path / "p.toml").exists()
+
+
+def test_calibrate_with_a_truth_file_it_cannot_read_is_an_error(tmp_path: Path) -> None:
+    run, truth = tmp_path / "square.rrd", tmp_path / "one.tum"
+    assert run_rollo(["square", "--forward-time", "2", "--turn-time", "1", "-o", str(run)]).returncode == 0
+    truth.write_text("1 2 3 4 5 6 7 8\n")
+    result = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml"), "--truth", str(truth)])
+    assert result.returncode == 1  # not a fit against the mocap instead
+    assert result.stderr.strip() == (
+        f"rollo: error: cannot read the truth file {truth}: a trajectory needs at least 2 poses, this file has 1"
+    )
