@@ -324,7 +324,11 @@ def check_recording(path: Path, expectations_file: Path | None = None) -> tuple[
     kind = KIND_OF_APP.get(recording.application_id)
     if kind is None:
         raise CheckError(f"{path}: application id {recording.application_id!r} is not a rollo recording kind")
-    expect = default_expectations(kind, recording)
+    if recording.tables and all(e == paths.EVAL or e.startswith(f"{paths.EVAL}/") for e in recording.tables):
+        kind = "eval series"  # rollo eval's RUN.eval.rrd (the run's application id): no stream of a run in it
+        expect = Expectations()
+    else:
+        expect = default_expectations(kind, recording)
     if expectations_file is not None:
         expect = load_expectations(expectations_file, expect)
     results: list[CheckResult] = []

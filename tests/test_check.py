@@ -174,3 +174,7 @@ def test_recordings_the_commands_make_pass(tmp_path: Path, args: list[str]) -> N
     assert run_rollo([*args, "-o", str(out)]).returncode == 0
     result = run_rollo(["check", str(out)])
     assert result.returncode == 0, result.stdout
+    # and the series rollo eval writes beside it: only the checks every recording gets
+    assert run_rollo(["eval", str(out)]).returncode == 0
+    series = run_rollo(["check", str(out.with_suffix(".eval.rrd"))])
+    assert series.returncode == 0 and series.stdout.startswith(f"{out.with_suffix('.eval.rrd')}: eval series recording")
