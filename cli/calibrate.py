@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from rollo.calibration import calibrate_recording
+from rollo.cli.common import StatusLine, end_status_line
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import write_params
@@ -46,7 +47,17 @@ def calibrate(run: Path, output: Path, truth: Path | None, fraction: float) -> N
         raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
     refuse_input_as_output(output, run, *([truth] if truth is not None else []))
     base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
-    result = calibrate_recording(run, truth, fraction, base)
+    status = StatusLine()
+    try:
+        result = calibrate_recording(
+            run,
+            truth,
+            fraction,
+            base,
+            lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
+        )
+    finally:
+        end_status_line()
     click.echo(result.report())
     write_params(output, result.params, f"rollo calibrate {run.name} (fraction {fraction:g})\n{result.report()}")
     click.echo(f"parameters: {output} (use with --params {output})")

@@ -9,6 +9,7 @@ out.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -80,6 +81,7 @@ def calibrate_arrays(
     window: tuple[float, float],
     base: FilterConfig,
     truth_label: str = "the truth",
+    progress: Callable[[int, int], None] | None = None,
 ) -> Calibration:
     """Fit inside ``window`` (s): odometry against the truth (or the measurements without one),
     the mocap heading offset, R against the truth, then Q for consistency."""
@@ -101,14 +103,20 @@ def calibrate_arrays(
     corrected = Measurements(measurements.t_s, measurements.xyz + np.array([0.0, 0.0, offset]))
     r = measurement_noise(Measurements(corrected.t_s[inside], corrected.xyz[inside]), truth) if truth else base.noise.r
     noise_fit = tune_noise(
-        fitted.apply(odometry), corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window
+        fitted.apply(odometry), corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window, progress
     )
     # the consistency "before" is that of the filter as it was given, not with the fitted odometry
     params = Params(fitted, noise_fit.noise, "time", noise_fit.q_turn, noise_fit.q_drive)
     return Calibration(params, odometry_fit, noise_fit, truth_label, window)
 
 
-def calibrate_recording(path: Path, truth_file: Path | None, fraction: float, base: FilterConfig) -> Calibration:
+def calibrate_recording(
+    path: Path,
+    truth_file: Path | None,
+    fraction: float,
+    base: FilterConfig,
+    progress: Callable[[int, int], None] | None = None,
+) -> Calibration:
     """Calibrate on the first ``fraction`` of a recording's run, with the sensor timeout of its
     mocap rate."""
     from rollo.evaluation import EvalError, load_truth
@@ -131,7 +139,7 @@ def calibrate_recording(path: Path, truth_file: Path | None, fraction: float, ba
     start = float(max(odometry.t_s[0], measurements.t_s[0]))
     end = float(min(odometry.t_s[-1], measurements.t_s[-1]))
     window = (start, start + fraction * (end - start))
-    return calibrate_arrays(odometry, measurements, truth, window, base, label)
+    return calibrate_arrays(odometry, measurements, truth, window, base, label, progress)
 
 
 __all__ = ["Calibration", "CalibrationError", "calibrate_arrays", "calibrate_recording"]

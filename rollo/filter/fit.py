@@ -19,6 +19,7 @@ the χ²(3) 95 % band, then the mean nearest 3 (NIS without a truth).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -231,8 +232,11 @@ def tune_noise(
     r: tuple[float, float, float],
     truth: Trajectory | None,
     window: tuple[float, float] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> NoiseFit:
-    """Q per axis (x = y, θ; per second) on a grid, R given: the most consistent filter."""
+    """Q per axis (x = y, θ; per second) on a grid, R given: the most consistent filter.
+    ``progress(done, total)`` is told after each filter run."""
+    total = len(Q_TURN_GRID) * len(Q_DRIVE_GRID) * len(Q_GRID) ** 2
     before_result, _ = run_batch(odometry, measurements, base)
     before = consistency_of(before_result, truth, window)
     scored: list[tuple[float, FilterConfig, Consistency]] = []
@@ -250,6 +254,8 @@ def tune_noise(
                     )
                     result, _ = run_batch(odometry, measurements, config)
                     runs += 1
+                    if progress is not None:
+                        progress(runs, total)
                     c = consistency_of(result, truth, window)
                     scored.append((_score(c), config, c))
     # of the near-best (band coverage within a point of the best), the most cautious: the run the
