@@ -308,9 +308,11 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
                     status.end()
                     with contextlib.suppress(Exception):
                         recorder.event(clock.now_s(), f"teleop end ({reason}): stop sent", "WARN")
-                    if target is not None:
-                        target.close(clock, recorder)
-                    recorder.close()
+                    try:
+                        if target is not None:
+                            target.close(clock, recorder)
+                    finally:
+                        recorder.close()
     return reason
 
 
@@ -417,9 +419,11 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
                 finally:
                     with contextlib.suppress(Exception):
                         recorder.event(clock.now_s(), f"drive end ({reason})", "WARN")
-                    target.close(clock, recorder)
-                    recorder.close()
-                    server.close()
+                    try:
+                        target.close(clock, recorder)
+                    finally:
+                        recorder.close()
+                        server.close()
                     report(f"drive end ({reason}): {driver.sent} datagrams sent; recording {output}")
     return reason
 
