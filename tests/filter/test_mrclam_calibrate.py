@@ -272,7 +272,9 @@ def test_calibrate_recovers_rollos_umbmark_errors_from_a_square_run(tmp_path: Pa
     assert params.odometry.speed_scale == pytest.approx(1.0, abs=1e-3) and abs(params.odometry.lag_s) < 0.005
     assert abs(params.odometry.speed_per_turn) < 1e-4  # the simulated Rollo loses no speed in turns
     assert "wheel radius ratio E_d 1.0200, effective axle length 22.00 mm" in result.stdout
-    assert result.stderr.splitlines() == ["tuning the noise (882 filter runs) | 1 done"]  # progress, once off a terminal
+    assert result.stderr.splitlines() == [
+        "tuning the noise (882 filter runs) | 1 done"
+    ]  # progress, once off a terminal
 
 
 EKF_RUNS = DATASETS / "rollo_2016" / "ekf_runs_280216"

@@ -1,0 +1,44 @@
+"""The robot end of a run: every part is closed, in order, even when one fails."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from rollo.clock import VirtualClock
+from rollo.record import paths
+from rollo.runner import ViewerOptions, open_recorder
+from rollo.sim.robot import SimConfig
+from rollo.target import Target
+
+
+class BrokenHarnessError(RuntimeError):
+    pass
+
+
+def test_a_part_that_fails_to_close_does_not_keep_the_others_open(tmp_path: Path) -> None:
+    clock = VirtualClock(start_s=100.0)
+    recorder = open_recorder(tmp_path / "t.rrd", paths.APP_SQUARE, ViewerOptions())
+    target = Target(None, SimConfig(), clock, recorder)
+    assert target.description.startswith("simulator (virtual clock, 127.0.0.1:")
+    assert target.localizer is not None and target.natnet_server is None  # a virtual clock: no NatNet
+    link_socket = target.link._socket
+    server = target.server
+    assert server is not None
+    calls: list[str] = []
+
+    class FailingHarness:
+        def settle(self, t_s: float) -> None:
+            calls.append(f"settle {t_s:g}")
+            raise BrokenHarnessError("harness")
+
+    target.harness = FailingHarness()  # type: ignore[assignment]
+    with pytest.raises(BrokenHarnessError):
+        target.close(clock, recorder)
+    assert calls == ["settle 100.5"]  # the robot is let come to rest, SETTLE_S after the end
+    assert link_socket.fileno() == -1 and server._socket.fileno() == -1  # both closed all the same
+    with pytest.raises(RuntimeError, match="the target is closed"):
+        _ = target.link
+    target.close(clock, recorder)  # twice: nothing left to close
+    recorder.close()
