@@ -267,3 +267,17 @@ def _stop_harness(harness: SimHarness, clock: Clock) -> None:
         harness.settle(clock.now_s() + SETTLE_S)  # the recording ends with the robot at rest
     else:
         harness.stop(clock)
+
+
+__all__ = [
+    "SETTLE_S",
+    "LiveFilterSettings",
+    "NatNetFeed",
+    "Target",
+    "finish_localizer",
+    "localize",
+    "localize_samples",
+    "localize_tick",
+    "require_wall_clock",
+    "sim_output",
+]
