@@ -23,6 +23,7 @@ from rollo.filter.fit import (
     fit_odometry,
     heading_offset_against_truth,
     measurement_noise,
+    measurement_noise_from_jitter,
     tune_noise,
 )
 from rollo.filter.model import Noise
@@ -52,6 +53,7 @@ class Calibration:
         p = self.params.odometry
         assert self.params.noise is not None
         q, r = self.params.noise.q, self.params.noise.r
+        r_source = "against the truth" if n.objective == "NEES" else "from the mocap's jitter"
         lines = [
             f"fitted on {self.window[1] - self.window[0]:.0f} s against {self.truth_label}"
             f" ({o.windows} windows of 1 s):",
@@ -65,7 +67,8 @@ class Calibration:
             else "  (a turn-rate scale ≤ 0 has no UMBmark reading)",
             f"  residual per window: forward {o.rms_before[0] * 1e3:.1f} → {o.rms_after[0] * 1e3:.1f} mm,"
             f" heading {math.degrees(o.rms_before[1]):.2f} → {math.degrees(o.rms_after[1]):.2f}°",
-            f"  R (std): x {r[0] * 1e3:.1f} mm, y {r[1] * 1e3:.1f} mm, θ {math.degrees(r[2]):.2f}°;"
+            f"  R (std, {r_source}): x {r[0] * 1e3:.1f} mm,"
+            f" y {r[1] * 1e3:.1f} mm, θ {math.degrees(r[2]):.2f}°;"
             f" Q (std per √s): x/y {q[0] * 1e3:.1f} mm, θ {math.degrees(q[2]):.2f}°; per √rad turned"
             f" {math.degrees(n.q_turn):.2f}°, per √m driven {n.q_drive * 1e3:.0f} mm ({n.runs} filter runs)",
             f"  consistency ({n.objective}), the filter as given → fitted: mean {n.before.mean:.2f} →"
@@ -102,7 +105,11 @@ def calibrate_arrays(
         offset = fit_heading_offset(fitted.apply(odometry), Trajectory.of(window_meas.t_s, window_meas.xyz))
     fitted = replace(fitted, heading_offset_rad=offset)
     corrected = Measurements(measurements.t_s, measurements.xyz + np.array([0.0, 0.0, offset]))
-    r = measurement_noise(Measurements(corrected.t_s[inside], corrected.xyz[inside]), truth) if truth else base.noise.r
+    window_corrected = Measurements(corrected.t_s[inside], corrected.xyz[inside])
+    try:
+        r = measurement_noise(window_corrected, truth) if truth else measurement_noise_from_jitter(window_corrected)
+    except MetricsError as exc:
+        raise CalibrationError(str(exc)) from None
     noise_fit = tune_noise(
         fitted.apply(odometry), corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window, progress
     )

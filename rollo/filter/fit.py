@@ -193,6 +193,24 @@ def measurement_noise(measurements: Measurements, truth: Trajectory) -> tuple[fl
     return (max(float(spread[0]), 1e-4), max(float(spread[1]), 1e-4), max(float(spread[2]), 1e-4))
 
 
+def measurement_noise_from_jitter(measurements: Measurements) -> tuple[float, float, float]:
+    """Std per axis of the mocap's own noise, without a truth: x_{k+1} − 2x_k + x_{k−1} over evenly
+    spaced samples has variance 6σ² for white noise (the motion adds a·dt², well under a
+    millimetre at mocap rates), estimated robustly (1.4826 · median absolute value)."""
+    t, pose = measurements.t_s, measurements.xyz
+    if len(t) < 3:
+        raise MetricsError("fewer than 3 measurements: no jitter to estimate the measurement noise from")
+    before, after = np.diff(t)[:-1], np.diff(t)[1:]
+    step = float(np.median(np.diff(t)))
+    even = (np.abs(after - before) < 0.1 * step) & (before < 1.5 * step)
+    if even.sum() < 3:
+        raise MetricsError("too few evenly spaced measurements to estimate the measurement noise from")
+    second = pose[2:] - 2.0 * pose[1:-1] + pose[:-2]
+    second[:, 2] = wrap_angle(wrap_angle(pose[2:, 2] - pose[1:-1, 2]) - wrap_angle(pose[1:-1, 2] - pose[:-2, 2]))
+    spread = 1.4826 * np.median(np.abs(second[even]), axis=0) / math.sqrt(6.0)
+    return (max(float(spread[0]), 1e-4), max(float(spread[1]), 1e-4), max(float(spread[2]), 1e-4))
+
+
 @dataclass(frozen=True, slots=True)
 class NoiseFit:
     noise: Noise
@@ -277,5 +295,6 @@ __all__ = [
     "fit_odometry",
     "heading_offset_against_truth",
     "measurement_noise",
+    "measurement_noise_from_jitter",
     "tune_noise",
 ]

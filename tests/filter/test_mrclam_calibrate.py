@@ -303,3 +303,39 @@ def test_calibrate_with_a_truth_file_it_cannot_read_is_an_error(tmp_path: Path) 
     assert result.stderr.strip() == (
         f"rollo: error: cannot read the truth file {truth}: a trajectory needs at least 2 poses, this file has 1"
     )
+
+
+def test_the_mocap_noise_from_its_own_jitter() -> None:
+    """Without a truth R comes from second differences of the mocap: a 0.1 m/s circle sampled at
+    25 Hz with σ 0.5 mm / 0.2° and 10 % of the samples lost gives it back within 5 %."""
+    from rollo.filter.fit import measurement_noise_from_jitter
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 120.0, 0.04)
+    heading = 0.3 * t
+    true = np.column_stack([np.sin(heading) / 3.0, (1.0 - np.cos(heading)) / 3.0, heading])
+    sigma = np.array([0.0005, 0.0005, math.radians(0.2)])
+    noisy = true + rng.normal(size=true.shape) * sigma
+    kept = rng.random(len(t)) > 0.1
+    assert measurement_noise_from_jitter(Measurements(t[kept], noisy[kept])) == pytest.approx(sigma, rel=0.05)
+
+
+def test_calibrate_without_a_truth_takes_r_from_the_mocap(tmp_path: Path) -> None:
+    """A square run calibrated against its mocap alone (as in the lab): R is the simulator's
+    mocap noise (0.5 mm, 0.2°, the defaults), not the filter's default 0.1."""
+    from rollo.calibration import calibrate_arrays
+    from rollo.mocap.preprocess import preprocess
+    from rollo.record.inputs import recorded_mocap, recorded_odometry
+
+    run = tmp_path / "square.rrd"
+    assert run_rollo(["square", "--order", "1", "-o", str(run)]).returncode == 0
+    recording = read_recording(run)
+    odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
+    assert odometry is not None and mocap is not None
+    measurements = preprocess(*mocap, rate_hz=25.0)
+    window = (float(measurements.t_s[0]), float(measurements.t_s[-1]))
+    base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
+    result = calibrate_arrays(odometry, measurements, None, window, base, "the mocap")
+    assert result.params.noise is not None
+    assert result.params.noise.r == pytest.approx((0.0005, 0.0005, math.radians(0.2)), rel=0.15)
+    assert "R (std, from the mocap's jitter): x 0.5 mm" in result.report()
