@@ -4,25 +4,21 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import click
 
-from rollo.cli.options import gate_probability, number_pair, per_axis, positive_rate
+from rollo.cli.options import F, gate_probability, mocap_rate_option, number_pair, per_axis
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import Params, read_params
 from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
-from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.record.recorder import display_available
 from rollo.runner import ViewerOptions
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
 from rollo.target import LiveFilterSettings
-
-F = TypeVar("F", bound=Callable[..., Any])
 
 #: Simulator defaults of the commands: a perfect robot with a little wheel noise and
 #: OptiTrack-like mocap noise. The library's SimConfig() is noise-free.
@@ -193,15 +189,7 @@ def live_filter_options(func: F) -> F:
             show_default=True,
             help="χ² innovation gate as a probability; 1 turns it off.",
         ),
-        click.option(
-            "--mocap-rate",
-            "filter_mocap_rate",
-            type=float,
-            default=DEFAULT_RATE_HZ,
-            callback=positive_rate,
-            show_default=True,
-            help="Preprocessor rate (Hz).",
-        ),
+        mocap_rate_option("Preprocessor rate (Hz).", "filter_mocap_rate"),
         click.option(
             "--mocap-yaw-offset", type=float, default=0.0, show_default=True, help="Added to mocap headings (degrees)."
         ),

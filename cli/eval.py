@@ -7,11 +7,10 @@ from typing import Any
 
 import click
 
-from rollo.cli.options import per_axis, positive_rate
+from rollo.cli.options import mocap_rate_option, per_axis
 from rollo.evaluation import EvalSettings, evaluate, write_series
 from rollo.filter.model import Noise
 from rollo.metrics.trajectory import ALIGNMENTS
-from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.record.reader import read_recording
 from rollo.record.recorder import check_output, refuse_input_as_output
 
@@ -44,14 +43,7 @@ from rollo.record.recorder import check_output, refuse_input_as_output
 )
 @click.option("--q", "filter_q", callback=per_axis, help="Process noise std of the outage-drift re-runs [0.1].")
 @click.option("--r", "filter_r", callback=per_axis, help="Measurement noise std of the outage-drift re-runs [0.1].")
-@click.option(
-    "--mocap-rate",
-    type=float,
-    default=DEFAULT_RATE_HZ,
-    show_default=True,
-    callback=positive_rate,
-    help="Preprocessor rate of the re-runs.",
-)
+@mocap_rate_option("Preprocessor rate of the re-runs.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of the table.")
 @click.option("--csv", "as_csv", is_flag=True, help="Print CSV instead of the table.")
 @click.option(

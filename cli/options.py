@@ -4,8 +4,12 @@ that needs only these (``rollo replay``, ``eval``) does not load the live-run ma
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import click
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 def number_pair(text: str, option: str, form: str) -> tuple[float, float]:
@@ -42,6 +46,22 @@ def positive_rate(ctx: click.Context, param: click.Parameter, value: float | Non
     if value is not None and (not math.isfinite(value) or value <= 0.0):
         raise click.BadParameter(f"must be a positive rate in Hz, got {value:g}")
     return value
+
+
+def mocap_rate_option(help_text: str, dest: str = "mocap_rate") -> Callable[[F], F]:
+    """``--mocap-rate HZ``: the preprocessor's rate, positive, its default from the preprocessor
+    (imported here, when a command that takes the option is built)."""
+    from rollo.mocap.preprocess import DEFAULT_RATE_HZ
+
+    return click.option(
+        "--mocap-rate",
+        dest,
+        type=float,
+        default=DEFAULT_RATE_HZ,
+        show_default=True,
+        callback=positive_rate,
+        help=help_text,
+    )
 
 
 def positive_seconds(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:

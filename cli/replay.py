@@ -8,10 +8,10 @@ from typing import Any
 
 import click
 
-from rollo.cli.options import gate_probability, number_pair, per_axis, positive_rate
+from rollo.cli.options import gate_probability, mocap_rate_option, number_pair, per_axis
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.params import read_params
-from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, MODES
+from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, MODES
 from rollo.replay import FORMATS, INITS, TIMINGS, ReplaySettings, run_replay
 
 
@@ -85,14 +85,7 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     show_default=True,
     help="Q per odometry step or per second.",
 )
-@click.option(
-    "--mocap-rate",
-    type=float,
-    default=DEFAULT_RATE_HZ,
-    show_default=True,
-    callback=positive_rate,
-    help="Preprocessor rate (Hz), rrd input.",
-)
+@mocap_rate_option("Preprocessor rate (Hz), rrd input.")
 @click.option(
     "--mocap-mode",
     type=click.Choice(MODES),
