@@ -15,25 +15,29 @@ from rollo.record.reader import application_id_of
 from rollo.record.recorder import blueprint_path, display_available
 
 
-def viewer_command(rrd: Path) -> list[str]:
-    """The ``rerun`` command line that opens ``rrd`` with the right blueprint."""
-    beside = blueprint_path(rrd)
-    if beside.is_file() and beside.stat().st_size > 0:
-        return ["rerun", str(rrd), str(beside)]
-    application_id = application_id_of(rrd)
+def viewer_command(recordings: list[Path]) -> list[str]:
+    """The ``rerun`` command line that opens the recordings with the right blueprint: the .rbl
+    beside the last of them that has one (``RUN.eval.rbl`` adds the eval tab to the run's), else
+    the shipped one of the first recording's kind."""
+    beside = [blueprint_path(rrd) for rrd in recordings]
+    written = [rbl for rbl in beside if rbl.is_file() and rbl.stat().st_size > 0]
+    if written:
+        return ["rerun", *map(str, recordings), str(written[-1])]
+    application_id = application_id_of(recordings[0])
     if application_id in BLUEPRINTS and rbl_file(application_id).is_file():
-        return ["rerun", str(rrd), str(rbl_file(application_id))]
-    return ["rerun", str(rrd)]
+        return ["rerun", *map(str, recordings), str(rbl_file(application_id))]
+    return ["rerun", *map(str, recordings)]
 
 
 @click.command()
-@click.argument("recording", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-def view(recording: Path) -> None:
-    """Open RECORDING (.rrd) in the Rerun viewer with its blueprint.
+@click.argument("recordings", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path))
+def view(recordings: tuple[Path, ...]) -> None:
+    """Open RECORDINGS (.rrd) in the Rerun viewer with their blueprint, e.g. a run and its eval
+    series: rollo view RUN.rrd RUN.eval.rrd.
 
     Without a display it prints the command to run where there is one.
     """
-    command = viewer_command(recording)
+    command = viewer_command(list(recordings))
     if not display_available():
         click.echo(
             f"no display here (DISPLAY and WAYLAND_DISPLAY are unset); on a machine with one run: {' '.join(command)}",

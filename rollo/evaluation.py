@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from rollo.blueprints import BLUEPRINTS, blueprint_for
+from rollo.blueprints.eval import with_eval
 from rollo.errors import RolloError
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise, covariance_from_upper
@@ -32,6 +34,7 @@ from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
+from rollo.record.recorder import blueprint_path
 from rollo.timeseries import last_per_stamp
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
@@ -346,10 +349,21 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
 
 def write_series(report: EvalReport, recording: Recording, output: Path) -> None:
     """The errors over time as series in a recording with the run's application and recording id:
-    opened together with the run, the viewer shows them beside it."""
+    opened together with the run (``rollo view RUN.rrd RUN.eval.rrd``), the viewer shows them in a
+    tab beside the run's views (the blueprint written beside ``output``)."""
+    try:  # before a stream exists: a failed save would leave its data in memory, warned about at exit
+        with output.open("wb"):
+            pass
+    except OSError as exc:
+        raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
     rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)
+    blueprint = None
+    if recording.application_id in BLUEPRINTS:  # the run's layout with an eval tab, also as the .rbl beside
+        blueprint = with_eval(blueprint_for(recording.application_id))
     try:
-        rec.save(str(output))
+        rec.save(str(output), default_blueprint=blueprint)
+        if blueprint is not None:
+            blueprint.save(recording.application_id, str(blueprint_path(output)))
     except (RuntimeError, OSError) as exc:
         raise EvalError(f"cannot write {output}: {exc}") from None
     for subject in report.subjects:
@@ -375,7 +389,9 @@ def write_series(report: EvalReport, recording: Recording, output: Path) -> None
                     indexes=[rr.TimeColumn(paths.TIMELINE, timestamp=t[[0, -1]])],
                     columns=rr.Scalars.columns(scalars=np.full(2, value)),
                 )
-    rec.log(f"{paths.EVAL}/summary", rr.TextDocument(report.table()), static=True)
+    # a code block: the table's columns stay in a monospaced font, unwrapped
+    table = rr.TextDocument(f"```\n{report.table()}\n```", media_type=rr.MediaType.MARKDOWN)
+    rec.log(f"{paths.EVAL}/summary", table, static=True)
     rec.flush()
     rec.disconnect()
 

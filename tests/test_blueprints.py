@@ -24,6 +24,20 @@ def test_write_all(tmp_path: Path) -> None:
     assert all(p.stat().st_size > 0 for p in written)
 
 
+def test_every_run_blueprint_takes_an_eval_tab(tmp_path: Path) -> None:
+    from rollo.blueprints import blueprint_for
+    from rollo.blueprints.eval import with_eval
+
+    for application_id in BLUEPRINTS:
+        combined = with_eval(blueprint_for(application_id))
+        assert combined.root_container is not None
+        run, series = combined.root_container.contents
+        assert (run.name, series.name) == ("Run", "Eval") and combined.root_container.active_tab == 1
+        target = tmp_path / f"{application_id}.eval.rbl"
+        combined.save(application_id, str(target))
+        assert [b.application_id for b in RrdReader(target).blueprints()] == [application_id]
+
+
 def test_readme_lists_every_entity_path_and_the_timeline() -> None:
     readme = (ROOT / "README.md").read_text()
     assert paths.markdown_table() in readme  # python -m rollo.record.paths prints it

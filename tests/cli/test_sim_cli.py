@@ -182,9 +182,14 @@ def test_viewer_command_prefers_the_blueprint_beside_then_the_shipped_one(tmp_pa
 
     output = tmp_path / "b.rrd"
     assert run_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
-    assert viewer_command(output) == ["rerun", str(output), str(output.with_suffix(".rbl"))]
+    assert viewer_command([output]) == ["rerun", str(output), str(output.with_suffix(".rbl"))]
+    # with its eval series: both recordings, and the eval blueprint (the run's views and an eval tab)
+    assert run_rollo(["eval", str(output)]).returncode == 0
+    series = output.with_suffix(".eval.rrd")
+    assert viewer_command([output, series]) == ["rerun", str(output), str(series), str(series.with_suffix(".rbl"))]
+    assert read_recording(series).application_id == paths.APP_SQUARE
     output.with_suffix(".rbl").unlink()
-    assert viewer_command(output) == ["rerun", str(output), str(rbl_file(paths.APP_SQUARE))]
+    assert viewer_command([output]) == ["rerun", str(output), str(rbl_file(paths.APP_SQUARE))]
 
 
 def test_view_with_a_display_starts_the_viewer_with_the_blueprint(tmp_path: Path) -> None:
