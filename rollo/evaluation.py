@@ -34,7 +34,7 @@ from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
-from rollo.record.recorder import blueprint_path
+from rollo.record.recorder import blueprint_path, prepare_output
 from rollo.timeseries import last_per_stamp
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
@@ -351,11 +351,7 @@ def write_series(report: EvalReport, recording: Recording, output: Path) -> None
     """The errors over time as series in a recording with the run's application and recording id:
     opened together with the run (``rollo view RUN.rrd RUN.eval.rrd``), the viewer shows them in a
     tab beside the run's views (the blueprint written beside ``output``)."""
-    try:  # before a stream exists: a failed save would leave its data in memory, warned about at exit
-        with output.open("wb"):
-            pass
-    except OSError as exc:
-        raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
+    prepare_output(output)  # before a stream exists: a failed save would leave its data in memory
     rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)
     blueprint = None
     if recording.application_id in BLUEPRINTS:  # the run's layout with an eval tab, also as the .rbl beside
