@@ -98,22 +98,24 @@ def calibrate_arrays(
     except MetricsError as exc:
         raise CalibrationError(str(exc)) from None
     fitted = odometry_fit.params
+    executed = fitted.apply(odometry)  # the heading offset below does not change it
     window_meas = Measurements(measurements.t_s[inside], measurements.xyz[inside])
     if truth is not None:
         offset = heading_offset_against_truth(window_meas, truth)
     else:  # the lab: the rigid body against the direction of travel
-        offset = fit_heading_offset(fitted.apply(odometry), Trajectory.of(window_meas.t_s, window_meas.xyz))
+        offset = fit_heading_offset(executed, reference)
     fitted = replace(fitted, heading_offset_rad=offset)
     corrected = Measurements(measurements.t_s, measurements.xyz + np.array([0.0, 0.0, offset]))
     window_corrected = Measurements(corrected.t_s[inside], corrected.xyz[inside])
     try:
-        r = measurement_noise(window_corrected, truth) if truth else measurement_noise_from_jitter(window_corrected)
+        if truth is not None:
+            r = measurement_noise(window_corrected, truth)
+        else:
+            r = measurement_noise_from_jitter(window_corrected)
     except MetricsError as exc:
         raise CalibrationError(str(exc)) from None
-    noise_fit = tune_noise(
-        fitted.apply(odometry), corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window, progress
-    )
-    # the consistency "before" is that of the filter as it was given, not with the fitted odometry
+    # the consistency "before" is the given Q with the fitted R, on the fitted odometry
+    noise_fit = tune_noise(executed, corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window, progress)
     params = Params(fitted, noise_fit.noise, "time", noise_fit.q_turn, noise_fit.q_drive)
     return Calibration(params, odometry_fit, noise_fit, truth_label, window)
 
