@@ -71,7 +71,7 @@ class Calibration:
             f" y {r[1] * 1e3:.1f} mm, θ {math.degrees(r[2]):.2f}°;"
             f" Q (std per √s): x/y {q[0] * 1e3:.1f} mm, θ {math.degrees(q[2]):.2f}°; per √rad turned"
             f" {math.degrees(n.q_turn):.2f}°, per √m driven {n.q_drive * 1e3:.0f} mm ({n.runs} filter runs)",
-            f"  consistency ({n.objective}), the filter as given → fitted: mean {n.before.mean:.2f} →"
+            f"  consistency ({n.objective}), the given Q → fitted: mean {n.before.mean:.2f} →"
             f" {n.after.mean:.2f} (3 is consistent),"
             f" inside the 95 % band {n.before.inside_fraction * 100:.1f} → {n.after.inside_fraction * 100:.1f} %",
         ]

@@ -228,7 +228,7 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     assert -0.1 < params.odometry.speed_per_turn < -0.04  # about 70 mm/s slower per rad/s of turn
     assert abs(params.odometry.heading_offset_rad) < math.radians(0.3)  # Vicon is the mocap here
     assert params.noise is not None and params.noise.r[0] == pytest.approx(0.01, rel=0.15)
-    assert "consistency (NEES), the filter as given → fitted: mean" in result.stdout
+    assert "consistency (NEES), the given Q → fitted: mean" in result.stdout
     result = run_rollo(["replay", *common, "--params", str(fitted), "-o", str(calibrated)])
     assert result.returncode == 0, result.stderr
     before = run_rollo(["eval", str(run), "--json", "--no-series"])
