@@ -41,10 +41,11 @@ sys.path.insert(0, str(ROOT))
 
 from rollo.angles import wrap_angle  # noqa: E402
 from rollo.calibration import calibrate_arrays  # noqa: E402
+from rollo.evaluation import dead_reckoning_from  # noqa: E402
 from rollo.filter.batch import run_batch  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.ordered import FilterConfig  # noqa: E402
-from rollo.filter.seed import Odometry, dead_reckoning_held  # noqa: E402
+from rollo.filter.seed import Odometry  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
 from rollo.metrics.trajectory import Trajectory, interpolate  # noqa: E402
 from rollo.replay import ReplaySettings, mrclam_input, outage_mask, replay_config  # noqa: E402
@@ -175,9 +176,9 @@ def robot(robot_id: int) -> dict[str, Score]:
 
     # dead reckoning from the true pose at the half
     start_pose = interpolate(truth, np.array([half]))[0]
-    t_dr, dr = dead_reckoning_held(odometry, start_pose, half)
-    dr_traj = Trajectory.of(np.append(half, t_dr), np.vstack([start_pose, dr]))
-    results["dead reckoning"] = score(grid, interpolate(dr_traj, grid), None, truth, outage)
+    results["dead reckoning"] = score(
+        grid, interpolate(dead_reckoning_from(odometry, start_pose, half), grid), None, truth, outage
+    )
 
     x0 = meas.xyz[0]
     px, pp = plain_ekf(odometry, meas.t_s, meas.xyz, grid, x0)
@@ -221,9 +222,7 @@ def oracle(odometry: Odometry, truth: Trajectory, grid: np.ndarray, outage: np.n
         stop = start + int(np.argmin(outage[start:])) if not outage[start:].all() else len(grid)
         t0 = float(grid[start])
         pose = interpolate(truth, np.array([t0]))[0]
-        t_dr, dr = dead_reckoning_held(odometry, pose, t0)
-        track = Trajectory.of(np.append(t0, t_dr), np.vstack([pose, dr]))
-        x[start:stop] = interpolate(track, grid[start:stop])
+        x[start:stop] = interpolate(dead_reckoning_from(odometry, pose, t0), grid[start:stop])
     inside = score(grid[outage], x[outage], None, truth, np.ones(int(outage.sum()), bool))
     return Score(float("nan"), inside.rmse_outage_m, float("nan"), inside.rmse_outage_rad, float("nan"), float("nan"))
 

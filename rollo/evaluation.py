@@ -244,15 +244,21 @@ def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
     return estimate, covariance
 
 
+def dead_reckoning_from(odometry: Odometry, pose: np.ndarray, t0_s: float) -> Trajectory:
+    """The wheel speeds integrated from ``pose`` at ``t0_s`` (held from their stamps, as the
+    filter holds them), the start included."""
+    t_s, poses = dead_reckoning_held(odometry, pose, t0_s)
+    return Trajectory.of(np.append(t0_s, t_s), np.vstack([pose, poses]))
+
+
 def dead_reckoning(recording: Recording, estimate: Trajectory) -> Trajectory | None:
     """Dead reckoning from the estimate's first pose on the recorded wheel speeds (held from their
     stamps, as the filter used them), at the estimate's stamps; else the recorded positions."""
     odometry = recorded_odometry(recording)
     if odometry is not None and len(odometry.t_s):
         start = np.array([estimate.xy[0, 0], estimate.xy[0, 1], estimate.theta[0]])
-        t_dr, poses = dead_reckoning_held(odometry, start, float(estimate.t_s[0]))
-        if len(t_dr) >= 2:
-            trajectory = Trajectory.of(np.append(estimate.t_s[0], t_dr), np.vstack([start, poses]))
+        trajectory = dead_reckoning_from(odometry, start, float(estimate.t_s[0]))
+        if len(trajectory) >= 3:  # two odometry steps after the start
             inside = estimate.t_s[(estimate.t_s >= trajectory.t_s[0]) & (estimate.t_s <= trajectory.t_s[-1])]
             sampled = interpolate(trajectory, inside)
             return Trajectory.of(inside, sampled)
@@ -392,4 +398,4 @@ def write_series(report: EvalReport, recording: Recording, output: Path) -> None
     rec.disconnect()
 
 
-__all__ = ["EvalError", "EvalReport", "EvalSettings", "evaluate", "outage_drift", "write_series"]
+__all__ = ["EvalError", "EvalReport", "EvalSettings", "dead_reckoning_from", "evaluate", "outage_drift", "write_series"]

@@ -56,20 +56,14 @@ def test_the_odometry_fit_recovers_a_known_robot() -> None:
     """Commands like MRCLAM's (straight legs, curves, stops) executed by a robot that is 7 %
     faster, loses 80 mm/s per rad/s in curves, turns at 0.92, curves 0.05 rad/m and lags 0.25 s."""
     from rollo.filter.fit import fit_odometry
-    from rollo.filter.seed import dead_reckoning_held
-    from rollo.metrics.trajectory import Trajectory
 
     rng = np.random.default_rng(7)
-    t = np.arange(0.0, 600.0, 0.02)
-    segment = (t // 2.5).astype(int)
+    segment = (np.arange(30_000) * 0.02 // 2.5).astype(int)  # 600 s at 50 Hz, a command every 2.5 s
     level_v = rng.choice([0.0, 0.04, 0.067, 0.086], size=segment[-1] + 1, p=[0.1, 0.2, 0.4, 0.3])
     level_w = rng.choice([0.0, 0.0, -0.4, 0.4, 0.2], size=segment[-1] + 1)
-    v, w = level_v[segment], level_w[segment]
-    commands = Odometry(t, *unicycle_wheel_speeds(v, w))
     robot = OdometryParams(1.07, 0.92, 0.25, 0.0, 0.05, -0.08)
-    executed = robot.apply(commands)
-    t_true, poses = dead_reckoning_held(executed, np.zeros(3), 0.0)
-    fit = fit_odometry(commands, Trajectory.of(t_true, poses), (1.0, 590.0)).params
+    commands, truth = _executed(robot, level_v[segment], level_w[segment])
+    fit = fit_odometry(commands, truth, (1.0, 590.0)).params
     assert fit.speed_scale == pytest.approx(1.07, abs=2e-3) and fit.speed_per_turn == pytest.approx(-0.08, abs=2e-3)
     assert fit.turn_scale == pytest.approx(0.92, abs=2e-3) and fit.turn_per_m == pytest.approx(0.05, abs=5e-3)
     assert fit.lag_s == pytest.approx(0.25, abs=0.01)
@@ -77,12 +71,11 @@ def test_the_odometry_fit_recovers_a_known_robot() -> None:
 
 def _executed(robot: OdometryParams, v: np.ndarray, w: np.ndarray, dt_s: float = 0.02) -> tuple[Odometry, Trajectory]:
     """Commands (v, w) every dt_s, and the truth of a robot that executes them as ``robot``."""
-    from rollo.filter.seed import dead_reckoning_held
+    from rollo.evaluation import dead_reckoning_from
 
     t = np.arange(len(v)) * dt_s
     commands = Odometry(t, *unicycle_wheel_speeds(v, w))
-    t_true, poses = dead_reckoning_held(robot.apply(commands), np.zeros(3), 0.0)
-    return commands, Trajectory.of(t_true, poses)
+    return commands, dead_reckoning_from(robot.apply(commands), np.zeros(3), 0.0)
 
 
 def test_the_fit_leaves_what_a_run_cannot_show_at_its_default() -> None:
