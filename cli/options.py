@@ -42,10 +42,19 @@ def gate_probability(value: float) -> float | None:
     return None if value == 1.0 else value
 
 
-def positive_rate(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
-    if value is not None and (not math.isfinite(value) or value <= 0.0):
-        raise click.BadParameter(f"must be a positive rate in Hz, got {value:g}")
-    return value
+def _positive(what: str) -> Callable[[click.Context, click.Parameter, float | None], float | None]:
+    """A click callback that refuses a value that is not a finite positive number (``what``)."""
+
+    def check(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+        if value is not None and (not math.isfinite(value) or value <= 0.0):
+            raise click.BadParameter(f"must be {what}, got {value:g}")
+        return value
+
+    return check
+
+
+positive_rate = _positive("a positive rate in Hz")
+positive_seconds = _positive("a positive number of seconds")
 
 
 def mocap_rate_option(help_text: str, dest: str = "mocap_rate") -> Callable[[F], F]:
@@ -62,9 +71,3 @@ def mocap_rate_option(help_text: str, dest: str = "mocap_rate") -> Callable[[F],
         callback=positive_rate,
         help=help_text,
     )
-
-
-def positive_seconds(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
-    if value is not None and (not math.isfinite(value) or value <= 0.0):
-        raise click.BadParameter(f"must be a positive number of seconds, got {value:g}")
-    return value
