@@ -7,11 +7,10 @@ from pathlib import Path
 import click
 
 from rollo.calibration import calibrate_recording
-from rollo.cli.common import StatusLine, end_status_line
+from rollo.cli.common import StatusLine, end_status_line, new_output, overwrite_option
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import write_params
-from rollo.record.recorder import refuse_input_as_output
 
 
 @click.command()
@@ -36,7 +35,8 @@ from rollo.record.recorder import refuse_input_as_output
     show_default=True,
     help="Fit on this first fraction of the run (e.g. 0.5: fit on the first half, check on the second).",
 )
-def calibrate(run: Path, output: Path, truth: Path | None, fraction: float) -> None:
+@overwrite_option
+def calibrate(run: Path, output: Path, truth: Path | None, fraction: float, overwrite: bool) -> None:
     """Fit Rollo's (or any unicycle's) odometry to a run with ground truth: forward-speed scale and
     the speed lost in curves, turn-rate scale and curve, command-to-motion lag and the mocap
     heading offset; then tune the filter's
@@ -45,7 +45,7 @@ def calibrate(run: Path, output: Path, truth: Path | None, fraction: float) -> N
     after; the file is taken by replay, localize, teleop, square and drive (--params FILE)."""
     if output.suffix != ".toml":
         raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
-    refuse_input_as_output(output, run, *([truth] if truth is not None else []))
+    new_output(output, overwrite, suffix=".toml", inputs=(run, *([truth] if truth is not None else [])))
     base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
     status = StatusLine()
     try:

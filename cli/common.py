@@ -9,13 +9,13 @@ from typing import Any
 
 import click
 
-from rollo.cli.options import F, gate_probability, mocap_rate_option, number_pair, per_axis
+from rollo.cli.options import SEED, F, gate_probability, mocap_rate_option, number_pair, per_axis
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import Params, read_params
 from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
-from rollo.record.recorder import display_available
+from rollo.record.recorder import check_output, display_available, refuse_input_as_output
 from rollo.runner import ViewerOptions
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
 from rollo.target import LiveFilterSettings
@@ -30,7 +30,7 @@ DEFAULT_MOCAP_HEADING_NOISE_DEG = 0.2
 def sim_options(func: F) -> F:
     """Options that shape the simulated robot and its mocap."""
     options = [
-        click.option("--seed", type=int, default=0, show_default=True, help="Seed of the simulator's noise."),
+        click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the simulator's noise."),
         click.option(
             "--radius-ratio",
             type=float,
@@ -139,7 +139,24 @@ def viewer_settings(view: bool, connect_url: str | None) -> ViewerOptions:
     return ViewerOptions(spawn=view, connect_url=connect_url)
 
 
+def overwrite_option(func: F) -> F:
+    return click.option(
+        "--overwrite",
+        is_flag=True,
+        help="Replace output files that exist (without it an existing file is kept and the run refused).",
+    )(func)
+
+
+def new_output(path: Path, overwrite: bool, *, suffix: str | None = ".rrd", inputs: tuple[Path, ...] = ()) -> Path:
+    """An output the run may write: refused before anything runs if it is one of the ``inputs``,
+    exists (no --overwrite) or cannot be written. Nothing is touched: outputs are written beside
+    and renamed at the end."""
+    refuse_input_as_output(path, *inputs)
+    return check_output(path, overwrite=overwrite, suffix=suffix)
+
+
 def output_option(func: F) -> F:
+    func = overwrite_option(func)
     return click.option(
         "-o",
         "--output",

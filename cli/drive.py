@@ -9,6 +9,7 @@ import click
 
 from rollo.cli.common import (
     live_filter_settings,
+    new_output,
     run_options,
     sim_config,
     viewer_settings,
@@ -63,7 +64,9 @@ def serve(params: dict[str, Any], default_port: int, accepts: str, application_i
         robot=params["robot"],
         driver_config=driver_config(params),
         sim=sim_config(params),
-        output=params["output"] or default_output(application_id.removeprefix("rollo_")),
+        output=new_output(
+            params["output"] or default_output(application_id.removeprefix("rollo_")), params["overwrite"]
+        ),
         duration_s=params["duration"],
         viewer=viewer_settings(params["view"], params["connect_url"]),
         live_filter=live_filter_settings(params),

@@ -7,12 +7,12 @@ from typing import Any
 
 import click
 
+from rollo.cli.common import new_output, overwrite_option
 from rollo.cli.options import mocap_rate_option, per_axis
 from rollo.evaluation import EvalSettings, evaluate, write_series
 from rollo.filter.model import Noise
 from rollo.metrics.trajectory import ALIGNMENTS
 from rollo.record.reader import read_recording
-from rollo.record.recorder import check_output, refuse_input_as_output
 
 
 @click.command("eval")
@@ -54,6 +54,7 @@ from rollo.record.recorder import check_output, refuse_input_as_output
     " [default: RUN.eval.rrd beside it].",
 )
 @click.option("--no-series", is_flag=True, help="Do not write the series recording.")
+@overwrite_option
 def eval_command(**params: Any) -> None:
     """APE and RPE of the estimate and of dead reckoning, NEES and NIS against their χ² bands, and
     the drift of the filter when mocap is withheld for 1–20 s."""
@@ -74,8 +75,10 @@ def eval_command(**params: Any) -> None:
     )
     output: Path | None = None
     if not params["no_series"]:  # before the work: a path that cannot be written fails at once, untouched
-        output = check_output(params["series"] or run.with_suffix(".eval.rrd"))
-        refuse_input_as_output(output, run)
+        # an explicit --series is the user's file; the default RUN.eval.rrd is eval's own, made
+        # from RUN.rrd again at every run
+        replace = params["overwrite"] or not params["series"]
+        output = new_output(params["series"] or run.with_suffix(".eval.rrd"), replace, inputs=(run,))
     report = evaluate(run, settings)
     if params["as_json"]:
         click.echo(report.as_json())

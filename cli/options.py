@@ -18,6 +18,8 @@ def number_pair(text: str, option: str, form: str) -> tuple[float, float]:
         first, second = (float(part) for part in text.split(","))
     except ValueError:
         raise click.BadParameter(f"expected {form}, got {text!r}", param_hint=f"'{option}'") from None
+    if not (math.isfinite(first) and math.isfinite(second)):
+        raise click.BadParameter(f"expected finite numbers {form}, got {text!r}", param_hint=f"'{option}'")
     return first, second
 
 
@@ -31,7 +33,7 @@ def per_axis(ctx: click.Context, param: click.Parameter, value: str | None) -> t
         raise click.BadParameter(f"expected a number or three numbers x,y,theta, got {value!r}") from None
     if len(numbers) == 1:
         numbers *= 3
-    if len(numbers) != 3 or not all(n > 0 for n in numbers):
+    if len(numbers) != 3 or not all(0 < n < math.inf for n in numbers):
         raise click.BadParameter(f"expected one or three positive numbers, got {value!r}")
     return (numbers[0], numbers[1], numbers[2])
 
@@ -42,19 +44,27 @@ def gate_probability(value: float) -> float | None:
     return None if value == 1.0 else value
 
 
-def _positive(what: str) -> Callable[[click.Context, click.Parameter, float | None], float | None]:
-    """A click callback that refuses a value that is not a finite positive number (``what``)."""
+def bounded(
+    low: float, high: float, unit: str
+) -> Callable[[click.Context, click.Parameter, float | None], float | None]:
+    """A click callback that takes a finite number in (``low``, ``high``] (``unit`` in messages)."""
 
     def check(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
-        if value is not None and (not math.isfinite(value) or value <= 0.0):
-            raise click.BadParameter(f"must be {what}, got {value:g}")
+        if value is not None and (not math.isfinite(value) or not low < value <= high):
+            raise click.BadParameter(f"must be more than {low:g} and at most {high:g} {unit}, got {value:g}")
         return value
 
     return check
 
 
-positive_rate = _positive("a positive rate in Hz")
-positive_seconds = _positive("a positive number of seconds")
+#: The highest rate a rate option takes (Hz): mocap systems stream at up to a few hundred.
+MAX_RATE_HZ = 1000.0
+#: The longest duration a duration option takes (s): a week.
+MAX_DURATION_S = 7 * 24 * 3600.0
+positive_rate = bounded(0.0, MAX_RATE_HZ, "Hz")
+positive_seconds = bounded(0.0, MAX_DURATION_S, "s")
+#: A seed of numpy's generators.
+SEED = click.IntRange(0, 2**32 - 1)
 
 
 def mocap_rate_option(help_text: str, dest: str = "mocap_rate") -> Callable[[F], F]:

@@ -8,7 +8,8 @@ from typing import Any
 
 import click
 
-from rollo.cli.options import gate_probability, mocap_rate_option, number_pair, per_axis
+from rollo.cli.common import new_output, overwrite_option
+from rollo.cli.options import SEED, gate_probability, mocap_rate_option, number_pair, per_axis
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.params import read_params
 from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, MODES
@@ -122,7 +123,8 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     default=None,
     help="mrclam: withhold mocap for LENGTH s centred in every EVERY s from the first odometry sample.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="mrclam: seed of the mocap noise.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="mrclam: seed of the mocap noise.")
+@overwrite_option
 @click.option(
     "--params",
     "params_file",
@@ -152,6 +154,7 @@ def replay(**params: Any) -> None:
         raise click.UsageError(f"--mocap-noise must not be negative, got {params['mocap_noise']}")
     if outage is not None and not 0 < outage[1] < outage[0]:
         raise click.UsageError(f"--outage needs 0 < LENGTH < EVERY, got {params['outage']}")
+    inputs = (params["input_path"],)
     settings = ReplaySettings(
         input=params["input_path"],
         format=params["input_format"],
@@ -161,8 +164,10 @@ def replay(**params: Any) -> None:
         init=init,
         loop_phase_s=params["loop_phase"],
         meas_offset_s=params["meas_offset"],
-        output=params["output"],
-        tum=params["tum"],
+        output=None if params["output"] is None else new_output(params["output"], params["overwrite"], inputs=inputs),
+        tum=None
+        if params["tum"] is None
+        else new_output(params["tum"], params["overwrite"], suffix=None, inputs=inputs),
         k_sigma=params["k_sigma"],
         gate_probability=gate_probability(params["gate"]),
         q_mode=params["q_mode"],

@@ -7,6 +7,7 @@ from typing import Any
 import click
 
 from rollo.cli.common import (
+    new_output,
     output_option,
     sim_config,
     sim_options,
@@ -68,7 +69,7 @@ def sim(**params: Any) -> None:
         listen=parse_endpoint(params["listen"], DEFAULT_SIM_PORT),
         sim=sim_config(params),
         duration_s=params["duration"],
-        output=params["output"] or default_output("sim"),
+        output=new_output(params["output"] or default_output("sim"), params["overwrite"]),
         viewer=viewer_settings(params["view"], params["connect_url"]),
         natnet=natnet,
         natnet_version=(major, minor),

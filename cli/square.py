@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -11,22 +12,28 @@ from rollo.cli.common import (
     StatusLine,
     end_status_line,
     live_filter_settings,
+    new_output,
     run_options,
     sim_config,
     viewer_settings,
 )
-from rollo.cli.options import positive_seconds
 from rollo.errors import PlanError
 from rollo.record.recorder import default_output
 from rollo.runner import SquareSettings, describe_outcome, run_square
-from rollo.square import DEFAULT_FORWARD_TIME_S, DEFAULT_TURN_TIME_S, parse_speed
+from rollo.square import DEFAULT_FORWARD_TIME_S, DEFAULT_TURN_TIME_S, MAX_ORDER, MAX_STEP_S, MIN_STEP_S, parse_speed
+
+
+def step_seconds(ctx: click.Context, param: click.Parameter, value: float) -> float:
+    if not math.isfinite(value) or not MIN_STEP_S <= value <= MAX_STEP_S:
+        raise click.BadParameter(f"must be {MIN_STEP_S:g}..{MAX_STEP_S:g} s, got {value:g}")
+    return value
 
 
 @click.command()
 @click.option(
     "--order",
     "-n",
-    type=int,
+    type=click.IntRange(1, MAX_ORDER),
     default=1,
     show_default=True,
     help="Number of squares (turn direction alternates).",
@@ -36,7 +43,7 @@ from rollo.square import DEFAULT_FORWARD_TIME_S, DEFAULT_TURN_TIME_S, parse_spee
     type=float,
     default=DEFAULT_FORWARD_TIME_S,
     show_default=True,
-    callback=positive_seconds,
+    callback=step_seconds,
     help="Seconds of each straight leg.",
 )
 @click.option(
@@ -44,7 +51,7 @@ from rollo.square import DEFAULT_FORWARD_TIME_S, DEFAULT_TURN_TIME_S, parse_spee
     type=float,
     default=DEFAULT_TURN_TIME_S,
     show_default=True,
-    callback=positive_seconds,
+    callback=step_seconds,
     help="Seconds of each on-the-spot turn (the turn-around between squares takes twice this).",
 )
 @click.option(
@@ -69,13 +76,11 @@ def square(**params: Any) -> None:
     clock, so the test takes a few seconds. With --robot it runs on the wall clock and shows the
     leg and the time left. Ctrl-C stops the robot and keeps the recording.
     """
-    if params["order"] < 1:
-        raise click.BadParameter(f"must be at least 1, got {params['order']}", param_hint="'--order'")
     try:
         speed = parse_speed(params["speed"])
     except PlanError as exc:
         raise click.BadParameter(str(exc), param_hint="'--speed'") from None
-    output: Path = params["output"] or default_output("square")
+    output: Path = new_output(params["output"] or default_output("square"), params["overwrite"])
     settings = SquareSettings(
         order=params["order"],
         forward_time_s=params["forward_time"],

@@ -10,6 +10,7 @@ import click
 
 from rollo.cli.common import (
     live_filter_settings,
+    new_output,
     run_options,
     sim_config,
     viewer_settings,
@@ -53,7 +54,7 @@ def teleop(**params: Any) -> None:
         driver_config=driver_config(params),
         deadman_s=params["deadman"],
         sim=sim_config(params),
-        output=params["output"] or default_output("teleop"),
+        output=new_output(params["output"] or default_output("teleop"), params["overwrite"]),
         viewer=viewer_settings(params["view"], params["connect_url"]),
         live_filter=live_filter_settings(params),
     )

@@ -23,6 +23,9 @@ from rollo.safety import STOP_BURST
 
 DEFAULT_RATE_HZ = 10.0
 DEFAULT_EM_S = 3.0
+#: The robot takes a datagram at a time over Wi-Fi; faster than this is a busy loop, not a rate.
+MAX_RATE_HZ = 100.0
+MAX_EM_S = 3600.0
 #: Times closer than this count as equal (float sums of periods).
 _EPS_S = 1e-9
 
@@ -33,10 +36,10 @@ class DriverConfig:
     em_s: float = DEFAULT_EM_S  # watchdog timeout (s); negative: exit after the stop burst
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise ValueError(f"rate must be a positive number of Hz, got {self.rate_hz:g}")
-        if not math.isfinite(self.em_s) or self.em_s == 0:
-            raise ValueError(f"--em must be a non-zero number of seconds, got {self.em_s:g}")
+        if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= MAX_RATE_HZ):
+            raise ValueError(f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {self.rate_hz:g}")
+        if not math.isfinite(self.em_s) or self.em_s == 0 or abs(self.em_s) > MAX_EM_S:
+            raise ValueError(f"--em must be a non-zero number of seconds within ±{MAX_EM_S:g}, got {self.em_s:g}")
 
     @property
     def period_s(self) -> float:

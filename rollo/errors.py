@@ -24,6 +24,10 @@ class RecordingError(RolloError):
     """A recording cannot be written or read."""
 
 
+class OutputExistsError(RecordingError):
+    """An output file exists and ``--overwrite`` was not given."""
+
+
 class PlanError(RolloError, ValueError):
     """A square-test plan was asked for with invalid parameters."""
 

@@ -12,6 +12,7 @@ import csv
 import io
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,6 +22,7 @@ import rerun as rr
 from rollo.blueprints import BLUEPRINTS, blueprint_for
 from rollo.blueprints.eval import with_eval
 from rollo.errors import RolloError
+from rollo.files import partial_path
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise, covariance_from_upper
 from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig, sensor_timeout_s, stream_rate_hz
@@ -358,14 +360,16 @@ def write_series(report: EvalReport, recording: Recording, output: Path) -> None
     opened together with the run (``rollo view RUN.rrd RUN.eval.rrd``), the viewer shows them in a
     tab beside the run's views (the blueprint written beside ``output``)."""
     prepare_output(output)  # before a stream exists: a failed save would leave its data in memory
+    # written beside and renamed at the end: an older series stays whole until the new one is
+    partial, partial_blueprint = partial_path(output), partial_path(blueprint_path(output))
     rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)
     blueprint = None
     if recording.application_id in BLUEPRINTS:  # the run's layout with an eval tab, also as the .rbl beside
         blueprint = with_eval(blueprint_for(recording.application_id))
     try:
-        rec.save(str(output), default_blueprint=blueprint)
+        rec.save(str(partial), default_blueprint=blueprint)
         if blueprint is not None:
-            blueprint.save(recording.application_id, str(blueprint_path(output)))
+            blueprint.save(recording.application_id, str(partial_blueprint))
     except (RuntimeError, OSError) as exc:
         raise EvalError(f"cannot write {output}: {exc}") from None
     for subject in report.subjects:
@@ -394,8 +398,16 @@ def write_series(report: EvalReport, recording: Recording, output: Path) -> None
     # a code block: the table's columns stay in a monospaced font, unwrapped
     table = rr.TextDocument(f"```\n{report.table()}\n```", media_type=rr.MediaType.MARKDOWN)
     rec.log(f"{paths.EVAL}/summary", table, static=True)
-    rec.flush()
-    rec.disconnect()
+    try:
+        rec.flush()
+        rec.disconnect()
+        if blueprint is not None:
+            os.replace(partial_blueprint, blueprint_path(output))
+        os.replace(partial, output)
+    except (RuntimeError, OSError) as exc:
+        partial.unlink(missing_ok=True)
+        partial_blueprint.unlink(missing_ok=True)
+        raise EvalError(f"cannot write {output}: {exc}") from None
 
 
 __all__ = ["EvalError", "EvalReport", "EvalSettings", "dead_reckoning_from", "evaluate", "outage_drift", "write_series"]

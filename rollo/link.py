@@ -99,12 +99,16 @@ class UdpLink:
         self.close()
 
 
-def bind_udp(endpoint: Endpoint, *, loopback_only: bool = False) -> socket.socket:
+def bind_udp(
+    endpoint: Endpoint, *, loopback_only: bool = False, receive_buffer_bytes: int | None = None
+) -> socket.socket:
     """A non-blocking UDP socket bound to ``endpoint`` (a clear error when it cannot be)."""
     family, address = resolve(endpoint)
     if loopback_only and not is_loopback(address[0]):
         raise UnsafeTargetError(f"listens on loopback only, not {endpoint}")
     sock = socket.socket(family, socket.SOCK_DGRAM)
+    if receive_buffer_bytes is not None:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer_bytes)
     try:
         sock.bind(address)
     except OSError as exc:
@@ -114,12 +118,20 @@ def bind_udp(endpoint: Endpoint, *, loopback_only: bool = False) -> socket.socke
     return sock
 
 
-def drain(sock: socket.socket, max_bytes: int) -> list[tuple[bytes, Any]]:
-    """Every datagram queued on a non-blocking socket, with its sender's address. A "port
-    unreachable" report of an earlier send (ConnectionRefusedError on Linux) is not a datagram:
-    it is skipped."""
+#: At most this many datagrams are taken off a socket at once: under a flood the loop still gets
+#: back to its tick (the kernel drops what a small receive buffer cannot hold).
+MAX_BATCH = 256
+#: Receive buffer of the command ports: a flood is shed by the kernel, so the newest command is
+#: never behind more than a few hundred old ones.
+COMMAND_RECEIVE_BUFFER_BYTES = 64 * 1024
+
+
+def drain(sock: socket.socket, max_bytes: int, limit: int | None = None) -> list[tuple[bytes, Any]]:
+    """The datagrams queued on a non-blocking socket (at most ``limit``), with their senders'
+    addresses. A "port unreachable" report of an earlier send (ConnectionRefusedError on Linux)
+    is not a datagram: it is skipped."""
     out: list[tuple[bytes, Any]] = []
-    while True:
+    while limit is None or len(out) < limit:
         try:
             data, sender = sock.recvfrom(max_bytes)
         except BlockingIOError:
@@ -127,6 +139,7 @@ def drain(sock: socket.socket, max_bytes: int) -> list[tuple[bytes, Any]]:
         except ConnectionRefusedError:
             continue
         out.append((data, sender))
+    return out
 
 
 def bound_endpoint(sock: socket.socket) -> Endpoint:

@@ -20,13 +20,23 @@ from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
 from rollo.errors import Interrupted, MalformedDatagramError, RolloError, UnsafeTargetError
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
-from rollo.link import Endpoint, UdpLink, bind_udp, bound_endpoint, drain, parse_endpoint
+from rollo.link import (
+    COMMAND_RECEIVE_BUFFER_BYTES,
+    MAX_BATCH,
+    Endpoint,
+    UdpLink,
+    bind_udp,
+    bound_endpoint,
+    drain,
+    parse_endpoint,
+)
 from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.runner import ViewerOptions, open_recorder
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
 from rollo.sim.robot import SimConfig
+from rollo.tally import RejectTally
 from rollo.target import LiveFilterSettings, Target
 from rollo.terminal import ESCAPE_WAIT_S, KeyReader
 
@@ -237,7 +247,7 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
             )
             where = f"driver {sink.link.endpoint}"
     except BaseException:
-        recorder.close()
+        recorder.discard()  # nothing was driven: an older recording of that name stays
         raise
     recorder.event(clock.now_s(), f"teleop start: {where}")
     state = KeyState()
@@ -338,7 +348,7 @@ class CommandServer:
 
     def __init__(self, endpoint: Endpoint) -> None:
         try:
-            self.socket = bind_udp(endpoint, loopback_only=True)
+            self.socket = bind_udp(endpoint, loopback_only=True, receive_buffer_bytes=COMMAND_RECEIVE_BUFFER_BYTES)
         except UnsafeTargetError:
             raise UnsafeTargetError(f"rollo drive listens on loopback only, not {endpoint}") from None
 
@@ -347,7 +357,8 @@ class CommandServer:
         return bound_endpoint(self.socket)
 
     def receive(self) -> list[tuple[bytes, str]]:
-        return [(data, f"{sender[0]}:{sender[1]}") for data, sender in drain(self.socket, 4096)]
+        """What is queued, at most :data:`MAX_BATCH` datagrams (the loop's tick comes first)."""
+        return [(data, f"{sender[0]}:{sender[1]}") for data, sender in drain(self.socket, 4096, MAX_BATCH)]
 
     def close(self) -> None:
         self.socket.close()
@@ -368,7 +379,7 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
     try:
         target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
     except BaseException:
-        recorder.close()
+        recorder.discard()  # nothing was driven: an older recording of that name stays
         server.close()
         raise
     driver = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report)
@@ -382,30 +393,17 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
     if on_ready is not None:
         on_ready(server.endpoint)
     until = None if settings.duration_s is None else clock.now_s() + settings.duration_s
-    last: Twist | None = None
-    last_seen: bytes | None = None
+    intake = CommandIntake(settings.accepts, driver, recorder, report)
     with guard:
         try:
             while until is None or clock.now_s() < until:
                 driver.advance(clock.now_s())
                 deadline = driver.deadline_s() if until is None else min(driver.deadline_s(), until)
                 if wait_readable(clock, [server.socket.fileno()], deadline):
-                    now = clock.now_s()
-                    for data, sender in server.receive():
-                        if settings.accepts == "datagram":
-                            last_seen = _take_datagram(driver, recorder, report, now, data, sender, last_seen)
-                            continue
-                        try:
-                            twist = parse_command(data)
-                        except CommandError as exc:
-                            text = f"rejected command from {sender}: {exc}"
-                            report(text)
-                            recorder.event(now, text, "WARN")
-                            continue
-                        if twist != last:
-                            report(f"command {twist.to_text()} from {sender}")
-                            last = twist
-                        driver.command(now, twist, sender)
+                    # a bounded batch, stamped when it was read: the tick after it is on time
+                    batch = server.receive()
+                    intake.take(clock.now_s(), batch)
+                intake.tell_rejections(clock.now_s())
         except Interrupted as exc:
             reason = f"interrupted by {exc.signal_name}"
         except EmergencyStopError as exc:
@@ -424,32 +422,78 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
                     finally:
                         recorder.close()
                         server.close()
+                    intake.tell_rejections(clock.now_s(), final=True)
                     report(f"drive end ({reason}): {driver.sent} datagrams sent; recording {output}")
     return reason
 
 
-def _take_datagram(
-    driver: InProcessDriver,
-    recorder: Recorder,
-    report: Report,
-    now: float,
-    data: bytes,
-    sender: str,
-    last_seen: bytes | None,
-) -> bytes | None:
-    """One raw datagram for ``rollo localize``: checked, then driven on."""
-    try:
-        decoded = decode_datagram(data)
-    except MalformedDatagramError as exc:
-        text = f"rejected datagram from {sender}: {exc}"
-        report(text)
-        recorder.event(now, text, "WARN")
-        return last_seen
-    if data != last_seen:
-        levels = f"{decoded.left_pct}/{decoded.right_pct} %"
-        report(f"datagram {hex_string(data)} ({decoded.mode.name.lower()} {levels}) from {sender}")
-    driver.forward(now, data)
-    return data
+class CommandIntake:
+    """Commands from other programs into the driver: of each batch only the newest valid one is
+    driven (the ones before it are superseded: the driver holds the latest command anyway), and
+    rejected ones are told as a count once a second."""
+
+    def __init__(self, accepts: str, driver: InProcessDriver, recorder: Recorder, report: Report) -> None:
+        self.accepts = accepts
+        self.driver = driver
+        self.recorder = recorder
+        self.report = report
+        self.tally = RejectTally()
+        self.taken = 0
+        self._last_twist: Twist | None = None
+        self._last_datagram: bytes | None = None
+
+    def _reject(self, t_s: float, text: str) -> None:
+        line = self.tally.add(t_s, text)
+        if line is not None:
+            self.report(line)
+            self.recorder.event(t_s, line, "WARN")
+
+    def tell_rejections(self, t_s: float, *, final: bool = False) -> None:
+        line = self.tally.flush(t_s) if final else self.tally.due(t_s)
+        if line is not None:
+            self.report(line)
+            if not final:
+                self.recorder.event(t_s, line, "WARN")
+
+    def take(self, t_s: float, batch: list[tuple[bytes, str]]) -> None:
+        if self.accepts == "datagram":
+            self._take_datagrams(t_s, batch)
+            return
+        newest: tuple[Twist, str] | None = None
+        for data, sender in batch:
+            try:
+                newest = (parse_command(data), sender)
+            except CommandError as exc:
+                self._reject(t_s, f"rejected command from {sender}: {exc}")
+        if newest is None:
+            return
+        twist, sender = newest
+        self.taken += 1
+        if twist != self._last_twist:
+            self.report(f"command {twist.to_text()} from {sender}")
+            self._last_twist = twist
+        self.driver.command(t_s, twist, sender)
+
+    def _take_datagrams(self, t_s: float, batch: list[tuple[bytes, str]]) -> None:
+        """Raw robot datagrams (``rollo localize``): checked, then the newest driven on."""
+        newest: tuple[bytes, str] | None = None
+        for data, sender in batch:
+            try:
+                decode_datagram(data)
+            except MalformedDatagramError as exc:
+                self._reject(t_s, f"rejected datagram from {sender}: {exc}")
+                continue
+            newest = (data, sender)
+        if newest is None:
+            return
+        data, sender = newest
+        self.taken += 1
+        if data != self._last_datagram:
+            decoded = decode_datagram(data)
+            levels = f"{decoded.left_pct}/{decoded.right_pct} %"
+            self.report(f"datagram {hex_string(data)} ({decoded.mode.name.lower()} {levels}) from {sender}")
+            self._last_datagram = data
+        self.driver.forward(t_s, data)
 
 
 __all__ = [

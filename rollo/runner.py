@@ -43,6 +43,7 @@ from rollo.square import (
     square_plan,
     umbmark,
 )
+from rollo.tally import RejectTally
 from rollo.target import LiveFilterSettings, Target, require_wall_clock, sim_output
 
 Report = Callable[[str], None]
@@ -139,7 +140,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
             on_mocap_truth=truth.add_mocap,
         )
     except BaseException:
-        recorder.close()
+        recorder.discard()  # nothing was driven: an older recording of that name stays
         raise
     link, localizer = target.link, target.localizer
     guard = SignalGuard()
@@ -261,12 +262,17 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
     start_s = clock.now_s()
     robot = SimulatedRollo(settings.sim, start_s)
 
+    ignored = RejectTally()
+
     def on_datagram(received: Received) -> None:
         offset = received.t_s - start_s
         if received.error is not None:
-            report(f"+{offset:8.3f} s  ignored from {received.sender}: {received.error}")
-            if recorder is not None:
-                recorder.event(received.t_s, f"ignored datagram from {received.sender}: {received.error}", "WARN")
+            # told once a second under a flood: the integration must keep its step
+            line = ignored.add(received.t_s, f"ignored from {received.sender}: {received.error}")
+            if line is not None:
+                report(f"+{offset:8.3f} s  {line}")
+                if recorder is not None:
+                    recorder.event(received.t_s, line.replace("ignored from", "ignored datagram from", 1), "WARN")
             return
         decoded = decode_datagram(received.datagram)
         report(
@@ -283,7 +289,7 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
         except BaseException:
             server.close()
             if recorder is not None:
-                recorder.close()
+                recorder.discard()
             raise
 
     harness = SimHarness(robot, server, on_samples=sim_output(recorder, natnet), on_datagram=on_datagram)
@@ -306,6 +312,9 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
         reason = f"interrupted by {exc.signal_name}"
     finally:
         harness.stop(clock)
+        left = ignored.flush(clock.now_s())
+        if left is not None:
+            report(left)
         x, y, theta = robot.pose
         report(
             f"{reason}: {robot.datagrams} datagrams, {harness.ignored} ignored;"

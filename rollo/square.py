@@ -98,6 +98,12 @@ def _rotation(direction: Direction) -> bytes:
     return encode(Mode.ROTATE_LEFT if direction is Direction.CCW else Mode.ROTATE_RIGHT, 6, 6)
 
 
+#: Bounds of a plan: UMBmark runs a few squares; a step must outlast its 3 sends 10 ms apart.
+MAX_ORDER = 100
+MIN_STEP_S = 0.1
+MAX_STEP_S = 3600.0
+
+
 def square_plan(
     order: int,
     forward_time_s: float = DEFAULT_FORWARD_TIME_S,
@@ -105,11 +111,11 @@ def square_plan(
     speed: tuple[int, int] = DEFAULT_SPEED,
 ) -> list[Step]:
     """The command sequence of a square test of order ``order``."""
-    if order < 1:
-        raise PlanError(f"order must be at least 1, got {order}")
+    if not 1 <= order <= MAX_ORDER:
+        raise PlanError(f"order must be in 1..{MAX_ORDER}, got {order}")
     for name, value in (("forward time", forward_time_s), ("turn time", turn_time_s)):
-        if not math.isfinite(value) or value <= 0.0:
-            raise PlanError(f"{name} must be a positive number of seconds, got {value}")
+        if not math.isfinite(value) or not MIN_STEP_S <= value <= MAX_STEP_S:
+            raise PlanError(f"{name} must be {MIN_STEP_S:g}..{MAX_STEP_S:g} s, got {value:g}")
     forward = encode(Mode.FORWARD, *speed)
     steps: list[Step] = []
     for square in range(1, order + 1):

@@ -118,7 +118,7 @@ def test_eval_errors_are_one_line(tmp_path: Path) -> None:
         (["--truth", "{empty}"], 1, "cannot read the truth file {empty}: no poses in the file"),
         (["--series", "{missing}/s.rrd"], 1, "folder '{missing}' does not exist"),
         (["--series", "/proc/s.rrd"], 1, "cannot write"),
-        (["--mocap-rate", "0"], 2, "Invalid value for '--mocap-rate': must be a positive rate in Hz, got 0"),
+        (["--mocap-rate", "0"], 2, "Invalid value for '--mocap-rate': must be more than 0 and at most 1000 Hz, got 0"),
         (["--series", "{run}"], 1, "{run} is the input: give another output file"),
     ],
 )

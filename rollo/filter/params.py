@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from rollo.errors import RolloError
+from rollo.files import write_atomically
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds, unicycle_wheel_speeds
 from rollo.filter.seed import Odometry
 from rollo.robot import AXLE_LENGTH_M
@@ -146,7 +147,7 @@ def params_toml(params: Params, comment: str = "") -> str:
 
 def write_params(path: Path, params: Params, comment: str = "") -> None:
     try:
-        path.write_text(params_toml(params, comment))
+        write_atomically(path, params_toml(params, comment).encode())
     except OSError as exc:
         raise ParamsError(f"cannot write {path}: {exc.strerror or exc}") from None
 

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import io
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from rollo.files import write_atomically
 
 TUM_COLUMNS = 8
 
@@ -16,7 +19,9 @@ def write_tum(path: Path, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, the
     table = np.column_stack(
         [t_s, x_m, y_m, np.zeros_like(half), np.zeros_like(half), np.zeros_like(half), np.sin(half), np.cos(half)]
     )
-    np.savetxt(path, table, fmt="%.9f", delimiter=" ")
+    text = io.StringIO()
+    np.savetxt(text, table, fmt="%.9f", delimiter=" ")
+    write_atomically(path, text.getvalue().encode())
 
 
 def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -6,9 +6,13 @@ entity path, rows in stored order (so a check can tell whether time ever went ba
 
 from __future__ import annotations
 
+import os
+import pickle
+import signal
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pyarrow as pa
@@ -16,6 +20,8 @@ from rerun.chunk import RrdReader
 
 from rollo.errors import RecordingError
 from rollo.record import paths
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +90,54 @@ class Recording:
 
 
 def read_recording(path: Path) -> Recording:
-    """Read a .rrd; :class:`RecordingError` if it is not a readable recording."""
+    """Read a .rrd; :class:`RecordingError` if it is not a readable recording.
+
+    Rerun's reader is native code that can abort the process on a corrupt file (a panic on a
+    flipped bit); so the file is read in a forked child, and a child that dies is a one-line
+    error about the file, not the end of rollo."""
+    return contained(_read_recording, path)
+
+
+def contained(read: Callable[[Path], T], path: Path) -> T:
+    """``read(path)`` in a forked child; its result (or RecordingError) comes back pickled."""
+    if not path.is_file():
+        raise RecordingError(f"cannot read {path}: {'a folder' if path.is_dir() else 'no such file'}")
+    receive, send = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: read, send, and leave without running the parent's cleanup
+        status = 0
+        try:
+            os.close(receive)
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 2)  # the reader's own warnings and panic messages
+            try:
+                outcome: tuple[bool, object] = (True, read(path))
+            except RecordingError as exc:
+                outcome = (False, str(exc))
+            except Exception as exc:
+                outcome = (False, f"cannot read {path}: {exc}")
+            with os.fdopen(send, "wb") as out:
+                pickle.dump(outcome, out, protocol=pickle.HIGHEST_PROTOCOL)
+        except BaseException:
+            status = 1
+        finally:
+            os._exit(status)
+    os.close(send)
+    with os.fdopen(receive, "rb") as incoming:
+        data = incoming.read()
+    _, wait_status = os.waitpid(pid, 0)
+    if os.WIFSIGNALED(wait_status):
+        name = signal.Signals(os.WTERMSIG(wait_status)).name
+        raise RecordingError(f"cannot read {path}: the file is corrupt (Rerun's reader failed on it: {name})")
+    if not data:
+        raise RecordingError(f"cannot read {path}: the reader ended without an answer")
+    ok, value = pickle.loads(data)
+    if not ok:
+        raise RecordingError(str(value))
+    return value  # type: ignore[no-any-return]
+
+
+def _read_recording(path: Path) -> Recording:
     try:
         reader = RrdReader(path)
         stores = reader.recordings()
@@ -116,7 +169,11 @@ def _tables(batches: dict[str, list[pa.RecordBatch]]) -> dict[str, pa.Table]:
 
 
 def application_id_of(path: Path) -> str:
-    """Application id of the first recording in a .rrd."""
+    """Application id of the first recording in a .rrd (read as :func:`read_recording` does)."""
+    return contained(_application_id_of, path)
+
+
+def _application_id_of(path: Path) -> str:
     try:
         stores = RrdReader(path).recordings()
     except Exception as exc:

@@ -7,9 +7,11 @@ goes out with ``send_columns``. The file sink writes as it goes, so a run that s
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import threading
+from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
 
@@ -17,11 +19,13 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rollo.errors import RecordingError
+from rollo.errors import OutputExistsError, RecordingError
+from rollo.files import partial_path
 from rollo.filter.seed import FilterResult
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
+from rollo.record.rrd_file import RrdFile
 from rollo.robot import WheelSpeeds, datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
 from rollo.square import UmbmarkSummary, format_summary
@@ -38,6 +42,8 @@ TRAIL_SNAPSHOT_S = 1.0
 TRAIL_SNAPSHOT_FRACTION = 0.02
 
 DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
+#: How long closing a recording waits for its viewers (s); the file does not wait on them.
+STREAM_FLUSH_TIMEOUT_S = 3.0
 
 
 def default_output(kind: str, now: datetime | None = None) -> Path:
@@ -58,31 +64,35 @@ def refuse_input_as_output(output: Path, *inputs: Path) -> None:
             raise RecordingError(f"{output} is the input: give another output file")
 
 
-def check_output(path: Path) -> Path:
-    """Fail early if ``path`` cannot be written as a recording; nothing is created or truncated."""
-    if path.suffix != ".rrd":
-        raise RecordingError(f"output {str(path)!r} must end in .rrd")
+def check_output(path: Path, *, overwrite: bool = True, suffix: str | None = ".rrd") -> Path:
+    """Fail early if ``path`` cannot be written (or, without ``overwrite``, exists already);
+    nothing is created or truncated: outputs are written beside and renamed into place."""
+    if suffix is not None and path.suffix != suffix:
+        raise RecordingError(f"output {str(path)!r} must end in {suffix}")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise RecordingError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
     if path.is_dir():
         raise RecordingError(f"cannot write {str(path)!r}: it is a folder")
-    if not os.access(path if path.exists() else parent, os.W_OK):
-        raise RecordingError(f"cannot write {str(path)!r}: permission denied")
-    return path
-
-
-def prepare_output(path: Path) -> Path:
-    """Fail early, before anything is sent, if ``path`` or its blueprint cannot be written."""
-    check_output(path)
+    if not overwrite:
+        for existing in (path, blueprint_path(path)) if suffix == ".rrd" else (path,):
+            if existing.exists():
+                raise OutputExistsError(f"{str(existing)!r} exists: give --overwrite to replace it, or another name")
+    probe = partial_path(path)  # the file the output is written to first, created and removed
     try:
-        with path.open("wb"):
-            pass
-        with blueprint_path(path).open("wb"):
-            pass
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+        probe.unlink()
+    except FileExistsError:
+        pass  # this process writes it already
     except OSError as exc:
         raise RecordingError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
     return path
+
+
+def prepare_output(path: Path, *, overwrite: bool = True) -> Path:
+    """Fail early, before anything is sent, if the recording ``path`` and its blueprint cannot be
+    written; nothing is touched (the recorder writes beside it and renames at the end)."""
+    return check_output(path, overwrite=overwrite)
 
 
 def display_available() -> bool:
@@ -162,9 +172,15 @@ class Recorder:
         self._truth_trail = _Trail()
         self._mocap_trail = _Trail()
         self._closed = False
-        blueprint.save(application_id, str(self.blueprint_path))
+        self._partial_blueprint = partial_path(self.blueprint_path)
+        try:
+            blueprint.save(application_id, str(self._partial_blueprint))
+            self._file = RrdFile(path)
+        except (OSError, RuntimeError) as exc:
+            self._partial_blueprint.unlink(missing_ok=True)
+            raise RecordingError(f"cannot write {str(path)!r}: {_reason(exc)}") from None
         self._rec = rr.RecordingStream(application_id)
-        sinks: list[rr.FileSink | rr.GrpcSink] = [rr.FileSink(str(path))]
+        sinks: list[rr.FileSink | rr.GrpcSink] = [rr.FileSink(self._file.sink_path)]
         if spawn_viewer:
             rr.spawn(connect=False)
             sinks.append(rr.GrpcSink(DEFAULT_VIEWER_URL))
@@ -173,6 +189,22 @@ class Recorder:
         self._rec.set_sinks(*sinks, default_blueprint=blueprint)
         self._rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._styled: set[str] = set()
+
+    @contextlib.contextmanager
+    def _writing(self) -> Iterator[None]:
+        """The lock, and the file's health: a failed write is raised once, at the first log call
+        after it (later calls go on: their data is dropped, so cleanup code can still run)."""
+        with self._lock:
+            self._raise_write_error()
+            yield
+
+    def _raise_write_error(self) -> None:
+        error = self._file.take_error()
+        if error is not None:
+            raise RecordingError(f"cannot write {str(self.path)!r}: {_reason(error)}; {self._kept()}")
+
+    def _kept(self) -> str:
+        return f"the {self._file.written_bytes / 1024:.0f} KiB recorded before it are kept in {str(self.path)!r}"
 
     def _scalar(self, entity: str, value: float) -> None:
         """Log one scalar; step series get their style (steps, no pixel averaging) on first use."""
@@ -195,7 +227,7 @@ class Recorder:
         itself, as the driver does at every tick) the modelled wheel speeds."""
         decoded = decode_datagram(datagram)
         speeds = datagram_wheel_speeds(datagram)
-        with self._lock:
+        with self._writing():
             self.datagrams += 1
             self._rec.set_time(paths.TIMELINE, timestamp=t_s)
             self._rec.log(
@@ -215,14 +247,14 @@ class Recorder:
 
     def wheel_speeds(self, t_s: float, speeds: WheelSpeeds) -> None:
         """Modelled wheel speeds published by the driver (rad/s)."""
-        with self._lock:
+        with self._writing():
             self._rec.set_time(paths.TIMELINE, timestamp=t_s)
             self._scalar(paths.WHEEL_SPEED_LEFT, speeds.left_rad_s)
             self._scalar(paths.WHEEL_SPEED_RIGHT, speeds.right_rad_s)
 
     def command(self, t_s: float, linear: float, angular: float, source: str) -> None:
         """A velocity command taken by the driver."""
-        with self._lock:
+        with self._writing():
             self._rec.set_time(paths.TIMELINE, timestamp=t_s)
             self._rec.log(paths.COMMAND, rr.AnyValues(linear=linear, angular=angular, source=source))
             self._scalar(paths.TWIST_LINEAR, linear)
@@ -230,7 +262,7 @@ class Recorder:
 
     def key(self, t_s: float, key: str, speed: float, turn: float) -> None:
         """A key pressed in teleop and the speed/turn it gave."""
-        with self._lock:
+        with self._writing():
             self._rec.set_time(paths.TIMELINE, timestamp=t_s)
             self._rec.log(
                 paths.KEY,
@@ -239,7 +271,7 @@ class Recorder:
             )
 
     def emergency(self, t_s: float, active: bool, text: str) -> None:
-        with self._lock:
+        with self._writing():
             self._rec.set_time(paths.TIMELINE, timestamp=t_s)
             self._scalar(paths.EMERGENCY, 1.0 if active else 0.0)
             self._rec.log(paths.EVENTS, rr.TextLog(text, level="WARN" if active else "INFO"))
@@ -250,13 +282,13 @@ class Recorder:
         return self._rec
 
     def event(self, t_s: float, text: str, level: str | None = "INFO") -> None:
-        with self._lock:
+        with self._writing():
             self._rec.set_time(paths.TIMELINE, timestamp=t_s)
             self._rec.log(paths.EVENTS, rr.TextLog(text, level=level))
 
     def summary(self, summary: UmbmarkSummary) -> None:
         """The UMBmark summary, as text and as numbers (static: it is about the whole run)."""
-        with self._lock:
+        with self._writing():
             self._rec.log(paths.SUMMARY, rr.TextDocument(format_summary(summary)), static=True)
             squares = summary.squares
             if squares:
@@ -286,7 +318,7 @@ class Recorder:
                 )
 
     def text_summary(self, text: str) -> None:
-        with self._lock:
+        with self._writing():
             self._rec.log(paths.SUMMARY, rr.TextDocument(text), static=True)
 
     # --- simulator output (columnar) ------------------------------------------------------
@@ -295,7 +327,7 @@ class Recorder:
         """Buffer simulator output; it is sent in columns every :data:`FLUSH_SPAN_S`."""
         if not len(samples.t_s) and not len(samples.mocap_t_s):
             return
-        with self._lock:
+        with self._writing():
             self._buffer.append(samples)
             first = self._buffer[0]
             if len(samples.t_s) and len(first.t_s):
@@ -358,7 +390,7 @@ class Recorder:
 
     def filter_rows(self, rows: FilterResult) -> None:
         """Rows of the live filter, buffered and sent in columns."""
-        with self._lock:
+        with self._writing():
             self._filter_buffer.append(rows)
             if rows.t_s[-1] - self._filter_buffer[0].t_s[0] >= FLUSH_SPAN_S:
                 self._flush_filter_locked()
@@ -373,7 +405,7 @@ class Recorder:
 
     def dead_reckoning(self, t_s: np.ndarray, poses: np.ndarray) -> None:
         """Dead-reckoning poses as they come (columnar); the trail is drawn whole at the end."""
-        with self._lock:
+        with self._writing():
             self._rec.send_columns(
                 paths.DEAD_RECKONING_POSE,
                 indexes=[_times(t_s)],
@@ -384,14 +416,17 @@ class Recorder:
     # --- end ------------------------------------------------------------------------------
 
     def flush(self) -> None:
-        with self._lock:
+        with self._writing():
             self._flush_locked()
 
     def close(self) -> None:
-        """Flush everything and close the file; safe to call twice."""
+        """Flush everything, close the stream and put the recording in place of the target; safe
+        to call twice. A write error not raised yet is raised here, after what was written before
+        it has been put in place."""
         with self._lock:
             if self._closed:
                 return
+            self._closed = True
             self._flush_locked()
             self._flush_filter_locked()
             if self._estimate_trail:
@@ -407,6 +442,32 @@ class Recorder:
                 self._rec.log(
                     paths.TRUTH_WHOLE_RUN, rr.LineStrips3D([whole], colors=[(128, 128, 128, 160)]), static=True
                 )
+        self._end_stream()
+        try:
+            os.replace(self._partial_blueprint, self.blueprint_path)
+            self._file.commit()
+        except OSError as exc:
+            raise RecordingError(f"cannot write {str(self.path)!r}: {_reason(exc)}") from None
+        with self._lock:
+            self._raise_write_error()
+
+    def discard(self) -> None:
+        """Close without keeping anything (the run failed before it recorded anything): an older
+        file of that name stays as it was."""
+        with self._lock:
+            if self._closed:
+                return
             self._closed = True
-        self._rec.flush()
+        self._end_stream()
+        self._file.discard()
+        self._partial_blueprint.unlink(missing_ok=True)
+
+    def _end_stream(self) -> None:
+        # a viewer that went away must not hold the run's end: the file sink never blocks
+        with contextlib.suppress(RuntimeError):
+            self._rec.flush(timeout_sec=STREAM_FLUSH_TIMEOUT_S)
         self._rec.disconnect()
+
+
+def _reason(exc: BaseException) -> str:
+    return (exc.strerror if isinstance(exc, OSError) and exc.strerror else None) or str(exc)

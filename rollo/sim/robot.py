@@ -21,6 +21,10 @@ from rollo.sim.kinematics import Geometry, integrate
 DEFAULT_MOCAP_RATE_HZ = 120.0
 
 
+#: The simulator's mocap is also its integration grid: above this it only burns time.
+MAX_MOCAP_RATE_HZ = 1000.0
+
+
 @dataclass(frozen=True, slots=True)
 class SimConfig:
     """Everything that makes one simulated robot and its mocap differ from the nominal model."""
@@ -41,16 +45,30 @@ class SimConfig:
     theta0_rad: float = 0.0
 
     def __post_init__(self) -> None:
+        numbers = (
+            self.radius_ratio,
+            self.axle_length_m,
+            self.wheel_noise,
+            self.mocap_rate_hz,
+            self.mocap_position_noise_m,
+            self.mocap_heading_noise_rad,
+            self.mocap_dropout,
+            self.mocap_dropout_mean_s,
+            self.mocap_latency_s,
+            *(self.mocap_outage or ()),
+        )
+        if not all(math.isfinite(value) for value in numbers):
+            raise ValueError("invalid simulator setting: every number must be finite")
         checks = {
-            "radius ratio": self.radius_ratio > 0.0,
-            "axle length": self.axle_length_m > 0.0,
-            "wheel noise": self.wheel_noise >= 0.0,
-            "mocap rate": self.mocap_rate_hz > 0.0,
+            "radius ratio (0.5..2)": 0.5 <= self.radius_ratio <= 2.0,
+            "axle length (0..1 m)": 0.0 < self.axle_length_m <= 1.0,
+            "wheel noise (0..1)": 0.0 <= self.wheel_noise <= 1.0,
+            f"mocap rate (1..{MAX_MOCAP_RATE_HZ:g} Hz)": 1.0 <= self.mocap_rate_hz <= MAX_MOCAP_RATE_HZ,
             "mocap position noise": self.mocap_position_noise_m >= 0.0,
             "mocap heading noise": self.mocap_heading_noise_rad >= 0.0,
             "mocap dropout": 0.0 <= self.mocap_dropout < 1.0,
             "mocap dropout length": self.mocap_dropout_mean_s > 0.0,
-            "mocap latency": self.mocap_latency_s >= 0.0,
+            "mocap latency (0..10 s)": 0.0 <= self.mocap_latency_s <= 10.0,
             "mocap outage": self.mocap_outage is None or (self.mocap_outage[0] >= 0.0 and self.mocap_outage[1] > 0.0),
         }
         bad = [name for name, ok in checks.items() if not ok]

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from rollo.clock import Clock, VirtualClock
 from rollo.errors import MalformedDatagramError
-from rollo.link import Endpoint, bind_udp, bound_endpoint, drain
+from rollo.link import COMMAND_RECEIVE_BUFFER_BYTES, MAX_BATCH, Endpoint, bind_udp, bound_endpoint, drain
 from rollo.sim.robot import SimSamples, SimulatedRollo
 
 #: How long the virtual-clock harness waits for a datagram known to be in flight (s).
@@ -38,7 +38,7 @@ class DatagramServer:
     """A bound UDP socket; :meth:`receive` returns what has arrived."""
 
     def __init__(self, endpoint: Endpoint) -> None:
-        self._socket = bind_udp(endpoint)
+        self._socket = bind_udp(endpoint, receive_buffer_bytes=COMMAND_RECEIVE_BUFFER_BYTES)
         self.received = 0
 
     @property
@@ -46,12 +46,13 @@ class DatagramServer:
         return bound_endpoint(self._socket)
 
     def receive(self, timeout_s: float = 0.0) -> list[tuple[bytes, str]]:
-        """Everything queued, waiting up to ``timeout_s`` for the first datagram."""
+        """What is queued (at most :data:`MAX_BATCH`: under a flood the robot's integration step
+        still comes on time), waiting up to ``timeout_s`` for the first datagram."""
         ready, _, _ = select.select([self._socket], [], [], max(0.0, timeout_s))
         out: list[tuple[bytes, str]] = []
         if not ready:
             return out
-        for data, sender in drain(self._socket, MAX_DATAGRAM_BYTES):
+        for data, sender in drain(self._socket, MAX_DATAGRAM_BYTES, MAX_BATCH):
             self.received += 1
             out.append((data, f"{sender[0]}:{sender[1]}"))
         return out

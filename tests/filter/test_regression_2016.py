@@ -137,7 +137,7 @@ def test_replay_never_writes_over_its_input(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--mocap-rate", "0"], "Invalid value for '--mocap-rate': must be a positive rate in Hz, got 0"),
+        (["--mocap-rate", "0"], "Invalid value for '--mocap-rate': must be more than 0 and at most 1000 Hz, got 0"),
         (["--mocap-noise", "-1,1"], "--mocap-noise must not be negative, got -1,1"),
         (["--outage", "10,20"], "--outage needs 0 < LENGTH < EVERY, got 10,20"),
     ],

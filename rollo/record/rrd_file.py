@@ -1,0 +1,154 @@
+"""Where a recording's bytes go: a temporary file beside the target, renamed into place at the end.
+
+Rerun's own file sink, on a full disk, logs an error from its writer thread, makes every later
+flush hang and leaves a file its reader cannot open. So the sink writes into a pipe instead, and
+:class:`RrdFile` pumps the pipe to the file itself:
+
+- only whole messages of the .rrd stream are written (the framing of rerun-sdk 0.41's RRF2
+  encoding: a 12-byte stream header, then messages of a 16-byte header — kind and length, u64
+  little-endian — and their payload; the stream footer comes last, when the sink closes), so the
+  file on disk is always a readable prefix of the recording, even after a failed write (the file
+  is cut back to the last whole message);
+- a write error is kept and reported (:meth:`RrdFile.error`) instead of stalling Rerun: the pipe
+  is drained whatever happens, so flushing and closing the stream never hang;
+- the recording is written to ``NAME.partial-PID.rrd`` beside the target and renamed over it only
+  when the stream is closed (:meth:`RrdFile.commit`), so an older recording of that name survives
+  every run that fails before it records anything (:meth:`RrdFile.discard`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import threading
+from pathlib import Path
+
+from rollo.files import partial_path
+
+STREAM_MAGIC = b"RRF2"
+STREAM_HEADER_BYTES = 12
+MESSAGE_HEADER_BYTES = 16
+_READ_BYTES = 1 << 16
+#: How long closing waits for the pump to write the last bytes (s).
+_JOIN_TIMEOUT_S = 10.0
+
+
+def whole_prefix(data: bytes | bytearray, header_done: bool) -> tuple[int, bool]:
+    """How many leading bytes of ``data`` are whole pieces of an .rrd stream (the stream header,
+    then whole messages), and whether the stream header is among them or was before. Data that
+    does not start with the stream header is not cut (a format this code does not know)."""
+    offset = 0
+    if not header_done:
+        if len(data) < STREAM_HEADER_BYTES:
+            return 0, False
+        if bytes(data[:4]) != STREAM_MAGIC:
+            return len(data), True
+        offset = STREAM_HEADER_BYTES
+    while offset + MESSAGE_HEADER_BYTES <= len(data):
+        length = int.from_bytes(data[offset + 8 : offset + 16], "little")
+        end = offset + MESSAGE_HEADER_BYTES + length
+        if end > len(data):
+            break
+        offset = end
+    return offset, True
+
+
+class RrdFile:
+    """The pipe a Rerun file sink writes to, and the thread that writes it to disk."""
+
+    def __init__(self, target: Path, temp: Path | None = None) -> None:
+        self.target = target
+        self.temp = temp or partial_path(target)
+        self.written_bytes = 0
+        self._error: OSError | None = None
+        self._reported = False
+        self._fd = os.open(self.temp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._read_fd, self._write_fd = os.pipe()
+        self._thread = threading.Thread(target=self._pump, name="rollo-rrd-writer", daemon=True)
+        self._thread.start()
+
+    @property
+    def sink_path(self) -> str:
+        """The path to give ``rr.FileSink``: the pipe's write end."""
+        return f"/proc/self/fd/{self._write_fd}"
+
+    def _close_pipe(self) -> None:
+        """Once the sink has closed its end: this one too, so the pump sees the stream's end."""
+        if self._write_fd >= 0:
+            os.close(self._write_fd)
+            self._write_fd = -1
+
+    def error(self) -> OSError | None:
+        """The first write error, if one happened."""
+        return self._error
+
+    def take_error(self) -> OSError | None:
+        """The write error, the first time it is asked for after it happened; later None."""
+        if self._error is None or self._reported:
+            return None
+        self._reported = True
+        return self._error
+
+    def _write(self, data: bytes | bytearray) -> None:
+        view = memoryview(data)
+        while view:
+            count = os.write(self._fd, view)
+            if count == 0:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            view = view[count:]
+
+    def _pump(self) -> None:
+        pending = bytearray()
+        header_done = False
+        while True:
+            try:
+                data = os.read(self._read_fd, _READ_BYTES)
+            except OSError:
+                break
+            if not data:
+                break
+            if self._error is not None:
+                continue  # keep draining: the sink must never block on a failed disk
+            pending += data
+            count, header_done = whole_prefix(pending, header_done)
+            if not count:
+                continue
+            try:
+                self._write(pending[:count])
+            except OSError as exc:
+                self._error = exc
+                with contextlib.suppress(OSError):
+                    os.ftruncate(self._fd, self.written_bytes)  # back to the last whole message
+                continue
+            self.written_bytes += count
+            del pending[:count]
+        if pending and self._error is None:
+            # the sink closed the stream: what is left is its footer (not a framed message)
+            try:
+                self._write(pending)
+                self.written_bytes += len(pending)
+            except OSError as exc:
+                self._error = exc
+                with contextlib.suppress(OSError):
+                    os.ftruncate(self._fd, self.written_bytes)
+        os.close(self._read_fd)
+
+    def finish(self) -> None:
+        """After the sink has closed: wait for the last bytes, close the file."""
+        self._close_pipe()
+        self._thread.join(timeout=_JOIN_TIMEOUT_S)
+        if self._fd >= 0:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._fd = -1
+
+    def commit(self) -> None:
+        """Put the recording in place of the target."""
+        self.finish()
+        os.replace(self.temp, self.target)
+
+    def discard(self) -> None:
+        """Nothing was recorded that matters: remove the temporary file, leave the target alone."""
+        self.finish()
+        self.temp.unlink(missing_ok=True)
