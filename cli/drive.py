@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import click
@@ -32,6 +33,12 @@ def service_options(default_port: int, listen_help: str, robot_help: str) -> Cal
             "--duration", type=float, default=None, callback=positive_seconds, help="Stop after this many seconds."
         )(func)
         func = driver_options(func)
+        func = click.option(
+            "--ready-file",
+            type=click.Path(dir_okay=False, path_type=Path),
+            default=None,
+            help="Write the command port (HOST:PORT) to this file once commands are taken (as the ready line).",
+        )(func)
         func = click.option("--robot", metavar="HOST[:PORT]", default=None, help=robot_help)(func)
         return click.option(
             "--listen", metavar="HOST:PORT", default=f"{LOOPBACK_HOST}:{default_port}", show_default=True,
@@ -53,6 +60,9 @@ def drive(**params: Any) -> None:
     One command per datagram: text "V W" (linear, angular in [-1, 1], e.g. "0.3 0"), "stop", or
     JSON {"linear": V, "angular": W}. Malformed commands are rejected with a reason. The driver
     sends at --rate, a new command at once, and stops the robot when commands stop for --em s.
+
+    Programs should send only after the ready line ("rollo drive: commands on udp …", on stderr)
+    or the --ready-file: commands that arrive while it starts are dropped (and counted).
     """
     serve(params, DEFAULT_DRIVE_PORT, "twist", paths.APP_DRIVE)
 
@@ -71,6 +81,7 @@ def serve(params: dict[str, Any], default_port: int, accepts: str, application_i
         viewer=viewer_settings(params["view"], params["connect_url"]),
         live_filter=live_filter_settings(params),
         accepts=accepts,
+        ready_file=params["ready_file"],
         application_id=application_id,
     )
     reason = run_drive(settings, report=lambda line: click.echo(line, err=True))

@@ -18,7 +18,8 @@ from typing import Protocol, TextIO
 from rollo.clock import WallClock, wait_readable
 from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
-from rollo.errors import Interrupted, MalformedDatagramError, RolloError, UnsafeTargetError
+from rollo.errors import Interrupted, MalformedDatagramError, RecordingError, RolloError, UnsafeTargetError
+from rollo.files import write_atomically
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
 from rollo.link import (
     COMMAND_RECEIVE_BUFFER_BYTES,
@@ -30,7 +31,7 @@ from rollo.link import (
     drain,
     parse_endpoint,
 )
-from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
+from rollo.protocol import STOP, decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.runner import ViewerOptions, open_recorder
@@ -90,11 +91,16 @@ class InProcessDriver:
         self.sent = 0
 
     def _apply(self, step: Step) -> None:
-        for datagram in step.send:
+        if step.send:
+            # send first, record after: a burst goes out back to back, whatever recording costs
             with self.guard.critical():
-                self.target.link.send(datagram)
-                self.sent += 1
-                self.recorder.datagram(self.clock.now_s(), datagram, with_wheel_speeds=False)
+                sent_s = []
+                for datagram in step.send:
+                    self.target.link.send(datagram)
+                    self.sent += 1
+                    sent_s.append(self.clock.now_s())
+                for t_s, datagram in zip(sent_s, step.send, strict=True):
+                    self.recorder.datagram(t_s, datagram, with_wheel_speeds=False)
         if step.wheel_speeds is not None:
             now = self.clock.now_s()
             self.recorder.wheel_speeds(now, step.wheel_speeds)
@@ -128,13 +134,17 @@ class InProcessDriver:
     def stop(self) -> None:
         """The stop burst, recorded."""
 
+        sent_s: list[float] = []
+
         def send(datagram: bytes) -> None:
             self.target.link.send(datagram)
             self.sent += 1
-            with contextlib.suppress(Exception):
-                self.recorder.datagram(self.clock.now_s(), datagram, with_wheel_speeds=False)
+            sent_s.append(self.clock.now_s())
 
-        stop_robot(send)
+        stop_robot(send)  # back to back; recorded after (a broken recording cannot hold it up)
+        with contextlib.suppress(Exception):
+            for t_s in sent_s:
+                self.recorder.datagram(t_s, STOP, with_wheel_speeds=False)
 
     def status(self) -> str:
         decoded = decode_datagram(self.core.current)
@@ -341,6 +351,7 @@ class DriveSettings:
     accepts: str = "twist"  # "twist" (rollo drive) or "datagram" (rollo localize: raw robot datagrams)
     application_id: str = paths.APP_DRIVE
     live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
+    ready_file: Path | None = None  # gets the command port once the loop takes commands
 
 
 class CommandServer:
@@ -384,16 +395,35 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
         raise
     driver = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report)
     config = settings.driver_config
-    report(
+    ready_line = (
         f"rollo {'localize' if settings.accepts == 'datagram' else 'drive'}: commands on udp {server.endpoint}"
         f" → {target.description};"
         f" {config.rate_hz:g} Hz, watchdog {config.timeout_s:g} s ({'exit' if config.em_s < 0 else 'wait'})"
     )
     recorder.event(clock.now_s(), f"drive start: {target.description}")
+    # what came while starting is stale (seconds old): dropped, and said so, never driven
+    stale = 0
+    for _ in range(1000):  # bounded: a flood that goes on is the loop's to shed
+        batch = server.receive()
+        if not batch:
+            break
+        stale += len(batch)
+    if stale:
+        report(f"dropped {stale} commands that came before rollo was ready")
     if on_ready is not None:
         on_ready(server.endpoint)
     until = None if settings.duration_s is None else clock.now_s() + settings.duration_s
     intake = CommandIntake(settings.accepts, driver, recorder, report)
+    # ready: the port is bound and the loop below takes what comes from now on
+    report(ready_line)
+    if settings.ready_file is not None:
+        try:
+            write_atomically(settings.ready_file, f"{server.endpoint}\n".encode())
+        except OSError as exc:
+            target.close(clock, recorder)
+            recorder.discard()
+            server.close()
+            raise RecordingError(f"cannot write {settings.ready_file}: {exc.strerror or exc}") from None
     with guard:
         try:
             while until is None or clock.now_s() < until:

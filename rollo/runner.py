@@ -18,7 +18,7 @@ from rollo.blueprints import blueprint_for
 from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
 from rollo.link import Endpoint, UdpLink
-from rollo.protocol import decode_datagram, hex_string
+from rollo.protocol import STOP, decode_datagram, hex_string
 from rollo.record import paths
 from rollo.record.recorder import Recorder, prepare_output
 from rollo.robot import (
@@ -196,8 +196,7 @@ def _finish_square(
     summary = None
     try:
         if not completed:
-            link = target.link
-            stop_robot(lambda datagram: _send_then_record(link, recorder, clock, datagram))
+            _stop_then_record(target.link, recorder, clock)
             with contextlib.suppress(Exception):  # the recording must still be closed
                 recorder.event(clock.now_s(), f"stopped early ({interrupted or 'error'}): stop sent", "WARN")
     finally:
@@ -214,11 +213,18 @@ def _finish_square(
     return summary
 
 
-def _send_then_record(link: UdpLink, recorder: Recorder, clock: Clock, datagram: bytes) -> None:
-    """Send first; a broken recorder must not keep the stop from going out."""
-    link.send(datagram)
+def _stop_then_record(link: UdpLink, recorder: Recorder, clock: Clock) -> None:
+    """The stop burst back to back, recorded after: a broken recorder must not hold it up."""
+    sent_s: list[float] = []
+
+    def send(datagram: bytes) -> None:
+        link.send(datagram)
+        sent_s.append(clock.now_s())
+
+    stop_robot(send)
     with contextlib.suppress(Exception):
-        recorder.datagram(clock.now_s(), datagram)
+        for t_s in sent_s:
+            recorder.datagram(t_s, STOP)
 
 
 def describe_outcome(outcome: SquareOutcome, turn_time_s: float) -> list[str]:

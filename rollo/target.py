@@ -56,22 +56,77 @@ def localize(localizer: LiveLocalizer | None, recorder: Recorder, samples: SimSa
     localize_samples(localizer, recorder, samples.mocap_t_s, xyz, samples.mocap_valid)
 
 
+#: The live filter wrote no estimate for this long while the run goes on: an event says so (s).
+ESTIMATE_STALL_S = 1.0
+
+
+class EstimateWatch:
+    """Tells (once, as a WARN event) when the live filter stops writing estimates for whatever
+    reason, and when it writes again."""
+
+    def __init__(self, recorder: Recorder, report: Report, stall_s: float = ESTIMATE_STALL_S) -> None:
+        self.recorder = recorder
+        self.report = report
+        self.stall_s = stall_s
+        self._last_row_s: float | None = None
+        self.stalled = False
+
+    def rows(self, now_s: float, count: int) -> None:
+        if not count:
+            return
+        if self.stalled:
+            self.stalled = False
+            self._tell(now_s, "filter: estimate back")
+        self._last_row_s = now_s
+
+    def check(self, now_s: float) -> None:
+        last = self._last_row_s
+        if not self.stalled and last is not None and now_s - last > self.stall_s:
+            self.stalled = True
+            self._tell(now_s, f"filter: no estimate for {now_s - last:.1f} s (mocap stamps or odometry not usable)")
+
+    def _tell(self, now_s: float, text: str) -> None:
+        self.report(text)
+        self.recorder.event(now_s, text, "WARN")
+
+
 def localize_samples(
-    localizer: LiveLocalizer, recorder: Recorder, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray
+    localizer: LiveLocalizer,
+    recorder: Recorder,
+    t_s: np.ndarray,
+    xyz: np.ndarray,
+    valid: np.ndarray,
+    watch: EstimateWatch | None = None,
+    now_s: float | None = None,
 ) -> None:
-    """Mocap samples (t, (n, 3) ground poses, valid) into the live filter; its rows recorded."""
+    """Mocap samples (t, (n, 3) ground poses, valid) into the live filter; its rows recorded.
+    ``now_s`` is the host time (default: the last sample's stamp)."""
     rows = localizer.mocap_samples(t_s, xyz, valid)
     if rows is not None and len(rows):
         recorder.filter_rows(rows)
-    localize_tick(localizer, recorder, float(t_s[-1]))
+    last = float(t_s[-1])
+    if watch is not None:
+        watch.rows(last if now_s is None else now_s, 0 if rows is None else len(rows))
+    localize_tick(localizer, recorder, last, watch, now_s)
 
 
-def localize_tick(localizer: LiveLocalizer, recorder: Recorder, now_s: float) -> None:
-    """Let time pass: prediction rows while mocap is silent, the dead-reckoning pose."""
-    predicted = localizer.advance(now_s)
+def localize_tick(
+    localizer: LiveLocalizer,
+    recorder: Recorder,
+    t_s: float,
+    watch: EstimateWatch | None = None,
+    now_s: float | None = None,
+) -> None:
+    """Let time pass up to ``t_s``: prediction rows while mocap is silent, the dead-reckoning
+    pose; ``watch`` checks on the host time ``now_s`` (default ``t_s``) that estimates come."""
+    predicted = localizer.advance(t_s)
     if predicted is not None and len(predicted):
         recorder.filter_rows(predicted)
-    dead_reckoning = localizer.dead_reckoning(now_s)
+    if watch is not None:
+        now = t_s if now_s is None else now_s
+        watch.rows(now, 0 if predicted is None else len(predicted))
+        watch.check(now)
+    dead_reckoning = localizer.dead_reckoning(t_s)
     if dead_reckoning is not None:
         recorder.dead_reckoning(*dead_reckoning)
 
@@ -103,13 +158,14 @@ class NatNetFeed:
         self.recorder = recorder
         self.localizer = localizer
         self.record_poses = True
+        self.watch = EstimateWatch(recorder, report)
 
         def on_samples(t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
             if self.record_poses:
                 recorder.mocap(t_s, xyz, valid)
             if on_poses is not None:
                 on_poses(t_s, xyz, valid)
-            localize_samples(localizer, recorder, t_s, xyz, valid)
+            localize_samples(localizer, recorder, t_s, xyz, valid, self.watch, clock.now_s())
 
         def on_report(t_s: float, text: str) -> None:
             report(text)
@@ -123,7 +179,7 @@ class NatNetFeed:
             raise
 
     def _idle(self, now_s: float) -> None:
-        localize_tick(self.localizer, self.recorder, now_s)
+        localize_tick(self.localizer, self.recorder, now_s, self.watch)
 
     def start(self) -> None:
         self.client.start()

@@ -17,6 +17,7 @@ stream coming back is picked up without a restart.
 from __future__ import annotations
 
 import contextlib
+import ipaddress
 import math
 import select
 import socket
@@ -29,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.errors import EndpointError, RolloError, UnsafeTargetError
-from rollo.link import Endpoint, drain, is_loopback, parse_endpoint, resolve
+from rollo.link import MAX_BATCH, Endpoint, drain, is_loopback, parse_endpoint, resolve
 from rollo.mocap.natnet import (
     COMMAND_PORT,
     NAT_FRAMEOFDATA,
@@ -110,18 +111,49 @@ def mocap_time_s(frame: Frame, clock_frequency_hz: int) -> tuple[float, float]:
     return frame.timestamp_s, frame.timestamp_s
 
 
+#: A frame whose host-receive − mocap-transmit differs from the map by more than this jumped
+#: against the host clock (s): network jitter on a lab's Wi-Fi is tens of milliseconds.
+CLOCK_JUMP_S = 0.5
+#: This many frames in a row that agree with each other but not with the map: the mocap clock
+#: really jumped (Motive restarted, its clock reset): the map follows them.
+RESYNC_FRAMES = 10
+
+
+class ClockJump(Exception):  # noqa: N818 - a rejected frame, not a failure
+    """A frame's stamp jumped against the host clock: the frame is not used."""
+
+
 class ClockMap:
-    """Mocap clock → host clock: the smallest host-receive − mocap-transmit seen so far."""
+    """Mocap clock → host clock: the smallest host-receive − mocap-transmit seen so far, robust
+    to a stamp that jumps: one frame (forged, or corrupt) far off the map is rejected
+    (:class:`ClockJump`); :data:`RESYNC_FRAMES` in a row that agree with each other re-sync it."""
 
     def __init__(self) -> None:
         self.offset_s = math.inf
+        self._candidates: list[float] = []
+        self.resyncs = 0
 
     def reset(self) -> None:
         self.offset_s = math.inf
+        self._candidates = []
 
     def host_time_s(self, frame: Frame, clock_frequency_hz: int, received_host_s: float) -> float:
         exposure, transmit = mocap_time_s(frame, clock_frequency_hz)
-        self.offset_s = min(self.offset_s, received_host_s - transmit)
+        offset = received_host_s - transmit
+        if not math.isfinite(offset):
+            raise ClockJump(f"frame stamp {transmit!r} is not a time")
+        if math.isfinite(self.offset_s) and abs(offset - self.offset_s) > CLOCK_JUMP_S:
+            if self._candidates and abs(offset - self._candidates[-1]) > CLOCK_JUMP_S:
+                self._candidates = []
+            self._candidates.append(offset)
+            if len(self._candidates) < RESYNC_FRAMES:
+                raise ClockJump(f"frame stamp jumped {offset - self.offset_s:+.3f} s against the host clock")
+            self.offset_s = min(self._candidates)
+            self._candidates = []
+            self.resyncs += 1
+        else:
+            self._candidates = []
+            self.offset_s = min(self.offset_s, offset)
         return exposure + self.offset_s
 
 
@@ -133,6 +165,19 @@ def _local_address(server: tuple[str, int] | tuple[str, int, int, int], family: 
         return str(probe.getsockname()[0])
     finally:
         probe.close()
+
+
+def _same_host(sender: str, server: str) -> bool:
+    """A packet's source is the server's host (an IPv4-mapped sender counts as its IPv4)."""
+    try:
+        a, b = ipaddress.ip_address(sender.split("%", 1)[0]), ipaddress.ip_address(server.split("%", 1)[0])
+    except ValueError:
+        return sender == server
+    if isinstance(a, ipaddress.IPv6Address) and a.ipv4_mapped is not None:
+        a = a.ipv4_mapped
+    if isinstance(b, ipaddress.IPv6Address) and b.ipv4_mapped is not None:
+        b = b.ipv4_mapped
+    return a == b
 
 
 def choose_rigid_body(wanted: str | None, definitions: ModelDefinitions | None) -> int:
@@ -185,6 +230,8 @@ class NatNetClient:
         self.definitions: ModelDefinitions | None = None
         self.body_id: int | None = None
         self._clock_map = ClockMap()
+        self.foreign = 0  # packets from another address than the server's, dropped
+        self.jumped = 0  # frames rejected because their stamp jumped
         self._last_frame_host_s: float | None = None
         self._lost = False
         self._failed = False
@@ -198,9 +245,20 @@ class NatNetClient:
             self._command.sendto(data, self._server_address)
 
     def _receive(self, timeout_s: float) -> list[bytes]:
+        """What came from the server (on either socket), at most a batch per socket; packets
+        from any other address are counted and dropped."""
         sockets = [self._command] + ([self._data] if self._data is not None else [])
         ready, _, _ = select.select(sockets, [], [], max(0.0, timeout_s))
-        return [data for sock in ready for data, _ in drain(sock, _MAX_PACKET)]
+        out = []
+        for sock in ready:
+            for data, sender in drain(sock, _MAX_PACKET, MAX_BATCH):
+                # server info only as an answer on the command socket
+                answer = data[:2] == NAT_SERVERINFO.to_bytes(2, "little")
+                if _same_host(sender[0], self._server_address[0]) and (sock is self._command or not answer):
+                    out.append(data)
+                else:
+                    self.foreign += 1
+        return out
 
     def _await(self, message_id: int, request: bytes, timeout_s: float) -> bytes | None:
         deadline = time.monotonic() + timeout_s
@@ -324,7 +382,19 @@ class NatNetClient:
             body = decoded.body.rigid_body(self.body_id)
             if body is None:
                 continue
-            stamp = self._clock_map.host_time_s(decoded.body, self.info.clock_frequency_hz, received_host_s)
+            resyncs = self._clock_map.resyncs
+            try:
+                stamp = self._clock_map.host_time_s(decoded.body, self.info.clock_frequency_hz, received_host_s)
+            except ClockJump as exc:
+                self.jumped += 1
+                if self.jumped == 1 or self.jumped % 1000 == 0:
+                    self.report(
+                        received_host_s,
+                        f"mocap: frame {decoded.body.frame_number} rejected ({self.jumped} so far): {exc}",
+                    )
+                continue
+            if self._clock_map.resyncs != resyncs:
+                self.report(received_host_s, "mocap: the mocap clock jumped; stamps re-synced to the host clock")
             self._last_frame_host_s = received_host_s
             if self._lost:
                 self._lost = False
