@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import math
+import socket
 import sys
+import urllib.parse
 from pathlib import Path
 from typing import Any
 
 import click
 
 from rollo.cli.options import SEED, F, gate_probability, mocap_rate_option, number_pair, per_axis
+from rollo.errors import RolloError
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
@@ -136,7 +139,28 @@ def viewer_settings(view: bool, connect_url: str | None) -> ViewerOptions:
         raise click.UsageError(
             "--view needs a display (DISPLAY or WAYLAND_DISPLAY); use --connect URL or rollo view later"
         )
+    if connect_url is not None:
+        check_viewer(connect_url)
     return ViewerOptions(spawn=view, connect_url=connect_url)
+
+
+#: How long a viewer named with --connect has to answer (s).
+VIEWER_CONNECT_TIMEOUT_S = 2.0
+
+
+def check_viewer(url: str) -> None:
+    """A viewer that is not there is a one-line error now, not a run that hangs at its end."""
+    parsed = urllib.parse.urlsplit(url.replace("rerun+", "", 1))
+    if parsed.scheme not in ("http", "https") or parsed.hostname is None:
+        raise click.BadParameter(f"expected rerun+http://HOST:PORT/proxy, got {url!r}", param_hint="'--connect'")
+    try:
+        port = parsed.port or (443 if parsed.scheme == "https" else 80)
+    except ValueError:
+        raise click.BadParameter(f"bad port in {url!r}", param_hint="'--connect'") from None
+    try:
+        socket.create_connection((parsed.hostname, port), timeout=VIEWER_CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise RolloError(f"no viewer at {url}: {exc.strerror or exc}") from None
 
 
 def overwrite_option(func: F) -> F:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gc
 import importlib
 import os
+import signal
 import sys
 from typing import Any
 
@@ -50,7 +51,10 @@ class RolloGroup(click.Group):
 
     def main(self, *args: Any, **kwargs: Any) -> Any:
         kwargs["standalone_mode"] = False
-        prog = "rollo"
+        # every line names the command, runtime errors as usage errors: "rollo square: error: …"
+        given = kwargs.get("args") or (args[0] if args else None) or sys.argv[1:]
+        command_name = next((a for a in given if not a.startswith("-")), None)
+        prog = f"rollo {command_name}" if command_name in COMMANDS else "rollo"
         try:
             result = super().main(*args, **kwargs)
         except click.exceptions.Exit as exc:
@@ -97,7 +101,18 @@ def cli() -> None:
     """
 
 
+def _interrupt(signum: int, _frame: object) -> None:
+    raise Interrupted(signal.Signals(signum).name)
+
+
 def main() -> None:
+    # SIGTERM and SIGHUP end rollo in every phase like Ctrl-C does (an exception: whatever was
+    # opened is closed, a recording is kept or discarded); the driving loops take over with a
+    # SignalGuard that also stops the robot.
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            signal.signal(sig, _interrupt)
     try:
         cli.main(prog_name="rollo")
     finally:

@@ -20,7 +20,19 @@ from rollo.cli.common import (
 from rollo.errors import PlanError
 from rollo.record.recorder import default_output
 from rollo.runner import SquareSettings, describe_outcome, run_square
-from rollo.square import DEFAULT_FORWARD_TIME_S, DEFAULT_TURN_TIME_S, MAX_ORDER, MAX_STEP_S, MIN_STEP_S, parse_speed
+from rollo.square import (
+    DEFAULT_FORWARD_TIME_S,
+    DEFAULT_TURN_TIME_S,
+    MAX_ORDER,
+    MAX_STEP_S,
+    MIN_STEP_S,
+    parse_speed,
+    plan_duration_s,
+    square_plan,
+)
+
+#: The virtual clock simulates at 120 Hz in memory: a plan longer than this is a mistake (s).
+MAX_VIRTUAL_PLAN_S = 4 * 3600.0
 
 
 def step_seconds(ctx: click.Context, param: click.Parameter, value: float) -> float:
@@ -80,6 +92,13 @@ def square(**params: Any) -> None:
         speed = parse_speed(params["speed"])
     except PlanError as exc:
         raise click.BadParameter(str(exc), param_hint="'--speed'") from None
+    if params["robot"] is None and not params["realtime"]:
+        total_s = plan_duration_s(square_plan(params["order"], params["forward_time"], params["turn_time"], speed))
+        if total_s > MAX_VIRTUAL_PLAN_S:
+            raise click.UsageError(
+                f"the plan holds {total_s / 3600:.1f} h of commands; the virtual-clock simulator runs at most"
+                f" {MAX_VIRTUAL_PLAN_S / 3600:g} h (use fewer or shorter legs, or --realtime)"
+            )
     output: Path = new_output(params["output"] or default_output("square"), params["overwrite"])
     settings = SquareSettings(
         order=params["order"],

@@ -130,7 +130,7 @@ def test_expectations_override_the_defaults(tmp_path: Path) -> None:
     bad.write_text("[streamz]\n")
     result = run_rollo(["check", str(path), "--expect", str(bad)])
     assert result.returncode == 1
-    assert result.stderr.strip() == f"rollo: error: {bad}: unknown section(s) streamz (streams, nis, datagrams)"
+    assert result.stderr.strip() == f"rollo check: error: {bad}: unknown section(s) streamz (streams, nis, datagrams)"
 
 
 @pytest.mark.parametrize(
@@ -155,7 +155,7 @@ def test_an_expectations_file_of_the_wrong_types_is_one_line(tmp_path: Path, tex
     toml.write_text(text)
     result = run_rollo(["check", str(path), "--expect", str(toml)])
     assert result.returncode == 1
-    assert result.stderr.strip() == f"rollo: error: {toml}: {message}"
+    assert result.stderr.strip() == f"rollo check: error: {toml}: {message}"
 
 
 def test_the_command_reports_and_exits_non_zero_on_failure(tmp_path: Path) -> None:

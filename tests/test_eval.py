@@ -101,7 +101,7 @@ def test_eval_errors_are_one_line(tmp_path: Path) -> None:
     )
     result = run_rollo(["eval", str(sim)])
     assert result.returncode == 1
-    assert result.stderr.strip() == "rollo: error: the recording has no filter estimate to evaluate"
+    assert result.stderr.strip() == "rollo eval: error: the recording has no filter estimate to evaluate"
     both = run_rollo(["eval", str(sim), "--json", "--csv"])
     assert both.returncode == 2 and "give --json or --csv, not both" in both.stderr
     assert not sim.with_suffix(".eval.rrd").exists()  # a failed eval writes no series

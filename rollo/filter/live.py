@@ -127,6 +127,7 @@ class LiveLocalizer:
         self._lock = threading.Lock()
         self._dr_pose: np.ndarray | None = None  # dead reckoning: last pose and its stamp
         self._dr_t = 0.0
+        self._dr_shown_s = -np.inf  # the latest stamp returned: what is returned never goes back
 
     def odometry_sample(self, t_s: float, left_rad_s: float, right_rad_s: float) -> None:
         """A commanded wheel-speed pair, taken as the robot executes it (fitted scales and lag)."""
@@ -172,6 +173,12 @@ class LiveLocalizer:
                     self._dr_t,
                 )
                 t, poses = np.append(t, extra_t), np.vstack([poses, extra]) if len(t) else extra
+            # Odometry can arrive stamped before a held pose already shown at an earlier call's
+            # ``now_s`` (another thread shows it): those poses are not shown, time never goes back.
+            later = t > self._dr_shown_s
+            t, poses = t[later], poses[later]
+            if len(t):
+                self._dr_shown_s = float(t[-1])
             return (t, poses) if len(t) else None
 
     def advance(self, t_s: float) -> FilterResult | None:

@@ -15,7 +15,7 @@ from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 
 from rollo.clock import Clock, VirtualClock
-from rollo.errors import MalformedDatagramError
+from rollo.errors import MalformedDatagramError, UnsafeTargetError
 from rollo.link import COMMAND_RECEIVE_BUFFER_BYTES, MAX_BATCH, Endpoint, bind_udp, bound_endpoint, drain
 from rollo.sim.robot import SimSamples, SimulatedRollo
 
@@ -38,7 +38,10 @@ class DatagramServer:
     """A bound UDP socket; :meth:`receive` returns what has arrived."""
 
     def __init__(self, endpoint: Endpoint) -> None:
-        self._socket = bind_udp(endpoint, receive_buffer_bytes=COMMAND_RECEIVE_BUFFER_BYTES)
+        try:  # the simulated robot is a local service: loopback only
+            self._socket = bind_udp(endpoint, loopback_only=True, receive_buffer_bytes=COMMAND_RECEIVE_BUFFER_BYTES)
+        except UnsafeTargetError:
+            raise UnsafeTargetError(f"the simulator listens on loopback only, not {endpoint}") from None
         self.received = 0
 
     @property

@@ -109,7 +109,7 @@ def test_negative_em_exits_non_zero_after_the_burst(receiver: Receiver, tmp_path
     i = burst_start(arrivals, last)
     assert 0.995 <= arrivals[i].t_s - last <= 1.0 + TICK_S + 0.03
     assert len(arrivals) == i + 10  # nothing after the burst: it exited
-    assert err.strip().splitlines()[-1].startswith("rollo: error: emergency stop: no command for 1.0")
+    assert err.strip().splitlines()[-1].startswith("rollo drive: error: emergency stop: no command for 1.0")
 
 
 def test_teleop_through_a_running_driver(receiver: Receiver, tmp_path: Path) -> None:

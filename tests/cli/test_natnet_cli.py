@@ -108,18 +108,22 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
 
 
 def test_localize_with_no_natnet_server_fails_in_one_line(tmp_path: Path) -> None:
+    old = tmp_path / "x.rrd"
+    old.write_bytes(b"yesterday's run")
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
         silent.bind(("127.0.0.1", 0))
         port = silent.getsockname()[1]
         result = run_rollo(
             ["localize", "--listen", f"127.0.0.1:{free_udp_port()}", "--mocap", f"natnet://127.0.0.1:{port}",
-             "--duration", "5", "-o", str(tmp_path / "x.rrd")]
+             "--duration", "5", "-o", str(old), "--overwrite"]
         )  # fmt: skip
     assert result.returncode == 1
+    assert old.read_bytes() == b"yesterday's run"  # a run that recorded nothing replaces nothing
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.rrd"]
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
     assert lines[0] == (
-        f"rollo: error: no answer from natnet://127.0.0.1:{port} within 3 s (is Motive streaming there, and is its"
+        f"rollo localize: error: no answer from natnet://127.0.0.1:{port} within 3 s (is Motive streaming there, and is its"
         " command port right?)"
     )
 
@@ -181,7 +185,7 @@ def test_a_rigid_body_not_in_the_stream_fails_in_one_line(tmp_path: Path) -> Non
             )  # fmt: skip
             assert result.returncode == 1
             assert result.stderr.strip().splitlines() == [
-                f"rollo: error: rigid body {shown} is not in the stream (it has: 1 'Rollo')"
+                f"rollo localize: error: rigid body {shown} is not in the stream (it has: 1 'Rollo')"
             ]
     finally:
         sim.send_signal(signal.SIGINT)

@@ -184,7 +184,7 @@ def test_unwritable_output() -> None:
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("rollo: error: cannot write '/proc/rollo-run.rrd'")
+    assert lines[0].startswith("rollo square: error: cannot write '/proc/rollo-run.rrd'")
 
 
 def test_output_into_a_file_path_that_is_a_folder(tmp_path: Path) -> None:

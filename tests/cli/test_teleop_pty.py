@@ -137,7 +137,7 @@ def test_teleop_refuses_without_a_terminal(tmp_path: Path) -> None:
     )
     assert result.returncode == 1
     assert result.stderr.strip() == (
-        "rollo: error: rollo teleop needs a terminal on stdin to read keys (not a pipe or a file)"
+        "rollo teleop: error: rollo teleop needs a terminal on stdin to read keys (not a pipe or a file)"
     )
     assert not (tmp_path / "x.rrd").exists()
 

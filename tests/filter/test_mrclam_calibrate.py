@@ -281,7 +281,7 @@ def test_calibrate_on_a_2016_run_where_the_robot_stood_still_is_a_one_line_error
     result = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml")])
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [
-        "rollo: error: the reference moved 0 mm where the commands ask for 723 mm: the robot did not move"
+        "rollo calibrate: error: the reference moved 0 mm where the commands ask for 723 mm: the robot did not move"
         " (or the mocap is not on it), nothing to fit"
     ]
     assert not (tmp_path / "p.toml").exists()
@@ -294,7 +294,7 @@ def test_calibrate_with_a_truth_file_it_cannot_read_is_an_error(tmp_path: Path) 
     result = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml"), "--truth", str(truth)])
     assert result.returncode == 1  # not a fit against the mocap instead
     assert result.stderr.strip() == (
-        f"rollo: error: cannot read the truth file {truth}: a trajectory needs at least 2 poses, this file has 1"
+        f"rollo calibrate: error: cannot read the truth file {truth}: a trajectory needs at least 2 poses, this file has 1"
     )
 
 

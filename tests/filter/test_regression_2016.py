@@ -113,7 +113,7 @@ def test_replay_bad_input_is_one_line(tmp_path: Path) -> None:
     result = run_rollo(["replay", str(bad)])
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [
-        f"rollo: error: {bad}: not a rollo-ekf-run file (expected a 'series,t_rel_s,…' header)"
+        f"rollo replay: error: {bad}: not a rollo-ekf-run file (expected a 'series,t_rel_s,…' header)"
     ]
     result = run_rollo(["replay", str(bad), "--q", "-1"])
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
@@ -126,7 +126,7 @@ def test_replay_never_writes_over_its_input(tmp_path: Path) -> None:
     for args in (["-o", str(run)], ["-o", str(tmp_path / "s.rrd"), "--tum", str(run)]):
         result = run_rollo(["replay", str(run), "--format", "rrd", *args])
         assert result.returncode == 1
-        assert result.stderr.strip() == f"rollo: error: {run} is the input: give another output file"
+        assert result.stderr.strip() == f"rollo replay: error: {run} is the input: give another output file"
     assert run.stat().st_size == size
     for output, message in ((run, "ends in .toml"), (tmp_path / "p.txt", "ends in .toml")):
         result = run_rollo(["calibrate", str(run), "-o", str(output)])
