@@ -123,8 +123,8 @@ def test_localize_with_no_natnet_server_fails_in_one_line(tmp_path: Path) -> Non
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
     assert lines[0] == (
-        f"rollo localize: error: no answer from natnet://127.0.0.1:{port} within 3 s (is Motive streaming there, and is its"
-        " command port right?)"
+        f"rollo localize: error: no answer from natnet://127.0.0.1:{port} within 3 s (is Motive streaming there,"
+        " and is its command port right?)"
     )
 
 

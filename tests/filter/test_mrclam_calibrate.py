@@ -294,7 +294,8 @@ def test_calibrate_with_a_truth_file_it_cannot_read_is_an_error(tmp_path: Path) 
     result = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml"), "--truth", str(truth)])
     assert result.returncode == 1  # not a fit against the mocap instead
     assert result.stderr.strip() == (
-        f"rollo calibrate: error: cannot read the truth file {truth}: a trajectory needs at least 2 poses, this file has 1"
+        f"rollo calibrate: error: cannot read the truth file {truth}: a trajectory needs at least 2 poses,"
+        " this file has 1"
     )
 
 

@@ -1,0 +1,250 @@
+"""Nothing lost, nothing stalls (issue 11), through the real command: old recordings survive
+failed runs, a full disk stops the run and keeps what was written, a forged NatNet frame cannot
+stop the filter, bad numbers are one-line usage errors."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from rollo.mocap.natnet import Frame, RigidBody, encode_frame
+from rollo.record import paths
+from rollo.record.reader import read_recording
+from tests.cli.test_sim_cli import wait_for_line
+from tests.conftest import DATASETS, Receiver, free_udp_port, run_rollo, start_rollo
+
+OLD = b"yesterday's run"
+EKF_RUN = DATASETS / "rollo_2016" / "ekf_runs_280216" / "05fL19R12-EKF-q-1-0-r10wrttime.csv"
+SHORT = ["--forward-time", "1", "--turn-time", "1"]
+
+
+def old_file(tmp_path: Path, name: str = "run.rrd") -> Path:
+    path = tmp_path / name
+    path.write_bytes(OLD)
+    return path
+
+
+def only(tmp_path: Path, *names: str) -> None:
+    """No partial or stray file is left beside the outputs."""
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)
+
+
+def test_an_existing_recording_is_refused_without_overwrite(tmp_path: Path) -> None:
+    run = old_file(tmp_path)
+    result = run_rollo(["square", *SHORT, "-o", str(run)])
+    assert result.returncode == 1
+    assert (
+        result.stderr.strip() == f"rollo square: error: '{run}' exists: give --overwrite to replace it, or another name"
+    )
+    assert run.read_bytes() == OLD
+    result = run_rollo(["square", *SHORT, "-o", str(run), "--overwrite"])
+    assert result.returncode == 0, result.stderr
+    assert read_recording(run).rows(paths.DATAGRAM) == 34
+    only(tmp_path, "run.rrd", "run.rbl")
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["busy port", "bad host", "bad replay input"],
+)
+def test_a_failing_run_leaves_the_old_recording(tmp_path: Path, case: str) -> None:
+    run = old_file(tmp_path)
+    if case == "busy port":
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+            busy.bind(("127.0.0.1", 0))
+            port = busy.getsockname()[1]
+            result = run_rollo(["drive", "--listen", f"127.0.0.1:{port}", "-o", str(run), "--overwrite"])
+    elif case == "bad host":
+        result = run_rollo(["square", "--robot", "no-such-host.invalid", "-o", str(run), "--overwrite"])
+    else:
+        bad = tmp_path / "bad.csv"
+        bad.write_text("series,t_rel_s,x_m,y_m,theta_rad\nmeas,zero,1,2,3\n")
+        result = run_rollo(["replay", str(bad), "--format", "rollo-ekf-run", "-o", str(run), "--overwrite"])
+        bad.unlink()
+    assert result.returncode == 1, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert run.read_bytes() == OLD
+    only(tmp_path, "run.rrd")
+
+
+def test_a_failing_run_leaves_no_file(tmp_path: Path) -> None:
+    result = run_rollo(["square", "--robot", "no-such-host.invalid", "-o", str(tmp_path / "new.rrd")])
+    assert result.returncode == 1
+    only(tmp_path)
+
+
+def test_sigterm_mid_run_keeps_a_valid_recording(tmp_path: Path) -> None:
+    run = old_file(tmp_path)
+    process = start_rollo(["square", "--realtime", *SHORT, "-o", str(run), "--overwrite"])
+    wait_for_line(process.stderr, "square test of order 1", 30.0)
+    time.sleep(1.0)
+    process.send_signal(signal.SIGTERM)
+    process.communicate(timeout=20)
+    assert process.returncode == 130
+    recording = read_recording(run)
+    assert recording.rows(paths.DATAGRAM) >= 10  # what went out, and the stop burst
+    only(tmp_path, "run.rrd", "run.rbl")
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path) -> Path:
+    """A 2 MiB tmpfs (root only; skipped where mounting is not permitted)."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    made = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mount)], check=False, capture_output=True
+    )
+    if made.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.decode().strip()}")
+    yield mount
+    subprocess.run(["umount", str(mount)], check=False)
+
+
+def test_a_full_disk_stops_the_run_and_keeps_what_was_written(small_disk: Path) -> None:
+    run = small_disk / "run.rrd"
+    started = time.monotonic()
+    result = run_rollo(["square", "--order", "2", "-o", str(run)])
+    took = time.monotonic() - started
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert lines[-1].startswith(f"rollo square: error: cannot write '{run}': No space left on device; the ")
+    assert "KiB recorded before it are kept" in lines[-1]
+    assert "Traceback" not in result.stderr and "File-writer" not in result.stderr
+    recording = read_recording(run)  # what was written before the failure reads back
+    times = recording.times_s(paths.TRUTH_POSE)
+    print(f"disk full: exit after {took:.1f} s; readable up to +{times[-1] - times[0]:.1f} s of the run")
+    assert times[-1] - times[0] > 5.0
+    assert took < 30.0
+    checked = run_rollo(["check", str(run)])
+    assert checked.returncode in (0, 1) and "Traceback" not in checked.stderr, checked.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["square", "--seed", "-5"], "Invalid value for '--seed': -5 is not in the range"),
+        (["square", "--order", "1000000", "--forward-time", "0.0001"], "Invalid value for '--order'"),
+        (["square", "--forward-time", "0.0001"], "Invalid value for '--forward-time': must be 0.1..3600 s"),
+        (["square", "--mocap-noise", "nan"], "every number must be finite"),
+        (["square", "--mocap-outage", "inf,10"], "expected finite numbers START,LENGTH"),
+        (["drive", "--rate", "1e9"], "--rate must be in (0, 100] Hz, got 1e+09"),
+        (["sim", "--sim-mocap-rate", "1e9"], "mocap rate (1..1000 Hz)"),
+        (["replay", str(EKF_RUN), "--seed", "-1"], "Invalid value for '--seed': -1 is not in the range"),
+        (["replay", str(EKF_RUN), "--mocap-noise", "nan,1"], "expected finite numbers M,DEG, got 'nan,1'"),
+        (["replay", str(EKF_RUN), "--outage", "inf,10"], "expected finite numbers EVERY,LENGTH"),
+        (["replay", str(EKF_RUN), "--mocap-rate", "1e9"], "must be more than 0 and at most 1000 Hz"),
+    ],
+)
+def test_bad_numbers_are_one_line_usage_errors(tmp_path: Path, args: list[str], message: str) -> None:
+    run = old_file(tmp_path)
+    result = run_rollo([*args, "-o", str(run), "--overwrite"])
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"rollo {args[0]}: error: ") and message in lines[0], lines
+    assert run.read_bytes() == OLD
+
+
+def test_an_unreachable_viewer_is_one_line(tmp_path: Path) -> None:
+    started = time.monotonic()
+    result = run_rollo(["square", "--connect", "rerun+http://127.0.0.1:1/proxy", "-o", str(tmp_path / "x.rrd")])
+    assert time.monotonic() - started < 15.0
+    assert result.returncode == 1
+    assert (
+        result.stderr.strip() == "rollo square: error: no viewer at rerun+http://127.0.0.1:1/proxy: Connection refused"
+    )
+    only(tmp_path)
+
+
+def test_the_simulator_listens_on_loopback_only(tmp_path: Path) -> None:
+    result = run_rollo(["sim", "--listen", "0.0.0.0:9", "--duration", "1", "-o", str(tmp_path / "x.rrd")])
+    assert result.returncode == 1
+    assert result.stderr.strip() == "rollo sim: error: the simulator listens on loopback only, not 0.0.0.0:9"
+
+
+def test_ready_file_says_the_port_once_commands_are_taken(receiver: Receiver, tmp_path: Path) -> None:
+    ready = tmp_path / "ready"
+    port = free_udp_port()
+    process = start_rollo(
+        [
+            "drive",
+            "--listen",
+            f"127.0.0.1:{port}",
+            "--robot",
+            f"127.0.0.1:{receiver.port}",
+            "--ready-file",
+            str(ready),
+            "-o",
+            str(tmp_path / "run.rrd"),
+        ]
+    )
+    try:
+        deadline = time.monotonic() + 30.0
+        while not ready.exists() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert ready.read_text() == f"127.0.0.1:{port}\n"
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            sent = time.monotonic()
+            tx.sendto(b"0.3 0", ("127.0.0.1", port))
+        arrival = receiver.wait_for(bytes.fromhex("7C 56 25"), timeout_s=2.0, after_s=sent)
+        assert arrival is not None and arrival.t_s - sent < 0.05  # the first command counts
+    finally:
+        process.send_signal(signal.SIGTERM)
+        process.communicate(timeout=20)
+
+
+def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_path: Path) -> None:
+    natnet_port = free_udp_port()
+    sim = start_rollo(
+        [
+            "sim",
+            "--listen",
+            f"127.0.0.1:{free_udp_port()}",
+            "--natnet",
+            f"127.0.0.1:{natnet_port}",
+            "--duration",
+            "60",
+            "-o",
+            str(tmp_path / "sim.rrd"),
+        ]
+    )
+    run = tmp_path / "localize.rrd"
+    try:
+        wait_for_line(sim.stderr, "NatNet", 30.0)
+        localize = start_rollo(
+            [
+                "localize",
+                "--listen",
+                f"127.0.0.1:{free_udp_port()}",
+                "--robot",
+                f"127.0.0.1:{receiver.port}",
+                "--mocap",
+                f"natnet://127.0.0.1:{natnet_port}",
+                "-o",
+                str(run),
+            ]
+        )
+        try:
+            wait_for_line(localize.stderr, "rollo localize: commands on udp", 30.0)
+            time.sleep(1.0)
+            forged = Frame(1, (RigidBody(1, (5.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True),), 0.0, 10**10, 10**10,
+                           10**10, 0)  # fmt: skip
+            forged_at = time.time()
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:  # to the client's data port
+                tx.sendto(encode_frame(forged, (3, 0)), ("127.0.0.1", natnet_port + 1))
+            time.sleep(2.0)
+        finally:
+            localize.send_signal(signal.SIGTERM)
+            _, err = localize.communicate(timeout=20)
+    finally:
+        sim.send_signal(signal.SIGTERM)
+        sim.communicate(timeout=20)
+    assert "rejected" in err and "jumped" in err, err
+    recording = read_recording(run)
+    after = recording.times_s(paths.ESTIMATE_POSE) > forged_at + 0.5
+    print(f"forged frame: {int(after.sum())} estimate rows after it")
+    assert after.sum() > 20  # 25 Hz for 1.5 s: the filter goes on

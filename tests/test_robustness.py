@@ -1,0 +1,103 @@
+"""Unit-level proofs of issue 11: the pieces that keep a run from losing data or stalling."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rollo.errors import RecordingError
+from rollo.filter.live import LiveLocalizer
+from rollo.filter.ordered import FilterConfig
+from rollo.mocap.client import RESYNC_FRAMES, ClockJump, ClockMap
+from rollo.mocap.natnet import Frame, RigidBody
+from rollo.record.reader import contained
+from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES, whole_prefix
+from rollo.tally import RejectTally
+
+CLOCK_HZ = 10_000_000
+BODY = RigidBody(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True)
+
+
+def frame(number: int, transmit_s: float) -> Frame:
+    ticks = round(transmit_s * CLOCK_HZ)
+    return Frame(number, (BODY,), transmit_s, ticks, ticks, ticks, 0)
+
+
+def test_one_forged_frame_is_rejected_and_the_map_holds() -> None:
+    clock = ClockMap()
+    host0 = 1000.0
+    for k in range(5):  # mocap clock = host − 1000 s, 1 ms on the wire
+        stamp = clock.host_time_s(frame(k, k / 120), CLOCK_HZ, host0 + k / 120 + 0.001)
+        assert stamp == pytest.approx(host0 + k / 120 + 0.001, abs=1e-6)
+    with pytest.raises(ClockJump, match="jumped"):  # transmit ticks 1e10: 1000 s in the future
+        clock.host_time_s(Frame(99, (BODY,), 0.0, 10**10, 10**10, 10**10, 0), CLOCK_HZ, host0 + 0.05)
+    later = clock.host_time_s(frame(6, 6 / 120), CLOCK_HZ, host0 + 6 / 120 + 0.001)
+    assert later == pytest.approx(host0 + 6 / 120 + 0.001, abs=1e-6)  # not 1000 s in the past
+
+
+def test_a_real_clock_jump_resyncs_after_agreeing_frames() -> None:
+    clock = ClockMap()
+    clock.host_time_s(frame(0, 50.0), CLOCK_HZ, 1050.001)
+    # Motive restarted: its clock is back at zero; the stamps jump 50 s against the host clock
+    for k in range(RESYNC_FRAMES - 1):
+        with pytest.raises(ClockJump):
+            clock.host_time_s(frame(k, k / 120), CLOCK_HZ, 1060.0 + k / 120 + 0.001)
+    k = RESYNC_FRAMES - 1
+    assert clock.host_time_s(frame(k, k / 120), CLOCK_HZ, 1060.0 + k / 120 + 0.001) == pytest.approx(
+        1060.0 + k / 120 + 0.001, abs=1e-6
+    )
+    assert clock.resyncs == 1
+
+
+def test_dead_reckoning_never_goes_back_in_time() -> None:
+    # the NatNet thread shows a held pose at "now"; the main thread then adds odometry stamped
+    # before that now: the next poses must still come after what was shown
+    localizer = LiveLocalizer(FilterConfig())
+    for k in range(5):
+        localizer.odometry_sample(100 + k * 0.1, 9.5, 9.5)
+    localizer.mocap_samples(np.array([100.0, 100.04, 100.08]), np.zeros((3, 3)), np.ones(3, dtype=bool))
+    first = localizer.dead_reckoning(100.65)
+    assert first is not None and first[0][-1] == pytest.approx(100.65)
+    localizer.odometry_sample(100.5, 9.5, 9.5)  # stamped before the pose shown at 100.65
+    second = localizer.dead_reckoning(100.7)
+    assert second is not None
+    assert second[0].tolist() == [pytest.approx(100.7)]
+
+
+def test_whole_prefix_cuts_at_message_boundaries() -> None:
+    header = b"RRF2" + bytes(8)
+
+    def message(payload: bytes) -> bytes:
+        return (1).to_bytes(8, "little") + len(payload).to_bytes(8, "little") + payload
+
+    stream = header + message(b"abc") + message(b"defgh")
+    assert whole_prefix(stream, False) == (len(stream), True)
+    cut = stream[:-2]
+    assert whole_prefix(cut, False) == (STREAM_HEADER_BYTES + MESSAGE_HEADER_BYTES + 3, True)
+    assert whole_prefix(header[:5], False) == (0, False)
+    assert whole_prefix(message(b"x")[:10], True) == (0, True)
+    assert whole_prefix(b"not an rrd stream", False) == (17, True)  # unknown format: passed through
+
+
+def test_a_reader_that_aborts_is_an_error_not_the_end(tmp_path: Path) -> None:
+    path = tmp_path / "x.rrd"
+    path.write_bytes(b"RRF2")
+    with pytest.raises(RecordingError, match=r"x.rrd: the file is corrupt .*SIGABRT"):
+        contained(lambda _: os.abort(), path)
+    assert contained(lambda p: p.read_bytes(), path) == b"RRF2"
+    with pytest.raises(RecordingError, match="no such file"):
+        contained(lambda p: p.read_bytes(), tmp_path / "missing.rrd")
+
+
+def test_rejections_are_told_once_a_second() -> None:
+    tally = RejectTally()
+    lines = [tally.add(t / 1000, f"bad {t}") for t in range(2500)]  # 2.5 s of 1000/s
+    told = [line for line in lines if line is not None]
+    assert told[0] == "bad 0"
+    assert told[1].startswith("999 more rejected in 1.0 s (last: bad 999); bad 1000")
+    assert len(told) == 3
+    assert tally.flush(2.6) == "499 more rejected in 0.6 s (last: bad 2499)"
+    assert tally.total == 2500
