@@ -13,7 +13,7 @@ from rollo.cli.options import SEED, gate_probability, mocap_rate_option, number_
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.params import read_params
 from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, MODES
-from rollo.replay import FORMATS, INITS, TIMINGS, ReplaySettings, run_replay
+from rollo.replay import FORMATS, INITS, TIMINGS, ReplaySettings, detect_format, run_replay
 
 
 def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | None:
@@ -30,7 +30,14 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 
 @click.command()
 @click.argument("input_path", metavar="INPUT", type=click.Path(exists=True, path_type=Path))
-@click.option("--format", "input_format", type=click.Choice(FORMATS), default="rollo-ekf-run", show_default=True)
+@click.option(
+    "--format",
+    "input_format",
+    type=click.Choice(("auto", *FORMATS)),
+    default="auto",
+    show_default=True,
+    help="The input's format; auto: from its content (a folder is MRCLAM).",
+)
 @click.option(
     "--timing",
     type=click.Choice(TIMINGS),
@@ -140,6 +147,8 @@ def replay(**params: Any) -> None:
     speeds and mocap samples), or a mocap log of the original (--format rollo-mocap-log; the command
     from its name or --command). The estimate is compared with the logged one, or the simulator's truth.
     """
+    if params["input_format"] == "auto":
+        params["input_format"] = detect_format(params["input_path"])
     is_dir = params["input_path"].is_dir()
     if is_dir != (params["input_format"] == "mrclam"):
         raise click.UsageError(

@@ -76,10 +76,10 @@ KIND_OF_APP = {
     paths.APP_SIM: paths.SIM,
     paths.APP_TELEOP: paths.TELEOP,
     paths.APP_DRIVE: paths.DRIVE,
-    paths.APP_LOCALIZE: paths.DRIVE,  # the driver loop, fed datagrams
+    paths.APP_LOCALIZE: paths.LOCALIZE,  # the driver loop, fed datagrams: checked as drive
     paths.APP_REPLAY: paths.REPLAY,
 }
-_DRIVING = (paths.SQUARE, paths.TELEOP, paths.DRIVE)
+_DRIVING = (paths.SQUARE, paths.TELEOP, paths.DRIVE, paths.LOCALIZE)
 
 
 def default_expectations(kind: str, recording: Recording) -> Expectations:
@@ -89,7 +89,7 @@ def default_expectations(kind: str, recording: Recording) -> Expectations:
     simulated = recording.rows(paths.TRUTH_POSE) > 0
     if kind in _DRIVING or kind == paths.SIM:
         streams[paths.DATAGRAM] = StreamExpectation(required=kind != paths.SIM)
-    if kind in (paths.TELEOP, paths.DRIVE):
+    if kind in (paths.TELEOP, paths.DRIVE, paths.LOCALIZE):
         # the driver sends every tick (10 Hz by default) and a new command at once: never silent
         streams[paths.DATAGRAM] = StreamExpectation(max_gap_s=0.3)
         streams[paths.WHEEL_SPEED_LEFT] = StreamExpectation(rate_hz=10.0, tolerance=0.15, max_gap_s=0.3)

@@ -361,7 +361,7 @@ class CommandServer:
         try:
             self.socket = bind_udp(endpoint, loopback_only=True, receive_buffer_bytes=COMMAND_RECEIVE_BUFFER_BYTES)
         except UnsafeTargetError:
-            raise UnsafeTargetError(f"rollo drive listens on loopback only, not {endpoint}") from None
+            raise UnsafeTargetError(f"the command port listens on loopback only, not {endpoint}") from None
 
     @property
     def endpoint(self) -> Endpoint:
@@ -400,7 +400,8 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
         f" → {target.description};"
         f" {config.rate_hz:g} Hz, watchdog {config.timeout_s:g} s ({'exit' if config.em_s < 0 else 'wait'})"
     )
-    recorder.event(clock.now_s(), f"drive start: {target.description}")
+    name = "localize" if settings.accepts == "datagram" else "drive"
+    recorder.event(clock.now_s(), f"{name} start: {target.description}")
     # what came while starting is stale (seconds old): dropped, and said so, never driven
     stale = 0
     for _ in range(1000):  # bounded: a flood that goes on is the loop's to shed
@@ -446,14 +447,14 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
                         driver.stop()
                 finally:
                     with contextlib.suppress(Exception):
-                        recorder.event(clock.now_s(), f"drive end ({reason})", "WARN")
+                        recorder.event(clock.now_s(), f"{name} end ({reason})", "WARN")
                     try:
                         target.close(clock, recorder)
                     finally:
                         recorder.close()
                         server.close()
                     intake.tell_rejections(clock.now_s(), final=True)
-                    report(f"drive end ({reason}): {driver.sent} datagrams sent; recording {output}")
+                    report(f"{name} end ({reason}): {driver.sent} datagrams sent; recording {output}")
     return reason
 
 

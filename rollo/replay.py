@@ -49,6 +49,28 @@ from rollo.robot import datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
 
 FORMATS = ("rollo-ekf-run", "rollo-mocap-log", "rrd", "mrclam")
+
+
+def detect_format(path: Path) -> str:
+    """The format of an input from its content: a folder is MRCLAM, an .rrd starts with Rerun's
+    magic, the 2016 CSVs by their header; anything else is a ReplayError naming the formats."""
+    if path.is_dir():
+        return "mrclam"
+    try:
+        with path.open("rb") as handle:
+            head = handle.read(64)
+    except OSError as exc:
+        raise ReplayError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if head.startswith((b"RRF2", b"RRF1", b"RRF0")):
+        return "rrd"
+    first = head.split(b"\n", 1)[0].strip()
+    if first.startswith(b"series,t_rel_s"):
+        return "rollo-ekf-run"
+    if first.startswith(b"t_callback_s,x_m,y_m,theta_rad"):
+        return "rollo-mocap-log"
+    raise ReplayError(f"{path}: not a format rollo knows from its content; give --format ({', '.join(FORMATS)})")
+
+
 #: MRCLAM replays have estimate rows on this grid (s) between measurements too, to score them.
 MRCLAM_GRID_S = 0.1
 TIMINGS = ("ordered", "seed")

@@ -14,6 +14,8 @@ def read_toml(path: Path, error: type[RolloError]) -> dict[str, Any]:
         return tomllib.loads(path.read_text())
     except OSError as exc:
         raise error(f"cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise error(f"{path}: not a text file (TOML expected)") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: not valid TOML ({exc})") from None
 

@@ -76,11 +76,37 @@ class Params:
 
 
 def _triple(value: object, name: str, path: Path) -> tuple[float, float, float]:
-    if isinstance(value, (int, float)):
+    if isinstance(value, (int, float)) and 0 < value < math.inf:
         return (float(value),) * 3
-    if isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) and v > 0 for v in value):
+    if (
+        isinstance(value, list)
+        and len(value) == 3
+        and all(isinstance(v, (int, float)) and 0 < v < math.inf for v in value)
+    ):
         return (float(value[0]), float(value[1]), float(value[2]))
     raise ParamsError(f"{path}: [filter] {name} must be a positive number or a list of three")
+
+
+#: What a fit can sensibly say: (lowest, highest) of each [odometry] value.
+ODOMETRY_RANGES = {
+    "speed_scale": (0.1, 10.0),
+    "turn_scale": (0.1, 10.0),
+    "lag_s": (-1.0, 5.0),  # the fit searches −0.1..0.6 s
+    "heading_offset_rad": (-math.pi, math.pi),
+    "turn_per_m": (-100.0, 100.0),
+    "speed_per_turn": (-10.0, 10.0),
+}
+
+
+def _check_odometry(odometry: OdometryParams, path: Path) -> None:
+    for name, (low, high) in ODOMETRY_RANGES.items():
+        value = getattr(odometry, name)
+        if not (math.isfinite(value) and low <= value <= high):
+            shown = name.replace("_rad", "_deg")
+            scale = 180.0 / math.pi if shown != name else 1.0
+            raise ParamsError(
+                f"{path}: [odometry] {shown} = {value * scale:g} is outside {low * scale:g}..{high * scale:g}"
+            )
 
 
 def read_params(path: Path) -> Params:
@@ -103,6 +129,7 @@ def read_params(path: Path) -> Params:
         )
     except (TypeError, ValueError):
         raise ParamsError(f"{path}: [odometry] values must be numbers") from None
+    _check_odometry(odometry, path)
     flt = document.get("filter", {})
     if set(flt) - {"q", "r", "q_mode", "q_turn", "q_drive"}:
         raise ParamsError(f"{path}: [filter] takes q, r, q_mode, q_turn, q_drive")
@@ -116,7 +143,7 @@ def read_params(path: Path) -> Params:
         q_turn, q_drive = float(flt.get("q_turn", 0.0)), float(flt.get("q_drive", 0.0))
     except (TypeError, ValueError):
         raise ParamsError(f"{path}: [filter] q_turn and q_drive must be numbers") from None
-    if q_turn < 0 or q_drive < 0:
+    if not (math.isfinite(q_turn) and math.isfinite(q_drive)) or q_turn < 0 or q_drive < 0:
         raise ParamsError(f"{path}: [filter] q_turn and q_drive must not be negative")
     return Params(odometry, noise, q_mode, q_turn, q_drive)
 

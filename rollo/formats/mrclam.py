@@ -3,11 +3,13 @@ and ``RobotN_Groundtruth.dat`` (t, x, y, θ from Vicon); 4 comment lines, whites
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from rollo.errors import RolloError
+from rollo.formats.rollo2016 import first_sentence
 from rollo.timeseries import last_per_stamp
 
 
@@ -17,12 +19,16 @@ class MrclamError(RolloError):
 
 def _table(path: Path, columns: int) -> np.ndarray:
     try:
-        table = np.loadtxt(path, comments="#", ndmin=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # numpy warns about an empty table; said below
+            table = np.loadtxt(path, comments="#", ndmin=2)
     except OSError as exc:
         raise MrclamError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise MrclamError(f"{path}: not a text file (a MRCLAM table is text)") from None
     except ValueError as exc:
-        raise MrclamError(f"{path}: not a MRCLAM table ({exc})") from None
-    if table.shape[1] < columns or not len(table):
+        raise MrclamError(f"{path}: not a MRCLAM table ({first_sentence(exc)})") from None
+    if table.shape[1] < columns or not len(table) or not np.all(np.isfinite(table[:, :columns])):
         raise MrclamError(f"{path}: expected {columns} columns of numbers, found {table.shape[1]}")
     return table
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,11 @@ SERIES = ("meas", "ekf", "odom")
 
 class FormatError(RolloError, ValueError):
     """A file is not in the format it was given as."""
+
+
+def first_sentence(exc: BaseException) -> str:
+    """numpy's parse errors end in advice for programmers (use ``usecols``): the first line only."""
+    return str(exc).strip().splitlines()[0].split(". ")[0] if str(exc).strip() else type(exc).__name__
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +83,8 @@ def read_ekf_run(path: Path) -> EkfRun:
                     raise FormatError(f"{path}:{number}: not a number in {row!r}") from None
     except OSError as exc:
         raise FormatError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, csv.Error):
+        raise FormatError(f"{path}: not a text file (a rollo-ekf-run is CSV)") from None
     series = {}
     for name, values in rows.items():
         if len(values) < 2:
@@ -143,13 +151,19 @@ def read_mocap_log(path: Path) -> MocapLog:
                 raise FormatError(
                     f"{path}: not a rollo-mocap-log file (expected a 't_callback_s,x_m,y_m,theta_rad' header)"
                 )
-            table = np.loadtxt(handle, delimiter=",", ndmin=2)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # numpy warns about an empty table; said below
+                table = np.loadtxt(handle, delimiter=",", ndmin=2)
     except FormatError:
         raise
     except OSError as exc:
         raise FormatError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise FormatError(f"{path}: not a text file (a rollo-mocap-log is CSV)") from None
     except ValueError as exc:
-        raise FormatError(f"{path}: {exc}") from None
+        raise FormatError(f"{path}: {first_sentence(exc)}") from None
+    if table.shape[0] < 2 or table.shape[1] < 4:
+        raise FormatError(f"{path}: needs at least 2 rows of t_callback_s,x_m,y_m,theta_rad")
     t, xyz = table[:, 0], table[:, 1:4]
     repeated = np.append(False, np.all(xyz[1:] == xyz[:-1], axis=1))
     return MocapLog(path.stem, t, xyz, ~repeated)

@@ -85,6 +85,7 @@ SUMMARY_SQUARES = "summary/squares"
 SUMMARY_CENTROIDS = "summary/centroids"
 
 SQUARE, SIM, TELEOP, DRIVE, REPLAY = "square", "sim", "teleop", "drive", "replay"
+LOCALIZE = "localize"
 _ALL = (SQUARE, SIM, TELEOP, DRIVE)
 _SIMULATED = _ALL  # truth and mocap: whenever the simulator runs
 _LIVE = (TELEOP, DRIVE)
