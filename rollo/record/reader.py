@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import os
 import pickle
+import select
 import signal
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,7 +100,11 @@ def read_recording(path: Path) -> Recording:
     return contained(_read_recording, path)
 
 
-def contained(read: Callable[[Path], T], path: Path) -> T:
+#: A reader that has not answered after this long is stopped (s): a corrupt file must not hang.
+READ_TIMEOUT_S = 600.0
+
+
+def contained(read: Callable[[Path], T], path: Path, timeout_s: float = READ_TIMEOUT_S) -> T:
     """``read(path)`` in a forked child; its result (or RecordingError) comes back pickled."""
     if not path.is_file():
         raise RecordingError(f"cannot read {path}: {'a folder' if path.is_dir() else 'no such file'}")
@@ -123,8 +129,21 @@ def contained(read: Callable[[Path], T], path: Path) -> T:
         finally:
             os._exit(status)
     os.close(send)
-    with os.fdopen(receive, "rb") as incoming:
-        data = incoming.read()
+    chunks: list[bytes] = []
+    deadline = time.monotonic() + timeout_s
+    with os.fdopen(receive, "rb", buffering=0) as incoming:
+        while True:
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([incoming], [], [], max(0.0, left))
+            if not ready:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+                raise RecordingError(f"cannot read {path}: no answer from the reader within {timeout_s:g} s")
+            chunk = incoming.read(1 << 20)
+            if not chunk:
+                break
+            chunks.append(chunk)
+    data = b"".join(chunks)
     _, wait_status = os.waitpid(pid, 0)
     if os.WIFSIGNALED(wait_status):
         name = signal.Signals(os.WTERMSIG(wait_status)).name

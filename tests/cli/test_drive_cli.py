@@ -145,7 +145,7 @@ def test_teleop_through_a_running_driver(receiver: Receiver, tmp_path: Path) -> 
     ("args", "message"),
     [
         (["--em", "0"], "--em must be a non-zero"),
-        (["--rate", "0"], "rate must be a positive"),
+        (["--rate", "0"], "--rate must be in (0, 100] Hz, got 0"),
         (["--listen", "192.168.0.5:9000"], "listens on loopback only"),
     ],
 )
