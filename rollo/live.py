@@ -459,9 +459,11 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
 
 
 class CommandIntake:
-    """Commands from other programs into the driver: of each batch only the newest valid one is
-    driven (the ones before it are superseded: the driver holds the latest command anyway), and
-    rejected ones are told as a count once a second."""
+    """Commands from other programs into the driver, a bounded batch at a time, stamped with the
+    time the batch was read. Every change is driven in order; a repeat of the command before it
+    in the same batch is counted, not driven again (same stamp, same command: nothing to do), so
+    a flood of one command costs one driven command a batch. Rejected ones are told as a count
+    once a second."""
 
     def __init__(self, accepts: str, driver: InProcessDriver, recorder: Recorder, report: Report) -> None:
         self.accepts = accepts
@@ -490,41 +492,40 @@ class CommandIntake:
         if self.accepts == "datagram":
             self._take_datagrams(t_s, batch)
             return
-        newest: tuple[Twist, str] | None = None
+        previous: Twist | None = None
         for data, sender in batch:
             try:
-                newest = (parse_command(data), sender)
+                twist = parse_command(data)
             except CommandError as exc:
                 self._reject(t_s, f"rejected command from {sender}: {exc}")
-        if newest is None:
-            return
-        twist, sender = newest
-        self.taken += 1
-        if twist != self._last_twist:
-            self.report(f"command {twist.to_text()} from {sender}")
-            self._last_twist = twist
-        self.driver.command(t_s, twist, sender)
+                continue
+            self.taken += 1
+            if twist == previous:
+                continue
+            previous = twist
+            if twist != self._last_twist:
+                self.report(f"command {twist.to_text()} from {sender}")
+                self._last_twist = twist
+            self.driver.command(t_s, twist, sender)
 
     def _take_datagrams(self, t_s: float, batch: list[tuple[bytes, str]]) -> None:
-        """Raw robot datagrams (``rollo localize``): checked, then the newest driven on."""
-        newest: tuple[bytes, str] | None = None
+        """Raw robot datagrams (``rollo localize``): checked, then driven on."""
+        previous: bytes | None = None
         for data, sender in batch:
             try:
-                decode_datagram(data)
+                decoded = decode_datagram(data)
             except MalformedDatagramError as exc:
                 self._reject(t_s, f"rejected datagram from {sender}: {exc}")
                 continue
-            newest = (data, sender)
-        if newest is None:
-            return
-        data, sender = newest
-        self.taken += 1
-        if data != self._last_datagram:
-            decoded = decode_datagram(data)
-            levels = f"{decoded.left_pct}/{decoded.right_pct} %"
-            self.report(f"datagram {hex_string(data)} ({decoded.mode.name.lower()} {levels}) from {sender}")
-            self._last_datagram = data
-        self.driver.forward(t_s, data)
+            self.taken += 1
+            if data == previous:
+                continue
+            previous = data
+            if data != self._last_datagram:
+                levels = f"{decoded.left_pct}/{decoded.right_pct} %"
+                self.report(f"datagram {hex_string(data)} ({decoded.mode.name.lower()} {levels}) from {sender}")
+                self._last_datagram = data
+            self.driver.forward(t_s, data)
 
 
 __all__ = [

@@ -48,5 +48,5 @@ def test_readme_lists_every_entity_path_and_the_timeline() -> None:
 def test_readme_opens_with_the_two_commands() -> None:
     readme = (ROOT / "README.md").read_text()
     blocks = [b.split("```", 1)[0].strip() for b in readme.split("```sh")[1:3]]
-    assert blocks[0].startswith("pip install -e . && rollo square")
+    assert blocks[0].startswith("pip install . && rollo square")  # a normal install, as users do
     assert blocks[1] == "pip install -e '.[test]' && pytest"

@@ -16,6 +16,7 @@ from rollo.mocap.natnet import Frame, RigidBody
 from rollo.record.reader import contained
 from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES, whole_prefix
 from rollo.tally import RejectTally
+from rollo.target import EstimateWatch
 
 CLOCK_HZ = 10_000_000
 BODY = RigidBody(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True)
@@ -101,3 +102,25 @@ def test_rejections_are_told_once_a_second() -> None:
     assert len(told) == 3
     assert tally.flush(2.6) == "499 more rejected in 0.6 s (last: bad 2499)"
     assert tally.total == 2500
+
+
+class _Events:
+    def __init__(self) -> None:
+        self.rows: list[tuple[float, str, str | None]] = []
+
+    def event(self, t_s: float, text: str, level: str | None = "INFO") -> None:
+        self.rows.append((t_s, text, level))
+
+
+def test_a_stopped_estimate_is_an_event_and_so_is_its_return() -> None:
+    events = _Events()
+    told: list[str] = []
+    watch = EstimateWatch(events, told.append)  # type: ignore[arg-type]
+    watch.rows(10.0, 3)
+    watch.check(10.9)
+    assert told == []
+    watch.check(11.2)  # no estimate for 1.2 s
+    watch.check(12.0)  # told once
+    watch.rows(12.5, 1)
+    assert told == ["filter: no estimate for 1.2 s (mocap stamps or odometry not usable)", "filter: estimate back"]
+    assert [(t, level) for t, _, level in events.rows] == [(11.2, "WARN"), (12.5, "WARN")]

@@ -60,10 +60,11 @@ def test_plan_order_2_structure() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"order": 0}, "order must be at least 1"),
-        ({"order": 1, "forward_time_s": -1.0}, "forward time must be a positive"),
-        ({"order": 1, "turn_time_s": 0.0}, "turn time must be a positive"),
-        ({"order": 1, "turn_time_s": math.nan}, "turn time must be a positive"),
+        ({"order": 0}, "order must be in 1..100, got 0"),
+        ({"order": 101}, "order must be in 1..100, got 101"),
+        ({"order": 1, "forward_time_s": -1.0}, "forward time must be 0.1..3600 s, got -1"),
+        ({"order": 1, "turn_time_s": 0.0}, "turn time must be 0.1..3600 s, got 0"),
+        ({"order": 1, "turn_time_s": math.nan}, "turn time must be 0.1..3600 s, got nan"),
     ],
 )
 def test_plan_rejects(kwargs: dict[str, float], message: str) -> None:

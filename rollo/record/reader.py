@@ -6,6 +6,7 @@ entity path, rows in stored order (so a check can tell whether time ever went ba
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import pickle
 import select
@@ -114,6 +115,7 @@ def contained(read: Callable[[Path], T], path: Path, timeout_s: float = READ_TIM
         status = 0
         try:
             os.close(receive)
+            faulthandler.disable()  # an abort here is the answer, not a crash to report
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, 2)  # the reader's own warnings and panic messages
             try:

@@ -19,7 +19,8 @@ from tests.conftest import Receiver, free_udp_port, start_rollo
 FLOOD_S = 2.0
 FAST = bytes.fromhex("7C 5F 1B")  # 0.6 0: forward 38/38 %
 #: Floods from a process of its own as fast as Python sends (bounded in time and count), then
-#: sends the final command once and prints how many it sent and when the final one went.
+#: sends the final command (three times, 10 ms apart) and prints how many it sent and when the
+#: final one first went.
 FLOODER = """
 import socket, sys, time
 port, seconds = int(sys.argv[1]), float(sys.argv[4])
@@ -32,7 +33,9 @@ while sent < 5_000_000 and time.monotonic() < end:
         tx.sendto(text, ("127.0.0.1", port))
     sent += 100
 t = time.monotonic()
-tx.sendto(final, ("127.0.0.1", port))
+for _ in range(3):  # as a real client repeats: a full receive buffer may drop a datagram
+    tx.sendto(final, ("127.0.0.1", port))
+    time.sleep(0.01)
 print(sent, t, flush=True)
 """
 
@@ -87,7 +90,9 @@ def test_a_flood_keeps_the_tick(
         arrivals = receiver.arrivals
         during = [a for a in arrivals if started + 0.2 <= a.t_s <= final_t]
         gaps = [b.t_s - a.t_s for a, b in itertools.pairwise(during)]
-        applied = next(a for a in arrivals if a.t_s >= final_t and a.data == FAST)
+        after = [(round(a.t_s - final_t, 3), a.data.hex()) for a in arrivals if a.t_s >= final_t - 0.3]
+        applied = next((a for a in arrivals if a.t_s >= final_t and a.data == FAST), None)
+        assert applied is not None, after
         print(
             f"{command}: flood {sent / FLOOD_S:.0f}/s; at the robot {len(during)} datagrams, max gap {max(gaps):.3f} s,"
             f" {sum(a.data == STOP for a in during)} stops; newest command after {applied.t_s - final_t:.3f} s"

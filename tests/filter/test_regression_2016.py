@@ -113,6 +113,12 @@ def test_replay_bad_input_is_one_line(tmp_path: Path) -> None:
     result = run_rollo(["replay", str(bad)])
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [
+        f"rollo replay: error: {bad}: not a format rollo knows from its content; give --format"
+        " (rollo-ekf-run, rollo-mocap-log, rrd, mrclam)"
+    ]
+    result = run_rollo(["replay", str(bad), "--format", "rollo-ekf-run"])
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines() == [
         f"rollo replay: error: {bad}: not a rollo-ekf-run file (expected a 'series,t_rel_s,…' header)"
     ]
     result = run_rollo(["replay", str(bad), "--q", "-1"])
