@@ -472,8 +472,7 @@ class CommandIntake:
         self.report = report
         self.tally = RejectTally()
         self.taken = 0
-        self._last_twist: Twist | None = None
-        self._last_datagram: bytes | None = None
+        self._last: Twist | bytes | None = None  # the last command told
 
     def _reject(self, t_s: float, text: str) -> None:
         line = self.tally.add(t_s, text)
@@ -489,43 +488,31 @@ class CommandIntake:
                 self.recorder.event(t_s, line, "WARN")
 
     def take(self, t_s: float, batch: list[tuple[bytes, str]]) -> None:
-        if self.accepts == "datagram":
-            self._take_datagrams(t_s, batch)
-            return
-        previous: Twist | None = None
+        raw = self.accepts == "datagram"
+        what = "datagram" if raw else "command"
+        previous: Twist | bytes | None = None
         for data, sender in batch:
             try:
-                twist = parse_command(data)
-            except CommandError as exc:
-                self._reject(t_s, f"rejected command from {sender}: {exc}")
+                value: Twist | bytes = data if raw else parse_command(data)
+                decoded = decode_datagram(data) if raw else None
+            except (CommandError, MalformedDatagramError) as exc:
+                self._reject(t_s, f"rejected {what} from {sender}: {exc}")
                 continue
             self.taken += 1
-            if twist == previous:
+            if value == previous:
                 continue
-            previous = twist
-            if twist != self._last_twist:
-                self.report(f"command {twist.to_text()} from {sender}")
-                self._last_twist = twist
-            self.driver.command(t_s, twist, sender)
-
-    def _take_datagrams(self, t_s: float, batch: list[tuple[bytes, str]]) -> None:
-        """Raw robot datagrams (``rollo localize``): checked, then driven on."""
-        previous: bytes | None = None
-        for data, sender in batch:
-            try:
-                decoded = decode_datagram(data)
-            except MalformedDatagramError as exc:
-                self._reject(t_s, f"rejected datagram from {sender}: {exc}")
-                continue
-            self.taken += 1
-            if data == previous:
-                continue
-            previous = data
-            if data != self._last_datagram:
-                levels = f"{decoded.left_pct}/{decoded.right_pct} %"
-                self.report(f"datagram {hex_string(data)} ({decoded.mode.name.lower()} {levels}) from {sender}")
-                self._last_datagram = data
-            self.driver.forward(t_s, data)
+            previous = value
+            if value != self._last:
+                self._last = value
+                if decoded is not None:
+                    levels = f"{decoded.mode.name.lower()} {decoded.left_pct}/{decoded.right_pct} %"
+                    self.report(f"datagram {hex_string(data)} ({levels}) from {sender}")
+                elif isinstance(value, Twist):
+                    self.report(f"command {value.to_text()} from {sender}")
+            if isinstance(value, Twist):
+                self.driver.command(t_s, value, sender)
+            else:
+                self.driver.forward(t_s, value)
 
 
 __all__ = [
