@@ -8,6 +8,7 @@ import click
 
 from rollo.calibration import calibrate_recording
 from rollo.cli.common import StatusLine, end_status_line, new_output, overwrite_option
+from rollo.cli.options import bounded
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import write_params
@@ -31,6 +32,7 @@ from rollo.filter.params import write_params
 @click.option(
     "--fraction",
     type=click.FloatRange(0.05, 1.0),
+    callback=bounded(0.0, 1.0, "of the run"),  # FloatRange lets nan through
     default=1.0,
     show_default=True,
     help="Fit on this first fraction of the run (e.g. 0.5: fit on the first half, check on the second).",

@@ -139,6 +139,7 @@ def test_a_full_disk_stops_the_run_and_keeps_what_was_written(small_disk: Path) 
         (["replay", str(EKF_RUN), "--mocap-noise", "nan,1"], "expected finite numbers M,DEG, got 'nan,1'"),
         (["replay", str(EKF_RUN), "--outage", "inf,10"], "expected finite numbers EVERY,LENGTH"),
         (["replay", str(EKF_RUN), "--mocap-rate", "1e9"], "must be more than 0 and at most 1000 Hz"),
+        (["calibrate", str(EKF_RUN), "--fraction", "nan"], "Invalid value for '--fraction'"),
     ],
 )
 def test_bad_numbers_are_one_line_usage_errors(tmp_path: Path, args: list[str], message: str) -> None:
