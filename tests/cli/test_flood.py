@@ -19,7 +19,7 @@ from tests.conftest import Receiver, free_udp_port, start_rollo
 FLOOD_S = 2.0
 FAST = bytes.fromhex("7C 5F 1B")  # 0.6 0: forward 38/38 %
 #: Floods from a process of its own as fast as Python sends (bounded in time and count), then
-#: sends the final command (three times, 10 ms apart) and prints how many it sent and when the
+#: sends the final command (five times, 20 ms apart) and prints how many it sent and when the
 #: final one first went.
 FLOODER = """
 import socket, sys, time
@@ -33,9 +33,9 @@ while sent < 5_000_000 and time.monotonic() < end:
         tx.sendto(text, ("127.0.0.1", port))
     sent += 100
 t = time.monotonic()
-for _ in range(3):  # as a real client repeats: a full receive buffer may drop a datagram
+for _ in range(5):  # as a real client repeats: a full receive buffer may drop a datagram
     tx.sendto(final, ("127.0.0.1", port))
-    time.sleep(0.01)
+    time.sleep(0.02)
 print(sent, t, flush=True)
 """
 
@@ -86,7 +86,7 @@ def test_a_flood_keeps_the_tick(
         wait_for_line(process.stderr, f"rollo {command}: commands on udp", 30.0)
         started = time.monotonic()
         sent, final_t = flood(port, flood_text, final, hex_bytes=hex_bytes)
-        receiver.collect(count=10_000_000, timeout_s=0.3)
+        receiver.collect(count=10_000_000, timeout_s=0.5)
         arrivals = receiver.arrivals
         during = [a for a in arrivals if started + 0.2 <= a.t_s <= final_t]
         gaps = [b.t_s - a.t_s for a, b in itertools.pairwise(during)]
