@@ -7,8 +7,8 @@ from pathlib import Path
 import click
 
 from rollo.calibration import calibrate_recording
-from rollo.cli.common import StatusLine, end_status_line, new_output, overwrite_option
-from rollo.cli.options import bounded
+from rollo.cli.common import StatusLine, end_status_line
+from rollo.cli.options import bounded, new_output, overwrite_option
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import write_params
@@ -47,7 +47,7 @@ def calibrate(run: Path, output: Path, truth: Path | None, fraction: float, over
     after; the file is taken by replay, localize, teleop, square and drive (--params FILE)."""
     if output.suffix != ".toml":
         raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
-    new_output(output, overwrite, suffix=".toml", inputs=(run, *([truth] if truth is not None else [])))
+    new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
     base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
     status = StatusLine()
     try:

@@ -11,14 +11,22 @@ from typing import Any
 
 import click
 
-from rollo.cli.options import SEED, F, gate_probability, mocap_rate_option, number_pair, per_axis
+from rollo.cli.options import (
+    SEED,
+    F,
+    gate_probability,
+    mocap_rate_option,
+    number_pair,
+    overwrite_option,
+    per_axis,
+)
 from rollo.errors import RolloError
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise
 from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import Params, read_params
 from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
-from rollo.record.recorder import check_output, display_available, refuse_input_as_output
+from rollo.record.recorder import display_available
 from rollo.runner import ViewerOptions
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
 from rollo.target import LiveFilterSettings
@@ -161,22 +169,6 @@ def check_viewer(url: str) -> None:
         socket.create_connection((parsed.hostname, port), timeout=VIEWER_CONNECT_TIMEOUT_S).close()
     except OSError as exc:
         raise RolloError(f"no viewer at {url}: {exc.strerror or exc}") from None
-
-
-def overwrite_option(func: F) -> F:
-    return click.option(
-        "--overwrite",
-        is_flag=True,
-        help="Replace output files that exist (without it an existing file is kept and the run refused).",
-    )(func)
-
-
-def new_output(path: Path, overwrite: bool, *, suffix: str | None = ".rrd", inputs: tuple[Path, ...] = ()) -> Path:
-    """An output the run may write: refused before anything runs if it is one of the ``inputs``,
-    exists (no --overwrite) or cannot be written. Nothing is touched: outputs are written beside
-    and renamed at the end."""
-    refuse_input_as_output(path, *inputs)
-    return check_output(path, overwrite=overwrite, suffix=suffix)
 
 
 def output_option(func: F) -> F:

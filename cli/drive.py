@@ -10,13 +10,12 @@ import click
 
 from rollo.cli.common import (
     live_filter_settings,
-    new_output,
     run_options,
     sim_config,
     viewer_settings,
 )
 from rollo.cli.drive_options import driver_config, driver_options
-from rollo.cli.options import F, positive_seconds
+from rollo.cli.options import F, new_output, positive_seconds
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.live import DEFAULT_DRIVE_PORT, DriveSettings, run_drive
 from rollo.record import paths

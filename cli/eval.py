@@ -7,8 +7,7 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import new_output, overwrite_option
-from rollo.cli.options import mocap_rate_option, per_axis
+from rollo.cli.options import mocap_rate_option, new_output, overwrite_option, per_axis
 from rollo.evaluation import EvalSettings, evaluate, write_series
 from rollo.filter.model import Noise
 from rollo.metrics.trajectory import ALIGNMENTS

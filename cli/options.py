@@ -1,13 +1,17 @@
-"""Small option parsers shared by the commands: no imports beyond click, so that a command
-that needs only these (``rollo replay``, ``eval``) does not load the live-run machinery."""
+"""Small option parsers shared by the commands: no imports beyond click and the output-file
+checks, so that a command that needs only these (``rollo replay``, ``eval``) does not load the
+live-run machinery."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import click
+
+from rollo.files import check_output, refuse_input_as_output
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -81,3 +85,19 @@ def mocap_rate_option(help_text: str, dest: str = "mocap_rate") -> Callable[[F],
         callback=positive_rate,
         help=help_text,
     )
+
+
+def overwrite_option(func: F) -> F:
+    return click.option(
+        "--overwrite",
+        is_flag=True,
+        help="Replace output files that exist (without it an existing file is kept and the run refused).",
+    )(func)
+
+
+def new_output(path: Path, overwrite: bool, *, suffix: str | None = ".rrd", inputs: tuple[Path, ...] = ()) -> Path:
+    """An output the run may write: refused before anything runs if it is one of the ``inputs``,
+    exists (no --overwrite) or cannot be written. Nothing is touched: outputs are written beside
+    and renamed at the end."""
+    refuse_input_as_output(path, *inputs)
+    return check_output(path, overwrite=overwrite, suffix=suffix)

@@ -8,8 +8,15 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import new_output, overwrite_option
-from rollo.cli.options import SEED, gate_probability, mocap_rate_option, number_pair, per_axis
+from rollo.cli.options import (
+    SEED,
+    gate_probability,
+    mocap_rate_option,
+    new_output,
+    number_pair,
+    overwrite_option,
+    per_axis,
+)
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.params import read_params
 from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, MODES

@@ -7,14 +7,13 @@ from typing import Any
 import click
 
 from rollo.cli.common import (
-    new_output,
     output_option,
     sim_config,
     sim_options,
     viewer_options,
     viewer_settings,
 )
-from rollo.cli.options import positive_seconds
+from rollo.cli.options import new_output, positive_seconds
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.mocap.natnet import COMMAND_PORT
 from rollo.record.recorder import default_output

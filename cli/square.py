@@ -12,11 +12,11 @@ from rollo.cli.common import (
     StatusLine,
     end_status_line,
     live_filter_settings,
-    new_output,
     run_options,
     sim_config,
     viewer_settings,
 )
+from rollo.cli.options import new_output
 from rollo.errors import PlanError
 from rollo.record.recorder import default_output
 from rollo.runner import SquareSettings, describe_outcome, run_square

@@ -10,13 +10,12 @@ import click
 
 from rollo.cli.common import (
     live_filter_settings,
-    new_output,
     run_options,
     sim_config,
     viewer_settings,
 )
 from rollo.cli.drive_options import driver_config, driver_options
-from rollo.cli.options import positive_seconds
+from rollo.cli.options import new_output, positive_seconds
 from rollo.live import TeleopSettings, run_teleop
 from rollo.record.recorder import default_output
 from rollo.terminal import TerminalError

@@ -22,7 +22,7 @@ import rerun as rr
 from rollo.blueprints import BLUEPRINTS, blueprint_for
 from rollo.blueprints.eval import with_eval
 from rollo.errors import RolloError
-from rollo.files import partial_path
+from rollo.files import blueprint_path, check_output, partial_path
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise, covariance_from_upper
 from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig, sensor_timeout_s, stream_rate_hz
@@ -36,7 +36,6 @@ from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
-from rollo.record.recorder import blueprint_path, prepare_output
 from rollo.timeseries import last_per_stamp
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
@@ -359,7 +358,7 @@ def write_series(report: EvalReport, recording: Recording, output: Path) -> None
     """The errors over time as series in a recording with the run's application and recording id:
     opened together with the run (``rollo view RUN.rrd RUN.eval.rrd``), the viewer shows them in a
     tab beside the run's views (the blueprint written beside ``output``)."""
-    prepare_output(output)  # before a stream exists: a failed save would leave its data in memory
+    check_output(output)  # before a stream exists: a failed save would leave its data in memory
     # written beside and renamed at the end: an older series stays whole until the new one is
     partial, partial_blueprint = partial_path(output), partial_path(blueprint_path(output))
     rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)

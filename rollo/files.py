@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from rollo.errors import OutputExistsError, RecordingError
+
 
 def partial_path(target: Path) -> Path:
     """The temporary file an output is written to before it replaces ``target``."""
@@ -21,3 +23,40 @@ def write_atomically(path: Path, data: bytes) -> None:
     except OSError:
         temp.unlink(missing_ok=True)
         raise
+
+
+def blueprint_path(rrd_path: Path) -> Path:
+    """The .rbl written beside a recording."""
+    return rrd_path.with_suffix(".rbl")
+
+
+def refuse_input_as_output(output: Path, *inputs: Path) -> None:
+    """An output that is one of the inputs would be emptied before it is read."""
+    for source in inputs:
+        if output.resolve() == source.resolve():
+            raise RecordingError(f"{output} is the input: give another output file")
+
+
+def check_output(path: Path, *, overwrite: bool = True, suffix: str | None = ".rrd") -> Path:
+    """Fail early if ``path`` cannot be written (or, without ``overwrite``, exists already);
+    nothing is created or truncated: outputs are written beside and renamed into place."""
+    if suffix is not None and path.suffix != suffix:
+        raise RecordingError(f"output {str(path)!r} must end in {suffix}")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise RecordingError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
+    if path.is_dir():
+        raise RecordingError(f"cannot write {str(path)!r}: it is a folder")
+    if not overwrite:
+        for existing in (path, blueprint_path(path)) if suffix == ".rrd" else (path,):
+            if existing.exists():
+                raise OutputExistsError(f"{str(existing)!r} exists: give --overwrite to replace it, or another name")
+    probe = partial_path(path)  # the file the output is written to first, created and removed
+    try:
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+        probe.unlink()
+    except FileExistsError:
+        pass  # this process writes it already
+    except OSError as exc:
+        raise RecordingError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
+    return path

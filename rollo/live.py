@@ -19,7 +19,7 @@ from rollo.clock import WallClock, wait_readable
 from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
 from rollo.errors import Interrupted, MalformedDatagramError, RecordingError, RolloError, UnsafeTargetError
-from rollo.files import write_atomically
+from rollo.files import check_output, write_atomically
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
 from rollo.link import (
     COMMAND_RECEIVE_BUFFER_BYTES,
@@ -33,7 +33,7 @@ from rollo.link import (
 )
 from rollo.protocol import STOP, decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
-from rollo.record.recorder import Recorder, prepare_output
+from rollo.record.recorder import Recorder
 from rollo.runner import ViewerOptions, open_recorder
 from rollo.safety import STOP_BURST, SignalGuard, stop_robot
 from rollo.sim.robot import SimConfig
@@ -237,7 +237,7 @@ class StatusLine:
 def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, screen: TextIO | None = None) -> str:
     """Drive from the keyboard until Ctrl-C; returns why it ended."""
     reader = KeyReader(stdin_fd)  # refuses without a terminal, before anything else happens
-    output = prepare_output(settings.output)
+    output = check_output(settings.output)
     if settings.driver is not None and settings.robot is not None:
         raise UnsafeTargetError("give --robot to the rollo drive that drives it, not to teleop --driver")
     clock = WallClock()
@@ -377,7 +377,7 @@ class CommandServer:
 
 def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpoint], None] | None = None) -> str:
     """Serve velocity commands until a signal, the duration, or an ``--em < 0`` emergency."""
-    output = prepare_output(settings.output)
+    output = check_output(settings.output)
     server = CommandServer(settings.listen)
     clock = WallClock()
     try:

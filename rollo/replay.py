@@ -20,6 +20,7 @@ import rerun as rr
 from rollo.angles import wrap_angle
 from rollo.blueprints import blueprint_for
 from rollo.errors import RolloError
+from rollo.files import check_output, refuse_input_as_output
 from rollo.filter.batch import run_batch
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance, unicycle_wheel_speeds
@@ -44,7 +45,7 @@ from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.filter_log import log_filter
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
-from rollo.record.recorder import Recorder, prepare_output, refuse_input_as_output
+from rollo.record.recorder import Recorder
 from rollo.robot import datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
 
@@ -366,7 +367,7 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
     for written in (settings.output, settings.tum):
         if written is not None:
             refuse_input_as_output(written, settings.input)
-    output = prepare_output(settings.output) if settings.output is not None else None
+    output = check_output(settings.output) if settings.output is not None else None
     data = load_input(settings)
     if not len(data.measurements.t_s):
         raise ReplayError(f"{settings.input}: no measurements to filter")

@@ -17,10 +17,11 @@ import numpy as np
 from rollo.blueprints import blueprint_for
 from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
+from rollo.files import check_output
 from rollo.link import Endpoint, UdpLink
 from rollo.protocol import STOP, decode_datagram, hex_string
 from rollo.record import paths
-from rollo.record.recorder import Recorder, prepare_output
+from rollo.record.recorder import Recorder
 from rollo.robot import (
     ROTATE_LEFT_YAW_RATE_RAD_S,
     ROTATE_RIGHT_YAW_RATE_RAD_S,
@@ -122,7 +123,7 @@ def turn_note(turn_time_s: float) -> str:
 def run_square(settings: SquareSettings, report: Report, status: Report | None = None) -> SquareOutcome:
     """Run a square test; every way out sends the stop datagram and closes the recording."""
     plan = square_plan(settings.order, settings.forward_time_s, settings.turn_time_s, settings.speed)
-    output = prepare_output(settings.output)
+    output = check_output(settings.output)
     virtual = settings.robot is None and not settings.realtime
     clock: Clock = VirtualClock(start_s=wall_time_s()) if virtual else WallClock()
     require_wall_clock(settings.live_filter, clock)  # before a recording exists
@@ -261,7 +262,7 @@ class SimSettings:
 def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint], None] | None = None) -> int:
     """Serve a simulated Rollo on the wall clock until the duration ends or a signal arrives.
     Returns the number of datagrams received."""
-    output = prepare_output(settings.output) if settings.output is not None else None
+    output = check_output(settings.output) if settings.output is not None else None
     server = DatagramServer(settings.listen)
     clock = WallClock()
     recorder = open_recorder(output, paths.APP_SIM, settings.viewer) if output is not None else None

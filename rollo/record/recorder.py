@@ -19,8 +19,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rollo.errors import OutputExistsError, RecordingError
-from rollo.files import partial_path
+from rollo.errors import RecordingError
+from rollo.files import blueprint_path, partial_path
 from rollo.filter.seed import FilterResult
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
@@ -50,49 +50,6 @@ def default_output(kind: str, now: datetime | None = None) -> Path:
     """``rollo-<kind>-YYYYmmdd-HHMMSS.rrd`` in the current directory."""
     stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
     return Path(f"rollo-{kind}-{stamp}.rrd")
-
-
-def blueprint_path(rrd_path: Path) -> Path:
-    """The .rbl written beside a recording."""
-    return rrd_path.with_suffix(".rbl")
-
-
-def refuse_input_as_output(output: Path, *inputs: Path) -> None:
-    """An output that is one of the inputs would be emptied before it is read."""
-    for source in inputs:
-        if output.resolve() == source.resolve():
-            raise RecordingError(f"{output} is the input: give another output file")
-
-
-def check_output(path: Path, *, overwrite: bool = True, suffix: str | None = ".rrd") -> Path:
-    """Fail early if ``path`` cannot be written (or, without ``overwrite``, exists already);
-    nothing is created or truncated: outputs are written beside and renamed into place."""
-    if suffix is not None and path.suffix != suffix:
-        raise RecordingError(f"output {str(path)!r} must end in {suffix}")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise RecordingError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
-    if path.is_dir():
-        raise RecordingError(f"cannot write {str(path)!r}: it is a folder")
-    if not overwrite:
-        for existing in (path, blueprint_path(path)) if suffix == ".rrd" else (path,):
-            if existing.exists():
-                raise OutputExistsError(f"{str(existing)!r} exists: give --overwrite to replace it, or another name")
-    probe = partial_path(path)  # the file the output is written to first, created and removed
-    try:
-        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
-        probe.unlink()
-    except FileExistsError:
-        pass  # this process writes it already
-    except OSError as exc:
-        raise RecordingError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
-    return path
-
-
-def prepare_output(path: Path, *, overwrite: bool = True) -> Path:
-    """Fail early, before anything is sent, if the recording ``path`` and its blueprint cannot be
-    written; nothing is touched (the recorder writes beside it and renames at the end)."""
-    return check_output(path, overwrite=overwrite)
 
 
 def display_available() -> bool:
