@@ -31,11 +31,11 @@ from rollo.link import (
     drain,
     parse_endpoint,
 )
-from rollo.protocol import STOP, decode_datagram, hex_string, velocities_to_datagram
+from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.record import paths
 from rollo.record.recorder import Recorder
-from rollo.runner import ViewerOptions, open_recorder
-from rollo.safety import STOP_BURST, SignalGuard, stop_robot
+from rollo.runner import ViewerOptions, open_recorder, stop_then_record
+from rollo.safety import STOP_BURST, SignalGuard
 from rollo.sim.robot import SimConfig
 from rollo.tally import RejectTally
 from rollo.target import LiveFilterSettings, Target
@@ -132,19 +132,8 @@ class InProcessDriver:
         return self.core.deadline_s()
 
     def stop(self) -> None:
-        """The stop burst, recorded."""
-
-        sent_s: list[float] = []
-
-        def send(datagram: bytes) -> None:
-            self.target.link.send(datagram)
-            self.sent += 1
-            sent_s.append(self.clock.now_s())
-
-        stop_robot(send)  # back to back; recorded after (a broken recording cannot hold it up)
-        with contextlib.suppress(Exception):
-            for t_s in sent_s:
-                self.recorder.datagram(t_s, STOP, with_wheel_speeds=False)
+        """The stop burst, recorded (the ticks publish the wheel speeds)."""
+        self.sent += stop_then_record(self.target.link, self.recorder, self.clock, with_wheel_speeds=False)
 
     def status(self) -> str:
         decoded = decode_datagram(self.core.current)

@@ -197,7 +197,7 @@ def _finish_square(
     summary = None
     try:
         if not completed:
-            _stop_then_record(target.link, recorder, clock)
+            stop_then_record(target.link, recorder, clock)
             with contextlib.suppress(Exception):  # the recording must still be closed
                 recorder.event(clock.now_s(), f"stopped early ({interrupted or 'error'}): stop sent", "WARN")
     finally:
@@ -214,8 +214,9 @@ def _finish_square(
     return summary
 
 
-def _stop_then_record(link: UdpLink, recorder: Recorder, clock: Clock) -> None:
-    """The stop burst back to back, recorded after: a broken recorder must not hold it up."""
+def stop_then_record(link: UdpLink, recorder: Recorder, clock: Clock, *, with_wheel_speeds: bool = True) -> int:
+    """The stop burst back to back, recorded after: a broken recorder must not hold it up.
+    Returns how many stops went out."""
     sent_s: list[float] = []
 
     def send(datagram: bytes) -> None:
@@ -225,7 +226,8 @@ def _stop_then_record(link: UdpLink, recorder: Recorder, clock: Clock) -> None:
     stop_robot(send)
     with contextlib.suppress(Exception):
         for t_s in sent_s:
-            recorder.datagram(t_s, STOP)
+            recorder.datagram(t_s, STOP, with_wheel_speeds=with_wheel_speeds)
+    return len(sent_s)
 
 
 def describe_outcome(outcome: SquareOutcome, turn_time_s: float) -> list[str]:
