@@ -12,7 +12,6 @@ import csv
 import io
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,7 +21,7 @@ import rerun as rr
 from rollo.blueprints import BLUEPRINTS, blueprint_for
 from rollo.blueprints.eval import with_eval
 from rollo.errors import RolloError
-from rollo.files import blueprint_path, check_output, partial_path
+from rollo.files import check_output
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise, covariance_from_upper
 from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig, sensor_timeout_s, stream_rate_hz
@@ -36,6 +35,7 @@ from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
+from rollo.record.rrd_file import RrdFile
 from rollo.timeseries import last_per_stamp
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
@@ -359,18 +359,16 @@ def write_series(report: EvalReport, recording: Recording, output: Path) -> None
     opened together with the run (``rollo view RUN.rrd RUN.eval.rrd``), the viewer shows them in a
     tab beside the run's views (the blueprint written beside ``output``)."""
     check_output(output)  # before a stream exists: a failed save would leave its data in memory
-    # written beside and renamed at the end: an older series stays whole until the new one is
-    partial, partial_blueprint = partial_path(output), partial_path(blueprint_path(output))
     rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)
     blueprint = None
     if recording.application_id in BLUEPRINTS:  # the run's layout with an eval tab, also as the .rbl beside
         blueprint = with_eval(blueprint_for(recording.application_id))
+    # written beside and renamed at the end, as every recording: an older series stays whole
     try:
-        rec.save(str(partial), default_blueprint=blueprint)
-        if blueprint is not None:
-            blueprint.save(recording.application_id, str(partial_blueprint))
-    except (RuntimeError, OSError) as exc:
-        raise EvalError(f"cannot write {output}: {exc}") from None
+        file = RrdFile(output, None if blueprint is None else (recording.application_id, blueprint))
+    except OSError as exc:
+        raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
+    rec.set_sinks(rr.FileSink(file.sink_path), default_blueprint=blueprint)
     for subject in report.subjects:
         for name, errors in (("ape", subject.ape), ("rpe_per_m", subject.rpe_per_m)):
             if len(errors.t_s):
@@ -397,16 +395,16 @@ def write_series(report: EvalReport, recording: Recording, output: Path) -> None
     # a code block: the table's columns stay in a monospaced font, unwrapped
     table = rr.TextDocument(f"```\n{report.table()}\n```", media_type=rr.MediaType.MARKDOWN)
     rec.log(f"{paths.EVAL}/summary", table, static=True)
+    rec.flush()
+    rec.disconnect()
+    error = file.take_error()
+    if error is not None:
+        file.discard()
+        raise EvalError(f"cannot write {output}: {error.strerror or error}")
     try:
-        rec.flush()
-        rec.disconnect()
-        if blueprint is not None:
-            os.replace(partial_blueprint, blueprint_path(output))
-        os.replace(partial, output)
-    except (RuntimeError, OSError) as exc:
-        partial.unlink(missing_ok=True)
-        partial_blueprint.unlink(missing_ok=True)
-        raise EvalError(f"cannot write {output}: {exc}") from None
+        file.commit()
+    except OSError as exc:
+        raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
 
 
 __all__ = ["EvalError", "EvalReport", "EvalSettings", "dead_reckoning_from", "evaluate", "outage_drift", "write_series"]

@@ -20,7 +20,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from rollo.errors import RecordingError
-from rollo.files import blueprint_path, partial_path
+from rollo.files import blueprint_path
 from rollo.filter.seed import FilterResult
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
@@ -129,12 +129,9 @@ class Recorder:
         self._truth_trail = _Trail()
         self._mocap_trail = _Trail()
         self._closed = False
-        self._partial_blueprint = partial_path(self.blueprint_path)
         try:
-            blueprint.save(application_id, str(self._partial_blueprint))
-            self._file = RrdFile(path)
+            self._file = RrdFile(path, (application_id, blueprint))
         except (OSError, RuntimeError) as exc:
-            self._partial_blueprint.unlink(missing_ok=True)
             raise RecordingError(f"cannot write {str(path)!r}: {_reason(exc)}") from None
         self._rec = rr.RecordingStream(application_id)
         sinks: list[rr.FileSink | rr.GrpcSink] = [rr.FileSink(self._file.sink_path)]
@@ -401,7 +398,6 @@ class Recorder:
                 )
         self._end_stream()
         try:
-            os.replace(self._partial_blueprint, self.blueprint_path)
             self._file.commit()
         except OSError as exc:
             raise RecordingError(f"cannot write {str(self.path)!r}: {_reason(exc)}") from None
@@ -417,7 +413,6 @@ class Recorder:
             self._closed = True
         self._end_stream()
         self._file.discard()
-        self._partial_blueprint.unlink(missing_ok=True)
 
     def _end_stream(self) -> None:
         # a viewer that went away must not hold the run's end: the file sink never blocks

@@ -9,11 +9,12 @@ flush hang and leaves a file its reader cannot open. So the sink writes into a p
   little-endian — and their payload; the stream footer comes last, when the sink closes), so the
   file on disk is always a readable prefix of the recording, even after a failed write (the file
   is cut back to the last whole message);
-- a write error is kept and reported (:meth:`RrdFile.error`) instead of stalling Rerun: the pipe
-  is drained whatever happens, so flushing and closing the stream never hang;
-- the recording is written to ``NAME.partial-PID.rrd`` beside the target and renamed over it only
-  when the stream is closed (:meth:`RrdFile.commit`), so an older recording of that name survives
-  every run that fails before it records anything (:meth:`RrdFile.discard`).
+- a write error is kept and reported (:meth:`RrdFile.take_error`) instead of stalling Rerun: the
+  pipe is drained whatever happens, so flushing and closing the stream never hang;
+- the recording (and its blueprint, ``NAME.rbl``) is written to ``NAME.partial-PID.rrd`` beside
+  the target and renamed over it only when the stream is closed (:meth:`RrdFile.commit`), so an
+  older recording of that name survives every run that fails before it records anything
+  (:meth:`RrdFile.discard`).
 """
 
 from __future__ import annotations
@@ -24,7 +25,9 @@ import os
 import threading
 from pathlib import Path
 
-from rollo.files import partial_path
+import rerun.blueprint as rrb
+
+from rollo.files import blueprint_path, partial_path
 
 STREAM_MAGIC = b"RRF2"
 STREAM_HEADER_BYTES = 12
@@ -57,13 +60,23 @@ def whole_prefix(data: bytes | bytearray, header_done: bool) -> tuple[int, bool]
 class RrdFile:
     """The pipe a Rerun file sink writes to, and the thread that writes it to disk."""
 
-    def __init__(self, target: Path, temp: Path | None = None) -> None:
+    def __init__(self, target: Path, blueprint: tuple[str, rrb.Blueprint] | None = None) -> None:
+        """Open the partial file. ``blueprint`` (application id, blueprint) is written beside it
+        now, through an RrdFile of its own (Rerun's blueprint file writer hangs on a full disk
+        too), and put in place with the recording. OSError when it cannot be written; nothing is
+        left behind then."""
         self.target = target
-        self.temp = temp or partial_path(target)
+        self.temp = partial_path(target)
         self.written_bytes = 0
         self._error: OSError | None = None
         self._reported = False
-        self._fd = os.open(self.temp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._blueprint = None if blueprint is None else _saved_blueprint(blueprint_path(target), *blueprint)
+        try:
+            self._fd = os.open(self.temp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        except BaseException:
+            if self._blueprint is not None:
+                self._blueprint.discard()
+            raise
         self._read_fd, self._write_fd = os.pipe()
         self._thread = threading.Thread(target=self._pump, name="rollo-rrd-writer", daemon=True)
         self._thread.start()
@@ -79,10 +92,6 @@ class RrdFile:
             os.close(self._write_fd)
             self._write_fd = -1
 
-    def error(self) -> OSError | None:
-        """The first write error, if one happened."""
-        return self._error
-
     def take_error(self) -> OSError | None:
         """The write error, the first time it is asked for after it happened; later None."""
         if self._error is None or self._reported:
@@ -90,13 +99,23 @@ class RrdFile:
         self._reported = True
         return self._error
 
-    def _write(self, data: bytes | bytearray) -> None:
+    def _write(self, data: bytes | bytearray) -> bool:
+        """Write ``data`` whole, or keep the error and cut the file back to the last whole
+        message; True when written."""
         view = memoryview(data)
-        while view:
-            count = os.write(self._fd, view)
-            if count == 0:
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-            view = view[count:]
+        try:
+            while view:
+                count = os.write(self._fd, view)
+                if count == 0:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                view = view[count:]
+        except OSError as exc:
+            self._error = exc
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, self.written_bytes)
+            return False
+        self.written_bytes += len(data)
+        return True
 
     def _pump(self) -> None:
         pending = bytearray()
@@ -112,26 +131,10 @@ class RrdFile:
                 continue  # keep draining: the sink must never block on a failed disk
             pending += data
             count, header_done = whole_prefix(pending, header_done)
-            if not count:
-                continue
-            try:
-                self._write(pending[:count])
-            except OSError as exc:
-                self._error = exc
-                with contextlib.suppress(OSError):
-                    os.ftruncate(self._fd, self.written_bytes)  # back to the last whole message
-                continue
-            self.written_bytes += count
-            del pending[:count]
+            if count and self._write(pending[:count]):
+                del pending[:count]
         if pending and self._error is None:
-            # the sink closed the stream: what is left is its footer (not a framed message)
-            try:
-                self._write(pending)
-                self.written_bytes += len(pending)
-            except OSError as exc:
-                self._error = exc
-                with contextlib.suppress(OSError):
-                    os.ftruncate(self._fd, self.written_bytes)
+            self._write(pending)  # the sink closed the stream: what is left is its footer
         os.close(self._read_fd)
 
     def finish(self) -> None:
@@ -144,11 +147,31 @@ class RrdFile:
             self._fd = -1
 
     def commit(self) -> None:
-        """Put the recording in place of the target."""
+        """Put the recording (and its blueprint) in place of the target."""
         self.finish()
+        if self._blueprint is not None:
+            self._blueprint.commit()
         os.replace(self.temp, self.target)
 
     def discard(self) -> None:
-        """Nothing was recorded that matters: remove the temporary file, leave the target alone."""
+        """Nothing was recorded that matters: remove the temporary files, leave the target alone."""
         self.finish()
         self.temp.unlink(missing_ok=True)
+        if self._blueprint is not None:
+            self._blueprint.discard()
+
+
+def _saved_blueprint(path: Path, application_id: str, blueprint: rrb.Blueprint) -> RrdFile:
+    """A blueprint saved (whole, or an OSError) into its partial file, to be committed."""
+    saved = RrdFile(path)
+    try:
+        blueprint.save(application_id, saved.sink_path)
+    except BaseException:
+        saved.discard()
+        raise
+    saved.finish()
+    error = saved.take_error()
+    if error is not None:
+        saved.discard()
+        raise error
+    return saved

@@ -125,6 +125,21 @@ def test_a_full_disk_stops_the_run_and_keeps_what_was_written(small_disk: Path) 
     assert checked.returncode in (0, 1) and "Traceback" not in checked.stderr, checked.stderr
 
 
+def test_a_full_disk_keeps_an_older_eval_series(small_disk: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run.rrd"
+    assert run_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
+    (small_disk / "fill").write_bytes(bytes(2040 * 1024))  # a few KiB left: less than a series
+    series = small_disk / "s.rrd"
+    series.write_bytes(OLD)
+    result = run_rollo(["eval", str(run), "--series", str(series), "--overwrite"])
+    assert result.returncode == 1
+    assert (
+        result.stderr.strip().splitlines()[-1] == f"rollo eval: error: cannot write {series}: No space left on device"
+    )
+    assert series.read_bytes() == OLD
+    assert sorted(p.name for p in small_disk.iterdir()) == ["fill", "s.rrd"]
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
