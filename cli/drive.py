@@ -80,7 +80,8 @@ def serve(params: dict[str, Any], default_port: int, accepts: str, application_i
         viewer=viewer_settings(params["view"], params["connect_url"]),
         live_filter=live_filter_settings(params),
         accepts=accepts,
-        ready_file=params["ready_file"],
+        # checked now: a port file that cannot be written is an error before anything runs
+        ready_file=None if params["ready_file"] is None else new_output(params["ready_file"], True, suffix=None),
         application_id=application_id,
     )
     reason = run_drive(settings, report=lambda line: click.echo(line, err=True))

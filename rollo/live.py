@@ -384,12 +384,11 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
         raise
     driver = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report)
     config = settings.driver_config
+    name = "localize" if settings.accepts == "datagram" else "drive"
     ready_line = (
-        f"rollo {'localize' if settings.accepts == 'datagram' else 'drive'}: commands on udp {server.endpoint}"
-        f" → {target.description};"
+        f"rollo {name}: commands on udp {server.endpoint} → {target.description};"
         f" {config.rate_hz:g} Hz, watchdog {config.timeout_s:g} s ({'exit' if config.em_s < 0 else 'wait'})"
     )
-    name = "localize" if settings.accepts == "datagram" else "drive"
     recorder.event(clock.now_s(), f"{name} start: {target.description}")
     # what came while starting is stale (seconds old): dropped, and said so, never driven
     stale = 0
@@ -404,18 +403,12 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
         on_ready(server.endpoint)
     until = None if settings.duration_s is None else clock.now_s() + settings.duration_s
     intake = CommandIntake(settings.accepts, driver, recorder, report)
-    # ready: the port is bound and the loop below takes what comes from now on
-    report(ready_line)
-    if settings.ready_file is not None:
-        try:
-            write_atomically(settings.ready_file, f"{server.endpoint}\n".encode())
-        except OSError as exc:
-            target.close(clock, recorder)
-            recorder.discard()
-            server.close()
-            raise RecordingError(f"cannot write {settings.ready_file}: {exc.strerror or exc}") from None
     with guard:
         try:
+            # ready: the port is bound and the loop below takes what comes from now on
+            report(ready_line)
+            if settings.ready_file is not None:
+                _write_ready_file(settings.ready_file, server.endpoint)
             while until is None or clock.now_s() < until:
                 driver.advance(clock.now_s())
                 deadline = driver.deadline_s() if until is None else min(driver.deadline_s(), until)
@@ -447,6 +440,14 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
     return reason
 
 
+def _write_ready_file(path: Path, endpoint: Endpoint) -> None:
+    """The command port for programs that wait for it (checked writable before the run starts)."""
+    try:
+        write_atomically(path, f"{endpoint}\n".encode())
+    except OSError as exc:
+        raise RecordingError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
 class CommandIntake:
     """Commands from other programs into the driver, a bounded batch at a time, stamped with the
     time the batch was read. Every change is driven in order; a repeat of the command before it
@@ -460,7 +461,6 @@ class CommandIntake:
         self.recorder = recorder
         self.report = report
         self.tally = RejectTally()
-        self.taken = 0
         self._last: Twist | bytes | None = None  # the last command told
 
     def _reject(self, t_s: float, text: str) -> None:
@@ -487,7 +487,6 @@ class CommandIntake:
             except (CommandError, MalformedDatagramError) as exc:
                 self._reject(t_s, f"rejected {what} from {sender}: {exc}")
                 continue
-            self.taken += 1
             if value == previous:
                 continue
             previous = value
