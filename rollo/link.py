@@ -64,12 +64,18 @@ def resolve(endpoint: Endpoint) -> tuple[socket.AddressFamily, tuple[str, int] |
     return family, address  # type: ignore[return-value]
 
 
-def is_loopback(address: str) -> bool:
-    """True for 127.0.0.0/8 and ::1 (and IPv4-mapped loopback)."""
+def ip_of(address: str) -> ipaddress.IPv4Address | ipaddress.IPv6Address:
+    """An IP address without its zone (``%wlan0``), an IPv4-mapped IPv6 one as its IPv4;
+    ValueError when it is not an address."""
     ip = ipaddress.ip_address(address.split("%", maxsplit=1)[0])
     if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped is not None:
-        return ip.ipv4_mapped.is_loopback
-    return ip.is_loopback
+        return ip.ipv4_mapped
+    return ip
+
+
+def is_loopback(address: str) -> bool:
+    """True for 127.0.0.0/8 and ::1 (and IPv4-mapped loopback)."""
+    return ip_of(address).is_loopback
 
 
 class UdpLink:

@@ -124,3 +124,13 @@ def test_a_stopped_estimate_is_an_event_and_so_is_its_return() -> None:
     watch.rows(12.5, 1)
     assert told == ["filter: no estimate for 1.2 s (mocap stamps or odometry not usable)", "filter: estimate back"]
     assert [(t, level) for t, _, level in events.rows] == [(11.2, "WARN"), (12.5, "WARN")]
+
+
+def test_packets_count_as_the_servers_only_from_its_host() -> None:
+    from rollo.mocap.client import _same_host
+
+    assert _same_host("127.0.0.1", "127.0.0.1")
+    assert _same_host("::ffff:127.0.0.1", "127.0.0.1")  # a dual-stack socket's view of the same host
+    assert _same_host("fe80::1%lo", "fe80::1")
+    assert not _same_host("127.0.0.2", "127.0.0.1")
+    assert not _same_host("::1", "127.0.0.1")

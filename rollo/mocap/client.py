@@ -17,7 +17,6 @@ stream coming back is picked up without a restart.
 from __future__ import annotations
 
 import contextlib
-import ipaddress
 import math
 import select
 import socket
@@ -30,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.errors import EndpointError, RolloError, UnsafeTargetError
-from rollo.link import MAX_BATCH, Endpoint, drain, is_loopback, parse_endpoint, resolve
+from rollo.link import MAX_BATCH, Endpoint, drain, ip_of, is_loopback, parse_endpoint, resolve
 from rollo.mocap.natnet import (
     COMMAND_PORT,
     NAT_FRAMEOFDATA,
@@ -170,14 +169,9 @@ def _local_address(server: tuple[str, int] | tuple[str, int, int, int], family: 
 def _same_host(sender: str, server: str) -> bool:
     """A packet's source is the server's host (an IPv4-mapped sender counts as its IPv4)."""
     try:
-        a, b = ipaddress.ip_address(sender.split("%", 1)[0]), ipaddress.ip_address(server.split("%", 1)[0])
+        return ip_of(sender) == ip_of(server)
     except ValueError:
         return sender == server
-    if isinstance(a, ipaddress.IPv6Address) and a.ipv4_mapped is not None:
-        a = a.ipv4_mapped
-    if isinstance(b, ipaddress.IPv6Address) and b.ipv4_mapped is not None:
-        b = b.ipv4_mapped
-    return a == b
 
 
 def choose_rigid_body(wanted: str | None, definitions: ModelDefinitions | None) -> int:
