@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -24,11 +23,10 @@ from rollo.square import (
     DEFAULT_FORWARD_TIME_S,
     DEFAULT_TURN_TIME_S,
     MAX_ORDER,
-    MAX_STEP_S,
-    MIN_STEP_S,
     parse_speed,
     plan_duration_s,
     square_plan,
+    step_time_problem,
 )
 
 #: The virtual clock simulates at 120 Hz in memory: a plan longer than this is a mistake (s).
@@ -36,8 +34,9 @@ MAX_VIRTUAL_PLAN_S = 4 * 3600.0
 
 
 def step_seconds(ctx: click.Context, param: click.Parameter, value: float) -> float:
-    if not math.isfinite(value) or not MIN_STEP_S <= value <= MAX_STEP_S:
-        raise click.BadParameter(f"must be {MIN_STEP_S:g}..{MAX_STEP_S:g} s, got {value:g}")
+    problem = step_time_problem(value)
+    if problem is not None:
+        raise click.BadParameter(problem)
     return value
 
 

@@ -104,6 +104,13 @@ MIN_STEP_S = 0.1
 MAX_STEP_S = 3600.0
 
 
+def step_time_problem(value_s: float) -> str | None:
+    """What is wrong with a leg or turn time (None: nothing)."""
+    if not math.isfinite(value_s) or not MIN_STEP_S <= value_s <= MAX_STEP_S:
+        return f"must be {MIN_STEP_S:g}..{MAX_STEP_S:g} s, got {value_s:g}"
+    return None
+
+
 def square_plan(
     order: int,
     forward_time_s: float = DEFAULT_FORWARD_TIME_S,
@@ -114,8 +121,9 @@ def square_plan(
     if not 1 <= order <= MAX_ORDER:
         raise PlanError(f"order must be in 1..{MAX_ORDER}, got {order}")
     for name, value in (("forward time", forward_time_s), ("turn time", turn_time_s)):
-        if not math.isfinite(value) or not MIN_STEP_S <= value <= MAX_STEP_S:
-            raise PlanError(f"{name} must be {MIN_STEP_S:g}..{MAX_STEP_S:g} s, got {value:g}")
+        problem = step_time_problem(value)
+        if problem is not None:
+            raise PlanError(f"{name} {problem}")
     forward = encode(Mode.FORWARD, *speed)
     steps: list[Step] = []
     for square in range(1, order + 1):
