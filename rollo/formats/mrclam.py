@@ -3,13 +3,12 @@ and ``RobotN_Groundtruth.dat`` (t, x, y, θ from Vicon); 4 comment lines, whites
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from rollo.errors import RolloError
-from rollo.formats.rollo2016 import first_sentence
+from rollo.formats.text import first_sentence, load_table
 from rollo.timeseries import last_per_stamp
 
 
@@ -19,9 +18,7 @@ class MrclamError(RolloError):
 
 def _table(path: Path, columns: int) -> np.ndarray:
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # numpy warns about an empty table; said below
-            table = np.loadtxt(path, comments="#", ndmin=2)
+        table = load_table(path, comments="#")
     except OSError as exc:
         raise MrclamError(f"cannot read {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:

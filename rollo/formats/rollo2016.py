@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import csv
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import numpy as np
 
 from rollo.errors import MalformedDatagramError, RolloError
 from rollo.filter.seed import Measurements, Odometry
+from rollo.formats.text import first_sentence, load_table
 from rollo.protocol import Mode, encode
 from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
 
@@ -29,11 +29,6 @@ SERIES = ("meas", "ekf", "odom")
 
 class FormatError(RolloError, ValueError):
     """A file is not in the format it was given as."""
-
-
-def first_sentence(exc: BaseException) -> str:
-    """numpy's parse errors end in advice for programmers (use ``usecols``): the first line only."""
-    return str(exc).strip().splitlines()[0].split(". ")[0] if str(exc).strip() else type(exc).__name__
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,9 +146,7 @@ def read_mocap_log(path: Path) -> MocapLog:
                 raise FormatError(
                     f"{path}: not a rollo-mocap-log file (expected a 't_callback_s,x_m,y_m,theta_rad' header)"
                 )
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # numpy warns about an empty table; said below
-                table = np.loadtxt(handle, delimiter=",", ndmin=2)
+            table = load_table(handle, delimiter=",")
     except FormatError:
         raise
     except OSError as exc:

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import io
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from rollo.files import write_atomically
+from rollo.formats.text import load_table
 
 TUM_COLUMNS = 8
 
@@ -27,9 +27,7 @@ def write_tum(path: Path, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, the
 def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(t, x, y, θ) of a planar TUM file (θ from the quaternion's rotation about z). A file that
     is not one is a ValueError that says why."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # numpy warns about an empty file; the check below says it
-        table = np.loadtxt(path, ndmin=2)
+    table = load_table(path)  # an empty file: the check below says it
     if table.size == 0:
         raise ValueError("no poses in the file")
     if table.shape[1] != TUM_COLUMNS:
