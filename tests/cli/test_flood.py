@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from tests.cli.test_drive_cli import FWD, STOP, TICK_S
+from tests.cli.test_natnet_cli import start_motive_stand_in
 from tests.cli.test_sim_cli import wait_for_line
 from tests.conftest import Receiver, free_udp_port, start_rollo
 
@@ -65,21 +66,7 @@ def test_a_flood_keeps_the_tick(
     hex_bytes = command == "localize"
     mocap = None
     if hex_bytes:  # localize a robot it does not simulate: its mocap from a Motive stand-in
-        natnet_port = free_udp_port()
-        mocap = start_rollo(
-            [
-                "sim",
-                "--listen",
-                f"127.0.0.1:{free_udp_port()}",
-                "--natnet",
-                f"127.0.0.1:{natnet_port}",
-                "--duration",
-                "60",
-                "-o",
-                str(tmp_path / "sim.rrd"),
-            ]
-        )
-        wait_for_line(mocap.stderr, "NatNet", 30.0)
+        mocap, natnet_port = start_motive_stand_in(tmp_path)
         args += ["--mocap", f"natnet://127.0.0.1:{natnet_port}"]
     process = start_rollo([*args, "-o", str(tmp_path / "run.rrd")])
     try:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import signal
 import socket
+import subprocess
 import time
 from pathlib import Path
 
@@ -34,6 +35,22 @@ def free_port_pair() -> int:
                 continue
         return port
     raise RuntimeError("no free pair of UDP ports")
+
+
+def start_motive_stand_in(tmp_path: Path) -> tuple[subprocess.Popen[str], int]:
+    """``rollo sim --natnet`` on loopback for 60 s at most, once it serves: (process, command port)."""
+    natnet_port = free_port_pair()
+    sim = start_rollo(
+        ["sim", "--listen", f"127.0.0.1:{free_udp_port()}", "--natnet", f"127.0.0.1:{natnet_port}",
+         "--duration", "60", "-o", str(tmp_path / "sim.rrd")]
+    )  # fmt: skip
+    try:
+        wait_for_line(sim.stderr, "Motive stand-in", 30.0)
+    except BaseException:
+        sim.kill()
+        sim.communicate(timeout=20)
+        raise
+    return sim, natnet_port
 
 
 def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: Path) -> None:

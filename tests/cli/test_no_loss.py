@@ -16,6 +16,7 @@ import pytest
 from rollo.mocap.natnet import Frame, RigidBody, encode_frame
 from rollo.record import paths
 from rollo.record.reader import read_recording
+from tests.cli.test_natnet_cli import start_motive_stand_in
 from tests.cli.test_sim_cli import wait_for_line
 from tests.conftest import DATASETS, Receiver, free_udp_port, run_rollo, start_rollo
 
@@ -215,23 +216,9 @@ def test_ready_file_says_the_port_once_commands_are_taken(receiver: Receiver, tm
 
 
 def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_path: Path) -> None:
-    natnet_port = free_udp_port()
-    sim = start_rollo(
-        [
-            "sim",
-            "--listen",
-            f"127.0.0.1:{free_udp_port()}",
-            "--natnet",
-            f"127.0.0.1:{natnet_port}",
-            "--duration",
-            "60",
-            "-o",
-            str(tmp_path / "sim.rrd"),
-        ]
-    )
+    sim, natnet_port = start_motive_stand_in(tmp_path)
     run = tmp_path / "localize.rrd"
     try:
-        wait_for_line(sim.stderr, "NatNet", 30.0)
         localize = start_rollo(
             [
                 "localize",
