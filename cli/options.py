@@ -61,11 +61,12 @@ def bounded(
     return check
 
 
-#: The highest rate a rate option takes (Hz): mocap systems stream at up to a few hundred.
-MAX_RATE_HZ = 1000.0
+#: The highest preprocessor rate --mocap-rate takes (Hz): mocap systems stream at up to a few
+#: hundred (the driver's --rate has its own ceiling, rollo.driver.MAX_RATE_HZ).
+MAX_MOCAP_RATE_HZ = 1000.0
 #: The longest duration a duration option takes (s): a week.
 MAX_DURATION_S = 7 * 24 * 3600.0
-positive_rate = bounded(0.0, MAX_RATE_HZ, "Hz")
+positive_rate = bounded(0.0, MAX_MOCAP_RATE_HZ, "Hz")
 positive_seconds = bounded(0.0, MAX_DURATION_S, "s")
 #: A seed of numpy's generators.
 SEED = click.IntRange(0, 2**32 - 1)
