@@ -32,8 +32,12 @@ class PlanError(RolloError, ValueError):
     """A square-test plan was asked for with invalid parameters."""
 
 
-class Interrupted(RolloError):  # noqa: N818 - it is a signal, not a failure
-    """The run was stopped by a signal (SIGINT, SIGTERM or SIGHUP)."""
+class Interrupted(BaseException):
+    """The run was stopped by a signal (SIGINT, SIGTERM or SIGHUP).
+
+    Like KeyboardInterrupt it is not an Exception: code that catches exceptions to carry on (Rerun
+    turns them into warnings while it builds a log call; a reader wraps them as "cannot read")
+    must let a signal through, or the run would go on for minutes after SIGTERM."""
 
     def __init__(self, signal_name: str) -> None:
         super().__init__(f"interrupted by {signal_name}")

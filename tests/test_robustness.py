@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rerun as rr
 
 from rollo.errors import RecordingError
 from rollo.filter.live import LiveLocalizer
@@ -134,3 +135,15 @@ def test_packets_count_as_the_servers_only_from_its_host() -> None:
     assert _same_host("fe80::1%lo", "fe80::1")
     assert not _same_host("127.0.0.2", "127.0.0.1")
     assert not _same_host("::1", "127.0.0.1")
+
+
+def test_a_signal_is_not_swallowed_where_rerun_turns_errors_into_warnings() -> None:
+    # Rerun catches Exceptions while it builds a log call (outside strict mode) and warns: a
+    # SIGTERM raised there must still end the run
+    from rerun.error_utils import catch_and_log_exceptions
+
+    from rollo.errors import Interrupted
+
+    rr.set_strict_mode(False)
+    with pytest.raises(Interrupted), catch_and_log_exceptions("building a log call"):
+        raise Interrupted("SIGTERM")

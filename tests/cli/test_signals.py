@@ -1,0 +1,108 @@
+"""SIGINT and SIGTERM end every command within a second, in every phase of a run, with the stop
+burst where a robot is driven, one line on stderr and no traceback (issue 11, item 9)."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.cli.test_drive_cli import STOP, burst_start
+from tests.cli.test_sim_cli import wait_for_line
+from tests.conftest import Receiver, free_udp_port, start_rollo
+
+#: From the signal to the process gone (s): the issue's "within a second".
+EXIT_S = 1.0
+SIGNALS = [signal.SIGINT, signal.SIGTERM]
+
+
+def end_with(process: subprocess.Popen[str], sig: signal.Signals) -> tuple[float, str]:
+    """Send ``sig``; (seconds until the process is gone, its stderr)."""
+    sent = time.monotonic()
+    process.send_signal(sig)
+    _, err = process.communicate(timeout=20)
+    return time.monotonic() - sent, err
+
+
+def assert_clean(err: str, returncode: int) -> None:
+    assert returncode == 130, (returncode, err)
+    assert "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: s.name)
+def test_while_waiting_for_a_silent_mocap_server(sig: signal.Signals, receiver: Receiver, tmp_path: Path) -> None:
+    # the NatNet connect waits up to 3 s for an answer that never comes: the signal ends it
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", 0))
+        process = start_rollo(
+            ["localize", "--listen", f"127.0.0.1:{free_udp_port()}", "--robot", f"127.0.0.1:{receiver.port}",
+             "--mocap", f"natnet://127.0.0.1:{silent.getsockname()[1]}", "-o", str(tmp_path / "run.rrd")]
+        )  # fmt: skip
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:  # the connect request is the sign it is in that phase
+            silent.settimeout(0.5)
+            try:
+                silent.recv(64)
+                break
+            except TimeoutError:
+                continue
+        took, err = end_with(process, sig)
+    print(f"{sig.name} during the NatNet connect: gone after {took:.3f} s")
+    assert took < EXIT_S
+    assert_clean(err, process.returncode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing was recorded: nothing left
+
+
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: s.name)
+def test_while_driving(sig: signal.Signals, receiver: Receiver, tmp_path: Path) -> None:
+    port = free_udp_port()
+    process = start_rollo(
+        ["drive", "--listen", f"127.0.0.1:{port}", "--robot", f"127.0.0.1:{receiver.port}",
+         "-o", str(tmp_path / "run.rrd")]
+    )  # fmt: skip
+    wait_for_line(process.stderr, "rollo drive: commands on udp", 30.0)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        tx.sendto(b"0.3 0", ("127.0.0.1", port))
+    assert receiver.wait_for(bytes.fromhex("7C 56 25"), timeout_s=2.0) is not None
+    signalled = time.monotonic()
+    took, err = end_with(process, sig)
+    receiver.collect(count=10_000, timeout_s=0.3)
+    print(f"{sig.name} while driving: gone after {took:.3f} s")
+    assert took < EXIT_S
+    assert_clean(err, process.returncode)
+    assert receiver.arrivals[burst_start(receiver.arrivals, signalled)].data == STOP  # the stop burst
+
+
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: s.name)
+def test_during_a_realtime_square(sig: signal.Signals, receiver: Receiver, tmp_path: Path) -> None:
+    process = start_rollo(
+        ["square", "--robot", f"127.0.0.1:{receiver.port}", "--forward-time", "5", "-o", str(tmp_path / "run.rrd")]
+    )
+    assert receiver.wait_for(bytes.fromhex("7C 55 11"), timeout_s=30.0) is not None  # the first leg
+    signalled = time.monotonic()
+    took, err = end_with(process, sig)
+    receiver.collect(count=10_000, timeout_s=0.3)
+    print(f"{sig.name} during a square: gone after {took:.3f} s")
+    assert took < EXIT_S
+    assert_clean(err, process.returncode)
+    burst_start(receiver.arrivals, signalled)  # the stop burst went out
+
+
+@pytest.mark.parametrize("delay_s", [0.3, 0.6, 0.9, 1.2, 1.5, 1.8])
+def test_during_start_up(delay_s: float, tmp_path: Path) -> None:
+    # imports, the recorder, the simulator and its NatNet stand-in coming up: wherever the signal
+    # lands (inside Rerun's own error handling too) the run ends at once
+    process = start_rollo(
+        ["square", "--realtime", "--forward-time", "1", "--turn-time", "1", "-o", str(tmp_path / "x.rrd")]
+    )
+    time.sleep(delay_s)
+    took, err = end_with(process, signal.SIGTERM)
+    print(f"SIGTERM {delay_s:.1f} s after the start: gone after {took:.3f} s, exit {process.returncode}")
+    assert took < EXIT_S, err
+    # -15: it came before rollo had set up its handler (nothing was open yet)
+    assert process.returncode in (130, -signal.SIGTERM), (process.returncode, err)
+    assert "Traceback" not in err and "RerunWarning" not in err, err
