@@ -51,6 +51,36 @@ def test_an_existing_recording_is_refused_without_overwrite(tmp_path: Path) -> N
 
 
 @pytest.mark.parametrize(
+    ("args", "name"),
+    [
+        (["replay", str(EKF_RUN), "-o"], "out.rrd"),
+        (["replay", str(EKF_RUN), "--tum"], "out.tum"),
+        (["calibrate", str(EKF_RUN), "-o"], "out.toml"),
+    ],
+)
+def test_every_output_is_refused_when_it_exists(tmp_path: Path, args: list[str], name: str) -> None:
+    output = old_file(tmp_path, name)
+    result = run_rollo([*args, str(output)])
+    assert result.returncode == 1
+    assert result.stderr.strip() == (
+        f"rollo {args[0]}: error: '{output}' exists: give --overwrite to replace it, or another name"
+    )
+    assert output.read_bytes() == OLD
+
+
+def test_an_explicit_eval_series_is_refused_the_default_one_replaced(tmp_path: Path) -> None:
+    run = tmp_path / "run.rrd"
+    assert run_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
+    series = old_file(tmp_path, "s.rrd")
+    result = run_rollo(["eval", str(run), "--series", str(series)])
+    assert result.returncode == 1 and "exists: give --overwrite" in result.stderr
+    assert series.read_bytes() == OLD
+    default = old_file(tmp_path, "run.eval.rrd")  # eval's own, made again from run.rrd
+    assert run_rollo(["eval", str(run)]).returncode == 0
+    assert read_recording(default).application_id == paths.APP_SQUARE
+
+
+@pytest.mark.parametrize(
     "case",
     ["busy port", "bad host", "bad replay input"],
 )
