@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.cli.test_drive_cli import STOP, burst_start
+from tests.cli.test_drive_cli import burst_start
 from tests.cli.test_sim_cli import wait_for_line
 from tests.conftest import Receiver, free_udp_port, start_rollo
 
@@ -31,6 +31,17 @@ def end_with(process: subprocess.Popen[str], sig: signal.Signals) -> tuple[float
 def assert_clean(err: str, returncode: int) -> None:
     assert returncode == 130, (returncode, err)
     assert "Traceback" not in err, err
+
+
+def end_driving_with(process: subprocess.Popen[str], sig: signal.Signals, receiver: Receiver, phase: str) -> None:
+    """A driving command ends within a second of ``sig``, cleanly, after its stop burst."""
+    signalled = time.monotonic()
+    took, err = end_with(process, sig)
+    receiver.collect(count=10_000, timeout_s=0.3)
+    print(f"{sig.name} {phase}: gone after {took:.3f} s")
+    assert took < EXIT_S
+    assert_clean(err, process.returncode)
+    burst_start(receiver.arrivals, signalled)  # raises when no burst of 10 stops came after it
 
 
 @pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: s.name)
@@ -68,13 +79,7 @@ def test_while_driving(sig: signal.Signals, receiver: Receiver, tmp_path: Path) 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
         tx.sendto(b"0.3 0", ("127.0.0.1", port))
     assert receiver.wait_for(bytes.fromhex("7C 56 25"), timeout_s=2.0) is not None
-    signalled = time.monotonic()
-    took, err = end_with(process, sig)
-    receiver.collect(count=10_000, timeout_s=0.3)
-    print(f"{sig.name} while driving: gone after {took:.3f} s")
-    assert took < EXIT_S
-    assert_clean(err, process.returncode)
-    assert receiver.arrivals[burst_start(receiver.arrivals, signalled)].data == STOP  # the stop burst
+    end_driving_with(process, sig, receiver, "while driving")
 
 
 @pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: s.name)
@@ -83,13 +88,7 @@ def test_during_a_realtime_square(sig: signal.Signals, receiver: Receiver, tmp_p
         ["square", "--robot", f"127.0.0.1:{receiver.port}", "--forward-time", "5", "-o", str(tmp_path / "run.rrd")]
     )
     assert receiver.wait_for(bytes.fromhex("7C 55 11"), timeout_s=30.0) is not None  # the first leg
-    signalled = time.monotonic()
-    took, err = end_with(process, sig)
-    receiver.collect(count=10_000, timeout_s=0.3)
-    print(f"{sig.name} during a square: gone after {took:.3f} s")
-    assert took < EXIT_S
-    assert_clean(err, process.returncode)
-    burst_start(receiver.arrivals, signalled)  # the stop burst went out
+    end_driving_with(process, sig, receiver, "during a square")
 
 
 @pytest.mark.parametrize("delay_s", [0.3, 0.6, 0.9, 1.2, 1.5, 1.8])
