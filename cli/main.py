@@ -5,7 +5,6 @@ from __future__ import annotations
 import gc
 import importlib
 import os
-import signal
 import sys
 from typing import Any
 
@@ -13,6 +12,7 @@ import click
 
 from rollo import __version__
 from rollo.errors import Interrupted, RolloError
+from rollo.safety import install_process_handlers, raise_if_signalled
 
 #: Each command's module and function, imported when the command runs (or --help lists them):
 #: ``rollo replay`` does not pay for the imports of ``rollo eval``.
@@ -46,6 +46,7 @@ class RolloGroup(click.Group):
             return None
         module, name = COMMANDS[cmd_name]
         command = getattr(importlib.import_module(module), name)
+        raise_if_signalled()  # one that an import swallowed
         assert isinstance(command, click.Command)
         return command
 
@@ -101,18 +102,11 @@ def cli() -> None:
     """
 
 
-def _interrupt(signum: int, _frame: object) -> None:
-    raise Interrupted(signal.Signals(signum).name)
-
-
 def main() -> None:
-    # SIGTERM and SIGHUP end rollo in every phase like Ctrl-C does (an exception: whatever was
-    # opened is closed, a recording is kept or discarded); the driving loops take over with a
-    # SignalGuard that also stops the robot.
-    for name in ("SIGTERM", "SIGHUP"):
-        sig = getattr(signal, name, None)
-        if sig is not None:
-            signal.signal(sig, _interrupt)
+    # SIGINT, SIGTERM and SIGHUP end rollo in every phase (an exception: whatever was opened is
+    # closed, a recording is kept or discarded); the driving loops take over with a SignalGuard
+    # that also stops the robot.
+    install_process_handlers()
     try:
         cli.main(prog_name="rollo")
     finally:

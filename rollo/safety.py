@@ -5,11 +5,18 @@ for the duration of a ``with`` block, so one ``finally`` handles them all. Insid
 :meth:`SignalGuard.critical` (send a datagram, then record it) a signal is held back until the
 section ends, so the recording never misses a datagram that went out. :func:`stop_robot` sends
 the stop burst.
+
+A signal is latched as well as raised: Python runs a handler between any two bytecodes, also
+inside a weakref callback or a ``__del__``, where the exception is printed as "ignored" and
+dropped. :func:`install_process_handlers` (the ``rollo`` entry point) keeps the first signal
+of the process; a guard entered later takes it over, and every :meth:`SignalGuard.critical`
+section raises once a signal has come, so a swallowed one still ends the run at the next tick.
 """
 
 from __future__ import annotations
 
 import signal
+import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType, TracebackType
@@ -20,6 +27,45 @@ from rollo.protocol import STOP
 STOP_BURST = 10
 _SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 
+#: The signals the process got before a guard took them over (see install_process_handlers).
+_early_signals: list[str] = []
+
+
+def _early_handler(signum: int, _frame: FrameType | None) -> None:
+    name = signal.Signals(signum).name
+    _early_signals.append(name)
+    raise Interrupted(name)
+
+
+def _unraisable(hook: Callable[[sys.UnraisableHookArgs], object]) -> Callable[[sys.UnraisableHookArgs], None]:
+    def quiet(unraisable: sys.UnraisableHookArgs) -> None:
+        # a signal raised where Python drops exceptions: it is latched, the run ends at its next tick
+        if not isinstance(unraisable.exc_value, Interrupted):
+            hook(unraisable)
+
+    return quiet
+
+
+def install_process_handlers() -> None:
+    """SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in every phase, and are latched."""
+    for name in _SIGNALS:
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            signal.signal(sig, _early_handler)
+    sys.unraisablehook = _unraisable(sys.unraisablehook)
+
+
+def raise_if_signalled() -> None:
+    """Raise :class:`Interrupted` if the process got a signal that was swallowed on its way."""
+    if _early_signals:
+        raise Interrupted(_early_signals[0])
+
+
+def _take_early_signal() -> str | None:
+    name = _early_signals[0] if _early_signals else None
+    _early_signals.clear()
+    return name
+
 
 class SignalGuard:
     """Raise :class:`Interrupted` on SIGINT, SIGTERM and SIGHUP inside the ``with`` block."""
@@ -27,18 +73,16 @@ class SignalGuard:
     def __init__(self) -> None:
         self._previous: dict[signal.Signals, object] = {}
         self._depth = 0
-        self._pending: str | None = None
         self.received: str | None = None
 
     def _handler(self, signum: int, _frame: FrameType | None) -> None:
         name = signal.Signals(signum).name
         self.received = self.received or name
-        if self._depth:
-            self._pending = self._pending or name
-            return
-        raise Interrupted(name)
+        if not self._depth:
+            raise Interrupted(name)
 
     def __enter__(self) -> SignalGuard:
+        self.received = self.received or _take_early_signal()
         for name in _SIGNALS:
             sig = getattr(signal, name, None)
             if sig is not None:
@@ -54,25 +98,24 @@ class SignalGuard:
 
     @contextmanager
     def shield(self) -> Iterator[None]:
-        """Hold signals back and drop them: for cleanup that must finish (the stop burst)."""
+        """Hold signals back: for cleanup that must finish (the stop burst)."""
         self._depth += 1
         try:
             yield
         finally:
             self._depth -= 1
-            self._pending = None
 
     @contextmanager
     def critical(self) -> Iterator[None]:
-        """Hold signals back while the block runs; raise the held one at its end."""
+        """Hold signals back while the block runs; at its end raise if a signal has come (held
+        back, or raised elsewhere and swallowed)."""
         self._depth += 1
         try:
             yield
         finally:
             self._depth -= 1
-        if not self._depth and self._pending is not None:
-            name, self._pending = self._pending, None
-            raise Interrupted(name)
+        if not self._depth and self.received is not None:
+            raise Interrupted(self.received)
 
 
 def stop_robot(send: Callable[[bytes], None], repeats: int = STOP_BURST) -> int:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -147,3 +149,34 @@ def test_a_signal_is_not_swallowed_where_rerun_turns_errors_into_warnings() -> N
     rr.set_strict_mode(False)
     with pytest.raises(Interrupted), catch_and_log_exceptions("building a log call"):
         raise Interrupted("SIGTERM")
+
+
+LATCH_SCRIPT = """
+import os, signal, weakref
+from rollo.errors import Interrupted
+from rollo.safety import SignalGuard, install_process_handlers
+
+install_process_handlers()
+class Thing: pass
+thing = Thing()
+# the handler runs inside the weakref callback, where Python drops the exception ("ignored")
+ref = weakref.ref(thing, lambda _ref: os.kill(os.getpid(), signal.SIGTERM))
+del thing
+print("went on")
+guard = SignalGuard()
+with guard:
+    try:
+        for tick in range(3):
+            with guard.critical():
+                print("tick", tick)
+    except Interrupted as exc:
+        print("stopped:", exc)
+"""
+
+
+def test_a_signal_swallowed_where_python_drops_exceptions_ends_the_run_at_the_next_tick() -> None:
+    # seen in CI: SIGTERM landed in the import system's weakref callback, and a square ran 8 s on
+    done = subprocess.run([sys.executable, "-c", LATCH_SCRIPT], capture_output=True, text=True, timeout=60, check=False)
+    assert done.stdout.splitlines() == ["went on", "tick 0", "stopped: interrupted by SIGTERM"]
+    assert done.stderr == ""  # not "Exception ignored in … Traceback"
+    assert done.returncode == 0
