@@ -32,14 +32,14 @@ sys.path.insert(0, str(ROOT))
 
 from rollo.filter.batch import run_batch  # noqa: E402
 from rollo.filter.model import Noise, control  # noqa: E402
-from rollo.filter.ordered import FilterConfig  # noqa: E402
-from rollo.filter.seed import Measurements, Odometry  # noqa: E402
+from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.record import paths  # noqa: E402
+from rollo.timeseries import Odometry, Poses  # noqa: E402
 
 ODOMETRY_HZ, MOCAP_EVERY = 100.0, 4
 
 
-def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Measurements]:
+def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Poses]:
     rng = np.random.default_rng(seed)
     t = np.arange(steps + 1) / ODOMETRY_HZ
     mean = np.clip(15.0 + np.cumsum(rng.normal(0, 0.2, steps + 1)), 0.0, 32.0)
@@ -53,17 +53,17 @@ def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Measurements]:
     y = np.concatenate([[0.0], np.cumsum(ds * np.sin(heading))])
     k = np.arange(0, steps + 1, MOCAP_EVERY)
     z = np.column_stack([x[k], y[k], theta[k]]) + rng.normal(0, [0.002, 0.002, 0.004], (len(k), 3))
-    return odometry, Measurements(t[k], z)
+    return odometry, Poses(t[k], z)
 
 
 CONFIG = FilterConfig(noise=Noise.uniform(0.05, 0.01), gate_probability=None, timeout_s=1e9, wrap=False, joseph=True)
 
 
-def filterpy_loop(odometry: Odometry, meas: Measurements) -> np.ndarray:
+def filterpy_loop(odometry: Odometry, meas: Poses) -> np.ndarray:
     from filterpy.kalman import ExtendedKalmanFilter
 
     ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3)
-    ekf.x = meas.xyz[0].copy()
+    ekf.x = meas.pose[0].copy()
     ekf.P = np.eye(3)
     ekf.Q = CONFIG.noise.Q
     ekf.R = CONFIG.noise.R
@@ -97,7 +97,7 @@ def filterpy_loop(odometry: Odometry, meas: Measurements) -> np.ndarray:
         ekf.F = jacobian
         ekf.predict()
         if (j + 1) % MOCAP_EVERY == 0:
-            ekf.update(meas.xyz[m], h_jacobian, hx)
+            ekf.update(meas.pose[m], h_jacobian, hx)
             out[m] = ekf.x
             m += 1
     return out
@@ -112,7 +112,7 @@ def best_of(repeats: int, func, *args):  # type: ignore[no-untyped-def]
     return best, value
 
 
-def write_hour(path: Path, odometry: Odometry, meas: Measurements) -> None:
+def write_hour(path: Path, odometry: Odometry, meas: Poses) -> None:
     rec = rr.RecordingStream(paths.APP_SQUARE)
     rec.save(str(path))
     epoch = 1.8e9
@@ -120,9 +120,9 @@ def write_hour(path: Path, odometry: Odometry, meas: Measurements) -> None:
     rec.send_columns(paths.WHEEL_SPEED_LEFT, indexes=t_odo, columns=rr.Scalars.columns(scalars=odometry.left_rad_s))
     rec.send_columns(paths.WHEEL_SPEED_RIGHT, indexes=t_odo, columns=rr.Scalars.columns(scalars=odometry.right_rad_s))
     t_m = [rr.TimeColumn(paths.TIMELINE, timestamp=meas.t_s + epoch)]
-    xyz = np.column_stack([meas.xyz[:, :2], np.zeros(len(meas.t_s))])
+    xyz = np.column_stack([meas.pose[:, :2], np.zeros(len(meas.t_s))])
     rec.send_columns(paths.MOCAP_POSE, indexes=t_m, columns=rr.Points3D.columns(positions=xyz))
-    rec.send_columns(paths.HEADING_MOCAP, indexes=t_m, columns=rr.Scalars.columns(scalars=meas.xyz[:, 2]))
+    rec.send_columns(paths.HEADING_MOCAP, indexes=t_m, columns=rr.Scalars.columns(scalars=meas.pose[:, 2]))
     rec.flush()
     rec.disconnect()
 

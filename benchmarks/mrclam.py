@@ -44,11 +44,11 @@ from rollo.calibration import calibrate_arrays  # noqa: E402
 from rollo.evaluation import dead_reckoning_from  # noqa: E402
 from rollo.filter.batch import run_batch  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
-from rollo.filter.ordered import FilterConfig  # noqa: E402
-from rollo.filter.seed import Odometry  # noqa: E402
+from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
 from rollo.metrics.trajectory import Trajectory, interpolate  # noqa: E402
 from rollo.replay import ReplaySettings, mrclam_input, outage_mask, replay_config  # noqa: E402
+from rollo.timeseries import Odometry  # noqa: E402
 
 DATASET = ROOT.parent / "shared" / "datasets" / "MRCLAM" / "MRCLAM_Dataset6"
 MOCAP_HZ, SIGMA_M, SIGMA_DEG, OUTAGE = 1.0, 0.01, 1.0, (30.0, 10.0)
@@ -166,7 +166,7 @@ def robot(robot_id: int) -> dict[str, Score]:
     )
     data = mrclam_input(settings)
     assert data.reference is not None
-    truth = Trajectory.of(data.reference.t_s, data.reference.xyz)
+    truth = Trajectory.of(data.reference.t_s, data.reference.pose)
     odometry, meas = data.odometry_held, data.measurements
     t_start, t_end = float(odometry.t_s[0]), float(min(odometry.t_s[-1], truth.t_s[-1]))
     half = (t_start + t_end) / 2.0
@@ -180,8 +180,8 @@ def robot(robot_id: int) -> dict[str, Score]:
         grid, interpolate(dead_reckoning_from(odometry, start_pose, half), grid), None, truth, outage
     )
 
-    x0 = meas.xyz[0]
-    px, pp = plain_ekf(odometry, meas.t_s, meas.xyz, grid, x0)
+    x0 = meas.pose[0]
+    px, pp = plain_ekf(odometry, meas.t_s, meas.pose, grid, x0)
     results["plain EKF (FilterPy)"] = score(grid, px, pp, truth, outage)
 
     r = (SIGMA_M, SIGMA_M, math.radians(SIGMA_DEG))

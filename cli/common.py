@@ -23,8 +23,8 @@ from rollo.cli.options import (
 from rollo.errors import RolloError
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise
-from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import Params, read_params
+from rollo.filter.types import FilterConfig
 from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
 from rollo.record.recorder import display_available
 from rollo.runner import ViewerOptions

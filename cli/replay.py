@@ -19,6 +19,7 @@ from rollo.cli.options import (
 )
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.params import read_params
+from rollo.filter.types import QMode
 from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, MODES
 from rollo.replay import FORMATS, INITS, TIMINGS, ReplaySettings, detect_format, run_replay
 
@@ -186,7 +187,7 @@ def replay(**params: Any) -> None:
         else new_output(params["tum"], params["overwrite"], suffix=None, inputs=inputs),
         k_sigma=params["k_sigma"],
         gate_probability=gate_probability(params["gate"]),
-        q_mode=params["q_mode"],
+        q_mode=QMode(params["q_mode"]),
         mocap_rate_hz=params["mocap_rate"],
         mocap_mode=params["mocap_mode"],
         samplesize=params["samplesize"],

@@ -27,13 +27,14 @@ from rollo.filter.fit import (
     tune_noise,
 )
 from rollo.filter.model import Noise
-from rollo.filter.ordered import FilterConfig, sensor_timeout_s, stream_rate_hz
+from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
 from rollo.filter.params import Params
-from rollo.filter.seed import Measurements, Odometry
+from rollo.filter.types import FilterConfig, QMode
 from rollo.metrics.trajectory import MetricsError, Trajectory
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
+from rollo.timeseries import Odometry, Poses
 
 
 class CalibrationError(RolloError):
@@ -80,7 +81,7 @@ class Calibration:
 
 def calibrate_arrays(
     odometry: Odometry,
-    measurements: Measurements,
+    measurements: Poses,
     truth: Trajectory | None,
     window: tuple[float, float],
     base: FilterConfig,
@@ -92,21 +93,21 @@ def calibrate_arrays(
     inside = (measurements.t_s >= window[0]) & (measurements.t_s <= window[1])
     if inside.sum() < 5:
         raise CalibrationError("fewer than 5 measurements in the calibration window")
-    reference = truth if truth is not None else Trajectory.of(measurements.t_s[inside], measurements.xyz[inside])
+    reference = truth if truth is not None else Trajectory.of(measurements.t_s[inside], measurements.pose[inside])
     try:
         odometry_fit = fit_odometry(odometry, reference, window)
     except MetricsError as exc:
         raise CalibrationError(str(exc)) from None
     fitted = odometry_fit.params
     executed = fitted.apply(odometry)  # the heading offset below does not change it
-    window_meas = Measurements(measurements.t_s[inside], measurements.xyz[inside])
+    window_meas = Poses(measurements.t_s[inside], measurements.pose[inside])
     if truth is not None:
         offset = heading_offset_against_truth(window_meas, truth)
     else:  # the lab: the rigid body against the direction of travel
         offset = fit_heading_offset(executed, reference)
     fitted = replace(fitted, heading_offset_rad=offset)
-    corrected = Measurements(measurements.t_s, measurements.xyz + np.array([0.0, 0.0, offset]))
-    window_corrected = Measurements(corrected.t_s[inside], corrected.xyz[inside])
+    corrected = Poses(measurements.t_s, measurements.pose + np.array([0.0, 0.0, offset]))
+    window_corrected = Poses(corrected.t_s[inside], corrected.pose[inside])
     try:
         if truth is not None:
             r = measurement_noise(window_corrected, truth)
@@ -116,7 +117,7 @@ def calibrate_arrays(
         raise CalibrationError(str(exc)) from None
     # the consistency "before" is the given Q with the fitted R, on the fitted odometry
     noise_fit = tune_noise(executed, corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window, progress)
-    params = Params(fitted, noise_fit.noise, "time", noise_fit.q_turn, noise_fit.q_drive)
+    params = Params(fitted, noise_fit.noise, QMode.TIME, noise_fit.q_turn, noise_fit.q_drive)
     return Calibration(params, odometry_fit, noise_fit, truth_label, window)
 
 

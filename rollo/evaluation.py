@@ -24,8 +24,9 @@ from rollo.errors import RolloError
 from rollo.files import check_output
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise, covariance_from_upper
-from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig, sensor_timeout_s, stream_rate_hz
-from rollo.filter.seed import Measurements, Odometry, dead_reckoning_held
+from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
+from rollo.filter.seed import dead_reckoning_held
+from rollo.filter.types import FilterConfig, Status
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.metrics.consistency import Consistency, nees
@@ -36,7 +37,7 @@ from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
 from rollo.record.rrd_file import RrdFile
-from rollo.timeseries import last_per_stamp
+from rollo.timeseries import Odometry, Poses, last_per_stamp
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
 OUTAGE_LENGTHS_S = (1.0, 2.0, 5.0, 10.0, 20.0)
@@ -285,7 +286,7 @@ def _subject(
 
 
 def outage_drift(
-    odometry: Odometry, measurements: Measurements, truth: Trajectory, settings: EvalSettings
+    odometry: Odometry, measurements: Poses, truth: Trajectory, settings: EvalSettings
 ) -> tuple[DriftPoint, ...]:
     """The filter re-run with mocap withheld in windows of each length: position error at the
     end of each window, against the truth."""
@@ -305,10 +306,10 @@ def outage_drift(
             continue
         window = np.searchsorted(starts, measurements.t_s, side="right") - 1
         withheld = (window >= 0) & (measurements.t_s < starts[np.clip(window, 0, None)] + length)
-        kept = Measurements(measurements.t_s[~withheld], measurements.xyz[~withheld])
+        kept = Poses(measurements.t_s[~withheld], measurements.pose[~withheld])
         result, _ = run_batch(odometry, kept, config)
         # the last prediction row of each window: the estimate before mocap returns
-        predicted = result.status == STATUS_PREDICTION
+        predicted = result.status == Status.PREDICTION
         rows = np.searchsorted(result.t_s, starts + length, side="left") - 1  # one per window
         usable = rows >= 0
         safe = np.clip(rows, 0, None)

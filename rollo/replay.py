@@ -24,12 +24,12 @@ from rollo.files import check_output, refuse_input_as_output
 from rollo.filter.batch import run_batch
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance, unicycle_wheel_speeds
-from rollo.filter.ordered import FilterConfig, FilterEvent, sensor_timeout_s
+from rollo.filter.ordered import sensor_timeout_s
 from rollo.filter.params import Params
-from rollo.filter.seed import FilterResult, Measurements, Odometry, SeedInit, dead_reckoning, run_seed
+from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
+from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, QMode
 from rollo.formats.mrclam import read_groundtruth, read_odometry, robot_files
 from rollo.formats.rollo2016 import (
-    Series,
     command_from_name,
     measurements,
     odometry_from_odom,
@@ -48,6 +48,7 @@ from rollo.record.reader import read_recording
 from rollo.record.recorder import Recorder
 from rollo.robot import datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
+from rollo.timeseries import Odometry, Poses
 
 FORMATS = ("rollo-ekf-run", "rollo-mocap-log", "rrd", "mrclam")
 
@@ -106,7 +107,7 @@ class ReplaySettings:
     tum: Path | None = None
     k_sigma: float = DEFAULT_K_SIGMA
     gate_probability: float | None = DEFAULT_GATE_PROBABILITY
-    q_mode: str = "step"
+    q_mode: QMode = QMode.STEP
     mocap_rate_hz: float = DEFAULT_RATE_HZ
     mocap_mode: str = "latest"
     samplesize: int = DEFAULT_SAMPLESIZE
@@ -152,10 +153,10 @@ class ReplayOutcome:
     tum: Path | None
 
 
-def compare(result: FilterResult, logged: Series, *, skip_first: bool = True) -> Comparison:
+def compare(result: FilterResult, logged: Poses, *, skip_first: bool = True) -> Comparison:
     """Match updates to logged estimates by stamp; errors over the matched ones. With
     ``skip_first`` the first logged row (the one a ``--init logged`` run starts from) is not counted."""
-    logged_t, logged_x = (logged.t_s[1:], logged.xyz[1:]) if skip_first else (logged.t_s, logged.xyz)
+    logged_t, logged_x = (logged.t_s[1:], logged.pose[1:]) if skip_first else (logged.t_s, logged.pose)
     if not len(result) or not len(logged_t):
         return Comparison(0, len(logged_t), np.nan, np.nan, np.nan)
     index = np.clip(np.searchsorted(result.t_s, logged_t), 0, len(result) - 1)
@@ -179,7 +180,7 @@ def _score(comparison: Comparison) -> tuple[bool, float]:
 
 
 def choose_loop_phase(
-    odometry: Odometry, meas: Measurements, noise: Noise, init: SeedInit, logged: Series
+    odometry: Odometry, meas: Poses, noise: Noise, init: SeedInit, logged: Poses
 ) -> tuple[float, FilterResult, Comparison]:
     """The loop delay in [0, 0.1) s that best reproduces the logged estimate: enough coverage
     first, then the smallest mean position error."""
@@ -201,8 +202,8 @@ class ReplayInput:
     name: str
     odometry_stamped_after: Odometry  # speeds stamped at the end of their interval (seed)
     odometry_held: Odometry  # speeds held from their stamp (ordered)
-    measurements: Measurements
-    reference: Series | None  # what to compare with: the logged estimate, or the simulator's truth
+    measurements: Poses
+    reference: Poses | None  # what to compare with: the logged estimate, or the simulator's truth
     reference_label: str
     epoch_s: float  # added to the input's times on the recording's timeline
     q: float | None
@@ -246,7 +247,7 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
     reference = None
     if recording.rows(paths.TRUTH_POSE):
         origins = recording.vectors(paths.TRUTH_POSE, "origins")
-        reference = Series(
+        reference = Poses(
             recording.times_s(paths.TRUTH_POSE),
             np.column_stack([origins[:, 0], origins[:, 1], recording.scalars(paths.HEADING_TRUTH)]),
         )
@@ -277,14 +278,14 @@ def mrclam_input(settings: ReplaySettings) -> ReplayInput:
     decimated = preprocess(t_true, poses, rate_hz=settings.mocap_rate_hz)
     rng = np.random.default_rng(settings.seed)
     sigma_m, sigma_rad = settings.mocap_noise
-    xyz = decimated.xyz + rng.standard_normal(decimated.xyz.shape) * np.array([sigma_m, sigma_m, sigma_rad])
+    xyz = decimated.pose + rng.standard_normal(decimated.pose.shape) * np.array([sigma_m, sigma_m, sigma_rad])
     xyz[:, 2] = wrap_angle(xyz[:, 2] + yaw_offset)
     keep = np.ones(len(decimated.t_s), dtype=bool)
     if settings.outage is not None:
         keep = ~outage_mask(decimated.t_s, float(t[0]), *settings.outage)
-    meas = Measurements(decimated.t_s[keep], xyz[keep])
+    meas = Poses(decimated.t_s[keep], xyz[keep])
     name = f"{settings.input.name} robot {settings.robot_id}"
-    return ReplayInput(name, odometry, odometry, meas, Series(t_true, poses), "Vicon truth", 0.0, None, None)
+    return ReplayInput(name, odometry, odometry, meas, Poses(t_true, poses), "Vicon truth", 0.0, None, None)
 
 
 def _mocap_log_input(settings: ReplaySettings) -> ReplayInput:
@@ -297,7 +298,7 @@ def _mocap_log_input(settings: ReplaySettings) -> ReplayInput:
     odometry = Odometry(log.t_s[:1].copy(), np.array([speeds.left_rad_s]), np.array([speeds.right_rad_s]))
     meas = preprocess(
         log.t_s + settings.meas_offset_s,
-        log.xyz,
+        log.pose,
         log.valid,
         rate_hz=settings.mocap_rate_hz,
         mode=settings.mocap_mode,
@@ -321,20 +322,20 @@ def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> Seed
         if data.reference is None or data.reference_label != "logged estimate":
             raise ReplayError("--init logged needs an input with a logged estimate (rollo-ekf-run)")
         variance = [steady_state_variance(q, r) for q, r in zip(noise.q, noise.r, strict=True)]
-        return SeedInit(float(data.reference.t_s[0]), data.reference.xyz[0].copy(), np.diag(variance))
+        return SeedInit(float(data.reference.t_s[0]), data.reference.pose[0].copy(), np.diag(variance))
     # the original: x0 = first measurement, P0 = I
-    return SeedInit(float(data.measurements.t_s[0]), data.measurements.xyz[0].copy(), np.eye(3))
+    return SeedInit(float(data.measurements.t_s[0]), data.measurements.pose[0].copy(), np.eye(3))
 
 
-def compare_to_truth(result: FilterResult, truth: Series) -> Comparison:
+def compare_to_truth(result: FilterResult, truth: Poses) -> Comparison:
     """Errors against a reference interpolated at the update stamps (accepted updates only)."""
     inside = (result.t_s >= truth.t_s[0]) & (result.t_s <= truth.t_s[-1]) & (result.status == 0)
     if not inside.any():
         return Comparison(0, len(result), np.nan, np.nan, np.nan)
     t = result.t_s[inside]
-    x = np.interp(t, truth.t_s, truth.xyz[:, 0])
-    y = np.interp(t, truth.t_s, truth.xyz[:, 1])
-    theta = np.interp(t, truth.t_s, np.unwrap(truth.xyz[:, 2]))
+    x = np.interp(t, truth.t_s, truth.pose[:, 0])
+    y = np.interp(t, truth.t_s, truth.pose[:, 1])
+    theta = np.interp(t, truth.t_s, np.unwrap(truth.pose[:, 2]))
     est = result.x[inside]
     position = np.hypot(est[:, 0] - x, est[:, 1] - y)
     heading = np.abs(wrap_angle(est[:, 2] - theta))
@@ -347,7 +348,7 @@ def replay_config(settings: ReplaySettings, noise: Noise) -> FilterConfig:
     """The ordered filter of a replay: the sensor timeout of its mocap rate, and for
     MRCLAM rows on a grid between the (sparse) measurements."""
     fitted = settings.params
-    q_mode = fitted.q_mode if fitted is not None and settings.q_mode == "step" else settings.q_mode
+    q_mode = fitted.q_mode if fitted is not None and settings.q_mode == QMode.STEP else settings.q_mode
     return FilterConfig(
         noise=noise,
         q_mode=q_mode,
@@ -428,7 +429,7 @@ def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
     ):
         recorder.stream.send_columns(entity, indexes=wheel_times, columns=rr.Scalars.columns(scalars=speeds))
     meas = data.measurements
-    recorder.mocap(meas.t_s + epoch, meas.xyz, np.ones(len(meas.t_s), dtype=bool))
+    recorder.mocap(meas.t_s + epoch, meas.pose, np.ones(len(meas.t_s), dtype=bool))
 
 
 def _record(
@@ -461,11 +462,13 @@ def _record(
         t_dr, dr = dead_reckoning(data.odometry_stamped_after, start[1], start[0])
         logged = None
         if data.reference is not None and data.reference_label == "logged estimate":
-            logged = (data.reference.t_s + epoch, data.reference.xyz)
+            logged = (data.reference.t_s + epoch, data.reference.pose)
         elif data.reference is not None:  # a truth: where the simulator's goes
             truth = data.reference
             recorder.sim_samples(
-                SimSamples(t_s=truth.t_s + epoch, x_m=truth.xyz[:, 0], y_m=truth.xyz[:, 1], theta_rad=truth.xyz[:, 2])
+                SimSamples(
+                    t_s=truth.t_s + epoch, x_m=truth.pose[:, 0], y_m=truth.pose[:, 1], theta_rad=truth.pose[:, 2]
+                )
             )
         # the inputs, so that eval and calibrate can re-run the filter on this recording (a rollo
         # recording given as input has them already)

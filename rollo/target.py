@@ -11,8 +11,8 @@ import numpy as np
 
 from rollo.clock import Clock, VirtualClock
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
-from rollo.filter.ordered import FilterConfig
 from rollo.filter.params import OdometryParams
+from rollo.filter.types import FilterConfig
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ

@@ -1,8 +1,45 @@
-"""Time-stamped samples: one ordering rule for every stream rollo reads."""
+"""Time-stamped samples: the two streams every part of rollo passes around, and one ordering
+rule for all of them.
+
+:class:`Odometry` is wheel speeds with their stamps (the filter's control input);
+:class:`Poses` is planar poses (x, y, θ) with their stamps: mocap measurements, a logged
+estimate, dead reckoning, ground truth.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Protocol
+
 import numpy as np
+
+
+class OdometryLike(Protocol):
+    """What the filter reads of odometry: stamps and wheel speeds as arrays."""
+
+    @property
+    def t_s(self) -> np.ndarray: ...
+    @property
+    def left_rad_s(self) -> np.ndarray: ...
+    @property
+    def right_rad_s(self) -> np.ndarray: ...
+
+
+@dataclass(frozen=True, slots=True)
+class Odometry:
+    """Wheel speeds (rad/s) with their stamps (s), sorted."""
+
+    t_s: np.ndarray
+    left_rad_s: np.ndarray
+    right_rad_s: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class Poses:
+    """Planar poses with their stamps (s): ``pose`` is (n, 3), columns x (m), y (m), θ (rad)."""
+
+    t_s: np.ndarray
+    pose: np.ndarray
 
 
 def last_per_stamp(t_s: np.ndarray) -> np.ndarray:
@@ -15,4 +52,4 @@ def last_per_stamp(t_s: np.ndarray) -> np.ndarray:
     return index
 
 
-__all__ = ["last_per_stamp"]
+__all__ = ["Odometry", "OdometryLike", "Poses", "last_per_stamp"]

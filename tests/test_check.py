@@ -10,7 +10,7 @@ import pytest
 import rerun as rr
 
 from rollo.check import FAIL, PASS, check_recording, passed
-from rollo.filter.seed import FilterResult
+from rollo.filter.types import FilterResult
 from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.filter_log import log_filter

@@ -22,7 +22,7 @@ def test_latest_keeps_the_mocap_stamps_at_25_hz() -> None:
     assert len(out.t_s) == 25  # one second of 120 Hz → 25 ticks
     assert out.t_s[0] == t[0]  # the first valid sample, at once, unscaled
     assert np.all(np.isin(out.t_s, t))  # mocap time, not publish time
-    assert out.xyz[0].tolist() == [0.0, 0.0, 0.5]
+    assert out.pose[0].tolist() == [0.0, 0.0, 0.5]
     assert np.diff(out.t_s) == pytest.approx(np.full(24, 0.04), abs=1 / 120)
 
 
@@ -34,7 +34,7 @@ def test_nothing_before_the_first_valid_sample_and_untracked_skipped() -> None:
     out = preprocess(t, xyz, valid)
     assert out.t_s[0] == t[30]
     assert not np.any((out.t_s >= t[60]) & (out.t_s < t[90]))
-    assert np.all(out.xyz[:, 0] >= 0.030)  # no zeros published
+    assert np.all(out.pose[:, 0] >= 0.030)  # no zeros published
 
 
 def test_mean_of_samplesize_on_the_circle() -> None:
@@ -44,13 +44,13 @@ def test_mean_of_samplesize_on_the_circle() -> None:
     out = preprocess(t, xyz, rate_hz=25.0, mode="mean", samplesize=4)
     # ticks at t0 and t0 + 40 ms: windows [0] and [1..4]
     assert len(out.t_s) == 2
-    assert abs(abs(out.xyz[1, 2]) - math.pi) < 1e-9  # π, not 0 (the arithmetic mean)
+    assert abs(abs(out.pose[1, 2]) - math.pi) < 1e-9  # π, not 0 (the arithmetic mean)
     assert out.t_s[1] == pytest.approx(5.0 + 2.5 / 120.0)  # the mean of the window's stamps
-    assert out.xyz[1, 1] == pytest.approx(2.5)
-    assert out.xyz[0].tolist() == pytest.approx([1.0, 0.0, math.pi - 0.01])  # first window: 1 sample, unscaled
+    assert out.pose[1, 1] == pytest.approx(2.5)
+    assert out.pose[0].tolist() == pytest.approx([1.0, 0.0, math.pi - 0.01])  # first window: 1 sample, unscaled
 
 
 def test_yaw_offset() -> None:
     t, xyz = samples(12)
     out = preprocess(t, xyz, yaw_offset_rad=math.radians(159.0))
-    assert out.xyz[0, 2] == pytest.approx(float(np.angle(np.exp(1j * (0.5 + math.radians(159.0))))))
+    assert out.pose[0, 2] == pytest.approx(float(np.angle(np.exp(1j * (0.5 + math.radians(159.0))))))

@@ -13,7 +13,7 @@ import rerun as rr
 
 from rollo.errors import RecordingError
 from rollo.filter.live import LiveLocalizer
-from rollo.filter.ordered import FilterConfig
+from rollo.filter.types import FilterConfig
 from rollo.mocap.client import RESYNC_FRAMES, ClockJump, ClockMap
 from rollo.mocap.natnet import Frame, RigidBody
 from rollo.record.reader import contained

@@ -15,20 +15,23 @@ import math
 
 import numpy as np
 
+from rollo.angles import wrap_angle_scalar
 from rollo.filter.model import control, covariance_from_upper
-from rollo.filter.ordered import (
-    STATUS_PREDICTION,
-    STATUS_REJECTED,
-    STATUS_RESET,
-    STATUS_UPDATE,
+from rollo.filter.ordered import clean_measurements, clean_odometry
+from rollo.filter.types import (
     FilterConfig,
     FilterEvent,
-    clean_measurements,
-    clean_odometry,
+    FilterResult,
+    Status,
+    accepted_of,
+    back_event,
+    duplicates_event,
+    empty_result,
+    rejected_event,
+    reset_event,
+    timeout_event,
 )
-from rollo.filter.seed import FilterResult, Measurements, Odometry
-
-_TAU = 2.0 * math.pi
+from rollo.timeseries import Odometry, Poses
 
 
 def _event_times(t_meas: np.ndarray, end_s: float, config: FilterConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -98,11 +101,6 @@ def _segment_sums(odometry: Odometry, events: np.ndarray, q_mode: str) -> dict[s
     return sums | moments("W", weight) | moments("E", np.abs(dtheta))
 
 
-def _wrap(angle: float) -> float:
-    wrapped = angle - _TAU * math.floor((angle + math.pi) / _TAU)
-    return math.pi if wrapped == -math.pi else wrapped
-
-
 def _moments(
     w: float, wcx: float, wcy: float, wcxx: float, wcxy: float, wcyy: float, tlx: float, tly: float, c: float, sn: float
 ) -> tuple[float, float, float, float, float]:
@@ -162,14 +160,14 @@ def _kernel(
     rxx, ryy, rtt = r[0] * r[0], r[1] * r[1], r[2] * r[2]
     x, y, th = z[0, 0], z[0, 1], z[0, 2]
     if wrap:
-        th = _wrap(th)
+        th = wrap_angle_scalar(th)
     pxx, pxy, pxt, pyy, pyt, ptt = p0[0, 0], p0[0, 1], p0[0, 2], p0[1, 1], p0[1, 2], p0[2, 2]
     out_x[0, 0], out_x[0, 1], out_x[0, 2] = x, y, th
     out_p[0, 0], out_p[0, 1], out_p[0, 2], out_p[0, 3], out_p[0, 4], out_p[0, 5] = pxx, pxy, pxt, pyy, pyt, ptt
     out_z[0, 0], out_z[0, 1], out_z[0, 2] = z[0, 0], z[0, 1], z[0, 2]
     out_nu[0, 0], out_nu[0, 1], out_nu[0, 2] = 0.0, 0.0, 0.0
     out_nis[0] = 0.0
-    status[0] = 0
+    status[0] = Status.UPDATE
     m = 1
     rejected_in_a_row = 0
     for k in range(1, len(is_meas)):
@@ -180,7 +178,7 @@ def _kernel(
         y += sn * a + c * b
         th -= dtheta_sum[s]
         if wrap:
-            th = _wrap(th)
+            th = wrap_angle_scalar(th)
         # T = R(θs)·(−B, A); Σ wU = R·(W·T_loc − Σ w c); Σ w U Uᵀ = R·M·Rᵀ
         tlx, tly = -b, a
         tx, ty = c * tlx - sn * tly, sn * tlx + c * tly
@@ -214,7 +212,7 @@ def _kernel(
             m += 1
             nu_x, nu_y, nu_t = zx - x, zy - y, zt - th
             if wrap:
-                nu_t = _wrap(nu_t)
+                nu_t = wrap_angle_scalar(nu_t)
             # S = P + R and its inverse (symmetric 3×3, by cofactors)
             sxx, sxy, sxt, syy, syt, stt = pxx + rxx, pxy, pxt, pyy + ryy, pyt, ptt + rtt
             c00 = syy * stt - syt * syt
@@ -235,17 +233,17 @@ def _kernel(
             if nis > gate:
                 rejected_in_a_row += 1
                 if reset_after > 0 and rejected_in_a_row >= reset_after:
-                    status[k] = 3  # lost: re-start at the measurement, P = R
+                    status[k] = Status.RESET  # lost: re-start at the measurement, P = R
                     rejected_in_a_row = 0
                     x, y, th = zx, zy, zt
                     if wrap:
-                        th = _wrap(th)
+                        th = wrap_angle_scalar(th)
                     pxx, pxy, pxt, pyy, pyt, ptt = rxx, 0.0, 0.0, ryy, 0.0, rtt
                 else:
-                    status[k] = 1
+                    status[k] = Status.REJECTED
             else:
                 rejected_in_a_row = 0
-                status[k] = 0
+                status[k] = Status.UPDATE
                 # K = P S⁻¹
                 k00 = pxx * i00 + pxy * i01 + pxt * i02
                 k01 = pxx * i01 + pxy * i11 + pxt * i12
@@ -260,7 +258,7 @@ def _kernel(
                 y += k10 * nu_x + k11 * nu_y + k12 * nu_t
                 th += k20 * nu_x + k21 * nu_y + k22 * nu_t
                 if wrap:
-                    th = _wrap(th)
+                    th = wrap_angle_scalar(th)
                 if joseph:
                     # (I − K) P (I − K)ᵀ + K R Kᵀ, with M = I − K
                     m00, m01, m02 = 1.0 - k00, -k01, -k02
@@ -290,7 +288,7 @@ def _kernel(
                     ntt = ptt - (k20 * pxt + k21 * pyt + k22 * ptt)
                     pxx, pxy, pxt, pyy, pyt, ptt = nxx, nxy, nxt, nyy, nyt, ntt
         else:
-            status[k] = 2
+            status[k] = Status.PREDICTION
         out_x[k, 0], out_x[k, 1], out_x[k, 2] = x, y, th
         out_p[k, 0], out_p[k, 1], out_p[k, 2], out_p[k, 3], out_p[k, 4], out_p[k, 5] = pxx, pxy, pxt, pyy, pyt, ptt
 
@@ -298,7 +296,7 @@ def _kernel(
 try:  # numba compiles the loop when it is installed (it is a dependency); plain Python otherwise
     import numba
 
-    _wrap = numba.njit(cache=True)(_wrap)
+    wrap_angle_scalar = numba.njit(cache=True)(wrap_angle_scalar)
     _moments = numba.njit(cache=True)(_moments)
     _kernel = numba.njit(cache=True)(_kernel)
     COMPILED = True
@@ -308,7 +306,7 @@ except ImportError:  # pragma: no cover - exotic platforms without numba wheels
 
 def run_batch(
     odometry: Odometry,
-    measurements: Measurements,
+    measurements: Poses,
     config: FilterConfig,
     init: tuple[float, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[FilterResult, list[FilterEvent]]:
@@ -321,7 +319,7 @@ def run_batch(
     # the start is the first row (as if measured), dropped from the output
     t0 = float(init[0])
     after = measurements.t_s > t0
-    seeded = Measurements(np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.xyz[after]]))
+    seeded = Poses(np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.pose[after]]))
     result, events = _run(odometry, seeded, config, np.asarray(init[2], dtype=np.float64), duplicates)
     return (
         FilterResult(
@@ -340,28 +338,17 @@ def run_batch(
 
 def _run(
     odometry: Odometry,
-    measurements: Measurements,
+    measurements: Poses,
     config: FilterConfig,
     p0: np.ndarray | None,
     duplicates: int,
 ) -> tuple[FilterResult, list[FilterEvent]]:
     events_out: list[FilterEvent] = []
     if duplicates:
-        events_out.append(FilterEvent(float(measurements.t_s[0]), f"{duplicates} duplicate measurements dropped"))
+        events_out.append(duplicates_event(float(measurements.t_s[0]), duplicates))
     n_meas = len(measurements.t_s)
     if not n_meas:
-        empty = np.zeros(0)
-        nothing = FilterResult(
-            empty,
-            np.zeros((0, 3)),
-            np.zeros((0, 3, 3)),
-            np.zeros((0, 3)),
-            np.zeros((0, 3)),
-            empty,
-            empty.astype(bool),
-            empty.astype(np.int8),
-        )
-        return nothing, events_out
+        return empty_result(), events_out
     end_s = float(odometry.t_s[-1]) if len(odometry.t_s) else float(measurements.t_s[-1])
     times, is_meas = _event_times(measurements.t_s, end_s, config)
     sums = _segment_sums(odometry, times, config.q_mode)
@@ -393,7 +380,7 @@ def _run(
         float(config.q_drive**2),
         float(config.q_turn**2),
         is_meas,
-        np.ascontiguousarray(measurements.xyz, dtype=np.float64),
+        np.ascontiguousarray(measurements.pose, dtype=np.float64),
         np.asarray(config.noise.q, dtype=np.float64),
         np.asarray(config.noise.r, dtype=np.float64),
         np.ascontiguousarray(start_p, dtype=np.float64),
@@ -410,8 +397,7 @@ def _run(
     )
     events_out.extend(_events(times, status, out_nis, config))
     covariance = covariance_from_upper(out_p)
-    accepted = (status == STATUS_UPDATE) | (status == STATUS_RESET)
-    result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, accepted, status)
+    result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, accepted_of(status), status)
     return result, events_out
 
 
@@ -422,26 +408,19 @@ def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: Filt
     previous_measured_s = float(times[0])
     in_outage = False
     for t, code, value in zip(times.tolist(), status.tolist(), nis.tolist(), strict=True):
-        if code == STATUS_PREDICTION:
+        if code == Status.PREDICTION:
             if t - previous_measured_s < config.timeout_s - 1e-9:
                 continue  # a grid row between measurements, not an outage
             if not in_outage:
                 in_outage = True
-                events.append(
-                    FilterEvent(
-                        previous_measured_s + config.timeout_s,
-                        f"no measurement for {config.timeout_s:g} s: predicting on odometry alone",
-                    )
-                )
+                events.append(timeout_event(previous_measured_s + config.timeout_s, config.timeout_s))
             continue
         if in_outage:
-            events.append(FilterEvent(t, f"measurements back after {t - previous_measured_s:.2f} s"))
+            events.append(back_event(t, t - previous_measured_s))
             in_outage = False
         previous_measured_s = t
-        if code == STATUS_REJECTED:
-            events.append(FilterEvent(t, f"measurement rejected: NIS {value:.1f} > {gate:.2f}"))
-        elif code == STATUS_RESET:
-            events.append(
-                FilterEvent(t, f"estimate re-started at the measurement after {config.reset_after} rejections")
-            )
+        if code == Status.REJECTED:
+            events.append(rejected_event(t, value, gate))
+        elif code == Status.RESET:
+            events.append(reset_event(t, config.reset_after))
     return events

@@ -27,11 +27,11 @@ import numpy as np
 from rollo.angles import wrap_angle
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds
-from rollo.filter.ordered import STATUS_PREDICTION, FilterConfig
 from rollo.filter.params import OdometryParams
-from rollo.filter.seed import FilterResult, Measurements, Odometry
+from rollo.filter.types import FilterConfig, FilterResult, QMode, Status
 from rollo.metrics.consistency import Consistency, nees
 from rollo.metrics.trajectory import MetricsError, Trajectory, interpolate
+from rollo.timeseries import Odometry, Poses
 
 WINDOW_S = 1.0
 LAGS_S = np.round(np.arange(-0.1, 0.6001, 0.01), 10)
@@ -174,30 +174,30 @@ def fit_heading_offset(odometry: Odometry, mocap: Trajectory, min_speed_m_s: flo
     return float(math.atan2(np.sin(offsets).mean(), np.cos(offsets).mean()))
 
 
-def heading_offset_against_truth(measurements: Measurements, truth: Trajectory) -> float:
+def heading_offset_against_truth(measurements: Poses, truth: Trajectory) -> float:
     """The offset that brings the mocap headings onto the true ones: circular mean of (true − mocap)."""
     inside = (measurements.t_s >= truth.t_s[0]) & (measurements.t_s <= truth.t_s[-1])
     if not inside.any():
         return 0.0
-    difference = wrap_angle(interpolate(truth, measurements.t_s[inside])[:, 2] - measurements.xyz[inside, 2])
+    difference = wrap_angle(interpolate(truth, measurements.t_s[inside])[:, 2] - measurements.pose[inside, 2])
     return float(math.atan2(np.sin(difference).mean(), np.cos(difference).mean()))
 
 
-def measurement_noise(measurements: Measurements, truth: Trajectory) -> tuple[float, float, float]:
+def measurement_noise(measurements: Poses, truth: Trajectory) -> tuple[float, float, float]:
     """Std per axis of the measurements' errors against the truth (heading wrapped)."""
     inside = (measurements.t_s >= truth.t_s[0]) & (measurements.t_s <= truth.t_s[-1])
     true = interpolate(truth, measurements.t_s[inside])
-    error = measurements.xyz[inside] - true
+    error = measurements.pose[inside] - true
     error[:, 2] = wrap_angle(error[:, 2])
     spread = np.sqrt(np.mean(error**2, axis=0))
     return (max(float(spread[0]), 1e-4), max(float(spread[1]), 1e-4), max(float(spread[2]), 1e-4))
 
 
-def measurement_noise_from_jitter(measurements: Measurements) -> tuple[float, float, float]:
+def measurement_noise_from_jitter(measurements: Poses) -> tuple[float, float, float]:
     """Std per axis of the mocap's own noise, without a truth: x_{k+1} − 2x_k + x_{k−1} over evenly
     spaced samples has variance 6σ² for white noise (the motion adds a·dt², well under a
     millimetre at mocap rates), estimated robustly (1.4826 · median absolute value)."""
-    t, pose = measurements.t_s, measurements.xyz
+    t, pose = measurements.t_s, measurements.pose
     if len(t) < 3:
         raise MetricsError("fewer than 3 measurements: no jitter to estimate the measurement noise from")
     before, after = np.diff(t)[:-1], np.diff(t)[1:]
@@ -230,8 +230,8 @@ def consistency_of(result: FilterResult, truth: Trajectory | None, window: tuple
     if truth is None:
         return Consistency.of(result.nis[rows & (result.status == 0)])
     rows &= (result.t_s >= truth.t_s[0]) & (result.t_s <= truth.t_s[-1])
-    if np.any(rows & (result.status == STATUS_PREDICTION)):
-        rows &= result.status == STATUS_PREDICTION  # between measurements, as the estimate is used
+    if np.any(rows & (result.status == Status.PREDICTION)):
+        rows &= result.status == Status.PREDICTION  # between measurements, as the estimate is used
     return Consistency.of(nees(result.x[rows], result.P[rows], interpolate(truth, result.t_s[rows])))
 
 
@@ -245,7 +245,7 @@ def _score(c: Consistency) -> float:
 
 def tune_noise(
     odometry: Odometry,
-    measurements: Measurements,
+    measurements: Poses,
     base: FilterConfig,
     r: tuple[float, float, float],
     truth: Trajectory | None,
@@ -266,7 +266,7 @@ def tune_noise(
                     config = replace(
                         base,
                         noise=Noise((float(q_xy), float(q_xy), float(q_t)), r),
-                        q_mode="time",
+                        q_mode=QMode.TIME,
                         q_turn=float(q_turn),
                         q_drive=float(q_drive),
                     )

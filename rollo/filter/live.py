@@ -16,10 +16,12 @@ from collections import deque
 import numpy as np
 
 from rollo.angles import wrap_angle
-from rollo.filter.ordered import FilterConfig, OrderedFilter
+from rollo.filter.ordered import OrderedFilter
 from rollo.filter.params import OdometryParams
-from rollo.filter.seed import FilterResult, Odometry, dead_reckoning_held
+from rollo.filter.seed import dead_reckoning_held
+from rollo.filter.types import FilterConfig, FilterResult
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE
+from rollo.timeseries import Odometry
 
 _TICK_SLACK_S = 1e-6
 

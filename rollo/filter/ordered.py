@@ -20,23 +20,26 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rollo.angles import wrap_angle
-from rollo.filter.gate import DEFAULT_GATE_PROBABILITY, chi2_quantile
-from rollo.filter.model import Noise, update
-from rollo.filter.seed import FilterResult, Measurements, Odometry, OdometryLike
+from rollo.filter.model import update
 from rollo.filter.segment import propagate
-from rollo.timeseries import last_per_stamp
+from rollo.filter.types import (
+    DEFAULT_TIMEOUT_S,
+    FilterConfig,
+    FilterEvent,
+    FilterResult,
+    Status,
+    accepted_of,
+    back_event,
+    duplicates_event,
+    rejected_event,
+    reset_event,
+    timeout_event,
+    too_late_event,
+)
+from rollo.timeseries import Odometry, OdometryLike, Poses, last_per_stamp
 
-STATUS_UPDATE = 0
-STATUS_REJECTED = 1
-STATUS_PREDICTION = 2  # odometry only: no measurement for longer than the timeout
-STATUS_RESET = 3  # the estimate re-started at the measurement after ``reset_after`` rejections in a row
-#: Consecutive rejections after which the gate gives way (the estimate is lost, not the sensor).
-DEFAULT_RESET_AFTER = 3
-
-DEFAULT_TIMEOUT_S = 0.5
 #: Mocap periods without a fix before the filter says it is predicting: one fix missed is enough.
 TIMEOUT_PERIODS = 1.5
-DEFAULT_OUTPUT_RATE_HZ = 10.0
 #: How far back a late measurement may be inserted (s).
 DEFAULT_HISTORY_S = 2.0
 
@@ -51,39 +54,6 @@ def stream_rate_hz(t_s: np.ndarray, at_most_hz: float) -> float:
     steps = np.diff(t_s)
     steps = steps[steps > 0]
     return min(at_most_hz, 1.0 / float(np.median(steps))) if len(steps) else at_most_hz
-
-
-@dataclass(frozen=True, slots=True)
-class FilterConfig:
-    noise: Noise = field(default_factory=Noise)
-    q_mode: str = "step"  # "step": Q per odometry step (the original); "time": Q per second
-    gate_probability: float | None = DEFAULT_GATE_PROBABILITY  # None: no gate
-    timeout_s: float = DEFAULT_TIMEOUT_S
-    output_rate_hz: float = DEFAULT_OUTPUT_RATE_HZ  # prediction rows during an outage
-    q_drive: float = 0.0  # m per √m driven: x and y variance q_drive²·|ΔS| per step
-    q_turn: float = 0.0  # rad per √rad turned: θ variance q_turn²·|Δθ| per step
-    grid_s: float | None = None  # offline (batch) only: prediction rows on this grid between measurements too
-    wrap: bool = True
-    joseph: bool = True
-    initial_variance: tuple[float, float, float] = (1.0, 1.0, 1.0)  # P0 (the original: I)
-    reset_after: int = DEFAULT_RESET_AFTER  # re-start at the measurement after this many rejections in a row; 0: never
-
-    def __post_init__(self) -> None:
-        if self.q_mode not in ("step", "time"):
-            raise ValueError(f"q mode must be 'step' or 'time', got {self.q_mode!r}")
-        if self.timeout_s <= 0 or self.output_rate_hz <= 0 or (self.grid_s is not None and self.grid_s <= 0):
-            raise ValueError("timeout, output rate and grid must be positive")
-
-    @property
-    def gate(self) -> float:
-        """NIS threshold (inf without a gate)."""
-        return np.inf if self.gate_probability is None else chi2_quantile(self.gate_probability, 3)
-
-
-@dataclass(frozen=True, slots=True)
-class FilterEvent:
-    t_s: float
-    text: str
 
 
 @dataclass(slots=True)
@@ -117,7 +87,7 @@ class _Rows:
             z=np.array(self.z).reshape(n, 3),
             innovation=np.array(self.nu).reshape(n, 3),
             nis=np.array(self.nis),
-            accepted=(status == STATUS_UPDATE) | (status == STATUS_RESET),
+            accepted=accepted_of(status),
             status=status,
         )
 
@@ -128,14 +98,14 @@ def clean_odometry(odometry: Odometry) -> Odometry:
     return Odometry(odometry.t_s[keep], odometry.left_rad_s[keep], odometry.right_rad_s[keep])
 
 
-def clean_measurements(measurements: Measurements) -> tuple[Measurements, int]:
+def clean_measurements(measurements: Poses) -> tuple[Poses, int]:
     """Sorted by stamp, exact duplicates (same stamp, same pose) dropped; returns the count dropped."""
     order = np.argsort(measurements.t_s, kind="stable")
-    t, z = measurements.t_s[order], measurements.xyz[order]
+    t, z = measurements.t_s[order], measurements.pose[order]
     if len(t) < 2:
-        return Measurements(t, z), 0
+        return Poses(t, z), 0
     duplicate = np.append(False, (t[1:] == t[:-1]) & np.all(z[1:] == z[:-1], axis=1))
-    return Measurements(t[~duplicate], z[~duplicate]), int(duplicate.sum())
+    return Poses(t[~duplicate], z[~duplicate]), int(duplicate.sum())
 
 
 def segment_inputs(odometry: OdometryLike, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -201,9 +171,7 @@ class _Core:
             return
         if not state.timed_out:
             state.timed_out = True
-            events.append(
-                FilterEvent(start, f"no measurement for {self.config.timeout_s:g} s: predicting on odometry alone")
-            )
+            events.append(timeout_event(start, self.config.timeout_s))
         step = 1.0 / self.config.output_rate_hz
         # live, this runs again at every mocap batch: start at the first row not yet behind the
         # state instead of walking the whole outage each time
@@ -213,7 +181,7 @@ class _Core:
             if t < state.t:
                 continue
             self.advance(state, t)
-            rows.add(t, state.x.copy(), state.P.copy(), self.nan3, self.nan3, np.nan, STATUS_PREDICTION)
+            rows.add(t, state.x.copy(), state.P.copy(), self.nan3, self.nan3, np.nan, Status.PREDICTION)
 
     def measure(self, state: _State, t: float, z: np.ndarray, rows: _Rows, events: list[FilterEvent]) -> None:
         self.outage_rows(state, t, rows, events)
@@ -221,7 +189,7 @@ class _Core:
         result = update(state.x, state.P, z, self.R, wrap=self.config.wrap, joseph=self.config.joseph)
         # the timeout watches the sensor: any measurement, accepted or not, ends an outage
         if state.timed_out:
-            events.append(FilterEvent(t, f"measurements back after {t - state.last_measurement_s:.2f} s"))
+            events.append(back_event(t, t - state.last_measurement_s))
             state.timed_out = False
         state.last_measurement_s = t
         if result.nis > self.gate:
@@ -234,15 +202,15 @@ class _Core:
                     state.x[2] = float(wrap_angle(state.x[2]))
                 state.P = self.R.copy()
                 state.rejected_in_a_row = 0
-                rows.add(t, state.x.copy(), state.P.copy(), z, result.innovation, result.nis, STATUS_RESET)
-                events.append(FilterEvent(t, f"estimate re-started at the measurement after {reset_after} rejections"))
+                rows.add(t, state.x.copy(), state.P.copy(), z, result.innovation, result.nis, Status.RESET)
+                events.append(reset_event(t, reset_after))
                 return
-            rows.add(t, state.x.copy(), state.P.copy(), z, result.innovation, result.nis, STATUS_REJECTED)
-            events.append(FilterEvent(t, f"measurement rejected: NIS {result.nis:.1f} > {self.gate:.2f}"))
+            rows.add(t, state.x.copy(), state.P.copy(), z, result.innovation, result.nis, Status.REJECTED)
+            events.append(rejected_event(t, result.nis, self.gate))
             return
         state.rejected_in_a_row = 0
         state.x, state.P = result.x, result.P
-        rows.add(t, result.x.copy(), result.P.copy(), z, result.innovation, result.nis, STATUS_UPDATE)
+        rows.add(t, result.x.copy(), result.P.copy(), z, result.innovation, result.nis, Status.UPDATE)
 
 
 def _initial_state(config: FilterConfig, t: float, z: np.ndarray) -> _State:
@@ -254,7 +222,7 @@ def _initial_state(config: FilterConfig, t: float, z: np.ndarray) -> _State:
 
 def run_ordered(
     odometry: Odometry,
-    measurements: Measurements,
+    measurements: Poses,
     config: FilterConfig,
     init: tuple[float, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[FilterResult, list[FilterEvent]]:
@@ -265,20 +233,20 @@ def run_ordered(
     measurements, duplicates = clean_measurements(measurements)
     rows, events = _Rows(), []
     if duplicates:
-        events.append(FilterEvent(float(measurements.t_s[0]), f"{duplicates} duplicate measurements dropped"))
+        events.append(duplicates_event(float(measurements.t_s[0]), duplicates))
     if not len(measurements.t_s):
         return rows.result(), events
     core = _Core(odometry, config)
     if init is None:
-        t0, z0 = float(measurements.t_s[0]), measurements.xyz[0]
+        t0, z0 = float(measurements.t_s[0]), measurements.pose[0]
         state = _initial_state(config, t0, z0)
-        rows.add(t0, state.x.copy(), state.P.copy(), z0, np.zeros(3), 0.0, STATUS_UPDATE)
+        rows.add(t0, state.x.copy(), state.P.copy(), z0, np.zeros(3), 0.0, Status.UPDATE)
         first = 1
     else:
         t0 = float(init[0])
         state = _State(t0, init[1].astype(np.float64).copy(), init[2].astype(np.float64).copy(), t0)
         first = int(np.searchsorted(measurements.t_s, t0, side="right"))
-    for t, z in zip(measurements.t_s[first:], measurements.xyz[first:], strict=True):
+    for t, z in zip(measurements.t_s[first:], measurements.pose[first:], strict=True):
         core.measure(state, float(t), z, rows, events)
     if len(odometry.t_s) and odometry.t_s[-1] > state.t:
         core.outage_rows(state, float(odometry.t_s[-1]), rows, events)
@@ -309,7 +277,7 @@ class OrderedFilter:
     def add(self, t_s: float, z: np.ndarray) -> None:
         if self._state is None:
             self._state = _initial_state(self.config, t_s, z)
-            self._rows[t_s] = (self._state.x.copy(), self._state.P.copy(), STATUS_UPDATE, z.copy(), np.zeros(3), 0.0)
+            self._rows[t_s] = (self._state.x.copy(), self._state.P.copy(), Status.UPDATE, z.copy(), np.zeros(3), 0.0)
             self._touched.append(t_s)
             self._history.append((t_s, z, _copy(self._state)))
             return
@@ -319,7 +287,7 @@ class OrderedFilter:
         start = next((i for i, (t, _, _) in enumerate(self._history) if t > t_s), None)
         if start is None or self._history[-1][0] - t_s > self.history_s:
             self.dropped_late += 1
-            self.events.append(FilterEvent(t_s, "measurement too late for the history: dropped"))
+            self.events.append(too_late_event(t_s))
             return
         replay = sorted([(t_s, z), *[(t, zz) for t, zz, _ in self._history[start:]]], key=lambda item: item[0])
         if start == 0:  # older than the first measurement: the filter starts from it instead

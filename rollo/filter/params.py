@@ -29,8 +29,9 @@ import numpy as np
 from rollo.errors import RolloError
 from rollo.files import write_atomically
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds, unicycle_wheel_speeds
-from rollo.filter.seed import Odometry
+from rollo.filter.types import QMode
 from rollo.robot import AXLE_LENGTH_M
+from rollo.timeseries import Odometry
 from rollo.tomlfile import read_toml
 
 
@@ -70,7 +71,7 @@ class OdometryParams:
 class Params:
     odometry: OdometryParams = field(default_factory=OdometryParams)
     noise: Noise | None = None
-    q_mode: str = "step"
+    q_mode: QMode = QMode.STEP
     q_turn: float = 0.0  # rad per √rad turned
     q_drive: float = 0.0  # m per √m driven
 
@@ -136,9 +137,10 @@ def read_params(path: Path) -> Params:
     noise = None
     if "q" in flt or "r" in flt:
         noise = Noise(_triple(flt.get("q", 0.1), "q", path), _triple(flt.get("r", 0.1), "r", path))
-    q_mode = str(flt.get("q_mode", "step"))
-    if q_mode not in ("step", "time"):
-        raise ParamsError(f"{path}: [filter] q_mode must be step or time, not {q_mode!r}")
+    try:
+        q_mode = QMode(str(flt.get("q_mode", "step")))
+    except ValueError:
+        raise ParamsError(f"{path}: [filter] q_mode must be step or time, not {flt.get('q_mode')!r}") from None
     try:
         q_turn, q_drive = float(flt.get("q_turn", 0.0)), float(flt.get("q_drive", 0.0))
     except (TypeError, ValueError):

@@ -11,56 +11,12 @@ The prediction held the wheel speeds for the time since the previous update.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
 from rollo.filter.model import Noise, control, predict, update
-
-
-class OdometryLike(Protocol):
-    """What the filter reads of odometry: stamps and wheel speeds as arrays."""
-
-    @property
-    def t_s(self) -> np.ndarray: ...
-    @property
-    def left_rad_s(self) -> np.ndarray: ...
-    @property
-    def right_rad_s(self) -> np.ndarray: ...
-
-
-@dataclass(frozen=True, slots=True)
-class Odometry:
-    """Wheel speeds (rad/s) with their stamps (s), sorted."""
-
-    t_s: np.ndarray
-    left_rad_s: np.ndarray
-    right_rad_s: np.ndarray
-
-
-@dataclass(frozen=True, slots=True)
-class Measurements:
-    """Pose measurements (x m, y m, θ rad) with their stamps (s), sorted."""
-
-    t_s: np.ndarray
-    xyz: np.ndarray  # (n, 3)
-
-
-@dataclass(frozen=True, slots=True)
-class FilterResult:
-    """One row per update."""
-
-    t_s: np.ndarray
-    x: np.ndarray  # (n, 3)
-    P: np.ndarray  # (n, 3, 3)
-    z: np.ndarray  # (n, 3) the measurement used (interpolated)
-    innovation: np.ndarray  # (n, 3)
-    nis: np.ndarray  # (n,)
-    accepted: np.ndarray  # (n,) bool
-    status: np.ndarray  # (n,) int8: 0 update, 1 rejected by the gate, 2 prediction only
-
-    def __len__(self) -> int:
-        return len(self.t_s)
+from rollo.filter.types import FilterResult, Status
+from rollo.timeseries import Odometry, Poses
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,7 +28,7 @@ class SeedInit:
 
 def run_seed(
     odometry: Odometry,
-    measurements: Measurements,
+    measurements: Poses,
     noise: Noise,
     init: SeedInit,
     loop_phase_s: float,
@@ -84,7 +40,7 @@ def run_seed(
     plain (I − K)P update)."""
     Q, R = noise.Q, noise.R
     x, P = init.x.astype(np.float64).copy(), init.P.astype(np.float64).copy()
-    mt, mz = measurements.t_s, measurements.xyz
+    mt, mz = measurements.t_s, measurements.pose
     ot = odometry.t_s
     wheels = np.column_stack([odometry.left_rad_s, odometry.right_rad_s])
     t_prev = init.t_s
@@ -128,7 +84,7 @@ def run_seed(
         innovation=np.array([r[4] for r in rows]).reshape(n, 3),
         nis=np.array([r[5] for r in rows]),
         accepted=np.ones(n, dtype=bool),
-        status=np.zeros(n, dtype=np.int8),
+        status=np.full(n, Status.UPDATE, dtype=np.int8),
     )
 
 

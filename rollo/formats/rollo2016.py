@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from rollo.errors import MalformedDatagramError, RolloError
-from rollo.filter.seed import Measurements, Odometry
 from rollo.formats.text import first_sentence, load_table
 from rollo.protocol import Mode, encode
 from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
+from rollo.timeseries import Odometry, Poses
 
 SERIES = ("meas", "ekf", "odom")
 
@@ -32,17 +32,11 @@ class FormatError(RolloError, ValueError):
 
 
 @dataclass(frozen=True, slots=True)
-class Series:
-    t_s: np.ndarray
-    xyz: np.ndarray  # (n, 3)
-
-
-@dataclass(frozen=True, slots=True)
 class EkfRun:
     name: str
-    meas: Series
-    ekf: Series
-    odom: Series
+    meas: Poses
+    ekf: Poses
+    odom: Poses
     q: float | None  # from the file name, when it says
     r: float | None
 
@@ -86,34 +80,34 @@ def read_ekf_run(path: Path) -> EkfRun:
             raise FormatError(f"{path}: series {name!r} has {len(values)} rows, needs at least 2")
         array = np.array(values)
         order = np.argsort(array[:, 0], kind="stable")
-        series[name] = Series(array[order, 0], array[order, 1:])
+        series[name] = Poses(array[order, 0], array[order, 1:])
     q, r = noise_from_name(path.name)
     return EkfRun(path.stem, series["meas"], series["ekf"], series["odom"], q, r)
 
 
-def odometry_from_odom(odom: Series) -> Odometry:
+def odometry_from_odom(odom: Poses) -> Odometry:
     """Wheel speeds worked back from the dead-reckoning pose, stamped at the later sample."""
     t = odom.t_s
-    theta = np.unwrap(odom.xyz[:, 2])
+    theta = np.unwrap(odom.pose[:, 2])
     dt = np.diff(t)
     if np.any(dt <= 0):
         raise FormatError("odom stamps must increase")
     dtheta = -np.diff(theta)
-    ds = np.hypot(np.diff(odom.xyz[:, 0]), np.diff(odom.xyz[:, 1]))
+    ds = np.hypot(np.diff(odom.pose[:, 0]), np.diff(odom.pose[:, 1]))
     left = (ds + AXLE_LENGTH_M * dtheta / 2.0) / (dt * WHEEL_RADIUS_M)
     right = (ds - AXLE_LENGTH_M * dtheta / 2.0) / (dt * WHEEL_RADIUS_M)
     return Odometry(t[1:], left, right)
 
 
-def odometry_held(odom: Series) -> Odometry:
+def odometry_held(odom: Poses) -> Odometry:
     """The same wheel speeds stamped at the start of their interval (held forward), for the
     ordered policy."""
     worked = odometry_from_odom(odom)
     return Odometry(odom.t_s[:-1], worked.left_rad_s, worked.right_rad_s)
 
 
-def measurements(meas: Series, offset_s: float = 0.0) -> Measurements:
-    return Measurements(meas.t_s + offset_s, meas.xyz)
+def measurements(meas: Poses, offset_s: float = 0.0) -> Poses:
+    return Poses(meas.t_s + offset_s, meas.pose)
 
 
 # --- mocap logs (mocap_logs/ros.T*.csv) -------------------------------------------------------
@@ -133,7 +127,7 @@ _MODES = {
 class MocapLog:
     name: str
     t_s: np.ndarray
-    xyz: np.ndarray  # (n, 3)
+    pose: np.ndarray  # (n, 3) x (m), y (m), θ (rad)
     valid: np.ndarray  # False where a sample repeats the previous one exactly (tracking lost)
 
 

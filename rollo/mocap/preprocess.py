@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from rollo.angles import wrap_angle
-from rollo.filter.seed import Measurements
+from rollo.timeseries import Poses
 
 DEFAULT_RATE_HZ = 25.0
 DEFAULT_SAMPLESIZE = 4
@@ -31,7 +31,7 @@ def preprocess(
     mode: str = "latest",
     samplesize: int = DEFAULT_SAMPLESIZE,
     yaw_offset_rad: float = 0.0,
-) -> Measurements:
+) -> Poses:
     if mode not in MODES:
         raise ValueError(f"preprocessor mode must be one of {MODES}, got {mode!r}")
     if rate_hz <= 0 or samplesize < 1:
@@ -40,7 +40,7 @@ def preprocess(
     keep &= np.all(np.isfinite(xyz), axis=1)
     t, pose = np.asarray(t_s)[keep], np.asarray(xyz)[keep]
     if not len(t):
-        return Measurements(np.zeros(0), np.zeros((0, 3)))
+        return Poses(np.zeros(0), np.zeros((0, 3)))
     order = np.argsort(t, kind="stable")
     t, pose = t[order], pose[order]
     ticks = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1) / rate_hz
@@ -62,4 +62,4 @@ def preprocess(
         heading = np.arctan2(c_sin[newest + 1] - c_sin[first], c_cos[newest + 1] - c_cos[first])
         out = np.column_stack([xy, heading])
     out[:, 2] = wrap_angle(out[:, 2] + yaw_offset_rad)
-    return Measurements(out_t, out)
+    return Poses(out_t, out)

@@ -6,7 +6,7 @@ import numpy as np
 import rerun as rr
 
 from rollo.filter.model import CHI2_3DOF_2P5, CHI2_3DOF_97P5, covariance_upper
-from rollo.filter.seed import FilterResult
+from rollo.filter.types import FilterResult
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA, ellipse_polygons
 

@@ -21,7 +21,7 @@ import rerun.blueprint as rrb
 
 from rollo.errors import RecordingError
 from rollo.files import blueprint_path
-from rollo.filter.seed import FilterResult
+from rollo.filter.types import FilterResult
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
 from rollo.record.filter_log import log_filter

@@ -7,15 +7,16 @@ import pytest
 
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise
-from rollo.filter.ordered import FilterConfig, run_ordered
+from rollo.filter.ordered import run_ordered
+from rollo.filter.types import FilterConfig, QMode
 from rollo.protocol import Mode, encode
 from tests.filter.test_ordered import mocap, simulate
 
 CONFIGS = [
     FilterConfig(noise=Noise.uniform(0.05, 0.01)),
-    FilterConfig(noise=Noise((0.05, 0.04, 0.02), (0.01, 0.02, 0.005)), q_mode="time", joseph=False),
+    FilterConfig(noise=Noise((0.05, 0.04, 0.02), (0.01, 0.02, 0.005)), q_mode=QMode.TIME, joseph=False),
     FilterConfig(noise=Noise.uniform(0.05, 0.01), wrap=False, gate_probability=None, timeout_s=0.2),
-    FilterConfig(noise=Noise.uniform(0.01, 0.01), q_mode="time", q_drive=0.02, q_turn=0.05),
+    FilterConfig(noise=Noise.uniform(0.01, 0.01), q_mode=QMode.TIME, q_drive=0.02, q_turn=0.05),
 ]
 
 
@@ -30,7 +31,7 @@ def test_batch_equals_the_reference(config: FilterConfig) -> None:
     odometry, truth = simulate(commands, seed=7, theta0=2.9)
     keep = (truth.mocap_t_s < 4.0) | (truth.mocap_t_s >= 6.5)
     stream = mocap(truth, keep)
-    stream.xyz[700, 0] += 1.0  # an outlier for the gate
+    stream.pose[700, 0] += 1.0  # an outlier for the gate
     reference, ref_events = run_ordered(odometry, stream, config)
     fast, events = run_batch(odometry, stream, config)
     assert np.array_equal(fast.t_s, reference.t_s)

@@ -6,10 +6,11 @@ import numpy as np
 
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
 from rollo.filter.model import Noise
-from rollo.filter.ordered import FilterConfig, run_ordered
-from rollo.filter.seed import Measurements
+from rollo.filter.ordered import run_ordered
+from rollo.filter.types import FilterConfig
 from rollo.mocap.preprocess import preprocess
 from rollo.protocol import Mode, encode
+from rollo.timeseries import Poses
 from tests.filter.test_ordered import simulate
 
 
@@ -25,7 +26,7 @@ def test_live_preprocessor_matches_the_batch_one() -> None:
         n = len(out)
         assert n >= len(batch.t_s) - 1  # the last tick waits for a later sample
         assert np.allclose([m[0] for m in out], batch.t_s[:n])
-        assert np.allclose(np.array([m[1] for m in out]), batch.xyz[:n])
+        assert np.allclose(np.array([m[1] for m in out]), batch.pose[:n])
 
 
 def test_live_localizer_equals_offline() -> None:
@@ -44,6 +45,6 @@ def test_live_localizer_equals_offline() -> None:
     t_live = np.concatenate([r.t_s for r in rows])
     x_live = np.concatenate([r.x for r in rows])
     measured = preprocess(truth.mocap_t_s, xyz, truth.mocap_valid)
-    offline, _ = run_ordered(odometry, Measurements(measured.t_s[: len(t_live)], measured.xyz[: len(t_live)]), config)
+    offline, _ = run_ordered(odometry, Poses(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
     assert np.array_equal(t_live, offline.t_s)
     assert np.abs(x_live - offline.x).max() < 1e-12

@@ -11,14 +11,15 @@ import pytest
 
 from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise, control, unicycle_of_wheel_speeds, unicycle_wheel_speeds
-from rollo.filter.ordered import STATUS_REJECTED, STATUS_RESET, FilterConfig, run_ordered
+from rollo.filter.ordered import run_ordered
 from rollo.filter.params import OdometryParams, Params, ParamsError, read_params, write_params
-from rollo.filter.seed import Measurements, Odometry
+from rollo.filter.types import FilterConfig, QMode, Status
 from rollo.formats.mrclam import read_groundtruth, read_odometry
 from rollo.metrics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.replay import ReplaySettings, mrclam_input, outage_mask
+from rollo.timeseries import Odometry, Poses
 from tests.conftest import DATASETS, run_rollo
 
 MRCLAM = DATASETS / "MRCLAM" / "MRCLAM_Dataset6"
@@ -116,7 +117,7 @@ def test_params_files_round_trip_and_refuse_nonsense(tmp_path: Path) -> None:
     params = Params(
         OdometryParams(0.95, 0.9, 0.23, math.radians(1.5), 0.02, -0.07),
         Noise((0.01, 0.01, 0.03), (0.01, 0.01, 0.02)),
-        "time",
+        QMode.TIME,
         0.06,
         0.02,
     )
@@ -153,13 +154,13 @@ def test_the_gate_gives_way_to_measurements_that_agree_with_each_other() -> None
     z[t >= 2.0, 0] = 1.0
     config = FilterConfig(noise=Noise.uniform(0.001, 0.01))
     for run in (run_batch, run_ordered):
-        result, events = run(odometry, Measurements(t, z), config)
+        result, events = run(odometry, Poses(t, z), config)
         jump = int(np.flatnonzero(t >= 2.0)[0])
-        assert result.status[jump : jump + 3].tolist() == [STATUS_REJECTED, STATUS_REJECTED, STATUS_RESET]
+        assert result.status[jump : jump + 3].tolist() == [Status.REJECTED, Status.REJECTED, Status.RESET]
         assert result.x[jump + 2, 0] == 1.0 and result.x[-1, 0] == pytest.approx(1.0, abs=1e-9)
         assert any("re-started at the measurement after 3 rejections" in e.text for e in events)
     never = FilterConfig(noise=Noise.uniform(0.001, 0.01), reset_after=0)
-    result, _ = run_batch(odometry, Measurements(t, z), never)
+    result, _ = run_batch(odometry, Poses(t, z), never)
     assert result.x[-1, 0] == pytest.approx(0.0, abs=1e-9)  # without it the filter stays lost
 
 
@@ -184,11 +185,11 @@ def test_mrclam_replay_inputs() -> None:
     steps = np.diff(meas.t_s)
     assert np.median(steps) == pytest.approx(1.0, abs=0.02)  # decimated to 1 Hz
     assert data.reference is not None
-    true = np.column_stack([np.interp(meas.t_s, data.reference.t_s, data.reference.xyz[:, i]) for i in range(2)])
-    error = meas.xyz[:, :2] - true
+    true = np.column_stack([np.interp(meas.t_s, data.reference.t_s, data.reference.pose[:, i]) for i in range(2)])
+    error = meas.pose[:, :2] - true
     assert error.std() == pytest.approx(0.01, rel=0.1)  # σ 1 cm
     again = mrclam_input(settings)
-    assert np.array_equal(again.measurements.xyz, meas.xyz)  # seeded
+    assert np.array_equal(again.measurements.pose, meas.pose)  # seeded
 
 
 @needs_mrclam
@@ -311,7 +312,7 @@ def test_the_mocap_noise_from_its_own_jitter() -> None:
     sigma = np.array([0.0005, 0.0005, math.radians(0.2)])
     noisy = true + rng.normal(size=true.shape) * sigma
     kept = rng.random(len(t)) > 0.1
-    assert measurement_noise_from_jitter(Measurements(t[kept], noisy[kept])) == pytest.approx(sigma, rel=0.05)
+    assert measurement_noise_from_jitter(Poses(t[kept], noisy[kept])) == pytest.approx(sigma, rel=0.05)
 
 
 def test_calibrate_without_a_truth_takes_r_from_the_mocap(tmp_path: Path) -> None:

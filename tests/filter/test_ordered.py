@@ -10,19 +10,13 @@ import pytest
 from rollo.angles import wrap_angle
 from rollo.filter.gate import chi2_quantile
 from rollo.filter.model import Noise
-from rollo.filter.ordered import (
-    STATUS_PREDICTION,
-    STATUS_REJECTED,
-    STATUS_UPDATE,
-    FilterConfig,
-    OrderedFilter,
-    run_ordered,
-)
-from rollo.filter.seed import Measurements, Odometry
+from rollo.filter.ordered import OrderedFilter, run_ordered
 from rollo.filter.segment import propagate, propagate_steps
+from rollo.filter.types import FilterConfig, Status
 from rollo.protocol import Mode, encode
 from rollo.robot import datagram_wheel_speeds
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
+from rollo.timeseries import Odometry, Poses
 
 CONFIG = FilterConfig(noise=Noise.uniform(0.05, 0.01))
 
@@ -45,10 +39,10 @@ def simulate(commands: list[tuple[bytes, float]], seed: int = 0, theta0: float =
     return Odometry(np.array(t_odo), np.array(left), np.array(right)), SimSamples.concatenate(parts)
 
 
-def mocap(samples: SimSamples, keep: np.ndarray | None = None) -> Measurements:
+def mocap(samples: SimSamples, keep: np.ndarray | None = None) -> Poses:
     mask = np.ones(len(samples.mocap_t_s), dtype=bool) if keep is None else keep
     xyz = np.column_stack([samples.mocap_x_m, samples.mocap_y_m, samples.mocap_theta_rad])[mask]
-    return Measurements(samples.mocap_t_s[mask], xyz)
+    return Poses(samples.mocap_t_s[mask], xyz)
 
 
 def test_closed_form_segment_equals_the_step_recursion() -> None:
@@ -87,7 +81,7 @@ def test_outage_grows_the_covariance_and_the_estimate_recovers() -> None:
     odometry, truth = simulate([(forward, 20.0)], seed=2)
     keep = (truth.mocap_t_s < 8.0) | (truth.mocap_t_s >= 13.0)  # 5 s without mocap
     result, events = run_ordered(odometry, mocap(truth, keep), CONFIG)
-    outage = result.status == STATUS_PREDICTION
+    outage = result.status == Status.PREDICTION
     assert outage.any()
     t_out = result.t_s[outage]
     assert t_out[0] == pytest.approx(8.0 + CONFIG.timeout_s, abs=0.01) and t_out[-1] < 13.0
@@ -100,18 +94,18 @@ def test_outage_grows_the_covariance_and_the_estimate_recovers() -> None:
     back = result.t_s >= 14.0
     error = np.hypot(result.x[back, 0] - np.interp(result.t_s[back], truth.t_s, truth.x_m), result.x[back, 1])
     assert error.max() < 0.005
-    assert (result.status[result.t_s >= 13.0] == STATUS_UPDATE).all()  # mocap back: accepted
+    assert (result.status[result.t_s >= 13.0] == Status.UPDATE).all()  # mocap back: accepted
 
 
 def test_outlier_is_rejected_and_recorded() -> None:
     odometry, truth = simulate([(encode(Mode.FORWARD, 19, 19), 6.0)], seed=3)
     clean = mocap(truth)
-    bad = Measurements(clean.t_s.copy(), clean.xyz.copy())
+    bad = Poses(clean.t_s.copy(), clean.pose.copy())
     i = int(np.searchsorted(bad.t_s, 3.0))
-    bad.xyz[i, 1] += 1.0  # one sample 1 m off
+    bad.pose[i, 1] += 1.0  # one sample 1 m off
     result, events = run_ordered(odometry, bad, CONFIG)
     reference, _ = run_ordered(odometry, clean, CONFIG)
-    rejected = np.flatnonzero(result.status == STATUS_REJECTED)
+    rejected = np.flatnonzero(result.status == Status.REJECTED)
     assert rejected.tolist() == [i]
     assert result.nis[i] > CONFIG.gate
     assert any(e.text.startswith("measurement rejected: NIS") for e in events)
@@ -127,7 +121,7 @@ def test_late_measurements_give_the_sorted_stream_estimate() -> None:
     arrival = stream.t_s + rng.uniform(0.0, 0.2, len(stream.t_s))  # up to 200 ms late, shuffled
     live = OrderedFilter(odometry, CONFIG)
     for k in np.argsort(arrival, kind="stable"):
-        live.add(float(stream.t_s[k]), stream.xyz[k])
+        live.add(float(stream.t_s[k]), stream.pose[k])
     batch, _ = run_ordered(odometry, stream, CONFIG)
     t, x, status = live.estimates()
     assert live.dropped_late == 0
@@ -139,7 +133,7 @@ def test_late_measurements_give_the_sorted_stream_estimate() -> None:
 def test_duplicates_and_unsorted_input() -> None:
     odometry, truth = simulate([(encode(Mode.FORWARD, 12, 12), 1.0)])
     stream = mocap(truth)
-    doubled = Measurements(np.concatenate([stream.t_s, stream.t_s[:10]]), np.concatenate([stream.xyz, stream.xyz[:10]]))
+    doubled = Poses(np.concatenate([stream.t_s, stream.t_s[:10]]), np.concatenate([stream.pose, stream.pose[:10]]))
     result, events = run_ordered(odometry, doubled, CONFIG)
     reference, _ = run_ordered(odometry, stream, CONFIG)
     assert np.array_equal(result.t_s, reference.t_s)
@@ -170,7 +164,7 @@ def test_the_outage_drift_of_1_hz_mocap_has_its_1_s_point() -> None:
     odometry = Odometry(t, np.full(len(t), 2.0), np.full(len(t), 2.0))
     speed = float(unicycle_of_wheel_speeds(np.array([2.0]), np.array([2.0]))[0][0])
     t_fix = np.arange(0.0, 120.0, 1.0)
-    fixes = Measurements(t_fix, np.column_stack([speed * t_fix, np.zeros(len(t_fix)), np.zeros(len(t_fix))]))
+    fixes = Poses(t_fix, np.column_stack([speed * t_fix, np.zeros(len(t_fix)), np.zeros(len(t_fix))]))
     truth = Trajectory.of(t, np.column_stack([speed * t, np.zeros(len(t)), np.zeros(len(t))]))
     points = outage_drift(odometry, fixes, truth, EvalSettings(truth=None, mocap_rate_hz=25.0))
     assert [p.outage_s for p in points] == [1.0, 2.0, 5.0, 10.0, 20.0]

@@ -56,7 +56,7 @@ def score(run: str, tum: Path) -> tuple[float, float, float]:
     """Coverage, mean position error, mean heading error of a TUM file against the logged ekf."""
     logged = read_ekf_run(EKF_RUNS / f"{run}.csv").ekf
     t, x, y, theta = read_tum(tum)
-    lt, lx = logged.t_s[1:], logged.xyz[1:]  # the first logged row is the start
+    lt, lx = logged.t_s[1:], logged.pose[1:]  # the first logged row is the start
     index = np.clip(np.searchsorted(t, lt - 1e-6), 0, len(t) - 1)
     hit = np.abs(t[index] - lt) < 1e-6
     position = np.hypot(x[index] - lx[:, 0], y[index] - lx[:, 1])[hit]

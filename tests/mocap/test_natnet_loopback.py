@@ -150,7 +150,7 @@ def test_model_definitions_and_server_info_round_trip() -> None:
 class Collected:
     def __init__(self) -> None:
         self.t: list[np.ndarray] = []
-        self.xyz: list[np.ndarray] = []
+        self.pose: list[np.ndarray] = []
         self.valid: list[np.ndarray] = []
         self.events: list[str] = []
         self.lock = threading.Lock()
@@ -158,7 +158,7 @@ class Collected:
     def samples(self, t: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
         with self.lock:
             self.t.append(t)
-            self.xyz.append(xyz)
+            self.pose.append(xyz)
             self.valid.append(valid)
 
     def report(self, _t: float, text: str) -> None:
@@ -167,7 +167,7 @@ class Collected:
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         with self.lock:
-            return np.concatenate(self.t), np.concatenate(self.xyz), np.concatenate(self.valid)
+            return np.concatenate(self.t), np.concatenate(self.pose), np.concatenate(self.valid)
 
     def wait(self, count: int, timeout_s: float) -> int:
         deadline = time.monotonic() + timeout_s

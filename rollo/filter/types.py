@@ -1,0 +1,128 @@
+"""The filter's vocabulary, shared by every timing policy and by the compiled kernel.
+
+:class:`FilterConfig` is what a run is asked for, :class:`FilterResult` what it gives (one row
+per filter step), :class:`Status` what each row is, and :class:`FilterEvent` what the filter
+says along the way; the ``*_event`` functions are the one place its sentences are written.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum, StrEnum
+
+import numpy as np
+
+from rollo.filter.gate import DEFAULT_GATE_PROBABILITY, chi2_quantile
+from rollo.filter.model import Noise
+
+#: Consecutive rejections after which the gate gives way (the estimate is lost, not the sensor).
+DEFAULT_RESET_AFTER = 3
+DEFAULT_TIMEOUT_S = 0.5
+DEFAULT_OUTPUT_RATE_HZ = 10.0
+
+
+class Status(IntEnum):
+    """What a row of a :class:`FilterResult` is (stored as int8)."""
+
+    UPDATE = 0  #: a measurement was used
+    REJECTED = 1  #: a measurement was rejected by the gate: prediction only at its stamp
+    PREDICTION = 2  #: odometry only: no measurement for longer than the timeout (or a grid row)
+    RESET = 3  #: the estimate re-started at the measurement after ``reset_after`` rejections in a row
+
+
+class QMode(StrEnum):
+    """How the process noise Q is scaled."""
+
+    STEP = "step"  #: per odometry step (the original)
+    TIME = "time"  #: per second
+
+
+@dataclass(frozen=True, slots=True)
+class FilterResult:
+    """One row per filter step; ``x`` and ``z`` columns are x (m), y (m), θ (rad)."""
+
+    t_s: np.ndarray
+    x: np.ndarray  # (n, 3)
+    P: np.ndarray  # (n, 3, 3)
+    z: np.ndarray  # (n, 3) the measurement used (interpolated by the seed policy); NaN without one
+    innovation: np.ndarray  # (n, 3)
+    nis: np.ndarray  # (n,)
+    accepted: np.ndarray  # (n,) bool: the measurement went into the estimate (UPDATE or RESET)
+    status: np.ndarray  # (n,) int8, a Status per row
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+@dataclass(frozen=True, slots=True)
+class FilterConfig:
+    noise: Noise = field(default_factory=Noise)
+    q_mode: QMode = QMode.STEP
+    gate_probability: float | None = DEFAULT_GATE_PROBABILITY  # None: no gate
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    output_rate_hz: float = DEFAULT_OUTPUT_RATE_HZ  # prediction rows during an outage
+    q_drive: float = 0.0  # m per √m driven: x and y variance q_drive²·|ΔS| per step
+    q_turn: float = 0.0  # rad per √rad turned: θ variance q_turn²·|Δθ| per step
+    grid_s: float | None = None  # offline (batch) only: prediction rows on this grid between measurements too
+    wrap: bool = True
+    joseph: bool = True
+    initial_variance: tuple[float, float, float] = (1.0, 1.0, 1.0)  # P0 (the original: I)
+    reset_after: int = DEFAULT_RESET_AFTER  # re-start at the measurement after this many rejections in a row; 0: never
+
+    def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "q_mode", QMode(self.q_mode))
+        except ValueError:
+            raise ValueError(f"q mode must be 'step' or 'time', got {self.q_mode!r}") from None
+        if self.timeout_s <= 0 or self.output_rate_hz <= 0 or (self.grid_s is not None and self.grid_s <= 0):
+            raise ValueError("timeout, output rate and grid must be positive")
+
+    @property
+    def gate(self) -> float:
+        """NIS threshold (inf without a gate)."""
+        return np.inf if self.gate_probability is None else chi2_quantile(self.gate_probability, 3)
+
+
+@dataclass(frozen=True, slots=True)
+class FilterEvent:
+    t_s: float
+    text: str
+
+
+def timeout_event(t_s: float, timeout_s: float) -> FilterEvent:
+    return FilterEvent(t_s, f"no measurement for {timeout_s:g} s: predicting on odometry alone")
+
+
+def back_event(t_s: float, gap_s: float) -> FilterEvent:
+    return FilterEvent(t_s, f"measurements back after {gap_s:.2f} s")
+
+
+def rejected_event(t_s: float, nis: float, gate: float) -> FilterEvent:
+    return FilterEvent(t_s, f"measurement rejected: NIS {nis:.1f} > {gate:.2f}")
+
+
+def reset_event(t_s: float, reset_after: int) -> FilterEvent:
+    return FilterEvent(t_s, f"estimate re-started at the measurement after {reset_after} rejections")
+
+
+def duplicates_event(t_s: float, count: int) -> FilterEvent:
+    return FilterEvent(t_s, f"{count} duplicate measurements dropped")
+
+
+def too_late_event(t_s: float) -> FilterEvent:
+    return FilterEvent(t_s, "measurement too late for the history: dropped")
+
+
+def empty_result() -> FilterResult:
+    """A run with no rows."""
+    empty = np.zeros(0)
+    return FilterResult(
+        empty, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)), empty,
+        empty.astype(bool), empty.astype(np.int8),
+    )  # fmt: skip
+
+
+def accepted_of(status: np.ndarray) -> np.ndarray:
+    """Which rows used their measurement."""
+    accepted: np.ndarray = (status == Status.UPDATE) | (status == Status.RESET)
+    return accepted
