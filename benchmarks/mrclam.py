@@ -40,14 +40,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from rollo.angles import wrap_angle  # noqa: E402
-from rollo.calibration import calibrate_arrays  # noqa: E402
-from rollo.evaluation import dead_reckoning_from  # noqa: E402
 from rollo.filter.batch import run_batch  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
+from rollo.formats.inputs import InputFormat, outage_mask  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
 from rollo.metrics.trajectory import Trajectory, interpolate  # noqa: E402
-from rollo.replay import ReplaySettings, mrclam_input, outage_mask, replay_config  # noqa: E402
+from rollo.run.calibrate import calibrate_arrays  # noqa: E402
+from rollo.run.eval import dead_reckoning_from  # noqa: E402
+from rollo.run.replay import ReplaySettings, mrclam_replay_input, replay_config  # noqa: E402
 from rollo.timeseries import Odometry  # noqa: E402
 
 DATASET = ROOT.parent / "shared" / "datasets" / "MRCLAM" / "MRCLAM_Dataset6"
@@ -156,7 +157,7 @@ def plain_ekf(odometry: Odometry, meas_t: np.ndarray, meas: np.ndarray, grid: np
 def robot(robot_id: int) -> dict[str, Score]:
     settings = ReplaySettings(
         input=DATASET,
-        format="mrclam",
+        format=InputFormat.MRCLAM,
         robot_id=robot_id,
         mocap_rate_hz=MOCAP_HZ,
         mocap_noise=(SIGMA_M, math.radians(SIGMA_DEG)),
@@ -164,7 +165,7 @@ def robot(robot_id: int) -> dict[str, Score]:
         seed=robot_id,
         init="first",
     )
-    data = mrclam_input(settings)
+    data = mrclam_replay_input(settings)
     assert data.reference is not None
     truth = Trajectory.of(data.reference.t_s, data.reference.pose)
     odometry, meas = data.odometry_held, data.measurements
@@ -243,8 +244,8 @@ def replay_speed(robot_id: int) -> tuple[float, float]:
         seconds = time.perf_counter() - start
         if done.returncode:
             raise SystemExit(done.stderr)
-    settings = ReplaySettings(input=DATASET, format="mrclam", robot_id=robot_id)
-    data = mrclam_input(settings)
+    settings = ReplaySettings(input=DATASET, format=InputFormat.MRCLAM, robot_id=robot_id)
+    data = mrclam_replay_input(settings)
     return seconds, float(data.odometry_held.t_s[-1] - data.odometry_held.t_s[0])
 
 

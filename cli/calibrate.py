@@ -6,12 +6,12 @@ from pathlib import Path
 
 import click
 
-from rollo.calibration import calibrate_recording
 from rollo.cli.common import StatusLine, end_status_line
 from rollo.cli.options import bounded, new_output, overwrite_option
 from rollo.filter.model import Noise
 from rollo.filter.params import write_params
 from rollo.filter.types import FilterConfig
+from rollo.run.calibrate import calibrate_recording
 
 
 @click.command()

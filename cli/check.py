@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from rollo.check import check_recording, passed, report_json, report_text
+from rollo.run.check import check_recording, passed, report_json, report_text
 
 
 @click.command()

@@ -27,9 +27,9 @@ from rollo.filter.params import Params, read_params
 from rollo.filter.types import FilterConfig
 from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
 from rollo.record.recorder import display_available
-from rollo.runner import ViewerOptions
+from rollo.run.recording import ViewerOptions
+from rollo.run.target import LiveFilterSettings
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
-from rollo.target import LiveFilterSettings
 
 #: Simulator defaults of the commands: a perfect robot with a little wheel noise and
 #: OptiTrack-like mocap noise. The library's SimConfig() is noise-free.

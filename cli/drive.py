@@ -17,9 +17,11 @@ from rollo.cli.common import (
 from rollo.cli.drive_options import driver_config, driver_options
 from rollo.cli.options import F, new_output, positive_seconds
 from rollo.link import LOOPBACK_HOST, parse_endpoint
-from rollo.live import DEFAULT_DRIVE_PORT, DriveSettings, run_drive
 from rollo.record import paths
 from rollo.record.recorder import default_output
+from rollo.run import Report
+from rollo.run.drive import run_drive
+from rollo.run.driving import DEFAULT_DRIVE_PORT, ServiceSettings
 
 
 def service_options(default_port: int, listen_help: str, robot_help: str) -> Callable[[F], F]:
@@ -63,12 +65,17 @@ def drive(**params: Any) -> None:
     Programs should send only after the ready line ("rollo drive: commands on udp …", on stderr)
     or the --ready-file: commands that arrive while it starts are dropped (and counted).
     """
-    serve(params, DEFAULT_DRIVE_PORT, "twist", paths.APP_DRIVE)
+    serve(params, DEFAULT_DRIVE_PORT, run_drive, paths.APP_DRIVE)
 
 
-def serve(params: dict[str, Any], default_port: int, accepts: str, application_id: str) -> None:
-    """Run the driver service (drive, localize) with the parsed options."""
-    settings = DriveSettings(
+def serve(
+    params: dict[str, Any],
+    default_port: int,
+    run: Callable[[ServiceSettings, Report], str],
+    application_id: str,
+) -> None:
+    """Run a driver service (drive, localize) with the parsed options."""
+    settings = ServiceSettings(
         listen=parse_endpoint(params["listen"], default_port),
         robot=params["robot"],
         driver_config=driver_config(params),
@@ -79,11 +86,9 @@ def serve(params: dict[str, Any], default_port: int, accepts: str, application_i
         duration_s=params["duration"],
         viewer=viewer_settings(params["view"], params["connect_url"]),
         live_filter=live_filter_settings(params),
-        accepts=accepts,
         # checked now: a port file that cannot be written is an error before anything runs
         ready_file=None if params["ready_file"] is None else new_output(params["ready_file"], True, suffix=None),
-        application_id=application_id,
     )
-    reason = run_drive(settings, report=lambda line: click.echo(line, err=True))
+    reason = run(settings, lambda line: click.echo(line, err=True))
     if reason.startswith("interrupted"):
         raise click.exceptions.Exit(130)

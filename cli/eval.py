@@ -8,10 +8,10 @@ from typing import Any
 import click
 
 from rollo.cli.options import mocap_rate_option, new_output, overwrite_option, per_axis
-from rollo.evaluation import EvalSettings, evaluate, write_series
 from rollo.filter.model import Noise
 from rollo.metrics.trajectory import ALIGNMENTS
 from rollo.record.reader import read_recording
+from rollo.run.eval import EvalSettings, evaluate, write_series
 
 
 @click.command("eval")

@@ -8,6 +8,7 @@ import click
 
 from rollo.cli.drive import serve, service_options
 from rollo.record import paths
+from rollo.run.localize import run_localize
 
 DEFAULT_LOCALIZE_PORT = 9920
 
@@ -29,4 +30,4 @@ def localize(**params: Any) -> None:
         raise click.UsageError(
             "the built-in simulator's mocap cannot localize a robot it does not simulate: give --mocap natnet://HOST"
         )
-    serve(params, DEFAULT_LOCALIZE_PORT, "datagram", paths.APP_LOCALIZE)
+    serve(params, DEFAULT_LOCALIZE_PORT, run_localize, paths.APP_LOCALIZE)

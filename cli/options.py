@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from enum import StrEnum
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -14,6 +15,21 @@ import click
 from rollo.files import check_output, refuse_input_as_output
 
 F = TypeVar("F", bound=Callable[..., Any])
+E = TypeVar("E", bound=StrEnum)
+
+
+class EnumChoice(click.Choice):  # type: ignore[type-arg]  # click ≥ 8.2 is generic, 8.1 is not
+    """A choice among a StrEnum's values (``--timing seed``); the parameter is the member. The
+    ``extra`` words (e.g. ``auto``) stay strings."""
+
+    def __init__(self, enum: type[StrEnum], *extra: str) -> None:
+        super().__init__([*extra, *(member.value for member in enum)])
+        self.enum = enum
+        self.extra = extra
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        text = super().convert(value, param, ctx)
+        return text if text in self.extra else self.enum(text)
 
 
 def number_pair(text: str, option: str, form: str) -> tuple[float, float]:

@@ -10,6 +10,7 @@ import click
 
 from rollo.cli.options import (
     SEED,
+    EnumChoice,
     gate_probability,
     mocap_rate_option,
     new_output,
@@ -20,8 +21,9 @@ from rollo.cli.options import (
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.params import read_params
 from rollo.filter.types import QMode
-from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, MODES
-from rollo.replay import FORMATS, INITS, TIMINGS, ReplaySettings, detect_format, run_replay
+from rollo.formats.inputs import InputFormat, detect_format
+from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, PreprocessMode
+from rollo.run.replay import Init, ReplaySettings, Timing, run_replay
 
 
 def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | None:
@@ -41,15 +43,15 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.option(
     "--format",
     "input_format",
-    type=click.Choice(("auto", *FORMATS)),
+    type=EnumChoice(InputFormat, "auto"),
     default="auto",
     show_default=True,
     help="The input's format; auto: from its content (a folder is MRCLAM).",
 )
 @click.option(
     "--timing",
-    type=click.Choice(TIMINGS),
-    default="ordered",
+    type=EnumChoice(Timing),
+    default=Timing.ORDERED.value,
     show_default=True,
     help="ordered: each measurement at its own stamp, with the fixes; seed: the original's policy, as it was.",
 )
@@ -62,7 +64,7 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.option("--r", "r", callback=per_axis, help="Measurement noise std, one value or x,y,theta [default: as --q].")
 @click.option(
     "--init",
-    type=click.Choice(INITS),
+    type=EnumChoice(Init),
     default=None,
     help="logged: start at the first logged estimate with the steady-state covariance; first: at the first"
     " measurement, P0 = I [default: logged for rollo-ekf-run, else first].",
@@ -96,16 +98,16 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 )
 @click.option(
     "--q-mode",
-    type=click.Choice(["step", "time"]),
-    default="step",
+    type=EnumChoice(QMode),
+    default=QMode.STEP.value,
     show_default=True,
     help="Q per odometry step or per second.",
 )
 @mocap_rate_option("Preprocessor rate (Hz), rrd input.")
 @click.option(
     "--mocap-mode",
-    type=click.Choice(MODES),
-    default="latest",
+    type=EnumChoice(PreprocessMode),
+    default=PreprocessMode.LATEST.value,
     show_default=True,
     help="Preprocessor: latest sample or mean.",
 )
@@ -158,13 +160,13 @@ def replay(**params: Any) -> None:
     if params["input_format"] == "auto":
         params["input_format"] = detect_format(params["input_path"])
     is_dir = params["input_path"].is_dir()
-    if is_dir != (params["input_format"] == "mrclam"):
+    if is_dir != (params["input_format"] == InputFormat.MRCLAM):
         raise click.UsageError(
             "--format mrclam takes a dataset folder"
             if is_dir is False
             else f"{params['input_path']} is a folder: give --format mrclam"
         )
-    init = params["init"] or ("logged" if params["input_format"] == "rollo-ekf-run" else "first")
+    init = params["init"] or (Init.LOGGED if params["input_format"] == InputFormat.EKF_RUN else Init.FIRST)
     noise_m, noise_deg = number_pair(params["mocap_noise"], "--mocap-noise", "M,DEG")
     outage = number_pair(params["outage"], "--outage", "EVERY,LENGTH") if params["outage"] is not None else None
     if noise_m < 0 or noise_deg < 0:
@@ -187,7 +189,7 @@ def replay(**params: Any) -> None:
         else new_output(params["tum"], params["overwrite"], suffix=None, inputs=inputs),
         k_sigma=params["k_sigma"],
         gate_probability=gate_probability(params["gate"]),
-        q_mode=QMode(params["q_mode"]),
+        q_mode=params["q_mode"],
         mocap_rate_hz=params["mocap_rate"],
         mocap_mode=params["mocap_mode"],
         samplesize=params["samplesize"],

@@ -17,7 +17,7 @@ from rollo.cli.options import new_output, positive_seconds
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.mocap.natnet import COMMAND_PORT
 from rollo.record.recorder import default_output
-from rollo.runner import SimSettings, run_sim
+from rollo.run.sim import SimSettings, run_sim
 
 DEFAULT_SIM_PORT = 9900
 NATNET_VERSIONS = ("3.0", "3.1", "4.0", "4.1")

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from rollo.check import FAIL, PASS, check_recording, passed
 from rollo.filter.types import FilterResult
 from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
+from rollo.run.check import FAIL, PASS, check_recording, passed
 from tests.conftest import run_rollo
 
 EPOCH = 1.8e9

@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rollo.evaluation import EvalSettings, evaluate
 from rollo.formats.tum import write_tum
 from rollo.metrics.errors import ape
 from rollo.metrics.trajectory import Trajectory, associate
 from rollo.record import paths
 from rollo.record.reader import read_recording
+from rollo.run.eval import EvalSettings, evaluate
 from tests.conftest import free_udp_port, run_rollo
 
 
@@ -135,7 +135,7 @@ def test_eval_bad_input_is_one_line(square_run: Path, tmp_path: Path, args: list
 
 
 def test_the_table_says_dash_for_no_value_and_keeps_columns_apart() -> None:
-    from rollo.evaluation import _cell
+    from rollo.run.eval import _cell
 
     assert _cell(float("nan"), "mm", 12) == "           —"  # RPE per metre of a run under a metre
     assert _cell(18126.44, "mm", 9) == " 18126.4mm"  # wider than its column: still one space before

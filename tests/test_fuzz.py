@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from rollo.check import check_recording
 from rollo.errors import RolloError
 from rollo.formats.mrclam import read_odometry
 from rollo.formats.rollo2016 import read_ekf_run
 from rollo.mocap.natnet import NatNetError, decode_packet
+from rollo.run.check import check_recording
 from tests.conftest import DATASETS, run_rollo
 
 SEED = 11

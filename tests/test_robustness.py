@@ -18,8 +18,8 @@ from rollo.mocap.client import RESYNC_FRAMES, ClockJump, ClockMap
 from rollo.mocap.natnet import Frame, RigidBody
 from rollo.record.reader import contained
 from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES, whole_prefix
+from rollo.run.target import EstimateWatch
 from rollo.tally import RejectTally
-from rollo.target import EstimateWatch
 
 CLOCK_HZ = 10_000_000
 BODY = RigidBody(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True)

@@ -8,9 +8,9 @@ import pytest
 
 from rollo.clock import VirtualClock
 from rollo.record import paths
-from rollo.runner import ViewerOptions, open_recorder
+from rollo.run.recording import ViewerOptions, open_recorder
+from rollo.run.target import Target
 from rollo.sim.robot import SimConfig
-from rollo.target import Target
 
 
 class BrokenHarnessError(RuntimeError):

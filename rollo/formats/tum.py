@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rollo.angles import wrap_angle
 from rollo.files import write_atomically
 from rollo.formats.text import load_table
 
@@ -35,4 +36,4 @@ def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     if len(table) < 2:
         raise ValueError(f"a trajectory needs at least 2 poses, this file has {len(table)}")
     theta = 2.0 * np.arctan2(table[:, 6], table[:, 7])
-    return table[:, 0], table[:, 1], table[:, 2], np.remainder(theta + np.pi, 2 * np.pi) - np.pi
+    return table[:, 0], table[:, 1], table[:, 2], wrap_angle(theta)

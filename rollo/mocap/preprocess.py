@@ -12,6 +12,8 @@ not aligned with the robot.
 
 from __future__ import annotations
 
+from enum import StrEnum
+
 import numpy as np
 
 from rollo.angles import wrap_angle
@@ -19,7 +21,14 @@ from rollo.timeseries import Poses
 
 DEFAULT_RATE_HZ = 25.0
 DEFAULT_SAMPLESIZE = 4
-MODES = ("latest", "mean")
+
+
+class PreprocessMode(StrEnum):
+    LATEST = "latest"  #: the latest valid sample at each tick (the original's "subsampling")
+    MEAN = "mean"  #: the mean of the last ``samplesize`` valid samples
+
+
+MODES = tuple(PreprocessMode)
 
 
 def preprocess(
@@ -28,12 +37,12 @@ def preprocess(
     valid: np.ndarray | None = None,
     *,
     rate_hz: float = DEFAULT_RATE_HZ,
-    mode: str = "latest",
+    mode: PreprocessMode | str = PreprocessMode.LATEST,
     samplesize: int = DEFAULT_SAMPLESIZE,
     yaw_offset_rad: float = 0.0,
 ) -> Poses:
     if mode not in MODES:
-        raise ValueError(f"preprocessor mode must be one of {MODES}, got {mode!r}")
+        raise ValueError(f"preprocessor mode must be one of {tuple(map(str, MODES))}, got {mode!r}")
     if rate_hz <= 0 or samplesize < 1:
         raise ValueError("mocap rate must be positive and samplesize at least 1")
     keep = np.ones(len(t_s), dtype=bool) if valid is None else np.asarray(valid, dtype=bool)

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rollo.check import check_recording, passed, report_text
 from rollo.record import paths
 from rollo.record.reader import read_recording
+from rollo.run.check import check_recording, passed, report_text
 from tests.cli.test_sim_cli import wait_for_line
 from tests.conftest import free_udp_port, run_rollo, start_rollo
 

@@ -14,11 +14,11 @@ from rollo.filter.model import Noise, control, unicycle_of_wheel_speeds, unicycl
 from rollo.filter.ordered import run_ordered
 from rollo.filter.params import OdometryParams, Params, ParamsError, read_params, write_params
 from rollo.filter.types import FilterConfig, QMode, Status
+from rollo.formats.inputs import SyntheticMocap, mrclam_input, outage_mask
 from rollo.formats.mrclam import read_groundtruth, read_odometry
 from rollo.metrics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from rollo.replay import ReplaySettings, mrclam_input, outage_mask
 from rollo.timeseries import Odometry, Poses
 from tests.conftest import DATASETS, run_rollo
 
@@ -72,7 +72,7 @@ def test_the_odometry_fit_recovers_a_known_robot() -> None:
 
 def _executed(robot: OdometryParams, v: np.ndarray, w: np.ndarray, dt_s: float = 0.02) -> tuple[Odometry, Trajectory]:
     """Commands (v, w) every dt_s, and the truth of a robot that executes them as ``robot``."""
-    from rollo.evaluation import dead_reckoning_from
+    from rollo.run.eval import dead_reckoning_from
 
     t = np.arange(len(v)) * dt_s
     commands = Odometry(t, *unicycle_wheel_speeds(v, w))
@@ -166,16 +166,8 @@ def test_the_gate_gives_way_to_measurements_that_agree_with_each_other() -> None
 
 @needs_mrclam
 def test_mrclam_replay_inputs() -> None:
-    settings = ReplaySettings(
-        input=MRCLAM,
-        format="mrclam",
-        robot_id=3,
-        mocap_rate_hz=1.0,
-        mocap_noise=(0.01, math.radians(1.0)),
-        outage=(30.0, 10.0),
-        seed=4,
-    )
-    data = mrclam_input(settings)
+    mocap = SyntheticMocap(rate_hz=1.0, noise=(0.01, math.radians(1.0)), outage=(30.0, 10.0), seed=4)
+    data = mrclam_input(MRCLAM, 3, mocap)
     t_cmd, v, w = read_odometry(MRCLAM / "Robot3_Odometry.dat")
     assert len(np.unique(t_cmd)) == len(t_cmd)  # duplicate stamps dropped
     back_v, back_w = unicycle_of_wheel_speeds(data.odometry_held.left_rad_s, data.odometry_held.right_rad_s)
@@ -188,7 +180,7 @@ def test_mrclam_replay_inputs() -> None:
     true = np.column_stack([np.interp(meas.t_s, data.reference.t_s, data.reference.pose[:, i]) for i in range(2)])
     error = meas.pose[:, :2] - true
     assert error.std() == pytest.approx(0.01, rel=0.1)  # σ 1 cm
-    again = mrclam_input(settings)
+    again = mrclam_input(MRCLAM, 3, mocap)
     assert np.array_equal(again.measurements.pose, meas.pose)  # seeded
 
 
@@ -318,9 +310,9 @@ def test_the_mocap_noise_from_its_own_jitter() -> None:
 def test_calibrate_without_a_truth_takes_r_from_the_mocap(tmp_path: Path) -> None:
     """A square run calibrated against its mocap alone (as in the lab): R is the simulator's
     mocap noise (0.5 mm, 0.2°, the defaults), not the filter's default 0.1."""
-    from rollo.calibration import calibrate_arrays
     from rollo.mocap.preprocess import preprocess
     from rollo.record.inputs import recorded_mocap, recorded_odometry
+    from rollo.run.calibrate import calibrate_arrays
 
     run = tmp_path / "square.rrd"
     assert run_rollo(["square", "--order", "1", "-o", str(run)]).returncode == 0

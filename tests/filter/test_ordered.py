@@ -156,9 +156,9 @@ def test_the_sensor_timeout_is_one_rule_of_the_mocap_rate() -> None:
 def test_the_outage_drift_of_1_hz_mocap_has_its_1_s_point() -> None:
     """With the timeout of the measured 1 Hz rate, a 1 s window shows as prediction rows: the
     curve starts at 1 s, and a straight run at the commanded speed drifts by nothing."""
-    from rollo.evaluation import EvalSettings, outage_drift
     from rollo.filter.model import unicycle_of_wheel_speeds
     from rollo.metrics.trajectory import Trajectory
+    from rollo.run.eval import EvalSettings, outage_drift
 
     t = np.arange(0.0, 120.0, 0.01)
     odometry = Odometry(t, np.full(len(t), 2.0), np.full(len(t), 2.0))

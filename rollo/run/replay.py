@@ -9,9 +9,8 @@ delay. For a simulated rollo recording the comparison is against the simulator's
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-from datetime import UTC, datetime
+from dataclasses import dataclass, replace
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
@@ -23,84 +22,80 @@ from rollo.errors import RolloError
 from rollo.files import check_output, refuse_input_as_output
 from rollo.filter.batch import run_batch
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
-from rollo.filter.model import Noise, steady_state_variance, unicycle_wheel_speeds
+from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import sensor_timeout_s
 from rollo.filter.params import Params
 from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, QMode
-from rollo.formats.mrclam import read_groundtruth, read_odometry, robot_files
-from rollo.formats.rollo2016 import (
-    command_from_name,
-    measurements,
-    odometry_from_odom,
-    odometry_held,
-    read_ekf_run,
-    read_mocap_log,
+from rollo.formats.inputs import (
+    LOGGED_ESTIMATE,
+    InputFormat,
+    MocapPreprocessing,
+    ReplayInput,
+    SyntheticMocap,
+    ekf_run_input,
+    mocap_log_input,
+    mrclam_input,
 )
-from rollo.formats.rollo2016 import parse_command as parse_log_command
 from rollo.formats.tum import write_tum
-from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, preprocess
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.filter_log import log_filter
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
 from rollo.record.recorder import Recorder
-from rollo.robot import datagram_wheel_speeds
+from rollo.run import Report
 from rollo.sim.robot import SimSamples
 from rollo.timeseries import Odometry, Poses
 
-FORMATS = ("rollo-ekf-run", "rollo-mocap-log", "rrd", "mrclam")
-
-
-def detect_format(path: Path) -> str:
-    """The format of an input from its content: a folder is MRCLAM, an .rrd starts with Rerun's
-    magic, the 2016 CSVs by their header; anything else is a ReplayError naming the formats."""
-    if path.is_dir():
-        return "mrclam"
-    try:
-        with path.open("rb") as handle:
-            head = handle.read(64)
-    except OSError as exc:
-        raise ReplayError(f"cannot read {path}: {exc.strerror or exc}") from None
-    if head.startswith((b"RRF2", b"RRF1", b"RRF0")):
-        return "rrd"
-    first = head.split(b"\n", 1)[0].strip()
-    if first.startswith(b"series,t_rel_s"):
-        return "rollo-ekf-run"
-    if first.startswith(b"t_callback_s,x_m,y_m,theta_rad"):
-        return "rollo-mocap-log"
-    raise ReplayError(f"{path}: not a format rollo knows from its content; give --format ({', '.join(FORMATS)})")
-
-
 #: MRCLAM replays have estimate rows on this grid (s) between measurements too, to score them.
 MRCLAM_GRID_S = 0.1
-TIMINGS = ("ordered", "seed")
-INITS = ("logged", "first")
-#: The 2016 runs carry times relative to their first sample; on the recording's timeline they
-#: start at the day they were recorded (2016-02-28, 00:00 UTC), since the hour is not known.
-EKF_RUN_EPOCH_S = datetime(2016, 2, 28, tzinfo=UTC).timestamp()
 #: Loop phases tried by ``--loop-phase auto`` (s): [0, 0.1) in 1 ms steps.
 PHASE_GRID_S = np.arange(0.0, 0.1, 0.001)
 #: A logged estimate counts as reproduced at a stamp when an update has that stamp (s).
 STAMP_MATCH_S = 1e-6
 REQUIRED_COVERAGE = 0.85
 
-Report = Callable[[str], None]
-
 
 class ReplayError(RolloError):
     """A replay asked for something the input cannot give."""
 
 
+class Timing(StrEnum):
+    """When the filter updates."""
+
+    ORDERED = "ordered"  #: every measurement at its own stamp, the original's bugs fixed (rollo's)
+    SEED = "seed"  #: the original's (2016) loop: updates at wheel-speed ticks, interpolated measurements
+
+
+class Init(StrEnum):
+    """Where the filter starts."""
+
+    LOGGED = "logged"  #: at the logged estimate's first row (2016 EKF runs)
+    FIRST = "first"  #: at the first measurement, P0 = I (the original)
+
+
+FORMATS = tuple(InputFormat)
+TIMINGS = tuple(Timing)
+INITS = tuple(Init)
+
+
+def _choice(kind: type[StrEnum], value: str, what: str, verb: str) -> StrEnum:
+    try:
+        return kind(value)
+    except ValueError:
+        raise ReplayError(f"{what} {value!r} is not {verb} ({verb}: {', '.join(kind)})") from None
+
+
 @dataclass(frozen=True, slots=True)
 class ReplaySettings:
     input: Path
-    format: str = "rollo-ekf-run"
-    timing: str = "ordered"
+    format: InputFormat = InputFormat.EKF_RUN
+    timing: Timing = Timing.ORDERED
     q: tuple[float, float, float] | None = None  # None: from the file name, else 0.1
     r: tuple[float, float, float] | None = None
-    init: str = "logged"
+    init: Init = Init.LOGGED
     loop_phase_s: float | None = None  # None: auto
     meas_offset_s: float = 0.0
     output: Path | None = None
@@ -109,7 +104,7 @@ class ReplaySettings:
     gate_probability: float | None = DEFAULT_GATE_PROBABILITY
     q_mode: QMode = QMode.STEP
     mocap_rate_hz: float = DEFAULT_RATE_HZ
-    mocap_mode: str = "latest"
+    mocap_mode: PreprocessMode = PreprocessMode.LATEST
     samplesize: int = DEFAULT_SAMPLESIZE
     mocap_yaw_offset_rad: float = 0.0
     command: str | None = None  # rollo-mocap-log: the command held through the log
@@ -118,6 +113,13 @@ class ReplaySettings:
     outage: tuple[float, float] | None = None  # mrclam: (every, length) s, mocap withheld mid-period
     seed: int = 0  # mrclam: noise seed
     params: Params | None = None  # fitted odometry and noise (rollo calibrate)
+
+    def __post_init__(self) -> None:
+        # modes are checked once, here: the rest of the run compares enum members
+        object.__setattr__(self, "format", _choice(InputFormat, self.format, "format", "supported"))
+        object.__setattr__(self, "timing", _choice(Timing, self.timing, "timing", "available"))
+        object.__setattr__(self, "init", _choice(Init, self.init, "init", "available"))
+        object.__setattr__(self, "mocap_mode", _choice(PreprocessMode, self.mocap_mode, "mocap mode", "available"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -195,55 +197,47 @@ def choose_loop_phase(
     return best[1], best[2], best[3]
 
 
-@dataclass(frozen=True, slots=True)
-class ReplayInput:
-    """Arrays of one input, whatever its format."""
-
-    name: str
-    odometry_stamped_after: Odometry  # speeds stamped at the end of their interval (seed)
-    odometry_held: Odometry  # speeds held from their stamp (ordered)
-    measurements: Poses
-    reference: Poses | None  # what to compare with: the logged estimate, or the simulator's truth
-    reference_label: str
-    epoch_s: float  # added to the input's times on the recording's timeline
-    q: float | None
-    r: float | None
-
-
 def load_input(settings: ReplaySettings) -> ReplayInput:
-    if settings.format == "rollo-ekf-run":
-        run = read_ekf_run(settings.input)
-        return ReplayInput(
-            run.name,
-            odometry_from_odom(run.odom),
-            odometry_held(run.odom),
-            measurements(run.meas, settings.meas_offset_s),
-            run.ekf,
-            "logged estimate",
-            EKF_RUN_EPOCH_S,
-            run.q,
-            run.r,
-        )
-    if settings.format == "rollo-mocap-log":
-        return _mocap_log_input(settings)
-    if settings.format == "mrclam":
-        return mrclam_input(settings)
-    recording = read_recording(settings.input)
+    """The input's arrays, with a ``--params`` fit applied to MRCLAM's odometry."""
+    mocap = MocapPreprocessing(
+        settings.mocap_rate_hz,
+        settings.mocap_mode,
+        settings.samplesize,
+        settings.mocap_yaw_offset_rad,
+        settings.meas_offset_s,
+    )
+    if settings.format == InputFormat.EKF_RUN:
+        return ekf_run_input(settings.input, settings.meas_offset_s)
+    if settings.format == InputFormat.MOCAP_LOG:
+        return mocap_log_input(settings.input, settings.command, mocap)
+    if settings.format == InputFormat.MRCLAM:
+        return mrclam_replay_input(settings)
+    return _recording_input(settings.input, mocap)
+
+
+def mrclam_replay_input(settings: ReplaySettings) -> ReplayInput:
+    """A MRCLAM robot as the settings ask (mocap rate, noise, outages; a ``--params`` fit)."""
+    yaw_offset = settings.mocap_yaw_offset_rad
+    if settings.params is not None:
+        yaw_offset += settings.params.odometry.heading_offset_rad
+    synthetic = SyntheticMocap(settings.mocap_rate_hz, settings.mocap_noise, settings.outage, settings.seed, yaw_offset)
+    data = mrclam_input(settings.input, settings.robot_id, synthetic)
+    if settings.params is None:
+        return data
+    odometry = settings.params.odometry.apply(data.odometry_held)
+    return replace(data, odometry_stamped_after=odometry, odometry_held=odometry)
+
+
+def _recording_input(path: Path, mocap: MocapPreprocessing) -> ReplayInput:
+    """A rollo recording: its modelled wheel speeds and its mocap samples, through the preprocessor."""
+    recording = read_recording(path)
     needed = [paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT, paths.MOCAP_POSE, paths.HEADING_MOCAP]
     missing = [entity for entity in needed if recording.rows(entity) == 0]
     if missing:
-        raise ReplayError(f"{settings.input}: the recording has no {', '.join(missing)} to filter")
-    odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
-    assert odometry is not None and mocap is not None
-    mocap_t, xyz = mocap
-    meas = preprocess(
-        mocap_t + settings.meas_offset_s,
-        xyz,
-        rate_hz=settings.mocap_rate_hz,
-        mode=settings.mocap_mode,
-        samplesize=settings.samplesize,
-        yaw_offset_rad=settings.mocap_yaw_offset_rad,
-    )
+        raise ReplayError(f"{path}: the recording has no {', '.join(missing)} to filter")
+    odometry, mocap_samples = recorded_odometry(recording), recorded_mocap(recording)
+    assert odometry is not None and mocap_samples is not None
+    meas = mocap.apply(*mocap_samples)
     reference = None
     if recording.rows(paths.TRUTH_POSE):
         origins = recording.vectors(paths.TRUTH_POSE, "origins")
@@ -252,60 +246,7 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
             np.column_stack([origins[:, 0], origins[:, 1], recording.scalars(paths.HEADING_TRUTH)]),
         )
     # wheel speeds in a rollo recording are the commands in effect from their stamp on
-    return ReplayInput(settings.input.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
-
-
-def outage_mask(t_s: np.ndarray, start_s: float, every_s: float, length_s: float) -> np.ndarray:
-    """True inside the outages: ``length_s`` centred in every ``every_s`` period from ``start_s``
-    (30, 10 → [10, 20) of each period)."""
-    phase = np.mod(np.asarray(t_s) - start_s, every_s)
-    low = (every_s - length_s) / 2.0
-    return (phase >= low) & (phase < low + length_s)
-
-
-def mrclam_input(settings: ReplaySettings) -> ReplayInput:
-    """A MRCLAM robot: its commands (v, w) as odometry through the unicycle mapping, its Vicon
-    poses decimated to the mocap rate and noised as the measurements, the full rate as truth."""
-    odometry_file, truth_file = robot_files(settings.input, settings.robot_id)
-    t, v, w = read_odometry(odometry_file)
-    left, right = unicycle_wheel_speeds(v, w)
-    odometry = Odometry(t, left, right)
-    yaw_offset = settings.mocap_yaw_offset_rad
-    if settings.params is not None:
-        odometry = settings.params.odometry.apply(odometry)
-        yaw_offset += settings.params.odometry.heading_offset_rad
-    t_true, poses = read_groundtruth(truth_file)
-    decimated = preprocess(t_true, poses, rate_hz=settings.mocap_rate_hz)
-    rng = np.random.default_rng(settings.seed)
-    sigma_m, sigma_rad = settings.mocap_noise
-    xyz = decimated.pose + rng.standard_normal(decimated.pose.shape) * np.array([sigma_m, sigma_m, sigma_rad])
-    xyz[:, 2] = wrap_angle(xyz[:, 2] + yaw_offset)
-    keep = np.ones(len(decimated.t_s), dtype=bool)
-    if settings.outage is not None:
-        keep = ~outage_mask(decimated.t_s, float(t[0]), *settings.outage)
-    meas = Poses(decimated.t_s[keep], xyz[keep])
-    name = f"{settings.input.name} robot {settings.robot_id}"
-    return ReplayInput(name, odometry, odometry, meas, Poses(t_true, poses), "Vicon truth", 0.0, None, None)
-
-
-def _mocap_log_input(settings: ReplaySettings) -> ReplayInput:
-    log = read_mocap_log(settings.input)
-    datagram = parse_log_command(settings.command) if settings.command else command_from_name(log.name)
-    if datagram is None:
-        raise ReplayError(f"{settings.input}: no command in the file name; give --command, e.g. forward:12")
-    speeds = datagram_wheel_speeds(datagram)
-    # the command is held through the whole log (its manoeuvres are not labelled)
-    odometry = Odometry(log.t_s[:1].copy(), np.array([speeds.left_rad_s]), np.array([speeds.right_rad_s]))
-    meas = preprocess(
-        log.t_s + settings.meas_offset_s,
-        log.pose,
-        log.valid,
-        rate_hz=settings.mocap_rate_hz,
-        mode=settings.mocap_mode,
-        samplesize=settings.samplesize,
-        yaw_offset_rad=settings.mocap_yaw_offset_rad,
-    )
-    return ReplayInput(log.name, odometry, odometry, meas, None, "", 0.0, None, None)
+    return ReplayInput(path.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
 
 
 def noise_for(settings: ReplaySettings, data: ReplayInput) -> Noise:
@@ -318,8 +259,8 @@ def noise_for(settings: ReplaySettings, data: ReplayInput) -> Noise:
 
 
 def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> SeedInit:
-    if settings.init == "logged":
-        if data.reference is None or data.reference_label != "logged estimate":
+    if settings.init == Init.LOGGED:
+        if data.reference is None or data.reference_label != LOGGED_ESTIMATE:
             raise ReplayError("--init logged needs an input with a logged estimate (rollo-ekf-run)")
         variance = [steady_state_variance(q, r) for q, r in zip(noise.q, noise.r, strict=True)]
         return SeedInit(float(data.reference.t_s[0]), data.reference.pose[0].copy(), np.diag(variance))
@@ -356,15 +297,11 @@ def replay_config(settings: ReplaySettings, noise: Noise) -> FilterConfig:
         q_drive=fitted.q_drive if fitted is not None else 0.0,
         gate_probability=settings.gate_probability,
         timeout_s=sensor_timeout_s(settings.mocap_rate_hz),
-        grid_s=MRCLAM_GRID_S if settings.format == "mrclam" else None,
+        grid_s=MRCLAM_GRID_S if settings.format == InputFormat.MRCLAM else None,
     )
 
 
 def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
-    if settings.format not in FORMATS:
-        raise ReplayError(f"format {settings.format!r} is not supported (supported: {', '.join(FORMATS)})")
-    if settings.timing not in TIMINGS:
-        raise ReplayError(f"timing {settings.timing!r} is not available (available: {', '.join(TIMINGS)})")
     for written in (settings.output, settings.tum):
         if written is not None:
             refuse_input_as_output(written, settings.input)
@@ -376,9 +313,9 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
     events: list[FilterEvent] = []
     phase = 0.0
     comparison: Comparison | None = None
-    if settings.timing == "seed":
+    if settings.timing == Timing.SEED:
         init = seed_init(settings, data, noise)
-        logged = data.reference if data.reference_label == "logged estimate" else None
+        logged = data.reference if data.reference_label == LOGGED_ESTIMATE else None
         if settings.loop_phase_s is None and logged is not None:
             phase, result, comparison = choose_loop_phase(
                 data.odometry_stamped_after, data.measurements, noise, init, logged
@@ -391,7 +328,7 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
     else:
         config = replay_config(settings, noise)
         ordered_init = None
-        if settings.init == "logged":
+        if settings.init == Init.LOGGED:
             seeded = seed_init(settings, data, noise)
             ordered_init = (seeded.t_s, seeded.x, seeded.P)
         result, events = run_batch(data.odometry_held, data.measurements, config, ordered_init)
@@ -404,7 +341,7 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
     if comparison is None and data.reference is not None:
         # the seed policy updates at the logged stamps; the ordered one at the measurements', so
         # the reference is interpolated there
-        if settings.timing == "seed" and data.reference_label == "logged estimate":
+        if settings.timing == Timing.SEED and data.reference_label == LOGGED_ESTIMATE:
             comparison = compare(result, data.reference)
         else:
             comparison = compare_to_truth(result, data.reference)
@@ -461,7 +398,7 @@ def _record(
         )
         t_dr, dr = dead_reckoning(data.odometry_stamped_after, start[1], start[0])
         logged = None
-        if data.reference is not None and data.reference_label == "logged estimate":
+        if data.reference is not None and data.reference_label == LOGGED_ESTIMATE:
             logged = (data.reference.t_s + epoch, data.reference.pose)
         elif data.reference is not None:  # a truth: where the simulator's goes
             truth = data.reference
@@ -472,11 +409,11 @@ def _record(
             )
         # the inputs, so that eval and calibrate can re-run the filter on this recording (a rollo
         # recording given as input has them already)
-        if settings.format != "rrd":
+        if settings.format != InputFormat.RRD:
             _record_inputs(recorder, data, epoch)
         log_filter(recorder.stream, shifted, (t_dr + epoch, dr), logged, settings.k_sigma)
         timing = f"timing {settings.timing}" + (
-            f", loop phase {phase * 1e3:.0f} ms" if settings.timing == "seed" else ""
+            f", loop phase {phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""
         )
         summary = f"replay of {data.name}: {timing}, init {settings.init}"
         if comparison is not None:

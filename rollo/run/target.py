@@ -16,16 +16,19 @@ from rollo.filter.types import FilterConfig
 from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
+from rollo.protocol import STOP
 from rollo.record.recorder import Recorder
-from rollo.robot import ROBOT_PORT
+from rollo.robot import (
+    ROBOT_PORT,
+)
+from rollo.run import Report
+from rollo.safety import stop_robot
 from rollo.sim.natnet_server import NatNetServer
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
 from rollo.sim.server import DatagramServer, SimHarness
 
 #: Simulated time let pass after the final stop, so the recording shows the robot at rest (s).
 SETTLE_S = 0.5
-
-Report = Callable[[str], None]
 
 
 @dataclass(frozen=True, slots=True)
@@ -325,15 +328,17 @@ def _stop_harness(harness: SimHarness, clock: Clock) -> None:
         harness.stop(clock)
 
 
-__all__ = [
-    "SETTLE_S",
-    "LiveFilterSettings",
-    "NatNetFeed",
-    "Target",
-    "finish_localizer",
-    "localize",
-    "localize_samples",
-    "localize_tick",
-    "require_wall_clock",
-    "sim_output",
-]
+def stop_then_record(link: UdpLink, recorder: Recorder, clock: Clock, *, with_wheel_speeds: bool = True) -> int:
+    """The stop burst back to back, recorded after: a broken recorder must not hold it up.
+    Returns how many stops went out."""
+    sent_s: list[float] = []
+
+    def send(datagram: bytes) -> None:
+        link.send(datagram)
+        sent_s.append(clock.now_s())
+
+    stop_robot(send)
+    with contextlib.suppress(Exception):
+        for t_s in sent_s:
+            recorder.datagram(t_s, STOP, with_wheel_speeds=with_wheel_speeds)
+    return len(sent_s)

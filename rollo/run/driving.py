@@ -3,24 +3,22 @@
 Both are one select loop: the driver's deadline (next tick or watchdog) is the timeout, and
 keys or command datagrams wake it at once, so a new command goes out without waiting for a tick.
 Every way out (quit, a signal, a lost terminal, an exception) sends the stop datagram, restores
-the terminal and closes the recording.
-"""
+the terminal and closes the recording."""
 
 from __future__ import annotations
 
 import contextlib
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
-from typing import Protocol, TextIO
+from typing import Protocol
 
 from rollo.clock import WallClock, wait_readable
 from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
 from rollo.errors import Interrupted, MalformedDatagramError, RecordingError, RolloError, UnsafeTargetError
 from rollo.files import check_output, write_atomically
-from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
 from rollo.link import (
     COMMAND_RECEIVE_BUFFER_BYTES,
     MAX_BATCH,
@@ -29,23 +27,21 @@ from rollo.link import (
     bind_udp,
     bound_endpoint,
     drain,
-    parse_endpoint,
 )
 from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
-from rollo.record import paths
 from rollo.record.recorder import Recorder
-from rollo.runner import ViewerOptions, open_recorder, stop_then_record
-from rollo.safety import STOP_BURST, SignalGuard
+from rollo.run import Report
+from rollo.run.recording import ViewerOptions, open_recorder
+from rollo.run.target import LiveFilterSettings, Target, stop_then_record
+from rollo.safety import SignalGuard
 from rollo.sim.robot import SimConfig
 from rollo.tally import RejectTally
-from rollo.target import LiveFilterSettings, Target
-from rollo.terminal import ESCAPE_WAIT_S, KeyReader
 
 DEFAULT_DRIVE_PORT = 9910
+
+
 #: How many times a remote-driver client repeats its final stop command.
 REMOTE_STOP_REPEATS = 3
-
-Report = Callable[[str], None]
 
 
 class EmergencyStopError(RolloError):
@@ -186,150 +182,10 @@ class RemoteDriver:
         return f"to driver {self.link.endpoint} | sent {self.sent}"
 
 
-# --- teleop -----------------------------------------------------------------------------------
-
-
 @dataclass(frozen=True, slots=True)
-class TeleopSettings:
-    robot: str | None = None
-    driver: str | None = None  # HOST:PORT of a rollo drive
-    driver_config: DriverConfig = field(default_factory=DriverConfig)
-    deadman_s: float | None = None
-    sim: SimConfig = field(default_factory=SimConfig)
-    output: Path = Path("teleop.rrd")
-    viewer: ViewerOptions = field(default_factory=ViewerOptions)
-    live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
+class ServiceSettings:
+    """A driver service (``rollo drive``, ``rollo localize``)."""
 
-
-class StatusLine:
-    """The teleop screen: key help once, then one status line redrawn in place. A terminal that
-    is gone (hung up) is ignored: the run must still stop the robot and close the recording."""
-
-    def __init__(self, out: TextIO) -> None:
-        self.out = out
-
-    def _write(self, text: str) -> None:
-        with contextlib.suppress(OSError, ValueError):
-            self.out.write(text)
-            self.out.flush()
-
-    def help(self, text: str) -> None:
-        self._write(text + "\r\n")
-
-    def draw(self, text: str) -> None:
-        self._write("\r\x1b[2K" + text)
-
-    def end(self) -> None:
-        self._write("\r\n")
-
-
-def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, screen: TextIO | None = None) -> str:
-    """Drive from the keyboard until Ctrl-C; returns why it ended."""
-    reader = KeyReader(stdin_fd)  # refuses without a terminal, before anything else happens
-    output = check_output(settings.output)
-    if settings.driver is not None and settings.robot is not None:
-        raise UnsafeTargetError("give --robot to the rollo drive that drives it, not to teleop --driver")
-    clock = WallClock()
-    recorder = open_recorder(output, paths.APP_TELEOP, settings.viewer)
-    guard = SignalGuard()
-    status = StatusLine(screen or sys.stdout)
-    target: Target | None = None
-    sink: InProcessDriver | RemoteDriver
-    try:
-        if settings.driver is None:
-            target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
-            sink = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report=lambda _: None)
-            where = target.description
-        else:
-            sink = RemoteDriver(
-                parse_endpoint(settings.driver, DEFAULT_DRIVE_PORT), settings.driver_config.rate_hz, clock, recorder
-            )
-            where = f"driver {sink.link.endpoint}"
-    except BaseException:
-        recorder.discard()  # nothing was driven: an older recording of that name stays
-        raise
-    recorder.event(clock.now_s(), f"teleop start: {where}")
-    state = KeyState()
-    twist = STOP_TWIST
-    last_key_s = clock.now_s()
-    reason = "quit"
-    escape_deadline: float | None = None
-
-    def redraw() -> None:
-        status.draw(f"speed {state.speed:+.1f} turn {state.turn:+.1f} | {sink.status()} | rec {output.name}")
-
-    with guard, reader:
-        try:
-            status.help(f"rollo teleop → {where}")
-            status.help(KEY_HELP)
-            redraw()
-            while True:
-                now = clock.now_s()
-                if now >= sink.deadline_s() and (
-                    settings.deadman_s is not None and now - last_key_s >= settings.deadman_s and not state.stopped
-                ):
-                    state = ramp_down(state)
-                    twist = Twist(state.speed, state.turn)
-                    sink.command(now, twist, "deadman")
-                if now >= sink.deadline_s():
-                    sink.refresh(now, twist)
-                sink.advance(now)
-                redraw()
-                until = sink.deadline_s()
-                if escape_deadline is not None:
-                    until = min(until, escape_deadline)
-                ready = wait_readable(clock, [stdin_fd], until)
-                now = clock.now_s()
-                keys: list[str] = []
-                if ready:
-                    read = reader.read()
-                    if read is None:
-                        raise Quit("terminal lost")
-                    keys = read
-                    escape_deadline = now + ESCAPE_WAIT_S if reader.has_pending else None
-                elif escape_deadline is not None and now >= escape_deadline:
-                    keys = reader.flush_pending()
-                    escape_deadline = None
-                for key in keys:
-                    if key == QUIT:
-                        raise Quit("quit")
-                    state = press(state, key)
-                    last_key_s = now
-                    twist = Twist(state.speed, state.turn)
-                    recorder.key(now, key_name(key), state.speed, state.turn)
-                    sink.command(now, twist, "key")
-                if keys:
-                    redraw()
-        except Quit as exc:
-            reason = exc.reason
-        except Interrupted as exc:
-            # Ctrl-C is how teleop is quit; SIGTERM and SIGHUP interrupt it.
-            reason = "quit" if exc.signal_name == "SIGINT" else f"interrupted by {exc.signal_name}"
-        except EmergencyStopError as exc:
-            reason = str(exc)
-            raise
-        finally:
-            with guard.shield():
-                try:
-                    sink.stop()
-                finally:
-                    reader.restore()
-                    status.end()
-                    with contextlib.suppress(Exception):
-                        recorder.event(clock.now_s(), f"teleop end ({reason}): stop sent", "WARN")
-                    try:
-                        if target is not None:
-                            target.close(clock, recorder)
-                    finally:
-                        recorder.close()
-    return reason
-
-
-# --- drive ------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class DriveSettings:
     listen: Endpoint
     robot: str | None = None
     driver_config: DriverConfig = field(default_factory=DriverConfig)
@@ -337,8 +193,6 @@ class DriveSettings:
     output: Path = Path("drive.rrd")
     duration_s: float | None = None
     viewer: ViewerOptions = field(default_factory=ViewerOptions)
-    accepts: str = "twist"  # "twist" (rollo drive) or "datagram" (rollo localize: raw robot datagrams)
-    application_id: str = paths.APP_DRIVE
     live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
     ready_file: Path | None = None  # gets the command port once the loop takes commands
 
@@ -364,13 +218,28 @@ class CommandServer:
         self.socket.close()
 
 
-def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpoint], None] | None = None) -> str:
-    """Serve velocity commands until a signal, the duration, or an ``--em < 0`` emergency."""
+class Accepts(StrEnum):
+    """What a driver service takes on its command port."""
+
+    TWIST = "twist"  #: velocity commands as text or JSON (rollo drive)
+    DATAGRAM = "datagram"  #: raw 3-byte robot datagrams (rollo localize, in the path of teleop or square)
+
+
+def serve_commands(
+    settings: ServiceSettings,
+    accepts: Accepts,
+    application_id: str,
+    report: Report,
+    on_ready: Callable[[Endpoint], None] | None = None,
+) -> str:
+    """Take commands on the loopback port and drive them until a signal, the duration, or an
+    ``--em < 0`` emergency; returns why it ended."""
+    name = "localize" if accepts == Accepts.DATAGRAM else "drive"
     output = check_output(settings.output)
     server = CommandServer(settings.listen)
     clock = WallClock()
     try:
-        recorder = open_recorder(output, settings.application_id, settings.viewer)
+        recorder = open_recorder(output, application_id, settings.viewer)
     except BaseException:
         server.close()
         raise
@@ -384,7 +253,6 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
         raise
     driver = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report)
     config = settings.driver_config
-    name = "localize" if settings.accepts == "datagram" else "drive"
     ready_line = (
         f"rollo {name}: commands on udp {server.endpoint} → {target.description};"
         f" {config.rate_hz:g} Hz, watchdog {config.timeout_s:g} s ({'exit' if config.em_s < 0 else 'wait'})"
@@ -402,7 +270,7 @@ def run_drive(settings: DriveSettings, report: Report, on_ready: Callable[[Endpo
     if on_ready is not None:
         on_ready(server.endpoint)
     until = None if settings.duration_s is None else clock.now_s() + settings.duration_s
-    intake = CommandIntake(settings.accepts, driver, recorder, report)
+    intake = CommandIntake(accepts, driver, recorder, report)
     with guard:
         try:
             # ready: the port is bound and the loop below takes what comes from now on
@@ -455,7 +323,7 @@ class CommandIntake:
     a flood of one command costs one driven command a batch. Rejected ones are told as a count
     once a second."""
 
-    def __init__(self, accepts: str, driver: InProcessDriver, recorder: Recorder, report: Report) -> None:
+    def __init__(self, accepts: Accepts, driver: InProcessDriver, recorder: Recorder, report: Report) -> None:
         self.accepts = accepts
         self.driver = driver
         self.recorder = recorder
@@ -477,7 +345,7 @@ class CommandIntake:
                 self.recorder.event(t_s, line, "WARN")
 
     def take(self, t_s: float, batch: list[tuple[bytes, str]]) -> None:
-        raw = self.accepts == "datagram"
+        raw = self.accepts == Accepts.DATAGRAM
         what = "datagram" if raw else "command"
         previous: Twist | bytes | None = None
         for data, sender in batch:
@@ -501,13 +369,3 @@ class CommandIntake:
                 self.driver.command(t_s, value, sender)
             else:
                 self.driver.forward(t_s, value)
-
-
-__all__ = [
-    "STOP_BURST",
-    "DriveSettings",
-    "EmergencyStopError",
-    "TeleopSettings",
-    "run_drive",
-    "run_teleop",
-]

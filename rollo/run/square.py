@@ -1,25 +1,18 @@
-"""Runs wired from the parts: the square test and the stand-alone simulator.
-
-These are what the CLI calls after parsing options; they hold no click and print only through
-the ``report`` and ``status`` callbacks they are given.
-"""
+"""``rollo square``: the square test (UMBmark) on the simulator or a robot, and its summary."""
 
 from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from rollo.blueprints import blueprint_for
 from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
 from rollo.files import check_output
-from rollo.link import Endpoint, UdpLink
-from rollo.protocol import STOP, decode_datagram, hex_string
+from rollo.protocol import hex_string
 from rollo.record import paths
 from rollo.record.recorder import Recorder
 from rollo.robot import (
@@ -27,10 +20,11 @@ from rollo.robot import (
     ROTATE_RIGHT_YAW_RATE_RAD_S,
     datagram_wheel_speeds,
 )
-from rollo.safety import STOP_BURST, SignalGuard, stop_robot
-from rollo.sim.natnet_server import NatNetServer, NatNetServerConfig
-from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
-from rollo.sim.server import DatagramServer, Received, SimHarness
+from rollo.run import Report
+from rollo.run.recording import ViewerOptions, open_recorder
+from rollo.run.target import LiveFilterSettings, Target, require_wall_clock, stop_then_record
+from rollo.safety import STOP_BURST, SignalGuard
+from rollo.sim.robot import SimConfig, SimSamples
 from rollo.square import (
     DEFAULT_FORWARD_TIME_S,
     DEFAULT_SPEED,
@@ -44,27 +38,6 @@ from rollo.square import (
     square_plan,
     umbmark,
 )
-from rollo.tally import RejectTally
-from rollo.target import LiveFilterSettings, Target, require_wall_clock, sim_output
-
-Report = Callable[[str], None]
-
-
-@dataclass(frozen=True, slots=True)
-class ViewerOptions:
-    spawn: bool = False
-    connect_url: str | None = None
-
-
-def open_recorder(output: Path, application_id: str, viewer: ViewerOptions) -> Recorder:
-    """The recording of a run, with its kind's blueprint and the viewer options."""
-    return Recorder(
-        output,
-        application_id,
-        blueprint_for(application_id),
-        spawn_viewer=viewer.spawn,
-        connect_url=viewer.connect_url,
-    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,22 +187,6 @@ def _finish_square(
     return summary
 
 
-def stop_then_record(link: UdpLink, recorder: Recorder, clock: Clock, *, with_wheel_speeds: bool = True) -> int:
-    """The stop burst back to back, recorded after: a broken recorder must not hold it up.
-    Returns how many stops went out."""
-    sent_s: list[float] = []
-
-    def send(datagram: bytes) -> None:
-        link.send(datagram)
-        sent_s.append(clock.now_s())
-
-    stop_robot(send)
-    with contextlib.suppress(Exception):
-        for t_s in sent_s:
-            recorder.datagram(t_s, STOP, with_wheel_speeds=with_wheel_speeds)
-    return len(sent_s)
-
-
 def describe_outcome(outcome: SquareOutcome, turn_time_s: float) -> list[str]:
     """The lines printed at the end of a square run."""
     lines = []
@@ -245,94 +202,3 @@ def describe_outcome(outcome: SquareOutcome, turn_time_s: float) -> list[str]:
     )
     lines.append(f"open it with: rollo view {outcome.output}")
     return lines
-
-
-# --- stand-alone simulator ------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class SimSettings:
-    listen: Endpoint
-    sim: SimConfig = field(default_factory=SimConfig)
-    duration_s: float | None = None
-    output: Path | None = None
-    viewer: ViewerOptions = field(default_factory=ViewerOptions)
-    natnet: Endpoint | None = None  # serve the mocap as NatNet (a Motive stand-in) on this command port
-    natnet_version: tuple[int, int] = (3, 0)
-
-
-def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint], None] | None = None) -> int:
-    """Serve a simulated Rollo on the wall clock until the duration ends or a signal arrives.
-    Returns the number of datagrams received."""
-    output = check_output(settings.output) if settings.output is not None else None
-    server = DatagramServer(settings.listen)
-    clock = WallClock()
-    recorder = open_recorder(output, paths.APP_SIM, settings.viewer) if output is not None else None
-    start_s = clock.now_s()
-    robot = SimulatedRollo(settings.sim, start_s)
-
-    ignored = RejectTally()
-
-    def on_datagram(received: Received) -> None:
-        offset = received.t_s - start_s
-        if received.error is not None:
-            # told once a second under a flood: the integration must keep its step
-            line = ignored.add(received.t_s, f"ignored from {received.sender}: {received.error}")
-            if line is not None:
-                report(f"+{offset:8.3f} s  {line}")
-                if recorder is not None:
-                    recorder.event(received.t_s, line.replace("ignored from", "ignored datagram from", 1), "WARN")
-            return
-        decoded = decode_datagram(received.datagram)
-        report(
-            f"+{offset:8.3f} s  {hex_string(received.datagram)}  {decoded.mode.name.lower()}"
-            f" {decoded.left_pct}/{decoded.right_pct} %  from {received.sender}"
-        )
-        if recorder is not None:
-            recorder.datagram(received.t_s, received.datagram)
-
-    natnet: NatNetServer | None = None
-    if settings.natnet is not None:
-        try:
-            natnet = NatNetServer(settings.natnet, NatNetServerConfig(settings.natnet_version), clock.now_s)
-        except BaseException:
-            server.close()
-            if recorder is not None:
-                recorder.discard()
-            raise
-
-    harness = SimHarness(robot, server, on_samples=sim_output(recorder, natnet), on_datagram=on_datagram)
-    report(f"simulated Rollo listening on udp {server.endpoint}" + (f", recording to {output}" if output else ""))
-    if natnet is not None:
-        natnet.start()
-        report(
-            f"NatNet {'.'.join(map(str, settings.natnet_version))} (Motive stand-in) on udp {natnet.endpoint},"
-            f" frames to each client's port {natnet.data_port}; rigid body {natnet.config.body_id}"
-            f" {natnet.config.body_name!r}, Y up"
-        )
-    if on_ready is not None:
-        on_ready(server.endpoint)
-    until = None if settings.duration_s is None else start_s + settings.duration_s
-    reason = "duration reached"
-    try:
-        with SignalGuard() as guard:
-            harness.run(clock, until, critical=guard.critical)
-    except Interrupted as exc:
-        reason = f"interrupted by {exc.signal_name}"
-    finally:
-        harness.stop(clock)
-        left = ignored.flush(clock.now_s())
-        if left is not None:
-            report(left)
-        x, y, theta = robot.pose
-        report(
-            f"{reason}: {robot.datagrams} datagrams, {harness.ignored} ignored;"
-            f" final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
-        )
-        if natnet is not None:
-            natnet.close()
-        if recorder is not None:
-            recorder.event(clock.now_s(), reason)
-            recorder.close()
-        server.close()
-    return robot.datagrams

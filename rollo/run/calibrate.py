@@ -130,7 +130,7 @@ def calibrate_recording(
 ) -> Calibration:
     """Calibrate on the first ``fraction`` of a recording's run, with the sensor timeout of its
     mocap rate."""
-    from rollo.evaluation import EvalError, load_truth
+    from rollo.run.eval import EvalError, load_truth
 
     recording = read_recording(path)
     odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)

@@ -1,0 +1,173 @@
+"""A replay's input as arrays, whatever file it came from: the original's EKF runs and mocap
+logs (2016), and MRCLAM robots. rollo's own recordings are read by ``rollo.run.replay``
+(reading them needs Rerun)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+
+from rollo.angles import wrap_angle
+from rollo.filter.model import unicycle_wheel_speeds
+from rollo.formats.mrclam import read_groundtruth, read_odometry, robot_files
+from rollo.formats.rollo2016 import (
+    FormatError,
+    command_from_name,
+    measurements,
+    odometry_from_odom,
+    odometry_held,
+    read_ekf_run,
+    read_mocap_log,
+)
+from rollo.formats.rollo2016 import parse_command as parse_log_command
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode, preprocess
+from rollo.robot import datagram_wheel_speeds
+from rollo.timeseries import Odometry, Poses
+
+
+class InputFormat(StrEnum):
+    """The files ``rollo replay`` reads."""
+
+    EKF_RUN = "rollo-ekf-run"
+    MOCAP_LOG = "rollo-mocap-log"
+    RRD = "rrd"
+    MRCLAM = "mrclam"
+
+
+#: The 2016 runs carry times relative to their first sample; on the recording's timeline they
+#: start at the day they were recorded (2016-02-28, 00:00 UTC), since the hour is not known.
+EKF_RUN_EPOCH_S = datetime(2016, 2, 28, tzinfo=UTC).timestamp()
+LOGGED_ESTIMATE = "logged estimate"
+
+
+@dataclass(frozen=True, slots=True)
+class ReplayInput:
+    """Arrays of one input, whatever its format."""
+
+    name: str
+    odometry_stamped_after: Odometry  # speeds stamped at the end of their interval (seed)
+    odometry_held: Odometry  # speeds held from their stamp (ordered)
+    measurements: Poses
+    reference: Poses | None  # what to compare with: the logged estimate, or the simulator's truth
+    reference_label: str
+    epoch_s: float  # added to the input's times on the recording's timeline
+    q: float | None
+    r: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class MocapPreprocessing:
+    """How raw mocap samples become the filter's measurements (the 2016 preprocessor)."""
+
+    rate_hz: float = DEFAULT_RATE_HZ
+    mode: PreprocessMode = PreprocessMode.LATEST
+    samplesize: int = DEFAULT_SAMPLESIZE
+    yaw_offset_rad: float = 0.0
+    offset_s: float = 0.0  # added to the mocap stamps
+
+    def apply(self, t_s: np.ndarray, pose: np.ndarray, valid: np.ndarray | None = None) -> Poses:
+        return preprocess(
+            t_s + self.offset_s,
+            pose,
+            valid,
+            rate_hz=self.rate_hz,
+            mode=self.mode,
+            samplesize=self.samplesize,
+            yaw_offset_rad=self.yaw_offset_rad,
+        )
+
+
+def detect_format(path: Path) -> InputFormat:
+    """The format of an input from its content: a folder is MRCLAM, an .rrd starts with Rerun's
+    magic, the 2016 CSVs by their header; anything else is a FormatError naming the formats."""
+    if path.is_dir():
+        return InputFormat.MRCLAM
+    try:
+        with path.open("rb") as handle:
+            head = handle.read(64)
+    except OSError as exc:
+        raise FormatError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if head.startswith((b"RRF2", b"RRF1", b"RRF0")):
+        return InputFormat.RRD
+    first = head.split(b"\n", 1)[0].strip()
+    if first.startswith(b"series,t_rel_s"):
+        return InputFormat.EKF_RUN
+    if first.startswith(b"t_callback_s,x_m,y_m,theta_rad"):
+        return InputFormat.MOCAP_LOG
+    known = ", ".join(InputFormat)
+    raise FormatError(f"{path}: not a format rollo knows from its content; give --format ({known})")
+
+
+def ekf_run_input(path: Path, offset_s: float = 0.0) -> ReplayInput:
+    """An EKF run of the original: its measurements, its odometry and its logged estimate."""
+    run = read_ekf_run(path)
+    return ReplayInput(
+        run.name,
+        odometry_from_odom(run.odom),
+        odometry_held(run.odom),
+        measurements(run.meas, offset_s),
+        run.ekf,
+        LOGGED_ESTIMATE,
+        EKF_RUN_EPOCH_S,
+        run.q,
+        run.r,
+    )
+
+
+def mocap_log_input(path: Path, command: str | None, mocap: MocapPreprocessing) -> ReplayInput:
+    """A mocap log of the original, with the command that was held through it (from the file
+    name unless given, e.g. ``forward:12``)."""
+    log = read_mocap_log(path)
+    datagram = parse_log_command(command) if command else command_from_name(log.name)
+    if datagram is None:
+        raise FormatError(f"{path}: no command in the file name; give --command, e.g. forward:12")
+    speeds = datagram_wheel_speeds(datagram)
+    # the command is held through the whole log (its manoeuvres are not labelled)
+    odometry = Odometry(log.t_s[:1].copy(), np.array([speeds.left_rad_s]), np.array([speeds.right_rad_s]))
+    return ReplayInput(
+        log.name, odometry, odometry, mocap.apply(log.t_s, log.pose, log.valid), None, "", 0.0, None, None
+    )
+
+
+def outage_mask(t_s: np.ndarray, start_s: float, every_s: float, length_s: float) -> np.ndarray:
+    """True inside the outages: ``length_s`` centred in every ``every_s`` period from ``start_s``
+    (30, 10 → [10, 20) of each period)."""
+    phase = np.mod(np.asarray(t_s) - start_s, every_s)
+    low = (every_s - length_s) / 2.0
+    return (phase >= low) & (phase < low + length_s)
+
+
+@dataclass(frozen=True, slots=True)
+class SyntheticMocap:
+    """Mocap made from a MRCLAM robot's Vicon poses: decimated, noised, withheld in outages."""
+
+    rate_hz: float = DEFAULT_RATE_HZ
+    noise: tuple[float, float] = (0.0, 0.0)  # σ of the decimated poses (m, rad)
+    outage: tuple[float, float] | None = None  # (every, length) s, withheld mid-period
+    seed: int = 0
+    yaw_offset_rad: float = 0.0
+
+
+def mrclam_input(folder: Path, robot_id: int, mocap: SyntheticMocap) -> ReplayInput:
+    """A MRCLAM robot: its commands (v, w) as odometry through the unicycle mapping, its Vicon
+    poses decimated to the mocap rate and noised as the measurements, the full rate as truth."""
+    odometry_file, truth_file = robot_files(folder, robot_id)
+    t, v, w = read_odometry(odometry_file)
+    left, right = unicycle_wheel_speeds(v, w)
+    odometry = Odometry(t, left, right)
+    t_true, poses = read_groundtruth(truth_file)
+    decimated = preprocess(t_true, poses, rate_hz=mocap.rate_hz)
+    rng = np.random.default_rng(mocap.seed)
+    sigma_m, sigma_rad = mocap.noise
+    pose = decimated.pose + rng.standard_normal(decimated.pose.shape) * np.array([sigma_m, sigma_m, sigma_rad])
+    pose[:, 2] = wrap_angle(pose[:, 2] + mocap.yaw_offset_rad)
+    keep = np.ones(len(decimated.t_s), dtype=bool)
+    if mocap.outage is not None:
+        keep = ~outage_mask(decimated.t_s, float(t[0]), *mocap.outage)
+    meas = Poses(decimated.t_s[keep], pose[keep])
+    name = f"{folder.name} robot {robot_id}"
+    return ReplayInput(name, odometry, odometry, meas, Poses(t_true, poses), "Vicon truth", 0.0, None, None)
