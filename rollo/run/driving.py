@@ -8,13 +8,13 @@ the terminal and closes the recording."""
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 from typing import Protocol
 
-from rollo.clock import WallClock, wait_readable
+from rollo.clock import Clock, WallClock, wait_readable
 from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
 from rollo.errors import Interrupted, MalformedDatagramError, RecordingError, RolloError, UnsafeTargetError
@@ -54,6 +54,30 @@ class Quit(Exception):  # noqa: N818 - control flow, not an error
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
         self.reason = reason
+
+
+@dataclass(slots=True)
+class RunEnd:
+    """Why a run ended, as the loop learns it; told in the recording at shutdown."""
+
+    reason: str
+
+    def record(self, recorder: Recorder, clock: Clock, text: Callable[[str], str]) -> None:
+        """The end as an event; a recording that cannot take it must not stop the shutdown."""
+        with contextlib.suppress(Exception):
+            recorder.event(clock.now_s(), text(self.reason), "WARN")
+
+
+@contextlib.contextmanager
+def shutdown(guard: SignalGuard) -> Iterator[contextlib.ExitStack]:
+    """What a run opened, closed at its end in reverse order of registration, each step even if
+    one before it failed, with signals held back: the one way a live run shuts down."""
+    closing = contextlib.ExitStack()
+    try:
+        yield closing
+    finally:
+        with guard.shield():
+            closing.close()
 
 
 class CommandSink(Protocol):
@@ -126,6 +150,11 @@ class InProcessDriver:
 
     def deadline_s(self) -> float:
         return self.core.deadline_s()
+
+    def stop_unless_stopped(self) -> None:
+        """The stop burst, unless the watchdog's exit (``--em < 0``) already sent it."""
+        if not self.core.exit_requested:
+            self.stop()
 
     def stop(self) -> None:
         """The stop burst, recorded (the ticks publish the wheel speeds)."""
@@ -236,21 +265,15 @@ def serve_commands(
     ``--em < 0`` emergency; returns why it ended."""
     name = "localize" if accepts == Accepts.DATAGRAM else "drive"
     output = check_output(settings.output)
-    server = CommandServer(settings.listen)
     clock = WallClock()
-    try:
-        recorder = open_recorder(output, application_id, settings.viewer)
-    except BaseException:
-        server.close()
-        raise
     guard = SignalGuard()
-    reason = "duration reached"
-    try:
+    with contextlib.ExitStack() as starting:
+        server = CommandServer(settings.listen)
+        starting.callback(server.close)
+        recorder = open_recorder(output, application_id, settings.viewer)
+        starting.callback(recorder.discard)  # nothing was driven: an older recording of that name stays
         target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
-    except BaseException:
-        recorder.discard()  # nothing was driven: an older recording of that name stays
-        server.close()
-        raise
+        starting.pop_all()
     driver = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report)
     config = settings.driver_config
     ready_line = (
@@ -258,20 +281,25 @@ def serve_commands(
         f" {config.rate_hz:g} Hz, watchdog {config.timeout_s:g} s ({'exit' if config.em_s < 0 else 'wait'})"
     )
     recorder.event(clock.now_s(), f"{name} start: {target.description}")
-    # what came while starting is stale (seconds old): dropped, and said so, never driven
-    stale = 0
-    for _ in range(1000):  # bounded: a flood that goes on is the loop's to shed
-        batch = server.receive()
-        if not batch:
-            break
-        stale += len(batch)
-    if stale:
-        report(f"dropped {stale} commands that came before rollo was ready")
+    _drop_stale(server, report)
     if on_ready is not None:
         on_ready(server.endpoint)
     until = None if settings.duration_s is None else clock.now_s() + settings.duration_s
     intake = CommandIntake(accepts, driver, recorder, report)
-    with guard:
+    end = RunEnd("duration reached")
+
+    def tell_end() -> None:
+        intake.tell_rejections(clock.now_s(), final=True)
+        report(f"{name} end ({end.reason}): {driver.sent} datagrams sent; recording {output}")
+
+    with guard, shutdown(guard) as closing:
+        # run last to first, each whatever the one before it did: the stop goes out first
+        closing.callback(tell_end)
+        closing.callback(server.close)
+        closing.callback(recorder.close)
+        closing.callback(target.close, clock, recorder)
+        closing.callback(end.record, recorder, clock, lambda reason: f"{name} end ({reason})")
+        closing.callback(driver.stop_unless_stopped)
         try:
             # ready: the port is bound and the loop below takes what comes from now on
             report(ready_line)
@@ -282,30 +310,26 @@ def serve_commands(
                 deadline = driver.deadline_s() if until is None else min(driver.deadline_s(), until)
                 if wait_readable(clock, [server.socket.fileno()], deadline):
                     # a bounded batch, stamped when it was read: the tick after it is on time
-                    batch = server.receive()
-                    intake.take(clock.now_s(), batch)
+                    intake.take(clock.now_s(), server.receive())
                 intake.tell_rejections(clock.now_s())
         except Interrupted as exc:
-            reason = f"interrupted by {exc.signal_name}"
+            end.reason = f"interrupted by {exc.signal_name}"
         except EmergencyStopError as exc:
-            reason = str(exc)
+            end.reason = str(exc)
             raise
-        finally:
-            with guard.shield():
-                try:
-                    if not driver.core.exit_requested:
-                        driver.stop()
-                finally:
-                    with contextlib.suppress(Exception):
-                        recorder.event(clock.now_s(), f"{name} end ({reason})", "WARN")
-                    try:
-                        target.close(clock, recorder)
-                    finally:
-                        recorder.close()
-                        server.close()
-                    intake.tell_rejections(clock.now_s(), final=True)
-                    report(f"{name} end ({reason}): {driver.sent} datagrams sent; recording {output}")
-    return reason
+    return end.reason
+
+
+def _drop_stale(server: CommandServer, report: Report) -> None:
+    """What came while starting is stale (seconds old): dropped, and said so, never driven."""
+    stale = 0
+    for _ in range(1000):  # bounded: a flood that goes on is the loop's to shed
+        batch = server.receive()
+        if not batch:
+            break
+        stale += len(batch)
+    if stale:
+        report(f"dropped {stale} commands that came before rollo was ready")
 
 
 def _write_ready_file(path: Path, endpoint: Endpoint) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -14,6 +15,7 @@ from rollo.link import Endpoint
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
 from rollo.run import Report
+from rollo.run.driving import RunEnd, shutdown
 from rollo.run.recording import ViewerOptions, open_recorder
 from rollo.run.target import sim_output
 from rollo.safety import SignalGuard
@@ -38,9 +40,19 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
     """Serve a simulated Rollo on the wall clock until the duration ends or a signal arrives.
     Returns the number of datagrams received."""
     output = check_output(settings.output) if settings.output is not None else None
-    server = DatagramServer(settings.listen)
     clock = WallClock()
-    recorder = open_recorder(output, paths.APP_SIM, settings.viewer) if output is not None else None
+    with contextlib.ExitStack() as starting:
+        server = DatagramServer(settings.listen)
+        starting.callback(server.close)
+        recorder = open_recorder(output, paths.APP_SIM, settings.viewer) if output is not None else None
+        if recorder is not None:
+            starting.callback(recorder.discard)  # nothing was served: an older recording of that name stays
+        natnet = (
+            None
+            if settings.natnet is None
+            else NatNetServer(settings.natnet, NatNetServerConfig(settings.natnet_version), clock.now_s)
+        )
+        starting.pop_all()
     start_s = clock.now_s()
     robot = SimulatedRollo(settings.sim, start_s)
 
@@ -64,16 +76,6 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
         if recorder is not None:
             recorder.datagram(received.t_s, received.datagram)
 
-    natnet: NatNetServer | None = None
-    if settings.natnet is not None:
-        try:
-            natnet = NatNetServer(settings.natnet, NatNetServerConfig(settings.natnet_version), clock.now_s)
-        except BaseException:
-            server.close()
-            if recorder is not None:
-                recorder.discard()
-            raise
-
     harness = SimHarness(robot, server, on_samples=sim_output(recorder, natnet), on_datagram=on_datagram)
     report(f"simulated Rollo listening on udp {server.endpoint}" + (f", recording to {output}" if output else ""))
     if natnet is not None:
@@ -86,26 +88,31 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
     if on_ready is not None:
         on_ready(server.endpoint)
     until = None if settings.duration_s is None else start_s + settings.duration_s
-    reason = "duration reached"
-    try:
-        with SignalGuard() as guard:
-            harness.run(clock, until, critical=guard.critical)
-    except Interrupted as exc:
-        reason = f"interrupted by {exc.signal_name}"
-    finally:
-        harness.stop(clock)
+    end = RunEnd("duration reached")
+
+    def tell_end() -> None:
         left = ignored.flush(clock.now_s())
         if left is not None:
             report(left)
         x, y, theta = robot.pose
         report(
-            f"{reason}: {robot.datagrams} datagrams, {harness.ignored} ignored;"
+            f"{end.reason}: {robot.datagrams} datagrams, {harness.ignored} ignored;"
             f" final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
         )
-        if natnet is not None:
-            natnet.close()
+
+    guard = SignalGuard()
+    with guard, shutdown(guard) as closing:
+        # run last to first, each whatever the one before it did
+        closing.callback(server.close)
         if recorder is not None:
-            recorder.event(clock.now_s(), reason)
-            recorder.close()
-        server.close()
+            closing.callback(recorder.close)
+            closing.callback(lambda: recorder.event(clock.now_s(), end.reason))
+        if natnet is not None:
+            closing.callback(natnet.close)
+        closing.callback(tell_end)
+        closing.callback(harness.stop, clock)
+        try:
+            harness.run(clock, until, critical=guard.critical)
+        except Interrupted as exc:
+            end.reason = f"interrupted by {exc.signal_name}"
     return robot.datagrams

@@ -21,6 +21,7 @@ from rollo.robot import (
     datagram_wheel_speeds,
 )
 from rollo.run import Report
+from rollo.run.driving import shutdown
 from rollo.run.recording import ViewerOptions, open_recorder
 from rollo.run.target import LiveFilterSettings, Target, require_wall_clock, stop_then_record
 from rollo.safety import STOP_BURST, SignalGuard
@@ -100,9 +101,10 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     virtual = settings.robot is None and not settings.realtime
     clock: Clock = VirtualClock(start_s=wall_time_s()) if virtual else WallClock()
     require_wall_clock(settings.live_filter, clock)  # before a recording exists
-    recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer)
     truth = _Truth()
-    try:
+    with contextlib.ExitStack() as starting:
+        recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer)
+        starting.callback(recorder.discard)  # nothing was driven: an older recording of that name stays
         target = Target(
             settings.robot,
             settings.sim,
@@ -113,9 +115,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
             on_truth=truth.add,
             on_mocap_truth=truth.add_mocap,
         )
-    except BaseException:
-        recorder.discard()  # nothing was driven: an older recording of that name stays
-        raise
+        starting.pop_all()
     link, localizer = target.link, target.localizer
     guard = SignalGuard()
 
@@ -140,51 +140,53 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
             status(f"{step.label} | {remaining_s:4.1f} s left of this step, {left_s:5.1f} s left in total")
 
     report(f"square test of order {settings.order} on {target.description}, {total_s:g} s of commands")
-    timings: list[StepTiming] = []
-    interrupted: str | None = None
-    completed = False
-    summary: UmbmarkSummary | None = None
-    with guard:
+    run = _SquareRun(target, recorder, clock, truth)
+    with guard, shutdown(guard) as closing:
+        # run last to first, each whatever the one before it did: the stop goes out first
+        closing.callback(recorder.close)
+        closing.callback(run.summarise)
+        closing.callback(target.close, clock, recorder)
+        closing.callback(run.stop_if_early)
         try:
             recorder.event(clock.now_s(), f"start: order {settings.order} on {target.description}")
-            run_plan(plan, send, clock, on_step=on_step, on_wait=on_wait, timings=timings)
-            completed = True
+            run_plan(plan, send, clock, on_step=on_step, on_wait=on_wait, timings=run.timings)
+            run.completed = True
         except Interrupted as exc:
-            interrupted = exc.signal_name
-        finally:
-            with guard.shield():
-                summary = _finish_square(completed, interrupted, target, recorder, clock, truth, timings)
-    return SquareOutcome(output, recorder.datagrams, tuple(timings), summary, interrupted, target.description)
+            run.interrupted = exc.signal_name
+    timings = tuple(run.timings)
+    return SquareOutcome(output, recorder.datagrams, timings, run.summary, run.interrupted, target.description)
 
 
-def _finish_square(
-    completed: bool,
-    interrupted: str | None,
-    target: Target,
-    recorder: Recorder,
-    clock: Clock,
-    truth: _Truth,
-    timings: list[StepTiming],
-) -> UmbmarkSummary | None:
-    """Stop the robot if the plan did not, settle the simulator, summarise, close everything."""
-    summary = None
-    try:
-        if not completed:
-            stop_then_record(target.link, recorder, clock)
-            with contextlib.suppress(Exception):  # the recording must still be closed
-                recorder.event(clock.now_s(), f"stopped early ({interrupted or 'error'}): stop sent", "WARN")
-    finally:
-        try:
-            target.close(clock, recorder)
-            if truth.parts and timings:
-                merged = truth.merged()
-                summary = umbmark(timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, truth.source)
-                recorder.summary(summary)
-            elif completed:
-                recorder.text_summary("no ground truth (no simulator, no mocap): no UMBmark summary")
-        finally:
-            recorder.close()
-    return summary
+@dataclass(slots=True)
+class _SquareRun:
+    """How the plan went, and its end: the stop if it did not finish, the UMBmark summary."""
+
+    target: Target
+    recorder: Recorder
+    clock: Clock
+    truth: _Truth
+    timings: list[StepTiming] = field(default_factory=list)
+    completed: bool = False
+    interrupted: str | None = None
+    summary: UmbmarkSummary | None = None
+
+    def stop_if_early(self) -> None:
+        if self.completed:
+            return
+        stop_then_record(self.target.link, self.recorder, self.clock)
+        with contextlib.suppress(Exception):  # the recording must still be closed
+            self.recorder.event(self.clock.now_s(), f"stopped early ({self.interrupted or 'error'}): stop sent", "WARN")
+
+    def summarise(self) -> None:
+        """After the target closed (the simulator settled): the summary against the truth."""
+        if self.truth.parts and self.timings:
+            merged = self.truth.merged()
+            self.summary = umbmark(
+                self.timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, self.truth.source
+            )
+            self.recorder.summary(self.summary)
+        elif self.completed:
+            self.recorder.text_summary("no ground truth (no simulator, no mocap): no UMBmark summary")
 
 
 def describe_outcome(outcome: SquareOutcome, turn_time_s: float) -> list[str]:

@@ -18,8 +18,17 @@ from rollo.link import (
     parse_endpoint,
 )
 from rollo.record import paths
+from rollo.record.recorder import Recorder
 from rollo.run import Report
-from rollo.run.driving import DEFAULT_DRIVE_PORT, EmergencyStopError, InProcessDriver, Quit, RemoteDriver
+from rollo.run.driving import (
+    DEFAULT_DRIVE_PORT,
+    EmergencyStopError,
+    InProcessDriver,
+    Quit,
+    RemoteDriver,
+    RunEnd,
+    shutdown,
+)
 from rollo.run.recording import ViewerOptions, open_recorder
 from rollo.run.target import LiveFilterSettings, Target
 from rollo.safety import SignalGuard
@@ -61,6 +70,74 @@ class StatusLine:
         self._write("\r\n")
 
 
+@dataclass(slots=True)
+class _Keyboard:
+    """The keys' side of the loop: the speed/turn state, the deadman and the escape wait."""
+
+    settings: TeleopSettings
+    sink: InProcessDriver | RemoteDriver
+    recorder: Recorder
+    last_key_s: float
+    state: KeyState = field(default_factory=KeyState)
+    twist: Twist = STOP_TWIST
+    escape_deadline_s: float | None = None
+
+    def tick(self, now: float) -> None:
+        """The driver's tick: the deadman ramps down, the twist is re-published."""
+        deadman_s = self.settings.deadman_s
+        if now >= self.sink.deadline_s() and (
+            deadman_s is not None and now - self.last_key_s >= deadman_s and not self.state.stopped
+        ):
+            self.state = ramp_down(self.state)
+            self.twist = Twist(self.state.speed, self.state.turn)
+            self.sink.command(now, self.twist, "deadman")
+        if now >= self.sink.deadline_s():
+            self.sink.refresh(now, self.twist)
+        self.sink.advance(now)
+
+    def wake_s(self) -> float:
+        """When the loop must wake without a key: the tick, or the end of an escape wait."""
+        until = self.sink.deadline_s()
+        return until if self.escape_deadline_s is None else min(until, self.escape_deadline_s)
+
+    def read(self, reader: KeyReader, ready: bool, now: float) -> list[str]:
+        if ready:
+            keys = reader.read()
+            if keys is None:
+                raise Quit("terminal lost")
+            self.escape_deadline_s = now + ESCAPE_WAIT_S if reader.has_pending else None
+            return keys
+        if self.escape_deadline_s is not None and now >= self.escape_deadline_s:
+            self.escape_deadline_s = None
+            return reader.flush_pending()
+        return []
+
+    def press(self, key: str, now: float) -> None:
+        if key == QUIT:
+            raise Quit("quit")
+        self.state = press(self.state, key)
+        self.last_key_s = now
+        self.twist = Twist(self.state.speed, self.state.turn)
+        self.recorder.key(now, key_name(key), self.state.speed, self.state.turn)
+        self.sink.command(now, self.twist, "key")
+
+
+def _open_sink(
+    settings: TeleopSettings, clock: WallClock, recorder: Recorder, guard: SignalGuard, report: Report
+) -> tuple[Target | None, InProcessDriver | RemoteDriver, str]:
+    """Where the twists go: the driver here with its target, or a ``rollo drive``."""
+    if settings.driver is None:
+        target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
+        return (
+            target,
+            InProcessDriver(settings.driver_config, target, clock, recorder, guard, lambda _: None),
+            (target.description),
+        )
+    endpoint = parse_endpoint(settings.driver, DEFAULT_DRIVE_PORT)
+    remote = RemoteDriver(endpoint, settings.driver_config.rate_hz, clock, recorder)
+    return None, remote, f"driver {remote.link.endpoint}"
+
+
 def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, screen: TextIO | None = None) -> str:
     """Drive from the keyboard until Ctrl-C; returns why it ended."""
     reader = KeyReader(stdin_fd)  # refuses without a terminal, before anything else happens
@@ -68,96 +145,50 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
     if settings.driver is not None and settings.robot is not None:
         raise UnsafeTargetError("give --robot to the rollo drive that drives it, not to teleop --driver")
     clock = WallClock()
-    recorder = open_recorder(output, paths.APP_TELEOP, settings.viewer)
     guard = SignalGuard()
     status = StatusLine(screen or sys.stdout)
-    target: Target | None = None
-    sink: InProcessDriver | RemoteDriver
-    try:
-        if settings.driver is None:
-            target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
-            sink = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report=lambda _: None)
-            where = target.description
-        else:
-            sink = RemoteDriver(
-                parse_endpoint(settings.driver, DEFAULT_DRIVE_PORT), settings.driver_config.rate_hz, clock, recorder
-            )
-            where = f"driver {sink.link.endpoint}"
-    except BaseException:
-        recorder.discard()  # nothing was driven: an older recording of that name stays
-        raise
+    with contextlib.ExitStack() as starting:
+        recorder = open_recorder(output, paths.APP_TELEOP, settings.viewer)
+        starting.callback(recorder.discard)  # nothing was driven: an older recording of that name stays
+        target, sink, where = _open_sink(settings, clock, recorder, guard, report)
+        starting.pop_all()
     recorder.event(clock.now_s(), f"teleop start: {where}")
-    state = KeyState()
-    twist = STOP_TWIST
-    last_key_s = clock.now_s()
-    reason = "quit"
-    escape_deadline: float | None = None
+    keyboard = _Keyboard(settings, sink, recorder, clock.now_s())
+    end = RunEnd("quit")
 
     def redraw() -> None:
+        state = keyboard.state
         status.draw(f"speed {state.speed:+.1f} turn {state.turn:+.1f} | {sink.status()} | rec {output.name}")
 
-    with guard, reader:
+    with guard, reader, shutdown(guard) as closing:
+        # run last to first, each whatever the one before it did: the stop goes out first
+        closing.callback(recorder.close)
+        if target is not None:
+            closing.callback(target.close, clock, recorder)
+        closing.callback(end.record, recorder, clock, lambda reason: f"teleop end ({reason}): stop sent")
+        closing.callback(status.end)
+        closing.callback(reader.restore)
+        closing.callback(sink.stop)
         try:
             status.help(f"rollo teleop → {where}")
             status.help(KEY_HELP)
             redraw()
             while True:
-                now = clock.now_s()
-                if now >= sink.deadline_s() and (
-                    settings.deadman_s is not None and now - last_key_s >= settings.deadman_s and not state.stopped
-                ):
-                    state = ramp_down(state)
-                    twist = Twist(state.speed, state.turn)
-                    sink.command(now, twist, "deadman")
-                if now >= sink.deadline_s():
-                    sink.refresh(now, twist)
-                sink.advance(now)
+                keyboard.tick(clock.now_s())
                 redraw()
-                until = sink.deadline_s()
-                if escape_deadline is not None:
-                    until = min(until, escape_deadline)
-                ready = wait_readable(clock, [stdin_fd], until)
+                ready = bool(wait_readable(clock, [stdin_fd], keyboard.wake_s()))
                 now = clock.now_s()
-                keys: list[str] = []
-                if ready:
-                    read = reader.read()
-                    if read is None:
-                        raise Quit("terminal lost")
-                    keys = read
-                    escape_deadline = now + ESCAPE_WAIT_S if reader.has_pending else None
-                elif escape_deadline is not None and now >= escape_deadline:
-                    keys = reader.flush_pending()
-                    escape_deadline = None
+                keys = keyboard.read(reader, ready, now)
                 for key in keys:
-                    if key == QUIT:
-                        raise Quit("quit")
-                    state = press(state, key)
-                    last_key_s = now
-                    twist = Twist(state.speed, state.turn)
-                    recorder.key(now, key_name(key), state.speed, state.turn)
-                    sink.command(now, twist, "key")
+                    keyboard.press(key, now)
                 if keys:
                     redraw()
         except Quit as exc:
-            reason = exc.reason
+            end.reason = exc.reason
         except Interrupted as exc:
             # Ctrl-C is how teleop is quit; SIGTERM and SIGHUP interrupt it.
-            reason = "quit" if exc.signal_name == "SIGINT" else f"interrupted by {exc.signal_name}"
+            end.reason = "quit" if exc.signal_name == "SIGINT" else f"interrupted by {exc.signal_name}"
         except EmergencyStopError as exc:
-            reason = str(exc)
+            end.reason = str(exc)
             raise
-        finally:
-            with guard.shield():
-                try:
-                    sink.stop()
-                finally:
-                    reader.restore()
-                    status.end()
-                    with contextlib.suppress(Exception):
-                        recorder.event(clock.now_s(), f"teleop end ({reason}): stop sent", "WARN")
-                    try:
-                        if target is not None:
-                            target.close(clock, recorder)
-                    finally:
-                        recorder.close()
-    return reason
+    return end.reason
