@@ -34,6 +34,14 @@ def blueprint_for(application_id: str, focus: Focus | None = None) -> rrb.Bluepr
     return BLUEPRINTS[application_id](focus)
 
 
+def eval_blueprint_for(application_id: str, focus: Focus | None = None) -> rrb.Blueprint | None:
+    """The layout of ``rollo eval``'s series: the run's, with an eval tab (None for a recording
+    that is not rollo's)."""
+    from rollo.blueprints.eval import with_eval
+
+    return with_eval(blueprint_for(application_id, focus)) if application_id in BLUEPRINTS else None
+
+
 def rbl_file(application_id: str) -> Path:
     """The shipped .rbl of an application id."""
     return RBL_DIR / f"{application_id}.rbl"
@@ -52,6 +60,7 @@ def write_all(folder: Path = RBL_DIR) -> list[Path]:
 __all__ = [
     "BLUEPRINTS",
     "blueprint_for",
+    "eval_blueprint_for",
     "filter_blueprint",
     "rbl_file",
     "square_blueprint",

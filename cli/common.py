@@ -11,6 +11,7 @@ from typing import Any
 
 import click
 
+from rollo.blueprints import blueprint_for
 from rollo.cli.options import (
     SEED,
     F,
@@ -26,7 +27,7 @@ from rollo.filter.model import Noise
 from rollo.filter.params import Params, read_params
 from rollo.filter.types import FilterConfig
 from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
-from rollo.record.recorder import display_available
+from rollo.record.sink import display_available
 from rollo.run.recording import ViewerOptions
 from rollo.run.target import LiveFilterSettings
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
@@ -149,7 +150,7 @@ def viewer_settings(view: bool, connect_url: str | None) -> ViewerOptions:
         )
     if connect_url is not None:
         check_viewer(connect_url)
-    return ViewerOptions(spawn=view, connect_url=connect_url)
+    return ViewerOptions(spawn=view, connect_url=connect_url, blueprint=blueprint_for)
 
 
 #: How long a viewer named with --connect has to answer (s).

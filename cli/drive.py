@@ -16,9 +16,9 @@ from rollo.cli.common import (
 )
 from rollo.cli.drive_options import driver_config, driver_options
 from rollo.cli.options import F, new_output, positive_seconds
+from rollo.files import default_output
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.record import paths
-from rollo.record.recorder import default_output
 from rollo.run import Report
 from rollo.run.drive import run_drive
 from rollo.run.driving import DEFAULT_DRIVE_PORT, ServiceSettings

@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 
+from rollo.blueprints import eval_blueprint_for
 from rollo.cli.options import mocap_rate_option, new_output, overwrite_option, per_axis
 from rollo.filter.model import Noise
 from rollo.metrics.trajectory import ALIGNMENTS
@@ -86,5 +87,5 @@ def eval_command(**params: Any) -> None:
     else:
         click.echo(report.table())
     if output is not None:
-        write_series(report, read_recording(run), output)
+        write_series(report, read_recording(run), output, eval_blueprint_for)
         click.echo(f"series: {output} (open with: rollo view {run} {output})", err=True)

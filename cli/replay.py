@@ -8,6 +8,7 @@ from typing import Any
 
 import click
 
+from rollo.blueprints import blueprint_for
 from rollo.cli.options import (
     SEED,
     EnumChoice,
@@ -200,6 +201,7 @@ def replay(**params: Any) -> None:
         outage=outage,
         seed=params["seed"],
         params=read_params(params["params_file"]) if params["params_file"] is not None else None,
+        blueprint=blueprint_for,
     )
     outcome = run_replay(settings, report=click.echo)
     if outcome.output is not None:

@@ -14,9 +14,9 @@ from rollo.cli.common import (
     viewer_settings,
 )
 from rollo.cli.options import new_output, positive_seconds
+from rollo.files import default_output
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.mocap.natnet import COMMAND_PORT
-from rollo.record.recorder import default_output
 from rollo.run.sim import SimSettings, run_sim
 
 DEFAULT_SIM_PORT = 9900

@@ -17,7 +17,7 @@ from rollo.cli.common import (
 )
 from rollo.cli.options import new_output
 from rollo.errors import PlanError
-from rollo.record.recorder import default_output
+from rollo.files import default_output
 from rollo.run.square import SquareSettings, describe_outcome, run_square
 from rollo.square import (
     DEFAULT_FORWARD_TIME_S,

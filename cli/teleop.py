@@ -16,7 +16,7 @@ from rollo.cli.common import (
 )
 from rollo.cli.drive_options import driver_config, driver_options
 from rollo.cli.options import new_output, positive_seconds
-from rollo.record.recorder import default_output
+from rollo.files import default_output
 from rollo.run.teleop import TeleopSettings, run_teleop
 from rollo.terminal import TerminalError
 

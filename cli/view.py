@@ -13,7 +13,7 @@ from rollo.blueprints import BLUEPRINTS, rbl_file
 from rollo.errors import RecordingError
 from rollo.files import blueprint_path
 from rollo.record.reader import application_id_of
-from rollo.record.recorder import display_available
+from rollo.record.sink import display_available
 
 
 def viewer_command(recordings: list[Path]) -> list[str]:

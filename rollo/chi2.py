@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import math
 
+#: The 2.5 % and 97.5 % quantiles of χ²(3): the 95 % band of a 3-DOF NIS or NEES.
+CHI2_3DOF_2P5 = 0.2157952826238981
+CHI2_3DOF_97P5 = 9.348403604496148
+
 
 def _lower_gamma_regularized(a: float, x: float) -> float:
     """P(a, x), the regularized lower incomplete gamma function (series, or continued fraction)."""

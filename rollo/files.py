@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from datetime import datetime
 from pathlib import Path
 
 from rollo.errors import OutputExistsError, RecordingError
@@ -60,3 +61,9 @@ def check_output(path: Path, *, overwrite: bool = True, suffix: str | None = ".r
     except OSError as exc:
         raise RecordingError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
     return path
+
+
+def default_output(kind: str, now: datetime | None = None) -> Path:
+    """``rollo-<kind>-YYYYmmdd-HHMMSS.rrd`` in the current directory."""
+    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+    return Path(f"rollo-{kind}-{stamp}.rrd")

@@ -16,7 +16,8 @@ import math
 import numpy as np
 
 from rollo.angles import wrap_angle_scalar
-from rollo.filter.model import control, covariance_from_upper
+from rollo.covariance import covariance_from_upper
+from rollo.filter.model import control
 from rollo.filter.ordered import clean_measurements, clean_odometry
 from rollo.filter.types import (
     FilterConfig,

@@ -20,22 +20,8 @@ import numpy as np
 from rollo.angles import wrap_angle
 from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
 
+
 #: Chi-square quantiles of 3 degrees of freedom, for NIS bounds in plots (95 % two-sided).
-CHI2_3DOF_2P5 = 0.2157952826238981
-CHI2_3DOF_97P5 = 9.348403604496148
-
-
-def covariance_upper(P: np.ndarray) -> np.ndarray:
-    """(n, 6) upper triangles xx, xy, xt, yy, yt, tt of (n, 3, 3) covariances."""
-    return np.ascontiguousarray(P[:, [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]])
-
-
-def covariance_from_upper(upper: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) symmetric covariances from (n, 6) upper triangles (as :func:`covariance_upper`)."""
-    full: np.ndarray = upper[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
-    return full
-
-
 @dataclass(frozen=True, slots=True)
 class Noise:
     """Process and measurement noise std per axis (x, y, θ): Q = diag(q²), R = diag(r²)."""

@@ -53,6 +53,18 @@ class FilterResult:
     def __len__(self) -> int:
         return len(self.t_s)
 
+    @property
+    def measured(self) -> np.ndarray:
+        """Rows at a measurement (used or rejected), not prediction rows."""
+        measured: np.ndarray = self.status != Status.PREDICTION
+        return measured
+
+    @property
+    def rejected(self) -> np.ndarray:
+        """Rows whose measurement the gate rejected."""
+        rejected: np.ndarray = self.status == Status.REJECTED
+        return rejected
+
 
 @dataclass(frozen=True, slots=True)
 class FilterConfig:

@@ -1,12 +1,14 @@
-"""Columnar logging of filter output (offline paths): arrays in, ``send_columns`` out."""
+"""Columnar logging of filter output: arrays in, ``send_columns`` out."""
 
 from __future__ import annotations
+
+from typing import Protocol
 
 import numpy as np
 import rerun as rr
 
-from rollo.filter.model import CHI2_3DOF_2P5, CHI2_3DOF_97P5, covariance_upper
-from rollo.filter.types import FilterResult
+from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
+from rollo.covariance import covariance_upper
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA, ellipse_polygons
 
@@ -15,6 +17,32 @@ ARROW_LENGTH_M = 0.05
 ELLIPSE_STEP_S = 0.1
 #: The dead-reckoning pose is drawn at most this often (s of data); its trail keeps every sample.
 DEAD_RECKONING_STEP_S = 0.04
+
+
+class FilterRows(Protocol):
+    """What is drawn of a filter's rows (a :class:`rollo.filter.types.FilterResult` is one):
+    per row its stamp (s), state x (m, m, rad), covariance, measurement, innovation and NIS,
+    and which rows used, were at, or rejected their measurement."""
+
+    def __len__(self) -> int: ...
+    @property
+    def t_s(self) -> np.ndarray: ...
+    @property
+    def x(self) -> np.ndarray: ...
+    @property
+    def P(self) -> np.ndarray: ...  # noqa: N802 - the filter's own name
+    @property
+    def z(self) -> np.ndarray: ...
+    @property
+    def innovation(self) -> np.ndarray: ...
+    @property
+    def nis(self) -> np.ndarray: ...
+    @property
+    def accepted(self) -> np.ndarray: ...
+    @property
+    def measured(self) -> np.ndarray: ...
+    @property
+    def rejected(self) -> np.ndarray: ...
 
 
 def _times(t_s: np.ndarray) -> list[rr.TimeColumn]:
@@ -39,7 +67,7 @@ def _series(rec: rr.RecordingStream, entity: str, t_s: np.ndarray, values: np.nd
 
 def log_filter(
     rec: rr.RecordingStream,
-    result: FilterResult,
+    result: FilterRows,
     dead_reckoning: tuple[np.ndarray, np.ndarray] | None = None,
     logged: tuple[np.ndarray, np.ndarray] | None = None,
     k_sigma: float = DEFAULT_K_SIGMA,
@@ -70,15 +98,15 @@ def log_filter(
         )
         if trails:
             rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])]), static=True)
-        used = (result.status == 0) | (result.status == 3)  # updates and re-starts
-        measured = result.status != 2
+        used = result.accepted  # updates and re-starts
+        measured = result.measured
         if used.any():
             rec.send_columns(
                 paths.MEASUREMENT,
                 indexes=_times(t[used]),
                 columns=rr.Points3D.columns(positions=_xyz(result.z[used, :2])),
             )
-        rejected = result.status == 1
+        rejected = result.rejected
         if rejected.any():
             count = int(rejected.sum())
             rec.send_columns(

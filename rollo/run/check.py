@@ -32,8 +32,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
+from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
-from rollo.filter.model import CHI2_3DOF_2P5, CHI2_3DOF_97P5, covariance_from_upper
 from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.reader import Recording, read_recording

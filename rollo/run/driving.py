@@ -29,9 +29,8 @@ from rollo.link import (
     drain,
 )
 from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
-from rollo.record.recorder import Recorder
 from rollo.run import Report
-from rollo.run.recording import ViewerOptions, open_recorder
+from rollo.run.recording import Recorder, ViewerOptions, open_recorder
 from rollo.run.target import LiveFilterSettings, Target, stop_then_record
 from rollo.safety import SignalGuard
 from rollo.sim.robot import SimConfig

@@ -18,12 +18,11 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from rollo.blueprints import BLUEPRINTS, blueprint_for
-from rollo.blueprints.eval import with_eval
+from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
 from rollo.files import check_output
 from rollo.filter.batch import run_batch
-from rollo.filter.model import Noise, covariance_from_upper
+from rollo.filter.model import Noise
 from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
 from rollo.filter.seed import dead_reckoning_held
 from rollo.filter.types import FilterConfig, Status
@@ -37,6 +36,7 @@ from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
 from rollo.record.rrd_file import RrdFile
+from rollo.run.recording import BlueprintFor
 from rollo.timeseries import Odometry, Poses, last_per_stamp
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
@@ -355,15 +355,14 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     )
 
 
-def write_series(report: EvalReport, recording: Recording, output: Path) -> None:
+def write_series(report: EvalReport, recording: Recording, output: Path, blueprint_for: BlueprintFor | None) -> None:
     """The errors over time as series in a recording with the run's application and recording id:
     opened together with the run (``rollo view RUN.rrd RUN.eval.rrd``), the viewer shows them in a
     tab beside the run's views (the blueprint written beside ``output``)."""
     check_output(output)  # before a stream exists: a failed save would leave its data in memory
     rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)
-    blueprint = None
-    if recording.application_id in BLUEPRINTS:  # the run's layout with an eval tab, also as the .rbl beside
-        blueprint = with_eval(blueprint_for(recording.application_id))
+    # the run's layout with an eval tab, also as the .rbl beside (the command's choice)
+    blueprint = None if blueprint_for is None else blueprint_for(recording.application_id, None)
     # written beside and renamed at the end, as every recording: an older series stays whole
     try:
         file = RrdFile(output, None if blueprint is None else (recording.application_id, blueprint))

@@ -17,7 +17,6 @@ import numpy as np
 import rerun as rr
 
 from rollo.angles import wrap_angle
-from rollo.blueprints import blueprint_for
 from rollo.errors import RolloError
 from rollo.files import check_output, refuse_input_as_output
 from rollo.filter.batch import run_batch
@@ -44,8 +43,8 @@ from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.filter_log import log_filter
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
-from rollo.record.recorder import Recorder
 from rollo.run import Report
+from rollo.run.recording import BlueprintFor, Recorder
 from rollo.sim.robot import SimSamples
 from rollo.timeseries import Odometry, Poses
 
@@ -113,6 +112,7 @@ class ReplaySettings:
     outage: tuple[float, float] | None = None  # mrclam: (every, length) s, mocap withheld mid-period
     seed: int = 0  # mrclam: noise seed
     params: Params | None = None  # fitted odometry and noise (rollo calibrate)
+    blueprint: BlueprintFor | None = None  # the recording's layout, from the command
 
     def __post_init__(self) -> None:
         # modes are checked once, here: the rest of the run compares enum members
@@ -382,7 +382,8 @@ def _record(
     xy = result.x[:, :2]
     centre = (xy.min(axis=0) + xy.max(axis=0)) / 2.0
     extent = max(float(np.ptp(xy[:, 0])), float(np.ptp(xy[:, 1])), 0.1) * 1.5
-    blueprint = blueprint_for(paths.APP_REPLAY, (float(centre[0]), float(centre[1]), extent))
+    framing = (float(centre[0]), float(centre[1]), extent)
+    blueprint = None if settings.blueprint is None else settings.blueprint(paths.APP_REPLAY, framing)
     recorder = Recorder(output, paths.APP_REPLAY, blueprint)
     try:
         epoch = data.epoch_s

@@ -14,7 +14,6 @@ from rollo.errors import Interrupted
 from rollo.files import check_output
 from rollo.protocol import hex_string
 from rollo.record import paths
-from rollo.record.recorder import Recorder
 from rollo.robot import (
     ROTATE_LEFT_YAW_RATE_RAD_S,
     ROTATE_RIGHT_YAW_RATE_RAD_S,
@@ -22,7 +21,7 @@ from rollo.robot import (
 )
 from rollo.run import Report
 from rollo.run.driving import shutdown
-from rollo.run.recording import ViewerOptions, open_recorder
+from rollo.run.recording import Recorder, ViewerOptions, open_recorder
 from rollo.run.target import LiveFilterSettings, Target, require_wall_clock, stop_then_record
 from rollo.safety import STOP_BURST, SignalGuard
 from rollo.sim.robot import SimConfig, SimSamples

@@ -17,11 +17,11 @@ from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.protocol import STOP
-from rollo.record.recorder import Recorder
 from rollo.robot import (
     ROBOT_PORT,
 )
 from rollo.run import Report
+from rollo.run.recording import Recorder
 from rollo.safety import stop_robot
 from rollo.sim.natnet_server import NatNetServer
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo

@@ -18,7 +18,6 @@ from rollo.link import (
     parse_endpoint,
 )
 from rollo.record import paths
-from rollo.record.recorder import Recorder
 from rollo.run import Report
 from rollo.run.driving import (
     DEFAULT_DRIVE_PORT,
@@ -29,7 +28,7 @@ from rollo.run.driving import (
     RunEnd,
     shutdown,
 )
-from rollo.run.recording import ViewerOptions, open_recorder
+from rollo.run.recording import Recorder, ViewerOptions, open_recorder
 from rollo.run.target import LiveFilterSettings, Target
 from rollo.safety import SignalGuard
 from rollo.sim.robot import SimConfig

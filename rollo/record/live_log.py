@@ -1,0 +1,102 @@
+"""What a live run logs row by row: datagrams, commanded levels, wheel speeds, twists, keys,
+emergencies and events. Numbers and strings in, one row each, at the time given (s since the
+epoch)."""
+
+from __future__ import annotations
+
+import rerun as rr
+
+from rollo.record import paths
+
+#: Series that hold their value until the next sample: drawn as steps, every point kept.
+STEP_SERIES = (
+    paths.COMMAND_LEFT_PCT,
+    paths.COMMAND_RIGHT_PCT,
+    paths.WHEEL_SPEED_LEFT,
+    paths.WHEEL_SPEED_RIGHT,
+    paths.TWIST_LINEAR,
+    paths.TWIST_ANGULAR,
+    paths.EMERGENCY,
+)
+
+
+class ScalarLog:
+    """Scalars of a stream; a step series gets its style (steps, no pixel averaging) on first use."""
+
+    def __init__(self) -> None:
+        self._styled: set[str] = set()
+
+    def log(self, rec: rr.RecordingStream, entity: str, value: float) -> None:
+        if entity in STEP_SERIES and entity not in self._styled:
+            self._styled.add(entity)
+            # A command holds until the next one: draw steps, and every point.
+            rec.log(
+                entity,
+                rr.SeriesLines(
+                    names=entity.rsplit("/", 1)[-1], interpolation_mode="StepAfter", aggregation_policy="Off"
+                ),
+                static=True,
+            )
+        rec.log(entity, rr.Scalars(value))
+
+
+def log_datagram(
+    rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, hex_text: str, mode: str, left_pct: int, right_pct: int
+) -> None:
+    """One datagram sent: its row and the commanded levels (%)."""
+    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    rec.log(paths.DATAGRAM, rr.AnyValues(hex=hex_text, mode=mode, left_pct=left_pct, right_pct=right_pct))
+    scalars.log(rec, paths.COMMAND_LEFT_PCT, left_pct)
+    scalars.log(rec, paths.COMMAND_RIGHT_PCT, right_pct)
+
+
+def log_wheel_speeds(
+    rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, left_rad_s: float, right_rad_s: float
+) -> None:
+    """Modelled wheel speeds (rad/s)."""
+    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    scalars.log(rec, paths.WHEEL_SPEED_LEFT, left_rad_s)
+    scalars.log(rec, paths.WHEEL_SPEED_RIGHT, right_rad_s)
+
+
+def log_command(
+    rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, linear: float, angular: float, source: str
+) -> None:
+    """A velocity command taken by the driver."""
+    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    rec.log(paths.COMMAND, rr.AnyValues(linear=linear, angular=angular, source=source))
+    scalars.log(rec, paths.TWIST_LINEAR, linear)
+    scalars.log(rec, paths.TWIST_ANGULAR, angular)
+
+
+def log_key(rec: rr.RecordingStream, t_s: float, key: str, speed: float, turn: float) -> None:
+    """A key pressed in teleop and the speed/turn it gave."""
+    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    rec.log(
+        paths.KEY,
+        rr.TextLog(f"{key} → speed {speed:+.1f}, turn {turn:+.1f}", level="INFO"),
+        rr.AnyValues(key=key, speed=speed, turn=turn),
+    )
+
+
+def log_emergency(rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, active: bool, text: str) -> None:
+    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    scalars.log(rec, paths.EMERGENCY, 1.0 if active else 0.0)
+    rec.log(paths.EVENTS, rr.TextLog(text, level="WARN" if active else "INFO"))
+
+
+def log_event(rec: rr.RecordingStream, t_s: float, text: str, level: str | None = "INFO") -> None:
+    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    rec.log(paths.EVENTS, rr.TextLog(text, level=level))
+
+
+__all__ = [
+    "STEP_SERIES",
+    "ScalarLog",
+    "log_command",
+    "log_datagram",
+    "log_emergency",
+    "log_event",
+    "log_key",
+    "log_wheel_speeds",
+]
