@@ -6,9 +6,8 @@ date in both cases. Nothing else in rollo calls ``time.sleep`` or ``time.time``.
 
 from __future__ import annotations
 
-import select
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Protocol
 
 
@@ -52,16 +51,6 @@ class WallClock:
             if remaining <= 0.0:
                 return
             time.sleep(remaining)
-
-
-def wait_readable(clock: WallClock, fds: Sequence[int], until_s: float) -> list[int]:
-    """Wait on the wall clock until one of ``fds`` is readable or ``until_s``; return the ready ones."""
-    timeout = max(0.0, until_s - clock.now_s())
-    if not fds:
-        clock.sleep_until(until_s)
-        return []
-    ready, _, _ = select.select(list(fds), [], [], timeout)
-    return list(ready)
 
 
 class VirtualClock:

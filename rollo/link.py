@@ -7,10 +7,13 @@ that is not loopback, so defaults, tests and the simulator can never reach a rea
 from __future__ import annotations
 
 import ipaddress
+import select
 import socket
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from rollo.clock import Clock
 from rollo.errors import EndpointError, UnsafeTargetError
 
 LOOPBACK_HOST = "127.0.0.1"
@@ -151,3 +154,13 @@ def drain(sock: socket.socket, max_bytes: int, limit: int | None = None) -> list
 def bound_endpoint(sock: socket.socket) -> Endpoint:
     host, port = sock.getsockname()[:2]
     return Endpoint(host, port)
+
+
+def wait_readable(clock: Clock, fds: Sequence[int], until_s: float) -> list[int]:
+    """Wait on the wall clock until one of ``fds`` is readable or ``until_s``; return the ready ones."""
+    timeout = max(0.0, until_s - clock.now_s())
+    if not fds:
+        clock.sleep_until(until_s)
+        return []
+    ready, _, _ = select.select(list(fds), [], [], timeout)
+    return list(ready)

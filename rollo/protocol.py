@@ -70,6 +70,8 @@ def encode(mode: Mode, left_pct: int, right_pct: int) -> bytes:
 
 #: The stop datagram ``7B 50 10``.
 STOP = encode(Mode.STOP, 6, 6)
+#: How many times every way out of a run sends :data:`STOP` (a lost datagram must not leave the robot driving).
+STOP_BURST = 10
 
 
 def _clamped_index(value: float) -> int:

@@ -22,9 +22,8 @@ from contextlib import contextmanager
 from types import FrameType, TracebackType
 
 from rollo.errors import Interrupted
-from rollo.protocol import STOP
+from rollo.protocol import STOP, STOP_BURST
 
-STOP_BURST = 10
 _SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 
 #: The signals the process got before a guard took them over (see install_process_handlers).

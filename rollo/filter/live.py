@@ -9,9 +9,10 @@ thread-safe: the real-time simulator feeds mocap from its own thread.
 
 from __future__ import annotations
 
+import contextlib
 import math
-import threading
 from collections import deque
+from contextlib import AbstractContextManager
 
 import numpy as np
 
@@ -114,19 +115,22 @@ class LivePreprocessor:
 
 
 class LiveLocalizer:
-    """The live filter of a run: odometry and mocap in, new rows out (thread-safe)."""
+    """The live filter of a run: odometry and mocap in, new rows out. Every call holds ``lock``:
+    a run whose mocap arrives on another thread gives a ``threading.Lock`` (this module starts
+    no threads)."""
 
     def __init__(
         self,
         config: FilterConfig,
         preprocessor: LivePreprocessor | None = None,
         odometry_params: OdometryParams | None = None,
+        lock: AbstractContextManager[object] | None = None,
     ) -> None:
         self.odometry_params = odometry_params or OdometryParams()
         self.odometry = GrowingOdometry()
         self.filter = OrderedFilter(self.odometry, config, live=True)
         self.preprocessor = preprocessor or LivePreprocessor()
-        self._lock = threading.Lock()
+        self._lock = lock if lock is not None else contextlib.nullcontext()
         self._dr_pose: np.ndarray | None = None  # dead reckoning: last pose and its stamp
         self._dr_t = 0.0
         self._dr_shown_s = -np.inf  # the latest stamp returned: what is returned never goes back

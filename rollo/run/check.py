@@ -35,10 +35,9 @@ import pyarrow.compute as pc
 from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
 from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
-from rollo.protocol import STOP
+from rollo.protocol import STOP, STOP_BURST
 from rollo.record import paths
 from rollo.record.reader import Recording, read_recording
-from rollo.safety import STOP_BURST
 from rollo.tomlfile import read_toml
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"

@@ -14,7 +14,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Protocol
 
-from rollo.clock import Clock, WallClock, wait_readable
+from rollo.clock import Clock, WallClock
 from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.driver import DriverConfig, DriverCore, EventKind, Step
 from rollo.errors import Interrupted, MalformedDatagramError, RecordingError, RolloError, UnsafeTargetError
@@ -27,6 +27,7 @@ from rollo.link import (
     bind_udp,
     bound_endpoint,
     drain,
+    wait_readable,
 )
 from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
 from rollo.run import Report

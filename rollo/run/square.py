@@ -12,7 +12,7 @@ import numpy as np
 from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
 from rollo.files import check_output
-from rollo.protocol import hex_string
+from rollo.protocol import STOP_BURST, hex_string
 from rollo.record import paths
 from rollo.robot import (
     ROTATE_LEFT_YAW_RATE_RAD_S,
@@ -23,7 +23,7 @@ from rollo.run import Report
 from rollo.run.driving import shutdown
 from rollo.run.recording import Recorder, ViewerOptions, open_recorder
 from rollo.run.target import LiveFilterSettings, Target, require_wall_clock, stop_then_record
-from rollo.safety import STOP_BURST, SignalGuard
+from rollo.safety import SignalGuard
 from rollo.sim.robot import SimConfig, SimSamples
 from rollo.square import (
     DEFAULT_FORWARD_TIME_S,

@@ -4,6 +4,7 @@ mocap (NatNet, or the simulator's own), and where their samples go."""
 from __future__ import annotations
 
 import contextlib
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -48,6 +49,7 @@ class LiveFilterSettings:
             self.config,
             LivePreprocessor(self.mocap_rate_hz, yaw_offset_rad=self.mocap_yaw_offset_rad),
             self.odometry,
+            threading.Lock(),  # mocap arrives on the NatNet client's or the simulator's thread
         )
 
 

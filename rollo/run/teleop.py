@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from rollo.clock import WallClock, wait_readable
+from rollo.clock import WallClock
 from rollo.command import STOP_TWIST, Twist
 from rollo.driver import DriverConfig
 from rollo.errors import Interrupted, UnsafeTargetError
@@ -16,6 +16,7 @@ from rollo.files import check_output
 from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
 from rollo.link import (
     parse_endpoint,
+    wait_readable,
 )
 from rollo.record import paths
 from rollo.run import Report
