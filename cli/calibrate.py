@@ -7,14 +7,11 @@ from pathlib import Path
 import click
 
 from rollo.cli.common import StatusLine, end_status_line
+from rollo.cli.main import summary
 from rollo.cli.options import bounded, new_output, overwrite_option
-from rollo.filter.model import Noise
-from rollo.filter.params import write_params
-from rollo.filter.types import FilterConfig
-from rollo.run.calibrate import calibrate_recording
 
 
-@click.command()
+@click.command(short_help=summary("calibrate"))
 @click.argument("run", metavar="RUN.rrd", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option(
     "-o",
@@ -45,6 +42,11 @@ def calibrate(run: Path, output: Path, truth: Path | None, fraction: float, over
     process and measurement noise per axis so that it is consistent on the run (NEES against the
     truth, or NIS without one). Prints the fit with its residuals and the consistency before and
     after; the file is taken by replay, localize, teleop, square and drive (--params FILE)."""
+    from rollo.filter.model import Noise
+    from rollo.filter.params import write_params
+    from rollo.filter.types import FilterConfig
+    from rollo.run.calibrate import calibrate_recording
+
     if output.suffix != ".toml":
         raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
     new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import click
 
-from rollo.run.check import check_recording, passed, report_json, report_text
+from rollo.cli.main import summary
 
 
-@click.command()
+@click.command(short_help=summary("check"))
 @click.argument("run", metavar="RUN.rrd", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option(
     "--expect",
@@ -24,6 +24,8 @@ def check(run: Path, expectations: Path | None, as_json: bool, verbose: bool) ->
     """Check a recording's timelines and values: timestamps in order per entity, each stream's rate
     and longest gap, no NaN or infinite values, covariances positive definite, NIS against its χ²
     bound, and the stop burst at the end of a driving run. Exit code 1 when a check fails."""
+    from rollo.run.check import check_recording, passed, report_json, report_text
+
     kind, results = check_recording(run, expectations)
     click.echo(report_json(run, kind, results) if as_json else report_text(run, kind, results, verbose))
     if not passed(results):

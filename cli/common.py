@@ -1,4 +1,9 @@
-"""What the commands share: error handling, simulator and recording options."""
+"""What the commands that drive Rollo share: the simulator, the viewer, the live filter and the
+recording's name, each a group of options that becomes one typed value.
+
+Only light modules are imported here; what a run needs (Rerun, the filter kernels) is imported
+when the command runs, so ``--help`` and usage errors stay fast.
+"""
 
 from __future__ import annotations
 
@@ -7,30 +12,31 @@ import socket
 import sys
 import urllib.parse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import click
 
-from rollo.blueprints import blueprint_for
 from rollo.cli.options import (
+    PER_AXIS,
     SEED,
+    EnumChoice,
     F,
+    NumberPair,
+    display_available,
     gate_probability,
     mocap_rate_option,
-    number_pair,
+    option_group,
     overwrite_option,
-    per_axis,
 )
 from rollo.errors import RolloError
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
-from rollo.filter.model import Noise
-from rollo.filter.params import Params, read_params
-from rollo.filter.types import FilterConfig
-from rollo.mocap.client import UP_AXES, NatNetSettings, check_safe, parse_mocap_url
-from rollo.record.sink import display_available
-from rollo.run.recording import ViewerOptions
-from rollo.run.target import LiveFilterSettings
+from rollo.mocap.client import UpAxis
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
+
+if TYPE_CHECKING:
+    from rollo.mocap.client import NatNetSettings
+    from rollo.run.recording import ViewerOptions
+    from rollo.run.target import LiveFilterSettings
 
 #: Simulator defaults of the commands: a perfect robot with a little wheel noise and
 #: OptiTrack-like mocap noise. The library's SimConfig() is noise-free.
@@ -39,9 +45,41 @@ DEFAULT_MOCAP_POSITION_NOISE_M = 0.0005
 DEFAULT_MOCAP_HEADING_NOISE_DEG = 0.2
 
 
-def sim_options(func: F) -> F:
-    """Options that shape the simulated robot and its mocap."""
-    options = [
+def _sim_config(
+    seed: int,
+    radius_ratio: float,
+    axle_length: float | None,
+    wheel_noise: float,
+    mocap_noise: float,
+    mocap_heading_noise: float,
+    mocap_dropout: float,
+    mocap_latency: float,
+    mocap_outage: tuple[float, float] | None,
+    mocap_rate: float,
+) -> SimConfig:
+    """The simulated robot and its mocap; bad values are usage errors."""
+    extra = {} if axle_length is None else {"axle_length_m": axle_length}
+    try:
+        return SimConfig(
+            seed=seed,
+            radius_ratio=radius_ratio,
+            wheel_noise=wheel_noise,
+            mocap_position_noise_m=mocap_noise,
+            mocap_heading_noise_rad=math.radians(mocap_heading_noise),
+            mocap_dropout=mocap_dropout,
+            mocap_latency_s=mocap_latency,
+            mocap_rate_hz=mocap_rate,
+            mocap_outage=mocap_outage,
+            **extra,
+        )
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
+
+
+#: Options that shape the simulated robot and its mocap: the command gets ``sim: SimConfig``.
+sim_options = option_group(
+    "sim",
+    [
         click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the simulator's noise."),
         click.option(
             "--radius-ratio",
@@ -87,7 +125,7 @@ def sim_options(func: F) -> F:
         click.option("--mocap-latency", type=float, default=0.0, show_default=True, help="Mocap delivery latency (s)."),
         click.option(
             "--mocap-outage",
-            metavar="START,LENGTH",
+            type=NumberPair("START,LENGTH"),
             default=None,
             help="Mocap untracked from START for LENGTH seconds after the simulator starts.",
         ),
@@ -99,51 +137,15 @@ def sim_options(func: F) -> F:
             show_default=True,
             help="Rate of the simulated mocap (Hz); also the simulator's integration grid.",
         ),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
+    ],
+    _sim_config,
+)
 
 
-def _outage(text: str | None) -> tuple[float, float] | None:
-    return None if text is None else number_pair(text, "--mocap-outage", "START,LENGTH in seconds")
+def _viewer(view: bool, connect_url: str | None) -> ViewerOptions:
+    from rollo.blueprints import blueprint_for
+    from rollo.run.recording import ViewerOptions
 
-
-def sim_config(params: dict[str, Any]) -> SimConfig:
-    """SimConfig from the values of :func:`sim_options`; bad values are usage errors."""
-    kwargs: dict[str, Any] = {
-        "seed": params["seed"],
-        "radius_ratio": params["radius_ratio"],
-        "wheel_noise": params["wheel_noise"],
-        "mocap_position_noise_m": params["mocap_noise"],
-        "mocap_heading_noise_rad": math.radians(params["mocap_heading_noise"]),
-        "mocap_dropout": params["mocap_dropout"],
-        "mocap_latency_s": params["mocap_latency"],
-        "mocap_rate_hz": params["mocap_rate"],
-        "mocap_outage": _outage(params["mocap_outage"]),
-    }
-    if params["axle_length"] is not None:
-        kwargs["axle_length_m"] = params["axle_length"]
-    try:
-        return SimConfig(**kwargs)
-    except ValueError as exc:
-        raise click.UsageError(str(exc)) from None
-
-
-def viewer_options(func: F) -> F:
-    func = click.option(
-        "--connect",
-        "connect_url",
-        metavar="URL",
-        default=None,
-        help="Also stream live to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.",
-    )(func)
-    return click.option(
-        "--view", is_flag=True, help="Also spawn a Rerun viewer and stream to it live (needs a display)."
-    )(func)
-
-
-def viewer_settings(view: bool, connect_url: str | None) -> ViewerOptions:
     if view and not display_available():
         raise click.UsageError(
             "--view needs a display (DISPLAY or WAYLAND_DISPLAY); use --connect URL or rollo view later"
@@ -152,6 +154,22 @@ def viewer_settings(view: bool, connect_url: str | None) -> ViewerOptions:
         check_viewer(connect_url)
     return ViewerOptions(spawn=view, connect_url=connect_url, blueprint=blueprint_for)
 
+
+#: Where the recording is shown besides its file, and its layout: ``viewer: ViewerOptions``.
+viewer_options = option_group(
+    "viewer",
+    [
+        click.option("--view", is_flag=True, help="Also spawn a Rerun viewer and stream to it live (needs a display)."),
+        click.option(
+            "--connect",
+            "connect_url",
+            metavar="URL",
+            default=None,
+            help="Also stream live to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.",
+        ),
+    ],
+    _viewer,
+)
 
 #: How long a viewer named with --connect has to answer (s).
 VIEWER_CONNECT_TIMEOUT_S = 2.0
@@ -173,6 +191,7 @@ def check_viewer(url: str) -> None:
 
 
 def output_option(func: F) -> F:
+    """``-o/--output PATH`` (None: the command's default name) and ``--overwrite``."""
     func = overwrite_option(func)
     return click.option(
         "-o",
@@ -207,14 +226,71 @@ def end_status_line() -> None:
         sys.stderr.flush()
 
 
-def live_filter_options(func: F) -> F:
-    """Options of the live filter (square, teleop, drive, localize)."""
-    options = [
+def _live_filter(
+    filter_q: tuple[float, float, float] | None,
+    filter_r: tuple[float, float, float] | None,
+    gate: float,
+    filter_mocap_rate: float,
+    mocap_yaw_offset: float,
+    params_file: Path | None,
+    mocap_source: str,
+    rigid_body: str | None,
+    mocap_multicast: str | None,
+    mocap_interface: str | None,
+    up_axis: UpAxis,
+) -> LiveFilterSettings:
+    from rollo.filter.model import Noise
+    from rollo.filter.params import Params, read_params
+    from rollo.filter.types import FilterConfig
+    from rollo.run.target import LiveFilterSettings
+
+    fitted = read_params(params_file) if params_file is not None else Params()
+    base = fitted.noise or Noise()
+    noise = Noise(filter_q or base.q, filter_r or base.r)
+    mocap = _mocap_settings(mocap_source, rigid_body, mocap_multicast, mocap_interface, up_axis)
+    return LiveFilterSettings(
+        FilterConfig(
+            noise=noise,
+            q_mode=fitted.q_mode,
+            q_turn=fitted.q_turn,
+            q_drive=fitted.q_drive,
+            gate_probability=gate_probability(gate),
+        ),
+        filter_mocap_rate,
+        math.radians(mocap_yaw_offset) + fitted.odometry.heading_offset_rad,
+        mocap,
+        fitted.odometry,
+    )
+
+
+def _mocap_settings(
+    source: str, rigid_body: str | None, multicast: str | None, interface: str | None, up_axis: UpAxis
+) -> NatNetSettings | None:
+    """``--mocap`` and the NatNet options; None for the simulator's own mocap."""
+    from rollo.mocap.client import NatNetSettings, check_safe, parse_mocap_url
+
+    natnet_only = {"--rigid-body": rigid_body, "--multicast": multicast, "--interface": interface}
+    if source == "sim":
+        given = [name for name, value in natnet_only.items() if value is not None]
+        if given:
+            raise click.UsageError(f"{', '.join(given)} need --mocap natnet://HOST[:PORT]")
+        return None
+    settings = NatNetSettings(
+        parse_mocap_url(source), rigid_body=rigid_body, multicast_group=multicast, interface=interface, up_axis=up_axis
+    )
+    check_safe(settings)
+    return settings
+
+
+#: Options of the live filter (square, teleop, drive, localize): ``live_filter: LiveFilterSettings``.
+live_filter_options = option_group(
+    "live_filter",
+    [
         click.option(
-            "--q", "filter_q", callback=per_axis, help="Process noise std, one value or x,y,theta [default: 0.1]."
+            "--q", "filter_q", type=PER_AXIS, help="Process noise std, one value or x,y,theta [default: 0.1]."
         ),
         click.option(
-            "--r", "filter_r", callback=per_axis, help="Measurement noise std, one value or x,y,theta [default: 0.1]."
+            "--r", "filter_r", type=PER_AXIS, help="Measurement noise std, one value or x,y,theta [default: 0.1]."
         ),
         click.option(
             "--gate",
@@ -265,62 +341,19 @@ def live_filter_options(func: F) -> F:
         ),
         click.option(
             "--up-axis",
-            type=click.Choice(UP_AXES),
-            default="y",
+            type=EnumChoice(UpAxis),
+            default=UpAxis.Y.value,
             show_default=True,
             help="Motive's up axis (Y is its default; the floor pose is then x, -z, yaw about Y).",
         ),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
-
-
-def live_filter_settings(params: dict[str, Any]) -> LiveFilterSettings:
-    fitted = read_params(params["params_file"]) if params.get("params_file") is not None else Params()
-    base = fitted.noise or Noise()
-    noise = Noise(params["filter_q"] or base.q, params["filter_r"] or base.r)
-    if params["filter_mocap_rate"] <= 0:
-        raise click.BadParameter("must be positive", param_hint="'--mocap-rate'")
-    return LiveFilterSettings(
-        FilterConfig(
-            noise=noise,
-            q_mode=fitted.q_mode,
-            q_turn=fitted.q_turn,
-            q_drive=fitted.q_drive,
-            gate_probability=gate_probability(params["gate"]),
-        ),
-        params["filter_mocap_rate"],
-        math.radians(params["mocap_yaw_offset"]) + fitted.odometry.heading_offset_rad,
-        mocap_settings(params),
-        fitted.odometry,
-    )
-
-
-def mocap_settings(params: dict[str, Any]) -> NatNetSettings | None:
-    """``--mocap`` and the NatNet options; None for the simulator's own mocap."""
-    source = params["mocap_source"]
-    natnet_only = {"--rigid-body": params["rigid_body"], "--multicast": params["mocap_multicast"]}
-    natnet_only["--interface"] = params["mocap_interface"]
-    if source == "sim":
-        given = [name for name, value in natnet_only.items() if value is not None]
-        if given:
-            raise click.UsageError(f"{', '.join(given)} need --mocap natnet://HOST[:PORT]")
-        return None
-    settings = NatNetSettings(
-        parse_mocap_url(source),
-        rigid_body=params["rigid_body"],
-        multicast_group=params["mocap_multicast"],
-        interface=params["mocap_interface"],
-        up_axis=params["up_axis"],
-    )
-    check_safe(settings)
-    return settings
+    ],
+    _live_filter,
+)
 
 
 def run_options(func: F) -> F:
-    """What every command that drives Rollo takes: the recording, the viewer, the simulator and
-    the live filter."""
+    """What every command that drives Rollo takes: the recording (``output``, ``overwrite``), the
+    viewer, the simulator and the live filter."""
     for option in (live_filter_options, sim_options, viewer_options, output_option):
         func = option(func)
     return func

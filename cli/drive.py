@@ -4,24 +4,25 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import click
 
-from rollo.cli.common import (
-    live_filter_settings,
-    run_options,
-    sim_config,
-    viewer_settings,
-)
-from rollo.cli.drive_options import driver_config, driver_options
+from rollo.cli.common import run_options
+from rollo.cli.drive_options import driver_options
+from rollo.cli.main import summary
 from rollo.cli.options import F, new_output, positive_seconds
+from rollo.command import DEFAULT_DRIVE_PORT
+from rollo.driver import DriverConfig
 from rollo.files import default_output
 from rollo.link import LOOPBACK_HOST, parse_endpoint
-from rollo.record import paths
-from rollo.run import Report
-from rollo.run.drive import run_drive
-from rollo.run.driving import DEFAULT_DRIVE_PORT, ServiceSettings
+from rollo.sim.robot import SimConfig
+
+if TYPE_CHECKING:
+    from rollo.run import Report
+    from rollo.run.driving import ServiceSettings
+    from rollo.run.recording import ViewerOptions
+    from rollo.run.target import LiveFilterSettings
 
 
 def service_options(default_port: int, listen_help: str, robot_help: str) -> Callable[[F], F]:
@@ -49,13 +50,62 @@ def service_options(default_port: int, listen_help: str, robot_help: str) -> Cal
     return decorate
 
 
-@click.command()
+def service_settings(
+    kind: str,
+    default_port: int,
+    listen: str,
+    robot: str | None,
+    ready_file: Path | None,
+    driver_config: DriverConfig,
+    duration: float | None,
+    output: Path | None,
+    overwrite: bool,
+    viewer: ViewerOptions,
+    sim: SimConfig,
+    live_filter: LiveFilterSettings,
+) -> ServiceSettings:
+    """A driver service's settings from its options (``kind``: drive or localize)."""
+    from rollo.run.driving import ServiceSettings
+
+    return ServiceSettings(
+        listen=parse_endpoint(listen, default_port),
+        robot=robot,
+        driver_config=driver_config,
+        sim=sim,
+        output=new_output(output or default_output(kind), overwrite),
+        duration_s=duration,
+        viewer=viewer,
+        live_filter=live_filter,
+        # checked now: a port file that cannot be written is an error before anything runs
+        ready_file=None if ready_file is None else new_output(ready_file, True, suffix=None),
+    )
+
+
+def serve(run: Callable[[ServiceSettings, Report], str], settings: ServiceSettings) -> None:
+    """Run a driver service (drive, localize); exit 130 when a signal ended it."""
+    reason = run(settings, lambda line: click.echo(line, err=True))
+    if reason.startswith("interrupted"):
+        raise click.exceptions.Exit(130)
+
+
+@click.command(short_help=summary("drive"))
 @service_options(
     DEFAULT_DRIVE_PORT,
     "Loopback UDP address for velocity commands.",
     "Drive a real robot. Without it: the simulator.",
 )
-def drive(**params: Any) -> None:
+def drive(
+    listen: str,
+    robot: str | None,
+    ready_file: Path | None,
+    driver_config: DriverConfig,
+    duration: float | None,
+    output: Path | None,
+    overwrite: bool,
+    viewer: ViewerOptions,
+    sim: SimConfig,
+    live_filter: LiveFilterSettings,
+) -> None:
     """Accept velocity commands on a loopback UDP port and drive Rollo with them.
 
     One command per datagram: text "V W" (linear, angular in [-1, 1], e.g. "0.3 0"), "stop", or
@@ -65,30 +115,10 @@ def drive(**params: Any) -> None:
     Programs should send only after the ready line ("rollo drive: commands on udp …", on stderr)
     or the --ready-file: commands that arrive while it starts are dropped (and counted).
     """
-    serve(params, DEFAULT_DRIVE_PORT, run_drive, paths.APP_DRIVE)
+    from rollo.run.drive import run_drive
 
-
-def serve(
-    params: dict[str, Any],
-    default_port: int,
-    run: Callable[[ServiceSettings, Report], str],
-    application_id: str,
-) -> None:
-    """Run a driver service (drive, localize) with the parsed options."""
-    settings = ServiceSettings(
-        listen=parse_endpoint(params["listen"], default_port),
-        robot=params["robot"],
-        driver_config=driver_config(params),
-        sim=sim_config(params),
-        output=new_output(
-            params["output"] or default_output(application_id.removeprefix("rollo_")), params["overwrite"]
-        ),
-        duration_s=params["duration"],
-        viewer=viewer_settings(params["view"], params["connect_url"]),
-        live_filter=live_filter_settings(params),
-        # checked now: a port file that cannot be written is an error before anything runs
-        ready_file=None if params["ready_file"] is None else new_output(params["ready_file"], True, suffix=None),
-    )
-    reason = run(settings, lambda line: click.echo(line, err=True))
-    if reason.startswith("interrupted"):
-        raise click.exceptions.Exit(130)
+    settings = service_settings(
+        "drive", DEFAULT_DRIVE_PORT, listen, robot, ready_file, driver_config, duration, output, overwrite, viewer,
+        sim, live_filter,
+    )  # fmt: skip
+    serve(run_drive, settings)

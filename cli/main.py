@@ -6,6 +6,7 @@ import gc
 import importlib
 import os
 import sys
+from dataclasses import dataclass
 from typing import Any
 
 import click
@@ -14,20 +15,34 @@ from rollo import __version__
 from rollo.errors import Interrupted, RolloError
 from rollo.safety import install_process_handlers, raise_if_signalled
 
-#: Each command's module and function, imported when the command runs (or --help lists them):
-#: ``rollo replay`` does not pay for the imports of ``rollo eval``.
+
+@dataclass(frozen=True, slots=True)
+class CommandEntry:
+    module: str
+    function: str
+    summary: str  # the command's line in ``rollo --help`` (and its own short help)
+
+
+#: Each command's module, function and one-line summary. A command is imported only when it
+#: runs or its own help is asked for: ``rollo --help`` lists them from here, importing none.
 COMMANDS = {
-    "square": ("rollo.cli.square", "square"),
-    "sim": ("rollo.cli.sim", "sim"),
-    "view": ("rollo.cli.view", "view"),
-    "teleop": ("rollo.cli.teleop", "teleop"),
-    "drive": ("rollo.cli.drive", "drive"),
-    "localize": ("rollo.cli.localize", "localize"),
-    "replay": ("rollo.cli.replay", "replay"),
-    "eval": ("rollo.cli.eval", "eval_command"),
-    "check": ("rollo.cli.check", "check"),
-    "calibrate": ("rollo.cli.calibrate", "calibrate"),
+    "square": CommandEntry("rollo.cli.square", "square", "Run the square test (UMBmark) and print its summary."),
+    "sim": CommandEntry("rollo.cli.sim", "sim", "Serve a simulated Rollo on a UDP port, on the wall clock."),
+    "view": CommandEntry("rollo.cli.view", "view", "Open recordings in the Rerun viewer with their blueprints."),
+    "teleop": CommandEntry("rollo.cli.teleop", "teleop", "Drive Rollo from the keyboard."),
+    "drive": CommandEntry("rollo.cli.drive", "drive", "Drive Rollo with velocity commands from other programs."),
+    "localize": CommandEntry("rollo.cli.localize", "localize", "Run the filter on the live streams and record it."),
+    "replay": CommandEntry("rollo.cli.replay", "replay", "Re-run the filter on recorded data and score it."),
+    "eval": CommandEntry("rollo.cli.eval", "eval_command", "APE, RPE, NEES and outage drift of a run."),
+    "check": CommandEntry("rollo.cli.check", "check", "Check a recording's timelines, rates and values."),
+    "calibrate": CommandEntry("rollo.cli.calibrate", "calibrate", "Fit the odometry and the noise to a run."),
 }
+
+
+def summary(name: str) -> str:
+    """A command's one-line summary (its short help)."""
+    return COMMANDS[name].summary
+
 
 EXIT_ERROR = 1
 EXIT_USAGE = 2
@@ -44,11 +59,16 @@ class RolloGroup(click.Group):
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
         if cmd_name not in COMMANDS:
             return None
-        module, name = COMMANDS[cmd_name]
-        command = getattr(importlib.import_module(module), name)
+        entry = COMMANDS[cmd_name]
+        command = getattr(importlib.import_module(entry.module), entry.function)
         raise_if_signalled()  # one that an import swallowed
         assert isinstance(command, click.Command)
         return command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The command list from :data:`COMMANDS`: help imports no command."""
+        with formatter.section("Commands"):
+            formatter.write_dl([(name, entry.summary) for name, entry in COMMANDS.items()])
 
     def main(self, *args: Any, **kwargs: Any) -> Any:
         kwargs["standalone_mode"] = False

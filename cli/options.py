@@ -1,11 +1,17 @@
 """Small option parsers shared by the commands: no imports beyond click and the output-file
 checks, so that a command that needs only these (``rollo replay``, ``eval``) does not load the
-live-run machinery."""
+live-run machinery.
+
+:func:`option_group` turns a group of options into one typed value (a ``SimConfig``, a
+``DriverConfig``…) built by a typed function before the command runs: the command's own
+parameters are typed, and every mode is checked once, by its ``ParamType``."""
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Sequence
 from enum import StrEnum
 from pathlib import Path
 from typing import Any, TypeVar
@@ -18,7 +24,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 E = TypeVar("E", bound=StrEnum)
 
 
-class EnumChoice(click.Choice):  # type: ignore[type-arg]  # click ≥ 8.2 is generic, 8.1 is not
+class EnumChoice(click.Choice[str]):
     """A choice among a StrEnum's values (``--timing seed``); the parameter is the member. The
     ``extra`` words (e.g. ``auto``) stay strings."""
 
@@ -32,6 +38,90 @@ class EnumChoice(click.Choice):  # type: ignore[type-arg]  # click ≥ 8.2 is ge
         return text if text in self.extra else self.enum(text)
 
 
+Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
+
+
+def option_group(name: str, options: Sequence[Decorator], build: Callable[..., Any]) -> Callable[[F], F]:
+    """Add ``options`` to a command and hand it ``name=build(**their values)`` in their place."""
+    dests = [_dest(option) for option in options]
+
+    def decorate(func: F) -> F:
+        @functools.wraps(func)
+        def command(**kwargs: Any) -> Any:
+            values = {dest: kwargs.pop(dest) for dest in dests}
+            kwargs[name] = build(**values)
+            return func(**kwargs)
+
+        decorated: Callable[..., Any] = command
+        for option in reversed(options):
+            decorated = option(decorated)
+        return decorated  # type: ignore[return-value]  # the same command, its group's options added
+
+    return decorate
+
+
+def _dest(option: Decorator) -> str:
+    """The parameter name an option decorator gives the command."""
+
+    def probe() -> None: ...
+
+    params = getattr(option(probe), "__click_params__")  # noqa: B009 - click's own attribute
+    name: str = params[-1].name
+    return name
+
+
+class NumberPair(click.ParamType[tuple[float, float]]):
+    """``A,B`` as two finite floats; ``form`` names them in errors (``M,DEG``)."""
+
+    name = "pair"
+
+    def __init__(self, form: str) -> None:
+        self.form = form
+
+    def get_metavar(self, param: click.Parameter, ctx: click.Context | None = None) -> str:
+        return self.form
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> tuple[float, float]:
+        if isinstance(value, tuple):
+            return value
+        try:
+            first, second = (float(part) for part in str(value).split(","))
+        except ValueError:
+            self.fail(f"expected {self.form}, got {value!r}", param, ctx)
+        if not (math.isfinite(first) and math.isfinite(second)):
+            self.fail(f"expected finite numbers {self.form}, got {value!r}", param, ctx)
+        return first, second
+
+
+class PerAxis(click.ParamType[tuple[float, float, float]]):
+    """``0.1`` or ``0.1,0.1,0.05``: one positive value for x, y, θ, or one each."""
+
+    name = "x[,y,theta]"
+
+    def convert(
+        self, value: Any, param: click.Parameter | None, ctx: click.Context | None
+    ) -> tuple[float, float, float]:
+        if isinstance(value, tuple):
+            return value
+        try:
+            numbers = [float(v) for v in str(value).split(",")]
+        except ValueError:
+            self.fail(f"expected a number or three numbers x,y,theta, got {value!r}", param, ctx)
+        if len(numbers) == 1:
+            numbers *= 3
+        if len(numbers) != 3 or not all(0 < n < math.inf for n in numbers):
+            self.fail(f"expected one or three positive numbers, got {value!r}", param, ctx)
+        return (numbers[0], numbers[1], numbers[2])
+
+
+PER_AXIS = PerAxis()
+
+
+def display_available() -> bool:
+    """True when a viewer window can be opened here."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def number_pair(text: str, option: str, form: str) -> tuple[float, float]:
     """``A,B`` as two floats, or a usage error naming the option and the form."""
     try:
@@ -41,21 +131,6 @@ def number_pair(text: str, option: str, form: str) -> tuple[float, float]:
     if not (math.isfinite(first) and math.isfinite(second)):
         raise click.BadParameter(f"expected finite numbers {form}, got {text!r}", param_hint=f"'{option}'")
     return first, second
-
-
-def per_axis(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, float, float] | None:
-    """``0.1`` or ``0.1,0.1,0.05`` (x, y, θ)."""
-    if value is None:
-        return None
-    try:
-        numbers = [float(v) for v in value.split(",")]
-    except ValueError:
-        raise click.BadParameter(f"expected a number or three numbers x,y,theta, got {value!r}") from None
-    if len(numbers) == 1:
-        numbers *= 3
-    if len(numbers) != 3 or not all(0 < n < math.inf for n in numbers):
-        raise click.BadParameter(f"expected one or three positive numbers, got {value!r}")
-    return (numbers[0], numbers[1], numbers[2])
 
 
 def gate_probability(value: float) -> float | None:

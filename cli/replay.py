@@ -4,27 +4,24 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
 
 import click
 
-from rollo.blueprints import blueprint_for
+from rollo.cli.main import summary
 from rollo.cli.options import (
+    PER_AXIS,
     SEED,
     EnumChoice,
+    NumberPair,
     gate_probability,
     mocap_rate_option,
     new_output,
-    number_pair,
     overwrite_option,
-    per_axis,
 )
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
-from rollo.filter.params import read_params
-from rollo.filter.types import QMode
+from rollo.filter.types import Init, QMode, Timing
 from rollo.formats.inputs import InputFormat, detect_format
 from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, PreprocessMode
-from rollo.run.replay import Init, ReplaySettings, Timing, run_replay
 
 
 def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | None:
@@ -39,7 +36,7 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     return phase
 
 
-@click.command()
+@click.command(short_help=summary("replay"))
 @click.argument("input_path", metavar="INPUT", type=click.Path(exists=True, path_type=Path))
 @click.option(
     "--format",
@@ -59,10 +56,10 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.option(
     "--q",
     "q",
-    callback=per_axis,
+    type=PER_AXIS,
     help="Process noise std, one value or x,y,theta [default: from the file name, else 0.1].",
 )
-@click.option("--r", "r", callback=per_axis, help="Measurement noise std, one value or x,y,theta [default: as --q].")
+@click.option("--r", "r", type=PER_AXIS, help="Measurement noise std, one value or x,y,theta [default: as --q].")
 @click.option(
     "--init",
     type=EnumChoice(Init),
@@ -130,14 +127,14 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.option("--robot-id", type=click.IntRange(1, 5), default=1, show_default=True, help="mrclam: which robot.")
 @click.option(
     "--mocap-noise",
-    metavar="M,DEG",
+    type=NumberPair("M,DEG"),
     default="0,0",
     show_default=True,
     help="mrclam: std of the noise added to the decimated Vicon poses (m, degrees).",
 )
 @click.option(
     "--outage",
-    metavar="EVERY,LENGTH",
+    type=NumberPair("EVERY,LENGTH"),
     default=None,
     help="mrclam: withhold mocap for LENGTH s centred in every EVERY s from the first odometry sample.",
 )
@@ -150,7 +147,32 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     default=None,
     help="Fitted odometry and noise parameters (rollo calibrate -o FILE).",
 )
-def replay(**params: Any) -> None:
+def replay(
+    input_path: Path,
+    input_format: InputFormat | str,
+    timing: Timing,
+    q: tuple[float, float, float] | None,
+    r: tuple[float, float, float] | None,
+    init: Init | None,
+    loop_phase: float | None,
+    meas_offset: float,
+    output: Path | None,
+    tum: Path | None,
+    k_sigma: float,
+    gate: float,
+    q_mode: QMode,
+    mocap_rate: float,
+    mocap_mode: PreprocessMode,
+    samplesize: int,
+    mocap_yaw_offset: float,
+    command: str | None,
+    robot_id: int,
+    mocap_noise: tuple[float, float],
+    outage: tuple[float, float] | None,
+    seed: int,
+    overwrite: bool,
+    params_file: Path | None,
+) -> None:
     """Re-run the filter on recorded data and compare it with the logged estimate.
 
     INPUT is one of the original's EKF runs (ekf_runs_280216/*.csv; wheel speeds worked back from
@@ -158,49 +180,48 @@ def replay(**params: Any) -> None:
     speeds and mocap samples), or a mocap log of the original (--format rollo-mocap-log; the command
     from its name or --command). The estimate is compared with the logged one, or the simulator's truth.
     """
-    if params["input_format"] == "auto":
-        params["input_format"] = detect_format(params["input_path"])
-    is_dir = params["input_path"].is_dir()
-    if is_dir != (params["input_format"] == InputFormat.MRCLAM):
+    from rollo.blueprints import blueprint_for
+    from rollo.filter.params import read_params
+    from rollo.run.replay import ReplaySettings, run_replay
+
+    input_format = detect_format(input_path) if input_format == "auto" else InputFormat(input_format)
+    is_dir = input_path.is_dir()
+    if is_dir != (input_format == InputFormat.MRCLAM):
         raise click.UsageError(
             "--format mrclam takes a dataset folder"
             if is_dir is False
-            else f"{params['input_path']} is a folder: give --format mrclam"
+            else f"{input_path} is a folder: give --format mrclam"
         )
-    init = params["init"] or (Init.LOGGED if params["input_format"] == InputFormat.EKF_RUN else Init.FIRST)
-    noise_m, noise_deg = number_pair(params["mocap_noise"], "--mocap-noise", "M,DEG")
-    outage = number_pair(params["outage"], "--outage", "EVERY,LENGTH") if params["outage"] is not None else None
+    noise_m, noise_deg = mocap_noise
     if noise_m < 0 or noise_deg < 0:
-        raise click.UsageError(f"--mocap-noise must not be negative, got {params['mocap_noise']}")
+        raise click.UsageError(f"--mocap-noise must not be negative, got {noise_m:g},{noise_deg:g}")
     if outage is not None and not 0 < outage[1] < outage[0]:
-        raise click.UsageError(f"--outage needs 0 < LENGTH < EVERY, got {params['outage']}")
-    inputs = (params["input_path"],)
+        raise click.UsageError(f"--outage needs 0 < LENGTH < EVERY, got {outage[0]:g},{outage[1]:g}")
+    inputs = (input_path,)
     settings = ReplaySettings(
-        input=params["input_path"],
-        format=params["input_format"],
-        timing=params["timing"],
-        q=params["q"],
-        r=params["r"],
-        init=init,
-        loop_phase_s=params["loop_phase"],
-        meas_offset_s=params["meas_offset"],
-        output=None if params["output"] is None else new_output(params["output"], params["overwrite"], inputs=inputs),
-        tum=None
-        if params["tum"] is None
-        else new_output(params["tum"], params["overwrite"], suffix=None, inputs=inputs),
-        k_sigma=params["k_sigma"],
-        gate_probability=gate_probability(params["gate"]),
-        q_mode=params["q_mode"],
-        mocap_rate_hz=params["mocap_rate"],
-        mocap_mode=params["mocap_mode"],
-        samplesize=params["samplesize"],
-        mocap_yaw_offset_rad=math.radians(params["mocap_yaw_offset"]),
-        command=params["command"],
-        robot_id=params["robot_id"],
+        input=input_path,
+        format=input_format,
+        timing=timing,
+        q=q,
+        r=r,
+        init=init or (Init.LOGGED if input_format == InputFormat.EKF_RUN else Init.FIRST),
+        loop_phase_s=loop_phase,
+        meas_offset_s=meas_offset,
+        output=None if output is None else new_output(output, overwrite, inputs=inputs),
+        tum=None if tum is None else new_output(tum, overwrite, suffix=None, inputs=inputs),
+        k_sigma=k_sigma,
+        gate_probability=gate_probability(gate),
+        q_mode=q_mode,
+        mocap_rate_hz=mocap_rate,
+        mocap_mode=mocap_mode,
+        samplesize=samplesize,
+        mocap_yaw_offset_rad=math.radians(mocap_yaw_offset),
+        command=command,
+        robot_id=robot_id,
         mocap_noise=(noise_m, math.radians(noise_deg)),
         outage=outage,
-        seed=params["seed"],
-        params=read_params(params["params_file"]) if params["params_file"] is not None else None,
+        seed=seed,
+        params=read_params(params_file) if params_file is not None else None,
         blueprint=blueprint_for,
     )
     outcome = run_replay(settings, report=click.echo)

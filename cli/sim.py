@@ -2,28 +2,27 @@
 
 from __future__ import annotations
 
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
-from rollo.cli.common import (
-    output_option,
-    sim_config,
-    sim_options,
-    viewer_options,
-    viewer_settings,
-)
+from rollo.cli.common import output_option, sim_options, viewer_options
+from rollo.cli.main import summary
 from rollo.cli.options import new_output, positive_seconds
 from rollo.files import default_output
 from rollo.link import LOOPBACK_HOST, parse_endpoint
 from rollo.mocap.natnet import COMMAND_PORT
-from rollo.run.sim import SimSettings, run_sim
+from rollo.sim.robot import SimConfig
+
+if TYPE_CHECKING:
+    from rollo.run.recording import ViewerOptions
 
 DEFAULT_SIM_PORT = 9900
 NATNET_VERSIONS = ("3.0", "3.1", "4.0", "4.1")
 
 
-@click.command()
+@click.command(short_help=summary("sim"))
 @click.option(
     "--listen",
     metavar="HOST:PORT",
@@ -55,22 +54,32 @@ NATNET_VERSIONS = ("3.0", "3.1", "4.0", "4.1")
 @output_option
 @viewer_options
 @sim_options
-def sim(**params: Any) -> None:
+def sim(
+    listen: str,
+    duration: float | None,
+    natnet: str | None,
+    natnet_version: str,
+    output: Path | None,
+    overwrite: bool,
+    viewer: ViewerOptions,
+    sim: SimConfig,
+) -> None:
     """Serve a simulated Rollo on a UDP port, on the wall clock.
 
     It speaks the robot's 3-byte protocol: point any program (or rollo square --robot HOST:PORT)
     at it. Each datagram is printed, and recorded with the true pose and mocap. With --natnet it
     is also a Motive stand-in: rollo localize --mocap natnet://HOST:PORT reads its mocap.
     """
-    natnet = parse_endpoint(params["natnet"], COMMAND_PORT) if params["natnet"] is not None else None
-    major, minor = (int(part) for part in params["natnet_version"].split("."))
+    from rollo.run.sim import SimSettings, run_sim
+
+    major, minor = (int(part) for part in natnet_version.split("."))
     settings = SimSettings(
-        listen=parse_endpoint(params["listen"], DEFAULT_SIM_PORT),
-        sim=sim_config(params),
-        duration_s=params["duration"],
-        output=new_output(params["output"] or default_output("sim"), params["overwrite"]),
-        viewer=viewer_settings(params["view"], params["connect_url"]),
-        natnet=natnet,
+        listen=parse_endpoint(listen, DEFAULT_SIM_PORT),
+        sim=sim,
+        duration_s=duration,
+        output=new_output(output or default_output("sim"), overwrite),
+        viewer=viewer,
+        natnet=parse_endpoint(natnet, COMMAND_PORT) if natnet is not None else None,
         natnet_version=(major, minor),
     )
     run_sim(settings, report=lambda line: click.echo(line, err=True))

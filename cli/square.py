@@ -3,22 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
-from rollo.cli.common import (
-    StatusLine,
-    end_status_line,
-    live_filter_settings,
-    run_options,
-    sim_config,
-    viewer_settings,
-)
+from rollo.cli.common import StatusLine, end_status_line, run_options
+from rollo.cli.main import summary
 from rollo.cli.options import new_output
 from rollo.errors import PlanError
 from rollo.files import default_output
-from rollo.run.square import SquareSettings, describe_outcome, run_square
+from rollo.sim.robot import SimConfig
 from rollo.square import (
     DEFAULT_FORWARD_TIME_S,
     DEFAULT_TURN_TIME_S,
@@ -28,6 +22,10 @@ from rollo.square import (
     square_plan,
     step_time_problem,
 )
+
+if TYPE_CHECKING:
+    from rollo.run.recording import ViewerOptions
+    from rollo.run.target import LiveFilterSettings
 
 #: The virtual clock simulates at 120 Hz in memory: a plan longer than this is a mistake (s).
 MAX_VIRTUAL_PLAN_S = 4 * 3600.0
@@ -40,7 +38,21 @@ def step_seconds(ctx: click.Context, param: click.Parameter, value: float) -> fl
     return value
 
 
-@click.command()
+class SpeedLevels(click.ParamType[tuple[int, int]]):
+    """A forward speed level in % (``12``) or a left/right pair (``12/19``), Rollo's levels only."""
+
+    name = "LEVEL[/LEVEL]"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> tuple[int, int]:
+        if isinstance(value, tuple):
+            return value
+        try:
+            return parse_speed(str(value))
+        except PlanError as exc:
+            self.fail(str(exc), param, ctx)
+
+
+@click.command(short_help=summary("square"))
 @click.option(
     "--order",
     "-n",
@@ -67,6 +79,7 @@ def step_seconds(ctx: click.Context, param: click.Parameter, value: float) -> fl
 )
 @click.option(
     "--speed",
+    type=SpeedLevels(),
     default="12",
     show_default=True,
     help="Forward speed level in %, or a left/right pair like 12/19.",
@@ -79,7 +92,19 @@ def step_seconds(ctx: click.Context, param: click.Parameter, value: float) -> fl
 )
 @click.option("--realtime", is_flag=True, help="Run the simulator on the wall clock instead of the virtual clock.")
 @run_options
-def square(**params: Any) -> None:
+def square(
+    order: int,
+    forward_time: float,
+    turn_time: float,
+    speed: tuple[int, int],
+    robot: str | None,
+    realtime: bool,
+    output: Path | None,
+    overwrite: bool,
+    viewer: ViewerOptions,
+    sim: SimConfig,
+    live_filter: LiveFilterSettings,
+) -> None:
     """Run the square test of order N and print a UMBmark-style summary.
 
     Forward for --forward-time, turn on the spot for --turn-time, four legs a square; every command
@@ -87,29 +112,26 @@ def square(**params: Any) -> None:
     clock, so the test takes a few seconds. With --robot it runs on the wall clock and shows the
     leg and the time left. Ctrl-C stops the robot and keeps the recording.
     """
-    try:
-        speed = parse_speed(params["speed"])
-    except PlanError as exc:
-        raise click.BadParameter(str(exc), param_hint="'--speed'") from None
-    if params["robot"] is None and not params["realtime"]:
-        total_s = plan_duration_s(square_plan(params["order"], params["forward_time"], params["turn_time"], speed))
+    from rollo.run.square import SquareSettings, describe_outcome, run_square
+
+    if robot is None and not realtime:
+        total_s = plan_duration_s(square_plan(order, forward_time, turn_time, speed))
         if total_s > MAX_VIRTUAL_PLAN_S:
             raise click.UsageError(
                 f"the plan holds {total_s / 3600:.1f} h of commands; the virtual-clock simulator runs at most"
                 f" {MAX_VIRTUAL_PLAN_S / 3600:g} h (use fewer or shorter legs, or --realtime)"
             )
-    output: Path = new_output(params["output"] or default_output("square"), params["overwrite"])
     settings = SquareSettings(
-        order=params["order"],
-        forward_time_s=params["forward_time"],
-        turn_time_s=params["turn_time"],
+        order=order,
+        forward_time_s=forward_time,
+        turn_time_s=turn_time,
         speed=speed,
-        robot=params["robot"],
-        realtime=params["realtime"] or params["robot"] is not None,
-        sim=sim_config(params),
-        output=output,
-        viewer=viewer_settings(params["view"], params["connect_url"]),
-        live_filter=live_filter_settings(params),
+        robot=robot,
+        realtime=realtime or robot is not None,
+        sim=sim,
+        output=new_output(output or default_output("square"), overwrite),
+        viewer=viewer,
+        live_filter=live_filter,
     )
     outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=StatusLine())
     end_status_line()

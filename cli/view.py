@@ -9,17 +9,19 @@ from pathlib import Path
 
 import click
 
-from rollo.blueprints import BLUEPRINTS, rbl_file
+from rollo.cli.main import summary
+from rollo.cli.options import display_available
 from rollo.errors import RecordingError
 from rollo.files import blueprint_path
-from rollo.record.reader import application_id_of
-from rollo.record.sink import display_available
 
 
 def viewer_command(recordings: list[Path]) -> list[str]:
     """The ``rerun`` command line that opens the recordings with the right blueprint: the .rbl
     beside the last of them that has one (``RUN.eval.rbl`` adds the eval tab to the run's), else
     the shipped one of the first recording's kind."""
+    from rollo.blueprints import BLUEPRINTS, rbl_file
+    from rollo.record.reader import application_id_of
+
     beside = [blueprint_path(rrd) for rrd in recordings]
     written = [rbl for rbl in beside if rbl.is_file() and rbl.stat().st_size > 0]
     if written:
@@ -30,7 +32,7 @@ def viewer_command(recordings: list[Path]) -> list[str]:
     return ["rerun", *map(str, recordings)]
 
 
-@click.command()
+@click.command(short_help=summary("view"))
 @click.argument("recordings", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path))
 def view(recordings: tuple[Path, ...]) -> None:
     """Open RECORDINGS (.rrd) in the Rerun viewer with their blueprint, e.g. a run and its eval

@@ -19,6 +19,9 @@ from rollo.errors import RolloError
 
 MAX_COMMAND_BYTES = 512
 
+#: The loopback command port of ``rollo drive`` (``rollo localize`` takes datagrams on 9920).
+DEFAULT_DRIVE_PORT = 9910
+
 
 class CommandError(RolloError, ValueError):
     """A command datagram that is not a velocity command."""

@@ -37,6 +37,22 @@ class QMode(StrEnum):
     TIME = "time"  #: per second
 
 
+class Timing(StrEnum):
+    """When the filter updates."""
+
+    #: every measurement at its own stamp, the original's bugs fixed (rollo's: :mod:`rollo.filter.ordered`)
+    ORDERED = "ordered"
+    #: the original's (2016) loop: updates at wheel-speed ticks, interpolated measurements (:mod:`rollo.filter.seed`)
+    SEED = "seed"
+
+
+class Init(StrEnum):
+    """Where the filter starts."""
+
+    LOGGED = "logged"  #: at the logged estimate's first row (2016 EKF runs)
+    FIRST = "first"  #: at the first measurement, P0 = I (the original)
+
+
 @dataclass(frozen=True, slots=True)
 class FilterResult:
     """One row per filter step; ``x`` and ``z`` columns are x (m), y (m), θ (rad)."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.angles import wrap_angle
-from rollo.metrics.trajectory import MetricsError, Trajectory, align, associate
+from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate
 
 DELTA_UNITS = ("m", "s")
 
@@ -140,7 +140,7 @@ def best_time_offset(
     estimate: Trajectory,
     reference: Trajectory,
     max_offset_s: float,
-    alignment: str = "none",
+    alignment: Alignment = Alignment.NONE,
     max_gap_s: float = 0.5,
 ) -> float:
     """The offset (added to the estimate's stamps) in ±``max_offset_s`` with the smallest APE

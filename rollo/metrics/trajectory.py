@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -16,7 +17,16 @@ from rollo.angles import wrap_angle
 from rollo.errors import RolloError
 from rollo.timeseries import last_per_stamp
 
-ALIGNMENTS = ("none", "origin", "se2")
+
+class Alignment(StrEnum):
+    """How an estimate is moved onto its reference before its errors are taken."""
+
+    NONE = "none"
+    ORIGIN = "origin"  #: its first pose onto the reference's first pose
+    SE2 = "se2"  #: the rotation and translation with the least squared position error
+
+
+ALIGNMENTS = tuple(Alignment)
 
 
 class MetricsError(RolloError):
@@ -94,7 +104,7 @@ def _apply(trajectory: Trajectory, angle: float, translation: np.ndarray) -> Tra
     return Trajectory(trajectory.t_s, trajectory.xy @ rotation.T + translation, wrap_angle(trajectory.theta + angle))
 
 
-def align(estimate: Trajectory, reference: Trajectory, mode: str) -> tuple[Trajectory, float, np.ndarray]:
+def align(estimate: Trajectory, reference: Trajectory, mode: Alignment | str) -> tuple[Trajectory, float, np.ndarray]:
     """The estimate moved onto the reference (same length, associated): ``none``; ``origin``
     (its first pose onto the reference's first pose); ``se2`` (the rotation and translation with
     the least squared position error, Umeyama in the plane, no scale). Returns the moved
@@ -118,4 +128,4 @@ def align(estimate: Trajectory, reference: Trajectory, mode: str) -> tuple[Traje
     return _apply(estimate, angle, translation), angle, translation
 
 
-__all__ = ["ALIGNMENTS", "MetricsError", "Trajectory", "align", "associate", "interpolate"]
+__all__ = ["ALIGNMENTS", "Alignment", "MetricsError", "Trajectory", "align", "associate", "interpolate"]

@@ -25,6 +25,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -49,7 +50,16 @@ from rollo.mocap.natnet import (
 )
 
 SCHEME = "natnet://"
-UP_AXES = ("y", "z")
+
+
+class UpAxis(StrEnum):
+    """Motive's up axis."""
+
+    Y = "y"  #: Motive's default: the floor is x, −z
+    Z = "z"
+
+
+UP_AXES = tuple(UpAxis)
 DEFAULT_CONNECT_TIMEOUT_S = 3.0
 #: No frame of the rigid body for this long: the stream is reported lost.
 DEFAULT_LOST_AFTER_S = 0.5
@@ -75,7 +85,7 @@ class NatNetSettings:
     rigid_body: str | None = None  # id or name; None: the only one in the stream
     multicast_group: str | None = None  # None: unicast (nothing joins a group unless named)
     interface: str | None = None  # local address; None: the one the route to the server uses
-    up_axis: str = "y"
+    up_axis: UpAxis = UpAxis.Y
     connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S
     lost_after_s: float = DEFAULT_LOST_AFTER_S
 

@@ -11,7 +11,6 @@ goes, so a run that stops early (Ctrl-C, an error) still leaves a readable recor
 from __future__ import annotations
 
 import contextlib
-import os
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -27,11 +26,6 @@ from rollo.record.rrd_file import RrdFile
 DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
 #: How long closing a recording waits for its viewers (s); the file does not wait on them.
 STREAM_FLUSH_TIMEOUT_S = 3.0
-
-
-def display_available() -> bool:
-    """True when a viewer window can be opened here."""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 class RecordingSink:
@@ -125,4 +119,4 @@ def _reason(exc: BaseException) -> str:
     return (exc.strerror if isinstance(exc, OSError) and exc.strerror else None) or str(exc)
 
 
-__all__ = ["DEFAULT_VIEWER_URL", "RecordingSink", "display_available"]
+__all__ = ["DEFAULT_VIEWER_URL", "RecordingSink"]

@@ -37,9 +37,6 @@ from rollo.safety import SignalGuard
 from rollo.sim.robot import SimConfig
 from rollo.tally import RejectTally
 
-DEFAULT_DRIVE_PORT = 9910
-
-
 #: How many times a remote-driver client repeats its final stop command.
 REMOTE_STOP_REPEATS = 3
 

@@ -30,7 +30,7 @@ from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.metrics.consistency import Consistency, nees
 from rollo.metrics.errors import PoseErrors, Stats, ape, best_time_offset, rpe
-from rollo.metrics.trajectory import MetricsError, Trajectory, align, associate, interpolate
+from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate, interpolate
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
@@ -53,7 +53,7 @@ class EvalError(RolloError):
 @dataclass(frozen=True, slots=True)
 class EvalSettings:
     truth: Path | None = None
-    alignment: str = "none"
+    alignment: Alignment = Alignment.NONE
     max_offset_s: float = 0.0  # > 0: search the time offset in ±this
     rpe_delta_m: float = 1.0
     rpe_pairs_from_reference: bool = False  # evo's --pairs_from_reference
@@ -84,7 +84,7 @@ class DriftPoint:
 class EvalReport:
     run: str
     truth_label: str
-    alignment: str
+    alignment: Alignment
     offset_s: float
     subjects: tuple[SubjectResult, ...]
     nees: Consistency | None

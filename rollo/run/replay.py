@@ -25,7 +25,7 @@ from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import sensor_timeout_s
 from rollo.filter.params import Params
 from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
-from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, QMode
+from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
 from rollo.formats.inputs import (
     LOGGED_ESTIMATE,
     InputFormat,
@@ -59,20 +59,6 @@ REQUIRED_COVERAGE = 0.85
 
 class ReplayError(RolloError):
     """A replay asked for something the input cannot give."""
-
-
-class Timing(StrEnum):
-    """When the filter updates."""
-
-    ORDERED = "ordered"  #: every measurement at its own stamp, the original's bugs fixed (rollo's)
-    SEED = "seed"  #: the original's (2016) loop: updates at wheel-speed ticks, interpolated measurements
-
-
-class Init(StrEnum):
-    """Where the filter starts."""
-
-    LOGGED = "logged"  #: at the logged estimate's first row (2016 EKF runs)
-    FIRST = "first"  #: at the first measurement, P0 = I (the original)
 
 
 FORMATS = tuple(InputFormat)

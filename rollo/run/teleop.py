@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TextIO
 
 from rollo.clock import WallClock
-from rollo.command import STOP_TWIST, Twist
+from rollo.command import DEFAULT_DRIVE_PORT, STOP_TWIST, Twist
 from rollo.driver import DriverConfig
 from rollo.errors import Interrupted, UnsafeTargetError
 from rollo.files import check_output
@@ -21,7 +21,6 @@ from rollo.link import (
 from rollo.record import paths
 from rollo.run import Report
 from rollo.run.driving import (
-    DEFAULT_DRIVE_PORT,
     EmergencyStopError,
     InProcessDriver,
     Quit,
