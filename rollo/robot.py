@@ -4,7 +4,7 @@ Rollo has no encoders. The original package turned the commanded percentage pair
 speeds through a table of 8 pairs measured with motion capture; the wheel radius and axle length
 below were fitted together with that table, so change them together or not at all.
 
-Model for every other pair (fitted to the measured ones, documented in the README):
+Model for every other pair (fitted to the measured ones, documented in docs/robot.md):
 
 * mean wheel speed ``(ω_L + ω_R)/2`` is piecewise-linear in the mean level ``(L + R)/2`` through
   the measured points (pairs with the same mean level are averaged: 12/19 and 19/12 → 15.5 %,

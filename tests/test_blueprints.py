@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from rerun.chunk import RrdReader
@@ -38,11 +39,31 @@ def test_every_run_blueprint_takes_an_eval_tab(tmp_path: Path) -> None:
         assert [b.application_id for b in RrdReader(target).blueprints()] == [application_id]
 
 
-def test_readme_lists_every_entity_path_and_the_timeline() -> None:
+def test_the_docs_list_every_entity_path_and_the_timeline() -> None:
+    recordings = (ROOT / "docs" / "recordings.md").read_text()
+    assert paths.markdown_table() in recordings  # python -m rollo.record.paths prints it
+    assert f"`{paths.TIMELINE}`" in recordings
+    assert paths.APP_SQUARE in recordings
+
+
+def test_the_readme_is_short_and_its_links_resolve() -> None:
     readme = (ROOT / "README.md").read_text()
-    assert paths.markdown_table() in readme  # python -m rollo.record.paths prints it
-    assert f"`{paths.TIMELINE}`" in readme
-    assert paths.APP_SQUARE in readme
+    assert len(readme.encode()) <= 8 * 1024
+    links = re.findall(r"\]\(((?:docs/)?[\w./-]+\.md)\)", readme)
+    assert len(links) >= 7
+    for link in links:
+        assert (ROOT / link).is_file(), link
+    for doc in (ROOT / "docs").glob("*.md"):
+        for link in re.findall(r"\]\(([\w./-]+\.md)\)", doc.read_text()):
+            assert (doc.parent / link).is_file(), (doc.name, link)
+
+
+def test_the_readme_names_every_command() -> None:
+    from rollo.cli.main import COMMANDS
+
+    readme = (ROOT / "README.md").read_text()
+    for name in COMMANDS:
+        assert f"`rollo {name}`" in readme, name
 
 
 def test_readme_opens_with_the_two_commands() -> None:

@@ -1,5 +1,5 @@
 """Entity paths, timelines and application ids: defined once, used by the recorder, the
-blueprints, the checks and the README (``rollo paths`` prints this table).
+blueprints, the checks and docs/recordings.md (``python -m rollo.record.paths`` prints its table).
 """
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ _FILTERED = (SQUARE, TELEOP, DRIVE, REPLAY)  # live runs: when the simulator giv
 REPLAY_WITH_TRUTH = "replay with a truth"  # of a simulator recording or MRCLAM
 _SIMULATED_OR_REPLAYED = (*_SIMULATED, REPLAY_WITH_TRUTH)
 
-#: (path, archetype or fields, what it holds, kinds of recording that hold it) for the README,
+#: (path, archetype or fields, what it holds, kinds of recording that hold it) for docs/recordings.md,
 #: the checks and the tests. Truth and mocap appear only when the simulator runs.
 ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (
@@ -194,7 +194,7 @@ def entities_of(kind: str) -> set[str]:
 
 
 def markdown_table() -> str:
-    """The README's entity table (``python -m rollo.record.paths`` prints it)."""
+    """The entity table of docs/recordings.md (``python -m rollo.record.paths`` prints it)."""
     lines = ["| entity path | type | contents | in |", "|---|---|---|---|"]
     lines += [f"| `{path}` | {kind} | {what} | {', '.join(kinds)} |" for path, kind, what, kinds in ENTITY_TABLE]
     return "\n".join(lines)

@@ -52,7 +52,7 @@ def test_frame_decodes_to_the_expected_values() -> None:
     assert frame.frame_number == 162734
     (body,) = frame.rigid_bodies
     assert body.id == 2 and body.tracking_valid
-    # the README's figures are the float32 values to their last printed digit
+    # docs/natnet.md's figures are the float32 values to their last printed digit
     assert body.position == pytest.approx((0.1744466, 1.4471314, -0.7343040), abs=5e-8)
     assert body.orientation == pytest.approx((-0.05459423, 0.5099482, 0.04370357, -0.8573577), abs=5e-8)
     assert body.mean_error_m == pytest.approx(0.0005152203, abs=5e-11)
