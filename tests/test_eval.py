@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from rollo.formats.tum import write_tum
-from rollo.metrics.errors import ape
+from rollo.metrics.pose_errors import ape
 from rollo.metrics.trajectory import Trajectory, associate
 from rollo.record import paths
 from rollo.record.reader import read_recording

@@ -29,7 +29,7 @@ from rollo.filter.types import FilterConfig, Status
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.metrics.consistency import Consistency, nees
-from rollo.metrics.errors import PoseErrors, Stats, ape, best_time_offset, rpe
+from rollo.metrics.pose_errors import PoseErrors, Stats, ape, best_time_offset, rpe
 from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate, interpolate
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths

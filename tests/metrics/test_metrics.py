@@ -11,7 +11,7 @@ import pytest
 
 from rollo.formats.tum import write_tum
 from rollo.metrics.consistency import Consistency, band, chi2_quantile, nees
-from rollo.metrics.errors import Stats, ape, best_time_offset, pairs_by_path, pairs_by_time, rpe
+from rollo.metrics.pose_errors import Stats, ape, best_time_offset, pairs_by_path, pairs_by_time, rpe
 from rollo.metrics.trajectory import MetricsError, Trajectory, align, associate
 
 
