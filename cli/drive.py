@@ -68,7 +68,7 @@ def service_settings(
     from rollo.run.driving import ServiceSettings
 
     return ServiceSettings(
-        listen=parse_endpoint(listen, default_port),
+        listen=parse_endpoint(listen, default_port, listening=True),
         robot=robot,
         driver_config=driver_config,
         sim=sim,

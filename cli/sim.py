@@ -74,7 +74,7 @@ def sim(
 
     major, minor = (int(part) for part in natnet_version.split("."))
     settings = SimSettings(
-        listen=parse_endpoint(listen, DEFAULT_SIM_PORT),
+        listen=parse_endpoint(listen, DEFAULT_SIM_PORT, listening=True),
         sim=sim,
         duration_s=duration,
         output=new_output(output or default_output("sim"), overwrite),

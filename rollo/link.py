@@ -30,8 +30,9 @@ class Endpoint:
         return f"[{self.host}]:{self.port}" if ":" in self.host else f"{self.host}:{self.port}"
 
 
-def parse_endpoint(text: str, default_port: int) -> Endpoint:
-    """Parse ``HOST``, ``HOST:PORT``, ``[V6]``, ``[V6]:PORT`` or a bare IPv6 address."""
+def parse_endpoint(text: str, default_port: int, *, listening: bool = False) -> Endpoint:
+    """Parse ``HOST``, ``HOST:PORT``, ``[V6]``, ``[V6]:PORT`` or a bare IPv6 address. An address
+    to listen on may give port 0: any free port, told in the command's ready line."""
     text = text.strip()
     if not text:
         raise EndpointError("empty address: expected HOST[:PORT]")
@@ -51,8 +52,9 @@ def parse_endpoint(text: str, default_port: int) -> Endpoint:
         raise EndpointError(f"bad address {text!r}: no host")
     port = default_port
     if port_text:
-        if not port_text.isdigit() or not 0 < int(port_text) < 65536:
-            raise EndpointError(f"bad port {port_text!r} in {text!r}: expected 1..65535")
+        lowest = 0 if listening else 1
+        if not port_text.isdigit() or not lowest <= int(port_text) < 65536:
+            raise EndpointError(f"bad port {port_text!r} in {text!r}: expected {lowest}..65535")
         port = int(port_text)
     return Endpoint(host, port)
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import atexit
 import os
+import re
 import select
 import shutil
 import socket
@@ -29,6 +30,50 @@ DATASETS = Path(os.environ.get("ROLLO_DATASETS", ROOT.parent / "shared" / "datas
 @pytest.fixture(autouse=True)
 def _strict_rerun() -> None:
     rr.set_strict_mode(True)
+
+
+def _lock_folder() -> Path:
+    """One folder per test session, shared by its xdist workers."""
+    session = os.environ.get("PYTEST_XDIST_TESTRUNUID", f"pid{os.getpid()}")
+    folder = Path(tempfile.gettempdir()) / f"rollo-tests-{session}"
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
+@pytest.fixture(autouse=True)
+def _wallclock_tests_run_alone(request: pytest.FixtureRequest) -> Iterator[None]:
+    """An ``alone`` test runs with no other test of the session beside it (the suite runs on
+    xdist workers): the flood tests load both cores themselves, and their tick bound is the
+    program's, not the other worker's load. A readers-writer lock over files: every test holds
+    ``data`` shared, an alone test exclusive; the ``turnstile`` keeps a waiting alone test from
+    starving behind a stream of others."""
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        yield
+        return
+    import fcntl
+
+    folder = _lock_folder()
+    alone = request.node.get_closest_marker("alone") is not None
+    with (folder / "turnstile").open("a") as turnstile, (folder / "data").open("a") as data:
+        fcntl.flock(turnstile, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(data, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+        finally:
+            fcntl.flock(turnstile, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(data, fcntl.LOCK_UN)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        # wall-clock tests on one worker, one after another: they never load each other
+        if item.get_closest_marker("wallclock") is not None:
+            item.add_marker(pytest.mark.xdist_group("wallclock"))
+        # a test that skips without ../shared/datasets is a dataset test
+        if any(str(DATASETS) in str(mark.kwargs.get("reason", "")) for mark in item.iter_markers("skipif")):
+            item.add_marker(pytest.mark.dataset)
 
 
 @dataclass(frozen=True)
@@ -135,7 +180,21 @@ def start_rollo(args: Sequence[str], *, cwd: Path | None = None) -> subprocess.P
     )
 
 
+#: What a test gives ``--listen``: any free port, bound by the command and read back from its
+#: ready line (``port_in``), so no other program can take it between a probe and the bind.
+LISTEN_ANY = "127.0.0.1:0"
+
+
+def port_in(line: str) -> int:
+    """The port of the first ``127.0.0.1:PORT`` in a command's ready line (or ready file)."""
+    match = re.search(r"127\.0\.0\.1:(\d+)", line)
+    assert match is not None, f"no 127.0.0.1:PORT in {line!r}"
+    return int(match.group(1))
+
+
 def free_udp_port() -> int:
+    """A port free now, for what a test itself binds or names as a robot (its receiver is gone
+    by then: nothing listens there)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         return int(probe.getsockname()[1])

@@ -168,6 +168,7 @@ def test_the_command_reports_and_exits_non_zero_on_failure(tmp_path: Path) -> No
     assert [c["entity"] for c in report["checks"] if c["status"] == "fail"] == [paths.HEADING_TRUTH]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args", [["square", "--order", "1"], ["square", "--order", "2", "--mocap-dropout", "0.1"]])
 def test_recordings_the_commands_make_pass(tmp_path: Path, args: list[str]) -> None:
     out = tmp_path / "run.rrd"

@@ -17,7 +17,7 @@ from rollo.metrics.trajectory import Trajectory, associate
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.run.eval import EvalSettings, evaluate
-from tests.conftest import free_udp_port, run_rollo
+from tests.conftest import LISTEN_ANY, run_rollo
 
 
 @pytest.fixture(scope="module")
@@ -95,10 +95,7 @@ def test_eval_with_a_truth_file_and_an_offset_search(square_run: Path, tmp_path:
 
 def test_eval_errors_are_one_line(tmp_path: Path) -> None:
     sim = tmp_path / "sim.rrd"
-    assert (
-        run_rollo(["sim", "--listen", f"127.0.0.1:{free_udp_port()}", "--duration", "0.3", "-o", str(sim)]).returncode
-        == 0
-    )
+    assert run_rollo(["sim", "--listen", LISTEN_ANY, "--duration", "0.3", "-o", str(sim)]).returncode == 0
     result = run_rollo(["eval", str(sim)])
     assert result.returncode == 1
     assert result.stderr.strip() == "rollo eval: error: the recording has no filter estimate to evaluate"

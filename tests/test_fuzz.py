@@ -69,6 +69,7 @@ def test_mutated_recordings_read_or_fail_in_one_line(real_rrd: bytes, tmp_path: 
     assert results.count("error") >= 10  # the reader does see most of them
 
 
+@pytest.mark.slow
 def test_mutated_recordings_through_the_cli(real_rrd: bytes, tmp_path: Path) -> None:
     rng = random.Random(SEED + 1)
     for k, data in enumerate(mutations(real_rrd, 6, rng)):

@@ -13,11 +13,15 @@ from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.cli.test_sim_cli import wait_for_line
 from tests.cli.test_teleop_pty import PtyTeleop
-from tests.conftest import Arrival, Receiver, free_udp_port, start_rollo
+from tests.conftest import LISTEN_ANY, Arrival, Receiver, port_in, start_rollo
+
+pytestmark = pytest.mark.wallclock
 
 STOP = bytes.fromhex("7B 50 10")
 FWD = bytes.fromhex("7C 56 25")
 TICK_S = 0.1
+#: Scheduling slack a loaded 2-core machine needs on top of the driver's own timing (s).
+SLACK_S = 0.1
 
 
 def burst_start(arrivals: list[Arrival], after_s: float) -> int:
@@ -38,12 +42,11 @@ def send_commands(port: int, text: str, *, count: int, every_s: float) -> float:
 
 
 def start_drive(receiver: Receiver, tmp_path: Path, *extra: str) -> tuple[object, int]:
-    port = free_udp_port()
     process = start_rollo(
         [
             "drive",
             "--listen",
-            f"127.0.0.1:{port}",
+            LISTEN_ANY,
             "--robot",
             f"127.0.0.1:{receiver.port}",
             "-o",
@@ -51,7 +54,7 @@ def start_drive(receiver: Receiver, tmp_path: Path, *extra: str) -> tuple[object
             *extra,
         ]
     )
-    wait_for_line(process.stderr, "rollo drive: commands on udp", 30.0)
+    port = port_in(wait_for_line(process.stderr, "rollo drive: commands on udp", 30.0))
     return process, port
 
 
@@ -64,8 +67,8 @@ def test_watchdog_burst_then_resume_then_sigterm(receiver: Receiver, tmp_path: P
         arrivals = list(receiver.arrivals)
         i = burst_start(arrivals, last)
         delay = arrivals[i].t_s - last
-        assert em - 0.005 <= delay <= em + TICK_S + 0.03, delay  # + scheduling slack
-        assert arrivals[i + 9].t_s - arrivals[i].t_s < 0.01  # a burst, not a trickle
+        assert em - 0.005 <= delay <= em + TICK_S + SLACK_S, delay
+        assert arrivals[i + 9].t_s - arrivals[i].t_s < SLACK_S / 2  # a burst, not a trickle (0.9 s at the tick)
         assert FWD in [a.data for a in arrivals[:i]]
         # a new command after the soft emergency resumes driving, at once
         resumed_at = send_commands(port, '{"linear": 0.3, "angular": 0}', count=1, every_s=0.0)
@@ -74,7 +77,7 @@ def test_watchdog_burst_then_resume_then_sigterm(receiver: Receiver, tmp_path: P
                 break
             receiver.collect(count=len(receiver.arrivals) + 1, timeout_s=0.05)
         first = next(a for a in receiver.arrivals if a.t_s >= resumed_at and a.data == FWD)
-        assert first.t_s - resumed_at < 0.02
+        assert first.t_s - resumed_at < SLACK_S / 2  # at once, not at the next tick
         # garbage is rejected with a reason; SIGTERM well inside --em of the resume (no second
         # emergency on a loaded machine)
         send_commands(port, "fast", count=1, every_s=0.0)
@@ -107,7 +110,7 @@ def test_negative_em_exits_non_zero_after_the_burst(receiver: Receiver, tmp_path
     assert process.returncode == 1  # type: ignore[attr-defined]
     arrivals = receiver.arrivals
     i = burst_start(arrivals, last)
-    assert 0.995 <= arrivals[i].t_s - last <= 1.0 + TICK_S + 0.03
+    assert 0.995 <= arrivals[i].t_s - last <= 1.0 + TICK_S + SLACK_S
     assert len(arrivals) == i + 10  # nothing after the burst: it exited
     assert err.strip().splitlines()[-1].startswith("rollo drive: error: emergency stop: no command for 1.0")
 

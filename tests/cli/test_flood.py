@@ -15,7 +15,9 @@ import pytest
 from tests.cli.test_drive_cli import FWD, STOP, TICK_S
 from tests.cli.test_natnet_cli import start_motive_stand_in
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import Receiver, free_udp_port, start_rollo
+from tests.conftest import LISTEN_ANY, Receiver, port_in, start_rollo
+
+pytestmark = [pytest.mark.wallclock, pytest.mark.alone]
 
 FLOOD_S = 2.0
 FAST = bytes.fromhex("7C 5F 1B")  # 0.6 0: forward 38/38 %
@@ -61,8 +63,7 @@ def flood(port: int, text: str, final: str, *, hex_bytes: bool, seconds: float =
 def test_a_flood_keeps_the_tick(
     receiver: Receiver, tmp_path: Path, command: str, flood_text: str, final: str, garbage: str
 ) -> None:
-    port = free_udp_port()
-    args = [command, "--listen", f"127.0.0.1:{port}", "--robot", f"127.0.0.1:{receiver.port}", "--em", "0.5"]
+    args = [command, "--listen", LISTEN_ANY, "--robot", f"127.0.0.1:{receiver.port}", "--em", "0.5"]
     hex_bytes = command == "localize"
     mocap = None
     if hex_bytes:  # localize a robot it does not simulate: its mocap from a Motive stand-in
@@ -70,7 +71,7 @@ def test_a_flood_keeps_the_tick(
         args += ["--mocap", f"natnet://127.0.0.1:{natnet_port}"]
     process = start_rollo([*args, "-o", str(tmp_path / "run.rrd")])
     try:
-        wait_for_line(process.stderr, f"rollo {command}: commands on udp", 30.0)
+        port = port_in(wait_for_line(process.stderr, f"rollo {command}: commands on udp", 30.0))
         started = time.monotonic()
         sent, final_t = flood(port, flood_text, final, hex_bytes=hex_bytes)
         receiver.collect(count=10_000_000, timeout_s=0.5)

@@ -12,15 +12,14 @@ import numpy as np
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import free_udp_port, run_rollo, start_rollo
+from tests.conftest import LISTEN_ANY, port_in, run_rollo, start_rollo
 
 
 def test_localize_filters_what_it_drives(tmp_path: Path) -> None:
-    port = free_udp_port()
     output = tmp_path / "loc.rrd"
-    process = start_rollo(["localize", "--listen", f"127.0.0.1:{port}", "--wheel-noise", "0", "-o", str(output)])
+    process = start_rollo(["localize", "--listen", LISTEN_ANY, "--wheel-noise", "0", "-o", str(output)])
     try:
-        wait_for_line(process.stderr, "rollo localize: commands on udp", 30.0)
+        port = port_in(wait_for_line(process.stderr, "rollo localize: commands on udp", 30.0))
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             for _ in range(20):  # 2 s forward at 19 %, at 10 Hz like a driver
                 tx.sendto(bytes.fromhex("7C 56 25"), ("127.0.0.1", port))

@@ -10,12 +10,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.run.check import check_recording, passed, report_text
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import free_udp_port, run_rollo, start_rollo
+from tests.conftest import LISTEN_ANY, free_udp_port, port_in, run_rollo, start_rollo
 
 OUTAGE_START_S, OUTAGE_S = 2.5, 1.5
 
@@ -41,7 +42,7 @@ def start_motive_stand_in(tmp_path: Path) -> tuple[subprocess.Popen[str], int]:
     """``rollo sim --natnet`` on loopback for 60 s at most, once it serves: (process, command port)."""
     natnet_port = free_port_pair()
     sim = start_rollo(
-        ["sim", "--listen", f"127.0.0.1:{free_udp_port()}", "--natnet", f"127.0.0.1:{natnet_port}",
+        ["sim", "--listen", LISTEN_ANY, "--natnet", f"127.0.0.1:{natnet_port}",
          "--duration", "60", "-o", str(tmp_path / "sim.rrd")]
     )  # fmt: skip
     try:
@@ -53,21 +54,24 @@ def start_motive_stand_in(tmp_path: Path) -> tuple[subprocess.Popen[str], int]:
     return sim, natnet_port
 
 
+@pytest.mark.slow
 def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: Path) -> None:
-    robot_port, natnet_port, listen_port = free_udp_port(), free_port_pair(), free_udp_port()
+    natnet_port = free_port_pair()
     sim_out, loc_out = tmp_path / "sim.rrd", tmp_path / "loc.rrd"
     sim = start_rollo(
-        ["sim", "--listen", f"127.0.0.1:{robot_port}", "--natnet", f"127.0.0.1:{natnet_port}", "--wheel-noise", "0",
+        ["sim", "--listen", LISTEN_ANY, "--natnet", f"127.0.0.1:{natnet_port}", "--wheel-noise", "0",
          "--mocap-outage", f"{OUTAGE_START_S},{OUTAGE_S}", "--duration", "30", "-o", str(sim_out)]
     )  # fmt: skip
     localize = None
     try:
+        robot_port = port_in(wait_for_line(sim.stderr, "listening on udp", 30.0))
         wait_for_line(sim.stderr, "Motive stand-in", 30.0)
         localize = start_rollo(
-            ["localize", "--listen", f"127.0.0.1:{listen_port}", "--robot", f"127.0.0.1:{robot_port}",
+            ["localize", "--listen", LISTEN_ANY, "--robot", f"127.0.0.1:{robot_port}",
              "--mocap", f"natnet://127.0.0.1:{natnet_port}", "-o", str(loc_out)]
         )  # fmt: skip
         line = wait_for_line(localize.stderr, "rollo localize: commands on udp", 30.0)
+        listen_port = port_in(line)
         assert f"mocap natnet://127.0.0.1:{natnet_port} (Motive 2.1, NatNet 3.0, unicast" in line
         assert "rigid body 1 'Rollo'" in line
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
@@ -131,7 +135,7 @@ def test_localize_with_no_natnet_server_fails_in_one_line(tmp_path: Path) -> Non
         silent.bind(("127.0.0.1", 0))
         port = silent.getsockname()[1]
         result = run_rollo(
-            ["localize", "--listen", f"127.0.0.1:{free_udp_port()}", "--mocap", f"natnet://127.0.0.1:{port}",
+            ["localize", "--listen", LISTEN_ANY, "--mocap", f"natnet://127.0.0.1:{port}",
              "--duration", "5", "-o", str(old), "--overwrite"]
         )  # fmt: skip
     assert result.returncode == 1
@@ -158,14 +162,16 @@ def test_natnet_options_need_a_natnet_source(tmp_path: Path) -> None:
     assert "10.0.0.1 is not a multicast group" in result.stderr
 
 
+@pytest.mark.slow
 def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Path) -> None:
-    robot_port, natnet_port = free_udp_port(), free_port_pair()
+    natnet_port = free_port_pair()
     sim_out, square_out = tmp_path / "sim.rrd", tmp_path / "square.rrd"
     sim = start_rollo(
-        ["sim", "--listen", f"127.0.0.1:{robot_port}", "--natnet", f"127.0.0.1:{natnet_port}",
+        ["sim", "--listen", LISTEN_ANY, "--natnet", f"127.0.0.1:{natnet_port}",
          "--natnet-version", "4.1", "--duration", "30", "-o", str(sim_out)]
     )  # fmt: skip
     try:
+        robot_port = port_in(wait_for_line(sim.stderr, "listening on udp", 30.0))
         wait_for_line(sim.stderr, "Motive stand-in", 30.0)
         result = run_rollo(
             ["square", "--robot", f"127.0.0.1:{robot_port}", "--mocap", f"natnet://127.0.0.1:{natnet_port}",
@@ -191,13 +197,13 @@ def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Pa
 
 def test_a_rigid_body_not_in_the_stream_fails_in_one_line(tmp_path: Path) -> None:
     natnet_port = free_port_pair()
-    sim_args = ["sim", "--listen", f"127.0.0.1:{free_udp_port()}", "--natnet", f"127.0.0.1:{natnet_port}"]
+    sim_args = ["sim", "--listen", LISTEN_ANY, "--natnet", f"127.0.0.1:{natnet_port}"]
     sim = start_rollo([*sim_args, "--duration", "30", "-o", str(tmp_path / "sim.rrd")])
     try:
         wait_for_line(sim.stderr, "Motive stand-in", 30.0)
         for wanted, shown in (("Quad", "'Quad'"), ("7", "7")):
             result = run_rollo(
-                ["localize", "--listen", f"127.0.0.1:{free_udp_port()}", "--mocap", f"natnet://127.0.0.1:{natnet_port}",
+                ["localize", "--listen", LISTEN_ANY, "--mocap", f"natnet://127.0.0.1:{natnet_port}",
                  "--rigid-body", wanted, "--duration", "5", "-o", str(tmp_path / f"{wanted}.rrd")]
             )  # fmt: skip
             assert result.returncode == 1

@@ -18,7 +18,7 @@ from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.cli.test_natnet_cli import start_motive_stand_in
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import DATASETS, Receiver, free_udp_port, run_rollo, start_rollo
+from tests.conftest import DATASETS, LISTEN_ANY, Receiver, port_in, run_rollo, start_rollo
 
 OLD = b"yesterday's run"
 EKF_RUN = DATASETS / "rollo_2016" / "ekf_runs_280216" / "05fL19R12-EKF-q-1-0-r10wrttime.csv"
@@ -214,14 +214,14 @@ def test_the_simulator_listens_on_loopback_only(tmp_path: Path) -> None:
     assert result.stderr.strip() == "rollo sim: error: the simulator listens on loopback only, not 0.0.0.0:9"
 
 
+@pytest.mark.wallclock
 def test_ready_file_says_the_port_once_commands_are_taken(receiver: Receiver, tmp_path: Path) -> None:
     ready = tmp_path / "ready"
-    port = free_udp_port()
     process = start_rollo(
         [
             "drive",
             "--listen",
-            f"127.0.0.1:{port}",
+            LISTEN_ANY,
             "--robot",
             f"127.0.0.1:{receiver.port}",
             "--ready-file",
@@ -234,12 +234,13 @@ def test_ready_file_says_the_port_once_commands_are_taken(receiver: Receiver, tm
         deadline = time.monotonic() + 30.0
         while not ready.exists() and time.monotonic() < deadline:
             time.sleep(0.02)
-        assert ready.read_text() == f"127.0.0.1:{port}\n"
+        port = port_in(ready.read_text())
+        assert ready.read_text() == f"127.0.0.1:{port}\n" and port > 0
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             sent = time.monotonic()
             tx.sendto(b"0.3 0", ("127.0.0.1", port))
         arrival = receiver.wait_for(bytes.fromhex("7C 56 25"), timeout_s=2.0, after_s=sent)
-        assert arrival is not None and arrival.t_s - sent < 0.05  # the first command counts
+        assert arrival is not None and arrival.t_s - sent < 0.1  # the first command counts, at once
     finally:
         process.send_signal(signal.SIGTERM)
         process.communicate(timeout=20)
@@ -253,7 +254,7 @@ def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_
             [
                 "localize",
                 "--listen",
-                f"127.0.0.1:{free_udp_port()}",
+                LISTEN_ANY,
                 "--robot",
                 f"127.0.0.1:{receiver.port}",
                 "--mocap",

@@ -13,7 +13,9 @@ import pytest
 
 from tests.cli.test_drive_cli import burst_start
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import Receiver, free_udp_port, start_rollo
+from tests.conftest import LISTEN_ANY, Receiver, port_in, start_rollo
+
+pytestmark = pytest.mark.wallclock
 
 #: From the signal to the process gone (s): the issue's "within a second".
 EXIT_S = 1.0
@@ -50,7 +52,7 @@ def test_while_waiting_for_a_silent_mocap_server(sig: signal.Signals, receiver: 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
         silent.bind(("127.0.0.1", 0))
         process = start_rollo(
-            ["localize", "--listen", f"127.0.0.1:{free_udp_port()}", "--robot", f"127.0.0.1:{receiver.port}",
+            ["localize", "--listen", LISTEN_ANY, "--robot", f"127.0.0.1:{receiver.port}",
              "--mocap", f"natnet://127.0.0.1:{silent.getsockname()[1]}", "-o", str(tmp_path / "run.rrd")]
         )  # fmt: skip
         deadline = time.monotonic() + 30.0
@@ -70,12 +72,10 @@ def test_while_waiting_for_a_silent_mocap_server(sig: signal.Signals, receiver: 
 
 @pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: s.name)
 def test_while_driving(sig: signal.Signals, receiver: Receiver, tmp_path: Path) -> None:
-    port = free_udp_port()
     process = start_rollo(
-        ["drive", "--listen", f"127.0.0.1:{port}", "--robot", f"127.0.0.1:{receiver.port}",
-         "-o", str(tmp_path / "run.rrd")]
-    )  # fmt: skip
-    wait_for_line(process.stderr, "rollo drive: commands on udp", 30.0)
+        ["drive", "--listen", LISTEN_ANY, "--robot", f"127.0.0.1:{receiver.port}", "-o", str(tmp_path / "run.rrd")]
+    )
+    port = port_in(wait_for_line(process.stderr, "rollo drive: commands on udp", 30.0))
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
         tx.sendto(b"0.3 0", ("127.0.0.1", port))
     assert receiver.wait_for(bytes.fromhex("7C 56 25"), timeout_s=2.0) is not None

@@ -17,7 +17,7 @@ from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.robot import WHEEL_RADIUS_M, forward_wheel_speeds
-from tests.conftest import free_udp_port, run_rollo, start_rollo
+from tests.conftest import LISTEN_ANY, free_udp_port, port_in, run_rollo, start_rollo
 
 FORWARD_19 = bytes.fromhex("7C 56 25")
 
@@ -35,13 +35,10 @@ def wait_for_line(stream: object, pattern: str, timeout_s: float) -> str:
 
 
 def test_sim_service_moves_ignores_garbage_and_records(tmp_path: Path) -> None:
-    port = free_udp_port()
     output = tmp_path / "sim.rrd"
-    process = start_rollo(
-        ["sim", "--listen", f"127.0.0.1:{port}", "--duration", "2.5", "--wheel-noise", "0", "-o", str(output)]
-    )
+    process = start_rollo(["sim", "--listen", LISTEN_ANY, "--duration", "2.5", "--wheel-noise", "0", "-o", str(output)])
     try:
-        wait_for_line(process.stderr, "listening on udp 127.0.0.1", 20.0)
+        port = port_in(wait_for_line(process.stderr, "listening on udp 127.0.0.1", 20.0))
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             tx.sendto(FORWARD_19, ("127.0.0.1", port))
             time.sleep(1.0)

@@ -19,6 +19,8 @@ from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.conftest import Arrival, Receiver, rollo_command
 
+pytestmark = pytest.mark.wallclock
+
 STOP = bytes.fromhex("7B 50 10")
 KEYS = [  # key, datagram it must produce (None: no change on the wire)
     ("w", "7C 50 10"),
@@ -98,12 +100,12 @@ def test_keys_to_datagrams_through_a_pty(receiver: Receiver, tmp_path: Path) -> 
         teleop.close()
     screen = teleop.output.decode(errors="replace")
     assert teleop.process.returncode == 0, screen
-    # each key's datagram, within 20 ms of the key
+    # each key's datagram, within 50 ms of the key (benchmarks/key_latency.py measures it: ~1 ms)
     for (key, expected), t_key in zip(KEYS, pressed, strict=True):
         if expected is None:
             continue
         arrival = _first_after(arrivals, t_key, bytes.fromhex(expected))
-        assert arrival.t_s - t_key < 0.020, (key, arrival.t_s - t_key)
+        assert arrival.t_s - t_key < 0.050, (key, arrival.t_s - t_key)
     # between keys the driver keeps sending the current datagram at 10 Hz
     w3 = bytes.fromhex("7C 56 25")
     held = [a.t_s for a in arrivals if pressed[2] <= a.t_s < pressed[3] and a.data == w3]

@@ -22,6 +22,8 @@ from rollo.record.reader import read_recording
 from rollo.timeseries import Odometry, Poses
 from tests.conftest import DATASETS, run_rollo
 
+pytestmark = pytest.mark.slow
+
 MRCLAM = DATASETS / "MRCLAM" / "MRCLAM_Dataset6"
 needs_mrclam = pytest.mark.skipif(not MRCLAM.is_dir(), reason=f"MRCLAM Dataset 6 not found at {MRCLAM}")
 
