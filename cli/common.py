@@ -11,6 +11,7 @@ import math
 import socket
 import sys
 import urllib.parse
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,13 +23,16 @@ from rollo.cli.options import (
     EnumChoice,
     F,
     NumberPair,
+    collect,
     display_available,
     gate_probability,
     mocap_rate_option,
+    new_output,
     option_group,
     overwrite_option,
 )
 from rollo.errors import RolloError
+from rollo.files import default_output
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.mocap.client import UpAxis
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
@@ -351,9 +355,25 @@ live_filter_options = option_group(
 )
 
 
+@dataclass(frozen=True, slots=True)
+class RunOptions:
+    """What every command that drives Rollo takes besides its own options."""
+
+    output: Path | None  # None: the command's default name
+    overwrite: bool
+    viewer: ViewerOptions
+    sim: SimConfig
+    live_filter: LiveFilterSettings
+
+    def output_path(self, kind: str) -> Path:
+        """The recording to write, checked now (``rollo-KIND-TIME.rrd`` unless ``-o``)."""
+        return new_output(self.output or default_output(kind), self.overwrite)
+
+
 def run_options(func: F) -> F:
-    """What every command that drives Rollo takes: the recording (``output``, ``overwrite``), the
-    viewer, the simulator and the live filter."""
+    """The recording (``-o``, ``--overwrite``), the viewer, the simulator and the live filter, as
+    one ``run: RunOptions``."""
+    func = collect("run", ("output", "overwrite", "viewer", "sim", "live_filter"), RunOptions)(func)
     for option in (live_filter_options, sim_options, viewer_options, output_option):
         func = option(func)
     return func

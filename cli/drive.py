@@ -2,34 +2,33 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
-from rollo.cli.common import run_options
+from rollo.cli.common import RunOptions, run_options
 from rollo.cli.drive_options import driver_options
 from rollo.cli.main import summary
-from rollo.cli.options import F, new_output, positive_seconds
+from rollo.cli.options import F, collect, new_output, positive_seconds
 from rollo.command import DEFAULT_DRIVE_PORT
 from rollo.driver import DriverConfig
-from rollo.files import default_output
 from rollo.link import LOOPBACK_HOST, parse_endpoint
-from rollo.sim.robot import SimConfig
 
 if TYPE_CHECKING:
     from rollo.run import Report
     from rollo.run.driving import ServiceSettings
-    from rollo.run.recording import ViewerOptions
-    from rollo.run.target import LiveFilterSettings
 
 
-def service_options(default_port: int, listen_help: str, robot_help: str) -> Callable[[F], F]:
+def service_options(kind: str, default_port: int, listen_help: str, robot_help: str) -> Callable[[F], F]:
     """The options of a driver service (drive, localize): where it listens, the robot, the driver
-    loop, how long."""
+    loop, how long; the command gets them as ``service: ServiceSettings``."""
 
     def decorate(func: F) -> F:
+        build = functools.partial(service_settings, kind, default_port)
+        func = collect("service", ("listen", "robot", "ready_file", "driver_config", "duration", "run"), build)(func)
         func = run_options(func)
         func = click.option(
             "--duration", type=float, default=None, callback=positive_seconds, help="Stop after this many seconds."
@@ -58,11 +57,7 @@ def service_settings(
     ready_file: Path | None,
     driver_config: DriverConfig,
     duration: float | None,
-    output: Path | None,
-    overwrite: bool,
-    viewer: ViewerOptions,
-    sim: SimConfig,
-    live_filter: LiveFilterSettings,
+    run: RunOptions,
 ) -> ServiceSettings:
     """A driver service's settings from its options (``kind``: drive or localize)."""
     from rollo.run.driving import ServiceSettings
@@ -71,11 +66,11 @@ def service_settings(
         listen=parse_endpoint(listen, default_port, listening=True),
         robot=robot,
         driver_config=driver_config,
-        sim=sim,
-        output=new_output(output or default_output(kind), overwrite),
+        sim=run.sim,
+        output=run.output_path(kind),
         duration_s=duration,
-        viewer=viewer,
-        live_filter=live_filter,
+        viewer=run.viewer,
+        live_filter=run.live_filter,
         # checked now: a port file that cannot be written is an error before anything runs
         ready_file=None if ready_file is None else new_output(ready_file, True, suffix=None),
     )
@@ -90,22 +85,12 @@ def serve(run: Callable[[ServiceSettings, Report], str], settings: ServiceSettin
 
 @click.command(short_help=summary("drive"))
 @service_options(
+    "drive",
     DEFAULT_DRIVE_PORT,
     "Loopback UDP address for velocity commands.",
     "Drive a real robot. Without it: the simulator.",
 )
-def drive(
-    listen: str,
-    robot: str | None,
-    ready_file: Path | None,
-    driver_config: DriverConfig,
-    duration: float | None,
-    output: Path | None,
-    overwrite: bool,
-    viewer: ViewerOptions,
-    sim: SimConfig,
-    live_filter: LiveFilterSettings,
-) -> None:
+def drive(service: ServiceSettings) -> None:
     """Accept velocity commands on a loopback UDP port and drive Rollo with them.
 
     One command per datagram: text "V W" (linear, angular in [-1, 1], e.g. "0.3 0"), "stop", or
@@ -117,8 +102,4 @@ def drive(
     """
     from rollo.run.drive import run_drive
 
-    settings = service_settings(
-        "drive", DEFAULT_DRIVE_PORT, listen, robot, ready_file, driver_config, duration, output, overwrite, viewer,
-        sim, live_filter,
-    )  # fmt: skip
-    serve(run_drive, settings)
+    serve(run_drive, service)

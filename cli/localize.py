@@ -2,41 +2,27 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
-from rollo.cli.drive import serve, service_options, service_settings
+from rollo.cli.drive import serve, service_options
 from rollo.cli.main import summary
-from rollo.driver import DriverConfig
-from rollo.sim.robot import SimConfig
 
 if TYPE_CHECKING:
-    from rollo.run.recording import ViewerOptions
-    from rollo.run.target import LiveFilterSettings
+    from rollo.run.driving import ServiceSettings
 
 DEFAULT_LOCALIZE_PORT = 9920
 
 
 @click.command(short_help=summary("localize"))
 @service_options(
+    "localize",
     DEFAULT_LOCALIZE_PORT,
     "Loopback UDP address that takes Rollo datagrams (point teleop or square --robot here).",
     "Pass the datagrams on to a real robot.",
 )
-def localize(
-    listen: str,
-    robot: str | None,
-    ready_file: Path | None,
-    driver_config: DriverConfig,
-    duration: float | None,
-    output: Path | None,
-    overwrite: bool,
-    viewer: ViewerOptions,
-    sim: SimConfig,
-    live_filter: LiveFilterSettings,
-) -> None:
+def localize(service: ServiceSettings) -> None:
     """Run the filter on the live streams and record it.
 
     It takes Rollo datagrams from other programs on a loopback port (e.g. rollo teleop --robot
@@ -45,12 +31,8 @@ def localize(
     """
     from rollo.run.localize import run_localize
 
-    if robot is not None and live_filter.mocap is None:
+    if service.robot is not None and service.live_filter.mocap is None:
         raise click.UsageError(
             "the built-in simulator's mocap cannot localize a robot it does not simulate: give --mocap natnet://HOST"
         )
-    settings = service_settings(
-        "localize", DEFAULT_LOCALIZE_PORT, listen, robot, ready_file, driver_config, duration, output, overwrite,
-        viewer, sim, live_filter,
-    )  # fmt: skip
-    serve(run_localize, settings)
+    serve(run_localize, service)

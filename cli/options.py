@@ -60,6 +60,21 @@ def option_group(name: str, options: Sequence[Decorator], build: Callable[..., A
     return decorate
 
 
+def collect(name: str, fields: Sequence[str], build: Callable[..., Any]) -> Callable[[F], F]:
+    """Hand a command ``name=build(**values of fields)`` in place of those parameters (values that
+    option groups built already, e.g. the ``RunOptions`` of every command that drives Rollo)."""
+
+    def decorate(func: F) -> F:
+        @functools.wraps(func)
+        def command(**kwargs: Any) -> Any:
+            kwargs[name] = build(**{field: kwargs.pop(field) for field in fields})
+            return func(**kwargs)
+
+        return command  # type: ignore[return-value]  # the same command, its parameters collected
+
+    return decorate
+
+
 def _dest(option: Decorator) -> str:
     """The parameter name an option decorator gives the command."""
 

@@ -2,17 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
 
-from rollo.cli.common import StatusLine, end_status_line, run_options
+from rollo.cli.common import RunOptions, StatusLine, end_status_line, run_options
 from rollo.cli.main import summary
-from rollo.cli.options import new_output
 from rollo.errors import PlanError
-from rollo.files import default_output
-from rollo.sim.robot import SimConfig
 from rollo.square import (
     DEFAULT_FORWARD_TIME_S,
     DEFAULT_TURN_TIME_S,
@@ -24,8 +20,7 @@ from rollo.square import (
 )
 
 if TYPE_CHECKING:
-    from rollo.run.recording import ViewerOptions
-    from rollo.run.target import LiveFilterSettings
+    pass
 
 #: The virtual clock simulates at 120 Hz in memory: a plan longer than this is a mistake (s).
 MAX_VIRTUAL_PLAN_S = 4 * 3600.0
@@ -99,11 +94,7 @@ def square(
     speed: tuple[int, int],
     robot: str | None,
     realtime: bool,
-    output: Path | None,
-    overwrite: bool,
-    viewer: ViewerOptions,
-    sim: SimConfig,
-    live_filter: LiveFilterSettings,
+    run: RunOptions,
 ) -> None:
     """Run the square test of order N and print a UMBmark-style summary.
 
@@ -128,10 +119,10 @@ def square(
         speed=speed,
         robot=robot,
         realtime=realtime or robot is not None,
-        sim=sim,
-        output=new_output(output or default_output("square"), overwrite),
-        viewer=viewer,
-        live_filter=live_filter,
+        sim=run.sim,
+        output=run.output_path("square"),
+        viewer=run.viewer,
+        live_filter=run.live_filter,
     )
     outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=StatusLine())
     end_status_line()

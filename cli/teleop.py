@@ -4,23 +4,19 @@ from __future__ import annotations
 
 import contextlib
 import sys
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
-from rollo.cli.common import run_options
+from rollo.cli.common import RunOptions, run_options
 from rollo.cli.drive_options import driver_options
 from rollo.cli.main import summary
-from rollo.cli.options import new_output, positive_seconds
+from rollo.cli.options import positive_seconds
 from rollo.driver import DriverConfig
-from rollo.files import default_output
-from rollo.sim.robot import SimConfig
 from rollo.terminal import TerminalError
 
 if TYPE_CHECKING:
-    from rollo.run.recording import ViewerOptions
-    from rollo.run.target import LiveFilterSettings
+    pass
 
 
 @click.command(short_help=summary("teleop"))
@@ -45,11 +41,7 @@ def teleop(
     driver: str | None,
     driver_config: DriverConfig,
     deadman: float | None,
-    output: Path | None,
-    overwrite: bool,
-    viewer: ViewerOptions,
-    sim: SimConfig,
-    live_filter: LiveFilterSettings,
+    run: RunOptions,
 ) -> None:
     """Drive Rollo from the keyboard (keys act at once; no Enter).
 
@@ -66,10 +58,10 @@ def teleop(
         driver=driver,
         driver_config=driver_config,
         deadman_s=deadman,
-        sim=sim,
-        output=new_output(output or default_output("teleop"), overwrite),
-        viewer=viewer,
-        live_filter=live_filter,
+        sim=run.sim,
+        output=run.output_path("teleop"),
+        viewer=run.viewer,
+        live_filter=run.live_filter,
     )
     reason = run_teleop(settings, report=lambda line: click.echo(line, err=True), stdin_fd=sys.stdin.fileno())
     with contextlib.suppress(OSError):  # the terminal may be gone

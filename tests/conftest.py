@@ -168,6 +168,24 @@ def run_rollo(
     )
 
 
+def invoke_rollo(args: Sequence[str], *, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    """``rollo ARGS`` in this process, through click's CliRunner: for error paths, which need no
+    process of their own (a subprocess pays the interpreter's start and the imports). The same
+    answer as :func:`run_rollo`: exit code, stdout, stderr."""
+    import contextlib
+
+    from click.testing import CliRunner
+
+    from rollo.cli.main import cli
+
+    runner = CliRunner()
+    with contextlib.chdir(cwd or _scratch_folder()):
+        result = runner.invoke(cli, list(args), env={"DISPLAY": None, "WAYLAND_DISPLAY": None}, prog_name="rollo")
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return subprocess.CompletedProcess(["rollo", *args], result.exit_code, result.stdout, result.stderr)
+
+
 def start_rollo(args: Sequence[str], *, cwd: Path | None = None) -> subprocess.Popen[str]:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     return subprocess.Popen(

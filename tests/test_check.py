@@ -14,7 +14,7 @@ from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
 from rollo.run.check import FAIL, PASS, check_recording, passed
-from tests.conftest import run_rollo
+from tests.conftest import invoke_rollo, run_rollo
 
 EPOCH = 1.8e9
 
@@ -128,7 +128,7 @@ def test_expectations_override_the_defaults(tmp_path: Path) -> None:
     assert failures(path, toml) == [("rate", paths.ESTIMATE_POSE), ("nis band", paths.NIS_VALUE)]
     bad = tmp_path / "bad.toml"
     bad.write_text("[streamz]\n")
-    result = run_rollo(["check", str(path), "--expect", str(bad)])
+    result = invoke_rollo(["check", str(path), "--expect", str(bad)])
     assert result.returncode == 1
     assert result.stderr.strip() == f"rollo check: error: {bad}: unknown section(s) streamz (streams, nis, datagrams)"
 
@@ -153,7 +153,7 @@ def test_an_expectations_file_of_the_wrong_types_is_one_line(tmp_path: Path, tex
     path = write_run(tmp_path / "good.rrd")
     toml = tmp_path / "x.toml"
     toml.write_text(text)
-    result = run_rollo(["check", str(path), "--expect", str(toml)])
+    result = invoke_rollo(["check", str(path), "--expect", str(toml)])
     assert result.returncode == 1
     assert result.stderr.strip() == f"rollo check: error: {toml}: {message}"
 
@@ -161,7 +161,7 @@ def test_an_expectations_file_of_the_wrong_types_is_one_line(tmp_path: Path, tex
 def test_the_command_reports_and_exits_non_zero_on_failure(tmp_path: Path) -> None:
     good = run_rollo(["check", str(write_run(tmp_path / "good.rrd"))])
     assert good.returncode == 0 and "0 failed" in good.stdout.splitlines()[0]
-    bad = run_rollo(["check", str(write_run(tmp_path / "nan.rrd", nan_at=3)), "--json"])
+    bad = invoke_rollo(["check", str(write_run(tmp_path / "nan.rrd", nan_at=3)), "--json"])
     assert bad.returncode == 1
     report = json.loads(bad.stdout)
     assert report["passed"] is False and report["kind"] == "square"

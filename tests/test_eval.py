@@ -17,7 +17,7 @@ from rollo.metrics.trajectory import Trajectory, associate
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.run.eval import EvalSettings, evaluate
-from tests.conftest import LISTEN_ANY, run_rollo
+from tests.conftest import LISTEN_ANY, invoke_rollo, run_rollo
 
 
 @pytest.fixture(scope="module")
@@ -96,10 +96,10 @@ def test_eval_with_a_truth_file_and_an_offset_search(square_run: Path, tmp_path:
 def test_eval_errors_are_one_line(tmp_path: Path) -> None:
     sim = tmp_path / "sim.rrd"
     assert run_rollo(["sim", "--listen", LISTEN_ANY, "--duration", "0.3", "-o", str(sim)]).returncode == 0
-    result = run_rollo(["eval", str(sim)])
+    result = invoke_rollo(["eval", str(sim)])
     assert result.returncode == 1
     assert result.stderr.strip() == "rollo eval: error: the recording has no filter estimate to evaluate"
-    both = run_rollo(["eval", str(sim), "--json", "--csv"])
+    both = invoke_rollo(["eval", str(sim), "--json", "--csv"])
     assert both.returncode == 2 and "give --json or --csv, not both" in both.stderr
     assert not sim.with_suffix(".eval.rrd").exists()  # a failed eval writes no series
 

@@ -58,17 +58,9 @@ class ViewerOptions:
 class Recorder:
     """One run's recording. Thread-safe: the real-time simulator logs from its own thread."""
 
-    def __init__(
-        self,
-        path: Path,
-        application_id: str,
-        blueprint: rrb.Blueprint | None,
-        *,
-        spawn_viewer: bool = False,
-        connect_url: str | None = None,
-    ) -> None:
-        self.sink = RecordingSink(path, application_id, blueprint, spawn_viewer=spawn_viewer, connect_url=connect_url)
-        self.path = path
+    def __init__(self, sink: RecordingSink) -> None:
+        self.sink = sink
+        self.path = sink.path
         self.blueprint_path = self.sink.blueprint_path
         self.datagrams = 0
         self._scalars = ScalarLog()
@@ -257,4 +249,6 @@ class Recorder:
 def open_recorder(output: Path, application_id: str, viewer: ViewerOptions) -> Recorder:
     """The recording of a run, with the blueprint the command chose and the viewer options."""
     blueprint = None if viewer.blueprint is None else viewer.blueprint(application_id, None)
-    return Recorder(output, application_id, blueprint, spawn_viewer=viewer.spawn, connect_url=viewer.connect_url)
+    return Recorder(
+        RecordingSink(output, application_id, blueprint, spawn_viewer=viewer.spawn, connect_url=viewer.connect_url)
+    )

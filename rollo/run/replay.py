@@ -43,6 +43,7 @@ from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.filter_log import log_filter
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
+from rollo.record.sink import RecordingSink
 from rollo.run import Report
 from rollo.run.recording import BlueprintFor, Recorder
 from rollo.sim.robot import SimSamples
@@ -370,7 +371,7 @@ def _record(
     extent = max(float(np.ptp(xy[:, 0])), float(np.ptp(xy[:, 1])), 0.1) * 1.5
     framing = (float(centre[0]), float(centre[1]), extent)
     blueprint = None if settings.blueprint is None else settings.blueprint(paths.APP_REPLAY, framing)
-    recorder = Recorder(output, paths.APP_REPLAY, blueprint)
+    recorder = Recorder(RecordingSink(output, paths.APP_REPLAY, blueprint))
     try:
         epoch = data.epoch_s
         shifted = FilterResult(

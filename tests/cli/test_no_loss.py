@@ -18,7 +18,7 @@ from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.cli.test_natnet_cli import start_motive_stand_in
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import DATASETS, LISTEN_ANY, Receiver, port_in, run_rollo, start_rollo
+from tests.conftest import DATASETS, LISTEN_ANY, Receiver, invoke_rollo, port_in, run_rollo, start_rollo
 
 OLD = b"yesterday's run"
 EKF_RUN = DATASETS / "rollo_2016" / "ekf_runs_280216" / "05fL19R12-EKF-q-1-0-r10wrttime.csv"
@@ -38,7 +38,7 @@ def only(tmp_path: Path, *names: str) -> None:
 
 def test_an_existing_recording_is_refused_without_overwrite(tmp_path: Path) -> None:
     run = old_file(tmp_path)
-    result = run_rollo(["square", *SHORT, "-o", str(run)])
+    result = invoke_rollo(["square", *SHORT, "-o", str(run)])
     assert result.returncode == 1
     assert (
         result.stderr.strip() == f"rollo square: error: '{run}' exists: give --overwrite to replace it, or another name"
@@ -60,7 +60,7 @@ def test_an_existing_recording_is_refused_without_overwrite(tmp_path: Path) -> N
 )
 def test_every_output_is_refused_when_it_exists(tmp_path: Path, args: list[str], name: str) -> None:
     output = old_file(tmp_path, name)
-    result = run_rollo([*args, str(output)])
+    result = invoke_rollo([*args, str(output)])
     assert result.returncode == 1
     assert result.stderr.strip() == (
         f"rollo {args[0]}: error: '{output}' exists: give --overwrite to replace it, or another name"
@@ -72,7 +72,7 @@ def test_an_explicit_eval_series_is_refused_the_default_one_replaced(tmp_path: P
     run = tmp_path / "run.rrd"
     assert run_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
     series = old_file(tmp_path, "s.rrd")
-    result = run_rollo(["eval", str(run), "--series", str(series)])
+    result = invoke_rollo(["eval", str(run), "--series", str(series)])
     assert result.returncode == 1 and "exists: give --overwrite" in result.stderr
     assert series.read_bytes() == OLD
     default = old_file(tmp_path, "run.eval.rrd")  # eval's own, made again from run.rrd
@@ -90,13 +90,13 @@ def test_a_failing_run_leaves_the_old_recording(tmp_path: Path, case: str) -> No
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
             busy.bind(("127.0.0.1", 0))
             port = busy.getsockname()[1]
-            result = run_rollo(["drive", "--listen", f"127.0.0.1:{port}", "-o", str(run), "--overwrite"])
+            result = invoke_rollo(["drive", "--listen", f"127.0.0.1:{port}", "-o", str(run), "--overwrite"])
     elif case == "bad host":
-        result = run_rollo(["square", "--robot", "no-such-host.invalid", "-o", str(run), "--overwrite"])
+        result = invoke_rollo(["square", "--robot", "no-such-host.invalid", "-o", str(run), "--overwrite"])
     else:
         bad = tmp_path / "bad.csv"
         bad.write_text("series,t_rel_s,x_m,y_m,theta_rad\nmeas,zero,1,2,3\n")
-        result = run_rollo(["replay", str(bad), "--format", "rollo-ekf-run", "-o", str(run), "--overwrite"])
+        result = invoke_rollo(["replay", str(bad), "--format", "rollo-ekf-run", "-o", str(run), "--overwrite"])
         bad.unlink()
     assert result.returncode == 1, result.stderr
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
@@ -105,7 +105,7 @@ def test_a_failing_run_leaves_the_old_recording(tmp_path: Path, case: str) -> No
 
 
 def test_a_failing_run_leaves_no_file(tmp_path: Path) -> None:
-    result = run_rollo(["square", "--robot", "no-such-host.invalid", "-o", str(tmp_path / "new.rrd")])
+    result = invoke_rollo(["square", "--robot", "no-such-host.invalid", "-o", str(tmp_path / "new.rrd")])
     assert result.returncode == 1
     only(tmp_path)
 
@@ -190,7 +190,7 @@ def test_a_full_disk_keeps_an_older_eval_series(small_disk: Path, tmp_path: Path
 )
 def test_bad_numbers_are_one_line_usage_errors(tmp_path: Path, args: list[str], message: str) -> None:
     run = old_file(tmp_path)
-    result = run_rollo([*args, "-o", str(run), "--overwrite"])
+    result = invoke_rollo([*args, "-o", str(run), "--overwrite"])
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"rollo {args[0]}: error: ") and message in lines[0], lines
@@ -199,7 +199,7 @@ def test_bad_numbers_are_one_line_usage_errors(tmp_path: Path, args: list[str], 
 
 def test_an_unreachable_viewer_is_one_line(tmp_path: Path) -> None:
     started = time.monotonic()
-    result = run_rollo(["square", "--connect", "rerun+http://127.0.0.1:1/proxy", "-o", str(tmp_path / "x.rrd")])
+    result = invoke_rollo(["square", "--connect", "rerun+http://127.0.0.1:1/proxy", "-o", str(tmp_path / "x.rrd")])
     assert time.monotonic() - started < 15.0
     assert result.returncode == 1
     assert (
@@ -209,7 +209,7 @@ def test_an_unreachable_viewer_is_one_line(tmp_path: Path) -> None:
 
 
 def test_the_simulator_listens_on_loopback_only(tmp_path: Path) -> None:
-    result = run_rollo(["sim", "--listen", "0.0.0.0:9", "--duration", "1", "-o", str(tmp_path / "x.rrd")])
+    result = invoke_rollo(["sim", "--listen", "0.0.0.0:9", "--duration", "1", "-o", str(tmp_path / "x.rrd")])
     assert result.returncode == 1
     assert result.stderr.strip() == "rollo sim: error: the simulator listens on loopback only, not 0.0.0.0:9"
 

@@ -14,7 +14,7 @@ import pytest
 
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from tests.conftest import Receiver, run_rollo, start_rollo
+from tests.conftest import Receiver, invoke_rollo, run_rollo, start_rollo
 from tests.test_square import expected_wire
 
 STOP = bytes.fromhex("7B 50 10")
@@ -180,7 +180,7 @@ def test_bad_input_is_one_line_and_non_zero(args: list[str], message: str, tmp_p
 
 def test_unwritable_output() -> None:
     # /proc takes no new files, not even from root.
-    result = run_rollo(["square", "-o", "/proc/rollo-run.rrd"])
+    result = invoke_rollo(["square", "-o", "/proc/rollo-run.rrd"])
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
@@ -248,7 +248,7 @@ def test_live_filter_options(tmp_path: Path) -> None:
     assert rows["25"] == pytest.approx((16.0 + 0.09 + 0.5) * 25, abs=3)  # commands, stop burst, settling
     assert rows["50"] == pytest.approx(2 * rows["25"], abs=3)
     for bad, hint in ((["--gate", "0"], "--gate"), (["--q", "-1"], "--q"), (["--r", "1,2"], "--r")):
-        result = run_rollo(["square", *bad, "-o", str(tmp_path / "bad.rrd")])
+        result = invoke_rollo(["square", *bad, "-o", str(tmp_path / "bad.rrd")])
         assert result.returncode == 2
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and hint in lines[0], result.stderr

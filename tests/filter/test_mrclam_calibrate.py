@@ -20,7 +20,7 @@ from rollo.metrics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.timeseries import Odometry, Poses
-from tests.conftest import DATASETS, run_rollo
+from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
 pytestmark = pytest.mark.slow
 
@@ -273,7 +273,7 @@ def test_calibrate_on_a_2016_run_where_the_robot_stood_still_is_a_one_line_error
     run = tmp_path / "03.rrd"
     made = run_rollo(["replay", str(EKF_RUNS / "03fL12R19-EKF-q0-1-r100wrttime.csv"), "-o", str(run)])
     assert made.returncode == 0, made.stderr
-    result = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml")])
+    result = invoke_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml")])
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [
         "rollo calibrate: error: the reference moved 0 mm where the commands ask for 723 mm: the robot did not move"
@@ -286,7 +286,7 @@ def test_calibrate_with_a_truth_file_it_cannot_read_is_an_error(tmp_path: Path) 
     run, truth = tmp_path / "square.rrd", tmp_path / "one.tum"
     assert run_rollo(["square", "--forward-time", "2", "--turn-time", "1", "-o", str(run)]).returncode == 0
     truth.write_text("1 2 3 4 5 6 7 8\n")
-    result = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml"), "--truth", str(truth)])
+    result = invoke_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml"), "--truth", str(truth)])
     assert result.returncode == 1  # not a fit against the mocap instead
     assert result.stderr.strip() == (
         f"rollo calibrate: error: cannot read the truth file {truth}: a trajectory needs at least 2 poses,"

@@ -12,7 +12,7 @@ from rollo.formats.rollo2016 import read_ekf_run
 from rollo.formats.tum import read_tum
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from tests.conftest import DATASETS, run_rollo
+from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
 EKF_RUNS = DATASETS / "rollo_2016" / "ekf_runs_280216"
 pytestmark = pytest.mark.skipif(not EKF_RUNS.is_dir(), reason=f"2016 EKF runs not found at {EKF_RUNS}")
@@ -110,18 +110,18 @@ def test_replay_recording_holds_the_filter_streams(tmp_path: Path) -> None:
 def test_replay_bad_input_is_one_line(tmp_path: Path) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("nope\n")
-    result = run_rollo(["replay", str(bad)])
+    result = invoke_rollo(["replay", str(bad)])
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [
         f"rollo replay: error: {bad}: not a format rollo knows from its content; give --format"
         " (rollo-ekf-run, rollo-mocap-log, rrd, mrclam)"
     ]
-    result = run_rollo(["replay", str(bad), "--format", "rollo-ekf-run"])
+    result = invoke_rollo(["replay", str(bad), "--format", "rollo-ekf-run"])
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [
         f"rollo replay: error: {bad}: not a rollo-ekf-run file (expected a 'series,t_rel_s,…' header)"
     ]
-    result = run_rollo(["replay", str(bad), "--q", "-1"])
+    result = invoke_rollo(["replay", str(bad), "--q", "-1"])
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
 
 
@@ -130,12 +130,12 @@ def test_replay_never_writes_over_its_input(tmp_path: Path) -> None:
     assert run_rollo(["replay", str(EKF_RUNS / "05fL19R12-EKF-q-1-0-r10wrttime.csv"), "-o", str(run)]).returncode == 0
     size = run.stat().st_size
     for args in (["-o", str(run)], ["-o", str(tmp_path / "s.rrd"), "--tum", str(run)]):
-        result = run_rollo(["replay", str(run), "--format", "rrd", *args])
+        result = invoke_rollo(["replay", str(run), "--format", "rrd", *args])
         assert result.returncode == 1
         assert result.stderr.strip() == f"rollo replay: error: {run} is the input: give another output file"
     assert run.stat().st_size == size
     for output, message in ((run, "ends in .toml"), (tmp_path / "p.txt", "ends in .toml")):
-        result = run_rollo(["calibrate", str(run), "-o", str(output)])
+        result = invoke_rollo(["calibrate", str(run), "-o", str(output)])
         assert result.returncode == 2 and message in result.stderr
     assert run.stat().st_size == size
 
@@ -150,7 +150,7 @@ def test_replay_never_writes_over_its_input(tmp_path: Path) -> None:
 )
 def test_replay_bad_numbers_say_which(tmp_path: Path, args: list[str], message: str) -> None:
     run = EKF_RUNS / "05fL19R12-EKF-q-1-0-r10wrttime.csv"
-    result = run_rollo(["replay", str(run), *args, "-o", str(tmp_path / "r.rrd")])
+    result = invoke_rollo(["replay", str(run), *args, "-o", str(tmp_path / "r.rrd")])
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr

@@ -10,7 +10,7 @@ import numpy as np
 from rollo.formats.tum import read_tum
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from tests.conftest import run_rollo
+from tests.conftest import invoke_rollo, run_rollo
 
 
 def test_replay_of_a_simulated_square_tracks_the_truth(tmp_path: Path) -> None:
@@ -56,7 +56,7 @@ def test_replay_of_a_recording_without_mocap_is_one_line(tmp_path: Path) -> None
     finally:
         receiver.close()
     assert made.returncode == 0, made.stderr
-    result = run_rollo(["replay", str(square), "--format", "rrd"])
+    result = invoke_rollo(["replay", str(square), "--format", "rrd"])
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "has no world/mocap/pose" in lines[0]

@@ -126,7 +126,7 @@ def test_parse_command() -> None:
 
 @pytest.mark.skipif(not MOCAP_LOGS.is_dir(), reason=f"2016 mocap logs not found at {MOCAP_LOGS}")
 def test_replay_a_mocap_log(tmp_path: Path) -> None:
-    from tests.conftest import run_rollo
+    from tests.conftest import invoke_rollo, run_rollo
 
     log = MOCAP_LOGS / "ros.T02V12.F1.230216.234303.csv"
     tum = tmp_path / "est.txt"
@@ -141,5 +141,5 @@ def test_replay_a_mocap_log(tmp_path: Path) -> None:
     # the estimate stays with the mocap (r = 0.1 m is loose, so within a few centimetres)
     near = np.hypot(x - np.interp(t, table[:, 0], table[:, 1]), y - np.interp(t, table[:, 0], table[:, 2]))
     assert np.median(near) < 0.05
-    bad = run_rollo(["replay", str(MOCAP_LOGS / "16.02.12_OSR1v1CW.csv"), "--format", "rollo-mocap-log"])
+    bad = invoke_rollo(["replay", str(MOCAP_LOGS / "16.02.12_OSR1v1CW.csv"), "--format", "rollo-mocap-log"])
     assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1
