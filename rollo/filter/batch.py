@@ -23,6 +23,7 @@ from rollo.filter.types import (
     FilterConfig,
     FilterEvent,
     FilterResult,
+    QMode,
     Status,
     accepted_of,
     back_event,
@@ -55,7 +56,7 @@ def _event_times(t_meas: np.ndarray, end_s: float, config: FilterConfig) -> tupl
     return times[order], is_meas[order]
 
 
-def _segment_sums(odometry: Odometry, events: np.ndarray, q_mode: str) -> dict[str, np.ndarray]:
+def _segment_sums(odometry: Odometry, events: np.ndarray, q_mode: QMode) -> dict[str, np.ndarray]:
     """Per segment k (from event k to event k+1): the sums of the closed form, local frame."""
     ot = odometry.t_s
     start, end = events[0], events[-1]
@@ -68,7 +69,7 @@ def _segment_sums(odometry: Odometry, events: np.ndarray, q_mode: str) -> dict[s
     left = np.where(moving, odometry.left_rad_s[index], 0.0) if len(ot) else np.zeros(len(piece_dt))
     right = np.where(moving, odometry.right_rad_s[index], 0.0) if len(ot) else np.zeros(len(piece_dt))
     ds, dtheta = control(piece_dt, left, right)
-    weight = np.ones(len(piece_dt)) if q_mode == "step" else piece_dt
+    weight = np.ones(len(piece_dt)) if q_mode == QMode.STEP else piece_dt
     segment = np.searchsorted(events, piece_start, side="right") - 1  # piece → segment
     n_seg = len(events) - 1
     first = np.searchsorted(segment, np.arange(n_seg), side="left")

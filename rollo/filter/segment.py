@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from rollo.filter.model import control
+from rollo.filter.types import QMode
 
 
 def propagate(
@@ -27,7 +28,7 @@ def propagate(
     right_rad_s: np.ndarray,
     Q: np.ndarray,
     *,
-    q_mode: str = "step",
+    q_mode: QMode = QMode.STEP,
     q_drive: float = 0.0,
     q_turn: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -44,7 +45,7 @@ def propagate(
     # suffix sums U_i = Σ_{j>i} u_j for i = 0..n−1 (U_{n} = 0 is the last step's own term)
     total = u.sum(axis=0)
     suffix = total - np.cumsum(u, axis=0)  # U_i for i = 1..n (after step i)
-    weights = np.ones(len(dt_s)) if q_mode == "step" else np.asarray(dt_s, dtype=np.float64)
+    weights = np.ones(len(dt_s)) if q_mode == QMode.STEP else np.asarray(dt_s, dtype=np.float64)
     phi = np.eye(3)
     phi[0:2, 2] = total
     P = phi @ P0 @ phi.T
@@ -76,7 +77,7 @@ def propagate_steps(
     right_rad_s: np.ndarray,
     Q: np.ndarray,
     *,
-    q_mode: str = "step",
+    q_mode: QMode = QMode.STEP,
     q_drive: float = 0.0,
     q_turn: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -86,7 +87,7 @@ def propagate_steps(
     x, P = x0.copy(), P0.copy()
     for dt, left, right in zip(dt_s, left_rad_s, right_rad_s, strict=True):
         ds, dtheta = control(dt, left, right)
-        step_q = (Q if q_mode == "step" else Q * dt) + np.diag(
+        step_q = (Q if q_mode == QMode.STEP else Q * dt) + np.diag(
             [q_drive**2 * abs(float(ds)), q_drive**2 * abs(float(ds)), q_turn**2 * abs(float(dtheta))]
         )
         x, P = predict(x, P, float(ds), float(dtheta), step_q, wrap=False)

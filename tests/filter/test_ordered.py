@@ -12,7 +12,7 @@ from rollo.filter.gate import chi2_quantile
 from rollo.filter.model import Noise
 from rollo.filter.ordered import OrderedFilter, run_ordered
 from rollo.filter.segment import propagate, propagate_steps
-from rollo.filter.types import FilterConfig, Status
+from rollo.filter.types import FilterConfig, QMode, Status
 from rollo.protocol import Mode, encode
 from rollo.robot import datagram_wheel_speeds
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
@@ -52,7 +52,7 @@ def test_closed_form_segment_equals_the_step_recursion() -> None:
     a = rng.normal(size=(3, 3))
     x0, P0 = np.array([1.0, -2.0, 3.0]), a @ a.T
     Q = np.array([[1e-4, 2e-5, 1e-5], [2e-5, 2e-4, 3e-5], [1e-5, 3e-5, 5e-5]])
-    for mode, q_drive, q_turn in (("step", 0.0, 0.0), ("time", 0.0, 0.0), ("time", 0.03, 0.07)):
+    for mode, q_drive, q_turn in ((QMode.STEP, 0.0, 0.0), (QMode.TIME, 0.0, 0.0), (QMode.TIME, 0.03, 0.07)):
         x_fast, P_fast = propagate(x0, P0, dt, left, right, Q, q_mode=mode, q_drive=q_drive, q_turn=q_turn)
         x_ref, P_ref = propagate_steps(x0, P0, dt, left, right, Q, q_mode=mode, q_drive=q_drive, q_turn=q_turn)
         assert np.abs(x_fast - x_ref).max() < 1e-12
