@@ -154,7 +154,7 @@ def main() -> None:
         hour = Path(folder) / "hour.rrd"
         write_hour(hour, odometry, meas)
         command = [sys.executable, "-m", "rollo", "replay", str(hour), "--format", "rrd", "--mocap-rate", "25"]
-        command += ["-o", str(Path(folder) / "out.rrd")]
+        command += ["-o", str(Path(folder) / "out.rrd"), "--overwrite"]  # the same output every repeat
         # interleaved, best of each: both sides see the same machine load
         for _ in range(args.repeats):
             start = time.perf_counter()

@@ -50,7 +50,7 @@ def original_latency_s(key_s: np.ndarray, rng: np.random.Generator, draws: int =
 
 def measure_rollo(keys: int, rng: np.random.Generator, out: Path) -> tuple[np.ndarray, np.ndarray]:
     receiver = Receiver()
-    teleop = PtyTeleop(["--robot", f"127.0.0.1:{receiver.port}", "-o", str(out)])
+    teleop = PtyTeleop(["--robot", f"127.0.0.1:{receiver.port}", "-o", str(out), "--overwrite"])
     key_times: list[float] = []
     expected: list[bytes] = []
     try:

@@ -409,8 +409,10 @@ def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: Filt
     gate = config.gate
     previous_measured_s = float(times[0])
     in_outage = False
+    # plain ints: an enum member looked up per row costs more than the rest of this loop
+    prediction, rejected, reset = int(Status.PREDICTION), int(Status.REJECTED), int(Status.RESET)
     for t, code, value in zip(times.tolist(), status.tolist(), nis.tolist(), strict=True):
-        if code == Status.PREDICTION:
+        if code == prediction:
             if t - previous_measured_s < config.timeout_s - 1e-9:
                 continue  # a grid row between measurements, not an outage
             if not in_outage:
@@ -421,8 +423,8 @@ def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: Filt
             events.append(back_event(t, t - previous_measured_s))
             in_outage = False
         previous_measured_s = t
-        if code == Status.REJECTED:
+        if code == rejected:
             events.append(rejected_event(t, value, gate))
-        elif code == Status.RESET:
+        elif code == reset:
             events.append(reset_event(t, config.reset_after))
     return events
