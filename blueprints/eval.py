@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
+from rollo.blueprints.views import series_view
 from rollo.record import paths
 
 
@@ -12,9 +13,9 @@ def with_eval(run: rrb.Blueprint) -> rrb.Blueprint:
     band, the printed table) as the second, shown first."""
     series = rrb.Vertical(
         rrb.Horizontal(
-            rrb.TimeSeriesView(name="APE translation (m)", origin=f"{paths.EVAL}/ape_m"),
-            rrb.TimeSeriesView(name="RPE per metre, translation (m)", origin=f"{paths.EVAL}/rpe_per_m_m"),
-            rrb.TimeSeriesView(name="NEES and its χ²(3) 95 % band", origin=f"{paths.EVAL}/nees"),
+            series_view("APE translation (m)", f"{paths.EVAL}/ape_m"),
+            series_view("RPE per metre, translation (m)", f"{paths.EVAL}/rpe_per_m_m"),
+            series_view("NEES and its χ²(3) 95 % band", f"{paths.EVAL}/nees"),
         ),
         rrb.TextDocumentView(name="rollo eval", origin=f"{paths.EVAL}/summary"),  # full width: the table's lines
         row_shares=[3, 2],
@@ -25,5 +26,5 @@ def with_eval(run: rrb.Blueprint) -> rrb.Blueprint:
         layout.name = "Run"
     tabs = rrb.Tabs(series) if layout is None else rrb.Tabs(layout, series, active_tab=1)
     parts: list[rrb.BlueprintPart] = [tabs]
-    parts += [panel for panel in (run.time_panel, run.selection_panel) if panel is not None]
+    parts += [panel for panel in (run.blueprint_panel, run.time_panel, run.selection_panel) if panel is not None]
     return rrb.Blueprint(*parts)

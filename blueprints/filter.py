@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.views import Focus, filter_views, map_view
+from rollo.blueprints.views import Focus, events_view, filter_views, map_view, panels, series_view
 from rollo.record import paths
 
 
@@ -14,12 +14,11 @@ def filter_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
             map_view("Map: estimate, 2σ ellipse, measurements, dead reckoning", focus),
             rrb.Vertical(*filter_views()[:3]),
             rrb.Vertical(
-                rrb.TimeSeriesView(name="Innovation", origin=paths.INNOVATION),
-                rrb.TimeSeriesView(name="NIS and χ²(3) bounds", origin=paths.NIS),
-                rrb.TextLogView(name="Events", origin=paths.EVENTS),
+                series_view("Innovation", paths.INNOVATION),
+                series_view("NIS and χ²(3) bounds", paths.NIS),
+                events_view(),
             ),
             column_shares=[3, 2, 2],
         ),
-        rrb.TimePanel(timeline=paths.TIMELINE, state="expanded"),
-        rrb.SelectionPanel(state="collapsed"),
+        *panels(),
     )

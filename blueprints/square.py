@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.views import Focus, filter_views, map_view
+from rollo.blueprints.views import Focus, events_view, filter_views, map_view, panels, series_view
 from rollo.record import paths
 
 
@@ -14,20 +14,19 @@ def square_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
             map_view(focus=focus),
             rrb.Tabs(
                 rrb.Vertical(
-                    rrb.TimeSeriesView(name="Commanded level (%)", origin=paths.COMMAND_PCT),
-                    rrb.TimeSeriesView(name="Wheel speeds (rad/s, modelled)", origin=paths.WHEEL_SPEED),
-                    rrb.TimeSeriesView(name="Heading (rad)", origin=paths.HEADING),
+                    series_view("Commanded level (%)", paths.COMMAND_PCT),
+                    series_view("Wheel speeds (rad/s, modelled)", paths.WHEEL_SPEED),
+                    series_view("Heading (rad)", paths.HEADING),
                     name="Robot",
                 ),
                 rrb.Vertical(*filter_views(), name="Filter"),
             ),
             rrb.Vertical(
-                rrb.TextLogView(name="Events", origin=paths.EVENTS),
+                events_view(),
                 rrb.TextDocumentView(name="Summary", origin=paths.SUMMARY),
                 row_shares=[2, 1],
             ),
             column_shares=[3, 2, 2],
         ),
-        rrb.TimePanel(timeline=paths.TIMELINE, state="expanded"),
-        rrb.SelectionPanel(state="collapsed"),
+        *panels(),
     )

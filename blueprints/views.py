@@ -31,10 +31,51 @@ def map_view(name: str = "Map (top-down)", focus: Focus | None = None) -> rrb.Sp
     )
 
 
+#: Plots show the whole run, not a window around the cursor: all of it queried, all of it on the axis.
+WHOLE_RUN = rrb.VisibleTimeRange(
+    paths.TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+)
+WHOLE_AXIS = rrb.TimeAxis(
+    view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+)
+
+
+def series_view(name: str, origin: str) -> rrb.TimeSeriesView:
+    """A time series over the whole run, its legend in a corner."""
+    return rrb.TimeSeriesView(
+        name=name, origin=origin, time_ranges=WHOLE_RUN, axis_x=WHOLE_AXIS, plot_legend=rrb.PlotLegend("LeftTop")
+    )
+
+
+def events_view(name: str = "Events", origin: str = paths.EVENTS) -> rrb.TextLogView:
+    """A text log with the time and the message only (entity path and level take the width)."""
+    return rrb.TextLogView(
+        name=name,
+        origin=origin,
+        columns=rrb.TextLogColumns(
+            timeline_columns=[rrb.encodings.TimelineColumn(paths.TIMELINE)],
+            text_log_columns=[
+                rrb.encodings.TextLogColumn("Body"),
+                rrb.encodings.TextLogColumn("EntityPath", visible=False),
+                rrb.encodings.TextLogColumn("LogLevel", visible=False),
+            ],
+        ),
+    )
+
+
+def panels() -> list[rrb.BlueprintPart]:
+    """Side panels out of the way, the time bar kept, playback paused at the start."""
+    return [
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=paths.TIMELINE, state="collapsed", play_state="paused"),
+    ]
+
+
 def filter_views() -> list[rrb.View]:
     """The filter's time series: each state with its ±2σ band, the innovation, NIS."""
     return [
-        *[rrb.TimeSeriesView(name=f"{axis} with ±2σ", origin=f"{paths.STATE}/{axis}") for axis in paths.STATE_AXES],
-        rrb.TimeSeriesView(name="Innovation", origin=paths.INNOVATION),
-        rrb.TimeSeriesView(name="NIS and χ²(3) bounds", origin=paths.NIS),
+        *[series_view(f"{axis} with ±2σ", f"{paths.STATE}/{axis}") for axis in paths.STATE_AXES],
+        series_view("Innovation", paths.INNOVATION),
+        series_view("NIS and χ²(3) bounds", paths.NIS),
     ]

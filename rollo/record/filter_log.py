@@ -11,6 +11,7 @@ from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
 from rollo.covariance import covariance_upper
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA, ellipse_polygons
+from rollo.record.style import DEAD_RECKONING, ESTIMATE, LOGGED, REJECTED, Styles
 
 ARROW_LENGTH_M = 0.05
 #: Covariance ellipses are drawn at most this often (s of data).
@@ -72,12 +73,15 @@ def log_filter(
     logged: tuple[np.ndarray, np.ndarray] | None = None,
     k_sigma: float = DEFAULT_K_SIGMA,
     *,
+    styles: Styles,
     trails: bool = True,
 ) -> None:
     """Estimate, ellipse, measurements, state bands, innovations, NIS (and the logged estimate).
     ``trails=False`` leaves out the static whole-run trails (a live run logs them at its end)."""
     if len(result):
         t, x = result.t_s, result.x
+        styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.MEASUREMENT, paths.NIS_VALUE)
+        styles.apply(rec, paths.NIS_LOWER, paths.NIS_UPPER)
         rec.send_columns(
             paths.ESTIMATE_POSE,
             indexes=_times(t),
@@ -97,7 +101,7 @@ def log_filter(
             columns=rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(drawn), dtype=np.int64)),
         )
         if trails:
-            rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])]), static=True)
+            rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])], colors=[ESTIMATE.color]), static=True)
         used = result.accepted  # updates and re-starts
         measured = result.measured
         if used.any():
@@ -108,12 +112,13 @@ def log_filter(
             )
         rejected = result.rejected
         if rejected.any():
+            styles.apply(rec, paths.MEASUREMENT_REJECTED, paths.REJECTED_NIS)
             count = int(rejected.sum())
             rec.send_columns(
                 paths.MEASUREMENT_REJECTED,
                 indexes=_times(t[rejected]),
                 columns=rr.Points3D.columns(
-                    positions=_xyz(result.z[rejected, :2]), colors=[(255, 40, 40)] * count, radii=[0.01] * count
+                    positions=_xyz(result.z[rejected, :2]), colors=[REJECTED.color] * count, radii=[0.01] * count
                 ),
             )
             rec.send_columns(
@@ -129,6 +134,8 @@ def log_filter(
         )
         sigma = np.sqrt(np.clip(np.diagonal(result.P, axis1=1, axis2=2), 0.0, None))
         for i, axis in enumerate(paths.STATE_AXES):
+            parts = ("estimate", "plus_2sigma", "minus_2sigma")
+            styles.apply(rec, *(paths.state_series(axis, part) for part in parts), paths.innovation_series(axis))
             _series(rec, paths.state_series(axis, "estimate"), t, x[:, i])
             _series(rec, paths.state_series(axis, "plus_2sigma"), t, x[:, i] + 2 * sigma[:, i])
             _series(rec, paths.state_series(axis, "minus_2sigma"), t, x[:, i] - 2 * sigma[:, i])
@@ -140,18 +147,21 @@ def log_filter(
         _series(rec, paths.NIS_UPPER, t[[0, -1]], np.full(2, CHI2_3DOF_97P5))
     if dead_reckoning is not None and len(dead_reckoning[0]):
         t_dr, pose = dead_reckoning
+        styles.apply(rec, paths.DEAD_RECKONING_POSE)
         shown = _thinned(t_dr, DEAD_RECKONING_STEP_S)
         rec.send_columns(
             paths.DEAD_RECKONING_POSE,
             indexes=_times(t_dr[shown]),
             columns=rr.Points3D.columns(positions=_xyz(pose[shown, :2])),
         )
-        rec.log(paths.DEAD_RECKONING_TRAIL, rr.LineStrips3D([_xyz(pose[:, :2])]), static=True)
+        trail = rr.LineStrips3D([_xyz(pose[:, :2])], colors=[DEAD_RECKONING.color])
+        rec.log(paths.DEAD_RECKONING_TRAIL, trail, static=True)
     if logged is not None and len(logged[0]):
         t_log, pose = logged
+        styles.apply(rec, paths.LOGGED_POSE, *(paths.state_series(axis, "logged") for axis in paths.STATE_AXES))
         rec.send_columns(
             paths.LOGGED_POSE, indexes=_times(t_log), columns=rr.Points3D.columns(positions=_xyz(pose[:, :2]))
         )
-        rec.log(paths.LOGGED_TRAIL, rr.LineStrips3D([_xyz(pose[:, :2])], colors=[(255, 170, 0)]), static=True)
+        rec.log(paths.LOGGED_TRAIL, rr.LineStrips3D([_xyz(pose[:, :2])], colors=[LOGGED.color]), static=True)
         for i, axis in enumerate(paths.STATE_AXES):
             _series(rec, paths.state_series(axis, "logged"), t_log, pose[:, i])

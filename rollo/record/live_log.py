@@ -7,36 +7,17 @@ from __future__ import annotations
 import rerun as rr
 
 from rollo.record import paths
-
-#: Series that hold their value until the next sample: drawn as steps, every point kept.
-STEP_SERIES = (
-    paths.COMMAND_LEFT_PCT,
-    paths.COMMAND_RIGHT_PCT,
-    paths.WHEEL_SPEED_LEFT,
-    paths.WHEEL_SPEED_RIGHT,
-    paths.TWIST_LINEAR,
-    paths.TWIST_ANGULAR,
-    paths.EMERGENCY,
-)
+from rollo.record.style import Styles
 
 
 class ScalarLog:
-    """Scalars of a stream; a step series gets its style (steps, no pixel averaging) on first use."""
+    """Scalars of a stream, each entity styled (name, colour, steps) on first use."""
 
-    def __init__(self) -> None:
-        self._styled: set[str] = set()
+    def __init__(self, styles: Styles) -> None:
+        self.styles = styles
 
     def log(self, rec: rr.RecordingStream, entity: str, value: float) -> None:
-        if entity in STEP_SERIES and entity not in self._styled:
-            self._styled.add(entity)
-            # A command holds until the next one: draw steps, and every point.
-            rec.log(
-                entity,
-                rr.SeriesLines(
-                    names=entity.rsplit("/", 1)[-1], interpolation_mode="StepAfter", aggregation_policy="Off"
-                ),
-                static=True,
-            )
+        self.styles.apply(rec, entity)
         rec.log(entity, rr.Scalars(value))
 
 
@@ -91,7 +72,6 @@ def log_event(rec: rr.RecordingStream, t_s: float, text: str, level: str | None 
 
 
 __all__ = [
-    "STEP_SERIES",
     "ScalarLog",
     "log_command",
     "log_datagram",

@@ -9,6 +9,7 @@ import numpy as np
 import rerun as rr
 
 from rollo.record import paths
+from rollo.record.style import DEAD_RECKONING, ESTIMATE, TRUTH, Styles
 
 #: Length of the heading arrow on the map (m).
 ARROW_LENGTH_M = 0.15
@@ -67,9 +68,16 @@ def log_trail(
 
 
 def log_truth(
-    rec: rr.RecordingStream, trail: Trail, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, theta_rad: np.ndarray
+    rec: rr.RecordingStream,
+    styles: Styles,
+    trail: Trail,
+    t_s: np.ndarray,
+    x_m: np.ndarray,
+    y_m: np.ndarray,
+    theta_rad: np.ndarray,
 ) -> None:
     """The true pose (arrow and heading series) and its trail."""
+    styles.apply(rec, paths.TRUTH_POSE, paths.HEADING_TRUTH, paths.TRUTH_TRAJECTORY)
     rec.send_columns(
         paths.TRUTH_POSE,
         indexes=[_times(t_s)],
@@ -83,16 +91,24 @@ def log_truth(
 
 
 def log_mocap(
-    rec: rr.RecordingStream, trail: Trail, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, theta_rad: np.ndarray
+    rec: rr.RecordingStream,
+    styles: Styles,
+    trail: Trail,
+    t_s: np.ndarray,
+    x_m: np.ndarray,
+    y_m: np.ndarray,
+    theta_rad: np.ndarray,
 ) -> None:
     """Mocap samples (points and heading series) and their trail."""
+    styles.apply(rec, paths.MOCAP_POSE, paths.HEADING_MOCAP, paths.MOCAP_TRAIL)
     rec.send_columns(paths.MOCAP_POSE, indexes=[_times(t_s)], columns=rr.Points3D.columns(positions=_xyz(x_m, y_m)))
     rec.send_columns(paths.HEADING_MOCAP, indexes=[_times(t_s)], columns=rr.Scalars.columns(scalars=theta_rad))
     log_trail(rec, paths.MOCAP_TRAIL, trail, t_s, x_m, y_m)
 
 
-def log_dead_reckoning(rec: rr.RecordingStream, t_s: np.ndarray, pose: np.ndarray) -> None:
+def log_dead_reckoning(rec: rr.RecordingStream, styles: Styles, t_s: np.ndarray, pose: np.ndarray) -> None:
     """Dead-reckoning poses as points ((n, 3) x, y, θ)."""
+    styles.apply(rec, paths.DEAD_RECKONING_POSE)
     rec.send_columns(
         paths.DEAD_RECKONING_POSE,
         indexes=[_times(t_s)],
@@ -106,12 +122,12 @@ def log_whole_trails(
     """The whole-run trails, static, drawn once the run is over ((n, 2) or (n, 3) points)."""
     if estimate_xy is not None:
         xyz = np.column_stack([estimate_xy, np.zeros(len(estimate_xy))])
-        rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([xyz], colors=[(80, 200, 255)]), static=True)
+        rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([xyz], colors=[ESTIMATE.color]), static=True)
     if dead_reckoning_xy is not None:
         xyz = np.column_stack([dead_reckoning_xy, np.zeros(len(dead_reckoning_xy))])
-        rec.log(paths.DEAD_RECKONING_TRAIL, rr.LineStrips3D([xyz], colors=[(255, 120, 200)]), static=True)
+        rec.log(paths.DEAD_RECKONING_TRAIL, rr.LineStrips3D([xyz], colors=[DEAD_RECKONING.color]), static=True)
     if len(truth) > 1:
-        rec.log(paths.TRUTH_WHOLE_RUN, rr.LineStrips3D([truth], colors=[(128, 128, 128, 160)]), static=True)
+        rec.log(paths.TRUTH_WHOLE_RUN, rr.LineStrips3D([truth], colors=[(*TRUTH.color, 160)]), static=True)
 
 
 __all__ = [

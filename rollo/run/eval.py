@@ -36,7 +36,8 @@ from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
 from rollo.record.rrd_file import RrdFile
-from rollo.run.recording import BlueprintFor
+from rollo.record.style import Styles
+from rollo.run.recording import BlueprintFor, Framing, framing_of
 from rollo.timeseries import Odometry, Poses, last_per_stamp
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
@@ -355,6 +356,12 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     )
 
 
+def recording_framing(recording: Recording) -> Framing | None:
+    """The map's framing of a recording, as its run framed it: the estimate, the truth, the mocap."""
+    entities = ((paths.ESTIMATE_POSE, "origins"), (paths.TRUTH_POSE, "origins"), (paths.MOCAP_POSE, "positions"))
+    return framing_of(*(recording.vectors(entity, field) for entity, field in entities if recording.rows(entity)))
+
+
 def write_series(report: EvalReport, recording: Recording, output: Path, blueprint_for: BlueprintFor | None) -> None:
     """The errors over time as series in a recording with the run's application and recording id:
     opened together with the run (``rollo view RUN.rrd RUN.eval.rrd``), the viewer shows them in a
@@ -362,17 +369,19 @@ def write_series(report: EvalReport, recording: Recording, output: Path, bluepri
     check_output(output)  # before a stream exists: a failed save would leave its data in memory
     rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)
     # the run's layout with an eval tab, also as the .rbl beside (the command's choice)
-    blueprint = None if blueprint_for is None else blueprint_for(recording.application_id, None)
+    blueprint = None if blueprint_for is None else blueprint_for(recording.application_id, recording_framing(recording))
     # written beside and renamed at the end, as every recording: an older series stays whole
     try:
         file = RrdFile(output, None if blueprint is None else (recording.application_id, blueprint))
     except OSError as exc:
         raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
     rec.set_sinks(rr.FileSink(file.sink_path), default_blueprint=blueprint)
+    styles = Styles()
     for subject in report.subjects:
         for name, errors in (("ape", subject.ape), ("rpe_per_m", subject.rpe_per_m)):
             if len(errors.t_s):
                 times = [rr.TimeColumn(paths.TIMELINE, timestamp=errors.t_s)]
+                styles.apply(rec, f"{paths.EVAL}/{name}_m/{subject.name}")
                 rec.send_columns(
                     f"{paths.EVAL}/{name}_m/{subject.name}",
                     indexes=times,
@@ -380,6 +389,9 @@ def write_series(report: EvalReport, recording: Recording, output: Path, bluepri
                 )
     if report.nees_series is not None:
         t, values = report.nees_series
+        styles.apply(
+            rec, f"{paths.EVAL}/nees/nees", f"{paths.EVAL}/nees/lower_2.5pct", f"{paths.EVAL}/nees/upper_97.5pct"
+        )
         rec.send_columns(
             f"{paths.EVAL}/nees/nees",
             indexes=[rr.TimeColumn(paths.TIMELINE, timestamp=t)],

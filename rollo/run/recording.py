@@ -31,14 +31,38 @@ from rollo.record.live_log import (
 )
 from rollo.record.pose_log import Trail, log_dead_reckoning, log_mocap, log_truth, log_whole_trails
 from rollo.record.sink import RecordingSink
+from rollo.record.style import Styles
 from rollo.record.summary_log import log_summary_table, log_summary_text
 from rollo.robot import WheelSpeeds, datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
 from rollo.square import UmbmarkSummary, format_summary
 
+#: The map's framing: centre x (m), centre y (m), extent (m) that the top-down camera shows.
+Framing = tuple[float, float, float]
 #: A recording's layout, chosen by the command: from the application id and, where the run knows
-#: it, the map's framing (centre x, centre y, extent, m); None: no blueprint.
-BlueprintFor = Callable[[str, tuple[float, float, float] | None], rrb.Blueprint | None]
+#: it, the map's framing; None: no blueprint.
+BlueprintFor = Callable[[str, Framing | None], rrb.Blueprint | None]
+#: Room kept around the data on the map, as a fraction of its size on each side.
+FRAMING_MARGIN = 0.15
+#: The smallest extent framed (m): a robot standing still still shows its surroundings.
+FRAMING_LEAST_M = 0.5
+
+
+def framing_of(*xy: np.ndarray) -> Framing | None:
+    """The framing that shows every point given ((n, 2+) arrays, x and y first), with a margin;
+    None without a finite point."""
+    points = [np.asarray(p, dtype=np.float64)[:, :2] for p in xy if len(p)]
+    if not points:
+        return None
+    allxy = np.concatenate(points)
+    allxy = allxy[np.all(np.isfinite(allxy), axis=1)]
+    if not len(allxy):
+        return None
+    low, high = allxy.min(axis=0), allxy.max(axis=0)
+    centre = (low + high) / 2.0
+    extent = max(float(np.max(high - low)) * (1.0 + 2.0 * FRAMING_MARGIN), FRAMING_LEAST_M)
+    return float(centre[0]), float(centre[1]), extent
+
 
 #: Simulator samples are buffered and sent in columns of at least this much time (s).
 FLUSH_SPAN_S = 0.25
@@ -63,7 +87,8 @@ class Recorder:
         self.path = sink.path
         self.blueprint_path = self.sink.blueprint_path
         self.datagrams = 0
-        self._scalars = ScalarLog()
+        self.styles = Styles()
+        self._scalars = ScalarLog(self.styles)
         self._buffer: list[SimSamples] = []
         self._filter_buffer: list[FilterResult] = []
         self._estimate_trail: list[np.ndarray] = []
@@ -185,11 +210,12 @@ class Recorder:
         merged = SimSamples.concatenate(self._buffer)
         self._buffer = []
         if len(merged.t_s):
-            log_truth(rec, self._truth_trail, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad)
+            log_truth(rec, self.styles, self._truth_trail, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad)
         valid = merged.mocap_valid
         if np.any(valid):
             log_mocap(
                 rec,
+                self.styles,
                 self._mocap_trail,
                 merged.mocap_t_s[valid],
                 merged.mocap_x_m[valid],
@@ -211,13 +237,13 @@ class Recorder:
             return
         parts, self._filter_buffer = self._filter_buffer, []
         chunk = FilterResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FILTER_FIELDS))
-        log_filter(rec, chunk, trails=False)
+        log_filter(rec, chunk, styles=self.styles, trails=False)
         self._estimate_trail.append(chunk.x[:, :2])
 
     def dead_reckoning(self, t_s: np.ndarray, poses: np.ndarray) -> None:
         """Dead-reckoning poses as they come (columnar); the trail is drawn whole at the end."""
         with self.sink.writing() as rec:
-            log_dead_reckoning(rec, t_s, poses)
+            log_dead_reckoning(rec, self.styles, t_s, poses)
             self._dead_reckoning_parts.append(poses[:, :2])
 
     # --- end ------------------------------------------------------------------------------
@@ -246,9 +272,10 @@ class Recorder:
         self.sink.discard()
 
 
-def open_recorder(output: Path, application_id: str, viewer: ViewerOptions) -> Recorder:
-    """The recording of a run, with the blueprint the command chose and the viewer options."""
-    blueprint = None if viewer.blueprint is None else viewer.blueprint(application_id, None)
+def open_recorder(output: Path, application_id: str, viewer: ViewerOptions, framing: Framing | None = None) -> Recorder:
+    """The recording of a run, with the blueprint the command chose (framed on ``framing`` when
+    the run knows where the robot will go) and the viewer options."""
+    blueprint = None if viewer.blueprint is None else viewer.blueprint(application_id, framing)
     return Recorder(
         RecordingSink(output, application_id, blueprint, spawn_viewer=viewer.spawn, connect_url=viewer.connect_url)
     )

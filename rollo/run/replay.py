@@ -45,7 +45,7 @@ from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
 from rollo.record.sink import RecordingSink
 from rollo.run import Report
-from rollo.run.recording import BlueprintFor, Recorder
+from rollo.run.recording import BlueprintFor, Recorder, framing_of
 from rollo.sim.robot import SimSamples
 from rollo.timeseries import Odometry, Poses
 
@@ -351,6 +351,7 @@ def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
         (paths.WHEEL_SPEED_LEFT, odometry.left_rad_s),
         (paths.WHEEL_SPEED_RIGHT, odometry.right_rad_s),
     ):
+        recorder.styles.apply(recorder.stream, entity)
         recorder.stream.send_columns(entity, indexes=wheel_times, columns=rr.Scalars.columns(scalars=speeds))
     meas = data.measurements
     recorder.mocap(meas.t_s + epoch, meas.pose, np.ones(len(meas.t_s), dtype=bool))
@@ -366,10 +367,8 @@ def _record(
     phase: float,
     comparison: Comparison | None,
 ) -> None:
-    xy = result.x[:, :2]
-    centre = (xy.min(axis=0) + xy.max(axis=0)) / 2.0
-    extent = max(float(np.ptp(xy[:, 0])), float(np.ptp(xy[:, 1])), 0.1) * 1.5
-    framing = (float(centre[0]), float(centre[1]), extent)
+    # framed on what the map shows (estimate, truth, measurements): eval frames its series the same
+    framing = framing_of(result.x, data.measurements.pose, *(() if data.reference is None else (data.reference.pose,)))
     blueprint = None if settings.blueprint is None else settings.blueprint(paths.APP_REPLAY, framing)
     recorder = Recorder(RecordingSink(output, paths.APP_REPLAY, blueprint))
     try:
@@ -399,7 +398,7 @@ def _record(
         # recording given as input has them already)
         if settings.format != InputFormat.RRD:
             _record_inputs(recorder, data, epoch)
-        log_filter(recorder.stream, shifted, (t_dr + epoch, dr), logged, settings.k_sigma)
+        log_filter(recorder.stream, shifted, (t_dr + epoch, dr), logged, settings.k_sigma, styles=recorder.styles)
         timing = f"timing {settings.timing}" + (
             f", loop phase {phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""
         )

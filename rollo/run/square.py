@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,9 +22,10 @@ from rollo.robot import (
 )
 from rollo.run import Report
 from rollo.run.driving import shutdown
-from rollo.run.recording import Recorder, ViewerOptions, open_recorder
+from rollo.run.recording import Recorder, ViewerOptions, framing_of, open_recorder
 from rollo.run.target import LiveFilterSettings, Target, require_wall_clock, stop_then_record
 from rollo.safety import SignalGuard
+from rollo.sim.kinematics import integrate
 from rollo.sim.robot import SimConfig, SimSamples
 from rollo.square import (
     DEFAULT_FORWARD_TIME_S,
@@ -102,7 +104,9 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     require_wall_clock(settings.live_filter, clock)  # before a recording exists
     truth = _Truth()
     with contextlib.ExitStack() as starting:
-        recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer)
+        recorder = open_recorder(
+            output, paths.APP_SQUARE, settings.viewer, framing_of(plan_footprint(plan, settings.sim))
+        )
         starting.callback(recorder.discard)  # nothing was driven: an older recording of that name stays
         target = Target(
             settings.robot,
@@ -186,6 +190,34 @@ class _SquareRun:
             self.recorder.summary(self.summary)
         elif self.completed:
             self.recorder.text_summary("no ground truth (no simulator, no mocap): no UMBmark summary")
+
+
+#: Step of the footprint's integration (s).
+FOOTPRINT_STEP_S = 0.05
+
+
+def plan_footprint(plan: Sequence[Step], sim: SimConfig) -> np.ndarray:
+    """Where the plan takes the robot, integrated on the simulator's geometry from its start pose
+    ((n, 2) x, y in m): the map is framed on it before the run starts."""
+    dt: list[np.ndarray] = []
+    left: list[np.ndarray] = []
+    right: list[np.ndarray] = []
+    for step in plan:
+        count = max(1, math.ceil(step.duration_s / FOOTPRINT_STEP_S))
+        speeds = datagram_wheel_speeds(step.datagram)
+        dt.append(np.full(count, step.duration_s / count))
+        left.append(np.full(count, speeds.left_rad_s))
+        right.append(np.full(count, speeds.right_rad_s))
+    x, y, _ = integrate(
+        sim.x0_m,
+        sim.y0_m,
+        sim.theta0_rad,
+        np.concatenate(dt),
+        np.concatenate(left),
+        np.concatenate(right),
+        sim.geometry,
+    )
+    return np.column_stack([np.append(sim.x0_m, x), np.append(sim.y0_m, y)])
 
 
 def describe_outcome(outcome: SquareOutcome, turn_time_s: float) -> list[str]:

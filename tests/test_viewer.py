@@ -1,0 +1,100 @@
+"""What a user sees in the viewer (issue 13, the parts done so far): one colour per source,
+the map framed on the data, plots over the whole run, side panels out of the way."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun.blueprint as rrb
+
+from rollo.blueprints import BLUEPRINTS, blueprint_for
+from rollo.blueprints.views import WHOLE_AXIS, WHOLE_RUN
+from rollo.record import paths
+from rollo.record.reader import read_recording
+from rollo.record.style import ENTITY_STYLES, LEFT, RIGHT, SOURCES
+from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, framing_of
+from rollo.run.square import plan_footprint
+from rollo.sim.robot import SimConfig
+from rollo.square import square_plan
+from tests.conftest import run_rollo
+
+
+def _field(archetype: object, name: str) -> list[object]:
+    """A component of an archetype, as plain values."""
+    values: list[object] = getattr(archetype, name).as_arrow_array().to_pylist()
+    return values
+
+
+def _views(part: object) -> list[rrb.View]:
+    """Every view of a container tree."""
+    if isinstance(part, rrb.View):
+        return [part]
+    return [view for child in getattr(part, "contents", []) for view in _views(child)]
+
+
+def test_one_colour_per_source_and_one_per_side() -> None:
+    colours = [source.color for source in SOURCES]
+    assert len(set(colours)) == len(colours)
+    assert len({source.label for source in SOURCES}) == len(SOURCES)
+    # left is left everywhere: the commanded level and the wheel speed of a wheel share its colour
+    for left, right in (
+        (paths.COMMAND_LEFT_PCT, paths.COMMAND_RIGHT_PCT),
+        (paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT),
+    ):
+        assert _field(ENTITY_STYLES[left][0], "colors") == [_packed(LEFT.color)]
+        assert _field(ENTITY_STYLES[right][0], "colors") == [_packed(RIGHT.color)]
+    # the ±2σ lines take one hue per axis, the estimate's, and plain labels
+    estimate = ENTITY_STYLES[paths.state_series("y_m", "estimate")][0]
+    plus = ENTITY_STYLES[paths.state_series("y_m", "plus_2sigma")][0]
+    minus = ENTITY_STYLES[paths.state_series("y_m", "minus_2sigma")][0]
+    assert _field(plus, "colors") == _field(minus, "colors") != _field(estimate, "colors")
+    assert [_field(style, "names") for style in (estimate, plus, minus)] == [["estimate"], ["+2σ"], ["−2σ"]]
+
+
+def _packed(rgb: tuple[int, int, int]) -> int:
+    """Rerun's colour encoding: 0xRRGGBBAA."""
+    return (rgb[0] << 24) | (rgb[1] << 16) | (rgb[2] << 8) | 0xFF
+
+
+def test_framing_holds_every_point_with_a_margin() -> None:
+    square = np.array([[-0.14, -1.66], [3.2, 2.72]])
+    cx, cy, extent = framing_of(square) or (math.nan,) * 3
+    assert (cx, cy) == pytest.approx((1.53, 0.53))
+    assert extent == pytest.approx(4.38 * (1 + 2 * FRAMING_MARGIN))
+    assert framing_of(np.zeros((3, 2)))[2] == FRAMING_LEAST_M  # type: ignore[index]
+    assert framing_of(np.zeros((0, 2))) is None
+
+
+def test_the_square_is_framed_on_where_the_plan_takes_the_robot(tmp_path: Path) -> None:
+    # the order-2 square of the default simulator drifts (its turns are 92° and 115°): the old
+    # fixed framing (0.9, 0, 4 m) cut it off at the top and right
+    plan = square_plan(2, 25.0, 6.0, (12, 12))
+    footprint = plan_footprint(plan, SimConfig())
+    framing = framing_of(footprint)
+    assert framing is not None
+    cx, cy, extent = framing
+    low, high = footprint.min(axis=0), footprint.max(axis=0)
+    assert np.all(low >= (cx - extent / 2, cy - extent / 2)) and np.all(high <= (cx + extent / 2, cy + extent / 2))
+    assert high[1] - low[1] > 3.0  # it does leave the old frame
+    # and the recording's true path stays inside it (the simulator follows the same model)
+    output = tmp_path / "sq2.rrd"
+    assert run_rollo(["square", "--order", "2", "-o", str(output)]).returncode == 0
+    truth = read_recording(output).vectors(paths.TRUTH_POSE, "origins")[:, :2]
+    assert np.all(truth.min(axis=0) >= (cx - extent / 2, cy - extent / 2))
+    assert np.all(truth.max(axis=0) <= (cx + extent / 2, cy + extent / 2))
+
+
+@pytest.mark.parametrize("application_id", sorted(BLUEPRINTS))
+def test_plots_show_the_whole_run_and_the_side_panels_are_out_of_the_way(application_id: str) -> None:
+    blueprint = blueprint_for(application_id, (1.0, 2.0, 3.0))
+    series = [view for view in _views(blueprint.root_container) if isinstance(view, rrb.TimeSeriesView)]
+    assert series
+    for view in series:
+        assert view.properties["VisibleTimeRanges"] == rrb.VisibleTimeRanges([WHOLE_RUN])
+        assert view.properties["TimeAxis"] == WHOLE_AXIS
+    maps = [view for view in _views(blueprint.root_container) if isinstance(view, rrb.Spatial3DView)]
+    assert [_field(m.properties["EyeControls3D"], "look_target") for m in maps] == [[[1.0, 2.0, 0.0]]]
+    assert blueprint.blueprint_panel is not None and blueprint.time_panel is not None
