@@ -41,7 +41,12 @@ SOURCES = (TRUTH, ESTIMATE, MOCAP, DEAD_RECKONING, LOGGED, MEASUREMENT, REJECTED
 #: The ±2σ band: the estimate's hue, lighter.
 BAND = Source("±2σ", (150, 210, 255))
 
-_AXIS_LABELS = {"x_m": "x (m)", "y_m": "y (m)", "theta_rad": "θ (rad)"}
+#: The innovation's axes side by side: x, y, θ each its own colour.
+AXIS_SOURCES = {
+    "x_m": Source("x (m)", (60, 170, 255)),
+    "y_m": Source("y (m)", (90, 220, 120)),
+    "theta_rad": Source("θ (rad)", (255, 200, 60)),
+}
 
 
 def _line(source: Source, name: str | None = None, *, steps: bool = False) -> rr.SeriesLines:
@@ -83,7 +88,7 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         styles[paths.state_series(axis, "plus_2sigma")] = [_line(BAND, "+2σ")]
         styles[paths.state_series(axis, "minus_2sigma")] = [_line(BAND, "−2σ")]
         styles[paths.state_series(axis, "logged")] = [_line(LOGGED)]
-        styles[paths.innovation_series(axis)] = [_line(ESTIMATE, _AXIS_LABELS[axis])]
+        styles[paths.innovation_series(axis)] = [_line(AXIS_SOURCES[axis])]
     for metric in ("ape_m", "rpe_per_m_m"):
         styles[f"{paths.EVAL}/{metric}/estimate"] = [_line(ESTIMATE)]
         styles[f"{paths.EVAL}/{metric}/dead_reckoning"] = [_line(DEAD_RECKONING)]
