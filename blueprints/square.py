@@ -24,7 +24,8 @@ def square_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
             rrb.Vertical(
                 events_view(),
                 rrb.TextDocumentView(name="Summary", origin=paths.SUMMARY),
-                row_shares=[2, 1],
+                rrb.Spatial2DView(name="UMBmark return errors (mm)", origin=paths.UMBMARK),
+                row_shares=[3, 2, 3],
             ),
             column_shares=[3, 2, 2],
         ),

@@ -306,6 +306,31 @@ def umbmark(
     return UmbmarkSummary(tuple(results), tuple(centroids), source)
 
 
+def summary_markdown(summary: UmbmarkSummary) -> str:
+    """The summary as a markdown table, for the recording."""
+    lines = [f"### UMBmark summary (ground truth: {summary.source})", ""]
+    lines.append("| square | dir | error x (mm) | error y (mm) | \\|error\\| (mm) | heading error (°) |")
+    lines.append("|---:|:---|---:|---:|---:|---:|")
+    for r in summary.squares:
+        lines.append(
+            f"| {r.square} | {r.direction.value} | {r.error_x_m * 1e3:.1f} | {r.error_y_m * 1e3:.1f}"
+            f" | {r.position_error_m * 1e3:.1f} | {math.degrees(r.heading_error_rad):.2f} |"
+        )
+    lines.append("")
+    for c in summary.centroids:
+        lines.append(
+            f"- centre of gravity **{c.direction.value}** ({c.count} run{'s' if c.count > 1 else ''}):"
+            f" x {c.x_m * 1e3:.1f} mm, y {c.y_m * 1e3:.1f} mm, r {c.radius_m * 1e3:.1f} mm"
+        )
+    e_max = summary.e_max_syst_m
+    lines.append(
+        f"\n**E_max,syst = {e_max * 1e3:.1f} mm**"
+        if e_max is not None
+        else "\nE_max,syst needs both directions: run --order 2 or more"
+    )
+    return "\n".join(lines)
+
+
 def format_summary(summary: UmbmarkSummary) -> str:
     """Plain-text table of a summary, for the terminal and the recording."""
     lines = [f"UMBmark summary (ground truth: {summary.source})"]

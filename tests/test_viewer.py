@@ -98,3 +98,22 @@ def test_plots_show_the_whole_run_and_the_side_panels_are_out_of_the_way(applica
     maps = [view for view in _views(blueprint.root_container) if isinstance(view, rrb.Spatial3DView)]
     assert [_field(m.properties["EyeControls3D"], "look_target") for m in maps] == [[[1.0, 2.0, 0.0]]]
     assert blueprint.blueprint_panel is not None and blueprint.time_panel is not None
+
+
+def test_the_square_test_draws_its_umbmark_picture(tmp_path: Path) -> None:
+    output = tmp_path / "sq2.rrd"
+    assert run_rollo(["square", "--order", "2", "-o", str(output)]).returncode == 0
+    recording = read_recording(output)
+    summary = recording.static[paths.SUMMARY]
+    assert summary.column("TextDocument:media_type").to_pylist() == [["text/markdown"]]
+    text = summary.column("TextDocument:text").to_pylist()[0][0]
+    assert text.startswith("### UMBmark summary (ground truth: simulator)") and "| 1 | cw |" in text
+    squares = recording.static[paths.SUMMARY_SQUARES]
+    errors = recording.static[paths.UMBMARK_ERRORS].column("Points2D:positions").to_pylist()[0]
+    error_x = squares.column("error_x_m").to_pylist()[0]
+    assert [point[0] for point in errors] == pytest.approx([x * 1e3 for x in error_x])
+    centroids = recording.static[paths.UMBMARK_CENTROIDS].column("Points2D:labels").to_pylist()[0]
+    assert [label.split(":")[0] for label in centroids] == ["cw", "ccw"]
+    circle = np.array(recording.static[paths.UMBMARK_E_MAX].column("LineStrips2D:strips").to_pylist()[0][0])
+    e_max_mm = recording.static[paths.SUMMARY_CENTROIDS].column("e_max_syst_m").to_pylist()[0][0] * 1e3
+    assert np.hypot(circle[:, 0], circle[:, 1]) == pytest.approx(e_max_mm)

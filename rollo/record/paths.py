@@ -83,6 +83,11 @@ EVENTS = "events"
 SUMMARY = "summary"
 SUMMARY_SQUARES = "summary/squares"
 SUMMARY_CENTROIDS = "summary/centroids"
+#: The UMBmark plot (Borenstein & Feng): each square's return error and the centroids, in mm
+UMBMARK = "umbmark"
+UMBMARK_ERRORS = "umbmark/errors"
+UMBMARK_CENTROIDS = "umbmark/centroids"
+UMBMARK_E_MAX = "umbmark/e_max"
 
 SQUARE, SIM, TELEOP, DRIVE, REPLAY = "square", "sim", "teleop", "drive", "replay"
 LOCALIZE = "localize"
@@ -185,6 +190,14 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "per direction (e_max_syst_m NaN with one direction)",
         (SQUARE,),
     ),
+    (
+        UMBMARK_ERRORS,
+        "Points2D, static, labelled",
+        "each square's return error (x ahead, y left of its start pose, mm), coloured cw/ccw",
+        (SQUARE,),
+    ),
+    (UMBMARK_CENTROIDS, "Points2D, static, labelled", "the centre of gravity of each direction (mm)", (SQUARE,)),
+    (UMBMARK_E_MAX, "LineStrips2D, static", "the circle of radius E_max,syst about the start (both directions)", ()),
 )
 
 

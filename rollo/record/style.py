@@ -36,6 +36,8 @@ SMOOTHED = Source("smoothed", (90, 220, 120))
 LEFT = Source("left", (80, 160, 255))
 RIGHT = Source("right", (255, 140, 60))
 BOUND = Source("χ² bound", (150, 150, 150))
+CW = Source("cw", (255, 120, 80))
+CCW = Source("ccw", (80, 200, 160))
 #: Every source, for the legend and the tests (one colour each).
 SOURCES = (TRUTH, ESTIMATE, MOCAP, DEAD_RECKONING, LOGGED, MEASUREMENT, REJECTED, SMOOTHED)
 #: The ±2σ band: the estimate's hue, lighter.
@@ -119,6 +121,8 @@ class Styles:
 
 __all__ = [
     "BAND",
+    "CCW",
+    "CW",
     "DEAD_RECKONING",
     "ENTITY_STYLES",
     "ESTIMATE",

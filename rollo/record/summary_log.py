@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import numpy as np
 import rerun as rr
 
 from rollo.record import paths
@@ -11,8 +12,40 @@ from rollo.record import paths
 Columns = Mapping[str, Sequence[float | int | str] | float]
 
 
-def log_summary_text(rec: rr.RecordingStream, text: str) -> None:
-    rec.log(paths.SUMMARY, rr.TextDocument(text), static=True)
+def log_summary_text(rec: rr.RecordingStream, text: str, *, markdown: bool = False) -> None:
+    media = rr.MediaType.MARKDOWN if markdown else rr.MediaType.TEXT
+    rec.log(paths.SUMMARY, rr.TextDocument(text, media_type=media), static=True)
+
+
+def log_umbmark_plot(
+    rec: rr.RecordingStream,
+    errors_mm: np.ndarray,
+    labels: Sequence[str],
+    colors: Sequence[tuple[int, int, int]],
+    centroids_mm: np.ndarray,
+    centroid_labels: Sequence[str],
+    centroid_colors: Sequence[tuple[int, int, int]],
+    e_max_mm: float | None,
+) -> None:
+    """Borenstein & Feng's picture: the return errors ((n, 2) mm), the centroids ((m, 2) mm) and,
+    with both directions, the circle of radius E_max,syst about the start."""
+    rec.log(
+        paths.UMBMARK_ERRORS, rr.Points2D(errors_mm, labels=list(labels), colors=list(colors), radii=6.0), static=True
+    )
+    if len(centroids_mm):
+        rec.log(
+            paths.UMBMARK_CENTROIDS,
+            rr.Points2D(centroids_mm, labels=list(centroid_labels), colors=list(centroid_colors), radii=12.0),
+            static=True,
+        )
+    if e_max_mm is not None:
+        angle = np.linspace(0.0, 2.0 * np.pi, 181)
+        circle = np.column_stack([e_max_mm * np.cos(angle), e_max_mm * np.sin(angle)])
+        rec.log(
+            paths.UMBMARK_E_MAX,
+            rr.LineStrips2D([circle], colors=[(150, 150, 150)]),
+            static=True,
+        )
 
 
 def log_summary_table(rec: rr.RecordingStream, entity: str, columns: Columns) -> None:
@@ -23,4 +56,4 @@ def log_summary_table(rec: rr.RecordingStream, entity: str, columns: Columns) ->
     rec.log(entity, table, static=True)
 
 
-__all__ = ["Columns", "log_summary_table", "log_summary_text"]
+__all__ = ["Columns", "log_summary_table", "log_summary_text", "log_umbmark_plot"]

@@ -31,11 +31,11 @@ from rollo.record.live_log import (
 )
 from rollo.record.pose_log import Trail, log_dead_reckoning, log_mocap, log_truth, log_whole_trails
 from rollo.record.sink import RecordingSink
-from rollo.record.style import Styles
-from rollo.record.summary_log import log_summary_table, log_summary_text
+from rollo.record.style import CCW, CW, Styles
+from rollo.record.summary_log import log_summary_table, log_summary_text, log_umbmark_plot
 from rollo.robot import WheelSpeeds, datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
-from rollo.square import UmbmarkSummary, format_summary
+from rollo.square import Direction, UmbmarkSummary, summary_markdown
 
 #: The map's framing: centre x (m), centre y (m), extent (m) that the top-down camera shows.
 Framing = tuple[float, float, float]
@@ -141,8 +141,22 @@ class Recorder:
     def summary(self, summary: UmbmarkSummary) -> None:
         """The UMBmark summary, as text and as numbers (static: it is about the whole run)."""
         with self.sink.writing() as rec:
-            log_summary_text(rec, format_summary(summary))
+            log_summary_text(rec, summary_markdown(summary), markdown=True)
             squares = summary.squares
+            if squares:
+                side = {Direction.CW: CW.color, Direction.CCW: CCW.color}
+                centroids = summary.centroids
+                e_max = summary.e_max_syst_m
+                log_umbmark_plot(
+                    rec,
+                    np.array([[s.error_x_m * 1e3, s.error_y_m * 1e3] for s in squares]),
+                    [""] * len(squares),  # the centres of gravity carry the labels: runs of a direction overlap
+                    [side[s.direction] for s in squares],
+                    np.array([[c.x_m * 1e3, c.y_m * 1e3] for c in centroids]).reshape(-1, 2),
+                    [f"{c.direction.value}: r {c.radius_m * 1e3:.0f} mm" for c in centroids],
+                    [side[c.direction] for c in centroids],
+                    None if e_max is None else e_max * 1e3,
+                )
             if squares:
                 log_summary_table(
                     rec,
