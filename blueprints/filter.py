@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.views import Focus, events_view, filter_views, map_view, panels, series_view
+from rollo.blueprints.views import Focus, events_view, filter_views, innovation_views, map_view, panels, series_view
 from rollo.record import paths
 
 
@@ -14,7 +14,7 @@ def filter_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
             map_view("Map: estimate, 2σ ellipse, measurements, dead reckoning", focus),
             rrb.Vertical(*filter_views()[:3]),
             rrb.Vertical(
-                series_view("Innovation", paths.INNOVATION),
+                *innovation_views(),
                 series_view("NIS and χ²(3) bounds", paths.NIS),
                 events_view(),
             ),

@@ -40,11 +40,29 @@ WHOLE_AXIS = rrb.TimeAxis(
 )
 
 
-def series_view(name: str, origin: str) -> rrb.TimeSeriesView:
-    """A time series over the whole run, its legend in a corner."""
+def series_view(name: str, origin: str, contents: list[str] | None = None) -> rrb.TimeSeriesView:
+    """A time series over the whole run, its legend in a corner (``contents``: some of
+    ``origin``'s series only)."""
     return rrb.TimeSeriesView(
-        name=name, origin=origin, time_ranges=WHOLE_RUN, axis_x=WHOLE_AXIS, plot_legend=rrb.PlotLegend("LeftTop")
+        name=name,
+        origin=origin,
+        contents=contents or "$origin/**",
+        time_ranges=WHOLE_RUN,
+        axis_x=WHOLE_AXIS,
+        plot_legend=rrb.PlotLegend("LeftTop"),
     )
+
+
+def innovation_views() -> list[rrb.TimeSeriesView]:
+    """The innovation, one unit an axis: x and y (m) together, θ (rad) apart."""
+    return [
+        series_view(
+            "Innovation x, y (m)",
+            paths.INNOVATION,
+            [f"+ {paths.innovation_series('x_m')}", f"+ {paths.innovation_series('y_m')}"],
+        ),
+        series_view("Innovation θ (rad)", paths.innovation_series("theta_rad")),
+    ]
 
 
 def events_view(name: str = "Events", origin: str = paths.EVENTS) -> rrb.TextLogView:
@@ -76,6 +94,6 @@ def filter_views() -> list[rrb.View]:
     """The filter's time series: each state with its ±2σ band, the innovation, NIS."""
     return [
         *[series_view(f"{axis} with ±2σ", f"{paths.STATE}/{axis}") for axis in paths.STATE_AXES],
-        series_view("Innovation", paths.INNOVATION),
+        *innovation_views(),
         series_view("NIS and χ²(3) bounds", paths.NIS),
     ]

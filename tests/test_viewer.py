@@ -8,13 +8,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rerun as rr
 import rerun.blueprint as rrb
 
 from rollo.blueprints import BLUEPRINTS, blueprint_for
 from rollo.blueprints.views import WHOLE_AXIS, WHOLE_RUN
+from rollo.filter.types import FilterResult, Status
 from rollo.record import paths
+from rollo.record.filter_log import log_filter
 from rollo.record.reader import read_recording
-from rollo.record.style import ENTITY_STYLES, LEFT, RIGHT, SOURCES
+from rollo.record.style import ENTITY_STYLES, LEFT, RIGHT, SOURCES, Styles
 from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, framing_of
 from rollo.run.square import plan_footprint
 from rollo.sim.robot import SimConfig
@@ -117,3 +120,30 @@ def test_the_square_test_draws_its_umbmark_picture(tmp_path: Path) -> None:
     circle = np.array(recording.static[paths.UMBMARK_E_MAX].column("LineStrips2D:strips").to_pylist()[0][0])
     e_max_mm = recording.static[paths.SUMMARY_CENTROIDS].column("e_max_syst_m").to_pylist()[0][0] * 1e3
     assert np.hypot(circle[:, 0], circle[:, 1]) == pytest.approx(e_max_mm)
+
+
+def test_bands_stop_past_the_data_and_theta_band_at_pi(tmp_path: Path) -> None:
+    n = 20
+    t = 1.0e9 + np.arange(n) * 0.5
+    x = np.zeros((n, 3))
+    covariance = np.tile(np.diag([0.1, 0.1, 0.1]), (n, 1, 1)) * (1 + np.arange(n) ** 2)[:, None, None]
+    status = np.where(np.arange(n) < 10, Status.UPDATE, Status.PREDICTION).astype(np.int8)
+    result = FilterResult(t, x, covariance, x, np.zeros((n, 3)), np.zeros(n), status == Status.UPDATE, status)
+    output = tmp_path / "bands.rrd"
+    rec = rr.RecordingStream("rollo_replay")
+    rec.save(str(output))
+    log_filter(rec, result, styles=Styles(), bands_until_s=float(t[9]))
+    rec.flush()
+    rec.disconnect()
+    recording = read_recording(output)
+    assert recording.rows(paths.state_series("x_m", "estimate")) == n  # the estimate goes on
+    assert recording.rows(paths.state_series("x_m", "plus_2sigma")) == 10  # the band ends with the data
+    theta_plus = recording.scalars(paths.state_series("theta_rad", "plus_2sigma"))
+    assert theta_plus.max() == pytest.approx(np.pi)  # 2σ of 5.7 rad at the last row is capped at π
+    assert theta_plus[0] == pytest.approx(2 * np.sqrt(0.1))
+
+
+def test_the_innovation_has_one_unit_an_axis() -> None:
+    views = {view.name: view for view in _views(blueprint_for(paths.APP_REPLAY, None).root_container)}
+    assert "Innovation x, y (m)" in views and "Innovation θ (rad)" in views
+    assert "Innovation" not in views

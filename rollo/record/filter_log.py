@@ -75,9 +75,11 @@ def log_filter(
     *,
     styles: Styles,
     trails: bool = True,
+    bands_until_s: float | None = None,
 ) -> None:
     """Estimate, ellipse, measurements, state bands, innovations, NIS (and the logged estimate).
-    ``trails=False`` leaves out the static whole-run trails (a live run logs them at its end)."""
+    ``trails=False`` leaves out the static whole-run trails (a live run logs them at its end);
+    ``bands_until_s`` ends the ±2σ bands there (an offline run: its last measurement)."""
     if len(result):
         t, x = result.t_s, result.x
         styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.MEASUREMENT, paths.NIS_VALUE)
@@ -133,12 +135,16 @@ def log_filter(
             columns=rr.Scalars.columns(scalars=upper.ravel()).partition(np.full(len(t), 6)),
         )
         sigma = np.sqrt(np.clip(np.diagonal(result.P, axis1=1, axis2=2), 0.0, None))
+        # the bands stop where they stop meaning anything: past the data (offline), θ beyond ±π
+        banded = np.ones(len(t), dtype=bool) if bands_until_s is None else t <= bands_until_s
+        half = 2.0 * sigma
+        half[:, 2] = np.minimum(half[:, 2], np.pi)
         for i, axis in enumerate(paths.STATE_AXES):
             parts = ("estimate", "plus_2sigma", "minus_2sigma")
             styles.apply(rec, *(paths.state_series(axis, part) for part in parts), paths.innovation_series(axis))
             _series(rec, paths.state_series(axis, "estimate"), t, x[:, i])
-            _series(rec, paths.state_series(axis, "plus_2sigma"), t, x[:, i] + 2 * sigma[:, i])
-            _series(rec, paths.state_series(axis, "minus_2sigma"), t, x[:, i] - 2 * sigma[:, i])
+            _series(rec, paths.state_series(axis, "plus_2sigma"), t[banded], (x[:, i] + half[:, i])[banded])
+            _series(rec, paths.state_series(axis, "minus_2sigma"), t[banded], (x[:, i] - half[:, i])[banded])
             if measured.any():
                 _series(rec, paths.innovation_series(axis), t[measured], result.innovation[measured, i])
         if measured.any():

@@ -398,7 +398,17 @@ def _record(
         # recording given as input has them already)
         if settings.format != InputFormat.RRD:
             _record_inputs(recorder, data, epoch)
-        log_filter(recorder.stream, shifted, (t_dr + epoch, dr), logged, settings.k_sigma, styles=recorder.styles)
+        measured_s = shifted.t_s[shifted.measured]
+        last_s = float(measured_s[-1]) if len(measured_s) else None  # past it the bands only grow
+        log_filter(
+            recorder.stream,
+            shifted,
+            (t_dr + epoch, dr),
+            logged,
+            settings.k_sigma,
+            styles=recorder.styles,
+            bands_until_s=last_s,
+        )
         timing = f"timing {settings.timing}" + (
             f", loop phase {phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""
         )
