@@ -147,3 +147,10 @@ def test_the_innovation_has_one_unit_an_axis() -> None:
     views = {view.name: view for view in _views(blueprint_for(paths.APP_REPLAY, None).root_container)}
     assert "Innovation x, y (m)" in views and "Innovation θ (rad)" in views
     assert "Innovation" not in views
+
+
+def test_the_pose_glyphs_name_their_source() -> None:
+    # the map's legend, where the eye is: at the robot
+    for entity, label in ((paths.TRUTH_POSE, "truth"), (paths.ESTIMATE_POSE, "estimate")):
+        style = ENTITY_STYLES[entity][0]
+        assert _field(style, "labels") == [label] and _field(style, "show_labels") == [True]

@@ -61,16 +61,25 @@ def _line(source: Source, name: str | None = None, *, steps: bool = False) -> rr
 
 def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
     styles: dict[str, Sequence[rr.AsComponents]] = {
-        paths.TRUTH_POSE: [rr.Arrows3D.from_fields(colors=[TRUTH.color])],
+        # the pose glyphs carry their source's name: the map's legend, at the robot
+        paths.TRUTH_POSE: [rr.Arrows3D.from_fields(colors=[TRUTH.color], labels=[TRUTH.label], show_labels=True)],
         paths.TRUTH_TRAJECTORY: [rr.LineStrips3D.from_fields(colors=[TRUTH.color])],
         paths.MOCAP_POSE: [rr.Points3D.from_fields(colors=[MOCAP.color], radii=[0.006])],
         paths.MOCAP_TRAIL: [rr.LineStrips3D.from_fields(colors=[MOCAP.color])],
-        paths.ESTIMATE_POSE: [rr.Arrows3D.from_fields(colors=[ESTIMATE.color])],
+        paths.ESTIMATE_POSE: [
+            rr.Arrows3D.from_fields(colors=[ESTIMATE.color], labels=[ESTIMATE.label], show_labels=True)
+        ],
         paths.ESTIMATE_ELLIPSE: [rr.LineStrips3D.from_fields(colors=[BAND.color])],
-        paths.DEAD_RECKONING_POSE: [rr.Points3D.from_fields(colors=[DEAD_RECKONING.color], radii=[0.006])],
+        paths.DEAD_RECKONING_POSE: [
+            rr.Points3D.from_fields(
+                colors=[DEAD_RECKONING.color], radii=[0.006], labels=[DEAD_RECKONING.label], show_labels=True
+            )
+        ],
         paths.MEASUREMENT: [rr.Points3D.from_fields(colors=[MEASUREMENT.color], radii=[0.005])],
         paths.MEASUREMENT_REJECTED: [rr.Points3D.from_fields(colors=[REJECTED.color], radii=[0.01])],
-        paths.LOGGED_POSE: [rr.Points3D.from_fields(colors=[LOGGED.color], radii=[0.005])],
+        paths.LOGGED_POSE: [
+            rr.Points3D.from_fields(colors=[LOGGED.color], radii=[0.005], labels=[LOGGED.label], show_labels=True)
+        ],
         paths.COMMAND_LEFT_PCT: [_line(LEFT, steps=True)],
         paths.COMMAND_RIGHT_PCT: [_line(RIGHT, steps=True)],
         paths.WHEEL_SPEED_LEFT: [_line(LEFT, steps=True)],
