@@ -9,6 +9,7 @@ from pathlib import Path
 
 import rerun.blueprint as rrb
 
+from rollo.blueprints.eval import with_eval
 from rollo.blueprints.filter import filter_blueprint
 from rollo.blueprints.square import square_blueprint
 from rollo.blueprints.teleop import teleop_blueprint
@@ -37,8 +38,6 @@ def blueprint_for(application_id: str, focus: Focus | None = None) -> rrb.Bluepr
 def eval_blueprint_for(application_id: str, focus: Focus | None = None) -> rrb.Blueprint | None:
     """The layout of ``rollo eval``'s series: the run's, with an eval tab (None for a recording
     that is not rollo's)."""
-    from rollo.blueprints.eval import with_eval
-
     return with_eval(blueprint_for(application_id, focus)) if application_id in BLUEPRINTS else None
 
 

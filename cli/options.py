@@ -41,25 +41,6 @@ class EnumChoice(click.Choice[str]):
 Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
 
 
-def option_group(name: str, options: Sequence[Decorator], build: Callable[..., Any]) -> Callable[[F], F]:
-    """Add ``options`` to a command and hand it ``name=build(**their values)`` in their place."""
-    dests = [_dest(option) for option in options]
-
-    def decorate(func: F) -> F:
-        @functools.wraps(func)
-        def command(**kwargs: Any) -> Any:
-            values = {dest: kwargs.pop(dest) for dest in dests}
-            kwargs[name] = build(**values)
-            return func(**kwargs)
-
-        decorated: Callable[..., Any] = command
-        for option in reversed(options):
-            decorated = option(decorated)
-        return decorated  # type: ignore[return-value]  # the same command, its group's options added
-
-    return decorate
-
-
 def collect(name: str, fields: Sequence[str], build: Callable[..., Any]) -> Callable[[F], F]:
     """Hand a command ``name=build(**values of fields)`` in place of those parameters (values that
     option groups built already, e.g. the ``RunOptions`` of every command that drives Rollo)."""
@@ -71,6 +52,19 @@ def collect(name: str, fields: Sequence[str], build: Callable[..., Any]) -> Call
             return func(**kwargs)
 
         return command  # type: ignore[return-value]  # the same command, its parameters collected
+
+    return decorate
+
+
+def option_group(name: str, options: Sequence[Decorator], build: Callable[..., Any]) -> Callable[[F], F]:
+    """Add ``options`` to a command and hand it ``name=build(**their values)`` in their place."""
+    dests = [_dest(option) for option in options]
+
+    def decorate(func: F) -> F:
+        decorated: Callable[..., Any] = collect(name, dests, build)(func)
+        for option in reversed(options):
+            decorated = option(decorated)
+        return decorated  # type: ignore[return-value]  # the same command, its group's options added
 
     return decorate
 
@@ -135,17 +129,6 @@ PER_AXIS = PerAxis()
 def display_available() -> bool:
     """True when a viewer window can be opened here."""
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def number_pair(text: str, option: str, form: str) -> tuple[float, float]:
-    """``A,B`` as two floats, or a usage error naming the option and the form."""
-    try:
-        first, second = (float(part) for part in text.split(","))
-    except ValueError:
-        raise click.BadParameter(f"expected {form}, got {text!r}", param_hint=f"'{option}'") from None
-    if not (math.isfinite(first) and math.isfinite(second)):
-        raise click.BadParameter(f"expected finite numbers {form}, got {text!r}", param_hint=f"'{option}'")
-    return first, second
 
 
 def gate_probability(value: float) -> float | None:

@@ -6,6 +6,7 @@ Every loop here is bounded in count and in time; every socket is on 127.0.0.1.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import re
 import select
@@ -172,8 +173,6 @@ def invoke_rollo(args: Sequence[str], *, cwd: Path | None = None) -> subprocess.
     """``rollo ARGS`` in this process, through click's CliRunner: for error paths, which need no
     process of their own (a subprocess pays the interpreter's start and the imports). The same
     answer as :func:`run_rollo`: exit code, stdout, stderr."""
-    import contextlib
-
     from click.testing import CliRunner
 
     from rollo.cli.main import cli

@@ -62,11 +62,6 @@ class ReplayError(RolloError):
     """A replay asked for something the input cannot give."""
 
 
-FORMATS = tuple(InputFormat)
-TIMINGS = tuple(Timing)
-INITS = tuple(Init)
-
-
 def _choice(kind: type[StrEnum], value: str, what: str, verb: str) -> StrEnum:
     try:
         return kind(value)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import socket
+import subprocess
 import time
 from pathlib import Path
 
@@ -41,7 +42,8 @@ def send_commands(port: int, text: str, *, count: int, every_s: float) -> float:
     return last
 
 
-def start_drive(receiver: Receiver, tmp_path: Path, *extra: str) -> tuple[object, int]:
+def start_drive(receiver: Receiver, tmp_path: Path, *extra: str) -> tuple[subprocess.Popen[str], int]:
+    """``rollo drive`` to the receiver, once its ready line is out: (process, command port)."""
     process = start_rollo(
         [
             "drive",
@@ -82,12 +84,12 @@ def test_watchdog_burst_then_resume_then_sigterm(receiver: Receiver, tmp_path: P
         # emergency on a loaded machine)
         send_commands(port, "fast", count=1, every_s=0.0)
         time.sleep(0.1)
-        process.send_signal(signal.SIGTERM)  # type: ignore[attr-defined]
-        _, err = process.communicate(timeout=20)  # type: ignore[attr-defined]
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=20)
         receiver.collect(count=10_000, timeout_s=0.3)
     finally:
-        process.kill()  # type: ignore[attr-defined]
-    assert process.returncode == 130  # type: ignore[attr-defined]
+        process.kill()
+    assert process.returncode == 130
     assert "rejected command from 127.0.0.1" in err and 'expected "V W"' in err
     assert [a.data for a in receiver.arrivals][-10:] == [STOP] * 10
     recording = read_recording(tmp_path / "drive.rrd")
@@ -103,11 +105,11 @@ def test_negative_em_exits_non_zero_after_the_burst(receiver: Receiver, tmp_path
     process, port = start_drive(receiver, tmp_path, "--em", "-1")
     try:
         last = send_commands(port, "0.3 0", count=3, every_s=0.05)
-        _, err = process.communicate(timeout=20)  # type: ignore[attr-defined]
+        _, err = process.communicate(timeout=20)
         receiver.collect(count=10_000, timeout_s=0.3)
     finally:
-        process.kill()  # type: ignore[attr-defined]
-    assert process.returncode == 1  # type: ignore[attr-defined]
+        process.kill()
+    assert process.returncode == 1
     arrivals = receiver.arrivals
     i = burst_start(arrivals, last)
     assert 0.995 <= arrivals[i].t_s - last <= 1.0 + TICK_S + SLACK_S
@@ -126,11 +128,11 @@ def test_teleop_through_a_running_driver(receiver: Receiver, tmp_path: Path) -> 
         quit_at = teleop.type("\x03")
         teleop.process.wait(timeout=20)
         receiver.collect(count=10_000, timeout_s=0.3)
-        process.send_signal(signal.SIGINT)  # type: ignore[attr-defined]
-        process.communicate(timeout=20)  # type: ignore[attr-defined]
+        process.send_signal(signal.SIGINT)
+        process.communicate(timeout=20)
     finally:
         teleop.close()
-        process.kill()  # type: ignore[attr-defined]
+        process.kill()
     changes: list[bytes] = []
     for arrival in receiver.arrivals:
         if not changes or changes[-1] != arrival.data:

@@ -16,9 +16,10 @@ import pytest
 from rollo.mocap.natnet import Frame, RigidBody, encode_frame
 from rollo.record import paths
 from rollo.record.reader import read_recording
+from tests.cli.test_drive_cli import start_drive
 from tests.cli.test_natnet_cli import start_motive_stand_in
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import DATASETS, LISTEN_ANY, Receiver, invoke_rollo, port_in, run_rollo, start_rollo
+from tests.conftest import DATASETS, LISTEN_ANY, Receiver, invoke_rollo, run_rollo, start_rollo
 
 OLD = b"yesterday's run"
 EKF_RUN = DATASETS / "rollo_2016" / "ekf_runs_280216" / "05fL19R12-EKF-q-1-0-r10wrttime.csv"
@@ -217,25 +218,12 @@ def test_the_simulator_listens_on_loopback_only(tmp_path: Path) -> None:
 @pytest.mark.wallclock
 def test_ready_file_says_the_port_once_commands_are_taken(receiver: Receiver, tmp_path: Path) -> None:
     ready = tmp_path / "ready"
-    process = start_rollo(
-        [
-            "drive",
-            "--listen",
-            LISTEN_ANY,
-            "--robot",
-            f"127.0.0.1:{receiver.port}",
-            "--ready-file",
-            str(ready),
-            "-o",
-            str(tmp_path / "run.rrd"),
-        ]
-    )
+    process, port = start_drive(receiver, tmp_path, "--ready-file", str(ready))
     try:
         deadline = time.monotonic() + 30.0
         while not ready.exists() and time.monotonic() < deadline:
             time.sleep(0.02)
-        port = port_in(ready.read_text())
-        assert ready.read_text() == f"127.0.0.1:{port}\n" and port > 0
+        assert ready.read_text() == f"127.0.0.1:{port}\n" and port > 0  # the ready line's port
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             sent = time.monotonic()
             tx.sendto(b"0.3 0", ("127.0.0.1", port))
