@@ -103,11 +103,14 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     clock: Clock = VirtualClock(start_s=wall_time_s()) if virtual else WallClock()
     require_wall_clock(settings.live_filter, clock)  # before a recording exists
     truth = _Truth()
-    with contextlib.ExitStack() as starting:
-        recorder = open_recorder(
-            output, paths.APP_SQUARE, settings.viewer, framing_of(plan_footprint(plan, settings.sim))
-        )
-        starting.callback(recorder.discard)  # nothing was driven: an older recording of that name stays
+    guard = SignalGuard()
+    framing = framing_of(plan_footprint(plan, settings.sim))
+    # the guard and the shutdown stack come first: a signal that lands while the target opens or
+    # the run starts (inside a report's write, say) finds everything opened already registered
+    with guard, shutdown(guard) as closing:
+        recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer, framing)
+        run = _SquareRun(recorder, clock, truth)
+        closing.callback(run.end_recording)  # discarded unless the target opened: nothing was driven
         target = Target(
             settings.robot,
             settings.sim,
@@ -118,39 +121,35 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
             on_truth=truth.add,
             on_mocap_truth=truth.add_mocap,
         )
-        starting.pop_all()
-    link, localizer = target.link, target.localizer
-    guard = SignalGuard()
-
-    def send(datagram: bytes) -> None:
-        with guard.critical():
-            link.send(datagram)
-            now = clock.now_s()
-            recorder.datagram(now, datagram)
-        if localizer is not None:
-            speeds = datagram_wheel_speeds(datagram)
-            localizer.odometry_sample(now, speeds.left_rad_s, speeds.right_rad_s)
-
-    def on_step(step: Step, t_s: float) -> None:
-        recorder.event(t_s, f"{step.label} ({hex_string(step.datagram)} ×{step.repeats}, {step.duration_s:g} s)")
-
-    total_s = plan_duration_s(plan)
-    run_start_s = clock.now_s()
-
-    def on_wait(step: Step, remaining_s: float) -> None:
-        if status is not None:
-            left_s = max(0.0, total_s - (clock.now_s() - run_start_s))
-            status(f"{step.label} | {remaining_s:4.1f} s left of this step, {left_s:5.1f} s left in total")
-
-    report(f"square test of order {settings.order} on {target.description}, {total_s:g} s of commands")
-    run = _SquareRun(target, recorder, clock, truth)
-    with guard, shutdown(guard) as closing:
+        run.target = target
         # run last to first, each whatever the one before it did: the stop goes out first
-        closing.callback(recorder.close)
         closing.callback(run.summarise)
         closing.callback(target.close, clock, recorder)
         closing.callback(run.stop_if_early)
+        link, localizer = target.link, target.localizer
+
+        def send(datagram: bytes) -> None:
+            with guard.critical():
+                link.send(datagram)
+                now = clock.now_s()
+                recorder.datagram(now, datagram)
+            if localizer is not None:
+                speeds = datagram_wheel_speeds(datagram)
+                localizer.odometry_sample(now, speeds.left_rad_s, speeds.right_rad_s)
+
+        def on_step(step: Step, t_s: float) -> None:
+            recorder.event(t_s, f"{step.label} ({hex_string(step.datagram)} ×{step.repeats}, {step.duration_s:g} s)")
+
+        total_s = plan_duration_s(plan)
+        run_start_s = clock.now_s()
+
+        def on_wait(step: Step, remaining_s: float) -> None:
+            if status is not None:
+                left_s = max(0.0, total_s - (clock.now_s() - run_start_s))
+                status(f"{step.label} | {remaining_s:4.1f} s left of this step, {left_s:5.1f} s left in total")
+
         try:
+            report(f"square test of order {settings.order} on {target.description}, {total_s:g} s of commands")
             recorder.event(clock.now_s(), f"start: order {settings.order} on {target.description}")
             run_plan(plan, send, clock, on_step=on_step, on_wait=on_wait, timings=run.timings)
             run.completed = True
@@ -164,17 +163,24 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
 class _SquareRun:
     """How the plan went, and its end: the stop if it did not finish, the UMBmark summary."""
 
-    target: Target
     recorder: Recorder
     clock: Clock
     truth: _Truth
+    target: Target | None = None  # None until it opened
     timings: list[StepTiming] = field(default_factory=list)
     completed: bool = False
     interrupted: str | None = None
     summary: UmbmarkSummary | None = None
 
+    def end_recording(self) -> None:
+        """Kept once the target opened; else nothing was driven, and an older file stays."""
+        if self.target is None:
+            self.recorder.discard()
+        else:
+            self.recorder.close()
+
     def stop_if_early(self) -> None:
-        if self.completed:
+        if self.completed or self.target is None:
             return
         stop_then_record(self.target.link, self.recorder, self.clock)
         with contextlib.suppress(Exception):  # the recording must still be closed
