@@ -264,40 +264,33 @@ def serve_commands(
     output = check_output(settings.output)
     clock = WallClock()
     guard = SignalGuard()
-    with contextlib.ExitStack() as starting:
-        server = CommandServer(settings.listen)
-        starting.callback(server.close)
-        recorder = open_recorder(output, application_id, settings.viewer)
-        starting.callback(recorder.discard)  # nothing was driven: an older recording of that name stays
-        target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
-        starting.pop_all()
-    driver = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report)
-    config = settings.driver_config
-    ready_line = (
-        f"rollo {name}: commands on udp {server.endpoint} → {target.description};"
-        f" {config.rate_hz:g} Hz, watchdog {config.timeout_s:g} s ({'exit' if config.em_s < 0 else 'wait'})"
-    )
-    recorder.event(clock.now_s(), f"{name} start: {target.description}")
-    _drop_stale(server, report)
-    if on_ready is not None:
-        on_ready(server.endpoint)
-    until = None if settings.duration_s is None else clock.now_s() + settings.duration_s
-    intake = CommandIntake(accepts, driver, recorder, report)
     end = RunEnd("duration reached")
-
-    def tell_end() -> None:
-        intake.tell_rejections(clock.now_s(), final=True)
-        report(f"{name} end ({end.reason}): {driver.sent} datagrams sent; recording {output}")
-
+    opened = _Opened()
+    # the guard and the shutdown stack come first: a signal that lands while the target opens or
+    # the loop starts finds everything opened already registered, to run last to first
     with guard, shutdown(guard) as closing:
-        # run last to first, each whatever the one before it did: the stop goes out first
-        closing.callback(tell_end)
+        closing.callback(opened.tell_end, clock, report, lambda reason: f"{name} end ({reason})", end, output)
+        server = CommandServer(settings.listen)
         closing.callback(server.close)
-        closing.callback(recorder.close)
+        recorder = open_recorder(output, application_id, settings.viewer)
+        closing.callback(opened.end_recording, recorder)  # discarded unless driven: an older file stays
+        target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
         closing.callback(target.close, clock, recorder)
+        opened.driver = driver = InProcessDriver(settings.driver_config, target, clock, recorder, guard, report)
+        opened.intake = intake = CommandIntake(accepts, driver, recorder, report)
         closing.callback(end.record, recorder, clock, lambda reason: f"{name} end ({reason})")
         closing.callback(driver.stop_unless_stopped)
         try:
+            config = settings.driver_config
+            ready_line = (
+                f"rollo {name}: commands on udp {server.endpoint} → {target.description};"
+                f" {config.rate_hz:g} Hz, watchdog {config.timeout_s:g} s ({'exit' if config.em_s < 0 else 'wait'})"
+            )
+            recorder.event(clock.now_s(), f"{name} start: {target.description}")
+            _drop_stale(server, report)
+            if on_ready is not None:
+                on_ready(server.endpoint)
+            until = None if settings.duration_s is None else clock.now_s() + settings.duration_s
             # ready: the port is bound and the loop below takes what comes from now on
             report(ready_line)
             if settings.ready_file is not None:
@@ -315,6 +308,27 @@ def serve_commands(
             end.reason = str(exc)
             raise
     return end.reason
+
+
+@dataclass(slots=True)
+class _Opened:
+    """What a service has opened so far, for its shutdown: the driver exists once the target does."""
+
+    driver: InProcessDriver | None = None
+    intake: CommandIntake | None = None
+
+    def end_recording(self, recorder: Recorder) -> None:
+        """Kept once the target opened; else nothing was driven, and an older file stays."""
+        if self.driver is None:
+            recorder.discard()
+        else:
+            recorder.close()
+
+    def tell_end(self, clock: Clock, report: Report, line: Callable[[str], str], end: RunEnd, output: Path) -> None:
+        if self.driver is None or self.intake is None:
+            return  # it never started: the error says why
+        self.intake.tell_rejections(clock.now_s(), final=True)
+        report(f"{line(end.reason)}: {self.driver.sent} datagrams sent; recording {output}")
 
 
 def _drop_stale(server: CommandServer, report: Report) -> None:
