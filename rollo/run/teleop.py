@@ -146,29 +146,30 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
     clock = WallClock()
     guard = SignalGuard()
     status = StatusLine(screen or sys.stdout)
-    with contextlib.ExitStack() as starting:
-        recorder = open_recorder(output, paths.APP_TELEOP, settings.viewer)
-        starting.callback(recorder.discard)  # nothing was driven: an older recording of that name stays
-        target, sink, where = _open_sink(settings, clock, recorder, guard, report)
-        starting.pop_all()
-    recorder.event(clock.now_s(), f"teleop start: {where}")
-    keyboard = _Keyboard(settings, sink, recorder, clock.now_s())
     end = RunEnd("quit")
-
-    def redraw() -> None:
-        state = keyboard.state
-        status.draw(f"speed {state.speed:+.1f} turn {state.turn:+.1f} | {sink.status()} | rec {output.name}")
-
-    with guard, reader, shutdown(guard) as closing:
-        # run last to first, each whatever the one before it did: the stop goes out first
-        closing.callback(recorder.close)
+    kept: list[bool] = []  # the recording is kept once the sink opened: something was driven
+    # the guard and the shutdown stack come first: a signal that lands while the sink opens finds
+    # everything opened already registered, to run last to first (the stop goes out first)
+    with guard, shutdown(guard) as closing:
+        recorder = open_recorder(output, paths.APP_TELEOP, settings.viewer)
+        closing.callback(lambda: recorder.close() if kept else recorder.discard())
+        target, sink, where = _open_sink(settings, clock, recorder, guard, report)
+        kept.append(True)
         if target is not None:
             closing.callback(target.close, clock, recorder)
         closing.callback(end.record, recorder, clock, lambda reason: f"teleop end ({reason}): stop sent")
+        closing.enter_context(reader)  # raw keys from here on, the terminal restored whatever happens
         closing.callback(status.end)
         closing.callback(reader.restore)
         closing.callback(sink.stop)
+        keyboard = _Keyboard(settings, sink, recorder, clock.now_s())
+
+        def redraw() -> None:
+            state = keyboard.state
+            status.draw(f"speed {state.speed:+.1f} turn {state.turn:+.1f} | {sink.status()} | rec {output.name}")
+
         try:
+            recorder.event(clock.now_s(), f"teleop start: {where}")
             status.help(f"rollo teleop → {where}")
             status.help(KEY_HELP)
             redraw()
