@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -41,77 +40,77 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
     Returns the number of datagrams received."""
     output = check_output(settings.output) if settings.output is not None else None
     clock = WallClock()
-    with contextlib.ExitStack() as starting:
+    guard = SignalGuard()
+    end = RunEnd("duration reached")
+    served: list[bool] = []  # the recording is kept once the simulator is up
+    # the guard and the shutdown stack come first: a signal that lands while the simulator comes up
+    # finds everything opened already registered, to run last to first
+    with guard, shutdown(guard) as closing:
         server = DatagramServer(settings.listen)
-        starting.callback(server.close)
+        closing.callback(server.close)
         recorder = open_recorder(output, paths.APP_SIM, settings.viewer) if output is not None else None
         if recorder is not None:
-            starting.callback(recorder.discard)  # nothing was served: an older recording of that name stays
+            # nothing was served: an older recording of that name stays
+            closing.callback(lambda: recorder.close() if served else recorder.discard())
+            closing.callback(lambda: recorder.event(clock.now_s(), end.reason) if served else None)
         natnet = (
             None
             if settings.natnet is None
             else NatNetServer(settings.natnet, NatNetServerConfig(settings.natnet_version), clock.now_s)
         )
-        starting.pop_all()
-    start_s = clock.now_s()
-    robot = SimulatedRollo(settings.sim, start_s)
-
-    ignored = RejectTally()
-
-    def on_datagram(received: Received) -> None:
-        offset = received.t_s - start_s
-        if received.error is not None:
-            # told once a second under a flood: the integration must keep its step
-            line = ignored.add(received.t_s, f"ignored from {received.sender}: {received.error}")
-            if line is not None:
-                report(f"+{offset:8.3f} s  {line}")
-                if recorder is not None:
-                    recorder.event(received.t_s, line.replace("ignored from", "ignored datagram from", 1), "WARN")
-            return
-        decoded = decode_datagram(received.datagram)
-        report(
-            f"+{offset:8.3f} s  {hex_string(received.datagram)}  {decoded.mode.name.lower()}"
-            f" {decoded.left_pct}/{decoded.right_pct} %  from {received.sender}"
-        )
-        if recorder is not None:
-            recorder.datagram(received.t_s, received.datagram)
-
-    harness = SimHarness(robot, server, on_samples=sim_output(recorder, natnet), on_datagram=on_datagram)
-    report(f"simulated Rollo listening on udp {server.endpoint}" + (f", recording to {output}" if output else ""))
-    if natnet is not None:
-        natnet.start()
-        report(
-            f"NatNet {'.'.join(map(str, settings.natnet_version))} (Motive stand-in) on udp {natnet.endpoint},"
-            f" frames to each client's port {natnet.data_port}; rigid body {natnet.config.body_id}"
-            f" {natnet.config.body_name!r}, Y up"
-        )
-    if on_ready is not None:
-        on_ready(server.endpoint)
-    until = None if settings.duration_s is None else start_s + settings.duration_s
-    end = RunEnd("duration reached")
-
-    def tell_end() -> None:
-        left = ignored.flush(clock.now_s())
-        if left is not None:
-            report(left)
-        x, y, theta = robot.pose
-        report(
-            f"{end.reason}: {robot.datagrams} datagrams, {harness.ignored} ignored;"
-            f" final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
-        )
-
-    guard = SignalGuard()
-    with guard, shutdown(guard) as closing:
-        # run last to first, each whatever the one before it did
-        closing.callback(server.close)
-        if recorder is not None:
-            closing.callback(recorder.close)
-            closing.callback(lambda: recorder.event(clock.now_s(), end.reason))
+        served.append(True)
         if natnet is not None:
             closing.callback(natnet.close)
+        start_s = clock.now_s()
+        robot = SimulatedRollo(settings.sim, start_s)
+
+        ignored = RejectTally()
+
+        def on_datagram(received: Received) -> None:
+            offset = received.t_s - start_s
+            if received.error is not None:
+                # told once a second under a flood: the integration must keep its step
+                line = ignored.add(received.t_s, f"ignored from {received.sender}: {received.error}")
+                if line is not None:
+                    report(f"+{offset:8.3f} s  {line}")
+                    if recorder is not None:
+                        recorder.event(received.t_s, line.replace("ignored from", "ignored datagram from", 1), "WARN")
+                return
+            decoded = decode_datagram(received.datagram)
+            report(
+                f"+{offset:8.3f} s  {hex_string(received.datagram)}  {decoded.mode.name.lower()}"
+                f" {decoded.left_pct}/{decoded.right_pct} %  from {received.sender}"
+            )
+            if recorder is not None:
+                recorder.datagram(received.t_s, received.datagram)
+
+        harness = SimHarness(robot, server, on_samples=sim_output(recorder, natnet), on_datagram=on_datagram)
+
+        def tell_end() -> None:
+            left = ignored.flush(clock.now_s())
+            if left is not None:
+                report(left)
+            x, y, theta = robot.pose
+            report(
+                f"{end.reason}: {robot.datagrams} datagrams, {harness.ignored} ignored;"
+                f" final pose x {x:.3f} m, y {y:.3f} m, θ {math.degrees(theta):.1f}°"
+            )
+
         closing.callback(tell_end)
         closing.callback(harness.stop, clock)
         try:
+            where = f"simulated Rollo listening on udp {server.endpoint}"
+            report(where + (f", recording to {output}" if output else ""))
+            if natnet is not None:
+                natnet.start()
+                report(
+                    f"NatNet {'.'.join(map(str, settings.natnet_version))} (Motive stand-in) on udp"
+                    f" {natnet.endpoint}, frames to each client's port {natnet.data_port}; rigid body"
+                    f" {natnet.config.body_id} {natnet.config.body_name!r}, Y up"
+                )
+            if on_ready is not None:
+                on_ready(server.endpoint)
+            until = None if settings.duration_s is None else start_s + settings.duration_s
             harness.run(clock, until, critical=guard.critical)
         except Interrupted as exc:
             end.reason = f"interrupted by {exc.signal_name}"
