@@ -5,19 +5,24 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 import rerun as rr
+import rerun.blueprint as rrb
+import rerun_bindings
 
-from rollo.errors import RecordingError
+from rollo.errors import Interrupted, RecordingError
 from rollo.filter.live import LiveLocalizer
 from rollo.filter.types import FilterConfig
 from rollo.mocap.client import RESYNC_FRAMES, ClockJump, ClockMap
 from rollo.mocap.natnet import Frame, RigidBody
 from rollo.record.reader import contained
 from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES, whole_prefix
+from rollo.record.sink import RecordingSink
 from rollo.run.target import EstimateWatch
 from rollo.tally import RejectTally
 
@@ -180,3 +185,45 @@ def test_a_signal_swallowed_where_python_drops_exceptions_ends_the_run_at_the_ne
     assert done.stdout.splitlines() == ["went on", "tick 0", "stopped: interrupted by SIGTERM"]
     assert done.stderr == ""  # not "Exception ignored in … Traceback"
     assert done.returncode == 0
+
+
+def _interrupt_after(real: Callable[..., object]) -> Callable[..., object]:
+    """``real``, then SIGTERM's exception: a signal that lands as ``real`` returns."""
+
+    def call(*args: object, **kwargs: object) -> object:
+        real(*args, **kwargs)
+        raise Interrupted("SIGTERM")
+
+    return call
+
+
+def _opening_interrupted(path: Path) -> float:
+    """Open a recording of ``path`` that a signal interrupts; how long the opening took (s)."""
+    started = time.monotonic()
+    with pytest.raises(Interrupted):
+        RecordingSink(path, "rollo_square", rrb.Blueprint(rrb.Spatial3DView(origin="/world")))
+    return time.monotonic() - started
+
+
+def test_a_signal_inside_the_blueprint_save_ends_the_opening_at_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the blueprint's stream has opened the pipe and lives on in the traceback: the opening waited
+    # 10 s for the pipe's end (the CI failure of test_during_start_up[0.9])
+    (tmp_path / "x.rrd").write_bytes(b"an older run")
+    monkeypatch.setattr(rerun_bindings, "save_blueprint", _interrupt_after(rerun_bindings.save_blueprint))
+    assert _opening_interrupted(tmp_path / "x.rrd") < 0.5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.rrd"]
+    assert (tmp_path / "x.rrd").read_bytes() == b"an older run"
+
+
+def test_a_signal_after_the_sinks_opened_leaves_no_partial_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the stream is open on the pipe when the first log call is interrupted: the partial recording
+    # and its blueprint were left beside the target, the stream was never closed
+    (tmp_path / "x.rrd").write_bytes(b"an older run")
+    monkeypatch.setattr(rr.RecordingStream, "set_sinks", _interrupt_after(rr.RecordingStream.set_sinks))
+    assert _opening_interrupted(tmp_path / "x.rrd") < 0.5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.rrd"]
+    assert (tmp_path / "x.rrd").read_bytes() == b"an older run"

@@ -23,6 +23,7 @@ import contextlib
 import errno
 import os
 import threading
+import traceback
 from pathlib import Path
 
 import rerun.blueprint as rrb
@@ -35,6 +36,8 @@ MESSAGE_HEADER_BYTES = 16
 _READ_BYTES = 1 << 16
 #: How long closing waits for the pump to write the last bytes (s).
 _JOIN_TIMEOUT_S = 10.0
+#: How long discarding waits for it: nothing it writes is kept, so it is not waited for.
+_DISCARD_JOIN_S = 0.05
 
 
 def whole_prefix(data: bytes | bytearray, header_done: bool) -> tuple[int, bool]:
@@ -70,6 +73,7 @@ class RrdFile:
         self.written_bytes = 0
         self._error: OSError | None = None
         self._reported = False
+        self._discarded = False
         self._blueprint = None if blueprint is None else _saved_blueprint(blueprint_path(target), *blueprint)
         try:
             self._fd = os.open(self.temp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
@@ -127,24 +131,23 @@ class RrdFile:
                 break
             if not data:
                 break
-            if self._error is not None:
+            if self._error is not None or self._discarded:
                 continue  # keep draining: the sink must never block on a failed disk
             pending += data
             count, header_done = whole_prefix(pending, header_done)
             if count and self._write(pending[:count]):
                 del pending[:count]
-        if pending and self._error is None:
+        if pending and self._error is None and not self._discarded:
             self._write(pending)  # the sink closed the stream: what is left is its footer
+        # the pump closes both ends it uses: closing them under it could reuse the numbers
         os.close(self._read_fd)
+        with contextlib.suppress(OSError):
+            os.close(self._fd)
 
-    def finish(self) -> None:
-        """After the sink has closed: wait for the last bytes, close the file."""
+    def finish(self, timeout_s: float = _JOIN_TIMEOUT_S) -> None:
+        """After the sink has closed: wait for the last bytes and the file's close."""
         self._close_pipe()
-        self._thread.join(timeout=_JOIN_TIMEOUT_S)
-        if self._fd >= 0:
-            with contextlib.suppress(OSError):
-                os.close(self._fd)
-            self._fd = -1
+        self._thread.join(timeout=timeout_s)
 
     def commit(self) -> None:
         """Put the recording (and its blueprint) in place of the target."""
@@ -154,8 +157,11 @@ class RrdFile:
         os.replace(self.temp, self.target)
 
     def discard(self) -> None:
-        """Nothing was recorded that matters: remove the temporary files, leave the target alone."""
-        self.finish()
+        """Nothing was recorded that matters: remove the temporary files, leave the target alone.
+        Not waited for: a stream that is still open (one an exception's traceback holds) keeps
+        its end of the pipe, and the pump drains it unwritten until that stream goes."""
+        self._discarded = True
+        self.finish(_DISCARD_JOIN_S)
         self.temp.unlink(missing_ok=True)
         if self._blueprint is not None:
             self._blueprint.discard()
@@ -166,7 +172,10 @@ def _saved_blueprint(path: Path, application_id: str, blueprint: rrb.Blueprint) 
     saved = RrdFile(path)
     try:
         blueprint.save(application_id, saved.sink_path)
-    except BaseException:
+    except BaseException as exc:
+        # a signal that lands in save() after its stream opened the pipe: the stream lives in
+        # the traceback's frames, so they are cleared to end it before the pipe is let go
+        traceback.clear_frames(exc.__traceback__)
         saved.discard()
         raise
     saved.finish()

@@ -49,14 +49,21 @@ class RecordingSink:
         except (OSError, RuntimeError) as exc:
             raise RecordingError(f"cannot write {str(path)!r}: {_reason(exc)}") from None
         self._rec = rr.RecordingStream(application_id)
-        sinks: list[rr.FileSink | rr.GrpcSink] = [rr.FileSink(self._file.sink_path)]
-        if spawn_viewer:
-            rr.spawn(connect=False)
-            sinks.append(rr.GrpcSink(DEFAULT_VIEWER_URL))
-        if connect_url is not None:
-            sinks.append(rr.GrpcSink(connect_url))
-        self._rec.set_sinks(*sinks, default_blueprint=blueprint)
-        self._rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        try:
+            sinks: list[rr.FileSink | rr.GrpcSink] = [rr.FileSink(self._file.sink_path)]
+            if spawn_viewer:
+                rr.spawn(connect=False)
+                sinks.append(rr.GrpcSink(DEFAULT_VIEWER_URL))
+            if connect_url is not None:
+                sinks.append(rr.GrpcSink(connect_url))
+            self._rec.set_sinks(*sinks, default_blueprint=blueprint)
+            self._rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        except BaseException:
+            # a signal (or a failed spawn) half way: no one else can close what opened so far
+            self._closed = True
+            self._end_stream()
+            self._file.discard()
+            raise
 
     @contextlib.contextmanager
     def writing(self) -> Iterator[rr.RecordingStream]:
