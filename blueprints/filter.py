@@ -4,18 +4,26 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.views import Focus, events_view, filter_views, innovation_views, map_view, panels, series_view
-from rollo.record import paths
+from rollo.blueprints.views import (
+    Focus,
+    events_view,
+    filter_views,
+    innovation_views,
+    map_view,
+    markers_view,
+    nis_view,
+    panels,
+)
 
 
 def filter_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             map_view("Map: estimate, 2σ ellipse, measurements, dead reckoning", focus),
-            rrb.Vertical(*filter_views()[:3]),
+            rrb.Vertical(*filter_views()[:3], markers_view(), row_shares=[3, 3, 3, 2]),
             rrb.Vertical(
                 *innovation_views(),
-                series_view("NIS and χ²(3) bounds", paths.NIS),
+                nis_view(),
                 events_view(),
             ),
             column_shares=[3, 2, 2],

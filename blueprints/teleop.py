@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.views import Focus, events_view, filter_views, map_view, panels, series_view
+from rollo.blueprints.views import Focus, events_view, filter_views, map_view, markers_view, panels, series_view
 from rollo.record import paths
 
 
@@ -17,7 +17,7 @@ def teleop_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
                     series_view("Command (unit range)", paths.TWIST),
                     series_view("Commanded level (%)", paths.COMMAND_PCT),
                     series_view("Wheel speeds (rad/s, modelled)", paths.WHEEL_SPEED),
-                    series_view("Emergency stop", paths.EMERGENCY),
+                    markers_view(paths.EMERGENCY),
                     row_shares=[2, 2, 2, 1],
                     name="Robot",
                 ),

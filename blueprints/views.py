@@ -14,13 +14,35 @@ DEFAULT_FOCUS: Focus = (0.9, 0.0, 4.0)
 _HEIGHT_PER_EXTENT = 1.2
 
 
+#: Both timelines: a range is given for each, so switching the time panel's keeps the views.
+TIMELINES = (paths.RUN_TIMELINE, paths.TIMELINE)
+
+
+def _ranges(start: rrb.TimeRangeBoundary, end: rrb.TimeRangeBoundary) -> list[rrb.VisibleTimeRange]:
+    return [rrb.VisibleTimeRange(timeline, start=start, end=end) for timeline in TIMELINES]
+
+
+#: Trails and markers: everything from the start to the cursor, nothing after it.
+UP_TO_CURSOR = rrb.VisibleTimeRanges(
+    _ranges(rrb.TimeRangeBoundary.infinite(), rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))
+)
+#: The measurements of the last second: the updates that just happened.
+RECENT = rrb.VisibleTimeRanges(
+    _ranges(rrb.TimeRangeBoundary.cursor_relative(seconds=-1.0), rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))
+)
+
+
 def map_view(name: str = "Map (top-down)", focus: Focus | None = None) -> rrb.Spatial3DView:
-    """Top-down map of the floor: x right, y up, heading counter-clockwise."""
+    """Top-down map of the floor: x right, y up, heading counter-clockwise; the poses at the
+    cursor, the trails and markers up to it."""
     cx, cy, extent = focus or DEFAULT_FOCUS
     grid = 0.5 if extent > 1.5 else 0.1
+    overrides: dict[str, rrb.VisibleTimeRanges] = dict.fromkeys(paths.MAP_HISTORY, UP_TO_CURSOR)
+    overrides[paths.MEASUREMENT] = RECENT
     return rrb.Spatial3DView(
         name=name,
         origin=paths.WORLD,
+        overrides=overrides,  # type: ignore[arg-type]
         eye_controls=rrb.EyeControls3D(
             kind=rrb.Eye3DKind.Orbital,
             position=(cx, cy, _HEIGHT_PER_EXTENT * extent),
@@ -32,9 +54,7 @@ def map_view(name: str = "Map (top-down)", focus: Focus | None = None) -> rrb.Sp
 
 
 #: Plots show the whole run, not a window around the cursor: all of it queried, all of it on the axis.
-WHOLE_RUN = rrb.VisibleTimeRange(
-    paths.TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
-)
+WHOLE_RUN = _ranges(rrb.TimeRangeBoundary.infinite(), rrb.TimeRangeBoundary.infinite())
 WHOLE_AXIS = rrb.TimeAxis(
     view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
 )
@@ -71,7 +91,10 @@ def events_view(name: str = "Events", origin: str = paths.EVENTS) -> rrb.TextLog
         name=name,
         origin=origin,
         columns=rrb.TextLogColumns(
-            timeline_columns=[rrb.encodings.TimelineColumn(paths.TIMELINE)],
+            timeline_columns=[
+                rrb.encodings.TimelineColumn(paths.RUN_TIMELINE),
+                rrb.encodings.TimelineColumn(paths.TIMELINE, visible=False),
+            ],
             text_log_columns=[
                 rrb.encodings.TextLogColumn("Body"),
                 rrb.encodings.TextLogColumn("EntityPath", visible=False),
@@ -86,8 +109,20 @@ def panels() -> list[rrb.BlueprintPart]:
     return [
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(timeline=paths.TIMELINE, state="collapsed", play_state="paused"),
+        rrb.TimePanel(timeline=paths.RUN_TIMELINE, state="collapsed", play_state="paused"),
     ]
+
+
+def nis_view() -> rrb.TimeSeriesView:
+    """NIS on a log scale: values near 0 and the 9.35 bound both readable."""
+    return series_view("log₁₀ NIS and the χ²(3) 95 % band", paths.NIS_LOG10_PLOT)
+
+
+def markers_view(*extra: str) -> rrb.TimeSeriesView:
+    """The events strip under the plots: when the mocap was there (1) or out (0), rejections and
+    re-starts as points (and ``extra`` series, e.g. the emergency stop)."""
+    contents = [f"+ {paths.MARKERS}/**", *(f"+ {entity}" for entity in extra)]
+    return series_view("Mocap available, rejections, re-starts", paths.PLOTS, contents)
 
 
 def filter_views() -> list[rrb.View]:
@@ -95,5 +130,6 @@ def filter_views() -> list[rrb.View]:
     return [
         *[series_view(f"{axis} with ±2σ", f"{paths.STATE}/{axis}") for axis in paths.STATE_AXES],
         *innovation_views(),
-        series_view("NIS and χ²(3) bounds", paths.NIS),
+        nis_view(),
+        markers_view(),
     ]

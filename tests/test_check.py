@@ -14,6 +14,7 @@ from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
 from rollo.record.style import Styles
+from rollo.record.timeline import Timelines
 from rollo.run.check import FAIL, PASS, check_recording, passed
 from tests.conftest import invoke_rollo, run_rollo
 
@@ -61,7 +62,7 @@ def write_run(
     result = FilterResult(
         t[k] + EPOCH, poses[k], covariance, poses[k], np.zeros((n, 3)), nis, np.ones(n, bool), np.zeros(n, np.int8)
     )
-    log_filter(rec, result, styles=Styles())
+    log_filter(rec, result, styles=Styles(), times=Timelines(EPOCH))
     datagrams = [bytes.fromhex("7C 56 25")] * 20 + [STOP] * stop_burst
     t_d = EPOCH + np.arange(len(datagrams)) * 0.1
     rec.send_columns(

@@ -19,7 +19,7 @@ class BrokenHarnessError(RuntimeError):
 
 def test_a_part_that_fails_to_close_does_not_keep_the_others_open(tmp_path: Path) -> None:
     clock = VirtualClock(start_s=100.0)
-    recorder = open_recorder(tmp_path / "t.rrd", paths.APP_SQUARE, ViewerOptions())
+    recorder = open_recorder(tmp_path / "t.rrd", paths.APP_SQUARE, ViewerOptions(), 0.0)
     target = Target(None, SimConfig(), clock, recorder)
     assert target.description.startswith("simulator (virtual clock, 127.0.0.1:")
     assert target.localizer is not None and target.natnet_server is None  # a virtual clock: no NatNet

@@ -18,6 +18,7 @@ from rollo.record import paths
 from rollo.record.filter_log import log_filter
 from rollo.record.reader import read_recording
 from rollo.record.style import ENTITY_STYLES, LEFT, RIGHT, SOURCES, Styles
+from rollo.record.timeline import Timelines
 from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, framing_of
 from rollo.run.square import plan_footprint
 from rollo.sim.robot import SimConfig
@@ -96,7 +97,7 @@ def test_plots_show_the_whole_run_and_the_side_panels_are_out_of_the_way(applica
     series = [view for view in _views(blueprint.root_container) if isinstance(view, rrb.TimeSeriesView)]
     assert series
     for view in series:
-        assert view.properties["VisibleTimeRanges"] == rrb.VisibleTimeRanges([WHOLE_RUN])
+        assert view.properties["VisibleTimeRanges"] == rrb.VisibleTimeRanges(WHOLE_RUN)
         assert view.properties["TimeAxis"] == WHOLE_AXIS
     maps = [view for view in _views(blueprint.root_container) if isinstance(view, rrb.Spatial3DView)]
     assert [_field(m.properties["EyeControls3D"], "look_target") for m in maps] == [[[1.0, 2.0, 0.0]]]
@@ -132,7 +133,7 @@ def test_bands_stop_past_the_data_and_theta_band_at_pi(tmp_path: Path) -> None:
     output = tmp_path / "bands.rrd"
     rec = rr.RecordingStream("rollo_replay")
     rec.save(str(output))
-    log_filter(rec, result, styles=Styles(), bands_until_s=float(t[9]))
+    log_filter(rec, result, styles=Styles(), times=Timelines(float(t[0])), bands_until_s=float(t[9]))
     rec.flush()
     rec.disconnect()
     recording = read_recording(output)
@@ -149,8 +150,19 @@ def test_the_innovation_has_one_unit_an_axis() -> None:
     assert "Innovation" not in views
 
 
-def test_the_pose_glyphs_name_their_source() -> None:
-    # the map's legend, where the eye is: at the robot
-    for entity, label in ((paths.TRUTH_POSE, "truth"), (paths.ESTIMATE_POSE, "estimate")):
-        style = ENTITY_STYLES[entity][0]
-        assert _field(style, "labels") == [label] and _field(style, "show_labels") == [True]
+def _has(archetype: object, name: str) -> bool:
+    return getattr(archetype, name) is not None
+
+
+def test_the_map_has_a_legend_of_what_it_draws(tmp_path: Path) -> None:
+    # a dot in each source's colour with its name, at the framing's top left (not on the glyphs,
+    # where the truth's and the estimate's names overlapped)
+    output = tmp_path / "sq1.rrd"
+    assert run_rollo(["square", "--order", "1", "-o", str(output)]).returncode == 0
+    legend = read_recording(output).static[paths.MAP_LEGEND]
+    labels = legend.column("Points3D:labels").to_pylist()[0]
+    assert labels == ["truth", "estimate", "mocap", "measurement", "dead reckoning"]
+    colors = legend.column("Points3D:colors").to_pylist()[0]
+    by_label = {source.label: source.color for source in SOURCES}
+    assert colors == [int.from_bytes(bytes([*by_label[label], 255]), "big") for label in labels]
+    assert not any(_has(ENTITY_STYLES[entity][0], "labels") for entity in (paths.TRUTH_POSE, paths.ESTIMATE_POSE))

@@ -81,6 +81,12 @@ class FilterResult:
         rejected: np.ndarray = self.status == Status.REJECTED
         return rejected
 
+    @property
+    def restarted(self) -> np.ndarray:
+        """Rows where the estimate re-started at the measurement (after rejections in a row)."""
+        restarted: np.ndarray = self.status == Status.RESET
+        return restarted
+
 
 @dataclass(frozen=True, slots=True)
 class FilterConfig:

@@ -11,9 +11,11 @@ from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
 from rollo.covariance import covariance_upper
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA, ellipse_polygons
-from rollo.record.style import DEAD_RECKONING, ESTIMATE, LOGGED, REJECTED, Styles
+from rollo.record.markers import RESET_COLOR, Availability, log_availability, log_map_markers, log_point_markers
+from rollo.record.pose_log import ARROW_LENGTH_M, Trail, log_arrows, log_dead_reckoning, log_trail
+from rollo.record.style import Styles, layer_z
+from rollo.record.timeline import Timelines
 
-ARROW_LENGTH_M = 0.05
 #: Covariance ellipses are drawn at most this often (s of data).
 ELLIPSE_STEP_S = 0.1
 #: The dead-reckoning pose is drawn at most this often (s of data); its trail keeps every sample.
@@ -44,14 +46,12 @@ class FilterRows(Protocol):
     def measured(self) -> np.ndarray: ...
     @property
     def rejected(self) -> np.ndarray: ...
+    @property
+    def restarted(self) -> np.ndarray: ...
 
 
-def _times(t_s: np.ndarray) -> list[rr.TimeColumn]:
-    return [rr.TimeColumn(paths.TIMELINE, timestamp=np.asarray(t_s, dtype=np.float64))]
-
-
-def _xyz(xy: np.ndarray) -> np.ndarray:
-    return np.column_stack([xy[:, 0], xy[:, 1], np.zeros(len(xy))])
+def _xyz(xy: np.ndarray, entity: str) -> np.ndarray:
+    return np.column_stack([xy[:, 0], xy[:, 1], np.full(len(xy), layer_z(entity))])
 
 
 def _thinned(t_s: np.ndarray, step_s: float) -> np.ndarray:
@@ -60,10 +60,15 @@ def _thinned(t_s: np.ndarray, step_s: float) -> np.ndarray:
     return np.flatnonzero(np.append(True, slot[1:] != slot[:-1]))
 
 
-def _series(rec: rr.RecordingStream, entity: str, t_s: np.ndarray, values: np.ndarray) -> None:
+def _series(rec: rr.RecordingStream, times: Timelines, entity: str, t_s: np.ndarray, values: np.ndarray) -> None:
     rec.send_columns(
-        entity, indexes=_times(t_s), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64))
+        entity, indexes=times.columns(t_s), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64))
     )
+
+
+def log10_of(values: np.ndarray) -> np.ndarray:
+    """log₁₀ for a plot whose values span decades (Rerun's axes are linear); 0 and below at -6."""
+    return np.log10(np.maximum(np.asarray(values, dtype=np.float64), 1e-6))
 
 
 def log_filter(
@@ -74,64 +79,67 @@ def log_filter(
     k_sigma: float = DEFAULT_K_SIGMA,
     *,
     styles: Styles,
-    trails: bool = True,
+    times: Timelines,
+    estimate_trail: Trail | None = None,
+    availability: Availability | None = None,
+    glyph_m: float = ARROW_LENGTH_M,
     bands_until_s: float | None = None,
 ) -> None:
-    """Estimate, ellipse, measurements, state bands, innovations, NIS (and the logged estimate).
-    ``trails=False`` leaves out the static whole-run trails (a live run logs them at its end);
-    ``bands_until_s`` ends the ±2σ bands there (an offline run: its last measurement)."""
+    """Estimate, ellipse, trail, measurements, state bands, innovations, NIS, the events strip
+    and markers (and the logged estimate). A live run logs its rows in pieces and hands its
+    ``estimate_trail`` and ``availability`` each time (``availability``: the filter's timeout,
+    which makes a gap an outage; None: no outages drawn); ``bands_until_s`` ends the ±2σ bands
+    there (an offline run: its last measurement)."""
     if len(result):
         t, x = result.t_s, result.x
-        styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.MEASUREMENT, paths.NIS_VALUE)
-        styles.apply(rec, paths.NIS_LOWER, paths.NIS_UPPER)
-        rec.send_columns(
-            paths.ESTIMATE_POSE,
-            indexes=_times(t),
-            columns=rr.Arrows3D.columns(
-                origins=_xyz(x[:, :2]),
-                vectors=_xyz(ARROW_LENGTH_M * np.column_stack([np.cos(x[:, 2]), np.sin(x[:, 2])])),
-            ),
-        )
+        styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.ESTIMATE_TRAIL, paths.MEASUREMENT)
+        styles.apply(rec, paths.NIS_VALUE, *paths.NIS_LOG10_SERIES)
+        log_arrows(rec, times, paths.ESTIMATE_POSE, t, x, glyph_m)
         # the ellipse at most every ELLIPSE_STEP_S: enough to see it, cheap for hour-long runs
         drawn = _thinned(t, ELLIPSE_STEP_S)
         polygons = ellipse_polygons(x[drawn, :2], result.P[drawn, :2, :2], k_sigma)
         strips = np.zeros((*polygons.shape[:2], 3))
         strips[:, :, :2] = polygons
+        strips[:, :, 2] = layer_z(paths.ESTIMATE_ELLIPSE)
         rec.send_columns(
             paths.ESTIMATE_ELLIPSE,
-            indexes=_times(t[drawn]),
+            indexes=times.columns(t[drawn]),
             columns=rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(drawn), dtype=np.int64)),
         )
-        if trails:
-            rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([_xyz(x[:, :2])], colors=[ESTIMATE.color]), static=True)
+        log_trail(rec, times, paths.ESTIMATE_TRAIL, estimate_trail or Trail(), t, x[:, 0], x[:, 1])
         used = result.accepted  # updates and re-starts
         measured = result.measured
         if used.any():
             rec.send_columns(
                 paths.MEASUREMENT,
-                indexes=_times(t[used]),
-                columns=rr.Points3D.columns(positions=_xyz(result.z[used, :2])),
+                indexes=times.columns(t[used]),
+                columns=rr.Points3D.columns(positions=_xyz(result.z[used, :2], paths.MEASUREMENT)),
             )
         rejected = result.rejected
         if rejected.any():
-            styles.apply(rec, paths.MEASUREMENT_REJECTED, paths.REJECTED_NIS)
-            count = int(rejected.sum())
+            styles.apply(rec, paths.MEASUREMENT_REJECTED, paths.REJECTED_NIS, paths.REJECTED_NIS_LOG10)
             rec.send_columns(
                 paths.MEASUREMENT_REJECTED,
-                indexes=_times(t[rejected]),
-                columns=rr.Points3D.columns(
-                    positions=_xyz(result.z[rejected, :2]), colors=[REJECTED.color] * count, radii=[0.01] * count
-                ),
+                indexes=times.columns(t[rejected]),
+                columns=rr.Points3D.columns(positions=_xyz(result.z[rejected, :2], paths.MEASUREMENT_REJECTED)),
             )
-            rec.send_columns(
-                paths.REJECTED_NIS,
-                indexes=_times(t[rejected]),
-                columns=rr.Scalars.columns(scalars=result.nis[rejected]),
+            _series(rec, times, paths.REJECTED_NIS, t[rejected], result.nis[rejected])
+            _series(rec, times, paths.REJECTED_NIS_LOG10, t[rejected], log10_of(result.nis[rejected]))
+            log_point_markers(rec, styles, times, paths.REJECTED_MARKER, t[rejected])
+        restarted = result.restarted
+        if restarted.any():
+            log_point_markers(rec, styles, times, paths.RESET_MARKER, t[restarted])
+            styles.apply(rec, paths.MAP_MARKERS)
+            count = int(restarted.sum())
+            log_map_markers(
+                rec, times, t[restarted], result.z[restarted, :2], ["re-start"] * count, [RESET_COLOR] * count
             )
+        if availability is not None:
+            log_availability(rec, styles, times, availability, t[measured], float(t[-1]), t, x[:, :2])
         upper = covariance_upper(result.P)
         rec.send_columns(
             paths.ESTIMATE_COVARIANCE,
-            indexes=_times(t),
+            indexes=times.columns(t),
             columns=rr.Scalars.columns(scalars=upper.ravel()).partition(np.full(len(t), 6)),
         )
         sigma = np.sqrt(np.clip(np.diagonal(result.P, axis1=1, axis2=2), 0.0, None))
@@ -142,32 +150,31 @@ def log_filter(
         for i, axis in enumerate(paths.STATE_AXES):
             parts = ("estimate", "plus_2sigma", "minus_2sigma")
             styles.apply(rec, *(paths.state_series(axis, part) for part in parts), paths.innovation_series(axis))
-            _series(rec, paths.state_series(axis, "estimate"), t, x[:, i])
-            _series(rec, paths.state_series(axis, "plus_2sigma"), t[banded], (x[:, i] + half[:, i])[banded])
-            _series(rec, paths.state_series(axis, "minus_2sigma"), t[banded], (x[:, i] - half[:, i])[banded])
+            _series(rec, times, paths.state_series(axis, "estimate"), t, x[:, i])
+            _series(rec, times, paths.state_series(axis, "plus_2sigma"), t[banded], (x[:, i] + half[:, i])[banded])
+            _series(rec, times, paths.state_series(axis, "minus_2sigma"), t[banded], (x[:, i] - half[:, i])[banded])
             if measured.any():
-                _series(rec, paths.innovation_series(axis), t[measured], result.innovation[measured, i])
+                _series(rec, times, paths.innovation_series(axis), t[measured], result.innovation[measured, i])
         if measured.any():
-            _series(rec, paths.NIS_VALUE, t[measured], result.nis[measured])
-        _series(rec, paths.NIS_LOWER, t[[0, -1]], np.full(2, CHI2_3DOF_2P5))
-        _series(rec, paths.NIS_UPPER, t[[0, -1]], np.full(2, CHI2_3DOF_97P5))
+            _series(rec, times, paths.NIS_VALUE, t[measured], result.nis[measured])
+            _series(rec, times, paths.NIS_LOG10, t[measured], log10_of(result.nis[measured]))
+        _series(rec, times, paths.NIS_LOWER, t[[0, -1]], np.full(2, CHI2_3DOF_2P5))
+        _series(rec, times, paths.NIS_UPPER, t[[0, -1]], np.full(2, CHI2_3DOF_97P5))
+        _series(rec, times, paths.NIS_LOWER_LOG10, t[[0, -1]], log10_of(np.full(2, CHI2_3DOF_2P5)))
+        _series(rec, times, paths.NIS_UPPER_LOG10, t[[0, -1]], log10_of(np.full(2, CHI2_3DOF_97P5)))
     if dead_reckoning is not None and len(dead_reckoning[0]):
         t_dr, pose = dead_reckoning
-        styles.apply(rec, paths.DEAD_RECKONING_POSE)
         shown = _thinned(t_dr, DEAD_RECKONING_STEP_S)
-        rec.send_columns(
-            paths.DEAD_RECKONING_POSE,
-            indexes=_times(t_dr[shown]),
-            columns=rr.Points3D.columns(positions=_xyz(pose[shown, :2])),
-        )
-        trail = rr.LineStrips3D([_xyz(pose[:, :2])], colors=[DEAD_RECKONING.color])
-        rec.log(paths.DEAD_RECKONING_TRAIL, trail, static=True)
+        log_dead_reckoning(rec, styles, times, Trail(), t_dr[shown], pose[shown])
     if logged is not None and len(logged[0]):
         t_log, pose = logged
-        styles.apply(rec, paths.LOGGED_POSE, *(paths.state_series(axis, "logged") for axis in paths.STATE_AXES))
+        styles.apply(rec, paths.LOGGED_POSE, paths.LOGGED_TRAIL)
+        styles.apply(rec, *(paths.state_series(axis, "logged") for axis in paths.STATE_AXES))
         rec.send_columns(
-            paths.LOGGED_POSE, indexes=_times(t_log), columns=rr.Points3D.columns(positions=_xyz(pose[:, :2]))
+            paths.LOGGED_POSE,
+            indexes=times.columns(t_log),
+            columns=rr.Points3D.columns(positions=_xyz(pose[:, :2], paths.LOGGED_POSE)),
         )
-        rec.log(paths.LOGGED_TRAIL, rr.LineStrips3D([_xyz(pose[:, :2])], colors=[LOGGED.color]), static=True)
+        log_trail(rec, times, paths.LOGGED_TRAIL, Trail(), t_log, pose[:, 0], pose[:, 1])
         for i, axis in enumerate(paths.STATE_AXES):
-            _series(rec, paths.state_series(axis, "logged"), t_log, pose[:, i])
+            _series(rec, times, paths.state_series(axis, "logged"), t_log, pose[:, i])

@@ -8,13 +8,16 @@ import rerun as rr
 
 from rollo.record import paths
 from rollo.record.style import Styles
+from rollo.record.timeline import Timelines
 
 
 class ScalarLog:
-    """Scalars of a stream, each entity styled (name, colour, steps) on first use."""
+    """Scalars of a stream, each entity styled (name, colour, steps) on first use, every row on
+    both timelines."""
 
-    def __init__(self, styles: Styles) -> None:
+    def __init__(self, styles: Styles, times: Timelines) -> None:
         self.styles = styles
+        self.times = times
 
     def log(self, rec: rr.RecordingStream, entity: str, value: float) -> None:
         self.styles.apply(rec, entity)
@@ -25,7 +28,7 @@ def log_datagram(
     rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, hex_text: str, mode: str, left_pct: int, right_pct: int
 ) -> None:
     """One datagram sent: its row and the commanded levels (%)."""
-    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    scalars.times.set(rec, t_s)
     rec.log(paths.DATAGRAM, rr.AnyValues(hex=hex_text, mode=mode, left_pct=left_pct, right_pct=right_pct))
     scalars.log(rec, paths.COMMAND_LEFT_PCT, left_pct)
     scalars.log(rec, paths.COMMAND_RIGHT_PCT, right_pct)
@@ -35,7 +38,7 @@ def log_wheel_speeds(
     rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, left_rad_s: float, right_rad_s: float
 ) -> None:
     """Modelled wheel speeds (rad/s)."""
-    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    scalars.times.set(rec, t_s)
     scalars.log(rec, paths.WHEEL_SPEED_LEFT, left_rad_s)
     scalars.log(rec, paths.WHEEL_SPEED_RIGHT, right_rad_s)
 
@@ -44,15 +47,15 @@ def log_command(
     rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, linear: float, angular: float, source: str
 ) -> None:
     """A velocity command taken by the driver."""
-    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    scalars.times.set(rec, t_s)
     rec.log(paths.COMMAND, rr.AnyValues(linear=linear, angular=angular, source=source))
     scalars.log(rec, paths.TWIST_LINEAR, linear)
     scalars.log(rec, paths.TWIST_ANGULAR, angular)
 
 
-def log_key(rec: rr.RecordingStream, t_s: float, key: str, speed: float, turn: float) -> None:
+def log_key(rec: rr.RecordingStream, times: Timelines, t_s: float, key: str, speed: float, turn: float) -> None:
     """A key pressed in teleop and the speed/turn it gave."""
-    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    times.set(rec, t_s)
     rec.log(
         paths.KEY,
         rr.TextLog(f"{key} → speed {speed:+.1f}, turn {turn:+.1f}", level="INFO"),
@@ -61,13 +64,13 @@ def log_key(rec: rr.RecordingStream, t_s: float, key: str, speed: float, turn: f
 
 
 def log_emergency(rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, active: bool, text: str) -> None:
-    rec.set_time(paths.TIMELINE, timestamp=t_s)
+    scalars.times.set(rec, t_s)
     scalars.log(rec, paths.EMERGENCY, 1.0 if active else 0.0)
     rec.log(paths.EVENTS, rr.TextLog(text, level="WARN" if active else "INFO"))
 
 
-def log_event(rec: rr.RecordingStream, t_s: float, text: str, level: str | None = "INFO") -> None:
-    rec.set_time(paths.TIMELINE, timestamp=t_s)
+def log_event(rec: rr.RecordingStream, times: Timelines, t_s: float, text: str, level: str | None = "INFO") -> None:
+    times.set(rec, t_s)
     rec.log(paths.EVENTS, rr.TextLog(text, level=level))
 
 

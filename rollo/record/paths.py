@@ -4,9 +4,11 @@ blueprints, the checks and docs/recordings.md (``python -m rollo.record.paths`` 
 
 from __future__ import annotations
 
-#: The one timeline: a timestamp, seconds since the epoch (wall clock, or the virtual clock
-#: of a simulated run, which starts at the wall-clock time the run began).
+#: The timeline the data is read on: a timestamp, seconds since the epoch (wall clock, or the
+#: virtual clock of a simulated run, which starts at the wall-clock time the run began).
 TIMELINE = "time"
+#: The same rows in seconds from the run's start: what the viewer shows by default.
+RUN_TIMELINE = "run_time"
 
 #: Application ids, one per kind of recording. A blueprint (.rbl) applies only to its own.
 APP_SQUARE = "rollo_square"
@@ -19,7 +21,6 @@ APP_LOCALIZE = "rollo_localize"
 WORLD = "world"
 TRUTH_POSE = "world/truth/pose"
 TRUTH_TRAJECTORY = "world/truth/trajectory"
-TRUTH_WHOLE_RUN = "world/truth/whole_run"
 MOCAP_POSE = "world/mocap/pose"
 MOCAP_TRAIL = "world/mocap/trail"
 
@@ -33,6 +34,23 @@ MEASUREMENT = "world/measurement"
 MEASUREMENT_REJECTED = "world/rejected"
 LOGGED_POSE = "world/logged/pose"
 LOGGED_TRAIL = "world/logged/trail"
+#: What happened where: outages, the mocap's return, resets, emergency stops (labelled points)
+MAP_MARKERS = "world/markers"
+#: A square's legs (numbered at their middle) and each square's end point, drawn at the end
+SQUARE_MARKS = "world/square_marks"
+#: The map's legend: a labelled dot per source drawn, above the top-left of the data
+MAP_LEGEND = "world/legend"
+#: Map entities drawn from the start to the cursor (trails, markers, rejections), not latest-at
+MAP_HISTORY = (
+    TRUTH_TRAJECTORY,
+    MOCAP_TRAIL,
+    ESTIMATE_TRAIL,
+    DEAD_RECKONING_TRAIL,
+    LOGGED_TRAIL,
+    MEASUREMENT_REJECTED,
+    MAP_MARKERS,
+    SQUARE_MARKS,
+)
 
 DATAGRAM = "robot/datagram"
 COMMAND = "robot/command"
@@ -60,6 +78,18 @@ NIS_VALUE = "plots/nis/nis"
 NIS_LOWER = "plots/nis/chi2_lower_2.5pct"
 NIS_UPPER = "plots/nis/chi2_upper_97.5pct"
 REJECTED_NIS = "plots/nis/rejected"
+#: NIS on a log scale (Rerun's axes are linear): log₁₀ of the values and of the bounds
+NIS_LOG10_PLOT = "plots/nis_log10"
+NIS_LOG10 = "plots/nis_log10/nis"
+NIS_LOWER_LOG10 = "plots/nis_log10/chi2_lower_2.5pct"
+NIS_UPPER_LOG10 = "plots/nis_log10/chi2_upper_97.5pct"
+REJECTED_NIS_LOG10 = "plots/nis_log10/rejected"
+NIS_LOG10_SERIES = (NIS_LOG10, NIS_LOWER_LOG10, NIS_UPPER_LOG10)
+#: The events strip under the plots: when the mocap was there, rejections, resets
+MARKERS = "plots/markers"
+MOCAP_AVAILABLE = "plots/markers/mocap_available"
+REJECTED_MARKER = "plots/markers/rejected"
+RESET_MARKER = "plots/markers/reset"
 STATE_AXES = ("x_m", "y_m", "theta_rad")
 
 
@@ -107,11 +137,10 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "true pose with heading arrow: the simulator's (120 Hz), or a replay's truth (simulator, Vicon)",
         _SIMULATED_OR_REPLAYED,
     ),
-    (TRUTH_TRAJECTORY, "LineStrips3D", "true trajectory so far", _SIMULATED_OR_REPLAYED),
     (
-        TRUTH_WHOLE_RUN,
-        "LineStrips3D, static",
-        "the whole true trajectory in grey, visible at any time",
+        TRUTH_TRAJECTORY,
+        "LineStrips3D, a segment per row",
+        "true trajectory: one segment per 0.1 s, shown from the start to the cursor",
         _SIMULATED_OR_REPLAYED,
     ),
     (
@@ -120,17 +149,35 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "mocap samples (tracked ones); a replay's: the filter's measurements",
         _SIMULATED_OR_REPLAYED,
     ),
-    (MOCAP_TRAIL, "LineStrips3D", "mocap trail so far", _SIMULATED_OR_REPLAYED),
+    (MOCAP_TRAIL, "LineStrips3D, a segment per row", "mocap trail, as the truth's", _SIMULATED_OR_REPLAYED),
     (ESTIMATE_POSE, "Arrows3D", "filter estimate with heading arrow, one row per update", _FILTERED),
     (ESTIMATE_ELLIPSE, "LineStrips3D", "k-sigma position covariance ellipse (default k = 2) per update", _FILTERED),
-    (ESTIMATE_TRAIL, "LineStrips3D, static", "the whole estimated trajectory", _FILTERED),
+    (ESTIMATE_TRAIL, "LineStrips3D, a segment per row", "estimated trajectory, as the truth's", _FILTERED),
     (DEAD_RECKONING_POSE, "Points3D", "dead-reckoning pose (same control, no correction)", _FILTERED),
-    (DEAD_RECKONING_TRAIL, "LineStrips3D, static", "the whole dead-reckoning trajectory", _FILTERED),
+    (
+        DEAD_RECKONING_TRAIL,
+        "LineStrips3D, a segment per row",
+        "dead-reckoning trajectory, as the truth's",
+        _FILTERED,
+    ),
     (MEASUREMENT, "Points3D", "measurement used at each update (interpolated as the policy says)", _FILTERED),
     (MEASUREMENT_REJECTED, "Points3D, red", "measurements the χ² gate rejected (ordered timing), when any", ()),
     (REJECTED_NIS, "Scalars", "NIS of each rejected measurement, when any", ()),
     (LOGGED_POSE, "Points3D", "the original's logged estimate (rollo-ekf-run input)", (REPLAY,)),
-    (LOGGED_TRAIL, "LineStrips3D, static", "the original's logged estimate, whole run", (REPLAY,)),
+    (LOGGED_TRAIL, "LineStrips3D, a segment per row", "the original's logged estimate's trail", (REPLAY,)),
+    (
+        SQUARE_MARKS,
+        "Points3D, labelled",
+        "each leg's number at its middle (first square of each direction), each square's end point",
+        (SQUARE,),
+    ),
+    (MAP_LEGEND, "Points3D, static, labelled", "the map's legend: a dot in each source's colour", _FILTERED),
+    (
+        MAP_MARKERS,
+        "Points3D, labelled",
+        "where an outage began, the mocap came back, the estimate re-started, an emergency stop held",
+        (),
+    ),
     (
         "plots/state/<x_m|y_m|theta_rad>/<estimate|plus_2sigma|minus_2sigma|logged>",
         "Scalars",
@@ -146,6 +193,19 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (NIS_VALUE, "Scalars", "normalised innovation squared, 3 DOF", _FILTERED),
     (f"{NIS_LOWER}, {NIS_UPPER}", "Scalars", "χ²(3) 2.5 % and 97.5 % bounds", _FILTERED),
+    (
+        f"{NIS_LOG10_PLOT}/<nis|chi2_lower_2.5pct|chi2_upper_97.5pct|rejected>",
+        "Scalars",
+        "log₁₀ of the NIS and its bounds: the plot (Rerun's axes are linear)",
+        _FILTERED,
+    ),
+    (
+        MOCAP_AVAILABLE,
+        "Scalars, steps",
+        "1 while measurements come, 0 from the filter's timeout in a gap until the next",
+        _FILTERED,
+    ),
+    (f"{REJECTED_MARKER}, {RESET_MARKER}", "Scalars, points", "a point at each gate rejection, each re-start", ()),
     (DATAGRAM, "AnyValues hex, mode, left_pct, right_pct", "one row per datagram sent (received, for sim)", _ALL),
     (COMMAND, "AnyValues linear, angular, source", "every velocity command the driver took", _LIVE),
     (KEY, "TextLog + AnyValues key, speed, turn", "every key and the speed/turn it gave", (TELEOP,)),

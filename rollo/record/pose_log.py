@@ -1,141 +1,159 @@
 """Poses on the map, columnar: the simulator's truth, mocap samples, dead reckoning, and their
-trails. Arrays in (stamps in s since the epoch, x and y in m, θ in rad), ``send_columns`` out."""
+trails. Arrays in (stamps in s since the epoch, x and y in m, θ in rad), ``send_columns`` out.
+
+A trail is logged as it grows: one short segment per :data:`TRAIL_STEP_S`, stamped when the
+robot reached its end, and the map shows each trail's segments from the start to the cursor
+(a visible time range in the blueprint). Scrubbing back shows the path so far and nothing after
+it, and the file grows with the run's length, not with its square.
+"""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import rerun as rr
 
 from rollo.record import paths
-from rollo.record.style import DEAD_RECKONING, ESTIMATE, TRUTH, Styles
+from rollo.record.style import Styles, layer_z
+from rollo.record.timeline import Timelines
 
-#: Length of the heading arrow on the map (m).
+#: Length of the heading arrow on the map when the run's extent is not known (m).
 ARROW_LENGTH_M = 0.15
-#: Trajectories are drawn from points this far apart in time (s).
+#: Trails are drawn from points this far apart in time (s).
 TRAIL_STEP_S = 0.1
-#: A trajectory is re-logged whole at most every this long, or 2 % of the time elapsed when
-#: that is longer, so its cost stays linear-ish in the run length (s).
-TRAIL_SNAPSHOT_S = 1.0
-TRAIL_SNAPSHOT_FRACTION = 0.02
 
 
-def _times(t_s: np.ndarray) -> rr.TimeColumn:
-    return rr.TimeColumn(paths.TIMELINE, timestamp=np.asarray(t_s, dtype=np.float64))
+def glyph_length_m(extent_m: float | None) -> float:
+    """The heading arrow's length on a map that frames ``extent_m``: a few percent of the view,
+    so the robot is seen at the default zoom of a 0.5 m or a 10 m run alike."""
+    if extent_m is None:
+        return ARROW_LENGTH_M
+    return float(np.clip(0.06 * extent_m, 0.04, 0.6))
 
 
-def _xyz(x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
-    return np.column_stack([x_m, y_m, np.zeros_like(x_m)])
+def _xyz(x_m: np.ndarray, y_m: np.ndarray, z_m: float = 0.0) -> np.ndarray:
+    return np.column_stack([x_m, y_m, np.full(len(x_m), z_m)])
 
 
 class Trail:
-    """A path decimated to :data:`TRAIL_STEP_S`, re-logged whole at growing intervals."""
+    """A path as segments: the first sample in each :data:`TRAIL_STEP_S` slot (counted from the
+    path's first sample) is a point, and each point after the first ends a segment from the one
+    before it. Fed in pieces (a live run) or whole (a replay), it gives the same segments."""
 
-    def __init__(self) -> None:
-        self._points: list[tuple[float, float, float]] = []
-        self._start_s: float | None = None
-        self._last_point_s = -math.inf
-        self._last_snapshot_s = -math.inf
+    def __init__(self, step_s: float = TRAIL_STEP_S) -> None:
+        self.step_s = step_s
+        self._origin_s: float | None = None
+        self._last_slot: float | None = None
+        self._last_xy: np.ndarray | None = None
 
-    def points(self) -> np.ndarray:
-        return np.array(self._points)
-
-    def extend(self, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> list[tuple[float, np.ndarray]]:
-        """Add samples; return the (time, strip) snapshots that fall due."""
-        snapshots = []
-        last = len(t_s) - 1
-        for i, (t, x, y) in enumerate(zip(t_s.tolist(), x_m.tolist(), y_m.tolist(), strict=True)):
-            if self._start_s is None:
-                self._start_s = t
-            if t - self._last_point_s >= TRAIL_STEP_S - 1e-9 or i == last:
-                self._points.append((x, y, 0.0))
-                self._last_point_s = t
-            interval = max(TRAIL_SNAPSHOT_S, TRAIL_SNAPSHOT_FRACTION * (t - self._start_s))
-            if t - self._last_snapshot_s >= interval - 1e-9 or i == last:
-                snapshots.append((t, np.array(self._points)))
-                self._last_snapshot_s = t
-        return snapshots
+    def segments(self, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The segments these samples end: (stamps (m,), strips (m, 2, 3))."""
+        t = np.asarray(t_s, dtype=np.float64)
+        if not len(t):
+            return t, np.zeros((0, 2, 3))
+        if self._origin_s is None:
+            self._origin_s = float(t[0])
+        slot = np.floor((t - self._origin_s) / self.step_s)
+        before = np.append(np.nan if self._last_slot is None else self._last_slot, slot[:-1])
+        kept = np.flatnonzero(slot != before)
+        self._last_slot = float(slot[-1])
+        if not len(kept):
+            return t[:0], np.zeros((0, 2, 3))
+        points = np.column_stack([np.asarray(x_m, dtype=np.float64)[kept], np.asarray(y_m, dtype=np.float64)[kept]])
+        starts = points[:-1] if self._last_xy is None else np.vstack([self._last_xy, points[:-1]])
+        ends = points[1:] if self._last_xy is None else points
+        stamps = t[kept[1:]] if self._last_xy is None else t[kept]
+        self._last_xy = points[-1]
+        strips = np.zeros((len(ends), 2, 3))
+        strips[:, 0, :2] = starts
+        strips[:, 1, :2] = ends
+        return stamps, strips
 
 
 def log_trail(
-    rec: rr.RecordingStream, entity: str, trail: Trail, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray
+    rec: rr.RecordingStream,
+    times: Timelines,
+    entity: str,
+    trail: Trail,
+    t_s: np.ndarray,
+    x_m: np.ndarray,
+    y_m: np.ndarray,
 ) -> None:
-    """Extend a trail and log the snapshots that fall due."""
-    for snapshot_t, points in trail.extend(t_s, x_m, y_m):
-        rec.set_time(paths.TIMELINE, timestamp=snapshot_t)
-        rec.log(entity, rr.LineStrips3D([points]))
+    """Extend a trail by the segments these samples end, one row each."""
+    stamps, strips = trail.segments(t_s, x_m, y_m)
+    strips[:, :, 2] = layer_z(entity)
+    if len(stamps):
+        rec.send_columns(
+            entity,
+            indexes=times.columns(stamps),
+            columns=rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(stamps), dtype=np.int64)),
+        )
+
+
+def log_arrows(
+    rec: rr.RecordingStream, times: Timelines, entity: str, t_s: np.ndarray, pose: np.ndarray, length_m: float
+) -> None:
+    """Pose glyphs: an arrow from (x, y) along θ per row ((n, 3) poses)."""
+    rec.send_columns(
+        entity,
+        indexes=times.columns(t_s),
+        columns=rr.Arrows3D.columns(
+            origins=_xyz(pose[:, 0], pose[:, 1], layer_z(entity)),
+            vectors=_xyz(length_m * np.cos(pose[:, 2]), length_m * np.sin(pose[:, 2])),
+        ),
+    )
 
 
 def log_truth(
     rec: rr.RecordingStream,
     styles: Styles,
+    times: Timelines,
     trail: Trail,
     t_s: np.ndarray,
-    x_m: np.ndarray,
-    y_m: np.ndarray,
-    theta_rad: np.ndarray,
+    pose: np.ndarray,
+    glyph_m: float = ARROW_LENGTH_M,
 ) -> None:
-    """The true pose (arrow and heading series) and its trail."""
+    """The true pose (arrow and heading series) and its trail ((n, 3) x, y, θ)."""
     styles.apply(rec, paths.TRUTH_POSE, paths.HEADING_TRUTH, paths.TRUTH_TRAJECTORY)
-    rec.send_columns(
-        paths.TRUTH_POSE,
-        indexes=[_times(t_s)],
-        columns=rr.Arrows3D.columns(
-            origins=_xyz(x_m, y_m),
-            vectors=_xyz(ARROW_LENGTH_M * np.cos(theta_rad), ARROW_LENGTH_M * np.sin(theta_rad)),
-        ),
-    )
-    rec.send_columns(paths.HEADING_TRUTH, indexes=[_times(t_s)], columns=rr.Scalars.columns(scalars=theta_rad))
-    log_trail(rec, paths.TRUTH_TRAJECTORY, trail, t_s, x_m, y_m)
+    log_arrows(rec, times, paths.TRUTH_POSE, t_s, pose, glyph_m)
+    rec.send_columns(paths.HEADING_TRUTH, indexes=times.columns(t_s), columns=rr.Scalars.columns(scalars=pose[:, 2]))
+    log_trail(rec, times, paths.TRUTH_TRAJECTORY, trail, t_s, pose[:, 0], pose[:, 1])
 
 
 def log_mocap(
-    rec: rr.RecordingStream,
-    styles: Styles,
-    trail: Trail,
-    t_s: np.ndarray,
-    x_m: np.ndarray,
-    y_m: np.ndarray,
-    theta_rad: np.ndarray,
+    rec: rr.RecordingStream, styles: Styles, times: Timelines, trail: Trail, t_s: np.ndarray, pose: np.ndarray
 ) -> None:
-    """Mocap samples (points and heading series) and their trail."""
+    """Mocap samples (points and heading series) and their trail ((n, 3) x, y, θ)."""
     styles.apply(rec, paths.MOCAP_POSE, paths.HEADING_MOCAP, paths.MOCAP_TRAIL)
-    rec.send_columns(paths.MOCAP_POSE, indexes=[_times(t_s)], columns=rr.Points3D.columns(positions=_xyz(x_m, y_m)))
-    rec.send_columns(paths.HEADING_MOCAP, indexes=[_times(t_s)], columns=rr.Scalars.columns(scalars=theta_rad))
-    log_trail(rec, paths.MOCAP_TRAIL, trail, t_s, x_m, y_m)
-
-
-def log_dead_reckoning(rec: rr.RecordingStream, styles: Styles, t_s: np.ndarray, pose: np.ndarray) -> None:
-    """Dead-reckoning poses as points ((n, 3) x, y, θ)."""
-    styles.apply(rec, paths.DEAD_RECKONING_POSE)
     rec.send_columns(
-        paths.DEAD_RECKONING_POSE,
-        indexes=[_times(t_s)],
+        paths.MOCAP_POSE,
+        indexes=times.columns(t_s),
         columns=rr.Points3D.columns(positions=_xyz(pose[:, 0], pose[:, 1])),
     )
+    rec.send_columns(paths.HEADING_MOCAP, indexes=times.columns(t_s), columns=rr.Scalars.columns(scalars=pose[:, 2]))
+    log_trail(rec, times, paths.MOCAP_TRAIL, trail, t_s, pose[:, 0], pose[:, 1])
 
 
-def log_whole_trails(
-    rec: rr.RecordingStream, estimate_xy: np.ndarray | None, dead_reckoning_xy: np.ndarray | None, truth: np.ndarray
+def log_dead_reckoning(
+    rec: rr.RecordingStream, styles: Styles, times: Timelines, trail: Trail, t_s: np.ndarray, pose: np.ndarray
 ) -> None:
-    """The whole-run trails, static, drawn once the run is over ((n, 2) or (n, 3) points)."""
-    if estimate_xy is not None:
-        xyz = np.column_stack([estimate_xy, np.zeros(len(estimate_xy))])
-        rec.log(paths.ESTIMATE_TRAIL, rr.LineStrips3D([xyz], colors=[ESTIMATE.color]), static=True)
-    if dead_reckoning_xy is not None:
-        xyz = np.column_stack([dead_reckoning_xy, np.zeros(len(dead_reckoning_xy))])
-        rec.log(paths.DEAD_RECKONING_TRAIL, rr.LineStrips3D([xyz], colors=[DEAD_RECKONING.color]), static=True)
-    if len(truth) > 1:
-        rec.log(paths.TRUTH_WHOLE_RUN, rr.LineStrips3D([truth], colors=[(*TRUTH.color, 160)]), static=True)
+    """Dead-reckoning poses as points and their trail ((n, 3) x, y, θ)."""
+    styles.apply(rec, paths.DEAD_RECKONING_POSE, paths.DEAD_RECKONING_TRAIL)
+    rec.send_columns(
+        paths.DEAD_RECKONING_POSE,
+        indexes=times.columns(t_s),
+        columns=rr.Points3D.columns(positions=_xyz(pose[:, 0], pose[:, 1], layer_z(paths.DEAD_RECKONING_POSE))),
+    )
+    log_trail(rec, times, paths.DEAD_RECKONING_TRAIL, trail, t_s, pose[:, 0], pose[:, 1])
 
 
 __all__ = [
     "ARROW_LENGTH_M",
+    "TRAIL_STEP_S",
     "Trail",
+    "glyph_length_m",
+    "log_arrows",
     "log_dead_reckoning",
     "log_mocap",
     "log_trail",
     "log_truth",
-    "log_whole_trails",
 ]

@@ -149,6 +149,13 @@ class RrdFile:
         self._close_pipe()
         self._thread.join(timeout=timeout_s)
 
+    def replace_blueprint(self, application_id: str, blueprint: rrb.Blueprint) -> None:
+        """Write ``blueprint`` instead of the one of the opening (OSError when it cannot be)."""
+        if self._blueprint is not None:
+            self._blueprint.discard()
+            self._blueprint = None
+        self._blueprint = _saved_blueprint(blueprint_path(self.target), application_id, blueprint)
+
     def commit(self) -> None:
         """Put the recording (and its blueprint) in place of the target."""
         self.finish()

@@ -41,7 +41,9 @@ class RecordingSink:
         connect_url: str | None = None,
     ) -> None:
         self.path = path
+        self.application_id = application_id
         self.blueprint_path = blueprint_path(path)
+        self._has_blueprint = blueprint is not None
         self._lock = threading.Lock()
         self._closed = False
         try:
@@ -87,16 +89,31 @@ class RecordingSink:
     def _kept(self) -> str:
         return f"the {self._file.written_bytes / 1024:.0f} KiB recorded before it are kept in {str(self.path)!r}"
 
-    def close(self, last: Callable[[rr.RecordingStream], None] | None = None) -> None:
+    def close(
+        self,
+        last: Callable[[rr.RecordingStream], None] | None = None,
+        final_blueprint: Callable[[], rrb.Blueprint | None] | None = None,
+    ) -> None:
         """Log ``last`` (what is drawn once the run is over), close the stream and put the
-        recording in place of the target; safe to call twice. A write error not raised yet is
-        raised here, after what was written before it has been put in place."""
+        recording in place of the target; safe to call twice. ``final_blueprint``, when it gives
+        one, replaces the blueprint of the opening, in the stream and in the .rbl beside. A write
+        error not raised yet is raised here, after what was written before it has been put in
+        place."""
         with self._lock:
             if self._closed:
                 return
             self._closed = True
             if last is not None:
                 last(self._rec)
+            blueprint = None if final_blueprint is None or not self._has_blueprint else final_blueprint()
+            if blueprint is not None:
+                self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        blueprint_error: OSError | None = None
+        if blueprint is not None:
+            try:
+                self._file.replace_blueprint(self.application_id, blueprint)
+            except OSError as exc:  # the recording is kept all the same (its stream has the blueprint)
+                blueprint_error = exc
         self._end_stream()
         try:
             self._file.commit()
@@ -104,6 +121,10 @@ class RecordingSink:
             raise RecordingError(f"cannot write {str(self.path)!r}: {_reason(exc)}") from None
         with self._lock:
             self._raise_write_error()
+        if blueprint_error is not None:
+            raise RecordingError(
+                f"cannot write {str(self.blueprint_path)!r}: {_reason(blueprint_error)}; the recording is kept"
+            )
 
     def discard(self) -> None:
         """Close without keeping anything (the run failed before it recorded anything): an older

@@ -59,27 +59,41 @@ def _line(source: Source, name: str | None = None, *, steps: bool = False) -> rr
     return rr.SeriesLines(names=name or source.label, colors=[source.color])
 
 
+def _points(source: Source, name: str | None = None, size: float = 2.5) -> rr.SeriesPoints:
+    """Sparse series (one value per measurement): points, not lines drawn across the gaps."""
+    return rr.SeriesPoints(names=name or source.label, colors=[source.color], marker_sizes=[size])
+
+
+#: Line widths on the map, in UI points (negative radii): seen at any zoom.
+_TRAIL_UI = -1.2
+_ARROW_UI = -2.0
+_TRUTH_ARROW_UI = -4.0  # wider, under the estimate's: both seen where they overlap
+_TRUTH_TRAIL_UI = -3.0
+
+
+def _trail(source: Source) -> rr.LineStrips3D:
+    return rr.LineStrips3D.from_fields(colors=[source.color], radii=[_TRAIL_UI])
+
+
 def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
     styles: dict[str, Sequence[rr.AsComponents]] = {
         # the pose glyphs carry their source's name: the map's legend, at the robot
-        paths.TRUTH_POSE: [rr.Arrows3D.from_fields(colors=[TRUTH.color], labels=[TRUTH.label], show_labels=True)],
-        paths.TRUTH_TRAJECTORY: [rr.LineStrips3D.from_fields(colors=[TRUTH.color])],
-        paths.MOCAP_POSE: [rr.Points3D.from_fields(colors=[MOCAP.color], radii=[0.006])],
-        paths.MOCAP_TRAIL: [rr.LineStrips3D.from_fields(colors=[MOCAP.color])],
-        paths.ESTIMATE_POSE: [
-            rr.Arrows3D.from_fields(colors=[ESTIMATE.color], labels=[ESTIMATE.label], show_labels=True)
-        ],
-        paths.ESTIMATE_ELLIPSE: [rr.LineStrips3D.from_fields(colors=[BAND.color])],
-        paths.DEAD_RECKONING_POSE: [
-            rr.Points3D.from_fields(
-                colors=[DEAD_RECKONING.color], radii=[0.006], labels=[DEAD_RECKONING.label], show_labels=True
-            )
-        ],
-        paths.MEASUREMENT: [rr.Points3D.from_fields(colors=[MEASUREMENT.color], radii=[0.005])],
-        paths.MEASUREMENT_REJECTED: [rr.Points3D.from_fields(colors=[REJECTED.color], radii=[0.01])],
-        paths.LOGGED_POSE: [
-            rr.Points3D.from_fields(colors=[LOGGED.color], radii=[0.005], labels=[LOGGED.label], show_labels=True)
-        ],
+        # the names are in the map's legend (paths.MAP_LEGEND), not on the glyphs: they overlap
+        paths.TRUTH_POSE: [rr.Arrows3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_ARROW_UI])],
+        paths.TRUTH_TRAJECTORY: [rr.LineStrips3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_TRAIL_UI])],
+        paths.MOCAP_POSE: [rr.Points3D.from_fields(colors=[MOCAP.color], radii=[-3.0])],
+        paths.MOCAP_TRAIL: [rr.LineStrips3D.from_fields(colors=[MOCAP.color], radii=[-0.8])],
+        paths.ESTIMATE_POSE: [rr.Arrows3D.from_fields(colors=[ESTIMATE.color], radii=[_ARROW_UI])],
+        paths.ESTIMATE_ELLIPSE: [rr.LineStrips3D.from_fields(colors=[BAND.color], radii=[-1.0])],
+        paths.ESTIMATE_TRAIL: [_trail(ESTIMATE)],
+        paths.DEAD_RECKONING_POSE: [rr.Points3D.from_fields(colors=[DEAD_RECKONING.color], radii=[-4.0])],
+        paths.DEAD_RECKONING_TRAIL: [_trail(DEAD_RECKONING)],
+        paths.MEASUREMENT: [rr.Points3D.from_fields(colors=[MEASUREMENT.color], radii=[-2.5])],
+        paths.MEASUREMENT_REJECTED: [rr.Points3D.from_fields(colors=[REJECTED.color], radii=[-3.5])],
+        paths.LOGGED_POSE: [rr.Points3D.from_fields(colors=[LOGGED.color], radii=[-4.0])],
+        paths.LOGGED_TRAIL: [_trail(LOGGED)],
+        paths.MAP_MARKERS: [rr.Points3D.from_fields(show_labels=True)],
+        paths.SQUARE_MARKS: [rr.Points3D.from_fields(show_labels=True)],
         paths.COMMAND_LEFT_PCT: [_line(LEFT, steps=True)],
         paths.COMMAND_RIGHT_PCT: [_line(RIGHT, steps=True)],
         paths.WHEEL_SPEED_LEFT: [_line(LEFT, steps=True)],
@@ -88,18 +102,25 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.TWIST_ANGULAR: [_line(RIGHT, "angular", steps=True)],
         paths.EMERGENCY: [_line(REJECTED, "emergency stop", steps=True)],
         paths.HEADING_TRUTH: [_line(TRUTH)],
-        paths.HEADING_MOCAP: [_line(MOCAP)],
-        paths.NIS_VALUE: [_line(ESTIMATE, "NIS")],
+        paths.HEADING_MOCAP: [_points(MOCAP, size=1.5)],
+        paths.NIS_VALUE: [_points(ESTIMATE, "NIS")],
         paths.NIS_LOWER: [_line(BOUND, "χ² 2.5 %")],
         paths.NIS_UPPER: [_line(BOUND, "χ² 97.5 %")],
-        paths.REJECTED_NIS: [rr.SeriesPoints(names="rejected", colors=[REJECTED.color], marker_sizes=[3.0])],
+        paths.REJECTED_NIS: [_points(REJECTED, size=3.0)],
+        paths.NIS_LOG10: [_points(ESTIMATE, "log₁₀ NIS")],
+        paths.NIS_LOWER_LOG10: [_line(BOUND, "log₁₀ χ² 2.5 %")],
+        paths.NIS_UPPER_LOG10: [_line(BOUND, "log₁₀ χ² 97.5 %")],
+        paths.REJECTED_NIS_LOG10: [_points(REJECTED, size=3.0)],
+        paths.MOCAP_AVAILABLE: [_line(MEASUREMENT, "mocap available", steps=True)],
+        paths.REJECTED_MARKER: [_points(REJECTED, "rejected", size=4.0)],
+        paths.RESET_MARKER: [_points(Source("re-start", (255, 255, 255)), size=5.0)],
     }
     for axis in paths.STATE_AXES:
         styles[paths.state_series(axis, "estimate")] = [_line(ESTIMATE)]
         styles[paths.state_series(axis, "plus_2sigma")] = [_line(BAND, "+2σ")]
         styles[paths.state_series(axis, "minus_2sigma")] = [_line(BAND, "−2σ")]
         styles[paths.state_series(axis, "logged")] = [_line(LOGGED)]
-        styles[paths.innovation_series(axis)] = [_line(AXIS_SOURCES[axis])]
+        styles[paths.innovation_series(axis)] = [_points(AXIS_SOURCES[axis])]
     for metric in ("ape_m", "rpe_per_m_m"):
         styles[f"{paths.EVAL}/{metric}/estimate"] = [_line(ESTIMATE)]
         styles[f"{paths.EVAL}/{metric}/dead_reckoning"] = [_line(DEAD_RECKONING)]
@@ -112,12 +133,51 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
 #: Entity path → its static style.
 ENTITY_STYLES = _entity_styles()
 
+#: Height above the floor per map entity (m): seen from above, the higher is drawn over the
+#: lower, so the estimate is never hidden under the truth it follows.
+_LAYERS_M = {
+    paths.MOCAP_POSE: 0.002,
+    paths.MOCAP_TRAIL: 0.002,
+    paths.DEAD_RECKONING_POSE: 0.004,
+    paths.DEAD_RECKONING_TRAIL: 0.004,
+    paths.LOGGED_POSE: 0.005,
+    paths.LOGGED_TRAIL: 0.005,
+    paths.ESTIMATE_POSE: 0.006,
+    paths.ESTIMATE_TRAIL: 0.006,
+    paths.ESTIMATE_ELLIPSE: 0.006,
+    paths.MEASUREMENT: 0.008,
+    paths.MEASUREMENT_REJECTED: 0.009,
+    paths.MAP_MARKERS: 0.01,
+    paths.SQUARE_MARKS: 0.01,
+}
+
+
+def layer_z(entity: str) -> float:
+    """The height a map entity is drawn at (m); 0 for the truth and anything not layered."""
+    return _LAYERS_M.get(entity, 0.0)
+
+
+#: The map's legend: what each drawn entity is, in the legend's order.
+MAP_SOURCES = (
+    (paths.TRUTH_POSE, TRUTH),
+    (paths.ESTIMATE_POSE, ESTIMATE),
+    (paths.MOCAP_POSE, MOCAP),
+    (paths.MEASUREMENT, MEASUREMENT),
+    (paths.MEASUREMENT_REJECTED, REJECTED),
+    (paths.DEAD_RECKONING_POSE, DEAD_RECKONING),
+    (paths.LOGGED_POSE, LOGGED),
+)
+
 
 class Styles:
     """Logs an entity's style once per recording, the first time the entity is written."""
 
     def __init__(self) -> None:
         self._done: set[str] = set()
+
+    def drawn(self) -> frozenset[str]:
+        """The entities styled so far: the ones that were written."""
+        return frozenset(self._done)
 
     def apply(self, rec: rr.RecordingStream, *entities: str) -> None:
         for entity in entities:
@@ -137,6 +197,7 @@ __all__ = [
     "ESTIMATE",
     "LEFT",
     "LOGGED",
+    "MAP_SOURCES",
     "MEASUREMENT",
     "MOCAP",
     "REJECTED",
@@ -146,4 +207,5 @@ __all__ = [
     "TRUTH",
     "Source",
     "Styles",
+    "layer_z",
 ]

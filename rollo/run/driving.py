@@ -272,7 +272,7 @@ def serve_commands(
         closing.callback(opened.tell_end, clock, report, lambda reason: f"{name} end ({reason})", end, output)
         server = CommandServer(settings.listen)
         closing.callback(server.close)
-        recorder = open_recorder(output, application_id, settings.viewer)
+        recorder = open_recorder(output, application_id, settings.viewer, clock.now_s())
         closing.callback(opened.end_recording, recorder)  # discarded unless driven: an older file stays
         target = Target(settings.robot, settings.sim, clock, recorder, settings.live_filter, report)
         closing.callback(target.close, clock, recorder)

@@ -16,7 +16,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rollo.filter.types import FilterResult
+from rollo.filter.types import DEFAULT_TIMEOUT_S, FilterResult
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
@@ -29,10 +29,12 @@ from rollo.record.live_log import (
     log_key,
     log_wheel_speeds,
 )
-from rollo.record.pose_log import Trail, log_dead_reckoning, log_mocap, log_truth, log_whole_trails
+from rollo.record.markers import Availability, log_legend, log_map_markers
+from rollo.record.pose_log import Trail, glyph_length_m, log_dead_reckoning, log_mocap, log_truth
 from rollo.record.sink import RecordingSink
-from rollo.record.style import CCW, CW, Styles
+from rollo.record.style import CCW, CW, MAP_SOURCES, REJECTED, Styles
 from rollo.record.summary_log import log_summary_table, log_summary_text, log_umbmark_plot
+from rollo.record.timeline import Timelines
 from rollo.robot import WheelSpeeds, datagram_wheel_speeds
 from rollo.sim.robot import SimSamples
 from rollo.square import Direction, UmbmarkSummary, summary_markdown
@@ -79,22 +81,59 @@ class ViewerOptions:
     blueprint: BlueprintFor | None = None
 
 
-class Recorder:
-    """One run's recording. Thread-safe: the real-time simulator logs from its own thread."""
+class _Bounds:
+    """The box of the positions drawn on the map so far: a live run's framing at its end."""
 
-    def __init__(self, sink: RecordingSink) -> None:
+    def __init__(self) -> None:
+        self.low = np.full(2, np.inf)
+        self.high = np.full(2, -np.inf)
+
+    def add(self, x_m: np.ndarray, y_m: np.ndarray) -> None:
+        xy = np.column_stack([x_m, y_m])
+        xy = xy[np.all(np.isfinite(xy), axis=1)]
+        if len(xy):
+            self.low = np.minimum(self.low, xy.min(axis=0))
+            self.high = np.maximum(self.high, xy.max(axis=0))
+
+    def framing(self) -> Framing | None:
+        return framing_of(np.vstack([self.low, self.high])) if np.all(np.isfinite(self.low)) else None
+
+
+class Recorder:
+    """One run's recording. Thread-safe: the real-time simulator logs from its own thread.
+
+    ``origin_s`` (s since the epoch) is run time 0. ``framing`` is the map's, when the run knows
+    where the robot will go; without it, ``reframe`` makes the blueprint again at the end, framed
+    on what was drawn (a live run's path is known only then)."""
+
+    def __init__(
+        self,
+        sink: RecordingSink,
+        origin_s: float,
+        framing: Framing | None = None,
+        reframe: Callable[[Framing], rrb.Blueprint | None] | None = None,
+    ) -> None:
         self.sink = sink
         self.path = sink.path
         self.blueprint_path = self.sink.blueprint_path
         self.datagrams = 0
         self.styles = Styles()
-        self._scalars = ScalarLog(self.styles)
+        self.times = Timelines(origin_s)
+        #: the filter's timeout: a gap in the measurements longer than it is an outage
+        self.outage_timeout_s = DEFAULT_TIMEOUT_S
+        self._framing = framing
+        self._glyph_m = glyph_length_m(None if framing is None else framing[2])
+        self._reframe = None if framing is not None else reframe
+        self._bounds = _Bounds()
+        self._scalars = ScalarLog(self.styles, self.times)
         self._buffer: list[SimSamples] = []
         self._filter_buffer: list[FilterResult] = []
-        self._estimate_trail: list[np.ndarray] = []
-        self._dead_reckoning_parts: list[np.ndarray] = []
+        self._estimate_trail = Trail()
+        self._dead_reckoning_trail = Trail()
         self._truth_trail = Trail()
         self._mocap_trail = Trail()
+        self._availability: Availability | None = None
+        self._last_xy: np.ndarray | None = None  # where the robot was last drawn: an emergency's marker
 
     @property
     def stream(self) -> rr.RecordingStream:
@@ -128,15 +167,20 @@ class Recorder:
     def key(self, t_s: float, key: str, speed: float, turn: float) -> None:
         """A key pressed in teleop and the speed/turn it gave."""
         with self.sink.writing() as rec:
-            log_key(rec, t_s, key, speed, turn)
+            log_key(rec, self.times, t_s, key, speed, turn)
 
     def emergency(self, t_s: float, active: bool, text: str) -> None:
         with self.sink.writing() as rec:
             log_emergency(rec, self._scalars, t_s, active, text)
+            if active and self._last_xy is not None:
+                self.styles.apply(rec, paths.MAP_MARKERS)
+                log_map_markers(
+                    rec, self.times, np.array([t_s]), self._last_xy[None, :], ["emergency stop"], [REJECTED.color]
+                )
 
     def event(self, t_s: float, text: str, level: str | None = "INFO") -> None:
         with self.sink.writing() as rec:
-            log_event(rec, t_s, text, level)
+            log_event(rec, self.times, t_s, text, level)
 
     def summary(self, summary: UmbmarkSummary) -> None:
         """The UMBmark summary, as text and as numbers (static: it is about the whole run)."""
@@ -224,18 +268,15 @@ class Recorder:
         merged = SimSamples.concatenate(self._buffer)
         self._buffer = []
         if len(merged.t_s):
-            log_truth(rec, self.styles, self._truth_trail, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad)
+            pose = np.column_stack([merged.x_m, merged.y_m, merged.theta_rad])
+            log_truth(rec, self.styles, self.times, self._truth_trail, merged.t_s, pose, self._glyph_m)
+            self._bounds.add(merged.x_m, merged.y_m)
+            self._last_xy = pose[-1, :2]
         valid = merged.mocap_valid
         if np.any(valid):
-            log_mocap(
-                rec,
-                self.styles,
-                self._mocap_trail,
-                merged.mocap_t_s[valid],
-                merged.mocap_x_m[valid],
-                merged.mocap_y_m[valid],
-                merged.mocap_theta_rad[valid],
-            )
+            pose = np.column_stack([merged.mocap_x_m[valid], merged.mocap_y_m[valid], merged.mocap_theta_rad[valid]])
+            log_mocap(rec, self.styles, self.times, self._mocap_trail, merged.mocap_t_s[valid], pose)
+            self._bounds.add(pose[:, 0], pose[:, 1])
 
     # --- live filter ----------------------------------------------------------------------
 
@@ -251,14 +292,50 @@ class Recorder:
             return
         parts, self._filter_buffer = self._filter_buffer, []
         chunk = FilterResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FILTER_FIELDS))
-        log_filter(rec, chunk, styles=self.styles, trails=False)
-        self._estimate_trail.append(chunk.x[:, :2])
+        if self._availability is None:
+            self._availability = Availability(self.outage_timeout_s)
+        log_filter(
+            rec,
+            chunk,
+            styles=self.styles,
+            times=self.times,
+            estimate_trail=self._estimate_trail,
+            availability=self._availability,
+            glyph_m=self._glyph_m,
+        )
+        self._bounds.add(chunk.x[:, 0], chunk.x[:, 1])
+        self._last_xy = chunk.x[-1, :2]
+
+    def filter_run(
+        self,
+        result: FilterResult,
+        dead_reckoning: tuple[np.ndarray, np.ndarray] | None,
+        logged: tuple[np.ndarray, np.ndarray] | None,
+        k_sigma: float,
+        *,
+        bands_until_s: float | None,
+    ) -> None:
+        """A whole offline run of the filter at once (a replay), columnar; one thread."""
+        rec = self.stream
+        log_filter(
+            rec,
+            result,
+            dead_reckoning,
+            logged,
+            k_sigma,
+            styles=self.styles,
+            times=self.times,
+            estimate_trail=self._estimate_trail,
+            availability=Availability(self.outage_timeout_s),
+            glyph_m=self._glyph_m,
+            bands_until_s=bands_until_s,
+        )
+        self._bounds.add(result.x[:, 0], result.x[:, 1])
 
     def dead_reckoning(self, t_s: np.ndarray, poses: np.ndarray) -> None:
-        """Dead-reckoning poses as they come (columnar); the trail is drawn whole at the end."""
+        """Dead-reckoning poses as they come (columnar), and their trail."""
         with self.sink.writing() as rec:
-            log_dead_reckoning(rec, self.styles, t_s, poses)
-            self._dead_reckoning_parts.append(poses[:, :2])
+            log_dead_reckoning(rec, self.styles, self.times, self._dead_reckoning_trail, t_s, poses)
 
     # --- end ------------------------------------------------------------------------------
 
@@ -266,30 +343,46 @@ class Recorder:
         with self.sink.writing() as rec:
             self._flush_samples(rec)
 
+    def marks(self, t_s: np.ndarray, xy: np.ndarray, labels: list[str], colors: list[tuple[int, int, int]]) -> None:
+        """A square's legs and ends: labelled points on the map where and when the robot was."""
+        if len(t_s):
+            with self.sink.writing() as rec:
+                self.styles.apply(rec, paths.SQUARE_MARKS)
+                log_map_markers(rec, self.times, t_s, xy, labels, colors, paths.SQUARE_MARKS)
+
     def _last(self, rec: rr.RecordingStream) -> None:
         self._flush_samples(rec)
         self._flush_filter(rec)
-        log_whole_trails(
-            rec,
-            np.concatenate(self._estimate_trail) if self._estimate_trail else None,
-            np.concatenate(self._dead_reckoning_parts) if self._dead_reckoning_parts else None,
-            self._truth_trail.points(),
-        )
+        framing = self._framing or self._bounds.framing()
+        if framing is not None:
+            drawn = self.styles.drawn()
+            log_legend(
+                rec, [(source.label, source.color) for entity, source in MAP_SOURCES if entity in drawn], framing
+            )
 
     def close(self) -> None:
-        """Flush everything, draw the whole-run trails and put the recording in place of the
-        target; safe to call twice (see :meth:`RecordingSink.close`)."""
-        self.sink.close(self._last)
+        """Flush everything, frame the map on what was drawn (a run that did not know its path)
+        and put the recording in place of the target; safe to call twice (see
+        :meth:`RecordingSink.close`)."""
+        self.sink.close(self._last, self._framed_blueprint)
+
+    def _framed_blueprint(self) -> rrb.Blueprint | None:
+        framing = self._bounds.framing()
+        return None if self._reframe is None or framing is None else self._reframe(framing)
 
     def discard(self) -> None:
         """Close without keeping anything: an older file of that name stays as it was."""
         self.sink.discard()
 
 
-def open_recorder(output: Path, application_id: str, viewer: ViewerOptions, framing: Framing | None = None) -> Recorder:
-    """The recording of a run, with the blueprint the command chose (framed on ``framing`` when
-    the run knows where the robot will go) and the viewer options."""
-    blueprint = None if viewer.blueprint is None else viewer.blueprint(application_id, framing)
-    return Recorder(
-        RecordingSink(output, application_id, blueprint, spawn_viewer=viewer.spawn, connect_url=viewer.connect_url)
-    )
+def open_recorder(
+    output: Path, application_id: str, viewer: ViewerOptions, origin_s: float, framing: Framing | None = None
+) -> Recorder:
+    """The recording of a run that starts at ``origin_s`` (s since the epoch), with the blueprint
+    the command chose (framed on ``framing`` when the run knows where the robot will go, else on
+    what was drawn, at the end) and the viewer options."""
+    choose = viewer.blueprint
+    blueprint = None if choose is None else choose(application_id, framing)
+    sink = RecordingSink(output, application_id, blueprint, spawn_viewer=viewer.spawn, connect_url=viewer.connect_url)
+    reframe = None if choose is None else (lambda framed: choose(application_id, framed))
+    return Recorder(sink, origin_s, framing, reframe)

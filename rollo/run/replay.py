@@ -40,7 +40,6 @@ from rollo.formats.tum import write_tum
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
-from rollo.record.filter_log import log_filter
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
 from rollo.record.sink import RecordingSink
@@ -341,7 +340,7 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
 
 def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
     odometry = data.odometry_held
-    wheel_times = [rr.TimeColumn(paths.TIMELINE, timestamp=odometry.t_s + epoch)]
+    wheel_times = recorder.times.columns(odometry.t_s + epoch)
     for entity, speeds in (
         (paths.WHEEL_SPEED_LEFT, odometry.left_rad_s),
         (paths.WHEEL_SPEED_RIGHT, odometry.right_rad_s),
@@ -365,9 +364,10 @@ def _record(
     # framed on what the map shows (estimate, truth, measurements): eval frames its series the same
     framing = framing_of(result.x, data.measurements.pose, *(() if data.reference is None else (data.reference.pose,)))
     blueprint = None if settings.blueprint is None else settings.blueprint(paths.APP_REPLAY, framing)
-    recorder = Recorder(RecordingSink(output, paths.APP_REPLAY, blueprint))
+    epoch = data.epoch_s
+    recorder = Recorder(RecordingSink(output, paths.APP_REPLAY, blueprint), epoch + float(start[0]), framing)
+    recorder.outage_timeout_s = sensor_timeout_s(settings.mocap_rate_hz)
     try:
-        epoch = data.epoch_s
         shifted = FilterResult(
             result.t_s + epoch,
             result.x,
@@ -395,15 +395,7 @@ def _record(
             _record_inputs(recorder, data, epoch)
         measured_s = shifted.t_s[shifted.measured]
         last_s = float(measured_s[-1]) if len(measured_s) else None  # past it the bands only grow
-        log_filter(
-            recorder.stream,
-            shifted,
-            (t_dr + epoch, dr),
-            logged,
-            settings.k_sigma,
-            styles=recorder.styles,
-            bands_until_s=last_s,
-        )
+        recorder.filter_run(shifted, (t_dr + epoch, dr), logged, settings.k_sigma, bands_until_s=last_s)
         timing = f"timing {settings.timing}" + (
             f", loop phase {phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""
         )

@@ -48,7 +48,7 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
     with guard, shutdown(guard) as closing:
         server = DatagramServer(settings.listen)
         closing.callback(server.close)
-        recorder = open_recorder(output, paths.APP_SIM, settings.viewer) if output is not None else None
+        recorder = open_recorder(output, paths.APP_SIM, settings.viewer, clock.now_s()) if output is not None else None
         if recorder is not None:
             # nothing was served: an older recording of that name stays
             closing.callback(lambda: recorder.close() if served else recorder.discard())

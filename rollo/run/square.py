@@ -15,6 +15,7 @@ from rollo.errors import Interrupted
 from rollo.files import check_output
 from rollo.protocol import STOP_BURST, hex_string
 from rollo.record import paths
+from rollo.record.style import CCW, CW
 from rollo.robot import (
     ROTATE_LEFT_YAW_RATE_RAD_S,
     ROTATE_RIGHT_YAW_RATE_RAD_S,
@@ -31,6 +32,8 @@ from rollo.square import (
     DEFAULT_FORWARD_TIME_S,
     DEFAULT_SPEED,
     DEFAULT_TURN_TIME_S,
+    Direction,
+    Phase,
     Step,
     StepTiming,
     UmbmarkSummary,
@@ -64,6 +67,9 @@ class SquareOutcome:
     summary: UmbmarkSummary | None
     interrupted: str | None
     target: str
+
+
+SIDE_COLORS = {Direction.CW: CW.color, Direction.CCW: CCW.color}
 
 
 class _Truth:
@@ -108,7 +114,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     # the guard and the shutdown stack come first: a signal that lands while the target opens or
     # the run starts (inside a report's write, say) finds everything opened already registered
     with guard, shutdown(guard) as closing:
-        recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer, framing)
+        recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer, clock.now_s(), framing)
         run = _SquareRun(recorder, clock, truth)
         closing.callback(run.end_recording)  # discarded unless the target opened: nothing was driven
         target = Target(
@@ -186,6 +192,35 @@ class _SquareRun:
         with contextlib.suppress(Exception):  # the recording must still be closed
             self.recorder.event(self.clock.now_s(), f"stopped early ({self.interrupted or 'error'}): stop sent", "WARN")
 
+    def _mark_legs(self, truth: SimSamples) -> None:
+        """On the map: each leg's number at its middle (the first square of each direction: the
+        others retrace it) and each square's end point, where the robot was."""
+        if not len(truth.t_s):
+            return
+        stamps: list[float] = []
+        labels: list[str] = []
+        colors: list[tuple[int, int, int]] = []
+        first_square: dict[Direction, int] = {}
+        ends: dict[int, StepTiming] = {}
+        for timing in self.timings:
+            step = timing.step
+            if step.direction is None or step.phase not in (Phase.FORWARD, Phase.TURN):
+                continue
+            ends[step.square] = timing
+            if step.phase is Phase.FORWARD and first_square.setdefault(step.direction, step.square) == step.square:
+                stamps.append((timing.start_s + timing.end_s) / 2.0)
+                labels.append(f"leg {step.leg}")
+                colors.append(SIDE_COLORS[step.direction])
+        for square, timing in sorted(ends.items()):
+            direction = timing.step.direction
+            assert direction is not None
+            stamps.append(timing.end_s)
+            labels.append(f"end of square {square} ({direction.value})")
+            colors.append(SIDE_COLORS[direction])
+        t = np.array(stamps)
+        index = np.clip(np.searchsorted(truth.t_s, t), 0, len(truth.t_s) - 1)
+        self.recorder.marks(t, np.column_stack([truth.x_m[index], truth.y_m[index]]), labels, colors)
+
     def summarise(self) -> None:
         """After the target closed (the simulator settled): the summary against the truth."""
         if self.truth.parts and self.timings:
@@ -194,6 +229,7 @@ class _SquareRun:
                 self.timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, self.truth.source
             )
             self.recorder.summary(self.summary)
+            self._mark_legs(merged)
         elif self.completed:
             self.recorder.text_summary("no ground truth (no simulator, no mocap): no UMBmark summary")
 

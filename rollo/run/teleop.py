@@ -151,7 +151,7 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
     # the guard and the shutdown stack come first: a signal that lands while the sink opens finds
     # everything opened already registered, to run last to first (the stop goes out first)
     with guard, shutdown(guard) as closing:
-        recorder = open_recorder(output, paths.APP_TELEOP, settings.viewer)
+        recorder = open_recorder(output, paths.APP_TELEOP, settings.viewer, clock.now_s())
         closing.callback(lambda: recorder.close() if kept else recorder.discard())
         target, sink, where = _open_sink(settings, clock, recorder, guard, report)
         kept.append(True)
