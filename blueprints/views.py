@@ -76,12 +76,8 @@ def series_view(name: str, origin: str, contents: list[str] | None = None) -> rr
 def innovation_views() -> list[rrb.TimeSeriesView]:
     """The innovation, one unit an axis: x and y (m) together, θ (rad) apart."""
     return [
-        series_view(
-            "Innovation x, y (m)",
-            paths.INNOVATION,
-            [f"+ {paths.innovation_series('x_m')}", f"+ {paths.innovation_series('y_m')}"],
-        ),
-        series_view("Innovation θ (rad)", paths.innovation_series("theta_rad")),
+        series_view("Innovation x, y (m)", paths.INNOVATION_XY),
+        series_view("Innovation θ (rad)", paths.INNOVATION_THETA),
     ]
 
 

@@ -37,10 +37,8 @@ def test_eval_scores_the_estimate_against_the_recorded_truth(square_run: Path) -
     # the same numbers by hand from the recording: estimate rows against the interpolated truth
     rec = read_recording(square_run)
     est = Trajectory.of(
-        rec.times_s(paths.ESTIMATE_POSE),
-        np.column_stack(
-            [rec.vectors(paths.ESTIMATE_POSE, "origins")[:, :2], rec.scalars("plots/state/theta_rad/estimate")]
-        ),
+        rec.times_s(paths.state_entity("x_m")),
+        np.column_stack([rec.scalars(paths.state_entity(axis)) for axis in paths.STATE_AXES]),
     )
     truth = Trajectory.of(
         rec.times_s(paths.TRUTH_POSE),

@@ -17,7 +17,7 @@ from rollo.filter.types import FilterResult, Status
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
 from rollo.record.reader import read_recording
-from rollo.record.style import ENTITY_STYLES, LEFT, RIGHT, SOURCES, Styles
+from rollo.record.style import BAND, ENTITY_STYLES, ESTIMATE, LEFT, RIGHT, SOURCES, Styles
 from rollo.record.timeline import Timelines
 from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, framing_of
 from rollo.run.square import plan_footprint
@@ -51,11 +51,10 @@ def test_one_colour_per_source_and_one_per_side() -> None:
         assert _field(ENTITY_STYLES[left][0], "colors") == [_packed(LEFT.color)]
         assert _field(ENTITY_STYLES[right][0], "colors") == [_packed(RIGHT.color)]
     # the ±2σ lines take one hue per axis, the estimate's, and plain labels
-    estimate = ENTITY_STYLES[paths.state_series("y_m", "estimate")][0]
-    plus = ENTITY_STYLES[paths.state_series("y_m", "plus_2sigma")][0]
-    minus = ENTITY_STYLES[paths.state_series("y_m", "minus_2sigma")][0]
-    assert _field(plus, "colors") == _field(minus, "colors") != _field(estimate, "colors")
-    assert [_field(style, "names") for style in (estimate, plus, minus)] == [["estimate"], ["+2σ"], ["−2σ"]]
+    state = ENTITY_STYLES[paths.state_entity("y_m")][0]  # estimate, +2σ, −2σ: one entity's three values
+    estimate, plus, minus = _field(state, "colors")
+    assert plus == minus == _packed(BAND.color) and estimate == _packed(ESTIMATE.color)
+    assert _field(state, "names") == ["estimate", "+2σ", "−2σ"]
 
 
 def _packed(rgb: tuple[int, int, int]) -> int:
@@ -137,10 +136,11 @@ def test_bands_stop_past_the_data_and_theta_band_at_pi(tmp_path: Path) -> None:
     rec.flush()
     rec.disconnect()
     recording = read_recording(output)
-    assert recording.rows(paths.state_series("x_m", "estimate")) == n  # the estimate goes on
-    assert recording.rows(paths.state_series("x_m", "plus_2sigma")) == 10  # the band ends with the data
-    theta_plus = recording.scalars(paths.state_series("theta_rad", "plus_2sigma"))
-    assert theta_plus.max() == pytest.approx(np.pi)  # 2σ of 5.7 rad at the last row is capped at π
+    x_rows = recording.scalar_rows(paths.state_entity("x_m"), 3)
+    assert np.all(np.isfinite(x_rows[:, 0]))  # the estimate goes on
+    assert np.all(np.isfinite(x_rows[:10, 1:])) and np.all(np.isnan(x_rows[10:, 1:]))  # the band ends with the data
+    theta_plus = recording.scalar_rows(paths.state_entity("theta_rad"), 3)[:10, 1]
+    assert theta_plus.max() == pytest.approx(np.pi)  # 2σ of 5.7 rad at the 10th row is capped at π
     assert theta_plus[0] == pytest.approx(2 * np.sqrt(0.1))
 
 

@@ -17,9 +17,13 @@ from rollo.record.style import Styles, layer_z
 from rollo.record.timeline import Timelines
 
 #: Covariance ellipses are drawn at most this often (s of data).
-ELLIPSE_STEP_S = 0.1
-#: The dead-reckoning pose is drawn at most this often (s of data); its trail keeps every sample.
-DEAD_RECKONING_STEP_S = 0.04
+ELLIPSE_STEP_S = 0.25
+#: Corners of the drawn ellipse: round enough at any zoom, half the bytes of 36.
+ELLIPSE_POINTS = 20
+#: The estimate's glyph is drawn at most this often (s of data); every row is in plots/state.
+ESTIMATE_GLYPH_STEP_S = 0.05
+#: The dead-reckoning pose is drawn at most this often (s of data), as its trail.
+DEAD_RECKONING_STEP_S = 0.1
 
 
 class FilterRows(Protocol):
@@ -94,10 +98,11 @@ def log_filter(
         t, x = result.t_s, result.x
         styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.ESTIMATE_TRAIL, paths.MEASUREMENT)
         styles.apply(rec, paths.NIS_VALUE, *paths.NIS_LOG10_SERIES)
-        log_arrows(rec, times, paths.ESTIMATE_POSE, t, x, glyph_m)
+        glyphs = _thinned(t, ESTIMATE_GLYPH_STEP_S)  # the rows themselves are the state entities
+        log_arrows(rec, times, paths.ESTIMATE_POSE, t[glyphs], x[glyphs], glyph_m)
         # the ellipse at most every ELLIPSE_STEP_S: enough to see it, cheap for hour-long runs
         drawn = _thinned(t, ELLIPSE_STEP_S)
-        polygons = ellipse_polygons(x[drawn, :2], result.P[drawn, :2, :2], k_sigma)
+        polygons = ellipse_polygons(x[drawn, :2], result.P[drawn, :2, :2], k_sigma, ELLIPSE_POINTS)
         strips = np.zeros((*polygons.shape[:2], 3))
         strips[:, :, :2] = polygons
         strips[:, :, 2] = layer_z(paths.ESTIMATE_ELLIPSE)
@@ -147,15 +152,27 @@ def log_filter(
         banded = np.ones(len(t), dtype=bool) if bands_until_s is None else t <= bands_until_s
         half = 2.0 * sigma
         half[:, 2] = np.minimum(half[:, 2], np.pi)
+        half[~banded] = np.nan
         for i, axis in enumerate(paths.STATE_AXES):
-            parts = ("estimate", "plus_2sigma", "minus_2sigma")
-            styles.apply(rec, *(paths.state_series(axis, part) for part in parts), paths.innovation_series(axis))
-            _series(rec, times, paths.state_series(axis, "estimate"), t, x[:, i])
-            _series(rec, times, paths.state_series(axis, "plus_2sigma"), t[banded], (x[:, i] + half[:, i])[banded])
-            _series(rec, times, paths.state_series(axis, "minus_2sigma"), t[banded], (x[:, i] - half[:, i])[banded])
-            if measured.any():
-                _series(rec, times, paths.innovation_series(axis), t[measured], result.innovation[measured, i])
+            styles.apply(rec, paths.state_entity(axis))
+            # one entity, three values a row: the time and row columns once, not three times
+            values = np.column_stack([x[:, i], x[:, i] + half[:, i], x[:, i] - half[:, i]])
+            rec.send_columns(
+                paths.state_entity(axis),
+                indexes=times.columns(t),
+                columns=rr.Scalars.columns(scalars=values.ravel()).partition(np.full(len(t), 3)),
+            )
         if measured.any():
+            styles.apply(rec, paths.INNOVATION_XY, paths.INNOVATION_THETA)
+            count = int(measured.sum())
+            rec.send_columns(
+                paths.INNOVATION_XY,
+                indexes=times.columns(t[measured]),
+                columns=rr.Scalars.columns(scalars=result.innovation[measured, :2].ravel()).partition(
+                    np.full(count, 2)
+                ),
+            )
+            _series(rec, times, paths.INNOVATION_THETA, t[measured], result.innovation[measured, 2])
             _series(rec, times, paths.NIS_VALUE, t[measured], result.nis[measured])
             _series(rec, times, paths.NIS_LOG10, t[measured], log10_of(result.nis[measured]))
         _series(rec, times, paths.NIS_LOWER, t[[0, -1]], np.full(2, CHI2_3DOF_2P5))

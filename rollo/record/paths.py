@@ -93,13 +93,23 @@ RESET_MARKER = "plots/markers/reset"
 STATE_AXES = ("x_m", "y_m", "theta_rad")
 
 
+#: The values of a state entity's rows, in order: one series each in its plot.
+STATE_PARTS = ("estimate", "plus_2sigma", "minus_2sigma")
+
+
+def state_entity(axis: str) -> str:
+    """``plots/state/<axis>``: per row the estimate and its +2σ and −2σ band (NaN past the data)."""
+    return f"{STATE}/{axis}"
+
+
 def state_series(axis: str, part: str) -> str:
-    """``plots/state/<axis>/<part>``: part is estimate, plus_2sigma, minus_2sigma or logged."""
+    """``plots/state/<axis>/<part>``: a series of its own beside the state (``logged``)."""
     return f"{STATE}/{axis}/{part}"
 
 
-def innovation_series(axis: str) -> str:
-    return f"{INNOVATION}/{axis}"
+#: The innovation, one entity per unit: x and y (m) two values a row, θ (rad) one
+INNOVATION_XY = "plots/innovation/xy_m"
+INNOVATION_THETA = "plots/innovation/theta_rad"
 
 
 #: the estimate's full covariance (x, y, θ; upper triangle) per row: what NEES needs
@@ -140,7 +150,7 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (
         TRUTH_TRAJECTORY,
         "LineStrips3D, a segment per row",
-        "true trajectory: one segment per 0.1 s, shown from the start to the cursor",
+        "true trajectory: one segment per 0.2 s, shown from the start to the cursor",
         _SIMULATED_OR_REPLAYED,
     ),
     (
@@ -179,12 +189,14 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         (),
     ),
     (
-        "plots/state/<x_m|y_m|theta_rad>/<estimate|plus_2sigma|minus_2sigma|logged>",
-        "Scalars",
-        "each state with its ±2σ band (and, replaying an EKF run, the logged estimate)",
+        "plots/state/<x_m|y_m|theta_rad>",
+        "Scalars, 3 per row: estimate, +2σ, −2σ",
+        "each state with its ±2σ band (NaN past an offline run's last measurement; θ's capped at ±π)",
         _FILTERED,
     ),
-    ("plots/innovation/<x_m|y_m|theta_rad>", "Scalars", "innovation z − x̂⁻ per update", _FILTERED),
+    ("plots/state/<x_m|y_m|theta_rad>/logged", "Scalars", "replaying an EKF run: the logged estimate", (REPLAY,)),
+    (INNOVATION_XY, "Scalars, 2 per row: x, y", "innovation z − x̂⁻ per update (m)", _FILTERED),
+    (INNOVATION_THETA, "Scalars", "innovation of the heading per update (rad)", _FILTERED),
     (
         ESTIMATE_COVARIANCE,
         "Scalars, 6 per row: xx, xy, xt, yy, yt, tt",

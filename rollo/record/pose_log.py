@@ -19,7 +19,7 @@ from rollo.record.timeline import Timelines
 #: Length of the heading arrow on the map when the run's extent is not known (m).
 ARROW_LENGTH_M = 0.15
 #: Trails are drawn from points this far apart in time (s).
-TRAIL_STEP_S = 0.1
+TRAIL_STEP_S = 0.2
 
 
 def glyph_length_m(extent_m: float | None) -> float:

@@ -81,6 +81,12 @@ class Recording:
             raise RecordingError(f"{entity}: expected {width} values per row")
         return values.reshape(len(column), width)
 
+    def estimate_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """The filter's rows: stamps (s since the epoch) and (n, 3) x (m), y (m), θ (rad), from
+        the state entities (the pose glyph on the map is thinned)."""
+        t = self.times_s(paths.state_entity("x_m"))
+        return t, np.column_stack([self.scalars(paths.state_entity(axis)) for axis in paths.STATE_AXES])
+
     def vectors(self, entity: str, name: str) -> np.ndarray:
         """The first vector of each row (e.g. Points3D positions, Arrows3D origins), (rows, dim)."""
         column = self._arrow_column(entity, name).combine_chunks()

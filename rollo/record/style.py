@@ -116,11 +116,15 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.RESET_MARKER: [_points(Source("re-start", (255, 255, 255)), size=5.0)],
     }
     for axis in paths.STATE_AXES:
-        styles[paths.state_series(axis, "estimate")] = [_line(ESTIMATE)]
-        styles[paths.state_series(axis, "plus_2sigma")] = [_line(BAND, "+2σ")]
-        styles[paths.state_series(axis, "minus_2sigma")] = [_line(BAND, "−2σ")]
+        styles[paths.state_entity(axis)] = [
+            rr.SeriesLines(names=[ESTIMATE.label, "+2σ", "−2σ"], colors=[ESTIMATE.color, BAND.color, BAND.color])
+        ]
         styles[paths.state_series(axis, "logged")] = [_line(LOGGED)]
-        styles[paths.innovation_series(axis)] = [_points(AXIS_SOURCES[axis])]
+    xy = (AXIS_SOURCES["x_m"], AXIS_SOURCES["y_m"])
+    styles[paths.INNOVATION_XY] = [
+        rr.SeriesPoints(names=[a.label for a in xy], colors=[a.color for a in xy], marker_sizes=[2.5, 2.5])
+    ]
+    styles[paths.INNOVATION_THETA] = [_points(AXIS_SOURCES["theta_rad"])]
     for metric in ("ape_m", "rpe_per_m_m"):
         styles[f"{paths.EVAL}/{metric}/estimate"] = [_line(ESTIMATE)]
         styles[f"{paths.EVAL}/{metric}/dead_reckoning"] = [_line(DEAD_RECKONING)]

@@ -235,10 +235,14 @@ def load_truth(recording: Recording, truth_path: Path | None, mocap_as_truth: bo
 def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
     if recording.rows(paths.ESTIMATE_POSE) < 2:
         raise EvalError("the recording has no filter estimate to evaluate")
-    theta_entity = paths.state_series("theta_rad", "estimate")
-    estimate = _poses(recording, paths.ESTIMATE_POSE, theta_entity, "origins")
+    estimate_entity = paths.state_entity("x_m")
+    if recording.rows(estimate_entity):  # every row of the filter; its first value: the estimate
+        estimate = Trajectory.of(*recording.estimate_rows())
+    else:  # a recording made before the state's rows were merged: the pose glyph had every row
+        estimate_entity = paths.ESTIMATE_POSE
+        estimate = _poses(recording, paths.ESTIMATE_POSE, paths.state_series("theta_rad", "estimate"), "origins")
     covariance = None
-    if recording.rows(paths.ESTIMATE_COVARIANCE) == recording.rows(paths.ESTIMATE_POSE):
+    if recording.rows(paths.ESTIMATE_COVARIANCE) == recording.rows(estimate_entity):
         t = recording.times_s(paths.ESTIMATE_COVARIANCE)
         upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
         upper = upper[last_per_stamp(t)]  # the rows Trajectory.of keeps of the estimate

@@ -110,7 +110,7 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
     assert abs(np.median(np.diff(steady)) - 1 / 120) < 1e-3
 
     # the estimate tracks the truth, before and after the outage
-    t_est, est = rec.times_s(paths.ESTIMATE_POSE), rec.vectors(paths.ESTIMATE_POSE, "origins")
+    t_est, est = rec.estimate_rows()
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
     measured = (t_est < outage[0]) | (t_est > outage[1] + 0.5)
     assert true[-1, 0] > 0.4  # it drove
@@ -119,8 +119,9 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
     # during the outage the filter predicts on odometry: rows keep coming, the covariance grows
     during = (t_est > outage[0] + 0.6) & (t_est < outage[1])
     assert during.sum() >= 5
-    t_band = rec.times_s("plots/state/x_m/plus_2sigma")
-    sigma = (rec.scalars("plots/state/x_m/plus_2sigma") - rec.scalars("plots/state/x_m/estimate")) / 2.0
+    t_band = rec.times_s(paths.state_entity("x_m"))
+    x_rows = rec.scalar_rows(paths.state_entity("x_m"), 3)  # estimate, +2σ, −2σ
+    sigma = (x_rows[:, 1] - x_rows[:, 0]) / 2.0
     before = sigma[(t_band > outage[0] - 0.5) & (t_band < outage[0])]
     late = sigma[(t_band > outage[1] - 0.3) & (t_band < outage[1])]
     after = sigma[(t_band > outage[1] + 1.0) & (t_band < outage[1] + 1.5)]
@@ -189,7 +190,7 @@ def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Pa
     rec = read_recording(square_out)
     _, checks = check_recording(square_out)
     assert passed(checks), report_text(square_out, "square", checks)
-    t_est, est = rec.times_s(paths.ESTIMATE_POSE), rec.vectors(paths.ESTIMATE_POSE, "origins")
+    t_est, est = rec.estimate_rows()
     assert len(t_est) > 25 * 3
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
     assert error.mean() < 0.005

@@ -125,9 +125,8 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     assert directions == ["cw", "ccw"]
     assert path.with_suffix(".rbl").stat().st_size > 0
     # the live filter: an estimate at every 25 Hz measurement, tracking the truth
-    t_est = recording.times_s(paths.ESTIMATE_POSE)
+    t_est, est = recording.estimate_rows()
     assert len(t_est) == pytest.approx(260.5 * 25, abs=5)
-    est = recording.vectors(paths.ESTIMATE_POSE, "origins")
     t_true, true = recording.times_s(paths.TRUTH_POSE), recording.vectors(paths.TRUTH_POSE, "origins")
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
     assert error.mean() < 0.002
@@ -244,7 +243,7 @@ def test_live_filter_options(tmp_path: Path) -> None:
             ]
         )
         assert result.returncode == 0, result.stderr
-        rows[rate] = read_recording(out).rows(paths.ESTIMATE_POSE)
+        rows[rate] = read_recording(out).rows(paths.state_entity("x_m"))  # the filter's rows
     assert rows["25"] == pytest.approx((16.0 + 0.09 + 0.5) * 25, abs=3)  # commands, stop burst, settling
     assert rows["50"] == pytest.approx(2 * rows["25"], abs=3)
     for bad, hint in ((["--gate", "0"], "--gate"), (["--q", "-1"], "--q"), (["--r", "1,2"], "--r")):

@@ -94,17 +94,23 @@ def test_replay_recording_holds_the_filter_streams(tmp_path: Path) -> None:
     recording = read_recording(output)
     assert recording.application_id == paths.APP_REPLAY
     assert paths.entities_of(paths.REPLAY) <= set(recording.entity_paths())
-    updates = recording.rows(paths.ESTIMATE_POSE)
+    updates = recording.rows(paths.state_entity("x_m"))  # every row of the filter
     assert updates == 91
-    t = recording.times_s(paths.ESTIMATE_POSE)
-    slots = np.floor((t - t[0]) / 0.1)  # ellipses are drawn at most every 0.1 s of data
+    t = recording.times_s(paths.state_entity("x_m"))
+    slots = np.floor((t - t[0]) / 0.25)  # ellipses are drawn at most every 0.25 s of data
     assert recording.rows(paths.ESTIMATE_ELLIPSE) == len(np.unique(slots))
+    glyph_slots = np.floor((t - t[0]) / 0.05)  # the pose glyph at most every 0.05 s
+    assert recording.rows(paths.ESTIMATE_POSE) == len(np.unique(glyph_slots))
     strip = np.array(recording.column(paths.ESTIMATE_ELLIPSE, "strips")[0][0])
-    assert strip.shape == (37, 3)
+    assert strip.shape == (21, 3)
     for axis in paths.STATE_AXES:
-        assert recording.rows(paths.state_series(axis, "plus_2sigma")) == updates
+        bands = recording.scalar_rows(paths.state_entity(axis), 3)  # estimate, +2σ, −2σ
+        assert bands.shape == (updates, 3) and np.all(bands[:, 1] >= bands[:, 0]) and np.all(bands[:, 2] <= bands[:, 0])
     assert recording.rows(paths.NIS_VALUE) == updates
-    assert recording.times_s(paths.ESTIMATE_POSE)[0] > 1.45e9  # 2016 on the timeline
+    assert t[0] > 1.45e9  # 2016 on the timeline
+    run_s = recording.tables[paths.state_entity("x_m")].column(paths.RUN_TIMELINE).to_numpy()
+    # and seconds from the start on the run's: its first row comes one 10 Hz tick after the start
+    assert np.timedelta64(0, "ns") < run_s[0] < np.timedelta64(200, "ms")
 
 
 def test_replay_bad_input_is_one_line(tmp_path: Path) -> None:

@@ -26,12 +26,12 @@ def test_replay_of_a_simulated_square_tracks_the_truth(tmp_path: Path) -> None:
     assert error_mm < 2.0
     recording = read_recording(out)
     assert recording.application_id == paths.APP_REPLAY
-    rows = recording.rows(paths.ESTIMATE_POSE)
+    rows = recording.rows(paths.state_entity("x_m"))  # the filter's rows
     t, *_ = read_tum(tmp_path / "est.txt")
     assert rows == len(t)
     # 25 Hz measurements from 120 Hz mocap over the run (44 s of commands + settling)
     assert abs(rows - 25 * 44.5) < 30
-    assert np.all(np.diff(recording.times_s(paths.ESTIMATE_POSE)) > 0)
+    assert np.all(np.diff(recording.times_s(paths.state_entity("x_m"))) > 0)
 
 
 def test_replay_of_a_recording_without_mocap_is_one_line(tmp_path: Path) -> None:
