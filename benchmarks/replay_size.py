@@ -5,53 +5,50 @@ written as a rollo recording, then ``rollo replay hour.rrd --format rrd -o out.r
 process. Printed side by side: the input's size, the recording's size, their ratio, and the
 replay's peak RSS (``getrusage`` of the child). Target (issue 13): the recording below 40 MB.
 
-``--root DIR`` runs another checkout's rollo on the same input (e.g. a ``git worktree`` of an
-older commit), to print the figures before and after a change in one run.
+``--other PYTHON`` runs the rollo installed for another interpreter on the same input (a venv
+with an older commit installed), to print the figures before and after a change in one run.
 
-Run: ``python benchmarks/replay_size.py [--hour-s 3600] [--root OTHER_CHECKOUT]``.
+Run: ``python benchmarks/replay_size.py [--hour-s 3600] [--other OTHER_VENV/bin/python]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.filter_speed import ODOMETRY_HZ, inputs, write_hour  # noqa: E402
+from benchmarks.filter_speed import ODOMETRY_HZ, inputs, write_hour
 
 TARGET_MB = 40.0
 
 
-def replay(root: Path, hour: Path, output: Path) -> tuple[float, float, float]:
-    """(seconds, recording MB, peak RSS MB) of one replay by the rollo of ``root``."""
-    command = [sys.executable, "-c", "from rollo.cli.main import main; main()", "replay", str(hour)]
-    command += ["--format", "rrd", "--mocap-rate", "25", "-o", str(output), "--overwrite"]
-    env = {**os.environ, "PYTHONPATH": str(root)}
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+def replay(python: str, hour: Path, output: Path) -> tuple[float, float, float]:
+    """(seconds, recording MB, peak RSS MB) of one replay by the rollo of ``python``."""
+    command = [python, "-m", "rollo", "replay", str(hour), "--format", "rrd", "--mocap-rate", "25"]
+    command += ["-o", str(output), "--overwrite"]
     start = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True, check=False, env=env, cwd=root)
+    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=output.parent)
+    assert child.stderr is not None
+    err = child.stderr.read()
+    _, status, usage = os.wait4(child.pid, 0)  # this child's own peak RSS
+    child.returncode = os.waitstatus_to_exitcode(status)
     seconds = time.perf_counter() - start
-    if done.returncode:
-        print(done.stderr)
+    if child.returncode:
+        print(err.decode())
         sys.exit(1)
-    peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    if peak_kib <= before:
-        print(f"note: the peak RSS of {root} is not above an earlier child's ({before / 1024:.0f} MB)")
-    return seconds, output.stat().st_size / 1e6, peak_kib / 1024
+    return seconds, output.stat().st_size / 1e6, usage.ru_maxrss / 1024
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--hour-s", type=float, default=3600.0)
-    parser.add_argument("--root", type=Path, action="append", default=[], help="another checkout to run too")
+    parser.add_argument("--other", action="append", default=[], help="another interpreter's rollo to run too")
     args = parser.parse_args()
     odometry, meas = inputs(int(args.hour_s * ODOMETRY_HZ), seed=2)
     with tempfile.TemporaryDirectory() as folder:
@@ -60,13 +57,11 @@ def main() -> None:
         input_mb = hour.stat().st_size / 1e6
         print(f"input: {args.hour_s:g} s of 100 Hz odometry and 25 Hz mocap, {input_mb:.1f} MB")
         print(f"{'rollo of':<40}{'seconds':>9}{'.rrd MB':>10}{'x input':>9}{'peak RSS MB':>13}")
-        # the other checkouts first: a child's peak RSS is the largest so far (getrusage)
-        rows = [*args.root, ROOT]
         results = []
-        for root in rows:
-            seconds, size_mb, rss_mb = replay(root.resolve(), hour, Path(folder) / f"out-{len(results)}.rrd")
+        for python in [*args.other, sys.executable]:
+            seconds, size_mb, rss_mb = replay(python, hour, Path(folder) / f"out-{len(results)}.rrd")
             results.append(size_mb)
-            name = "this checkout" if root == ROOT else str(root)
+            name = "this checkout" if python == sys.executable else python
             print(f"{name:<40}{seconds:>9.2f}{size_mb:>10.1f}{size_mb / input_mb:>9.1f}{rss_mb:>13.0f}")
     verdict = "met" if results[-1] < TARGET_MB else "NOT met"
     print(f"target: the recording below {TARGET_MB:g} MB: {verdict} ({results[-1]:.1f} MB)")

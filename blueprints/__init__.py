@@ -38,7 +38,7 @@ def blueprint_for(application_id: str, focus: Focus | None = None) -> rrb.Bluepr
 def eval_blueprint_for(application_id: str, focus: Focus | None = None) -> rrb.Blueprint | None:
     """The layout of ``rollo eval``'s series: the run's, with an eval tab (None for a recording
     that is not rollo's)."""
-    return with_eval(blueprint_for(application_id, focus)) if application_id in BLUEPRINTS else None
+    return with_eval(blueprint_for(application_id, focus), focus) if application_id in BLUEPRINTS else None
 
 
 def rbl_file(application_id: str) -> Path:

@@ -4,23 +4,45 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.views import series_view
+from rollo.blueprints.views import Focus, map_view, series_view
 from rollo.record import paths
 
 
-def with_eval(run: rrb.Blueprint) -> rrb.Blueprint:
-    """``run``'s layout as the first tab, the eval series (APE, RPE per metre, NEES with its
-    band, the printed table) as the second, shown first."""
-    series = rrb.Vertical(
+def _errors(subject: str, title: str) -> rrb.Vertical:
+    """One subject's errors, one unit a plot: its position APE (m), heading APE (°), RPE per m."""
+    return rrb.Vertical(
+        series_view(f"{title}: APE position (m)", paths.eval_series("ape_m", subject)),
+        series_view(f"{title}: APE heading (°)", paths.eval_series("ape_heading_deg", subject)),
+        series_view(f"{title}: RPE per metre (m)", paths.eval_series("rpe_per_m_m", subject)),
+    )
+
+
+def eval_tab(focus: Focus | None = None) -> rrb.Vertical:
+    """The eval series: the estimate's errors and dead reckoning's side by side (never on one
+    axis: millimetres against metres), NEES on a log scale, the outage-drift bars, the aligned
+    trajectories on a map of their own, and the printed table."""
+    aligned = map_view("Aligned against the truth (as scored)", focus, paths.EVAL_MAP)
+    return rrb.Vertical(
         rrb.Horizontal(
-            series_view("APE translation (m)", f"{paths.EVAL}/ape_m"),
-            series_view("RPE per metre, translation (m)", f"{paths.EVAL}/rpe_per_m_m"),
-            series_view("NEES and its χ²(3) 95 % band", f"{paths.EVAL}/nees"),
+            _errors("estimate", "Estimate"),
+            _errors("dead_reckoning", "Dead reckoning"),
+            rrb.Vertical(
+                aligned,
+                series_view("log₁₀ NEES and its χ²(3) 95 % band", paths.EVAL_NEES_LOG10),
+                rrb.BarChartView(name="Error at the end of an outage (mm) by its length (s)", origin=paths.EVAL_DRIFT),
+                row_shares=[3, 2, 2],
+            ),
+            column_shares=[2, 2, 3],
         ),
         rrb.TextDocumentView(name="rollo eval", origin=f"{paths.EVAL}/summary"),  # full width: the table's lines
-        row_shares=[3, 2],
+        row_shares=[4, 1],
         name="Eval",
     )
+
+
+def with_eval(run: rrb.Blueprint, focus: Focus | None = None) -> rrb.Blueprint:
+    """``run``'s layout as the first tab, the eval series as the second, shown first."""
+    series = eval_tab(focus)
     layout = run.root_container
     if layout is not None and layout.name is None:
         layout.name = "Run"

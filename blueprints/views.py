@@ -32,7 +32,7 @@ RECENT = rrb.VisibleTimeRanges(
 )
 
 
-def map_view(name: str = "Map (top-down)", focus: Focus | None = None) -> rrb.Spatial3DView:
+def map_view(name: str = "Map (top-down)", focus: Focus | None = None, origin: str = paths.WORLD) -> rrb.Spatial3DView:
     """Top-down map of the floor: x right, y up, heading counter-clockwise; the poses at the
     cursor, the trails and markers up to it."""
     cx, cy, extent = focus or DEFAULT_FOCUS
@@ -41,7 +41,7 @@ def map_view(name: str = "Map (top-down)", focus: Focus | None = None) -> rrb.Sp
     overrides[paths.MEASUREMENT] = RECENT
     return rrb.Spatial3DView(
         name=name,
-        origin=paths.WORLD,
+        origin=origin,
         overrides=overrides,  # type: ignore[arg-type]
         eye_controls=rrb.EyeControls3D(
             kind=rrb.Eye3DKind.Orbital,

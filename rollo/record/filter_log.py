@@ -88,12 +88,14 @@ def log_filter(
     availability: Availability | None = None,
     glyph_m: float = ARROW_LENGTH_M,
     bands_until_s: float | None = None,
+    band_cap_m: float | None = None,
 ) -> None:
     """Estimate, ellipse, trail, measurements, state bands, innovations, NIS, the events strip
     and markers (and the logged estimate). A live run logs its rows in pieces and hands its
     ``estimate_trail`` and ``availability`` each time (``availability``: the filter's timeout,
     which makes a gap an outage; None: no outages drawn); ``bands_until_s`` ends the ±2σ bands
-    there (an offline run: its last measurement)."""
+    there (an offline run: its last measurement); ``band_cap_m`` caps the x and y bands (the
+    run's extent: a band wider than the room says only "lost")."""
     if len(result):
         t, x = result.t_s, result.x
         styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.ESTIMATE_TRAIL, paths.MEASUREMENT)
@@ -152,6 +154,8 @@ def log_filter(
         banded = np.ones(len(t), dtype=bool) if bands_until_s is None else t <= bands_until_s
         half = 2.0 * sigma
         half[:, 2] = np.minimum(half[:, 2], np.pi)
+        if band_cap_m is not None:
+            half[:, :2] = np.minimum(half[:, :2], band_cap_m)
         half[~banded] = np.nan
         for i, axis in enumerate(paths.STATE_AXES):
             styles.apply(rec, paths.state_entity(axis))

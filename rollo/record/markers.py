@@ -8,14 +8,12 @@ import numpy as np
 import rerun as rr
 
 from rollo.record import paths
-from rollo.record.style import MEASUREMENT, Styles, layer_z
+from rollo.record.style import RESTART, Styles, layer_z
 from rollo.record.timeline import Timelines
 
 #: The marker's y in the events strip: the step series is 0 or 1, the points sit between.
 _POINT_Y = 0.5
-OUTAGE_COLOR = (255, 90, 90)
-RETURN_COLOR = MEASUREMENT.color
-RESET_COLOR = (255, 255, 255)
+RESET_COLOR = RESTART.color
 
 
 class Availability:
@@ -68,18 +66,24 @@ def log_availability(
     stamps, values, gaps = availability.steps(measured_s, end_s)
     if not len(stamps):
         return
-    styles.apply(rec, paths.MOCAP_AVAILABLE, paths.MAP_MARKERS)
+    styles.apply(rec, paths.MOCAP_AVAILABLE)
     rec.send_columns(paths.MOCAP_AVAILABLE, indexes=times.columns(stamps), columns=rr.Scalars.columns(scalars=values))
-    shown = ~((values == 1.0) & np.isnan(gaps))  # the first rise is the start, not a return
-    if not shown.any() or not len(t_s):
+    if not len(t_s):
         return
-    where = xy[np.clip(np.searchsorted(t_s, stamps[shown]), 0, len(t_s) - 1)]
-    labels = [
-        "outage" if v == 0.0 else f"mocap back after {g:.1f} s"
-        for v, g in zip(values[shown].tolist(), gaps[shown].tolist(), strict=True)
-    ]
-    colors = [OUTAGE_COLOR if v == 0.0 else RETURN_COLOR for v in values[shown].tolist()]
-    log_map_markers(rec, times, stamps[shown], where, labels, colors)
+    # dots, not labels: a run with an outage every 30 s would bury the map in text
+    for entity, rows in (
+        (paths.OUTAGE_BEGAN, values == 0.0),
+        (paths.OUTAGE_ENDED, (values == 1.0) & ~np.isnan(gaps)),  # the first rise is the start
+    ):
+        if rows.any():
+            styles.apply(rec, entity)
+            where = xy[np.clip(np.searchsorted(t_s, stamps[rows]), 0, len(t_s) - 1)]
+            z = np.full(int(rows.sum()), layer_z(entity))
+            rec.send_columns(
+                entity,
+                indexes=times.columns(stamps[rows]),
+                columns=rr.Points3D.columns(positions=np.column_stack([where, z])),
+            )
 
 
 def log_map_markers(
@@ -146,9 +150,7 @@ def log_legend(
 
 
 __all__ = [
-    "OUTAGE_COLOR",
     "RESET_COLOR",
-    "RETURN_COLOR",
     "Availability",
     "log_availability",
     "log_legend",

@@ -36,6 +36,9 @@ LOGGED_POSE = "world/logged/pose"
 LOGGED_TRAIL = "world/logged/trail"
 #: What happened where: outages, the mocap's return, resets, emergency stops (labelled points)
 MAP_MARKERS = "world/markers"
+#: Where the mocap went out (the filter's timeout in a gap) and where it came back: dots
+OUTAGE_BEGAN = "world/outage/began"
+OUTAGE_ENDED = "world/outage/ended"
 #: A square's legs (numbered at their middle) and each square's end point, drawn at the end
 SQUARE_MARKS = "world/square_marks"
 #: The map's legend: a labelled dot per source drawn, above the top-left of the data
@@ -50,6 +53,8 @@ MAP_HISTORY = (
     MEASUREMENT_REJECTED,
     MAP_MARKERS,
     SQUARE_MARKS,
+    OUTAGE_BEGAN,
+    OUTAGE_ENDED,
 )
 
 DATAGRAM = "robot/datagram"
@@ -118,6 +123,22 @@ COVARIANCE_FIELDS = ("xx", "xy", "xt", "yy", "yt", "tt")
 
 #: what ``rollo eval`` writes beside a run (same application and recording id)
 EVAL = "eval"
+EVAL_SUBJECTS = ("estimate", "dead_reckoning")
+
+
+def eval_series(metric: str, subject: str) -> str:
+    """``eval/<metric>/<subject>``: metric is ape_m, ape_heading_deg or rpe_per_m_m."""
+    return f"{EVAL}/{metric}/{subject}"
+
+
+EVAL_NEES_LOG10 = "eval/nees_log10"
+EVAL_DRIFT = "eval/outage_drift"
+#: their names are the bars' legend: the unit (mm) is in the view's title
+EVAL_DRIFT_MEAN = "eval/outage_drift/mean"
+EVAL_DRIFT_MAX = "eval/outage_drift/largest"
+#: the map of the aligned trajectories against the truth, static
+EVAL_MAP = "eval/map"
+EVAL_MAP_TRUTH = "eval/map/truth"
 
 EVENTS = "events"
 SUMMARY = "summary"
@@ -181,11 +202,17 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "each leg's number at its middle (first square of each direction), each square's end point",
         (SQUARE,),
     ),
+    (
+        f"{OUTAGE_BEGAN}, {OUTAGE_ENDED}",
+        "Points3D",
+        "where each mocap outage began (the filter's timeout) and where the mocap came back",
+        (),
+    ),
     (MAP_LEGEND, "Points3D, static, labelled", "the map's legend: a dot in each source's colour", _FILTERED),
     (
         MAP_MARKERS,
         "Points3D, labelled",
-        "where an outage began, the mocap came back, the estimate re-started, an emergency stop held",
+        "where the estimate re-started, where an emergency stop held",
         (),
     ),
     (
@@ -243,12 +270,25 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (SUMMARY, "TextDocument, static", "the UMBmark summary as printed", (SQUARE,)),
     (
-        f"{EVAL}/<ape_m|rpe_per_m_m>/<estimate|dead_reckoning>",
+        f"{EVAL}/<ape_m|ape_heading_deg|rpe_per_m_m>/<estimate|dead_reckoning>",
         "Scalars",
-        "translation error over time (rollo eval, in RUN.eval.rrd beside the run)",
+        "position (m) and heading (°) error over time (rollo eval, in RUN.eval.rrd beside the run)",
         ("eval",),
     ),
     (f"{EVAL}/nees/<nees|lower_2.5pct|upper_97.5pct>", "Scalars", "NEES of the estimate and its χ²(3) band", ("eval",)),
+    (f"{EVAL_NEES_LOG10}/<nees|lower_2.5pct|upper_97.5pct>", "Scalars", "log₁₀ of the NEES: the plot", ("eval",)),
+    (
+        f"{EVAL_DRIFT_MEAN}, {EVAL_DRIFT_MAX}",
+        "BarChart, static",
+        "position error at the end of mocap outages (mm) by outage length (s, the abscissa)",
+        ("eval",),
+    ),
+    (
+        f"{EVAL_MAP}/<truth|estimate|dead_reckoning>",
+        "LineStrips3D, static",
+        "the trajectories as aligned for the scores (--align), against the truth",
+        ("eval",),
+    ),
     (f"{EVAL}/summary", "TextDocument, static", "the eval table as printed", ("eval",)),
     (
         SUMMARY_SQUARES,

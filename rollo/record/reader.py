@@ -81,6 +81,16 @@ class Recording:
             raise RecordingError(f"{entity}: expected {width} values per row")
         return values.reshape(len(column), width)
 
+    def run_origin_s(self) -> float | None:
+        """Run time 0 (s since the epoch): an entity's first row on both timelines tells it; None
+        for a recording without the run timeline (made before it existed) or without rows."""
+        for table in self.tables.values():
+            if paths.RUN_TIMELINE in table.column_names and table.num_rows:
+                stamp_ns = int(table.column(paths.TIMELINE).cast(pa.int64())[0].as_py())
+                run_ns = int(table.column(paths.RUN_TIMELINE).cast(pa.int64())[0].as_py())
+                return (stamp_ns - run_ns) * 1e-9
+        return None
+
     def estimate_rows(self) -> tuple[np.ndarray, np.ndarray]:
         """The filter's rows: stamps (s since the epoch) and (n, 3) x (m), y (m), θ (rad), from
         the state entities (the pose glyph on the map is thinned)."""

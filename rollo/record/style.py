@@ -38,8 +38,11 @@ RIGHT = Source("right", (255, 140, 60))
 BOUND = Source("χ² bound", (150, 150, 150))
 CW = Source("cw", (255, 120, 80))
 CCW = Source("ccw", (80, 200, 160))
+OUTAGE = Source("outage began", (255, 90, 90))
+MOCAP_BACK = Source("mocap back", (120, 230, 120))
+RESTART = Source("re-start", (255, 255, 255))
 #: Every source, for the legend and the tests (one colour each).
-SOURCES = (TRUTH, ESTIMATE, MOCAP, DEAD_RECKONING, LOGGED, MEASUREMENT, REJECTED, SMOOTHED)
+SOURCES = (TRUTH, ESTIMATE, MOCAP, DEAD_RECKONING, LOGGED, MEASUREMENT, REJECTED, SMOOTHED, OUTAGE, MOCAP_BACK)
 #: The ±2σ band: the estimate's hue, lighter.
 BAND = Source("±2σ", (150, 210, 255))
 
@@ -94,6 +97,8 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.LOGGED_TRAIL: [_trail(LOGGED)],
         paths.MAP_MARKERS: [rr.Points3D.from_fields(show_labels=True)],
         paths.SQUARE_MARKS: [rr.Points3D.from_fields(show_labels=True)],
+        paths.OUTAGE_BEGAN: [rr.Points3D.from_fields(colors=[OUTAGE.color], radii=[-5.0])],
+        paths.OUTAGE_ENDED: [rr.Points3D.from_fields(colors=[MOCAP_BACK.color], radii=[-5.0])],
         paths.COMMAND_LEFT_PCT: [_line(LEFT, steps=True)],
         paths.COMMAND_RIGHT_PCT: [_line(RIGHT, steps=True)],
         paths.WHEEL_SPEED_LEFT: [_line(LEFT, steps=True)],
@@ -113,7 +118,7 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.REJECTED_NIS_LOG10: [_points(REJECTED, size=3.0)],
         paths.MOCAP_AVAILABLE: [_line(MEASUREMENT, "mocap available", steps=True)],
         paths.REJECTED_MARKER: [_points(REJECTED, "rejected", size=4.0)],
-        paths.RESET_MARKER: [_points(Source("re-start", (255, 255, 255)), size=5.0)],
+        paths.RESET_MARKER: [_points(RESTART, size=5.0)],
     }
     for axis in paths.STATE_AXES:
         styles[paths.state_entity(axis)] = [
@@ -125,12 +130,18 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         rr.SeriesPoints(names=[a.label for a in xy], colors=[a.color for a in xy], marker_sizes=[2.5, 2.5])
     ]
     styles[paths.INNOVATION_THETA] = [_points(AXIS_SOURCES["theta_rad"])]
-    for metric in ("ape_m", "rpe_per_m_m"):
-        styles[f"{paths.EVAL}/{metric}/estimate"] = [_line(ESTIMATE)]
-        styles[f"{paths.EVAL}/{metric}/dead_reckoning"] = [_line(DEAD_RECKONING)]
+    for metric in ("ape_m", "ape_heading_deg", "rpe_per_m_m"):
+        styles[paths.eval_series(metric, "estimate")] = [_line(ESTIMATE)]
+        styles[paths.eval_series(metric, "dead_reckoning")] = [_line(DEAD_RECKONING)]
     styles[f"{paths.EVAL}/nees/nees"] = [_line(ESTIMATE, "NEES")]
     styles[f"{paths.EVAL}/nees/lower_2.5pct"] = [_line(BOUND, "χ² 2.5 %")]
     styles[f"{paths.EVAL}/nees/upper_97.5pct"] = [_line(BOUND, "χ² 97.5 %")]
+    styles[f"{paths.EVAL_NEES_LOG10}/nees"] = [_points(ESTIMATE, "log₁₀ NEES", size=1.5)]
+    styles[f"{paths.EVAL_NEES_LOG10}/lower_2.5pct"] = [_line(BOUND, "log₁₀ χ² 2.5 %")]
+    styles[f"{paths.EVAL_NEES_LOG10}/upper_97.5pct"] = [_line(BOUND, "log₁₀ χ² 97.5 %")]
+    styles[f"{paths.EVAL_MAP}/truth"] = [rr.LineStrips3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_TRAIL_UI])]
+    styles[f"{paths.EVAL_MAP}/estimate"] = [_trail(ESTIMATE)]
+    styles[f"{paths.EVAL_MAP}/dead_reckoning"] = [_trail(DEAD_RECKONING)]
     return styles
 
 
@@ -153,6 +164,10 @@ _LAYERS_M = {
     paths.MEASUREMENT_REJECTED: 0.009,
     paths.MAP_MARKERS: 0.01,
     paths.SQUARE_MARKS: 0.01,
+    paths.OUTAGE_BEGAN: 0.01,
+    paths.OUTAGE_ENDED: 0.01,
+    f"{paths.EVAL_MAP}/dead_reckoning": 0.004,
+    f"{paths.EVAL_MAP}/estimate": 0.006,
 }
 
 
@@ -170,6 +185,8 @@ MAP_SOURCES = (
     (paths.MEASUREMENT_REJECTED, REJECTED),
     (paths.DEAD_RECKONING_POSE, DEAD_RECKONING),
     (paths.LOGGED_POSE, LOGGED),
+    (paths.OUTAGE_BEGAN, OUTAGE),
+    (paths.OUTAGE_ENDED, MOCAP_BACK),
 )
 
 
@@ -204,7 +221,10 @@ __all__ = [
     "MAP_SOURCES",
     "MEASUREMENT",
     "MOCAP",
+    "MOCAP_BACK",
+    "OUTAGE",
     "REJECTED",
+    "RESTART",
     "RIGHT",
     "SMOOTHED",
     "SOURCES",

@@ -33,10 +33,12 @@ from rollo.metrics.pose_errors import PoseErrors, Stats, ape, best_time_offset, 
 from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate, interpolate
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths
+from rollo.record.eval_log import log_aligned_map, log_drift, log_errors, log_nees
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
 from rollo.record.rrd_file import RrdFile
 from rollo.record.style import Styles
+from rollo.record.timeline import Timelines
 from rollo.run.recording import BlueprintFor, Framing, framing_of
 from rollo.timeseries import Odometry, Poses, last_per_stamp
 
@@ -71,6 +73,8 @@ class SubjectResult:
     ape: PoseErrors
     rpe_per_m: PoseErrors
     rpe_per_s: PoseErrors
+    aligned_xy: np.ndarray  # (n, 2) m: the trajectory as scored (moved by the alignment)
+    reference_xy: np.ndarray  # (n, 2) m: the truth at its stamps
 
 
 @dataclass(frozen=True, slots=True)
@@ -287,6 +291,8 @@ def _subject(
         ape(moved, ref),
         rpe(moved, ref, settings.rpe_delta_m, "m", pairs_from_reference=settings.rpe_pairs_from_reference),
         rpe(moved, ref, settings.rpe_delta_s, "s"),
+        moved.xy,
+        ref.xy,
     )
 
 
@@ -381,33 +387,33 @@ def write_series(report: EvalReport, recording: Recording, output: Path, bluepri
         raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
     rec.set_sinks(rr.FileSink(file.sink_path), default_blueprint=blueprint)
     styles = Styles()
+    origin = recording.run_origin_s()
+    times = Timelines(origin if origin is not None else float(recording.estimate_rows()[0][0]))
+    aligned: dict[str, np.ndarray] = {}
     for subject in report.subjects:
-        for name, errors in (("ape", subject.ape), ("rpe_per_m", subject.rpe_per_m)):
-            if len(errors.t_s):
-                times = [rr.TimeColumn(paths.TIMELINE, timestamp=errors.t_s)]
-                styles.apply(rec, f"{paths.EVAL}/{name}_m/{subject.name}")
-                rec.send_columns(
-                    f"{paths.EVAL}/{name}_m/{subject.name}",
-                    indexes=times,
-                    columns=rr.Scalars.columns(scalars=errors.translation_m),
-                )
+        errors = subject.ape
+        rpe_per_m = subject.rpe_per_m
+        log_errors(
+            rec,
+            styles,
+            times,
+            subject.name,
+            (errors.t_s, errors.translation_m, errors.rotation_rad),
+            (rpe_per_m.t_s, rpe_per_m.translation_m),
+        )
+        aligned.setdefault("truth", subject.reference_xy)
+        aligned[subject.name] = subject.aligned_xy
     if report.nees_series is not None:
         t, values = report.nees_series
-        styles.apply(
-            rec, f"{paths.EVAL}/nees/nees", f"{paths.EVAL}/nees/lower_2.5pct", f"{paths.EVAL}/nees/upper_97.5pct"
+        log_nees(rec, styles, times, t, values, None if report.nees is None else report.nees.sample_band)
+    if report.drift:
+        log_drift(
+            rec,
+            np.array([d.outage_s for d in report.drift]),
+            np.array([d.mean_m for d in report.drift]),
+            np.array([d.max_m for d in report.drift]),
         )
-        rec.send_columns(
-            f"{paths.EVAL}/nees/nees",
-            indexes=[rr.TimeColumn(paths.TIMELINE, timestamp=t)],
-            columns=rr.Scalars.columns(scalars=values),
-        )
-        if report.nees is not None:
-            for label, value in zip(("lower_2.5pct", "upper_97.5pct"), report.nees.sample_band, strict=True):
-                rec.send_columns(
-                    f"{paths.EVAL}/nees/{label}",
-                    indexes=[rr.TimeColumn(paths.TIMELINE, timestamp=t[[0, -1]])],
-                    columns=rr.Scalars.columns(scalars=np.full(2, value)),
-                )
+    log_aligned_map(rec, styles, aligned)
     # a code block: the table's columns stay in a monospaced font, unwrapped
     table = rr.TextDocument(f"```\n{report.table()}\n```", media_type=rr.MediaType.MARKDOWN)
     rec.log(f"{paths.EVAL}/summary", table, static=True)

@@ -1,0 +1,80 @@
+"""``rollo eval``'s series, arrays in: the errors over time (one subject, one unit a plot), NEES
+on a log scale, the outage-drift curve and the aligned trajectories on a map of their own."""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from rollo.record import paths
+from rollo.record.filter_log import log10_of
+from rollo.record.style import DEAD_RECKONING, ESTIMATE, Styles, layer_z
+from rollo.record.timeline import Timelines
+
+
+def _series(
+    rec: rr.RecordingStream, styles: Styles, times: Timelines, entity: str, t_s: np.ndarray, v: np.ndarray
+) -> None:
+    if len(t_s):
+        styles.apply(rec, entity)
+        rec.send_columns(entity, indexes=times.columns(t_s), columns=rr.Scalars.columns(scalars=v))
+
+
+def log_errors(
+    rec: rr.RecordingStream,
+    styles: Styles,
+    times: Timelines,
+    subject: str,
+    ape: tuple[np.ndarray, np.ndarray, np.ndarray],
+    rpe_per_m: tuple[np.ndarray, np.ndarray],
+) -> None:
+    """One subject's APE (stamps, position m, heading rad: drawn in °) and RPE per metre."""
+    t, position_m, heading_rad = ape
+    _series(rec, styles, times, paths.eval_series("ape_m", subject), t, position_m)
+    _series(rec, styles, times, paths.eval_series("ape_heading_deg", subject), t, np.degrees(heading_rad))
+    _series(rec, styles, times, paths.eval_series("rpe_per_m_m", subject), *rpe_per_m)
+
+
+def log_nees(
+    rec: rr.RecordingStream,
+    styles: Styles,
+    times: Timelines,
+    t_s: np.ndarray,
+    nees: np.ndarray,
+    band: tuple[float, float] | None,
+) -> None:
+    """NEES per row, raw (for tools) and on a log scale with its χ² band (the plot)."""
+    for origin, transform in ((f"{paths.EVAL}/nees", np.asarray), (paths.EVAL_NEES_LOG10, log10_of)):
+        _series(rec, styles, times, f"{origin}/nees", t_s, transform(nees))
+        if band is not None:
+            for label, value in zip(("lower_2.5pct", "upper_97.5pct"), band, strict=True):
+                _series(rec, styles, times, f"{origin}/{label}", t_s[[0, -1]], transform(np.full(2, value)))
+
+
+def log_drift(rec: rr.RecordingStream, outage_s: np.ndarray, mean_m: np.ndarray, max_m: np.ndarray) -> None:
+    """The outage-drift curve: bars of the mean and the largest error (mm) at each outage length."""
+    if not len(outage_s):
+        return
+    width = 0.35 * float(np.min(np.diff(outage_s))) if len(outage_s) > 1 else 0.5
+    for entity, values, shift, color in (
+        (paths.EVAL_DRIFT_MEAN, mean_m, -width / 2, ESTIMATE.color),
+        (paths.EVAL_DRIFT_MAX, max_m, width / 2, DEAD_RECKONING.color),
+    ):
+        rec.log(
+            entity,
+            rr.BarChart(values * 1e3, abscissa=outage_s + shift, widths=np.full(len(outage_s), width), color=color),
+            static=True,
+        )
+
+
+def log_aligned_map(rec: rr.RecordingStream, styles: Styles, trajectories: dict[str, np.ndarray]) -> None:
+    """The trajectories the scores were computed on ((n, 2) m each; ``truth`` among them), static."""
+    for name, xy in trajectories.items():
+        if len(xy) > 1:
+            entity = f"{paths.EVAL_MAP}/{name}"
+            styles.apply(rec, entity)
+            z = np.full(len(xy), layer_z(entity))  # the estimate over the truth it follows
+            rec.log(entity, rr.LineStrips3D([np.column_stack([xy, z])]), static=True)
+
+
+__all__ = ["log_aligned_map", "log_drift", "log_errors", "log_nees"]
