@@ -1,9 +1,11 @@
-"""What a user sees in the viewer (issue 13, the parts done so far): one colour per source,
-the map framed on the data, plots over the whole run, side panels out of the way."""
+"""What a user sees in the viewer (issue 13): one colour per source, the map framed on the data
+with a legend, trails up to the cursor, the run-time timeline, plots over the whole run, events
+marked, eval's errors on their own axes, side panels out of the way."""
 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -11,17 +13,19 @@ import pytest
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rollo.blueprints import BLUEPRINTS, blueprint_for
-from rollo.blueprints.views import WHOLE_AXIS, WHOLE_RUN
+from rollo.blueprints import BLUEPRINTS, blueprint_for, eval_blueprint_for
+from rollo.blueprints.views import RECENT, UP_TO_CURSOR, WHOLE_AXIS, WHOLE_RUN
 from rollo.filter.types import FilterResult, Status
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
+from rollo.record.markers import Availability
+from rollo.record.pose_log import Trail
 from rollo.record.reader import read_recording
 from rollo.record.style import BAND, ENTITY_STYLES, ESTIMATE, LEFT, RIGHT, SOURCES, Styles
 from rollo.record.timeline import Timelines
-from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, framing_of
+from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, Framing, ViewerOptions, framing_of, open_recorder
 from rollo.run.square import plan_footprint
-from rollo.sim.robot import SimConfig
+from rollo.sim.robot import SimConfig, SimSamples
 from rollo.square import square_plan
 from tests.conftest import run_rollo
 
@@ -166,3 +170,132 @@ def test_the_map_has_a_legend_of_what_it_draws(tmp_path: Path) -> None:
     by_label = {source.label: source.color for source in SOURCES}
     assert colors == [int.from_bytes(bytes([*by_label[label], 255]), "big") for label in labels]
     assert not any(_has(ENTITY_STYLES[entity][0], "labels") for entity in (paths.TRUTH_POSE, paths.ESTIMATE_POSE))
+
+
+def test_a_trail_is_the_same_fed_whole_or_in_pieces() -> None:
+    t = 100.0 + np.arange(0.0, 3.0, 0.01)
+    x, y = np.cos(t), np.sin(t)
+    whole_t, whole = Trail().segments(t, x, y)
+    trail = Trail()
+    pieces = [trail.segments(t[i : i + 37], x[i : i + 37], y[i : i + 37]) for i in range(0, len(t), 37)]
+    assert np.array_equal(np.concatenate([p[0] for p in pieces]), whole_t)
+    assert np.array_equal(np.concatenate([p[1] for p in pieces]), whole)
+    # one segment per 0.2 s slot after the first point, each from the point before it
+    assert len(whole_t) == 14 and whole_t[0] == pytest.approx(100.2)
+    assert np.array_equal(whole[1:, 0], whole[:-1, 1])
+    assert whole[0, 0, :2] == pytest.approx([x[0], y[0]])
+
+
+def test_mocap_availability_steps_at_the_timeout_and_back() -> None:
+    measured = np.concatenate([np.arange(0.0, 10.0, 0.2), np.arange(20.0, 30.0, 0.2)])
+    steps = Availability(0.5).steps(measured, 40.0)
+    assert steps[0].tolist() == pytest.approx([0.0, 10.3, 20.0, 30.3])  # 9.8 + 0.5, 29.8 + 0.5
+    assert steps[1].tolist() == [1.0, 0.0, 1.0, 0.0]
+    assert steps[2][2] == pytest.approx(10.2)  # the gap the return ended
+    pieces = Availability(0.5)
+    split = [pieces.steps(measured[:30], 6.0), pieces.steps(measured[30:70], 24.0), pieces.steps(measured[70:], 40.0)]
+    assert np.concatenate([p[0] for p in split]) == pytest.approx(steps[0])
+
+
+@pytest.mark.parametrize("application_id", sorted(BLUEPRINTS))
+def test_the_map_draws_history_up_to_the_cursor_on_both_timelines(application_id: str) -> None:
+    blueprint = blueprint_for(application_id, None)
+    (world,) = [v for v in _views(blueprint.root_container) if isinstance(v, rrb.Spatial3DView)]
+    overrides = world.visualizer_overrides
+    for entity in paths.MAP_HISTORY:
+        assert overrides[entity] == UP_TO_CURSOR
+    assert overrides[paths.MEASUREMENT] == RECENT
+    assert UP_TO_CURSOR.ranges is not None
+    ranges = UP_TO_CURSOR.ranges.as_arrow_array().to_pylist()
+    assert [r["timeline"] for r in ranges] == [paths.RUN_TIMELINE, paths.TIMELINE]
+    assert all(r["range"]["start"] is None and r["range"]["end"] == 0 for r in ranges)  # infinite → cursor
+    assert blueprint.time_panel is not None
+    assert blueprint.time_panel.timeline == paths.RUN_TIMELINE
+
+
+def test_every_row_is_on_the_run_timeline_from_the_runs_start(tmp_path: Path) -> None:
+    output = tmp_path / "sq1.rrd"
+    assert (
+        run_rollo(["square", "--order", "1", "--forward-time", "2", "--turn-time", "1", "-o", str(output)]).returncode
+        == 0
+    )
+    recording = read_recording(output)
+    origin = recording.run_origin_s()
+    assert origin is not None
+    for entity, table in recording.tables.items():
+        stamps = recording.times_s(entity)
+        run_s = table.column(paths.RUN_TIMELINE).cast("int64").to_numpy() * 1e-9
+        assert stamps - origin == pytest.approx(run_s, abs=1e-6), entity
+    events = recording.tables[paths.EVENTS].column(paths.RUN_TIMELINE).cast("int64").to_numpy()
+    assert 0 <= events[0] < 1e6  # the start event at 0 s (within a millisecond)
+    # the trails are segments as the robot moved, not whole snapshots: linear in the run's length
+    segments = recording.rows(paths.TRUTH_TRAJECTORY)
+    duration_s = float(np.ptp(recording.times_s(paths.TRUTH_POSE)))
+    assert segments == pytest.approx(duration_s / 0.2, abs=2)
+    assert all(len(strip) == 1 and len(strip[0]) == 2 for strip in recording.column(paths.TRUTH_TRAJECTORY, "strips"))
+
+
+def test_a_2016_run_clips_its_ellipse_and_says_how_big_it_is(tmp_path: Path) -> None:
+    runs = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "rollo_2016" / "ekf_runs_280216"
+    if not runs.is_dir():
+        pytest.skip(f"the 2016 dataset is not at {runs}")
+    run = runs / "07fL12R19-EKF-q100-r10wrttime.csv"  # q 100: its 2σ ellipse is 40 m across
+    output = tmp_path / "r.rrd"
+    assert run_rollo(["replay", str(run), "--timing", "seed", "-o", str(output)]).returncode == 0
+    recording = read_recording(output)
+    # framed as the replay framed it: the estimate, the measurements, the logged estimate
+    shown = [
+        recording.estimate_rows()[1],
+        *(recording.vectors(e, "positions") for e in (paths.MOCAP_POSE, paths.LOGGED_POSE)),
+    ]
+    extent = framing_of(*shown)
+    assert extent is not None
+    strips = [np.array(row[0]) for row in recording.column(paths.ESTIMATE_ELLIPSE, "strips")]
+    centres = recording.estimate_rows()[1]
+    reach = max(float(np.max(np.hypot(s[:, 0] - s[:, 0].mean(), s[:, 1] - s[:, 1].mean()))) for s in strips)
+    assert reach <= 0.45 * extent[2] * 1.05 and len(centres)
+    labels = [row for row in recording.column(paths.ESTIMATE_ELLIPSE, "labels") if row]
+    assert labels and all(re.fullmatch(r"2σ ellipse [\d.]+ m across \(drawn clipped\)", row[0]) for row in labels)
+
+
+def test_eval_draws_each_error_on_its_own_axis(tmp_path: Path) -> None:
+    run = tmp_path / "sq.rrd"
+    assert (
+        run_rollo(["square", "--order", "1", "--forward-time", "3", "--turn-time", "2", "-o", str(run)]).returncode == 0
+    )
+    assert run_rollo(["eval", str(run)]).returncode == 0
+    series = read_recording(tmp_path / "sq.eval.rrd")
+    for subject in paths.EVAL_SUBJECTS:
+        for metric in ("ape_m", "ape_heading_deg"):
+            assert series.rows(paths.eval_series(metric, subject)) > 10
+    assert series.rows(f"{paths.EVAL_NEES_LOG10}/nees") == series.rows(f"{paths.EVAL}/nees/nees")
+    for subject in ("truth", "estimate", "dead_reckoning"):
+        line = series.column(f"{paths.EVAL_MAP}/{subject}", "strips")[-1][0]  # the style's row, then the line
+        assert len(line) > 10
+    assert series.run_origin_s() == pytest.approx(read_recording(run).run_origin_s(), abs=1e-6)  # one run time
+    blueprint = eval_blueprint_for(paths.APP_SQUARE, (0.0, 0.0, 2.0))
+    assert blueprint is not None
+    views = {v.name: v for v in _views(blueprint.root_container)}
+    assert views["Estimate: APE position (m)"].origin == paths.eval_series("ape_m", "estimate")
+    assert views["Dead reckoning: APE position (m)"].origin == paths.eval_series("ape_m", "dead_reckoning")
+    assert views["Aligned against the truth (as scored)"].origin == paths.EVAL_MAP
+    assert isinstance(views["Error at the end of an outage (mm) by its length (s)"], rrb.BarChartView)
+
+
+def test_a_live_run_frames_its_map_on_what_it_drew(tmp_path: Path) -> None:
+    # teleop, drive, localize and sim do not know their path beforehand: the blueprint is made
+    # again at the end, framed on the truth, mocap and estimate drawn (not on dead reckoning)
+    asked: list[Framing | None] = []
+
+    def blueprint(application_id: str, framing: Framing | None) -> rrb.Blueprint:
+        asked.append(framing)
+        return blueprint_for(application_id, framing)
+
+    recorder = open_recorder(tmp_path / "live.rrd", paths.APP_DRIVE, ViewerOptions(blueprint=blueprint), 1e9)
+    t = 1e9 + np.arange(0.0, 2.0, 0.01)
+    x_m, y_m = 0.2 + 0.1 * (t - 1e9), np.full(len(t), -0.3)
+    recorder.sim_samples(SimSamples(t_s=t, x_m=x_m, y_m=y_m, theta_rad=np.zeros(len(t))))
+    recorder.dead_reckoning(t, np.column_stack([np.full(len(t), 50.0), np.zeros(len(t)), np.zeros(len(t))]))
+    recorder.close()
+    assert asked[0] is None and asked[1] == pytest.approx(framing_of(np.column_stack([x_m, y_m])))
+    assert (tmp_path / "live.rbl").stat().st_size > 0

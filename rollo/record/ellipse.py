@@ -30,3 +30,12 @@ def ellipse_polygons(
     polygons[:, :, 0] = centres[:, 0:1] + u * cos_p - v * sin_p
     polygons[:, :, 1] = centres[:, 1:2] + u * sin_p + v * cos_p
     return polygons
+
+
+def clipped(centres: np.ndarray, polygons: np.ndarray, largest_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Polygons shrunk about their centres so that none reaches farther than ``largest_m``, and
+    the factor each was drawn at (1: whole; below 1: its true size is that many times larger)."""
+    reach = np.max(np.hypot(*(polygons - centres[:, None, :]).transpose(2, 0, 1)), axis=1)
+    scale = np.minimum(1.0, largest_m / np.maximum(reach, 1e-300))
+    shrunk = centres[:, None, :] + (polygons - centres[:, None, :]) * scale[:, None, None]
+    return shrunk, scale

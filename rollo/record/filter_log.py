@@ -10,7 +10,7 @@ import rerun as rr
 from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
 from rollo.covariance import covariance_upper
 from rollo.record import paths
-from rollo.record.ellipse import DEFAULT_K_SIGMA, ellipse_polygons
+from rollo.record.ellipse import DEFAULT_K_SIGMA, clipped, ellipse_polygons
 from rollo.record.markers import RESET_COLOR, Availability, log_availability, log_map_markers, log_point_markers
 from rollo.record.pose_log import ARROW_LENGTH_M, Trail, log_arrows, log_dead_reckoning, log_trail
 from rollo.record.style import Styles, layer_z
@@ -18,6 +18,8 @@ from rollo.record.timeline import Timelines
 
 #: Covariance ellipses are drawn at most this often (s of data).
 ELLIPSE_STEP_S = 0.25
+#: An ellipse reaches at most this fraction of the map's framed extent from its centre.
+ELLIPSE_REACH = 0.45
 #: Corners of the drawn ellipse: round enough at any zoom, half the bytes of 36.
 ELLIPSE_POINTS = 20
 #: The estimate's glyph is drawn at most this often (s of data); every row is in plots/state.
@@ -70,6 +72,12 @@ def _series(rec: rr.RecordingStream, times: Timelines, entity: str, t_s: np.ndar
     )
 
 
+def _clip_labels(k_sigma: float, polygons: np.ndarray, centres: np.ndarray, scale: np.ndarray) -> list[str]:
+    """What a clipped ellipse really is: its longest diameter (m)."""
+    reach = np.max(np.hypot(*(polygons - centres[:, None, :2]).transpose(2, 0, 1)), axis=1) / scale
+    return [f"{k_sigma:g}σ ellipse {2 * r:.1f} m across (drawn clipped)" for r in reach.tolist()]
+
+
 def log10_of(values: np.ndarray) -> np.ndarray:
     """log₁₀ for a plot whose values span decades (Rerun's axes are linear); 0 and below at -6."""
     return np.log10(np.maximum(np.asarray(values, dtype=np.float64), 1e-6))
@@ -88,14 +96,16 @@ def log_filter(
     availability: Availability | None = None,
     glyph_m: float = ARROW_LENGTH_M,
     bands_until_s: float | None = None,
-    band_cap_m: float | None = None,
+    view_extent_m: float | None = None,
 ) -> None:
     """Estimate, ellipse, trail, measurements, state bands, innovations, NIS, the events strip
     and markers (and the logged estimate). A live run logs its rows in pieces and hands its
     ``estimate_trail`` and ``availability`` each time (``availability``: the filter's timeout,
     which makes a gap an outage; None: no outages drawn); ``bands_until_s`` ends the ±2σ bands
-    there (an offline run: its last measurement); ``band_cap_m`` caps the x and y bands (the
-    run's extent: a band wider than the room says only "lost")."""
+    there (an offline run: its last measurement). ``view_extent_m``, the map's framed extent,
+    caps the x and y bands (a band wider than the room says only "lost") and clips ellipses
+    that would not fit the map, labelled with their true size (the 2016 runs' 6 m ellipse on a
+    0.15 m path)."""
     if len(result):
         t, x = result.t_s, result.x
         styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.ESTIMATE_TRAIL, paths.MEASUREMENT)
@@ -105,14 +115,25 @@ def log_filter(
         # the ellipse at most every ELLIPSE_STEP_S: enough to see it, cheap for hour-long runs
         drawn = _thinned(t, ELLIPSE_STEP_S)
         polygons = ellipse_polygons(x[drawn, :2], result.P[drawn, :2, :2], k_sigma, ELLIPSE_POINTS)
+        scale = np.ones(len(drawn))
+        if view_extent_m is not None:
+            polygons, scale = clipped(x[drawn, :2], polygons, ELLIPSE_REACH * view_extent_m)
         strips = np.zeros((*polygons.shape[:2], 3))
         strips[:, :, :2] = polygons
         strips[:, :, 2] = layer_z(paths.ESTIMATE_ELLIPSE)
-        rec.send_columns(
-            paths.ESTIMATE_ELLIPSE,
-            indexes=times.columns(t[drawn]),
-            columns=rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(drawn), dtype=np.int64)),
-        )
+        whole = scale >= 1.0
+        for rows, labels in (
+            (whole, None),
+            (~whole, _clip_labels(k_sigma, polygons[~whole], x[drawn][~whole], scale[~whole])),
+        ):
+            if rows.any():
+                rec.send_columns(
+                    paths.ESTIMATE_ELLIPSE,
+                    indexes=times.columns(t[drawn][rows]),
+                    columns=rr.LineStrips3D.columns(strips=strips[rows], labels=labels).partition(
+                        np.ones(int(rows.sum()), dtype=np.int64)
+                    ),
+                )
         log_trail(rec, times, paths.ESTIMATE_TRAIL, estimate_trail or Trail(), t, x[:, 0], x[:, 1])
         used = result.accepted  # updates and re-starts
         measured = result.measured
@@ -154,8 +175,8 @@ def log_filter(
         banded = np.ones(len(t), dtype=bool) if bands_until_s is None else t <= bands_until_s
         half = 2.0 * sigma
         half[:, 2] = np.minimum(half[:, 2], np.pi)
-        if band_cap_m is not None:
-            half[:, :2] = np.minimum(half[:, :2], band_cap_m)
+        if view_extent_m is not None:
+            half[:, :2] = np.minimum(half[:, :2], view_extent_m)
         half[~banded] = np.nan
         for i, axis in enumerate(paths.STATE_AXES):
             styles.apply(rec, paths.state_entity(axis))

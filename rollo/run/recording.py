@@ -329,7 +329,7 @@ class Recorder:
             availability=Availability(self.outage_timeout_s),
             glyph_m=self._glyph_m,
             bands_until_s=bands_until_s,
-            band_cap_m=None if self._framing is None else self._framing[2],
+            view_extent_m=None if self._framing is None else self._framing[2],
         )
         self._bounds.add(result.x[:, 0], result.x[:, 1])
 

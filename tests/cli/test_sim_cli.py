@@ -131,7 +131,15 @@ def test_connect_streams_live_to_a_running_viewer_server(tmp_path: Path) -> None
     port = free_udp_port()  # the same number is free for TCP often enough; retried below if not
     received = tmp_path / "received.rrd"
     server = subprocess.Popen(
-        ["rerun", "--bind", "127.0.0.1", "--port", str(port), "--save", str(received)],
+        [
+            str(Path(sys.executable).with_name("rerun")),
+            "--bind",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--save",
+            str(received),
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
