@@ -10,8 +10,9 @@ from rollo.record import paths
 Focus = tuple[float, float, float]
 #: Default framing: a square test's 1.8 m legs, either direction, from the origin.
 DEFAULT_FOCUS: Focus = (0.9, 0.0, 4.0)
-#: Eye height per metre of extent to frame (the viewer's default field of view is about 55°).
-_HEIGHT_PER_EXTENT = 1.2
+#: Eye height per metre of extent to frame: the viewer sees about 45° up and down and 34° across
+#: in a map view of the default layout (taller than wide), so 1.65 shows the extent across.
+_HEIGHT_PER_EXTENT = 1.65
 
 
 #: Both timelines: a range is given for each, so switching the time panel's keeps the views.

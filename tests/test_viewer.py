@@ -189,12 +189,15 @@ def test_a_trail_is_the_same_fed_whole_or_in_pieces() -> None:
 def test_mocap_availability_steps_at_the_timeout_and_back() -> None:
     measured = np.concatenate([np.arange(0.0, 10.0, 0.2), np.arange(20.0, 30.0, 0.2)])
     steps = Availability(0.5).steps(measured, 40.0)
-    assert steps[0].tolist() == pytest.approx([0.0, 10.3, 20.0, 30.3])  # 9.8 + 0.5, 29.8 + 0.5
-    assert steps[1].tolist() == [1.0, 0.0, 1.0, 0.0]
+    assert steps[0].tolist() == pytest.approx([0.0, 10.3, 20.0, 30.3, 40.0])  # 9.8 + 0.5, 29.8 + 0.5, the end
+    assert steps[1].tolist() == [1.0, 0.0, 1.0, 0.0, 0.0]
     assert steps[2][2] == pytest.approx(10.2)  # the gap the return ended
     pieces = Availability(0.5)
     split = [pieces.steps(measured[:30], 6.0), pieces.steps(measured[30:70], 24.0), pieces.steps(measured[70:], 40.0)]
-    assert np.concatenate([p[0] for p in split]) == pytest.approx(steps[0])
+    t_pieces, v_pieces = np.concatenate([p[0] for p in split]), np.concatenate([p[1] for p in split])
+    changed = np.append(True, np.diff(v_pieces) != 0)  # a piece adds the hold at its end, nothing else
+    assert t_pieces[changed].tolist() == pytest.approx([0.0, 10.3, 20.0, 30.3])
+    assert t_pieces[~changed].tolist() == pytest.approx([6.0, 24.0, 40.0])
 
 
 @pytest.mark.parametrize("application_id", sorted(BLUEPRINTS))

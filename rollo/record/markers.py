@@ -26,8 +26,8 @@ class Availability:
         self._down = True
 
     def steps(self, measured_s: np.ndarray, end_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(stamps, values, gap before each rise (s; NaN for a fall or the first rise)) for a piece
-        of rows with these measurement stamps, ending at ``end_s``."""
+        """(stamps, values, gap before each rise (s; NaN for a fall, the first rise and the hold at
+        the end)) for a piece of rows with these measurement stamps, ending at ``end_s``."""
         t_out: list[float] = []
         value: list[float] = []
         gap: list[float] = []
@@ -48,6 +48,11 @@ class Availability:
             value.append(0.0)
             gap.append(np.nan)
             self._down = True
+        if self._last_s is not None and (not t_out or end_s > t_out[-1]):
+            # the state held to the piece's end: a step series of one change draws nothing
+            t_out.append(end_s)
+            value.append(0.0 if self._down else 1.0)
+            gap.append(np.nan)
         return np.array(t_out), np.array(value), np.array(gap)
 
 
@@ -73,7 +78,7 @@ def log_availability(
     # dots, not labels: a run with an outage every 30 s would bury the map in text
     for entity, rows in (
         (paths.OUTAGE_BEGAN, values == 0.0),
-        (paths.OUTAGE_ENDED, (values == 1.0) & ~np.isnan(gaps)),  # the first rise is the start
+        (paths.OUTAGE_ENDED, (values == 1.0) & ~np.isnan(gaps)),  # not the first rise, not a hold
     ):
         if rows.any():
             styles.apply(rec, entity)
