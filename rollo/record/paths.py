@@ -149,6 +149,7 @@ UMBMARK = "umbmark"
 UMBMARK_ERRORS = "umbmark/errors"
 UMBMARK_CENTROIDS = "umbmark/centroids"
 UMBMARK_E_MAX = "umbmark/e_max"
+UMBMARK_AXES = "umbmark/axes"
 
 SQUARE, SIM, TELEOP, DRIVE, REPLAY = "square", "sim", "teleop", "drive", "replay"
 LOCALIZE = "localize"
@@ -310,6 +311,12 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (UMBMARK_CENTROIDS, "Points2D, static, labelled", "the centre of gravity of each direction (mm)", (SQUARE,)),
     (UMBMARK_E_MAX, "LineStrips2D, static", "the circle of radius E_max,syst about the start (both directions)", ()),
+    (
+        UMBMARK_AXES,
+        "LineStrips2D, static",
+        "x and y axes through the start, past every point",
+        (SQUARE,),
+    ),
 )
 
 

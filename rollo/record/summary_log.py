@@ -28,7 +28,11 @@ def log_umbmark_plot(
     e_max_mm: float | None,
 ) -> None:
     """Borenstein & Feng's picture: the return errors ((n, 2) mm), the centroids ((m, 2) mm) and,
-    with both directions, the circle of radius E_max,syst about the start."""
+    with both directions, the circle of radius E_max,syst about the start; axes through the start
+    that reach past everything (they also give a plot of one point its scale)."""
+    reach = 1.2 * max(float(np.max(np.abs(errors_mm), initial=0.0)), e_max_mm or 0.0, 10.0)
+    axes = [np.array([[-reach, 0.0], [reach, 0.0]]), np.array([[0.0, -reach], [0.0, reach]])]
+    rec.log(paths.UMBMARK_AXES, rr.LineStrips2D(axes, colors=[(90, 90, 90)], labels=["x (mm)", "y (mm)"]), static=True)
     rec.log(
         paths.UMBMARK_ERRORS, rr.Points2D(errors_mm, labels=list(labels), colors=list(colors), radii=6.0), static=True
     )
