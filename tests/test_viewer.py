@@ -273,7 +273,7 @@ def test_eval_draws_each_error_on_its_own_axis(tmp_path: Path) -> None:
             assert series.rows(paths.eval_series(metric, subject)) > 10
     assert series.rows(f"{paths.EVAL_NEES_LOG10}/nees") == series.rows(f"{paths.EVAL}/nees/nees")
     for subject in ("truth", "estimate", "dead_reckoning"):
-        line = series.column(f"{paths.EVAL_MAP}/{subject}", "strips")[-1][0]  # the style's row, then the line
+        (line,) = [row[0] for row in series.column(f"{paths.EVAL_MAP}/{subject}", "strips") if row]  # not the style's
         assert len(line) > 10
     assert series.run_origin_s() == pytest.approx(read_recording(run).run_origin_s(), abs=1e-6)  # one run time
     blueprint = eval_blueprint_for(paths.APP_SQUARE, (0.0, 0.0, 2.0))
