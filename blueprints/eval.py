@@ -17,14 +17,27 @@ def _errors(subject: str, title: str) -> rrb.Vertical:
     )
 
 
+def _bands() -> rrb.Vertical:
+    """The estimate's error against the truth per axis, inside the ±2σ the filter claimed."""
+    units = {"x_m": "x (m)", "y_m": "y (m)", "theta_rad": "θ (rad)"}
+    return rrb.Vertical(
+        *[
+            series_view(f"Error {units[axis]} with the filter's ±2σ", paths.eval_error(axis))
+            for axis in paths.STATE_AXES
+        ]
+    )
+
+
 def eval_tab(focus: Focus | None = None) -> rrb.Vertical:
     """The eval series: the estimate's errors and dead reckoning's side by side (never on one
-    axis: millimetres against metres), NEES on a log scale, the outage-drift bars, the aligned
-    trajectories on a map of their own, and the printed table."""
+    axis: millimetres against metres), the error against the truth inside its ±2σ, NEES on a log
+    scale, the outage-drift bars, the aligned trajectories on a map of their own, and the printed
+    table."""
     aligned = map_view("Aligned against the truth (as scored)", focus, paths.EVAL_MAP)
     return rrb.Vertical(
         rrb.Horizontal(
             _errors("estimate", "Estimate"),
+            _bands(),
             _errors("dead_reckoning", "Dead reckoning"),
             rrb.Vertical(
                 aligned,
@@ -32,7 +45,7 @@ def eval_tab(focus: Focus | None = None) -> rrb.Vertical:
                 rrb.BarChartView(name="Error at the end of an outage (mm) by its length (s)", origin=paths.EVAL_DRIFT),
                 row_shares=[3, 2, 2],
             ),
-            column_shares=[2, 2, 3],
+            column_shares=[2, 2, 2, 3],
         ),
         rrb.TextDocumentView(name="rollo eval", origin=f"{paths.EVAL}/summary"),  # full width: the table's lines
         row_shares=[4, 1],

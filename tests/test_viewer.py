@@ -272,6 +272,10 @@ def test_eval_draws_each_error_on_its_own_axis(tmp_path: Path) -> None:
         for metric in ("ape_m", "ape_heading_deg"):
             assert series.rows(paths.eval_series(metric, subject)) > 10
     assert series.rows(f"{paths.EVAL_NEES_LOG10}/nees") == series.rows(f"{paths.EVAL}/nees/nees")
+    # the error against the truth inside the ±2σ the filter claimed: the picture NEES sums up
+    error = series.scalar_rows(paths.eval_error("x_m"), 3)
+    assert len(error) == series.rows(f"{paths.EVAL}/nees/nees") and np.all(error[:, 1] == -error[:, 2])
+    assert np.mean(np.abs(error[:, 0]) <= error[:, 1]) > 0.8
     for subject in ("truth", "estimate", "dead_reckoning"):
         (line,) = [row[0] for row in series.column(f"{paths.EVAL_MAP}/{subject}", "strips") if row]  # not the style's
         assert len(line) > 10

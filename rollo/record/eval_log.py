@@ -51,6 +51,27 @@ def log_nees(
                 _series(rec, styles, times, f"{origin}/{label}", t_s[[0, -1]], transform(np.full(2, value)))
 
 
+def log_error_bands(
+    rec: rr.RecordingStream,
+    styles: Styles,
+    times: Timelines,
+    t_s: np.ndarray,
+    error: np.ndarray,
+    two_sigma: np.ndarray,
+) -> None:
+    """Estimate − truth per axis ((n, 3) m, m, rad) with the ±2σ the filter claimed ((n, 3)): one
+    entity per axis, three values a row, as the state's bands."""
+    for i, axis in enumerate(paths.STATE_AXES):
+        entity = paths.eval_error(axis)
+        styles.apply(rec, entity)
+        values = np.column_stack([error[:, i], two_sigma[:, i], -two_sigma[:, i]])
+        rec.send_columns(
+            entity,
+            indexes=times.columns(t_s),
+            columns=rr.Scalars.columns(scalars=values.ravel()).partition(np.full(len(t_s), 3)),
+        )
+
+
 def log_drift(rec: rr.RecordingStream, outage_s: np.ndarray, mean_m: np.ndarray, max_m: np.ndarray) -> None:
     """The outage-drift curve: bars of the mean and the largest error (mm) at each outage length."""
     if not len(outage_s):
@@ -77,4 +98,4 @@ def log_aligned_map(rec: rr.RecordingStream, styles: Styles, trajectories: dict[
             rec.log(entity, rr.LineStrips3D([np.column_stack([xy, z])]), static=True)
 
 
-__all__ = ["log_aligned_map", "log_drift", "log_errors", "log_nees"]
+__all__ = ["log_aligned_map", "log_drift", "log_error_bands", "log_errors", "log_nees"]

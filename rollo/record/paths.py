@@ -131,6 +131,11 @@ def eval_series(metric: str, subject: str) -> str:
     return f"{EVAL}/{metric}/{subject}"
 
 
+def eval_error(axis: str) -> str:
+    """``eval/error/<axis>``: per row estimate − truth and the ±2σ the filter claimed."""
+    return f"{EVAL}/error/{axis}"
+
+
 EVAL_NEES_LOG10 = "eval/nees_log10"
 EVAL_DRIFT = "eval/outage_drift"
 #: their names are the bars' legend: the unit (mm) is in the view's title
@@ -278,6 +283,12 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (f"{EVAL}/nees/<nees|lower_2.5pct|upper_97.5pct>", "Scalars", "NEES of the estimate and its χ²(3) band", ("eval",)),
     (f"{EVAL_NEES_LOG10}/<nees|lower_2.5pct|upper_97.5pct>", "Scalars", "log₁₀ of the NEES: the plot", ("eval",)),
+    (
+        f"{EVAL}/error/<x_m|y_m|theta_rad>",
+        "Scalars, 3 per row: error, +2σ, −2σ",
+        "the estimate's error against the truth per axis, with the ±2σ the filter claimed",
+        ("eval",),
+    ),
     (
         f"{EVAL_DRIFT_MEAN}, {EVAL_DRIFT_MAX}",
         "BarChart, static",

@@ -136,6 +136,10 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
     styles[f"{paths.EVAL}/nees/nees"] = [_line(ESTIMATE, "NEES")]
     styles[f"{paths.EVAL}/nees/lower_2.5pct"] = [_line(BOUND, "χ² 2.5 %")]
     styles[f"{paths.EVAL}/nees/upper_97.5pct"] = [_line(BOUND, "χ² 97.5 %")]
+    for axis in paths.STATE_AXES:
+        styles[paths.eval_error(axis)] = [
+            rr.SeriesLines(names=["estimate − truth", "+2σ", "−2σ"], colors=[ESTIMATE.color, BAND.color, BAND.color])
+        ]
     styles[f"{paths.EVAL_NEES_LOG10}/nees"] = [_points(ESTIMATE, "log₁₀ NEES", size=1.5)]
     styles[f"{paths.EVAL_NEES_LOG10}/lower_2.5pct"] = [_line(BOUND, "log₁₀ χ² 2.5 %")]
     styles[f"{paths.EVAL_NEES_LOG10}/upper_97.5pct"] = [_line(BOUND, "log₁₀ χ² 97.5 %")]

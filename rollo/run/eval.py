@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from rollo.angles import wrap_angle
 from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
 from rollo.files import check_output
@@ -33,7 +34,7 @@ from rollo.metrics.pose_errors import PoseErrors, Stats, ape, best_time_offset, 
 from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate, interpolate
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths
-from rollo.record.eval_log import log_aligned_map, log_drift, log_errors, log_nees
+from rollo.record.eval_log import log_aligned_map, log_drift, log_error_bands, log_errors, log_nees
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import Recording, read_recording
 from rollo.record.rrd_file import RrdFile
@@ -94,6 +95,8 @@ class EvalReport:
     subjects: tuple[SubjectResult, ...]
     nees: Consistency | None
     nees_series: tuple[np.ndarray, np.ndarray] | None  # (t, nees)
+    #: (t, estimate − truth (n, 3) m, m, rad wrapped, 2σ (n, 3)): the error with the band it should stay in
+    error_series: tuple[np.ndarray, np.ndarray, np.ndarray] | None
     nis: Consistency | None
     drift: tuple[DriftPoint, ...]
 
@@ -349,11 +352,16 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
             subjects.append(_subject("dead_reckoning", dr, truth, settings, offset))
         nees_result = None
         nees_series = None
+        error_series = None
         if covariance is not None:
             index, est, ref = associate(estimate, truth, settings.max_gap_s, offset)
             values = nees(est.poses(), covariance[index], ref.poses())
             nees_result = Consistency.of(values)
             nees_series = (est.t_s, values)
+            error = est.poses() - ref.poses()
+            error[:, 2] = wrap_angle(error[:, 2])
+            two_sigma = 2.0 * np.sqrt(np.clip(np.diagonal(covariance[index], axis1=1, axis2=2), 0.0, None))
+            error_series = (est.t_s, error, two_sigma)
     except MetricsError as exc:
         raise EvalError(str(exc)) from None
     nis_result = Consistency.of(recording.scalars(paths.NIS_VALUE)) if recording.rows(paths.NIS_VALUE) else None
@@ -362,7 +370,16 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     if odometry is not None and mocap is not None:
         drift = outage_drift(odometry, preprocess(*mocap, rate_hz=settings.mocap_rate_hz), truth, settings)
     return EvalReport(
-        path.stem, truth_label, settings.alignment, offset, tuple(subjects), nees_result, nees_series, nis_result, drift
+        path.stem,
+        truth_label,
+        settings.alignment,
+        offset,
+        tuple(subjects),
+        nees_result,
+        nees_series,
+        error_series,
+        nis_result,
+        drift,
     )
 
 
@@ -403,6 +420,8 @@ def write_series(report: EvalReport, recording: Recording, output: Path, bluepri
         )
         aligned.setdefault("truth", subject.reference_xy)
         aligned[subject.name] = subject.aligned_xy
+    if report.error_series is not None:
+        log_error_bands(rec, styles, times, *report.error_series)
     if report.nees_series is not None:
         t, values = report.nees_series
         log_nees(rec, styles, times, t, values, None if report.nees is None else report.nees.sample_band)
