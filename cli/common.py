@@ -35,6 +35,7 @@ from rollo.errors import RolloError
 from rollo.files import default_output
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.mocap.client import UpAxis
+from rollo.mocap.natnet import check_multicast_group
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
 
 if TYPE_CHECKING:
@@ -60,6 +61,7 @@ def _sim_config(
     mocap_latency: float,
     mocap_outage: tuple[float, float] | None,
     mocap_rate: float,
+    natnet_multicast: str | None,
 ) -> SimConfig:
     """The simulated robot and its mocap; bad values are usage errors."""
     extra = {} if axle_length is None else {"axle_length_m": axle_length}
@@ -74,6 +76,7 @@ def _sim_config(
             mocap_latency_s=mocap_latency,
             mocap_rate_hz=mocap_rate,
             mocap_outage=mocap_outage,
+            natnet_multicast=None if natnet_multicast is None else check_multicast_group(natnet_multicast),
             **extra,
         )
     except ValueError as exc:
@@ -132,6 +135,13 @@ sim_options = option_group(
             type=NumberPair("START,LENGTH"),
             default=None,
             help="Mocap untracked from START for LENGTH seconds after the simulator starts.",
+        ),
+        click.option(
+            "--natnet-multicast",
+            metavar="GROUP",
+            default=None,
+            help="The NatNet stand-in streams frames to this multicast group at its data port, as Motive's"
+            " default (239.255.42.99), out of the loopback interface only [default: unicast].",
         ),
         click.option(
             "--sim-mocap-rate",

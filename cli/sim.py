@@ -42,7 +42,8 @@ NATNET_VERSIONS = ("3.0", "3.1", "4.0", "4.1")
     metavar="HOST:PORT",
     default=None,
     help="Also serve the mocap as NatNet on this loopback command port, as OptiTrack Motive does (e.g."
-    " 127.0.0.1:1510; frames go to each client at the next port).",
+    " 127.0.0.1:1510; frames from the next port, to each client's address, or the --natnet-multicast"
+    " group).",
 )
 @click.option(
     "--natnet-version",

@@ -111,15 +111,23 @@ class UdpLink:
 
 
 def bind_udp(
-    endpoint: Endpoint, *, loopback_only: bool = False, receive_buffer_bytes: int | None = None
+    endpoint: Endpoint,
+    *,
+    loopback_only: bool = False,
+    receive_buffer_bytes: int | None = None,
+    reuse_address: bool = False,
 ) -> socket.socket:
-    """A non-blocking UDP socket bound to ``endpoint`` (a clear error when it cannot be)."""
+    """A non-blocking UDP socket bound to ``endpoint`` (a clear error when it cannot be);
+    ``reuse_address``: other sockets that ask for it may bind the same port (multicast
+    listeners on the host of a multicast sender)."""
     family, address = resolve(endpoint)
     if loopback_only and not is_loopback(address[0]):
         raise UnsafeTargetError(f"listens on loopback only, not {endpoint}")
     sock = socket.socket(family, socket.SOCK_DGRAM)
     if receive_buffer_bytes is not None:
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer_bytes)
+    if reuse_address:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         sock.bind(address)
     except OSError as exc:

@@ -1,8 +1,10 @@
 """The NatNet client: a Motive (or ``rollo sim --natnet``) stream → ground poses on the host clock.
 
 It connects the way Motive expects (connect → server info, model definitions for names), then
-reads frames on the data port announced in the server info (unicast, the default) or on a
-multicast group the user names; frames that come on the command socket are read as well. Only the
+reads frames where Motive sends them: unicast (the default) to the address the connect and the
+keep-alives come from, so on the command socket, and, for a server that sends them to the
+client's host at the data port announced in the server info, on that port too when it can be
+bound (a frame that comes on both is used once); or on a multicast group the user names. Only the
 chosen rigid body is kept. Untracked frames are dropouts (``valid`` false), never zeros.
 
 Time: each pose is stamped with the mocap's own mid-exposure time (high-resolution ticks, or
@@ -23,6 +25,7 @@ import socket
 import struct
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
@@ -64,6 +67,8 @@ DEFAULT_CONNECT_TIMEOUT_S = 3.0
 #: No frame of the rigid body for this long: the stream is reported lost.
 DEFAULT_LOST_AFTER_S = 0.5
 _RETRY_S = 0.5
+#: Frame numbers remembered to drop a frame that comes twice (both unicast conventions at once).
+_RECENT_FRAMES = 512
 _KEEPALIVE_S = 1.0
 _MAX_PACKET = 65536
 
@@ -236,6 +241,8 @@ class NatNetClient:
         self._clock_map = ClockMap()
         self.foreign = 0  # packets from another address than the server's, dropped
         self.jumped = 0  # frames rejected because their stamp jumped
+        self.duplicates = 0  # frames that came a second time (on the other socket), dropped
+        self._recent_frames: deque[int] = deque(maxlen=_RECENT_FRAMES)
         self._last_frame_host_s: float | None = None
         self._lost = False
         self._failed = False
@@ -305,7 +312,11 @@ class NatNetClient:
         self.body_id = choose_rigid_body(s.rigid_body, self.definitions)
         self._data = self._open_data_socket(info)
 
-    def _open_data_socket(self, info: ServerInfo) -> socket.socket:
+    def _open_data_socket(self, info: ServerInfo) -> socket.socket | None:
+        """Multicast: the group at the data port (or a MocapError). Unicast: Motive sends frames
+        to the address the connect came from (the command socket); a server that sends them to
+        this host's data port instead is heard too, when that port can be bound (None when not:
+        the server's own socket has it, on one host)."""
         s = self.settings
         sock = socket.socket(self._family, socket.SOCK_DGRAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -318,6 +329,8 @@ class NatNetClient:
                 sock.bind((self.interface, info.data_port))
         except OSError as exc:
             sock.close()
+            if s.multicast_group is None:
+                return None
             reason = exc.strerror or exc
             raise MocapError(f"cannot listen for mocap frames on port {info.data_port}: {reason}") from None
         sock.setblocking(False)
@@ -332,7 +345,10 @@ class NatNetClient:
         info = self.info
         assert info is not None
         name = f" {self.body_name!r}" if self.body_name else ""
-        mode = f"multicast {self.settings.multicast_group}" if self.settings.multicast_group else "unicast"
+        if self.settings.multicast_group:
+            mode = f"multicast {self.settings.multicast_group}"
+        else:
+            mode = "unicast" + ("" if self._data is not None else " to the command socket")
         return (
             f"{self.settings} ({info.application} {'.'.join(map(str, info.application_version[:2]))}, NatNet"
             f" {info.protocol[0]}.{info.protocol[1]}, {mode} on port {info.data_port}), rigid body {self.body_id}{name}"
@@ -383,6 +399,10 @@ class NatNetClient:
                 continue
             if decoded.message_id != NAT_FRAMEOFDATA or not isinstance(decoded.body, Frame):
                 continue
+            if decoded.body.frame_number in self._recent_frames:
+                self.duplicates += 1  # a server that sends to both addresses: each frame once
+                continue
+            self._recent_frames.append(decoded.body.frame_number)
             body = decoded.body.rigid_body(self.body_id)
             if body is None:
                 continue
@@ -416,6 +436,7 @@ class NatNetClient:
         if not self._lost and last is not None and received_host_s - last > self.settings.lost_after_s:
             self._lost = True
             self._clock_map.reset()
+            self._recent_frames.clear()  # a restarted server numbers its frames from 1 again
             self.report(
                 received_host_s,
                 f"mocap: stream lost (no frame of rigid body {self.body_id} for {received_host_s - last:.2f} s);"

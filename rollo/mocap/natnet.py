@@ -16,6 +16,7 @@ independent parser the tests check the simulator's frames against.
 
 from __future__ import annotations
 
+import ipaddress
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -386,6 +387,18 @@ def connect_request(client_name: str = "rollo", natnet_version: Version = (3, 0,
     """The connect request of NatNet 3+: client name, its version and the NatNet version it speaks."""
     name = client_name.encode()[: _NAME_BYTES - 1].ljust(_NAME_BYTES, b"\0")
     return message(NAT_CONNECT, name + bytes([0, 1, 0, 0]) + bytes(natnet_version))
+
+
+def check_multicast_group(group: str) -> str:
+    """``group`` if it is an IPv4 multicast address (224.0.0.0–239.255.255.255), else a
+    ValueError saying what is wrong."""
+    try:
+        address = ipaddress.IPv4Address(group)
+    except ValueError:
+        raise ValueError(f"bad multicast group {group!r}: expected an IPv4 address") from None
+    if not address.is_multicast:
+        raise ValueError(f"{group} is not a multicast group (224.0.0.0–239.255.255.255)")
+    return group
 
 
 def encode_server_info(info: ServerInfo) -> bytes:

@@ -56,7 +56,11 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
         natnet = (
             None
             if settings.natnet is None
-            else NatNetServer(settings.natnet, NatNetServerConfig(settings.natnet_version), clock.now_s)
+            else NatNetServer(
+                settings.natnet,
+                NatNetServerConfig(settings.natnet_version, multicast_group=settings.sim.natnet_multicast),
+                clock.now_s,
+            )
         )
         served.append(True)
         if natnet is not None:
@@ -105,7 +109,7 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
                 natnet.start()
                 report(
                     f"NatNet {'.'.join(map(str, settings.natnet_version))} (Motive stand-in) on udp"
-                    f" {natnet.endpoint}, frames to each client's port {natnet.data_port}; rigid body"
+                    f" {natnet.endpoint}, frames from port {natnet.data_port} {natnet.destination()}; rigid body"
                     f" {natnet.config.body_id} {natnet.config.body_name!r}, Y up"
                 )
             if on_ready is not None:

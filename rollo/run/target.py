@@ -24,7 +24,7 @@ from rollo.robot import (
 from rollo.run import Report
 from rollo.run.recording import Recorder
 from rollo.safety import stop_robot
-from rollo.sim.natnet_server import NatNetServer
+from rollo.sim.natnet_server import NatNetServer, NatNetServerConfig
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
 from rollo.sim.server import DatagramServer, SimHarness
 
@@ -245,8 +245,10 @@ class Target:
                 self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
                 self._link = UdpLink(self.server.endpoint)
                 if mocap is None and not virtual:
-                    self.natnet_server = NatNetServer(Endpoint(LOOPBACK_HOST, 0), clock=clock.now_s)
-                    mocap = NatNetSettings(self.natnet_server.endpoint)
+                    group = sim.natnet_multicast
+                    config = NatNetServerConfig(multicast_group=group)
+                    self.natnet_server = NatNetServer(Endpoint(LOOPBACK_HOST, 0), config, clock=clock.now_s)
+                    mocap = NatNetSettings(self.natnet_server.endpoint, multicast_group=group)
                 self.localizer = settings.localizer()
                 self.harness = SimHarness(
                     SimulatedRollo(sim, clock.now_s()),

@@ -1,10 +1,18 @@
-"""The simulator as a Motive stand-in: its mocap samples as NatNet frames on loopback unicast.
+"""The simulator as a Motive stand-in: its mocap samples as NatNet frames on loopback.
 
 Like Motive: requests on the command port (connect → server info, model definitions, keep-alive,
-echo; anything else → "unrecognized request"), frames sent to each connected client's address at
-the data port announced in the server info, Y up, one frame per mocap sample (120 Hz by default)
-at the sample's arrival time on the wall clock. A dropout is an untracked frame. The mocap clock
-starts at zero when the server starts and ticks at :data:`CLOCK_HZ`.
+echo; anything else → "unrecognized request"); frames sent from the data port announced in the
+server info, Y up, one frame per mocap sample (120 Hz by default) at the sample's arrival time on
+the wall clock. A dropout is an untracked frame. The mocap clock starts at zero when the server
+starts and ticks at :data:`CLOCK_HZ`.
+
+Where the frames go, as Motive does it:
+
+- unicast: to each client's own address, the one its connect request and keep-alives came from
+  (OptiTrack's SDK 4 clients, its Python sample and the ``natnet`` package read frames on that
+  socket; libNatNet takes frames only from the server's data port as their source);
+- multicast (``multicast_group``): to the group at the data port, announced in the server info
+  (Motive's default, 239.255.42.99:1511), out of the loopback interface only.
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from rollo.errors import EndpointError
 from rollo.link import Endpoint, bind_udp, bound_endpoint, drain
 from rollo.mocap.natnet import (
     NAT_CONNECT,
@@ -35,6 +44,7 @@ from rollo.mocap.natnet import (
     RigidBody,
     RigidBodyDescription,
     ServerInfo,
+    check_multicast_group,
     encode_frame,
     encode_model_definitions,
     encode_server_info,
@@ -44,6 +54,8 @@ from rollo.mocap.natnet import (
 from rollo.sim.robot import SimSamples
 
 CLOCK_HZ = 10_000_000
+#: Motive's default multicast group (its data port: 1511).
+DEFAULT_MULTICAST_GROUP = "239.255.42.99"
 DEFAULT_BODY_ID = 1
 DEFAULT_BODY_NAME = "Rollo"
 #: Height of the rigid body's origin above the floor (m), Motive's y.
@@ -59,6 +71,7 @@ class NatNetServerConfig:
     body_id: int = DEFAULT_BODY_ID
     body_name: str = DEFAULT_BODY_NAME
     data_port: int = 0  # 0: the command port + 1 (Motive's 1510/1511 pattern), or any free port
+    multicast_group: str | None = None  # None: unicast, as Motive's "Unicast" transmission type
 
 
 def motive_body(body_id: int, x_m: float, y_m: float, theta_rad: float, valid: bool) -> RigidBody:
@@ -72,22 +85,26 @@ def motive_body(body_id: int, x_m: float, y_m: float, theta_rad: float, valid: b
     return RigidBody(body_id, (x, y, z), (0.0, qy, 0.0, qw), error, True)
 
 
-def _free_port_pair(host: str) -> tuple[socket.socket, int]:
-    """A command socket on an ephemeral port whose next port is free for data."""
+def _free_port_pair(host: str, shared: bool) -> tuple[socket.socket, socket.socket]:
+    """A command socket on an ephemeral port and a data socket on the port after it (``shared``:
+    multicast listeners on this host may bind the data port too)."""
     for _ in range(50):
         command = bind_udp(Endpoint(host, 0), loopback_only=True)
         port = bound_endpoint(command).port
         if port < 65535:
-            probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             try:
-                probe.bind((host, port + 1))
-                return command, port + 1
-            except OSError:
+                return command, bind_udp(Endpoint(host, port + 1), loopback_only=True, reuse_address=shared)
+            except EndpointError:
                 pass
-            finally:
-                probe.close()
         command.close()
     raise OSError("no free pair of UDP ports on loopback")
+
+
+def _multicast_sender(sock: socket.socket, host: str) -> None:
+    """Multicast out of the loopback interface only, looped back to this host's listeners."""
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(host))
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
 
 
 class NatNetServer:
@@ -101,14 +118,25 @@ class NatNetServer:
     ) -> None:
         self.config = config
         self.clock = clock
+        group = None if config.multicast_group is None else check_multicast_group(config.multicast_group)
         if endpoint.port == 0 and config.data_port == 0:
-            self._socket, self.data_port = _free_port_pair(endpoint.host)
+            self._socket, self._data = _free_port_pair(endpoint.host, shared=group is not None)
         else:
             self._socket = bind_udp(endpoint, loopback_only=True)
-            self.data_port = config.data_port or bound_endpoint(self._socket).port + 1
+            port = config.data_port or bound_endpoint(self._socket).port + 1
+            try:
+                self._data = bind_udp(
+                    Endpoint(endpoint.host, port), loopback_only=True, reuse_address=group is not None
+                )
+            except BaseException:
+                self._socket.close()
+                raise
+        self.data_port = bound_endpoint(self._data).port
+        if group is not None:
+            _multicast_sender(self._data, bound_endpoint(self._data).host)
         self.start_s = clock()
-        self.info = ServerInfo("Motive", (2, 1, 0, 0), (*config.version, 0, 0), CLOCK_HZ, self.data_port, False,
-                               "239.255.42.99")  # fmt: skip
+        self.info = ServerInfo("Motive", (2, 1, 0, 0), (*config.version, 0, 0), CLOCK_HZ, self.data_port,
+                               group is not None, group or DEFAULT_MULTICAST_GROUP)  # fmt: skip
         self.definitions = ModelDefinitions((RigidBodyDescription(config.body_id, config.body_name, -1),), ())
         self.clients: dict[tuple[str, int], float] = {}  # command address → last heard (s)
         self._queue: deque[tuple[float, float, RigidBody]] = deque()  # (arrival, stamp, body)
@@ -121,6 +149,11 @@ class NatNetServer:
     @property
     def endpoint(self) -> Endpoint:
         return bound_endpoint(self._socket)
+
+    def destination(self) -> str:
+        """Where the frames go, in words."""
+        group = self.config.multicast_group
+        return f"to multicast group {group}:{self.data_port}" if group else "to each client's own address"
 
     def ticks(self, t_s: float) -> int:
         return max(0, round((t_s - self.start_s) * CLOCK_HZ))
@@ -211,13 +244,16 @@ class NatNetServer:
         with self._lock:
             while self._queue and self._queue[0][0] <= now_s:
                 due.append(self._queue.popleft())
-        if self._paused or not self.clients:
+        if self._paused or (not self.clients and self.config.multicast_group is None):
             return
+        group = self.config.multicast_group
         for _, stamp, body in due:
             packet = self.frame(stamp, body, now_s)
-            for host, _port in list(self.clients):
+            # from the data port: libNatNet tells frames from command replies by their source port
+            targets = [(group, self.data_port)] if group is not None else list(self.clients)
+            for target in targets:
                 with contextlib.suppress(OSError):  # a client gone: Motive keeps streaming
-                    self._socket.sendto(packet, (host, self.data_port))
+                    self._data.sendto(packet, target)
 
     def stop(self) -> None:
         self._stop.set()
@@ -228,6 +264,13 @@ class NatNetServer:
     def close(self) -> None:
         self.stop()
         self._socket.close()
+        self._data.close()
 
 
-__all__ = ["CLOCK_HZ", "NatNetServer", "NatNetServerConfig", "motive_body"]
+__all__ = [
+    "CLOCK_HZ",
+    "DEFAULT_MULTICAST_GROUP",
+    "NatNetServer",
+    "NatNetServerConfig",
+    "motive_body",
+]

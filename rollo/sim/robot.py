@@ -39,6 +39,8 @@ class SimConfig:
     mocap_dropout_mean_s: float = 0.25  # mean length of a dropout burst
     mocap_latency_s: float = 0.0  # delivery delay of each mocap sample
     mocap_outage: tuple[float, float] | None = None  # (start, length) s after the start: untracked
+    #: the NatNet stand-in streams to this multicast group (Motive's default) instead of unicast
+    natnet_multicast: str | None = None
     seed: int = 0
     x0_m: float = 0.0
     y0_m: float = 0.0

@@ -19,7 +19,7 @@ from rollo.record.reader import read_recording
 from tests.cli.test_drive_cli import start_drive
 from tests.cli.test_natnet_cli import start_motive_stand_in
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import DATASETS, LISTEN_ANY, Receiver, invoke_rollo, run_rollo, start_rollo
+from tests.conftest import DATASETS, LISTEN_ANY, Receiver, invoke_rollo, port_in, run_rollo, start_rollo, udp_ports_of
 
 OLD = b"yesterday's run"
 EKF_RUN = DATASETS / "rollo_2016" / "ekf_runs_280216" / "05fL19R12-EKF-q-1-0-r10wrttime.csv"
@@ -252,13 +252,16 @@ def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_
             ]
         )
         try:
-            wait_for_line(localize.stderr, "rollo localize: commands on udp", 30.0)
+            commands = port_in(wait_for_line(localize.stderr, "rollo localize: commands on udp", 30.0))
             time.sleep(1.0)
             forged = Frame(1, (RigidBody(1, (5.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True),), 0.0, 10**10, 10**10,
                            10**10, 0)  # fmt: skip
             forged_at = time.time()
-            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:  # to the client's data port
-                tx.sendto(encode_frame(forged, (3, 0)), ("127.0.0.1", natnet_port + 1))
+            # from the server's host to where Motive sends unicast frames: the client's own socket
+            # (and the robot link's, which ignores it)
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+                for port in udp_ports_of(localize.pid) - {commands}:
+                    tx.sendto(encode_frame(forged, (3, 0)), ("127.0.0.1", port))
             time.sleep(2.0)
         finally:
             localize.send_signal(signal.SIGTERM)

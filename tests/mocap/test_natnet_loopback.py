@@ -303,8 +303,9 @@ def test_a_restarted_server_is_picked_up_without_a_restart_of_the_client() -> No
     second: NatNetServer | None = None
     try:
         client.connect()
-        # unicast by default: the data socket listens on loopback at the announced port, no group joined
-        assert client._data is not None and client._data.getsockname() == ("127.0.0.1", first.data_port)
+        # unicast by default: frames come to the socket the connect came from, as Motive sends them;
+        # the announced data port is the server's own on this host, so no data socket is bound
+        assert client._data is None
         client.start()
         first.publish(samples(time.time() + np.arange(3) / 120.0, np.zeros(3), np.ones(3, dtype=bool)))
         assert got.wait(3, 3.0) == 3
