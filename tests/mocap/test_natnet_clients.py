@@ -22,6 +22,8 @@ import pytest
 
 from rollo.link import Endpoint
 from rollo.mocap.client import NatNetClient, NatNetSettings
+from rollo.record import paths
+from rollo.record.reader import read_recording
 from rollo.sim.natnet_server import NatNetServer
 from rollo.sim.robot import SimSamples
 
@@ -32,15 +34,17 @@ ROOT = Path(__file__).resolve().parents[2]
 EXPECTED = 180
 
 
-def _private_network_probe(mode: str) -> dict[str, dict[str, object]]:
+def _private_network_probe(mode: str, command: str | None = None) -> dict[str, dict[str, object]]:
+    """What ``natnet_probe MODE`` (or ``command``) printed, run in a private network namespace."""
     if shutil.which("unshare") is None or shutil.which("ip") is None:
         pytest.skip("needs unshare and ip (util-linux, iproute2) to make a private network namespace")
     trial = subprocess.run(["unshare", "-n", "true"], capture_output=True, text=True, check=False)
     if trial.returncode:
         pytest.skip(f"cannot make a private network namespace here: {trial.stderr.strip() or 'unshare -n failed'}")
     setup = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
+    run = command or f"{sys.executable} -m tests.mocap.natnet_probe {mode}"
     done = subprocess.run(
-        ["unshare", "-n", "sh", "-c", f"{setup} && exec {sys.executable} -m tests.mocap.natnet_probe {mode}"],
+        ["unshare", "-n", "sh", "-c", f"{setup} && exec {run}"],
         capture_output=True,
         text=True,
         timeout=120,
@@ -48,6 +52,8 @@ def _private_network_probe(mode: str) -> dict[str, dict[str, object]]:
         check=False,
     )
     assert done.returncode == 0, done.stderr
+    if command is not None:
+        return {}
     result: dict[str, dict[str, object]] = json.loads(done.stdout.strip().splitlines()[-1])
     print(json.dumps(result))
     return result
@@ -124,3 +130,17 @@ def test_rollos_client_takes_a_frame_that_comes_twice_once() -> None:
         client.close()
         server.close()
     assert len(stamps) == n and client.duplicates == n
+
+
+def test_a_live_command_reads_its_simulator_over_multicast(tmp_path: Path) -> None:
+    # --natnet-multicast among the simulator options: the wall-clock square's own stand-in streams
+    # to the group and its live filter reads it there
+    output = tmp_path / "square.rrd"
+    args = [sys.executable, "-m", "rollo", "square", "--realtime", "--forward-time", "1", "--turn-time", "1"]
+    args += ["--natnet-multicast", "239.255.42.99", "-o", str(output)]
+    _private_network_probe("", command=" ".join(args))
+    recording = read_recording(output)
+    t, _ = recording.estimate_rows()
+    assert len(t) > 25 * 6  # the live filter's rows: mocap came in at 25 Hz over the 8 s of commands
+    events = " ".join(str(row) for row in recording.column(paths.EVENTS, "text"))
+    assert "multicast 239.255.42.99" in events
