@@ -20,8 +20,18 @@ from rollo.cli.options import (
 )
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.types import Init, QMode, Timing
-from rollo.formats.inputs import InputFormat, detect_format
+from rollo.formats.inputs import BagTopics, InputFormat, detect_format
 from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, PreprocessMode
+
+
+def _frames(value: str | None) -> tuple[str, str] | None:
+    """``--tf PARENT:CHILD`` as the two frame ids."""
+    if value is None:
+        return None
+    parent, _, child = value.partition(":")
+    if not parent or not child:
+        raise click.BadParameter(f"expected PARENT:CHILD, got {value!r}", param_hint="--tf")
+    return parent.lstrip("/"), child.lstrip("/")
 
 
 def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | None:
@@ -38,6 +48,28 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 
 @click.command(short_help=summary("replay"))
 @click.argument("input_path", metavar="INPUT", type=click.Path(exists=True, path_type=Path))
+@click.option("--list", "list_topics", is_flag=True, help="rosbag: print the bag's topics and types, and stop.")
+@click.option(
+    "--control",
+    metavar="TOPIC",
+    default=None,
+    help="rosbag: the control, Twist or TwistStamped command velocities or Odometry's twist.",
+)
+@click.option(
+    "--pose",
+    metavar="TOPIC",
+    default=None,
+    help="rosbag: the measurements, PoseStamped, PoseWithCovarianceStamped (its covariance is R), Odometry or"
+    " TFMessage (with --tf).",
+)
+@click.option("--truth", metavar="TOPIC", default=None, help="rosbag: the truth to compare with (a pose topic).")
+@click.option(
+    "--tf",
+    "tf_frames",
+    metavar="PARENT:CHILD",
+    default=None,
+    help="rosbag: the transform of a TFMessage topic to read (e.g. odom:base_link).",
+)
 @click.option(
     "--format",
     "input_format",
@@ -149,6 +181,11 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 )
 def replay(
     input_path: Path,
+    list_topics: bool,
+    control: str | None,
+    pose: str | None,
+    truth: str | None,
+    tf_frames: str | None,
     input_format: InputFormat | str,
     timing: Timing,
     q: tuple[float, float, float] | None,
@@ -178,14 +215,27 @@ def replay(
     INPUT is one of the original's EKF runs (ekf_runs_280216/*.csv; wheel speeds worked back from
     its odom series, q and r from its name), or a rollo recording (--format rrd: its modelled wheel
     speeds and mocap samples), or a mocap log of the original (--format rollo-mocap-log; the command
-    from its name or --command). The estimate is compared with the logged one, or the simulator's truth.
+    from its name or --command), or a MRCLAM dataset folder (--format mrclam), or a ROS bag (--format
+    rosbag: .bag, .mcap or a ROS 2 bag folder; --control, --pose and --truth name its topics, --list
+    shows them). The estimate is compared with the logged one, or the truth.
     """
     from rollo.blueprints import blueprint_for
     from rollo.filter.params import read_params
     from rollo.run.replay import ReplaySettings, run_replay
 
     input_format = detect_format(input_path) if input_format == "auto" else InputFormat(input_format)
-    is_dir = input_path.is_dir()
+    bag_options = {"--control": control, "--pose": pose, "--truth": truth, "--tf": tf_frames, "--list": list_topics}
+    if input_format != InputFormat.ROSBAG:
+        given = [name for name, value in bag_options.items() if value]
+        if given:
+            raise click.UsageError(f"{', '.join(given)} need a ROS bag (--format rosbag)")
+    elif list_topics:
+        from rollo.formats.rosbag import list_topics as bag_topics
+
+        for topic in bag_topics(input_path):
+            click.echo(f"{topic.name}  {topic.msgtype}  {topic.count} messages")
+        return
+    is_dir = input_path.is_dir() and input_format != InputFormat.ROSBAG
     if is_dir != (input_format == InputFormat.MRCLAM):
         raise click.UsageError(
             "--format mrclam takes a dataset folder"
@@ -222,6 +272,7 @@ def replay(
         outage=outage,
         seed=seed,
         params=read_params(params_file) if params_file is not None else None,
+        bag=BagTopics(control, pose, truth, _frames(tf_frames)),
         blueprint=blueprint_for,
     )
     outcome = run_replay(settings, report=click.echo)

@@ -36,10 +36,12 @@ class Odometry:
 
 @dataclass(frozen=True, slots=True)
 class Poses:
-    """Planar poses with their stamps (s): ``pose`` is (n, 3), columns x (m), y (m), θ (rad)."""
+    """Planar poses with their stamps (s): ``pose`` is (n, 3), columns x (m), y (m), θ (rad);
+    ``covariance`` (n, 3, 3), when each pose says how good it is (a ROS pose with covariance)."""
 
     t_s: np.ndarray
     pose: np.ndarray
+    covariance: np.ndarray | None = None
 
 
 def last_per_stamp(t_s: np.ndarray) -> np.ndarray:

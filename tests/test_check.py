@@ -13,10 +13,11 @@ from rollo.filter.types import FilterResult
 from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
+from rollo.record.reader import read_recording
 from rollo.record.style import Styles
 from rollo.record.timeline import Timelines
 from rollo.run.check import FAIL, PASS, check_recording, passed
-from tests.conftest import invoke_rollo, run_rollo
+from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
 EPOCH = 1.8e9
 
@@ -181,3 +182,18 @@ def test_recordings_the_commands_make_pass(tmp_path: Path, args: list[str]) -> N
     assert run_rollo(["eval", str(out)]).returncode == 0
     series = run_rollo(["check", str(out.with_suffix(".eval.rrd"))])
     assert series.returncode == 0 and series.stdout.startswith(f"{out.with_suffix('.eval.rrd')}: eval series recording")
+
+
+def test_a_replay_whose_bands_end_with_its_data_passes(tmp_path: Path) -> None:
+    # past the last measurement the ±2σ band is NaN (it only grows there): the estimate must be
+    # finite, the band need not be; the replay's own check must pass
+    folder = DATASETS / "MRCLAM" / "MRCLAM_Dataset6"
+    if not folder.is_dir():
+        pytest.skip(f"the MRCLAM dataset is not at {folder}")
+    output = tmp_path / "mr.rrd"
+    done = run_rollo(["replay", str(folder), "--format", "mrclam", "--mocap-rate", "5", "-o", str(output)])
+    assert done.returncode == 0, done.stderr
+    bands = read_recording(output).scalar_rows(paths.state_entity("x_m"), 3)
+    assert np.isnan(bands[-1, 1]) and np.isfinite(bands[:, 0]).all()  # there are rows past the data
+    checked = invoke_rollo(["check", str(output)])
+    assert checked.returncode == 0 and " 0 failed" in checked.stdout.splitlines()[0], checked.stdout

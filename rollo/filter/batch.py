@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from rollo.angles import wrap_angle_scalar
-from rollo.covariance import covariance_from_upper
+from rollo.covariance import covariance_from_upper, covariance_upper
 from rollo.filter.model import control
 from rollo.filter.ordered import clean_measurements, clean_odometry
 from rollo.filter.types import (
@@ -143,7 +143,7 @@ def _kernel(
     is_meas: np.ndarray,
     z: np.ndarray,
     q: np.ndarray,
-    r: np.ndarray,
+    r_rows: np.ndarray,
     p0: np.ndarray,
     gate: float,
     wrap: bool,
@@ -157,9 +157,9 @@ def _kernel(
     status: np.ndarray,
 ) -> None:
     """The sequential part, in scalars: rotate each segment's sums by its start heading,
-    propagate, gate, update. Row 0 is the start (z[0], p0). Compiled by numba when available."""
+    propagate, gate, update. Row 0 is the start (z[0], p0). ``r_rows`` (measurements, 6) is each
+    measurement's R, upper triangle (xx, xy, xt, yy, yt, tt). Compiled by numba when available."""
     qxx, qyy, qtt = q[0] * q[0], q[1] * q[1], q[2] * q[2]
-    rxx, ryy, rtt = r[0] * r[0], r[1] * r[1], r[2] * r[2]
     x, y, th = z[0, 0], z[0, 1], z[0, 2]
     if wrap:
         th = wrap_angle_scalar(th)
@@ -211,12 +211,20 @@ def _kernel(
             ptt += q_turn2 * e
         if is_meas[k]:
             zx, zy, zt = z[m, 0], z[m, 1], z[m, 2]
+            rxx, rxy, rxt, ryy, ryt, rtt = (
+                r_rows[m, 0],
+                r_rows[m, 1],
+                r_rows[m, 2],
+                r_rows[m, 3],
+                r_rows[m, 4],
+                r_rows[m, 5],
+            )
             m += 1
             nu_x, nu_y, nu_t = zx - x, zy - y, zt - th
             if wrap:
                 nu_t = wrap_angle_scalar(nu_t)
             # S = P + R and its inverse (symmetric 3×3, by cofactors)
-            sxx, sxy, sxt, syy, syt, stt = pxx + rxx, pxy, pxt, pyy + ryy, pyt, ptt + rtt
+            sxx, sxy, sxt, syy, syt, stt = pxx + rxx, pxy + rxy, pxt + rxt, pyy + ryy, pyt + ryt, ptt + rtt
             c00 = syy * stt - syt * syt
             c01 = sxt * syt - sxy * stt
             c02 = sxy * syt - sxt * syy
@@ -240,7 +248,7 @@ def _kernel(
                     x, y, th = zx, zy, zt
                     if wrap:
                         th = wrap_angle_scalar(th)
-                    pxx, pxy, pxt, pyy, pyt, ptt = rxx, 0.0, 0.0, ryy, 0.0, rtt
+                    pxx, pxy, pxt, pyy, pyt, ptt = rxx, rxy, rxt, ryy, ryt, rtt
                 else:
                     status[k] = Status.REJECTED
             else:
@@ -275,12 +283,22 @@ def _kernel(
                     a20 = m20 * pxx + m21 * pxy + m22 * pxt
                     a21 = m20 * pxy + m21 * pyy + m22 * pyt
                     a22 = m20 * pxt + m21 * pyt + m22 * ptt
-                    pxx = a00 * m00 + a01 * m01 + a02 * m02 + k00 * k00 * rxx + k01 * k01 * ryy + k02 * k02 * rtt
-                    pxy = a00 * m10 + a01 * m11 + a02 * m12 + k00 * k10 * rxx + k01 * k11 * ryy + k02 * k12 * rtt
-                    pxt = a00 * m20 + a01 * m21 + a02 * m22 + k00 * k20 * rxx + k01 * k21 * ryy + k02 * k22 * rtt
-                    pyy = a10 * m10 + a11 * m11 + a12 * m12 + k10 * k10 * rxx + k11 * k11 * ryy + k12 * k12 * rtt
-                    pyt = a10 * m20 + a11 * m21 + a12 * m22 + k10 * k20 * rxx + k11 * k21 * ryy + k12 * k22 * rtt
-                    ptt = a20 * m20 + a21 * m21 + a22 * m22 + k20 * k20 * rxx + k21 * k21 * ryy + k22 * k22 * rtt
+                    # K R (R symmetric, full: a measurement's own covariance), then (K R) Kᵀ
+                    b00 = k00 * rxx + k01 * rxy + k02 * rxt
+                    b01 = k00 * rxy + k01 * ryy + k02 * ryt
+                    b02 = k00 * rxt + k01 * ryt + k02 * rtt
+                    b10 = k10 * rxx + k11 * rxy + k12 * rxt
+                    b11 = k10 * rxy + k11 * ryy + k12 * ryt
+                    b12 = k10 * rxt + k11 * ryt + k12 * rtt
+                    b20 = k20 * rxx + k21 * rxy + k22 * rxt
+                    b21 = k20 * rxy + k21 * ryy + k22 * ryt
+                    b22 = k20 * rxt + k21 * ryt + k22 * rtt
+                    pxx = a00 * m00 + a01 * m01 + a02 * m02 + b00 * k00 + b01 * k01 + b02 * k02
+                    pxy = a00 * m10 + a01 * m11 + a02 * m12 + b00 * k10 + b01 * k11 + b02 * k12
+                    pxt = a00 * m20 + a01 * m21 + a02 * m22 + b00 * k20 + b01 * k21 + b02 * k22
+                    pyy = a10 * m10 + a11 * m11 + a12 * m12 + b10 * k10 + b11 * k11 + b12 * k12
+                    pyt = a10 * m20 + a11 * m21 + a12 * m22 + b10 * k20 + b11 * k21 + b12 * k22
+                    ptt = a20 * m20 + a21 * m21 + a22 * m22 + b20 * k20 + b21 * k21 + b22 * k22
                 else:
                     nxx = pxx - (k00 * pxx + k01 * pxy + k02 * pxt)
                     nxy = pxy - (k00 * pxy + k01 * pyy + k02 * pyt)
@@ -321,7 +339,9 @@ def run_batch(
     # the start is the first row (as if measured), dropped from the output
     t0 = float(init[0])
     after = measurements.t_s > t0
-    seeded = Poses(np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.pose[after]]))
+    cov = measurements.covariance
+    seeded_cov = None if cov is None else np.concatenate([np.asarray(init[2])[None], cov[after]])
+    seeded = Poses(np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.pose[after]]), seeded_cov)
     result, events = _run(odometry, seeded, config, np.asarray(init[2], dtype=np.float64), duplicates)
     return (
         FilterResult(
@@ -336,6 +356,16 @@ def run_batch(
         ),
         events,
     )
+
+
+def _measurement_r(measurements: Poses, config: FilterConfig) -> np.ndarray:
+    """Each measurement's R as (n, 6) upper triangles: its own covariance, or the config's R."""
+    n = len(measurements.t_s)
+    if measurements.covariance is not None:
+        rows: np.ndarray = np.ascontiguousarray(covariance_upper(measurements.covariance), dtype=np.float64)
+        return rows
+    r2 = np.asarray(config.noise.r, dtype=np.float64) ** 2
+    return np.tile(np.array([r2[0], 0.0, 0.0, r2[1], 0.0, r2[2]]), (n, 1))
 
 
 def _run(
@@ -384,7 +414,7 @@ def _run(
         is_meas,
         np.ascontiguousarray(measurements.pose, dtype=np.float64),
         np.asarray(config.noise.q, dtype=np.float64),
-        np.asarray(config.noise.r, dtype=np.float64),
+        _measurement_r(measurements, config),
         np.ascontiguousarray(start_p, dtype=np.float64),
         float(config.gate),
         config.wrap,

@@ -102,10 +102,12 @@ def clean_measurements(measurements: Poses) -> tuple[Poses, int]:
     """Sorted by stamp, exact duplicates (same stamp, same pose) dropped; returns the count dropped."""
     order = np.argsort(measurements.t_s, kind="stable")
     t, z = measurements.t_s[order], measurements.pose[order]
+    cov = None if measurements.covariance is None else measurements.covariance[order]
     if len(t) < 2:
-        return Poses(t, z), 0
+        return Poses(t, z, cov), 0
     duplicate = np.append(False, (t[1:] == t[:-1]) & np.all(z[1:] == z[:-1], axis=1))
-    return Poses(t[~duplicate], z[~duplicate]), int(duplicate.sum())
+    kept = None if cov is None else cov[~duplicate]
+    return Poses(t[~duplicate], z[~duplicate], kept), int(duplicate.sum())
 
 
 def segment_inputs(odometry: OdometryLike, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

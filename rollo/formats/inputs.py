@@ -24,6 +24,7 @@ from rollo.formats.rollo2016 import (
     read_mocap_log,
 )
 from rollo.formats.rollo2016 import parse_command as parse_log_command
+from rollo.formats.rosbag import RosbagError, header_offset_s, is_bag, read_control, read_poses
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode, preprocess
 from rollo.robot import datagram_wheel_speeds
 from rollo.timeseries import Odometry, Poses
@@ -36,6 +37,7 @@ class InputFormat(StrEnum):
     MOCAP_LOG = "rollo-mocap-log"
     RRD = "rrd"
     MRCLAM = "mrclam"
+    ROSBAG = "rosbag"
 
 
 #: The 2016 runs carry times relative to their first sample; on the recording's timeline they
@@ -84,6 +86,8 @@ class MocapPreprocessing:
 def detect_format(path: Path) -> InputFormat:
     """The format of an input from its content: a folder is MRCLAM, an .rrd starts with Rerun's
     magic, the 2016 CSVs by their header; anything else is a FormatError naming the formats."""
+    if is_bag(path):
+        return InputFormat.ROSBAG
     if path.is_dir():
         return InputFormat.MRCLAM
     try:
@@ -171,3 +175,38 @@ def mrclam_input(folder: Path, robot_id: int, mocap: SyntheticMocap) -> ReplayIn
     meas = Poses(decimated.t_s[keep], pose[keep])
     name = f"{folder.name} robot {robot_id}"
     return ReplayInput(name, odometry, odometry, meas, Poses(t_true, poses), "Vicon truth", 0.0, None, None)
+
+
+@dataclass(frozen=True, slots=True)
+class BagTopics:
+    """Which topics of a ROS bag are what (``tf``: PARENT, CHILD of a TF topic's transform)."""
+
+    control: str | None = None
+    pose: str | None = None
+    truth: str | None = None
+    tf: tuple[str, str] | None = None
+
+
+def rosbag_input(path: Path, topics: BagTopics, yaw_offset_rad: float = 0.0) -> ReplayInput:
+    """A ROS bag: the control (v, w) as odometry through the unicycle mapping (as MRCLAM's), the
+    poses as the measurements (each with its own R when the messages carry a covariance), the
+    truth topic as the reference. Header stamps throughout (see :mod:`rollo.formats.rosbag`)."""
+    if topics.control is None or topics.pose is None:
+        missing = " and ".join(
+            name for name, value in (("--control", topics.control), ("--pose", topics.pose)) if not value
+        )
+        raise RosbagError(f"{path}: a bag replay needs {missing} TOPIC (rollo replay {path} --list shows them)")
+    poses = read_poses(path, topics.pose, topics.tf, "measurements")
+    t, v, w = read_control(path, topics.control, header_offset_s(path, topics.pose))
+    left, right = unicycle_wheel_speeds(v, w)
+    odometry = Odometry(t, left, right)
+    pose = poses.pose.copy()
+    pose[:, 2] = wrap_angle(pose[:, 2] + yaw_offset_rad)
+    reference = None
+    if topics.truth is not None:
+        truth = read_poses(path, topics.truth, topics.tf, "truth")
+        reference = Poses(truth.t_s, truth.pose)
+    label = f"truth ({topics.truth})" if topics.truth is not None else ""
+    # a pose's own covariance is its measurement's R (x, y, yaw of the message's 6×6)
+    measured = Poses(poses.t_s, pose, poses.covariance)
+    return ReplayInput(path.name, odometry, odometry, measured, reference, label, 0.0, None, None)

@@ -293,8 +293,16 @@ def check_datagrams(hexes: list[str], stop_burst: int) -> list[CheckResult]:
 # --- a recording --------------------------------------------------------------------------------
 
 
+#: Entities whose rows are (estimate, +2σ, −2σ): the band is NaN where it stops meaning anything
+#: (past an offline run's data), so only the estimate must be finite.
+_BANDED = frozenset(paths.state_entity(axis) for axis in paths.STATE_AXES)
+
+
 def nonfinite_rows(recording: Recording, entity: str) -> tuple[int, np.ndarray]:
     """(float values checked, rows holding a NaN or infinite value) over every component column."""
+    if entity in _BANDED:
+        estimate = recording.scalars(entity)
+        return len(estimate), np.flatnonzero(~np.isfinite(estimate))
     table = recording.tables[entity]
     checked, bad_rows = 0, []
     for name in table.column_names:

@@ -9,7 +9,7 @@ delay. For a simulated rollo recording the comparison is against the simulator's
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from pathlib import Path
 
@@ -28,6 +28,7 @@ from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
 from rollo.formats.inputs import (
     LOGGED_ESTIMATE,
+    BagTopics,
     InputFormat,
     MocapPreprocessing,
     ReplayInput,
@@ -35,6 +36,7 @@ from rollo.formats.inputs import (
     ekf_run_input,
     mocap_log_input,
     mrclam_input,
+    rosbag_input,
 )
 from rollo.formats.tum import write_tum
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode
@@ -93,6 +95,7 @@ class ReplaySettings:
     outage: tuple[float, float] | None = None  # mrclam: (every, length) s, mocap withheld mid-period
     seed: int = 0  # mrclam: noise seed
     params: Params | None = None  # fitted odometry and noise (rollo calibrate)
+    bag: BagTopics = field(default_factory=BagTopics)  # rosbag: which topics are what
     blueprint: BlueprintFor | None = None  # the recording's layout, from the command
 
     def __post_init__(self) -> None:
@@ -193,7 +196,23 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
         return mocap_log_input(settings.input, settings.command, mocap)
     if settings.format == InputFormat.MRCLAM:
         return mrclam_replay_input(settings)
+    if settings.format == InputFormat.ROSBAG:
+        return _bag_input(settings)
     return _recording_input(settings.input, mocap)
+
+
+def _bag_input(settings: ReplaySettings) -> ReplayInput:
+    """A ROS bag as the settings name its topics (a ``--params`` fit applied as to MRCLAM's)."""
+    yaw_offset = settings.mocap_yaw_offset_rad
+    if settings.params is not None:
+        yaw_offset += settings.params.odometry.heading_offset_rad
+    data = rosbag_input(settings.input, settings.bag, yaw_offset)
+    if settings.r is not None:  # --r given: it is every measurement's R, whatever the bag says
+        data = replace(data, measurements=Poses(data.measurements.t_s, data.measurements.pose))
+    if settings.params is None:
+        return data
+    odometry = settings.params.odometry.apply(data.odometry_held)
+    return replace(data, odometry_stamped_after=odometry, odometry_held=odometry)
 
 
 def mrclam_replay_input(settings: ReplaySettings) -> ReplayInput:
@@ -278,7 +297,8 @@ def replay_config(settings: ReplaySettings, noise: Noise) -> FilterConfig:
         q_drive=fitted.q_drive if fitted is not None else 0.0,
         gate_probability=settings.gate_probability,
         timeout_s=sensor_timeout_s(settings.mocap_rate_hz),
-        grid_s=MRCLAM_GRID_S if settings.format == InputFormat.MRCLAM else None,
+        # sparse measurements (MRCLAM's, a bag's): rows on a grid between them
+        grid_s=MRCLAM_GRID_S if settings.format in (InputFormat.MRCLAM, InputFormat.ROSBAG) else None,
     )
 
 
@@ -315,9 +335,11 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
         result, events = run_batch(data.odometry_held, data.measurements, config, ordered_init)
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
     rejected = int((result.status == 1).sum())
+    own_r = data.measurements.covariance is not None and settings.timing == Timing.ORDERED
+    r_text = "from each pose's covariance" if own_r else "/".join(f"{v:g}" for v in noise.r)
     report(
         f"{data.name}: {len(result)} rows, timing {settings.timing}, q {'/'.join(f'{v:g}' for v in noise.q)},"
-        f" r {'/'.join(f'{v:g}' for v in noise.r)}, init {settings.init}; {rejected} measurements rejected"
+        f" r {r_text}, init {settings.init}; {rejected} measurements rejected"
     )
     if comparison is None and data.reference is not None:
         # the seed policy updates at the logged stamps; the ordered one at the measurements', so

@@ -120,7 +120,7 @@ def test_replay_bad_input_is_one_line(tmp_path: Path) -> None:
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [
         f"rollo replay: error: {bad}: not a format rollo knows from its content; give --format"
-        " (rollo-ekf-run, rollo-mocap-log, rrd, mrclam)"
+        " (rollo-ekf-run, rollo-mocap-log, rrd, mrclam, rosbag)"
     ]
     result = invoke_rollo(["replay", str(bad), "--format", "rollo-ekf-run"])
     assert result.returncode == 1

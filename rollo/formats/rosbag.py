@@ -1,0 +1,227 @@
+"""ROS bags in, through ``rosbags``: ROS 1 ``.bag`` files, ROS 2 bag folders (sqlite3 or mcap
+storage) and single ``.mcap`` files, as the arrays a replay needs.
+
+- control (:func:`read_control`): geometry_msgs Twist or TwistStamped command velocities, or
+  nav_msgs Odometry's twist: (stamps, v m/s forward, w rad/s counter-clockwise);
+- poses (:func:`read_poses`): geometry_msgs PoseStamped (mocap_optitrack, vrpn_client_ros,
+  natnet_ros2), PoseWithCovarianceStamped and nav_msgs Odometry (their x, y, yaw covariance
+  with them), or tf2_msgs TFMessage for one PARENT → CHILD transform: (stamps, (n, 3) x, y, yaw).
+
+Time is the header stamp, not the time the bag recorded the message: a mocap pose is stamped
+when it was measured, and a simulation's header stamps run on its own clock. A message without
+a header (Twist) or with a zero stamp has only its receive time; it is moved onto the header
+clock by the median offset (header − receive) of the bag's stamped messages, so that commands
+and poses share one clock. Messages are put in stamp order; of equal stamps the last is kept.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.typesys import Stores, get_typestore
+
+from rollo.formats.rollo2016 import FormatError
+from rollo.timeseries import last_per_stamp
+
+TWIST = "geometry_msgs/msg/Twist"
+TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
+ODOMETRY = "nav_msgs/msg/Odometry"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+POSE_WITH_COVARIANCE = "geometry_msgs/msg/PoseWithCovarianceStamped"
+TF = "tf2_msgs/msg/TFMessage"
+CONTROL_TYPES = (TWIST, TWIST_STAMPED, ODOMETRY)
+POSE_TYPES = (POSE_STAMPED, POSE_WITH_COVARIANCE, ODOMETRY, TF)
+#: Rows and columns of x, y and yaw in a ROS 6×6 pose covariance (x, y, z, rot x, rot y, rot z).
+_PLANAR = (0, 1, 5)
+
+
+class RosbagError(FormatError):
+    """A bag that cannot give what was asked: not readable, no such topic, a wrong type, empty."""
+
+
+@dataclass(frozen=True, slots=True)
+class Topic:
+    name: str
+    msgtype: str
+    count: int
+
+
+@dataclass(frozen=True, slots=True)
+class StampedPoses:
+    """Planar poses by their header stamps (s): (n, 3) x (m), y (m), yaw (rad); ``covariance``
+    (n, 3, 3) of x, y, yaw when the messages carry one."""
+
+    t_s: np.ndarray
+    pose: np.ndarray
+    covariance: np.ndarray | None
+
+
+def is_bag(path: Path) -> bool:
+    """A ROS 1 bag, a single MCAP file, or a ROS 2 bag folder."""
+    return path.suffix in (".bag", ".mcap") or (path.is_dir() and (path / "metadata.yaml").is_file())
+
+
+class _Bag:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        try:
+            self.reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+            self.reader.open()
+        except (AnyReaderError, OSError, ValueError) as exc:
+            raise RosbagError(f"{path}: not a readable ROS bag ({exc})") from None
+
+    def topics(self) -> list[Topic]:
+        counts: dict[str, Topic] = {}
+        for c in self.reader.connections:
+            known = counts.get(c.topic)
+            counts[c.topic] = Topic(c.topic, c.msgtype, c.msgcount + (known.count if known else 0))
+        return sorted(counts.values(), key=lambda t: t.name)
+
+    def messages(self, topic: str, allowed: tuple[str, ...], what: str) -> Iterator[tuple[int, str, Any]]:
+        """(receive time ns, type, message) of ``topic``, or a one-line error when the topic is
+        missing, of another type, or empty."""
+        connections = [c for c in self.reader.connections if c.topic == topic]
+        if not connections:
+            listing = ", ".join(f"{t.name} ({t.msgtype})" for t in self.topics()) or "none"
+            raise RosbagError(f"{self.path}: no topic {topic} for the {what} (the bag has: {listing})")
+        msgtype = connections[0].msgtype
+        if msgtype not in allowed:
+            short = ", ".join(t.split("/")[-1] for t in allowed)
+            raise RosbagError(f"{self.path}: {topic} is {msgtype}; the {what} takes {short}")
+        if not sum(c.msgcount for c in connections):
+            raise RosbagError(f"{self.path}: {topic} has no messages")
+        for connection, receive_ns, raw in self.reader.messages(connections=connections):
+            yield receive_ns, msgtype, self.reader.deserialize(raw, connection.msgtype)
+
+    def close(self) -> None:
+        self.reader.close()
+
+
+def list_topics(path: Path) -> list[Topic]:
+    """Every topic of the bag with its type and message count."""
+    bag = _Bag(path)
+    try:
+        return bag.topics()
+    finally:
+        bag.close()
+
+
+def _stamp_s(header: Any) -> float:
+    return float(header.stamp.sec) + float(header.stamp.nanosec) * 1e-9
+
+
+def yaw_of(q: Any) -> float:
+    """Heading about +Z of a quaternion (x, y, z, w)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _planar(covariance: Any) -> np.ndarray:
+    full = np.asarray(covariance, dtype=np.float64).reshape(6, 6)
+    planar: np.ndarray = full[np.ix_(_PLANAR, _PLANAR)]
+    return planar
+
+
+def _on_header_clock(stamps: np.ndarray, receive_s: np.ndarray, header_offset_s: float | None) -> np.ndarray:
+    """Stamps where a message had one; elsewhere its receive time on the header clock."""
+    missing = ~(stamps > 0.0)
+    if missing.any():
+        stamps = stamps.copy()
+        stamps[missing] = receive_s[missing] + (header_offset_s or 0.0)
+    return stamps
+
+
+def _ordered(t: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
+    keep = last_per_stamp(t)
+    return (t[keep], *(c[keep] for c in columns))
+
+
+def read_control(path: Path, topic: str, header_offset_s: float | None = None) -> tuple[np.ndarray, ...]:
+    """(stamps s, v m/s, w rad/s) of a command or odometry topic; messages without a stamp take
+    their receive time plus ``header_offset_s``."""
+    bag = _Bag(path)
+    try:
+        rows = []
+        for receive_ns, msgtype, msg in bag.messages(topic, CONTROL_TYPES, "control"):
+            if msgtype == TWIST:
+                stamp, twist = 0.0, msg
+            elif msgtype == TWIST_STAMPED:
+                stamp, twist = _stamp_s(msg.header), msg.twist
+            else:
+                stamp, twist = _stamp_s(msg.header), msg.twist.twist
+            rows.append((stamp, receive_ns * 1e-9, float(twist.linear.x), float(twist.angular.z)))
+    finally:
+        bag.close()
+    data = np.array(rows, dtype=np.float64)
+    t = _on_header_clock(data[:, 0], data[:, 1], header_offset_s)
+    return _ordered(t, data[:, 2], data[:, 3])
+
+
+def read_poses(path: Path, topic: str, tf: tuple[str, str] | None = None, what: str = "poses") -> StampedPoses:
+    """The planar poses of a pose topic (or of the ``tf`` PARENT → CHILD transform of a TF topic)."""
+    bag = _Bag(path)
+    t: list[float] = []
+    pose: list[tuple[float, float, float]] = []
+    covariance: list[np.ndarray] = []
+    try:
+        for _, msgtype, msg in bag.messages(topic, POSE_TYPES, what):
+            if msgtype == TF:
+                if tf is None:
+                    raise RosbagError(f"{path}: {topic} is {TF}: give --tf PARENT:CHILD, the transform to read")
+                for transform in msg.transforms:
+                    if transform.header.frame_id.lstrip("/") == tf[0] and transform.child_frame_id.lstrip("/") == tf[1]:
+                        move = transform.transform
+                        t.append(_stamp_s(transform.header))
+                        pose.append((move.translation.x, move.translation.y, yaw_of(move.rotation)))
+                continue
+            if msgtype == POSE_STAMPED:
+                p = msg.pose
+            else:  # PoseWithCovarianceStamped, Odometry: a pose with its covariance
+                p = msg.pose.pose
+                covariance.append(_planar(msg.pose.covariance))
+            t.append(_stamp_s(msg.header))
+            pose.append((p.position.x, p.position.y, yaw_of(p.orientation)))
+    finally:
+        bag.close()
+    if not t:
+        frames = f" {tf[0]} → {tf[1]}" if tf is not None else ""
+        raise RosbagError(f"{path}: {topic} has no{frames} poses")
+    times = np.array(t)
+    poses = np.array(pose, dtype=np.float64)
+    cov = np.array(covariance) if covariance else None
+    keep = last_per_stamp(times)
+    return StampedPoses(times[keep], poses[keep], None if cov is None else cov[keep])
+
+
+def header_offset_s(path: Path, topic: str) -> float | None:
+    """Median header stamp − receive time of a stamped topic (s): the header clock's offset."""
+    bag = _Bag(path)
+    try:
+        offsets = []
+        for receive_ns, msgtype, msg in bag.messages(topic, POSE_TYPES + CONTROL_TYPES, "clock"):
+            header = msg.transforms[0].header if msgtype == TF and msg.transforms else getattr(msg, "header", None)
+            if header is not None and _stamp_s(header) > 0.0:
+                offsets.append(_stamp_s(header) - receive_ns * 1e-9)
+    finally:
+        bag.close()
+    return float(np.median(offsets)) if offsets else None
+
+
+__all__ = [
+    "CONTROL_TYPES",
+    "POSE_TYPES",
+    "RosbagError",
+    "StampedPoses",
+    "Topic",
+    "header_offset_s",
+    "is_bag",
+    "list_topics",
+    "read_control",
+    "read_poses",
+    "yaw_of",
+]
