@@ -36,6 +36,7 @@ COMMANDS = {
     "eval": CommandEntry("rollo.cli.eval", "eval_command", "APE, RPE, NEES and outage drift of a run."),
     "check": CommandEntry("rollo.cli.check", "check", "Check a recording's timelines, rates and values."),
     "calibrate": CommandEntry("rollo.cli.calibrate", "calibrate", "Fit the odometry and the noise to a run."),
+    "export": CommandEntry("rollo.cli.export", "export", "Write a run as a ROS bag (ROS 1, ROS 2, MCAP)."),
 }
 
 

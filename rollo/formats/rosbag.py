@@ -1,5 +1,6 @@
-"""ROS bags in, through ``rosbags``: ROS 1 ``.bag`` files, ROS 2 bag folders (sqlite3 or mcap
-storage) and single ``.mcap`` files, as the arrays a replay needs.
+"""ROS bags in and out, through ``rosbags``: ROS 1 ``.bag`` files, ROS 2 bag folders (sqlite3 or
+mcap storage) and single ``.mcap`` files, as the arrays a replay needs (in), and a run's arrays
+as standard messages (out, :func:`write_bag`).
 
 - control (:func:`read_control`): geometry_msgs Twist or TwistStamped command velocities, or
   nav_msgs Odometry's twist: (stamps, v m/s forward, w rad/s counter-clockwise);
@@ -212,16 +213,151 @@ def header_offset_s(path: Path, topic: str) -> float | None:
     return float(np.median(offsets)) if offsets else None
 
 
+# --- out ----------------------------------------------------------------------------------------
+
+#: The frame a run's poses are in (the map's), and the robot's.
+WORLD_FRAME = "world"
+ROBOT_FRAME = "base_link"
+
+
+@dataclass(frozen=True, slots=True)
+class PoseStream:
+    """Planar poses to write: stamps (s), (n, 3) x, y, yaw; ``covariance`` (n, 3, 3) makes them
+    PoseWithCovarianceStamped; ``twist`` (n, 2) v, w makes them nav_msgs Odometry."""
+
+    topic: str
+    t_s: np.ndarray
+    pose: np.ndarray
+    covariance: np.ndarray | None = None
+    twist: np.ndarray | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class TwistStream:
+    """Command velocities to write as TwistStamped: stamps (s), v (m/s), w (rad/s)."""
+
+    topic: str
+    t_s: np.ndarray
+    v_m_s: np.ndarray
+    w_rad_s: np.ndarray
+
+
+def _time(store: Any, t_s: float) -> Any:
+    sec = math.floor(t_s)
+    nanosec = min(999_999_999, round((t_s - sec) * 1e9))
+    return store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+
+
+def _pose_msg(store: Any, x: float, y: float, yaw: float) -> Any:
+    types = store.types
+    return types["geometry_msgs/msg/Pose"](
+        position=types["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+        orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
+    )
+
+
+def _covariance_6x6(planar: np.ndarray) -> np.ndarray:
+    full = np.zeros((6, 6))
+    full[np.ix_(_PLANAR, _PLANAR)] = planar
+    # z, roll and pitch are not estimated: a large variance says so (ROS's convention)
+    full[2, 2] = full[3, 3] = full[4, 4] = 1e6
+    return full.ravel()
+
+
+def _twist_msg(store: Any, v: float, w: float) -> Any:
+    vector = store.types["geometry_msgs/msg/Vector3"]
+    return store.types["geometry_msgs/msg/Twist"](linear=vector(x=v, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=w))
+
+
+def _header_type(store: Any) -> Any:
+    """std_msgs Header of the store: ROS 1's has a sequence number (0 here), ROS 2's has none."""
+    header = store.types["std_msgs/msg/Header"]
+    if "seq" in getattr(header, "__dataclass_fields__", {}):
+        return lambda **fields: header(seq=0, **fields)
+    return header
+
+
+def _messages(store: Any, stream: PoseStream | TwistStream) -> tuple[str, list[tuple[float, Any]]]:
+    types = store.types
+    header = _header_type(store)
+    out: list[tuple[float, Any]] = []
+    if isinstance(stream, TwistStream):
+        for t, v, w in zip(stream.t_s.tolist(), stream.v_m_s.tolist(), stream.w_rad_s.tolist(), strict=True):
+            msg = types[TWIST_STAMPED](
+                header=header(stamp=_time(store, t), frame_id=ROBOT_FRAME), twist=_twist_msg(store, v, w)
+            )
+            out.append((t, msg))
+        return TWIST_STAMPED, out
+    for i, (t, (x, y, yaw)) in enumerate(zip(stream.t_s.tolist(), stream.pose.tolist(), strict=True)):
+        stamp = header(stamp=_time(store, t), frame_id=WORLD_FRAME)
+        pose = _pose_msg(store, x, y, yaw)
+        cov = _covariance_6x6(stream.covariance[i]) if stream.covariance is not None else np.zeros(36)
+        if stream.twist is not None:
+            twist = types["geometry_msgs/msg/TwistWithCovariance"](
+                twist=_twist_msg(store, *stream.twist[i].tolist()), covariance=np.zeros(36)
+            )
+            with_cov = types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov)
+            out.append((t, types[ODOMETRY](header=stamp, child_frame_id=ROBOT_FRAME, pose=with_cov, twist=twist)))
+        elif stream.covariance is not None:
+            with_cov = types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov)
+            out.append((t, types[POSE_WITH_COVARIANCE](header=stamp, pose=with_cov)))
+        else:
+            out.append((t, types[POSE_STAMPED](header=stamp, pose=pose)))
+    kind = (
+        ODOMETRY
+        if stream.twist is not None
+        else POSE_WITH_COVARIANCE
+        if stream.covariance is not None
+        else POSE_STAMPED
+    )
+    return kind, out
+
+
+def write_bag(path: Path, streams: list[PoseStream | TwistStream]) -> None:
+    """A bag of the streams, by ``path``'s suffix: ``.bag`` a ROS 1 bag, ``.mcap`` a single MCAP
+    file, else a ROS 2 bag folder (sqlite3). Each message's bag time is its header stamp."""
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    # a ROS 1 bag carries ROS 1's definitions (its Header has a seq): what ROS 1 tools and evo expect
+    store = get_typestore(Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE)
+    built = [(stream.topic, *_messages(store, stream)) for stream in streams if len(stream.t_s)]
+    if path.suffix == ".bag":
+        with Writer1(path) as writer:
+            for topic, kind, messages in built:
+                connection = writer.add_connection(topic, kind, typestore=store)
+                for t, msg in messages:
+                    writer.write(connection, round(t * 1e9), store.serialize_ros1(msg, kind))
+        return
+    folder = path.with_name(path.name + ".folder") if path.suffix == ".mcap" else path
+    plugin = StoragePlugin.MCAP if path.suffix == ".mcap" else StoragePlugin.SQLITE3
+    with Writer2(folder, version=9, storage_plugin=plugin) as writer:
+        for topic, kind, messages in built:
+            connection = writer.add_connection(topic, kind, typestore=store)
+            for t, msg in messages:
+                writer.write(connection, round(t * 1e9), store.serialize_cdr(msg, kind))
+    if path.suffix == ".mcap":  # one file: the folder's only MCAP, its metadata left out
+        (inner,) = folder.glob("*.mcap")
+        inner.replace(path)
+        for leftover in folder.iterdir():
+            leftover.unlink()
+        folder.rmdir()
+
+
 __all__ = [
     "CONTROL_TYPES",
     "POSE_TYPES",
+    "PoseStream",
     "RosbagError",
     "StampedPoses",
     "Topic",
+    "TwistStream",
     "header_offset_s",
     "is_bag",
     "list_topics",
     "read_control",
     "read_poses",
+    "write_bag",
     "yaw_of",
 ]

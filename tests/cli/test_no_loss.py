@@ -254,8 +254,9 @@ def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_
         try:
             commands = port_in(wait_for_line(localize.stderr, "rollo localize: commands on udp", 30.0))
             time.sleep(1.0)
-            forged = Frame(1, (RigidBody(1, (5.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True),), 0.0, 10**10, 10**10,
-                           10**10, 0)  # fmt: skip
+            # a frame number the stream has not had (one it had is dropped as a duplicate, unread)
+            forged = Frame(10**6, (RigidBody(1, (5.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True),), 0.0, 10**10,
+                           10**10, 10**10, 0)  # fmt: skip
             forged_at = time.time()
             # from the server's host to where Motive sends unicast frames: the client's own socket
             # (and the robot link's, which ignores it)

@@ -185,3 +185,19 @@ def test_an_empty_topic_and_a_ros1_twist_without_header(tmp_path: Path) -> None:
     assert v.tolist() == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4])
     with pytest.raises(RosbagError, match="/empty has no messages"):
         read_poses(bag, "/empty")
+
+
+def test_a_ros2_folder_with_mcap_storage(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import StoragePlugin
+
+    bag = tmp_path / "mcap_folder"
+    kind = "geometry_msgs/msg/PoseStamped"
+    with Writer2(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection("/mocap/pose", kind, typestore=STORE)
+        for k in range(3):
+            writer.write(
+                connection, 5_000_000_000 + k, STORE.serialize_cdr(_pose_stamped(100.0 + k, k, 0.0, 0.5), kind)
+            )
+    assert sorted(p.suffix for p in bag.iterdir()) == [".mcap", ".yaml"]
+    poses = read_poses(bag, "/mocap/pose")
+    assert poses.t_s.tolist() == [100.0, 101.0, 102.0] and poses.pose[:, 2] == pytest.approx(0.5)

@@ -1,0 +1,29 @@
+"""``rollo export``: a run as a ROS bag."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from rollo.cli.main import summary
+
+
+@click.command(short_help=summary("export"))
+@click.argument("run", metavar="RUN.rrd", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(path_type=Path),
+    required=True,
+    help="The bag: run.bag (ROS 1), run.mcap (ROS 2, one MCAP file) or a folder name (ROS 2, sqlite3).",
+)
+@click.option("--overwrite", is_flag=True, help="Replace an existing output.")
+def export(run: Path, output: Path, overwrite: bool) -> None:
+    """Write a run as a ROS bag: the estimate with its covariance, the mocap poses, the truth, the
+    commands and the odometry as standard messages, for RViz, Foxglove and evo (evo_traj bag)."""
+    from rollo.run.export import export_run
+
+    outcome = export_run(run, output, overwrite)
+    topics = ", ".join(f"{topic} ({count})" for topic, count in outcome.messages.items())
+    click.echo(f"{outcome.kind}: {outcome.output}: {topics}")

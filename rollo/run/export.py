@@ -1,0 +1,132 @@
+"""``rollo export``: a run as a ROS bag, so RViz, Foxglove and evo open it.
+
+Topics, all in the map's frame ``world`` (the robot's: ``base_link``), stamped with the run's
+timestamps (the bag time of each message is its header stamp):
+
+- :data:`ESTIMATE` geometry_msgs/PoseWithCovarianceStamped: every filter row, with its x, y, yaw
+  covariance (z, roll and pitch at 1e6: not estimated);
+- :data:`MOCAP` and :data:`TRUTH` geometry_msgs/PoseStamped: the mocap samples, the truth;
+- :data:`COMMAND` geometry_msgs/TwistStamped: the commanded wheel speeds as (v, w);
+- :data:`ODOMETRY` nav_msgs/Odometry: dead reckoning on those wheel speeds from the estimate's
+  first pose, at the estimate's stamps, with the commanded twist.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rollo.covariance import covariance_from_upper
+from rollo.errors import RolloError
+from rollo.filter.model import unicycle_of_wheel_speeds
+from rollo.formats.rosbag import PoseStream, TwistStream, write_bag
+from rollo.metrics.trajectory import Trajectory
+from rollo.record import paths
+from rollo.record.inputs import recorded_odometry
+from rollo.record.reader import Recording, read_recording
+from rollo.run.eval import dead_reckoning
+
+ESTIMATE = "/rollo/estimate"
+MOCAP = "/rollo/mocap"
+TRUTH = "/rollo/truth"
+COMMAND = "/rollo/cmd_vel"
+ODOMETRY = "/rollo/odom"
+#: What a bag's name ends in, and what it becomes.
+BAG_KINDS = {".bag": "ROS 1 bag", ".mcap": "MCAP file (ROS 2)", "": "ROS 2 bag folder (sqlite3)"}
+
+
+class ExportError(RolloError):
+    """A run that cannot be exported where asked."""
+
+
+@dataclass(frozen=True, slots=True)
+class ExportOutcome:
+    output: Path
+    kind: str
+    messages: dict[str, int]  # topic → messages written
+
+
+def _poses(recording: Recording, entity: str, heading: str, field: str) -> tuple[np.ndarray, np.ndarray] | None:
+    if not recording.rows(entity) or recording.rows(heading) != recording.rows(entity):
+        return None
+    t = recording.times_s(entity)
+    xy = recording.vectors(entity, field)[:, :2]
+    return t, np.column_stack([xy, recording.scalars(heading)])
+
+
+def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
+    """The run's estimate, mocap, truth, commands and odometry as bag streams."""
+    streams: list[PoseStream | TwistStream] = []
+    t_est, estimate = recording.estimate_rows() if recording.rows(paths.state_entity("x_m")) else (None, None)
+    if t_est is not None and estimate is not None:
+        covariance = None
+        if recording.rows(paths.ESTIMATE_COVARIANCE) == len(t_est):
+            covariance = covariance_from_upper(
+                recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
+            )
+        streams.append(PoseStream(ESTIMATE, t_est, estimate, covariance))
+    for topic, entity, heading, field in (
+        (MOCAP, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"),
+        (TRUTH, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"),
+    ):
+        poses = _poses(recording, entity, heading, field)
+        if poses is not None:
+            streams.append(PoseStream(topic, *poses))
+    odometry = recorded_odometry(recording)
+    if odometry is not None:
+        v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
+        streams.append(TwistStream(COMMAND, odometry.t_s, v, w))
+        if t_est is not None and estimate is not None:
+            reckoned = dead_reckoning(recording, Trajectory.of(t_est, estimate))  # at the estimate's stamps
+            if reckoned is None:
+                return streams
+            held = np.clip(np.searchsorted(odometry.t_s, reckoned.t_s, side="right") - 1, 0, len(v) - 1)
+            twist = np.column_stack([v[held], w[held]])
+            streams.append(PoseStream(ODOMETRY, reckoned.t_s, reckoned.poses(), twist=twist))
+    return streams
+
+
+def export_run(run: Path, output: Path, overwrite: bool = False) -> ExportOutcome:
+    """Write the run as a bag at ``output`` (kind by its suffix, see :data:`BAG_KINDS`): written
+    beside and renamed into place, so a failed export leaves an older output as it was."""
+    kind = BAG_KINDS.get(output.suffix)
+    if kind is None:
+        raise ExportError(f"{output}: a bag is a .bag, a .mcap or a folder (no suffix), not {output.suffix}")
+    if output.exists() and not overwrite:
+        raise ExportError(f"{output} exists: give --overwrite to replace it, or another name")
+    if not output.parent.is_dir():
+        raise ExportError(f"cannot write {output}: folder {output.parent} does not exist")
+    streams = run_streams(read_recording(run))
+    if not streams:
+        raise ExportError(f"{run}: nothing to export (no estimate, mocap, truth or wheel speeds)")
+    temp = output.with_name(f"{output.stem}.partial-{os.getpid()}{output.suffix}")
+    try:
+        write_bag(temp, streams)
+        if output.is_dir():
+            shutil.rmtree(output)
+        os.replace(temp, output)
+    except OSError as exc:
+        raise ExportError(f"cannot write {output}: {exc.strerror or exc}") from None
+    finally:
+        if temp.is_dir():
+            shutil.rmtree(temp, ignore_errors=True)
+        elif temp.exists():
+            temp.unlink()
+    return ExportOutcome(output, kind, {s.topic: len(s.t_s) for s in streams})
+
+
+__all__ = [
+    "BAG_KINDS",
+    "COMMAND",
+    "ESTIMATE",
+    "MOCAP",
+    "ODOMETRY",
+    "TRUTH",
+    "ExportError",
+    "ExportOutcome",
+    "export_run",
+]
