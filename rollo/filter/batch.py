@@ -12,6 +12,7 @@ rounding (tested).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -155,6 +156,9 @@ def _kernel(
     out_nu: np.ndarray,
     out_nis: np.ndarray,
     status: np.ndarray,
+    out_xp: np.ndarray,
+    out_pp: np.ndarray,
+    out_f: np.ndarray,
 ) -> None:
     """The sequential part, in scalars: rotate each segment's sums by its start heading,
     propagate, gate, update. Row 0 is the start (z[0], p0). ``r_rows`` (measurements, 6) is each
@@ -170,6 +174,11 @@ def _kernel(
     out_nu[0, 0], out_nu[0, 1], out_nu[0, 2] = 0.0, 0.0, 0.0
     out_nis[0] = 0.0
     status[0] = Status.UPDATE
+    # the prediction of each row (what the smoother needs): x⁻, P⁻ and Φ = I + T e₃ᵀ as T
+    out_xp[0, 0], out_xp[0, 1], out_xp[0, 2] = x, y, th
+    out_pp[0, 0], out_pp[0, 1], out_pp[0, 2] = pxx, pxy, pxt
+    out_pp[0, 3], out_pp[0, 4], out_pp[0, 5] = pyy, pyt, ptt
+    out_f[0, 0], out_f[0, 1] = 0.0, 0.0
     m = 1
     rejected_in_a_row = 0
     for k in range(1, len(is_meas)):
@@ -209,6 +218,16 @@ def _kernel(
             pxt += q_turn2 * eux
             pyt += q_turn2 * euy
             ptt += q_turn2 * e
+        out_xp[k, 0], out_xp[k, 1], out_xp[k, 2] = x, y, th
+        out_pp[k, 0], out_pp[k, 1], out_pp[k, 2], out_pp[k, 3], out_pp[k, 4], out_pp[k, 5] = (
+            pxx,
+            pxy,
+            pxt,
+            pyy,
+            pyt,
+            ptt,
+        )
+        out_f[k, 0], out_f[k, 1] = tx, ty
         if is_meas[k]:
             zx, zy, zt = z[m, 0], z[m, 1], z[m, 2]
             rxx, rxy, rxt, ryy, ryt, rtt = (
@@ -323,6 +342,19 @@ try:  # numba compiles the loop when it is installed (it is a dependency); plain
 except ImportError:  # pragma: no cover - exotic platforms without numba wheels
     COMPILED = False
 
+#: θ wrapped into (−π, π], compiled with the kernels when numba is (the smoother's backward pass)
+compiled_wrap_angle = wrap_angle_scalar
+
+
+@dataclass(frozen=True, slots=True)
+class Prediction:
+    """What each row of a run was predicted to be before its update: x⁻ (n, 3), P⁻ (n, 3, 3),
+    and the transition Φ = I + T e₃ᵀ from the row before as T (n, 2): what a smoother needs."""
+
+    x: np.ndarray
+    P: np.ndarray
+    transition: np.ndarray
+
 
 def run_batch(
     odometry: Odometry,
@@ -332,6 +364,17 @@ def run_batch(
 ) -> tuple[FilterResult, list[FilterEvent]]:
     """The ordered filter (see :func:`rollo.filter.ordered.run_ordered`, whose step-by-step
     reference this equals, ``init`` included)."""
+    result, events, _ = run_batch_predicted(odometry, measurements, config, init)
+    return result, events
+
+
+def run_batch_predicted(
+    odometry: Odometry,
+    measurements: Poses,
+    config: FilterConfig,
+    init: tuple[float, np.ndarray, np.ndarray] | None = None,
+) -> tuple[FilterResult, list[FilterEvent], Prediction]:
+    """:func:`run_batch`, and each row's prediction."""
     odometry = clean_odometry(odometry)
     measurements, duplicates = clean_measurements(measurements)
     if init is None:
@@ -342,7 +385,7 @@ def run_batch(
     cov = measurements.covariance
     seeded_cov = None if cov is None else np.concatenate([np.asarray(init[2])[None], cov[after]])
     seeded = Poses(np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.pose[after]]), seeded_cov)
-    result, events = _run(odometry, seeded, config, np.asarray(init[2], dtype=np.float64), duplicates)
+    result, events, predicted = _run(odometry, seeded, config, np.asarray(init[2], dtype=np.float64), duplicates)
     return (
         FilterResult(
             result.t_s[1:],
@@ -355,6 +398,7 @@ def run_batch(
             result.status[1:],
         ),
         events,
+        Prediction(predicted.x[1:], predicted.P[1:], predicted.transition[1:]),
     )
 
 
@@ -374,13 +418,13 @@ def _run(
     config: FilterConfig,
     p0: np.ndarray | None,
     duplicates: int,
-) -> tuple[FilterResult, list[FilterEvent]]:
+) -> tuple[FilterResult, list[FilterEvent], Prediction]:
     events_out: list[FilterEvent] = []
     if duplicates:
         events_out.append(duplicates_event(float(measurements.t_s[0]), duplicates))
     n_meas = len(measurements.t_s)
     if not n_meas:
-        return empty_result(), events_out
+        return empty_result(), events_out, Prediction(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 2)))
     end_s = float(odometry.t_s[-1]) if len(odometry.t_s) else float(measurements.t_s[-1])
     times, is_meas = _event_times(measurements.t_s, end_s, config)
     sums = _segment_sums(odometry, times, config.q_mode)
@@ -391,6 +435,9 @@ def _run(
     out_nu = np.full((n, 3), np.nan)
     out_nis = np.full(n, np.nan)
     status = np.empty(n, dtype=np.int8)
+    out_xp = np.empty((n, 3))
+    out_pp = np.empty((n, 6))
+    out_f = np.zeros((n, 2))
     start_p = np.diag(np.asarray(config.initial_variance, dtype=np.float64)) if p0 is None else p0
     _kernel(
         sums["A"],
@@ -426,11 +473,14 @@ def _run(
         out_nu,
         out_nis,
         status,
+        out_xp,
+        out_pp,
+        out_f,
     )
     events_out.extend(_events(times, status, out_nis, config))
     covariance = covariance_from_upper(out_p)
     result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, accepted_of(status), status)
-    return result, events_out
+    return result, events_out, Prediction(out_xp, covariance_from_upper(out_pp), out_f)
 
 
 def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: FilterConfig) -> list[FilterEvent]:

@@ -1,0 +1,155 @@
+"""A fixed-interval Rauch–Tung–Striebel smoother over the ordered filter's run (pure).
+
+The forward pass (:func:`rollo.filter.batch.run_batch_predicted`) keeps each row's filtered
+state x, P, its prediction x⁻, P⁻ and the transition Φ = I + T e₃ᵀ from the row before. The
+backward pass, from the last row to the first:
+
+    C_k   = P_k Φ_{k+1}ᵀ (P⁻_{k+1})⁻¹
+    xˢ_k  = x_k + C_k (xˢ_{k+1} − x⁻_{k+1})          (θ differences wrapped)
+    Pˢ_k  = P_k + C_k (Pˢ_{k+1} − P⁻_{k+1}) C_kᵀ
+
+Outages (prediction rows) and gate rejections are part of the chain: the smoother carries the
+measurements after an outage back into it. A re-start (the estimate reset to a measurement)
+breaks the chain: the rows before it are smoothed from their own end. In scalars, compiled by
+numba like the forward kernel: no per-row Python objects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollo.covariance import covariance_from_upper, covariance_upper
+from rollo.filter.batch import Prediction, compiled_wrap_angle
+from rollo.filter.types import FilterResult, Status
+
+
+@dataclass(frozen=True, slots=True)
+class Smoothed:
+    """The smoothed trajectory: one row per filter row, x (n, 3) x (m), y (m), θ (rad), P (n, 3, 3)."""
+
+    t_s: np.ndarray
+    x: np.ndarray
+    P: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+def _backward(
+    xf: np.ndarray,
+    pf: np.ndarray,
+    xp: np.ndarray,
+    pp: np.ndarray,
+    tr: np.ndarray,
+    restart: np.ndarray,
+    wrap: bool,
+    xs: np.ndarray,
+    ps: np.ndarray,
+) -> None:
+    """The RTS recursion on upper-triangle covariances (xx, xy, xt, yy, yt, tt)."""
+    n = len(xf)
+    xs[n - 1, :] = xf[n - 1, :]
+    ps[n - 1, :] = pf[n - 1, :]
+    for k in range(n - 2, -1, -1):
+        if restart[k + 1]:
+            xs[k, :] = xf[k, :]
+            ps[k, :] = pf[k, :]
+            continue
+        a, b, c, d, e, f = pf[k, 0], pf[k, 1], pf[k, 2], pf[k, 3], pf[k, 4], pf[k, 5]
+        tx, ty = tr[k + 1, 0], tr[k + 1, 1]
+        # G = P Φᵀ with Φ = [[1, 0, tx], [0, 1, ty], [0, 0, 1]] (P's third column carried by T)
+        g00, g01, g02 = a + tx * c, b + ty * c, c
+        g10, g11, g12 = b + tx * e, d + ty * e, e
+        g20, g21, g22 = c + tx * f, e + ty * f, f
+        # (P⁻)⁻¹ by cofactors
+        sxx, sxy, sxt, syy, syt, stt = (
+            pp[k + 1, 0],
+            pp[k + 1, 1],
+            pp[k + 1, 2],
+            pp[k + 1, 3],
+            pp[k + 1, 4],
+            pp[k + 1, 5],
+        )
+        c00 = syy * stt - syt * syt
+        c01 = sxt * syt - sxy * stt
+        c02 = sxy * syt - sxt * syy
+        c11 = sxx * stt - sxt * sxt
+        c12 = sxy * sxt - sxx * syt
+        c22 = sxx * syy - sxy * sxy
+        det = sxx * c00 + sxy * c01 + sxt * c02
+        i00, i01, i02, i11, i12, i22 = c00 / det, c01 / det, c02 / det, c11 / det, c12 / det, c22 / det
+        # C = G (P⁻)⁻¹
+        k00 = g00 * i00 + g01 * i01 + g02 * i02
+        k01 = g00 * i01 + g01 * i11 + g02 * i12
+        k02 = g00 * i02 + g01 * i12 + g02 * i22
+        k10 = g10 * i00 + g11 * i01 + g12 * i02
+        k11 = g10 * i01 + g11 * i11 + g12 * i12
+        k12 = g10 * i02 + g11 * i12 + g12 * i22
+        k20 = g20 * i00 + g21 * i01 + g22 * i02
+        k21 = g20 * i01 + g21 * i11 + g22 * i12
+        k22 = g20 * i02 + g21 * i12 + g22 * i22
+        dx = xs[k + 1, 0] - xp[k + 1, 0]
+        dy = xs[k + 1, 1] - xp[k + 1, 1]
+        dt = xs[k + 1, 2] - xp[k + 1, 2]
+        if wrap:
+            dt = compiled_wrap_angle(dt)
+        xs[k, 0] = xf[k, 0] + k00 * dx + k01 * dy + k02 * dt
+        xs[k, 1] = xf[k, 1] + k10 * dx + k11 * dy + k12 * dt
+        theta = xf[k, 2] + k20 * dx + k21 * dy + k22 * dt
+        xs[k, 2] = compiled_wrap_angle(theta) if wrap else theta
+        # D = Pˢ_{k+1} − P⁻_{k+1}; Pˢ_k = P + C D Cᵀ
+        d00 = ps[k + 1, 0] - sxx
+        d01 = ps[k + 1, 1] - sxy
+        d02 = ps[k + 1, 2] - sxt
+        d11 = ps[k + 1, 3] - syy
+        d12 = ps[k + 1, 4] - syt
+        d22 = ps[k + 1, 5] - stt
+        m00 = k00 * d00 + k01 * d01 + k02 * d02
+        m01 = k00 * d01 + k01 * d11 + k02 * d12
+        m02 = k00 * d02 + k01 * d12 + k02 * d22
+        m10 = k10 * d00 + k11 * d01 + k12 * d02
+        m11 = k10 * d01 + k11 * d11 + k12 * d12
+        m12 = k10 * d02 + k11 * d12 + k12 * d22
+        m20 = k20 * d00 + k21 * d01 + k22 * d02
+        m21 = k20 * d01 + k21 * d11 + k22 * d12
+        m22 = k20 * d02 + k21 * d12 + k22 * d22
+        ps[k, 0] = a + m00 * k00 + m01 * k01 + m02 * k02
+        ps[k, 1] = b + m00 * k10 + m01 * k11 + m02 * k12
+        ps[k, 2] = c + m00 * k20 + m01 * k21 + m02 * k22
+        ps[k, 3] = d + m10 * k10 + m11 * k11 + m12 * k12
+        ps[k, 4] = e + m10 * k20 + m11 * k21 + m12 * k22
+        ps[k, 5] = f + m20 * k20 + m21 * k21 + m22 * k22
+
+
+try:  # compiled as the forward kernel is
+    import numba
+
+    _backward = numba.njit(cache=True)(_backward)
+except ImportError:  # pragma: no cover - exotic platforms without numba wheels
+    pass
+
+
+def rts_smooth(result: FilterResult, prediction: Prediction, wrap: bool = True) -> Smoothed:
+    """The smoothed states and covariances of a forward run (see the module's text)."""
+    n = len(result)
+    if not n:
+        return Smoothed(result.t_s, result.x.copy(), result.P.copy())
+    xs = np.empty((n, 3))
+    ps = np.empty((n, 6))
+    _backward(
+        np.ascontiguousarray(result.x, dtype=np.float64),
+        np.ascontiguousarray(covariance_upper(result.P), dtype=np.float64),
+        np.ascontiguousarray(prediction.x, dtype=np.float64),
+        np.ascontiguousarray(covariance_upper(prediction.P), dtype=np.float64),
+        np.ascontiguousarray(prediction.transition, dtype=np.float64),
+        np.asarray(result.status == Status.RESET),
+        wrap,
+        xs,
+        ps,
+    )
+    return Smoothed(result.t_s, xs, covariance_from_upper(ps))
+
+
+__all__ = ["Smoothed", "rts_smooth"]

@@ -1,0 +1,84 @@
+"""The RTS smoother (issue 15, item 1): equal to FilterPy's rts_smoother on a linear-Gaussian
+chain, and better than the filter inside outages on a simulated run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rollo.filter.batch import Prediction, run_batch_predicted
+from rollo.filter.model import Noise, control
+from rollo.filter.smoother import rts_smooth
+from rollo.filter.types import FilterConfig, FilterResult, Status
+from rollo.timeseries import Odometry, Poses
+
+
+def _spd(rng: np.random.Generator, scale: float) -> np.ndarray:
+    a = rng.normal(0.0, scale, (3, 3))
+    return a @ a.T + scale**2 * np.eye(3)
+
+
+def test_it_equals_filterpys_rts_smoother_on_a_linear_gaussian_chain() -> None:
+    from filterpy.kalman import rts_smoother
+
+    rng = np.random.default_rng(7)
+    n = 60
+    transition = rng.normal(0.0, 0.3, (n, 2))
+    transition[0] = 0.0
+    fs = np.array([np.array([[1.0, 0.0, tx], [0.0, 1.0, ty], [0.0, 0.0, 1.0]]) for tx, ty in transition])
+    qs = np.array([_spd(rng, 0.05) for _ in range(n)])
+    r = _spd(rng, 0.1)
+    x, p = np.zeros(3), np.eye(3)
+    xf, pf, xp, pp = (np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3, 3)))
+    truth = np.zeros(3)
+    for k in range(n):
+        if k:
+            truth = fs[k] @ truth + rng.multivariate_normal(np.zeros(3), qs[k])
+            x, p = fs[k] @ x, fs[k] @ p @ fs[k].T + qs[k]
+        xp[k], pp[k] = x, p
+        z = truth + rng.multivariate_normal(np.zeros(3), r)
+        gain = p @ np.linalg.inv(p + r)
+        x, p = x + gain @ (z - x), (np.eye(3) - gain) @ p
+        xf[k], pf[k] = x, p
+    status = np.full(n, Status.UPDATE, dtype=np.int8)
+    zeros = np.zeros((n, 3))
+    result = FilterResult(np.arange(n, dtype=float), xf, pf, zeros, zeros, np.zeros(n), np.ones(n, bool), status)
+    ours = rts_smooth(result, Prediction(xp, pp, transition), wrap=False)
+    # FilterPy's rts_smoother takes Fs[k], Qs[k] as the step from k to k + 1
+    step_f, step_q = np.concatenate([fs[1:], fs[:1]]), np.concatenate([qs[1:], qs[:1]])
+    x_ref, p_ref, _, _ = rts_smoother(xf.copy(), pf.copy(), step_f, step_q)
+    assert np.abs(ours.x - x_ref).max() < 1e-9
+    assert np.abs(ours.P - p_ref).max() < 1e-9
+    assert np.all(np.trace(ours.P, axis1=1, axis2=2) <= np.trace(pf, axis1=1, axis2=2) + 1e-12)
+
+
+def test_inside_an_outage_it_is_better_than_the_filter_and_consistent() -> None:
+    # a drive with wheel speeds that wander, truth by the same model with process noise, mocap
+    # at 10 Hz with a 4 s gap: the smoother carries the measurements after the gap back into it
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 30.0, 0.01)
+    left = 10.0 + np.cumsum(rng.normal(0.0, 0.05, len(t)))
+    right = 10.0 + np.cumsum(rng.normal(0.0, 0.05, len(t)))
+    ds, dtheta = control(np.diff(t), left[:-1], right[:-1])
+    slip = rng.normal(0.0, 1e-4, len(ds))  # the truth drifts from the model: what Q covers
+    theta = np.concatenate([[0.0], -np.cumsum(dtheta + slip)])
+    heading = theta[:-1] - dtheta / 2
+    x = np.concatenate([[0.0], np.cumsum(ds * np.cos(heading))])
+    y = np.concatenate([[0.0], np.cumsum(ds * np.sin(heading))])
+    every = np.arange(0, len(t), 10)
+    kept = every[(t[every] < 12.0) | (t[every] > 16.0)]
+    z = np.column_stack([x[kept], y[kept], theta[kept]]) + rng.normal(0.0, [0.003, 0.003, 0.005], (len(kept), 3))
+    config = FilterConfig(
+        noise=Noise((0.004, 0.004, 0.004), (0.003, 0.003, 0.005)), timeout_s=0.15, gate_probability=None
+    )
+    result, _, prediction = run_batch_predicted(Odometry(t, left, right), Poses(t[kept], z), config)
+    smoothed = rts_smooth(result, prediction)
+    true = np.column_stack([np.interp(result.t_s, t, x), np.interp(result.t_s, t, y)])
+    inside = (result.t_s > 12.2) & (result.t_s < 15.8)
+    filtered_m = np.hypot(*(result.x[inside, :2] - true[inside]).T)
+    smoothed_m = np.hypot(*(smoothed.x[inside, :2] - true[inside]).T)
+    print(f"in the outage: filter {filtered_m.mean() * 1e3:.1f} mm, smoother {smoothed_m.mean() * 1e3:.1f} mm")
+    assert smoothed_m.mean() < 0.7 * filtered_m.mean()  # 3.8 mm against 6.4 mm here
+    err = smoothed.x[:, :2] - true
+    nees = np.einsum("ni,nij,nj->n", err, np.linalg.inv(smoothed.P[:, :2, :2]), err)
+    assert np.mean(nees) == pytest.approx(2.0, rel=0.5)  # two position dimensions
