@@ -12,6 +12,9 @@ then ``rollo replay hour.rrd --format rrd -o out.rrd`` timed as a process (file 
 beside FilterPy's filter loop alone on the same inputs (no I/O at all); the two alternate
 ``--repeats`` times and the best of each is kept, so both see the same machine load.
 
+The RTS smoother's backward pass (``rollo replay --smooth``) is timed beside the forward filter on
+part 1's run: its cost is at most 2× the forward filter's (issue 15).
+
 Run: ``python benchmarks/filter_speed.py [--steps 100000] [--hour-s 3600] [--repeats 3]``. Single core.
 """
 
@@ -30,8 +33,9 @@ import rerun as rr
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rollo.filter.batch import run_batch  # noqa: E402
+from rollo.filter.batch import run_batch, run_batch_predicted  # noqa: E402
 from rollo.filter.model import Noise, control  # noqa: E402
+from rollo.filter.smoother import rts_smooth  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.record import paths  # noqa: E402
 from rollo.timeseries import Odometry, Poses  # noqa: E402
@@ -143,6 +147,12 @@ def main() -> None:
     print(f"{'FilterPy ExtendedKalmanFilter':<34}{filterpy_s:>10.3f}{args.steps / filterpy_s:>14,.0f}")
     print(f"{'rollo run_batch (ordered)':<34}{rollo_s:>10.3f}{args.steps / rollo_s:>14,.0f}")
     print(f"ratio rollo / FilterPy: {filterpy_s / rollo_s:.1f}x   max |estimate difference|: {agree:.2e}")
+    # the RTS smoother over the same run: its backward pass beside the forward filter's cost
+    forward_s, (forward, _, prediction) = best_of(3, run_batch_predicted, odometry, meas, CONFIG)
+    backward_s, _ = best_of(3, rts_smooth, forward, prediction, False)
+    print(f"{'rollo forward (with predictions)':<34}{forward_s:>10.3f}{args.steps / forward_s:>14,.0f}")
+    print(f"{'rollo RTS smoother (backward)':<34}{backward_s:>10.3f}{args.steps / backward_s:>14,.0f}")
+    print(f"smoother / forward filter: {backward_s / forward_s:.2f}x (target ≤ 2x)")
     if agree > 1e-9:
         print("ERROR: the estimates disagree by more than 1e-9")
         sys.exit(1)

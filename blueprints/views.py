@@ -125,7 +125,13 @@ def markers_view(*extra: str) -> rrb.TimeSeriesView:
 def filter_views() -> list[rrb.View]:
     """The filter's time series: each state with its ±2σ band, the innovation, NIS."""
     return [
-        *[series_view(f"{axis} with ±2σ", f"{paths.STATE}/{axis}") for axis in paths.STATE_AXES],
+        *[
+            # the filter's state and band, and the smoother's beside it when the run has one
+            series_view(
+                f"{axis} with ±2σ", paths.PLOTS, [f"+ {paths.STATE}/{axis}/**", f"+ {paths.smoothed_entity(axis)}"]
+            )
+            for axis in paths.STATE_AXES
+        ],
         *innovation_views(),
         nis_view(),
         markers_view(),

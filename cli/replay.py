@@ -120,6 +120,12 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 )
 @click.option("--k-sigma", type=float, default=2.0, show_default=True, help="Size of the drawn covariance ellipse.")
 @click.option(
+    "--smooth",
+    is_flag=True,
+    help="Also run a Rauch–Tung–Striebel smoother over the run (ordered timing): recorded beside the filter,"
+    " scored by rollo eval, and what --tum writes.",
+)
+@click.option(
     "--gate",
     type=float,
     default=DEFAULT_GATE_PROBABILITY,
@@ -196,6 +202,7 @@ def replay(
     output: Path | None,
     tum: Path | None,
     k_sigma: float,
+    smooth: bool,
     gate: float,
     q_mode: QMode,
     mocap_rate: float,
@@ -242,6 +249,8 @@ def replay(
             if is_dir is False
             else f"{input_path} is a folder: give --format mrclam"
         )
+    if smooth and timing == Timing.SEED:
+        raise click.UsageError("--smooth needs --timing ordered (the smoother runs over the ordered filter)")
     noise_m, noise_deg = mocap_noise
     if noise_m < 0 or noise_deg < 0:
         raise click.UsageError(f"--mocap-noise must not be negative, got {noise_m:g},{noise_deg:g}")
@@ -260,6 +269,7 @@ def replay(
         output=None if output is None else new_output(output, overwrite, inputs=inputs),
         tum=None if tum is None else new_output(tum, overwrite, suffix=None, inputs=inputs),
         k_sigma=k_sigma,
+        smooth=smooth,
         gate_probability=gate_probability(gate),
         q_mode=q_mode,
         mocap_rate_hz=mocap_rate,

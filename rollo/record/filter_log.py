@@ -220,3 +220,57 @@ def log_filter(
         log_trail(rec, times, paths.LOGGED_TRAIL, Trail(), t_log, pose[:, 0], pose[:, 1])
         for i, axis in enumerate(paths.STATE_AXES):
             _series(rec, times, paths.state_series(axis, "logged"), t_log, pose[:, i])
+
+
+def log_smoothed(
+    rec: rr.RecordingStream,
+    t_s: np.ndarray,
+    x: np.ndarray,
+    covariance: np.ndarray,
+    *,
+    styles: Styles,
+    times: Timelines,
+    k_sigma: float = DEFAULT_K_SIGMA,
+    glyph_m: float = ARROW_LENGTH_M,
+    bands_until_s: float | None = None,
+    view_extent_m: float | None = None,
+) -> None:
+    """The smoother's trajectory beside the filter's: pose, ellipse, trail, its states with their
+    ±2σ bands (capped as the filter's) and its covariance (what eval's NEES reads)."""
+    if not len(t_s):
+        return
+    styles.apply(rec, paths.SMOOTHED_POSE, paths.SMOOTHED_ELLIPSE, paths.SMOOTHED_TRAIL)
+    glyphs = _thinned(t_s, ESTIMATE_GLYPH_STEP_S)
+    log_arrows(rec, times, paths.SMOOTHED_POSE, t_s[glyphs], x[glyphs], glyph_m)
+    drawn = _thinned(t_s, ELLIPSE_STEP_S)
+    polygons = ellipse_polygons(x[drawn, :2], covariance[drawn, :2, :2], k_sigma, ELLIPSE_POINTS)
+    if view_extent_m is not None:
+        polygons, _ = clipped(x[drawn, :2], polygons, ELLIPSE_REACH * view_extent_m)
+    strips = np.zeros((*polygons.shape[:2], 3))
+    strips[:, :, :2] = polygons
+    strips[:, :, 2] = layer_z(paths.SMOOTHED_ELLIPSE)
+    rec.send_columns(
+        paths.SMOOTHED_ELLIPSE,
+        indexes=times.columns(t_s[drawn]),
+        columns=rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(drawn), dtype=np.int64)),
+    )
+    log_trail(rec, times, paths.SMOOTHED_TRAIL, Trail(), t_s, x[:, 0], x[:, 1])
+    rec.send_columns(
+        paths.SMOOTHED_COVARIANCE,
+        indexes=times.columns(t_s),
+        columns=rr.Scalars.columns(scalars=covariance_upper(covariance).ravel()).partition(np.full(len(t_s), 6)),
+    )
+    half = 2.0 * np.sqrt(np.clip(np.diagonal(covariance, axis1=1, axis2=2), 0.0, None))
+    half[:, 2] = np.minimum(half[:, 2], np.pi)
+    if view_extent_m is not None:
+        half[:, :2] = np.minimum(half[:, :2], view_extent_m)
+    if bands_until_s is not None:
+        half[t_s > bands_until_s] = np.nan
+    for i, axis in enumerate(paths.STATE_AXES):
+        styles.apply(rec, paths.smoothed_entity(axis))
+        values = np.column_stack([x[:, i], x[:, i] + half[:, i], x[:, i] - half[:, i]])
+        rec.send_columns(
+            paths.smoothed_entity(axis),
+            indexes=times.columns(t_s),
+            columns=rr.Scalars.columns(scalars=values.ravel()).partition(np.full(len(t_s), 3)),
+        )

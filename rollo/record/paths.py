@@ -41,6 +41,18 @@ OUTAGE_BEGAN = "world/outage/began"
 OUTAGE_ENDED = "world/outage/ended"
 #: A square's legs (numbered at their middle) and each square's end point, drawn at the end
 SQUARE_MARKS = "world/square_marks"
+#: The RTS smoother's trajectory (rollo replay --smooth): its own entities beside the filter's
+SMOOTHED_POSE = "world/smoothed/pose"
+SMOOTHED_ELLIPSE = "world/smoothed/ellipse"
+SMOOTHED_TRAIL = "world/smoothed/trail"
+SMOOTHED_COVARIANCE = "filter/smoothed_covariance"
+
+
+def smoothed_entity(axis: str) -> str:
+    """``plots/smoothed/<axis>``: per row the smoothed state and its +2σ and −2σ."""
+    return f"plots/smoothed/{axis}"
+
+
 #: The map's legend: a labelled dot per source drawn, above the top-left of the data
 MAP_LEGEND = "world/legend"
 #: Map entities drawn from the start to the cursor (trails, markers, rejections), not latest-at
@@ -48,6 +60,7 @@ MAP_HISTORY = (
     TRUTH_TRAJECTORY,
     MOCAP_TRAIL,
     ESTIMATE_TRAIL,
+    SMOOTHED_TRAIL,
     DEAD_RECKONING_TRAIL,
     LOGGED_TRAIL,
     MEASUREMENT_REJECTED,
@@ -214,6 +227,16 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "where each mocap outage began (the filter's timeout) and where the mocap came back",
         (),
     ),
+    (SMOOTHED_POSE, "Arrows3D", "the RTS smoother's pose (replay --smooth), at most every 0.05 s", ()),
+    (SMOOTHED_ELLIPSE, "LineStrips3D", "the smoothed k-sigma position ellipse, at most every 0.25 s", ()),
+    (SMOOTHED_TRAIL, "LineStrips3D, a segment per row", "the smoothed trajectory, as the truth's", ()),
+    (
+        "plots/smoothed/<x_m|y_m|theta_rad>",
+        "Scalars, 3 per row: smoothed, +2σ, −2σ",
+        "each smoothed state with its band, every filter row",
+        (),
+    ),
+    (SMOOTHED_COVARIANCE, "Scalars, 6 per row", "the smoothed covariance, as filter/covariance", ()),
     (MAP_LEGEND, "Points3D, static, labelled", "the map's legend: a dot in each source's colour", _FILTERED),
     (
         MAP_MARKERS,

@@ -95,6 +95,9 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.MEASUREMENT_REJECTED: [rr.Points3D.from_fields(colors=[REJECTED.color], radii=[-3.5])],
         paths.LOGGED_POSE: [rr.Points3D.from_fields(colors=[LOGGED.color], radii=[-4.0])],
         paths.LOGGED_TRAIL: [_trail(LOGGED)],
+        paths.SMOOTHED_POSE: [rr.Arrows3D.from_fields(colors=[SMOOTHED.color], radii=[_ARROW_UI])],
+        paths.SMOOTHED_TRAIL: [_trail(SMOOTHED)],
+        paths.SMOOTHED_ELLIPSE: [rr.LineStrips3D.from_fields(colors=[SMOOTHED.color], radii=[-0.8])],
         paths.MAP_MARKERS: [rr.Points3D.from_fields(show_labels=True)],
         paths.SQUARE_MARKS: [rr.Points3D.from_fields(show_labels=True)],
         paths.OUTAGE_BEGAN: [rr.Points3D.from_fields(colors=[OUTAGE.color], radii=[-5.0])],
@@ -125,12 +128,16 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
             rr.SeriesLines(names=[ESTIMATE.label, "+2σ", "−2σ"], colors=[ESTIMATE.color, BAND.color, BAND.color])
         ]
         styles[paths.state_series(axis, "logged")] = [_line(LOGGED)]
+        styles[paths.smoothed_entity(axis)] = [
+            rr.SeriesLines(names=[SMOOTHED.label, "smoothed +2σ", "smoothed −2σ"], colors=[SMOOTHED.color] * 3)
+        ]
     xy = (AXIS_SOURCES["x_m"], AXIS_SOURCES["y_m"])
     styles[paths.INNOVATION_XY] = [
         rr.SeriesPoints(names=[a.label for a in xy], colors=[a.color for a in xy], marker_sizes=[2.5, 2.5])
     ]
     styles[paths.INNOVATION_THETA] = [_points(AXIS_SOURCES["theta_rad"])]
     for metric in ("ape_m", "ape_heading_deg", "rpe_per_m_m"):
+        styles[paths.eval_series(metric, "smoothed")] = [_line(SMOOTHED)]
         styles[paths.eval_series(metric, "estimate")] = [_line(ESTIMATE)]
         styles[paths.eval_series(metric, "dead_reckoning")] = [_line(DEAD_RECKONING)]
     styles[f"{paths.EVAL}/nees/nees"] = [_line(ESTIMATE, "NEES")]
@@ -164,6 +171,9 @@ _LAYERS_M = {
     paths.ESTIMATE_POSE: 0.006,
     paths.ESTIMATE_TRAIL: 0.006,
     paths.ESTIMATE_ELLIPSE: 0.006,
+    paths.SMOOTHED_POSE: 0.007,
+    paths.SMOOTHED_TRAIL: 0.007,
+    paths.SMOOTHED_ELLIPSE: 0.007,
     paths.MEASUREMENT: 0.008,
     paths.MEASUREMENT_REJECTED: 0.009,
     paths.MAP_MARKERS: 0.01,
@@ -189,6 +199,7 @@ MAP_SOURCES = (
     (paths.MEASUREMENT_REJECTED, REJECTED),
     (paths.DEAD_RECKONING_POSE, DEAD_RECKONING),
     (paths.LOGGED_POSE, LOGGED),
+    (paths.SMOOTHED_POSE, SMOOTHED),
     (paths.OUTAGE_BEGAN, OUTAGE),
     (paths.OUTAGE_ENDED, MOCAP_BACK),
 )

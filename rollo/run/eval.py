@@ -99,6 +99,7 @@ class EvalReport:
     error_series: tuple[np.ndarray, np.ndarray, np.ndarray] | None
     nis: Consistency | None
     drift: tuple[DriftPoint, ...]
+    smoothed_nees: Consistency | None = None  # the RTS smoother's (replay --smooth), when the run has it
 
     def rows(self) -> list[dict[str, object]]:
         """One flat row per (subject, metric, part): what JSON and CSV carry."""
@@ -133,6 +134,7 @@ class EvalReport:
             "time_offset_s": self.offset_s,
             "errors": self.rows(),
             "nees": consistency(self.nees),
+            "smoothed_nees": consistency(self.smoothed_nees),
             "nis": consistency(self.nis),
             "outage_drift": [
                 {"outage_s": d.outage_s, "windows": d.windows, "mean_m": d.mean_m, "max_m": d.max_m} for d in self.drift
@@ -179,7 +181,7 @@ class EvalReport:
                 (math.degrees(s.rpe_per_s.rotation.rmse), "°", 10),
             )
             lines.append(f"{s.name:<16}" + "".join(_cell(value, unit, width) for value, unit, width in cells))
-        for label, c in (("NEES", self.nees), ("NIS", self.nis)):
+        for label, c in (("NEES", self.nees), ("NEES smoothed", self.smoothed_nees), ("NIS", self.nis)):
             if c is not None and c.n:
                 lines.append(
                     f"{label}: mean {c.mean:.2f} (band of the mean {c.mean_band[0]:.2f}–{c.mean_band[1]:.2f},"
@@ -347,6 +349,16 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         if settings.max_offset_s > 0:
             offset = best_time_offset(estimate, truth, settings.max_offset_s, settings.alignment, settings.max_gap_s)
         subjects = [_subject("estimate", estimate, truth, settings, offset)]
+        smoothed_nees = None
+        if recording.rows(paths.smoothed_entity("x_m")) >= 2:  # replay --smooth: scored beside
+            t_smooth = recording.times_s(paths.smoothed_entity("x_m"))
+            axes = [recording.scalars(paths.smoothed_entity(axis)) for axis in paths.STATE_AXES]
+            smoothed = Trajectory.of(t_smooth, np.column_stack(axes))
+            subjects.append(_subject("smoothed", smoothed, truth, settings, offset))
+            if recording.rows(paths.SMOOTHED_COVARIANCE) == len(t_smooth):
+                upper = recording.scalar_rows(paths.SMOOTHED_COVARIANCE, 6)[last_per_stamp(t_smooth)]
+                index, est, ref = associate(smoothed, truth, settings.max_gap_s, offset)
+                smoothed_nees = Consistency.of(nees(est.poses(), covariance_from_upper(upper)[index], ref.poses()))
         dr = dead_reckoning(recording, estimate)
         if dr is not None and len(dr) >= 2:
             subjects.append(_subject("dead_reckoning", dr, truth, settings, offset))
@@ -380,6 +392,7 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         error_series,
         nis_result,
         drift,
+        smoothed_nees,
     )
 
 

@@ -19,7 +19,7 @@ import rerun.blueprint as rrb
 from rollo.filter.types import DEFAULT_TIMEOUT_S, FilterResult
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
-from rollo.record.filter_log import log_filter
+from rollo.record.filter_log import log_filter, log_smoothed
 from rollo.record.live_log import (
     ScalarLog,
     log_command,
@@ -332,6 +332,23 @@ class Recorder:
             view_extent_m=None if self._framing is None else self._framing[2],
         )
         self._bounds.add(result.x[:, 0], result.x[:, 1])
+
+    def smoothed_run(
+        self, t_s: np.ndarray, x: np.ndarray, covariance: np.ndarray, k_sigma: float, bands_until_s: float | None
+    ) -> None:
+        """The smoother's trajectory of an offline run, beside the filter's; one thread."""
+        log_smoothed(
+            self.stream,
+            t_s,
+            x,
+            covariance,
+            styles=self.styles,
+            times=self.times,
+            k_sigma=k_sigma,
+            glyph_m=self._glyph_m,
+            bands_until_s=bands_until_s,
+            view_extent_m=None if self._framing is None else self._framing[2],
+        )
 
     def dead_reckoning(self, t_s: np.ndarray, poses: np.ndarray) -> None:
         """Dead-reckoning poses as they come (columnar), and their trail."""

@@ -19,12 +19,13 @@ import rerun as rr
 from rollo.angles import wrap_angle
 from rollo.errors import RolloError
 from rollo.files import check_output, refuse_input_as_output
-from rollo.filter.batch import run_batch
+from rollo.filter.batch import run_batch_predicted
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import sensor_timeout_s
 from rollo.filter.params import Params
 from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
+from rollo.filter.smoother import Smoothed, rts_smooth
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
 from rollo.formats.inputs import (
     LOGGED_ESTIMATE,
@@ -96,6 +97,7 @@ class ReplaySettings:
     seed: int = 0  # mrclam: noise seed
     params: Params | None = None  # fitted odometry and noise (rollo calibrate)
     bag: BagTopics = field(default_factory=BagTopics)  # rosbag: which topics are what
+    smooth: bool = False  # ordered timing: an RTS smoother over the run (recorded beside, its --tum)
     blueprint: BlueprintFor | None = None  # the recording's layout, from the command
 
     def __post_init__(self) -> None:
@@ -132,6 +134,7 @@ class Comparison:
 @dataclass(frozen=True, slots=True)
 class ReplayOutcome:
     result: FilterResult
+    smoothed: Smoothed | None
     loop_phase_s: float
     noise: Noise
     comparison: Comparison | None
@@ -314,6 +317,7 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
     events: list[FilterEvent] = []
     phase = 0.0
     comparison: Comparison | None = None
+    smoothed: Smoothed | None = None
     if settings.timing == Timing.SEED:
         init = seed_init(settings, data, noise)
         logged = data.reference if data.reference_label == LOGGED_ESTIMATE else None
@@ -332,7 +336,9 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
         if settings.init == Init.LOGGED:
             seeded = seed_init(settings, data, noise)
             ordered_init = (seeded.t_s, seeded.x, seeded.P)
-        result, events = run_batch(data.odometry_held, data.measurements, config, ordered_init)
+        result, events, prediction = run_batch_predicted(data.odometry_held, data.measurements, config, ordered_init)
+        if settings.smooth:
+            smoothed = rts_smooth(result, prediction, wrap=config.wrap)
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
     rejected = int((result.status == 1).sum())
     own_r = data.measurements.covariance is not None and settings.timing == Timing.ORDERED
@@ -350,14 +356,19 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
             comparison = compare_to_truth(result, data.reference)
     if comparison is not None:
         report(f"against the {data.reference_label}: {comparison.describe()}")
+    if smoothed is not None and data.reference is not None and data.reference_label != LOGGED_ESTIMATE:
+        as_rows = replace(result, x=smoothed.x, P=smoothed.P)
+        report(f"smoothed, against the {data.reference_label}: {compare_to_truth(as_rows, data.reference).describe()}")
     if settings.tum is not None:
+        # with --smooth the best trajectory afterwards is the smoothed one
+        best = result.x if smoothed is None else smoothed.x
         try:
-            write_tum(settings.tum, result.t_s, result.x[:, 0], result.x[:, 1], wrap_angle(result.x[:, 2]))
+            write_tum(settings.tum, result.t_s, best[:, 0], best[:, 1], wrap_angle(best[:, 2]))
         except OSError as exc:
             raise ReplayError(f"cannot write {settings.tum}: {exc.strerror or exc}") from None
     if output is not None:
-        _record(output, settings, data, result, events, start, phase, comparison)
-    return ReplayOutcome(result, phase, noise, comparison, output, settings.tum)
+        _record(output, settings, data, result, events, start, phase, comparison, smoothed)
+    return ReplayOutcome(result, smoothed, phase, noise, comparison, output, settings.tum)
 
 
 def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
@@ -382,6 +393,7 @@ def _record(
     start: tuple[float, np.ndarray],
     phase: float,
     comparison: Comparison | None,
+    smoothed: Smoothed | None = None,
 ) -> None:
     # framed on what the map shows (estimate, truth, measurements): eval frames its series the same
     framing = framing_of(result.x, data.measurements.pose, *(() if data.reference is None else (data.reference.pose,)))
@@ -418,6 +430,8 @@ def _record(
         measured_s = shifted.t_s[shifted.measured]
         last_s = float(measured_s[-1]) if len(measured_s) else None  # past it the bands only grow
         recorder.filter_run(shifted, (t_dr + epoch, dr), logged, settings.k_sigma, bands_until_s=last_s)
+        if smoothed is not None:
+            recorder.smoothed_run(smoothed.t_s + epoch, smoothed.x, smoothed.P, settings.k_sigma, last_s)
         timing = f"timing {settings.timing}" + (
             f", loop phase {phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""
         )

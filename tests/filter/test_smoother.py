@@ -3,6 +3,9 @@ chain, and better than the filter inside outages on a simulated run."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,7 +13,11 @@ from rollo.filter.batch import Prediction, run_batch_predicted
 from rollo.filter.model import Noise, control
 from rollo.filter.smoother import rts_smooth
 from rollo.filter.types import FilterConfig, FilterResult, Status
+from rollo.formats.tum import read_tum
+from rollo.record import paths
+from rollo.record.reader import read_recording
 from rollo.timeseries import Odometry, Poses
+from tests.conftest import DATASETS, run_rollo
 
 
 def _spd(rng: np.random.Generator, scale: float) -> np.ndarray:
@@ -82,3 +89,31 @@ def test_inside_an_outage_it_is_better_than_the_filter_and_consistent() -> None:
     err = smoothed.x[:, :2] - true
     nees = np.einsum("ni,nij,nj->n", err, np.linalg.inv(smoothed.P[:, :2, :2]), err)
     assert np.mean(nees) == pytest.approx(2.0, rel=0.5)  # two position dimensions
+
+
+def test_replay_smooth_records_scores_and_writes_the_smoothed_trajectory(tmp_path: Path) -> None:
+    folder = DATASETS / "MRCLAM" / "MRCLAM_Dataset6"
+    if not folder.is_dir():
+        pytest.skip(f"the MRCLAM dataset is not at {folder}")
+    run, tum = tmp_path / "mr.rrd", tmp_path / "smoothed.tum"
+    done = run_rollo(["replay", str(folder), "--format", "mrclam", "--mocap-rate", "1", "--outage", "30,10",
+                      "--smooth", "-o", str(run), "--tum", str(tum)])  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "smoothed, against the Vicon truth" in done.stdout
+    recording = read_recording(run)
+    rows = recording.rows(paths.state_entity("x_m"))
+    assert recording.rows(paths.smoothed_entity("x_m")) == rows == recording.rows(paths.SMOOTHED_COVARIANCE)
+    smoothed_x = recording.scalar_rows(paths.smoothed_entity("x_m"), 3)[:, 0]
+    t_tum, x_tum, _, _ = read_tum(tum)  # --tum writes the smoothed trajectory
+    assert x_tum == pytest.approx(smoothed_x, abs=1e-6) and len(t_tum) == rows
+    scored = run_rollo(["eval", str(run), "--json"])
+    assert scored.returncode == 0, scored.stderr
+    report = json.loads(scored.stdout)
+    ape = {
+        row["subject"]: row["rmse"]
+        for row in report["errors"]
+        if row["metric"] == "ape" and row["part"] == "translation_m"
+    }
+    print(f"APE rmse: estimate {ape['estimate'] * 1e3:.1f} mm, smoothed {ape['smoothed'] * 1e3:.1f} mm")
+    assert ape["smoothed"] < 0.6 * ape["estimate"]  # 15.7 mm against 34.3 mm
+    assert report["smoothed_nees"] is not None
