@@ -122,6 +122,21 @@ def _moments(
     )
 
 
+def inverse_sym3(
+    sxx: float, sxy: float, sxt: float, syy: float, syt: float, stt: float
+) -> tuple[float, float, float, float, float, float]:
+    """The inverse of a symmetric 3×3 matrix by cofactors, as its upper triangle (xx, xy, xt,
+    yy, yt, tt): in scalars, for the compiled kernels."""
+    c00 = syy * stt - syt * syt
+    c01 = sxt * syt - sxy * stt
+    c02 = sxy * syt - sxt * syy
+    c11 = sxx * stt - sxt * sxt
+    c12 = sxy * sxt - sxx * syt
+    c22 = sxx * syy - sxy * sxy
+    det = sxx * c00 + sxy * c01 + sxt * c02
+    return c00 / det, c01 / det, c02 / det, c11 / det, c12 / det, c22 / det
+
+
 def _kernel(
     a_sum: np.ndarray,
     b_sum: np.ndarray,
@@ -242,16 +257,10 @@ def _kernel(
             nu_x, nu_y, nu_t = zx - x, zy - y, zt - th
             if wrap:
                 nu_t = wrap_angle_scalar(nu_t)
-            # S = P + R and its inverse (symmetric 3×3, by cofactors)
-            sxx, sxy, sxt, syy, syt, stt = pxx + rxx, pxy + rxy, pxt + rxt, pyy + ryy, pyt + ryt, ptt + rtt
-            c00 = syy * stt - syt * syt
-            c01 = sxt * syt - sxy * stt
-            c02 = sxy * syt - sxt * syy
-            c11 = sxx * stt - sxt * sxt
-            c12 = sxy * sxt - sxx * syt
-            c22 = sxx * syy - sxy * sxy
-            det = sxx * c00 + sxy * c01 + sxt * c02
-            i00, i01, i02, i11, i12, i22 = c00 / det, c01 / det, c02 / det, c11 / det, c12 / det, c22 / det
+            # S = P + R and its inverse
+            i00, i01, i02, i11, i12, i22 = inverse_sym3(
+                pxx + rxx, pxy + rxy, pxt + rxt, pyy + ryy, pyt + ryt, ptt + rtt
+            )
             si_x = i00 * nu_x + i01 * nu_y + i02 * nu_t
             si_y = i01 * nu_x + i11 * nu_y + i12 * nu_t
             si_t = i02 * nu_x + i12 * nu_y + i22 * nu_t
@@ -337,6 +346,7 @@ try:  # numba compiles the loop when it is installed (it is a dependency); plain
 
     wrap_angle_scalar = numba.njit(cache=True)(wrap_angle_scalar)
     _moments = numba.njit(cache=True)(_moments)
+    inverse_sym3 = numba.njit(cache=True)(inverse_sym3)
     _kernel = numba.njit(cache=True)(_kernel)
     COMPILED = True
 except ImportError:  # pragma: no cover - exotic platforms without numba wheels

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.covariance import covariance_from_upper, covariance_upper
-from rollo.filter.batch import Prediction, compiled_wrap_angle
+from rollo.filter.batch import Prediction, compiled_wrap_angle, inverse_sym3
 from rollo.filter.types import FilterResult, Status
 
 
@@ -63,23 +63,9 @@ def _backward(
         g00, g01, g02 = a + tx * c, b + ty * c, c
         g10, g11, g12 = b + tx * e, d + ty * e, e
         g20, g21, g22 = c + tx * f, e + ty * f, f
-        # (P⁻)⁻¹ by cofactors
-        sxx, sxy, sxt, syy, syt, stt = (
-            pp[k + 1, 0],
-            pp[k + 1, 1],
-            pp[k + 1, 2],
-            pp[k + 1, 3],
-            pp[k + 1, 4],
-            pp[k + 1, 5],
-        )
-        c00 = syy * stt - syt * syt
-        c01 = sxt * syt - sxy * stt
-        c02 = sxy * syt - sxt * syy
-        c11 = sxx * stt - sxt * sxt
-        c12 = sxy * sxt - sxx * syt
-        c22 = sxx * syy - sxy * sxy
-        det = sxx * c00 + sxy * c01 + sxt * c02
-        i00, i01, i02, i11, i12, i22 = c00 / det, c01 / det, c02 / det, c11 / det, c12 / det, c22 / det
+        sxx, sxy, sxt = pp[k + 1, 0], pp[k + 1, 1], pp[k + 1, 2]
+        syy, syt, stt = pp[k + 1, 3], pp[k + 1, 4], pp[k + 1, 5]
+        i00, i01, i02, i11, i12, i22 = inverse_sym3(sxx, sxy, sxt, syy, syt, stt)
         # C = G (P⁻)⁻¹
         k00 = g00 * i00 + g01 * i01 + g02 * i02
         k01 = g00 * i01 + g01 * i11 + g02 * i12

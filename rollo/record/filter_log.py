@@ -72,6 +72,66 @@ def _series(rec: rr.RecordingStream, times: Timelines, entity: str, t_s: np.ndar
     )
 
 
+def _log_ellipses(
+    rec: rr.RecordingStream,
+    times: Timelines,
+    entity: str,
+    t: np.ndarray,
+    x: np.ndarray,
+    covariance: np.ndarray,
+    k_sigma: float,
+    view_extent_m: float | None,
+) -> None:
+    """k-sigma position ellipses at most every :data:`ELLIPSE_STEP_S` (enough to see them, cheap
+    for hour-long runs); one that would not fit the map is clipped and labelled with its size."""
+    drawn = _thinned(t, ELLIPSE_STEP_S)
+    polygons = ellipse_polygons(x[drawn, :2], covariance[drawn, :2, :2], k_sigma, ELLIPSE_POINTS)
+    scale = np.ones(len(drawn))
+    if view_extent_m is not None:
+        polygons, scale = clipped(x[drawn, :2], polygons, ELLIPSE_REACH * view_extent_m)
+    strips = np.zeros((*polygons.shape[:2], 3))
+    strips[:, :, :2] = polygons
+    strips[:, :, 2] = layer_z(entity)
+    whole = scale >= 1.0
+    shown = x[drawn]
+    for rows, labels in (
+        (whole, None),
+        (~whole, _clip_labels(k_sigma, polygons[~whole], shown[~whole], scale[~whole])),
+    ):
+        if rows.any():
+            rec.send_columns(
+                entity,
+                indexes=times.columns(t[drawn][rows]),
+                columns=rr.LineStrips3D.columns(strips=strips[rows], labels=labels).partition(
+                    np.ones(int(rows.sum()), dtype=np.int64)
+                ),
+            )
+
+
+def _band_halves(
+    t: np.ndarray, covariance: np.ndarray, bands_until_s: float | None, view_extent_m: float | None
+) -> np.ndarray:
+    """2σ per axis, capped where the band stops meaning anything: θ at ±π, x and y at the framed
+    extent, NaN past an offline run's data."""
+    half: np.ndarray = 2.0 * np.sqrt(np.clip(np.diagonal(covariance, axis1=1, axis2=2), 0.0, None))
+    half[:, 2] = np.minimum(half[:, 2], np.pi)
+    if view_extent_m is not None:
+        half[:, :2] = np.minimum(half[:, :2], view_extent_m)
+    if bands_until_s is not None:
+        half[t > bands_until_s] = np.nan
+    return half
+
+
+def _log_banded(
+    rec: rr.RecordingStream, times: Timelines, entity: str, t: np.ndarray, value: np.ndarray, half: np.ndarray
+) -> None:
+    """One entity, three values a row (value, +2σ, −2σ): the time and row columns once."""
+    rows = np.column_stack([value, value + half, value - half])
+    rec.send_columns(
+        entity, indexes=times.columns(t), columns=rr.Scalars.columns(scalars=rows.ravel()).partition(np.full(len(t), 3))
+    )
+
+
 def _clip_labels(k_sigma: float, polygons: np.ndarray, centres: np.ndarray, scale: np.ndarray) -> list[str]:
     """What a clipped ellipse really is: its longest diameter (m)."""
     reach = np.max(np.hypot(*(polygons - centres[:, None, :2]).transpose(2, 0, 1)), axis=1) / scale
@@ -112,28 +172,7 @@ def log_filter(
         styles.apply(rec, paths.NIS_VALUE, *paths.NIS_LOG10_SERIES)
         glyphs = _thinned(t, ESTIMATE_GLYPH_STEP_S)  # the rows themselves are the state entities
         log_arrows(rec, times, paths.ESTIMATE_POSE, t[glyphs], x[glyphs], glyph_m)
-        # the ellipse at most every ELLIPSE_STEP_S: enough to see it, cheap for hour-long runs
-        drawn = _thinned(t, ELLIPSE_STEP_S)
-        polygons = ellipse_polygons(x[drawn, :2], result.P[drawn, :2, :2], k_sigma, ELLIPSE_POINTS)
-        scale = np.ones(len(drawn))
-        if view_extent_m is not None:
-            polygons, scale = clipped(x[drawn, :2], polygons, ELLIPSE_REACH * view_extent_m)
-        strips = np.zeros((*polygons.shape[:2], 3))
-        strips[:, :, :2] = polygons
-        strips[:, :, 2] = layer_z(paths.ESTIMATE_ELLIPSE)
-        whole = scale >= 1.0
-        for rows, labels in (
-            (whole, None),
-            (~whole, _clip_labels(k_sigma, polygons[~whole], x[drawn][~whole], scale[~whole])),
-        ):
-            if rows.any():
-                rec.send_columns(
-                    paths.ESTIMATE_ELLIPSE,
-                    indexes=times.columns(t[drawn][rows]),
-                    columns=rr.LineStrips3D.columns(strips=strips[rows], labels=labels).partition(
-                        np.ones(int(rows.sum()), dtype=np.int64)
-                    ),
-                )
+        _log_ellipses(rec, times, paths.ESTIMATE_ELLIPSE, t, x, result.P, k_sigma, view_extent_m)
         log_trail(rec, times, paths.ESTIMATE_TRAIL, estimate_trail or Trail(), t, x[:, 0], x[:, 1])
         used = result.accepted  # updates and re-starts
         measured = result.measured
@@ -170,23 +209,10 @@ def log_filter(
             indexes=times.columns(t),
             columns=rr.Scalars.columns(scalars=upper.ravel()).partition(np.full(len(t), 6)),
         )
-        sigma = np.sqrt(np.clip(np.diagonal(result.P, axis1=1, axis2=2), 0.0, None))
-        # the bands stop where they stop meaning anything: past the data (offline), θ beyond ±π
-        banded = np.ones(len(t), dtype=bool) if bands_until_s is None else t <= bands_until_s
-        half = 2.0 * sigma
-        half[:, 2] = np.minimum(half[:, 2], np.pi)
-        if view_extent_m is not None:
-            half[:, :2] = np.minimum(half[:, :2], view_extent_m)
-        half[~banded] = np.nan
+        half = _band_halves(t, result.P, bands_until_s, view_extent_m)
         for i, axis in enumerate(paths.STATE_AXES):
             styles.apply(rec, paths.state_entity(axis))
-            # one entity, three values a row: the time and row columns once, not three times
-            values = np.column_stack([x[:, i], x[:, i] + half[:, i], x[:, i] - half[:, i]])
-            rec.send_columns(
-                paths.state_entity(axis),
-                indexes=times.columns(t),
-                columns=rr.Scalars.columns(scalars=values.ravel()).partition(np.full(len(t), 3)),
-            )
+            _log_banded(rec, times, paths.state_entity(axis), t, x[:, i], half[:, i])
         if measured.any():
             styles.apply(rec, paths.INNOVATION_XY, paths.INNOVATION_THETA)
             count = int(measured.sum())
@@ -242,35 +268,14 @@ def log_smoothed(
     styles.apply(rec, paths.SMOOTHED_POSE, paths.SMOOTHED_ELLIPSE, paths.SMOOTHED_TRAIL)
     glyphs = _thinned(t_s, ESTIMATE_GLYPH_STEP_S)
     log_arrows(rec, times, paths.SMOOTHED_POSE, t_s[glyphs], x[glyphs], glyph_m)
-    drawn = _thinned(t_s, ELLIPSE_STEP_S)
-    polygons = ellipse_polygons(x[drawn, :2], covariance[drawn, :2, :2], k_sigma, ELLIPSE_POINTS)
-    if view_extent_m is not None:
-        polygons, _ = clipped(x[drawn, :2], polygons, ELLIPSE_REACH * view_extent_m)
-    strips = np.zeros((*polygons.shape[:2], 3))
-    strips[:, :, :2] = polygons
-    strips[:, :, 2] = layer_z(paths.SMOOTHED_ELLIPSE)
-    rec.send_columns(
-        paths.SMOOTHED_ELLIPSE,
-        indexes=times.columns(t_s[drawn]),
-        columns=rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(drawn), dtype=np.int64)),
-    )
+    _log_ellipses(rec, times, paths.SMOOTHED_ELLIPSE, t_s, x, covariance, k_sigma, view_extent_m)
     log_trail(rec, times, paths.SMOOTHED_TRAIL, Trail(), t_s, x[:, 0], x[:, 1])
     rec.send_columns(
         paths.SMOOTHED_COVARIANCE,
         indexes=times.columns(t_s),
         columns=rr.Scalars.columns(scalars=covariance_upper(covariance).ravel()).partition(np.full(len(t_s), 6)),
     )
-    half = 2.0 * np.sqrt(np.clip(np.diagonal(covariance, axis1=1, axis2=2), 0.0, None))
-    half[:, 2] = np.minimum(half[:, 2], np.pi)
-    if view_extent_m is not None:
-        half[:, :2] = np.minimum(half[:, :2], view_extent_m)
-    if bands_until_s is not None:
-        half[t_s > bands_until_s] = np.nan
+    half = _band_halves(t_s, covariance, bands_until_s, view_extent_m)
     for i, axis in enumerate(paths.STATE_AXES):
         styles.apply(rec, paths.smoothed_entity(axis))
-        values = np.column_stack([x[:, i], x[:, i] + half[:, i], x[:, i] - half[:, i]])
-        rec.send_columns(
-            paths.smoothed_entity(axis),
-            indexes=times.columns(t_s),
-            columns=rr.Scalars.columns(scalars=values.ravel()).partition(np.full(len(t_s), 3)),
-        )
+        _log_banded(rec, times, paths.smoothed_entity(axis), t_s, x[:, i], half[:, i])
