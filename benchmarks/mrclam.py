@@ -26,6 +26,7 @@ Run: ``python benchmarks/mrclam.py [--robots 1,2,3,4,5]`` (needs ``filterpy``, i
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import subprocess
 import sys
@@ -40,8 +41,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from rollo.angles import wrap_angle  # noqa: E402
-from rollo.filter.batch import run_batch  # noqa: E402
+from rollo.filter.batch import run_batch, run_batch_predicted  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
+from rollo.filter.smoother import rts_smooth  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.formats.inputs import InputFormat, outage_mask  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
@@ -206,9 +208,15 @@ def robot(robot_id: int) -> dict[str, Score]:
         grid_s=GRID_S,
         initial_variance=tuple(np.square(r)),
     )
-    result, _ = run_batch(calibrated_odometry, meas, calibrated)
+    result, _, prediction = run_batch_predicted(calibrated_odometry, meas, calibrated)
     rows = on_grid(result.t_s) & (result.t_s >= grid[0]) & (result.t_s <= grid[-1] + 1e-9)
     results["rollo calibrated"] = _rollo_score(result, rows, grid, truth, outage)
+    # the same run, smoothed afterwards (rollo replay --smooth): the measurements after each
+    # outage carried back into it
+    smoothed = rts_smooth(result, prediction, wrap=calibrated.wrap)
+    results["rollo calibrated, smoothed"] = _rollo_score(
+        dataclasses.replace(result, x=smoothed.x, P=smoothed.P), rows, grid, truth, outage
+    )
     results["oracle, calibrated"] = oracle(calibrated_odometry, truth, grid, outage)
     results["oracle, nominal"] = oracle(odometry, truth, grid, outage)
     return results
@@ -257,15 +265,15 @@ def main() -> None:
     if not args.dataset.is_dir():
         raise SystemExit(f"MRCLAM Dataset 6 not found at {args.dataset}")
     robots = [int(r) for r in args.robots.split(",")]
-    names = ["dead reckoning", "plain EKF (FilterPy)", "rollo uncalibrated", "rollo calibrated", "oracle, calibrated",
-             "oracle, nominal"]  # fmt: skip
+    names = ["dead reckoning", "plain EKF (FilterPy)", "rollo uncalibrated", "rollo calibrated",
+             "rollo calibrated, smoothed", "oracle, calibrated", "oracle, nominal"]  # fmt: skip
     table: dict[str, list[Score]] = {n: [] for n in names}
     for robot_id in robots:
         for name, s in robot(robot_id).items():
             table[name].append(s)
     print(f"MRCLAM Dataset 6, robots {args.robots}: mocap {MOCAP_HZ:g} Hz, σ {SIGMA_M * 100:g} cm / {SIGMA_DEG:g}°,")
     print("outage 30,10; scored on each run's second half at 10 Hz (mean over robots)")
-    header = f"{'':<24}{'pos RMSE':>10}{'in outage':>11}{'θ RMSE':>9}{'in outage':>11}{'NEES':>8}{'in band':>9}"
+    header = f"{'':<28}{'pos RMSE':>10}{'in outage':>11}{'θ RMSE':>9}{'in outage':>11}{'NEES':>8}{'in band':>9}"
     print(header)
     for name in names:
         rows = table[name]
@@ -277,7 +285,7 @@ def main() -> None:
             return ("—" if math.isnan(value) else format(value, form) + unit).rjust(width)
 
         print(
-            f"{name:<24}{cell(mean('rmse_m') * 1e3, '.1f', 'mm', 10)}"
+            f"{name:<28}{cell(mean('rmse_m') * 1e3, '.1f', 'mm', 10)}"
             f"{cell(mean('rmse_outage_m') * 1e3, '.1f', 'mm', 11)}"
             f"{cell(math.degrees(mean('rmse_rad')), '.2f', '°', 9)}"
             f"{cell(math.degrees(mean('rmse_outage_rad')), '.2f', '°', 11)}"
@@ -298,6 +306,17 @@ def main() -> None:
         for r, c, p in zip(robots, calibrated, plain, strict=True)
     ]
     print("per robot, rollo calibrated vs plain EKF inside outages: " + "; ".join(per_robot))
+    smoothed = table["rollo calibrated, smoothed"]
+    ratio = np.mean([s.rmse_outage_m for s in smoothed]) / np.mean([c.rmse_outage_m for c in calibrated])
+    in_band = np.mean([s.nees_inside for s in smoothed])
+    print(
+        f"smoothed vs calibrated filter inside outages: {ratio:.2f}× (target ≤ 0.5×), NEES in band"
+        f" {in_band * 100:.1f} % (target ≥ 90 %); per robot "
+        + "; ".join(
+            f"{r}: {s.rmse_outage_m * 1e3:.1f} vs {c.rmse_outage_m * 1e3:.1f} mm, {s.nees_inside * 100:.0f} %"
+            for r, s, c in zip(robots, smoothed, calibrated, strict=True)
+        )
+    )
     seconds, span = replay_speed(robots[0])
     print(
         f"rollo replay of robot {robots[0]} ({span:.0f} s of data) into a recording: {seconds:.2f} s end to end,"
