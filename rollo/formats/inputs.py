@@ -4,7 +4,7 @@ logs (2016), and MRCLAM robots. rollo's own recordings are read by ``rollo.run.r
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from enum import StrEnum
 from pathlib import Path
@@ -24,7 +24,7 @@ from rollo.formats.rollo2016 import (
     read_mocap_log,
 )
 from rollo.formats.rollo2016 import parse_command as parse_log_command
-from rollo.formats.rosbag import RosbagError, header_offset_s, is_bag, read_control, read_poses
+from rollo.formats.rosbag import TWIST, RosbagError, header_offset_s, is_bag, read_control, read_poses, topic_type
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode, preprocess
 from rollo.robot import datagram_wheel_speeds
 from rollo.timeseries import Odometry, Poses
@@ -197,16 +197,17 @@ def rosbag_input(path: Path, topics: BagTopics, yaw_offset_rad: float = 0.0) -> 
         )
         raise RosbagError(f"{path}: a bag replay needs {missing} TOPIC (rollo replay {path} --list shows them)")
     poses = read_poses(path, topics.pose, topics.tf, "measurements")
-    t, v, w = read_control(path, topics.control, header_offset_s(path, topics.pose))
+    # a Twist has no header: only then is the header clock's offset read off the pose topic
+    offset = header_offset_s(path, topics.pose) if topic_type(path, topics.control) == TWIST else None
+    t, v, w = read_control(path, topics.control, offset)
     left, right = unicycle_wheel_speeds(v, w)
     odometry = Odometry(t, left, right)
     pose = poses.pose.copy()
     pose[:, 2] = wrap_angle(pose[:, 2] + yaw_offset_rad)
     reference = None
     if topics.truth is not None:
-        truth = read_poses(path, topics.truth, topics.tf, "truth")
-        reference = Poses(truth.t_s, truth.pose)
+        reference = replace(read_poses(path, topics.truth, topics.tf, "truth"), covariance=None)
     label = f"truth ({topics.truth})" if topics.truth is not None else ""
     # a pose's own covariance is its measurement's R (x, y, yaw of the message's 6×6)
-    measured = Poses(poses.t_s, pose, poses.covariance)
+    measured = replace(poses, pose=pose)
     return ReplayInput(path.name, odometry, odometry, measured, reference, label, 0.0, None, None)

@@ -28,7 +28,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.typesys import Stores, get_typestore
 
 from rollo.formats.rollo2016 import FormatError
-from rollo.timeseries import last_per_stamp
+from rollo.timeseries import Poses, last_per_stamp
 
 TWIST = "geometry_msgs/msg/Twist"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
@@ -51,16 +51,6 @@ class Topic:
     name: str
     msgtype: str
     count: int
-
-
-@dataclass(frozen=True, slots=True)
-class StampedPoses:
-    """Planar poses by their header stamps (s): (n, 3) x (m), y (m), yaw (rad); ``covariance``
-    (n, 3, 3) of x, y, yaw when the messages carry one."""
-
-    t_s: np.ndarray
-    pose: np.ndarray
-    covariance: np.ndarray | None
 
 
 def is_bag(path: Path) -> bool:
@@ -163,8 +153,9 @@ def read_control(path: Path, topic: str, header_offset_s: float | None = None) -
     return _ordered(t, data[:, 2], data[:, 3])
 
 
-def read_poses(path: Path, topic: str, tf: tuple[str, str] | None = None, what: str = "poses") -> StampedPoses:
-    """The planar poses of a pose topic (or of the ``tf`` PARENT → CHILD transform of a TF topic)."""
+def read_poses(path: Path, topic: str, tf: tuple[str, str] | None = None, what: str = "poses") -> Poses:
+    """The planar poses of a pose topic (or of the ``tf`` PARENT → CHILD transform of a TF topic),
+    by their header stamps, with their x, y, yaw covariance when the messages carry one."""
     bag = _Bag(path)
     t: list[float] = []
     pose: list[tuple[float, float, float]] = []
@@ -196,7 +187,12 @@ def read_poses(path: Path, topic: str, tf: tuple[str, str] | None = None, what: 
     poses = np.array(pose, dtype=np.float64)
     cov = np.array(covariance) if covariance else None
     keep = last_per_stamp(times)
-    return StampedPoses(times[keep], poses[keep], None if cov is None else cov[keep])
+    return Poses(times[keep], poses[keep], None if cov is None else cov[keep])
+
+
+def topic_type(path: Path, topic: str) -> str | None:
+    """The message type of ``topic`` (None: the bag has no such topic)."""
+    return next((t.msgtype for t in list_topics(path) if t.name == topic), None)
 
 
 def header_offset_s(path: Path, topic: str) -> float | None:
@@ -288,21 +284,6 @@ def _messages(store: Any, stream: PoseStream | TwistStream) -> tuple[str, list[t
             )
             out.append((t, msg))
         return TWIST_STAMPED, out
-    for i, (t, (x, y, yaw)) in enumerate(zip(stream.t_s.tolist(), stream.pose.tolist(), strict=True)):
-        stamp = header(stamp=_time(store, t), frame_id=WORLD_FRAME)
-        pose = _pose_msg(store, x, y, yaw)
-        cov = _covariance_6x6(stream.covariance[i]) if stream.covariance is not None else np.zeros(36)
-        if stream.twist is not None:
-            twist = types["geometry_msgs/msg/TwistWithCovariance"](
-                twist=_twist_msg(store, *stream.twist[i].tolist()), covariance=np.zeros(36)
-            )
-            with_cov = types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov)
-            out.append((t, types[ODOMETRY](header=stamp, child_frame_id=ROBOT_FRAME, pose=with_cov, twist=twist)))
-        elif stream.covariance is not None:
-            with_cov = types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov)
-            out.append((t, types[POSE_WITH_COVARIANCE](header=stamp, pose=with_cov)))
-        else:
-            out.append((t, types[POSE_STAMPED](header=stamp, pose=pose)))
     kind = (
         ODOMETRY
         if stream.twist is not None
@@ -310,6 +291,22 @@ def _messages(store: Any, stream: PoseStream | TwistStream) -> tuple[str, list[t
         if stream.covariance is not None
         else POSE_STAMPED
     )
+    for i, (t, (x, y, yaw)) in enumerate(zip(stream.t_s.tolist(), stream.pose.tolist(), strict=True)):
+        stamp = header(stamp=_time(store, t), frame_id=WORLD_FRAME)
+        pose = _pose_msg(store, x, y, yaw)
+        if kind == POSE_STAMPED:
+            out.append((t, types[POSE_STAMPED](header=stamp, pose=pose)))
+            continue
+        cov = _covariance_6x6(stream.covariance[i]) if stream.covariance is not None else np.zeros(36)
+        with_cov = types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov)
+        if kind == POSE_WITH_COVARIANCE:
+            out.append((t, types[POSE_WITH_COVARIANCE](header=stamp, pose=with_cov)))
+            continue
+        assert stream.twist is not None
+        twist = types["geometry_msgs/msg/TwistWithCovariance"](
+            twist=_twist_msg(store, *stream.twist[i].tolist()), covariance=np.zeros(36)
+        )
+        out.append((t, types[ODOMETRY](header=stamp, child_frame_id=ROBOT_FRAME, pose=with_cov, twist=twist)))
     return kind, out
 
 
@@ -350,7 +347,6 @@ __all__ = [
     "POSE_TYPES",
     "PoseStream",
     "RosbagError",
-    "StampedPoses",
     "Topic",
     "TwistStream",
     "header_offset_s",
@@ -358,6 +354,7 @@ __all__ = [
     "list_topics",
     "read_control",
     "read_poses",
+    "topic_type",
     "write_bag",
     "yaw_of",
 ]
