@@ -91,11 +91,12 @@ class Recording:
                 return (stamp_ns - run_ns) * 1e-9
         return None
 
-    def estimate_rows(self) -> tuple[np.ndarray, np.ndarray]:
+    def estimate_rows(self, entity_of: Callable[[str], str] = paths.state_entity) -> tuple[np.ndarray, np.ndarray]:
         """The filter's rows: stamps (s since the epoch) and (n, 3) x (m), y (m), θ (rad), from
-        the state entities (the pose glyph on the map is thinned)."""
-        t = self.times_s(paths.state_entity("x_m"))
-        return t, np.column_stack([self.scalars(paths.state_entity(axis)) for axis in paths.STATE_AXES])
+        the state entities (the pose glyph on the map is thinned); ``entity_of``
+        :func:`~rollo.record.paths.smoothed_entity`: the smoother's rows."""
+        t = self.times_s(entity_of("x_m"))
+        return t, np.column_stack([self.scalars(entity_of(axis)) for axis in paths.STATE_AXES])
 
     def vectors(self, entity: str, name: str) -> np.ndarray:
         """The first vector of each row (e.g. Points3D positions, Arrows3D origins), (rows, dim)."""

@@ -250,14 +250,16 @@ def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
     else:  # a recording made before the state's rows were merged: the pose glyph had every row
         estimate_entity = paths.ESTIMATE_POSE
         estimate = _poses(recording, paths.ESTIMATE_POSE, paths.state_series("theta_rad", "estimate"), "origins")
-    covariance = None
-    if recording.rows(paths.ESTIMATE_COVARIANCE) == recording.rows(estimate_entity):
-        t = recording.times_s(paths.ESTIMATE_COVARIANCE)
-        upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
-        upper = upper[last_per_stamp(t)]  # the rows Trajectory.of keeps of the estimate
-        if len(upper) == len(estimate):
-            covariance = covariance_from_upper(upper)
-    return estimate, covariance
+    return estimate, _covariance(recording, paths.ESTIMATE_COVARIANCE, estimate_entity, len(estimate))
+
+
+def _covariance(recording: Recording, entity: str, rows_of: str, count: int) -> np.ndarray | None:
+    """The (count, 3, 3) covariances of ``entity``, one per row of ``rows_of`` as Trajectory.of
+    keeps them (sorted, the last of equal stamps); None when they do not match."""
+    if recording.rows(entity) != recording.rows(rows_of):
+        return None
+    upper = recording.scalar_rows(entity, len(paths.COVARIANCE_FIELDS))[last_per_stamp(recording.times_s(entity))]
+    return covariance_from_upper(upper) if len(upper) == count else None
 
 
 def dead_reckoning_from(odometry: Odometry, pose: np.ndarray, t0_s: float) -> Trajectory:
@@ -340,6 +342,14 @@ def outage_drift(
     return tuple(points)
 
 
+def _nees(
+    trajectory: Trajectory, covariance: np.ndarray, truth: Trajectory, settings: EvalSettings, offset: float
+) -> tuple[Trajectory, Trajectory, np.ndarray, np.ndarray]:
+    """(the trajectory and the truth associated, the NEES of each associated row, their indices)."""
+    index, est, ref = associate(trajectory, truth, settings.max_gap_s, offset)
+    return est, ref, nees(est.poses(), covariance[index], ref.poses()), index
+
+
 def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     recording = read_recording(path)
     truth, truth_label = load_truth(recording, settings.truth)
@@ -351,14 +361,13 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         subjects = [_subject("estimate", estimate, truth, settings, offset)]
         smoothed_nees = None
         if recording.rows(paths.smoothed_entity("x_m")) >= 2:  # replay --smooth: scored beside
-            t_smooth = recording.times_s(paths.smoothed_entity("x_m"))
-            axes = [recording.scalars(paths.smoothed_entity(axis)) for axis in paths.STATE_AXES]
-            smoothed = Trajectory.of(t_smooth, np.column_stack(axes))
+            smoothed = Trajectory.of(*recording.estimate_rows(paths.smoothed_entity))
             subjects.append(_subject("smoothed", smoothed, truth, settings, offset))
-            if recording.rows(paths.SMOOTHED_COVARIANCE) == len(t_smooth):
-                upper = recording.scalar_rows(paths.SMOOTHED_COVARIANCE, 6)[last_per_stamp(t_smooth)]
-                index, est, ref = associate(smoothed, truth, settings.max_gap_s, offset)
-                smoothed_nees = Consistency.of(nees(est.poses(), covariance_from_upper(upper)[index], ref.poses()))
+            smoothed_cov = _covariance(
+                recording, paths.SMOOTHED_COVARIANCE, paths.smoothed_entity("x_m"), len(smoothed)
+            )
+            if smoothed_cov is not None:
+                smoothed_nees = Consistency.of(_nees(smoothed, smoothed_cov, truth, settings, offset)[2])
         dr = dead_reckoning(recording, estimate)
         if dr is not None and len(dr) >= 2:
             subjects.append(_subject("dead_reckoning", dr, truth, settings, offset))
@@ -366,8 +375,7 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         nees_series = None
         error_series = None
         if covariance is not None:
-            index, est, ref = associate(estimate, truth, settings.max_gap_s, offset)
-            values = nees(est.poses(), covariance[index], ref.poses())
+            est, ref, values, index = _nees(estimate, covariance, truth, settings, offset)
             nees_result = Consistency.of(values)
             nees_series = (est.t_s, values)
             error = est.poses() - ref.poses()
