@@ -209,7 +209,9 @@ def _cell(value: float, unit: str, width: int) -> str:
 # --- finding the trajectories ---------------------------------------------------------------
 
 
-def _poses(recording: Recording, entity: str, heading_entity: str | None, field_name: str) -> Trajectory:
+def recorded_trajectory(recording: Recording, entity: str, heading_entity: str | None, field_name: str) -> Trajectory:
+    """Poses of a map entity (``field_name``: positions or origins) with the heading of
+    ``heading_entity``, else of the arrows, else NaN."""
     t = recording.times_s(entity)
     xy = recording.vectors(entity, field_name)[:, :2]
     if heading_entity is not None and recording.rows(heading_entity) == len(t):
@@ -235,9 +237,9 @@ def load_truth(recording: Recording, truth_path: Path | None, mocap_as_truth: bo
             raise EvalError(f"cannot read the truth file {truth_path}: {exc}") from None
         return Trajectory.of(t, np.column_stack([x, y, theta])), f"truth file {truth_path.name}"
     if recording.rows(paths.TRUTH_POSE) >= 2:
-        return _poses(recording, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"), "the recorded truth"
+        return recorded_trajectory(recording, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"), "the recorded truth"
     if mocap_as_truth and recording.rows(paths.MOCAP_POSE) >= 2:
-        return _poses(recording, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"), "the full-rate mocap"
+        return recorded_trajectory(recording, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"), "the full-rate mocap"
     raise EvalError("no ground truth: the recording has no truth or mocap; give --truth FILE (TUM or MRCLAM .dat)")
 
 
@@ -249,7 +251,9 @@ def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
         estimate = Trajectory.of(*recording.estimate_rows())
     else:  # a recording made before the state's rows were merged: the pose glyph had every row
         estimate_entity = paths.ESTIMATE_POSE
-        estimate = _poses(recording, paths.ESTIMATE_POSE, paths.state_series("theta_rad", "estimate"), "origins")
+        estimate = recorded_trajectory(
+            recording, paths.ESTIMATE_POSE, paths.state_series("theta_rad", "estimate"), "origins"
+        )
     return estimate, _covariance(recording, paths.ESTIMATE_COVARIANCE, estimate_entity, len(estimate))
 
 
@@ -281,7 +285,7 @@ def dead_reckoning(recording: Recording, estimate: Trajectory) -> Trajectory | N
             sampled = interpolate(trajectory, inside)
             return Trajectory.of(inside, sampled)
     if recording.rows(paths.DEAD_RECKONING_POSE) >= 2:
-        return _poses(recording, paths.DEAD_RECKONING_POSE, None, "positions")
+        return recorded_trajectory(recording, paths.DEAD_RECKONING_POSE, None, "positions")
     return None
 
 
@@ -469,4 +473,13 @@ def write_series(report: EvalReport, recording: Recording, output: Path, bluepri
         raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
 
 
-__all__ = ["EvalError", "EvalReport", "EvalSettings", "dead_reckoning_from", "evaluate", "outage_drift", "write_series"]
+__all__ = [
+    "EvalError",
+    "EvalReport",
+    "EvalSettings",
+    "dead_reckoning_from",
+    "evaluate",
+    "outage_drift",
+    "recorded_trajectory",
+    "write_series",
+]

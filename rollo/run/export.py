@@ -28,7 +28,7 @@ from rollo.metrics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.inputs import recorded_odometry
 from rollo.record.reader import Recording, read_recording
-from rollo.run.eval import dead_reckoning
+from rollo.run.eval import dead_reckoning, recorded_trajectory
 
 ESTIMATE = "/rollo/estimate"
 MOCAP = "/rollo/mocap"
@@ -51,11 +51,11 @@ class ExportOutcome:
 
 
 def _poses(recording: Recording, entity: str, heading: str, field: str) -> tuple[np.ndarray, np.ndarray] | None:
-    if not recording.rows(entity) or recording.rows(heading) != recording.rows(entity):
+    """The entity's poses, as eval reads them; None without them or without a heading for each."""
+    if not recording.rows(entity):
         return None
-    t = recording.times_s(entity)
-    xy = recording.vectors(entity, field)[:, :2]
-    return t, np.column_stack([xy, recording.scalars(heading)])
+    trajectory = recorded_trajectory(recording, entity, heading, field)
+    return None if np.isnan(trajectory.theta).any() else (trajectory.t_s, trajectory.poses())
 
 
 def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
