@@ -11,9 +11,9 @@ from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
 from rollo.covariance import covariance_upper
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA, clipped, ellipse_polygons
-from rollo.record.markers import RESET_COLOR, Availability, log_availability, log_map_markers, log_point_markers
+from rollo.record.markers import Availability, log_availability, log_map_markers, log_point_markers
 from rollo.record.pose_log import ARROW_LENGTH_M, Trail, log_arrows, log_dead_reckoning, log_trail
-from rollo.record.style import Styles, layer_z
+from rollo.record.style import RESTART, Styles, layer_z
 from rollo.record.timeline import Timelines
 
 #: Covariance ellipses are drawn at most this often (s of data).
@@ -108,6 +108,16 @@ def _log_ellipses(
             )
 
 
+def _log_covariance(rec: rr.RecordingStream, times: Timelines, entity: str, t: np.ndarray, P: np.ndarray) -> None:  # noqa: N803
+    """Full covariances, six values a row (the upper triangle, paths.COVARIANCE_FIELDS): what NEES needs."""
+    upper = covariance_upper(P)
+    rec.send_columns(
+        entity,
+        indexes=times.columns(t),
+        columns=rr.Scalars.columns(scalars=upper.ravel()).partition(np.full(len(t), 6)),
+    )
+
+
 def _band_halves(
     t: np.ndarray, covariance: np.ndarray, bands_until_s: float | None, view_extent_m: float | None
 ) -> np.ndarray:
@@ -199,16 +209,11 @@ def log_filter(
             styles.apply(rec, paths.MAP_MARKERS)
             count = int(restarted.sum())
             log_map_markers(
-                rec, times, t[restarted], result.z[restarted, :2], ["re-start"] * count, [RESET_COLOR] * count
+                rec, times, t[restarted], result.z[restarted, :2], ["re-start"] * count, [RESTART.color] * count
             )
         if availability is not None:
             log_availability(rec, styles, times, availability, t[measured], float(t[-1]), t, x[:, :2])
-        upper = covariance_upper(result.P)
-        rec.send_columns(
-            paths.ESTIMATE_COVARIANCE,
-            indexes=times.columns(t),
-            columns=rr.Scalars.columns(scalars=upper.ravel()).partition(np.full(len(t), 6)),
-        )
+        _log_covariance(rec, times, paths.ESTIMATE_COVARIANCE, t, result.P)
         half = _band_halves(t, result.P, bands_until_s, view_extent_m)
         for i, axis in enumerate(paths.STATE_AXES):
             styles.apply(rec, paths.state_entity(axis))
@@ -270,11 +275,7 @@ def log_smoothed(
     log_arrows(rec, times, paths.SMOOTHED_POSE, t_s[glyphs], x[glyphs], glyph_m)
     _log_ellipses(rec, times, paths.SMOOTHED_ELLIPSE, t_s, x, covariance, k_sigma, view_extent_m)
     log_trail(rec, times, paths.SMOOTHED_TRAIL, Trail(), t_s, x[:, 0], x[:, 1])
-    rec.send_columns(
-        paths.SMOOTHED_COVARIANCE,
-        indexes=times.columns(t_s),
-        columns=rr.Scalars.columns(scalars=covariance_upper(covariance).ravel()).partition(np.full(len(t_s), 6)),
-    )
+    _log_covariance(rec, times, paths.SMOOTHED_COVARIANCE, t_s, covariance)
     half = _band_halves(t_s, covariance, bands_until_s, view_extent_m)
     for i, axis in enumerate(paths.STATE_AXES):
         styles.apply(rec, paths.smoothed_entity(axis))

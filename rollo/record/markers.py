@@ -8,12 +8,11 @@ import numpy as np
 import rerun as rr
 
 from rollo.record import paths
-from rollo.record.style import RESTART, Styles, layer_z
+from rollo.record.style import Styles, layer_z
 from rollo.record.timeline import Timelines
 
 #: The marker's y in the events strip: the step series is 0 or 1, the points sit between.
 _POINT_Y = 0.5
-RESET_COLOR = RESTART.color
 
 
 class Availability:
@@ -155,7 +154,6 @@ def log_legend(
 
 
 __all__ = [
-    "RESET_COLOR",
     "Availability",
     "log_availability",
     "log_legend",

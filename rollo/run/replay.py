@@ -204,31 +204,34 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
     return _recording_input(settings.input, mocap)
 
 
-def _bag_input(settings: ReplaySettings) -> ReplayInput:
-    """A ROS bag as the settings name its topics (a ``--params`` fit applied as to MRCLAM's)."""
-    yaw_offset = settings.mocap_yaw_offset_rad
-    if settings.params is not None:
-        yaw_offset += settings.params.odometry.heading_offset_rad
-    data = rosbag_input(settings.input, settings.bag, yaw_offset)
-    if settings.r is not None:  # --r given: it is every measurement's R, whatever the bag says
-        data = replace(data, measurements=Poses(data.measurements.t_s, data.measurements.pose))
+def _yaw_offset_rad(settings: ReplaySettings) -> float:
+    """The measurements' heading offset: the given one, and a ``--params`` fit's."""
+    fitted = settings.params.odometry.heading_offset_rad if settings.params is not None else 0.0
+    return settings.mocap_yaw_offset_rad + fitted
+
+
+def _fitted(settings: ReplaySettings, data: ReplayInput) -> ReplayInput:
+    """The input with a ``--params`` fit applied to its odometry (as it is without one)."""
     if settings.params is None:
         return data
     odometry = settings.params.odometry.apply(data.odometry_held)
     return replace(data, odometry_stamped_after=odometry, odometry_held=odometry)
+
+
+def _bag_input(settings: ReplaySettings) -> ReplayInput:
+    """A ROS bag as the settings name its topics (a ``--params`` fit applied as to MRCLAM's)."""
+    data = rosbag_input(settings.input, settings.bag, _yaw_offset_rad(settings))
+    if settings.r is not None:  # --r given: it is every measurement's R, whatever the bag says
+        data = replace(data, measurements=replace(data.measurements, covariance=None))
+    return _fitted(settings, data)
 
 
 def mrclam_replay_input(settings: ReplaySettings) -> ReplayInput:
     """A MRCLAM robot as the settings ask (mocap rate, noise, outages; a ``--params`` fit)."""
-    yaw_offset = settings.mocap_yaw_offset_rad
-    if settings.params is not None:
-        yaw_offset += settings.params.odometry.heading_offset_rad
-    synthetic = SyntheticMocap(settings.mocap_rate_hz, settings.mocap_noise, settings.outage, settings.seed, yaw_offset)
-    data = mrclam_input(settings.input, settings.robot_id, synthetic)
-    if settings.params is None:
-        return data
-    odometry = settings.params.odometry.apply(data.odometry_held)
-    return replace(data, odometry_stamped_after=odometry, odometry_held=odometry)
+    mocap = SyntheticMocap(
+        settings.mocap_rate_hz, settings.mocap_noise, settings.outage, settings.seed, _yaw_offset_rad(settings)
+    )
+    return _fitted(settings, mrclam_input(settings.input, settings.robot_id, mocap))
 
 
 def _recording_input(path: Path, mocap: MocapPreprocessing) -> ReplayInput:
