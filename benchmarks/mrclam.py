@@ -43,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 from rollo.angles import wrap_angle  # noqa: E402
 from rollo.filter.batch import run_batch, run_batch_predicted  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
-from rollo.filter.smoother import rts_smooth  # noqa: E402
+from rollo.filter.smoother import smooth_run  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.formats.inputs import InputFormat, outage_mask  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
@@ -213,7 +213,7 @@ def robot(robot_id: int) -> dict[str, Score]:
     results["rollo calibrated"] = _rollo_score(result, rows, grid, truth, outage)
     # the same run, smoothed afterwards (rollo replay --smooth): the measurements after each
     # outage carried back into it
-    smoothed = rts_smooth(result, prediction, wrap=calibrated.wrap)
+    smoothed, _ = smooth_run(calibrated_odometry, meas, calibrated, (result, prediction))
     results["rollo calibrated, smoothed"] = _rollo_score(
         dataclasses.replace(result, x=smoothed.x, P=smoothed.P), rows, grid, truth, outage
     )

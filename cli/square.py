@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import click
@@ -12,7 +13,10 @@ from rollo.errors import PlanError
 from rollo.square import (
     DEFAULT_FORWARD_TIME_S,
     DEFAULT_TURN_TIME_S,
+    MAX_LEG_LENGTH_M,
     MAX_ORDER,
+    MAX_TURN_ANGLE_DEG,
+    ClosedLoop,
     parse_speed,
     plan_duration_s,
     square_plan,
@@ -80,6 +84,21 @@ class SpeedLevels(click.ParamType[tuple[int, int]]):
     help="Forward speed level in %, or a left/right pair like 12/19.",
 )
 @click.option(
+    "--leg-length",
+    type=click.FloatRange(0.0, MAX_LEG_LENGTH_M, min_open=True),
+    default=None,
+    metavar="M",
+    help="Closed loop: drive each leg until the dead reckoning says M metres (steering among Rollo's"
+    " commands) [default with --turn-angle: what --forward-time drives at --speed in the model].",
+)
+@click.option(
+    "--turn-angle",
+    type=click.FloatRange(0.0, MAX_TURN_ANGLE_DEG, min_open=True),
+    default=None,
+    metavar="DEG",
+    help="Closed loop: turn until the dead reckoning says DEG degrees [default with --leg-length: 90].",
+)
+@click.option(
     "--robot",
     metavar="HOST[:PORT]",
     default=None,
@@ -92,6 +111,8 @@ def square(
     forward_time: float,
     turn_time: float,
     speed: tuple[int, int],
+    leg_length: float | None,
+    turn_angle: float | None,
     robot: str | None,
     realtime: bool,
     run: RunOptions,
@@ -102,11 +123,21 @@ def square(
     is sent 3 times, the final stop 10 times. By default the built-in simulator runs on a virtual
     clock, so the test takes a few seconds. With --robot it runs on the wall clock and shows the
     leg and the time left. Ctrl-C stops the robot and keeps the recording.
+
+    With --leg-length or --turn-angle the square is closed loop, as UMBmark means it: each leg
+    ends when the model's dead reckoning (the wheel model, or the --params fit) has driven its
+    length, steering among Rollo's commands to keep it straight, and each turn when it has turned
+    its angle.
     """
     from rollo.run.square import SquareSettings, describe_outcome, run_square
 
+    closed_loop = _closed_loop(leg_length, turn_angle, forward_time, speed, run)
+    try:
+        plan = square_plan(order, forward_time, turn_time, speed, closed_loop)
+    except PlanError as exc:
+        raise click.UsageError(str(exc)) from None
     if robot is None and not realtime:
-        total_s = plan_duration_s(square_plan(order, forward_time, turn_time, speed))
+        total_s = plan_duration_s(plan)
         if total_s > MAX_VIRTUAL_PLAN_S:
             raise click.UsageError(
                 f"the plan holds {total_s / 3600:.1f} h of commands; the virtual-clock simulator runs at most"
@@ -123,10 +154,35 @@ def square(
         output=run.output_path("square"),
         viewer=run.viewer,
         live_filter=run.live_filter,
+        closed_loop=closed_loop,
     )
     outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=StatusLine())
     end_status_line()
-    for line in describe_outcome(outcome, settings.turn_time_s):
+    for line in describe_outcome(outcome, settings.turn_time_s, closed_loop):
         click.echo(line)
     if outcome.interrupted is not None:
         raise click.exceptions.Exit(130)
+
+
+def _closed_loop(
+    leg_length: float | None, turn_angle: float | None, forward_time: float, speed: tuple[int, int], run: RunOptions
+) -> ClosedLoop | None:
+    """The closed-loop goals, if --leg-length or --turn-angle asks for them; a timed option given
+    beside its closed-loop twin is a usage error (which would win is not obvious)."""
+    if leg_length is None and turn_angle is None:
+        return None
+    ctx = click.get_current_context()
+    for timed, closed, value in (
+        ("forward_time", "--leg-length", leg_length),
+        ("turn_time", "--turn-angle", turn_angle),
+    ):
+        if value is not None and ctx.get_parameter_source(timed) is click.core.ParameterSource.COMMANDLINE:
+            raise click.UsageError(
+                f"--{timed.replace('_', '-')} times a leg, {closed} ends it on dead reckoning: give one"
+            )
+    if leg_length is None:
+        from rollo.protocol import Mode, encode
+        from rollo.steering import motion_of
+
+        leg_length = round(forward_time * motion_of(encode(Mode.FORWARD, *speed), run.live_filter.odometry).v_m_s, 3)
+    return ClosedLoop(leg_length, math.radians(90.0 if turn_angle is None else turn_angle), run.live_filter.odometry)

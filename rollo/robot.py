@@ -12,8 +12,11 @@ Model for every other pair (fitted to the measured ones, documented in docs/robo
 * wheel speed difference ``ω_R − ω_L`` is proportional to the level difference ``R − L``, with
   the least-squares slope through the origin of the four asymmetric pairs;
 * backward negates both wheels;
-* on-spot rotations give the measured yaw rates at 6 % (right/CW −0.334 rad/s, left/CCW
-  +0.268 rad/s) as opposite wheel speeds, scaled at other levels by the mean-speed curve;
+* on-spot rotations give the measured yaw rates (right/CW −0.334 rad/s, left/CCW +0.268 rad/s)
+  as opposite wheel speeds, whatever the level bytes: the rates were measured at `50 10` (6 %,
+  the 2016 logs ``T07R.R0``…``T12L.L0``), and the only evidence at another level, the original's
+  square test, turned a quarter in 6 s at `55 11` (12 %), i.e. at the same ≈0.26 rad/s; scaling
+  with the forward curve would make those 6 s turns 635° (docs/robot.md);
 * stop gives zero.
 """
 
@@ -42,10 +45,10 @@ MEASURED_WHEEL_SPEEDS: dict[tuple[int, int], tuple[float, float]] = {
     (38, 31): (23.79264803, 23.6848081),
 }
 
-#: Measured on-spot yaw rates (rad/s, counter-clockwise positive) at 6 %.
+#: Measured on-spot yaw rates (rad/s, counter-clockwise positive), at `50 10` (6 %); the model
+#: uses them at every level (see the module's docstring).
 ROTATE_RIGHT_YAW_RATE_RAD_S = -0.334
 ROTATE_LEFT_YAW_RATE_RAD_S = 0.268
-ROTATION_MEASURED_LEVEL_PCT = 6
 
 #: Default UDP port of the robot's Wi-Fi bridge.
 ROBOT_PORT = 900
@@ -96,11 +99,10 @@ def forward_wheel_speeds(left_pct: int, right_pct: int) -> WheelSpeeds:
     return WheelSpeeds(mean - half_difference, mean + half_difference)
 
 
-def rotation_wheel_speeds(yaw_rate_rad_s: float, level_pct: float) -> WheelSpeeds:
-    """Opposite wheel speeds that turn on the spot at the measured rate, scaled to ``level_pct``."""
-    scale = mean_wheel_speed_rad_s(level_pct) / mean_wheel_speed_rad_s(ROTATION_MEASURED_LEVEL_PCT)
+def rotation_wheel_speeds(yaw_rate_rad_s: float) -> WheelSpeeds:
+    """Opposite wheel speeds that turn on the spot at ``yaw_rate_rad_s`` on the nominal geometry."""
     # yaw rate = (ω_R − ω_L)·r/L, and ω_L = −ω_R on the spot.
-    right = yaw_rate_rad_s * scale * AXLE_LENGTH_M / (2.0 * WHEEL_RADIUS_M)
+    right = yaw_rate_rad_s * AXLE_LENGTH_M / (2.0 * WHEEL_RADIUS_M)
     return WheelSpeeds(-right, right)
 
 
@@ -113,10 +115,9 @@ def wheel_speeds(mode: Mode, left_pct: int, right_pct: int) -> WheelSpeeds:
     if mode is Mode.BACKWARD:
         ahead = forward_wheel_speeds(left_pct, right_pct)
         return WheelSpeeds(-ahead.left_rad_s, -ahead.right_rad_s)
-    level = (left_pct + right_pct) / 2.0
     if mode is Mode.ROTATE_LEFT:
-        return rotation_wheel_speeds(ROTATE_LEFT_YAW_RATE_RAD_S, level)
-    return rotation_wheel_speeds(ROTATE_RIGHT_YAW_RATE_RAD_S, level)
+        return rotation_wheel_speeds(ROTATE_LEFT_YAW_RATE_RAD_S)
+    return rotation_wheel_speeds(ROTATE_RIGHT_YAW_RATE_RAD_S)
 
 
 def datagram_wheel_speeds(datagram: bytes) -> WheelSpeeds:

@@ -7,13 +7,17 @@ it: odd turns left/CCW, even right/CW); finally stop, sent 10 times. Fixed here:
 fractional, and the forward speed is a parameter.
 
 The turn-around rotates in the direction of the square it follows.
+
+Closed loop (:class:`ClosedLoop`, ``rollo square --leg-length --turn-angle``): each leg and turn
+ends on the model's dead reckoning instead of a time, the leg steered among Rollo's discrete
+commands (:mod:`rollo.steering`); the turn-around turns twice the turn angle.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
@@ -21,7 +25,24 @@ import numpy as np
 from rollo.angles import wrap_angle
 from rollo.clock import Clock
 from rollo.errors import PlanError
-from rollo.protocol import STOP, Mode, encode, level_index
+from rollo.filter.params import OdometryParams
+from rollo.protocol import STOP, Mode, decode_datagram, encode, hex_string, level_index
+from rollo.steering import (
+    MAX_OVERRUN,
+    TICK_S,
+    Leg,
+    Motion,
+    Pose,
+    advance,
+    choose,
+    estimate_s,
+    leg_done,
+    leg_hold_s,
+    leg_motions,
+    motion_of,
+    turn_done,
+    turn_hold_s,
+)
 
 COMMAND_REPEATS = 3
 STOP_REPEATS = 10
@@ -58,7 +79,8 @@ class Step:
     direction: Direction | None
     datagram: bytes
     repeats: int
-    duration_s: float
+    duration_s: float  # closed loop: the model's estimate
+    target: float | None = None  # closed loop: metres to drive, or radians to turn (CCW positive)
 
     @property
     def label(self) -> str:
@@ -94,8 +116,15 @@ def direction_of(remaining_order: int) -> Direction:
     return Direction.CCW if remaining_order % 2 == 1 else Direction.CW
 
 
-def _rotation(direction: Direction) -> bytes:
-    return encode(Mode.ROTATE_LEFT if direction is Direction.CCW else Mode.ROTATE_RIGHT, 6, 6)
+#: Level bytes of the on-spot turns: the original's `7E 55 11` / `7F 55 11`, whatever --speed is
+#: (the wheel model's turn rate does not depend on them).
+TURN_LEVEL_PCT = 12
+
+
+def rotation_datagram(direction: Direction) -> bytes:
+    """The on-spot turn of a square in ``direction``, as the original sent it."""
+    mode = Mode.ROTATE_LEFT if direction is Direction.CCW else Mode.ROTATE_RIGHT
+    return encode(mode, TURN_LEVEL_PCT, TURN_LEVEL_PCT)
 
 
 #: Bounds of a plan: UMBmark runs a few squares; a step must outlast its 3 sends 10 ms apart.
@@ -111,31 +140,88 @@ def step_time_problem(value_s: float) -> str | None:
     return None
 
 
+#: Bounds of a closed-loop square.
+MAX_LEG_LENGTH_M = 100.0
+MAX_TURN_ANGLE_DEG = 360.0
+
+
+@dataclass(frozen=True, slots=True)
+class ClosedLoop:
+    """Legs and turns that end on the model's dead reckoning (the nominal wheel model, or a fit)."""
+
+    leg_length_m: float
+    turn_angle_rad: float = math.pi / 2.0
+    odometry: OdometryParams = field(default_factory=OdometryParams)
+    tick_s: float = TICK_S
+
+    def problem(self) -> str | None:
+        """What is wrong with the goals (None: nothing)."""
+        if not (math.isfinite(self.leg_length_m) and 0.0 < self.leg_length_m <= MAX_LEG_LENGTH_M):
+            return f"leg length must be 0..{MAX_LEG_LENGTH_M:g} m, got {self.leg_length_m:g}"
+        angle_deg = math.degrees(self.turn_angle_rad)
+        if not (math.isfinite(angle_deg) and 0.0 < angle_deg <= MAX_TURN_ANGLE_DEG):
+            return f"turn angle must be 0..{MAX_TURN_ANGLE_DEG:g}°, got {angle_deg:g}"
+        return None
+
+
+def _closed_step(step: Step, target: float, odometry: OdometryParams) -> Step:
+    """``step`` with a dead-reckoning target and the model's time for it as its duration."""
+    motion = motion_of(step.datagram, odometry)
+    rate = motion.v_m_s if step.phase is Phase.FORWARD else motion.w_rad_s
+    duration_s = estimate_s(target, rate)
+    if not duration_s <= MAX_STEP_S:
+        what = "drives forward" if step.phase is Phase.FORWARD else f"turns {step.direction}"
+        raise PlanError(
+            f"the model (with these odometry parameters) hardly {what}: {hex_string(step.datagram)} gives"
+            f" {rate:.4g} {'m' if step.phase is Phase.FORWARD else 'rad'}/s"
+        )
+    return replace(step, duration_s=duration_s, target=target)
+
+
 def square_plan(
     order: int,
     forward_time_s: float = DEFAULT_FORWARD_TIME_S,
     turn_time_s: float = DEFAULT_TURN_TIME_S,
     speed: tuple[int, int] = DEFAULT_SPEED,
+    closed_loop: ClosedLoop | None = None,
 ) -> list[Step]:
-    """The command sequence of a square test of order ``order``."""
+    """The command sequence of a square test of order ``order``: timed, or closed loop."""
     if not 1 <= order <= MAX_ORDER:
         raise PlanError(f"order must be in 1..{MAX_ORDER}, got {order}")
     for name, value in (("forward time", forward_time_s), ("turn time", turn_time_s)):
         problem = step_time_problem(value)
         if problem is not None:
             raise PlanError(f"{name} {problem}")
+    if closed_loop is not None and (problem := closed_loop.problem()) is not None:
+        raise PlanError(problem)
     forward = encode(Mode.FORWARD, *speed)
     steps: list[Step] = []
     for square in range(1, order + 1):
         direction = direction_of(order - square + 1)
-        turn = _rotation(direction)
+        turn = rotation_datagram(direction)
         for leg in range(1, 5):
             steps.append(Step(Phase.FORWARD, square, leg, direction, forward, COMMAND_REPEATS, forward_time_s))
             steps.append(Step(Phase.TURN, square, leg, direction, turn, COMMAND_REPEATS, turn_time_s))
         if square < order:
             steps.append(Step(Phase.TURN_AROUND, square, 0, direction, turn, COMMAND_REPEATS, 2.0 * turn_time_s))
     steps.append(Step(Phase.STOP, 0, 0, None, STOP, STOP_REPEATS, 0.0))
-    return steps
+    if closed_loop is None:
+        return steps
+    odometry = closed_loop.odometry
+    targets = {
+        Phase.FORWARD: closed_loop.leg_length_m,
+        Phase.TURN: closed_loop.turn_angle_rad,
+        Phase.TURN_AROUND: 2.0 * closed_loop.turn_angle_rad,
+    }
+    closed: list[Step] = []
+    for step in steps:
+        target = targets.get(step.phase)
+        if target is None:
+            closed.append(step)
+            continue
+        sign = -1.0 if step.phase is not Phase.FORWARD and step.direction is Direction.CW else 1.0
+        closed.append(_closed_step(step, sign * target, odometry))
+    return closed
 
 
 def plan_duration_s(plan: Sequence[Step]) -> float:
@@ -161,16 +247,27 @@ def run_plan(
     on_wait: Callable[[Step, float], None] | None = None,
     wait_slice_s: float = 0.5,
     timings: list[StepTiming] | None = None,
+    closed_loop: ClosedLoop | None = None,
 ) -> list[StepTiming]:
     """Send the plan on ``clock``. Step k starts at the run start plus the durations before it,
-    so waits never accumulate drift. ``on_wait(step, remaining_s)`` is called about every
-    ``wait_slice_s`` on a real-time clock, for progress display. Completed steps are appended
-    to ``timings`` (if given) as they finish, so an interrupted run keeps what it did.
+    so waits never accumulate drift; a closed-loop step (``step.target``, with ``closed_loop``)
+    runs until the dead reckoning reaches its target. ``on_wait(step, remaining_s)`` is called
+    about every ``wait_slice_s`` on a real-time clock, for progress display. Completed steps are
+    appended to ``timings`` (if given) as they finish, so an interrupted run keeps what it did.
     """
     timings = [] if timings is None else timings
     start_s = clock.now_s()
     offset_s = 0.0
+    steering = _Steering(closed_loop) if closed_loop is not None else None
     for step in plan:
+        if steering is not None and step.target is not None:
+            step_start_s = clock.now_s()
+            if on_step is not None:
+                on_step(step, step_start_s)
+            steering.run(step, send, clock, on_wait if clock.realtime else None, wait_slice_s)
+            timings.append(StepTiming(step, step_start_s, clock.now_s()))
+            offset_s = clock.now_s() - start_s  # a timed step after it starts now
+            continue
         step_start_s = max(start_s + offset_s, clock.now_s())
         clock.sleep_until(step_start_s)
         if on_step is not None:
@@ -188,6 +285,96 @@ def run_plan(
         clock.sleep_until(step_end_s)
         timings.append(StepTiming(step, step_start_s, step_end_s))
     return timings
+
+
+@dataclass(slots=True)
+class _Steering:
+    """The dead reckoning of a closed-loop square across its steps, and how each step is driven."""
+
+    loop: ClosedLoop
+    pose: Pose = field(default_factory=Pose)
+    heading_rad: float = 0.0  # where the square means the robot to head (the legs follow it)
+    last: bytes = b""  # the datagram last sent
+
+    def _send(self, datagram: bytes, hold_s: float, send: Callable[[bytes], None], clock: Clock) -> float:
+        """Send ``datagram`` (a changed command 3 times, inside its hold) at the clock's now; the
+        time it went out."""
+        sent_s = clock.now_s()
+        send(datagram)
+        if datagram != self.last:
+            for repeat in range(1, COMMAND_REPEATS):
+                if repeat * REPEAT_GAP_S >= hold_s:
+                    break
+                clock.sleep_until(sent_s + repeat * REPEAT_GAP_S)
+                send(datagram)
+        self.last = datagram
+        return sent_s
+
+    def run(
+        self,
+        step: Step,
+        send: Callable[[bytes], None],
+        clock: Clock,
+        on_wait: Callable[[Step, float], None] | None,
+        wait_slice_s: float,
+    ) -> None:
+        assert step.target is not None
+        odometry, tick_s = self.loop.odometry, self.loop.tick_s
+        started_s = clock.now_s()
+        limit_s = started_s + MAX_OVERRUN * step.duration_s + 1.0
+        forward = step.phase is Phase.FORWARD
+        leg = Leg(self.pose, self.heading_rad, step.target)
+        motions: list[Motion] = leg_motions(_levels(step.datagram), odometry) if forward else []
+        turn = None if forward else motion_of(step.datagram, odometry)
+        goal_rad = self.heading_rad + (0.0 if forward else step.target)
+        last_wait_s = -math.inf
+        carry_rad = 0.0
+        for _ in range(math.ceil(MAX_OVERRUN * step.duration_s / tick_s) + 100):
+            if forward:
+                if leg_done(leg, self.pose, motions[0].v_m_s):
+                    break
+                motion, carry_rad = choose(leg, self.pose, motions, carry_rad, tick_s)
+                hold_s = leg_hold_s(leg, self.pose, motion, tick_s)
+                remaining_s = (step.target - leg.errors(self.pose)[0]) / motions[0].v_m_s
+            else:
+                assert turn is not None
+                remaining_rad = goal_rad - self.pose.theta_rad
+                if turn_done(remaining_rad, turn):
+                    break
+                motion = turn
+                hold_s = turn_hold_s(remaining_rad, motion, tick_s)
+                remaining_s = remaining_rad / motion.w_rad_s
+            if clock.now_s() > limit_s:
+                break
+            if on_wait is not None and clock.now_s() - last_wait_s >= wait_slice_s:
+                on_wait(step, remaining_s)
+                last_wait_s = clock.now_s()
+            sent_s = self._send(motion.datagram, hold_s, send, clock)
+            clock.sleep_until(sent_s + hold_s)
+            # the time it was really held: a late wake-up on a wall clock is motion too
+            self.pose = advance(self.pose, motion, clock.now_s() - sent_s)
+        else:
+            limit_s = -math.inf  # out of ticks: the same as out of time
+        if clock.now_s() > limit_s:
+            raise PlanError(
+                f"{step.label}: the dead reckoning did not reach {target_text(step)} in"
+                f" {clock.now_s() - started_s:.0f} s (the model's estimate {step.duration_s:.0f} s)"
+            )
+        if not forward:
+            self.heading_rad = goal_rad
+
+
+def _levels(datagram: bytes) -> tuple[int, int]:
+    decoded = decode_datagram(datagram)
+    return decoded.left_pct, decoded.right_pct
+
+
+def target_text(step: Step) -> str:
+    """A closed-loop step's target: ``1.81 m`` or ``+90.0°``."""
+    assert step.target is not None
+    if step.phase is Phase.FORWARD:
+        return f"{step.target:g} m"
+    return f"{math.degrees(step.target):+.1f}°"
 
 
 # --- UMBmark analysis -----------------------------------------------------------------------

@@ -26,6 +26,7 @@ PURE = [
     "rollo.protocol",
     "rollo.robot",
     "rollo.square",
+    "rollo.steering",
     "rollo.tally",
     "rollo.timeseries",
     "rollo.tomlfile",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import pytest
 
@@ -83,6 +84,17 @@ def test_rotations_give_the_measured_yaw_rates() -> None:
     v, yaw = body_velocity(wheel_speeds(Mode.ROTATE_LEFT, 6, 6))
     assert v == pytest.approx(0.0, abs=1e-15)
     assert yaw == pytest.approx(0.268, abs=1e-12)
+
+
+@pytest.mark.parametrize("level", [6, 12, 19, 56])
+def test_rotation_rates_do_not_depend_on_the_level_bytes(level: int) -> None:
+    """The rates were measured at 50 10; the original's square turned a quarter in 6 s at 55 11,
+    the same rate. The 12 % turn datagram of the square, 7E 55 11 / 7F 55 11, turns 92° / 115°."""
+    assert wheel_speeds(Mode.ROTATE_LEFT, level, level) == wheel_speeds(Mode.ROTATE_LEFT, 6, 6)
+    assert wheel_speeds(Mode.ROTATE_RIGHT, level, level) == wheel_speeds(Mode.ROTATE_RIGHT, 6, 6)
+    _, ccw = body_velocity(datagram_wheel_speeds(bytes.fromhex("7E 55 11")))
+    _, cw = body_velocity(datagram_wheel_speeds(bytes.fromhex("7F 55 11")))
+    assert (round(math.degrees(6.0 * ccw), 1), round(math.degrees(6.0 * cw), 1)) == (92.1, -114.8)
 
 
 def test_stop_is_zero_and_datagrams_decode() -> None:

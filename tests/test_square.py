@@ -23,8 +23,8 @@ from rollo.square import (
 )
 
 FWD = bytes.fromhex("7C 55 11")
-LEFT = bytes.fromhex("7E 50 10")
-RIGHT = bytes.fromhex("7F 50 10")
+LEFT = bytes.fromhex("7E 55 11")  # the original's turns carry the 12 % bytes
+RIGHT = bytes.fromhex("7F 55 11")
 STOP = bytes.fromhex("7B 50 10")
 
 

@@ -165,6 +165,7 @@ def _kernel(
     wrap: bool,
     joseph: bool,
     reset_after: int,
+    force: np.ndarray,
     out_x: np.ndarray,
     out_p: np.ndarray,
     out_z: np.ndarray,
@@ -268,7 +269,7 @@ def _kernel(
             out_z[k, 0], out_z[k, 1], out_z[k, 2] = zx, zy, zt
             out_nu[k, 0], out_nu[k, 1], out_nu[k, 2] = nu_x, nu_y, nu_t
             out_nis[k] = nis
-            if nis > gate:
+            if nis > gate and not force[k]:
                 rejected_in_a_row += 1
                 if reset_after > 0 and rejected_in_a_row >= reset_after:
                     status[k] = Status.RESET  # lost: re-start at the measurement, P = R
@@ -383,19 +384,23 @@ def run_batch_predicted(
     measurements: Poses,
     config: FilterConfig,
     init: tuple[float, np.ndarray, np.ndarray] | None = None,
+    force_accept: np.ndarray | None = None,
 ) -> tuple[FilterResult, list[FilterEvent], Prediction]:
-    """:func:`run_batch`, and each row's prediction."""
+    """:func:`run_batch`, and each row's prediction. ``force_accept`` (bool per row of the result
+    the same inputs gave before) takes those rows' measurements past the gate: the smoother's
+    second pass (:func:`rollo.filter.smoother.smooth_run`)."""
     odometry = clean_odometry(odometry)
     measurements, duplicates = clean_measurements(measurements)
     if init is None:
-        return _run(odometry, measurements, config, None, duplicates)
+        return _run(odometry, measurements, config, None, duplicates, force_accept)
     # the start is the first row (as if measured), dropped from the output
     t0 = float(init[0])
     after = measurements.t_s > t0
     cov = measurements.covariance
     seeded_cov = None if cov is None else np.concatenate([np.asarray(init[2])[None], cov[after]])
     seeded = Poses(np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.pose[after]]), seeded_cov)
-    result, events, predicted = _run(odometry, seeded, config, np.asarray(init[2], dtype=np.float64), duplicates)
+    force = None if force_accept is None else np.concatenate([[False], force_accept])
+    result, events, predicted = _run(odometry, seeded, config, np.asarray(init[2], dtype=np.float64), duplicates, force)
     return (
         FilterResult(
             result.t_s[1:],
@@ -428,6 +433,7 @@ def _run(
     config: FilterConfig,
     p0: np.ndarray | None,
     duplicates: int,
+    force_accept: np.ndarray | None = None,
 ) -> tuple[FilterResult, list[FilterEvent], Prediction]:
     events_out: list[FilterEvent] = []
     if duplicates:
@@ -449,6 +455,11 @@ def _run(
     out_pp = np.empty((n, 6))
     out_f = np.zeros((n, 2))
     start_p = np.diag(np.asarray(config.initial_variance, dtype=np.float64)) if p0 is None else p0
+    force = np.zeros(n, dtype=np.bool_)
+    if force_accept is not None:
+        if len(force_accept) != n:
+            raise ValueError(f"force_accept has {len(force_accept)} rows, the run {n}")
+        force[:] = force_accept
     _kernel(
         sums["A"],
         sums["B"],
@@ -477,6 +488,7 @@ def _run(
         config.wrap,
         config.joseph,
         config.reset_after,
+        force,
         out_x,
         out_p,
         out_z,

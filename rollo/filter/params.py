@@ -53,11 +53,17 @@ class OdometryParams:
         speed_per_turn·|w|, 0) (a turn slows the robot down, never reverses it), w' = turn_scale·w
         + turn_per_m·v, stamped ``lag_s`` later."""
         v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
-        forward = self.speed_scale * v
-        if self.speed_per_turn:
-            forward = np.sign(v) * np.maximum(self.speed_scale * np.abs(v) + self.speed_per_turn * np.abs(w), 0.0)
-        left, right = unicycle_wheel_speeds(forward, self.turn_scale * w + self.turn_per_m * v)
+        left, right = unicycle_wheel_speeds(*self.executed(v, w))
         return Odometry(odometry.t_s + self.lag_s, left, right)
+
+    def executed(self, v_m_s: np.ndarray, w_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(forward m/s, turn rad/s CCW) the robot executes for a commanded (v, w), without the lag."""
+        forward = self.speed_scale * v_m_s
+        if self.speed_per_turn:
+            forward = np.sign(v_m_s) * np.maximum(
+                self.speed_scale * np.abs(v_m_s) + self.speed_per_turn * np.abs(w_rad_s), 0.0
+            )
+        return forward, self.turn_scale * w_rad_s + self.turn_per_m * v_m_s
 
     def rollo_wheels(self, axle_length_m: float = AXLE_LENGTH_M) -> tuple[float, float]:
         """Rollo's two UMBmark errors behind this fit: (wheel radius ratio E_d = r_R/r_L, effective

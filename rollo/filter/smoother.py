@@ -12,6 +12,15 @@ Outages (prediction rows) and gate rejections are part of the chain: the smoothe
 measurements after an outage back into it. A re-start (the estimate reset to a measurement)
 breaks the chain: the rows before it are smoothed from their own end. In scalars, compiled by
 numba like the forward kernel: no per-row Python objects.
+
+:func:`smooth_run` is what ``rollo replay --smooth`` runs. Offline, a re-start says more than it
+could live: the measurements rejected in a row before it agree with each other and not with the
+estimate, so the estimate drifted (an outage longer than Q allowed for), they were not outliers.
+So the smoother's own forward pass takes exactly those measurements past the gate, and the chain
+holds across the outage: its correction is spread back over the outage by the covariance's
+growth, instead of the outage keeping the filter's drift. Lone rejections stay rejected. On
+MRCLAM robot 2 (1 Hz mocap, 10 s outages) two outages ended in re-starts: smoothing them so
+takes its in-outage RMSE from 25 to 12 mm (``benchmarks/mrclam.py``).
 """
 
 from __future__ import annotations
@@ -21,8 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.covariance import covariance_from_upper, covariance_upper
-from rollo.filter.batch import Prediction, compiled_wrap_angle, inverse_sym3
-from rollo.filter.types import FilterResult, Status
+from rollo.filter.batch import Prediction, compiled_wrap_angle, inverse_sym3, run_batch_predicted
+from rollo.filter.types import FilterConfig, FilterResult, Status
+from rollo.timeseries import Odometry, Poses
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,4 +148,39 @@ def rts_smooth(result: FilterResult, prediction: Prediction, wrap: bool = True) 
     return Smoothed(result.t_s, xs, covariance_from_upper(ps))
 
 
-__all__ = ["Smoothed", "rts_smooth"]
+def restart_runs(result: FilterResult) -> np.ndarray | None:
+    """Rows whose measurements led to a re-start (the rejected ones in a row before each re-start,
+    and the re-start's own); None if the run never re-started."""
+    status = np.asarray(result.status)
+    resets = np.flatnonzero(status == Status.RESET)
+    if not len(resets):
+        return None
+    measured = np.flatnonzero(np.isfinite(result.z[:, 0]))
+    rows = np.zeros(len(status), dtype=np.bool_)
+    for reset in resets:
+        rows[reset] = True
+        k = int(np.searchsorted(measured, reset)) - 1
+        while k >= 0 and status[measured[k]] == Status.REJECTED:
+            rows[measured[k]] = True
+            k -= 1
+    return rows
+
+
+def smooth_run(
+    odometry: Odometry,
+    measurements: Poses,
+    config: FilterConfig,
+    forward: tuple[FilterResult, Prediction],
+    init: tuple[float, np.ndarray, np.ndarray] | None = None,
+) -> tuple[Smoothed, FilterResult]:
+    """The smoothed run of a forward pass (``forward``, from :func:`run_batch_predicted` of the
+    same inputs), its re-starts' measurements taken past the gate in a second pass (see the
+    module's text); and the forward pass the smoother ran on."""
+    result, prediction = forward
+    relinked = restart_runs(result)
+    if relinked is not None:
+        result, _, prediction = run_batch_predicted(odometry, measurements, config, init, force_accept=relinked)
+    return rts_smooth(result, prediction, wrap=config.wrap), result
+
+
+__all__ = ["Smoothed", "restart_runs", "rts_smooth", "smooth_run"]

@@ -25,7 +25,7 @@ from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import sensor_timeout_s
 from rollo.filter.params import Params
 from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
-from rollo.filter.smoother import Smoothed, rts_smooth
+from rollo.filter.smoother import Smoothed, smooth_run
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
 from rollo.formats.inputs import (
     LOGGED_ESTIMATE,
@@ -341,7 +341,7 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
             ordered_init = (seeded.t_s, seeded.x, seeded.P)
         result, events, prediction = run_batch_predicted(data.odometry_held, data.measurements, config, ordered_init)
         if settings.smooth:
-            smoothed = rts_smooth(result, prediction, wrap=config.wrap)
+            smoothed, _ = smooth_run(data.odometry_held, data.measurements, config, (result, prediction), ordered_init)
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
     rejected = int((result.status == 1).sum())
     own_r = data.measurements.covariance is not None and settings.timing == Timing.ORDERED

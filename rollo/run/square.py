@@ -13,6 +13,7 @@ import numpy as np
 from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
 from rollo.files import check_output
+from rollo.filter.params import OdometryParams
 from rollo.protocol import STOP_BURST, hex_string
 from rollo.record import paths
 from rollo.record.style import CCW, CW
@@ -32,6 +33,7 @@ from rollo.square import (
     DEFAULT_FORWARD_TIME_S,
     DEFAULT_SPEED,
     DEFAULT_TURN_TIME_S,
+    ClosedLoop,
     Direction,
     Phase,
     Step,
@@ -41,6 +43,7 @@ from rollo.square import (
     plan_duration_s,
     run_plan,
     square_plan,
+    target_text,
     umbmark,
 )
 
@@ -57,6 +60,7 @@ class SquareSettings:
     output: Path = Path("run.rrd")
     viewer: ViewerOptions = field(default_factory=ViewerOptions)
     live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
+    closed_loop: ClosedLoop | None = None  # legs and turns on dead reckoning instead of times
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,7 +107,9 @@ def turn_note(turn_time_s: float) -> str:
 
 def run_square(settings: SquareSettings, report: Report, status: Report | None = None) -> SquareOutcome:
     """Run a square test; every way out sends the stop datagram and closes the recording."""
-    plan = square_plan(settings.order, settings.forward_time_s, settings.turn_time_s, settings.speed)
+    plan = square_plan(
+        settings.order, settings.forward_time_s, settings.turn_time_s, settings.speed, settings.closed_loop
+    )
     output = check_output(settings.output)
     virtual = settings.robot is None and not settings.realtime
     clock: Clock = VirtualClock(start_s=wall_time_s()) if virtual else WallClock()
@@ -144,7 +150,11 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
                 localizer.odometry_sample(now, speeds.left_rad_s, speeds.right_rad_s)
 
         def on_step(step: Step, t_s: float) -> None:
-            recorder.event(t_s, f"{step.label} ({hex_string(step.datagram)} ×{step.repeats}, {step.duration_s:g} s)")
+            if step.target is not None:
+                how = f"closed loop to {target_text(step)} on dead reckoning, the model's {step.duration_s:.1f} s"
+            else:
+                how = f"{hex_string(step.datagram)} ×{step.repeats}, {step.duration_s:g} s"
+            recorder.event(t_s, f"{step.label} ({how})")
 
         total_s = plan_duration_s(plan)
         run_start_s = clock.now_s()
@@ -157,7 +167,15 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
         try:
             report(f"square test of order {settings.order} on {target.description}, {total_s:g} s of commands")
             recorder.event(clock.now_s(), f"start: order {settings.order} on {target.description}")
-            run_plan(plan, send, clock, on_step=on_step, on_wait=on_wait, timings=run.timings)
+            run_plan(
+                plan,
+                send,
+                clock,
+                on_step=on_step,
+                on_wait=on_wait,
+                timings=run.timings,
+                closed_loop=settings.closed_loop,
+            )
             run.completed = True
         except Interrupted as exc:
             run.interrupted = exc.signal_name
@@ -262,14 +280,23 @@ def plan_footprint(plan: Sequence[Step], sim: SimConfig) -> np.ndarray:
     return np.column_stack([np.append(sim.x0_m, x), np.append(sim.y0_m, y)])
 
 
-def describe_outcome(outcome: SquareOutcome, turn_time_s: float) -> list[str]:
+def closed_loop_note(loop: ClosedLoop) -> str:
+    """How a closed-loop square drove, for the end of the run."""
+    model = "the nominal wheel model" if loop.odometry == OdometryParams() else "the fitted odometry (--params)"
+    return (
+        f"closed loop on the dead reckoning of {model}: legs of {loop.leg_length_m:g} m,"
+        f" turns of {math.degrees(loop.turn_angle_rad):g}°"
+    )
+
+
+def describe_outcome(outcome: SquareOutcome, turn_time_s: float, closed_loop: ClosedLoop | None = None) -> list[str]:
     """The lines printed at the end of a square run."""
     lines = []
     if outcome.interrupted is not None:
         lines.append(f"interrupted by {outcome.interrupted}: stop datagram sent {STOP_BURST} times, recording kept")
     if outcome.summary is not None:
         lines.append(format_summary(outcome.summary))
-        lines.append(turn_note(turn_time_s))
+        lines.append(turn_note(turn_time_s) if closed_loop is None else closed_loop_note(closed_loop))
     else:
         lines.append("no ground truth (no simulator, no mocap): no UMBmark summary")
     lines.append(

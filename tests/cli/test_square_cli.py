@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rollo.filter.params import read_params
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.conftest import Receiver, invoke_rollo, run_rollo, start_rollo
@@ -44,6 +45,13 @@ def test_order_2_on_the_wire_with_timing(receiver: Receiver, tmp_path: Path) -> 
         process.kill()
     assert process.returncode == 0, err
     assert [a.data for a in arrivals] == expected_wire(2)
+    # the original's bytes: forward 7C 55 11, and the turns carry the 12 % bytes too
+    assert [arrivals[i].data.hex(" ").upper() for i in (0, 3, 30, 51)] == [
+        "7C 55 11",
+        "7F 55 11",
+        "7E 55 11",
+        "7B 50 10",
+    ]
     # Group starts: every command is a group of 3 (the stop of 10); the gap between groups is the
     # held duration of the earlier group.
     starts = [arrivals[i].t_s for i in range(0, 52, 3)]  # 17 groups of 3, then the stop burst
@@ -164,6 +172,10 @@ def test_same_seed_same_run(tmp_path: Path) -> None:
         (["--robot", "no..such-host"], "cannot resolve host"),
         (["-o", "/nonexistent-folder/run.rrd"], "does not exist"),
         (["--radius-ratio", "0"], "radius ratio"),
+        (["--leg-length", "0"], "--leg-length"),
+        (["--turn-angle", "400"], "--turn-angle"),
+        (["--leg-length", "1", "--forward-time", "3"], "--forward-time times a leg, --leg-length ends it"),
+        (["--turn-angle", "90", "--turn-time", "3"], "--turn-time times a leg, --turn-angle ends it"),
     ],
 )
 def test_bad_input_is_one_line_and_non_zero(args: list[str], message: str, tmp_path: Path) -> None:
@@ -251,3 +263,75 @@ def test_live_filter_options(tmp_path: Path) -> None:
         assert result.returncode == 2
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and hint in lines[0], result.stderr
+
+
+def _e_max_mm(stdout: str) -> float:
+    found = re.findall(r"^E_max,syst = ([0-9.]+) mm$", stdout, re.MULTILINE)
+    assert len(found) == 1, stdout
+    return float(found[0])
+
+
+def test_the_umbmark_loop_closes_the_square(tmp_path: Path) -> None:
+    """Borenstein & Feng's procedure on a Rollo with E_d 1.02 and a 22 mm axle: a closed-loop
+    square of order 2 on the nominal model, calibrate on it, the same square on the fit."""
+    robot = ["--radius-ratio", "1.02", "--axle-length", "0.022", "--seed", "3"]
+    square = ["square", "--order", "2", "--leg-length", "1.81", "--turn-angle", "90", *robot]
+    before = run_rollo([*square, "-o", str(tmp_path / "before.rrd")])
+    assert before.returncode == 0, before.stderr
+    assert "closed loop on the dead reckoning of the nominal wheel model: legs of 1.81 m, turns of 90°" in before.stdout
+    fitted = run_rollo(["calibrate", str(tmp_path / "before.rrd"), "-o", str(tmp_path / "p.toml")], timeout_s=120.0)
+    assert fitted.returncode == 0, fitted.stderr
+    ratio, axle_m = read_params(tmp_path / "p.toml").odometry.rollo_wheels()
+    assert ratio == pytest.approx(1.02, abs=1e-3) and axle_m == pytest.approx(0.022, abs=1e-4)  # with wheel noise
+    after = run_rollo([*square, "--params", str(tmp_path / "p.toml"), "-o", str(tmp_path / "after.rrd")])
+    assert after.returncode == 0, after.stderr
+    assert "closed loop on the dead reckoning of the fitted odometry (--params)" in after.stdout
+    e_before, e_after = _e_max_mm(before.stdout), _e_max_mm(after.stdout)
+    assert e_before > 5000.0  # the nominal model's straight 12/12 legs curve by 93° on this robot
+    assert e_after * 10.0 <= e_before, (e_before, e_after)
+    # the closed loop's commands are in the recording, and the events say how each leg ended
+    recording = read_recording(tmp_path / "after.rrd")
+    assert recording.rows(paths.DATAGRAM) > 1000
+    assert any(
+        "square 1 (cw): leg 1 forward (closed loop to 1.81 m on dead reckoning" in text
+        for text in (row[0] for row in recording.column(paths.EVENTS, "text"))
+    )
+
+
+def test_closed_loop_on_the_wire(receiver: Receiver, tmp_path: Path) -> None:
+    """A short closed-loop square on real UDP, wall clock: each leg ends when the model has driven
+    5 cm (0.69 s at 12/12), each turn when it has turned 10° (0.65 s ccw), on the original's bytes."""
+    process = start_rollo(
+        [
+            "square",
+            "--robot",
+            f"127.0.0.1:{receiver.port}",
+            "--leg-length",
+            "0.05",
+            "--turn-angle",
+            "10",
+            "-o",
+            str(tmp_path / "wire.rrd"),
+        ]
+    )
+    try:
+        out, err = process.communicate(timeout=30.0)
+    finally:
+        process.kill()
+    assert process.returncode == 0, err
+    time.sleep(0.2)
+    arrivals = receiver.arrivals
+    data = [a.data for a in arrivals]
+    assert data[-10:] == [STOP] * 10
+    # a new command goes out 3 times 10 ms apart, then once a tick while it holds
+    assert data[:4] == [bytes.fromhex("7C 55 11")] * 4
+    assert arrivals[3].t_s - arrivals[0].t_s == pytest.approx(0.1, abs=0.03)
+    changes = [i for i in range(1, len(data)) if data[i] != data[i - 1]]
+    kinds = [data[i][0] for i in [0, *changes]]
+    assert kinds == [0x7C, 0x7E] * 4 + [0x7B]  # nominal model: 12/12 is straight enough, no mix
+    assert {data[i] for i in changes[:-1]} == {bytes.fromhex("7E 55 11"), bytes.fromhex("7C 55 11")}
+    starts = [arrivals[0].t_s] + [arrivals[i].t_s for i in changes]
+    held = np.diff(starts)
+    assert held[0::2] == pytest.approx([0.05 / 0.0724] * 4, abs=0.04)  # legs
+    assert held[1::2] == pytest.approx([math.radians(10) / 0.268] * 4, abs=0.04)  # turns (the first ±2 mrad)
+    assert "no ground truth" in out  # a robot without mocap: no summary, so no closed-loop line either

@@ -11,7 +11,7 @@ import pytest
 
 from rollo.filter.batch import Prediction, run_batch_predicted
 from rollo.filter.model import Noise, control
-from rollo.filter.smoother import rts_smooth
+from rollo.filter.smoother import restart_runs, rts_smooth, smooth_run
 from rollo.filter.types import FilterConfig, FilterResult, Status
 from rollo.formats.tum import read_tum
 from rollo.record import paths
@@ -89,6 +89,51 @@ def test_inside_an_outage_it_is_better_than_the_filter_and_consistent() -> None:
     err = smoothed.x[:, :2] - true
     nees = np.einsum("ni,nij,nj->n", err, np.linalg.inv(smoothed.P[:, :2, :2]), err)
     assert np.mean(nees) == pytest.approx(2.0, rel=0.5)  # two position dimensions
+
+
+def test_a_restart_after_an_outage_is_smoothed_across_by_a_second_pass() -> None:
+    """The robot curves during a 4 s outage more than Q allows: the mocap's return is rejected
+    twice and the filter re-starts at the third. Offline those three agree with each other, so
+    the smoother's own pass takes them, and the outage is smoothed from both ends."""
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 30.0, 0.01)
+    left = np.full(len(t), 10.0)
+    right = np.full(len(t), 10.0)
+    ds, dtheta = control(np.diff(t), left[:-1], right[:-1])
+    gap = (t[:-1] >= 12.0) & (t[:-1] < 16.0)
+    theta = np.concatenate([[0.0], -np.cumsum(dtheta + np.where(gap, -0.002, 0.0))])  # 0.2 rad/s unseen
+    heading = theta[:-1] - dtheta / 2
+    x = np.concatenate([[0.0], np.cumsum(ds * np.cos(heading))])
+    y = np.concatenate([[0.0], np.cumsum(ds * np.sin(heading))])
+    every = np.arange(0, len(t), 10)
+    kept = every[(t[every] < 12.0) | (t[every] > 16.0)]
+    z = np.column_stack([x[kept], y[kept], theta[kept]]) + rng.normal(0.0, [0.002, 0.002, 0.003], (len(kept), 3))
+    config = FilterConfig(noise=Noise((0.002, 0.002, 0.002), (0.002, 0.002, 0.003)), timeout_s=0.15)
+    odometry, measurements = Odometry(t, left, right), Poses(t[kept], z)
+    result, _, prediction = run_batch_predicted(odometry, measurements, config)
+    events = np.isin(result.status, [Status.REJECTED, Status.RESET])
+    assert [Status(s).name for s in result.status[events]] == [
+        "REJECTED",
+        "REJECTED",
+        "RESET",
+    ]
+    runs = restart_runs(result)
+    assert runs is not None and np.array_equal(np.flatnonzero(runs), np.flatnonzero(events))
+    smoothed, relinked = smooth_run(odometry, measurements, config, (result, prediction))
+    assert np.array_equal(relinked.t_s, result.t_s)  # the same rows: the smoothed ones line up
+    assert not np.any(relinked.status == Status.RESET) and np.all(relinked.status[runs] == Status.UPDATE)
+    broken = rts_smooth(result, prediction)  # the chain broken at the re-start
+    true = np.column_stack([np.interp(result.t_s, t, x), np.interp(result.t_s, t, y)])
+    inside = (result.t_s > 12.0) & (result.t_s < 16.0)
+    across_m = np.hypot(*(smoothed.x[inside, :2] - true[inside]).T).mean()
+    broken_m = np.hypot(*(broken.x[inside, :2] - true[inside]).T).mean()
+    print(f"in the outage: smoothed across {across_m * 1e3:.1f} mm, broken at the re-start {broken_m * 1e3:.1f} mm")
+    assert across_m < 0.5 * broken_m
+    # a run without re-starts is smoothed as it is
+    calm = FilterConfig(noise=Noise((0.05, 0.05, 0.05), (0.002, 0.002, 0.003)), timeout_s=0.15)
+    forward = run_batch_predicted(odometry, measurements, calm)
+    assert restart_runs(forward[0]) is None
+    assert smooth_run(odometry, measurements, calm, (forward[0], forward[2]))[1] is forward[0]
 
 
 def test_replay_smooth_records_scores_and_writes_the_smoothed_trajectory(tmp_path: Path) -> None:
