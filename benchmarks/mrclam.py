@@ -48,10 +48,10 @@ from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.formats.inputs import InputFormat, outage_mask  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
 from rollo.metrics.trajectory import Trajectory, interpolate  # noqa: E402
-from rollo.run.calibrate import calibrate_arrays  # noqa: E402
+from rollo.run.calibrate import calibrate_arrays, for_smoothing  # noqa: E402
 from rollo.run.eval import dead_reckoning_from  # noqa: E402
 from rollo.run.replay import ReplaySettings, mrclam_replay_input, replay_config  # noqa: E402
-from rollo.timeseries import Odometry  # noqa: E402
+from rollo.timeseries import Odometry, Poses  # noqa: E402
 
 DATASET = ROOT.parent / "shared" / "datasets" / "MRCLAM" / "MRCLAM_Dataset6"
 MOCAP_HZ, SIGMA_M, SIGMA_DEG, OUTAGE = 1.0, 0.01, 1.0, (30.0, 10.0)
@@ -217,6 +217,16 @@ def robot(robot_id: int) -> dict[str, Score]:
     results["rollo calibrated, smoothed"] = _rollo_score(
         dataclasses.replace(result, x=smoothed.x, P=smoothed.P), rows, grid, truth, outage
     )
+    # calibrate --smooth: Q refined for the smoother on the same first half, then replay --smooth
+    corrected = Poses(meas.t_s, meas.pose + np.array([0.0, 0.0, fitted.params.odometry.heading_offset_rad]))
+    for_smoother = for_smoothing(fitted, calibrated_odometry, corrected, truth, calibrated)
+    assert for_smoother.params.noise is not None
+    tuned = dataclasses.replace(calibrated, noise=for_smoother.params.noise, q_turn=for_smoother.params.q_turn)
+    result, _, prediction = run_batch_predicted(calibrated_odometry, meas, tuned)
+    smoothed, _ = smooth_run(calibrated_odometry, meas, tuned, (result, prediction))
+    results["rollo calibrated --smooth, smoothed"] = _rollo_score(
+        dataclasses.replace(result, x=smoothed.x, P=smoothed.P), rows, grid, truth, outage
+    )
     results["oracle, calibrated"] = oracle(calibrated_odometry, truth, grid, outage)
     results["oracle, nominal"] = oracle(odometry, truth, grid, outage)
     return results
@@ -266,14 +276,15 @@ def main() -> None:
         raise SystemExit(f"MRCLAM Dataset 6 not found at {args.dataset}")
     robots = [int(r) for r in args.robots.split(",")]
     names = ["dead reckoning", "plain EKF (FilterPy)", "rollo uncalibrated", "rollo calibrated",
-             "rollo calibrated, smoothed", "oracle, calibrated", "oracle, nominal"]  # fmt: skip
+             "rollo calibrated, smoothed", "rollo calibrated --smooth, smoothed", "oracle, calibrated",
+             "oracle, nominal"]  # fmt: skip
     table: dict[str, list[Score]] = {n: [] for n in names}
     for robot_id in robots:
         for name, s in robot(robot_id).items():
             table[name].append(s)
     print(f"MRCLAM Dataset 6, robots {args.robots}: mocap {MOCAP_HZ:g} Hz, σ {SIGMA_M * 100:g} cm / {SIGMA_DEG:g}°,")
     print("outage 30,10; scored on each run's second half at 10 Hz (mean over robots)")
-    header = f"{'':<28}{'pos RMSE':>10}{'in outage':>11}{'θ RMSE':>9}{'in outage':>11}{'NEES':>8}{'in band':>9}"
+    header = f"{'':<38}{'pos RMSE':>10}{'in outage':>11}{'θ RMSE':>9}{'in outage':>11}{'NEES':>8}{'in band':>9}"
     print(header)
     for name in names:
         rows = table[name]
@@ -285,7 +296,7 @@ def main() -> None:
             return ("—" if math.isnan(value) else format(value, form) + unit).rjust(width)
 
         print(
-            f"{name:<28}{cell(mean('rmse_m') * 1e3, '.1f', 'mm', 10)}"
+            f"{name:<38}{cell(mean('rmse_m') * 1e3, '.1f', 'mm', 10)}"
             f"{cell(mean('rmse_outage_m') * 1e3, '.1f', 'mm', 11)}"
             f"{cell(math.degrees(mean('rmse_rad')), '.2f', '°', 9)}"
             f"{cell(math.degrees(mean('rmse_outage_rad')), '.2f', '°', 11)}"
@@ -306,21 +317,25 @@ def main() -> None:
         for r, c, p in zip(robots, calibrated, plain, strict=True)
     ]
     print("per robot, rollo calibrated vs plain EKF inside outages: " + "; ".join(per_robot))
-    smoothed = table["rollo calibrated, smoothed"]
+    for name in ("rollo calibrated, smoothed", "rollo calibrated --smooth, smoothed"):
+        _smoothed_line(name, table[name], calibrated, robots)
+    seconds, span = replay_speed(robots[0])
+    print(
+        f"rollo replay of robot {robots[0]} ({span:.0f} s of data) into a recording: {seconds:.2f} s end to end,"
+        f" {span / seconds:.0f}× real time (target ≥ 300×)"
+    )
+
+
+def _smoothed_line(name: str, smoothed: list[Score], calibrated: list[Score], robots: list[int]) -> None:
     ratio = np.mean([s.rmse_outage_m for s in smoothed]) / np.mean([c.rmse_outage_m for c in calibrated])
     in_band = np.mean([s.nees_inside for s in smoothed])
     print(
-        f"smoothed vs calibrated filter inside outages: {ratio:.2f}× (target ≤ 0.5×), NEES in band"
+        f"{name} vs calibrated filter inside outages: {ratio:.3f}× (target ≤ 0.5×), NEES in band"
         f" {in_band * 100:.1f} % (target ≥ 90 %); per robot "
         + "; ".join(
             f"{r}: {s.rmse_outage_m * 1e3:.1f} vs {c.rmse_outage_m * 1e3:.1f} mm, {s.nees_inside * 100:.0f} %"
             for r, s, c in zip(robots, smoothed, calibrated, strict=True)
         )
-    )
-    seconds, span = replay_speed(robots[0])
-    print(
-        f"rollo replay of robot {robots[0]} ({span:.0f} s of data) into a recording: {seconds:.2f} s end to end,"
-        f" {span / seconds:.0f}× real time (target ≥ 300×)"
     )
 
 

@@ -34,8 +34,14 @@ from rollo.cli.options import bounded, new_output, overwrite_option
     show_default=True,
     help="Fit on this first fraction of the run (e.g. 0.5: fit on the first half, check on the second).",
 )
+@click.option(
+    "--smooth",
+    is_flag=True,
+    help="Then refine Q for the smoother (rollo replay --smooth): the smoothed trajectory nearest the truth in"
+    " the mocap's gaps, its NEES still consistent. Needs a truth.",
+)
 @overwrite_option
-def calibrate(run: Path, output: Path, truth: Path | None, fraction: float, overwrite: bool) -> None:
+def calibrate(run: Path, output: Path, truth: Path | None, fraction: float, smooth: bool, overwrite: bool) -> None:
     """Fit Rollo's (or any unicycle's) odometry to a run with ground truth: forward-speed scale and
     the speed lost in curves, turn-rate scale and curve, command-to-motion lag and the mocap
     heading offset; then tune the filter's
@@ -59,9 +65,11 @@ def calibrate(run: Path, output: Path, truth: Path | None, fraction: float, over
             fraction,
             base,
             lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
+            smooth,
         )
     finally:
         end_status_line()
     click.echo(result.report())
-    write_params(output, result.params, f"rollo calibrate {run.name} (fraction {fraction:g})\n{result.report()}")
+    how = f"fraction {fraction:g}{', --smooth' if smooth else ''}"
+    write_params(output, result.params, f"rollo calibrate {run.name} ({how})\n{result.report()}")
     click.echo(f"parameters: {output} (use with --params {output})")

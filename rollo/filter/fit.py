@@ -25,9 +25,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rollo.angles import wrap_angle
-from rollo.filter.batch import run_batch
+from rollo.filter.batch import run_batch, run_batch_predicted
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds
 from rollo.filter.params import OdometryParams
+from rollo.filter.smoother import smooth_run
 from rollo.filter.types import FilterConfig, FilterResult, QMode, Status
 from rollo.metrics.consistency import Consistency, nees
 from rollo.metrics.trajectory import MetricsError, Trajectory, interpolate
@@ -287,14 +288,95 @@ def tune_noise(
     )
 
 
+#: Scales of the filter's fitted Q (x, y) and q_turn that :func:`tune_for_smoothing` tries.
+SMOOTH_Q_SCALES = (0.7, 1.0, 1.4, 2.0, 2.8)
+SMOOTH_Q_TURN_SCALES = (0.5, 1.0, 2.0)
+#: The smoothed NEES must stay this much inside its 95 % band for a Q to be taken.
+SMOOTH_MIN_INSIDE = 0.9
+
+
+@dataclass(frozen=True, slots=True)
+class SmoothingFit:
+    """Q refined for the smoother: its position RMSE against the truth in the mocap's gaps (m)
+    and its NEES, with the filter's Q and with the chosen one."""
+
+    noise: Noise
+    q_turn: float
+    rmse_before_m: float
+    rmse_after_m: float
+    before: Consistency
+    after: Consistency
+    gap_rows: int  # rows the RMSE is over (0: no gaps, all rows)
+    runs: int
+
+
+def gap_rows(result: FilterResult, timeout_s: float) -> np.ndarray:
+    """Rows more than ``timeout_s`` after the last measurement: inside the mocap's gaps."""
+    measured = np.isfinite(result.z[:, 0])
+    last = np.maximum.accumulate(np.where(measured, np.arange(len(result)), 0))
+    gap: np.ndarray = result.t_s - result.t_s[last] > timeout_s
+    return gap
+
+
+def tune_for_smoothing(
+    odometry: Odometry,
+    measurements: Poses,
+    fitted: FilterConfig,
+    truth: Trajectory,
+    window: tuple[float, float],
+    progress: Callable[[int, int], None] | None = None,
+) -> SmoothingFit:
+    """The filter's fitted Q (``fitted``) scaled for the smoother: of :data:`SMOOTH_Q_SCALES` ×
+    :data:`SMOOTH_Q_TURN_SCALES`, the one whose smoothed trajectory is nearest the truth inside
+    the mocap's gaps in ``window`` (all rows if it has none) with its NEES inside the band for at
+    least :data:`SMOOTH_MIN_INSIDE` of the rows. A filter's Q is chosen for the filter's
+    consistency; the smoother, which sees both ends of a gap, can take more (or less) of it."""
+
+    def evaluate(config: FilterConfig) -> tuple[float, Consistency, int]:
+        forward, _, prediction = run_batch_predicted(odometry, measurements, config)
+        smoothed, _ = smooth_run(odometry, measurements, config, (forward, prediction))
+        rows = (forward.t_s >= max(window[0], truth.t_s[0])) & (forward.t_s <= min(window[1], truth.t_s[-1]))
+        gaps = rows & gap_rows(forward, config.timeout_s)
+        scored = gaps if gaps.any() else rows
+        true = interpolate(truth, forward.t_s[scored])
+        error = smoothed.x[scored, :2] - true[:, :2]
+        rmse = float(np.sqrt(np.mean(np.sum(error * error, axis=1)))) if scored.any() else math.inf
+        values = nees(smoothed.x[rows], smoothed.P[rows], interpolate(truth, forward.t_s[rows]))
+        return rmse, Consistency.of(values), int(gaps.sum())
+
+    q = fitted.noise.q
+    total = len(SMOOTH_Q_SCALES) * len(SMOOTH_Q_TURN_SCALES)
+    rmse_before, before, gaps = evaluate(fitted)
+    best = (rmse_before, fitted, before)
+    runs = 0
+    for scale in SMOOTH_Q_SCALES:
+        for turn_scale in SMOOTH_Q_TURN_SCALES:
+            config = replace(
+                fitted,
+                noise=Noise((q[0] * scale, q[1] * scale, q[2]), fitted.noise.r),
+                q_turn=fitted.q_turn * turn_scale,
+            )
+            rmse, c, _ = evaluate(config)
+            runs += 1
+            if progress is not None:
+                progress(runs, total)
+            if c.inside_fraction >= SMOOTH_MIN_INSIDE and rmse < best[0]:
+                best = (rmse, config, c)
+    rmse_after, chosen, after = best
+    return SmoothingFit(chosen.noise, chosen.q_turn, rmse_before, rmse_after, before, after, gaps, runs)
+
+
 __all__ = [
     "NoiseFit",
     "OdometryFit",
+    "SmoothingFit",
     "consistency_of",
     "fit_heading_offset",
     "fit_odometry",
+    "gap_rows",
     "heading_offset_against_truth",
     "measurement_noise",
     "measurement_noise_from_jitter",
+    "tune_for_smoothing",
     "tune_noise",
 ]

@@ -19,11 +19,13 @@ from rollo.errors import RolloError
 from rollo.filter.fit import (
     NoiseFit,
     OdometryFit,
+    SmoothingFit,
     fit_heading_offset,
     fit_odometry,
     heading_offset_against_truth,
     measurement_noise,
     measurement_noise_from_jitter,
+    tune_for_smoothing,
     tune_noise,
 )
 from rollo.filter.model import Noise
@@ -48,12 +50,13 @@ class Calibration:
     noise: NoiseFit
     truth_label: str
     window: tuple[float, float]
+    smoothing: SmoothingFit | None = None  # Q refined for the smoother (calibrate --smooth)
 
     def report(self) -> str:
         o, n = self.odometry, self.noise
         p = self.params.odometry
         assert self.params.noise is not None
-        q, r = self.params.noise.q, self.params.noise.r
+        q, r = n.noise.q, n.noise.r  # the filter's; --smooth's own Q is on its line
         r_source = "against the truth" if n.objective == "NEES" else "from the mocap's jitter"
         lines = [
             f"fitted on {self.window[1] - self.window[0]:.0f} s against {self.truth_label}"
@@ -76,6 +79,16 @@ class Calibration:
             f" {n.after.mean:.2f} (3 is consistent),"
             f" inside the 95 % band {n.before.inside_fraction * 100:.1f} → {n.after.inside_fraction * 100:.1f} %",
         ]
+        if self.smoothing is not None:
+            f = self.smoothing
+            where = f"in the mocap's gaps ({f.gap_rows} rows)" if f.gap_rows else "(no mocap gaps: all rows)"
+            lines.append(
+                f"  for the smoother: Q x/y {self.params.noise.q[0] * 1e3:.1f} mm per √s, per √rad turned"
+                f" {math.degrees(self.params.q_turn):.2f}°; smoothed position RMSE {where}"
+                f" {f.rmse_before_m * 1e3:.1f} → {f.rmse_after_m * 1e3:.1f} mm, NEES inside the band"
+                f" {f.before.inside_fraction * 100:.1f} → {f.after.inside_fraction * 100:.1f} %"
+                f" ({f.runs} smoother runs)"
+            )
         return "\n".join(lines)
 
 
@@ -87,9 +100,12 @@ def calibrate_arrays(
     base: FilterConfig,
     truth_label: str = "the truth",
     progress: Callable[[int, int], None] | None = None,
+    smooth: bool = False,
 ) -> Calibration:
     """Fit inside ``window`` (s): odometry against the truth (or the measurements without one),
     the mocap heading offset, R against the truth, then Q for consistency."""
+    if smooth and truth is None:  # before the work
+        raise CalibrationError("--smooth tunes Q against a truth, and this run has none (give --truth FILE)")
     inside = (measurements.t_s >= window[0]) & (measurements.t_s <= window[1])
     if inside.sum() < 5:
         raise CalibrationError("fewer than 5 measurements in the calibration window")
@@ -118,7 +134,23 @@ def calibrate_arrays(
     # the consistency "before" is the given Q with the fitted R, on the fitted odometry
     noise_fit = tune_noise(executed, corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window, progress)
     params = Params(fitted, noise_fit.noise, QMode.TIME, noise_fit.q_turn, noise_fit.q_drive)
-    return Calibration(params, odometry_fit, noise_fit, truth_label, window)
+    calibration = Calibration(params, odometry_fit, noise_fit, truth_label, window)
+    if not smooth or truth is None:
+        return calibration
+    filter_config = replace(
+        base, noise=noise_fit.noise, q_mode=QMode.TIME, q_turn=noise_fit.q_turn, q_drive=noise_fit.q_drive
+    )
+    return for_smoothing(calibration, executed, corrected, truth, filter_config)
+
+
+def for_smoothing(
+    calibration: Calibration, executed: Odometry, measurements: Poses, truth: Trajectory, fitted: FilterConfig
+) -> Calibration:
+    """``calibration`` with its Q refined for the smoother (:func:`tune_for_smoothing`), on the
+    odometry as executed and the measurements with the heading offset applied."""
+    smoothing = tune_for_smoothing(executed, measurements, fitted, truth, calibration.window)
+    params = replace(calibration.params, noise=smoothing.noise, q_turn=smoothing.q_turn)
+    return replace(calibration, params=params, smoothing=smoothing)
 
 
 def calibrate_recording(
@@ -127,9 +159,10 @@ def calibrate_recording(
     fraction: float,
     base: FilterConfig,
     progress: Callable[[int, int], None] | None = None,
+    smooth: bool = False,
 ) -> Calibration:
     """Calibrate on the first ``fraction`` of a recording's run, with the sensor timeout of its
-    mocap rate."""
+    mocap rate (``smooth``: Q refined for ``rollo replay --smooth``)."""
     from rollo.run.eval import EvalError, load_truth
 
     recording = read_recording(path)
@@ -150,7 +183,7 @@ def calibrate_recording(
     start = float(max(odometry.t_s[0], measurements.t_s[0]))
     end = float(min(odometry.t_s[-1], measurements.t_s[-1]))
     window = (start, start + fraction * (end - start))
-    return calibrate_arrays(odometry, measurements, truth, window, base, label, progress)
+    return calibrate_arrays(odometry, measurements, truth, window, base, label, progress, smooth)
 
 
-__all__ = ["Calibration", "CalibrationError", "calibrate_arrays", "calibrate_recording"]
+__all__ = ["Calibration", "CalibrationError", "calibrate_arrays", "calibrate_recording", "for_smoothing"]

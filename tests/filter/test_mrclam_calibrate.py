@@ -4,6 +4,7 @@ calibration and parameter files, the gate's recovery after repeated rejections."
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -328,3 +329,54 @@ def test_calibrate_without_a_truth_takes_r_from_the_mocap(tmp_path: Path) -> Non
     assert result.params.noise is not None
     assert result.params.noise.r == pytest.approx((0.0005, 0.0005, math.radians(0.2)), rel=0.15)
     assert "R (std, from the mocap's jitter): x 0.5 mm" in result.report()
+
+
+def test_calibrate_smooth_refines_q_for_the_smoother_and_writes_it(tmp_path: Path) -> None:
+    run, fitted = tmp_path / "gaps.rrd", tmp_path / "p.toml"
+    made = run_rollo(
+        [
+            "square",
+            "--leg-length",
+            "0.5",
+            "--radius-ratio",
+            "1.02",
+            "--mocap-outage",
+            "5,4",
+            "--mocap-noise",
+            "0.005",
+            "-o",
+            str(run),
+        ]
+    )
+    assert made.returncode == 0, made.stderr
+    result = run_rollo(["calibrate", str(run), "--smooth", "-o", str(fitted)])
+    assert result.returncode == 0, result.stderr
+    line = next(x for x in result.stdout.splitlines() if x.startswith("  for the smoother: "))
+    found = re.fullmatch(
+        r"  for the smoother: Q x/y ([0-9.]+) mm per √s, per √rad turned ([0-9.]+)°; smoothed position RMSE in the"
+        r" mocap's gaps \(([0-9]+) rows\) ([0-9.]+) → ([0-9.]+) mm, NEES inside the band ([0-9.]+) → ([0-9.]+) %"
+        r" \(15 smoother runs\)",
+        line,
+    )
+    assert found is not None, line
+    q_mm, q_turn_deg, gap_rows, before_mm, after_mm, _, inside_after = map(float, found.groups())
+    assert gap_rows > 50  # 4 s at the 25 Hz preprocessor rate, less the timeout
+    assert after_mm <= before_mm and inside_after >= 90.0
+    params = read_params(fitted)
+    assert params.noise is not None
+    assert params.noise.q[0] * 1e3 == pytest.approx(q_mm, abs=0.05)
+    assert math.degrees(params.q_turn) == pytest.approx(q_turn_deg, abs=0.005)
+    assert "(fraction 1, --smooth)" in fitted.read_text()
+
+
+def test_calibrate_smooth_without_a_truth_is_a_one_line_error() -> None:
+    from rollo.run.calibrate import CalibrationError, calibrate_arrays
+
+    t = np.arange(0.0, 20.0, 0.04)
+    odometry = Odometry(t, np.full(len(t), 9.53), np.full(len(t), 9.53))
+    v = 9.53 * 0.0076
+    measurements = Poses(t, np.column_stack([v * t, np.zeros(len(t)), np.zeros(len(t))]))
+    with pytest.raises(CalibrationError, match=r"^--smooth tunes Q against a truth, and this run has none"):
+        calibrate_arrays(
+            odometry, measurements, None, (0.0, 20.0), FilterConfig(noise=Noise.uniform(0.1, 0.1)), smooth=True
+        )
