@@ -116,7 +116,9 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     require_wall_clock(settings.live_filter, clock)  # before a recording exists
     truth = _Truth()
     guard = SignalGuard()
-    framing = framing_of(plan_footprint(plan, settings.sim))
+    # a timed plan's path is known beforehand (on the simulator's geometry); a closed-loop one's
+    # depends on how the robot follows its model: framed on what was drawn, at the end
+    framing = framing_of(plan_footprint(plan, settings.sim)) if settings.closed_loop is None else None
     # the guard and the shutdown stack come first: a signal that lands while the target opens or
     # the run starts (inside a report's write, say) finds everything opened already registered
     with guard, shutdown(guard) as closing:
