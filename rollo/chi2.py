@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 #: The 2.5 % and 97.5 % quantiles of χ²(3): the 95 % band of a 3-DOF NIS or NEES.
@@ -48,8 +49,10 @@ def chi2_cdf(x: float, dof: float) -> float:
     return _lower_gamma_regularized(dof / 2.0, x / 2.0)
 
 
+@functools.lru_cache(maxsize=4096)
 def chi2_quantile(probability: float, dof: float) -> float:
-    """x with CDF(x) = probability, by bisection (to 1e-12 relative)."""
+    """x with CDF(x) = probability, by bisection (to 1e-12 relative); remembered, as a tuning run
+    asks for the same bands hundreds of times (13 s of 37 in ``rollo calibrate`` before)."""
     if not 0.0 < probability < 1.0:
         raise ValueError(f"a χ² quantile needs a probability in (0, 1), got {probability:g}")
     low, high = 0.0, max(1.0, dof)

@@ -417,34 +417,62 @@ def run_batch_predicted(
     )
 
 
-def _measurement_r(measurements: Poses, config: FilterConfig) -> np.ndarray:
-    """Each measurement's R as (n, 6) upper triangles: its own covariance, or the config's R."""
-    n = len(measurements.t_s)
-    if measurements.covariance is not None:
-        rows: np.ndarray = np.ascontiguousarray(covariance_upper(measurements.covariance), dtype=np.float64)
-        return rows
-    r2 = np.asarray(config.noise.r, dtype=np.float64) ** 2
-    return np.tile(np.array([r2[0], 0.0, 0.0, r2[1], 0.0, r2[2]]), (n, 1))
+@dataclass(frozen=True, slots=True)
+class PreparedRun:
+    """What every filter run over the same inputs shares: the event times, the odometry's segment
+    sums (for one ``q_mode``), the measurements and their own R. Made once by :func:`prepare`, run
+    many times by :func:`run_prepared` (a noise grid: 882 runs in ``rollo calibrate``)."""
+
+    times: np.ndarray
+    is_meas: np.ndarray
+    sums: dict[str, np.ndarray]
+    z: np.ndarray
+    own_r: np.ndarray | None  # (n, 6) upper triangles of each measurement's covariance, if it has one
+    q_mode: QMode
+    timing: tuple[float, float | None, float]  # (timeout_s, grid_s, output_rate_hz) the times are for
 
 
-def _run(
-    odometry: Odometry,
-    measurements: Poses,
-    config: FilterConfig,
-    p0: np.ndarray | None,
-    duplicates: int,
-    force_accept: np.ndarray | None = None,
-) -> tuple[FilterResult, list[FilterEvent], Prediction]:
-    events_out: list[FilterEvent] = []
-    if duplicates:
-        events_out.append(duplicates_event(float(measurements.t_s[0]), duplicates))
-    n_meas = len(measurements.t_s)
-    if not n_meas:
-        return empty_result(), events_out, Prediction(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 2)))
+def _timing(config: FilterConfig) -> tuple[float, float | None, float]:
+    return (config.timeout_s, config.grid_s, config.output_rate_hz)
+
+
+def prepare_batch(odometry: Odometry, measurements: Poses, config: FilterConfig) -> PreparedRun | None:
+    """:func:`prepare` after cleaning the inputs as :func:`run_batch` does."""
+    return prepare(clean_odometry(odometry), clean_measurements(measurements)[0], config)
+
+
+def prepare(odometry: Odometry, measurements: Poses, config: FilterConfig) -> PreparedRun | None:
+    """The shared part of runs of ``config``'s timing and q_mode over these (clean) inputs; None
+    without measurements."""
+    if not len(measurements.t_s):
+        return None
     end_s = float(odometry.t_s[-1]) if len(odometry.t_s) else float(measurements.t_s[-1])
     times, is_meas = _event_times(measurements.t_s, end_s, config)
-    sums = _segment_sums(odometry, times, config.q_mode)
-    n = len(times)
+    own_r = None
+    if measurements.covariance is not None:
+        own_r = np.ascontiguousarray(covariance_upper(measurements.covariance), dtype=np.float64)
+    return PreparedRun(
+        times,
+        is_meas,
+        _segment_sums(odometry, times, config.q_mode),
+        np.ascontiguousarray(measurements.pose, dtype=np.float64),
+        own_r,
+        config.q_mode,
+        _timing(config),
+    )
+
+
+def run_prepared(
+    prepared: PreparedRun,
+    config: FilterConfig,
+    p0: np.ndarray | None = None,
+    force_accept: np.ndarray | None = None,
+) -> tuple[FilterResult, Prediction]:
+    """One run of ``config`` on prepared inputs (its timing and q_mode must be the prepared ones;
+    the noise, gate and the rest may differ)."""
+    if config.q_mode != prepared.q_mode or _timing(config) != prepared.timing:
+        raise ValueError("run_prepared: the config's q_mode or timing differs from the prepared one")
+    sums, n = prepared.sums, len(prepared.times)
     out_x = np.empty((n, 3))
     out_p = np.empty((n, 6))
     out_z = np.full((n, 3), np.nan)
@@ -460,6 +488,11 @@ def _run(
         if len(force_accept) != n:
             raise ValueError(f"force_accept has {len(force_accept)} rows, the run {n}")
         force[:] = force_accept
+    if prepared.own_r is not None:
+        r_rows = prepared.own_r
+    else:
+        r2 = np.asarray(config.noise.r, dtype=np.float64) ** 2
+        r_rows = np.tile(np.array([r2[0], 0.0, 0.0, r2[1], 0.0, r2[2]]), (len(prepared.z), 1))
     _kernel(
         sums["A"],
         sums["B"],
@@ -479,10 +512,10 @@ def _run(
         sums["Ecyy"],
         float(config.q_drive**2),
         float(config.q_turn**2),
-        is_meas,
-        np.ascontiguousarray(measurements.pose, dtype=np.float64),
+        prepared.is_meas,
+        prepared.z,
         np.asarray(config.noise.q, dtype=np.float64),
-        _measurement_r(measurements, config),
+        r_rows,
         np.ascontiguousarray(start_p, dtype=np.float64),
         float(config.gate),
         config.wrap,
@@ -499,10 +532,29 @@ def _run(
         out_pp,
         out_f,
     )
-    events_out.extend(_events(times, status, out_nis, config))
     covariance = covariance_from_upper(out_p)
+    times = prepared.times
     result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, accepted_of(status), status)
-    return result, events_out, Prediction(out_xp, covariance_from_upper(out_pp), out_f)
+    return result, Prediction(out_xp, covariance_from_upper(out_pp), out_f)
+
+
+def _run(
+    odometry: Odometry,
+    measurements: Poses,
+    config: FilterConfig,
+    p0: np.ndarray | None,
+    duplicates: int,
+    force_accept: np.ndarray | None = None,
+) -> tuple[FilterResult, list[FilterEvent], Prediction]:
+    events_out: list[FilterEvent] = []
+    if duplicates:
+        events_out.append(duplicates_event(float(measurements.t_s[0]), duplicates))
+    prepared = prepare(odometry, measurements, config)
+    if prepared is None:
+        return empty_result(), events_out, Prediction(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 2)))
+    result, prediction = run_prepared(prepared, config, p0, force_accept)
+    events_out.extend(_events(prepared.times, result.status, result.nis, config))
+    return result, events_out, prediction
 
 
 def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: FilterConfig) -> list[FilterEvent]:

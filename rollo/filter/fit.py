@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rollo.angles import wrap_angle
-from rollo.filter.batch import run_batch, run_batch_predicted
+from rollo.filter.batch import prepare_batch, run_batch, run_batch_predicted, run_prepared
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds
 from rollo.filter.params import OdometryParams
 from rollo.filter.smoother import smooth_run
@@ -236,6 +236,23 @@ def consistency_of(result: FilterResult, truth: Trajectory | None, window: tuple
     return Consistency.of(nees(result.x[rows], result.P[rows], interpolate(truth, result.t_s[rows])))
 
 
+def _consistency_scorer(
+    times: np.ndarray, predicted: np.ndarray, truth: Trajectory | None, window: tuple[float, float] | None
+) -> Callable[[FilterResult], Consistency]:
+    """:func:`consistency_of` for many runs with the same rows (``times``; ``predicted``: the
+    rows without a measurement), the truth interpolated once."""
+    if truth is None:
+        return lambda result: consistency_of(result, None, window)
+    rows = np.ones(len(times), dtype=bool)
+    if window is not None:
+        rows &= (times >= window[0]) & (times <= window[1])
+    rows &= (times >= truth.t_s[0]) & (times <= truth.t_s[-1])
+    if np.any(rows & predicted):
+        rows &= predicted  # between measurements, as the estimate is used
+    true = interpolate(truth, times[rows])
+    return lambda result: Consistency.of(nees(result.x[rows], result.P[rows], true))
+
+
 def _score(c: Consistency) -> float:
     """Most samples inside the 95 % band first (the NEES of real odometry is heavy-tailed, so the
     best band coverage comes with a mean a little under 3), then the mean nearest 3."""
@@ -258,6 +275,13 @@ def tune_noise(
     total = len(Q_TURN_GRID) * len(Q_DRIVE_GRID) * len(Q_GRID) ** 2
     before_result, _ = run_batch(odometry, measurements, base)
     before = consistency_of(before_result, truth, window)
+    # every run of the grid has the same event times and odometry sums: made once, and the
+    # truth at the scored rows too (what made the grid take 37 s on an MRCLAM robot)
+    grid_config = replace(base, q_mode=QMode.TIME)
+    prepared = prepare_batch(odometry, measurements, grid_config)
+    if prepared is None:
+        raise MetricsError("no measurements to tune the noise on")
+    consistency = _consistency_scorer(prepared.times, ~prepared.is_meas, truth, window)
     scored: list[tuple[float, FilterConfig, Consistency]] = []
     runs = 0
     for q_turn in Q_TURN_GRID:
@@ -271,11 +295,11 @@ def tune_noise(
                         q_turn=float(q_turn),
                         q_drive=float(q_drive),
                     )
-                    result, _ = run_batch(odometry, measurements, config)
+                    result, _ = run_prepared(prepared, config)
                     runs += 1
                     if progress is not None:
                         progress(runs, total)
-                    c = consistency_of(result, truth, window)
+                    c = consistency(result)
                     scored.append((_score(c), config, c))
     # of the near-best (band coverage within a point of the best), the most cautious: the run the
     # parameters are used on next will not be easier than the one they were fitted on

@@ -21,11 +21,19 @@ def band(dof: int, samples: int = 1, probability: float = BAND_PROBABILITY) -> t
 
 
 def nees(estimate: np.ndarray, covariance: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """eᵀP⁻¹e per row for (n, 3) poses and (n, 3, 3) covariances, heading error wrapped."""
+    """eᵀP⁻¹e per row for (n, 3) poses and (n, 3, 3) symmetric covariances, heading error
+    wrapped. By cofactors, columnar: a batched LAPACK solve took 20× as long on a tuning grid."""
     error = np.asarray(estimate, dtype=np.float64) - np.asarray(truth, dtype=np.float64)
     error[:, 2] = wrap_angle(error[:, 2])
-    solved = np.linalg.solve(covariance, error[:, :, None])[:, :, 0]
-    values: np.ndarray = np.einsum("ni,ni->n", error, solved)
+    p = np.asarray(covariance, dtype=np.float64)
+    a, b, c = p[:, 0, 0], p[:, 0, 1], p[:, 0, 2]
+    d, e, f = p[:, 1, 1], p[:, 1, 2], p[:, 2, 2]
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    x, y, t = error[:, 0], error[:, 1], error[:, 2]
+    quadratic = c00 * x * x + c11 * y * y + c22 * t * t + 2.0 * (c01 * x * y + c02 * x * t + c12 * y * t)
+    values: np.ndarray = quadratic / det
     return values
 
 

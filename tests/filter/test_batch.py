@@ -52,3 +52,33 @@ def test_batch_agrees_with_filterpy() -> None:
     odometry, meas = inputs(4000)
     fast, _ = run_batch(odometry, meas, CONFIG)
     assert np.abs(fast.x - filterpy_loop(odometry, meas)).max() < 1e-9
+
+
+def test_runs_on_prepared_inputs_equal_whole_runs() -> None:
+    """calibrate's noise grid prepares the inputs once and runs the kernel per configuration:
+    bit for bit the runs :func:`run_batch` makes, whatever the noise, gate and motion terms."""
+    from dataclasses import replace
+
+    from rollo.filter.batch import prepare_batch, run_prepared
+
+    commands = [(encode(Mode.FORWARD, 25, 25), 5.0), (encode(Mode.ROTATE_LEFT, 6, 6), 4.0)]
+    odometry, truth = simulate(commands, seed=3)
+    keep = (truth.mocap_t_s < 4.0) | (truth.mocap_t_s >= 6.5)
+    stream = mocap(truth, keep)
+    base = FilterConfig(noise=Noise.uniform(0.05, 0.01), q_mode=QMode.TIME, grid_s=0.1)
+    prepared = prepare_batch(odometry, stream, base)
+    assert prepared is not None
+    variants = [
+        base,
+        replace(base, noise=Noise((0.001, 0.002, 0.03), (0.02, 0.01, 0.004))),
+        replace(base, q_turn=0.1, q_drive=0.05, gate_probability=0.9),
+    ]
+    for config in variants:
+        whole, _ = run_batch(odometry, stream, config)
+        part, _ = run_prepared(prepared, config)
+        for name in ("t_s", "x", "P", "z", "innovation", "nis", "status"):
+            assert np.array_equal(getattr(whole, name), getattr(part, name), equal_nan=name != "status"), name
+    with pytest.raises(ValueError, match="q_mode or timing differs"):
+        run_prepared(prepared, replace(base, q_mode=QMode.STEP))
+    with pytest.raises(ValueError, match="q_mode or timing differs"):
+        run_prepared(prepared, replace(base, timeout_s=1.0))
