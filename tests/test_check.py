@@ -197,3 +197,50 @@ def test_a_replay_whose_bands_end_with_its_data_passes(tmp_path: Path) -> None:
     assert np.isnan(bands[-1, 1]) and np.isfinite(bands[:, 0]).all()  # there are rows past the data
     checked = invoke_rollo(["check", str(output)])
     assert checked.returncode == 0 and " 0 failed" in checked.stdout.splitlines()[0], checked.stdout
+
+
+def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes(tmp_path: Path) -> None:
+    good = write_run(tmp_path / "a_good.rrd")
+    write_run(tmp_path / "b_back.rrd", reverse_at=300)
+    (tmp_path / "sub").mkdir()
+    write_run(tmp_path / "sub" / "c_nan.rrd", nan_at=100)
+    (tmp_path / "sub" / "c_nan.eval.rrd").write_bytes(good.read_bytes())  # eval's series: not a run
+    (tmp_path / "d_text.rrd").write_text("not a recording\n")
+    one = run_rollo(["check", str(tmp_path), "--jobs", "1"])
+    two = run_rollo(["check", str(tmp_path), "--jobs", "2"])
+    assert one.returncode == two.returncode == 1  # a failing recording fails the command
+    assert one.stdout == two.stdout
+    lines = one.stdout.splitlines()
+    assert [line.split()[0] for line in lines[1:-1]] == [
+        str(tmp_path / "a_good.rrd"),
+        str(tmp_path / "b_back.rrd"),
+        str(tmp_path / "d_text.rrd"),
+        str(tmp_path / "sub" / "c_nan.rrd"),
+    ]
+    assert lines[-1] == "4 recordings: 1 passed, 3 failed"
+    rows = {line.split()[0]: line for line in lines[1:-1]}
+    assert rows[str(tmp_path / "b_back.rrd")].split()[1:4] == ["square", "53", "1"]
+    assert f"monotonic {paths.MOCAP_POSE}: time goes back" in rows[str(tmp_path / "b_back.rrd")]
+    assert "error: " in rows[str(tmp_path / "d_text.rrd")]
+    assert one.stderr.splitlines() == ["checking 4 recordings | 1 done"]  # progress, once off a terminal
+    report = json.loads(run_rollo(["check", str(tmp_path / "*.rrd"), "--json", "-j", "1"]).stdout)
+    assert report["total"] == {"runs": 3, "passed": 1, "failed": 2}
+    assert [r["passed"] for r in report["runs"]] == [True, False, False]
+    csv_lines = run_rollo(["check", str(good), str(tmp_path / "sub"), "--csv", "-j", "1"]).stdout.splitlines()
+    assert csv_lines[0] == "recording,kind,checks,failed,passed,first_failure"
+    assert csv_lines[1] == f"{good},square,53,0,yes,"
+    assert csv_lines[2] == (
+        f"{tmp_path / 'sub' / 'c_nan.rrd'},square,53,1,no,"
+        f'"finite {paths.HEADING_TRUTH}: 1 rows with NaN or infinite values, first at row 100"'
+    )
+
+
+def test_many_recordings_that_name_nothing_are_one_line_errors(tmp_path: Path) -> None:
+    for argument, message in (
+        (str(tmp_path / "none*.rrd"), "no .rrd recordings match"),
+        (str(tmp_path / "missing.rrd"), "no such file or folder"),
+        (str(tmp_path), "no .rrd recordings in this folder"),
+    ):
+        result = invoke_rollo(["check", argument, str(tmp_path / "x.rrd")])
+        assert result.returncode == 1
+        assert result.stderr.strip().splitlines() == [f"rollo check: error: {argument}: {message}"]

@@ -94,18 +94,20 @@ def _log_ellipses(
     strips[:, :, 2] = layer_z(entity)
     whole = scale >= 1.0
     shown = x[drawn]
-    for rows, labels in (
-        (whole, None),
-        (~whole, _clip_labels(k_sigma, polygons[~whole], shown[~whole], scale[~whole])),
-    ):
-        if rows.any():
-            rec.send_columns(
-                entity,
-                indexes=times.columns(t[drawn][rows]),
-                columns=rr.LineStrips3D.columns(strips=strips[rows], labels=labels).partition(
-                    np.ones(int(rows.sum()), dtype=np.int64)
-                ),
-            )
+    # runs of whole and of clipped (labelled) ellipses, sent in time order: a reader that reads
+    # the chunks in file order sees the rows in order (rollo check's time-order check)
+    edges = np.flatnonzero(np.diff(whole.astype(np.int8))) + 1
+    for run in np.split(np.arange(len(drawn)), edges):
+        if not len(run):
+            continue
+        labels = None if whole[run[0]] else _clip_labels(k_sigma, polygons[run], shown[run], scale[run])
+        rec.send_columns(
+            entity,
+            indexes=times.columns(t[drawn][run]),
+            columns=rr.LineStrips3D.columns(strips=strips[run], labels=labels).partition(
+                np.ones(len(run), dtype=np.int64)
+            ),
+        )
 
 
 def _log_covariance(rec: rr.RecordingStream, times: Timelines, entity: str, t: np.ndarray, P: np.ndarray) -> None:  # noqa: N803

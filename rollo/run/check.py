@@ -405,4 +405,116 @@ def passed(results: list[CheckResult]) -> bool:
     return not any(r.status == FAIL for r in results)
 
 
-__all__ = ["CheckError", "CheckResult", "Expectations", "StreamExpectation", "check_recording", "passed"]
+# --- many recordings (rollo check RUNS… --jobs N) ---------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class RunCheck:
+    """One recording's checks, or why it could not be checked (``error``)."""
+
+    path: Path
+    kind: str = ""
+    results: tuple[CheckResult, ...] = ()
+    error: str | None = None
+
+    @property
+    def passed(self) -> bool:
+        return self.error is None and passed(list(self.results))
+
+    @property
+    def failures(self) -> list[CheckResult]:
+        return [r for r in self.results if r.status == FAIL]
+
+
+def check_run(job: tuple[Path, Path | None]) -> RunCheck:
+    """:func:`check_recording` of one of many (a worker's job): its errors become its row."""
+    path, expectations_file = job
+    try:
+        kind, results = check_recording(path, expectations_file)
+    except RolloError as exc:
+        return RunCheck(path, error=str(exc))
+    return RunCheck(path, kind, tuple(results))
+
+
+def _first_failure(run: RunCheck) -> str:
+    if run.error is not None:
+        return f"error: {run.error}"
+    failures = run.failures
+    if not failures:
+        return ""
+    first = failures[0]
+    more = f" (+{len(failures) - 1} more)" if len(failures) > 1 else ""
+    return f"{first.name} {first.entity}: {first.detail}{more}"
+
+
+def totals_line(runs: list[RunCheck]) -> str:
+    failed = sum(not run.passed for run in runs)
+    return f"{len(runs)} recordings: {len(runs) - failed} passed, {failed} failed"
+
+
+def runs_text(runs: list[RunCheck], verbose: bool = False) -> str:
+    """One row per recording, then the totals (``verbose``: each report after the table)."""
+    width = max(len("recording"), *(len(str(run.path)) for run in runs))
+    lines = [f"{'recording':<{width}}  {'kind':<11}  {'checks':>6}  {'failed':>6}  first failure"]
+    for run in runs:
+        checks = "—" if run.error is not None else str(len(run.results))
+        failed = "—" if run.error is not None else str(len(run.failures))
+        lines.append(f"{run.path!s:<{width}}  {run.kind or '—':<11}  {checks:>6}  {failed:>6}  {_first_failure(run)}")
+    lines.append(totals_line(runs))
+    if verbose:
+        for run in runs:
+            if run.error is None:
+                lines += ["", report_text(run.path, run.kind, list(run.results), verbose=True)]
+    return "\n".join(lines)
+
+
+def runs_json(runs: list[RunCheck]) -> str:
+    failed = sum(not run.passed for run in runs)
+    return json.dumps(
+        {
+            "runs": [
+                {
+                    "recording": str(run.path),
+                    "kind": run.kind or None,
+                    "passed": run.passed,
+                    "error": run.error,
+                    "checks": [
+                        {"check": r.name, "entity": r.entity, "status": r.status, "detail": r.detail}
+                        for r in run.results
+                    ],
+                }
+                for run in runs
+            ],
+            "total": {"runs": len(runs), "passed": len(runs) - failed, "failed": failed},
+        },
+        indent=2,
+    )
+
+
+def runs_csv(runs: list[RunCheck]) -> str:
+    import csv
+    import io
+
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["recording", "kind", "checks", "failed", "passed", "first_failure"])
+    for run in runs:
+        checks = "" if run.error is not None else len(run.results)
+        failed = "" if run.error is not None else len(run.failures)
+        writer.writerow([str(run.path), run.kind, checks, failed, "yes" if run.passed else "no", _first_failure(run)])
+    return out.getvalue().rstrip("\n")
+
+
+__all__ = [
+    "CheckError",
+    "CheckResult",
+    "Expectations",
+    "RunCheck",
+    "StreamExpectation",
+    "check_recording",
+    "check_run",
+    "passed",
+    "runs_csv",
+    "runs_json",
+    "runs_text",
+]

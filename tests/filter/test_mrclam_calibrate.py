@@ -209,6 +209,9 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     t_true, _ = read_groundtruth(MRCLAM / "Robot1_Groundtruth.dat")
     assert recording.rows(paths.TRUTH_POSE) == len(t_true)  # the full-rate Vicon kept as the truth
     assert recording.rows(paths.WHEEL_SPEED_LEFT) == len(read_odometry(MRCLAM / "Robot1_Odometry.dat")[0])
+    # clipped and whole ellipses alternate in this run: their rows must still be in time order
+    checked = invoke_rollo(["check", str(run)])
+    assert checked.returncode == 0, checked.stdout
     result = run_rollo(["calibrate", str(run), "-o", str(fitted), "--fraction", "0.5"])
     assert result.returncode == 0, result.stderr
     params = read_params(fitted)

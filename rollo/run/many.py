@@ -1,0 +1,96 @@
+"""Many recordings per command: the arguments expanded into recordings, and the work per
+recording run on local processes, the results in the order of the arguments (so ``--jobs 1`` and
+``--jobs N`` print the same)."""
+
+from __future__ import annotations
+
+import glob
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import TypeVar
+
+from rollo.errors import RolloError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: Files in a folder that are not runs: eval's series beside a run, a recording being written.
+NOT_RUNS = (".eval.rrd",)
+
+
+class RunsError(RolloError):
+    """Arguments that name no recording."""
+
+
+def default_jobs() -> int:
+    """The cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _is_run(path: Path) -> bool:
+    return path.suffix == ".rrd" and not path.name.endswith(NOT_RUNS) and ".partial-" not in path.name
+
+
+def expand_runs(arguments: Iterable[str | Path]) -> list[Path]:
+    """Recordings named by files, folders (every ``.rrd`` below them, sorted; eval's series and
+    partial files left out) and globs (``runs/*.rrd``, ``**`` included), each once, in order."""
+    found: list[Path] = []
+    for argument in arguments:
+        text = str(argument)
+        path = Path(text)
+        if path.is_dir():
+            below = sorted(p for p in path.rglob("*.rrd") if p.is_file() and _is_run(p))
+            if not below:
+                raise RunsError(f"{text}: no .rrd recordings in this folder")
+            found.extend(below)
+        elif path.exists():
+            found.append(path)
+        elif glob.has_magic(text):
+            matched = sorted(Path(p) for p in glob.glob(text, recursive=True) if _is_run(Path(p)))
+            if not matched:
+                raise RunsError(f"{text}: no .rrd recordings match")
+            found.extend(matched)
+        else:
+            raise RunsError(f"{text}: no such file or folder")
+    unique: dict[Path, None] = {}
+    for path in found:
+        unique.setdefault(path, None)
+    return list(unique)
+
+
+def run_many(
+    work: Callable[[T], R],
+    items: Sequence[T],
+    jobs: int,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[R]:
+    """``work`` of every item, on ``jobs`` local processes (1: here), in the items' order.
+    ``work`` must be a module-level function (it is sent to the workers by name) and catch its
+    own errors into its result: one bad recording must not end the others."""
+    total = len(items)
+    if jobs <= 1 or total <= 1:
+        results = []
+        for done, item in enumerate(items, start=1):
+            results.append(work(item))
+            if progress is not None:
+                progress(done, total)
+        return results
+    # spawn, not fork: the parent may hold threads (Rerun's) that a forked child must not inherit
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=context) as pool:
+        futures = [pool.submit(work, item) for item in items]
+        results = []
+        for done, future in enumerate(futures, start=1):
+            results.append(future.result())
+            if progress is not None:
+                progress(done, total)
+        return results
+
+
+__all__ = ["RunsError", "default_jobs", "expand_runs", "run_many"]
