@@ -28,9 +28,21 @@ from rollo.cli.main import summary
     default=None,
     help="Check on this many local processes [default: the cores].",
 )
+@click.option(
+    "--scheduler",
+    metavar="tcp://HOST:PORT",
+    default=None,
+    help="Check on this Dask cluster instead (its workers must see the recordings at the same paths).",
+)
 @click.option("-v", "--verbose", is_flag=True, help="List every check, passes included.")
 def check(
-    runs: tuple[str, ...], expectations: Path | None, as_json: bool, as_csv: bool, jobs: int | None, verbose: bool
+    runs: tuple[str, ...],
+    expectations: Path | None,
+    as_json: bool,
+    as_csv: bool,
+    jobs: int | None,
+    scheduler: str | None,
+    verbose: bool,
 ) -> None:
     """Check recordings' timelines and values: timestamps in order per entity, each stream's rate
     and longest gap, no NaN or infinite values, covariances positive definite, NIS against its χ²
@@ -47,11 +59,16 @@ def check(
         runs_json,
         runs_text,
     )
-    from rollo.run.many import default_jobs, expand_runs, run_many
+    from rollo.run.many import check_scheduler, default_jobs, expand_runs, run_many
+
+    if scheduler is not None:
+        check_scheduler(scheduler)
 
     if as_json and as_csv:
         raise click.UsageError("give --json or --csv, not both")
-    if len(runs) == 1 and Path(runs[0]).is_file() and not as_csv:
+    if jobs is not None and scheduler is not None:
+        raise click.UsageError("give --jobs or --scheduler, not both")
+    if len(runs) == 1 and Path(runs[0]).is_file() and not as_csv and scheduler is None:
         run = Path(runs[0])  # one recording: its full report, and a bad file is an error
         kind, results = check_recording(run, expectations)
         click.echo(report_json(run, kind, results) if as_json else report_text(run, kind, results, verbose))
@@ -66,6 +83,7 @@ def check(
             [(path, expectations) for path in paths],
             jobs or default_jobs(),
             lambda done, total: status(f"checking {total} recordings | {done} done"),
+            scheduler,
         )
     finally:
         end_status_line()

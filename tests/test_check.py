@@ -244,3 +244,34 @@ def test_many_recordings_that_name_nothing_are_one_line_errors(tmp_path: Path) -
         result = invoke_rollo(["check", argument, str(tmp_path / "x.rrd")])
         assert result.returncode == 1
         assert result.stderr.strip().splitlines() == [f"rollo check: error: {argument}: {message}"]
+
+
+def test_a_dask_cluster_on_loopback_gives_the_same_table(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
+    write_run(tmp_path / "a_good.rrd")
+    write_run(tmp_path / "b_back.rrd", reverse_at=300)
+    (tmp_path / "c_text.rrd").write_text("not a recording\n")
+    local = run_rollo(["check", str(tmp_path), "--jobs", "1"])
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        remote = run_rollo(["check", str(tmp_path), "--scheduler", address], timeout_s=120.0)
+    assert remote.returncode == local.returncode == 1
+    assert remote.stdout == local.stdout
+    assert remote.stdout.splitlines()[-1] == "3 recordings: 1 passed, 2 failed"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--scheduler", "localhost:8786"], "--scheduler 'localhost:8786': expected tcp://HOST:PORT"),
+        (["--scheduler", "tcp://127.0.0.1:9", "--jobs", "2"], "give --jobs or --scheduler, not both"),
+    ],
+)
+def test_bad_scheduler_options_are_one_line_errors(tmp_path: Path, args: list[str], message: str) -> None:
+    result = invoke_rollo(["check", str(write_run(tmp_path / "a.rrd")), *args])
+    assert result.returncode != 0
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr

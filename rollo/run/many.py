@@ -1,6 +1,10 @@
 """Many recordings per command: the arguments expanded into recordings, and the work per
-recording run on local processes, the results in the order of the arguments (so ``--jobs 1`` and
-``--jobs N`` print the same)."""
+recording run on local processes or on a Dask cluster, the results in the order of the arguments
+(so ``--jobs 1``, ``--jobs N`` and ``--scheduler`` print the same).
+
+On a cluster each worker reads the recordings itself, by the path given here: the files must be
+where every worker sees them under that path (a shared folder), and rollo must be installed on
+the workers (``pip install 'rollo[cluster]'``). Only the results travel back."""
 
 from __future__ import annotations
 
@@ -64,15 +68,57 @@ def expand_runs(arguments: Iterable[str | Path]) -> list[Path]:
     return list(unique)
 
 
+class SchedulerError(RolloError):
+    """A Dask scheduler that cannot be used."""
+
+
+def check_scheduler(address: str) -> str:
+    """``tcp://HOST:PORT`` (or ``tls://``), as Dask takes it; a one-line error otherwise."""
+    scheme, sep, rest = address.partition("://")
+    host, _, port = rest.rpartition(":")
+    if not sep or scheme not in ("tcp", "tls") or not host or not port.isdigit():
+        raise SchedulerError(f"--scheduler {address!r}: expected tcp://HOST:PORT, the address of a Dask scheduler")
+    return address
+
+
+#: How long to wait for a scheduler to answer (s).
+CONNECT_TIMEOUT_S = 10.0
+
+
+def _on_cluster(
+    work: Callable[[T], R], items: Sequence[T], address: str, progress: Callable[[int, int], None] | None
+) -> list[R]:
+    try:
+        from distributed import Client
+    except ImportError:
+        raise SchedulerError("--scheduler needs Dask's client: pip install 'rollo[cluster]'") from None
+    try:
+        client = Client(check_scheduler(address), timeout=CONNECT_TIMEOUT_S, set_as_default=False)  # type: ignore[no-untyped-call]
+    except (OSError, TimeoutError) as exc:
+        raise SchedulerError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+    with client:
+        futures = client.map(work, list(items), pure=False)
+        results: list[R] = []
+        for done, future in enumerate(futures, start=1):
+            results.append(future.result())
+            if progress is not None:
+                progress(done, len(futures))
+        return results
+
+
 def run_many(
     work: Callable[[T], R],
     items: Sequence[T],
     jobs: int,
     progress: Callable[[int, int], None] | None = None,
+    scheduler: str | None = None,
 ) -> list[R]:
-    """``work`` of every item, on ``jobs`` local processes (1: here), in the items' order.
-    ``work`` must be a module-level function (it is sent to the workers by name) and catch its
-    own errors into its result: one bad recording must not end the others."""
+    """``work`` of every item, on ``jobs`` local processes (1: here) or on the Dask cluster at
+    ``scheduler``, in the items' order. ``work`` must be a module-level function (it is sent to
+    the workers by name) and catch its own errors into its result: one bad recording must not end
+    the others."""
+    if scheduler is not None:
+        return _on_cluster(work, items, scheduler, progress)
     total = len(items)
     if jobs <= 1 or total <= 1:
         results = []
@@ -93,4 +139,4 @@ def run_many(
         return results
 
 
-__all__ = ["RunsError", "default_jobs", "expand_runs", "run_many"]
+__all__ = ["RunsError", "SchedulerError", "check_scheduler", "default_jobs", "expand_runs", "run_many"]
