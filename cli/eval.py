@@ -13,7 +13,7 @@ from rollo.metrics.trajectory import Alignment
 
 
 @click.command("eval", short_help=summary("eval"))
-@click.argument("run", metavar="RUN.rrd", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("runs", metavar="RUN.rrd|FOLDER|GLOB...", nargs=-1, required=True)
 @click.option(
     "--truth",
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
@@ -51,9 +51,22 @@ from rollo.metrics.trajectory import Alignment
     " [default: RUN.eval.rrd beside it].",
 )
 @click.option("--no-series", is_flag=True, help="Do not write the series recording.")
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(1, 256),
+    default=None,
+    help="Several recordings: evaluate on this many local processes [default: the cores].",
+)
+@click.option(
+    "--scheduler",
+    metavar="tcp://HOST:PORT",
+    default=None,
+    help="Several recordings: evaluate on this Dask cluster (its workers must see the recordings at the same paths).",
+)
 @overwrite_option
 def eval_command(
-    run: Path,
+    runs: tuple[str, ...],
     truth: Path | None,
     alignment: Alignment,
     offset_search: float,
@@ -67,10 +80,14 @@ def eval_command(
     as_csv: bool,
     series: Path | None,
     no_series: bool,
+    jobs: int | None,
+    scheduler: str | None,
     overwrite: bool,
 ) -> None:
     """APE and RPE of the estimate and of dead reckoning, NEES and NIS against their χ² bands, and
-    the drift of the filter when mocap is withheld for 1–20 s."""
+    the drift of the filter when mocap is withheld for 1–20 s. Several recordings, folders (every
+    .rrd below them) and globs give one row per recording, their mean and the totals (each run's
+    series beside it as RUN.eval.rrd); exit code 1 if one cannot be evaluated."""
     from rollo.blueprints import eval_blueprint_for
     from rollo.filter.model import Noise
     from rollo.record.reader import read_recording
@@ -90,6 +107,12 @@ def eval_command(
         noise=Noise(filter_q or (0.1, 0.1, 0.1), filter_r or (0.1, 0.1, 0.1)),
         mocap_rate_hz=mocap_rate,
     )
+    if jobs is not None and scheduler is not None:
+        raise click.UsageError("give --jobs or --scheduler, not both")
+    if len(runs) != 1 or not Path(runs[0]).is_file() or scheduler is not None:
+        _eval_many(runs, settings, as_json, as_csv, series, no_series, jobs, scheduler)
+        return
+    run = Path(runs[0])
     output: Path | None = None
     if not no_series:  # before the work: a path that cannot be written fails at once, untouched
         # an explicit --series is the user's file; the default RUN.eval.rrd is eval's own, made
@@ -105,3 +128,42 @@ def eval_command(
     if output is not None:
         write_series(report, read_recording(run), output, eval_blueprint_for)
         click.echo(f"series: {output} (open with: rollo view {run} {output})", err=True)
+
+
+def _eval_many(
+    runs: tuple[str, ...],
+    settings: object,
+    as_json: bool,
+    as_csv: bool,
+    series: Path | None,
+    no_series: bool,
+    jobs: int | None,
+    scheduler: str | None,
+) -> None:
+    from rollo.cli.common import StatusLine, end_status_line
+    from rollo.run.eval import EvalSettings
+    from rollo.run.eval_many import eval_run, runs_csv, runs_json, runs_text
+    from rollo.run.many import check_scheduler, default_jobs, expand_runs, run_many
+
+    assert isinstance(settings, EvalSettings)
+    if series is not None:
+        raise click.UsageError("--series names one file: with several recordings each gets RUN.eval.rrd beside it")
+    if scheduler is not None:
+        check_scheduler(scheduler)
+    paths = expand_runs(runs)
+    # eval's own RUN.eval.rrd beside each run, made again every time; checked before the work
+    outputs = [None if no_series else new_output(p.with_suffix(".eval.rrd"), True, inputs=(p,)) for p in paths]
+    status = StatusLine()
+    try:
+        done = run_many(
+            eval_run,
+            [(p, settings, o) for p, o in zip(paths, outputs, strict=True)],
+            jobs or default_jobs(),
+            lambda k, total: status(f"evaluating {total} recordings | {k} done"),
+            scheduler,
+        )
+    finally:
+        end_status_line()
+    click.echo(runs_json(done) if as_json else runs_csv(done) if as_csv else runs_text(done))
+    if any(r.error is not None for r in done):
+        raise click.exceptions.Exit(1)

@@ -135,3 +135,53 @@ def test_the_table_says_dash_for_no_value_and_keeps_columns_apart() -> None:
     assert _cell(float("nan"), "mm", 12) == "           —"  # RPE per metre of a run under a metre
     assert _cell(18126.44, "mm", 9) == " 18126.4mm"  # wider than its column: still one space before
     assert _cell(2.854, "°", 10) == "     2.85°"
+
+
+def test_many_recordings_one_row_each_their_mean_and_the_same_table_on_two_processes(
+    square_run: Path, tmp_path: Path
+) -> None:
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for seed in (1, 2):
+        made = run_rollo(
+            ["square", "--forward-time", "4", "--turn-time", "2", "--seed", str(seed), "-o", str(runs / f"s{seed}.rrd")]
+        )
+        assert made.returncode == 0, made.stderr
+    (runs / "x_text.rrd").write_text("not a recording\n")
+    one = run_rollo(["eval", str(runs), "-j", "1"])
+    two = run_rollo(["eval", str(runs), "-j", "2"])
+    assert one.returncode == two.returncode == 1  # one recording could not be evaluated
+    assert one.stdout == two.stdout
+    lines = one.stdout.splitlines()
+    assert lines[0].split("  ")[0] == "recording"
+    assert [line.split()[0] for line in lines[1:]] == [
+        str(runs / "s1.rrd"),
+        str(runs / "s2.rrd"),
+        str(runs / "x_text.rrd"),
+        "mean",
+        "3",
+    ]
+    assert lines[3].startswith(f"{runs / 'x_text.rrd'}  error: ")
+    assert lines[-1] == "3 recordings: 2 evaluated, 1 failed"
+    # each row is what the single-run report says of that run, and the mean is theirs
+    singles = [json.loads(run_rollo(["eval", str(runs / f"s{s}.rrd"), "--json", "--no-series"]).stdout) for s in (1, 2)]
+    apes = [
+        next(
+            r["rmse"]
+            for r in doc["errors"]
+            if (r["subject"], r["metric"], r["part"]) == ("estimate", "ape", "translation_m")
+        )
+        for doc in singles
+    ]
+    assert [float(lines[k].split()[1]) for k in (1, 2)] == [round(a * 1e3, 1) for a in apes]
+    assert float(lines[4].split()[1]) == pytest.approx(np.mean(apes) * 1e3, abs=0.051)
+    assert (runs / "s1.eval.rrd").is_file() and (runs / "s2.eval.rrd").is_file()  # each run's series beside it
+    report = json.loads(run_rollo(["eval", str(runs / "s*.rrd"), "--json", "-j", "1", "--no-series"]).stdout)
+    assert report["total"]["runs"] == 2 and report["total"]["failed"] == 0
+    assert report["total"]["mean"]["ape_m"] == pytest.approx(np.mean(apes), rel=1e-12)
+    assert report["runs"][0]["report"]["errors"] == singles[0]["errors"]
+    table = list(csv.reader(io.StringIO(run_rollo(["eval", str(runs / "s*.rrd"), "--csv", "--no-series"]).stdout)))
+    assert table[0][:3] == ["recording", "truth", "ape_m"]
+    assert float(table[1][2]) == pytest.approx(apes[0], rel=1e-12)
+    several = invoke_rollo(["eval", str(runs / "s1.rrd"), str(runs / "s2.rrd"), "--series", str(tmp_path / "x.rrd")])
+    assert several.returncode == 2 and "--series names one file" in several.stderr
