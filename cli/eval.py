@@ -140,6 +140,7 @@ def _eval_many(
     jobs: int | None,
     scheduler: str | None,
 ) -> None:
+    from rollo.blueprints import eval_blueprint_for
     from rollo.cli.common import StatusLine, end_status_line
     from rollo.run.eval import EvalSettings
     from rollo.run.eval_many import eval_run, runs_csv, runs_json, runs_text
@@ -157,7 +158,7 @@ def _eval_many(
     try:
         done = run_many(
             eval_run,
-            [(p, settings, o) for p, o in zip(paths, outputs, strict=True)],
+            [(p, settings, o, eval_blueprint_for) for p, o in zip(paths, outputs, strict=True)],
             jobs or default_jobs(),
             lambda k, total: status(f"evaluating {total} recordings | {k} done"),
             scheduler,

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from rollo.errors import RolloError
+from rollo.record.reader import read_recording
 from rollo.run.eval import EvalReport, EvalSettings, evaluate, write_series
+from rollo.run.recording import BlueprintFor
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,17 +55,15 @@ class RunEval:
     error: str | None = None
 
 
-def eval_run(job: tuple[Path, EvalSettings, Path | None]) -> RunEval:
-    """Evaluate one of many (a worker's job), its series written beside it: errors become its row.
-    Only the figures and the JSON travel back, not the series' arrays."""
-    path, settings, series = job
+def eval_run(job: tuple[Path, EvalSettings, Path | None, BlueprintFor | None]) -> RunEval:
+    """Evaluate one of many (a worker's job), its series written beside it with the blueprint the
+    command chose (a module-level function: it travels by name): errors become its row. Only the
+    figures and the JSON travel back, not the series' arrays."""
+    path, settings, series, blueprint_for = job
     try:
         report = evaluate(path, settings)
         if series is not None:
-            from rollo.blueprints import eval_blueprint_for
-            from rollo.record.reader import read_recording
-
-            write_series(report, read_recording(path), series, eval_blueprint_for)
+            write_series(report, read_recording(path), series, blueprint_for)
     except RolloError as exc:
         return RunEval(path, error=str(exc))
     return RunEval(path, report.truth_label, RunScore.of(report), report.as_json(), series)
