@@ -12,7 +12,7 @@ from rollo.cli.options import bounded, new_output, overwrite_option
 
 
 @click.command(short_help=summary("calibrate"))
-@click.argument("run", metavar="RUN.rrd", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("runs", metavar="RUN.rrd|FOLDER|GLOB...", nargs=-1, required=True)
 @click.option(
     "-o",
     "--output",
@@ -41,20 +41,29 @@ from rollo.cli.options import bounded, new_output, overwrite_option
     " the mocap's gaps, its NEES still consistent. Needs a truth.",
 )
 @overwrite_option
-def calibrate(run: Path, output: Path, truth: Path | None, fraction: float, smooth: bool, overwrite: bool) -> None:
+def calibrate(
+    runs: tuple[str, ...], output: Path, truth: Path | None, fraction: float, smooth: bool, overwrite: bool
+) -> None:
     """Fit Rollo's (or any unicycle's) odometry to a run with ground truth: forward-speed scale and
     the speed lost in curves, turn-rate scale and curve, command-to-motion lag and the mocap
     heading offset; then tune the filter's
     process and measurement noise per axis so that it is consistent on the run (NEES against the
     truth, or NIS without one). Prints the fit with its residuals and the consistency before and
-    after; the file is taken by replay, localize, teleop, square and drive (--params FILE)."""
+    after; the file is taken by replay, localize, teleop, square and drive (--params FILE).
+    Several recordings (folders, globs) of one robot are fitted together (pooled), and each run's
+    residuals under the pooled fit are printed."""
     from rollo.filter.model import Noise
     from rollo.filter.params import write_params
     from rollo.filter.types import FilterConfig
     from rollo.run.calibrate import calibrate_recording
+    from rollo.run.many import expand_runs
 
     if output.suffix != ".toml":
         raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
+    if len(runs) != 1 or not Path(runs[0]).is_file():
+        _calibrate_pooled(expand_runs(runs), output, truth, fraction, smooth, overwrite)
+        return
+    run = Path(runs[0])
     new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
     base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
     status = StatusLine()
@@ -72,4 +81,40 @@ def calibrate(run: Path, output: Path, truth: Path | None, fraction: float, smoo
     click.echo(result.report())
     how = f"fraction {fraction:g}{', --smooth' if smooth else ''}"
     write_params(output, result.params, f"rollo calibrate {run.name} ({how})\n{result.report()}")
+    click.echo(f"parameters: {output} (use with --params {output})")
+
+
+def _calibrate_pooled(
+    runs: list[Path], output: Path, truth: Path | None, fraction: float, smooth: bool, overwrite: bool
+) -> None:
+    from rollo.filter.model import Noise
+    from rollo.filter.params import write_params
+    from rollo.filter.types import FilterConfig
+    from rollo.run.calibrate import calibrate_pooled, load_run
+
+    if truth is not None and len(runs) > 1:
+        raise click.UsageError("--truth is one run's: with several recordings each is fitted against its own truth")
+    if smooth and len(runs) > 1:
+        raise click.UsageError("--smooth tunes one run's smoother: give it one recording")
+    new_output(output, overwrite, suffix=None, inputs=tuple(runs))
+    base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
+    status = StatusLine()
+    try:
+        inputs = []
+        for k, path in enumerate(runs, start=1):
+            status(f"reading {len(runs)} recordings | {k} read")
+            inputs.append(load_run(path, truth, fraction, base))
+        result = calibrate_pooled(
+            inputs,
+            lambda done, total: status(
+                f"tuning the noise ({total} filter runs × {len(runs)} recordings) | {done} done"
+            ),
+        )
+    finally:
+        end_status_line()
+    click.echo(result.report())
+    names = ", ".join(path.name for path in runs)
+    write_params(
+        output, result.calibration.params, f"rollo calibrate {names} (fraction {fraction:g}, pooled)\n{result.report()}"
+    )
     click.echo(f"parameters: {output} (use with --params {output})")

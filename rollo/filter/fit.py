@@ -19,13 +19,13 @@ the χ²(3) 95 % band, then the mean nearest 3 (NIS without a truth).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from rollo.angles import wrap_angle
-from rollo.filter.batch import prepare_batch, run_batch, run_batch_predicted, run_prepared
+from rollo.filter.batch import PreparedRun, prepare_batch, run_batch, run_batch_predicted, run_prepared
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds
 from rollo.filter.params import OdometryParams
 from rollo.filter.smoother import smooth_run
@@ -84,18 +84,56 @@ def _windows(truth: Trajectory, t0: float, t1: float) -> tuple[np.ndarray, np.nd
     return bounds, (dx * np.cos(mid) + dy * np.sin(mid)) * arc, turned
 
 
-def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, float] | None = None) -> OdometryFit:
-    """Speed scale, speed lost in curves, turn-rate scale, curve and lag of the commands against
-    the truth (inside ``window``)."""
+@dataclass(frozen=True, slots=True)
+class _Piece:
+    """One run's part of an odometry fit: its commands and the truth's windows."""
+
+    t_s: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    turning: np.ndarray
+    bounds: np.ndarray
+    ds: np.ndarray
+    dth: np.ndarray
+
+    def regressors(self, lag: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """∫v, ∫w and ∫sign(v)|w| over each window, the commands shifted by ``lag``."""
+        at = self.bounds - lag
+        return (
+            np.diff(_integral(self.t_s, self.v, at)),
+            np.diff(_integral(self.t_s, self.w, at)),
+            np.diff(_integral(self.t_s, self.turning, at)),
+        )
+
+
+def _piece(odometry: Odometry, truth: Trajectory, window: tuple[float, float] | None) -> _Piece:
     v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
     t0, t1 = window if window is not None else (float(odometry.t_s[0]), float(odometry.t_s[-1]))
     bounds, ds, dth = _windows(truth, max(t0, float(odometry.t_s[0])), min(t1, float(odometry.t_s[-1])))
+    return _Piece(odometry.t_s, v, w, np.sign(v) * np.abs(w), bounds, ds, dth)
+
+
+def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, float] | None = None) -> OdometryFit:
+    """Speed scale, speed lost in curves, turn-rate scale, curve and lag of the commands against
+    the truth (inside ``window``)."""
+    return fit_odometry_pooled([(odometry, truth, window)])[0]
+
+
+def fit_odometry_pooled(
+    runs: Sequence[tuple[Odometry, Trajectory, tuple[float, float] | None]],
+) -> tuple[OdometryFit, list[OdometryFit]]:
+    """:func:`fit_odometry` over several runs of one robot together: their windows pooled in one
+    least-squares problem (one lag for all); and each run's residuals under the pooled fit."""
+    pieces = [_piece(*run) for run in runs]
+    ds = np.concatenate([p.ds for p in pieces])
+    dth = np.concatenate([p.dth for p in pieces])
     var_s, var_t = max(float(np.var(ds)), 1e-12), max(float(np.var(dth)), 1e-12)
 
-    turning = np.sign(v) * np.abs(w)
-    sv0 = np.diff(_integral(odometry.t_s, v, bounds))
-    sw0 = np.diff(_integral(odometry.t_s, w, bounds))
-    su0 = np.diff(_integral(odometry.t_s, turning, bounds))
+    def pooled(lag: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        parts = [p.regressors(lag) for p in pieces]
+        return tuple(np.concatenate([part[k] for part in parts]) for k in range(3))  # type: ignore[return-value]
+
+    sv0, sw0, su0 = pooled(0.0)
     commanded_m, moved_m = float(np.abs(sv0).sum()), float(np.abs(ds).sum())
     commanded_rad, turned_rad = float(np.abs(sw0).sum()), float(np.abs(dth).sum())
     if commanded_m >= MIN_MOTION_M and moved_m < 0.1 * commanded_m:
@@ -108,7 +146,7 @@ def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, flo
             f"the reference turned {math.degrees(turned_rad):.0f}° where the commands ask for"
             f" {math.degrees(commanded_rad):.0f}°: the robot did not turn (or the mocap is not on it), nothing to fit"
         )
-    # What the run shows, decided once: a term is fitted only when the commands excite it and it
+    # What the runs show, decided once: a term is fitted only when the commands excite it and it
     # is not a multiple of another term (a constant curve cannot tell turn scale from curve).
     fit_speed = commanded_m >= MIN_MOTION_M
     fit_speed_turn = fit_speed and float(np.abs(su0).sum()) >= MIN_TURN_RAD and _separable(sv0, su0)
@@ -116,9 +154,7 @@ def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, flo
     fit_curve = fit_speed and (not fit_turn or _separable(sw0, sv0))
 
     def solve(lag: float) -> tuple[float, float, float, float, float, np.ndarray, np.ndarray]:
-        sv = np.diff(_integral(odometry.t_s, v, bounds - lag))
-        sw = np.diff(_integral(odometry.t_s, w, bounds - lag))
-        su = np.diff(_integral(odometry.t_s, turning, bounds - lag))
+        sv, sw, su = pooled(lag)
         # ds = a·∫v + c·∫sign(v)|w|: the speed scale and the speed lost in curves
         a, c = _least_squares(ds, (sv, fit_speed, 1.0), (su, fit_speed_turn, 0.0))
         # dθ = b·∫w + d·∫v: the turn-rate scale and the curve per metre (unequal wheels)
@@ -135,9 +171,20 @@ def fit_odometry(odometry: Odometry, truth: Trajectory, window: tuple[float, flo
         if denominator > 0:
             lag += 0.5 * (c0 - c2) / denominator * float(LAGS_S[1] - LAGS_S[0])
     a, b, c, d, _, rs, rt = solve(lag)
-    before = (float(np.sqrt(np.mean((ds - sv0) ** 2))), float(np.sqrt(np.mean((dth - sw0) ** 2))))
-    after = (float(np.sqrt(np.mean(rs**2))), float(np.sqrt(np.mean(rt**2))))
-    return OdometryFit(OdometryParams(a, b, lag, 0.0, d, c), len(ds), before, after)
+    params = OdometryParams(a, b, lag, 0.0, d, c)
+
+    def rms(values: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(values**2)))
+
+    whole = OdometryFit(params, len(ds), (rms(ds - sv0), rms(dth - sw0)), (rms(rs), rms(rt)))
+    each: list[OdometryFit] = []
+    start = 0
+    for p in pieces:
+        rows = slice(start, start + len(p.ds))
+        start += len(p.ds)
+        before = (rms(p.ds - sv0[rows]), rms(p.dth - sw0[rows]))
+        each.append(OdometryFit(params, len(p.ds), before, (rms(rs[rows]), rms(rt[rows]))))
+    return whole, each
 
 
 def _separable(first: np.ndarray, second: np.ndarray) -> bool:
@@ -236,13 +283,22 @@ def consistency_of(result: FilterResult, truth: Trajectory | None, window: tuple
     return Consistency.of(nees(result.x[rows], result.P[rows], interpolate(truth, result.t_s[rows])))
 
 
-def _consistency_scorer(
+def _nis_values(result: FilterResult, window: tuple[float, float] | None) -> np.ndarray:
+    rows = result.status == Status.UPDATE
+    if window is not None:
+        rows &= (result.t_s >= window[0]) & (result.t_s <= window[1])
+    values: np.ndarray = result.nis[rows]
+    return values
+
+
+def _values_scorer(
     times: np.ndarray, predicted: np.ndarray, truth: Trajectory | None, window: tuple[float, float] | None
-) -> Callable[[FilterResult], Consistency]:
-    """:func:`consistency_of` for many runs with the same rows (``times``; ``predicted``: the
-    rows without a measurement), the truth interpolated once."""
+) -> Callable[[FilterResult], np.ndarray]:
+    """The samples :func:`consistency_of` summarises, for many runs with the same rows
+    (``times``; ``predicted``: the rows without a measurement), the truth interpolated once: NEES
+    against ``truth``, or NIS without one."""
     if truth is None:
-        return lambda result: consistency_of(result, None, window)
+        return lambda result: _nis_values(result, window)
     rows = np.ones(len(times), dtype=bool)
     if window is not None:
         rows &= (times >= window[0]) & (times <= window[1])
@@ -250,7 +306,7 @@ def _consistency_scorer(
     if np.any(rows & predicted):
         rows &= predicted  # between measurements, as the estimate is used
     true = interpolate(truth, times[rows])
-    return lambda result: Consistency.of(nees(result.x[rows], result.P[rows], true))
+    return lambda result: nees(result.x[rows], result.P[rows], true)
 
 
 def _score(c: Consistency) -> float:
@@ -259,6 +315,18 @@ def _score(c: Consistency) -> float:
     if not c.n or not math.isfinite(c.mean) or c.mean <= 0:
         return math.inf
     return (1.0 - c.inside_fraction) + 0.02 * abs(math.log(c.mean / 3.0))
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseRun:
+    """One run of a noise tuning: its odometry as executed, its measurements, its own base
+    configuration (its sensor timeout), a truth (or None: NIS) and the window it is scored in."""
+
+    odometry: Odometry
+    measurements: Poses
+    base: FilterConfig
+    truth: Trajectory | None
+    window: tuple[float, float] | None = None
 
 
 def tune_noise(
@@ -272,34 +340,52 @@ def tune_noise(
 ) -> NoiseFit:
     """Q per axis (x = y, θ; per second) on a grid, R given: the most consistent filter.
     ``progress(done, total)`` is told after each filter run."""
+    return tune_noise_pooled([NoiseRun(odometry, measurements, base, truth, window)], r, progress)
+
+
+def tune_noise_pooled(
+    runs: Sequence[NoiseRun], r: tuple[float, float, float], progress: Callable[[int, int], None] | None = None
+) -> NoiseFit:
+    """:func:`tune_noise` over several runs of one robot: every configuration of the grid runs on
+    each, and the NEES (NIS, unless every run has a truth) samples of all are pooled."""
     total = len(Q_TURN_GRID) * len(Q_DRIVE_GRID) * len(Q_GRID) ** 2
-    before_result, _ = run_batch(odometry, measurements, base)
-    before = consistency_of(before_result, truth, window)
+    with_truth = all(run.truth is not None for run in runs)
+    before_values = []
+    for run in runs:
+        result, _ = run_batch(run.odometry, run.measurements, run.base)
+        truth = run.truth if with_truth else None
+        before_values.append(_values_scorer(result.t_s, result.status == Status.PREDICTION, truth, run.window)(result))
+    before = Consistency.of(np.concatenate(before_values))
     # every run of the grid has the same event times and odometry sums: made once, and the
     # truth at the scored rows too (what made the grid take 37 s on an MRCLAM robot)
-    grid_config = replace(base, q_mode=QMode.TIME)
-    prepared = prepare_batch(odometry, measurements, grid_config)
-    if prepared is None:
-        raise MetricsError("no measurements to tune the noise on")
-    consistency = _consistency_scorer(prepared.times, ~prepared.is_meas, truth, window)
+    prepared: list[tuple[NoiseRun, PreparedRun, Callable[[FilterResult], np.ndarray]]] = []
+    for run in runs:
+        ready = prepare_batch(run.odometry, run.measurements, replace(run.base, q_mode=QMode.TIME))
+        if ready is None:
+            raise MetricsError("no measurements to tune the noise on")
+        truth = run.truth if with_truth else None
+        prepared.append((run, ready, _values_scorer(ready.times, ~ready.is_meas, truth, run.window)))
     scored: list[tuple[float, FilterConfig, Consistency]] = []
-    runs = 0
+    done = 0
     for q_turn in Q_TURN_GRID:
         for q_drive in Q_DRIVE_GRID:
             for q_xy in Q_GRID:
                 for q_t in Q_GRID:
-                    config = replace(
-                        base,
-                        noise=Noise((float(q_xy), float(q_xy), float(q_t)), r),
-                        q_mode=QMode.TIME,
-                        q_turn=float(q_turn),
-                        q_drive=float(q_drive),
-                    )
-                    result, _ = run_prepared(prepared, config)
-                    runs += 1
+                    values = []
+                    config = runs[0].base
+                    for run, ready, scorer in prepared:
+                        config = replace(
+                            run.base,
+                            noise=Noise((float(q_xy), float(q_xy), float(q_t)), r),
+                            q_mode=QMode.TIME,
+                            q_turn=float(q_turn),
+                            q_drive=float(q_drive),
+                        )
+                        values.append(scorer(run_prepared(ready, config)[0]))
+                    done += 1
                     if progress is not None:
-                        progress(runs, total)
-                    c = consistency(result)
+                        progress(done, total)
+                    c = Consistency.of(np.concatenate(values))
                     scored.append((_score(c), config, c))
     # of the near-best (band coverage within a point of the best), the most cautious: the run the
     # parameters are used on next will not be easier than the one they were fitted on
@@ -307,9 +393,7 @@ def tune_noise(
     near = [item for item in scored if item[0] <= top + 0.01]
     best = max(near, key=lambda item: _caution(item[1]))
     chosen = best[1]
-    return NoiseFit(
-        chosen.noise, before, best[2], "NEES" if truth is not None else "NIS", runs, chosen.q_turn, chosen.q_drive
-    )
+    return NoiseFit(chosen.noise, before, best[2], "NEES" if with_truth else "NIS", done, chosen.q_turn, chosen.q_drive)
 
 
 #: Scales of the filter's fitted Q (x, y) and q_turn that :func:`tune_for_smoothing` tries.

@@ -18,15 +18,18 @@ import numpy as np
 from rollo.errors import RolloError
 from rollo.filter.fit import (
     NoiseFit,
+    NoiseRun,
     OdometryFit,
     SmoothingFit,
     fit_heading_offset,
     fit_odometry,
+    fit_odometry_pooled,
     heading_offset_against_truth,
     measurement_noise,
     measurement_noise_from_jitter,
     tune_for_smoothing,
     tune_noise,
+    tune_noise_pooled,
 )
 from rollo.filter.model import Noise
 from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
@@ -153,6 +156,19 @@ def for_smoothing(
     return replace(calibration, params=params, smoothing=smoothing)
 
 
+@dataclass(frozen=True, slots=True)
+class RunInputs:
+    """What a calibration reads of one recording."""
+
+    path: Path
+    odometry: Odometry
+    measurements: Poses
+    truth: Trajectory | None
+    truth_label: str
+    window: tuple[float, float]
+    base: FilterConfig  # with the sensor timeout of the run's mocap rate
+
+
 def calibrate_recording(
     path: Path,
     truth_file: Path | None,
@@ -163,6 +179,15 @@ def calibrate_recording(
 ) -> Calibration:
     """Calibrate on the first ``fraction`` of a recording's run, with the sensor timeout of its
     mocap rate (``smooth``: Q refined for ``rollo replay --smooth``)."""
+    run = load_run(path, truth_file, fraction, base)
+    return calibrate_arrays(
+        run.odometry, run.measurements, run.truth, run.window, run.base, run.truth_label, progress, smooth
+    )
+
+
+def load_run(path: Path, truth_file: Path | None, fraction: float, base: FilterConfig) -> RunInputs:
+    """A recording's odometry, preprocessed mocap, truth and calibration window (its first
+    ``fraction``)."""
     from rollo.run.eval import EvalError, load_truth
 
     recording = read_recording(path)
@@ -183,7 +208,101 @@ def calibrate_recording(
     start = float(max(odometry.t_s[0], measurements.t_s[0]))
     end = float(min(odometry.t_s[-1], measurements.t_s[-1]))
     window = (start, start + fraction * (end - start))
-    return calibrate_arrays(odometry, measurements, truth, window, base, label, progress, smooth)
+    return RunInputs(path, odometry, measurements, truth, label, window, base)
 
 
-__all__ = ["Calibration", "CalibrationError", "calibrate_arrays", "calibrate_recording", "for_smoothing"]
+@dataclass(frozen=True, slots=True)
+class PooledCalibration:
+    """One robot's parameters fitted on several runs together, and each run's residuals."""
+
+    calibration: Calibration
+    runs: tuple[tuple[Path, OdometryFit], ...]
+
+    def report(self) -> str:
+        lines = [self.calibration.report(), f"  each run under the pooled fit ({len(self.runs)} runs):"]
+        width = max(len(str(path)) for path, _ in self.runs)
+        for path, fit in self.runs:
+            lines.append(
+                f"    {path!s:<{width}}  {fit.windows:>5} windows, residual forward"
+                f" {fit.rms_before[0] * 1e3:.1f} → {fit.rms_after[0] * 1e3:.1f} mm, heading"
+                f" {math.degrees(fit.rms_before[1]):.2f} → {math.degrees(fit.rms_after[1]):.2f}°"
+            )
+        return "\n".join(lines)
+
+
+def calibrate_pooled(runs: list[RunInputs], progress: Callable[[int, int], None] | None = None) -> PooledCalibration:
+    """One robot's odometry and noise fitted on all ``runs`` together: their windows in one
+    odometry fit, one mocap heading offset (their circular mean) and one R (their pooled
+    variance), and the noise grid scored on the NEES samples of all runs at once."""
+    for run in runs:
+        inside = (run.measurements.t_s >= run.window[0]) & (run.measurements.t_s <= run.window[1])
+        if inside.sum() < 5:
+            raise CalibrationError(f"{run.path}: fewer than 5 measurements in the calibration window")
+    references = [
+        run.truth if run.truth is not None else Trajectory.of(*_inside(run.measurements, run.window)) for run in runs
+    ]
+    try:
+        whole, each = fit_odometry_pooled(
+            [(run.odometry, reference, run.window) for run, reference in zip(runs, references, strict=True)]
+        )
+    except MetricsError as exc:
+        raise CalibrationError(str(exc)) from None
+    fitted = whole.params
+    executed = [fitted.apply(run.odometry) for run in runs]
+    sin_sum = cos_sum = 0.0
+    for run, odometry, reference in zip(runs, executed, references, strict=True):
+        window_meas = Poses(*_inside(run.measurements, run.window))
+        if run.truth is not None:
+            offset = heading_offset_against_truth(window_meas, run.truth)
+        else:
+            offset = fit_heading_offset(odometry, reference)
+        sin_sum += len(window_meas.t_s) * math.sin(offset)
+        cos_sum += len(window_meas.t_s) * math.cos(offset)
+    offset = math.atan2(sin_sum, cos_sum)
+    fitted = replace(fitted, heading_offset_rad=offset)
+    corrected = [Poses(run.measurements.t_s, run.measurements.pose + np.array([0.0, 0.0, offset])) for run in runs]
+    variances, counts = [], []
+    for run, poses in zip(runs, corrected, strict=True):
+        window_corrected = Poses(*_inside(poses, run.window))
+        try:
+            r_run = (
+                measurement_noise(window_corrected, run.truth)
+                if run.truth is not None
+                else measurement_noise_from_jitter(window_corrected)
+            )
+        except MetricsError as exc:
+            raise CalibrationError(f"{run.path}: {exc}") from None
+        variances.append(np.square(r_run))
+        counts.append(len(window_corrected.t_s))
+    pooled_r = np.sqrt(np.average(np.array(variances), axis=0, weights=np.array(counts, dtype=float)))
+    r = (float(pooled_r[0]), float(pooled_r[1]), float(pooled_r[2]))
+    noise_runs = [
+        NoiseRun(odometry, poses, replace(run.base, noise=Noise(run.base.noise.q, r)), run.truth, run.window)
+        for run, odometry, poses in zip(runs, executed, corrected, strict=True)
+    ]
+    noise_fit = tune_noise_pooled(noise_runs, r, progress)
+    params = Params(fitted, noise_fit.noise, QMode.TIME, noise_fit.q_turn, noise_fit.q_drive)
+    labels = sorted({run.truth_label for run in runs})
+    seconds = sum(run.window[1] - run.window[0] for run in runs)
+    calibration = Calibration(
+        params, whole, noise_fit, f"{', '.join(labels)} ({len(runs)} runs pooled)", (0.0, seconds)
+    )
+    return PooledCalibration(calibration, tuple((run.path, fit) for run, fit in zip(runs, each, strict=True)))
+
+
+def _inside(poses: Poses, window: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    inside = (poses.t_s >= window[0]) & (poses.t_s <= window[1])
+    return poses.t_s[inside], poses.pose[inside]
+
+
+__all__ = [
+    "Calibration",
+    "CalibrationError",
+    "PooledCalibration",
+    "RunInputs",
+    "calibrate_arrays",
+    "calibrate_pooled",
+    "calibrate_recording",
+    "for_smoothing",
+    "load_run",
+]

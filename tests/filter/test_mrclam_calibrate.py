@@ -383,3 +383,48 @@ def test_calibrate_smooth_without_a_truth_is_a_one_line_error() -> None:
         calibrate_arrays(
             odometry, measurements, None, (0.0, 20.0), FilterConfig(noise=Noise.uniform(0.1, 0.1)), smooth=True
         )
+
+
+def test_calibrate_pools_several_runs_of_one_robot(tmp_path: Path) -> None:
+    """Two closed-loop squares of one simulated Rollo (E_d 1.02, 22 mm axle), one each way, fitted
+    together: its two UMBmark errors come back."""
+    robot = ["--radius-ratio", "1.02", "--axle-length", "0.022", "--wheel-noise", "0"]
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for order, seed in ((1, 1), (2, 2)):
+        square = ["square", "--order", str(order), "--leg-length", "0.6", *robot, "--seed", str(seed)]
+        made = run_rollo([*square, "-o", str(runs / f"square{order}.rrd")])
+        assert made.returncode == 0, made.stderr
+    pooled = run_rollo(["calibrate", str(runs), "-o", str(tmp_path / "pooled.toml")], timeout_s=120.0)
+    assert pooled.returncode == 0, pooled.stderr
+    ratio, axle = read_params(tmp_path / "pooled.toml").odometry.rollo_wheels()
+    assert ratio == pytest.approx(1.02, abs=2e-4) and axle == pytest.approx(0.022, abs=2e-5)
+    lines = pooled.stdout.splitlines()
+    assert "against the recorded truth (2 runs pooled)" in lines[0]
+    each = lines[lines.index("  each run under the pooled fit (2 runs):") + 1 :][:2]
+    assert [line.split()[0] for line in each] == [str(runs / "square1.rrd"), str(runs / "square2.rrd")]
+    assert all(
+        re.search(r"windows, residual forward [0-9.]+ → [0-9.]+ mm, heading [0-9.]+ → [0-9.]+°$", x) for x in each
+    )
+    assert pooled.stderr.splitlines()[-1] == "tuning the noise (882 filter runs × 2 recordings) | 1 done"
+    refused = invoke_rollo(["calibrate", str(runs), "--smooth", "-o", str(tmp_path / "p.toml")])
+    assert refused.returncode == 2 and "--smooth tunes one run's smoother" in refused.stderr
+
+
+@needs_mrclam
+def test_a_run_pooled_with_a_copy_of_itself_fits_what_it_fits_alone(tmp_path: Path) -> None:
+    """The same least squares twice over and the same NEES samples twice over: the same
+    parameters (MRCLAM robot 1, whose commands excite every term well past its threshold)."""
+    run, copy = tmp_path / "r1.rrd", tmp_path / "copy.rrd"
+    replay = ["replay", str(MRCLAM), "--format", "mrclam", "--robot-id", "1", "--mocap-rate", "1", "-o", str(run)]
+    assert run_rollo(replay).returncode == 0
+    copy.write_bytes(run.read_bytes())
+    alone = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "alone.toml")])
+    twice = run_rollo(["calibrate", str(run), str(copy), "-o", str(tmp_path / "twice.toml")])
+    assert alone.returncode == 0 and twice.returncode == 0, twice.stderr
+
+    def values(path: Path) -> list[str]:
+        return [line for line in path.read_text().splitlines() if line and not line.startswith("#")]
+
+    assert values(tmp_path / "twice.toml") == values(tmp_path / "alone.toml")
+    assert "(2 runs pooled)" in twice.stdout
