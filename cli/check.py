@@ -8,6 +8,7 @@ import click
 
 from rollo.cli.common import StatusLine, end_status_line
 from rollo.cli.main import summary
+from rollo.cli.options import workers, workers_options
 
 
 @click.command(short_help=summary("check"))
@@ -21,19 +22,7 @@ from rollo.cli.main import summary
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--csv", "as_csv", is_flag=True, help="Print one CSV row per recording (several recordings).")
-@click.option(
-    "--jobs",
-    "-j",
-    type=click.IntRange(1, 256),
-    default=None,
-    help="Check on this many local processes [default: the cores].",
-)
-@click.option(
-    "--scheduler",
-    metavar="tcp://HOST:PORT",
-    default=None,
-    help="Check on this Dask cluster instead (its workers must see the recordings at the same paths).",
-)
+@workers_options("check")
 @click.option("-v", "--verbose", is_flag=True, help="List every check, passes included.")
 def check(
     runs: tuple[str, ...],
@@ -59,15 +48,11 @@ def check(
         runs_json,
         runs_text,
     )
-    from rollo.run.many import check_scheduler, default_jobs, expand_runs, run_many
-
-    if scheduler is not None:
-        check_scheduler(scheduler)
+    from rollo.run.many import expand_runs, run_many
 
     if as_json and as_csv:
         raise click.UsageError("give --json or --csv, not both")
-    if jobs is not None and scheduler is not None:
-        raise click.UsageError("give --jobs or --scheduler, not both")
+    processes, scheduler = workers(jobs, scheduler)
     if len(runs) == 1 and Path(runs[0]).is_file() and not as_csv and scheduler is None:
         run = Path(runs[0])  # one recording: its full report, and a bad file is an error
         kind, results = check_recording(run, expectations)
@@ -81,7 +66,7 @@ def check(
         checked = run_many(
             check_run,
             [(path, expectations) for path in paths],
-            jobs or default_jobs(),
+            processes,
             lambda done, total: status(f"checking {total} recordings | {done} done"),
             scheduler,
         )

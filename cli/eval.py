@@ -8,7 +8,15 @@ from typing import Literal
 import click
 
 from rollo.cli.main import summary
-from rollo.cli.options import PER_AXIS, EnumChoice, mocap_rate_option, new_output, overwrite_option
+from rollo.cli.options import (
+    PER_AXIS,
+    EnumChoice,
+    mocap_rate_option,
+    new_output,
+    overwrite_option,
+    workers,
+    workers_options,
+)
 from rollo.metrics.trajectory import Alignment
 
 
@@ -51,19 +59,7 @@ from rollo.metrics.trajectory import Alignment
     " [default: RUN.eval.rrd beside it].",
 )
 @click.option("--no-series", is_flag=True, help="Do not write the series recording.")
-@click.option(
-    "--jobs",
-    "-j",
-    type=click.IntRange(1, 256),
-    default=None,
-    help="Several recordings: evaluate on this many local processes [default: the cores].",
-)
-@click.option(
-    "--scheduler",
-    metavar="tcp://HOST:PORT",
-    default=None,
-    help="Several recordings: evaluate on this Dask cluster (its workers must see the recordings at the same paths).",
-)
+@workers_options("evaluate")
 @overwrite_option
 def eval_command(
     runs: tuple[str, ...],
@@ -107,10 +103,9 @@ def eval_command(
         noise=Noise(filter_q or (0.1, 0.1, 0.1), filter_r or (0.1, 0.1, 0.1)),
         mocap_rate_hz=mocap_rate,
     )
-    if jobs is not None and scheduler is not None:
-        raise click.UsageError("give --jobs or --scheduler, not both")
+    processes, scheduler = workers(jobs, scheduler)
     if len(runs) != 1 or not Path(runs[0]).is_file() or scheduler is not None:
-        _eval_many(runs, settings, as_json, as_csv, series, no_series, jobs, scheduler)
+        _eval_many(runs, settings, as_json, as_csv, series, no_series, processes, scheduler)
         return
     run = Path(runs[0])
     output: Path | None = None
@@ -137,20 +132,18 @@ def _eval_many(
     as_csv: bool,
     series: Path | None,
     no_series: bool,
-    jobs: int | None,
+    processes: int,
     scheduler: str | None,
 ) -> None:
     from rollo.blueprints import eval_blueprint_for
     from rollo.cli.common import StatusLine, end_status_line
     from rollo.run.eval import EvalSettings
     from rollo.run.eval_many import eval_run, runs_csv, runs_json, runs_text
-    from rollo.run.many import check_scheduler, default_jobs, expand_runs, run_many
+    from rollo.run.many import expand_runs, run_many
 
     assert isinstance(settings, EvalSettings)
     if series is not None:
         raise click.UsageError("--series names one file: with several recordings each gets RUN.eval.rrd beside it")
-    if scheduler is not None:
-        check_scheduler(scheduler)
     paths = expand_runs(runs)
     # eval's own RUN.eval.rrd beside each run, made again every time; checked before the work
     outputs = [None if no_series else new_output(p.with_suffix(".eval.rrd"), True, inputs=(p,)) for p in paths]
@@ -159,7 +152,7 @@ def _eval_many(
         done = run_many(
             eval_run,
             [(p, settings, o, eval_blueprint_for) for p, o in zip(paths, outputs, strict=True)],
-            jobs or default_jobs(),
+            processes,
             lambda k, total: status(f"evaluating {total} recordings | {k} done"),
             scheduler,
         )
