@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from rollo.cli.common import StatusLine, end_status_line
 from rollo.cli.main import summary
-from rollo.cli.options import bounded, new_output, overwrite_option
+
+if TYPE_CHECKING:
+    from rollo.run.calibrate import Workers
+from rollo.cli.options import bounded, new_output, overwrite_option, workers, workers_options
 
 
 @click.command(short_help=summary("calibrate"))
@@ -40,9 +44,17 @@ from rollo.cli.options import bounded, new_output, overwrite_option
     help="Then refine Q for the smoother (rollo replay --smooth): the smoothed trajectory nearest the truth in"
     " the mocap's gaps, its NEES still consistent. Needs a truth.",
 )
+@workers_options("tune", "The noise grid", "1: a grid takes about 3 s, a process 1 s to start")
 @overwrite_option
 def calibrate(
-    runs: tuple[str, ...], output: Path, truth: Path | None, fraction: float, smooth: bool, overwrite: bool
+    runs: tuple[str, ...],
+    output: Path,
+    truth: Path | None,
+    fraction: float,
+    smooth: bool,
+    jobs: int | None,
+    scheduler: str | None,
+    overwrite: bool,
 ) -> None:
     """Fit Rollo's (or any unicycle's) odometry to a run with ground truth: forward-speed scale and
     the speed lost in curves, turn-rate scale and curve, command-to-motion lag and the mocap
@@ -55,13 +67,15 @@ def calibrate(
     from rollo.filter.model import Noise
     from rollo.filter.params import write_params
     from rollo.filter.types import FilterConfig
-    from rollo.run.calibrate import calibrate_recording
+    from rollo.run.calibrate import Workers, calibrate_recording
     from rollo.run.many import expand_runs
 
     if output.suffix != ".toml":
         raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
+    processes, scheduler = workers(jobs, scheduler, default=1)
+    grid = Workers(processes, scheduler)
     if len(runs) != 1 or not Path(runs[0]).is_file():
-        _calibrate_pooled(expand_runs(runs), output, truth, fraction, smooth, overwrite)
+        _calibrate_pooled(expand_runs(runs), output, truth, fraction, smooth, overwrite, grid)
         return
     run = Path(runs[0])
     new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
@@ -75,6 +89,7 @@ def calibrate(
             base,
             lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
             smooth,
+            grid,
         )
     finally:
         end_status_line()
@@ -85,7 +100,7 @@ def calibrate(
 
 
 def _calibrate_pooled(
-    runs: list[Path], output: Path, truth: Path | None, fraction: float, smooth: bool, overwrite: bool
+    runs: list[Path], output: Path, truth: Path | None, fraction: float, smooth: bool, overwrite: bool, grid: Workers
 ) -> None:
     from rollo.filter.model import Noise
     from rollo.filter.params import write_params

@@ -177,7 +177,7 @@ def mocap_rate_option(help_text: str, dest: str = "mocap_rate") -> Callable[[F],
     )
 
 
-def workers_options(verb: str) -> Callable[[F], F]:
+def workers_options(verb: str, what: str = "Several recordings", default: str = "the cores") -> Callable[[F], F]:
     """``--jobs N`` and ``--scheduler tcp://HOST:PORT`` of a command that takes many recordings
     (``verb``: "check", "evaluate"), as ``jobs`` and ``scheduler``; see :func:`workers`."""
 
@@ -186,27 +186,27 @@ def workers_options(verb: str) -> Callable[[F], F]:
             "--scheduler",
             metavar="tcp://HOST:PORT",
             default=None,
-            help=f"Several recordings: {verb} on this Dask cluster (its workers must see the recordings at the"
-            " same paths).",
+            help=f"{what}: {verb} on this Dask cluster (its workers must see the recordings at the same paths).",
         )(func)
         return click.option(
             "--jobs",
             "-j",
             type=click.IntRange(1, 256),
             default=None,
-            help=f"Several recordings: {verb} on this many local processes [default: the cores].",
+            help=f"{what}: {verb} on this many local processes [default: {default}].",
         )(func)
 
     return add
 
 
-def workers(jobs: int | None, scheduler: str | None) -> tuple[int, str | None]:
-    """The local processes and the Dask scheduler to use (one or the other), checked."""
+def workers(jobs: int | None, scheduler: str | None, default: int | None = None) -> tuple[int, str | None]:
+    """The local processes (``default``, else the cores, when not given) and the Dask scheduler
+    to use (one or the other), checked."""
     from rollo.run.many import check_scheduler, default_jobs
 
     if jobs is not None and scheduler is not None:
         raise click.UsageError("give --jobs or --scheduler, not both")
-    return jobs or default_jobs(), None if scheduler is None else check_scheduler(scheduler)
+    return jobs or default or default_jobs(), None if scheduler is None else check_scheduler(scheduler)
 
 
 def overwrite_option(func: F) -> F:

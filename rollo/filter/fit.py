@@ -46,12 +46,6 @@ MIN_TURN_RAD = math.radians(10.0)
 MAX_COSINE = 0.98
 
 
-def _caution(config: FilterConfig) -> float:
-    """How much process noise a configuration assumes (to prefer the cautious of equals)."""
-    q = config.noise.q
-    return q[0] * q[2] + config.q_turn**2 + config.q_drive**2
-
-
 @dataclass(frozen=True, slots=True)
 class OdometryFit:
     params: OdometryParams
@@ -343,12 +337,77 @@ def tune_noise(
     return tune_noise_pooled([NoiseRun(odometry, measurements, base, truth, window)], r, progress)
 
 
+#: One point of the noise grid: (q_turn, q_drive, q_xy, q_θ).
+GridPoint = tuple[float, float, float, float]
+
+
+def noise_grid() -> list[GridPoint]:
+    """Every point of the noise grid, in the order it is searched (ties go to the first)."""
+    return [
+        (float(q_turn), float(q_drive), float(q_xy), float(q_t))
+        for q_turn in Q_TURN_GRID
+        for q_drive in Q_DRIVE_GRID
+        for q_xy in Q_GRID
+        for q_t in Q_GRID
+    ]
+
+
+@dataclass(frozen=True, slots=True)
+class GridJob:
+    """Part of a noise grid to score on some runs (what one worker gets)."""
+
+    runs: tuple[NoiseRun, ...]
+    r: tuple[float, float, float]
+    points: tuple[GridPoint, ...]
+
+
+#: A scored grid point: (objective, point, consistency); lower objective is better.
+Scored = tuple[float, GridPoint, Consistency]
+
+
+def score_grid(job: GridJob, progress: Callable[[int, int], None] | None = None) -> list[Scored]:
+    """Each point of ``job`` run on every run of it, its NEES (NIS unless every run has a truth)
+    samples pooled and scored. The runs are prepared once: the same event times and odometry sums
+    for every point, the truth at the scored rows interpolated once."""
+    with_truth = all(run.truth is not None for run in job.runs)
+    prepared: list[tuple[NoiseRun, PreparedRun, Callable[[FilterResult], np.ndarray]]] = []
+    for run in job.runs:
+        ready = prepare_batch(run.odometry, run.measurements, replace(run.base, q_mode=QMode.TIME))
+        if ready is None:
+            raise MetricsError("no measurements to tune the noise on")
+        truth = run.truth if with_truth else None
+        prepared.append((run, ready, _values_scorer(ready.times, ~ready.is_meas, truth, run.window)))
+    scored: list[Scored] = []
+    for done, point in enumerate(job.points, start=1):
+        q_turn, q_drive, q_xy, q_t = point
+        values = []
+        for run, ready, scorer in prepared:
+            config = replace(
+                run.base, noise=Noise((q_xy, q_xy, q_t), job.r), q_mode=QMode.TIME, q_turn=q_turn, q_drive=q_drive
+            )
+            values.append(scorer(run_prepared(ready, config)[0]))
+        c = Consistency.of(np.concatenate(values))
+        scored.append((_score(c), point, c))
+        if progress is not None:
+            progress(done, len(job.points))
+    return scored
+
+
+#: How a caller runs grid jobs elsewhere: ``map(score_grid, jobs)`` → their results, in order.
+GridMap = Callable[[Callable[[GridJob], list[Scored]], list[GridJob]], list[list[Scored]]]
+
+
 def tune_noise_pooled(
-    runs: Sequence[NoiseRun], r: tuple[float, float, float], progress: Callable[[int, int], None] | None = None
+    runs: Sequence[NoiseRun],
+    r: tuple[float, float, float],
+    progress: Callable[[int, int], None] | None = None,
+    grid_map: GridMap | None = None,
+    chunks: int = 1,
 ) -> NoiseFit:
     """:func:`tune_noise` over several runs of one robot: every configuration of the grid runs on
-    each, and the NEES (NIS, unless every run has a truth) samples of all are pooled."""
-    total = len(Q_TURN_GRID) * len(Q_DRIVE_GRID) * len(Q_GRID) ** 2
+    each, and the NEES (NIS, unless every run has a truth) samples of all are pooled. With
+    ``grid_map`` the grid is cut into ``chunks`` jobs run by it (local processes, a cluster: see
+    :func:`rollo.run.many.run_many`); the choice is the same, as the points keep their order."""
     with_truth = all(run.truth is not None for run in runs)
     before_values = []
     for run in runs:
@@ -356,44 +415,27 @@ def tune_noise_pooled(
         truth = run.truth if with_truth else None
         before_values.append(_values_scorer(result.t_s, result.status == Status.PREDICTION, truth, run.window)(result))
     before = Consistency.of(np.concatenate(before_values))
-    # every run of the grid has the same event times and odometry sums: made once, and the
-    # truth at the scored rows too (what made the grid take 37 s on an MRCLAM robot)
-    prepared: list[tuple[NoiseRun, PreparedRun, Callable[[FilterResult], np.ndarray]]] = []
-    for run in runs:
-        ready = prepare_batch(run.odometry, run.measurements, replace(run.base, q_mode=QMode.TIME))
-        if ready is None:
-            raise MetricsError("no measurements to tune the noise on")
-        truth = run.truth if with_truth else None
-        prepared.append((run, ready, _values_scorer(ready.times, ~ready.is_meas, truth, run.window)))
-    scored: list[tuple[float, FilterConfig, Consistency]] = []
-    done = 0
-    for q_turn in Q_TURN_GRID:
-        for q_drive in Q_DRIVE_GRID:
-            for q_xy in Q_GRID:
-                for q_t in Q_GRID:
-                    values = []
-                    config = runs[0].base
-                    for run, ready, scorer in prepared:
-                        config = replace(
-                            run.base,
-                            noise=Noise((float(q_xy), float(q_xy), float(q_t)), r),
-                            q_mode=QMode.TIME,
-                            q_turn=float(q_turn),
-                            q_drive=float(q_drive),
-                        )
-                        values.append(scorer(run_prepared(ready, config)[0]))
-                    done += 1
-                    if progress is not None:
-                        progress(done, total)
-                    c = Consistency.of(np.concatenate(values))
-                    scored.append((_score(c), config, c))
+    points = noise_grid()
+    if grid_map is None or chunks <= 1:
+        scored = score_grid(GridJob(tuple(runs), r, tuple(points)), progress)
+    else:
+        size = math.ceil(len(points) / chunks)
+        jobs = [GridJob(tuple(runs), r, tuple(points[k : k + size])) for k in range(0, len(points), size)]
+        scored = [item for part in grid_map(score_grid, jobs) for item in part]
     # of the near-best (band coverage within a point of the best), the most cautious: the run the
     # parameters are used on next will not be easier than the one they were fitted on
-    top = min(s for s, _, _ in scored)
+    top = min(item[0] for item in scored)
     near = [item for item in scored if item[0] <= top + 0.01]
-    best = max(near, key=lambda item: _caution(item[1]))
-    chosen = best[1]
-    return NoiseFit(chosen.noise, before, best[2], "NEES" if with_truth else "NIS", done, chosen.q_turn, chosen.q_drive)
+    best = max(near, key=lambda item: _caution_of(item[1]))
+    q_turn, q_drive, q_xy, q_t = best[1]
+    objective = "NEES" if with_truth else "NIS"
+    return NoiseFit(Noise((q_xy, q_xy, q_t), r), before, best[2], objective, len(scored), q_turn, q_drive)
+
+
+def _caution_of(point: GridPoint) -> float:
+    """How much process noise a grid point assumes (to prefer the cautious of equals)."""
+    q_turn, q_drive, q_xy, q_t = point
+    return q_xy * q_t + q_turn**2 + q_drive**2
 
 
 #: Scales of the filter's fitted Q (x, y) and q_turn that :func:`tune_for_smoothing` tries.

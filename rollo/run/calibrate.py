@@ -17,9 +17,11 @@ import numpy as np
 
 from rollo.errors import RolloError
 from rollo.filter.fit import (
+    GridJob,
     NoiseFit,
     NoiseRun,
     OdometryFit,
+    Scored,
     SmoothingFit,
     fit_heading_offset,
     fit_odometry,
@@ -27,8 +29,8 @@ from rollo.filter.fit import (
     heading_offset_against_truth,
     measurement_noise,
     measurement_noise_from_jitter,
+    noise_grid,
     tune_for_smoothing,
-    tune_noise,
     tune_noise_pooled,
 )
 from rollo.filter.model import Noise
@@ -44,6 +46,45 @@ from rollo.timeseries import Odometry, Poses
 
 class CalibrationError(RolloError):
     """The run cannot be calibrated (no odometry, no truth, too short)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Workers:
+    """Where the noise grid runs: ``processes`` local processes, or the Dask cluster at
+    ``scheduler``; the grid is cut into :data:`CHUNKS_PER_WORKER` jobs per worker."""
+
+    processes: int = 1
+    scheduler: str | None = None
+
+
+#: Jobs per worker: enough to even out their lengths, few enough that each job's preparation
+#: (the runs' event times and sums, made again in every job) stays small.
+CHUNKS_PER_WORKER = 1
+
+
+def _tune(
+    runs: list[NoiseRun],
+    r: tuple[float, float, float],
+    progress: Callable[[int, int], None] | None,
+    workers: Workers | None,
+) -> NoiseFit:
+    if workers is None or (workers.processes <= 1 and workers.scheduler is None):
+        return tune_noise_pooled(runs, r, progress)
+    from rollo.run.many import run_many
+
+    def grid_map(work: Callable[[GridJob], list[Scored]], jobs: list[GridJob]) -> list[list[Scored]]:
+        total = len(noise_grid())
+        size = len(jobs[0].points)
+        return run_many(
+            work,
+            jobs,
+            workers.processes,
+            None if progress is None else lambda done, _: progress(min(done * size, total), total),
+            workers.scheduler,
+        )
+
+    chunks = CHUNKS_PER_WORKER * (workers.processes if workers.scheduler is None else 2)
+    return tune_noise_pooled(runs, r, progress, grid_map, chunks)
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,6 +145,7 @@ def calibrate_arrays(
     truth_label: str = "the truth",
     progress: Callable[[int, int], None] | None = None,
     smooth: bool = False,
+    workers: Workers | None = None,
 ) -> Calibration:
     """Fit inside ``window`` (s): odometry against the truth (or the measurements without one),
     the mocap heading offset, R against the truth, then Q for consistency."""
@@ -135,7 +177,8 @@ def calibrate_arrays(
     except MetricsError as exc:
         raise CalibrationError(str(exc)) from None
     # the consistency "before" is the given Q with the fitted R, on the fitted odometry
-    noise_fit = tune_noise(executed, corrected, replace(base, noise=Noise(base.noise.q, r)), r, truth, window, progress)
+    noise_run = NoiseRun(executed, corrected, replace(base, noise=Noise(base.noise.q, r)), truth, window)
+    noise_fit = _tune([noise_run], r, progress, workers)
     params = Params(fitted, noise_fit.noise, QMode.TIME, noise_fit.q_turn, noise_fit.q_drive)
     calibration = Calibration(params, odometry_fit, noise_fit, truth_label, window)
     if not smooth or truth is None:
@@ -176,12 +219,13 @@ def calibrate_recording(
     base: FilterConfig,
     progress: Callable[[int, int], None] | None = None,
     smooth: bool = False,
+    workers: Workers | None = None,
 ) -> Calibration:
     """Calibrate on the first ``fraction`` of a recording's run, with the sensor timeout of its
     mocap rate (``smooth``: Q refined for ``rollo replay --smooth``)."""
     run = load_run(path, truth_file, fraction, base)
     return calibrate_arrays(
-        run.odometry, run.measurements, run.truth, run.window, run.base, run.truth_label, progress, smooth
+        run.odometry, run.measurements, run.truth, run.window, run.base, run.truth_label, progress, smooth, workers
     )
 
 
@@ -230,7 +274,9 @@ class PooledCalibration:
         return "\n".join(lines)
 
 
-def calibrate_pooled(runs: list[RunInputs], progress: Callable[[int, int], None] | None = None) -> PooledCalibration:
+def calibrate_pooled(
+    runs: list[RunInputs], progress: Callable[[int, int], None] | None = None, workers: Workers | None = None
+) -> PooledCalibration:
     """One robot's odometry and noise fitted on all ``runs`` together: their windows in one
     odometry fit, one mocap heading offset (their circular mean) and one R (their pooled
     variance), and the noise grid scored on the NEES samples of all runs at once."""
@@ -280,7 +326,7 @@ def calibrate_pooled(runs: list[RunInputs], progress: Callable[[int, int], None]
         NoiseRun(odometry, poses, replace(run.base, noise=Noise(run.base.noise.q, r)), run.truth, run.window)
         for run, odometry, poses in zip(runs, executed, corrected, strict=True)
     ]
-    noise_fit = tune_noise_pooled(noise_runs, r, progress)
+    noise_fit = _tune(noise_runs, r, progress, workers)
     params = Params(fitted, noise_fit.noise, QMode.TIME, noise_fit.q_turn, noise_fit.q_drive)
     labels = sorted({run.truth_label for run in runs})
     seconds = sum(run.window[1] - run.window[0] for run in runs)
@@ -300,6 +346,7 @@ __all__ = [
     "CalibrationError",
     "PooledCalibration",
     "RunInputs",
+    "Workers",
     "calibrate_arrays",
     "calibrate_pooled",
     "calibrate_recording",

@@ -428,3 +428,18 @@ def test_a_run_pooled_with_a_copy_of_itself_fits_what_it_fits_alone(tmp_path: Pa
 
     assert values(tmp_path / "twice.toml") == values(tmp_path / "alone.toml")
     assert "(2 runs pooled)" in twice.stdout
+
+
+def test_calibrate_on_two_processes_fits_the_same(tmp_path: Path) -> None:
+    run = tmp_path / "square.rrd"
+    made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "-o", str(run)])
+    assert made.returncode == 0, made.stderr
+    one = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "one.toml")])
+    two = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "two.toml"), "--jobs", "2"])
+    assert one.returncode == 0 and two.returncode == 0, two.stderr
+    assert one.stdout.replace("one.toml", "X") == two.stdout.replace("two.toml", "X")
+    assert (tmp_path / "one.toml").read_text() == (tmp_path / "two.toml").read_text()
+    both = invoke_rollo(
+        ["calibrate", str(run), "-o", str(tmp_path / "p.toml"), "-j", "2", "--scheduler", "tcp://127.0.0.1:9"]
+    )
+    assert both.returncode == 2 and "give --jobs or --scheduler, not both" in both.stderr
