@@ -156,25 +156,46 @@ def plain_ekf(odometry: Odometry, meas_t: np.ndarray, meas: np.ndarray, grid: np
     return out_x, out_p
 
 
-def robot(robot_id: int) -> dict[str, Score]:
+@dataclass(frozen=True)
+class RobotRun:
+    """One MRCLAM robot's replay input, its truth, and the scoring grid of its second half."""
+
+    settings: ReplaySettings
+    truth: Trajectory
+    odometry: Odometry
+    measurements: Poses
+    t_start: float
+    half: float
+    grid: np.ndarray  # the second half at GRID_S
+    outage: np.ndarray  # grid rows inside an outage
+
+
+def robot_run(robot_id: int, rate_hz: float, outage: tuple[float, float] | None, seed: int) -> RobotRun:
     settings = ReplaySettings(
         input=DATASET,
         format=InputFormat.MRCLAM,
         robot_id=robot_id,
-        mocap_rate_hz=MOCAP_HZ,
+        mocap_rate_hz=rate_hz,
         mocap_noise=(SIGMA_M, math.radians(SIGMA_DEG)),
-        outage=OUTAGE,
-        seed=robot_id,
+        outage=outage,
+        seed=seed,
         init="first",
     )
     data = mrclam_replay_input(settings)
     assert data.reference is not None
     truth = Trajectory.of(data.reference.t_s, data.reference.pose)
-    odometry, meas = data.odometry_held, data.measurements
+    odometry = data.odometry_held
     t_start, t_end = float(odometry.t_s[0]), float(min(odometry.t_s[-1], truth.t_s[-1]))
     half = (t_start + t_end) / 2.0
     grid = np.arange(math.ceil(half / GRID_S) * GRID_S, t_end, GRID_S)
-    outage = outage_mask(grid, t_start, *OUTAGE)
+    inside = outage_mask(grid, t_start, *outage) if outage is not None else np.zeros(len(grid), dtype=bool)
+    return RobotRun(settings, truth, odometry, data.measurements, t_start, half, grid, inside)
+
+
+def robot(robot_id: int) -> dict[str, Score]:
+    run = robot_run(robot_id, MOCAP_HZ, OUTAGE, robot_id)
+    settings, truth, odometry, meas = run.settings, run.truth, run.odometry, run.measurements
+    t_start, half, grid, outage = run.t_start, run.half, run.grid, run.outage
     results: dict[str, Score] = {}
 
     # dead reckoning from the true pose at the half

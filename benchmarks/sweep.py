@@ -27,15 +27,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.mrclam import DATASET, GRID_S, SIGMA_DEG, SIGMA_M, on_grid, score  # noqa: E402
+from benchmarks.mrclam import DATASET, GRID_S, SIGMA_DEG, SIGMA_M, on_grid, robot_run, score  # noqa: E402
 from rollo.filter.batch import run_batch  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
-from rollo.formats.inputs import InputFormat, outage_mask  # noqa: E402
-from rollo.metrics.trajectory import Trajectory  # noqa: E402
 from rollo.run.calibrate import calibrate_arrays  # noqa: E402
 from rollo.run.many import run_many  # noqa: E402
-from rollo.run.replay import ReplaySettings, mrclam_replay_input, replay_config  # noqa: E402
+from rollo.run.replay import replay_config  # noqa: E402
 
 OUTAGES: dict[str, tuple[float, float] | None] = {"none": None, "30/10": (30.0, 10.0), "60/20": (60.0, 20.0)}
 
@@ -58,25 +56,9 @@ class CellResult:
 
 def run_cell(cell: Cell) -> CellResult:
     """Replay, calibrate on the first half, filter with the fit, score the second half."""
-    settings = ReplaySettings(
-        input=DATASET,
-        format=InputFormat.MRCLAM,
-        robot_id=cell.robot,
-        mocap_rate_hz=cell.rate_hz,
-        mocap_noise=(SIGMA_M, math.radians(SIGMA_DEG)),
-        outage=OUTAGES[cell.outage],
-        seed=cell.seed,
-        init="first",
-    )
-    data = mrclam_replay_input(settings)
-    assert data.reference is not None
-    truth = Trajectory.of(data.reference.t_s, data.reference.pose)
-    odometry, meas = data.odometry_held, data.measurements
-    t_start, t_end = float(odometry.t_s[0]), float(min(odometry.t_s[-1], truth.t_s[-1]))
-    half = (t_start + t_end) / 2.0
-    grid = np.arange(math.ceil(half / GRID_S) * GRID_S, t_end, GRID_S)
-    pattern = OUTAGES[cell.outage]
-    outage = outage_mask(grid, t_start, *pattern) if pattern is not None else np.zeros(len(grid), dtype=bool)
+    run = robot_run(cell.robot, cell.rate_hz, OUTAGES[cell.outage], cell.seed)
+    settings, truth, odometry, meas = run.settings, run.truth, run.odometry, run.measurements
+    t_start, half, grid, outage = run.t_start, run.half, run.grid, run.outage
     r = (SIGMA_M, SIGMA_M, math.radians(SIGMA_DEG))
     base = replay_config(settings, Noise((0.002, 0.002, 0.004), r))
     base = FilterConfig(noise=base.noise, q_mode="step", timeout_s=base.timeout_s, grid_s=GRID_S)
