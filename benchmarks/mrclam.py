@@ -48,7 +48,7 @@ from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.formats.inputs import InputFormat, outage_mask  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
 from rollo.metrics.trajectory import Trajectory, interpolate  # noqa: E402
-from rollo.run.calibrate import calibrate_arrays, for_smoothing  # noqa: E402
+from rollo.run.calibrate import Calibration, calibrate_arrays, for_smoothing  # noqa: E402
 from rollo.run.eval import dead_reckoning_from  # noqa: E402
 from rollo.run.replay import ReplaySettings, mrclam_replay_input, replay_config  # noqa: E402
 from rollo.timeseries import Odometry, Poses  # noqa: E402
@@ -192,6 +192,20 @@ def robot_run(robot_id: int, rate_hz: float, outage: tuple[float, float] | None,
     return RobotRun(settings, truth, odometry, data.measurements, t_start, half, grid, inside)
 
 
+def calibrated_config(fitted: Calibration, timeout_s: float, r: tuple[float, float, float]) -> FilterConfig:
+    """The filter of ``rollo replay --params`` with a calibration's noise, on the 10 Hz grid."""
+    assert fitted.params.noise is not None
+    return FilterConfig(
+        noise=fitted.params.noise,
+        q_mode="time",
+        q_turn=fitted.params.q_turn,
+        q_drive=fitted.params.q_drive,
+        timeout_s=timeout_s,
+        grid_s=GRID_S,
+        initial_variance=tuple(np.square(r)),
+    )
+
+
 def robot(robot_id: int) -> dict[str, Score]:
     run = robot_run(robot_id, MOCAP_HZ, OUTAGE, robot_id)
     settings, truth, odometry, meas = run.settings, run.truth, run.odometry, run.measurements
@@ -215,27 +229,19 @@ def robot(robot_id: int) -> dict[str, Score]:
     )
     result, _ = run_batch(odometry, meas, uncalibrated)
     rows = on_grid(result.t_s) & (result.t_s >= grid[0]) & (result.t_s <= grid[-1] + 1e-9)
-    results["rollo uncalibrated"] = _rollo_score(result, rows, grid, truth, outage)
+    results["rollo uncalibrated"] = rollo_score(result, rows, grid, truth, outage)
 
     fitted = calibrate_arrays(odometry, meas, truth, (t_start, half), uncalibrated)
     calibrated_odometry = fitted.params.odometry.apply(odometry)
     assert fitted.params.noise is not None
-    calibrated = FilterConfig(
-        noise=fitted.params.noise,
-        q_mode="time",
-        q_turn=fitted.params.q_turn,
-        q_drive=fitted.params.q_drive,
-        timeout_s=base.timeout_s,
-        grid_s=GRID_S,
-        initial_variance=tuple(np.square(r)),
-    )
+    calibrated = calibrated_config(fitted, base.timeout_s, r)
     result, _, prediction = run_batch_predicted(calibrated_odometry, meas, calibrated)
     rows = on_grid(result.t_s) & (result.t_s >= grid[0]) & (result.t_s <= grid[-1] + 1e-9)
-    results["rollo calibrated"] = _rollo_score(result, rows, grid, truth, outage)
+    results["rollo calibrated"] = rollo_score(result, rows, grid, truth, outage)
     # the same run, smoothed afterwards (rollo replay --smooth): the measurements after each
     # outage carried back into it
     smoothed, _ = smooth_run(calibrated_odometry, meas, calibrated, (result, prediction))
-    results["rollo calibrated, smoothed"] = _rollo_score(
+    results["rollo calibrated, smoothed"] = rollo_score(
         dataclasses.replace(result, x=smoothed.x, P=smoothed.P), rows, grid, truth, outage
     )
     # calibrate --smooth: Q refined for the smoother on the same first half, then replay --smooth
@@ -245,7 +251,7 @@ def robot(robot_id: int) -> dict[str, Score]:
     tuned = dataclasses.replace(calibrated, noise=for_smoother.params.noise, q_turn=for_smoother.params.q_turn)
     result, _, prediction = run_batch_predicted(calibrated_odometry, meas, tuned)
     smoothed, _ = smooth_run(calibrated_odometry, meas, tuned, (result, prediction))
-    results["rollo calibrated --smooth, smoothed"] = _rollo_score(
+    results["rollo calibrated --smooth, smoothed"] = rollo_score(
         dataclasses.replace(result, x=smoothed.x, P=smoothed.P), rows, grid, truth, outage
     )
     results["oracle, calibrated"] = oracle(calibrated_odometry, truth, grid, outage)
@@ -267,7 +273,7 @@ def oracle(odometry: Odometry, truth: Trajectory, grid: np.ndarray, outage: np.n
     return Score(float("nan"), inside.rmse_outage_m, float("nan"), inside.rmse_outage_rad, float("nan"), float("nan"))
 
 
-def _rollo_score(result, rows, grid, truth, outage) -> Score:  # type: ignore[no-untyped-def]
+def rollo_score(result, rows, grid, truth, outage) -> Score:  # type: ignore[no-untyped-def]
     t = result.t_s[rows]
     k = np.round((t - grid[0]) / GRID_S).astype(int)
     return score(t, result.x[rows], result.P[rows], truth, outage[np.clip(k, 0, len(grid) - 1)])

@@ -22,12 +22,19 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.mrclam import DATASET, GRID_S, SIGMA_DEG, SIGMA_M, on_grid, robot_run, score  # noqa: E402
+from benchmarks.mrclam import (  # noqa: E402
+    DATASET,
+    GRID_S,
+    SIGMA_DEG,
+    SIGMA_M,
+    calibrated_config,
+    on_grid,
+    robot_run,
+    rollo_score,
+)
 from rollo.filter.batch import run_batch  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
@@ -63,20 +70,10 @@ def run_cell(cell: Cell) -> CellResult:
     base = replay_config(settings, Noise((0.002, 0.002, 0.004), r))
     base = FilterConfig(noise=base.noise, q_mode="step", timeout_s=base.timeout_s, grid_s=GRID_S)
     fitted = calibrate_arrays(odometry, meas, truth, (t_start, half), base)
-    assert fitted.params.noise is not None
-    config = FilterConfig(
-        noise=fitted.params.noise,
-        q_mode="time",
-        q_turn=fitted.params.q_turn,
-        q_drive=fitted.params.q_drive,
-        timeout_s=base.timeout_s,
-        grid_s=GRID_S,
-        initial_variance=tuple(np.square(r)),
-    )
+    config = calibrated_config(fitted, base.timeout_s, r)
     result, _ = run_batch(fitted.params.odometry.apply(odometry), meas, config)
     rows = on_grid(result.t_s) & (result.t_s >= grid[0]) & (result.t_s <= grid[-1] + 1e-9)
-    k = np.clip(np.round((result.t_s[rows] - grid[0]) / GRID_S).astype(int), 0, len(grid) - 1)
-    s = score(result.t_s[rows], result.x[rows], result.P[rows], truth, outage[k])
+    s = rollo_score(result, rows, grid, truth, outage)
     return CellResult(cell, s.rmse_m, s.rmse_outage_m, s.nees_inside)
 
 
