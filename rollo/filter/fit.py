@@ -266,15 +266,14 @@ class NoiseFit:
 
 def consistency_of(result: FilterResult, truth: Trajectory | None, window: tuple[float, float] | None) -> Consistency:
     """NEES of the rows against the truth (inside ``window``), or NIS of the updates without one."""
-    rows = np.ones(len(result), dtype=bool)
-    if window is not None:
-        rows &= (result.t_s >= window[0]) & (result.t_s <= window[1])
-    if truth is None:
-        return Consistency.of(result.nis[rows & (result.status == 0)])
-    rows &= (result.t_s >= truth.t_s[0]) & (result.t_s <= truth.t_s[-1])
-    if np.any(rows & (result.status == Status.PREDICTION)):
-        rows &= result.status == Status.PREDICTION  # between measurements, as the estimate is used
-    return Consistency.of(nees(result.x[rows], result.P[rows], interpolate(truth, result.t_s[rows])))
+    return Consistency.of(consistency_values(result, truth, window))
+
+
+def consistency_values(
+    result: FilterResult, truth: Trajectory | None, window: tuple[float, float] | None
+) -> np.ndarray:
+    """The samples :func:`consistency_of` summarises."""
+    return _values_scorer(result.t_s, result.status == Status.PREDICTION, truth, window)(result)
 
 
 def _nis_values(result: FilterResult, window: tuple[float, float] | None) -> np.ndarray:
@@ -412,8 +411,7 @@ def tune_noise_pooled(
     before_values = []
     for run in runs:
         result, _ = run_batch(run.odometry, run.measurements, run.base)
-        truth = run.truth if with_truth else None
-        before_values.append(_values_scorer(result.t_s, result.status == Status.PREDICTION, truth, run.window)(result))
+        before_values.append(consistency_values(result, run.truth if with_truth else None, run.window))
     before = Consistency.of(np.concatenate(before_values))
     points = noise_grid()
     if grid_map is None or chunks <= 1:
@@ -521,6 +519,7 @@ __all__ = [
     "OdometryFit",
     "SmoothingFit",
     "consistency_of",
+    "consistency_values",
     "fit_heading_offset",
     "fit_odometry",
     "gap_rows",
