@@ -9,7 +9,7 @@ out.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -24,7 +24,6 @@ from rollo.filter.fit import (
     Scored,
     SmoothingFit,
     fit_heading_offset,
-    fit_odometry,
     fit_odometry_pooled,
     heading_offset_against_truth,
     measurement_noise,
@@ -151,42 +150,13 @@ def calibrate_arrays(
     the mocap heading offset, R against the truth, then Q for consistency."""
     if smooth and truth is None:  # before the work
         raise CalibrationError("--smooth tunes Q against a truth, and this run has none (give --truth FILE)")
-    inside = (measurements.t_s >= window[0]) & (measurements.t_s <= window[1])
-    if inside.sum() < 5:
-        raise CalibrationError("fewer than 5 measurements in the calibration window")
-    reference = truth if truth is not None else Trajectory.of(measurements.t_s[inside], measurements.pose[inside])
-    try:
-        odometry_fit = fit_odometry(odometry, reference, window)
-    except MetricsError as exc:
-        raise CalibrationError(str(exc)) from None
-    fitted = odometry_fit.params
-    executed = fitted.apply(odometry)  # the heading offset below does not change it
-    window_meas = Poses(measurements.t_s[inside], measurements.pose[inside])
-    if truth is not None:
-        offset = heading_offset_against_truth(window_meas, truth)
-    else:  # the lab: the rigid body against the direction of travel
-        offset = fit_heading_offset(executed, reference)
-    fitted = replace(fitted, heading_offset_rad=offset)
-    corrected = Poses(measurements.t_s, measurements.pose + np.array([0.0, 0.0, offset]))
-    window_corrected = Poses(corrected.t_s[inside], corrected.pose[inside])
-    try:
-        if truth is not None:
-            r = measurement_noise(window_corrected, truth)
-        else:
-            r = measurement_noise_from_jitter(window_corrected)
-    except MetricsError as exc:
-        raise CalibrationError(str(exc)) from None
-    # the consistency "before" is the given Q with the fitted R, on the fitted odometry
-    noise_run = NoiseRun(executed, corrected, replace(base, noise=Noise(base.noise.q, r)), truth, window)
-    noise_fit = _tune([noise_run], r, progress, workers)
-    params = Params(fitted, noise_fit.noise, QMode.TIME, noise_fit.q_turn, noise_fit.q_drive)
-    calibration = Calibration(params, odometry_fit, noise_fit, truth_label, window)
+    fit = _fit([RunInputs(None, odometry, measurements, truth, truth_label, window, base)], progress, workers)
+    calibration = Calibration(fit.params, fit.odometry, fit.noise, truth_label, window)
     if not smooth or truth is None:
         return calibration
-    filter_config = replace(
-        base, noise=noise_fit.noise, q_mode=QMode.TIME, q_turn=noise_fit.q_turn, q_drive=noise_fit.q_drive
-    )
-    return for_smoothing(calibration, executed, corrected, truth, filter_config)
+    n = fit.noise
+    filter_config = replace(base, noise=n.noise, q_mode=QMode.TIME, q_turn=n.q_turn, q_drive=n.q_drive)
+    return for_smoothing(calibration, fit.executed[0], fit.corrected[0], truth, filter_config)
 
 
 def for_smoothing(
@@ -203,7 +173,7 @@ def for_smoothing(
 class RunInputs:
     """What a calibration reads of one recording."""
 
-    path: Path
+    path: Path | None  # None: arrays handed in (errors then name no file)
     odometry: Odometry
     measurements: Poses
     truth: Trajectory | None
@@ -260,7 +230,7 @@ class PooledCalibration:
     """One robot's parameters fitted on several runs together, and each run's residuals."""
 
     calibration: Calibration
-    runs: tuple[tuple[Path, OdometryFit], ...]
+    runs: tuple[tuple[Path | None, OdometryFit], ...]
 
     def report(self) -> str:
         lines = [self.calibration.report(), f"  each run under the pooled fit ({len(self.runs)} runs):"]
@@ -277,13 +247,40 @@ class PooledCalibration:
 def calibrate_pooled(
     runs: list[RunInputs], progress: Callable[[int, int], None] | None = None, workers: Workers | None = None
 ) -> PooledCalibration:
-    """One robot's odometry and noise fitted on all ``runs`` together: their windows in one
-    odometry fit, one mocap heading offset (their circular mean) and one R (their pooled
-    variance), and the noise grid scored on the NEES samples of all runs at once."""
+    """One robot's odometry and noise fitted on all ``runs`` together (see :func:`_fit`)."""
+    fit = _fit(runs, progress, workers)
+    labels = sorted({run.truth_label for run in runs})
+    seconds = sum(run.window[1] - run.window[0] for run in runs)
+    calibration = Calibration(
+        fit.params, fit.odometry, fit.noise, f"{', '.join(labels)} ({len(runs)} runs pooled)", (0.0, seconds)
+    )
+    return PooledCalibration(calibration, tuple((run.path, each) for run, each in zip(runs, fit.each, strict=True)))
+
+
+@dataclass(frozen=True, slots=True)
+class _Fit:
+    """What :func:`_fit` finds, and the runs' odometry as executed and measurements corrected."""
+
+    params: Params
+    odometry: OdometryFit
+    each: list[OdometryFit]
+    noise: NoiseFit
+    executed: list[Odometry]
+    corrected: list[Poses]
+
+
+def _fit(runs: Sequence[RunInputs], progress: Callable[[int, int], None] | None, workers: Workers | None) -> _Fit:
+    """Fit inside each run's window: odometry against the truth (or the measurements without one)
+    with all runs' windows in one least-squares problem, one mocap heading offset (the runs'
+    circular mean, weighted by their measurements), one R against the truth (their pooled
+    variance), then Q for consistency on the NEES samples of all runs at once."""
+
+    def named(run: RunInputs, text: str) -> str:
+        return text if run.path is None else f"{run.path}: {text}"
+
     for run in runs:
-        inside = (run.measurements.t_s >= run.window[0]) & (run.measurements.t_s <= run.window[1])
-        if inside.sum() < 5:
-            raise CalibrationError(f"{run.path}: fewer than 5 measurements in the calibration window")
+        if len(_inside(run.measurements, run.window)[0]) < 5:
+            raise CalibrationError(named(run, "fewer than 5 measurements in the calibration window"))
     references = [
         run.truth if run.truth is not None else Trajectory.of(*_inside(run.measurements, run.window)) for run in runs
     ]
@@ -294,13 +291,13 @@ def calibrate_pooled(
     except MetricsError as exc:
         raise CalibrationError(str(exc)) from None
     fitted = whole.params
-    executed = [fitted.apply(run.odometry) for run in runs]
+    executed = [fitted.apply(run.odometry) for run in runs]  # the heading offset below does not change it
     sin_sum = cos_sum = 0.0
     for run, odometry, reference in zip(runs, executed, references, strict=True):
         window_meas = Poses(*_inside(run.measurements, run.window))
         if run.truth is not None:
             offset = heading_offset_against_truth(window_meas, run.truth)
-        else:
+        else:  # the lab: the rigid body against the direction of travel
             offset = fit_heading_offset(odometry, reference)
         sin_sum += len(window_meas.t_s) * math.sin(offset)
         cos_sum += len(window_meas.t_s) * math.cos(offset)
@@ -317,23 +314,19 @@ def calibrate_pooled(
                 else measurement_noise_from_jitter(window_corrected)
             )
         except MetricsError as exc:
-            raise CalibrationError(f"{run.path}: {exc}") from None
+            raise CalibrationError(named(run, str(exc))) from None
         variances.append(np.square(r_run))
         counts.append(len(window_corrected.t_s))
     pooled_r = np.sqrt(np.average(np.array(variances), axis=0, weights=np.array(counts, dtype=float)))
     r = (float(pooled_r[0]), float(pooled_r[1]), float(pooled_r[2]))
+    # the consistency "before" is the given Q with the fitted R, on the fitted odometry
     noise_runs = [
         NoiseRun(odometry, poses, replace(run.base, noise=Noise(run.base.noise.q, r)), run.truth, run.window)
         for run, odometry, poses in zip(runs, executed, corrected, strict=True)
     ]
     noise_fit = _tune(noise_runs, r, progress, workers)
     params = Params(fitted, noise_fit.noise, QMode.TIME, noise_fit.q_turn, noise_fit.q_drive)
-    labels = sorted({run.truth_label for run in runs})
-    seconds = sum(run.window[1] - run.window[0] for run in runs)
-    calibration = Calibration(
-        params, whole, noise_fit, f"{', '.join(labels)} ({len(runs)} runs pooled)", (0.0, seconds)
-    )
-    return PooledCalibration(calibration, tuple((run.path, fit) for run, fit in zip(runs, each, strict=True)))
+    return _Fit(params, whole, each, noise_fit, executed, corrected)
 
 
 def _inside(poses: Poses, window: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
