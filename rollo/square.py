@@ -345,7 +345,7 @@ class _Steering:
                 hold_s = turn_hold_s(remaining_rad, motion, tick_s)
                 remaining_s = remaining_rad / motion.w_rad_s
             if clock.now_s() > limit_s:
-                break
+                raise _overrun(step, clock.now_s() - started_s)
             if on_wait is not None and clock.now_s() - last_wait_s >= wait_slice_s:
                 on_wait(step, remaining_s)
                 last_wait_s = clock.now_s()
@@ -353,15 +353,17 @@ class _Steering:
             clock.sleep_until(sent_s + hold_s)
             # the time it was really held: a late wake-up on a wall clock is motion too
             self.pose = advance(self.pose, motion, clock.now_s() - sent_s)
-        else:
-            limit_s = -math.inf  # out of ticks: the same as out of time
-        if clock.now_s() > limit_s:
-            raise PlanError(
-                f"{step.label}: the dead reckoning did not reach {target_text(step)} in"
-                f" {clock.now_s() - started_s:.0f} s (the model's estimate {step.duration_s:.0f} s)"
-            )
+        else:  # out of ticks: the same as out of time
+            raise _overrun(step, clock.now_s() - started_s)
         if not forward:
             self.heading_rad = goal_rad
+
+
+def _overrun(step: Step, took_s: float) -> PlanError:
+    return PlanError(
+        f"{step.label}: the dead reckoning did not reach {target_text(step)} in"
+        f" {took_s:.0f} s (the model's estimate {step.duration_s:.0f} s)"
+    )
 
 
 def _levels(datagram: bytes) -> tuple[int, int]:
