@@ -23,6 +23,7 @@ from rollo.mocap.natnet import Frame, RigidBody
 from rollo.record.reader import contained
 from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES, whole_prefix
 from rollo.record.sink import RecordingSink
+from rollo.run.replay import ReplayError
 from rollo.run.target import EstimateWatch
 from rollo.tally import RejectTally
 
@@ -99,6 +100,49 @@ def test_a_reader_that_aborts_is_an_error_not_the_end(tmp_path: Path) -> None:
     assert contained(lambda p: p.read_bytes(), path) == b"RRF2"
     with pytest.raises(RecordingError, match="no such file"):
         contained(lambda p: p.read_bytes(), tmp_path / "missing.rrd")
+
+
+def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path) -> None:
+    """The reading child's answer streams back whole (32 MB, more than a pipe holds); the parent
+    runs ``meanwhile`` once, itself, while the child reads; rollo's own errors come back as they
+    were raised; a ``meanwhile`` that fails leaves no child behind."""
+    path = tmp_path / "x.rrd"
+    path.write_bytes(b"RRF2")
+    parent = os.getpid()
+    calls: list[int] = []
+    big = np.arange(4_000_000, dtype=np.float64)
+
+    def child_read(_: Path) -> tuple[int, np.ndarray]:
+        return os.getpid(), big
+
+    pid, answer = contained(child_read, path, meanwhile=lambda: calls.append(os.getpid()))
+    assert pid != parent and calls == [parent]
+    assert np.array_equal(answer, big)
+
+    def refuse(_: Path) -> None:
+        raise ReplayError("x.rrd: the recording has no plots/wheel_speed_rad_s/left to filter")
+
+    with pytest.raises(ReplayError, match=r"^x.rrd: the recording has no plots/wheel_speed_rad_s/left to filter$"):
+        contained(refuse, path)
+
+    pid_file = tmp_path / "child.pid"
+
+    def sleep(_: Path) -> None:
+        pid_file.write_text(str(os.getpid()))
+        time.sleep(30)
+
+    def fail() -> None:
+        deadline = time.monotonic() + 10.0
+        while not pid_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        raise RuntimeError("meanwhile failed")
+
+    start = time.monotonic()
+    with pytest.raises(RuntimeError, match="meanwhile failed"):
+        contained(sleep, path, meanwhile=fail)
+    assert time.monotonic() - start < 10.0
+    with pytest.raises(ProcessLookupError):
+        os.kill(int(pid_file.read_text()), 0)  # the sleeping child was killed and reaped
 
 
 def test_rejections_are_told_once_a_second() -> None:

@@ -11,14 +11,16 @@ rounding (tested).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
 from rollo.angles import wrap_angle_scalar
 from rollo.covariance import covariance_from_upper, covariance_upper
-from rollo.filter.model import control
+from rollo.filter.jit import compile_in_place
 from rollo.filter.ordered import clean_measurements, clean_odometry
 from rollo.filter.types import (
     FilterConfig,
@@ -34,6 +36,7 @@ from rollo.filter.types import (
     reset_event,
     timeout_event,
 )
+from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
 from rollo.timeseries import Odometry, Poses
 
 
@@ -57,51 +60,100 @@ def _event_times(t_meas: np.ndarray, end_s: float, config: FilterConfig) -> tupl
     return times[order], is_meas[order]
 
 
+#: The per-segment sums of :func:`_segment_sums`, in the order of its rows.
+SUM_NAMES = (
+    "A", "B", "Dtheta", "Driven",
+    "W", "Wcx", "Wcy", "Wcxx", "Wcxy", "Wcyy",
+    "E", "Ecx", "Ecy", "Ecxx", "Ecxy", "Ecyy",
+)  # fmt: skip
+
+
 def _segment_sums(odometry: Odometry, events: np.ndarray, q_mode: QMode) -> dict[str, np.ndarray]:
     """Per segment k (from event k to event k+1): the sums of the closed form, local frame."""
-    ot = odometry.t_s
-    start, end = events[0], events[-1]
-    inner = ot[(ot > start) & (ot < end)]
-    breaks = np.union1d(events, inner)
-    piece_start, piece_dt = breaks[:-1], np.diff(breaks)
-    sample = np.searchsorted(ot, piece_start, side="right") - 1
-    moving = sample >= 0
-    index = np.clip(sample, 0, None)
-    left = np.where(moving, odometry.left_rad_s[index], 0.0) if len(ot) else np.zeros(len(piece_dt))
-    right = np.where(moving, odometry.right_rad_s[index], 0.0) if len(ot) else np.zeros(len(piece_dt))
-    ds, dtheta = control(piece_dt, left, right)
-    weight = np.ones(len(piece_dt)) if q_mode == QMode.STEP else piece_dt
-    segment = np.searchsorted(events, piece_start, side="right") - 1  # piece → segment
-    n_seg = len(events) - 1
-    first = np.searchsorted(segment, np.arange(n_seg), side="left")
-    last = np.searchsorted(segment, np.arange(n_seg), side="right")
+    sums = np.zeros((len(SUM_NAMES), max(0, len(events) - 1)))
+    kernels()._segment_kernel(
+        np.ascontiguousarray(odometry.t_s, dtype=np.float64),
+        np.ascontiguousarray(odometry.left_rad_s, dtype=np.float64),
+        np.ascontiguousarray(odometry.right_rad_s, dtype=np.float64),
+        np.ascontiguousarray(events, dtype=np.float64),
+        q_mode != QMode.STEP,
+        WHEEL_RADIUS_M,
+        AXLE_LENGTH_M,
+        sums,
+    )
+    return dict(zip(SUM_NAMES, sums, strict=True))
 
-    def seg_sum(values: np.ndarray) -> np.ndarray:
-        csum = np.concatenate([[0.0], np.cumsum(values)])
-        sums: np.ndarray = csum[last] - csum[first]
-        return sums
 
-    def local_cumsum(values: np.ndarray) -> np.ndarray:
-        """Inclusive cumulative sum restarting at each segment."""
-        csum = np.concatenate([[0.0], np.cumsum(values)])
-        running: np.ndarray = csum[1:] - csum[first[segment]]
-        return running
+def _segment_kernel(
+    ot: np.ndarray,
+    left: np.ndarray,
+    right: np.ndarray,
+    events: np.ndarray,
+    per_second: bool,
+    wheel_radius_m: float,
+    axle_length_m: float,
+    out: np.ndarray,
+) -> None:
+    """The sums of :data:`SUM_NAMES` of each segment into ``out`` (16, segments), in one pass.
 
-    theta_before = local_cumsum(dtheta) - dtheta
-    heading = -theta_before - dtheta / 2.0
-    a, b = ds * np.cos(heading), ds * np.sin(heading)
-    ux, uy = -b, a
-    cx, cy = local_cumsum(ux), local_cumsum(uy)
-
-    def moments(name: str, weights: np.ndarray) -> dict[str, np.ndarray]:
-        """The weighted sums a segment's heading noise needs (see :func:`_moments`)."""
-        products = {"": weights, "cx": weights * cx, "cy": weights * cy}
-        products |= {"cxx": weights * cx * cx, "cxy": weights * cx * cy, "cyy": weights * cy * cy}
-        return {name + suffix: seg_sum(values) for suffix, values in products.items()}
-
-    sums = {"A": seg_sum(a), "B": seg_sum(b), "Dtheta": seg_sum(dtheta), "Driven": seg_sum(np.abs(ds))}
-    # Q per step or per second (W), and the heading noise per radian turned (E, q_turn)
-    return sums | moments("W", weight) | moments("E", np.abs(dtheta))
+    A segment is cut into pieces at the odometry stamps inside it; a piece holds the wheel speeds
+    of the last stamp at or before its start (none before the first: standing). Per piece, ΔS and
+    Δθ as :func:`rollo.filter.model.control` computes them; its heading is the segment's start
+    heading (0 here, the local frame) less the turn so far and half its own; U = (−b, a) summed
+    so far is (cx, cy). The Q weight of a piece is 1 (per step) or its duration (per second)."""
+    n_ot = len(ot)
+    j = -1  # the last odometry stamp at or before the piece's start
+    for k in range(len(events) - 1):
+        t0, t1 = events[k], events[k + 1]
+        if not t1 > t0:
+            continue  # two measurements with one stamp: nothing between them
+        while j + 1 < n_ot and ot[j + 1] <= t0:
+            j += 1
+        start = t0
+        turned = cx = cy = 0.0
+        a_sum = b_sum = dtheta_sum = driven = 0.0
+        w = wcx = wcy = wcxx = wcxy = wcyy = 0.0
+        e = ecx = ecy = ecxx = ecxy = ecyy = 0.0
+        while True:
+            inner = j + 1 < n_ot and ot[j + 1] < t1
+            stop = ot[j + 1] if inner else t1
+            dt = stop - start
+            wheel_l = left[j] if j >= 0 else 0.0
+            wheel_r = right[j] if j >= 0 else 0.0
+            s_left = dt * wheel_l * wheel_radius_m
+            s_right = dt * wheel_r * wheel_radius_m
+            ds = (s_left + s_right) / 2.0
+            dtheta = (s_left - s_right) / axle_length_m
+            heading = -turned - dtheta / 2.0
+            a, b = ds * math.cos(heading), ds * math.sin(heading)
+            cx -= b
+            cy += a
+            turned += dtheta
+            a_sum += a
+            b_sum += b
+            dtheta_sum += dtheta
+            driven += abs(ds)
+            weight = dt if per_second else 1.0
+            w += weight
+            wcx += weight * cx
+            wcy += weight * cy
+            wcxx += weight * cx * cx
+            wcxy += weight * cx * cy
+            wcyy += weight * cy * cy
+            turn = abs(dtheta)
+            e += turn
+            ecx += turn * cx
+            ecy += turn * cy
+            ecxx += turn * cx * cx
+            ecxy += turn * cx * cy
+            ecyy += turn * cy * cy
+            if not inner:
+                break
+            start = stop
+            j += 1
+        out[0, k], out[1, k], out[2, k], out[3, k] = a_sum, b_sum, dtheta_sum, driven
+        out[4, k], out[5, k], out[6, k], out[7, k], out[8, k], out[9, k] = w, wcx, wcy, wcxx, wcxy, wcyy
+        out[10, k], out[11, k], out[12, k], out[13, k], out[14, k], out[15, k] = e, ecx, ecy, ecxx, ecxy, ecyy
 
 
 def _moments(
@@ -190,11 +242,14 @@ def _kernel(
     out_nu[0, 0], out_nu[0, 1], out_nu[0, 2] = 0.0, 0.0, 0.0
     out_nis[0] = 0.0
     status[0] = Status.UPDATE
-    # the prediction of each row (what the smoother needs): x⁻, P⁻ and Φ = I + T e₃ᵀ as T
-    out_xp[0, 0], out_xp[0, 1], out_xp[0, 2] = x, y, th
-    out_pp[0, 0], out_pp[0, 1], out_pp[0, 2] = pxx, pxy, pxt
-    out_pp[0, 3], out_pp[0, 4], out_pp[0, 5] = pyy, pyt, ptt
-    out_f[0, 0], out_f[0, 1] = 0.0, 0.0
+    # the prediction of each row (what the smoother needs): x⁻, P⁻ and Φ = I + T e₃ᵀ as T; kept
+    # when the arrays have the rows
+    predictions = len(out_xp) > 0
+    if predictions:
+        out_xp[0, 0], out_xp[0, 1], out_xp[0, 2] = x, y, th
+        out_pp[0, 0], out_pp[0, 1], out_pp[0, 2] = pxx, pxy, pxt
+        out_pp[0, 3], out_pp[0, 4], out_pp[0, 5] = pyy, pyt, ptt
+        out_f[0, 0], out_f[0, 1] = 0.0, 0.0
     m = 1
     rejected_in_a_row = 0
     for k in range(1, len(is_meas)):
@@ -234,16 +289,11 @@ def _kernel(
             pxt += q_turn2 * eux
             pyt += q_turn2 * euy
             ptt += q_turn2 * e
-        out_xp[k, 0], out_xp[k, 1], out_xp[k, 2] = x, y, th
-        out_pp[k, 0], out_pp[k, 1], out_pp[k, 2], out_pp[k, 3], out_pp[k, 4], out_pp[k, 5] = (
-            pxx,
-            pxy,
-            pxt,
-            pyy,
-            pyt,
-            ptt,
-        )
-        out_f[k, 0], out_f[k, 1] = tx, ty
+        if predictions:
+            out_xp[k, 0], out_xp[k, 1], out_xp[k, 2] = x, y, th
+            out_pp[k, 0], out_pp[k, 1], out_pp[k, 2] = pxx, pxy, pxt
+            out_pp[k, 3], out_pp[k, 4], out_pp[k, 5] = pyy, pyt, ptt
+            out_f[k, 0], out_f[k, 1] = tx, ty
         if is_meas[k]:
             zx, zy, zt = z[m, 0], z[m, 1], z[m, 2]
             rxx, rxy, rxt, ryy, ryt, rtt = (
@@ -342,19 +392,22 @@ def _kernel(
         out_p[k, 0], out_p[k, 1], out_p[k, 2], out_p[k, 3], out_p[k, 4], out_p[k, 5] = pxx, pxy, pxt, pyy, pyt, ptt
 
 
-try:  # numba compiles the loop when it is installed (it is a dependency); plain Python otherwise
-    import numba
+#: The functions numba compiles, helpers before the kernels that call them.
+_COMPILED = ("wrap_angle_scalar", "_moments", "inverse_sym3", "_segment_kernel", "_kernel")
 
-    wrap_angle_scalar = numba.njit(cache=True)(wrap_angle_scalar)
-    _moments = numba.njit(cache=True)(_moments)
-    inverse_sym3 = numba.njit(cache=True)(inverse_sym3)
-    _kernel = numba.njit(cache=True)(_kernel)
-    COMPILED = True
-except ImportError:  # pragma: no cover - exotic platforms without numba wheels
-    COMPILED = False
 
-#: θ wrapped into (−π, π], compiled with the kernels when numba is (the smoother's backward pass)
-compiled_wrap_angle = wrap_angle_scalar
+@functools.cache
+def kernels() -> SimpleNamespace:
+    """This module's kernels, compiled on the first call (see :mod:`rollo.filter.jit`)."""
+    return compile_in_place(globals(), _COMPILED)
+
+
+def warm_up() -> None:
+    """Compile the kernels, or load them from numba's cache, now: by a run over three rows of
+    made-up input, whose argument types are those of every run. A replay does it while another
+    process reads its input."""
+    odometry = Odometry(np.array([0.0, 0.05, 0.1]), np.full(3, 10.0), np.full(3, 12.0))
+    run_batch(odometry, Poses(np.array([0.0, 0.1]), np.zeros((2, 3))), FilterConfig())
 
 
 @dataclass(frozen=True, slots=True)
@@ -375,7 +428,7 @@ def run_batch(
 ) -> tuple[FilterResult, list[FilterEvent]]:
     """The ordered filter (see :func:`rollo.filter.ordered.run_ordered`, whose step-by-step
     reference this equals, ``init`` included)."""
-    result, events, _ = run_batch_predicted(odometry, measurements, config, init)
+    result, events, _ = _run_batch(odometry, measurements, config, init, None, predictions=False)
     return result, events
 
 
@@ -389,10 +442,24 @@ def run_batch_predicted(
     """:func:`run_batch`, and each row's prediction. ``force_accept`` (bool per row of the result
     the same inputs gave before) takes those rows' measurements past the gate: the smoother's
     second pass (:func:`rollo.filter.smoother.smooth_run`)."""
+    result, events, prediction = _run_batch(odometry, measurements, config, init, force_accept, predictions=True)
+    assert prediction is not None
+    return result, events, prediction
+
+
+def _run_batch(
+    odometry: Odometry,
+    measurements: Poses,
+    config: FilterConfig,
+    init: tuple[float, np.ndarray, np.ndarray] | None,
+    force_accept: np.ndarray | None,
+    *,
+    predictions: bool,
+) -> tuple[FilterResult, list[FilterEvent], Prediction | None]:
     odometry = clean_odometry(odometry)
     measurements, duplicates = clean_measurements(measurements)
     if init is None:
-        return _run(odometry, measurements, config, None, duplicates, force_accept)
+        return _run(odometry, measurements, config, None, duplicates, force_accept, predictions)
     # the start is the first row (as if measured), dropped from the output
     t0 = float(init[0])
     after = measurements.t_s > t0
@@ -400,7 +467,8 @@ def run_batch_predicted(
     seeded_cov = None if cov is None else np.concatenate([np.asarray(init[2])[None], cov[after]])
     seeded = Poses(np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.pose[after]]), seeded_cov)
     force = None if force_accept is None else np.concatenate([[False], force_accept])
-    result, events, predicted = _run(odometry, seeded, config, np.asarray(init[2], dtype=np.float64), duplicates, force)
+    p0 = np.asarray(init[2], dtype=np.float64)
+    result, events, predicted = _run(odometry, seeded, config, p0, duplicates, force, predictions)
     return (
         FilterResult(
             result.t_s[1:],
@@ -413,7 +481,7 @@ def run_batch_predicted(
             result.status[1:],
         ),
         events,
-        Prediction(predicted.x[1:], predicted.P[1:], predicted.transition[1:]),
+        None if predicted is None else Prediction(predicted.x[1:], predicted.P[1:], predicted.transition[1:]),
     )
 
 
@@ -467,9 +535,32 @@ def run_prepared(
     config: FilterConfig,
     p0: np.ndarray | None = None,
     force_accept: np.ndarray | None = None,
-) -> tuple[FilterResult, Prediction]:
+) -> FilterResult:
     """One run of ``config`` on prepared inputs (its timing and q_mode must be the prepared ones;
     the noise, gate and the rest may differ)."""
+    return _run_prepared(prepared, config, p0, force_accept, predictions=False)[0]
+
+
+def run_prepared_predicted(
+    prepared: PreparedRun,
+    config: FilterConfig,
+    p0: np.ndarray | None = None,
+    force_accept: np.ndarray | None = None,
+) -> tuple[FilterResult, Prediction]:
+    """:func:`run_prepared`, and each row's prediction (what a smoother needs)."""
+    result, prediction = _run_prepared(prepared, config, p0, force_accept, predictions=True)
+    assert prediction is not None
+    return result, prediction
+
+
+def _run_prepared(
+    prepared: PreparedRun,
+    config: FilterConfig,
+    p0: np.ndarray | None,
+    force_accept: np.ndarray | None,
+    *,
+    predictions: bool,
+) -> tuple[FilterResult, Prediction | None]:
     if config.q_mode != prepared.q_mode or _timing(config) != prepared.timing:
         raise ValueError("run_prepared: the config's q_mode or timing differs from the prepared one")
     sums, n = prepared.sums, len(prepared.times)
@@ -479,9 +570,10 @@ def run_prepared(
     out_nu = np.full((n, 3), np.nan)
     out_nis = np.full(n, np.nan)
     status = np.empty(n, dtype=np.int8)
-    out_xp = np.empty((n, 3))
-    out_pp = np.empty((n, 6))
-    out_f = np.zeros((n, 2))
+    kept = n if predictions else 0  # rows of the predictions kept
+    out_xp = np.empty((kept, 3))
+    out_pp = np.empty((kept, 6))
+    out_f = np.zeros((kept, 2))
     start_p = np.diag(np.asarray(config.initial_variance, dtype=np.float64)) if p0 is None else p0
     force = np.zeros(n, dtype=np.bool_)
     if force_accept is not None:
@@ -493,7 +585,7 @@ def run_prepared(
     else:
         r2 = np.asarray(config.noise.r, dtype=np.float64) ** 2
         r_rows = np.tile(np.array([r2[0], 0.0, 0.0, r2[1], 0.0, r2[2]]), (len(prepared.z), 1))
-    _kernel(
+    kernels()._kernel(
         sums["A"],
         sums["B"],
         sums["Dtheta"],
@@ -535,7 +627,7 @@ def run_prepared(
     covariance = covariance_from_upper(out_p)
     times = prepared.times
     result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, accepted_of(status), status)
-    return result, Prediction(out_xp, covariance_from_upper(out_pp), out_f)
+    return result, Prediction(out_xp, covariance_from_upper(out_pp), out_f) if predictions else None
 
 
 def _run(
@@ -544,15 +636,17 @@ def _run(
     config: FilterConfig,
     p0: np.ndarray | None,
     duplicates: int,
-    force_accept: np.ndarray | None = None,
-) -> tuple[FilterResult, list[FilterEvent], Prediction]:
+    force_accept: np.ndarray | None,
+    predictions: bool,
+) -> tuple[FilterResult, list[FilterEvent], Prediction | None]:
     events_out: list[FilterEvent] = []
     if duplicates:
         events_out.append(duplicates_event(float(measurements.t_s[0]), duplicates))
     prepared = prepare(odometry, measurements, config)
     if prepared is None:
-        return empty_result(), events_out, Prediction(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 2)))
-    result, prediction = run_prepared(prepared, config, p0, force_accept)
+        empty = Prediction(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 2)))
+        return empty_result(), events_out, empty if predictions else None
+    result, prediction = _run_prepared(prepared, config, p0, force_accept, predictions=predictions)
     events_out.extend(_events(prepared.times, result.status, result.nis, config))
     return result, events_out, prediction
 

@@ -384,7 +384,7 @@ def score_grid(job: GridJob, progress: Callable[[int, int], None] | None = None)
             config = replace(
                 run.base, noise=Noise((q_xy, q_xy, q_t), job.r), q_mode=QMode.TIME, q_turn=q_turn, q_drive=q_drive
             )
-            values.append(scorer(run_prepared(ready, config)[0]))
+            values.append(scorer(run_prepared(ready, config)))
         c = Consistency.of(np.concatenate(values))
         scored.append((_score(c), point, c))
         if progress is not None:

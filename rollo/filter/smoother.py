@@ -25,12 +25,16 @@ takes its in-outage RMSE from 25 to 12 mm (``benchmarks/mrclam.py``).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
+from rollo.angles import wrap_angle_scalar
 from rollo.covariance import covariance_from_upper, covariance_upper
-from rollo.filter.batch import Prediction, compiled_wrap_angle, inverse_sym3, run_batch_predicted
+from rollo.filter.batch import Prediction, inverse_sym3, run_batch_predicted
+from rollo.filter.jit import compile_in_place
 from rollo.filter.types import FilterConfig, FilterResult, Status
 from rollo.timeseries import Odometry, Poses
 
@@ -90,11 +94,11 @@ def _backward(
         dy = xs[k + 1, 1] - xp[k + 1, 1]
         dt = xs[k + 1, 2] - xp[k + 1, 2]
         if wrap:
-            dt = compiled_wrap_angle(dt)
+            dt = wrap_angle_scalar(dt)
         xs[k, 0] = xf[k, 0] + k00 * dx + k01 * dy + k02 * dt
         xs[k, 1] = xf[k, 1] + k10 * dx + k11 * dy + k12 * dt
         theta = xf[k, 2] + k20 * dx + k21 * dy + k22 * dt
-        xs[k, 2] = compiled_wrap_angle(theta) if wrap else theta
+        xs[k, 2] = wrap_angle_scalar(theta) if wrap else theta
         # D = Pˢ_{k+1} − P⁻_{k+1}; Pˢ_k = P + C D Cᵀ
         d00 = ps[k + 1, 0] - sxx
         d01 = ps[k + 1, 1] - sxy
@@ -119,12 +123,10 @@ def _backward(
         ps[k, 5] = f + m20 * k20 + m21 * k21 + m22 * k22
 
 
-try:  # compiled as the forward kernel is
-    import numba
-
-    _backward = numba.njit(cache=True)(_backward)
-except ImportError:  # pragma: no cover - exotic platforms without numba wheels
-    pass
+@functools.cache
+def _kernels() -> SimpleNamespace:
+    """The backward pass, compiled as the forward kernel is (see :mod:`rollo.filter.jit`)."""
+    return compile_in_place(globals(), ("wrap_angle_scalar", "inverse_sym3", "_backward"))
 
 
 def rts_smooth(result: FilterResult, prediction: Prediction, wrap: bool = True) -> Smoothed:
@@ -134,7 +136,7 @@ def rts_smooth(result: FilterResult, prediction: Prediction, wrap: bool = True) 
         return Smoothed(result.t_s, result.x.copy(), result.P.copy())
     xs = np.empty((n, 3))
     ps = np.empty((n, 6))
-    _backward(
+    _kernels()._backward(
         np.ascontiguousarray(result.x, dtype=np.float64),
         np.ascontiguousarray(covariance_upper(result.P), dtype=np.float64),
         np.ascontiguousarray(prediction.x, dtype=np.float64),

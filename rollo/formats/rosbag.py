@@ -24,8 +24,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.typesys import Stores, get_typestore
 
 from rollo.formats.rollo2016 import FormatError
 from rollo.timeseries import Poses, last_per_stamp
@@ -60,6 +58,11 @@ def is_bag(path: Path) -> bool:
 
 class _Bag:
     def __init__(self, path: Path) -> None:
+        # rosbags is imported where a bag is read or written: the commands that never touch a bag
+        # (a replay of a recording) do not pay for it
+        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.typesys import Stores, get_typestore
+
         self.path = path
         try:
             self.reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
@@ -316,6 +319,7 @@ def write_bag(path: Path, streams: list[PoseStream | TwistStream]) -> None:
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
+    from rosbags.typesys import Stores, get_typestore
 
     # a ROS 1 bag carries ROS 1's definitions (its Header has a seq): what ROS 1 tools and evo expect
     store = get_typestore(Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE)

@@ -6,7 +6,9 @@ entity path, rows in stored order (so a check can tell whether time ever went ba
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
+import io
 import os
 import pickle
 import select
@@ -21,7 +23,7 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
-from rollo.errors import RecordingError
+from rollo.errors import RecordingError, RolloError
 from rollo.record import paths
 
 T = TypeVar("T")
@@ -109,21 +111,51 @@ class Recording:
         return first
 
 
-def read_recording(path: Path) -> Recording:
+def read_recording(path: Path, meanwhile: Callable[[], object] | None = None) -> Recording:
     """Read a .rrd; :class:`RecordingError` if it is not a readable recording.
 
     Rerun's reader is native code that can abort the process on a corrupt file (a panic on a
     flipped bit); so the file is read in a forked child, and a child that dies is a one-line
-    error about the file, not the end of rollo."""
-    return contained(_read_recording, path)
+    error about the file, not the end of rollo. ``meanwhile`` as :func:`contained`'s."""
+    return contained(read_here, path, meanwhile=meanwhile)
 
 
 #: A reader that has not answered after this long is stopped (s): a corrupt file must not hang.
 READ_TIMEOUT_S = 600.0
 
 
-def contained(read: Callable[[Path], T], path: Path, timeout_s: float = READ_TIMEOUT_S) -> T:
-    """``read(path)`` in a forked child; its result (or RecordingError) comes back pickled."""
+class _HungError(Exception):
+    """The reader did not answer in time."""
+
+
+class _Answer(io.RawIOBase):
+    """The reading child's end of the pipe, each read bounded by the deadline."""
+
+    def __init__(self, fd: int, deadline: float) -> None:
+        super().__init__()
+        self._fd, self._deadline = fd, deadline
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        ready, _, _ = select.select([self._fd], [], [], max(0.0, self._deadline - time.monotonic()))
+        if not ready:
+            raise _HungError
+        data = os.read(self._fd, len(buffer))
+        buffer[: len(data)] = data
+        return len(data)
+
+
+def contained(
+    read: Callable[[Path], T],
+    path: Path,
+    timeout_s: float = READ_TIMEOUT_S,
+    meanwhile: Callable[[], object] | None = None,
+) -> T:
+    """``read(path)`` in a forked child; its result (or its :class:`RolloError`) comes back
+    pickled, streamed: the parent never holds the pickle and the result at once. ``meanwhile()``
+    runs in this process while the child reads (the filter's kernels load so in parallel)."""
     if not path.is_file():
         raise RecordingError(f"cannot read {path}: {'a folder' if path.is_dir() else 'no such file'}")
     receive, send = os.pipe()
@@ -137,10 +169,10 @@ def contained(read: Callable[[Path], T], path: Path, timeout_s: float = READ_TIM
             os.dup2(devnull, 2)  # the reader's own warnings and panic messages
             try:
                 outcome: tuple[bool, object] = (True, read(path))
-            except RecordingError as exc:
-                outcome = (False, str(exc))
+            except RolloError as exc:
+                outcome = (False, exc)
             except Exception as exc:
-                outcome = (False, f"cannot read {path}: {exc}")
+                outcome = (False, RecordingError(f"cannot read {path}: {exc}"))
             with os.fdopen(send, "wb") as out:
                 pickle.dump(outcome, out, protocol=pickle.HIGHEST_PROTOCOL)
         except BaseException:
@@ -148,34 +180,39 @@ def contained(read: Callable[[Path], T], path: Path, timeout_s: float = READ_TIM
         finally:
             os._exit(status)
     os.close(send)
-    chunks: list[bytes] = []
-    deadline = time.monotonic() + timeout_s
-    with os.fdopen(receive, "rb", buffering=0) as incoming:
-        while True:
-            left = deadline - time.monotonic()
-            ready, _, _ = select.select([incoming], [], [], max(0.0, left))
-            if not ready:
+    answered: tuple[bool, object] | None = None
+    try:
+        if meanwhile is not None:
+            meanwhile()
+        with io.BufferedReader(_Answer(receive, time.monotonic() + timeout_s), 1 << 20) as incoming:
+            try:
+                answered = pickle.load(incoming)
+            except _HungError:
                 os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
-                raise RecordingError(f"cannot read {path}: no answer from the reader within {timeout_s:g} s")
-            chunk = incoming.read(1 << 20)
-            if not chunk:
-                break
-            chunks.append(chunk)
-    data = b"".join(chunks)
+                raise RecordingError(f"cannot read {path}: no answer from the reader within {timeout_s:g} s") from None
+            except (EOFError, pickle.UnpicklingError):
+                pass  # the child died mid-answer or before it: its exit status says why
+    except BaseException:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+        raise
     _, wait_status = os.waitpid(pid, 0)
     if os.WIFSIGNALED(wait_status):
         name = signal.Signals(os.WTERMSIG(wait_status)).name
         raise RecordingError(f"cannot read {path}: the file is corrupt (Rerun's reader failed on it: {name})")
-    if not data:
+    if answered is None:
         raise RecordingError(f"cannot read {path}: the reader ended without an answer")
-    ok, value = pickle.loads(data)
+    ok, value = answered
     if not ok:
-        raise RecordingError(str(value))
-    return value  # type: ignore[no-any-return]
+        assert isinstance(value, RolloError)
+        raise value
+    return value  # type: ignore[return-value]
 
 
-def _read_recording(path: Path) -> Recording:
+def read_here(path: Path) -> Recording:
+    """:func:`read_recording` in this process: for a reader already running in the child (which
+    turns the tables into what its parent needs before it sends them)."""
     try:
         reader = RrdReader(path)
         stores = reader.recordings()

@@ -9,8 +9,10 @@ delay. For a simulated rollo recording the comparison is against the simulator's
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +21,7 @@ import rerun as rr
 from rollo.angles import wrap_angle
 from rollo.errors import RolloError
 from rollo.files import check_output, refuse_input_as_output
-from rollo.filter.batch import run_batch_predicted
+from rollo.filter.batch import run_batch, run_batch_predicted, warm_up
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import sensor_timeout_s
@@ -44,7 +46,7 @@ from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, Preproce
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.inputs import recorded_mocap, recorded_odometry
-from rollo.record.reader import read_recording
+from rollo.record.reader import contained, read_here
 from rollo.record.sink import RecordingSink
 from rollo.run import Report
 from rollo.run.recording import BlueprintFor, Recorder, framing_of
@@ -184,8 +186,9 @@ def choose_loop_phase(
     return best[1], best[2], best[3]
 
 
-def load_input(settings: ReplaySettings) -> ReplayInput:
-    """The input's arrays, with a ``--params`` fit applied to MRCLAM's odometry."""
+def load_input(settings: ReplaySettings, meanwhile: Callable[[], object] | None = None) -> ReplayInput:
+    """The input's arrays, with a ``--params`` fit applied to MRCLAM's odometry. ``meanwhile()``
+    runs while a recording is read in another process (other inputs are read here: not called)."""
     mocap = MocapPreprocessing(
         settings.mocap_rate_hz,
         settings.mocap_mode,
@@ -201,7 +204,7 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
         return mrclam_replay_input(settings)
     if settings.format == InputFormat.ROSBAG:
         return _bag_input(settings)
-    return _recording_input(settings.input, mocap)
+    return _recording_input(settings.input, mocap, meanwhile)
 
 
 def _yaw_offset_rad(settings: ReplaySettings) -> float:
@@ -234,9 +237,14 @@ def mrclam_replay_input(settings: ReplaySettings) -> ReplayInput:
     return _fitted(settings, mrclam_input(settings.input, settings.robot_id, mocap))
 
 
-def _recording_input(path: Path, mocap: MocapPreprocessing) -> ReplayInput:
-    """A rollo recording: its modelled wheel speeds and its mocap samples, through the preprocessor."""
-    recording = read_recording(path)
+def _recording_input(path: Path, mocap: MocapPreprocessing, meanwhile: Callable[[], object] | None) -> ReplayInput:
+    """A rollo recording: its modelled wheel speeds and its mocap samples, through the
+    preprocessor. The reading child makes the arrays (a third of the tables' size to send back)."""
+    return contained(partial(_recording_arrays, mocap=mocap), path, meanwhile=meanwhile)
+
+
+def _recording_arrays(path: Path, mocap: MocapPreprocessing) -> ReplayInput:
+    recording = read_here(path)
     needed = [paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT, paths.MOCAP_POSE, paths.HEADING_MOCAP]
     missing = [entity for entity in needed if recording.rows(entity) == 0]
     if missing:
@@ -313,7 +321,8 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
         if written is not None:
             refuse_input_as_output(written, settings.input)
     output = check_output(settings.output) if settings.output is not None else None
-    data = load_input(settings)
+    # the ordered filter's kernels load (numba, ~0.3 s) while a recording is read
+    data = load_input(settings, warm_up if settings.timing == Timing.ORDERED else None)
     if not len(data.measurements.t_s):
         raise ReplayError(f"{settings.input}: no measurements to filter")
     noise = noise_for(settings, data)
@@ -339,9 +348,13 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
         if settings.init == Init.LOGGED:
             seeded = seed_init(settings, data, noise)
             ordered_init = (seeded.t_s, seeded.x, seeded.P)
-        result, events, prediction = run_batch_predicted(data.odometry_held, data.measurements, config, ordered_init)
-        if settings.smooth:
+        if settings.smooth:  # the smoother's backward pass needs each row's prediction
+            result, events, prediction = run_batch_predicted(
+                data.odometry_held, data.measurements, config, ordered_init
+            )
             smoothed, _ = smooth_run(data.odometry_held, data.measurements, config, (result, prediction), ordered_init)
+        else:
+            result, events = run_batch(data.odometry_held, data.measurements, config, ordered_init)
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
     rejected = int((result.status == 1).sum())
     own_r = data.measurements.covariance is not None and settings.timing == Timing.ORDERED

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -59,7 +62,7 @@ def test_runs_on_prepared_inputs_equal_whole_runs() -> None:
     bit for bit the runs :func:`run_batch` makes, whatever the noise, gate and motion terms."""
     from dataclasses import replace
 
-    from rollo.filter.batch import prepare_batch, run_prepared
+    from rollo.filter.batch import prepare_batch, run_batch_predicted, run_prepared, run_prepared_predicted
 
     commands = [(encode(Mode.FORWARD, 25, 25), 5.0), (encode(Mode.ROTATE_LEFT, 6, 6), 4.0)]
     odometry, truth = simulate(commands, seed=3)
@@ -75,10 +78,37 @@ def test_runs_on_prepared_inputs_equal_whole_runs() -> None:
     ]
     for config in variants:
         whole, _ = run_batch(odometry, stream, config)
-        part, _ = run_prepared(prepared, config)
+        part = run_prepared(prepared, config)
+        # the predictions (the smoother's) are kept only when asked for; the run is the same
+        predicted_whole, _, prediction_whole = run_batch_predicted(odometry, stream, config)
+        predicted, prediction = run_prepared_predicted(prepared, config)
         for name in ("t_s", "x", "P", "z", "innovation", "nis", "status"):
-            assert np.array_equal(getattr(whole, name), getattr(part, name), equal_nan=name != "status"), name
+            for other in (part, predicted_whole, predicted):
+                assert np.array_equal(getattr(whole, name), getattr(other, name), equal_nan=name != "status"), name
+        assert len(prediction.x) == len(whole)
+        for name in ("x", "P", "transition"):
+            assert np.array_equal(getattr(prediction, name), getattr(prediction_whole, name)), name
     with pytest.raises(ValueError, match="q_mode or timing differs"):
         run_prepared(prepared, replace(base, q_mode=QMode.STEP))
     with pytest.raises(ValueError, match="q_mode or timing differs"):
         run_prepared(prepared, replace(base, timeout_s=1.0))
+
+
+def test_numba_loads_when_a_filter_first_runs_not_on_import() -> None:
+    """Importing the commands' modules leaves numba out (0.3 s, 100 MB); :func:`warm_up` loads
+    the compiled kernels, which the runs then use (a replay calls it while its input is read)."""
+    code = (
+        "import sys\n"
+        "import rollo.run.replay, rollo.run.calibrate, rollo.run.eval, rollo.filter.smoother\n"
+        "assert 'numba' not in sys.modules, 'numba imported'\n"
+        "from rollo.filter.batch import kernels, warm_up\n"
+        "warm_up()\n"
+        "import numba\n"
+        "compiled = kernels()\n"
+        "assert all(isinstance(getattr(compiled, name), numba.core.dispatcher.Dispatcher)\n"
+        "           for name in ('_kernel', '_segment_kernel', 'inverse_sym3')), 'not compiled'\n"
+        "print('ok')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == "ok\n"

@@ -1,0 +1,25 @@
+"""numba on first use: a module's kernels are compiled (or loaded from numba's cache) when a filter
+first runs, not when rollo is imported. Importing numba and loading its code costs about 0.3 s and
+100 MB; the commands that never filter do not pay it, and a replay pays it while its input is
+being read in another process (:func:`rollo.filter.batch.warm_up`)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from types import SimpleNamespace
+from typing import Any
+
+
+def compile_in_place(namespace: dict[str, Any], names: Sequence[str]) -> SimpleNamespace:
+    """Compile ``namespace[name]`` for each of ``names`` with numba (``cache=True``), in place, and
+    return them by name. In place because a kernel calls its helpers by their global names, which
+    numba looks up in the kernel's module when it compiles it: the helpers must be compiled where
+    the kernel finds them. Without numba (a platform with no wheel) the plain functions run."""
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - exotic platforms without numba wheels
+        return SimpleNamespace(**{name: namespace[name] for name in names})
+    for name in names:
+        if not isinstance(namespace[name], numba.core.dispatcher.Dispatcher):
+            namespace[name] = numba.njit(cache=True)(namespace[name])
+    return SimpleNamespace(**{name: namespace[name] for name in names})
