@@ -8,14 +8,25 @@ Joseph form too, no angle wrapping, no gate, no timeout: the same filter). The e
 agree to 1e-9; the throughputs are printed side by side.
 
 Part 2, end to end: an hour of 100 Hz odometry and 25 Hz mocap written as a rollo recording,
-then ``rollo replay hour.rrd --format rrd -o out.rrd`` timed as a process (file → filter → .rrd),
-beside FilterPy's filter loop alone on the same inputs (no I/O at all); the two alternate
+then ``rollo replay hour.rrd --format rrd -o out.rrd`` timed as a process (file → filter → .rrd:
+the imports, reading, filtering, recording, all of it) with its peak RSS, beside FilterPy's filter
+loop alone on the same inputs (no I/O at all, FilterPy already imported); they alternate
 ``--repeats`` times and the best of each is kept, so both see the same machine load.
+
+Which FilterPy loop: the leanest one its API allows, so that the ratio is not flattered. FilterPy's
+own EKF example (the book's ``RobotEKF``) subclasses the filter and evaluates sympy Jacobians at
+every step, which is two orders of magnitude slower; here ``predict_x`` is replaced by the model
+in numpy and F is set from two closed-form entries, the documented way to give FilterPy a
+nonlinear motion model, and ``update`` is FilterPy's own (it copies the prior and posterior as it
+always does). ``--python OTHER/bin/python`` replays with another interpreter's rollo as well, side
+by side: a user's install (``python -m venv v && v/bin/pip install rollo-*.whl``) holds rollo's
+dependencies only, where this benchmark's environment also holds pandas and scipy (FilterPy's and
+evo's), which pyarrow and numba import when present.
 
 The RTS smoother's backward pass (``rollo replay --smooth``) is timed beside the forward filter on
 part 1's run: its cost is at most 2× the forward filter's (issue 15).
 
-Run: ``python benchmarks/filter_speed.py [--steps 100000] [--hour-s 3600] [--repeats 3]``. Single core.
+Run: ``python benchmarks/filter_speed.py [--steps 100000] [--hour-s 3600] [--repeats 3] [--python PY]``.
 """
 
 from __future__ import annotations
@@ -33,6 +44,7 @@ import rerun as rr
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.peak import measured  # noqa: E402
 from rollo.filter.batch import run_batch, run_batch_predicted  # noqa: E402
 from rollo.filter.model import Noise, control  # noqa: E402
 from rollo.filter.smoother import rts_smooth  # noqa: E402
@@ -41,6 +53,8 @@ from rollo.record import paths  # noqa: E402
 from rollo.timeseries import Odometry, Poses  # noqa: E402
 
 ODOMETRY_HZ, MOCAP_EVERY = 100.0, 4
+#: Issue 16's targets for the hour end to end.
+TARGET_RATIO, TARGET_RSS_MB = 5.0, 300.0
 
 
 def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Poses]:
@@ -136,6 +150,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100_000)
     parser.add_argument("--hour-s", type=float, default=3600.0)
     parser.add_argument("--repeats", type=int, default=3, help="end-to-end runs of each side (best is kept)")
+    parser.add_argument(
+        "--python",
+        action="append",
+        default=[],
+        help="another interpreter whose rollo replays too, side by side (a user's install: a venv with the wheel)",
+    )
     args = parser.parse_args()
 
     odometry, meas = inputs(args.steps)
@@ -159,31 +179,55 @@ def main() -> None:
 
     steps = int(args.hour_s * ODOMETRY_HZ)
     odometry, meas = inputs(steps, seed=2)
-    end_to_end_s = loop_s = np.inf
+    pythons = [sys.executable, *args.python]
+    replay_s = dict.fromkeys(pythons, np.inf)
+    replay_mb = dict.fromkeys(pythons, 0.0)
+    loop_s = np.inf
     with tempfile.TemporaryDirectory() as folder:
         hour = Path(folder) / "hour.rrd"
         write_hour(hour, odometry, meas)
-        command = [sys.executable, "-m", "rollo", "replay", str(hour), "--format", "rrd", "--mocap-rate", "25"]
-        command += ["-o", str(Path(folder) / "out.rrd"), "--overwrite"]  # the same output every repeat
-        # interleaved, best of each: both sides see the same machine load
+        for python in pythons:  # a first run each: numba compiles into its cache on a fresh install
+            replay(python, hour, Path(folder) / "out.rrd")
+        # interleaved, best of each: every side sees the same machine load
         for _ in range(args.repeats):
-            start = time.perf_counter()
-            done = subprocess.run(command, capture_output=True, text=True, check=False)
-            end_to_end_s = min(end_to_end_s, time.perf_counter() - start)
-            if done.returncode:
-                print(done.stderr)
-                sys.exit(1)
+            for python in pythons:
+                seconds, rss_mb = replay(python, hour, Path(folder) / "out.rrd")
+                replay_s[python] = min(replay_s[python], seconds)
+                replay_mb[python] = max(replay_mb[python], rss_mb)
             loop_s = min(loop_s, best_of(1, filterpy_loop, odometry, meas)[0])
     samples = steps + len(meas.t_s)
     print()
     print(f"end to end: {args.hour_s:g} s of 100 Hz odometry and 25 Hz mocap ({samples:,} samples)")
-    print(f"{'':<44}{'seconds':>10}{'samples/s':>14}{'x real time':>13}")
-    for name, seconds in (
-        ("rollo replay (file → filter → .rrd)", end_to_end_s),
-        ("FilterPy filter loop alone (no I/O)", loop_s),
-    ):
-        print(f"{name:<44}{seconds:>10.2f}{samples / seconds:>14,.0f}{args.hour_s / seconds:>13.0f}")
-    print(f"ratio FilterPy loop / rollo end to end: {loop_s / end_to_end_s:.1f}x (best of {args.repeats} each)")
+    print(f"{'':<48}{'seconds':>9}{'x real time':>13}{'peak RSS MB':>13}{'FilterPy/it':>13}")
+    name = "FilterPy filter loop alone (no I/O)"
+    print(f"{name:<48}{loop_s:>9.2f}{args.hour_s / loop_s:>13.0f}{'':>13}{1.0:>12.2f}x")
+    for python in pythons:
+        name = "rollo replay, file → filter → .rrd" + ("" if python == sys.executable else " (--python)")
+        seconds = replay_s[python]
+        ratio = loop_s / seconds
+        print(f"{name:<48}{seconds:>9.2f}{args.hour_s / seconds:>13.0f}{replay_mb[python]:>13.0f}{ratio:>12.2f}x")
+        print(f"  {_environment(python)}")
+    print(f"best of {args.repeats} each; targets: FilterPy/rollo ≥ {TARGET_RATIO:g}x, peak RSS ≤ {TARGET_RSS_MB:g} MB")
+
+
+def replay(python: str, hour: Path, output: Path) -> tuple[float, float]:
+    """(seconds, peak RSS MB) of ``python -m rollo replay hour.rrd -o output`` (the rollo of that
+    interpreter), as a process (see :mod:`benchmarks.peak`)."""
+    command = [python, "-m", "rollo", "replay", str(hour), "--format", "rrd", "--mocap-rate", "25"]
+    command += ["-o", str(output), "--overwrite"]  # the same output every repeat
+    seconds, peak_mb, code, err = measured(command, output.parent)
+    if code:
+        print(err)
+        sys.exit(1)
+    return seconds, peak_mb
+
+
+def _environment(python: str) -> str:
+    """What the interpreter's environment holds that the replay imports without needing it:
+    pyarrow imports pandas on its first conversion, numba imports scipy (+0.4 s together)."""
+    code = "import importlib.util as u; print(*(m for m in ('pandas', 'scipy') if u.find_spec(m)))"
+    found = subprocess.run([python, "-c", code], capture_output=True, text=True, check=False).stdout.split()
+    return f"{python}: " + (f"with {' and '.join(found)} installed" if found else "rollo's own dependencies only")
 
 
 if __name__ == "__main__":

@@ -14,16 +14,14 @@ Run: ``python benchmarks/replay_size.py [--hour-s 3600] [--other OTHER_VENV/bin/
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.filter_speed import ODOMETRY_HZ, inputs, write_hour
+from benchmarks.peak import measured
 
 TARGET_MB = 40.0
 
@@ -32,17 +30,11 @@ def replay(python: str, hour: Path, output: Path) -> tuple[float, float, float]:
     """(seconds, recording MB, peak RSS MB) of one replay by the rollo of ``python``."""
     command = [python, "-m", "rollo", "replay", str(hour), "--format", "rrd", "--mocap-rate", "25"]
     command += ["-o", str(output), "--overwrite"]
-    start = time.perf_counter()
-    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=output.parent)
-    assert child.stderr is not None
-    err = child.stderr.read()
-    _, status, usage = os.wait4(child.pid, 0)  # this child's own peak RSS
-    child.returncode = os.waitstatus_to_exitcode(status)
-    seconds = time.perf_counter() - start
-    if child.returncode:
-        print(err.decode())
+    seconds, peak_mb, code, err = measured(command, output.parent)
+    if code:
+        print(err)
         sys.exit(1)
-    return seconds, output.stat().st_size / 1e6, usage.ru_maxrss / 1024
+    return seconds, output.stat().st_size / 1e6, peak_mb
 
 
 def main() -> None:

@@ -47,8 +47,11 @@ class Poses:
 def last_per_stamp(t_s: np.ndarray) -> np.ndarray:
     """Indices that put ``t_s`` in time order (stably) and keep, of samples with the same stamp,
     the last one."""
-    order = np.argsort(t_s, kind="stable")
-    t = np.asarray(t_s)[order]
+    t = np.asarray(t_s)
+    if len(t) > 1 and bool(np.all(t[1:] > t[:-1])):  # in order already, one per stamp: the usual
+        return np.arange(len(t))
+    order = np.argsort(t, kind="stable")
+    t = t[order]
     keep = np.append(t[1:] != t[:-1], True) if len(t) else np.zeros(0, dtype=bool)
     index: np.ndarray = order[keep]
     return index

@@ -94,17 +94,21 @@ class _Rows:
 
 def clean_odometry(odometry: Odometry) -> Odometry:
     """Sorted by stamp; of samples with the same stamp the last one counts."""
-    keep = last_per_stamp(odometry.t_s)
-    return Odometry(odometry.t_s[keep], odometry.left_rad_s[keep], odometry.right_rad_s[keep])
+    t = odometry.t_s
+    if len(t) < 2 or bool(np.all(t[1:] > t[:-1])):
+        return odometry  # in order, one sample per stamp (arrays are not written to: no copy)
+    keep = last_per_stamp(t)
+    return Odometry(t[keep], odometry.left_rad_s[keep], odometry.right_rad_s[keep])
 
 
 def clean_measurements(measurements: Poses) -> tuple[Poses, int]:
     """Sorted by stamp, exact duplicates (same stamp, same pose) dropped; returns the count dropped."""
-    order = np.argsort(measurements.t_s, kind="stable")
-    t, z = measurements.t_s[order], measurements.pose[order]
+    t = measurements.t_s
+    if len(t) < 2 or bool(np.all(t[1:] > t[:-1])):
+        return measurements, 0  # in order, no stamp twice: nothing to drop
+    order = np.argsort(t, kind="stable")
+    t, z = t[order], measurements.pose[order]
     cov = None if measurements.covariance is None else measurements.covariance[order]
-    if len(t) < 2:
-        return Poses(t, z, cov), 0
     duplicate = np.append(False, (t[1:] == t[:-1]) & np.all(z[1:] == z[:-1], axis=1))
     kept = None if cov is None else cov[~duplicate]
     return Poses(t[~duplicate], z[~duplicate], kept), int(duplicate.sum())
