@@ -44,7 +44,7 @@ from rollo.cli.options import bounded, new_output, overwrite_option, workers, wo
     help="Then refine Q for the smoother (rollo replay --smooth): the smoothed trajectory nearest the truth in"
     " the mocap's gaps, its NEES still consistent. Needs a truth.",
 )
-@workers_options("tune", "The noise grid", "1: a grid takes about 3 s, a process 1 s to start")
+@workers_options("tune", "The noise grid", "the cores: this process and one started per other core")
 @overwrite_option
 def calibrate(
     runs: tuple[str, ...],
@@ -67,30 +67,32 @@ def calibrate(
     from rollo.filter.model import Noise
     from rollo.filter.params import write_params
     from rollo.filter.types import FilterConfig
-    from rollo.run.calibrate import Workers, calibrate_recording
+    from rollo.run.calibrate import calibrate_recording, started_workers
     from rollo.run.many import expand_runs
 
     if output.suffix != ".toml":
         raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
-    processes, scheduler = workers(jobs, scheduler, default=1)
-    grid = Workers(processes, scheduler)
+    processes, scheduler = workers(jobs, scheduler)
     if len(runs) != 1 or not Path(runs[0]).is_file():
-        _calibrate_pooled(expand_runs(runs), output, truth, fraction, smooth, overwrite, grid)
+        paths = expand_runs(runs)
+        with started_workers(processes, scheduler) as grid:
+            _calibrate_pooled(paths, output, truth, fraction, smooth, overwrite, grid)
         return
     run = Path(runs[0])
     new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
     base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
     status = StatusLine()
     try:
-        result = calibrate_recording(
-            run,
-            truth,
-            fraction,
-            base,
-            lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
-            smooth,
-            grid,
-        )
+        with started_workers(processes, scheduler) as grid:
+            result = calibrate_recording(
+                run,
+                truth,
+                fraction,
+                base,
+                lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
+                smooth,
+                grid,
+            )
     finally:
         end_status_line()
     click.echo(result.report())
@@ -124,6 +126,7 @@ def _calibrate_pooled(
             lambda done, total: status(
                 f"tuning the noise ({total} filter runs × {len(runs)} recordings) | {done} done"
             ),
+            grid,
         )
     finally:
         end_status_line()

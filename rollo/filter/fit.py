@@ -414,6 +414,8 @@ def tune_noise_pooled(
         before_values.append(consistency_values(result, run.truth if with_truth else None, run.window))
     before = Consistency.of(np.concatenate(before_values))
     points = noise_grid()
+    if progress is not None:
+        progress(0, len(points))  # the grid starts (a worker's first answer comes with its whole share)
     if grid_map is None or chunks <= 1:
         scored = score_grid(GridJob(tuple(runs), r, tuple(points)), progress)
     else:

@@ -9,13 +9,15 @@ out.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from rollo.errors import RolloError
+from rollo.filter.batch import warm_up
 from rollo.filter.fit import (
     GridJob,
     NoiseFit,
@@ -40,6 +42,7 @@ from rollo.metrics.trajectory import MetricsError, Trajectory
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
+from rollo.run.many import WorkerPool, run_many
 from rollo.timeseries import Odometry, Poses
 
 
@@ -49,11 +52,25 @@ class CalibrationError(RolloError):
 
 @dataclass(frozen=True, slots=True)
 class Workers:
-    """Where the noise grid runs: ``processes`` local processes, or the Dask cluster at
-    ``scheduler``; the grid is cut into :data:`CHUNKS_PER_WORKER` jobs per worker."""
+    """Where the noise grid runs: ``processes`` local processes (``pool``: those, already
+    started, see :func:`started_workers`), or the Dask cluster at ``scheduler``; the grid is cut
+    into :data:`CHUNKS_PER_WORKER` jobs per worker."""
 
     processes: int = 1
     scheduler: str | None = None
+    pool: WorkerPool | None = None
+
+
+@contextmanager
+def started_workers(processes: int, scheduler: str | None) -> Iterator[Workers]:
+    """Workers for calibrations: with N local processes, this one and N − 1 that start now and
+    load the filter's kernels while the runs are read and their odometry fitted, so that they are
+    ready for the grid (a process takes about 1 s to start, about what half a grid takes)."""
+    if processes <= 1 or scheduler is not None:
+        yield Workers(processes, scheduler)
+        return
+    with WorkerPool(processes - 1, warm_up, here=True) as pool:
+        yield Workers(processes, None, pool)
 
 
 #: Jobs per worker: enough to even out their lengths, few enough that each job's preparation
@@ -69,7 +86,6 @@ def _tune(
 ) -> NoiseFit:
     if workers is None or (workers.processes <= 1 and workers.scheduler is None):
         return tune_noise_pooled(runs, r, progress)
-    from rollo.run.many import run_many
 
     def grid_map(work: Callable[[GridJob], list[Scored]], jobs: list[GridJob]) -> list[list[Scored]]:
         total = len(noise_grid())
@@ -80,6 +96,7 @@ def _tune(
             workers.processes,
             None if progress is None else lambda done, _: progress(min(done * size, total), total),
             workers.scheduler,
+            workers.pool,
         )
 
     chunks = CHUNKS_PER_WORKER * (workers.processes if workers.scheduler is None else 2)
@@ -345,4 +362,5 @@ __all__ = [
     "calibrate_recording",
     "for_smoothing",
     "load_run",
+    "started_workers",
 ]

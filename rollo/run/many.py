@@ -106,19 +106,69 @@ def _on_cluster(
         return results
 
 
+def _ready() -> None:
+    """A task that makes the pool start a worker (it starts one per task while none is idle)."""
+
+
+class WorkerPool:
+    """``workers`` local processes (spawned), started at once, each running ``initializer`` (the
+    filter's kernels: :func:`rollo.filter.batch.warm_up`) as it starts; with ``here``, this
+    process is one more worker (``--jobs N``: this one and N − 1 started, so that on N cores no
+    core starts a process it then waits on). Opened before a command reads its inputs, the workers
+    start while it reads and are ready when the work comes, instead of each paying its start
+    (about 1 s) then."""
+
+    def __init__(self, workers: int, initializer: Callable[[], object] | None = None, *, here: bool = False) -> None:
+        # spawn, not fork: the parent may hold threads (Rerun's) that a forked child must not inherit
+        context = multiprocessing.get_context("spawn")
+        self.here = here
+        self._executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=initializer)
+        for _ in range(workers):
+            self._executor.submit(_ready)
+
+    def map(
+        self, work: Callable[[T], R], items: Sequence[T], progress: Callable[[int, int], None] | None = None
+    ) -> list[R]:
+        """``work`` of every item, in the items' order: on the workers, and the last item here
+        while they work when this process is a worker too."""
+        local = self.here and len(items) > 1
+        futures = [self._executor.submit(work, item) for item in (items[:-1] if local else items)]
+        last = [work(items[-1])] if local else []
+        results = []
+        for done, future in enumerate(futures, start=1):
+            results.append(future.result())
+            if progress is not None:
+                progress(done, len(items))
+        if local and progress is not None:
+            progress(len(items), len(items))
+        return results + last
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+
 def run_many(
     work: Callable[[T], R],
     items: Sequence[T],
     jobs: int,
     progress: Callable[[int, int], None] | None = None,
     scheduler: str | None = None,
+    pool: WorkerPool | None = None,
 ) -> list[R]:
-    """``work`` of every item, on ``jobs`` local processes (1: here) or on the Dask cluster at
-    ``scheduler``, in the items' order. ``work`` must be a module-level function (it is sent to
-    the workers by name) and catch its own errors into its result: one bad recording must not end
-    the others."""
+    """``work`` of every item, on ``jobs`` local processes (1: here; ``pool``: those, started
+    before) or on the Dask cluster at ``scheduler``, in the items' order. ``work`` must be a
+    module-level function (it is sent to the workers by name) and catch its own errors into its
+    result: one bad recording must not end the others."""
     if scheduler is not None:
         return _on_cluster(work, items, scheduler, progress)
+    if pool is not None:
+        return pool.map(work, items, progress)
     total = len(items)
     if jobs <= 1 or total <= 1:
         results = []
@@ -127,16 +177,8 @@ def run_many(
             if progress is not None:
                 progress(done, total)
         return results
-    # spawn, not fork: the parent may hold threads (Rerun's) that a forked child must not inherit
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=context) as pool:
-        futures = [pool.submit(work, item) for item in items]
-        results = []
-        for done, future in enumerate(futures, start=1):
-            results.append(future.result())
-            if progress is not None:
-                progress(done, total)
-        return results
+    with WorkerPool(min(jobs, total)) as started:
+        return started.map(work, items, progress)
 
 
-__all__ = ["RunsError", "SchedulerError", "check_scheduler", "default_jobs", "expand_runs", "run_many"]
+__all__ = ["RunsError", "SchedulerError", "WorkerPool", "check_scheduler", "default_jobs", "expand_runs", "run_many"]

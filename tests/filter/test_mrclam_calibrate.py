@@ -265,7 +265,7 @@ def test_calibrate_recovers_rollos_umbmark_errors_from_a_square_run(tmp_path: Pa
     assert abs(params.odometry.speed_per_turn) < 1e-4  # the simulated Rollo loses no speed in turns
     assert "wheel radius ratio E_d 1.0200, effective axle length 22.00 mm" in result.stdout
     assert result.stderr.splitlines() == [
-        "tuning the noise (882 filter runs) | 1 done"
+        "tuning the noise (882 filter runs) | 0 done"
     ]  # progress, once off a terminal
 
 
@@ -406,7 +406,7 @@ def test_calibrate_pools_several_runs_of_one_robot(tmp_path: Path) -> None:
     assert all(
         re.search(r"windows, residual forward [0-9.]+ → [0-9.]+ mm, heading [0-9.]+ → [0-9.]+°$", x) for x in each
     )
-    assert pooled.stderr.splitlines()[-1] == "tuning the noise (882 filter runs × 2 recordings) | 1 done"
+    assert pooled.stderr.splitlines()[-1] == "tuning the noise (882 filter runs × 2 recordings) | 0 done"
     refused = invoke_rollo(["calibrate", str(runs), "--smooth", "-o", str(tmp_path / "p.toml")])
     assert refused.returncode == 2 and "--smooth tunes one run's smoother" in refused.stderr
 
@@ -439,7 +439,40 @@ def test_calibrate_on_two_processes_fits_the_same(tmp_path: Path) -> None:
     assert one.returncode == 0 and two.returncode == 0, two.stderr
     assert one.stdout.replace("one.toml", "X") == two.stdout.replace("two.toml", "X")
     assert (tmp_path / "one.toml").read_text() == (tmp_path / "two.toml").read_text()
+    # pooled, the grid over both runs: this process and a worker started while the runs are read
+    second = tmp_path / "square2.rrd"
+    made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "--seed", "2", "-o", str(second)])
+    assert made.returncode == 0, made.stderr
+    pooled_one = run_rollo(["calibrate", str(run), str(second), "-o", str(tmp_path / "p1.toml")])
+    pooled_two = run_rollo(["calibrate", str(run), str(second), "-o", str(tmp_path / "p2.toml"), "--jobs", "2"])
+    assert pooled_one.returncode == 0 and pooled_two.returncode == 0, pooled_two.stderr
+    assert "(2 runs pooled)" in pooled_one.stdout
+    assert pooled_one.stdout.replace("p1.toml", "X") == pooled_two.stdout.replace("p2.toml", "X")
+    assert (tmp_path / "p1.toml").read_text().replace("p1.toml", "X") == (tmp_path / "p2.toml").read_text().replace(
+        "p2.toml", "X"
+    )
     both = invoke_rollo(
         ["calibrate", str(run), "-o", str(tmp_path / "p.toml"), "-j", "2", "--scheduler", "tcp://127.0.0.1:9"]
     )
     assert both.returncode == 2 and "give --jobs or --scheduler, not both" in both.stderr
+
+
+def test_calibrate_on_a_dask_cluster_on_loopback_fits_the_same(tmp_path: Path) -> None:
+    """The noise grid's jobs on a two-worker LocalCluster (127.0.0.1): the same report and file
+    as one process."""
+    distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
+    run = tmp_path / "square.rrd"
+    made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "-o", str(run)])
+    assert made.returncode == 0, made.stderr
+    local = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "local.toml")])
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        remote = run_rollo(
+            ["calibrate", str(run), "-o", str(tmp_path / "remote.toml"), "--scheduler", address], timeout_s=180.0
+        )
+    assert local.returncode == 0 and remote.returncode == 0, remote.stderr
+    assert remote.stdout.replace("remote.toml", "X") == local.stdout.replace("local.toml", "X")
+    assert (tmp_path / "remote.toml").read_text() == (tmp_path / "local.toml").read_text()
