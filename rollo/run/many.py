@@ -11,8 +11,11 @@ from __future__ import annotations
 import glob
 import multiprocessing
 import os
-from collections.abc import Callable, Iterable, Sequence
+import signal
+import threading
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TypeVar
 
@@ -106,6 +109,24 @@ def _on_cluster(
         return results
 
 
+@contextmanager
+def _interrupts_left_to_this_process() -> Iterator[None]:
+    """Processes started inside ignore SIGINT (an ignored signal stays ignored across ``exec``):
+    a Ctrl-C, which the terminal sends to every process of the command, is this process's to
+    handle (it stops the pool), instead of each worker printing its own traceback. A SIGINT that
+    comes meanwhile waits, blocked, for the handler's return."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+
+
 def _ready() -> None:
     """A task that makes the pool start a worker (it starts one per task while none is idle)."""
 
@@ -123,8 +144,9 @@ class WorkerPool:
         context = multiprocessing.get_context("spawn")
         self.here = here
         self._executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=initializer)
-        for _ in range(workers):
-            self._executor.submit(_ready)
+        with _interrupts_left_to_this_process():
+            for _ in range(workers):
+                self._executor.submit(_ready)  # each submit starts a worker, here and now
 
     def map(
         self, work: Callable[[T], R], items: Sequence[T], progress: Callable[[int, int], None] | None = None

@@ -3,6 +3,7 @@ burst where a robot is driven, one line on stderr and no traceback (issue 11, it
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
@@ -13,7 +14,7 @@ import pytest
 
 from tests.cli.test_drive_cli import burst_start
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import LISTEN_ANY, Receiver, port_in, start_rollo
+from tests.conftest import LISTEN_ANY, Receiver, port_in, rollo_command, run_rollo, start_rollo
 
 pytestmark = pytest.mark.wallclock
 
@@ -105,3 +106,35 @@ def test_during_start_up(delay_s: float, tmp_path: Path) -> None:
     # -15: it came before rollo had set up its handler (nothing was open yet)
     assert process.returncode in (130, -signal.SIGTERM), (process.returncode, err)
     assert "Traceback" not in err and "RerunWarning" not in err, err
+
+
+def test_a_ctrl_c_ends_calibrate_and_its_workers_with_one_line(tmp_path: Path) -> None:
+    """A terminal's Ctrl-C goes to every process of the command: calibrate's workers leave it to
+    calibrate, which stops them and says so on one line (no worker's traceback), and none is left."""
+    run = tmp_path / "square.rrd"
+    assert run_rollo(["square", "--leg-length", "0.4", "-o", str(run)]).returncode == 0
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    for delay_s in (0.4, 1.2):  # the workers starting; then loading their kernels or working
+        process = subprocess.Popen(
+            rollo_command("calibrate", str(run), "-o", str(tmp_path / "p.toml"), "--overwrite", "--jobs", "2"),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+            start_new_session=True,  # its own process group, as a terminal's foreground job
+        )
+        time.sleep(delay_s)
+        os.killpg(process.pid, signal.SIGINT)
+        _, err = process.communicate(timeout=30)
+        lines = [line for line in err.splitlines() if not line.startswith("tuning the noise")]
+        assert process.returncode == 130, err
+        assert lines == ["rollo calibrate: interrupted by SIGINT"], err
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            try:
+                os.killpg(process.pid, 0)
+            except ProcessLookupError:
+                break  # the group is empty: no worker left behind
+            time.sleep(0.05)
+        else:
+            pytest.fail("a worker outlived calibrate")
