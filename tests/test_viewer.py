@@ -306,3 +306,16 @@ def test_a_live_run_frames_its_map_on_what_it_drew(tmp_path: Path) -> None:
     recorder.close()
     assert asked[0] is None and asked[1] == pytest.approx(framing_of(np.column_stack([x_m, y_m])))
     assert (tmp_path / "live.rbl").stat().st_size > 0
+
+
+def test_an_ellipse_drawn_whole_after_a_clipped_one_has_no_label(tmp_path: Path) -> None:
+    """The first ellipse (P₀ = I, 4 m across) is clipped and labelled; every one after it that is
+    drawn whole says it has no label, since a row without labels would show the last label logged
+    (the viewer's latest-at) on every later ellipse."""
+    run, output = tmp_path / "sq.rrd", tmp_path / "r.rrd"
+    assert run_rollo(["square", "--leg-length", "0.4", "-o", str(run)]).returncode == 0
+    assert run_rollo(["replay", str(run), "-o", str(output)]).returncode == 0
+    labels = read_recording(output).column(paths.ESTIMATE_ELLIPSE, "labels")
+    assert re.fullmatch(r"2σ ellipse 4\.0 m across \(drawn clipped\)", labels[0][0])
+    assert all(row is not None for row in labels)  # every row says, labelled or not
+    assert labels[-1] == [] and sum(1 for row in labels if row == []) > 10

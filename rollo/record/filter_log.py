@@ -100,14 +100,17 @@ def _log_ellipses(
     for run in np.split(np.arange(len(drawn)), edges):
         if not len(run):
             continue
-        labels = None if whole[run[0]] else _clip_labels(k_sigma, polygons[run], shown[run], scale[run])
-        rec.send_columns(
-            entity,
-            indexes=times.columns(t[drawn][run]),
-            columns=rr.LineStrips3D.columns(strips=strips[run], labels=labels).partition(
-                np.ones(len(run), dtype=np.int64)
-            ),
-        )
+        one_each = np.ones(len(run), dtype=np.int64)
+        columns = list(rr.LineStrips3D.columns(strips=strips[run]).partition(one_each))
+        if whole[run[0]]:
+            # no label, said: a row without the labels column would show the last label logged
+            # (a clipped ellipse's "6.0 m across") on every ellipse after it
+            none = np.zeros(len(run), dtype=np.int64)
+            columns += rr.LineStrips3D.columns(labels=np.array([], dtype=str)).partition(none)
+        else:
+            labels = _clip_labels(k_sigma, polygons[run], shown[run], scale[run])
+            columns += rr.LineStrips3D.columns(labels=labels).partition(one_each)
+        rec.send_columns(entity, indexes=times.columns(t[drawn][run]), columns=columns)
 
 
 def _log_covariance(rec: rr.RecordingStream, times: Timelines, entity: str, t: np.ndarray, P: np.ndarray) -> None:  # noqa: N803
