@@ -652,27 +652,28 @@ def _run(
 
 
 def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: FilterConfig) -> list[FilterEvent]:
-    """What the filter says, from its rows: outages, returns, rejections (in time order)."""
-    events: list[FilterEvent] = []
-    gate = config.gate
-    previous_measured_s = float(times[0])
-    in_outage = False
-    # plain ints: an enum member looked up per row costs more than the rest of this loop
-    prediction, rejected, reset = int(Status.PREDICTION), int(Status.REJECTED), int(Status.RESET)
-    for t, code, value in zip(times.tolist(), status.tolist(), nis.tolist(), strict=True):
-        if code == prediction:
-            if t - previous_measured_s < config.timeout_s - 1e-9:
-                continue  # a grid row between measurements, not an outage
-            if not in_outage:
-                in_outage = True
-                events.append(timeout_event(previous_measured_s + config.timeout_s, config.timeout_s))
-            continue
-        if in_outage:
-            events.append(back_event(t, t - previous_measured_s))
-            in_outage = False
-        previous_measured_s = t
-        if code == rejected:
-            events.append(rejected_event(t, value, gate))
-        elif code == reset:
-            events.append(reset_event(t, config.reset_after))
-    return events
+    """What the filter says, from its rows: outages, returns, rejections (in time order).
+
+    An outage is a prediction row at least the timeout after the last measured row (the others
+    are grid rows between measurements); its first row says so, the next measured row says the
+    measurements are back. Found on whole arrays; only the rows that say something are visited."""
+    times = np.asarray(times, dtype=np.float64)
+    predicted = status == Status.PREDICTION
+    rows = np.arange(len(times))
+    last_measured = np.maximum.accumulate(np.where(predicted, 0, rows))  # row 0 is the start
+    outage = predicted & (times - times[last_measured] >= config.timeout_s - 1e-9)
+    said: list[tuple[int, int, FilterEvent]] = []  # (row, order within the row, event)
+    groups, first = np.unique(last_measured[outage], return_index=True)
+    measured_rows = np.flatnonzero(~predicted)
+    after = np.searchsorted(measured_rows, groups, side="right")  # the measured row that ends each
+    for group, row, back in zip(groups.tolist(), np.flatnonzero(outage)[first].tolist(), after.tolist(), strict=True):
+        began_s = float(times[group])
+        said.append((row, 0, timeout_event(began_s + config.timeout_s, config.timeout_s)))
+        if back < len(measured_rows):
+            end = int(measured_rows[back])
+            said.append((end, 0, back_event(float(times[end]), float(times[end]) - began_s)))
+    for row in np.flatnonzero(status == Status.REJECTED).tolist():
+        said.append((row, 1, rejected_event(float(times[row]), float(nis[row]), config.gate)))
+    for row in np.flatnonzero(status == Status.RESET).tolist():
+        said.append((row, 1, reset_event(float(times[row]), config.reset_after)))
+    return [event for _, _, event in sorted(said, key=lambda item: (item[0], item[1]))]
