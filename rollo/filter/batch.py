@@ -94,7 +94,8 @@ def _segment_kernel(
     axle_length_m: float,
     out: np.ndarray,
 ) -> None:
-    """The sums of :data:`SUM_NAMES` of each segment into ``out`` (16, segments), in one pass.
+    """The sums of :data:`SUM_NAMES` of each segment added into ``out`` (16, segments, zeros), in
+    one pass.
 
     A segment is cut into pieces at the odometry stamps inside it; a piece holds the wheel speeds
     of the last stamp at or before its start (none before the first: standing). Per piece, ΔS and
@@ -111,9 +112,6 @@ def _segment_kernel(
             j += 1
         start = t0
         turned = cx = cy = 0.0
-        a_sum = b_sum = dtheta_sum = driven = 0.0
-        w = wcx = wcy = wcxx = wcxy = wcyy = 0.0
-        e = ecx = ecy = ecxx = ecxy = ecyy = 0.0
         while True:
             inner = j + 1 < n_ot and ot[j + 1] < t1
             stop = ot[j + 1] if inner else t1
@@ -129,31 +127,26 @@ def _segment_kernel(
             cx -= b
             cy += a
             turned += dtheta
-            a_sum += a
-            b_sum += b
-            dtheta_sum += dtheta
-            driven += abs(ds)
-            weight = dt if per_second else 1.0
-            w += weight
-            wcx += weight * cx
-            wcy += weight * cy
-            wcxx += weight * cx * cx
-            wcxy += weight * cx * cy
-            wcyy += weight * cy * cy
-            turn = abs(dtheta)
-            e += turn
-            ecx += turn * cx
-            ecy += turn * cy
-            ecxx += turn * cx * cx
-            ecxy += turn * cx * cy
-            ecyy += turn * cy * cy
+            out[0, k] += a
+            out[1, k] += b
+            out[2, k] += dtheta
+            out[3, k] += abs(ds)
+            _add_moments(out, 4, k, dt if per_second else 1.0, cx, cy)  # the Q weights
+            _add_moments(out, 10, k, abs(dtheta), cx, cy)  # the turn's
             if not inner:
                 break
             start = stop
             j += 1
-        out[0, k], out[1, k], out[2, k], out[3, k] = a_sum, b_sum, dtheta_sum, driven
-        out[4, k], out[5, k], out[6, k], out[7, k], out[8, k], out[9, k] = w, wcx, wcy, wcxx, wcxy, wcyy
-        out[10, k], out[11, k], out[12, k], out[13, k], out[14, k], out[15, k] = e, ecx, ecy, ecxx, ecxy, ecyy
+
+
+def _add_moments(out: np.ndarray, row: int, k: int, weight: float, cx: float, cy: float) -> None:
+    """Σ weight · (1, cx, cy, cx², cx·cy, cy²) of segment ``k``, into ``out[row : row + 6, k]``."""
+    out[row, k] += weight
+    out[row + 1, k] += weight * cx
+    out[row + 2, k] += weight * cy
+    out[row + 3, k] += weight * cx * cx
+    out[row + 4, k] += weight * cx * cy
+    out[row + 5, k] += weight * cy * cy
 
 
 def _moments(
@@ -393,7 +386,7 @@ def _kernel(
 
 
 #: The functions numba compiles, helpers before the kernels that call them.
-_COMPILED = ("wrap_angle_scalar", "_moments", "inverse_sym3", "_segment_kernel", "_kernel")
+_COMPILED = ("wrap_angle_scalar", "_moments", "inverse_sym3", "_add_moments", "_segment_kernel", "_kernel")
 
 
 @functools.cache
