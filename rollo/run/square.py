@@ -167,7 +167,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
                 status(f"{step.label} | {remaining_s:4.1f} s left of this step, {left_s:5.1f} s left in total")
 
         try:
-            report(f"square test of order {settings.order} on {target.description}, {total_s:g} s of commands")
+            report(f"square test of order {settings.order} on {target.description}, {total_s:.1f} s of commands")
             recorder.event(clock.now_s(), f"start: order {settings.order} on {target.description}")
             run_plan(
                 plan,

@@ -335,3 +335,5 @@ def test_closed_loop_on_the_wire(receiver: Receiver, tmp_path: Path) -> None:
     assert held[0::2] == pytest.approx([0.05 / 0.0724] * 4, abs=0.04)  # legs
     assert held[1::2] == pytest.approx([math.radians(10) / 0.268] * 4, abs=0.04)  # turns (the first ±2 mrad)
     assert "no ground truth" in out  # a robot without mocap: no summary, so no closed-loop line either
+    # the plan's length is the model's estimate: said to a tenth of a second
+    assert re.search(r"square test of order 1 on .+, \d+\.\d s of commands$", err, re.MULTILINE), err
