@@ -145,6 +145,23 @@ def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path
         os.kill(int(pid_file.read_text()), 0)  # the sleeping child was killed and reaped
 
 
+def test_a_reader_that_hangs_is_stopped_at_its_deadline(tmp_path: Path) -> None:
+    path = tmp_path / "x.rrd"
+    path.write_bytes(b"RRF2")
+    pid_file = tmp_path / "child.pid"
+
+    def hang(_: Path) -> None:
+        pid_file.write_text(str(os.getpid()))
+        time.sleep(30)
+
+    start = time.monotonic()
+    with pytest.raises(RecordingError, match=r"^cannot read .*x.rrd: no answer from the reader within 0.5 s$"):
+        contained(hang, path, timeout_s=0.5)
+    assert time.monotonic() - start < 5.0
+    with pytest.raises(ProcessLookupError):
+        os.kill(int(pid_file.read_text()), 0)  # killed and reaped
+
+
 def test_rejections_are_told_once_a_second() -> None:
     tally = RejectTally()
     lines = [tally.add(t / 1000, f"bad {t}") for t in range(2500)]  # 2.5 s of 1000/s
