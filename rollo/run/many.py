@@ -165,14 +165,22 @@ class WorkerPool:
             progress(len(items), len(items))
         return results + last
 
-    def close(self) -> None:
-        self._executor.shutdown(wait=True, cancel_futures=True)
+    def close(self, *, now: bool = False) -> None:
+        """Stop the workers: after their running tasks, or ``now`` (an interruption, an error:
+        the command must end within a second, and leave no worker behind)."""
+        # the executor has no public way to stop a running task (Python 3.14 adds one)
+        running = list((getattr(self._executor, "_processes", None) or {}).values()) if now else []
+        for process in running:
+            process.kill()
+        self._executor.shutdown(wait=not now, cancel_futures=True)
+        for process in running:
+            process.join(timeout=1.0)  # reaped: none is left behind
 
     def __enter__(self) -> WorkerPool:
         return self
 
-    def __exit__(self, *_: object) -> None:
-        self.close()
+    def __exit__(self, error: type[BaseException] | None, *_: object) -> None:
+        self.close(now=error is not None)
 
 
 def run_many(

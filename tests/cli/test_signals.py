@@ -110,25 +110,40 @@ def test_during_start_up(delay_s: float, tmp_path: Path) -> None:
 
 def test_a_ctrl_c_ends_calibrate_and_its_workers_with_one_line(tmp_path: Path) -> None:
     """A terminal's Ctrl-C goes to every process of the command: calibrate's workers leave it to
-    calibrate, which stops them and says so on one line (no worker's traceback), and none is left."""
+    calibrate, which stops them at once (not after their running share of the grid), says so on
+    one line (no worker's traceback) and leaves none behind. Four copies of a square run pooled:
+    a share of the grid takes the worker more than a second."""
     run = tmp_path / "square.rrd"
-    assert run_rollo(["square", "--leg-length", "0.4", "-o", str(run)]).returncode == 0
+    assert run_rollo(["square", "-o", str(run)]).returncode == 0
+    runs = [run]
+    for k in range(3):
+        runs.append(tmp_path / f"copy{k}.rrd")
+        runs[-1].write_bytes(run.read_bytes())
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    for delay_s in (0.4, 1.2):  # the workers starting; then loading their kernels or working
+    for moment in ("starting", "loading", "on the grid"):
         process = subprocess.Popen(
-            rollo_command("calibrate", str(run), "-o", str(tmp_path / "p.toml"), "--overwrite", "--jobs", "2"),
+            rollo_command("calibrate", *map(str, runs), "-o", str(tmp_path / "p.toml"), "--overwrite", "--jobs", "2"),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
             env=env,
             start_new_session=True,  # its own process group, as a terminal's foreground job
         )
-        time.sleep(delay_s)
+        seen = ""
+        if moment == "on the grid":  # the status line off a terminal says when the grid starts
+            seen = wait_for_line(process.stderr, r"tuning the noise .* \| 0 done", 60.0)
+            time.sleep(0.3)
+        else:
+            time.sleep(0.4 if moment == "starting" else 1.2)
+        sent = time.monotonic()
         os.killpg(process.pid, signal.SIGINT)
-        _, err = process.communicate(timeout=30)
-        lines = [line for line in err.splitlines() if not line.startswith("tuning the noise")]
+        _, rest = process.communicate(timeout=30)
+        took = time.monotonic() - sent
+        err = seen + rest
+        lines = [line for line in err.splitlines() if not line.startswith(("tuning the noise", "reading 4"))]
         assert process.returncode == 130, err
         assert lines == ["rollo calibrate: interrupted by SIGINT"], err
+        assert took < EXIT_S, f"{moment}: {took:.2f} s, the workers' running tasks waited for"
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline:
             try:
