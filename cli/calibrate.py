@@ -44,7 +44,7 @@ from rollo.cli.options import bounded, new_output, overwrite_option, workers, wo
     help="Then refine Q for the smoother (rollo replay --smooth): the smoothed trajectory nearest the truth in"
     " the mocap's gaps, its NEES still consistent. Needs a truth.",
 )
-@workers_options("tune", "The noise grid", "the cores: this process and one started per other core")
+@workers_options("tune", "The noise grid", "the cores, at most 4: this process and one started per other core")
 @overwrite_option
 def calibrate(
     runs: tuple[str, ...],
@@ -67,12 +67,12 @@ def calibrate(
     from rollo.filter.model import Noise
     from rollo.filter.params import write_params
     from rollo.filter.types import FilterConfig
-    from rollo.run.calibrate import calibrate_recording, started_workers
-    from rollo.run.many import expand_runs
+    from rollo.run.calibrate import MOST_DEFAULT_PROCESSES, calibrate_recording, started_workers
+    from rollo.run.many import default_jobs, expand_runs
 
     if output.suffix != ".toml":
         raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
-    processes, scheduler = workers(jobs, scheduler)
+    processes, scheduler = workers(jobs, scheduler, default=min(default_jobs(), MOST_DEFAULT_PROCESSES))
     if len(runs) != 1 or not Path(runs[0]).is_file():
         paths = expand_runs(runs)
         with started_workers(processes, scheduler) as grid:

@@ -73,6 +73,10 @@ def started_workers(processes: int, scheduler: str | None) -> Iterator[Workers]:
         yield Workers(processes, None, pool)
 
 
+#: ``--jobs``' default is the cores, at most this many: a worker costs about 1 s of a core to start
+#: and 150–190 MB (numba, the runs), and a whole grid is 2–10 s of work: more would cost more than they save.
+MOST_DEFAULT_PROCESSES = 4
+
 #: Jobs per worker: enough to even out their lengths, few enough that each job's preparation
 #: (the runs' event times and sums, made again in every job) stays small.
 CHUNKS_PER_WORKER = 1
@@ -352,6 +356,7 @@ def _inside(poses: Poses, window: tuple[float, float]) -> tuple[np.ndarray, np.n
 
 
 __all__ = [
+    "MOST_DEFAULT_PROCESSES",
     "Calibration",
     "CalibrationError",
     "PooledCalibration",
