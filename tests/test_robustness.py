@@ -125,6 +125,16 @@ def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path
     with pytest.raises(ReplayError, match=r"^x.rrd: the recording has no plots/wheel_speed_rad_s/left to filter$"):
         contained(refuse, path)
 
+    class OddError(RecordingError):  # its own __init__: it does not come back from a pickle as itself
+        def __init__(self, what: str, where: int) -> None:
+            super().__init__(f"{what} at byte {where}")
+
+    def odd(_: Path) -> None:
+        raise OddError("a bad chunk", 12)
+
+    with pytest.raises(RecordingError, match=r"^a bad chunk at byte 12$"):
+        contained(odd, path)
+
     pid_file = tmp_path / "child.pid"
 
     def sleep(_: Path) -> None:

@@ -170,7 +170,7 @@ def contained(
             try:
                 outcome: tuple[bool, object] = (True, read(path))
             except RolloError as exc:
-                outcome = (False, exc)
+                outcome = (False, exc if _round_trips(exc) else RecordingError(str(exc)))
             except Exception as exc:
                 outcome = (False, RecordingError(f"cannot read {path}: {exc}"))
             with os.fdopen(send, "wb") as out:
@@ -190,8 +190,8 @@ def contained(
             except _HungError:
                 os.kill(pid, signal.SIGKILL)
                 raise RecordingError(f"cannot read {path}: no answer from the reader within {timeout_s:g} s") from None
-            except (EOFError, pickle.UnpicklingError):
-                pass  # the child died mid-answer or before it: its exit status says why
+            except Exception:
+                pass  # the child died mid-answer or before it (a cut pickle): its exit status says why
     except BaseException:
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
@@ -208,6 +208,16 @@ def contained(
         assert isinstance(value, RolloError)
         raise value
     return value  # type: ignore[return-value]
+
+
+def _round_trips(error: RolloError) -> bool:
+    """Whether the error comes back from a pickle as itself (one with its own ``__init__``
+    arguments may not: it is sent as a RecordingError of its message then)."""
+    try:
+        pickle.loads(pickle.dumps(error))
+    except Exception:
+        return False
+    return True
 
 
 def read_here(path: Path) -> Recording:
