@@ -44,11 +44,18 @@ class Poses:
     covariance: np.ndarray | None = None
 
 
+def one_per_stamp_in_order(t_s: np.ndarray) -> bool:
+    """Whether the stamps strictly increase (in time order, none twice): inputs usually do, and
+    then there is nothing to sort or drop."""
+    t = np.asarray(t_s)
+    return len(t) < 2 or bool(np.all(t[1:] > t[:-1]))
+
+
 def last_per_stamp(t_s: np.ndarray) -> np.ndarray:
     """Indices that put ``t_s`` in time order (stably) and keep, of samples with the same stamp,
     the last one."""
     t = np.asarray(t_s)
-    if len(t) > 1 and bool(np.all(t[1:] > t[:-1])):  # in order already, one per stamp: the usual
+    if one_per_stamp_in_order(t):
         return np.arange(len(t))
     order = np.argsort(t, kind="stable")
     t = t[order]
@@ -57,4 +64,4 @@ def last_per_stamp(t_s: np.ndarray) -> np.ndarray:
     return index
 
 
-__all__ = ["Odometry", "OdometryLike", "Poses", "last_per_stamp"]
+__all__ = ["Odometry", "OdometryLike", "Poses", "last_per_stamp", "one_per_stamp_in_order"]

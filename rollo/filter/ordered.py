@@ -36,7 +36,7 @@ from rollo.filter.types import (
     timeout_event,
     too_late_event,
 )
-from rollo.timeseries import Odometry, OdometryLike, Poses, last_per_stamp
+from rollo.timeseries import Odometry, OdometryLike, Poses, last_per_stamp, one_per_stamp_in_order
 
 #: Mocap periods without a fix before the filter says it is predicting: one fix missed is enough.
 TIMEOUT_PERIODS = 1.5
@@ -94,20 +94,18 @@ class _Rows:
 
 def clean_odometry(odometry: Odometry) -> Odometry:
     """Sorted by stamp; of samples with the same stamp the last one counts."""
-    t = odometry.t_s
-    if len(t) < 2 or bool(np.all(t[1:] > t[:-1])):
-        return odometry  # in order, one sample per stamp (arrays are not written to: no copy)
-    keep = last_per_stamp(t)
-    return Odometry(t[keep], odometry.left_rad_s[keep], odometry.right_rad_s[keep])
+    if one_per_stamp_in_order(odometry.t_s):
+        return odometry  # nothing to sort or drop (arrays are not written to: no copy)
+    keep = last_per_stamp(odometry.t_s)
+    return Odometry(odometry.t_s[keep], odometry.left_rad_s[keep], odometry.right_rad_s[keep])
 
 
 def clean_measurements(measurements: Poses) -> tuple[Poses, int]:
     """Sorted by stamp, exact duplicates (same stamp, same pose) dropped; returns the count dropped."""
-    t = measurements.t_s
-    if len(t) < 2 or bool(np.all(t[1:] > t[:-1])):
-        return measurements, 0  # in order, no stamp twice: nothing to drop
-    order = np.argsort(t, kind="stable")
-    t, z = t[order], measurements.pose[order]
+    if one_per_stamp_in_order(measurements.t_s):
+        return measurements, 0  # nothing to sort or drop
+    order = np.argsort(measurements.t_s, kind="stable")
+    t, z = measurements.t_s[order], measurements.pose[order]
     cov = None if measurements.covariance is None else measurements.covariance[order]
     duplicate = np.append(False, (t[1:] == t[:-1]) & np.all(z[1:] == z[:-1], axis=1))
     kept = None if cov is None else cov[~duplicate]
