@@ -5,9 +5,13 @@ being read in another process (:func:`rollo.filter.batch.warm_up`)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import SimpleNamespace
 from typing import Any
+
+#: Each function's one dispatcher, wherever it is compiled: a helper that two modules' kernels call
+#: (``inverse_sym3``, ``wrap_angle_scalar``) is compiled, or loaded from the cache, once.
+_DISPATCHERS: dict[Callable[..., Any], Any] = {}
 
 
 def compile_in_place(namespace: dict[str, Any], names: Sequence[str]) -> SimpleNamespace:
@@ -20,6 +24,9 @@ def compile_in_place(namespace: dict[str, Any], names: Sequence[str]) -> SimpleN
     except ImportError:  # pragma: no cover - exotic platforms without numba wheels
         return SimpleNamespace(**{name: namespace[name] for name in names})
     for name in names:
-        if not isinstance(namespace[name], numba.core.dispatcher.Dispatcher):
-            namespace[name] = numba.njit(cache=True)(namespace[name])
+        function = namespace[name]
+        if not isinstance(function, numba.core.dispatcher.Dispatcher):
+            if function not in _DISPATCHERS:
+                _DISPATCHERS[function] = numba.njit(cache=True)(function)
+            namespace[name] = _DISPATCHERS[function]
     return SimpleNamespace(**{name: namespace[name] for name in names})
