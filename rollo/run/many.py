@@ -101,12 +101,17 @@ def _on_cluster(
         raise SchedulerError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     with client:
         futures = client.map(work, list(items), pure=False)
-        results: list[R] = []
-        for done, future in enumerate(futures, start=1):
-            results.append(future.result())
-            if progress is not None:
-                progress(done, len(futures))
-        return results
+        return _in_order((future.result() for future in futures), len(futures), progress)
+
+
+def _in_order(results: Iterable[R], total: int, progress: Callable[[int, int], None] | None) -> list[R]:
+    """The results as they come (in the items' order), ``progress(done, total)`` told after each."""
+    gathered: list[R] = []
+    for done, result in enumerate(results, start=1):
+        gathered.append(result)
+        if progress is not None:
+            progress(done, total)
+    return gathered
 
 
 @contextmanager
@@ -156,11 +161,7 @@ class WorkerPool:
         local = self.here and len(items) > 1
         futures = [self._executor.submit(work, item) for item in (items[:-1] if local else items)]
         last = [work(items[-1])] if local else []
-        results = []
-        for done, future in enumerate(futures, start=1):
-            results.append(future.result())
-            if progress is not None:
-                progress(done, len(items))
+        results = _in_order((future.result() for future in futures), len(items), progress)
         if local and progress is not None:
             progress(len(items), len(items))
         return results + last
@@ -201,12 +202,7 @@ def run_many(
         return pool.map(work, items, progress)
     total = len(items)
     if jobs <= 1 or total <= 1:
-        results = []
-        for done, item in enumerate(items, start=1):
-            results.append(work(item))
-            if progress is not None:
-                progress(done, total)
-        return results
+        return _in_order((work(item) for item in items), total, progress)
     with WorkerPool(min(jobs, total)) as started:
         return started.map(work, items, progress)
 
