@@ -9,10 +9,11 @@ import click
 
 from rollo.cli.common import StatusLine, end_status_line
 from rollo.cli.main import summary
+from rollo.cli.options import bounded, new_output, overwrite_option, workers, workers_options
 
 if TYPE_CHECKING:
+    from rollo.filter.types import FilterConfig
     from rollo.run.calibrate import Workers
-from rollo.cli.options import bounded, new_output, overwrite_option, workers, workers_options
 
 
 @click.command(short_help=summary("calibrate"))
@@ -64,9 +65,7 @@ def calibrate(
     after; the file is taken by replay, localize, teleop, square and drive (--params FILE).
     Several recordings (folders, globs) of one robot are fitted together (pooled), and each run's
     residuals under the pooled fit are printed."""
-    from rollo.filter.model import Noise
     from rollo.filter.params import write_params
-    from rollo.filter.types import FilterConfig
     from rollo.run.calibrate import MOST_DEFAULT_PROCESSES, calibrate_recording, started_workers
     from rollo.run.many import default_jobs, expand_runs
 
@@ -75,12 +74,12 @@ def calibrate(
     processes, scheduler = workers(jobs, scheduler, default=min(default_jobs(), MOST_DEFAULT_PROCESSES))
     if len(runs) != 1 or not Path(runs[0]).is_file():
         paths = expand_runs(runs)
+        _refuse_pooled(paths, output, truth, smooth, overwrite)  # before any worker starts
         with started_workers(processes, scheduler) as grid:
-            _calibrate_pooled(paths, output, truth, fraction, smooth, overwrite, grid)
+            _calibrate_pooled(paths, output, truth, fraction, grid)
         return
     run = Path(runs[0])
     new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
-    base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
     status = StatusLine()
     try:
         with started_workers(processes, scheduler) as grid:
@@ -88,7 +87,7 @@ def calibrate(
                 run,
                 truth,
                 fraction,
-                base,
+                _base(),
                 lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
                 smooth,
                 grid,
@@ -101,20 +100,27 @@ def calibrate(
     click.echo(f"parameters: {output} (use with --params {output})")
 
 
-def _calibrate_pooled(
-    runs: list[Path], output: Path, truth: Path | None, fraction: float, smooth: bool, overwrite: bool, grid: Workers
-) -> None:
+def _base() -> FilterConfig:
+    """The filter a calibration starts from (its noise is what it tunes)."""
     from rollo.filter.model import Noise
-    from rollo.filter.params import write_params
     from rollo.filter.types import FilterConfig
-    from rollo.run.calibrate import calibrate_pooled, load_run
 
+    return FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
+
+
+def _refuse_pooled(runs: list[Path], output: Path, truth: Path | None, smooth: bool, overwrite: bool) -> None:
     if truth is not None and len(runs) > 1:
         raise click.UsageError("--truth is one run's: with several recordings each is fitted against its own truth")
     if smooth and len(runs) > 1:
         raise click.UsageError("--smooth tunes one run's smoother: give it one recording")
     new_output(output, overwrite, suffix=None, inputs=tuple(runs))
-    base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
+
+
+def _calibrate_pooled(runs: list[Path], output: Path, truth: Path | None, fraction: float, grid: Workers) -> None:
+    from rollo.filter.params import write_params
+    from rollo.run.calibrate import calibrate_pooled, load_run
+
+    base = _base()
     status = StatusLine()
     try:
         inputs = []
