@@ -3,7 +3,7 @@
 An hour of 100 Hz odometry and 25 Hz mocap (the input of ``benchmarks/filter_speed.py``) is
 written as a rollo recording, then ``rollo replay hour.rrd --format rrd -o out.rrd`` runs as a
 process. Printed side by side: the input's size, the recording's size, their ratio, and the
-replay's peak RSS (``getrusage`` of the child). Target (issue 13): the recording below 40 MB.
+replay's peak RSS (from a small helper: ``benchmarks/peak.py``). Target (issue 13): the recording below 40 MB.
 
 ``--other PYTHON`` runs the rollo installed for another interpreter on the same input (a venv
 with an older commit installed), to print the figures before and after a change in one run.
@@ -20,20 +20,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.filter_speed import ODOMETRY_HZ, inputs, write_hour
-from benchmarks.peak import measured
+from benchmarks.filter_speed import ODOMETRY_HZ, inputs, replay, write_hour
 
 TARGET_MB = 40.0
 
 
-def replay(python: str, hour: Path, output: Path) -> tuple[float, float, float]:
+def replay_sized(python: str, hour: Path, output: Path) -> tuple[float, float, float]:
     """(seconds, recording MB, peak RSS MB) of one replay by the rollo of ``python``."""
-    command = [python, "-m", "rollo", "replay", str(hour), "--format", "rrd", "--mocap-rate", "25"]
-    command += ["-o", str(output), "--overwrite"]
-    seconds, peak_mb, code, err = measured(command, output.parent)
-    if code:
-        print(err)
-        sys.exit(1)
+    seconds, peak_mb = replay(python, hour, output)
     return seconds, output.stat().st_size / 1e6, peak_mb
 
 
@@ -51,7 +45,7 @@ def main() -> None:
         print(f"{'rollo of':<40}{'seconds':>9}{'.rrd MB':>10}{'x input':>9}{'peak RSS MB':>13}")
         results = []
         for python in [*args.other, sys.executable]:
-            seconds, size_mb, rss_mb = replay(python, hour, Path(folder) / f"out-{len(results)}.rrd")
+            seconds, size_mb, rss_mb = replay_sized(python, hour, Path(folder) / f"out-{len(results)}.rrd")
             results.append(size_mb)
             name = "this checkout" if python == sys.executable else python
             print(f"{name:<40}{seconds:>9.2f}{size_mb:>10.1f}{size_mb / input_mb:>9.1f}{rss_mb:>13.0f}")
