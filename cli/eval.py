@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import click
 
@@ -18,6 +18,9 @@ from rollo.cli.options import (
     workers_options,
 )
 from rollo.metrics.trajectory import Alignment
+
+if TYPE_CHECKING:
+    from rollo.run.eval import EvalSettings
 
 
 @click.command("eval", short_help=summary("eval"))
@@ -127,7 +130,7 @@ def eval_command(
 
 def _eval_many(
     runs: tuple[str, ...],
-    settings: object,
+    settings: EvalSettings,
     as_json: bool,
     as_csv: bool,
     series: Path | None,
@@ -137,11 +140,9 @@ def _eval_many(
 ) -> None:
     from rollo.blueprints import eval_blueprint_for
     from rollo.cli.common import StatusLine, end_status_line
-    from rollo.run.eval import EvalSettings
     from rollo.run.eval_many import eval_run, runs_csv, runs_json, runs_text
     from rollo.run.many import expand_runs, run_many
 
-    assert isinstance(settings, EvalSettings)
     if series is not None:
         raise click.UsageError("--series names one file: with several recordings each gets RUN.eval.rrd beside it")
     paths = expand_runs(runs)
