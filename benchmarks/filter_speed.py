@@ -44,7 +44,7 @@ import rerun as rr
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.peak import measured  # noqa: E402
+from benchmarks.peak import measured, tree_peak  # noqa: E402
 from rollo.filter.batch import run_batch, run_batch_predicted  # noqa: E402
 from rollo.filter.model import Noise, control  # noqa: E402
 from rollo.filter.smoother import rts_smooth  # noqa: E402
@@ -195,27 +195,37 @@ def main() -> None:
                 replay_s[python] = min(replay_s[python], seconds)
                 replay_mb[python] = max(replay_mb[python], rss_mb)
             loop_s = min(loop_s, best_of(1, filterpy_loop, odometry, meas)[0])
+        # all of a replay's processes at once (its filter worker and reading child), untimed
+        together = {python: tree_peak(_replay_command(python, hour, Path(folder) / "out.rrd")) for python in pythons}
     samples = steps + len(meas.t_s)
     print()
     print(f"end to end: {args.hour_s:g} s of 100 Hz odometry and 25 Hz mocap ({samples:,} samples)")
-    print(f"{'':<48}{'seconds':>9}{'x real time':>13}{'peak RSS MB':>13}{'FilterPy/it':>13}")
+    header = f"{'':<48}{'seconds':>9}{'x real time':>13}{'peak RSS MB':>13}{'Σ RSS MB':>10}{'Σ PSS MB':>10}"
+    print(f"{header}{'FilterPy/it':>13}")
     name = "FilterPy filter loop alone (no I/O)"
-    print(f"{name:<48}{loop_s:>9.2f}{args.hour_s / loop_s:>13.0f}{'':>13}{1.0:>12.2f}x")
+    print(f"{name:<48}{loop_s:>9.2f}{args.hour_s / loop_s:>13.0f}{'':>33}{1.0:>12.2f}x")
     for python in pythons:
         name = "rollo replay, file → filter → .rrd" + ("" if python == sys.executable else " (--python)")
         seconds = replay_s[python]
         ratio = loop_s / seconds
-        print(f"{name:<48}{seconds:>9.2f}{args.hour_s / seconds:>13.0f}{replay_mb[python]:>13.0f}{ratio:>12.2f}x")
+        rss_mb, pss_mb = together[python]
+        row = f"{name:<48}{seconds:>9.2f}{args.hour_s / seconds:>13.0f}{replay_mb[python]:>13.0f}"
+        print(f"{row}{rss_mb:>10.0f}{pss_mb:>10.0f}{ratio:>12.2f}x")
         print(f"  {_environment(python)}")
     print(f"best of {args.repeats} each; targets: FilterPy/rollo ≥ {TARGET_RATIO:g}x, peak RSS ≤ {TARGET_RSS_MB:g} MB")
+    print("peak RSS: the largest process's (wait4); Σ: all of the replay's processes at once, sampled (shared pages")
+    print("count in each process's RSS, shared out in PSS)")
+
+
+def _replay_command(python: str, hour: Path, output: Path) -> list[str]:
+    command = [python, "-m", "rollo", "replay", str(hour), "--format", "rrd", "--mocap-rate", "25"]
+    return [*command, "-o", str(output), "--overwrite"]  # the same output every repeat
 
 
 def replay(python: str, hour: Path, output: Path) -> tuple[float, float]:
     """(seconds, peak RSS MB) of ``python -m rollo replay hour.rrd -o output`` (the rollo of that
     interpreter), as a process (see :mod:`benchmarks.peak`)."""
-    command = [python, "-m", "rollo", "replay", str(hour), "--format", "rrd", "--mocap-rate", "25"]
-    command += ["-o", str(output), "--overwrite"]  # the same output every repeat
-    seconds, peak_mb, code, err = measured(command, output.parent)
+    seconds, peak_mb, code, err = measured(_replay_command(python, hour, output), output.parent)
     if code:
         print(err)
         sys.exit(1)

@@ -3,7 +3,12 @@
 Linux carries a process's peak RSS across ``exec``, and a child spawned by a large process (a
 benchmark holding FilterPy's run, say) starts with its parent's peak: ``wait4`` would report the
 benchmark's memory, not the command's. So a small helper interpreter forks the command and reports
-the peak the command itself reached (its reading child's included, as ``wait4`` counts them).
+the peak the command itself reached: that of its largest process (``wait4`` gives the largest
+of a process and its waited-for children, not their sum).
+
+What all of a command's processes hold at once (a replay's filter worker and reading child beside
+it) is :func:`tree_peak`: their Rss and Pss summed, sampled every few ms from /proc in a run of
+its own (the sampling takes CPU, so that run is not timed).
 """
 
 from __future__ import annotations
@@ -38,3 +43,59 @@ def measured(command: list[str], cwd: Path | None = None) -> tuple[float, float,
     stderr, _, last = done.stderr.rstrip("\n").rpartition("\n")
     code, peak_kb, seconds = last.split()
     return float(seconds), int(peak_kb) / 1024, int(code), stderr
+
+
+_SAMPLER = """
+import os, sys, time
+pid = os.fork()
+if pid == 0:
+    os.execvp(sys.argv[1], sys.argv[1:])
+
+def tree():
+    children = {}
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                with open(f"/proc/{name}/stat") as stat:
+                    parent = int(stat.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            children.setdefault(parent, []).append(int(name))
+    found = [pid]
+    for p in found:
+        found.extend(children.get(p, ()))
+    return found
+
+peak_rss = peak_pss = 0
+while not os.waitpid(pid, os.WNOHANG)[0]:
+    rss = pss = 0
+    for p in tree():
+        try:
+            with open(f"/proc/{p}/smaps_rollup") as rollup:
+                for line in rollup:
+                    if line.startswith("Rss:"):
+                        rss += int(line.split()[1])
+                    elif line.startswith("Pss:"):
+                        pss += int(line.split()[1])
+        except OSError:
+            pass
+    peak_rss, peak_pss = max(peak_rss, rss), max(peak_pss, pss)
+    time.sleep(0.003)
+sys.stderr.write(f"\\n{peak_rss} {peak_pss}\\n")
+"""
+
+
+def tree_peak(command: list[str], cwd: Path | None = None) -> tuple[float, float]:
+    """(peak Σ Rss MB, peak Σ Pss MB) over ``command``'s process and its descendants at once,
+    sampled every ~3 ms (Rss counts pages a forked child shares with its parent in both; Pss
+    shares them out). A sampled peak: a spike shorter than a sample can be missed."""
+    done = subprocess.run(
+        [sys.executable, "-S", "-c", _SAMPLER, *command],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=cwd,
+        check=False,
+    )
+    rss_kb, pss_kb = done.stderr.rstrip("\n").rpartition("\n")[2].split()
+    return int(rss_kb) / 1024, int(pss_kb) / 1024

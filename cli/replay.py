@@ -18,8 +18,10 @@ from rollo.cli.options import (
     new_output,
     overwrite_option,
 )
+from rollo.filter.batch import warm_up
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.types import Init, QMode, Timing
+from rollo.forked import Worker
 from rollo.formats.inputs import BagTopics, InputFormat, detect_format
 from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, PreprocessMode
 
@@ -226,10 +228,6 @@ def replay(
     rosbag: .bag, .mcap or a ROS 2 bag folder; --control, --pose and --truth name its topics, --list
     shows them). The estimate is compared with the logged one, or the truth.
     """
-    from rollo.blueprints import blueprint_for
-    from rollo.filter.params import read_params
-    from rollo.run.replay import ReplaySettings, run_replay
-
     input_format = detect_format(input_path) if input_format == "auto" else InputFormat(input_format)
     bag_options = {"--control": control, "--pose": pose, "--truth": truth, "--tf": tf_frames, "--list": list_topics}
     if input_format != InputFormat.ROSBAG:
@@ -256,36 +254,47 @@ def replay(
         raise click.UsageError(f"--mocap-noise must not be negative, got {noise_m:g},{noise_deg:g}")
     if outage is not None and not 0 < outage[1] < outage[0]:
         raise click.UsageError(f"--outage needs 0 < LENGTH < EVERY, got {outage[0]:g},{outage[1]:g}")
-    inputs = (input_path,)
-    settings = ReplaySettings(
-        input=input_path,
-        format=input_format,
-        timing=timing,
-        q=q,
-        r=r,
-        init=init or (Init.LOGGED if input_format == InputFormat.EKF_RUN else Init.FIRST),
-        loop_phase_s=loop_phase,
-        meas_offset_s=meas_offset,
-        output=None if output is None else new_output(output, overwrite, inputs=inputs),
-        tum=None if tum is None else new_output(tum, overwrite, suffix=None, inputs=inputs),
-        k_sigma=k_sigma,
-        smooth=smooth,
-        gate_probability=gate_probability(gate),
-        q_mode=q_mode,
-        mocap_rate_hz=mocap_rate,
-        mocap_mode=mocap_mode,
-        samplesize=samplesize,
-        mocap_yaw_offset_rad=math.radians(mocap_yaw_offset),
-        command=command,
-        robot_id=robot_id,
-        mocap_noise=(noise_m, math.radians(noise_deg)),
-        outage=outage,
-        seed=seed,
-        params=read_params(params_file) if params_file is not None else None,
-        bag=BagTopics(control, pose, truth, _frames(tf_frames)),
-        blueprint=blueprint_for,
-    )
-    outcome = run_replay(settings, report=click.echo)
+    # the filter's process, forked before Rerun is imported (so it inherits none of Rerun's
+    # threads): numba's kernels load there meanwhile, and this process never holds them
+    worker = Worker(warm_up) if timing == Timing.ORDERED else None
+    try:
+        from rollo.blueprints import blueprint_for
+        from rollo.filter.params import read_params
+        from rollo.run.replay import ReplaySettings, run_replay
+
+        inputs = (input_path,)
+        settings = ReplaySettings(
+            input=input_path,
+            format=input_format,
+            timing=timing,
+            q=q,
+            r=r,
+            init=init or (Init.LOGGED if input_format == InputFormat.EKF_RUN else Init.FIRST),
+            loop_phase_s=loop_phase,
+            meas_offset_s=meas_offset,
+            output=None if output is None else new_output(output, overwrite, inputs=inputs),
+            tum=None if tum is None else new_output(tum, overwrite, suffix=None, inputs=inputs),
+            k_sigma=k_sigma,
+            smooth=smooth,
+            gate_probability=gate_probability(gate),
+            q_mode=q_mode,
+            mocap_rate_hz=mocap_rate,
+            mocap_mode=mocap_mode,
+            samplesize=samplesize,
+            mocap_yaw_offset_rad=math.radians(mocap_yaw_offset),
+            command=command,
+            robot_id=robot_id,
+            mocap_noise=(noise_m, math.radians(noise_deg)),
+            outage=outage,
+            seed=seed,
+            params=read_params(params_file) if params_file is not None else None,
+            bag=BagTopics(control, pose, truth, _frames(tf_frames)),
+            blueprint=blueprint_for,
+        )
+        outcome = run_replay(settings, report=click.echo, worker=worker)
+    finally:
+        if worker is not None:
+            worker.close()
     if outcome.output is not None:
         click.echo(f"recording: {outcome.output}")
     if outcome.tum is not None:

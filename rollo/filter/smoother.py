@@ -33,9 +33,9 @@ import numpy as np
 
 from rollo.angles import wrap_angle_scalar
 from rollo.covariance import covariance_from_upper, covariance_upper
-from rollo.filter.batch import Prediction, inverse_sym3, run_batch_predicted
+from rollo.filter.batch import Prediction, inverse_sym3, run_batch, run_batch_predicted
 from rollo.filter.jit import compile_in_place
-from rollo.filter.types import FilterConfig, FilterResult, Status
+from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Status
 from rollo.timeseries import Odometry, Poses
 
 
@@ -185,4 +185,25 @@ def smooth_run(
     return rts_smooth(result, prediction, wrap=config.wrap), result
 
 
-__all__ = ["Smoothed", "restart_runs", "rts_smooth", "smooth_run"]
+#: What :func:`offline_run` gives: the filter's rows, its events, the smoothed run (or None).
+OfflineRun = tuple[FilterResult, list[FilterEvent], Smoothed | None]
+
+
+def offline_run(
+    odometry: Odometry,
+    measurements: Poses,
+    config: FilterConfig,
+    init: tuple[float, np.ndarray, np.ndarray] | None,
+    smooth: bool,
+) -> OfflineRun:
+    """The ordered filter over a whole run and, with ``smooth``, its smoothed run: what a replay
+    asks of its filter (in a :class:`rollo.forked.Worker`, or here)."""
+    if not smooth:
+        result, events = run_batch(odometry, measurements, config, init)
+        return result, events, None
+    result, events, prediction = run_batch_predicted(odometry, measurements, config, init)
+    smoothed, _ = smooth_run(odometry, measurements, config, (result, prediction), init)
+    return result, events, smoothed
+
+
+__all__ = ["OfflineRun", "Smoothed", "offline_run", "restart_runs", "rts_smooth", "smooth_run"]

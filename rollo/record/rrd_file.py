@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import fcntl
 import os
 import threading
 import traceback
@@ -33,7 +34,9 @@ from rollo.files import blueprint_path, partial_path
 STREAM_MAGIC = b"RRF2"
 STREAM_HEADER_BYTES = 12
 MESSAGE_HEADER_BYTES = 16
-_READ_BYTES = 1 << 16
+#: The pipe's size and the pump's reads (B): the sink writes on while the pump waits for the GIL
+#: (64 KiB, Linux's default, held back Rerun's writer, and so the end of every long replay).
+_PIPE_BYTES = 1 << 20
 #: How long closing waits for the pump to write the last bytes (s).
 _JOIN_TIMEOUT_S = 10.0
 #: How long discarding waits for it: nothing it writes is kept, so it is not waited for.
@@ -82,6 +85,8 @@ class RrdFile:
                 self._blueprint.discard()
             raise
         self._read_fd, self._write_fd = os.pipe()
+        with contextlib.suppress(OSError, AttributeError):  # a smaller pipe-max-size, not Linux
+            fcntl.fcntl(self._write_fd, fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
         self._thread = threading.Thread(target=self._pump, name="rollo-rrd-writer", daemon=True)
         self._thread.start()
 
@@ -103,7 +108,7 @@ class RrdFile:
         self._reported = True
         return self._error
 
-    def _write(self, data: bytes | bytearray) -> bool:
+    def _write(self, data: bytes | bytearray | memoryview) -> bool:
         """Write ``data`` whole, or keep the error and cut the file back to the last whole
         message; True when written."""
         view = memoryview(data)
@@ -126,7 +131,7 @@ class RrdFile:
         header_done = False
         while True:
             try:
-                data = os.read(self._read_fd, _READ_BYTES)
+                data = os.read(self._read_fd, _PIPE_BYTES)
             except OSError:
                 break
             if not data:
@@ -135,8 +140,11 @@ class RrdFile:
                 continue  # keep draining: the sink must never block on a failed disk
             pending += data
             count, header_done = whole_prefix(pending, header_done)
-            if count and self._write(pending[:count]):
-                del pending[:count]
+            if count:
+                with memoryview(pending) as view:
+                    written = self._write(view[:count])
+                if written:
+                    del pending[:count]
         if pending and self._error is None and not self._discarded:
             self._write(pending)  # the sink closed the stream: what is left is its footer
         # the pump closes both ends it uses: closing them under it could reuse the numbers

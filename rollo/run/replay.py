@@ -21,14 +21,15 @@ import rerun as rr
 from rollo.angles import wrap_angle
 from rollo.errors import RolloError
 from rollo.files import check_output, refuse_input_as_output
-from rollo.filter.batch import run_batch, run_batch_predicted, warm_up
+from rollo.filter.batch import warm_up
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import sensor_timeout_s
 from rollo.filter.params import Params
 from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
-from rollo.filter.smoother import Smoothed, smooth_run
+from rollo.filter.smoother import Smoothed, offline_run
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
+from rollo.forked import Worker
 from rollo.formats.inputs import (
     LOGGED_ESTIMATE,
     BagTopics,
@@ -316,13 +317,16 @@ def replay_config(settings: ReplaySettings, noise: Noise) -> FilterConfig:
     )
 
 
-def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
+def run_replay(settings: ReplaySettings, report: Report, worker: Worker | None = None) -> ReplayOutcome:
+    """The replay the settings ask for; its reports go to ``report``. The ordered filter runs in
+    ``worker`` when one is given (a :class:`rollo.forked.Worker` that prepared
+    :func:`rollo.filter.batch.warm_up`: numba loads there while this process reads), else here."""
     for written in (settings.output, settings.tum):
         if written is not None:
             refuse_input_as_output(written, settings.input)
     output = check_output(settings.output) if settings.output is not None else None
-    # the ordered filter's kernels load (numba, ~0.3 s) while a recording is read
-    data = load_input(settings, warm_up if settings.timing == Timing.ORDERED else None)
+    # without a worker, the ordered filter's kernels load (numba, ~0.3 s) while a recording is read
+    data = load_input(settings, warm_up if settings.timing == Timing.ORDERED and worker is None else None)
     if not len(data.measurements.t_s):
         raise ReplayError(f"{settings.input}: no measurements to filter")
     noise = noise_for(settings, data)
@@ -348,13 +352,8 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
         if settings.init == Init.LOGGED:
             seeded = seed_init(settings, data, noise)
             ordered_init = (seeded.t_s, seeded.x, seeded.P)
-        if settings.smooth:  # the smoother's backward pass needs each row's prediction
-            result, events, prediction = run_batch_predicted(
-                data.odometry_held, data.measurements, config, ordered_init
-            )
-            smoothed, _ = smooth_run(data.odometry_held, data.measurements, config, (result, prediction), ordered_init)
-        else:
-            result, events = run_batch(data.odometry_held, data.measurements, config, ordered_init)
+        inputs = (data.odometry_held, data.measurements, config, ordered_init, settings.smooth)
+        result, events, smoothed = offline_run(*inputs) if worker is None else worker.run(offline_run, *inputs)
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
     rejected = int((result.status == 1).sum())
     own_r = data.measurements.covariance is not None and settings.timing == Timing.ORDERED

@@ -1,0 +1,230 @@
+"""Work done in a forked child, its answer pickled back through a pipe (POSIX).
+
+Two uses. The recording reader (:func:`rollo.record.reader.contained`): Rerun's native reader can
+abort the process on a corrupt file, so it runs where that ends only the child. And a replay's
+filter (:class:`Worker`): numba loads in a child forked before the command imports Rerun, so the
+two loads (0.3 s each) run on two cores, and the command itself never holds numba's 110 MB.
+
+The answer, or the error the child raised, streams back: the parent never holds the pickle and
+the value at once. A child's exceptions come back as themselves when they survive a pickle, else
+as the nearest class of theirs that does, made from their message.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import faulthandler
+import io
+import os
+import pickle
+import select
+import signal
+import time
+from collections.abc import Callable
+from typing import Any, Generic, NoReturn, TypeVar
+
+T = TypeVar("T")
+
+
+class NoAnswerError(Exception):
+    """The child did not answer before the deadline; it has been killed."""
+
+
+class EndedError(Exception):
+    """The child ended without an answer; ``signal_name`` is the signal that ended it, if one did."""
+
+    def __init__(self, signal_name: str | None) -> None:
+        super().__init__(f"ended by {signal_name}" if signal_name else "ended without an answer")
+        self.signal_name = signal_name
+
+
+def sendable(error: Exception) -> Exception:
+    """``error`` if it comes back from a pickle, else the nearest of its classes that does, made
+    from its message (an error with an ``__init__`` of its own may not)."""
+    for kind in type(error).__mro__:
+        if not issubclass(kind, Exception):
+            break
+        candidate = error if kind is type(error) else kind(str(error))
+        try:
+            pickle.loads(pickle.dumps(candidate))
+        except Exception:
+            continue
+        return candidate
+    return RuntimeError(str(error))
+
+
+def _as_raised(error: Exception) -> Exception:
+    return error
+
+
+class _Incoming(io.RawIOBase):
+    """The parent's end of the pipe, each read bounded by the deadline (None: unbounded)."""
+
+    def __init__(self, fd: int, deadline: float | None) -> None:
+        super().__init__()
+        self._fd, self._deadline = fd, deadline
+
+    def readable(self) -> bool:
+        return True
+
+    def close(self) -> None:
+        if not self.closed:
+            os.close(self._fd)
+        super().close()
+
+    def readinto(self, buffer: Any) -> int:
+        if self._deadline is not None:
+            ready, _, _ = select.select([self._fd], [], [], max(0.0, self._deadline - time.monotonic()))
+            if not ready:
+                raise NoAnswerError
+        data = os.read(self._fd, len(buffer))
+        buffer[: len(data)] = data
+        return len(data)
+
+
+class Child(Generic[T]):
+    """A forked child working on one answer. :meth:`answer` waits for it; :meth:`stop` kills and
+    reaps it (a no-op once it has answered): call it on every way out."""
+
+    def __init__(self, work: Callable[[], T], failed: Callable[[Exception], Exception] = _as_raised) -> None:
+        """Fork; the child runs ``work()`` and sends what it returns, or ``failed(exception)``
+        of what it raised (a :class:`BaseException` such as an interrupt ends it unanswered).
+        Its standard error goes to /dev/null: native code's own messages are not rollo's."""
+        receive, send = os.pipe()
+        parent = os.getpid()
+        pid = os.fork()
+        if pid == 0:
+            _end_with(parent)
+            _answer_and_exit(receive, send, work, failed)
+        os.close(send)
+        self.pid: int | None = pid
+        self._receive: int | None = receive
+
+    def answer(self, timeout_s: float | None = None) -> T:
+        """The child's answer, raised if it is an error, once the child has ended;
+        :class:`NoAnswerError` after ``timeout_s`` (None: no limit), :class:`EndedError` if it
+        died before answering whole."""
+        assert self._receive is not None and self.pid is not None, "answered already"
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        answered: tuple[bool, Any] | None = None
+        try:
+            with io.BufferedReader(_Incoming(self._receive, deadline), 1 << 20) as incoming:
+                self._receive = None  # the reader closes it
+                try:
+                    answered = pickle.load(incoming)
+                except NoAnswerError:
+                    raise
+                except Exception:
+                    pass  # a cut pickle: the child died mid-answer, its exit status says how
+        except BaseException:
+            self.stop()
+            raise
+        _, status = os.waitpid(self.pid, 0)
+        self.pid = None
+        if os.WIFSIGNALED(status):
+            raise EndedError(signal.Signals(os.WTERMSIG(status)).name)
+        if answered is None:
+            raise EndedError(None)
+        ok, value = answered
+        if not ok:
+            raise value
+        return value  # type: ignore[no-any-return]
+
+    def stop(self) -> None:
+        """Kill and reap the child if it has not answered; close the pipe."""
+        if self._receive is not None:
+            os.close(self._receive)
+            self._receive = None
+        if self.pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.pid, signal.SIGKILL)
+            os.waitpid(self.pid, 0)
+            self.pid = None
+
+
+#: prctl(2): the signal a process gets when the thread that forked it ends.
+_PR_SET_PDEATHSIG = 1
+
+
+def _end_with(parent: int) -> None:
+    """Have the kernel kill this child when its parent ends, however it ends (Linux): a signal
+    that ends the parent between the fork and its ``try`` must not leave the child running. (A
+    signal that reaches the child before Python's after-fork reset is lost there.)"""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        return  # not Linux: the pipe's end stops the child at its next read
+    if os.getppid() != parent:  # the parent ended before the prctl
+        os._exit(1)
+
+
+def _answer_and_exit(
+    receive: int, send: int, work: Callable[[], object], failed: Callable[[Exception], Exception]
+) -> NoReturn:
+    status = 0
+    try:
+        os.close(receive)
+        faulthandler.disable()  # an abort here is an answer for the parent, not a crash to report
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 2)
+        try:
+            outcome: tuple[bool, object] = (True, work())
+        except Exception as exc:
+            outcome = (False, sendable(failed(exc)))
+        with os.fdopen(send, "wb") as out:
+            pickle.dump(outcome, out, protocol=pickle.HIGHEST_PROTOCOL)
+    except BaseException:
+        status = 1
+    finally:
+        os._exit(status)  # never the parent's cleanup: its atexit handlers, its files' buffers
+
+
+class Worker:
+    """A forked process that runs ``prepare()`` now and one call later (:meth:`run`): what it
+    prepares (numba's kernels) loads while this process does other work (imports Rerun, reads
+    the input). A context manager: leaving it stops the worker if it is still running. A worker
+    whose parent dies is killed with it."""
+
+    def __init__(self, prepare: Callable[[], object]) -> None:
+        jobs_in, jobs_out = os.pipe()
+
+        def work() -> object:
+            os.close(jobs_out)
+            prepare()
+            with os.fdopen(jobs_in, "rb") as jobs:
+                call, args = pickle.load(jobs)
+            return call(*args)
+
+        self._child: Child[object] = Child(work)
+        os.close(jobs_in)
+        self._jobs: int | None = jobs_out
+
+    def run(self, call: Callable[..., T], *args: object) -> T:
+        """``call(*args)`` in the worker (a module-level function: it is sent by name), its result
+        or its error; once."""
+        assert self._jobs is not None, "a worker runs one call"
+        jobs, self._jobs = self._jobs, None
+        try:
+            with os.fdopen(jobs, "wb") as out:
+                pickle.dump((call, args), out, protocol=pickle.HIGHEST_PROTOCOL)
+        except BrokenPipeError:
+            pass  # the worker died before its job: its answer says how
+        result: T = self._child.answer()  # type: ignore[assignment]  # what call gave, in the worker
+        return result
+
+    def close(self) -> None:
+        if self._jobs is not None:
+            os.close(self._jobs)
+            self._jobs = None
+        self._child.stop()
+
+    def __enter__(self) -> Worker:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+
+__all__ = ["Child", "EndedError", "NoAnswerError", "Worker", "sendable"]

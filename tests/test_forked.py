@@ -1,0 +1,176 @@
+"""Forked workers (:mod:`rollo.forked`): a replay's filter runs in one, numba loaded there."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.filter_speed import CONFIG, inputs
+from rollo.errors import RecordingError
+from rollo.filter.batch import warm_up
+from rollo.filter.smoother import offline_run
+from rollo.forked import EndedError, Worker
+from rollo.run.replay import ReplayError
+
+
+def _ended(pid: int, within_s: float) -> bool:
+    """Whether process ``pid`` is gone (or a zombie nobody reaps) within ``within_s``."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except FileNotFoundError:
+            return True
+        if state == "Z":
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def _open_fds() -> int:
+    return len(os.listdir("/proc/self/fd"))
+
+
+def _refuse() -> None:
+    raise ReplayError("hour.rrd: no measurements to filter")
+
+
+class _OddError(RecordingError):  # its own __init__: it does not come back from a pickle as itself
+    def __init__(self, what: str, where: int) -> None:
+        super().__init__(f"{what} at byte {where}")
+
+
+def _odd() -> None:
+    raise _OddError("a bad chunk", 12)
+
+
+def _divide() -> float:
+    return 1 / 0
+
+
+def test_a_worker_prepares_at_once_and_runs_its_call_later_elsewhere(tmp_path: Path) -> None:
+    fds = _open_fds()
+    marker = tmp_path / "prepared"
+    with Worker(lambda: marker.write_text(str(os.getpid()))) as worker:
+        deadline = time.monotonic() + 10.0
+        while not marker.exists() and time.monotonic() < deadline:  # prepared before any call
+            time.sleep(0.01)
+        assert marker.exists()
+        pid = worker.run(os.getpid)
+    assert pid == int(marker.read_text()) and pid != os.getpid()
+    assert _ended(pid, 5.0)
+    assert _open_fds() == fds
+
+
+def test_the_filter_run_in_its_worker_is_the_one_run_here() -> None:
+    odometry, meas = inputs(2000, seed=3)
+    with Worker(warm_up) as worker:
+        there = worker.run(offline_run, odometry, meas, CONFIG, None, True)
+    here = offline_run(odometry, meas, CONFIG, None, True)
+    for name in ("t_s", "x", "P", "z", "innovation", "nis", "accepted", "status"):
+        assert np.array_equal(getattr(there[0], name), getattr(here[0], name)), name
+    assert there[1] == here[1]
+    assert there[2] is not None and here[2] is not None
+    assert np.array_equal(there[2].x, here[2].x) and np.array_equal(there[2].P, here[2].P)
+    assert len(here[0]) == 501
+
+
+def test_a_workers_errors_come_back_as_raised() -> None:
+    with Worker(lambda: None) as worker, pytest.raises(ReplayError, match=r"^hour.rrd: no measurements to filter$"):
+        worker.run(_refuse)
+    with Worker(lambda: None) as worker, pytest.raises(ZeroDivisionError):
+        worker.run(_divide)
+    # one that cannot be rebuilt from a pickle comes back as the nearest class that can (as
+    # itself where tblib's pickling is on: dask turns it on for the error classes it carries)
+    with Worker(lambda: None) as worker, pytest.raises(RecordingError, match=r"^a bad chunk at byte 12$"):
+        worker.run(_odd)
+
+
+def test_a_worker_that_dies_is_an_error_that_names_the_signal() -> None:
+    with Worker(lambda: None) as worker, pytest.raises(EndedError, match="ended by SIGABRT"):
+        worker.run(os.abort)
+    with Worker(os.abort) as worker, pytest.raises(EndedError, match="ended by SIGABRT"):
+        worker.run(os.getpid)  # died preparing: its job finds no reader
+
+
+def test_closing_a_worker_that_was_not_used_kills_it_at_once() -> None:
+    fds = _open_fds()
+    start = time.monotonic()
+    worker = Worker(lambda: time.sleep(30))
+    pid = worker._child.pid
+    assert pid is not None
+    worker.close()
+    worker.close()  # twice is fine
+    assert time.monotonic() - start < 5.0
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)  # killed and reaped
+    assert _open_fds() == fds
+
+
+def test_a_worker_whose_parent_dies_is_killed_with_it() -> None:
+    code = (
+        "import os, sys, time\n"
+        "from rollo.forked import Worker\n"
+        "worker = Worker(lambda: time.sleep(30))\n"
+        "print(worker._child.pid, flush=True)\n"
+        "os._exit(0)\n"  # no close: as if the parent were killed
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=False)
+    assert done.returncode == 0, done.stderr
+    assert _ended(int(done.stdout), 5.0)
+
+
+def test_the_filters_worker_holds_numba_and_the_command_rerun() -> None:
+    """Forked before the command imports Rerun, the filter's worker loads numba (warm_up) and
+    never Rerun; the command never loads numba (a replay: 110 MB less at its peak)."""
+    code = (
+        "import sys\n"
+        "from rollo.filter.batch import warm_up\nfrom rollo.forked import Worker\n"
+        "def loaded():\n"
+        "    return sorted(m for m in ('numba', 'rerun') if m in sys.modules)\n"
+        "worker = Worker(warm_up)\n"
+        "import rollo.run.replay\n"
+        "print(worker.run(loaded), loaded())\n"
+        "worker.close()\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == "['numba'] ['rerun']\n"
+
+
+def test_ctrl_c_in_a_replay_ends_its_worker(tmp_path: Path) -> None:
+    """SIGINT to the command's group (a terminal's Ctrl-C) while the worker prepares: the
+    command ends on one line, the worker with it."""
+    code = (
+        "import os, signal, sys, time\n"
+        "from rollo.safety import install_process_handlers\n"
+        "from rollo.forked import Worker\n"
+        "install_process_handlers()\n"
+        "worker = Worker(lambda: time.sleep(30))\n"
+        "print(worker._child.pid, flush=True)\n"
+        "try:\n"
+        "    worker.run(os.getpid)\n"
+        "finally:\n"
+        "    worker.close()\n"
+    )
+    process = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    try:
+        assert process.stdout is not None
+        pid = int(process.stdout.readline())
+        os.killpg(process.pid, signal.SIGINT)
+        process.wait(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode != 0
+    assert _ended(pid, 5.0)
