@@ -196,7 +196,8 @@ def main() -> None:
                 replay_mb[python] = max(replay_mb[python], rss_mb)
             loop_s = min(loop_s, best_of(1, filterpy_loop, odometry, meas)[0])
         # all of a replay's processes at once (its filter worker and reading child), untimed
-        together = {python: tree_peak(_replay_command(python, hour, Path(folder) / "out.rrd")) for python in pythons}
+        out = Path(folder) / "out.rrd"
+        together = {python: tree_peak(_replay_command(python, hour, out), out.parent) for python in pythons}
     samples = steps + len(meas.t_s)
     print()
     print(f"end to end: {args.hour_s:g} s of 100 Hz odometry and 25 Hz mocap ({samples:,} samples)")

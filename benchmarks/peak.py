@@ -67,7 +67,10 @@ def tree():
     return found
 
 peak_rss = peak_pss = 0
-while not os.waitpid(pid, os.WNOHANG)[0]:
+while True:
+    done, status = os.waitpid(pid, os.WNOHANG)
+    if done:
+        break
     rss = pss = 0
     for p in tree():
         try:
@@ -81,14 +84,15 @@ while not os.waitpid(pid, os.WNOHANG)[0]:
             pass
     peak_rss, peak_pss = max(peak_rss, rss), max(peak_pss, pss)
     time.sleep(0.003)
-sys.stderr.write(f"\\n{peak_rss} {peak_pss}\\n")
+sys.stderr.write(f"\\n{os.waitstatus_to_exitcode(status)} {peak_rss} {peak_pss}\\n")
 """
 
 
 def tree_peak(command: list[str], cwd: Path | None = None) -> tuple[float, float]:
     """(peak Σ Rss MB, peak Σ Pss MB) over ``command``'s process and its descendants at once,
     sampled every ~3 ms (Rss counts pages a forked child shares with its parent in both; Pss
-    shares them out). A sampled peak: a spike shorter than a sample can be missed."""
+    shares them out). A sampled peak: a spike shorter than a sample can be missed. RuntimeError
+    if the command fails."""
     done = subprocess.run(
         [sys.executable, "-S", "-c", _SAMPLER, *command],
         stdout=subprocess.DEVNULL,
@@ -97,5 +101,8 @@ def tree_peak(command: list[str], cwd: Path | None = None) -> tuple[float, float
         cwd=cwd,
         check=False,
     )
-    rss_kb, pss_kb = done.stderr.rstrip("\n").rpartition("\n")[2].split()
+    stderr, _, last = done.stderr.rstrip("\n").rpartition("\n")
+    code, rss_kb, pss_kb = last.split()
+    if int(code):
+        raise RuntimeError(f"{' '.join(command)} failed ({code}): {stderr}")
     return int(rss_kb) / 1024, int(pss_kb) / 1024

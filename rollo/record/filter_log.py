@@ -12,7 +12,7 @@ from rollo.covariance import covariance_upper
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA, clipped, ellipse_polygons
 from rollo.record.markers import Availability, log_availability, log_map_markers, log_point_markers
-from rollo.record.pose_log import ARROW_LENGTH_M, Trail, log_arrows, log_dead_reckoning, log_trail
+from rollo.record.pose_log import ARROW_LENGTH_M, Trail, log_arrows, log_dead_reckoning, log_trail, strips_array
 from rollo.record.style import RESTART, Styles, layer_z
 from rollo.record.timeline import Timelines
 
@@ -101,7 +101,7 @@ def _log_ellipses(
         if not len(run):
             continue
         one_each = np.ones(len(run), dtype=np.int64)
-        columns = list(rr.LineStrips3D.columns(strips=strips[run]).partition(one_each))
+        columns = list(rr.LineStrips3D.columns(strips=strips_array(strips[run])).partition(one_each))
         if whole[run[0]]:
             # no label, said: a row without the labels column would show the last label logged
             # (a clipped ellipse's "6.0 m across") on every ellipse after it
@@ -185,12 +185,36 @@ def log_filter(
         t, x = result.t_s, result.x
         styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.ESTIMATE_TRAIL, paths.MEASUREMENT)
         styles.apply(rec, paths.NIS_VALUE, *paths.NIS_LOG10_SERIES)
+        measured = result.measured
+        # the plots first: cheap to make and the bulk to encode, Rerun's writer works on them
+        # while the map's glyphs and ellipses are computed
+        _log_covariance(rec, times, paths.ESTIMATE_COVARIANCE, t, result.P)
+        half = _band_halves(t, result.P, bands_until_s, view_extent_m)
+        for i, axis in enumerate(paths.STATE_AXES):
+            styles.apply(rec, paths.state_entity(axis))
+            _log_banded(rec, times, paths.state_entity(axis), t, x[:, i], half[:, i])
+        if measured.any():
+            styles.apply(rec, paths.INNOVATION_XY, paths.INNOVATION_THETA)
+            count = int(measured.sum())
+            rec.send_columns(
+                paths.INNOVATION_XY,
+                indexes=times.columns(t[measured]),
+                columns=rr.Scalars.columns(scalars=result.innovation[measured, :2].ravel()).partition(
+                    np.full(count, 2)
+                ),
+            )
+            _series(rec, times, paths.INNOVATION_THETA, t[measured], result.innovation[measured, 2])
+            _series(rec, times, paths.NIS_VALUE, t[measured], result.nis[measured])
+            _series(rec, times, paths.NIS_LOG10, t[measured], log10_of(result.nis[measured]))
+        _series(rec, times, paths.NIS_LOWER, t[[0, -1]], np.full(2, CHI2_3DOF_2P5))
+        _series(rec, times, paths.NIS_UPPER, t[[0, -1]], np.full(2, CHI2_3DOF_97P5))
+        _series(rec, times, paths.NIS_LOWER_LOG10, t[[0, -1]], log10_of(np.full(2, CHI2_3DOF_2P5)))
+        _series(rec, times, paths.NIS_UPPER_LOG10, t[[0, -1]], log10_of(np.full(2, CHI2_3DOF_97P5)))
         glyphs = _thinned(t, ESTIMATE_GLYPH_STEP_S)  # the rows themselves are the state entities
         log_arrows(rec, times, paths.ESTIMATE_POSE, t[glyphs], x[glyphs], glyph_m)
         _log_ellipses(rec, times, paths.ESTIMATE_ELLIPSE, t, x, result.P, k_sigma, view_extent_m)
         log_trail(rec, times, paths.ESTIMATE_TRAIL, estimate_trail or Trail(), t, x[:, 0], x[:, 1])
         used = result.accepted  # updates and re-starts
-        measured = result.measured
         if used.any():
             rec.send_columns(
                 paths.MEASUREMENT,
@@ -218,28 +242,6 @@ def log_filter(
             )
         if availability is not None:
             log_availability(rec, styles, times, availability, t[measured], float(t[-1]), t, x[:, :2])
-        _log_covariance(rec, times, paths.ESTIMATE_COVARIANCE, t, result.P)
-        half = _band_halves(t, result.P, bands_until_s, view_extent_m)
-        for i, axis in enumerate(paths.STATE_AXES):
-            styles.apply(rec, paths.state_entity(axis))
-            _log_banded(rec, times, paths.state_entity(axis), t, x[:, i], half[:, i])
-        if measured.any():
-            styles.apply(rec, paths.INNOVATION_XY, paths.INNOVATION_THETA)
-            count = int(measured.sum())
-            rec.send_columns(
-                paths.INNOVATION_XY,
-                indexes=times.columns(t[measured]),
-                columns=rr.Scalars.columns(scalars=result.innovation[measured, :2].ravel()).partition(
-                    np.full(count, 2)
-                ),
-            )
-            _series(rec, times, paths.INNOVATION_THETA, t[measured], result.innovation[measured, 2])
-            _series(rec, times, paths.NIS_VALUE, t[measured], result.nis[measured])
-            _series(rec, times, paths.NIS_LOG10, t[measured], log10_of(result.nis[measured]))
-        _series(rec, times, paths.NIS_LOWER, t[[0, -1]], np.full(2, CHI2_3DOF_2P5))
-        _series(rec, times, paths.NIS_UPPER, t[[0, -1]], np.full(2, CHI2_3DOF_97P5))
-        _series(rec, times, paths.NIS_LOWER_LOG10, t[[0, -1]], log10_of(np.full(2, CHI2_3DOF_2P5)))
-        _series(rec, times, paths.NIS_UPPER_LOG10, t[[0, -1]], log10_of(np.full(2, CHI2_3DOF_97P5)))
     if dead_reckoning is not None and len(dead_reckoning[0]):
         t_dr, pose = dead_reckoning
         shown = _thinned(t_dr, DEAD_RECKONING_STEP_S)

@@ -10,7 +10,9 @@ it, and the file grows with the run's length, not with its square.
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
+from rerun.components import LineStrip3DBatch
 
 from rollo.record import paths
 from rollo.record.style import Styles, layer_z
@@ -69,6 +71,18 @@ class Trail:
         return stamps, strips
 
 
+def strips_array(strips: np.ndarray) -> pa.Array:
+    """(n, k, 3) points as n line strips of k points each, in Rerun's arrow type: what
+    ``LineStrips3D.columns(strips=…)`` makes of them, without its Python loop over the strips
+    (an hour's replay draws 50,000)."""
+    count, points, _ = strips.shape
+    datatype = LineStrip3DBatch._ARROW_DATATYPE
+    flat = pa.array(np.ascontiguousarray(strips, dtype=np.float32).reshape(-1), type=pa.float32())
+    vertices = pa.FixedSizeListArray.from_arrays(flat, type=datatype.value_type)
+    offsets = pa.array(np.arange(0, count * points + 1, points, dtype=np.int32))
+    return pa.ListArray.from_arrays(offsets, vertices, type=datatype)
+
+
 def log_trail(
     rec: rr.RecordingStream,
     times: Timelines,
@@ -85,7 +99,9 @@ def log_trail(
         rec.send_columns(
             entity,
             indexes=times.columns(stamps),
-            columns=rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(stamps), dtype=np.int64)),
+            columns=rr.LineStrips3D.columns(strips=strips_array(strips)).partition(
+                np.ones(len(stamps), dtype=np.int64)
+            ),
         )
 
 
