@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import faulthandler
+import fcntl
 import io
 import os
 import pickle
@@ -58,6 +59,19 @@ def _as_raised(error: Exception) -> Exception:
     return error
 
 
+#: The pipes' size (B): an answer of 15 MB crosses a 64 KiB pipe (Linux's default) in 240 turns
+#: of the two processes, 0.03 s; a 1 MiB one in 15.
+PIPE_BYTES = 1 << 20
+
+
+def pipe() -> tuple[int, int]:
+    """``os.pipe()``, made :data:`PIPE_BYTES` large where the system lets it."""
+    receive, send = os.pipe()
+    with contextlib.suppress(OSError, AttributeError):  # a smaller pipe-max-size, not Linux
+        fcntl.fcntl(send, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+    return receive, send
+
+
 class _Incoming(io.RawIOBase):
     """The parent's end of the pipe, each read bounded by the deadline (None: unbounded)."""
 
@@ -91,7 +105,7 @@ class Child(Generic[T]):
         """Fork; the child runs ``work()`` and sends what it returns, or ``failed(exception)``
         of what it raised (a :class:`BaseException` such as an interrupt ends it unanswered).
         Its standard error goes to /dev/null: native code's own messages are not rollo's."""
-        receive, send = os.pipe()
+        receive, send = pipe()
         parent = os.getpid()
         pid = os.fork()
         if pid == 0:
@@ -188,7 +202,7 @@ class Worker:
     whose parent dies is killed with it."""
 
     def __init__(self, prepare: Callable[[], object]) -> None:
-        jobs_in, jobs_out = os.pipe()
+        jobs_in, jobs_out = pipe()
 
         def work() -> object:
             os.close(jobs_out)

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import fcntl
 import os
 import threading
 import traceback
@@ -30,13 +29,11 @@ from pathlib import Path
 import rerun.blueprint as rrb
 
 from rollo.files import blueprint_path, partial_path
+from rollo.forked import PIPE_BYTES, pipe
 
 STREAM_MAGIC = b"RRF2"
 STREAM_HEADER_BYTES = 12
 MESSAGE_HEADER_BYTES = 16
-#: The pipe's size and the pump's reads (B): the sink writes on while the pump waits for the GIL
-#: (64 KiB, Linux's default, held back Rerun's writer, and so the end of every long replay).
-_PIPE_BYTES = 1 << 20
 #: How long closing waits for the pump to write the last bytes (s).
 _JOIN_TIMEOUT_S = 10.0
 #: How long discarding waits for it: nothing it writes is kept, so it is not waited for.
@@ -84,9 +81,9 @@ class RrdFile:
             if self._blueprint is not None:
                 self._blueprint.discard()
             raise
-        self._read_fd, self._write_fd = os.pipe()
-        with contextlib.suppress(OSError, AttributeError):  # a smaller pipe-max-size, not Linux
-            fcntl.fcntl(self._write_fd, fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
+        # a large pipe: the sink writes on while the pump waits for the GIL (64 KiB, Linux's
+        # default, held back Rerun's writer, and so the end of every long replay)
+        self._read_fd, self._write_fd = pipe()
         self._thread = threading.Thread(target=self._pump, name="rollo-rrd-writer", daemon=True)
         self._thread.start()
 
@@ -131,7 +128,7 @@ class RrdFile:
         header_done = False
         while True:
             try:
-                data = os.read(self._read_fd, _PIPE_BYTES)
+                data = os.read(self._read_fd, PIPE_BYTES)
             except OSError:
                 break
             if not data:
