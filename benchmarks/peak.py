@@ -32,8 +32,15 @@ sys.stderr.write(f"\\n{os.waitstatus_to_exitcode(status)} {usage.ru_maxrss} {sec
 def measured(command: list[str], cwd: Path | None = None) -> tuple[float, float, int, str]:
     """(wall seconds, peak RSS MB, exit code, stderr) of ``command``, timed by the helper from
     its fork to the command's exit (the helper's own start is not counted)."""
+    (code, peak_kb, seconds), stderr = _helped(_HELPER, command, cwd)
+    return float(seconds), int(peak_kb) / 1024, int(code), stderr
+
+
+def _helped(helper: str, command: list[str], cwd: Path | None) -> tuple[list[str], str]:
+    """``command`` run by the ``helper`` script: the words of the helper's last line, and the
+    command's standard error before it."""
     done = subprocess.run(
-        [sys.executable, "-S", "-c", _HELPER, *command],
+        [sys.executable, "-S", "-c", helper, *command],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -41,8 +48,7 @@ def measured(command: list[str], cwd: Path | None = None) -> tuple[float, float,
         check=False,
     )
     stderr, _, last = done.stderr.rstrip("\n").rpartition("\n")
-    code, peak_kb, seconds = last.split()
-    return float(seconds), int(peak_kb) / 1024, int(code), stderr
+    return last.split(), stderr
 
 
 _SAMPLER = """
@@ -93,16 +99,7 @@ def tree_peak(command: list[str], cwd: Path | None = None) -> tuple[float, float
     sampled every ~3 ms (Rss counts pages a forked child shares with its parent in both; Pss
     shares them out). A sampled peak: a spike shorter than a sample can be missed. RuntimeError
     if the command fails."""
-    done = subprocess.run(
-        [sys.executable, "-S", "-c", _SAMPLER, *command],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=cwd,
-        check=False,
-    )
-    stderr, _, last = done.stderr.rstrip("\n").rpartition("\n")
-    code, rss_kb, pss_kb = last.split()
+    (code, rss_kb, pss_kb), stderr = _helped(_SAMPLER, command, cwd)
     if int(code):
         raise RuntimeError(f"{' '.join(command)} failed ({code}): {stderr}")
     return int(rss_kb) / 1024, int(pss_kb) / 1024
