@@ -13,7 +13,6 @@ as the nearest class of theirs that does, made from their message.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import faulthandler
 import fcntl
 import io
@@ -106,14 +105,25 @@ class Child(Generic[T]):
         of what it raised (a :class:`BaseException` such as an interrupt ends it unanswered).
         Its standard error goes to /dev/null: native code's own messages are not rollo's."""
         receive, send = pipe()
-        parent = os.getpid()
-        pid = os.fork()
-        if pid == 0:
-            _end_with(parent)
-            _answer_and_exit(receive, send, work, failed)
-        os.close(send)
-        self.pid: int | None = pid
+        self.pid: int | None = None
         self._receive: int | None = receive
+        # the ending signals wait, blocked, across the fork: one that came between the fork and a
+        # ``try`` would run the parent's code in the child (its cleanup, its exit), or leave the
+        # child running unseen; the child takes them once inside its ``try``, this process once
+        # the child is in ``self``
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, _ENDING)
+        try:
+            pid = os.fork()
+            if pid == 0:
+                _answer_and_exit(receive, send, work, failed, held)
+            self.pid = pid
+        finally:
+            os.close(send)
+            try:
+                signal.pthread_sigmask(signal.SIG_SETMASK, held)
+            except BaseException:
+                self.stop()  # a signal held back across the fork: the child goes with this process
+                raise
 
     def answer(self, timeout_s: float | None = None) -> T:
         """The child's answer, raised if it is an error, once the child has ended;
@@ -157,25 +167,16 @@ class Child(Generic[T]):
             self.pid = None
 
 
-#: prctl(2): the signal a process gets when the thread that forked it ends.
-_PR_SET_PDEATHSIG = 1
-
-
-def _end_with(parent: int) -> None:
-    """Have the kernel kill this child when its parent ends, however it ends (Linux): a signal
-    that ends the parent between the fork and its ``try`` must not leave the child running. (A
-    signal that reaches the child before Python's after-fork reset is lost there.)"""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):
-        return  # not Linux: the pipe's end stops the child at its next read
-    if os.getppid() != parent:  # the parent ended before the prctl
-        os._exit(1)
+#: The signals that end a rollo command (rollo.safety's): held back across a fork.
+_ENDING = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 
 def _answer_and_exit(
-    receive: int, send: int, work: Callable[[], object], failed: Callable[[Exception], Exception]
+    receive: int,
+    send: int,
+    work: Callable[[], object],
+    failed: Callable[[Exception], Exception],
+    held: set[int | signal.Signals],
 ) -> NoReturn:
     status = 0
     try:
@@ -183,6 +184,7 @@ def _answer_and_exit(
         faulthandler.disable()  # an abort here is an answer for the parent, not a crash to report
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, 2)
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)  # a signal now ends this child, here
         try:
             outcome: tuple[bool, object] = (True, work())
         except Exception as exc:
@@ -199,7 +201,7 @@ class Worker:
     """A forked process that runs ``prepare()`` now and one call later (:meth:`run`): what it
     prepares (numba's kernels) loads while this process does other work (imports Rerun, reads
     the input). A context manager: leaving it stops the worker if it is still running. A worker
-    whose parent dies is killed with it."""
+    whose parent dies ends when its preparation does (its job's pipe is closed)."""
 
     def __init__(self, prepare: Callable[[], object]) -> None:
         jobs_in, jobs_out = pipe()
@@ -211,9 +213,14 @@ class Worker:
                 call, args = pickle.load(jobs)
             return call(*args)
 
-        self._child: Child[object] = Child(work)
-        os.close(jobs_in)
         self._jobs: int | None = jobs_out
+        try:
+            self._child: Child[object] = Child(work)
+        except BaseException:
+            os.close(jobs_out)
+            raise
+        finally:
+            os.close(jobs_in)
 
     def run(self, call: Callable[..., T], *args: object) -> T:
         """``call(*args)`` in the worker (a module-level function: it is sent by name), its result
