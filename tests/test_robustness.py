@@ -95,11 +95,13 @@ def test_whole_prefix_cuts_at_message_boundaries() -> None:
 def test_a_reader_that_aborts_is_an_error_not_the_end(tmp_path: Path) -> None:
     path = tmp_path / "x.rrd"
     path.write_bytes(b"RRF2")
+    fds = len(os.listdir("/proc/self/fd"))
     with pytest.raises(RecordingError, match=r"x.rrd: the file is corrupt .*SIGABRT"):
         contained(lambda _: os.abort(), path)
     assert contained(lambda p: p.read_bytes(), path) == b"RRF2"
     with pytest.raises(RecordingError, match="no such file"):
         contained(lambda p: p.read_bytes(), tmp_path / "missing.rrd")
+    assert len(os.listdir("/proc/self/fd")) == fds  # each read's pipe closed
 
 
 def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path) -> None:

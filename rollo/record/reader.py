@@ -6,16 +6,9 @@ entity path, rows in stored order (so a check can tell whether time ever went ba
 
 from __future__ import annotations
 
-import contextlib
-import faulthandler
-import io
-import os
-import pickle
-import select
-import signal
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -24,6 +17,7 @@ import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from rollo.errors import RecordingError, RolloError
+from rollo.forked import Child, EndedError, NoAnswerError
 from rollo.record import paths
 
 T = TypeVar("T")
@@ -129,100 +123,36 @@ def read_recording(path: Path, meanwhile: Callable[[], object] | None = None) ->
 READ_TIMEOUT_S = 600.0
 
 
-class _HungError(Exception):
-    """The reader did not answer in time."""
-
-
-class _Answer(io.RawIOBase):
-    """The reading child's end of the pipe, each read bounded by the deadline."""
-
-    def __init__(self, fd: int, deadline: float) -> None:
-        super().__init__()
-        self._fd, self._deadline = fd, deadline
-
-    def readable(self) -> bool:
-        return True
-
-    def readinto(self, buffer: Any) -> int:
-        ready, _, _ = select.select([self._fd], [], [], max(0.0, self._deadline - time.monotonic()))
-        if not ready:
-            raise _HungError
-        data = os.read(self._fd, len(buffer))
-        buffer[: len(data)] = data
-        return len(data)
-
-
 def contained(
     read: Callable[[Path], T],
     path: Path,
     timeout_s: float = READ_TIMEOUT_S,
     meanwhile: Callable[[], object] | None = None,
 ) -> T:
-    """``read(path)`` in a forked child; its result (or its :class:`RolloError`) comes back
-    pickled, streamed: the parent never holds the pickle and the result at once. ``meanwhile()``
-    runs in this process while the child reads (the filter's kernels load so in parallel)."""
+    """``read(path)`` in a forked child (:class:`rollo.forked.Child`); its result, or its
+    :class:`RolloError`, comes back streamed. ``meanwhile()`` runs in this process while the
+    child reads (a command's other imports, say)."""
     if not path.is_file():
         raise RecordingError(f"cannot read {path}: {'a folder' if path.is_dir() else 'no such file'}")
-    receive, send = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: read, send, and leave without running the parent's cleanup
-        status = 0
-        try:
-            os.close(receive)
-            faulthandler.disable()  # an abort here is the answer, not a crash to report
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, 2)  # the reader's own warnings and panic messages
-            try:
-                outcome: tuple[bool, object] = (True, read(path))
-            except RolloError as exc:
-                outcome = (False, exc if _round_trips(exc) else RecordingError(str(exc)))
-            except Exception as exc:
-                outcome = (False, RecordingError(f"cannot read {path}: {exc}"))
-            with os.fdopen(send, "wb") as out:
-                pickle.dump(outcome, out, protocol=pickle.HIGHEST_PROTOCOL)
-        except BaseException:
-            status = 1
-        finally:
-            os._exit(status)
-    os.close(send)
-    answered: tuple[bool, object] | None = None
+
+    def failed(exc: Exception) -> Exception:
+        return exc if isinstance(exc, RolloError) else RecordingError(f"cannot read {path}: {exc}")
+
+    child = Child(partial(read, path), failed)
     try:
         if meanwhile is not None:
             meanwhile()
-        with io.BufferedReader(_Answer(receive, time.monotonic() + timeout_s), 1 << 20) as incoming:
-            try:
-                answered = pickle.load(incoming)
-            except _HungError:
-                os.kill(pid, signal.SIGKILL)
-                raise RecordingError(f"cannot read {path}: no answer from the reader within {timeout_s:g} s") from None
-            except Exception:
-                pass  # the child died mid-answer or before it (a cut pickle): its exit status says why
-    except BaseException:
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(pid, signal.SIGKILL)
-        os.waitpid(pid, 0)
-        raise
-    _, wait_status = os.waitpid(pid, 0)
-    if os.WIFSIGNALED(wait_status):
-        name = signal.Signals(os.WTERMSIG(wait_status)).name
-        raise RecordingError(f"cannot read {path}: the file is corrupt (Rerun's reader failed on it: {name})")
-    if answered is None:
-        raise RecordingError(f"cannot read {path}: the reader ended without an answer")
-    ok, value = answered
-    if not ok:
-        assert isinstance(value, RolloError)
-        raise value
-    return value  # type: ignore[return-value]
-
-
-def _round_trips(error: RolloError) -> bool:
-    """Whether the error comes back from a pickle as itself (one with its own ``__init__``
-    arguments may not: it is sent as a RecordingError of its message then)."""
-    try:
-        pickle.loads(pickle.dumps(error))
-    except Exception:
-        return False
-    return True
+        return child.answer(timeout_s)
+    except NoAnswerError:
+        raise RecordingError(f"cannot read {path}: no answer from the reader within {timeout_s:g} s") from None
+    except EndedError as exc:
+        if exc.signal_name is None:
+            raise RecordingError(f"cannot read {path}: the reader ended without an answer") from None
+        raise RecordingError(
+            f"cannot read {path}: the file is corrupt (Rerun's reader failed on it: {exc.signal_name})"
+        ) from None
+    finally:
+        child.stop()
 
 
 def read_here(path: Path) -> Recording:
