@@ -28,6 +28,7 @@ from rollo.filter.types import (
     FilterResult,
     QMode,
     Status,
+    StatusCode,
     accepted_of,
     back_event,
     duplicates_event,
@@ -651,7 +652,7 @@ def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: Filt
     are grid rows between measurements); its first row says so, the next measured row says the
     measurements are back. Found on whole arrays; only the rows that say something are visited."""
     times = np.asarray(times, dtype=np.float64)
-    predicted = status == Status.PREDICTION
+    predicted = status == StatusCode.PREDICTION
     rows = np.arange(len(times))
     last_measured = np.maximum.accumulate(np.where(predicted, 0, rows))  # row 0 is the start
     outage = predicted & (times - times[last_measured] >= config.timeout_s - 1e-9)
@@ -665,8 +666,8 @@ def _events(times: np.ndarray, status: np.ndarray, nis: np.ndarray, config: Filt
         if back < len(measured_rows):
             end = int(measured_rows[back])
             said.append((end, 0, back_event(float(times[end]), float(times[end]) - began_s)))
-    for row in np.flatnonzero(status == Status.REJECTED).tolist():
+    for row in np.flatnonzero(status == StatusCode.REJECTED).tolist():
         said.append((row, 1, rejected_event(float(times[row]), float(nis[row]), config.gate)))
-    for row in np.flatnonzero(status == Status.RESET).tolist():
+    for row in np.flatnonzero(status == StatusCode.RESET).tolist():
         said.append((row, 1, reset_event(float(times[row]), config.reset_after)))
     return [event for _, _, event in sorted(said, key=lambda item: (item[0], item[1]))]

@@ -29,7 +29,7 @@ from rollo.filter.batch import PreparedRun, prepare_batch, run_batch, run_batch_
 from rollo.filter.model import Noise, unicycle_of_wheel_speeds
 from rollo.filter.params import OdometryParams
 from rollo.filter.smoother import smooth_run
-from rollo.filter.types import FilterConfig, FilterResult, QMode, Status
+from rollo.filter.types import FilterConfig, FilterResult, QMode, StatusCode
 from rollo.metrics.consistency import Consistency, nees
 from rollo.metrics.trajectory import MetricsError, Trajectory, interpolate
 from rollo.timeseries import Odometry, Poses
@@ -273,11 +273,11 @@ def consistency_values(
     result: FilterResult, truth: Trajectory | None, window: tuple[float, float] | None
 ) -> np.ndarray:
     """The samples :func:`consistency_of` summarises."""
-    return _values_scorer(result.t_s, result.status == Status.PREDICTION, truth, window)(result)
+    return _values_scorer(result.t_s, result.status == StatusCode.PREDICTION, truth, window)(result)
 
 
 def _nis_values(result: FilterResult, window: tuple[float, float] | None) -> np.ndarray:
-    rows = result.status == Status.UPDATE
+    rows = result.status == StatusCode.UPDATE
     if window is not None:
         rows &= (result.t_s >= window[0]) & (result.t_s <= window[1])
     values: np.ndarray = result.nis[rows]

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.filter.model import Noise, control, predict, update
-from rollo.filter.types import FilterResult, Status
+from rollo.filter.types import FilterResult, StatusCode
 from rollo.timeseries import Odometry, Poses
 
 
@@ -84,7 +84,7 @@ def run_seed(
         innovation=np.array([r[4] for r in rows]).reshape(n, 3),
         nis=np.array([r[5] for r in rows]),
         accepted=np.ones(n, dtype=bool),
-        status=np.full(n, Status.UPDATE, dtype=np.int8),
+        status=np.full(n, StatusCode.UPDATE, dtype=np.int8),
     )
 
 

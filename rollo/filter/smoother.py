@@ -35,7 +35,7 @@ from rollo.angles import wrap_angle_scalar
 from rollo.covariance import covariance_from_upper, covariance_upper
 from rollo.filter.batch import Prediction, inverse_sym3, run_batch, run_batch_predicted
 from rollo.filter.jit import compile_in_place
-from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Status
+from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, StatusCode
 from rollo.timeseries import Odometry, Poses
 
 
@@ -142,7 +142,7 @@ def rts_smooth(result: FilterResult, prediction: Prediction, wrap: bool = True) 
         np.ascontiguousarray(prediction.x, dtype=np.float64),
         np.ascontiguousarray(covariance_upper(prediction.P), dtype=np.float64),
         np.ascontiguousarray(prediction.transition, dtype=np.float64),
-        np.asarray(result.status == Status.RESET),
+        np.asarray(result.status == StatusCode.RESET),
         wrap,
         xs,
         ps,
@@ -154,7 +154,7 @@ def restart_runs(result: FilterResult) -> np.ndarray | None:
     """Rows whose measurements led to a re-start (the rejected ones in a row before each re-start,
     and the re-start's own); None if the run never re-started."""
     status = np.asarray(result.status)
-    resets = np.flatnonzero(status == Status.RESET)
+    resets = np.flatnonzero(status == StatusCode.RESET)
     if not len(resets):
         return None
     measured = np.flatnonzero(np.isfinite(result.z[:, 0]))
@@ -162,7 +162,7 @@ def restart_runs(result: FilterResult) -> np.ndarray | None:
     for reset in resets:
         rows[reset] = True
         k = int(np.searchsorted(measured, reset)) - 1
-        while k >= 0 and status[measured[k]] == Status.REJECTED:
+        while k >= 0 and status[measured[k]] == StatusCode.REJECTED:
             rows[measured[k]] = True
             k -= 1
     return rows

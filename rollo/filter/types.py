@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum, StrEnum
+from typing import Final
 
 import numpy as np
 
@@ -28,6 +29,19 @@ class Status(IntEnum):
     REJECTED = 1  #: a measurement was rejected by the gate: prediction only at its stamp
     PREDICTION = 2  #: odometry only: no measurement for longer than the timeout (or a grid row)
     RESET = 3  #: the estimate re-started at the measurement after ``reset_after`` rejections in a row
+
+
+class StatusCode:
+    """:class:`Status` as plain ints: what status arrays are compared with and filled with. With
+    an IntEnum operand numpy looks its ``__array_ufunc__`` up through enum's Python-level
+    ``EnumType.__getattr__`` (Python 3.11) and drops whatever that lookup raises (numpy gh-14801):
+    a Ctrl-C whose handler ran there was lost, and calibrate's grid (thousands of comparisons) ran
+    to its end (7 of 80 SIGINTs in its first 50 ms)."""
+
+    UPDATE: Final = int(Status.UPDATE)
+    REJECTED: Final = int(Status.REJECTED)
+    PREDICTION: Final = int(Status.PREDICTION)
+    RESET: Final = int(Status.RESET)
 
 
 class QMode(StrEnum):
@@ -72,19 +86,19 @@ class FilterResult:
     @property
     def measured(self) -> np.ndarray:
         """Rows at a measurement (used or rejected), not prediction rows."""
-        measured: np.ndarray = self.status != Status.PREDICTION
+        measured: np.ndarray = self.status != StatusCode.PREDICTION
         return measured
 
     @property
     def rejected(self) -> np.ndarray:
         """Rows whose measurement the gate rejected."""
-        rejected: np.ndarray = self.status == Status.REJECTED
+        rejected: np.ndarray = self.status == StatusCode.REJECTED
         return rejected
 
     @property
     def restarted(self) -> np.ndarray:
         """Rows where the estimate re-started at the measurement (after rejections in a row)."""
-        restarted: np.ndarray = self.status == Status.RESET
+        restarted: np.ndarray = self.status == StatusCode.RESET
         return restarted
 
 
@@ -158,5 +172,5 @@ def empty_result() -> FilterResult:
 
 def accepted_of(status: np.ndarray) -> np.ndarray:
     """Which rows used their measurement."""
-    accepted: np.ndarray = (status == Status.UPDATE) | (status == Status.RESET)
+    accepted: np.ndarray = (status == StatusCode.UPDATE) | (status == StatusCode.RESET)
     return accepted

@@ -26,7 +26,7 @@ from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise
 from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
 from rollo.filter.seed import dead_reckoning_held
-from rollo.filter.types import FilterConfig, Status
+from rollo.filter.types import FilterConfig, StatusCode
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.metrics.consistency import Consistency, nees
@@ -331,7 +331,7 @@ def outage_drift(
         kept = Poses(measurements.t_s[~withheld], measurements.pose[~withheld])
         result, _ = run_batch(odometry, kept, config)
         # the last prediction row of each window: the estimate before mocap returns
-        predicted = result.status == Status.PREDICTION
+        predicted = result.status == StatusCode.PREDICTION
         rows = np.searchsorted(result.t_s, starts + length, side="left") - 1  # one per window
         usable = rows >= 0
         safe = np.clip(rows, 0, None)

@@ -112,3 +112,32 @@ def test_numba_loads_when_a_filter_first_runs_not_on_import() -> None:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
     assert done.returncode == 0, done.stderr
     assert done.stdout == "ok\n"
+
+
+def test_status_arrays_are_compared_without_running_python_code() -> None:
+    """An IntEnum operand makes numpy look ``__array_ufunc__`` up through enum's Python-level
+    ``EnumType.__getattr__`` and drop what that raises: a Ctrl-C landing there was lost (a whole
+    calibrate grid ran on). The filter's runs, their row views, events and the smoother's re-start
+    search compare status arrays with plain ints: no Python frame of enum's runs in them."""
+    from benchmarks.filter_speed import inputs
+    from rollo.filter.smoother import offline_run
+
+    odometry, meas = inputs(2000, seed=5)
+    meas.pose[100:110] += 0.5  # rejections and a re-start
+    config = FilterConfig(noise=Noise.uniform(0.05, 0.01), reset_after=3)
+    offline_run(odometry, meas, config, None, True)  # compiled (or loaded) before it is watched
+    frames: list[str] = []
+
+    def profile(frame: object, event: str, _: object) -> None:
+        if event == "call":
+            frames.append(frame.f_code.co_qualname)  # type: ignore[attr-defined]
+
+    sys.setprofile(profile)
+    try:
+        result, events, smoothed = offline_run(odometry, meas, config, None, True)
+        views = (result.measured, result.rejected, result.restarted, result.accepted)
+    finally:
+        sys.setprofile(None)
+    assert smoothed is not None and views[1].any() and views[2].any() and events
+    assert "offline_run" in frames  # the profile saw the run
+    assert [name for name in frames if name.startswith("EnumType")] == []
