@@ -66,10 +66,8 @@ def _thinned(t_s: np.ndarray, step_s: float) -> np.ndarray:
     return np.flatnonzero(np.append(True, slot[1:] != slot[:-1]))
 
 
-def _series(rec: rr.RecordingStream, times: Timelines, entity: str, t_s: np.ndarray, values: np.ndarray) -> None:
-    rec.send_columns(
-        entity, indexes=times.columns(t_s), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64))
-    )
+def _series(rec: rr.RecordingStream, indexes: list[rr.TimeColumn], entity: str, values: np.ndarray) -> None:
+    rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
 
 
 def _log_ellipses(
@@ -113,13 +111,11 @@ def _log_ellipses(
         rec.send_columns(entity, indexes=times.columns(t[drawn][run]), columns=columns)
 
 
-def _log_covariance(rec: rr.RecordingStream, times: Timelines, entity: str, t: np.ndarray, P: np.ndarray) -> None:  # noqa: N803
+def _log_covariance(rec: rr.RecordingStream, indexes: list[rr.TimeColumn], entity: str, P: np.ndarray) -> None:  # noqa: N803
     """Full covariances, six values a row (the upper triangle, paths.COVARIANCE_FIELDS): what NEES needs."""
     upper = covariance_upper(P)
     rec.send_columns(
-        entity,
-        indexes=times.columns(t),
-        columns=rr.Scalars.columns(scalars=upper.ravel()).partition(np.full(len(t), 6)),
+        entity, indexes=indexes, columns=rr.Scalars.columns(scalars=upper.ravel()).partition(np.full(len(P), 6))
     )
 
 
@@ -138,13 +134,12 @@ def _band_halves(
 
 
 def _log_banded(
-    rec: rr.RecordingStream, times: Timelines, entity: str, t: np.ndarray, value: np.ndarray, half: np.ndarray
+    rec: rr.RecordingStream, indexes: list[rr.TimeColumn], entity: str, value: np.ndarray, half: np.ndarray
 ) -> None:
     """One entity, three values a row (value, +2σ, −2σ): the time and row columns once."""
     rows = np.column_stack([value, value + half, value - half])
-    rec.send_columns(
-        entity, indexes=times.columns(t), columns=rr.Scalars.columns(scalars=rows.ravel()).partition(np.full(len(t), 3))
-    )
+    columns = rr.Scalars.columns(scalars=rows.ravel()).partition(np.full(len(value), 3))
+    rec.send_columns(entity, indexes=indexes, columns=columns)
 
 
 def _clip_labels(k_sigma: float, polygons: np.ndarray, centres: np.ndarray, scale: np.ndarray) -> list[str]:
@@ -187,29 +182,32 @@ def log_filter(
         styles.apply(rec, paths.NIS_VALUE, *paths.NIS_LOG10_SERIES)
         measured = result.measured
         # the plots first: cheap to make and the bulk to encode, Rerun's writer works on them
-        # while the map's glyphs and ellipses are computed
-        _log_covariance(rec, times, paths.ESTIMATE_COVARIANCE, t, result.P)
+        # while the map's glyphs and ellipses are computed; each set of stamps made into columns once
+        rows = times.columns(t)
+        _log_covariance(rec, rows, paths.ESTIMATE_COVARIANCE, result.P)
         half = _band_halves(t, result.P, bands_until_s, view_extent_m)
         for i, axis in enumerate(paths.STATE_AXES):
             styles.apply(rec, paths.state_entity(axis))
-            _log_banded(rec, times, paths.state_entity(axis), t, x[:, i], half[:, i])
+            _log_banded(rec, rows, paths.state_entity(axis), x[:, i], half[:, i])
         if measured.any():
             styles.apply(rec, paths.INNOVATION_XY, paths.INNOVATION_THETA)
             count = int(measured.sum())
+            at_measured = times.columns(t[measured])
             rec.send_columns(
                 paths.INNOVATION_XY,
-                indexes=times.columns(t[measured]),
+                indexes=at_measured,
                 columns=rr.Scalars.columns(scalars=result.innovation[measured, :2].ravel()).partition(
                     np.full(count, 2)
                 ),
             )
-            _series(rec, times, paths.INNOVATION_THETA, t[measured], result.innovation[measured, 2])
-            _series(rec, times, paths.NIS_VALUE, t[measured], result.nis[measured])
-            _series(rec, times, paths.NIS_LOG10, t[measured], log10_of(result.nis[measured]))
-        _series(rec, times, paths.NIS_LOWER, t[[0, -1]], np.full(2, CHI2_3DOF_2P5))
-        _series(rec, times, paths.NIS_UPPER, t[[0, -1]], np.full(2, CHI2_3DOF_97P5))
-        _series(rec, times, paths.NIS_LOWER_LOG10, t[[0, -1]], log10_of(np.full(2, CHI2_3DOF_2P5)))
-        _series(rec, times, paths.NIS_UPPER_LOG10, t[[0, -1]], log10_of(np.full(2, CHI2_3DOF_97P5)))
+            _series(rec, at_measured, paths.INNOVATION_THETA, result.innovation[measured, 2])
+            _series(rec, at_measured, paths.NIS_VALUE, result.nis[measured])
+            _series(rec, at_measured, paths.NIS_LOG10, log10_of(result.nis[measured]))
+        ends = times.columns(t[[0, -1]])
+        _series(rec, ends, paths.NIS_LOWER, np.full(2, CHI2_3DOF_2P5))
+        _series(rec, ends, paths.NIS_UPPER, np.full(2, CHI2_3DOF_97P5))
+        _series(rec, ends, paths.NIS_LOWER_LOG10, log10_of(np.full(2, CHI2_3DOF_2P5)))
+        _series(rec, ends, paths.NIS_UPPER_LOG10, log10_of(np.full(2, CHI2_3DOF_97P5)))
         glyphs = _thinned(t, ESTIMATE_GLYPH_STEP_S)  # the rows themselves are the state entities
         log_arrows(rec, times, paths.ESTIMATE_POSE, t[glyphs], x[glyphs], glyph_m)
         _log_ellipses(rec, times, paths.ESTIMATE_ELLIPSE, t, x, result.P, k_sigma, view_extent_m)
@@ -224,13 +222,14 @@ def log_filter(
         rejected = result.rejected
         if rejected.any():
             styles.apply(rec, paths.MEASUREMENT_REJECTED, paths.REJECTED_NIS, paths.REJECTED_NIS_LOG10)
+            at_rejected = times.columns(t[rejected])
             rec.send_columns(
                 paths.MEASUREMENT_REJECTED,
-                indexes=times.columns(t[rejected]),
+                indexes=at_rejected,
                 columns=rr.Points3D.columns(positions=_xyz(result.z[rejected, :2], paths.MEASUREMENT_REJECTED)),
             )
-            _series(rec, times, paths.REJECTED_NIS, t[rejected], result.nis[rejected])
-            _series(rec, times, paths.REJECTED_NIS_LOG10, t[rejected], log10_of(result.nis[rejected]))
+            _series(rec, at_rejected, paths.REJECTED_NIS, result.nis[rejected])
+            _series(rec, at_rejected, paths.REJECTED_NIS_LOG10, log10_of(result.nis[rejected]))
             log_point_markers(rec, styles, times, paths.REJECTED_MARKER, t[rejected])
         restarted = result.restarted
         if restarted.any():
@@ -250,14 +249,15 @@ def log_filter(
         t_log, pose = logged
         styles.apply(rec, paths.LOGGED_POSE, paths.LOGGED_TRAIL)
         styles.apply(rec, *(paths.state_series(axis, "logged") for axis in paths.STATE_AXES))
+        at_logged = times.columns(t_log)
         rec.send_columns(
             paths.LOGGED_POSE,
-            indexes=times.columns(t_log),
+            indexes=at_logged,
             columns=rr.Points3D.columns(positions=_xyz(pose[:, :2], paths.LOGGED_POSE)),
         )
         log_trail(rec, times, paths.LOGGED_TRAIL, Trail(), t_log, pose[:, 0], pose[:, 1])
         for i, axis in enumerate(paths.STATE_AXES):
-            _series(rec, times, paths.state_series(axis, "logged"), t_log, pose[:, i])
+            _series(rec, at_logged, paths.state_series(axis, "logged"), pose[:, i])
 
 
 def log_smoothed(
@@ -282,8 +282,9 @@ def log_smoothed(
     log_arrows(rec, times, paths.SMOOTHED_POSE, t_s[glyphs], x[glyphs], glyph_m)
     _log_ellipses(rec, times, paths.SMOOTHED_ELLIPSE, t_s, x, covariance, k_sigma, view_extent_m)
     log_trail(rec, times, paths.SMOOTHED_TRAIL, Trail(), t_s, x[:, 0], x[:, 1])
-    _log_covariance(rec, times, paths.SMOOTHED_COVARIANCE, t_s, covariance)
+    rows = times.columns(t_s)
+    _log_covariance(rec, rows, paths.SMOOTHED_COVARIANCE, covariance)
     half = _band_halves(t_s, covariance, bands_until_s, view_extent_m)
     for i, axis in enumerate(paths.STATE_AXES):
         styles.apply(rec, paths.smoothed_entity(axis))
-        _log_banded(rec, times, paths.smoothed_entity(axis), t_s, x[:, i], half[:, i])
+        _log_banded(rec, rows, paths.smoothed_entity(axis), x[:, i], half[:, i])

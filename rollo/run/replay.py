@@ -355,7 +355,7 @@ def run_replay(settings: ReplaySettings, report: Report, worker: Worker | None =
         inputs = (data.odometry_held, data.measurements, config, ordered_init, settings.smooth)
         result, events, smoothed = offline_run(*inputs) if worker is None else worker.run(offline_run, *inputs)
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
-    rejected = int((result.status == 1).sum())
+    rejected = int(result.rejected.sum())
     own_r = data.measurements.covariance is not None and settings.timing == Timing.ORDERED
     r_text = "from each pose's covariance" if own_r else "/".join(f"{v:g}" for v in noise.r)
     report(
