@@ -12,6 +12,7 @@ as the nearest class of theirs that does, made from their message.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import faulthandler
 import fcntl
@@ -111,6 +112,7 @@ class Child(Generic[T]):
         # ``try`` would run the parent's code in the child (its cleanup, its exit), or leave the
         # child running unseen; the child takes them once inside its ``try``, this process once
         # the child is in ``self``
+        _reap_answered(wait=False)
         held = signal.pthread_sigmask(signal.SIG_BLOCK, _ENDING)
         try:
             pid = os.fork()
@@ -126,9 +128,9 @@ class Child(Generic[T]):
                 raise
 
     def answer(self, timeout_s: float | None = None) -> T:
-        """The child's answer, raised if it is an error, once the child has ended;
-        :class:`NoAnswerError` after ``timeout_s`` (None: no limit), :class:`EndedError` if it
-        died before answering whole."""
+        """The child's answer, raised if it is an error, once it has come whole (the child is
+        reaped later, see :func:`_reap_later`); :class:`NoAnswerError` after ``timeout_s``
+        (None: no limit), :class:`EndedError` if it died before answering whole."""
         assert self._receive is not None and self.pid is not None, "answered already"
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         answered: tuple[bool, Any] | None = None
@@ -144,12 +146,11 @@ class Child(Generic[T]):
         except BaseException:
             self.stop()
             raise
-        _, status = os.waitpid(self.pid, 0)
-        self.pid = None
-        if os.WIFSIGNALED(status):
-            raise EndedError(signal.Signals(os.WTERMSIG(status)).name)
-        if answered is None:
-            raise EndedError(None)
+        pid, self.pid = self.pid, None
+        if answered is None:  # how it ended says why there is no answer
+            _, status = os.waitpid(pid, 0)
+            raise EndedError(signal.Signals(os.WTERMSIG(status)).name if os.WIFSIGNALED(status) else None)
+        _reap_later(pid)
         ok, value = answered
         if not ok:
             raise value
@@ -166,6 +167,29 @@ class Child(Generic[T]):
             os.waitpid(self.pid, 0)
             self.pid = None
 
+
+#: Children that answered and may not have ended yet: reaped at the next fork, or at exit.
+_answered: set[int] = set()
+
+
+def _reap_later(pid: int) -> None:
+    """A child that answered whole ends on its own, but its end takes a while (5 ms for a reader
+    of an hour's recording: its memory torn down); it is not waited for here."""
+    _answered.add(pid)
+    _reap_answered(wait=False)
+
+
+def _reap_answered(wait: bool) -> None:
+    for pid in list(_answered):
+        try:
+            ended, _ = os.waitpid(pid, 0 if wait else os.WNOHANG)
+        except ChildProcessError:  # reaped by someone else (a test's own waitpid)
+            ended = pid
+        if ended:
+            _answered.discard(pid)
+
+
+atexit.register(_reap_answered, True)
 
 #: The signals that end a rollo command (rollo.safety's): held back across a fork.
 _ENDING = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
@@ -222,9 +246,10 @@ class Worker:
         finally:
             os.close(jobs_in)
 
-    def run(self, call: Callable[..., T], *args: object) -> T:
+    def run(self, call: Callable[..., T], *args: object, meanwhile: Callable[[], object] | None = None) -> T:
         """``call(*args)`` in the worker (a module-level function: it is sent by name), its result
-        or its error; once."""
+        or its error; once. ``meanwhile()`` runs here while the worker works (an error it raises
+        leaves the worker to :meth:`close`)."""
         assert self._jobs is not None, "a worker runs one call"
         jobs, self._jobs = self._jobs, None
         try:
@@ -232,6 +257,8 @@ class Worker:
                 pickle.dump((call, args), out, protocol=pickle.HIGHEST_PROTOCOL)
         except BrokenPipeError:
             pass  # the worker died before its job: its answer says how
+        if meanwhile is not None:
+            meanwhile()
         result: T = self._child.answer()  # type: ignore[assignment]  # what call gave, in the worker
         return result
 

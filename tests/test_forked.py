@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from benchmarks.filter_speed import CONFIG, inputs
+from rollo import forked
 from rollo.errors import RecordingError
 from rollo.filter.batch import warm_up
 from rollo.filter.smoother import offline_run
-from rollo.forked import EndedError, Worker
+from rollo.forked import Child, EndedError, Worker
 from rollo.run.replay import ReplayError
 
 
@@ -67,6 +68,36 @@ def test_a_worker_prepares_at_once_and_runs_its_call_later_elsewhere(tmp_path: P
     assert pid == int(marker.read_text()) and pid != os.getpid()
     assert _ended(pid, 5.0)
     assert _open_fds() == fds
+
+
+def test_a_child_that_answered_is_reaped_later_not_waited_for() -> None:
+    child = Child(os.getpid)
+    pid = child.answer(10.0)
+    assert pid != os.getpid() and child.pid is None
+    # not waited for: reaped by the next fork or at exit (here, at once)
+    assert pid in forked._answered or not Path(f"/proc/{pid}").exists()
+    forked._reap_answered(wait=True)
+    assert pid not in forked._answered and not Path(f"/proc/{pid}").exists()
+    child.stop()  # a no-op now
+
+
+def _sleep_then_pid(seconds: float) -> tuple[float, int]:
+    time.sleep(seconds)
+    return time.monotonic(), os.getpid()
+
+
+def test_a_worker_s_caller_works_meanwhile_and_an_error_there_leaves_the_worker_to_close() -> None:
+    done_here: list[float] = []
+    with Worker(lambda: None) as worker:
+        done_there, pid = worker.run(_sleep_then_pid, 0.3, meanwhile=lambda: done_here.append(time.monotonic()))
+    assert pid != os.getpid() and len(done_here) == 1
+    assert done_here[0] < done_there - 0.1  # it ran while the worker slept, not after
+    with Worker(lambda: None) as worker:
+        with pytest.raises(ZeroDivisionError):
+            worker.run(_sleep_then_pid, 30.0, meanwhile=_divide)
+        sleeping = worker._child.pid
+        assert sleeping is not None
+    assert _ended(sleeping, 2.0)  # closed at once, not after its 30 s
 
 
 def test_the_filter_run_in_its_worker_is_the_one_run_here() -> None:

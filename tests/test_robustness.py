@@ -21,7 +21,7 @@ from rollo.filter.types import FilterConfig
 from rollo.mocap.client import RESYNC_FRAMES, ClockJump, ClockMap
 from rollo.mocap.natnet import Frame, RigidBody
 from rollo.record.reader import contained
-from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES, whole_prefix
+from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES, whole_length
 from rollo.record.sink import RecordingSink
 from rollo.run.replay import ReplayError
 from rollo.run.target import EstimateWatch
@@ -77,19 +77,27 @@ def test_dead_reckoning_never_goes_back_in_time() -> None:
     assert second[0].tolist() == [pytest.approx(100.7)]
 
 
-def test_whole_prefix_cuts_at_message_boundaries() -> None:
+def test_whole_length_cuts_a_file_at_its_last_whole_message(tmp_path: Path) -> None:
     header = b"RRF2" + bytes(8)
 
     def message(payload: bytes) -> bytes:
         return (1).to_bytes(8, "little") + len(payload).to_bytes(8, "little") + payload
 
+    def whole(data: bytes) -> int:
+        path = tmp_path / "x.rrd"
+        path.write_bytes(data + b"after the end")  # only the first len(data) bytes are asked about
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            return whole_length(fd, len(data))
+        finally:
+            os.close(fd)
+
     stream = header + message(b"abc") + message(b"defgh")
-    assert whole_prefix(stream, False) == (len(stream), True)
-    cut = stream[:-2]
-    assert whole_prefix(cut, False) == (STREAM_HEADER_BYTES + MESSAGE_HEADER_BYTES + 3, True)
-    assert whole_prefix(header[:5], False) == (0, False)
-    assert whole_prefix(message(b"x")[:10], True) == (0, True)
-    assert whole_prefix(b"not an rrd stream", False) == (17, True)  # unknown format: passed through
+    assert whole(stream) == len(stream)
+    assert whole(stream[:-2]) == STREAM_HEADER_BYTES + MESSAGE_HEADER_BYTES + 3
+    assert whole(stream[: STREAM_HEADER_BYTES + 10]) == STREAM_HEADER_BYTES  # a message header cut
+    assert whole(header[:5]) == 0
+    assert whole(b"not an rrd stream") == 17  # unknown format: not cut
 
 
 def test_a_reader_that_aborts_is_an_error_not_the_end(tmp_path: Path) -> None:

@@ -73,6 +73,11 @@ def test_framing_holds_every_point_with_a_margin() -> None:
     assert extent == pytest.approx(4.38 * (1 + 2 * FRAMING_MARGIN))
     assert framing_of(np.zeros((3, 2)))[2] == FRAMING_LEAST_M  # type: ignore[index]
     assert framing_of(np.zeros((0, 2))) is None
+    # several arrays (x, y first of each), points that are not finite left out
+    estimate = np.array([[-0.14, 0.0, 9.0], [np.nan, 50.0, 0.0], [0.0, -1.66, np.inf]])
+    measured = np.array([[3.2, np.inf], [3.2, 2.72], [1.0, 1.0]])
+    assert framing_of(estimate, measured, np.zeros((0, 3))) == pytest.approx((cx, cy, extent))
+    assert framing_of(np.array([[np.nan, 0.0], [0.0, np.inf]])) is None
 
 
 def test_the_square_is_framed_on_where_the_plan_takes_the_robot(tmp_path: Path) -> None:

@@ -75,9 +75,17 @@ def control(
     axle_length_m: float = AXLE_LENGTH_M,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(ΔS m, Δθ rad) of wheel speeds held for dt (arrays broadcast)."""
-    s_left = np.asarray(dt_s) * np.asarray(left_rad_s) * wheel_radius_m
-    s_right = np.asarray(dt_s) * np.asarray(right_rad_s) * wheel_radius_m
-    return (s_left + s_right) / 2.0, (s_left - s_right) / axle_length_m
+    # in place where it can be: an hour's dead reckoning is 360,000 steps, and each fresh array
+    # of them costs more in page faults than in arithmetic
+    s_left = np.asarray(dt_s) * np.asarray(left_rad_s)
+    s_left *= wheel_radius_m
+    s_right = np.asarray(dt_s) * np.asarray(right_rad_s)
+    s_right *= wheel_radius_m
+    ds = s_left + s_right
+    ds /= 2.0
+    s_left -= s_right
+    s_left /= axle_length_m
+    return ds, s_left
 
 
 def predict(

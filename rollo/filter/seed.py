@@ -104,11 +104,19 @@ def _integrate(x0: np.ndarray, dt_s: np.ndarray, left_rad_s: np.ndarray, right_r
     """Poses after each step of the seed model's prediction (θ a cumulative sum, each step along
     its mid-step heading), θ not wrapped."""
     ds, dtheta = control(dt_s, left_rad_s, right_rad_s)
-    theta = x0[2] - np.cumsum(dtheta)
-    heading = theta + dtheta / 2.0  # θ before the step minus Δθ/2
-    x = x0[0] + np.cumsum(ds * np.cos(heading))
-    y = x0[1] + np.cumsum(ds * np.sin(heading))
-    return np.column_stack([x, y, theta])
+    poses = np.empty((len(ds), 3))
+    # the columns made in place, in the order of θ = θ0 − ΣΔθ, heading = θ + Δθ/2 (θ before the
+    # step minus Δθ/2), x = x0 + Σ ΔS·cos(heading), y likewise: 3 arrays of work, not 12
+    theta, heading, step = poses[:, 2], np.cumsum(dtheta), np.empty(len(ds))
+    np.subtract(x0[2], heading, out=theta)
+    np.divide(dtheta, 2.0, out=heading)
+    np.add(theta, heading, out=heading)
+    for axis, along in ((0, np.cos), (1, np.sin)):
+        along(heading, out=step)
+        step *= ds
+        np.cumsum(step, out=step)
+        np.add(x0[axis], step, out=poses[:, axis])
+    return poses
 
 
 def dead_reckoning_held(odometry: Odometry, x0: np.ndarray, t0_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -7,6 +7,7 @@ import numpy as np
 import rerun as rr
 
 from rollo.record import paths
+from rollo.record.columns import scalar_rows
 from rollo.record.filter_log import log10_of
 from rollo.record.style import DEAD_RECKONING, ESTIMATE, Styles, layer_z
 from rollo.record.timeline import Timelines
@@ -17,7 +18,7 @@ def _series(
 ) -> None:
     if len(t_s):
         styles.apply(rec, entity)
-        rec.send_columns(entity, indexes=times.columns(t_s), columns=rr.Scalars.columns(scalars=v))
+        rec.send_columns(entity, indexes=times.columns(t_s), columns=scalar_rows(v))
 
 
 def log_errors(
@@ -65,11 +66,7 @@ def log_error_bands(
         entity = paths.eval_error(axis)
         styles.apply(rec, entity)
         values = np.column_stack([error[:, i], two_sigma[:, i], -two_sigma[:, i]])
-        rec.send_columns(
-            entity,
-            indexes=times.columns(t_s),
-            columns=rr.Scalars.columns(scalars=values.ravel()).partition(np.full(len(t_s), 3)),
-        )
+        rec.send_columns(entity, indexes=times.columns(t_s), columns=scalar_rows(values))
 
 
 def log_drift(rec: rr.RecordingStream, outage_s: np.ndarray, mean_m: np.ndarray, max_m: np.ndarray) -> None:

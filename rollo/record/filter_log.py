@@ -10,9 +10,10 @@ import rerun as rr
 from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
 from rollo.covariance import covariance_upper
 from rollo.record import paths
+from rollo.record.columns import point_rows, scalar_rows, strip_rows
 from rollo.record.ellipse import DEFAULT_K_SIGMA, clipped, ellipse_polygons
 from rollo.record.markers import Availability, log_availability, log_map_markers, log_point_markers
-from rollo.record.pose_log import ARROW_LENGTH_M, Trail, log_arrows, log_dead_reckoning, log_trail, strips_array
+from rollo.record.pose_log import ARROW_LENGTH_M, Trail, log_arrows, log_dead_reckoning, log_trail
 from rollo.record.style import RESTART, Styles, layer_z
 from rollo.record.timeline import Timelines
 
@@ -66,8 +67,17 @@ def _thinned(t_s: np.ndarray, step_s: float) -> np.ndarray:
     return np.flatnonzero(np.append(True, slot[1:] != slot[:-1]))
 
 
+def drawn_dead_reckoning(t_s: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of a dead reckoning that the map draws (one per :data:`DEAD_RECKONING_STEP_S`):
+    all a recording needs of it (an hour's is 10 MB whole, 1 MB drawn)."""
+    if not len(t_s):
+        return t_s, pose
+    shown = _thinned(t_s, DEAD_RECKONING_STEP_S)
+    return t_s[shown], pose[shown]
+
+
 def _series(rec: rr.RecordingStream, indexes: list[rr.TimeColumn], entity: str, values: np.ndarray) -> None:
-    rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
+    rec.send_columns(entity, indexes=indexes, columns=scalar_rows(values))
 
 
 def _log_ellipses(
@@ -99,7 +109,7 @@ def _log_ellipses(
         if not len(run):
             continue
         one_each = np.ones(len(run), dtype=np.int64)
-        columns = list(rr.LineStrips3D.columns(strips=strips_array(strips[run])).partition(one_each))
+        columns = strip_rows(strips[run])
         if whole[run[0]]:
             # no label, said: a row without the labels column would show the last label logged
             # (a clipped ellipse's "6.0 m across") on every ellipse after it
@@ -113,10 +123,7 @@ def _log_ellipses(
 
 def _log_covariance(rec: rr.RecordingStream, indexes: list[rr.TimeColumn], entity: str, P: np.ndarray) -> None:  # noqa: N803
     """Full covariances, six values a row (the upper triangle, paths.COVARIANCE_FIELDS): what NEES needs."""
-    upper = covariance_upper(P)
-    rec.send_columns(
-        entity, indexes=indexes, columns=rr.Scalars.columns(scalars=upper.ravel()).partition(np.full(len(P), 6))
-    )
+    rec.send_columns(entity, indexes=indexes, columns=scalar_rows(covariance_upper(P)))
 
 
 def _band_halves(
@@ -137,9 +144,7 @@ def _log_banded(
     rec: rr.RecordingStream, indexes: list[rr.TimeColumn], entity: str, value: np.ndarray, half: np.ndarray
 ) -> None:
     """One entity, three values a row (value, +2σ, −2σ): the time and row columns once."""
-    rows = np.column_stack([value, value + half, value - half])
-    columns = rr.Scalars.columns(scalars=rows.ravel()).partition(np.full(len(value), 3))
-    rec.send_columns(entity, indexes=indexes, columns=columns)
+    rec.send_columns(entity, indexes=indexes, columns=scalar_rows(np.column_stack([value, value + half, value - half])))
 
 
 def _clip_labels(k_sigma: float, polygons: np.ndarray, centres: np.ndarray, scale: np.ndarray) -> list[str]:
@@ -191,15 +196,9 @@ def log_filter(
             _log_banded(rec, rows, paths.state_entity(axis), x[:, i], half[:, i])
         if measured.any():
             styles.apply(rec, paths.INNOVATION_XY, paths.INNOVATION_THETA)
-            count = int(measured.sum())
             at_measured = times.columns(t[measured])
-            rec.send_columns(
-                paths.INNOVATION_XY,
-                indexes=at_measured,
-                columns=rr.Scalars.columns(scalars=result.innovation[measured, :2].ravel()).partition(
-                    np.full(count, 2)
-                ),
-            )
+            innovation_xy = scalar_rows(result.innovation[measured, :2])
+            rec.send_columns(paths.INNOVATION_XY, indexes=at_measured, columns=innovation_xy)
             _series(rec, at_measured, paths.INNOVATION_THETA, result.innovation[measured, 2])
             _series(rec, at_measured, paths.NIS_VALUE, result.nis[measured])
             _series(rec, at_measured, paths.NIS_LOG10, log10_of(result.nis[measured]))
@@ -217,7 +216,7 @@ def log_filter(
             rec.send_columns(
                 paths.MEASUREMENT,
                 indexes=times.columns(t[used]),
-                columns=rr.Points3D.columns(positions=_xyz(result.z[used, :2], paths.MEASUREMENT)),
+                columns=point_rows(_xyz(result.z[used, :2], paths.MEASUREMENT)),
             )
         rejected = result.rejected
         if rejected.any():
@@ -226,7 +225,7 @@ def log_filter(
             rec.send_columns(
                 paths.MEASUREMENT_REJECTED,
                 indexes=at_rejected,
-                columns=rr.Points3D.columns(positions=_xyz(result.z[rejected, :2], paths.MEASUREMENT_REJECTED)),
+                columns=point_rows(_xyz(result.z[rejected, :2], paths.MEASUREMENT_REJECTED)),
             )
             _series(rec, at_rejected, paths.REJECTED_NIS, result.nis[rejected])
             _series(rec, at_rejected, paths.REJECTED_NIS_LOG10, log10_of(result.nis[rejected]))
@@ -242,9 +241,7 @@ def log_filter(
         if availability is not None:
             log_availability(rec, styles, times, availability, t[measured], float(t[-1]), t, x[:, :2])
     if dead_reckoning is not None and len(dead_reckoning[0]):
-        t_dr, pose = dead_reckoning
-        shown = _thinned(t_dr, DEAD_RECKONING_STEP_S)
-        log_dead_reckoning(rec, styles, times, Trail(), t_dr[shown], pose[shown])
+        log_dead_reckoning(rec, styles, times, Trail(), *drawn_dead_reckoning(*dead_reckoning))
     if logged is not None and len(logged[0]):
         t_log, pose = logged
         styles.apply(rec, paths.LOGGED_POSE, paths.LOGGED_TRAIL)
@@ -253,7 +250,7 @@ def log_filter(
         rec.send_columns(
             paths.LOGGED_POSE,
             indexes=at_logged,
-            columns=rr.Points3D.columns(positions=_xyz(pose[:, :2], paths.LOGGED_POSE)),
+            columns=point_rows(_xyz(pose[:, :2], paths.LOGGED_POSE)),
         )
         log_trail(rec, times, paths.LOGGED_TRAIL, Trail(), t_log, pose[:, 0], pose[:, 1])
         for i, axis in enumerate(paths.STATE_AXES):

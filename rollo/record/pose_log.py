@@ -10,11 +10,10 @@ it, and the file grows with the run's length, not with its square.
 from __future__ import annotations
 
 import numpy as np
-import pyarrow as pa
 import rerun as rr
-from rerun.components import LineStrip3DBatch
 
 from rollo.record import paths
+from rollo.record.columns import arrow_rows, point_rows, scalar_rows, strip_rows
 from rollo.record.style import Styles, layer_z
 from rollo.record.timeline import Timelines
 
@@ -71,18 +70,6 @@ class Trail:
         return stamps, strips
 
 
-def strips_array(strips: np.ndarray) -> pa.Array:
-    """(n, k, 3) points as n line strips of k points each, in Rerun's arrow type: what
-    ``LineStrips3D.columns(strips=…)`` makes of them, without its Python loop over the strips
-    (an hour's replay draws 50,000)."""
-    count, points, _ = strips.shape
-    datatype = LineStrip3DBatch._ARROW_DATATYPE
-    flat = pa.array(np.ascontiguousarray(strips, dtype=np.float32).reshape(-1), type=pa.float32())
-    vertices = pa.FixedSizeListArray.from_arrays(flat, type=datatype.value_type)
-    offsets = pa.array(np.arange(0, count * points + 1, points, dtype=np.int32))
-    return pa.ListArray.from_arrays(offsets, vertices, type=datatype)
-
-
 def log_trail(
     rec: rr.RecordingStream,
     times: Timelines,
@@ -99,9 +86,7 @@ def log_trail(
         rec.send_columns(
             entity,
             indexes=times.columns(stamps),
-            columns=rr.LineStrips3D.columns(strips=strips_array(strips)).partition(
-                np.ones(len(stamps), dtype=np.int64)
-            ),
+            columns=strip_rows(strips),
         )
 
 
@@ -112,9 +97,9 @@ def log_arrows(
     rec.send_columns(
         entity,
         indexes=times.columns(t_s),
-        columns=rr.Arrows3D.columns(
-            origins=_xyz(pose[:, 0], pose[:, 1], layer_z(entity)),
-            vectors=_xyz(length_m * np.cos(pose[:, 2]), length_m * np.sin(pose[:, 2])),
+        columns=arrow_rows(
+            _xyz(pose[:, 0], pose[:, 1], layer_z(entity)),
+            _xyz(length_m * np.cos(pose[:, 2]), length_m * np.sin(pose[:, 2])),
         ),
     )
 
@@ -131,7 +116,7 @@ def log_truth(
     """The true pose (arrow and heading series) and its trail ((n, 3) x, y, θ)."""
     styles.apply(rec, paths.TRUTH_POSE, paths.HEADING_TRUTH, paths.TRUTH_TRAJECTORY)
     log_arrows(rec, times, paths.TRUTH_POSE, t_s, pose, glyph_m)
-    rec.send_columns(paths.HEADING_TRUTH, indexes=times.columns(t_s), columns=rr.Scalars.columns(scalars=pose[:, 2]))
+    rec.send_columns(paths.HEADING_TRUTH, indexes=times.columns(t_s), columns=scalar_rows(pose[:, 2]))
     log_trail(rec, times, paths.TRUTH_TRAJECTORY, trail, t_s, pose[:, 0], pose[:, 1])
 
 
@@ -143,9 +128,9 @@ def log_mocap(
     rec.send_columns(
         paths.MOCAP_POSE,
         indexes=times.columns(t_s),
-        columns=rr.Points3D.columns(positions=_xyz(pose[:, 0], pose[:, 1])),
+        columns=point_rows(_xyz(pose[:, 0], pose[:, 1])),
     )
-    rec.send_columns(paths.HEADING_MOCAP, indexes=times.columns(t_s), columns=rr.Scalars.columns(scalars=pose[:, 2]))
+    rec.send_columns(paths.HEADING_MOCAP, indexes=times.columns(t_s), columns=scalar_rows(pose[:, 2]))
     log_trail(rec, times, paths.MOCAP_TRAIL, trail, t_s, pose[:, 0], pose[:, 1])
 
 
@@ -157,7 +142,7 @@ def log_dead_reckoning(
     rec.send_columns(
         paths.DEAD_RECKONING_POSE,
         indexes=times.columns(t_s),
-        columns=rr.Points3D.columns(positions=_xyz(pose[:, 0], pose[:, 1], layer_z(paths.DEAD_RECKONING_POSE))),
+        columns=point_rows(_xyz(pose[:, 0], pose[:, 1], layer_z(paths.DEAD_RECKONING_POSE))),
     )
     log_trail(rec, times, paths.DEAD_RECKONING_TRAIL, trail, t_s, pose[:, 0], pose[:, 1])
 

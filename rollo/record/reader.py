@@ -6,21 +6,23 @@ entity path, rows in stored order (so a check can tell whether time ever went ba
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
 import pyarrow as pa
-from rerun.chunk import RrdReader
+from rerun.chunk import Chunk, RrdReader, StoreEntry
 
 from rollo.errors import RecordingError, RolloError
 from rollo.forked import Child, EndedError, NoAnswerError
 from rollo.record import paths
 
 T = TypeVar("T")
+U = TypeVar("U")
 
 
 def nanoseconds(column: pa.ChunkedArray) -> np.ndarray:
@@ -132,17 +134,42 @@ def contained(
     """``read(path)`` in a forked child (:class:`rollo.forked.Child`); its result, or its
     :class:`RolloError`, comes back streamed. ``meanwhile()`` runs in this process while the
     child reads (a command's other imports, say)."""
+    return cast(T, _contained([read], path, timeout_s, meanwhile)[0])
+
+
+def contained_both(
+    first: Callable[[Path], T],
+    second: Callable[[Path], U],
+    path: Path,
+    timeout_s: float = READ_TIMEOUT_S,
+    meanwhile: Callable[[], object] | None = None,
+) -> tuple[T, U]:
+    """:func:`contained` for two reads of one file at once, each in a child of its own (on two
+    cores): both results, or the first one's error (the first read's if both failed)."""
+    one, other = _contained([first, second], path, timeout_s, meanwhile)
+    return cast(T, one), cast(U, other)
+
+
+def _contained(
+    reads: Sequence[Callable[[Path], object]],
+    path: Path,
+    timeout_s: float,
+    meanwhile: Callable[[], object] | None,
+) -> list[object]:
     if not path.is_file():
         raise RecordingError(f"cannot read {path}: {'a folder' if path.is_dir() else 'no such file'}")
 
     def failed(exc: Exception) -> Exception:
         return exc if isinstance(exc, RolloError) else RecordingError(f"cannot read {path}: {exc}")
 
-    child = Child(partial(read, path), failed)
+    children: list[Child[object]] = []
     try:
+        for read in reads:
+            children.append(Child(partial(read, path), failed))
         if meanwhile is not None:
             meanwhile()
-        return child.answer(timeout_s)
+        deadline = time.monotonic() + timeout_s
+        return [child.answer(max(0.0, deadline - time.monotonic())) for child in children]
     except NoAnswerError:
         raise RecordingError(f"cannot read {path}: no answer from the reader within {timeout_s:g} s") from None
     except EndedError as exc:
@@ -152,12 +179,15 @@ def contained(
             f"cannot read {path}: the file is corrupt (Rerun's reader failed on it: {exc.signal_name})"
         ) from None
     finally:
-        child.stop()
+        for child in children:
+            child.stop()
 
 
-def read_here(path: Path) -> Recording:
+def read_here(path: Path, entities: Sequence[str] | None = None) -> Recording:
     """:func:`read_recording` in this process: for a reader already running in the child (which
-    turns the tables into what its parent needs before it sends them)."""
+    turns the tables into what its parent needs before it sends them). ``entities`` (paths
+    without the leading '/'): only those are read, and only their chunks are decoded where the
+    file has Rerun's footer (it lists where each chunk is)."""
     try:
         reader = RrdReader(path)
         stores = reader.recordings()
@@ -167,7 +197,7 @@ def read_here(path: Path) -> Recording:
         blueprints = tuple(b.application_id for b in reader.blueprints())
         batches: dict[str, list[pa.RecordBatch]] = {}
         static_batches: dict[str, list[pa.RecordBatch]] = {}
-        for chunk in reader.stream(store=store):
+        for chunk in _chunks(reader, store, entities):
             entity = chunk.entity_path.lstrip("/")
             if chunk.is_static:
                 if not entity.startswith("__"):
@@ -179,6 +209,18 @@ def read_here(path: Path) -> Recording:
     except Exception as exc:
         raise RecordingError(f"cannot read {path}: {exc}") from None
     return Recording(store.application_id, store.recording_id, blueprints, _tables(batches), _tables(static_batches))
+
+
+def _chunks(reader: RrdReader, store: StoreEntry, entities: Sequence[str] | None) -> Iterable[Chunk]:
+    """The store's chunks in file order, of ``entities`` only when given."""
+    if entities is None:
+        return reader.stream(store=store)
+    content = [f"/{entity}" for entity in entities]
+    try:
+        lazy = reader.store(store=store)
+    except RuntimeError:  # a file without the footer (another writer's, an older Rerun's)
+        return reader.stream(store=store).filter(content=content)
+    return lazy.stream().filter(content=content)
 
 
 def _tables(batches: dict[str, list[pa.RecordBatch]]) -> dict[str, pa.Table]:

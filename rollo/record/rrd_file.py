@@ -2,15 +2,15 @@
 
 Rerun's own file sink, on a full disk, logs an error from its writer thread, makes every later
 flush hang and leaves a file its reader cannot open. So the sink writes into a pipe instead, and
-:class:`RrdFile` pumps the pipe to the file itself:
+:class:`RrdFile` moves the pipe's bytes to the file itself (``splice``: from the pipe to the file
+in the kernel, never through Python's memory; read and write where splice is not supported):
 
-- only whole messages of the .rrd stream are written (the framing of rerun-sdk 0.41's RRF2
-  encoding: a 12-byte stream header, then messages of a 16-byte header — kind and length, u64
-  little-endian — and their payload; the stream footer comes last, when the sink closes), so the
-  file on disk is always a readable prefix of the recording, even after a failed write (the file
-  is cut back to the last whole message);
 - a write error is kept and reported (:meth:`RrdFile.take_error`) instead of stalling Rerun: the
   pipe is drained whatever happens, so flushing and closing the stream never hang;
+- the file is then cut back to its last whole message (the framing of rerun-sdk 0.41's RRF2
+  encoding: a 12-byte stream header, then messages of a 16-byte header — kind and length, u64
+  little-endian — and their payload; the stream footer comes last, when the sink closes), so what
+  is kept of a failed recording reads back;
 - the recording (and its blueprint, ``NAME.rbl``) is written to ``NAME.partial-PID.rrd`` beside
   the target and renamed over it only when the stream is closed (:meth:`RrdFile.commit`), so an
   older recording of that name survives every run that fails before it records anything
@@ -40,24 +40,22 @@ _JOIN_TIMEOUT_S = 10.0
 _DISCARD_JOIN_S = 0.05
 
 
-def whole_prefix(data: bytes | bytearray, header_done: bool) -> tuple[int, bool]:
-    """How many leading bytes of ``data`` are whole pieces of an .rrd stream (the stream header,
-    then whole messages), and whether the stream header is among them or was before. Data that
-    does not start with the stream header is not cut (a format this code does not know)."""
-    offset = 0
-    if not header_done:
-        if len(data) < STREAM_HEADER_BYTES:
-            return 0, False
-        if bytes(data[:4]) != STREAM_MAGIC:
-            return len(data), True
-        offset = STREAM_HEADER_BYTES
-    while offset + MESSAGE_HEADER_BYTES <= len(data):
-        length = int.from_bytes(data[offset + 8 : offset + 16], "little")
-        end = offset + MESSAGE_HEADER_BYTES + length
-        if end > len(data):
+def whole_length(fd: int, size: int) -> int:
+    """How many of the first ``size`` bytes of the file open as ``fd`` (readable) are whole
+    pieces of an .rrd stream: the stream header, then whole messages. A file that does not start
+    with the stream header is not cut (a format this code does not know)."""
+    if size < STREAM_HEADER_BYTES:
+        return 0
+    if os.pread(fd, len(STREAM_MAGIC), 0) != STREAM_MAGIC:
+        return size
+    offset = STREAM_HEADER_BYTES
+    while offset + MESSAGE_HEADER_BYTES <= size:
+        header = os.pread(fd, MESSAGE_HEADER_BYTES, offset)
+        end = offset + MESSAGE_HEADER_BYTES + int.from_bytes(header[8:16], "little")
+        if len(header) < MESSAGE_HEADER_BYTES or end > size:
             break
         offset = end
-    return offset, True
+    return offset
 
 
 class RrdFile:
@@ -76,7 +74,8 @@ class RrdFile:
         self._discarded = False
         self._blueprint = None if blueprint is None else _saved_blueprint(blueprint_path(target), *blueprint)
         try:
-            self._fd = os.open(self.temp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            # read and written: a failed write is cut back to the last whole message it reads
+            self._fd = os.open(self.temp, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
         except BaseException:
             if self._blueprint is not None:
                 self._blueprint.discard()
@@ -105,49 +104,42 @@ class RrdFile:
         self._reported = True
         return self._error
 
-    def _write(self, data: bytes | bytearray | memoryview) -> bool:
-        """Write ``data`` whole, or keep the error and cut the file back to the last whole
-        message; True when written."""
-        view = memoryview(data)
-        try:
-            while view:
-                count = os.write(self._fd, view)
-                if count == 0:
-                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-                view = view[count:]
-        except OSError as exc:
-            self._error = exc
-            with contextlib.suppress(OSError):
-                os.ftruncate(self._fd, self.written_bytes)
-            return False
-        self.written_bytes += len(data)
-        return True
+    def _failed(self, error: OSError) -> None:
+        """Keep the write error; cut the file back to its last whole message."""
+        self._error = error
+        with contextlib.suppress(OSError):
+            # the file's own size: a write cut short wrote some of its bytes
+            self.written_bytes = whole_length(self._fd, os.fstat(self._fd).st_size)
+            os.ftruncate(self._fd, self.written_bytes)
 
     def _pump(self) -> None:
-        pending = bytearray()
-        header_done = False
-        while True:
-            try:
-                data = os.read(self._read_fd, PIPE_BYTES)
-            except OSError:
-                break
-            if not data:
-                break
-            if self._error is not None or self._discarded:
-                continue  # keep draining: the sink must never block on a failed disk
-            pending += data
-            count, header_done = whole_prefix(pending, header_done)
-            if count:
-                with memoryview(pending) as view:
-                    written = self._write(view[:count])
-                if written:
-                    del pending[:count]
-        if pending and self._error is None and not self._discarded:
-            self._write(pending)  # the sink closed the stream: what is left is its footer
-        # the pump closes both ends it uses: closing them under it could reuse the numbers
-        os.close(self._read_fd)
-        with contextlib.suppress(OSError):
-            os.close(self._fd)
+        move = _spliced
+        drained = -1  # /dev/null, once the file is given up (an error, a discard)
+        try:
+            while True:
+                giving_up = self._error is not None or self._discarded
+                if giving_up and drained < 0:
+                    drained = os.open(os.devnull, os.O_WRONLY)
+                try:
+                    count = move(self._read_fd, drained if giving_up else self._fd)
+                except _NoSpliceError:
+                    move = _copied
+                    continue
+                except OSError as exc:
+                    if giving_up:
+                        break  # the pipe itself failed: nothing more will come
+                    self._failed(exc)
+                    continue
+                if not count:
+                    break  # the sink closed the stream
+                if not giving_up:
+                    self.written_bytes += count
+        finally:
+            # the pump closes the ends it uses: closing them under it could reuse the numbers
+            for fd in (self._read_fd, self._fd, drained):
+                if fd >= 0:
+                    with contextlib.suppress(OSError):
+                        os.close(fd)
 
     def finish(self, timeout_s: float = _JOIN_TIMEOUT_S) -> None:
         """After the sink has closed: wait for the last bytes and the file's close."""
@@ -177,6 +169,34 @@ class RrdFile:
         self.temp.unlink(missing_ok=True)
         if self._blueprint is not None:
             self._blueprint.discard()
+
+
+class _NoSpliceError(Exception):
+    """splice() cannot move these bytes (not Linux, or a file system without it)."""
+
+
+def _spliced(source: int, target: int) -> int:
+    """Up to :data:`PIPE_BYTES` from the pipe ``source`` to ``target``, in the kernel (what
+    could not be written stays in the pipe); 0 at the pipe's end."""
+    try:
+        count = os.splice(source, target, PIPE_BYTES)
+    except (AttributeError, OSError) as exc:
+        if isinstance(exc, AttributeError) or exc.errno in (errno.EINVAL, errno.ENOSYS):
+            raise _NoSpliceError from None
+        raise
+    return count
+
+
+def _copied(source: int, target: int) -> int:
+    """:func:`_spliced` through this process's memory."""
+    data = os.read(source, PIPE_BYTES)
+    view = memoryview(data)
+    while view:
+        written = os.write(target, view)
+        if written == 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        view = view[written:]
+    return len(data)
 
 
 def _saved_blueprint(path: Path, application_id: str, blueprint: rrb.Blueprint) -> RrdFile:

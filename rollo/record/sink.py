@@ -44,6 +44,7 @@ class RecordingSink:
         self.application_id = application_id
         self.blueprint_path = blueprint_path(path)
         self._has_blueprint = blueprint is not None
+        self._blueprint_later: rrb.Blueprint | None = None  # set_blueprint's: written beside at close
         self._lock = threading.Lock()
         self._closed = False
         try:
@@ -66,6 +67,15 @@ class RecordingSink:
             self._end_stream()
             self._file.discard()
             raise
+
+    def set_blueprint(self, blueprint: rrb.Blueprint) -> None:
+        """The blueprint of a recording opened without one (a replay opens its recording while it
+        reads its input, and frames its map on the filter's result): sent now as the default and
+        active one, and written beside as ``NAME.rbl`` when the recording is closed."""
+        with self._lock:
+            self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
+            self._has_blueprint = True
+            self._blueprint_later = blueprint
 
     @contextlib.contextmanager
     def writing(self) -> Iterator[rr.RecordingStream]:
@@ -108,6 +118,8 @@ class RecordingSink:
             blueprint = None if final_blueprint is None or not self._has_blueprint else final_blueprint()
             if blueprint is not None:
                 self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
+            else:
+                blueprint = self._blueprint_later  # sent already: only its file is left to write
         blueprint_error: OSError | None = None
         if blueprint is not None:
             try:

@@ -50,17 +50,26 @@ FRAMING_MARGIN = 0.15
 FRAMING_LEAST_M = 0.5
 
 
+def _box(x_m: np.ndarray, y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(low, high) corners of the finite points (x[i], y[i]); None without one. Column by column,
+    without a stacked copy: an hour's replay frames 180,000 points."""
+    x, y = np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64)
+    finite = np.isfinite(x) & np.isfinite(y)
+    if not finite.all():
+        x, y = x[finite], y[finite]
+    if not len(x):
+        return None
+    return np.array([x.min(), y.min()]), np.array([x.max(), y.max()])
+
+
 def framing_of(*xy: np.ndarray) -> Framing | None:
     """The framing that shows every point given ((n, 2+) arrays, x and y first), with a margin;
     None without a finite point."""
-    points = [np.asarray(p, dtype=np.float64)[:, :2] for p in xy if len(p)]
-    if not points:
+    arrays = [np.asarray(points) for points in xy if len(points)]
+    boxes = [box for points in arrays if (box := _box(points[:, 0], points[:, 1])) is not None]
+    if not boxes:
         return None
-    allxy = np.concatenate(points)
-    allxy = allxy[np.all(np.isfinite(allxy), axis=1)]
-    if not len(allxy):
-        return None
-    low, high = allxy.min(axis=0), allxy.max(axis=0)
+    low, high = np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
     centre = (low + high) / 2.0
     extent = max(float(np.max(high - low)) * (1.0 + 2.0 * FRAMING_MARGIN), FRAMING_LEAST_M)
     return float(centre[0]), float(centre[1]), extent
@@ -89,11 +98,10 @@ class _Bounds:
         self.high = np.full(2, -np.inf)
 
     def add(self, x_m: np.ndarray, y_m: np.ndarray) -> None:
-        xy = np.column_stack([x_m, y_m])
-        xy = xy[np.all(np.isfinite(xy), axis=1)]
-        if len(xy):
-            self.low = np.minimum(self.low, xy.min(axis=0))
-            self.high = np.maximum(self.high, xy.max(axis=0))
+        box = _box(x_m, y_m)
+        if box is not None:
+            self.low = np.minimum(self.low, box[0])
+            self.high = np.maximum(self.high, box[1])
 
     def framing(self) -> Framing | None:
         return framing_of(np.vstack([self.low, self.high])) if np.all(np.isfinite(self.low)) else None

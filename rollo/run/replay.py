@@ -16,7 +16,6 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-import rerun as rr
 
 from rollo.angles import wrap_angle
 from rollo.errors import RolloError
@@ -45,9 +44,11 @@ from rollo.formats.inputs import (
 from rollo.formats.tum import write_tum
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode
 from rollo.record import paths
+from rollo.record.columns import scalar_rows
 from rollo.record.ellipse import DEFAULT_K_SIGMA
+from rollo.record.filter_log import drawn_dead_reckoning
 from rollo.record.inputs import recorded_mocap, recorded_odometry
-from rollo.record.reader import contained, read_here
+from rollo.record.reader import Recording, contained_both, read_here
 from rollo.record.sink import RecordingSink
 from rollo.run import Report
 from rollo.run.recording import BlueprintFor, Recorder, framing_of
@@ -240,19 +241,36 @@ def mrclam_replay_input(settings: ReplaySettings) -> ReplayInput:
 
 def _recording_input(path: Path, mocap: MocapPreprocessing, meanwhile: Callable[[], object] | None) -> ReplayInput:
     """A rollo recording: its modelled wheel speeds and its mocap samples, through the
-    preprocessor. The reading child makes the arrays (a third of the tables' size to send back)."""
-    return contained(partial(_recording_arrays, mocap=mocap), path, meanwhile=meanwhile)
+    preprocessor. Two reading children, on two cores: one decodes the wheel speeds, the other
+    the mocap and the truth (only their chunks); each makes its arrays (a third of the tables'
+    size to send back)."""
+    odometry, (meas, reference) = contained_both(
+        _recorded_wheel_speeds, partial(_recorded_poses, mocap=mocap), path, meanwhile=meanwhile
+    )
+    # wheel speeds in a rollo recording are the commands in effect from their stamp on
+    return ReplayInput(path.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
 
 
-def _recording_arrays(path: Path, mocap: MocapPreprocessing) -> ReplayInput:
-    recording = read_here(path)
-    needed = [paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT, paths.MOCAP_POSE, paths.HEADING_MOCAP]
+def _read_needing(path: Path, needed: list[str], also: list[str]) -> Recording:
+    """The entities ``needed`` and ``also`` of a recording; :class:`ReplayError` without the first."""
+    recording = read_here(path, [*needed, *also])
     missing = [entity for entity in needed if recording.rows(entity) == 0]
     if missing:
         raise ReplayError(f"{path}: the recording has no {', '.join(missing)} to filter")
-    odometry, mocap_samples = recorded_odometry(recording), recorded_mocap(recording)
-    assert odometry is not None and mocap_samples is not None
-    meas = mocap.apply(*mocap_samples)
+    return recording
+
+
+def _recorded_wheel_speeds(path: Path) -> Odometry:
+    odometry = recorded_odometry(_read_needing(path, [paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT], []))
+    assert odometry is not None
+    return odometry
+
+
+def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Poses, Poses | None]:
+    """The measurements (the mocap through the preprocessor) and the simulator's truth, if any."""
+    recording = _read_needing(path, [paths.MOCAP_POSE, paths.HEADING_MOCAP], [paths.TRUTH_POSE, paths.HEADING_TRUTH])
+    mocap_samples = recorded_mocap(recording)
+    assert mocap_samples is not None
     reference = None
     if recording.rows(paths.TRUTH_POSE):
         origins = recording.vectors(paths.TRUTH_POSE, "origins")
@@ -260,8 +278,7 @@ def _recording_arrays(path: Path, mocap: MocapPreprocessing) -> ReplayInput:
             recording.times_s(paths.TRUTH_POSE),
             np.column_stack([origins[:, 0], origins[:, 1], recording.scalars(paths.HEADING_TRUTH)]),
         )
-    # wheel speeds in a rollo recording are the commands in effect from their stamp on
-    return ReplayInput(path.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
+    return mocap.apply(*mocap_samples), reference
 
 
 def noise_for(settings: ReplaySettings, data: ReplayInput) -> Noise:
@@ -325,8 +342,29 @@ def run_replay(settings: ReplaySettings, report: Report, worker: Worker | None =
         if written is not None:
             refuse_input_as_output(written, settings.input)
     output = check_output(settings.output) if settings.output is not None else None
-    # without a worker, the ordered filter's kernels load (numba, ~0.3 s) while a recording is read
-    data = load_input(settings, warm_up if settings.timing == Timing.ORDERED and worker is None else None)
+    opened: list[RecordingSink] = []  # the output's, opened while the input is read
+    try:
+        return _replay(settings, report, worker, output, opened)
+    except BaseException:
+        for sink in opened:
+            sink.discard()  # nothing recorded yet: an older file stays as it was (closed: a no-op)
+        raise
+
+
+def _replay(
+    settings: ReplaySettings, report: Report, worker: Worker | None, output: Path | None, opened: list[RecordingSink]
+) -> ReplayOutcome:
+    def meanwhile() -> None:
+        # while a recording is read in its child: the output is opened (its blueprint comes with
+        # the filter's result, which frames the map) and, without a worker, numba's kernels load
+        if output is not None:
+            opened.append(RecordingSink(output, paths.APP_REPLAY, None))
+        if settings.timing == Timing.ORDERED and worker is None:
+            warm_up()
+
+    data = load_input(settings, meanwhile)
+    if output is not None and not opened:  # an input read here: nothing was done meanwhile
+        opened.append(RecordingSink(output, paths.APP_REPLAY, None))
     if not len(data.measurements.t_s):
         raise ReplayError(f"{settings.input}: no measurements to filter")
     noise = noise_for(settings, data)
@@ -334,6 +372,7 @@ def run_replay(settings: ReplaySettings, report: Report, worker: Worker | None =
     phase = 0.0
     comparison: Comparison | None = None
     smoothed: Smoothed | None = None
+    reckoned: list[tuple[tuple[float, np.ndarray], tuple[np.ndarray, np.ndarray]]] = []
     if settings.timing == Timing.SEED:
         init = seed_init(settings, data, noise)
         logged = data.reference if data.reference_label == LOGGED_ESTIMATE else None
@@ -353,7 +392,20 @@ def run_replay(settings: ReplaySettings, report: Report, worker: Worker | None =
             seeded = seed_init(settings, data, noise)
             ordered_init = (seeded.t_s, seeded.x, seeded.P)
         inputs = (data.odometry_held, data.measurements, config, ordered_init, settings.smooth)
-        result, events, smoothed = offline_run(*inputs) if worker is None else worker.run(offline_run, *inputs)
+        # where the filter starts: the given start, else (as a rule) the first measurement
+        expected = (
+            (ordered_init[0], ordered_init[1])
+            if ordered_init is not None
+            else (float(data.measurements.t_s[0]), data.measurements.pose[0])
+        )
+
+        def reckon() -> None:  # while the worker filters: the dead reckoning from that start
+            reckoned.append((expected, _reckoning(data, expected)))
+
+        if worker is None:
+            result, events, smoothed = offline_run(*inputs)
+        else:
+            result, events, smoothed = worker.run(offline_run, *inputs, meanwhile=reckon if output else None)
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
     rejected = int(result.rejected.sum())
     own_r = data.measurements.covariance is not None and settings.timing == Timing.ORDERED
@@ -381,8 +433,10 @@ def run_replay(settings: ReplaySettings, report: Report, worker: Worker | None =
             write_tum(settings.tum, result.t_s, best[:, 0], best[:, 1], wrap_angle(best[:, 2]))
         except OSError as exc:
             raise ReplayError(f"cannot write {settings.tum}: {exc.strerror or exc}") from None
-    if output is not None:
-        _record(output, settings, data, result, events, start, phase, comparison, smoothed)
+    if opened:
+        from_start = [dr for (t0, x0), dr in reckoned if t0 == start[0] and np.array_equal(x0, start[1])]
+        reckoning = from_start[0] if from_start else _reckoning(data, start)
+        _record(opened[0], settings, data, result, events, start, reckoning, phase, comparison, smoothed)
     return ReplayOutcome(result, smoothed, phase, noise, comparison, output, settings.tum)
 
 
@@ -394,29 +448,40 @@ def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
         (paths.WHEEL_SPEED_RIGHT, odometry.right_rad_s),
     ):
         recorder.styles.apply(recorder.stream, entity)
-        recorder.stream.send_columns(entity, indexes=wheel_times, columns=rr.Scalars.columns(scalars=speeds))
+        recorder.stream.send_columns(entity, indexes=wheel_times, columns=scalar_rows(speeds))
     meas = data.measurements
     recorder.mocap(meas.t_s + epoch, meas.pose, np.ones(len(meas.t_s), dtype=bool))
 
 
+def _reckoning(data: ReplayInput, start: tuple[float, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The dead reckoning from ``start`` (t, x), as much of it as the recording draws."""
+    return drawn_dead_reckoning(*dead_reckoning(data.odometry_stamped_after, start[1], start[0]))
+
+
 def _record(
-    output: Path,
+    sink: RecordingSink,
     settings: ReplaySettings,
     data: ReplayInput,
     result: FilterResult,
     events: list[FilterEvent],
     start: tuple[float, np.ndarray],
+    reckoning: tuple[np.ndarray, np.ndarray],
     phase: float,
     comparison: Comparison | None,
     smoothed: Smoothed | None = None,
 ) -> None:
+    """The run into its recording (``sink``, opened without a blueprint); ``reckoning`` the dead
+    reckoning from ``start`` (its drawn rows)."""
+    epoch = data.epoch_s
     # framed on what the map shows (estimate, truth, measurements): eval frames its series the same
     framing = framing_of(result.x, data.measurements.pose, *(() if data.reference is None else (data.reference.pose,)))
-    blueprint = None if settings.blueprint is None else settings.blueprint(paths.APP_REPLAY, framing)
-    epoch = data.epoch_s
-    recorder = Recorder(RecordingSink(output, paths.APP_REPLAY, blueprint), epoch + float(start[0]), framing)
+    recorder = Recorder(sink, epoch + float(start[0]), framing)
     recorder.outage_timeout_s = sensor_timeout_s(settings.mocap_rate_hz)
     try:
+        if settings.blueprint is not None:
+            blueprint = settings.blueprint(paths.APP_REPLAY, framing)
+            if blueprint is not None:
+                sink.set_blueprint(blueprint)
         shifted = FilterResult(
             result.t_s + epoch,
             result.x,
@@ -427,7 +492,7 @@ def _record(
             result.accepted,
             result.status,
         )
-        t_dr, dr = dead_reckoning(data.odometry_stamped_after, start[1], start[0])
+        t_dr, dr = reckoning
         logged = None
         if data.reference is not None and data.reference_label == LOGGED_ESTIMATE:
             logged = (data.reference.t_s + epoch, data.reference.pose)

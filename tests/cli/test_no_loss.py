@@ -6,9 +6,7 @@ from __future__ import annotations
 
 import signal
 import socket
-import subprocess
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -19,7 +17,16 @@ from rollo.record.reader import read_recording
 from tests.cli.test_drive_cli import start_drive
 from tests.cli.test_natnet_cli import start_motive_stand_in
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import DATASETS, LISTEN_ANY, Receiver, invoke_rollo, port_in, run_rollo, start_rollo, udp_ports_of
+from tests.conftest import (
+    DATASETS,
+    LISTEN_ANY,
+    Receiver,
+    invoke_rollo,
+    port_in,
+    run_rollo,
+    start_rollo,
+    udp_ports_of,
+)
 
 OLD = b"yesterday's run"
 EKF_RUN = DATASETS / "rollo_2016" / "ekf_runs_280216" / "05fL19R12-EKF-q-1-0-r10wrttime.csv"
@@ -122,20 +129,6 @@ def test_sigterm_mid_run_keeps_a_valid_recording(tmp_path: Path) -> None:
     recording = read_recording(run)
     assert recording.rows(paths.DATAGRAM) >= 10  # what went out, and the stop burst
     only(tmp_path, "run.rrd", "run.rbl")
-
-
-@pytest.fixture
-def small_disk(tmp_path: Path) -> Iterator[Path]:
-    """A 2 MiB tmpfs (root only; skipped where mounting is not permitted)."""
-    mount = tmp_path / "disk"
-    mount.mkdir()
-    made = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mount)], check=False, capture_output=True
-    )
-    if made.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.decode().strip()}")
-    yield mount
-    subprocess.run(["umount", str(mount)], check=False)
 
 
 def test_a_full_disk_stops_the_run_and_keeps_what_was_written(small_disk: Path) -> None:

@@ -60,3 +60,12 @@ def test_replay_of_a_recording_without_mocap_is_one_line(tmp_path: Path) -> None
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "has no world/mocap/pose" in lines[0]
+    # the output is opened while the input is read: a replay that fails there leaves an older
+    # recording of that name as it was, and nothing beside it
+    older = tmp_path / "out.rrd"
+    older.write_bytes(b"an older recording")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    result = invoke_rollo(["replay", str(square), "--format", "rrd", "-o", str(older), "--overwrite"])
+    assert result.returncode == 1 and "has no world/mocap/pose" in result.stderr
+    assert older.read_bytes() == b"an older recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == before

@@ -1,0 +1,60 @@
+"""Columns made as arrow directly (:mod:`rollo.record.columns`) are what Rerun's own
+``Archetype.columns(...)`` makes of the same arrays: the same descriptors, the same arrow rows."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import rerun as rr
+from rerun.components import LineStrip3DBatch
+
+from rollo.record.columns import arrow_rows, point_rows, scalar_rows, strip_rows, strips_array
+
+RNG = np.random.default_rng(4)
+
+
+def _as_sent(columns: Iterable[rr.ComponentColumn]) -> list[tuple[str, pa.Array]]:
+    """What send_columns takes of each column: its descriptor and its arrow array."""
+    return [(str(c.component_descriptor()), c.as_arrow_array()) for c in columns]
+
+
+def _same(ours: Iterable[rr.ComponentColumn], theirs: Iterable[rr.ComponentColumn]) -> None:
+    made, expected = _as_sent(ours), _as_sent(theirs)
+    assert [name for name, _ in made] == [name for name, _ in expected]
+    for (name, array), (_, other) in zip(made, expected, strict=True):
+        assert array.equals(other), name
+
+
+@pytest.mark.parametrize("shape", [(1000,), (1000, 3), (1000, 6), (0,), (0, 2)])
+def test_scalar_rows_are_rerun_s_scalars_partitioned_by_row(shape: tuple[int, ...]) -> None:
+    values = RNG.normal(size=shape)
+    width = 1 if len(shape) == 1 else shape[1]
+    theirs = rr.Scalars.columns(scalars=values.ravel()).partition(np.full(shape[0], width))
+    _same(scalar_rows(values), theirs)
+    if shape[0]:
+        assert scalar_rows(values)[0].as_arrow_array()[7].as_py() == np.atleast_1d(values[7]).tolist()
+
+
+def test_scalar_rows_take_any_float_array_as_float64() -> None:
+    values = np.arange(12, dtype=np.float32).reshape(4, 3)[:, ::2]  # strided, float32
+    _same(scalar_rows(values), rr.Scalars.columns(scalars=values.astype(np.float64).ravel()).partition([2] * 4))
+
+
+def test_point_and_arrow_rows_are_rerun_s() -> None:
+    origins, vectors = RNG.normal(size=(700, 3)), RNG.normal(size=(700, 3))
+    _same(point_rows(origins), rr.Points3D.columns(positions=origins))
+    _same(arrow_rows(origins, vectors), rr.Arrows3D.columns(origins=origins, vectors=vectors))
+    assert point_rows(origins)[0].as_arrow_array()[5].as_py() == [origins[5].astype(np.float32).tolist()]
+
+
+def test_strips_are_the_arrow_array_rerun_makes_of_them() -> None:
+    strips = RNG.normal(size=(500, 20, 3))
+    made = strips_array(strips)  # float64 in, float32 out, as Rerun's own conversion rounds them
+    single = strips.astype(np.float32)
+    assert made.equals(LineStrip3DBatch(single).as_arrow_array())
+    assert len(made) == 500 and made[3].as_py()[7] == [float(v) for v in strips[3, 7].astype(np.float32)]
+    _same(strip_rows(strips), rr.LineStrips3D.columns(strips=single).partition(np.ones(500, dtype=np.int64)))
+    assert len(strips_array(np.zeros((0, 2, 3)))) == 0

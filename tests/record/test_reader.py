@@ -1,0 +1,65 @@
+"""Reading recordings back (:mod:`rollo.record.reader`): only the entities asked for, from files
+with Rerun's footer and from files without one; two reads of one file at once."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.filter_speed import inputs, write_hour
+from rollo.errors import RecordingError
+from rollo.record import paths
+from rollo.record.reader import contained_both, read_here
+from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES
+
+
+def _without_footer(path: Path, to: Path) -> Path:
+    """The recording cut before its end-of-stream message (kind 0, which holds the manifest)
+    and the stream footer after it: what a writer that never closed leaves."""
+    data = path.read_bytes()
+    offset = STREAM_HEADER_BYTES
+    while int.from_bytes(data[offset : offset + 8], "little") != 0:
+        offset += MESSAGE_HEADER_BYTES + int.from_bytes(data[offset + 8 : offset + 16], "little")
+    to.write_bytes(data[:offset])
+    return to
+
+
+@pytest.fixture
+def recording(tmp_path: Path) -> Path:
+    write_hour(tmp_path / "run.rrd", *inputs(800))
+    return tmp_path / "run.rrd"
+
+
+def test_only_the_entities_asked_for_are_read(recording: Path, tmp_path: Path) -> None:
+    whole = read_here(recording)
+    asked = [paths.MOCAP_POSE, paths.HEADING_MOCAP, paths.TRUTH_POSE]  # the last one is not in it
+    cut = _without_footer(recording, tmp_path / "cut.rrd")
+    with pytest.warns(match="no footer"):  # Rerun's own warning about such a file
+        unfinished = read_here(cut, asked)
+    for some in (read_here(recording, asked), unfinished):
+        assert sorted(some.tables) == [paths.HEADING_MOCAP, paths.MOCAP_POSE]
+        for entity in some.tables:
+            assert some.tables[entity].equals(whole.tables[entity])
+        assert some.rows(paths.MOCAP_POSE) == 201 and some.rows(paths.TRUTH_POSE) == 0
+    assert sorted(whole.tables) == sorted([*asked[:2], paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT])
+
+
+def _pid_and_rows(path: Path, entity: str) -> tuple[int, int]:
+    return os.getpid(), read_here(path, [entity]).rows(entity)
+
+
+def _fails(path: Path) -> None:
+    raise RecordingError(f"{path.name}: the second read failed")
+
+
+def test_two_reads_of_one_file_run_in_two_children_at_once(recording: Path) -> None:
+    left, mocap = contained_both(
+        lambda p: _pid_and_rows(p, paths.WHEEL_SPEED_LEFT), lambda p: _pid_and_rows(p, paths.MOCAP_POSE), recording
+    )
+    assert (left[1], mocap[1]) == (801, 201)  # 800 steps: 801 stamps
+    assert len({left[0], mocap[0], os.getpid()}) == 3
+    with pytest.raises(RecordingError, match=r"^run.rrd: the second read failed$"):
+        contained_both(lambda p: np.zeros(3), _fails, recording)
