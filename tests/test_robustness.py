@@ -112,6 +112,12 @@ def test_a_reader_that_aborts_is_an_error_not_the_end(tmp_path: Path) -> None:
     assert len(os.listdir("/proc/self/fd")) == fds  # each read's pipe closed
 
 
+def _write_whole(path: Path, text: str) -> None:
+    """``text`` into ``path`` at once (a rename): a reader that sees the file sees all of it."""
+    path.with_suffix(".part").write_text(text)
+    path.with_suffix(".part").rename(path)
+
+
 def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path) -> None:
     """The reading child's answer streams back whole (32 MB, more than a pipe holds); the parent
     runs ``meanwhile`` once, itself, while the child reads; rollo's own errors come back as they
@@ -148,7 +154,7 @@ def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path
     pid_file = tmp_path / "child.pid"
 
     def sleep(_: Path) -> None:
-        pid_file.write_text(str(os.getpid()))
+        _write_whole(pid_file, str(os.getpid()))
         time.sleep(30)
 
     def fail() -> None:
@@ -171,7 +177,7 @@ def test_a_reader_that_hangs_is_stopped_at_its_deadline(tmp_path: Path) -> None:
     pid_file = tmp_path / "child.pid"
 
     def hang(_: Path) -> None:
-        pid_file.write_text(str(os.getpid()))
+        _write_whole(pid_file, str(os.getpid()))
         time.sleep(30)
 
     start = time.monotonic()
