@@ -195,7 +195,7 @@ def main() -> None:
                 replay_s[python] = min(replay_s[python], seconds)
                 replay_mb[python] = max(replay_mb[python], rss_mb)
             loop_s = min(loop_s, best_of(1, filterpy_loop, odometry, meas)[0])
-        # all of a replay's processes at once (its filter worker and reading child), untimed
+        # all of a replay's processes at once (its filter worker and reading children), untimed
         out = Path(folder) / "out.rrd"
         together = {python: tree_peak(_replay_command(python, hour, out), out.parent) for python in pythons}
     samples = steps + len(meas.t_s)

@@ -6,7 +6,7 @@ benchmark's memory, not the command's. So a small helper interpreter forks the c
 the peak the command itself reached: that of its largest process (``wait4`` gives the largest
 of a process and its waited-for children, not their sum).
 
-What all of a command's processes hold at once (a replay's filter worker and reading child beside
+What all of a command's processes hold at once (a replay's filter worker and reading children beside
 it) is :func:`tree_peak`: their Rss and Pss summed, sampled every few ms from /proc in a run of
 its own (the sampling takes CPU, so that run is not timed).
 """

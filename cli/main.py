@@ -14,6 +14,7 @@ from typing import Any
 import click
 
 from rollo import __version__
+from rollo.allocator import keep_freed_memory
 from rollo.errors import Interrupted, RolloError
 from rollo.safety import install_process_handlers, raise_if_signalled
 
@@ -130,6 +131,7 @@ def main() -> None:
     # closed, a recording is kept or discarded); the driving loops take over with a SignalGuard
     # that also stops the robot.
     install_process_handlers()
+    keep_freed_memory()
     try:
         cli.main(prog_name="rollo")
     finally:

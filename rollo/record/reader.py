@@ -112,13 +112,16 @@ class Recording:
         return first
 
 
-def read_recording(path: Path, meanwhile: Callable[[], object] | None = None) -> Recording:
-    """Read a .rrd; :class:`RecordingError` if it is not a readable recording.
+def read_recording(
+    path: Path, meanwhile: Callable[[], object] | None = None, entities: Sequence[str] | None = None
+) -> Recording:
+    """Read a .rrd (only ``entities``, when given: see :func:`read_here`); :class:`RecordingError`
+    if it is not a readable recording.
 
     Rerun's reader is native code that can abort the process on a corrupt file (a panic on a
     flipped bit); so the file is read in a forked child, and a child that dies is a one-line
     error about the file, not the end of rollo. ``meanwhile`` as :func:`contained`'s."""
-    return contained(read_here, path, meanwhile=meanwhile)
+    return contained(partial(read_here, entities=entities), path, meanwhile=meanwhile)
 
 
 #: A reader that has not answered after this long is stopped (s): a corrupt file must not hang.

@@ -40,6 +40,7 @@ from rollo.filter.params import Params
 from rollo.filter.types import FilterConfig, QMode
 from rollo.metrics.trajectory import MetricsError, Trajectory
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
+from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
 from rollo.run.many import WorkerPool, run_many
@@ -220,12 +221,23 @@ def calibrate_recording(
     )
 
 
+#: What a calibration reads of a recording: its inputs and its truth (the rest is not decoded).
+CALIBRATION_ENTITIES = (
+    paths.WHEEL_SPEED_LEFT,
+    paths.WHEEL_SPEED_RIGHT,
+    paths.MOCAP_POSE,
+    paths.HEADING_MOCAP,
+    paths.TRUTH_POSE,
+    paths.HEADING_TRUTH,
+)
+
+
 def load_run(path: Path, truth_file: Path | None, fraction: float, base: FilterConfig) -> RunInputs:
     """A recording's odometry, preprocessed mocap, truth and calibration window (its first
     ``fraction``)."""
     from rollo.run.eval import EvalError, load_truth
 
-    recording = read_recording(path)
+    recording = read_recording(path, entities=CALIBRATION_ENTITIES)
     odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
     if odometry is None:
         raise CalibrationError(f"{path}: no wheel speeds (odometry) in the recording")

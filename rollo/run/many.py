@@ -16,9 +16,11 @@ import threading
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 from typing import TypeVar
 
+from rollo.allocator import keep_freed_memory
 from rollo.errors import RolloError
 
 T = TypeVar("T")
@@ -132,6 +134,14 @@ def _interrupts_left_to_this_process() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
+def _start_worker(initializer: Callable[[], object] | None) -> None:
+    """A spawned worker's start: the allocator as in the command (:mod:`rollo.allocator`), then
+    the pool's own initializer."""
+    keep_freed_memory()
+    if initializer is not None:
+        initializer()
+
+
 def _ready() -> None:
     """A task that makes the pool start a worker (it starts one per task while none is idle)."""
 
@@ -148,7 +158,9 @@ class WorkerPool:
         # spawn, not fork: the parent may hold threads (Rerun's) that a forked child must not inherit
         context = multiprocessing.get_context("spawn")
         self.here = here
-        self._executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=initializer)
+        self._executor = ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=partial(_start_worker, initializer)
+        )
         with _interrupts_left_to_this_process():
             for _ in range(workers):
                 self._executor.submit(_ready)  # each submit starts a worker, here and now
