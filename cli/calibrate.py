@@ -13,6 +13,7 @@ from rollo.cli.options import bounded, new_output, overwrite_option, workers, wo
 
 if TYPE_CHECKING:
     from rollo.filter.types import FilterConfig
+    from rollo.forked import Worker
     from rollo.run.calibrate import Workers
 
 
@@ -65,14 +66,45 @@ def calibrate(
     after; the file is taken by replay, localize, teleop, square and drive (--params FILE).
     Several recordings (folders, globs) of one robot are fitted together (pooled), and each run's
     residuals under the pooled fit are printed."""
+    if output.suffix != ".toml":
+        raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
+    single = len(runs) == 1 and Path(runs[0]).is_file()
+    # one run's grid, on this machine: its share runs in a process forked before Rerun is imported,
+    # which loads numba's kernels meanwhile (as rollo replay's filter; --smooth's own runs need
+    # them here afterwards)
+    here = _forked_filter() if single and scheduler is None and not smooth else None
+    try:
+        _calibrate(runs, single, output, truth, fraction, smooth, jobs, scheduler, overwrite, here)
+    finally:
+        if here is not None:
+            here.close()
+
+
+def _forked_filter() -> Worker:
+    from rollo.filter.batch import warm_up
+    from rollo.forked import Worker
+
+    return Worker(warm_up)
+
+
+def _calibrate(
+    runs: tuple[str, ...],
+    single: bool,
+    output: Path,
+    truth: Path | None,
+    fraction: float,
+    smooth: bool,
+    jobs: int | None,
+    scheduler: str | None,
+    overwrite: bool,
+    here: Worker | None,
+) -> None:
     from rollo.filter.params import write_params
     from rollo.run.calibrate import MOST_DEFAULT_PROCESSES, calibrate_recording, started_workers
     from rollo.run.many import default_jobs, expand_runs
 
-    if output.suffix != ".toml":
-        raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
     processes, scheduler = workers(jobs, scheduler, default=min(default_jobs(), MOST_DEFAULT_PROCESSES))
-    if len(runs) != 1 or not Path(runs[0]).is_file():
+    if not single:
         paths = expand_runs(runs)
         _refuse_pooled(paths, output, truth, smooth, overwrite)  # before any worker starts
         with started_workers(processes, scheduler) as grid:
@@ -82,7 +114,7 @@ def calibrate(
     new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
     status = StatusLine()
     try:
-        with started_workers(processes, scheduler) as grid:
+        with started_workers(processes, scheduler, here) as grid:
             result = calibrate_recording(
                 run,
                 truth,

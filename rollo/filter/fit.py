@@ -407,28 +407,51 @@ def tune_noise_pooled(
     each, and the NEES (NIS, unless every run has a truth) samples of all are pooled. With
     ``grid_map`` the grid is cut into ``chunks`` jobs run by it (local processes, a cluster: see
     :func:`rollo.run.many.run_many`); the choice is the same, as the points keep their order."""
+    before = consistency_before(runs)
+    jobs = grid_jobs(runs, r, 1 if grid_map is None else chunks)
+    if progress is not None:
+        progress(0, len(noise_grid()))  # the grid starts (a worker's first answer comes with its whole share)
+    if len(jobs) == 1 or grid_map is None:
+        scored = [item for job in jobs for item in score_grid(job, progress)]
+    else:
+        scored = [item for part in grid_map(score_grid, jobs) for item in part]
+    return chosen_noise(runs, r, before, scored)
+
+
+def consistency_before(runs: Sequence[NoiseRun]) -> Consistency:
+    """The runs' consistency under their own filter (the given Q, the fitted R): the "before"."""
     with_truth = all(run.truth is not None for run in runs)
-    before_values = []
+    values = []
     for run in runs:
         result, _ = run_batch(run.odometry, run.measurements, run.base)
-        before_values.append(consistency_values(result, run.truth if with_truth else None, run.window))
-    before = Consistency.of(np.concatenate(before_values))
+        values.append(consistency_values(result, run.truth if with_truth else None, run.window))
+    return Consistency.of(np.concatenate(values))
+
+
+def grid_jobs(runs: Sequence[NoiseRun], r: tuple[float, float, float], chunks: int) -> list[GridJob]:
+    """The noise grid cut into ``chunks`` jobs (at most; in the grid's order)."""
     points = noise_grid()
-    if progress is not None:
-        progress(0, len(points))  # the grid starts (a worker's first answer comes with its whole share)
-    if grid_map is None or chunks <= 1:
-        scored = score_grid(GridJob(tuple(runs), r, tuple(points)), progress)
-    else:
-        size = math.ceil(len(points) / chunks)
-        jobs = [GridJob(tuple(runs), r, tuple(points[k : k + size])) for k in range(0, len(points), size)]
-        scored = [item for part in grid_map(score_grid, jobs) for item in part]
-    # of the near-best (band coverage within a point of the best), the most cautious: the run the
-    # parameters are used on next will not be easier than the one they were fitted on
+    size = math.ceil(len(points) / max(1, chunks))
+    return [GridJob(tuple(runs), r, tuple(points[k : k + size])) for k in range(0, len(points), size)]
+
+
+def before_and_scored(job: GridJob) -> tuple[Consistency, list[Scored]]:
+    """:func:`consistency_before` and :func:`score_grid` of one job, at once: what a process
+    whose kernels are loaded does for a command that never loads them."""
+    return consistency_before(job.runs), score_grid(job)
+
+
+def chosen_noise(
+    runs: Sequence[NoiseRun], r: tuple[float, float, float], before: Consistency, scored: Sequence[Scored]
+) -> NoiseFit:
+    """The noise of the grid's scores (in the grid's order): of the near-best (band coverage
+    within a point of the best), the most cautious, since the run the parameters are used on
+    next will not be easier than the one they were fitted on."""
     top = min(item[0] for item in scored)
     near = [item for item in scored if item[0] <= top + 0.01]
     best = max(near, key=lambda item: _caution_of(item[1]))
     q_turn, q_drive, q_xy, q_t = best[1]
-    objective = "NEES" if with_truth else "NIS"
+    objective = "NEES" if all(run.truth is not None for run in runs) else "NIS"
     return NoiseFit(Noise((q_xy, q_xy, q_t), r), before, best[2], objective, len(scored), q_turn, q_drive)
 
 
@@ -517,17 +540,24 @@ def tune_for_smoothing(
 
 
 __all__ = [
+    "GridJob",
     "NoiseFit",
     "OdometryFit",
     "SmoothingFit",
+    "before_and_scored",
+    "chosen_noise",
+    "consistency_before",
     "consistency_of",
     "consistency_values",
     "fit_heading_offset",
     "fit_odometry",
     "gap_rows",
+    "grid_jobs",
     "heading_offset_against_truth",
     "measurement_noise",
     "measurement_noise_from_jitter",
+    "score_grid",
     "tune_for_smoothing",
     "tune_noise",
+    "tune_noise_pooled",
 ]

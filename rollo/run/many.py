@@ -14,7 +14,7 @@ import os
 import signal
 import threading
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from functools import partial
 from pathlib import Path
@@ -116,6 +116,12 @@ def _in_order(results: Iterable[R], total: int, progress: Callable[[int, int], N
     return gathered
 
 
+def gathered(futures: Sequence[Future[R]], progress: Callable[[int, int], None] | None = None) -> list[R]:
+    """The results of :meth:`WorkerPool.start`'s work, in the items' order, ``progress(done,
+    total)`` told after each."""
+    return _in_order((future.result() for future in futures), len(futures), progress)
+
+
 @contextmanager
 def _interrupts_left_to_this_process() -> Iterator[None]:
     """Processes started inside ignore SIGINT (an ignored signal stays ignored across ``exec``):
@@ -178,6 +184,10 @@ class WorkerPool:
             progress(len(items), len(items))
         return results + last
 
+    def start(self, work: Callable[[T], R], items: Sequence[T]) -> list[Future[R]]:
+        """``work`` of every item on the workers, started; :func:`gathered` takes the results."""
+        return [self._executor.submit(work, item) for item in items]
+
     def close(self, *, now: bool = False) -> None:
         """Stop the workers: after their running tasks, or ``now`` (an interruption, an error:
         the command must end within a second, and leave no worker behind)."""
@@ -219,4 +229,13 @@ def run_many(
         return started.map(work, items, progress)
 
 
-__all__ = ["RunsError", "SchedulerError", "WorkerPool", "check_scheduler", "default_jobs", "expand_runs", "run_many"]
+__all__ = [
+    "RunsError",
+    "SchedulerError",
+    "WorkerPool",
+    "check_scheduler",
+    "default_jobs",
+    "expand_runs",
+    "gathered",
+    "run_many",
+]
