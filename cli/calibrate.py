@@ -74,10 +74,40 @@ def calibrate(
     # them here afterwards)
     here = _forked_filter() if single and scheduler is None and not smooth else None
     try:
-        _calibrate(runs, single, output, truth, fraction, smooth, jobs, scheduler, overwrite, here)
+        from rollo.filter.params import write_params
+        from rollo.run.calibrate import MOST_DEFAULT_PROCESSES, calibrate_recording, started_workers
+        from rollo.run.many import default_jobs, expand_runs
+
+        processes, scheduler = workers(jobs, scheduler, default=min(default_jobs(), MOST_DEFAULT_PROCESSES))
+        if not single:
+            paths = expand_runs(runs)
+            _refuse_pooled(paths, output, truth, smooth, overwrite)  # before any worker starts
+            with started_workers(processes, scheduler) as grid:
+                _calibrate_pooled(paths, output, truth, fraction, grid)
+            return
+        run = Path(runs[0])
+        new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
+        status = StatusLine()
+        try:
+            with started_workers(processes, scheduler, here) as grid:
+                result = calibrate_recording(
+                    run,
+                    truth,
+                    fraction,
+                    _base(),
+                    lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
+                    smooth,
+                    grid,
+                )
+        finally:
+            end_status_line()
     finally:
         if here is not None:
             here.close()
+    click.echo(result.report())
+    how = f"fraction {fraction:g}{', --smooth' if smooth else ''}"
+    write_params(output, result.params, f"rollo calibrate {run.name} ({how})\n{result.report()}")
+    click.echo(f"parameters: {output} (use with --params {output})")
 
 
 def _forked_filter() -> Worker:
@@ -85,51 +115,6 @@ def _forked_filter() -> Worker:
     from rollo.forked import Worker
 
     return Worker(warm_up)
-
-
-def _calibrate(
-    runs: tuple[str, ...],
-    single: bool,
-    output: Path,
-    truth: Path | None,
-    fraction: float,
-    smooth: bool,
-    jobs: int | None,
-    scheduler: str | None,
-    overwrite: bool,
-    here: Worker | None,
-) -> None:
-    from rollo.filter.params import write_params
-    from rollo.run.calibrate import MOST_DEFAULT_PROCESSES, calibrate_recording, started_workers
-    from rollo.run.many import default_jobs, expand_runs
-
-    processes, scheduler = workers(jobs, scheduler, default=min(default_jobs(), MOST_DEFAULT_PROCESSES))
-    if not single:
-        paths = expand_runs(runs)
-        _refuse_pooled(paths, output, truth, smooth, overwrite)  # before any worker starts
-        with started_workers(processes, scheduler) as grid:
-            _calibrate_pooled(paths, output, truth, fraction, grid)
-        return
-    run = Path(runs[0])
-    new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
-    status = StatusLine()
-    try:
-        with started_workers(processes, scheduler, here) as grid:
-            result = calibrate_recording(
-                run,
-                truth,
-                fraction,
-                _base(),
-                lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
-                smooth,
-                grid,
-            )
-    finally:
-        end_status_line()
-    click.echo(result.report())
-    how = f"fraction {fraction:g}{', --smooth' if smooth else ''}"
-    write_params(output, result.params, f"rollo calibrate {run.name} ({how})\n{result.report()}")
-    click.echo(f"parameters: {output} (use with --params {output})")
 
 
 def _base() -> FilterConfig:
