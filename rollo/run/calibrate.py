@@ -104,16 +104,7 @@ def _tune(
         return tune_noise_pooled(runs, r, progress)
 
     def grid_map(work: Callable[[GridJob], list[Scored]], jobs: list[GridJob]) -> list[list[Scored]]:
-        total = len(noise_grid())
-        size = len(jobs[0].points)
-        return run_many(
-            work,
-            jobs,
-            workers.processes,
-            None if progress is None else lambda done, _: progress(min(done * size, total), total),
-            workers.scheduler,
-            workers.pool,
-        )
+        return run_many(work, jobs, workers.processes, _in_points(progress, jobs), workers.scheduler, workers.pool)
 
     chunks = CHUNKS_PER_WORKER * (workers.processes if workers.scheduler is None else 2)
     return tune_noise_pooled(runs, r, progress, grid_map, chunks)
@@ -130,16 +121,23 @@ def _tune_beside(
     before) run by ``here``: the same jobs, the same choice."""
     pool = workers.pool if workers.processes > 1 else None
     jobs = grid_jobs(runs, r, CHUNKS_PER_WORKER * workers.processes if pool is not None else 1)
-    total, size = len(noise_grid()), len(jobs[0].points)
+    total = len(noise_grid())
     if progress is not None:
         progress(0, total)
     pending = pool.start(score_grid, jobs[:-1]) if pool is not None else []
     before, last = here.run(before_and_scored, jobs[-1])
-    told = None if progress is None else (lambda done, _: progress(min(done * size, total), total))
-    scored = [item for part in gathered(pending, told) for item in part] + last
+    scored = [item for part in gathered(pending, _in_points(progress, jobs)) for item in part] + last
     if progress is not None:
         progress(total, total)
     return chosen_noise(runs, r, before, scored)
+
+
+def _in_points(progress: Callable[[int, int], None] | None, jobs: list[GridJob]) -> Callable[[int, int], None] | None:
+    """``progress`` in grid points, told as jobs (of ``jobs``' size) are done."""
+    if progress is None:
+        return None
+    total, size = len(noise_grid()), len(jobs[0].points)
+    return lambda done, _: progress(min(done * size, total), total)
 
 
 @dataclass(frozen=True, slots=True)

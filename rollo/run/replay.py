@@ -354,17 +354,20 @@ def run_replay(settings: ReplaySettings, report: Report, worker: Worker | None =
 def _replay(
     settings: ReplaySettings, report: Report, worker: Worker | None, output: Path | None, opened: list[RecordingSink]
 ) -> ReplayOutcome:
-    def meanwhile() -> None:
-        # while a recording is read in its child: the output is opened (its blueprint comes with
-        # the filter's result, which frames the map) and, without a worker, numba's kernels load
-        if output is not None:
+    def open_output() -> None:
+        # without its blueprint: that comes with the filter's result, which frames the map
+        if output is not None and not opened:
             opened.append(RecordingSink(output, paths.APP_REPLAY, None))
+
+    def meanwhile() -> None:
+        # while a recording is read in its child: the output is opened and, without a worker,
+        # numba's kernels load
+        open_output()
         if settings.timing == Timing.ORDERED and worker is None:
             warm_up()
 
     data = load_input(settings, meanwhile)
-    if output is not None and not opened:  # an input read here: nothing was done meanwhile
-        opened.append(RecordingSink(output, paths.APP_REPLAY, None))
+    open_output()  # an input read here: nothing was done meanwhile
     if not len(data.measurements.t_s):
         raise ReplayError(f"{settings.input}: no measurements to filter")
     noise = noise_for(settings, data)
@@ -372,7 +375,7 @@ def _replay(
     phase = 0.0
     comparison: Comparison | None = None
     smoothed: Smoothed | None = None
-    reckoned: list[tuple[tuple[float, np.ndarray], tuple[np.ndarray, np.ndarray]]] = []
+    reckoned: list[tuple[np.ndarray, np.ndarray]] = []  # the dead reckoning, made while the worker filters
     if settings.timing == Timing.SEED:
         init = seed_init(settings, data, noise)
         logged = data.reference if data.reference_label == LOGGED_ESTIMATE else None
@@ -400,13 +403,15 @@ def _replay(
         )
 
         def reckon() -> None:  # while the worker filters: the dead reckoning from that start
-            reckoned.append((expected, _reckoning(data, expected)))
+            reckoned.append(_reckoning(data, expected))
 
         if worker is None:
             result, events, smoothed = offline_run(*inputs)
         else:
             result, events, smoothed = worker.run(offline_run, *inputs, meanwhile=reckon if output else None)
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
+        if start[0] != expected[0] or not np.array_equal(start[1], expected[1]):
+            reckoned.clear()  # the filter started elsewhere: reckoned again from there
     rejected = int(result.rejected.sum())
     own_r = data.measurements.covariance is not None and settings.timing == Timing.ORDERED
     r_text = "from each pose's covariance" if own_r else "/".join(f"{v:g}" for v in noise.r)
@@ -434,8 +439,7 @@ def _replay(
         except OSError as exc:
             raise ReplayError(f"cannot write {settings.tum}: {exc.strerror or exc}") from None
     if opened:
-        from_start = [dr for (t0, x0), dr in reckoned if t0 == start[0] and np.array_equal(x0, start[1])]
-        reckoning = from_start[0] if from_start else _reckoning(data, start)
+        reckoning = reckoned[0] if reckoned else _reckoning(data, start)
         _record(opened[0], settings, data, result, events, start, reckoning, phase, comparison, smoothed)
     return ReplayOutcome(result, smoothed, phase, noise, comparison, output, settings.tum)
 
