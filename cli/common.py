@@ -216,6 +216,15 @@ def output_option(func: F) -> F:
     )(func)
 
 
+def live_output() -> None:
+    """A command that drives prints from the loop that runs the driver's tick: from now on its
+    output is queued for a thread of its own (:mod:`rollo.console`), so a stopped terminal or an
+    unread pipe can never hold the robot on its last command."""
+    from rollo import console
+
+    console.install()
+
+
 class StatusLine:
     """One status line redrawn in place on a terminal; elsewhere (a log, a pipe) a line is
     printed only when the part before the first " | " changes (for the square test: the step)."""

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from rollo.cli.common import RunOptions, run_options
+from rollo.cli.common import RunOptions, live_output, run_options
 from rollo.cli.drive_options import driver_options
 from rollo.cli.main import summary
 from rollo.cli.options import F, collect, new_output, positive_seconds
@@ -78,6 +78,7 @@ def service_settings(
 
 def serve(run: Callable[[ServiceSettings, Report], str], settings: ServiceSettings) -> None:
     """Run a driver service (drive, localize); exit 130 when a signal ended it."""
+    live_output()
     reason = run(settings, lambda line: click.echo(line, err=True))
     if reason.startswith("interrupted"):
         raise click.exceptions.Exit(130)

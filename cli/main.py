@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from rollo import __version__
+from rollo import __version__, console
 from rollo.allocator import keep_freed_memory
 from rollo.errors import Interrupted, RolloError
 from rollo.safety import install_process_handlers, raise_if_signalled
@@ -135,6 +135,8 @@ def main() -> None:
     try:
         cli.main(prog_name="rollo")
     finally:
+        # a driving command's output, queued: a bounded time to get out (rollo.console)
+        console.drain()
         # Everything is closed by now. Frozen objects are skipped by the collections of interpreter
         # shutdown, which would otherwise walk every object the imports made (rerun, numba): ~0.2 s.
         gc.freeze()

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from rollo.cli.common import output_option, sim_options, viewer_options
+from rollo.cli.common import live_output, output_option, sim_options, viewer_options
 from rollo.cli.main import summary
 from rollo.cli.options import new_output, positive_seconds
 from rollo.files import default_output
@@ -83,4 +83,5 @@ def sim(
         natnet=parse_endpoint(natnet, COMMAND_PORT) if natnet is not None else None,
         natnet_version=(major, minor),
     )
+    live_output()
     run_sim(settings, report=lambda line: click.echo(line, err=True))

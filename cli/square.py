@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from rollo.cli.common import RunOptions, StatusLine, end_status_line, run_options
+from rollo.cli.common import RunOptions, StatusLine, end_status_line, live_output, run_options
 from rollo.cli.main import summary
 from rollo.errors import PlanError
 from rollo.square import (
@@ -156,6 +156,7 @@ def square(
         live_filter=run.live_filter,
         closed_loop=closed_loop,
     )
+    live_output()
     outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=StatusLine())
     end_status_line()
     for line in describe_outcome(outcome, settings.turn_time_s, closed_loop):

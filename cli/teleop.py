@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from rollo.cli.common import RunOptions, run_options
+from rollo.cli.common import RunOptions, live_output, run_options
 from rollo.cli.drive_options import driver_options
 from rollo.cli.main import summary
 from rollo.cli.options import positive_seconds
@@ -63,6 +63,7 @@ def teleop(
         viewer=run.viewer,
         live_filter=run.live_filter,
     )
+    live_output()
     reason = run_teleop(settings, report=lambda line: click.echo(line, err=True), stdin_fd=sys.stdin.fileno())
     with contextlib.suppress(OSError):  # the terminal may be gone
         click.echo(f"teleop ended ({reason}): stop sent; recording {settings.output}")

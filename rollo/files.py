@@ -8,10 +8,38 @@ from pathlib import Path
 
 from rollo.errors import OutputExistsError, RecordingError
 
+#: The longest file name most file systems take (bytes).
+NAME_MAX_BYTES = 255
+
 
 def partial_path(target: Path) -> Path:
-    """The temporary file an output is written to before it replaces ``target``."""
-    return target.with_name(f"{target.stem}.partial-{os.getpid()}{target.suffix}")
+    """The temporary file an output is written to before it replaces ``target``: beside it,
+    hidden, named for this process, and never longer than a file name may be (a target's name of
+    250 bytes is cut, not refused)."""
+    tag = f".partial-{os.getpid()}"
+    room = NAME_MAX_BYTES - 1 - len(tag)
+    name = os.fsdecode(os.fsencode(target.name)[:room])
+    return target.with_name(f".{name}{tag}")
+
+
+def is_partial(path: Path) -> bool:
+    """A temporary output of a run (see :func:`partial_path`), not a user's file."""
+    return path.name.startswith(".") and ".partial-" in path.name
+
+
+def keep_beside(temp: Path, target: Path, what: str = "incomplete") -> Path:
+    """Give ``temp`` a name of its own beside ``target`` (``STEM.incomplete.rrd``, then
+    ``STEM.incomplete-2.rrd``…): never over another file. Returns the name."""
+    for number in range(1, 1000):
+        tag = what if number == 1 else f"{what}-{number}"
+        candidate = target.with_name(f"{target.stem}.{tag}{target.suffix}")
+        try:
+            os.link(temp, candidate)
+        except FileExistsError:
+            continue
+        temp.unlink()
+        return candidate
+    raise FileExistsError(f"no free name beside {target}")
 
 
 def write_atomically(path: Path, data: bytes) -> None:

@@ -1,7 +1,8 @@
 """Raw keyboard input from a terminal: no Enter, no echo, restored on every way out.
 
-The terminal is put in cbreak mode (no canonical line editing, no echo) with signals kept, so
-Ctrl-C still arrives as SIGINT; a ``\\x03`` byte (a terminal without ISIG) also quits.
+The terminal is put in cbreak mode (no canonical line editing, no echo, no XON/XOFF flow control)
+with signals kept, so Ctrl-C still arrives as SIGINT; a ``\\x03`` byte (a terminal without ISIG)
+also quits, and Ctrl-S is a key (stop), not a stop of the terminal's output.
 """
 
 from __future__ import annotations
@@ -39,6 +40,9 @@ class KeyReader:
         self._saved = termios.tcgetattr(self.fd)
         mode = termios.tcgetattr(self.fd)
         mode[3] &= ~(termios.ICANON | termios.ECHO)  # lflag
+        # no XON/XOFF: Ctrl-S would stop the terminal's output (and a program that writes to it)
+        # instead of reaching teleop, where it is a key like any other: stop
+        mode[0] &= ~termios.IXON  # iflag
         mode[6][termios.VMIN] = 1
         mode[6][termios.VTIME] = 0
         termios.tcsetattr(self.fd, termios.TCSANOW, mode)
@@ -53,7 +57,7 @@ class KeyReader:
         """Put the terminal back as it was; a terminal that is gone is ignored."""
         if self._saved is not None:
             with contextlib.suppress(termios.error, OSError):
-                termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
+                termios.tcsetattr(self.fd, termios.TCSANOW, self._saved)  # DRAIN waits on a stopped terminal
             self._saved = None
 
     @property

@@ -62,6 +62,72 @@ def test_a_real_clock_jump_resyncs_after_agreeing_frames() -> None:
     assert clock.resyncs == 1
 
 
+def test_a_mid_exposure_stamp_far_off_its_transmit_stamp_is_rejected() -> None:
+    # issue 23, item 2: the pose is stamped at mid-exposure; a frame whose transmit stamp is right
+    # can carry any other, and a mid-exposure 1e6 s ahead hung localize's preprocessor
+    clock = ClockMap()
+    host0 = 1000.0
+    for k in range(5):
+        clock.host_time_s(frame(k, k / 120), CLOCK_HZ, host0 + k / 120 + 0.001)
+    transmit = round(5 / 120 * CLOCK_HZ)
+    for mid in (transmit + 10**6 * CLOCK_HZ, transmit - 10**6 * CLOCK_HZ, transmit + 1):
+        forged = Frame(5, (BODY,), 5 / 120, mid, transmit, transmit, 0)
+        with pytest.raises(ClockJump, match="disagree"):
+            clock.host_time_s(forged, CLOCK_HZ, host0 + 5 / 120 + 0.001)
+    # camera data received outside mid-exposure..transmit, a timestamp that is not a time
+    with pytest.raises(ClockJump, match="disagree"):
+        clock.host_time_s(Frame(6, (BODY,), 0.05, transmit, transmit + 5, transmit, 0), CLOCK_HZ, host0 + 0.05)
+    with pytest.raises(ClockJump, match="not a time"):
+        clock.host_time_s(Frame(6, (BODY,), float("nan"), transmit, transmit, transmit, 0), CLOCK_HZ, host0)
+
+
+def test_agreeing_forged_frames_resync_only_within_the_host_clock() -> None:
+    # ten agreeing frames re-sync the map (a restarted Motive), but no re-sync can put a stamp
+    # off the frame's arrival: a mid-exposure a day before its transmit is refused every time
+    clock = ClockMap()
+    clock.host_time_s(frame(0, 50.0), CLOCK_HZ, 1050.001)
+    day = 86_400 * CLOCK_HZ
+    for k in range(2 * RESYNC_FRAMES):
+        transmit = round((9e5 + k / 120) * CLOCK_HZ)
+        with pytest.raises(ClockJump):
+            clock.host_time_s(Frame(k, (BODY,), 0.0, transmit - day, transmit, transmit, 0), CLOCK_HZ, 1060.0 + k / 120)
+    assert clock.resyncs == 0
+    for k in range(RESYNC_FRAMES):  # frames that agree with each other in every stamp: re-synced
+        try:
+            stamp = clock.host_time_s(frame(k, 9e5 + k / 120), CLOCK_HZ, 1061.0 + k / 120 + 0.001)
+        except ClockJump:
+            continue
+        assert 1061.0 + k / 120 - 1.5 <= stamp <= 1061.0 + k / 120 + 0.001
+    assert clock.resyncs == 1
+
+
+def test_a_sample_far_ahead_costs_the_preprocessor_no_loop_over_the_ticks_between(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from rollo.filter.live import LivePreprocessor
+
+    pre = LivePreprocessor(25.0)
+    calls: list[int] = []
+    real = LivePreprocessor._tick_s
+
+    def counted(self: LivePreprocessor, k: int) -> float:
+        calls.append(k)
+        return real(self, k)
+
+    monkeypatch.setattr(LivePreprocessor, "_tick_s", counted)
+    pose = np.array([0.0, 0.0, 0.0])
+    assert [t for t, _ in pre.add(100.0, pose)] == [100.0]  # on its tick
+    assert pre.add(100.01, pose) == []
+    calls.clear()
+    far = 100.0 + 1e5 + 0.013  # 2.5 million ticks later, between two
+    due = pre.add(far, pose)
+    assert [t for t, _ in due] == [100.01]  # the latest sample before the ticks that passed, once
+    assert len(calls) < 10, len(calls)
+    calls.clear()
+    assert pre._tick_s(pre._tick - 1) < far - 1e-6 <= pre._tick_s(pre._tick)  # the next tick after it
+    assert pre.add(99.0, pose) == []  # out of order: dropped
+
+
 def test_dead_reckoning_never_goes_back_in_time() -> None:
     # the NatNet thread shows a held pose at "now"; the main thread then adds odometry stamped
     # before that now: the next poses must still come after what was shown

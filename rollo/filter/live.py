@@ -82,6 +82,17 @@ class LivePreprocessor:
         assert self._first_s is not None
         return self._first_s + k * self.period_s
 
+    def _first_tick_not_before(self, target_s: float) -> int:
+        """The smallest tick index after the current one whose time is not before ``target_s``
+        (the current tick's time is before it)."""
+        assert self._first_s is not None
+        k = max(self._tick + 1, math.ceil((target_s - self._first_s) / self.period_s))
+        while self._tick_s(k) < target_s:  # float rounding: a step or two at most
+            k += 1
+        while k - 1 > self._tick and self._tick_s(k - 1) >= target_s:
+            k -= 1
+        return k
+
     def _emit(self) -> tuple[float, np.ndarray]:
         if self.mode == "latest":
             t, x, y, th = self._window[-1]
@@ -94,17 +105,22 @@ class LivePreprocessor:
 
     def add(self, t_s: float, xyz: np.ndarray, valid: bool = True) -> list[tuple[float, np.ndarray]]:
         """Measurements that fall due with this sample (usually none or one)."""
-        if not valid or not np.all(np.isfinite(xyz)):
+        if not valid or not math.isfinite(t_s) or not np.all(np.isfinite(xyz)):
             return []
+        if self._window and t_s < self._window[-1][0]:
+            return []  # out of order: the mocap client's clock map does not step back
         out: list[tuple[float, np.ndarray]] = []
         if self._first_s is None:
             self._first_s = t_s
-        # ticks passed before this sample: the latest sample then was the previous one
-        while self._window and self._tick_s(self._tick) < t_s - _TICK_SLACK_S:
+        # ticks passed before this sample: the latest sample then was the previous one, published
+        # once; the next tick is found by arithmetic, not by a step per tick (a sample after a
+        # long outage, or one stamped far ahead, must not cost a loop over every tick between)
+        target = t_s - _TICK_SLACK_S
+        if self._window and self._tick_s(self._tick) < target:
             if self._published_sample != self._count - 1:
                 out.append(self._emit())
                 self._published_sample = self._count - 1
-            self._tick += 1
+            self._tick = self._first_tick_not_before(target)
         self._window.append((t_s, float(xyz[0]), float(xyz[1]), float(xyz[2])))
         self._count += 1
         if abs(self._tick_s(self._tick) - t_s) <= _TICK_SLACK_S:  # a sample right on its tick
@@ -134,19 +150,31 @@ class LiveLocalizer:
         self._dr_pose: np.ndarray | None = None  # dead reckoning: last pose and its stamp
         self._dr_t = 0.0
         self._dr_shown_s = -np.inf  # the latest stamp returned: what is returned never goes back
+        #: wheel speeds handed over by the driver's thread, taken in under the lock by the others
+        self._incoming: deque[tuple[float, float, float]] = deque()
 
     def odometry_sample(self, t_s: float, left_rad_s: float, right_rad_s: float) -> None:
-        """A commanded wheel-speed pair, taken as the robot executes it (fitted scales and lag)."""
+        """A commanded wheel-speed pair, taken as the robot executes it (fitted scales and lag).
+        Called on the driver's thread: it only hands the pair over (a ``deque`` append), never
+        waits for the lock the mocap's thread holds while it filters."""
+        self._incoming.append((t_s, left_rad_s, right_rad_s))
+
+    def _take_odometry(self) -> None:
+        """The wheel speeds handed over so far, into the log (under the lock)."""
         p = self.odometry_params
-        if p != OdometryParams():
-            moved = p.apply(Odometry(np.array([t_s]), np.array([left_rad_s]), np.array([right_rad_s])))
-            t_s, left_rad_s, right_rad_s = float(moved.t_s[0]), float(moved.left_rad_s[0]), float(moved.right_rad_s[0])
-        with self._lock:
+        fitted = p != OdometryParams()
+        while self._incoming:
+            t_s, left_rad_s, right_rad_s = self._incoming.popleft()
+            if fitted:
+                moved = p.apply(Odometry(np.array([t_s]), np.array([left_rad_s]), np.array([right_rad_s])))
+                t_s, left_rad_s = float(moved.t_s[0]), float(moved.left_rad_s[0])
+                right_rad_s = float(moved.right_rad_s[0])
             self.odometry.append(t_s, left_rad_s, right_rad_s)
 
     def mocap_samples(self, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> FilterResult | None:
         """Feed mocap samples; returns the filter rows they produced (or revised), if any."""
         with self._lock:
+            self._take_odometry()
             touched: list[float] = []
             for t, pose, ok in zip(t_s.tolist(), xyz, valid.tolist(), strict=True):
                 for stamp, z in self.preprocessor.add(t, pose, ok):
@@ -158,6 +186,7 @@ class LiveLocalizer:
         filter's first estimate: at the odometry stamps known so far, and at ``now_s`` with the
         last wheel speeds held (that last pose is shown, not built on)."""
         with self._lock:
+            self._take_odometry()
             if self._dr_pose is None:
                 times, x, _ = self.filter.estimates()
                 if not len(times):
@@ -190,6 +219,7 @@ class LiveLocalizer:
     def advance(self, t_s: float) -> FilterResult | None:
         """Let time pass: prediction rows when mocap has been silent for longer than the timeout."""
         with self._lock:
+            self._take_odometry()
             rows = self.filter.predict_until(t_s)
             return self.filter.rows_at(rows) if rows else None
 

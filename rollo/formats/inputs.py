@@ -140,9 +140,10 @@ def mocap_log_input(path: Path, command: str | None, mocap: MocapPreprocessing) 
 def outage_mask(t_s: np.ndarray, start_s: float, every_s: float, length_s: float) -> np.ndarray:
     """True inside the outages: ``length_s`` centred in every ``every_s`` period from ``start_s``
     (30, 10 → [10, 20) of each period)."""
-    phase = np.mod(np.asarray(t_s) - start_s, every_s)
+    phase: np.ndarray = np.mod(np.asarray(t_s) - start_s, every_s)
     low = (every_s - length_s) / 2.0
-    return (phase >= low) & (phase < low + length_s)
+    inside: np.ndarray = (phase >= low) & (phase < low + length_s)
+    return inside
 
 
 @dataclass(frozen=True, slots=True)

@@ -133,14 +133,43 @@ CLOCK_JUMP_S = 0.5
 RESYNC_FRAMES = 10
 
 
+#: The longest a frame may take from its cameras' mid-exposure to its transmission (s): Motive's
+#: latency is a few milliseconds (5.5 ms in the real capture); a second is far out.
+MAX_LATENCY_S = 1.0
+
+
 class ClockJump(Exception):  # noqa: N818 - a rejected frame, not a failure
-    """A frame's stamp jumped against the host clock: the frame is not used."""
+    """A frame's stamp jumped against the host clock, or its stamps disagree: it is not used."""
+
+
+def check_stamps(frame: Frame, clock_frequency_hz: int) -> None:
+    """Every stamp a frame carries, checked against the others (a :class:`ClockJump` when they
+    disagree): with a clock frequency, mid-exposure ≤ camera data received ≤ transmit, at most
+    :data:`MAX_LATENCY_S` apart; Motive's own timestamp a finite time. A forged or corrupt
+    frame whose transmit stamp looks right can carry any mid-exposure stamp, and the pose is
+    stamped at mid-exposure."""
+    if not math.isfinite(frame.timestamp_s):
+        raise ClockJump(f"frame timestamp {frame.timestamp_s!r} is not a time")
+    if clock_frequency_hz <= 0 or not frame.transmit_ticks:
+        return
+    latency = frame.transmit_ticks - frame.mid_exposure_ticks
+    received = frame.data_received_ticks
+    if not 0 <= latency <= MAX_LATENCY_S * clock_frequency_hz:
+        raise ClockJump(
+            f"frame stamps disagree: transmitted {latency / clock_frequency_hz:+.3f} s after mid-exposure"
+            f" (expected 0 to {MAX_LATENCY_S:g} s)"
+        )
+    if received and not frame.mid_exposure_ticks <= received <= frame.transmit_ticks:
+        raise ClockJump("frame stamps disagree: camera data received outside mid-exposure..transmit")
 
 
 class ClockMap:
     """Mocap clock → host clock: the smallest host-receive − mocap-transmit seen so far, robust
     to a stamp that jumps: one frame (forged, or corrupt) far off the map is rejected
-    (:class:`ClockJump`); :data:`RESYNC_FRAMES` in a row that agree with each other re-sync it."""
+    (:class:`ClockJump`); :data:`RESYNC_FRAMES` in a row that agree with each other re-sync it.
+    Every stamp of a frame is checked first (:func:`check_stamps`), so a mapped stamp is never
+    more than :data:`MAX_LATENCY_S` before the frame's arrival (nor after it), re-sync or not:
+    what the filter gets is bounded by the host clock, whatever a frame says."""
 
     def __init__(self) -> None:
         self.offset_s = math.inf
@@ -152,6 +181,7 @@ class ClockMap:
         self._candidates = []
 
     def host_time_s(self, frame: Frame, clock_frequency_hz: int, received_host_s: float) -> float:
+        check_stamps(frame, clock_frequency_hz)
         exposure, transmit = mocap_time_s(frame, clock_frequency_hz)
         offset = received_host_s - transmit
         if not math.isfinite(offset):
@@ -168,7 +198,11 @@ class ClockMap:
         else:
             self._candidates = []
             self.offset_s = min(self.offset_s, offset)
-        return exposure + self.offset_s
+        stamp = exposure + self.offset_s
+        if not received_host_s - MAX_LATENCY_S - CLOCK_JUMP_S <= stamp <= received_host_s:
+            # the map's minimum came from another frame than this one: this one is off the map
+            raise ClockJump(f"frame stamp maps {stamp - received_host_s:+.3f} s from its arrival")
+        return stamp
 
 
 def _local_address(server: tuple[str, int] | tuple[str, int, int, int], family: socket.AddressFamily) -> str:

@@ -11,10 +11,12 @@ in the kernel, never through Python's memory; read and write where splice is not
   encoding: a 12-byte stream header, then messages of a 16-byte header — kind and length, u64
   little-endian — and their payload; the stream footer comes last, when the sink closes), so what
   is kept of a failed recording reads back;
-- the recording (and its blueprint, ``NAME.rbl``) is written to ``NAME.partial-PID.rrd`` beside
-  the target and renamed over it only when the stream is closed (:meth:`RrdFile.commit`), so an
-  older recording of that name survives every run that fails before it records anything
-  (:meth:`RrdFile.discard`).
+- the recording (and its blueprint, ``NAME.rbl``) is written to a hidden partial file beside
+  the target (:func:`rollo.files.partial_path`) and renamed over it only when the stream is
+  closed whole (:meth:`RrdFile.commit`), so an older recording of that name survives every run
+  that fails before it records anything (:meth:`RrdFile.discard`), and every run whose writes
+  failed: an older recording stays as it was, and the new one's whole messages are kept beside
+  it as ``NAME.incomplete.rrd``.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from pathlib import Path
 
 import rerun.blueprint as rrb
 
-from rollo.files import blueprint_path, partial_path
+from rollo.files import blueprint_path, keep_beside, partial_path
 from rollo.forked import PIPE_BYTES, pipe
 
 STREAM_MAGIC = b"RRF2"
@@ -153,12 +155,25 @@ class RrdFile:
             self._blueprint = None
         self._blueprint = _saved_blueprint(blueprint_path(self.target), application_id, blueprint)
 
-    def commit(self) -> None:
-        """Put the recording (and its blueprint) in place of the target."""
+    @property
+    def failed(self) -> bool:
+        """A write failed: what is kept is cut back to its last whole message."""
+        return self._error is not None
+
+    def commit(self) -> Path:
+        """Put the recording (and its blueprint) in place of the target, and return where it
+        went: a recording whose writes failed does not replace an older one (it is kept beside
+        it, see :func:`rollo.files.keep_beside`)."""
         self.finish()
+        if self._error is not None and self.target.exists():
+            if self._blueprint is not None:
+                self._blueprint.discard()
+                self._blueprint = None
+            return keep_beside(self.temp, self.target)
         if self._blueprint is not None:
             self._blueprint.commit()
         os.replace(self.temp, self.target)
+        return self.target
 
     def discard(self) -> None:
         """Nothing was recorded that matters: remove the temporary files, leave the target alone.

@@ -7,15 +7,20 @@ layouts.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Concatenate, ParamSpec
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from rollo.background import Background
+from rollo.errors import RecordingError
 from rollo.filter.types import DEFAULT_TIMEOUT_S, FilterResult
 from rollo.protocol import decode_datagram, hex_string
 from rollo.record import paths
@@ -36,6 +41,7 @@ from rollo.record.style import CCW, CW, MAP_SOURCES, REJECTED, Styles
 from rollo.record.summary_log import log_summary_table, log_summary_text, log_umbmark_plot
 from rollo.record.timeline import Timelines
 from rollo.robot import WheelSpeeds, datagram_wheel_speeds
+from rollo.run.viewer_relay import RelayStart, ViewerRelay
 from rollo.sim.robot import SimSamples
 from rollo.square import Direction, UmbmarkSummary, summary_markdown
 
@@ -107,12 +113,44 @@ class _Bounds:
         return framing_of(np.vstack([self.low, self.high])) if np.all(np.isfinite(self.low)) else None
 
 
+P = ParamSpec("P")
+#: How long closing a live recording waits for its writer to catch up (s): a disk that takes
+#: longer than this for what a run queued has stalled (a hung network file system).
+CATCH_UP_S = 30.0
+
+
+def _queued(method: Callable[Concatenate[Recorder, P], None]) -> Callable[Concatenate[Recorder, P], None]:
+    """A logging call of a live run: queued for the recording's writer thread (and the viewer's
+    process), so the caller never waits on the file, the stream's lock or a viewer. Called on the
+    writer thread, or on a recorder without one, it runs at once."""
+    name = method.__name__
+
+    def call(self: Recorder, /, *args: P.args, **kwargs: P.kwargs) -> None:
+        if self._relay is not None:
+            self._relay.call(name, args, kwargs)
+        writer = self._writer
+        if writer is None or threading.current_thread() is writer.thread:
+            method(self, *args, **kwargs)
+            return
+        if threading.current_thread() is self._owner:
+            self.check()  # a failed write ends the run at its next log call, in the run's thread
+        writer.submit(method, self, *args, **kwargs)  # a queue that is full drops it: told at the end
+
+    call.__name__, call.__qualname__, call.__doc__ = name, method.__qualname__, method.__doc__
+    return call
+
+
 class Recorder:
     """One run's recording. Thread-safe: the real-time simulator logs from its own thread.
 
     ``origin_s`` (s since the epoch) is run time 0. ``framing`` is the map's, when the run knows
     where the robot will go; without it, ``reframe`` makes the blueprint again at the end, framed
-    on what was drawn (a live run's path is known only then)."""
+    on what was drawn (a live run's path is known only then).
+
+    A live run's recorder (``live=True``, :func:`open_recorder`) does its logging on a thread of
+    its own: the driver's tick, the mocap's thread and the simulator's only queue their calls
+    (:func:`_queued`), and a write error is raised at the run thread's next call (or by
+    :meth:`check`). Its viewer, if any, is fed by :class:`~rollo.run.viewer_relay.ViewerRelay`."""
 
     def __init__(
         self,
@@ -120,7 +158,14 @@ class Recorder:
         origin_s: float,
         framing: Framing | None = None,
         reframe: Callable[[Framing], rrb.Blueprint | None] | None = None,
+        *,
+        live: bool = False,
+        relay: ViewerRelay | None = None,
     ) -> None:
+        self._writer = Background("rollo-recorder") if live else None
+        self._owner = threading.current_thread()
+        self._relay = relay
+        self._late_error: BaseException | None = None  # the writer's, not raised before its end
         self.sink = sink
         self.path = sink.path
         self.blueprint_path = self.sink.blueprint_path
@@ -142,6 +187,7 @@ class Recorder:
         self._mocap_trail = Trail()
         self._availability: Availability | None = None
         self._last_xy: np.ndarray | None = None  # where the robot was last drawn: an emergency's marker
+        self._final_blueprint: rrb.Blueprint | None = None
 
     @property
     def stream(self) -> rr.RecordingStream:
@@ -150,6 +196,7 @@ class Recorder:
 
     # --- live samples ---------------------------------------------------------------------
 
+    @_queued
     def datagram(self, t_s: float, datagram: bytes, *, with_wheel_speeds: bool = True) -> None:
         """One datagram sent: its row, the commanded levels and (unless the caller publishes them
         itself, as the driver does at every tick) the modelled wheel speeds."""
@@ -162,21 +209,25 @@ class Recorder:
             if with_wheel_speeds:
                 log_wheel_speeds(rec, self._scalars, t_s, speeds.left_rad_s, speeds.right_rad_s)
 
+    @_queued
     def wheel_speeds(self, t_s: float, speeds: WheelSpeeds) -> None:
         """Modelled wheel speeds published by the driver (rad/s)."""
         with self.sink.writing() as rec:
             log_wheel_speeds(rec, self._scalars, t_s, speeds.left_rad_s, speeds.right_rad_s)
 
+    @_queued
     def command(self, t_s: float, linear: float, angular: float, source: str) -> None:
         """A velocity command taken by the driver."""
         with self.sink.writing() as rec:
             log_command(rec, self._scalars, t_s, linear, angular, source)
 
+    @_queued
     def key(self, t_s: float, key: str, speed: float, turn: float) -> None:
         """A key pressed in teleop and the speed/turn it gave."""
         with self.sink.writing() as rec:
             log_key(rec, self.times, t_s, key, speed, turn)
 
+    @_queued
     def emergency(self, t_s: float, active: bool, text: str) -> None:
         with self.sink.writing() as rec:
             log_emergency(rec, self._scalars, t_s, active, text)
@@ -186,10 +237,12 @@ class Recorder:
                     rec, self.times, np.array([t_s]), self._last_xy[None, :], ["emergency stop"], [REJECTED.color]
                 )
 
+    @_queued
     def event(self, t_s: float, text: str, level: str | None = "INFO") -> None:
         with self.sink.writing() as rec:
             log_event(rec, self.times, t_s, text, level)
 
+    @_queued
     def summary(self, summary: UmbmarkSummary) -> None:
         """The UMBmark summary, as text and as numbers (static: it is about the whole run)."""
         with self.sink.writing() as rec:
@@ -235,12 +288,14 @@ class Recorder:
                     },
                 )
 
+    @_queued
     def text_summary(self, text: str) -> None:
         with self.sink.writing() as rec:
             log_summary_text(rec, text)
 
     # --- simulator output (columnar) ------------------------------------------------------
 
+    @_queued
     def sim_samples(self, samples: SimSamples) -> None:
         """Buffer simulator output; it is sent in columns every :data:`FLUSH_SPAN_S`."""
         if not len(samples.t_s) and not len(samples.mocap_t_s):
@@ -257,6 +312,7 @@ class Recorder:
             if span >= FLUSH_SPAN_S:
                 self._flush_samples(rec)
 
+    @_queued
     def mocap(self, t_s: np.ndarray, pose: np.ndarray, valid: np.ndarray) -> None:
         """Mocap poses from a live stream (NatNet): the valid ones are recorded like the simulator's."""
         self.sim_samples(
@@ -288,6 +344,7 @@ class Recorder:
 
     # --- live filter ----------------------------------------------------------------------
 
+    @_queued
     def filter_rows(self, rows: FilterResult) -> None:
         """Rows of the live filter, buffered and sent in columns."""
         with self.sink.writing() as rec:
@@ -358,6 +415,7 @@ class Recorder:
             view_extent_m=None if self._framing is None else self._framing[2],
         )
 
+    @_queued
     def dead_reckoning(self, t_s: np.ndarray, poses: np.ndarray) -> None:
         """Dead-reckoning poses as they come (columnar), and their trail."""
         with self.sink.writing() as rec:
@@ -365,10 +423,12 @@ class Recorder:
 
     # --- end ------------------------------------------------------------------------------
 
+    @_queued
     def flush(self) -> None:
         with self.sink.writing() as rec:
             self._flush_samples(rec)
 
+    @_queued
     def marks(self, t_s: np.ndarray, xy: np.ndarray, labels: list[str], colors: list[tuple[int, int, int]]) -> None:
         """A square's legs and ends: labelled points on the map where and when the robot was."""
         if len(t_s):
@@ -386,29 +446,99 @@ class Recorder:
                 rec, [(source.label, source.color) for entity, source in MAP_SOURCES if entity in drawn], framing
             )
 
+    @_queued
+    def set_outage_timeout(self, timeout_s: float) -> None:
+        """The filter's timeout: a gap in the measurements longer than it is an outage."""
+        self.outage_timeout_s = timeout_s
+
+    def check(self) -> None:
+        """Raise the live writer's first error (a failed write: RecordingError), once."""
+        if self._writer is not None:
+            _raise_as_recording_error(self.path, self._writer.take_error())
+
+    def _catch_up(self) -> None:
+        """A live recorder's queue, written out before the end (bounded: see :data:`CATCH_UP_S`)."""
+        writer = self._writer
+        if writer is None:
+            return
+        self._writer = None  # from here on every call runs here, at once
+        if not writer.stop(CATCH_UP_S):
+            raise RecordingError(f"{str(self.path)!r}: the recording did not catch up in {CATCH_UP_S:g} s")
+        self._late_error = writer.take_error()
+        if writer.dropped:
+            with contextlib.suppress(RecordingError):
+                self.event(self.times.origin_s, f"recording: {writer.dropped} calls dropped (it fell behind)", "WARN")
+
     def close(self) -> None:
         """Flush everything, frame the map on what was drawn (a run that did not know its path)
         and put the recording in place of the target; safe to call twice (see
-        :meth:`RecordingSink.close`)."""
-        self.sink.close(self._last, self._framed_blueprint)
+        :meth:`RecordingSink.close`). The viewer's process gets the same end, and is gone after
+        at most a few seconds."""
+        try:
+            try:
+                self._catch_up()
+            finally:
+                self.sink.close(self._last, self._framed_blueprint_once)
+            late, self._late_error = self._late_error, None
+            _raise_as_recording_error(self.path, late)
+        finally:
+            self._close_relay()
+
+    def close_viewer(self, final_blueprint: rrb.Blueprint | None) -> None:
+        """A viewer's recorder (no file): its last drawing, and the run's final blueprint."""
+        self.sink.close(self._last, lambda: final_blueprint)
 
     def _framed_blueprint(self) -> rrb.Blueprint | None:
         framing = self._bounds.framing()
         return None if self._reframe is None or framing is None else self._reframe(framing)
 
+    def _framed_blueprint_once(self) -> rrb.Blueprint | None:
+        self._final_blueprint = self._framed_blueprint()
+        return self._final_blueprint
+
+    def _close_relay(self) -> None:
+        relay, self._relay = self._relay, None
+        if relay is not None:
+            relay.close(self._final_blueprint)
+
     def discard(self) -> None:
         """Close without keeping anything: an older file of that name stays as it was."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.stop(0.0)
+        relay, self._relay = self._relay, None
+        if relay is not None:
+            relay.kill()
         self.sink.discard()
+
+
+def _raise_as_recording_error(path: Path | None, error: BaseException | None) -> None:
+    if isinstance(error, RecordingError):
+        raise error
+    if error is not None:
+        raise RecordingError(f"cannot record {str(path)!r}: {type(error).__name__}: {error}") from error
 
 
 def open_recorder(
     output: Path, application_id: str, viewer: ViewerOptions, origin_s: float, framing: Framing | None = None
 ) -> Recorder:
-    """The recording of a run that starts at ``origin_s`` (s since the epoch), with the blueprint
-    the command chose (framed on ``framing`` when the run knows where the robot will go, else on
-    what was drawn, at the end) and the viewer options."""
+    """The live recording of a run that starts at ``origin_s`` (s since the epoch), with the
+    blueprint the command chose (framed on ``framing`` when the run knows where the robot will
+    go, else on what was drawn, at the end), written from a thread of its own; a viewer (spawned,
+    or ``--connect``) is fed from a process of its own."""
     choose = viewer.blueprint
     blueprint = None if choose is None else choose(application_id, framing)
-    sink = RecordingSink(output, application_id, blueprint, spawn_viewer=viewer.spawn, connect_url=viewer.connect_url)
+    sink = RecordingSink(output, application_id, blueprint)
+    relay = None
+    if viewer.spawn or viewer.connect_url is not None:
+        try:
+            relay = ViewerRelay(
+                RelayStart(
+                    application_id, sink.recording_id, viewer.spawn, viewer.connect_url, blueprint, origin_s, framing
+                )
+            )
+        except BaseException:
+            sink.discard()
+            raise
     reframe = None if choose is None else (lambda framed: choose(application_id, framed))
-    return Recorder(sink, origin_s, framing, reframe)
+    return Recorder(sink, origin_s, framing, reframe, live=True, relay=relay)

@@ -244,9 +244,9 @@ def _recording_input(path: Path, mocap: MocapPreprocessing, meanwhile: Callable[
     preprocessor. Two reading children, on two cores: one decodes the wheel speeds, the other
     the mocap and the truth (only their chunks); each makes its arrays (a third of the tables'
     size to send back)."""
-    odometry, (meas, reference) = contained_both(
-        _recorded_wheel_speeds, partial(_recorded_poses, mocap=mocap), path, meanwhile=meanwhile
-    )
+    read_poses: Callable[[Path], tuple[Poses, Poses | None]] = partial(_recorded_poses, mocap=mocap)
+    odometry, poses = contained_both(_recorded_wheel_speeds, read_poses, path, meanwhile=meanwhile)
+    meas, reference = poses
     # wheel speeds in a rollo recording are the commands in effect from their stamp on
     return ReplayInput(path.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
 

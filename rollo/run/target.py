@@ -236,7 +236,7 @@ class Target:
         self.localizer: LiveLocalizer | None = None
         self._link: UdpLink | None = None
         settings = live_filter or LiveFilterSettings()
-        recorder.outage_timeout_s = settings.config.timeout_s
+        recorder.set_outage_timeout(settings.config.timeout_s)
         mocap = settings.mocap
         virtual = isinstance(clock, VirtualClock)
         require_wall_clock(settings, clock)

@@ -181,13 +181,14 @@ class NatNetServer:
     def frame(self, stamp_s: float, body: RigidBody, transmit_s: float) -> bytes:
         self._frame_number += 1
         mid = self.ticks(stamp_s)
+        transmit = max(mid, self.ticks(transmit_s))
         frame = Frame(
             self._frame_number,
             (body,),
             stamp_s - self.start_s,
             mid,
-            mid + round(CAMERA_LATENCY_S * CLOCK_HZ),
-            max(mid, self.ticks(transmit_s)),
+            min(mid + round(CAMERA_LATENCY_S * CLOCK_HZ), transmit),  # in order: exposure, received, sent
+            transmit,
             0,
         )
         return encode_frame(frame, self.config.version)
