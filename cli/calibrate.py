@@ -56,6 +56,7 @@ def calibrate(
     smooth: bool,
     jobs: int | None,
     scheduler: str | None,
+    cluster_timeout: float | None,
     overwrite: bool,
 ) -> None:
     """Fit Rollo's (or any unicycle's) odometry to a run with ground truth: forward-speed scale and
@@ -78,18 +79,20 @@ def calibrate(
         from rollo.run.calibrate import MOST_DEFAULT_PROCESSES, calibrate_recording, started_workers
         from rollo.run.many import default_jobs, expand_runs
 
-        processes, scheduler = workers(jobs, scheduler, default=min(default_jobs(), MOST_DEFAULT_PROCESSES))
+        processes, cluster = workers(
+            jobs, scheduler, cluster_timeout, default=min(default_jobs(), MOST_DEFAULT_PROCESSES)
+        )
         if not single:
             paths = expand_runs(runs)
             _refuse_pooled(paths, output, truth, smooth, overwrite)  # before any worker starts
-            with started_workers(processes, scheduler) as grid:
+            with started_workers(processes, cluster) as grid:
                 _calibrate_pooled(paths, output, truth, fraction, grid)
             return
         run = Path(runs[0])
         new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
         status = StatusLine()
         try:
-            with started_workers(processes, scheduler, here) as grid:
+            with started_workers(processes, cluster, here) as grid:
                 result = calibrate_recording(
                     run,
                     truth,

@@ -31,6 +31,7 @@ def check(
     as_csv: bool,
     jobs: int | None,
     scheduler: str | None,
+    cluster_timeout: float | None,
     verbose: bool,
 ) -> None:
     """Check recordings' timelines and values: timestamps in order per entity, each stream's rate
@@ -52,8 +53,8 @@ def check(
 
     if as_json and as_csv:
         raise click.UsageError("give --json or --csv, not both")
-    processes, scheduler = workers(jobs, scheduler)
-    if len(runs) == 1 and Path(runs[0]).is_file() and not as_csv and scheduler is None:
+    processes, cluster = workers(jobs, scheduler, cluster_timeout)
+    if len(runs) == 1 and Path(runs[0]).is_file() and not as_csv and cluster is None:
         run = Path(runs[0])  # one recording: its full report, and a bad file is an error
         kind, results = check_recording(run, expectations)
         click.echo(report_json(run, kind, results) if as_json else report_text(run, kind, results, verbose))
@@ -68,7 +69,7 @@ def check(
             [(path, expectations) for path in paths],
             processes,
             lambda done, total: status(f"checking {total} recordings | {done} done"),
-            scheduler,
+            cluster,
         )
     finally:
         end_status_line()

@@ -21,6 +21,7 @@ from rollo.metrics.trajectory import Alignment
 
 if TYPE_CHECKING:
     from rollo.run.eval import EvalSettings
+    from rollo.run.many import Cluster
 
 
 @click.command("eval", short_help=summary("eval"))
@@ -81,6 +82,7 @@ def eval_command(
     no_series: bool,
     jobs: int | None,
     scheduler: str | None,
+    cluster_timeout: float | None,
     overwrite: bool,
 ) -> None:
     """APE and RPE of the estimate and of dead reckoning, NEES and NIS against their χ² bands, and
@@ -106,9 +108,9 @@ def eval_command(
         noise=Noise(filter_q or (0.1, 0.1, 0.1), filter_r or (0.1, 0.1, 0.1)),
         mocap_rate_hz=mocap_rate,
     )
-    processes, scheduler = workers(jobs, scheduler)
-    if len(runs) != 1 or not Path(runs[0]).is_file() or scheduler is not None:
-        _eval_many(runs, settings, as_json, as_csv, series, no_series, processes, scheduler)
+    processes, cluster = workers(jobs, scheduler, cluster_timeout)
+    if len(runs) != 1 or not Path(runs[0]).is_file() or cluster is not None:
+        _eval_many(runs, settings, as_json, as_csv, series, no_series, processes, cluster)
         return
     run = Path(runs[0])
     output: Path | None = None
@@ -136,7 +138,7 @@ def _eval_many(
     series: Path | None,
     no_series: bool,
     processes: int,
-    scheduler: str | None,
+    cluster: Cluster | None,
 ) -> None:
     from rollo.blueprints import eval_blueprint_for
     from rollo.cli.common import StatusLine, end_status_line
@@ -155,7 +157,7 @@ def _eval_many(
             [(p, settings, o, eval_blueprint_for) for p, o in zip(paths, outputs, strict=True)],
             processes,
             lambda k, total: status(f"evaluating {total} recordings | {k} done"),
-            scheduler,
+            cluster,
         )
     finally:
         end_status_line()

@@ -12,13 +12,18 @@ import functools
 import math
 import os
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from enum import StrEnum
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
+from rollo.claim import claim_output
 from rollo.files import check_output, refuse_input_as_output
+
+if TYPE_CHECKING:
+    from rollo.run.many import Cluster
 
 F = TypeVar("F", bound=Callable[..., Any])
 E = TypeVar("E", bound=StrEnum)
@@ -183,6 +188,13 @@ def workers_options(verb: str, what: str = "Several recordings", default: str = 
 
     def add(func: F) -> F:
         func = click.option(
+            "--cluster-timeout",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="With --scheduler: give up when the cluster has had no worker for this long [default: 60].",
+        )(func)
+        func = click.option(
             "--scheduler",
             metavar="tcp://HOST:PORT",
             default=None,
@@ -199,14 +211,24 @@ def workers_options(verb: str, what: str = "Several recordings", default: str = 
     return add
 
 
-def workers(jobs: int | None, scheduler: str | None, default: int | None = None) -> tuple[int, str | None]:
-    """The local processes (``default``, else the cores, when not given) and the Dask scheduler
-    to use (one or the other), checked."""
-    from rollo.run.many import check_scheduler, default_jobs
+def workers(
+    jobs: int | None, scheduler: str | None, cluster_timeout: float | None, default: int | None = None
+) -> tuple[int, Cluster | None]:
+    """The local processes (``default``, else the cores, when not given) and the Dask cluster
+    to use (one or the other), checked; the cluster says on stderr what it waits for."""
+    from rollo.run.many import DEFAULT_NO_WORKER_S, Cluster, SchedulerError, default_jobs
 
     if jobs is not None and scheduler is not None:
         raise click.UsageError("give --jobs or --scheduler, not both")
-    return jobs or default or default_jobs(), None if scheduler is None else check_scheduler(scheduler)
+    if cluster_timeout is not None and scheduler is None:
+        raise click.UsageError("--cluster-timeout needs --scheduler")
+    if scheduler is None:
+        return jobs or default or default_jobs(), None
+    try:
+        cluster = Cluster(scheduler, DEFAULT_NO_WORKER_S if cluster_timeout is None else cluster_timeout)
+    except SchedulerError as exc:
+        raise click.UsageError(str(exc)) from None
+    return jobs or default or default_jobs(), replace(cluster, tell=lambda line: click.echo(line, err=True))
 
 
 def overwrite_option(func: F) -> F:
@@ -222,4 +244,6 @@ def new_output(path: Path, overwrite: bool, *, suffix: str | None = ".rrd", inpu
     exists (no --overwrite) or cannot be written. Nothing is touched: outputs are written beside
     and renamed at the end."""
     refuse_input_as_output(path, *inputs)
-    return check_output(path, overwrite=overwrite, suffix=suffix)
+    checked = check_output(path, overwrite=overwrite, suffix=suffix)
+    claim_output(checked)  # two rollos never write one output at once
+    return checked

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import os
 from datetime import datetime
 from pathlib import Path
@@ -17,9 +19,40 @@ def partial_path(target: Path) -> Path:
     hidden, named for this process, and never longer than a file name may be (a target's name of
     250 bytes is cut, not refused)."""
     tag = f".partial-{os.getpid()}"
-    room = NAME_MAX_BYTES - 1 - len(tag)
-    name = os.fsdecode(os.fsencode(target.name)[:room])
-    return target.with_name(f".{name}{tag}")
+    return target.with_name(f".{_fitted(target.name, NAME_MAX_BYTES - 1 - len(tag))}{tag}")
+
+
+def _fitted(name: str, room: int) -> str:
+    """``name`` in at most ``room`` bytes: as it is when it fits, else cut and told apart from
+    other names cut the same (a recording's .rrd and its .rbl) by a hash of the whole."""
+    raw = os.fsencode(name)
+    if len(raw) <= room:
+        return name
+    digest = hashlib.sha256(raw).hexdigest()[:8]
+    return os.fsdecode(raw[: room - 9]) + "~" + digest
+
+
+#: The partial files this process is writing now (see :func:`remove_open_partials`).
+_open_partials: set[Path] = set()
+
+
+def opened_partial(path: Path) -> None:
+    """``path`` (a partial file) is being written by this process."""
+    _open_partials.add(path)
+
+
+def closed_partial(path: Path) -> None:
+    """``path`` was put in place or removed."""
+    _open_partials.discard(path)
+
+
+def remove_open_partials() -> None:
+    """Remove every partial file this process is writing: a worker stopped half way (SIGTERM)
+    leaves nothing behind."""
+    for path in list(_open_partials):
+        with contextlib.suppress(OSError):
+            path.unlink()
+        _open_partials.discard(path)
 
 
 def is_partial(path: Path) -> bool:
@@ -31,8 +64,8 @@ def keep_beside(temp: Path, target: Path, what: str = "incomplete") -> Path:
     """Give ``temp`` a name of its own beside ``target`` (``STEM.incomplete.rrd``, then
     ``STEM.incomplete-2.rrd``…): never over another file. Returns the name."""
     for number in range(1, 1000):
-        tag = what if number == 1 else f"{what}-{number}"
-        candidate = target.with_name(f"{target.stem}.{tag}{target.suffix}")
+        tag = f".{what}" + ("" if number == 1 else f"-{number}") + target.suffix
+        candidate = target.with_name(_fitted(target.stem, NAME_MAX_BYTES - len(os.fsencode(tag))) + tag)
         try:
             os.link(temp, candidate)
         except FileExistsError:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import ctypes
 import faulthandler
 import fcntl
 import io
@@ -22,7 +23,7 @@ import pickle
 import select
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, Generic, NoReturn, TypeVar
 
 T = TypeVar("T")
@@ -114,10 +115,11 @@ class Child(Generic[T]):
         # the child is in ``self``
         _reap_answered(wait=False)
         held = signal.pthread_sigmask(signal.SIG_BLOCK, _ENDING)
+        parent_pid = os.getpid()
         try:
             pid = os.fork()
             if pid == 0:
-                _answer_and_exit(receive, send, work, failed, held)
+                _answer_and_exit(receive, send, work, failed, held, parent_pid)
             self.pid = pid
         finally:
             os.close(send)
@@ -195,15 +197,43 @@ atexit.register(_reap_answered, True)
 _ENDING = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent_pid: int | None = None) -> None:
+    """This process gets SIGKILL when its parent dies, however the parent dies (SIGKILL too): a
+    worker must not outlive the command, holding its stdout and stderr (a pipe that a CI step
+    reads to its end would wait forever). Linux only (elsewhere nothing happens); ``parent_pid``
+    (the parent's, as it knew it) ends this process at once if the parent is gone already."""
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != (parent_pid if parent_pid is not None else os.getppid()) or os.getppid() == 1:
+        os._exit(1)  # the parent went before the death signal was set
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP wait (blocked) until the block ends, then arrive: for cleanup
+    that must finish whole (a partial output removed, a bag folder put in place)."""
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, _ENDING)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
 def _answer_and_exit(
     receive: int,
     send: int,
     work: Callable[[], object],
     failed: Callable[[Exception], Exception],
     held: set[int | signal.Signals],
+    parent_pid: int,
 ) -> NoReturn:
     status = 0
     try:
+        die_with_parent(parent_pid)
         os.close(receive)
         faulthandler.disable()  # an abort here is an answer for the parent, not a crash to report
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -275,4 +305,4 @@ class Worker:
         self.close()
 
 
-__all__ = ["Child", "EndedError", "NoAnswerError", "Worker", "sendable"]
+__all__ = ["Child", "EndedError", "NoAnswerError", "Worker", "die_with_parent", "sendable", "signals_held"]

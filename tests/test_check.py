@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from rollo.record.reader import read_recording
 from rollo.record.style import Styles
 from rollo.record.timeline import Timelines
 from rollo.run.check import FAIL, PASS, check_recording, passed
-from tests.conftest import DATASETS, invoke_rollo, run_rollo
+from tests.conftest import DATASETS, invoke_rollo, run_rollo, start_rollo
 
 EPOCH = 1.8e9
 
@@ -275,3 +276,65 @@ def test_bad_scheduler_options_are_one_line_errors(tmp_path: Path, args: list[st
     assert result.returncode != 0
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+# --- issue 23, item 8: a cluster without workers is given up on, in one line, after a bounded time
+
+
+@pytest.mark.wallclock
+def test_a_cluster_without_workers_is_given_up_on(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
+    run, other = write_run(tmp_path / "a.rrd"), write_run(tmp_path / "b.rrd")
+    with distributed.LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
+        started = time.monotonic()
+        result = run_rollo(
+            ["check", str(run), str(other), "--scheduler", cluster.scheduler_address, "--cluster-timeout", "2"],
+            timeout_s=60.0,
+        )
+        took = time.monotonic() - started
+    print(f"a cluster without workers: gave up after {took:.1f} s")
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert lines[0].startswith(f"waiting for a worker: the Dask scheduler at {cluster.scheduler_address} has none")
+    assert lines[-1] == (
+        f"rollo check: error: the Dask scheduler at {cluster.scheduler_address} has had no worker for 2 s:"
+        " gave up with 0 of 2 done"
+    )
+    assert took < 30.0
+
+
+@pytest.mark.wallclock
+def test_a_cluster_whose_only_worker_goes_is_given_up_on(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
+    runs = [write_run(tmp_path / f"r{k}.rrd") for k in range(3)]
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        process = start_rollo(
+            ["check", *map(str, runs), "--scheduler", cluster.scheduler_address, "--cluster-timeout", "2"]
+        )
+        try:
+            # the worker goes once the batch is on the cluster
+            with distributed.Client(cluster.scheduler_address, set_as_default=False) as client:
+                deadline = time.monotonic() + 60
+                while not client.processing() or not any(client.processing().values()):
+                    assert time.monotonic() < deadline, "the batch never reached the worker"
+                    time.sleep(0.02)
+                cluster.scale(0)
+            _, err = process.communicate(timeout=60)
+        finally:
+            if process.poll() is None:
+                process.kill()
+                process.communicate(timeout=20)
+    assert process.returncode == 1, err
+    assert "has had no worker for 2 s: gave up with" in err.strip().splitlines()[-1]
+
+
+def test_a_scheduler_port_that_is_no_port_is_a_usage_error(tmp_path: Path) -> None:
+    result = invoke_rollo(["check", str(write_run(tmp_path / "a.rrd")), "--scheduler", "tcp://127.0.0.1:99999"])
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        "rollo check: error: --scheduler 'tcp://127.0.0.1:99999': port 99999 is not a port (1..65535) (see --help)"
+    )
+    result = invoke_rollo(["check", str(tmp_path / "a.rrd"), "--cluster-timeout", "5"])
+    assert result.returncode == 2 and "--cluster-timeout needs --scheduler" in result.stderr

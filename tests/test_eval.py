@@ -185,3 +185,50 @@ def test_many_recordings_one_row_each_their_mean_and_the_same_table_on_two_proce
     assert float(table[1][2]) == pytest.approx(apes[0], rel=1e-12)
     several = invoke_rollo(["eval", str(runs / "s1.rrd"), str(runs / "s2.rrd"), "--series", str(tmp_path / "x.rrd")])
     assert several.returncode == 2 and "--series names one file" in several.stderr
+
+
+def test_a_series_interrupted_half_way_leaves_nothing(
+    square_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # issue 23, item 6: a SIGTERM of a batch eval left its partial series behind
+    import rollo.run.eval as eval_module
+    from rollo.errors import Interrupted
+    from rollo.run.eval import write_series
+
+    report = evaluate(square_run, EvalSettings())
+
+    def interrupted(*_: object, **__: object) -> None:
+        raise Interrupted("SIGTERM")
+
+    monkeypatch.setattr(eval_module, "log_aligned_map", interrupted)
+    series = tmp_path / "s.eval.rrd"
+    with pytest.raises(Interrupted):
+        write_series(report, read_recording(square_run), series, None)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def _write_slowly(path: Path) -> None:
+    """A worker's job: a recording's partial file open, then a long wait (it is stopped first)."""
+    import time
+
+    from rollo.record.rrd_file import RrdFile
+
+    RrdFile(path)
+    time.sleep(60)
+
+
+def test_workers_stopped_at_once_remove_their_partial_outputs(tmp_path: Path) -> None:
+    import time
+
+    from rollo.run.many import WorkerPool
+
+    pool = WorkerPool(1)
+    try:
+        pool.start(_write_slowly, [tmp_path / "w.rrd"])
+        deadline = time.monotonic() + 30
+        while not any(tmp_path.iterdir()) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert [p.name.startswith(".w.rrd.partial-") for p in tmp_path.iterdir()] == [True]
+    finally:
+        pool.close(now=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -6,8 +6,10 @@ entity path, rows in stored order (so a check can tell whether time ever went ba
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -186,11 +188,38 @@ def _contained(
             child.stop()
 
 
+@contextlib.contextmanager
+def _nameable(path: Path) -> Iterator[Path]:
+    """A name of ``path`` that Rerun's reader takes: itself, or, when it is not UTF-8 (a file
+    system of another encoding), the open file's ``/proc/self/fd`` name."""
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            yield Path(f"/proc/self/fd/{fd}")
+        finally:
+            os.close(fd)
+        return
+    yield path
+
+
 def read_here(path: Path, entities: Sequence[str] | None = None) -> Recording:
     """:func:`read_recording` in this process: for a reader already running in the child (which
     turns the tables into what its parent needs before it sends them). ``entities`` (paths
     without the leading '/'): only those are read, and only their chunks are decoded where the
     file has Rerun's footer (it lists where each chunk is)."""
+    try:
+        with _nameable(path) as name:
+            try:
+                return _read(name, entities)
+            except RecordingError as exc:
+                raise RecordingError(str(exc).replace(str(name), str(path))) from None
+    except OSError as exc:
+        raise RecordingError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def _read(path: Path, entities: Sequence[str] | None) -> Recording:
     try:
         reader = RrdReader(path)
         stores = reader.recordings()
@@ -240,7 +269,8 @@ def application_id_of(path: Path) -> str:
 
 def _application_id_of(path: Path) -> str:
     try:
-        stores = RrdReader(path).recordings()
+        with _nameable(path) as name:
+            stores = RrdReader(name).recordings()
     except Exception as exc:
         raise RecordingError(f"cannot read {path}: {exc}") from None
     if not stores:

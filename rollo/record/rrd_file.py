@@ -30,8 +30,8 @@ from pathlib import Path
 
 import rerun.blueprint as rrb
 
-from rollo.files import blueprint_path, keep_beside, partial_path
-from rollo.forked import PIPE_BYTES, pipe
+from rollo.files import blueprint_path, closed_partial, keep_beside, opened_partial, partial_path
+from rollo.forked import PIPE_BYTES, pipe, signals_held
 
 STREAM_MAGIC = b"RRF2"
 STREAM_HEADER_BYTES = 12
@@ -77,8 +77,10 @@ class RrdFile:
         self._blueprint = None if blueprint is None else _saved_blueprint(blueprint_path(target), *blueprint)
         try:
             # read and written: a failed write is cut back to the last whole message it reads
+            opened_partial(self.temp)
             self._fd = os.open(self.temp, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
         except BaseException:
+            closed_partial(self.temp)
             if self._blueprint is not None:
                 self._blueprint.discard()
             raise
@@ -160,20 +162,32 @@ class RrdFile:
         """A write failed: what is kept is cut back to its last whole message."""
         return self._error is not None
 
+    @property
+    def error(self) -> OSError | None:
+        """The write error, if one happened (told or not)."""
+        return self._error
+
     def commit(self) -> Path:
         """Put the recording (and its blueprint) in place of the target, and return where it
         went: a recording whose writes failed does not replace an older one (it is kept beside
         it, see :func:`rollo.files.keep_beside`)."""
         self.finish()
-        if self._error is not None and self.target.exists():
+        with signals_held():  # put in place whole, or not at all
+            return self._put_in_place()
+
+    def _put_in_place(self) -> Path:
+        try:
+            if self._error is not None and self.target.exists():
+                if self._blueprint is not None:
+                    self._blueprint.discard()
+                    self._blueprint = None
+                return keep_beside(self.temp, self.target)
             if self._blueprint is not None:
-                self._blueprint.discard()
-                self._blueprint = None
-            return keep_beside(self.temp, self.target)
-        if self._blueprint is not None:
-            self._blueprint.commit()
-        os.replace(self.temp, self.target)
-        return self.target
+                self._blueprint.commit()
+            os.replace(self.temp, self.target)
+            return self.target
+        finally:
+            closed_partial(self.temp)
 
     def discard(self) -> None:
         """Nothing was recorded that matters: remove the temporary files, leave the target alone.
@@ -181,9 +195,11 @@ class RrdFile:
         its end of the pipe, and the pump drains it unwritten until that stream goes."""
         self._discarded = True
         self.finish(_DISCARD_JOIN_S)
-        self.temp.unlink(missing_ok=True)
-        if self._blueprint is not None:
-            self._blueprint.discard()
+        with signals_held():  # nothing of it left behind, whatever signal comes now
+            self.temp.unlink(missing_ok=True)
+            closed_partial(self.temp)
+            if self._blueprint is not None:
+                self._blueprint.discard()
 
 
 class _NoSpliceError(Exception):

@@ -165,7 +165,7 @@ class RecordingSink:
                 if kept == self.path
                 else f"{str(self.path)!r} is kept as it was; this run's whole messages are in {str(kept)!r}"
             )
-            reason = "a write failed" if error is None else _reason(error)
+            reason = _reason(error or self._file.error or OSError("a write failed"))
             raise RecordingError(f"cannot write {str(self.path)!r}: {reason}; {where}")
         if blueprint_error is not None:
             raise RecordingError(

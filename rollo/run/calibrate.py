@@ -48,7 +48,7 @@ from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
-from rollo.run.many import WorkerPool, gathered, run_many
+from rollo.run.many import Cluster, WorkerPool, gathered, run_many
 from rollo.timeseries import Odometry, Poses
 
 
@@ -63,7 +63,7 @@ class Workers:
     into :data:`CHUNKS_PER_WORKER` jobs per worker."""
 
     processes: int = 1
-    scheduler: str | None = None
+    scheduler: Cluster | None = None
     pool: WorkerPool | None = None
     #: a forked process that loaded the kernels while the command imported Rerun and read the run:
     #: it takes this process's share of the grid, and the command never loads numba
@@ -71,7 +71,7 @@ class Workers:
 
 
 @contextmanager
-def started_workers(processes: int, scheduler: str | None, here: Worker | None = None) -> Iterator[Workers]:
+def started_workers(processes: int, scheduler: Cluster | None, here: Worker | None = None) -> Iterator[Workers]:
     """Workers for calibrations: with N local processes, this one (or ``here``, see
     :attr:`Workers.here`) and N − 1 that start now and load the filter's kernels while the runs
     are read and their odometry fitted, so that they are ready for the grid (a process takes

@@ -8,6 +8,7 @@ windows), and renders the result as a table, JSON, CSV or series in a recording 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 from rollo.angles import wrap_angle
 from rollo.covariance import covariance_from_upper
@@ -27,6 +29,7 @@ from rollo.filter.model import Noise
 from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
 from rollo.filter.seed import dead_reckoning_held
 from rollo.filter.types import FilterConfig, StatusCode
+from rollo.forked import signals_held
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.metrics.consistency import Consistency, nees
@@ -427,6 +430,28 @@ def write_series(report: EvalReport, recording: Recording, output: Path, bluepri
         file = RrdFile(output, None if blueprint is None else (recording.application_id, blueprint))
     except OSError as exc:
         raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
+    try:
+        _write_series(rec, file, report, recording, blueprint)
+    except BaseException:
+        # interrupted (a signal) or failed half way: nothing of this series is left behind
+        with signals_held(), contextlib.suppress(RuntimeError):
+            rec.disconnect()
+            file.discard()
+        raise
+    error = file.take_error()
+    if error is not None:
+        file.discard()
+        raise EvalError(f"cannot write {output}: {error.strerror or error}")
+    try:
+        with signals_held():
+            file.commit()
+    except OSError as exc:
+        raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
+
+
+def _write_series(
+    rec: rr.RecordingStream, file: RrdFile, report: EvalReport, recording: Recording, blueprint: rrb.Blueprint | None
+) -> None:
     rec.set_sinks(rr.FileSink(file.sink_path), default_blueprint=blueprint)
     styles = Styles()
     origin = recording.run_origin_s()
@@ -463,14 +488,6 @@ def write_series(report: EvalReport, recording: Recording, output: Path, bluepri
     rec.log(f"{paths.EVAL}/summary", table, static=True)
     rec.flush()
     rec.disconnect()
-    error = file.take_error()
-    if error is not None:
-        file.discard()
-        raise EvalError(f"cannot write {output}: {error.strerror or error}")
-    try:
-        file.commit()
-    except OSError as exc:
-        raise EvalError(f"cannot write {output}: {exc.strerror or exc}") from None
 
 
 __all__ = [

@@ -13,16 +13,24 @@ timestamps (the bag time of each message is its header stamp):
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fnmatch
 import os
 import shutil
+import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from rosbags.rosbag1 import WriterError as WriterError1
+from rosbags.rosbag2 import WriterError as WriterError2
 
 from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
+from rollo.files import partial_path
 from rollo.filter.model import unicycle_of_wheel_speeds
+from rollo.forked import signals_held
 from rollo.formats.rosbag import PoseStream, TwistStream, write_bag
 from rollo.metrics.trajectory import Trajectory
 from rollo.record import paths
@@ -90,33 +98,91 @@ def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
     return streams
 
 
+#: What a ROS 2 bag folder that rollo export (or rosbag2) writes holds: only these may be replaced.
+BAG_FOLDER_FILES = ("metadata.yaml", "*.db3", "*.db3-shm", "*.db3-wal", "*.mcap")
+
+
+def _is_bag_folder(folder: Path) -> bool:
+    """A ROS 2 bag folder: its metadata.yaml and storage files, nothing else (no subfolder)."""
+    entries = list(folder.iterdir())
+    return (folder / "metadata.yaml").is_file() and all(
+        entry.is_file() and any(fnmatch.fnmatch(entry.name, pattern) for pattern in BAG_FOLDER_FILES)
+        for entry in entries
+    )
+
+
+def _check_output(output: Path, overwrite: bool) -> None:
+    """An output export may write: a new name, or (``overwrite``) a bag of the same kind; never a
+    folder that holds anything but a bag."""
+    if not output.parent.is_dir():
+        raise ExportError(f"cannot write {output}: folder {output.parent} does not exist")
+    if not output.exists() and not output.is_symlink():
+        return
+    if not overwrite:
+        raise ExportError(f"{output} exists: give --overwrite to replace it, or another name")
+    if output.is_dir() and output.suffix:
+        raise ExportError(f"{output} is a folder: a {BAG_KINDS[output.suffix]} is a file, give another name")
+    if output.is_dir() and not _is_bag_folder(output):
+        held = sorted(entry.name for entry in output.iterdir())
+        listing = ", ".join(held[:5]) + (", …" if len(held) > 5 else "") if held else "nothing"
+        raise ExportError(
+            f"{output} is a folder that is not a ROS 2 bag (it holds {listing}): --overwrite replaces only a bag"
+            " folder (metadata.yaml and its storage files); give another name"
+        )
+    if not output.is_dir() and not output.suffix:
+        raise ExportError(f"{output} is a file: a ROS 2 bag is a folder, give another name")
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    elif path.exists() or path.is_symlink():
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+
 def export_run(run: Path, output: Path, overwrite: bool = False) -> ExportOutcome:
     """Write the run as a bag at ``output`` (kind by its suffix, see :data:`BAG_KINDS`): written
-    beside and renamed into place, so a failed export leaves an older output as it was."""
+    beside and put in place at the end, so a failed or interrupted export leaves an older output
+    as it was and nothing of its own behind; ``overwrite`` replaces only a bag."""
+    output = Path(os.path.abspath(output))  # "-o ." names the folder it is
     kind = BAG_KINDS.get(output.suffix)
     if kind is None:
         raise ExportError(f"{output}: a bag is a .bag, a .mcap or a folder (no suffix), not {output.suffix}")
-    if output.exists() and not overwrite:
-        raise ExportError(f"{output} exists: give --overwrite to replace it, or another name")
-    if not output.parent.is_dir():
-        raise ExportError(f"cannot write {output}: folder {output.parent} does not exist")
+    _check_output(output, overwrite)
     streams = run_streams(read_recording(run))
     if not streams:
         raise ExportError(f"{run}: nothing to export (no estimate, mocap, truth or wheel speeds)")
-    temp = output.with_name(f"{output.stem}.partial-{os.getpid()}{output.suffix}")
+    # the bag is written under its own name (a ROS 2 folder names its storage file after itself)
+    # in a hidden folder beside the output, then moved into place
+    work = partial_path(output)
+    old = work / "replaced"
     try:
-        write_bag(temp, streams)
-        if output.is_dir():
-            shutil.rmtree(output)
-        os.replace(temp, output)
-    except OSError as exc:
-        raise ExportError(f"cannot write {output}: {exc.strerror or exc}") from None
+        with signals_held():
+            work.mkdir()
+        bag = work / output.name
+        write_bag(bag, streams)
+        with signals_held():  # the old output out, the new one in: whole, or not at all
+            if output.is_dir():
+                os.replace(output, old)
+            os.replace(bag, output)
+    except (OSError, sqlite3.Error, WriterError1, WriterError2) as exc:
+        raise ExportError(f"cannot write {output}: {_reason(exc)}") from None
     finally:
-        if temp.is_dir():
-            shutil.rmtree(temp, ignore_errors=True)
-        elif temp.exists():
-            temp.unlink()
+        with signals_held():
+            _remove(work)
     return ExportOutcome(output, kind, {s.topic: len(s.t_s) for s in streams})
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, sqlite3.Error) and getattr(exc, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL:
+        return os.strerror(errno.ENOSPC)  # a ROS 2 bag's database on a full disk
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    cause = exc.__cause__ or exc.__context__
+    if isinstance(cause, OSError) and cause.strerror:
+        return cause.strerror
+    return str(exc) or type(exc).__name__
 
 
 __all__ = [

@@ -9,19 +9,24 @@ the workers (``pip install 'rollo[cluster]'``). Only the results travel back."""
 from __future__ import annotations
 
 import glob
+import math
 import multiprocessing
 import os
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from rollo.allocator import keep_freed_memory
 from rollo.errors import RolloError
+from rollo.files import is_partial, remove_open_partials
+from rollo.forked import die_with_parent
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -43,7 +48,7 @@ def default_jobs() -> int:
 
 
 def _is_run(path: Path) -> bool:
-    return path.suffix == ".rrd" and not path.name.endswith(NOT_RUNS) and ".partial-" not in path.name
+    return path.suffix == ".rrd" and not path.name.endswith(NOT_RUNS) and not is_partial(path)
 
 
 def expand_runs(arguments: Iterable[str | Path]) -> list[Path]:
@@ -83,27 +88,90 @@ def check_scheduler(address: str) -> str:
     host, _, port = rest.rpartition(":")
     if not sep or scheme not in ("tcp", "tls") or not host or not port.isdigit():
         raise SchedulerError(f"--scheduler {address!r}: expected tcp://HOST:PORT, the address of a Dask scheduler")
+    if not 1 <= int(port) <= 65535:
+        raise SchedulerError(f"--scheduler {address!r}: port {port} is not a port (1..65535)")
     return address
 
 
 #: How long to wait for a scheduler to answer (s).
 CONNECT_TIMEOUT_S = 10.0
+#: How long a cluster may have no worker before the command gives up (s), by default.
+DEFAULT_NO_WORKER_S = 60.0
+#: How often a command waiting on a cluster looks at its workers (s).
+_CLUSTER_POLL_S = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class Cluster:
+    """A Dask cluster to work on: its scheduler's address, how long it may have no worker before
+    the command gives up (s), and where to say what the command waits for."""
+
+    address: str
+    no_worker_s: float = DEFAULT_NO_WORKER_S
+    tell: Callable[[str], None] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        check_scheduler(self.address)
+        if not math.isfinite(self.no_worker_s) or self.no_worker_s <= 0:
+            raise SchedulerError(f"--cluster-timeout must be a positive number of seconds, got {self.no_worker_s:g}")
+
+
+class _Workerless:
+    """How long the cluster has had no worker, told once when it starts waiting."""
+
+    def __init__(self, client: Any, cluster: Cluster) -> None:
+        self.client = client
+        self.cluster = cluster
+        self.since: float | None = None
+
+    def check(self, done: int, total: int) -> None:
+        """Raise :class:`SchedulerError` once the cluster has had no worker for too long."""
+        workers = self.client.scheduler_info(n_workers=-1).get("workers", {})
+        now = time.monotonic()
+        if workers:
+            self.since = None
+            return
+        if self.since is None:
+            self.since = now
+            if self.cluster.tell is not None:
+                self.cluster.tell(
+                    f"waiting for a worker: the Dask scheduler at {self.cluster.address} has none"
+                    f" ({done} of {total} done; giving up after {self.cluster.no_worker_s:g} s, --cluster-timeout)"
+                )
+        elif now - self.since >= self.cluster.no_worker_s:
+            raise SchedulerError(
+                f"the Dask scheduler at {self.cluster.address} has had no worker for"
+                f" {self.cluster.no_worker_s:g} s: gave up with {done} of {total} done"
+            )
 
 
 def _on_cluster(
-    work: Callable[[T], R], items: Sequence[T], address: str, progress: Callable[[int, int], None] | None
+    work: Callable[[T], R], items: Sequence[T], cluster: Cluster, progress: Callable[[int, int], None] | None
 ) -> list[R]:
     try:
         from distributed import Client
     except ImportError:
         raise SchedulerError("--scheduler needs Dask's client: pip install 'rollo[cluster]'") from None
+    address = cluster.address
     try:
-        client = Client(check_scheduler(address), timeout=CONNECT_TIMEOUT_S, set_as_default=False)  # type: ignore[no-untyped-call]
+        client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)  # type: ignore[no-untyped-call]
     except (OSError, TimeoutError) as exc:
         raise SchedulerError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     with client:
+        workerless = _Workerless(client, cluster)
         futures = client.map(work, list(items), pure=False)
-        return _in_order((future.result() for future in futures), len(futures), progress)
+        total = len(futures)
+
+        def results() -> Iterator[R]:
+            for done, future in enumerate(futures):
+                while True:
+                    try:
+                        yield future.result(timeout=_CLUSTER_POLL_S)
+                        break
+                    except TimeoutError:
+                        workerless.check(done, total)
+
+        return _in_order(results(), total, progress)
 
 
 def _in_order(results: Iterable[R], total: int, progress: Callable[[int, int], None] | None) -> list[R]:
@@ -140,12 +208,26 @@ def _interrupts_left_to_this_process() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
-def _start_worker(initializer: Callable[[], object] | None) -> None:
-    """A spawned worker's start: the allocator as in the command (:mod:`rollo.allocator`), then
-    the pool's own initializer."""
+def _start_worker(initializer: Callable[[], object] | None, parent_pid: int) -> None:
+    """A spawned worker's start: it dies with the command (:func:`rollo.forked.die_with_parent`:
+    a SIGKILL of the command leaves no worker holding its outputs), the allocator as in the
+    command (:mod:`rollo.allocator`), then the pool's own initializer."""
+    die_with_parent(parent_pid)
+    signal.signal(signal.SIGTERM, _stopped)
     keep_freed_memory()
     if initializer is not None:
         initializer()
+
+
+def _stopped(_signum: int, _frame: object) -> None:
+    """A worker stopped by its command (an interruption, an error): the outputs it was writing
+    are removed, and it ends at once (its task's result is no one's)."""
+    remove_open_partials()
+    os._exit(128 + signal.SIGTERM)
+
+
+#: How long a worker stopped at once has to remove its partial outputs before it is killed (s).
+STOP_GRACE_S = 0.5
 
 
 def _ready() -> None:
@@ -165,7 +247,7 @@ class WorkerPool:
         context = multiprocessing.get_context("spawn")
         self.here = here
         self._executor = ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=partial(_start_worker, initializer)
+            max_workers=workers, mp_context=context, initializer=partial(_start_worker, initializer, os.getpid())
         )
         with _interrupts_left_to_this_process():
             for _ in range(workers):
@@ -194,7 +276,12 @@ class WorkerPool:
         # the executor has no public way to stop a running task (Python 3.14 adds one)
         running = list((getattr(self._executor, "_processes", None) or {}).values()) if now else []
         for process in running:
-            process.kill()
+            process.terminate()  # SIGTERM: it removes what it was writing and ends (_stopped)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for process in running:
+            process.join(timeout=max(0.0, deadline - time.monotonic()))
+            if process.exitcode is None:
+                process.kill()
         self._executor.shutdown(wait=not now, cancel_futures=True)
         for process in running:
             process.join(timeout=1.0)  # reaped: none is left behind
@@ -211,7 +298,7 @@ def run_many(
     items: Sequence[T],
     jobs: int,
     progress: Callable[[int, int], None] | None = None,
-    scheduler: str | None = None,
+    scheduler: Cluster | None = None,
     pool: WorkerPool | None = None,
 ) -> list[R]:
     """``work`` of every item, on ``jobs`` local processes (1: here; ``pool``: those, started
@@ -230,6 +317,7 @@ def run_many(
 
 
 __all__ = [
+    "Cluster",
     "RunsError",
     "SchedulerError",
     "WorkerPool",

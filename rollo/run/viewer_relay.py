@@ -21,7 +21,6 @@ viewer another, in a child process (``python -m rollo.run.viewer_relay``):
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import os
 import pickle
 import signal
@@ -34,13 +33,13 @@ from typing import Any, BinaryIO
 import rerun.blueprint as rrb
 
 from rollo.background import Background
+from rollo.forked import die_with_parent
 
 #: How long a run's end waits for its viewer's process to flush and go (s); then it is killed.
 EXIT_WAIT_S = 2.0
 #: Calls queued for the viewer at most; more are dropped while it falls behind.
 RELAY_CAPACITY = 20_000
 _LENGTH = struct.Struct("<I")
-_PR_SET_PDEATHSIG = 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,7 +63,7 @@ class ViewerRelay:
         read_end, self._fd = os.pipe()
         try:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "rollo.run.viewer_relay"],
+                [sys.executable, "-m", "rollo.run.viewer_relay", str(os.getpid())],
                 stdin=read_end,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
@@ -121,15 +120,6 @@ class ViewerRelay:
             self._fd = -1
 
 
-def _die_with_parent() -> None:
-    """SIGKILL when the parent dies, however it dies (Linux; elsewhere the stdin's EOF does it)."""
-    with contextlib.suppress(OSError, AttributeError):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    if os.getppid() == 1:
-        os._exit(0)  # the parent went before the death signal was set
-
-
 def _read_call(stream: BinaryIO) -> tuple[str, tuple[Any, ...], dict[str, Any]] | None:
     header = stream.read(_LENGTH.size)
     if len(header) < _LENGTH.size:
@@ -144,7 +134,7 @@ def _read_call(stream: BinaryIO) -> tuple[str, tuple[Any, ...], dict[str, Any]] 
 
 def main() -> None:
     """The child: a viewer's stream, fed the parent's recorder calls until the close or EOF."""
-    _die_with_parent()
+    die_with_parent(int(sys.argv[1]) if len(sys.argv) > 1 else None)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     from rollo.record.sink import RecordingSink
     from rollo.run.recording import Recorder

@@ -4,8 +4,10 @@ stop the filter, bad numbers are one-line usage errors."""
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
+import subprocess
 import time
 from pathlib import Path
 
@@ -23,6 +25,7 @@ from tests.conftest import (
     Receiver,
     invoke_rollo,
     port_in,
+    rollo_command,
     run_rollo,
     start_rollo,
     udp_ports_of,
@@ -150,6 +153,24 @@ def test_a_full_disk_stops_the_run_and_keeps_what_was_written(small_disk: Path) 
     assert checked.returncode in (0, 1) and "Traceback" not in checked.stderr, checked.stderr
 
 
+def test_a_full_disk_never_replaces_an_older_recording_with_a_cut_one(small_disk: Path) -> None:
+    # issue 23, item 5: an --overwrite run that fills the disk leaves the older recording as it
+    # was; the new run's whole messages are kept beside it, under a name that says what they are
+    run = small_disk / "run.rrd"
+    older = bytes(range(256)) * 2048  # half a MiB of an older recording
+    run.write_bytes(older)
+    result = run_rollo(["square", "--order", "2", "-o", str(run), "--overwrite"])
+    assert result.returncode == 1
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"rollo square: error: cannot write '{run}': No space left on device; ")
+    assert f"'{run}' is kept as it was" in last, last
+    assert "Traceback" not in result.stderr
+    assert run.read_bytes() == older
+    assert sorted(p.name for p in small_disk.iterdir()) == ["run.incomplete.rrd", "run.rrd"]
+    cut = read_recording(small_disk / "run.incomplete.rrd")  # whole messages: it reads back
+    assert cut.rows(paths.TRUTH_POSE) > 0
+
+
 def test_a_full_disk_keeps_an_older_eval_series(small_disk: Path, tmp_path: Path) -> None:
     run = tmp_path / "run.rrd"
     assert run_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
@@ -268,3 +289,40 @@ def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_
     after = recording.estimate_rows()[0] > forged_at + 0.5
     print(f"forged frame: {int(after.sum())} estimate rows after it")
     assert after.sum() > 20  # 25 Hz for 1.5 s: the filter goes on
+
+
+def test_an_output_another_rollo_is_writing_is_refused(tmp_path: Path) -> None:
+    # issue 23, item 6: two runs with the same -o both exited 0 and could mix their outputs
+    from rollo.claim import claim_output
+
+    run = tmp_path / "run.rrd"
+    claim_output(run)  # this process writes it now
+    result = run_rollo(["square", *SHORT, "-o", str(run)])
+    assert result.returncode == 1
+    assert result.stderr.strip() == (
+        f"rollo square: error: '{run}' is being written by another rollo now: wait for it to end, or give another name"
+    )
+    (tmp_path / "link.rrd").symlink_to(run)  # another name of the same output
+    result = run_rollo(["square", *SHORT, "-o", str(tmp_path / "link.rrd"), "--overwrite"])
+    assert result.returncode == 1 and "is being written by another rollo now" in result.stderr
+    tum = tmp_path / "est.tum"
+    claim_output(tum)
+    result = run_rollo(["replay", str(EKF_RUN), "-o", str(tmp_path / "other.rrd"), "--tum", str(tum)])
+    assert result.returncode == 1 and f"'{tum}' is being written by another rollo now" in result.stderr
+    only(tmp_path, "link.rrd")
+    assert run_rollo(["square", *SHORT, "-o", str(tmp_path / "free.rrd")]).returncode == 0
+
+
+def test_a_long_file_name_is_written_and_a_non_utf8_one_read_back(tmp_path: Path) -> None:
+    # issue 23, item 6: a valid 250-byte name was refused (the partial file's suffix made it too
+    # long); a name that is not UTF-8 was written by replay, and check could not read it
+    long_name = "r" * 246 + ".rrd"
+    assert len(long_name.encode()) == 250
+    result = run_rollo(["square", *SHORT, "-o", str(tmp_path / long_name)])
+    assert result.returncode == 0, result.stderr
+    assert run_rollo(["check", str(tmp_path / long_name)]).returncode == 0
+    odd = os.fsdecode(b"lauf-\xe9t\xe9.rrd")  # Latin-1 bytes: not UTF-8
+    for args in (["square", *SHORT, "-o", str(tmp_path / odd)], ["check", str(tmp_path / odd)]):
+        done = subprocess.run(rollo_command(*args), capture_output=True, timeout=120, cwd=tmp_path, check=False)
+        assert done.returncode == 0, done.stderr  # the name printed as its bytes are
+        assert b"Traceback" not in done.stderr

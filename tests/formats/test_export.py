@@ -3,6 +3,8 @@ bag reader, against the run itself and its TUM export."""
 
 from __future__ import annotations
 
+import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +17,7 @@ from rollo.formats.tum import read_tum
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.run.export import COMMAND, ESTIMATE, MOCAP, ODOMETRY, TRUTH
-from tests.conftest import invoke_rollo, run_rollo
+from tests.conftest import invoke_rollo, run_rollo, start_rollo
 
 
 @pytest.fixture(scope="module")
@@ -81,3 +83,77 @@ def test_export_refuses_what_it_cannot_write(replayed: tuple[Path, Path, Path], 
     done = invoke_rollo(["export", str(run), "-o", str(tmp_path / "nowhere" / "run.bag")])
     assert done.returncode == 1 and "does not exist" in done.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+# --- issue 23, items 4 and 6: an export replaces only a bag, and leaves nothing of its own behind
+
+
+def test_overwrite_never_deletes_a_folder_that_is_not_a_bag(replayed: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    run, _, _ = replayed
+    thesis = tmp_path / "thesis"
+    (thesis / "figures").mkdir(parents=True)
+    (thesis / "thesis.tex").write_text("\\chapter{Rollo}")
+    (thesis / "figures" / "map.png").write_bytes(b"png")
+    done = invoke_rollo(["export", str(run), "-o", str(thesis), "--overwrite"])
+    assert done.returncode == 1
+    assert done.stderr.strip() == (
+        f"rollo export: error: {thesis} is a folder that is not a ROS 2 bag (it holds figures, thesis.tex):"
+        " --overwrite replaces only a bag folder (metadata.yaml and its storage files); give another name"
+    )
+    assert (thesis / "thesis.tex").read_text() == "\\chapter{Rollo}" and (thesis / "figures" / "map.png").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["thesis"]
+    # "-o ." is the folder it names: refused the same way, in one line
+    done = invoke_rollo(["export", str(run), "-o", ".", "--overwrite"], cwd=thesis)
+    assert done.returncode == 1 and done.stderr.count("\n") == 1, done.stderr
+    assert "is a folder that is not a ROS 2 bag" in done.stderr
+    assert sorted(p.name for p in thesis.iterdir()) == ["figures", "thesis.tex"]
+    # a bag's name that is a folder, a folder's name that is a file
+    (tmp_path / "run.bag").mkdir()
+    done = invoke_rollo(["export", str(run), "-o", str(tmp_path / "run.bag"), "--overwrite"])
+    assert done.returncode == 1 and "is a folder: a ROS 1 bag is a file" in done.stderr
+
+
+def test_overwrite_replaces_a_bag_folder_with_final_names_only(
+    replayed: tuple[Path, Path, Path], tmp_path: Path
+) -> None:
+    run, _, _ = replayed
+    bag = tmp_path / "run_bag"
+    assert invoke_rollo(["export", str(run), "-o", str(bag)]).returncode == 0
+    first = sorted(p.name for p in bag.iterdir())
+    assert first == ["metadata.yaml", "run_bag.db3"]  # no partial name inside
+    done = invoke_rollo(["export", str(run), "-o", str(bag), "--overwrite"])
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in bag.iterdir()) == first
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run_bag"]
+    assert {t.name for t in list_topics(bag)} >= {ESTIMATE, MOCAP}
+
+
+@pytest.mark.parametrize("name", ["run.mcap", "run_bag", "run.bag"])
+def test_a_full_disk_export_is_one_line_and_leaves_nothing(
+    replayed: tuple[Path, Path, Path], small_disk: Path, name: str
+) -> None:
+    run, _, _ = replayed
+    (small_disk / "fill").write_bytes(bytes(1900 * 1024))
+    done = run_rollo(["export", str(run), "-o", str(small_disk / name)])
+    assert done.returncode == 1, done.stderr
+    assert done.stderr.strip() == f"rollo export: error: cannot write {small_disk / name}: No space left on device"
+    assert sorted(p.name for p in small_disk.iterdir()) == ["fill"]  # the disk as it was
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_an_interrupted_export_leaves_nothing(replayed: tuple[Path, Path, Path], tmp_path: Path, sig: int) -> None:
+    run, _, _ = replayed
+    left: list[list[str]] = []
+    for k in range(10):  # the signal at 10 moments of the export (reading, writing, moving, done)
+        folder = tmp_path / f"try{k}"
+        folder.mkdir()
+        process = start_rollo(["export", str(run), "-o", str(folder / "run.mcap")])
+        time.sleep(0.2 + 0.15 * k)
+        process.send_signal(sig)
+        _, err = process.communicate(timeout=60)
+        assert process.returncode in (0, 130, -sig), err
+        assert "Traceback" not in err
+        names = sorted(p.name for p in folder.iterdir())
+        left.append(names)
+        assert names in ([], ["run.mcap"]), (k, names)
+    print(f"{sig}: outputs {left}")
