@@ -132,6 +132,9 @@ def main() -> None:
     # that also stops the robot.
     install_process_handlers()
     keep_freed_memory()
+    # Rerun warns on stderr for every file written without its footer, which is what a live run
+    # writes on purpose (rollo.record.sink); its other warnings stay. Before Rerun is imported.
+    os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
     try:
         cli.main(prog_name="rollo")
     finally:

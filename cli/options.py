@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from rollo.claim import claim_output
 from rollo.files import check_output, refuse_input_as_output
 
 if TYPE_CHECKING:
@@ -123,8 +122,10 @@ class PerAxis(click.ParamType[tuple[float, float, float]]):
             self.fail(f"expected a number or three numbers x,y,theta, got {value!r}", param, ctx)
         if len(numbers) == 1:
             numbers *= 3
-        if len(numbers) != 3 or not all(0 < n < math.inf for n in numbers):
-            self.fail(f"expected one or three positive numbers, got {value!r}", param, ctx)
+        from rollo.filter.model import MAX_NOISE_STD, usable_std
+
+        if len(numbers) != 3 or not all(usable_std(n) for n in numbers):
+            self.fail(f"expected one or three positive numbers at most {MAX_NOISE_STD:g}, got {value!r}", param, ctx)
         return (numbers[0], numbers[1], numbers[2])
 
 
@@ -243,6 +244,8 @@ def new_output(path: Path, overwrite: bool, *, suffix: str | None = ".rrd", inpu
     """An output the run may write: refused before anything runs if it is one of the ``inputs``,
     exists (no --overwrite) or cannot be written. Nothing is touched: outputs are written beside
     and renamed at the end."""
+    from rollo.claim import claim_output
+
     refuse_input_as_output(path, *inputs)
     checked = check_output(path, overwrite=overwrite, suffix=suffix)
     claim_output(checked)  # two rollos never write one output at once

@@ -69,6 +69,19 @@ def resolve(endpoint: Endpoint) -> tuple[socket.AddressFamily, tuple[str, int] |
     return family, address  # type: ignore[return-value]
 
 
+def route_source(family: socket.AddressFamily, address: tuple[str, int] | tuple[str, int, int, int]) -> str:
+    """The local address the route to ``address`` leaves from (a connected UDP socket says it;
+    nothing is sent)."""
+    probe = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        probe.connect(address)
+        return str(probe.getsockname()[0])
+    except OSError as exc:
+        raise EndpointError(f"no route to {address[0]}: {exc.strerror or exc}") from None
+    finally:
+        probe.close()
+
+
 def ip_of(address: str) -> ipaddress.IPv4Address | ipaddress.IPv6Address:
     """An IP address without its zone (``%wlan0``), an IPv4-mapped IPv6 one as its IPv4;
     ValueError when it is not an address."""
@@ -94,6 +107,13 @@ class UdpLink:
         self.address = address
         self.sent = 0
         self._socket = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            # bound where the route to the robot leaves, not on every interface (0.0.0.0, which a
+            # first sendto would bind): nothing can reach this socket from another network
+            self._socket.bind((route_source(family, address), 0))
+        except OSError:
+            self._socket.close()
+            raise
 
     def send(self, datagram: bytes) -> None:
         """Send one datagram."""

@@ -42,3 +42,19 @@ def test_a_part_that_fails_to_close_does_not_keep_the_others_open(tmp_path: Path
         _ = target.link
     target.close(clock, recorder)  # twice: nothing left to close
     recorder.close()
+
+
+@pytest.mark.parametrize("wall_clock", [True, False])
+def test_a_run_on_the_wall_clock_writes_no_footer(tmp_path: Path, wall_clock: bool) -> None:
+    # issue 23, item 13: Rerun holds every chunk's footer entry until the file closes (2 GB an
+    # hour of a live run); a run that may last hours writes none, a virtual-clock run keeps it
+    import rerun_bindings
+
+    recorder = open_recorder(tmp_path / "r.rrd", paths.APP_DRIVE, ViewerOptions(), 0.0, wall_clock=wall_clock)
+    for k in range(50):
+        recorder.event(float(k), f"event {k}")
+    recorder.close()
+    assert rerun_bindings.check_for_rrd_footer(str(tmp_path / "r.rrd")) is not wall_clock
+    from rollo.record.reader import read_recording
+
+    assert read_recording(tmp_path / "r.rrd").rows(paths.EVENTS) == 50  # read back either way

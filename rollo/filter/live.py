@@ -46,6 +46,16 @@ class GrowingOdometry:
         self._data[:, self._n] = (t_s, left_rad_s, right_rad_s)
         self._n += 1
 
+    def forget_before(self, t_s: float) -> None:
+        """Drop the samples before the last one at or before ``t_s`` (that one is held from its
+        stamp: it is still the speed at ``t_s``). The log is compacted when more than half of it
+        would go: amortised, a live run's log stays the size of its recent past."""
+        drop = int(np.searchsorted(self._data[0, : self._n], t_s, side="right")) - 1
+        if drop <= 0 or drop < self._n // 2:
+            return
+        self._data[:, : self._n - drop] = self._data[:, drop : self._n]
+        self._n -= drop
+
     @property
     def t_s(self) -> np.ndarray:
         return self._data[0, : self._n]
@@ -188,10 +198,10 @@ class LiveLocalizer:
         with self._lock:
             self._take_odometry()
             if self._dr_pose is None:
-                times, x, _ = self.filter.estimates()
-                if not len(times):
+                first = self.filter.first_row
+                if first is None:
                     return None
-                self._dr_t, self._dr_pose = float(times[0]), x[0].copy()
+                self._dr_t, self._dr_pose = first[0], first[1].copy()
             odometry = Odometry(self.odometry.t_s, self.odometry.left_rad_s, self.odometry.right_rad_s)
             t, poses = dead_reckoning_held(odometry, self._dr_pose, self._dr_t)
             if len(t):
@@ -214,7 +224,18 @@ class LiveLocalizer:
             t, poses = t[later], poses[later]
             if len(t):
                 self._dr_shown_s = float(t[-1])
+            self._forget_odometry()
             return (t, poses) if len(t) else None
+
+    #: Wheel speeds are kept this long before what the filter and the dead reckoning still need (s).
+    ODOMETRY_KEPT_S = 10.0
+
+    def _forget_odometry(self) -> None:
+        """The wheel speeds nothing can use again go (under the lock): a live run of hours."""
+        needed = self.filter.oldest_needed_s()
+        if needed is None or self._dr_pose is None:
+            return
+        self.odometry.forget_before(min(needed, self._dr_t) - self.ODOMETRY_KEPT_S)
 
     def advance(self, t_s: float) -> FilterResult | None:
         """Let time pass: prediction rows when mocap has been silent for longer than the timeout."""

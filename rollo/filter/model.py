@@ -20,8 +20,16 @@ import numpy as np
 from rollo.angles import wrap_angle
 from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
 
+#: The largest noise std an input may give (m, rad, per axis): a kilometre, or a thousand
+#: radians, is no robot's; past it the filter's covariances lose every digit (1e300 gives NaN).
+MAX_NOISE_STD = 1e3
 
-#: Chi-square quantiles of 3 degrees of freedom, for NIS bounds in plots (95 % two-sided).
+
+def usable_std(value: float) -> bool:
+    """A noise std a user may give: positive, finite, at most :data:`MAX_NOISE_STD`."""
+    return 0.0 < value <= MAX_NOISE_STD
+
+
 @dataclass(frozen=True, slots=True)
 class Noise:
     """Process and measurement noise std per axis (x, y, θ): Q = diag(q²), R = diag(r²)."""

@@ -271,6 +271,8 @@ class OrderedFilter:
         )
         self.config = config
         self.history_s = history_s
+        self.live = live  # live: rows that can no longer be revised are forgotten (hours of a run)
+        self.first_row: tuple[float, np.ndarray] | None = None  # (t, x) of the very first row
         self._state: _State | None = None
         self._history: list[tuple[float, np.ndarray, _State]] = []  # (t, z, state before it)
         self.dropped_late = 0
@@ -281,6 +283,7 @@ class OrderedFilter:
     def add(self, t_s: float, z: np.ndarray) -> None:
         if self._state is None:
             self._state = _initial_state(self.config, t_s, z)
+            self.first_row = (t_s, self._state.x.copy())
             self._rows[t_s] = (self._state.x.copy(), self._state.P.copy(), Status.UPDATE, z.copy(), np.zeros(3), 0.0)
             self._touched.append(t_s)
             self._history.append((t_s, z, _copy(self._state)))
@@ -323,6 +326,30 @@ class OrderedFilter:
         ):
             self._rows[t] = (x, P, status, z, nu, nis)
             self._touched.append(t)
+        if self.live:
+            self._forget()
+
+    #: A live filter keeps its rows this long beyond its history (s): they can still be asked for.
+    KEPT_S = 5.0
+    #: ... and, in an outage (no measurement, prediction rows only), this long behind its state.
+    OUTAGE_KEPT_S = 60.0
+
+    def _forget(self) -> None:
+        """Rows older than any measurement can revise (the history and :data:`KEPT_S`), or long
+        behind the state in an outage, go: they were handed out when made. Rows are keyed in the
+        order they were made."""
+        if not self._history or self._state is None:
+            return
+        horizon = max(self._history[0][0] - self.KEPT_S, self._state.t - self.OUTAGE_KEPT_S)
+        while self._rows:
+            oldest = next(iter(self._rows))
+            if oldest >= horizon:
+                break
+            del self._rows[oldest]
+
+    def oldest_needed_s(self) -> float | None:
+        """The earliest time a measurement can still take the filter back to (None: not started)."""
+        return self._history[0][2].t if self._history else None
 
     def add_live(self, t_s: float, z: np.ndarray) -> list[float]:
         """:meth:`add`, returning the stamps of the rows it added or revised."""

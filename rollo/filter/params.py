@@ -28,7 +28,7 @@ import numpy as np
 
 from rollo.errors import RolloError
 from rollo.files import write_atomically
-from rollo.filter.model import Noise, unicycle_of_wheel_speeds, unicycle_wheel_speeds
+from rollo.filter.model import MAX_NOISE_STD, Noise, unicycle_of_wheel_speeds, unicycle_wheel_speeds, usable_std
 from rollo.filter.types import QMode
 from rollo.robot import AXLE_LENGTH_M
 from rollo.timeseries import Odometry
@@ -83,15 +83,17 @@ class Params:
 
 
 def _triple(value: object, name: str, path: Path) -> tuple[float, float, float]:
-    if isinstance(value, (int, float)) and 0 < value < math.inf:
+    if isinstance(value, (int, float)) and usable_std(value):
         return (float(value),) * 3
     if (
         isinstance(value, list)
         and len(value) == 3
-        and all(isinstance(v, (int, float)) and 0 < v < math.inf for v in value)
+        and all(isinstance(v, (int, float)) and usable_std(v) for v in value)
     ):
         return (float(value[0]), float(value[1]), float(value[2]))
-    raise ParamsError(f"{path}: [filter] {name} must be a positive number or a list of three")
+    raise ParamsError(
+        f"{path}: [filter] {name} must be a positive number at most {MAX_NOISE_STD:g}, or a list of three"
+    )
 
 
 #: What a fit can sensibly say: (lowest, highest) of each [odometry] value.

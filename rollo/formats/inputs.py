@@ -13,6 +13,7 @@ import numpy as np
 
 from rollo.angles import wrap_angle
 from rollo.filter.model import unicycle_wheel_speeds
+from rollo.formats.cleaning import clean_stream, overlap_s, usable_covariances
 from rollo.formats.mrclam import read_groundtruth, read_odometry, robot_files
 from rollo.formats.rollo2016 import (
     FormatError,
@@ -59,6 +60,49 @@ class ReplayInput:
     epoch_s: float  # added to the input's times on the recording's timeline
     q: float | None
     r: float | None
+
+
+def _clean_odometry(odometry: Odometry, told: list[str]) -> Odometry:
+    keep, dropped = clean_stream("wheel speeds", odometry.t_s, odometry.left_rad_s, odometry.right_rad_s)
+    line = dropped.describe(len(keep))
+    if line is None:
+        return odometry
+    if line not in told:
+        told.append(line)
+    return Odometry(odometry.t_s[keep], odometry.left_rad_s[keep], odometry.right_rad_s[keep])
+
+
+def _clean_poses(poses: Poses, stream: str, told: list[str]) -> Poses:
+    keep, dropped = clean_stream(stream, poses.t_s, poses.pose)
+    if poses.covariance is not None:
+        usable = usable_covariances(poses.covariance)
+        dropped = replace(dropped, not_numbers=dropped.not_numbers + int((keep & ~usable).sum()))
+        keep &= usable
+    line = dropped.describe(len(keep))
+    if line is None:
+        return poses
+    told.append(line)
+    return Poses(poses.t_s[keep], poses.pose[keep], None if poses.covariance is None else poses.covariance[keep])
+
+
+def clean_input(data: ReplayInput) -> tuple[ReplayInput, list[str]]:
+    """The input without what is not data (see :mod:`rollo.formats.cleaning`), and a line for
+    each stream something was dropped from; a FormatError when its measurements and its wheel
+    speeds do not meet in time (two clocks that disagree)."""
+    told: list[str] = []
+    after = _clean_odometry(data.odometry_stamped_after, told)
+    held = after if data.odometry_held is data.odometry_stamped_after else _clean_odometry(data.odometry_held, told)
+    measurements = _clean_poses(data.measurements, "measurements", told)
+    reference = None if data.reference is None else _clean_poses(data.reference, f"{data.reference_label} poses", told)
+    odometry_t, meas_t = held.t_s, measurements.t_s
+    if len(odometry_t) and len(meas_t) and overlap_s(odometry_t, meas_t) < 0:
+        raise FormatError(
+            f"{data.name}: the measurements (stamps {meas_t.min():.6g}..{meas_t.max():.6g} s) and the wheel speeds"
+            f" ({odometry_t.min():.6g}..{odometry_t.max():.6g} s) do not meet in time: their clocks disagree"
+        )
+    return replace(
+        data, odometry_stamped_after=after, odometry_held=held, measurements=measurements, reference=reference
+    ), told
 
 
 @dataclass(frozen=True, slots=True)

@@ -18,10 +18,10 @@ and poses share one clock. Messages are put in stamp order; of equal stamps the 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Concatenate, ParamSpec, TypeVar
 
 import numpy as np
 
@@ -42,6 +42,37 @@ _PLANAR = (0, 1, 5)
 
 class RosbagError(FormatError):
     """A bag that cannot give what was asked: not readable, no such topic, a wrong type, empty."""
+
+
+def _one_line(error: BaseException) -> str:
+    """An error's message on one line, at most 200 characters (a parser's may hold the bytes it
+    choked on, lines of them)."""
+    text = " ".join(str(error).split())
+    return text if len(text) <= 200 else text[:199] + "…"
+
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def _read_as_bag(read: Callable[Concatenate[Path, P], R]) -> Callable[Concatenate[Path, P], R]:
+    """A read of a bag whose every failure is a :class:`RosbagError` of one line: a corrupt bag
+    makes rosbags (and sqlite, the MCAP and CDR decoders under it) raise whatever its bytes lead
+    it to (a ReaderError, an AssertionError, a UnicodeDecodeError, a MemoryError for a length
+    field that asks for 40 GiB); none of that is a user's internal error."""
+
+    def guarded(path: Path, /, *args: P.args, **kwargs: P.kwargs) -> R:
+        try:
+            return read(path, *args, **kwargs)
+        except RosbagError:
+            raise
+        except Exception as exc:  # the bag's bytes, not rollo: see above
+            text = _one_line(exc)
+            reason = f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+            raise RosbagError(f"{path}: not a readable ROS bag (corrupt? {reason})") from None
+
+    guarded.__name__, guarded.__qualname__, guarded.__doc__ = read.__name__, read.__qualname__, read.__doc__
+    return guarded
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,7 +99,7 @@ class _Bag:
             self.reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
             self.reader.open()
         except (AnyReaderError, OSError, ValueError) as exc:
-            raise RosbagError(f"{path}: not a readable ROS bag ({exc})") from None
+            raise RosbagError(f"{path}: not a readable ROS bag ({_one_line(exc)})") from None
 
     def topics(self) -> list[Topic]:
         counts: dict[str, Topic] = {}
@@ -97,6 +128,7 @@ class _Bag:
         self.reader.close()
 
 
+@_read_as_bag
 def list_topics(path: Path) -> list[Topic]:
     """Every topic of the bag with its type and message count."""
     bag = _Bag(path)
@@ -135,6 +167,7 @@ def _ordered(t: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
     return (t[keep], *(c[keep] for c in columns))
 
 
+@_read_as_bag
 def read_control(path: Path, topic: str, header_offset_s: float | None = None) -> tuple[np.ndarray, ...]:
     """(stamps s, v m/s, w rad/s) of a command or odometry topic; messages without a stamp take
     their receive time plus ``header_offset_s``."""
@@ -156,6 +189,7 @@ def read_control(path: Path, topic: str, header_offset_s: float | None = None) -
     return _ordered(t, data[:, 2], data[:, 3])
 
 
+@_read_as_bag
 def read_poses(path: Path, topic: str, tf: tuple[str, str] | None = None, what: str = "poses") -> Poses:
     """The planar poses of a pose topic (or of the ``tf`` PARENT → CHILD transform of a TF topic),
     by their header stamps, with their x, y, yaw covariance when the messages carry one."""
@@ -198,6 +232,7 @@ def topic_type(path: Path, topic: str) -> str | None:
     return next((t.msgtype for t in list_topics(path) if t.name == topic), None)
 
 
+@_read_as_bag
 def header_offset_s(path: Path, topic: str) -> float | None:
     """Median header stamp − receive time of a stamped topic (s): the header clock's offset."""
     bag = _Bag(path)

@@ -100,7 +100,8 @@ def pairs_by_time(trajectory: Trajectory, delta_s: float) -> np.ndarray:
     t = trajectory.t_s
     ids = [0]
     while True:
-        nxt = int(np.searchsorted(t, t[ids[-1]] + delta_s - 1e-12, side="left"))
+        # at least the next stamp: a delta below the slack (1e-300) would find the same one forever
+        nxt = max(int(np.searchsorted(t, t[ids[-1]] + delta_s - 1e-12, side="left")), ids[-1] + 1)
         if nxt >= len(t):
             break
         ids.append(nxt)

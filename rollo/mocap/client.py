@@ -33,7 +33,7 @@ from enum import StrEnum
 import numpy as np
 
 from rollo.errors import EndpointError, RolloError, UnsafeTargetError
-from rollo.link import MAX_BATCH, Endpoint, drain, ip_of, is_loopback, parse_endpoint, resolve
+from rollo.link import MAX_BATCH, Endpoint, drain, ip_of, is_loopback, parse_endpoint, resolve, route_source
 from rollo.mocap.natnet import (
     COMMAND_PORT,
     NAT_FRAMEOFDATA,
@@ -205,16 +205,6 @@ class ClockMap:
         return stamp
 
 
-def _local_address(server: tuple[str, int] | tuple[str, int, int, int], family: socket.AddressFamily) -> str:
-    """The local address the route to ``server`` uses (a connected UDP socket; nothing is sent)."""
-    probe = socket.socket(family, socket.SOCK_DGRAM)
-    try:
-        probe.connect(server)
-        return str(probe.getsockname()[0])
-    finally:
-        probe.close()
-
-
 def _same_host(sender: str, server: str) -> bool:
     """A packet's source is the server's host (an IPv4-mapped sender counts as its IPv4)."""
     try:
@@ -263,7 +253,7 @@ class NatNetClient:
         family, address = resolve(settings.server)
         self._server_address = address
         self._family = family
-        local = settings.interface or _local_address(address, family)
+        local = settings.interface or route_source(family, address)
         self.interface = local
         self._command = socket.socket(family, socket.SOCK_DGRAM)
         self._command.bind((local, 0))

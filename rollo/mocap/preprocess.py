@@ -31,6 +31,29 @@ class PreprocessMode(StrEnum):
 MODES = tuple(PreprocessMode)
 
 
+#: A sample counts as there at a tick this much after it (s): float sums of periods.
+_TICK_SLACK_S = 1e-6
+
+
+def _published(t: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Indices of the sorted stamps ``t`` that are the latest sample at some tick (ticks at
+    ``t[0] + k / rate_hz``, up to the last sample), each once: the same as laying the tick grid
+    over the span and taking the latest sample at each, but in work and memory of the samples,
+    not of the span (one stamp a year late would make a grid of 800 million ticks)."""
+    t0 = t[0]
+    last_tick = int(np.floor((t[-1] - t0) * rate_hz + 1e-9))
+    # the first tick at which each sample is there: the smallest k with t0 + k/rate + slack >= t
+    k = np.ceil((t - _TICK_SLACK_S - t0) * rate_hz)
+    for _ in range(3):  # float rounding: a step at most, either way
+        k = np.where(t0 + k / rate_hz + _TICK_SLACK_S < t, k + 1, k)
+        k = np.where((k > 0) & (t0 + (k - 1) / rate_hz + _TICK_SLACK_S >= t), k - 1, k)
+    # the latest at that tick unless the next sample is there by then too
+    later = np.append(t[1:], np.inf)
+    latest = (k <= last_tick) & (t0 + k / rate_hz + _TICK_SLACK_S < later)
+    published: np.ndarray = np.flatnonzero(latest)
+    return published
+
+
 def preprocess(
     t_s: np.ndarray,
     xyz: np.ndarray,
@@ -52,10 +75,7 @@ def preprocess(
         return Poses(np.zeros(0), np.zeros((0, 3)))
     order = np.argsort(t, kind="stable")
     t, pose = t[order], pose[order]
-    ticks = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1) / rate_hz
-    newest = np.searchsorted(t, ticks + 1e-6, side="right") - 1  # latest sample at each tick (1 µs slack)
-    fresh = np.append(True, newest[1:] != newest[:-1])
-    newest = newest[fresh]
+    newest = _published(t, rate_hz)
     if mode == "latest":
         out_t, out = t[newest], pose[newest].copy()
     else:

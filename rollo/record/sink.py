@@ -46,9 +46,14 @@ class RecordingSink:
         spawn_viewer: bool = False,
         connect_url: str | None = None,
         recording_id: str | None = None,
+        footer: bool = True,
     ) -> None:
         """A recording to ``path`` (None: a viewer's stream only, ``spawn_viewer`` and
-        ``connect_url`` its sinks; with a file they must not be given, see the module)."""
+        ``connect_url`` its sinks; with a file they must not be given, see the module).
+        ``footer``: the file ends with Rerun's footer, the list of its chunks that readers use to
+        read only some entities. Rerun keeps each chunk's entry in memory until the file is closed
+        (2 GB an hour of a live run), so a run that may last hours writes none: its file is whole
+        without it, and read from its start."""
         if path is not None and (spawn_viewer or connect_url is not None):
             raise ValueError("a recording file's stream has no viewer sinks: feed the viewer from its own stream")
         self.path = path
@@ -68,7 +73,7 @@ class RecordingSink:
         try:
             sinks: list[rr.FileSink | rr.GrpcSink] = []
             if self._file is not None:
-                sinks.append(rr.FileSink(self._file.sink_path))
+                sinks.append(rr.FileSink(self._file.sink_path, write_footer=footer))
             if spawn_viewer:
                 rr.spawn(connect=False)
                 sinks.append(rr.GrpcSink(DEFAULT_VIEWER_URL))

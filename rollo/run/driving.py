@@ -307,6 +307,9 @@ def serve_commands(
         except EmergencyStopError as exc:
             end.reason = str(exc)
             raise
+        except Exception:
+            end.reason = "stopped by the error below"  # a full disk, say: not "duration reached"
+            raise
     return end.reason
 
 

@@ -30,6 +30,7 @@ from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
 from rollo.filter.seed import dead_reckoning_held
 from rollo.filter.types import FilterConfig, StatusCode
 from rollo.forked import signals_held
+from rollo.formats.cleaning import clean_stream
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.metrics.consistency import Consistency, nees
@@ -234,11 +235,18 @@ def load_truth(recording: Recording, truth_path: Path | None, mocap_as_truth: bo
         try:
             if truth_path.suffix == ".dat":
                 t, poses = read_groundtruth(truth_path)
-                return Trajectory.of(t, poses), f"truth file {truth_path.name}"
-            t, x, y, theta = read_tum(truth_path)
+            else:
+                t, x, y, theta = read_tum(truth_path)
+                poses = np.column_stack([x, y, theta])
         except (OSError, ValueError) as exc:
             raise EvalError(f"cannot read the truth file {truth_path}: {exc}") from None
-        return Trajectory.of(t, np.column_stack([x, y, theta])), f"truth file {truth_path.name}"
+        # what is not data is dropped and said (a line a year late, a NaN), not scored
+        keep, dropped = clean_stream("poses", t, poses)
+        if keep.sum() < 2:
+            raise EvalError(f"the truth file {truth_path} has fewer than two poses that are data")
+        told = dropped.describe(len(keep))
+        label = f"truth file {truth_path.name}" + (f" ({told})" if told else "")
+        return Trajectory.of(t[keep], poses[keep]), label
     if recording.rows(paths.TRUTH_POSE) >= 2:
         return recorded_trajectory(recording, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"), "the recorded truth"
     if mocap_as_truth and recording.rows(paths.MOCAP_POSE) >= 2:

@@ -520,15 +520,23 @@ def _raise_as_recording_error(path: Path | None, error: BaseException | None) ->
 
 
 def open_recorder(
-    output: Path, application_id: str, viewer: ViewerOptions, origin_s: float, framing: Framing | None = None
+    output: Path,
+    application_id: str,
+    viewer: ViewerOptions,
+    origin_s: float,
+    framing: Framing | None = None,
+    *,
+    wall_clock: bool = True,
 ) -> Recorder:
     """The live recording of a run that starts at ``origin_s`` (s since the epoch), with the
     blueprint the command chose (framed on ``framing`` when the run knows where the robot will
     go, else on what was drawn, at the end), written from a thread of its own; a viewer (spawned,
-    or ``--connect``) is fed from a process of its own."""
+    or ``--connect``) is fed from a process of its own. A run on the wall clock (``wall_clock``:
+    it may last hours) writes its file without Rerun's footer, whose chunk list Rerun holds in
+    memory until the end (see :class:`~rollo.record.sink.RecordingSink`): its memory stays flat."""
     choose = viewer.blueprint
     blueprint = None if choose is None else choose(application_id, framing)
-    sink = RecordingSink(output, application_id, blueprint)
+    sink = RecordingSink(output, application_id, blueprint, footer=not wall_clock)
     relay = None
     if viewer.spawn or viewer.connect_url is not None:
         try:

@@ -36,6 +36,7 @@ from rollo.formats.inputs import (
     MocapPreprocessing,
     ReplayInput,
     SyntheticMocap,
+    clean_input,
     ekf_run_input,
     mocap_log_input,
     mrclam_input,
@@ -366,7 +367,9 @@ def _replay(
         if settings.timing == Timing.ORDERED and worker is None:
             warm_up()
 
-    data = load_input(settings, meanwhile)
+    data, dropped = clean_input(load_input(settings, meanwhile))
+    for line in dropped:  # what was not data: counted, told, never filtered
+        report(f"{data.name}: {line}")
     open_output()  # an input read here: nothing was done meanwhile
     if not len(data.measurements.t_s):
         raise ReplayError(f"{settings.input}: no measurements to filter")

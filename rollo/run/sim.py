@@ -118,4 +118,7 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
             harness.run(clock, until, critical=guard.critical)
         except Interrupted as exc:
             end.reason = f"interrupted by {exc.signal_name}"
+        except Exception:
+            end.reason = "stopped by the error below"
+            raise
     return robot.datagrams

@@ -122,7 +122,9 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     # the guard and the shutdown stack come first: a signal that lands while the target opens or
     # the run starts (inside a report's write, say) finds everything opened already registered
     with guard, shutdown(guard) as closing:
-        recorder = open_recorder(output, paths.APP_SQUARE, settings.viewer, clock.now_s(), framing)
+        recorder = open_recorder(
+            output, paths.APP_SQUARE, settings.viewer, clock.now_s(), framing, wall_clock=not virtual
+        )
         run = _SquareRun(recorder, clock, truth)
         closing.callback(run.end_recording)  # discarded unless the target opened: nothing was driven
         target = Target(

@@ -240,6 +240,12 @@ class Target:
         mocap = settings.mocap
         virtual = isinstance(clock, VirtualClock)
         require_wall_clock(settings, clock)
+        if robot is None and mocap is not None:
+            # the simulator's own mocap and another's rigid body would be recorded as one robot
+            raise MocapError(
+                f"--mocap {mocap} tracks a robot of its own: give --robot HOST[:PORT], the robot it tracks"
+                " (the built-in simulator has its own mocap; a run records one robot)"
+            )
         try:
             if robot is None:
                 self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))

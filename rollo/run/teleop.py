@@ -191,4 +191,7 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
         except EmergencyStopError as exc:
             end.reason = str(exc)
             raise
+        except Exception:
+            end.reason = "stopped by the error below"
+            raise
     return end.reason

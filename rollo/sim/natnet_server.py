@@ -62,6 +62,9 @@ DEFAULT_BODY_NAME = "Rollo"
 BODY_HEIGHT_M = 0.12
 #: Camera readout before Motive has the data (s): received − mid-exposure.
 CAMERA_LATENCY_S = 0.004
+#: A unicast client not heard from (connect, keep-alive, any request) for this long is gone: its
+#: frames stop (clients keep alive every second; one that quit without a word is forgotten).
+CLIENT_TIMEOUT_S = 10.0
 _FLOAT32 = struct.Struct("<6f")
 
 
@@ -204,6 +207,8 @@ class NatNetServer:
         if message_id == NAT_CONNECT:
             self.clients[sender] = self.clock()
             return encode_server_info(self.info)
+        if sender in self.clients:
+            self.clients[sender] = self.clock()  # any request is a sign of life
         if message_id == NAT_REQUEST_MODELDEF:
             return encode_model_definitions(self.definitions, self.config.version)
         if message_id == NAT_KEEPALIVE:
@@ -245,6 +250,9 @@ class NatNetServer:
         with self._lock:
             while self._queue and self._queue[0][0] <= now_s:
                 due.append(self._queue.popleft())
+        gone = [client for client, heard in self.clients.items() if now_s - heard > CLIENT_TIMEOUT_S]
+        for client in gone:
+            del self.clients[client]
         if self._paused or (not self.clients and self.config.multicast_group is None):
             return
         group = self.config.multicast_group

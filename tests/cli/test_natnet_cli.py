@@ -136,8 +136,8 @@ def test_localize_with_no_natnet_server_fails_in_one_line(tmp_path: Path) -> Non
         silent.bind(("127.0.0.1", 0))
         port = silent.getsockname()[1]
         result = run_rollo(
-            ["localize", "--listen", LISTEN_ANY, "--mocap", f"natnet://127.0.0.1:{port}",
-             "--duration", "5", "-o", str(old), "--overwrite"]
+            ["localize", "--listen", LISTEN_ANY, "--robot", f"127.0.0.1:{free_udp_port()}",
+             "--mocap", f"natnet://127.0.0.1:{port}", "--duration", "5", "-o", str(old), "--overwrite"]
         )  # fmt: skip
     assert result.returncode == 1
     assert old.read_bytes() == b"yesterday's run"  # a run that recorded nothing replaces nothing
@@ -148,6 +148,19 @@ def test_localize_with_no_natnet_server_fails_in_one_line(tmp_path: Path) -> Non
         f"rollo localize: error: no answer from natnet://127.0.0.1:{port} within 3 s (is Motive streaming there,"
         " and is its command port right?)"
     )
+
+
+def test_natnet_mocap_without_its_robot_is_refused(tmp_path: Path) -> None:
+    # issue 23, item 12: the built-in simulator's mocap and the NatNet rigid body were recorded
+    # in one entity, and eval scored the real body against the simulator's truth
+    for command in (["localize", "--listen", LISTEN_ANY], ["drive", "--listen", LISTEN_ANY], ["square", "--realtime"]):
+        result = run_rollo([*command, "--mocap", "natnet://127.0.0.1:1510", "-o", str(tmp_path / "x.rrd")])
+        assert result.returncode == 1, result.stderr
+        assert result.stderr.strip().splitlines()[-1] == (
+            f"rollo {command[0]}: error: --mocap natnet://127.0.0.1:1510 tracks a robot of its own: give --robot"
+            " HOST[:PORT], the robot it tracks (the built-in simulator has its own mocap; a run records one robot)"
+        )
+        assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing recorded, nothing sent
 
 
 def test_natnet_options_need_a_natnet_source(tmp_path: Path) -> None:
@@ -204,8 +217,9 @@ def test_a_rigid_body_not_in_the_stream_fails_in_one_line(tmp_path: Path) -> Non
         wait_for_line(sim.stderr, "Motive stand-in", 30.0)
         for wanted, shown in (("Quad", "'Quad'"), ("7", "7")):
             result = run_rollo(
-                ["localize", "--listen", LISTEN_ANY, "--mocap", f"natnet://127.0.0.1:{natnet_port}",
-                 "--rigid-body", wanted, "--duration", "5", "-o", str(tmp_path / f"{wanted}.rrd")]
+                ["localize", "--listen", LISTEN_ANY, "--robot", f"127.0.0.1:{free_udp_port()}",
+                 "--mocap", f"natnet://127.0.0.1:{natnet_port}", "--rigid-body", wanted, "--duration", "5",
+                 "-o", str(tmp_path / f"{wanted}.rrd")]
             )  # fmt: skip
             assert result.returncode == 1
             assert result.stderr.strip().splitlines() == [

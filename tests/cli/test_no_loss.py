@@ -4,6 +4,7 @@ stop the filter, bad numbers are one-line usage errors."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -326,3 +327,60 @@ def test_a_long_file_name_is_written_and_a_non_utf8_one_read_back(tmp_path: Path
         done = subprocess.run(rollo_command(*args), capture_output=True, timeout=120, cwd=tmp_path, check=False)
         assert done.returncode == 0, done.stderr  # the name printed as its bytes are
         assert b"Traceback" not in done.stderr
+
+
+def test_a_drive_ended_by_a_full_disk_says_so_and_stops_the_robot(receiver: Receiver, small_disk: Path) -> None:
+    # issue 23, item 14: a drive ended by a full disk printed "drive end (duration reached)"
+    process, port = start_drive(receiver, small_disk, "--duration", "60")
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            for k in range(600):  # at most a minute: the 2 MiB disk fills within seconds
+                if process.poll() is not None:
+                    break
+                tx.sendto(b"0.3 0.1" if k % 20 < 10 else b"0.3 -0.1", ("127.0.0.1", port))
+                time.sleep(0.1)
+        _, err = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate(timeout=20)
+    assert process.returncode == 1, err
+    lines = err.strip().splitlines()
+    assert lines[-2].startswith("drive end (stopped by the error below): "), lines[-3:]
+    assert lines[-1].startswith(f"rollo drive: error: cannot write '{small_disk / 'drive.rrd'}': No space left")
+    receiver.collect(count=10_000, timeout_s=0.3)
+    assert [a.data for a in receiver.arrivals][-10:] == [bytes.fromhex("7B 50 10")] * 10
+
+
+def _udp_local_addresses(pid: int) -> list[str]:
+    """The local addresses (a.b.c.d) of a process's IPv4 UDP sockets, from /proc."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        with contextlib.suppress(OSError):
+            target = os.readlink(fd)
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
+    found = []
+    for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[9] in inodes:
+            raw = bytes.fromhex(fields[1].split(":")[0])
+            found.append(".".join(str(b) for b in reversed(raw)))
+    return found
+
+
+def test_no_socket_of_a_live_run_listens_on_every_interface(receiver: Receiver, tmp_path: Path) -> None:
+    # issue 23, item 14: the send socket was bound to 0.0.0.0 by its first sendto
+    process = start_rollo(
+        ["drive", "--listen", LISTEN_ANY, "--robot", f"127.0.0.1:{receiver.port}", "-o", str(tmp_path / "d.rrd")]
+    )
+    try:
+        port = port_in(wait_for_line(process.stderr, "rollo drive: commands on udp", 30.0))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            tx.sendto(b"0.3 0", ("127.0.0.1", port))
+        assert receiver.wait_for(bytes.fromhex("7C 56 25"), timeout_s=5.0) is not None  # the link has sent
+        addresses = _udp_local_addresses(process.pid)
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.communicate(timeout=20)
+    assert addresses and all(a == "127.0.0.1" for a in addresses), addresses

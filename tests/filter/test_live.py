@@ -48,3 +48,40 @@ def test_live_localizer_equals_offline() -> None:
     offline, _ = run_ordered(odometry, Poses(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
     assert np.array_equal(t_live, offline.t_s)
     assert np.abs(x_live - offline.x).max() < 1e-12
+
+
+def test_a_live_filter_keeps_its_recent_past_only_and_still_equals_offline() -> None:
+    # issue 23, item 13: a live run of hours held every row and every wheel speed it had seen
+    forward, left_turn = encode(Mode.FORWARD, 12, 12), encode(Mode.ROTATE_LEFT, 6, 6)
+    odometry, truth = simulate([(forward, 60.0), (left_turn, 30.0), (forward, 60.0)], seed=5)
+    config = FilterConfig(noise=Noise.uniform(0.05, 0.01))
+    live = LiveLocalizer(config)
+    xyz = np.column_stack([truth.mocap_x_m, truth.mocap_y_m, truth.mocap_theta_rad])
+    rows, kept_rows, kept_odometry = [], [], []
+    k_odometry = 0
+    for start in range(0, len(truth.mocap_t_s), 12):  # 0.1 s of 120 Hz mocap at a time
+        chunk = slice(start, start + 12)
+        now = float(truth.mocap_t_s[chunk][-1])
+        while k_odometry < len(odometry.t_s) and odometry.t_s[k_odometry] <= now:  # the driver's ticks
+            live.odometry_sample(
+                float(odometry.t_s[k_odometry]),
+                float(odometry.left_rad_s[k_odometry]),
+                float(odometry.right_rad_s[k_odometry]),
+            )
+            k_odometry += 1
+        result = live.mocap_samples(truth.mocap_t_s[chunk], xyz[chunk], truth.mocap_valid[chunk])
+        if result is not None:
+            rows.append(result)
+        live.dead_reckoning(now)
+        kept_rows.append(len(live.filter._rows))
+        kept_odometry.append(len(live.odometry.t_s))
+    # 150 s at 25 Hz is 3750 rows, and 15,000 wheel speeds at 100 Hz: what is kept stays the recent past's
+    print(f"kept at most {max(kept_rows)} rows and {max(kept_odometry)} wheel speeds of 150 s")
+    assert max(kept_rows) <= 25 * 10 and max(kept_rows[-100:]) <= 25 * 10
+    assert max(kept_odometry[-100:]) <= 100 * 30 and kept_odometry[-1] < len(odometry.t_s) / 5
+    t_live = np.concatenate([r.t_s for r in rows])
+    x_live = np.concatenate([r.x for r in rows])
+    measured = preprocess(truth.mocap_t_s, xyz, truth.mocap_valid)
+    offline, _ = run_ordered(odometry, Poses(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
+    assert np.array_equal(t_live, offline.t_s)
+    assert np.abs(x_live - offline.x).max() < 1e-9

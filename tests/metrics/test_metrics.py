@@ -85,6 +85,8 @@ def test_pairs_by_path_and_time() -> None:
     traj = Trajectory(t, np.column_stack([0.4 * t, np.zeros(11)]), np.zeros(11))
     assert pairs_by_path(traj, 1.0).tolist() == [[0, 3], [3, 6], [6, 9]]  # 1.2 m ≥ 1 m each
     assert pairs_by_time(traj, 2.5).tolist() == [[0, 3], [3, 6], [6, 9]]
+    # a delta below any stamp's spacing (eval --rpe-delta-s 1e-300 spun for ever): every next stamp
+    assert pairs_by_time(traj, 1e-300).tolist() == [[k, k + 1] for k in range(len(traj) - 1)]
 
 
 def test_association_interpolates_and_respects_gaps() -> None:

@@ -24,11 +24,13 @@ from rollo.mocap.client import (
     parse_mocap_url,
 )
 from rollo.mocap.natnet import (
+    NAT_KEEPALIVE,
     NAT_UNRECOGNIZED_REQUEST,
     Frame,
     ModelDefinitions,
     RigidBody,
     RigidBodyDescription,
+    connect_request,
     decode_packet,
     encode_frame,
     encode_model_definitions,
@@ -332,3 +334,22 @@ def test_a_restarted_server_is_picked_up_without_a_restart_of_the_client() -> No
         client.close()
         if second is not None:
             second.close()
+
+
+def test_the_stand_in_forgets_clients_that_went_silent() -> None:
+    # issue 23, item 13: after 2000 connects from closed ports the stand-in sent to all of them
+    from rollo.sim.natnet_server import CLIENT_TIMEOUT_S
+
+    now = [1000.0]
+    server = NatNetServer(Endpoint("127.0.0.1", 0), NatNetServerConfig(), clock=lambda: now[0])
+    try:
+        for k in range(2000):
+            server.answer(connect_request(), ("127.0.0.1", 20_000 + k))
+        assert len(server.clients) == 2000
+        now[0] += CLIENT_TIMEOUT_S / 2
+        server.answer(message(NAT_KEEPALIVE), ("127.0.0.1", 20_000))  # one keeps alive
+        now[0] += CLIENT_TIMEOUT_S / 2 + 0.1
+        server._send_due(now[0])
+        assert list(server.clients) == [("127.0.0.1", 20_000)]
+    finally:
+        server.close()
