@@ -17,6 +17,7 @@ import sys
 import tempfile
 import threading
 import time
+import uuid
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -231,17 +232,49 @@ def free_udp_port() -> int:
         return int(probe.getsockname()[1])
 
 
-def udp_ports_of(pid: int) -> set[int]:
-    """The local ports of a process's IPv4 UDP sockets (from /proc: its fds' inodes in net/udp)."""
+def udp_sockets_of(pid: int) -> list[tuple[str, int]]:
+    """The local (address, port) of a process's IPv4 UDP sockets (from /proc: its fds' inodes in
+    net/udp)."""
     inodes = set()
     for fd in Path(f"/proc/{pid}/fd").iterdir():
         with contextlib.suppress(OSError):
             target = os.readlink(fd)
             if target.startswith("socket:["):
                 inodes.add(target[8:-1])
-    ports = set()
+    found = []
     for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
         fields = line.split()
         if fields[9] in inodes:
-            ports.add(int(fields[1].split(":")[1], 16))
-    return ports
+            address, port = fields[1].split(":")
+            found.append((".".join(str(b) for b in reversed(bytes.fromhex(address))), int(port, 16)))
+    return found
+
+
+def udp_ports_of(pid: int) -> set[int]:
+    """The local ports of a process's IPv4 UDP sockets."""
+    return {port for _, port in udp_sockets_of(pid)}
+
+
+def marked_env() -> tuple[dict[str, str], str]:
+    """The environment of a command a test starts, with a mark of the test's own: the command's
+    processes, and every one they start, carry it (see :func:`processes_marked`)."""
+    mark = uuid.uuid4().hex
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["ROLLO_TEST_MARK"] = mark
+    return env, mark
+
+
+def processes_marked(mark: str) -> list[int]:
+    """Live processes (not zombies) whose environment carries ``mark``: what a command left."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            environ = (entry / "environ").read_bytes()
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if f"ROLLO_TEST_MARK={mark}".encode() in environ and state != "Z":
+            found.append(int(entry.name))
+    return found

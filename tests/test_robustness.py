@@ -380,3 +380,43 @@ def test_a_signal_after_the_sinks_opened_leaves_no_partial_file(
     assert _opening_interrupted(tmp_path / "x.rrd") < 0.5
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.rrd"]
     assert (tmp_path / "x.rrd").read_bytes() == b"an older run"
+
+
+NATNET_PACKETS = (
+    Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "NatNet_real_packets_python_natnet"
+)
+
+
+@pytest.mark.skipif(not (NATNET_PACKETS / "mocapframe_packet_v3.bin").exists(), reason="the dataset is not there")
+def test_no_corruption_of_a_real_frame_maps_a_stamp_off_its_arrival() -> None:
+    # issue 23, item 2: 4 % of random 1-6-byte corruptions of a real frame passed the old check
+    # with a stamp over an hour off
+    from rollo.mocap.natnet import NatNetError, ServerInfo, decode_packet
+
+    frame_bytes = (NATNET_PACKETS / "mocapframe_packet_v3.bin").read_bytes()
+    info = decode_packet((NATNET_PACKETS / "serverinfo_packet_v3.bin").read_bytes()).body
+    assert isinstance(info, ServerInfo)
+    real = decode_packet(frame_bytes, (3, 0)).body
+    assert isinstance(real, Frame)
+    rng = np.random.default_rng(2)
+    passed = 0
+    for _ in range(3000):
+        data = bytearray(frame_bytes)
+        for _ in range(int(rng.integers(1, 7))):
+            data[int(rng.integers(0, len(data)))] = int(rng.integers(0, 256))
+        try:
+            corrupt = decode_packet(bytes(data), (3, 0)).body
+        except NatNetError:
+            continue
+        if not isinstance(corrupt, Frame):
+            continue
+        clock = ClockMap()
+        arrival = 5000.0
+        clock.host_time_s(real, info.clock_frequency_hz, arrival)
+        try:
+            stamp = clock.host_time_s(corrupt, info.clock_frequency_hz, arrival + 0.001)
+        except ClockJump:
+            continue
+        passed += 1
+        assert arrival + 0.001 - 1.5 <= stamp <= arrival + 0.001, stamp
+    print(f"{passed} corrupt frames of 3000 passed, each stamped within 1.5 s of its arrival")

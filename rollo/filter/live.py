@@ -189,7 +189,9 @@ class LiveLocalizer:
             for t, pose, ok in zip(t_s.tolist(), xyz, valid.tolist(), strict=True):
                 for stamp, z in self.preprocessor.add(t, pose, ok):
                     touched.extend(self.filter.add_live(stamp, z))
-            return self.filter.rows_at(sorted(set(touched))) if touched else None
+            rows = self.filter.rows_at(sorted(set(touched))) if touched else None
+            self.filter.forget_handed_out()
+            return rows
 
     def dead_reckoning(self, now_s: float | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         """New dead-reckoning poses (same control, no correction) since the last call, from the
@@ -241,8 +243,10 @@ class LiveLocalizer:
         """Let time pass: prediction rows when mocap has been silent for longer than the timeout."""
         with self._lock:
             self._take_odometry()
-            rows = self.filter.predict_until(t_s)
-            return self.filter.rows_at(rows) if rows else None
+            stamps = self.filter.predict_until(t_s)
+            rows = self.filter.rows_at(stamps) if stamps else None
+            self.filter.forget_handed_out()
+            return rows
 
 
 __all__ = ["GrowingOdometry", "LiveLocalizer", "LivePreprocessor"]

@@ -326,19 +326,17 @@ class OrderedFilter:
         ):
             self._rows[t] = (x, P, status, z, nu, nis)
             self._touched.append(t)
-        if self.live:
-            self._forget()
 
     #: A live filter keeps its rows this long beyond its history (s): they can still be asked for.
     KEPT_S = 5.0
     #: ... and, in an outage (no measurement, prediction rows only), this long behind its state.
     OUTAGE_KEPT_S = 60.0
 
-    def _forget(self) -> None:
-        """Rows older than any measurement can revise (the history and :data:`KEPT_S`), or long
-        behind the state in an outage, go: they were handed out when made. Rows are keyed in the
-        order they were made."""
-        if not self._history or self._state is None:
+    def forget_handed_out(self) -> None:
+        """A live filter's rows older than any measurement can revise (the history and
+        :data:`KEPT_S`), or long behind the state in an outage, go: the caller has taken them
+        (:meth:`rows_at`). Rows are keyed in the order they were made."""
+        if not self.live or not self._history or self._state is None:
             return
         horizon = max(self._history[0][0] - self.KEPT_S, self._state.t - self.OUTAGE_KEPT_S)
         while self._rows:

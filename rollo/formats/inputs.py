@@ -95,7 +95,8 @@ def clean_input(data: ReplayInput) -> tuple[ReplayInput, list[str]]:
     measurements = _clean_poses(data.measurements, "measurements", told)
     reference = None if data.reference is None else _clean_poses(data.reference, f"{data.reference_label} poses", told)
     odometry_t, meas_t = held.t_s, measurements.t_s
-    if len(odometry_t) and len(meas_t) and overlap_s(odometry_t, meas_t) < 0:
+    # (one wheel-speed sample is a command held through the whole input: it has no span)
+    if len(odometry_t) > 1 and len(meas_t) and overlap_s(odometry_t, meas_t) < 0:
         raise FormatError(
             f"{data.name}: the measurements (stamps {meas_t.min():.6g}..{meas_t.max():.6g} s) and the wheel speeds"
             f" ({odometry_t.min():.6g}..{odometry_t.max():.6g} s) do not meet in time: their clocks disagree"

@@ -4,7 +4,6 @@ stop the filter, bad numbers are one-line usage errors."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import socket
@@ -30,6 +29,7 @@ from tests.conftest import (
     run_rollo,
     start_rollo,
     udp_ports_of,
+    udp_sockets_of,
 )
 
 OLD = b"yesterday's run"
@@ -352,23 +352,6 @@ def test_a_drive_ended_by_a_full_disk_says_so_and_stops_the_robot(receiver: Rece
     assert [a.data for a in receiver.arrivals][-10:] == [bytes.fromhex("7B 50 10")] * 10
 
 
-def _udp_local_addresses(pid: int) -> list[str]:
-    """The local addresses (a.b.c.d) of a process's IPv4 UDP sockets, from /proc."""
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        with contextlib.suppress(OSError):
-            target = os.readlink(fd)
-            if target.startswith("socket:["):
-                inodes.add(target[8:-1])
-    found = []
-    for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
-        fields = line.split()
-        if fields[9] in inodes:
-            raw = bytes.fromhex(fields[1].split(":")[0])
-            found.append(".".join(str(b) for b in reversed(raw)))
-    return found
-
-
 def test_no_socket_of_a_live_run_listens_on_every_interface(receiver: Receiver, tmp_path: Path) -> None:
     # issue 23, item 14: the send socket was bound to 0.0.0.0 by its first sendto
     process = start_rollo(
@@ -379,7 +362,7 @@ def test_no_socket_of_a_live_run_listens_on_every_interface(receiver: Receiver, 
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             tx.sendto(b"0.3 0", ("127.0.0.1", port))
         assert receiver.wait_for(bytes.fromhex("7C 56 25"), timeout_s=5.0) is not None  # the link has sent
-        addresses = _udp_local_addresses(process.pid)
+        addresses = [address for address, _ in udp_sockets_of(process.pid)]
     finally:
         process.send_signal(signal.SIGINT)
         process.communicate(timeout=20)

@@ -1,6 +1,7 @@
-"""No orphans (issue 23, items 6 and 7): a command killed with SIGKILL takes its workers with it
-(a worker that outlives it holds its stdout and stderr: a pipe read to its end, as a CI step
-reads one, would wait forever), and a batch eval stopped by SIGTERM leaves no partial series.
+"""No orphans (issue 23, item 7): a command killed with SIGKILL takes its workers with it (a
+worker that outlives it holds its stdout and stderr: a pipe read to its end, as a CI step reads
+one, would wait forever). That a worker stopped at once leaves no partial output is
+``tests/test_eval.py``'s.
 
 ``ROLLO_KILL_TRIALS`` sets the trials per case (the issue's figure: 20; the suite runs 3)."""
 
@@ -11,12 +12,11 @@ import shutil
 import signal
 import subprocess
 import time
-import uuid
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import rollo_command, run_rollo
+from tests.conftest import marked_env, processes_marked, rollo_command, run_rollo
 
 pytestmark = [pytest.mark.slow, pytest.mark.wallclock]
 
@@ -37,44 +37,26 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     return copies
 
 
-def _marked(mark: str) -> list[int]:
-    """Live processes whose environment carries the mark (the command and whatever it started)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            environ = (entry / "environ").read_bytes()
-            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if f"ROLLO_TEST_MARK={mark}".encode() in environ and state != "Z":
-            found.append(int(entry.name))
-    return found
-
-
 def _kill_when_working(args: list[str], cwd: Path, delay_s: float) -> tuple[int, int]:
     """Start ``rollo ARGS``; once it has started a worker, wait ``delay_s`` and SIGKILL it.
     Returns (processes it had, processes left 5 s after the kill)."""
-    mark = uuid.uuid4().hex
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    env["ROLLO_TEST_MARK"] = mark
+    env, mark = marked_env()
     process = subprocess.Popen(rollo_command(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=cwd, env=env)
     try:
         deadline = time.monotonic() + 60.0
-        while len(_marked(mark)) < 2 and time.monotonic() < deadline and process.poll() is None:
+        while len(processes_marked(mark)) < 2 and time.monotonic() < deadline and process.poll() is None:
             time.sleep(0.02)
-        had = len(_marked(mark))
+        had = len(processes_marked(mark))
         time.sleep(delay_s)
         process.kill()
         # the pipes end when every process holding them is gone
         process.communicate(timeout=20)
         deadline = time.monotonic() + 5.0
-        while _marked(mark) and time.monotonic() < deadline:
+        while processes_marked(mark) and time.monotonic() < deadline:
             time.sleep(0.05)
-        return had, len(_marked(mark))
+        return had, len(processes_marked(mark))
     finally:
-        for pid in _marked(mark):
+        for pid in processes_marked(mark):
             os.kill(pid, signal.SIGKILL)
 
 
@@ -91,19 +73,3 @@ def test_a_sigkilled_command_leaves_no_worker(command: str, runs: list[Path], tm
         left_total += left
     print(f"{command}: {TRIALS} SIGKILLs, {left_total} processes left behind")
     assert left_total == 0
-
-
-def test_a_batch_eval_stopped_by_sigterm_leaves_no_partial_series(runs: list[Path], tmp_path: Path) -> None:
-    folder = runs[0].parent
-    for k in range(8):  # the signal at 8 moments: reading, evaluating, writing the series
-        process = subprocess.Popen(
-            rollo_command("eval", *map(str, runs), "--jobs", "2", "--overwrite"),
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
-        )  # fmt: skip
-        time.sleep(1.0 + 0.3 * k)
-        process.send_signal(signal.SIGTERM)
-        _, err = process.communicate(timeout=30)
-        assert process.returncode in (0, 1, 130), err
-        assert "Traceback" not in err, err
-        left = sorted(p.name for p in folder.iterdir() if ".partial-" in p.name)
-        assert left == [], (k, left)

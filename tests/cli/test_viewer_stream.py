@@ -12,7 +12,6 @@ import subprocess
 import sys
 import threading
 import time
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -22,7 +21,7 @@ from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.run.check import check_recording, passed, report_text
 from tests.cli.test_drive_cli import burst_start
-from tests.conftest import ROOT, Receiver, rollo_command
+from tests.conftest import ROOT, Receiver, marked_env, processes_marked, rollo_command
 
 pytestmark = pytest.mark.wallclock
 
@@ -64,33 +63,9 @@ def silent_viewer() -> Iterator[SilentViewer]:
     viewer.close()
 
 
-def _marked_env() -> tuple[dict[str, str], str]:
-    """An environment with a mark of this test's own: its processes, and their children, carry it."""
-    mark = uuid.uuid4().hex
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    env["ROLLO_TEST_MARK"] = mark
-    return env, mark
-
-
-def _processes_with(mark: str) -> list[int]:
-    """Live processes whose environment carries ``mark`` (a viewer's relay left behind)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            environ = (entry / "environ").read_bytes()
-            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if f"ROLLO_TEST_MARK={mark}".encode() in environ and state != "Z":
-            found.append(int(entry.name))
-    return found
-
-
 def test_a_silent_viewer_holds_neither_the_square_nor_its_exit(silent_viewer: SilentViewer, tmp_path: Path) -> None:
     output = tmp_path / "sq.rrd"
-    env, mark = _marked_env()
+    env, mark = marked_env()
     started = time.monotonic()
     done = subprocess.run(
         rollo_command("square", "--order", "1", "-o", str(output), "--connect", silent_viewer.url),
@@ -103,14 +78,14 @@ def test_a_silent_viewer_holds_neither_the_square_nor_its_exit(silent_viewer: Si
     _, checks = check_recording(output)
     assert passed(checks), report_text(output, "square", checks)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sq.rbl", "sq.rrd"]  # no partial file
-    assert _processes_with(mark) == []  # the viewer's process did not outlive the run
+    assert processes_marked(mark) == []  # the viewer's process did not outlive the run
 
 
 def test_sigterm_ends_a_realtime_square_at_once_with_a_silent_viewer(
     silent_viewer: SilentViewer, receiver: Receiver, tmp_path: Path
 ) -> None:
     output = tmp_path / "rt.rrd"
-    env, mark = _marked_env()
+    env, mark = marked_env()
     process = subprocess.Popen(
         rollo_command("square", "--robot", f"127.0.0.1:{receiver.port}", "--forward-time", "5", "-o", str(output),
                       "--connect", silent_viewer.url),
@@ -132,7 +107,7 @@ def test_sigterm_ends_a_realtime_square_at_once_with_a_silent_viewer(
     receiver.collect(count=10_000, timeout_s=0.3)
     burst_start(receiver.arrivals, signalled)
     assert read_recording(output).rows(paths.DATAGRAM) >= 1 + 10  # what was sent, and the stop burst
-    assert _processes_with(mark) == []
+    assert processes_marked(mark) == []
 
 
 _VIEWER_SCRIPT = """

@@ -145,7 +145,7 @@ def test_params_files_round_trip_and_refuse_nonsense(tmp_path: Path) -> None:
     ):
         read_params(bad)
     bad.write_text("[filter]\nq = [1, 2]\n")
-    with pytest.raises(ParamsError, match="q must be a positive number or a list of three"):
+    with pytest.raises(ParamsError, match="q must be a positive number at most 1000, or a list of three"):
         read_params(bad)
 
 

@@ -146,3 +146,42 @@ def test_noise_past_any_robots_is_a_one_line_error(tmp_path: Path) -> None:
     assert done.returncode != 0 and done.stderr.count("\n") == 1, done.stderr
     assert "[filter] r must be a positive number at most 1000, or a list of three" in done.stderr
     assert math.isfinite(1e308)  # a finite number all the same: the bound is the point
+
+
+MOCAP_LOG = DATASETS / "rollo_2016" / "mocap_logs" / "ros.T02V12.F1.230216.234303.csv"
+MRCLAM = DATASETS / "MRCLAM" / "MRCLAM_Dataset6"
+
+
+@pytest.mark.skipif(not MOCAP_LOG.exists(), reason=f"the dataset is not at {MOCAP_LOG}")
+def test_a_stamp_of_0_in_a_2016_mocap_log_is_dropped_and_told(tmp_path: Path) -> None:
+    # it tried to allocate 271 GiB: a tick grid from 1970 to 2016
+    lines = MOCAP_LOG.read_text().splitlines()
+    fields = lines[50].split(",")
+    fields[0] = "0"
+    lines[50] = ",".join(fields)
+    spoilt = tmp_path / MOCAP_LOG.name
+    spoilt.write_text("\n".join(lines) + "\n")
+    done = run_rollo(["replay", str(spoilt)])
+    assert done.returncode == 0, done.stderr
+    said = done.stdout + done.stderr
+    assert "dropped 1 stamped far from the rest (up to 16855 days off) of 1962 measurements" in said
+
+
+@pytest.mark.skipif(not MRCLAM.exists(), reason=f"the dataset is not at {MRCLAM}")
+def test_a_truth_line_a_year_late_is_dropped_by_replay_and_eval(tmp_path: Path) -> None:
+    folder = tmp_path / "mrclam"
+    folder.mkdir()
+    for source in MRCLAM.glob("Robot1_*.dat"):
+        (folder / source.name).write_bytes(source.read_bytes())
+    truth = folder / "Robot1_Groundtruth.dat"
+    last = truth.read_text().rstrip("\n").splitlines()[-1].split()
+    late = f"{float(last[0]) + 365 * 86_400:.3f} \t {' '.join(last[1:])}\n"
+    truth.write_text(truth.read_text() + late)
+    run = tmp_path / "run.rrd"
+    done = run_rollo(["replay", str(folder), "-o", str(run)])
+    assert done.returncode == 0, done.stderr
+    line = "dropped 1 stamped far from the rest (up to 365 days off) of 49242 Vicon truth poses"
+    assert line in done.stdout + done.stderr
+    done = run_rollo(["eval", str(run), "--truth", str(truth), "--no-series"])
+    assert done.returncode == 0, done.stderr
+    assert "(dropped 1 stamped far from the rest (up to 365 days off) of 49242 poses)" in done.stdout

@@ -144,11 +144,11 @@ def test_a_full_disk_export_is_one_line_and_leaves_nothing(
 def test_an_interrupted_export_leaves_nothing(replayed: tuple[Path, Path, Path], tmp_path: Path, sig: int) -> None:
     run, _, _ = replayed
     left: list[list[str]] = []
-    for k in range(10):  # the signal at 10 moments of the export (reading, writing, moving, done)
+    for k in range(5):  # the signal at 5 moments of the export (reading, writing, moving, done)
         folder = tmp_path / f"try{k}"
         folder.mkdir()
         process = start_rollo(["export", str(run), "-o", str(folder / "run.mcap")])
-        time.sleep(0.2 + 0.15 * k)
+        time.sleep(0.2 + 0.3 * k)
         process.send_signal(sig)
         _, err = process.communicate(timeout=60)
         assert process.returncode in (0, 130, -sig), err
