@@ -81,7 +81,12 @@ class RolloGroup(click.Group):
         command_name = next((a for a in given if not a.startswith("-")), None)
         prog = f"rollo {command_name}" if command_name in COMMANDS else "rollo"
         try:
-            result = super().main(*args, **kwargs)
+            try:
+                result = super().main(*args, **kwargs)
+            finally:
+                claims = sys.modules.get("rollo.claim")  # imported by the commands that write
+                if claims is not None:
+                    claims.release_claims()  # the command is over: its outputs written or left as they were
         except click.exceptions.Exit as exc:
             sys.exit(exc.exit_code)
         except click.exceptions.Abort:

@@ -45,4 +45,11 @@ def claim_output(path: Path) -> None:
     _held[real] = claim
 
 
-__all__ = ["OutputBusyError", "claim_output"]
+def release_claims() -> None:
+    """Let go of every output this process claimed (its command is over)."""
+    while _held:
+        _, claim = _held.popitem()
+        claim.close()
+
+
+__all__ = ["OutputBusyError", "claim_output", "release_claims"]

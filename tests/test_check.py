@@ -303,7 +303,6 @@ def test_a_cluster_without_workers_is_given_up_on(tmp_path: Path) -> None:
     assert took < 30.0
 
 
-@pytest.mark.wallclock
 def test_a_cluster_whose_only_worker_goes_is_given_up_on(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
     runs = [write_run(tmp_path / f"r{k}.rrd") for k in range(3)]

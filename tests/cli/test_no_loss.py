@@ -331,6 +331,7 @@ def test_a_long_file_name_is_written_and_a_non_utf8_one_read_back(tmp_path: Path
 
 def test_a_drive_ended_by_a_full_disk_says_so_and_stops_the_robot(receiver: Receiver, small_disk: Path) -> None:
     # issue 23, item 14: a drive ended by a full disk printed "drive end (duration reached)"
+    (small_disk / "fill").write_bytes(bytes(1700 * 1024))  # ~300 KiB left: full within seconds
     process, port = start_drive(receiver, small_disk, "--duration", "60")
     try:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:

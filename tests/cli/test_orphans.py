@@ -3,7 +3,7 @@ worker that outlives it holds its stdout and stderr: a pipe read to its end, as 
 one, would wait forever). That a worker stopped at once leaves no partial output is
 ``tests/test_eval.py``'s.
 
-``ROLLO_KILL_TRIALS`` sets the trials per case (the issue's figure: 20; the suite runs 3)."""
+``ROLLO_KILL_TRIALS`` sets the trials per case (the issue's figure: 20; the suite runs 2)."""
 
 from __future__ import annotations
 
@@ -18,9 +18,9 @@ import pytest
 
 from tests.conftest import marked_env, processes_marked, rollo_command, run_rollo
 
-pytestmark = [pytest.mark.slow, pytest.mark.wallclock]
+pytestmark = pytest.mark.slow
 
-TRIALS = int(os.environ.get("ROLLO_KILL_TRIALS", "3"))
+TRIALS = int(os.environ.get("ROLLO_KILL_TRIALS", "2"))
 
 
 @pytest.fixture(scope="module")

@@ -23,8 +23,6 @@ from rollo.run.check import check_recording, passed, report_text
 from tests.cli.test_drive_cli import burst_start
 from tests.conftest import ROOT, Receiver, marked_env, processes_marked, rollo_command
 
-pytestmark = pytest.mark.wallclock
-
 #: The run's end with a viewer that never answers: its process is killed after
 #: rollo.run.viewer_relay.EXIT_WAIT_S (2 s). Wall-clock bound, with a loaded machine's slack.
 EXIT_BOUND_S = 5.0
@@ -63,6 +61,7 @@ def silent_viewer() -> Iterator[SilentViewer]:
     viewer.close()
 
 
+@pytest.mark.wallclock
 def test_a_silent_viewer_holds_neither_the_square_nor_its_exit(silent_viewer: SilentViewer, tmp_path: Path) -> None:
     output = tmp_path / "sq.rrd"
     env, mark = marked_env()
@@ -81,6 +80,7 @@ def test_a_silent_viewer_holds_neither_the_square_nor_its_exit(silent_viewer: Si
     assert processes_marked(mark) == []  # the viewer's process did not outlive the run
 
 
+@pytest.mark.wallclock
 def test_sigterm_ends_a_realtime_square_at_once_with_a_silent_viewer(
     silent_viewer: SilentViewer, receiver: Receiver, tmp_path: Path
 ) -> None:

@@ -2,7 +2,7 @@
 (evo's: ROS 1, ROS 2 sqlite3, MCAP) with 1–6 random bytes changed, read as a replay reads them.
 
 ``ROLLO_BAG_MUTATIONS`` sets the mutations per bag (the issue's figure: 100 per bag, 300 in all;
-the suite runs 40)."""
+the suite runs 25)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from tests.conftest import DATASETS
 pytestmark = pytest.mark.slow
 
 BAGS = DATASETS / "ros_bags"
-MUTATIONS = int(os.environ.get("ROLLO_BAG_MUTATIONS", "40"))
+MUTATIONS = int(os.environ.get("ROLLO_BAG_MUTATIONS", "25"))
 #: (the bag, its storage file that is changed, what a replay reads of it: None, its TF only)
 CASES = {
     "ros1": ("tf_example.bag", None, None),

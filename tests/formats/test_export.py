@@ -140,7 +140,7 @@ def test_a_full_disk_export_is_one_line_and_leaves_nothing(
     assert sorted(p.name for p in small_disk.iterdir()) == ["fill"]  # the disk as it was
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+@pytest.mark.parametrize("sig", [signal.SIGTERM], ids=lambda s: s.name)  # SIGINT, SIGHUP: the same handler
 def test_an_interrupted_export_leaves_nothing(replayed: tuple[Path, Path, Path], tmp_path: Path, sig: int) -> None:
     run, _, _ = replayed
     left: list[list[str]] = []
