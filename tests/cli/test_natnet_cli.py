@@ -16,7 +16,7 @@ from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.run.check import check_recording, passed, report_text
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import LISTEN_ANY, free_udp_port, port_in, run_rollo, start_rollo
+from tests.conftest import LISTEN_ANY, free_udp_port, invoke_rollo, port_in, run_rollo, start_rollo
 
 OUTAGE_START_S, OUTAGE_S = 2.5, 1.5
 
@@ -154,7 +154,7 @@ def test_natnet_mocap_without_its_robot_is_refused(tmp_path: Path) -> None:
     # issue 23, item 12: the built-in simulator's mocap and the NatNet rigid body were recorded
     # in one entity, and eval scored the real body against the simulator's truth
     for command in (["localize", "--listen", LISTEN_ANY], ["drive", "--listen", LISTEN_ANY], ["square", "--realtime"]):
-        result = run_rollo([*command, "--mocap", "natnet://127.0.0.1:1510", "-o", str(tmp_path / "x.rrd")])
+        result = invoke_rollo([*command, "--mocap", "natnet://127.0.0.1:1510", "-o", str(tmp_path / "x.rrd")])
         assert result.returncode == 1, result.stderr
         assert result.stderr.strip().splitlines()[-1] == (
             f"rollo {command[0]}: error: --mocap natnet://127.0.0.1:1510 tracks a robot of its own: give --robot"

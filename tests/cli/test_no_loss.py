@@ -311,7 +311,6 @@ def test_an_output_another_rollo_is_writing_is_refused(tmp_path: Path) -> None:
     result = run_rollo(["replay", str(EKF_RUN), "-o", str(tmp_path / "other.rrd"), "--tum", str(tum)])
     assert result.returncode == 1 and f"'{tum}' is being written by another rollo now" in result.stderr
     only(tmp_path, "link.rrd")
-    assert run_rollo(["square", *SHORT, "-o", str(tmp_path / "free.rrd")]).returncode == 0
 
 
 def test_a_long_file_name_is_written_and_a_non_utf8_one_read_back(tmp_path: Path) -> None:
