@@ -298,6 +298,24 @@ class Recorder:
     @_queued
     def sim_samples(self, samples: SimSamples) -> None:
         """Buffer simulator output; it is sent in columns every :data:`FLUSH_SPAN_S`."""
+        self._add_samples(samples)
+
+    @_queued
+    def mocap(self, t_s: np.ndarray, pose: np.ndarray, valid: np.ndarray) -> None:
+        """Mocap poses from a live stream (NatNet): the valid ones are recorded like the simulator's."""
+        # Not through sim_samples: that is queued (and relayed to the viewer) a second time.
+        self._add_samples(
+            SimSamples(
+                mocap_t_s=t_s,
+                mocap_arrival_s=t_s,
+                mocap_x_m=pose[:, 0],
+                mocap_y_m=pose[:, 1],
+                mocap_theta_rad=pose[:, 2],
+                mocap_valid=valid,
+            )
+        )
+
+    def _add_samples(self, samples: SimSamples) -> None:
         if not len(samples.t_s) and not len(samples.mocap_t_s):
             return
         with self.sink.writing() as rec:
@@ -311,20 +329,6 @@ class Recorder:
                 span = 0.0
             if span >= FLUSH_SPAN_S:
                 self._flush_samples(rec)
-
-    @_queued
-    def mocap(self, t_s: np.ndarray, pose: np.ndarray, valid: np.ndarray) -> None:
-        """Mocap poses from a live stream (NatNet): the valid ones are recorded like the simulator's."""
-        self.sim_samples(
-            SimSamples(
-                mocap_t_s=t_s,
-                mocap_arrival_s=t_s,
-                mocap_x_m=pose[:, 0],
-                mocap_y_m=pose[:, 1],
-                mocap_theta_rad=pose[:, 2],
-                mocap_valid=valid,
-            )
-        )
 
     def _flush_samples(self, rec: rr.RecordingStream) -> None:
         if not self._buffer:

@@ -165,3 +165,31 @@ def test_a_real_viewer_gets_what_the_file_gets(tmp_path: Path) -> None:
     assert theirs.recording_id == ours.recording_id  # one recording, in the file and in the viewer
     for entity in (paths.TRUTH_POSE, paths.MOCAP_POSE, paths.ESTIMATE_POSE, paths.DATAGRAM, paths.EVENTS):
         assert theirs.rows(entity) == ours.rows(entity) > 0, entity
+
+
+class _CallLog:
+    """A stand-in for the viewer's relay: the calls a live recorder hands it."""
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+
+    def call(self, name: str, args: tuple[object, ...], kwargs: dict[str, object]) -> None:
+        self.names.append(name)
+
+    def close(self, final_blueprint: object) -> None:
+        pass
+
+
+def test_the_viewer_is_handed_each_mocap_pose_once(tmp_path: Path) -> None:
+    """NatNet poses reach the viewer as one call: the file's mocap, not drawn twice."""
+    import numpy as np
+
+    from rollo.record.sink import RecordingSink
+    from rollo.run.recording import Recorder
+
+    relay = _CallLog()
+    recorder = Recorder(RecordingSink(tmp_path / "m.rrd", "rollo_localize", None), 0.0, live=True, relay=relay)  # type: ignore[arg-type]
+    recorder.mocap(np.array([0.1, 0.2]), np.zeros((2, 3)), np.array([True, True]))
+    recorder.close()
+    assert relay.names == ["mocap"]
+    assert read_recording(tmp_path / "m.rrd").rows(paths.MOCAP_POSE) == 2
