@@ -212,8 +212,6 @@ class NatNetServer:
         if message_id == NAT_REQUEST_MODELDEF:
             return encode_model_definitions(self.definitions, self.config.version)
         if message_id == NAT_KEEPALIVE:
-            if sender in self.clients:
-                self.clients[sender] = self.clock()
             return None
         if message_id == NAT_DISCONNECT:
             self.clients.pop(sender, None)
