@@ -208,7 +208,8 @@ def die_with_parent(parent_pid: int | None = None) -> None:
     with contextlib.suppress(OSError, AttributeError):
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    if os.getppid() != (parent_pid if parent_pid is not None else os.getppid()) or os.getppid() == 1:
+    ppid = os.getppid()
+    if ppid == 1 or (parent_pid is not None and ppid != parent_pid):
         os._exit(1)  # the parent went before the death signal was set
 
 
