@@ -158,13 +158,9 @@ class RrdFile:
         self._blueprint = _saved_blueprint(blueprint_path(self.target), application_id, blueprint)
 
     @property
-    def failed(self) -> bool:
-        """A write failed: what is kept is cut back to its last whole message."""
-        return self._error is not None
-
-    @property
     def error(self) -> OSError | None:
-        """The write error, if one happened (told or not)."""
+        """The write error, if one happened (told or not): what is kept is cut back to its last
+        whole message."""
         return self._error
 
     def commit(self) -> Path:

@@ -154,7 +154,7 @@ class RecordingSink:
         if self._file is None:
             return None
         blueprint_error: OSError | None = None
-        if blueprint is not None and not self._file.failed:
+        if blueprint is not None and self._file.error is None:
             try:
                 self._file.replace_blueprint(self.application_id, blueprint)
             except OSError as exc:  # the recording is kept all the same (its stream has the blueprint)
