@@ -29,6 +29,22 @@ ROOT = Path(__file__).resolve().parents[1]
 DATASETS = Path(os.environ.get("ROLLO_DATASETS", ROOT.parent / "shared" / "datasets"))
 
 
+def _private_home() -> None:
+    """The suite writes nothing to the user's home and sends no telemetry: ``HOME`` and the XDG
+    folders are one temporary folder per session (its xdist workers and every command they start
+    inherit it), and ``CI`` is set, which turns the Rerun binary's analytics off (it writes
+    nothing then, not even its settings). The controller removes the folder at its exit."""
+    if "ROLLO_TEST_HOME" in os.environ:
+        return
+    home = tempfile.mkdtemp(prefix="rollo-tests-home-")
+    os.environ |= {"ROLLO_TEST_HOME": home, "HOME": home, "CI": "1"}
+    os.environ |= {f"XDG_{kind}_HOME": os.path.join(home, kind.lower()) for kind in ("CONFIG", "DATA", "CACHE", "STATE")}
+    atexit.register(shutil.rmtree, home, True)
+
+
+_private_home()
+
+
 @pytest.fixture(autouse=True)
 def _strict_rerun() -> None:
     rr.set_strict_mode(True)
