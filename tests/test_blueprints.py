@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Any
 
 from rerun.chunk import RrdReader
 
@@ -17,6 +18,40 @@ def test_shipped_rbl_files_are_blueprints_of_their_application() -> None:
         reader = RrdReader(rbl_file(application_id))
         assert [b.application_id for b in reader.blueprints()] == [application_id]
         assert reader.recordings() == []
+
+
+_BOOKKEEPING = ("rerun.controls.RowId", "blueprint", "log_time", "ViewportBlueprint:root_container")
+
+
+def _layout(path: Path) -> tuple[Any, ...]:
+    """A .rbl's layout without its random ids: the panels, and the tree of containers and views
+    from the root, each with its own settings and those of its sub-entities (overrides, axes)."""
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()
+    entities: dict[str, dict[str, Any]] = {}
+    for chunk in reader.stream(store=store):
+        for row in chunk.to_record_batch().to_pylist():
+            fields = {k: v for k, v in row.items() if k not in _BOOKKEEPING}
+            entities.setdefault(chunk.entity_path.lstrip("/"), {}).update(fields)
+    contained = {child for fields in entities.values() for child in fields.get("ContainerBlueprint:contents") or []}
+
+    def tree(entity: str) -> tuple[Any, ...]:
+        own = {k: v for k, v in entities[entity].items() if k != "ContainerBlueprint:contents"}
+        below = sorted((e[len(entity) :], repr(v)) for e, v in entities.items() if e.startswith(f"{entity}/"))
+        children = [tree(child) for child in entities[entity].get("ContainerBlueprint:contents") or []]
+        return entity.split("/", maxsplit=1)[0], repr(sorted(own.items())), below, children
+
+    panels = sorted(
+        (e, repr(sorted(v.items()))) for e, v in entities.items() if not e.startswith(("container/", "view/"))
+    )
+    roots = [tree(e) for e in entities if e.startswith("container/") and e not in contained]
+    return tuple(panels), tuple(roots)
+
+
+def test_the_shipped_rbl_files_are_what_the_code_makes(tmp_path: Path) -> None:
+    """The .rbl files cannot drift from blueprints/*.py: ``python -m rollo.blueprints`` remakes them."""
+    for made in write_all(tmp_path):
+        assert _layout(made) == _layout(rbl_file(made.stem)), f"{made.name} is stale: run python -m rollo.blueprints"
 
 
 def test_write_all(tmp_path: Path) -> None:
