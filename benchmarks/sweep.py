@@ -39,7 +39,7 @@ from rollo.filter.batch import run_batch  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.run.calibrate import calibrate_arrays  # noqa: E402
-from rollo.run.many import run_many  # noqa: E402
+from rollo.run.many import Cluster, run_many  # noqa: E402
 from rollo.run.replay import replay_config  # noqa: E402
 
 OUTAGES: dict[str, tuple[float, float] | None] = {"none": None, "30/10": (30.0, 10.0), "60/20": (60.0, 20.0)}
@@ -129,7 +129,7 @@ def main() -> None:
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None)
     with cluster:
         start = time.perf_counter()
-        tables.append(table(run_many(run_cell, cells, 1, scheduler=cluster.scheduler_address)))
+        tables.append(table(run_many(run_cell, cells, 1, scheduler=Cluster(cluster.scheduler_address))))
         timings.append(("LocalCluster, 2 workers", time.perf_counter() - start))
     print(tables[0])
     same = all(t == tables[0] for t in tables)

@@ -12,8 +12,6 @@ from rollo.cli.main import summary
 from rollo.cli.options import bounded, new_output, overwrite_option, workers, workers_options
 
 if TYPE_CHECKING:
-    from rollo.filter.types import FilterConfig
-    from rollo.forked import Worker
     from rollo.run.calibrate import Workers
 
 
@@ -70,62 +68,37 @@ def calibrate(
     if output.suffix != ".toml":
         raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
     single = len(runs) == 1 and Path(runs[0]).is_file()
-    # one run's grid, on this machine: its share runs in a process forked before Rerun is imported,
-    # which loads numba's kernels meanwhile (as rollo replay's filter; --smooth's own runs need
-    # them here afterwards)
-    here = _forked_filter() if single and scheduler is None and not smooth else None
-    try:
-        from rollo.filter.params import write_params
-        from rollo.run.calibrate import MOST_DEFAULT_PROCESSES, calibrate_recording, started_workers
-        from rollo.run.many import default_jobs, expand_runs
+    from rollo.filter.params import write_params
+    from rollo.run.calibrate import MOST_DEFAULT_PROCESSES, calibrate_recording, calibration_filter, started_workers
+    from rollo.run.many import default_jobs, expand_runs
 
-        processes, cluster = workers(
-            jobs, scheduler, cluster_timeout, default=min(default_jobs(), MOST_DEFAULT_PROCESSES)
-        )
-        if not single:
-            paths = expand_runs(runs)
-            _refuse_pooled(paths, output, truth, smooth, overwrite)  # before any worker starts
-            with started_workers(processes, cluster) as grid:
-                _calibrate_pooled(paths, output, truth, fraction, grid)
-            return
-        run = Path(runs[0])
-        new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
-        status = StatusLine()
-        try:
-            with started_workers(processes, cluster, here) as grid:
-                result = calibrate_recording(
-                    run,
-                    truth,
-                    fraction,
-                    _base(),
-                    lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
-                    smooth,
-                    grid,
-                )
-        finally:
-            end_status_line()
+    processes, cluster = workers(jobs, scheduler, cluster_timeout, default=min(default_jobs(), MOST_DEFAULT_PROCESSES))
+    if not single:
+        paths = expand_runs(runs)
+        _refuse_pooled(paths, output, truth, smooth, overwrite)  # before any worker starts
+        with started_workers(processes, cluster) as grid:
+            _calibrate_pooled(paths, output, truth, fraction, grid)
+        return
+    run = Path(runs[0])
+    new_output(output, overwrite, suffix=None, inputs=(run, *([truth] if truth is not None else [])))
+    status = StatusLine()
+    try:
+        with started_workers(processes, cluster) as grid:
+            result = calibrate_recording(
+                run,
+                truth,
+                fraction,
+                calibration_filter(),
+                lambda done, total: status(f"tuning the noise ({total} filter runs) | {done} done"),
+                smooth,
+                grid,
+            )
     finally:
-        if here is not None:
-            here.close()
+        end_status_line()
     click.echo(result.report())
     how = f"fraction {fraction:g}{', --smooth' if smooth else ''}"
     write_params(output, result.params, f"rollo calibrate {run.name} ({how})\n{result.report()}")
     click.echo(f"parameters: {output} (use with --params {output})")
-
-
-def _forked_filter() -> Worker:
-    from rollo.filter.batch import warm_up
-    from rollo.forked import Worker
-
-    return Worker(warm_up)
-
-
-def _base() -> FilterConfig:
-    """The filter a calibration starts from (its noise is what it tunes)."""
-    from rollo.filter.model import Noise
-    from rollo.filter.types import FilterConfig
-
-    return FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
 
 
 def _refuse_pooled(runs: list[Path], output: Path, truth: Path | None, smooth: bool, overwrite: bool) -> None:
@@ -138,9 +111,9 @@ def _refuse_pooled(runs: list[Path], output: Path, truth: Path | None, smooth: b
 
 def _calibrate_pooled(runs: list[Path], output: Path, truth: Path | None, fraction: float, grid: Workers) -> None:
     from rollo.filter.params import write_params
-    from rollo.run.calibrate import calibrate_pooled, load_run
+    from rollo.run.calibrate import calibrate_pooled, calibration_filter, load_run
 
-    base = _base()
+    base = calibration_filter()
     status = StatusLine()
     try:
         inputs = []

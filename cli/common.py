@@ -30,10 +30,12 @@ from rollo.cli.options import (
     new_output,
     option_group,
     overwrite_option,
+    params_option,
 )
 from rollo.errors import RolloError
 from rollo.files import default_output
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
+from rollo.filter.model import DEFAULT_NOISE_STD
 from rollo.mocap.client import UpAxis
 from rollo.mocap.natnet import check_multicast_group
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
@@ -262,23 +264,13 @@ def _live_filter(
     mocap_interface: str | None,
     up_axis: UpAxis,
 ) -> LiveFilterSettings:
-    from rollo.filter.model import Noise
-    from rollo.filter.params import Params, read_params
-    from rollo.filter.types import FilterConfig
+    from rollo.filter.params import Params, filter_config, read_params
     from rollo.run.target import LiveFilterSettings
 
     fitted = read_params(params_file) if params_file is not None else Params()
-    base = fitted.noise or Noise()
-    noise = Noise(filter_q or base.q, filter_r or base.r)
     mocap = _mocap_settings(mocap_source, rigid_body, mocap_multicast, mocap_interface, up_axis)
     return LiveFilterSettings(
-        FilterConfig(
-            noise=noise,
-            q_mode=fitted.q_mode,
-            q_turn=fitted.q_turn,
-            q_drive=fitted.q_drive,
-            gate_probability=gate_probability(gate),
-        ),
+        filter_config(fitted, q=filter_q, r=filter_r, gate_probability=gate_probability(gate)),
         filter_mocap_rate,
         math.radians(mocap_yaw_offset) + fitted.odometry.heading_offset_rad,
         mocap,
@@ -310,10 +302,16 @@ live_filter_options = option_group(
     "live_filter",
     [
         click.option(
-            "--q", "filter_q", type=PER_AXIS, help="Process noise std, one value or x,y,theta [default: 0.1]."
+            "--q",
+            "filter_q",
+            type=PER_AXIS,
+            help=f"Process noise std, one value or x,y,theta [default: --params', else {DEFAULT_NOISE_STD:g}].",
         ),
         click.option(
-            "--r", "filter_r", type=PER_AXIS, help="Measurement noise std, one value or x,y,theta [default: 0.1]."
+            "--r",
+            "filter_r",
+            type=PER_AXIS,
+            help=f"Measurement noise std, one value or x,y,theta [default: --params', else {DEFAULT_NOISE_STD:g}].",
         ),
         click.option(
             "--gate",
@@ -326,13 +324,7 @@ live_filter_options = option_group(
         click.option(
             "--mocap-yaw-offset", type=float, default=0.0, show_default=True, help="Added to mocap headings (degrees)."
         ),
-        click.option(
-            "--params",
-            "params_file",
-            type=click.Path(exists=True, dir_okay=False, path_type=Path),
-            default=None,
-            help="Fitted odometry and noise parameters (rollo calibrate -o FILE); --q/--r still win.",
-        ),
+        params_option("Fitted odometry and noise parameters (rollo calibrate -o FILE); --q/--r still win."),
         click.option(
             "--mocap",
             "mocap_source",

@@ -14,9 +14,11 @@ from rollo.cli.options import (
     mocap_rate_option,
     new_output,
     overwrite_option,
+    params_option,
     workers,
     workers_options,
 )
+from rollo.filter.model import DEFAULT_NOISE_STD
 from rollo.metrics.trajectory import Alignment
 
 if TYPE_CHECKING:
@@ -50,8 +52,19 @@ if TYPE_CHECKING:
     show_default=True,
     help="Cut the RPE's pairs on this trajectory's path (evo: estimate; --pairs_from_reference: reference).",
 )
-@click.option("--q", "filter_q", type=PER_AXIS, help="Process noise std of the outage-drift re-runs [0.1].")
-@click.option("--r", "filter_r", type=PER_AXIS, help="Measurement noise std of the outage-drift re-runs [0.1].")
+@click.option(
+    "--q",
+    "filter_q",
+    type=PER_AXIS,
+    help=f"Process noise std of the outage-drift re-runs [--params', else {DEFAULT_NOISE_STD:g}].",
+)
+@click.option(
+    "--r",
+    "filter_r",
+    type=PER_AXIS,
+    help=f"Measurement noise std of the outage-drift re-runs [--params', else {DEFAULT_NOISE_STD:g}].",
+)
+@params_option("Fitted odometry and noise (rollo calibrate -o FILE) for the outage-drift re-runs; --q/--r still win.")
 @mocap_rate_option("Preprocessor rate of the re-runs.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of the table.")
 @click.option("--csv", "as_csv", is_flag=True, help="Print CSV instead of the table.")
@@ -75,6 +88,7 @@ def eval_command(
     rpe_pairs: Literal["estimate", "reference"],
     filter_q: tuple[float, float, float] | None,
     filter_r: tuple[float, float, float] | None,
+    params_file: Path | None,
     mocap_rate: float,
     as_json: bool,
     as_csv: bool,
@@ -90,7 +104,7 @@ def eval_command(
     .rrd below them) and globs give one row per recording, their mean and the totals (each run's
     series beside it as RUN.eval.rrd); exit code 1 if one cannot be evaluated."""
     from rollo.blueprints import eval_blueprint_for
-    from rollo.filter.model import Noise
+    from rollo.filter.params import filter_config, read_params
     from rollo.record.reader import read_recording
     from rollo.run.eval import EvalSettings, evaluate, write_series
 
@@ -98,6 +112,7 @@ def eval_command(
         raise click.UsageError("give --json or --csv, not both")
     if rpe_delta <= 0 or rpe_delta_s <= 0 or offset_search < 0:
         raise click.UsageError("--rpe-delta and --rpe-delta-s must be positive, --offset-search not negative")
+    fitted = read_params(params_file) if params_file is not None else None
     settings = EvalSettings(
         truth=truth,
         alignment=alignment,
@@ -105,7 +120,8 @@ def eval_command(
         rpe_delta_m=rpe_delta,
         rpe_pairs_from_reference=rpe_pairs == "reference",
         rpe_delta_s=rpe_delta_s,
-        noise=Noise(filter_q or (0.1, 0.1, 0.1), filter_r or (0.1, 0.1, 0.1)),
+        filter=filter_config(fitted, q=filter_q, r=filter_r),
+        odometry_fit=fitted.odometry if fitted is not None else None,
         mocap_rate_hz=mocap_rate,
     )
     processes, cluster = workers(jobs, scheduler, cluster_timeout)

@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import atexit
-import gc
 import importlib
 import os
 import sys
-import threading
 from dataclasses import dataclass
 from typing import Any
 
 import click
 
 from rollo import __version__, console
-from rollo.allocator import keep_freed_memory
 from rollo.errors import Interrupted, RolloError
+from rollo.process import freeze_for_exit, keep_freed_memory
 from rollo.safety import install_process_handlers, raise_if_signalled
 
 
@@ -145,24 +142,4 @@ def main() -> None:
     finally:
         # a driving command's output, queued: a bounded time to get out (rollo.console)
         console.drain()
-        # Everything is closed by now. Frozen objects are skipped by the collections of interpreter
-        # shutdown, which would otherwise walk every object the imports made (rerun, numba): ~0.2 s.
-        gc.freeze()
-    _leave()
-
-
-def _leave() -> None:
-    """A command that returned has closed what it opened: end the process without tearing the
-    interpreter down, object by object (0.02–0.04 s after an hour's replay), as mypy does. What
-    Python's own exit does first still happens: the atexit handlers run (Rerun's flush) and
-    stdout is flushed; with a thread that is not a daemon still running, or stdout that cannot
-    be flushed (a closed pipe), Python's own exit takes over."""
-    if any(not thread.daemon for thread in threading.enumerate() if thread is not threading.main_thread()):
-        return
-    atexit._run_exitfuncs()
-    try:
-        sys.stdout.flush()
-        sys.stderr.flush()
-    except (OSError, ValueError):
-        return
-    os._exit(0)
+        freeze_for_exit()  # everything is closed by now

@@ -232,6 +232,18 @@ def workers(
     return jobs or default or default_jobs(), replace(cluster, tell=lambda line: click.echo(line, err=True))
 
 
+def params_option(help_text: str) -> Callable[[F], F]:
+    """``--params FILE``: fitted odometry and noise (``rollo calibrate -o FILE``); the command's
+    filter is :func:`rollo.filter.params.filter_config` of it and the user's other options."""
+    return click.option(
+        "--params",
+        "params_file",
+        type=click.Path(exists=True, dir_okay=False, path_type=Path),
+        default=None,
+        help=help_text,
+    )
+
+
 def overwrite_option(func: F) -> F:
     return click.option(
         "--overwrite",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -17,13 +18,15 @@ from rollo.cli.options import (
     mocap_rate_option,
     new_output,
     overwrite_option,
+    params_option,
 )
-from rollo.filter.batch import warm_up
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.types import Init, QMode, Timing
-from rollo.forked import Worker
 from rollo.formats.inputs import BagTopics, InputFormat, detect_format
 from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, PreprocessMode
+
+if TYPE_CHECKING:
+    import rerun.blueprint as rrb
 
 
 def _frames(value: str | None) -> tuple[str, str] | None:
@@ -34,6 +37,13 @@ def _frames(value: str | None) -> tuple[str, str] | None:
     if not parent or not child:
         raise click.BadParameter(f"expected PARENT:CHILD, got {value!r}", param_hint="--tf")
     return parent.lstrip("/"), child.lstrip("/")
+
+
+def _blueprint(application_id: str, framing: tuple[float, float, float] | None) -> rrb.Blueprint | None:
+    """The recording's layout; Rerun imported only now (after the replay forked its filter)."""
+    from rollo.blueprints import blueprint_for
+
+    return blueprint_for(application_id, framing)
 
 
 def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | None:
@@ -137,9 +147,8 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.option(
     "--q-mode",
     type=EnumChoice(QMode),
-    default=QMode.STEP.value,
-    show_default=True,
-    help="Q per odometry step or per second.",
+    default=None,
+    help="Q per odometry step or per second [default: the --params file's, else step].",
 )
 @mocap_rate_option("Preprocessor rate (Hz), rrd input.")
 @click.option(
@@ -180,13 +189,7 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 )
 @click.option("--seed", type=SEED, default=0, show_default=True, help="mrclam: seed of the mocap noise.")
 @overwrite_option
-@click.option(
-    "--params",
-    "params_file",
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    default=None,
-    help="Fitted odometry and noise parameters (rollo calibrate -o FILE).",
-)
+@params_option("Fitted odometry and noise parameters (rollo calibrate -o FILE); --q/--r still win.")
 def replay(
     input_path: Path,
     list_topics: bool,
@@ -206,7 +209,7 @@ def replay(
     k_sigma: float,
     smooth: bool,
     gate: float,
-    q_mode: QMode,
+    q_mode: QMode | None,
     mocap_rate: float,
     mocap_mode: PreprocessMode,
     samplesize: int,
@@ -254,47 +257,39 @@ def replay(
         raise click.UsageError(f"--mocap-noise must not be negative, got {noise_m:g},{noise_deg:g}")
     if outage is not None and not 0 < outage[1] < outage[0]:
         raise click.UsageError(f"--outage needs 0 < LENGTH < EVERY, got {outage[0]:g},{outage[1]:g}")
-    # the filter's process, forked before Rerun is imported (so it inherits none of Rerun's
-    # threads): numba's kernels load there meanwhile, and this process never holds them
-    worker = Worker(warm_up) if timing == Timing.ORDERED else None
-    try:
-        from rollo.blueprints import blueprint_for
-        from rollo.filter.params import read_params
-        from rollo.run.replay import ReplaySettings, run_replay
+    from rollo.filter.params import read_params
+    from rollo.run.replay import ReplaySettings, run_replay
 
-        inputs = (input_path,)
-        settings = ReplaySettings(
-            input=input_path,
-            format=input_format,
-            timing=timing,
-            q=q,
-            r=r,
-            init=init or (Init.LOGGED if input_format == InputFormat.EKF_RUN else Init.FIRST),
-            loop_phase_s=loop_phase,
-            meas_offset_s=meas_offset,
-            output=None if output is None else new_output(output, overwrite, inputs=inputs),
-            tum=None if tum is None else new_output(tum, overwrite, suffix=None, inputs=inputs),
-            k_sigma=k_sigma,
-            smooth=smooth,
-            gate_probability=gate_probability(gate),
-            q_mode=q_mode,
-            mocap_rate_hz=mocap_rate,
-            mocap_mode=mocap_mode,
-            samplesize=samplesize,
-            mocap_yaw_offset_rad=math.radians(mocap_yaw_offset),
-            command=command,
-            robot_id=robot_id,
-            mocap_noise=(noise_m, math.radians(noise_deg)),
-            outage=outage,
-            seed=seed,
-            params=read_params(params_file) if params_file is not None else None,
-            bag=BagTopics(control, pose, truth, _frames(tf_frames)),
-            blueprint=blueprint_for,
-        )
-        outcome = run_replay(settings, report=click.echo, worker=worker)
-    finally:
-        if worker is not None:
-            worker.close()
+    inputs = (input_path,)
+    settings = ReplaySettings(
+        input=input_path,
+        format=input_format,
+        timing=timing,
+        q=q,
+        r=r,
+        init=init or (Init.LOGGED if input_format == InputFormat.EKF_RUN else Init.FIRST),
+        loop_phase_s=loop_phase,
+        meas_offset_s=meas_offset,
+        output=None if output is None else new_output(output, overwrite, inputs=inputs),
+        tum=None if tum is None else new_output(tum, overwrite, suffix=None, inputs=inputs),
+        k_sigma=k_sigma,
+        smooth=smooth,
+        gate_probability=gate_probability(gate),
+        q_mode=q_mode,
+        mocap_rate_hz=mocap_rate,
+        mocap_mode=mocap_mode,
+        samplesize=samplesize,
+        mocap_yaw_offset_rad=math.radians(mocap_yaw_offset),
+        command=command,
+        robot_id=robot_id,
+        mocap_noise=(noise_m, math.radians(noise_deg)),
+        outage=outage,
+        seed=seed,
+        params=read_params(params_file) if params_file is not None else None,
+        bag=BagTopics(control, pose, truth, _frames(tf_frames)),
+        blueprint=_blueprint,
+    )
+    outcome = run_replay(settings, report=click.echo)
     if outcome.output is not None:
         click.echo(f"recording: {outcome.output}")
     if outcome.tum is not None:

@@ -38,7 +38,9 @@ def _private_home() -> None:
         return
     home = tempfile.mkdtemp(prefix="rollo-tests-home-")
     os.environ |= {"ROLLO_TEST_HOME": home, "HOME": home, "CI": "1"}
-    os.environ |= {f"XDG_{kind}_HOME": os.path.join(home, kind.lower()) for kind in ("CONFIG", "DATA", "CACHE", "STATE")}
+    os.environ |= {
+        f"XDG_{kind}_HOME": os.path.join(home, kind.lower()) for kind in ("CONFIG", "DATA", "CACHE", "STATE")
+    }
     atexit.register(shutil.rmtree, home, True)
 
 

@@ -220,7 +220,7 @@ def _write_slowly(path: Path) -> None:
 def test_workers_stopped_at_once_remove_their_partial_outputs(tmp_path: Path) -> None:
     import time
 
-    from rollo.run.many import WorkerPool
+    from rollo.process.pool import WorkerPool
 
     pool = WorkerPool(1)
     try:
@@ -232,3 +232,29 @@ def test_workers_stopped_at_once_remove_their_partial_outputs(tmp_path: Path) ->
     finally:
         pool.close(now=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def _drift(document: dict[str, object]) -> list[object]:
+    rows = document["outage_drift"]
+    assert isinstance(rows, list)
+    return rows
+
+
+def test_eval_s_outage_drift_reruns_take_the_params_file(square_run: Path, tmp_path: Path) -> None:
+    """``rollo eval --params``: the re-runs' filter is the file's (the same numbers as its q and r
+    given by hand), its odometry fit is applied, and --q still wins over the file (issue 24, item 5)."""
+    noise = tmp_path / "noise.toml"
+    noise.write_text("[filter]\nq = [0.002, 0.002, 0.004]\nr = [0.001, 0.001, 0.004]\n")
+    faster = tmp_path / "faster.toml"
+    faster.write_text("[odometry]\nspeed_scale = 1.3\n[filter]\nq = [0.002, 0.002, 0.004]\nr = [0.001, 0.001, 0.004]\n")
+
+    def drift(*args: str) -> list[object]:
+        done = invoke_rollo(["eval", str(square_run), "--json", "--no-series", *args])
+        assert done.returncode == 0, done.stderr
+        return _drift(json.loads(done.stdout))
+
+    default, by_hand = drift(), drift("--q", "0.002,0.002,0.004", "--r", "0.001,0.001,0.004")
+    assert default and by_hand != default
+    assert drift("--params", str(noise)) == by_hand
+    assert drift("--params", str(noise), "--q", "0.1", "--r", "0.1") == default
+    assert drift("--params", str(faster)) != by_hand  # the fit's odometry, not the recorded one

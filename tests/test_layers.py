@@ -68,7 +68,7 @@ RECORD_MAY_IMPORT = [
     "rollo.chi2",
     "rollo.covariance",
     "rollo.timeseries",
-    "rollo.forked",  # Rerun's reader runs in a forked child: a corrupt file must not end rollo
+    "rollo.process",  # Rerun's reader runs in a forked child: a corrupt file must not end rollo
 ]
 #: The command layer and the layouts: the library below never imports them.
 TOP = ["rollo.cli", "rollo.cli.*", "rollo.blueprints", "rollo.blueprints.*", "rollo.__main__"]

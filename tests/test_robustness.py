@@ -20,7 +20,7 @@ from rollo.filter.live import LiveLocalizer
 from rollo.filter.types import FilterConfig
 from rollo.mocap.client import RESYNC_FRAMES, ClockJump, ClockMap
 from rollo.mocap.natnet import Frame, RigidBody
-from rollo.record.reader import contained
+from rollo.record.reader import contained, started_both
 from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES, whole_length
 from rollo.record.sink import RecordingSink
 from rollo.run.replay import ReplayError
@@ -186,8 +186,8 @@ def _write_whole(path: Path, text: str) -> None:
 
 def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path) -> None:
     """The reading child's answer streams back whole (32 MB, more than a pipe holds); the parent
-    runs ``meanwhile`` once, itself, while the child reads; rollo's own errors come back as they
-    were raised; a ``meanwhile`` that fails leaves no child behind."""
+    works while its children read; rollo's own errors come back as they were raised; an error
+    of the parent's while they read leaves no child behind."""
     path = tmp_path / "x.rrd"
     path.write_bytes(b"RRF2")
     parent = os.getpid()
@@ -197,8 +197,10 @@ def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path
     def child_read(_: Path) -> tuple[int, np.ndarray]:
         return os.getpid(), big
 
-    pid, answer = contained(child_read, path, meanwhile=lambda: calls.append(os.getpid()))
-    assert pid != parent and calls == [parent]
+    with started_both(child_read, child_read, path) as answers:
+        calls.append(os.getpid())  # here, while the children read
+        (pid, answer), (other_pid, _) = answers()
+    assert parent not in (pid, other_pid) and pid != other_pid and calls == [parent]
     assert np.array_equal(answer, big)
 
     def refuse(_: Path) -> None:
@@ -223,15 +225,12 @@ def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path
         _write_whole(pid_file, str(os.getpid()))
         time.sleep(30)
 
-    def fail() -> None:
+    start = time.monotonic()
+    with pytest.raises(RuntimeError, match="failed here"), started_both(sleep, sleep, path):
         deadline = time.monotonic() + 10.0
         while not pid_file.exists() and time.monotonic() < deadline:
             time.sleep(0.01)
-        raise RuntimeError("meanwhile failed")
-
-    start = time.monotonic()
-    with pytest.raises(RuntimeError, match="meanwhile failed"):
-        contained(sleep, path, meanwhile=fail)
+        raise RuntimeError("failed here")  # while the children read
     assert time.monotonic() - start < 10.0
     with pytest.raises(ProcessLookupError):
         os.kill(int(pid_file.read_text()), 0)  # the sleeping child was killed and reaped

@@ -30,12 +30,16 @@ def usable_std(value: float) -> bool:
     return 0.0 < value <= MAX_NOISE_STD
 
 
+#: The noise std of a filter nothing was fitted for, on every axis (the original's q = r = 0.1).
+DEFAULT_NOISE_STD = 0.1
+
+
 @dataclass(frozen=True, slots=True)
 class Noise:
     """Process and measurement noise std per axis (x, y, θ): Q = diag(q²), R = diag(r²)."""
 
-    q: tuple[float, float, float] = (0.1, 0.1, 0.1)
-    r: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    q: tuple[float, float, float] = (DEFAULT_NOISE_STD,) * 3
+    r: tuple[float, float, float] = (DEFAULT_NOISE_STD,) * 3
 
     @classmethod
     def uniform(cls, q: float, r: float) -> Noise:

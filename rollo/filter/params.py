@@ -28,8 +28,16 @@ import numpy as np
 
 from rollo.errors import RolloError
 from rollo.files import write_atomically
-from rollo.filter.model import MAX_NOISE_STD, Noise, unicycle_of_wheel_speeds, unicycle_wheel_speeds, usable_std
-from rollo.filter.types import QMode
+from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
+from rollo.filter.model import (
+    DEFAULT_NOISE_STD,
+    MAX_NOISE_STD,
+    Noise,
+    unicycle_of_wheel_speeds,
+    unicycle_wheel_speeds,
+    usable_std,
+)
+from rollo.filter.types import DEFAULT_Q_MODE, DEFAULT_TIMEOUT_S, FilterConfig, QMode
 from rollo.robot import AXLE_LENGTH_M
 from rollo.timeseries import Odometry
 from rollo.tomlfile import read_toml
@@ -77,9 +85,42 @@ class OdometryParams:
 class Params:
     odometry: OdometryParams = field(default_factory=OdometryParams)
     noise: Noise | None = None
-    q_mode: QMode = QMode.STEP
+    q_mode: QMode = DEFAULT_Q_MODE
     q_turn: float = 0.0  # rad per √rad turned
     q_drive: float = 0.0  # m per √m driven
+
+
+Triple = tuple[float, float, float]
+
+
+def filter_config(
+    fitted: Params | None = None,
+    *,
+    q: Triple | None = None,
+    r: Triple | None = None,
+    q_mode: QMode | None = None,
+    input_noise: Noise | None = None,
+    gate_probability: float | None = DEFAULT_GATE_PROBABILITY,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+    grid_s: float | None = None,
+) -> FilterConfig:
+    """The filter a command runs, built the same way by every command. Each of the noise and
+    the Q mode is the user's option (``q``, ``r``, ``q_mode``) when given, else the fitted
+    parameters' (``--params``, :func:`read_params`), else the input's own (``input_noise``: a
+    2016 run's file name says its q and r), else the default (:class:`~rollo.filter.model.Noise`,
+    :data:`~rollo.filter.types.DEFAULT_Q_MODE`: each written once, there). The heading and
+    distance noise (``q_turn``, ``q_drive``) come from the fit only. The rest is the run's: the
+    gate the user chose, the sensor timeout of its mocap rate, a grid for sparse measurements."""
+    noise = fitted.noise if fitted is not None and fitted.noise is not None else input_noise or Noise()
+    return FilterConfig(
+        noise=Noise(q or noise.q, r or noise.r),
+        q_mode=q_mode or (fitted.q_mode if fitted is not None else DEFAULT_Q_MODE),
+        q_turn=fitted.q_turn if fitted is not None else 0.0,
+        q_drive=fitted.q_drive if fitted is not None else 0.0,
+        gate_probability=gate_probability,
+        timeout_s=timeout_s,
+        grid_s=grid_s,
+    )
 
 
 def _triple(value: object, name: str, path: Path) -> tuple[float, float, float]:
@@ -144,9 +185,11 @@ def read_params(path: Path) -> Params:
         raise ParamsError(f"{path}: [filter] takes q, r, q_mode, q_turn, q_drive")
     noise = None
     if "q" in flt or "r" in flt:
-        noise = Noise(_triple(flt.get("q", 0.1), "q", path), _triple(flt.get("r", 0.1), "r", path))
+        noise = Noise(
+            _triple(flt.get("q", DEFAULT_NOISE_STD), "q", path), _triple(flt.get("r", DEFAULT_NOISE_STD), "r", path)
+        )
     try:
-        q_mode = QMode(str(flt.get("q_mode", "step")))
+        q_mode = QMode(str(flt.get("q_mode", DEFAULT_Q_MODE)))
     except ValueError:
         raise ParamsError(f"{path}: [filter] q_mode must be step or time, not {flt.get('q_mode')!r}") from None
     try:

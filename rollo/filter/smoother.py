@@ -197,7 +197,7 @@ def offline_run(
     smooth: bool,
 ) -> OfflineRun:
     """The ordered filter over a whole run and, with ``smooth``, its smoothed run: what a replay
-    asks of its filter (in a :class:`rollo.forked.Worker`, or here)."""
+    asks of its filter (in a :class:`rollo.process.Worker`, or here)."""
     if not smooth:
         result, events = run_batch(odometry, measurements, config, init)
         return result, events, None

@@ -51,6 +51,10 @@ class QMode(StrEnum):
     TIME = "time"  #: per second
 
 
+#: The Q mode of a filter nothing else chose for (the original's).
+DEFAULT_Q_MODE = QMode.STEP
+
+
 class Timing(StrEnum):
     """When the filter updates."""
 
@@ -105,7 +109,7 @@ class FilterResult:
 @dataclass(frozen=True, slots=True)
 class FilterConfig:
     noise: Noise = field(default_factory=Noise)
-    q_mode: QMode = QMode.STEP
+    q_mode: QMode = DEFAULT_Q_MODE
     gate_probability: float | None = DEFAULT_GATE_PROBABILITY  # None: no gate
     timeout_s: float = DEFAULT_TIMEOUT_S
     output_rate_hz: float = DEFAULT_OUTPUT_RATE_HZ  # prediction rows during an outage

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import os
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -18,9 +19,10 @@ from typing import Any, TypeVar, cast
 import numpy as np
 import pyarrow as pa
 from rerun.chunk import Chunk, RrdReader, StoreEntry
+from rerun.error_utils import RerunWarning
 
 from rollo.errors import RecordingError, RolloError
-from rollo.forked import Child, EndedError, NoAnswerError
+from rollo.process import Child, EndedError, NoAnswerError
 from rollo.record import paths
 
 T = TypeVar("T")
@@ -114,53 +116,55 @@ class Recording:
         return first
 
 
-def read_recording(
-    path: Path, meanwhile: Callable[[], object] | None = None, entities: Sequence[str] | None = None
-) -> Recording:
+def read_recording(path: Path, entities: Sequence[str] | None = None) -> Recording:
     """Read a .rrd (only ``entities``, when given: see :func:`read_here`); :class:`RecordingError`
     if it is not a readable recording.
 
     Rerun's reader is native code that can abort the process on a corrupt file (a panic on a
     flipped bit); so the file is read in a forked child, and a child that dies is a one-line
-    error about the file, not the end of rollo. ``meanwhile`` as :func:`contained`'s."""
-    return contained(partial(read_here, entities=entities), path, meanwhile=meanwhile)
+    error about the file, not the end of rollo."""
+    return contained(partial(read_here, entities=entities), path)
 
 
 #: A reader that has not answered after this long is stopped (s): a corrupt file must not hang.
 READ_TIMEOUT_S = 600.0
 
 
-def contained(
-    read: Callable[[Path], T],
-    path: Path,
-    timeout_s: float = READ_TIMEOUT_S,
-    meanwhile: Callable[[], object] | None = None,
-) -> T:
-    """``read(path)`` in a forked child (:class:`rollo.forked.Child`); its result, or its
-    :class:`RolloError`, comes back streamed. ``meanwhile()`` runs in this process while the
-    child reads (a command's other imports, say)."""
-    return cast(T, _contained([read], path, timeout_s, meanwhile)[0])
+def contained(read: Callable[[Path], T], path: Path, timeout_s: float = READ_TIMEOUT_S) -> T:
+    """``read(path)`` in a forked child (:class:`rollo.process.Child`); its result, or its
+    :class:`RolloError`, comes back streamed."""
+    with _started([read], path, timeout_s) as answers:
+        return cast(T, answers()[0])
 
 
 def contained_both(
-    first: Callable[[Path], T],
-    second: Callable[[Path], U],
-    path: Path,
-    timeout_s: float = READ_TIMEOUT_S,
-    meanwhile: Callable[[], object] | None = None,
+    first: Callable[[Path], T], second: Callable[[Path], U], path: Path, timeout_s: float = READ_TIMEOUT_S
 ) -> tuple[T, U]:
     """:func:`contained` for two reads of one file at once, each in a child of its own (on two
     cores): both results, or the first one's error (the first read's if both failed)."""
-    one, other = _contained([first, second], path, timeout_s, meanwhile)
-    return cast(T, one), cast(U, other)
+    with started_both(first, second, path, timeout_s) as answers:
+        return answers()
 
 
-def _contained(
-    reads: Sequence[Callable[[Path], object]],
-    path: Path,
-    timeout_s: float,
-    meanwhile: Callable[[], object] | None,
-) -> list[object]:
+@contextlib.contextmanager
+def started_both(
+    first: Callable[[Path], T], second: Callable[[Path], U], path: Path, timeout_s: float = READ_TIMEOUT_S
+) -> Iterator[Callable[[], tuple[T, U]]]:
+    """:func:`contained_both`'s reads started: the block does other work while they read, and
+    calls what it is given for their results. Leaving the block stops what still reads."""
+    with _started([first, second], path, timeout_s) as answers:
+
+        def both() -> tuple[T, U]:
+            one, other = answers()
+            return cast(T, one), cast(U, other)
+
+        yield both
+
+
+@contextlib.contextmanager
+def _started(
+    reads: Sequence[Callable[[Path], object]], path: Path, timeout_s: float
+) -> Iterator[Callable[[], list[object]]]:
     if not path.is_file():
         raise RecordingError(f"cannot read {path}: {'a folder' if path.is_dir() else 'no such file'}")
 
@@ -168,21 +172,24 @@ def _contained(
         return exc if isinstance(exc, RolloError) else RecordingError(f"cannot read {path}: {exc}")
 
     children: list[Child[object]] = []
+    deadline = time.monotonic() + timeout_s
+
+    def answers() -> list[object]:
+        try:
+            return [child.answer(max(0.0, deadline - time.monotonic())) for child in children]
+        except NoAnswerError:
+            raise RecordingError(f"cannot read {path}: no answer from the reader within {timeout_s:g} s") from None
+        except EndedError as exc:
+            if exc.signal_name is None:
+                raise RecordingError(f"cannot read {path}: the reader ended without an answer") from None
+            raise RecordingError(
+                f"cannot read {path}: the file is corrupt (Rerun's reader failed on it: {exc.signal_name})"
+            ) from None
+
     try:
         for read in reads:
             children.append(Child(partial(read, path), failed))
-        if meanwhile is not None:
-            meanwhile()
-        deadline = time.monotonic() + timeout_s
-        return [child.answer(max(0.0, deadline - time.monotonic())) for child in children]
-    except NoAnswerError:
-        raise RecordingError(f"cannot read {path}: no answer from the reader within {timeout_s:g} s") from None
-    except EndedError as exc:
-        if exc.signal_name is None:
-            raise RecordingError(f"cannot read {path}: the reader ended without an answer") from None
-        raise RecordingError(
-            f"cannot read {path}: the file is corrupt (Rerun's reader failed on it: {exc.signal_name})"
-        ) from None
+        yield answers
     finally:
         for child in children:
             child.stop()
@@ -210,7 +217,7 @@ def read_here(path: Path, entities: Sequence[str] | None = None) -> Recording:
     without the leading '/'): only those are read, and only their chunks are decoded where the
     file has Rerun's footer (it lists where each chunk is)."""
     try:
-        with _nameable(path) as name:
+        with _nameable(path) as name, _rerun_quiet():
             try:
                 return _read(name, entities)
             except RecordingError as exc:
@@ -267,9 +274,18 @@ def application_id_of(path: Path) -> str:
     return contained(_application_id_of, path)
 
 
+@contextlib.contextmanager
+def _rerun_quiet() -> Iterator[None]:
+    """Rerun's reader warns on a file without its footer (a live run's, on purpose) or with a cut
+    last message (what is whole is read): rollo tells what a recording lacks itself, in one line."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RerunWarning)
+        yield
+
+
 def _application_id_of(path: Path) -> str:
     try:
-        with _nameable(path) as name:
+        with _nameable(path) as name, _rerun_quiet():
             stores = RrdReader(name).recordings()
     except Exception as exc:
         raise RecordingError(f"cannot read {path}: {exc}") from None

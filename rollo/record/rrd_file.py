@@ -31,7 +31,7 @@ from pathlib import Path
 import rerun.blueprint as rrb
 
 from rollo.files import blueprint_path, closed_partial, keep_beside, opened_partial, partial_path
-from rollo.forked import PIPE_BYTES, pipe, signals_held
+from rollo.process import PIPE_BYTES, pipe, signals_held
 
 STREAM_MAGIC = b"RRF2"
 STREAM_HEADER_BYTES = 12

@@ -25,30 +25,26 @@ from rollo.filter.fit import (
     OdometryFit,
     Scored,
     SmoothingFit,
-    before_and_scored,
-    chosen_noise,
     fit_heading_offset,
     fit_odometry_pooled,
-    grid_jobs,
     heading_offset_against_truth,
     measurement_noise,
     measurement_noise_from_jitter,
     noise_grid,
-    score_grid,
     tune_for_smoothing,
     tune_noise_pooled,
 )
 from rollo.filter.model import Noise
 from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
-from rollo.filter.params import Params
+from rollo.filter.params import Params, filter_config
 from rollo.filter.types import FilterConfig, QMode
-from rollo.forked import Worker
 from rollo.metrics.trajectory import MetricsError, Trajectory
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
+from rollo.process.pool import WorkerPool
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
-from rollo.run.many import Cluster, WorkerPool, gathered, run_many
+from rollo.run.many import Cluster, run_many
 from rollo.timeseries import Odometry, Poses
 
 
@@ -65,22 +61,27 @@ class Workers:
     processes: int = 1
     scheduler: Cluster | None = None
     pool: WorkerPool | None = None
-    #: a forked process that loaded the kernels while the command imported Rerun and read the run:
-    #: it takes this process's share of the grid, and the command never loads numba
-    here: Worker | None = None
 
 
 @contextmanager
-def started_workers(processes: int, scheduler: Cluster | None, here: Worker | None = None) -> Iterator[Workers]:
-    """Workers for calibrations: with N local processes, this one (or ``here``, see
-    :attr:`Workers.here`) and N − 1 that start now and load the filter's kernels while the runs
-    are read and their odometry fitted, so that they are ready for the grid (a process takes
-    about 1 s to start, about what half a grid takes)."""
+def started_workers(processes: int, scheduler: Cluster | None) -> Iterator[Workers]:
+    """Workers for calibrations: with N local processes, this one and N − 1 that start now and
+    load the filter's kernels while the runs are read and their odometry fitted, so that they are
+    ready for the grid (a process takes about 1 s to start, about what half a grid takes)."""
     if processes <= 1 or scheduler is not None:
-        yield Workers(processes, scheduler, None, here if scheduler is None else None)
+        yield Workers(processes, scheduler)
         return
-    with WorkerPool(processes - 1, warm_up, here=True) as pool:
-        yield Workers(processes, None, pool, here)
+    with WorkerPool(processes - 1, warm_up, with_this_process=True) as pool:
+        yield Workers(processes, None, pool)
+
+
+#: The calibration's filter runs on this grid (s) between measurements too, to score them.
+CALIBRATION_GRID_S = 0.1
+
+
+def calibration_filter() -> FilterConfig:
+    """The filter a calibration starts from (its noise is what it tunes)."""
+    return filter_config(grid_s=CALIBRATION_GRID_S)
 
 
 #: ``--jobs``' default is the cores, at most this many: a worker costs about 1 s of a core to start
@@ -98,8 +99,6 @@ def _tune(
     progress: Callable[[int, int], None] | None,
     workers: Workers | None,
 ) -> NoiseFit:
-    if workers is not None and workers.here is not None:
-        return _tune_beside(runs, r, progress, workers, workers.here)
     if workers is None or (workers.processes <= 1 and workers.scheduler is None):
         return tune_noise_pooled(runs, r, progress)
 
@@ -108,28 +107,6 @@ def _tune(
 
     chunks = CHUNKS_PER_WORKER * (workers.processes if workers.scheduler is None else 2)
     return tune_noise_pooled(runs, r, progress, grid_map, chunks)
-
-
-def _tune_beside(
-    runs: list[NoiseRun],
-    r: tuple[float, float, float],
-    progress: Callable[[int, int], None] | None,
-    workers: Workers,
-    here: Worker,
-) -> NoiseFit:
-    """:func:`tune_noise_pooled` with this process's share (the last job, and the consistency
-    before) run by ``here``: the same jobs, the same choice."""
-    pool = workers.pool if workers.processes > 1 else None
-    jobs = grid_jobs(runs, r, CHUNKS_PER_WORKER * workers.processes if pool is not None else 1)
-    total = len(noise_grid())
-    if progress is not None:
-        progress(0, total)
-    pending = pool.start(score_grid, jobs[:-1]) if pool is not None else []
-    before, last = here.run(before_and_scored, jobs[-1])
-    scored = [item for part in gathered(pending, _in_points(progress, jobs)) for item in part] + last
-    if progress is not None:
-        progress(total, total)
-    return chosen_noise(runs, r, before, scored)
 
 
 def _in_points(progress: Callable[[int, int], None] | None, jobs: list[GridJob]) -> Callable[[int, int], None] | None:

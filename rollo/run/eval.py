@@ -13,7 +13,7 @@ import csv
 import io
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +25,10 @@ from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
 from rollo.files import check_output
 from rollo.filter.batch import run_batch
-from rollo.filter.model import Noise
 from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
+from rollo.filter.params import OdometryParams, filter_config
 from rollo.filter.seed import dead_reckoning_held
 from rollo.filter.types import FilterConfig, StatusCode
-from rollo.forked import signals_held
 from rollo.formats.cleaning import clean_stream
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
@@ -37,6 +36,7 @@ from rollo.metrics.consistency import Consistency, nees
 from rollo.metrics.pose_errors import PoseErrors, Stats, ape, best_time_offset, rpe
 from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate, interpolate
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
+from rollo.process import signals_held
 from rollo.record import paths
 from rollo.record.eval_log import log_aligned_map, log_drift, log_error_bands, log_errors, log_nees
 from rollo.record.inputs import recorded_mocap, recorded_odometry
@@ -67,7 +67,10 @@ class EvalSettings:
     rpe_pairs_from_reference: bool = False  # evo's --pairs_from_reference
     rpe_delta_s: float = 1.0
     max_gap_s: float = 0.5
-    noise: Noise = field(default_factory=lambda: Noise.uniform(0.1, 0.1))  # for the outage-drift re-runs
+    #: the outage-drift re-runs' filter (:func:`rollo.filter.params.filter_config`) and the
+    #: odometry fit they apply (``--params``), as replay and the live commands do
+    filter: FilterConfig = field(default_factory=filter_config)
+    odometry_fit: OdometryParams | None = None
     mocap_rate_hz: float = DEFAULT_RATE_HZ
     outage_lengths_s: tuple[float, ...] = OUTAGE_LENGTHS_S
 
@@ -327,7 +330,11 @@ def outage_drift(
         return ()
     start, end = float(measurements.t_s[0]), float(measurements.t_s[-1])
     timeout_s = sensor_timeout_s(stream_rate_hz(measurements.t_s, settings.mocap_rate_hz))
-    config = FilterConfig(noise=settings.noise, timeout_s=timeout_s)
+    config = replace(settings.filter, timeout_s=timeout_s)
+    if settings.odometry_fit is not None:
+        odometry = settings.odometry_fit.apply(odometry)
+        heading = wrap_angle(measurements.pose[:, 2] + settings.odometry_fit.heading_offset_rad)
+        measurements = Poses(measurements.t_s, np.column_stack([measurements.pose[:, :2], heading]))
     points = []
     for length in settings.outage_lengths_s:
         if length > (end - start) / 3.0:

@@ -30,9 +30,9 @@ from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
 from rollo.files import partial_path
 from rollo.filter.model import unicycle_of_wheel_speeds
-from rollo.forked import signals_held
 from rollo.formats.rosbag import PoseStream, TwistStream, write_bag
 from rollo.metrics.trajectory import Trajectory
+from rollo.process import signals_held
 from rollo.record import paths
 from rollo.record.inputs import recorded_odometry
 from rollo.record.reader import Recording, read_recording

@@ -10,23 +10,16 @@ from __future__ import annotations
 
 import glob
 import math
-import multiprocessing
 import os
-import signal
-import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 from typing import Any, TypeVar
 
-from rollo.allocator import keep_freed_memory
 from rollo.errors import RolloError
-from rollo.files import is_partial, remove_open_partials
-from rollo.forked import die_with_parent
+from rollo.files import is_partial
+from rollo.process.pool import WorkerPool, in_order
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -171,126 +164,7 @@ def _on_cluster(
                     except TimeoutError:
                         workerless.check(done, total)
 
-        return _in_order(results(), total, progress)
-
-
-def _in_order(results: Iterable[R], total: int, progress: Callable[[int, int], None] | None) -> list[R]:
-    """The results as they come (in the items' order), ``progress(done, total)`` told after each."""
-    gathered: list[R] = []
-    for done, result in enumerate(results, start=1):
-        gathered.append(result)
-        if progress is not None:
-            progress(done, total)
-    return gathered
-
-
-def gathered(futures: Sequence[Future[R]], progress: Callable[[int, int], None] | None = None) -> list[R]:
-    """The results of :meth:`WorkerPool.start`'s work, in the items' order, ``progress(done,
-    total)`` told after each."""
-    return _in_order((future.result() for future in futures), len(futures), progress)
-
-
-@contextmanager
-def _interrupts_left_to_this_process() -> Iterator[None]:
-    """Processes started inside ignore SIGINT (an ignored signal stays ignored across ``exec``):
-    a Ctrl-C, which the terminal sends to every process of the command, is this process's to
-    handle (it stops the pool), instead of each worker printing its own traceback. A SIGINT that
-    comes meanwhile waits, blocked, for the handler's return."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, handler)
-        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
-
-
-def _start_worker(initializer: Callable[[], object] | None, parent_pid: int) -> None:
-    """A spawned worker's start: it dies with the command (:func:`rollo.forked.die_with_parent`:
-    a SIGKILL of the command leaves no worker holding its outputs), the allocator as in the
-    command (:mod:`rollo.allocator`), then the pool's own initializer."""
-    die_with_parent(parent_pid)
-    signal.signal(signal.SIGTERM, _stopped)
-    keep_freed_memory()
-    if initializer is not None:
-        initializer()
-
-
-def _stopped(_signum: int, _frame: object) -> None:
-    """A worker stopped by its command (an interruption, an error): the outputs it was writing
-    are removed, and it ends at once (its task's result is no one's)."""
-    remove_open_partials()
-    os._exit(128 + signal.SIGTERM)
-
-
-#: How long a worker stopped at once has to remove its partial outputs before it is killed (s).
-STOP_GRACE_S = 0.5
-
-
-def _ready() -> None:
-    """A task that makes the pool start a worker (it starts one per task while none is idle)."""
-
-
-class WorkerPool:
-    """``workers`` local processes (spawned), started at once, each running ``initializer`` (the
-    filter's kernels: :func:`rollo.filter.batch.warm_up`) as it starts; with ``here``, this
-    process is one more worker (``--jobs N``: this one and N − 1 started, so that on N cores no
-    core starts a process it then waits on). Opened before a command reads its inputs, the workers
-    start while it reads and are ready when the work comes, instead of each paying its start
-    (about 1 s) then."""
-
-    def __init__(self, workers: int, initializer: Callable[[], object] | None = None, *, here: bool = False) -> None:
-        # spawn, not fork: the parent may hold threads (Rerun's) that a forked child must not inherit
-        context = multiprocessing.get_context("spawn")
-        self.here = here
-        self._executor = ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=partial(_start_worker, initializer, os.getpid())
-        )
-        with _interrupts_left_to_this_process():
-            for _ in range(workers):
-                self._executor.submit(_ready)  # each submit starts a worker, here and now
-
-    def map(
-        self, work: Callable[[T], R], items: Sequence[T], progress: Callable[[int, int], None] | None = None
-    ) -> list[R]:
-        """``work`` of every item, in the items' order: on the workers, and the last item here
-        while they work when this process is a worker too."""
-        local = self.here and len(items) > 1
-        futures = [self._executor.submit(work, item) for item in (items[:-1] if local else items)]
-        last = [work(items[-1])] if local else []
-        results = _in_order((future.result() for future in futures), len(items), progress)
-        if local and progress is not None:
-            progress(len(items), len(items))
-        return results + last
-
-    def start(self, work: Callable[[T], R], items: Sequence[T]) -> list[Future[R]]:
-        """``work`` of every item on the workers, started; :func:`gathered` takes the results."""
-        return [self._executor.submit(work, item) for item in items]
-
-    def close(self, *, now: bool = False) -> None:
-        """Stop the workers: after their running tasks, or ``now`` (an interruption, an error:
-        the command must end within a second, and leave no worker behind)."""
-        # the executor has no public way to stop a running task (Python 3.14 adds one)
-        running = list((getattr(self._executor, "_processes", None) or {}).values()) if now else []
-        for process in running:
-            process.terminate()  # SIGTERM: it removes what it was writing and ends (_stopped)
-        deadline = time.monotonic() + STOP_GRACE_S
-        for process in running:
-            process.join(timeout=max(0.0, deadline - time.monotonic()))
-            if process.exitcode is None:
-                process.kill()
-        self._executor.shutdown(wait=not now, cancel_futures=True)
-        for process in running:
-            process.join(timeout=1.0)  # reaped: none is left behind
-
-    def __enter__(self) -> WorkerPool:
-        return self
-
-    def __exit__(self, error: type[BaseException] | None, *_: object) -> None:
-        self.close(now=error is not None)
+        return in_order(results(), total, progress)
 
 
 def run_many(
@@ -311,7 +185,7 @@ def run_many(
         return pool.map(work, items, progress)
     total = len(items)
     if jobs <= 1 or total <= 1:
-        return _in_order((work(item) for item in items), total, progress)
+        return in_order((work(item) for item in items), total, progress)
     with WorkerPool(min(jobs, total)) as started:
         return started.map(work, items, progress)
 
@@ -320,10 +194,8 @@ __all__ = [
     "Cluster",
     "RunsError",
     "SchedulerError",
-    "WorkerPool",
     "check_scheduler",
     "default_jobs",
     "expand_runs",
-    "gathered",
     "run_many",
 ]

@@ -5,15 +5,20 @@ recordings: the modelled wheel speeds and the mocap samples, through the preproc
 logged estimate of an EKF run is the regression oracle: :func:`compare` matches rows by stamp and
 reports coverage and mean errors, and :func:`choose_loop_phase` finds the original's unknown loop
 delay. For a simulated rollo recording the comparison is against the simulator's truth.
+
+Rerun is imported only once a replay runs (:func:`run_replay`), after the ordered filter's
+process is forked: numba's kernels load there while this process imports Rerun and reads.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,11 +29,10 @@ from rollo.filter.batch import warm_up
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import sensor_timeout_s
-from rollo.filter.params import Params
+from rollo.filter.params import Params, filter_config
 from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
 from rollo.filter.smoother import Smoothed, offline_run
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
-from rollo.forked import Worker
 from rollo.formats.inputs import (
     LOGGED_ESTIMATE,
     BagTopics,
@@ -44,17 +48,17 @@ from rollo.formats.inputs import (
 )
 from rollo.formats.tum import write_tum
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode
+from rollo.process import Worker
 from rollo.record import paths
-from rollo.record.columns import scalar_rows
 from rollo.record.ellipse import DEFAULT_K_SIGMA
-from rollo.record.filter_log import drawn_dead_reckoning
-from rollo.record.inputs import recorded_mocap, recorded_odometry
-from rollo.record.reader import Recording, contained_both, read_here
-from rollo.record.sink import RecordingSink
 from rollo.run import Report
-from rollo.run.recording import BlueprintFor, Recorder, framing_of
 from rollo.sim.robot import SimSamples
 from rollo.timeseries import Odometry, Poses
+
+if TYPE_CHECKING:  # Rerun's modules: imported when a replay runs (see the module's doc)
+    from rollo.record.reader import Recording
+    from rollo.record.sink import RecordingSink
+    from rollo.run.recording import BlueprintFor, Recorder
 
 #: MRCLAM replays have estimate rows on this grid (s) between measurements too, to score them.
 MRCLAM_GRID_S = 0.1
@@ -90,7 +94,7 @@ class ReplaySettings:
     tum: Path | None = None
     k_sigma: float = DEFAULT_K_SIGMA
     gate_probability: float | None = DEFAULT_GATE_PROBABILITY
-    q_mode: QMode = QMode.STEP
+    q_mode: QMode | None = None  # None: the --params file's, else the default
     mocap_rate_hz: float = DEFAULT_RATE_HZ
     mocap_mode: PreprocessMode = PreprocessMode.LATEST
     samplesize: int = DEFAULT_SAMPLESIZE
@@ -189,25 +193,43 @@ def choose_loop_phase(
     return best[1], best[2], best[3]
 
 
-def load_input(settings: ReplaySettings, meanwhile: Callable[[], object] | None = None) -> ReplayInput:
-    """The input's arrays, with a ``--params`` fit applied to MRCLAM's odometry. ``meanwhile()``
-    runs while a recording is read in another process (other inputs are read here: not called)."""
-    mocap = MocapPreprocessing(
+def load_input(settings: ReplaySettings) -> ReplayInput:
+    """The input's arrays, with a ``--params`` fit applied to MRCLAM's odometry."""
+    with input_started(settings) as loaded:
+        return loaded()
+
+
+@contextlib.contextmanager
+def input_started(settings: ReplaySettings) -> Iterator[Callable[[], ReplayInput]]:
+    """The input's reading started: a rollo recording's readers start here, in children of their
+    own (the block may do other work while they read); other inputs are read when the block
+    asks for them. Leaving the block stops what still reads."""
+    if settings.format != InputFormat.RRD:
+        yield lambda: _read_input(settings)
+        return
+    with _recording_started(settings.input, _preprocessing(settings)) as loaded:
+        yield loaded
+
+
+def _preprocessing(settings: ReplaySettings) -> MocapPreprocessing:
+    return MocapPreprocessing(
         settings.mocap_rate_hz,
         settings.mocap_mode,
         settings.samplesize,
         settings.mocap_yaw_offset_rad,
         settings.meas_offset_s,
     )
+
+
+def _read_input(settings: ReplaySettings) -> ReplayInput:
     if settings.format == InputFormat.EKF_RUN:
         return ekf_run_input(settings.input, settings.meas_offset_s)
     if settings.format == InputFormat.MOCAP_LOG:
-        return mocap_log_input(settings.input, settings.command, mocap)
+        return mocap_log_input(settings.input, settings.command, _preprocessing(settings))
     if settings.format == InputFormat.MRCLAM:
         return mrclam_replay_input(settings)
-    if settings.format == InputFormat.ROSBAG:
-        return _bag_input(settings)
-    return _recording_input(settings.input, mocap, meanwhile)
+    assert settings.format == InputFormat.ROSBAG
+    return _bag_input(settings)
 
 
 def _yaw_offset_rad(settings: ReplaySettings) -> float:
@@ -240,20 +262,29 @@ def mrclam_replay_input(settings: ReplaySettings) -> ReplayInput:
     return _fitted(settings, mrclam_input(settings.input, settings.robot_id, mocap))
 
 
-def _recording_input(path: Path, mocap: MocapPreprocessing, meanwhile: Callable[[], object] | None) -> ReplayInput:
+@contextlib.contextmanager
+def _recording_started(path: Path, mocap: MocapPreprocessing) -> Iterator[Callable[[], ReplayInput]]:
     """A rollo recording: its modelled wheel speeds and its mocap samples, through the
-    preprocessor. Two reading children, on two cores: one decodes the wheel speeds, the other
-    the mocap and the truth (only their chunks); each makes its arrays (a third of the tables'
-    size to send back)."""
+    preprocessor. Two reading children, on two cores (:func:`~rollo.record.reader.started_both`):
+    one decodes the wheel speeds, the other the mocap and the truth (only their chunks); each
+    makes its arrays (a third of the tables' size to send back)."""
+    from rollo.record.reader import started_both
+
     read_poses: Callable[[Path], tuple[Poses, Poses | None]] = partial(_recorded_poses, mocap=mocap)
-    odometry, poses = contained_both(_recorded_wheel_speeds, read_poses, path, meanwhile=meanwhile)
-    meas, reference = poses
-    # wheel speeds in a rollo recording are the commands in effect from their stamp on
-    return ReplayInput(path.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
+    with started_both(_recorded_wheel_speeds, read_poses, path) as answers:
+
+        def loaded() -> ReplayInput:
+            odometry, (meas, reference) = answers()
+            # wheel speeds in a rollo recording are the commands in effect from their stamp on
+            return ReplayInput(path.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
+
+        yield loaded
 
 
 def _read_needing(path: Path, needed: list[str], also: list[str]) -> Recording:
     """The entities ``needed`` and ``also`` of a recording; :class:`ReplayError` without the first."""
+    from rollo.record.reader import read_here
+
     recording = read_here(path, [*needed, *also])
     missing = [entity for entity in needed if recording.rows(entity) == 0]
     if missing:
@@ -262,6 +293,8 @@ def _read_needing(path: Path, needed: list[str], also: list[str]) -> Recording:
 
 
 def _recorded_wheel_speeds(path: Path) -> Odometry:
+    from rollo.record.inputs import recorded_odometry
+
     odometry = recorded_odometry(_read_needing(path, [paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT], []))
     assert odometry is not None
     return odometry
@@ -269,6 +302,8 @@ def _recorded_wheel_speeds(path: Path) -> Odometry:
 
 def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Poses, Poses | None]:
     """The measurements (the mocap through the preprocessor) and the simulator's truth, if any."""
+    from rollo.record.inputs import recorded_mocap
+
     recording = _read_needing(path, [paths.MOCAP_POSE, paths.HEADING_MOCAP], [paths.TRUTH_POSE, paths.HEADING_TRUTH])
     mocap_samples = recorded_mocap(recording)
     assert mocap_samples is not None
@@ -280,15 +315,6 @@ def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Poses, Poses
             np.column_stack([origins[:, 0], origins[:, 1], recording.scalars(paths.HEADING_TRUTH)]),
         )
     return mocap.apply(*mocap_samples), reference
-
-
-def noise_for(settings: ReplaySettings, data: ReplayInput) -> Noise:
-    if settings.params is not None and settings.params.noise is not None:
-        fitted = settings.params.noise
-        return Noise(settings.q or fitted.q, settings.r or fitted.r)
-    default_q = data.q if data.q is not None else 0.1
-    default_r = data.r if data.r is not None else 0.1
-    return Noise(settings.q or (default_q,) * 3, settings.r or (default_r,) * 3)
 
 
 def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> SeedInit:
@@ -318,62 +344,74 @@ def compare_to_truth(result: FilterResult, truth: Poses) -> Comparison:
     )
 
 
-def replay_config(settings: ReplaySettings, noise: Noise) -> FilterConfig:
-    """The ordered filter of a replay: the sensor timeout of its mocap rate, and for
-    MRCLAM rows on a grid between the (sparse) measurements."""
-    fitted = settings.params
-    q_mode = fitted.q_mode if fitted is not None and settings.q_mode == QMode.STEP else settings.q_mode
-    return FilterConfig(
-        noise=noise,
-        q_mode=q_mode,
-        q_turn=fitted.q_turn if fitted is not None else 0.0,
-        q_drive=fitted.q_drive if fitted is not None else 0.0,
+def replay_config(settings: ReplaySettings, input_noise: Noise | None = None) -> FilterConfig:
+    """The filter of a replay (:func:`rollo.filter.params.filter_config`): ``input_noise`` is
+    the input's own (a 2016 run's, from its file name); the sensor timeout of its mocap rate, and
+    for MRCLAM and bags rows on a grid between the (sparse) measurements."""
+    return filter_config(
+        settings.params,
+        q=settings.q,
+        r=settings.r,
+        q_mode=settings.q_mode,
+        input_noise=input_noise,
         gate_probability=settings.gate_probability,
         timeout_s=sensor_timeout_s(settings.mocap_rate_hz),
-        # sparse measurements (MRCLAM's, a bag's): rows on a grid between them
         grid_s=MRCLAM_GRID_S if settings.format in (InputFormat.MRCLAM, InputFormat.ROSBAG) else None,
     )
 
 
-def run_replay(settings: ReplaySettings, report: Report, worker: Worker | None = None) -> ReplayOutcome:
+def _input_noise(data: ReplayInput) -> Noise | None:
+    """A 2016 run's q and r (its file name's), for each axis."""
+    if data.q is None and data.r is None:
+        return None
+    default = Noise()
+    return Noise(
+        default.q if data.q is None else (data.q,) * 3,
+        default.r if data.r is None else (data.r,) * 3,
+    )
+
+
+def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
     """The replay the settings ask for; its reports go to ``report``. The ordered filter runs in
-    ``worker`` when one is given (a :class:`rollo.forked.Worker` that prepared
-    :func:`rollo.filter.batch.warm_up`: numba loads there while this process reads), else here."""
+    a :class:`rollo.process.Worker` forked first, which loads numba's kernels while this process
+    imports Rerun and reads the input (here instead under ``ROLLO_ONE_PROCESS=1``)."""
     for written in (settings.output, settings.tum):
         if written is not None:
             refuse_input_as_output(written, settings.input)
     output = check_output(settings.output) if settings.output is not None else None
-    opened: list[RecordingSink] = []  # the output's, opened while the input is read
-    try:
-        return _replay(settings, report, worker, output, opened)
-    except BaseException:
-        for sink in opened:
-            sink.discard()  # nothing recorded yet: an older file stays as it was (closed: a no-op)
-        raise
+    with Worker(warm_up) if settings.timing == Timing.ORDERED else contextlib.nullcontext() as worker:
+        # Rerun, and what reads and records with it, while the worker loads numba: all of it
+        # before the readers are forked, which would each import it again
+        import rollo.record.columns
+        import rollo.record.filter_log
+        import rollo.record.inputs
+        import rollo.record.sink
+        import rollo.run.recording  # noqa: F401
+
+        opened: list[RecordingSink] = []  # the output's, opened while the input is read
+        try:
+            return _replay(settings, report, worker, output, opened)
+        except BaseException:
+            for sink in opened:
+                sink.discard()  # nothing recorded yet: an older file stays as it was (closed: a no-op)
+            raise
 
 
 def _replay(
     settings: ReplaySettings, report: Report, worker: Worker | None, output: Path | None, opened: list[RecordingSink]
 ) -> ReplayOutcome:
-    def open_output() -> None:
-        # without its blueprint: that comes with the filter's result, which frames the map
-        if output is not None and not opened:
+    from rollo.record.sink import RecordingSink
+
+    with input_started(settings) as loaded:
+        if output is not None:  # while a recording is read; its blueprint comes with the result, which frames the map
             opened.append(RecordingSink(output, paths.APP_REPLAY, None))
-
-    def meanwhile() -> None:
-        # while a recording is read in its child: the output is opened and, without a worker,
-        # numba's kernels load
-        open_output()
-        if settings.timing == Timing.ORDERED and worker is None:
-            warm_up()
-
-    data, dropped = clean_input(load_input(settings, meanwhile))
+        data, dropped = clean_input(loaded())
     for line in dropped:  # what was not data: counted, told, never filtered
         report(f"{data.name}: {line}")
-    open_output()  # an input read here: nothing was done meanwhile
     if not len(data.measurements.t_s):
         raise ReplayError(f"{settings.input}: no measurements to filter")
-    noise = noise_for(settings, data)
+    config = replay_config(settings, _input_noise(data))
+    noise = config.noise
     events: list[FilterEvent] = []
     phase = 0.0
     comparison: Comparison | None = None
@@ -392,7 +430,6 @@ def _replay(
             result = run_seed(data.odometry_stamped_after, data.measurements, noise, init, phase)
         start = (init.t_s, init.x)
     else:
-        config = replay_config(settings, noise)
         ordered_init = None
         if settings.init == Init.LOGGED:
             seeded = seed_init(settings, data, noise)
@@ -408,10 +445,11 @@ def _replay(
         def reckon() -> None:  # while the worker filters: the dead reckoning from that start
             reckoned.append(_reckoning(data, expected))
 
-        if worker is None:
-            result, events, smoothed = offline_run(*inputs)
-        else:
-            result, events, smoothed = worker.run(offline_run, *inputs, meanwhile=reckon if output else None)
+        assert worker is not None  # the ordered filter's
+        worker.start(offline_run, *inputs)
+        if output:
+            reckon()  # here, while the worker filters
+        result, events, smoothed = worker.result()
         start = (float(result.t_s[0]), result.x[0]) if ordered_init is None else (ordered_init[0], ordered_init[1])
         if start[0] != expected[0] or not np.array_equal(start[1], expected[1]):
             reckoned.clear()  # the filter started elsewhere: reckoned again from there
@@ -448,6 +486,8 @@ def _replay(
 
 
 def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
+    from rollo.record.columns import scalar_rows
+
     odometry = data.odometry_held
     wheel_times = recorder.times.columns(odometry.t_s + epoch)
     for entity, speeds in (
@@ -462,6 +502,8 @@ def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
 
 def _reckoning(data: ReplayInput, start: tuple[float, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """The dead reckoning from ``start`` (t, x), as much of it as the recording draws."""
+    from rollo.record.filter_log import drawn_dead_reckoning
+
     return drawn_dead_reckoning(*dead_reckoning(data.odometry_stamped_after, start[1], start[0]))
 
 
@@ -479,6 +521,8 @@ def _record(
 ) -> None:
     """The run into its recording (``sink``, opened without a blueprint); ``reckoning`` the dead
     reckoning from ``start`` (its drawn rows)."""
+    from rollo.run.recording import Recorder, framing_of
+
     epoch = data.epoch_s
     # framed on what the map shows (estimate, truth, measurements): eval frames its series the same
     framing = framing_of(result.x, data.measurements.pose, *(() if data.reference is None else (data.reference.pose,)))

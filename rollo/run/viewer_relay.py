@@ -33,7 +33,7 @@ from typing import Any, BinaryIO
 import rerun.blueprint as rrb
 
 from rollo.background import Background
-from rollo.forked import die_with_parent
+from rollo.process import die_with_parent
 
 #: How long a run's end waits for its viewer's process to flush and go (s); then it is killed.
 EXIT_WAIT_S = 2.0

@@ -1,6 +1,6 @@
-"""How the ``rollo`` process ends after a command that returned (``rollo.cli.main._leave``):
-without the interpreter's teardown, but with the atexit handlers run, its output whole and its
-exit code; a thread that is not a daemon is still waited for."""
+"""How the ``rollo`` process ends after a command that returned: with the atexit handlers run,
+its output whole and its exit code; a thread that is not a daemon is still waited for (Python's
+own exit: the ``os._exit`` that skipped the teardown bought 2 % beside ``gc.freeze``, issue 24)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ if sys.argv[1] == "thread":
     threading.Thread(target=lambda: (time.sleep(0.3), print("thread joined", file=sys.stderr))).start()
 sys.argv = ["rollo", *sys.argv[2:]]
 main()
-print("torn down normally", file=sys.stderr)  # never: main() ends the process
+
 """
 
 

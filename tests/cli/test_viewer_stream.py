@@ -166,7 +166,9 @@ def test_a_real_viewer_gets_what_the_file_gets(tmp_path: Path) -> None:
     for entity in (paths.TRUTH_POSE, paths.MOCAP_POSE, paths.ESTIMATE_POSE, paths.DATAGRAM, paths.EVENTS):
         assert theirs.rows(entity) == ours.rows(entity) > 0, entity
     # the suite's CI=1 (tests/conftest.py) keeps the Rerun binary's analytics off: it wrote nothing
-    assert not [p for p in (tmp_path / "config", tmp_path / "data", tmp_path / ".config", tmp_path / ".local") if p.exists()]
+    assert not [
+        p for p in (tmp_path / "config", tmp_path / "data", tmp_path / ".config", tmp_path / ".local") if p.exists()
+    ]
 
 
 class _CallLog:

@@ -4,6 +4,7 @@ with Rerun's footer and from files without one; two reads of one file at once.""
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,8 @@ def test_only_the_entities_asked_for_are_read(recording: Path, tmp_path: Path) -
     whole = read_here(recording)
     asked = [paths.MOCAP_POSE, paths.HEADING_MOCAP, paths.TRUTH_POSE]  # the last one is not in it
     cut = _without_footer(recording, tmp_path / "cut.rrd")
-    with pytest.warns(match="no footer"):  # Rerun's own warning about such a file
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # Rerun's warning about such a file is not passed on
         unfinished = read_here(cut, asked)
     for some in (read_here(recording, asked), unfinished):
         assert sorted(some.tables) == [paths.HEADING_MOCAP, paths.MOCAP_POSE]

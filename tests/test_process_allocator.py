@@ -1,4 +1,4 @@
-"""The allocator's thresholds (:mod:`rollo.allocator`): arrays freed and made again, as rollo's
+"""The allocator's thresholds (:mod:`rollo.process.allocator`): arrays freed and made again, as rollo's
 numeric loops do, reuse the memory instead of mapping it fresh (a page fault per 4 KiB)."""
 
 from __future__ import annotations
@@ -8,12 +8,12 @@ import sys
 
 import pytest
 
-from rollo.allocator import keep_freed_memory
+from rollo.process import keep_freed_memory
 
 _LOOP = """
 import resource, sys
 import numpy as np
-from rollo.allocator import keep_freed_memory
+from rollo.process import keep_freed_memory
 if sys.argv[1] == "kept":
     assert keep_freed_memory()
 np.ones(1 << 16)  # one 512 KiB array made and freed first: glibc's threshold follows it

@@ -12,8 +12,9 @@ up to :data:`KEPT_FREE_BYTES`.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import sys
+
+from rollo.process.switch import one_process
 
 #: Arrays up to this size are taken from the heap, not mapped one by one (B).
 HEAP_ARRAY_BYTES = 16 << 20
@@ -26,11 +27,12 @@ _M_MMAP_THRESHOLD = -3
 
 def keep_freed_memory() -> bool:
     """Fix the allocator's thresholds for this process (and the children it forks); False where
-    the C library is not glibc."""
-    if not sys.platform.startswith("linux"):
+    the C library is not glibc, and under :func:`~rollo.process.switch.one_process`. The C
+    library is the one already loaded (``ctypes.util.find_library`` would run ``ldconfig``)."""
+    if not sys.platform.startswith("linux") or one_process():
         return False
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc = ctypes.CDLL(None)
         mallopt = libc.mallopt
     except (OSError, AttributeError):
         return False

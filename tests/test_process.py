@@ -1,4 +1,6 @@
-"""Forked workers (:mod:`rollo.forked`): a replay's filter runs in one, numba loaded there."""
+"""The process machinery (:mod:`rollo.process`): forked children and workers (a replay's filter
+runs in one, numba loaded there), what they write and raise, and the one switch that runs it all
+in one process (issue 24, item 4)."""
 
 from __future__ import annotations
 
@@ -7,17 +9,19 @@ import signal
 import subprocess
 import sys
 import time
+import traceback
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from benchmarks.filter_speed import CONFIG, inputs
-from rollo import forked
 from rollo.errors import RecordingError
 from rollo.filter.batch import warm_up
 from rollo.filter.smoother import offline_run
-from rollo.forked import Child, EndedError, Worker
+from rollo.process import ONE_PROCESS_ENV, Child, ChildTraceback, EndedError, Worker, keep_freed_memory
+from rollo.process import child as forked
+from rollo.process.pool import WorkerPool
 from rollo.run.replay import ReplayError
 
 
@@ -86,15 +90,24 @@ def _sleep_then_pid(seconds: float) -> tuple[float, int]:
     return time.monotonic(), os.getpid()
 
 
-def test_a_worker_s_caller_works_meanwhile_and_an_error_there_leaves_the_worker_to_close() -> None:
-    done_here: list[float] = []
+def _pid_once_there(path: Path) -> int:
+    deadline = time.monotonic() + 60.0
+    while not path.exists():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{path} never came")
+        time.sleep(0.005)
+    return os.getpid()
+
+
+def test_a_worker_works_while_its_caller_does_and_leaving_it_stops_it(tmp_path: Path) -> None:
+    flag = tmp_path / "flag"
     with Worker(lambda: None) as worker:
-        done_there, pid = worker.run(_sleep_then_pid, 0.3, meanwhile=lambda: done_here.append(time.monotonic()))
-    assert pid != os.getpid() and len(done_here) == 1
-    assert done_here[0] < done_there - 0.1  # it ran while the worker slept, not after
+        worker.start(_pid_once_there, flag)
+        flag.write_text("")  # made here after the start, while the worker waits for it
+        assert worker.result() != os.getpid()
     with Worker(lambda: None) as worker:
-        with pytest.raises(ZeroDivisionError):
-            worker.run(_sleep_then_pid, 30.0, meanwhile=_divide)
+        worker.start(_sleep_then_pid, 30.0)
+        assert worker._child is not None
         sleeping = worker._child.pid
         assert sleeping is not None
     assert _ended(sleeping, 2.0)  # closed at once, not after its 30 s
@@ -135,6 +148,7 @@ def test_closing_a_worker_that_was_not_used_kills_it_at_once() -> None:
     fds = _open_fds()
     start = time.monotonic()
     worker = Worker(lambda: time.sleep(30))
+    assert worker._child is not None
     pid = worker._child.pid
     assert pid is not None
     worker.close()
@@ -148,7 +162,7 @@ def test_closing_a_worker_that_was_not_used_kills_it_at_once() -> None:
 def test_a_worker_whose_parent_dies_ends_after_its_preparation() -> None:
     code = (
         "import os, sys, time\n"
-        "from rollo.forked import Worker\n"
+        "from rollo.process import Worker\n"
         "worker = Worker(lambda: time.sleep(0.3))\n"
         "print(worker._child.pid, flush=True)\n"
         "os._exit(0)\n"  # no close: as if the parent were killed
@@ -163,11 +177,11 @@ def test_the_filters_worker_holds_numba_and_the_command_rerun() -> None:
     never Rerun; the command never loads numba (a replay: 110 MB less at its peak)."""
     code = (
         "import sys\n"
-        "from rollo.filter.batch import warm_up\nfrom rollo.forked import Worker\n"
+        "from rollo.filter.batch import warm_up\nfrom rollo.process import Worker\n"
         "def loaded():\n"
         "    return sorted(m for m in ('numba', 'rerun') if m in sys.modules)\n"
         "worker = Worker(warm_up)\n"
-        "import rollo.run.replay\n"
+        "import rollo.run.recording\n"
         "print(worker.run(loaded), loaded())\n"
         "worker.close()\n"
     )
@@ -182,7 +196,7 @@ def test_ctrl_c_in_a_replay_ends_its_worker(tmp_path: Path) -> None:
     code = (
         "import os, signal, sys, time\n"
         "from rollo.safety import install_process_handlers\n"
-        "from rollo.forked import Worker\n"
+        "from rollo.process import Worker\n"
         "install_process_handlers()\n"
         "worker = Worker(lambda: time.sleep(30))\n"
         "print(worker._child.pid, flush=True)\n"
@@ -205,3 +219,94 @@ def test_ctrl_c_in_a_replay_ends_its_worker(tmp_path: Path) -> None:
             process.wait()
     assert process.returncode != 0
     assert _ended(pid, 5.0)
+
+
+def _deep_in_the_child() -> None:
+    raise ValueError("a bad value")
+
+
+def _writes_and_answers() -> int:
+    os.write(2, b"a warning of the child's\n")
+    return 7
+
+
+def _writes_and_aborts() -> None:
+    os.write(2, b"a native panic message\n")
+    os.abort()
+
+
+def test_a_child_s_error_carries_its_own_traceback_and_its_stderr_reaches_ours(
+    capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    child: Child[None] = Child(_deep_in_the_child)
+    with pytest.raises(ValueError, match="a bad value") as raised:
+        child.answer()
+    assert isinstance(raised.value.__cause__, ChildTraceback)
+    shown = "".join(traceback.format_exception(raised.value))  # what ROLLO_DEBUG=1 prints
+    assert "_deep_in_the_child" in shown and 'raise ValueError("a bad value")' in shown
+    assert Child(_writes_and_answers).answer() == 7
+    assert capfd.readouterr().err == "a warning of the child's\n"
+    # a child that died unanswered (a native abort): one line of rollo's, its own words only on debug
+    with pytest.raises(EndedError, match="SIGABRT"):
+        Child(_writes_and_aborts).answer()
+    assert capfd.readouterr().err == ""
+    monkeypatch.setenv("ROLLO_DEBUG", "1")
+    with pytest.raises(EndedError, match="SIGABRT"):
+        Child(_writes_and_aborts).answer()
+    assert capfd.readouterr().err == "a native panic message\n"
+
+
+def _pid(item: int) -> tuple[int, int]:
+    return item, os.getpid()
+
+
+def test_one_switch_runs_everything_in_this_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(ONE_PROCESS_ENV, "1")
+    here = os.getpid()
+    assert Child(os.getpid).answer() == here
+    with Worker(lambda: None) as worker:
+        assert worker.run(os.getpid) == here
+    with WorkerPool(2, with_this_process=True) as pool:
+        assert pool.map(_pid, [1, 2, 3]) == [(1, here), (2, here), (3, here)]
+        assert [future.result() for future in pool.start(_pid, [4])] == [(4, here)]
+    assert keep_freed_memory() is False
+    with pytest.raises(ValueError, match="a bad value"):
+        Child(_deep_in_the_child).answer()
+    monkeypatch.setenv(ONE_PROCESS_ENV, "0")
+    assert Child(os.getpid).answer() != here
+
+
+_AUDITED = """
+import sys
+seen = []
+def audit(event, args):
+    if event in ("os.fork", "os.posix_spawn", "subprocess.Popen", "os.exec", "os.system"):
+        seen.append((event, "rerun" in sys.modules, "numba" in sys.modules))
+sys.addaudithook(audit)
+from rollo.cli.main import main
+sys.argv = ["rollo", *sys.argv[1:]]
+try:
+    main()
+finally:
+    print("SEEN", seen, file=sys.stderr)
+"""
+
+
+def _audited(tmp_path: Path, *args: str) -> list[tuple[str, bool, bool]]:
+    done = subprocess.run(
+        [sys.executable, "-c", _AUDITED, *args], capture_output=True, text=True, timeout=120, cwd=tmp_path, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    seen: list[tuple[str, bool, bool]] = eval(done.stderr.rsplit("SEEN ", 1)[1])
+    return seen
+
+
+def test_nothing_is_started_at_start_up_and_the_filter_forks_before_rerun_loads(tmp_path: Path) -> None:
+    assert _audited(tmp_path, "--help") == []  # no ldconfig (ctypes.util.find_library), no child
+    assert _audited(tmp_path, "replay", "--help") == []
+    from benchmarks.filter_speed import write_hour
+
+    write_hour(tmp_path / "run.rrd", *inputs(400))
+    forks = _audited(tmp_path, "replay", "run.rrd", "--format", "rrd", "-o", "out.rrd")
+    # the filter's worker first, before Rerun or numba are imported here; then the two readers
+    assert forks == [("os.fork", False, False), ("os.fork", True, False), ("os.fork", True, False)]
