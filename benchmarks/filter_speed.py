@@ -46,11 +46,12 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.peak import measured, tree_peak  # noqa: E402
 from rollo.filter.batch import run_batch, run_batch_predicted  # noqa: E402
-from rollo.filter.model import Noise, control  # noqa: E402
+from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.smoother import rts_smooth  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
+from rollo.numerics.timeseries import Odometry, Poses  # noqa: E402
 from rollo.record import paths  # noqa: E402
-from rollo.timeseries import Odometry, Poses  # noqa: E402
+from rollo.robot.kinematics import control  # noqa: E402
 
 ODOMETRY_HZ, MOCAP_EVERY = 100.0, 4
 #: Issue 16's targets for the hour end to end.

@@ -40,7 +40,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rollo.angles import wrap_angle  # noqa: E402
 from rollo.filter.batch import run_batch, run_batch_predicted  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.smoother import smooth_run  # noqa: E402
@@ -48,10 +47,11 @@ from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.formats.inputs import InputFormat, outage_mask  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
 from rollo.metrics.trajectory import Trajectory, interpolate  # noqa: E402
+from rollo.numerics.angles import wrap_angle  # noqa: E402
+from rollo.numerics.timeseries import Odometry, Poses  # noqa: E402
 from rollo.run.calibrate import Calibration, calibrate_arrays, for_smoothing  # noqa: E402
 from rollo.run.eval import dead_reckoning_from  # noqa: E402
 from rollo.run.replay import ReplaySettings, mrclam_replay_input, replay_config  # noqa: E402
-from rollo.timeseries import Odometry, Poses  # noqa: E402
 
 DATASET = ROOT.parent / "shared" / "datasets" / "MRCLAM" / "MRCLAM_Dataset6"
 MOCAP_HZ, SIGMA_M, SIGMA_DEG, OUTAGE = 1.0, 0.01, 1.0, (30.0, 10.0)
@@ -96,7 +96,7 @@ def plain_ekf(odometry: Odometry, meas_t: np.ndarray, meas: np.ndarray, grid: np
     read at the grid times (extrapolated from the last predict along the current command)."""
     from filterpy.kalman import ExtendedKalmanFilter
 
-    from rollo.filter.model import unicycle_of_wheel_speeds
+    from rollo.robot.kinematics import unicycle_of_wheel_speeds
 
     v_all, w_all = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
     ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3)

@@ -33,9 +33,9 @@ from rollo.cli.options import (
     params_option,
 )
 from rollo.errors import RolloError
-from rollo.files import default_output
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import DEFAULT_NOISE_STD
+from rollo.io.files import default_output
 from rollo.mocap.client import UpAxis
 from rollo.mocap.natnet import check_multicast_group
 from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
@@ -220,9 +220,9 @@ def output_option(func: F) -> F:
 
 def live_output() -> None:
     """A command that drives prints from the loop that runs the driver's tick: from now on its
-    output is queued for a thread of its own (:mod:`rollo.console`), so a stopped terminal or an
+    output is queued for a thread of its own (:mod:`rollo.io.console`), so a stopped terminal or an
     unread pipe can never hold the robot on its last command."""
-    from rollo import console
+    from rollo.io import console
 
     console.install()
 

@@ -13,9 +13,9 @@ from rollo.cli.common import RunOptions, live_output, run_options
 from rollo.cli.drive_options import driver_options
 from rollo.cli.main import summary
 from rollo.cli.options import F, collect, new_output, positive_seconds
-from rollo.command import DEFAULT_DRIVE_PORT
-from rollo.driver import DriverConfig
-from rollo.link import LOOPBACK_HOST, parse_endpoint
+from rollo.io.link import LOOPBACK_HOST, parse_endpoint
+from rollo.robot.command import DEFAULT_DRIVE_PORT
+from rollo.robot.driver import DriverConfig
 
 if TYPE_CHECKING:
     from rollo.run import Report

@@ -6,7 +6,7 @@ from __future__ import annotations
 import click
 
 from rollo.cli.options import option_group
-from rollo.driver import DEFAULT_EM_S, DEFAULT_RATE_HZ, DriverConfig
+from rollo.robot.driver import DEFAULT_EM_S, DEFAULT_RATE_HZ, DriverConfig
 
 
 def _driver_config(rate: float, em: float) -> DriverConfig:

@@ -22,7 +22,7 @@ from rollo.cli.main import summary
 def export(run: Path, output: Path, overwrite: bool) -> None:
     """Write a run as a ROS bag: the estimate with its covariance, the mocap poses, the truth, the
     commands and the odometry as standard messages, for RViz, Foxglove and evo (evo_traj bag)."""
-    from rollo.claim import claim_output
+    from rollo.io.claim import claim_output
     from rollo.run.export import export_run
 
     claim_output(output)  # two rollos never write one output at once

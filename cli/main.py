@@ -10,10 +10,11 @@ from typing import Any
 
 import click
 
-from rollo import __version__, console
+from rollo import __version__
 from rollo.errors import Interrupted, RolloError
+from rollo.io import console
 from rollo.process import freeze_for_exit, keep_freed_memory
-from rollo.safety import install_process_handlers, raise_if_signalled
+from rollo.robot.safety import install_process_handlers, raise_if_signalled
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,7 +82,7 @@ class RolloGroup(click.Group):
             try:
                 result = super().main(*args, **kwargs)
             finally:
-                claims = sys.modules.get("rollo.claim")  # imported by the commands that write
+                claims = sys.modules.get("rollo.io.claim")  # imported by the commands that write
                 if claims is not None:
                     claims.release_claims()  # the command is over: its outputs written or left as they were
         except click.exceptions.Exit as exc:
@@ -140,6 +141,6 @@ def main() -> None:
     try:
         cli.main(prog_name="rollo")
     finally:
-        # a driving command's output, queued: a bounded time to get out (rollo.console)
+        # a driving command's output, queued: a bounded time to get out (rollo.io.console)
         console.drain()
         freeze_for_exit()  # everything is closed by now

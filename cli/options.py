@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from rollo.files import check_output, refuse_input_as_output
+from rollo.io.files import check_output, refuse_input_as_output
 
 if TYPE_CHECKING:
     from rollo.run.many import Cluster
@@ -157,7 +157,7 @@ def bounded(
 
 
 #: The highest preprocessor rate --mocap-rate takes (Hz): mocap systems stream at up to a few
-#: hundred (the driver's --rate has its own ceiling, rollo.driver.MAX_RATE_HZ).
+#: hundred (the driver's --rate has its own ceiling, rollo.robot.driver.MAX_RATE_HZ).
 MAX_MOCAP_RATE_HZ = 1000.0
 #: The longest duration a duration option takes (s): a week.
 MAX_DURATION_S = 7 * 24 * 3600.0
@@ -256,7 +256,7 @@ def new_output(path: Path, overwrite: bool, *, suffix: str | None = ".rrd", inpu
     """An output the run may write: refused before anything runs if it is one of the ``inputs``,
     exists (no --overwrite) or cannot be written. Nothing is touched: outputs are written beside
     and renamed at the end."""
-    from rollo.claim import claim_output
+    from rollo.io.claim import claim_output
 
     refuse_input_as_output(path, *inputs)
     checked = check_output(path, overwrite=overwrite, suffix=suffix)

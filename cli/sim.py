@@ -10,8 +10,8 @@ import click
 from rollo.cli.common import live_output, output_option, sim_options, viewer_options
 from rollo.cli.main import summary
 from rollo.cli.options import new_output, positive_seconds
-from rollo.files import default_output
-from rollo.link import LOOPBACK_HOST, parse_endpoint
+from rollo.io.files import default_output
+from rollo.io.link import LOOPBACK_HOST, parse_endpoint
 from rollo.mocap.natnet import COMMAND_PORT
 from rollo.sim.robot import SimConfig
 

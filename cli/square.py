@@ -10,7 +10,7 @@ import click
 from rollo.cli.common import RunOptions, StatusLine, end_status_line, live_output, run_options
 from rollo.cli.main import summary
 from rollo.errors import PlanError
-from rollo.square import (
+from rollo.robot.square import (
     DEFAULT_FORWARD_TIME_S,
     DEFAULT_TURN_TIME_S,
     MAX_LEG_LENGTH_M,
@@ -182,8 +182,8 @@ def _closed_loop(
                 f"--{timed.replace('_', '-')} times a leg, {closed} ends it on dead reckoning: give one"
             )
     if leg_length is None:
-        from rollo.protocol import Mode, encode
-        from rollo.steering import motion_of
+        from rollo.robot.protocol import Mode, encode
+        from rollo.robot.steering import motion_of
 
         leg_length = round(forward_time * motion_of(encode(Mode.FORWARD, *speed), run.live_filter.odometry).v_m_s, 3)
     return ClosedLoop(leg_length, math.radians(90.0 if turn_angle is None else turn_angle), run.live_filter.odometry)

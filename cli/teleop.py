@@ -12,8 +12,8 @@ from rollo.cli.common import RunOptions, live_output, run_options
 from rollo.cli.drive_options import driver_options
 from rollo.cli.main import summary
 from rollo.cli.options import positive_seconds
-from rollo.driver import DriverConfig
-from rollo.terminal import TerminalError
+from rollo.io.terminal import TerminalError
+from rollo.robot.driver import DriverConfig
 
 if TYPE_CHECKING:
     pass

@@ -12,7 +12,7 @@ import click
 from rollo.cli.main import summary
 from rollo.cli.options import display_available
 from rollo.errors import RecordingError
-from rollo.files import blueprint_path
+from rollo.io.files import blueprint_path
 
 
 def viewer_command(recordings: list[Path]) -> list[str]:

@@ -11,12 +11,12 @@ import pytest
 import rerun as rr
 
 from rollo.filter.types import FilterResult
-from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
 from rollo.record.reader import read_recording
 from rollo.record.style import Styles
 from rollo.record.timeline import Timelines
+from rollo.robot.protocol import STOP
 from rollo.run.check import FAIL, PASS, check_recording, passed
 from tests.conftest import DATASETS, invoke_rollo, run_rollo, start_rollo
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from rollo.command import CommandError, Twist, parse_command
+from rollo.robot.command import CommandError, Twist, parse_command
 
 
 @pytest.mark.parametrize(

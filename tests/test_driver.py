@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from rollo.driver import DriverConfig, DriverCore, EventKind
-from rollo.protocol import STOP
-from rollo.robot import WheelSpeeds
+from rollo.robot.driver import DriverConfig, DriverCore, EventKind
+from rollo.robot.model import WheelSpeeds
+from rollo.robot.protocol import STOP
 
 FWD = bytes.fromhex("7C 56 25")
 FWD12 = bytes.fromhex("7C 55 11")

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from rollo.keymap import DOWN, LEFT, RIGHT, UP, KeyState, key_name, press, ramp_down, split_keys
-from rollo.protocol import velocities_to_datagram
+from rollo.io.terminal import split_keys
+from rollo.robot.keymap import DOWN, LEFT, RIGHT, UP, KeyState, key_name, press, ramp_down
+from rollo.robot.protocol import velocities_to_datagram
 
 # key → (speed, turn) published after pressing it from speed 0.5, turn 0.2 (tenths 5, 2)
 FROM_MID = {

@@ -14,22 +14,22 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: Pure modules: numbers in, numbers out. No sockets, threads, signals, terminals, Rerun or CLI.
 PURE = [
-    "rollo.angles",
-    "rollo.chi2",
-    "rollo.clock",
-    "rollo.command",
-    "rollo.covariance",
-    "rollo.driver",
+    "rollo.numerics.angles",
+    "rollo.numerics.chi2",
+    "rollo.io.clock",
+    "rollo.robot.command",
+    "rollo.numerics.covariance",
+    "rollo.robot.driver",
     "rollo.errors",
-    "rollo.files",
-    "rollo.keymap",
-    "rollo.protocol",
-    "rollo.robot",
-    "rollo.square",
-    "rollo.steering",
-    "rollo.tally",
-    "rollo.timeseries",
-    "rollo.tomlfile",
+    "rollo.io.files",
+    "rollo.robot.keymap",
+    "rollo.robot.protocol",
+    "rollo.robot.model",
+    "rollo.robot.square",
+    "rollo.robot.steering",
+    "rollo.io.tally",
+    "rollo.numerics.timeseries",
+    "rollo.io.tomlfile",
     "rollo.filter",
     "rollo.filter.*",
     "rollo.formats",
@@ -40,7 +40,7 @@ PURE = [
     "rollo.mocap.natnet",
     "rollo.mocap.preprocess",
     "rollo.sim",
-    "rollo.sim.kinematics",
+    "rollo.robot.kinematics",
     "rollo.sim.robot",
 ]
 #: What a pure module must not import: I/O, concurrency, the viewer's SDK, the CLI.
@@ -64,10 +64,10 @@ RECORD_MAY_IMPORT = [
     "rollo.record",
     "rollo.record.*",
     "rollo.errors",
-    "rollo.files",
-    "rollo.chi2",
-    "rollo.covariance",
-    "rollo.timeseries",
+    "rollo.io.files",
+    "rollo.numerics.chi2",
+    "rollo.numerics.covariance",
+    "rollo.numerics.timeseries",
     "rollo.process",  # Rerun's reader runs in a forked child: a corrupt file must not end rollo
 ]
 #: The command layer and the layouts: the library below never imports them.
@@ -123,7 +123,7 @@ def test_the_rules_see_every_module() -> None:
     assert len(MODULES) > 80
     for pattern in PURE + RECORD_MAY_IMPORT + TOP:
         assert any(fnmatch(module, pattern) for module in MODULES), pattern
-    assert "socket" in MODULES["rollo.link"] and "rerun" in MODULES["rollo.record.sink"]
+    assert "socket" in MODULES["rollo.io.link"] and "rerun" in MODULES["rollo.record.sink"]
 
 
 @pytest.mark.parametrize("module", sorted(m for m in MODULES if _matches(m, PURE)))
@@ -148,7 +148,7 @@ def test_the_library_imports_no_command_layer(module: str) -> None:
 
 
 def _package_of(module: str) -> str:
-    """rollo.filter.batch → rollo.filter; rollo.link → rollo.link (a top-level module is its own)."""
+    """rollo.filter.batch → rollo.filter; rollo.io.link → rollo.io.link (a top-level module is its own)."""
     return ".".join(module.split(".")[:2])
 
 

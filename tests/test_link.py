@@ -7,8 +7,8 @@ import socket
 import pytest
 
 from rollo.errors import EndpointError, UnsafeTargetError
-from rollo.link import Endpoint, UdpLink, is_loopback, parse_endpoint
-from rollo.protocol import STOP
+from rollo.io.link import Endpoint, UdpLink, is_loopback, parse_endpoint
+from rollo.robot.protocol import STOP
 
 
 @pytest.mark.parametrize(

@@ -195,7 +195,7 @@ def test_ctrl_c_in_a_replay_ends_its_worker(tmp_path: Path) -> None:
     command ends on one line, the worker with it."""
     code = (
         "import os, signal, sys, time\n"
-        "from rollo.safety import install_process_handlers\n"
+        "from rollo.robot.safety import install_process_handlers\n"
         "from rollo.process import Worker\n"
         "install_process_handlers()\n"
         "worker = Worker(lambda: time.sleep(30))\n"

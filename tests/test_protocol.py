@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from rollo.errors import MalformedDatagramError
-from rollo.protocol import (
+from rollo.robot.protocol import (
     LEFT_BYTES,
     RIGHT_BYTES,
     SPEED_LEVELS_PCT,

@@ -7,16 +7,16 @@ import math
 
 import pytest
 
-from rollo.protocol import SPEED_LEVELS_PCT, Mode, encode
-from rollo.robot import (
+from rollo.robot.kinematics import body_velocity
+from rollo.robot.model import (
     AXLE_LENGTH_M,
     MEASURED_WHEEL_SPEEDS,
     WHEEL_RADIUS_M,
     WheelSpeeds,
-    body_velocity,
     datagram_wheel_speeds,
     wheel_speeds,
 )
+from rollo.robot.protocol import SPEED_LEVELS_PCT, Mode, encode
 
 MEASURED = {
     (12, 12): (9.530818, 9.530586),

@@ -18,6 +18,7 @@ import rerun_bindings
 from rollo.errors import Interrupted, RecordingError
 from rollo.filter.live import LiveLocalizer
 from rollo.filter.types import FilterConfig
+from rollo.io.tally import RejectTally
 from rollo.mocap.client import RESYNC_FRAMES, ClockJump, ClockMap
 from rollo.mocap.natnet import Frame, RigidBody
 from rollo.record.reader import contained, started_both
@@ -25,7 +26,6 @@ from rollo.record.rrd_file import MESSAGE_HEADER_BYTES, STREAM_HEADER_BYTES, who
 from rollo.record.sink import RecordingSink
 from rollo.run.replay import ReplayError
 from rollo.run.target import EstimateWatch
-from rollo.tally import RejectTally
 
 CLOCK_HZ = 10_000_000
 BODY = RigidBody(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True)
@@ -311,7 +311,7 @@ def test_a_signal_is_not_swallowed_where_rerun_turns_errors_into_warnings() -> N
 LATCH_SCRIPT = """
 import os, signal, weakref
 from rollo.errors import Interrupted
-from rollo.safety import SignalGuard, install_process_handlers
+from rollo.robot.safety import SignalGuard, install_process_handlers
 
 install_process_handlers()
 class Thing: pass

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from rollo.clock import VirtualClock
 from rollo.errors import PlanError
-from rollo.square import (
+from rollo.io.clock import VirtualClock
+from rollo.robot.square import (
     Direction,
     Phase,
     Step,

@@ -8,14 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from rollo.clock import VirtualClock
 from rollo.errors import PlanError
-from rollo.filter.params import OdometryParams
-from rollo.protocol import Mode, encode
-from rollo.robot import AXLE_LENGTH_M, datagram_wheel_speeds
-from rollo.sim.kinematics import Geometry, integrate
-from rollo.square import ClosedLoop, Phase, StepTiming, _Steering, run_plan, square_plan
-from rollo.steering import DONE_WITHIN_S, leg_candidates, motion_of
+from rollo.io.clock import VirtualClock
+from rollo.robot.kinematics import Geometry, OdometryParams, integrate
+from rollo.robot.model import AXLE_LENGTH_M, datagram_wheel_speeds
+from rollo.robot.protocol import Mode, encode
+from rollo.robot.square import ClosedLoop, Phase, StepTiming, _Steering, run_plan, square_plan
+from rollo.robot.steering import DONE_WITHIN_S, leg_candidates, motion_of
 
 START_S = 1.8e9  # a wall-clock-like origin: its float resolution is what stalled an early version
 

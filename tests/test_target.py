@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from rollo.clock import VirtualClock
+from rollo.io.clock import VirtualClock
 from rollo.record import paths
 from rollo.run.recording import ViewerOptions, open_recorder
 from rollo.run.target import Target

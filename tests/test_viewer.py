@@ -23,10 +23,10 @@ from rollo.record.pose_log import Trail
 from rollo.record.reader import read_recording
 from rollo.record.style import BAND, ENTITY_STYLES, ESTIMATE, LEFT, RIGHT, SOURCES, Styles
 from rollo.record.timeline import Timelines
+from rollo.robot.square import square_plan
 from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, Framing, ViewerOptions, framing_of, open_recorder
 from rollo.run.square import plan_footprint
 from rollo.sim.robot import SimConfig, SimSamples
-from rollo.square import square_plan
 from tests.conftest import run_rollo
 
 

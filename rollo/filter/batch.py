@@ -18,8 +18,6 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from rollo.angles import wrap_angle_scalar
-from rollo.covariance import covariance_from_upper, covariance_upper
 from rollo.filter.jit import compile_in_place
 from rollo.filter.ordered import clean_measurements, clean_odometry
 from rollo.filter.types import (
@@ -37,8 +35,10 @@ from rollo.filter.types import (
     reset_event,
     timeout_event,
 )
-from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
-from rollo.timeseries import Odometry, Poses
+from rollo.numerics.angles import wrap_angle_scalar
+from rollo.numerics.covariance import covariance_from_upper, covariance_upper
+from rollo.numerics.timeseries import Odometry, Poses
+from rollo.robot.model import AXLE_LENGTH_M, WHEEL_RADIUS_M
 
 
 def _event_times(t_meas: np.ndarray, end_s: float, config: FilterConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -24,15 +24,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rollo.angles import wrap_angle
 from rollo.filter.batch import PreparedRun, prepare_batch, run_batch, run_batch_predicted, run_prepared
-from rollo.filter.model import Noise, unicycle_of_wheel_speeds
-from rollo.filter.params import OdometryParams
+from rollo.filter.model import Noise
 from rollo.filter.smoother import smooth_run
 from rollo.filter.types import FilterConfig, FilterResult, QMode, StatusCode
 from rollo.metrics.consistency import Consistency, nees
 from rollo.metrics.trajectory import MetricsError, Trajectory, interpolate
-from rollo.timeseries import Odometry, Poses
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.timeseries import Odometry, Poses
+from rollo.robot.kinematics import OdometryParams, unicycle_of_wheel_speeds
 
 WINDOW_S = 1.0
 LAGS_S = np.round(np.arange(-0.1, 0.6001, 0.01), 10)

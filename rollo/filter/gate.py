@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rollo.chi2 import chi2_cdf, chi2_quantile
+from rollo.numerics.chi2 import chi2_cdf, chi2_quantile
 
 DEFAULT_GATE_PROBABILITY = 0.999
 

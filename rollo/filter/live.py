@@ -16,13 +16,13 @@ from contextlib import AbstractContextManager
 
 import numpy as np
 
-from rollo.angles import wrap_angle
 from rollo.filter.ordered import OrderedFilter
-from rollo.filter.params import OdometryParams
 from rollo.filter.seed import dead_reckoning_held
 from rollo.filter.types import FilterConfig, FilterResult
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE
-from rollo.timeseries import Odometry
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.timeseries import Odometry
+from rollo.robot.kinematics import OdometryParams
 
 _TICK_SLACK_S = 1e-6
 

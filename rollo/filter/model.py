@@ -17,8 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rollo.angles import wrap_angle
-from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
+from rollo.numerics.angles import wrap_angle
 
 #: The largest noise std an input may give (m, rad, per axis): a kilometre, or a thousand
 #: radians, is no robot's; past it the filter's covariances lose every digit (1e300 gives NaN).
@@ -52,52 +51,6 @@ class Noise:
     @property
     def R(self) -> np.ndarray:  # noqa: N802
         return np.diag(np.square(self.r))
-
-
-def unicycle_wheel_speeds(
-    v_m_s: np.ndarray,
-    w_rad_s: np.ndarray,
-    wheel_radius_m: float = WHEEL_RADIUS_M,
-    axle_length_m: float = AXLE_LENGTH_M,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Wheel speeds (rad/s) whose :func:`control` is (v·dt, −w·dt): a unicycle command (v forward,
-    w counter-clockwise) through Rollo's model, which turns clockwise for a faster left wheel."""
-    v, w = np.asarray(v_m_s, dtype=np.float64), np.asarray(w_rad_s, dtype=np.float64)
-    left = (2.0 * v - w * axle_length_m) / (2.0 * wheel_radius_m)
-    right = (2.0 * v + w * axle_length_m) / (2.0 * wheel_radius_m)
-    return left, right
-
-
-def unicycle_of_wheel_speeds(
-    left_rad_s: np.ndarray,
-    right_rad_s: np.ndarray,
-    wheel_radius_m: float = WHEEL_RADIUS_M,
-    axle_length_m: float = AXLE_LENGTH_M,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(v m/s, w rad/s counter-clockwise) of wheel speeds: the inverse of :func:`unicycle_wheel_speeds`."""
-    left, right = np.asarray(left_rad_s, dtype=np.float64), np.asarray(right_rad_s, dtype=np.float64)
-    return wheel_radius_m * (left + right) / 2.0, wheel_radius_m * (right - left) / axle_length_m
-
-
-def control(
-    dt_s: np.ndarray | float,
-    left_rad_s: np.ndarray | float,
-    right_rad_s: np.ndarray | float,
-    wheel_radius_m: float = WHEEL_RADIUS_M,
-    axle_length_m: float = AXLE_LENGTH_M,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(ΔS m, Δθ rad) of wheel speeds held for dt (arrays broadcast)."""
-    # in place where it can be: an hour's dead reckoning is 360,000 steps, and each fresh array
-    # of them costs more in page faults than in arithmetic
-    s_left = np.asarray(dt_s) * np.asarray(left_rad_s)
-    s_left *= wheel_radius_m
-    s_right = np.asarray(dt_s) * np.asarray(right_rad_s)
-    s_right *= wheel_radius_m
-    ds = s_left + s_right
-    ds /= 2.0
-    s_left -= s_right
-    s_left /= axle_length_m
-    return ds, s_left
 
 
 def predict(

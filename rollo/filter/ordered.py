@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rollo.angles import wrap_angle
 from rollo.filter.model import update
 from rollo.filter.segment import propagate
 from rollo.filter.types import (
@@ -36,7 +35,8 @@ from rollo.filter.types import (
     timeout_event,
     too_late_event,
 )
-from rollo.timeseries import Odometry, OdometryLike, Poses, last_per_stamp, one_per_stamp_in_order
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.timeseries import Odometry, OdometryLike, Poses, last_per_stamp, one_per_stamp_in_order
 
 #: Mocap periods without a fix before the filter says it is predicting: one fix missed is enough.
 TIMEOUT_PERIODS = 1.5

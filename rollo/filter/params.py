@@ -24,61 +24,17 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from rollo.errors import RolloError
-from rollo.files import write_atomically
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
-from rollo.filter.model import (
-    DEFAULT_NOISE_STD,
-    MAX_NOISE_STD,
-    Noise,
-    unicycle_of_wheel_speeds,
-    unicycle_wheel_speeds,
-    usable_std,
-)
+from rollo.filter.model import DEFAULT_NOISE_STD, MAX_NOISE_STD, Noise, usable_std
 from rollo.filter.types import DEFAULT_Q_MODE, DEFAULT_TIMEOUT_S, FilterConfig, QMode
-from rollo.robot import AXLE_LENGTH_M
-from rollo.timeseries import Odometry
-from rollo.tomlfile import read_toml
+from rollo.io.files import write_atomically
+from rollo.io.tomlfile import read_toml
+from rollo.robot.kinematics import OdometryParams
 
 
 class ParamsError(RolloError):
     """A parameter file that cannot be used."""
-
-
-@dataclass(frozen=True, slots=True)
-class OdometryParams:
-    speed_scale: float = 1.0
-    turn_scale: float = 1.0
-    lag_s: float = 0.0
-    heading_offset_rad: float = 0.0
-    turn_per_m: float = 0.0  # rad per metre driven: a curve when driving straight (unequal wheels)
-    speed_per_turn: float = 0.0  # m per rad: forward speed change per rad/s of turn (< 0: slower in curves)
-
-    def apply(self, odometry: Odometry) -> Odometry:
-        """The odometry as the robot executed it: v' = sign(v)·max(speed_scale·|v| +
-        speed_per_turn·|w|, 0) (a turn slows the robot down, never reverses it), w' = turn_scale·w
-        + turn_per_m·v, stamped ``lag_s`` later."""
-        v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
-        left, right = unicycle_wheel_speeds(*self.executed(v, w))
-        return Odometry(odometry.t_s + self.lag_s, left, right)
-
-    def executed(self, v_m_s: np.ndarray, w_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(forward m/s, turn rad/s CCW) the robot executes for a commanded (v, w), without the lag."""
-        forward = self.speed_scale * v_m_s
-        if self.speed_per_turn:
-            forward = np.sign(v_m_s) * np.maximum(
-                self.speed_scale * np.abs(v_m_s) + self.speed_per_turn * np.abs(w_rad_s), 0.0
-            )
-        return forward, self.turn_scale * w_rad_s + self.turn_per_m * v_m_s
-
-    def rollo_wheels(self, axle_length_m: float = AXLE_LENGTH_M) -> tuple[float, float]:
-        """Rollo's two UMBmark errors behind this fit: (wheel radius ratio E_d = r_R/r_L, effective
-        axle length m). With r_R,L = r(1 ± ε): w' = (L/L')·w + (2ε/L')·v."""
-        effective = axle_length_m / self.turn_scale
-        epsilon = self.turn_per_m * effective / 2.0
-        return (1.0 + epsilon) / (1.0 - epsilon), effective
 
 
 @dataclass(frozen=True, slots=True)
@@ -232,4 +188,4 @@ def write_params(path: Path, params: Params, comment: str = "") -> None:
         raise ParamsError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
-__all__ = ["OdometryParams", "Params", "ParamsError", "read_params", "write_params"]
+__all__ = ["Params", "ParamsError", "read_params", "write_params"]

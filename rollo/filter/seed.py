@@ -14,9 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rollo.filter.model import Noise, control, predict, update
+from rollo.filter.model import Noise, predict, update
 from rollo.filter.types import FilterResult, StatusCode
-from rollo.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry, Poses
+from rollo.robot.kinematics import control
 
 
 @dataclass(frozen=True, slots=True)

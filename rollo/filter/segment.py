@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rollo.filter.model import control
 from rollo.filter.types import QMode
+from rollo.robot.kinematics import control
 
 
 def propagate(

@@ -31,12 +31,12 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from rollo.angles import wrap_angle_scalar
-from rollo.covariance import covariance_from_upper, covariance_upper
 from rollo.filter.batch import Prediction, inverse_sym3, run_batch, run_batch_predicted
 from rollo.filter.jit import compile_in_place
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, StatusCode
-from rollo.timeseries import Odometry, Poses
+from rollo.numerics.angles import wrap_angle_scalar
+from rollo.numerics.covariance import covariance_from_upper, covariance_upper
+from rollo.numerics.timeseries import Odometry, Poses
 
 
 @dataclass(frozen=True, slots=True)

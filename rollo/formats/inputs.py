@@ -11,8 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from rollo.angles import wrap_angle
-from rollo.filter.model import unicycle_wheel_speeds
 from rollo.formats.cleaning import clean_stream, overlap_s, usable_covariances
 from rollo.formats.mrclam import read_groundtruth, read_odometry, robot_files
 from rollo.formats.rollo2016 import (
@@ -27,8 +25,10 @@ from rollo.formats.rollo2016 import (
 from rollo.formats.rollo2016 import parse_command as parse_log_command
 from rollo.formats.rosbag import TWIST, RosbagError, header_offset_s, is_bag, read_control, read_poses, topic_type
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode, preprocess
-from rollo.robot import datagram_wheel_speeds
-from rollo.timeseries import Odometry, Poses
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.timeseries import Odometry, Poses
+from rollo.robot.kinematics import unicycle_wheel_speeds
+from rollo.robot.model import datagram_wheel_speeds
 
 
 class InputFormat(StrEnum):

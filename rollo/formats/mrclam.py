@@ -9,7 +9,7 @@ import numpy as np
 
 from rollo.errors import RolloError
 from rollo.formats.text import first_sentence, load_table
-from rollo.timeseries import last_per_stamp
+from rollo.numerics.timeseries import last_per_stamp
 
 
 class MrclamError(RolloError):

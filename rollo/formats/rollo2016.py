@@ -20,9 +20,9 @@ import numpy as np
 
 from rollo.errors import MalformedDatagramError, RolloError
 from rollo.formats.text import first_sentence, load_table
-from rollo.protocol import Mode, encode
-from rollo.robot import AXLE_LENGTH_M, WHEEL_RADIUS_M
-from rollo.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry, Poses
+from rollo.robot.model import AXLE_LENGTH_M, WHEEL_RADIUS_M
+from rollo.robot.protocol import Mode, encode
 
 SERIES = ("meas", "ekf", "odom")
 

@@ -26,7 +26,7 @@ from typing import Any, Concatenate, ParamSpec, TypeVar
 import numpy as np
 
 from rollo.formats.rollo2016 import FormatError
-from rollo.timeseries import Poses, last_per_stamp
+from rollo.numerics.timeseries import Poses, last_per_stamp
 
 TWIST = "geometry_msgs/msg/Twist"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rollo.angles import wrap_angle
-from rollo.files import write_atomically
 from rollo.formats.text import load_table
+from rollo.io.files import write_atomically
+from rollo.numerics.angles import wrap_angle
 
 TUM_COLUMNS = 8
 

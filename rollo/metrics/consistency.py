@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rollo.angles import wrap_angle
-from rollo.chi2 import chi2_cdf, chi2_quantile
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.chi2 import chi2_cdf, chi2_quantile
 
 BAND_PROBABILITY = 0.95
 

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rollo.angles import wrap_angle
 from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate
+from rollo.numerics.angles import wrap_angle
 
 DELTA_UNITS = ("m", "s")
 

@@ -13,9 +13,9 @@ from enum import StrEnum
 
 import numpy as np
 
-from rollo.angles import wrap_angle
 from rollo.errors import RolloError
-from rollo.timeseries import last_per_stamp
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.timeseries import last_per_stamp
 
 
 class Alignment(StrEnum):

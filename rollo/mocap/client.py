@@ -33,7 +33,7 @@ from enum import StrEnum
 import numpy as np
 
 from rollo.errors import EndpointError, RolloError, UnsafeTargetError
-from rollo.link import MAX_BATCH, Endpoint, drain, ip_of, is_loopback, parse_endpoint, resolve, route_source
+from rollo.io.link import MAX_BATCH, Endpoint, drain, ip_of, is_loopback, parse_endpoint, resolve, route_source
 from rollo.mocap.natnet import (
     COMMAND_PORT,
     NAT_FRAMEOFDATA,

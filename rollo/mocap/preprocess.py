@@ -16,8 +16,8 @@ from enum import StrEnum
 
 import numpy as np
 
-from rollo.angles import wrap_angle
-from rollo.timeseries import Poses
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.timeseries import Poses
 
 DEFAULT_RATE_HZ = 25.0
 DEFAULT_SAMPLESIZE = 4

@@ -9,7 +9,7 @@ import os
 import signal
 from collections.abc import Iterator
 
-#: The signals that end a rollo command (rollo.safety's): held back across a fork.
+#: The signals that end a rollo command (rollo.robot.safety's): held back across a fork.
 ENDING = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 _PR_SET_PDEATHSIG = 1

@@ -14,7 +14,7 @@ from contextlib import contextmanager
 from functools import partial
 from typing import TypeVar
 
-from rollo.files import remove_open_partials
+from rollo.io.files import remove_open_partials
 from rollo.process.allocator import keep_freed_memory
 from rollo.process.lifetime import die_with_parent
 from rollo.process.switch import one_process

@@ -7,8 +7,8 @@ from typing import Protocol
 import numpy as np
 import rerun as rr
 
-from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
-from rollo.covariance import covariance_upper
+from rollo.numerics.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
+from rollo.numerics.covariance import covariance_upper
 from rollo.record import paths
 from rollo.record.columns import point_rows, scalar_rows, strip_rows
 from rollo.record.ellipse import DEFAULT_K_SIGMA, clipped, ellipse_polygons

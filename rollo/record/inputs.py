@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from rollo.numerics.timeseries import Odometry
 from rollo.record import paths
 from rollo.record.reader import Recording
-from rollo.timeseries import Odometry
 
 
 def recorded_odometry(recording: Recording) -> Odometry | None:

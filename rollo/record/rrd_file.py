@@ -12,7 +12,7 @@ in the kernel, never through Python's memory; read and write where splice is not
   little-endian — and their payload; the stream footer comes last, when the sink closes), so what
   is kept of a failed recording reads back;
 - the recording (and its blueprint, ``NAME.rbl``) is written to a hidden partial file beside
-  the target (:func:`rollo.files.partial_path`) and renamed over it only when the stream is
+  the target (:func:`rollo.io.files.partial_path`) and renamed over it only when the stream is
   closed whole (:meth:`RrdFile.commit`), so an older recording of that name survives every run
   that fails before it records anything (:meth:`RrdFile.discard`), and every run whose writes
   failed: an older recording stays as it was, and the new one's whole messages are kept beside
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import rerun.blueprint as rrb
 
-from rollo.files import blueprint_path, closed_partial, keep_beside, opened_partial, partial_path
+from rollo.io.files import blueprint_path, closed_partial, keep_beside, opened_partial, partial_path
 from rollo.process import PIPE_BYTES, pipe, signals_held
 
 STREAM_MAGIC = b"RRF2"
@@ -166,7 +166,7 @@ class RrdFile:
     def commit(self) -> Path:
         """Put the recording (and its blueprint) in place of the target, and return where it
         went: a recording whose writes failed does not replace an older one (it is kept beside
-        it, see :func:`rollo.files.keep_beside`)."""
+        it, see :func:`rollo.io.files.keep_beside`)."""
         self.finish()
         with signals_held():  # put in place whole, or not at all
             return self._put_in_place()

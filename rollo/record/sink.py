@@ -25,7 +25,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from rollo.errors import RecordingError
-from rollo.files import blueprint_path
+from rollo.io.files import blueprint_path
 from rollo.record import paths
 from rollo.record.rrd_file import RrdFile
 

@@ -40,12 +40,12 @@ from rollo.filter.params import Params, filter_config
 from rollo.filter.types import FilterConfig, QMode
 from rollo.metrics.trajectory import MetricsError, Trajectory
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
+from rollo.numerics.timeseries import Odometry, Poses
 from rollo.process.pool import WorkerPool
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
 from rollo.run.many import Cluster, run_many
-from rollo.timeseries import Odometry, Poses
 
 
 class CalibrationError(RolloError):

@@ -32,13 +32,13 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from rollo.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
-from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
-from rollo.protocol import STOP, STOP_BURST
+from rollo.io.tomlfile import read_toml
+from rollo.numerics.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
+from rollo.numerics.covariance import covariance_from_upper
 from rollo.record import paths
 from rollo.record.reader import Recording, read_recording
-from rollo.tomlfile import read_toml
+from rollo.robot.protocol import STOP, STOP_BURST
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"
 

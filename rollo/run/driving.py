@@ -14,12 +14,10 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Protocol
 
-from rollo.clock import Clock, WallClock
-from rollo.command import STOP_TWIST, CommandError, Twist, parse_command
-from rollo.driver import DriverConfig, DriverCore, EventKind, Step
 from rollo.errors import Interrupted, MalformedDatagramError, RecordingError, RolloError, UnsafeTargetError
-from rollo.files import check_output, write_atomically
-from rollo.link import (
+from rollo.io.clock import Clock, WallClock
+from rollo.io.files import check_output, write_atomically
+from rollo.io.link import (
     COMMAND_RECEIVE_BUFFER_BYTES,
     MAX_BATCH,
     Endpoint,
@@ -29,13 +27,15 @@ from rollo.link import (
     drain,
     wait_readable,
 )
-from rollo.protocol import decode_datagram, hex_string, velocities_to_datagram
+from rollo.io.tally import RejectTally
+from rollo.robot.command import STOP_TWIST, CommandError, Twist, parse_command
+from rollo.robot.driver import DriverConfig, DriverCore, EventKind, Step
+from rollo.robot.protocol import decode_datagram, hex_string, velocities_to_datagram
+from rollo.robot.safety import SignalGuard
 from rollo.run import Report
 from rollo.run.recording import Recorder, ViewerOptions, open_recorder
 from rollo.run.target import LiveFilterSettings, Target, stop_then_record
-from rollo.safety import SignalGuard
 from rollo.sim.robot import SimConfig
-from rollo.tally import RejectTally
 
 #: How many times a remote-driver client repeats its final stop command.
 REMOTE_STOP_REPEATS = 3

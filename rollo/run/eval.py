@@ -20,22 +20,23 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rollo.angles import wrap_angle
-from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
-from rollo.files import check_output
 from rollo.filter.batch import run_batch
 from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
-from rollo.filter.params import OdometryParams, filter_config
+from rollo.filter.params import filter_config
 from rollo.filter.seed import dead_reckoning_held
 from rollo.filter.types import FilterConfig, StatusCode
 from rollo.formats.cleaning import clean_stream
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
+from rollo.io.files import check_output
 from rollo.metrics.consistency import Consistency, nees
 from rollo.metrics.pose_errors import PoseErrors, Stats, ape, best_time_offset, rpe
 from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate, interpolate
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.covariance import covariance_from_upper
+from rollo.numerics.timeseries import Odometry, Poses, last_per_stamp
 from rollo.process import signals_held
 from rollo.record import paths
 from rollo.record.eval_log import log_aligned_map, log_drift, log_error_bands, log_errors, log_nees
@@ -44,8 +45,8 @@ from rollo.record.reader import Recording, read_recording
 from rollo.record.rrd_file import RrdFile
 from rollo.record.style import Styles
 from rollo.record.timeline import Timelines
+from rollo.robot.kinematics import OdometryParams
 from rollo.run.recording import BlueprintFor, Framing, framing_of
-from rollo.timeseries import Odometry, Poses, last_per_stamp
 
 #: Outage lengths of the drift curve (s); those longer than a third of the run are left out.
 OUTAGE_LENGTHS_S = (1.0, 2.0, 5.0, 10.0, 20.0)

@@ -26,16 +26,16 @@ import numpy as np
 from rosbags.rosbag1 import WriterError as WriterError1
 from rosbags.rosbag2 import WriterError as WriterError2
 
-from rollo.covariance import covariance_from_upper
 from rollo.errors import RolloError
-from rollo.files import partial_path
-from rollo.filter.model import unicycle_of_wheel_speeds
 from rollo.formats.rosbag import PoseStream, TwistStream, write_bag
+from rollo.io.files import partial_path
 from rollo.metrics.trajectory import Trajectory
+from rollo.numerics.covariance import covariance_from_upper
 from rollo.process import signals_held
 from rollo.record import paths
 from rollo.record.inputs import recorded_odometry
 from rollo.record.reader import Recording, read_recording
+from rollo.robot.kinematics import unicycle_of_wheel_speeds
 from rollo.run.eval import dead_reckoning, recorded_trajectory
 
 ESTIMATE = "/rollo/estimate"

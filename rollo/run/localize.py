@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from rollo.link import Endpoint
+from rollo.io.link import Endpoint
 from rollo.record import paths
 from rollo.run import Report
 from rollo.run.driving import Accepts, ServiceSettings, serve_commands

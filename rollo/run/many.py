@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from rollo.errors import RolloError
-from rollo.files import is_partial
+from rollo.io.files import is_partial
 from rollo.process.pool import WorkerPool, in_order
 
 T = TypeVar("T")

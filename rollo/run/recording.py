@@ -19,10 +19,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rollo.background import Background
 from rollo.errors import RecordingError
 from rollo.filter.types import DEFAULT_TIMEOUT_S, FilterResult
-from rollo.protocol import decode_datagram, hex_string
+from rollo.process.background import Background
 from rollo.record import paths
 from rollo.record.filter_log import log_filter, log_smoothed
 from rollo.record.live_log import (
@@ -40,10 +39,11 @@ from rollo.record.sink import RecordingSink
 from rollo.record.style import CCW, CW, MAP_SOURCES, REJECTED, Styles
 from rollo.record.summary_log import log_summary_table, log_summary_text, log_umbmark_plot
 from rollo.record.timeline import Timelines
-from rollo.robot import WheelSpeeds, datagram_wheel_speeds
+from rollo.robot.model import WheelSpeeds, datagram_wheel_speeds
+from rollo.robot.protocol import decode_datagram, hex_string
+from rollo.robot.square import Direction, UmbmarkSummary, summary_markdown
 from rollo.run.viewer_relay import RelayStart, ViewerRelay
 from rollo.sim.robot import SimSamples
-from rollo.square import Direction, UmbmarkSummary, summary_markdown
 
 #: The map's framing: centre x (m), centre y (m), extent (m) that the top-down camera shows.
 Framing = tuple[float, float, float]

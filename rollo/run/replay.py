@@ -22,9 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rollo.angles import wrap_angle
 from rollo.errors import RolloError
-from rollo.files import check_output, refuse_input_as_output
 from rollo.filter.batch import warm_up
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance
@@ -47,13 +45,15 @@ from rollo.formats.inputs import (
     rosbag_input,
 )
 from rollo.formats.tum import write_tum
+from rollo.io.files import check_output, refuse_input_as_output
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.timeseries import Odometry, Poses
 from rollo.process import Worker
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.run import Report
 from rollo.sim.robot import SimSamples
-from rollo.timeseries import Odometry, Poses
 
 if TYPE_CHECKING:  # Rerun's modules: imported when a replay runs (see the module's doc)
     from rollo.record.reader import Recording

@@ -7,21 +7,21 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rollo.clock import WallClock
 from rollo.errors import Interrupted
-from rollo.files import check_output
-from rollo.link import Endpoint
-from rollo.protocol import decode_datagram, hex_string
+from rollo.io.clock import WallClock
+from rollo.io.files import check_output
+from rollo.io.link import Endpoint
+from rollo.io.tally import RejectTally
 from rollo.record import paths
+from rollo.robot.protocol import decode_datagram, hex_string
+from rollo.robot.safety import SignalGuard
 from rollo.run import Report
 from rollo.run.driving import RunEnd, shutdown
 from rollo.run.recording import ViewerOptions, open_recorder
 from rollo.run.target import sim_output
-from rollo.safety import SignalGuard
 from rollo.sim.natnet_server import NatNetServer, NatNetServerConfig
 from rollo.sim.robot import SimConfig, SimulatedRollo
 from rollo.sim.server import DatagramServer, Received, SimHarness
-from rollo.tally import RejectTally
 
 
 @dataclass(frozen=True, slots=True)

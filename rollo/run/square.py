@@ -10,26 +10,20 @@ from pathlib import Path
 
 import numpy as np
 
-from rollo.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.errors import Interrupted
-from rollo.files import check_output
-from rollo.filter.params import OdometryParams
-from rollo.protocol import STOP_BURST, hex_string
+from rollo.io.clock import Clock, VirtualClock, WallClock, wall_time_s
+from rollo.io.files import check_output
 from rollo.record import paths
 from rollo.record.style import CCW, CW
-from rollo.robot import (
+from rollo.robot.kinematics import OdometryParams, integrate
+from rollo.robot.model import (
     ROTATE_LEFT_YAW_RATE_RAD_S,
     ROTATE_RIGHT_YAW_RATE_RAD_S,
     datagram_wheel_speeds,
 )
-from rollo.run import Report
-from rollo.run.driving import shutdown
-from rollo.run.recording import Recorder, ViewerOptions, framing_of, open_recorder
-from rollo.run.target import LiveFilterSettings, Target, require_wall_clock, stop_then_record
-from rollo.safety import SignalGuard
-from rollo.sim.kinematics import integrate
-from rollo.sim.robot import SimConfig, SimSamples
-from rollo.square import (
+from rollo.robot.protocol import STOP_BURST, hex_string
+from rollo.robot.safety import SignalGuard
+from rollo.robot.square import (
     DEFAULT_FORWARD_TIME_S,
     DEFAULT_SPEED,
     DEFAULT_TURN_TIME_S,
@@ -46,6 +40,11 @@ from rollo.square import (
     target_text,
     umbmark,
 )
+from rollo.run import Report
+from rollo.run.driving import shutdown
+from rollo.run.recording import Recorder, ViewerOptions, framing_of, open_recorder
+from rollo.run.target import LiveFilterSettings, Target, require_wall_clock, stop_then_record
+from rollo.sim.robot import SimConfig, SimSamples
 
 
 @dataclass(frozen=True, slots=True)

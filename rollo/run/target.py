@@ -10,20 +10,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rollo.clock import Clock, VirtualClock
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
-from rollo.filter.params import OdometryParams
 from rollo.filter.types import FilterConfig
-from rollo.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
+from rollo.io.clock import Clock, VirtualClock
+from rollo.io.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
-from rollo.protocol import STOP
-from rollo.robot import (
+from rollo.robot.kinematics import OdometryParams
+from rollo.robot.model import (
     ROBOT_PORT,
 )
+from rollo.robot.protocol import STOP
+from rollo.robot.safety import stop_robot
 from rollo.run import Report
 from rollo.run.recording import Recorder
-from rollo.safety import stop_robot
 from rollo.sim.natnet_server import NatNetServer, NatNetServerConfig
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
 from rollo.sim.server import DatagramServer, SimHarness

@@ -8,17 +8,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from rollo.clock import WallClock
-from rollo.command import DEFAULT_DRIVE_PORT, STOP_TWIST, Twist
-from rollo.driver import DriverConfig
 from rollo.errors import Interrupted, UnsafeTargetError
-from rollo.files import check_output
-from rollo.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
-from rollo.link import (
+from rollo.io.clock import WallClock
+from rollo.io.files import check_output
+from rollo.io.link import (
     parse_endpoint,
     wait_readable,
 )
+from rollo.io.terminal import ESCAPE_WAIT_S, KeyReader
 from rollo.record import paths
+from rollo.robot.command import DEFAULT_DRIVE_PORT, STOP_TWIST, Twist
+from rollo.robot.driver import DriverConfig
+from rollo.robot.keymap import KEY_HELP, QUIT, KeyState, key_name, press, ramp_down
+from rollo.robot.safety import SignalGuard
 from rollo.run import Report
 from rollo.run.driving import (
     EmergencyStopError,
@@ -30,9 +32,7 @@ from rollo.run.driving import (
 )
 from rollo.run.recording import Recorder, ViewerOptions, open_recorder
 from rollo.run.target import LiveFilterSettings, Target
-from rollo.safety import SignalGuard
 from rollo.sim.robot import SimConfig
-from rollo.terminal import ESCAPE_WAIT_S, KeyReader
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,7 +8,7 @@ viewer another, in a child process (``python -m rollo.run.viewer_relay``):
 
 - the run's recorder hands each of its calls (its name and arguments, pickled) to
   :class:`ViewerRelay`, which writes them to the child's stdin from a thread of its own, through
-  a bounded queue (:class:`rollo.background.Background`): when the child falls behind, calls are
+  a bounded queue (:class:`rollo.process.background.Background`): when the child falls behind, calls are
   dropped (counted), never waited for;
 - the child replays them on a :class:`~rollo.run.recording.Recorder` whose sink has no file
   (the same code draws both), on a stream with the run's recording id, so the viewer shows the
@@ -32,8 +32,8 @@ from typing import Any, BinaryIO
 
 import rerun.blueprint as rrb
 
-from rollo.background import Background
 from rollo.process import die_with_parent
+from rollo.process.background import Background
 
 #: How long a run's end waits for its viewer's process to flush and go (s); then it is killed.
 EXIT_WAIT_S = 2.0

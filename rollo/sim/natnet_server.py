@@ -29,7 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from rollo.errors import EndpointError
-from rollo.link import Endpoint, bind_udp, bound_endpoint, drain
+from rollo.io.link import Endpoint, bind_udp, bound_endpoint, drain
 from rollo.mocap.natnet import (
     NAT_CONNECT,
     NAT_DISCONNECT,

@@ -1,6 +1,6 @@
 """Simulated Rollo: datagrams in, true poses and mocap samples out (pure; no sockets, no clock).
 
-The datagram becomes nominal wheel speeds through the wheel model (:mod:`rollo.robot`); the
+The datagram becomes nominal wheel speeds through the wheel model (:mod:`rollo.robot.model`); the
 simulated robot then moves with its own, possibly wrong, geometry (wheel radius ratio, effective
 axle length) and seeded random wheel noise, integrated exactly on a fixed 1/mocap-rate grid.
 Mocap samples the true pose on that grid with noise, dropouts (bursts) and latency.
@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rollo.angles import wrap_angle
-from rollo.robot import AXLE_LENGTH_M, WheelSpeeds, datagram_wheel_speeds
-from rollo.sim.kinematics import Geometry, integrate
+from rollo.numerics.angles import wrap_angle
+from rollo.robot.kinematics import Geometry, integrate
+from rollo.robot.model import AXLE_LENGTH_M, WheelSpeeds, datagram_wheel_speeds
 
 DEFAULT_MOCAP_RATE_HZ = 120.0
 

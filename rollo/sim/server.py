@@ -1,7 +1,7 @@
 """The simulated robot on the network: a UDP port that speaks Rollo's 3-byte protocol.
 
 :class:`DatagramServer` is the socket. :class:`SimHarness` runs a :class:`SimulatedRollo`
-behind it, either on a :class:`~rollo.clock.VirtualClock` (driven by the clock's advance hook,
+behind it, either on a :class:`~rollo.io.clock.VirtualClock` (driven by the clock's advance hook,
 deterministic) or on the wall clock (a background thread).
 """
 
@@ -14,9 +14,9 @@ from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 
-from rollo.clock import Clock, VirtualClock
 from rollo.errors import MalformedDatagramError, UnsafeTargetError
-from rollo.link import COMMAND_RECEIVE_BUFFER_BYTES, MAX_BATCH, Endpoint, bind_udp, bound_endpoint, drain
+from rollo.io.clock import Clock, VirtualClock
+from rollo.io.link import COMMAND_RECEIVE_BUFFER_BYTES, MAX_BATCH, Endpoint, bind_udp, bound_endpoint, drain
 from rollo.sim.robot import SimSamples, SimulatedRollo
 
 #: How long the virtual-clock harness waits for a datagram known to be in flight (s).

@@ -294,7 +294,7 @@ def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_
 
 def test_an_output_another_rollo_is_writing_is_refused(tmp_path: Path) -> None:
     # issue 23, item 6: two runs with the same -o both exited 0 and could mix their outputs
-    from rollo.claim import claim_output
+    from rollo.io.claim import claim_output
 
     run = tmp_path / "run.rrd"
     claim_output(run)  # this process writes it now

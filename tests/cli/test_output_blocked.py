@@ -26,7 +26,7 @@ STOP = bytes.fromhex("7B 50 10")
 AT_03 = bytes.fromhex("7C 56 25")  # "0.3 0"
 AT_04 = bytes.fromhex("7C 57 13")  # "0.4 0", teleop's i
 #: A process whose output is blocked still ends this soon after SIGTERM (s): its queued lines
-#: get a second (rollo.console.EXIT_DRAIN_S), then it goes. Wall-clock bound, with slack.
+#: get a second (rollo.io.console.EXIT_DRAIN_S), then it goes. Wall-clock bound, with slack.
 EXIT_BOUND_S = 4.0
 
 

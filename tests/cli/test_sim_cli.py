@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rollo.protocol import STOP
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from rollo.robot import WHEEL_RADIUS_M, forward_wheel_speeds
+from rollo.robot.model import WHEEL_RADIUS_M, forward_wheel_speeds
+from rollo.robot.protocol import STOP
 from tests.conftest import LISTEN_ANY, free_udp_port, port_in, run_rollo, start_rollo
 
 FORWARD_19 = bytes.fromhex("7C 56 25")

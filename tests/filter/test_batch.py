@@ -12,7 +12,7 @@ from rollo.filter.batch import run_batch
 from rollo.filter.model import Noise
 from rollo.filter.ordered import run_ordered
 from rollo.filter.types import FilterConfig, QMode
-from rollo.protocol import Mode, encode
+from rollo.robot.protocol import Mode, encode
 from tests.filter.test_ordered import mocap, simulate
 
 CONFIGS = [

@@ -9,8 +9,8 @@ from rollo.filter.model import Noise
 from rollo.filter.ordered import run_ordered
 from rollo.filter.types import FilterConfig
 from rollo.mocap.preprocess import preprocess
-from rollo.protocol import Mode, encode
-from rollo.timeseries import Poses
+from rollo.numerics.timeseries import Poses
+from rollo.robot.protocol import Mode, encode
 from tests.filter.test_ordered import simulate
 
 

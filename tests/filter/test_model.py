@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from rollo.angles import wrap_angle
-from rollo.filter.model import Noise, control, predict, steady_state_variance, update
+from rollo.filter.model import Noise, predict, steady_state_variance, update
+from rollo.numerics.angles import wrap_angle
+from rollo.robot.kinematics import control
 
 
 def reference_unit_step() -> tuple[list[float], list[float]]:

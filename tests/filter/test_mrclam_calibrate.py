@@ -11,16 +11,17 @@ import numpy as np
 import pytest
 
 from rollo.filter.batch import run_batch
-from rollo.filter.model import Noise, control, unicycle_of_wheel_speeds, unicycle_wheel_speeds
+from rollo.filter.model import Noise
 from rollo.filter.ordered import run_ordered
-from rollo.filter.params import OdometryParams, Params, ParamsError, read_params, write_params
+from rollo.filter.params import Params, ParamsError, read_params, write_params
 from rollo.filter.types import FilterConfig, QMode, Status
 from rollo.formats.inputs import SyntheticMocap, mrclam_input, outage_mask
 from rollo.formats.mrclam import read_groundtruth, read_odometry
 from rollo.metrics.trajectory import Trajectory
+from rollo.numerics.timeseries import Odometry, Poses
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from rollo.timeseries import Odometry, Poses
+from rollo.robot.kinematics import OdometryParams, control, unicycle_of_wheel_speeds, unicycle_wheel_speeds
 from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
 pytestmark = pytest.mark.slow

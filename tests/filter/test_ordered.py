@@ -7,16 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from rollo.angles import wrap_angle
 from rollo.filter.gate import chi2_quantile
 from rollo.filter.model import Noise
 from rollo.filter.ordered import OrderedFilter, run_ordered
 from rollo.filter.segment import propagate, propagate_steps
 from rollo.filter.types import FilterConfig, QMode, Status
-from rollo.protocol import Mode, encode
-from rollo.robot import datagram_wheel_speeds
+from rollo.numerics.angles import wrap_angle
+from rollo.numerics.timeseries import Odometry, Poses
+from rollo.robot.model import datagram_wheel_speeds
+from rollo.robot.protocol import Mode, encode
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
-from rollo.timeseries import Odometry, Poses
 
 CONFIG = FilterConfig(noise=Noise.uniform(0.05, 0.01))
 
@@ -156,8 +156,8 @@ def test_the_sensor_timeout_is_one_rule_of_the_mocap_rate() -> None:
 def test_the_outage_drift_of_1_hz_mocap_has_its_1_s_point() -> None:
     """With the timeout of the measured 1 Hz rate, a 1 s window shows as prediction rows: the
     curve starts at 1 s, and a straight run at the commanded speed drifts by nothing."""
-    from rollo.filter.model import unicycle_of_wheel_speeds
     from rollo.metrics.trajectory import Trajectory
+    from rollo.robot.kinematics import unicycle_of_wheel_speeds
     from rollo.run.eval import EvalSettings, outage_drift
 
     t = np.arange(0.0, 120.0, 0.01)

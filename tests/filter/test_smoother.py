@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 
 from rollo.filter.batch import Prediction, run_batch_predicted
-from rollo.filter.model import Noise, control
+from rollo.filter.model import Noise
 from rollo.filter.smoother import restart_runs, rts_smooth, smooth_run
 from rollo.filter.types import FilterConfig, FilterResult, Status
 from rollo.formats.tum import read_tum
+from rollo.numerics.timeseries import Odometry, Poses
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from rollo.timeseries import Odometry, Poses
+from rollo.robot.kinematics import control
 from tests.conftest import DATASETS, run_rollo
 
 

@@ -9,8 +9,8 @@ import pytest
 
 from rollo.formats.rollo2016 import FormatError, noise_from_name, odometry_from_odom, read_ekf_run
 from rollo.formats.tum import read_tum, write_tum
+from rollo.numerics.timeseries import Poses
 from rollo.record.ellipse import ellipse_polygons
-from rollo.timeseries import Poses
 from tests.conftest import DATASETS
 
 EKF_RUNS = DATASETS / "rollo_2016" / "ekf_runs_280216"

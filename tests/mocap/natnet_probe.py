@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from rollo.link import Endpoint
+from rollo.io.link import Endpoint
 from rollo.mocap.client import NatNetClient, NatNetSettings
 
 GROUP = "239.255.42.99"  # Motive's default

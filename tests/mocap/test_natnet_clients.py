@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rollo.link import Endpoint
+from rollo.io.link import Endpoint
 from rollo.mocap.client import NatNetClient, NatNetSettings
 from rollo.record import paths
 from rollo.record.reader import read_recording

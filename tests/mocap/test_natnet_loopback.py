@@ -13,7 +13,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from rollo.link import Endpoint
+from rollo.io.link import Endpoint
 from rollo.mocap.client import (
     ClockMap,
     MocapError,

@@ -7,16 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from rollo.protocol import STOP, Mode, encode
-from rollo.robot import (
+from rollo.robot.kinematics import Geometry
+from rollo.robot.model import (
     ROTATE_LEFT_YAW_RATE_RAD_S,
     ROTATE_RIGHT_YAW_RATE_RAD_S,
     WHEEL_RADIUS_M,
     forward_wheel_speeds,
 )
-from rollo.sim.kinematics import Geometry
+from rollo.robot.protocol import STOP, Mode, encode
+from rollo.robot.square import Direction, Phase, Step, StepTiming, umbmark
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
-from rollo.square import Direction, Phase, Step, StepTiming, umbmark
 
 FORWARD_25 = encode(Mode.FORWARD, 25, 25)
 LEFT = encode(Mode.ROTATE_LEFT, 6, 6)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rollo.protocol import Mode, decode_datagram
+from rollo.robot.protocol import Mode, decode_datagram
 
 #: Wheel radius (m), fitted together with :data:`MEASURED_WHEEL_SPEEDS`.
 WHEEL_RADIUS_M = 0.0076
@@ -124,10 +124,3 @@ def datagram_wheel_speeds(datagram: bytes) -> WheelSpeeds:
     """Modelled wheel speeds of a datagram (raises ``MalformedDatagramError`` on a bad one)."""
     decoded = decode_datagram(datagram)
     return wheel_speeds(decoded.mode, decoded.left_pct, decoded.right_pct)
-
-
-def body_velocity(speeds: WheelSpeeds) -> tuple[float, float]:
-    """Forward speed (m/s) and yaw rate (rad/s, CCW positive) of the nominal robot."""
-    v = WHEEL_RADIUS_M * (speeds.left_rad_s + speeds.right_rad_s) / 2.0
-    yaw_rate = WHEEL_RADIUS_M * (speeds.right_rad_s - speeds.left_rad_s) / AXLE_LENGTH_M
-    return v, yaw_rate

@@ -10,7 +10,7 @@ The turn-around rotates in the direction of the square it follows.
 
 Closed loop (:class:`ClosedLoop`, ``rollo square --leg-length --turn-angle``): each leg and turn
 ends on the model's dead reckoning instead of a time, the leg steered among Rollo's discrete
-commands (:mod:`rollo.steering`); the turn-around turns twice the turn angle.
+commands (:mod:`rollo.robot.steering`); the turn-around turns twice the turn angle.
 """
 
 from __future__ import annotations
@@ -22,12 +22,12 @@ from enum import StrEnum
 
 import numpy as np
 
-from rollo.angles import wrap_angle
-from rollo.clock import Clock
 from rollo.errors import PlanError
-from rollo.filter.params import OdometryParams
-from rollo.protocol import STOP, Mode, decode_datagram, encode, hex_string, level_index
-from rollo.steering import (
+from rollo.io.clock import Clock
+from rollo.numerics.angles import wrap_angle
+from rollo.robot.kinematics import OdometryParams
+from rollo.robot.protocol import STOP, Mode, decode_datagram, encode, hex_string, level_index
+from rollo.robot.steering import (
     MAX_OVERRUN,
     TICK_S,
     Leg,

@@ -123,38 +123,6 @@ def ramp_down(state: KeyState) -> KeyState:
     return KeyState(toward_zero(state.speed_tenths), toward_zero(state.turn_tenths))
 
 
-def split_keys(buffer: str) -> tuple[list[str], str]:
-    """Keys in what the terminal sent, and an unfinished escape sequence left for later.
-
-    Arrows arrive as three bytes (``ESC [ A``); they are one key, not three "unknown key" stops.
-    Any other escape sequence (``ESC [ 1 ; 5 C``, a lone ESC) counts as one unknown key.
-    """
-    keys: list[str] = []
-    i = 0
-    while i < len(buffer):
-        char = buffer[i]
-        if char != "\x1b":
-            keys.append(char)
-            i += 1
-            continue
-        rest = buffer[i:]
-        if len(rest) == 1 or (len(rest) == 2 and rest[1] in "[O"):
-            return keys, rest
-        if rest[1] not in "[O":
-            keys.append("\x1b")
-            i += 1
-            continue
-        # CSI/SS3: parameters and intermediates, then one final byte in @..~
-        j = 2
-        while j < len(rest) and not ("@" <= rest[j] <= "~"):
-            j += 1
-        if j >= len(rest):
-            return keys, rest
-        keys.append(rest[: j + 1])
-        i += j + 1
-    return keys, ""
-
-
 def key_name(key: str) -> str:
     """Printable name of a key for logs and recordings."""
     names = {UP: "up", DOWN: "down", RIGHT: "right", LEFT: "left", QUIT: "ctrl-c", " ": "space"}

@@ -22,7 +22,7 @@ from contextlib import contextmanager
 from types import FrameType, TracebackType
 
 from rollo.errors import Interrupted
-from rollo.protocol import STOP, STOP_BURST
+from rollo.robot.protocol import STOP, STOP_BURST
 
 _SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 

@@ -2,8 +2,8 @@
 
 UMBmark assumes a robot that follows its own odometry: a leg ends when the odometry says it drove
 its length, a turn when the odometry says it turned its angle. Rollo has no encoders, so its
-odometry is the wheel model of what was sent (:mod:`rollo.robot`), optionally corrected by a fit
-(:class:`~rollo.filter.params.OdometryParams`: speed and turn scales, curve per metre). Its wheels
+odometry is the wheel model of what was sent (:mod:`rollo.robot.model`), optionally corrected by a fit
+(:class:`~rollo.robot.kinematics.OdometryParams`: speed and turn scales, curve per metre). Its wheels
 take discrete levels, so a straight leg on unequal wheels is a mix of commands: at every tick the
 leg picks, among the forward pairs with each wheel at the leg's level or a neighbouring one (and
 a speed near the leg's), the command whose modelled motion is nearest what a line-following law
@@ -24,10 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rollo.angles import wrap_angle
-from rollo.filter.params import OdometryParams
-from rollo.protocol import SPEED_LEVELS_PCT, Mode, encode
-from rollo.robot import body_velocity, datagram_wheel_speeds
+from rollo.numerics.angles import wrap_angle
+from rollo.robot.kinematics import OdometryParams, body_velocity
+from rollo.robot.model import datagram_wheel_speeds
+from rollo.robot.protocol import SPEED_LEVELS_PCT, Mode, encode
 
 #: The driver's tick (s): the rate at which a leg chooses its command.
 TICK_S = 0.1

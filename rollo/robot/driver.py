@@ -17,8 +17,8 @@ import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-from rollo.protocol import STOP, STOP_BURST
-from rollo.robot import WheelSpeeds, datagram_wheel_speeds
+from rollo.robot.model import WheelSpeeds, datagram_wheel_speeds
+from rollo.robot.protocol import STOP, STOP_BURST
 
 DEFAULT_RATE_HZ = 10.0
 DEFAULT_EM_S = 3.0

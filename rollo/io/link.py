@@ -13,8 +13,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from rollo.clock import Clock
 from rollo.errors import EndpointError, UnsafeTargetError
+from rollo.io.clock import Clock
 
 LOOPBACK_HOST = "127.0.0.1"
 
