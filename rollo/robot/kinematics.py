@@ -5,7 +5,7 @@ odometry a fit says the robot executes (:class:`OdometryParams`, ``rollo calibra
 
 Heading is counter-clockwise positive; a faster left wheel turns the robot clockwise. The numba
 kernel of the offline filter (:mod:`rollo.filter.batch`) keeps its own inlined copy of
-:func:`control`, tested equal (``tests/filter/test_batch.py``).
+:func:`control`, tested equal to the step-by-step filter on it (``tests/filter/test_batch.py``).
 """
 
 from __future__ import annotations
@@ -100,10 +100,18 @@ def integrate(
     """Poses after each step (arrays of len(dt_s)), heading not wrapped."""
     distance = 0.5 * (geometry.left_radius_m * left_rad_s + geometry.right_radius_m * right_rad_s) * dt_s
     turn = (geometry.right_radius_m * right_rad_s - geometry.left_radius_m * left_rad_s) * dt_s / geometry.axle_length_m
-    theta = theta0_rad + np.cumsum(turn)
-    theta_before = theta - turn
-    chord = distance * np.sinc(turn / (2.0 * np.pi))  # np.sinc(x) = sin(πx)/(πx)
-    heading = theta_before + 0.5 * turn
+    return arcs(x0_m, y0_m, theta0_rad, distance, turn)
+
+
+def arcs(
+    x0_m: float, y0_m: float, theta0_rad: float, distance_m: np.ndarray, turn_rad: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poses after each step of ``distance_m`` along an arc that turns ``turn_rad`` (CCW): the
+    chord ``ΔS·sinc(Δθ/2)`` along the mid-step heading, exact for wheel speeds held over the step."""
+    theta = theta0_rad + np.cumsum(turn_rad)
+    theta_before = theta - turn_rad
+    chord = distance_m * np.sinc(turn_rad / (2.0 * np.pi))  # np.sinc(x) = sin(πx)/(πx)
+    heading = theta_before + 0.5 * turn_rad
     x = x0_m + np.cumsum(chord * np.cos(heading))
     y = y0_m + np.cumsum(chord * np.sin(heading))
     return x, y, theta

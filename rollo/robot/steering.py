@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.numerics.angles import wrap_angle
-from rollo.robot.kinematics import OdometryParams, body_velocity
+from rollo.robot.kinematics import OdometryParams, arcs, body_velocity
 from rollo.robot.model import datagram_wheel_speeds
 from rollo.robot.protocol import SPEED_LEVELS_PCT, Mode, encode
 
@@ -71,11 +71,11 @@ def motion_of(datagram: bytes, odometry: OdometryParams) -> Motion:
 
 
 def advance(pose: Pose, motion: Motion, dt_s: float) -> Pose:
-    """The pose after holding ``motion`` for ``dt_s``: the exact arc."""
-    turn = motion.w_rad_s * dt_s
-    chord = motion.v_m_s * dt_s * float(np.sinc(turn / (2.0 * math.pi)))
-    heading = pose.theta_rad + 0.5 * turn
-    return Pose(pose.x_m + chord * math.cos(heading), pose.y_m + chord * math.sin(heading), pose.theta_rad + turn)
+    """The pose after holding ``motion`` for ``dt_s``: the exact arc (:func:`~rollo.robot.kinematics.arcs`)."""
+    x, y, theta = arcs(
+        pose.x_m, pose.y_m, pose.theta_rad, np.array([motion.v_m_s * dt_s]), np.array([motion.w_rad_s * dt_s])
+    )
+    return Pose(float(x[0]), float(y[0]), float(theta[0]))
 
 
 #: A leg steers only with commands this close to its own speed (ratio): 6/6 is nearly straight
