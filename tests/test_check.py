@@ -162,6 +162,7 @@ def test_an_expectations_file_of_the_wrong_types_is_one_line(tmp_path: Path, tex
     assert result.stderr.strip() == f"rollo check: error: {toml}: {message}"
 
 
+@pytest.mark.slow
 def test_the_command_reports_and_exits_non_zero_on_failure(tmp_path: Path) -> None:
     good = run_rollo(["check", str(write_run(tmp_path / "good.rrd"))])
     assert good.returncode == 0 and "0 failed" in good.stdout.splitlines()[0]
@@ -185,6 +186,7 @@ def test_recordings_the_commands_make_pass(tmp_path: Path, args: list[str]) -> N
     assert series.returncode == 0 and series.stdout.startswith(f"{out.with_suffix('.eval.rrd')}: eval series recording")
 
 
+@pytest.mark.slow
 def test_a_replay_whose_bands_end_with_its_data_passes(tmp_path: Path) -> None:
     # past the last measurement the ±2σ band is NaN (it only grows there): the estimate must be
     # finite, the band need not be; the replay's own check must pass
@@ -200,6 +202,7 @@ def test_a_replay_whose_bands_end_with_its_data_passes(tmp_path: Path) -> None:
     assert checked.returncode == 0 and " 0 failed" in checked.stdout.splitlines()[0], checked.stdout
 
 
+@pytest.mark.slow
 def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes(tmp_path: Path) -> None:
     good = write_run(tmp_path / "a_good.rrd")
     write_run(tmp_path / "b_back.rrd", reverse_at=300)
@@ -247,6 +250,7 @@ def test_many_recordings_that_name_nothing_are_one_line_errors(tmp_path: Path) -
         assert result.stderr.strip().splitlines() == [f"rollo check: error: {argument}: {message}"]
 
 
+@pytest.mark.slow
 def test_a_dask_cluster_on_loopback_gives_the_same_table(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
     write_run(tmp_path / "a_good.rrd")
@@ -303,6 +307,7 @@ def test_a_cluster_without_workers_is_given_up_on(tmp_path: Path) -> None:
     assert took < 30.0
 
 
+@pytest.mark.slow
 def test_a_cluster_whose_only_worker_goes_is_given_up_on(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
     runs = [write_run(tmp_path / f"r{k}.rrd") for k in range(3)]

@@ -30,6 +30,7 @@ def square_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_eval_scores_the_estimate_against_the_recorded_truth(square_run: Path) -> None:
     report = evaluate(square_run, EvalSettings())
     estimate = next(s for s in report.subjects if s.name == "estimate")
@@ -55,6 +56,7 @@ def test_eval_scores_the_estimate_against_the_recorded_truth(square_run: Path) -
     assert drifts[-1] > drifts[0]  # longer outages drift further
 
 
+@pytest.mark.slow
 def test_eval_outputs(square_run: Path, tmp_path: Path) -> None:
     series = tmp_path / "series.rrd"
     result = run_rollo(["eval", str(square_run), "--json", "--series", str(series)])
@@ -91,6 +93,7 @@ def test_eval_with_a_truth_file_and_an_offset_search(square_run: Path, tmp_path:
     assert report.offset_s == pytest.approx(0.25, abs=0.01)
 
 
+@pytest.mark.slow
 def test_eval_errors_are_one_line(tmp_path: Path) -> None:
     sim = tmp_path / "sim.rrd"
     assert run_rollo(["sim", "--listen", LISTEN_ANY, "--duration", "0.3", "-o", str(sim)]).returncode == 0
@@ -137,6 +140,7 @@ def test_the_table_says_dash_for_no_value_and_keeps_columns_apart() -> None:
     assert _cell(2.854, "°", 10) == "     2.85°"
 
 
+@pytest.mark.slow
 def test_many_recordings_one_row_each_their_mean_and_the_same_table_on_two_processes(
     square_run: Path, tmp_path: Path
 ) -> None:
@@ -217,6 +221,7 @@ def _write_slowly(path: Path) -> None:
     time.sleep(60)
 
 
+@pytest.mark.slow
 def test_workers_stopped_at_once_remove_their_partial_outputs(tmp_path: Path) -> None:
     import time
 

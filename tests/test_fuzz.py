@@ -57,6 +57,7 @@ def real_rrd(tmp_path_factory: pytest.TempPathFactory) -> bytes:
     return path.read_bytes()
 
 
+@pytest.mark.slow
 def test_mutated_recordings_read_or_fail_in_one_line(real_rrd: bytes, tmp_path: Path) -> None:
     rng = random.Random(SEED)
     results = []

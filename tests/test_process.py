@@ -60,6 +60,7 @@ def _divide() -> float:
     return 1 / 0
 
 
+@pytest.mark.wallclock
 def test_a_worker_prepares_at_once_and_runs_its_call_later_elsewhere(tmp_path: Path) -> None:
     fds = _open_fds()
     marker = tmp_path / "prepared"
@@ -99,6 +100,7 @@ def _pid_once_there(path: Path) -> int:
     return os.getpid()
 
 
+@pytest.mark.wallclock
 def test_a_worker_works_while_its_caller_does_and_leaving_it_stops_it(tmp_path: Path) -> None:
     flag = tmp_path / "flag"
     with Worker(lambda: None) as worker:
@@ -144,6 +146,7 @@ def test_a_worker_that_dies_is_an_error_that_names_the_signal() -> None:
         worker.run(os.getpid)  # died preparing: its job finds no reader
 
 
+@pytest.mark.wallclock
 def test_closing_a_worker_that_was_not_used_kills_it_at_once() -> None:
     fds = _open_fds()
     start = time.monotonic()
@@ -159,6 +162,7 @@ def test_closing_a_worker_that_was_not_used_kills_it_at_once() -> None:
     assert _open_fds() == fds
 
 
+@pytest.mark.wallclock
 def test_a_worker_whose_parent_dies_ends_after_its_preparation() -> None:
     code = (
         "import os, sys, time\n"
@@ -190,6 +194,7 @@ def test_the_filters_worker_holds_numba_and_the_command_rerun() -> None:
     assert done.stdout == "['numba'] ['rerun']\n"
 
 
+@pytest.mark.wallclock
 def test_ctrl_c_in_a_replay_ends_its_worker(tmp_path: Path) -> None:
     """SIGINT to the command's group (a terminal's Ctrl-C) while the worker prepares: the
     command ends on one line, the worker with it."""
@@ -301,6 +306,7 @@ def _audited(tmp_path: Path, *args: str) -> list[tuple[str, bool, bool]]:
     return seen
 
 
+@pytest.mark.slow
 def test_nothing_is_started_at_start_up_and_the_filter_forks_before_rerun_loads(tmp_path: Path) -> None:
     assert _audited(tmp_path, "--help") == []  # no ldconfig (ctypes.util.find_library), no child
     assert _audited(tmp_path, "replay", "--help") == []

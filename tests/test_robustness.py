@@ -184,6 +184,7 @@ def _write_whole(path: Path, text: str) -> None:
     path.with_suffix(".part").rename(path)
 
 
+@pytest.mark.wallclock
 def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path) -> None:
     """The reading child's answer streams back whole (32 MB, more than a pipe holds); the parent
     works while its children read; rollo's own errors come back as they were raised; an error
@@ -236,6 +237,7 @@ def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path
         os.kill(int(pid_file.read_text()), 0)  # the sleeping child was killed and reaped
 
 
+@pytest.mark.wallclock
 def test_a_reader_that_hangs_is_stopped_at_its_deadline(tmp_path: Path) -> None:
     path = tmp_path / "x.rrd"
     path.write_bytes(b"RRF2")

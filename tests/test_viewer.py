@@ -80,6 +80,7 @@ def test_framing_holds_every_point_with_a_margin() -> None:
     assert framing_of(np.array([[np.nan, 0.0], [0.0, np.inf]])) is None
 
 
+@pytest.mark.slow
 def test_the_square_is_framed_on_where_the_plan_takes_the_robot(tmp_path: Path) -> None:
     # the order-2 square of the default simulator drifts (its turns are 92° and 115°): the old
     # fixed framing (0.9, 0, 4 m) cut it off at the top and right
@@ -112,6 +113,7 @@ def test_plots_show_the_whole_run_and_the_side_panels_are_out_of_the_way(applica
     assert blueprint.blueprint_panel is not None and blueprint.time_panel is not None
 
 
+@pytest.mark.slow
 def test_the_square_test_draws_its_umbmark_picture(tmp_path: Path) -> None:
     output = tmp_path / "sq2.rrd"
     assert run_rollo(["square", "--order", "2", "-o", str(output)]).returncode == 0
@@ -163,6 +165,7 @@ def _has(archetype: object, name: str) -> bool:
     return getattr(archetype, name) is not None
 
 
+@pytest.mark.slow
 def test_the_map_has_a_legend_of_what_it_draws(tmp_path: Path) -> None:
     # a dot in each source's colour with its name, at the framing's top left (not on the glyphs,
     # where the truth's and the estimate's names overlapped)
@@ -221,6 +224,7 @@ def test_the_map_draws_history_up_to_the_cursor_on_both_timelines(application_id
     assert blueprint.time_panel.timeline == paths.RUN_TIMELINE
 
 
+@pytest.mark.slow
 def test_every_row_is_on_the_run_timeline_from_the_runs_start(tmp_path: Path) -> None:
     output = tmp_path / "sq1.rrd"
     assert (
@@ -243,6 +247,7 @@ def test_every_row_is_on_the_run_timeline_from_the_runs_start(tmp_path: Path) ->
     assert all(len(strip) == 1 and len(strip[0]) == 2 for strip in recording.column(paths.TRUTH_TRAJECTORY, "strips"))
 
 
+@pytest.mark.slow
 def test_a_2016_run_clips_its_ellipse_and_says_how_big_it_is(tmp_path: Path) -> None:
     runs = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "rollo_2016" / "ekf_runs_280216"
     if not runs.is_dir():
@@ -266,6 +271,7 @@ def test_a_2016_run_clips_its_ellipse_and_says_how_big_it_is(tmp_path: Path) -> 
     assert labels and all(re.fullmatch(r"2σ ellipse [\d.]+ m across \(drawn clipped\)", row[0]) for row in labels)
 
 
+@pytest.mark.slow
 def test_eval_draws_each_error_on_its_own_axis(tmp_path: Path) -> None:
     run = tmp_path / "sq.rrd"
     assert (
@@ -313,6 +319,7 @@ def test_a_live_run_frames_its_map_on_what_it_drew(tmp_path: Path) -> None:
     assert (tmp_path / "live.rbl").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_an_ellipse_drawn_whole_after_a_clipped_one_has_no_label(tmp_path: Path) -> None:
     """The first ellipse (P₀ = I, 4 m across) is clipped and labelled; every one after it that is
     drawn whole says it has no label, since a row without labels would show the last label logged

@@ -83,9 +83,10 @@ def test_watchdog_burst_then_resume_then_sigterm(receiver: Receiver, tmp_path: P
         # garbage is rejected with a reason; SIGTERM well inside --em of the resume (no second
         # emergency on a loaded machine)
         send_commands(port, "fast", count=1, every_s=0.0)
-        time.sleep(0.1)
+        rejected = wait_for_line(process.stderr, "rejected command from 127.0.0.1", 20.0)  # told: read
         process.send_signal(signal.SIGTERM)
         _, err = process.communicate(timeout=20)
+        err = rejected + err
         receiver.collect(count=10_000, timeout_s=0.3)
     finally:
         process.kill()

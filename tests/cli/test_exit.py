@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from benchmarks.filter_speed import inputs, write_hour
 
 _MAIN = """
@@ -33,6 +35,7 @@ def _rollo(tmp_path: Path, how: str, *args: str) -> subprocess.CompletedProcess[
     )
 
 
+@pytest.mark.slow
 def test_a_command_that_returned_ends_with_its_output_and_atexit_handlers(tmp_path: Path) -> None:
     write_hour(tmp_path / "run.rrd", *inputs(400))
     ended = _rollo(tmp_path, "plain", "replay", "run.rrd", "--format", "rrd", "-o", "out.rrd")

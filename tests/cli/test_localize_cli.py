@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from rollo.record import paths
 from rollo.record.reader import read_recording
@@ -15,6 +16,7 @@ from tests.cli.test_sim_cli import wait_for_line
 from tests.conftest import LISTEN_ANY, port_in, run_rollo, start_rollo
 
 
+@pytest.mark.slow
 def test_localize_filters_what_it_drives(tmp_path: Path) -> None:
     output = tmp_path / "loc.rrd"
     process = start_rollo(["localize", "--listen", LISTEN_ANY, "--wheel-noise", "0", "-o", str(output)])
@@ -44,6 +46,7 @@ def test_localize_filters_what_it_drives(tmp_path: Path) -> None:
     assert true[-1, 0] > 0.2  # it drove about 2 s × 0.127 m/s
 
 
+@pytest.mark.slow
 def test_localize_needs_real_mocap_for_a_real_robot(tmp_path: Path) -> None:
     result = run_rollo(["localize", "--robot", "127.0.0.1:9", "-o", str(tmp_path / "x.rrd")])
     assert result.returncode == 2

@@ -54,6 +54,7 @@ def start_motive_stand_in(tmp_path: Path) -> tuple[subprocess.Popen[str], int]:
     return sim, natnet_port
 
 
+@pytest.mark.wallclock
 @pytest.mark.slow
 def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: Path) -> None:
     natnet_port = free_port_pair()
@@ -129,6 +130,7 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
     assert after.max() < late.min()  # and shrinks back once mocap returns
 
 
+@pytest.mark.slow
 def test_localize_with_no_natnet_server_fails_in_one_line(tmp_path: Path) -> None:
     old = tmp_path / "x.rrd"
     old.write_bytes(b"yesterday's run")
@@ -163,6 +165,7 @@ def test_natnet_mocap_without_its_robot_is_refused(tmp_path: Path) -> None:
         assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing recorded, nothing sent
 
 
+@pytest.mark.slow
 def test_natnet_options_need_a_natnet_source(tmp_path: Path) -> None:
     result = run_rollo(["localize", "--rigid-body", "Rollo", "-o", str(tmp_path / "x.rrd")])
     assert result.returncode == 2
@@ -209,6 +212,7 @@ def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Pa
     assert error.mean() < 0.005
 
 
+@pytest.mark.slow
 def test_a_rigid_body_not_in_the_stream_fails_in_one_line(tmp_path: Path) -> None:
     natnet_port = free_port_pair()
     sim_args = ["sim", "--listen", LISTEN_ANY, "--natnet", f"127.0.0.1:{natnet_port}"]

@@ -48,6 +48,7 @@ def only(tmp_path: Path, *names: str) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)
 
 
+@pytest.mark.slow
 def test_an_existing_recording_is_refused_without_overwrite(tmp_path: Path) -> None:
     run = old_file(tmp_path)
     result = invoke_rollo(["square", *SHORT, "-o", str(run)])
@@ -80,6 +81,7 @@ def test_every_output_is_refused_when_it_exists(tmp_path: Path, args: list[str],
     assert output.read_bytes() == OLD
 
 
+@pytest.mark.slow
 def test_an_explicit_eval_series_is_refused_the_default_one_replaced(tmp_path: Path) -> None:
     run = tmp_path / "run.rrd"
     assert run_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
@@ -122,6 +124,7 @@ def test_a_failing_run_leaves_no_file(tmp_path: Path) -> None:
     only(tmp_path)
 
 
+@pytest.mark.slow
 def test_sigterm_mid_run_keeps_a_valid_recording(tmp_path: Path) -> None:
     run = old_file(tmp_path)
     process = start_rollo(["square", "--realtime", *SHORT, "-o", str(run), "--overwrite"])
@@ -135,6 +138,8 @@ def test_sigterm_mid_run_keeps_a_valid_recording(tmp_path: Path) -> None:
     only(tmp_path, "run.rrd", "run.rbl")
 
 
+@pytest.mark.wallclock
+@pytest.mark.slow
 def test_a_full_disk_stops_the_run_and_keeps_what_was_written(small_disk: Path) -> None:
     run = small_disk / "run.rrd"
     started = time.monotonic()
@@ -154,6 +159,7 @@ def test_a_full_disk_stops_the_run_and_keeps_what_was_written(small_disk: Path) 
     assert checked.returncode in (0, 1) and "Traceback" not in checked.stderr, checked.stderr
 
 
+@pytest.mark.slow
 def test_a_full_disk_never_replaces_an_older_recording_with_a_cut_one(small_disk: Path) -> None:
     # issue 23, item 5: an --overwrite run that fills the disk leaves the older recording as it
     # was; the new run's whole messages are kept beside it, under a name that says what they are
@@ -172,6 +178,7 @@ def test_a_full_disk_never_replaces_an_older_recording_with_a_cut_one(small_disk
     assert cut.rows(paths.TRUTH_POSE) > 0
 
 
+@pytest.mark.slow
 def test_a_full_disk_keeps_an_older_eval_series(small_disk: Path, tmp_path: Path) -> None:
     run = tmp_path / "run.rrd"
     assert run_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
@@ -213,6 +220,7 @@ def test_bad_numbers_are_one_line_usage_errors(tmp_path: Path, args: list[str], 
     assert run.read_bytes() == OLD
 
 
+@pytest.mark.wallclock
 def test_an_unreachable_viewer_is_one_line(tmp_path: Path) -> None:
     started = time.monotonic()
     result = invoke_rollo(["square", "--connect", "rerun+http://127.0.0.1:1/proxy", "-o", str(tmp_path / "x.rrd")])
@@ -249,6 +257,8 @@ def test_ready_file_says_the_port_once_commands_are_taken(receiver: Receiver, tm
         process.communicate(timeout=20)
 
 
+@pytest.mark.wallclock
+@pytest.mark.slow
 def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_path: Path) -> None:
     sim, natnet_port = start_motive_stand_in(tmp_path)
     run = tmp_path / "localize.rrd"
@@ -292,6 +302,7 @@ def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_
     assert after.sum() > 20  # 25 Hz for 1.5 s: the filter goes on
 
 
+@pytest.mark.slow
 def test_an_output_another_rollo_is_writing_is_refused(tmp_path: Path) -> None:
     # issue 23, item 6: two runs with the same -o both exited 0 and could mix their outputs
     from rollo.io.claim import claim_output
@@ -313,6 +324,7 @@ def test_an_output_another_rollo_is_writing_is_refused(tmp_path: Path) -> None:
     only(tmp_path, "link.rrd")
 
 
+@pytest.mark.slow
 def test_a_long_file_name_is_written_and_a_non_utf8_one_read_back(tmp_path: Path) -> None:
     # issue 23, item 6: a valid 250-byte name was refused (the partial file's suffix made it too
     # long); a name that is not UTF-8 was written by replay, and check could not read it
@@ -328,6 +340,7 @@ def test_a_long_file_name_is_written_and_a_non_utf8_one_read_back(tmp_path: Path
         assert b"Traceback" not in done.stderr
 
 
+@pytest.mark.slow
 def test_a_drive_ended_by_a_full_disk_says_so_and_stops_the_robot(receiver: Receiver, small_disk: Path) -> None:
     # issue 23, item 14: a drive ended by a full disk printed "drive end (duration reached)"
     (small_disk / "fill").write_bytes(bytes(1700 * 1024))  # ~300 KiB left: full within seconds

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rollo.errors import RecordingError
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.robot.model import WHEEL_RADIUS_M, forward_wheel_speeds
@@ -20,6 +21,14 @@ from rollo.robot.protocol import STOP
 from tests.conftest import LISTEN_ANY, free_udp_port, port_in, run_rollo, start_rollo
 
 FORWARD_19 = bytes.fromhex("7C 56 25")
+
+
+def _rows_so_far(path: Path, entity: str) -> int:
+    """Rows of ``entity`` in a recording still being written (0 while it cannot be read)."""
+    try:
+        return read_recording(path, [entity]).rows(entity) if path.exists() else 0
+    except RecordingError:
+        return 0
 
 
 def wait_for_line(stream: object, pattern: str, timeout_s: float) -> str:
@@ -34,6 +43,8 @@ def wait_for_line(stream: object, pattern: str, timeout_s: float) -> str:
     raise AssertionError(f"no line matching {pattern!r} within {timeout_s} s")
 
 
+@pytest.mark.wallclock
+@pytest.mark.slow
 def test_sim_service_moves_ignores_garbage_and_records(tmp_path: Path) -> None:
     output = tmp_path / "sim.rrd"
     process = start_rollo(["sim", "--listen", LISTEN_ANY, "--duration", "2.5", "--wheel-noise", "0", "-o", str(output)])
@@ -62,6 +73,7 @@ def test_sim_service_moves_ignores_garbage_and_records(tmp_path: Path) -> None:
     assert any("ignored datagram" in t for t in texts)
 
 
+@pytest.mark.slow
 def test_square_against_the_sim_service_over_ipv6(tmp_path: Path) -> None:
     try:
         with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as probe:
@@ -69,7 +81,7 @@ def test_square_against_the_sim_service_over_ipv6(tmp_path: Path) -> None:
             port = probe.getsockname()[1]
     except OSError as exc:
         pytest.skip(f"no IPv6 loopback: {exc}")
-    process = start_rollo(["sim", "--listen", f"[::1]:{port}", "--duration", "6", "-o", str(tmp_path / "s.rrd")])
+    process = start_rollo(["sim", "--listen", f"[::1]:{port}", "--duration", "300", "-o", str(tmp_path / "s.rrd")])
     try:
         wait_for_line(process.stderr, r"listening on udp \[::1\]", 20.0)
         result = run_rollo(
@@ -94,6 +106,8 @@ def test_square_against_the_sim_service_over_ipv6(tmp_path: Path) -> None:
     assert err.count("stop 6/6 %") == 10
 
 
+@pytest.mark.wallclock
+@pytest.mark.slow
 def test_realtime_simulated_square(tmp_path: Path) -> None:
     started = time.monotonic()
     result = run_rollo(
@@ -109,6 +123,7 @@ def test_realtime_simulated_square(tmp_path: Path) -> None:
     assert "UMBmark summary (ground truth: simulator)" in result.stdout
 
 
+@pytest.mark.slow
 def test_view_without_display_says_how(tmp_path: Path) -> None:
     output = tmp_path / "v.rrd"
     assert run_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
@@ -126,6 +141,7 @@ def test_view_missing_file_is_one_line() -> None:
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_connect_streams_live_to_a_running_viewer_server(tmp_path: Path) -> None:
     # The rerun CLI's --save mode hosts the gRPC proxy on loopback and writes what arrives.
     port = free_udp_port()  # the same number is free for TCP often enough; retried below if not
@@ -160,7 +176,10 @@ def test_connect_streams_live_to_a_running_viewer_server(tmp_path: Path) -> None
             ]
         )
         assert result.returncode == 0, result.stderr
-        time.sleep(0.5)
+        local_rows = read_recording(tmp_path / "local.rrd").rows(paths.DATAGRAM)
+        deadline = time.monotonic() + 30.0  # the server writes what it gets as it gets it
+        while _rows_so_far(received, paths.DATAGRAM) < local_rows and time.monotonic() < deadline:
+            time.sleep(0.05)
         server.send_signal(signal.SIGINT)
         server.wait(timeout=20.0)
     finally:
@@ -181,6 +200,7 @@ def test_view_flag_without_display_is_one_line(tmp_path: Path) -> None:
     ]
 
 
+@pytest.mark.slow
 def test_viewer_command_prefers_the_blueprint_beside_then_the_shipped_one(tmp_path: Path) -> None:
     from rollo.blueprints import rbl_file
     from rollo.cli.view import viewer_command
@@ -197,6 +217,7 @@ def test_viewer_command_prefers_the_blueprint_beside_then_the_shipped_one(tmp_pa
     assert viewer_command([output]) == ["rerun", str(output), str(rbl_file(paths.APP_SQUARE))]
 
 
+@pytest.mark.slow
 def test_view_with_a_display_starts_the_viewer_with_the_blueprint(tmp_path: Path) -> None:
     # A stand-in `rerun` on PATH records how it was started (no window is opened in tests).
     output = tmp_path / "shown.rrd"

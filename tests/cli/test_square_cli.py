@@ -21,6 +21,7 @@ from tests.test_square import expected_wire
 STOP = bytes.fromhex("7B 50 10")
 
 
+@pytest.mark.slow
 def test_order_2_on_the_wire_with_timing(receiver: Receiver, tmp_path: Path) -> None:
     forward_s, turn_s = 0.3, 0.2
     process = start_rollo(
@@ -84,6 +85,8 @@ def simulated_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, 
     return folder / "run.rrd", result.stdout, elapsed
 
 
+@pytest.mark.wallclock
+@pytest.mark.slow
 def test_default_timings_finish_in_seconds_on_the_virtual_clock(
     simulated_run: tuple[Path, str, float],
 ) -> None:
@@ -93,6 +96,7 @@ def test_default_timings_finish_in_seconds_on_the_virtual_clock(
     assert re.search(r"E_max,syst = \d+\.\d mm", out)
 
 
+@pytest.mark.slow
 def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, float]) -> None:
     path, out, _ = simulated_run
     recording = read_recording(path)
@@ -141,6 +145,7 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     assert recording.rows(paths.DEAD_RECKONING_POSE) > 0
 
 
+@pytest.mark.slow
 def test_same_seed_same_run(tmp_path: Path) -> None:
     outs = []
     for name in ("a", "b"):
@@ -208,6 +213,7 @@ def test_output_into_a_file_path_that_is_a_folder(tmp_path: Path) -> None:
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM", "SIGHUP"])
 def test_signal_stops_the_robot_and_keeps_the_recording(signame: str, receiver: Receiver, tmp_path: Path) -> None:
     output = tmp_path / "stopped.rrd"
@@ -233,6 +239,7 @@ def test_signal_stops_the_robot_and_keeps_the_recording(signame: str, receiver: 
     assert not math.isnan(recording.times_s(paths.DATAGRAM)[-1])
 
 
+@pytest.mark.slow
 def test_live_filter_options(tmp_path: Path) -> None:
     rows = {}
     for rate in ("25", "50"):
@@ -271,6 +278,7 @@ def _e_max_mm(stdout: str) -> float:
     return float(found[0])
 
 
+@pytest.mark.slow
 def test_the_umbmark_loop_closes_the_square(tmp_path: Path) -> None:
     """Borenstein & Feng's procedure on a Rollo with E_d 1.02 and a 22 mm axle: a closed-loop
     square of order 2 on the nominal model, calibrate on it, the same square on the fit."""
@@ -298,6 +306,8 @@ def test_the_umbmark_loop_closes_the_square(tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.wallclock
+@pytest.mark.slow
 def test_closed_loop_on_the_wire(receiver: Receiver, tmp_path: Path) -> None:
     """A short closed-loop square on real UDP, wall clock: each leg ends when the model has driven
     5 cm (0.69 s at 12/12), each turn when it has turned 10° (0.65 s ccw), on the original's bytes."""

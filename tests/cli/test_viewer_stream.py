@@ -137,6 +137,7 @@ print(json.dumps({"returncode": done.returncode, "stderr": done.stderr[-2000:]})
 """
 
 
+@pytest.mark.slow
 def test_a_real_viewer_gets_what_the_file_gets(tmp_path: Path) -> None:
     rerun = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
     if rerun is None:

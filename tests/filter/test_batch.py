@@ -23,6 +23,7 @@ CONFIGS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("config", CONFIGS)
 def test_batch_equals_the_reference(config: FilterConfig) -> None:
     commands = [
@@ -48,6 +49,7 @@ def test_batch_equals_the_reference(config: FilterConfig) -> None:
     assert np.abs(fast_init.x - ref_init.x).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_batch_agrees_with_filterpy() -> None:
     pytest.importorskip("filterpy")
     from benchmarks.filter_speed import CONFIG, filterpy_loop, inputs
@@ -94,6 +96,7 @@ def test_runs_on_prepared_inputs_equal_whole_runs() -> None:
         run_prepared(prepared, replace(base, timeout_s=1.0))
 
 
+@pytest.mark.slow
 def test_numba_loads_when_a_filter_first_runs_not_on_import() -> None:
     """Importing the commands' modules leaves numba out (0.3 s, 100 MB); :func:`warm_up` loads
     the compiled kernels, which the runs then use (a replay calls it while its input is read)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
 from rollo.filter.model import Noise
@@ -50,6 +51,7 @@ def test_live_localizer_equals_offline() -> None:
     assert np.abs(x_live - offline.x).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_a_live_filter_keeps_its_recent_past_only_and_still_equals_offline() -> None:
     # issue 23, item 13: a live run of hours held every row and every wheel speed it had seen
     forward, left_turn = encode(Mode.FORWARD, 12, 12), encode(Mode.ROTATE_LEFT, 6, 6)

@@ -64,6 +64,7 @@ def score(run: str, tum: Path) -> tuple[float, float, float]:
     return float(hit.mean()), float(position.mean()), float(heading.mean())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("run", "q", "r"), REQUIRED)
 def test_reproduces_the_logged_estimate(run: str, q: str, r: str, tmp_path: Path) -> None:
     out, tum = replay(run, q, r, tmp_path)
@@ -78,6 +79,7 @@ def test_reproduces_the_logged_estimate(run: str, q: str, r: str, tmp_path: Path
     assert printed is not None and float(printed.group(1)) == pytest.approx(position_m * 1e3, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_the_ambiguous_run_is_reported(tmp_path: Path) -> None:
     # 03: robot still and r = 100, so the filter barely corrects; reported, not required.
     out, tum = replay("03fL12R19-EKF-q0-1-r100wrttime", "0.1", "100", tmp_path, "--meas-offset", "-1")
@@ -86,6 +88,7 @@ def test_the_ambiguous_run_is_reported(tmp_path: Path) -> None:
     assert "compared at" in out
 
 
+@pytest.mark.slow
 def test_replay_recording_holds_the_filter_streams(tmp_path: Path) -> None:
     output = tmp_path / "replay.rrd"
     run = str(EKF_RUNS / f"{REQUIRED[0][0]}.csv")

@@ -6,6 +6,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from rollo.formats.tum import read_tum
 from rollo.record import paths
@@ -13,6 +14,7 @@ from rollo.record.reader import read_recording
 from tests.conftest import invoke_rollo, run_rollo
 
 
+@pytest.mark.slow
 def test_replay_of_a_simulated_square_tracks_the_truth(tmp_path: Path) -> None:
     square = tmp_path / "square.rrd"
     made = run_rollo(["square", "--forward-time", "5", "--turn-time", "5.86", "--speed", "25", "-o", str(square)])
@@ -34,6 +36,7 @@ def test_replay_of_a_simulated_square_tracks_the_truth(tmp_path: Path) -> None:
     assert np.all(np.diff(recording.times_s(paths.state_entity("x_m"))) > 0)
 
 
+@pytest.mark.slow
 def test_replay_of_a_recording_without_mocap_is_one_line(tmp_path: Path) -> None:
     square = tmp_path / "robot.rrd"
     from tests.conftest import Receiver

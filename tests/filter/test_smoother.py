@@ -137,6 +137,7 @@ def test_a_restart_after_an_outage_is_smoothed_across_by_a_second_pass() -> None
     assert smooth_run(odometry, measurements, calm, (forward[0], forward[2]))[1] is forward[0]
 
 
+@pytest.mark.slow
 def test_replay_smooth_records_scores_and_writes_the_smoothed_trajectory(tmp_path: Path) -> None:
     folder = DATASETS / "MRCLAM" / "MRCLAM_Dataset6"
     if not folder.is_dir():

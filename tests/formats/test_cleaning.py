@@ -104,6 +104,7 @@ def test_one_bad_measurement_among_fifty_spoils_no_estimate(tmp_path: Path, spoi
     assert all(np.isfinite(column).all() for column in read_tum(tum))
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not EKF_RUN.exists(), reason=f"the dataset is not at {EKF_RUN}")
 def test_one_nan_in_a_2016_run_is_dropped_and_told(tmp_path: Path) -> None:
     lines = EKF_RUN.read_text().splitlines()
@@ -167,6 +168,7 @@ def test_a_stamp_of_0_in_a_2016_mocap_log_is_dropped_and_told(tmp_path: Path) ->
     assert "dropped 1 stamped far from the rest (up to 16855 days off) of 1962 measurements" in said
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not MRCLAM.exists(), reason=f"the dataset is not at {MRCLAM}")
 def test_a_truth_line_a_year_late_is_dropped_by_replay_and_eval(tmp_path: Path) -> None:
     folder = tmp_path / "mrclam"

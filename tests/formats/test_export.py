@@ -33,6 +33,7 @@ def replayed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path
     return square, run, tum
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["run.bag", "run.mcap", "run_bag"])
 def test_a_run_exported_reads_back_as_the_run(replayed: tuple[Path, Path, Path], tmp_path: Path, name: str) -> None:
     run, _, _ = replayed
@@ -128,6 +129,7 @@ def test_overwrite_replaces_a_bag_folder_with_final_names_only(
     assert {t.name for t in list_topics(bag)} >= {ESTIMATE, MOCAP}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["run.mcap", "run_bag", "run.bag"])
 def test_a_full_disk_export_is_one_line_and_leaves_nothing(
     replayed: tuple[Path, Path, Path], small_disk: Path, name: str
@@ -140,6 +142,7 @@ def test_a_full_disk_export_is_one_line_and_leaves_nothing(
     assert sorted(p.name for p in small_disk.iterdir()) == ["fill"]  # the disk as it was
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM], ids=lambda s: s.name)  # SIGINT, SIGHUP: the same handler
 def test_an_interrupted_export_leaves_nothing(replayed: tuple[Path, Path, Path], tmp_path: Path, sig: int) -> None:
     run, _, _ = replayed

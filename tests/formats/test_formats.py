@@ -124,6 +124,7 @@ def test_parse_command() -> None:
         parse_command("forward:13")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not MOCAP_LOGS.is_dir(), reason=f"2016 mocap logs not found at {MOCAP_LOGS}")
 def test_replay_a_mocap_log(tmp_path: Path) -> None:
     from tests.conftest import invoke_rollo, run_rollo

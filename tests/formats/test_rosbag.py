@@ -84,6 +84,7 @@ def write_mrclam_bag(folder: Path, robot_id: int = 1) -> Path:
     return bag
 
 
+@pytest.mark.slow
 def test_a_bag_of_mrclam_gives_the_mrclam_estimate(tmp_path: Path) -> None:
     _needs(MRCLAM)
     bag = write_mrclam_bag(tmp_path)
@@ -103,6 +104,7 @@ def test_a_bag_of_mrclam_gives_the_mrclam_estimate(tmp_path: Path) -> None:
     assert position.max() < 1e-3  # within 1 mm (header stamps at ns: they agree to far below)
 
 
+@pytest.mark.slow
 def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> None:
     bag = BAGS / "nav2_turtlebot.mcap"
     _needs(bag)

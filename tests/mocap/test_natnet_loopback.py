@@ -241,6 +241,7 @@ def test_a_rigid_body_not_in_the_stream(server: NatNetServer) -> None:
         client.close()
 
 
+@pytest.mark.wallclock
 def test_a_server_that_never_answers() -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
         silent.bind(("127.0.0.1", 0))
@@ -296,6 +297,7 @@ def test_the_server_answers_like_motive(server: NatNetServer) -> None:
         assert split_message(sock.recv(65536))[0] == NAT_UNRECOGNIZED_REQUEST
 
 
+@pytest.mark.slow
 def test_a_restarted_server_is_picked_up_without_a_restart_of_the_client() -> None:
     first = NatNetServer(Endpoint("127.0.0.1", 0))
     first.start()
