@@ -38,18 +38,18 @@ from rollo.filter.model import DEFAULT_NOISE_STD
 from rollo.io.files import default_output
 from rollo.mocap.client import UpAxis
 from rollo.mocap.natnet import check_multicast_group
-from rollo.sim.robot import DEFAULT_MOCAP_RATE_HZ, SimConfig
+from rollo.sim.robot import (
+    DEFAULT_MOCAP_HEADING_NOISE_DEG,
+    DEFAULT_MOCAP_POSITION_NOISE_M,
+    DEFAULT_MOCAP_RATE_HZ,
+    DEFAULT_WHEEL_NOISE,
+    SimConfig,
+)
 
 if TYPE_CHECKING:
     from rollo.mocap.client import NatNetSettings
     from rollo.run.recording import ViewerOptions
     from rollo.run.target import LiveFilterSettings
-
-#: Simulator defaults of the commands: a perfect robot with a little wheel noise and
-#: OptiTrack-like mocap noise. The library's SimConfig() is noise-free.
-DEFAULT_WHEEL_NOISE = 0.02
-DEFAULT_MOCAP_POSITION_NOISE_M = 0.0005
-DEFAULT_MOCAP_HEADING_NOISE_DEG = 0.2
 
 
 def _sim_config(

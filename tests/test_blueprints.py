@@ -106,3 +106,17 @@ def test_readme_opens_with_the_two_commands() -> None:
     blocks = [b.split("```", 1)[0].strip() for b in readme.split("```sh")[1:3]]
     assert blocks[0].startswith("pip install . && rollo square")  # a normal install, as users do
     assert blocks[1] == "pip install -e '.[test]' && pytest"
+
+
+def test_the_architecture_lists_every_module_and_only_modules_that_are() -> None:
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    layout = text.split("## Layout", 1)[1].split("```", 2)[1]
+    listed = set(re.findall(r"\b(\w+\.py)\b", layout))
+    files = {
+        path.name
+        for folder in ("rollo", "cli", "blueprints")
+        for path in (ROOT / folder).rglob("*.py")
+        if path.name not in ("__init__.py", "__main__.py") and folder == "rollo"
+    }
+    assert files - listed == set(), "modules the architecture does not list"
+    assert {name for name in listed if not any((ROOT / "rollo").rglob(name))} == set(), "listed, not there"

@@ -25,6 +25,14 @@ DEFAULT_MOCAP_RATE_HZ = 120.0
 MAX_MOCAP_RATE_HZ = 1000.0
 
 
+#: The commands' simulator (``--wheel-noise``, ``--mocap-noise``, ``--mocap-heading-noise``): a
+#: perfect robot with a little wheel noise and OptiTrack-like mocap noise. ``SimConfig()`` itself
+#: is noise-free.
+DEFAULT_WHEEL_NOISE = 0.02
+DEFAULT_MOCAP_POSITION_NOISE_M = 0.0005
+DEFAULT_MOCAP_HEADING_NOISE_DEG = 0.2
+
+
 @dataclass(frozen=True, slots=True)
 class SimConfig:
     """Everything that makes one simulated robot and its mocap differ from the nominal model."""

@@ -18,7 +18,9 @@ from rollo.run.check import check_recording, passed, report_text
 from tests.cli.test_sim_cli import wait_for_line
 from tests.conftest import LISTEN_ANY, free_udp_port, invoke_rollo, port_in, run_rollo, start_rollo
 
-OUTAGE_START_S, OUTAGE_S = 2.5, 1.5
+#: The sim's mocap outage (s after its start): late enough that localize, started after the sim,
+#: has been filtering for seconds on a loaded machine; it drives until 2 s after the outage.
+OUTAGE_START_S, OUTAGE_S = 8.0, 1.5
 
 
 def free_port_pair() -> int:
@@ -66,6 +68,7 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
     localize = None
     try:
         robot_port = port_in(wait_for_line(sim.stderr, "listening on udp", 30.0))
+        sim_started = time.monotonic()
         wait_for_line(sim.stderr, "Motive stand-in", 30.0)
         localize = start_rollo(
             ["localize", "--listen", LISTEN_ANY, "--robot", f"127.0.0.1:{robot_port}",
@@ -76,7 +79,7 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
         assert f"mocap natnet://127.0.0.1:{natnet_port} (Motive 2.1, NatNet 3.0, unicast" in line
         assert "rigid body 1 'Rollo'" in line
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
-            end = time.monotonic() + 5.0
+            end = sim_started + OUTAGE_START_S + OUTAGE_S + 2.0
             while time.monotonic() < end:  # forward, left wheel faster: a gentle arc
                 tx.sendto(bytes.fromhex("7C 5F 1B"), ("127.0.0.1", listen_port))
                 time.sleep(0.1)

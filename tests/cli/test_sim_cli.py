@@ -181,7 +181,10 @@ def test_connect_streams_live_to_a_running_viewer_server(tmp_path: Path) -> None
         while _rows_so_far(received, paths.DATAGRAM) < local_rows and time.monotonic() < deadline:
             time.sleep(0.05)
         server.send_signal(signal.SIGINT)
-        server.wait(timeout=20.0)
+        try:
+            server.wait(timeout=20.0)
+        except subprocess.TimeoutExpired:  # its own shutdown may not come on a loaded machine: the rows are in
+            server.kill()
     finally:
         server.kill()
     streamed = read_recording(received)

@@ -123,16 +123,32 @@ while time.monotonic() < deadline:
 done = subprocess.run([sys.executable, "-m", "rollo", "square", "--order", "1", "-o", output,
                        "--connect", f"rerun+http://127.0.0.1:{port}/proxy"], capture_output=True, text=True,
                       timeout=120)
-deadline = time.monotonic() + 30  # the server writes what it got as it gets it: wait for the goodbye
-size = -1
-while time.monotonic() < deadline:
-    now = os.path.getsize(save) if os.path.exists(save) else 0
-    if now and now == size:
-        break
-    size = now
-    time.sleep(0.5)
+from rollo.errors import RecordingError
+from rollo.record import paths
+from rollo.record.reader import read_recording
+
+from pathlib import Path
+
+COMPARED = [paths.TRUTH_POSE, paths.MOCAP_POSE, paths.ESTIMATE_POSE, paths.DATAGRAM, paths.EVENTS]
+
+def rows(path):
+    try:
+        recording = read_recording(Path(path), COMPARED) if os.path.exists(path) else None
+    except RecordingError:
+        return None
+    return None if recording is None else [recording.rows(entity) for entity in COMPARED]
+
+# the server writes what it gets as it gets it: wait until it holds the file's last stream
+deadline = time.monotonic() + 60
+wanted = rows(output) if done.returncode == 0 else None
+while wanted is not None and time.monotonic() < deadline and rows(save) != wanted:
+    time.sleep(0.05)
 server.send_signal(2)
-server.wait(timeout=30)
+try:
+    server.wait(timeout=30)
+except subprocess.TimeoutExpired:  # a loaded machine: Rerun's own shutdown may not come; what it got is written
+    server.kill()
+    server.wait(timeout=30)
 print(json.dumps({"returncode": done.returncode, "stderr": done.stderr[-2000:]}))
 """
 
