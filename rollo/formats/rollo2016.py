@@ -21,7 +21,7 @@ import numpy as np
 from rollo.errors import MalformedDatagramError, RolloError
 from rollo.formats.text import first_sentence, load_table
 from rollo.numerics.timeseries import Odometry, Poses
-from rollo.robot.model import AXLE_LENGTH_M, WHEEL_RADIUS_M
+from rollo.robot.kinematics import unicycle_wheel_speeds
 from rollo.robot.protocol import Mode, encode
 
 SERIES = ("meas", "ekf", "odom")
@@ -92,10 +92,8 @@ def odometry_from_odom(odom: Poses) -> Odometry:
     dt = np.diff(t)
     if np.any(dt <= 0):
         raise FormatError("odom stamps must increase")
-    dtheta = -np.diff(theta)
     ds = np.hypot(np.diff(odom.pose[:, 0]), np.diff(odom.pose[:, 1]))
-    left = (ds + AXLE_LENGTH_M * dtheta / 2.0) / (dt * WHEEL_RADIUS_M)
-    right = (ds - AXLE_LENGTH_M * dtheta / 2.0) / (dt * WHEEL_RADIUS_M)
+    left, right = unicycle_wheel_speeds(ds / dt, np.diff(theta) / dt)
     return Odometry(t[1:], left, right)
 
 
