@@ -21,6 +21,7 @@ from tests.test_square import expected_wire
 STOP = bytes.fromhex("7B 50 10")
 
 
+@pytest.mark.wallclock
 @pytest.mark.slow
 def test_order_2_on_the_wire_with_timing(receiver: Receiver, tmp_path: Path) -> None:
     forward_s, turn_s = 0.3, 0.2
