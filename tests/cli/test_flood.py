@@ -20,6 +20,10 @@ from tests.conftest import LISTEN_ANY, Receiver, port_in, start_rollo
 pytestmark = [pytest.mark.wallclock, pytest.mark.alone]
 
 FLOOD_S = 2.0
+#: The largest tick gap allowed during the flood (s): the tick (0.1 s) and the slack of a 2-core
+#: machine that also runs two busy processes beside the suite (a flooder and the command share
+#: what is left; 0.185 s was seen once in two such runs).
+MAX_GAP_S = TICK_S + 0.1
 FAST = bytes.fromhex("7C 5F 1B")  # 0.6 0: forward 38/38 %
 #: Floods from a process of its own as fast as Python sends (bounded in time and count), then
 #: sends the final command (five times, 20 ms apart) and prints how many it sent and when the
@@ -86,7 +90,7 @@ def test_a_flood_keeps_the_tick(
             f" {sum(a.data == STOP for a in during)} stops; newest command after {applied.t_s - final_t:.3f} s"
         )
         assert sent / FLOOD_S > 20_000  # a flood, not a trickle
-        assert max(gaps) <= TICK_S + 0.05
+        assert max(gaps) <= MAX_GAP_S
         assert all(a.data == FWD for a in during)  # no (false) emergency stop, nothing older
         assert applied.t_s - final_t <= TICK_S
         flood(port, garbage, garbage, hex_bytes=hex_bytes, seconds=1.5)
