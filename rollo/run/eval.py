@@ -332,10 +332,6 @@ def outage_drift(
     start, end = float(measurements.t_s[0]), float(measurements.t_s[-1])
     timeout_s = sensor_timeout_s(stream_rate_hz(measurements.t_s, settings.mocap_rate_hz))
     config = replace(settings.filter, timeout_s=timeout_s)
-    if settings.odometry_fit is not None:
-        odometry = settings.odometry_fit.apply(odometry)
-        heading = wrap_angle(measurements.pose[:, 2] + settings.odometry_fit.heading_offset_rad)
-        measurements = Poses(measurements.t_s, np.column_stack([measurements.pose[:, :2], heading]))
     points = []
     for length in settings.outage_lengths_s:
         if length > (end - start) / 3.0:
@@ -411,7 +407,11 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     drift: tuple[DriftPoint, ...] = ()
     odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
     if odometry is not None and mocap is not None:
-        drift = outage_drift(odometry, preprocess(*mocap, rate_hz=settings.mocap_rate_hz), truth, settings)
+        fit = settings.odometry_fit  # the fit's odometry and mocap heading offset, as replay applies them
+        measurements = preprocess(
+            *mocap, rate_hz=settings.mocap_rate_hz, yaw_offset_rad=0.0 if fit is None else fit.heading_offset_rad
+        )
+        drift = outage_drift(odometry if fit is None else fit.apply(odometry), measurements, truth, settings)
     return EvalReport(
         path.stem,
         truth_label,
