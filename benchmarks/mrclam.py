@@ -182,9 +182,9 @@ def robot_run(robot_id: int, rate_hz: float, outage: tuple[float, float] | None,
         init="first",
     )
     data = mrclam_replay_input(settings)
-    assert data.reference is not None
-    truth = Trajectory.of(data.reference.t_s, data.reference.pose)
-    odometry = data.odometry_held
+    assert data.truth is not None
+    truth = Trajectory.of(data.truth.t_s, data.truth.pose)
+    odometry = data.odometry
     t_start, t_end = float(odometry.t_s[0]), float(min(odometry.t_s[-1], truth.t_s[-1]))
     half = (t_start + t_end) / 2.0
     grid = np.arange(math.ceil(half / GRID_S) * GRID_S, t_end, GRID_S)
@@ -291,7 +291,7 @@ def replay_speed(robot_id: int) -> tuple[float, float]:
             raise SystemExit(done.stderr)
     settings = ReplaySettings(input=DATASET, format=InputFormat.MRCLAM, robot_id=robot_id)
     data = mrclam_replay_input(settings)
-    return seconds, float(data.odometry_held.t_s[-1] - data.odometry_held.t_s[0])
+    return seconds, float(data.odometry.t_s[-1] - data.odometry.t_s[0])
 
 
 def main() -> None:

@@ -17,7 +17,6 @@ from rollo.formats.rollo2016 import (
     FormatError,
     command_from_name,
     measurements,
-    odometry_from_odom,
     odometry_held,
     read_ekf_run,
     read_mocap_log,
@@ -44,7 +43,20 @@ class InputFormat(StrEnum):
 #: The 2016 runs carry times relative to their first sample; on the recording's timeline they
 #: start at the day they were recorded (2016-02-28, 00:00 UTC), since the hour is not known.
 EKF_RUN_EPOCH_S = datetime(2016, 2, 28, tzinfo=UTC).timestamp()
-LOGGED_ESTIMATE = "logged estimate"
+
+
+@dataclass(frozen=True, slots=True)
+class Reference:
+    """What a replay compares its estimate with: a truth, or (a 2016 EKF run) the original's own
+    logged estimate, which the regression against the original matches row by row."""
+
+    poses: Poses
+    label: str  # as the messages name it: "Vicon truth", "truth (/odom)", "logged estimate"
+    logged_estimate: bool = False
+
+    @staticmethod
+    def logged(poses: Poses) -> Reference:
+        return Reference(poses, "logged estimate", logged_estimate=True)
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,14 +64,31 @@ class ReplayInput:
     """Arrays of one input, whatever its format."""
 
     name: str
-    odometry_stamped_after: Odometry  # speeds stamped at the end of their interval (seed)
-    odometry_held: Odometry  # speeds held from their stamp (ordered)
+    odometry: Odometry  # wheel speeds, each held from its stamp
     measurements: Poses
-    reference: Poses | None  # what to compare with: the logged estimate, or the simulator's truth
-    reference_label: str
-    epoch_s: float  # added to the input's times on the recording's timeline
-    q: float | None
-    r: float | None
+    reference: Reference | None
+    epoch_s: float = 0.0  # added to the input's times on the recording's timeline
+    q: float | None = None  # the noise the input was filtered with, when it says (a 2016 run's name)
+    r: float | None = None
+    odometry_end_s: float | None = None  # where the last speed's interval ends, when the input says
+
+    @property
+    def truth(self) -> Poses | None:
+        """The reference when it is a truth (not the original's logged estimate)."""
+        return None if self.reference is None or self.reference.logged_estimate else self.reference.poses
+
+    @property
+    def logged_estimate(self) -> Poses | None:
+        return self.reference.poses if self.reference is not None and self.reference.logged_estimate else None
+
+    def odometry_at_end(self) -> Odometry:
+        """The speeds stamped at the end of their interval, as the original's loop read them
+        (the seed policy), where the input says where the last interval ends (the 2016 runs'
+        dead-reckoning poses); otherwise held from their stamps as :attr:`odometry`."""
+        if self.odometry_end_s is None:
+            return self.odometry
+        held = self.odometry
+        return replace(held, t_s=np.append(held.t_s[1:], self.odometry_end_s))
 
 
 def _clean_odometry(odometry: Odometry, told: list[str]) -> Odometry:
@@ -90,10 +119,11 @@ def clean_input(data: ReplayInput) -> tuple[ReplayInput, list[str]]:
     each stream something was dropped from; a FormatError when its measurements and its wheel
     speeds do not meet in time (two clocks that disagree)."""
     told: list[str] = []
-    after = _clean_odometry(data.odometry_stamped_after, told)
-    held = after if data.odometry_held is data.odometry_stamped_after else _clean_odometry(data.odometry_held, told)
+    held = _clean_odometry(data.odometry, told)
     measurements = _clean_poses(data.measurements, "measurements", told)
-    reference = None if data.reference is None else _clean_poses(data.reference, f"{data.reference_label} poses", told)
+    reference = data.reference
+    if reference is not None:
+        reference = replace(reference, poses=_clean_poses(reference.poses, f"{reference.label} poses", told))
     odometry_t, meas_t = held.t_s, measurements.t_s
     # (one wheel-speed sample is a command held through the whole input: it has no span)
     if len(odometry_t) > 1 and len(meas_t) and overlap_s(odometry_t, meas_t) < 0:
@@ -101,9 +131,7 @@ def clean_input(data: ReplayInput) -> tuple[ReplayInput, list[str]]:
             f"{data.name}: the measurements (stamps {meas_t.min():.6g}..{meas_t.max():.6g} s) and the wheel speeds"
             f" ({odometry_t.min():.6g}..{odometry_t.max():.6g} s) do not meet in time: their clocks disagree"
         )
-    return replace(
-        data, odometry_stamped_after=after, odometry_held=held, measurements=measurements, reference=reference
-    ), told
+    return replace(data, odometry=held, measurements=measurements, reference=reference), told
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,14 +184,13 @@ def ekf_run_input(path: Path, offset_s: float = 0.0) -> ReplayInput:
     run = read_ekf_run(path)
     return ReplayInput(
         run.name,
-        odometry_from_odom(run.odom),
         odometry_held(run.odom),
         measurements(run.meas, offset_s),
-        run.ekf,
-        LOGGED_ESTIMATE,
+        Reference.logged(run.ekf),
         EKF_RUN_EPOCH_S,
         run.q,
         run.r,
+        odometry_end_s=float(run.odom.t_s[-1]),
     )
 
 
@@ -177,9 +204,7 @@ def mocap_log_input(path: Path, command: str | None, mocap: MocapPreprocessing) 
     speeds = datagram_wheel_speeds(datagram)
     # the command is held through the whole log (its manoeuvres are not labelled)
     odometry = Odometry(log.t_s[:1].copy(), np.array([speeds.left_rad_s]), np.array([speeds.right_rad_s]))
-    return ReplayInput(
-        log.name, odometry, odometry, mocap.apply(log.t_s, log.pose, log.valid), None, "", 0.0, None, None
-    )
+    return ReplayInput(log.name, odometry, mocap.apply(log.t_s, log.pose, log.valid), None)
 
 
 def outage_mask(t_s: np.ndarray, start_s: float, every_s: float, length_s: float) -> np.ndarray:
@@ -220,7 +245,7 @@ def mrclam_input(folder: Path, robot_id: int, mocap: SyntheticMocap) -> ReplayIn
         keep = ~outage_mask(decimated.t_s, float(t[0]), *mocap.outage)
     meas = Poses(decimated.t_s[keep], pose[keep])
     name = f"{folder.name} robot {robot_id}"
-    return ReplayInput(name, odometry, odometry, meas, Poses(t_true, poses), "Vicon truth", 0.0, None, None)
+    return ReplayInput(name, odometry, meas, Reference(Poses(t_true, poses), "Vicon truth"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -252,8 +277,7 @@ def rosbag_input(path: Path, topics: BagTopics, yaw_offset_rad: float = 0.0) -> 
     pose[:, 2] = wrap_angle(pose[:, 2] + yaw_offset_rad)
     reference = None
     if topics.truth is not None:
-        reference = replace(read_poses(path, topics.truth, topics.tf, "truth"), covariance=None)
-    label = f"truth ({topics.truth})" if topics.truth is not None else ""
+        truth = replace(read_poses(path, topics.truth, topics.tf, "truth"), covariance=None)
+        reference = Reference(truth, f"truth ({topics.truth})")
     # a pose's own covariance is its measurement's R (x, y, yaw of the message's 6×6)
-    measured = replace(poses, pose=pose)
-    return ReplayInput(path.name, odometry, odometry, measured, reference, label, 0.0, None, None)
+    return ReplayInput(path.name, odometry, replace(poses, pose=pose), reference)

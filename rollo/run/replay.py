@@ -32,10 +32,10 @@ from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
 from rollo.filter.smoother import Smoothed, offline_run
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
 from rollo.formats.inputs import (
-    LOGGED_ESTIMATE,
     BagTopics,
     InputFormat,
     MocapPreprocessing,
+    Reference,
     ReplayInput,
     SyntheticMocap,
     clean_input,
@@ -242,8 +242,7 @@ def _fitted(settings: ReplaySettings, data: ReplayInput) -> ReplayInput:
     """The input with a ``--params`` fit applied to its odometry (as it is without one)."""
     if settings.params is None:
         return data
-    odometry = settings.params.odometry.apply(data.odometry_held)
-    return replace(data, odometry_stamped_after=odometry, odometry_held=odometry)
+    return replace(data, odometry=settings.params.odometry.apply(data.odometry))
 
 
 def _bag_input(settings: ReplaySettings) -> ReplayInput:
@@ -276,7 +275,8 @@ def _recording_started(path: Path, mocap: MocapPreprocessing) -> Iterator[Callab
         def loaded() -> ReplayInput:
             odometry, (meas, reference) = answers()
             # wheel speeds in a rollo recording are the commands in effect from their stamp on
-            return ReplayInput(path.stem, odometry, odometry, meas, reference, "simulator truth", 0.0, None, None)
+            truth = None if reference is None else Reference(reference, "simulator truth")
+            return ReplayInput(path.stem, odometry, meas, truth)
 
         yield loaded
 
@@ -319,10 +319,11 @@ def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Poses, Poses
 
 def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> SeedInit:
     if settings.init == Init.LOGGED:
-        if data.reference is None or data.reference_label != LOGGED_ESTIMATE:
+        logged = data.logged_estimate
+        if logged is None:
             raise ReplayError("--init logged needs an input with a logged estimate (rollo-ekf-run)")
         variance = [steady_state_variance(q, r) for q, r in zip(noise.q, noise.r, strict=True)]
-        return SeedInit(float(data.reference.t_s[0]), data.reference.pose[0].copy(), np.diag(variance))
+        return SeedInit(float(logged.t_s[0]), logged.pose[0].copy(), np.diag(variance))
     # the original: x0 = first measurement, P0 = I
     return SeedInit(float(data.measurements.t_s[0]), data.measurements.pose[0].copy(), np.eye(3))
 
@@ -419,22 +420,22 @@ def _replay(
     reckoned: list[tuple[np.ndarray, np.ndarray]] = []  # the dead reckoning, made while the worker filters
     if settings.timing == Timing.SEED:
         init = seed_init(settings, data, noise)
-        logged = data.reference if data.reference_label == LOGGED_ESTIMATE else None
+        logged = data.logged_estimate
         if settings.loop_phase_s is None and logged is not None:
             phase, result, comparison = choose_loop_phase(
-                data.odometry_stamped_after, data.measurements, noise, init, logged
+                data.odometry_at_end(), data.measurements, noise, init, logged
             )
             report(f"loop phase: auto → {phase * 1e3:.0f} ms after each wheel-speed stamp")
         else:
             phase = settings.loop_phase_s or 0.0
-            result = run_seed(data.odometry_stamped_after, data.measurements, noise, init, phase)
+            result = run_seed(data.odometry_at_end(), data.measurements, noise, init, phase)
         start = (init.t_s, init.x)
     else:
         ordered_init = None
         if settings.init == Init.LOGGED:
             seeded = seed_init(settings, data, noise)
             ordered_init = (seeded.t_s, seeded.x, seeded.P)
-        inputs = (data.odometry_held, data.measurements, config, ordered_init, settings.smooth)
+        inputs = (data.odometry, data.measurements, config, ordered_init, settings.smooth)
         # where the filter starts: the given start, else (as a rule) the first measurement
         expected = (
             (ordered_init[0], ordered_init[1])
@@ -460,18 +461,19 @@ def _replay(
         f"{data.name}: {len(result)} rows, timing {settings.timing}, q {'/'.join(f'{v:g}' for v in noise.q)},"
         f" r {r_text}, init {settings.init}; {rejected} measurements rejected"
     )
-    if comparison is None and data.reference is not None:
+    reference = data.reference
+    if comparison is None and reference is not None:
         # the seed policy updates at the logged stamps; the ordered one at the measurements', so
         # the reference is interpolated there
-        if settings.timing == Timing.SEED and data.reference_label == LOGGED_ESTIMATE:
-            comparison = compare(result, data.reference)
+        if settings.timing == Timing.SEED and reference.logged_estimate:
+            comparison = compare(result, reference.poses)
         else:
-            comparison = compare_to_truth(result, data.reference)
-    if comparison is not None:
-        report(f"against the {data.reference_label}: {comparison.describe()}")
-    if smoothed is not None and data.reference is not None and data.reference_label != LOGGED_ESTIMATE:
+            comparison = compare_to_truth(result, reference.poses)
+    if comparison is not None and reference is not None:
+        report(f"against the {reference.label}: {comparison.describe()}")
+    if smoothed is not None and reference is not None and not reference.logged_estimate:
         as_rows = replace(result, x=smoothed.x, P=smoothed.P)
-        report(f"smoothed, against the {data.reference_label}: {compare_to_truth(as_rows, data.reference).describe()}")
+        report(f"smoothed, against the {reference.label}: {compare_to_truth(as_rows, reference.poses).describe()}")
     if settings.tum is not None:
         # with --smooth the best trajectory afterwards is the smoothed one
         best = result.x if smoothed is None else smoothed.x
@@ -488,7 +490,7 @@ def _replay(
 def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
     from rollo.record.columns import scalar_rows
 
-    odometry = data.odometry_held
+    odometry = data.odometry
     wheel_times = recorder.times.columns(odometry.t_s + epoch)
     for entity, speeds in (
         (paths.WHEEL_SPEED_LEFT, odometry.left_rad_s),
@@ -504,7 +506,7 @@ def _reckoning(data: ReplayInput, start: tuple[float, np.ndarray]) -> tuple[np.n
     """The dead reckoning from ``start`` (t, x), as much of it as the recording draws."""
     from rollo.record.filter_log import drawn_dead_reckoning
 
-    return drawn_dead_reckoning(*dead_reckoning(data.odometry_stamped_after, start[1], start[0]))
+    return drawn_dead_reckoning(*dead_reckoning(data.odometry_at_end(), start[1], start[0]))
 
 
 def _record(
@@ -525,7 +527,9 @@ def _record(
 
     epoch = data.epoch_s
     # framed on what the map shows (estimate, truth, measurements): eval frames its series the same
-    framing = framing_of(result.x, data.measurements.pose, *(() if data.reference is None else (data.reference.pose,)))
+    framing = framing_of(
+        result.x, data.measurements.pose, *(() if data.reference is None else (data.reference.poses.pose,))
+    )
     recorder = Recorder(sink, epoch + float(start[0]), framing)
     recorder.outage_timeout_s = sensor_timeout_s(settings.mocap_rate_hz)
     try:
@@ -545,10 +549,9 @@ def _record(
         )
         t_dr, dr = reckoning
         logged = None
-        if data.reference is not None and data.reference_label == LOGGED_ESTIMATE:
-            logged = (data.reference.t_s + epoch, data.reference.pose)
-        elif data.reference is not None:  # a truth: where the simulator's goes
-            truth = data.reference
+        if data.logged_estimate is not None:
+            logged = (data.logged_estimate.t_s + epoch, data.logged_estimate.pose)
+        elif (truth := data.truth) is not None:  # where the simulator's goes
             recorder.sim_samples(
                 SimSamples(
                     t_s=truth.t_s + epoch, x_m=truth.pose[:, 0], y_m=truth.pose[:, 1], theta_rad=truth.pose[:, 2]
@@ -567,8 +570,8 @@ def _record(
             f", loop phase {phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""
         )
         summary = f"replay of {data.name}: {timing}, init {settings.init}"
-        if comparison is not None:
-            summary += f"; against the {data.reference_label}: {comparison.describe()}"
+        if comparison is not None and data.reference is not None:
+            summary += f"; against the {data.reference.label}: {comparison.describe()}"
         recorder.event(epoch + float(start[0]), summary, level=None)
         for event in events:
             recorder.event(epoch + event.t_s, event.text, "WARN")

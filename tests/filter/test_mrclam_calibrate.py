@@ -174,14 +174,15 @@ def test_mrclam_replay_inputs() -> None:
     data = mrclam_input(MRCLAM, 3, mocap)
     t_cmd, v, w = read_odometry(MRCLAM / "Robot3_Odometry.dat")
     assert len(np.unique(t_cmd)) == len(t_cmd)  # duplicate stamps dropped
-    back_v, back_w = unicycle_of_wheel_speeds(data.odometry_held.left_rad_s, data.odometry_held.right_rad_s)
+    back_v, back_w = unicycle_of_wheel_speeds(data.odometry.left_rad_s, data.odometry.right_rad_s)
     assert back_v == pytest.approx(v, abs=1e-12) and back_w == pytest.approx(w, abs=1e-12)
     meas = data.measurements
     assert not outage_mask(meas.t_s, float(t_cmd[0]), 30.0, 10.0).any()
     steps = np.diff(meas.t_s)
     assert np.median(steps) == pytest.approx(1.0, abs=0.02)  # decimated to 1 Hz
-    assert data.reference is not None
-    true = np.column_stack([np.interp(meas.t_s, data.reference.t_s, data.reference.pose[:, i]) for i in range(2)])
+    truth = data.truth
+    assert truth is not None
+    true = np.column_stack([np.interp(meas.t_s, truth.t_s, truth.pose[:, i]) for i in range(2)])
     error = meas.pose[:, :2] - true
     assert error.std() == pytest.approx(0.01, rel=0.1)  # σ 1 cm
     again = mrclam_input(MRCLAM, 3, mocap)
