@@ -49,7 +49,8 @@ from rollo.filter.batch import run_batch, run_batch_predicted  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.smoother import rts_smooth  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
-from rollo.numerics.timeseries import Odometry, Poses  # noqa: E402
+from rollo.numerics.timeseries import Odometry  # noqa: E402
+from rollo.numerics.trajectory import Trajectory  # noqa: E402
 from rollo.record import paths  # noqa: E402
 from rollo.robot.kinematics import control  # noqa: E402
 
@@ -58,7 +59,7 @@ ODOMETRY_HZ, MOCAP_EVERY = 100.0, 4
 TARGET_RATIO, TARGET_RSS_MB = 5.0, 300.0
 
 
-def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Poses]:
+def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Trajectory]:
     rng = np.random.default_rng(seed)
     t = np.arange(steps + 1) / ODOMETRY_HZ
     mean = np.clip(15.0 + np.cumsum(rng.normal(0, 0.2, steps + 1)), 0.0, 32.0)
@@ -72,13 +73,13 @@ def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Poses]:
     y = np.concatenate([[0.0], np.cumsum(ds * np.sin(heading))])
     k = np.arange(0, steps + 1, MOCAP_EVERY)
     z = np.column_stack([x[k], y[k], theta[k]]) + rng.normal(0, [0.002, 0.002, 0.004], (len(k), 3))
-    return odometry, Poses(t[k], z)
+    return odometry, Trajectory(t[k], z)
 
 
 CONFIG = FilterConfig(noise=Noise.uniform(0.05, 0.01), gate_probability=None, timeout_s=1e9, wrap=False, joseph=True)
 
 
-def filterpy_loop(odometry: Odometry, meas: Poses) -> np.ndarray:
+def filterpy_loop(odometry: Odometry, meas: Trajectory) -> np.ndarray:
     from filterpy.kalman import ExtendedKalmanFilter
 
     ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3)
@@ -131,7 +132,7 @@ def best_of(repeats: int, func, *args):  # type: ignore[no-untyped-def]
     return best, value
 
 
-def write_hour(path: Path, odometry: Odometry, meas: Poses) -> None:
+def write_hour(path: Path, odometry: Odometry, meas: Trajectory) -> None:
     rec = rr.RecordingStream(paths.APP_SQUARE)
     rec.save(str(path))
     epoch = 1.8e9

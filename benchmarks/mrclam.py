@@ -45,10 +45,11 @@ from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.smoother import smooth_run  # noqa: E402
 from rollo.filter.types import FilterConfig  # noqa: E402
 from rollo.formats.inputs import InputFormat, outage_mask  # noqa: E402
+from rollo.metrics.association import interpolate  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
-from rollo.metrics.trajectory import Trajectory, interpolate  # noqa: E402
 from rollo.numerics.angles import wrap_angle  # noqa: E402
-from rollo.numerics.timeseries import Odometry, Poses  # noqa: E402
+from rollo.numerics.timeseries import Odometry  # noqa: E402
+from rollo.numerics.trajectory import Trajectory  # noqa: E402
 from rollo.run.calibrate import Calibration, calibrate_arrays, for_smoothing  # noqa: E402
 from rollo.run.eval import dead_reckoning_from  # noqa: E402
 from rollo.run.replay import ReplaySettings, mrclam_replay_input, replay_config  # noqa: E402
@@ -163,7 +164,7 @@ class RobotRun:
     settings: ReplaySettings
     truth: Trajectory
     odometry: Odometry
-    measurements: Poses
+    measurements: Trajectory
     t_start: float
     half: float
     grid: np.ndarray  # the second half at GRID_S
@@ -245,7 +246,7 @@ def robot(robot_id: int) -> dict[str, Score]:
         dataclasses.replace(result, x=smoothed.x, P=smoothed.P), rows, grid, truth, outage
     )
     # calibrate --smooth: Q refined for the smoother on the same first half, then replay --smooth
-    corrected = Poses(meas.t_s, meas.pose + np.array([0.0, 0.0, fitted.params.odometry.heading_offset_rad]))
+    corrected = Trajectory(meas.t_s, meas.pose + np.array([0.0, 0.0, fitted.params.odometry.heading_offset_rad]))
     for_smoother = for_smoothing(fitted, calibrated_odometry, corrected, truth, calibrated)
     assert for_smoother.params.noise is not None
     tuned = dataclasses.replace(calibrated, noise=for_smoother.params.noise, q_turn=for_smoother.params.q_turn)

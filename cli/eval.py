@@ -19,7 +19,7 @@ from rollo.cli.options import (
     workers_options,
 )
 from rollo.filter.model import DEFAULT_NOISE_STD
-from rollo.metrics.trajectory import Alignment
+from rollo.metrics.association import Alignment
 
 if TYPE_CHECKING:
     from rollo.run.eval import EvalSettings

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from rollo.formats.tum import write_tum
+from rollo.metrics.association import associate
 from rollo.metrics.pose_errors import ape
-from rollo.metrics.trajectory import Trajectory, associate
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.run.eval import EvalSettings, evaluate

@@ -37,7 +37,8 @@ from rollo.filter.types import (
 )
 from rollo.numerics.angles import wrap_angle_scalar
 from rollo.numerics.covariance import covariance_from_upper, covariance_upper
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.model import AXLE_LENGTH_M, WHEEL_RADIUS_M
 
 
@@ -401,7 +402,7 @@ def warm_up() -> None:
     made-up input, whose argument types are those of every run. A replay does it while another
     process reads its input."""
     odometry = Odometry(np.array([0.0, 0.05, 0.1]), np.full(3, 10.0), np.full(3, 12.0))
-    run_batch(odometry, Poses(np.array([0.0, 0.1]), np.zeros((2, 3))), FilterConfig())
+    run_batch(odometry, Trajectory(np.array([0.0, 0.1]), np.zeros((2, 3))), FilterConfig())
 
 
 @dataclass(frozen=True, slots=True)
@@ -416,7 +417,7 @@ class Prediction:
 
 def run_batch(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     config: FilterConfig,
     init: tuple[float, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[FilterResult, list[FilterEvent]]:
@@ -428,7 +429,7 @@ def run_batch(
 
 def run_batch_predicted(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     config: FilterConfig,
     init: tuple[float, np.ndarray, np.ndarray] | None = None,
     force_accept: np.ndarray | None = None,
@@ -443,7 +444,7 @@ def run_batch_predicted(
 
 def _run_batch(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     config: FilterConfig,
     init: tuple[float, np.ndarray, np.ndarray] | None,
     force_accept: np.ndarray | None,
@@ -459,7 +460,9 @@ def _run_batch(
     after = measurements.t_s > t0
     cov = measurements.covariance
     seeded_cov = None if cov is None else np.concatenate([np.asarray(init[2])[None], cov[after]])
-    seeded = Poses(np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.pose[after]]), seeded_cov)
+    seeded = Trajectory(
+        np.append(t0, measurements.t_s[after]), np.vstack([init[1], measurements.pose[after]]), seeded_cov
+    )
     force = None if force_accept is None else np.concatenate([[False], force_accept])
     p0 = np.asarray(init[2], dtype=np.float64)
     result, events, predicted = _run(odometry, seeded, config, p0, duplicates, force, predictions)
@@ -498,12 +501,12 @@ def _timing(config: FilterConfig) -> tuple[float, float | None, float]:
     return (config.timeout_s, config.grid_s, config.output_rate_hz)
 
 
-def prepare_batch(odometry: Odometry, measurements: Poses, config: FilterConfig) -> PreparedRun | None:
+def prepare_batch(odometry: Odometry, measurements: Trajectory, config: FilterConfig) -> PreparedRun | None:
     """:func:`prepare` after cleaning the inputs as :func:`run_batch` does."""
     return prepare(clean_odometry(odometry), clean_measurements(measurements)[0], config)
 
 
-def prepare(odometry: Odometry, measurements: Poses, config: FilterConfig) -> PreparedRun | None:
+def prepare(odometry: Odometry, measurements: Trajectory, config: FilterConfig) -> PreparedRun | None:
     """The shared part of runs of ``config``'s timing and q_mode over these (clean) inputs; None
     without measurements."""
     if not len(measurements.t_s):
@@ -626,7 +629,7 @@ def _run_prepared(
 
 def _run(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     config: FilterConfig,
     p0: np.ndarray | None,
     duplicates: int,

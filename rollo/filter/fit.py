@@ -28,10 +28,11 @@ from rollo.filter.batch import PreparedRun, prepare_batch, run_batch, run_batch_
 from rollo.filter.model import Noise
 from rollo.filter.smoother import smooth_run
 from rollo.filter.types import FilterConfig, FilterResult, QMode, StatusCode
+from rollo.metrics.association import MetricsError, interpolate
 from rollo.metrics.consistency import Consistency, nees
-from rollo.metrics.trajectory import MetricsError, Trajectory, interpolate
 from rollo.numerics.angles import wrap_angle
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.kinematics import OdometryParams, unicycle_of_wheel_speeds
 
 WINDOW_S = 1.0
@@ -216,7 +217,7 @@ def fit_heading_offset(odometry: Odometry, mocap: Trajectory, min_speed_m_s: flo
     return float(math.atan2(np.sin(offsets).mean(), np.cos(offsets).mean()))
 
 
-def heading_offset_against_truth(measurements: Poses, truth: Trajectory) -> float:
+def heading_offset_against_truth(measurements: Trajectory, truth: Trajectory) -> float:
     """The offset that brings the mocap headings onto the true ones: circular mean of (true − mocap)."""
     inside = (measurements.t_s >= truth.t_s[0]) & (measurements.t_s <= truth.t_s[-1])
     if not inside.any():
@@ -225,7 +226,7 @@ def heading_offset_against_truth(measurements: Poses, truth: Trajectory) -> floa
     return float(math.atan2(np.sin(difference).mean(), np.cos(difference).mean()))
 
 
-def measurement_noise(measurements: Poses, truth: Trajectory) -> tuple[float, float, float]:
+def measurement_noise(measurements: Trajectory, truth: Trajectory) -> tuple[float, float, float]:
     """Std per axis of the measurements' errors against the truth (heading wrapped)."""
     inside = (measurements.t_s >= truth.t_s[0]) & (measurements.t_s <= truth.t_s[-1])
     true = interpolate(truth, measurements.t_s[inside])
@@ -235,7 +236,7 @@ def measurement_noise(measurements: Poses, truth: Trajectory) -> tuple[float, fl
     return (max(float(spread[0]), 1e-4), max(float(spread[1]), 1e-4), max(float(spread[2]), 1e-4))
 
 
-def measurement_noise_from_jitter(measurements: Poses) -> tuple[float, float, float]:
+def measurement_noise_from_jitter(measurements: Trajectory) -> tuple[float, float, float]:
     """Std per axis of the mocap's own noise, without a truth: x_{k+1} − 2x_k + x_{k−1} over evenly
     spaced samples has variance 6σ² for white noise (the motion adds a·dt², well under a
     millimetre at mocap rates), estimated robustly (1.4826 · median absolute value)."""
@@ -316,7 +317,7 @@ class NoiseRun:
     configuration (its sensor timeout), a truth (or None: NIS) and the window it is scored in."""
 
     odometry: Odometry
-    measurements: Poses
+    measurements: Trajectory
     base: FilterConfig
     truth: Trajectory | None
     window: tuple[float, float] | None = None
@@ -324,7 +325,7 @@ class NoiseRun:
 
 def tune_noise(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     base: FilterConfig,
     r: tuple[float, float, float],
     truth: Trajectory | None,
@@ -493,7 +494,7 @@ def gap_rows(result: FilterResult, timeout_s: float) -> np.ndarray:
 
 def tune_for_smoothing(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     fitted: FilterConfig,
     truth: Trajectory,
     window: tuple[float, float],

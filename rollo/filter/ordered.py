@@ -36,7 +36,8 @@ from rollo.filter.types import (
     too_late_event,
 )
 from rollo.numerics.angles import wrap_angle
-from rollo.numerics.timeseries import Odometry, OdometryLike, Poses, last_per_stamp, one_per_stamp_in_order
+from rollo.numerics.timeseries import Odometry, OdometryLike, last_per_stamp, one_per_stamp_in_order
+from rollo.numerics.trajectory import Trajectory
 
 #: Mocap periods without a fix before the filter says it is predicting: one fix missed is enough.
 TIMEOUT_PERIODS = 1.5
@@ -100,7 +101,7 @@ def clean_odometry(odometry: Odometry) -> Odometry:
     return Odometry(odometry.t_s[keep], odometry.left_rad_s[keep], odometry.right_rad_s[keep])
 
 
-def clean_measurements(measurements: Poses) -> tuple[Poses, int]:
+def clean_measurements(measurements: Trajectory) -> tuple[Trajectory, int]:
     """Sorted by stamp, exact duplicates (same stamp, same pose) dropped; returns the count dropped."""
     if one_per_stamp_in_order(measurements.t_s):
         return measurements, 0  # nothing to sort or drop
@@ -109,7 +110,7 @@ def clean_measurements(measurements: Poses) -> tuple[Poses, int]:
     cov = None if measurements.covariance is None else measurements.covariance[order]
     duplicate = np.append(False, (t[1:] == t[:-1]) & np.all(z[1:] == z[:-1], axis=1))
     kept = None if cov is None else cov[~duplicate]
-    return Poses(t[~duplicate], z[~duplicate], kept), int(duplicate.sum())
+    return Trajectory(t[~duplicate], z[~duplicate], kept), int(duplicate.sum())
 
 
 def segment_inputs(odometry: OdometryLike, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -226,7 +227,7 @@ def _initial_state(config: FilterConfig, t: float, z: np.ndarray) -> _State:
 
 def run_ordered(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     config: FilterConfig,
     init: tuple[float, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[FilterResult, list[FilterEvent]]:

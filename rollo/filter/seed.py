@@ -16,7 +16,8 @@ import numpy as np
 
 from rollo.filter.model import Noise, predict, update
 from rollo.filter.types import FilterResult, StatusCode
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.kinematics import control
 
 
@@ -29,7 +30,7 @@ class SeedInit:
 
 def run_seed(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     noise: Noise,
     init: SeedInit,
     loop_phase_s: float,

@@ -36,7 +36,8 @@ from rollo.filter.jit import compile_in_place
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, StatusCode
 from rollo.numerics.angles import wrap_angle_scalar
 from rollo.numerics.covariance import covariance_from_upper, covariance_upper
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,7 +171,7 @@ def restart_runs(result: FilterResult) -> np.ndarray | None:
 
 def smooth_run(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     config: FilterConfig,
     forward: tuple[FilterResult, Prediction],
     init: tuple[float, np.ndarray, np.ndarray] | None = None,
@@ -191,7 +192,7 @@ OfflineRun = tuple[FilterResult, list[FilterEvent], Smoothed | None]
 
 def offline_run(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     config: FilterConfig,
     init: tuple[float, np.ndarray, np.ndarray] | None,
     smooth: bool,

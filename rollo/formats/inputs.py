@@ -25,7 +25,8 @@ from rollo.formats.rollo2016 import parse_command as parse_log_command
 from rollo.formats.rosbag import TWIST, RosbagError, header_offset_s, is_bag, read_control, read_poses, topic_type
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode, preprocess
 from rollo.numerics.angles import wrap_angle
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.kinematics import unicycle_wheel_speeds
 from rollo.robot.model import datagram_wheel_speeds
 
@@ -50,12 +51,12 @@ class Reference:
     """What a replay compares its estimate with: a truth, or (a 2016 EKF run) the original's own
     logged estimate, which the regression against the original matches row by row."""
 
-    poses: Poses
+    poses: Trajectory
     label: str  # as the messages name it: "Vicon truth", "truth (/odom)", "logged estimate"
     logged_estimate: bool = False
 
     @staticmethod
-    def logged(poses: Poses) -> Reference:
+    def logged(poses: Trajectory) -> Reference:
         return Reference(poses, "logged estimate", logged_estimate=True)
 
 
@@ -65,7 +66,7 @@ class ReplayInput:
 
     name: str
     odometry: Odometry  # wheel speeds, each held from its stamp
-    measurements: Poses
+    measurements: Trajectory
     reference: Reference | None
     epoch_s: float = 0.0  # added to the input's times on the recording's timeline
     q: float | None = None  # the noise the input was filtered with, when it says (a 2016 run's name)
@@ -73,12 +74,12 @@ class ReplayInput:
     odometry_end_s: float | None = None  # where the last speed's interval ends, when the input says
 
     @property
-    def truth(self) -> Poses | None:
+    def truth(self) -> Trajectory | None:
         """The reference when it is a truth (not the original's logged estimate)."""
         return None if self.reference is None or self.reference.logged_estimate else self.reference.poses
 
     @property
-    def logged_estimate(self) -> Poses | None:
+    def logged_estimate(self) -> Trajectory | None:
         return self.reference.poses if self.reference is not None and self.reference.logged_estimate else None
 
     def odometry_at_end(self) -> Odometry:
@@ -101,7 +102,7 @@ def _clean_odometry(odometry: Odometry, told: list[str]) -> Odometry:
     return Odometry(odometry.t_s[keep], odometry.left_rad_s[keep], odometry.right_rad_s[keep])
 
 
-def _clean_poses(poses: Poses, stream: str, told: list[str]) -> Poses:
+def _clean_poses(poses: Trajectory, stream: str, told: list[str]) -> Trajectory:
     keep, dropped = clean_stream(stream, poses.t_s, poses.pose)
     if poses.covariance is not None:
         usable = usable_covariances(poses.covariance)
@@ -111,7 +112,7 @@ def _clean_poses(poses: Poses, stream: str, told: list[str]) -> Poses:
     if line is None:
         return poses
     told.append(line)
-    return Poses(poses.t_s[keep], poses.pose[keep], None if poses.covariance is None else poses.covariance[keep])
+    return Trajectory(poses.t_s[keep], poses.pose[keep], None if poses.covariance is None else poses.covariance[keep])
 
 
 def clean_input(data: ReplayInput) -> tuple[ReplayInput, list[str]]:
@@ -144,7 +145,7 @@ class MocapPreprocessing:
     yaw_offset_rad: float = 0.0
     offset_s: float = 0.0  # added to the mocap stamps
 
-    def apply(self, t_s: np.ndarray, pose: np.ndarray, valid: np.ndarray | None = None) -> Poses:
+    def apply(self, t_s: np.ndarray, pose: np.ndarray, valid: np.ndarray | None = None) -> Trajectory:
         return preprocess(
             t_s + self.offset_s,
             pose,
@@ -243,9 +244,9 @@ def mrclam_input(folder: Path, robot_id: int, mocap: SyntheticMocap) -> ReplayIn
     keep = np.ones(len(decimated.t_s), dtype=bool)
     if mocap.outage is not None:
         keep = ~outage_mask(decimated.t_s, float(t[0]), *mocap.outage)
-    meas = Poses(decimated.t_s[keep], pose[keep])
+    meas = Trajectory(decimated.t_s[keep], pose[keep])
     name = f"{folder.name} robot {robot_id}"
-    return ReplayInput(name, odometry, meas, Reference(Poses(t_true, poses), "Vicon truth"))
+    return ReplayInput(name, odometry, meas, Reference(Trajectory(t_true, poses), "Vicon truth"))
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,7 +20,8 @@ import numpy as np
 
 from rollo.errors import MalformedDatagramError, RolloError
 from rollo.formats.text import first_sentence, load_table
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.kinematics import unicycle_wheel_speeds
 from rollo.robot.protocol import Mode, encode
 
@@ -34,9 +35,9 @@ class FormatError(RolloError, ValueError):
 @dataclass(frozen=True, slots=True)
 class EkfRun:
     name: str
-    meas: Poses
-    ekf: Poses
-    odom: Poses
+    meas: Trajectory
+    ekf: Trajectory
+    odom: Trajectory
     q: float | None  # from the file name, when it says
     r: float | None
 
@@ -80,12 +81,12 @@ def read_ekf_run(path: Path) -> EkfRun:
             raise FormatError(f"{path}: series {name!r} has {len(values)} rows, needs at least 2")
         array = np.array(values)
         order = np.argsort(array[:, 0], kind="stable")
-        series[name] = Poses(array[order, 0], array[order, 1:])
+        series[name] = Trajectory(array[order, 0], array[order, 1:])
     q, r = noise_from_name(path.name)
     return EkfRun(path.stem, series["meas"], series["ekf"], series["odom"], q, r)
 
 
-def odometry_from_odom(odom: Poses) -> Odometry:
+def odometry_from_odom(odom: Trajectory) -> Odometry:
     """Wheel speeds worked back from the dead-reckoning pose, stamped at the later sample."""
     t = odom.t_s
     theta = np.unwrap(odom.pose[:, 2])
@@ -97,15 +98,15 @@ def odometry_from_odom(odom: Poses) -> Odometry:
     return Odometry(t[1:], left, right)
 
 
-def odometry_held(odom: Poses) -> Odometry:
+def odometry_held(odom: Trajectory) -> Odometry:
     """The same wheel speeds stamped at the start of their interval (held forward), for the
     ordered policy."""
     worked = odometry_from_odom(odom)
     return Odometry(odom.t_s[:-1], worked.left_rad_s, worked.right_rad_s)
 
 
-def measurements(meas: Poses, offset_s: float = 0.0) -> Poses:
-    return Poses(meas.t_s + offset_s, meas.pose)
+def measurements(meas: Trajectory, offset_s: float = 0.0) -> Trajectory:
+    return Trajectory(meas.t_s + offset_s, meas.pose)
 
 
 # --- mocap logs (mocap_logs/ros.T*.csv) -------------------------------------------------------

@@ -26,7 +26,8 @@ from typing import Any, Concatenate, ParamSpec, TypeVar
 import numpy as np
 
 from rollo.formats.rollo2016 import FormatError
-from rollo.numerics.timeseries import Poses, last_per_stamp
+from rollo.numerics.timeseries import last_per_stamp
+from rollo.numerics.trajectory import Trajectory
 
 TWIST = "geometry_msgs/msg/Twist"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
@@ -190,7 +191,7 @@ def read_control(path: Path, topic: str, header_offset_s: float | None = None) -
 
 
 @_read_as_bag
-def read_poses(path: Path, topic: str, tf: tuple[str, str] | None = None, what: str = "poses") -> Poses:
+def read_poses(path: Path, topic: str, tf: tuple[str, str] | None = None, what: str = "poses") -> Trajectory:
     """The planar poses of a pose topic (or of the ``tf`` PARENT → CHILD transform of a TF topic),
     by their header stamps, with their x, y, yaw covariance when the messages carry one."""
     bag = _Bag(path)
@@ -224,7 +225,7 @@ def read_poses(path: Path, topic: str, tf: tuple[str, str] | None = None, what: 
     poses = np.array(pose, dtype=np.float64)
     cov = np.array(covariance) if covariance else None
     keep = last_per_stamp(times)
-    return Poses(times[keep], poses[keep], None if cov is None else cov[keep])
+    return Trajectory(times[keep], poses[keep], None if cov is None else cov[keep])
 
 
 def topic_type(path: Path, topic: str) -> str | None:

@@ -13,8 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate
+from rollo.metrics.association import Alignment, MetricsError, align, associate
 from rollo.numerics.angles import wrap_angle
+from rollo.numerics.trajectory import Trajectory
 
 DELTA_UNITS = ("m", "s")
 

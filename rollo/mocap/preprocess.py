@@ -17,7 +17,7 @@ from enum import StrEnum
 import numpy as np
 
 from rollo.numerics.angles import wrap_angle
-from rollo.numerics.timeseries import Poses
+from rollo.numerics.trajectory import Trajectory
 
 DEFAULT_RATE_HZ = 25.0
 DEFAULT_SAMPLESIZE = 4
@@ -63,7 +63,7 @@ def preprocess(
     mode: PreprocessMode | str = PreprocessMode.LATEST,
     samplesize: int = DEFAULT_SAMPLESIZE,
     yaw_offset_rad: float = 0.0,
-) -> Poses:
+) -> Trajectory:
     if mode not in MODES:
         raise ValueError(f"preprocessor mode must be one of {tuple(map(str, MODES))}, got {mode!r}")
     if rate_hz <= 0 or samplesize < 1:
@@ -72,7 +72,7 @@ def preprocess(
     keep &= np.all(np.isfinite(xyz), axis=1)
     t, pose = np.asarray(t_s)[keep], np.asarray(xyz)[keep]
     if not len(t):
-        return Poses(np.zeros(0), np.zeros((0, 3)))
+        return Trajectory(np.zeros(0), np.zeros((0, 3)))
     order = np.argsort(t, kind="stable")
     t, pose = t[order], pose[order]
     newest = _published(t, rate_hz)
@@ -91,4 +91,4 @@ def preprocess(
         heading = np.arctan2(c_sin[newest + 1] - c_sin[first], c_cos[newest + 1] - c_cos[first])
         out = np.column_stack([xy, heading])
     out[:, 2] = wrap_angle(out[:, 2] + yaw_offset_rad)
-    return Poses(out_t, out)
+    return Trajectory(out_t, out)

@@ -1,9 +1,6 @@
-"""Time-stamped samples: the two streams every part of rollo passes around, and one ordering
-rule for all of them.
-
-:class:`Odometry` is wheel speeds with their stamps (the filter's control input);
-:class:`Poses` is planar poses (x, y, θ) with their stamps: mocap measurements, a logged
-estimate, dead reckoning, ground truth.
+"""Time-stamped samples: wheel speeds with their stamps (:class:`Odometry`, the filter's
+control input), and one ordering rule for every stream (the poses' type is
+:class:`rollo.numerics.trajectory.Trajectory`).
 """
 
 from __future__ import annotations
@@ -34,16 +31,6 @@ class Odometry:
     right_rad_s: np.ndarray
 
 
-@dataclass(frozen=True, slots=True)
-class Poses:
-    """Planar poses with their stamps (s): ``pose`` is (n, 3), columns x (m), y (m), θ (rad);
-    ``covariance`` (n, 3, 3), when each pose says how good it is (a ROS pose with covariance)."""
-
-    t_s: np.ndarray
-    pose: np.ndarray
-    covariance: np.ndarray | None = None
-
-
 def one_per_stamp_in_order(t_s: np.ndarray) -> bool:
     """Whether the stamps strictly increase (in time order, none twice): inputs usually do, and
     then there is nothing to sort or drop."""
@@ -64,4 +51,4 @@ def last_per_stamp(t_s: np.ndarray) -> np.ndarray:
     return index
 
 
-__all__ = ["Odometry", "OdometryLike", "Poses", "last_per_stamp", "one_per_stamp_in_order"]
+__all__ = ["Odometry", "OdometryLike", "last_per_stamp", "one_per_stamp_in_order"]

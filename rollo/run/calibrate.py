@@ -38,9 +38,10 @@ from rollo.filter.model import Noise
 from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
 from rollo.filter.params import Params, filter_config
 from rollo.filter.types import FilterConfig, QMode
-from rollo.metrics.trajectory import MetricsError, Trajectory
+from rollo.metrics.association import MetricsError
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.process.pool import WorkerPool
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
@@ -168,7 +169,7 @@ class Calibration:
 
 def calibrate_arrays(
     odometry: Odometry,
-    measurements: Poses,
+    measurements: Trajectory,
     truth: Trajectory | None,
     window: tuple[float, float],
     base: FilterConfig,
@@ -191,7 +192,7 @@ def calibrate_arrays(
 
 
 def for_smoothing(
-    calibration: Calibration, executed: Odometry, measurements: Poses, truth: Trajectory, fitted: FilterConfig
+    calibration: Calibration, executed: Odometry, measurements: Trajectory, truth: Trajectory, fitted: FilterConfig
 ) -> Calibration:
     """``calibration`` with its Q refined for the smoother (:func:`tune_for_smoothing`), on the
     odometry as executed and the measurements with the heading offset applied."""
@@ -206,7 +207,7 @@ class RunInputs:
 
     path: Path | None  # None: arrays handed in (errors then name no file)
     odometry: Odometry
-    measurements: Poses
+    measurements: Trajectory
     truth: Trajectory | None
     truth_label: str
     window: tuple[float, float]
@@ -308,7 +309,7 @@ class _Fit:
     each: list[OdometryFit]
     noise: NoiseFit
     executed: list[Odometry]
-    corrected: list[Poses]
+    corrected: list[Trajectory]
 
 
 def _fit(runs: Sequence[RunInputs], progress: Callable[[int, int], None] | None, workers: Workers | None) -> _Fit:
@@ -336,7 +337,7 @@ def _fit(runs: Sequence[RunInputs], progress: Callable[[int, int], None] | None,
     executed = [fitted.apply(run.odometry) for run in runs]  # the heading offset below does not change it
     sin_sum = cos_sum = 0.0
     for run, odometry, reference in zip(runs, executed, references, strict=True):
-        window_meas = Poses(*_inside(run.measurements, run.window))
+        window_meas = Trajectory(*_inside(run.measurements, run.window))
         if run.truth is not None:
             offset = heading_offset_against_truth(window_meas, run.truth)
         else:  # the lab: the rigid body against the direction of travel
@@ -345,10 +346,10 @@ def _fit(runs: Sequence[RunInputs], progress: Callable[[int, int], None] | None,
         cos_sum += len(window_meas.t_s) * math.cos(offset)
     offset = math.atan2(sin_sum, cos_sum)
     fitted = replace(fitted, heading_offset_rad=offset)
-    corrected = [Poses(run.measurements.t_s, run.measurements.pose + np.array([0.0, 0.0, offset])) for run in runs]
+    corrected = [Trajectory(run.measurements.t_s, run.measurements.pose + np.array([0.0, 0.0, offset])) for run in runs]
     variances, counts = [], []
     for run, poses in zip(runs, corrected, strict=True):
-        window_corrected = Poses(*_inside(poses, run.window))
+        window_corrected = Trajectory(*_inside(poses, run.window))
         try:
             r_run = (
                 measurement_noise(window_corrected, run.truth)
@@ -371,7 +372,7 @@ def _fit(runs: Sequence[RunInputs], progress: Callable[[int, int], None] | None,
     return _Fit(params, whole, each, noise_fit, executed, corrected)
 
 
-def _inside(poses: Poses, window: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+def _inside(poses: Trajectory, window: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
     inside = (poses.t_s >= window[0]) & (poses.t_s <= window[1])
     return poses.t_s[inside], poses.pose[inside]
 

@@ -30,13 +30,14 @@ from rollo.formats.cleaning import clean_stream
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.io.files import check_output
+from rollo.metrics.association import Alignment, MetricsError, align, associate, interpolate
 from rollo.metrics.consistency import Consistency, nees
 from rollo.metrics.pose_errors import PoseErrors, Stats, ape, best_time_offset, rpe
-from rollo.metrics.trajectory import Alignment, MetricsError, Trajectory, align, associate, interpolate
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.covariance import covariance_from_upper
-from rollo.numerics.timeseries import Odometry, Poses, last_per_stamp
+from rollo.numerics.timeseries import Odometry, last_per_stamp
+from rollo.numerics.trajectory import Trajectory
 from rollo.process import signals_held
 from rollo.record import paths
 from rollo.record.eval_log import log_aligned_map, log_drift, log_error_bands, log_errors, log_nees
@@ -323,7 +324,7 @@ def _subject(
 
 
 def outage_drift(
-    odometry: Odometry, measurements: Poses, truth: Trajectory, settings: EvalSettings
+    odometry: Odometry, measurements: Trajectory, truth: Trajectory, settings: EvalSettings
 ) -> tuple[DriftPoint, ...]:
     """The filter re-run with mocap withheld in windows of each length: position error at the
     end of each window, against the truth."""
@@ -343,7 +344,7 @@ def outage_drift(
             continue
         window = np.searchsorted(starts, measurements.t_s, side="right") - 1
         withheld = (window >= 0) & (measurements.t_s < starts[np.clip(window, 0, None)] + length)
-        kept = Poses(measurements.t_s[~withheld], measurements.pose[~withheld])
+        kept = Trajectory(measurements.t_s[~withheld], measurements.pose[~withheld])
         result, _ = run_batch(odometry, kept, config)
         # the last prediction row of each window: the estimate before mocap returns
         predicted = result.status == StatusCode.PREDICTION
@@ -366,7 +367,7 @@ def _nees(
 ) -> tuple[Trajectory, Trajectory, np.ndarray, np.ndarray]:
     """(the trajectory and the truth associated, the NEES of each associated row, their indices)."""
     index, est, ref = associate(trajectory, truth, settings.max_gap_s, offset)
-    return est, ref, nees(est.poses(), covariance[index], ref.poses()), index
+    return est, ref, nees(est.pose, covariance[index], ref.pose), index
 
 
 def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
@@ -397,7 +398,7 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
             est, ref, values, index = _nees(estimate, covariance, truth, settings, offset)
             nees_result = Consistency.of(values)
             nees_series = (est.t_s, values)
-            error = est.poses() - ref.poses()
+            error = est.pose - ref.pose
             error[:, 2] = wrap_angle(error[:, 2])
             two_sigma = 2.0 * np.sqrt(np.clip(np.diagonal(covariance[index], axis1=1, axis2=2), 0.0, None))
             error_series = (est.t_s, error, two_sigma)

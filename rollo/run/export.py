@@ -29,8 +29,8 @@ from rosbags.rosbag2 import WriterError as WriterError2
 from rollo.errors import RolloError
 from rollo.formats.rosbag import PoseStream, TwistStream, write_bag
 from rollo.io.files import partial_path
-from rollo.metrics.trajectory import Trajectory
 from rollo.numerics.covariance import covariance_from_upper
+from rollo.numerics.trajectory import Trajectory
 from rollo.process import signals_held
 from rollo.record import paths
 from rollo.record.inputs import recorded_odometry
@@ -63,7 +63,7 @@ def _poses(recording: Recording, entity: str, heading: str, field: str) -> tuple
     if not recording.rows(entity):
         return None
     trajectory = recorded_trajectory(recording, entity, heading, field)
-    return None if np.isnan(trajectory.theta).any() else (trajectory.t_s, trajectory.poses())
+    return None if np.isnan(trajectory.theta).any() else (trajectory.t_s, trajectory.pose)
 
 
 def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
@@ -94,7 +94,7 @@ def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
                 return streams
             held = np.clip(np.searchsorted(odometry.t_s, reckoned.t_s, side="right") - 1, 0, len(v) - 1)
             twist = np.column_stack([v[held], w[held]])
-            streams.append(PoseStream(ODOMETRY, reckoned.t_s, reckoned.poses(), twist=twist))
+            streams.append(PoseStream(ODOMETRY, reckoned.t_s, reckoned.pose, twist=twist))
     return streams
 
 

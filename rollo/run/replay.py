@@ -48,7 +48,8 @@ from rollo.formats.tum import write_tum
 from rollo.io.files import check_output, refuse_input_as_output
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode
 from rollo.numerics.angles import wrap_angle
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.process import Worker
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
@@ -151,7 +152,7 @@ class ReplayOutcome:
     tum: Path | None
 
 
-def compare(result: FilterResult, logged: Poses, *, skip_first: bool = True) -> Comparison:
+def compare(result: FilterResult, logged: Trajectory, *, skip_first: bool = True) -> Comparison:
     """Match updates to logged estimates by stamp; errors over the matched ones. With
     ``skip_first`` the first logged row (the one a ``--init logged`` run starts from) is not counted."""
     logged_t, logged_x = (logged.t_s[1:], logged.pose[1:]) if skip_first else (logged.t_s, logged.pose)
@@ -178,7 +179,7 @@ def _score(comparison: Comparison) -> tuple[bool, float]:
 
 
 def choose_loop_phase(
-    odometry: Odometry, meas: Poses, noise: Noise, init: SeedInit, logged: Poses
+    odometry: Odometry, meas: Trajectory, noise: Noise, init: SeedInit, logged: Trajectory
 ) -> tuple[float, FilterResult, Comparison]:
     """The loop delay in [0, 0.1) s that best reproduces the logged estimate: enough coverage
     first, then the smallest mean position error."""
@@ -269,7 +270,7 @@ def _recording_started(path: Path, mocap: MocapPreprocessing) -> Iterator[Callab
     makes its arrays (a third of the tables' size to send back)."""
     from rollo.record.reader import started_both
 
-    read_poses: Callable[[Path], tuple[Poses, Poses | None]] = partial(_recorded_poses, mocap=mocap)
+    read_poses: Callable[[Path], tuple[Trajectory, Trajectory | None]] = partial(_recorded_poses, mocap=mocap)
     with started_both(_recorded_wheel_speeds, read_poses, path) as answers:
 
         def loaded() -> ReplayInput:
@@ -300,7 +301,7 @@ def _recorded_wheel_speeds(path: Path) -> Odometry:
     return odometry
 
 
-def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Poses, Poses | None]:
+def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Trajectory, Trajectory | None]:
     """The measurements (the mocap through the preprocessor) and the simulator's truth, if any."""
     from rollo.record.inputs import recorded_mocap
 
@@ -310,7 +311,7 @@ def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Poses, Poses
     reference = None
     if recording.rows(paths.TRUTH_POSE):
         origins = recording.vectors(paths.TRUTH_POSE, "origins")
-        reference = Poses(
+        reference = Trajectory(
             recording.times_s(paths.TRUTH_POSE),
             np.column_stack([origins[:, 0], origins[:, 1], recording.scalars(paths.HEADING_TRUTH)]),
         )
@@ -328,7 +329,7 @@ def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> Seed
     return SeedInit(float(data.measurements.t_s[0]), data.measurements.pose[0].copy(), np.eye(3))
 
 
-def compare_to_truth(result: FilterResult, truth: Poses) -> Comparison:
+def compare_to_truth(result: FilterResult, truth: Trajectory) -> Comparison:
     """Errors against a reference interpolated at the update stamps (accepted updates only)."""
     inside = (result.t_s >= truth.t_s[0]) & (result.t_s <= truth.t_s[-1]) & (result.status == 0)
     if not inside.any():

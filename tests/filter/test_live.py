@@ -10,7 +10,7 @@ from rollo.filter.model import Noise
 from rollo.filter.ordered import run_ordered
 from rollo.filter.types import FilterConfig
 from rollo.mocap.preprocess import preprocess
-from rollo.numerics.timeseries import Poses
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.protocol import Mode, encode
 from tests.filter.test_ordered import simulate
 
@@ -46,7 +46,7 @@ def test_live_localizer_equals_offline() -> None:
     t_live = np.concatenate([r.t_s for r in rows])
     x_live = np.concatenate([r.x for r in rows])
     measured = preprocess(truth.mocap_t_s, xyz, truth.mocap_valid)
-    offline, _ = run_ordered(odometry, Poses(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
+    offline, _ = run_ordered(odometry, Trajectory(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
     assert np.array_equal(t_live, offline.t_s)
     assert np.abs(x_live - offline.x).max() < 1e-12
 
@@ -84,6 +84,6 @@ def test_a_live_filter_keeps_its_recent_past_only_and_still_equals_offline() -> 
     t_live = np.concatenate([r.t_s for r in rows])
     x_live = np.concatenate([r.x for r in rows])
     measured = preprocess(truth.mocap_t_s, xyz, truth.mocap_valid)
-    offline, _ = run_ordered(odometry, Poses(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
+    offline, _ = run_ordered(odometry, Trajectory(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
     assert np.array_equal(t_live, offline.t_s)
     assert np.abs(x_live - offline.x).max() < 1e-9

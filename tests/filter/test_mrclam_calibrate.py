@@ -17,8 +17,8 @@ from rollo.filter.params import Params, ParamsError, read_params, write_params
 from rollo.filter.types import FilterConfig, QMode, Status
 from rollo.formats.inputs import SyntheticMocap, mrclam_input, outage_mask
 from rollo.formats.mrclam import read_groundtruth, read_odometry
-from rollo.metrics.trajectory import Trajectory
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.robot.kinematics import OdometryParams, control, unicycle_of_wheel_speeds, unicycle_wheel_speeds
@@ -104,7 +104,7 @@ def test_the_fit_leaves_what_a_run_cannot_show_at_its_default() -> None:
 
 def test_the_fit_refuses_a_robot_that_did_not_move() -> None:
     from rollo.filter.fit import fit_odometry
-    from rollo.metrics.trajectory import MetricsError
+    from rollo.metrics.association import MetricsError
 
     commands, _ = _executed(OdometryParams(), np.full(1000, 0.08), np.zeros(1000))
     still = Trajectory.of(commands.t_s, np.zeros((1000, 3)))
@@ -158,13 +158,13 @@ def test_the_gate_gives_way_to_measurements_that_agree_with_each_other() -> None
     z[t >= 2.0, 0] = 1.0
     config = FilterConfig(noise=Noise.uniform(0.001, 0.01))
     for run in (run_batch, run_ordered):
-        result, events = run(odometry, Poses(t, z), config)
+        result, events = run(odometry, Trajectory(t, z), config)
         jump = int(np.flatnonzero(t >= 2.0)[0])
         assert result.status[jump : jump + 3].tolist() == [Status.REJECTED, Status.REJECTED, Status.RESET]
         assert result.x[jump + 2, 0] == 1.0 and result.x[-1, 0] == pytest.approx(1.0, abs=1e-9)
         assert any("re-started at the measurement after 3 rejections" in e.text for e in events)
     never = FilterConfig(noise=Noise.uniform(0.001, 0.01), reset_after=0)
-    result, _ = run_batch(odometry, Poses(t, z), never)
+    result, _ = run_batch(odometry, Trajectory(t, z), never)
     assert result.x[-1, 0] == pytest.approx(0.0, abs=1e-9)  # without it the filter stays lost
 
 
@@ -312,7 +312,7 @@ def test_the_mocap_noise_from_its_own_jitter() -> None:
     sigma = np.array([0.0005, 0.0005, math.radians(0.2)])
     noisy = true + rng.normal(size=true.shape) * sigma
     kept = rng.random(len(t)) > 0.1
-    assert measurement_noise_from_jitter(Poses(t[kept], noisy[kept])) == pytest.approx(sigma, rel=0.05)
+    assert measurement_noise_from_jitter(Trajectory(t[kept], noisy[kept])) == pytest.approx(sigma, rel=0.05)
 
 
 def test_calibrate_without_a_truth_takes_r_from_the_mocap(tmp_path: Path) -> None:
@@ -380,7 +380,7 @@ def test_calibrate_smooth_without_a_truth_is_a_one_line_error() -> None:
     t = np.arange(0.0, 20.0, 0.04)
     odometry = Odometry(t, np.full(len(t), 9.53), np.full(len(t), 9.53))
     v = 9.53 * 0.0076
-    measurements = Poses(t, np.column_stack([v * t, np.zeros(len(t)), np.zeros(len(t))]))
+    measurements = Trajectory(t, np.column_stack([v * t, np.zeros(len(t)), np.zeros(len(t))]))
     with pytest.raises(CalibrationError, match=r"^--smooth tunes Q against a truth, and this run has none"):
         calibrate_arrays(
             odometry, measurements, None, (0.0, 20.0), FilterConfig(noise=Noise.uniform(0.1, 0.1)), smooth=True

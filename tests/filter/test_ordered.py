@@ -13,7 +13,8 @@ from rollo.filter.ordered import OrderedFilter, run_ordered
 from rollo.filter.segment import propagate, propagate_steps
 from rollo.filter.types import FilterConfig, QMode, Status
 from rollo.numerics.angles import wrap_angle
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.model import datagram_wheel_speeds
 from rollo.robot.protocol import Mode, encode
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
@@ -39,10 +40,10 @@ def simulate(commands: list[tuple[bytes, float]], seed: int = 0, theta0: float =
     return Odometry(np.array(t_odo), np.array(left), np.array(right)), SimSamples.concatenate(parts)
 
 
-def mocap(samples: SimSamples, keep: np.ndarray | None = None) -> Poses:
+def mocap(samples: SimSamples, keep: np.ndarray | None = None) -> Trajectory:
     mask = np.ones(len(samples.mocap_t_s), dtype=bool) if keep is None else keep
     xyz = np.column_stack([samples.mocap_x_m, samples.mocap_y_m, samples.mocap_theta_rad])[mask]
-    return Poses(samples.mocap_t_s[mask], xyz)
+    return Trajectory(samples.mocap_t_s[mask], xyz)
 
 
 def test_closed_form_segment_equals_the_step_recursion() -> None:
@@ -100,7 +101,7 @@ def test_outage_grows_the_covariance_and_the_estimate_recovers() -> None:
 def test_outlier_is_rejected_and_recorded() -> None:
     odometry, truth = simulate([(encode(Mode.FORWARD, 19, 19), 6.0)], seed=3)
     clean = mocap(truth)
-    bad = Poses(clean.t_s.copy(), clean.pose.copy())
+    bad = Trajectory(clean.t_s.copy(), clean.pose.copy())
     i = int(np.searchsorted(bad.t_s, 3.0))
     bad.pose[i, 1] += 1.0  # one sample 1 m off
     result, events = run_ordered(odometry, bad, CONFIG)
@@ -133,7 +134,7 @@ def test_late_measurements_give_the_sorted_stream_estimate() -> None:
 def test_duplicates_and_unsorted_input() -> None:
     odometry, truth = simulate([(encode(Mode.FORWARD, 12, 12), 1.0)])
     stream = mocap(truth)
-    doubled = Poses(np.concatenate([stream.t_s, stream.t_s[:10]]), np.concatenate([stream.pose, stream.pose[:10]]))
+    doubled = Trajectory(np.concatenate([stream.t_s, stream.t_s[:10]]), np.concatenate([stream.pose, stream.pose[:10]]))
     result, events = run_ordered(odometry, doubled, CONFIG)
     reference, _ = run_ordered(odometry, stream, CONFIG)
     assert np.array_equal(result.t_s, reference.t_s)
@@ -156,7 +157,6 @@ def test_the_sensor_timeout_is_one_rule_of_the_mocap_rate() -> None:
 def test_the_outage_drift_of_1_hz_mocap_has_its_1_s_point() -> None:
     """With the timeout of the measured 1 Hz rate, a 1 s window shows as prediction rows: the
     curve starts at 1 s, and a straight run at the commanded speed drifts by nothing."""
-    from rollo.metrics.trajectory import Trajectory
     from rollo.robot.kinematics import unicycle_of_wheel_speeds
     from rollo.run.eval import EvalSettings, outage_drift
 
@@ -164,7 +164,7 @@ def test_the_outage_drift_of_1_hz_mocap_has_its_1_s_point() -> None:
     odometry = Odometry(t, np.full(len(t), 2.0), np.full(len(t), 2.0))
     speed = float(unicycle_of_wheel_speeds(np.array([2.0]), np.array([2.0]))[0][0])
     t_fix = np.arange(0.0, 120.0, 1.0)
-    fixes = Poses(t_fix, np.column_stack([speed * t_fix, np.zeros(len(t_fix)), np.zeros(len(t_fix))]))
+    fixes = Trajectory(t_fix, np.column_stack([speed * t_fix, np.zeros(len(t_fix)), np.zeros(len(t_fix))]))
     truth = Trajectory.of(t, np.column_stack([speed * t, np.zeros(len(t)), np.zeros(len(t))]))
     points = outage_drift(odometry, fixes, truth, EvalSettings(truth=None, mocap_rate_hz=25.0))
     assert [p.outage_s for p in points] == [1.0, 2.0, 5.0, 10.0, 20.0]

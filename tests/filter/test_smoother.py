@@ -14,7 +14,8 @@ from rollo.filter.model import Noise
 from rollo.filter.smoother import restart_runs, rts_smooth, smooth_run
 from rollo.filter.types import FilterConfig, FilterResult, Status
 from rollo.formats.tum import read_tum
-from rollo.numerics.timeseries import Odometry, Poses
+from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.robot.kinematics import control
@@ -79,7 +80,7 @@ def test_inside_an_outage_it_is_better_than_the_filter_and_consistent() -> None:
     config = FilterConfig(
         noise=Noise((0.004, 0.004, 0.004), (0.003, 0.003, 0.005)), timeout_s=0.15, gate_probability=None
     )
-    result, _, prediction = run_batch_predicted(Odometry(t, left, right), Poses(t[kept], z), config)
+    result, _, prediction = run_batch_predicted(Odometry(t, left, right), Trajectory(t[kept], z), config)
     smoothed = rts_smooth(result, prediction)
     true = np.column_stack([np.interp(result.t_s, t, x), np.interp(result.t_s, t, y)])
     inside = (result.t_s > 12.2) & (result.t_s < 15.8)
@@ -110,7 +111,7 @@ def test_a_restart_after_an_outage_is_smoothed_across_by_a_second_pass() -> None
     kept = every[(t[every] < 12.0) | (t[every] > 16.0)]
     z = np.column_stack([x[kept], y[kept], theta[kept]]) + rng.normal(0.0, [0.002, 0.002, 0.003], (len(kept), 3))
     config = FilterConfig(noise=Noise((0.002, 0.002, 0.002), (0.002, 0.002, 0.003)), timeout_s=0.15)
-    odometry, measurements = Odometry(t, left, right), Poses(t[kept], z)
+    odometry, measurements = Odometry(t, left, right), Trajectory(t[kept], z)
     result, _, prediction = run_batch_predicted(odometry, measurements, config)
     events = np.isin(result.status, [Status.REJECTED, Status.RESET])
     assert [Status(s).name for s in result.status[events]] == [

@@ -9,7 +9,7 @@ import pytest
 
 from rollo.formats.rollo2016 import FormatError, noise_from_name, odometry_from_odom, read_ekf_run
 from rollo.formats.tum import read_tum, write_tum
-from rollo.numerics.timeseries import Poses
+from rollo.numerics.trajectory import Trajectory
 from rollo.record.ellipse import ellipse_polygons
 from tests.conftest import DATASETS
 
@@ -53,7 +53,7 @@ def test_odometry_inverts_the_prediction() -> None:
     theta_wrapped = np.remainder(theta + np.pi, 2 * np.pi) - np.pi
     x = np.cumsum(np.r_[0, 0.01 * np.cos(theta[:-1] - 0.1)])
     y = np.cumsum(np.r_[0, 0.01 * np.sin(theta[:-1] - 0.1)])
-    odometry = odometry_from_odom(Poses(t, np.column_stack([x, y, theta_wrapped])))
+    odometry = odometry_from_odom(Trajectory(t, np.column_stack([x, y, theta_wrapped])))
     assert np.allclose(odometry.left_rad_s - odometry.right_rad_s, 0.2 * 0.0205 / (0.1 * 0.0076))
     assert np.allclose((odometry.left_rad_s + odometry.right_rad_s) / 2, 0.01 / (0.1 * 0.0076))
 

@@ -10,9 +10,14 @@ import numpy as np
 import pytest
 
 from rollo.formats.tum import write_tum
+from rollo.metrics.association import MetricsError, align, associate
 from rollo.metrics.consistency import Consistency, band, chi2_quantile, nees
 from rollo.metrics.pose_errors import Stats, ape, best_time_offset, pairs_by_path, pairs_by_time, rpe
-from rollo.metrics.trajectory import MetricsError, Trajectory, align, associate
+from rollo.numerics.trajectory import Trajectory
+
+
+def planar(t_s: np.ndarray, xy: np.ndarray, theta: np.ndarray) -> Trajectory:
+    return Trajectory(t_s, np.column_stack([xy, theta]))
 
 
 def wavy(n: int = 400, seed: int = 3) -> Trajectory:
@@ -22,14 +27,14 @@ def wavy(n: int = 400, seed: int = 3) -> Trajectory:
     speed = 0.3 + 0.1 * np.sin(t / 3.0)
     x = np.concatenate([[0.0], np.cumsum(speed[:-1] * np.cos(heading[:-1]) * 0.1)])
     y = np.concatenate([[0.0], np.cumsum(speed[:-1] * np.sin(heading[:-1]) * 0.1)])
-    return Trajectory(t, np.column_stack([x, y]), heading)
+    return planar(t, np.column_stack([x, y]), heading)
 
 
 def moved(trajectory: Trajectory, angle: float, shift: tuple[float, float]) -> Trajectory:
     c, s = math.cos(angle), math.sin(angle)
     xy = trajectory.xy @ np.array([[c, -s], [s, c]]).T + np.array(shift)
     theta = np.remainder(trajectory.theta + angle + np.pi, 2 * np.pi) - np.pi
-    return Trajectory(trajectory.t_s, xy, theta)
+    return planar(trajectory.t_s, xy, theta)
 
 
 # --- hand-computed ---------------------------------------------------------------------------
@@ -37,7 +42,7 @@ def moved(trajectory: Trajectory, angle: float, shift: tuple[float, float]) -> T
 
 def test_a_known_offset() -> None:
     ref = wavy()
-    est = Trajectory(ref.t_s, ref.xy + np.array([0.03, -0.04]), ref.theta)
+    est = planar(ref.t_s, ref.xy + np.array([0.03, -0.04]), ref.theta)
     errors = ape(est, ref)
     assert errors.translation_m == pytest.approx(np.full(len(ref), 0.05), abs=1e-12)
     assert errors.translation.rmse == pytest.approx(0.05, abs=1e-12)
@@ -67,8 +72,8 @@ def test_a_known_rotation_is_removed_by_either_alignment() -> None:
 def test_a_known_drift() -> None:
     # straight along x at 1 m/s; the estimate's speed is 2 % high: 2 cm per metre, 2 cm per second
     t = np.arange(0, 20.01, 0.1)
-    ref = Trajectory(t, np.column_stack([t, np.zeros_like(t)]), np.zeros_like(t))
-    est = Trajectory(t, np.column_stack([1.02 * t, np.zeros_like(t)]), np.zeros_like(t))
+    ref = planar(t, np.column_stack([t, np.zeros_like(t)]), np.zeros_like(t))
+    est = planar(t, np.column_stack([1.02 * t, np.zeros_like(t)]), np.zeros_like(t))
     assert ape(est, ref).translation.max == pytest.approx(0.02 * 20, abs=1e-9)
     per_m = rpe(est, ref, 1.0, "m")
     # pairs are cut on the estimate's path (evo): every 1.02 m ≥ 1 m, i.e. each 0.1 s step of 0.102 m × 10
@@ -76,13 +81,13 @@ def test_a_known_drift() -> None:
     per_s = rpe(est, ref, 1.0, "s")
     assert len(per_s.t_s) == 20 and per_s.translation_m == pytest.approx(np.full(20, 0.02), abs=1e-9)
     # a heading drift of 0.01 rad/s: the rotation part of the RPE per second is 0.01 rad
-    est_turning = Trajectory(t, ref.xy, 0.01 * t)
+    est_turning = planar(t, ref.xy, 0.01 * t)
     assert rpe(est_turning, ref, 1.0, "s").rotation_rad == pytest.approx(np.full(20, 0.01), abs=1e-9)
 
 
 def test_pairs_by_path_and_time() -> None:
     t = np.arange(11.0)
-    traj = Trajectory(t, np.column_stack([0.4 * t, np.zeros(11)]), np.zeros(11))
+    traj = planar(t, np.column_stack([0.4 * t, np.zeros(11)]), np.zeros(11))
     assert pairs_by_path(traj, 1.0).tolist() == [[0, 3], [3, 6], [6, 9]]  # 1.2 m ≥ 1 m each
     assert pairs_by_time(traj, 2.5).tolist() == [[0, 3], [3, 6], [6, 9]]
     # a delta below any stamp's spacing (eval --rpe-delta-s 1e-300 spun for ever): every next stamp
@@ -90,7 +95,7 @@ def test_pairs_by_path_and_time() -> None:
 
 
 def test_association_interpolates_and_respects_gaps() -> None:
-    ref = Trajectory(
+    ref = planar(
         np.array([0.0, 1.0, 2.0, 5.0, 6.0]),
         np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [5.0, 0.0], [6.0, 0.0]]),
         np.array([3.0, -3.0, -3.0, 0.0, 0.0]),  # crossing ±π between 0 and 1
@@ -145,7 +150,7 @@ def noisy_estimate() -> tuple[Trajectory, Trajectory]:
     rng = np.random.default_rng(7)
     drift = np.cumsum(rng.normal(0, 0.003, (len(ref), 2)), axis=0)
     est = moved(
-        Trajectory(ref.t_s, ref.xy + drift, ref.theta + np.cumsum(rng.normal(0, 0.002, len(ref)))), 0.05, (0.2, -0.1)
+        planar(ref.t_s, ref.xy + drift, ref.theta + np.cumsum(rng.normal(0, 0.002, len(ref)))), 0.05, (0.2, -0.1)
     )
     return est, ref
 
@@ -156,7 +161,7 @@ def tum_rounded(traj: Trajectory, tmp_path: Path, name: str) -> Trajectory:
 
     write_tum(tmp_path / f"{name}-round.txt", traj.t_s, traj.xy[:, 0], traj.xy[:, 1], traj.theta)
     t, x, y, theta = read_tum(tmp_path / f"{name}-round.txt")
-    return Trajectory(t, np.column_stack([x, y]), theta)
+    return planar(t, np.column_stack([x, y]), theta)
 
 
 @pytest.mark.parametrize("mode", ["none", "origin", "se2"])

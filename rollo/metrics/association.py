@@ -1,4 +1,4 @@
-"""Planar trajectories, their association in time and their alignment (pure, arrays).
+"""Trajectories associated in time and aligned (pure, arrays).
 
 Association is by interpolation: the reference is interpolated (headings unwrapped) at the
 estimate's stamps that fall inside it, never across a reference gap longer than ``max_gap_s``;
@@ -8,14 +8,13 @@ no nearest-neighbour search, so it is linear in the lengths (two sorted arrays).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
 
 from rollo.errors import RolloError
 from rollo.numerics.angles import wrap_angle
-from rollo.numerics.timeseries import last_per_stamp
+from rollo.numerics.trajectory import Trajectory
 
 
 class Alignment(StrEnum):
@@ -33,48 +32,17 @@ class MetricsError(RolloError):
     """The trajectories cannot be compared (no overlap, too few poses, bad options)."""
 
 
-@dataclass(frozen=True, slots=True)
-class Trajectory:
-    """Poses (x m, y m, θ rad) at increasing stamps (s)."""
-
-    t_s: np.ndarray
-    xy: np.ndarray  # (n, 2)
-    theta: np.ndarray  # (n,)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
-
-    @staticmethod
-    def of(t_s: np.ndarray, poses: np.ndarray) -> Trajectory:
-        """From (n, 3) poses; sorted by time, repeated stamps keep their last pose."""
-        t = np.asarray(t_s, dtype=np.float64)
-        poses = np.asarray(poses, dtype=np.float64)
-        keep = last_per_stamp(t)
-        return Trajectory(t[keep], poses[keep, :2], poses[keep, 2])
-
-    def poses(self) -> np.ndarray:
-        return np.column_stack([self.xy, self.theta])
-
-    def select(self, mask: np.ndarray) -> Trajectory:
-        return Trajectory(self.t_s[mask], self.xy[mask], self.theta[mask])
-
-    def shifted(self, offset_s: float) -> Trajectory:
-        return Trajectory(self.t_s + offset_s, self.xy, self.theta)
-
-    def path_length_m(self) -> float:
-        return float(np.hypot(*np.diff(self.xy, axis=0).T).sum()) if len(self) > 1 else 0.0
-
-
 def interpolate(reference: Trajectory, t_s: np.ndarray) -> np.ndarray:
     """Reference poses at ``t_s`` (inside its span), heading interpolated on the unwrapped angle."""
     unwrapped = np.unwrap(reference.theta)
-    return np.column_stack(
+    interpolated: np.ndarray = np.column_stack(
         [
             np.interp(t_s, reference.t_s, reference.xy[:, 0]),
             np.interp(t_s, reference.t_s, reference.xy[:, 1]),
             wrap_angle(np.interp(t_s, reference.t_s, unwrapped)),
         ]
     )
+    return interpolated
 
 
 def associate(
@@ -95,13 +63,14 @@ def associate(
         raise MetricsError("the estimate and the reference do not overlap in time")
     est = estimate.select(inside)
     ref_poses = interpolate(reference, t[inside])
-    return index, est, Trajectory(est.t_s.copy(), ref_poses[:, :2], ref_poses[:, 2])
+    return index, est, Trajectory(est.t_s.copy(), ref_poses)
 
 
 def _apply(trajectory: Trajectory, angle: float, translation: np.ndarray) -> Trajectory:
     c, s = math.cos(angle), math.sin(angle)
     rotation = np.array([[c, -s], [s, c]])
-    return Trajectory(trajectory.t_s, trajectory.xy @ rotation.T + translation, wrap_angle(trajectory.theta + angle))
+    pose = np.column_stack([trajectory.xy @ rotation.T + translation, wrap_angle(trajectory.theta + angle)])
+    return Trajectory(trajectory.t_s, pose, trajectory.covariance)
 
 
 def align(estimate: Trajectory, reference: Trajectory, mode: Alignment | str) -> tuple[Trajectory, float, np.ndarray]:
@@ -128,4 +97,4 @@ def align(estimate: Trajectory, reference: Trajectory, mode: Alignment | str) ->
     return _apply(estimate, angle, translation), angle, translation
 
 
-__all__ = ["ALIGNMENTS", "Alignment", "MetricsError", "Trajectory", "align", "associate", "interpolate"]
+__all__ = ["ALIGNMENTS", "Alignment", "MetricsError", "align", "associate", "interpolate"]
