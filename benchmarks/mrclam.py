@@ -243,7 +243,7 @@ def robot(robot_id: int) -> dict[str, Score]:
     # outage carried back into it
     smoothed, _ = smooth_run(calibrated_odometry, meas, calibrated, (result, prediction))
     results["rollo calibrated, smoothed"] = rollo_score(
-        dataclasses.replace(result, x=smoothed.x, P=smoothed.P), rows, grid, truth, outage
+        dataclasses.replace(result, estimate=smoothed), rows, grid, truth, outage
     )
     # calibrate --smooth: Q refined for the smoother on the same first half, then replay --smooth
     corrected = Trajectory(meas.t_s, meas.pose + np.array([0.0, 0.0, fitted.params.odometry.heading_offset_rad]))
@@ -253,7 +253,7 @@ def robot(robot_id: int) -> dict[str, Score]:
     result, _, prediction = run_batch_predicted(calibrated_odometry, meas, tuned)
     smoothed, _ = smooth_run(calibrated_odometry, meas, tuned, (result, prediction))
     results["rollo calibrated --smooth, smoothed"] = rollo_score(
-        dataclasses.replace(result, x=smoothed.x, P=smoothed.P), rows, grid, truth, outage
+        dataclasses.replace(result, estimate=smoothed), rows, grid, truth, outage
     )
     results["oracle, calibrated"] = oracle(calibrated_odometry, truth, grid, outage)
     results["oracle, nominal"] = oracle(odometry, truth, grid, outage)

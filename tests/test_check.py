@@ -11,6 +11,7 @@ import pytest
 import rerun as rr
 
 from rollo.filter.types import FilterResult
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
 from rollo.record.reader import read_recording
@@ -61,9 +62,8 @@ def write_run(
     if bad_covariance_at is not None:
         covariance[bad_covariance_at] = np.diag([1e-4, -1e-6, 1e-4])
     nis = np.random.default_rng(1).chisquare(3, n)
-    result = FilterResult(
-        t[k] + EPOCH, poses[k], covariance, poses[k], np.zeros((n, 3)), nis, np.ones(n, bool), np.zeros(n, np.int8)
-    )
+    estimate = Trajectory(t[k] + EPOCH, poses[k], covariance)
+    result = FilterResult(estimate, poses[k], np.zeros((n, 3)), nis, np.ones(n, bool), np.zeros(n, np.int8))
     log_filter(rec, result, styles=Styles(), times=Timelines(EPOCH))
     datagrams = [bytes.fromhex("7C 56 25")] * 20 + [STOP] * stop_burst
     t_d = EPOCH + np.arange(len(datagrams)) * 0.1

@@ -124,7 +124,7 @@ def test_the_filter_run_in_its_worker_is_the_one_run_here() -> None:
         assert np.array_equal(getattr(there[0], name), getattr(here[0], name)), name
     assert there[1] == here[1]
     assert there[2] is not None and here[2] is not None
-    assert np.array_equal(there[2].x, here[2].x) and np.array_equal(there[2].P, here[2].P)
+    assert np.array_equal(there[2].pose, here[2].pose) and np.array_equal(there[2].covariances, here[2].covariances)
     assert len(here[0]) == 501
 
 

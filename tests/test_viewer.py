@@ -16,6 +16,7 @@ import rerun.blueprint as rrb
 from rollo.blueprints import BLUEPRINTS, blueprint_for, eval_blueprint_for
 from rollo.blueprints.views import RECENT, UP_TO_CURSOR, WHOLE_AXIS, WHOLE_RUN
 from rollo.filter.types import FilterResult, Status
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
 from rollo.record.markers import Availability
@@ -139,7 +140,9 @@ def test_bands_stop_past_the_data_and_theta_band_at_pi(tmp_path: Path) -> None:
     x = np.zeros((n, 3))
     covariance = np.tile(np.diag([0.1, 0.1, 0.1]), (n, 1, 1)) * (1 + np.arange(n) ** 2)[:, None, None]
     status = np.where(np.arange(n) < 10, Status.UPDATE, Status.PREDICTION).astype(np.int8)
-    result = FilterResult(t, x, covariance, x, np.zeros((n, 3)), np.zeros(n), status == Status.UPDATE, status)
+    result = FilterResult(
+        Trajectory(t, x, covariance), x, np.zeros((n, 3)), np.zeros(n), status == Status.UPDATE, status
+    )
     output = tmp_path / "bands.rrd"
     rec = rr.RecordingStream("rollo_replay")
     rec.save(str(output))

@@ -467,16 +467,7 @@ def _run_batch(
     p0 = np.asarray(init[2], dtype=np.float64)
     result, events, predicted = _run(odometry, seeded, config, p0, duplicates, force, predictions)
     return (
-        FilterResult(
-            result.t_s[1:],
-            result.x[1:],
-            result.P[1:],
-            result.z[1:],
-            result.innovation[1:],
-            result.nis[1:],
-            result.accepted[1:],
-            result.status[1:],
-        ),
+        result.select(slice(1, None)),
         events,
         None if predicted is None else Prediction(predicted.x[1:], predicted.P[1:], predicted.transition[1:]),
     )
@@ -623,7 +614,8 @@ def _run_prepared(
     )
     covariance = covariance_from_upper(out_p)
     times = prepared.times
-    result = FilterResult(times, out_x, covariance, out_z, out_nu, out_nis, accepted_of(status), status)
+    estimate = Trajectory(times, out_x, covariance)
+    result = FilterResult(estimate, out_z, out_nu, out_nis, accepted_of(status), status)
     return result, Prediction(out_xp, covariance_from_upper(out_pp), out_f) if predictions else None
 
 

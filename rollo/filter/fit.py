@@ -513,9 +513,9 @@ def tune_for_smoothing(
         gaps = rows & gap_rows(forward, config.timeout_s)
         scored = gaps if gaps.any() else rows
         true = interpolate(truth, forward.t_s[scored])
-        error = smoothed.x[scored, :2] - true[:, :2]
+        error = smoothed.pose[scored, :2] - true[:, :2]
         rmse = float(np.sqrt(np.mean(np.sum(error * error, axis=1)))) if scored.any() else math.inf
-        values = nees(smoothed.x[rows], smoothed.P[rows], interpolate(truth, forward.t_s[rows]))
+        values = nees(smoothed.pose[rows], smoothed.covariances[rows], interpolate(truth, forward.t_s[rows]))
         return rmse, Consistency.of(values), int(gaps.sum())
 
     q = fitted.noise.q

@@ -81,10 +81,9 @@ class _Rows:
     def result(self) -> FilterResult:
         n = len(self.t)
         status = np.array(self.status, dtype=np.int8)
+        estimate = Trajectory(np.array(self.t), np.array(self.x).reshape(n, 3), np.array(self.P).reshape(n, 3, 3))
         return FilterResult(
-            t_s=np.array(self.t),
-            x=np.array(self.x).reshape(n, 3),
-            P=np.array(self.P).reshape(n, 3, 3),
+            estimate,
             z=np.array(self.z).reshape(n, 3),
             innovation=np.array(self.nu).reshape(n, 3),
             nis=np.array(self.nis),

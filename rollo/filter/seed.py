@@ -78,10 +78,13 @@ def run_seed(
         rows.append((t_update, x, P, z, result.innovation, result.nis))
         t_prev, i_prev, k_prev = t_update, i_new, k
     n = len(rows)
+    estimate = Trajectory(
+        np.array([r[0] for r in rows]),
+        np.array([r[1] for r in rows]).reshape(n, 3),
+        np.array([r[2] for r in rows]).reshape(n, 3, 3),
+    )
     return FilterResult(
-        t_s=np.array([r[0] for r in rows]),
-        x=np.array([r[1] for r in rows]).reshape(n, 3),
-        P=np.array([r[2] for r in rows]).reshape(n, 3, 3),
+        estimate,
         z=np.array([r[3] for r in rows]).reshape(n, 3),
         innovation=np.array([r[4] for r in rows]).reshape(n, 3),
         nis=np.array([r[5] for r in rows]),

@@ -26,7 +26,6 @@ takes its in-outage RMSE from 25 to 12 mm (``benchmarks/mrclam.py``).
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
@@ -38,18 +37,6 @@ from rollo.numerics.angles import wrap_angle_scalar
 from rollo.numerics.covariance import covariance_from_upper, covariance_upper
 from rollo.numerics.timeseries import Odometry
 from rollo.numerics.trajectory import Trajectory
-
-
-@dataclass(frozen=True, slots=True)
-class Smoothed:
-    """The smoothed trajectory: one row per filter row, x (n, 3) x (m), y (m), θ (rad), P (n, 3, 3)."""
-
-    t_s: np.ndarray
-    x: np.ndarray
-    P: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.t_s)
 
 
 def _backward(
@@ -130,11 +117,11 @@ def _kernels() -> SimpleNamespace:
     return compile_in_place(globals(), ("wrap_angle_scalar", "inverse_sym3", "_backward"))
 
 
-def rts_smooth(result: FilterResult, prediction: Prediction, wrap: bool = True) -> Smoothed:
+def rts_smooth(result: FilterResult, prediction: Prediction, wrap: bool = True) -> Trajectory:
     """The smoothed states and covariances of a forward run (see the module's text)."""
     n = len(result)
     if not n:
-        return Smoothed(result.t_s, result.x.copy(), result.P.copy())
+        return Trajectory(result.t_s, result.x.copy(), result.P.copy())
     xs = np.empty((n, 3))
     ps = np.empty((n, 6))
     _kernels()._backward(
@@ -148,7 +135,7 @@ def rts_smooth(result: FilterResult, prediction: Prediction, wrap: bool = True) 
         xs,
         ps,
     )
-    return Smoothed(result.t_s, xs, covariance_from_upper(ps))
+    return Trajectory(result.t_s, xs, covariance_from_upper(ps))
 
 
 def restart_runs(result: FilterResult) -> np.ndarray | None:
@@ -175,7 +162,7 @@ def smooth_run(
     config: FilterConfig,
     forward: tuple[FilterResult, Prediction],
     init: tuple[float, np.ndarray, np.ndarray] | None = None,
-) -> tuple[Smoothed, FilterResult]:
+) -> tuple[Trajectory, FilterResult]:
     """The smoothed run of a forward pass (``forward``, from :func:`run_batch_predicted` of the
     same inputs), its re-starts' measurements taken past the gate in a second pass (see the
     module's text); and the forward pass the smoother ran on."""
@@ -187,7 +174,7 @@ def smooth_run(
 
 
 #: What :func:`offline_run` gives: the filter's rows, its events, the smoothed run (or None).
-OfflineRun = tuple[FilterResult, list[FilterEvent], Smoothed | None]
+OfflineRun = tuple[FilterResult, list[FilterEvent], Trajectory | None]
 
 
 def offline_run(
@@ -207,4 +194,4 @@ def offline_run(
     return result, events, smoothed
 
 
-__all__ = ["OfflineRun", "Smoothed", "offline_run", "restart_runs", "rts_smooth", "smooth_run"]
+__all__ = ["OfflineRun", "offline_run", "restart_runs", "rts_smooth", "smooth_run"]

@@ -7,7 +7,8 @@ says along the way; the ``*_event`` functions are the one place its sentences ar
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from enum import IntEnum, StrEnum
 from typing import Final
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY, chi2_quantile
 from rollo.filter.model import Noise
+from rollo.numerics.trajectory import Trajectory
 
 #: Consecutive rejections after which the gate gives way (the estimate is lost, not the sensor).
 DEFAULT_RESET_AFTER = 3
@@ -73,19 +75,52 @@ class Init(StrEnum):
 
 @dataclass(frozen=True, slots=True)
 class FilterResult:
-    """One row per filter step; ``x`` and ``z`` columns are x (m), y (m), θ (rad)."""
+    """One row per filter step: the estimate (a trajectory with its covariances) and, per row,
+    the measurement it met; ``z`` and ``innovation`` columns are x (m), y (m), θ (rad)."""
 
-    t_s: np.ndarray
-    x: np.ndarray  # (n, 3)
-    P: np.ndarray  # (n, 3, 3)
+    estimate: Trajectory  # with covariance
     z: np.ndarray  # (n, 3) the measurement used (interpolated by the seed policy); NaN without one
     innovation: np.ndarray  # (n, 3)
     nis: np.ndarray  # (n,)
     accepted: np.ndarray  # (n,) bool: the measurement went into the estimate (UPDATE or RESET)
     status: np.ndarray  # (n,) int8, a Status per row
 
+    def __post_init__(self) -> None:
+        if self.estimate.covariance is None:
+            raise ValueError("a filter's estimate has its covariances")
+
     def __len__(self) -> int:
-        return len(self.t_s)
+        return len(self.estimate)
+
+    @staticmethod
+    def concatenate(parts: Sequence[FilterResult]) -> FilterResult:
+        return FilterResult(
+            Trajectory.concatenate([p.estimate for p in parts]),
+            *(np.concatenate([getattr(p, name) for p in parts]) for name in _ROW_FIELDS),
+        )
+
+    @property
+    def t_s(self) -> np.ndarray:
+        """The rows' stamps (s), the estimate's."""
+        return self.estimate.t_s
+
+    @property
+    def x(self) -> np.ndarray:
+        """(n, 3) the state at each row: x (m), y (m), θ (rad)."""
+        return self.estimate.pose
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 - the filter's own name
+        """(n, 3, 3) the state's covariance at each row."""
+        return self.estimate.covariances
+
+    def select(self, rows: np.ndarray | slice) -> FilterResult:
+        """The rows at ``rows`` (a mask, indices or a slice)."""
+        return FilterResult(self.estimate.select(rows), *(getattr(self, name)[rows] for name in _ROW_FIELDS))
+
+    def shifted(self, offset_s: float) -> FilterResult:
+        """The same rows, ``offset_s`` later (on a recording's timeline)."""
+        return replace(self, estimate=self.estimate.shifted(offset_s))
 
     @property
     def measured(self) -> np.ndarray:
@@ -104,6 +139,9 @@ class FilterResult:
         """Rows where the estimate re-started at the measurement (after rejections in a row)."""
         restarted: np.ndarray = self.status == StatusCode.RESET
         return restarted
+
+
+_ROW_FIELDS = ("z", "innovation", "nis", "accepted", "status")
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,10 +206,8 @@ def too_late_event(t_s: float) -> FilterEvent:
 def empty_result() -> FilterResult:
     """A run with no rows."""
     empty = np.zeros(0)
-    return FilterResult(
-        empty, np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)), empty,
-        empty.astype(bool), empty.astype(np.int8),
-    )  # fmt: skip
+    estimate = Trajectory(empty, np.zeros((0, 3)), np.zeros((0, 3, 3)))
+    return FilterResult(estimate, np.zeros((0, 3)), np.zeros((0, 3)), empty, empty.astype(bool), empty.astype(np.int8))
 
 
 def accepted_of(status: np.ndarray) -> np.ndarray:

@@ -64,15 +64,14 @@ class Trajectory:
         return theta
 
     @property
-    def variances(self) -> np.ndarray:
-        """(n, 3) the diagonal of each covariance (m², m², rad²); the series must have them."""
+    def covariances(self) -> np.ndarray:
+        """(n, 3, 3) the covariances, for a series that has them (a ValueError otherwise)."""
         if self.covariance is None:
             raise ValueError("the poses have no covariance")
-        diagonal: np.ndarray = np.diagonal(self.covariance, axis1=1, axis2=2)
-        return diagonal
+        return self.covariance
 
-    def select(self, mask: np.ndarray) -> Trajectory:
-        """The poses at ``mask`` (booleans or indices), covariances with them."""
+    def select(self, mask: np.ndarray | slice) -> Trajectory:
+        """The poses at ``mask`` (booleans, indices or a slice), covariances with them."""
         return Trajectory(self.t_s[mask], self.pose[mask], None if self.covariance is None else self.covariance[mask])
 
     def shifted(self, offset_s: float) -> Trajectory:

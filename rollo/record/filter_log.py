@@ -9,6 +9,7 @@ import rerun as rr
 
 from rollo.numerics.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
 from rollo.numerics.covariance import covariance_upper
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.columns import point_rows, scalar_rows, strip_rows
 from rollo.record.ellipse import DEFAULT_K_SIGMA, clipped, ellipse_polygons
@@ -259,9 +260,7 @@ def log_filter(
 
 def log_smoothed(
     rec: rr.RecordingStream,
-    t_s: np.ndarray,
-    x: np.ndarray,
-    covariance: np.ndarray,
+    smoothed: Trajectory,
     *,
     styles: Styles,
     times: Timelines,
@@ -272,8 +271,9 @@ def log_smoothed(
 ) -> None:
     """The smoother's trajectory beside the filter's: pose, ellipse, trail, its states with their
     ±2σ bands (capped as the filter's) and its covariance (what eval's NEES reads)."""
-    if not len(t_s):
+    if not len(smoothed):
         return
+    t_s, x, covariance = smoothed.t_s, smoothed.pose, smoothed.covariances
     styles.apply(rec, paths.SMOOTHED_POSE, paths.SMOOTHED_ELLIPSE, paths.SMOOTHED_TRAIL)
     glyphs = _thinned(t_s, ESTIMATE_GLYPH_STEP_S)
     log_arrows(rec, times, paths.SMOOTHED_POSE, t_s[glyphs], x[glyphs], glyph_m)

@@ -21,6 +21,7 @@ import rerun.blueprint as rrb
 
 from rollo.errors import RecordingError
 from rollo.filter.types import DEFAULT_TIMEOUT_S, FilterResult
+from rollo.numerics.trajectory import Trajectory
 from rollo.process.background import Background
 from rollo.record import paths
 from rollo.record.filter_log import log_filter, log_smoothed
@@ -83,8 +84,6 @@ def framing_of(*xy: np.ndarray) -> Framing | None:
 
 #: Simulator samples are buffered and sent in columns of at least this much time (s).
 FLUSH_SPAN_S = 0.25
-
-_FILTER_FIELDS = ("t_s", "x", "P", "z", "innovation", "nis", "accepted", "status")
 
 
 @dataclass(frozen=True, slots=True)
@@ -360,7 +359,7 @@ class Recorder:
         if not self._filter_buffer:
             return
         parts, self._filter_buffer = self._filter_buffer, []
-        chunk = FilterResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FILTER_FIELDS))
+        chunk = FilterResult.concatenate(parts)
         if self._availability is None:
             self._availability = Availability(self.outage_timeout_s)
         log_filter(
@@ -402,15 +401,12 @@ class Recorder:
         )
         self._bounds.add(result.x[:, 0], result.x[:, 1])
 
-    def smoothed_run(
-        self, t_s: np.ndarray, x: np.ndarray, covariance: np.ndarray, k_sigma: float, bands_until_s: float | None
-    ) -> None:
-        """The smoother's trajectory of an offline run, beside the filter's; one thread."""
+    def smoothed_run(self, smoothed: Trajectory, k_sigma: float, bands_until_s: float | None) -> None:
+        """The smoother's trajectory of an offline run (with its covariances), beside the
+        filter's; one thread."""
         log_smoothed(
             self.stream,
-            t_s,
-            x,
-            covariance,
+            smoothed,
             styles=self.styles,
             times=self.times,
             k_sigma=k_sigma,

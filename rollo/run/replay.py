@@ -29,7 +29,7 @@ from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import sensor_timeout_s
 from rollo.filter.params import Params, filter_config
 from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
-from rollo.filter.smoother import Smoothed, offline_run
+from rollo.filter.smoother import offline_run
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
 from rollo.formats.inputs import (
     BagTopics,
@@ -144,7 +144,7 @@ class Comparison:
 @dataclass(frozen=True, slots=True)
 class ReplayOutcome:
     result: FilterResult
-    smoothed: Smoothed | None
+    smoothed: Trajectory | None
     loop_phase_s: float
     noise: Noise
     comparison: Comparison | None
@@ -417,7 +417,7 @@ def _replay(
     events: list[FilterEvent] = []
     phase = 0.0
     comparison: Comparison | None = None
-    smoothed: Smoothed | None = None
+    smoothed: Trajectory | None = None
     reckoned: list[tuple[np.ndarray, np.ndarray]] = []  # the dead reckoning, made while the worker filters
     if settings.timing == Timing.SEED:
         init = seed_init(settings, data, noise)
@@ -473,11 +473,11 @@ def _replay(
     if comparison is not None and reference is not None:
         report(f"against the {reference.label}: {comparison.describe()}")
     if smoothed is not None and reference is not None and not reference.logged_estimate:
-        as_rows = replace(result, x=smoothed.x, P=smoothed.P)
+        as_rows = replace(result, estimate=smoothed)
         report(f"smoothed, against the {reference.label}: {compare_to_truth(as_rows, reference.poses).describe()}")
     if settings.tum is not None:
         # with --smooth the best trajectory afterwards is the smoothed one
-        best = result.x if smoothed is None else smoothed.x
+        best = result.x if smoothed is None else smoothed.pose
         try:
             write_tum(settings.tum, result.t_s, best[:, 0], best[:, 1], wrap_angle(best[:, 2]))
         except OSError as exc:
@@ -520,7 +520,7 @@ def _record(
     reckoning: tuple[np.ndarray, np.ndarray],
     phase: float,
     comparison: Comparison | None,
-    smoothed: Smoothed | None = None,
+    smoothed: Trajectory | None = None,
 ) -> None:
     """The run into its recording (``sink``, opened without a blueprint); ``reckoning`` the dead
     reckoning from ``start`` (its drawn rows)."""
@@ -538,16 +538,7 @@ def _record(
             blueprint = settings.blueprint(paths.APP_REPLAY, framing)
             if blueprint is not None:
                 sink.set_blueprint(blueprint)
-        shifted = FilterResult(
-            result.t_s + epoch,
-            result.x,
-            result.P,
-            result.z,
-            result.innovation,
-            result.nis,
-            result.accepted,
-            result.status,
-        )
+        shifted = result.shifted(epoch)
         t_dr, dr = reckoning
         logged = None
         if data.logged_estimate is not None:
@@ -566,7 +557,7 @@ def _record(
         last_s = float(measured_s[-1]) if len(measured_s) else None  # past it the bands only grow
         recorder.filter_run(shifted, (t_dr + epoch, dr), logged, settings.k_sigma, bands_until_s=last_s)
         if smoothed is not None:
-            recorder.smoothed_run(smoothed.t_s + epoch, smoothed.x, smoothed.P, settings.k_sigma, last_s)
+            recorder.smoothed_run(smoothed.shifted(epoch), settings.k_sigma, last_s)
         timing = f"timing {settings.timing}" + (
             f", loop phase {phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""
         )

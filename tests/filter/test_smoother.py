@@ -51,14 +51,15 @@ def test_it_equals_filterpys_rts_smoother_on_a_linear_gaussian_chain() -> None:
         xf[k], pf[k] = x, p
     status = np.full(n, Status.UPDATE, dtype=np.int8)
     zeros = np.zeros((n, 3))
-    result = FilterResult(np.arange(n, dtype=float), xf, pf, zeros, zeros, np.zeros(n), np.ones(n, bool), status)
+    estimate = Trajectory(np.arange(n, dtype=float), xf, pf)
+    result = FilterResult(estimate, zeros, zeros, np.zeros(n), np.ones(n, bool), status)
     ours = rts_smooth(result, Prediction(xp, pp, transition), wrap=False)
     # FilterPy's rts_smoother takes Fs[k], Qs[k] as the step from k to k + 1
     step_f, step_q = np.concatenate([fs[1:], fs[:1]]), np.concatenate([qs[1:], qs[:1]])
     x_ref, p_ref, _, _ = rts_smoother(xf.copy(), pf.copy(), step_f, step_q)
-    assert np.abs(ours.x - x_ref).max() < 1e-9
-    assert np.abs(ours.P - p_ref).max() < 1e-9
-    assert np.all(np.trace(ours.P, axis1=1, axis2=2) <= np.trace(pf, axis1=1, axis2=2) + 1e-12)
+    assert np.abs(ours.pose - x_ref).max() < 1e-9
+    assert np.abs(ours.covariances - p_ref).max() < 1e-9
+    assert np.all(np.trace(ours.covariances, axis1=1, axis2=2) <= np.trace(pf, axis1=1, axis2=2) + 1e-12)
 
 
 def test_inside_an_outage_it_is_better_than_the_filter_and_consistent() -> None:
@@ -85,11 +86,11 @@ def test_inside_an_outage_it_is_better_than_the_filter_and_consistent() -> None:
     true = np.column_stack([np.interp(result.t_s, t, x), np.interp(result.t_s, t, y)])
     inside = (result.t_s > 12.2) & (result.t_s < 15.8)
     filtered_m = np.hypot(*(result.x[inside, :2] - true[inside]).T)
-    smoothed_m = np.hypot(*(smoothed.x[inside, :2] - true[inside]).T)
+    smoothed_m = np.hypot(*(smoothed.pose[inside, :2] - true[inside]).T)
     print(f"in the outage: filter {filtered_m.mean() * 1e3:.1f} mm, smoother {smoothed_m.mean() * 1e3:.1f} mm")
     assert smoothed_m.mean() < 0.7 * filtered_m.mean()  # 3.8 mm against 6.4 mm here
-    err = smoothed.x[:, :2] - true
-    nees = np.einsum("ni,nij,nj->n", err, np.linalg.inv(smoothed.P[:, :2, :2]), err)
+    err = smoothed.pose[:, :2] - true
+    nees = np.einsum("ni,nij,nj->n", err, np.linalg.inv(smoothed.covariances[:, :2, :2]), err)
     assert np.mean(nees) == pytest.approx(2.0, rel=0.5)  # two position dimensions
 
 
@@ -127,8 +128,8 @@ def test_a_restart_after_an_outage_is_smoothed_across_by_a_second_pass() -> None
     broken = rts_smooth(result, prediction)  # the chain broken at the re-start
     true = np.column_stack([np.interp(result.t_s, t, x), np.interp(result.t_s, t, y)])
     inside = (result.t_s > 12.0) & (result.t_s < 16.0)
-    across_m = np.hypot(*(smoothed.x[inside, :2] - true[inside]).T).mean()
-    broken_m = np.hypot(*(broken.x[inside, :2] - true[inside]).T).mean()
+    across_m = np.hypot(*(smoothed.pose[inside, :2] - true[inside]).T).mean()
+    broken_m = np.hypot(*(broken.pose[inside, :2] - true[inside]).T).mean()
     print(f"in the outage: smoothed across {across_m * 1e3:.1f} mm, broken at the re-start {broken_m * 1e3:.1f} mm")
     assert across_m < 0.5 * broken_m
     # a run without re-starts is smoothed as it is
