@@ -136,11 +136,11 @@ def test_dead_reckoning_never_goes_back_in_time() -> None:
         localizer.odometry_sample(100 + k * 0.1, 9.5, 9.5)
     localizer.mocap_samples(np.array([100.0, 100.04, 100.08]), np.zeros((3, 3)), np.ones(3, dtype=bool))
     first = localizer.dead_reckoning(100.65)
-    assert first is not None and first[0][-1] == pytest.approx(100.65)
+    assert first is not None and first.t_s[-1] == pytest.approx(100.65)
     localizer.odometry_sample(100.5, 9.5, 9.5)  # stamped before the pose shown at 100.65
     second = localizer.dead_reckoning(100.7)
     assert second is not None
-    assert second[0].tolist() == [pytest.approx(100.7)]
+    assert second.t_s.tolist() == [pytest.approx(100.7)]
 
 
 def test_whole_length_cuts_a_file_at_its_last_whole_message(tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ import pytest
 
 from rollo.errors import PlanError
 from rollo.io.clock import VirtualClock
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.square import (
     Direction,
     Phase,
@@ -111,7 +112,7 @@ def test_umbmark_known_offsets() -> None:
     y = np.array([2.0, 2.0 + 0.03, 0.0, 0.0, 0.04])
     th = np.radians([90.0, 92.0, 0.0, 0.0, -1.0])
     timings = _timings(Direction.CW, 1, 0.0) + _timings(Direction.CCW, 2, 16.0)
-    summary = umbmark(timings, t, x, y, th, "test")
+    summary = umbmark(timings, Trajectory(t, np.column_stack([x, y, th])), "test")
     cw, ccw = summary.squares
     assert (cw.error_x_m, cw.error_y_m) == pytest.approx((0.03, -0.01), abs=1e-12)
     assert math.degrees(cw.heading_error_rad) == pytest.approx(2.0)
@@ -125,7 +126,7 @@ def test_umbmark_known_offsets() -> None:
 def test_umbmark_skips_incomplete_squares_and_needs_both_directions() -> None:
     timings = _timings(Direction.CCW, 1, 0.0) + _timings(Direction.CW, 2, 8.0)[:5]
     t = np.array([0.0, 20.0])
-    summary = umbmark(timings, t, np.zeros(2), np.zeros(2), np.zeros(2), "test")
+    summary = umbmark(timings, Trajectory(t, np.zeros((2, 3))), "test")
     assert [s.square for s in summary.squares] == [1]
     assert summary.e_max_syst_m is None
     assert "needs both directions" in format_summary(summary)

@@ -315,8 +315,8 @@ def test_a_live_run_frames_its_map_on_what_it_drew(tmp_path: Path) -> None:
     recorder = open_recorder(tmp_path / "live.rrd", paths.APP_DRIVE, ViewerOptions(blueprint=blueprint), 1e9)
     t = 1e9 + np.arange(0.0, 2.0, 0.01)
     x_m, y_m = 0.2 + 0.1 * (t - 1e9), np.full(len(t), -0.3)
-    recorder.sim_samples(SimSamples(t_s=t, x_m=x_m, y_m=y_m, theta_rad=np.zeros(len(t))))
-    recorder.dead_reckoning(t, np.column_stack([np.full(len(t), 50.0), np.zeros(len(t)), np.zeros(len(t))]))
+    recorder.sim_samples(SimSamples(truth=Trajectory(t, np.column_stack([x_m, y_m, np.zeros(len(t))]))))
+    recorder.dead_reckoning(Trajectory(t, np.column_stack([np.full(len(t), 50.0), np.zeros(len(t)), np.zeros(len(t))])))
     recorder.close()
     assert asked[0] is None and asked[1] == pytest.approx(framing_of(np.column_stack([x_m, y_m])))
     assert (tmp_path / "live.rbl").stat().st_size > 0

@@ -22,6 +22,7 @@ from rollo.filter.types import FilterConfig, FilterResult
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.kinematics import OdometryParams
 
 _TICK_SLACK_S = 1e-6
@@ -193,7 +194,7 @@ class LiveLocalizer:
             self.filter.forget_handed_out()
             return rows
 
-    def dead_reckoning(self, now_s: float | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    def dead_reckoning(self, now_s: float | None = None) -> Trajectory | None:
         """New dead-reckoning poses (same control, no correction) since the last call, from the
         filter's first estimate: at the odometry stamps known so far, and at ``now_s`` with the
         last wheel speeds held (that last pose is shown, not built on)."""
@@ -205,29 +206,28 @@ class LiveLocalizer:
                     return None
                 self._dr_t, self._dr_pose = first[0], first[1].copy()
             odometry = Odometry(self.odometry.t_s, self.odometry.left_rad_s, self.odometry.right_rad_s)
-            t, poses = dead_reckoning_held(odometry, self._dr_pose, self._dr_t)
-            if len(t):
-                self._dr_t, self._dr_pose = float(t[-1]), poses[-1].copy()
+            reckoned = dead_reckoning_held(odometry, self._dr_pose, self._dr_t)
+            if len(reckoned):
+                self._dr_t, self._dr_pose = float(reckoned.t_s[-1]), reckoned.pose[-1].copy()
             if now_s is not None and now_s > self._dr_t and len(odometry.t_s):
                 held = Odometry(
                     np.array([self._dr_t]), odometry.left_rad_s[-1:].copy(), odometry.right_rad_s[-1:].copy()
                 )
-                extra_t, extra = dead_reckoning_held(
+                extra = dead_reckoning_held(
                     Odometry(
                         np.append(held.t_s, now_s), np.append(held.left_rad_s, 0.0), np.append(held.right_rad_s, 0.0)
                     ),
                     self._dr_pose,
                     self._dr_t,
                 )
-                t, poses = np.append(t, extra_t), np.vstack([poses, extra]) if len(t) else extra
+                reckoned = Trajectory.concatenate([reckoned, extra])
             # Odometry can arrive stamped before a held pose already shown at an earlier call's
             # ``now_s`` (another thread shows it): those poses are not shown, time never goes back.
-            later = t > self._dr_shown_s
-            t, poses = t[later], poses[later]
-            if len(t):
-                self._dr_shown_s = float(t[-1])
+            reckoned = reckoned.select(reckoned.t_s > self._dr_shown_s)
+            if len(reckoned):
+                self._dr_shown_s = float(reckoned.t_s[-1])
             self._forget_odometry()
-            return (t, poses) if len(t) else None
+            return reckoned if len(reckoned) else None
 
     #: Wheel speeds are kept this long before what the filter and the dead reckoning still need (s).
     ODOMETRY_KEPT_S = 10.0

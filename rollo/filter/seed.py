@@ -93,16 +93,16 @@ def run_seed(
     )
 
 
-def dead_reckoning(odometry: Odometry, x0: np.ndarray, t0_s: float) -> tuple[np.ndarray, np.ndarray]:
+def dead_reckoning(odometry: Odometry, x0: np.ndarray, t0_s: float) -> Trajectory:
     """The filter's dead-reckoning pose: the same control, no correction, from (t0, x0).
 
     Vectorised: θ is a cumulative sum, and each step's displacement uses its mid-step heading.
-    Returns (t_s, poses (n, 3)) at the odometry stamps after t0, θ not wrapped (as the original).
+    Poses at the odometry stamps after t0, θ not wrapped (as the original).
     """
     keep = odometry.t_s > t0_s
     t = odometry.t_s[keep]
     dt = np.diff(np.concatenate([[t0_s], t]))
-    return t, _integrate(x0, dt, odometry.left_rad_s[keep], odometry.right_rad_s[keep])
+    return Trajectory(t, _integrate(x0, dt, odometry.left_rad_s[keep], odometry.right_rad_s[keep]))
 
 
 def _integrate(x0: np.ndarray, dt_s: np.ndarray, left_rad_s: np.ndarray, right_rad_s: np.ndarray) -> np.ndarray:
@@ -124,15 +124,15 @@ def _integrate(x0: np.ndarray, dt_s: np.ndarray, left_rad_s: np.ndarray, right_r
     return poses
 
 
-def dead_reckoning_held(odometry: Odometry, x0: np.ndarray, t0_s: float) -> tuple[np.ndarray, np.ndarray]:
+def dead_reckoning_held(odometry: Odometry, x0: np.ndarray, t0_s: float) -> Trajectory:
     """Dead reckoning with wheel speeds held from their stamp to the next (live odometry), from
     (t0, x0), at the odometry stamps after t0 and at the last stamp."""
     t = odometry.t_s
     if not len(t) or t[-1] <= t0_s:
-        return np.zeros(0), np.zeros((0, 3))
+        return Trajectory.empty()
     k0 = max(int(np.searchsorted(t, t0_s, side="right")) - 1, 0)
     stamps = np.concatenate([[t0_s], t[k0 + 1 :]])
     speeds_left = odometry.left_rad_s[k0:]
     speeds_right = odometry.right_rad_s[k0:]
     dt = np.diff(stamps)
-    return stamps[1:], _integrate(x0, dt, speeds_left[: len(dt)], speeds_right[: len(dt)])
+    return Trajectory(stamps[1:], _integrate(x0, dt, speeds_left[: len(dt)], speeds_right[: len(dt)]))

@@ -68,13 +68,12 @@ def _thinned(t_s: np.ndarray, step_s: float) -> np.ndarray:
     return np.flatnonzero(np.append(True, slot[1:] != slot[:-1]))
 
 
-def drawn_dead_reckoning(t_s: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def drawn_dead_reckoning(reckoned: Trajectory) -> Trajectory:
     """The rows of a dead reckoning that the map draws (one per :data:`DEAD_RECKONING_STEP_S`):
     all a recording needs of it (an hour's is 10 MB whole, 1 MB drawn)."""
-    if not len(t_s):
-        return t_s, pose
-    shown = _thinned(t_s, DEAD_RECKONING_STEP_S)
-    return t_s[shown], pose[shown]
+    if not len(reckoned):
+        return reckoned
+    return reckoned.select(_thinned(reckoned.t_s, DEAD_RECKONING_STEP_S))
 
 
 def _series(rec: rr.RecordingStream, indexes: list[rr.TimeColumn], entity: str, values: np.ndarray) -> None:
@@ -162,8 +161,8 @@ def log10_of(values: np.ndarray) -> np.ndarray:
 def log_filter(
     rec: rr.RecordingStream,
     result: FilterRows,
-    dead_reckoning: tuple[np.ndarray, np.ndarray] | None = None,
-    logged: tuple[np.ndarray, np.ndarray] | None = None,
+    dead_reckoning: Trajectory | None = None,
+    logged: Trajectory | None = None,
     k_sigma: float = DEFAULT_K_SIGMA,
     *,
     styles: Styles,
@@ -241,10 +240,10 @@ def log_filter(
             )
         if availability is not None:
             log_availability(rec, styles, times, availability, t[measured], float(t[-1]), t, x[:, :2])
-    if dead_reckoning is not None and len(dead_reckoning[0]):
-        log_dead_reckoning(rec, styles, times, Trail(), *drawn_dead_reckoning(*dead_reckoning))
-    if logged is not None and len(logged[0]):
-        t_log, pose = logged
+    if dead_reckoning is not None and len(dead_reckoning):
+        log_dead_reckoning(rec, styles, times, Trail(), drawn_dead_reckoning(dead_reckoning))
+    if logged is not None and len(logged):
+        t_log, pose = logged.t_s, logged.pose
         styles.apply(rec, paths.LOGGED_POSE, paths.LOGGED_TRAIL)
         styles.apply(rec, *(paths.state_series(axis, "logged") for axis in paths.STATE_AXES))
         at_logged = times.columns(t_log)

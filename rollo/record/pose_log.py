@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.columns import arrow_rows, point_rows, scalar_rows, strip_rows
 from rollo.record.style import Styles, layer_z
@@ -109,21 +110,20 @@ def log_truth(
     styles: Styles,
     times: Timelines,
     trail: Trail,
-    t_s: np.ndarray,
-    pose: np.ndarray,
+    truth: Trajectory,
     glyph_m: float = ARROW_LENGTH_M,
 ) -> None:
-    """The true pose (arrow and heading series) and its trail ((n, 3) x, y, θ)."""
+    """The true pose (arrow and heading series) and its trail."""
+    t_s, pose = truth.t_s, truth.pose
     styles.apply(rec, paths.TRUTH_POSE, paths.HEADING_TRUTH, paths.TRUTH_TRAJECTORY)
     log_arrows(rec, times, paths.TRUTH_POSE, t_s, pose, glyph_m)
     rec.send_columns(paths.HEADING_TRUTH, indexes=times.columns(t_s), columns=scalar_rows(pose[:, 2]))
     log_trail(rec, times, paths.TRUTH_TRAJECTORY, trail, t_s, pose[:, 0], pose[:, 1])
 
 
-def log_mocap(
-    rec: rr.RecordingStream, styles: Styles, times: Timelines, trail: Trail, t_s: np.ndarray, pose: np.ndarray
-) -> None:
-    """Mocap samples (points and heading series) and their trail ((n, 3) x, y, θ)."""
+def log_mocap(rec: rr.RecordingStream, styles: Styles, times: Timelines, trail: Trail, mocap: Trajectory) -> None:
+    """Mocap samples (points and heading series) and their trail."""
+    t_s, pose = mocap.t_s, mocap.pose
     styles.apply(rec, paths.MOCAP_POSE, paths.HEADING_MOCAP, paths.MOCAP_TRAIL)
     rec.send_columns(
         paths.MOCAP_POSE,
@@ -135,9 +135,10 @@ def log_mocap(
 
 
 def log_dead_reckoning(
-    rec: rr.RecordingStream, styles: Styles, times: Timelines, trail: Trail, t_s: np.ndarray, pose: np.ndarray
+    rec: rr.RecordingStream, styles: Styles, times: Timelines, trail: Trail, reckoned: Trajectory
 ) -> None:
-    """Dead-reckoning poses as points and their trail ((n, 3) x, y, θ)."""
+    """Dead-reckoning poses as points and their trail."""
+    t_s, pose = reckoned.t_s, reckoned.pose
     styles.apply(rec, paths.DEAD_RECKONING_POSE, paths.DEAD_RECKONING_TRAIL)
     rec.send_columns(
         paths.DEAD_RECKONING_POSE,

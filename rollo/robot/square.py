@@ -25,6 +25,7 @@ import numpy as np
 from rollo.errors import PlanError
 from rollo.io.clock import Clock
 from rollo.numerics.angles import wrap_angle
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.kinematics import OdometryParams
 from rollo.robot.protocol import STOP, Mode, decode_datagram, encode, hex_string, level_index
 from rollo.robot.steering import (
@@ -425,15 +426,12 @@ class UmbmarkSummary:
         return max(c.radius_m for c in self.centroids)
 
 
-def pose_at(
-    t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, theta_rad: np.ndarray, at_s: float
-) -> tuple[float, float, float]:
-    """Pose interpolated at ``at_s`` from samples (heading interpolated unwrapped)."""
-    theta = np.unwrap(theta_rad)
+def pose_at(poses: Trajectory, at_s: float) -> tuple[float, float, float]:
+    """Pose interpolated at ``at_s`` (heading interpolated unwrapped)."""
     return (
-        float(np.interp(at_s, t_s, x_m)),
-        float(np.interp(at_s, t_s, y_m)),
-        float(np.interp(at_s, t_s, theta)),
+        float(np.interp(at_s, poses.t_s, poses.pose[:, 0])),
+        float(np.interp(at_s, poses.t_s, poses.pose[:, 1])),
+        float(np.interp(at_s, poses.t_s, np.unwrap(poses.theta))),
     )
 
 
@@ -454,19 +452,13 @@ def square_windows(timings: Sequence[StepTiming]) -> list[tuple[int, Direction, 
     return [(k, directions[k], windows[k][0], windows[k][1]) for k in complete]
 
 
-def umbmark(
-    timings: Sequence[StepTiming],
-    t_s: np.ndarray,
-    x_m: np.ndarray,
-    y_m: np.ndarray,
-    theta_rad: np.ndarray,
-    source: str,
-) -> UmbmarkSummary:
-    """Return errors of each square and, per direction, the centre of gravity of the end points."""
+def umbmark(timings: Sequence[StepTiming], truth: Trajectory, source: str) -> UmbmarkSummary:
+    """Return errors of each square and, per direction, the centre of gravity of the end points
+    (``truth``: where the robot was; ``source`` names it: the simulator, the mocap)."""
     results: list[SquareResult] = []
     for square, direction, start_s, end_s in square_windows(timings):
-        x0, y0, th0 = pose_at(t_s, x_m, y_m, theta_rad, start_s)
-        x1, y1, th1 = pose_at(t_s, x_m, y_m, theta_rad, end_s)
+        x0, y0, th0 = pose_at(truth, start_s)
+        x1, y1, th1 = pose_at(truth, end_s)
         dx, dy = x1 - x0, y1 - y0
         cos0, sin0 = math.cos(th0), math.sin(th0)
         results.append(

@@ -285,8 +285,8 @@ def _covariance(recording: Recording, entity: str, rows_of: str, count: int) -> 
 def dead_reckoning_from(odometry: Odometry, pose: np.ndarray, t0_s: float) -> Trajectory:
     """The wheel speeds integrated from ``pose`` at ``t0_s`` (held from their stamps, as the
     filter holds them), the start included."""
-    t_s, poses = dead_reckoning_held(odometry, pose, t0_s)
-    return Trajectory.of(np.append(t0_s, t_s), np.vstack([pose, poses]))
+    reckoned = dead_reckoning_held(odometry, pose, t0_s)
+    return Trajectory.of(np.append(t0_s, reckoned.t_s), np.vstack([pose, reckoned.pose]))
 
 
 def dead_reckoning(recording: Recording, estimate: Trajectory) -> Trajectory | None:

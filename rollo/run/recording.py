@@ -300,30 +300,22 @@ class Recorder:
         self._add_samples(samples)
 
     @_queued
-    def mocap(self, t_s: np.ndarray, pose: np.ndarray, valid: np.ndarray) -> None:
-        """Mocap poses from a live stream (NatNet): the valid ones are recorded like the simulator's."""
+    def mocap(self, mocap: Trajectory, valid: np.ndarray) -> None:
+        """Mocap poses from a live stream (NatNet) or an input: the valid ones are recorded like
+        the simulator's."""
         # Not through sim_samples: that is queued (and relayed to the viewer) a second time.
-        self._add_samples(
-            SimSamples(
-                mocap_t_s=t_s,
-                mocap_arrival_s=t_s,
-                mocap_x_m=pose[:, 0],
-                mocap_y_m=pose[:, 1],
-                mocap_theta_rad=pose[:, 2],
-                mocap_valid=valid,
-            )
-        )
+        self._add_samples(SimSamples(mocap=mocap, mocap_arrival_s=mocap.t_s, mocap_valid=valid))
 
     def _add_samples(self, samples: SimSamples) -> None:
-        if not len(samples.t_s) and not len(samples.mocap_t_s):
+        if not len(samples.truth) and not len(samples.mocap):
             return
         with self.sink.writing() as rec:
             self._buffer.append(samples)
             first = self._buffer[0]
-            if len(samples.t_s) and len(first.t_s):
-                span = samples.t_s[-1] - first.t_s[0]
-            elif len(samples.mocap_t_s) and len(first.mocap_t_s):
-                span = samples.mocap_t_s[-1] - first.mocap_t_s[0]
+            if len(samples.truth) and len(first.truth):
+                span = samples.truth.t_s[-1] - first.truth.t_s[0]
+            elif len(samples.mocap) and len(first.mocap):
+                span = samples.mocap.t_s[-1] - first.mocap.t_s[0]
             else:
                 span = 0.0
             if span >= FLUSH_SPAN_S:
@@ -334,16 +326,16 @@ class Recorder:
             return
         merged = SimSamples.concatenate(self._buffer)
         self._buffer = []
-        if len(merged.t_s):
-            pose = np.column_stack([merged.x_m, merged.y_m, merged.theta_rad])
-            log_truth(rec, self.styles, self.times, self._truth_trail, merged.t_s, pose, self._glyph_m)
-            self._bounds.add(merged.x_m, merged.y_m)
-            self._last_xy = pose[-1, :2]
+        truth = merged.truth
+        if len(truth):
+            log_truth(rec, self.styles, self.times, self._truth_trail, truth, self._glyph_m)
+            self._bounds.add(truth.xy[:, 0], truth.xy[:, 1])
+            self._last_xy = truth.xy[-1]
         valid = merged.mocap_valid
         if np.any(valid):
-            pose = np.column_stack([merged.mocap_x_m[valid], merged.mocap_y_m[valid], merged.mocap_theta_rad[valid]])
-            log_mocap(rec, self.styles, self.times, self._mocap_trail, merged.mocap_t_s[valid], pose)
-            self._bounds.add(pose[:, 0], pose[:, 1])
+            mocap = merged.mocap.select(valid)
+            log_mocap(rec, self.styles, self.times, self._mocap_trail, mocap)
+            self._bounds.add(mocap.xy[:, 0], mocap.xy[:, 1])
 
     # --- live filter ----------------------------------------------------------------------
 
@@ -377,8 +369,8 @@ class Recorder:
     def filter_run(
         self,
         result: FilterResult,
-        dead_reckoning: tuple[np.ndarray, np.ndarray] | None,
-        logged: tuple[np.ndarray, np.ndarray] | None,
+        dead_reckoning: Trajectory | None,
+        logged: Trajectory | None,
         k_sigma: float,
         *,
         bands_until_s: float | None,
@@ -416,10 +408,10 @@ class Recorder:
         )
 
     @_queued
-    def dead_reckoning(self, t_s: np.ndarray, poses: np.ndarray) -> None:
+    def dead_reckoning(self, reckoned: Trajectory) -> None:
         """Dead-reckoning poses as they come (columnar), and their trail."""
         with self.sink.writing() as rec:
-            log_dead_reckoning(rec, self.styles, self.times, self._dead_reckoning_trail, t_s, poses)
+            log_dead_reckoning(rec, self.styles, self.times, self._dead_reckoning_trail, reckoned)
 
     # --- end ------------------------------------------------------------------------------
 

@@ -418,7 +418,7 @@ def _replay(
     phase = 0.0
     comparison: Comparison | None = None
     smoothed: Trajectory | None = None
-    reckoned: list[tuple[np.ndarray, np.ndarray]] = []  # the dead reckoning, made while the worker filters
+    reckoned: list[Trajectory] = []  # the dead reckoning, made while the worker filters
     if settings.timing == Timing.SEED:
         init = seed_init(settings, data, noise)
         logged = data.logged_estimate
@@ -500,14 +500,14 @@ def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
         recorder.styles.apply(recorder.stream, entity)
         recorder.stream.send_columns(entity, indexes=wheel_times, columns=scalar_rows(speeds))
     meas = data.measurements
-    recorder.mocap(meas.t_s + epoch, meas.pose, np.ones(len(meas.t_s), dtype=bool))
+    recorder.mocap(meas.shifted(epoch), np.ones(len(meas), dtype=bool))
 
 
-def _reckoning(data: ReplayInput, start: tuple[float, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def _reckoning(data: ReplayInput, start: tuple[float, np.ndarray]) -> Trajectory:
     """The dead reckoning from ``start`` (t, x), as much of it as the recording draws."""
     from rollo.record.filter_log import drawn_dead_reckoning
 
-    return drawn_dead_reckoning(*dead_reckoning(data.odometry_at_end(), start[1], start[0]))
+    return drawn_dead_reckoning(dead_reckoning(data.odometry_at_end(), start[1], start[0]))
 
 
 def _record(
@@ -517,7 +517,7 @@ def _record(
     result: FilterResult,
     events: list[FilterEvent],
     start: tuple[float, np.ndarray],
-    reckoning: tuple[np.ndarray, np.ndarray],
+    reckoning: Trajectory,
     phase: float,
     comparison: Comparison | None,
     smoothed: Trajectory | None = None,
@@ -539,23 +539,18 @@ def _record(
             if blueprint is not None:
                 sink.set_blueprint(blueprint)
         shifted = result.shifted(epoch)
-        t_dr, dr = reckoning
         logged = None
         if data.logged_estimate is not None:
-            logged = (data.logged_estimate.t_s + epoch, data.logged_estimate.pose)
+            logged = data.logged_estimate.shifted(epoch)
         elif (truth := data.truth) is not None:  # where the simulator's goes
-            recorder.sim_samples(
-                SimSamples(
-                    t_s=truth.t_s + epoch, x_m=truth.pose[:, 0], y_m=truth.pose[:, 1], theta_rad=truth.pose[:, 2]
-                )
-            )
+            recorder.sim_samples(SimSamples(truth=truth.shifted(epoch)))
         # the inputs, so that eval and calibrate can re-run the filter on this recording (a rollo
         # recording given as input has them already)
         if settings.format != InputFormat.RRD:
             _record_inputs(recorder, data, epoch)
         measured_s = shifted.t_s[shifted.measured]
         last_s = float(measured_s[-1]) if len(measured_s) else None  # past it the bands only grow
-        recorder.filter_run(shifted, (t_dr + epoch, dr), logged, settings.k_sigma, bands_until_s=last_s)
+        recorder.filter_run(shifted, reckoning.shifted(epoch), logged, settings.k_sigma, bands_until_s=last_s)
         if smoothed is not None:
             recorder.smoothed_run(smoothed.shifted(epoch), settings.k_sigma, last_s)
         timing = f"timing {settings.timing}" + (

@@ -13,6 +13,7 @@ import numpy as np
 from rollo.errors import Interrupted
 from rollo.io.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.io.files import check_output
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.style import CCW, CW
 from rollo.robot.kinematics import OdometryParams, integrate
@@ -79,19 +80,19 @@ class _Truth:
     """Collects simulator output for the analysis while the recorder logs it."""
 
     def __init__(self) -> None:
-        self.parts: list[SimSamples] = []
+        self.parts: list[Trajectory] = []
         self.source = "simulator"  # what the UMBmark summary is scored against
 
     def add(self, samples: SimSamples) -> None:
-        self.parts.append(samples)
+        self.parts.append(samples.truth)
 
     def add_mocap(self, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
         """Tracked mocap poses as the reference (a run without a simulator)."""
         self.source = "mocap"
-        self.parts.append(SimSamples(t_s=t_s[valid], x_m=xyz[valid, 0], y_m=xyz[valid, 1], theta_rad=xyz[valid, 2]))
+        self.parts.append(Trajectory(t_s[valid], xyz[valid]))
 
-    def merged(self) -> SimSamples:
-        return SimSamples.concatenate(self.parts) if self.parts else SimSamples()
+    def merged(self) -> Trajectory:
+        return Trajectory.concatenate(self.parts)
 
 
 def turn_note(turn_time_s: float) -> str:
@@ -213,10 +214,10 @@ class _SquareRun:
         with contextlib.suppress(Exception):  # the recording must still be closed
             self.recorder.event(self.clock.now_s(), f"stopped early ({self.interrupted or 'error'}): stop sent", "WARN")
 
-    def _mark_legs(self, truth: SimSamples) -> None:
+    def _mark_legs(self, truth: Trajectory) -> None:
         """On the map: each leg's number at its middle (the first square of each direction: the
         others retrace it) and each square's end point, where the robot was."""
-        if not len(truth.t_s):
+        if not len(truth):
             return
         stamps: list[float] = []
         labels: list[str] = []
@@ -240,15 +241,13 @@ class _SquareRun:
             colors.append(SIDE_COLORS[direction])
         t = np.array(stamps)
         index = np.clip(np.searchsorted(truth.t_s, t), 0, len(truth.t_s) - 1)
-        self.recorder.marks(t, np.column_stack([truth.x_m[index], truth.y_m[index]]), labels, colors)
+        self.recorder.marks(t, truth.xy[index], labels, colors)
 
     def summarise(self) -> None:
         """After the target closed (the simulator settled): the summary against the truth."""
         if self.truth.parts and self.timings:
             merged = self.truth.merged()
-            self.summary = umbmark(
-                self.timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, self.truth.source
-            )
+            self.summary = umbmark(self.timings, merged, self.truth.source)
             self.recorder.summary(self.summary)
             self._mark_legs(merged)
         elif self.completed:

@@ -16,6 +16,7 @@ from rollo.io.clock import Clock, VirtualClock
 from rollo.io.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.kinematics import OdometryParams
 from rollo.robot.model import (
     ROBOT_PORT,
@@ -55,10 +56,9 @@ class LiveFilterSettings:
 
 def localize(localizer: LiveLocalizer | None, recorder: Recorder, samples: SimSamples) -> None:
     """Feed simulator mocap to the live filter and record the rows it produces."""
-    if localizer is None or not len(samples.mocap_t_s):
+    if localizer is None or not len(samples.mocap):
         return
-    xyz = np.column_stack([samples.mocap_x_m, samples.mocap_y_m, samples.mocap_theta_rad])
-    localize_samples(localizer, recorder, samples.mocap_t_s, xyz, samples.mocap_valid)
+    localize_samples(localizer, recorder, samples.mocap.t_s, samples.mocap.pose, samples.mocap_valid)
 
 
 #: The live filter wrote no estimate for this long while the run goes on: an event says so (s).
@@ -133,7 +133,7 @@ def localize_tick(
         watch.check(now)
     dead_reckoning = localizer.dead_reckoning(t_s)
     if dead_reckoning is not None:
-        recorder.dead_reckoning(*dead_reckoning)
+        recorder.dead_reckoning(dead_reckoning)
 
 
 def sim_output(recorder: Recorder | None, natnet: NatNetServer | None) -> Callable[[SimSamples], None]:
@@ -167,7 +167,7 @@ class NatNetFeed:
 
         def on_samples(t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
             if self.record_poses:
-                recorder.mocap(t_s, xyz, valid)
+                recorder.mocap(Trajectory(t_s, xyz), valid)
             if on_poses is not None:
                 on_poses(t_s, xyz, valid)
             localize_samples(localizer, recorder, t_s, xyz, valid, self.watch, clock.now_s())
@@ -197,7 +197,7 @@ def finish_localizer(localizer: LiveLocalizer, recorder: Recorder) -> None:
     """At the end of a run: the last dead-reckoning poses, and what the filter said."""
     dead_reckoning = localizer.dead_reckoning()
     if dead_reckoning is not None:
-        recorder.dead_reckoning(*dead_reckoning)
+        recorder.dead_reckoning(dead_reckoning)
     for event in localizer.filter.events:
         recorder.event(event.t_s, f"filter: {event.text}", "WARN")
 

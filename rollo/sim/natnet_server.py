@@ -166,12 +166,11 @@ class NatNetServer:
     def publish(self, samples: SimSamples) -> None:
         """Queue the mocap samples of a simulator step (sent at their arrival times)."""
         with self._lock:
-            for arrival, stamp, x, y, th, ok in zip(
+            mocap = samples.mocap
+            for arrival, stamp, (x, y, th), ok in zip(
                 samples.mocap_arrival_s.tolist(),
-                samples.mocap_t_s.tolist(),
-                samples.mocap_x_m.tolist(),
-                samples.mocap_y_m.tolist(),
-                samples.mocap_theta_rad.tolist(),
+                mocap.t_s.tolist(),
+                mocap.pose.tolist(),
                 samples.mocap_valid.tolist(),
                 strict=True,
             ):

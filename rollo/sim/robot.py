@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rollo.numerics.angles import wrap_angle
+from rollo.numerics.trajectory import Trajectory
 from rollo.robot.kinematics import Geometry, integrate
 from rollo.robot.model import AXLE_LENGTH_M, WheelSpeeds, datagram_wheel_speeds
 
@@ -95,23 +96,23 @@ _EMPTY = np.zeros(0)
 
 @dataclass(frozen=True, slots=True)
 class SimSamples:
-    """Columnar simulator output: true poses on the grid and the mocap samples of them."""
+    """Columnar simulator output: the true poses on the grid (headings wrapped to (−π, π]) and
+    the mocap's samples of them, at the mocap's own stamps, with their arrival (stamp + latency)
+    and whether each was tracked."""
 
-    t_s: np.ndarray = field(default_factory=lambda: _EMPTY)
-    x_m: np.ndarray = field(default_factory=lambda: _EMPTY)
-    y_m: np.ndarray = field(default_factory=lambda: _EMPTY)
-    theta_rad: np.ndarray = field(default_factory=lambda: _EMPTY)  # wrapped to (−π, π]
-    mocap_t_s: np.ndarray = field(default_factory=lambda: _EMPTY)  # the mocap's own stamp
-    mocap_arrival_s: np.ndarray = field(default_factory=lambda: _EMPTY)  # stamp + latency
-    mocap_x_m: np.ndarray = field(default_factory=lambda: _EMPTY)
-    mocap_y_m: np.ndarray = field(default_factory=lambda: _EMPTY)
-    mocap_theta_rad: np.ndarray = field(default_factory=lambda: _EMPTY)
+    truth: Trajectory = field(default_factory=Trajectory.empty)
+    mocap: Trajectory = field(default_factory=Trajectory.empty)
+    mocap_arrival_s: np.ndarray = field(default_factory=lambda: _EMPTY)
     mocap_valid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @staticmethod
     def concatenate(parts: Sequence[SimSamples]) -> SimSamples:
-        names = SimSamples.__dataclass_fields__.keys()
-        return SimSamples(**{n: np.concatenate([getattr(p, n) for p in parts]) for n in names})
+        return SimSamples(
+            Trajectory.concatenate([p.truth for p in parts]),
+            Trajectory.concatenate([p.mocap for p in parts]),
+            np.concatenate([p.mocap_arrival_s for p in parts]),
+            np.concatenate([p.mocap_valid for p in parts]),
+        )
 
 
 class SimulatedRollo:
@@ -187,11 +188,12 @@ class SimulatedRollo:
         self.t_s = t_s
         self._next_k = last_k + 1
         n = len(grid_t)
-        truth = SimSamples(t_s=grid_t, x_m=x[:n], y_m=y[:n], theta_rad=wrap_angle(theta[:n]))
+        truth = Trajectory(grid_t, np.column_stack([x[:n], y[:n], wrap_angle(theta[:n])]))
         return self._with_mocap(truth, theta[:n])
 
-    def _with_mocap(self, truth: SimSamples, theta: np.ndarray) -> SimSamples:
-        n = len(truth.t_s)
+    def _with_mocap(self, truth: Trajectory, theta: np.ndarray) -> SimSamples:
+        """The mocap's samples of ``truth`` (``theta`` its headings, not wrapped)."""
+        n = len(truth)
         cfg = self.config
         noise = self._mocap_rng.standard_normal((n, 3))
         valid = self._dropout_mask(n)
@@ -199,18 +201,14 @@ class SimulatedRollo:
             since = truth.t_s - self._start_s
             start, length = cfg.mocap_outage
             valid &= ~((since >= start) & (since < start + length))
-        return SimSamples(
-            t_s=truth.t_s,
-            x_m=truth.x_m,
-            y_m=truth.y_m,
-            theta_rad=truth.theta_rad,
-            mocap_t_s=truth.t_s,
-            mocap_arrival_s=truth.t_s + cfg.mocap_latency_s,
-            mocap_x_m=truth.x_m + cfg.mocap_position_noise_m * noise[:, 0],
-            mocap_y_m=truth.y_m + cfg.mocap_position_noise_m * noise[:, 1],
-            mocap_theta_rad=wrap_angle(theta + cfg.mocap_heading_noise_rad * noise[:, 2]),
-            mocap_valid=valid,
+        mocap = np.column_stack(
+            [
+                truth.pose[:, 0] + cfg.mocap_position_noise_m * noise[:, 0],
+                truth.pose[:, 1] + cfg.mocap_position_noise_m * noise[:, 1],
+                wrap_angle(theta + cfg.mocap_heading_noise_rad * noise[:, 2]),
+            ]
         )
+        return SimSamples(truth, Trajectory(truth.t_s, mocap), truth.t_s + cfg.mocap_latency_s, valid)
 
     def _dropout_mask(self, n: int) -> np.ndarray:
         """Two-state (tracked/lost) Markov chain whose lost fraction is ``mocap_dropout``."""

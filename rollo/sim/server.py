@@ -100,7 +100,7 @@ class SimHarness:
 
     def _advance(self, t_s: float) -> None:
         samples = self.robot.advance_to(t_s)
-        if self._on_samples is not None and len(samples.t_s):
+        if self._on_samples is not None and len(samples.truth):
             self._on_samples(samples)
 
     # --- virtual clock --------------------------------------------------------------------

@@ -15,6 +15,7 @@ import pytest
 
 from rollo.io.link import Endpoint
 from rollo.mocap.natnet import Frame, encode_frame
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.sim.natnet_server import NatNetServer, NatNetServerConfig, motive_body
@@ -44,12 +45,8 @@ class Feeder:
                 return
             now = time.time()
             one = np.array([now])
-            self.server.publish(
-                SimSamples(
-                    mocap_t_s=one, mocap_arrival_s=one + 0.002, mocap_x_m=np.array([0.5]),
-                    mocap_y_m=np.array([0.2]), mocap_theta_rad=np.array([0.3]), mocap_valid=np.array([True]),
-                )
-            )  # fmt: skip
+            mocap = Trajectory(one, np.array([[0.5, 0.2, 0.3]]))
+            self.server.publish(SimSamples(mocap=mocap, mocap_arrival_s=one + 0.002, mocap_valid=np.array([True])))
             time.sleep(1 / 120)
 
     def close(self) -> None:

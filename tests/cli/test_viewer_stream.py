@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.run.check import check_recording, passed, report_text
@@ -210,7 +211,7 @@ def test_the_viewer_is_handed_each_mocap_pose_once(tmp_path: Path) -> None:
 
     relay = _CallLog()
     recorder = Recorder(RecordingSink(tmp_path / "m.rrd", "rollo_localize", None), 0.0, live=True, relay=relay)  # type: ignore[arg-type]
-    recorder.mocap(np.array([0.1, 0.2]), np.zeros((2, 3)), np.array([True, True]))
+    recorder.mocap(Trajectory(np.array([0.1, 0.2]), np.zeros((2, 3))), np.array([True, True]))
     recorder.close()
     assert relay.names == ["mocap"]
     assert read_recording(tmp_path / "m.rrd").rows(paths.MOCAP_POSE) == 2

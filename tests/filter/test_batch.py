@@ -33,7 +33,7 @@ def test_batch_equals_the_reference(config: FilterConfig) -> None:
         (encode(Mode.STOP, 6, 6), 1.0),
     ]
     odometry, truth = simulate(commands, seed=7, theta0=2.9)
-    keep = (truth.mocap_t_s < 4.0) | (truth.mocap_t_s >= 6.5)
+    keep = (truth.mocap.t_s < 4.0) | (truth.mocap.t_s >= 6.5)
     stream = mocap(truth, keep)
     stream.pose[700, 0] += 1.0  # an outlier for the gate
     reference, ref_events = run_ordered(odometry, stream, config)
@@ -68,7 +68,7 @@ def test_runs_on_prepared_inputs_equal_whole_runs() -> None:
 
     commands = [(encode(Mode.FORWARD, 25, 25), 5.0), (encode(Mode.ROTATE_LEFT, 6, 6), 4.0)]
     odometry, truth = simulate(commands, seed=3)
-    keep = (truth.mocap_t_s < 4.0) | (truth.mocap_t_s >= 6.5)
+    keep = (truth.mocap.t_s < 4.0) | (truth.mocap.t_s >= 6.5)
     stream = mocap(truth, keep)
     base = FilterConfig(noise=Noise.uniform(0.05, 0.01), q_mode=QMode.TIME, grid_s=0.1)
     prepared = prepare_batch(odometry, stream, base)

@@ -36,16 +36,16 @@ def test_live_localizer_equals_offline() -> None:
     live = LiveLocalizer(config)
     for t, left, right in zip(odometry.t_s, odometry.left_rad_s, odometry.right_rad_s, strict=True):
         live.odometry_sample(float(t), float(left), float(right))
-    xyz = np.column_stack([truth.mocap_x_m, truth.mocap_y_m, truth.mocap_theta_rad])
+    xyz = truth.mocap.pose
     rows = []
-    for start in range(0, len(truth.mocap_t_s), 37):  # in chunks, as the simulator hands them over
+    for start in range(0, len(truth.mocap.t_s), 37):  # in chunks, as the simulator hands them over
         chunk = slice(start, start + 37)
-        result = live.mocap_samples(truth.mocap_t_s[chunk], xyz[chunk], truth.mocap_valid[chunk])
+        result = live.mocap_samples(truth.mocap.t_s[chunk], xyz[chunk], truth.mocap_valid[chunk])
         if result is not None:
             rows.append(result)
     t_live = np.concatenate([r.t_s for r in rows])
     x_live = np.concatenate([r.x for r in rows])
-    measured = preprocess(truth.mocap_t_s, xyz, truth.mocap_valid)
+    measured = preprocess(truth.mocap.t_s, xyz, truth.mocap_valid)
     offline, _ = run_ordered(odometry, Trajectory(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
     assert np.array_equal(t_live, offline.t_s)
     assert np.abs(x_live - offline.x).max() < 1e-12
@@ -58,12 +58,12 @@ def test_a_live_filter_keeps_its_recent_past_only_and_still_equals_offline() -> 
     odometry, truth = simulate([(forward, 60.0), (left_turn, 30.0), (forward, 60.0)], seed=5)
     config = FilterConfig(noise=Noise.uniform(0.05, 0.01))
     live = LiveLocalizer(config)
-    xyz = np.column_stack([truth.mocap_x_m, truth.mocap_y_m, truth.mocap_theta_rad])
+    xyz = truth.mocap.pose
     rows, kept_rows, kept_odometry = [], [], []
     k_odometry = 0
-    for start in range(0, len(truth.mocap_t_s), 12):  # 0.1 s of 120 Hz mocap at a time
+    for start in range(0, len(truth.mocap.t_s), 12):  # 0.1 s of 120 Hz mocap at a time
         chunk = slice(start, start + 12)
-        now = float(truth.mocap_t_s[chunk][-1])
+        now = float(truth.mocap.t_s[chunk][-1])
         while k_odometry < len(odometry.t_s) and odometry.t_s[k_odometry] <= now:  # the driver's ticks
             live.odometry_sample(
                 float(odometry.t_s[k_odometry]),
@@ -71,7 +71,7 @@ def test_a_live_filter_keeps_its_recent_past_only_and_still_equals_offline() -> 
                 float(odometry.right_rad_s[k_odometry]),
             )
             k_odometry += 1
-        result = live.mocap_samples(truth.mocap_t_s[chunk], xyz[chunk], truth.mocap_valid[chunk])
+        result = live.mocap_samples(truth.mocap.t_s[chunk], xyz[chunk], truth.mocap_valid[chunk])
         if result is not None:
             rows.append(result)
         live.dead_reckoning(now)
@@ -83,7 +83,7 @@ def test_a_live_filter_keeps_its_recent_past_only_and_still_equals_offline() -> 
     assert max(kept_odometry[-100:]) <= 100 * 30 and kept_odometry[-1] < len(odometry.t_s) / 5
     t_live = np.concatenate([r.t_s for r in rows])
     x_live = np.concatenate([r.x for r in rows])
-    measured = preprocess(truth.mocap_t_s, xyz, truth.mocap_valid)
+    measured = preprocess(truth.mocap.t_s, xyz, truth.mocap_valid)
     offline, _ = run_ordered(odometry, Trajectory(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
     assert np.array_equal(t_live, offline.t_s)
     assert np.abs(x_live - offline.x).max() < 1e-9

@@ -41,9 +41,7 @@ def simulate(commands: list[tuple[bytes, float]], seed: int = 0, theta0: float =
 
 
 def mocap(samples: SimSamples, keep: np.ndarray | None = None) -> Trajectory:
-    mask = np.ones(len(samples.mocap_t_s), dtype=bool) if keep is None else keep
-    xyz = np.column_stack([samples.mocap_x_m, samples.mocap_y_m, samples.mocap_theta_rad])[mask]
-    return Trajectory(samples.mocap_t_s[mask], xyz)
+    return samples.mocap if keep is None else samples.mocap.select(keep)
 
 
 def test_closed_form_segment_equals_the_step_recursion() -> None:
@@ -72,7 +70,7 @@ def test_crossing_pi_gives_no_jump() -> None:
     result, _ = run_ordered(odometry, mocap(truth), CONFIG)
     steps = np.abs(wrap_angle(np.diff(result.x[:, 2])))
     assert steps.max() < 0.02  # never a 2π (or 0.888 rad) jump
-    truth_at = np.interp(result.t_s, truth.t_s, np.unwrap(truth.theta_rad))
+    truth_at = np.interp(result.t_s, truth.truth.t_s, np.unwrap(truth.truth.theta))
     assert np.abs(wrap_angle(result.x[:, 2] - truth_at)).max() < 0.01
     assert (result.x[:, 2] < 0).any() and (result.x[:, 2] > 3.0).any()  # it did cross
 
@@ -80,7 +78,7 @@ def test_crossing_pi_gives_no_jump() -> None:
 def test_outage_grows_the_covariance_and_the_estimate_recovers() -> None:
     forward = encode(Mode.FORWARD, 25, 25)
     odometry, truth = simulate([(forward, 20.0)], seed=2)
-    keep = (truth.mocap_t_s < 8.0) | (truth.mocap_t_s >= 13.0)  # 5 s without mocap
+    keep = (truth.mocap.t_s < 8.0) | (truth.mocap.t_s >= 13.0)  # 5 s without mocap
     result, events = run_ordered(odometry, mocap(truth, keep), CONFIG)
     outage = result.status == Status.PREDICTION
     assert outage.any()
@@ -93,7 +91,9 @@ def test_outage_grows_the_covariance_and_the_estimate_recovers() -> None:
     assert any("predicting on odometry alone" in e.text for e in events)
     assert any(e.text.startswith("measurements back after 5.0") for e in events)
     back = result.t_s >= 14.0
-    error = np.hypot(result.x[back, 0] - np.interp(result.t_s[back], truth.t_s, truth.x_m), result.x[back, 1])
+    error = np.hypot(
+        result.x[back, 0] - np.interp(result.t_s[back], truth.truth.t_s, truth.truth.xy[:, 0]), result.x[back, 1]
+    )
     assert error.max() < 0.005
     assert (result.status[result.t_s >= 13.0] == Status.UPDATE).all()  # mocap back: accepted
 

@@ -22,6 +22,7 @@ import pytest
 
 from rollo.io.link import Endpoint
 from rollo.mocap.client import NatNetClient, NatNetSettings
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.sim.natnet_server import NatNetServer
@@ -121,8 +122,9 @@ def test_rollos_client_takes_a_frame_that_comes_twice_once() -> None:
         client.start()
         n = 60
         t = time.time() + 0.1 + np.arange(n) / 120.0
-        server.publish(SimSamples(mocap_t_s=t, mocap_arrival_s=t, mocap_x_m=np.zeros(n), mocap_y_m=np.zeros(n),
-                                  mocap_theta_rad=np.zeros(n), mocap_valid=np.ones(n, dtype=bool)))  # fmt: skip
+        server.publish(
+            SimSamples(mocap=Trajectory(t, np.zeros((n, 3))), mocap_arrival_s=t, mocap_valid=np.ones(n, bool))
+        )
         deadline = time.monotonic() + 3.0
         while client.duplicates < n and time.monotonic() < deadline:
             time.sleep(0.01)

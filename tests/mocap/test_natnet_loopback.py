@@ -38,6 +38,7 @@ from rollo.mocap.natnet import (
     message,
     split_message,
 )
+from rollo.numerics.trajectory import Trajectory
 from rollo.sim.natnet_server import CLOCK_HZ, NatNetServer, NatNetServerConfig, motive_body
 from rollo.sim.robot import SimSamples
 
@@ -46,14 +47,8 @@ natnet = pytest.importorskip("natnet")
 
 def samples(t_s: np.ndarray, x_m: np.ndarray, valid: np.ndarray, latency_s: float = 0.0) -> SimSamples:
     n = len(t_s)
-    return SimSamples(
-        mocap_t_s=t_s,
-        mocap_arrival_s=t_s + latency_s,
-        mocap_x_m=x_m,
-        mocap_y_m=np.full(n, 0.5),
-        mocap_theta_rad=np.full(n, 0.3),
-        mocap_valid=valid,
-    )
+    mocap = Trajectory(t_s, np.column_stack([x_m, np.full(n, 0.5), np.full(n, 0.3)]))
+    return SimSamples(mocap=mocap, mocap_arrival_s=t_s + latency_s, mocap_valid=valid)
 
 
 # --- pure parts ------------------------------------------------------------------------------

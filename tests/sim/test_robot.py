@@ -44,7 +44,7 @@ def drive_square(
 
 def analyse(timings: list[StepTiming], parts: list[SimSamples]):  # type: ignore[no-untyped-def]
     merged = SimSamples.concatenate(parts)
-    return umbmark(timings, merged.t_s, merged.x_m, merged.y_m, merged.theta_rad, "sim")
+    return umbmark(timings, merged.truth, "sim")
 
 
 def test_perfect_robot_closes_the_square() -> None:
@@ -57,7 +57,7 @@ def test_perfect_robot_closes_the_square() -> None:
         assert abs(math.degrees(result.heading_error_rad)) < 0.1
         # and the legs really were driven: 5 s at 25 % is about 0.77 m
         merged = SimSamples.concatenate(parts)
-        assert np.ptp(merged.x_m) == pytest.approx(
+        assert np.ptp(merged.truth.xy[:, 0]) == pytest.approx(
             5.0 * forward_wheel_speeds(25, 25).left_rad_s * WHEEL_RADIUS_M, rel=1e-6
         )
 
@@ -103,11 +103,12 @@ def test_grid_and_mocap_samples() -> None:
     b = robot.advance_to(10.5 + 1e-4)
     c = robot.advance_to(11.0)
     merged = SimSamples.concatenate([a, b, c])
-    assert len(merged.t_s) == 121  # 10.0 .. 11.0 at 120 Hz, each sample once
-    assert np.all(np.diff(merged.t_s) > 0)
-    assert merged.t_s[-1] == pytest.approx(11.0)
-    assert np.array_equal(merged.mocap_arrival_s, merged.mocap_t_s + 0.02)
-    residual = np.hypot(merged.mocap_x_m - merged.x_m, merged.mocap_y_m - merged.y_m)
+    truth = merged.truth
+    assert len(truth) == 121  # 10.0 .. 11.0 at 120 Hz, each sample once
+    assert np.all(np.diff(truth.t_s) > 0)
+    assert truth.t_s[-1] == pytest.approx(11.0)
+    assert np.array_equal(merged.mocap_arrival_s, merged.mocap.t_s + 0.02)
+    residual = np.hypot(*(merged.mocap.xy - truth.xy).T)
     assert 0.0005 < float(np.sqrt(np.mean(residual**2))) / math.sqrt(2) < 0.002
     assert merged.mocap_valid.all()
 
