@@ -88,7 +88,8 @@ def test_eval_with_a_truth_file_and_an_offset_search(square_run: Path, tmp_path:
     t = rec.times_s(paths.TRUTH_POSE)
     xy = rec.vectors(paths.TRUTH_POSE, "origins")
     truth_file = tmp_path / "truth.txt"
-    write_tum(truth_file, t + 0.25, xy[:, 0], xy[:, 1], rec.scalars(paths.HEADING_TRUTH))  # truth clock 250 ms ahead
+    truth = Trajectory(t + 0.25, np.column_stack([xy, rec.scalars(paths.HEADING_TRUTH)]))  # truth clock 250 ms ahead
+    write_tum(truth_file, truth)
     report = evaluate(square_run, EvalSettings(truth=truth_file, max_offset_s=0.5))
     assert report.truth_label == "truth file truth.txt"
     assert report.offset_s == pytest.approx(0.25, abs=0.01)

@@ -261,13 +261,13 @@ def test_a_2016_run_clips_its_ellipse_and_says_how_big_it_is(tmp_path: Path) -> 
     recording = read_recording(output)
     # framed as the replay framed it: the estimate, the measurements, the logged estimate
     shown = [
-        recording.estimate_rows()[1],
+        recording.estimate_rows().pose,
         *(recording.vectors(e, "positions") for e in (paths.MOCAP_POSE, paths.LOGGED_POSE)),
     ]
     extent = framing_of(*shown)
     assert extent is not None
     strips = [np.array(row[0]) for row in recording.column(paths.ESTIMATE_ELLIPSE, "strips")]
-    centres = recording.estimate_rows()[1]
+    centres = recording.estimate_rows().pose
     reach = max(float(np.max(np.hypot(s[:, 0] - s[:, 0].mean(), s[:, 1] - s[:, 1].mean()))) for s in strips)
     assert reach <= 0.45 * extent[2] * 1.05 and len(centres)
     labels = [row for row in recording.column(paths.ESTIMATE_ELLIPSE, "labels") if row]

@@ -204,8 +204,9 @@ def mocap_log_input(path: Path, command: str | None, mocap: MocapPreprocessing) 
         raise FormatError(f"{path}: no command in the file name; give --command, e.g. forward:12")
     speeds = datagram_wheel_speeds(datagram)
     # the command is held through the whole log (its manoeuvres are not labelled)
-    odometry = Odometry(log.t_s[:1].copy(), np.array([speeds.left_rad_s]), np.array([speeds.right_rad_s]))
-    return ReplayInput(log.name, odometry, mocap.apply(log.t_s, log.pose, log.valid), None)
+    samples = log.samples
+    odometry = Odometry(samples.t_s[:1].copy(), np.array([speeds.left_rad_s]), np.array([speeds.right_rad_s]))
+    return ReplayInput(log.name, odometry, mocap.apply(samples.t_s, samples.pose, log.valid), None)
 
 
 def outage_mask(t_s: np.ndarray, start_s: float, every_s: float, length_s: float) -> np.ndarray:
@@ -235,8 +236,8 @@ def mrclam_input(folder: Path, robot_id: int, mocap: SyntheticMocap) -> ReplayIn
     t, v, w = read_odometry(odometry_file)
     left, right = unicycle_wheel_speeds(v, w)
     odometry = Odometry(t, left, right)
-    t_true, poses = read_groundtruth(truth_file)
-    decimated = preprocess(t_true, poses, rate_hz=mocap.rate_hz)
+    truth = read_groundtruth(truth_file)
+    decimated = preprocess(truth.t_s, truth.pose, rate_hz=mocap.rate_hz)
     rng = np.random.default_rng(mocap.seed)
     sigma_m, sigma_rad = mocap.noise
     pose = decimated.pose + rng.standard_normal(decimated.pose.shape) * np.array([sigma_m, sigma_m, sigma_rad])
@@ -246,7 +247,7 @@ def mrclam_input(folder: Path, robot_id: int, mocap: SyntheticMocap) -> ReplayIn
         keep = ~outage_mask(decimated.t_s, float(t[0]), *mocap.outage)
     meas = Trajectory(decimated.t_s[keep], pose[keep])
     name = f"{folder.name} robot {robot_id}"
-    return ReplayInput(name, odometry, meas, Reference(Trajectory(t_true, poses), "Vicon truth"))
+    return ReplayInput(name, odometry, meas, Reference(truth, "Vicon truth"))
 
 
 @dataclass(frozen=True, slots=True)

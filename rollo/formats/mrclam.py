@@ -10,6 +10,7 @@ import numpy as np
 from rollo.errors import RolloError
 from rollo.formats.text import first_sentence, load_table
 from rollo.numerics.timeseries import last_per_stamp
+from rollo.numerics.trajectory import Trajectory
 
 
 class MrclamError(RolloError):
@@ -37,11 +38,11 @@ def read_odometry(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return table[:, 0], table[:, 1], table[:, 2]
 
 
-def read_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(t, (n, 3) poses x, y, θ), sorted, repeated stamps dropped."""
+def read_groundtruth(path: Path) -> Trajectory:
+    """The Vicon poses, sorted, repeated stamps dropped."""
     table = _table(path, 4)
     table = table[last_per_stamp(table[:, 0])]
-    return table[:, 0], table[:, 1:4]
+    return Trajectory(table[:, 0], table[:, 1:4])
 
 
 def robot_files(folder: Path, robot_id: int) -> tuple[Path, Path]:

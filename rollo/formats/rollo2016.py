@@ -125,8 +125,7 @@ _MODES = {
 @dataclass(frozen=True, slots=True)
 class MocapLog:
     name: str
-    t_s: np.ndarray
-    pose: np.ndarray  # (n, 3) x (m), y (m), θ (rad)
+    samples: Trajectory  # as the preprocessor's callback logged them
     valid: np.ndarray  # False where a sample repeats the previous one exactly (tracking lost)
 
 
@@ -152,7 +151,7 @@ def read_mocap_log(path: Path) -> MocapLog:
         raise FormatError(f"{path}: needs at least 2 rows of t_callback_s,x_m,y_m,theta_rad")
     t, xyz = table[:, 0], table[:, 1:4]
     repeated = np.append(False, np.all(xyz[1:] == xyz[:-1], axis=1))
-    return MocapLog(path.stem, t, xyz, ~repeated)
+    return MocapLog(path.stem, Trajectory(t, xyz), ~repeated)
 
 
 def command_from_name(name: str) -> bytes | None:

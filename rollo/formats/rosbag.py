@@ -257,14 +257,15 @@ ROBOT_FRAME = "base_link"
 
 @dataclass(frozen=True, slots=True)
 class PoseStream:
-    """Planar poses to write: stamps (s), (n, 3) x, y, yaw; ``covariance`` (n, 3, 3) makes them
-    PoseWithCovarianceStamped; ``twist`` (n, 2) v, w makes them nav_msgs Odometry."""
+    """Planar poses to write on ``topic``: with covariances they are PoseWithCovarianceStamped;
+    ``twist`` (n, 2) v (m/s), w (rad/s) makes them nav_msgs Odometry."""
 
     topic: str
-    t_s: np.ndarray
-    pose: np.ndarray
-    covariance: np.ndarray | None = None
+    poses: Trajectory
     twist: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.poses)
 
 
 @dataclass(frozen=True, slots=True)
@@ -275,6 +276,9 @@ class TwistStream:
     t_s: np.ndarray
     v_m_s: np.ndarray
     w_rad_s: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
 
 
 def _time(store: Any, t_s: float) -> Any:
@@ -323,20 +327,17 @@ def _messages(store: Any, stream: PoseStream | TwistStream) -> tuple[str, list[t
             )
             out.append((t, msg))
         return TWIST_STAMPED, out
+    poses = stream.poses
     kind = (
-        ODOMETRY
-        if stream.twist is not None
-        else POSE_WITH_COVARIANCE
-        if stream.covariance is not None
-        else POSE_STAMPED
+        ODOMETRY if stream.twist is not None else POSE_WITH_COVARIANCE if poses.covariance is not None else POSE_STAMPED
     )
-    for i, (t, (x, y, yaw)) in enumerate(zip(stream.t_s.tolist(), stream.pose.tolist(), strict=True)):
+    for i, (t, (x, y, yaw)) in enumerate(zip(poses.t_s.tolist(), poses.pose.tolist(), strict=True)):
         stamp = header(stamp=_time(store, t), frame_id=WORLD_FRAME)
         pose = _pose_msg(store, x, y, yaw)
         if kind == POSE_STAMPED:
             out.append((t, types[POSE_STAMPED](header=stamp, pose=pose)))
             continue
-        cov = _covariance_6x6(stream.covariance[i]) if stream.covariance is not None else np.zeros(36)
+        cov = _covariance_6x6(poses.covariance[i]) if poses.covariance is not None else np.zeros(36)
         with_cov = types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov)
         if kind == POSE_WITH_COVARIANCE:
             out.append((t, types[POSE_WITH_COVARIANCE](header=stamp, pose=with_cov)))
@@ -359,7 +360,7 @@ def write_bag(path: Path, streams: list[PoseStream | TwistStream]) -> None:
 
     # a ROS 1 bag carries ROS 1's definitions (its Header has a seq): what ROS 1 tools and evo expect
     store = get_typestore(Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE)
-    built = [(stream.topic, *_messages(store, stream)) for stream in streams if len(stream.t_s)]
+    built = [(stream.topic, *_messages(store, stream)) for stream in streams if len(stream)]
     if path.suffix == ".bag":
         with Writer1(path) as writer:
             for topic, kind, messages in built:

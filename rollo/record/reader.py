@@ -22,6 +22,7 @@ from rerun.chunk import Chunk, RrdReader, StoreEntry
 from rerun.error_utils import RerunWarning
 
 from rollo.errors import RecordingError, RolloError
+from rollo.numerics.trajectory import Trajectory
 from rollo.process import Child, EndedError, NoAnswerError
 from rollo.record import paths
 
@@ -98,12 +99,12 @@ class Recording:
                 return (stamp_ns - run_ns) * 1e-9
         return None
 
-    def estimate_rows(self, entity_of: Callable[[str], str] = paths.state_entity) -> tuple[np.ndarray, np.ndarray]:
-        """The filter's rows: stamps (s since the epoch) and (n, 3) x (m), y (m), θ (rad), from
-        the state entities (the pose glyph on the map is thinned); ``entity_of``
+    def estimate_rows(self, entity_of: Callable[[str], str] = paths.state_entity) -> Trajectory:
+        """The filter's rows (stamps in s since the epoch), from the state entities (the pose
+        glyph on the map is thinned), without their covariance; ``entity_of``
         :func:`~rollo.record.paths.smoothed_entity`: the smoother's rows."""
         t = self.times_s(entity_of("x_m"))
-        return t, np.column_stack([self.scalars(entity_of(axis)) for axis in paths.STATE_AXES])
+        return Trajectory(t, np.column_stack([self.scalars(entity_of(axis)) for axis in paths.STATE_AXES]))
 
     def vectors(self, entity: str, name: str) -> np.ndarray:
         """The first vector of each row (e.g. Points3D positions, Arrows3D origins), (rows, dim)."""

@@ -238,11 +238,8 @@ def load_truth(recording: Recording, truth_path: Path | None, mocap_as_truth: bo
     full-rate mocap."""
     if truth_path is not None:
         try:
-            if truth_path.suffix == ".dat":
-                t, poses = read_groundtruth(truth_path)
-            else:
-                t, x, y, theta = read_tum(truth_path)
-                poses = np.column_stack([x, y, theta])
+            read = read_groundtruth(truth_path) if truth_path.suffix == ".dat" else read_tum(truth_path)
+            t, poses = read.t_s, read.pose
         except (OSError, ValueError) as exc:
             raise EvalError(f"cannot read the truth file {truth_path}: {exc}") from None
         # what is not data is dropped and said (a line a year late, a NaN), not scored
@@ -264,7 +261,8 @@ def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
         raise EvalError("the recording has no filter estimate to evaluate")
     estimate_entity = paths.state_entity("x_m")
     if recording.rows(estimate_entity):  # every row of the filter; its first value: the estimate
-        estimate = Trajectory.of(*recording.estimate_rows())
+        rows = recording.estimate_rows()
+        estimate = Trajectory.of(rows.t_s, rows.pose)
     else:  # a recording made before the state's rows were merged: the pose glyph had every row
         estimate_entity = paths.ESTIMATE_POSE
         estimate = recorded_trajectory(
@@ -381,7 +379,8 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         subjects = [_subject("estimate", estimate, truth, settings, offset)]
         smoothed_nees = None
         if recording.rows(paths.smoothed_entity("x_m")) >= 2:  # replay --smooth: scored beside
-            smoothed = Trajectory.of(*recording.estimate_rows(paths.smoothed_entity))
+            rows = recording.estimate_rows(paths.smoothed_entity)
+            smoothed = Trajectory.of(rows.t_s, rows.pose)
             subjects.append(_subject("smoothed", smoothed, truth, settings, offset))
             smoothed_cov = _covariance(
                 recording, paths.SMOOTHED_COVARIANCE, paths.smoothed_entity("x_m"), len(smoothed)
@@ -472,7 +471,7 @@ def _write_series(
     rec.set_sinks(rr.FileSink(file.sink_path), default_blueprint=blueprint)
     styles = Styles()
     origin = recording.run_origin_s()
-    times = Timelines(origin if origin is not None else float(recording.estimate_rows()[0][0]))
+    times = Timelines(origin if origin is not None else float(recording.estimate_rows().t_s[0]))
     aligned: dict[str, np.ndarray] = {}
     for subject in report.subjects:
         errors = subject.ape

@@ -19,7 +19,7 @@ import fnmatch
 import os
 import shutil
 import sqlite3
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -58,43 +58,41 @@ class ExportOutcome:
     messages: dict[str, int]  # topic → messages written
 
 
-def _poses(recording: Recording, entity: str, heading: str, field: str) -> tuple[np.ndarray, np.ndarray] | None:
+def _poses(recording: Recording, entity: str, heading: str, field: str) -> Trajectory | None:
     """The entity's poses, as eval reads them; None without them or without a heading for each."""
     if not recording.rows(entity):
         return None
     trajectory = recorded_trajectory(recording, entity, heading, field)
-    return None if np.isnan(trajectory.theta).any() else (trajectory.t_s, trajectory.pose)
+    return None if np.isnan(trajectory.theta).any() else trajectory
 
 
 def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
     """The run's estimate, mocap, truth, commands and odometry as bag streams."""
     streams: list[PoseStream | TwistStream] = []
-    t_est, estimate = recording.estimate_rows() if recording.rows(paths.state_entity("x_m")) else (None, None)
-    if t_est is not None and estimate is not None:
-        covariance = None
-        if recording.rows(paths.ESTIMATE_COVARIANCE) == len(t_est):
-            covariance = covariance_from_upper(
-                recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
-            )
-        streams.append(PoseStream(ESTIMATE, t_est, estimate, covariance))
+    estimate = recording.estimate_rows() if recording.rows(paths.state_entity("x_m")) else None
+    if estimate is not None:
+        if recording.rows(paths.ESTIMATE_COVARIANCE) == len(estimate):
+            upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
+            estimate = replace(estimate, covariance=covariance_from_upper(upper))
+        streams.append(PoseStream(ESTIMATE, estimate))
     for topic, entity, heading, field in (
         (MOCAP, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"),
         (TRUTH, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"),
     ):
         poses = _poses(recording, entity, heading, field)
         if poses is not None:
-            streams.append(PoseStream(topic, *poses))
+            streams.append(PoseStream(topic, poses))
     odometry = recorded_odometry(recording)
     if odometry is not None:
         v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
         streams.append(TwistStream(COMMAND, odometry.t_s, v, w))
-        if t_est is not None and estimate is not None:
-            reckoned = dead_reckoning(recording, Trajectory.of(t_est, estimate))  # at the estimate's stamps
+        if estimate is not None:
+            reckoned = dead_reckoning(recording, Trajectory.of(estimate.t_s, estimate.pose))  # at its stamps
             if reckoned is None:
                 return streams
             held = np.clip(np.searchsorted(odometry.t_s, reckoned.t_s, side="right") - 1, 0, len(v) - 1)
             twist = np.column_stack([v[held], w[held]])
-            streams.append(PoseStream(ODOMETRY, reckoned.t_s, reckoned.pose, twist=twist))
+            streams.append(PoseStream(ODOMETRY, reckoned, twist=twist))
     return streams
 
 
@@ -171,7 +169,7 @@ def export_run(run: Path, output: Path, overwrite: bool = False) -> ExportOutcom
     finally:
         with signals_held():
             _remove(work)
-    return ExportOutcome(output, kind, {s.topic: len(s.t_s) for s in streams})
+    return ExportOutcome(output, kind, {s.topic: len(s) for s in streams})
 
 
 def _reason(exc: BaseException) -> str:

@@ -477,9 +477,8 @@ def _replay(
         report(f"smoothed, against the {reference.label}: {compare_to_truth(as_rows, reference.poses).describe()}")
     if settings.tum is not None:
         # with --smooth the best trajectory afterwards is the smoothed one
-        best = result.x if smoothed is None else smoothed.pose
         try:
-            write_tum(settings.tum, result.t_s, best[:, 0], best[:, 1], wrap_angle(best[:, 2]))
+            write_tum(settings.tum, result.estimate if smoothed is None else smoothed)
         except OSError as exc:
             raise ReplayError(f"cannot write {settings.tum}: {exc.strerror or exc}") from None
     if opened:

@@ -119,7 +119,8 @@ def test_forged_frames_hold_neither_the_driver_nor_the_filter(receiver: Receiver
     assert "internal error" not in err and "Traceback" not in err, err
     assert "mocap: frame" in err and "rejected" in err  # said, counted
     recording = read_recording(output)
-    t_est, estimate = recording.estimate_rows()
+    rows = recording.estimate_rows()
+    t_est, estimate = rows.t_s, rows.pose
     epoch_now = time.time()
     assert np.all(np.abs(t_est - epoch_now) < 120)  # every estimate on the host's clock, none a day off
     assert np.all(np.abs(estimate[:, :2] - [0.5, 0.2]) < 0.01)

@@ -38,7 +38,8 @@ def test_localize_filters_what_it_drives(tmp_path: Path) -> None:
     assert "rejected datagram from 127.0.0.1" in err
     recording = read_recording(output)
     assert recording.application_id == paths.APP_LOCALIZE
-    t_est, est = recording.estimate_rows()
+    rows = recording.estimate_rows()
+    t_est, est = rows.t_s, rows.pose
     assert len(t_est) > 25 * 2
     t_true, true = recording.times_s(paths.TRUTH_POSE), recording.vectors(paths.TRUTH_POSE, "origins")
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))

@@ -114,7 +114,8 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
     assert abs(np.median(np.diff(steady)) - 1 / 120) < 1e-3
 
     # the estimate tracks the truth, before and after the outage
-    t_est, est = rec.estimate_rows()
+    rows = rec.estimate_rows()
+    t_est, est = rows.t_s, rows.pose
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
     measured = (t_est < outage[0]) | (t_est > outage[1] + 0.5)
     assert true[-1, 0] > 0.4  # it drove
@@ -209,7 +210,8 @@ def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Pa
     rec = read_recording(square_out)
     _, checks = check_recording(square_out)
     assert passed(checks), report_text(square_out, "square", checks)
-    t_est, est = rec.estimate_rows()
+    rows = rec.estimate_rows()
+    t_est, est = rows.t_s, rows.pose
     assert len(t_est) > 25 * 3
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
     assert error.mean() < 0.005

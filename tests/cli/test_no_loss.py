@@ -297,7 +297,7 @@ def test_one_forged_natnet_frame_cannot_stop_the_filter(receiver: Receiver, tmp_
         sim.communicate(timeout=20)
     assert "rejected" in err and "jumped" in err, err
     recording = read_recording(run)
-    after = recording.estimate_rows()[0] > forged_at + 0.5
+    after = recording.estimate_rows().t_s > forged_at + 0.5
     print(f"forged frame: {int(after.sum())} estimate rows after it")
     assert after.sum() > 20  # 25 Hz for 1.5 s: the filter goes on
 

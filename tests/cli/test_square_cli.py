@@ -138,7 +138,8 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     assert directions == ["cw", "ccw"]
     assert path.with_suffix(".rbl").stat().st_size > 0
     # the live filter: an estimate at every 25 Hz measurement, tracking the truth
-    t_est, est = recording.estimate_rows()
+    rows = recording.estimate_rows()
+    t_est, est = rows.t_s, rows.pose
     assert len(t_est) == pytest.approx(260.5 * 25, abs=5)
     t_true, true = recording.times_s(paths.TRUTH_POSE), recording.vectors(paths.TRUTH_POSE, "origins")
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))

@@ -249,7 +249,7 @@ def test_teleop_on_the_simulator_records_truth_and_the_live_filter(tmp_path: Pat
     assert teleop.process.returncode == 0
     recording = read_recording(output)
     assert recording.rows(paths.TRUTH_POSE) > 120 * 1.5
-    _, estimate = recording.estimate_rows()
+    estimate = recording.estimate_rows().pose
     assert len(estimate) > 25 * 1.5
     moved = estimate[:, 0]
     assert moved[-1] - moved[0] > 0.1  # 2 s at 19 %: about a quarter metre

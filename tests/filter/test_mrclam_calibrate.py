@@ -208,7 +208,7 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     result = run_rollo(["replay", *common, "-o", str(run)])
     assert result.returncode == 0, result.stderr
     recording = read_recording(run)
-    t_true, _ = read_groundtruth(MRCLAM / "Robot1_Groundtruth.dat")
+    t_true = read_groundtruth(MRCLAM / "Robot1_Groundtruth.dat").t_s
     assert recording.rows(paths.TRUTH_POSE) == len(t_true)  # the full-rate Vicon kept as the truth
     assert recording.rows(paths.WHEEL_SPEED_LEFT) == len(read_odometry(MRCLAM / "Robot1_Odometry.dat")[0])
     # clipped and whole ellipses alternate in this run: their rows must still be in time order

@@ -55,7 +55,8 @@ def replay(run: str, q: str, r: str, tmp_path: Path, *extra: str) -> tuple[str, 
 def score(run: str, tum: Path) -> tuple[float, float, float]:
     """Coverage, mean position error, mean heading error of a TUM file against the logged ekf."""
     logged = read_ekf_run(EKF_RUNS / f"{run}.csv").ekf
-    t, x, y, theta = read_tum(tum)
+    written = read_tum(tum)
+    t, x, y, theta = written.t_s, written.pose[:, 0], written.pose[:, 1], written.theta
     lt, lx = logged.t_s[1:], logged.pose[1:]  # the first logged row is the start
     index = np.clip(np.searchsorted(t, lt - 1e-6), 0, len(t) - 1)
     hit = np.abs(t[index] - lt) < 1e-6

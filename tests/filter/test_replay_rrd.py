@@ -29,7 +29,7 @@ def test_replay_of_a_simulated_square_tracks_the_truth(tmp_path: Path) -> None:
     recording = read_recording(out)
     assert recording.application_id == paths.APP_REPLAY
     rows = recording.rows(paths.state_entity("x_m"))  # the filter's rows
-    t, *_ = read_tum(tmp_path / "est.txt")
+    t = read_tum(tmp_path / "est.txt").t_s
     assert rows == len(t)
     # 25 Hz measurements from 120 Hz mocap over the run (44 s of commands + settling)
     assert abs(rows - 25 * 44.5) < 30

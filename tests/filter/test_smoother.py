@@ -153,7 +153,8 @@ def test_replay_smooth_records_scores_and_writes_the_smoothed_trajectory(tmp_pat
     rows = recording.rows(paths.state_entity("x_m"))
     assert recording.rows(paths.smoothed_entity("x_m")) == rows == recording.rows(paths.SMOOTHED_COVARIANCE)
     smoothed_x = recording.scalar_rows(paths.smoothed_entity("x_m"), 3)[:, 0]
-    t_tum, x_tum, _, _ = read_tum(tum)  # --tum writes the smoothed trajectory
+    written = read_tum(tum)
+    t_tum, x_tum = written.t_s, written.pose[:, 0]  # --tum writes the smoothed trajectory
     assert x_tum == pytest.approx(smoothed_x, abs=1e-6) and len(t_tum) == rows
     scored = run_rollo(["eval", str(run), "--json"])
     assert scored.returncode == 0, scored.stderr

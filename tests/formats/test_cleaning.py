@@ -15,6 +15,7 @@ from rollo.formats.cleaning import clean_stream, finite_rows, overlap_s, stamp_o
 from rollo.formats.rosbag import PoseStream, TwistStream, write_bag
 from rollo.formats.tum import read_tum
 from rollo.mocap.preprocess import preprocess
+from rollo.numerics.trajectory import Trajectory
 from rollo.record.reader import read_recording
 from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
@@ -74,7 +75,7 @@ def _bag(folder: Path, name: str, pose_t: np.ndarray, covariance: np.ndarray | N
         bag,
         [
             TwistStream("/cmd_vel", t_cmd, np.full(100, 0.1), np.zeros(100)),
-            PoseStream("/pose", pose_t, pose, covariance),
+            PoseStream("/pose", Trajectory(pose_t, pose, covariance)),
         ],
     )
     return bag
@@ -97,11 +98,11 @@ def test_one_bad_measurement_among_fifty_spoils_no_estimate(tmp_path: Path, spoi
     assert "b.bag: dropped 1 not finite numbers (NaN, inf, or a covariance that is not one) of 50 measurements" in (
         done.stderr + done.stdout
     )
-    _, estimate = read_recording(out).estimate_rows()
+    estimate = read_recording(out).estimate_rows().pose
     nan_rows = int(np.isnan(estimate).any(axis=1).sum())
     print(f"{spoilt}: {nan_rows} NaN rows of {len(estimate)}")
     assert nan_rows == 0 and len(estimate) > 40
-    assert all(np.isfinite(column).all() for column in read_tum(tum))
+    assert np.isfinite(read_tum(tum).pose).all()
 
 
 @pytest.mark.slow
@@ -120,7 +121,7 @@ def test_one_nan_in_a_2016_run_is_dropped_and_told(tmp_path: Path) -> None:
     said = done.stdout + done.stderr
     assert "dropped 1 not finite numbers (NaN, inf, or a covariance that is not one) of 231 measurements" in said
     assert "nan mm" not in said
-    assert all(np.isfinite(column).all() for column in read_tum(tum))
+    assert np.isfinite(read_tum(tum).pose).all()
 
 
 def test_clocks_that_do_not_meet_are_refused(tmp_path: Path) -> None:

@@ -41,7 +41,8 @@ def test_a_run_exported_reads_back_as_the_run(replayed: tuple[Path, Path, Path],
     done = invoke_rollo(["export", str(run), "-o", str(bag)])
     assert done.returncode == 0, done.stderr
     recording = read_recording(run)
-    t_est, estimate = recording.estimate_rows()
+    rows = recording.estimate_rows()
+    t_est, estimate = rows.t_s, rows.pose
     topics = {t.name: (t.msgtype, t.count) for t in list_topics(bag)}
     assert topics[ESTIMATE] == ("geometry_msgs/msg/PoseWithCovarianceStamped", len(t_est))
     assert topics[MOCAP][0] == topics[TRUTH][0] == "geometry_msgs/msg/PoseStamped"
@@ -66,7 +67,8 @@ def test_evo_reads_the_exported_estimate_as_the_tum_export(replayed: tuple[Path,
     from evo.tools import file_interface
 
     _, run, tum = replayed
-    t_tum, x_tum, y_tum, _ = read_tum(tum)
+    written = read_tum(tum)
+    t_tum, x_tum, y_tum = written.t_s, written.pose[:, 0], written.pose[:, 1]
     for name, reader_type in (("run.bag", Reader1), ("run_bag", Reader2)):
         bag = tmp_path / name
         assert invoke_rollo(["export", str(run), "-o", str(bag)]).returncode == 0

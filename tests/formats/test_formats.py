@@ -71,10 +71,11 @@ def test_bad_files(tmp_path: Path) -> None:
 def test_tum_round_trip(tmp_path: Path) -> None:
     t = np.array([0.5, 0.6, 0.7])
     theta = np.array([0.1, 3.1, -2.0])
-    write_tum(tmp_path / "est.txt", t, np.array([1.0, 2.0, 3.0]), np.array([-1.0, 0.0, 1.0]), theta)
+    write_tum(tmp_path / "est.txt", Trajectory(t, np.column_stack([[1.0, 2.0, 3.0], [-1.0, 0.0, 1.0], theta])))
     line = (tmp_path / "est.txt").read_text().splitlines()[0].split()
     assert len(line) == 8 and line[3:6] == ["0.000000000"] * 3
-    t2, x2, y2, th2 = read_tum(tmp_path / "est.txt")
+    written = read_tum(tmp_path / "est.txt")
+    t2, x2, y2, th2 = written.t_s, written.pose[:, 0], written.pose[:, 1], written.theta
     assert t2 == pytest.approx(t) and x2 == pytest.approx([1, 2, 3]) and y2 == pytest.approx([-1, 0, 1])
     assert th2 == pytest.approx(theta, abs=1e-8)
 
@@ -136,7 +137,8 @@ def test_replay_a_mocap_log(tmp_path: Path) -> None:
     )
     assert result.returncode == 0, result.stderr
     assert "timing ordered" in result.stdout
-    t, x, y, _ = read_tum(tum)
+    written = read_tum(tum)
+    t, x, y = written.t_s, written.pose[:, 0], written.pose[:, 1]
     assert len(t) > 1000 and np.all(np.diff(t) > 0)
     table = np.loadtxt(log, delimiter=",", skiprows=1)
     # the estimate stays with the mocap (r = 0.1 m is loose, so within a few centimetres)

@@ -59,7 +59,8 @@ def write_mrclam_bag(folder: Path, robot_id: int = 1) -> Path:
     Vicon as PoseStamped (the truth); receive times 0.2 s after the header stamps."""
     odometry_file, truth_file = robot_files(MRCLAM, robot_id)
     t, v, w = read_odometry(odometry_file)
-    t_true, truth = read_groundtruth(truth_file)
+    truth_rows = read_groundtruth(truth_file)
+    t_true, truth = truth_rows.t_s, truth_rows.pose
     end = float(t[0]) + BAG_SPAN_S
     one_hz = preprocess(t_true, truth, rate_hz=1.0)
     bag = folder / "mrclam_bag"
@@ -95,8 +96,10 @@ def test_a_bag_of_mrclam_gives_the_mrclam_estimate(tmp_path: Path) -> None:
     assert "against the truth (/vicon/pose)" in done.stdout
     done = run_rollo(["replay", str(MRCLAM), "--format", "mrclam", "--mocap-rate", "1", "-o", str(from_folder)])
     assert done.returncode == 0, done.stderr
-    t_bag, x_bag = read_recording(from_bag).estimate_rows()
-    t_mr, x_mr = read_recording(from_folder).estimate_rows()
+    rows = read_recording(from_bag).estimate_rows()
+    t_bag, x_bag = rows.t_s, rows.pose
+    rows = read_recording(from_folder).estimate_rows()
+    t_mr, x_mr = rows.t_s, rows.pose
     common, in_bag, in_mr = np.intersect1d(np.round(t_bag, 6), np.round(t_mr, 6), return_indices=True)
     assert len(common) > 10 * (BAG_SPAN_S - 5)  # the 0.1 s grid over the bag's span
     position = np.hypot(*(x_bag[in_bag, :2] - x_mr[in_mr, :2]).T)
@@ -118,7 +121,7 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     assert "r from each pose's covariance" in done.stdout
     print(done.stdout)
     recording = read_recording(output)
-    t, _ = recording.estimate_rows()
+    t = recording.estimate_rows().t_s
     assert 924.0 < t[0] < 1030.0  # the header stamps (simulation time), not the bag's receive times
     # eval, check and calibrate work on it
     assert run_rollo(["eval", str(output)]).returncode == 0

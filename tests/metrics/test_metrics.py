@@ -138,7 +138,7 @@ def evo_trajectories(tmp_path: Path, est: Trajectory, ref: Trajectory):  # type:
     from evo.tools import file_interface
 
     for name, traj in (("est", est), ("ref", ref)):
-        write_tum(tmp_path / f"{name}.txt", traj.t_s, traj.xy[:, 0], traj.xy[:, 1], traj.theta)
+        write_tum(tmp_path / f"{name}.txt", traj)
     return (
         file_interface.read_tum_trajectory_file(str(tmp_path / "est.txt")),
         file_interface.read_tum_trajectory_file(str(tmp_path / "ref.txt")),
@@ -159,9 +159,8 @@ def tum_rounded(traj: Trajectory, tmp_path: Path, name: str) -> Trajectory:
     """What the TUM file holds (9 decimals), so both sides compare the same numbers."""
     from rollo.formats.tum import read_tum
 
-    write_tum(tmp_path / f"{name}-round.txt", traj.t_s, traj.xy[:, 0], traj.xy[:, 1], traj.theta)
-    t, x, y, theta = read_tum(tmp_path / f"{name}-round.txt")
-    return planar(t, np.column_stack([x, y]), theta)
+    write_tum(tmp_path / f"{name}-round.txt", traj)
+    return read_tum(tmp_path / f"{name}-round.txt")
 
 
 @pytest.mark.parametrize("mode", ["none", "origin", "se2"])

@@ -142,7 +142,7 @@ def test_a_live_command_reads_its_simulator_over_multicast(tmp_path: Path) -> No
     args += ["--natnet-multicast", "239.255.42.99", "-o", str(output)]
     _private_network_probe("", command=" ".join(args))
     recording = read_recording(output)
-    t, _ = recording.estimate_rows()
+    t = recording.estimate_rows().t_s
     assert len(t) > 25 * 6  # the live filter's rows: mocap came in at 25 Hz over the 8 s of commands
     events = " ".join(str(row) for row in recording.column(paths.EVENTS, "text"))
     assert "multicast 239.255.42.99" in events
