@@ -34,7 +34,8 @@ ORIGINAL_RATE_HZ = 10.0
 
 def next_tick(t: np.ndarray, phase: float, period: float) -> np.ndarray:
     """First tick at or after t of a clock ticking at phase + k·period."""
-    return phase + np.ceil((t - phase) / period) * period
+    ticks: np.ndarray = phase + np.ceil((t - phase) / period) * period
+    return ticks
 
 
 def original_latency_s(key_s: np.ndarray, rng: np.random.Generator, draws: int = 1000) -> np.ndarray:

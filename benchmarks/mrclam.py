@@ -43,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 from rollo.filter.batch import run_batch, run_batch_predicted  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
 from rollo.filter.smoother import smooth_run  # noqa: E402
-from rollo.filter.types import FilterConfig  # noqa: E402
+from rollo.filter.types import FilterConfig, Init, QMode  # noqa: E402
 from rollo.formats.inputs import InputFormat, outage_mask  # noqa: E402
 from rollo.metrics.association import interpolate  # noqa: E402
 from rollo.metrics.consistency import band, nees  # noqa: E402
@@ -89,7 +89,8 @@ def score(t: np.ndarray, x: np.ndarray, cov: np.ndarray | None, truth: Trajector
 
 def on_grid(t: np.ndarray) -> np.ndarray:
     k = np.round(t / GRID_S)
-    return np.abs(t - k * GRID_S) < 1e-6
+    on: np.ndarray = np.abs(t - k * GRID_S) < 1e-6
+    return on
 
 
 def plain_ekf(odometry: Odometry, meas_t: np.ndarray, meas: np.ndarray, grid: np.ndarray, x0: np.ndarray):  # type: ignore[no-untyped-def]
@@ -118,7 +119,7 @@ def plain_ekf(odometry: Odometry, meas_t: np.ndarray, meas: np.ndarray, grid: np
         return np.eye(3)
 
     def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        d = a - b
+        d: np.ndarray = a - b
         d[2] = wrap_angle(d[2])
         return d
 
@@ -180,7 +181,7 @@ def robot_run(robot_id: int, rate_hz: float, outage: tuple[float, float] | None,
         mocap_noise=(SIGMA_M, math.radians(SIGMA_DEG)),
         outage=outage,
         seed=seed,
-        init="first",
+        init=Init.FIRST,
     )
     data = mrclam_replay_input(settings)
     assert data.truth is not None
@@ -198,7 +199,7 @@ def calibrated_config(fitted: Calibration, timeout_s: float, r: tuple[float, flo
     assert fitted.params.noise is not None
     return FilterConfig(
         noise=fitted.params.noise,
-        q_mode="time",
+        q_mode=QMode.TIME,
         q_turn=fitted.params.q_turn,
         q_drive=fitted.params.q_drive,
         timeout_s=timeout_s,
@@ -226,7 +227,11 @@ def robot(robot_id: int) -> dict[str, Score]:
     r = (SIGMA_M, SIGMA_M, math.radians(SIGMA_DEG))
     base = replay_config(settings, Noise(PLAIN_Q_STEP, r))
     uncalibrated = FilterConfig(
-        noise=base.noise, q_mode="step", timeout_s=base.timeout_s, grid_s=GRID_S, initial_variance=tuple(np.square(r))
+        noise=base.noise,
+        q_mode=QMode.STEP,
+        timeout_s=base.timeout_s,
+        grid_s=GRID_S,
+        initial_variance=tuple(np.square(r)),
     )
     result, _ = run_batch(odometry, meas, uncalibrated)
     rows = on_grid(result.t_s) & (result.t_s >= grid[0]) & (result.t_s <= grid[-1] + 1e-9)

@@ -43,7 +43,7 @@ def main() -> None:
         input_mb = hour.stat().st_size / 1e6
         print(f"input: {args.hour_s:g} s of 100 Hz odometry and 25 Hz mocap, {input_mb:.1f} MB")
         print(f"{'rollo of':<40}{'seconds':>9}{'.rrd MB':>10}{'x input':>9}{'peak RSS MB':>13}")
-        results = []
+        results: list[float] = []
         for python in [*args.other, sys.executable]:
             seconds, size_mb, rss_mb = replay_sized(python, hour, Path(folder) / f"out-{len(results)}.rrd")
             results.append(size_mb)

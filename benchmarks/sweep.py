@@ -37,7 +37,7 @@ from benchmarks.mrclam import (  # noqa: E402
 )
 from rollo.filter.batch import run_batch  # noqa: E402
 from rollo.filter.model import Noise  # noqa: E402
-from rollo.filter.types import FilterConfig  # noqa: E402
+from rollo.filter.types import FilterConfig, QMode  # noqa: E402
 from rollo.run.calibrate import calibrate_arrays  # noqa: E402
 from rollo.run.many import Cluster, run_many  # noqa: E402
 from rollo.run.replay import replay_config  # noqa: E402
@@ -68,7 +68,7 @@ def run_cell(cell: Cell) -> CellResult:
     t_start, half, grid, outage = run.t_start, run.half, run.grid, run.outage
     r = (SIGMA_M, SIGMA_M, math.radians(SIGMA_DEG))
     base = replay_config(settings, Noise((0.002, 0.002, 0.004), r))
-    base = FilterConfig(noise=base.noise, q_mode="step", timeout_s=base.timeout_s, grid_s=GRID_S)
+    base = FilterConfig(noise=base.noise, q_mode=QMode.STEP, timeout_s=base.timeout_s, grid_s=GRID_S)
     fitted = calibrate_arrays(odometry, meas, truth, (t_start, half), base)
     config = calibrated_config(fitted, base.timeout_s, r)
     result, _ = run_batch(fitted.params.odometry.apply(odometry), meas, config)
@@ -126,7 +126,9 @@ def main() -> None:
     # adaptive mmap threshold: every array over 128 KiB is then mapped and unmapped, and a cell
     # took 2.3 s on a worker against 1.3 s in a plain process (measured). Left to glibc here.
     dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None)
+    cluster = LocalCluster(  # type: ignore[no-untyped-call]
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    )
     with cluster:
         start = time.perf_counter()
         tables.append(table(run_many(run_cell, cells, 1, scheduler=Cluster(cluster.scheduler_address))))

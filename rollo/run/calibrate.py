@@ -322,11 +322,9 @@ def _fit(runs: Sequence[RunInputs], progress: Callable[[int, int], None] | None,
         return text if run.path is None else f"{run.path}: {text}"
 
     for run in runs:
-        if len(_inside(run.measurements, run.window)[0]) < 5:
+        if len(_inside(run.measurements, run.window)) < 5:
             raise CalibrationError(named(run, "fewer than 5 measurements in the calibration window"))
-    references = [
-        run.truth if run.truth is not None else Trajectory.of(*_inside(run.measurements, run.window)) for run in runs
-    ]
+    references = [run.truth if run.truth is not None else _inside(run.measurements, run.window) for run in runs]
     try:
         whole, each = fit_odometry_pooled(
             [(run.odometry, reference, run.window) for run, reference in zip(runs, references, strict=True)]
@@ -337,7 +335,7 @@ def _fit(runs: Sequence[RunInputs], progress: Callable[[int, int], None] | None,
     executed = [fitted.apply(run.odometry) for run in runs]  # the heading offset below does not change it
     sin_sum = cos_sum = 0.0
     for run, odometry, reference in zip(runs, executed, references, strict=True):
-        window_meas = Trajectory(*_inside(run.measurements, run.window))
+        window_meas = _inside(run.measurements, run.window)
         if run.truth is not None:
             offset = heading_offset_against_truth(window_meas, run.truth)
         else:  # the lab: the rigid body against the direction of travel
@@ -349,7 +347,7 @@ def _fit(runs: Sequence[RunInputs], progress: Callable[[int, int], None] | None,
     corrected = [Trajectory(run.measurements.t_s, run.measurements.pose + np.array([0.0, 0.0, offset])) for run in runs]
     variances, counts = [], []
     for run, poses in zip(runs, corrected, strict=True):
-        window_corrected = Trajectory(*_inside(poses, run.window))
+        window_corrected = _inside(poses, run.window)
         try:
             r_run = (
                 measurement_noise(window_corrected, run.truth)
@@ -372,9 +370,8 @@ def _fit(runs: Sequence[RunInputs], progress: Callable[[int, int], None] | None,
     return _Fit(params, whole, each, noise_fit, executed, corrected)
 
 
-def _inside(poses: Trajectory, window: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-    inside = (poses.t_s >= window[0]) & (poses.t_s <= window[1])
-    return poses.t_s[inside], poses.pose[inside]
+def _inside(poses: Trajectory, window: tuple[float, float]) -> Trajectory:
+    return poses.select((poses.t_s >= window[0]) & (poses.t_s <= window[1]))
 
 
 __all__ = [
