@@ -53,9 +53,9 @@ def _strict_rerun() -> None:
 
 
 def _lock_folder() -> Path:
-    """One folder per test session, shared by its xdist workers."""
-    session = os.environ.get("PYTEST_XDIST_TESTRUNUID", f"pid{os.getpid()}")
-    folder = Path(tempfile.gettempdir()) / f"rollo-tests-{session}"
+    """One folder per test session, shared by its xdist workers: in the session's private home,
+    which the controller made before it started them and removes at its exit."""
+    folder = Path(os.environ["ROLLO_TEST_HOME"]) / "locks"
     folder.mkdir(exist_ok=True)
     return folder
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from rollo.robot.driver import DriverConfig, DriverCore, EventKind
-from rollo.robot.model import WheelSpeeds
+from rollo.robot.kinematics import WheelSpeeds
 from rollo.robot.protocol import STOP
 
 FWD = bytes.fromhex("7C 56 25")

@@ -7,15 +7,8 @@ import math
 
 import pytest
 
-from rollo.robot.kinematics import body_velocity
-from rollo.robot.model import (
-    AXLE_LENGTH_M,
-    MEASURED_WHEEL_SPEEDS,
-    WHEEL_RADIUS_M,
-    WheelSpeeds,
-    datagram_wheel_speeds,
-    wheel_speeds,
-)
+from rollo.robot.kinematics import AXLE_LENGTH_M, WHEEL_RADIUS_M, WheelSpeeds, body_velocity
+from rollo.robot.model import MEASURED_WHEEL_SPEEDS, datagram_wheel_speeds, wheel_speeds
 from rollo.robot.protocol import SPEED_LEVELS_PCT, Mode, encode
 
 MEASURED = {

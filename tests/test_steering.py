@@ -10,8 +10,8 @@ import pytest
 
 from rollo.errors import PlanError
 from rollo.io.clock import VirtualClock
-from rollo.robot.kinematics import Geometry, OdometryParams, integrate
-from rollo.robot.model import AXLE_LENGTH_M, datagram_wheel_speeds
+from rollo.robot.kinematics import AXLE_LENGTH_M, Geometry, OdometryParams, integrate
+from rollo.robot.model import datagram_wheel_speeds
 from rollo.robot.protocol import Mode, encode
 from rollo.robot.square import ClosedLoop, Phase, StepTiming, _Steering, run_plan, square_plan
 from rollo.robot.steering import DONE_WITHIN_S, leg_candidates, motion_of

@@ -39,7 +39,7 @@ from rollo.numerics.angles import wrap_angle_scalar
 from rollo.numerics.covariance import covariance_from_upper, covariance_upper
 from rollo.numerics.timeseries import Odometry
 from rollo.numerics.trajectory import Trajectory
-from rollo.robot.model import AXLE_LENGTH_M, WHEEL_RADIUS_M
+from rollo.robot.kinematics import AXLE_LENGTH_M, WHEEL_RADIUS_M
 
 
 def _event_times(t_meas: np.ndarray, end_s: float, config: FilterConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -17,7 +17,8 @@ import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-from rollo.robot.model import WheelSpeeds, datagram_wheel_speeds
+from rollo.robot.kinematics import WheelSpeeds
+from rollo.robot.model import datagram_wheel_speeds
 from rollo.robot.protocol import STOP, STOP_BURST
 
 DEFAULT_RATE_HZ = 10.0

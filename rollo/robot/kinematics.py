@@ -1,7 +1,8 @@
-"""Rollo's kinematics, once: wheel speeds ↔ unicycle (v forward, w counter-clockwise), the
-wheel speeds' displacement of a step (:func:`control`, the filter's motion model), exact
-integration on arcs for a robot with wheel errors (:func:`integrate`, the simulator's), and the
-odometry a fit says the robot executes (:class:`OdometryParams`, ``rollo calibrate``'s).
+"""Rollo's kinematics, once: its nominal geometry (wheel radius, axle length), wheel speeds ↔
+unicycle (v forward, w counter-clockwise), the wheel speeds' displacement of a step
+(:func:`control`, the filter's motion model), exact integration on arcs for a robot with wheel
+errors (:func:`integrate`, the simulator's), and the odometry a fit says the robot executes
+(:class:`OdometryParams`, ``rollo calibrate``'s).
 
 Heading is counter-clockwise positive; a faster left wheel turns the robot clockwise. The numba
 kernel of the offline filter (:mod:`rollo.filter.batch`) keeps its own inlined copy of
@@ -15,7 +16,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.numerics.timeseries import Odometry
-from rollo.robot.model import AXLE_LENGTH_M, WHEEL_RADIUS_M, WheelSpeeds
+
+#: Wheel radius (m), fitted together with :data:`rollo.robot.model.MEASURED_WHEEL_SPEEDS`.
+WHEEL_RADIUS_M = 0.0076
+#: Axle length, distance between the wheels' contact points (m), fitted with the same table.
+AXLE_LENGTH_M = 0.0205
+
+
+@dataclass(frozen=True, slots=True)
+class WheelSpeeds:
+    """Wheel angular speeds in rad/s; positive drives the robot forward."""
+
+    left_rad_s: float
+    right_rad_s: float
 
 
 def unicycle_wheel_speeds(

@@ -2,7 +2,8 @@
 
 Rollo has no encoders. The original package turned the commanded percentage pair into wheel
 speeds through a table of 8 pairs measured with motion capture; the wheel radius and axle length
-below were fitted together with that table, so change them together or not at all.
+(:mod:`rollo.robot.kinematics`) were fitted together with that table, so change them together
+or not at all.
 
 Model for every other pair (fitted to the measured ones, documented in docs/robot.md):
 
@@ -22,16 +23,10 @@ Model for every other pair (fitted to the measured ones, documented in docs/robo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from rollo.robot.kinematics import WheelSpeeds, unicycle_wheel_speeds
 from rollo.robot.protocol import Mode, decode_datagram
-
-#: Wheel radius (m), fitted together with :data:`MEASURED_WHEEL_SPEEDS`.
-WHEEL_RADIUS_M = 0.0076
-#: Axle length, distance between the wheels' contact points (m), fitted with the table.
-AXLE_LENGTH_M = 0.0205
 
 #: Measured wheel speeds (ω_L, ω_R) in rad/s of forward pairs (left %, right %).
 MEASURED_WHEEL_SPEEDS: dict[tuple[int, int], tuple[float, float]] = {
@@ -76,14 +71,6 @@ MEAN_LEVELS_PCT, MEAN_SPEEDS_RAD_S = _mean_speed_curve()
 DIFFERENCE_SLOPE_RAD_S_PER_PCT = _difference_slope()
 
 
-@dataclass(frozen=True, slots=True)
-class WheelSpeeds:
-    """Wheel angular speeds in rad/s; positive drives the robot forward."""
-
-    left_rad_s: float
-    right_rad_s: float
-
-
 def mean_wheel_speed_rad_s(mean_level_pct: float) -> float:
     """Mean wheel speed of the model at a mean speed level (percent, 6..56)."""
     return float(np.interp(mean_level_pct, MEAN_LEVELS_PCT, MEAN_SPEEDS_RAD_S))
@@ -101,9 +88,8 @@ def forward_wheel_speeds(left_pct: int, right_pct: int) -> WheelSpeeds:
 
 def rotation_wheel_speeds(yaw_rate_rad_s: float) -> WheelSpeeds:
     """Opposite wheel speeds that turn on the spot at ``yaw_rate_rad_s`` on the nominal geometry."""
-    # yaw rate = (ω_R − ω_L)·r/L, and ω_L = −ω_R on the spot.
-    right = yaw_rate_rad_s * AXLE_LENGTH_M / (2.0 * WHEEL_RADIUS_M)
-    return WheelSpeeds(-right, right)
+    left, right = unicycle_wheel_speeds(np.array(0.0), np.array(yaw_rate_rad_s))
+    return WheelSpeeds(float(left), float(right))
 
 
 def wheel_speeds(mode: Mode, left_pct: int, right_pct: int) -> WheelSpeeds:

@@ -40,7 +40,8 @@ from rollo.record.sink import RecordingSink
 from rollo.record.style import CCW, CW, MAP_SOURCES, REJECTED, Styles
 from rollo.record.summary_log import log_summary_table, log_summary_text, log_umbmark_plot
 from rollo.record.timeline import Timelines
-from rollo.robot.model import WheelSpeeds, datagram_wheel_speeds
+from rollo.robot.kinematics import WheelSpeeds
+from rollo.robot.model import datagram_wheel_speeds
 from rollo.robot.protocol import decode_datagram, hex_string
 from rollo.robot.square import Direction, UmbmarkSummary, summary_markdown
 from rollo.run.viewer_relay import RelayStart, ViewerRelay

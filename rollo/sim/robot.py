@@ -16,8 +16,8 @@ import numpy as np
 
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.trajectory import Trajectory
-from rollo.robot.kinematics import Geometry, integrate
-from rollo.robot.model import AXLE_LENGTH_M, WheelSpeeds, datagram_wheel_speeds
+from rollo.robot.kinematics import AXLE_LENGTH_M, Geometry, WheelSpeeds, integrate
+from rollo.robot.model import datagram_wheel_speeds
 
 DEFAULT_MOCAP_RATE_HZ = 120.0
 

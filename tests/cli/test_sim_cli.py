@@ -16,7 +16,8 @@ import pytest
 from rollo.errors import RecordingError
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from rollo.robot.model import WHEEL_RADIUS_M, forward_wheel_speeds
+from rollo.robot.kinematics import WHEEL_RADIUS_M
+from rollo.robot.model import forward_wheel_speeds
 from rollo.robot.protocol import STOP
 from tests.conftest import LISTEN_ANY, free_udp_port, port_in, run_rollo, start_rollo
 

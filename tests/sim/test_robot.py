@@ -7,13 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from rollo.robot.kinematics import Geometry
-from rollo.robot.model import (
-    ROTATE_LEFT_YAW_RATE_RAD_S,
-    ROTATE_RIGHT_YAW_RATE_RAD_S,
-    WHEEL_RADIUS_M,
-    forward_wheel_speeds,
-)
+from rollo.robot.kinematics import WHEEL_RADIUS_M, Geometry
+from rollo.robot.model import ROTATE_LEFT_YAW_RATE_RAD_S, ROTATE_RIGHT_YAW_RATE_RAD_S, forward_wheel_speeds
 from rollo.robot.protocol import STOP, Mode, encode
 from rollo.robot.square import Direction, Phase, Step, StepTiming, umbmark
 from rollo.sim.robot import SimConfig, SimSamples, SimulatedRollo
