@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from rollo.numerics.timeseries import Odometry
+from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import Recording
 
@@ -24,13 +25,13 @@ def recorded_odometry(recording: Recording) -> Odometry | None:
     )
 
 
-def recorded_mocap(recording: Recording) -> tuple[np.ndarray, np.ndarray] | None:
-    """The mocap samples: (t, (n, 3) poses x, y, θ), before the preprocessor (None: none)."""
+def recorded_mocap(recording: Recording) -> Trajectory | None:
+    """The mocap samples, before the preprocessor (None: none)."""
     if not recording.rows(paths.MOCAP_POSE) or not recording.rows(paths.HEADING_MOCAP):
         return None
     positions = recording.vectors(paths.MOCAP_POSE, "positions")
     heading = recording.scalars(paths.HEADING_MOCAP)
-    return recording.times_s(paths.MOCAP_POSE), np.column_stack([positions[:, 0], positions[:, 1], heading])
+    return Trajectory(recording.times_s(paths.MOCAP_POSE), np.column_stack([positions[:, :2], heading]))
 
 
 __all__ = ["recorded_mocap", "recorded_odometry"]

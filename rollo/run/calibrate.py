@@ -253,7 +253,7 @@ def load_run(path: Path, truth_file: Path | None, fraction: float, base: FilterC
         raise CalibrationError(f"{path}: no wheel speeds (odometry) in the recording")
     if mocap is None:
         raise CalibrationError(f"{path}: no mocap in the recording")
-    measurements = preprocess(*mocap, rate_hz=DEFAULT_RATE_HZ)
+    measurements = preprocess(mocap.t_s, mocap.pose, rate_hz=DEFAULT_RATE_HZ)
     base = replace(base, timeout_s=sensor_timeout_s(stream_rate_hz(measurements.t_s, DEFAULT_RATE_HZ)))
     truth: Trajectory | None
     try:  # the mocap is what is fitted against it, not a truth

@@ -409,7 +409,10 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     if odometry is not None and mocap is not None:
         fit = settings.odometry_fit  # the fit's odometry and mocap heading offset, as replay applies them
         measurements = preprocess(
-            *mocap, rate_hz=settings.mocap_rate_hz, yaw_offset_rad=0.0 if fit is None else fit.heading_offset_rad
+            mocap.t_s,
+            mocap.pose,
+            rate_hz=settings.mocap_rate_hz,
+            yaw_offset_rad=0.0 if fit is None else fit.heading_offset_rad,
         )
         drift = outage_drift(odometry if fit is None else fit.apply(odometry), measurements, truth, settings)
     return EvalReport(

@@ -315,7 +315,7 @@ def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Trajectory, 
             recording.times_s(paths.TRUTH_POSE),
             np.column_stack([origins[:, 0], origins[:, 1], recording.scalars(paths.HEADING_TRUTH)]),
         )
-    return mocap.apply(*mocap_samples), reference
+    return mocap.apply(mocap_samples.t_s, mocap_samples.pose), reference
 
 
 def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> SeedInit:

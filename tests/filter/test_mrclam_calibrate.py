@@ -327,7 +327,7 @@ def test_calibrate_without_a_truth_takes_r_from_the_mocap(tmp_path: Path) -> Non
     recording = read_recording(run)
     odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
     assert odometry is not None and mocap is not None
-    measurements = preprocess(*mocap, rate_hz=25.0)
+    measurements = preprocess(mocap.t_s, mocap.pose, rate_hz=25.0)
     window = (float(measurements.t_s[0]), float(measurements.t_s[-1]))
     base = FilterConfig(noise=Noise.uniform(0.1, 0.1), grid_s=0.1)
     result = calibrate_arrays(odometry, measurements, None, window, base, "the mocap")
