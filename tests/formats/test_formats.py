@@ -146,3 +146,35 @@ def test_replay_a_mocap_log(tmp_path: Path) -> None:
     assert np.median(near) < 0.05
     bad = invoke_rollo(["replay", str(MOCAP_LOGS / "16.02.12_OSR1v1CW.csv"), "--format", "rollo-mocap-log"])
     assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1
+
+
+@needs_runs
+def test_a_2016_input_holds_its_wheel_speeds_once_and_restamps_them_for_the_seed_policy() -> None:
+    """One copy of the speeds, held from their stamps; the seed policy's copy (stamped at the
+    end of each interval, as the original's loop read them) is the same speeds at the odom's
+    later stamps, bit for bit; the reference is the logged estimate, typed as such."""
+    from rollo.formats.inputs import ekf_run_input
+
+    path = EKF_RUNS / "05fL12R19-EKF-q1-r10wrttime.csv"
+    run, data = read_ekf_run(path), ekf_run_input(path)
+    at_end = odometry_from_odom(run.odom)
+    assert np.array_equal(data.odometry.t_s, run.odom.t_s[:-1])
+    assert np.array_equal(data.odometry.left_rad_s, at_end.left_rad_s)
+    restamped = data.odometry_at_end()
+    assert np.array_equal(restamped.t_s, at_end.t_s)
+    assert np.array_equal(restamped.left_rad_s, at_end.left_rad_s)
+    assert np.array_equal(restamped.right_rad_s, at_end.right_rad_s)
+    assert data.reference is not None and data.reference.logged_estimate
+    assert data.logged_estimate is not None and data.truth is None
+    assert np.array_equal(data.logged_estimate.pose, run.ekf.pose)
+
+
+def test_an_input_without_an_interval_end_gives_the_seed_policy_its_speeds_as_held() -> None:
+    from rollo.formats.inputs import Reference, ReplayInput
+    from rollo.numerics.timeseries import Odometry
+
+    odometry = Odometry(np.array([0.0, 0.5]), np.array([1.0, 2.0]), np.array([1.0, 2.0]))
+    truth = Trajectory(np.array([0.0, 1.0]), np.zeros((2, 3)))
+    data = ReplayInput("x", odometry, truth, Reference(truth, "Vicon truth"))
+    assert data.odometry_at_end() is odometry
+    assert data.truth is truth and data.logged_estimate is None
