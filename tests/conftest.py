@@ -136,6 +136,14 @@ class Receiver:
             time.sleep(0.005)
         return self.arrivals
 
+    def ending_with(self, tail: Sequence[bytes], *, timeout_s: float) -> list[Arrival]:
+        """The arrivals once the last of them are ``tail`` (a command's stop burst, read off the
+        socket after the command exited), or when ``timeout_s`` has passed."""
+        deadline = time.monotonic() + timeout_s
+        while [a.data for a in self.arrivals[-len(tail) :]] != list(tail) and time.monotonic() < deadline:
+            time.sleep(0.005)
+        return self.arrivals
+
     def wait_for(self, data: bytes, *, timeout_s: float, after_s: float = 0.0) -> Arrival | None:
         """The first arrival of ``data`` at or after ``after_s``, waiting up to ``timeout_s``."""
         deadline = time.monotonic() + timeout_s

@@ -331,8 +331,7 @@ def test_closed_loop_on_the_wire(receiver: Receiver, tmp_path: Path) -> None:
     finally:
         process.kill()
     assert process.returncode == 0, err
-    time.sleep(0.2)
-    arrivals = receiver.arrivals
+    arrivals = receiver.ending_with([STOP] * 10, timeout_s=5.0)
     data = [a.data for a in arrivals]
     assert data[-10:] == [STOP] * 10
     # a new command goes out 3 times 10 ms apart, then once a tick while it holds
