@@ -81,6 +81,7 @@ RECORD_MAY_IMPORT = [
     "rollo.io.files",
     "rollo.numerics.chi2",
     "rollo.numerics.covariance",
+    "rollo.numerics.availability",
     "rollo.numerics.timeseries",
     "rollo.numerics.trajectory",
     "rollo.process",  # Rerun's reader runs in a forked child: a corrupt file must not end rollo

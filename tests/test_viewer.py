@@ -16,10 +16,10 @@ import rerun.blueprint as rrb
 from rollo.blueprints import BLUEPRINTS, blueprint_for, eval_blueprint_for
 from rollo.blueprints.views import RECENT, UP_TO_CURSOR, WHOLE_AXIS, WHOLE_RUN
 from rollo.filter.types import FilterResult, Status
+from rollo.numerics.availability import Availability
 from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
-from rollo.record.markers import Availability
 from rollo.record.pose_log import Trail
 from rollo.record.reader import read_recording
 from rollo.record.style import BAND, ENTITY_STYLES, ESTIMATE, LEFT, RIGHT, SOURCES, Styles

@@ -54,6 +54,7 @@ class Reference:
     poses: Trajectory
     label: str  # as the messages name it: "Vicon truth", "truth (/odom)", "logged estimate"
     logged_estimate: bool = False
+    fused: bool = False  # the truth is the stream the filter fused (then a score measures its lag)
 
     @staticmethod
     def logged(poses: Trajectory) -> Reference:
@@ -246,8 +247,9 @@ def mrclam_input(folder: Path, robot_id: int, mocap: SyntheticMocap) -> ReplayIn
     if mocap.outage is not None:
         keep = ~outage_mask(decimated.t_s, float(t[0]), *mocap.outage)
     meas = Trajectory(decimated.t_s[keep], pose[keep])
+    fused = mocap.noise == (0.0, 0.0) and mocap.outage is None  # the measurements are Vicon poses
     name = f"{folder.name} robot {robot_id}"
-    return ReplayInput(name, odometry, meas, Reference(truth, "Vicon truth"))
+    return ReplayInput(name, odometry, meas, Reference(truth, "Vicon truth", fused=fused))
 
 
 @dataclass(frozen=True, slots=True)
@@ -280,6 +282,6 @@ def rosbag_input(path: Path, topics: BagTopics, yaw_offset_rad: float = 0.0) -> 
     reference = None
     if topics.truth is not None:
         truth = replace(read_poses(path, topics.truth, topics.tf, "truth"), covariance=None)
-        reference = Reference(truth, f"truth ({topics.truth})")
+        reference = Reference(truth, f"truth ({topics.truth})", fused=topics.truth == topics.pose)
     # a pose's own covariance is its measurement's R (x, y, yaw of the message's 6×6)
     return ReplayInput(path.name, odometry, replace(poses, pose=pose), reference)

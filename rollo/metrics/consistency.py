@@ -11,6 +11,10 @@ from rollo.numerics.angles import wrap_angle
 from rollo.numerics.chi2 import chi2_cdf, chi2_quantile
 
 BAND_PROBABILITY = 0.95
+#: A series is far out of its band (the filter mistuned) when less than this share of its
+#: samples is inside the per-sample band, or its mean is this factor off the expected (the dof).
+MISTUNED_INSIDE_FRACTION = 0.5
+MISTUNED_MEAN_FACTOR = 10.0
 
 
 def band(dof: int, samples: int = 1, probability: float = BAND_PROBABILITY) -> tuple[float, float]:
@@ -46,6 +50,7 @@ class Consistency:
     sample_band: tuple[float, float]
     mean_band: tuple[float, float]  # band of the mean of this many samples
     n: int
+    dof: int = 3
 
     @staticmethod
     def of(values: np.ndarray, dof: int = 3) -> Consistency:
@@ -53,15 +58,48 @@ class Consistency:
         v = v[np.isfinite(v)]
         if not len(v):
             nan = float("nan")
-            return Consistency(nan, nan, (nan, nan), (nan, nan), 0)
+            return Consistency(nan, nan, (nan, nan), (nan, nan), 0, dof)
         low, high = band(dof)
-        return Consistency(
-            float(v.mean()), float(np.mean((v >= low) & (v <= high))), (low, high), band(dof, len(v)), len(v)
-        )
+        inside = float(np.mean((v >= low) & (v <= high)))
+        return Consistency(float(v.mean()), inside, (low, high), band(dof, len(v)), len(v), dof)
 
     @property
     def mean_inside(self) -> bool:
         return self.mean_band[0] <= self.mean <= self.mean_band[1]
 
+    @property
+    def mistuned(self) -> bool:
+        """Far out of its band: less than half the samples inside it, or the mean 10× off."""
+        if not self.n:
+            return False
+        off = not (self.dof / MISTUNED_MEAN_FACTOR <= self.mean <= self.dof * MISTUNED_MEAN_FACTOR)
+        return self.inside_fraction < MISTUNED_INSIDE_FRACTION or off
 
-__all__ = ["BAND_PROBABILITY", "Consistency", "band", "chi2_cdf", "chi2_quantile", "nees"]
+    def summary(self, label: str) -> str:
+        """``NIS mean 0.00, 0.0 % inside its 95 % band``."""
+        return f"{label} mean {self.mean:.2f}, {self.inside_fraction * 100:.1f} % inside its 95 % band"
+
+
+def tuning_advice(run: str, series: dict[str, Consistency | None]) -> str | None:
+    """One line naming the fix when a NEES or NIS series is far out of its band (None when none
+    is): calibrate on the run (``run``: the recording to name), then replay with the fit."""
+    off = [c.summary(label) for label, c in series.items() if c is not None and c.mistuned]
+    if not off:
+        return None
+    return (
+        f"the filter is mistuned ({'; '.join(off)}): fit its noise with"
+        f" `rollo calibrate {run} -o params.toml`, then run with `--params params.toml`"
+    )
+
+
+__all__ = [
+    "BAND_PROBABILITY",
+    "MISTUNED_INSIDE_FRACTION",
+    "MISTUNED_MEAN_FACTOR",
+    "Consistency",
+    "band",
+    "chi2_cdf",
+    "chi2_quantile",
+    "nees",
+    "tuning_advice",
+]

@@ -7,13 +7,14 @@ from typing import Protocol
 import numpy as np
 import rerun as rr
 
+from rollo.numerics.availability import Availability
 from rollo.numerics.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
 from rollo.numerics.covariance import covariance_upper
 from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.columns import point_rows, scalar_rows, strip_rows
 from rollo.record.ellipse import DEFAULT_K_SIGMA, clipped, ellipse_polygons
-from rollo.record.markers import Availability, log_availability, log_map_markers, log_point_markers
+from rollo.record.markers import log_availability, log_map_markers, log_point_markers
 from rollo.record.pose_log import ARROW_LENGTH_M, Trail, log_arrows, log_dead_reckoning, log_trail
 from rollo.record.style import RESTART, Styles, layer_z
 from rollo.record.timeline import Timelines

@@ -30,9 +30,10 @@ from rollo.formats.cleaning import clean_stream
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.io.files import check_output
-from rollo.metrics.association import Alignment, MetricsError, align, associate, interpolate
-from rollo.metrics.consistency import Consistency, nees
-from rollo.metrics.pose_errors import PoseErrors, Stats, ape, best_time_offset, rpe
+from rollo.metrics.association import Alignment, MetricsError, interpolate
+from rollo.metrics.consistency import Consistency, tuning_advice
+from rollo.metrics.pose_errors import PoseErrors, Stats, best_time_offset, rpe
+from rollo.metrics.scoring import DEFAULT_MAX_GAP_S, Score, nees_against, score
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.covariance import covariance_from_upper
@@ -68,7 +69,7 @@ class EvalSettings:
     rpe_delta_m: float = 1.0
     rpe_pairs_from_reference: bool = False  # evo's --pairs_from_reference
     rpe_delta_s: float = 1.0
-    max_gap_s: float = 0.5
+    max_gap_s: float = DEFAULT_MAX_GAP_S
     #: the outage-drift re-runs' filter (:func:`rollo.filter.params.filter_config`) and the
     #: odometry fit they apply (``--params``), as replay and the live commands do
     filter: FilterConfig = field(default_factory=filter_config)
@@ -79,12 +80,27 @@ class EvalSettings:
 
 @dataclass(frozen=True, slots=True)
 class SubjectResult:
-    name: str
-    ape: PoseErrors
+    score: Score  # the APE, as replay prints it (:func:`rollo.metrics.scoring.score`)
     rpe_per_m: PoseErrors
     rpe_per_s: PoseErrors
-    aligned_xy: np.ndarray  # (n, 2) m: the trajectory as scored (moved by the alignment)
-    reference_xy: np.ndarray  # (n, 2) m: the truth at its stamps
+
+    @property
+    def name(self) -> str:
+        return self.score.name
+
+    @property
+    def ape(self) -> PoseErrors:
+        return self.score.ape
+
+    @property
+    def aligned_xy(self) -> np.ndarray:
+        """(n, 2) m: the trajectory as scored (moved by the alignment)."""
+        return self.score.aligned.xy
+
+    @property
+    def reference_xy(self) -> np.ndarray:
+        """(n, 2) m: the truth at its stamps."""
+        return self.score.reference.xy
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +125,12 @@ class EvalReport:
     nis: Consistency | None
     drift: tuple[DriftPoint, ...]
     smoothed_nees: Consistency | None = None  # the RTS smoother's (replay --smooth), when the run has it
+    run_path: str = "RUN.rrd"  # the recording, as the advice names it
+
+    @property
+    def advice(self) -> str | None:
+        """One line naming the fix when the filter's NEES or NIS is far out of its band."""
+        return tuning_advice(self.run_path, {"NEES": self.nees, "NIS": self.nis})
 
     def rows(self) -> list[dict[str, object]]:
         """One flat row per (subject, metric, part): what JSON and CSV carry."""
@@ -117,6 +139,10 @@ class EvalReport:
             for metric, errors in (("ape", subject.ape), ("rpe_per_m", subject.rpe_per_m)):
                 for part, stats in (("translation_m", errors.translation), ("rotation_rad", errors.rotation)):
                     out.append({"subject": subject.name, "metric": metric, "part": part, **stats.as_dict()})
+            in_outage = subject.score.in_outage
+            if in_outage is not None:  # the rows inside the mocap's outages
+                where = {"subject": subject.name, "metric": "ape_in_outage", "part": "translation_m"}
+                out.append({**where, **in_outage.as_dict()})
             for part, stats in (
                 ("translation_m", subject.rpe_per_s.translation),
                 ("rotation_rad", subject.rpe_per_s.rotation),
@@ -145,6 +171,7 @@ class EvalReport:
             "nees": consistency(self.nees),
             "smoothed_nees": consistency(self.smoothed_nees),
             "nis": consistency(self.nis),
+            "advice": self.advice,
             "outage_drift": [
                 {"outage_s": d.outage_s, "windows": d.windows, "mean_m": d.mean_m, "max_m": d.max_m} for d in self.drift
             ],
@@ -176,9 +203,12 @@ class EvalReport:
             f"{self.run}: against {self.truth_label}, alignment {self.alignment},"
             f" time offset {self.offset_s * 1e3:.1f} ms",
             f"{'':<16}{'APE rmse':>10}{'mean':>9}{'max':>9}{'APE θ rmse':>12}"
-            f"{'RPE/m rmse':>12}{'RPE/m θ':>10}{'RPE/s rmse':>12}{'RPE/s θ':>10}",
+            f"{'RPE/m rmse':>12}{'RPE/m θ':>10}{'RPE/s rmse':>12}{'RPE/s θ':>10}"
+            f"{'outage rmse':>13}{'max':>9}",
         ]
         for s in self.subjects:
+            in_outage = s.score.in_outage
+            nan = float("nan")
             cells = (
                 (s.ape.translation.rmse * 1e3, "mm", 10),
                 (s.ape.translation.mean * 1e3, "mm", 9),
@@ -188,6 +218,8 @@ class EvalReport:
                 (math.degrees(s.rpe_per_m.rotation.rmse), "°", 10),
                 (s.rpe_per_s.translation.rmse * 1e3, "mm", 12),
                 (math.degrees(s.rpe_per_s.rotation.rmse), "°", 10),
+                (nan if in_outage is None else in_outage.rmse * 1e3, "mm", 13),
+                (nan if in_outage is None else in_outage.max * 1e3, "mm", 9),
             )
             lines.append(f"{s.name:<16}" + "".join(_cell(value, unit, width) for value, unit, width in cells))
         for label, c in (("NEES", self.nees), ("NEES smoothed", self.smoothed_nees), ("NIS", self.nis)):
@@ -204,6 +236,8 @@ class EvalReport:
                     f"  {d.outage_s:>5g} s: mean {d.mean_m * 1e3:7.1f} mm, max {d.max_m * 1e3:7.1f} mm"
                     f" over {d.windows} windows"
                 )
+        if self.advice is not None:
+            lines.append(self.advice)
         return "\n".join(lines)
 
 
@@ -307,18 +341,35 @@ def dead_reckoning(recording: Recording, estimate: Trajectory) -> Trajectory | N
 
 
 def _subject(
-    name: str, trajectory: Trajectory, truth: Trajectory, settings: EvalSettings, offset: float
+    name: str,
+    trajectory: Trajectory,
+    truth: Trajectory,
+    settings: EvalSettings,
+    offset: float,
+    availability: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SubjectResult:
-    _, est, ref = associate(trajectory, truth, settings.max_gap_s, offset)
-    moved, _, _ = align(est, ref, settings.alignment)
-    return SubjectResult(
+    scored = score(
         name,
-        ape(moved, ref),
+        trajectory,
+        truth,
+        availability=availability,
+        max_gap_s=settings.max_gap_s,
+        offset_s=offset,
+        alignment=settings.alignment,
+    )
+    moved, ref = scored.aligned, scored.reference
+    return SubjectResult(
+        scored,
         rpe(moved, ref, settings.rpe_delta_m, "m", pairs_from_reference=settings.rpe_pairs_from_reference),
         rpe(moved, ref, settings.rpe_delta_s, "s"),
-        moved.xy,
-        ref.xy,
     )
+
+
+def recorded_availability(recording: Recording) -> tuple[np.ndarray, np.ndarray] | None:
+    """The filter's availability as the run recorded it (stamps, 1/0): where its outages were."""
+    if not recording.rows(paths.MOCAP_AVAILABLE):
+        return None
+    return recording.times_s(paths.MOCAP_AVAILABLE), recording.scalars(paths.MOCAP_AVAILABLE)
 
 
 def outage_drift(
@@ -362,10 +413,10 @@ def outage_drift(
 
 def _nees(
     trajectory: Trajectory, covariance: np.ndarray, truth: Trajectory, settings: EvalSettings, offset: float
-) -> tuple[Trajectory, Trajectory, np.ndarray, np.ndarray]:
-    """(the trajectory and the truth associated, the NEES of each associated row, their indices)."""
-    index, est, ref = associate(trajectory, truth, settings.max_gap_s, offset)
-    return est, ref, nees(est.pose, covariance[index], ref.pose), index
+) -> tuple[Trajectory, Trajectory, np.ndarray]:
+    """(the trajectory, with its covariances, and the truth associated; the NEES of each row)."""
+    with_covariance = replace(trajectory, covariance=covariance)
+    return nees_against(with_covariance, truth, max_gap_s=settings.max_gap_s, offset_s=offset)
 
 
 def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
@@ -376,12 +427,13 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         offset = 0.0
         if settings.max_offset_s > 0:
             offset = best_time_offset(estimate, truth, settings.max_offset_s, settings.alignment, settings.max_gap_s)
-        subjects = [_subject("estimate", estimate, truth, settings, offset)]
+        availability = recorded_availability(recording)
+        subjects = [_subject("estimate", estimate, truth, settings, offset, availability)]
         smoothed_nees = None
         if recording.rows(paths.smoothed_entity("x_m")) >= 2:  # replay --smooth: scored beside
             rows = recording.estimate_rows(paths.smoothed_entity)
             smoothed = Trajectory.of(rows.t_s, rows.pose)
-            subjects.append(_subject("smoothed", smoothed, truth, settings, offset))
+            subjects.append(_subject("smoothed", smoothed, truth, settings, offset, availability))
             smoothed_cov = _covariance(
                 recording, paths.SMOOTHED_COVARIANCE, paths.smoothed_entity("x_m"), len(smoothed)
             )
@@ -394,12 +446,12 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         nees_series = None
         error_series = None
         if covariance is not None:
-            est, ref, values, index = _nees(estimate, covariance, truth, settings, offset)
+            est, ref, values = _nees(estimate, covariance, truth, settings, offset)
             nees_result = Consistency.of(values)
             nees_series = (est.t_s, values)
             error = est.pose - ref.pose
             error[:, 2] = wrap_angle(error[:, 2])
-            two_sigma = 2.0 * np.sqrt(np.clip(np.diagonal(covariance[index], axis1=1, axis2=2), 0.0, None))
+            two_sigma = 2.0 * np.sqrt(np.clip(np.diagonal(est.covariances, axis1=1, axis2=2), 0.0, None))
             error_series = (est.t_s, error, two_sigma)
     except MetricsError as exc:
         raise EvalError(str(exc)) from None
@@ -427,6 +479,7 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         nis_result,
         drift,
         smoothed_nees,
+        str(path),
     )
 
 

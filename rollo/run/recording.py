@@ -21,6 +21,7 @@ import rerun.blueprint as rrb
 
 from rollo.errors import RecordingError
 from rollo.filter.types import DEFAULT_TIMEOUT_S, FilterResult
+from rollo.numerics.availability import Availability
 from rollo.numerics.trajectory import Trajectory
 from rollo.process.background import Background
 from rollo.record import paths
@@ -34,7 +35,7 @@ from rollo.record.live_log import (
     log_key,
     log_wheel_speeds,
 )
-from rollo.record.markers import Availability, log_legend, log_map_markers
+from rollo.record.markers import log_legend, log_map_markers
 from rollo.record.pose_log import Trail, glyph_length_m, log_dead_reckoning, log_mocap, log_truth
 from rollo.record.sink import RecordingSink
 from rollo.record.style import CCW, CW, MAP_SOURCES, REJECTED, Styles

@@ -46,8 +46,12 @@ from rollo.formats.inputs import (
 )
 from rollo.formats.tum import write_tum
 from rollo.io.files import check_output, refuse_input_as_output
+from rollo.metrics.association import MetricsError
+from rollo.metrics.consistency import Consistency, tuning_advice
+from rollo.metrics.scoring import TRUTH_IS_FUSED, Score, nees_against, score
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode
 from rollo.numerics.angles import wrap_angle
+from rollo.numerics.availability import Availability
 from rollo.numerics.timeseries import Odometry
 from rollo.numerics.trajectory import Trajectory
 from rollo.process import Worker
@@ -147,7 +151,8 @@ class ReplayOutcome:
     smoothed: Trajectory | None
     loop_phase_s: float
     noise: Noise
-    comparison: Comparison | None
+    comparison: Comparison | None  # with a 2016 run's logged estimate
+    scores: tuple[Score, ...]  # against the truth: the filter's, and with --smooth the smoother's
     output: Path | None
     tum: Path | None
 
@@ -329,8 +334,55 @@ def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> Seed
     return SeedInit(float(data.measurements.t_s[0]), data.measurements.pose[0].copy(), np.eye(3))
 
 
-def compare_to_truth(result: FilterResult, truth: Trajectory) -> Comparison:
-    """Errors against a reference interpolated at the update stamps (accepted updates only)."""
+def scores_against_truth(
+    data: ReplayInput, result: FilterResult, smoothed: Trajectory | None, timeout_s: float
+) -> tuple[Score, ...]:
+    """The filter's score against the input's truth, and the smoother's: eval's APE, over all
+    rows and inside the outages of the filter's availability (``timeout_s``), as the recording
+    draws them (:func:`rollo.metrics.scoring.score`)."""
+    truth = data.truth
+    if truth is None or len(truth) < 2 or not len(result):
+        return ()
+    steps = Availability(timeout_s).steps(result.t_s[result.measured], float(result.t_s[-1]))
+    availability = (steps[0], steps[1])
+    scored = []
+    for name, trajectory in (("estimate", result.estimate), ("smoothed", smoothed)):
+        if trajectory is None:
+            continue
+        try:
+            scored.append(score(name, trajectory, truth, availability=availability))
+        except MetricsError:  # the truth does not meet the run: nothing to score
+            continue
+    return tuple(scored)
+
+
+def consistency_of(data: ReplayInput, result: FilterResult) -> dict[str, Consistency | None]:
+    """The filter's NEES against the truth (when the input has one) and its NIS, as eval reads
+    them from the recording."""
+    nis = Consistency.of(result.nis[result.measured]) if result.measured.any() else None
+    nees = None
+    truth = data.truth
+    if truth is not None and len(truth) >= 2 and len(result):
+        try:
+            nees = Consistency.of(nees_against(result.estimate, truth)[2])
+        except MetricsError:
+            nees = None
+    return {"NEES": nees, "NIS": nis}
+
+
+def truth_lines(data: ReplayInput, scores: tuple[Score, ...]) -> list[str]:
+    """What a replay says of its scores, and whether its truth is what it fused."""
+    if data.reference is None or data.reference.logged_estimate:
+        return []
+    lines = [f"against the {data.reference.label}, {s.describe()}" for s in scores]
+    if data.reference.fused:
+        lines.append(TRUTH_IS_FUSED)
+    return lines
+
+
+def compare_interpolated(result: FilterResult, truth: Trajectory) -> Comparison:
+    """Errors against a reference interpolated at the update stamps (accepted updates only): the
+    ordered policy's comparison with a 2016 run's logged estimate."""
     inside = (result.t_s >= truth.t_s[0]) & (result.t_s <= truth.t_s[-1]) & (result.status == 0)
     if not inside.any():
         return Comparison(0, len(result), np.nan, np.nan, np.nan)
@@ -462,19 +514,19 @@ def _replay(
         f"{data.name}: {len(result)} rows, timing {settings.timing}, q {'/'.join(f'{v:g}' for v in noise.q)},"
         f" r {r_text}, init {settings.init}; {rejected} measurements rejected"
     )
-    reference = data.reference
-    if comparison is None and reference is not None:
-        # the seed policy updates at the logged stamps; the ordered one at the measurements', so
-        # the reference is interpolated there
-        if settings.timing == Timing.SEED and reference.logged_estimate:
-            comparison = compare(result, reference.poses)
-        else:
-            comparison = compare_to_truth(result, reference.poses)
-    if comparison is not None and reference is not None:
-        report(f"against the {reference.label}: {comparison.describe()}")
-    if smoothed is not None and reference is not None and not reference.logged_estimate:
-        as_rows = replace(result, estimate=smoothed)
-        report(f"smoothed, against the {reference.label}: {compare_to_truth(as_rows, reference.poses).describe()}")
+    logged = data.logged_estimate
+    if comparison is None and logged is not None:
+        # the regression against the original: the seed policy updates at the logged stamps; the
+        # ordered one at the measurements', so the logged estimate is interpolated there
+        comparison = compare(result, logged) if settings.timing == Timing.SEED else compare_interpolated(result, logged)
+    if comparison is not None:
+        report(f"against the logged estimate: {comparison.describe()}")
+    scores = scores_against_truth(data, result, smoothed, config.timeout_s)
+    for line in truth_lines(data, scores):
+        report(line)
+    advice = tuning_advice(str(output) if output is not None else "RUN.rrd", consistency_of(data, result))
+    if advice is not None:
+        report(advice)
     if settings.tum is not None:
         # with --smooth the best trajectory afterwards is the smoothed one
         try:
@@ -483,8 +535,9 @@ def _replay(
             raise ReplayError(f"cannot write {settings.tum}: {exc.strerror or exc}") from None
     if opened:
         reckoning = reckoned[0] if reckoned else _reckoning(data, start)
-        _record(opened[0], settings, data, result, events, start, reckoning, phase, comparison, smoothed)
-    return ReplayOutcome(result, smoothed, phase, noise, comparison, output, settings.tum)
+        recorded = Recorded(result, events, start, reckoning, phase, comparison, scores, smoothed, config.timeout_s)
+        _record(opened[0], settings, data, recorded)
+    return ReplayOutcome(result, smoothed, phase, noise, comparison, scores, output, settings.tum)
 
 
 def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
@@ -509,21 +562,26 @@ def _reckoning(data: ReplayInput, start: tuple[float, np.ndarray]) -> Trajectory
     return drawn_dead_reckoning(dead_reckoning(data.odometry_at_end(), start[1], start[0]))
 
 
-def _record(
-    sink: RecordingSink,
-    settings: ReplaySettings,
-    data: ReplayInput,
-    result: FilterResult,
-    events: list[FilterEvent],
-    start: tuple[float, np.ndarray],
-    reckoning: Trajectory,
-    phase: float,
-    comparison: Comparison | None,
-    smoothed: Trajectory | None = None,
-) -> None:
-    """The run into its recording (``sink``, opened without a blueprint); ``reckoning`` the dead
-    reckoning from ``start`` (its drawn rows)."""
+@dataclass(frozen=True, slots=True)
+class Recorded:
+    """What a replay puts in its recording."""
+
+    result: FilterResult
+    events: list[FilterEvent]
+    start: tuple[float, np.ndarray]  # (t, x) where the filter started
+    reckoning: Trajectory  # the dead reckoning from the start (its drawn rows)
+    phase: float
+    comparison: Comparison | None  # with a 2016 run's logged estimate
+    scores: tuple[Score, ...]  # against the truth
+    smoothed: Trajectory | None
+    timeout_s: float  # the filter's: where the availability steps to an outage
+
+
+def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, run: Recorded) -> None:
+    """The run into its recording (``sink``, opened without a blueprint)."""
     from rollo.run.recording import Recorder, framing_of
+
+    result, start, smoothed = run.result, run.start, run.smoothed
 
     epoch = data.epoch_s
     # framed on what the map shows (estimate, truth, measurements): eval frames its series the same
@@ -531,7 +589,7 @@ def _record(
         result.x, data.measurements.pose, *(() if data.reference is None else (data.reference.poses.pose,))
     )
     recorder = Recorder(sink, epoch + float(start[0]), framing)
-    recorder.outage_timeout_s = sensor_timeout_s(settings.mocap_rate_hz)
+    recorder.outage_timeout_s = run.timeout_s
     try:
         if settings.blueprint is not None:
             blueprint = settings.blueprint(paths.APP_REPLAY, framing)
@@ -549,17 +607,19 @@ def _record(
             _record_inputs(recorder, data, epoch)
         measured_s = shifted.t_s[shifted.measured]
         last_s = float(measured_s[-1]) if len(measured_s) else None  # past it the bands only grow
-        recorder.filter_run(shifted, reckoning.shifted(epoch), logged, settings.k_sigma, bands_until_s=last_s)
+        recorder.filter_run(shifted, run.reckoning.shifted(epoch), logged, settings.k_sigma, bands_until_s=last_s)
         if smoothed is not None:
             recorder.smoothed_run(smoothed.shifted(epoch), settings.k_sigma, last_s)
         timing = f"timing {settings.timing}" + (
-            f", loop phase {phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""
+            f", loop phase {run.phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""
         )
         summary = f"replay of {data.name}: {timing}, init {settings.init}"
-        if comparison is not None and data.reference is not None:
-            summary += f"; against the {data.reference.label}: {comparison.describe()}"
+        if run.comparison is not None:
+            summary += f"; against the logged estimate: {run.comparison.describe()}"
+        for line in truth_lines(data, run.scores):
+            summary += f"; {line}"
         recorder.event(epoch + float(start[0]), summary, level=None)
-        for event in events:
+        for event in run.events:
             recorder.event(epoch + event.t_s, event.text, "WARN")
     finally:
         recorder.close()

@@ -22,7 +22,7 @@ def test_replay_of_a_simulated_square_tracks_the_truth(tmp_path: Path) -> None:
     out = tmp_path / "replay.rrd"
     result = run_rollo(["replay", str(square), "--format", "rrd", "-o", str(out), "--tum", str(tmp_path / "est.txt")])
     assert result.returncode == 0, result.stderr
-    found = re.search(r"against the simulator truth: .* mean position error ([\d.]+) mm", result.stdout)
+    found = re.search(r"against the simulator truth, estimate: APE RMSE ([\d.]+) mm", result.stdout)
     assert found is not None, result.stdout
     error_mm = float(found.group(1))
     assert error_mm < 2.0

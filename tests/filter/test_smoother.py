@@ -148,7 +148,7 @@ def test_replay_smooth_records_scores_and_writes_the_smoothed_trajectory(tmp_pat
     done = run_rollo(["replay", str(folder), "--format", "mrclam", "--mocap-rate", "1", "--outage", "30,10",
                       "--smooth", "-o", str(run), "--tum", str(tum)])  # fmt: skip
     assert done.returncode == 0, done.stderr
-    assert "smoothed, against the Vicon truth" in done.stdout
+    assert "against the Vicon truth, smoothed: APE RMSE" in done.stdout
     recording = read_recording(run)
     rows = recording.rows(paths.state_entity("x_m"))
     assert recording.rows(paths.smoothed_entity("x_m")) == rows == recording.rows(paths.SMOOTHED_COVARIANCE)
@@ -165,5 +165,24 @@ def test_replay_smooth_records_scores_and_writes_the_smoothed_trajectory(tmp_pat
         if row["metric"] == "ape" and row["part"] == "translation_m"
     }
     print(f"APE rmse: estimate {ape['estimate'] * 1e3:.1f} mm, smoothed {ape['smoothed'] * 1e3:.1f} mm")
-    assert ape["smoothed"] < 0.6 * ape["estimate"]  # 15.7 mm against 34.3 mm
+    assert ape["smoothed"] < 0.6 * ape["estimate"]  # 18.8 mm against 36.6 mm
     assert report["smoothed_nees"] is not None
+    # one number, the same everywhere: replay printed eval's APE, over all rows and in the outages
+    for subject in ("estimate", "smoothed"):
+        stats = {
+            (row["metric"], key): row[key] * 1e3
+            for row in report["errors"]
+            if row["subject"] == subject and row["part"] == "translation_m"
+            for key in ("rmse", "mean", "max")
+        }
+        expected = (
+            f"against the Vicon truth, {subject}: APE RMSE {stats['ape', 'rmse']:.1f} mm,"
+            f" mean {stats['ape', 'mean']:.1f} mm, max {stats['ape', 'max']:.1f} mm,"
+        )
+        in_outage = (
+            f"; inside outages RMSE {stats['ape_in_outage', 'rmse']:.1f} mm,"
+            f" mean {stats['ape_in_outage', 'mean']:.1f} mm, max {stats['ape_in_outage', 'max']:.1f} mm"
+        )
+        line = next(line for line in done.stdout.splitlines() if line.startswith(expected))
+        assert in_outage in line, (line, in_outage)
+    assert "the truth is the fused mocap" not in done.stdout  # withheld in outages: not the stream fused

@@ -1,0 +1,73 @@
+"""The one score: APE over all rows and inside the filter's outages, as replay and eval print it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rollo.metrics.scoring import inside_outages, score
+from rollo.numerics.availability import Availability
+from rollo.numerics.trajectory import Trajectory
+
+
+def test_inside_outages_follows_the_steps_in_effect() -> None:
+    steps_t = np.array([1.0, 2.5, 4.0])
+    steps_value = np.array([1.0, 0.0, 1.0])
+    t = np.array([0.5, 1.0, 2.0, 2.5, 3.9, 4.0, 9.0])
+    assert inside_outages(t, steps_t, steps_value).tolist() == [False, False, False, True, True, False, False]
+    assert not inside_outages(t, np.zeros(0), np.zeros(0)).any()
+
+
+def test_the_score_counts_the_rows_the_availability_marks() -> None:
+    # measurements every 0.1 s, none from 2 to 5 s: with a 0.5 s timeout the outage begins at
+    # 2.4 s (the last at 1.9 s + 0.5 s) and ends at 5.0 s; the estimate is 1 cm off in it, 1 mm
+    # off elsewhere
+    t = np.round(np.arange(0.0, 8.0, 0.1), 10)
+    measured = t[(t < 2.0) | (t >= 5.0)]
+    steps = Availability(0.5).steps(measured, float(t[-1]))
+    truth = Trajectory(t, np.column_stack([t, np.zeros(len(t)), np.zeros(len(t))]))
+    outage = (t >= 2.4 - 1e-9) & (t < 5.0 - 1e-9)
+    off = np.where(outage, 0.01, 0.001)
+    estimate = Trajectory(t, np.column_stack([t, off, np.zeros(len(t))]))
+    scored = score("estimate", estimate, truth, availability=(steps[0], steps[1]))
+    assert scored.scored == scored.rows == len(t)
+    assert scored.outage.tolist() == outage.tolist()
+    inside = scored.in_outage
+    assert inside is not None and inside.n == int(outage.sum())
+    assert inside.rmse == pytest.approx(0.01) and inside.max == pytest.approx(0.01)
+    assert scored.translation.max == pytest.approx(0.01)
+    assert scored.translation.min == pytest.approx(0.001)
+    line = scored.describe()
+    assert line.startswith("estimate: APE RMSE ") and f"over {inside.n} rows" in line
+    assert "inside outages RMSE 10.0 mm, mean 10.0 mm, max 10.0 mm" in line
+
+
+def test_a_run_without_outages_says_nothing_of_them_and_repeated_stamps_count_once() -> None:
+    t = np.arange(0.0, 5.0, 0.1)
+    truth = Trajectory(t, np.zeros((len(t), 3)))
+    doubled = Trajectory(np.append(t, t[10]), np.vstack([np.full((len(t), 3), 0.002), [[0.5, 0.0, 0.0]]]))
+    scored = score("estimate", doubled, truth)
+    assert scored.rows == len(t) and scored.in_outage is None  # the later row at 1.0 s kept
+    assert scored.translation.max == pytest.approx(0.5)
+    assert "inside outages" not in scored.describe()
+
+
+def test_a_truth_that_is_the_fused_stream_is_said_to_be() -> None:
+    """MRCLAM's Vicon as the truth of measurements that are the same Vicon poses (no noise, no
+    outages) measures the filter's lag: replay says so; with noise it is a truth."""
+    from rollo.formats.inputs import SyntheticMocap, mrclam_input
+    from rollo.metrics.scoring import TRUTH_IS_FUSED
+    from rollo.run.replay import truth_lines
+    from tests.conftest import DATASETS
+
+    folder = DATASETS / "MRCLAM" / "MRCLAM_Dataset6"
+    if not folder.is_dir():
+        pytest.skip(f"the MRCLAM dataset is not at {folder}")
+    fused = mrclam_input(folder, 1, SyntheticMocap())
+    noised = mrclam_input(folder, 1, SyntheticMocap(noise=(0.01, 0.02)))
+    withheld = mrclam_input(folder, 1, SyntheticMocap(outage=(30.0, 10.0)))
+    assert fused.reference is not None and fused.reference.fused
+    assert noised.reference is not None and not noised.reference.fused
+    assert withheld.reference is not None and not withheld.reference.fused
+    assert truth_lines(fused, ()) == [TRUTH_IS_FUSED]
+    assert truth_lines(noised, ()) == []
