@@ -275,6 +275,7 @@ def _live_filter(
         math.radians(mocap_yaw_offset) + fitted.odometry.heading_offset_rad,
         mocap,
         fitted.odometry,
+        noise_given=filter_q is not None or filter_r is not None or params_file is not None,
     )
 
 
@@ -305,13 +306,15 @@ live_filter_options = option_group(
             "--q",
             "filter_q",
             type=PER_AXIS,
-            help=f"Process noise std, one value or x,y,theta [default: --params', else {DEFAULT_NOISE_STD:g}].",
+            help="Process noise std, one value or x,y,theta [default: --params', else on the built-in simulator"
+            f" its own noise model's, else {DEFAULT_NOISE_STD:g}].",
         ),
         click.option(
             "--r",
             "filter_r",
             type=PER_AXIS,
-            help=f"Measurement noise std, one value or x,y,theta [default: --params', else {DEFAULT_NOISE_STD:g}].",
+            help="Measurement noise std, one value or x,y,theta [default: --params', else on the built-in"
+            f" simulator its mocap noise, else {DEFAULT_NOISE_STD:g}].",
         ),
         click.option(
             "--gate",

@@ -198,8 +198,11 @@ def test_a_replay_whose_bands_end_with_its_data_passes(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     bands = read_recording(output).scalar_rows(paths.state_entity("x_m"), 3)
     assert np.isnan(bands[-1, 1]) and np.isfinite(bands[:, 0]).all()  # there are rows past the data
+    # q = r = 0.1 on Vicon poses is mistuned: the NIS band is the check's one failure
     checked = invoke_rollo(["check", str(output)])
-    assert checked.returncode == 0 and " 0 failed" in checked.stdout.splitlines()[0], checked.stdout
+    assert checked.returncode == 1 and " 1 failed" in checked.stdout.splitlines()[0], checked.stdout
+    failed = [line.split()[1:3] for line in checked.stdout.splitlines() if line.lstrip().startswith("FAIL")]
+    assert failed == [["nis", "band"]], checked.stdout
 
 
 @pytest.mark.slow
@@ -223,7 +226,7 @@ def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes
     ]
     assert lines[-1] == "4 recordings: 1 passed, 3 failed"
     rows = {line.split()[0]: line for line in lines[1:-1]}
-    assert rows[str(tmp_path / "b_back.rrd")].split()[1:4] == ["square", "53", "1"]
+    assert rows[str(tmp_path / "b_back.rrd")].split()[1:4] == ["square", "54", "1"]
     assert f"monotonic {paths.MOCAP_POSE}: time goes back" in rows[str(tmp_path / "b_back.rrd")]
     assert "error: " in rows[str(tmp_path / "d_text.rrd")]
     assert one.stderr.splitlines() == ["checking 4 recordings | 1 done"]  # progress, once off a terminal
@@ -232,9 +235,9 @@ def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes
     assert [r["passed"] for r in report["runs"]] == [True, False, False]
     csv_lines = run_rollo(["check", str(good), str(tmp_path / "sub"), "--csv", "-j", "1"]).stdout.splitlines()
     assert csv_lines[0] == "recording,kind,checks,failed,passed,first_failure"
-    assert csv_lines[1] == f"{good},square,53,0,yes,"
+    assert csv_lines[1] == f"{good},square,54,0,yes,"
     assert csv_lines[2] == (
-        f"{tmp_path / 'sub' / 'c_nan.rrd'},square,53,1,no,"
+        f"{tmp_path / 'sub' / 'c_nan.rrd'},square,54,1,no,"
         f'"finite {paths.HEADING_TRUTH}: 1 rows with NaN or infinite values, first at row 100"'
     )
 
@@ -342,3 +345,28 @@ def test_a_scheduler_port_that_is_no_port_is_a_usage_error(tmp_path: Path) -> No
     )
     result = invoke_rollo(["check", str(tmp_path / "a.rrd"), "--cluster-timeout", "5"])
     assert result.returncode == 2 and "--cluster-timeout needs --scheduler" in result.stderr
+
+
+@pytest.mark.slow
+def test_a_default_run_on_the_simulator_is_consistent_and_a_mistuned_one_is_told(tmp_path: Path) -> None:
+    """On the built-in simulator the live filter takes the simulator's own noise: a default run's
+    NEES and NIS sit in their bands and its check passes. The same run with q = r = 0.1 (the
+    default on a real robot) on 0.5 mm mocap is mistuned: eval names the fix, check fails."""
+    from rollo.run.check import check_recording
+    from rollo.run.eval import EvalSettings, evaluate
+
+    default, untuned = tmp_path / "default.rrd", tmp_path / "untuned.rrd"
+    assert run_rollo(["square", "-o", str(default)]).returncode == 0
+    assert run_rollo(["square", "--q", "0.1", "--r", "0.1", "-o", str(untuned)]).returncode == 0
+    report = evaluate(default, EvalSettings())
+    assert report.nees is not None and report.nis is not None
+    assert report.nees.inside_fraction > 0.9 and report.nis.inside_fraction > 0.9, (report.nees, report.nis)
+    assert report.advice is None
+    _, results = check_recording(default)
+    assert [r.name for r in results if r.status == "fail"] == []
+    assert any(r.name == "nis band" and r.status == "pass" for r in results)
+    told = evaluate(untuned, EvalSettings())
+    assert told.nis is not None and told.nis.inside_fraction < 0.5
+    assert told.advice is not None and f"`rollo calibrate {untuned} -o params.toml`" in told.advice
+    _, results = check_recording(untuned)
+    assert [r.name for r in results if r.status == "fail"] == ["nis band"]

@@ -58,3 +58,22 @@ def test_a_run_on_the_wall_clock_writes_no_footer(tmp_path: Path, wall_clock: bo
     from rollo.record.reader import read_recording
 
     assert read_recording(tmp_path / "r.rrd").rows(paths.EVENTS) == 50  # read back either way
+
+
+def test_the_filter_on_the_simulator_takes_its_noise_unless_the_user_chose_one() -> None:
+    import math
+
+    from rollo.filter.types import FilterConfig, QMode
+    from rollo.run.target import LiveFilterSettings, simulator_filter
+    from rollo.sim.robot import SimConfig
+
+    sim = SimConfig(wheel_noise=0.02, mocap_position_noise_m=0.0005, mocap_heading_noise_rad=math.radians(0.2))
+    config = simulator_filter(FilterConfig(), sim)
+    assert config.noise.r == (0.0005, 0.0005, math.radians(0.2))
+    assert config.noise.q == pytest.approx((0.001, 0.001, 0.01))  # what calibrate fits on a default square
+    assert config.q_mode == QMode.TIME and config.q_turn == pytest.approx(0.1)
+    quiet = simulator_filter(FilterConfig(), SimConfig())  # noise-free: the least noise, never 0
+    assert min(quiet.noise.q) > 0 and min(quiet.noise.r) > 0
+    chosen = LiveFilterSettings(noise_given=True)
+    assert chosen.on_simulator(sim) is chosen
+    assert LiveFilterSettings().on_simulator(sim).config.noise == config.noise

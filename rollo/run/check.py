@@ -34,6 +34,7 @@ import pyarrow.compute as pc
 
 from rollo.errors import RolloError
 from rollo.io.tomlfile import read_toml
+from rollo.metrics.consistency import MISTUNED_INSIDE_FRACTION, Consistency, tuning_advice
 from rollo.numerics.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
 from rollo.numerics.covariance import covariance_from_upper
 from rollo.record import paths
@@ -59,7 +60,9 @@ class StreamExpectation:
 class Expectations:
     streams: dict[str, StreamExpectation] = field(default_factory=dict)
     nis_max_above_upper: float = 0.1
-    nis_min_inside: float = 0.0
+    #: below it the filter is mistuned: a calibrated run (and a default one on the built-in
+    #: simulator) has about 95 % of its NIS inside the band, q = r = 0.1 on mm mocap none
+    nis_min_inside: float = MISTUNED_INSIDE_FRACTION
     stop_burst: int = 0
 
 
@@ -232,7 +235,7 @@ def check_covariances(upper: np.ndarray) -> CheckResult:
     )
 
 
-def check_nis(values: np.ndarray, expect: Expectations) -> list[CheckResult]:
+def check_nis(values: np.ndarray, expect: Expectations, run: str = "RUN.rrd") -> list[CheckResult]:
     v = values[np.isfinite(values)]
     if not len(v):
         return [CheckResult("nis", paths.NIS_VALUE, SKIP, "no updates")]
@@ -248,14 +251,14 @@ def check_nis(values: np.ndarray, expect: Expectations) -> list[CheckResult]:
         )
     ]
     if expect.nis_min_inside > 0:
-        out.append(
-            CheckResult(
-                "nis band",
-                paths.NIS_VALUE,
-                PASS if inside >= expect.nis_min_inside else FAIL,
-                f"{inside * 100:.1f} % inside the 95 % band, expected ≥ {expect.nis_min_inside * 100:g} %",
-            )
-        )
+        passed = inside >= expect.nis_min_inside
+        detail = f"{inside * 100:.1f} % inside the 95 % band, expected ≥ {expect.nis_min_inside * 100:g} %"
+        advice = tuning_advice(run, {"NIS": Consistency.of(v)})
+        if advice is None and not passed:
+            advice = f"fit the filter's noise with `rollo calibrate {run} -o params.toml`"
+        if advice is not None:
+            detail += f"; {advice}"
+        out.append(CheckResult("nis band", paths.NIS_VALUE, PASS if passed else FAIL, detail))
     return out
 
 
@@ -363,7 +366,7 @@ def check_recording(path: Path, expectations_file: Path | None = None) -> tuple[
         upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
         results.append(check_covariances(upper))
     if recording.rows(paths.NIS_VALUE):
-        results.extend(check_nis(recording.scalars(paths.NIS_VALUE), expect))
+        results.extend(check_nis(recording.scalars(paths.NIS_VALUE), expect, str(path)))
     if recording.rows(paths.DATAGRAM):
         order = np.argsort(recording.times_s(paths.DATAGRAM), kind="stable")
         hexes = [str(recording.column(paths.DATAGRAM, "hex")[k][0]) for k in order]

@@ -6,12 +6,13 @@ from __future__ import annotations
 import contextlib
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
-from rollo.filter.types import FilterConfig
+from rollo.filter.model import Noise
+from rollo.filter.types import FilterConfig, QMode
 from rollo.io.clock import Clock, VirtualClock
 from rollo.io.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
@@ -33,6 +34,32 @@ from rollo.sim.server import DatagramServer, SimHarness
 SETTLE_S = 0.5
 
 
+#: The built-in simulator's noise model as the filter's (what ``rollo calibrate`` fits on a
+#: default ``rollo square``: Q per √s of x/y 1.0 mm and θ 0.57°, 5.73° per √rad turned, for the
+#: default 2 % wheel noise; R the mocap's own noise), scaled by the simulator's wheel noise.
+SIM_Q_PER_WHEEL_NOISE = (0.05, 0.05, 0.5)  # (m, m, rad) per √s, per unit of relative wheel noise
+SIM_Q_TURN_PER_WHEEL_NOISE = 5.0  # rad per √rad turned, per unit of relative wheel noise
+#: The least noise the filter is given for a noise-free simulator (a zero variance is singular).
+SIM_LEAST_Q = (1e-4, 1e-4, 1e-3)
+SIM_LEAST_R = (1e-4, 1e-4, 1e-3)
+
+
+def simulator_filter(config: FilterConfig, sim: SimConfig) -> FilterConfig:
+    """``config`` with the noise of the simulator it runs against: a default run on the built-in
+    simulator is then consistent (its NEES and NIS inside their bands), as a calibrated one is."""
+    q = tuple(max(least, k * sim.wheel_noise) for k, least in zip(SIM_Q_PER_WHEEL_NOISE, SIM_LEAST_Q, strict=True))
+    r = tuple(
+        max(least, value)
+        for value, least in zip(
+            (sim.mocap_position_noise_m, sim.mocap_position_noise_m, sim.mocap_heading_noise_rad),
+            SIM_LEAST_R,
+            strict=True,
+        )
+    )
+    noise = Noise((q[0], q[1], q[2]), (r[0], r[1], r[2]))
+    return replace(config, noise=noise, q_mode=QMode.TIME, q_turn=SIM_Q_TURN_PER_WHEEL_NOISE * sim.wheel_noise)
+
+
 @dataclass(frozen=True, slots=True)
 class LiveFilterSettings:
     """The live filter of a run and its preprocessor."""
@@ -44,6 +71,13 @@ class LiveFilterSettings:
     #: wall-clock simulator), or a NatNet server (``--mocap natnet://…``).
     mocap: NatNetSettings | None = None
     odometry: OdometryParams = field(default_factory=OdometryParams)  # fitted (rollo calibrate)
+    #: The user chose the noise (``--q``, ``--r``, ``--params``); else a run on the built-in
+    #: simulator takes the simulator's (:func:`simulator_filter`).
+    noise_given: bool = False
+
+    def on_simulator(self, sim: SimConfig) -> LiveFilterSettings:
+        """The settings of a run on the built-in simulator ``sim``."""
+        return self if self.noise_given else replace(self, config=simulator_filter(self.config, sim))
 
     def localizer(self) -> LiveLocalizer:
         return LiveLocalizer(
@@ -255,6 +289,7 @@ class Target:
                     config = NatNetServerConfig(multicast_group=group)
                     self.natnet_server = NatNetServer(Endpoint(LOOPBACK_HOST, 0), config, clock=clock.now_s)
                     mocap = NatNetSettings(self.natnet_server.endpoint, multicast_group=group)
+                settings = settings.on_simulator(sim)
                 self.localizer = settings.localizer()
                 self.harness = SimHarness(
                     SimulatedRollo(sim, clock.now_s()),

@@ -42,6 +42,8 @@ def test_a_command_that_returned_ends_with_its_output_and_atexit_handlers(tmp_pa
     assert ended.returncode == 0, ended.stderr
     assert ended.stdout.splitlines() == [
         "run: 101 rows, timing ordered, q 0.1/0.1/0.1, r 0.1/0.1/0.1, init first; 0 measurements rejected",
+        "the filter is mistuned (NIS mean 0.00, 0.0 % inside its 95 % band): fit its noise with"
+        " `rollo calibrate out.rrd -o params.toml`, then run with `--params params.toml`",
         "recording: out.rrd",
     ]
     assert ended.stderr == "atexit ran\n"

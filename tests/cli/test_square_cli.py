@@ -114,9 +114,10 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     assert recording.scalars(paths.WHEEL_SPEED_LEFT)[:4].tolist() == pytest.approx([9.530818] * 3 + [0.4504605])
     assert recording.scalars(paths.COMMAND_RIGHT_PCT)[-1] == 6.0
     assert recording.static[paths.COMMAND_LEFT_PCT].column("SeriesLines:interpolation_mode").to_pylist() == [[2]]
-    # timestamps never go backwards within an entity, in stored order
+    # timestamps never go backwards within an entity, in stored order (but the events: the
+    # filter's notes are logged at the end, stamped when they held, as check knows)
     assert len(recording.tables) >= 12
-    for entity in recording.tables:
+    for entity in set(recording.tables) - {paths.EVENTS}:
         times = recording.times_s(entity)
         assert (times[1:] >= times[:-1]).all(), entity
     # 120 Hz truth over 260 s of commands, the stop burst (9 × 10 ms) and 0.5 s of settling

@@ -211,9 +211,14 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     t_true = read_groundtruth(MRCLAM / "Robot1_Groundtruth.dat").t_s
     assert recording.rows(paths.TRUTH_POSE) == len(t_true)  # the full-rate Vicon kept as the truth
     assert recording.rows(paths.WHEEL_SPEED_LEFT) == len(read_odometry(MRCLAM / "Robot1_Odometry.dat")[0])
-    # clipped and whole ellipses alternate in this run: their rows must still be in time order
+    # clipped and whole ellipses alternate in this run: their rows must still be in time order;
+    # q = r = 0.1 on 1 cm mocap is mistuned, and check says so (its one failure) and names the fix
+    assert "the filter is mistuned (NEES mean" in result.stdout
     checked = invoke_rollo(["check", str(run)])
-    assert checked.returncode == 0, checked.stdout
+    assert checked.returncode == 1 and " 1 failed" in checked.stdout.splitlines()[0], checked.stdout
+    failed = [line for line in checked.stdout.splitlines() if line.lstrip().startswith("FAIL")]
+    assert len(failed) == 1 and failed[0].split()[1:3] == ["nis", "band"], failed
+    assert f"fit its noise with `rollo calibrate {run} -o params.toml`" in failed[0]
     result = run_rollo(["calibrate", str(run), "-o", str(fitted), "--fraction", "0.5"])
     assert result.returncode == 0, result.stderr
     params = read_params(fitted)
@@ -225,6 +230,9 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     assert "consistency (NEES), the given Q → fitted: mean" in result.stdout
     result = run_rollo(["replay", *common, "--params", str(fitted), "-o", str(calibrated)])
     assert result.returncode == 0, result.stderr
+    assert "mistuned" not in result.stdout  # calibrated: NEES and NIS inside their bands
+    checked = invoke_rollo(["check", str(calibrated)])
+    assert checked.returncode == 0 and " 0 failed" in checked.stdout.splitlines()[0], checked.stdout
     before = run_rollo(["eval", str(run), "--json", "--no-series"])
     after = run_rollo(["eval", str(calibrated), "--json", "--no-series"])
     import json

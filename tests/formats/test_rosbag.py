@@ -119,13 +119,16 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
                       "-o", str(output)])  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "r from each pose's covariance" in done.stdout
+    assert "the truth is the fused mocap: this measures the filter's lag, not its accuracy" in done.stdout
     print(done.stdout)
     recording = read_recording(output)
     t = recording.estimate_rows().t_s
     assert 924.0 < t[0] < 1030.0  # the header stamps (simulation time), not the bag's receive times
     # eval, check and calibrate work on it
     assert run_rollo(["eval", str(output)]).returncode == 0
-    assert invoke_rollo(["check", str(output)]).returncode == 0
+    checked = invoke_rollo(["check", str(output)])  # q 0.1 against AMCL's own R: mistuned, said
+    assert checked.returncode == 1 and " 1 failed" in checked.stdout.splitlines()[0], checked.stdout
+    assert "FAIL nis band" in checked.stdout and "rollo calibrate" in checked.stdout
     fitted = run_rollo(["calibrate", str(output), "-o", str(tmp_path / "tb.toml")])
     assert fitted.returncode == 0, fitted.stderr
 

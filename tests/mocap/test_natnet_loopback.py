@@ -185,6 +185,7 @@ def server() -> Iterator[NatNetServer]:
     srv.close()
 
 
+@pytest.mark.wallclock  # the stamps' loopback transit is bounded (5 ms)
 def test_stream_end_to_end_with_dropouts_loss_and_recovery(server: NatNetServer) -> None:
     got = Collected()
     client = NatNetClient(NatNetSettings(server.endpoint, rigid_body="Rollo"), time.time, got.samples, got.report)
