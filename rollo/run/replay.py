@@ -26,7 +26,7 @@ from rollo.errors import RolloError
 from rollo.filter.batch import warm_up
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance
-from rollo.filter.ordered import sensor_timeout_s
+from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
 from rollo.filter.params import Params, filter_config
 from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
 from rollo.filter.smoother import offline_run
@@ -398,10 +398,13 @@ def compare_interpolated(result: FilterResult, truth: Trajectory) -> Comparison:
     )
 
 
-def replay_config(settings: ReplaySettings, input_noise: Noise | None = None) -> FilterConfig:
+def replay_config(
+    settings: ReplaySettings, input_noise: Noise | None = None, pose_rate_hz: float | None = None
+) -> FilterConfig:
     """The filter of a replay (:func:`rollo.filter.params.filter_config`): ``input_noise`` is
-    the input's own (a 2016 run's, from its file name); the sensor timeout of its mocap rate, and
-    for MRCLAM and bags rows on a grid between the (sparse) measurements."""
+    the input's own (a 2016 run's, from its file name); the sensor timeout of its pose stream's
+    rate (``pose_rate_hz``, a bag's measured one; else the mocap rate), and for MRCLAM and bags
+    rows on a grid between the (sparse) measurements."""
     return filter_config(
         settings.params,
         q=settings.q,
@@ -409,7 +412,7 @@ def replay_config(settings: ReplaySettings, input_noise: Noise | None = None) ->
         q_mode=settings.q_mode,
         input_noise=input_noise,
         gate_probability=settings.gate_probability,
-        timeout_s=sensor_timeout_s(settings.mocap_rate_hz),
+        timeout_s=sensor_timeout_s(pose_rate_hz or settings.mocap_rate_hz),
         grid_s=MRCLAM_GRID_S if settings.format in (InputFormat.MRCLAM, InputFormat.ROSBAG) else None,
     )
 
@@ -464,7 +467,11 @@ def _replay(
         report(f"{data.name}: {line}")
     if not len(data.measurements.t_s):
         raise ReplayError(f"{settings.input}: no measurements to filter")
-    config = replay_config(settings, _input_noise(data))
+    # a bag's pose topic has its own rate (an AMCL pose at 1.4 Hz): its gaps are outages by it
+    pose_rate = None
+    if settings.format == InputFormat.ROSBAG:
+        pose_rate = stream_rate_hz(data.measurements.t_s, settings.mocap_rate_hz)
+    config = replay_config(settings, _input_noise(data), pose_rate)
     noise = config.noise
     events: list[FilterEvent] = []
     phase = 0.0

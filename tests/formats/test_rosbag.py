@@ -16,6 +16,7 @@ from rosbags.typesys import Stores, get_typestore
 from rollo.formats.mrclam import read_groundtruth, read_odometry, robot_files
 from rollo.formats.rosbag import RosbagError, list_topics, read_control, read_poses
 from rollo.mocap.preprocess import preprocess
+from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
@@ -124,6 +125,9 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     recording = read_recording(output)
     t = recording.estimate_rows().t_s
     assert 924.0 < t[0] < 1030.0  # the header stamps (simulation time), not the bag's receive times
+    # the sensor timeout of the pose topic's own rate (1.4 Hz: 1.07 s), not the 25 Hz mocap's
+    # 0.5 s: 21 outages where AMCL was silent, not 110 (one between almost every two poses)
+    assert recording.rows(paths.OUTAGE_BEGAN) == 21
     # eval, check and calibrate work on it
     assert run_rollo(["eval", str(output)]).returncode == 0
     checked = invoke_rollo(["check", str(output)])  # q 0.1 against AMCL's own R: mistuned, said
