@@ -370,3 +370,30 @@ def test_a_default_run_on_the_simulator_is_consistent_and_a_mistuned_one_is_told
     assert told.advice is not None and f"`rollo calibrate {untuned} -o params.toml`" in told.advice
     _, results = check_recording(untuned)
     assert [r.name for r in results if r.status == "fail"] == ["nis band"]
+
+
+@pytest.mark.slow
+def test_a_recording_made_with_any_valid_rate_passes_its_own_check(tmp_path: Path) -> None:
+    """The recording states the rates it was made with; check expects those, not 120 Hz."""
+    run = tmp_path / "s240.rrd"
+    assert run_rollo(["square", "--order", "1", "--sim-mocap-rate", "240", "-o", str(run)]).returncode == 0
+    recording = read_recording(run)
+    assert recording.settings["sim_mocap_rate_hz"] == 240.0
+    assert recording.settings["filter_timeout_s"] == 0.5
+    _, results = check_recording(run)
+    assert passed(results), [r for r in results if r.status == FAIL]
+    rate = next(r for r in results if r.name == "rate" and r.entity == paths.TRUTH_POSE)
+    assert "240" in rate.detail
+
+
+def test_check_expects_the_driver_rate_and_the_filter_timeout_the_recording_states() -> None:
+    from rollo.record.reader import Recording
+    from rollo.run.check import default_expectations
+
+    stated = Recording("rollo_drive", "r", (), {}, {}, {"driver_rate_hz": 20.0, "filter_timeout_s": 1.5})
+    streams = default_expectations(paths.DRIVE, stated).streams
+    assert streams[paths.DATAGRAM].max_gap_s == pytest.approx(0.15)
+    assert streams[paths.WHEEL_SPEED_LEFT].rate_hz == 20.0
+    unstated = default_expectations(paths.DRIVE, Recording("rollo_drive", "r", (), {}, {})).streams
+    assert unstated[paths.DATAGRAM].max_gap_s == pytest.approx(0.3)  # recordings made before: 10 Hz
+    assert unstated[paths.WHEEL_SPEED_LEFT].rate_hz == 10.0

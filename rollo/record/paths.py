@@ -159,6 +159,9 @@ EVAL_MAP = "eval/map"
 EVAL_MAP_TRUTH = "eval/map/truth"
 
 EVENTS = "events"
+#: The recording property (``__properties/rollo``) that states the settings a run was made with:
+#: the simulator's mocap rate, the driver's tick rate, the filter's timeout; check expects by it.
+SETTINGS_PROPERTY = "rollo"
 SUMMARY = "summary"
 SUMMARY_SQUARES = "summary/squares"
 SUMMARY_CENTROIDS = "summary/centroids"

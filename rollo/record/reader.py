@@ -11,7 +11,7 @@ import os
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any, TypeVar, cast
@@ -46,6 +46,8 @@ class Recording:
     blueprint_application_ids: tuple[str, ...]
     tables: dict[str, pa.Table]  # entity path (without the leading '/') → rows on the timeline
     static: dict[str, pa.Table]  # entity path → static rows
+    #: the settings the run stated it was made with (:data:`rollo.record.paths.SETTINGS_PROPERTY`)
+    settings: dict[str, float | str] = field(default_factory=dict)
 
     def entity_paths(self) -> list[str]:
         return sorted(set(self.tables) | set(self.static))
@@ -237,10 +239,13 @@ def _read(path: Path, entities: Sequence[str] | None) -> Recording:
         blueprints = tuple(b.application_id for b in reader.blueprints())
         batches: dict[str, list[pa.RecordBatch]] = {}
         static_batches: dict[str, list[pa.RecordBatch]] = {}
+        settings: dict[str, float | str] = {}
         for chunk in _chunks(reader, store, entities):
             entity = chunk.entity_path.lstrip("/")
             if chunk.is_static:
-                if not entity.startswith("__"):
+                if entity == f"__properties/{paths.SETTINGS_PROPERTY}":
+                    settings |= _settings(chunk.to_record_batch())
+                elif not entity.startswith("__"):
                     static_batches.setdefault(entity, []).append(chunk.to_record_batch())
             elif paths.TIMELINE in chunk.timeline_names:
                 batches.setdefault(entity, []).append(chunk.to_record_batch())
@@ -248,14 +253,28 @@ def _read(path: Path, entities: Sequence[str] | None) -> Recording:
         raise
     except Exception as exc:
         raise RecordingError(f"cannot read {path}: {exc}") from None
-    return Recording(store.application_id, store.recording_id, blueprints, _tables(batches), _tables(static_batches))
+    return Recording(
+        store.application_id, store.recording_id, blueprints, _tables(batches), _tables(static_batches), settings
+    )
+
+
+def _settings(batch: pa.RecordBatch) -> dict[str, float | str]:
+    """A settings row's values (each a one-value list), the row id aside."""
+    out: dict[str, float | str] = {}
+    for name, values in batch.to_pydict().items():
+        if "RowId" in name:
+            continue
+        for value in values:
+            if isinstance(value, list) and len(value) == 1 and isinstance(value[0], (int, float, str)):
+                out[name] = value[0]
+    return out
 
 
 def _chunks(reader: RrdReader, store: StoreEntry, entities: Sequence[str] | None) -> Iterable[Chunk]:
     """The store's chunks in file order, of ``entities`` only when given."""
     if entities is None:
         return reader.stream(store=store)
-    content = [f"/{entity}" for entity in entities]
+    content = [f"/{entity}" for entity in entities] + [f"/__properties/{paths.SETTINGS_PROPERTY}"]
     try:
         lazy = reader.store(store=store)
     except RuntimeError:  # a file without the footer (another writer's, an older Rerun's)

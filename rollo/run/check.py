@@ -85,23 +85,40 @@ KIND_OF_APP = {
 _DRIVING = (paths.SQUARE, paths.TELEOP, paths.DRIVE, paths.LOCALIZE)
 
 
+#: What a recording that states no settings (made before they were recorded) was made with.
+DEFAULT_SETTINGS: dict[str, float] = {"sim_mocap_rate_hz": 120.0, "driver_rate_hz": 10.0, "filter_timeout_s": 0.5}
+
+
+def _setting(recording: Recording, name: str) -> float:
+    value = recording.settings.get(name, DEFAULT_SETTINGS[name])
+    return float(value) if isinstance(value, (int, float)) and value > 0 else DEFAULT_SETTINGS[name]
+
+
 def default_expectations(kind: str, recording: Recording) -> Expectations:
-    """What a recording of ``kind`` should hold, by default. Streams of the simulator and the
-    filter are expected when the recording shows the simulator ran (it has its truth)."""
+    """What a recording of ``kind`` should hold, by default, at the rates the recording states it
+    was made with (:data:`rollo.record.paths.SETTINGS_PROPERTY`: the simulator's mocap rate, the
+    driver's tick rate, the filter's timeout). Streams of the simulator and the filter are
+    expected when the recording shows the simulator ran (it has its truth)."""
     streams: dict[str, StreamExpectation] = {paths.EVENTS: StreamExpectation()}
     simulated = recording.rows(paths.TRUTH_POSE) > 0
     if kind in _DRIVING or kind == paths.SIM:
         streams[paths.DATAGRAM] = StreamExpectation(required=kind != paths.SIM)
     if kind in (paths.TELEOP, paths.DRIVE, paths.LOCALIZE):
-        # the driver sends every tick (10 Hz by default) and a new command at once: never silent
-        streams[paths.DATAGRAM] = StreamExpectation(max_gap_s=0.3)
-        streams[paths.WHEEL_SPEED_LEFT] = StreamExpectation(rate_hz=10.0, tolerance=0.15, max_gap_s=0.3)
+        # the driver sends every tick and a new command at once: never silent for 3 ticks
+        tick_hz = _setting(recording, "driver_rate_hz")
+        streams[paths.DATAGRAM] = StreamExpectation(max_gap_s=3.0 / tick_hz)
+        streams[paths.WHEEL_SPEED_LEFT] = StreamExpectation(rate_hz=tick_hz, tolerance=0.15, max_gap_s=3.0 / tick_hz)
     if simulated and kind != paths.REPLAY:
-        streams[paths.TRUTH_POSE] = StreamExpectation(rate_hz=120.0, tolerance=0.05, max_gap_s=0.05)
+        truth_hz = _setting(recording, "sim_mocap_rate_hz")  # its grid: the truth's rate
+        streams[paths.TRUTH_POSE] = StreamExpectation(
+            rate_hz=truth_hz, tolerance=0.05, max_gap_s=max(0.05, 6 / truth_hz)
+        )
         streams[paths.MOCAP_POSE] = StreamExpectation(max_gap_s=2.0)
     filtered = kind == paths.REPLAY or (kind in _DRIVING and (simulated or recording.rows(paths.MOCAP_POSE) > 0))
     if filtered:
-        streams[paths.ESTIMATE_POSE] = StreamExpectation(max_gap_s=None if kind == paths.REPLAY else 0.75)
+        # a row at each measurement, and past the filter's timeout prediction rows
+        live_gap_s = _setting(recording, "filter_timeout_s") + 0.25
+        streams[paths.ESTIMATE_POSE] = StreamExpectation(max_gap_s=None if kind == paths.REPLAY else live_gap_s)
         streams[paths.NIS_VALUE] = StreamExpectation(
             required=kind != paths.REPLAY or recording.rows(paths.NIS_VALUE) > 0
         )

@@ -103,6 +103,7 @@ class InProcessDriver:
         self.target = target
         self.clock = clock
         self.recorder = recorder
+        recorder.settings({"driver_rate_hz": config.rate_hz})
         self.guard = guard
         self.report = report
         self.sent = 0

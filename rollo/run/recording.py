@@ -13,7 +13,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Concatenate, ParamSpec
+from typing import Any, Concatenate, ParamSpec
 
 import numpy as np
 import rerun as rr
@@ -439,6 +439,14 @@ class Recorder:
             log_legend(
                 rec, [(source.label, source.color) for entity, source in MAP_SOURCES if entity in drawn], framing
             )
+
+    @_queued
+    def settings(self, values: dict[str, float]) -> None:
+        """State settings the run is made with (name → number), as the recording's property
+        (:data:`rollo.record.paths.SETTINGS_PROPERTY`): what ``rollo check`` expects by."""
+        any_values: Any = rr.AnyValues  # its keyword arguments are the values' names
+        with self.sink.writing() as rec:
+            rec.send_property(paths.SETTINGS_PROPERTY, any_values(**values))
 
     @_queued
     def set_outage_timeout(self, timeout_s: float) -> None:

@@ -271,6 +271,9 @@ class Target:
         self._link: UdpLink | None = None
         settings = live_filter or LiveFilterSettings()
         recorder.set_outage_timeout(settings.config.timeout_s)
+        recorder.settings(
+            {"filter_timeout_s": settings.config.timeout_s, "filter_mocap_rate_hz": settings.mocap_rate_hz}
+        )
         mocap = settings.mocap
         virtual = isinstance(clock, VirtualClock)
         require_wall_clock(settings, clock)
@@ -282,6 +285,7 @@ class Target:
             )
         try:
             if robot is None:
+                recorder.settings({"sim_mocap_rate_hz": sim.mocap_rate_hz})
                 self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
                 self._link = UdpLink(self.server.endpoint)
                 if mocap is None and not virtual:
