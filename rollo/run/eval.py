@@ -33,7 +33,7 @@ from rollo.io.files import check_output
 from rollo.metrics.association import Alignment, MetricsError, interpolate
 from rollo.metrics.consistency import Consistency, tuning_advice
 from rollo.metrics.pose_errors import PoseErrors, Stats, best_time_offset, rpe
-from rollo.metrics.scoring import DEFAULT_MAX_GAP_S, Score, nees_against, score
+from rollo.metrics.scoring import DEFAULT_MAX_GAP_S, TRUTH_IS_FUSED, Score, nees_against, score
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.covariance import covariance_from_upper
@@ -126,6 +126,7 @@ class EvalReport:
     drift: tuple[DriftPoint, ...]
     smoothed_nees: Consistency | None = None  # the RTS smoother's (replay --smooth), when the run has it
     run_path: str = "RUN.rrd"  # the recording, as the advice names it
+    truth_is_fused: bool = False  # the recorded truth is the stream the filter fused (replay said)
 
     @property
     def advice(self) -> str | None:
@@ -165,6 +166,7 @@ class EvalReport:
         document = {
             "run": self.run,
             "truth": self.truth_label,
+            "truth_is_fused": self.truth_is_fused,
             "alignment": self.alignment,
             "time_offset_s": self.offset_s,
             "errors": self.rows(),
@@ -201,7 +203,7 @@ class EvalReport:
     def table(self) -> str:
         lines = [
             f"{self.run}: against {self.truth_label}, alignment {self.alignment},"
-            f" time offset {self.offset_s * 1e3:.1f} ms",
+            f" time offset {self.offset_s * 1e3:.1f} ms" + (f"; {TRUTH_IS_FUSED}" if self.truth_is_fused else ""),
             f"{'':<16}{'APE rmse':>10}{'mean':>9}{'max':>9}{'APE θ rmse':>12}"
             f"{'RPE/m rmse':>12}{'RPE/m θ':>10}{'RPE/s rmse':>12}{'RPE/s θ':>10}"
             f"{'outage rmse':>13}{'max':>9}",
@@ -480,6 +482,8 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         drift,
         smoothed_nees,
         str(path),
+        # the recorded truth (not a --truth file) is what the filter fused
+        settings.truth is None and recording.settings.get("truth_is_fused") == 1.0,
     )
 
 

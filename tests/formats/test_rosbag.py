@@ -129,7 +129,9 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     # 0.5 s: 21 outages where AMCL was silent, not 110 (one between almost every two poses)
     assert recording.rows(paths.OUTAGE_BEGAN) == 21
     # eval, check and calibrate work on it
-    assert run_rollo(["eval", str(output)]).returncode == 0
+    scored = run_rollo(["eval", str(output)])
+    assert scored.returncode == 0, scored.stderr
+    assert "the truth is the fused mocap" in scored.stdout.splitlines()[0]  # as the replay said
     checked = invoke_rollo(["check", str(output)])  # q 0.1 against AMCL's own R: mistuned, said
     assert checked.returncode == 1 and " 1 failed" in checked.stdout.splitlines()[0], checked.stdout
     assert "FAIL nis band" in checked.stdout and "rollo calibrate" in checked.stdout
