@@ -43,6 +43,12 @@ if TYPE_CHECKING:
     show_default=True,
     help="Search the estimate's time offset in ±S seconds (0: no search).",
 )
+@click.option(
+    "--t-start", type=float, default=None, help="Score only rows from this many seconds after the run's start."
+)
+@click.option(
+    "--t-end", type=float, default=None, help="Score only rows up to this many seconds after the run's start."
+)
 @click.option("--rpe-delta", type=float, default=1.0, show_default=True, help="RPE pair distance (m of path).")
 @click.option("--rpe-delta-s", type=float, default=1.0, show_default=True, help="RPE pair interval (s).")
 @click.option(
@@ -83,6 +89,8 @@ def eval_command(
     truth: Path | None,
     alignment: Alignment,
     offset_search: float,
+    t_start: float | None,
+    t_end: float | None,
     rpe_delta: float,
     rpe_delta_s: float,
     rpe_pairs: Literal["estimate", "reference"],
@@ -106,24 +114,29 @@ def eval_command(
     from rollo.blueprints import eval_blueprint_for
     from rollo.filter.params import filter_config, read_params
     from rollo.record.reader import read_recording
-    from rollo.run.eval import EvalSettings, evaluate, write_series
+    from rollo.run.eval import EvalError, EvalSettings, evaluate, write_series
 
     if as_json and as_csv:
         raise click.UsageError("give --json or --csv, not both")
     if rpe_delta <= 0 or rpe_delta_s <= 0 or offset_search < 0:
         raise click.UsageError("--rpe-delta and --rpe-delta-s must be positive, --offset-search not negative")
     fitted = read_params(params_file) if params_file is not None else None
-    settings = EvalSettings(
-        truth=truth,
-        alignment=alignment,
-        max_offset_s=offset_search,
-        rpe_delta_m=rpe_delta,
-        rpe_pairs_from_reference=rpe_pairs == "reference",
-        rpe_delta_s=rpe_delta_s,
-        filter=filter_config(fitted, q=filter_q, r=filter_r),
-        odometry_fit=fitted.odometry if fitted is not None else None,
-        mocap_rate_hz=mocap_rate,
-    )
+    try:
+        settings = EvalSettings(
+            truth=truth,
+            alignment=alignment,
+            max_offset_s=offset_search,
+            rpe_delta_m=rpe_delta,
+            rpe_pairs_from_reference=rpe_pairs == "reference",
+            rpe_delta_s=rpe_delta_s,
+            filter=filter_config(fitted, q=filter_q, r=filter_r),
+            odometry_fit=fitted.odometry if fitted is not None else None,
+            mocap_rate_hz=mocap_rate,
+            t_start_s=t_start,
+            t_end_s=t_end,
+        )
+    except EvalError as exc:  # the window's: a usage error
+        raise click.UsageError(str(exc)) from None
     processes, cluster = workers(jobs, scheduler, cluster_timeout)
     if len(runs) != 1 or not Path(runs[0]).is_file() or cluster is not None:
         _eval_many(runs, settings, as_json, as_csv, series, no_series, processes, cluster)

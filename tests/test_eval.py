@@ -120,6 +120,9 @@ def test_eval_errors_are_one_line(tmp_path: Path) -> None:
         (["--series", "/proc/s.rrd"], 1, "cannot write"),
         (["--mocap-rate", "0"], 2, "Invalid value for '--mocap-rate': must be more than 0 and at most 1000 Hz, got 0"),
         (["--series", "{run}"], 1, "{run} is the input: give another output file"),
+        (["--t-start", "60", "--t-end", "30"], 2, "--t-end (30 s) must be after --t-start (60 s)"),
+        (["--t-start", "-1"], 2, "--t-start must not be negative"),
+        (["--t-start", "5000"], 1, "fewer than two estimate rows between --t-start and --t-end"),
     ],
 )
 def test_eval_bad_input_is_one_line(square_run: Path, tmp_path: Path, args: list[str], code: int, message: str) -> None:
@@ -265,3 +268,18 @@ def test_eval_s_outage_drift_reruns_take_the_params_file(square_run: Path, tmp_p
     assert drift("--params", str(noise)) == by_hand
     assert drift("--params", str(noise), "--q", "0.1", "--r", "0.1") == default
     assert drift("--params", str(faster)) != by_hand  # the fit's odometry, not the recorded one
+
+
+@pytest.mark.slow
+def test_eval_scores_only_the_rows_in_its_window(square_run: Path) -> None:
+    """``--t-start``/``--t-end``, seconds from the run's start: the second half alone, as one
+    checks a fit made on the first half."""
+    origin = read_recording(square_run).run_origin_s()
+    assert origin is not None
+    whole = evaluate(square_run, EvalSettings())
+    half = evaluate(square_run, EvalSettings(t_start_s=60.0))
+    both = [next(s for s in r.subjects if s.name == "estimate") for r in (whole, half)]
+    assert both[1].score.rows < both[0].score.rows
+    assert both[1].ape.t_s.min() >= origin + 60.0 and both[0].ape.t_s.min() < origin + 60.0
+    assert half.nis is not None and whole.nis is not None and half.nis.n < whole.nis.n
+    assert "rows from 60 s to the end" in half.table().splitlines()[0]

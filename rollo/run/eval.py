@@ -76,6 +76,31 @@ class EvalSettings:
     odometry_fit: OdometryParams | None = None
     mocap_rate_hz: float = DEFAULT_RATE_HZ
     outage_lengths_s: tuple[float, ...] = OUTAGE_LENGTHS_S
+    #: score only the rows in this window, s from the run's start (None: from the start, to the end)
+    t_start_s: float | None = None
+    t_end_s: float | None = None
+
+    def __post_init__(self) -> None:
+        start, end = self.t_start_s, self.t_end_s
+        if (start is not None and start < 0) or (end is not None and end <= 0):
+            raise EvalError("--t-start must not be negative and --t-end must be positive (s from the run's start)")
+        if start is not None and end is not None and end <= start:
+            raise EvalError(f"--t-end ({end:g} s) must be after --t-start ({start:g} s)")
+
+    @property
+    def windowed(self) -> bool:
+        return self.t_start_s is not None or self.t_end_s is not None
+
+
+def _in_window(t_s: np.ndarray, origin_s: float, settings: EvalSettings) -> np.ndarray:
+    """Which stamps fall in the settings' window (s from ``origin_s``, the run's start)."""
+    since = np.asarray(t_s) - origin_s
+    inside: np.ndarray = np.ones(len(since), dtype=bool)
+    if settings.t_start_s is not None:
+        inside &= since >= settings.t_start_s
+    if settings.t_end_s is not None:
+        inside &= since <= settings.t_end_s
+    return inside
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,6 +152,13 @@ class EvalReport:
     smoothed_nees: Consistency | None = None  # the RTS smoother's (replay --smooth), when the run has it
     run_path: str = "RUN.rrd"  # the recording, as the advice names it
     truth_is_fused: bool = False  # the recorded truth is the stream the filter fused (replay said)
+    window_s: tuple[float | None, float | None] = (None, None)  # --t-start, --t-end (s from the start)
+
+    def _window_text(self) -> str:
+        start, end = self.window_s
+        if start is None and end is None:
+            return ""
+        return f", rows from {start or 0.0:g} s to {'the end' if end is None else f'{end:g} s'}"
 
     @property
     def advice(self) -> str | None:
@@ -169,6 +201,7 @@ class EvalReport:
             "truth_is_fused": self.truth_is_fused,
             "alignment": self.alignment,
             "time_offset_s": self.offset_s,
+            "window_s": list(self.window_s),
             "errors": self.rows(),
             "nees": consistency(self.nees),
             "smoothed_nees": consistency(self.smoothed_nees),
@@ -203,7 +236,8 @@ class EvalReport:
     def table(self) -> str:
         lines = [
             f"{self.run}: against {self.truth_label}, alignment {self.alignment},"
-            f" time offset {self.offset_s * 1e3:.1f} ms" + (f"; {TRUTH_IS_FUSED}" if self.truth_is_fused else ""),
+            f" time offset {self.offset_s * 1e3:.1f} ms{self._window_text()}"
+            + (f"; {TRUTH_IS_FUSED}" if self.truth_is_fused else ""),
             f"{'':<16}{'APE rmse':>10}{'mean':>9}{'max':>9}{'APE θ rmse':>12}"
             f"{'RPE/m rmse':>12}{'RPE/m θ':>10}{'RPE/s rmse':>12}{'RPE/s θ':>10}"
             f"{'outage rmse':>13}{'max':>9}",
@@ -425,6 +459,18 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     recording = read_recording(path)
     truth, truth_label = load_truth(recording, settings.truth)
     estimate, covariance = load_estimate(recording)
+    origin_s = recording.run_origin_s()
+    if origin_s is None:
+        origin_s = float(estimate.t_s[0])
+    if settings.windowed:
+        kept = _in_window(estimate.t_s, origin_s, settings)
+        if kept.sum() < 2:
+            raise EvalError(
+                f"fewer than two estimate rows between --t-start and --t-end (the run is"
+                f" {estimate.t_s[-1] - origin_s:.1f} s long)"
+            )
+        estimate = estimate.select(kept)
+        covariance = None if covariance is None else covariance[kept]
     try:
         offset = 0.0
         if settings.max_offset_s > 0:
@@ -435,10 +481,14 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         if recording.rows(paths.smoothed_entity("x_m")) >= 2:  # replay --smooth: scored beside
             rows = recording.estimate_rows(paths.smoothed_entity)
             smoothed = Trajectory.of(rows.t_s, rows.pose)
-            subjects.append(_subject("smoothed", smoothed, truth, settings, offset, availability))
             smoothed_cov = _covariance(
                 recording, paths.SMOOTHED_COVARIANCE, paths.smoothed_entity("x_m"), len(smoothed)
             )
+            if settings.windowed:
+                kept = _in_window(smoothed.t_s, origin_s, settings)
+                smoothed = smoothed.select(kept)
+                smoothed_cov = None if smoothed_cov is None else smoothed_cov[kept]
+            subjects.append(_subject("smoothed", smoothed, truth, settings, offset, availability))
             if smoothed_cov is not None:
                 smoothed_nees = Consistency.of(_nees(smoothed, smoothed_cov, truth, settings, offset)[2])
         dr = dead_reckoning(recording, estimate)
@@ -457,7 +507,12 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
             error_series = (est.t_s, error, two_sigma)
     except MetricsError as exc:
         raise EvalError(str(exc)) from None
-    nis_result = Consistency.of(recording.scalars(paths.NIS_VALUE)) if recording.rows(paths.NIS_VALUE) else None
+    nis_result = None
+    if recording.rows(paths.NIS_VALUE):
+        nis = recording.scalars(paths.NIS_VALUE)
+        if settings.windowed:
+            nis = nis[_in_window(recording.times_s(paths.NIS_VALUE), origin_s, settings)]
+        nis_result = Consistency.of(nis)
     drift: tuple[DriftPoint, ...] = ()
     odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
     if odometry is not None and mocap is not None:
@@ -484,6 +539,7 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         str(path),
         # the recorded truth (not a --truth file) is what the filter fused
         settings.truth is None and recording.settings.get("truth_is_fused") == 1.0,
+        (settings.t_start_s, settings.t_end_s),
     )
 
 
