@@ -35,7 +35,7 @@ import pyarrow.compute as pc
 from rollo.errors import RolloError
 from rollo.io.tomlfile import read_toml
 from rollo.metrics.consistency import MISTUNED_INSIDE_FRACTION, Consistency, tuning_advice
-from rollo.numerics.chi2 import CHI2_3DOF_2P5, CHI2_3DOF_97P5
+from rollo.numerics.chi2 import CHI2_3DOF_97P5
 from rollo.numerics.covariance import covariance_from_upper
 from rollo.record import paths
 from rollo.record.reader import Recording, read_recording
@@ -257,7 +257,8 @@ def check_nis(values: np.ndarray, expect: Expectations, run: str = "RUN.rrd") ->
     if not len(v):
         return [CheckResult("nis", paths.NIS_VALUE, SKIP, "no updates")]
     above = float(np.mean(v > CHI2_3DOF_97P5))
-    inside = float(np.mean((v >= CHI2_3DOF_2P5) & (v <= CHI2_3DOF_97P5)))
+    consistency = Consistency.of(v)  # the share inside the band, as eval and replay count it
+    inside = consistency.inside_fraction
     out = [
         CheckResult(
             "nis",
@@ -270,7 +271,7 @@ def check_nis(values: np.ndarray, expect: Expectations, run: str = "RUN.rrd") ->
     if expect.nis_min_inside > 0:
         passed = inside >= expect.nis_min_inside
         detail = f"{inside * 100:.1f} % inside the 95 % band, expected ≥ {expect.nis_min_inside * 100:g} %"
-        advice = tuning_advice(run, {"NIS": Consistency.of(v)})
+        advice = tuning_advice(run, {"NIS": consistency})
         if advice is None and not passed:
             advice = f"fit the filter's noise with `rollo calibrate {run} -o params.toml`"
         if advice is not None:

@@ -326,7 +326,8 @@ def load_truth(recording: Recording, truth_path: Path | None, mocap_as_truth: bo
     raise EvalError("no ground truth: the recording has no truth or mocap; give --truth FILE (TUM or MRCLAM .dat)")
 
 
-def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
+def load_estimate(recording: Recording) -> Trajectory:
+    """The filter's estimate, with its covariances when the recording has one per row."""
     if recording.rows(paths.ESTIMATE_POSE) < 2:
         raise EvalError("the recording has no filter estimate to evaluate")
     estimate_entity = paths.state_entity("x_m")
@@ -338,7 +339,9 @@ def load_estimate(recording: Recording) -> tuple[Trajectory, np.ndarray | None]:
         estimate = recorded_trajectory(
             recording, paths.ESTIMATE_POSE, paths.state_series("theta_rad", "estimate"), "origins"
         )
-    return estimate, _covariance(recording, paths.ESTIMATE_COVARIANCE, estimate_entity, len(estimate))
+    return replace(
+        estimate, covariance=_covariance(recording, paths.ESTIMATE_COVARIANCE, estimate_entity, len(estimate))
+    )
 
 
 def _covariance(recording: Recording, entity: str, rows_of: str, count: int) -> np.ndarray | None:
@@ -448,29 +451,26 @@ def outage_drift(
 
 
 def _nees(
-    trajectory: Trajectory, covariance: np.ndarray, truth: Trajectory, settings: EvalSettings, offset: float
+    trajectory: Trajectory, truth: Trajectory, settings: EvalSettings, offset: float
 ) -> tuple[Trajectory, Trajectory, np.ndarray]:
     """(the trajectory, with its covariances, and the truth associated; the NEES of each row)."""
-    with_covariance = replace(trajectory, covariance=covariance)
-    return nees_against(with_covariance, truth, max_gap_s=settings.max_gap_s, offset_s=offset)
+    return nees_against(trajectory, truth, max_gap_s=settings.max_gap_s, offset_s=offset)
 
 
 def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     recording = read_recording(path)
     truth, truth_label = load_truth(recording, settings.truth)
-    estimate, covariance = load_estimate(recording)
+    estimate = load_estimate(recording)
     origin_s = recording.run_origin_s()
     if origin_s is None:
         origin_s = float(estimate.t_s[0])
     if settings.windowed:
-        kept = _in_window(estimate.t_s, origin_s, settings)
-        if kept.sum() < 2:
+        length_s = float(estimate.t_s[-1]) - origin_s
+        estimate = estimate.select(_in_window(estimate.t_s, origin_s, settings))
+        if len(estimate) < 2:
             raise EvalError(
-                f"fewer than two estimate rows between --t-start and --t-end (the run is"
-                f" {estimate.t_s[-1] - origin_s:.1f} s long)"
+                f"fewer than two estimate rows between --t-start and --t-end (the run is {length_s:.1f} s long)"
             )
-        estimate = estimate.select(kept)
-        covariance = None if covariance is None else covariance[kept]
     try:
         offset = 0.0
         if settings.max_offset_s > 0:
@@ -481,24 +481,25 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         if recording.rows(paths.smoothed_entity("x_m")) >= 2:  # replay --smooth: scored beside
             rows = recording.estimate_rows(paths.smoothed_entity)
             smoothed = Trajectory.of(rows.t_s, rows.pose)
-            smoothed_cov = _covariance(
-                recording, paths.SMOOTHED_COVARIANCE, paths.smoothed_entity("x_m"), len(smoothed)
+            smoothed = replace(
+                smoothed,
+                covariance=_covariance(
+                    recording, paths.SMOOTHED_COVARIANCE, paths.smoothed_entity("x_m"), len(smoothed)
+                ),
             )
             if settings.windowed:
-                kept = _in_window(smoothed.t_s, origin_s, settings)
-                smoothed = smoothed.select(kept)
-                smoothed_cov = None if smoothed_cov is None else smoothed_cov[kept]
+                smoothed = smoothed.select(_in_window(smoothed.t_s, origin_s, settings))
             subjects.append(_subject("smoothed", smoothed, truth, settings, offset, availability))
-            if smoothed_cov is not None:
-                smoothed_nees = Consistency.of(_nees(smoothed, smoothed_cov, truth, settings, offset)[2])
+            if smoothed.covariance is not None:
+                smoothed_nees = Consistency.of(_nees(smoothed, truth, settings, offset)[2])
         dr = dead_reckoning(recording, estimate)
         if dr is not None and len(dr) >= 2:
             subjects.append(_subject("dead_reckoning", dr, truth, settings, offset))
         nees_result = None
         nees_series = None
         error_series = None
-        if covariance is not None:
-            est, ref, values = _nees(estimate, covariance, truth, settings, offset)
+        if estimate.covariance is not None:
+            est, ref, values = _nees(estimate, truth, settings, offset)
             nees_result = Consistency.of(values)
             nees_series = (est.t_s, values)
             error = est.pose - ref.pose

@@ -597,11 +597,11 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
     )
     recorder = Recorder(sink, epoch + float(start[0]), framing)
     recorder.outage_timeout_s = run.timeout_s
-    stated = {"filter_timeout_s": run.timeout_s}
-    if data.reference is not None and data.reference.fused:
-        stated["truth_is_fused"] = 1.0  # eval says so of the recording, as replay did
-    recorder.settings(stated)
     try:
+        stated = {"filter_timeout_s": run.timeout_s}
+        if data.reference is not None and data.reference.fused:
+            stated["truth_is_fused"] = 1.0  # eval says so of the recording, as replay did
+        recorder.settings(stated)
         if settings.blueprint is not None:
             blueprint = settings.blueprint(paths.APP_REPLAY, framing)
             if blueprint is not None:

@@ -47,16 +47,11 @@ SIM_LEAST_R = (1e-4, 1e-4, 1e-3)
 def simulator_filter(config: FilterConfig, sim: SimConfig) -> FilterConfig:
     """``config`` with the noise of the simulator it runs against: a default run on the built-in
     simulator is then consistent (its NEES and NIS inside their bands), as a calibrated one is."""
-    q = tuple(max(least, k * sim.wheel_noise) for k, least in zip(SIM_Q_PER_WHEEL_NOISE, SIM_LEAST_Q, strict=True))
-    r = tuple(
-        max(least, value)
-        for value, least in zip(
-            (sim.mocap_position_noise_m, sim.mocap_position_noise_m, sim.mocap_heading_noise_rad),
-            SIM_LEAST_R,
-            strict=True,
-        )
-    )
-    noise = Noise((q[0], q[1], q[2]), (r[0], r[1], r[2]))
+    (qx, qy, qt), (lqx, lqy, lqt) = SIM_Q_PER_WHEEL_NOISE, SIM_LEAST_Q
+    q = (max(lqx, qx * sim.wheel_noise), max(lqy, qy * sim.wheel_noise), max(lqt, qt * sim.wheel_noise))
+    position_m, heading_rad = sim.mocap_position_noise_m, sim.mocap_heading_noise_rad
+    lrx, lry, lrt = SIM_LEAST_R
+    noise = Noise(q, (max(lrx, position_m), max(lry, position_m), max(lrt, heading_rad)))
     return replace(config, noise=noise, q_mode=QMode.TIME, q_turn=SIM_Q_TURN_PER_WHEEL_NOISE * sim.wheel_noise)
 
 
