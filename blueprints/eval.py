@@ -9,11 +9,11 @@ from rollo.record import paths
 
 
 def _errors(subject: str, title: str) -> rrb.Vertical:
-    """One subject's errors, one unit a plot: its position APE (m), heading APE (°), RPE per m."""
+    """One subject's errors, one unit a plot: its position APE (m), heading APE (°), RPE."""
     return rrb.Vertical(
         series_view(f"{title}: APE position (m)", paths.eval_series("ape_m", subject)),
         series_view(f"{title}: APE heading (°)", paths.eval_series("ape_heading_deg", subject)),
-        series_view(f"{title}: RPE per metre (m)", paths.eval_series("rpe_per_m_m", subject)),
+        series_view(f"{title}: RPE position (m)", paths.eval_series("rpe_m", subject)),
     )
 
 

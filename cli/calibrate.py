@@ -28,7 +28,8 @@ if TYPE_CHECKING:
     "--truth",
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
     default=None,
-    help="Ground truth file (TUM or MRCLAM .dat) [default: the recording's truth, else its mocap].",
+    help="Ground truth: a rollo recording with a truth, TUM or MRCLAM .dat [default: the recording's truth,"
+    " else its mocap].",
 )
 @click.option(
     "--fraction",

@@ -20,6 +20,8 @@ from rollo.cli.options import (
 )
 from rollo.filter.model import DEFAULT_NOISE_STD
 from rollo.metrics.association import Alignment
+from rollo.metrics.pose_errors import DELTA_UNITS
+from rollo.run.eval_plot import PLOT_FORMATS
 
 if TYPE_CHECKING:
     from rollo.run.eval import EvalSettings
@@ -30,11 +32,13 @@ if TYPE_CHECKING:
 @click.argument("runs", metavar="RUN.rrd|FOLDER|GLOB...", nargs=-1, required=True)
 @click.option(
     "--truth",
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    type=click.Path(exists=True, path_type=Path),
     default=None,
-    help="Ground truth file: TUM (t x y z qx qy qz qw) or MRCLAM RobotN_Groundtruth.dat [default: the"
-    " recording's truth (simulator, MRCLAM Vicon), else its full-rate mocap].",
+    help="Ground truth: a rollo recording with a truth (e.g. a separate rollo sim's), a ROS bag (with"
+    " --truth-topic), TUM (t x y z qx qy qz qw) or MRCLAM RobotN_Groundtruth.dat [default: the recording's"
+    " truth (simulator, MRCLAM Vicon), else its full-rate mocap].",
 )
+@click.option("--truth-topic", metavar="TOPIC", default=None, help="The pose topic of the --truth bag.")
 @click.option("--align", "alignment", type=EnumChoice(Alignment), default=Alignment.NONE.value, show_default=True)
 @click.option(
     "--offset-search",
@@ -49,8 +53,18 @@ if TYPE_CHECKING:
 @click.option(
     "--t-end", type=float, default=None, help="Score only rows up to this many seconds after the run's start."
 )
-@click.option("--rpe-delta", type=float, default=1.0, show_default=True, help="RPE pair distance (m of path).")
-@click.option("--rpe-delta-s", type=float, default=1.0, show_default=True, help="RPE pair interval (s).")
+@click.option(
+    "--rpe-delta",
+    type=float,
+    default=None,
+    help="RPE pair distance in --rpe-unit (evo's --delta) [default: two RPEs, per 1 m of path and per 1 s].",
+)
+@click.option(
+    "--rpe-unit",
+    type=click.Choice([*DELTA_UNITS, "d", "r"]),
+    default=None,
+    help="Unit of --rpe-delta: m of path, s, f rows (evo's frames), deg or rad turned (evo's d, r) [default: m].",
+)
 @click.option(
     "--rpe-pairs",
     type=click.Choice(["estimate", "reference"]),
@@ -82,17 +96,25 @@ if TYPE_CHECKING:
     " [default: RUN.eval.rrd beside it].",
 )
 @click.option("--no-series", is_flag=True, help="Do not write the series recording.")
+@click.option(
+    "--plot",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also draw the evaluation to this .png, .pdf or .svg (trajectories, APE over time with its RMSE,"
+    " median and mean, NEES in its band); needs matplotlib (pip install 'rollo[plot]').",
+)
 @workers_options("evaluate")
 @overwrite_option
 def eval_command(
     runs: tuple[str, ...],
     truth: Path | None,
+    truth_topic: str | None,
     alignment: Alignment,
     offset_search: float,
     t_start: float | None,
     t_end: float | None,
-    rpe_delta: float,
-    rpe_delta_s: float,
+    rpe_delta: float | None,
+    rpe_unit: str | None,
     rpe_pairs: Literal["estimate", "reference"],
     filter_q: tuple[float, float, float] | None,
     filter_r: tuple[float, float, float] | None,
@@ -102,6 +124,7 @@ def eval_command(
     as_csv: bool,
     series: Path | None,
     no_series: bool,
+    plot: Path | None,
     jobs: int | None,
     scheduler: str | None,
     cluster_timeout: float | None,
@@ -113,32 +136,43 @@ def eval_command(
     series beside it as RUN.eval.rrd); exit code 1 if one cannot be evaluated."""
     from rollo.blueprints import eval_blueprint_for
     from rollo.filter.params import filter_config, read_params
+    from rollo.metrics.association import MetricsError
+    from rollo.metrics.pose_errors import DEFAULT_RPE, RpeDelta
     from rollo.record.reader import read_recording
     from rollo.run.eval import EvalError, EvalSettings, evaluate, write_series
+    from rollo.run.eval_plot import check_plot_path, write_plot
 
     if as_json and as_csv:
         raise click.UsageError("give --json or --csv, not both")
-    if rpe_delta <= 0 or rpe_delta_s <= 0 or offset_search < 0:
-        raise click.UsageError("--rpe-delta and --rpe-delta-s must be positive, --offset-search not negative")
+    if plot is not None and plot.suffix.lower() not in PLOT_FORMATS:
+        raise click.UsageError(f"--plot {plot}: the file ends in {', '.join(PLOT_FORMATS)}")
+    if offset_search < 0:
+        raise click.UsageError("--offset-search must not be negative")
     fitted = read_params(params_file) if params_file is not None else None
     try:
+        rpe: tuple[RpeDelta, ...] = DEFAULT_RPE
+        if rpe_delta is not None or rpe_unit is not None:  # one RPE, as evo's --delta/--delta_unit
+            unit = {"d": "deg", "r": "rad"}.get(rpe_unit or "m", rpe_unit or "m")
+            rpe = (RpeDelta(1.0 if rpe_delta is None else rpe_delta, unit),)
         settings = EvalSettings(
             truth=truth,
+            truth_topic=truth_topic,
             alignment=alignment,
             max_offset_s=offset_search,
-            rpe_delta_m=rpe_delta,
+            rpe=rpe,
             rpe_pairs_from_reference=rpe_pairs == "reference",
-            rpe_delta_s=rpe_delta_s,
             filter=filter_config(fitted, q=filter_q, r=filter_r),
             odometry_fit=fitted.odometry if fitted is not None else None,
             mocap_rate_hz=mocap_rate,
             t_start_s=t_start,
             t_end_s=t_end,
         )
-    except EvalError as exc:  # the window's: a usage error
+    except (EvalError, MetricsError) as exc:  # the window's, the RPE's: a usage error
         raise click.UsageError(str(exc)) from None
     processes, cluster = workers(jobs, scheduler, cluster_timeout)
     if len(runs) != 1 or not Path(runs[0]).is_file() or cluster is not None:
+        if plot is not None:
+            raise click.UsageError("--plot draws one recording's evaluation: give one RUN.rrd")
         _eval_many(runs, settings, as_json, as_csv, series, no_series, processes, cluster)
         return
     run = Path(runs[0])
@@ -147,6 +181,9 @@ def eval_command(
         # an explicit --series is the user's file; the default RUN.eval.rrd is eval's own, made
         # from RUN.rrd again at every run
         output = new_output(series or run.with_suffix(".eval.rrd"), overwrite or not series, inputs=(run,))
+    if plot is not None:  # a file the user named: kept unless --overwrite; matplotlib there, before the work
+        new_output(plot, overwrite, suffix=None, inputs=(run,))
+        check_plot_path(plot)
     report = evaluate(run, settings)
     if as_json:
         click.echo(report.as_json())
@@ -154,6 +191,9 @@ def eval_command(
         click.echo(report.as_csv(), nl=False)
     else:
         click.echo(report.table())
+    if plot is not None:
+        write_plot(report, plot)
+        click.echo(f"plot: {plot}", err=True)
     if output is not None:
         write_series(report, read_recording(run), output, eval_blueprint_for)
         click.echo(f"series: {output} (open with: rollo view {run} {output})", err=True)

@@ -167,17 +167,18 @@ positive_seconds = bounded(0.0, MAX_DURATION_S, "s")
 SEED = click.IntRange(0, 2**32 - 1)
 
 
-def mocap_rate_option(help_text: str, dest: str = "mocap_rate") -> Callable[[F], F]:
+def mocap_rate_option(help_text: str, dest: str = "mocap_rate", *, stated: bool = False) -> Callable[[F], F]:
     """``--mocap-rate HZ``: the preprocessor's rate, positive, its default from the preprocessor
-    (imported here, when a command that takes the option is built)."""
+    (imported here, when a command that takes the option is built); ``stated``: no default (None
+    when not given: the help says what then)."""
     from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 
     return click.option(
         "--mocap-rate",
         dest,
         type=float,
-        default=DEFAULT_RATE_HZ,
-        show_default=True,
+        default=None if stated else DEFAULT_RATE_HZ,
+        show_default=not stated,
         callback=positive_rate,
         help=help_text,
     )

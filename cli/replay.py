@@ -150,7 +150,11 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     default=None,
     help="Q per odometry step or per second [default: the --params file's, else step].",
 )
-@mocap_rate_option("Preprocessor rate (Hz), rrd input.")
+@mocap_rate_option(
+    "Mocap rate (Hz): rrd's preprocessor, mrclam's decimated Vicon, rosbag's pose topic decimated to it"
+    " (each pose keeps its covariance) [default: 25; a bag's poses at their own rate].",
+    stated=True,
+)
 @click.option(
     "--mocap-mode",
     type=EnumChoice(PreprocessMode),
@@ -210,7 +214,7 @@ def replay(
     smooth: bool,
     gate: float,
     q_mode: QMode | None,
-    mocap_rate: float,
+    mocap_rate: float | None,
     mocap_mode: PreprocessMode,
     samplesize: int,
     mocap_yaw_offset: float,

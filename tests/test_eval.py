@@ -6,18 +6,19 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from rollo.formats.tum import write_tum
-from rollo.metrics.association import associate
+from rollo.metrics.association import Alignment, associate
 from rollo.metrics.pose_errors import ape
 from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from rollo.run.eval import EvalSettings, evaluate
+from rollo.run.eval import EvalReport, EvalSettings, SubjectResult, evaluate, write_series
 from tests.conftest import LISTEN_ANY, invoke_rollo, run_rollo
 
 
@@ -67,7 +68,7 @@ def test_eval_outputs(square_run: Path, tmp_path: Path) -> None:
     subjects = {(row["subject"], row["metric"], row["part"]) for row in document["errors"]}
     assert ("estimate", "ape", "translation_m") in subjects and (
         "dead_reckoning",
-        "rpe_per_s",
+        "rpe_1s",
         "rotation_rad",
     ) in subjects
     run = read_recording(square_run)
@@ -283,3 +284,168 @@ def test_eval_scores_only_the_rows_in_its_window(square_run: Path) -> None:
     assert both[1].ape.t_s.min() >= origin + 60.0 and both[0].ape.t_s.min() < origin + 60.0
     assert half.nis is not None and whole.nis is not None and half.nis.n < whole.nis.n
     assert "rows from 60 s to the end" in half.table().splitlines()[0]
+
+
+def _estimate_of(report: EvalReport) -> SubjectResult:
+    return next(s for s in report.subjects if s.name == "estimate")
+
+
+def test_the_table_has_evo_s_statistics_and_the_pair_counts(square_run: Path) -> None:
+    """Issue 25, item 3: every error with evo's max, mean, median, min, RMSE and std, and how
+    many pairs it is over, one row each."""
+    report = evaluate(square_run, EvalSettings())
+    lines = report.table().splitlines()
+    assert lines[1].split() == ["pairs", "rmse", "mean", "median", "std", "min", "max"]
+    estimate = _estimate_of(report)
+    rows: dict[str, list[str]] = {}
+    for line in lines[2:]:  # the estimate's rows come first: the first of each label is its
+        rows.setdefault(line[:38].strip(), line[38:].split())
+    for label, stats, scale in (
+        ("estimate        APE (mm)", estimate.ape.translation, 1e3),
+        ("APE θ (°)", estimate.ape.rotation, math.degrees(1.0)),
+        ("RPE 1 s (mm)", estimate.rpe[1].translation, 1e3),
+    ):
+        unit = "mm" if scale == 1e3 else "°"
+        digits = 1 if unit == "mm" else 2
+        cells = rows[label]
+        assert int(cells[0]) == stats.n > 0
+        expected = [
+            f"{getattr(stats, f) * scale:.{digits}f}{unit}" for f in ("rmse", "mean", "median", "std", "min", "max")
+        ]
+        assert cells[1:] == expected, label
+    assert rows["RPE 1 m (mm)"][0] == str(estimate.rpe[0].translation.n)
+
+
+@pytest.mark.parametrize(
+    ("args", "metric", "unit"),
+    [
+        (["--rpe-delta", "25", "--rpe-unit", "f"], "rpe_25f", "f"),
+        (["--rpe-delta", "45", "--rpe-unit", "d"], "rpe_45deg", "deg"),  # evo's d: degrees
+        (["--rpe-delta", "2"], "rpe_2m", "m"),
+    ],
+)
+def test_the_rpe_delta_and_unit_are_options(square_run: Path, args: list[str], metric: str, unit: str) -> None:
+    """evo's --delta/--delta_unit: one RPE with those pairs instead of the default two."""
+    done = invoke_rollo(["eval", str(square_run), "--json", "--no-series", *args])
+    assert done.returncode == 0, done.stderr
+    document = json.loads(done.stdout)
+    assert {row["metric"] for row in document["errors"]} == {"ape", metric}
+    assert document["rpe"] == [{"metric": metric, "delta": float(args[1]), "unit": unit}]
+    pairs = next(r["n"] for r in document["errors"] if (r["subject"], r["metric"]) == ("estimate", metric))
+    if unit == "f":  # evo's frames: rows 0, 25, 50, …
+        assert pairs == (document["errors"][0]["n"] - 1) // 25
+    elif unit == "deg":  # a square turns 4 × 90°: two 45° pairs in each turn, at least
+        assert pairs >= 8
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--rpe-delta", "0"], "the RPE needs a positive delta, not 0 m"),
+        (["--rpe-delta", "2.5", "--rpe-unit", "f"], "an RPE delta in rows (f) is a whole number, not 2.5"),
+        (["--rpe-delta", "200", "--rpe-unit", "deg"], "an RPE delta angle is at most 180° (π rad), not 200 deg"),
+        (["--truth-topic", "/rollo/truth"], "--truth-topic names a pose topic of the ROS bag given as --truth"),
+        (["--plot", "{tmp}/p.jpg"], "--plot {tmp}/p.jpg: the file ends in .png, .pdf, .svg"),
+    ],
+)
+def test_bad_eval_options_are_usage_errors(square_run: Path, tmp_path: Path, args: list[str], message: str) -> None:
+    done = invoke_rollo(["eval", str(square_run), "--no-series", *(a.format(tmp=tmp_path) for a in args)])
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and message.format(tmp=tmp_path) in lines[-1], done.stderr
+    assert not any(tmp_path.iterdir())
+
+
+def _rotated(truth: Trajectory, angle: float, shift: tuple[float, float]) -> Trajectory:
+    c, s = math.cos(angle), math.sin(angle)
+    xy = truth.xy @ np.array([[c, -s], [s, c]]).T + np.array(shift)
+    return Trajectory(truth.t_s, np.column_stack([xy, truth.theta + angle]))
+
+
+def test_the_outage_drift_honours_the_alignment(square_run: Path, tmp_path: Path) -> None:
+    """A truth in another frame (turned 0.3 rad, moved 2 m): without alignment the drift is the
+    frames' distance; aligned se2, each re-run is moved onto the truth as the APE's estimate is,
+    and the drift is the one against the truth in the run's own frame."""
+    from rollo.run.eval import load_truth
+
+    truth, _ = load_truth(read_recording(square_run), None)
+    other = tmp_path / "other.tum"
+    write_tum(other, _rotated(truth, 0.3, (2.0, -1.0)))
+    lengths = (1.0, 5.0)
+    own = evaluate(square_run, EvalSettings(alignment=Alignment.SE2, outage_lengths_s=lengths))
+    moved = evaluate(square_run, EvalSettings(truth=other, alignment=Alignment.SE2, outage_lengths_s=lengths))
+    unaligned = evaluate(square_run, EvalSettings(truth=other, outage_lengths_s=lengths))
+    assert [d.windows for d in moved.drift] == [d.windows for d in own.drift] and len(own.drift) == 2
+    for a, b in zip(own.drift, moved.drift, strict=True):
+        assert b.mean_m == pytest.approx(a.mean_m, abs=2e-6) and b.max_m == pytest.approx(a.max_m, abs=2e-6)
+    assert all(d.mean_m > 0.5 for d in unaligned.drift)  # metres: the frames apart
+    assert all(d.mean_m < 0.05 for d in moved.drift)
+    assert "aligned se2" in moved.table()
+
+
+def test_the_truth_may_be_another_recording_or_a_bag_topic(square_run: Path, tmp_path: Path) -> None:
+    """Issue 25, item 3: ``--truth`` takes a rollo recording with a truth (a separate ``rollo
+    sim``'s) and a bag's pose topic (with ``--truth-topic``), scored as the recording's own."""
+    own = _estimate_of(evaluate(square_run, EvalSettings()))
+    recording = evaluate(square_run, EvalSettings(truth=square_run))
+    assert recording.truth_label == f"the truth recorded in {square_run.name}"
+    assert _estimate_of(recording).ape.translation == own.ape.translation
+    bag = tmp_path / "square.bag"
+    exported = run_rollo(["export", str(square_run), "-o", str(bag)])
+    assert exported.returncode == 0, exported.stderr
+    from_bag = evaluate(square_run, EvalSettings(truth=bag, truth_topic="/rollo/truth"))
+    assert from_bag.truth_label == "truth /rollo/truth of square.bag"
+    scored = _estimate_of(from_bag).ape.translation
+    assert scored.n == own.ape.translation.n and scored.rmse == pytest.approx(own.ape.translation.rmse, abs=1e-7)
+    # a bag without its topic, a recording without a truth: one line each, exit 1
+    no_topic = invoke_rollo(["eval", str(square_run), "--no-series", "--truth", str(bag)])
+    assert no_topic.returncode == 1
+    assert no_topic.stderr.strip().endswith("/rollo/odom (Odometry), /rollo/truth (PoseStamped))")
+    assert "give --truth-topic TOPIC, one of its pose topics (/rollo/estimate" in no_topic.stderr
+    series = tmp_path / "series.rrd"
+    write_series(evaluate(square_run, EvalSettings()), read_recording(square_run), series, None)
+    no_truth = invoke_rollo(["eval", str(square_run), "--no-series", "--truth", str(series)])
+    assert no_truth.returncode == 1
+    assert (
+        no_truth.stderr.strip()
+        == f"rollo eval: error: {series} has no truth to compare with (it records no world/truth/pose)"
+    )
+
+
+def test_the_plot_is_drawn_without_a_display(square_run: Path, tmp_path: Path) -> None:
+    """``--plot``: PNG and SVG (the trajectories, the APE with its RMSE, median and mean, NEES in
+    its band); a file the user named is kept without --overwrite."""
+    png, svg = tmp_path / "e.png", tmp_path / "e.svg"
+    done = run_rollo(["eval", str(square_run), "--no-series", "--plot", str(png)])
+    assert done.returncode == 0, done.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 50_000
+    report = evaluate(square_run, EvalSettings())
+    from rollo.run.eval_plot import write_plot
+
+    write_plot(report, svg)
+    text = svg.read_text()
+    estimate = _estimate_of(report).ape.translation
+    for words in ("Trajectories as scored", "APE position (mm)", f"estimate RMSE {estimate.rmse * 1e3:.1f} mm",
+                  f"estimate median {estimate.median * 1e3:.1f} mm", "χ²(3) 95 % band"):  # fmt: skip
+        assert words in text, words
+    before = png.read_bytes()
+    again = invoke_rollo(["eval", str(square_run), "--no-series", "--plot", str(png)])
+    assert again.returncode == 1 and "exists: give --overwrite" in again.stderr and png.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.png", "e.svg"]
+
+
+def test_without_matplotlib_the_plot_is_one_clear_line(square_run: Path, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    script = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "from rollo.cli.main import main\n"
+        f"sys.argv = ['rollo', 'eval', {str(square_run)!r}, '--no-series', '--plot', {str(tmp_path / 'p.png')!r}]\n"
+        "main()\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=False)
+    assert done.returncode == 1
+    assert done.stderr.strip() == (
+        "rollo eval: error: --plot needs matplotlib: pip install 'rollo[plot]' (or pip install matplotlib)"
+    )
+    assert not any(tmp_path.iterdir()) and done.stdout == ""  # refused before the work

@@ -22,7 +22,17 @@ from rollo.formats.rollo2016 import (
     read_mocap_log,
 )
 from rollo.formats.rollo2016 import parse_command as parse_log_command
-from rollo.formats.rosbag import TWIST, RosbagError, header_offset_s, is_bag, read_control, read_poses, topic_type
+from rollo.formats.rosbag import (
+    ODOMETRY,
+    POSE_WITH_COVARIANCE,
+    TWIST,
+    RosbagError,
+    header_offset_s,
+    is_bag,
+    read_control,
+    read_poses,
+    topic_type,
+)
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode, preprocess
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.timeseries import Odometry
@@ -73,6 +83,9 @@ class ReplayInput:
     q: float | None = None  # the noise the input was filtered with, when it says (a 2016 run's name)
     r: float | None = None
     odometry_end_s: float | None = None  # where the last speed's interval ends, when the input says
+    #: what the measurements are, as messages and the recording's legend name them: "mocap", or a
+    #: bag's "pose estimate /amcl_pose" (an AMCL pose is a localizer's estimate, not mocap)
+    pose_source: str = "mocap"
 
     @property
     def truth(self) -> Trajectory | None:
@@ -284,4 +297,14 @@ def rosbag_input(path: Path, topics: BagTopics, yaw_offset_rad: float = 0.0) -> 
         truth = replace(read_poses(path, topics.truth, topics.tf, "truth"), covariance=None)
         reference = Reference(truth, f"truth ({topics.truth})", fused=topics.truth == topics.pose)
     # a pose's own covariance is its measurement's R (x, y, yaw of the message's 6×6)
-    return ReplayInput(path.name, odometry, replace(poses, pose=pose), reference)
+    return ReplayInput(
+        path.name, odometry, replace(poses, pose=pose), reference, pose_source=pose_source(path, topics.pose)
+    )
+
+
+def pose_source(path: Path, topic: str) -> str:
+    """What a bag's pose topic is, by its type: a pose with a covariance (AMCL's, a fused
+    odometry's) is a localizer's estimate; a bare pose or a transform (a mocap bridge's) is
+    named by its topic."""
+    kind = topic_type(path, topic)
+    return f"pose estimate {topic}" if kind in (POSE_WITH_COVARIANCE, ODOMETRY) else f"poses {topic}"

@@ -66,7 +66,9 @@ def associate(
     return index, est, Trajectory(est.t_s.copy(), ref_poses)
 
 
-def _apply(trajectory: Trajectory, angle: float, translation: np.ndarray) -> Trajectory:
+def moved(trajectory: Trajectory, angle: float, translation: np.ndarray) -> Trajectory:
+    """``trajectory`` rotated by ``angle`` (rad) about the origin, then shifted by ``translation``
+    (m): what :func:`align` does with the transform it found."""
     c, s = math.cos(angle), math.sin(angle)
     rotation = np.array([[c, -s], [s, c]])
     pose = np.column_stack([trajectory.xy @ rotation.T + translation, wrap_angle(trajectory.theta + angle)])
@@ -86,7 +88,7 @@ def align(estimate: Trajectory, reference: Trajectory, mode: Alignment | str) ->
         angle = float(reference.theta[0] - estimate.theta[0])
         c, s = math.cos(angle), math.sin(angle)
         translation = reference.xy[0] - np.array([[c, -s], [s, c]]) @ estimate.xy[0]
-        return _apply(estimate, angle, translation), angle, translation
+        return moved(estimate, angle, translation), angle, translation
     if len(estimate) < 2:
         raise MetricsError("se2 alignment needs at least 2 poses")
     mean_e, mean_r = estimate.xy.mean(axis=0), reference.xy.mean(axis=0)
@@ -94,7 +96,7 @@ def align(estimate: Trajectory, reference: Trajectory, mode: Alignment | str) ->
     angle = math.atan2(float(np.sum(e[:, 0] * r[:, 1] - e[:, 1] * r[:, 0])), float(np.sum(e * r)))
     c, s = math.cos(angle), math.sin(angle)
     translation = mean_r - np.array([[c, -s], [s, c]]) @ mean_e
-    return _apply(estimate, angle, translation), angle, translation
+    return moved(estimate, angle, translation), angle, translation
 
 
-__all__ = ["ALIGNMENTS", "Alignment", "MetricsError", "align", "associate", "interpolate"]
+__all__ = ["ALIGNMENTS", "Alignment", "MetricsError", "align", "associate", "interpolate", "moved"]

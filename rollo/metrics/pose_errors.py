@@ -2,9 +2,10 @@
 
 The definitions are evo's (and the TUM RGB-D benchmark's) in the plane: APE is the error of each
 pose, E = Q⁻¹P; RPE is the error of each relative motion, E = (Qᵢ⁻¹Qⱼ)⁻¹(Pᵢ⁻¹Pⱼ), over pairs
-(i, j) that are ``delta`` apart: path length on the estimate (metres, consecutive pairs as evo
-makes them) or time (seconds). Translation errors are |E|'s translation (m), rotation errors
-|E|'s angle (rad).
+(i, j) that are ``delta`` apart, consecutive pairs as evo makes them: path length (metres), rows
+(evo's frames), heading turned (degrees or radians, the angle accumulated along the path) or time
+(seconds, rollo's own). Translation errors are |E|'s translation (m), rotation errors |E|'s angle
+(rad).
 """
 
 from __future__ import annotations
@@ -17,7 +18,42 @@ from rollo.metrics.association import Alignment, MetricsError, align, associate
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.trajectory import Trajectory
 
-DELTA_UNITS = ("m", "s")
+#: RPE pair distances: metres of path, seconds, rows (evo's frames), degrees or radians turned
+DELTA_UNITS = ("m", "s", "f", "deg", "rad")
+_UNIT_WORDS = {"m": "m", "s": "s", "f": "rows", "deg": "°", "rad": "rad"}
+
+
+@dataclass(frozen=True, slots=True)
+class RpeDelta:
+    """How far apart an RPE's pairs are: ``delta`` in ``unit`` (one of :data:`DELTA_UNITS`)."""
+
+    delta: float
+    unit: str = "m"
+
+    def __post_init__(self) -> None:
+        if self.unit not in DELTA_UNITS:
+            raise MetricsError(f"the RPE's unit is one of {', '.join(DELTA_UNITS)}, not {self.unit!r}")
+        if not (self.delta > 0 and np.isfinite(self.delta)):
+            raise MetricsError(f"the RPE needs a positive delta, not {self.delta:g} {self.unit}")
+        if self.unit == "f" and self.delta != int(self.delta):
+            raise MetricsError(f"an RPE delta in rows (f) is a whole number, not {self.delta:g}")
+        if self.unit in ("deg", "rad") and self.delta > (180.0 if self.unit == "deg" else np.pi):
+            raise MetricsError(f"an RPE delta angle is at most 180° (π rad), not {self.delta:g} {self.unit}")
+
+    @property
+    def label(self) -> str:
+        """``RPE 1 m``, ``RPE 10 rows``, ``RPE 90°``: the table's and the plots' name."""
+        word = _UNIT_WORDS[self.unit]
+        return f"RPE {self.delta:g}{'' if word == '°' else ' '}{word}"
+
+    @property
+    def key(self) -> str:
+        """``rpe_1m``, ``rpe_10f``, ``rpe_90deg``: the JSON/CSV metric name."""
+        return f"rpe_{self.delta:g}{self.unit}"
+
+
+#: eval's RPEs unless told: per metre of path and per second
+DEFAULT_RPE: tuple[RpeDelta, ...] = (RpeDelta(1.0, "m"), RpeDelta(1.0, "s"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +145,37 @@ def pairs_by_time(trajectory: Trajectory, delta_s: float) -> np.ndarray:
     return np.column_stack([ids[:-1], ids[1:]]).astype(np.int64) if len(ids) > 1 else np.zeros((0, 2), np.int64)
 
 
+def pairs_by_rows(count: int, delta: int) -> np.ndarray:
+    """evo's consecutive pairs by index: rows 0, delta, 2·delta, …"""
+    ids = np.arange(0, count, delta, dtype=np.int64)
+    return np.column_stack([ids[:-1], ids[1:]]) if len(ids) > 1 else np.zeros((0, 2), np.int64)
+
+
+def pairs_by_angle(trajectory: Trajectory, delta_rad: float) -> np.ndarray:
+    """evo's consecutive pairs by angle: a new pair end whenever the heading turned (summed
+    |Δθ| along the path) reaches ``delta_rad``."""
+    turns = np.abs(wrap_angle(np.diff(trajectory.theta)))
+    ids = [0]
+    turned = 0.0
+    for i, turn in enumerate(turns.tolist(), start=1):  # sequential by definition (the sum restarts)
+        turned += turn
+        if turned >= delta_rad:
+            ids.append(i)
+            turned = 0.0
+    return np.column_stack([ids[:-1], ids[1:]]).astype(np.int64) if len(ids) > 1 else np.zeros((0, 2), np.int64)
+
+
+def pairs(trajectory: Trajectory, delta: RpeDelta) -> np.ndarray:
+    """The (k, 2) row pairs of an RPE ``delta`` apart on ``trajectory``."""
+    if delta.unit == "m":
+        return pairs_by_path(trajectory, delta.delta)
+    if delta.unit == "s":
+        return pairs_by_time(trajectory, delta.delta)
+    if delta.unit == "f":
+        return pairs_by_rows(len(trajectory), int(delta.delta))
+    return pairs_by_angle(trajectory, delta.delta if delta.unit == "rad" else np.radians(delta.delta))
+
+
 def _relative(poses_xy: np.ndarray, theta: np.ndarray, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pᵢ⁻¹Pⱼ for each pair: translation in frame i, angle."""
     d = poses_xy[j] - poses_xy[i]
@@ -120,18 +187,15 @@ def _relative(poses_xy: np.ndarray, theta: np.ndarray, i: np.ndarray, j: np.ndar
 def rpe(
     estimate: Trajectory, reference: Trajectory, delta: float, unit: str = "m", *, pairs_from_reference: bool = False
 ) -> PoseErrors:
-    """Relative pose errors over pairs ``delta`` apart (metres of path, or seconds). The pairs
-    are cut on the estimate's path (evo's default) or on the reference's. Each error is stamped
-    with the pair's end."""
+    """Relative pose errors over pairs ``delta`` apart in ``unit`` (:class:`RpeDelta`). The pairs
+    are cut on the estimate (evo's default) or on the reference. Each error is stamped with the
+    pair's end."""
     _same_length(estimate, reference)
-    if unit not in DELTA_UNITS or delta <= 0:
-        raise MetricsError(f"RPE needs a positive delta in {' or '.join(DELTA_UNITS)}, not {delta:g} {unit}")
-    paired = reference if pairs_from_reference else estimate
-    pairs = pairs_by_path(paired, delta) if unit == "m" else pairs_by_time(paired, delta)
-    if not len(pairs):
+    cut = pairs(reference if pairs_from_reference else estimate, RpeDelta(delta, unit))
+    if not len(cut):
         empty = np.zeros(0)
         return PoseErrors(empty, empty, empty)
-    i, j = pairs[:, 0], pairs[:, 1]
+    i, j = cut[:, 0], cut[:, 1]
     q_t, q_a = _relative(reference.xy, reference.theta, i, j)
     p_t, p_a = _relative(estimate.xy, estimate.theta, i, j)
     # E = Q_rel⁻¹ P_rel: translation R(q_a)ᵀ(p_t − q_t), angle p_a − q_a; a rotation keeps the norm
@@ -175,4 +239,18 @@ def best_time_offset(
     return 0.5 * (low + high)
 
 
-__all__ = ["DELTA_UNITS", "PoseErrors", "Stats", "ape", "best_time_offset", "pairs_by_path", "pairs_by_time", "rpe"]
+__all__ = [
+    "DEFAULT_RPE",
+    "DELTA_UNITS",
+    "PoseErrors",
+    "RpeDelta",
+    "Stats",
+    "ape",
+    "best_time_offset",
+    "pairs",
+    "pairs_by_angle",
+    "pairs_by_path",
+    "pairs_by_rows",
+    "pairs_by_time",
+    "rpe",
+]

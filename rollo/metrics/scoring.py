@@ -20,14 +20,32 @@ import numpy as np
 from rollo.metrics.association import Alignment, align, associate
 from rollo.metrics.consistency import nees
 from rollo.metrics.pose_errors import PoseErrors, Stats, ape
+from rollo.numerics.timeseries import last_per_stamp
 from rollo.numerics.trajectory import Trajectory
 
-#: The truth is not interpolated across a gap longer than this (s), as evo's association.
+#: The truth is not interpolated across a gap longer than this (s), nor than twice its usual
+#: period (:func:`truth_max_gap_s`): a slow truth (a 1.4 Hz AMCL pose) is scored between its
+#: samples, a dropout in it is not bridged.
 DEFAULT_MAX_GAP_S = 0.5
+#: A gap this many times the truth's median period is a dropout, not its rate.
+GAP_PERIODS = 2.0
 
-#: The sentence said when the truth is the stream the filter fused (MRCLAM's Vicon without noise
-#: or outages, a bag whose truth topic is its pose topic).
-TRUTH_IS_FUSED = "the truth is the fused mocap: this measures the filter's lag, not its accuracy"
+
+def truth_max_gap_s(truth: Trajectory) -> float:
+    """The longest gap (s) the truth is interpolated across: 0.5 s, or twice its median period
+    when it is slower than 4 Hz."""
+    if len(truth) < 2:
+        return DEFAULT_MAX_GAP_S
+    return max(DEFAULT_MAX_GAP_S, GAP_PERIODS * float(np.median(np.diff(truth.t_s))))
+
+
+def truth_is_fused(source: str = "mocap") -> str:
+    """The sentence said when the truth is the stream the filter fused (MRCLAM's Vicon without
+    noise or outages, a bag whose truth topic is its pose topic); ``source`` names the stream."""
+    return f"the truth is the fused {source}: this measures the filter's lag, not its accuracy"
+
+
+TRUTH_IS_FUSED = truth_is_fused()
 
 
 def inside_outages(t_s: np.ndarray, steps_t_s: np.ndarray, steps_value: np.ndarray) -> np.ndarray:
@@ -83,36 +101,55 @@ class Score:
         return line
 
 
+def _as_recorded(estimate: Trajectory) -> Trajectory:
+    """The estimate ordered, one row per stamp in whole nanoseconds (the last row of a stamp), as
+    its recording holds it: replay, which gives stamps as they are recorded
+    (:func:`rollo.numerics.timeseries.recorded_stamps_s`), scores what eval reads back."""
+    keep = last_per_stamp(np.rint(estimate.t_s * 1e9))
+    covariance = None if estimate.covariance is None else estimate.covariance[keep]
+    return Trajectory(estimate.t_s[keep], estimate.pose[keep], covariance)
+
+
 def score(
     name: str,
     estimate: Trajectory,
     truth: Trajectory,
     *,
     availability: tuple[np.ndarray, np.ndarray] | None = None,
-    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    max_gap_s: float | None = None,
     offset_s: float = 0.0,
     alignment: Alignment = Alignment.NONE,
 ) -> Score:
     """The APE of ``estimate`` against ``truth``: its rows ordered one per stamp (the last of a
-    repeated stamp, as a recording read back has them), associated with the truth interpolated
-    there (not across gaps longer than ``max_gap_s``; ``offset_s`` added to the estimate's
-    stamps), moved by ``alignment``. ``availability`` (stamps, 1/0 steps) marks the outages."""
-    ordered = Trajectory.of(estimate.t_s, estimate.pose)
-    _, est, ref = associate(ordered, truth, max_gap_s, offset_s)
+    stamp, in whole nanoseconds, as a recording read back has them), associated with the truth interpolated
+    there (not across gaps longer than ``max_gap_s``, by default :func:`truth_max_gap_s`;
+    ``offset_s`` added to the estimate's stamps), moved by ``alignment``. ``availability``
+    (stamps, 1/0 steps) marks the outages."""
+    ordered = _as_recorded(estimate)
+    _, est, ref = associate(ordered, truth, truth_max_gap_s(truth) if max_gap_s is None else max_gap_s, offset_s)
     moved, _, _ = align(est, ref, alignment)
     outage = np.zeros(len(est), dtype=bool) if availability is None else inside_outages(est.t_s, *availability)
     return Score(name, ape(moved, ref), outage, len(ordered), moved, ref)
 
 
 def nees_against(
-    estimate: Trajectory, truth: Trajectory, *, max_gap_s: float = DEFAULT_MAX_GAP_S, offset_s: float = 0.0
+    estimate: Trajectory, truth: Trajectory, *, max_gap_s: float | None = None, offset_s: float = 0.0
 ) -> tuple[Trajectory, Trajectory, np.ndarray]:
     """The NEES of an estimate with its covariances against the truth interpolated at its rows
     (not aligned: an alignment would move the errors the covariance describes): the estimate
     and the truth associated, and the NEES of each of those rows."""
-    ordered = Trajectory.of(estimate.t_s, estimate.pose, estimate.covariances)
-    _, est, ref = associate(ordered, truth, max_gap_s, offset_s)
+    ordered = _as_recorded(estimate)
+    _, est, ref = associate(ordered, truth, truth_max_gap_s(truth) if max_gap_s is None else max_gap_s, offset_s)
     return est, ref, nees(est.pose, est.covariances, ref.pose)
 
 
-__all__ = ["DEFAULT_MAX_GAP_S", "TRUTH_IS_FUSED", "Score", "inside_outages", "nees_against", "score"]
+__all__ = [
+    "DEFAULT_MAX_GAP_S",
+    "TRUTH_IS_FUSED",
+    "Score",
+    "inside_outages",
+    "nees_against",
+    "score",
+    "truth_is_fused",
+    "truth_max_gap_s",
+]

@@ -92,3 +92,15 @@ def preprocess(
         out = np.column_stack([xy, heading])
     out[:, 2] = wrap_angle(out[:, 2] + yaw_offset_rad)
     return Trajectory(out_t, out)
+
+
+def decimated(samples: Trajectory, rate_hz: float) -> Trajectory:
+    """The samples the preprocessor's ``latest`` mode publishes at ``rate_hz``, with their own
+    stamps, poses and covariances (a bag's pose topic, each message its own R): fewer, never
+    moved or averaged."""
+    if rate_hz <= 0:
+        raise ValueError("mocap rate must be positive")
+    if len(samples) < 2:
+        return samples
+    ordered = Trajectory.of(samples.t_s, samples.pose, samples.covariance)
+    return ordered.select(_published(ordered.t_s, rate_hz))

@@ -51,4 +51,17 @@ def last_per_stamp(t_s: np.ndarray) -> np.ndarray:
     return index
 
 
-__all__ = ["Odometry", "OdometryLike", "last_per_stamp", "one_per_stamp_in_order"]
+def seconds_of_ns(stamps_ns: np.ndarray) -> np.ndarray:
+    """Whole-nanosecond stamps as seconds, as a recording's reader gives them back."""
+    seconds: np.ndarray = np.asarray(stamps_ns).astype(np.float64) * 1e-9
+    return seconds
+
+
+def recorded_stamps_s(t_s: np.ndarray) -> np.ndarray:
+    """Stamps (s) as a recording gives them back: whole nanoseconds, truncated (Rerun's
+    conversion of float seconds), then seconds again. Rows less than a nanosecond apart become
+    one stamp."""
+    return seconds_of_ns((np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64))
+
+
+__all__ = ["Odometry", "OdometryLike", "last_per_stamp", "one_per_stamp_in_order", "recorded_stamps_s", "seconds_of_ns"]

@@ -27,13 +27,13 @@ def log_errors(
     times: Timelines,
     subject: str,
     ape: tuple[np.ndarray, np.ndarray, np.ndarray],
-    rpe_per_m: tuple[np.ndarray, np.ndarray],
+    rpe: tuple[np.ndarray, np.ndarray],
 ) -> None:
-    """One subject's APE (stamps, position m, heading rad: drawn in °) and RPE per metre."""
+    """One subject's APE (stamps, position m, heading rad: drawn in °) and its first RPE (position m)."""
     t, position_m, heading_rad = ape
     _series(rec, styles, times, paths.eval_series("ape_m", subject), t, position_m)
     _series(rec, styles, times, paths.eval_series("ape_heading_deg", subject), t, np.degrees(heading_rad))
-    _series(rec, styles, times, paths.eval_series("rpe_per_m_m", subject), *rpe_per_m)
+    _series(rec, styles, times, paths.eval_series("rpe_m", subject), *rpe)
 
 
 def log_nees(

@@ -140,7 +140,7 @@ EVAL_SUBJECTS = ("estimate", "dead_reckoning")
 
 
 def eval_series(metric: str, subject: str) -> str:
-    """``eval/<metric>/<subject>``: metric is ape_m, ape_heading_deg or rpe_per_m_m."""
+    """``eval/<metric>/<subject>``: metric is ape_m, ape_heading_deg or rpe_m."""
     return f"{EVAL}/{metric}/{subject}"
 
 
@@ -302,7 +302,7 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (SUMMARY, "TextDocument, static", "the UMBmark summary as printed", (SQUARE,)),
     (
-        f"{EVAL}/<ape_m|ape_heading_deg|rpe_per_m_m>/<estimate|dead_reckoning>",
+        f"{EVAL}/<ape_m|ape_heading_deg|rpe_m>/<estimate|dead_reckoning>",
         "Scalars",
         "position (m) and heading (°) error over time (rollo eval, in RUN.eval.rrd beside the run)",
         ("eval",),

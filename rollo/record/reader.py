@@ -22,6 +22,7 @@ from rerun.chunk import Chunk, RrdReader, StoreEntry
 from rerun.error_utils import RerunWarning
 
 from rollo.errors import RecordingError, RolloError
+from rollo.numerics.timeseries import seconds_of_ns
 from rollo.numerics.trajectory import Trajectory
 from rollo.process import Child, EndedError, NoAnswerError
 from rollo.record import paths
@@ -59,7 +60,7 @@ class Recording:
 
     def times_s(self, entity: str) -> np.ndarray:
         """Row times on the ``time`` timeline as float seconds since the epoch."""
-        return nanoseconds(self.tables[entity].column(paths.TIMELINE)).astype(np.float64) * 1e-9
+        return seconds_of_ns(nanoseconds(self.tables[entity].column(paths.TIMELINE)))
 
     def column(self, entity: str, name: str) -> list[Any]:
         """Values of a component column, one list per row (timeline rows, else static ones)."""

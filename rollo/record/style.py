@@ -136,7 +136,7 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         rr.SeriesPoints(names=[a.label for a in xy], colors=[a.color for a in xy], marker_sizes=[2.5, 2.5])
     ]
     styles[paths.INNOVATION_THETA] = [_points(AXIS_SOURCES["theta_rad"])]
-    for metric in ("ape_m", "ape_heading_deg", "rpe_per_m_m"):
+    for metric in ("ape_m", "ape_heading_deg", "rpe_m"):
         styles[paths.eval_series(metric, "smoothed")] = [_line(SMOOTHED)]
         styles[paths.eval_series(metric, "estimate")] = [_line(ESTIMATE)]
         styles[paths.eval_series(metric, "dead_reckoning")] = [_line(DEAD_RECKONING)]
@@ -205,11 +205,32 @@ MAP_SOURCES = (
 )
 
 
-class Styles:
-    """Logs an entity's style once per recording, the first time the entity is written."""
+def _pose_source_styles(source: str) -> dict[str, Sequence[rr.AsComponents]]:
+    """The styles that name the measured poses, for a source other than mocap (a bag's AMCL)."""
+    return {
+        paths.HEADING_MOCAP: [_points(Source(source, MOCAP.color), size=1.5)],
+        paths.MOCAP_AVAILABLE: [_line(MEASUREMENT, f"{source} available", steps=True)],
+    }
 
-    def __init__(self) -> None:
+
+class Styles:
+    """Logs an entity's style once per recording, the first time the entity is written.
+    ``pose_source`` names the measured poses ("mocap", or a bag's "pose estimate /amcl_pose")
+    in the plots and the map's legend."""
+
+    def __init__(self, pose_source: str = MOCAP.label) -> None:
         self._done: set[str] = set()
+        self.pose_source = pose_source
+
+    def map_sources(self) -> tuple[tuple[str, Source], ...]:
+        """:data:`MAP_SOURCES`, the measured poses named by their source."""
+        if self.pose_source == MOCAP.label:
+            return MAP_SOURCES
+        named = {
+            MOCAP.label: Source(self.pose_source, MOCAP.color),
+            MOCAP_BACK.label: Source(f"{self.pose_source} back", MOCAP_BACK.color),
+        }
+        return tuple((entity, named.get(source.label, source)) for entity, source in MAP_SOURCES)
 
     def drawn(self) -> frozenset[str]:
         """The entities styled so far: the ones that were written."""
@@ -220,7 +241,8 @@ class Styles:
             if entity in self._done:
                 continue
             self._done.add(entity)
-            for style in ENTITY_STYLES.get(entity, ()):
+            own = _pose_source_styles(self.pose_source) if self.pose_source != MOCAP.label else {}
+            for style in own.get(entity, ENTITY_STYLES.get(entity, ())):
                 rec.log(entity, style, static=True)
 
 

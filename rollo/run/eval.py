@@ -30,10 +30,10 @@ from rollo.formats.cleaning import clean_stream
 from rollo.formats.mrclam import read_groundtruth
 from rollo.formats.tum import read_tum
 from rollo.io.files import check_output
-from rollo.metrics.association import Alignment, MetricsError, interpolate
+from rollo.metrics.association import Alignment, MetricsError, align, associate, interpolate, moved
 from rollo.metrics.consistency import Consistency, tuning_advice
-from rollo.metrics.pose_errors import PoseErrors, Stats, best_time_offset, rpe
-from rollo.metrics.scoring import DEFAULT_MAX_GAP_S, TRUTH_IS_FUSED, Score, nees_against, score
+from rollo.metrics.pose_errors import DEFAULT_RPE, PoseErrors, RpeDelta, Stats, best_time_offset, rpe
+from rollo.metrics.scoring import Score, nees_against, score, truth_is_fused, truth_max_gap_s
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, preprocess
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.covariance import covariance_from_upper
@@ -63,13 +63,14 @@ class EvalError(RolloError):
 
 @dataclass(frozen=True, slots=True)
 class EvalSettings:
-    truth: Path | None = None
+    truth: Path | None = None  # a recording, a bag (with truth_topic), TUM or MRCLAM .dat
+    truth_topic: str | None = None
     alignment: Alignment = Alignment.NONE
     max_offset_s: float = 0.0  # > 0: search the time offset in ±this
-    rpe_delta_m: float = 1.0
+    #: the RPEs: how far apart each one's pairs are (m, s, rows, ° or rad), evo's --delta/--delta_unit
+    rpe: tuple[RpeDelta, ...] = DEFAULT_RPE
     rpe_pairs_from_reference: bool = False  # evo's --pairs_from_reference
-    rpe_delta_s: float = 1.0
-    max_gap_s: float = DEFAULT_MAX_GAP_S
+    max_gap_s: float | None = None  # the truth's longest interpolated gap (None: truth_max_gap_s)
     #: the outage-drift re-runs' filter (:func:`rollo.filter.params.filter_config`) and the
     #: odometry fit they apply (``--params``), as replay and the live commands do
     filter: FilterConfig = field(default_factory=filter_config)
@@ -86,6 +87,13 @@ class EvalSettings:
             raise EvalError("--t-start must not be negative and --t-end must be positive (s from the run's start)")
         if start is not None and end is not None and end <= start:
             raise EvalError(f"--t-end ({end:g} s) must be after --t-start ({start:g} s)")
+        if not self.rpe:
+            raise EvalError("give at least one RPE delta")
+        if self.truth_topic is not None:
+            from rollo.formats.rosbag import is_bag
+
+            if self.truth is None or not is_bag(self.truth):
+                raise EvalError("--truth-topic names a pose topic of the ROS bag given as --truth")
 
     @property
     def windowed(self) -> bool:
@@ -106,8 +114,7 @@ def _in_window(t_s: np.ndarray, origin_s: float, settings: EvalSettings) -> np.n
 @dataclass(frozen=True, slots=True)
 class SubjectResult:
     score: Score  # the APE, as replay prints it (:func:`rollo.metrics.scoring.score`)
-    rpe_per_m: PoseErrors
-    rpe_per_s: PoseErrors
+    rpe: tuple[PoseErrors, ...]  # one per EvalSettings.rpe
 
     @property
     def name(self) -> str:
@@ -153,6 +160,9 @@ class EvalReport:
     run_path: str = "RUN.rrd"  # the recording, as the advice names it
     truth_is_fused: bool = False  # the recorded truth is the stream the filter fused (replay said)
     window_s: tuple[float | None, float | None] = (None, None)  # --t-start, --t-end (s from the start)
+    rpe_deltas: tuple[RpeDelta, ...] = DEFAULT_RPE  # what each subject's rpe is
+    pose_source: str = "mocap"  # what the run fused, as replay named it (a bag's "pose estimate /amcl_pose")
+    origin_s: float = 0.0  # the run's start (s since the epoch): plots count time from it
 
     def _window_text(self) -> str:
         start, end = self.window_s
@@ -169,18 +179,15 @@ class EvalReport:
         """One flat row per (subject, metric, part): what JSON and CSV carry."""
         out: list[dict[str, object]] = []
         for subject in self.subjects:
-            for metric, errors in (("ape", subject.ape), ("rpe_per_m", subject.rpe_per_m)):
+            metrics = [("ape", subject.ape)]
+            metrics += [(d.key, errors) for d, errors in zip(self.rpe_deltas, subject.rpe, strict=True)]
+            for metric, errors in metrics:
                 for part, stats in (("translation_m", errors.translation), ("rotation_rad", errors.rotation)):
                     out.append({"subject": subject.name, "metric": metric, "part": part, **stats.as_dict()})
             in_outage = subject.score.in_outage
             if in_outage is not None:  # the rows inside the mocap's outages
                 where = {"subject": subject.name, "metric": "ape_in_outage", "part": "translation_m"}
                 out.append({**where, **in_outage.as_dict()})
-            for part, stats in (
-                ("translation_m", subject.rpe_per_s.translation),
-                ("rotation_rad", subject.rpe_per_s.rotation),
-            ):
-                out.append({"subject": subject.name, "metric": "rpe_per_s", "part": part, **stats.as_dict()})
         return out
 
     def as_json(self) -> str:
@@ -202,6 +209,7 @@ class EvalReport:
             "alignment": self.alignment,
             "time_offset_s": self.offset_s,
             "window_s": list(self.window_s),
+            "rpe": [{"metric": d.key, "delta": d.delta, "unit": d.unit} for d in self.rpe_deltas],
             "errors": self.rows(),
             "nees": consistency(self.nees),
             "smoothed_nees": consistency(self.smoothed_nees),
@@ -234,30 +242,31 @@ class EvalReport:
         return buffer.getvalue()
 
     def table(self) -> str:
+        """evo's statistics of each error of each subject, one row each, with its pair count;
+        then NEES, NIS, the outage drift and the advice."""
         lines = [
             f"{self.run}: against {self.truth_label}, alignment {self.alignment},"
             f" time offset {self.offset_s * 1e3:.1f} ms{self._window_text()}"
-            + (f"; {TRUTH_IS_FUSED}" if self.truth_is_fused else ""),
-            f"{'':<16}{'APE rmse':>10}{'mean':>9}{'max':>9}{'APE θ rmse':>12}"
-            f"{'RPE/m rmse':>12}{'RPE/m θ':>10}{'RPE/s rmse':>12}{'RPE/s θ':>10}"
-            f"{'outage rmse':>13}{'max':>9}",
+            + (f"; {truth_is_fused(self.pose_source)}" if self.truth_is_fused else ""),
+            f"{'':<{_NAME}}{'pairs':>7}" + "".join(f"{head:>{_WIDTH}}" for head in _STATISTICS),
         ]
         for s in self.subjects:
-            in_outage = s.score.in_outage
-            nan = float("nan")
-            cells = (
-                (s.ape.translation.rmse * 1e3, "mm", 10),
-                (s.ape.translation.mean * 1e3, "mm", 9),
-                (s.ape.translation.max * 1e3, "mm", 9),
-                (math.degrees(s.ape.rotation.rmse), "°", 12),
-                (s.rpe_per_m.translation.rmse * 1e3, "mm", 12),
-                (math.degrees(s.rpe_per_m.rotation.rmse), "°", 10),
-                (s.rpe_per_s.translation.rmse * 1e3, "mm", 12),
-                (math.degrees(s.rpe_per_s.rotation.rmse), "°", 10),
-                (nan if in_outage is None else in_outage.rmse * 1e3, "mm", 13),
-                (nan if in_outage is None else in_outage.max * 1e3, "mm", 9),
-            )
-            lines.append(f"{s.name:<16}" + "".join(_cell(value, unit, width) for value, unit, width in cells))
+            errors: list[tuple[str, Stats, str]] = [
+                ("APE (mm)", s.ape.translation, "mm"),
+                ("APE θ (°)", s.ape.rotation, "°"),
+            ]
+            for delta, relative in zip(self.rpe_deltas, s.rpe, strict=True):
+                errors += [
+                    (f"{delta.label} (mm)", relative.translation, "mm"),
+                    (f"{delta.label} θ (°)", relative.rotation, "°"),
+                ]
+            if s.score.in_outage is not None:
+                errors.append(("APE in outages (mm)", s.score.in_outage, "mm"))
+            for k, (label, stats, unit) in enumerate(errors):
+                name = f"{s.name if k == 0 else '':<16}{label}"
+                scale = 1e3 if unit == "mm" else math.degrees(1.0)
+                cells = "".join(_cell(getattr(stats, f) * scale, unit, _WIDTH) for f in _STATISTICS)
+                lines.append(f"{name:<{_NAME}}{stats.n:>7}{cells}")
         for label, c in (("NEES", self.nees), ("NEES smoothed", self.smoothed_nees), ("NIS", self.nis)):
             if c is not None and c.n:
                 lines.append(
@@ -266,7 +275,11 @@ class EvalReport:
                     f" inside the 95 % band {c.sample_band[0]:.3f}–{c.sample_band[1]:.2f}"
                 )
         if self.drift:
-            lines.append("outage drift (mocap withheld, estimate error at the end of the outage):")
+            lines.append(
+                "outage drift (mocap withheld, estimate error at the end of the outage"
+                + ("" if self.alignment == Alignment.NONE else f", aligned {self.alignment}")
+                + "):"
+            )
             for d in self.drift:
                 lines.append(
                     f"  {d.outage_s:>5g} s: mean {d.mean_m * 1e3:7.1f} mm, max {d.max_m * 1e3:7.1f} mm"
@@ -275,6 +288,12 @@ class EvalReport:
         if self.advice is not None:
             lines.append(self.advice)
         return "\n".join(lines)
+
+
+#: the table's statistics, evo's order; its name column's and each cell's width
+_STATISTICS = ("rmse", "mean", "median", "std", "min", "max")
+_NAME = 38
+_WIDTH = 10
 
 
 def _cell(value: float, unit: str, width: int) -> str:
@@ -303,27 +322,59 @@ def recorded_trajectory(recording: Recording, entity: str, heading_entity: str |
     return Trajectory.of(t, np.column_stack([xy, theta]))
 
 
-def load_truth(recording: Recording, truth_path: Path | None, mocap_as_truth: bool = True) -> tuple[Trajectory, str]:
-    """The truth file, else the recording's simulator/Vicon truth, else (``mocap_as_truth``) its
-    full-rate mocap."""
+def read_truth_file(path: Path, topic: str | None = None) -> tuple[Trajectory, str]:
+    """A truth from a file (its poses, its label): a rollo recording with a truth (a separate
+    ``rollo sim``'s, say), a ROS bag's pose ``topic``, a MRCLAM ``RobotN_Groundtruth.dat`` or a
+    TUM file. What is not data (a NaN, a line out of order) is dropped and said."""
+    from rollo.errors import RecordingError
+    from rollo.formats.rosbag import POSE_TYPES, RosbagError, is_bag, list_topics, read_poses
+
+    bag = is_bag(path)
+    try:
+        if bag:
+            if topic is None:
+                poses = ", ".join(
+                    f"{t.name} ({t.msgtype.split('/')[-1]})" for t in list_topics(path) if t.msgtype in POSE_TYPES
+                )
+                raise EvalError(
+                    f"{path} is a ROS bag: give --truth-topic TOPIC, one of its pose topics ({poses or 'none'})"
+                )
+            read, label = read_poses(path, topic, what="truth"), f"truth {topic} of {path.name}"
+        elif path.suffix == ".rrd":
+            other = read_recording(path)
+            if other.rows(paths.TRUTH_POSE) < 2:
+                raise EvalError(f"{path} has no truth to compare with (it records no {paths.TRUTH_POSE})")
+            read = recorded_trajectory(other, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins")
+            label = f"the truth recorded in {path.name}"
+        else:
+            read = read_groundtruth(path) if path.suffix == ".dat" else read_tum(path)
+            label = f"truth file {path.name}"
+    except RosbagError as exc:  # it names the bag
+        raise EvalError(str(exc)) from None
+    except (OSError, ValueError, RecordingError) as exc:
+        raise EvalError(f"cannot read the truth file {path}: {exc}") from None
+    keep, dropped = clean_stream("poses", read.t_s, read.pose)
+    if keep.sum() < 2:
+        raise EvalError(f"the truth file {path} has fewer than two poses that are data")
+    told = dropped.describe(len(keep))
+    return Trajectory.of(read.t_s[keep], read.pose[keep]), label + (f" ({told})" if told else "")
+
+
+def load_truth(
+    recording: Recording, truth_path: Path | None, mocap_as_truth: bool = True, truth_topic: str | None = None
+) -> tuple[Trajectory, str]:
+    """The truth file (:func:`read_truth_file`), else the recording's simulator/Vicon truth, else
+    (``mocap_as_truth``) its full-rate mocap."""
     if truth_path is not None:
-        try:
-            read = read_groundtruth(truth_path) if truth_path.suffix == ".dat" else read_tum(truth_path)
-            t, poses = read.t_s, read.pose
-        except (OSError, ValueError) as exc:
-            raise EvalError(f"cannot read the truth file {truth_path}: {exc}") from None
-        # what is not data is dropped and said (a line a year late, a NaN), not scored
-        keep, dropped = clean_stream("poses", t, poses)
-        if keep.sum() < 2:
-            raise EvalError(f"the truth file {truth_path} has fewer than two poses that are data")
-        told = dropped.describe(len(keep))
-        label = f"truth file {truth_path.name}" + (f" ({told})" if told else "")
-        return Trajectory.of(t[keep], poses[keep]), label
+        return read_truth_file(truth_path, truth_topic)
     if recording.rows(paths.TRUTH_POSE) >= 2:
         return recorded_trajectory(recording, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"), "the recorded truth"
     if mocap_as_truth and recording.rows(paths.MOCAP_POSE) >= 2:
         return recorded_trajectory(recording, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"), "the full-rate mocap"
-    raise EvalError("no ground truth: the recording has no truth or mocap; give --truth FILE (TUM or MRCLAM .dat)")
+    raise EvalError(
+        "no ground truth: the recording has no truth or mocap; give --truth FILE (a recording, a bag"
+        " with --truth-topic, TUM or MRCLAM .dat)"
+    )
 
 
 def load_estimate(recording: Recording) -> Trajectory:
@@ -399,8 +450,10 @@ def _subject(
     moved, ref = scored.aligned, scored.reference
     return SubjectResult(
         scored,
-        rpe(moved, ref, settings.rpe_delta_m, "m", pairs_from_reference=settings.rpe_pairs_from_reference),
-        rpe(moved, ref, settings.rpe_delta_s, "s"),
+        tuple(
+            rpe(moved, ref, d.delta, d.unit, pairs_from_reference=settings.rpe_pairs_from_reference)
+            for d in settings.rpe
+        ),
     )
 
 
@@ -415,7 +468,8 @@ def outage_drift(
     odometry: Odometry, measurements: Trajectory, truth: Trajectory, settings: EvalSettings
 ) -> tuple[DriftPoint, ...]:
     """The filter re-run with mocap withheld in windows of each length: position error at the
-    end of each window, against the truth."""
+    end of each window, against the truth (each re-run moved onto it by the settings' alignment,
+    as the scored estimate is)."""
     if len(measurements.t_s) < 2:
         return ()
     start, end = float(measurements.t_s[0]), float(measurements.t_s[-1])
@@ -444,8 +498,14 @@ def outage_drift(
         rows = rows[usable]
         if not len(rows):
             continue
-        true_end = interpolate(truth, result.t_s[rows])
-        error = np.hypot(result.x[rows, 0] - true_end[:, 0], result.x[rows, 1] - true_end[:, 1])
+        ends = Trajectory(result.t_s[rows], result.x[rows])
+        if settings.alignment != Alignment.NONE:  # the re-run moved onto the truth as the APE's estimate is
+            gap_s = truth_max_gap_s(truth) if settings.max_gap_s is None else settings.max_gap_s
+            _, est, ref = associate(Trajectory.of(result.t_s, result.x), truth, gap_s)
+            _, angle, translation = align(est, ref, settings.alignment)
+            ends = moved(ends, angle, translation)
+        true_end = interpolate(truth, ends.t_s)
+        error = np.hypot(*(ends.xy - true_end[:, :2]).T)
         points.append(DriftPoint(length, len(rows), float(error.mean()), float(error.max())))
     return tuple(points)
 
@@ -459,7 +519,7 @@ def _nees(
 
 def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     recording = read_recording(path)
-    truth, truth_label = load_truth(recording, settings.truth)
+    truth, truth_label = load_truth(recording, settings.truth, truth_topic=settings.truth_topic)
     estimate = load_estimate(recording)
     origin_s = recording.run_origin_s()
     if origin_s is None:
@@ -474,7 +534,8 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     try:
         offset = 0.0
         if settings.max_offset_s > 0:
-            offset = best_time_offset(estimate, truth, settings.max_offset_s, settings.alignment, settings.max_gap_s)
+            gap_s = truth_max_gap_s(truth) if settings.max_gap_s is None else settings.max_gap_s
+            offset = best_time_offset(estimate, truth, settings.max_offset_s, settings.alignment, gap_s)
         availability = recorded_availability(recording)
         subjects = [_subject("estimate", estimate, truth, settings, offset, availability)]
         smoothed_nees = None
@@ -541,6 +602,9 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         # the recorded truth (not a --truth file) is what the filter fused
         settings.truth is None and recording.settings.get("truth_is_fused") == 1.0,
         (settings.t_start_s, settings.t_end_s),
+        settings.rpe,
+        pose_source=str(recording.settings.get("pose_source", "mocap")),
+        origin_s=origin_s,
     )
 
 
@@ -592,14 +656,14 @@ def _write_series(
     aligned: dict[str, np.ndarray] = {}
     for subject in report.subjects:
         errors = subject.ape
-        rpe_per_m = subject.rpe_per_m
+        first_rpe = subject.rpe[0]
         log_errors(
             rec,
             styles,
             times,
             subject.name,
             (errors.t_s, errors.translation_m, errors.rotation_rad),
-            (rpe_per_m.t_s, rpe_per_m.translation_m),
+            (first_rpe.t_s, first_rpe.translation_m),
         )
         aligned.setdefault("truth", subject.reference_xy)
         aligned[subject.name] = subject.aligned_xy

@@ -24,7 +24,7 @@ class RunScore:
 
     ape_m: float
     ape_rad: float
-    rpe_per_m_m: float
+    rpe_m: float  # the first RPE's (1 m unless told)
     nees_mean: float
     nees_inside: float
     nis_inside: float
@@ -36,7 +36,7 @@ class RunScore:
         return RunScore(
             estimate.ape.translation.rmse,
             estimate.ape.rotation.rmse,
-            estimate.rpe_per_m.translation.rmse,
+            estimate.rpe[0].translation.rmse,
             report.nees.mean if report.nees is not None else nan,
             report.nees.inside_fraction if report.nees is not None else nan,
             report.nis.inside_fraction if report.nis is not None else nan,
@@ -73,7 +73,7 @@ def eval_run(job: tuple[Path, EvalSettings, Path | None, BlueprintFor | None]) -
 COLUMNS = (
     ("APE rmse (mm)", "ape_m", 1e3, ".1f"),
     ("APE θ rmse (°)", "ape_rad", 180.0 / math.pi, ".2f"),
-    ("RPE/m rmse (mm)", "rpe_per_m_m", 1e3, ".1f"),
+    ("RPE rmse (mm)", "rpe_m", 1e3, ".1f"),
     ("NEES mean", "nees_mean", 1.0, ".2f"),
     ("NEES in band (%)", "nees_inside", 100.0, ".1f"),
     ("NIS in band (%)", "nis_inside", 100.0, ".1f"),

@@ -38,7 +38,7 @@ from rollo.record.live_log import (
 from rollo.record.markers import log_legend, log_map_markers
 from rollo.record.pose_log import Trail, glyph_length_m, log_dead_reckoning, log_mocap, log_truth
 from rollo.record.sink import RecordingSink
-from rollo.record.style import CCW, CW, MAP_SOURCES, REJECTED, Styles
+from rollo.record.style import CCW, CW, REJECTED, Styles
 from rollo.record.summary_log import log_summary_table, log_summary_text, log_umbmark_plot
 from rollo.record.timeline import Timelines
 from rollo.robot.kinematics import WheelSpeeds
@@ -437,12 +437,14 @@ class Recorder:
         if framing is not None:
             drawn = self.styles.drawn()
             log_legend(
-                rec, [(source.label, source.color) for entity, source in MAP_SOURCES if entity in drawn], framing
+                rec,
+                [(source.label, source.color) for entity, source in self.styles.map_sources() if entity in drawn],
+                framing,
             )
 
     @_queued
-    def settings(self, values: dict[str, float]) -> None:
-        """State settings the run is made with (name → number), as the recording's property
+    def settings(self, values: dict[str, float | str]) -> None:
+        """State settings the run is made with (name → number or text), as the recording's property
         (:data:`rollo.record.paths.SETTINGS_PROPERTY`): what ``rollo check`` expects by."""
         any_values: Any = rr.AnyValues  # its keyword arguments are the values' names
         with self.sink.writing() as rec:

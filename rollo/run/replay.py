@@ -13,6 +13,7 @@ process is forked: numba's kernels load there while this process imports Rerun a
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
@@ -28,7 +29,7 @@ from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import Noise, steady_state_variance
 from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
 from rollo.filter.params import Params, filter_config
-from rollo.filter.seed import SeedInit, dead_reckoning, run_seed
+from rollo.filter.seed import SeedInit, dead_reckoning, dead_reckoning_held, run_seed
 from rollo.filter.smoother import offline_run
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
 from rollo.formats.inputs import (
@@ -48,11 +49,11 @@ from rollo.formats.tum import write_tum
 from rollo.io.files import check_output, refuse_input_as_output
 from rollo.metrics.association import MetricsError
 from rollo.metrics.consistency import Consistency, tuning_advice
-from rollo.metrics.scoring import TRUTH_IS_FUSED, Score, nees_against, score
-from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode
+from rollo.metrics.scoring import Score, nees_against, score, truth_is_fused
+from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode, decimated
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.availability import Availability
-from rollo.numerics.timeseries import Odometry
+from rollo.numerics.timeseries import Odometry, recorded_stamps_s
 from rollo.numerics.trajectory import Trajectory
 from rollo.process import Worker
 from rollo.record import paths
@@ -100,7 +101,9 @@ class ReplaySettings:
     k_sigma: float = DEFAULT_K_SIGMA
     gate_probability: float | None = DEFAULT_GATE_PROBABILITY
     q_mode: QMode | None = None  # None: the --params file's, else the default
-    mocap_rate_hz: float = DEFAULT_RATE_HZ
+    #: the mocap's rate (Hz): a recording's preprocessor, MRCLAM's decimated Vicon, a bag's pose
+    #: topic decimated to it; None: 25 Hz, and a bag's poses at their own rate
+    mocap_rate_hz: float | None = None
     mocap_mode: PreprocessMode = PreprocessMode.LATEST
     samplesize: int = DEFAULT_SAMPLESIZE
     mocap_yaw_offset_rad: float = 0.0
@@ -120,6 +123,14 @@ class ReplaySettings:
         object.__setattr__(self, "timing", _choice(Timing, self.timing, "timing", "available"))
         object.__setattr__(self, "init", _choice(Init, self.init, "init", "available"))
         object.__setattr__(self, "mocap_mode", _choice(PreprocessMode, self.mocap_mode, "mocap mode", "available"))
+        rate = self.mocap_rate_hz
+        if rate is not None and not (math.isfinite(rate) and rate > 0):
+            raise ReplayError(f"the mocap rate must be a positive number of Hz, not {rate:g}")
+
+    @property
+    def preprocessor_rate_hz(self) -> float:
+        """The mocap rate a recording's preprocessor and MRCLAM's decimation use."""
+        return DEFAULT_RATE_HZ if self.mocap_rate_hz is None else self.mocap_rate_hz
 
 
 @dataclass(frozen=True, slots=True)
@@ -200,7 +211,7 @@ def choose_loop_phase(
 
 
 def load_input(settings: ReplaySettings) -> ReplayInput:
-    """The input's arrays, with a ``--params`` fit applied to MRCLAM's odometry."""
+    """The input's arrays, with a ``--params`` fit applied to its odometry and mocap headings."""
     with input_started(settings) as loaded:
         return loaded()
 
@@ -214,24 +225,24 @@ def input_started(settings: ReplaySettings) -> Iterator[Callable[[], ReplayInput
         yield lambda: _read_input(settings)
         return
     with _recording_started(settings.input, _preprocessing(settings)) as loaded:
-        yield loaded
+        yield lambda: _fitted(settings, loaded())  # a --params fit's odometry, as every input's
 
 
 def _preprocessing(settings: ReplaySettings) -> MocapPreprocessing:
     return MocapPreprocessing(
-        settings.mocap_rate_hz,
+        settings.preprocessor_rate_hz,
         settings.mocap_mode,
         settings.samplesize,
-        settings.mocap_yaw_offset_rad,
+        _yaw_offset_rad(settings),  # the given offset and a --params fit's
         settings.meas_offset_s,
     )
 
 
 def _read_input(settings: ReplaySettings) -> ReplayInput:
     if settings.format == InputFormat.EKF_RUN:
-        return ekf_run_input(settings.input, settings.meas_offset_s)
+        return _fitted(settings, ekf_run_input(settings.input, settings.meas_offset_s))
     if settings.format == InputFormat.MOCAP_LOG:
-        return mocap_log_input(settings.input, settings.command, _preprocessing(settings))
+        return _fitted(settings, mocap_log_input(settings.input, settings.command, _preprocessing(settings)))
     if settings.format == InputFormat.MRCLAM:
         return mrclam_replay_input(settings)
     assert settings.format == InputFormat.ROSBAG
@@ -254,6 +265,8 @@ def _fitted(settings: ReplaySettings, data: ReplayInput) -> ReplayInput:
 def _bag_input(settings: ReplaySettings) -> ReplayInput:
     """A ROS bag as the settings name its topics (a ``--params`` fit applied as to MRCLAM's)."""
     data = rosbag_input(settings.input, settings.bag, _yaw_offset_rad(settings))
+    if settings.mocap_rate_hz is not None:  # the pose topic decimated, each pose with its own R
+        data = replace(data, measurements=decimated(data.measurements, settings.mocap_rate_hz))
     if settings.r is not None:  # --r given: it is every measurement's R, whatever the bag says
         data = replace(data, measurements=replace(data.measurements, covariance=None))
     return _fitted(settings, data)
@@ -262,7 +275,7 @@ def _bag_input(settings: ReplaySettings) -> ReplayInput:
 def mrclam_replay_input(settings: ReplaySettings) -> ReplayInput:
     """A MRCLAM robot as the settings ask (mocap rate, noise, outages; a ``--params`` fit)."""
     mocap = SyntheticMocap(
-        settings.mocap_rate_hz, settings.mocap_noise, settings.outage, settings.seed, _yaw_offset_rad(settings)
+        settings.preprocessor_rate_hz, settings.mocap_noise, settings.outage, settings.seed, _yaw_offset_rad(settings)
     )
     return _fitted(settings, mrclam_input(settings.input, settings.robot_id, mocap))
 
@@ -334,6 +347,10 @@ def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> Seed
     return SeedInit(float(data.measurements.t_s[0]), data.measurements.pose[0].copy(), np.eye(3))
 
 
+def _as_recorded(trajectory: Trajectory) -> Trajectory:
+    return Trajectory(recorded_stamps_s(trajectory.t_s), trajectory.pose, trajectory.covariance)
+
+
 def scores_against_truth(
     data: ReplayInput, result: FilterResult, smoothed: Trajectory | None, timeout_s: float
 ) -> tuple[Score, ...]:
@@ -344,13 +361,13 @@ def scores_against_truth(
     if truth is None or len(truth) < 2 or not len(result):
         return ()
     steps = Availability(timeout_s).steps(result.t_s[result.measured], float(result.t_s[-1]))
-    availability = (steps[0], steps[1])
+    availability = (recorded_stamps_s(steps[0]), steps[1])
     scored = []
     for name, trajectory in (("estimate", result.estimate), ("smoothed", smoothed)):
         if trajectory is None:
             continue
-        try:
-            scored.append(score(name, trajectory, truth, availability=availability))
+        try:  # every stamp as the recording holds it: the figures eval reads back
+            scored.append(score(name, _as_recorded(trajectory), _as_recorded(truth), availability=availability))
         except MetricsError:  # the truth does not meet the run: nothing to score
             continue
     return tuple(scored)
@@ -364,7 +381,7 @@ def consistency_of(data: ReplayInput, result: FilterResult) -> dict[str, Consist
     truth = data.truth
     if truth is not None and len(truth) >= 2 and len(result):
         try:
-            nees = Consistency.of(nees_against(result.estimate, truth)[2])
+            nees = Consistency.of(nees_against(_as_recorded(result.estimate), _as_recorded(truth))[2])
         except MetricsError:
             nees = None
     return {"NEES": nees, "NIS": nis}
@@ -376,7 +393,7 @@ def truth_lines(data: ReplayInput, scores: tuple[Score, ...]) -> list[str]:
         return []
     lines = [f"against the {data.reference.label}, {s.describe()}" for s in scores]
     if data.reference.fused:
-        lines.append(TRUTH_IS_FUSED)
+        lines.append(truth_is_fused(data.pose_source))
     return lines
 
 
@@ -412,7 +429,7 @@ def replay_config(
         q_mode=settings.q_mode,
         input_noise=input_noise,
         gate_probability=settings.gate_probability,
-        timeout_s=sensor_timeout_s(pose_rate_hz or settings.mocap_rate_hz),
+        timeout_s=sensor_timeout_s(pose_rate_hz or settings.preprocessor_rate_hz),
         grid_s=MRCLAM_GRID_S if settings.format in (InputFormat.MRCLAM, InputFormat.ROSBAG) else None,
     )
 
@@ -470,7 +487,7 @@ def _replay(
     # a bag's pose topic has its own rate (an AMCL pose at 1.4 Hz): its gaps are outages by it
     pose_rate = None
     if settings.format == InputFormat.ROSBAG:
-        pose_rate = stream_rate_hz(data.measurements.t_s, settings.mocap_rate_hz)
+        pose_rate = stream_rate_hz(data.measurements.t_s, settings.mocap_rate_hz or math.inf)
     config = replay_config(settings, _input_noise(data), pose_rate)
     noise = config.noise
     events: list[FilterEvent] = []
@@ -566,7 +583,10 @@ def _reckoning(data: ReplayInput, start: tuple[float, np.ndarray]) -> Trajectory
     """The dead reckoning from ``start`` (t, x), as much of it as the recording draws."""
     from rollo.record.filter_log import drawn_dead_reckoning
 
-    return drawn_dead_reckoning(dead_reckoning(data.odometry_at_end(), start[1], start[0]))
+    if data.odometry_end_s is not None:  # the 2016 runs: speeds read at their interval's end
+        return drawn_dead_reckoning(dead_reckoning(data.odometry_at_end(), start[1], start[0]))
+    # every other input's speeds hold from their stamp (a recording's commands, a bag's odometry)
+    return drawn_dead_reckoning(dead_reckoning_held(data.odometry, start[1], start[0]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -598,10 +618,11 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
     recorder = Recorder(sink, epoch + float(start[0]), framing)
     recorder.outage_timeout_s = run.timeout_s
     try:
-        stated = {"filter_timeout_s": run.timeout_s}
+        stated: dict[str, float | str] = {"filter_timeout_s": run.timeout_s, "pose_source": data.pose_source}
         if data.reference is not None and data.reference.fused:
             stated["truth_is_fused"] = 1.0  # eval says so of the recording, as replay did
         recorder.settings(stated)
+        recorder.styles.pose_source = data.pose_source  # the legend's and the plots' name of it
         if settings.blueprint is not None:
             blueprint = settings.blueprint(paths.APP_REPLAY, framing)
             if blueprint is not None:
@@ -612,10 +633,9 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
             logged = data.logged_estimate.shifted(epoch)
         elif (truth := data.truth) is not None:  # where the simulator's goes
             recorder.sim_samples(SimSamples(truth=truth.shifted(epoch)))
-        # the inputs, so that eval and calibrate can re-run the filter on this recording (a rollo
-        # recording given as input has them already)
-        if settings.format != InputFormat.RRD:
-            _record_inputs(recorder, data, epoch)
+        # the inputs, so that eval and calibrate can re-run the filter on this recording, and
+        # export has its commands (a recording replayed too: the output stands on its own)
+        _record_inputs(recorder, data, epoch)
         measured_s = shifted.t_s[shifted.measured]
         last_s = float(measured_s[-1]) if len(measured_s) else None  # past it the bands only grow
         recorder.filter_run(shifted, run.reckoning.shifted(epoch), logged, settings.k_sigma, bands_until_s=last_s)

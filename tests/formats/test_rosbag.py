@@ -3,6 +3,7 @@ the wheel model as MRCLAM's is, header stamps as the time, one-line errors."""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -120,9 +121,16 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
                       "-o", str(output)])  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "r from each pose's covariance" in done.stdout
-    assert "the truth is the fused mocap: this measures the filter's lag, not its accuracy" in done.stdout
+    # AMCL's pose is a localizer's estimate, not mocap: named so in what is said and drawn
+    fused = "the truth is the fused pose estimate /amcl_pose: this measures the filter's lag, not its accuracy"
+    assert fused in done.stdout and "mocap" not in done.stdout
     print(done.stdout)
     recording = read_recording(output)
+    assert recording.settings["pose_source"] == "pose estimate /amcl_pose"
+    legend = recording.column(paths.MAP_LEGEND, "Points3D:labels")[0]
+    assert "pose estimate /amcl_pose" in legend and "mocap" not in " ".join(legend)
+    names = recording.static[paths.HEADING_MOCAP].column("SeriesPoints:names").to_pylist()
+    assert names == [["pose estimate /amcl_pose"]]
     t = recording.estimate_rows().t_s
     assert 924.0 < t[0] < 1030.0  # the header stamps (simulation time), not the bag's receive times
     # the sensor timeout of the pose topic's own rate (1.4 Hz: 1.07 s), not the 25 Hz mocap's
@@ -131,7 +139,19 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     # eval, check and calibrate work on it
     scored = run_rollo(["eval", str(output)])
     assert scored.returncode == 0, scored.stderr
-    assert "the truth is the fused mocap" in scored.stdout.splitlines()[0]  # as the replay said
+    assert fused in scored.stdout.splitlines()[0]  # as the replay said
+    # one number: replay printed eval's APE, over the same rows (a 1.4 Hz truth is scored between
+    # its samples: 947 of 1251 rows, not 220 at a 0.5 s gap)
+    report = json.loads(invoke_rollo(["eval", str(output), "--json", "--no-series"]).stdout)
+    ape = next(
+        r for r in report["errors"] if (r["subject"], r["metric"], r["part"]) == ("estimate", "ape", "translation_m")
+    )
+    inside = next(r for r in report["errors"] if (r["subject"], r["metric"]) == ("estimate", "ape_in_outage"))
+    figures = f"APE RMSE {ape['rmse'] * 1e3:.1f} mm, mean {ape['mean'] * 1e3:.1f} mm, max {ape['max'] * 1e3:.1f} mm,"
+    said = f"estimate: {figures}"
+    line = next(line for line in done.stdout.splitlines() if said in line)
+    assert f"over {ape['n']}/1251 rows" in line and f"max {inside['max'] * 1e3:.1f} mm over {inside['n']} rows" in line
+    assert ape["n"] > 900
     checked = invoke_rollo(["check", str(output)])  # q 0.1 against AMCL's own R: mistuned, said
     assert checked.returncode == 1 and " 1 failed" in checked.stdout.splitlines()[0], checked.stdout
     assert "FAIL nis band" in checked.stdout and "rollo calibrate" in checked.stdout
@@ -215,3 +235,27 @@ def test_a_ros2_folder_with_mcap_storage(tmp_path: Path) -> None:
     assert sorted(p.suffix for p in bag.iterdir()) == [".mcap", ".yaml"]
     poses = read_poses(bag, "/mocap/pose")
     assert poses.t_s.tolist() == [100.0, 101.0, 102.0] and poses.pose[:, 2] == pytest.approx(0.5)
+
+
+def test_mocap_rate_decimates_a_bag_s_pose_topic_keeping_each_covariance() -> None:
+    """Issue 25, item 5: ``--mocap-rate`` on a bag publishes the preprocessor's latest pose per
+    tick, each with its own stamp, pose and covariance; without it every pose is fused."""
+    from rollo.formats.inputs import BagTopics
+    from rollo.mocap.preprocess import decimated
+    from rollo.run.replay import ReplaySettings, load_input
+
+    bag = BAGS / "nav2_turtlebot.mcap"
+    _needs(bag)
+    topics = BagTopics(control="/odom", pose="/amcl_pose")
+    every = load_input(ReplaySettings(bag, format="rosbag", bag=topics)).measurements
+    assert len(every) == 135
+    slow = load_input(ReplaySettings(bag, format="rosbag", bag=topics, mocap_rate_hz=0.5)).measurements
+    assert 45 <= len(slow) <= 55  # 99 s at 0.5 Hz
+    kept = np.searchsorted(every.t_s, slow.t_s)
+    assert np.array_equal(every.t_s[kept], slow.t_s) and np.array_equal(every.pose[kept], slow.pose)
+    assert slow.covariance is not None and every.covariance is not None
+    assert np.array_equal(slow.covariance, every.covariance[kept])
+    ticks = np.ceil((slow.t_s - slow.t_s[0]) * 0.5 - 1e-9)  # the tick each was published at
+    assert len(np.unique(ticks)) == len(slow)  # at most one a tick
+    # faster than the topic: every pose but, as the preprocessor's grid ends, one after its last tick
+    assert every.t_s[:-1].tolist() == decimated(every, 100.0).t_s[: len(every) - 1].tolist()

@@ -189,8 +189,22 @@ def test_ape_agrees_with_evo(tmp_path: Path, mode: str) -> None:
             assert getattr(Stats.of(ours), name) == pytest.approx(stats[name], abs=1e-6)
 
 
-@pytest.mark.parametrize(("delta", "from_reference"), [(0.5, False), (1.0, False), (2.0, False), (1.0, True)])
-def test_rpe_per_metre_agrees_with_evo(tmp_path: Path, delta: float, from_reference: bool) -> None:
+@pytest.mark.parametrize(
+    ("delta", "unit", "from_reference"),
+    [
+        (0.5, "m", False),
+        (1.0, "m", False),
+        (2.0, "m", False),
+        (1.0, "m", True),
+        (10, "f", False),
+        (7, "f", True),
+        (10.0, "deg", False),
+        (0.3, "rad", True),
+    ],
+)
+def test_rpe_agrees_with_evo(tmp_path: Path, delta: float, unit: str, from_reference: bool) -> None:
+    """Each of evo's delta units (m, frames, degrees, radians) cuts the same pairs and gives the
+    same errors as evo's RPE."""
     pytest.importorskip("evo")
     from evo.core import metrics
     from evo.core.units import Unit
@@ -198,14 +212,15 @@ def test_rpe_per_metre_agrees_with_evo(tmp_path: Path, delta: float, from_refere
     est, ref = noisy_estimate()
     traj_est, traj_ref = evo_trajectories(tmp_path, est, ref)
     ours_est, ours_ref = tum_rounded(est, tmp_path, "e"), tum_rounded(ref, tmp_path, "r")
-    ours = rpe(ours_est, ours_ref, delta, "m", pairs_from_reference=from_reference)
+    ours = rpe(ours_est, ours_ref, delta, unit, pairs_from_reference=from_reference)
+    evo_unit = {"m": Unit.meters, "f": Unit.frames, "deg": Unit.degrees, "rad": Unit.radians}[unit]
     for relation, values in (
         (metrics.PoseRelation.translation_part, ours.translation_m),
         (metrics.PoseRelation.rotation_angle_rad, ours.rotation_rad),
     ):
-        metric = metrics.RPE(relation, delta, Unit.meters, all_pairs=False, pairs_from_reference=from_reference)
+        metric = metrics.RPE(relation, delta, evo_unit, all_pairs=False, pairs_from_reference=from_reference)
         metric.process_data((traj_ref, traj_est))
-        assert len(values) == len(metric.error)
+        assert len(values) == len(metric.error) > 3
         assert values == pytest.approx(metric.error, abs=1e-6)
         stats = metric.get_all_statistics()
         ours_stats = ours.translation if relation == metrics.PoseRelation.translation_part else ours.rotation

@@ -71,3 +71,34 @@ def test_a_truth_that_is_the_fused_stream_is_said_to_be() -> None:
     assert withheld.reference is not None and not withheld.reference.fused
     assert truth_lines(fused, ()) == [TRUTH_IS_FUSED]
     assert truth_lines(noised, ()) == []
+
+
+def test_a_slow_truth_is_scored_between_its_samples_and_a_dropout_is_not_bridged() -> None:
+    """Issue 25, item 5: the truth is interpolated across twice its usual period (at least
+    0.5 s): a 1.4 Hz AMCL pose is scored between its samples, a gap of 5 periods is not."""
+    from rollo.metrics.scoring import truth_max_gap_s
+
+    t = np.concatenate([np.arange(0.0, 10.0, 0.7), np.arange(13.5, 20.0, 0.7)])  # 3.5 s without a pose
+    truth = Trajectory(t, np.column_stack([t, np.zeros(len(t)), np.zeros(len(t))]))
+    assert truth_max_gap_s(truth) == pytest.approx(1.4)
+    fast = np.arange(0.0, 5.0, 1 / 120)
+    assert truth_max_gap_s(Trajectory(fast, np.zeros((len(fast), 3)))) == 0.5
+    rows = np.arange(0.0, 19.6, 0.1)
+    scored = score("estimate", Trajectory(rows, np.column_stack([rows, np.zeros((len(rows), 2))])), truth)
+    in_gap = (rows > t[t < 10.0][-1]) & (rows < 13.5)
+    assert scored.scored == int((~in_gap & (rows <= t[-1])).sum())
+    assert not np.any((scored.ape.t_s > 9.8) & (scored.ape.t_s < 13.5))
+
+
+def test_rows_a_recording_merges_are_scored_once() -> None:
+    """Replay scores the stamps as the recording holds them (whole nanoseconds): two rows less
+    than a nanosecond apart are one row there, and one here, as eval reads it back."""
+    from rollo.numerics.timeseries import recorded_stamps_s
+
+    t = np.array([924.1, 924.102, 924.1020000000001, 924.2])
+    assert len(np.unique(recorded_stamps_s(t))) == 3
+    truth = Trajectory(np.array([924.0, 925.0]), np.zeros((2, 3)))
+    estimate = Trajectory(recorded_stamps_s(t), np.column_stack([[0.0, 0.1, 0.2, 0.0], np.zeros((4, 2))]))
+    scored = score("estimate", estimate, truth)
+    assert scored.rows == scored.scored == 3
+    assert scored.translation.max == pytest.approx(0.2)  # the later row of the merged stamp
