@@ -174,7 +174,9 @@ def test_many_recordings_one_row_each_their_mean_and_the_same_table_on_two_proce
     assert lines[3].startswith(f"{runs / 'x_text.rrd'}  error: ")
     assert lines[-1] == "3 recordings: 2 evaluated, 1 failed"
     # each row is what the single-run report says of that run, and the mean is theirs
-    singles = [json.loads(run_rollo(["eval", str(runs / f"s{s}.rrd"), "--json", "--no-series"]).stdout) for s in (1, 2)]
+    singles = [
+        json.loads(invoke_rollo(["eval", str(runs / f"s{s}.rrd"), "--json", "--no-series"]).stdout) for s in (1, 2)
+    ]
     apes = [
         next(
             r["rmse"]
@@ -186,11 +188,13 @@ def test_many_recordings_one_row_each_their_mean_and_the_same_table_on_two_proce
     assert [float(lines[k].split()[1]) for k in (1, 2)] == [round(a * 1e3, 1) for a in apes]
     assert float(lines[4].split()[1]) == pytest.approx(np.mean(apes) * 1e3, abs=0.051)
     assert (runs / "s1.eval.rrd").is_file() and (runs / "s2.eval.rrd").is_file()  # each run's series beside it
-    report = json.loads(run_rollo(["eval", str(runs / "s*.rrd"), "--json", "-j", "1", "--no-series"]).stdout)
+    report = json.loads(invoke_rollo(["eval", str(runs / "s*.rrd"), "--json", "-j", "1", "--no-series"]).stdout)
     assert report["total"]["runs"] == 2 and report["total"]["failed"] == 0
     assert report["total"]["mean"]["ape_m"] == pytest.approx(np.mean(apes), rel=1e-12)
     assert report["runs"][0]["report"]["errors"] == singles[0]["errors"]
-    table = list(csv.reader(io.StringIO(run_rollo(["eval", str(runs / "s*.rrd"), "--csv", "--no-series"]).stdout)))
+    table = list(
+        csv.reader(io.StringIO(invoke_rollo(["eval", str(runs / "s*.rrd"), "--csv", "--no-series", "-j", "1"]).stdout))
+    )
     assert table[0][:3] == ["recording", "truth", "ape_m"]
     assert float(table[1][2]) == pytest.approx(apes[0], rel=1e-12)
     several = invoke_rollo(["eval", str(runs / "s1.rrd"), str(runs / "s2.rrd"), "--series", str(tmp_path / "x.rrd")])
@@ -390,7 +394,7 @@ def test_the_truth_may_be_another_recording_or_a_bag_topic(square_run: Path, tmp
     assert recording.truth_label == f"the truth recorded in {square_run.name}"
     assert _estimate_of(recording).ape.translation == own.ape.translation
     bag = tmp_path / "square.bag"
-    exported = run_rollo(["export", str(square_run), "-o", str(bag)])
+    exported = invoke_rollo(["export", str(square_run), "-o", str(bag)])
     assert exported.returncode == 0, exported.stderr
     from_bag = evaluate(square_run, EvalSettings(truth=bag, truth_topic="/rollo/truth"))
     assert from_bag.truth_label == "truth /rollo/truth of square.bag"
@@ -415,7 +419,7 @@ def test_the_plot_is_drawn_without_a_display(square_run: Path, tmp_path: Path) -
     """``--plot``: PNG and SVG (the trajectories, the APE with its RMSE, median and mean, NEES in
     its band); a file the user named is kept without --overwrite."""
     png, svg = tmp_path / "e.png", tmp_path / "e.svg"
-    done = run_rollo(["eval", str(square_run), "--no-series", "--plot", str(png)])
+    done = invoke_rollo(["eval", str(square_run), "--no-series", "--plot", str(png)])
     assert done.returncode == 0, done.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 50_000
     report = evaluate(square_run, EvalSettings())

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from rollo.record.reader import read_recording
-from tests.conftest import run_rollo
+from tests.conftest import invoke_rollo, run_rollo
 
 #: replay's line of one subject's score (rollo.metrics.scoring.Score.describe)
 SCORE_LINE = re.compile(
@@ -29,8 +29,10 @@ SCORE_LINE = re.compile(
 )
 
 
-def _ok(args: list[str]) -> subprocess.CompletedProcess[str]:
-    done = run_rollo(args, timeout_s=120.0)
+def _ok(args: list[str], *, own_process: bool = False) -> subprocess.CompletedProcess[str]:
+    """``rollo ARGS``, in this process unless it starts workers of its own (square, calibrate,
+    replay: a process each, as a user runs them)."""
+    done = run_rollo(args, timeout_s=120.0) if own_process else invoke_rollo(args)
     assert done.returncode == 0, (args, done.stderr)
     return done
 
@@ -44,11 +46,16 @@ def _errors(document: dict[str, object], subject: str, metric: str) -> dict[str,
 @pytest.mark.slow
 def test_calibrate_the_first_half_then_replay_eval_check_export_and_evo_agree(tmp_path: Path) -> None:
     run, params = tmp_path / "w.rrd", tmp_path / "w.toml"
-    _ok(["square", "--order", "1", "--mocap-noise", "0.003", "--mocap-outage", "40,8", "--seed", "3", "-o", str(run)])
-    _ok(["calibrate", str(run), "--fraction", "0.5", "-o", str(params)])
+    _ok(
+        ["square", "--order", "1", "--mocap-noise", "0.003", "--mocap-outage", "40,8", "--seed", "3", "-o", str(run)],
+        own_process=True,
+    )
+    _ok(["calibrate", str(run), "--fraction", "0.5", "-o", str(params)], own_process=True)
     tuned, untuned = tmp_path / "tuned.rrd", tmp_path / "untuned.rrd"
-    replayed = _ok(["replay", str(run), "--format", "rrd", "--params", str(params), "--smooth", "-o", str(tuned)])
-    _ok(["replay", str(run), "--format", "rrd", "-o", str(untuned)])
+    replayed = _ok(
+        ["replay", str(run), "--format", "rrd", "--params", str(params), "--smooth", "-o", str(tuned)], own_process=True
+    )
+    _ok(["replay", str(run), "--format", "rrd", "-o", str(untuned)], own_process=True)
 
     # eval prints what replay printed: the filter's and the smoother's APE, over all rows and in the outage
     whole = json.loads(_ok(["eval", str(tuned), "--json", "--no-series"]).stdout)
@@ -75,7 +82,7 @@ def test_calibrate_the_first_half_then_replay_eval_check_export_and_evo_agree(tm
 
     # check: the calibrated replay passes; q = r = 0.1 on 3 mm mocap fails its NIS band, and says the fix
     assert "0 failed" in _ok(["check", str(tuned)]).stdout.splitlines()[0]
-    failed = run_rollo(["check", str(untuned)])
+    failed = invoke_rollo(["check", str(untuned)])
     assert failed.returncode == 1 and "FAIL nis band" in failed.stdout
     assert f"`rollo calibrate {untuned} -o params.toml`" in failed.stdout
 
@@ -96,8 +103,10 @@ def test_calibrate_the_first_half_then_replay_eval_check_export_and_evo_agree(tm
     with zipfile.ZipFile(results) as archive:
         stats = json.loads(archive.read("stats.json"))
     ape = _errors(whole, "estimate", "ape")
+    # to 0.1 µm: evo pairs each estimate with the nearest truth sample, eval interpolates; stamps
+    # since the epoch are floats to 0.24 µs, so a row may sit that far off the truth's sample
     for key in ("rmse", "mean", "median", "std", "min", "max"):
-        assert stats[key] == pytest.approx(ape[key], abs=1e-9), key
+        assert stats[key] == pytest.approx(ape[key], abs=1e-7), (key, stats, ape)
     held_out = _errors(second, "estimate", "ape")["rmse"]
     print(f"estimate APE RMSE: replay {said['estimate']['rmse']} mm, eval {ape['rmse'] * 1e3:.4f} mm,"
           f" evo_ape {stats['rmse'] * 1e3:.4f} mm; the second half {held_out * 1e3:.4f} mm")  # fmt: skip

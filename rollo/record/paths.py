@@ -302,9 +302,9 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (SUMMARY, "TextDocument, static", "the UMBmark summary as printed", (SQUARE,)),
     (
-        f"{EVAL}/<ape_m|ape_heading_deg|rpe_m>/<estimate|dead_reckoning>",
+        f"{EVAL}/<ape_m|ape_heading_deg|rpe_m>/<estimate|smoothed|dead_reckoning>",
         "Scalars",
-        "position (m) and heading (°) error over time (rollo eval, in RUN.eval.rrd beside the run)",
+        "position (m) and heading (°) APE over time, the first RPE's position error (m) (rollo eval, in RUN.eval.rrd)",
         ("eval",),
     ),
     (f"{EVAL}/nees/<nees|lower_2.5pct|upper_97.5pct>", "Scalars", "NEES of the estimate and its χ²(3) band", ("eval",)),

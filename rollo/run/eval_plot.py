@@ -16,14 +16,13 @@ import numpy as np
 
 from rollo.errors import RolloError
 from rollo.io.files import write_atomically
-from rollo.record.style import DEAD_RECKONING, ESTIMATE, SMOOTHED, TRUTH, Source
 
 if TYPE_CHECKING:
+    from rollo.record.style import Source
     from rollo.run.eval import EvalReport
 
 #: The figure formats by file suffix, as matplotlib names them.
 PLOT_FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
-_SOURCES = {"estimate": ESTIMATE, "smoothed": SMOOTHED, "dead_reckoning": DEAD_RECKONING}
 
 
 class PlotError(RolloError):
@@ -40,17 +39,24 @@ def check_plot_path(path: Path) -> None:
         raise PlotError("--plot needs matplotlib: pip install 'rollo[plot]' (or pip install matplotlib)") from None
 
 
-def _rgb(source: Source, grey_on_white: bool = False) -> tuple[float, float, float]:
+def _rgb(source: Source) -> tuple[float, float, float]:
     r, g, b = (c / 255.0 for c in source.color)
-    if grey_on_white:  # the viewer's light-grey truth is lost on paper: drawn dark
-        return (0.25, 0.25, 0.25)
     return (r, g, b)
+
+
+#: the truth: the viewer's light grey is lost on paper, drawn dark
+_TRUTH_ON_PAPER = (0.25, 0.25, 0.25)
 
 
 def write_plot(report: EvalReport, path: Path) -> None:
     """Draw ``report`` to ``path`` (its suffix chooses the format), atomically."""
     check_plot_path(path)
     from matplotlib.figure import Figure
+
+    # the viewer's colours and names (imported here: the CLI builds its options without Rerun)
+    from rollo.record.style import DEAD_RECKONING, ESTIMATE, SMOOTHED
+
+    sources = {"estimate": ESTIMATE, "smoothed": SMOOTHED, "dead_reckoning": DEAD_RECKONING}
 
     figure = Figure(figsize=(13.0, 7.5), layout="constrained")
     grid = figure.add_gridspec(2, 2, width_ratios=(1.0, 1.4))
@@ -62,10 +68,10 @@ def write_plot(report: EvalReport, path: Path) -> None:
 
     drawn_truth = False
     for subject in report.subjects:
-        source = _SOURCES.get(subject.name, ESTIMATE)
+        source = sources.get(subject.name, ESTIMATE)
         if not drawn_truth:
             truth_xy = subject.reference_xy
-            trajectories.plot(*truth_xy.T, "--", color=_rgb(TRUTH, True), lw=1.2, label="truth")
+            trajectories.plot(*truth_xy.T, "--", color=_TRUTH_ON_PAPER, lw=1.2, label="truth")
             drawn_truth = True
         trajectories.plot(*subject.aligned_xy.T, color=_rgb(source), lw=1.0, label=source.label)
     trajectories.set_aspect("equal", adjustable="datalim")
@@ -78,7 +84,7 @@ def write_plot(report: EvalReport, path: Path) -> None:
     for subject in report.subjects:
         if subject.name == "dead_reckoning":  # metres beside millimetres: the table has it
             continue
-        source = _SOURCES.get(subject.name, ESTIMATE)
+        source = sources.get(subject.name, ESTIMATE)
         ape = subject.ape
         errors.plot(ape.t_s - origin_s, ape.translation_m * 1e3, color=_rgb(source), lw=0.8, label=source.label)
         stats = ape.translation
