@@ -240,16 +240,16 @@ def test_a_ros2_folder_with_mcap_storage(tmp_path: Path) -> None:
 def test_mocap_rate_decimates_a_bag_s_pose_topic_keeping_each_covariance() -> None:
     """Issue 25, item 5: ``--mocap-rate`` on a bag publishes the preprocessor's latest pose per
     tick, each with its own stamp, pose and covariance; without it every pose is fused."""
-    from rollo.formats.inputs import BagTopics
+    from rollo.formats.inputs import BagTopics, InputFormat
     from rollo.mocap.preprocess import decimated
     from rollo.run.replay import ReplaySettings, load_input
 
     bag = BAGS / "nav2_turtlebot.mcap"
     _needs(bag)
     topics = BagTopics(control="/odom", pose="/amcl_pose")
-    every = load_input(ReplaySettings(bag, format="rosbag", bag=topics)).measurements
+    every = load_input(ReplaySettings(bag, format=InputFormat.ROSBAG, bag=topics)).measurements
     assert len(every) == 135
-    slow = load_input(ReplaySettings(bag, format="rosbag", bag=topics, mocap_rate_hz=0.5)).measurements
+    slow = load_input(ReplaySettings(bag, format=InputFormat.ROSBAG, bag=topics, mocap_rate_hz=0.5)).measurements
     assert 45 <= len(slow) <= 55  # 99 s at 0.5 Hz
     kept = np.searchsorted(every.t_s, slow.t_s)
     assert np.array_equal(every.t_s[kept], slow.t_s) and np.array_equal(every.pose[kept], slow.pose)
