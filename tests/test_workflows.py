@@ -40,7 +40,10 @@ def _ok(args: list[str], *, own_process: bool = False) -> subprocess.CompletedPr
 def _errors(document: dict[str, object], subject: str, metric: str) -> dict[str, float]:
     rows = document["errors"]
     assert isinstance(rows, list)
-    return next(r for r in rows if (r["subject"], r["metric"], r["part"]) == (subject, metric, "translation_m"))
+    row: dict[str, float] = next(
+        r for r in rows if (r["subject"], r["metric"], r["part"]) == (subject, metric, "translation_m")
+    )
+    return row
 
 
 @pytest.mark.slow
