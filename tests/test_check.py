@@ -261,7 +261,7 @@ def test_a_dask_cluster_on_loopback_gives_the_same_table(tmp_path: Path) -> None
     (tmp_path / "c_text.rrd").write_text("not a recording\n")
     local = run_rollo(["check", str(tmp_path), "--jobs", "1"])
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as cluster:
         address = cluster.scheduler_address
         assert address.startswith("tcp://127.0.0.1:")
@@ -292,7 +292,9 @@ def test_bad_scheduler_options_are_one_line_errors(tmp_path: Path, args: list[st
 def test_a_cluster_without_workers_is_given_up_on(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
     run, other = write_run(tmp_path / "a.rrd"), write_run(tmp_path / "b.rrd")
-    with distributed.LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=0, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
+    ) as cluster:
         started = time.monotonic()
         result = run_rollo(
             ["check", str(run), str(other), "--scheduler", cluster.scheduler_address, "--cluster-timeout", "2"],
@@ -315,7 +317,7 @@ def test_a_cluster_whose_only_worker_goes_is_given_up_on(tmp_path: Path) -> None
     distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
     runs = [write_run(tmp_path / f"r{k}.rrd") for k in range(3)]
     with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as cluster:
         process = start_rollo(
             ["check", *map(str, runs), "--scheduler", cluster.scheduler_address, "--cluster-timeout", "2"]

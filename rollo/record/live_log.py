@@ -4,9 +4,11 @@ epoch)."""
 
 from __future__ import annotations
 
+import numpy as np
 import rerun as rr
 
 from rollo.record import paths
+from rollo.record.columns import scalar_rows
 from rollo.record.style import Styles
 from rollo.record.timeline import Timelines
 
@@ -32,6 +34,44 @@ def log_datagram(
     rec.log(paths.DATAGRAM, rr.AnyValues(hex=hex_text, mode=mode, left_pct=left_pct, right_pct=right_pct))
     scalars.log(rec, paths.COMMAND_LEFT_PCT, left_pct)
     scalars.log(rec, paths.COMMAND_RIGHT_PCT, right_pct)
+
+
+def log_datagrams(
+    rec: rr.RecordingStream,
+    styles: Styles,
+    times: Timelines,
+    t_s: np.ndarray,
+    hex_texts: list[str],
+    modes: list[str],
+    left_pct: np.ndarray,
+    right_pct: np.ndarray,
+) -> None:
+    """Datagrams sent, in columns: their rows (as :func:`log_datagram` logs one) and the commanded
+    levels (%)."""
+    indexes = times.columns(t_s)
+    rec.send_columns(
+        paths.DATAGRAM,
+        indexes=indexes,
+        columns=rr.AnyValues.columns(hex=hex_texts, mode=modes, left_pct=left_pct, right_pct=right_pct),
+    )
+    for entity, values in ((paths.COMMAND_LEFT_PCT, left_pct), (paths.COMMAND_RIGHT_PCT, right_pct)):
+        styles.apply(rec, entity)
+        rec.send_columns(entity, indexes=indexes, columns=scalar_rows(np.asarray(values, dtype=np.float64)))
+
+
+def log_wheel_speed_columns(
+    rec: rr.RecordingStream,
+    styles: Styles,
+    times: Timelines,
+    t_s: np.ndarray,
+    left_rad_s: np.ndarray,
+    right_rad_s: np.ndarray,
+) -> None:
+    """Modelled wheel speeds (rad/s), in columns."""
+    indexes = times.columns(t_s)
+    for entity, values in ((paths.WHEEL_SPEED_LEFT, left_rad_s), (paths.WHEEL_SPEED_RIGHT, right_rad_s)):
+        styles.apply(rec, entity)
+        rec.send_columns(entity, indexes=indexes, columns=scalar_rows(values))
 
 
 def log_wheel_speeds(
@@ -78,8 +118,10 @@ __all__ = [
     "ScalarLog",
     "log_command",
     "log_datagram",
+    "log_datagrams",
     "log_emergency",
     "log_event",
     "log_key",
+    "log_wheel_speed_columns",
     "log_wheel_speeds",
 ]

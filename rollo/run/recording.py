@@ -29,10 +29,11 @@ from rollo.record.filter_log import log_filter, log_smoothed
 from rollo.record.live_log import (
     ScalarLog,
     log_command,
-    log_datagram,
+    log_datagrams,
     log_emergency,
     log_event,
     log_key,
+    log_wheel_speed_columns,
     log_wheel_speeds,
 )
 from rollo.record.markers import log_legend, log_map_markers
@@ -84,8 +85,13 @@ def framing_of(*xy: np.ndarray) -> Framing | None:
     return float(centre[0]), float(centre[1]), extent
 
 
-#: Simulator samples are buffered and sent in columns of at least this much time (s).
+#: A live run's rows (simulator samples, filter rows, datagrams, dead reckoning) are buffered and
+#: sent in columns of at least this much time (s): a viewer still sees them move.
 FLUSH_SPAN_S = 0.25
+#: A virtual-clock run's (a simulated square): its data time runs far ahead of the wall clock,
+#: so columns of this span (s of data, milliseconds of wall time) cost the writer a fraction of
+#: the calls (a closed-loop square sends a datagram every tick).
+VIRTUAL_FLUSH_SPAN_S = 5.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,6 +168,7 @@ class Recorder:
         *,
         live: bool = False,
         relay: ViewerRelay | None = None,
+        flush_span_s: float = FLUSH_SPAN_S,
     ) -> None:
         self._writer = Background("rollo-recorder") if live else None
         self._owner = threading.current_thread()
@@ -180,8 +187,11 @@ class Recorder:
         self._reframe = None if framing is not None else reframe
         self._bounds = _Bounds()
         self._scalars = ScalarLog(self.styles, self.times)
+        self.flush_span_s = flush_span_s
         self._buffer: list[SimSamples] = []
         self._filter_buffer: list[FilterResult] = []
+        self._datagram_buffer: list[tuple[float, bytes, bool]] = []  # (t, datagram, with wheel speeds)
+        self._reckoning_buffer: list[Trajectory] = []
         self._estimate_trail = Trail()
         self._dead_reckoning_trail = Trail()
         self._truth_trail = Trail()
@@ -201,19 +211,43 @@ class Recorder:
     def datagram(self, t_s: float, datagram: bytes, *, with_wheel_speeds: bool = True) -> None:
         """One datagram sent: its row, the commanded levels and (unless the caller publishes them
         itself, as the driver does at every tick) the modelled wheel speeds."""
-        decoded = decode_datagram(datagram)
-        speeds = datagram_wheel_speeds(datagram)
         with self.sink.writing() as rec:
             self.datagrams += 1
-            mode = decoded.mode.name.lower()
-            log_datagram(rec, self._scalars, t_s, hex_string(datagram), mode, decoded.left_pct, decoded.right_pct)
-            if with_wheel_speeds:
-                log_wheel_speeds(rec, self._scalars, t_s, speeds.left_rad_s, speeds.right_rad_s)
+            self._datagram_buffer.append((t_s, datagram, with_wheel_speeds))
+            if t_s - self._datagram_buffer[0][0] >= self.flush_span_s:
+                self._flush_datagrams(rec)
+
+    def _flush_datagrams(self, rec: rr.RecordingStream) -> None:
+        if not self._datagram_buffer:
+            return
+        rows, self._datagram_buffer = self._datagram_buffer, []
+        decoded = [decode_datagram(datagram) for _, datagram, _ in rows]
+        log_datagrams(
+            rec,
+            self.styles,
+            self.times,
+            np.array([t for t, _, _ in rows]),
+            [hex_string(datagram) for _, datagram, _ in rows],
+            [d.mode.name.lower() for d in decoded],
+            np.array([d.left_pct for d in decoded]),
+            np.array([d.right_pct for d in decoded]),
+        )
+        with_speeds = [(t, datagram_wheel_speeds(datagram)) for t, datagram, with_wheels in rows if with_wheels]
+        if with_speeds:
+            log_wheel_speed_columns(
+                rec,
+                self.styles,
+                self.times,
+                np.array([t for t, _ in with_speeds]),
+                np.array([w.left_rad_s for _, w in with_speeds]),
+                np.array([w.right_rad_s for _, w in with_speeds]),
+            )
 
     @_queued
     def wheel_speeds(self, t_s: float, speeds: WheelSpeeds) -> None:
         """Modelled wheel speeds published by the driver (rad/s)."""
         with self.sink.writing() as rec:
+            self._flush_datagrams(rec)  # any of theirs first: each entity's rows in time order
             log_wheel_speeds(rec, self._scalars, t_s, speeds.left_rad_s, speeds.right_rad_s)
 
     @_queued
@@ -320,7 +354,7 @@ class Recorder:
                 span = samples.mocap.t_s[-1] - first.mocap.t_s[0]
             else:
                 span = 0.0
-            if span >= FLUSH_SPAN_S:
+            if span >= self.flush_span_s:
                 self._flush_samples(rec)
 
     def _flush_samples(self, rec: rr.RecordingStream) -> None:
@@ -346,7 +380,7 @@ class Recorder:
         """Rows of the live filter, buffered and sent in columns."""
         with self.sink.writing() as rec:
             self._filter_buffer.append(rows)
-            if rows.t_s[-1] - self._filter_buffer[0].t_s[0] >= FLUSH_SPAN_S:
+            if rows.t_s[-1] - self._filter_buffer[0].t_s[0] >= self.flush_span_s:
                 self._flush_filter(rec)
 
     def _flush_filter(self, rec: rr.RecordingStream) -> None:
@@ -411,9 +445,20 @@ class Recorder:
 
     @_queued
     def dead_reckoning(self, reckoned: Trajectory) -> None:
-        """Dead-reckoning poses as they come (columnar), and their trail."""
+        """Dead-reckoning poses as they come, buffered and sent in columns, and their trail."""
+        if not len(reckoned):
+            return
         with self.sink.writing() as rec:
-            log_dead_reckoning(rec, self.styles, self.times, self._dead_reckoning_trail, reckoned)
+            self._reckoning_buffer.append(reckoned)
+            if reckoned.t_s[-1] - self._reckoning_buffer[0].t_s[0] >= self.flush_span_s:
+                self._flush_reckoning(rec)
+
+    def _flush_reckoning(self, rec: rr.RecordingStream) -> None:
+        if not self._reckoning_buffer:
+            return
+        parts, self._reckoning_buffer = self._reckoning_buffer, []
+        reckoned = Trajectory.concatenate(parts)
+        log_dead_reckoning(rec, self.styles, self.times, self._dead_reckoning_trail, reckoned)
 
     # --- end ------------------------------------------------------------------------------
 
@@ -421,6 +466,8 @@ class Recorder:
     def flush(self) -> None:
         with self.sink.writing() as rec:
             self._flush_samples(rec)
+            self._flush_datagrams(rec)
+            self._flush_reckoning(rec)
 
     @_queued
     def marks(self, t_s: np.ndarray, xy: np.ndarray, labels: list[str], colors: list[tuple[int, int, int]]) -> None:
@@ -433,6 +480,8 @@ class Recorder:
     def _last(self, rec: rr.RecordingStream) -> None:
         self._flush_samples(rec)
         self._flush_filter(rec)
+        self._flush_datagrams(rec)
+        self._flush_reckoning(rec)
         framing = self._framing or self._bounds.framing()
         if framing is not None:
             drawn = self.styles.drawn()
@@ -553,4 +602,5 @@ def open_recorder(
             sink.discard()
             raise
     reframe = None if choose is None else (lambda framed: choose(application_id, framed))
-    return Recorder(sink, origin_s, framing, reframe, live=True, relay=relay)
+    span_s = FLUSH_SPAN_S if wall_clock else VIRTUAL_FLUSH_SPAN_S
+    return Recorder(sink, origin_s, framing, reframe, live=True, relay=relay, flush_span_s=span_s)

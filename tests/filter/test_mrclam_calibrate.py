@@ -476,7 +476,7 @@ def test_calibrate_on_a_dask_cluster_on_loopback_fits_the_same(tmp_path: Path) -
     assert made.returncode == 0, made.stderr
     local = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "local.toml")])
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as cluster:
         address = cluster.scheduler_address
         assert address.startswith("tcp://127.0.0.1:")
