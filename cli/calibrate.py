@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from rollo.cli.common import StatusLine, end_status_line
+from rollo.cli.common import StatusLine
 from rollo.cli.main import summary
 from rollo.cli.options import bounded, new_output, overwrite_option, workers, workers_options
 
@@ -95,7 +95,7 @@ def calibrate(
                 grid,
             )
     finally:
-        end_status_line()
+        status.end()
     click.echo(result.report())
     how = f"fraction {fraction:g}{', --smooth' if smooth else ''}"
     write_params(output, result.params, f"rollo calibrate {run.name} ({how})\n{result.report()}")
@@ -129,7 +129,7 @@ def _calibrate_pooled(runs: list[Path], output: Path, truth: Path | None, fracti
             grid,
         )
     finally:
-        end_status_line()
+        status.end()
     click.echo(result.report())
     names = ", ".join(path.name for path in runs)
     write_params(

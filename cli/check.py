@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from rollo.cli.common import StatusLine, end_status_line
+from rollo.cli.common import StatusLine
 from rollo.cli.main import summary
 from rollo.cli.options import workers, workers_options
 
@@ -72,7 +72,7 @@ def check(
             cluster,
         )
     finally:
-        end_status_line()
+        status.end()
     click.echo(runs_json(checked) if as_json else runs_csv(checked) if as_csv else runs_text(checked, verbose))
     if not all(run.passed for run in checked):
         raise click.exceptions.Exit(1)

@@ -31,6 +31,7 @@ from rollo.cli.options import (
     option_group,
     overwrite_option,
     params_option,
+    rrd_path,
 )
 from rollo.errors import RolloError
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
@@ -214,6 +215,7 @@ def output_option(func: F) -> F:
         "--output",
         type=click.Path(dir_okay=False, path_type=Path),
         default=None,
+        callback=rrd_path,
         help="Recording to write (.rrd; a .rbl blueprint goes beside it) [default: rollo-<command>-<time>.rrd].",
     )(func)
 
@@ -229,12 +231,16 @@ def live_output() -> None:
 
 class StatusLine:
     """One status line redrawn in place on a terminal; elsewhere (a log, a pipe) a line is
-    printed only when the part before the first " | " changes (for the square test: the step)."""
+    printed only when the part before the first " | " changes (for the square test: the step),
+    and :meth:`end` prints the last one, so a log ends on the final count."""
 
     def __init__(self) -> None:
         self._last_topic: str | None = None
+        self._last_text: str | None = None  # the newest status
+        self._printed: str | None = None  # the newest printed off a terminal
 
     def __call__(self, text: str) -> None:
+        self._last_text = text
         if sys.stderr.isatty():
             sys.stderr.write("\r\x1b[2K" + text)
             sys.stderr.flush()
@@ -242,13 +248,17 @@ class StatusLine:
         topic = text.split(" | ", 1)[0]
         if topic != self._last_topic:
             self._last_topic = topic
+            self._printed = text
             print(text, file=sys.stderr, flush=True)
 
-
-def end_status_line() -> None:
-    if sys.stderr.isatty():
-        sys.stderr.write("\r\x1b[2K")
-        sys.stderr.flush()
+    def end(self) -> None:
+        """The line cleared on a terminal; elsewhere the newest status, if it was not printed."""
+        if sys.stderr.isatty():
+            sys.stderr.write("\r\x1b[2K")
+            sys.stderr.flush()
+        elif self._last_text is not None and self._last_text != self._printed:
+            self._printed = self._last_text
+            print(self._last_text, file=sys.stderr, flush=True)
 
 
 def _live_filter(

@@ -12,7 +12,7 @@ import click
 from rollo.cli.common import RunOptions, live_output, run_options
 from rollo.cli.drive_options import driver_options
 from rollo.cli.main import summary
-from rollo.cli.options import F, collect, new_output, positive_seconds
+from rollo.cli.options import F, collect, endpoint_syntax, new_output, positive_seconds
 from rollo.io.link import LOOPBACK_HOST, parse_endpoint
 from rollo.robot.command import DEFAULT_DRIVE_PORT
 from rollo.robot.driver import DriverConfig
@@ -40,10 +40,12 @@ def service_options(kind: str, default_port: int, listen_help: str, robot_help: 
             default=None,
             help="Write the command port (HOST:PORT) to this file once commands are taken (as the ready line).",
         )(func)
-        func = click.option("--robot", metavar="HOST[:PORT]", default=None, help=robot_help)(func)
+        func = click.option(
+            "--robot", metavar="HOST[:PORT]", default=None, callback=endpoint_syntax(), help=robot_help
+        )(func)
         return click.option(
             "--listen", metavar="HOST:PORT", default=f"{LOOPBACK_HOST}:{default_port}", show_default=True,
-            help=listen_help,
+            callback=endpoint_syntax(listening=True), help=listen_help,
         )(func)  # fmt: skip
 
     return decorate

@@ -210,7 +210,7 @@ def _eval_many(
     cluster: Cluster | None,
 ) -> None:
     from rollo.blueprints import eval_blueprint_for
-    from rollo.cli.common import StatusLine, end_status_line
+    from rollo.cli.common import StatusLine
     from rollo.run.eval_many import eval_run, runs_csv, runs_json, runs_text
     from rollo.run.many import expand_runs, run_many
 
@@ -229,7 +229,7 @@ def _eval_many(
             cluster,
         )
     finally:
-        end_status_line()
+        status.end()
     click.echo(runs_json(done) if as_json else runs_csv(done) if as_csv else runs_text(done))
     if any(r.error is not None for r in done):
         raise click.exceptions.Exit(1)

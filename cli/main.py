@@ -87,6 +87,9 @@ class RolloGroup(click.Group):
                     claims.release_claims()  # the command is over: its outputs written or left as they were
         except click.exceptions.Exit as exc:
             sys.exit(exc.exit_code)
+        except click.exceptions.NoArgsIsHelpError as exc:  # bare `rollo` (or a group): its help, not an error
+            click.echo(exc.ctx.get_help() if exc.ctx is not None else exc.format_message())
+            sys.exit(0)
         except click.exceptions.Abort:
             click.echo(f"{prog}: aborted", err=True)
             sys.exit(EXIT_INTERRUPTED)

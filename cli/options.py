@@ -156,6 +156,32 @@ def bounded(
     return check
 
 
+def endpoint_syntax(
+    listening: bool = False,
+) -> Callable[[click.Context, click.Parameter, str | None], str | None]:
+    """A click callback that refuses a HOST[:PORT] that does not parse (a port of 70000, a
+    missing ']') as a usage error, before anything runs; the command parses it again."""
+    from rollo.errors import EndpointError
+    from rollo.io.link import parse_endpoint
+
+    def check(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+        if value is not None:
+            try:
+                parse_endpoint(value, 1, listening=listening)
+            except EndpointError as exc:
+                raise click.BadParameter(str(exc)) from None
+        return value
+
+    return check
+
+
+def rrd_path(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path | None:
+    """A recording's path ends in .rrd: anything else is a usage error, before anything runs."""
+    if value is not None and value.suffix != ".rrd":
+        raise click.BadParameter(f"a recording ends in .rrd, not {str(value)!r}")
+    return value
+
+
 #: The highest preprocessor rate --mocap-rate takes (Hz): mocap systems stream at up to a few
 #: hundred (the driver's --rate has its own ceiling, rollo.robot.driver.MAX_RATE_HZ).
 MAX_MOCAP_RATE_HZ = 1000.0

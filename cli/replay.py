@@ -19,6 +19,7 @@ from rollo.cli.options import (
     new_output,
     overwrite_option,
     params_option,
+    rrd_path,
 )
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.types import Init, QMode, Timing
@@ -122,7 +123,12 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     "--meas-offset", type=float, default=0.0, show_default=True, help="Shift of the measurement time base (s)."
 )
 @click.option(
-    "-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Recording to write (.rrd)."
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    callback=rrd_path,
+    help="Recording to write (.rrd).",
 )
 @click.option(
     "--tum",

@@ -9,7 +9,7 @@ import click
 
 from rollo.cli.common import live_output, output_option, sim_options, viewer_options
 from rollo.cli.main import summary
-from rollo.cli.options import new_output, positive_seconds
+from rollo.cli.options import endpoint_syntax, new_output, positive_seconds
 from rollo.io.files import default_output
 from rollo.io.link import LOOPBACK_HOST, parse_endpoint
 from rollo.mocap.natnet import COMMAND_PORT
@@ -28,6 +28,7 @@ NATNET_VERSIONS = ("3.0", "3.1", "4.0", "4.1")
     metavar="HOST:PORT",
     default=f"{LOOPBACK_HOST}:{DEFAULT_SIM_PORT}",
     show_default=True,
+    callback=endpoint_syntax(listening=True),
     help="UDP address to receive Rollo datagrams on.",
 )
 @click.option(
@@ -41,6 +42,7 @@ NATNET_VERSIONS = ("3.0", "3.1", "4.0", "4.1")
     "--natnet",
     metavar="HOST:PORT",
     default=None,
+    callback=endpoint_syntax(),
     help="Also serve the mocap as NatNet on this loopback command port, as OptiTrack Motive does (e.g."
     " 127.0.0.1:1510; frames from the next port, to each client's address, or the --natnet-multicast"
     " group).",

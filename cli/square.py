@@ -7,8 +7,9 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from rollo.cli.common import RunOptions, StatusLine, end_status_line, live_output, run_options
+from rollo.cli.common import RunOptions, StatusLine, live_output, run_options
 from rollo.cli.main import summary
+from rollo.cli.options import endpoint_syntax
 from rollo.errors import PlanError
 from rollo.robot.square import (
     DEFAULT_FORWARD_TIME_S,
@@ -102,6 +103,7 @@ class SpeedLevels(click.ParamType[tuple[int, int]]):
     "--robot",
     metavar="HOST[:PORT]",
     default=None,
+    callback=endpoint_syntax(),
     help="Drive a real robot (port 900 by default). Without it: the simulator.",
 )
 @click.option("--realtime", is_flag=True, help="Run the simulator on the wall clock instead of the virtual clock.")
@@ -157,8 +159,11 @@ def square(
         closed_loop=closed_loop,
     )
     live_output()
-    outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=StatusLine())
-    end_status_line()
+    status = StatusLine()
+    try:
+        outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=status)
+    finally:
+        status.end()
     for line in describe_outcome(outcome, settings.turn_time_s, closed_loop):
         click.echo(line)
     if outcome.interrupted is not None:

@@ -11,7 +11,7 @@ import click
 from rollo.cli.common import RunOptions, live_output, run_options
 from rollo.cli.drive_options import driver_options
 from rollo.cli.main import summary
-from rollo.cli.options import positive_seconds
+from rollo.cli.options import endpoint_syntax, positive_seconds
 from rollo.io.terminal import TerminalError
 from rollo.robot.driver import DriverConfig
 
@@ -20,11 +20,18 @@ if TYPE_CHECKING:
 
 
 @click.command(short_help=summary("teleop"))
-@click.option("--robot", metavar="HOST[:PORT]", default=None, help="Drive a real robot. Without it: the simulator.")
+@click.option(
+    "--robot",
+    metavar="HOST[:PORT]",
+    default=None,
+    callback=endpoint_syntax(),
+    help="Drive a real robot. Without it: the simulator.",
+)
 @click.option(
     "--driver",
     metavar="HOST:PORT",
     default=None,
+    callback=endpoint_syntax(),
     help="Send the commands to a running `rollo drive` (loopback) instead of a driver in this process.",
 )
 @driver_options

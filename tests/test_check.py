@@ -229,7 +229,8 @@ def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes
     assert rows[str(tmp_path / "b_back.rrd")].split()[1:4] == ["square", "54", "1"]
     assert f"monotonic {paths.MOCAP_POSE}: time goes back" in rows[str(tmp_path / "b_back.rrd")]
     assert "error: " in rows[str(tmp_path / "d_text.rrd")]
-    assert one.stderr.splitlines() == ["checking 4 recordings | 1 done"]  # progress, once off a terminal
+    # off a terminal: the progress once, and the final count (issue 26: it ended on "1 done")
+    assert one.stderr.splitlines() == ["checking 4 recordings | 1 done", "checking 4 recordings | 4 done"]
     report = json.loads(run_rollo(["check", str(tmp_path / "*.rrd"), "--json", "-j", "1"]).stdout)
     assert report["total"] == {"runs": 3, "passed": 1, "failed": 2}
     assert [r["passed"] for r in report["runs"]] == [True, False, False]

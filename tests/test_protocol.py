@@ -121,3 +121,10 @@ def test_malformed_datagrams_are_rejected(data: bytes, message: str) -> None:
 def test_unknown_level_is_rejected() -> None:
     with pytest.raises(MalformedDatagramError, match="13 % is not a Rollo speed level"):
         encode(Mode.FORWARD, 13, 12)
+
+
+def test_a_datagram_in_words() -> None:
+    from rollo.robot.protocol import describe
+
+    assert describe(decode_datagram(bytes.fromhex("7C 56 25"))) == "forward 19/19 %"
+    assert describe(decode_datagram(bytes.fromhex("7B 50 10"))) == "stop"  # issue 26: not "stop 6/6 %"

@@ -134,6 +134,14 @@ def decode_datagram(datagram: bytes) -> Decoded:
     return Decoded(mode, _LEFT_PCT_BY_BYTE[left_byte], _RIGHT_PCT_BY_BYTE[right_byte])
 
 
+def describe(decoded: Decoded) -> str:
+    """What a datagram commands, in words: ``forward 19/19 %``, ``rotate_left 12/12 %``, and
+    ``stop`` (its level bytes mean nothing)."""
+    if decoded.mode is Mode.STOP:
+        return "stop"
+    return f"{decoded.mode.name.lower()} {decoded.left_pct}/{decoded.right_pct} %"
+
+
 def hex_string(datagram: bytes) -> str:
     """``7C 55 11`` style rendering used in logs and recordings."""
     return datagram.hex(" ").upper()

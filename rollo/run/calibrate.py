@@ -46,6 +46,7 @@ from rollo.process.pool import WorkerPool
 from rollo.record import paths
 from rollo.record.inputs import recorded_mocap, recorded_odometry
 from rollo.record.reader import read_recording
+from rollo.robot.kinematics import AXLE_LENGTH_M
 from rollo.run.many import Cluster, run_many
 
 
@@ -141,7 +142,8 @@ class Calibration:
             f" {math.degrees(p.turn_per_m):.2f}°/m, lag {p.lag_s * 1e3 + 0.0:.0f} ms, mocap heading offset"
             f" {math.degrees(p.heading_offset_rad):.2f}°",
             f"  as Rollo's UMBmark errors: wheel radius ratio E_d {p.rollo_wheels()[0]:.4f},"
-            f" effective axle length {p.rollo_wheels()[1] * 1e3:.2f} mm"
+            f" effective axle length {p.rollo_wheels()[1] * 1e3:.2f} mm (on Rollo's wheel model, a"
+            f" {AXLE_LENGTH_M * 1e3:.1f} mm axle: another robot's commands read as that model's)"
             if p.turn_scale > 0
             else "  (a turn-rate scale ≤ 0 has no UMBmark reading)",
             f"  residual per window: forward {o.rms_before[0] * 1e3:.1f} → {o.rms_after[0] * 1e3:.1f} mm,"

@@ -30,7 +30,7 @@ from rollo.io.link import (
 from rollo.io.tally import RejectTally
 from rollo.robot.command import STOP_TWIST, CommandError, Twist, parse_command
 from rollo.robot.driver import DriverConfig, DriverCore, EventKind, Step
-from rollo.robot.protocol import decode_datagram, hex_string, velocities_to_datagram
+from rollo.robot.protocol import decode_datagram, describe, hex_string, velocities_to_datagram
 from rollo.robot.safety import SignalGuard
 from rollo.run import Report
 from rollo.run.recording import Recorder, ViewerOptions, open_recorder
@@ -161,10 +161,7 @@ class InProcessDriver:
     def status(self) -> str:
         decoded = decode_datagram(self.core.current)
         state = "EMERGENCY STOP" if self.core.emergency else "ok"
-        return (
-            f"{hex_string(self.core.current)} {decoded.mode.name.lower()} {decoded.left_pct}/{decoded.right_pct} %"
-            f" | sent {self.sent} | {state}"
-        )
+        return f"{hex_string(self.core.current)} {describe(decoded)} | sent {self.sent} | {state}"
 
 
 class RemoteDriver:
@@ -400,8 +397,7 @@ class CommandIntake:
             if value != self._last:
                 self._last = value
                 if decoded is not None:
-                    levels = f"{decoded.mode.name.lower()} {decoded.left_pct}/{decoded.right_pct} %"
-                    self.report(f"datagram {hex_string(data)} ({levels}) from {sender}")
+                    self.report(f"datagram {hex_string(data)} ({describe(decoded)}) from {sender}")
                 elif isinstance(value, Twist):
                     self.report(f"command {value.to_text()} from {sender}")
             if isinstance(value, Twist):

@@ -13,7 +13,7 @@ from rollo.io.files import check_output
 from rollo.io.link import Endpoint
 from rollo.io.tally import RejectTally
 from rollo.record import paths
-from rollo.robot.protocol import decode_datagram, hex_string
+from rollo.robot.protocol import decode_datagram, describe, hex_string
 from rollo.robot.safety import SignalGuard
 from rollo.run import Report
 from rollo.run.driving import RunEnd, shutdown
@@ -81,10 +81,7 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
                         recorder.event(received.t_s, line.replace("ignored from", "ignored datagram from", 1), "WARN")
                 return
             decoded = decode_datagram(received.datagram)
-            report(
-                f"+{offset:8.3f} s  {hex_string(received.datagram)}  {decoded.mode.name.lower()}"
-                f" {decoded.left_pct}/{decoded.right_pct} %  from {received.sender}"
-            )
+            report(f"+{offset:8.3f} s  {hex_string(received.datagram)}  {describe(decoded)}  from {received.sender}")
             if recorder is not None:
                 recorder.datagram(received.t_s, received.datagram)
 

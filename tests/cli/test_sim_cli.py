@@ -104,7 +104,7 @@ def test_square_against_the_sim_service_over_ipv6(tmp_path: Path) -> None:
     finally:
         process.kill()
     assert "interrupted by SIGTERM: 34 datagrams, 0 ignored" in err  # 8 commands × 3 + the stop × 10
-    assert err.count("stop 6/6 %") == 10
+    assert err.count("7B 50 10  stop  from") == 10  # a stop's level bytes mean nothing: not "6/6 %"
 
 
 @pytest.mark.wallclock

@@ -274,9 +274,10 @@ def test_calibrate_recovers_rollos_umbmark_errors_from_a_square_run(tmp_path: Pa
     assert params.odometry.speed_scale == pytest.approx(1.0, abs=1e-3) and abs(params.odometry.lag_s) < 0.005
     assert abs(params.odometry.speed_per_turn) < 1e-4  # the simulated Rollo loses no speed in turns
     assert "wheel radius ratio E_d 1.0200, effective axle length 22.00 mm" in result.stdout
-    assert result.stderr.splitlines() == [
-        "tuning the noise (882 filter runs) | 0 done"
-    ]  # progress, once off a terminal
+    assert result.stderr.splitlines() == [  # off a terminal: the progress once, then the final count
+        "tuning the noise (882 filter runs) | 0 done",
+        "tuning the noise (882 filter runs) | 882 done",
+    ]
 
 
 EKF_RUNS = DATASETS / "rollo_2016" / "ekf_runs_280216"
@@ -416,7 +417,9 @@ def test_calibrate_pools_several_runs_of_one_robot(tmp_path: Path) -> None:
     assert all(
         re.search(r"windows, residual forward [0-9.]+ → [0-9.]+ mm, heading [0-9.]+ → [0-9.]+°$", x) for x in each
     )
-    assert pooled.stderr.splitlines()[-1] == "tuning the noise (882 filter runs × 2 recordings) | 0 done"
+    assert (
+        pooled.stderr.splitlines()[-1] == "tuning the noise (882 filter runs × 2 recordings) | 882 done"
+    )  # the final count
     refused = invoke_rollo(["calibrate", str(runs), "--smooth", "-o", str(tmp_path / "p.toml")])
     assert refused.returncode == 2 and "--smooth tunes one run's smoother" in refused.stderr
 
