@@ -139,3 +139,28 @@ def test_key_names() -> None:
         "ctrl-c",
         "\\x1b[1;5C",
     ]
+
+
+def test_a_message_goes_above_teleop_s_status_line_not_onto_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 26: "…rrdmocap: stream lost" — a report while the status line is drawn clears it,
+    takes a line of its own (the terminal is raw: CR LF) and draws the status again under it."""
+    import io
+    import sys
+
+    from rollo.run.teleop import StatusLine
+
+    class Screen(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    screen, errors = Screen(), Screen()
+    told: list[str] = []
+    monkeypatch.setattr(sys, "stderr", errors)
+    status = StatusLine(screen)
+    status.draw("speed +0.1 | rec t.rrd")
+    status.said(told.append)("mocap: stream lost")
+    assert screen.getvalue() == "\r\x1b[2Kspeed +0.1 | rec t.rrd\r\x1b[2Kmocap: stream lost\r\nspeed +0.1 | rec t.rrd"
+    assert told == []
+    monkeypatch.setattr(sys, "stderr", io.StringIO())  # stderr to a log: the line goes there, as it was
+    status.said(told.append)("mocap: stream back")
+    assert told == ["mocap: stream back"]

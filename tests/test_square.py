@@ -130,3 +130,18 @@ def test_umbmark_skips_incomplete_squares_and_needs_both_directions() -> None:
     assert [s.square for s in summary.squares] == [1]
     assert summary.e_max_syst_m is None
     assert "needs both directions" in format_summary(summary)
+
+
+def test_an_interrupted_simulated_square_does_not_say_it_had_no_simulator() -> None:
+    """Issue 26: a ``square --realtime`` stopped at once said "no simulator, no mocap" though the
+    simulator ran; only a run without a truth says that."""
+    from pathlib import Path
+
+    from rollo.run.square import SquareOutcome, describe_outcome
+
+    early = SquareOutcome(Path("s.rrd"), 10, (), None, "SIGINT", "the simulator", has_truth=True)
+    lines = describe_outcome(early, 6.0)
+    assert lines[1] == "no UMBmark summary: the run ended before a step of the square was done"
+    assert not any("no simulator" in line for line in lines)
+    blind = SquareOutcome(Path("s.rrd"), 10, (), None, None, "robot 10.0.0.2:900")
+    assert "no ground truth (no simulator, no mocap): no UMBmark summary" in describe_outcome(blind, 6.0)

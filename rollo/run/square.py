@@ -71,6 +71,7 @@ class SquareOutcome:
     summary: UmbmarkSummary | None
     interrupted: str | None
     target: str
+    has_truth: bool = False  # the simulator's truth or mocap was there (a summary needs a square done too)
 
 
 SIDE_COLORS = {Direction.CW: CW.color, Direction.CCW: CCW.color}
@@ -184,7 +185,9 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
         except Interrupted as exc:
             run.interrupted = exc.signal_name
     timings = tuple(run.timings)
-    return SquareOutcome(output, recorder.datagrams, timings, run.summary, run.interrupted, target.description)
+    return SquareOutcome(
+        output, recorder.datagrams, timings, run.summary, run.interrupted, target.description, bool(truth.parts)
+    )
 
 
 @dataclass(slots=True)
@@ -299,6 +302,8 @@ def describe_outcome(outcome: SquareOutcome, turn_time_s: float, closed_loop: Cl
     if outcome.summary is not None:
         lines.append(format_summary(outcome.summary))
         lines.append(turn_note(turn_time_s) if closed_loop is None else closed_loop_note(closed_loop))
+    elif outcome.has_truth:  # interrupted before its first step ended: the truth was there
+        lines.append("no UMBmark summary: the run ended before a step of the square was done")
     else:
         lines.append("no ground truth (no simulator, no mocap): no UMBmark summary")
     lines.append(

@@ -47,12 +47,19 @@ class TeleopSettings:
     live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
 
 
+def _is_terminal(out: TextIO) -> bool:
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        return out.isatty()
+    return False
+
+
 class StatusLine:
     """The teleop screen: key help once, then one status line redrawn in place. A terminal that
     is gone (hung up) is ignored: the run must still stop the robot and close the recording."""
 
     def __init__(self, out: TextIO) -> None:
         self.out = out
+        self._drawn = ""  # the status line on screen now
 
     def _write(self, text: str) -> None:
         with contextlib.suppress(OSError, ValueError):
@@ -63,7 +70,21 @@ class StatusLine:
         self._write(text + "\r\n")
 
     def draw(self, text: str) -> None:
+        self._drawn = text
         self._write("\r\x1b[2K" + text)
+
+    def said(self, report: Report) -> Report:
+        """``report``, but on a terminal each line goes above the status line, on a line of its
+        own (the terminal is raw: \\r\\n), and the status is drawn again under it: never glued
+        onto it ("…rrdmocap: stream lost")."""
+
+        def say(line: str) -> None:
+            if not (_is_terminal(self.out) and _is_terminal(sys.stderr)):  # a log of its own: there
+                report(line)
+                return
+            self._write("\r\x1b[2K" + line + "\r\n" + self._drawn)
+
+        return say
 
     def end(self) -> None:
         self._write("\r\n")
@@ -146,6 +167,7 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
     clock = WallClock()
     guard = SignalGuard()
     status = StatusLine(screen or sys.stdout)
+    report = status.said(report)  # on the terminal: above the status line, not glued onto it
     end = RunEnd("quit")
     kept: list[bool] = []  # the recording is kept once the sink opened: something was driven
     # the guard and the shutdown stack come first: a signal that lands while the sink opens finds
