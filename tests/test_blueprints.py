@@ -101,6 +101,17 @@ def test_the_readme_names_every_command() -> None:
         assert f"`rollo {name}`" in readme, name
 
 
+def test_the_command_reference_lists_and_documents_every_command() -> None:
+    """docs/commands.md: its command list is the CLI's (issue 26: it left out export), and each
+    command has its section."""
+    from rollo.cli.main import COMMANDS
+
+    reference = (ROOT / "docs" / "commands.md").read_text()
+    listed = reference.split("Commands: ", 1)[1].split("(`rollo COMMAND --help`", 1)[0]
+    assert re.findall(r"`(\w+)`", listed) == list(COMMANDS)
+    assert sorted(re.findall(r"^## `rollo (\w+)`", reference, re.MULTILINE)) == sorted(COMMANDS)
+
+
 def test_readme_opens_with_the_two_commands() -> None:
     readme = (ROOT / "README.md").read_text()
     blocks = [b.split("```", 1)[0].strip() for b in readme.split("```sh")[1:3]]
