@@ -29,13 +29,26 @@ RIGHT = bytes.fromhex("7F 55 11")
 STOP = bytes.fromhex("7B 50 10")
 
 
-def expected_wire(order: int, forward: bytes = FWD) -> list[bytes]:
+def ticks_after(duration_s: float, tick_s: float = 0.1) -> int:
+    """How many times a step's command is sent again at the driver's tick after its first three
+    (on the wall clock): at start + k·tick, k = 1, 2, … while before its end."""
+    return math.ceil(duration_s / tick_s - 1e-9) - 1
+
+
+def expected_wire(order: int, forward: bytes = FWD, held_s: tuple[float, float] | None = None) -> list[bytes]:
+    """The datagrams of a square of ``order``: each command 3 times, and with ``held_s``
+    (forward, turn: a wall-clock run) again at every tick while it holds; the stop 10 times."""
+    forward_s, turn_s = held_s or (0.0, 0.0)
+
+    def group(datagram: bytes, duration_s: float) -> list[bytes]:
+        return [datagram] * (3 + (ticks_after(duration_s) if held_s is not None else 0))
+
     out: list[bytes] = []
     for square in range(1, order + 1):
         turn = LEFT if (order - square + 1) % 2 == 1 else RIGHT
-        out += ([forward] * 3 + [turn] * 3) * 4
+        out += (group(forward, forward_s) + group(turn, turn_s)) * 4
         if square < order:
-            out += [turn] * 3
+            out += group(turn, 2 * turn_s)
     return out + [STOP] * 10
 
 

@@ -249,12 +249,16 @@ def run_plan(
     wait_slice_s: float = 0.5,
     timings: list[StepTiming] | None = None,
     closed_loop: ClosedLoop | None = None,
+    repeat_every_s: float | None = None,
 ) -> list[StepTiming]:
     """Send the plan on ``clock``. Step k starts at the run start plus the durations before it,
     so waits never accumulate drift; a closed-loop step (``step.target``, with ``closed_loop``)
-    runs until the dead reckoning reaches its target. ``on_wait(step, remaining_s)`` is called
-    about every ``wait_slice_s`` on a real-time clock, for progress display. Completed steps are
-    appended to ``timings`` (if given) as they finish, so an interrupted run keeps what it did.
+    runs until the dead reckoning reaches its target. A timed step sends its datagram
+    ``step.repeats`` times, then (``repeat_every_s``: the driver's tick) again every tick until
+    it ends, so a driver or a watchdog in the path (``rollo localize``'s) sees a live command.
+    ``on_wait(step, remaining_s)`` is called about every ``wait_slice_s`` on a real-time clock,
+    for progress display. Completed steps are appended to ``timings`` (if given) as they finish,
+    so an interrupted run keeps what it did.
     """
     timings = [] if timings is None else timings
     start_s = clock.now_s()
@@ -279,13 +283,37 @@ def run_plan(
             send(step.datagram)
         offset_s += step.duration_s
         step_end_s = max(start_s + offset_s, clock.now_s())
-        if on_wait is not None and clock.realtime:
-            while (remaining := step_end_s - clock.now_s()) > 0.0:
-                on_wait(step, remaining)
-                clock.sleep_until(min(step_end_s, clock.now_s() + wait_slice_s))
-        clock.sleep_until(step_end_s)
+        _hold(step, send, clock, step_start_s, step_end_s, repeat_every_s, on_wait, wait_slice_s)
         timings.append(StepTiming(step, step_start_s, step_end_s))
     return timings
+
+
+def _hold(
+    step: Step,
+    send: Callable[[bytes], None],
+    clock: Clock,
+    start_s: float,
+    end_s: float,
+    repeat_every_s: float | None,
+    on_wait: Callable[[Step, float], None] | None,
+    wait_slice_s: float,
+) -> None:
+    """Hold a timed step's command until ``end_s``: sent again every ``repeat_every_s`` after
+    ``start_s`` (None: not again), progress told every ``wait_slice_s`` on a real-time clock."""
+    wakes: list[float] = []
+    if repeat_every_s is not None and end_s > start_s:
+        count = math.ceil((end_s - start_s) / repeat_every_s - 1e-9) - 1
+        wakes = [start_s + k * repeat_every_s for k in range(1, count + 1)]
+    told_s = -math.inf
+    for wake_s in [*wakes, end_s]:
+        while on_wait is not None and clock.realtime and (now := clock.now_s()) < wake_s:
+            if now - told_s >= wait_slice_s:
+                on_wait(step, end_s - now)
+                told_s = now
+            clock.sleep_until(min(wake_s, now + wait_slice_s))
+        clock.sleep_until(wake_s)
+        if wake_s < end_s:
+            send(step.datagram)
 
 
 @dataclass(slots=True)

@@ -25,12 +25,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.numerics.angles import wrap_angle
+from rollo.robot.driver import DEFAULT_RATE_HZ
 from rollo.robot.kinematics import OdometryParams, arcs, body_velocity
 from rollo.robot.model import datagram_wheel_speeds
 from rollo.robot.protocol import SPEED_LEVELS_PCT, Mode, encode
 
-#: The driver's tick (s): the rate at which a leg chooses its command.
-TICK_S = 0.1
+#: The driver's tick (s): the rate at which a leg chooses its command, and a timed square on the
+#: wall clock repeats its command.
+TICK_S = 1.0 / DEFAULT_RATE_HZ
 #: Line-following law w* = −k_θ·e_θ − k_y·v·e_y: a critically damped-ish response of about 2 s at
 #: Rollo's 7 cm/s (s² + k_θ s + k_y v² with ω_n 0.5 rad/s, ζ 0.7).
 HEADING_GAIN_PER_S = 0.7

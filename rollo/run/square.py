@@ -41,6 +41,7 @@ from rollo.robot.square import (
     target_text,
     umbmark,
 )
+from rollo.robot.steering import TICK_S
 from rollo.run import Report
 from rollo.run.driving import shutdown
 from rollo.run.recording import Recorder, ViewerOptions, framing_of, open_recorder
@@ -180,6 +181,9 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
                 on_wait=on_wait,
                 timings=run.timings,
                 closed_loop=settings.closed_loop,
+                # on the wall clock a driver or watchdog may be in the path: a live command at
+                # every tick; a virtual-clock run has none (the motion is the same without)
+                repeat_every_s=TICK_S if clock.realtime else None,
             )
             run.completed = True
         except Interrupted as exc:

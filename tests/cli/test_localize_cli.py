@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import signal
 import socket
 import time
@@ -53,3 +54,39 @@ def test_localize_needs_real_mocap_for_a_real_robot(tmp_path: Path) -> None:
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "cannot localize a robot it does not simulate" in lines[0]
+
+
+def _end_pose(recording_path: Path) -> np.ndarray:
+    recording = read_recording(recording_path)
+    xy = recording.vectors(paths.TRUTH_POSE, "origins")[-1, :2]
+    return np.array([xy[0], xy[1], recording.scalars(paths.HEADING_TRUTH)[-1]])
+
+
+@pytest.mark.slow
+def test_the_square_through_localize_drives_the_square_it_drives_alone(tmp_path: Path) -> None:
+    """Issue 26, item 1: with ``rollo localize`` (its driver and 3 s watchdog) in the path, a
+    square whose legs hold 3.5 s drove a spiral: the square sent its command only at each leg's
+    start, and the watchdog stopped the robot in every leg. It now repeats its command at the
+    tick: the same square as on its own, and no emergency stop."""
+    through = tmp_path / "through.rrd"
+    plan = ["--order", "1", "--forward-time", "3.5", "--turn-time", "1.5"]
+    process = start_rollo(["localize", "--listen", LISTEN_ANY, "--wheel-noise", "0", "-o", str(through)])
+    try:
+        port = port_in(wait_for_line(process.stderr, "rollo localize: commands on udp", 30.0))
+        driven = run_rollo(["square", *plan, "--robot", f"127.0.0.1:{port}", "-o", str(tmp_path / "sq.rrd")])
+        assert driven.returncode == 0, driven.stderr
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=30)
+    finally:
+        process.kill()
+    assert "emergency" not in err.lower(), err
+    recording = read_recording(through)
+    emergencies = recording.scalars(paths.EMERGENCY) if recording.rows(paths.EMERGENCY) else np.zeros(0)
+    assert not np.any(emergencies == 1.0)
+    alone = tmp_path / "alone.rrd"
+    assert run_rollo(["square", *plan, "--wheel-noise", "0", "-o", str(alone)]).returncode == 0
+    end_through, end_alone = _end_pose(through), _end_pose(alone)
+    print(f"ends: through localize {end_through}, alone {end_alone}")
+    # the wall clock's jitter only: 10 ms of a 0.1 m/s leg is 1 mm, of a 0.27 rad/s turn 0.15°
+    assert np.hypot(*(end_through[:2] - end_alone[:2])) < 0.02
+    assert abs(math.remainder(end_through[2] - end_alone[2], math.tau)) < math.radians(2.0)

@@ -20,6 +20,7 @@ from rollo.robot.kinematics import WHEEL_RADIUS_M
 from rollo.robot.model import forward_wheel_speeds
 from rollo.robot.protocol import STOP
 from tests.conftest import LISTEN_ANY, free_udp_port, port_in, run_rollo, start_rollo
+from tests.test_square import expected_wire
 
 FORWARD_19 = bytes.fromhex("7C 56 25")
 
@@ -103,7 +104,10 @@ def test_square_against_the_sim_service_over_ipv6(tmp_path: Path) -> None:
         _, err = process.communicate(timeout=20.0)
     finally:
         process.kill()
-    assert "interrupted by SIGTERM: 34 datagrams, 0 ignored" in err  # 8 commands × 3 + the stop × 10
+    # 8 commands × 3, the 0.2 s legs once more at their tick, and the stop × 10
+    wire = expected_wire(1, held_s=(0.2, 0.1))
+    assert len(wire) == 38
+    assert f"interrupted by SIGTERM: {len(wire)} datagrams, 0 ignored" in err
     assert err.count("7B 50 10  stop  from") == 10  # a stop's level bytes mean nothing: not "6/6 %"
 
 
@@ -119,7 +123,10 @@ def test_realtime_simulated_square(tmp_path: Path) -> None:
     assert elapsed > 1.4  # 4 × 0.35 s on the wall clock
     assert "wall clock" in result.stderr
     recording = read_recording(tmp_path / "rt.rrd")
-    assert recording.rows(paths.DATAGRAM) == 34
+    # on the wall clock each command is sent again at every tick while it holds (issue 26)
+    assert [row[0] for row in recording.column(paths.DATAGRAM, "hex")] == [
+        d.hex(" ").upper() for d in expected_wire(1, held_s=(0.25, 0.1))
+    ]
     assert recording.rows(paths.TRUTH_POSE) > 120
     assert "UMBmark summary (ground truth: simulator)" in result.stdout
 

@@ -16,7 +16,7 @@ from rollo.filter.params import read_params
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.conftest import Receiver, invoke_rollo, run_rollo, start_rollo
-from tests.test_square import expected_wire
+from tests.test_square import expected_wire, ticks_after
 
 STOP = bytes.fromhex("7B 50 10")
 
@@ -40,37 +40,42 @@ def test_order_2_on_the_wire_with_timing(receiver: Receiver, tmp_path: Path) -> 
             str(tmp_path / "wire.rrd"),
         ]
     )
+    wire = expected_wire(2, held_s=(forward_s, turn_s))
     try:
-        arrivals = receiver.collect(count=61, timeout_s=30.0)
+        arrivals = receiver.collect(count=len(wire), timeout_s=30.0)
         out, err = process.communicate(timeout=30.0)
     finally:
         process.kill()
     assert process.returncode == 0, err
-    assert [a.data for a in arrivals] == expected_wire(2)
+    # each command 3 times, then again at every 0.1 s tick while it holds (issue 26: a driver or
+    # watchdog in the path sees a live command); the stop 10 times
+    assert [a.data for a in arrivals] == wire
+    assert len(wire) == 61 + 8 * 2 + 8 * 1 + 3  # 2 more per 0.3 s leg, 1 per 0.2 s turn, 3 in the turn-around
     # the original's bytes: forward 7C 55 11, and the turns carry the 12 % bytes too
-    assert [arrivals[i].data.hex(" ").upper() for i in (0, 3, 30, 51)] == [
+    assert [arrivals[i].data.hex(" ").upper() for i in (0, 5, len(wire) - 11, len(wire) - 1)] == [
         "7C 55 11",
         "7F 55 11",
         "7E 55 11",
         "7B 50 10",
     ]
-    # Group starts: every command is a group of 3 (the stop of 10); the gap between groups is the
-    # held duration of the earlier group.
-    starts = [arrivals[i].t_s for i in range(0, 52, 3)]  # 17 groups of 3, then the stop burst
+    # Group starts: the gap between groups is the held duration of the earlier group; inside a
+    # group the repeats 10 ms apart, then one a tick
     held = [forward_s, turn_s] * 4 + [2 * turn_s] + [forward_s, turn_s] * 4
+    sizes = [3 + ticks_after(d) for d in held]
+    starts = [arrivals[sum(sizes[:k])].t_s for k in range(len(held) + 1)]  # the stop burst's first last
     gaps = [b - a for a, b in itertools.pairwise(starts)]
     assert gaps == pytest.approx(held, abs=0.04)
-    # within a group, 10 ms apart
     assert arrivals[1].t_s - arrivals[0].t_s == pytest.approx(0.01, abs=0.008)
+    assert arrivals[3].t_s - arrivals[0].t_s == pytest.approx(0.1, abs=0.04)  # the first tick's
     assert "no ground truth" in out
-    assert "61 datagrams" in out
+    assert f"{len(wire)} datagrams" in out
     # not a terminal: one progress line per step
     progress = [line for line in err.splitlines() if "s left of this step" in line]
     assert len(progress) == 17
     assert progress[0].startswith("square 1 (cw): leg 1 forward | ")
     assert progress[8].startswith("square 1: turn-around | ")
     recording = read_recording(tmp_path / "wire.rrd")
-    assert recording.rows(paths.DATAGRAM) == 61
+    assert recording.rows(paths.DATAGRAM) == len(wire)
 
 
 @pytest.fixture(scope="module")
