@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -260,45 +261,46 @@ def replay(
             if is_dir is False
             else f"{input_path} is a folder: give --format mrclam"
         )
-    if smooth and timing == Timing.SEED:
-        raise click.UsageError("--smooth needs --timing ordered (the smoother runs over the ordered filter)")
     noise_m, noise_deg = mocap_noise
-    if noise_m < 0 or noise_deg < 0:
-        raise click.UsageError(f"--mocap-noise must not be negative, got {noise_m:g},{noise_deg:g}")
-    if outage is not None and not 0 < outage[1] < outage[0]:
-        raise click.UsageError(f"--outage needs 0 < LENGTH < EVERY, got {outage[0]:g},{outage[1]:g}")
     from rollo.filter.params import read_params
-    from rollo.run.replay import ReplaySettings, run_replay
+    from rollo.run.replay import ReplayError, ReplaySettings, run_replay
 
-    inputs = (input_path,)
-    settings = ReplaySettings(
-        input=input_path,
-        format=input_format,
-        timing=timing,
-        q=q,
-        r=r,
-        init=init or (Init.LOGGED if input_format == InputFormat.EKF_RUN else Init.FIRST),
-        loop_phase_s=loop_phase,
-        meas_offset_s=meas_offset,
-        output=None if output is None else new_output(output, overwrite, inputs=inputs),
-        tum=None if tum is None else new_output(tum, overwrite, suffix=None, inputs=inputs),
-        k_sigma=k_sigma,
-        smooth=smooth,
-        gate_probability=gate_probability(gate),
-        q_mode=q_mode,
-        mocap_rate_hz=mocap_rate,
-        mocap_mode=mocap_mode,
-        samplesize=samplesize,
-        mocap_yaw_offset_rad=math.radians(mocap_yaw_offset),
-        command=command,
-        robot_id=robot_id,
-        mocap_noise=(noise_m, math.radians(noise_deg)),
-        outage=outage,
-        seed=seed,
-        params=read_params(params_file) if params_file is not None else None,
-        bag=BagTopics(control, pose, truth, _frames(tf_frames)),
-        blueprint=_blueprint,
-    )
+    try:  # what the settings refuse (an option for another format, an outage that does not fit): usage
+        settings = ReplaySettings(
+            input=input_path,
+            format=input_format,
+            timing=timing,
+            q=q,
+            r=r,
+            init=init,
+            loop_phase_s=loop_phase,
+            meas_offset_s=meas_offset,
+            output=output,
+            tum=tum,
+            k_sigma=k_sigma,
+            smooth=smooth,
+            gate_probability=gate_probability(gate),
+            q_mode=q_mode,
+            mocap_rate_hz=mocap_rate,
+            mocap_mode=mocap_mode,
+            samplesize=samplesize,
+            mocap_yaw_offset_rad=math.radians(mocap_yaw_offset),
+            command=command,
+            robot_id=robot_id,
+            mocap_noise=(noise_m, math.radians(noise_deg)),
+            outage=outage,
+            seed=seed,
+            bag=BagTopics(control, pose, truth, _frames(tf_frames)),
+            blueprint=_blueprint,
+        )
+    except ReplayError as exc:
+        raise click.UsageError(str(exc)) from None
+    inputs = (input_path,)  # the outputs checked (and claimed) once the settings stand
+    for written, suffix in ((output, ".rrd"), (tum, None)):
+        if written is not None:
+            new_output(written, overwrite, suffix=suffix, inputs=inputs)
+    if params_file is not None:
+        settings = replace(settings, params=read_params(params_file))
     outcome = run_replay(settings, report=click.echo)
     if outcome.output is not None:
         click.echo(f"recording: {outcome.output}")

@@ -93,7 +93,7 @@ class ReplaySettings:
     timing: Timing = Timing.ORDERED
     q: tuple[float, float, float] | None = None  # None: from the file name, else 0.1
     r: tuple[float, float, float] | None = None
-    init: Init = Init.LOGGED
+    init: Init | None = None  # None: the logged estimate's first pose for a 2016 run, else the first measurement
     loop_phase_s: float | None = None  # None: auto
     meas_offset_s: float = 0.0
     output: Path | None = None
@@ -121,11 +121,44 @@ class ReplaySettings:
         # modes are checked once, here: the rest of the run compares enum members
         object.__setattr__(self, "format", _choice(InputFormat, self.format, "format", "supported"))
         object.__setattr__(self, "timing", _choice(Timing, self.timing, "timing", "available"))
-        object.__setattr__(self, "init", _choice(Init, self.init, "init", "available"))
+        init = self.init or (Init.LOGGED if self.format == InputFormat.EKF_RUN else Init.FIRST)
+        object.__setattr__(self, "init", _choice(Init, init, "init", "available"))
         object.__setattr__(self, "mocap_mode", _choice(PreprocessMode, self.mocap_mode, "mocap mode", "available"))
         rate = self.mocap_rate_hz
         if rate is not None and not (math.isfinite(rate) and rate > 0):
             raise ReplayError(f"the mocap rate must be a positive number of Hz, not {rate:g}")
+        noise_m, noise_rad = self.mocap_noise
+        if not (noise_m >= 0 and noise_rad >= 0):
+            raise ReplayError(f"--mocap-noise must not be negative, got {noise_m:g},{math.degrees(noise_rad):g}")
+        if self.outage is not None and not 0 < self.outage[1] < self.outage[0]:
+            raise ReplayError(f"--outage needs 0 < LENGTH < EVERY, got {self.outage[0]:g},{self.outage[1]:g}")
+        if self.smooth and self.timing == Timing.SEED:
+            raise ReplayError("--smooth needs --timing ordered (the smoother runs over the ordered filter)")
+        self._refuse_what_does_not_apply()
+
+    def _refuse_what_does_not_apply(self) -> None:
+        """An option given for another format or timing is an error naming where it applies,
+        not a setting silently ignored (a value other than its default counts as given)."""
+        everywhere_but_2016 = tuple(f for f in InputFormat if f != InputFormat.EKF_RUN)
+        preprocessed = (InputFormat.RRD, InputFormat.MOCAP_LOG)
+        rules: list[tuple[str, bool, tuple[InputFormat, ...]]] = [
+            ("--command", self.command is not None, (InputFormat.MOCAP_LOG,)),
+            ("--robot-id", self.robot_id != 1, (InputFormat.MRCLAM,)),
+            ("--mocap-noise", self.mocap_noise != (0.0, 0.0), (InputFormat.MRCLAM,)),
+            ("--outage", self.outage is not None, (InputFormat.MRCLAM,)),
+            ("--seed", self.seed != 0, (InputFormat.MRCLAM,)),
+            ("--mocap-mode", self.mocap_mode != PreprocessMode.LATEST, preprocessed),
+            ("--samplesize", self.samplesize != DEFAULT_SAMPLESIZE, preprocessed),
+            ("--mocap-rate", self.mocap_rate_hz is not None, everywhere_but_2016),
+            ("--mocap-yaw-offset", self.mocap_yaw_offset_rad != 0.0, everywhere_but_2016),
+            ("--meas-offset", self.meas_offset_s != 0.0, (InputFormat.EKF_RUN, *preprocessed)),
+        ]
+        for option, given, formats in rules:
+            if given and self.format not in formats:
+                where = ", ".join(str(f) for f in formats)
+                raise ReplayError(f"{option} applies to --format {where}, not to {self.format}")
+        if self.loop_phase_s is not None and self.timing != Timing.SEED:
+            raise ReplayError("--loop-phase applies to --timing seed (the original's loop), not to ordered")
 
     @property
     def preprocessor_rate_hz(self) -> float:

@@ -64,13 +64,15 @@ def _end_pose(recording_path: Path) -> np.ndarray:
 
 @pytest.mark.slow
 def test_the_square_through_localize_drives_the_square_it_drives_alone(tmp_path: Path) -> None:
-    """Issue 26, item 1: with ``rollo localize`` (its driver and 3 s watchdog) in the path, a
-    square whose legs hold 3.5 s drove a spiral: the square sent its command only at each leg's
-    start, and the watchdog stopped the robot in every leg. It now repeats its command at the
-    tick: the same square as on its own, and no emergency stop."""
+    """Issue 26, item 1: with ``rollo localize`` (its driver and watchdog) in the path, a square
+    whose legs hold longer than the watchdog drove a spiral: the square sent its command only at
+    each leg's start, and the watchdog stopped the robot in every leg. It now repeats its command
+    at the tick: the same square as on its own, and no emergency stop."""
     through = tmp_path / "through.rrd"
-    plan = ["--order", "1", "--forward-time", "3.5", "--turn-time", "1.5"]
-    process = start_rollo(["localize", "--listen", LISTEN_ANY, "--wheel-noise", "0", "-o", str(through)])
+    # legs longer than the watchdog (1 s here, 3 s by default: the same rule, a shorter run)
+    plan = ["--order", "1", "--forward-time", "1.4", "--turn-time", "0.6"]
+    localize = ["localize", "--listen", LISTEN_ANY, "--em", "1.0", "--wheel-noise", "0", "-o", str(through)]
+    process = start_rollo(localize)
     try:
         port = port_in(wait_for_line(process.stderr, "rollo localize: commands on udp", 30.0))
         driven = run_rollo(["square", *plan, "--robot", f"127.0.0.1:{port}", "-o", str(tmp_path / "sq.rrd")])

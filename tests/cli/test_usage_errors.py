@@ -47,3 +47,58 @@ def test_a_failed_run_is_exit_1(tmp_path: Path) -> None:
     (tmp_path / "notes.rrd").write_text("not a recording\n")
     done = invoke_rollo(["eval", str(tmp_path / "notes.rrd"), "--no-series"])
     assert done.returncode == 1 and done.stderr.startswith("rollo eval: error: ")
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"format": "rrd", "outage": (10.0, 20.0)}, "--outage needs 0 < LENGTH < EVERY, got 10,20"),
+        ({"format": "mrclam", "outage": (10.0, 20.0)}, "--outage needs 0 < LENGTH < EVERY, got 10,20"),
+        ({"format": "rrd", "robot_id": 3}, "--robot-id applies to --format mrclam, not to rrd"),
+        ({"format": "rosbag", "command": "forward:12"}, "--command applies to --format rollo-mocap-log, not to rosbag"),
+        ({"format": "rollo-ekf-run", "mocap_rate_hz": 5.0}, "--mocap-rate applies to --format rollo-mocap-log, rrd,"),
+        ({"format": "mrclam", "samplesize": 8}, "--samplesize applies to --format rrd, rollo-mocap-log, not to mrclam"),
+        ({"format": "rrd", "loop_phase_s": 0.05}, "--loop-phase applies to --timing seed"),
+        ({"format": "rrd", "timing": "seed", "smooth": True}, "--smooth needs --timing ordered"),
+        ({"format": "mrclam", "mocap_noise": (-0.01, 0.0)}, "--mocap-noise must not be negative"),
+    ],
+)
+def test_replay_settings_refuse_what_the_cli_refuses(settings: dict[str, object], message: str) -> None:
+    """Issue 26, item 3: validation lives in the settings, so the Python API gives the CLI's
+    errors (``ReplaySettings(outage=(10, 20))`` was accepted and failed later with "no
+    measurements to filter")."""
+    from rollo.run.replay import ReplayError, ReplaySettings
+
+    with pytest.raises(ReplayError) as caught:
+        ReplaySettings(Path("in"), **settings)  # type: ignore[arg-type]
+    assert message in str(caught.value)
+
+
+def test_replay_settings_default_as_the_cli_does() -> None:
+    from rollo.filter.types import Init
+    from rollo.formats.inputs import InputFormat
+    from rollo.run.replay import ReplaySettings
+
+    assert ReplaySettings(Path("run.csv")).init == Init.LOGGED  # a 2016 run: its logged estimate's pose
+    assert ReplaySettings(Path("run.rrd"), format=InputFormat.RRD).init == Init.FIRST  # else the first measurement
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--format", "rrd", "--seed", "3"], "--seed applies to --format mrclam, not to rrd"),
+        (["--format", "rrd", "--outage", "10,20"], "--outage needs 0 < LENGTH < EVERY"),
+        (["--format", "rrd", "--mocap-mode", "mean", "--timing", "seed", "--loop-phase", "0.1"], None),
+    ],
+)
+def test_replay_refuses_an_option_for_another_format_in_one_line(
+    tmp_path: Path, args: list[str], message: str | None
+) -> None:
+    (tmp_path / "run.rrd").write_text("not read: the options are refused first\n")
+    done = invoke_rollo(["replay", str(tmp_path / "run.rrd"), *args, "-o", str(tmp_path / "out.rrd")])
+    if message is None:  # every option applies: the run starts (and fails on the input, exit 1)
+        assert done.returncode == 1, done.stderr
+        return
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1 and message in lines[0], done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
