@@ -1,7 +1,7 @@
 """``rollo calibrate`` against ``rollo replay`` of the same MRCLAM data, as processes, side by side.
 
 For each robot: ``rollo replay MRCLAM --format mrclam --robot-id K --mocap-rate 1 --mocap-noise
-0.01,1 --outage 30,10 -o run.rrd`` (read the dataset, filter, write the recording) and then
+0.01,1 --vicon-outage 30,10 -o run.rrd`` (read the dataset, filter, write the recording) and then
 ``rollo calibrate run.rrd -o p.toml`` (read it back, fit the odometry, tune the noise on its grid
 of 882 filter runs). The two alternate ``--repeats`` times and the best of each is kept, so both see
 the same machine load. Issue 16's target: calibrate ≤ 3× replay (it was about 15×, 20–40 s).
@@ -46,7 +46,7 @@ def main() -> None:
         for robot in [int(r) for r in args.robots.split(",")]:
             run, params = Path(folder) / f"r{robot}.rrd", Path(folder) / f"p{robot}.toml"
             replay = [*rollo, "replay", str(args.dataset), "--format", "mrclam", "--robot-id", str(robot),
-                      "--mocap-rate", "1", "--mocap-noise", "0.01,1", "--outage", "30,10", "--overwrite",
+                      "--mocap-rate", "1", "--vicon-noise", "0.01,1", "--vicon-outage", "30,10", "--overwrite",
                       "-o", str(run)]  # fmt: skip
             calibrate = [*rollo, "calibrate", str(run), "-o", str(params), "--overwrite"]
             replay_s, calibrate_s = [], []

@@ -1,7 +1,7 @@
 """MRCLAM Dataset 6, robots 1–5: how well each localizer does with sparse mocap and outages.
 
 Mocap: the Vicon poses decimated to 1 Hz with σ 1 cm and 1°, withheld for 10 s in the middle of
-every 30 s (``--outage 30,10``). Each run is scored on its second half, on a 10 Hz grid, against
+every 30 s (``--vicon-outage 30,10``). Each run is scored on its second half, on a 10 Hz grid, against
 the full-rate Vicon truth: position and heading RMSE overall and inside the outages, and NEES
 (mean, and the fraction inside the χ²(3) 95 % band).
 
@@ -288,7 +288,7 @@ def rollo_score(result, rows, grid, truth, outage) -> Score:  # type: ignore[no-
 def replay_speed(robot_id: int) -> tuple[float, float]:
     with tempfile.TemporaryDirectory() as folder:
         command = [sys.executable, "-m", "rollo", "replay", str(DATASET), "--format", "mrclam", "--robot-id",
-                   str(robot_id), "--mocap-rate", "1", "--mocap-noise", "0.01,1", "--outage", "30,10",
+                   str(robot_id), "--mocap-rate", "1", "--vicon-noise", "0.01,1", "--vicon-outage", "30,10",
                    "-o", str(Path(folder) / "run.rrd")]  # fmt: skip
         start = time.perf_counter()
         done = subprocess.run(command, capture_output=True, text=True, check=False)

@@ -24,6 +24,7 @@ from rollo.io.files import check_output, refuse_input_as_output
 if TYPE_CHECKING:
     from rollo.run.many import Cluster
 
+T = TypeVar("T")
 F = TypeVar("F", bound=Callable[..., Any])
 E = TypeVar("E", bound=StrEnum)
 
@@ -173,6 +174,33 @@ def endpoint_syntax(
         return value
 
     return check
+
+
+def renamed_option(old: str, new: str, dest: str, type_: click.ParamType[Any]) -> Callable[[F], F]:
+    """The old spelling ``old`` of an option now called ``new`` (``dest``), kept for one release:
+    hidden from --help, it says on stderr that it was renamed, and its value is the new option's
+    (see :func:`renamed_value`). Giving both is a usage error."""
+
+    def callback(ctx: click.Context, param: click.Parameter, value: object) -> None:
+        if value is None:
+            return
+        click.echo(f"{ctx.command_path}: {old} is now {new} (the old name goes in the next release)", err=True)
+        ctx.meta.setdefault(_RENAMED, {})[dest] = (old, value)
+
+    return click.option(old, type=type_, default=None, hidden=True, expose_value=False, callback=callback)
+
+
+def renamed_value(ctx: click.Context, dest: str, new: str, value: T | None, default: T) -> T:
+    """The value of a renamed option: the new spelling's, else the old one's, else ``default``."""
+    old = ctx.meta.get(_RENAMED, {}).get(dest)
+    if old is None:
+        return default if value is None else value
+    if value is not None:
+        raise click.UsageError(f"give {new} or {old[0]}, not both ({old[0]} is its old name)")
+    return old[1]  # type: ignore[no-any-return]
+
+
+_RENAMED = "rollo.renamed"
 
 
 def rrd_path(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path | None:

@@ -20,6 +20,8 @@ from rollo.cli.options import (
     new_output,
     overwrite_option,
     params_option,
+    renamed_option,
+    renamed_value,
     rrd_path,
 )
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
@@ -103,9 +105,15 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     "--q",
     "q",
     type=PER_AXIS,
-    help="Process noise std, one value or x,y,theta [default: from the file name, else 0.1].",
+    help="Process noise std, one value or x,y,theta [default: the --params file's, else from the file name, else 0.1].",
 )
-@click.option("--r", "r", type=PER_AXIS, help="Measurement noise std, one value or x,y,theta [default: as --q].")
+@click.option(
+    "--r",
+    "r",
+    type=PER_AXIS,
+    help="Measurement noise std, one value or x,y,theta [default: the --params file's, else from the file name,"
+    " else 0.1].",
+)
 @click.option(
     "--init",
     type=EnumChoice(Init),
@@ -186,19 +194,21 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 )
 @click.option("--robot-id", type=click.IntRange(1, 5), default=1, show_default=True, help="mrclam: which robot.")
 @click.option(
-    "--mocap-noise",
+    "--vicon-noise",
     type=NumberPair("M,DEG"),
-    default="0,0",
-    show_default=True,
-    help="mrclam: std of the noise added to the decimated Vicon poses (m, degrees).",
+    default=None,
+    help="mrclam: std of the noise added to the decimated Vicon poses (m, degrees) [default: 0,0].",
 )
+@renamed_option("--mocap-noise", "--vicon-noise", "vicon_noise", NumberPair("M,DEG"))
 @click.option(
-    "--outage",
+    "--vicon-outage",
     type=NumberPair("EVERY,LENGTH"),
     default=None,
-    help="mrclam: withhold mocap for LENGTH s centred in every EVERY s from the first odometry sample.",
+    help="mrclam: withhold the Vicon poses for LENGTH s centred in every EVERY s from the first odometry sample.",
 )
-@click.option("--seed", type=SEED, default=0, show_default=True, help="mrclam: seed of the mocap noise.")
+@renamed_option("--outage", "--vicon-outage", "vicon_outage", NumberPair("EVERY,LENGTH"))
+@click.option("--vicon-seed", type=SEED, default=None, help="mrclam: seed of the Vicon poses' noise [default: 0].")
+@renamed_option("--seed", "--vicon-seed", "vicon_seed", SEED)
 @overwrite_option
 @params_option("Fitted odometry and noise parameters (rollo calibrate -o FILE); --q/--r still win.")
 def replay(
@@ -227,9 +237,9 @@ def replay(
     mocap_yaw_offset: float,
     command: str | None,
     robot_id: int,
-    mocap_noise: tuple[float, float],
-    outage: tuple[float, float] | None,
-    seed: int,
+    vicon_noise: tuple[float, float] | None,
+    vicon_outage: tuple[float, float] | None,
+    vicon_seed: int | None,
     overwrite: bool,
     params_file: Path | None,
 ) -> None:
@@ -261,7 +271,10 @@ def replay(
             if is_dir is False
             else f"{input_path} is a folder: give --format mrclam"
         )
-    noise_m, noise_deg = mocap_noise
+    ctx = click.get_current_context()  # the renamed options' old spellings, said and taken
+    noise_m, noise_deg = renamed_value(ctx, "vicon_noise", "--vicon-noise", vicon_noise, (0.0, 0.0))
+    outage = renamed_value(ctx, "vicon_outage", "--vicon-outage", vicon_outage, None)
+    seed = renamed_value(ctx, "vicon_seed", "--vicon-seed", vicon_seed, 0)
     from rollo.filter.params import read_params
     from rollo.run.replay import ReplayError, ReplaySettings, run_replay
 

@@ -129,9 +129,9 @@ class ReplaySettings:
             raise ReplayError(f"the mocap rate must be a positive number of Hz, not {rate:g}")
         noise_m, noise_rad = self.mocap_noise
         if not (noise_m >= 0 and noise_rad >= 0):
-            raise ReplayError(f"--mocap-noise must not be negative, got {noise_m:g},{math.degrees(noise_rad):g}")
+            raise ReplayError(f"--vicon-noise must not be negative, got {noise_m:g},{math.degrees(noise_rad):g}")
         if self.outage is not None and not 0 < self.outage[1] < self.outage[0]:
-            raise ReplayError(f"--outage needs 0 < LENGTH < EVERY, got {self.outage[0]:g},{self.outage[1]:g}")
+            raise ReplayError(f"--vicon-outage needs 0 < LENGTH < EVERY, got {self.outage[0]:g},{self.outage[1]:g}")
         if self.smooth and self.timing == Timing.SEED:
             raise ReplayError("--smooth needs --timing ordered (the smoother runs over the ordered filter)")
         self._refuse_what_does_not_apply()
@@ -144,9 +144,9 @@ class ReplaySettings:
         rules: list[tuple[str, bool, tuple[InputFormat, ...]]] = [
             ("--command", self.command is not None, (InputFormat.MOCAP_LOG,)),
             ("--robot-id", self.robot_id != 1, (InputFormat.MRCLAM,)),
-            ("--mocap-noise", self.mocap_noise != (0.0, 0.0), (InputFormat.MRCLAM,)),
-            ("--outage", self.outage is not None, (InputFormat.MRCLAM,)),
-            ("--seed", self.seed != 0, (InputFormat.MRCLAM,)),
+            ("--vicon-noise", self.mocap_noise != (0.0, 0.0), (InputFormat.MRCLAM,)),
+            ("--vicon-outage", self.outage is not None, (InputFormat.MRCLAM,)),
+            ("--vicon-seed", self.seed != 0, (InputFormat.MRCLAM,)),
             ("--mocap-mode", self.mocap_mode != PreprocessMode.LATEST, preprocessed),
             ("--samplesize", self.samplesize != DEFAULT_SAMPLESIZE, preprocessed),
             ("--mocap-rate", self.mocap_rate_hz is not None, everywhere_but_2016),

@@ -52,15 +52,15 @@ def test_a_failed_run_is_exit_1(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
-        ({"format": "rrd", "outage": (10.0, 20.0)}, "--outage needs 0 < LENGTH < EVERY, got 10,20"),
-        ({"format": "mrclam", "outage": (10.0, 20.0)}, "--outage needs 0 < LENGTH < EVERY, got 10,20"),
+        ({"format": "rrd", "outage": (10.0, 20.0)}, "--vicon-outage needs 0 < LENGTH < EVERY, got 10,20"),
+        ({"format": "mrclam", "outage": (10.0, 20.0)}, "--vicon-outage needs 0 < LENGTH < EVERY, got 10,20"),
         ({"format": "rrd", "robot_id": 3}, "--robot-id applies to --format mrclam, not to rrd"),
         ({"format": "rosbag", "command": "forward:12"}, "--command applies to --format rollo-mocap-log, not to rosbag"),
         ({"format": "rollo-ekf-run", "mocap_rate_hz": 5.0}, "--mocap-rate applies to --format rollo-mocap-log, rrd,"),
         ({"format": "mrclam", "samplesize": 8}, "--samplesize applies to --format rrd, rollo-mocap-log, not to mrclam"),
         ({"format": "rrd", "loop_phase_s": 0.05}, "--loop-phase applies to --timing seed"),
         ({"format": "rrd", "timing": "seed", "smooth": True}, "--smooth needs --timing ordered"),
-        ({"format": "mrclam", "mocap_noise": (-0.01, 0.0)}, "--mocap-noise must not be negative"),
+        ({"format": "mrclam", "mocap_noise": (-0.01, 0.0)}, "--vicon-noise must not be negative"),
     ],
 )
 def test_replay_settings_refuse_what_the_cli_refuses(settings: dict[str, object], message: str) -> None:
@@ -86,8 +86,8 @@ def test_replay_settings_default_as_the_cli_does() -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--format", "rrd", "--seed", "3"], "--seed applies to --format mrclam, not to rrd"),
-        (["--format", "rrd", "--outage", "10,20"], "--outage needs 0 < LENGTH < EVERY"),
+        (["--format", "rrd", "--vicon-seed", "3"], "--vicon-seed applies to --format mrclam, not to rrd"),
+        (["--format", "rrd", "--vicon-outage", "10,20"], "--vicon-outage needs 0 < LENGTH < EVERY"),
         (["--format", "rrd", "--mocap-mode", "mean", "--timing", "seed", "--loop-phase", "0.1"], None),
     ],
 )
@@ -102,3 +102,17 @@ def test_replay_refuses_an_option_for_another_format_in_one_line(
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1 and message in lines[0], done.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
+
+
+def test_replay_s_old_option_names_still_work_for_a_release_and_say_so(tmp_path: Path) -> None:
+    """Issue 26, item 2: replay's MRCLAM options were ``--mocap-noise M,DEG``, ``--outage
+    EVERY,LENGTH`` and ``--seed``, names the simulator's options use for other things; they are
+    ``--vicon-noise``, ``--vicon-outage`` and ``--vicon-seed`` now. The old ones are taken, said."""
+    (tmp_path / "run.rrd").write_text("not read\n")
+    done = invoke_rollo(["replay", str(tmp_path / "run.rrd"), "--format", "rrd", "--outage", "10,20"])
+    lines = done.stderr.strip().splitlines()
+    assert lines[0] == "rollo replay: --outage is now --vicon-outage (the old name goes in the next release)"
+    assert done.returncode == 2 and "--vicon-outage needs 0 < LENGTH < EVERY, got 10,20" in lines[1]
+    both = invoke_rollo(["replay", str(tmp_path), "--format", "mrclam", "--vicon-seed", "1", "--seed", "2"])
+    assert both.returncode == 2 and "give --vicon-seed or --seed, not both" in both.stderr
+    assert "--outage" not in invoke_rollo(["replay", "--help"]).stdout.replace("--vicon-outage", "")

@@ -200,9 +200,9 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
         "1",
         "--mocap-rate",
         "1",
-        "--mocap-noise",
+        "--vicon-noise",
         "0.01,1",
-        "--outage",
+        "--vicon-outage",
         "30,10",
     ]
     result = run_rollo(["replay", *common, "-o", str(run)])

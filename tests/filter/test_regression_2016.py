@@ -154,8 +154,8 @@ def test_replay_never_writes_over_its_input(tmp_path: Path) -> None:
     ("args", "message"),
     [
         (["--mocap-rate", "0"], "Invalid value for '--mocap-rate': must be more than 0 and at most 1000 Hz, got 0"),
-        (["--mocap-noise", "-1,1"], "--mocap-noise must not be negative, got -1,1"),
-        (["--outage", "10,20"], "--outage needs 0 < LENGTH < EVERY, got 10,20"),
+        (["--vicon-noise", "-1,1"], "--vicon-noise must not be negative, got -1,1"),
+        (["--vicon-outage", "10,20"], "--vicon-outage needs 0 < LENGTH < EVERY, got 10,20"),
     ],
 )
 def test_replay_bad_numbers_say_which(tmp_path: Path, args: list[str], message: str) -> None:

@@ -145,7 +145,7 @@ def test_replay_smooth_records_scores_and_writes_the_smoothed_trajectory(tmp_pat
     if not folder.is_dir():
         pytest.skip(f"the MRCLAM dataset is not at {folder}")
     run, tum = tmp_path / "mr.rrd", tmp_path / "smoothed.tum"
-    done = run_rollo(["replay", str(folder), "--format", "mrclam", "--mocap-rate", "1", "--outage", "30,10",
+    done = run_rollo(["replay", str(folder), "--format", "mrclam", "--mocap-rate", "1", "--vicon-outage", "30,10",
                       "--smooth", "-o", str(run), "--tum", str(tum)])  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "against the Vicon truth, smoothed: APE RMSE" in done.stdout
