@@ -447,7 +447,7 @@ def test_calibrate_on_two_processes_fits_the_same(tmp_path: Path) -> None:
     run = tmp_path / "square.rrd"
     made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "-o", str(run)])
     assert made.returncode == 0, made.stderr
-    one = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "one.toml")])
+    one = invoke_rollo(["calibrate", str(run), "-o", str(tmp_path / "one.toml"), "-j", "1"])  # no worker: in process
     two = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "two.toml"), "--jobs", "2"])
     assert one.returncode == 0 and two.returncode == 0, two.stderr
     assert one.stdout.replace("one.toml", "X") == two.stdout.replace("two.toml", "X")
@@ -456,7 +456,7 @@ def test_calibrate_on_two_processes_fits_the_same(tmp_path: Path) -> None:
     second = tmp_path / "square2.rrd"
     made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "--seed", "2", "-o", str(second)])
     assert made.returncode == 0, made.stderr
-    pooled_one = run_rollo(["calibrate", str(run), str(second), "-o", str(tmp_path / "p1.toml")])
+    pooled_one = invoke_rollo(["calibrate", str(run), str(second), "-o", str(tmp_path / "p1.toml"), "-j", "1"])
     pooled_two = run_rollo(["calibrate", str(run), str(second), "-o", str(tmp_path / "p2.toml"), "--jobs", "2"])
     assert pooled_one.returncode == 0 and pooled_two.returncode == 0, pooled_two.stderr
     assert "(2 runs pooled)" in pooled_one.stdout
