@@ -251,12 +251,13 @@ class StatusLine:
             self._printed = text
             print(text, file=sys.stderr, flush=True)
 
-    def end(self) -> None:
-        """The line cleared on a terminal; elsewhere the newest status, if it was not printed."""
+    def end(self, *, final_count: bool = True) -> None:
+        """The line cleared on a terminal; elsewhere the newest status, if it was not printed
+        (``final_count``: a count's last value; a square's time left is not worth a line)."""
         if sys.stderr.isatty():
             sys.stderr.write("\r\x1b[2K")
             sys.stderr.flush()
-        elif self._last_text is not None and self._last_text != self._printed:
+        elif final_count and self._last_text is not None and self._last_text != self._printed:
             self._printed = self._last_text
             print(self._last_text, file=sys.stderr, flush=True)
 

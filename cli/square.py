@@ -163,7 +163,7 @@ def square(
     try:
         outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=status)
     finally:
-        status.end()
+        status.end(final_count=False)
     for line in describe_outcome(outcome, settings.turn_time_s, closed_loop):
         click.echo(line)
     if outcome.interrupted is not None:

@@ -16,6 +16,7 @@ commands (:mod:`rollo.robot.steering`); the turn-around turns twice the turn ang
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
@@ -269,7 +270,10 @@ def run_plan(
             step_start_s = clock.now_s()
             if on_step is not None:
                 on_step(step, step_start_s)
-            steering.run(step, send, clock, on_wait if clock.realtime else None, wait_slice_s)
+            # a virtual-clock closed loop takes seconds of wall time too: told, at most every
+            # wait_slice_s of wall time (its data time runs far ahead)
+            told = on_wait if on_wait is None or clock.realtime else _wall_throttled(on_wait, wait_slice_s)
+            steering.run(step, send, clock, told, wait_slice_s)
             timings.append(StepTiming(step, step_start_s, clock.now_s()))
             offset_s = clock.now_s() - start_s  # a timed step after it starts now
             continue
@@ -286,6 +290,19 @@ def run_plan(
         _hold(step, send, clock, step_start_s, step_end_s, repeat_every_s, on_wait, wait_slice_s)
         timings.append(StepTiming(step, step_start_s, step_end_s))
     return timings
+
+
+def _wall_throttled(on_wait: Callable[[Step, float], None], every_s: float) -> Callable[[Step, float], None]:
+    """``on_wait``, called at most every ``every_s`` of wall time (and at each new step)."""
+    last: list[tuple[Step | None, float]] = [(None, -math.inf)]
+
+    def told(step: Step, remaining_s: float) -> None:
+        now = time.monotonic()
+        if step is not last[0][0] or now - last[0][1] >= every_s:
+            last[0] = (step, now)
+            on_wait(step, remaining_s)
+
+    return told
 
 
 def _hold(
