@@ -146,8 +146,6 @@ def eval_command(
         raise click.UsageError("give --json or --csv, not both")
     if plot is not None and plot.suffix.lower() not in PLOT_FORMATS:
         raise click.UsageError(f"--plot {plot}: the file ends in {', '.join(PLOT_FORMATS)}")
-    if offset_search < 0:
-        raise click.UsageError("--offset-search must not be negative")
     fitted = read_params(params_file) if params_file is not None else None
     try:
         rpe: tuple[RpeDelta, ...] = DEFAULT_RPE

@@ -253,12 +253,9 @@ def replay(
     shows them). The estimate is compared with the logged one, or the truth.
     """
     input_format = detect_format(input_path) if input_format == "auto" else InputFormat(input_format)
-    bag_options = {"--control": control, "--pose": pose, "--truth": truth, "--tf": tf_frames, "--list": list_topics}
-    if input_format != InputFormat.ROSBAG:
-        given = [name for name, value in bag_options.items() if value]
-        if given:
-            raise click.UsageError(f"{', '.join(given)} need a ROS bag (--format rosbag)")
-    elif list_topics:
+    if list_topics and input_format != InputFormat.ROSBAG:  # an action, not a setting: the settings refuse the rest
+        raise click.UsageError("--list applies to --format rosbag (it lists a bag's topics)")
+    if list_topics:
         from rollo.formats.rosbag import list_topics as bag_topics
 
         for topic in bag_topics(input_path):

@@ -89,6 +89,8 @@ class EvalSettings:
             raise EvalError(f"--t-end ({end:g} s) must be after --t-start ({start:g} s)")
         if not self.rpe:
             raise EvalError("give at least one RPE delta")
+        if not (self.max_offset_s >= 0 and math.isfinite(self.max_offset_s)):
+            raise EvalError(f"--offset-search must not be negative, got {self.max_offset_s:g}")
         if self.truth_topic is not None:
             from rollo.formats.rosbag import is_bag
 

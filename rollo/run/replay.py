@@ -153,6 +153,14 @@ class ReplaySettings:
             ("--mocap-yaw-offset", self.mocap_yaw_offset_rad != 0.0, everywhere_but_2016),
             ("--meas-offset", self.meas_offset_s != 0.0, (InputFormat.EKF_RUN, *preprocessed)),
         ]
+        bag = self.bag
+        for option, value in (
+            ("--control", bag.control),
+            ("--pose", bag.pose),
+            ("--truth", bag.truth),
+            ("--tf", bag.tf),
+        ):
+            rules.append((option, value is not None, (InputFormat.ROSBAG,)))
         for option, given, formats in rules:
             if given and self.format not in formats:
                 where = ", ".join(str(f) for f in formats)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from rollo.formats.inputs import BagTopics
 from tests.conftest import invoke_rollo
 
 
@@ -61,6 +62,7 @@ def test_a_failed_run_is_exit_1(tmp_path: Path) -> None:
         ({"format": "rrd", "loop_phase_s": 0.05}, "--loop-phase applies to --timing seed"),
         ({"format": "rrd", "timing": "seed", "smooth": True}, "--smooth needs --timing ordered"),
         ({"format": "mrclam", "mocap_noise": (-0.01, 0.0)}, "--vicon-noise must not be negative"),
+        ({"format": "rrd", "bag": BagTopics(pose="/amcl_pose")}, "--pose applies to --format rosbag, not to rrd"),
     ],
 )
 def test_replay_settings_refuse_what_the_cli_refuses(settings: dict[str, object], message: str) -> None:
@@ -88,6 +90,8 @@ def test_replay_settings_default_as_the_cli_does() -> None:
     [
         (["--format", "rrd", "--vicon-seed", "3"], "--vicon-seed applies to --format mrclam, not to rrd"),
         (["--format", "rrd", "--vicon-outage", "10,20"], "--vicon-outage needs 0 < LENGTH < EVERY"),
+        (["--format", "rrd", "--control", "/odom"], "--control applies to --format rosbag, not to rrd"),
+        (["--format", "rrd", "--list"], "--list applies to --format rosbag"),
         (["--format", "rrd", "--mocap-mode", "mean", "--timing", "seed", "--loop-phase", "0.1"], None),
     ],
 )
