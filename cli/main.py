@@ -12,6 +12,7 @@ import click
 
 from rollo import __version__
 from rollo.errors import Interrupted, RolloError
+from rollo.filter import jit
 from rollo.io import console
 from rollo.process import freeze_for_exit, keep_freed_memory
 from rollo.robot.safety import install_process_handlers, raise_if_signalled
@@ -138,6 +139,8 @@ def main() -> None:
     # that also stops the robot.
     install_process_handlers()
     keep_freed_memory()
+    # the first filter run after install compiles for seconds: it says so (rollo.filter.jit)
+    jit.notice = lambda text: click.echo(f"rollo: {text}", err=True)
     # Rerun warns on stderr for every file written without its footer, which is what a live run
     # writes on purpose (rollo.record.sink); its other warnings stay. Before Rerun is imported.
     os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")

@@ -47,6 +47,19 @@ def _private_home() -> None:
 _private_home()
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """The filter's and the smoother's kernels compiled into numba's cache once, by the
+    controller, before any worker or command starts: on a fresh install the first filter run
+    would compile in whichever test ran it first, and say so on its stderr."""
+    if hasattr(session.config, "workerinput"):  # an xdist worker: the controller did it
+        return
+    from rollo.filter.batch import warm_up
+    from rollo.filter.smoother import warm_up as warm_up_smoother
+
+    warm_up()
+    warm_up_smoother()
+
+
 @pytest.fixture(autouse=True)
 def _strict_rerun() -> None:
     rr.set_strict_mode(True)

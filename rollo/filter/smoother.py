@@ -117,6 +117,16 @@ def _kernels() -> SimpleNamespace:
     return compile_in_place(globals(), ("wrap_angle_scalar", "inverse_sym3", "_backward"))
 
 
+def warm_up() -> None:
+    """Compile the backward pass, or load it from numba's cache, now: a smoothed run of three
+    made-up rows, whose argument types are those of every run."""
+    odometry = Odometry(np.array([0.0, 0.05, 0.1]), np.full(3, 10.0), np.full(3, 12.0))
+    result, _, prediction = run_batch_predicted(
+        odometry, Trajectory(np.array([0.0, 0.1]), np.zeros((2, 3))), FilterConfig()
+    )
+    rts_smooth(result, prediction)
+
+
 def rts_smooth(result: FilterResult, prediction: Prediction, wrap: bool = True) -> Trajectory:
     """The smoothed states and covariances of a forward run (see the module's text)."""
     n = len(result)
@@ -194,4 +204,4 @@ def offline_run(
     return result, events, smoothed
 
 
-__all__ = ["OfflineRun", "offline_run", "restart_runs", "rts_smooth", "smooth_run"]
+__all__ = ["OfflineRun", "offline_run", "restart_runs", "rts_smooth", "smooth_run", "warm_up"]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -144,3 +146,39 @@ def test_status_arrays_are_compared_without_running_python_code() -> None:
     assert smoothed is not None and views[1].any() and views[2].any() and events
     assert "offline_run" in frames  # the profile saw the run
     assert [name for name in frames if name.startswith("EnumType")] == []
+
+
+def test_a_first_compile_is_told_once_and_a_cached_one_is_not(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """Issue 26, item 4: the first filter run after install compiles for seconds; it says so on
+    one line. Kernels whose numba cache index is there load quietly."""
+    from types import SimpleNamespace
+
+    from rollo.filter import jit
+
+    told: list[str] = []
+    monkeypatch.setattr(jit, "notice", told.append)
+    monkeypatch.setattr(jit, "_TOLD", [])
+    monkeypatch.setattr(jit, "_DISPATCHERS", {})  # the real kernels' stay as they are
+    (tmp_path / "kept.nbi").write_text("")
+
+    def dispatcher(index: str) -> SimpleNamespace:
+        return SimpleNamespace(_cache=SimpleNamespace(_cache_file=SimpleNamespace(_index_path=str(tmp_path / index))))
+
+    assert jit.cached(dispatcher("kept.nbi")) and not jit.cached(dispatcher("missing.nbi"))
+    assert jit.cached(SimpleNamespace())  # a numba whose cache layout changed: says nothing
+
+    def made(index: str) -> Callable[..., object]:
+        return lambda function: dispatcher(index)
+
+    def kernel() -> None: ...
+
+    import numba
+
+    monkeypatch.setattr(numba, "njit", lambda **_: made("kept.nbi"))
+    jit.compile_in_place({"kernel": kernel}, ["kernel"])
+    assert told == []
+    monkeypatch.setattr(numba, "njit", lambda **_: made("missing.nbi"))
+    for _ in range(2):  # told once a process
+        monkeypatch.setattr(jit, "_DISPATCHERS", {})
+        jit.compile_in_place({"kernel": kernel}, ["kernel"])
+    assert told == ["compiling the filter's kernels with numba: once after install, a few seconds (then cached)"]
