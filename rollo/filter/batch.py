@@ -401,8 +401,19 @@ def warm_up() -> None:
     """Compile the kernels, or load them from numba's cache, now: by a run over three rows of
     made-up input, whose argument types are those of every run. A replay does it while another
     process reads its input."""
+    odometry, measurements, config = _warm_up_input()
+    run_batch(odometry, measurements, config)
+
+
+def _warm_up_input() -> tuple[Odometry, Trajectory, FilterConfig]:
+    """Three rows of made-up input, whose argument types are those of every run."""
     odometry = Odometry(np.array([0.0, 0.05, 0.1]), np.full(3, 10.0), np.full(3, 12.0))
-    run_batch(odometry, Trajectory(np.array([0.0, 0.1]), np.zeros((2, 3))), FilterConfig())
+    return odometry, Trajectory(np.array([0.0, 0.1]), np.zeros((2, 3))), FilterConfig()
+
+
+def warm_up_run() -> tuple[FilterResult, list[FilterEvent], Prediction]:
+    """The warm-up's input run with each row's prediction (what the smoother's warm-up smooths)."""
+    return run_batch_predicted(*_warm_up_input())
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,8 +5,8 @@ being read in another process (:func:`rollo.filter.batch.warm_up`)."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
@@ -53,4 +53,4 @@ def cached(dispatcher: Any) -> bool:
         index_path = dispatcher._cache._cache_file._index_path
     except AttributeError:
         return True
-    return bool(os.path.exists(index_path))
+    return Path(index_path).exists()

@@ -30,7 +30,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from rollo.filter.batch import Prediction, inverse_sym3, run_batch, run_batch_predicted
+from rollo.filter.batch import Prediction, inverse_sym3, run_batch, run_batch_predicted, warm_up_run
 from rollo.filter.jit import compile_in_place
 from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, StatusCode
 from rollo.numerics.angles import wrap_angle_scalar
@@ -120,10 +120,7 @@ def _kernels() -> SimpleNamespace:
 def warm_up() -> None:
     """Compile the backward pass, or load it from numba's cache, now: a smoothed run of three
     made-up rows, whose argument types are those of every run."""
-    odometry = Odometry(np.array([0.0, 0.05, 0.1]), np.full(3, 10.0), np.full(3, 12.0))
-    result, _, prediction = run_batch_predicted(
-        odometry, Trajectory(np.array([0.0, 0.1]), np.zeros((2, 3))), FilterConfig()
-    )
+    result, _, prediction = warm_up_run()
     rts_smooth(result, prediction)
 
 

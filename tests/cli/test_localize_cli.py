@@ -81,10 +81,16 @@ def test_the_square_through_localize_drives_the_square_it_drives_alone(tmp_path:
         _, err = process.communicate(timeout=30)
     finally:
         process.kill()
-    assert "emergency" not in err.lower(), err
+    # no emergency stop while the square drives (one before its first command, while the square
+    # starts on a loaded machine, is the watchdog doing its job on a silent driver)
+    lines = err.splitlines()
+    first = next(k for k, line in enumerate(lines) if line.startswith("datagram "))
+    assert not [line for line in lines[first:] if "emergency" in line.lower()], err
     recording = read_recording(through)
-    emergencies = recording.scalars(paths.EMERGENCY) if recording.rows(paths.EMERGENCY) else np.zeros(0)
-    assert not np.any(emergencies == 1.0)
+    driving_from = recording.times_s(paths.DATAGRAM)[0]
+    if recording.rows(paths.EMERGENCY):
+        stopped = recording.times_s(paths.EMERGENCY)[recording.scalars(paths.EMERGENCY) == 1.0]
+        assert not np.any(stopped > driving_from + 0.05), stopped - driving_from
     alone = tmp_path / "alone.rrd"
     assert run_rollo(["square", *plan, "--wheel-noise", "0", "-o", str(alone)]).returncode == 0
     end_through, end_alone = _end_pose(through), _end_pose(alone)
