@@ -100,6 +100,9 @@ def _wallclock_tests_run_alone(request: pytest.FixtureRequest) -> Iterator[None]
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    # the slow tests handed out first: the two workers finish together, not one with a long
+    # test left at the end (the order within each kind is the collection's)
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
     for item in items:
         # wall-clock tests on one worker, one after another: they never load each other
         if item.get_closest_marker("wallclock") is not None:

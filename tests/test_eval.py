@@ -158,7 +158,7 @@ def test_many_recordings_one_row_each_their_mean_and_the_same_table_on_two_proce
         )
         assert made.returncode == 0, made.stderr
     (runs / "x_text.rrd").write_text("not a recording\n")
-    one = run_rollo(["eval", str(runs), "-j", "1"])
+    one = invoke_rollo(["eval", str(runs), "-j", "1"])  # no worker: in this process
     two = run_rollo(["eval", str(runs), "-j", "2"])
     assert one.returncode == two.returncode == 1  # one recording could not be evaluated
     assert one.stdout == two.stdout
