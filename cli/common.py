@@ -31,6 +31,8 @@ from rollo.cli.options import (
     option_group,
     overwrite_option,
     params_option,
+    renamed_option,
+    renamed_value,
     rrd_path,
 )
 from rollo.errors import RolloError
@@ -54,7 +56,7 @@ if TYPE_CHECKING:
 
 
 def _sim_config(
-    seed: int,
+    seed: int | None,
     radius_ratio: float,
     axle_length: float | None,
     wheel_noise: float,
@@ -68,6 +70,7 @@ def _sim_config(
 ) -> SimConfig:
     """The simulated robot and its mocap; bad values are usage errors."""
     extra = {} if axle_length is None else {"axle_length_m": axle_length}
+    seed = renamed_value(click.get_current_context(), "seed", "--sim-seed", seed, 0)  # or its old --seed
     try:
         return SimConfig(
             seed=seed,
@@ -87,10 +90,10 @@ def _sim_config(
 
 
 #: Options that shape the simulated robot and its mocap: the command gets ``sim: SimConfig``.
-sim_options = option_group(
+_sim_group = option_group(
     "sim",
     [
-        click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the simulator's noise."),
+        click.option("--sim-seed", "seed", type=SEED, default=None, help="Seed of the simulator's noise [default: 0]."),
         click.option(
             "--radius-ratio",
             type=float,
@@ -157,6 +160,11 @@ sim_options = option_group(
     ],
     _sim_config,
 )
+
+
+def sim_options(func: F) -> F:
+    """The simulator's options (:data:`_sim_group`) and ``--seed``, the old name of ``--sim-seed``."""
+    return renamed_option("--seed", "--sim-seed", "seed", SEED)(_sim_group(func))
 
 
 def _viewer(view: bool, connect_url: str | None) -> ViewerOptions:

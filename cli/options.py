@@ -187,7 +187,8 @@ def renamed_option(old: str, new: str, dest: str, type_: click.ParamType[Any]) -
         click.echo(f"{ctx.command_path}: {old} is now {new} (the old name goes in the next release)", err=True)
         ctx.meta.setdefault(_RENAMED, {})[dest] = (old, value)
 
-    return click.option(old, type=type_, default=None, hidden=True, expose_value=False, callback=callback)
+    name = f"renamed_{dest}"  # its own parameter name: the new option may keep the old one's
+    return click.option(old, name, type=type_, default=None, hidden=True, expose_value=False, callback=callback)
 
 
 def renamed_value(ctx: click.Context, dest: str, new: str, value: T | None, default: T) -> T:

@@ -154,7 +154,17 @@ def test_many_recordings_one_row_each_their_mean_and_the_same_table_on_two_proce
     runs.mkdir()
     for seed in (1, 2):
         made = run_rollo(
-            ["square", "--forward-time", "4", "--turn-time", "2", "--seed", str(seed), "-o", str(runs / f"s{seed}.rrd")]
+            [
+                "square",
+                "--forward-time",
+                "4",
+                "--turn-time",
+                "2",
+                "--sim-seed",
+                str(seed),
+                "-o",
+                str(runs / f"s{seed}.rrd"),
+            ]
         )
         assert made.returncode == 0, made.stderr
     (runs / "x_text.rrd").write_text("not a recording\n")

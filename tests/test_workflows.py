@@ -50,7 +50,19 @@ def _errors(document: dict[str, object], subject: str, metric: str) -> dict[str,
 def test_calibrate_the_first_half_then_replay_eval_check_export_and_evo_agree(tmp_path: Path) -> None:
     run, params = tmp_path / "w.rrd", tmp_path / "w.toml"
     _ok(
-        ["square", "--order", "1", "--mocap-noise", "0.003", "--mocap-outage", "40,8", "--seed", "3", "-o", str(run)],
+        [
+            "square",
+            "--order",
+            "1",
+            "--mocap-noise",
+            "0.003",
+            "--mocap-outage",
+            "40,8",
+            "--sim-seed",
+            "3",
+            "-o",
+            str(run),
+        ],
         own_process=True,
     )
     _ok(["calibrate", str(run), "--fraction", "0.5", "-o", str(params)], own_process=True)

@@ -197,7 +197,7 @@ def test_a_full_disk_keeps_an_older_eval_series(small_disk: Path, tmp_path: Path
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["square", "--seed", "-5"], "Invalid value for '--seed': -5 is not in the range"),
+        (["square", "--sim-seed", "-5"], "Invalid value for '--sim-seed': -5 is not in the range"),
         (["square", "--order", "1000000", "--forward-time", "0.0001"], "Invalid value for '--order'"),
         (["square", "--forward-time", "0.0001"], "Invalid value for '--forward-time': must be 0.1..3600 s"),
         (["square", "--mocap-noise", "nan"], "every number must be finite"),

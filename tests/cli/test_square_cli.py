@@ -83,7 +83,7 @@ def simulated_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, 
     folder = tmp_path_factory.mktemp("sim")
     started = time.monotonic()
     result = run_rollo(
-        ["square", "--order", "2", "--radius-ratio", "1.01", "--seed", "5", "-o", str(folder / "run.rrd")],
+        ["square", "--order", "2", "--radius-ratio", "1.01", "--sim-seed", "5", "-o", str(folder / "run.rrd")],
         timeout_s=120.0,
     )
     elapsed = time.monotonic() - started
@@ -164,7 +164,7 @@ def test_same_seed_same_run(tmp_path: Path) -> None:
                 "2",
                 "--turn-time",
                 "1",
-                "--seed",
+                "--sim-seed",
                 "9",
                 "-o",
                 str(tmp_path / f"{name}.rrd"),
@@ -290,7 +290,7 @@ def _e_max_mm(stdout: str) -> float:
 def test_the_umbmark_loop_closes_the_square(tmp_path: Path) -> None:
     """Borenstein & Feng's procedure on a Rollo with E_d 1.02 and a 22 mm axle: a closed-loop
     square of order 2 on the nominal model, calibrate on it, the same square on the fit."""
-    robot = ["--radius-ratio", "1.02", "--axle-length", "0.022", "--seed", "3"]
+    robot = ["--radius-ratio", "1.02", "--axle-length", "0.022", "--sim-seed", "3"]
     square = ["square", "--order", "2", "--leg-length", "1.81", "--turn-angle", "90", *robot]
     before = run_rollo([*square, "-o", str(tmp_path / "before.rrd")])
     assert before.returncode == 0, before.stderr

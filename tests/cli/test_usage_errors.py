@@ -120,3 +120,16 @@ def test_replay_s_old_option_names_still_work_for_a_release_and_say_so(tmp_path:
     both = invoke_rollo(["replay", str(tmp_path), "--format", "mrclam", "--vicon-seed", "1", "--seed", "2"])
     assert both.returncode == 2 and "give --vicon-seed or --seed, not both" in both.stderr
     assert "--outage" not in invoke_rollo(["replay", "--help"]).stdout.replace("--vicon-outage", "")
+
+
+def test_the_simulator_s_seed_says_its_stream_and_its_old_name_still_works(tmp_path: Path) -> None:
+    """Issue 26, item 2: ``--seed`` was the simulator's noise in the live commands and MRCLAM's in
+    replay; it is ``--sim-seed`` now (and replay's ``--vicon-seed``), the old name taken, said."""
+    done = invoke_rollo(["square", "--seed", "3", "--sim-seed", "3", "-o", str(tmp_path / "s.rrd")])
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == [
+        "rollo square: --seed is now --sim-seed (the old name goes in the next release)",
+        "rollo square: error: give --sim-seed or --seed, not both (--seed is its old name) (see --help)",
+    ]
+    helped = invoke_rollo(["square", "--help"]).stdout
+    assert "--sim-seed" in helped and "--seed " not in helped

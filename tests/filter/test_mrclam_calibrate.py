@@ -403,7 +403,7 @@ def test_calibrate_pools_several_runs_of_one_robot(tmp_path: Path) -> None:
     runs = tmp_path / "runs"
     runs.mkdir()
     for order, seed in ((1, 1), (2, 2)):
-        square = ["square", "--order", str(order), "--leg-length", "0.6", *robot, "--seed", str(seed)]
+        square = ["square", "--order", str(order), "--leg-length", "0.6", *robot, "--sim-seed", str(seed)]
         made = run_rollo([*square, "-o", str(runs / f"square{order}.rrd")])
         assert made.returncode == 0, made.stderr
     pooled = run_rollo(["calibrate", str(runs), "-o", str(tmp_path / "pooled.toml")], timeout_s=120.0)
@@ -454,7 +454,7 @@ def test_calibrate_on_two_processes_fits_the_same(tmp_path: Path) -> None:
     assert (tmp_path / "one.toml").read_text() == (tmp_path / "two.toml").read_text()
     # pooled, the grid over both runs: this process and a worker started while the runs are read
     second = tmp_path / "square2.rrd"
-    made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "--seed", "2", "-o", str(second)])
+    made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "--sim-seed", "2", "-o", str(second)])
     assert made.returncode == 0, made.stderr
     pooled_one = invoke_rollo(["calibrate", str(run), str(second), "-o", str(tmp_path / "p1.toml"), "-j", "1"])
     pooled_two = run_rollo(["calibrate", str(run), str(second), "-o", str(tmp_path / "p2.toml"), "--jobs", "2"])
