@@ -19,16 +19,11 @@ from rollo.robot.square import (
     MAX_TURN_ANGLE_DEG,
     ClosedLoop,
     parse_speed,
-    plan_duration_s,
-    square_plan,
     step_time_problem,
 )
 
 if TYPE_CHECKING:
     pass
-
-#: The virtual clock simulates at 120 Hz in memory: a plan longer than this is a mistake (s).
-MAX_VIRTUAL_PLAN_S = 4 * 3600.0
 
 
 def step_seconds(ctx: click.Context, param: click.Parameter, value: float) -> float:
@@ -134,30 +129,22 @@ def square(
     from rollo.run.square import SquareSettings, describe_outcome, run_square
 
     closed_loop = _closed_loop(leg_length, turn_angle, forward_time, speed, run)
-    try:
-        plan = square_plan(order, forward_time, turn_time, speed, closed_loop)
+    try:  # the settings check the plan (its steps, its length on the virtual clock): usage errors
+        settings = SquareSettings(
+            order=order,
+            forward_time_s=forward_time,
+            turn_time_s=turn_time,
+            speed=speed,
+            robot=robot,
+            realtime=realtime,
+            sim=run.sim,
+            output=run.output_path("square"),
+            viewer=run.viewer,
+            live_filter=run.live_filter,
+            closed_loop=closed_loop,
+        )
     except PlanError as exc:
         raise click.UsageError(str(exc)) from None
-    if robot is None and not realtime:
-        total_s = plan_duration_s(plan)
-        if total_s > MAX_VIRTUAL_PLAN_S:
-            raise click.UsageError(
-                f"the plan holds {total_s / 3600:.1f} h of commands; the virtual-clock simulator runs at most"
-                f" {MAX_VIRTUAL_PLAN_S / 3600:g} h (use fewer or shorter legs, or --realtime)"
-            )
-    settings = SquareSettings(
-        order=order,
-        forward_time_s=forward_time,
-        turn_time_s=turn_time,
-        speed=speed,
-        robot=robot,
-        realtime=realtime or robot is not None,
-        sim=run.sim,
-        output=run.output_path("square"),
-        viewer=run.viewer,
-        live_filter=run.live_filter,
-        closed_loop=closed_loop,
-    )
     live_output()
     status = StatusLine()
     try:

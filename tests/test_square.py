@@ -158,3 +158,17 @@ def test_an_interrupted_simulated_square_does_not_say_it_had_no_simulator() -> N
     assert not any("no simulator" in line for line in lines)
     blind = SquareOutcome(Path("s.rrd"), 10, (), None, None, "robot 10.0.0.2:900")
     assert "no ground truth (no simulator, no mocap): no UMBmark summary" in describe_outcome(blind, 6.0)
+
+
+def test_square_settings_refuse_what_the_command_line_does() -> None:
+    """Issue 26, item 3: the plan is checked by the settings, so the Python API gives the CLI's
+    errors; a robot's square runs on the wall clock."""
+    from rollo.errors import PlanError
+    from rollo.run.square import SquareSettings
+
+    with pytest.raises(PlanError, match=r"order must be in 1\.\.100, got 0"):
+        SquareSettings(order=0)
+    with pytest.raises(PlanError, match="the virtual-clock simulator runs at most 4 h"):
+        SquareSettings(order=100, forward_time_s=3600.0)
+    on_robot = SquareSettings(order=100, forward_time_s=3600.0, robot="127.0.0.1:9")
+    assert on_robot.realtime

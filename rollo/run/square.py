@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rollo.errors import Interrupted
+from rollo.errors import Interrupted, PlanError
 from rollo.io.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.io.files import check_output
 from rollo.numerics.trajectory import Trajectory
@@ -62,6 +62,23 @@ class SquareSettings:
     viewer: ViewerOptions = field(default_factory=ViewerOptions)
     live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
     closed_loop: ClosedLoop | None = None  # legs and turns on dead reckoning instead of times
+
+    def __post_init__(self) -> None:
+        """The plan checked here, so the Python API refuses what the command line does: a real
+        robot runs on the wall clock; a virtual-clock plan holds at most :data:`MAX_VIRTUAL_PLAN_S`."""
+        if self.robot is not None and not self.realtime:
+            object.__setattr__(self, "realtime", True)
+        plan = square_plan(self.order, self.forward_time_s, self.turn_time_s, self.speed, self.closed_loop)
+        total_s = plan_duration_s(plan)
+        if not self.realtime and total_s > MAX_VIRTUAL_PLAN_S:
+            raise PlanError(
+                f"the plan holds {total_s / 3600:.1f} h of commands; the virtual-clock simulator runs at most"
+                f" {MAX_VIRTUAL_PLAN_S / 3600:g} h (use fewer or shorter legs, or --realtime)"
+            )
+
+
+#: The virtual clock simulates at 120 Hz in memory: a plan longer than this is a mistake (s).
+MAX_VIRTUAL_PLAN_S = 4 * 3600.0
 
 
 @dataclass(frozen=True, slots=True)
