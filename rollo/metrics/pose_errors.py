@@ -119,17 +119,28 @@ def _same_length(estimate: Trajectory, reference: Trajectory) -> None:
         raise MetricsError("associate the trajectories first: they differ in length")
 
 
+def _consecutive(ids: list[int] | np.ndarray) -> np.ndarray:
+    """The (k, 2) pairs of consecutive pair ends: (ids[0], ids[1]), (ids[1], ids[2]), …"""
+    ends = np.asarray(ids, dtype=np.int64)
+    return np.column_stack([ends[:-1], ends[1:]]) if len(ends) > 1 else np.zeros((0, 2), np.int64)
+
+
+def _pairs_by_sum(steps: np.ndarray, delta: float) -> np.ndarray:
+    """evo's consecutive pairs by an amount summed along the trajectory (path, angle turned): a
+    new pair end whenever the sum of ``steps`` since the last one reaches ``delta``."""
+    ids = [0]
+    summed = 0.0
+    for i, step in enumerate(steps.tolist(), start=1):  # sequential by definition (the sum restarts)
+        summed += step
+        if summed >= delta:
+            ids.append(i)
+            summed = 0.0
+    return _consecutive(ids)
+
+
 def pairs_by_path(trajectory: Trajectory, delta_m: float) -> np.ndarray:
     """evo's consecutive pairs by path length: a new pair end whenever ≥ ``delta_m`` was travelled."""
-    steps = np.hypot(*np.diff(trajectory.xy, axis=0).T)
-    ids = [0]
-    travelled = 0.0
-    for i, step in enumerate(steps.tolist(), start=1):  # sequential by definition (the sum restarts)
-        travelled += step
-        if travelled >= delta_m:
-            ids.append(i)
-            travelled = 0.0
-    return np.column_stack([ids[:-1], ids[1:]]).astype(np.int64) if len(ids) > 1 else np.zeros((0, 2), np.int64)
+    return _pairs_by_sum(np.hypot(*np.diff(trajectory.xy, axis=0).T), delta_m)
 
 
 def pairs_by_time(trajectory: Trajectory, delta_s: float) -> np.ndarray:
@@ -142,27 +153,18 @@ def pairs_by_time(trajectory: Trajectory, delta_s: float) -> np.ndarray:
         if nxt >= len(t):
             break
         ids.append(nxt)
-    return np.column_stack([ids[:-1], ids[1:]]).astype(np.int64) if len(ids) > 1 else np.zeros((0, 2), np.int64)
+    return _consecutive(ids)
 
 
 def pairs_by_rows(count: int, delta: int) -> np.ndarray:
     """evo's consecutive pairs by index: rows 0, delta, 2·delta, …"""
-    ids = np.arange(0, count, delta, dtype=np.int64)
-    return np.column_stack([ids[:-1], ids[1:]]) if len(ids) > 1 else np.zeros((0, 2), np.int64)
+    return _consecutive(np.arange(0, count, delta, dtype=np.int64))
 
 
 def pairs_by_angle(trajectory: Trajectory, delta_rad: float) -> np.ndarray:
     """evo's consecutive pairs by angle: a new pair end whenever the heading turned (summed
     |Δθ| along the path) reaches ``delta_rad``."""
-    turns = np.abs(wrap_angle(np.diff(trajectory.theta)))
-    ids = [0]
-    turned = 0.0
-    for i, turn in enumerate(turns.tolist(), start=1):  # sequential by definition (the sum restarts)
-        turned += turn
-        if turned >= delta_rad:
-            ids.append(i)
-            turned = 0.0
-    return np.column_stack([ids[:-1], ids[1:]]).astype(np.int64) if len(ids) > 1 else np.zeros((0, 2), np.int64)
+    return _pairs_by_sum(np.abs(wrap_angle(np.diff(trajectory.theta))), delta_rad)
 
 
 def pairs(trajectory: Trajectory, delta: RpeDelta) -> np.ndarray:
