@@ -13,7 +13,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Concatenate, ParamSpec
+from typing import Any, Concatenate, Generic, ParamSpec, TypeVar
 
 import numpy as np
 import rerun as rr
@@ -92,6 +92,30 @@ FLUSH_SPAN_S = 0.25
 #: so columns of this span (s of data, milliseconds of wall time) cost the writer a fraction of
 #: the calls (a closed-loop square sends a datagram every tick).
 VIRTUAL_FLUSH_SPAN_S = 5.0
+
+
+T = TypeVar("T")
+
+
+class _SpanBuffer(Generic[T]):
+    """Parts of a stream held until they span ``span_s`` of data time, then sent in columns."""
+
+    def __init__(self, span_s: float) -> None:
+        self.span_s = span_s
+        self._parts: list[T] = []
+        self._first_s = 0.0
+
+    def add(self, part: T, first_s: float, last_s: float) -> bool:
+        """Hold ``part`` (its stamps from ``first_s`` to ``last_s``); whether it is time to send."""
+        if not self._parts:
+            self._first_s = first_s
+        self._parts.append(part)
+        return last_s - self._first_s >= self.span_s
+
+    def take(self) -> list[T]:
+        """What is held, in order; the buffer empty."""
+        parts, self._parts = self._parts, []
+        return parts
 
 
 @dataclass(frozen=True, slots=True)
@@ -189,9 +213,10 @@ class Recorder:
         self._scalars = ScalarLog(self.styles, self.times)
         self.flush_span_s = flush_span_s
         self._buffer: list[SimSamples] = []
-        self._filter_buffer: list[FilterResult] = []
-        self._datagram_buffer: list[tuple[float, bytes, bool]] = []  # (t, datagram, with wheel speeds)
-        self._reckoning_buffer: list[Trajectory] = []
+        self._filter_buffer: _SpanBuffer[FilterResult] = _SpanBuffer(flush_span_s)
+        # (t, datagram, with its wheel speeds)
+        self._datagram_buffer: _SpanBuffer[tuple[float, bytes, bool]] = _SpanBuffer(flush_span_s)
+        self._reckoning_buffer: _SpanBuffer[Trajectory] = _SpanBuffer(flush_span_s)
         self._estimate_trail = Trail()
         self._dead_reckoning_trail = Trail()
         self._truth_trail = Trail()
@@ -213,14 +238,13 @@ class Recorder:
         itself, as the driver does at every tick) the modelled wheel speeds."""
         with self.sink.writing() as rec:
             self.datagrams += 1
-            self._datagram_buffer.append((t_s, datagram, with_wheel_speeds))
-            if t_s - self._datagram_buffer[0][0] >= self.flush_span_s:
+            if self._datagram_buffer.add((t_s, datagram, with_wheel_speeds), t_s, t_s):
                 self._flush_datagrams(rec)
 
     def _flush_datagrams(self, rec: rr.RecordingStream) -> None:
-        if not self._datagram_buffer:
+        rows = self._datagram_buffer.take()
+        if not rows:
             return
-        rows, self._datagram_buffer = self._datagram_buffer, []
         decoded = [decode_datagram(datagram) for _, datagram, _ in rows]
         log_datagrams(
             rec,
@@ -379,14 +403,13 @@ class Recorder:
     def filter_rows(self, rows: FilterResult) -> None:
         """Rows of the live filter, buffered and sent in columns."""
         with self.sink.writing() as rec:
-            self._filter_buffer.append(rows)
-            if rows.t_s[-1] - self._filter_buffer[0].t_s[0] >= self.flush_span_s:
+            if self._filter_buffer.add(rows, float(rows.t_s[0]), float(rows.t_s[-1])):
                 self._flush_filter(rec)
 
     def _flush_filter(self, rec: rr.RecordingStream) -> None:
-        if not self._filter_buffer:
+        parts = self._filter_buffer.take()
+        if not parts:
             return
-        parts, self._filter_buffer = self._filter_buffer, []
         chunk = FilterResult.concatenate(parts)
         if self._availability is None:
             self._availability = Availability(self.outage_timeout_s)
@@ -449,14 +472,13 @@ class Recorder:
         if not len(reckoned):
             return
         with self.sink.writing() as rec:
-            self._reckoning_buffer.append(reckoned)
-            if reckoned.t_s[-1] - self._reckoning_buffer[0].t_s[0] >= self.flush_span_s:
+            if self._reckoning_buffer.add(reckoned, float(reckoned.t_s[0]), float(reckoned.t_s[-1])):
                 self._flush_reckoning(rec)
 
     def _flush_reckoning(self, rec: rr.RecordingStream) -> None:
-        if not self._reckoning_buffer:
+        parts = self._reckoning_buffer.take()
+        if not parts:
             return
-        parts, self._reckoning_buffer = self._reckoning_buffer, []
         reckoned = Trajectory.concatenate(parts)
         log_dead_reckoning(rec, self.styles, self.times, self._dead_reckoning_trail, reckoned)
 
