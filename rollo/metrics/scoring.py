@@ -31,9 +31,11 @@ DEFAULT_MAX_GAP_S = 0.5
 GAP_PERIODS = 2.0
 
 
-def truth_max_gap_s(truth: Trajectory) -> float:
-    """The longest gap (s) the truth is interpolated across: 0.5 s, or twice its median period
-    when it is slower than 4 Hz."""
+def truth_max_gap_s(truth: Trajectory, given_s: float | None = None) -> float:
+    """The longest gap (s) the truth is interpolated across: ``given_s`` when given, else 0.5 s,
+    or twice its median period when it is slower than 4 Hz."""
+    if given_s is not None:
+        return given_s
     if len(truth) < 2:
         return DEFAULT_MAX_GAP_S
     return max(DEFAULT_MAX_GAP_S, GAP_PERIODS * float(np.median(np.diff(truth.t_s))))
@@ -101,13 +103,11 @@ class Score:
         return line
 
 
-def _as_recorded(estimate: Trajectory) -> Trajectory:
+def _one_per_recorded_stamp(estimate: Trajectory) -> Trajectory:
     """The estimate ordered, one row per stamp in whole nanoseconds (the last row of a stamp), as
     its recording holds it: replay, which gives stamps as they are recorded
     (:func:`rollo.numerics.timeseries.recorded_stamps_s`), scores what eval reads back."""
-    keep = last_per_stamp(np.rint(estimate.t_s * 1e9))
-    covariance = None if estimate.covariance is None else estimate.covariance[keep]
-    return Trajectory(estimate.t_s[keep], estimate.pose[keep], covariance)
+    return estimate.select(last_per_stamp(np.rint(estimate.t_s * 1e9)))
 
 
 def score(
@@ -125,8 +125,8 @@ def score(
     there (not across gaps longer than ``max_gap_s``, by default :func:`truth_max_gap_s`;
     ``offset_s`` added to the estimate's stamps), moved by ``alignment``. ``availability``
     (stamps, 1/0 steps) marks the outages."""
-    ordered = _as_recorded(estimate)
-    _, est, ref = associate(ordered, truth, truth_max_gap_s(truth) if max_gap_s is None else max_gap_s, offset_s)
+    ordered = _one_per_recorded_stamp(estimate)
+    _, est, ref = associate(ordered, truth, truth_max_gap_s(truth, max_gap_s), offset_s)
     moved, _, _ = align(est, ref, alignment)
     outage = np.zeros(len(est), dtype=bool) if availability is None else inside_outages(est.t_s, *availability)
     return Score(name, ape(moved, ref), outage, len(ordered), moved, ref)
@@ -138,8 +138,8 @@ def nees_against(
     """The NEES of an estimate with its covariances against the truth interpolated at its rows
     (not aligned: an alignment would move the errors the covariance describes): the estimate
     and the truth associated, and the NEES of each of those rows."""
-    ordered = _as_recorded(estimate)
-    _, est, ref = associate(ordered, truth, truth_max_gap_s(truth) if max_gap_s is None else max_gap_s, offset_s)
+    ordered = _one_per_recorded_stamp(estimate)
+    _, est, ref = associate(ordered, truth, truth_max_gap_s(truth, max_gap_s), offset_s)
     return est, ref, nees(est.pose, est.covariances, ref.pose)
 
 

@@ -101,6 +101,10 @@ class EvalSettings:
     def windowed(self) -> bool:
         return self.t_start_s is not None or self.t_end_s is not None
 
+    def gap_s(self, truth: Trajectory) -> float:
+        """The longest truth gap interpolated across: the settings', else the truth's own rule."""
+        return truth_max_gap_s(truth, self.max_gap_s)
+
 
 def _in_window(t_s: np.ndarray, origin_s: float, settings: EvalSettings) -> np.ndarray:
     """Which stamps fall in the settings' window (s from ``origin_s``, the run's start)."""
@@ -502,8 +506,7 @@ def outage_drift(
             continue
         ends = Trajectory(result.t_s[rows], result.x[rows])
         if settings.alignment != Alignment.NONE:  # the re-run moved onto the truth as the APE's estimate is
-            gap_s = truth_max_gap_s(truth) if settings.max_gap_s is None else settings.max_gap_s
-            _, est, ref = associate(Trajectory.of(result.t_s, result.x), truth, gap_s)
+            _, est, ref = associate(Trajectory.of(result.t_s, result.x), truth, settings.gap_s(truth))
             _, angle, translation = align(est, ref, settings.alignment)
             ends = moved(ends, angle, translation)
         true_end = interpolate(truth, ends.t_s)
@@ -536,8 +539,7 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
     try:
         offset = 0.0
         if settings.max_offset_s > 0:
-            gap_s = truth_max_gap_s(truth) if settings.max_gap_s is None else settings.max_gap_s
-            offset = best_time_offset(estimate, truth, settings.max_offset_s, settings.alignment, gap_s)
+            offset = best_time_offset(estimate, truth, settings.max_offset_s, settings.alignment, settings.gap_s(truth))
         availability = recorded_availability(recording)
         subjects = [_subject("estimate", estimate, truth, settings, offset, availability)]
         smoothed_nees = None
