@@ -21,7 +21,6 @@ from rollo.cli.options import (
 from rollo.filter.model import DEFAULT_NOISE_STD
 from rollo.metrics.association import Alignment
 from rollo.metrics.pose_errors import DELTA_UNITS
-from rollo.run.eval_plot import PLOT_FORMATS
 
 if TYPE_CHECKING:
     from rollo.run.eval import EvalSettings
@@ -140,12 +139,15 @@ def eval_command(
     from rollo.metrics.pose_errors import DEFAULT_RPE, RpeDelta
     from rollo.record.reader import read_recording
     from rollo.run.eval import EvalError, EvalSettings, evaluate, write_series
-    from rollo.run.eval_plot import check_plot_path, write_plot
+    from rollo.run.eval_plot import PlotError, check_plot_path, plot_format, write_plot
 
     if as_json and as_csv:
         raise click.UsageError("give --json or --csv, not both")
-    if plot is not None and plot.suffix.lower() not in PLOT_FORMATS:
-        raise click.UsageError(f"--plot {plot}: the file ends in {', '.join(PLOT_FORMATS)}")
+    if plot is not None:
+        try:
+            plot_format(plot)
+        except PlotError as exc:  # a suffix it cannot write: a usage error
+            raise click.UsageError(str(exc)) from None
     fitted = read_params(params_file) if params_file is not None else None
     try:
         rpe: tuple[RpeDelta, ...] = DEFAULT_RPE

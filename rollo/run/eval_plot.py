@@ -29,10 +29,17 @@ class PlotError(RolloError):
     """The plot cannot be made (no matplotlib, a suffix it does not write)."""
 
 
+def plot_format(path: Path) -> str:
+    """The format matplotlib writes ``path`` in, by its suffix; a suffix it is not is refused."""
+    written = PLOT_FORMATS.get(path.suffix.lower())
+    if written is None:
+        raise PlotError(f"--plot {path}: the file ends in {', '.join(PLOT_FORMATS)}")
+    return written
+
+
 def check_plot_path(path: Path) -> None:
     """Refuse a suffix the plot is not written as, and a missing matplotlib, before the work."""
-    if path.suffix.lower() not in PLOT_FORMATS:
-        raise PlotError(f"--plot {path}: the file ends in {', '.join(PLOT_FORMATS)}")
+    plot_format(path)
     try:
         import matplotlib  # noqa: F401
     except ImportError:
@@ -128,11 +135,11 @@ def write_plot(report: EvalReport, path: Path) -> None:
     consistency.grid(True, alpha=0.3)
 
     buffer = io.BytesIO()
-    figure.savefig(buffer, format=PLOT_FORMATS[path.suffix.lower()], dpi=120)
+    figure.savefig(buffer, format=plot_format(path), dpi=120)
     try:
         write_atomically(path, buffer.getvalue())
     except OSError as exc:
         raise PlotError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
-__all__ = ["PLOT_FORMATS", "PlotError", "check_plot_path", "write_plot"]
+__all__ = ["PLOT_FORMATS", "PlotError", "check_plot_path", "plot_format", "write_plot"]
