@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -302,6 +301,7 @@ def replay(
             seed=seed,
             bag=BagTopics(control, pose, truth, _frames(tf_frames)),
             blueprint=_blueprint,
+            params=read_params(params_file) if params_file is not None else None,
         )
     except ReplayError as exc:
         raise click.UsageError(str(exc)) from None
@@ -309,8 +309,6 @@ def replay(
     for written, suffix in ((output, ".rrd"), (tum, None)):
         if written is not None:
             new_output(written, overwrite, suffix=suffix, inputs=inputs)
-    if params_file is not None:
-        settings = replace(settings, params=read_params(params_file))
     outcome = run_replay(settings, report=click.echo)
     if outcome.output is not None:
         click.echo(f"recording: {outcome.output}")

@@ -388,7 +388,8 @@ def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> Seed
     return SeedInit(float(data.measurements.t_s[0]), data.measurements.pose[0].copy(), np.eye(3))
 
 
-def _as_recorded(trajectory: Trajectory) -> Trajectory:
+def _restamped(trajectory: Trajectory) -> Trajectory:
+    """``trajectory`` with its stamps as its recording will give them back (whole nanoseconds)."""
     return Trajectory(recorded_stamps_s(trajectory.t_s), trajectory.pose, trajectory.covariance)
 
 
@@ -408,7 +409,7 @@ def scores_against_truth(
         if trajectory is None:
             continue
         try:  # every stamp as the recording holds it: the figures eval reads back
-            scored.append(score(name, _as_recorded(trajectory), _as_recorded(truth), availability=availability))
+            scored.append(score(name, _restamped(trajectory), _restamped(truth), availability=availability))
         except MetricsError:  # the truth does not meet the run: nothing to score
             continue
     return tuple(scored)
@@ -422,7 +423,7 @@ def consistency_of(data: ReplayInput, result: FilterResult) -> dict[str, Consist
     truth = data.truth
     if truth is not None and len(truth) >= 2 and len(result):
         try:
-            nees = Consistency.of(nees_against(_as_recorded(result.estimate), _as_recorded(truth))[2])
+            nees = Consistency.of(nees_against(_restamped(result.estimate), _restamped(truth))[2])
         except MetricsError:
             nees = None
     return {"NEES": nees, "NIS": nis}
