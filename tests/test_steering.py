@@ -25,7 +25,9 @@ EPSILON = 0.02 / 2.02
 FIT = OdometryParams(turn_scale=AXLE_LENGTH_M / 0.022, turn_per_m=2.0 * EPSILON / 0.022)
 
 
-def _drive(steps: int, loop: ClosedLoop, order: int = 1) -> tuple[_Steering, list[tuple[float, bytes]], float, float]:
+def _drive(
+    steps: int, loop: ClosedLoop, order: int = 1, *, resend: bool = True
+) -> tuple[_Steering, list[tuple[float, bytes]], float, float]:
     """Run the plan's first ``steps`` steps on a virtual clock: the steering, what was sent (time,
     datagram), the time the last step took and the end time."""
     plan = square_plan(order, closed_loop=loop)
@@ -35,7 +37,7 @@ def _drive(steps: int, loop: ClosedLoop, order: int = 1) -> tuple[_Steering, lis
     started = clock.now_s()
     for step in plan[:steps]:
         started = clock.now_s()
-        steering.run(step, lambda d: sent.append((clock.now_s(), d)), clock, None, 0.5)
+        steering.run(step, lambda d: sent.append((clock.now_s(), d)), clock, None, 0.5, resend=resend)
     return steering, sent, clock.now_s() - started, clock.now_s()
 
 
@@ -122,6 +124,25 @@ def test_with_the_fit_the_true_robot_turns_by_the_angle() -> None:
     _, nominal, _, nominal_end_s = _drive(2, ClosedLoop(1.81))
     _, _, theta_nominal = _true_end(nominal, nominal_end_s, GEOMETRY)
     assert math.degrees(theta_nominal) > 170.0  # the 93° curve and a short turn of 83.9°
+
+
+def test_without_a_driver_in_the_path_a_kept_command_is_not_sent_again() -> None:
+    """On a virtual clock (no driver, no watchdog in the path) a leg sends a command when it
+    changes (three times), not at each tick that keeps it: the same motion, the same end."""
+    loop = ClosedLoop(1.81, odometry=FIT)
+    runs: dict[bool, tuple[float, float, float, list[tuple[float, bytes]], float]] = {}
+    for resend in (True, False):
+        steering, sent, _, end_s = _drive(2, loop, resend=resend)
+        pose = steering.pose
+        runs[resend] = (pose.x_m, pose.y_m, pose.theta_rad, sent, end_s)
+    *every_end, every, every_s = runs[True]
+    *kept_end, kept, kept_s = runs[False]
+    assert kept_end == every_end and kept_s == every_s
+    assert _true_end(kept, kept_s, GEOMETRY) == pytest.approx(_true_end(every, every_s, GEOMETRY), abs=1e-12)
+    assert 9 <= len(kept) < len(every)
+    # a datagram follows its own twin only as one of its three repeats, 10 ms apart
+    for (t0, d0), (t1, d1) in itertools.pairwise(kept):
+        assert d0 != d1 or t1 - t0 == pytest.approx(0.01)
 
 
 def test_the_closed_loop_plan_carries_targets_and_the_models_times() -> None:

@@ -256,7 +256,8 @@ def run_plan(
     so waits never accumulate drift; a closed-loop step (``step.target``, with ``closed_loop``)
     runs until the dead reckoning reaches its target. A timed step sends its datagram
     ``step.repeats`` times, then (``repeat_every_s``: the driver's tick) again every tick until
-    it ends, so a driver or a watchdog in the path (``rollo localize``'s) sees a live command.
+    it ends, so a driver or a watchdog in the path (``rollo localize``'s) sees a live command;
+    a closed-loop step then sends its command at each of its ticks, else only when it changes.
     ``on_wait(step, remaining_s)`` is called about every ``wait_slice_s`` on a real-time clock,
     for progress display. Completed steps are appended to ``timings`` (if given) as they finish,
     so an interrupted run keeps what it did.
@@ -273,7 +274,7 @@ def run_plan(
             # a virtual-clock closed loop takes seconds of wall time too: told, at most every
             # wait_slice_s of wall time (its data time runs far ahead)
             told = on_wait if on_wait is None or clock.realtime else _wall_throttled(on_wait, wait_slice_s)
-            steering.run(step, send, clock, told, wait_slice_s)
+            steering.run(step, send, clock, told, wait_slice_s, resend=repeat_every_s is not None)
             timings.append(StepTiming(step, step_start_s, clock.now_s()))
             offset_s = clock.now_s() - start_s  # a timed step after it starts now
             continue
@@ -363,7 +364,10 @@ class _Steering:
         clock: Clock,
         on_wait: Callable[[Step, float], None] | None,
         wait_slice_s: float,
+        *,
+        resend: bool = True,
     ) -> None:
+        """Drive ``step`` to its target; ``resend``: the command goes out at every tick."""
         assert step.target is not None
         odometry, tick_s = self.loop.odometry, self.loop.tick_s
         started_s = clock.now_s()
@@ -375,6 +379,10 @@ class _Steering:
         goal_rad = self.heading_rad + (0.0 if forward else step.target)
         last_wait_s = -math.inf
         carry_rad = 0.0
+        # where the held command ends; without ``resend`` (a virtual clock, no driver in the
+        # path) a tick that keeps the command sends nothing and lets the clock run on to the
+        # next change in one advance: the same motion, far fewer simulator steps
+        due_s = started_s
         for _ in range(math.ceil(MAX_OVERRUN * step.duration_s / tick_s) + 100):
             if forward:
                 if leg_done(leg, self.pose, motions[0].v_m_s):
@@ -390,17 +398,25 @@ class _Steering:
                 motion = turn
                 hold_s = turn_hold_s(remaining_rad, motion, tick_s)
                 remaining_s = remaining_rad / motion.w_rad_s
-            if clock.now_s() > limit_s:
-                raise _overrun(step, clock.now_s() - started_s)
-            if on_wait is not None and clock.now_s() - last_wait_s >= wait_slice_s:
+            if due_s > limit_s:
+                raise _overrun(step, due_s - started_s)
+            if on_wait is not None and due_s - last_wait_s >= wait_slice_s:
                 on_wait(step, remaining_s)
-                last_wait_s = clock.now_s()
-            sent_s = self._send(motion.datagram, hold_s, send, clock)
-            clock.sleep_until(sent_s + hold_s)
-            # the time it was really held: a late wake-up on a wall clock is motion too
-            self.pose = advance(self.pose, motion, clock.now_s() - sent_s)
+                last_wait_s = due_s
+            if resend or motion.datagram != self.last:
+                clock.sleep_until(due_s)
+                sent_s = self._send(motion.datagram, hold_s, send, clock)
+            else:
+                sent_s = due_s
+            due_s = sent_s + hold_s
+            if resend:
+                clock.sleep_until(due_s)
+                # the time it was really held: a late wake-up on a wall clock is motion too
+                due_s = clock.now_s()
+            self.pose = advance(self.pose, motion, due_s - sent_s)
         else:  # out of ticks: the same as out of time
-            raise _overrun(step, clock.now_s() - started_s)
+            raise _overrun(step, due_s - started_s)
+        clock.sleep_until(due_s)
         if not forward:
             self.heading_rad = goal_rad
 
