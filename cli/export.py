@@ -22,10 +22,15 @@ from rollo.cli.main import summary
 def export(run: Path, output: Path, overwrite: bool) -> None:
     """Write a run as a ROS bag: the estimate with its covariance, the mocap poses, the truth, the
     commands and the odometry as standard messages, for RViz, Foxglove and evo (evo_traj bag)."""
+    from rollo.cli.common import StatusLine
     from rollo.io.claim import claim_output
     from rollo.run.export import export_run
 
     claim_output(output)  # two rollos never write one output at once
-    outcome = export_run(run, output, overwrite)
+    status = StatusLine()
+    try:
+        outcome = export_run(run, output, overwrite, status)
+    finally:
+        status.end()
     topics = ", ".join(f"{topic} ({count})" for topic, count in outcome.messages.items())
     click.echo(f"{outcome.kind}: {outcome.output}: {topics}")

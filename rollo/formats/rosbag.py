@@ -350,9 +350,18 @@ def _messages(store: Any, stream: PoseStream | TwistStream) -> tuple[str, list[t
     return kind, out
 
 
-def write_bag(path: Path, streams: list[PoseStream | TwistStream]) -> None:
+#: A bag's writer tells its progress every this many messages.
+PROGRESS_EVERY = 2000
+
+
+def write_bag(
+    path: Path,
+    streams: list[PoseStream | TwistStream],
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
     """A bag of the streams, by ``path``'s suffix: ``.bag`` a ROS 1 bag, ``.mcap`` a single MCAP
-    file, else a ROS 2 bag folder (sqlite3). Each message's bag time is its header stamp."""
+    file, else a ROS 2 bag folder (sqlite3). Each message's bag time is its header stamp.
+    ``progress(written, total)`` is told every :data:`PROGRESS_EVERY` messages and at the end."""
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
@@ -360,21 +369,32 @@ def write_bag(path: Path, streams: list[PoseStream | TwistStream]) -> None:
 
     # a ROS 1 bag carries ROS 1's definitions (its Header has a seq): what ROS 1 tools and evo expect
     store = get_typestore(Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE)
-    built = [(stream.topic, *_messages(store, stream)) for stream in streams if len(stream)]
+    total = sum(len(stream) for stream in streams)
+    written = 0
+
+    def each(writer: Any, serialize: Callable[[Any, str], Any]) -> None:
+        nonlocal written
+        for stream in streams:
+            if not len(stream):
+                continue
+            kind, messages = _messages(store, stream)
+            connection = writer.add_connection(stream.topic, kind, typestore=store)
+            for t, msg in messages:
+                writer.write(connection, round(t * 1e9), serialize(msg, kind))
+                written += 1
+                if progress is not None and not written % PROGRESS_EVERY:
+                    progress(written, total)
+        if progress is not None:
+            progress(written, total)
+
     if path.suffix == ".bag":
         with Writer1(path) as writer:
-            for topic, kind, messages in built:
-                connection = writer.add_connection(topic, kind, typestore=store)
-                for t, msg in messages:
-                    writer.write(connection, round(t * 1e9), store.serialize_ros1(msg, kind))
+            each(writer, store.serialize_ros1)
         return
     folder = path.with_name(path.name + ".folder") if path.suffix == ".mcap" else path
     plugin = StoragePlugin.MCAP if path.suffix == ".mcap" else StoragePlugin.SQLITE3
     with Writer2(folder, version=9, storage_plugin=plugin) as writer:
-        for topic, kind, messages in built:
-            connection = writer.add_connection(topic, kind, typestore=store)
-            for t, msg in messages:
-                writer.write(connection, round(t * 1e9), store.serialize_cdr(msg, kind))
+        each(writer, store.serialize_cdr)
     if path.suffix == ".mcap":  # one file: the folder's only MCAP, its metadata left out
         (inner,) = folder.glob("*.mcap")
         inner.replace(path)

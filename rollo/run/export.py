@@ -36,6 +36,7 @@ from rollo.record import paths
 from rollo.record.inputs import recorded_odometry
 from rollo.record.reader import Recording, read_recording
 from rollo.robot.kinematics import unicycle_of_wheel_speeds
+from rollo.run import Report
 from rollo.run.eval import dead_reckoning, recorded_trajectory
 
 ESTIMATE = "/rollo/estimate"
@@ -139,15 +140,18 @@ def _remove(path: Path) -> None:
             path.unlink()
 
 
-def export_run(run: Path, output: Path, overwrite: bool = False) -> ExportOutcome:
+def export_run(run: Path, output: Path, overwrite: bool = False, status: Report | None = None) -> ExportOutcome:
     """Write the run as a bag at ``output`` (kind by its suffix, see :data:`BAG_KINDS`): written
     beside and put in place at the end, so a failed or interrupted export leaves an older output
-    as it was and nothing of its own behind; ``overwrite`` replaces only a bag."""
+    as it was and nothing of its own behind; ``overwrite`` replaces only a bag. ``status`` is
+    told what is being done ("exporting RUN | reading", "… | 2000/13060 messages")."""
     output = Path(os.path.abspath(output))  # "-o ." names the folder it is
     kind = BAG_KINDS.get(output.suffix)
     if kind is None:
         raise ExportError(f"{output}: a bag is a .bag, a .mcap or a folder (no suffix), not {output.suffix}")
     _check_output(output, overwrite)
+    tell = status or (lambda _: None)
+    tell(f"exporting {run.name} | reading")
     streams = run_streams(read_recording(run))
     if not streams:
         raise ExportError(f"{run}: nothing to export (no estimate, mocap, truth or wheel speeds)")
@@ -159,7 +163,7 @@ def export_run(run: Path, output: Path, overwrite: bool = False) -> ExportOutcom
         with signals_held():
             work.mkdir()
         bag = work / output.name
-        write_bag(bag, streams)
+        write_bag(bag, streams, lambda done, total: tell(f"exporting {run.name} | {done}/{total} messages"))
         with signals_held():  # the old output out, the new one in: whole, or not at all
             if output.is_dir():
                 os.replace(output, old)

@@ -3,6 +3,7 @@ bag reader, against the run itself and its TUM export."""
 
 from __future__ import annotations
 
+import re
 import signal
 import time
 from pathlib import Path
@@ -40,6 +41,10 @@ def test_a_run_exported_reads_back_as_the_run(replayed: tuple[Path, Path, Path],
     bag = tmp_path / name
     done = invoke_rollo(["export", str(run), "-o", str(bag)])
     assert done.returncode == 0, done.stderr
+    # off a terminal the status line is printed as its phase changes, and ends on the final count
+    total = sum(t.count for t in list_topics(bag))
+    phases = [f"exporting {run.name} | reading", f"exporting {run.name} | {total}/{total} messages"]
+    assert done.stderr.splitlines() == phases
     recording = read_recording(run)
     rows = recording.estimate_rows()
     t_est, estimate = rows.t_s, rows.pose
@@ -140,7 +145,10 @@ def test_a_full_disk_export_is_one_line_and_leaves_nothing(
     (small_disk / "fill").write_bytes(bytes(1900 * 1024))
     done = run_rollo(["export", str(run), "-o", str(small_disk / name)])
     assert done.returncode == 1, done.stderr
-    assert done.stderr.strip() == f"rollo export: error: cannot write {small_disk / name}: No space left on device"
+    *progress, error = done.stderr.strip().splitlines()
+    assert error == f"rollo export: error: cannot write {small_disk / name}: No space left on device"
+    assert progress[0] == f"exporting {run.name} | reading"  # a pipe: each phase once
+    assert all(re.fullmatch(rf"exporting {run.name} \| \d+/5994 messages", line) for line in progress[1:])
     assert sorted(p.name for p in small_disk.iterdir()) == ["fill"]  # the disk as it was
 
 
