@@ -26,6 +26,7 @@ from rollo.cli.options import (
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.types import Init, QMode, Timing
 from rollo.formats.inputs import BagTopics, InputFormat, detect_format
+from rollo.formats.mrclam import ROBOT_IDS
 from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, PreprocessMode
 
 if TYPE_CHECKING:
@@ -127,9 +128,7 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
     callback=_phase,
     help="Delay (s) of the original's filter loop after each wheel-speed stamp, or auto.",
 )
-@click.option(
-    "--meas-offset", type=float, default=0.0, show_default=True, help="Shift of the measurement time base (s)."
-)
+@click.option("--meas-offset", type=float, default=None, help="Shift of the measurement time base (s) [default: 0].")
 @click.option(
     "-o",
     "--output",
@@ -172,26 +171,27 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @click.option(
     "--mocap-mode",
     type=EnumChoice(PreprocessMode),
-    default=PreprocessMode.LATEST.value,
-    show_default=True,
-    help="Preprocessor: latest sample or mean.",
+    default=None,
+    help=f"Preprocessor: latest sample or mean [default: {PreprocessMode.LATEST.value}].",
 )
 @click.option(
     "--samplesize",
-    type=int,
-    default=DEFAULT_SAMPLESIZE,
-    show_default=True,
-    help="Samples per mean (--mocap-mode mean).",
+    type=click.IntRange(min=1),
+    default=None,
+    help=f"Samples per mean (--mocap-mode mean) [default: {DEFAULT_SAMPLESIZE}].",
 )
-@click.option(
-    "--mocap-yaw-offset", type=float, default=0.0, show_default=True, help="Added to mocap headings (degrees)."
-)
+@click.option("--mocap-yaw-offset", type=float, default=None, help="Added to mocap headings (degrees) [default: 0].")
 @click.option(
     "--command",
     default=None,
     help="rollo-mocap-log: the command held through the log, e.g. forward:12/19 [default: from the file name].",
 )
-@click.option("--robot-id", type=click.IntRange(1, 5), default=1, show_default=True, help="mrclam: which robot.")
+@click.option(
+    "--robot-id",
+    type=click.IntRange(ROBOT_IDS[0], ROBOT_IDS[-1]),
+    default=None,
+    help=f"mrclam: which robot [default: {ROBOT_IDS[0]}].",
+)
 @click.option(
     "--vicon-noise",
     type=NumberPair("M,DEG"),
@@ -223,7 +223,7 @@ def replay(
     r: tuple[float, float, float] | None,
     init: Init | None,
     loop_phase: float | None,
-    meas_offset: float,
+    meas_offset: float | None,
     output: Path | None,
     tum: Path | None,
     k_sigma: float,
@@ -231,11 +231,11 @@ def replay(
     gate: float,
     q_mode: QMode | None,
     mocap_rate: float | None,
-    mocap_mode: PreprocessMode,
-    samplesize: int,
-    mocap_yaw_offset: float,
+    mocap_mode: PreprocessMode | None,
+    samplesize: int | None,
+    mocap_yaw_offset: float | None,
     command: str | None,
-    robot_id: int,
+    robot_id: int | None,
     vicon_noise: tuple[float, float] | None,
     vicon_outage: tuple[float, float] | None,
     vicon_seed: int | None,
@@ -268,9 +268,9 @@ def replay(
             else f"{input_path} is a folder: give --format mrclam"
         )
     ctx = click.get_current_context()  # the renamed options' old spellings, said and taken
-    noise_m, noise_deg = renamed_value(ctx, "vicon_noise", "--vicon-noise", vicon_noise, (0.0, 0.0))
+    noise = renamed_value(ctx, "vicon_noise", "--vicon-noise", vicon_noise, None)
     outage = renamed_value(ctx, "vicon_outage", "--vicon-outage", vicon_outage, None)
-    seed = renamed_value(ctx, "vicon_seed", "--vicon-seed", vicon_seed, 0)
+    seed = renamed_value(ctx, "vicon_seed", "--vicon-seed", vicon_seed, None)
     from rollo.filter.params import read_params
     from rollo.run.replay import ReplayError, ReplaySettings, run_replay
 
@@ -293,10 +293,10 @@ def replay(
             mocap_rate_hz=mocap_rate,
             mocap_mode=mocap_mode,
             samplesize=samplesize,
-            mocap_yaw_offset_rad=math.radians(mocap_yaw_offset),
+            mocap_yaw_offset_rad=None if mocap_yaw_offset is None else math.radians(mocap_yaw_offset),
             command=command,
             robot_id=robot_id,
-            mocap_noise=(noise_m, math.radians(noise_deg)),
+            mocap_noise=None if noise is None else (noise[0], math.radians(noise[1])),
             outage=outage,
             seed=seed,
             bag=BagTopics(control, pose, truth, _frames(tf_frames)),

@@ -45,6 +45,10 @@ def read_groundtruth(path: Path) -> Trajectory:
     return Trajectory(table[:, 0], table[:, 1:4])
 
 
+#: The robots of a MRCLAM dataset (``Robot1_Odometry.dat`` … ``Robot5_…``).
+ROBOT_IDS = range(1, 6)
+
+
 def robot_files(folder: Path, robot_id: int) -> tuple[Path, Path]:
     odometry = folder / f"Robot{robot_id}_Odometry.dat"
     truth = folder / f"Robot{robot_id}_Groundtruth.dat"
@@ -54,4 +58,4 @@ def robot_files(folder: Path, robot_id: int) -> tuple[Path, Path]:
     return odometry, truth
 
 
-__all__ = ["MrclamError", "read_groundtruth", "read_odometry", "robot_files"]
+__all__ = ["ROBOT_IDS", "MrclamError", "read_groundtruth", "read_odometry", "robot_files"]

@@ -388,13 +388,13 @@ def write_bag(
             progress(written, total)
 
     if path.suffix == ".bag":
-        with Writer1(path) as writer:
-            each(writer, store.serialize_ros1)
+        with Writer1(path) as ros1:
+            each(ros1, store.serialize_ros1)
         return
     folder = path.with_name(path.name + ".folder") if path.suffix == ".mcap" else path
     plugin = StoragePlugin.MCAP if path.suffix == ".mcap" else StoragePlugin.SQLITE3
-    with Writer2(folder, version=9, storage_plugin=plugin) as writer:
-        each(writer, store.serialize_cdr)
+    with Writer2(folder, version=9, storage_plugin=plugin) as ros2:
+        each(ros2, store.serialize_cdr)
     if path.suffix == ".mcap":  # one file: the folder's only MCAP, its metadata left out
         (inner,) = folder.glob("*.mcap")
         inner.replace(path)

@@ -45,6 +45,7 @@ from rollo.formats.inputs import (
     mrclam_input,
     rosbag_input,
 )
+from rollo.formats.mrclam import ROBOT_IDS
 from rollo.formats.tum import write_tum
 from rollo.io.files import check_output, refuse_input_as_output
 from rollo.metrics.association import MetricsError
@@ -95,7 +96,7 @@ class ReplaySettings:
     r: tuple[float, float, float] | None = None
     init: Init | None = None  # None: the logged estimate's first pose for a 2016 run, else the first measurement
     loop_phase_s: float | None = None  # None: auto
-    meas_offset_s: float = 0.0
+    meas_offset_s: float | None = None  # None: 0
     output: Path | None = None
     tum: Path | None = None
     k_sigma: float = DEFAULT_K_SIGMA
@@ -104,14 +105,15 @@ class ReplaySettings:
     #: the mocap's rate (Hz): a recording's preprocessor, MRCLAM's decimated Vicon, a bag's pose
     #: topic decimated to it; None: 25 Hz, and a bag's poses at their own rate
     mocap_rate_hz: float | None = None
-    mocap_mode: PreprocessMode = PreprocessMode.LATEST
-    samplesize: int = DEFAULT_SAMPLESIZE
-    mocap_yaw_offset_rad: float = 0.0
+    # an option left None was not given: it is refused only when given for another format
+    mocap_mode: PreprocessMode | None = None  # None: latest
+    samplesize: int | None = None  # None: DEFAULT_SAMPLESIZE
+    mocap_yaw_offset_rad: float | None = None  # None: 0
     command: str | None = None  # rollo-mocap-log: the command held through the log
-    robot_id: int = 1  # mrclam
-    mocap_noise: tuple[float, float] = (0.0, 0.0)  # mrclam: σ of the decimated Vicon poses (m, rad)
+    robot_id: int | None = None  # mrclam (None: 1)
+    mocap_noise: tuple[float, float] | None = None  # mrclam: σ of the decimated Vicon poses (m, rad); None: 0, 0
     outage: tuple[float, float] | None = None  # mrclam: (every, length) s, mocap withheld mid-period
-    seed: int = 0  # mrclam: noise seed
+    seed: int | None = None  # mrclam: noise seed (None: 0)
     params: Params | None = None  # fitted odometry and noise (rollo calibrate)
     bag: BagTopics = field(default_factory=BagTopics)  # rosbag: which topics are what
     smooth: bool = False  # ordered timing: an RTS smoother over the run (recorded beside, its --tum)
@@ -123,11 +125,16 @@ class ReplaySettings:
         object.__setattr__(self, "timing", _choice(Timing, self.timing, "timing", "available"))
         init = self.init or (Init.LOGGED if self.format == InputFormat.EKF_RUN else Init.FIRST)
         object.__setattr__(self, "init", _choice(Init, init, "init", "available"))
-        object.__setattr__(self, "mocap_mode", _choice(PreprocessMode, self.mocap_mode, "mocap mode", "available"))
+        if self.mocap_mode is not None:
+            object.__setattr__(self, "mocap_mode", _choice(PreprocessMode, self.mocap_mode, "mocap mode", "available"))
+        if self.samplesize is not None and self.samplesize < 1:
+            raise ReplayError(f"--samplesize must be at least 1, got {self.samplesize}")
+        if self.robot_id is not None and self.robot_id not in ROBOT_IDS:
+            raise ReplayError(f"--robot-id must be {ROBOT_IDS[0]}..{ROBOT_IDS[-1]}, got {self.robot_id}")
         rate = self.mocap_rate_hz
         if rate is not None and not (math.isfinite(rate) and rate > 0):
             raise ReplayError(f"the mocap rate must be a positive number of Hz, not {rate:g}")
-        noise_m, noise_rad = self.mocap_noise
+        noise_m, noise_rad = self.mocap_noise or (0.0, 0.0)
         if not (noise_m >= 0 and noise_rad >= 0):
             raise ReplayError(f"--vicon-noise must not be negative, got {noise_m:g},{math.degrees(noise_rad):g}")
         if self.outage is not None and not 0 < self.outage[1] < self.outage[0]:
@@ -138,20 +145,20 @@ class ReplaySettings:
 
     def _refuse_what_does_not_apply(self) -> None:
         """An option given for another format or timing is an error naming where it applies,
-        not a setting silently ignored (a value other than its default counts as given)."""
+        not a setting silently ignored (an option not None was given, even at its default)."""
         everywhere_but_2016 = tuple(f for f in InputFormat if f != InputFormat.EKF_RUN)
         preprocessed = (InputFormat.RRD, InputFormat.MOCAP_LOG)
         rules: list[tuple[str, bool, tuple[InputFormat, ...]]] = [
             ("--command", self.command is not None, (InputFormat.MOCAP_LOG,)),
-            ("--robot-id", self.robot_id != 1, (InputFormat.MRCLAM,)),
-            ("--vicon-noise", self.mocap_noise != (0.0, 0.0), (InputFormat.MRCLAM,)),
+            ("--robot-id", self.robot_id is not None, (InputFormat.MRCLAM,)),
+            ("--vicon-noise", self.mocap_noise is not None, (InputFormat.MRCLAM,)),
             ("--vicon-outage", self.outage is not None, (InputFormat.MRCLAM,)),
-            ("--vicon-seed", self.seed != 0, (InputFormat.MRCLAM,)),
-            ("--mocap-mode", self.mocap_mode != PreprocessMode.LATEST, preprocessed),
-            ("--samplesize", self.samplesize != DEFAULT_SAMPLESIZE, preprocessed),
+            ("--vicon-seed", self.seed is not None, (InputFormat.MRCLAM,)),
+            ("--mocap-mode", self.mocap_mode is not None, preprocessed),
+            ("--samplesize", self.samplesize is not None, preprocessed),
             ("--mocap-rate", self.mocap_rate_hz is not None, everywhere_but_2016),
-            ("--mocap-yaw-offset", self.mocap_yaw_offset_rad != 0.0, everywhere_but_2016),
-            ("--meas-offset", self.meas_offset_s != 0.0, (InputFormat.EKF_RUN, *preprocessed)),
+            ("--mocap-yaw-offset", self.mocap_yaw_offset_rad is not None, everywhere_but_2016),
+            ("--meas-offset", self.meas_offset_s is not None, (InputFormat.EKF_RUN, *preprocessed)),
         ]
         bag = self.bag
         for option, value in (
@@ -272,16 +279,16 @@ def input_started(settings: ReplaySettings) -> Iterator[Callable[[], ReplayInput
 def _preprocessing(settings: ReplaySettings) -> MocapPreprocessing:
     return MocapPreprocessing(
         settings.preprocessor_rate_hz,
-        settings.mocap_mode,
-        settings.samplesize,
+        settings.mocap_mode or PreprocessMode.LATEST,
+        settings.samplesize or DEFAULT_SAMPLESIZE,
         _yaw_offset_rad(settings),  # the given offset and a --params fit's
-        settings.meas_offset_s,
+        settings.meas_offset_s or 0.0,
     )
 
 
 def _read_input(settings: ReplaySettings) -> ReplayInput:
     if settings.format == InputFormat.EKF_RUN:
-        return _fitted(settings, ekf_run_input(settings.input, settings.meas_offset_s))
+        return _fitted(settings, ekf_run_input(settings.input, settings.meas_offset_s or 0.0))
     if settings.format == InputFormat.MOCAP_LOG:
         return _fitted(settings, mocap_log_input(settings.input, settings.command, _preprocessing(settings)))
     if settings.format == InputFormat.MRCLAM:
@@ -293,7 +300,7 @@ def _read_input(settings: ReplaySettings) -> ReplayInput:
 def _yaw_offset_rad(settings: ReplaySettings) -> float:
     """The measurements' heading offset: the given one, and a ``--params`` fit's."""
     fitted = settings.params.odometry.heading_offset_rad if settings.params is not None else 0.0
-    return settings.mocap_yaw_offset_rad + fitted
+    return (settings.mocap_yaw_offset_rad or 0.0) + fitted
 
 
 def _fitted(settings: ReplaySettings, data: ReplayInput) -> ReplayInput:
@@ -316,9 +323,13 @@ def _bag_input(settings: ReplaySettings) -> ReplayInput:
 def mrclam_replay_input(settings: ReplaySettings) -> ReplayInput:
     """A MRCLAM robot as the settings ask (mocap rate, noise, outages; a ``--params`` fit)."""
     mocap = SyntheticMocap(
-        settings.preprocessor_rate_hz, settings.mocap_noise, settings.outage, settings.seed, _yaw_offset_rad(settings)
+        settings.preprocessor_rate_hz,
+        settings.mocap_noise or (0.0, 0.0),
+        settings.outage,
+        settings.seed or 0,
+        _yaw_offset_rad(settings),
     )
-    return _fitted(settings, mrclam_input(settings.input, settings.robot_id, mocap))
+    return _fitted(settings, mrclam_input(settings.input, settings.robot_id or 1, mocap))
 
 
 @contextlib.contextmanager

@@ -56,6 +56,10 @@ def test_a_failed_run_is_exit_1(tmp_path: Path) -> None:
         ({"format": "rrd", "outage": (10.0, 20.0)}, "--vicon-outage needs 0 < LENGTH < EVERY, got 10,20"),
         ({"format": "mrclam", "outage": (10.0, 20.0)}, "--vicon-outage needs 0 < LENGTH < EVERY, got 10,20"),
         ({"format": "rrd", "robot_id": 3}, "--robot-id applies to --format mrclam, not to rrd"),
+        # given at its default is given: the user asked for something this input does not have
+        ({"format": "rrd", "robot_id": 1}, "--robot-id applies to --format mrclam, not to rrd"),
+        ({"format": "mrclam", "meas_offset_s": 0.0}, "--meas-offset applies to --format rollo-ekf-run, rrd,"),
+        ({"format": "mrclam", "robot_id": 6}, "--robot-id must be 1..5, got 6"),
         ({"format": "rosbag", "command": "forward:12"}, "--command applies to --format rollo-mocap-log, not to rosbag"),
         ({"format": "rollo-ekf-run", "mocap_rate_hz": 5.0}, "--mocap-rate applies to --format rollo-mocap-log, rrd,"),
         ({"format": "mrclam", "samplesize": 8}, "--samplesize applies to --format rrd, rollo-mocap-log, not to mrclam"),
@@ -89,6 +93,9 @@ def test_replay_settings_default_as_the_cli_does() -> None:
     ("args", "message"),
     [
         (["--format", "rrd", "--vicon-seed", "3"], "--vicon-seed applies to --format mrclam, not to rrd"),
+        (["--format", "rrd", "--vicon-seed", "0"], "--vicon-seed applies to --format mrclam, not to rrd"),
+        (["--format", "rrd", "--robot-id", "1"], "--robot-id applies to --format mrclam, not to rrd"),
+        (["--format", "rrd", "--mocap-mode", "latest", "--timing", "seed"], None),
         (["--format", "rrd", "--vicon-outage", "10,20"], "--vicon-outage needs 0 < LENGTH < EVERY"),
         (["--format", "rrd", "--control", "/odom"], "--control applies to --format rosbag, not to rrd"),
         (["--format", "rrd", "--list"], "--list applies to --format rosbag"),
