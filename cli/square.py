@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import click
 
@@ -17,17 +17,13 @@ from rollo.robot.square import (
     MAX_LEG_LENGTH_M,
     MAX_ORDER,
     MAX_TURN_ANGLE_DEG,
-    ClosedLoop,
     parse_speed,
     step_time_problem,
 )
 
-if TYPE_CHECKING:
-    pass
 
-
-def step_seconds(ctx: click.Context, param: click.Parameter, value: float) -> float:
-    problem = step_time_problem(value)
+def step_seconds(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    problem = None if value is None else step_time_problem(value)
     if problem is not None:
         raise click.BadParameter(problem)
     return value
@@ -59,18 +55,17 @@ class SpeedLevels(click.ParamType[tuple[int, int]]):
 @click.option(
     "--forward-time",
     type=float,
-    default=DEFAULT_FORWARD_TIME_S,
-    show_default=True,
+    default=None,
     callback=step_seconds,
-    help="Seconds of each straight leg.",
+    help=f"Seconds of each straight leg [default: {DEFAULT_FORWARD_TIME_S:g}].",
 )
 @click.option(
     "--turn-time",
     type=float,
-    default=DEFAULT_TURN_TIME_S,
-    show_default=True,
+    default=None,
     callback=step_seconds,
-    help="Seconds of each on-the-spot turn (the turn-around between squares takes twice this).",
+    help="Seconds of each on-the-spot turn (the turn-around between squares takes twice this)"
+    f" [default: {DEFAULT_TURN_TIME_S:g}].",
 )
 @click.option(
     "--speed",
@@ -105,8 +100,8 @@ class SpeedLevels(click.ParamType[tuple[int, int]]):
 @run_options
 def square(
     order: int,
-    forward_time: float,
-    turn_time: float,
+    forward_time: float | None,
+    turn_time: float | None,
     speed: tuple[int, int],
     leg_length: float | None,
     turn_angle: float | None,
@@ -128,7 +123,6 @@ def square(
     """
     from rollo.run.square import SquareSettings, describe_outcome, run_square
 
-    closed_loop = _closed_loop(leg_length, turn_angle, forward_time, speed, run)
     try:  # the settings check the plan (its steps, its length on the virtual clock): usage errors
         settings = SquareSettings(
             order=order,
@@ -141,7 +135,8 @@ def square(
             output=run.output_path("square"),
             viewer=run.viewer,
             live_filter=run.live_filter,
-            closed_loop=closed_loop,
+            leg_length_m=leg_length,
+            turn_angle_rad=None if turn_angle is None else math.radians(turn_angle),
         )
     except PlanError as exc:
         raise click.UsageError(str(exc)) from None
@@ -151,31 +146,7 @@ def square(
         outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=status)
     finally:
         status.end(final_count=False)
-    for line in describe_outcome(outcome, settings.turn_time_s, closed_loop):
+    for line in describe_outcome(outcome, settings.turn_s, settings.closed_loop):
         click.echo(line)
     if outcome.interrupted is not None:
         raise click.exceptions.Exit(130)
-
-
-def _closed_loop(
-    leg_length: float | None, turn_angle: float | None, forward_time: float, speed: tuple[int, int], run: RunOptions
-) -> ClosedLoop | None:
-    """The closed-loop goals, if --leg-length or --turn-angle asks for them; a timed option given
-    beside its closed-loop twin is a usage error (which would win is not obvious)."""
-    if leg_length is None and turn_angle is None:
-        return None
-    ctx = click.get_current_context()
-    for timed, closed, value in (
-        ("forward_time", "--leg-length", leg_length),
-        ("turn_time", "--turn-angle", turn_angle),
-    ):
-        if value is not None and ctx.get_parameter_source(timed) is click.core.ParameterSource.COMMANDLINE:
-            raise click.UsageError(
-                f"--{timed.replace('_', '-')} times a leg, {closed} ends it on dead reckoning: give one"
-            )
-    if leg_length is None:
-        from rollo.robot.protocol import Mode, encode
-        from rollo.robot.steering import motion_of
-
-        leg_length = round(forward_time * motion_of(encode(Mode.FORWARD, *speed), run.live_filter.odometry).v_m_s, 3)
-    return ClosedLoop(leg_length, math.radians(90.0 if turn_angle is None else turn_angle), run.live_filter.odometry)

@@ -172,3 +172,25 @@ def test_square_settings_refuse_what_the_command_line_does() -> None:
         SquareSettings(order=100, forward_time_s=3600.0)
     on_robot = SquareSettings(order=100, forward_time_s=3600.0, robot="127.0.0.1:9")
     assert on_robot.realtime
+    # a timed step beside its closed-loop twin, given at the default time too: which would win?
+    with pytest.raises(PlanError, match="--forward-time times a leg, --leg-length ends it on dead reckoning"):
+        SquareSettings(forward_time_s=25.0, leg_length_m=1.0)
+    with pytest.raises(PlanError, match="--turn-time times a leg, --turn-angle ends it on dead reckoning"):
+        SquareSettings(turn_time_s=6.0, turn_angle_rad=1.0)
+    with pytest.raises(PlanError, match="leg length must be 0..100 m, got 0"):
+        SquareSettings(leg_length_m=0.0)
+
+
+def test_square_settings_closed_loop_defaults() -> None:
+    """Either closed-loop goal makes the square closed loop; the other takes its default: the
+    leg what the forward time drives at the speed in the model, the turn 90°."""
+    from rollo.run.square import SquareSettings
+
+    assert SquareSettings().closed_loop is None and SquareSettings(forward_time_s=3.0).forward_s == 3.0
+    turned = SquareSettings(turn_angle_rad=math.pi / 3)
+    assert turned.closed_loop is not None and turned.closed_loop.turn_angle_rad == math.pi / 3
+    assert turned.closed_loop.leg_length_m == 1.811  # 25 s at 12 % in the model
+    timed_forward = SquareSettings(forward_time_s=10.0, turn_angle_rad=math.pi / 3)
+    assert timed_forward.closed_loop is not None and timed_forward.closed_loop.leg_length_m == 0.724
+    legged = SquareSettings(leg_length_m=1.0)
+    assert legged.closed_loop is not None and legged.closed_loop.turn_angle_rad == math.pi / 2

@@ -22,7 +22,7 @@ from rollo.robot.model import (
     ROTATE_RIGHT_YAW_RATE_RAD_S,
     datagram_wheel_speeds,
 )
-from rollo.robot.protocol import STOP_BURST, hex_string
+from rollo.robot.protocol import STOP_BURST, Mode, encode, hex_string
 from rollo.robot.safety import SignalGuard
 from rollo.robot.square import (
     DEFAULT_FORWARD_TIME_S,
@@ -41,7 +41,7 @@ from rollo.robot.square import (
     target_text,
     umbmark,
 )
-from rollo.robot.steering import TICK_S
+from rollo.robot.steering import TICK_S, motion_of
 from rollo.run import Report
 from rollo.run.driving import shutdown
 from rollo.run.recording import Recorder, ViewerOptions, framing_of, open_recorder
@@ -52,8 +52,9 @@ from rollo.sim.robot import SimConfig, SimSamples
 @dataclass(frozen=True, slots=True)
 class SquareSettings:
     order: int = 1
-    forward_time_s: float = DEFAULT_FORWARD_TIME_S
-    turn_time_s: float = DEFAULT_TURN_TIME_S
+    #: a timed leg's and turn's time (s); None: the defaults, or (closed loop) not given
+    forward_time_s: float | None = None
+    turn_time_s: float | None = None
     speed: tuple[int, int] = DEFAULT_SPEED
     robot: str | None = None  # HOST[:PORT] of a real robot; None = the built-in simulator
     realtime: bool = False
@@ -61,20 +62,52 @@ class SquareSettings:
     output: Path = Path("run.rrd")
     viewer: ViewerOptions = field(default_factory=ViewerOptions)
     live_filter: LiveFilterSettings = field(default_factory=LiveFilterSettings)
-    closed_loop: ClosedLoop | None = None  # legs and turns on dead reckoning instead of times
+    #: closed loop (either given): legs end when the dead reckoning (the live filter's odometry
+    #: model) has driven this far (m; None: what the forward time drives at the speed in the
+    #: model), turns when it has turned this far (rad; None: 90°)
+    leg_length_m: float | None = None
+    turn_angle_rad: float | None = None
+    closed_loop: ClosedLoop | None = field(init=False, default=None)  # from the two above
 
     def __post_init__(self) -> None:
-        """The plan checked here, so the Python API refuses what the command line does: a real
-        robot runs on the wall clock; a virtual-clock plan holds at most :data:`MAX_VIRTUAL_PLAN_S`."""
+        """The plan checked here, so the Python API refuses what the command line does: a timed
+        step and its closed-loop twin not both; a real robot runs on the wall clock; a
+        virtual-clock plan holds at most :data:`MAX_VIRTUAL_PLAN_S`."""
         if self.robot is not None and not self.realtime:
             object.__setattr__(self, "realtime", True)
-        plan = square_plan(self.order, self.forward_time_s, self.turn_time_s, self.speed, self.closed_loop)
+        object.__setattr__(self, "closed_loop", self._closed_loop())
+        plan = square_plan(self.order, self.forward_s, self.turn_s, self.speed, self.closed_loop)
         total_s = plan_duration_s(plan)
         if not self.realtime and total_s > MAX_VIRTUAL_PLAN_S:
             raise PlanError(
                 f"the plan holds {total_s / 3600:.1f} h of commands; the virtual-clock simulator runs at most"
                 f" {MAX_VIRTUAL_PLAN_S / 3600:g} h (use fewer or shorter legs, or --realtime)"
             )
+
+    def _closed_loop(self) -> ClosedLoop | None:
+        if self.leg_length_m is None and self.turn_angle_rad is None:
+            return None
+        for timed, closed, given in (
+            ("--forward-time", "--leg-length", self.leg_length_m is not None and self.forward_time_s is not None),
+            ("--turn-time", "--turn-angle", self.turn_angle_rad is not None and self.turn_time_s is not None),
+        ):
+            if given:  # which would win is not obvious
+                raise PlanError(f"{timed} times a leg, {closed} ends it on dead reckoning: give one")
+        odometry = self.live_filter.odometry
+        leg_m = self.leg_length_m
+        if leg_m is None:
+            leg_m = round(self.forward_s * motion_of(encode(Mode.FORWARD, *self.speed), odometry).v_m_s, 3)
+        return ClosedLoop(leg_m, math.pi / 2.0 if self.turn_angle_rad is None else self.turn_angle_rad, odometry)
+
+    @property
+    def forward_s(self) -> float:
+        """A timed leg's time (s)."""
+        return DEFAULT_FORWARD_TIME_S if self.forward_time_s is None else self.forward_time_s
+
+    @property
+    def turn_s(self) -> float:
+        """A timed turn's time (s)."""
+        return DEFAULT_TURN_TIME_S if self.turn_time_s is None else self.turn_time_s
 
 
 #: The virtual clock simulates at 120 Hz in memory: a plan longer than this is a mistake (s).
@@ -126,9 +159,7 @@ def turn_note(turn_time_s: float) -> str:
 
 def run_square(settings: SquareSettings, report: Report, status: Report | None = None) -> SquareOutcome:
     """Run a square test; every way out sends the stop datagram and closes the recording."""
-    plan = square_plan(
-        settings.order, settings.forward_time_s, settings.turn_time_s, settings.speed, settings.closed_loop
-    )
+    plan = square_plan(settings.order, settings.forward_s, settings.turn_s, settings.speed, settings.closed_loop)
     output = check_output(settings.output)
     virtual = settings.robot is None and not settings.realtime
     clock: Clock = VirtualClock(start_s=wall_time_s()) if virtual else WallClock()
