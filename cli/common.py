@@ -39,7 +39,7 @@ from rollo.errors import RolloError
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.model import DEFAULT_NOISE_STD
 from rollo.io.files import default_output
-from rollo.mocap.client import UpAxis
+from rollo.mocap.client import SIM_SOURCE, UpAxis
 from rollo.mocap.natnet import check_multicast_group
 from rollo.sim.robot import (
     DEFAULT_MOCAP_HEADING_NOISE_DEG,
@@ -50,7 +50,6 @@ from rollo.sim.robot import (
 )
 
 if TYPE_CHECKING:
-    from rollo.mocap.client import NatNetSettings
     from rollo.run.recording import ViewerOptions
     from rollo.run.target import LiveFilterSettings
 
@@ -281,13 +280,25 @@ def _live_filter(
     rigid_body: str | None,
     mocap_multicast: str | None,
     mocap_interface: str | None,
-    up_axis: UpAxis,
+    up_axis: UpAxis | None,
 ) -> LiveFilterSettings:
     from rollo.filter.params import Params, filter_config, read_params
     from rollo.run.target import LiveFilterSettings
 
     fitted = read_params(params_file) if params_file is not None else Params()
-    mocap = _mocap_settings(mocap_source, rigid_body, mocap_multicast, mocap_interface, up_axis)
+    from rollo.errors import EndpointError
+    from rollo.mocap.client import MocapError, mocap_settings
+
+    try:
+        mocap = mocap_settings(
+            mocap_source,
+            rigid_body=rigid_body,
+            multicast_group=mocap_multicast,
+            interface=mocap_interface,
+            up_axis=up_axis,
+        )
+    except (MocapError, EndpointError) as exc:
+        raise click.UsageError(str(exc)) from None
     return LiveFilterSettings(
         filter_config(fitted, q=filter_q, r=filter_r, gate_probability=gate_probability(gate)),
         filter_mocap_rate,
@@ -296,25 +307,6 @@ def _live_filter(
         fitted.odometry,
         noise_given=filter_q is not None or filter_r is not None or params_file is not None,
     )
-
-
-def _mocap_settings(
-    source: str, rigid_body: str | None, multicast: str | None, interface: str | None, up_axis: UpAxis
-) -> NatNetSettings | None:
-    """``--mocap`` and the NatNet options; None for the simulator's own mocap."""
-    from rollo.mocap.client import NatNetSettings, check_safe, parse_mocap_url
-
-    natnet_only = {"--rigid-body": rigid_body, "--multicast": multicast, "--interface": interface}
-    if source == "sim":
-        given = [name for name, value in natnet_only.items() if value is not None]
-        if given:
-            raise click.UsageError(f"{', '.join(given)} need --mocap natnet://HOST[:PORT]")
-        return None
-    settings = NatNetSettings(
-        parse_mocap_url(source), rigid_body=rigid_body, multicast_group=multicast, interface=interface, up_axis=up_axis
-    )
-    check_safe(settings)
-    return settings
 
 
 #: Options of the live filter (square, teleop, drive, localize): ``live_filter: LiveFilterSettings``.
@@ -351,7 +343,7 @@ live_filter_options = option_group(
             "--mocap",
             "mocap_source",
             metavar="sim|natnet://HOST[:PORT]",
-            default="sim",
+            default=SIM_SOURCE,
             show_default=True,
             help="Where the poses come from: the built-in simulator's mocap (served over NatNet on loopback), or"
             " OptiTrack Motive's NatNet stream (command port 1510 by default).",
@@ -379,9 +371,8 @@ live_filter_options = option_group(
         click.option(
             "--up-axis",
             type=EnumChoice(UpAxis),
-            default=UpAxis.Y.value,
-            show_default=True,
-            help="Motive's up axis (Y is its default; the floor pose is then x, -z, yaw about Y).",
+            default=None,
+            help="Motive's up axis (Y is its default; the floor pose is then x, -z, yaw about Y) [default: y].",
         ),
     ],
     _live_filter,

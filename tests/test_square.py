@@ -177,7 +177,7 @@ def test_square_settings_refuse_what_the_command_line_does() -> None:
         SquareSettings(forward_time_s=25.0, leg_length_m=1.0)
     with pytest.raises(PlanError, match="--turn-time times a leg, --turn-angle ends it on dead reckoning"):
         SquareSettings(turn_time_s=6.0, turn_angle_rad=1.0)
-    with pytest.raises(PlanError, match="leg length must be 0..100 m, got 0"):
+    with pytest.raises(PlanError, match=r"leg length must be 0\.\.100 m, got 0"):
         SquareSettings(leg_length_m=0.0)
 
 

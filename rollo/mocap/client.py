@@ -105,6 +105,40 @@ def parse_mocap_url(text: str) -> Endpoint:
     return parse_endpoint(text[len(SCHEME) :].rstrip("/"), COMMAND_PORT)
 
 
+#: ``--mocap``'s value for the built-in simulator's own mocap.
+SIM_SOURCE = "sim"
+
+
+def mocap_settings(
+    source: str,
+    *,
+    rigid_body: str | None = None,
+    multicast_group: str | None = None,
+    interface: str | None = None,
+    up_axis: UpAxis | None = None,
+) -> NatNetSettings | None:
+    """Where a live run's poses come from: None for the simulator's own (``source`` "sim"),
+    else the NatNet stream at ``natnet://HOST[:PORT]`` (checked by :func:`check_safe`). A NatNet
+    option given with "sim" is refused (MocapError), as is a bad URL (EndpointError)."""
+    natnet_only = {"--rigid-body": rigid_body, "--multicast": multicast_group, "--interface": interface}
+    natnet_only["--up-axis"] = up_axis
+    if source == SIM_SOURCE:
+        given = [name for name, value in natnet_only.items() if value is not None]
+        if given:
+            verb = "needs" if len(given) == 1 else "need"
+            raise MocapError(f"{', '.join(given)} {verb} --mocap natnet://HOST[:PORT]")
+        return None
+    settings = NatNetSettings(
+        parse_mocap_url(source),
+        rigid_body=rigid_body,
+        multicast_group=multicast_group,
+        interface=interface,
+        up_axis=UpAxis.Y if up_axis is None else up_axis,
+    )
+    check_safe(settings)
+    return settings
+
+
 def ground_pose(body: RigidBody, up_axis: str = "y") -> tuple[float, float, float]:
     """(x, y, θ) on the floor. Y up (Motive's default): x = x, y = −z, θ = yaw about +Y (the
     original's convention); Z up: x = x, y = y, θ = yaw about +Z. θ is the heading of the body's
@@ -493,12 +527,14 @@ def check_safe(settings: NatNetSettings) -> None:
 
 
 __all__ = [
+    "SIM_SOURCE",
     "ClockMap",
     "MocapError",
     "NatNetClient",
     "NatNetSettings",
     "choose_rigid_body",
     "ground_pose",
+    "mocap_settings",
     "mocap_time_s",
     "parse_mocap_url",
 ]

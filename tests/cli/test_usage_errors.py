@@ -140,3 +140,21 @@ def test_the_simulator_s_seed_says_its_stream_and_its_old_name_still_works(tmp_p
     ]
     helped = invoke_rollo(["square", "--help"]).stdout
     assert "--sim-seed" in helped and "--seed " not in helped
+
+
+def test_mocap_settings_refuse_what_the_cli_refuses() -> None:
+    """Issue 26, item 3: the live commands' mocap rules live in ``mocap_settings``."""
+    from rollo.errors import EndpointError
+    from rollo.mocap.client import MocapError, UpAxis, mocap_settings
+
+    assert mocap_settings("sim") is None
+    with pytest.raises(MocapError, match="^--rigid-body needs --mocap natnet://HOST"):
+        mocap_settings("sim", rigid_body="Rollo")
+    with pytest.raises(MocapError, match="^--multicast, --up-axis need --mocap natnet://HOST"):
+        mocap_settings("sim", multicast_group="239.255.42.99", up_axis=UpAxis.Y)
+    with pytest.raises(MocapError, match="10.0.0.1 is not a multicast group"):
+        mocap_settings("natnet://127.0.0.1", multicast_group="10.0.0.1")
+    with pytest.raises(EndpointError, match="expected sim or natnet://HOST"):
+        mocap_settings("optitrack")
+    settings = mocap_settings("natnet://127.0.0.1:1600", rigid_body="Rollo")
+    assert settings is not None and str(settings) == "natnet://127.0.0.1:1600" and settings.up_axis == UpAxis.Y
