@@ -66,17 +66,27 @@ def calibrate(
     after; the file is taken by replay, localize, teleop, square and drive (--params FILE).
     Several recordings (folders, globs) of one robot are fitted together (pooled), and each run's
     residuals under the pooled fit are printed."""
-    if output.suffix != ".toml":
-        raise click.UsageError(f"-o {output}: a parameter file ends in .toml")
     single = len(runs) == 1 and Path(runs[0]).is_file()
     from rollo.filter.params import write_params
-    from rollo.run.calibrate import MOST_DEFAULT_PROCESSES, calibrate_recording, calibration_filter, started_workers
+    from rollo.run.calibrate import (
+        MOST_DEFAULT_PROCESSES,
+        CalibrationError,
+        calibrate_recording,
+        calibration_filter,
+        check_calibration,
+        started_workers,
+    )
     from rollo.run.many import default_jobs, expand_runs
 
+    try:
+        check_calibration(1, output, None, False)  # the file's name before the runs are looked for
+        paths = [Path(runs[0])] if single else expand_runs(runs)
+        check_calibration(len(paths), output, truth, smooth)
+    except CalibrationError as exc:
+        raise click.UsageError(str(exc)) from None
     processes, cluster = workers(jobs, scheduler, cluster_timeout, default=min(default_jobs(), MOST_DEFAULT_PROCESSES))
     if not single:
-        paths = expand_runs(runs)
-        _refuse_pooled(paths, output, truth, smooth, overwrite)  # before any worker starts
+        new_output(output, overwrite, suffix=None, inputs=tuple(paths))  # before any worker starts
         with started_workers(processes, cluster) as grid:
             _calibrate_pooled(paths, output, truth, fraction, grid)
         return
@@ -100,14 +110,6 @@ def calibrate(
     how = f"fraction {fraction:g}{', --smooth' if smooth else ''}"
     write_params(output, result.params, f"rollo calibrate {run.name} ({how})\n{result.report()}")
     click.echo(f"parameters: {output} (use with --params {output})")
-
-
-def _refuse_pooled(runs: list[Path], output: Path, truth: Path | None, smooth: bool, overwrite: bool) -> None:
-    if truth is not None and len(runs) > 1:
-        raise click.UsageError("--truth is one run's: with several recordings each is fitted against its own truth")
-    if smooth and len(runs) > 1:
-        raise click.UsageError("--smooth tunes one run's smoother: give it one recording")
-    new_output(output, overwrite, suffix=None, inputs=tuple(runs))
 
 
 def _calibrate_pooled(runs: list[Path], output: Path, truth: Path | None, fraction: float, grid: Workers) -> None:

@@ -29,10 +29,10 @@ def localize(service: ServiceSettings) -> None:
     127.0.0.1:9920), drives them on to the robot (the simulator by default) through the driver
     loop and its watchdog, and fuses the wheel speeds they command with the mocap poses.
     """
-    from rollo.run.localize import run_localize
+    from rollo.run.localize import LocalizeError, check_localize, run_localize
 
-    if service.robot is not None and service.live_filter.mocap is None:
-        raise click.UsageError(
-            "the built-in simulator's mocap cannot localize a robot it does not simulate: give --mocap natnet://HOST"
-        )
+    try:
+        check_localize(service)
+    except LocalizeError as exc:
+        raise click.UsageError(str(exc)) from None
     serve(run_localize, service)

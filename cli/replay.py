@@ -260,13 +260,6 @@ def replay(
         for topic in bag_topics(input_path):
             click.echo(f"{topic.name}  {topic.msgtype}  {topic.count} messages")
         return
-    is_dir = input_path.is_dir() and input_format != InputFormat.ROSBAG
-    if is_dir != (input_format == InputFormat.MRCLAM):
-        raise click.UsageError(
-            "--format mrclam takes a dataset folder"
-            if is_dir is False
-            else f"{input_path} is a folder: give --format mrclam"
-        )
     ctx = click.get_current_context()  # the renamed options' old spellings, said and taken
     noise = renamed_value(ctx, "vicon_noise", "--vicon-noise", vicon_noise, None)
     outage = renamed_value(ctx, "vicon_outage", "--vicon-outage", vicon_outage, None)

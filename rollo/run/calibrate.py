@@ -54,6 +54,21 @@ class CalibrationError(RolloError):
     """The run cannot be calibrated (no odometry, no truth, too short)."""
 
 
+#: A parameter file's suffix (what ``--params`` takes).
+PARAMS_SUFFIX = ".toml"
+
+
+def check_calibration(runs: int, output: Path, truth: Path | None, smooth: bool) -> None:
+    """What a calibration of ``runs`` recordings (pooled when more than one) refuses before any
+    work: a parameter file not named .toml, one truth or a smoother's tuning for several runs."""
+    if output.suffix != PARAMS_SUFFIX:
+        raise CalibrationError(f"-o {output}: a parameter file ends in {PARAMS_SUFFIX}")
+    if truth is not None and runs > 1:
+        raise CalibrationError("--truth is one run's: with several recordings each is fitted against its own truth")
+    if smooth and runs > 1:
+        raise CalibrationError("--smooth tunes one run's smoother: give it one recording")
+
+
 @dataclass(frozen=True, slots=True)
 class Workers:
     """Where the noise grid runs: ``processes`` local processes (``pool``: those, already

@@ -142,6 +142,10 @@ class ReplaySettings:
         if self.smooth and self.timing == Timing.SEED:
             raise ReplayError("--smooth needs --timing ordered (the smoother runs over the ordered filter)")
         self._refuse_what_does_not_apply()
+        is_dir = self.input.is_dir() and self.format != InputFormat.ROSBAG  # a ROS 2 bag is a folder
+        if is_dir != (self.format == InputFormat.MRCLAM):
+            folder = f"{self.input} is a folder: give --format mrclam"
+            raise ReplayError(folder if is_dir else "--format mrclam takes a dataset folder")
 
     def _refuse_what_does_not_apply(self) -> None:
         """An option given for another format or timing is an error naming where it applies,

@@ -148,13 +148,39 @@ def test_mocap_settings_refuse_what_the_cli_refuses() -> None:
     from rollo.mocap.client import MocapError, UpAxis, mocap_settings
 
     assert mocap_settings("sim") is None
-    with pytest.raises(MocapError, match="^--rigid-body needs --mocap natnet://HOST"):
+    with pytest.raises(MocapError, match=r"^--rigid-body needs --mocap natnet://HOST"):
         mocap_settings("sim", rigid_body="Rollo")
-    with pytest.raises(MocapError, match="^--multicast, --up-axis need --mocap natnet://HOST"):
+    with pytest.raises(MocapError, match=r"^--multicast, --up-axis need --mocap natnet://HOST"):
         mocap_settings("sim", multicast_group="239.255.42.99", up_axis=UpAxis.Y)
-    with pytest.raises(MocapError, match="10.0.0.1 is not a multicast group"):
+    with pytest.raises(MocapError, match=r"10\.0\.0\.1 is not a multicast group"):
         mocap_settings("natnet://127.0.0.1", multicast_group="10.0.0.1")
     with pytest.raises(EndpointError, match="expected sim or natnet://HOST"):
         mocap_settings("optitrack")
     settings = mocap_settings("natnet://127.0.0.1:1600", rigid_body="Rollo")
     assert settings is not None and str(settings) == "natnet://127.0.0.1:1600" and settings.up_axis == UpAxis.Y
+
+
+def test_localize_refuses_a_robot_the_simulator_s_mocap_cannot_see(tmp_path: Path) -> None:
+    """Issue 26, item 3: the Python API refuses what the CLI does, before anything opens."""
+    from rollo.io.link import Endpoint
+    from rollo.run.driving import ServiceSettings
+    from rollo.run.localize import LocalizeError, run_localize
+
+    settings = ServiceSettings(Endpoint("127.0.0.1", 0), robot="127.0.0.1:9", output=tmp_path / "l.rrd")
+    with pytest.raises(LocalizeError, match="cannot localize a robot it does not simulate: give --mocap natnet://"):
+        run_localize(settings, lambda _: None)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_calibration_rules_live_in_the_library() -> None:
+    from rollo.run.calibrate import CalibrationError, check_calibration
+
+    check_calibration(3, Path("p.toml"), None, False)
+    for args, message in (
+        ((1, Path("p.txt"), None, False), "-o p.txt: a parameter file ends in .toml"),
+        ((2, Path("p.toml"), Path("t.tum"), False), "--truth is one run's"),
+        ((2, Path("p.toml"), None, True), "--smooth tunes one run's smoother"),
+    ):
+        with pytest.raises(CalibrationError) as caught:
+            check_calibration(*args)  # type: ignore[arg-type]
+        assert str(caught.value).startswith(message)
