@@ -182,5 +182,5 @@ def test_calibration_rules_live_in_the_library() -> None:
         ((2, Path("p.toml"), None, True), "--smooth tunes one run's smoother"),
     ):
         with pytest.raises(CalibrationError) as caught:
-            check_calibration(*args)  # type: ignore[arg-type]
+            check_calibration(*args)
         assert str(caught.value).startswith(message)
