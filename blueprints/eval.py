@@ -9,21 +9,22 @@ from rollo.record import paths
 
 
 def _errors(subject: str, title: str) -> rrb.Vertical:
-    """One subject's errors, one unit a plot: its position APE (m), heading APE (°), RPE."""
+    """One subject's errors, one unit a plot: its position APE (mm), heading APE (°), RPE (mm)."""
+    ape_mm, heading_deg, rpe_mm = paths.EVAL_METRICS
     return rrb.Vertical(
-        series_view(f"{title}: APE position (m)", paths.eval_series("ape_m", subject)),
-        series_view(f"{title}: APE heading (°)", paths.eval_series("ape_heading_deg", subject)),
-        series_view(f"{title}: RPE position (m)", paths.eval_series("rpe_m", subject)),
+        series_view(f"{title}: APE position (mm)", paths.eval_series(ape_mm, subject)),
+        series_view(f"{title}: APE heading (°)", paths.eval_series(heading_deg, subject)),
+        series_view(f"{title}: RPE position (mm)", paths.eval_series(rpe_mm, subject)),
     )
 
 
 def _bands() -> rrb.Vertical:
     """The estimate's error against the truth per axis, inside the ±2σ the filter claimed."""
-    units = {"x_m": "x (m)", "y_m": "y (m)", "theta_rad": "θ (rad)"}
+    units = dict(zip(paths.EVAL_ERROR_AXES, ("x (mm)", "y (mm)", "θ (°)"), strict=True))
     return rrb.Vertical(
         *[
             series_view(f"Error {units[axis]} with the filter's ±2σ", paths.eval_error(axis))
-            for axis in paths.STATE_AXES
+            for axis in paths.EVAL_ERROR_AXES
         ]
     )
 

@@ -75,10 +75,10 @@ def series_view(name: str, origin: str, contents: list[str] | None = None) -> rr
 
 
 def innovation_views() -> list[rrb.TimeSeriesView]:
-    """The innovation, one unit an axis: x and y (m) together, θ (rad) apart."""
+    """The innovation, one unit an axis: x and y (mm) together, θ (°) apart."""
     return [
-        series_view("Innovation x, y (m)", paths.INNOVATION_XY),
-        series_view("Innovation θ (rad)", paths.INNOVATION_THETA),
+        series_view("Innovation x, y (mm)", paths.INNOVATION_XY),
+        series_view("Innovation θ (°)", paths.INNOVATION_THETA),
     ]
 
 

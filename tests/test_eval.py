@@ -74,7 +74,7 @@ def test_eval_outputs(square_run: Path, tmp_path: Path) -> None:
     run = read_recording(square_run)
     written = read_recording(series)
     assert (written.application_id, written.recording_id) == (run.application_id, run.recording_id)
-    assert written.rows(f"{paths.EVAL}/ape_m/estimate") == document["errors"][0]["n"]
+    assert written.rows(f"{paths.EVAL}/ape_mm/estimate") == document["errors"][0]["n"]
     assert written.rows(f"{paths.EVAL}/nees/nees") == document["nees"]["n"]
     table = run_rollo(["eval", str(square_run), "--csv", "--no-series", "--align", "se2"])
     rows = list(csv.DictReader(io.StringIO(table.stdout)))

@@ -79,6 +79,7 @@ RECORD_MAY_IMPORT = [
     "rollo.record.*",
     "rollo.errors",
     "rollo.io.files",
+    "rollo.numerics.angles",  # headings plotted unwrapped, read back wrapped
     "rollo.numerics.chi2",
     "rollo.numerics.covariance",
     "rollo.numerics.availability",

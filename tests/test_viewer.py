@@ -160,7 +160,7 @@ def test_bands_stop_past_the_data_and_theta_band_at_pi(tmp_path: Path) -> None:
 
 def test_the_innovation_has_one_unit_an_axis() -> None:
     views = {view.name: view for view in _views(blueprint_for(paths.APP_REPLAY, None).root_container)}
-    assert "Innovation x, y (m)" in views and "Innovation θ (rad)" in views
+    assert "Innovation x, y (mm)" in views and "Innovation θ (°)" in views
     assert "Innovation" not in views
 
 
@@ -283,13 +283,19 @@ def test_eval_draws_each_error_on_its_own_axis(tmp_path: Path) -> None:
     assert run_rollo(["eval", str(run)]).returncode == 0
     series = read_recording(tmp_path / "sq.eval.rrd")
     for subject in paths.EVAL_SUBJECTS:
-        for metric in ("ape_m", "ape_heading_deg"):
+        for metric in paths.EVAL_METRICS[:2]:
             assert series.rows(paths.eval_series(metric, subject)) > 10
     assert series.rows(f"{paths.EVAL_NEES_LOG10}/nees") == series.rows(f"{paths.EVAL}/nees/nees")
     # the error against the truth inside the ±2σ the filter claimed: the picture NEES sums up
-    error = series.scalar_rows(paths.eval_error("x_m"), 3)
-    assert len(error) == series.rows(f"{paths.EVAL}/nees/nees") and np.all(error[:, 1] == -error[:, 2])
-    assert np.mean(np.abs(error[:, 0]) <= error[:, 1]) > 0.8
+    error = series.scalar_rows(paths.eval_error("x_mm"), 3)
+    assert len(error) == series.rows(f"{paths.EVAL}/nees/nees")
+    # the band from the filter's first update (the prior's 2 m would flatten it), in mm
+    drawn = np.isfinite(error[:, 1])
+    first_update_s = read_recording(run).times_s(paths.MEASUREMENT)[0]
+    t_error = series.times_s(paths.eval_error("x_mm"))
+    assert np.array_equal(drawn, t_error > first_update_s + 1e-6) and drawn.mean() > 0.95  # ns stamps
+    assert np.all(error[drawn, 1] == -error[drawn, 2]) and np.nanmax(error[:, 1]) < 100.0
+    assert np.mean(np.abs(error[drawn, 0]) <= error[drawn, 1]) > 0.8
     for subject in ("truth", "estimate", "dead_reckoning"):
         (line,) = [row[0] for row in series.column(f"{paths.EVAL_MAP}/{subject}", "strips") if row]  # not the style's
         assert len(line) > 10
@@ -297,8 +303,8 @@ def test_eval_draws_each_error_on_its_own_axis(tmp_path: Path) -> None:
     blueprint = eval_blueprint_for(paths.APP_SQUARE, (0.0, 0.0, 2.0))
     assert blueprint is not None
     views = {v.name: v for v in _views(blueprint.root_container)}
-    assert views["Estimate: APE position (m)"].origin == paths.eval_series("ape_m", "estimate")
-    assert views["Dead reckoning: APE position (m)"].origin == paths.eval_series("ape_m", "dead_reckoning")
+    assert views["Estimate: APE position (mm)"].origin == paths.eval_series("ape_mm", "estimate")
+    assert views["Dead reckoning: APE position (mm)"].origin == paths.eval_series("ape_mm", "dead_reckoning")
     assert views["Aligned against the truth (as scored)"].origin == paths.EVAL_MAP
     assert isinstance(views["Error at the end of an outage (mm) by its length (s)"], rrb.BarChartView)
 

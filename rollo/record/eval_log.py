@@ -8,7 +8,7 @@ import rerun as rr
 
 from rollo.record import paths
 from rollo.record.columns import scalar_rows
-from rollo.record.filter_log import log10_of
+from rollo.record.filter_log import log10_of, log10_rows
 from rollo.record.style import DEAD_RECKONING, ESTIMATE, Styles, layer_z
 from rollo.record.timeline import Timelines
 
@@ -29,11 +29,14 @@ def log_errors(
     ape: tuple[np.ndarray, np.ndarray, np.ndarray],
     rpe: tuple[np.ndarray, np.ndarray],
 ) -> None:
-    """One subject's APE (stamps, position m, heading rad: drawn in °) and its first RPE (position m)."""
+    """One subject's APE (stamps, position m, heading rad: drawn in mm and °) and its first RPE
+    (stamps, position m: drawn in mm)."""
     t, position_m, heading_rad = ape
-    _series(rec, styles, times, paths.eval_series("ape_m", subject), t, position_m)
-    _series(rec, styles, times, paths.eval_series("ape_heading_deg", subject), t, np.degrees(heading_rad))
-    _series(rec, styles, times, paths.eval_series("rpe_m", subject), *rpe)
+    ape_mm, heading_deg, rpe_mm = paths.EVAL_METRICS
+    _series(rec, styles, times, paths.eval_series(ape_mm, subject), t, 1e3 * position_m)
+    _series(rec, styles, times, paths.eval_series(heading_deg, subject), t, np.degrees(heading_rad))
+    t_rpe, rpe_m = rpe
+    _series(rec, styles, times, paths.eval_series(rpe_mm, subject), t_rpe, 1e3 * rpe_m)
 
 
 def log_nees(
@@ -44,9 +47,14 @@ def log_nees(
     nees: np.ndarray,
     band: tuple[float, float] | None,
 ) -> None:
-    """NEES per row, raw (for tools) and on a log scale with its χ² band (the plot)."""
-    for origin, transform in ((f"{paths.EVAL}/nees", np.asarray), (paths.EVAL_NEES_LOG10, log10_of)):
-        _series(rec, styles, times, f"{origin}/nees", t_s, transform(nees))
+    """NEES per row, raw (for tools) and on a log scale with its χ² band (the plot: the rows
+    with a logarithm)."""
+    drawn = log10_rows(nees)
+    for origin, transform, rows in (
+        (f"{paths.EVAL}/nees", np.asarray, np.ones(len(nees), dtype=bool)),
+        (paths.EVAL_NEES_LOG10, log10_of, drawn),
+    ):
+        _series(rec, styles, times, f"{origin}/nees", t_s[rows], transform(nees[rows]))
         if band is not None:
             for label, value in zip(("lower_2.5pct", "upper_97.5pct"), band, strict=True):
                 _series(rec, styles, times, f"{origin}/{label}", t_s[[0, -1]], transform(np.full(2, value)))
@@ -60,12 +68,14 @@ def log_error_bands(
     error: np.ndarray,
     two_sigma: np.ndarray,
 ) -> None:
-    """Estimate − truth per axis ((n, 3) m, m, rad) with the ±2σ the filter claimed ((n, 3)): one
-    entity per axis, three values a row, as the state's bands."""
-    for i, axis in enumerate(paths.STATE_AXES):
+    """Estimate − truth per axis ((n, 3) m, m, rad: drawn in mm, mm, °) with the ±2σ the filter
+    claimed ((n, 3), NaN where it is not drawn): one entity per axis, three values a row, as the
+    state's bands."""
+    scales = (1e3, 1e3, float(np.degrees(1.0)))
+    for i, (axis, scale) in enumerate(zip(paths.EVAL_ERROR_AXES, scales, strict=True)):
         entity = paths.eval_error(axis)
         styles.apply(rec, entity)
-        values = np.column_stack([error[:, i], two_sigma[:, i], -two_sigma[:, i]])
+        values = scale * np.column_stack([error[:, i], two_sigma[:, i], -two_sigma[:, i]])
         rec.send_columns(entity, indexes=times.columns(t_s), columns=scalar_rows(values))
 
 

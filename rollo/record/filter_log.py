@@ -81,6 +81,11 @@ def _series(rec: rr.RecordingStream, indexes: list[rr.TimeColumn], entity: str, 
     rec.send_columns(entity, indexes=indexes, columns=scalar_rows(values))
 
 
+def _plotted(styles: Styles, entity: str, axis: str, values: np.ndarray) -> np.ndarray:
+    """A state axis as its plot draws it: the heading unwrapped (:meth:`Styles.continued`)."""
+    return styles.continued(entity, values) if axis == paths.HEADING_AXIS else values
+
+
 def _log_ellipses(
     rec: rr.RecordingStream,
     times: Timelines,
@@ -155,8 +160,24 @@ def _clip_labels(k_sigma: float, polygons: np.ndarray, centres: np.ndarray, scal
 
 
 def log10_of(values: np.ndarray) -> np.ndarray:
-    """log₁₀ for a plot whose values span decades (Rerun's axes are linear); 0 and below at -6."""
-    return np.log10(np.maximum(np.asarray(values, dtype=np.float64), 1e-6))
+    """log₁₀ for a plot whose values span decades (Rerun's axes are linear). No floor: a value of
+    1e-9 is drawn at -9, where it is (a floor drew the 2016 runs' NIS as a line of fake values);
+    callers leave out what has no logarithm (:func:`log10_rows`)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.log10(np.asarray(values, dtype=np.float64))
+
+
+def log10_rows(values: np.ndarray) -> np.ndarray:
+    """The rows of ``values`` a log plot can draw (positive and finite): a NIS of exactly 0 is
+    not drawn as data."""
+    v = np.asarray(values, dtype=np.float64)
+    return np.isfinite(v) & (v > 0)
+
+
+def _log10_series(rec: rr.RecordingStream, times: Timelines, t: np.ndarray, entity: str, values: np.ndarray) -> None:
+    drawn = log10_rows(values)
+    if drawn.any():
+        _series(rec, times.columns(t[drawn]), entity, log10_of(values[drawn]))
 
 
 def log_filter(
@@ -193,16 +214,17 @@ def log_filter(
         _log_covariance(rec, rows, paths.ESTIMATE_COVARIANCE, result.P)
         half = _band_halves(t, result.P, bands_until_s, view_extent_m)
         for i, axis in enumerate(paths.STATE_AXES):
-            styles.apply(rec, paths.state_entity(axis))
-            _log_banded(rec, rows, paths.state_entity(axis), x[:, i], half[:, i])
+            entity = paths.state_entity(axis)
+            styles.apply(rec, entity)
+            _log_banded(rec, rows, entity, _plotted(styles, entity, axis, x[:, i]), half[:, i])
         if measured.any():
             styles.apply(rec, paths.INNOVATION_XY, paths.INNOVATION_THETA)
             at_measured = times.columns(t[measured])
-            innovation_xy = scalar_rows(result.innovation[measured, :2])
+            innovation_xy = scalar_rows(1e3 * result.innovation[measured, :2])  # mm: the scale it has
             rec.send_columns(paths.INNOVATION_XY, indexes=at_measured, columns=innovation_xy)
-            _series(rec, at_measured, paths.INNOVATION_THETA, result.innovation[measured, 2])
+            _series(rec, at_measured, paths.INNOVATION_THETA, np.degrees(result.innovation[measured, 2]))
             _series(rec, at_measured, paths.NIS_VALUE, result.nis[measured])
-            _series(rec, at_measured, paths.NIS_LOG10, log10_of(result.nis[measured]))
+            _log10_series(rec, times, t[measured], paths.NIS_LOG10, result.nis[measured])
         ends = times.columns(t[[0, -1]])
         _series(rec, ends, paths.NIS_LOWER, np.full(2, CHI2_3DOF_2P5))
         _series(rec, ends, paths.NIS_UPPER, np.full(2, CHI2_3DOF_97P5))
@@ -229,7 +251,7 @@ def log_filter(
                 columns=point_rows(_xyz(result.z[rejected, :2], paths.MEASUREMENT_REJECTED)),
             )
             _series(rec, at_rejected, paths.REJECTED_NIS, result.nis[rejected])
-            _series(rec, at_rejected, paths.REJECTED_NIS_LOG10, log10_of(result.nis[rejected]))
+            _log10_series(rec, times, t[rejected], paths.REJECTED_NIS_LOG10, result.nis[rejected])
             log_point_markers(rec, styles, times, paths.REJECTED_MARKER, t[rejected])
         restarted = result.restarted
         if restarted.any():
@@ -255,7 +277,8 @@ def log_filter(
         )
         log_trail(rec, times, paths.LOGGED_TRAIL, Trail(), t_log, pose[:, 0], pose[:, 1])
         for i, axis in enumerate(paths.STATE_AXES):
-            _series(rec, at_logged, paths.state_series(axis, "logged"), pose[:, i])
+            entity = paths.state_series(axis, "logged")
+            _series(rec, at_logged, entity, _plotted(styles, entity, axis, pose[:, i]))
 
 
 def log_smoothed(
@@ -283,5 +306,6 @@ def log_smoothed(
     _log_covariance(rec, rows, paths.SMOOTHED_COVARIANCE, covariance)
     half = _band_halves(t_s, covariance, bands_until_s, view_extent_m)
     for i, axis in enumerate(paths.STATE_AXES):
-        styles.apply(rec, paths.smoothed_entity(axis))
-        _log_banded(rec, rows, paths.smoothed_entity(axis), x[:, i], half[:, i])
+        entity = paths.smoothed_entity(axis)
+        styles.apply(rec, entity)
+        _log_banded(rec, rows, entity, _plotted(styles, entity, axis, x[:, i]), half[:, i])

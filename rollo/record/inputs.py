@@ -30,7 +30,7 @@ def recorded_mocap(recording: Recording) -> Trajectory | None:
     if not recording.rows(paths.MOCAP_POSE) or not recording.rows(paths.HEADING_MOCAP):
         return None
     positions = recording.vectors(paths.MOCAP_POSE, "positions")
-    heading = recording.scalars(paths.HEADING_MOCAP)
+    heading = recording.headings(paths.HEADING_MOCAP)
     return Trajectory(recording.times_s(paths.MOCAP_POSE), np.column_stack([positions[:, :2], heading]))
 
 

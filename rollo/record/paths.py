@@ -109,6 +109,8 @@ MOCAP_AVAILABLE = "plots/markers/mocap_available"
 REJECTED_MARKER = "plots/markers/rejected"
 RESET_MARKER = "plots/markers/reset"
 STATE_AXES = ("x_m", "y_m", "theta_rad")
+#: The state axis that is an angle: plotted unwrapped, read back wrapped.
+HEADING_AXIS = "theta_rad"
 
 
 #: The values of a state entity's rows, in order: one series each in its plot.
@@ -125,9 +127,9 @@ def state_series(axis: str, part: str) -> str:
     return f"{STATE}/{axis}/{part}"
 
 
-#: The innovation, one entity per unit: x and y (m) two values a row, θ (rad) one
-INNOVATION_XY = "plots/innovation/xy_m"
-INNOVATION_THETA = "plots/innovation/theta_rad"
+#: The innovation, one entity per unit: x and y (mm) two values a row, θ (°) one
+INNOVATION_XY = "plots/innovation/xy_mm"
+INNOVATION_THETA = "plots/innovation/theta_deg"
 
 
 #: the estimate's full covariance (x, y, θ; upper triangle) per row: what NEES needs
@@ -139,13 +141,20 @@ EVAL = "eval"
 EVAL_SUBJECTS = ("estimate", "dead_reckoning")
 
 
+#: eval's series over time: APE position (mm) and heading (°), the first RPE's position (mm)
+EVAL_METRICS = ("ape_mm", "ape_heading_deg", "rpe_mm")
+#: eval's error plots: estimate − truth in x, y (mm) and θ (°)
+EVAL_ERROR_AXES = ("x_mm", "y_mm", "theta_deg")
+
+
 def eval_series(metric: str, subject: str) -> str:
-    """``eval/<metric>/<subject>``: metric is ape_m, ape_heading_deg or rpe_m."""
+    """``eval/<metric>/<subject>``: metric one of :data:`EVAL_METRICS`."""
     return f"{EVAL}/{metric}/{subject}"
 
 
 def eval_error(axis: str) -> str:
-    """``eval/error/<axis>``: per row estimate − truth and the ±2σ the filter claimed."""
+    """``eval/error/<axis>`` (axis one of :data:`EVAL_ERROR_AXES`): per row estimate − truth and
+    the ±2σ the filter claimed."""
     return f"{EVAL}/error/{axis}"
 
 
@@ -250,12 +259,13 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (
         "plots/state/<x_m|y_m|theta_rad>",
         "Scalars, 3 per row: estimate, +2σ, −2σ",
-        "each state with its ±2σ band (NaN past an offline run's last measurement; θ's capped at ±π)",
+        "each state with its ±2σ band (NaN past an offline run's last measurement; θ's capped at ±π;"
+        " θ unwrapped: a turn through ±π drawn as it is)",
         _FILTERED,
     ),
     ("plots/state/<x_m|y_m|theta_rad>/logged", "Scalars", "replaying an EKF run: the logged estimate", (REPLAY,)),
-    (INNOVATION_XY, "Scalars, 2 per row: x, y", "innovation z − x̂⁻ per update (m)", _FILTERED),
-    (INNOVATION_THETA, "Scalars", "innovation of the heading per update (rad)", _FILTERED),
+    (INNOVATION_XY, "Scalars, 2 per row: x, y", "innovation z − x̂⁻ per update (mm)", _FILTERED),
+    (INNOVATION_THETA, "Scalars", "innovation of the heading per update (°)", _FILTERED),
     (
         ESTIMATE_COVARIANCE,
         "Scalars, 6 per row: xx, xy, xt, yy, yt, tt",
@@ -292,8 +302,8 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (TWIST_LINEAR, "Scalars, steps", "commanded linear velocity (unit range)", _LIVE),
     (TWIST_ANGULAR, "Scalars, steps", "commanded angular velocity (unit range)", _LIVE),
     (EMERGENCY, "Scalars, steps", "1 while the watchdog holds the robot stopped, 0 after", _LIVE),
-    (HEADING_TRUTH, "Scalars", "true heading (rad, wrapped to (−π, π])", _SIMULATED_OR_REPLAYED),
-    (HEADING_MOCAP, "Scalars", "mocap heading (rad)", (*_SIMULATED, REPLAY)),
+    (HEADING_TRUTH, "Scalars", "true heading (rad, unwrapped: a turn is drawn as it is)", _SIMULATED_OR_REPLAYED),
+    (HEADING_MOCAP, "Scalars", "mocap heading (rad, unwrapped)", (*_SIMULATED, REPLAY)),
     (
         EVENTS,
         "TextLog",
@@ -302,17 +312,19 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (SUMMARY, "TextDocument, static", "the UMBmark summary as printed", (SQUARE,)),
     (
-        f"{EVAL}/<ape_m|ape_heading_deg|rpe_m>/<estimate|smoothed|dead_reckoning>",
+        f"{EVAL}/<{'|'.join(EVAL_METRICS)}>/<estimate|smoothed|dead_reckoning>",
         "Scalars",
-        "position (m) and heading (°) APE over time, the first RPE's position error (m) (rollo eval, in RUN.eval.rrd)",
+        "position (mm) and heading (°) APE over time, the first RPE's position error (mm) (rollo eval, in"
+        " RUN.eval.rrd)",
         ("eval",),
     ),
     (f"{EVAL}/nees/<nees|lower_2.5pct|upper_97.5pct>", "Scalars", "NEES of the estimate and its χ²(3) band", ("eval",)),
     (f"{EVAL_NEES_LOG10}/<nees|lower_2.5pct|upper_97.5pct>", "Scalars", "log₁₀ of the NEES: the plot", ("eval",)),
     (
-        f"{EVAL}/error/<x_m|y_m|theta_rad>",
+        f"{EVAL}/error/<{'|'.join(EVAL_ERROR_AXES)}>",
         "Scalars, 3 per row: error, +2σ, −2σ",
-        "the estimate's error against the truth per axis, with the ±2σ the filter claimed",
+        "the estimate's error against the truth per axis (mm, mm, °), with the ±2σ the filter claimed (from its"
+        " first update: the prior's is not drawn)",
         ("eval",),
     ),
     (

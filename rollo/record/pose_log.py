@@ -117,7 +117,8 @@ def log_truth(
     t_s, pose = truth.t_s, truth.pose
     styles.apply(rec, paths.TRUTH_POSE, paths.HEADING_TRUTH, paths.TRUTH_TRAJECTORY)
     log_arrows(rec, times, paths.TRUTH_POSE, t_s, pose, glyph_m)
-    rec.send_columns(paths.HEADING_TRUTH, indexes=times.columns(t_s), columns=scalar_rows(pose[:, 2]))
+    heading = styles.continued(paths.HEADING_TRUTH, pose[:, 2])
+    rec.send_columns(paths.HEADING_TRUTH, indexes=times.columns(t_s), columns=scalar_rows(heading))
     log_trail(rec, times, paths.TRUTH_TRAJECTORY, trail, t_s, pose[:, 0], pose[:, 1])
 
 
@@ -130,7 +131,8 @@ def log_mocap(rec: rr.RecordingStream, styles: Styles, times: Timelines, trail: 
         indexes=times.columns(t_s),
         columns=point_rows(_xyz(pose[:, 0], pose[:, 1])),
     )
-    rec.send_columns(paths.HEADING_MOCAP, indexes=times.columns(t_s), columns=scalar_rows(pose[:, 2]))
+    heading = styles.continued(paths.HEADING_MOCAP, pose[:, 2])
+    rec.send_columns(paths.HEADING_MOCAP, indexes=times.columns(t_s), columns=scalar_rows(heading))
     log_trail(rec, times, paths.MOCAP_TRAIL, trail, t_s, pose[:, 0], pose[:, 1])
 
 

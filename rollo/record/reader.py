@@ -22,6 +22,7 @@ from rerun.chunk import Chunk, RrdReader, StoreEntry
 from rerun.error_utils import RerunWarning
 
 from rollo.errors import RecordingError, RolloError
+from rollo.numerics.angles import wrap_angle
 from rollo.numerics.timeseries import seconds_of_ns
 from rollo.numerics.trajectory import Trajectory
 from rollo.process import Child, EndedError, NoAnswerError
@@ -84,6 +85,10 @@ class Recording:
         values = column.values.to_numpy(zero_copy_only=False)
         return np.asarray(values[starts], dtype=np.float64)
 
+    def headings(self, entity: str) -> np.ndarray:
+        """A heading series (rad) wrapped to (−π, π]: the plots hold headings unwrapped."""
+        return wrap_angle(self.scalars(entity))
+
     def scalar_rows(self, entity: str, width: int) -> np.ndarray:
         """A Scalars entity with ``width`` values per row, as (rows, width) floats."""
         column = self._arrow_column(entity, "scalars").combine_chunks()
@@ -107,7 +112,8 @@ class Recording:
         glyph on the map is thinned), without their covariance; ``entity_of``
         :func:`~rollo.record.paths.smoothed_entity`: the smoother's rows."""
         t = self.times_s(entity_of("x_m"))
-        return Trajectory(t, np.column_stack([self.scalars(entity_of(axis)) for axis in paths.STATE_AXES]))
+        x, y, heading = (entity_of(axis) for axis in paths.STATE_AXES)
+        return Trajectory(t, np.column_stack([self.scalars(x), self.scalars(y), self.headings(heading)]))
 
     def vectors(self, entity: str, name: str) -> np.ndarray:
         """The first vector of each row (e.g. Points3D positions, Arrows3D origins), (rows, dim)."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import rerun as rr
 
 from rollo.record import paths
@@ -25,41 +26,92 @@ class Source:
     color: RGB
 
 
-TRUTH = Source("truth", (210, 210, 210))
-ESTIMATE = Source("estimate", (60, 170, 255))
-MOCAP = Source("mocap", (255, 160, 40))
-DEAD_RECKONING = Source("dead reckoning", (235, 90, 200))
-LOGGED = Source("2016 estimate", (170, 120, 255))
-MEASUREMENT = Source("measurement", (255, 220, 90))
-REJECTED = Source("rejected", (255, 40, 40))
-SMOOTHED = Source("smoothed", (90, 220, 120))
-LEFT = Source("left", (80, 160, 255))
-RIGHT = Source("right", (255, 140, 60))
-BOUND = Source("χ² bound", (150, 150, 150))
-CW = Source("cw", (255, 120, 80))
-CCW = Source("ccw", (80, 200, 160))
-OUTAGE = Source("outage began", (255, 90, 90))
-MOCAP_BACK = Source("mocap back", (120, 230, 120))
-RESTART = Source("re-start", (255, 255, 255))
-#: Every source, for the legend and the tests (one colour each).
-SOURCES = (TRUTH, ESTIMATE, MOCAP, DEAD_RECKONING, LOGGED, MEASUREMENT, REJECTED, SMOOTHED, OUTAGE, MOCAP_BACK)
-#: The ±2σ band: the estimate's hue, lighter.
-BAND = Source("±2σ", (150, 210, 255))
+# One colour per meaning, across every recording and view; the hues sit at least 15° apart on
+# the colour wheel (tests/record/test_palette.py), the greys at least 40 levels apart. A part of
+# a meaning (the estimate's ±2σ band, the outage's end) takes its meaning's hue.
+EMERGENCY_STOP = Source("emergency stop", (255, 40, 40))  # 0°
+CW = Source("cw", (255, 100, 40))  # 17°: the clockwise square's marks
+MOCAP = Source("mocap", (255, 160, 40))  # 34°
+MEASUREMENT = Source("measurement", (255, 235, 60))  # 54°: a measurement the filter used
+RIGHT = Source("right", (200, 255, 60))  # 77°: the right wheel (its command and speed)
+LINEAR = Source("linear", (120, 255, 60))  # 101°: a commanded linear velocity
+SMOOTHED = Source("smoothed", (60, 230, 90))  # 131°
+CCW = Source("ccw", (40, 220, 150))  # 157°: the counter-clockwise square's marks
+OUTAGE = Source("outage began", (40, 220, 210))  # 177°: the mocap out (its start and its end)
+ESTIMATE = Source("estimate", (60, 150, 255))  # 212°
+LEFT = Source("left", (80, 110, 255))  # 230°: the left wheel
+LOGGED = Source("2016 estimate", (130, 90, 255))  # 254°
+ANGULAR = Source("angular", (180, 80, 255))  # 274°: a commanded angular velocity
+DEAD_RECKONING = Source("dead reckoning", (235, 90, 200))  # 314°
+REJECTED = Source("rejected", (255, 60, 130))  # 338°: a measurement the gate refused
+TRUTH = Source("truth", (210, 210, 210))  # light grey
+BOUND = Source("χ² bound", (130, 130, 130))  # mid grey
+RESTART = Source("re-start", (255, 255, 255))  # white
+#: Every meaning once: the palette the tests hold to.
+MEANINGS = (
+    EMERGENCY_STOP,
+    CW,
+    MOCAP,
+    MEASUREMENT,
+    RIGHT,
+    LINEAR,
+    SMOOTHED,
+    CCW,
+    OUTAGE,
+    ESTIMATE,
+    LEFT,
+    LOGGED,
+    ANGULAR,
+    DEAD_RECKONING,
+    REJECTED,
+    TRUTH,
+    BOUND,
+    RESTART,
+)
+#: Every map source, for the legend and the tests.
+SOURCES = (TRUTH, ESTIMATE, MOCAP, DEAD_RECKONING, LOGGED, MEASUREMENT, REJECTED, SMOOTHED, OUTAGE)
+#: Parts of a meaning, in its hue: the ±2σ band the estimate's, lighter; the mocap's return,
+#: the end of an outage; the innovation, the measurement's residual.
+BAND = Source("±2σ", (150, 195, 255))
+MOCAP_BACK = Source("mocap back", OUTAGE.color)
+INNOVATION = Source("innovation", MEASUREMENT.color)
+#: part → the meaning whose hue it takes
+PARTS = {BAND: ESTIMATE, MOCAP_BACK: OUTAGE, INNOVATION: MEASUREMENT}
 
-#: The innovation's axes side by side: x, y, θ each its own colour.
-AXIS_SOURCES = {
-    "x_m": Source("x (m)", (60, 170, 255)),
-    "y_m": Source("y (m)", (90, 220, 120)),
-    "theta_rad": Source("θ (rad)", (255, 200, 60)),
+#: The innovation's axes in one plot: one colour (the measurement's), a marker each.
+AXIS_MARKERS = {
+    "x_mm": ("x (mm)", rr.components.MarkerShape.Circle),
+    "y_mm": ("y (mm)", rr.components.MarkerShape.Cross),
 }
+INNOVATION_THETA = Source("θ (°)", MEASUREMENT.color)
 
 
-def _line(source: Source, name: str | None = None, *, steps: bool = False) -> rr.SeriesLines:
+#: Where a plot has more points than pixels, each pixel column draws its points' range: a peak
+#: is drawn at its height (Rerun's default draws the mean of the min and the max: an 89 mm APE
+#: peak at 58 mm). An error series draws its largest value.
+KEEP_EXTREMES = rr.components.AggregationPolicy.MinMax
+KEEP_LARGEST = rr.components.AggregationPolicy.Max
+#: Line widths in plots (UI points): the value over its ±2σ.
+VALUE_WIDTH, BAND_WIDTH = 2.0, 0.8
+
+
+def _line(source: Source, name: str | None = None, *, steps: bool = False, largest: bool = False) -> rr.SeriesLines:
     if steps:  # a command holds until the next one: steps, and every point drawn
         return rr.SeriesLines(
             names=name or source.label, colors=[source.color], interpolation_mode="StepAfter", aggregation_policy="Off"
         )
-    return rr.SeriesLines(names=name or source.label, colors=[source.color])
+    policy = KEEP_LARGEST if largest else KEEP_EXTREMES
+    return rr.SeriesLines(names=name or source.label, colors=[source.color], aggregation_policy=policy)
+
+
+def _banded(names: Sequence[str], value: Source, band: Source) -> rr.SeriesLines:
+    """A value and its +2σ and −2σ, one entity three series: the value drawn heavier."""
+    return rr.SeriesLines(
+        names=list(names),
+        colors=[value.color, band.color, band.color],
+        widths=[VALUE_WIDTH, BAND_WIDTH, BAND_WIDTH],
+        aggregation_policy=KEEP_EXTREMES,
+    )
 
 
 def _points(source: Source, name: str | None = None, size: float = 2.5) -> rr.SeriesPoints:
@@ -106,9 +158,9 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.COMMAND_RIGHT_PCT: [_line(RIGHT, steps=True)],
         paths.WHEEL_SPEED_LEFT: [_line(LEFT, steps=True)],
         paths.WHEEL_SPEED_RIGHT: [_line(RIGHT, steps=True)],
-        paths.TWIST_LINEAR: [_line(LEFT, "linear", steps=True)],
-        paths.TWIST_ANGULAR: [_line(RIGHT, "angular", steps=True)],
-        paths.EMERGENCY: [_line(REJECTED, "emergency stop", steps=True)],
+        paths.TWIST_LINEAR: [_line(LINEAR, steps=True)],
+        paths.TWIST_ANGULAR: [_line(ANGULAR, steps=True)],
+        paths.EMERGENCY: [_line(EMERGENCY_STOP, steps=True)],
         paths.HEADING_TRUTH: [_line(TRUTH)],
         paths.HEADING_MOCAP: [_points(MOCAP, size=1.5)],
         paths.NIS_VALUE: [_points(ESTIMATE, "NIS")],
@@ -124,29 +176,29 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.RESET_MARKER: [_points(RESTART, size=5.0)],
     }
     for axis in paths.STATE_AXES:
-        styles[paths.state_entity(axis)] = [
-            rr.SeriesLines(names=[ESTIMATE.label, "+2σ", "−2σ"], colors=[ESTIMATE.color, BAND.color, BAND.color])
-        ]
+        styles[paths.state_entity(axis)] = [_banded([ESTIMATE.label, "+2σ", "−2σ"], ESTIMATE, BAND)]
         styles[paths.state_series(axis, "logged")] = [_line(LOGGED)]
         styles[paths.smoothed_entity(axis)] = [
-            rr.SeriesLines(names=[SMOOTHED.label, "smoothed +2σ", "smoothed −2σ"], colors=[SMOOTHED.color] * 3)
+            _banded([SMOOTHED.label, "smoothed +2σ", "smoothed −2σ"], SMOOTHED, SMOOTHED)
         ]
-    xy = (AXIS_SOURCES["x_m"], AXIS_SOURCES["y_m"])
     styles[paths.INNOVATION_XY] = [
-        rr.SeriesPoints(names=[a.label for a in xy], colors=[a.color for a in xy], marker_sizes=[2.5, 2.5])
+        rr.SeriesPoints(
+            names=[name for name, _ in AXIS_MARKERS.values()],
+            colors=[INNOVATION.color] * 2,
+            markers=[marker for _, marker in AXIS_MARKERS.values()],
+            marker_sizes=[2.5, 3.0],
+        )
     ]
-    styles[paths.INNOVATION_THETA] = [_points(AXIS_SOURCES["theta_rad"])]
-    for metric in ("ape_m", "ape_heading_deg", "rpe_m"):
-        styles[paths.eval_series(metric, "smoothed")] = [_line(SMOOTHED)]
-        styles[paths.eval_series(metric, "estimate")] = [_line(ESTIMATE)]
-        styles[paths.eval_series(metric, "dead_reckoning")] = [_line(DEAD_RECKONING)]
+    styles[paths.INNOVATION_THETA] = [_points(INNOVATION_THETA)]
+    for metric in paths.EVAL_METRICS:
+        styles[paths.eval_series(metric, "smoothed")] = [_line(SMOOTHED, largest=True)]
+        styles[paths.eval_series(metric, "estimate")] = [_line(ESTIMATE, largest=True)]
+        styles[paths.eval_series(metric, "dead_reckoning")] = [_line(DEAD_RECKONING, largest=True)]
     styles[f"{paths.EVAL}/nees/nees"] = [_line(ESTIMATE, "NEES")]
     styles[f"{paths.EVAL}/nees/lower_2.5pct"] = [_line(BOUND, "χ² 2.5 %")]
     styles[f"{paths.EVAL}/nees/upper_97.5pct"] = [_line(BOUND, "χ² 97.5 %")]
-    for axis in paths.STATE_AXES:
-        styles[paths.eval_error(axis)] = [
-            rr.SeriesLines(names=["estimate − truth", "+2σ", "−2σ"], colors=[ESTIMATE.color, BAND.color, BAND.color])
-        ]
+    for axis in paths.EVAL_ERROR_AXES:
+        styles[paths.eval_error(axis)] = [_banded(["estimate − truth", "+2σ", "−2σ"], ESTIMATE, BAND)]
     styles[f"{paths.EVAL_NEES_LOG10}/nees"] = [_points(ESTIMATE, "log₁₀ NEES", size=1.5)]
     styles[f"{paths.EVAL_NEES_LOG10}/lower_2.5pct"] = [_line(BOUND, "log₁₀ χ² 2.5 %")]
     styles[f"{paths.EVAL_NEES_LOG10}/upper_97.5pct"] = [_line(BOUND, "log₁₀ χ² 97.5 %")]
@@ -221,6 +273,22 @@ class Styles:
     def __init__(self, pose_source: str = MOCAP.label) -> None:
         self._done: set[str] = set()
         self.pose_source = pose_source
+        self._last_heading: dict[str, float] = {}
+
+    def continued(self, entity: str, theta_rad: np.ndarray) -> np.ndarray:
+        """Headings for a plot, unwrapped and continuing the entity's last plotted one: a turn
+        through ±π is drawn as the turn it is, not as a jump across the plot (readers wrap them
+        back, :meth:`rollo.record.reader.Recording.headings`). NaN stays NaN."""
+        theta = np.array(theta_rad, dtype=np.float64)
+        finite = np.isfinite(theta)
+        if not finite.any():
+            return theta
+        last = self._last_heading.get(entity)
+        before = [] if last is None else [last]  # the last one plotted: the turn goes on from it
+        values = np.unwrap(np.concatenate([before, theta[finite]]))[len(before) :]
+        theta[finite] = values
+        self._last_heading[entity] = float(values[-1])
+        return theta
 
     def map_sources(self) -> tuple[tuple[str, Source], ...]:
         """:data:`MAP_SOURCES`, the measured poses named by their source."""
@@ -247,19 +315,25 @@ class Styles:
 
 
 __all__ = [
+    "ANGULAR",
     "BAND",
     "CCW",
     "CW",
     "DEAD_RECKONING",
+    "EMERGENCY_STOP",
     "ENTITY_STYLES",
     "ESTIMATE",
+    "INNOVATION",
     "LEFT",
+    "LINEAR",
     "LOGGED",
     "MAP_SOURCES",
+    "MEANINGS",
     "MEASUREMENT",
     "MOCAP",
     "MOCAP_BACK",
     "OUTAGE",
+    "PARTS",
     "REJECTED",
     "RESTART",
     "RIGHT",

@@ -314,9 +314,12 @@ def check_datagrams(hexes: list[str], stop_burst: int) -> list[CheckResult]:
 # --- a recording --------------------------------------------------------------------------------
 
 
-#: Entities whose rows are (estimate, +2σ, −2σ): the band is NaN where it stops meaning anything
-#: (past an offline run's data), so only the estimate must be finite.
-_BANDED = frozenset(paths.state_entity(axis) for axis in paths.STATE_AXES)
+#: Entities whose rows are (value, +2σ, −2σ): the band is NaN where it stops meaning anything
+#: (past an offline run's data; eval's before the filter's first update), so only the value
+#: must be finite.
+_BANDED = frozenset(
+    [*(paths.state_entity(axis) for axis in paths.STATE_AXES), *(paths.eval_error(a) for a in paths.EVAL_ERROR_AXES)]
+)
 
 
 def nonfinite_rows(recording: Recording, entity: str) -> tuple[int, np.ndarray]:

@@ -319,7 +319,7 @@ def recorded_trajectory(recording: Recording, entity: str, heading_entity: str |
     t = recording.times_s(entity)
     xy = recording.vectors(entity, field_name)[:, :2]
     if heading_entity is not None and recording.rows(heading_entity) == len(t):
-        theta = recording.scalars(heading_entity)
+        theta = recording.headings(heading_entity)
     elif field_name == "origins":
         vectors = recording.vectors(entity, "vectors")
         theta = np.arctan2(vectors[:, 1], vectors[:, 0])
@@ -570,6 +570,10 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
             error = est.pose - ref.pose
             error[:, 2] = wrap_angle(error[:, 2])
             two_sigma = 2.0 * np.sqrt(np.clip(np.diagonal(est.covariances, axis1=1, axis2=2), 0.0, None))
+            # the prior's ±2σ (2 m at t = 0, and at the first measurement, which starts the
+            # filter) is not drawn: it would flatten the band the filter has after it
+            if recording.rows(paths.MEASUREMENT):
+                two_sigma[est.t_s <= recording.times_s(paths.MEASUREMENT)[0]] = np.nan
             error_series = (est.t_s, error, two_sigma)
     except MetricsError as exc:
         raise EvalError(str(exc)) from None

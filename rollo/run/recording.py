@@ -39,7 +39,7 @@ from rollo.record.live_log import (
 from rollo.record.markers import log_legend, log_map_markers
 from rollo.record.pose_log import Trail, glyph_length_m, log_dead_reckoning, log_mocap, log_truth
 from rollo.record.sink import RecordingSink
-from rollo.record.style import CCW, CW, REJECTED, Styles
+from rollo.record.style import CCW, CW, EMERGENCY_STOP, Styles
 from rollo.record.summary_log import log_summary_table, log_summary_text, log_umbmark_plot
 from rollo.record.timeline import Timelines
 from rollo.robot.kinematics import WheelSpeeds
@@ -293,7 +293,12 @@ class Recorder:
             if active and self._last_xy is not None:
                 self.styles.apply(rec, paths.MAP_MARKERS)
                 log_map_markers(
-                    rec, self.times, np.array([t_s]), self._last_xy[None, :], ["emergency stop"], [REJECTED.color]
+                    rec,
+                    self.times,
+                    np.array([t_s]),
+                    self._last_xy[None, :],
+                    [EMERGENCY_STOP.label],
+                    [EMERGENCY_STOP.color],
                 )
 
     @_queued

@@ -387,7 +387,7 @@ def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Trajectory, 
         origins = recording.vectors(paths.TRUTH_POSE, "origins")
         reference = Trajectory(
             recording.times_s(paths.TRUTH_POSE),
-            np.column_stack([origins[:, 0], origins[:, 1], recording.scalars(paths.HEADING_TRUTH)]),
+            np.column_stack([origins[:, 0], origins[:, 1], recording.headings(paths.HEADING_TRUTH)]),
         )
     return mocap.apply(mocap_samples.t_s, mocap_samples.pose), reference
 
