@@ -28,7 +28,7 @@ from rollo.robot.square import square_plan
 from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, Framing, ViewerOptions, framing_of, open_recorder
 from rollo.run.square import plan_footprint
 from rollo.sim.robot import SimConfig, SimSamples
-from tests.conftest import run_rollo
+from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
 
 def _field(archetype: object, name: str) -> list[object]:
@@ -209,6 +209,12 @@ def test_mocap_availability_steps_at_the_timeout_and_back() -> None:
     changed = np.append(True, np.diff(v_pieces) != 0)  # a piece adds the hold at its end, nothing else
     assert t_pieces[changed].tolist() == pytest.approx([0.0, 10.3, 20.0, 30.3])
     assert t_pieces[~changed].tolist() == pytest.approx([6.0, 24.0, 40.0])
+    # and says so: a hold is not a change (a live outage is one fall, not one per piece)
+    assert np.concatenate([p[3] for p in split]).tolist() == changed.tolist()
+    held = Availability(0.5)
+    during = [held.steps(measured[:50], 12.0), *(held.steps(np.zeros(0), end) for end in (13.0, 14.0, 15.0))]
+    falls = [t for p in during for t, v, c in zip(p[0], p[1], p[3], strict=True) if v == 0.0 and c]
+    assert falls == pytest.approx([10.3])
 
 
 @pytest.mark.parametrize("application_id", sorted(BLUEPRINTS))
@@ -340,3 +346,47 @@ def test_an_ellipse_drawn_whole_after_a_clipped_one_has_no_label(tmp_path: Path)
     assert re.fullmatch(r"2σ ellipse 4\.0 m across \(drawn clipped\)", labels[0][0])
     assert all(row is not None for row in labels)  # every row says, labelled or not
     assert labels[-1] == [] and sum(1 for row in labels if row == []) > 10
+
+
+def test_an_outage_is_one_event_and_repeats_are_told_once() -> None:
+    """Issue 27, item 5: a replay's outage is one line at its start ("outage of 11.00 s …"), not a
+    timeout line and a return line; an event that repeats the one before it is counted."""
+    from rollo.filter.types import back_event, outage_spans, rejected_event, timeout_event
+    from rollo.record.live_log import Repeats
+
+    events = [
+        timeout_event(10.5, 0.5),
+        back_event(21.0, 11.0),
+        rejected_event(25.0, 40.0, 11.3),
+        timeout_event(40.5, 0.5),
+    ]
+    merged = outage_spans(events)
+    assert [(e.t_s, e.text) for e in merged] == [
+        (10.5, "outage of 11.00 s without measurements: predicted on odometry alone"),
+        (25.0, "measurement rejected: NIS 40.0 > 11.30"),
+        (40.5, "no measurement for 0.5 s: predicting on odometry alone"),  # the run ended in it
+    ]
+    repeats = Repeats()
+    said = [line for t in range(5) for line in repeats.take(float(t), "mocap: stream lost", "WARN")]
+    said += repeats.take(9.0, "mocap back", "INFO") + repeats.flush()
+    assert said == [
+        (0.0, "mocap: stream lost", "WARN"),
+        (4.0, "(the event above 4 more times: mocap: stream lost)", "WARN"),
+        (9.0, "mocap back", "INFO"),
+    ]
+
+
+@pytest.mark.skipif(not (DATASETS / "MRCLAM").is_dir(), reason=f"the MRCLAM dataset is not at {DATASETS}")
+def test_a_replay_s_outages_are_a_line_and_a_span_each(tmp_path: Path) -> None:
+    out = tmp_path / "m.rrd"
+    args = ["replay", str(DATASETS / "MRCLAM" / "MRCLAM_Dataset6"), "--format", "mrclam", "--mocap-rate", "1"]
+    assert invoke_rollo([*args, "--vicon-outage", "30,10", "-o", str(out)]).returncode == 0
+    recording = read_recording(out)
+    texts = [str(t[0]) for t in recording.column(paths.EVENTS, "text")]
+    # a line per outage, the ones that say what the line before said folded into a count
+    folded = [re.match(r"\(the event above (\d+) more times?: outage of ", t) for t in texts]
+    outages = sum(t.startswith("outage of ") for t in texts) + sum(int(m.group(1)) for m in folded if m)
+    assert outages >= 20 and not any("measurements back after" in t for t in texts)
+    assert len(texts) < outages  # folded
+    # one mark where each began and one where each ended
+    assert recording.rows(paths.OUTAGE_BEGAN) == recording.rows(paths.OUTAGE_ENDED) + 1 == outages + 1

@@ -7,6 +7,7 @@ says along the way; the ``*_event`` functions are the one place its sentences ar
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from enum import IntEnum, StrEnum
@@ -177,14 +178,41 @@ class FilterConfig:
 class FilterEvent:
     t_s: float
     text: str
+    kind: str = ""  # TIMEOUT, BACK, or another's (said as it is)
+    gap_s: float = math.nan  # BACK: the gap the measurements came back after (s)
+
+
+TIMEOUT, BACK = "timeout", "back"
 
 
 def timeout_event(t_s: float, timeout_s: float) -> FilterEvent:
-    return FilterEvent(t_s, f"no measurement for {timeout_s:g} s: predicting on odometry alone")
+    return FilterEvent(t_s, f"no measurement for {timeout_s:g} s: predicting on odometry alone", TIMEOUT)
 
 
 def back_event(t_s: float, gap_s: float) -> FilterEvent:
-    return FilterEvent(t_s, f"measurements back after {gap_s:.2f} s")
+    return FilterEvent(t_s, f"measurements back after {gap_s:.2f} s", BACK, gap_s)
+
+
+def outage_spans(events: Sequence[FilterEvent]) -> list[FilterEvent]:
+    """The events with each outage one event, at its start: a timeout and the return that ends
+    it become "outage of 11.00 s: …" (a run with an outage every 30 s has one line each, not
+    two); a timeout that nothing ended stays as it is."""
+    merged: list[FilterEvent] = []
+    open_at: int | None = None  # the index in ``merged`` of the outage not yet ended
+    for event in sorted(events, key=lambda e: e.t_s):
+        if event.kind == BACK and open_at is not None:
+            began = merged[open_at]
+            merged[open_at] = FilterEvent(
+                began.t_s,
+                f"outage of {event.gap_s:.2f} s without measurements: predicted on odometry alone",
+                TIMEOUT,
+            )
+            open_at = None
+            continue
+        if event.kind == TIMEOUT:
+            open_at = len(merged)
+        merged.append(event)
+    return merged
 
 
 def rejected_event(t_s: float, nis: float, gate: float) -> FilterEvent:

@@ -16,9 +16,10 @@ class Availability:
         self._last_s: float | None = None
         self._down = True
 
-    def steps(self, measured_s: np.ndarray, end_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def steps(self, measured_s: np.ndarray, end_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(stamps, values, gap before each rise (s; NaN for a fall, the first rise and the hold at
-        the end)) for a piece of rows with these measurement stamps, ending at ``end_s``."""
+        the end), whether each is a change (False: the hold at a piece's end, the value it had))
+        for a piece of rows with these measurement stamps, ending at ``end_s``."""
         m = np.asarray(measured_s, dtype=np.float64)
         t_out, value, gap = np.zeros(0), np.zeros(0), np.zeros(0)
         if len(m):
@@ -38,19 +39,23 @@ class Availability:
             self._last_s, self._down = float(m[-1]), False
         tail_t: list[float] = []
         tail_value: list[float] = []
+        tail_change: list[bool] = []
         if self._last_s is not None and not self._down and end_s - self._last_s > self.timeout_s:
             tail_t.append(self._last_s + self.timeout_s)
             tail_value.append(0.0)
+            tail_change.append(True)
             self._down = True
         last_s = tail_t[-1] if tail_t else (float(t_out[-1]) if len(t_out) else None)
         if self._last_s is not None and (last_s is None or end_s > last_s):
             # the state held to the piece's end: a step series of one change draws nothing
             tail_t.append(end_s)
             tail_value.append(0.0 if self._down else 1.0)
+            tail_change.append(False)
         return (
             np.concatenate([t_out, tail_t]),
             np.concatenate([value, tail_value]),
             np.concatenate([gap, np.full(len(tail_t), np.nan)]),
+            np.concatenate([np.ones(len(t_out), dtype=bool), np.array(tail_change, dtype=bool)]),
         )
 
 

@@ -109,12 +109,42 @@ def log_emergency(rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, activ
     rec.log(paths.EVENTS, rr.TextLog(text, level="WARN" if active else "INFO"))
 
 
+class Repeats:
+    """An event that says what the one before it said is not a line of its own: the repeats are
+    counted and told once, when another event comes or the run ends ("… the same 18 more times,
+    the last at +41.2 s")."""
+
+    def __init__(self) -> None:
+        self._last: tuple[str, str | None] | None = None
+        self._count = 0
+        self._last_s = 0.0
+
+    def take(self, t_s: float, text: str, level: str | None) -> list[tuple[float, str, str | None]]:
+        """The events to log now for this one: none (a repeat), or the repeats' line and it."""
+        if self._last == (text, level):
+            self._count += 1
+            self._last_s = t_s
+            return []
+        told = self.flush()
+        self._last = (text, level)
+        return [*told, (t_s, text, level)]
+
+    def flush(self) -> list[tuple[float, str, str | None]]:
+        """The repeats' line, if there were any since the event they repeat."""
+        if not self._count or self._last is None:
+            return []
+        count, self._count = self._count, 0
+        text, level = self._last
+        return [(self._last_s, f"(the event above {count} more time{'s' if count > 1 else ''}: {text})", level)]
+
+
 def log_event(rec: rr.RecordingStream, times: Timelines, t_s: float, text: str, level: str | None = "INFO") -> None:
     times.set(rec, t_s)
     rec.log(paths.EVENTS, rr.TextLog(text, level=level))
 
 
 __all__ = [
+    "Repeats",
     "ScalarLog",
     "log_command",
     "log_datagram",

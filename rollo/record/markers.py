@@ -28,17 +28,18 @@ def log_availability(
 ) -> None:
     """The step series and, on the map, where each outage began and where the mocap came back
     (``t_s``, ``xy``: the estimate's rows, to place them)."""
-    stamps, values, gaps = availability.steps(measured_s, end_s)
+    stamps, values, gaps, changes = availability.steps(measured_s, end_s)
     if not len(stamps):
         return
     styles.apply(rec, paths.MOCAP_AVAILABLE)
     rec.send_columns(paths.MOCAP_AVAILABLE, indexes=times.columns(stamps), columns=rr.Scalars.columns(scalars=values))
     if not len(t_s):
         return
-    # dots, not labels: a run with an outage every 30 s would bury the map in text
+    # dots, not labels: a run with an outage every 30 s would bury the map in text; one at each
+    # end of an outage (a live run's pieces each end on a hold of the value: not an outage again)
     for entity, rows in (
-        (paths.OUTAGE_BEGAN, values == 0.0),
-        (paths.OUTAGE_ENDED, (values == 1.0) & ~np.isnan(gaps)),  # not the first rise, not a hold
+        (paths.OUTAGE_BEGAN, (values == 0.0) & changes),
+        (paths.OUTAGE_ENDED, (values == 1.0) & changes & ~np.isnan(gaps)),  # not the first rise
     ):
         if rows.any():
             styles.apply(rec, entity)

@@ -27,6 +27,7 @@ from rollo.process.background import Background
 from rollo.record import paths
 from rollo.record.filter_log import log_filter, log_smoothed
 from rollo.record.live_log import (
+    Repeats,
     ScalarLog,
     log_command,
     log_datagrams,
@@ -224,6 +225,7 @@ class Recorder:
         self._availability: Availability | None = None
         self._last_xy: np.ndarray | None = None  # where the robot was last drawn: an emergency's marker
         self._final_blueprint: rrb.Blueprint | None = None
+        self._repeats = Repeats()
 
     @property
     def stream(self) -> rr.RecordingStream:
@@ -303,8 +305,19 @@ class Recorder:
 
     @_queued
     def event(self, t_s: float, text: str, level: str | None = "INFO") -> None:
-        with self.sink.writing() as rec:
-            log_event(rec, self.times, t_s, text, level)
+        """An event in the log; one that repeats the one before it is counted, told once."""
+        told = self._repeats.take(t_s, text, level)
+        if told:
+            with self.sink.writing() as rec:
+                for t, line, how in told:
+                    log_event(rec, self.times, t, line, how)
+
+    def _flush_repeats(self) -> None:
+        told = self._repeats.flush()
+        if told:
+            with self.sink.writing() as rec:
+                for t, line, how in told:
+                    log_event(rec, self.times, t, line, how)
 
     @_queued
     def summary(self, summary: UmbmarkSummary) -> None:
@@ -557,6 +570,7 @@ class Recorder:
         try:
             try:
                 self._catch_up()
+                self._flush_repeats()
             finally:
                 self.sink.close(self._last, self._framed_blueprint_once)
             late, self._late_error = self._late_error, None

@@ -31,7 +31,7 @@ from rollo.filter.ordered import sensor_timeout_s, stream_rate_hz
 from rollo.filter.params import Params, filter_config
 from rollo.filter.seed import SeedInit, dead_reckoning, dead_reckoning_held, run_seed
 from rollo.filter.smoother import offline_run
-from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing
+from rollo.filter.types import FilterConfig, FilterEvent, FilterResult, Init, QMode, Timing, outage_spans
 from rollo.formats.inputs import (
     BagTopics,
     InputFormat,
@@ -707,7 +707,7 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
         for line in truth_lines(data, run.scores):
             summary += f"; {line}"
         recorder.event(epoch + float(start[0]), summary, level=None)
-        for event in run.events:
+        for event in outage_spans(run.events):  # an outage one line, at its start
             recorder.event(epoch + event.t_s, event.text, "WARN")
     finally:
         recorder.close()

@@ -129,6 +129,12 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
     assert true[-1, 0] > 0.4  # it drove
     assert error[measured].mean() < 0.005
 
+    # one outage, one span on the map: where it began and where the mocap came back (it was a
+    # mark per live piece, every 0.4 s: issue 27, item 5)
+    (began,) = rec.times_s(paths.OUTAGE_BEGAN)
+    (ended,) = rec.times_s(paths.OUTAGE_ENDED)
+    assert outage[0] < began < outage[0] + 1.0 and outage[1] <= ended < outage[1] + 1.0
+
     # during the outage the filter predicts on odometry: rows keep coming, the covariance grows
     during = (t_est > outage[0] + 0.6) & (t_est < outage[1])
     assert during.sum() >= 5

@@ -134,8 +134,9 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     t = recording.estimate_rows().t_s
     assert 924.0 < t[0] < 1030.0  # the header stamps (simulation time), not the bag's receive times
     # the sensor timeout of the pose topic's own rate (1.4 Hz: 1.07 s), not the 25 Hz mocap's
-    # 0.5 s: 21 outages where AMCL was silent, not 110 (one between almost every two poses)
-    assert recording.rows(paths.OUTAGE_BEGAN) == 21
+    # 0.5 s: 20 outages where AMCL was silent, not 110 (one between almost every two poses)
+    assert recording.rows(paths.OUTAGE_BEGAN) == 20  # the 21st was the end's hold, drawn as one more
+    assert recording.rows(paths.OUTAGE_ENDED) == 19  # the last runs to the end of the bag
     # eval, check and calibrate work on it
     scored = run_rollo(["eval", str(output)])
     assert scored.returncode == 0, scored.stderr
