@@ -11,6 +11,7 @@ import rerun.blueprint as rrb
 
 from rollo.blueprints.eval import with_eval
 from rollo.blueprints.filter import filter_blueprint
+from rollo.blueprints.pruned import blueprint_with_data
 from rollo.blueprints.square import square_blueprint
 from rollo.blueprints.teleop import teleop_blueprint
 from rollo.blueprints.views import Focus
@@ -23,22 +24,31 @@ BLUEPRINTS = {
     paths.APP_TELEOP: teleop_blueprint,
     paths.APP_DRIVE: teleop_blueprint,
     paths.APP_REPLAY: filter_blueprint,
-    paths.APP_LOCALIZE: filter_blueprint,
+    paths.APP_LOCALIZE: teleop_blueprint,  # it drives too: its commands, wheel speeds, emergency stops
 }
 
 RBL_DIR = Path(__file__).parent
 
 
-def blueprint_for(application_id: str, focus: Focus | None = None) -> rrb.Blueprint:
+def blueprint_for(
+    application_id: str, focus: Focus | None = None, drawn: frozenset[str] | None = None
+) -> rrb.Blueprint:
     """The blueprint of a kind of recording (KeyError if the id is not rollo's); ``focus``
-    (centre x, centre y, extent, metres) frames the top-down map on the run's data."""
-    return BLUEPRINTS[application_id](focus)
+    (centre x, centre y, extent, metres) frames the top-down map on the run's data; ``drawn``
+    (the entities the recording holds) leaves out the views that would be empty."""
+    blueprint = BLUEPRINTS[application_id](focus)
+    return blueprint if drawn is None else blueprint_with_data(blueprint, drawn)
 
 
-def eval_blueprint_for(application_id: str, focus: Focus | None = None) -> rrb.Blueprint | None:
+def eval_blueprint_for(
+    application_id: str, focus: Focus | None = None, drawn: frozenset[str] | None = None
+) -> rrb.Blueprint | None:
     """The layout of ``rollo eval``'s series: the run's, with an eval tab (None for a recording
-    that is not rollo's)."""
-    return with_eval(blueprint_for(application_id, focus), focus) if application_id in BLUEPRINTS else None
+    that is not rollo's); ``drawn`` as for :func:`blueprint_for`."""
+    if application_id not in BLUEPRINTS:
+        return None
+    blueprint = with_eval(BLUEPRINTS[application_id](focus), focus)
+    return blueprint if drawn is None else blueprint_with_data(blueprint, drawn)
 
 
 def rbl_file(application_id: str) -> Path:

@@ -38,6 +38,7 @@ def eval_tab(focus: Focus | None = None) -> rrb.Vertical:
     return rrb.Vertical(
         rrb.Horizontal(
             _errors("estimate", "Estimate"),
+            _errors("smoothed", "Smoothed"),  # replay --smooth: what the table scores beside
             _bands(),
             _errors("dead_reckoning", "Dead reckoning"),
             rrb.Vertical(
@@ -46,7 +47,7 @@ def eval_tab(focus: Focus | None = None) -> rrb.Vertical:
                 rrb.BarChartView(name="Error at the end of an outage (mm) by its length (s)", origin=paths.EVAL_DRIFT),
                 row_shares=[3, 2, 2],
             ),
-            column_shares=[2, 2, 2, 3],
+            column_shares=[2, 2, 2, 2, 3],
         ),
         rrb.TextDocumentView(name="rollo eval", origin=f"{paths.EVAL}/summary"),  # full width: the table's lines
         row_shares=[4, 1],

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.views import Focus, events_view, filter_views, map_view, panels, series_view
+from rollo.blueprints.views import Focus, events_view, filter_tabs, map_view, panels, series_view
 from rollo.record import paths
 
 
@@ -16,10 +16,10 @@ def square_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
                 rrb.Vertical(
                     series_view("Commanded level (%)", paths.COMMAND_PCT),
                     series_view("Wheel speeds (rad/s, modelled)", paths.WHEEL_SPEED),
-                    series_view("Heading (rad)", paths.HEADING),
+                    series_view("Heading (rad, unwrapped)", paths.HEADING),
                     name="Robot",
                 ),
-                rrb.Vertical(*filter_views(), name="Filter"),
+                *filter_tabs(),
             ),
             rrb.Vertical(
                 events_view(),

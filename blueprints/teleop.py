@@ -1,10 +1,12 @@
-"""Blueprint of live driving recordings (teleop, drive): map, commands, wheel speeds, events."""
+"""Blueprint of live driving recordings (teleop, drive, localize): map, commands, wheel speeds,
+emergency stops, the filter, keys and events (a recording's layout leaves out what it lacks:
+drive has no keys, a run without mocap no filter)."""
 
 from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from rollo.blueprints.views import Focus, events_view, filter_views, map_view, markers_view, panels, series_view
+from rollo.blueprints.views import Focus, events_view, filter_tabs, map_view, markers_view, panels, series_view
 from rollo.record import paths
 
 
@@ -21,7 +23,7 @@ def teleop_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
                     row_shares=[2, 2, 2, 1],
                     name="Robot",
                 ),
-                rrb.Vertical(*filter_views(), name="Filter"),
+                *filter_tabs(paths.EMERGENCY),
             ),
             rrb.Vertical(
                 events_view("Keys", paths.KEY),

@@ -61,16 +61,18 @@ WHOLE_AXIS = rrb.TimeAxis(
 )
 
 
-def series_view(name: str, origin: str, contents: list[str] | None = None) -> rrb.TimeSeriesView:
+def series_view(
+    name: str, origin: str, contents: list[str] | None = None, *, legend: bool = True
+) -> rrb.TimeSeriesView:
     """A time series over the whole run, its legend in a corner (``contents``: some of
-    ``origin``'s series only)."""
+    ``origin``'s series only; ``legend`` False where the title says what the lines are)."""
     return rrb.TimeSeriesView(
         name=name,
         origin=origin,
         contents=contents or "$origin/**",
         time_ranges=WHOLE_RUN,
         axis_x=WHOLE_AXIS,
-        plot_legend=rrb.PlotLegend("LeftTop"),
+        plot_legend=rrb.PlotLegend("LeftTop", visible=legend),
     )
 
 
@@ -122,17 +124,39 @@ def markers_view(*extra: str) -> rrb.TimeSeriesView:
     return series_view("Mocap available, rejections, re-starts", paths.PLOTS, contents)
 
 
+#: The state axes' plot titles: the value's unit, and what the lines are (the legend is off:
+#: it would cover a quarter of the data).
+STATE_TITLES = {
+    "x_m": "x (m) with ±2σ",
+    "y_m": "y (m) with ±2σ",
+    "theta_rad": "θ (rad, unwrapped) with ±2σ",
+}
+
+
+def state_views() -> list[rrb.View]:
+    """Each state with its ±2σ band, and the smoother's (and a 2016 run's logged estimate)
+    beside it when the run has one."""
+    return [
+        series_view(
+            STATE_TITLES[axis],
+            paths.PLOTS,
+            [f"+ {paths.STATE}/{axis}/**", f"+ {paths.smoothed_entity(axis)}"],
+            legend=False,
+        )
+        for axis in paths.STATE_AXES
+    ]
+
+
 def filter_views() -> list[rrb.View]:
     """The filter's time series: each state with its ±2σ band, the innovation, NIS."""
+    return [*state_views(), *innovation_views(), nis_view(), markers_view()]
+
+
+def filter_tabs(*extra: str) -> list[rrb.Vertical]:
+    """The filter's plots on two tabs, four plots at most a tab (seven stacked were 100 px
+    each, their axes a single "0"): the states, then the innovation and NIS; the events strip
+    under each (``extra``: its other series, e.g. the emergency stop)."""
     return [
-        *[
-            # the filter's state and band, and the smoother's beside it when the run has one
-            series_view(
-                f"{axis} with ±2σ", paths.PLOTS, [f"+ {paths.STATE}/{axis}/**", f"+ {paths.smoothed_entity(axis)}"]
-            )
-            for axis in paths.STATE_AXES
-        ],
-        *innovation_views(),
-        nis_view(),
-        markers_view(),
+        rrb.Vertical(*state_views(), markers_view(*extra), row_shares=[3, 3, 3, 2], name="Filter"),
+        rrb.Vertical(*innovation_views(), nis_view(), markers_view(*extra), row_shares=[3, 3, 3, 2], name="Innovation"),
     ]

@@ -43,11 +43,13 @@ def _frames(value: str | None) -> tuple[str, str] | None:
     return parent.lstrip("/"), child.lstrip("/")
 
 
-def _blueprint(application_id: str, framing: tuple[float, float, float] | None) -> rrb.Blueprint | None:
+def _blueprint(
+    application_id: str, framing: tuple[float, float, float] | None, drawn: frozenset[str] | None
+) -> rrb.Blueprint | None:
     """The recording's layout; Rerun imported only now (after the replay forked its filter)."""
     from rollo.blueprints import blueprint_for
 
-    return blueprint_for(application_id, framing)
+    return blueprint_for(application_id, framing, drawn)
 
 
 def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | None:

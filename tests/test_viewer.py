@@ -125,8 +125,19 @@ def test_the_square_test_draws_its_umbmark_picture(tmp_path: Path) -> None:
     assert text.startswith("### UMBmark summary (ground truth: simulator)") and "| 1 | cw |" in text
     squares = recording.static[paths.SUMMARY_SQUARES]
     errors = recording.static[paths.UMBMARK_ERRORS].column("Points2D:positions").to_pylist()[0]
-    error_x = squares.column("error_x_m").to_pylist()[0]
+    error_x, error_y = squares.column("error_x_m").to_pylist()[0], squares.column("error_y_m").to_pylist()[0]
     assert [point[0] for point in errors] == pytest.approx([x * 1e3 for x in error_x])
+    # y up as in the paper: Rerun's 2D view is y down, so the plot holds −y
+    assert [point[1] for point in errors] == pytest.approx([-y * 1e3 for y in error_y])
+    radii = recording.static[paths.UMBMARK_ERRORS].column("Points2D:radii").to_pylist()[0]
+    assert all(r < 0 for r in radii)  # UI points: a 6 mm error is a mark at a metre's scale too
+    labels = recording.static[paths.UMBMARK_TICK_LABELS].column("Points2D:labels").to_pylist()[0]
+    assert labels[-2:] == ["x (mm)", "y (mm)"] and len(labels) >= 8
+    values = [float(v) for v in labels[:-2]]
+    step = min(abs(v) for v in values)
+    assert step in (1, 2, 5) or step / 10 ** math.floor(math.log10(step)) in (1, 2, 5)
+    assert max(values) >= max(abs(e) for point in errors for e in point)  # the ticks reach past every mark
+    assert recording.static[paths.UMBMARK_RADII].column("LineStrips2D:strips").to_pylist()[0]
     centroids = recording.static[paths.UMBMARK_CENTROIDS].column("Points2D:labels").to_pylist()[0]
     assert [label.split(":")[0] for label in centroids] == ["cw", "ccw"]
     circle = np.array(recording.static[paths.UMBMARK_E_MAX].column("LineStrips2D:strips").to_pylist()[0][0])
@@ -176,7 +187,7 @@ def test_the_map_has_a_legend_of_what_it_draws(tmp_path: Path) -> None:
     assert run_rollo(["square", "--order", "1", "-o", str(output)]).returncode == 0
     legend = read_recording(output).static[paths.MAP_LEGEND]
     labels = legend.column("Points3D:labels").to_pylist()[0]
-    assert labels == ["truth", "estimate", "mocap", "measurement", "dead reckoning"]
+    assert labels == ["plan", "truth", "estimate", "mocap", "measurement", "dead reckoning"]
     colors = legend.column("Points3D:colors").to_pylist()[0]
     by_label = {source.label: source.color for source in SOURCES}
     assert colors == [int.from_bytes(bytes([*by_label[label], 255]), "big") for label in labels]
@@ -320,9 +331,9 @@ def test_a_live_run_frames_its_map_on_what_it_drew(tmp_path: Path) -> None:
     # again at the end, framed on the truth, mocap and estimate drawn (not on dead reckoning)
     asked: list[Framing | None] = []
 
-    def blueprint(application_id: str, framing: Framing | None) -> rrb.Blueprint:
+    def blueprint(application_id: str, framing: Framing | None, drawn: frozenset[str] | None) -> rrb.Blueprint:
         asked.append(framing)
-        return blueprint_for(application_id, framing)
+        return blueprint_for(application_id, framing, drawn)
 
     recorder = open_recorder(tmp_path / "live.rrd", paths.APP_DRIVE, ViewerOptions(blueprint=blueprint), 1e9)
     t = 1e9 + np.arange(0.0, 2.0, 0.01)

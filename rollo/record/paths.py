@@ -41,6 +41,8 @@ OUTAGE_BEGAN = "world/outage/began"
 OUTAGE_ENDED = "world/outage/ended"
 #: A square's legs (numbered at their middle) and each square's end point, drawn at the end
 SQUARE_MARKS = "world/square_marks"
+#: A square's plan: where its commands take the robot in the model (static, drawn from the start)
+PLAN = "world/plan"
 #: The RTS smoother's trajectory (rollo replay --smooth): its own entities beside the filter's
 SMOOTHED_POSE = "world/smoothed/pose"
 SMOOTHED_ELLIPSE = "world/smoothed/ellipse"
@@ -180,6 +182,9 @@ UMBMARK_ERRORS = "umbmark/errors"
 UMBMARK_CENTROIDS = "umbmark/centroids"
 UMBMARK_E_MAX = "umbmark/e_max"
 UMBMARK_AXES = "umbmark/axes"
+UMBMARK_TICKS = "umbmark/ticks"
+UMBMARK_TICK_LABELS = "umbmark/tick_labels"
+UMBMARK_RADII = "umbmark/radii"
 
 SQUARE, SIM, TELEOP, DRIVE, REPLAY = "square", "sim", "teleop", "drive", "replay"
 LOCALIZE = "localize"
@@ -352,20 +357,30 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "per direction (e_max_syst_m NaN with one direction)",
         (SQUARE,),
     ),
+    (PLAN, "LineStrips3D, static", "a square's plan: where its commands take the robot in the model", (SQUARE,)),
     (
         UMBMARK_ERRORS,
         "Points2D, static, labelled",
-        "each square's return error (x ahead, y left of its start pose, mm), coloured cw/ccw",
+        "each square's return error (x ahead, y left of its start pose, mm), coloured cw/ccw; drawn y up:"
+        " the positions are (x, −y), Rerun's 2D view being y down",
         (SQUARE,),
     ),
-    (UMBMARK_CENTROIDS, "Points2D, static, labelled", "the centre of gravity of each direction (mm)", (SQUARE,)),
-    (UMBMARK_E_MAX, "LineStrips2D, static", "the circle of radius E_max,syst about the start (both directions)", ()),
+    (UMBMARK_CENTROIDS, "Points2D, static, labelled", "the centre of gravity of each direction (mm, y up)", (SQUARE,)),
+    (UMBMARK_RADII, "LineStrips2D, static", "a line from the start to each centre of gravity: its r", (SQUARE,)),
+    (
+        UMBMARK_E_MAX,
+        "LineStrips2D, static, labelled",
+        "the circle of radius E_max,syst about the start (both directions)",
+        (),
+    ),
     (
         UMBMARK_AXES,
         "LineStrips2D, static",
         "x and y axes through the start, past every point",
         (SQUARE,),
     ),
+    (UMBMARK_TICKS, "LineStrips2D, static", "the axes' ticks, 1, 2 or 5 × 10ⁿ mm apart", (SQUARE,)),
+    (UMBMARK_TICK_LABELS, "Points2D, static, labelled", "the ticks' values (mm) and the axes' names", (SQUARE,)),
 )
 
 

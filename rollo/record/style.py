@@ -42,6 +42,7 @@ ESTIMATE = Source("estimate", (60, 150, 255))  # 212°
 LEFT = Source("left", (80, 110, 255))  # 230°: the left wheel
 LOGGED = Source("2016 estimate", (130, 90, 255))  # 254°
 ANGULAR = Source("angular", (180, 80, 255))  # 274°: a commanded angular velocity
+PLAN = Source("plan", (235, 60, 255))  # 294°: where a square's commands take the robot in the model
 DEAD_RECKONING = Source("dead reckoning", (235, 90, 200))  # 314°
 REJECTED = Source("rejected", (255, 60, 130))  # 338°: a measurement the gate refused
 TRUTH = Source("truth", (210, 210, 210))  # light grey
@@ -62,6 +63,7 @@ MEANINGS = (
     LEFT,
     LOGGED,
     ANGULAR,
+    PLAN,
     DEAD_RECKONING,
     REJECTED,
     TRUTH,
@@ -69,7 +71,7 @@ MEANINGS = (
     RESTART,
 )
 #: Every map source, for the legend and the tests.
-SOURCES = (TRUTH, ESTIMATE, MOCAP, DEAD_RECKONING, LOGGED, MEASUREMENT, REJECTED, SMOOTHED, OUTAGE)
+SOURCES = (PLAN, TRUTH, ESTIMATE, MOCAP, DEAD_RECKONING, LOGGED, MEASUREMENT, REJECTED, SMOOTHED, OUTAGE)
 #: Parts of a meaning, in its hue: the ±2σ band the estimate's, lighter; the mocap's return,
 #: the end of an outage; the innovation, the measurement's residual.
 BAND = Source("±2σ", (150, 195, 255))
@@ -151,6 +153,7 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.SMOOTHED_TRAIL: [_trail(SMOOTHED)],
         paths.SMOOTHED_ELLIPSE: [rr.LineStrips3D.from_fields(colors=[SMOOTHED.color], radii=[-0.8])],
         paths.MAP_MARKERS: [rr.Points3D.from_fields(show_labels=True)],
+        paths.PLAN: [rr.LineStrips3D.from_fields(colors=[PLAN.color], radii=[-0.8])],
         paths.SQUARE_MARKS: [rr.Points3D.from_fields(show_labels=True)],
         paths.OUTAGE_BEGAN: [rr.Points3D.from_fields(colors=[OUTAGE.color], radii=[-5.0])],
         paths.OUTAGE_ENDED: [rr.Points3D.from_fields(colors=[MOCAP_BACK.color], radii=[-5.0])],
@@ -244,6 +247,7 @@ def layer_z(entity: str) -> float:
 
 #: The map's legend: what each drawn entity is, in the legend's order.
 MAP_SOURCES = (
+    (paths.PLAN, PLAN),
     (paths.TRUTH_POSE, TRUTH),
     (paths.ESTIMATE_POSE, ESTIMATE),
     (paths.MOCAP_POSE, MOCAP),
@@ -301,8 +305,12 @@ class Styles:
         return tuple((entity, named.get(source.label, source)) for entity, source in MAP_SOURCES)
 
     def drawn(self) -> frozenset[str]:
-        """The entities styled so far: the ones that were written."""
+        """The entities written so far: the styled ones and those :meth:`mark` names."""
         return frozenset(self._done)
+
+    def mark(self, *entities: str) -> None:
+        """Entities written that have no style (events, keys, the summary): drawn all the same."""
+        self._done.update(entities)
 
     def apply(self, rec: rr.RecordingStream, *entities: str) -> None:
         for entity in entities:
@@ -334,6 +342,7 @@ __all__ = [
     "MOCAP_BACK",
     "OUTAGE",
     "PARTS",
+    "PLAN",
     "REJECTED",
     "RESTART",
     "RIGHT",

@@ -551,7 +551,8 @@ def umbmark(timings: Sequence[StepTiming], truth: Trajectory, source: str) -> Um
 def summary_markdown(summary: UmbmarkSummary) -> str:
     """The summary as a markdown table, for the recording."""
     lines = [f"### UMBmark summary (ground truth: {summary.source})", ""]
-    lines.append("| square | dir | error x (mm) | error y (mm) | \\|error\\| (mm) | heading error (°) |")
+    # short heads: the table fits its pane (its long names are in the plain-text summary)
+    lines.append("| # | dir | x (mm) | y (mm) | \\|e\\| (mm) | θ (°) |")
     lines.append("|---:|:---|---:|---:|---:|---:|")
     for r in summary.squares:
         lines.append(

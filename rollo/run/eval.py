@@ -170,6 +170,19 @@ class EvalReport:
     pose_source: str = "mocap"  # what the run fused, as replay named it (a bag's "pose estimate /amcl_pose")
     origin_s: float = 0.0  # the run's start (s since the epoch): plots count time from it
 
+    def series_entities(self) -> frozenset[str]:
+        """The entities :func:`write_series` writes of this report (its blueprint shows them)."""
+        entities = {f"{paths.EVAL}/summary", *(f"{paths.EVAL_MAP}/{s.name}" for s in self.subjects)}
+        entities.add(paths.EVAL_MAP_TRUTH)
+        entities.update(paths.eval_series(m, s.name) for s in self.subjects for m in paths.EVAL_METRICS)
+        if self.error_series is not None:
+            entities.update(paths.eval_error(axis) for axis in paths.EVAL_ERROR_AXES)
+        if self.nees_series is not None:
+            entities.update((f"{paths.EVAL}/nees/nees", f"{paths.EVAL_NEES_LOG10}/nees"))
+        if self.drift:
+            entities.update((paths.EVAL_DRIFT_MEAN, paths.EVAL_DRIFT_MAX))
+        return frozenset(entities)
+
     def _window_text(self) -> str:
         start, end = self.window_s
         if start is None and end is None:
@@ -629,7 +642,10 @@ def write_series(report: EvalReport, recording: Recording, output: Path, bluepri
     check_output(output)  # before a stream exists: a failed save would leave its data in memory
     rec = rr.RecordingStream(recording.application_id, recording_id=recording.recording_id)
     # the run's layout with an eval tab, also as the .rbl beside (the command's choice)
-    blueprint = None if blueprint_for is None else blueprint_for(recording.application_id, recording_framing(recording))
+    # the views of what the run and its series hold (a run without a smoother has no smoother's errors)
+    drawn = frozenset(recording.entity_paths()) | report.series_entities()
+    framing = recording_framing(recording)
+    blueprint = None if blueprint_for is None else blueprint_for(recording.application_id, framing, drawn)
     # written beside and renamed at the end, as every recording: an older series stays whole
     try:
         file = RrdFile(output, None if blueprint is None else (recording.application_id, blueprint))

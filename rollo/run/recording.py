@@ -40,7 +40,7 @@ from rollo.record.live_log import (
 from rollo.record.markers import log_legend, log_map_markers
 from rollo.record.pose_log import Trail, glyph_length_m, log_dead_reckoning, log_mocap, log_truth
 from rollo.record.sink import RecordingSink
-from rollo.record.style import CCW, CW, EMERGENCY_STOP, Styles
+from rollo.record.style import CCW, CW, EMERGENCY_STOP, Styles, layer_z
 from rollo.record.summary_log import log_summary_table, log_summary_text, log_umbmark_plot
 from rollo.record.timeline import Timelines
 from rollo.robot.kinematics import WheelSpeeds
@@ -52,9 +52,10 @@ from rollo.sim.robot import SimSamples
 
 #: The map's framing: centre x (m), centre y (m), extent (m) that the top-down camera shows.
 Framing = tuple[float, float, float]
-#: A recording's layout, chosen by the command: from the application id and, where the run knows
-#: it, the map's framing; None: no blueprint.
-BlueprintFor = Callable[[str, Framing | None], rrb.Blueprint | None]
+#: A recording's layout, chosen by the command: from the application id, the map's framing
+#: where the run knows it, and (at the end) the entities the recording holds, so that no view is
+#: empty (None: all of them, at the opening); None: no blueprint.
+BlueprintFor = Callable[[str, Framing | None, frozenset[str] | None], rrb.Blueprint | None]
 #: Room kept around the data on the map, as a fraction of its size on each side.
 FRAMING_MARGIN = 0.15
 #: The smallest extent framed (m): a robot standing still still shows its surroundings.
@@ -176,8 +177,9 @@ class Recorder:
     """One run's recording. Thread-safe: the real-time simulator logs from its own thread.
 
     ``origin_s`` (s since the epoch) is run time 0. ``framing`` is the map's, when the run knows
-    where the robot will go; without it, ``reframe`` makes the blueprint again at the end, framed
-    on what was drawn (a live run's path is known only then).
+    where the robot will go. ``remake`` makes the blueprint again at the end from the framing
+    (without one, framed on what was drawn: a live run's path is known only then) and the
+    entities drawn, so that the recording opens with no empty view.
 
     A live run's recorder (``live=True``, :func:`open_recorder`) does its logging on a thread of
     its own: the driver's tick, the mocap's thread and the simulator's only queue their calls
@@ -189,7 +191,7 @@ class Recorder:
         sink: RecordingSink,
         origin_s: float,
         framing: Framing | None = None,
-        reframe: Callable[[Framing], rrb.Blueprint | None] | None = None,
+        remake: Callable[[Framing | None, frozenset[str]], rrb.Blueprint | None] | None = None,
         *,
         live: bool = False,
         relay: ViewerRelay | None = None,
@@ -209,7 +211,7 @@ class Recorder:
         self.outage_timeout_s = DEFAULT_TIMEOUT_S
         self._framing = framing
         self._glyph_m = glyph_length_m(None if framing is None else framing[2])
-        self._reframe = None if framing is not None else reframe
+        self._remake = remake
         self._bounds = _Bounds()
         self._scalars = ScalarLog(self.styles, self.times)
         self.flush_span_s = flush_span_s
@@ -286,6 +288,7 @@ class Recorder:
     def key(self, t_s: float, key: str, speed: float, turn: float) -> None:
         """A key pressed in teleop and the speed/turn it gave."""
         with self.sink.writing() as rec:
+            self.styles.mark(paths.KEY)
             log_key(rec, self.times, t_s, key, speed, turn)
 
     @_queued
@@ -308,6 +311,7 @@ class Recorder:
         """An event in the log; one that repeats the one before it is counted, told once."""
         told = self._repeats.take(t_s, text, level)
         if told:
+            self.styles.mark(paths.EVENTS)
             with self.sink.writing() as rec:
                 for t, line, how in told:
                     log_event(rec, self.times, t, line, how)
@@ -323,12 +327,14 @@ class Recorder:
     def summary(self, summary: UmbmarkSummary) -> None:
         """The UMBmark summary, as text and as numbers (static: it is about the whole run)."""
         with self.sink.writing() as rec:
+            self.styles.mark(paths.SUMMARY)
             log_summary_text(rec, summary_markdown(summary), markdown=True)
             squares = summary.squares
             if squares:
                 side = {Direction.CW: CW.color, Direction.CCW: CCW.color}
                 centroids = summary.centroids
                 e_max = summary.e_max_syst_m
+                self.styles.mark(paths.UMBMARK_ERRORS)
                 log_umbmark_plot(
                     rec,
                     np.array([[s.error_x_m * 1e3, s.error_y_m * 1e3] for s in squares]),
@@ -368,6 +374,7 @@ class Recorder:
     @_queued
     def text_summary(self, text: str) -> None:
         with self.sink.writing() as rec:
+            self.styles.mark(paths.SUMMARY)
             log_summary_text(rec, text)
 
     # --- simulator output (columnar) ------------------------------------------------------
@@ -510,6 +517,17 @@ class Recorder:
             self._flush_reckoning(rec)
 
     @_queued
+    def plan(self, xy: np.ndarray) -> None:
+        """A square's plan ((n, 2) m: where its commands take the robot in the model), drawn from
+        the start: a square sent to a robot with no mocap shows what it meant to drive."""
+        if len(xy) > 1:
+            self._bounds.add(xy[:, 0], xy[:, 1])
+            with self.sink.writing() as rec:
+                self.styles.apply(rec, paths.PLAN)
+                z = np.full(len(xy), layer_z(paths.PLAN))
+                rec.log(paths.PLAN, rr.LineStrips3D([np.column_stack([xy, z])]), static=True)
+
+    @_queued
     def marks(self, t_s: np.ndarray, xy: np.ndarray, labels: list[str], colors: list[tuple[int, int, int]]) -> None:
         """A square's legs and ends: labelled points on the map where and when the robot was."""
         if len(t_s):
@@ -583,8 +601,12 @@ class Recorder:
         self.sink.close(self._last, lambda: final_blueprint)
 
     def _framed_blueprint(self) -> rrb.Blueprint | None:
-        framing = self._bounds.framing()
-        return None if self._reframe is None or framing is None else self._reframe(framing)
+        """The layout made again at the end: framed on what was drawn (a run that did not know
+        its path), with the views of what the recording holds only."""
+        if self._remake is None:
+            return None
+        framing = self._framing if self._framing is not None else self._bounds.framing()
+        return self._remake(framing, self.styles.drawn())
 
     def _framed_blueprint_once(self) -> rrb.Blueprint | None:
         self._final_blueprint = self._framed_blueprint()
@@ -629,7 +651,7 @@ def open_recorder(
     it may last hours) writes its file without Rerun's footer, whose chunk list Rerun holds in
     memory until the end (see :class:`~rollo.record.sink.RecordingSink`): its memory stays flat."""
     choose = viewer.blueprint
-    blueprint = None if choose is None else choose(application_id, framing)
+    blueprint = None if choose is None else choose(application_id, framing, None)
     sink = RecordingSink(output, application_id, blueprint, footer=not wall_clock)
     relay = None
     if viewer.spawn or viewer.connect_url is not None:
@@ -642,6 +664,6 @@ def open_recorder(
         except BaseException:
             sink.discard()
             raise
-    reframe = None if choose is None else (lambda framed: choose(application_id, framed))
+    remake = None if choose is None else (lambda framed, drawn: choose(application_id, framed, drawn))
     span_s = FLUSH_SPAN_S if wall_clock else VIRTUAL_FLUSH_SPAN_S
-    return Recorder(sink, origin_s, framing, reframe, live=True, relay=relay, flush_span_s=span_s)
+    return Recorder(sink, origin_s, framing, remake, live=True, relay=relay, flush_span_s=span_s)

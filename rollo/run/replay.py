@@ -672,7 +672,9 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
     framing = framing_of(
         result.x, data.measurements.pose, *(() if data.reference is None else (data.reference.poses.pose,))
     )
-    recorder = Recorder(sink, epoch + float(start[0]), framing)
+    choose = settings.blueprint
+    remake = None if choose is None else (lambda framed, drawn: choose(paths.APP_REPLAY, framed, drawn))
+    recorder = Recorder(sink, epoch + float(start[0]), framing, remake)
     recorder.outage_timeout_s = run.timeout_s
     try:
         stated: dict[str, float | str] = {"filter_timeout_s": run.timeout_s, "pose_source": data.pose_source}
@@ -681,7 +683,7 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
         recorder.settings(stated)
         recorder.styles.pose_source = data.pose_source  # the legend's and the plots' name of it
         if settings.blueprint is not None:
-            blueprint = settings.blueprint(paths.APP_REPLAY, framing)
+            blueprint = settings.blueprint(paths.APP_REPLAY, framing, None)
             if blueprint is not None:
                 sink.set_blueprint(blueprint)
         shifted = result.shifted(epoch)

@@ -168,7 +168,8 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     guard = SignalGuard()
     # a timed plan's path is known beforehand (on the simulator's geometry); a closed-loop one's
     # depends on how the robot follows its model: framed on what was drawn, at the end
-    framing = framing_of(plan_footprint(plan, settings.sim)) if settings.closed_loop is None else None
+    footprint = plan_footprint(plan, settings.sim)
+    framing = framing_of(footprint) if settings.closed_loop is None else None
     # the guard and the shutdown stack come first: a signal that lands while the target opens or
     # the run starts (inside a report's write, say) finds everything opened already registered
     with guard, shutdown(guard) as closing:
@@ -176,6 +177,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
             output, paths.APP_SQUARE, settings.viewer, clock.now_s(), framing, wall_clock=not virtual
         )
         run = _SquareRun(recorder, clock, truth)
+        recorder.plan(footprint[:, :2])
         closing.callback(run.end_recording)  # discarded unless the target opened: nothing was driven
         target = Target(
             settings.robot,
