@@ -12,9 +12,10 @@ def _errors(subject: str, title: str) -> rrb.Vertical:
     """One subject's errors, one unit a plot: its position APE (mm), heading APE (°), RPE (mm)."""
     ape_mm, heading_deg, rpe_mm = paths.EVAL_METRICS
     return rrb.Vertical(
-        series_view(f"{title}: APE position (mm)", paths.eval_series(ape_mm, subject)),
-        series_view(f"{title}: APE heading (°)", paths.eval_series(heading_deg, subject)),
-        series_view(f"{title}: RPE position (mm)", paths.eval_series(rpe_mm, subject)),
+        # one series a plot, named in its title: no legend over the data
+        series_view(f"{title}: APE position (mm)", paths.eval_series(ape_mm, subject), legend=False),
+        series_view(f"{title}: APE heading (°)", paths.eval_series(heading_deg, subject), legend=False),
+        series_view(f"{title}: RPE position (mm)", paths.eval_series(rpe_mm, subject), legend=False),
     )
 
 
@@ -23,7 +24,7 @@ def _bands() -> rrb.Vertical:
     units = dict(zip(paths.EVAL_ERROR_AXES, ("x (mm)", "y (mm)", "θ (°)"), strict=True))
     return rrb.Vertical(
         *[
-            series_view(f"Error {units[axis]} with the filter's ±2σ", paths.eval_error(axis))
+            series_view(f"Error {units[axis]} with the filter's ±2σ", paths.eval_error(axis), legend=False)
             for axis in paths.EVAL_ERROR_AXES
         ]
     )

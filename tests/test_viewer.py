@@ -401,3 +401,45 @@ def test_a_replay_s_outages_are_a_line_and_a_span_each(tmp_path: Path) -> None:
     assert len(texts) < outages  # folded
     # one mark where each began and one where each ended
     assert recording.rows(paths.OUTAGE_BEGAN) == recording.rows(paths.OUTAGE_ENDED) + 1 == outages + 1
+
+
+def _growing(n: int, t0: float = 1.0e9) -> FilterResult:
+    """n rows 0.5 s apart at the origin, a measurement in the first half, the covariance growing
+    to metres after it (an outage)."""
+    t = t0 + np.arange(n) * 0.5
+    x = np.zeros((n, 3))
+    x[:, 0] = np.linspace(0.0, 0.3, n)
+    covariance = np.tile(np.diag([1e-4, 1e-4, 1e-3]), (n, 1, 1)) * (1 + np.arange(n) ** 3)[:, None, None]
+    status = np.where(np.arange(n) < n // 2, Status.UPDATE, Status.PREDICTION).astype(np.int8)
+    return FilterResult(Trajectory(t, x, covariance), x, np.zeros((n, 3)), np.zeros(n), status == Status.UPDATE, status)
+
+
+def test_a_live_run_s_ellipse_is_clipped_and_labelled_as_a_replay_s(tmp_path: Path) -> None:
+    """Issue 27, item 6: a live outage's ellipse of metres was drawn off the map, unlabelled; it
+    is clipped at what the map frames so far and says its true size."""
+    recorder = open_recorder(tmp_path / "live.rrd", paths.APP_DRIVE, ViewerOptions(), 1e9, wall_clock=True)
+    result = _growing(40)
+    for k in range(0, 40, 4):  # in pieces, as the live filter hands them over
+        part = result.select(np.arange(len(result)) // 4 == k // 4)
+        recorder.filter_rows(part)
+    recorder.close()
+    recording = read_recording(tmp_path / "live.rrd")
+    labels = [row[0] for row in recording.column(paths.ESTIMATE_ELLIPSE, "labels") if row]
+    assert labels and all("drawn clipped" in label for label in labels)
+    assert float(labels[-1].split(" m across")[0].split()[-1]) > 1.0  # its true size, metres
+    strips = recording.column(paths.ESTIMATE_ELLIPSE, "strips")
+    reach = max(float(np.max(np.abs(np.asarray(row[0])[:, :2]))) for row in strips if row)
+    assert reach < 1.0  # drawn inside what the map frames (a 0.3 m path: 0.5 m at the least)
+
+
+def test_an_offline_run_draws_no_ellipse_past_its_last_measurement(tmp_path: Path) -> None:
+    result = _growing(40)
+    output = tmp_path / "off.rrd"
+    rec = rr.RecordingStream("rollo_replay")
+    rec.save(str(output))
+    last_s = float(result.t_s[19])
+    log_filter(rec, result, styles=Styles(), times=Timelines(float(result.t_s[0])), bands_until_s=last_s)
+    rec.flush()
+    rec.disconnect()
+    drawn = read_recording(output).times_s(paths.ESTIMATE_ELLIPSE)
+    assert len(drawn) and drawn.max() <= last_s + 1e-6  # the smoothed run's last frame drew a 49 m one

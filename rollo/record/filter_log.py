@@ -95,10 +95,17 @@ def _log_ellipses(
     covariance: np.ndarray,
     k_sigma: float,
     view_extent_m: float | None,
+    until_s: float | None = None,
 ) -> None:
     """k-sigma position ellipses at most every :data:`ELLIPSE_STEP_S` (enough to see them, cheap
-    for hour-long runs); one that would not fit the map is clipped and labelled with its size."""
+    for hour-long runs); one that would not fit the map is clipped and labelled with its size.
+    ``until_s``: none past it (an offline run's last measurement: past it they only grow, a
+    smoothed run's last frame drew a 49 m ellipse)."""
     drawn = _thinned(t, ELLIPSE_STEP_S)
+    if until_s is not None:
+        drawn = drawn[t[drawn] <= until_s]
+        if not len(drawn):
+            return
     polygons = ellipse_polygons(x[drawn, :2], covariance[drawn, :2, :2], k_sigma, ELLIPSE_POINTS)
     scale = np.ones(len(drawn))
     if view_extent_m is not None:
@@ -232,7 +239,7 @@ def log_filter(
         _series(rec, ends, paths.NIS_UPPER_LOG10, log10_of(np.full(2, CHI2_3DOF_97P5)))
         glyphs = _thinned(t, ESTIMATE_GLYPH_STEP_S)  # the rows themselves are the state entities
         log_arrows(rec, times, paths.ESTIMATE_POSE, t[glyphs], x[glyphs], glyph_m)
-        _log_ellipses(rec, times, paths.ESTIMATE_ELLIPSE, t, x, result.P, k_sigma, view_extent_m)
+        _log_ellipses(rec, times, paths.ESTIMATE_ELLIPSE, t, x, result.P, k_sigma, view_extent_m, bands_until_s)
         log_trail(rec, times, paths.ESTIMATE_TRAIL, estimate_trail or Trail(), t, x[:, 0], x[:, 1])
         used = result.accepted  # updates and re-starts
         if used.any():
@@ -300,7 +307,7 @@ def log_smoothed(
     styles.apply(rec, paths.SMOOTHED_POSE, paths.SMOOTHED_ELLIPSE, paths.SMOOTHED_TRAIL)
     glyphs = _thinned(t_s, ESTIMATE_GLYPH_STEP_S)
     log_arrows(rec, times, paths.SMOOTHED_POSE, t_s[glyphs], x[glyphs], glyph_m)
-    _log_ellipses(rec, times, paths.SMOOTHED_ELLIPSE, t_s, x, covariance, k_sigma, view_extent_m)
+    _log_ellipses(rec, times, paths.SMOOTHED_ELLIPSE, t_s, x, covariance, k_sigma, view_extent_m, bands_until_s)
     log_trail(rec, times, paths.SMOOTHED_TRAIL, Trail(), t_s, x[:, 0], x[:, 1])
     rows = times.columns(t_s)
     _log_covariance(rec, rows, paths.SMOOTHED_COVARIANCE, covariance)

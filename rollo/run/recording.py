@@ -446,9 +446,16 @@ class Recorder:
             estimate_trail=self._estimate_trail,
             availability=self._availability,
             glyph_m=self._glyph_m,
+            view_extent_m=self._view_extent_m(),
         )
         self._bounds.add(chunk.x[:, 0], chunk.x[:, 1])
         self._last_xy = chunk.x[-1, :2]
+
+    def _view_extent_m(self) -> float:
+        """What the map frames (m): the run's framing, else (a live run) what was drawn so far:
+        an ellipse wider than it is clipped and labelled with its size, as a replay's is."""
+        framing = self._framing if self._framing is not None else self._bounds.framing()
+        return FRAMING_LEAST_M if framing is None else framing[2]
 
     def filter_run(
         self,
