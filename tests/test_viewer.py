@@ -443,3 +443,48 @@ def test_an_offline_run_draws_no_ellipse_past_its_last_measurement(tmp_path: Pat
     rec.disconnect()
     drawn = read_recording(output).times_s(paths.ESTIMATE_ELLIPSE)
     assert len(drawn) and drawn.max() <= last_s + 1e-6  # the smoothed run's last frame drew a 49 m one
+
+
+def test_every_map_has_a_labelled_scale_bar(tmp_path: Path) -> None:
+    """Issue 27, item 3: the grid's cell changes with the zoom; a bar of 1, 2 or 5 × 10ⁿ m,
+    labelled, at the bottom left of the framed map says the scale."""
+    from rollo.record.markers import nice_step, scale_text
+
+    assert [nice_step(e) for e in (4.0, 0.3, 90.0)] == [1.0, 0.05, 20.0]
+    assert [scale_text(v) for v in (1.0, 0.2, 0.005, 20.0)] == ["1 m", "20 cm", "5 mm", "20 m"]
+    output = tmp_path / "sq.rrd"
+    assert invoke_rollo(["square", "--order", "1", "-o", str(output)]).returncode == 0
+    recording = read_recording(output)
+    scale = recording.static[paths.MAP_SCALE]
+    bar, *ticks = (np.asarray(s) for s in scale.column("LineStrips3D:strips").to_pylist()[0])
+    label = scale.column("LineStrips3D:labels").to_pylist()[0][0]
+    length = round(float(bar[1, 0] - bar[0, 0]), 5)  # positions are float32
+    assert label == scale_text(length) and length in (0.5, 1.0, 2.0) and len(ticks) == 2
+    legend = recording.static[paths.MAP_LEGEND].column("Points3D:positions").to_pylist()[0]
+    assert bar[0, 1] < min(p[1] for p in legend)  # below the legend, at the bottom of the frame
+
+
+def test_the_dead_reckoning_is_labelled_where_it_leaves_the_map(tmp_path: Path) -> None:
+    """Issue 27, item 3: the map is framed on the estimate, the truth and the mocap; the dead
+    reckoning that drifts off it is marked at the frame's edge, with where it ends."""
+    from rollo.record.markers import leaving
+
+    t = np.arange(5.0)
+    xy = np.array([[0.0, 0.0], [0.5, 0.0], [1.2, 0.1], [3.0, 0.5], [7.0, 2.0]])
+    assert leaving(t, xy[:2], (0.0, 0.0, 2.0)) is None
+    exit_ = leaving(t, xy, (0.0, 0.0, 2.0))
+    assert exit_ is not None
+    t_s, edge, label = exit_
+    assert t_s == 2.0 and edge.tolist() == pytest.approx([1.0, 0.1])
+    assert label == "dead reckoning leaves the map here (it ends at 7.0, 2.0 m)"
+    if not (DATASETS / "MRCLAM").is_dir():
+        pytest.skip(f"the MRCLAM dataset is not at {DATASETS}")
+    out = tmp_path / "m.rrd"
+    assert (
+        invoke_rollo(
+            ["replay", str(DATASETS / "MRCLAM" / "MRCLAM_Dataset6"), "--format", "mrclam", "-o", str(out)]
+        ).returncode
+        == 0
+    )
+    labels = [row[0] for row in read_recording(out).column(paths.MAP_MARKERS, "labels") if row]
+    assert any(label.startswith("dead reckoning leaves the map here") for label in labels)

@@ -91,6 +91,59 @@ _LEGEND_LEFT = -0.38
 _LEGEND_TOP = 0.58
 
 
+def nice_step(reach: float, ticks: int = 4) -> float:
+    """A spacing of 1, 2 or 5 × 10ⁿ giving about ``ticks`` steps on ``reach``."""
+    raw = max(reach, 1e-9) / ticks
+    power = 10.0 ** np.floor(np.log10(raw))
+    return float(min((m * power for m in (1.0, 2.0, 5.0, 10.0)), key=lambda step: abs(step - raw)))
+
+
+def scale_text(length_m: float) -> str:
+    """A scale bar's label: ``1 m``, ``20 cm``, ``5 mm``."""
+    if length_m >= 1.0:
+        return f"{length_m:g} m"
+    if length_m >= 0.01:
+        return f"{length_m * 100:g} cm"
+    return f"{length_m * 1000:g} mm"
+
+
+def log_scale_bar(rec: rr.RecordingStream, framing: tuple[float, float, float], color: tuple[int, int, int]) -> None:
+    """A labelled scale bar at the bottom left of the framed map, static: about a quarter of the
+    extent, 1, 2 or 5 × 10ⁿ m long, with end ticks (the grid's cell changes with the zoom)."""
+    cx, cy, extent = framing
+    length = nice_step(extent, 4)
+    x0, y0 = cx + _LEGEND_LEFT * extent, cy - _LEGEND_TOP * extent
+    tick = 0.02 * extent
+    strips = [
+        np.array([[x0, y0, 0.0], [x0 + length, y0, 0.0]]),
+        np.array([[x0, y0 - tick, 0.0], [x0, y0 + tick, 0.0]]),
+        np.array([[x0 + length, y0 - tick, 0.0], [x0 + length, y0 + tick, 0.0]]),
+    ]
+    rec.log(
+        paths.MAP_SCALE,
+        rr.LineStrips3D(strips, colors=[color], radii=[-1.5], labels=[scale_text(length), "", ""], show_labels=True),
+        static=True,
+    )
+
+
+def leaving(
+    t_s: np.ndarray, xy: np.ndarray, framing: tuple[float, float, float]
+) -> tuple[float, np.ndarray, str] | None:
+    """Where a trail first leaves the framed map (the box of ``framing``'s extent about its
+    centre): (its stamp, the point on the frame's edge, a label saying where the trail ends);
+    None when it stays inside."""
+    cx, cy, extent = framing
+    half = extent / 2.0
+    outside = (np.abs(xy[:, 0] - cx) > half) | (np.abs(xy[:, 1] - cy) > half)
+    if not outside.any():
+        return None
+    k = int(np.argmax(outside))
+    edge = np.clip(xy[k], [cx - half, cy - half], [cx + half, cy + half])
+    end = xy[-1]
+    label = f"dead reckoning leaves the map here (it ends at {end[0]:.1f}, {end[1]:.1f} m)"
+    return float(t_s[k]), edge, label
+
+
 def log_legend(
     rec: rr.RecordingStream, sources: list[tuple[str, tuple[int, int, int]]], framing: tuple[float, float, float]
 ) -> None:
@@ -116,8 +169,12 @@ def log_legend(
 
 
 __all__ = [
+    "leaving",
     "log_availability",
     "log_legend",
     "log_map_markers",
     "log_point_markers",
+    "log_scale_bar",
+    "nice_step",
+    "scale_text",
 ]

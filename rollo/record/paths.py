@@ -57,6 +57,8 @@ def smoothed_entity(axis: str) -> str:
 
 #: The map's legend: a labelled dot per source drawn, above the top-left of the data
 MAP_LEGEND = "world/legend"
+#: The map's scale: a labelled bar (1, 2 or 5 × 10ⁿ m) at the bottom left of the framed data
+MAP_SCALE = "world/scale"
 #: Map entities drawn from the start to the cursor (trails, markers, rejections), not latest-at
 MAP_HISTORY = (
     TRUTH_TRAJECTORY,
@@ -255,6 +257,7 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (SMOOTHED_COVARIANCE, "Scalars, 6 per row", "the smoothed covariance, as filter/covariance", ()),
     (MAP_LEGEND, "Points3D, static, labelled", "the map's legend: a dot in each source's colour", _FILTERED),
+    (MAP_SCALE, "LineStrips3D, static, labelled", "the map's scale bar: 1, 2 or 5 × 10ⁿ m, labelled", _FILTERED),
     (
         MAP_MARKERS,
         "Points3D, labelled",

@@ -8,6 +8,7 @@ import numpy as np
 import rerun as rr
 
 from rollo.record import paths
+from rollo.record.markers import nice_step
 from rollo.record.style import BOUND
 
 Columns = Mapping[str, Sequence[float | int | str] | float]
@@ -23,13 +24,6 @@ ERROR_MARK_UI = -5.0
 CENTROID_MARK_UI = -8.0
 TICK_UI = -0.6
 _AXIS_UI = -0.8
-
-
-def nice_step(reach: float, ticks: int = 4) -> float:
-    """A tick spacing of 1, 2 or 5 × 10ⁿ giving about ``ticks`` ticks on ``reach``."""
-    raw = max(reach, 1e-9) / ticks
-    power = 10.0 ** np.floor(np.log10(raw))
-    return float(min((m * power for m in (1.0, 2.0, 5.0, 10.0)), key=lambda step: abs(step - raw)))
 
 
 def up(points_mm: np.ndarray) -> np.ndarray:

@@ -25,7 +25,7 @@ from rollo.numerics.availability import Availability
 from rollo.numerics.trajectory import Trajectory
 from rollo.process.background import Background
 from rollo.record import paths
-from rollo.record.filter_log import log_filter, log_smoothed
+from rollo.record.filter_log import drawn_dead_reckoning, log_filter, log_smoothed
 from rollo.record.live_log import (
     Repeats,
     ScalarLog,
@@ -37,10 +37,10 @@ from rollo.record.live_log import (
     log_wheel_speed_columns,
     log_wheel_speeds,
 )
-from rollo.record.markers import log_legend, log_map_markers
+from rollo.record.markers import leaving, log_legend, log_map_markers, log_scale_bar
 from rollo.record.pose_log import Trail, glyph_length_m, log_dead_reckoning, log_mocap, log_truth
 from rollo.record.sink import RecordingSink
-from rollo.record.style import CCW, CW, EMERGENCY_STOP, Styles, layer_z
+from rollo.record.style import BOUND, CCW, CW, DEAD_RECKONING, EMERGENCY_STOP, Styles, layer_z
 from rollo.record.summary_log import log_summary_table, log_summary_text, log_umbmark_plot
 from rollo.record.timeline import Timelines
 from rollo.robot.kinematics import WheelSpeeds
@@ -228,6 +228,7 @@ class Recorder:
         self._last_xy: np.ndarray | None = None  # where the robot was last drawn: an emergency's marker
         self._final_blueprint: rrb.Blueprint | None = None
         self._repeats = Repeats()
+        self._reckoned: list[Trajectory] = []  # the dead reckoning as drawn: where it leaves the map
 
     @property
     def stream(self) -> rr.RecordingStream:
@@ -483,6 +484,8 @@ class Recorder:
             view_extent_m=None if self._framing is None else self._framing[2],
         )
         self._bounds.add(result.x[:, 0], result.x[:, 1])
+        if dead_reckoning is not None and len(dead_reckoning):
+            self._reckoned.append(drawn_dead_reckoning(dead_reckoning))
 
     def smoothed_run(self, smoothed: Trajectory, k_sigma: float, bands_until_s: float | None) -> None:
         """The smoother's trajectory of an offline run (with its covariances), beside the
@@ -513,6 +516,7 @@ class Recorder:
             return
         reckoned = Trajectory.concatenate(parts)
         log_dead_reckoning(rec, self.styles, self.times, self._dead_reckoning_trail, reckoned)
+        self._reckoned.append(drawn_dead_reckoning(reckoned))
 
     # --- end ------------------------------------------------------------------------------
 
@@ -555,6 +559,20 @@ class Recorder:
                 [(source.label, source.color) for entity, source in self.styles.map_sources() if entity in drawn],
                 framing,
             )
+            log_scale_bar(rec, framing, BOUND.color)
+            self._mark_dead_reckoning_exit(rec, framing)
+
+    def _mark_dead_reckoning_exit(self, rec: rr.RecordingStream, framing: Framing) -> None:
+        """The map is framed on the estimate, the truth and the mocap, not on the dead reckoning,
+        which drifts: where it leaves the frame, a label says so and where it ends."""
+        if not self._reckoned:
+            return
+        reckoned = Trajectory.concatenate(self._reckoned)
+        exit_ = leaving(reckoned.t_s, reckoned.xy, framing) if len(reckoned) else None
+        if exit_ is not None:
+            t_s, edge, label = exit_
+            self.styles.apply(rec, paths.MAP_MARKERS)
+            log_map_markers(rec, self.times, np.array([t_s]), edge[None, :], [label], [DEAD_RECKONING.color])
 
     @_queued
     def settings(self, values: dict[str, float | str]) -> None:
