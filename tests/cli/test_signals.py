@@ -130,11 +130,15 @@ def test_a_ctrl_c_ends_calibrate_and_its_workers_with_one_line(tmp_path: Path) -
             start_new_session=True,  # its own process group, as a terminal's foreground job
         )
         seen = ""
-        if moment == "on the grid":  # the status line off a terminal says when the grid starts
+        # the status line off a terminal says when the reading and the grid start: waited for,
+        # not slept on (a loaded machine reads slower, an idle one may be past it)
+        if moment == "on the grid":
             seen = wait_for_line(process.stderr, r"tuning the noise .* \| 0 done", 60.0)
             time.sleep(0.3)
+        elif moment == "loading":
+            seen = wait_for_line(process.stderr, r"reading 4 recordings \| 1 read", 60.0)
         else:
-            time.sleep(0.4 if moment == "starting" else 1.2)
+            time.sleep(0.4)
         sent = time.monotonic()
         os.killpg(process.pid, signal.SIGINT)
         _, rest = process.communicate(timeout=30)
