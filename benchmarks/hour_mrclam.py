@@ -1,0 +1,106 @@
+"""An hour as MRCLAM data carries it, replayed as a user runs it, beside FilterPy's filter loop.
+
+Issue 27, item 8: the hour of ``benchmarks/filter_speed.py`` is a recording without a truth,
+which hid what a real run costs. This one is written as MRCLAM text, as the UTIAS dataset
+carries it: ``Robot1_Odometry.dat`` (t, v, w) at 100 Hz and ``Robot1_Groundtruth.dat`` (t, x, y,
+θ) at 100 Hz; ``rollo replay HOUR --format mrclam --mocap-rate 25 -o hour.rrd`` decimates the
+truth to 25 Hz mocap, filters, and records it all (the truth included). It is timed as a process
+with its peak RSS and the .rrd's size, beside FilterPy's filter loop alone on the same odometry
+and 25 Hz poses (no I/O, already imported); they alternate ``--repeats`` times, best of each.
+
+Issue 27's targets: the replay ≥ 5× FilterPy's loop, peak RSS ≤ 300 MB, the .rrd ≤ 40 MB (and,
+in the viewer, the first frame within 60 s and a cursor move within 10 s: viewer-shot's timing).
+
+Run: ``python benchmarks/hour_mrclam.py [--hour-s 3600] [--repeats 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.filter_speed import MOCAP_EVERY, ODOMETRY_HZ, filterpy_loop, inputs  # noqa: E402
+from benchmarks.peak import measured  # noqa: E402
+from rollo.numerics.timeseries import Odometry  # noqa: E402
+from rollo.numerics.trajectory import Trajectory  # noqa: E402
+from rollo.robot.kinematics import control, unicycle_of_wheel_speeds  # noqa: E402
+
+TARGET_RATIO, TARGET_RSS_MB, TARGET_RRD_MB = 5.0, 300.0, 40.0
+EPOCH_S = 1.248e9  # MRCLAM's stamps are seconds since 1970 (2009)
+_HEADER = "# UTIAS Multi-Robot Cooperative Localization and Mapping Dataset\n# (an hour written by rollo's benchmark)\n"
+
+
+def truth_of(odometry: Odometry) -> Trajectory:
+    """The poses the odometry drives (the same model as the filter's): the 100 Hz truth."""
+    t = odometry.t_s
+    ds, dtheta = control(np.diff(t), odometry.left_rad_s[:-1], odometry.right_rad_s[:-1])
+    theta = np.concatenate([[0.0], -np.cumsum(dtheta)])
+    heading = theta[:-1] - dtheta / 2
+    x = np.concatenate([[0.0], np.cumsum(ds * np.cos(heading))])
+    y = np.concatenate([[0.0], np.cumsum(ds * np.sin(heading))])
+    return Trajectory(t, np.column_stack([x, y, np.angle(np.exp(1j * theta))]))
+
+
+def write_mrclam(folder: Path, odometry: Odometry, truth: Trajectory) -> None:
+    """Robot1's odometry (v, w) and groundtruth (x, y, θ) as MRCLAM's text tables."""
+    folder.mkdir(parents=True, exist_ok=True)
+    v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
+    table = np.column_stack([odometry.t_s + EPOCH_S, v, w])
+    header = _HEADER + "# Odometry Data Format:\n# Time [s]    forward velocity [m/s]    angular velocity[rad/s]"
+    np.savetxt(folder / "Robot1_Odometry.dat", table, fmt=["%.3f", "%.3f", "%.3f"], header=header, comments="")
+    table = np.column_stack([truth.t_s + EPOCH_S, truth.pose])
+    header = _HEADER + "# Robot Groundtruth Data Format:\n# Time [s]    x [m]    y [m]    orientation [rad]"
+    np.savetxt(
+        folder / "Robot1_Groundtruth.dat", table, fmt=["%.3f", "%.8f", "%.8f", "%.8f"], header=header, comments=""
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--hour-s", type=float, default=3600.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    steps = int(args.hour_s * ODOMETRY_HZ)
+    odometry, _ = inputs(steps)
+    truth = truth_of(odometry)
+    k = np.arange(0, len(truth), MOCAP_EVERY)
+    poses = Trajectory(truth.t_s[k], truth.pose[k])  # FilterPy's 25 Hz poses: the replay's decimation
+    with tempfile.TemporaryDirectory() as folder:
+        hour = Path(folder) / "hour"
+        write_mrclam(hour, odometry, truth)
+        output = Path(folder) / "hour.rrd"
+        command = [sys.executable, "-m", "rollo", "replay", str(hour), "--format", "mrclam", "--mocap-rate", "25"]
+        command += ["-o", str(output), "--overwrite"]
+        replay_s, rss_mb, filterpy_s = [], [], []
+        for _ in range(args.repeats):
+            seconds, peak_mb, code, err = measured(command, Path(folder))
+            if code:
+                raise SystemExit(f"the replay failed:\n{err}")
+            replay_s.append(seconds)
+            rss_mb.append(peak_mb)
+            start = time.perf_counter()
+            filterpy_loop(odometry, poses)
+            filterpy_s.append(time.perf_counter() - start)
+        size_mb = output.stat().st_size / 1e6
+    ratio = min(filterpy_s) / min(replay_s)
+    print(f"an hour as MRCLAM text: {len(odometry.t_s)} odometry rows and {len(truth)} truth rows at 100 Hz")
+    print(f"{'':<44}{'seconds':>9}{'peak RSS':>11}{'.rrd':>9}")
+    print(f"{'FilterPy filter loop alone (no I/O)':<44}{min(filterpy_s):>8.2f}s")
+    replayed = f"{min(replay_s):>8.2f}s{min(rss_mb):>8.0f} MB{size_mb:>6.1f} MB"
+    print(f"{'rollo replay --format mrclam (a process)':<44}{replayed}")
+    print(
+        f"FilterPy / replay: {ratio:.2f}× (target ≥ {TARGET_RATIO:g}×); peak RSS {min(rss_mb):.0f} MB"
+        f" (≤ {TARGET_RSS_MB:g}); .rrd {size_mb:.1f} MB (≤ {TARGET_RRD_MB:g}); best of {args.repeats}"
+    )
+
+
+if __name__ == "__main__":
+    main()
