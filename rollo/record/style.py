@@ -76,15 +76,10 @@ SOURCES = (PLAN, TRUTH, ESTIMATE, MOCAP, DEAD_RECKONING, LOGGED, MEASUREMENT, RE
 #: the end of an outage; the innovation, the measurement's residual.
 BAND = Source("±2σ", (150, 195, 255))
 MOCAP_BACK = Source("mocap back", OUTAGE.color)
-INNOVATION = Source("innovation", MEASUREMENT.color)
+INNOVATION = Source("x (mm)", MEASUREMENT.color)
+INNOVATION_Y = Source("y (mm)", (255, 245, 165))  # the measurement's hue, lighter: y beside x
 #: part → the meaning whose hue it takes
-PARTS = {BAND: ESTIMATE, MOCAP_BACK: OUTAGE, INNOVATION: MEASUREMENT}
-
-#: The innovation's axes in one plot: one colour (the measurement's), a marker each.
-AXIS_MARKERS = {
-    "x_mm": ("x (mm)", rr.components.MarkerShape.Circle),
-    "y_mm": ("y (mm)", rr.components.MarkerShape.Cross),
-}
+PARTS = {BAND: ESTIMATE, MOCAP_BACK: OUTAGE, INNOVATION: MEASUREMENT, INNOVATION_Y: MEASUREMENT}
 INNOVATION_THETA = Source("θ (°)", MEASUREMENT.color)
 
 
@@ -165,12 +160,12 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.TWIST_ANGULAR: [_line(ANGULAR, steps=True)],
         paths.EMERGENCY: [_line(EMERGENCY_STOP, steps=True)],
         paths.HEADING_TRUTH: [_line(TRUTH)],
-        paths.HEADING_MOCAP: [_points(MOCAP, size=1.5)],
-        paths.NIS_VALUE: [_points(ESTIMATE, "NIS")],
+        paths.HEADING_MOCAP: [_line(MOCAP)],
+        paths.NIS_VALUE: [_line(ESTIMATE, "NIS")],
         paths.NIS_LOWER: [_line(BOUND, "χ² 2.5 %")],
         paths.NIS_UPPER: [_line(BOUND, "χ² 97.5 %")],
         paths.REJECTED_NIS: [_points(REJECTED, size=3.0)],
-        paths.NIS_LOG10: [_points(ESTIMATE, "log₁₀ NIS")],
+        paths.NIS_LOG10: [_line(ESTIMATE, "log₁₀ NIS")],
         paths.NIS_LOWER_LOG10: [_line(BOUND, "log₁₀ χ² 2.5 %")],
         paths.NIS_UPPER_LOG10: [_line(BOUND, "log₁₀ χ² 97.5 %")],
         paths.REJECTED_NIS_LOG10: [_points(REJECTED, size=3.0)],
@@ -184,15 +179,17 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         styles[paths.smoothed_entity(axis)] = [
             _banded([SMOOTHED.label, "smoothed +2σ", "smoothed −2σ"], SMOOTHED, SMOOTHED)
         ]
+    # an update a row: lines that keep their extremes, not points (an hour's 90 000 points a
+    # plot took the viewer 20 s a frame in a software renderer; a line is drawn per pixel column)
     styles[paths.INNOVATION_XY] = [
-        rr.SeriesPoints(
-            names=[name for name, _ in AXIS_MARKERS.values()],
-            colors=[INNOVATION.color] * 2,
-            markers=[marker for _, marker in AXIS_MARKERS.values()],
-            marker_sizes=[2.5, 3.0],
+        rr.SeriesLines(
+            names=[INNOVATION.label, INNOVATION_Y.label],
+            colors=[INNOVATION.color, INNOVATION_Y.color],
+            widths=[1.0, 1.0],
+            aggregation_policy=KEEP_EXTREMES,
         )
     ]
-    styles[paths.INNOVATION_THETA] = [_points(INNOVATION_THETA)]
+    styles[paths.INNOVATION_THETA] = [_line(INNOVATION_THETA)]
     for metric in paths.EVAL_METRICS:
         styles[paths.eval_series(metric, "smoothed")] = [_line(SMOOTHED, largest=True)]
         styles[paths.eval_series(metric, "estimate")] = [_line(ESTIMATE, largest=True)]
@@ -202,7 +199,7 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
     styles[f"{paths.EVAL}/nees/upper_97.5pct"] = [_line(BOUND, "χ² 97.5 %")]
     for axis in paths.EVAL_ERROR_AXES:
         styles[paths.eval_error(axis)] = [_banded(["estimate − truth", "+2σ", "−2σ"], ESTIMATE, BAND)]
-    styles[f"{paths.EVAL_NEES_LOG10}/nees"] = [_points(ESTIMATE, "log₁₀ NEES", size=1.5)]
+    styles[f"{paths.EVAL_NEES_LOG10}/nees"] = [_line(ESTIMATE, "log₁₀ NEES")]
     styles[f"{paths.EVAL_NEES_LOG10}/lower_2.5pct"] = [_line(BOUND, "log₁₀ χ² 2.5 %")]
     styles[f"{paths.EVAL_NEES_LOG10}/upper_97.5pct"] = [_line(BOUND, "log₁₀ χ² 97.5 %")]
     styles[f"{paths.EVAL_MAP}/truth"] = [rr.LineStrips3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_TRAIL_UI])]
@@ -264,7 +261,7 @@ MAP_SOURCES = (
 def _pose_source_styles(source: str) -> dict[str, Sequence[rr.AsComponents]]:
     """The styles that name the measured poses, for a source other than mocap (a bag's AMCL)."""
     return {
-        paths.HEADING_MOCAP: [_points(Source(source, MOCAP.color), size=1.5)],
+        paths.HEADING_MOCAP: [_line(Source(source, MOCAP.color))],
         paths.MOCAP_AVAILABLE: [_line(MEASUREMENT, f"{source} available", steps=True)],
     }
 

@@ -129,7 +129,7 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     assert recording.settings["pose_source"] == "pose estimate /amcl_pose"
     legend = recording.column(paths.MAP_LEGEND, "Points3D:labels")[0]
     assert "pose estimate /amcl_pose" in legend and "mocap" not in " ".join(legend)
-    names = recording.static[paths.HEADING_MOCAP].column("SeriesPoints:names").to_pylist()
+    names = recording.static[paths.HEADING_MOCAP].column("SeriesLines:names").to_pylist()
     assert names == [["pose estimate /amcl_pose"]]
     t = recording.estimate_rows().t_s
     assert 924.0 < t[0] < 1030.0  # the header stamps (simulation time), not the bag's receive times
