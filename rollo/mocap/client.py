@@ -120,8 +120,12 @@ def mocap_settings(
     """Where a live run's poses come from: None for the simulator's own (``source`` "sim"),
     else the NatNet stream at ``natnet://HOST[:PORT]`` (checked by :func:`check_safe`). A NatNet
     option given with "sim" is refused (MocapError), as is a bad URL (EndpointError)."""
-    natnet_only = {"--rigid-body": rigid_body, "--multicast": multicast_group, "--interface": interface}
-    natnet_only["--up-axis"] = up_axis
+    natnet_only = {
+        "--rigid-body": rigid_body,
+        "--multicast": multicast_group,
+        "--interface": interface,
+        "--up-axis": up_axis,
+    }
     if source == SIM_SOURCE:
         given = [name for name, value in natnet_only.items() if value is not None]
         if given:

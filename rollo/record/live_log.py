@@ -111,8 +111,8 @@ def log_emergency(rec: rr.RecordingStream, scalars: ScalarLog, t_s: float, activ
 
 class Repeats:
     """An event that says what the one before it said is not a line of its own: the repeats are
-    counted and told once, when another event comes or the run ends ("… the same 18 more times,
-    the last at +41.2 s")."""
+    counted and told once, at the last repeat's time, when another event comes or the run ends
+    ("(the event above 18 more times: mocap: stream lost)")."""
 
     def __init__(self) -> None:
         self._last: tuple[str, str | None] | None = None

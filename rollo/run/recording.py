@@ -310,16 +310,11 @@ class Recorder:
     @_queued
     def event(self, t_s: float, text: str, level: str | None = "INFO") -> None:
         """An event in the log; one that repeats the one before it is counted, told once."""
-        told = self._repeats.take(t_s, text, level)
+        self._log_events(self._repeats.take(t_s, text, level))
+
+    def _log_events(self, told: list[tuple[float, str, str | None]]) -> None:
         if told:
             self.styles.mark(paths.EVENTS)
-            with self.sink.writing() as rec:
-                for t, line, how in told:
-                    log_event(rec, self.times, t, line, how)
-
-    def _flush_repeats(self) -> None:
-        told = self._repeats.flush()
-        if told:
             with self.sink.writing() as rec:
                 for t, line, how in told:
                     log_event(rec, self.times, t, line, how)
@@ -452,10 +447,14 @@ class Recorder:
         self._bounds.add(chunk.x[:, 0], chunk.x[:, 1])
         self._last_xy = chunk.x[-1, :2]
 
+    def _map_framing(self) -> Framing | None:
+        """The map's framing: the run's, else (a live run) on what was drawn so far."""
+        return self._framing if self._framing is not None else self._bounds.framing()
+
     def _view_extent_m(self) -> float:
-        """What the map frames (m): the run's framing, else (a live run) what was drawn so far:
-        an ellipse wider than it is clipped and labelled with its size, as a replay's is."""
-        framing = self._framing if self._framing is not None else self._bounds.framing()
+        """What the map frames (m), so far: an ellipse wider than it is clipped and labelled with
+        its size, as a replay's is."""
+        framing = self._map_framing()
         return FRAMING_LEAST_M if framing is None else framing[2]
 
     def filter_run(
@@ -551,7 +550,7 @@ class Recorder:
         self._flush_filter(rec)
         self._flush_datagrams(rec)
         self._flush_reckoning(rec)
-        framing = self._framing or self._bounds.framing()
+        framing = self._map_framing()
         if framing is not None:
             drawn = self.styles.drawn()
             log_legend(
@@ -613,7 +612,7 @@ class Recorder:
         try:
             try:
                 self._catch_up()
-                self._flush_repeats()
+                self._log_events(self._repeats.flush())  # the last event's repeats, counted
             finally:
                 self.sink.close(self._last, self._framed_blueprint_once)
             late, self._late_error = self._late_error, None
@@ -630,8 +629,7 @@ class Recorder:
         its path), with the views of what the recording holds only."""
         if self._remake is None:
             return None
-        framing = self._framing if self._framing is not None else self._bounds.framing()
-        return self._remake(framing, self.styles.drawn())
+        return self._remake(self._map_framing(), self.styles.drawn())
 
     def _framed_blueprint_once(self) -> rrb.Blueprint | None:
         self._final_blueprint = self._framed_blueprint()
