@@ -59,8 +59,6 @@ class RecordingSink:
         self.path = path
         self.application_id = application_id
         self.blueprint_path = None if path is None else blueprint_path(path)
-        self._has_blueprint = blueprint is not None
-        self._blueprint_later: rrb.Blueprint | None = None  # set_blueprint's: written beside at close
         self._lock = threading.Lock()
         self._closed = False
         self._file: RrdFile | None = None
@@ -93,15 +91,6 @@ class RecordingSink:
     def recording_id(self) -> str:
         """The stream's recording id: a viewer's stream of the same run takes it too."""
         return str(self._rec.get_recording_id())
-
-    def set_blueprint(self, blueprint: rrb.Blueprint) -> None:
-        """The blueprint of a recording opened without one (a replay opens its recording while it
-        reads its input, and frames its map on the filter's result): sent now as the default and
-        active one, and written beside as ``NAME.rbl`` when the recording is closed."""
-        with self._lock:
-            self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
-            self._has_blueprint = True
-            self._blueprint_later = blueprint
 
     @contextlib.contextmanager
     def writing(self) -> Iterator[rr.RecordingStream]:
@@ -136,7 +125,8 @@ class RecordingSink:
     ) -> Path | None:
         """Log ``last`` (what is drawn once the run is over), close the stream and put the
         recording in place of the target; safe to call twice. ``final_blueprint``, when it gives
-        one, replaces the blueprint of the opening, in the stream and in the .rbl beside. A write
+        one, replaces the blueprint of the opening (if any), in the stream and in the .rbl beside
+        (a replay opens its recording while it reads its input: its layout comes only here). A write
         error not raised yet is raised here, after what was written before it has been kept.
         Returns where the recording went (None: no file, or closed already)."""
         with self._lock:
@@ -145,11 +135,9 @@ class RecordingSink:
             self._closed = True
             if last is not None:
                 last(self._rec)
-            blueprint = None if final_blueprint is None or not self._has_blueprint else final_blueprint()
+            blueprint = None if final_blueprint is None else final_blueprint()
             if blueprint is not None:
                 self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
-            else:
-                blueprint = self._blueprint_later  # sent already: only its file is left to write
         self._end_stream()
         if self._file is None:
             return None

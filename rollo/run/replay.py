@@ -662,7 +662,8 @@ class Recorded:
 
 
 def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, run: Recorded) -> None:
-    """The run into its recording (``sink``, opened without a blueprint)."""
+    """The run into its recording (``sink``, opened without a blueprint: the recorder makes it at
+    its close, framed on the run, with the views of what it holds)."""
     from rollo.run.recording import Recorder, framing_of
 
     result, start, smoothed = run.result, run.start, run.smoothed
@@ -682,10 +683,6 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
             stated["truth_is_fused"] = 1.0  # eval says so of the recording, as replay did
         recorder.settings(stated)
         recorder.styles.pose_source = data.pose_source  # the legend's and the plots' name of it
-        if settings.blueprint is not None:
-            blueprint = settings.blueprint(paths.APP_REPLAY, framing, None)
-            if blueprint is not None:
-                sink.set_blueprint(blueprint)
         shifted = result.shifted(epoch)
         logged = None
         if data.logged_estimate is not None:
