@@ -59,6 +59,16 @@ ODOMETRY_HZ, MOCAP_EVERY = 100.0, 4
 TARGET_RATIO, TARGET_RSS_MB = 5.0, 300.0
 
 
+def driven(odometry: Odometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, y, θ unwrapped) where the odometry drives from the origin, by the filter's own model."""
+    ds, dtheta = control(np.diff(odometry.t_s), odometry.left_rad_s[:-1], odometry.right_rad_s[:-1])
+    theta = np.concatenate([[0.0], -np.cumsum(dtheta)])
+    heading = theta[:-1] - dtheta / 2
+    x = np.concatenate([[0.0], np.cumsum(ds * np.cos(heading))])
+    y = np.concatenate([[0.0], np.cumsum(ds * np.sin(heading))])
+    return x, y, theta
+
+
 def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Trajectory]:
     rng = np.random.default_rng(seed)
     t = np.arange(steps + 1) / ODOMETRY_HZ
@@ -66,11 +76,7 @@ def inputs(steps: int, seed: int = 1) -> tuple[Odometry, Trajectory]:
     diff = np.clip(np.cumsum(rng.normal(0, 0.05, steps + 1)), -3.0, 3.0)
     odometry = Odometry(t, mean - diff / 2, mean + diff / 2)
     # truth by the same model (any path will do); measurements = truth + noise, on odometry stamps
-    ds, dtheta = control(np.diff(t), odometry.left_rad_s[:-1], odometry.right_rad_s[:-1])
-    theta = np.concatenate([[0.0], -np.cumsum(dtheta)])
-    heading = theta[:-1] - dtheta / 2
-    x = np.concatenate([[0.0], np.cumsum(ds * np.cos(heading))])
-    y = np.concatenate([[0.0], np.cumsum(ds * np.sin(heading))])
+    x, y, theta = driven(odometry)
     k = np.arange(0, steps + 1, MOCAP_EVERY)
     z = np.column_stack([x[k], y[k], theta[k]]) + rng.normal(0, [0.002, 0.002, 0.004], (len(k), 3))
     return odometry, Trajectory(t[k], z)

@@ -27,11 +27,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.filter_speed import MOCAP_EVERY, ODOMETRY_HZ, filterpy_loop, inputs  # noqa: E402
+from benchmarks.filter_speed import MOCAP_EVERY, ODOMETRY_HZ, driven, filterpy_loop, inputs  # noqa: E402
 from benchmarks.peak import measured  # noqa: E402
+from rollo.numerics.angles import wrap_angle  # noqa: E402
 from rollo.numerics.timeseries import Odometry  # noqa: E402
 from rollo.numerics.trajectory import Trajectory  # noqa: E402
-from rollo.robot.kinematics import control, unicycle_of_wheel_speeds  # noqa: E402
+from rollo.robot.kinematics import unicycle_of_wheel_speeds  # noqa: E402
 
 TARGET_RATIO, TARGET_RSS_MB, TARGET_RRD_MB = 5.0, 300.0, 40.0
 EPOCH_S = 1.248e9  # MRCLAM's stamps are seconds since 1970 (2009)
@@ -40,13 +41,8 @@ _HEADER = "# UTIAS Multi-Robot Cooperative Localization and Mapping Dataset\n# (
 
 def truth_of(odometry: Odometry) -> Trajectory:
     """The poses the odometry drives (the same model as the filter's): the 100 Hz truth."""
-    t = odometry.t_s
-    ds, dtheta = control(np.diff(t), odometry.left_rad_s[:-1], odometry.right_rad_s[:-1])
-    theta = np.concatenate([[0.0], -np.cumsum(dtheta)])
-    heading = theta[:-1] - dtheta / 2
-    x = np.concatenate([[0.0], np.cumsum(ds * np.cos(heading))])
-    y = np.concatenate([[0.0], np.cumsum(ds * np.sin(heading))])
-    return Trajectory(t, np.column_stack([x, y, np.angle(np.exp(1j * theta))]))
+    x, y, theta = driven(odometry)
+    return Trajectory(odometry.t_s, np.column_stack([x, y, wrap_angle(theta)]))
 
 
 def write_mrclam(folder: Path, odometry: Odometry, truth: Trajectory) -> None:
