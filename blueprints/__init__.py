@@ -36,8 +36,7 @@ def blueprint_for(
     """The blueprint of a kind of recording (KeyError if the id is not rollo's); ``focus``
     (centre x, centre y, extent, metres) frames the top-down map on the run's data; ``drawn``
     (the entities the recording holds) leaves out the views that would be empty."""
-    blueprint = BLUEPRINTS[application_id](focus)
-    return blueprint if drawn is None else blueprint_with_data(blueprint, drawn)
+    return blueprint_with_data(BLUEPRINTS[application_id](focus), drawn)
 
 
 def eval_blueprint_for(
@@ -47,8 +46,7 @@ def eval_blueprint_for(
     that is not rollo's); ``drawn`` as for :func:`blueprint_for`."""
     if application_id not in BLUEPRINTS:
         return None
-    blueprint = with_eval(BLUEPRINTS[application_id](focus), focus)
-    return blueprint if drawn is None else blueprint_with_data(blueprint, drawn)
+    return blueprint_with_data(with_eval(BLUEPRINTS[application_id](focus), focus), drawn)
 
 
 def rbl_file(application_id: str) -> Path:

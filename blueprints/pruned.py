@@ -72,8 +72,11 @@ def pruned(part: Part, drawn: frozenset[str]) -> Part | None:
     return rrb.Grid(*parts, name=name)  # type: ignore[arg-type]
 
 
-def blueprint_with_data(blueprint: rrb.Blueprint, drawn: frozenset[str]) -> rrb.Blueprint:
-    """``blueprint`` with only the views that show some of ``drawn``, its panels as they were."""
+def blueprint_with_data(blueprint: rrb.Blueprint, drawn: frozenset[str] | None) -> rrb.Blueprint:
+    """``blueprint`` with only the views that show some of ``drawn``, its panels as they were
+    (``drawn`` None: not known yet, at a recording's opening: every view)."""
+    if drawn is None:
+        return blueprint
     root = blueprint.root_container
     kept = None if root is None else pruned(root, drawn)
     parts: list[rrb.BlueprintPart] = [] if kept is None else [kept]
