@@ -14,20 +14,23 @@ import rerun.blueprint as rrb
 Part = rrb.Container | rrb.View
 
 
-def _selections(view: rrb.View) -> list[str]:
-    """The entity paths (``PATH`` or ``PATH/**``) a view's contents include."""
-    origin = str(view.origin)
-    contents = view.contents
-    given: Iterable[object] = contents or ["$origin/**"]  # type: ignore[assignment]
-    rules: list[object] = [contents] if isinstance(contents, str) else list(given)
+def selections(origin: str, rules: Iterable[object]) -> list[str]:
+    """The entity paths (``PATH`` or ``PATH/**``) that content rules (``+ $origin/**``, one or
+    more a line; ``-`` rules left out) of a view at ``origin`` include."""
     out = []
     for rule in rules:
         for text in str(rule).splitlines():
             line = text.strip()
             if line.startswith("-") or not line:
                 continue
-            out.append(line.removeprefix("+ ").replace("$origin", origin).strip())
+            out.append(line.removeprefix("+ ").replace("$origin", origin).strip().lstrip("/"))
     return out
+
+
+def _selections(view: rrb.View) -> list[str]:
+    contents = view.contents
+    given: Iterable[object] = contents or ["$origin/**"]  # type: ignore[assignment]
+    return selections(str(view.origin), [contents] if isinstance(contents, str) else list(given))
 
 
 def selects(selection: str, entity: str) -> bool:
@@ -84,4 +87,4 @@ def blueprint_with_data(blueprint: rrb.Blueprint, drawn: frozenset[str] | None) 
     return rrb.Blueprint(*parts)
 
 
-__all__ = ["blueprint_with_data", "has_data", "pruned", "selects"]
+__all__ = ["blueprint_with_data", "has_data", "pruned", "selections", "selects"]

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from rerun.chunk import RrdReader
 
-from rollo.blueprints.pruned import selects
+from rollo.blueprints.pruned import selections, selects
 from rollo.record.reader import read_recording
 from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
@@ -35,15 +35,7 @@ def blueprint_views(rbl: Path) -> dict[str, list[str]]:
             origins[view] = columns["ViewBlueprint:space_origin"][0]
         if "ViewContents:query" in columns:
             queries[view] = list(columns["ViewContents:query"])
-    out = {}
-    for view, name in names.items():
-        rules = []
-        for written in queries.get(view, ["+ $origin/**"]):
-            rule = written.strip()
-            if rule and not rule.startswith("-"):
-                rules.append(rule.removeprefix("+ ").replace("$origin", origins[view]).lstrip("/"))
-        out[name] = rules
-    return out
+    return {name: selections(origins[view], queries.get(view, ["+ $origin/**"])) for view, name in names.items()}
 
 
 def _empty_views(run: Path, rbl: Path, *, more: Path | None = None) -> tuple[dict[str, list[str]], list[str]]:
