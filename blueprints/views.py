@@ -15,8 +15,8 @@ DEFAULT_FOCUS: Focus = (0.9, 0.0, 4.0)
 _HEIGHT_PER_EXTENT = 1.65
 
 
-#: Both timelines: a range is given for each, so switching the time panel's keeps the views.
-TIMELINES = (paths.RUN_TIMELINE, paths.TIMELINE)
+#: The timeline every row is on (a tuple: the views' ranges are given per timeline).
+TIMELINES = (paths.RUN_TIMELINE,)
 
 
 def _ranges(start: rrb.TimeRangeBoundary, end: rrb.TimeRangeBoundary) -> list[rrb.VisibleTimeRange]:
@@ -92,7 +92,6 @@ def events_view(name: str = "Events", origin: str = paths.EVENTS) -> rrb.TextLog
         columns=rrb.TextLogColumns(
             timeline_columns=[
                 rrb.encodings.TimelineColumn(paths.RUN_TIMELINE),
-                rrb.encodings.TimelineColumn(paths.TIMELINE, visible=False),
             ],
             text_log_columns=[
                 rrb.encodings.TextLogColumn("Body"),

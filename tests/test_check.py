@@ -64,7 +64,9 @@ def write_run(
     nis = np.random.default_rng(1).chisquare(3, n)
     estimate = Trajectory(t[k] + EPOCH, poses[k], covariance)
     result = FilterResult(estimate, poses[k], np.zeros((n, 3)), nis, np.ones(n, bool), np.zeros(n, np.int8))
-    log_filter(rec, result, styles=Styles(), times=Timelines(EPOCH))
+    times = Timelines(EPOCH)
+    times.state_origin(rec)  # its rows on the run timeline; the rest above on another writer's stamps
+    log_filter(rec, result, styles=Styles(), times=times)
     datagrams = [bytes.fromhex("7C 56 25")] * 20 + [STOP] * stop_burst
     t_d = EPOCH + np.arange(len(datagrams)) * 0.1
     rec.send_columns(

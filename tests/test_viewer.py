@@ -157,7 +157,9 @@ def test_bands_stop_past_the_data_and_theta_band_at_pi(tmp_path: Path) -> None:
     output = tmp_path / "bands.rrd"
     rec = rr.RecordingStream("rollo_replay")
     rec.save(str(output))
-    log_filter(rec, result, styles=Styles(), times=Timelines(float(t[0])), bands_until_s=float(t[9]))
+    times = Timelines(float(t[0]))
+    times.state_origin(rec)
+    log_filter(rec, result, styles=Styles(), times=times, bands_until_s=float(t[9]))
     rec.flush()
     rec.disconnect()
     recording = read_recording(output)
@@ -229,7 +231,7 @@ def test_mocap_availability_steps_at_the_timeout_and_back() -> None:
 
 
 @pytest.mark.parametrize("application_id", sorted(BLUEPRINTS))
-def test_the_map_draws_history_up_to_the_cursor_on_both_timelines(application_id: str) -> None:
+def test_the_map_draws_history_up_to_the_cursor_on_the_run_timeline(application_id: str) -> None:
     blueprint = blueprint_for(application_id, None)
     (world,) = [v for v in _views(blueprint.root_container) if isinstance(v, rrb.Spatial3DView)]
     overrides = world.visualizer_overrides
@@ -238,7 +240,7 @@ def test_the_map_draws_history_up_to_the_cursor_on_both_timelines(application_id
     assert overrides[paths.MEASUREMENT] == RECENT
     assert UP_TO_CURSOR.ranges is not None
     ranges = UP_TO_CURSOR.ranges.as_arrow_array().to_pylist()
-    assert [r["timeline"] for r in ranges] == [paths.RUN_TIMELINE, paths.TIMELINE]
+    assert [r["timeline"] for r in ranges] == [paths.RUN_TIMELINE]
     assert all(r["range"]["start"] is None and r["range"]["end"] == 0 for r in ranges)  # infinite → cursor
     assert blueprint.time_panel is not None
     assert blueprint.time_panel.timeline == paths.RUN_TIMELINE
@@ -255,6 +257,7 @@ def test_every_row_is_on_the_run_timeline_from_the_runs_start(tmp_path: Path) ->
     origin = recording.run_origin_s()
     assert origin is not None
     for entity, table in recording.tables.items():
+        assert paths.TIMELINE not in table.column_names, entity  # one timeline: the stamp is origin + run time
         stamps = recording.times_s(entity)
         run_s = table.column(paths.RUN_TIMELINE).cast("int64").to_numpy() * 1e-9
         assert stamps - origin == pytest.approx(run_s, abs=1e-6), entity
@@ -438,7 +441,9 @@ def test_an_offline_run_draws_no_ellipse_past_its_last_measurement(tmp_path: Pat
     rec = rr.RecordingStream("rollo_replay")
     rec.save(str(output))
     last_s = float(result.t_s[19])
-    log_filter(rec, result, styles=Styles(), times=Timelines(float(result.t_s[0])), bands_until_s=last_s)
+    times = Timelines(float(result.t_s[0]))
+    times.state_origin(rec)
+    log_filter(rec, result, styles=Styles(), times=times, bands_until_s=last_s)
     rec.flush()
     rec.disconnect()
     drawn = read_recording(output).times_s(paths.ESTIMATE_ELLIPSE)

@@ -106,7 +106,7 @@ class Score:
 def _one_per_recorded_stamp(estimate: Trajectory) -> Trajectory:
     """The estimate ordered, one row per stamp in whole nanoseconds (the last row of a stamp), as
     its recording holds it: replay, which gives stamps as they are recorded
-    (:func:`rollo.numerics.timeseries.recorded_stamps_s`), scores what eval reads back."""
+    (:meth:`rollo.record.timeline.Timelines.recorded_s`), scores what eval reads back."""
     return estimate.select(last_per_stamp(np.rint(estimate.t_s * 1e9)))
 
 

@@ -57,11 +57,4 @@ def seconds_of_ns(stamps_ns: np.ndarray) -> np.ndarray:
     return seconds
 
 
-def recorded_stamps_s(t_s: np.ndarray) -> np.ndarray:
-    """Stamps (s) as a recording gives them back: whole nanoseconds, truncated (Rerun's
-    conversion of float seconds), then seconds again. Rows less than a nanosecond apart become
-    one stamp."""
-    return seconds_of_ns((np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64))
-
-
-__all__ = ["Odometry", "OdometryLike", "last_per_stamp", "one_per_stamp_in_order", "recorded_stamps_s", "seconds_of_ns"]
+__all__ = ["Odometry", "OdometryLike", "last_per_stamp", "one_per_stamp_in_order", "seconds_of_ns"]

@@ -4,11 +4,11 @@ blueprints, the checks and docs/recordings.md (``python -m rollo.record.paths`` 
 
 from __future__ import annotations
 
-#: The timeline the data is read on: a timestamp, seconds since the epoch (wall clock, or the
-#: virtual clock of a simulated run, which starts at the wall-clock time the run began).
-TIMELINE = "time"
-#: The same rows in seconds from the run's start: what the viewer shows by default.
+#: The timeline every row is on: seconds from the run's start (what the viewer shows).
 RUN_TIMELINE = "run_time"
+#: A timeline of stamps (s since the epoch), as older rollo recordings had on every row beside
+#: the run timeline, and other writers' recordings have: read, never written.
+TIMELINE = "time"
 
 #: Application ids, one per kind of recording. A blueprint (.rbl) applies only to its own.
 APP_SQUARE = "rollo_square"
@@ -175,6 +175,9 @@ EVENTS = "events"
 #: The recording property (``__properties/rollo``) that states the settings a run was made with:
 #: the simulator's mocap rate, the driver's tick rate, the filter's timeout; check expects by it.
 SETTINGS_PROPERTY = "rollo"
+#: The setting that holds run time 0 as a stamp (s since the epoch): a row's stamp is it plus
+#: the row's run time (:mod:`rollo.record.timeline`).
+RUN_ORIGIN_SETTING = "run_origin_s"
 SUMMARY = "summary"
 SUMMARY_SQUARES = "summary/squares"
 SUMMARY_CENTROIDS = "summary/centroids"

@@ -27,6 +27,7 @@ from rollo.numerics.timeseries import seconds_of_ns
 from rollo.numerics.trajectory import Trajectory
 from rollo.process import Child, EndedError, NoAnswerError
 from rollo.record import paths
+from rollo.record.timeline import stamps_of_run_ns
 
 T = TypeVar("T")
 U = TypeVar("U")
@@ -60,8 +61,15 @@ class Recording:
         return 0 if table is None else int(table.num_rows)
 
     def times_s(self, entity: str) -> np.ndarray:
-        """Row times on the ``time`` timeline as float seconds since the epoch."""
-        return seconds_of_ns(nanoseconds(self.tables[entity].column(paths.TIMELINE)))
+        """Row stamps as float seconds since the epoch: the run's origin plus the rows' run time
+        (an older or another writer's recording: its ``time`` timeline)."""
+        table = self.tables[entity]
+        if paths.TIMELINE in table.column_names:
+            return seconds_of_ns(nanoseconds(table.column(paths.TIMELINE)))
+        origin_s = self.settings.get(paths.RUN_ORIGIN_SETTING)
+        if not isinstance(origin_s, float):
+            raise RecordingError(f"{entity}: rows on {paths.RUN_TIMELINE} but no {paths.RUN_ORIGIN_SETTING} setting")
+        return stamps_of_run_ns(nanoseconds(table.column(paths.RUN_TIMELINE)), origin_s)
 
     def column(self, entity: str, name: str) -> list[Any]:
         """Values of a component column, one list per row (timeline rows, else static ones)."""
@@ -98,10 +106,13 @@ class Recording:
         return values.reshape(len(column), width)
 
     def run_origin_s(self) -> float | None:
-        """Run time 0 (s since the epoch): an entity's first row on both timelines tells it; None
-        for a recording without the run timeline (made before it existed) or without rows."""
+        """Run time 0 (s since the epoch): the recording's setting, else (an older recording) an
+        entity's first row on both timelines; None for a recording without the run timeline."""
+        origin_s = self.settings.get(paths.RUN_ORIGIN_SETTING)
+        if isinstance(origin_s, float):
+            return origin_s
         for table in self.tables.values():
-            if paths.RUN_TIMELINE in table.column_names and table.num_rows:
+            if paths.RUN_TIMELINE in table.column_names and paths.TIMELINE in table.column_names and table.num_rows:
                 stamp_ns = int(nanoseconds(table.column(paths.TIMELINE).slice(0, 1))[0])
                 run_ns = int(nanoseconds(table.column(paths.RUN_TIMELINE).slice(0, 1))[0])
                 return (stamp_ns - run_ns) * 1e-9
@@ -254,7 +265,7 @@ def _read(path: Path, entities: Sequence[str] | None) -> Recording:
                     settings |= _settings(chunk.to_record_batch())
                 elif not entity.startswith("__"):
                     static_batches.setdefault(entity, []).append(chunk.to_record_batch())
-            elif paths.TIMELINE in chunk.timeline_names:
+            elif paths.RUN_TIMELINE in chunk.timeline_names or paths.TIMELINE in chunk.timeline_names:
                 batches.setdefault(entity, []).append(chunk.to_record_batch())
     except RecordingError:
         raise

@@ -677,6 +677,7 @@ def _write_series(
     styles = Styles()
     origin = recording.run_origin_s()
     times = Timelines(origin if origin is not None else float(recording.estimate_rows().t_s[0]))
+    times.state_origin(rec)
     aligned: dict[str, np.ndarray] = {}
     for subject in report.subjects:
         errors = subject.ape

@@ -207,6 +207,7 @@ class Recorder:
         self.datagrams = 0
         self.styles = Styles()
         self.times = Timelines(origin_s)
+        self.times.state_origin(self.sink.stream)  # nothing else logs yet; a write error is told at the next call
         #: the filter's timeout: a gap in the measurements longer than it is an outage
         self.outage_timeout_s = DEFAULT_TIMEOUT_S
         self._framing = framing

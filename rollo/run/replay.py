@@ -54,11 +54,12 @@ from rollo.metrics.scoring import Score, nees_against, score, truth_is_fused
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode, decimated
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.availability import Availability
-from rollo.numerics.timeseries import Odometry, recorded_stamps_s
+from rollo.numerics.timeseries import Odometry
 from rollo.numerics.trajectory import Trajectory
 from rollo.process import Worker
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
+from rollo.record.timeline import Timelines
 from rollo.run import Report
 from rollo.sim.robot import SimSamples
 
@@ -403,42 +404,46 @@ def seed_init(settings: ReplaySettings, data: ReplayInput, noise: Noise) -> Seed
     return SeedInit(float(data.measurements.t_s[0]), data.measurements.pose[0].copy(), np.eye(3))
 
 
-def _restamped(trajectory: Trajectory) -> Trajectory:
-    """``trajectory`` with its stamps as its recording will give them back (whole nanoseconds)."""
-    return Trajectory(recorded_stamps_s(trajectory.t_s), trajectory.pose, trajectory.covariance)
+def _restamped(trajectory: Trajectory, data: ReplayInput, times: Timelines) -> Trajectory:
+    """``trajectory`` with its stamps as its recording (``times``, on the input's ``epoch_s``)
+    will give them back."""
+    stamps = times.recorded_s(trajectory.t_s + data.epoch_s)
+    return Trajectory(stamps, trajectory.pose, trajectory.covariance)
 
 
 def scores_against_truth(
-    data: ReplayInput, result: FilterResult, smoothed: Trajectory | None, timeout_s: float
+    data: ReplayInput, result: FilterResult, smoothed: Trajectory | None, timeout_s: float, times: Timelines
 ) -> tuple[Score, ...]:
     """The filter's score against the input's truth, and the smoother's: eval's APE, over all
     rows and inside the outages of the filter's availability (``timeout_s``), as the recording
-    draws them (:func:`rollo.metrics.scoring.score`)."""
+    on ``times`` draws them (:func:`rollo.metrics.scoring.score`)."""
     truth = data.truth
     if truth is None or len(truth) < 2 or not len(result):
         return ()
     steps = Availability(timeout_s).steps(result.t_s[result.measured], float(result.t_s[-1]))
-    availability = (recorded_stamps_s(steps[0]), steps[1])
+    availability = (times.recorded_s(steps[0] + data.epoch_s), steps[1])
     scored = []
+    recorded_truth = _restamped(truth, data, times)
     for name, trajectory in (("estimate", result.estimate), ("smoothed", smoothed)):
         if trajectory is None:
             continue
         try:  # every stamp as the recording holds it: the figures eval reads back
-            scored.append(score(name, _restamped(trajectory), _restamped(truth), availability=availability))
+            scored.append(score(name, _restamped(trajectory, data, times), recorded_truth, availability=availability))
         except MetricsError:  # the truth does not meet the run: nothing to score
             continue
     return tuple(scored)
 
 
-def consistency_of(data: ReplayInput, result: FilterResult) -> dict[str, Consistency | None]:
+def consistency_of(data: ReplayInput, result: FilterResult, times: Timelines) -> dict[str, Consistency | None]:
     """The filter's NEES against the truth (when the input has one) and its NIS, as eval reads
-    them from the recording."""
+    them from the recording on ``times``."""
     nis = Consistency.of(result.nis[result.measured]) if result.measured.any() else None
     nees = None
     truth = data.truth
     if truth is not None and len(truth) >= 2 and len(result):
         try:
-            nees = Consistency.of(nees_against(_restamped(result.estimate), _restamped(truth))[2])
+            recorded = (_restamped(result.estimate, data, times), _restamped(truth, data, times))
+            nees = Consistency.of(nees_against(*recorded)[2])
         except MetricsError:
             nees = None
     return {"NEES": nees, "NIS": nis}
@@ -602,10 +607,11 @@ def _replay(
         comparison = compare(result, logged) if settings.timing == Timing.SEED else compare_interpolated(result, logged)
     if comparison is not None:
         report(f"against the logged estimate: {comparison.describe()}")
-    scores = scores_against_truth(data, result, smoothed, config.timeout_s)
+    times = Timelines(data.epoch_s + float(start[0]))  # the recording's: run time 0 where the filter started
+    scores = scores_against_truth(data, result, smoothed, config.timeout_s, times)
     for line in truth_lines(data, scores):
         report(line)
-    advice = tuning_advice(str(output) if output is not None else "RUN.rrd", consistency_of(data, result))
+    advice = tuning_advice(str(output) if output is not None else "RUN.rrd", consistency_of(data, result, times))
     if advice is not None:
         report(advice)
     if settings.tum is not None:

@@ -142,7 +142,7 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     assert scored.returncode == 0, scored.stderr
     assert fused in scored.stdout.splitlines()[0]  # as the replay said
     # one number: replay printed eval's APE, over the same rows (a 1.4 Hz truth is scored between
-    # its samples: 947 of 1251 rows, not 220 at a 0.5 s gap)
+    # its samples: 947 of 1249 rows, not 220 at a 0.5 s gap)
     report = json.loads(invoke_rollo(["eval", str(output), "--json", "--no-series"]).stdout)
     ape = next(
         r for r in report["errors"] if (r["subject"], r["metric"], r["part"]) == ("estimate", "ape", "translation_m")
@@ -151,7 +151,7 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     figures = f"APE RMSE {ape['rmse'] * 1e3:.1f} mm, mean {ape['mean'] * 1e3:.1f} mm, max {ape['max'] * 1e3:.1f} mm,"
     said = f"estimate: {figures}"
     line = next(line for line in done.stdout.splitlines() if said in line)
-    assert f"over {ape['n']}/1251 rows" in line and f"max {inside['max'] * 1e3:.1f} mm over {inside['n']} rows" in line
+    assert f"over {ape['n']}/1249 rows" in line and f"max {inside['max'] * 1e3:.1f} mm over {inside['n']} rows" in line
     assert ape["n"] > 900
     checked = invoke_rollo(["check", str(output)])  # q 0.1 against AMCL's own R: mistuned, said
     assert checked.returncode == 1 and " 1 failed" in checked.stdout.splitlines()[0], checked.stdout

@@ -93,12 +93,13 @@ def test_a_slow_truth_is_scored_between_its_samples_and_a_dropout_is_not_bridged
 def test_rows_a_recording_merges_are_scored_once() -> None:
     """Replay scores the stamps as the recording holds them (whole nanoseconds): two rows less
     than a nanosecond apart are one row there, and one here, as eval reads it back."""
-    from rollo.numerics.timeseries import recorded_stamps_s
+    from rollo.record.timeline import Timelines
 
     t = np.array([924.1, 924.102, 924.1020000000001, 924.2])
-    assert len(np.unique(recorded_stamps_s(t))) == 3
+    recorded = Timelines(924.1).recorded_s(t)
+    assert len(np.unique(recorded)) == 3 and recorded[[0, 1, 3]].tolist() == t[[0, 1, 3]].tolist()  # the rest as logged
     truth = Trajectory(np.array([924.0, 925.0]), np.zeros((2, 3)))
-    estimate = Trajectory(recorded_stamps_s(t), np.column_stack([[0.0, 0.1, 0.2, 0.0], np.zeros((4, 2))]))
+    estimate = Trajectory(recorded, np.column_stack([[0.0, 0.1, 0.2, 0.0], np.zeros((4, 2))]))
     scored = score("estimate", estimate, truth)
     assert scored.rows == scored.scored == 3
     assert scored.translation.max == pytest.approx(0.2)  # the later row of the merged stamp
