@@ -143,8 +143,8 @@ def write_hour(path: Path, odometry: Odometry, meas: Trajectory) -> None:
     rec.save(str(path))
     epoch = 1.8e9
     t_odo = [rr.TimeColumn(paths.TIMELINE, timestamp=odometry.t_s + epoch)]
-    rec.send_columns(paths.WHEEL_SPEED_LEFT, indexes=t_odo, columns=rr.Scalars.columns(scalars=odometry.left_rad_s))
-    rec.send_columns(paths.WHEEL_SPEED_RIGHT, indexes=t_odo, columns=rr.Scalars.columns(scalars=odometry.right_rad_s))
+    speeds = np.column_stack([odometry.left_rad_s, odometry.right_rad_s])
+    rec.send_columns(paths.WHEEL_SPEEDS, indexes=t_odo, columns=rr.Scalars.columns(scalars=speeds))
     t_m = [rr.TimeColumn(paths.TIMELINE, timestamp=meas.t_s + epoch)]
     xyz = np.column_stack([meas.pose[:, :2], np.zeros(len(meas.t_s))])
     rec.send_columns(paths.MOCAP_POSE, indexes=t_m, columns=rr.Points3D.columns(positions=xyz))

@@ -49,7 +49,7 @@ def write_run(
         rec.send_columns(
             paths.TRUTH_POSE,
             indexes=index,
-            columns=rr.Arrows3D.columns(origins=xyz, vectors=np.tile([0.05, 0, 0], (len(t), 1))),
+            columns=rr.Points3D.columns(positions=xyz),
         )
     heading = poses[:, 2].copy()
     if nan_at is not None:
@@ -398,7 +398,7 @@ def test_check_expects_the_driver_rate_and_the_filter_timeout_the_recording_stat
     stated = Recording("rollo_drive", "r", (), {}, {}, {"driver_rate_hz": 20.0, "filter_timeout_s": 1.5})
     streams = default_expectations(paths.DRIVE, stated).streams
     assert streams[paths.DATAGRAM].max_gap_s == pytest.approx(0.15)
-    assert streams[paths.WHEEL_SPEED_LEFT].rate_hz == 20.0
+    assert streams[paths.WHEEL_SPEEDS].rate_hz == 20.0
     unstated = default_expectations(paths.DRIVE, Recording("rollo_drive", "r", (), {}, {})).streams
     assert unstated[paths.DATAGRAM].max_gap_s == pytest.approx(0.3)  # recordings made before: 10 Hz
-    assert unstated[paths.WHEEL_SPEED_LEFT].rate_hz == 10.0
+    assert unstated[paths.WHEEL_SPEEDS].rate_hz == 10.0

@@ -205,9 +205,10 @@ def test_a_reader_answers_streamed_and_its_parent_works_meanwhile(tmp_path: Path
     assert np.array_equal(answer, big)
 
     def refuse(_: Path) -> None:
-        raise ReplayError("x.rrd: the recording has no plots/wheel_speed_rad_s/left to filter")
+        raise ReplayError("x.rrd: the recording has no plots/wheel_speed_rad_s/left_right to filter")
 
-    with pytest.raises(ReplayError, match=r"^x.rrd: the recording has no plots/wheel_speed_rad_s/left to filter$"):
+    no_speeds = r"^x.rrd: the recording has no plots/wheel_speed_rad_s/left_right to filter$"
+    with pytest.raises(ReplayError, match=no_speeds):
         contained(refuse, path)
 
     class OddError(RecordingError):  # its own __init__: it does not come back from a pickle as itself

@@ -20,7 +20,7 @@ from rollo.numerics.availability import Availability
 from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.filter_log import log_filter
-from rollo.record.pose_log import Trail
+from rollo.record.pose_log import GLYPH_STEP_S, Trail, thinned
 from rollo.record.reader import read_recording
 from rollo.record.style import BAND, ENTITY_STYLES, ESTIMATE, LEFT, RIGHT, SOURCES, Styles
 from rollo.record.timeline import Timelines
@@ -49,12 +49,11 @@ def test_one_colour_per_source_and_one_per_side() -> None:
     assert len(set(colours)) == len(colours)
     assert len({source.label for source in SOURCES}) == len(SOURCES)
     # left is left everywhere: the commanded level and the wheel speed of a wheel share its colour
-    for left, right in (
-        (paths.COMMAND_LEFT_PCT, paths.COMMAND_RIGHT_PCT),
-        (paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT),
-    ):
-        assert _field(ENTITY_STYLES[left][0], "colors") == [_packed(LEFT.color)]
-        assert _field(ENTITY_STYLES[right][0], "colors") == [_packed(RIGHT.color)]
+    assert _field(ENTITY_STYLES[paths.COMMAND_LEFT_PCT][0], "colors") == [_packed(LEFT.color)]
+    assert _field(ENTITY_STYLES[paths.COMMAND_RIGHT_PCT][0], "colors") == [_packed(RIGHT.color)]
+    both = ENTITY_STYLES[paths.WHEEL_SPEEDS][0]  # one entity, (left, right) a row
+    assert _field(both, "colors") == [_packed(LEFT.color), _packed(RIGHT.color)]
+    assert _field(both, "names") == [LEFT.label, RIGHT.label]
     # the ±2σ lines take one hue per axis, the estimate's, and plain labels
     state = ENTITY_STYLES[paths.state_entity("y_m")][0]  # estimate, +2σ, −2σ: one entity's three values
     estimate, plus, minus = _field(state, "colors")
@@ -96,7 +95,7 @@ def test_the_square_is_framed_on_where_the_plan_takes_the_robot(tmp_path: Path) 
     # and the recording's true path stays inside it (the simulator follows the same model)
     output = tmp_path / "sq2.rrd"
     assert run_rollo(["square", "--order", "2", "-o", str(output)]).returncode == 0
-    truth = read_recording(output).vectors(paths.TRUTH_POSE, "origins")[:, :2]
+    truth = read_recording(output).vectors(paths.TRUTH_POSE, "positions")[:, :2]
     assert np.all(truth.min(axis=0) >= (cx - extent / 2, cy - extent / 2))
     assert np.all(truth.max(axis=0) <= (cx + extent / 2, cy + extent / 2))
 
@@ -265,7 +264,13 @@ def test_every_row_is_on_the_run_timeline_from_the_runs_start(tmp_path: Path) ->
     assert 0 <= events[0] < 1e6  # the start event at 0 s (within a millisecond)
     # the trails are segments as the robot moved, not whole snapshots: linear in the run's length
     segments = recording.rows(paths.TRUTH_TRAJECTORY)
-    duration_s = float(np.ptp(recording.times_s(paths.TRUTH_POSE)))
+    truth_s = recording.times_s(paths.TRUTH_POSE)  # every row of the truth: a point
+    duration_s = float(np.ptp(truth_s))
+    # its arrow a glyph, at a row of the truth in each 0.1 s slot (a live run logs in pieces, each
+    # thinned from its first row: a few more)
+    arrow_s = recording.times_s(paths.TRUTH_ARROW)
+    slots = len(thinned(truth_s, GLYPH_STEP_S))
+    assert set(arrow_s.tolist()) <= set(truth_s.tolist()) and slots <= len(arrow_s) <= 1.25 * slots
     assert segments == pytest.approx(duration_s / 0.2, abs=2)
     assert all(len(strip) == 1 and len(strip[0]) == 2 for strip in recording.column(paths.TRUTH_TRAJECTORY, "strips"))
 

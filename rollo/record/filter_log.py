@@ -15,7 +15,15 @@ from rollo.record import paths
 from rollo.record.columns import point_rows, scalar_rows, strip_rows
 from rollo.record.ellipse import DEFAULT_K_SIGMA, clipped, ellipse_polygons
 from rollo.record.markers import log_availability, log_map_markers, log_point_markers
-from rollo.record.pose_log import ARROW_LENGTH_M, Trail, log_arrows, log_dead_reckoning, log_trail
+from rollo.record.pose_log import (
+    ARROW_LENGTH_M,
+    GLYPH_STEP_S,
+    Trail,
+    log_arrows,
+    log_dead_reckoning,
+    log_trail,
+    thinned,
+)
 from rollo.record.style import RESTART, Styles, layer_z
 from rollo.record.timeline import Timelines
 
@@ -25,8 +33,6 @@ ELLIPSE_STEP_S = 0.25
 ELLIPSE_REACH = 0.45
 #: Corners of the drawn ellipse: round enough at any zoom, half the bytes of 36.
 ELLIPSE_POINTS = 20
-#: The estimate's glyph is drawn at most this often (s of data); every row is in plots/state.
-ESTIMATE_GLYPH_STEP_S = 0.05
 #: The dead-reckoning pose is drawn at most this often (s of data), as its trail.
 DEAD_RECKONING_STEP_S = 0.1
 
@@ -63,18 +69,12 @@ def _xyz(xy: np.ndarray, entity: str) -> np.ndarray:
     return np.column_stack([xy[:, 0], xy[:, 1], np.full(len(xy), layer_z(entity))])
 
 
-def _thinned(t_s: np.ndarray, step_s: float) -> np.ndarray:
-    """Indices of the first sample in each ``step_s`` slot."""
-    slot = np.floor((t_s - t_s[0]) / step_s)
-    return np.flatnonzero(np.append(True, slot[1:] != slot[:-1]))
-
-
 def drawn_dead_reckoning(reckoned: Trajectory) -> Trajectory:
     """The rows of a dead reckoning that the map draws (one per :data:`DEAD_RECKONING_STEP_S`):
     all a recording needs of it (an hour's is 10 MB whole, 1 MB drawn)."""
     if not len(reckoned):
         return reckoned
-    return reckoned.select(_thinned(reckoned.t_s, DEAD_RECKONING_STEP_S))
+    return reckoned.select(thinned(reckoned.t_s, DEAD_RECKONING_STEP_S))
 
 
 def _series(rec: rr.RecordingStream, indexes: list[rr.TimeColumn], entity: str, values: np.ndarray) -> None:
@@ -101,7 +101,7 @@ def _log_ellipses(
     for hour-long runs); one that would not fit the map is clipped and labelled with its size.
     ``until_s``: none past it (an offline run's last measurement: past it they only grow, a
     smoothed run's last frame drew a 49 m ellipse)."""
-    drawn = _thinned(t, ELLIPSE_STEP_S)
+    drawn = thinned(t, ELLIPSE_STEP_S)
     if until_s is not None:
         drawn = drawn[t[drawn] <= until_s]
         if not len(drawn):
@@ -237,7 +237,7 @@ def log_filter(
         _series(rec, ends, paths.NIS_UPPER, np.full(2, CHI2_3DOF_97P5))
         _series(rec, ends, paths.NIS_LOWER_LOG10, log10_of(np.full(2, CHI2_3DOF_2P5)))
         _series(rec, ends, paths.NIS_UPPER_LOG10, log10_of(np.full(2, CHI2_3DOF_97P5)))
-        glyphs = _thinned(t, ESTIMATE_GLYPH_STEP_S)  # the rows themselves are the state entities
+        glyphs = thinned(t, GLYPH_STEP_S)  # the rows themselves are the state entities
         log_arrows(rec, times, paths.ESTIMATE_POSE, t[glyphs], x[glyphs], glyph_m)
         _log_ellipses(rec, times, paths.ESTIMATE_ELLIPSE, t, x, result.P, k_sigma, view_extent_m, bands_until_s)
         log_trail(rec, times, paths.ESTIMATE_TRAIL, estimate_trail or Trail(), t, x[:, 0], x[:, 1])
@@ -305,7 +305,7 @@ def log_smoothed(
         return
     t_s, x, covariance = smoothed.t_s, smoothed.pose, smoothed.covariances
     styles.apply(rec, paths.SMOOTHED_POSE, paths.SMOOTHED_ELLIPSE, paths.SMOOTHED_TRAIL)
-    glyphs = _thinned(t_s, ESTIMATE_GLYPH_STEP_S)
+    glyphs = thinned(t_s, GLYPH_STEP_S)
     log_arrows(rec, times, paths.SMOOTHED_POSE, t_s[glyphs], x[glyphs], glyph_m)
     _log_ellipses(rec, times, paths.SMOOTHED_ELLIPSE, t_s, x, covariance, k_sigma, view_extent_m, bands_until_s)
     log_trail(rec, times, paths.SMOOTHED_TRAIL, Trail(), t_s, x[:, 0], x[:, 1])

@@ -16,13 +16,10 @@ from rollo.record.reader import Recording
 
 def recorded_odometry(recording: Recording) -> Odometry | None:
     """The wheel speeds, held from their stamps (None: the recording has none)."""
-    if not recording.rows(paths.WHEEL_SPEED_LEFT) or not recording.rows(paths.WHEEL_SPEED_RIGHT):
+    if not recording.rows(paths.WHEEL_SPEEDS):
         return None
-    return Odometry(
-        recording.times_s(paths.WHEEL_SPEED_LEFT),
-        recording.scalars(paths.WHEEL_SPEED_LEFT),
-        recording.scalars(paths.WHEEL_SPEED_RIGHT),
-    )
+    speeds = recording.scalar_rows(paths.WHEEL_SPEEDS, 2)
+    return Odometry(recording.times_s(paths.WHEEL_SPEEDS), speeds[:, 0], speeds[:, 1])
 
 
 def recorded_mocap(recording: Recording) -> Trajectory | None:

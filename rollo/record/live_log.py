@@ -21,7 +21,7 @@ class ScalarLog:
         self.styles = styles
         self.times = times
 
-    def log(self, rec: rr.RecordingStream, entity: str, value: float) -> None:
+    def log(self, rec: rr.RecordingStream, entity: str, value: float | list[float]) -> None:
         self.styles.apply(rec, entity)
         rec.log(entity, rr.Scalars(value))
 
@@ -67,11 +67,10 @@ def log_wheel_speed_columns(
     left_rad_s: np.ndarray,
     right_rad_s: np.ndarray,
 ) -> None:
-    """Modelled wheel speeds (rad/s), in columns."""
-    indexes = times.columns(t_s)
-    for entity, values in ((paths.WHEEL_SPEED_LEFT, left_rad_s), (paths.WHEEL_SPEED_RIGHT, right_rad_s)):
-        styles.apply(rec, entity)
-        rec.send_columns(entity, indexes=indexes, columns=scalar_rows(values))
+    """Modelled wheel speeds (rad/s), in columns: (left, right) a row."""
+    styles.apply(rec, paths.WHEEL_SPEEDS)
+    speeds = np.column_stack([left_rad_s, right_rad_s])
+    rec.send_columns(paths.WHEEL_SPEEDS, indexes=times.columns(t_s), columns=scalar_rows(speeds))
 
 
 def log_wheel_speeds(
@@ -79,8 +78,7 @@ def log_wheel_speeds(
 ) -> None:
     """Modelled wheel speeds (rad/s)."""
     scalars.times.set(rec, t_s)
-    scalars.log(rec, paths.WHEEL_SPEED_LEFT, left_rad_s)
-    scalars.log(rec, paths.WHEEL_SPEED_RIGHT, right_rad_s)
+    scalars.log(rec, paths.WHEEL_SPEEDS, [left_rad_s, right_rad_s])
 
 
 def log_command(

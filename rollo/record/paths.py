@@ -19,7 +19,10 @@ APP_REPLAY = "rollo_replay"
 APP_LOCALIZE = "rollo_localize"
 
 WORLD = "world"
+#: The truth's every row: its position (a point); its heading is HEADING_TRUTH
 TRUTH_POSE = "world/truth/pose"
+#: The truth's heading arrow, thinned (a glyph: the rows are TRUTH_POSE's)
+TRUTH_ARROW = "world/truth/arrow"
 TRUTH_TRAJECTORY = "world/truth/trajectory"
 MOCAP_POSE = "world/mocap/pose"
 MOCAP_TRAIL = "world/mocap/trail"
@@ -83,8 +86,8 @@ COMMAND_PCT = "plots/command_pct"
 COMMAND_LEFT_PCT = "plots/command_pct/left"
 COMMAND_RIGHT_PCT = "plots/command_pct/right"
 WHEEL_SPEED = "plots/wheel_speed_rad_s"
-WHEEL_SPEED_LEFT = "plots/wheel_speed_rad_s/left"
-WHEEL_SPEED_RIGHT = "plots/wheel_speed_rad_s/right"
+#: Both wheels' speeds, one row per sample: (left, right) rad/s
+WHEEL_SPEEDS = "plots/wheel_speed_rad_s/left_right"
 HEADING = "plots/heading_rad"
 HEADING_TRUTH = "plots/heading_rad/truth"
 HEADING_MOCAP = "plots/heading_rad/mocap"
@@ -205,8 +208,15 @@ _SIMULATED_OR_REPLAYED = (*_SIMULATED, REPLAY_WITH_TRUTH)
 ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (
         TRUTH_POSE,
+        "Points3D (z = 0)",
+        "true position, every row: the simulator's (120 Hz), or a replay's truth (simulator, Vicon);"
+        " its heading: plots/heading_rad/truth",
+        _SIMULATED_OR_REPLAYED,
+    ),
+    (
+        TRUTH_ARROW,
         "Arrows3D (z = 0)",
-        "true pose with heading arrow: the simulator's (120 Hz), or a replay's truth (simulator, Vicon)",
+        "true heading arrow, at most every 0.1 s (a glyph; the rows are world/truth/pose's)",
         _SIMULATED_OR_REPLAYED,
     ),
     (
@@ -222,7 +232,12 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         _SIMULATED_OR_REPLAYED,
     ),
     (MOCAP_TRAIL, "LineStrips3D, a segment per row", "mocap trail, as the truth's", _SIMULATED_OR_REPLAYED),
-    (ESTIMATE_POSE, "Arrows3D", "filter estimate with heading arrow, one row per update", _FILTERED),
+    (
+        ESTIMATE_POSE,
+        "Arrows3D",
+        "filter estimate's heading arrow, at most every 0.1 s (every row is in plots/state)",
+        _FILTERED,
+    ),
     (ESTIMATE_ELLIPSE, "LineStrips3D", "k-sigma position covariance ellipse (default k = 2) per update", _FILTERED),
     (ESTIMATE_TRAIL, "LineStrips3D, a segment per row", "estimated trajectory, as the truth's", _FILTERED),
     (DEAD_RECKONING_POSE, "Points3D", "dead-reckoning pose (same control, no correction)", _FILTERED),
@@ -249,7 +264,7 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "where each mocap outage began (the filter's timeout) and where the mocap came back",
         (),
     ),
-    (SMOOTHED_POSE, "Arrows3D", "the RTS smoother's pose (replay --smooth), at most every 0.05 s", ()),
+    (SMOOTHED_POSE, "Arrows3D", "the RTS smoother's pose (replay --smooth), at most every 0.1 s", ()),
     (SMOOTHED_ELLIPSE, "LineStrips3D", "the smoothed k-sigma position ellipse, at most every 0.25 s", ()),
     (SMOOTHED_TRAIL, "LineStrips3D, a segment per row", "the smoothed trajectory, as the truth's", ()),
     (
@@ -304,12 +319,11 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (COMMAND_LEFT_PCT, "Scalars, steps", "commanded left wheel level (%) at each datagram", _ALL),
     (COMMAND_RIGHT_PCT, "Scalars, steps", "commanded right wheel level (%) at each datagram", _ALL),
     (
-        WHEEL_SPEED_LEFT,
-        "Scalars, steps",
-        "modelled left wheel speed (rad/s): per datagram; driver: per tick; replay: the filter's odometry",
+        WHEEL_SPEEDS,
+        "Scalars (left, right), steps",
+        "modelled wheel speeds (rad/s), both in one row: per datagram; driver: per tick; replay: the filter's odometry",
         (*_ALL, REPLAY),
     ),
-    (WHEEL_SPEED_RIGHT, "Scalars, steps", "modelled right wheel speed (rad/s), as left", (*_ALL, REPLAY)),
     (TWIST_LINEAR, "Scalars, steps", "commanded linear velocity (unit range)", _LIVE),
     (TWIST_ANGULAR, "Scalars, steps", "commanded angular velocity (unit range)", _LIVE),
     (EMERGENCY, "Scalars, steps", "1 while the watchdog holds the robot stopped, 0 after", _LIVE),

@@ -1,6 +1,11 @@
 """Poses on the map, columnar: the simulator's truth, mocap samples, dead reckoning, and their
 trails. Arrays in (stamps in s since the epoch, x and y in m, θ in rad), ``send_columns`` out.
 
+A pose's every row is data (the truth's position a point, its heading a plot); its heading arrow
+is a glyph, drawn at most every :data:`GLYPH_STEP_S`: at the map's scale nothing moves further
+in that time, and an arrow a row was most of an hour-long replay's file (its vector is 14 bytes
+a row where a point's position is 4).
+
 A trail is logged as it grows: one short segment per :data:`TRAIL_STEP_S`, stamped when the
 robot reached its end, and the map shows each trail's segments from the start to the cursor
 (a visible time range in the blueprint). Scrubbing back shows the path so far and nothing after
@@ -22,6 +27,16 @@ from rollo.record.timeline import Timelines
 ARROW_LENGTH_M = 0.15
 #: Trails are drawn from points this far apart in time (s).
 TRAIL_STEP_S = 0.2
+#: Heading arrows (the truth's, the estimate's, the smoother's) are drawn at most this often (s of data).
+GLYPH_STEP_S = 0.1
+
+
+def thinned(t_s: np.ndarray, step_s: float) -> np.ndarray:
+    """Indices of the first sample in each ``step_s`` slot (counted from the first sample)."""
+    if not len(t_s):
+        return np.zeros(0, dtype=np.intp)
+    slot = np.floor((t_s - t_s[0]) / step_s)
+    return np.flatnonzero(np.append(True, slot[1:] != slot[:-1]))
 
 
 def glyph_length_m(extent_m: float | None) -> float:
@@ -113,10 +128,12 @@ def log_truth(
     truth: Trajectory,
     glyph_m: float = ARROW_LENGTH_M,
 ) -> None:
-    """The true pose (arrow and heading series) and its trail."""
+    """The true pose (every row: a point and the heading series; its arrow thinned) and its trail."""
     t_s, pose = truth.t_s, truth.pose
-    styles.apply(rec, paths.TRUTH_POSE, paths.HEADING_TRUTH, paths.TRUTH_TRAJECTORY)
-    log_arrows(rec, times, paths.TRUTH_POSE, t_s, pose, glyph_m)
+    styles.apply(rec, paths.TRUTH_POSE, paths.TRUTH_ARROW, paths.HEADING_TRUTH, paths.TRUTH_TRAJECTORY)
+    rec.send_columns(paths.TRUTH_POSE, indexes=times.columns(t_s), columns=point_rows(_xyz(pose[:, 0], pose[:, 1])))
+    glyphs = thinned(t_s, GLYPH_STEP_S)
+    log_arrows(rec, times, paths.TRUTH_ARROW, t_s[glyphs], pose[glyphs], glyph_m)
     heading = styles.continued(paths.HEADING_TRUTH, pose[:, 2])
     rec.send_columns(paths.HEADING_TRUTH, indexes=times.columns(t_s), columns=scalar_rows(heading))
     log_trail(rec, times, paths.TRUTH_TRAJECTORY, trail, t_s, pose[:, 0], pose[:, 1])
@@ -152,6 +169,7 @@ def log_dead_reckoning(
 
 __all__ = [
     "ARROW_LENGTH_M",
+    "GLYPH_STEP_S",
     "TRAIL_STEP_S",
     "Trail",
     "glyph_length_m",
@@ -160,4 +178,5 @@ __all__ = [
     "log_mocap",
     "log_trail",
     "log_truth",
+    "thinned",
 ]

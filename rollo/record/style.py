@@ -121,6 +121,7 @@ _TRAIL_UI = -1.2
 _ARROW_UI = -2.0
 _TRUTH_ARROW_UI = -4.0  # wider, under the estimate's: both seen where they overlap
 _TRUTH_TRAIL_UI = -3.0
+_TRUTH_POINT_UI = -3.0  # at the arrow's base, where the robot is at the cursor
 
 
 def _trail(source: Source) -> rr.LineStrips3D:
@@ -131,7 +132,8 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
     styles: dict[str, Sequence[rr.AsComponents]] = {
         # the pose glyphs carry their source's name: the map's legend, at the robot
         # the names are in the map's legend (paths.MAP_LEGEND), not on the glyphs: they overlap
-        paths.TRUTH_POSE: [rr.Arrows3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_ARROW_UI])],
+        paths.TRUTH_POSE: [rr.Points3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_POINT_UI])],
+        paths.TRUTH_ARROW: [rr.Arrows3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_ARROW_UI])],
         paths.TRUTH_TRAJECTORY: [rr.LineStrips3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_TRAIL_UI])],
         paths.MOCAP_POSE: [rr.Points3D.from_fields(colors=[MOCAP.color], radii=[-3.0])],
         paths.MOCAP_TRAIL: [rr.LineStrips3D.from_fields(colors=[MOCAP.color], radii=[-0.8])],
@@ -154,8 +156,14 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.OUTAGE_ENDED: [rr.Points3D.from_fields(colors=[MOCAP_BACK.color], radii=[-5.0])],
         paths.COMMAND_LEFT_PCT: [_line(LEFT, steps=True)],
         paths.COMMAND_RIGHT_PCT: [_line(RIGHT, steps=True)],
-        paths.WHEEL_SPEED_LEFT: [_line(LEFT, steps=True)],
-        paths.WHEEL_SPEED_RIGHT: [_line(RIGHT, steps=True)],
+        paths.WHEEL_SPEEDS: [
+            rr.SeriesLines(
+                names=[LEFT.label, RIGHT.label],
+                colors=[LEFT.color, RIGHT.color],
+                interpolation_mode="StepAfter",
+                aggregation_policy="Off",
+            )
+        ],
         paths.TWIST_LINEAR: [_line(LINEAR, steps=True)],
         paths.TWIST_ANGULAR: [_line(ANGULAR, steps=True)],
         paths.EMERGENCY: [_line(EMERGENCY_STOP, steps=True)],

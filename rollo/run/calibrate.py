@@ -250,8 +250,7 @@ def calibrate_recording(
 
 #: What a calibration reads of a recording: its inputs and its truth (the rest is not decoded).
 CALIBRATION_ENTITIES = (
-    paths.WHEEL_SPEED_LEFT,
-    paths.WHEEL_SPEED_RIGHT,
+    paths.WHEEL_SPEEDS,
     paths.MOCAP_POSE,
     paths.HEADING_MOCAP,
     paths.TRUTH_POSE,

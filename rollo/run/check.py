@@ -107,7 +107,7 @@ def default_expectations(kind: str, recording: Recording) -> Expectations:
         # the driver sends every tick and a new command at once: never silent for 3 ticks
         tick_hz = _setting(recording, "driver_rate_hz")
         streams[paths.DATAGRAM] = StreamExpectation(max_gap_s=3.0 / tick_hz)
-        streams[paths.WHEEL_SPEED_LEFT] = StreamExpectation(rate_hz=tick_hz, tolerance=0.15, max_gap_s=3.0 / tick_hz)
+        streams[paths.WHEEL_SPEEDS] = StreamExpectation(rate_hz=tick_hz, tolerance=0.15, max_gap_s=3.0 / tick_hz)
     if simulated and kind != paths.REPLAY:
         truth_hz = _setting(recording, "sim_mocap_rate_hz")  # its grid: the truth's rate
         streams[paths.TRUTH_POSE] = StreamExpectation(

@@ -363,7 +363,7 @@ def read_truth_file(path: Path, topic: str | None = None) -> tuple[Trajectory, s
             other = read_recording(path)
             if other.rows(paths.TRUTH_POSE) < 2:
                 raise EvalError(f"{path} has no truth to compare with (it records no {paths.TRUTH_POSE})")
-            read = recorded_trajectory(other, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins")
+            read = recorded_trajectory(other, paths.TRUTH_POSE, paths.HEADING_TRUTH, "positions")
             label = f"the truth recorded in {path.name}"
         else:
             read = read_groundtruth(path) if path.suffix == ".dat" else read_tum(path)
@@ -387,7 +387,7 @@ def load_truth(
     if truth_path is not None:
         return read_truth_file(truth_path, truth_topic)
     if recording.rows(paths.TRUTH_POSE) >= 2:
-        return recorded_trajectory(recording, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"), "the recorded truth"
+        return recorded_trajectory(recording, paths.TRUTH_POSE, paths.HEADING_TRUTH, "positions"), "the recorded truth"
     if mocap_as_truth and recording.rows(paths.MOCAP_POSE) >= 2:
         return recorded_trajectory(recording, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"), "the full-rate mocap"
     raise EvalError(
@@ -631,7 +631,7 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
 
 def recording_framing(recording: Recording) -> Framing | None:
     """The map's framing of a recording, as its run framed it: the estimate, the truth, the mocap."""
-    entities = ((paths.ESTIMATE_POSE, "origins"), (paths.TRUTH_POSE, "origins"), (paths.MOCAP_POSE, "positions"))
+    entities = ((paths.ESTIMATE_POSE, "origins"), (paths.TRUTH_POSE, "positions"), (paths.MOCAP_POSE, "positions"))
     return framing_of(*(recording.vectors(entity, field) for entity, field in entities if recording.rows(entity)))
 
 

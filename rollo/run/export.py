@@ -78,7 +78,7 @@ def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
         streams.append(PoseStream(ESTIMATE, estimate))
     for topic, entity, heading, field in (
         (MOCAP, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"),
-        (TRUTH, paths.TRUTH_POSE, paths.HEADING_TRUTH, "origins"),
+        (TRUTH, paths.TRUTH_POSE, paths.HEADING_TRUTH, "positions"),
     ):
         poses = _poses(recording, entity, heading, field)
         if poses is not None:

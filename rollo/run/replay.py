@@ -371,7 +371,7 @@ def _read_needing(path: Path, needed: list[str], also: list[str]) -> Recording:
 def _recorded_wheel_speeds(path: Path) -> Odometry:
     from rollo.record.inputs import recorded_odometry
 
-    odometry = recorded_odometry(_read_needing(path, [paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT], []))
+    odometry = recorded_odometry(_read_needing(path, [paths.WHEEL_SPEEDS], []))
     assert odometry is not None
     return odometry
 
@@ -385,10 +385,10 @@ def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Trajectory, 
     assert mocap_samples is not None
     reference = None
     if recording.rows(paths.TRUTH_POSE):
-        origins = recording.vectors(paths.TRUTH_POSE, "origins")
+        positions = recording.vectors(paths.TRUTH_POSE, "positions")
         reference = Trajectory(
             recording.times_s(paths.TRUTH_POSE),
-            np.column_stack([origins[:, 0], origins[:, 1], recording.headings(paths.HEADING_TRUTH)]),
+            np.column_stack([positions[:, 0], positions[:, 1], recording.headings(paths.HEADING_TRUTH)]),
         )
     return mocap.apply(mocap_samples.t_s, mocap_samples.pose), reference
 
@@ -628,16 +628,11 @@ def _replay(
 
 
 def _record_inputs(recorder: Recorder, data: ReplayInput, epoch: float) -> None:
-    from rollo.record.columns import scalar_rows
+    from rollo.record.live_log import log_wheel_speed_columns
 
     odometry = data.odometry
-    wheel_times = recorder.times.columns(odometry.t_s + epoch)
-    for entity, speeds in (
-        (paths.WHEEL_SPEED_LEFT, odometry.left_rad_s),
-        (paths.WHEEL_SPEED_RIGHT, odometry.right_rad_s),
-    ):
-        recorder.styles.apply(recorder.stream, entity)
-        recorder.stream.send_columns(entity, indexes=wheel_times, columns=scalar_rows(speeds))
+    speeds = (odometry.left_rad_s, odometry.right_rad_s)
+    log_wheel_speed_columns(recorder.stream, recorder.styles, recorder.times, odometry.t_s + epoch, *speeds)
     meas = data.measurements
     recorder.mocap(meas.shifted(epoch), np.ones(len(meas), dtype=bool))
 

@@ -42,7 +42,7 @@ def test_localize_filters_what_it_drives(tmp_path: Path) -> None:
     rows = recording.estimate_rows()
     t_est, est = rows.t_s, rows.pose
     assert len(t_est) > 25 * 2
-    t_true, true = recording.times_s(paths.TRUTH_POSE), recording.vectors(paths.TRUTH_POSE, "origins")
+    t_true, true = recording.times_s(paths.TRUTH_POSE), recording.vectors(paths.TRUTH_POSE, "positions")
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
     assert error.mean() < 0.003
     assert true[-1, 0] > 0.2  # it drove about 2 s × 0.127 m/s
@@ -58,7 +58,7 @@ def test_localize_needs_real_mocap_for_a_real_robot(tmp_path: Path) -> None:
 
 def _end_pose(recording_path: Path) -> np.ndarray:
     recording = read_recording(recording_path)
-    xy = recording.vectors(paths.TRUTH_POSE, "origins")[-1, :2]
+    xy = recording.vectors(paths.TRUTH_POSE, "positions")[-1, :2]
     return np.array([xy[0], xy[1], recording.scalars(paths.HEADING_TRUTH)[-1]])
 
 

@@ -105,7 +105,7 @@ def test_localize_over_natnet_tracks_the_simulator_through_an_outage(tmp_path: P
     assert "mocap: stream lost (no frame" not in loc_err  # untracked frames still come: a dropout, not a loss
 
     truth = read_recording(sim_out)
-    t_true, true = truth.times_s(paths.TRUTH_POSE), truth.vectors(paths.TRUTH_POSE, "origins")
+    t_true, true = truth.times_s(paths.TRUTH_POSE), truth.vectors(paths.TRUTH_POSE, "positions")
     start_s = float(t_true[0])
     outage = (start_s + OUTAGE_START_S, start_s + OUTAGE_START_S + OUTAGE_S)
     rec = read_recording(loc_out)
@@ -223,7 +223,7 @@ def test_square_on_a_robot_with_natnet_mocap_is_scored_and_filtered(tmp_path: Pa
     assert "UMBmark summary (ground truth: mocap)" in result.stdout
     assert "NatNet 4.1, unicast" in result.stderr
     truth = read_recording(sim_out)
-    t_true, true = truth.times_s(paths.TRUTH_POSE), truth.vectors(paths.TRUTH_POSE, "origins")
+    t_true, true = truth.times_s(paths.TRUTH_POSE), truth.vectors(paths.TRUTH_POSE, "positions")
     rec = read_recording(square_out)
     _, checks = check_recording(square_out)
     assert untuned_only(checks), report_text(square_out, "square", checks)

@@ -67,7 +67,7 @@ def test_sim_service_moves_ignores_garbage_and_records(tmp_path: Path) -> None:
     recording = read_recording(output)
     assert recording.application_id == paths.APP_SIM
     assert recording.rows(paths.DATAGRAM) == 2  # the malformed one is an event, not a datagram
-    x = recording.column(paths.TRUTH_POSE, "origins")
+    x = recording.column(paths.TRUTH_POSE, "positions")
     travelled = float(np.ptp([row[0][0] for row in x]))
     expected = 1.0 * forward_wheel_speeds(19, 19).left_rad_s * WHEEL_RADIUS_M  # ~1 s at 19 %
     assert travelled == pytest.approx(expected, rel=0.1)

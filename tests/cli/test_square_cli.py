@@ -115,8 +115,8 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     assert [row[0] for row in recording.column(paths.DATAGRAM, "left_pct")][:3] == [12, 12, 12]
     # the series: one row per datagram, drawn as steps (a command holds until the next)
     assert recording.rows(paths.COMMAND_LEFT_PCT) == 61
-    assert recording.rows(paths.WHEEL_SPEED_RIGHT) == 61
-    assert recording.scalars(paths.WHEEL_SPEED_LEFT)[:4].tolist() == pytest.approx([9.530818] * 3 + [0.4504605])
+    assert recording.rows(paths.WHEEL_SPEEDS) == 61
+    assert recording.scalar_rows(paths.WHEEL_SPEEDS, 2)[:4, 0].tolist() == pytest.approx([9.530818] * 3 + [0.4504605])
     assert recording.scalars(paths.COMMAND_RIGHT_PCT)[-1] == 6.0
     assert recording.static[paths.COMMAND_LEFT_PCT].column("SeriesLines:interpolation_mode").to_pylist() == [[2]]
     # timestamps never go backwards within an entity, in stored order (but the events: the
@@ -147,7 +147,7 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
     rows = recording.estimate_rows()
     t_est, est = rows.t_s, rows.pose
     assert len(t_est) == pytest.approx(260.5 * 25, abs=5)
-    t_true, true = recording.times_s(paths.TRUTH_POSE), recording.vectors(paths.TRUTH_POSE, "origins")
+    t_true, true = recording.times_s(paths.TRUTH_POSE), recording.vectors(paths.TRUTH_POSE, "positions")
     error = np.hypot(est[:, 0] - np.interp(t_est, t_true, true[:, 0]), est[:, 1] - np.interp(t_est, t_true, true[:, 1]))
     assert error.mean() < 0.002
     assert recording.rows(paths.DEAD_RECKONING_POSE) > 0

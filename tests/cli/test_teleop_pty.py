@@ -125,7 +125,7 @@ def test_keys_to_datagrams_through_a_pty(receiver: Receiver, tmp_path: Path) -> 
     assert [row[0] for row in recording.column(paths.KEY, "key")] == ["w", "w", "w", "a", "k", "*", "up"]
     assert [row[0] for row in recording.column(paths.KEY, "speed")] == [0.1, 0.2, 0.3, 0.3, 0.0, 0.0, 0.1]
     assert recording.rows(paths.DATAGRAM) == len(arrivals)
-    assert recording.rows(paths.WHEEL_SPEED_LEFT) >= 25  # one per tick
+    assert recording.rows(paths.WHEEL_SPEEDS) >= 25  # one per tick
 
 
 def test_teleop_refuses_without_a_terminal(tmp_path: Path) -> None:

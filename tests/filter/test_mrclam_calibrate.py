@@ -210,7 +210,7 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     recording = read_recording(run)
     t_true = read_groundtruth(MRCLAM / "Robot1_Groundtruth.dat").t_s
     assert recording.rows(paths.TRUTH_POSE) == len(t_true)  # the full-rate Vicon kept as the truth
-    assert recording.rows(paths.WHEEL_SPEED_LEFT) == len(read_odometry(MRCLAM / "Robot1_Odometry.dat")[0])
+    assert recording.rows(paths.WHEEL_SPEEDS) == len(read_odometry(MRCLAM / "Robot1_Odometry.dat")[0])
     # clipped and whole ellipses alternate in this run: their rows must still be in time order;
     # q = r = 0.1 on 1 cm mocap is mistuned, and check says so (its one failure) and names the fix
     assert "the filter is mistuned (NEES mean" in result.stdout

@@ -11,6 +11,7 @@ import pytest
 from rollo.formats.rollo2016 import read_ekf_run
 from rollo.formats.tum import read_tum
 from rollo.record import paths
+from rollo.record.pose_log import GLYPH_STEP_S
 from rollo.record.reader import read_recording
 from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
@@ -103,7 +104,7 @@ def test_replay_recording_holds_the_filter_streams(tmp_path: Path) -> None:
     t = recording.times_s(paths.state_entity("x_m"))
     slots = np.floor((t - t[0]) / 0.25)  # ellipses are drawn at most every 0.25 s of data
     assert recording.rows(paths.ESTIMATE_ELLIPSE) == len(np.unique(slots))
-    glyph_slots = np.floor((t - t[0]) / 0.05)  # the pose glyph at most every 0.05 s
+    glyph_slots = np.floor((t - t[0]) / GLYPH_STEP_S)  # the pose glyph at most every 0.1 s
     assert recording.rows(paths.ESTIMATE_POSE) == len(np.unique(glyph_slots))
     strip = np.array(recording.column(paths.ESTIMATE_ELLIPSE, "strips")[0][0])
     assert strip.shape == (21, 3)

@@ -64,7 +64,7 @@ def test_a_run_exported_reads_back_as_the_run(replayed: tuple[Path, Path, Path],
         covariance[:, 4]
     )
     t_cmd, v, _ = read_control(bag, COMMAND)
-    assert len(t_cmd) == recording.rows(paths.WHEEL_SPEED_LEFT) and v.max() > 0.0
+    assert len(t_cmd) == recording.rows(paths.WHEEL_SPEEDS) and v.max() > 0.0
     assert invoke_rollo(["export", str(run), "-o", str(bag)]).returncode == 1  # exists: not replaced
 
 

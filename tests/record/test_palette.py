@@ -65,5 +65,5 @@ def test_every_colour_a_style_draws_is_a_meaning_s() -> None:
 
     assert len({by_entity[paths.EMERGENCY], by_entity[paths.OUTAGE_BEGAN], by_entity[paths.MEASUREMENT_REJECTED]}) == 3
     assert by_entity[paths.SMOOTHED_POSE] != by_entity[paths.OUTAGE_ENDED]
-    assert by_entity[paths.TWIST_LINEAR] not in (by_entity[paths.WHEEL_SPEED_LEFT], by_entity[paths.ESTIMATE_POSE])
+    assert by_entity[paths.TWIST_LINEAR] not in (by_entity[paths.WHEEL_SPEEDS], by_entity[paths.ESTIMATE_POSE])
     assert isinstance(ENTITY_STYLES[paths.INNOVATION_XY][0], rr.SeriesLines)  # drawn per pixel column

@@ -46,7 +46,7 @@ def test_only_the_entities_asked_for_are_read(recording: Path, tmp_path: Path) -
         for entity in some.tables:
             assert some.tables[entity].equals(whole.tables[entity])
         assert some.rows(paths.MOCAP_POSE) == 201 and some.rows(paths.TRUTH_POSE) == 0
-    assert sorted(whole.tables) == sorted([*asked[:2], paths.WHEEL_SPEED_LEFT, paths.WHEEL_SPEED_RIGHT])
+    assert sorted(whole.tables) == sorted([*asked[:2], paths.WHEEL_SPEEDS])
 
 
 def _pid_and_rows(path: Path, entity: str) -> tuple[int, int]:
@@ -59,7 +59,7 @@ def _fails(path: Path) -> None:
 
 def test_two_reads_of_one_file_run_in_two_children_at_once(recording: Path) -> None:
     left, mocap = contained_both(
-        lambda p: _pid_and_rows(p, paths.WHEEL_SPEED_LEFT), lambda p: _pid_and_rows(p, paths.MOCAP_POSE), recording
+        lambda p: _pid_and_rows(p, paths.WHEEL_SPEEDS), lambda p: _pid_and_rows(p, paths.MOCAP_POSE), recording
     )
     assert (left[1], mocap[1]) == (801, 201)  # 800 steps: 801 stamps
     assert len({left[0], mocap[0], os.getpid()}) == 3
