@@ -147,8 +147,8 @@ def write_hour(path: Path, odometry: Odometry, meas: Trajectory) -> None:
     rec.send_columns(paths.WHEEL_SPEEDS, indexes=t_odo, columns=rr.Scalars.columns(scalars=speeds))
     t_m = [rr.TimeColumn(paths.TIMELINE, timestamp=meas.t_s + epoch)]
     xyz = np.column_stack([meas.pose[:, :2], np.zeros(len(meas.t_s))])
-    rec.send_columns(paths.MOCAP_POSE, indexes=t_m, columns=rr.Points3D.columns(positions=xyz))
-    rec.send_columns(paths.HEADING_MOCAP, indexes=t_m, columns=rr.Scalars.columns(scalars=meas.pose[:, 2]))
+    poses = [*rr.Points3D.columns(positions=xyz), *rr.Scalars.columns(scalars=meas.pose[:, 2])]
+    rec.send_columns(paths.MOCAP_POSE, indexes=t_m, columns=poses)  # position and heading a row, as rollo's
     rec.flush()
     rec.disconnect()
 

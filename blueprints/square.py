@@ -16,7 +16,7 @@ def square_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
                 rrb.Vertical(
                     series_view("Commanded level (%)", paths.COMMAND_PCT),
                     series_view("Wheel speeds (rad/s, modelled)", paths.WHEEL_SPEED),
-                    series_view("Heading (rad, unwrapped)", paths.HEADING),
+                    series_view("Heading (rad, unwrapped)", paths.WORLD, list(paths.HEADING_SERIES)),
                     name="Robot",
                 ),
                 *filter_tabs(),

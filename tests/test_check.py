@@ -45,16 +45,12 @@ def write_run(
     stamps = t + EPOCH
     index = [rr.TimeColumn(paths.TIMELINE, timestamp=stamps)]
     xyz = np.column_stack([poses[:, :2], np.zeros(len(t))])
-    if drop != paths.TRUTH_POSE:
-        rec.send_columns(
-            paths.TRUTH_POSE,
-            indexes=index,
-            columns=rr.Points3D.columns(positions=xyz),
-        )
     heading = poses[:, 2].copy()
     if nan_at is not None:
         heading[nan_at] = np.nan
-    rec.send_columns(paths.HEADING_TRUTH, indexes=index, columns=rr.Scalars.columns(scalars=heading))
+    if drop != paths.TRUTH_POSE:  # position and heading a row
+        truth = [*rr.Points3D.columns(positions=xyz), *rr.Scalars.columns(scalars=heading)]
+        rec.send_columns(paths.TRUTH_POSE, indexes=index, columns=truth)
     rec.send_columns(paths.MOCAP_POSE, indexes=index, columns=rr.Points3D.columns(positions=xyz))
     k = np.arange(0, len(t), 5)
     n = len(k)
@@ -102,7 +98,7 @@ def test_a_reversed_timestamp_fails(tmp_path: Path) -> None:
 
 
 def test_a_nan_fails(tmp_path: Path) -> None:
-    assert failures(write_run(tmp_path / "nan.rrd", nan_at=42)) == [("finite", paths.HEADING_TRUTH)]
+    assert failures(write_run(tmp_path / "nan.rrd", nan_at=42)) == [("finite", paths.TRUTH_POSE)]
 
 
 def test_a_missing_stream_fails(tmp_path: Path) -> None:
@@ -172,7 +168,7 @@ def test_the_command_reports_and_exits_non_zero_on_failure(tmp_path: Path) -> No
     assert bad.returncode == 1
     report = json.loads(bad.stdout)
     assert report["passed"] is False and report["kind"] == "square"
-    assert [c["entity"] for c in report["checks"] if c["status"] == "fail"] == [paths.HEADING_TRUTH]
+    assert [c["entity"] for c in report["checks"] if c["status"] == "fail"] == [paths.TRUTH_POSE]
 
 
 @pytest.mark.slow
@@ -228,7 +224,7 @@ def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes
     ]
     assert lines[-1] == "4 recordings: 1 passed, 3 failed"
     rows = {line.split()[0]: line for line in lines[1:-1]}
-    assert rows[str(tmp_path / "b_back.rrd")].split()[1:4] == ["square", "54", "1"]
+    assert rows[str(tmp_path / "b_back.rrd")].split()[1:4] == ["square", "52", "1"]
     assert f"monotonic {paths.MOCAP_POSE}: time goes back" in rows[str(tmp_path / "b_back.rrd")]
     assert "error: " in rows[str(tmp_path / "d_text.rrd")]
     # off a terminal: the progress once, and the final count (issue 26: it ended on "1 done")
@@ -238,10 +234,10 @@ def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes
     assert [r["passed"] for r in report["runs"]] == [True, False, False]
     csv_lines = run_rollo(["check", str(good), str(tmp_path / "sub"), "--csv", "-j", "1"]).stdout.splitlines()
     assert csv_lines[0] == "recording,kind,checks,failed,passed,first_failure"
-    assert csv_lines[1] == f"{good},square,54,0,yes,"
+    assert csv_lines[1] == f"{good},square,52,0,yes,"
     assert csv_lines[2] == (
-        f"{tmp_path / 'sub' / 'c_nan.rrd'},square,54,1,no,"
-        f'"finite {paths.HEADING_TRUTH}: 1 rows with NaN or infinite values, first at row 100"'
+        f"{tmp_path / 'sub' / 'c_nan.rrd'},square,52,1,no,"
+        f'"finite {paths.TRUTH_POSE}: 1 rows with NaN or infinite values, first at row 100"'
     )
 
 

@@ -45,7 +45,7 @@ def test_eval_scores_the_estimate_against_the_recorded_truth(square_run: Path) -
     )
     truth = Trajectory.of(
         rec.times_s(paths.TRUTH_POSE),
-        np.column_stack([rec.vectors(paths.TRUTH_POSE, "positions")[:, :2], rec.scalars(paths.HEADING_TRUTH)]),
+        np.column_stack([rec.vectors(paths.TRUTH_POSE, "positions")[:, :2], rec.scalars(paths.TRUTH_POSE)]),
     )
     _, e, r = associate(est, truth)
     assert estimate.ape.translation.rmse == pytest.approx(ape(e, r).translation.rmse, abs=1e-12)
@@ -89,7 +89,7 @@ def test_eval_with_a_truth_file_and_an_offset_search(square_run: Path, tmp_path:
     t = rec.times_s(paths.TRUTH_POSE)
     xy = rec.vectors(paths.TRUTH_POSE, "positions")
     truth_file = tmp_path / "truth.txt"
-    truth = Trajectory(t + 0.25, np.column_stack([xy, rec.scalars(paths.HEADING_TRUTH)]))  # truth clock 250 ms ahead
+    truth = Trajectory(t + 0.25, np.column_stack([xy, rec.scalars(paths.TRUTH_POSE)]))  # truth clock 250 ms ahead
     write_tum(truth_file, truth)
     report = evaluate(square_run, EvalSettings(truth=truth_file, max_offset_s=0.5))
     assert report.truth_label == "truth file truth.txt"

@@ -24,10 +24,10 @@ def recorded_odometry(recording: Recording) -> Odometry | None:
 
 def recorded_mocap(recording: Recording) -> Trajectory | None:
     """The mocap samples, before the preprocessor (None: none)."""
-    if not recording.rows(paths.MOCAP_POSE) or not recording.rows(paths.HEADING_MOCAP):
+    if not recording.rows(paths.MOCAP_POSE):
         return None
     positions = recording.vectors(paths.MOCAP_POSE, "positions")
-    heading = recording.headings(paths.HEADING_MOCAP)
+    heading = recording.headings(paths.MOCAP_POSE)
     return Trajectory(recording.times_s(paths.MOCAP_POSE), np.column_stack([positions[:, :2], heading]))
 
 

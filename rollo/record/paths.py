@@ -19,11 +19,13 @@ APP_REPLAY = "rollo_replay"
 APP_LOCALIZE = "rollo_localize"
 
 WORLD = "world"
-#: The truth's every row: its position (a point); its heading is HEADING_TRUTH
+#: The truth's every row: its position (Points3D) and its heading (Scalars, rad, unwrapped: the
+#: heading plot's line), one row a sample
 TRUTH_POSE = "world/truth/pose"
 #: The truth's heading arrow, thinned (a glyph: the rows are TRUTH_POSE's)
 TRUTH_ARROW = "world/truth/arrow"
 TRUTH_TRAJECTORY = "world/truth/trajectory"
+#: The mocap's samples, as the truth's: position and heading in one row
 MOCAP_POSE = "world/mocap/pose"
 MOCAP_TRAIL = "world/mocap/trail"
 
@@ -88,9 +90,8 @@ COMMAND_RIGHT_PCT = "plots/command_pct/right"
 WHEEL_SPEED = "plots/wheel_speed_rad_s"
 #: Both wheels' speeds, one row per sample: (left, right) rad/s
 WHEEL_SPEEDS = "plots/wheel_speed_rad_s/left_right"
-HEADING = "plots/heading_rad"
-HEADING_TRUTH = "plots/heading_rad/truth"
-HEADING_MOCAP = "plots/heading_rad/mocap"
+#: The poses whose headings the heading plot draws (each its pose entity's Scalars)
+HEADING_SERIES = (TRUTH_POSE, MOCAP_POSE)
 TWIST = "plots/twist"
 TWIST_LINEAR = "plots/twist/linear"
 TWIST_ANGULAR = "plots/twist/angular"
@@ -208,9 +209,9 @@ _SIMULATED_OR_REPLAYED = (*_SIMULATED, REPLAY_WITH_TRUTH)
 ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (
         TRUTH_POSE,
-        "Points3D (z = 0)",
-        "true position, every row: the simulator's (120 Hz), or a replay's truth (simulator, Vicon);"
-        " its heading: plots/heading_rad/truth",
+        "Points3D (z = 0) + Scalars",
+        "true pose, every row: the simulator's (120 Hz), or a replay's truth (simulator, Vicon); its heading"
+        " in the same row as Scalars (rad, unwrapped: a turn is drawn as it is), the heading plot's line",
         _SIMULATED_OR_REPLAYED,
     ),
     (
@@ -227,8 +228,9 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (
         MOCAP_POSE,
-        "Points3D",
-        "mocap samples (tracked ones); a replay's: the filter's measurements",
+        "Points3D + Scalars",
+        "mocap samples (tracked ones), position and heading (rad, unwrapped) a row; a replay's: the filter's"
+        " measurements",
         _SIMULATED_OR_REPLAYED,
     ),
     (MOCAP_TRAIL, "LineStrips3D, a segment per row", "mocap trail, as the truth's", _SIMULATED_OR_REPLAYED),
@@ -327,8 +329,6 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     (TWIST_LINEAR, "Scalars, steps", "commanded linear velocity (unit range)", _LIVE),
     (TWIST_ANGULAR, "Scalars, steps", "commanded angular velocity (unit range)", _LIVE),
     (EMERGENCY, "Scalars, steps", "1 while the watchdog holds the robot stopped, 0 after", _LIVE),
-    (HEADING_TRUTH, "Scalars", "true heading (rad, unwrapped: a turn is drawn as it is)", _SIMULATED_OR_REPLAYED),
-    (HEADING_MOCAP, "Scalars", "mocap heading (rad, unwrapped)", (*_SIMULATED, REPLAY)),
     (
         EVENTS,
         "TextLog",

@@ -120,6 +120,14 @@ def log_arrows(
     )
 
 
+def log_pose_rows(rec: rr.RecordingStream, styles: Styles, times: Timelines, entity: str, poses: Trajectory) -> None:
+    """A pose stream's every sample, one row each: its position (a point) and its heading (a
+    scalar, unwrapped: the heading plot's line) in the same row, so a row's overhead is paid once."""
+    heading = styles.continued(entity, poses.pose[:, 2])
+    positions = point_rows(_xyz(poses.pose[:, 0], poses.pose[:, 1], layer_z(entity)))
+    rec.send_columns(entity, indexes=times.columns(poses.t_s), columns=[*positions, *scalar_rows(heading)])
+
+
 def log_truth(
     rec: rr.RecordingStream,
     styles: Styles,
@@ -130,26 +138,18 @@ def log_truth(
 ) -> None:
     """The true pose (every row: a point and the heading series; its arrow thinned) and its trail."""
     t_s, pose = truth.t_s, truth.pose
-    styles.apply(rec, paths.TRUTH_POSE, paths.TRUTH_ARROW, paths.HEADING_TRUTH, paths.TRUTH_TRAJECTORY)
-    rec.send_columns(paths.TRUTH_POSE, indexes=times.columns(t_s), columns=point_rows(_xyz(pose[:, 0], pose[:, 1])))
+    styles.apply(rec, paths.TRUTH_POSE, paths.TRUTH_ARROW, paths.TRUTH_TRAJECTORY)
+    log_pose_rows(rec, styles, times, paths.TRUTH_POSE, truth)
     glyphs = thinned(t_s, GLYPH_STEP_S)
     log_arrows(rec, times, paths.TRUTH_ARROW, t_s[glyphs], pose[glyphs], glyph_m)
-    heading = styles.continued(paths.HEADING_TRUTH, pose[:, 2])
-    rec.send_columns(paths.HEADING_TRUTH, indexes=times.columns(t_s), columns=scalar_rows(heading))
     log_trail(rec, times, paths.TRUTH_TRAJECTORY, trail, t_s, pose[:, 0], pose[:, 1])
 
 
 def log_mocap(rec: rr.RecordingStream, styles: Styles, times: Timelines, trail: Trail, mocap: Trajectory) -> None:
     """Mocap samples (points and heading series) and their trail."""
     t_s, pose = mocap.t_s, mocap.pose
-    styles.apply(rec, paths.MOCAP_POSE, paths.HEADING_MOCAP, paths.MOCAP_TRAIL)
-    rec.send_columns(
-        paths.MOCAP_POSE,
-        indexes=times.columns(t_s),
-        columns=point_rows(_xyz(pose[:, 0], pose[:, 1])),
-    )
-    heading = styles.continued(paths.HEADING_MOCAP, pose[:, 2])
-    rec.send_columns(paths.HEADING_MOCAP, indexes=times.columns(t_s), columns=scalar_rows(heading))
+    styles.apply(rec, paths.MOCAP_POSE, paths.MOCAP_TRAIL)
+    log_pose_rows(rec, styles, times, paths.MOCAP_POSE, mocap)
     log_trail(rec, times, paths.MOCAP_TRAIL, trail, t_s, pose[:, 0], pose[:, 1])
 
 
@@ -176,6 +176,7 @@ __all__ = [
     "log_arrows",
     "log_dead_reckoning",
     "log_mocap",
+    "log_pose_rows",
     "log_trail",
     "log_truth",
     "thinned",

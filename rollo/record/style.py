@@ -128,14 +128,19 @@ def _trail(source: Source) -> rr.LineStrips3D:
     return rr.LineStrips3D.from_fields(colors=[source.color], radii=[_TRAIL_UI])
 
 
+def _mocap_pose(source: Source) -> list[rr.AsComponents]:
+    return [rr.Points3D.from_fields(colors=[source.color], radii=[-3.0]), _line(source)]
+
+
 def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
     styles: dict[str, Sequence[rr.AsComponents]] = {
         # the pose glyphs carry their source's name: the map's legend, at the robot
         # the names are in the map's legend (paths.MAP_LEGEND), not on the glyphs: they overlap
-        paths.TRUTH_POSE: [rr.Points3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_POINT_UI])],
+        # a pose's row: its point on the map, its heading the heading plot's line
+        paths.TRUTH_POSE: [rr.Points3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_POINT_UI]), _line(TRUTH)],
         paths.TRUTH_ARROW: [rr.Arrows3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_ARROW_UI])],
         paths.TRUTH_TRAJECTORY: [rr.LineStrips3D.from_fields(colors=[TRUTH.color], radii=[_TRUTH_TRAIL_UI])],
-        paths.MOCAP_POSE: [rr.Points3D.from_fields(colors=[MOCAP.color], radii=[-3.0])],
+        paths.MOCAP_POSE: _mocap_pose(MOCAP),
         paths.MOCAP_TRAIL: [rr.LineStrips3D.from_fields(colors=[MOCAP.color], radii=[-0.8])],
         paths.ESTIMATE_POSE: [rr.Arrows3D.from_fields(colors=[ESTIMATE.color], radii=[_ARROW_UI])],
         paths.ESTIMATE_ELLIPSE: [rr.LineStrips3D.from_fields(colors=[BAND.color], radii=[-1.0])],
@@ -167,8 +172,6 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.TWIST_LINEAR: [_line(LINEAR, steps=True)],
         paths.TWIST_ANGULAR: [_line(ANGULAR, steps=True)],
         paths.EMERGENCY: [_line(EMERGENCY_STOP, steps=True)],
-        paths.HEADING_TRUTH: [_line(TRUTH)],
-        paths.HEADING_MOCAP: [_line(MOCAP)],
         paths.NIS_VALUE: [_line(ESTIMATE, "NIS")],
         paths.NIS_LOWER: [_line(BOUND, "χ² 2.5 %")],
         paths.NIS_UPPER: [_line(BOUND, "χ² 97.5 %")],
@@ -269,7 +272,7 @@ MAP_SOURCES = (
 def _pose_source_styles(source: str) -> dict[str, Sequence[rr.AsComponents]]:
     """The styles that name the measured poses, for a source other than mocap (a bag's AMCL)."""
     return {
-        paths.HEADING_MOCAP: [_line(Source(source, MOCAP.color))],
+        paths.MOCAP_POSE: _mocap_pose(Source(source, MOCAP.color)),
         paths.MOCAP_AVAILABLE: [_line(MEASUREMENT, f"{source} available", steps=True)],
     }
 

@@ -252,9 +252,7 @@ def calibrate_recording(
 CALIBRATION_ENTITIES = (
     paths.WHEEL_SPEEDS,
     paths.MOCAP_POSE,
-    paths.HEADING_MOCAP,
     paths.TRUTH_POSE,
-    paths.HEADING_TRUTH,
 )
 
 

@@ -363,7 +363,7 @@ def read_truth_file(path: Path, topic: str | None = None) -> tuple[Trajectory, s
             other = read_recording(path)
             if other.rows(paths.TRUTH_POSE) < 2:
                 raise EvalError(f"{path} has no truth to compare with (it records no {paths.TRUTH_POSE})")
-            read = recorded_trajectory(other, paths.TRUTH_POSE, paths.HEADING_TRUTH, "positions")
+            read = recorded_trajectory(other, paths.TRUTH_POSE, paths.TRUTH_POSE, "positions")
             label = f"the truth recorded in {path.name}"
         else:
             read = read_groundtruth(path) if path.suffix == ".dat" else read_tum(path)
@@ -387,9 +387,9 @@ def load_truth(
     if truth_path is not None:
         return read_truth_file(truth_path, truth_topic)
     if recording.rows(paths.TRUTH_POSE) >= 2:
-        return recorded_trajectory(recording, paths.TRUTH_POSE, paths.HEADING_TRUTH, "positions"), "the recorded truth"
+        return recorded_trajectory(recording, paths.TRUTH_POSE, paths.TRUTH_POSE, "positions"), "the recorded truth"
     if mocap_as_truth and recording.rows(paths.MOCAP_POSE) >= 2:
-        return recorded_trajectory(recording, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"), "the full-rate mocap"
+        return recorded_trajectory(recording, paths.MOCAP_POSE, paths.MOCAP_POSE, "positions"), "the full-rate mocap"
     raise EvalError(
         "no ground truth: the recording has no truth or mocap; give --truth FILE (a recording, a bag"
         " with --truth-topic, TUM or MRCLAM .dat)"

@@ -77,8 +77,8 @@ def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
             estimate = replace(estimate, covariance=covariance_from_upper(upper))
         streams.append(PoseStream(ESTIMATE, estimate))
     for topic, entity, heading, field in (
-        (MOCAP, paths.MOCAP_POSE, paths.HEADING_MOCAP, "positions"),
-        (TRUTH, paths.TRUTH_POSE, paths.HEADING_TRUTH, "positions"),
+        (MOCAP, paths.MOCAP_POSE, paths.MOCAP_POSE, "positions"),
+        (TRUTH, paths.TRUTH_POSE, paths.TRUTH_POSE, "positions"),
     ):
         poses = _poses(recording, entity, heading, field)
         if poses is not None:

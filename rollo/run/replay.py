@@ -380,7 +380,7 @@ def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Trajectory, 
     """The measurements (the mocap through the preprocessor) and the simulator's truth, if any."""
     from rollo.record.inputs import recorded_mocap
 
-    recording = _read_needing(path, [paths.MOCAP_POSE, paths.HEADING_MOCAP], [paths.TRUTH_POSE, paths.HEADING_TRUTH])
+    recording = _read_needing(path, [paths.MOCAP_POSE], [paths.TRUTH_POSE])
     mocap_samples = recorded_mocap(recording)
     assert mocap_samples is not None
     reference = None
@@ -388,7 +388,7 @@ def _recorded_poses(path: Path, mocap: MocapPreprocessing) -> tuple[Trajectory, 
         positions = recording.vectors(paths.TRUTH_POSE, "positions")
         reference = Trajectory(
             recording.times_s(paths.TRUTH_POSE),
-            np.column_stack([positions[:, 0], positions[:, 1], recording.headings(paths.HEADING_TRUTH)]),
+            np.column_stack([positions[:, 0], positions[:, 1], recording.headings(paths.TRUTH_POSE)]),
         )
     return mocap.apply(mocap_samples.t_s, mocap_samples.pose), reference
 

@@ -59,7 +59,7 @@ def test_localize_needs_real_mocap_for_a_real_robot(tmp_path: Path) -> None:
 def _end_pose(recording_path: Path) -> np.ndarray:
     recording = read_recording(recording_path)
     xy = recording.vectors(paths.TRUTH_POSE, "positions")[-1, :2]
-    return np.array([xy[0], xy[1], recording.scalars(paths.HEADING_TRUTH)[-1]])
+    return np.array([xy[0], xy[1], recording.scalars(paths.TRUTH_POSE)[-1]])
 
 
 @pytest.mark.slow

@@ -129,8 +129,8 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     assert recording.settings["pose_source"] == "pose estimate /amcl_pose"
     legend = recording.column(paths.MAP_LEGEND, "Points3D:labels")[0]
     assert "pose estimate /amcl_pose" in legend and "mocap" not in " ".join(legend)
-    names = recording.static[paths.HEADING_MOCAP].column("SeriesLines:names").to_pylist()
-    assert names == [["pose estimate /amcl_pose"]]
+    names = recording.static[paths.MOCAP_POSE].column("SeriesLines:names").to_pylist()
+    assert [n for n in names if n is not None] == [["pose estimate /amcl_pose"]]  # its heading's line
     t = recording.estimate_rows().t_s
     assert 924.0 < t[0] < 1030.0  # the header stamps (simulation time), not the bag's receive times
     # the sensor timeout of the pose topic's own rate (1.4 Hz: 1.07 s), not the 25 Hz mocap's

@@ -64,7 +64,7 @@ def test_a_square_s_plots_are_unwrapped_in_mm_and_read_back_as_recorded(tmp_path
     run = tmp_path / "sq.rrd"
     assert invoke_rollo(["square", "--order", "2", "-o", str(run)]).returncode == 0
     recording = read_recording(run)
-    for entity in (paths.HEADING_TRUTH, paths.state_entity("theta_rad")):
+    for entity in (paths.TRUTH_POSE, paths.state_entity("theta_rad")):
         drawn = recording.scalars(entity)
         assert np.max(np.abs(np.diff(drawn))) < 0.5, entity  # no jump across the plot at ±π
         assert np.max(drawn) - np.min(drawn) > 2 * math.pi  # order 2 turns through ±π more than once

@@ -36,17 +36,17 @@ def recording(tmp_path: Path) -> Path:
 
 def test_only_the_entities_asked_for_are_read(recording: Path, tmp_path: Path) -> None:
     whole = read_here(recording)
-    asked = [paths.MOCAP_POSE, paths.HEADING_MOCAP, paths.TRUTH_POSE]  # the last one is not in it
+    asked = [paths.MOCAP_POSE, paths.TRUTH_POSE]  # the last one is not in it
     cut = _without_footer(recording, tmp_path / "cut.rrd")
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # Rerun's warning about such a file is not passed on
         unfinished = read_here(cut, asked)
     for some in (read_here(recording, asked), unfinished):
-        assert sorted(some.tables) == [paths.HEADING_MOCAP, paths.MOCAP_POSE]
+        assert sorted(some.tables) == [paths.MOCAP_POSE]
         for entity in some.tables:
             assert some.tables[entity].equals(whole.tables[entity])
         assert some.rows(paths.MOCAP_POSE) == 201 and some.rows(paths.TRUTH_POSE) == 0
-    assert sorted(whole.tables) == sorted([*asked[:2], paths.WHEEL_SPEEDS])
+    assert sorted(whole.tables) == sorted([asked[0], paths.WHEEL_SPEEDS])
 
 
 def _pid_and_rows(path: Path, entity: str) -> tuple[int, int]:
