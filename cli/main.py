@@ -111,6 +111,10 @@ class RolloGroup(click.Group):
             click.echo(f"{prog}: error: {exc}", err=True)
             sys.exit(EXIT_ERROR)
         except Exception as exc:
+            wrapped = _wrapped_interrupt(exc)
+            if wrapped is not None:  # a signal that Python wrapped (landing in a class's creation)
+                click.echo(f"{prog}: {wrapped if isinstance(wrapped, Interrupted) else 'interrupted'}", err=True)
+                sys.exit(EXIT_INTERRUPTED)
             if os.environ.get("ROLLO_DEBUG"):
                 raise
             click.echo(
@@ -121,6 +125,17 @@ class RolloGroup(click.Group):
         if isinstance(result, int) and result:
             sys.exit(result)
         return result
+
+
+def _wrapped_interrupt(exc: BaseException) -> BaseException | None:
+    """The interrupt behind an error Python raised for it: a signal handled while a class is made
+    ends as "RuntimeError: Error calling __set_name__ …" (Python 3.11), the interrupt its cause."""
+    cause = exc.__cause__
+    while cause is not None:
+        if isinstance(cause, (Interrupted, KeyboardInterrupt)):
+            return cause
+        cause = cause.__cause__
+    return None
 
 
 @click.group(cls=RolloGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})

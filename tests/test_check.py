@@ -224,7 +224,7 @@ def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes
     ]
     assert lines[-1] == "4 recordings: 1 passed, 3 failed"
     rows = {line.split()[0]: line for line in lines[1:-1]}
-    assert rows[str(tmp_path / "b_back.rrd")].split()[1:4] == ["square", "52", "1"]
+    assert rows[str(tmp_path / "b_back.rrd")].split()[1:4] == ["square", "46", "1"]
     assert f"monotonic {paths.MOCAP_POSE}: time goes back" in rows[str(tmp_path / "b_back.rrd")]
     assert "error: " in rows[str(tmp_path / "d_text.rrd")]
     # off a terminal: the progress once, and the final count (issue 26: it ended on "1 done")
@@ -234,9 +234,9 @@ def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes
     assert [r["passed"] for r in report["runs"]] == [True, False, False]
     csv_lines = run_rollo(["check", str(good), str(tmp_path / "sub"), "--csv", "-j", "1"]).stdout.splitlines()
     assert csv_lines[0] == "recording,kind,checks,failed,passed,first_failure"
-    assert csv_lines[1] == f"{good},square,52,0,yes,"
+    assert csv_lines[1] == f"{good},square,46,0,yes,"
     assert csv_lines[2] == (
-        f"{tmp_path / 'sub' / 'c_nan.rrd'},square,52,1,no,"
+        f"{tmp_path / 'sub' / 'c_nan.rrd'},square,46,1,no,"
         f'"finite {paths.TRUTH_POSE}: 1 rows with NaN or infinite values, first at row 100"'
     )
 

@@ -213,7 +213,7 @@ def log_filter(
     if len(result):
         t, x = result.t_s, result.x
         styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.ESTIMATE_TRAIL, paths.MEASUREMENT)
-        styles.apply(rec, paths.NIS_VALUE, *paths.NIS_LOG10_SERIES)
+        styles.apply(rec, *paths.NIS_LOG10_SERIES)
         measured = result.measured
         # the plots first: cheap to make and the bulk to encode, Rerun's writer works on them
         # while the map's glyphs and ellipses are computed; each set of stamps made into columns once
@@ -230,11 +230,13 @@ def log_filter(
             innovation_xy = scalar_rows(1e3 * result.innovation[measured, :2])  # mm: the scale it has
             rec.send_columns(paths.INNOVATION_XY, indexes=at_measured, columns=innovation_xy)
             _series(rec, at_measured, paths.INNOVATION_THETA, np.degrees(result.innovation[measured, 2]))
-            _series(rec, at_measured, paths.NIS_VALUE, result.nis[measured])
-            _log10_series(rec, times, t[measured], paths.NIS_LOG10, result.nis[measured])
+            nis = result.nis[measured]
+            nis_log10 = np.full(len(nis), np.nan)  # 0 has no log: not drawn as data
+            drawn = log10_rows(nis)
+            nis_log10[drawn] = log10_of(nis[drawn])
+            both = scalar_rows(np.column_stack([nis_log10, nis]))
+            rec.send_columns(paths.NIS_VALUE, indexes=at_measured, columns=both)
         ends = times.columns(t[[0, -1]])
-        _series(rec, ends, paths.NIS_LOWER, np.full(2, CHI2_3DOF_2P5))
-        _series(rec, ends, paths.NIS_UPPER, np.full(2, CHI2_3DOF_97P5))
         _series(rec, ends, paths.NIS_LOWER_LOG10, log10_of(np.full(2, CHI2_3DOF_2P5)))
         _series(rec, ends, paths.NIS_UPPER_LOG10, log10_of(np.full(2, CHI2_3DOF_97P5)))
         glyphs = thinned(t, GLYPH_STEP_S)  # the rows themselves are the state entities
@@ -250,14 +252,13 @@ def log_filter(
             )
         rejected = result.rejected
         if rejected.any():
-            styles.apply(rec, paths.MEASUREMENT_REJECTED, paths.REJECTED_NIS, paths.REJECTED_NIS_LOG10)
+            styles.apply(rec, paths.MEASUREMENT_REJECTED, paths.REJECTED_NIS_LOG10)
             at_rejected = times.columns(t[rejected])
             rec.send_columns(
                 paths.MEASUREMENT_REJECTED,
                 indexes=at_rejected,
                 columns=point_rows(_xyz(result.z[rejected, :2], paths.MEASUREMENT_REJECTED)),
             )
-            _series(rec, at_rejected, paths.REJECTED_NIS, result.nis[rejected])
             _log10_series(rec, times, t[rejected], paths.REJECTED_NIS_LOG10, result.nis[rejected])
             log_point_markers(rec, styles, times, paths.REJECTED_MARKER, t[rejected])
         restarted = result.restarted

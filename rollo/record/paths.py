@@ -99,18 +99,15 @@ EMERGENCY = "plots/emergency"
 
 STATE = "plots/state"
 INNOVATION = "plots/innovation"
-NIS = "plots/nis"
-NIS_VALUE = "plots/nis/nis"
-NIS_LOWER = "plots/nis/chi2_lower_2.5pct"
-NIS_UPPER = "plots/nis/chi2_upper_97.5pct"
-REJECTED_NIS = "plots/nis/rejected"
 #: NIS on a log scale (Rerun's axes are linear): log₁₀ of the values and of the bounds
 NIS_LOG10_PLOT = "plots/nis_log10"
-NIS_LOG10 = "plots/nis_log10/nis"
+#: The NIS of each update: (log₁₀ NIS, NIS) a row; the plot draws the first (NaN where NIS ≤ 0,
+#: which has no log), readers take the second (:meth:`rollo.record.reader.Recording.nis`)
+NIS_VALUE = "plots/nis_log10/nis"
 NIS_LOWER_LOG10 = "plots/nis_log10/chi2_lower_2.5pct"
 NIS_UPPER_LOG10 = "plots/nis_log10/chi2_upper_97.5pct"
 REJECTED_NIS_LOG10 = "plots/nis_log10/rejected"
-NIS_LOG10_SERIES = (NIS_LOG10, NIS_LOWER_LOG10, NIS_UPPER_LOG10)
+NIS_LOG10_SERIES = (NIS_VALUE, NIS_LOWER_LOG10, NIS_UPPER_LOG10)
 #: The events strip under the plots: when the mocap was there, rejections, resets
 MARKERS = "plots/markers"
 MOCAP_AVAILABLE = "plots/markers/mocap_available"
@@ -251,7 +248,6 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ),
     (MEASUREMENT, "Points3D", "measurement used at each update (interpolated as the policy says)", _FILTERED),
     (MEASUREMENT_REJECTED, "Points3D, red", "measurements the χ² gate rejected (ordered timing), when any", ()),
-    (REJECTED_NIS, "Scalars", "NIS of each rejected measurement, when any", ()),
     (LOGGED_POSE, "Points3D", "the original's logged estimate (rollo-ekf-run input)", (REPLAY,)),
     (LOGGED_TRAIL, "LineStrips3D, a segment per row", "the original's logged estimate's trail", (REPLAY,)),
     (
@@ -300,12 +296,17 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "the estimate's covariance (m², m·rad, rad²), upper triangle, per row",
         _FILTERED,
     ),
-    (NIS_VALUE, "Scalars", "normalised innovation squared, 3 DOF", _FILTERED),
-    (f"{NIS_LOWER}, {NIS_UPPER}", "Scalars", "χ²(3) 2.5 % and 97.5 % bounds", _FILTERED),
     (
-        f"{NIS_LOG10_PLOT}/<nis|chi2_lower_2.5pct|chi2_upper_97.5pct|rejected>",
+        NIS_VALUE,
+        "Scalars (log₁₀ NIS, NIS)",
+        "normalised innovation squared (3 DOF) of each update and its log₁₀, the plot's line (Rerun's axes are"
+        " linear; NaN where the NIS is 0)",
+        _FILTERED,
+    ),
+    (
+        f"{NIS_LOG10_PLOT}/<chi2_lower_2.5pct|chi2_upper_97.5pct|rejected>",
         "Scalars",
-        "log₁₀ of the NIS and its bounds: the plot (Rerun's axes are linear)",
+        "log₁₀ of the χ²(3) 2.5 % and 97.5 % bounds, and of each rejected measurement's NIS",
         _FILTERED,
     ),
     (

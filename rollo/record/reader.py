@@ -97,6 +97,11 @@ class Recording:
         """A heading series (rad) wrapped to (−π, π]: the plots hold headings unwrapped."""
         return wrap_angle(self.scalars(entity))
 
+    def nis(self) -> np.ndarray:
+        """The filter's NIS, one per update (:data:`rollo.record.paths.NIS_VALUE`'s second value)."""
+        values: np.ndarray = self.scalar_rows(paths.NIS_VALUE, 2)[:, 1]
+        return values
+
     def scalar_rows(self, entity: str, width: int) -> np.ndarray:
         """A Scalars entity with ``width`` values per row, as (rows, width) floats."""
         column = self._arrow_column(entity, "scalars").combine_chunks()

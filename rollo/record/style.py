@@ -172,11 +172,15 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.TWIST_LINEAR: [_line(LINEAR, steps=True)],
         paths.TWIST_ANGULAR: [_line(ANGULAR, steps=True)],
         paths.EMERGENCY: [_line(EMERGENCY_STOP, steps=True)],
-        paths.NIS_VALUE: [_line(ESTIMATE, "NIS")],
-        paths.NIS_LOWER: [_line(BOUND, "χ² 2.5 %")],
-        paths.NIS_UPPER: [_line(BOUND, "χ² 97.5 %")],
-        paths.REJECTED_NIS: [_points(REJECTED, size=3.0)],
-        paths.NIS_LOG10: [_line(ESTIMATE, "log₁₀ NIS")],
+        # (log₁₀ NIS, NIS) a row: the log drawn, the value (what readers take) hidden
+        paths.NIS_VALUE: [
+            rr.SeriesLines(
+                names=["log₁₀ NIS", "NIS"],
+                colors=[ESTIMATE.color, ESTIMATE.color],
+                visible_series=[True, False],
+                aggregation_policy=KEEP_EXTREMES,
+            )
+        ],
         paths.NIS_LOWER_LOG10: [_line(BOUND, "log₁₀ χ² 2.5 %")],
         paths.NIS_UPPER_LOG10: [_line(BOUND, "log₁₀ χ² 97.5 %")],
         paths.REJECTED_NIS_LOG10: [_points(REJECTED, size=3.0)],

@@ -327,6 +327,9 @@ def nonfinite_rows(recording: Recording, entity: str) -> tuple[int, np.ndarray]:
     if entity in _BANDED:
         estimate = recording.scalars(entity)
         return len(estimate), np.flatnonzero(~np.isfinite(estimate))
+    if entity == paths.NIS_VALUE:  # its log is NaN where the NIS is 0: the NIS is the data
+        nis = recording.nis()
+        return len(nis), np.flatnonzero(~np.isfinite(nis))
     table = recording.tables[entity]
     checked, bad_rows = 0, []
     for name in table.column_names:
@@ -387,7 +390,7 @@ def check_recording(path: Path, expectations_file: Path | None = None) -> tuple[
         upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
         results.append(check_covariances(upper))
     if recording.rows(paths.NIS_VALUE):
-        results.extend(check_nis(recording.scalars(paths.NIS_VALUE), expect, str(path)))
+        results.extend(check_nis(recording.nis(), expect, str(path)))
     if recording.rows(paths.DATAGRAM):
         order = np.argsort(recording.times_s(paths.DATAGRAM), kind="stable")
         hexes = [str(recording.column(paths.DATAGRAM, "hex")[k][0]) for k in order]

@@ -592,7 +592,7 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
         raise EvalError(str(exc)) from None
     nis_result = None
     if recording.rows(paths.NIS_VALUE):
-        nis = recording.scalars(paths.NIS_VALUE)
+        nis = recording.nis()
         if settings.windowed:
             nis = nis[_in_window(recording.times_s(paths.NIS_VALUE), origin_s, settings)]
         nis_result = Consistency.of(nis)

@@ -74,6 +74,7 @@ def test_a_square_s_plots_are_unwrapped_in_mm_and_read_back_as_recorded(tmp_path
     innovation = recording.scalar_rows(paths.INNOVATION_XY, 2)
     # mm: the simulator's 1 mm mocap noise shows as about 1, not as 0.001
     assert 0.3 < float(np.std(innovation)) < 5.0
-    nis = recording.scalars(paths.NIS_VALUE)
-    assert recording.rows(paths.NIS_LOG10) == int(np.sum(nis > 0))
-    assert recording.scalars(paths.NIS_LOG10) == pytest.approx(np.log10(nis[nis > 0]))
+    nis = recording.nis()
+    logged = recording.scalars(paths.NIS_VALUE)  # the plot's line: log₁₀, NaN (not drawn) where 0
+    assert np.isnan(logged).tolist() == (nis <= 0).tolist()
+    assert logged[nis > 0] == pytest.approx(np.log10(nis[nis > 0]))
