@@ -162,7 +162,7 @@ def test_a_ctrl_c_ends_calibrate_and_its_workers_with_one_line(tmp_path: Path) -
 def test_a_signal_python_wrapped_while_making_a_class_is_an_interrupt() -> None:
     # a SIGTERM during start-up that landed in a dataclass's creation ended as "internal error:
     # RuntimeError: Error calling __set_name__ on 'Field' instance 't' in '_Rows'"
-    from cli.main import _wrapped_interrupt
+    from rollo.cli.main import _wrapped_interrupt
 
     class Landing:
         def __set_name__(self, owner: type, name: str) -> None:
