@@ -14,12 +14,14 @@ from rollo.blueprints.views import (
     nis_view,
     panels,
 )
+from rollo.record import paths
 
 
 def filter_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
-            map_view("Map: estimate, 2σ ellipse, measurements, dead reckoning", focus),
+            # a replay's mocap is its measurements: drawn once, over the last second
+            map_view("Map: estimate, 2σ ellipse, measurements, dead reckoning", focus, recent=paths.MOCAP_POSE),
             rrb.Vertical(*filter_views()[:3], markers_view(), row_shares=[3, 3, 3, 2]),
             rrb.Vertical(
                 *innovation_views(),

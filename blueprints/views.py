@@ -33,13 +33,19 @@ RECENT = rrb.VisibleTimeRanges(
 )
 
 
-def map_view(name: str = "Map (top-down)", focus: Focus | None = None, origin: str = paths.WORLD) -> rrb.Spatial3DView:
+def map_view(
+    name: str = "Map (top-down)",
+    focus: Focus | None = None,
+    origin: str = paths.WORLD,
+    recent: str = paths.MEASUREMENT,
+) -> rrb.Spatial3DView:
     """Top-down map of the floor: x right, y up, heading counter-clockwise; the poses at the
-    cursor, the trails and markers up to it."""
+    cursor, the trails and markers up to it, the ``recent`` measurements over the last second
+    (a replay's: its mocap, which is its measurements)."""
     cx, cy, extent = focus or DEFAULT_FOCUS
     grid = 0.5 if extent > 1.5 else 0.1
     overrides: dict[str, rrb.VisibleTimeRanges] = dict.fromkeys(paths.MAP_HISTORY, UP_TO_CURSOR)
-    overrides[paths.MEASUREMENT] = RECENT
+    overrides[recent] = RECENT
     return rrb.Spatial3DView(
         name=name,
         origin=origin,

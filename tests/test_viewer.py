@@ -236,7 +236,9 @@ def test_the_map_draws_history_up_to_the_cursor_on_the_run_timeline(application_
     overrides = world.visualizer_overrides
     for entity in paths.MAP_HISTORY:
         assert overrides[entity] == UP_TO_CURSOR
-    assert overrides[paths.MEASUREMENT] == RECENT
+    # the updates of the last second: a replay's measurements are its mocap, drawn once
+    recent = paths.MOCAP_POSE if application_id == paths.APP_REPLAY else paths.MEASUREMENT
+    assert overrides[recent] == RECENT
     assert UP_TO_CURSOR.ranges is not None
     ranges = UP_TO_CURSOR.ranges.as_arrow_array().to_pylist()
     assert [r["timeline"] for r in ranges] == [paths.RUN_TIMELINE]

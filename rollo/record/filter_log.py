@@ -201,9 +201,11 @@ def log_filter(
     glyph_m: float = ARROW_LENGTH_M,
     bands_until_s: float | None = None,
     view_extent_m: float | None = None,
+    measurements: bool = True,
 ) -> None:
-    """Estimate, ellipse, trail, measurements, state bands, innovations, NIS, the events strip
-    and markers (and the logged estimate). A live run logs its rows in pieces and hands its
+    """Estimate, ellipse, trail, measurements (unless ``measurements`` is False: a replay's are
+    its mocap, drawn as such), state bands, innovations, NIS, the events strip and markers (and
+    the logged estimate). A live run logs its rows in pieces and hands its
     ``estimate_trail`` and ``availability`` each time (``availability``: the filter's timeout,
     which makes a gap an outage; None: no outages drawn); ``bands_until_s`` ends the ±2σ bands
     there (an offline run: its last measurement). ``view_extent_m``, the map's framed extent,
@@ -212,7 +214,7 @@ def log_filter(
     0.15 m path)."""
     if len(result):
         t, x = result.t_s, result.x
-        styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.ESTIMATE_TRAIL, paths.MEASUREMENT)
+        styles.apply(rec, paths.ESTIMATE_POSE, paths.ESTIMATE_ELLIPSE, paths.ESTIMATE_TRAIL)
         styles.apply(rec, *paths.NIS_LOG10_SERIES)
         measured = result.measured
         # the plots first: cheap to make and the bulk to encode, Rerun's writer works on them
@@ -244,7 +246,8 @@ def log_filter(
         _log_ellipses(rec, times, paths.ESTIMATE_ELLIPSE, t, x, result.P, k_sigma, view_extent_m, bands_until_s)
         log_trail(rec, times, paths.ESTIMATE_TRAIL, estimate_trail or Trail(), t, x[:, 0], x[:, 1])
         used = result.accepted  # updates and re-starts
-        if used.any():
+        if measurements and used.any():
+            styles.apply(rec, paths.MEASUREMENT)
             rec.send_columns(
                 paths.MEASUREMENT,
                 indexes=times.columns(t[used]),

@@ -246,7 +246,12 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "dead-reckoning trajectory, as the truth's",
         _FILTERED,
     ),
-    (MEASUREMENT, "Points3D", "measurement used at each update (interpolated as the policy says)", _FILTERED),
+    (
+        MEASUREMENT,
+        "Points3D",
+        "measurement used at each update (a replay's are its mocap, world/mocap/pose, drawn over the last second)",
+        (SQUARE, TELEOP, DRIVE),
+    ),
     (MEASUREMENT_REJECTED, "Points3D, red", "measurements the χ² gate rejected (ordered timing), when any", ()),
     (LOGGED_POSE, "Points3D", "the original's logged estimate (rollo-ekf-run input)", (REPLAY,)),
     (LOGGED_TRAIL, "LineStrips3D, a segment per row", "the original's logged estimate's trail", (REPLAY,)),

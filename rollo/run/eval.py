@@ -585,8 +585,10 @@ def evaluate(path: Path, settings: EvalSettings) -> EvalReport:
             two_sigma = 2.0 * np.sqrt(np.clip(np.diagonal(est.covariances, axis1=1, axis2=2), 0.0, None))
             # the prior's ±2σ (2 m at t = 0, and at the first measurement, which starts the
             # filter) is not drawn: it would flatten the band the filter has after it
-            if recording.rows(paths.MEASUREMENT):
-                two_sigma[est.t_s <= recording.times_s(paths.MEASUREMENT)[0]] = np.nan
+            # the first measurement (a replay's: its first mocap pose): the prior's ±2σ before it
+            first = next((e for e in (paths.MEASUREMENT, paths.MOCAP_POSE) if e in recording.tables), None)
+            if first is not None:
+                two_sigma[est.t_s <= recording.times_s(first)[0]] = np.nan
             error_series = (est.t_s, error, two_sigma)
     except MetricsError as exc:
         raise EvalError(str(exc)) from None

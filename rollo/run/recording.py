@@ -467,7 +467,8 @@ class Recorder:
         *,
         bands_until_s: float | None,
     ) -> None:
-        """A whole offline run of the filter at once (a replay), columnar; one thread."""
+        """A whole offline run of the filter at once (a replay), columnar; one thread. Its
+        measurements are the mocap it was given (:meth:`mocap`): drawn as that, not twice."""
         rec = self.stream
         log_filter(
             rec,
@@ -482,6 +483,7 @@ class Recorder:
             glyph_m=self._glyph_m,
             bands_until_s=bands_until_s,
             view_extent_m=None if self._framing is None else self._framing[2],
+            measurements=False,
         )
         self._bounds.add(result.x[:, 0], result.x[:, 1])
         if dead_reckoning is not None and len(dead_reckoning):
