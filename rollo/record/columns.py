@@ -6,9 +6,13 @@ function here is checked equal to Rerun's own conversion in tests/record/test_co
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import Any
+
 import numpy as np
 import pyarrow as pa
 import rerun as rr
+from rerun._send_columns import TimeColumnLike
 from rerun.components import LineStrip3DBatch, Position3DBatch, ScalarBatch, Vector3DBatch
 
 
@@ -79,4 +83,57 @@ def strip_rows(strips: np.ndarray) -> list[rr.ComponentColumn]:
     return [rr.ComponentColumn(rr.LineStrips3D.descriptor_strips(), _Batch(array), offsets=_rows_of(len(strips), 1))]
 
 
-__all__ = ["arrow_rows", "point_rows", "scalar_rows", "strip_rows", "strips_array"]
+#: Rows of one chunk: a longer ``send_columns`` goes to Rerun in pieces of this many. Rerun
+#: encodes a chunk whole, and what it holds meanwhile grows with the chunk: an hour's 360 000
+#: rows sent at once held 45 MB more than the same rows in pieces.
+PIECE_ROWS = 20_000
+
+
+class _Sliced:
+    """Rows of a time or component column: what ``send_columns`` reads of either (its name or
+    descriptor, and its arrow array), the array a slice of the column's."""
+
+    def __init__(self, column: TimeColumnLike | rr.ComponentColumn, array: pa.Array) -> None:
+        self._column = column
+        self._array = array
+
+    def timeline_name(self) -> str:
+        assert not isinstance(self._column, rr.ComponentColumn)
+        return self._column.timeline_name()
+
+    def component_descriptor(self) -> rr.ComponentDescriptor:
+        assert isinstance(self._column, rr.ComponentColumn)
+        return self._column.component_descriptor()
+
+    def as_arrow_array(self) -> pa.Array:
+        return self._array
+
+
+class PiecewiseStream(rr.RecordingStream):
+    """A recording stream whose ``send_columns`` hands Rerun at most :data:`PIECE_ROWS` rows a
+    chunk (zero-copy slices of the columns given); the rest is Rerun's own."""
+
+    def send_columns(
+        self,
+        entity_path: str,
+        indexes: Iterable[TimeColumnLike],
+        columns: Iterable[rr.ComponentColumn],
+        *,
+        strict: bool | None = None,
+    ) -> None:
+        times, components = list(indexes), list(columns)
+        given: list[TimeColumnLike | rr.ComponentColumn] = [*times, *components]
+        arrays = [column.as_arrow_array() for column in given]
+        rows = len(arrays[0]) if arrays else 0
+        if rows <= PIECE_ROWS:
+            super().send_columns(entity_path, times, components, strict=strict)
+            return
+        for start in range(0, rows, PIECE_ROWS):
+            pieces = [
+                _Sliced(column, array.slice(start, PIECE_ROWS)) for column, array in zip(given, arrays, strict=True)
+            ]
+            piece_components: Any = pieces[len(times) :]  # read as send_columns reads a ComponentColumn
+            super().send_columns(entity_path, pieces[: len(times)], piece_components, strict=strict)
+
+
+__all__ = ["PIECE_ROWS", "PiecewiseStream", "arrow_rows", "point_rows", "scalar_rows", "strip_rows", "strips_array"]

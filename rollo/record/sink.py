@@ -27,6 +27,7 @@ import rerun.blueprint as rrb
 from rollo.errors import RecordingError
 from rollo.io.files import blueprint_path
 from rollo.record import paths
+from rollo.record.columns import PiecewiseStream
 from rollo.record.rrd_file import RrdFile
 
 DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -67,7 +68,7 @@ class RecordingSink:
                 self._file = RrdFile(path, None if blueprint is None else (application_id, blueprint))
             except (OSError, RuntimeError) as exc:
                 raise RecordingError(f"cannot write {str(path)!r}: {_reason(exc)}") from None
-        self._rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        self._rec: rr.RecordingStream = PiecewiseStream(application_id, recording_id=recording_id)
         try:
             sinks: list[rr.FileSink | rr.GrpcSink] = []
             if self._file is not None:

@@ -489,6 +489,12 @@ class Recorder:
         if dead_reckoning is not None and len(dead_reckoning):
             self._reckoned.append(drawn_dead_reckoning(dead_reckoning))
 
+    def written(self) -> None:
+        """Wait until Rerun has written out what was logged (an offline run, between its bulk
+        calls): it encodes a whole stream's chunks at once, and what waits to be encoded is held
+        in memory (the hour-long replay's peak: 423 MB without this, 3xx MB with it)."""
+        self.sink.stream.flush()
+
     def smoothed_run(self, smoothed: Trajectory, k_sigma: float, bands_until_s: float | None) -> None:
         """The smoother's trajectory of an offline run (with its covariances), beside the
         filter's; one thread."""

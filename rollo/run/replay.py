@@ -690,13 +690,16 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
             logged = data.logged_estimate.shifted(epoch)
         elif (truth := data.truth) is not None:  # where the simulator's goes
             recorder.sim_samples(SimSamples(truth=truth.shifted(epoch)))
+            recorder.written()
         # the inputs, so that eval and calibrate can re-run the filter on this recording, and
         # export has its commands (a recording replayed too: the output stands on its own)
         _record_inputs(recorder, data, epoch)
+        recorder.written()
         measured_s = shifted.t_s[shifted.measured]
         last_s = float(measured_s[-1]) if len(measured_s) else None  # past it the bands only grow
         recorder.filter_run(shifted, run.reckoning.shifted(epoch), logged, settings.k_sigma, bands_until_s=last_s)
         if smoothed is not None:
+            recorder.written()
             recorder.smoothed_run(smoothed.shifted(epoch), settings.k_sigma, last_s)
         timing = f"timing {settings.timing}" + (
             f", loop phase {run.phase * 1e3:.0f} ms" if settings.timing == Timing.SEED else ""

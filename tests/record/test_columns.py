@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -11,7 +12,15 @@ import pytest
 import rerun as rr
 from rerun.components import LineStrip3DBatch
 
-from rollo.record.columns import arrow_rows, point_rows, scalar_rows, strip_rows, strips_array
+from rollo.record.columns import (
+    PIECE_ROWS,
+    PiecewiseStream,
+    arrow_rows,
+    point_rows,
+    scalar_rows,
+    strip_rows,
+    strips_array,
+)
 
 RNG = np.random.default_rng(4)
 
@@ -58,3 +67,28 @@ def test_strips_are_the_arrow_array_rerun_makes_of_them() -> None:
     assert len(made) == 500 and made[3].as_py()[7] == [float(v) for v in strips[3, 7].astype(np.float32)]
     _same(strip_rows(strips), rr.LineStrips3D.columns(strips=single).partition(np.ones(500, dtype=np.int64)))
     assert len(strips_array(np.zeros((0, 2, 3)))) == 0
+
+
+def test_a_long_send_goes_to_rerun_in_pieces_and_reads_back_whole(tmp_path: Path) -> None:
+    from rerun.chunk import RrdReader
+
+    rows = 2 * PIECE_ROWS + 7
+    t_s = np.arange(rows) * 0.01
+    xyz = RNG.standard_normal((rows, 3))
+    heading = RNG.standard_normal(rows)
+    path = tmp_path / "pieces.rrd"
+    rec = PiecewiseStream("rollo_test")
+    rec.save(str(path))
+    columns = [*point_rows(xyz), *scalar_rows(heading)]
+    rec.send_columns("pose", indexes=[rr.TimeColumn("run_time", duration=t_s)], columns=columns)
+    rec.send_columns("short", indexes=[rr.TimeColumn("run_time", duration=t_s[:5])], columns=scalar_rows(heading[:5]))
+    rec.flush()
+    rec.disconnect()
+    reader = RrdReader(path)
+    chunks = [c for c in reader.stream(store=reader.recordings()[0]) if c.entity_path == "/pose"]
+    assert [c.to_record_batch().num_rows for c in chunks] == [PIECE_ROWS, PIECE_ROWS, 7]
+    read = pa.concat_tables([pa.Table.from_batches([c.to_record_batch()]) for c in chunks])
+    positions = np.asarray(read.column("Points3D:positions").combine_chunks().flatten().flatten())
+    assert np.array_equal(positions.reshape(-1, 3), xyz.astype(np.float32))
+    assert np.array_equal(np.asarray(read.column("Scalars:scalars").combine_chunks().flatten()), heading)
+    assert np.array_equal(read.column("run_time").to_numpy().astype(np.int64), (t_s * 1e9).astype(np.int64))
