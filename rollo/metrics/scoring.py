@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rollo.metrics.association import Alignment, align, associate
+from rollo.metrics.association import Alignment, MetricsError, align, associate
 from rollo.metrics.consistency import nees
 from rollo.metrics.pose_errors import PoseErrors, Stats, ape
 from rollo.numerics.timeseries import last_per_stamp
@@ -132,6 +132,15 @@ def score(
     return Score(name, ape(moved, ref), outage, len(ordered), moved, ref)
 
 
+def nees_of(scored: Score) -> np.ndarray:
+    """The NEES of an unaligned score's rows (:func:`score` with ``alignment`` none): what
+    :func:`nees_against` gives for the same estimate and truth, the rows associated once."""
+    estimate = scored.aligned
+    if estimate.covariance is None:
+        raise MetricsError(f"{scored.name}: the estimate has no covariances")
+    return nees(estimate.pose, estimate.covariances, scored.reference.pose)
+
+
 def nees_against(
     estimate: Trajectory, truth: Trajectory, *, max_gap_s: float | None = None, offset_s: float = 0.0
 ) -> tuple[Trajectory, Trajectory, np.ndarray]:
@@ -149,6 +158,7 @@ __all__ = [
     "Score",
     "inside_outages",
     "nees_against",
+    "nees_of",
     "score",
     "truth_is_fused",
     "truth_max_gap_s",

@@ -50,13 +50,13 @@ from rollo.formats.tum import write_tum
 from rollo.io.files import check_output, refuse_input_as_output
 from rollo.metrics.association import MetricsError
 from rollo.metrics.consistency import Consistency, tuning_advice
-from rollo.metrics.scoring import Score, nees_against, score, truth_is_fused
+from rollo.metrics.scoring import Score, nees_of, score, truth_is_fused
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE, PreprocessMode, decimated
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.availability import Availability
 from rollo.numerics.timeseries import Odometry
 from rollo.numerics.trajectory import Trajectory
-from rollo.process import Worker
+from rollo.process import Child, Worker
 from rollo.record import paths
 from rollo.record.ellipse import DEFAULT_K_SIGMA
 from rollo.record.timeline import Timelines
@@ -271,11 +271,16 @@ def load_input(settings: ReplaySettings) -> ReplayInput:
 
 @contextlib.contextmanager
 def input_started(settings: ReplaySettings) -> Iterator[Callable[[], ReplayInput]]:
-    """The input's reading started: a rollo recording's readers start here, in children of their
-    own (the block may do other work while they read); other inputs are read when the block
-    asks for them. Leaving the block stops what still reads."""
+    """The input's reading started, in children of its own: the block may do other work while
+    they read (a rollo recording's two readers, another input's one), and calls what it is given
+    for the input. Leaving the block stops what still reads. A MRCLAM hour's text takes 0.15 s
+    to parse: beside Rerun's import, not after it."""
     if settings.format != InputFormat.RRD:
-        yield lambda: _read_input(settings)
+        reader = Child(partial(_read_input, settings))
+        try:
+            yield reader.answer
+        finally:
+            reader.stop()
         return
     with _recording_started(settings.input, _preprocessing(settings)) as loaded:
         yield lambda: _fitted(settings, loaded())  # a --params fit's odometry, as every input's
@@ -434,18 +439,12 @@ def scores_against_truth(
     return tuple(scored)
 
 
-def consistency_of(data: ReplayInput, result: FilterResult, times: Timelines) -> dict[str, Consistency | None]:
-    """The filter's NEES against the truth (when the input has one) and its NIS, as eval reads
-    them from the recording on ``times``."""
+def consistency_of(result: FilterResult, scores: tuple[Score, ...]) -> dict[str, Consistency | None]:
+    """The filter's NEES against the truth (from its score's rows, :func:`scores_against_truth`:
+    as eval reads them from the recording) and its NIS."""
     nis = Consistency.of(result.nis[result.measured]) if result.measured.any() else None
-    nees = None
-    truth = data.truth
-    if truth is not None and len(truth) >= 2 and len(result):
-        try:
-            recorded = (_restamped(result.estimate, data, times), _restamped(truth, data, times))
-            nees = Consistency.of(nees_against(*recorded)[2])
-        except MetricsError:
-            nees = None
+    estimate = next((s for s in scores if s.name == "estimate"), None)
+    nees = None if estimate is None else Consistency.of(nees_of(estimate))
     return {"NEES": nees, "NIS": nis}
 
 
@@ -515,18 +514,23 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
         if written is not None:
             refuse_input_as_output(written, settings.input)
     output = check_output(settings.output) if settings.output is not None else None
-    with Worker(warm_up) if settings.timing == Timing.ORDERED else contextlib.nullcontext() as worker:
+    with contextlib.ExitStack() as started:
+        worker = started.enter_context(Worker(warm_up)) if settings.timing == Timing.ORDERED else None
+        # a file that is not a recording is read from now on, beside what follows
+        loaded = None if settings.format == InputFormat.RRD else started.enter_context(input_started(settings))
         # Rerun, and what reads and records with it, while the worker loads numba: all of it
-        # before the readers are forked, which would each import it again
+        # before a recording's readers are forked, which would each import it again
         import rollo.record.columns
         import rollo.record.filter_log
         import rollo.record.inputs
         import rollo.record.sink
         import rollo.run.recording  # noqa: F401
 
+        if loaded is None:
+            loaded = started.enter_context(input_started(settings))
         opened: list[RecordingSink] = []  # the output's, opened while the input is read
         try:
-            return _replay(settings, report, worker, output, opened)
+            return _replay(settings, report, worker, output, opened, loaded)
         except BaseException:
             for sink in opened:
                 sink.discard()  # nothing recorded yet: an older file stays as it was (closed: a no-op)
@@ -534,14 +538,18 @@ def run_replay(settings: ReplaySettings, report: Report) -> ReplayOutcome:
 
 
 def _replay(
-    settings: ReplaySettings, report: Report, worker: Worker | None, output: Path | None, opened: list[RecordingSink]
+    settings: ReplaySettings,
+    report: Report,
+    worker: Worker | None,
+    output: Path | None,
+    opened: list[RecordingSink],
+    loaded: Callable[[], ReplayInput],
 ) -> ReplayOutcome:
     from rollo.record.sink import RecordingSink
 
-    with input_started(settings) as loaded:
-        if output is not None:  # while a recording is read; its blueprint comes with the result, which frames the map
-            opened.append(RecordingSink(output, paths.APP_REPLAY, None))
-        data, dropped = clean_input(loaded())
+    if output is not None:  # while the input is read; its blueprint comes with the result, which frames the map
+        opened.append(RecordingSink(output, paths.APP_REPLAY, None))
+    data, dropped = clean_input(loaded())
     for line in dropped:  # what was not data: counted, told, never filtered
         report(f"{data.name}: {line}")
     if not len(data.measurements.t_s):
@@ -611,7 +619,7 @@ def _replay(
     scores = scores_against_truth(data, result, smoothed, config.timeout_s, times)
     for line in truth_lines(data, scores):
         report(line)
-    advice = tuning_advice(str(output) if output is not None else "RUN.rrd", consistency_of(data, result, times))
+    advice = tuning_advice(str(output) if output is not None else "RUN.rrd", consistency_of(result, scores))
     if advice is not None:
         report(advice)
     if settings.tum is not None:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from rollo.metrics.scoring import inside_outages, score
+from rollo.numerics.angles import wrap_angle
 from rollo.numerics.availability import Availability
 from rollo.numerics.trajectory import Trajectory
 
@@ -103,3 +104,19 @@ def test_rows_a_recording_merges_are_scored_once() -> None:
     scored = score("estimate", estimate, truth)
     assert scored.rows == scored.scored == 3
     assert scored.translation.max == pytest.approx(0.2)  # the later row of the merged stamp
+
+
+def test_a_score_s_nees_is_nees_against_the_same_truth() -> None:
+    """Replay takes its NEES from its score's rows (associated once); eval computes it with
+    nees_against: the same rows, the same values, to the bit."""
+    from rollo.metrics.scoring import nees_against, nees_of
+
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 30.0, 0.1)
+    truth_t = np.concatenate([np.arange(0.0, 12.0, 0.01), np.arange(14.0, 31.0, 0.01)])  # a 2 s dropout
+    truth = Trajectory(truth_t, np.column_stack([np.sin(truth_t), np.cos(truth_t), wrap_angle(0.3 * truth_t)]))
+    pose = np.column_stack([np.sin(t), np.cos(t), wrap_angle(0.3 * t)]) + rng.normal(0.0, 0.01, (len(t), 3))
+    covariance = np.tile(np.diag([1e-4, 1e-4, 1e-3]), (len(t), 1, 1))
+    scored = score("estimate", Trajectory(t, pose, covariance), truth)
+    expected = nees_against(Trajectory(t, pose, covariance), truth)[2]
+    assert scored.scored < len(t) and nees_of(scored).tolist() == expected.tolist()
