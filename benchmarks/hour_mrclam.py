@@ -11,7 +11,9 @@ and 25 Hz poses (no I/O, already imported); they alternate ``--repeats`` times, 
 Issue 27's targets: the replay ≥ 5× FilterPy's loop, peak RSS ≤ 300 MB, the .rrd ≤ 40 MB (and,
 in the viewer, the first frame within 60 s and a cursor move within 10 s: viewer-shot's timing).
 
-Run: ``python benchmarks/hour_mrclam.py [--hour-s 3600] [--repeats 3]``.
+Run: ``python benchmarks/hour_mrclam.py [--hour-s 3600] [--repeats 3] [--python USER_VENV/bin/python]``:
+``--python`` times another install's rollo too (a venv with the wheel alone, as a user has it; a
+venv where pandas is importable, as evo makes this one, pays pyarrow's import of it: 0.2 s, 47 MB).
 """
 
 from __future__ import annotations
@@ -63,38 +65,52 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--hour-s", type=float, default=3600.0)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--python",
+        action="append",
+        default=[],
+        help="also time the rollo installed for this interpreter (a user's venv: the wheel alone)",
+    )
     args = parser.parse_args()
     steps = int(args.hour_s * ODOMETRY_HZ)
     odometry, _ = inputs(steps)
     truth = truth_of(odometry)
     k = np.arange(0, len(truth), MOCAP_EVERY)
     poses = Trajectory(truth.t_s[k], truth.pose[k])  # FilterPy's 25 Hz poses: the replay's decimation
+    pythons = [sys.executable, *args.python]
     with tempfile.TemporaryDirectory() as folder:
         hour = Path(folder) / "hour"
         write_mrclam(hour, odometry, truth)
         output = Path(folder) / "hour.rrd"
-        command = [sys.executable, "-m", "rollo", "replay", str(hour), "--format", "mrclam", "--mocap-rate", "25"]
-        command += ["-o", str(output), "--overwrite"]
-        replay_s, rss_mb, filterpy_s = [], [], []
+        replay_s: dict[str, list[float]] = {python: [] for python in pythons}
+        rss_mb: dict[str, list[float]] = {python: [] for python in pythons}
+        size_mb: dict[str, float] = {}
+        filterpy_s = []
         for _ in range(args.repeats):
-            seconds, peak_mb, code, err = measured(command, Path(folder))
-            if code:
-                raise SystemExit(f"the replay failed:\n{err}")
-            replay_s.append(seconds)
-            rss_mb.append(peak_mb)
+            for python in pythons:
+                command = [python, "-m", "rollo", "replay", str(hour), "--format", "mrclam", "--mocap-rate", "25"]
+                command += ["-o", str(output), "--overwrite"]
+                seconds, peak_mb, code, err = measured(command, Path(folder))
+                if code:
+                    raise SystemExit(f"the replay failed:\n{err}")
+                replay_s[python].append(seconds)
+                rss_mb[python].append(peak_mb)
+                size_mb[python] = output.stat().st_size / 1e6
             start = time.perf_counter()
             filterpy_loop(odometry, poses)
             filterpy_s.append(time.perf_counter() - start)
-        size_mb = output.stat().st_size / 1e6
-    ratio = min(filterpy_s) / min(replay_s)
+    peer = min(filterpy_s)
     print(f"an hour as MRCLAM text: {len(odometry.t_s)} odometry rows and {len(truth)} truth rows at 100 Hz")
-    print(f"{'':<44}{'seconds':>9}{'peak RSS':>11}{'.rrd':>9}")
-    print(f"{'FilterPy filter loop alone (no I/O)':<44}{min(filterpy_s):>8.2f}s")
-    replayed = f"{min(replay_s):>8.2f}s{min(rss_mb):>8.0f} MB{size_mb:>6.1f} MB"
-    print(f"{'rollo replay --format mrclam (a process)':<44}{replayed}")
+    print(f"{'':<52}{'seconds':>9}{'×':>7}{'peak RSS':>11}{'.rrd':>9}")
+    print(f"{'FilterPy filter loop alone (no I/O)':<52}{peer:>8.2f}s")
+    for python in pythons:
+        name = "rollo replay, this checkout" if python == sys.executable else f"rollo replay, {python}"
+        best = min(replay_s[python])
+        figures = f"{best:>8.2f}s{peer / best:>6.2f}×{min(rss_mb[python]):>8.0f} MB{size_mb[python]:>6.1f} MB"
+        print(f"{name[:51]:<52}{figures}")
     print(
-        f"FilterPy / replay: {ratio:.2f}× (target ≥ {TARGET_RATIO:g}×); peak RSS {min(rss_mb):.0f} MB"
-        f" (≤ {TARGET_RSS_MB:g}); .rrd {size_mb:.1f} MB (≤ {TARGET_RRD_MB:g}); best of {args.repeats}"
+        f"targets: FilterPy / replay ≥ {TARGET_RATIO:g}×, peak RSS ≤ {TARGET_RSS_MB:g} MB, .rrd ≤ {TARGET_RRD_MB:g} MB;"
+        f" best of {args.repeats}, each replay a process"
     )
 
 
