@@ -276,9 +276,8 @@ def _read(path: Path, entities: Sequence[str] | None) -> Recording:
         raise
     except Exception as exc:
         raise RecordingError(f"cannot read {path}: {exc}") from None
-    return Recording(
-        store.application_id, store.recording_id, blueprints, _tables(batches), _tables(static_batches), settings
-    )
+    tables = upgraded(_tables(batches))
+    return Recording(store.application_id, store.recording_id, blueprints, tables, _tables(static_batches), settings)
 
 
 def _settings(batch: pa.RecordBatch) -> dict[str, float | str]:
@@ -297,12 +296,73 @@ def _chunks(reader: RrdReader, store: StoreEntry, entities: Sequence[str] | None
     """The store's chunks in file order, of ``entities`` only when given."""
     if entities is None:
         return reader.stream(store=store)
-    content = [f"/{entity}" for entity in entities] + [f"/__properties/{paths.SETTINGS_PROPERTY}"]
+    content = [f"/{entity}" for entity in with_legacy(entities)] + [f"/__properties/{paths.SETTINGS_PROPERTY}"]
     try:
         lazy = reader.store(store=store)
     except RuntimeError:  # a file without the footer (another writer's, an older Rerun's)
         return reader.stream(store=store).filter(content=content)
     return lazy.stream().filter(content=content)
+
+
+#: Entities of the layout before issue 27's hour (a recording made then): read as today's.
+LEGACY_HEADINGS = {"plots/heading_rad/truth": paths.TRUTH_POSE, "plots/heading_rad/mocap": paths.MOCAP_POSE}
+LEGACY_WHEEL_SPEEDS = ("plots/wheel_speed_rad_s/left", "plots/wheel_speed_rad_s/right")
+LEGACY_NIS = "plots/nis/nis"
+_SCALARS = "Scalars:scalars"
+
+
+def upgraded(tables: dict[str, pa.Table]) -> dict[str, pa.Table]:
+    """An older recording's tables in today's layout: a pose's heading in its own rows (it was an
+    entity of its own), the truth's arrows' origins as its positions, the two wheel speeds one
+    entity, the NIS beside its log. Today's recordings pass through as they are."""
+    out = dict(tables)
+    for old, pose in LEGACY_HEADINGS.items():
+        heading, table = out.pop(old, None), out.get(pose)
+        if heading is not None and table is not None and table.num_rows == heading.num_rows:
+            out[pose] = table.append_column(_SCALARS, heading.column(_SCALARS))
+    truth = out.get(paths.TRUTH_POSE)
+    if (
+        truth is not None
+        and "Arrows3D:origins" in truth.column_names
+        and "Points3D:positions" not in truth.column_names
+    ):
+        out[paths.TRUTH_POSE] = truth.append_column("Points3D:positions", truth.column("Arrows3D:origins"))
+    left, right = (out.pop(name, None) for name in LEGACY_WHEEL_SPEEDS)
+    if left is not None and right is not None and left.num_rows == right.num_rows and paths.WHEEL_SPEEDS not in out:
+        both = np.column_stack([_first_values(left), _first_values(right)])
+        out[paths.WHEEL_SPEEDS] = _with_scalars(left, both)
+    nis = out.pop(LEGACY_NIS, None)
+    if nis is not None:
+        values = _first_values(nis)
+        logged = np.full(len(values), np.nan)
+        positive = np.isfinite(values) & (values > 0)
+        logged[positive] = np.log10(values[positive])
+        out[paths.NIS_VALUE] = _with_scalars(nis, np.column_stack([logged, values]))
+    return out
+
+
+def _first_values(table: pa.Table) -> np.ndarray:
+    column = table.column(_SCALARS).combine_chunks()
+    values = np.asarray(column.values.to_numpy(zero_copy_only=False), dtype=np.float64)
+    first: np.ndarray = values[column.offsets.to_numpy()[:-1]]
+    return first
+
+
+def with_legacy(entities: Sequence[str]) -> list[str]:
+    """``entities`` and what an older recording held them as (read too: :func:`upgraded` merges them)."""
+    older = {
+        **{pose: [heading] for heading, pose in LEGACY_HEADINGS.items()},
+        paths.WHEEL_SPEEDS: list(LEGACY_WHEEL_SPEEDS),
+        paths.NIS_VALUE: [LEGACY_NIS],
+    }
+    return [*entities, *(old for entity in entities for old in older.get(entity, []))]
+
+
+def _with_scalars(table: pa.Table, rows: np.ndarray) -> pa.Table:
+    """``table``'s rows (its row ids and times) with ``rows`` (n, k) as their Scalars."""
+    n, k = rows.shape
+    scalars = pa.ListArray.from_arrays(pa.array(np.arange(0, n * k + 1, k, dtype=np.int32)), pa.array(rows.ravel()))
+    return table.drop_columns([_SCALARS]).append_column(_SCALARS, scalars)
 
 
 def _tables(batches: dict[str, list[pa.RecordBatch]]) -> dict[str, pa.Table]:

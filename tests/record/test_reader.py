@@ -65,3 +65,44 @@ def test_two_reads_of_one_file_run_in_two_children_at_once(recording: Path) -> N
     assert len({left[0], mocap[0], os.getpid()}) == 3
     with pytest.raises(RecordingError, match=r"^run.rrd: the second read failed$"):
         contained_both(lambda p: np.zeros(3), _fails, recording)
+
+
+@pytest.mark.parametrize("only", [None, [paths.TRUTH_POSE, paths.WHEEL_SPEEDS, paths.NIS_VALUE]])
+def test_a_recording_of_the_older_layout_reads_as_today_s(tmp_path: Path, only: list[str] | None) -> None:
+    """Before issue 27's hour: both timelines on every row, the truth an arrow with its heading an
+    entity of its own, the wheels two entities, the NIS linear apart from its log."""
+    import rerun as rr
+
+    from rollo.record.inputs import recorded_odometry
+    from rollo.run.eval import recorded_trajectory
+
+    t = 1.7e9 + np.arange(50) * 0.1
+    times = [rr.TimeColumn(paths.TIMELINE, timestamp=t), rr.TimeColumn(paths.RUN_TIMELINE, duration=t - t[0])]
+    heading = np.linspace(0.0, 3.0, 50)
+    xyz = np.column_stack([np.arange(50) * 0.01, np.zeros(50), np.zeros(50)])
+    nis = np.where(np.arange(50) == 7, 0.0, np.linspace(0.5, 9.0, 50))
+    path = tmp_path / "old.rrd"
+    rec = rr.RecordingStream(paths.APP_SQUARE)
+    rec.save(str(path))
+    arrows = rr.Arrows3D.columns(origins=xyz, vectors=np.tile([0.1, 0.0, 0.0], (50, 1)))
+    rec.send_columns(paths.TRUTH_POSE, indexes=times, columns=arrows)
+    rec.send_columns("plots/heading_rad/truth", indexes=times, columns=rr.Scalars.columns(scalars=heading))
+    for side, speed in (("left", 1.0), ("right", 2.0)):
+        columns = rr.Scalars.columns(scalars=np.full(50, speed))
+        rec.send_columns(f"plots/wheel_speed_rad_s/{side}", indexes=times, columns=columns)
+    rec.send_columns("plots/nis/nis", indexes=times, columns=rr.Scalars.columns(scalars=nis))
+    rec.flush()
+    rec.disconnect()
+    recording = read_here(path, only)
+    truth = recorded_trajectory(recording, paths.TRUTH_POSE, paths.TRUTH_POSE, "positions")
+    assert truth.t_s.tolist() == pytest.approx(t.tolist(), abs=1e-6)
+    assert truth.pose[:, 0].tolist() == pytest.approx(xyz[:, 0].tolist())
+    assert truth.pose[:, 2].tolist() == pytest.approx(heading.tolist(), abs=1e-12)  # wrapped (all within ±π)
+    odometry = recorded_odometry(recording)
+    assert (
+        odometry is not None
+        and odometry.left_rad_s.tolist() == [1.0] * 50
+        and odometry.right_rad_s.tolist() == [2.0] * 50
+    )
+    assert recording.nis().tolist() == nis.tolist()
+    assert np.isnan(recording.scalars(paths.NIS_VALUE)[7]) and recording.scalars(paths.NIS_VALUE)[0] == np.log10(0.5)
