@@ -80,10 +80,13 @@ class Consistency:
         return f"{label} mean {self.mean:.2f}, {self.inside_fraction * 100:.1f} % inside its 95 % band"
 
 
-def tuning_advice(run: str, series: dict[str, Consistency | None]) -> str | None:
+def tuning_advice(run: str, series: dict[str, Consistency | None], *, truth_is_fused: bool = False) -> str | None:
     """One line naming the fix when a NEES or NIS series is far out of its band (None when none
-    is): calibrate on the run (``run``: the recording to name), then replay with the fit."""
-    off = [c.summary(label) for label, c in series.items() if c is not None and c.mistuned]
+    is): calibrate on the run (``run``: the recording to name), then replay with the fit. Against
+    a truth that is the stream the filter fused (``truth_is_fused``), the NEES measures its lag,
+    not its consistency: only the NIS is judged."""
+    judged = {label: c for label, c in series.items() if not (truth_is_fused and label == "NEES")}
+    off = [c.summary(label) for label, c in judged.items() if c is not None and c.mistuned]
     if not off:
         return None
     return (

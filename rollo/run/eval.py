@@ -192,7 +192,7 @@ class EvalReport:
     @property
     def advice(self) -> str | None:
         """One line naming the fix when the filter's NEES or NIS is far out of its band."""
-        return tuning_advice(self.run_path, {"NEES": self.nees, "NIS": self.nis})
+        return tuning_advice(self.run_path, {"NEES": self.nees, "NIS": self.nis}, truth_is_fused=self.truth_is_fused)
 
     def rows(self) -> list[dict[str, object]]:
         """One flat row per (subject, metric, part): what JSON and CSV carry."""

@@ -619,7 +619,9 @@ def _replay(
     scores = scores_against_truth(data, result, smoothed, config.timeout_s, times)
     for line in truth_lines(data, scores):
         report(line)
-    advice = tuning_advice(str(output) if output is not None else "RUN.rrd", consistency_of(result, scores))
+    fused = data.reference is not None and data.reference.fused
+    run_name = str(output) if output is not None else "RUN.rrd"
+    advice = tuning_advice(run_name, consistency_of(result, scores), truth_is_fused=fused)
     if advice is not None:
         report(advice)
     if settings.tum is not None:

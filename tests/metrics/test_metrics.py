@@ -11,7 +11,7 @@ import pytest
 
 from rollo.formats.tum import write_tum
 from rollo.metrics.association import MetricsError, align, associate
-from rollo.metrics.consistency import Consistency, band, chi2_quantile, nees
+from rollo.metrics.consistency import Consistency, band, chi2_quantile, nees, tuning_advice
 from rollo.metrics.pose_errors import Stats, ape, best_time_offset, pairs_by_path, pairs_by_time, rpe
 from rollo.numerics.trajectory import Trajectory
 
@@ -161,6 +161,19 @@ def tum_rounded(traj: Trajectory, tmp_path: Path, name: str) -> Trajectory:
 
     write_tum(tmp_path / f"{name}-round.txt", traj)
     return read_tum(tmp_path / f"{name}-round.txt")
+
+
+def test_against_the_fused_stream_only_the_nis_is_judged() -> None:
+    # a truth that is the measurements themselves (MRCLAM's Vicon without noise): the NEES says
+    # how far the filter lags them, not whether its covariance is right
+    small = Consistency.of(np.full(100, 1e-4))  # far below the χ²(3) band: mistuned
+    right = Consistency.of(np.random.default_rng(3).chisquare(3, 1000))
+    assert small.mistuned and not right.mistuned
+    told = tuning_advice("r.rrd", {"NEES": small, "NIS": right})
+    assert told is not None and told.startswith("the filter is mistuned (NEES mean 0.00")
+    assert tuning_advice("r.rrd", {"NEES": small, "NIS": right}, truth_is_fused=True) is None
+    both = tuning_advice("r.rrd", {"NEES": small, "NIS": small}, truth_is_fused=True)
+    assert both is not None and "NEES" not in both and "(NIS mean 0.00" in both
 
 
 @pytest.mark.parametrize("mode", ["none", "origin", "se2"])
