@@ -22,7 +22,7 @@ from rollo.record import paths
 from rollo.record.filter_log import log_filter
 from rollo.record.pose_log import GLYPH_STEP_S, Trail, thinned
 from rollo.record.reader import read_recording
-from rollo.record.style import BAND, ENTITY_STYLES, ESTIMATE, LEFT, RIGHT, SOURCES, Styles
+from rollo.record.style import BAND, ESTIMATE, LEFT, RIGHT, SOURCES, Styles, entity_styles
 from rollo.record.timeline import Timelines
 from rollo.robot.square import square_plan
 from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, Framing, ViewerOptions, framing_of, open_recorder
@@ -49,13 +49,13 @@ def test_one_colour_per_source_and_one_per_side() -> None:
     assert len(set(colours)) == len(colours)
     assert len({source.label for source in SOURCES}) == len(SOURCES)
     # left is left everywhere: the commanded level and the wheel speed of a wheel share its colour
-    assert _field(ENTITY_STYLES[paths.COMMAND_LEFT_PCT][0], "colors") == [_packed(LEFT.color)]
-    assert _field(ENTITY_STYLES[paths.COMMAND_RIGHT_PCT][0], "colors") == [_packed(RIGHT.color)]
-    both = ENTITY_STYLES[paths.WHEEL_SPEEDS][0]  # one entity, (left, right) a row
+    assert _field(entity_styles()[paths.COMMAND_LEFT_PCT][0], "colors") == [_packed(LEFT.color)]
+    assert _field(entity_styles()[paths.COMMAND_RIGHT_PCT][0], "colors") == [_packed(RIGHT.color)]
+    both = entity_styles()[paths.WHEEL_SPEEDS][0]  # one entity, (left, right) a row
     assert _field(both, "colors") == [_packed(LEFT.color), _packed(RIGHT.color)]
     assert _field(both, "names") == [LEFT.label, RIGHT.label]
     # the ±2σ lines take one hue per axis, the estimate's, and plain labels
-    state = ENTITY_STYLES[paths.state_entity("y_m")][0]  # estimate, +2σ, −2σ: one entity's three values
+    state = entity_styles()[paths.state_entity("y_m")][0]  # estimate, +2σ, −2σ: one entity's three values
     estimate, plus, minus = _field(state, "colors")
     assert plus == minus == _packed(BAND.color) and estimate == _packed(ESTIMATE.color)
     assert _field(state, "names") == ["estimate", "+2σ", "−2σ"]
@@ -192,7 +192,7 @@ def test_the_map_has_a_legend_of_what_it_draws(tmp_path: Path) -> None:
     colors = legend.column("Points3D:colors").to_pylist()[0]
     by_label = {source.label: source.color for source in SOURCES}
     assert colors == [int.from_bytes(bytes([*by_label[label], 255]), "big") for label in labels]
-    assert not any(_has(ENTITY_STYLES[entity][0], "labels") for entity in (paths.TRUTH_POSE, paths.ESTIMATE_POSE))
+    assert not any(_has(entity_styles()[entity][0], "labels") for entity in (paths.TRUTH_POSE, paths.ESTIMATE_POSE))
 
 
 def test_a_trail_is_the_same_fed_whole_or_in_pieces() -> None:

@@ -295,12 +295,17 @@ def _pose_msg(store: Any, x: float, y: float, yaw: float) -> Any:
     )
 
 
+#: Where a planar (x, y, yaw) covariance's nine values go in ROS's row-major 6×6.
+_PLANAR_IN_6X6 = np.array([6 * row + column for row in _PLANAR for column in _PLANAR])
+#: z, roll and pitch are not estimated: a large variance says so (ROS's convention).
+_UNESTIMATED_6X6 = np.zeros(36)
+_UNESTIMATED_6X6[[14, 21, 28]] = 1e6
+
+
 def _covariance_6x6(planar: np.ndarray) -> np.ndarray:
-    full = np.zeros((6, 6))
-    full[np.ix_(_PLANAR, _PLANAR)] = planar
-    # z, roll and pitch are not estimated: a large variance says so (ROS's convention)
-    full[2, 2] = full[3, 3] = full[4, 4] = 1e6
-    return full.ravel()
+    full = _UNESTIMATED_6X6.copy()
+    full[_PLANAR_IN_6X6] = planar.ravel()
+    return full
 
 
 def _twist_msg(store: Any, v: float, w: float) -> Any:
@@ -308,46 +313,52 @@ def _twist_msg(store: Any, v: float, w: float) -> Any:
     return store.types["geometry_msgs/msg/Twist"](linear=vector(x=v, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=w))
 
 
-def _header_type(store: Any) -> Any:
-    """std_msgs Header of the store: ROS 1's has a sequence number (0 here), ROS 2's has none."""
+def _header_type(store: Any) -> Callable[[int, float, str], Any]:
+    """std_msgs Header of the store as ``header(k, t_s, frame_id)``: ROS 1's has a sequence
+    number, the message's count on its topic from 0 (as a ROS 1 publisher's); ROS 2's has none."""
     header = store.types["std_msgs/msg/Header"]
     if "seq" in getattr(header, "__dataclass_fields__", {}):
-        return lambda **fields: header(seq=0, **fields)
-    return header
+        return lambda k, t_s, frame: header(seq=k, stamp=_time(store, t_s), frame_id=frame)
+    return lambda _, t_s, frame: header(stamp=_time(store, t_s), frame_id=frame)
 
 
-def _messages(store: Any, stream: PoseStream | TwistStream) -> tuple[str, list[tuple[float, Any]]]:
+def _kind(stream: PoseStream | TwistStream) -> str:
+    if isinstance(stream, TwistStream):
+        return TWIST_STAMPED
+    if stream.twist is not None:
+        return ODOMETRY
+    return POSE_WITH_COVARIANCE if stream.poses.covariance is not None else POSE_STAMPED
+
+
+def _messages(store: Any, stream: PoseStream | TwistStream) -> Iterator[tuple[float, Any]]:
+    """The stream's messages, (stamp, message), made one at a time: a bag's 180 000 messages held
+    at once (a dozen objects each) had Python's collector walk them over and over, half of an
+    export's time."""
     types = store.types
     header = _header_type(store)
-    out: list[tuple[float, Any]] = []
     if isinstance(stream, TwistStream):
-        for t, v, w in zip(stream.t_s.tolist(), stream.v_m_s.tolist(), stream.w_rad_s.tolist(), strict=True):
-            msg = types[TWIST_STAMPED](
-                header=header(stamp=_time(store, t), frame_id=ROBOT_FRAME), twist=_twist_msg(store, v, w)
-            )
-            out.append((t, msg))
-        return TWIST_STAMPED, out
+        rows = zip(stream.t_s.tolist(), stream.v_m_s.tolist(), stream.w_rad_s.tolist(), strict=True)
+        for k, (t, v, w) in enumerate(rows):
+            yield t, types[TWIST_STAMPED](header=header(k, t, ROBOT_FRAME), twist=_twist_msg(store, v, w))
+        return
     poses = stream.poses
-    kind = (
-        ODOMETRY if stream.twist is not None else POSE_WITH_COVARIANCE if poses.covariance is not None else POSE_STAMPED
-    )
+    kind = _kind(stream)
     for i, (t, (x, y, yaw)) in enumerate(zip(poses.t_s.tolist(), poses.pose.tolist(), strict=True)):
-        stamp = header(stamp=_time(store, t), frame_id=WORLD_FRAME)
+        stamp = header(i, t, WORLD_FRAME)
         pose = _pose_msg(store, x, y, yaw)
         if kind == POSE_STAMPED:
-            out.append((t, types[POSE_STAMPED](header=stamp, pose=pose)))
+            yield t, types[POSE_STAMPED](header=stamp, pose=pose)
             continue
         cov = _covariance_6x6(poses.covariance[i]) if poses.covariance is not None else np.zeros(36)
         with_cov = types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov)
         if kind == POSE_WITH_COVARIANCE:
-            out.append((t, types[POSE_WITH_COVARIANCE](header=stamp, pose=with_cov)))
+            yield t, types[POSE_WITH_COVARIANCE](header=stamp, pose=with_cov)
             continue
         assert stream.twist is not None
         twist = types["geometry_msgs/msg/TwistWithCovariance"](
             twist=_twist_msg(store, *stream.twist[i].tolist()), covariance=np.zeros(36)
         )
-        out.append((t, types[ODOMETRY](header=stamp, child_frame_id=ROBOT_FRAME, pose=with_cov, twist=twist)))
-    return kind, out
+        yield t, types[ODOMETRY](header=stamp, child_frame_id=ROBOT_FRAME, pose=with_cov, twist=twist)
 
 
 #: A bag's writer tells its progress every this many messages.
@@ -377,9 +388,9 @@ def write_bag(
         for stream in streams:
             if not len(stream):
                 continue
-            kind, messages = _messages(store, stream)
+            kind = _kind(stream)
             connection = writer.add_connection(stream.topic, kind, typestore=store)
-            for t, msg in messages:
+            for t, msg in _messages(store, stream):
                 writer.write(connection, round(t * 1e9), serialize(msg, kind))
                 written += 1
                 if progress is not None and not written % PROGRESS_EVERY:

@@ -33,11 +33,26 @@ T = TypeVar("T")
 U = TypeVar("U")
 
 
+_NUMPY_TYPES = {pa.int32(): np.int32, pa.int64(): np.int64, pa.float32(): np.float32, pa.float64(): np.float64}
+
+
+def numbers(array: pa.Array) -> np.ndarray:
+    """A numeric arrow array's values (a temporal one's as int64), read from its buffer without a
+    copy. pyarrow's own ``to_numpy`` imports pandas where pandas is installed (0.15 s of an export
+    or an eval) and a cast imports pyarrow.compute (30 ms of a replay's reading)."""
+    kind = pa.int64() if pa.types.is_temporal(array.type) and array.type.bit_width == 64 else array.type
+    dtype = _NUMPY_TYPES.get(kind)
+    if dtype is None or array.null_count:
+        return np.asarray(array.to_numpy(zero_copy_only=False))
+    width = np.dtype(dtype).itemsize
+    values: np.ndarray = np.frombuffer(array.buffers()[1], dtype=dtype, count=len(array), offset=width * array.offset)
+    return values
+
+
 def nanoseconds(column: pa.ChunkedArray) -> np.ndarray:
-    """A timeline's column (timestamps or durations, ns) as int64 ns. Through numpy's datetime
-    types, not a cast: a cast imports pyarrow.compute, 30 ms of a replay's reading."""
-    values = np.asarray(column.to_numpy())
-    return values.view(np.int64) if values.dtype.kind in "mM" else values.astype(np.int64)
+    """A timeline's column (timestamps or durations, ns) as int64 ns."""
+    parts = [numbers(chunk).astype(np.int64, copy=False) for chunk in column.chunks]
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,8 +104,8 @@ class Recording:
     def scalars(self, entity: str) -> np.ndarray:
         """The first value of each row of a Scalars entity, as floats (columnar)."""
         column = self._arrow_column(entity, "scalars").combine_chunks()
-        starts = column.offsets.to_numpy()[:-1]
-        values = column.values.to_numpy(zero_copy_only=False)
+        starts = numbers(column.offsets)[:-1]
+        values = numbers(column.values)
         return np.asarray(values[starts], dtype=np.float64)
 
     def headings(self, entity: str) -> np.ndarray:
@@ -105,7 +120,7 @@ class Recording:
     def scalar_rows(self, entity: str, width: int) -> np.ndarray:
         """A Scalars entity with ``width`` values per row, as (rows, width) floats."""
         column = self._arrow_column(entity, "scalars").combine_chunks()
-        values = np.asarray(column.values.to_numpy(zero_copy_only=False), dtype=np.float64)
+        values = np.asarray(numbers(column.values), dtype=np.float64)
         if len(values) != width * len(column):
             raise RecordingError(f"{entity}: expected {width} values per row")
         return values.reshape(len(column), width)
@@ -134,10 +149,10 @@ class Recording:
     def vectors(self, entity: str, name: str) -> np.ndarray:
         """The first vector of each row (e.g. Points3D positions, Arrows3D origins), (rows, dim)."""
         column = self._arrow_column(entity, name).combine_chunks()
-        starts = column.offsets.to_numpy()[:-1]
+        starts = numbers(column.offsets)[:-1]
         fixed = column.values  # fixed_size_list<float>[dim]
         dim = fixed.type.list_size
-        flat = np.asarray(fixed.values.to_numpy(zero_copy_only=False), dtype=np.float64).reshape(-1, dim)
+        flat = np.asarray(numbers(fixed.values), dtype=np.float64).reshape(-1, dim)
         first: np.ndarray = flat[starts]
         return first
 
@@ -343,8 +358,8 @@ def upgraded(tables: dict[str, pa.Table]) -> dict[str, pa.Table]:
 
 def _first_values(table: pa.Table) -> np.ndarray:
     column = table.column(_SCALARS).combine_chunks()
-    values = np.asarray(column.values.to_numpy(zero_copy_only=False), dtype=np.float64)
-    first: np.ndarray = values[column.offsets.to_numpy()[:-1]]
+    values = np.asarray(numbers(column.values), dtype=np.float64)
+    first: np.ndarray = values[numbers(column.offsets)[:-1]]
     return first
 
 

@@ -7,6 +7,7 @@ them row by row.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -223,8 +224,13 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
     return styles
 
 
-#: Entity path → its static style.
-ENTITY_STYLES = _entity_styles()
+@functools.cache
+def entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
+    """Entity path → its static style, made on first use: a command that only reads recordings
+    (export, check) does not build them (where pandas is importable, pyarrow's first conversion
+    imports it: 0.25 s)."""
+    return _entity_styles()
+
 
 #: Height above the floor per map entity (m): seen from above, the higher is drawn over the
 #: lower, so the estimate is never hidden under the truth it follows.
@@ -330,7 +336,7 @@ class Styles:
                 continue
             self._done.add(entity)
             own = _pose_source_styles(self.pose_source) if self.pose_source != MOCAP.label else {}
-            for style in own.get(entity, ENTITY_STYLES.get(entity, ())):
+            for style in own.get(entity, entity_styles().get(entity, ())):
                 rec.log(entity, style, static=True)
 
 
@@ -341,7 +347,6 @@ __all__ = [
     "CW",
     "DEAD_RECKONING",
     "EMERGENCY_STOP",
-    "ENTITY_STYLES",
     "ESTIMATE",
     "INNOVATION",
     "LEFT",
@@ -363,5 +368,6 @@ __all__ = [
     "TRUTH",
     "Source",
     "Styles",
+    "entity_styles",
     "layer_z",
 ]

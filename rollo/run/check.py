@@ -38,7 +38,7 @@ from rollo.metrics.consistency import MISTUNED_INSIDE_FRACTION, Consistency, tun
 from rollo.numerics.chi2 import CHI2_3DOF_97P5
 from rollo.numerics.covariance import covariance_from_upper
 from rollo.record import paths
-from rollo.record.reader import Recording, read_recording
+from rollo.record.reader import Recording, numbers, read_recording
 from rollo.robot.protocol import STOP, STOP_BURST
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"
@@ -346,8 +346,11 @@ def nonfinite_rows(recording: Recording, entity: str) -> tuple[int, np.ndarray]:
             current = pc.list_flatten(current)
         if not pa.types.is_floating(current.type):
             continue
-        valid = ~np.asarray(current.is_null().to_numpy(zero_copy_only=False), dtype=bool)
-        values = np.asarray(current.to_numpy(zero_copy_only=False), dtype=np.float64)
+        if current.null_count:
+            valid = ~np.asarray(current.is_null().to_numpy(zero_copy_only=False), dtype=bool)
+        else:
+            valid = np.ones(len(current), dtype=bool)
+        values = np.asarray(numbers(current), dtype=np.float64)
         checked += int(valid.sum())
         bad_rows.append(parents[valid & ~np.isfinite(values)])
     rows = np.unique(np.concatenate(bad_rows)) if bad_rows else np.zeros(0, dtype=np.int64)

@@ -66,6 +66,15 @@ def test_a_run_exported_reads_back_as_the_run(replayed: tuple[Path, Path, Path],
     t_cmd, v, _ = read_control(bag, COMMAND)
     assert len(t_cmd) == recording.rows(paths.WHEEL_SPEEDS) and v.max() > 0.0
     assert invoke_rollo(["export", str(run), "-o", str(bag)]).returncode == 1  # exists: not replaced
+    if name.endswith(".bag"):  # ROS 1's header counts its topic's messages from 0, as a publisher's
+        from rosbags.typesys import Stores, get_typestore
+
+        store = get_typestore(Stores.ROS1_NOETIC)
+        with Reader1(bag) as reader:
+            for topic in (ESTIMATE, MOCAP, COMMAND):
+                connections = [c for c in reader.connections if c.topic == topic]
+                seqs = [store.deserialize_ros1(raw, c.msgtype).header.seq for c, _, raw in reader.messages(connections)]
+                assert seqs == list(range(len(seqs))), topic
 
 
 def test_evo_reads_the_exported_estimate_as_the_tum_export(replayed: tuple[Path, Path, Path], tmp_path: Path) -> None:

@@ -8,7 +8,7 @@ import itertools
 
 import rerun as rr
 
-from rollo.record.style import ENTITY_STYLES, MEANINGS, PARTS, RGB, Source
+from rollo.record.style import MEANINGS, PARTS, RGB, Source, entity_styles
 
 #: Hues closer than this read as one colour; greys closer than this in level too.
 MIN_HUE_DEG = 15.0
@@ -55,7 +55,7 @@ def _colors(style: object) -> list[RGB]:
 
 def test_every_colour_a_style_draws_is_a_meaning_s() -> None:
     known: dict[RGB, Source] = {m.color: m for m in (*MEANINGS, *PARTS)}
-    drawn = {entity: _colors(style) for entity, styles in ENTITY_STYLES.items() for style in styles}
+    drawn = {entity: _colors(style) for entity, styles in entity_styles().items() for style in styles}
     assert sum(len(c) for c in drawn.values()) > 50
     strays = [f"{entity}: {color}" for entity, colors in drawn.items() for color in colors if color not in known]
     assert not strays
@@ -66,4 +66,4 @@ def test_every_colour_a_style_draws_is_a_meaning_s() -> None:
     assert len({by_entity[paths.EMERGENCY], by_entity[paths.OUTAGE_BEGAN], by_entity[paths.MEASUREMENT_REJECTED]}) == 3
     assert by_entity[paths.SMOOTHED_POSE] != by_entity[paths.OUTAGE_ENDED]
     assert by_entity[paths.TWIST_LINEAR] not in (by_entity[paths.WHEEL_SPEEDS], by_entity[paths.ESTIMATE_POSE])
-    assert isinstance(ENTITY_STYLES[paths.INNOVATION_XY][0], rr.SeriesLines)  # drawn per pixel column
+    assert isinstance(entity_styles()[paths.INNOVATION_XY][0], rr.SeriesLines)  # drawn per pixel column

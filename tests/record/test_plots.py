@@ -14,7 +14,7 @@ from rollo.numerics.angles import wrap_angle
 from rollo.record import paths
 from rollo.record.filter_log import log10_of, log10_rows
 from rollo.record.reader import read_recording
-from rollo.record.style import ENTITY_STYLES, KEEP_EXTREMES, KEEP_LARGEST, Styles
+from rollo.record.style import KEEP_EXTREMES, KEEP_LARGEST, Styles, entity_styles
 from tests.conftest import invoke_rollo
 
 OFF = rr.components.AggregationPolicy.Off
@@ -27,7 +27,7 @@ def _policies(style: object) -> list[rr.components.AggregationPolicy]:
 
 
 def test_every_line_keeps_its_extremes_and_errors_their_largest_value() -> None:
-    lines = {e: s for e, styles in ENTITY_STYLES.items() for s in styles if isinstance(s, rr.SeriesLines)}
+    lines = {e: s for e, styles in entity_styles().items() for s in styles if isinstance(s, rr.SeriesLines)}
     assert len(lines) > 30
     for entity, style in lines.items():
         (policy,) = _policies(style)
@@ -36,7 +36,7 @@ def test_every_line_keeps_its_extremes_and_errors_their_largest_value() -> None:
         else:
             # steps (commands, wheel speeds, emergency stops) draw every point: nothing aggregated
             assert policy in (KEEP_EXTREMES, OFF), entity
-    banded = ENTITY_STYLES[paths.state_entity("x_m")][0]
+    banded = entity_styles()[paths.state_entity("x_m")][0]
     assert isinstance(banded, rr.SeriesLines) and banded.widths is not None
     value, plus, minus = banded.widths.as_arrow_array().to_numpy(zero_copy_only=False).tolist()
     assert value > plus == minus  # the estimate drawn heavier than its ±2σ
