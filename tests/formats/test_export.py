@@ -7,6 +7,7 @@ import re
 import signal
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -73,7 +74,10 @@ def test_a_run_exported_reads_back_as_the_run(replayed: tuple[Path, Path, Path],
         with Reader1(bag) as reader:
             for topic in (ESTIMATE, MOCAP, COMMAND):
                 connections = [c for c in reader.connections if c.topic == topic]
-                seqs = [store.deserialize_ros1(raw, c.msgtype).header.seq for c, _, raw in reader.messages(connections)]
+                messages: list[Any] = [
+                    store.deserialize_ros1(raw, c.msgtype) for c, _, raw in reader.messages(connections)
+                ]
+                seqs = [message.header.seq for message in messages]
                 assert seqs == list(range(len(seqs))), topic
 
 
