@@ -105,23 +105,25 @@ def test_calibrate_the_first_half_then_replay_eval_check_export_and_evo_agree(tm
     evo_ape = Path(sys.executable).parent / "evo_ape"  # beside this interpreter, as pip installs it
     if not evo_ape.exists():
         pytest.skip(f"evo_ape is not installed beside {sys.executable} (pip install evo)")
-    bag, results = tmp_path / "tuned.bag", tmp_path / "ape.zip"
+    bag = tmp_path / "tuned.bag"
     _ok(["export", str(tuned), "-o", str(bag)])
-    scored = subprocess.run(
-        [str(evo_ape), "bag", str(bag), "/rollo/truth", "/rollo/estimate", "--save_results", str(results)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert scored.returncode == 0, scored.stderr
-    with zipfile.ZipFile(results) as archive:
-        stats = json.loads(archive.read("stats.json"))
-    ape = _errors(whole, "estimate", "ape")
-    # to 0.1 µm: evo pairs each estimate with the nearest truth sample, eval interpolates; stamps
-    # since the epoch are floats to 0.24 µs, so a row may sit that far off the truth's sample
-    for key in ("rmse", "mean", "median", "std", "min", "max"):
-        assert stats[key] == pytest.approx(ape[key], abs=1e-7), (key, stats, ape)
+    for subject, topic in (("estimate", "/rollo/estimate"), ("smoothed", "/rollo/smoothed")):
+        results = tmp_path / f"ape-{subject}.zip"
+        scored = subprocess.run(
+            [str(evo_ape), "bag", str(bag), "/rollo/truth", topic, "--save_results", str(results)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+        assert scored.returncode == 0, scored.stderr
+        with zipfile.ZipFile(results) as archive:
+            stats = json.loads(archive.read("stats.json"))
+        ape = _errors(whole, subject, "ape")
+        # to 0.1 µm: evo pairs each estimate with the nearest truth sample, eval interpolates; stamps
+        # since the epoch are floats to 0.24 µs, so a row may sit that far off the truth's sample
+        for key in ("rmse", "mean", "median", "std", "min", "max"):
+            assert stats[key] == pytest.approx(ape[key], abs=1e-7), (subject, key, stats, ape)
+        print(f"{subject}: evo_ape on {topic} RMSE {stats['rmse'] * 1e3:.4f} mm, eval {ape['rmse'] * 1e3:.4f} mm")
     held_out = _errors(second, "estimate", "ape")["rmse"]
-    print(f"estimate APE RMSE: replay {said['estimate']['rmse']} mm, eval {ape['rmse'] * 1e3:.4f} mm,"
-          f" evo_ape {stats['rmse'] * 1e3:.4f} mm; the second half {held_out * 1e3:.4f} mm")  # fmt: skip
+    print(f"estimate APE RMSE: replay {said['estimate']['rmse']} mm; the second half {held_out * 1e3:.4f} mm")

@@ -281,20 +281,6 @@ class TwistStream:
         return len(self.t_s)
 
 
-def _time(store: Any, t_s: float) -> Any:
-    sec = math.floor(t_s)
-    nanosec = min(999_999_999, round((t_s - sec) * 1e9))
-    return store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
-
-
-def _pose_msg(store: Any, x: float, y: float, yaw: float) -> Any:
-    types = store.types
-    return types["geometry_msgs/msg/Pose"](
-        position=types["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
-        orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
-    )
-
-
 #: Where a planar (x, y, yaw) covariance's nine values go in ROS's row-major 6×6.
 _PLANAR_IN_6X6 = np.array([6 * row + column for row in _PLANAR for column in _PLANAR])
 #: z, roll and pitch are not estimated: a large variance says so (ROS's convention).
@@ -302,9 +288,10 @@ _UNESTIMATED_6X6 = np.zeros(36)
 _UNESTIMATED_6X6[[14, 21, 28]] = 1e6
 
 
-def _covariance_6x6(planar: np.ndarray) -> np.ndarray:
-    full = _UNESTIMATED_6X6.copy()
-    full[_PLANAR_IN_6X6] = planar.ravel()
+def _covariances_6x6(planar: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) planar covariances as (n, 36): ROS's row-major 6×6 of each."""
+    full = np.tile(_UNESTIMATED_6X6, (len(planar), 1))
+    full[:, _PLANAR_IN_6X6] = planar.reshape(len(planar), 9)
     return full
 
 
@@ -313,13 +300,24 @@ def _twist_msg(store: Any, v: float, w: float) -> Any:
     return store.types["geometry_msgs/msg/Twist"](linear=vector(x=v, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=w))
 
 
-def _header_type(store: Any) -> Callable[[int, float, str], Any]:
-    """std_msgs Header of the store as ``header(k, t_s, frame_id)``: ROS 1's has a sequence
-    number, the message's count on its topic from 0 (as a ROS 1 publisher's); ROS 2's has none."""
+def _stamps(t_s: np.ndarray) -> tuple[list[int], list[int], list[int]]:
+    """(sec, nanosec) of each stamp as ROS writes them (nanosec rounded, at most 999 999 999) and
+    each message's bag time (ns)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    sec = np.floor(t)
+    nanosec = np.minimum(999_999_999, np.rint((t - sec) * 1e9))
+    return sec.astype(np.int64).tolist(), nanosec.astype(np.int64).tolist(), np.rint(t * 1e9).astype(np.int64).tolist()
+
+
+def _header_type(store: Any) -> Callable[[int, int, int, str], Any]:
+    """std_msgs Header of the store as ``header(k, sec, nanosec, frame_id)``: ROS 1's has a
+    sequence number, the message's count on its topic from 0 (as a ROS 1 publisher's); ROS 2's
+    has none."""
     header = store.types["std_msgs/msg/Header"]
+    time = store.types["builtin_interfaces/msg/Time"]
     if "seq" in getattr(header, "__dataclass_fields__", {}):
-        return lambda k, t_s, frame: header(seq=k, stamp=_time(store, t_s), frame_id=frame)
-    return lambda _, t_s, frame: header(stamp=_time(store, t_s), frame_id=frame)
+        return lambda k, sec, ns, frame: header(seq=k, stamp=time(sec=sec, nanosec=ns), frame_id=frame)
+    return lambda _, sec, ns, frame: header(stamp=time(sec=sec, nanosec=ns), frame_id=frame)
 
 
 def _kind(stream: PoseStream | TwistStream) -> str:
@@ -330,35 +328,43 @@ def _kind(stream: PoseStream | TwistStream) -> str:
     return POSE_WITH_COVARIANCE if stream.poses.covariance is not None else POSE_STAMPED
 
 
-def _messages(store: Any, stream: PoseStream | TwistStream) -> Iterator[tuple[float, Any]]:
-    """The stream's messages, (stamp, message), made one at a time: a bag's 180 000 messages held
-    at once (a dozen objects each) had Python's collector walk them over and over, half of an
-    export's time."""
+def _messages(store: Any, stream: PoseStream | TwistStream) -> Iterator[tuple[int, Any]]:
+    """The stream's messages, (bag time in ns, message), made one at a time: a bag's 180 000
+    messages held at once (a dozen objects each) had Python's collector walk them over and
+    over, half of an export's time. What numpy can make for all rows at once is made so."""
     types = store.types
     header = _header_type(store)
     if isinstance(stream, TwistStream):
-        rows = zip(stream.t_s.tolist(), stream.v_m_s.tolist(), stream.w_rad_s.tolist(), strict=True)
-        for k, (t, v, w) in enumerate(rows):
-            yield t, types[TWIST_STAMPED](header=header(k, t, ROBOT_FRAME), twist=_twist_msg(store, v, w))
+        sec, nanosec, bag_ns = _stamps(stream.t_s)
+        rows = zip(stream.v_m_s.tolist(), stream.w_rad_s.tolist(), strict=True)
+        for k, (v, w) in enumerate(rows):
+            msg = types[TWIST_STAMPED](header=header(k, sec[k], nanosec[k], ROBOT_FRAME), twist=_twist_msg(store, v, w))
+            yield bag_ns[k], msg
         return
     poses = stream.poses
     kind = _kind(stream)
-    for i, (t, (x, y, yaw)) in enumerate(zip(poses.t_s.tolist(), poses.pose.tolist(), strict=True)):
-        stamp = header(i, t, WORLD_FRAME)
-        pose = _pose_msg(store, x, y, yaw)
+    sec, nanosec, bag_ns = _stamps(poses.t_s)
+    half = 0.5 * poses.pose[:, 2]
+    xy = poses.pose[:, :2].T.tolist()
+    columns = zip(xy[0], xy[1], np.sin(half).tolist(), np.cos(half).tolist(), strict=True)
+    covariance = None if poses.covariance is None else _covariances_6x6(poses.covariance)
+    pose_type, point, quaternion = (types[f"geometry_msgs/msg/{name}"] for name in ("Pose", "Point", "Quaternion"))
+    for i, (x, y, qz, qw) in enumerate(columns):
+        stamp = header(i, sec[i], nanosec[i], WORLD_FRAME)
+        pose = pose_type(position=point(x=x, y=y, z=0.0), orientation=quaternion(x=0.0, y=0.0, z=qz, w=qw))
         if kind == POSE_STAMPED:
-            yield t, types[POSE_STAMPED](header=stamp, pose=pose)
+            yield bag_ns[i], types[POSE_STAMPED](header=stamp, pose=pose)
             continue
-        cov = _covariance_6x6(poses.covariance[i]) if poses.covariance is not None else np.zeros(36)
+        cov = covariance[i] if covariance is not None else np.zeros(36)
         with_cov = types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov)
         if kind == POSE_WITH_COVARIANCE:
-            yield t, types[POSE_WITH_COVARIANCE](header=stamp, pose=with_cov)
+            yield bag_ns[i], types[POSE_WITH_COVARIANCE](header=stamp, pose=with_cov)
             continue
         assert stream.twist is not None
         twist = types["geometry_msgs/msg/TwistWithCovariance"](
             twist=_twist_msg(store, *stream.twist[i].tolist()), covariance=np.zeros(36)
         )
-        yield t, types[ODOMETRY](header=stamp, child_frame_id=ROBOT_FRAME, pose=with_cov, twist=twist)
+        yield bag_ns[i], types[ODOMETRY](header=stamp, child_frame_id=ROBOT_FRAME, pose=with_cov, twist=twist)
 
 
 #: A bag's writer tells its progress every this many messages.
@@ -390,8 +396,8 @@ def write_bag(
                 continue
             kind = _kind(stream)
             connection = writer.add_connection(stream.topic, kind, typestore=store)
-            for t, msg in _messages(store, stream):
-                writer.write(connection, round(t * 1e9), serialize(msg, kind))
+            for bag_ns, msg in _messages(store, stream):
+                writer.write(connection, bag_ns, serialize(msg, kind))
                 written += 1
                 if progress is not None and not written % PROGRESS_EVERY:
                     progress(written, total)

@@ -40,6 +40,8 @@ from rollo.run import Report
 from rollo.run.eval import dead_reckoning, recorded_trajectory
 
 ESTIMATE = "/rollo/estimate"
+#: The RTS smoother's trajectory of a ``replay --smooth`` run, with its covariance
+SMOOTHED = "/rollo/smoothed"
 MOCAP = "/rollo/mocap"
 TRUTH = "/rollo/truth"
 COMMAND = "/rollo/cmd_vel"
@@ -76,6 +78,12 @@ def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
             upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
             estimate = replace(estimate, covariance=covariance_from_upper(upper))
         streams.append(PoseStream(ESTIMATE, estimate))
+    if recording.rows(paths.smoothed_entity("x_m")):  # a replay --smooth: the best trajectory afterwards
+        smoothed = recording.estimate_rows(paths.smoothed_entity)
+        if recording.rows(paths.SMOOTHED_COVARIANCE) == len(smoothed):
+            upper = recording.scalar_rows(paths.SMOOTHED_COVARIANCE, len(paths.COVARIANCE_FIELDS))
+            smoothed = replace(smoothed, covariance=covariance_from_upper(upper))
+        streams.append(PoseStream(SMOOTHED, smoothed))
     for topic, entity, heading, field in (
         (MOCAP, paths.MOCAP_POSE, paths.MOCAP_POSE, "positions"),
         (TRUTH, paths.TRUTH_POSE, paths.TRUTH_POSE, "positions"),
