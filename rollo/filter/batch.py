@@ -41,6 +41,25 @@ from rollo.numerics.timeseries import Odometry
 from rollo.numerics.trajectory import Trajectory
 from rollo.robot.kinematics import AXLE_LENGTH_M, WHEEL_RADIUS_M
 
+#: A prediction row this close to a measurement (or to the row before it) is that row: a grid time
+#: and a measurement's stamp equal but for floating point (0.24 µs apart at 2009's stamps) made
+#: two rows of one instant, and evo a zero time step (s).
+SAME_ROW_S = 1e-6
+
+
+def _apart(predictions: np.ndarray, t_meas: np.ndarray) -> np.ndarray:
+    """The sorted ``predictions`` at least :data:`SAME_ROW_S` from every measurement and from
+    the prediction kept before them."""
+    if not len(predictions):
+        return predictions
+    after = np.clip(np.searchsorted(t_meas, predictions), 0, len(t_meas) - 1)
+    before = np.clip(after - 1, 0, len(t_meas) - 1)
+    nearest = np.minimum(np.abs(t_meas[after] - predictions), np.abs(predictions - t_meas[before]))
+    kept: np.ndarray = predictions[nearest >= SAME_ROW_S]
+    if len(kept):
+        kept = kept[np.append(True, np.diff(kept) >= SAME_ROW_S)]
+    return kept
+
 
 def _event_times(t_meas: np.ndarray, end_s: float, config: FilterConfig) -> tuple[np.ndarray, np.ndarray]:
     """Event times (measurements and outage prediction rows) and which ones are measurements."""
@@ -55,7 +74,7 @@ def _event_times(t_meas: np.ndarray, end_s: float, config: FilterConfig) -> tupl
         first = math.ceil(t_meas[0] / config.grid_s) * config.grid_s
         extra.append(first + config.grid_s * np.arange(max(0, math.ceil((bounds[-1] - first) / config.grid_s))))
     predictions = np.concatenate(extra) if extra else np.zeros(0)
-    predictions = np.setdiff1d(predictions[(predictions > t_meas[0]) & (predictions <= bounds[-1])], t_meas)
+    predictions = _apart(np.unique(predictions[(predictions > t_meas[0]) & (predictions <= bounds[-1])]), t_meas)
     times = np.concatenate([t_meas, predictions])
     is_meas = np.concatenate([np.ones(len(t_meas), dtype=bool), np.zeros(len(predictions), dtype=bool)])
     order = np.argsort(times, kind="stable")

@@ -182,3 +182,18 @@ def test_a_first_compile_is_told_once_and_a_cached_one_is_not(monkeypatch: pytes
         monkeypatch.setattr(jit, "_DISPATCHERS", {})
         jit.compile_in_place({"kernel": kernel}, ["kernel"])
     assert told == ["compiling the filter's kernels with numba: once after install, a few seconds (then cached)"]
+
+
+def test_a_grid_row_a_float_rounding_from_a_measurement_is_that_measurement_s_row() -> None:
+    """MRCLAM's stamps are 2009's, 1.2e9 s: a 0.1 s grid time and a measurement stamp that are the
+    same instant differ by 0.24 µs, and were two rows (evo: a zero time step)."""
+    from rollo.filter.batch import SAME_ROW_S, _event_times
+
+    t0 = 1.248e9
+    t_meas = t0 + np.array([0.0, 0.2, 0.4, 0.6])
+    t_meas[1] = np.nextafter(t_meas[1], np.inf)  # 0.24 µs off the grid's 0.2
+    times, is_meas = _event_times(t_meas, float(t_meas[-1]), FilterConfig(grid_s=0.1))
+    assert np.all(np.diff(times) >= SAME_ROW_S)
+    assert times[is_meas].tolist() == t_meas.tolist()  # every measurement a row of its own
+    grid = times[~is_meas]
+    assert len(grid) == 3 and np.allclose(grid - t0, [0.1, 0.3, 0.5], atol=1e-6)  # 0.2 and 0.4 are the measurements'

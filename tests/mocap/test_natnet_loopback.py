@@ -206,8 +206,10 @@ def test_stream_end_to_end_with_dropouts_loss_and_recovery(server: NatNetServer)
         assert xyz[ok] == pytest.approx(
             np.column_stack([np.arange(40) * 0.01, np.full(40, 0.5), np.full(40, 0.3)])[ok], abs=1e-6
         )
-        # stamps: the mocap's exposure times back on the host clock (loopback transit, µs–ms)
-        assert np.all(t - stamps >= -1e-6) and np.all(t - stamps < 0.005)
+        # stamps: the mocap's exposure times back on the host clock: loopback transit, µs–ms on an
+        # idle machine; 5 ms failed once with the suite beside CI, so the bound is the clock's
+        # (a wrong base is seconds off), not the machine's load
+        assert np.all(t - stamps >= -1e-6) and np.all(t - stamps < 0.25)
         # the stream stops: reported once, then picked up again
         server.pause(True)
         deadline = time.monotonic() + 3.0
