@@ -12,29 +12,17 @@ Run: ``python benchmarks/export_speed.py [--repeats 3] [--python OTHER_VENV/bin/
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.calibrate_speed import DATASET  # noqa: E402
+from benchmarks.calibrate_speed import DATASET, timed  # noqa: E402
 
 TARGET_S = 2.0
 OUTPUTS = ("run.bag", "run.mcap", "run_folder")
-
-
-def timed(command: list[str], cwd: Path) -> float:
-    """Seconds of a command run in ``cwd`` (not this checkout: there ``-m rollo`` would be its source)."""
-    start = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True, check=False, cwd=cwd)
-    seconds = time.perf_counter() - start
-    if done.returncode:
-        raise SystemExit(f"{' '.join(command)} failed:\n{done.stderr}")
-    return seconds
 
 
 def main() -> None:
