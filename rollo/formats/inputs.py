@@ -93,6 +93,11 @@ class ReplayInput:
         return None if self.reference is None or self.reference.logged_estimate else self.reference.poses
 
     @property
+    def truth_is_fused(self) -> bool:
+        """The truth is the stream the filter fused (MRCLAM's Vicon without noise or outages)."""
+        return self.reference is not None and self.reference.fused
+
+    @property
     def logged_estimate(self) -> Trajectory | None:
         return self.reference.poses if self.reference is not None and self.reference.logged_estimate else None
 

@@ -619,9 +619,8 @@ def _replay(
     scores = scores_against_truth(data, result, smoothed, config.timeout_s, times)
     for line in truth_lines(data, scores):
         report(line)
-    fused = data.reference is not None and data.reference.fused
     run_name = str(output) if output is not None else "RUN.rrd"
-    advice = tuning_advice(run_name, consistency_of(result, scores), truth_is_fused=fused)
+    advice = tuning_advice(run_name, consistency_of(result, scores), truth_is_fused=data.truth_is_fused)
     if advice is not None:
         report(advice)
     if settings.tum is not None:
@@ -632,7 +631,7 @@ def _replay(
             raise ReplayError(f"cannot write {settings.tum}: {exc.strerror or exc}") from None
     if opened:
         reckoning = reckoned[0] if reckoned else _reckoning(data, start)
-        recorded = Recorded(result, events, start, reckoning, phase, comparison, scores, smoothed, config.timeout_s)
+        recorded = Recorded(result, events, reckoning, phase, comparison, scores, smoothed, config.timeout_s, times)
         _record(opened[0], settings, data, recorded)
     return ReplayOutcome(result, smoothed, phase, noise, comparison, scores, output, settings.tum)
 
@@ -663,13 +662,13 @@ class Recorded:
 
     result: FilterResult
     events: list[FilterEvent]
-    start: tuple[float, np.ndarray]  # (t, x) where the filter started
     reckoning: Trajectory  # the dead reckoning from the start (its drawn rows)
     phase: float
     comparison: Comparison | None  # with a 2016 run's logged estimate
     scores: tuple[Score, ...]  # against the truth
     smoothed: Trajectory | None
     timeout_s: float  # the filter's: where the availability steps to an outage
+    times: Timelines  # the recording's timeline, run time 0 where the filter started (what it was scored on)
 
 
 def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, run: Recorded) -> None:
@@ -677,7 +676,7 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
     its close, framed on the run, with the views of what it holds)."""
     from rollo.run.recording import Recorder, framing_of
 
-    result, start, smoothed = run.result, run.start, run.smoothed
+    result, smoothed = run.result, run.smoothed
 
     epoch = data.epoch_s
     # framed on what the map shows (estimate, truth, measurements): eval frames its series the same
@@ -686,11 +685,11 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
     )
     choose = settings.blueprint
     remake = None if choose is None else (lambda framed, drawn: choose(paths.APP_REPLAY, framed, drawn))
-    recorder = Recorder(sink, epoch + float(start[0]), framing, remake)
+    recorder = Recorder(sink, run.times.origin_s, framing, remake)
     recorder.outage_timeout_s = run.timeout_s
     try:
         stated: dict[str, float | str] = {"filter_timeout_s": run.timeout_s, "pose_source": data.pose_source}
-        if data.reference is not None and data.reference.fused:
+        if data.truth_is_fused:
             stated["truth_is_fused"] = 1.0  # eval says so of the recording, as replay did
         recorder.settings(stated)
         recorder.styles.pose_source = data.pose_source  # the legend's and the plots' name of it
@@ -719,7 +718,7 @@ def _record(sink: RecordingSink, settings: ReplaySettings, data: ReplayInput, ru
             summary += f"; against the logged estimate: {run.comparison.describe()}"
         for line in truth_lines(data, run.scores):
             summary += f"; {line}"
-        recorder.event(epoch + float(start[0]), summary, level=None)
+        recorder.event(run.times.origin_s, summary, level=None)
         for event in outage_spans(run.events):  # an outage one line, at its start
             recorder.event(epoch + event.t_s, event.text, "WARN")
     finally:
