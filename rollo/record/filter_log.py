@@ -181,6 +181,16 @@ def log10_rows(values: np.ndarray) -> np.ndarray:
     return np.isfinite(v) & (v > 0)
 
 
+def nis_rows(nis: np.ndarray) -> np.ndarray:
+    """The rows of :data:`rollo.record.paths.NIS_VALUE`: (log₁₀ NIS, NIS), the log NaN where the
+    NIS has none (0: not drawn as data)."""
+    values = np.asarray(nis, dtype=np.float64)
+    logged = np.full(len(values), np.nan)
+    drawn = log10_rows(values)
+    logged[drawn] = log10_of(values[drawn])
+    return np.column_stack([logged, values])
+
+
 def _log10_series(rec: rr.RecordingStream, times: Timelines, t: np.ndarray, entity: str, values: np.ndarray) -> None:
     drawn = log10_rows(values)
     if drawn.any():
@@ -232,12 +242,8 @@ def log_filter(
             innovation_xy = scalar_rows(1e3 * result.innovation[measured, :2])  # mm: the scale it has
             rec.send_columns(paths.INNOVATION_XY, indexes=at_measured, columns=innovation_xy)
             _series(rec, at_measured, paths.INNOVATION_THETA, np.degrees(result.innovation[measured, 2]))
-            nis = result.nis[measured]
-            nis_log10 = np.full(len(nis), np.nan)  # 0 has no log: not drawn as data
-            drawn = log10_rows(nis)
-            nis_log10[drawn] = log10_of(nis[drawn])
-            both = scalar_rows(np.column_stack([nis_log10, nis]))
-            rec.send_columns(paths.NIS_VALUE, indexes=at_measured, columns=both)
+            nis = scalar_rows(nis_rows(result.nis[measured]))
+            rec.send_columns(paths.NIS_VALUE, indexes=at_measured, columns=nis)
         ends = times.columns(t[[0, -1]])
         _series(rec, ends, paths.NIS_LOWER_LOG10, log10_of(np.full(2, CHI2_3DOF_2P5)))
         _series(rec, ends, paths.NIS_UPPER_LOG10, log10_of(np.full(2, CHI2_3DOF_97P5)))

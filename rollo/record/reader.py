@@ -103,10 +103,7 @@ class Recording:
 
     def scalars(self, entity: str) -> np.ndarray:
         """The first value of each row of a Scalars entity, as floats (columnar)."""
-        column = self._arrow_column(entity, "scalars").combine_chunks()
-        starts = numbers(column.offsets)[:-1]
-        values = numbers(column.values)
-        return np.asarray(values[starts], dtype=np.float64)
+        return _first_values(self._arrow_column(entity, "scalars"))
 
     def headings(self, entity: str) -> np.ndarray:
         """A heading series (rad) wrapped to (−π, π]: the plots hold headings unwrapped."""
@@ -344,22 +341,20 @@ def upgraded(tables: dict[str, pa.Table]) -> dict[str, pa.Table]:
         out[paths.TRUTH_POSE] = truth.append_column("Points3D:positions", truth.column("Arrows3D:origins"))
     left, right = (out.pop(name, None) for name in LEGACY_WHEEL_SPEEDS)
     if left is not None and right is not None and left.num_rows == right.num_rows and paths.WHEEL_SPEEDS not in out:
-        both = np.column_stack([_first_values(left), _first_values(right)])
+        both = np.column_stack([_first_values(left.column(_SCALARS)), _first_values(right.column(_SCALARS))])
         out[paths.WHEEL_SPEEDS] = _with_scalars(left, both)
     nis = out.pop(LEGACY_NIS, None)
     if nis is not None:
-        values = _first_values(nis)
-        logged = np.full(len(values), np.nan)
-        positive = np.isfinite(values) & (values > 0)
-        logged[positive] = np.log10(values[positive])
-        out[paths.NIS_VALUE] = _with_scalars(nis, np.column_stack([logged, values]))
+        from rollo.record.filter_log import nis_rows
+
+        out[paths.NIS_VALUE] = _with_scalars(nis, nis_rows(_first_values(nis.column(_SCALARS))))
     return out
 
 
-def _first_values(table: pa.Table) -> np.ndarray:
-    column = table.column(_SCALARS).combine_chunks()
-    values = np.asarray(numbers(column.values), dtype=np.float64)
-    first: np.ndarray = values[numbers(column.offsets)[:-1]]
+def _first_values(column: pa.ChunkedArray) -> np.ndarray:
+    """The first value of each row of a list column (a Scalars column), as floats."""
+    rows = column.combine_chunks()
+    first: np.ndarray = np.asarray(numbers(rows.values)[numbers(rows.offsets)[:-1]], dtype=np.float64)
     return first
 
 
