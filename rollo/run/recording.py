@@ -492,7 +492,7 @@ class Recorder:
     def written(self) -> None:
         """Wait until Rerun has written out what was logged (an offline run, between its bulk
         calls): it encodes a whole stream's chunks at once, and what waits to be encoded is held
-        in memory (the hour-long replay's peak: 423 MB without this, 3xx MB with it)."""
+        in memory (the hour-long replay in a wheel-only venv peaked at 290 MB without this, 260 MB with it)."""
         self.sink.stream.flush()
 
     def smoothed_run(self, smoothed: Trajectory, k_sigma: float, bands_until_s: float | None) -> None:
