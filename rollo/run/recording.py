@@ -208,6 +208,9 @@ class Recorder:
         self.styles = Styles()
         self.times = Timelines(origin_s)
         self.times.state_origin(self.sink.stream)  # nothing else logs yet; a write error is told at the next call
+        # out before any row: Rerun holds static chunks back until a flush, and a file cut short
+        # (a full disk, a kill) without the origin would have rows whose stamps cannot be read
+        self.sink.stream.flush()
         #: the filter's timeout: a gap in the measurements longer than it is an outage
         self.outage_timeout_s = DEFAULT_TIMEOUT_S
         self._framing = framing

@@ -159,6 +159,18 @@ def test_a_full_disk_stops_the_run_and_keeps_what_was_written(small_disk: Path) 
     assert checked.returncode in (0, 1) and "Traceback" not in checked.stderr, checked.stderr
 
 
+def test_the_run_origin_is_written_before_any_row(tmp_path: Path) -> None:
+    # a file cut short keeps its stamps: the origin they are read from is on disk before any row
+    # (Rerun holds static chunks back until a flush; the full-disk test above lost it once)
+    from rerun.chunk import RrdReader
+
+    run = tmp_path / "run.rrd"
+    assert run_rollo(["square", "--order", "1", *SHORT, "-o", str(run)]).returncode == 0
+    chunks = [(str(c.entity_path), c.is_static) for c in RrdReader(str(run)).stream()]
+    first_row = next(i for i, (_, static) in enumerate(chunks) if not static)
+    assert (f"/__properties/{paths.SETTINGS_PROPERTY}", True) in chunks[:first_row], chunks[: first_row + 1]
+
+
 @pytest.mark.slow
 def test_a_full_disk_never_replaces_an_older_recording_with_a_cut_one(small_disk: Path) -> None:
     # issue 23, item 5: an --overwrite run that fills the disk leaves the older recording as it
