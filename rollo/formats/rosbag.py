@@ -17,6 +17,7 @@ and poses share one clock. Messages are put in stamp order; of equal stamps the 
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -370,15 +371,72 @@ def _messages(store: Any, stream: PoseStream | TwistStream) -> Iterator[tuple[in
 #: A bag's writer tells its progress every this many messages.
 PROGRESS_EVERY = 2000
 
+#: The ROS 2 releases a bag folder is written for, and the ``metadata.yaml`` version each one's
+#: rosbag2 reads (``rosbag2_storage``'s ``BagMetadata::version``): Humble reads up to 5 (its
+#: QoS profiles a YAML string); Jazzy's first releases 8; 9 (QoS profiles a YAML list, which
+#: Humble refuses) from Kilted on.
+ROS2_METADATA_VERSIONS = {"humble": 5, "jazzy": 8, "kilted": 9, "rolling": 9}
+#: The oldest ROS 2 release still supported (Humble, until May 2027): what every newer one reads too.
+DEFAULT_ROS2_DISTRO = "humble"
+#: The metadata fields that came with a version (rosbag2's ``yaml.hpp``): older ones go without.
+_METADATA_FIELD_SINCE = {"custom_data": 6, "ros_distro": 8}
+_TOPIC_FIELD_SINCE = {"type_description_hash": 7}
+
+
+def metadata_for_version(information: dict[str, Any], version: int) -> dict[str, Any]:
+    """A ``rosbag2_bagfile_information`` as ``version`` writes it: the fields that came later left
+    out (rosbags writes 8 or 9; 5 to 7 are 8 without them, the QoS profiles a string in both)."""
+    if version >= 8:
+        return {**information, "version": version}
+    kept = {k: v for k, v in information.items() if _METADATA_FIELD_SINCE.get(k, 0) <= version}
+    kept["version"] = version
+    kept["topics_with_message_count"] = [
+        {
+            **topic,
+            "topic_metadata": {
+                k: v for k, v in topic["topic_metadata"].items() if _TOPIC_FIELD_SINCE.get(k, 0) <= version
+            },
+        }
+        for topic in information["topics_with_message_count"]
+    ]
+    return kept
+
+
+def _rewrite_metadata(folder: Path, version: int) -> None:
+    """The folder's ``metadata.yaml`` (and the copy in its sqlite3 database) at ``version``."""
+    import sqlite3
+    from io import StringIO
+
+    from ruamel.yaml import YAML
+
+    yaml = YAML(typ="safe")
+    yaml.default_flow_style = False
+    path = folder / "metadata.yaml"
+    written = yaml.load(path.read_text())
+    information = metadata_for_version(written["rosbag2_bagfile_information"], version)
+    text = StringIO()
+    yaml.dump({"rosbag2_bagfile_information": information}, text)
+    path.write_text(text.getvalue())
+    for database in folder.glob("*.db3"):  # Iron and later read the metadata kept in the database
+        inner = StringIO()
+        yaml.dump(information, inner)
+        with contextlib.closing(sqlite3.connect(database)) as connection, connection:
+            connection.execute(
+                "UPDATE metadata SET metadata_version = ?, metadata = ?", (version, inner.getvalue().strip())
+            )
+
 
 def write_bag(
     path: Path,
     streams: list[PoseStream | TwistStream],
     progress: Callable[[int, int], None] | None = None,
+    ros2_distro: str = DEFAULT_ROS2_DISTRO,
 ) -> None:
     """A bag of the streams, by ``path``'s suffix: ``.bag`` a ROS 1 bag, ``.mcap`` a single MCAP
     file, else a ROS 2 bag folder (sqlite3). Each message's bag time is its header stamp.
-    ``progress(written, total)`` is told every :data:`PROGRESS_EVERY` messages and at the end."""
+    ``progress(written, total)`` is told every :data:`PROGRESS_EVERY` messages and at the end.
+    A ROS 2 bag is written for ``ros2_distro`` (:data:`ROS2_METADATA_VERSIONS`): its metadata's
+    version, and the form of its topics' QoS profiles (in an MCAP file's channels too)."""
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
@@ -408,10 +466,13 @@ def write_bag(
         with Writer1(path) as ros1:
             each(ros1, store.serialize_ros1)
         return
+    version = ROS2_METADATA_VERSIONS[ros2_distro]
     folder = path.with_name(path.name + ".folder") if path.suffix == ".mcap" else path
     plugin = StoragePlugin.MCAP if path.suffix == ".mcap" else StoragePlugin.SQLITE3
-    with Writer2(folder, version=9, storage_plugin=plugin) as ros2:
+    with Writer2(folder, version=9 if version >= 9 else 8, storage_plugin=plugin) as ros2:
         each(ros2, store.serialize_cdr)
+    if version < 8 and path.suffix != ".mcap":
+        _rewrite_metadata(folder, version)
     if path.suffix == ".mcap":  # one file: the folder's only MCAP, its metadata left out
         (inner,) = folder.glob("*.mcap")
         inner.replace(path)
@@ -422,7 +483,9 @@ def write_bag(
 
 __all__ = [
     "CONTROL_TYPES",
+    "DEFAULT_ROS2_DISTRO",
     "POSE_TYPES",
+    "ROS2_METADATA_VERSIONS",
     "PoseStream",
     "RosbagError",
     "Topic",
@@ -430,6 +493,7 @@ __all__ = [
     "header_offset_s",
     "is_bag",
     "list_topics",
+    "metadata_for_version",
     "read_control",
     "read_poses",
     "topic_type",

@@ -27,7 +27,7 @@ from rosbags.rosbag1 import WriterError as WriterError1
 from rosbags.rosbag2 import WriterError as WriterError2
 
 from rollo.errors import RolloError
-from rollo.formats.rosbag import PoseStream, TwistStream, write_bag
+from rollo.formats.rosbag import DEFAULT_ROS2_DISTRO, PoseStream, TwistStream, write_bag
 from rollo.io.files import partial_path
 from rollo.numerics.covariance import covariance_from_upper
 from rollo.numerics.trajectory import Trajectory
@@ -148,11 +148,18 @@ def _remove(path: Path) -> None:
             path.unlink()
 
 
-def export_run(run: Path, output: Path, overwrite: bool = False, status: Report | None = None) -> ExportOutcome:
+def export_run(
+    run: Path,
+    output: Path,
+    overwrite: bool = False,
+    status: Report | None = None,
+    ros2_distro: str = DEFAULT_ROS2_DISTRO,
+) -> ExportOutcome:
     """Write the run as a bag at ``output`` (kind by its suffix, see :data:`BAG_KINDS`): written
     beside and put in place at the end, so a failed or interrupted export leaves an older output
     as it was and nothing of its own behind; ``overwrite`` replaces only a bag. ``status`` is
-    told what is being done ("exporting RUN | reading", "… | 2000/13060 messages")."""
+    told what is being done ("exporting RUN | reading", "… | 2000/13060 messages"). A ROS 2 bag
+    is written for ``ros2_distro`` (:data:`rollo.formats.rosbag.ROS2_METADATA_VERSIONS`)."""
     output = Path(os.path.abspath(output))  # "-o ." names the folder it is
     kind = BAG_KINDS.get(output.suffix)
     if kind is None:
@@ -171,7 +178,8 @@ def export_run(run: Path, output: Path, overwrite: bool = False, status: Report 
         with signals_held():
             work.mkdir()
         bag = work / output.name
-        write_bag(bag, streams, lambda done, total: tell(f"exporting {run.name} | {done}/{total} messages"))
+        progress = lambda done, total: tell(f"exporting {run.name} | {done}/{total} messages")  # noqa: E731
+        write_bag(bag, streams, progress, ros2_distro)
         with signals_held():  # the old output out, the new one in: whole, or not at all
             if output.is_dir():
                 os.replace(output, old)

@@ -97,6 +97,26 @@ def test_evo_reads_the_exported_estimate_as_the_tum_export(replayed: tuple[Path,
         assert trajectory.positions_xyz[:, 1] == pytest.approx(y_tum, abs=1e-6)
 
 
+def test_export_writes_for_the_ros2_release_asked_and_refuses_it_for_ros1(
+    replayed: tuple[Path, Path, Path], tmp_path: Path
+) -> None:
+    import yaml
+
+    run, _, _ = replayed
+    metadata = tmp_path / "k" / "metadata.yaml"
+    done = invoke_rollo(["export", str(run), "-o", str(tmp_path / "k"), "--ros2-distro", "kilted"])
+    assert done.returncode == 0, done.stderr
+    assert yaml.safe_load(metadata.read_text())["rosbag2_bagfile_information"]["version"] == 9
+    done = invoke_rollo(["export", str(run), "-o", str(tmp_path / "k"), "--overwrite"])  # the default: Humble's
+    assert done.returncode == 0, done.stderr
+    assert yaml.safe_load(metadata.read_text())["rosbag2_bagfile_information"]["version"] == 5
+    done = invoke_rollo(["export", str(run), "-o", str(tmp_path / "r.bag"), "--ros2-distro", "jazzy"])
+    assert done.returncode == 2 and done.stderr.strip() == (
+        "rollo export: error: --ros2-distro is for a ROS 2 bag (a .mcap or a folder), not a ROS 1 .bag (see --help)"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k"]
+
+
 def test_export_refuses_what_it_cannot_write(replayed: tuple[Path, Path, Path], tmp_path: Path) -> None:
     run, _, _ = replayed
     done = invoke_rollo(["export", str(run), "-o", str(tmp_path / "run.txt")])
