@@ -86,6 +86,8 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
                 recorder.datagram(received.t_s, received.datagram)
 
         harness = SimHarness(robot, server, on_samples=sim_output(recorder, natnet), on_datagram=on_datagram)
+        if natnet is not None:
+            natnet.serve_from(harness)  # each frame's sample taken at its own time, as Motive's
 
         def tell_end() -> None:
             left = ignored.flush(clock.now_s())

@@ -301,6 +301,7 @@ class Target:
                 else:
                     self.harness.start(clock)
                 if self.natnet_server is not None:
+                    self.natnet_server.serve_from(self.harness)  # each frame's sample taken on time
                     self.natnet_server.start()
                 self.description = f"simulator ({'virtual' if virtual else 'wall'} clock, {self.server.endpoint})"
             else:

@@ -6,6 +6,12 @@ server info, Y up, one frame per mocap sample (120 Hz by default) at the sample'
 the wall clock. A dropout is an untracked frame. The mocap clock starts at zero when the server
 starts and ticks at :data:`CLOCK_HZ`.
 
+Paced as Motive paces them: a server given its simulator (:meth:`NatNetServer.serve_from`) wakes
+at each sample's own time on the monotonic clock, has the simulator take it then, and sends it at
+its arrival, one frame per period; a late wake-up sends that frame late, not a burst of frames
+queued meanwhile. Frame numbers count every frame since the server started, sent or not (no
+client, streaming paused), as Motive counts them: one count for every client.
+
 Where the frames go, as Motive does it:
 
 - unicast: to each client's own address, the one its connect request and keep-alives came from
@@ -19,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import select
 import socket
 import struct
@@ -27,6 +34,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 from rollo.errors import EndpointError
 from rollo.io.link import Endpoint, bind_udp, bound_endpoint, drain
@@ -66,6 +74,20 @@ CAMERA_LATENCY_S = 0.004
 #: frames stop (clients keep alive every second; one that quit without a word is forgotten).
 CLIENT_TIMEOUT_S = 10.0
 _FLOAT32 = struct.Struct("<6f")
+#: How often the server looks at its command socket when no frame is due sooner (s).
+REQUEST_POLL_S = 0.01
+
+
+class SampleSource(Protocol):
+    """Where the frames' samples come from: the simulator, asked to take each one on time."""
+
+    def next_sample_s(self) -> float:
+        """When the next sample is taken (the server's clock, s)."""
+        ...
+
+    def catch_up(self, t_s: float) -> None:
+        """Take the samples due by ``t_s`` now (they come back through :meth:`NatNetServer.publish`)."""
+        ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,6 +170,11 @@ class NatNetServer:
         self._paused = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._source: SampleSource | None = None
+        # a sample published from another thread wakes the server's wait at once
+        self._wake_read, self._wake_write = os.pipe()
+        os.set_blocking(self._wake_read, False)
+        os.set_blocking(self._wake_write, False)
 
     @property
     def endpoint(self) -> Endpoint:
@@ -175,6 +202,12 @@ class NatNetServer:
                 strict=True,
             ):
                 self._queue.append((arrival, stamp, motive_body(self.config.body_id, x, y, th, ok)))
+        with contextlib.suppress(BlockingIOError):  # a wake-up already pending is enough
+            os.write(self._wake_write, b"\0")
+
+    def serve_from(self, source: SampleSource) -> None:
+        """Pace the frames on ``source``'s samples: each taken at its own time (see the module)."""
+        self._source = source
 
     def pause(self, paused: bool) -> None:
         """Stop (or resume) sending frames, as if Motive's streaming were switched off."""
@@ -225,15 +258,32 @@ class NatNetServer:
         self._thread = threading.Thread(target=self._run, name="rollo-natnet-server", daemon=True)
         self._thread.start()
 
+    def _next_due_s(self) -> float | None:
+        """The next moment there is work: a queued frame's arrival, or the next sample's time."""
+        with self._lock:
+            due = self._queue[0][0] if self._queue else None
+        source = self._source
+        if source is not None:
+            taken = source.next_sample_s()
+            due = taken if due is None else min(due, taken)
+        return due
+
     def _run(self) -> None:
         while not self._stop.is_set():
-            with self._lock:
-                next_due = self._queue[0][0] if self._queue else None
+            due = self._next_due_s()
             now = self.clock()
-            timeout = 0.01 if next_due is None else min(0.01, max(0.0, next_due - now))
-            ready, _, _ = select.select([self._socket], [], [], timeout)
-            if ready:
+            timeout = REQUEST_POLL_S if due is None else min(REQUEST_POLL_S, max(0.0, due - now))
+            requests = self._socket.fileno()
+            ready, _, _ = select.select([requests, self._wake_read], [], [], timeout)
+            if self._wake_read in ready:
+                with contextlib.suppress(BlockingIOError):
+                    os.read(self._wake_read, 4096)
+            if requests in ready:
                 self._serve_requests()
+            now = self.clock()
+            source = self._source
+            if source is not None and now >= source.next_sample_s():
+                source.catch_up(now)  # the sample taken now, not at the simulator's next step
             self._send_due(self.clock())
 
     def _serve_requests(self) -> None:
@@ -251,6 +301,7 @@ class NatNetServer:
         for client in gone:
             del self.clients[client]
         if self._paused or (not self.clients and self.config.multicast_group is None):
+            self._frame_number += len(due)  # Motive counts the frames it does not send too
             return
         group = self.config.multicast_group
         for _, stamp, body in due:
@@ -271,6 +322,9 @@ class NatNetServer:
         self.stop()
         self._socket.close()
         self._data.close()
+        for end in (self._wake_read, self._wake_write):
+            with contextlib.suppress(OSError):
+                os.close(end)
 
 
 __all__ = [
@@ -278,5 +332,6 @@ __all__ = [
     "DEFAULT_MULTICAST_GROUP",
     "NatNetServer",
     "NatNetServerConfig",
+    "SampleSource",
     "motive_body",
 ]

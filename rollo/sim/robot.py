@@ -151,6 +151,11 @@ class SimulatedRollo:
     def _grid_s(self, k: int) -> float:
         return self._start_s + k * self.step_s
 
+    @property
+    def next_sample_s(self) -> float:
+        """When the next mocap sample is taken (its stamp): :meth:`advance_to` past it makes it."""
+        return self._grid_s(self._next_k)
+
     def _interval_noise(self, first: int, last: int) -> np.ndarray:
         """Relative wheel noise (n, 2) of grid intervals first..last; one draw per interval."""
         count = last - first + 1

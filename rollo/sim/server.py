@@ -168,6 +168,19 @@ class SimHarness:
                     self._advance(now)
                     self._apply(batch, now)
 
+    # --- a Motive stand-in's pacing (rollo.sim.natnet_server.SampleSource) ---------------------
+
+    def next_sample_s(self) -> float:
+        """When the robot's next mocap sample is taken."""
+        return self.robot.next_sample_s
+
+    def catch_up(self, t_s: float) -> None:
+        """Move the robot to ``t_s`` now (from another thread: a stand-in whose frame is due),
+        its samples out as every advance's are."""
+        with self._lock:
+            if t_s > self.robot.t_s:
+                self._advance(t_s)
+
     def stop(self, clock: Clock | None = None) -> None:
         """Stop the background thread and take the last datagrams (e.g. the final stop burst)."""
         self._stop.set()

@@ -21,12 +21,12 @@ COMMAND_PORT = 1510  # Motive's default: the namespace has no other user of it
 LISTEN_S = 1.5
 
 
-def start_stand_in(multicast: bool) -> subprocess.Popen[str]:
-    args = [sys.executable, "-m", "rollo", "sim", "--natnet", f"127.0.0.1:{COMMAND_PORT}", "--duration", "8"]
+def start_stand_in(multicast: bool, python: str = sys.executable) -> subprocess.Popen[str]:
+    args = [python, "-m", "rollo", "sim", "--natnet", f"127.0.0.1:{COMMAND_PORT}", "--duration", "8"]
     args += ["--listen", "127.0.0.1:0"]
     args += ["--natnet-multicast", GROUP] if multicast else []
     args += ["-o", f"/tmp/rollo-natnet-probe-{'m' if multicast else 'u'}.rrd", "--overwrite"]
-    sim = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
+    sim = subprocess.Popen(args, stderr=subprocess.PIPE, text=True, cwd="/")  # the installed rollo, not a source tree
     assert sim.stderr is not None
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline:
@@ -105,8 +105,9 @@ def natnet_package() -> dict[str, object]:
 
 def main() -> None:
     mode = sys.argv[1]
-    multicast = mode == "multicast"
-    sim = start_stand_in(multicast)
+    multicast = mode in ("multicast", "share")  # share: the benchmark's, libmotioncapture's share of the frames
+    # the benchmark's before and after: another install's stand-in, read by this one's clients
+    sim = start_stand_in(multicast, sys.argv[2] if len(sys.argv) > 2 else sys.executable)
     try:
         other = libmotioncapture() if multicast else natnet_package()
         ours = rollo_client(multicast)

@@ -72,8 +72,10 @@ def _assert_rollo_client(received: dict[str, object]) -> None:
 def test_multicast_reaches_libmotioncapture_and_rollos_client() -> None:
     result = _private_network_probe("multicast")
     independent = result["independent"]
-    # libmotioncapture keeps the newest frame of each read: fewer reads than frames, all of them fresh
-    assert int(str(independent["frames"])) >= EXPECTED / 2, independent
+    # libmotioncapture keeps the newest frame of each read: frames that come in a burst are lost
+    # to it; paced as Motive paces them (issue 28, item 4) it takes ≥ 95 % of those due
+    share = int(str(independent["frames"])) / (float(str(independent["seconds"])) * 120.0)
+    assert share >= 0.95, independent
     assert float(str(independent["height_m"])) == pytest.approx(0.12, abs=1e-6)  # Motive's Y up: the height
     _assert_rollo_client(result["rollo"])
     assert result["rollo"]["data_socket"] is True  # the group joined at the data port

@@ -31,6 +31,7 @@ from rollo.mocap.natnet import (
     RigidBody,
     RigidBodyDescription,
     connect_request,
+    decode_frame,
     decode_packet,
     encode_frame,
     encode_model_definitions,
@@ -353,3 +354,96 @@ def test_the_stand_in_forgets_clients_that_went_silent() -> None:
         assert list(server.clients) == [("127.0.0.1", 20_000)]
     finally:
         server.close()
+
+
+# --- issue 28, item 4: Motive's pacing and frame count -------------------------------------------
+
+
+def _frame_numbers(sock: socket.socket, count: int, timeout_s: float = 3.0) -> list[int]:
+    numbers: list[int] = []
+    deadline = time.monotonic() + timeout_s
+    while len(numbers) < count and time.monotonic() < deadline:
+        try:
+            message_id, payload = split_message(sock.recv(65536))
+        except TimeoutError:
+            continue
+        if message_id == 7:  # NAT_FRAMEOFDATA
+            numbers.append(decode_frame(payload, (3, 0)).frame_number)
+    return numbers
+
+
+def test_frame_numbers_count_every_frame_since_the_start_for_every_client() -> None:
+    now = [1000.0]
+    server = NatNetServer(Endpoint("127.0.0.1", 0), NatNetServerConfig(), clock=lambda: now[0])
+    try:
+        with (
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as first,
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as second,
+        ):
+            for sock in (first, second):
+                sock.bind(("127.0.0.1", 0))
+                sock.settimeout(0.5)
+            t = now[0] + np.arange(9) / 120.0
+            server.publish(samples(t, np.zeros(9), np.ones(9, bool)))
+            now[0] = float(t[2])
+            server._send_due(now[0])  # three frames with no client: counted, not sent
+            server.answer(connect_request(), first.getsockname())
+            now[0] = float(t[5])
+            server._send_due(now[0])
+            server.answer(connect_request(), second.getsockname())  # joins later
+            now[0] = float(t[8])
+            server._send_due(now[0])
+            assert _frame_numbers(first, 6) == [4, 5, 6, 7, 8, 9]
+            assert _frame_numbers(second, 3) == [7, 8, 9]  # Motive's count, not one of its own
+    finally:
+        server.close()
+
+
+class _Grid:
+    """A sample source on a 120 Hz grid, as the simulator is: each sample taken when asked."""
+
+    def __init__(self, server: NatNetServer, start_s: float) -> None:
+        self.server, self.start_s, self.k, self.asked = server, start_s, 0, 0
+
+    def next_sample_s(self) -> float:
+        return self.start_s + self.k / 120.0
+
+    def catch_up(self, t_s: float) -> None:
+        self.asked += 1
+        last = math.floor((t_s - self.start_s) * 120.0 + 1e-9)
+        t = self.start_s + np.arange(self.k, last + 1) / 120.0
+        self.k = last + 1
+        self.server.publish(samples(t, np.zeros(len(t)), np.ones(len(t), bool)))
+
+
+@pytest.mark.wallclock
+def test_frames_are_paced_one_per_period_from_the_sample_s_time() -> None:
+    # wall-clock bound, as the issue asks (the benchmark has the idle and loaded figures):
+    # every frame leaves at its sample's time, not with the next step's batch
+    server = NatNetServer(Endpoint("127.0.0.1", 0), NatNetServerConfig(), clock=time.monotonic)
+    grid = _Grid(server, time.monotonic() + 0.2)
+    server.serve_from(grid)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(0.5)
+        server.answer(connect_request(), sock.getsockname())
+        server.start()
+        try:
+            arrivals: list[float] = []
+            stamps: list[float] = []
+            deadline = time.monotonic() + 5.0
+            while len(arrivals) < 240 and time.monotonic() < deadline:
+                try:
+                    message_id, payload = split_message(sock.recv(65536))
+                except TimeoutError:
+                    continue
+                if message_id == 7:
+                    arrivals.append(time.monotonic())
+                    stamps.append(decode_frame(payload, (3, 0)).timestamp_s)
+        finally:
+            server.close()
+    assert len(arrivals) == 240
+    assert np.allclose(np.diff(stamps), 1 / 120.0, atol=1e-9)  # every sample, once, in order
+    error_ms = np.abs(np.diff(arrivals) - 1 / 120.0) * 1e3
+    assert np.percentile(error_ms, 99) < 5.0, np.percentile(error_ms, [50, 90, 99, 100])
+    assert grid.asked >= 200  # taken by the server at their times, not by another step
