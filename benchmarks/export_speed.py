@@ -2,7 +2,7 @@
 
 The run: ``rollo replay MRCLAM_Dataset6 --format mrclam --smooth --vicon-noise 0.02,2
 --vicon-outage 60,10 -o run.rrd`` (robot 1: 27 268 filter rows, 49 241 truth rows; the bag holds
-about 210 000 messages with the smoothed topic). Each export is timed as a process, best of
+about 300 000 messages with the smoothed topic, /tf and the paths). Each export is timed as a process, best of
 ``--repeats``; ``--python`` times another install's rollo too (an older commit's wheel in a venv
 of its own), so before and after print in one run. Issue 28's target: ≤ 2 s.
 

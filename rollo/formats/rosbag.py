@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Concatenate, ParamSpec, TypeVar
 
 import numpy as np
 
+from rollo.formats import ros_wire
 from rollo.formats.rollo2016 import FormatError
 from rollo.numerics.timeseries import last_per_stamp
 from rollo.numerics.trajectory import Trajectory
@@ -282,6 +283,50 @@ class TwistStream:
         return len(self.t_s)
 
 
+@dataclass(frozen=True, slots=True)
+class TfStream:
+    """Transforms ``parent`` → ``child`` at planar poses, one tf2_msgs/TFMessage each (the
+    streams of one topic, ``/tf``, are written as one, in stamp order)."""
+
+    topic: str
+    poses: Trajectory
+    parent: str
+    child: str
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+
+@dataclass(frozen=True, slots=True)
+class PathStream:
+    """nav_msgs/Path messages of one trajectory: the k-th holds ``poses[:ends[k]]``, stamped ``t_s[k]``."""
+
+    topic: str
+    poses: Trajectory
+    ends: np.ndarray
+    t_s: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+Stream = PoseStream | TwistStream | TfStream | PathStream
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+PATH = "nav_msgs/msg/Path"
+
+
+def typestore(ros1: bool) -> Any:
+    """The message types a bag is written with: ROS 1's (Noetic, with tf2_msgs/TFMessage, which
+    rosbags' Noetic store leaves out; its MD5 is the real one) or ROS 2's (Humble)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    if not ros1:
+        return get_typestore(Stores.ROS2_HUMBLE)
+    store = get_typestore(Stores.ROS1_NOETIC)
+    store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF_MESSAGE))
+    return store
+
+
 #: Where a planar (x, y, yaw) covariance's nine values go in ROS's row-major 6×6.
 _PLANAR_IN_6X6 = np.array([6 * row + column for row in _PLANAR for column in _PLANAR])
 #: z, roll and pitch are not estimated: a large variance says so (ROS's convention).
@@ -321,7 +366,11 @@ def _header_type(store: Any) -> Callable[[int, int, int, str], Any]:
     return lambda _, sec, ns, frame: header(stamp=time(sec=sec, nanosec=ns), frame_id=frame)
 
 
-def _kind(stream: PoseStream | TwistStream) -> str:
+def _kind(stream: Stream) -> str:
+    if isinstance(stream, TfStream):
+        return TF_MESSAGE
+    if isinstance(stream, PathStream):
+        return PATH
     if isinstance(stream, TwistStream):
         return TWIST_STAMPED
     if stream.twist is not None:
@@ -329,12 +378,78 @@ def _kind(stream: PoseStream | TwistStream) -> str:
     return POSE_WITH_COVARIANCE if stream.poses.covariance is not None else POSE_STAMPED
 
 
-def _messages(store: Any, stream: PoseStream | TwistStream) -> Iterator[tuple[int, Any]]:
-    """The stream's messages, (bag time in ns, message), made one at a time: a bag's 180 000
-    messages held at once (a dozen objects each) had Python's collector walk them over and
-    over, half of an export's time. What numpy can make for all rows at once is made so."""
+def _wire_stamps(t_s: np.ndarray) -> tuple[ros_wire.Stamped, np.ndarray]:
+    """The stamps as :mod:`rollo.formats.ros_wire` takes them, and each message's bag time (ns)."""
+    sec, nanosec, bag_ns = _stamps(t_s)
+    return ros_wire.Stamped(np.array(sec), np.array(nanosec)), np.array(bag_ns, dtype=np.int64)
+
+
+def _serialized(store: Any, stream: Stream, wire: ros_wire.Wire) -> tuple[np.ndarray, list[bytes]]:
+    """(bag time ns, bytes) of the stream's messages, made for all rows at once."""
+    if isinstance(stream, TwistStream):
+        stamps, bag_ns = _wire_stamps(stream.t_s)
+        return bag_ns, ros_wire.twist_stamped(wire, stamps, stream.v_m_s, stream.w_rad_s, ROBOT_FRAME)
+    if isinstance(stream, PathStream):
+        pose_stamps, _ = _wire_stamps(stream.poses.t_s)
+        stamps, bag_ns = _wire_stamps(stream.t_s)
+        return bag_ns, ros_wire.path(wire, pose_stamps, stream.poses.pose, stream.ends, stamps, WORLD_FRAME)
+    stamps, bag_ns = _wire_stamps(stream.poses.t_s)
+    pose = stream.poses.pose
+    if isinstance(stream, TfStream):
+        return bag_ns, ros_wire.tf_message(wire, stamps, pose, stream.parent, stream.child)
+    kind = _kind(stream)
+    if kind == POSE_STAMPED:
+        return bag_ns, ros_wire.pose_stamped(wire, stamps, pose, WORLD_FRAME)
+    covariance = (
+        np.zeros((len(pose), 36)) if stream.poses.covariance is None else _covariances_6x6(stream.poses.covariance)
+    )
+    if kind == POSE_WITH_COVARIANCE:
+        return bag_ns, ros_wire.pose_with_covariance_stamped(wire, stamps, pose, covariance, WORLD_FRAME)
+    assert stream.twist is not None
+    return bag_ns, ros_wire.odometry(wire, stamps, pose, covariance, stream.twist, WORLD_FRAME, ROBOT_FRAME)
+
+
+def _pose_msg(store: Any, x: float, y: float, qz: float, qw: float) -> Any:
+    types = store.types
+    point, quaternion = types["geometry_msgs/msg/Point"], types["geometry_msgs/msg/Quaternion"]
+    return types["geometry_msgs/msg/Pose"](
+        position=point(x=x, y=y, z=0.0), orientation=quaternion(x=0.0, y=0.0, z=qz, w=qw)
+    )
+
+
+def _planar_rows(poses: Trajectory) -> Iterator[tuple[float, float, float, float]]:
+    half = 0.5 * poses.pose[:, 2]
+    xy = poses.pose[:, :2].T.tolist()
+    return zip(xy[0], xy[1], np.sin(half).tolist(), np.cos(half).tolist(), strict=True)
+
+
+def _messages(store: Any, stream: Stream) -> Iterator[tuple[int, Any]]:
+    """The stream's messages as rosbags' objects, (bag time in ns, message), made one at a time
+    (``ROLLO_ROS_SERIALIZER=rosbags``: :func:`_serialized` is the same bytes, faster): a bag's
+    180 000 messages held at once had Python's collector walk them over and over."""
     types = store.types
     header = _header_type(store)
+    if isinstance(stream, TfStream):
+        sec, nanosec, bag_ns = _stamps(stream.poses.t_s)
+        vector = types["geometry_msgs/msg/Vector3"]
+        for i, (x, y, qz, qw) in enumerate(_planar_rows(stream.poses)):
+            rotation = types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=qz, w=qw)
+            move = types["geometry_msgs/msg/Transform"](translation=vector(x=x, y=y, z=0.0), rotation=rotation)
+            stamped = types["geometry_msgs/msg/TransformStamped"](
+                header=header(0, sec[i], nanosec[i], stream.parent), child_frame_id=stream.child, transform=move
+            )
+            yield bag_ns[i], types[TF_MESSAGE](transforms=[stamped])
+        return
+    if isinstance(stream, PathStream):
+        sec, nanosec, _ = _stamps(stream.poses.t_s)
+        elements = [
+            types[POSE_STAMPED](header=header(0, sec[i], nanosec[i], WORLD_FRAME), pose=_pose_msg(store, *row))
+            for i, row in enumerate(_planar_rows(stream.poses))
+        ]
+        sec, nanosec, bag_ns = _stamps(stream.t_s)
+        for k, end in enumerate(stream.ends.tolist()):
+            yield bag_ns[k], types[PATH](header=header(k, sec[k], nanosec[k], WORLD_FRAME), poses=elements[:end])
+        return
     if isinstance(stream, TwistStream):
         sec, nanosec, bag_ns = _stamps(stream.t_s)
         rows = zip(stream.v_m_s.tolist(), stream.w_rad_s.tolist(), strict=True)
@@ -428,7 +543,7 @@ def _rewrite_metadata(folder: Path, version: int) -> None:
 
 def write_bag(
     path: Path,
-    streams: list[PoseStream | TwistStream],
+    streams: Sequence[Stream],
     progress: Callable[[int, int], None] | None = None,
     ros2_distro: str = DEFAULT_ROS2_DISTRO,
 ) -> None:
@@ -440,22 +555,43 @@ def write_bag(
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
-    from rosbags.typesys import Stores, get_typestore
 
     # a ROS 1 bag carries ROS 1's definitions (its Header has a seq): what ROS 1 tools and evo expect
-    store = get_typestore(Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE)
+    ros1 = path.suffix == ".bag"
+    store = typestore(ros1)
+    wire: ros_wire.Wire = "ros1" if ros1 else "cdr"
     total = sum(len(stream) for stream in streams)
     written = 0
+    topics: dict[str, list[Stream]] = {}  # the streams of a topic (/tf's frames) written as one
+    for stream in streams:
+        if len(stream):
+            topics.setdefault(stream.topic, []).append(stream)
+
+    def messages(of: list[Stream], serialize: Callable[[Any, str], Any]) -> Iterator[tuple[int, bytes]]:
+        if ros_wire.enabled():
+            made = [_serialized(store, stream, wire) for stream in of]
+            if len(made) == 1:
+                yield from zip(made[0][0].tolist(), made[0][1], strict=True)
+                return
+            times = np.concatenate([ns for ns, _ in made])
+            raw = [data for _, blobs in made for data in blobs]
+            for i in np.argsort(times, kind="stable").tolist():
+                yield int(times[i]), raw[i]
+            return
+        kind = _kind(of[0])
+        if len(of) == 1:  # one at a time (see _messages)
+            for at_ns, msg in _messages(store, of[0]):
+                yield at_ns, bytes(serialize(msg, kind))
+            return
+        for at_ns, msg in sorted((m for stream in of for m in _messages(store, stream)), key=lambda m: m[0]):
+            yield at_ns, bytes(serialize(msg, kind))
 
     def each(writer: Any, serialize: Callable[[Any, str], Any]) -> None:
         nonlocal written
-        for stream in streams:
-            if not len(stream):
-                continue
-            kind = _kind(stream)
-            connection = writer.add_connection(stream.topic, kind, typestore=store)
-            for bag_ns, msg in _messages(store, stream):
-                writer.write(connection, bag_ns, serialize(msg, kind))
+        for topic, of in topics.items():
+            connection = writer.add_connection(topic, _kind(of[0]), typestore=store)
+            for bag_ns, data in messages(of, serialize):
+                writer.write(connection, bag_ns, data)
                 written += 1
                 if progress is not None and not written % PROGRESS_EVERY:
                     progress(written, total)
@@ -463,8 +599,8 @@ def write_bag(
             progress(written, total)
 
     if path.suffix == ".bag":
-        with Writer1(path) as ros1:
-            each(ros1, store.serialize_ros1)
+        with Writer1(path) as bag1:
+            each(bag1, store.serialize_ros1)
         return
     version = ROS2_METADATA_VERSIONS[ros2_distro]
     folder = path.with_name(path.name + ".folder") if path.suffix == ".mcap" else path
@@ -484,10 +620,15 @@ def write_bag(
 __all__ = [
     "CONTROL_TYPES",
     "DEFAULT_ROS2_DISTRO",
+    "PATH",
     "POSE_TYPES",
     "ROS2_METADATA_VERSIONS",
+    "TF_MESSAGE",
+    "PathStream",
     "PoseStream",
     "RosbagError",
+    "Stream",
+    "TfStream",
     "Topic",
     "TwistStream",
     "header_offset_s",
@@ -497,6 +638,7 @@ __all__ = [
     "read_control",
     "read_poses",
     "topic_type",
+    "typestore",
     "write_bag",
     "yaw_of",
 ]

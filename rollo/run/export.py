@@ -8,7 +8,11 @@ timestamps (the bag time of each message is its header stamp):
 - :data:`MOCAP` and :data:`TRUTH` geometry_msgs/PoseStamped: the mocap samples, the truth;
 - :data:`COMMAND` geometry_msgs/TwistStamped: the commanded wheel speeds as (v, w);
 - :data:`ODOMETRY` nav_msgs/Odometry: dead reckoning on those wheel speeds from the estimate's
-  first pose, at the estimate's stamps, with the commanded twist.
+  first pose, at the estimate's stamps, with the commanded twist;
+- :data:`TF` tf2_msgs/TFMessage: ``world`` → ``base_link`` at every estimate row, and the truth
+  and the mocap as frames of their own (:data:`TRUTH_FRAME`, :data:`MOCAP_FRAME`) at theirs.
+  Every frame is a child of ``world``, so no static transform is needed (no ``/tf_static``);
+- :data:`ESTIMATE_PATH` (and :data:`SMOOTHED_PATH`) nav_msgs/Path: see :func:`path_stream`.
 """
 
 from __future__ import annotations
@@ -27,7 +31,17 @@ from rosbags.rosbag1 import WriterError as WriterError1
 from rosbags.rosbag2 import WriterError as WriterError2
 
 from rollo.errors import RolloError
-from rollo.formats.rosbag import DEFAULT_ROS2_DISTRO, PoseStream, TwistStream, write_bag
+from rollo.formats.rosbag import (
+    DEFAULT_ROS2_DISTRO,
+    ROBOT_FRAME,
+    WORLD_FRAME,
+    PathStream,
+    PoseStream,
+    Stream,
+    TfStream,
+    TwistStream,
+    write_bag,
+)
 from rollo.io.files import partial_path
 from rollo.numerics.covariance import covariance_from_upper
 from rollo.numerics.trajectory import Trajectory
@@ -46,6 +60,20 @@ MOCAP = "/rollo/mocap"
 TRUTH = "/rollo/truth"
 COMMAND = "/rollo/cmd_vel"
 ODOMETRY = "/rollo/odom"
+TF = "/tf"
+ESTIMATE_PATH = "/rollo/estimate/path"
+SMOOTHED_PATH = "/rollo/smoothed/path"
+#: The robot's frame by the truth and by the mocap, beside the estimate's ``base_link``.
+TRUTH_FRAME = "base_link_truth"
+MOCAP_FRAME = "base_link_mocap"
+#: A path holds a pose of each span this long (s): 10 Hz draws a smooth line at a robot's speeds.
+PATH_POSE_STEP_S = 0.1
+#: A growing path is published at most this often (s) …
+PATH_PERIOD_S = 1.0
+#: … and once it has grown by this share since the last message: each message holds the whole
+#: path so far, so a path at a fixed rate would grow the bag with the square of the run's length
+#: (MRCLAM Dataset6's 900 s at 1 Hz: 310 MB); by 5 % it is 97 messages, 14 MB, where 2 % was 35 MB.
+PATH_GROWTH = 0.05
 #: What a bag's name ends in, and what it becomes.
 BAG_KINDS = {".bag": "ROS 1 bag", ".mcap": "MCAP file (ROS 2)", "": "ROS 2 bag folder (sqlite3)"}
 
@@ -69,28 +97,63 @@ def _poses(recording: Recording, entity: str, heading: str, field: str) -> Traje
     return None if np.isnan(trajectory.theta).any() else trajectory
 
 
-def run_streams(recording: Recording) -> list[PoseStream | TwistStream]:
-    """The run's estimate, mocap, truth, commands and odometry as bag streams."""
-    streams: list[PoseStream | TwistStream] = []
+def _thinned(trajectory: Trajectory, step_s: float) -> Trajectory:
+    """The first pose of every ``step_s`` from the start, and the last."""
+    t = trajectory.t_s
+    bucket = np.floor((t - t[0]) / step_s)
+    keep = np.flatnonzero(np.diff(bucket, prepend=-1.0) > 0)
+    if keep[-1] != len(t) - 1:
+        keep = np.append(keep, len(t) - 1)
+    return Trajectory(t[keep], trajectory.pose[keep])
+
+
+def path_stream(topic: str, trajectory: Trajectory, whole: bool = False) -> PathStream:
+    """The trajectory as nav_msgs/Path messages of its poses every :data:`PATH_POSE_STEP_S`: the
+    path so far, published every :data:`PATH_PERIOD_S` once it has grown by :data:`PATH_GROWTH`,
+    and whole at the last stamp; ``whole``: one message at the first stamp holding all of it
+    (the smoothed trajectory, known whole once the run is over)."""
+    poses = _thinned(trajectory, PATH_POSE_STEP_S)
+    t = poses.t_s
+    if whole:
+        return PathStream(topic, poses, np.array([len(t)]), t[:1].copy())
+    ends, stamps = [], []
+    last_t, last_end = -np.inf, 0
+    for i, t_i in enumerate(t.tolist()):
+        end = i + 1
+        if t_i - last_t >= PATH_PERIOD_S and end >= (1.0 + PATH_GROWTH) * last_end:
+            ends.append(end)
+            stamps.append(t_i)
+            last_t, last_end = t_i, end
+    if last_end != len(t):
+        ends.append(len(t))
+        stamps.append(float(t[-1]))
+    return PathStream(topic, poses, np.array(ends), np.array(stamps))
+
+
+def run_streams(recording: Recording) -> list[Stream]:
+    """The run's estimate, mocap, truth, commands and odometry as bag streams, with their /tf
+    frames and the paths of the estimate and the smoothed trajectory."""
+    streams: list[Stream] = []
     estimate = recording.estimate_rows() if recording.rows(paths.state_entity("x_m")) else None
     if estimate is not None:
         if recording.rows(paths.ESTIMATE_COVARIANCE) == len(estimate):
             upper = recording.scalar_rows(paths.ESTIMATE_COVARIANCE, len(paths.COVARIANCE_FIELDS))
             estimate = replace(estimate, covariance=covariance_from_upper(upper))
         streams.append(PoseStream(ESTIMATE, estimate))
+        streams.append(TfStream(TF, estimate, WORLD_FRAME, ROBOT_FRAME))
+        streams.append(path_stream(ESTIMATE_PATH, estimate))
     if recording.rows(paths.smoothed_entity("x_m")):  # a replay --smooth: the best trajectory afterwards
         smoothed = recording.estimate_rows(paths.smoothed_entity)
         if recording.rows(paths.SMOOTHED_COVARIANCE) == len(smoothed):
             upper = recording.scalar_rows(paths.SMOOTHED_COVARIANCE, len(paths.COVARIANCE_FIELDS))
             smoothed = replace(smoothed, covariance=covariance_from_upper(upper))
         streams.append(PoseStream(SMOOTHED, smoothed))
-    for topic, entity, heading, field in (
-        (MOCAP, paths.MOCAP_POSE, paths.MOCAP_POSE, "positions"),
-        (TRUTH, paths.TRUTH_POSE, paths.TRUTH_POSE, "positions"),
-    ):
-        poses = _poses(recording, entity, heading, field)
+        streams.append(path_stream(SMOOTHED_PATH, smoothed, whole=True))
+    for topic, entity, frame in ((MOCAP, paths.MOCAP_POSE, MOCAP_FRAME), (TRUTH, paths.TRUTH_POSE, TRUTH_FRAME)):
+        poses = _poses(recording, entity, entity, "positions")
         if poses is not None:
             streams.append(PoseStream(topic, poses))
+            streams.append(TfStream(TF, poses, WORLD_FRAME, frame))
     odometry = recorded_odometry(recording)
     if odometry is not None:
         v, w = unicycle_of_wheel_speeds(odometry.left_rad_s, odometry.right_rad_s)
@@ -189,7 +252,10 @@ def export_run(
     finally:
         with signals_held():
             _remove(work)
-    return ExportOutcome(output, kind, {s.topic: len(s) for s in streams})
+    counts: dict[str, int] = {}
+    for stream in streams:  # /tf's frames are one topic
+        counts[stream.topic] = counts.get(stream.topic, 0) + len(stream)
+    return ExportOutcome(output, kind, counts)
 
 
 def _reason(exc: BaseException) -> str:
@@ -207,10 +273,18 @@ __all__ = [
     "BAG_KINDS",
     "COMMAND",
     "ESTIMATE",
+    "ESTIMATE_PATH",
     "MOCAP",
+    "MOCAP_FRAME",
     "ODOMETRY",
+    "SMOOTHED",
+    "SMOOTHED_PATH",
+    "TF",
     "TRUTH",
+    "TRUTH_FRAME",
     "ExportError",
     "ExportOutcome",
     "export_run",
+    "path_stream",
+    "run_streams",
 ]

@@ -14,11 +14,22 @@ import pytest
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag2 import Reader as Reader2
 
-from rollo.formats.rosbag import list_topics, read_control, read_poses
+from rollo.formats.rosbag import ROBOT_FRAME, WORLD_FRAME, list_topics, read_control, read_poses
 from rollo.formats.tum import read_tum
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from rollo.run.export import COMMAND, ESTIMATE, MOCAP, ODOMETRY, TRUTH
+from rollo.run.export import (
+    COMMAND,
+    ESTIMATE,
+    ESTIMATE_PATH,
+    MOCAP,
+    MOCAP_FRAME,
+    ODOMETRY,
+    TF,
+    TRUTH,
+    TRUTH_FRAME,
+    path_stream,
+)
 from tests.conftest import invoke_rollo, run_rollo, start_rollo
 
 
@@ -64,6 +75,24 @@ def test_a_run_exported_reads_back_as_the_run(replayed: tuple[Path, Path, Path],
     assert back.covariance[:, 0, 0] == pytest.approx(covariance[:, 0]) and back.covariance[:, 1, 2] == pytest.approx(
         covariance[:, 4]
     )
+    # /tf: world → base_link at the estimate's rows, the truth and the mocap as frames of their own
+    assert topics[TF] == ("tf2_msgs/msg/TFMessage", len(t_est) + topics[MOCAP][1] + topics[TRUTH][1])
+    tf = read_poses(bag, TF, tf=(WORLD_FRAME, ROBOT_FRAME))
+    assert tf.t_s == pytest.approx(t_est, abs=1e-9) and tf.pose[:, :2] == pytest.approx(estimate[:, :2], abs=1e-12)
+    truth = read_poses(bag, TRUTH)
+    tf_truth = read_poses(bag, TF, tf=(WORLD_FRAME, TRUTH_FRAME))
+    assert np.array_equal(tf_truth.t_s, truth.t_s) and np.array_equal(tf_truth.pose, truth.pose)
+    assert len(read_poses(bag, TF, tf=(WORLD_FRAME, MOCAP_FRAME))) == topics[MOCAP][1]
+    # the estimate's path: poses every 0.1 s, the whole of it in the last message
+    assert topics[ESTIMATE_PATH][0] == "nav_msgs/msg/Path"
+    last = _last_message(bag, ESTIMATE_PATH)
+    poses = last.poses
+    expected = path_stream(ESTIMATE_PATH, rows)
+    stamps = np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in poses])
+    assert stamps == pytest.approx(expected.poses.t_s, abs=1e-6) and stamps[-1] == pytest.approx(t_est[-1], abs=1e-6)
+    assert len(poses) == pytest.approx((t_est[-1] - t_est[0]) / 0.1, abs=2)  # one per 0.1 s
+    assert topics[ESTIMATE_PATH][1] == len(expected.ends) and expected.ends[-1] == len(poses)
+    assert poses[-1].pose.position.x == pytest.approx(estimate[-1, 0], abs=1e-12)
     t_cmd, v, _ = read_control(bag, COMMAND)
     assert len(t_cmd) == recording.rows(paths.WHEEL_SPEEDS) and v.max() > 0.0
     assert invoke_rollo(["export", str(run), "-o", str(bag)]).returncode == 1  # exists: not replaced
@@ -79,6 +108,78 @@ def test_a_run_exported_reads_back_as_the_run(replayed: tuple[Path, Path, Path],
                 ]
                 seqs = [message.header.seq for message in messages]
                 assert seqs == list(range(len(seqs))), topic
+
+
+@pytest.mark.parametrize("name", ["run.bag", "run.mcap"])
+def test_the_array_serializer_writes_what_rosbags_objects_write(
+    replayed: tuple[Path, Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, name: str
+) -> None:
+    from rosbags.highlevel import AnyReader
+
+    from rollo.run.export import export_run
+
+    run, _, _ = replayed
+    fast = export_run(run, tmp_path / f"fast_{name}")
+    monkeypatch.setenv("ROLLO_ROS_SERIALIZER", "rosbags")  # the switch that turns it off
+    slow = export_run(run, tmp_path / f"slow_{name}")
+    assert fast.messages == slow.messages and fast.messages[TF] > fast.messages[ESTIMATE]
+    if name.endswith(".bag"):
+        assert fast.output.read_bytes() == slow.output.read_bytes()
+    written = []
+    for output in (fast.output, slow.output):
+        with AnyReader([output]) as reader:
+            written.append([(c.topic, c.msgtype, t, bytes(raw)) for c, t, raw in reader.messages()])
+    assert written[0] == written[1]
+
+
+def test_foxglove_s_mcap_reader_and_sqlite_read_the_export(replayed: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    # readers other than rosbags: the `mcap` library with its ROS 2 decoder (Foxglove's), and
+    # sqlite3 on the ROS 2 folder; topics, types, counts, frames and poses as the recording has them
+    mcap_reader = pytest.importorskip("mcap.reader")
+    mcap_ros2 = pytest.importorskip("mcap_ros2.decoder")
+    import sqlite3
+
+    from rollo.run.export import export_run
+
+    run, _, _ = replayed
+    recording = read_recording(run)
+    rows = recording.estimate_rows()
+    outcome = export_run(run, tmp_path / "run.mcap")
+    with outcome.output.open("rb") as file:
+        reader = mcap_reader.make_reader(file, decoder_factories=[mcap_ros2.DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        counts = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
+        types = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        assert counts == outcome.messages
+        assert types[TF] == "tf2_msgs/msg/TFMessage" and types[ESTIMATE_PATH] == "nav_msgs/msg/Path"
+        x, frames = [], set()
+        for _, channel, _, decoded in reader.iter_decoded_messages(topics=[ESTIMATE, TF]):
+            if channel.topic == ESTIMATE:
+                assert decoded.header.frame_id == WORLD_FRAME
+                x.append(decoded.pose.pose.position.x)
+            else:
+                (transform,) = decoded.transforms
+                frames.add((transform.header.frame_id, transform.child_frame_id))
+    assert x == pytest.approx(rows.pose[:, 0].tolist(), abs=1e-12)
+    assert frames == {(WORLD_FRAME, ROBOT_FRAME), (WORLD_FRAME, TRUTH_FRAME), (WORLD_FRAME, MOCAP_FRAME)}
+    folder = export_run(run, tmp_path / "run_folder")
+    with sqlite3.connect(folder.output / "run_folder.db3") as database:
+        listed = database.execute(
+            "SELECT topics.name, topics.type, COUNT(messages.id) FROM topics"
+            " JOIN messages ON messages.topic_id = topics.id GROUP BY topics.id"
+        ).fetchall()
+    assert {name: count for name, _, count in listed} == outcome.messages
+    assert {name: kind for name, kind, _ in listed} == types
+
+
+def _last_message(bag: Path, topic: str) -> Any:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic == topic]
+        *_, (connection, _, raw) = reader.messages(connections=connections)
+        return reader.deserialize(raw, connection.msgtype)
 
 
 def test_evo_reads_the_exported_estimate_as_the_tum_export(replayed: tuple[Path, Path, Path], tmp_path: Path) -> None:
@@ -181,7 +282,10 @@ def test_a_full_disk_export_is_one_line_and_leaves_nothing(
     *progress, error = done.stderr.strip().splitlines()
     assert error == f"rollo export: error: cannot write {small_disk / name}: No space left on device"
     assert progress[0] == f"exporting {run.name} | reading"  # a pipe: each phase once
-    assert all(re.fullmatch(rf"exporting {run.name} \| \d+/5994 messages", line) for line in progress[1:])
+    from rollo.run.export import run_streams
+
+    total = sum(len(stream) for stream in run_streams(read_recording(run)))
+    assert all(re.fullmatch(rf"exporting {run.name} \| \d+/{total} messages", line) for line in progress[1:])
     assert sorted(p.name for p in small_disk.iterdir()) == ["fill"]  # the disk as it was
 
 
