@@ -413,7 +413,7 @@ def test_the_truth_may_be_another_recording_or_a_bag_topic(square_run: Path, tmp
     # a bag without its topic, a recording without a truth: one line each, exit 1
     no_topic = invoke_rollo(["eval", str(square_run), "--no-series", "--truth", str(bag)])
     assert no_topic.returncode == 1
-    assert no_topic.stderr.strip().endswith("/rollo/odom (Odometry), /rollo/truth (PoseStamped))")
+    assert no_topic.stderr.strip().endswith("/rollo/odom (Odometry), /rollo/truth (PoseStamped), /tf (TFMessage))")
     assert "give --truth-topic TOPIC, one of its pose topics (/rollo/estimate" in no_topic.stderr
     series = tmp_path / "series.rrd"
     write_series(evaluate(square_run, EvalSettings()), read_recording(square_run), series, None)
