@@ -5,13 +5,12 @@ The messages an export writes have a fixed layout once their frame names are kno
 frame name, float64 fields. So each kind is a numpy structured type with the wire's offsets (ROS 1
 packed; CDR aligned to each field's size after the 4-byte encapsulation header, little-endian),
 filled for every row at once and cut into messages. The bytes are rosbags' own, to the byte
-(``tests/formats/test_ros_wire.py``); ``ROLLO_ROS_SERIALIZER=rosbags`` writes through rosbags'
-message objects instead (:func:`enabled`).
+(``tests/formats/test_ros_wire.py``). :func:`rollo.formats.rosbag.write_bag` uses it unless
+told to write through rosbags' message objects (``rollo export``: ``ROLLO_ROS_SERIALIZER=rosbags``).
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -20,11 +19,6 @@ import numpy as np
 Wire = Literal["ros1", "cdr"]
 #: CDR, little-endian, no options: the first four bytes of every ROS 2 message.
 _CDR_ENCAPSULATION = b"\x00\x01\x00\x00"
-
-
-def enabled() -> bool:
-    """Whether an export serializes through this module (else rosbags' message objects)."""
-    return os.environ.get("ROLLO_ROS_SERIALIZER", "") != "rosbags"
 
 
 @dataclass
@@ -235,7 +229,6 @@ def path(
 __all__ = [
     "Stamped",
     "Wire",
-    "enabled",
     "odometry",
     "path",
     "pose_stamped",

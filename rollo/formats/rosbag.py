@@ -17,7 +17,6 @@ and poses share one clock. Messages are put in stamp order; of equal stamps the 
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -517,41 +516,20 @@ def metadata_for_version(information: dict[str, Any], version: int) -> dict[str,
     return kept
 
 
-def _rewrite_metadata(folder: Path, version: int) -> None:
-    """The folder's ``metadata.yaml`` (and the copy in its sqlite3 database) at ``version``."""
-    import sqlite3
-    from io import StringIO
-
-    from ruamel.yaml import YAML
-
-    yaml = YAML(typ="safe")
-    yaml.default_flow_style = False
-    path = folder / "metadata.yaml"
-    written = yaml.load(path.read_text())
-    information = metadata_for_version(written["rosbag2_bagfile_information"], version)
-    text = StringIO()
-    yaml.dump({"rosbag2_bagfile_information": information}, text)
-    path.write_text(text.getvalue())
-    for database in folder.glob("*.db3"):  # Iron and later read the metadata kept in the database
-        inner = StringIO()
-        yaml.dump(information, inner)
-        with contextlib.closing(sqlite3.connect(database)) as connection, connection:
-            connection.execute(
-                "UPDATE metadata SET metadata_version = ?, metadata = ?", (version, inner.getvalue().strip())
-            )
-
-
 def write_bag(
     path: Path,
     streams: Sequence[Stream],
     progress: Callable[[int, int], None] | None = None,
     ros2_distro: str = DEFAULT_ROS2_DISTRO,
+    objects: bool = False,
 ) -> None:
     """A bag of the streams, by ``path``'s suffix: ``.bag`` a ROS 1 bag, ``.mcap`` a single MCAP
     file, else a ROS 2 bag folder (sqlite3). Each message's bag time is its header stamp.
     ``progress(written, total)`` is told every :data:`PROGRESS_EVERY` messages and at the end.
-    A ROS 2 bag is written for ``ros2_distro`` (:data:`ROS2_METADATA_VERSIONS`): its metadata's
-    version, and the form of its topics' QoS profiles (in an MCAP file's channels too)."""
+    A ROS 2 bag is written for ``ros2_distro`` (:data:`ROS2_METADATA_VERSIONS`): the form of its
+    topics' QoS profiles (in an MCAP file's channels too) and its metadata's version, 8 or 9
+    (older ones: :func:`rollo.run.export.rewrite_metadata`). Messages are serialized for all rows
+    at once (:mod:`rollo.formats.ros_wire`), or with ``objects`` one rosbags object at a time."""
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
@@ -568,7 +546,7 @@ def write_bag(
             topics.setdefault(stream.topic, []).append(stream)
 
     def messages(of: list[Stream], serialize: Callable[[Any, str], Any]) -> Iterator[tuple[int, bytes]]:
-        if ros_wire.enabled():
+        if not objects:
             made = [_serialized(store, stream, wire) for stream in of]
             if len(made) == 1:
                 yield from zip(made[0][0].tolist(), made[0][1], strict=True)
@@ -607,8 +585,6 @@ def write_bag(
     plugin = StoragePlugin.MCAP if path.suffix == ".mcap" else StoragePlugin.SQLITE3
     with Writer2(folder, version=9 if version >= 9 else 8, storage_plugin=plugin) as ros2:
         each(ros2, store.serialize_cdr)
-    if version < 8 and path.suffix != ".mcap":
-        _rewrite_metadata(folder, version)
     if path.suffix == ".mcap":  # one file: the folder's only MCAP, its metadata left out
         (inner,) = folder.glob("*.mcap")
         inner.replace(path)

@@ -23,6 +23,7 @@ import fnmatch
 import os
 import shutil
 import sqlite3
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -34,12 +35,14 @@ from rollo.errors import RolloError
 from rollo.formats.rosbag import (
     DEFAULT_ROS2_DISTRO,
     ROBOT_FRAME,
+    ROS2_METADATA_VERSIONS,
     WORLD_FRAME,
     PathStream,
     PoseStream,
     Stream,
     TfStream,
     TwistStream,
+    metadata_for_version,
     write_bag,
 )
 from rollo.io.files import partial_path
@@ -242,7 +245,7 @@ def export_run(
             work.mkdir()
         bag = work / output.name
         progress = lambda done, total: tell(f"exporting {run.name} | {done}/{total} messages")  # noqa: E731
-        write_bag(bag, streams, progress, ros2_distro)
+        write_for_distro(bag, streams, progress, ros2_distro)
         with signals_held():  # the old output out, the new one in: whole, or not at all
             if output.is_dir():
                 os.replace(output, old)
@@ -256,6 +259,45 @@ def export_run(
     for stream in streams:  # /tf's frames are one topic
         counts[stream.topic] = counts.get(stream.topic, 0) + len(stream)
     return ExportOutcome(output, kind, counts)
+
+
+def write_for_distro(
+    bag: Path,
+    streams: Sequence[Stream],
+    progress: Callable[[int, int], None] | None = None,
+    ros2_distro: str = DEFAULT_ROS2_DISTRO,
+) -> None:
+    """:func:`~rollo.formats.rosbag.write_bag`, a ROS 2 folder's metadata then at the version
+    ``ros2_distro`` reads (rosbags writes 8 or 9). ``ROLLO_ROS_SERIALIZER=rosbags`` serializes
+    through rosbags' message objects (the array serializer turned off)."""
+    objects = os.environ.get("ROLLO_ROS_SERIALIZER", "") == "rosbags"
+    write_bag(bag, streams, progress, ros2_distro, objects=objects)
+    version = ROS2_METADATA_VERSIONS[ros2_distro]
+    if version < 8 and not bag.suffix:
+        rewrite_metadata(bag, version)
+
+
+def rewrite_metadata(folder: Path, version: int) -> None:
+    """A ROS 2 folder's ``metadata.yaml``, and the copy in its sqlite3 database, at ``version``."""
+    from io import StringIO
+
+    from ruamel.yaml import YAML
+
+    yaml = YAML(typ="safe")
+    yaml.default_flow_style = False
+    path = folder / "metadata.yaml"
+    written = yaml.load(path.read_text())
+    information = metadata_for_version(written["rosbag2_bagfile_information"], version)
+    text = StringIO()
+    yaml.dump({"rosbag2_bagfile_information": information}, text)
+    path.write_text(text.getvalue())
+    for database in folder.glob("*.db3"):  # Iron and later read the metadata kept in the database
+        inner = StringIO()
+        yaml.dump(information, inner)
+        with contextlib.closing(sqlite3.connect(database)) as connection, connection:
+            connection.execute(
+                "UPDATE metadata SET metadata_version = ?, metadata = ?", (version, inner.getvalue().strip())
+            )
 
 
 def _reason(exc: BaseException) -> str:
@@ -286,5 +328,7 @@ __all__ = [
     "ExportOutcome",
     "export_run",
     "path_stream",
+    "rewrite_metadata",
     "run_streams",
+    "write_for_distro",
 ]

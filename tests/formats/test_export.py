@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import re
 import signal
+import struct
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -307,3 +309,61 @@ def test_an_interrupted_export_leaves_nothing(replayed: tuple[Path, Path, Path],
         left.append(names)
         assert names in ([], ["run.mcap"]), (k, names)
     print(f"{sig}: outputs {left}")
+
+
+def _ros1_records(data: bytes) -> Iterator[tuple[dict[str, bytes], bytes]]:
+    """(header fields, data) of each record of a ROS 1 bag (format 2.0), chunks opened: a reader
+    of the format written from its specification, not rosbags."""
+    assert data.startswith(b"#ROSBAG V2.0\n")
+    view, k = memoryview(data), len(b"#ROSBAG V2.0\n")
+    while k < len(data):
+        (header_length,) = struct.unpack_from("<I", view, k)
+        header, k = bytes(view[k + 4 : k + 4 + header_length]), k + 4 + header_length
+        (data_length,) = struct.unpack_from("<I", view, k)
+        body, k = bytes(view[k + 4 : k + 4 + data_length]), k + 4 + data_length
+        fields, j = {}, 0
+        while j < len(header):
+            (length,) = struct.unpack_from("<I", header, j)
+            name, _, value = header[j + 4 : j + 4 + length].partition(b"=")
+            fields[name.decode()] = value
+            j += 4 + length
+        if fields["op"] == b"\x05":  # a chunk: its records inside
+            assert fields["compression"] == b"none"
+            yield from _ros1_records(b"#ROSBAG V2.0\n" + body)
+        else:
+            yield fields, body
+
+
+def test_a_ros1_bag_parsed_from_its_specification_has_the_topics_and_poses(
+    replayed: tuple[Path, Path, Path], tmp_path: Path
+) -> None:
+    from rollo.run.export import export_run
+
+    run, _, _ = replayed
+    outcome = export_run(run, tmp_path / "run.bag")
+    connections: dict[bytes, tuple[str, str]] = {}
+    counts: dict[str, int] = {}
+    x: list[float] = []
+    for fields, body in _ros1_records(outcome.output.read_bytes()):
+        if fields["op"] == b"\x07" and fields["conn"] not in connections:  # a connection
+            kind = next(line for line in _ros1_fields(body) if line.startswith("type="))[5:]
+            connections[fields["conn"]] = (fields["topic"].decode(), kind)
+        elif fields["op"] == b"\x02":  # a message
+            topic, kind = connections[fields["conn"]]
+            counts[topic] = counts.get(topic, 0) + 1
+            if topic == ESTIMATE:  # header: seq, sec, nsec, frame_id; then the pose's x
+                seq, _, _, length = struct.unpack_from("<IIII", body)
+                assert body[16 : 16 + length] == b"world" and seq == counts[topic] - 1
+                x.append(struct.unpack_from("<d", body, 16 + length)[0])
+    assert counts == outcome.messages
+    assert dict(connections.values())[TF] == "tf2_msgs/TFMessage"
+    assert x == pytest.approx(read_recording(run).estimate_rows().pose[:, 0].tolist(), abs=1e-12)
+
+
+def _ros1_fields(body: bytes) -> list[str]:
+    fields, j = [], 0
+    while j < len(body):
+        (length,) = struct.unpack_from("<I", body, j)
+        fields.append(body[j + 4 : j + 4 + length].decode())
+        j += 4 + length
+    return fields

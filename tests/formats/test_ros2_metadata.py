@@ -13,8 +13,9 @@ import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 
-from rollo.formats.rosbag import DEFAULT_ROS2_DISTRO, ROS2_METADATA_VERSIONS, PoseStream, TwistStream, write_bag
+from rollo.formats.rosbag import DEFAULT_ROS2_DISTRO, ROS2_METADATA_VERSIONS, PoseStream, TwistStream
 from rollo.numerics.trajectory import Trajectory
+from rollo.run.export import write_for_distro
 
 
 def _fields(version: int) -> tuple[dict[str, type | tuple[type, ...]], dict[str, type | tuple[type, ...]]]:
@@ -69,7 +70,7 @@ def _check_against_schema(information: dict[str, Any], version: int) -> None:
 @pytest.mark.parametrize("distro", list(ROS2_METADATA_VERSIONS))
 def test_a_ros2_folder_s_metadata_is_its_release_s_version(tmp_path: Path, distro: str) -> None:
     folder = tmp_path / "run_bag"
-    write_bag(folder, _streams(), ros2_distro=distro)
+    write_for_distro(folder, _streams(), ros2_distro=distro)
     version = ROS2_METADATA_VERSIONS[distro]
     assert sorted(p.name for p in folder.iterdir()) == ["metadata.yaml", "run_bag.db3"]
     information = yaml.safe_load((folder / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -87,6 +88,6 @@ def test_a_ros2_folder_s_metadata_is_its_release_s_version(tmp_path: Path, distr
 def test_the_default_is_humble_s_version_and_a_qos_string(tmp_path: Path) -> None:
     assert DEFAULT_ROS2_DISTRO == "humble" and ROS2_METADATA_VERSIONS["humble"] == 5
     folder = tmp_path / "default"
-    write_bag(folder, _streams())
+    write_for_distro(folder, _streams())
     information = yaml.safe_load((folder / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     _check_against_schema(information, 5)
