@@ -38,6 +38,8 @@ from rollo.mocap.natnet import NAT_FRAMEOFDATA, connect_request, decode_frame, s
 RATE_HZ = 120.0
 TARGETS_MS = {0: 2.0, 2: 5.0}
 TARGET_SHARE = 0.95
+#: The interval error's histogram: its bins (ms).
+HISTOGRAM_MS = [0.0, 0.5, 1.0, 2.0, 5.0, 10.0, np.inf]
 
 
 def burn(seconds: float) -> None:
@@ -104,7 +106,7 @@ def listen(port: int, seconds: float) -> tuple[np.ndarray, list[int]]:
     return np.array(arrivals), numbers
 
 
-def pacing(python: str, load: int, listen_s: float) -> dict[str, float | int | bool]:
+def pacing(python: str, load: int, listen_s: float) -> dict[str, float | int | bool | str]:
     burners = [multiprocessing.Process(target=burn, args=(listen_s + 8.0,)) for _ in range(load)]
     for b in burners:
         b.start()
@@ -122,7 +124,9 @@ def pacing(python: str, load: int, listen_s: float) -> dict[str, float | int | b
             b.join()
     interval = np.diff(arrivals)
     error_ms = np.abs(interval - 1.0 / RATE_HZ) * 1e3
+    counts, _ = np.histogram(error_ms, bins=HISTOGRAM_MS)
     return {
+        "histogram": " ".join(f"{c / len(error_ms):.1%}" for c in counts),
         "frames": len(arrivals),
         "due": round(listen_s * RATE_HZ),
         "p50_ms": float(np.percentile(error_ms, 50)),
@@ -182,6 +186,7 @@ def main() -> None:
                 f"{r['max_ms']:>6.1f}ms{r['burst_share']:>7.1%}{r['longest_gap_ms']:>6.1f}ms"
                 f"  {'by one' if r['numbers_by_one'] else 'skips'} from {r['first_number']}"
             )
+            print(f"{'':<34}  interval error in ms, 0–0.5 0.5–1 1–2 2–5 5–10 >10: {r['histogram']}")
     for python in pythons:
         name = "this checkout" if python == sys.executable else python
         for load in loads:
