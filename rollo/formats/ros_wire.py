@@ -23,9 +23,11 @@ _CDR_ENCAPSULATION = b"\x00\x01\x00\x00"
 
 @dataclass
 class _Layout:
-    """A message's fields at their wire offsets, built field by field."""
+    """A message's fields at their wire offsets, built field by field; ``encapsulated`` False: a
+    CDR message's part without the encapsulation header (a Path's poses), aligned from its start."""
 
     wire: Wire
+    encapsulated: bool = True
     names: list[str] = field(default_factory=list)
     formats: list[str] = field(default_factory=list)
     offsets: list[int] = field(default_factory=list)
@@ -33,14 +35,14 @@ class _Layout:
     size: int = 0
 
     def __post_init__(self) -> None:
-        if self.wire == "cdr":
+        if self.wire == "cdr" and self.encapsulated:
             self._add("encapsulation", "S4", 4, 1)
             self.constants["encapsulation"] = _CDR_ENCAPSULATION
 
     def _add(self, name: str, fmt: str, size: int, alignment: int) -> None:
         if self.wire == "cdr" and alignment > 1:  # aligned from the end of the encapsulation header
-            body = self.size - 4
-            self.size = 4 + (body + alignment - 1) // alignment * alignment
+            base = 4 if self.encapsulated else 0
+            self.size = base + (self.size - base + alignment - 1) // alignment * alignment
         self.names.append(name)
         self.formats.append(fmt)
         self.offsets.append(self.size)
@@ -69,9 +71,9 @@ class _Layout:
             self.number("nanosec", "<u4")
         self.string("frame_id", frame)
 
-    def pose(self, prefix: str = "") -> None:
+    def pose(self) -> None:
         for name in ("x", "y", "z", "qx", "qy", "qz", "qw"):
-            self.number(prefix + name, "<f8")
+            self.number(name, "<f8")
 
     def twist(self) -> None:
         for name in ("vx", "vy", "vz", "wx", "wy", "wz"):
@@ -99,19 +101,25 @@ def _cut(table: np.ndarray) -> list[bytes]:
     return [blob[i : i + size] for i in range(0, len(blob), size)]
 
 
-def _fill_header(table: np.ndarray, stamps: Stamped, wire: Wire) -> None:
+def _fill_header(table: np.ndarray, stamps: Stamped, wire: Wire, counted: bool = True) -> None:
+    """Stamps, and (ROS 1, ``counted``) ``seq`` the topic's count from 0 as a ROS 1 publisher's;
+    not ``counted`` (a transform's or a path pose's own header) it stays 0."""
     table["sec"] = stamps.sec
     table["nanosec"] = stamps.nanosec
-    if wire == "ros1":
-        table["seq"] = np.arange(len(table))  # the topic's count from 0, as a ROS 1 publisher's
+    if wire == "ros1" and counted:
+        table["seq"] = np.arange(len(table))
 
 
-def _fill_pose(table: np.ndarray, xy_yaw: np.ndarray, prefix: str = "") -> None:
+def _posed(layout: _Layout, stamps: Stamped, xy_yaw: np.ndarray, counted: bool = True) -> np.ndarray:
+    """The layout's rows with their headers and planar poses (z, roll, pitch 0) filled in."""
+    table = layout.array(len(xy_yaw))
+    _fill_header(table, stamps, layout.wire, counted)
     half = 0.5 * xy_yaw[:, 2]
-    table[prefix + "x"] = xy_yaw[:, 0]
-    table[prefix + "y"] = xy_yaw[:, 1]
-    table[prefix + "qz"] = np.sin(half)
-    table[prefix + "qw"] = np.cos(half)
+    table["x"] = xy_yaw[:, 0]
+    table["y"] = xy_yaw[:, 1]
+    table["qz"] = np.sin(half)
+    table["qw"] = np.cos(half)
+    return table
 
 
 def pose_stamped(wire: Wire, stamps: Stamped, xy_yaw: np.ndarray, frame: str) -> list[bytes]:
@@ -119,10 +127,7 @@ def pose_stamped(wire: Wire, stamps: Stamped, xy_yaw: np.ndarray, frame: str) ->
     layout = _Layout(wire)
     layout.header(frame)
     layout.pose()
-    table = layout.array(len(xy_yaw))
-    _fill_header(table, stamps, wire)
-    _fill_pose(table, xy_yaw)
-    return _cut(table)
+    return _cut(_posed(layout, stamps, xy_yaw))
 
 
 def pose_with_covariance_stamped(
@@ -133,9 +138,7 @@ def pose_with_covariance_stamped(
     layout.header(frame)
     layout.pose()
     layout.number("covariance", "<f8", 36)
-    table = layout.array(len(xy_yaw))
-    _fill_header(table, stamps, wire)
-    _fill_pose(table, xy_yaw)
+    table = _posed(layout, stamps, xy_yaw)
     table["covariance"] = covariance_6x6
     return _cut(table)
 
@@ -157,9 +160,7 @@ def odometry(
     layout.number("covariance", "<f8", 36)
     layout.twist()
     layout.number("twist_covariance", "<f8", 36)
-    table = layout.array(len(xy_yaw))
-    _fill_header(table, stamps, wire)
-    _fill_pose(table, xy_yaw)
+    table = _posed(layout, stamps, xy_yaw)
     table["covariance"] = covariance_6x6
     table["vx"] = twist_v_w[:, 0]
     table["wz"] = twist_v_w[:, 1]
@@ -186,12 +187,7 @@ def tf_message(wire: Wire, stamps: Stamped, xy_yaw: np.ndarray, parent: str, chi
     layout.header(parent)
     layout.string("child_frame_id", child)
     layout.pose()  # translation, rotation: the same seven float64
-    table = layout.array(len(xy_yaw))
-    _fill_header(table, stamps, wire)
-    if wire == "ros1":
-        table["seq"] = 0  # a transform's own header: tf publishers leave it 0
-    _fill_pose(table, xy_yaw)
-    return _cut(table)
+    return _cut(_posed(layout, stamps, xy_yaw, counted=False))  # tf publishers leave seq 0
 
 
 def path(
@@ -199,17 +195,11 @@ def path(
 ) -> list[bytes]:
     """nav_msgs/Path messages, the k-th holding poses ``[0, ends[k])`` (PoseStamped at ``stamps``),
     stamped ``message_stamps[k]``."""
-    element = _Layout(wire)
-    if wire == "cdr":  # the elements' layout without an encapsulation of their own
-        element.names, element.formats, element.offsets, element.constants, element.size = [], [], [], {}, 4
+    element = _Layout(wire, encapsulated=False)
     element.header(frame)
     element.pose()
-    elements = element.array(len(xy_yaw))
-    _fill_header(elements, stamps, wire)
-    if wire == "ros1":
-        elements["seq"] = 0
-    _fill_pose(elements, xy_yaw)
-    size = element.size - (4 if wire == "cdr" else 0)
+    body = _posed(element, stamps, xy_yaw, counted=False).tobytes()
+    size = element.size
     head = _Layout(wire)
     head.header(frame)
     head.number("poses.length", "<u4")
@@ -218,9 +208,6 @@ def path(
     heads = head.array(len(ends))
     _fill_header(heads, message_stamps, wire)
     heads["poses.length"] = ends
-    blob = elements.tobytes()
-    stride = elements.dtype.itemsize
-    body = b"".join(blob[i + (4 if wire == "cdr" else 0) : i + stride] for i in range(0, len(blob), stride))
     cut = head.size
     head_blob = heads.tobytes()
     return [head_blob[k * cut : (k + 1) * cut] + body[: int(n) * size] for k, n in enumerate(ends)]

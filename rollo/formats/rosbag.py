@@ -431,9 +431,10 @@ def _messages(store: Any, stream: Stream) -> Iterator[tuple[int, Any]]:
     if isinstance(stream, TfStream):
         sec, nanosec, bag_ns = _stamps(stream.poses.t_s)
         vector = types["geometry_msgs/msg/Vector3"]
-        for i, (x, y, qz, qw) in enumerate(_planar_rows(stream.poses)):
-            rotation = types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=qz, w=qw)
-            move = types["geometry_msgs/msg/Transform"](translation=vector(x=x, y=y, z=0.0), rotation=rotation)
+        for i, row in enumerate(_planar_rows(stream.poses)):
+            pose = _pose_msg(store, *row)
+            translation = vector(x=pose.position.x, y=pose.position.y, z=0.0)
+            move = types["geometry_msgs/msg/Transform"](translation=translation, rotation=pose.orientation)
             stamped = types["geometry_msgs/msg/TransformStamped"](
                 header=header(0, sec[i], nanosec[i], stream.parent), child_frame_id=stream.child, transform=move
             )
@@ -459,14 +460,10 @@ def _messages(store: Any, stream: Stream) -> Iterator[tuple[int, Any]]:
     poses = stream.poses
     kind = _kind(stream)
     sec, nanosec, bag_ns = _stamps(poses.t_s)
-    half = 0.5 * poses.pose[:, 2]
-    xy = poses.pose[:, :2].T.tolist()
-    columns = zip(xy[0], xy[1], np.sin(half).tolist(), np.cos(half).tolist(), strict=True)
     covariance = None if poses.covariance is None else _covariances_6x6(poses.covariance)
-    pose_type, point, quaternion = (types[f"geometry_msgs/msg/{name}"] for name in ("Pose", "Point", "Quaternion"))
-    for i, (x, y, qz, qw) in enumerate(columns):
+    for i, row in enumerate(_planar_rows(poses)):
         stamp = header(i, sec[i], nanosec[i], WORLD_FRAME)
-        pose = pose_type(position=point(x=x, y=y, z=0.0), orientation=quaternion(x=0.0, y=0.0, z=qz, w=qw))
+        pose = _pose_msg(store, *row)
         if kind == POSE_STAMPED:
             yield bag_ns[i], types[POSE_STAMPED](header=stamp, pose=pose)
             continue

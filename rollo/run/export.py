@@ -51,6 +51,7 @@ from rollo.numerics.trajectory import Trajectory
 from rollo.process import signals_held
 from rollo.record import paths
 from rollo.record.inputs import recorded_odometry
+from rollo.record.pose_log import thinned
 from rollo.record.reader import Recording, read_recording
 from rollo.robot.kinematics import unicycle_of_wheel_speeds
 from rollo.run import Report
@@ -100,22 +101,15 @@ def _poses(recording: Recording, entity: str, heading: str, field: str) -> Traje
     return None if np.isnan(trajectory.theta).any() else trajectory
 
 
-def _thinned(trajectory: Trajectory, step_s: float) -> Trajectory:
-    """The first pose of every ``step_s`` from the start, and the last."""
-    t = trajectory.t_s
-    bucket = np.floor((t - t[0]) / step_s)
-    keep = np.flatnonzero(np.diff(bucket, prepend=-1.0) > 0)
-    if keep[-1] != len(t) - 1:
-        keep = np.append(keep, len(t) - 1)
-    return Trajectory(t[keep], trajectory.pose[keep])
-
-
 def path_stream(topic: str, trajectory: Trajectory, whole: bool = False) -> PathStream:
     """The trajectory as nav_msgs/Path messages of its poses every :data:`PATH_POSE_STEP_S`: the
     path so far, published every :data:`PATH_PERIOD_S` once it has grown by :data:`PATH_GROWTH`,
     and whole at the last stamp; ``whole``: one message at the first stamp holding all of it
     (the smoothed trajectory, known whole once the run is over)."""
-    poses = _thinned(trajectory, PATH_POSE_STEP_S)
+    keep = thinned(trajectory.t_s, PATH_POSE_STEP_S)  # the first pose of each span, and the last
+    if keep[-1] != len(trajectory) - 1:
+        keep = np.append(keep, len(trajectory) - 1)
+    poses = Trajectory(trajectory.t_s[keep], trajectory.pose[keep])
     t = poses.t_s
     if whole:
         return PathStream(topic, poses, np.array([len(t)]), t[:1].copy())
