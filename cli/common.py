@@ -281,6 +281,7 @@ def _live_filter(
     mocap_multicast: str | None,
     mocap_interface: str | None,
     up_axis: UpAxis | None,
+    publish: str | None,
 ) -> LiveFilterSettings:
     from rollo.filter.params import Params, filter_config, read_params
     from rollo.run.target import LiveFilterSettings
@@ -288,6 +289,7 @@ def _live_filter(
     fitted = read_params(params_file) if params_file is not None else Params()
     from rollo.errors import EndpointError
     from rollo.mocap.client import MocapError, mocap_settings
+    from rollo.publish.udp import parse_publish_url
 
     try:
         mocap = mocap_settings(
@@ -297,6 +299,7 @@ def _live_filter(
             interface=mocap_interface,
             up_axis=up_axis,
         )
+        published = None if publish is None else parse_publish_url(publish)
     except (MocapError, EndpointError) as exc:
         raise click.UsageError(str(exc)) from None
     return LiveFilterSettings(
@@ -306,6 +309,7 @@ def _live_filter(
         mocap,
         fitted.odometry,
         noise_given=filter_q is not None or filter_r is not None or params_file is not None,
+        publish=published,
     )
 
 
@@ -373,6 +377,13 @@ live_filter_options = option_group(
             type=EnumChoice(UpAxis),
             default=None,
             help="Motive's up axis (Y is its default; the floor pose is then x, -z, yaw about Y) [default: y].",
+        ),
+        click.option(
+            "--publish",
+            metavar="udp://HOST:PORT",
+            default=None,
+            help="Send every estimate as a datagram to HOST:PORT (docs/publish.md); udp://:PORT is loopback."
+            " Nothing leaves the machine unless HOST names another [default: not sent].",
         ),
     ],
     _live_filter,

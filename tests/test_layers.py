@@ -44,6 +44,7 @@ PURE = [
     "rollo.mocap.preprocess",
     "rollo.sim",
     "rollo.sim.robot",
+    "rollo.publish.schema",
 ]
 #: What a pure module may import of rollo's that is not pure itself.
 PURE_MAY_ALSO_IMPORT = ["rollo.io.files"]

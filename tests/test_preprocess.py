@@ -54,3 +54,12 @@ def test_yaw_offset() -> None:
     t, xyz = samples(12)
     out = preprocess(t, xyz, yaw_offset_rad=math.radians(159.0))
     assert out.pose[0, 2] == pytest.approx(float(np.angle(np.exp(1j * (0.5 + math.radians(159.0))))))
+
+
+def test_a_mean_s_stamp_on_epoch_stamps_is_exact_to_a_rounding() -> None:
+    """The running sum of epoch stamps (1.8e9 s) lost up to 70 µs of a window's mean stamp."""
+    t, xyz = samples(n=1200, start=1798099904.0137)
+    out = preprocess(t, xyz, mode="mean", samplesize=4)
+    mean_index = out.pose[:, 0] / 0.001  # x is 1 mm a sample: the window's mean index
+    exact = 1798099904.0137 + mean_index / 120.0
+    assert np.abs(out.t_s - exact).max() < 5e-7

@@ -70,8 +70,27 @@ class GrowingOdometry:
         return self._data[2, : self._n]
 
 
+#: A stream is regular when its last intervals are whole multiples of the shortest (to this share
+#: of it): a camera-synced mocap's frames, some of them lost.
+REGULAR_TOLERANCE = 0.01
+#: How many intervals show a stream regular.
+REGULAR_INTERVALS = 8
+#: A sample is the latest at a tick for sure when the next can come no earlier than this share of
+#: the stream's interval before the tick.
+NEXT_SAMPLE_MARGIN = 0.05
+
+
 class LivePreprocessor:
-    """Mocap samples one by one → measurements at ``rate_hz`` (latest or mean of ``samplesize``)."""
+    """Mocap samples one by one → measurements at ``rate_hz`` (latest or mean of ``samplesize``).
+
+    A tick's measurement is known for sure once a sample after the tick has come: the next
+    sample's. On a regular stream (Motive's camera-synced frames: intervals whole multiples of
+    the frame period, some frames lost) the next sample comes no earlier than one period after
+    this one: when that is past the tick, this sample is the latest there and goes out at its
+    arrival, not a frame later. The measurements are the batch preprocessor's
+    (:func:`rollo.mocap.preprocess.preprocess`) except when the stream's interval shrinks (its
+    rate raised): a sample then at or before a tick already published adds a measurement there.
+    """
 
     def __init__(
         self,
@@ -88,6 +107,22 @@ class LivePreprocessor:
         self._tick = 0  # index of the next tick to publish
         self._published_sample = -1
         self._count = 0
+        self._stamps: deque[float] = deque(maxlen=REGULAR_INTERVALS + 1)  # of the valid samples
+
+    def _least_next_s(self) -> float | None:
+        """The earliest stamp the next sample can have on a regular stream (None: not regular)."""
+        stamps = self._stamps
+        if len(stamps) <= REGULAR_INTERVALS:
+            return None
+        intervals = [b - a for a, b in zip(stamps, list(stamps)[1:], strict=False)]
+        period = min(intervals)
+        if period <= 0.0:
+            return None
+        for interval in intervals:
+            ratio = interval / period
+            if abs(ratio - round(ratio)) > REGULAR_TOLERANCE:
+                return None
+        return stamps[-1] + period * (1.0 - NEXT_SAMPLE_MARGIN)
 
     def _tick_s(self, k: int) -> float:
         assert self._first_s is not None
@@ -108,7 +143,8 @@ class LivePreprocessor:
         if self.mode == "latest":
             t, x, y, th = self._window[-1]
         else:
-            t = sum(s[0] for s in self._window) / len(self._window)
+            t0 = self._window[0][0]  # from the first: a sum of epoch stamps loses µs to rounding
+            t = t0 + sum(s[0] - t0 for s in self._window) / len(self._window)
             x = sum(s[1] for s in self._window) / len(self._window)
             y = sum(s[2] for s in self._window) / len(self._window)
             th = math.atan2(sum(math.sin(s[3]) for s in self._window), sum(math.cos(s[3]) for s in self._window))
@@ -133,11 +169,19 @@ class LivePreprocessor:
                 self._published_sample = self._count - 1
             self._tick = self._first_tick_not_before(target)
         self._window.append((t_s, float(xyz[0]), float(xyz[1]), float(xyz[2])))
+        self._stamps.append(t_s)
         self._count += 1
-        if abs(self._tick_s(self._tick) - t_s) <= _TICK_SLACK_S:  # a sample right on its tick
+        tick_s = self._tick_s(self._tick)
+        if abs(tick_s - t_s) <= _TICK_SLACK_S:  # a sample right on its tick
             out.append(self._emit())
             self._published_sample = self._count - 1
             self._tick += 1
+        else:
+            least_next = self._least_next_s()
+            if least_next is not None and least_next > tick_s + _TICK_SLACK_S:
+                # the latest at the coming tick, for sure: out now; the tick passes with the next sample
+                out.append(self._emit())
+                self._published_sample = self._count - 1
         return out
 
 

@@ -80,13 +80,14 @@ def preprocess(
         out_t, out = t[newest], pose[newest].copy()
     else:
         first = np.maximum(newest - samplesize + 1, 0)
-        # running sums give every window mean at once
-        c_t = np.concatenate([[0.0], np.cumsum(t)])
+        # running sums give every window mean at once; the stamps' from the first (a sum of
+        # epoch stamps loses tens of µs to rounding)
+        c_t = np.concatenate([[0.0], np.cumsum(t - t[0])])
         c_xy = np.vstack([[0.0, 0.0], np.cumsum(pose[:, :2], axis=0)])
         c_cos = np.concatenate([[0.0], np.cumsum(np.cos(pose[:, 2]))])
         c_sin = np.concatenate([[0.0], np.cumsum(np.sin(pose[:, 2]))])
         count = (newest - first + 1).astype(np.float64)
-        out_t = (c_t[newest + 1] - c_t[first]) / count
+        out_t = t[0] + (c_t[newest + 1] - c_t[first]) / count
         xy = (c_xy[newest + 1] - c_xy[first]) / count[:, None]
         heading = np.arctan2(c_sin[newest + 1] - c_sin[first], c_cos[newest + 1] - c_cos[first])
         out = np.column_stack([xy, heading])

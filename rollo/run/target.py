@@ -12,12 +12,13 @@ import numpy as np
 
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
 from rollo.filter.model import Noise
-from rollo.filter.types import FilterConfig, QMode
+from rollo.filter.types import FilterConfig, FilterResult, QMode
 from rollo.io.clock import Clock, VirtualClock
 from rollo.io.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
 from rollo.numerics.trajectory import Trajectory
+from rollo.publish.udp import EstimatePublisher
 from rollo.robot.kinematics import OdometryParams
 from rollo.robot.model import (
     ROBOT_PORT,
@@ -69,6 +70,8 @@ class LiveFilterSettings:
     #: The user chose the noise (``--q``, ``--r``, ``--params``); else a run on the built-in
     #: simulator takes the simulator's (:func:`simulator_filter`).
     noise_given: bool = False
+    #: Where each estimate goes as a datagram (``--publish udp://…``; rollo.publish), if anywhere.
+    publish: Endpoint | None = None
 
     def on_simulator(self, sim: SimConfig) -> LiveFilterSettings:
         """The settings of a run on the built-in simulator ``sim``."""
@@ -83,11 +86,29 @@ class LiveFilterSettings:
         )
 
 
-def localize(localizer: LiveLocalizer | None, recorder: Recorder, samples: SimSamples) -> None:
-    """Feed simulator mocap to the live filter and record the rows it produces."""
+def rows_out(rows: FilterResult | None, recorder: Recorder, publisher: EstimatePublisher | None) -> int:
+    """The live filter's new rows: out to other programs first (they act on them), then recorded.
+    Returns how many."""
+    if rows is None or not len(rows):
+        return 0
+    if publisher is not None:
+        publisher.rows(rows)
+    recorder.filter_rows(rows)
+    return len(rows)
+
+
+def localize(
+    localizer: LiveLocalizer | None,
+    recorder: Recorder,
+    samples: SimSamples,
+    publisher: EstimatePublisher | None = None,
+) -> None:
+    """Feed simulator mocap to the live filter and record (and publish) the rows it produces."""
     if localizer is None or not len(samples.mocap):
         return
-    localize_samples(localizer, recorder, samples.mocap.t_s, samples.mocap.pose, samples.mocap_valid)
+    localize_samples(
+        localizer, recorder, samples.mocap.t_s, samples.mocap.pose, samples.mocap_valid, publisher=publisher
+    )
 
 
 #: The live filter wrote no estimate for this long while the run goes on: an event says so (s).
@@ -132,16 +153,15 @@ def localize_samples(
     valid: np.ndarray,
     watch: EstimateWatch | None = None,
     now_s: float | None = None,
+    publisher: EstimatePublisher | None = None,
 ) -> None:
-    """Mocap samples (t, (n, 3) ground poses, valid) into the live filter; its rows recorded.
-    ``now_s`` is the host time (default: the last sample's stamp)."""
-    rows = localizer.mocap_samples(t_s, xyz, valid)
-    if rows is not None and len(rows):
-        recorder.filter_rows(rows)
+    """Mocap samples (t, (n, 3) ground poses, valid) into the live filter; its rows published
+    and recorded. ``now_s`` is the host time (default: the last sample's stamp)."""
+    count = rows_out(localizer.mocap_samples(t_s, xyz, valid), recorder, publisher)
     last = float(t_s[-1])
     if watch is not None:
-        watch.rows(last if now_s is None else now_s, 0 if rows is None else len(rows))
-    localize_tick(localizer, recorder, last, watch, now_s)
+        watch.rows(last if now_s is None else now_s, count)
+    localize_tick(localizer, recorder, last, watch, now_s, publisher)
 
 
 def localize_tick(
@@ -150,15 +170,14 @@ def localize_tick(
     t_s: float,
     watch: EstimateWatch | None = None,
     now_s: float | None = None,
+    publisher: EstimatePublisher | None = None,
 ) -> None:
     """Let time pass up to ``t_s``: prediction rows while mocap is silent, the dead-reckoning
     pose; ``watch`` checks on the host time ``now_s`` (default ``t_s``) that estimates come."""
-    predicted = localizer.advance(t_s)
-    if predicted is not None and len(predicted):
-        recorder.filter_rows(predicted)
+    count = rows_out(localizer.advance(t_s), recorder, publisher)
     if watch is not None:
         now = t_s if now_s is None else now_s
-        watch.rows(now, 0 if predicted is None else len(predicted))
+        watch.rows(now, count)
         watch.check(now)
     dead_reckoning = localizer.dead_reckoning(t_s)
     if dead_reckoning is not None:
@@ -188,18 +207,21 @@ class NatNetFeed:
         localizer: LiveLocalizer,
         report: Report,
         on_poses: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None = None,
+        publisher: EstimatePublisher | None = None,
     ) -> None:
         self.recorder = recorder
         self.localizer = localizer
+        self.publisher = publisher
         self.record_poses = True
         self.watch = EstimateWatch(recorder, report)
 
         def on_samples(t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
+            # the filter first: its estimate goes out before the poses are recorded
+            localize_samples(localizer, recorder, t_s, xyz, valid, self.watch, clock.now_s(), publisher)
             if self.record_poses:
                 recorder.mocap(Trajectory(t_s, xyz), valid)
             if on_poses is not None:
                 on_poses(t_s, xyz, valid)
-            localize_samples(localizer, recorder, t_s, xyz, valid, self.watch, clock.now_s())
 
         def on_report(t_s: float, text: str) -> None:
             report(text)
@@ -213,7 +235,7 @@ class NatNetFeed:
             raise
 
     def _idle(self, now_s: float) -> None:
-        localize_tick(self.localizer, self.recorder, now_s, self.watch)
+        localize_tick(self.localizer, self.recorder, now_s, self.watch, publisher=self.publisher)
 
     def start(self) -> None:
         self.client.start()
@@ -263,7 +285,9 @@ class Target:
         self.natnet_server: NatNetServer | None = None
         self.feed: NatNetFeed | None = None
         self.localizer: LiveLocalizer | None = None
+        self.publisher: EstimatePublisher | None = None
         self._link: UdpLink | None = None
+        self._report = report or (lambda _: None)
         settings = live_filter or LiveFilterSettings()
         recorder.set_outage_timeout(settings.config.timeout_s)
         recorder.settings(
@@ -279,6 +303,8 @@ class Target:
                 " (the built-in simulator has its own mocap; a run records one robot)"
             )
         try:
+            if settings.publish is not None:
+                self.publisher = EstimatePublisher(settings.publish)
             if robot is None:
                 recorder.settings({"sim_mocap_rate_hz": sim.mocap_rate_hz})
                 self.server = DatagramServer(Endpoint(LOOPBACK_HOST, 0))
@@ -311,11 +337,13 @@ class Target:
                 self.localizer = self.localizer or settings.localizer()
                 # without a simulator the mocap is the reference of a run's summary
                 on_poses = on_mocap_truth if self.server is None else None
-                self.feed = NatNetFeed(mocap, clock, recorder, self.localizer, report or (lambda _: None), on_poses)
+                self.feed = NatNetFeed(mocap, clock, recorder, self.localizer, self._report, on_poses, self.publisher)
                 # the simulator's mocap is recorded with its truth already
                 self.feed.record_poses = self.natnet_server is None
                 self.feed.start()
                 self.description += f"; mocap {self.feed.client.describe()}"
+            if self.publisher is not None:
+                self.description += f"; estimates to {self.publisher}"
         except BaseException:
             self.close(clock, recorder)
             raise
@@ -326,14 +354,14 @@ class Target:
         """The simulator's samples: to the recording and its Motive stand-in, to ``on_truth``,
         and (``direct``: a virtual clock, which no NatNet stream can follow) into the filter."""
         served = sim_output(recorder, self.natnet_server)
-        localizer = self.localizer
+        localizer, publisher = self.localizer, self.publisher
 
         def on_samples(samples: SimSamples) -> None:
             if on_truth is not None:
                 on_truth(samples)
             served(samples)
             if direct:
-                localize(localizer, recorder, samples)
+                localize(localizer, recorder, samples, publisher)
 
         return on_samples
 
@@ -349,9 +377,9 @@ class Target:
         taken), the filter's last words, the link; each part even if an earlier one fails. The
         caller has sent the stop already. Closing twice is a no-op."""
         feed, harness, natnet, localizer = self.feed, self.harness, self.natnet_server, self.localizer
-        link, server = self._link, self.server
+        link, server, publisher = self._link, self.server, self.publisher
         self.feed, self.harness, self.natnet_server, self.localizer = None, None, None, None
-        self._link, self.server = None, None
+        self._link, self.server, self.publisher = None, None, None
         with contextlib.ExitStack() as parts:  # callbacks run last-in first-out
             if server is not None:
                 parts.callback(server.close)
@@ -359,12 +387,19 @@ class Target:
                 parts.callback(link.close)
             if localizer is not None:
                 parts.callback(finish_localizer, localizer, recorder)
+            if publisher is not None:  # after the last rows: the mocap's and the settling simulator's
+                parts.callback(self._close_publisher, publisher)
             if natnet is not None:
                 parts.callback(natnet.close)
             if harness is not None:
                 parts.callback(_stop_harness, harness, clock)
             if feed is not None:
                 parts.callback(feed.close)
+
+    def _close_publisher(self, publisher: EstimatePublisher) -> None:
+        publisher.close()
+        lost = f", {publisher.dropped} dropped (not taken by the network)" if publisher.dropped else ""
+        self._report(f"estimates: {publisher.sent} datagrams sent to {publisher}{lost}")
 
 
 def _stop_harness(harness: SimHarness, clock: Clock) -> None:

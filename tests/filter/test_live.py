@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rollo.filter.live import LiveLocalizer, LivePreprocessor
+from rollo.filter.live import REGULAR_INTERVALS, LiveLocalizer, LivePreprocessor
 from rollo.filter.model import Noise
 from rollo.filter.ordered import run_ordered
 from rollo.filter.types import FilterConfig
@@ -28,6 +28,55 @@ def test_live_preprocessor_matches_the_batch_one() -> None:
         assert n >= len(batch.t_s) - 1  # the last tick waits for a later sample
         assert np.allclose([m[0] for m in out], batch.t_s[:n])
         assert np.allclose(np.array([m[1] for m in out]), batch.pose[:n])
+
+
+def _regular_stream(seed: int, n: int = 1200) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Motive's frames: 120 Hz on a camera clock from an odd start, 5 % lost in bursts, 3 % untracked."""
+    rng = np.random.default_rng(seed)
+    t = 1798099904.0137 + np.arange(n) / 120.0
+    kept = np.ones(n, dtype=bool)
+    for start in rng.integers(0, n - 10, 6):
+        kept[start : start + rng.integers(1, 10)] = False
+    return t[kept], rng.normal(size=(int(kept.sum()), 3)), rng.random(int(kept.sum())) > 0.03
+
+
+@pytest.mark.parametrize("mode", ["latest", "mean"])
+def test_on_a_regular_stream_a_measurement_goes_out_at_its_own_sample(mode: str) -> None:
+    """Issue 29, item 1: the tick's sample was held until the next frame showed the tick had passed
+    (8.3 ms at 120 Hz, 4 ticks in 5). On a regular stream it goes out with its own sample, and
+    the measurements are the batch preprocessor's, every one."""
+    for seed in range(5):
+        t, xyz, valid = _regular_stream(seed)
+        batch = preprocess(t, xyz, valid, mode=mode)
+        live = LivePreprocessor(mode=mode)
+        out: list[tuple[float, np.ndarray]] = []
+        late = 0
+        for k in range(len(t)):
+            got = live.add(float(t[k]), xyz[k], bool(valid[k]))
+            # the latest sample's (mean mode: a window's ending at it) measurement, or a later one's
+            late += sum(1 for m in got if mode == "latest" and m[0] != t[k])
+            out.extend(got)
+        assert len(out) == len(batch.t_s)
+        # a mean's stamp is summed apart: a rounding of an epoch stamp apart (0.24 µs)
+        np.testing.assert_allclose([m[0] for m in out], batch.t_s, rtol=0, atol=5e-7)
+        np.testing.assert_allclose(np.array([m[1] for m in out]), batch.pose, rtol=0, atol=1e-12)
+        # what still waits for the next sample: the first ticks (no interval known yet) and those
+        # after a loss (the intervals not all whole multiples)
+        assert late <= 3 * REGULAR_INTERVALS
+
+
+def test_a_stream_whose_rate_rises_adds_a_measurement_at_the_tick() -> None:
+    """The one difference from the batch preprocessor: a sample at or before a tick published
+    early (the stream's interval shrank) is a second measurement at that tick."""
+    # 30 Hz, then 120 Hz from 10.667 s: that sample went out for the tick at 10.68 s, where the
+    # next (10.675 s) is the latest
+    t = np.concatenate([10.0 + np.arange(21) / 30.0, 10.0 + 20 / 30.0 + np.arange(1, 20) / 120.0])
+    xyz = np.zeros((len(t), 3))
+    live = LivePreprocessor(rate_hz=25.0)
+    out = [m[0] for k in range(len(t)) for m in live.add(float(t[k]), xyz[k])]
+    batch = preprocess(t, xyz, rate_hz=25.0)
+    extra = sorted(set(out) - set(batch.t_s))
+    assert len(out) == len(batch.t_s) + len(extra) and len(extra) == 1
 
 
 def test_live_localizer_equals_offline() -> None:
