@@ -172,12 +172,10 @@ def main() -> None:
     parser.add_argument("--designs", default="rollo,original", help="rollo, original or both")
     args = parser.parse_args()
     loads = [int(n) for n in args.loads.split(",")]
-    print(
-        f"{os.cpu_count()} cores; 120 Hz frames on loopback; {args.seconds:g} s a run, the first {WARM_UP_S:g} s not counted"
-    )  # noqa: E501
-    print(
-        f"{'':<20}{'load':>5}{'estimates':>11}{'lost':>6}   frame → datagram p50/p99/max (ms)   pose age p50/p99/max (ms)"
-    )  # noqa: E501
+    print(f"{os.cpu_count()} cores; 120 Hz frames on loopback; {args.seconds:g} s a run,", end=" ")
+    print(f"the first {WARM_UP_S:g} s not counted")
+    header = f"{'':<20}{'load':>5}{'estimates':>11}{'lost':>6}"
+    print(f"{header}   frame → datagram p50/p99/max (ms)   pose age p50/p99/max (ms)")
     for load in loads:
         for name in args.designs.split(","):
             r = measure(name, load, args.seconds)

@@ -11,6 +11,7 @@ import rerun.blueprint as rrb
 
 from rollo.blueprints.eval import with_eval
 from rollo.blueprints.filter import filter_blueprint
+from rollo.blueprints.follow import follow_blueprint
 from rollo.blueprints.pruned import blueprint_with_data
 from rollo.blueprints.square import square_blueprint
 from rollo.blueprints.teleop import teleop_blueprint
@@ -25,6 +26,7 @@ BLUEPRINTS = {
     paths.APP_DRIVE: teleop_blueprint,
     paths.APP_REPLAY: filter_blueprint,
     paths.APP_LOCALIZE: teleop_blueprint,  # it drives too: its commands, wheel speeds, emergency stops
+    paths.APP_FOLLOW: follow_blueprint,
 }
 
 RBL_DIR = Path(__file__).parent
@@ -69,6 +71,7 @@ __all__ = [
     "blueprint_for",
     "eval_blueprint_for",
     "filter_blueprint",
+    "follow_blueprint",
     "rbl_file",
     "square_blueprint",
     "teleop_blueprint",

@@ -34,6 +34,7 @@ COMMANDS = {
     "teleop": CommandEntry("rollo.cli.teleop", "teleop", "Drive Rollo from the keyboard."),
     "drive": CommandEntry("rollo.cli.drive", "drive", "Drive Rollo with velocity commands from other programs."),
     "localize": CommandEntry("rollo.cli.localize", "localize", "Run the filter on the live streams and record it."),
+    "follow": CommandEntry("rollo.cli.follow", "follow", "Drive a path closed loop on the live filter's estimate."),
     "replay": CommandEntry("rollo.cli.replay", "replay", "Re-run the filter on recorded data and score it."),
     "eval": CommandEntry("rollo.cli.eval", "eval_command", "APE, RPE, NEES and outage drift of a run."),
     "check": CommandEntry("rollo.cli.check", "check", "Check a recording's timelines, rates and values."),

@@ -394,7 +394,7 @@ def test_check_expects_the_driver_rate_and_the_filter_timeout_the_recording_stat
     stated = Recording("rollo_drive", "r", (), {}, {}, {"driver_rate_hz": 20.0, "filter_timeout_s": 1.5})
     streams = default_expectations(paths.DRIVE, stated).streams
     assert streams[paths.DATAGRAM].max_gap_s == pytest.approx(0.15)
-    assert streams[paths.WHEEL_SPEEDS].rate_hz == 20.0
+    assert streams[paths.WHEEL_SPEEDS].max_gap_s == pytest.approx(0.15)  # ticks and changes: no one rate
     unstated = default_expectations(paths.DRIVE, Recording("rollo_drive", "r", (), {}, {})).streams
     assert unstated[paths.DATAGRAM].max_gap_s == pytest.approx(0.3)  # recordings made before: 10 Hz
-    assert unstated[paths.WHEEL_SPEEDS].rate_hz == 10.0
+    assert unstated[paths.WHEEL_SPEEDS].max_gap_s == pytest.approx(0.3)

@@ -91,3 +91,15 @@ def test_missed_ticks_are_skipped_not_bunched() -> None:
 def test_bad_config(kwargs: dict[str, float]) -> None:
     with pytest.raises(ValueError):
         DriverConfig(**kwargs)
+
+
+def test_a_changed_command_publishes_its_wheel_speeds_the_moment_it_is_sent() -> None:
+    """Issue 29, item 2: the filter learnt a change at the next tick, up to 100 ms late (a turn's
+    1.5° of odometry, the follower steering on it); a repeat publishes nothing (the ticks do)."""
+    core = DriverCore(DriverConfig(rate_hz=10.0, em_s=3.0), start_s=0.0)
+    assert core.advance(0.0).wheel_speeds == WheelSpeeds(0.0, 0.0)
+    changed = core.command(0.234, FWD)
+    assert changed.send == [FWD] and changed.wheel_speeds == WheelSpeeds(16.72931, 16.7356)
+    repeated = core.command(0.25, FWD)
+    assert repeated.send == [] and repeated.wheel_speeds is None
+    assert core.advance(0.3).wheel_speeds == WheelSpeeds(16.72931, 16.7356)

@@ -13,6 +13,7 @@ import contextlib
 import math
 from collections import deque
 from contextlib import AbstractContextManager
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -73,6 +74,10 @@ class GrowingOdometry:
 #: A stream is regular when its last intervals are whole multiples of the shortest (to this share
 #: of it): a camera-synced mocap's frames, some of them lost.
 REGULAR_TOLERANCE = 0.01
+#: A mocap sample reaches the filter at most this long after its stamp (s): once the clock is past
+#: a tick by this much with no later sample, the latest one is the tick's (the last measurement
+#: before an outage, else held until the mocap came back, seconds late, and dropped).
+MEASUREMENT_DELAY_S = 0.1
 #: How many intervals show a stream regular.
 REGULAR_INTERVALS = 8
 #: A sample is the latest at a tick for sure when the next can come no earlier than this share of
@@ -150,6 +155,16 @@ class LivePreprocessor:
             th = math.atan2(sum(math.sin(s[3]) for s in self._window), sum(math.cos(s[3]) for s in self._window))
         return t, np.array([x, y, float(wrap_angle(th + self.yaw_offset_rad))])
 
+    def due(self, until_s: float) -> list[tuple[float, np.ndarray]]:
+        """The measurement of a tick the clock has passed (``until_s``: the clock less
+        :data:`MEASUREMENT_DELAY_S`) with no sample after it: the latest one, once."""
+        if not self._window or self._published_sample == self._count - 1:
+            return []
+        if self._tick_s(self._tick) > until_s:
+            return []
+        self._published_sample = self._count - 1
+        return [self._emit()]
+
     def add(self, t_s: float, xyz: np.ndarray, valid: bool = True) -> list[tuple[float, np.ndarray]]:
         """Measurements that fall due with this sample (usually none or one)."""
         if not valid or not math.isfinite(t_s) or not np.all(np.isfinite(xyz)):
@@ -185,10 +200,35 @@ class LivePreprocessor:
         return out
 
 
+@dataclass(frozen=True, slots=True)
+class LatestState:
+    """The filter's newest state: what :meth:`LiveLocalizer.estimate_at` brings forward."""
+
+    t_s: float
+    x: np.ndarray  # x (m), y (m), θ (rad)
+    last_measurement_s: float  # the newest measurement it has taken (used or rejected)
+
+
+@dataclass(frozen=True, slots=True)
+class LiveEstimate:
+    """The live estimate brought to a moment with the wheel speeds since the filter's newest
+    state (held from their stamps: what was commanded)."""
+
+    t_s: float
+    pose: np.ndarray  # x (m), y (m), θ (rad, wrapped)
+    state_s: float  # the filter state it comes from
+    last_measurement_s: float
+
+
+#: Wheel speeds kept for :meth:`LiveLocalizer.estimate_at` (a sample per tick and per change).
+RECENT_ODOMETRY = 4096
+
+
 class LiveLocalizer:
     """The live filter of a run: odometry and mocap in, new rows out. Every call holds ``lock``:
     a run whose mocap arrives on another thread gives a ``threading.Lock`` (this module starts
-    no threads)."""
+    no threads), but :meth:`odometry_sample` and :meth:`estimate_at`, which the driver's thread
+    calls: they wait on nothing."""
 
     def __init__(
         self,
@@ -207,12 +247,47 @@ class LiveLocalizer:
         self._dr_shown_s = -np.inf  # the latest stamp returned: what is returned never goes back
         #: wheel speeds handed over by the driver's thread, taken in under the lock by the others
         self._incoming: deque[tuple[float, float, float]] = deque()
+        #: ... and kept by the driver's thread for its own estimate_at (no other thread reads it)
+        self._recent: deque[tuple[float, float, float]] = deque(maxlen=RECENT_ODOMETRY)
+        #: the newest state, replaced whole under the lock, read without it
+        self.latest: LatestState | None = None
 
     def odometry_sample(self, t_s: float, left_rad_s: float, right_rad_s: float) -> None:
         """A commanded wheel-speed pair, taken as the robot executes it (fitted scales and lag).
         Called on the driver's thread: it only hands the pair over (a ``deque`` append), never
         waits for the lock the mocap's thread holds while it filters."""
         self._incoming.append((t_s, left_rad_s, right_rad_s))
+        self._recent.append((t_s, left_rad_s, right_rad_s))
+
+    def estimate_at(self, now_s: float) -> LiveEstimate | None:
+        """The filter's newest state brought to ``now_s`` on the wheel speeds since (None before
+        the filter's first row). Called on the driver's thread, the one that hands the wheel
+        speeds over: it takes no lock (the state is read whole, the wheel speeds are its own)."""
+        latest = self.latest
+        if latest is None:
+            return None
+        pose = latest.x
+        recent = list(self._recent)
+        if now_s > latest.t_s and recent:
+            t, left, right = (np.array(column) for column in zip(*recent, strict=True))
+            odometry = Odometry(t, left, right)
+            if self.odometry_params != OdometryParams():
+                odometry = self.odometry_params.apply(odometry)
+            # the speeds held to now: a sample at now ends the last one's hold
+            held = Odometry(np.append(odometry.t_s, now_s), np.append(odometry.left_rad_s, 0.0),
+                            np.append(odometry.right_rad_s, 0.0))  # fmt: skip
+            reckoned = dead_reckoning_held(held, pose, latest.t_s)
+            if len(reckoned):
+                pose = reckoned.pose[-1]
+        return LiveEstimate(
+            now_s, np.array([pose[0], pose[1], float(wrap_angle(pose[2]))]), latest.t_s, latest.last_measurement_s
+        )
+
+    def _keep_latest(self) -> None:
+        """The filter's newest state, for estimate_at (under the lock)."""
+        state = self.filter.latest()
+        if state is not None:
+            self.latest = LatestState(*state)
 
     def _take_odometry(self) -> None:
         """The wheel speeds handed over so far, into the log (under the lock)."""
@@ -236,6 +311,7 @@ class LiveLocalizer:
                     touched.extend(self.filter.add_live(stamp, z))
             rows = self.filter.rows_at(sorted(set(touched))) if touched else None
             self.filter.forget_handed_out()
+            self._keep_latest()
             return rows
 
     def dead_reckoning(self, now_s: float | None = None) -> Trajectory | None:
@@ -284,13 +360,18 @@ class LiveLocalizer:
         self.odometry.forget_before(min(needed, self._dr_t) - self.ODOMETRY_KEPT_S)
 
     def advance(self, t_s: float) -> FilterResult | None:
-        """Let time pass: prediction rows when mocap has been silent for longer than the timeout."""
+        """Let time pass: the measurement of a tick long passed (:meth:`LivePreprocessor.due`),
+        prediction rows when mocap has been silent for longer than the timeout."""
         with self._lock:
             self._take_odometry()
-            stamps = self.filter.predict_until(t_s)
+            touched: list[float] = []
+            for stamp, z in self.preprocessor.due(t_s - MEASUREMENT_DELAY_S):
+                touched.extend(self.filter.add_live(stamp, z))
+            stamps = sorted(set(touched + self.filter.predict_until(t_s)))
             rows = self.filter.rows_at(stamps) if stamps else None
             self.filter.forget_handed_out()
+            self._keep_latest()
             return rows
 
 
-__all__ = ["GrowingOdometry", "LiveLocalizer", "LivePreprocessor"]
+__all__ = ["GrowingOdometry", "LatestState", "LiveEstimate", "LiveLocalizer", "LivePreprocessor"]

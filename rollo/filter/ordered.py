@@ -345,6 +345,12 @@ class OrderedFilter:
                 break
             del self._rows[oldest]
 
+    def latest(self) -> tuple[float, np.ndarray, float] | None:
+        """(t, x, the newest measurement's stamp) of the newest state (None: not started)."""
+        if self._state is None:
+            return None
+        return self._state.t, self._state.x.copy(), self._state.last_measurement_s
+
     def oldest_needed_s(self) -> float | None:
         """The earliest time a measurement can still take the filter back to (None: not started)."""
         return self._history[0][2].t if self._history else None

@@ -17,6 +17,7 @@ APP_TELEOP = "rollo_teleop"
 APP_DRIVE = "rollo_drive"
 APP_REPLAY = "rollo_replay"
 APP_LOCALIZE = "rollo_localize"
+APP_FOLLOW = "rollo_follow"
 
 WORLD = "world"
 #: The truth's every row: its position (Points3D) and its heading (Scalars, rad, unwrapped: the
@@ -46,8 +47,14 @@ OUTAGE_BEGAN = "world/outage/began"
 OUTAGE_ENDED = "world/outage/ended"
 #: A square's legs (numbered at their middle) and each square's end point, drawn at the end
 SQUARE_MARKS = "world/square_marks"
-#: A square's plan: where its commands take the robot in the model (static, drawn from the start)
+#: A square's plan: where its commands take the robot in the model (static, drawn from the start);
+#: a follow's path
 PLAN = "world/plan"
+#: ``rollo follow``: the estimate's signed distance from the path's leg (what the follower
+#: steers on, mm, + left) at each decision, and the truth's distance from the path (mm)
+FOLLOW_PLOT = "plots/follow"
+FOLLOW_CROSS_TRACK = "plots/follow/cross_track_mm"
+FOLLOW_TRUTH_DISTANCE = "plots/follow/truth_distance_mm"
 #: The RTS smoother's trajectory (rollo replay --smooth): its own entities beside the filter's
 SMOOTHED_POSE = "world/smoothed/pose"
 SMOOTHED_ELLIPSE = "world/smoothed/ellipse"
@@ -193,11 +200,11 @@ UMBMARK_TICK_LABELS = "umbmark/tick_labels"
 UMBMARK_RADII = "umbmark/radii"
 
 SQUARE, SIM, TELEOP, DRIVE, REPLAY = "square", "sim", "teleop", "drive", "replay"
-LOCALIZE = "localize"
-_ALL = (SQUARE, SIM, TELEOP, DRIVE)
+LOCALIZE, FOLLOW = "localize", "follow"
+_ALL = (SQUARE, SIM, TELEOP, DRIVE, FOLLOW)
 _SIMULATED = _ALL  # truth and mocap: whenever the simulator runs
 _LIVE = (TELEOP, DRIVE)
-_FILTERED = (SQUARE, TELEOP, DRIVE, REPLAY)  # live runs: when the simulator gives mocap
+_FILTERED = (SQUARE, TELEOP, DRIVE, FOLLOW, REPLAY)  # live runs: when the simulator gives mocap
 REPLAY_WITH_TRUTH = "replay with a truth"  # of a simulator recording or MRCLAM
 _SIMULATED_OR_REPLAYED = (*_SIMULATED, REPLAY_WITH_TRUTH)
 
@@ -383,7 +390,24 @@ ENTITY_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
         "per direction (e_max_syst_m NaN with one direction)",
         (SQUARE,),
     ),
-    (PLAN, "LineStrips3D, static", "a square's plan: where its commands take the robot in the model", (SQUARE,)),
+    (
+        PLAN,
+        "LineStrips3D, static",
+        "a square's plan: where its commands take the robot in the model; a follow's path",
+        (SQUARE, FOLLOW),
+    ),
+    (
+        FOLLOW_CROSS_TRACK,
+        "Scalars",
+        "the estimate's distance left (+) or right (−) of the leg it follows (mm), at each decision",
+        (FOLLOW,),
+    ),
+    (
+        FOLLOW_TRUTH_DISTANCE,
+        "Scalars",
+        "the truth's distance from the path (mm), every 0.1 s, written at the end of the run",
+        (FOLLOW,),
+    ),
     (
         UMBMARK_ERRORS,
         "Points2D, static, labelled",

@@ -173,6 +173,8 @@ def _entity_styles() -> dict[str, Sequence[rr.AsComponents]]:
         paths.TWIST_LINEAR: [_line(LINEAR, steps=True)],
         paths.TWIST_ANGULAR: [_line(ANGULAR, steps=True)],
         paths.EMERGENCY: [_line(EMERGENCY_STOP, steps=True)],
+        paths.FOLLOW_CROSS_TRACK: [_line(ESTIMATE, "estimate, left of its leg", largest=False)],
+        paths.FOLLOW_TRUTH_DISTANCE: [_line(TRUTH, "truth, from the path")],
         # (log₁₀ NIS, NIS) a row: the log drawn, the value (what readers take) hidden
         paths.NIS_VALUE: [
             rr.SeriesLines(

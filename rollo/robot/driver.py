@@ -8,7 +8,8 @@ sending stop at every tick until the next command (``em_s > 0``), or asks to exi
 here the watchdog has its own deadline, exact to the loop's wake-up.
 
 Every tick also publishes the modelled wheel speeds of the current datagram (zero during an
-emergency stop): the odometry input of the filter.
+emergency stop), and so does every change of the datagram, the moment it is sent: the odometry
+input of the filter (the robot drives a new command when it gets it, not at the next tick).
 """
 
 from __future__ import annotations
@@ -106,9 +107,11 @@ class DriverCore:
             step.events.append(DriverEvent(EventKind.RESUMED, t_s, "command received: driving resumed"))
             self.current = datagram
             step.send.append(datagram)
+            step.wheel_speeds = datagram_wheel_speeds(datagram)
         elif datagram != self.current:
             self.current = datagram
             step.send.append(datagram)
+            step.wheel_speeds = datagram_wheel_speeds(datagram)
         return step
 
     def advance(self, t_s: float) -> Step:

@@ -80,9 +80,10 @@ KIND_OF_APP = {
     paths.APP_TELEOP: paths.TELEOP,
     paths.APP_DRIVE: paths.DRIVE,
     paths.APP_LOCALIZE: paths.LOCALIZE,  # the driver loop, fed datagrams: checked as drive
+    paths.APP_FOLLOW: paths.FOLLOW,
     paths.APP_REPLAY: paths.REPLAY,
 }
-_DRIVING = (paths.SQUARE, paths.TELEOP, paths.DRIVE, paths.LOCALIZE)
+_DRIVING = (paths.SQUARE, paths.TELEOP, paths.DRIVE, paths.LOCALIZE, paths.FOLLOW)
 
 
 #: What a recording that states no settings (made before they were recorded) was made with.
@@ -103,11 +104,12 @@ def default_expectations(kind: str, recording: Recording) -> Expectations:
     simulated = recording.rows(paths.TRUTH_POSE) > 0
     if kind in _DRIVING or kind == paths.SIM:
         streams[paths.DATAGRAM] = StreamExpectation(required=kind != paths.SIM)
-    if kind in (paths.TELEOP, paths.DRIVE, paths.LOCALIZE):
-        # the driver sends every tick and a new command at once: never silent for 3 ticks
+    if kind in (paths.TELEOP, paths.DRIVE, paths.LOCALIZE, paths.FOLLOW):
+        # the driver sends every tick and a new command at once, and publishes its wheel speeds
+        # at both: never silent for 3 ticks (the rate is the ticks' and the changes')
         tick_hz = _setting(recording, "driver_rate_hz")
         streams[paths.DATAGRAM] = StreamExpectation(max_gap_s=3.0 / tick_hz)
-        streams[paths.WHEEL_SPEEDS] = StreamExpectation(rate_hz=tick_hz, tolerance=0.15, max_gap_s=3.0 / tick_hz)
+        streams[paths.WHEEL_SPEEDS] = StreamExpectation(max_gap_s=3.0 / tick_hz)
     if simulated and kind != paths.REPLAY:
         truth_hz = _setting(recording, "sim_mocap_rate_hz")  # its grid: the truth's rate
         streams[paths.TRUTH_POSE] = StreamExpectation(

@@ -94,7 +94,7 @@ class InProcessDriver:
         self,
         config: DriverConfig,
         target: Target,
-        clock: WallClock,
+        clock: Clock,
         recorder: Recorder,
         guard: SignalGuard,
         report: Report,

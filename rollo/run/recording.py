@@ -372,6 +372,26 @@ class Recorder:
                 )
 
     @_queued
+    @_queued
+    def cross_track(self, t_s: float, cross_track_m: float) -> None:
+        """``rollo follow``'s distance of the estimate from its leg at a decision (m; mm logged;
+        NaN where a turn breaks the line)."""
+        with self.sink.writing() as rec:
+            self._scalars.times.set(rec, t_s)
+            self._scalars.log(rec, paths.FOLLOW_CROSS_TRACK, cross_track_m * 1e3)
+
+    @_queued
+    def path_distance(self, t_s: np.ndarray, distance_m: np.ndarray) -> None:
+        """The truth's distance from a followed path over the run (m; mm logged), in columns."""
+        if len(t_s):
+            with self.sink.writing() as rec:
+                self.styles.apply(rec, paths.FOLLOW_TRUTH_DISTANCE)
+                rec.send_columns(
+                    paths.FOLLOW_TRUTH_DISTANCE,
+                    indexes=self.times.columns(t_s),
+                    columns=rr.Scalars.columns(scalars=np.asarray(distance_m) * 1e3),
+                )
+
     def text_summary(self, text: str) -> None:
         with self.sink.writing() as rec:
             self.styles.mark(paths.SUMMARY)

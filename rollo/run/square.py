@@ -45,8 +45,8 @@ from rollo.robot.steering import TICK_S, motion_of
 from rollo.run import Report
 from rollo.run.driving import shutdown
 from rollo.run.recording import Recorder, ViewerOptions, framing_of, open_recorder
-from rollo.run.target import LiveFilterSettings, Target, require_wall_clock, stop_then_record
-from rollo.sim.robot import SimConfig, SimSamples
+from rollo.run.target import LiveFilterSettings, Reference, Target, require_wall_clock, stop_then_record
+from rollo.sim.robot import SimConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,25 +128,6 @@ class SquareOutcome:
 SIDE_COLORS = {Direction.CW: CW.color, Direction.CCW: CCW.color}
 
 
-class _Truth:
-    """Collects simulator output for the analysis while the recorder logs it."""
-
-    def __init__(self) -> None:
-        self.parts: list[Trajectory] = []
-        self.source = "simulator"  # what the UMBmark summary is scored against
-
-    def add(self, samples: SimSamples) -> None:
-        self.parts.append(samples.truth)
-
-    def add_mocap(self, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
-        """Tracked mocap poses as the reference (a run without a simulator)."""
-        self.source = "mocap"
-        self.parts.append(Trajectory(t_s[valid], xyz[valid]))
-
-    def merged(self) -> Trajectory:
-        return Trajectory.concatenate(self.parts)
-
-
 def turn_note(turn_time_s: float) -> str:
     """What the model's on-spot turns do in ``turn_time_s``: the 90° times differ per direction."""
     ccw = math.degrees(ROTATE_LEFT_YAW_RATE_RAD_S * turn_time_s)
@@ -164,7 +145,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     virtual = settings.robot is None and not settings.realtime
     clock: Clock = VirtualClock(start_s=wall_time_s()) if virtual else WallClock()
     require_wall_clock(settings.live_filter, clock)  # before a recording exists
-    truth = _Truth()
+    truth = Reference()
     guard = SignalGuard()
     # a timed plan's path is known beforehand (on the simulator's geometry); a closed-loop one's
     # depends on how the robot follows its model: framed on what was drawn, at the end
@@ -250,7 +231,7 @@ class _SquareRun:
 
     recorder: Recorder
     clock: Clock
-    truth: _Truth
+    truth: Reference
     target: Target | None = None  # None until it opened
     timings: list[StepTiming] = field(default_factory=list)
     completed: bool = False

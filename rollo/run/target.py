@@ -259,6 +259,26 @@ def require_wall_clock(settings: LiveFilterSettings, clock: Clock) -> None:
         raise MocapError("--mocap natnet://… needs a run on the wall clock: add --realtime (or --robot)")
 
 
+class Reference:
+    """What a run is scored against, collected as it comes: the simulator's truth, or without a
+    simulator the tracked mocap poses (``on_truth`` and ``on_mocap_truth`` of :class:`Target`)."""
+
+    def __init__(self) -> None:
+        self.parts: list[Trajectory] = []
+        self.source = "simulator"
+
+    def add(self, samples: SimSamples) -> None:
+        self.parts.append(samples.truth)
+
+    def add_mocap(self, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> None:
+        """Tracked mocap poses as the reference (a run without a simulator)."""
+        self.source = "mocap"
+        self.parts.append(Trajectory(t_s[valid], xyz[valid]))
+
+    def merged(self) -> Trajectory:
+        return Trajectory.concatenate(self.parts) if self.parts else Trajectory.empty()
+
+
 class Target:
     """The robot end of a run: a real robot (``--robot``) or the simulator behind a loopback
     port, and the mocap the live filter fuses: on the wall clock the simulator's, served as NatNet

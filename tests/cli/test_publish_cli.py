@@ -163,7 +163,7 @@ def test_a_live_localize_publishes_from_the_natnet_thread_what_it_records(tmp_pa
     assert {e.status for e in estimates} == {EstimateStatus.TRACKING}
 
 
-@pytest.mark.parametrize("command", ["localize", "drive", "teleop", "square"])
+@pytest.mark.parametrize("command", ["localize", "drive", "teleop", "square", "follow"])
 def test_every_command_with_a_live_filter_takes_publish(command: str) -> None:
     found = cli.get_command(click.Context(cli), command)
     assert found is not None

@@ -136,3 +136,64 @@ def test_a_live_filter_keeps_its_recent_past_only_and_still_equals_offline() -> 
     offline, _ = run_ordered(odometry, Trajectory(measured.t_s[: len(t_live)], measured.pose[: len(t_live)]), config)
     assert np.array_equal(t_live, offline.t_s)
     assert np.abs(x_live - offline.x).max() < 1e-9
+
+
+def test_the_estimate_brought_to_now_takes_no_lock_and_goes_on_from_the_newest_row() -> None:
+    """Issue 29, item 2: ``rollo follow`` steers at every tick on the estimate at that moment: the
+    filter's newest state carried on the wheel speeds commanded since, read on the driver's
+    thread while the mocap's thread may hold the filter's lock."""
+    import threading
+
+    from rollo.filter.seed import dead_reckoning_held
+    from rollo.numerics.timeseries import Odometry
+
+    odometry, truth = simulate([(encode(Mode.FORWARD, 19, 19), 2.0), (encode(Mode.ROTATE_LEFT, 6, 6), 1.0)], seed=4)
+    lock = threading.Lock()
+    live = LiveLocalizer(FilterConfig(noise=Noise.uniform(0.05, 0.01)), lock=lock)
+    assert live.estimate_at(0.0) is None
+    for t, left, right in zip(odometry.t_s, odometry.left_rad_s, odometry.right_rad_s, strict=True):
+        live.odometry_sample(float(t), float(left), float(right))
+    upto = truth.mocap.t_s < 1.5
+    rows = live.mocap_samples(truth.mocap.t_s[upto], truth.mocap.pose[upto], truth.mocap_valid[upto])
+    assert rows is not None and live.latest is not None
+    assert live.latest.t_s == rows.t_s[-1] and np.array_equal(live.latest.x, rows.x[-1])
+    now = 2.5
+    with lock:  # the mocap's thread filtering: the estimate does not wait for it
+        estimate = live.estimate_at(now)
+    assert estimate is not None and estimate.t_s == now and estimate.state_s == rows.t_s[-1]
+    left, right = np.append(odometry.left_rad_s, 0.0), np.append(odometry.right_rad_s, 0.0)
+    held = Odometry(np.append(odometry.t_s, now), left, right)
+    expected = dead_reckoning_held(held, rows.x[-1], float(rows.t_s[-1])).pose[-1]
+    np.testing.assert_allclose(estimate.pose[:2], expected[:2], rtol=0, atol=1e-12)
+    assert estimate.pose[2] == pytest.approx(float(np.angle(np.exp(1j * expected[2]))), abs=1e-12)
+    assert estimate.last_measurement_s <= estimate.state_s
+
+
+def test_the_last_measurement_before_an_outage_goes_out_once_the_clock_is_past_its_tick() -> None:
+    """A tick within the margin of the next frame waits for it; when the mocap then goes out, the
+    clock decides it (else the measurement waited for the mocap's return, seconds late, and the
+    filter dropped it as too late for its history)."""
+    from rollo.filter.live import MEASUREMENT_DELAY_S
+
+    t0 = 1798099904.0
+    # 121 Hz: tick 19 (0.76 s) comes 96 % of a frame after sample 91, then 1.2 s of outage
+    t = np.concatenate([t0 + np.arange(92) / 121.0, t0 + 2.0 + np.arange(60) / 121.0])
+    xyz = np.column_stack([np.arange(len(t)) * 1e-3, np.zeros(len(t)), np.zeros(len(t))])
+    batch = preprocess(t, xyz, rate_hz=25.0)
+    live = LivePreprocessor(rate_hz=25.0)
+    out = [m for k in range(92) for m in live.add(float(t[k]), xyz[k])]
+    assert out[-1][0] != t[91]  # not decided at its arrival: within the margin of the next frame
+    tick_s = t0 + 19 / 25.0
+    assert live.due(tick_s - 1e-6) == []
+    (due,) = live.due(tick_s + 1e-6)
+    assert due[0] == t[91] and live.due(tick_s + 1.0) == []  # once
+    out.append(due)
+    out += [m for k in range(92, len(t)) for m in live.add(float(t[k]), xyz[k])]
+    np.testing.assert_array_equal([m[0] for m in out], batch.t_s[: len(out)])
+    assert len(out) >= len(batch.t_s) - 1
+    # the localizer asks at the clock less the delivery's delay
+    localizer = LiveLocalizer(FilterConfig(noise=Noise.uniform(0.05, 0.01)))
+    localizer.odometry_sample(t0 - 1.0, 0.0, 0.0)
+    localizer.mocap_samples(t[:92], xyz[:92], np.ones(92, dtype=bool))
+    rows = localizer.advance(tick_s + MEASUREMENT_DELAY_S + 1e-6)
+    assert rows is not None and float(t[91]) in rows.t_s.tolist()
