@@ -15,6 +15,7 @@ from rollo.cli.options import (
     new_output,
     overwrite_option,
     params_option,
+    serve_written_option,
     workers,
     workers_options,
 )
@@ -104,6 +105,7 @@ if TYPE_CHECKING:
 )
 @workers_options("evaluate")
 @overwrite_option
+@serve_written_option
 def eval_command(
     runs: tuple[str, ...],
     truth: Path | None,
@@ -128,6 +130,7 @@ def eval_command(
     scheduler: str | None,
     cluster_timeout: float | None,
     overwrite: bool,
+    serve_web: str | None,
 ) -> None:
     """APE and RPE of the estimate and of dead reckoning, NEES and NIS against their χ² bands, and
     the drift of the filter when mocap is withheld for 1–20 s. Several recordings, folders (every
@@ -173,6 +176,8 @@ def eval_command(
     if len(runs) != 1 or not Path(runs[0]).is_file() or cluster is not None:
         if plot is not None:
             raise click.UsageError("--plot draws one recording's evaluation: give one RUN.rrd")
+        if serve_web is not None:
+            raise click.UsageError("--serve-web serves one recording's evaluation: give one RUN.rrd")
         _eval_many(runs, settings, as_json, as_csv, series, no_series, processes, cluster)
         return
     run = Path(runs[0])
@@ -197,6 +202,10 @@ def eval_command(
     if output is not None:
         write_series(report, read_recording(run), output, eval_blueprint_for)
         click.echo(f"series: {output} (open with: rollo view {run} {output})", err=True)
+    if serve_web is not None:
+        from rollo.cli.common import serve_recordings
+
+        serve_recordings(serve_web, [run] if output is None else [run, output])
 
 
 def _eval_many(

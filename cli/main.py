@@ -83,10 +83,16 @@ class RolloGroup(click.Group):
         try:
             try:
                 result = super().main(*args, **kwargs)
+                web = sys.modules.get("rollo.run.web_viewer")  # imported by --serve-web, view --web
+                if web is not None and web.serving():  # the run is over: its viewers may come now
+                    web.serve_until_interrupted(lambda line: click.echo(f"{prog}: {line}", err=True))
             finally:
                 claims = sys.modules.get("rollo.io.claim")  # imported by the commands that write
                 if claims is not None:
                     claims.release_claims()  # the command is over: its outputs written or left as they were
+                web = sys.modules.get("rollo.run.web_viewer")
+                if web is not None:
+                    web.stop_serving()
         except click.exceptions.Exit as exc:
             sys.exit(exc.exit_code)
         except click.exceptions.NoArgsIsHelpError as exc:  # bare `rollo` (or a group): its help, not an error

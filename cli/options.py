@@ -318,3 +318,28 @@ def new_output(path: Path, overwrite: bool, *, suffix: str | None = ".rrd", inpu
     checked = check_output(path, overwrite=overwrite, suffix=suffix)
     claim_output(checked)  # two rollos never write one output at once
     return checked
+
+
+def _serve_web_syntax(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    from rollo.errors import EndpointError
+    from rollo.run.web_viewer import parse_serve_web
+
+    if value is not None:
+        try:
+            parse_serve_web(value)
+        except EndpointError as exc:
+            raise click.BadParameter(str(exc)) from None
+    return value
+
+
+def serve_written_option(func: F) -> F:
+    """``--serve-web [HOST:]PORT`` of a command that writes its recording at once (replay, eval):
+    what it wrote, served to any browser once written."""
+    return click.option(
+        "--serve-web",
+        metavar="[HOST:]PORT",
+        default=None,
+        callback=_serve_web_syntax,
+        help="Then serve the recording written to any browser (Rerun's web viewer on PORT, the stream on PORT+1;"
+        " 0: any free ports) with its blueprint, until Ctrl-C. Loopback unless HOST names another address.",
+    )(func)

@@ -22,6 +22,7 @@ from rollo.cli.options import (
     renamed_option,
     renamed_value,
     rrd_path,
+    serve_written_option,
 )
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
 from rollo.filter.types import Init, QMode, Timing
@@ -212,6 +213,7 @@ def _phase(ctx: click.Context, param: click.Parameter, value: str) -> float | No
 @renamed_option("--seed", "--vicon-seed", "vicon_seed", SEED)
 @overwrite_option
 @params_option("Fitted odometry and noise parameters (rollo calibrate -o FILE); --q/--r still win.")
+@serve_written_option
 def replay(
     input_path: Path,
     list_topics: bool,
@@ -242,6 +244,7 @@ def replay(
     vicon_outage: tuple[float, float] | None,
     vicon_seed: int | None,
     overwrite: bool,
+    serve_web: str | None,
     params_file: Path | None,
 ) -> None:
     """Re-run the filter on recorded data and compare it with the logged estimate.
@@ -309,3 +312,7 @@ def replay(
         click.echo(f"recording: {outcome.output}")
     if outcome.tum is not None:
         click.echo(f"estimate (TUM): {outcome.tum}")
+    if serve_web is not None and outcome.output is not None:
+        from rollo.cli.common import serve_recordings
+
+        serve_recordings(serve_web, [outcome.output])

@@ -32,15 +32,36 @@ def viewer_command(recordings: list[Path]) -> list[str]:
     return ["rerun", *map(str, recordings)]
 
 
+#: ``rollo view --web``'s address: Rerun's own web viewer port, on loopback.
+DEFAULT_WEB = "127.0.0.1:9090"
+
+
 @click.command(short_help=summary("view"))
+@click.option(
+    "--web",
+    is_flag=True,
+    help=f"Serve them to any browser instead (Rerun's web viewer, at {DEFAULT_WEB}): open the printed URL.",
+)
+@click.option(
+    "--serve-web",
+    metavar="[HOST:]PORT",
+    default=None,
+    help="As --web, at this address (the stream on PORT+1; 0: any free ports); loopback unless HOST names another.",
+)
 @click.argument("recordings", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path))
-def view(recordings: tuple[Path, ...]) -> None:
+def view(recordings: tuple[Path, ...], web: bool, serve_web: str | None) -> None:
     """Open RECORDINGS (.rrd) in the Rerun viewer with their blueprint, e.g. a run and its eval
     series: rollo view RUN.rrd RUN.eval.rrd.
 
-    Without a display it prints the command to run where there is one.
+    Without a display it prints the command to run where there is one. With --web (or
+    --serve-web ADDRESS) it serves them to a browser instead, needing no display, until Ctrl-C.
     """
     command = viewer_command(list(recordings))
+    if web or serve_web is not None:
+        from rollo.cli.common import serve_web_viewer
+
+        serve_web_viewer(serve_web or DEFAULT_WEB, [Path(arg) for arg in command[1:]])
+        return
     if not display_available():
         click.echo(
             f"no display here (DISPLAY and WAYLAND_DISPLAY are unset); on a machine with one run: {' '.join(command)}",

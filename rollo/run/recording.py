@@ -21,6 +21,7 @@ import rerun.blueprint as rrb
 
 from rollo.errors import RecordingError
 from rollo.filter.types import DEFAULT_TIMEOUT_S, FilterResult
+from rollo.io.link import Endpoint
 from rollo.numerics.availability import Availability
 from rollo.numerics.trajectory import Trajectory
 from rollo.process.background import Background
@@ -48,6 +49,7 @@ from rollo.robot.model import datagram_wheel_speeds
 from rollo.robot.protocol import decode_datagram, hex_string
 from rollo.robot.square import Direction, UmbmarkSummary, summary_markdown
 from rollo.run.viewer_relay import RelayStart, ViewerRelay
+from rollo.run.web_viewer import start_serving
 from rollo.sim.robot import SimSamples
 
 #: The map's framing: centre x (m), centre y (m), extent (m) that the top-down camera shows.
@@ -127,6 +129,11 @@ class ViewerOptions:
     spawn: bool = False
     connect_url: str | None = None
     blueprint: BlueprintFor | None = None
+    #: ``--serve-web``: the web viewer started when the recording opens, streamed to like
+    #: ``connect_url``, holding these blueprints for viewers that come late; ``told`` prints its URL
+    serve_web: Endpoint | None = None
+    serve_blueprints: tuple[Path, ...] = ()
+    told: Callable[[str], None] | None = None
 
 
 class _Bounds:
@@ -709,12 +716,16 @@ def open_recorder(
     blueprint = None if choose is None else choose(application_id, framing, None)
     sink = RecordingSink(output, application_id, blueprint, footer=not wall_clock)
     relay = None
-    if viewer.spawn or viewer.connect_url is not None:
+    connect_url = viewer.connect_url
+    if viewer.spawn or connect_url is not None or viewer.serve_web is not None:
         try:
+            if viewer.serve_web is not None:
+                served = start_serving(viewer.serve_web, viewer.serve_blueprints)
+                if viewer.told is not None:
+                    viewer.told(f"web viewer at {served.url}")
+                connect_url = served.connect_url
             relay = ViewerRelay(
-                RelayStart(
-                    application_id, sink.recording_id, viewer.spawn, viewer.connect_url, blueprint, origin_s, framing
-                )
+                RelayStart(application_id, sink.recording_id, viewer.spawn, connect_url, blueprint, origin_s, framing)
             )
         except BaseException:
             sink.discard()

@@ -206,8 +206,8 @@ def test_view_flag_without_display_is_one_line(tmp_path: Path) -> None:
     result = run_rollo(["square", "--view", "-o", str(tmp_path / "x.rrd")])
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        "rollo square: error: --view needs a display (DISPLAY or WAYLAND_DISPLAY); use --connect URL or "
-        "rollo view later (see --help)"
+        "rollo square: error: --view needs a display (DISPLAY or WAYLAND_DISPLAY); use --serve-web PORT,"
+        " --connect URL or rollo view (see --help)"
     ]
 
 

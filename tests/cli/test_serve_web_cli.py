@@ -1,0 +1,87 @@
+"""``--serve-web`` without a browser (issue 29, item 3; tests/web draws it in one): a command
+that writes its recording at once serves it afterwards until Ctrl-C, on loopback, the server
+gone with the command; bad addresses and two viewer streams are one-line usage errors."""
+
+from __future__ import annotations
+
+import re
+import signal
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from tests.cli.test_sim_cli import wait_for_line
+from tests.conftest import invoke_rollo, run_rollo, start_rollo
+
+
+def _tcp_listening(pid: int) -> list[tuple[str, int]]:
+    """The local (address, port) of a process's listening IPv4 TCP sockets (from /proc)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = fd.readlink()
+        except OSError:
+            continue
+        if str(target).startswith("socket:["):
+            inodes.add(str(target)[8:-1])
+    found = []
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[9] in inodes and fields[3] == "0A":  # LISTEN
+            address, port = fields[1].split(":")
+            found.append((".".join(str(b) for b in reversed(bytes.fromhex(address))), int(port, 16)))
+    return found
+
+
+def _servers(pid: int) -> list[int]:
+    """The Rerun binaries among a process's children (others, such as a finished reader's fork,
+    may be gone by the time they are looked at)."""
+    found = []
+    for child in Path(f"/proc/{pid}/task/{pid}/children").read_text().split():
+        try:
+            if Path(f"/proc/{child}/exe").resolve(strict=True).name == "rerun":
+                found.append(int(child))
+        except OSError:
+            continue
+    return found
+
+
+@pytest.mark.slow
+def test_eval_serves_the_run_and_its_series_until_ctrl_c_on_loopback(tmp_path: Path) -> None:
+    run = tmp_path / "sq.rrd"
+    assert run_rollo(["square", "--forward-time", "2", "--turn-time", "2", "-o", str(run)]).returncode == 0
+    process = start_rollo(["eval", str(run), "--serve-web", "0"])
+    try:
+        line = wait_for_line(process.stderr, r"rollo: web viewer at http://", 120.0)
+        url = re.search(r"(http://\S+)", line)
+        assert url is not None
+        wait_for_line(process.stderr, r"serving http://\S+ until Ctrl-C", 60.0)
+        with urllib.request.urlopen(url.group(1), timeout=30) as page:
+            assert page.status == 200 and b"rerun" in page.read().lower()
+        (server,) = _servers(process.pid)
+        listening = _tcp_listening(server)
+        assert len(listening) == 2 and {address for address, _ in listening} == {"127.0.0.1"}
+        assert str(listening[0][1]) in url.group(1) and str(listening[1][1]) in url.group(1)
+        process.send_signal(signal.SIGINT)
+        process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 0
+    assert not Path(f"/proc/{server}").exists() or "zombie" in Path(f"/proc/{server}/status").read_text()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--serve-web", "0", "--connect", "rerun+http://127.0.0.1:9/proxy"], "--connect and --serve-web both"),
+        (["--serve-web", "127.0.0.1:99999"], "bad port '99999'"),
+        (["--serve-web", "127.0.0.1:65535"], "the stream takes the port after it"),
+        (["--serve-web", ""], "empty address"),
+    ],
+)
+def test_a_bad_serve_web_is_a_one_line_usage_error(args: list[str], message: str, tmp_path: Path) -> None:
+    result = invoke_rollo(["square", *args, "-o", str(tmp_path / "x.rrd")])
+    assert result.returncode == 2
+    assert message in result.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "x.rrd").exists()
