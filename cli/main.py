@@ -84,7 +84,8 @@ class RolloGroup(click.Group):
             try:
                 result = super().main(*args, **kwargs)
                 web = sys.modules.get("rollo.run.web_viewer")  # imported by --serve-web, view --web
-                if web is not None and web.serving():  # the run is over: its viewers may come now
+                # the run is over (not ended by a signal: an exit code): its viewers may come now
+                if not result and web is not None and web.serving():
                     web.serve_until_interrupted(lambda line: click.echo(f"{prog}: {line}", err=True))
             finally:
                 claims = sys.modules.get("rollo.io.claim")  # imported by the commands that write

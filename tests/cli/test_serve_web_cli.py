@@ -85,3 +85,21 @@ def test_a_bad_serve_web_is_a_one_line_usage_error(args: list[str], message: str
     assert result.returncode == 2
     assert message in result.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "x.rrd").exists()
+
+
+@pytest.mark.slow
+def test_a_live_run_ended_by_ctrl_c_ends_with_its_server(tmp_path: Path) -> None:
+    """Ctrl-C is the end of a live service: it stops the robot, and the command, server and all
+    (it served until Ctrl-C once already); a run that completes serves on until the next."""
+    output = tmp_path / "loc.rrd"
+    process = start_rollo(["localize", "--listen", "127.0.0.1:0", "--serve-web", "0", "-o", str(output)])
+    try:
+        wait_for_line(process.stderr, r"rollo localize: commands on udp", 120.0)
+        (server,) = _servers(process.pid)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 130, err
+    assert "until Ctrl-C" not in err
+    assert not Path(f"/proc/{server}").exists() or "zombie" in Path(f"/proc/{server}/status").read_text()

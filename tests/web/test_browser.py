@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -21,14 +22,30 @@ CHROMIUM = Path("/usr/bin/chromium")
 #: The probe's whole run: two pages and a cut one, each bounded inside (s).
 PROBE_TIMEOUT_S = 400.0
 
+#: The browser takes 40 s of a 2-core machine, on its own: it runs as a step of its own (CI's,
+#: after the suite), not inside the suite's 5 minutes.
+ASKED = os.environ.get("ROLLO_BROWSER_TEST") == "1"
 needs_browser = pytest.mark.skipif(
-    not CHROMIUM.exists() or importlib.util.find_spec("playwright") is None or shutil.which("unshare") is None,
-    reason="needs Debian's chromium (apt-get install chromium), Playwright (the test extra) and unshare",
+    not ASKED, reason="the browser test runs on its own: ROLLO_BROWSER_TEST=1 pytest -n 0 tests/web (CI does)"
 )
+
+
+def _missing() -> str | None:
+    """What the asked-for browser test lacks (it fails then: CI asks, and has them)."""
+    if not CHROMIUM.exists():
+        return "Debian's chromium (apt-get install chromium)"
+    if importlib.util.find_spec("playwright") is None:
+        return "Playwright (pip install -e '.[test]')"
+    if shutil.which("unshare") is None:
+        return "unshare (util-linux), for a private network namespace"
+    return None
 
 
 @pytest.fixture(scope="module")
 def probe(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, object]]:
+    missing = _missing()
+    if missing is not None:
+        pytest.fail(f"ROLLO_BROWSER_TEST=1 asks for the browser test, which needs {missing}")
     out = tmp_path_factory.mktemp("web")
     done = subprocess.run(
         # the live stream in the suite (a served file draws the same way: the probe's default runs both)
