@@ -500,3 +500,47 @@ def test_the_dead_reckoning_is_labelled_where_it_leaves_the_map(tmp_path: Path) 
     )
     labels = [row[0] for row in read_recording(out).column(paths.MAP_MARKERS, "labels") if row]
     assert any(label.startswith("dead reckoning leaves the map here") for label in labels)
+
+
+def test_every_logging_call_of_a_live_recorder_is_queued_once() -> None:
+    """A public Recorder method that writes the stream goes through ``_queued`` exactly once: the
+    writer's thread writes it, the viewer's process gets it once. (``text_summary`` lost its
+    decorator to ``cross_track``, which had two: follow's summary never reached a viewer and each
+    distance reached it twice.)"""
+    import ast
+    import inspect
+
+    from rollo.run import recording
+
+    (recorder,) = [
+        node
+        for node in ast.parse(inspect.getsource(recording)).body
+        if isinstance(node, ast.ClassDef) and node.name == "Recorder"
+    ]
+    writers = {
+        node.name: [ast.unparse(d) for d in node.decorator_list]
+        for node in recorder.body
+        if isinstance(node, ast.FunctionDef)
+        and not node.name.startswith("_")
+        and "self.sink.writing" in ast.unparse(node)
+    }
+    assert {"text_summary", "cross_track", "path_distance", "filter_rows"} <= set(writers)
+    assert {name: decorators for name, decorators in writers.items() if decorators != ["_queued"]} == {}
+
+
+def test_a_live_recorder_relays_each_call_once(tmp_path: Path) -> None:
+    calls: list[str] = []
+
+    class Relay:
+        def call(self, name: str, args: tuple[object, ...], kwargs: dict[str, object]) -> None:
+            calls.append(name)
+
+    recorder = open_recorder(tmp_path / "live.rrd", paths.APP_FOLLOW, ViewerOptions(), 1e9, wall_clock=True)
+    recorder._relay = Relay()  # type: ignore[assignment]  # what the viewer's process would get
+    recorder.text_summary("followed")
+    recorder.cross_track(1e9 + 1.0, 0.002)
+    recorder._relay = None
+    recorder.close()
+    assert calls == ["text_summary", "cross_track"]
+    recording = read_recording(tmp_path / "live.rrd")
+    assert recording.rows(paths.FOLLOW_CROSS_TRACK) >= 1 and recording.rows(paths.SUMMARY) == 1

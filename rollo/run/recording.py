@@ -379,7 +379,6 @@ class Recorder:
                 )
 
     @_queued
-    @_queued
     def cross_track(self, t_s: float, cross_track_m: float) -> None:
         """``rollo follow``'s distance of the estimate from its leg at a decision (m; mm logged;
         NaN where a turn breaks the line)."""
@@ -399,6 +398,7 @@ class Recorder:
                     columns=rr.Scalars.columns(scalars=np.asarray(distance_m) * 1e3),
                 )
 
+    @_queued
     def text_summary(self, text: str) -> None:
         with self.sink.writing() as rec:
             self.styles.mark(paths.SUMMARY)
