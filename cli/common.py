@@ -35,6 +35,7 @@ from rollo.cli.options import (
     renamed_option,
     renamed_value,
     rrd_path,
+    serve_web_option,
 )
 from rollo.errors import RolloError
 from rollo.filter.gate import DEFAULT_GATE_PROBABILITY
@@ -169,7 +170,7 @@ def sim_options(func: F) -> F:
     return renamed_option("--seed", "--sim-seed", "seed", SEED)(_sim_group(func))
 
 
-def _viewer(view: bool, connect_url: str | None, serve_web: str | None) -> ViewerOptions:
+def _viewer(view: bool, connect_url: str | None, serve_web: Endpoint | None) -> ViewerOptions:
     from rollo.blueprints import blueprint_for
     from rollo.run.recording import ViewerOptions
 
@@ -185,46 +186,25 @@ def _viewer(view: bool, connect_url: str | None, serve_web: str | None) -> Viewe
         return ViewerOptions(spawn=view, connect_url=connect_url, blueprint=blueprint_for)
     from rollo.blueprints import BLUEPRINTS, rbl_file
 
-    bind = _web_address(serve_web)
     # a viewer that opens the page after the run started gets the stream but not the blueprint
     # the run sent at its start: the server holds each kind's (a .rbl applies to its own kind)
     shipped = tuple(rbl for application_id in BLUEPRINTS if (rbl := rbl_file(application_id)).is_file())
-    return ViewerOptions(spawn=view, blueprint=blueprint_for, serve_web=bind, serve_blueprints=shipped, told=_tell_web)
+    return ViewerOptions(
+        spawn=view, blueprint=blueprint_for, serve_web=serve_web, serve_blueprints=shipped, told=_tell_web
+    )
 
 
 def _tell_web(line: str) -> None:
     click.echo(f"rollo: {line}", err=True)
 
 
-def _web_address(address: str) -> Endpoint:
-    """``--serve-web``'s address, its warning told off loopback (before anything is served)."""
-    from rollo.errors import EndpointError
-    from rollo.run.web_viewer import exposure_warning, parse_serve_web
-
-    try:
-        bind = parse_serve_web(address)
-    except EndpointError as exc:
-        raise click.BadParameter(str(exc), param_hint="'--serve-web'") from None
-    warning = exposure_warning(bind)
-    if warning is not None:
-        _tell_web(warning)
-    return bind
-
-
-def serve_recordings(address: str, recordings: Sequence[Path]) -> None:
-    """Serve written recordings (with their blueprint, as ``rollo view`` opens them) at ``address``."""
-    from rollo.cli.view import viewer_command
-
-    serve_web_viewer(address, [Path(arg) for arg in viewer_command(list(recordings))[1:]])
-
-
-def serve_web_viewer(address: str, files: Sequence[Path] = ()) -> Served:
-    """Start the web viewer at ``address`` ([HOST:]PORT) with ``files`` for this command and print
-    its URL (and, off loopback, who can see it)."""
+def serve_recordings(bind: Endpoint, recordings: Sequence[Path]) -> Served:
+    """Serve written recordings, with their blueprint as ``rollo view`` opens them, at ``bind``
+    for this command; its URL printed."""
+    from rollo.cli.view import viewer_files
     from rollo.run.web_viewer import start_serving
 
-    bind = _web_address(address)
-    served = start_serving(bind, files)
+    served = start_serving(bind, viewer_files(list(recordings)))
     _tell_web(f"web viewer at {served.url}")
     return served
 
@@ -241,13 +221,10 @@ viewer_options = option_group(
             default=None,
             help="Also stream live to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.",
         ),
-        click.option(
-            "--serve-web",
-            metavar="[HOST:]PORT",
-            default=None,
-            help="Also serve Rerun's web viewer on PORT (the stream on PORT+1; 0: any free ports) and stream the"
+        serve_web_option(
+            "Also serve Rerun's web viewer on PORT (the stream on PORT+1; 0: any free ports) and stream the"
             " run to it live: open the printed URL in any browser. Loopback unless HOST names another address;"
-            " after a run ends it serves until Ctrl-C.",
+            " after a run ends it serves until Ctrl-C."
         ),
     ],
     _viewer,

@@ -24,6 +24,7 @@ from rollo.metrics.association import Alignment
 from rollo.metrics.pose_errors import DELTA_UNITS
 
 if TYPE_CHECKING:
+    from rollo.io.link import Endpoint
     from rollo.run.eval import EvalSettings
     from rollo.run.many import Cluster
 
@@ -130,7 +131,7 @@ def eval_command(
     scheduler: str | None,
     cluster_timeout: float | None,
     overwrite: bool,
-    serve_web: str | None,
+    serve_web: Endpoint | None,
 ) -> None:
     """APE and RPE of the estimate and of dead reckoning, NEES and NIS against their χ² bands, and
     the drift of the filter when mocap is withheld for 1–20 s. Several recordings, folders (every

@@ -22,6 +22,7 @@ import click
 from rollo.io.files import check_output, refuse_input_as_output
 
 if TYPE_CHECKING:
+    from rollo.io.link import Endpoint
     from rollo.run.many import Cluster
 
 T = TypeVar("T")
@@ -320,26 +321,32 @@ def new_output(path: Path, overwrite: bool, *, suffix: str | None = ".rrd", inpu
     return checked
 
 
-def _serve_web_syntax(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+def _serve_web_address(ctx: click.Context, param: click.Parameter, value: str | None) -> Endpoint | None:
+    """``--serve-web``'s address (a usage error when it is not one); off loopback, the warning
+    that anyone on that network can watch, before anything is served."""
+    if value is None:
+        return None
     from rollo.errors import EndpointError
-    from rollo.run.web_viewer import parse_serve_web
+    from rollo.run.web_viewer import exposure_warning, parse_serve_web
 
-    if value is not None:
-        try:
-            parse_serve_web(value)
-        except EndpointError as exc:
-            raise click.BadParameter(str(exc)) from None
-    return value
+    try:
+        bind = parse_serve_web(value)
+    except EndpointError as exc:
+        raise click.BadParameter(str(exc)) from None
+    warning = exposure_warning(bind)
+    if warning is not None:
+        click.echo(f"rollo: {warning}", err=True)
+    return bind
 
 
-def serve_written_option(func: F) -> F:
-    """``--serve-web [HOST:]PORT`` of a command that writes its recording at once (replay, eval):
-    what it wrote, served to any browser once written."""
-    return click.option(
-        "--serve-web",
-        metavar="[HOST:]PORT",
-        default=None,
-        callback=_serve_web_syntax,
-        help="Then serve the recording written to any browser (Rerun's web viewer on PORT, the stream on PORT+1;"
-        " 0: any free ports) with its blueprint, until Ctrl-C. Loopback unless HOST names another address.",
-    )(func)
+def serve_web_option(help_text: str) -> Decorator:
+    """``--serve-web [HOST:]PORT``, the command's parameter an :class:`Endpoint` (or None)."""
+    return click.option("--serve-web", metavar="[HOST:]PORT", default=None, callback=_serve_web_address, help=help_text)
+
+
+#: ``--serve-web`` of a command that writes its recording at once (replay, eval): what it wrote,
+#: served to any browser once written.
+serve_written_option = serve_web_option(
+    "Then serve the recording written to any browser (Rerun's web viewer on PORT, the stream on PORT+1;"
+    " 0: any free ports) with its blueprint, until Ctrl-C. Loopback unless HOST names another address."
+)

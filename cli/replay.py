@@ -33,6 +33,8 @@ from rollo.mocap.preprocess import DEFAULT_SAMPLESIZE, PreprocessMode
 if TYPE_CHECKING:
     import rerun.blueprint as rrb
 
+    from rollo.io.link import Endpoint
+
 
 def _frames(value: str | None) -> tuple[str, str] | None:
     """``--tf PARENT:CHILD`` as the two frame ids."""
@@ -244,7 +246,7 @@ def replay(
     vicon_outage: tuple[float, float] | None,
     vicon_seed: int | None,
     overwrite: bool,
-    serve_web: str | None,
+    serve_web: Endpoint | None,
     params_file: Path | None,
 ) -> None:
     """Re-run the filter on recorded data and compare it with the logged estimate.
