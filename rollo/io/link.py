@@ -96,6 +96,20 @@ def is_loopback(address: str) -> bool:
     return ip_of(address).is_loopback
 
 
+def route_bound_socket(
+    family: socket.AddressFamily, address: tuple[str, int] | tuple[str, int, int, int]
+) -> socket.socket:
+    """A UDP socket bound where the route to ``address`` leaves, not on every interface (0.0.0.0,
+    which a first sendto would bind): nothing can reach it from another network."""
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        sock.bind((route_source(family, address), 0))
+    except BaseException:
+        sock.close()
+        raise
+    return sock
+
+
 class UdpLink:
     """Sends datagrams to one endpoint. Counts what it sent."""
 
@@ -106,14 +120,7 @@ class UdpLink:
         self.endpoint = endpoint
         self.address = address
         self.sent = 0
-        self._socket = socket.socket(family, socket.SOCK_DGRAM)
-        try:
-            # bound where the route to the robot leaves, not on every interface (0.0.0.0, which a
-            # first sendto would bind): nothing can reach this socket from another network
-            self._socket.bind((route_source(family, address), 0))
-        except OSError:
-            self._socket.close()
-            raise
+        self._socket = route_bound_socket(family, address)
 
     def send(self, datagram: bytes) -> None:
         """Send one datagram."""

@@ -8,12 +8,19 @@ driver's, sends it).
 
 from __future__ import annotations
 
-import socket
 from collections.abc import Iterator
 
 from rollo.errors import EndpointError
 from rollo.filter.types import FilterResult
-from rollo.io.link import LOOPBACK_HOST, Endpoint, bind_udp, bound_endpoint, parse_endpoint, resolve, route_source
+from rollo.io.link import (
+    LOOPBACK_HOST,
+    Endpoint,
+    bind_udp,
+    bound_endpoint,
+    parse_endpoint,
+    resolve,
+    route_bound_socket,
+)
 from rollo.publish.schema import SIZE, Estimate, decode, encode_rows
 
 #: ``--publish``'s scheme.
@@ -46,14 +53,8 @@ class EstimatePublisher:
         self.dropped = 0
         self._seq = 0
         self._mocap_stamp_s: float | None = None
-        self._socket = socket.socket(family, socket.SOCK_DGRAM)
-        try:
-            # bound where the route leaves (not every interface): nothing from elsewhere reaches it
-            self._socket.bind((route_source(family, address), 0))
-            self._socket.setblocking(False)
-        except OSError:
-            self._socket.close()
-            raise
+        self._socket = route_bound_socket(family, address)
+        self._socket.setblocking(False)
 
     def __str__(self) -> str:
         return f"{SCHEME}{self.endpoint}"
