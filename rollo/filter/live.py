@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollo.filter.ordered import OrderedFilter
-from rollo.filter.seed import dead_reckoning_held
+from rollo.filter.seed import dead_reckoning_held, held_until
 from rollo.filter.types import FilterConfig, FilterResult
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ, DEFAULT_SAMPLESIZE
 from rollo.numerics.angles import wrap_angle
@@ -269,14 +269,7 @@ class LiveLocalizer:
         pose = latest.x
         recent = list(self._recent)
         if now_s > latest.t_s and recent:
-            t, left, right = (np.array(column) for column in zip(*recent, strict=True))
-            odometry = Odometry(t, left, right)
-            if self.odometry_params != OdometryParams():
-                odometry = self.odometry_params.apply(odometry)
-            # the speeds held to now: a sample at now ends the last one's hold
-            held = Odometry(np.append(odometry.t_s, now_s), np.append(odometry.left_rad_s, 0.0),
-                            np.append(odometry.right_rad_s, 0.0))  # fmt: skip
-            reckoned = dead_reckoning_held(held, pose, latest.t_s)
+            reckoned = dead_reckoning_held(held_until(self._executed(recent), now_s), pose, latest.t_s)
             if len(reckoned):
                 pose = reckoned.pose[-1]
         return LiveEstimate(
@@ -289,16 +282,21 @@ class LiveLocalizer:
         if state is not None:
             self.latest = LatestState(*state)
 
+    def _executed(self, samples: list[tuple[float, float, float]]) -> Odometry:
+        """Commanded (t, left, right) samples as the robot executes them (the fit's scales and lag)."""
+        t, left, right = (np.array(column) for column in zip(*samples, strict=True))
+        odometry = Odometry(t, left, right)
+        return odometry if self.odometry_params == OdometryParams() else self.odometry_params.apply(odometry)
+
     def _take_odometry(self) -> None:
         """The wheel speeds handed over so far, into the log (under the lock)."""
-        p = self.odometry_params
-        fitted = p != OdometryParams()
-        while self._incoming:
-            t_s, left_rad_s, right_rad_s = self._incoming.popleft()
-            if fitted:
-                moved = p.apply(Odometry(np.array([t_s]), np.array([left_rad_s]), np.array([right_rad_s])))
-                t_s, left_rad_s = float(moved.t_s[0]), float(moved.left_rad_s[0])
-                right_rad_s = float(moved.right_rad_s[0])
+        taken = [self._incoming.popleft() for _ in range(len(self._incoming))]  # the others' go on
+        if not taken:
+            return
+        moved = self._executed(taken)
+        for t_s, left_rad_s, right_rad_s in zip(
+            moved.t_s.tolist(), moved.left_rad_s.tolist(), moved.right_rad_s.tolist(), strict=True
+        ):
             self.odometry.append(t_s, left_rad_s, right_rad_s)
 
     def mocap_samples(self, t_s: np.ndarray, xyz: np.ndarray, valid: np.ndarray) -> FilterResult | None:
@@ -330,16 +328,10 @@ class LiveLocalizer:
             if len(reckoned):
                 self._dr_t, self._dr_pose = float(reckoned.t_s[-1]), reckoned.pose[-1].copy()
             if now_s is not None and now_s > self._dr_t and len(odometry.t_s):
-                held = Odometry(
+                last = Odometry(
                     np.array([self._dr_t]), odometry.left_rad_s[-1:].copy(), odometry.right_rad_s[-1:].copy()
                 )
-                extra = dead_reckoning_held(
-                    Odometry(
-                        np.append(held.t_s, now_s), np.append(held.left_rad_s, 0.0), np.append(held.right_rad_s, 0.0)
-                    ),
-                    self._dr_pose,
-                    self._dr_t,
-                )
+                extra = dead_reckoning_held(held_until(last, now_s), self._dr_pose, self._dr_t)
                 reckoned = Trajectory.concatenate([reckoned, extra])
             # Odometry can arrive stamped before a held pose already shown at an earlier call's
             # ``now_s`` (another thread shows it): those poses are not shown, time never goes back.

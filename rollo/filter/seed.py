@@ -124,6 +124,14 @@ def _integrate(x0: np.ndarray, dt_s: np.ndarray, left_rad_s: np.ndarray, right_r
     return poses
 
 
+def held_until(odometry: Odometry, t_s: float) -> Odometry:
+    """``odometry`` with a sample at ``t_s`` that ends the last one's hold there (for
+    :func:`dead_reckoning_held`, which never uses a last sample's speeds)."""
+    return Odometry(
+        np.append(odometry.t_s, t_s), np.append(odometry.left_rad_s, 0.0), np.append(odometry.right_rad_s, 0.0)
+    )
+
+
 def dead_reckoning_held(odometry: Odometry, x0: np.ndarray, t0_s: float) -> Trajectory:
     """Dead reckoning with wheel speeds held from their stamp to the next (live odometry), from
     (t0, x0), at the odometry stamps after t0 and at the last stamp."""
