@@ -274,9 +274,18 @@ def free_udp_port() -> int:
         return int(probe.getsockname()[1])
 
 
+#: /proc/net/tcp's state of a listening socket.
+TCP_LISTEN = "0A"
+
+
 def udp_sockets_of(pid: int) -> list[tuple[str, int]]:
-    """The local (address, port) of a process's IPv4 UDP sockets (from /proc: its fds' inodes in
-    net/udp)."""
+    """The local (address, port) of a process's IPv4 UDP sockets."""
+    return inet_sockets_of(pid, "udp")
+
+
+def inet_sockets_of(pid: int, table: str, state: str | None = None) -> list[tuple[str, int]]:
+    """The local (address, port) of a process's IPv4 sockets in /proc/net/``table`` (udp, tcp),
+    in ``state`` if given (e.g. :data:`TCP_LISTEN`): its fds' inodes looked up there."""
     inodes = set()
     for fd in Path(f"/proc/{pid}/fd").iterdir():
         with contextlib.suppress(OSError):
@@ -284,9 +293,9 @@ def udp_sockets_of(pid: int) -> list[tuple[str, int]]:
             if target.startswith("socket:["):
                 inodes.add(target[8:-1])
     found = []
-    for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
+    for line in Path(f"/proc/net/{table}").read_text().splitlines()[1:]:
         fields = line.split()
-        if fields[9] in inodes:
+        if fields[9] in inodes and (state is None or fields[3] == state):
             address, port = fields[1].split(":")
             found.append((".".join(str(b) for b in reversed(bytes.fromhex(address))), int(port, 16)))
     return found

@@ -12,26 +12,7 @@ from pathlib import Path
 import pytest
 
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import invoke_rollo, run_rollo, start_rollo
-
-
-def _tcp_listening(pid: int) -> list[tuple[str, int]]:
-    """The local (address, port) of a process's listening IPv4 TCP sockets (from /proc)."""
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        try:
-            target = fd.readlink()
-        except OSError:
-            continue
-        if str(target).startswith("socket:["):
-            inodes.add(str(target)[8:-1])
-    found = []
-    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
-        fields = line.split()
-        if fields[9] in inodes and fields[3] == "0A":  # LISTEN
-            address, port = fields[1].split(":")
-            found.append((".".join(str(b) for b in reversed(bytes.fromhex(address))), int(port, 16)))
-    return found
+from tests.conftest import TCP_LISTEN, inet_sockets_of, invoke_rollo, run_rollo, start_rollo
 
 
 def _servers(pid: int) -> list[int]:
@@ -60,7 +41,7 @@ def test_eval_serves_the_run_and_its_series_until_ctrl_c_on_loopback(tmp_path: P
         with urllib.request.urlopen(url.group(1), timeout=30) as page:
             assert page.status == 200 and b"rerun" in page.read().lower()
         (server,) = _servers(process.pid)
-        listening = _tcp_listening(server)
+        listening = inet_sockets_of(server, "tcp", TCP_LISTEN)
         assert len(listening) == 2 and {address for address, _ in listening} == {"127.0.0.1"}
         assert str(listening[0][1]) in url.group(1) and str(listening[1][1]) in url.group(1)
         process.send_signal(signal.SIGINT)
