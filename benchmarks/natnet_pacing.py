@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import re
 import shutil
 import socket
@@ -33,6 +32,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.busy import busy_loops  # noqa: E402
 from rollo.mocap.natnet import NAT_FRAMEOFDATA, connect_request, decode_frame, split_message  # noqa: E402
 
 RATE_HZ = 120.0
@@ -40,12 +40,6 @@ TARGETS_MS = {0: 2.0, 2: 5.0}
 TARGET_SHARE = 0.95
 #: The interval error's histogram: its bins (ms).
 HISTOGRAM_MS = [0.0, 0.5, 1.0, 2.0, 5.0, 10.0, np.inf]
-
-
-def burn(seconds: float) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        pass
 
 
 def _free_port_pair() -> int:
@@ -107,10 +101,7 @@ def listen(port: int, seconds: float) -> tuple[np.ndarray, list[int]]:
 
 
 def pacing(python: str, load: int, listen_s: float) -> dict[str, float | int | bool | str]:
-    burners = [multiprocessing.Process(target=burn, args=(listen_s + 8.0,)) for _ in range(load)]
-    for b in burners:
-        b.start()
-    try:
+    with busy_loops(load, listen_s + 8.0):
         sim, port = start_sim(python, [], listen_s + 6.0)
         try:
             time.sleep(0.5)  # past the start-up
@@ -118,10 +109,6 @@ def pacing(python: str, load: int, listen_s: float) -> dict[str, float | int | b
         finally:
             sim.terminate()
             sim.wait(timeout=20)
-    finally:
-        for b in burners:
-            b.terminate()
-            b.join()
     interval = np.diff(arrivals)
     error_ms = np.abs(interval - 1.0 / RATE_HZ) * 1e3
     counts, _ = np.histogram(error_ms, bins=HISTOGRAM_MS)
@@ -145,18 +132,11 @@ def libmotioncapture_share(python: str, load: int) -> str:
         return "n/a (no unshare)"
     setup = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
     probe = f"{sys.executable} -m tests.mocap.natnet_probe share {python}"  # libmotioncapture: this venv's
-    burners = [multiprocessing.Process(target=burn, args=(20.0,)) for _ in range(load)]
-    for b in burners:
-        b.start()
-    try:
+    with busy_loops(load, 20.0):
         done = subprocess.run(
             ["unshare", "-n", "sh", "-c", f"{setup} && exec {probe}"],
             capture_output=True, text=True, timeout=120, cwd=ROOT, check=False,
         )  # fmt: skip
-    finally:
-        for b in burners:
-            b.terminate()
-            b.join()
     if done.returncode:
         return f"failed: {done.stderr.strip().splitlines()[-1] if done.stderr.strip() else done.returncode}"
     result = json.loads(done.stdout.strip().splitlines()[-1])["independent"]

@@ -28,7 +28,6 @@ Run: ``python benchmarks/publish_latency.py [--seconds 10] [--loads 0,2]``.
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import os
 import select
 import socket
@@ -43,7 +42,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.natnet_pacing import burn, start_sim  # noqa: E402
+from benchmarks.busy import busy_loops  # noqa: E402
+from benchmarks.natnet_pacing import start_sim  # noqa: E402
 from rollo.io.clock import WallClock  # noqa: E402
 from rollo.mocap.client import ClockMap  # noqa: E402
 from rollo.mocap.natnet import NAT_FRAMEOFDATA, NAT_KEEPALIVE, connect_request, decode_frame, message, split_message  # noqa: E402
@@ -80,21 +80,30 @@ def _design(name: str, natnet_port: int, publish_port: int, sink_port: int, seco
 
 def measure(name: str, load: int, seconds: float) -> dict[str, float | int]:
     """Run one design for ``seconds`` beside ``load`` busy loops; its latencies."""
-    burners = [multiprocessing.Process(target=burn, args=(seconds + 20.0,)) for _ in range(load)]
-    for b in burners:
-        b.start()
     frames_sock, estimates_sock, sink = _socket(), _socket(), _socket()
     clock, clock_map = WallClock(), ClockMap()
     frame_arrival: list[float] = []  # monotonic s
     frame_stamp: list[float] = []  # the frame's exposure mapped on this host's wall clock, as rollo maps it
     estimates: list[tuple[float, int, float, float, int]] = []  # (arrival, seq, stamp, mocap stamp, status)
+
+    def take(sock: socket.socket, packet: bytes, now: float, wall: float) -> None:
+        """A packet, stamped as it was read: a frame or an estimate (the robot's sink: dropped)."""
+        if sock is frames_sock:
+            message_id, payload = split_message(packet)
+            if message_id == NAT_FRAMEOFDATA:
+                frame_arrival.append(now)
+                frame_stamp.append(clock_map.host_time_s(decode_frame(payload, (3, 0)), CLOCK_HZ, wall))
+        elif sock is estimates_sock:
+            e = decode(packet)
+            mocap = np.nan if e.mocap_stamp_s is None else e.mocap_stamp_s
+            estimates.append((now, e.seq, e.stamp_s, mocap, int(e.status)))
+
     try:
-        sim, natnet_port = start_sim(sys.executable, [], seconds + 15.0)
-        frames_sock.sendto(connect_request(), ("127.0.0.1", natnet_port))
-        with tempfile.TemporaryDirectory() as folder:
-            command = _design(
-                name, natnet_port, estimates_sock.getsockname()[1], sink.getsockname()[1], seconds, Path(folder)
-            )
+        with busy_loops(load, seconds + 20.0), tempfile.TemporaryDirectory() as folder:
+            sim, natnet_port = start_sim(sys.executable, [], seconds + 15.0)
+            frames_sock.sendto(connect_request(), ("127.0.0.1", natnet_port))
+            ports = (estimates_sock.getsockname()[1], sink.getsockname()[1])
+            command = _design(name, natnet_port, *ports, seconds, Path(folder))
             design = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
             end = time.monotonic() + seconds + 30.0  # a bound: the design ends itself after ``seconds``
             keepalive = time.monotonic()
@@ -105,34 +114,21 @@ def measure(name: str, load: int, seconds: float) -> dict[str, float | int]:
                         keepalive += 1.0
                     ready, _, _ = select.select([frames_sock, estimates_sock, sink], [], [], 0.2)
                     for sock in ready:
-                        while True:
+                        while True:  # each packet stamped as it is read (a batch's read would delay them)
                             try:
                                 packet = sock.recv(65536)
                             except (BlockingIOError, ConnectionRefusedError):
                                 break
-                            now, wall = time.monotonic(), clock.now_s()
-                            if sock is frames_sock:
-                                message_id, payload = split_message(packet)
-                                if message_id == NAT_FRAMEOFDATA:
-                                    frame = decode_frame(payload, (3, 0))
-                                    frame_arrival.append(now)
-                                    frame_stamp.append(clock_map.host_time_s(frame, CLOCK_HZ, wall))
-                            elif sock is estimates_sock:
-                                e = decode(packet)
-                                mocap = np.nan if e.mocap_stamp_s is None else e.mocap_stamp_s
-                                estimates.append((now, e.seq, e.stamp_s, mocap, int(e.status)))
+                            take(sock, packet, time.monotonic(), clock.now_s())
             finally:
                 if design.poll() is None:
                     design.terminate()
                 _, err = design.communicate(timeout=60)
             if design.returncode not in (0, 130):
                 raise SystemExit(f"{name} exited {design.returncode}: {err.strip().splitlines()[-3:]}")
-        sim.terminate()
-        sim.wait(timeout=20)
+            sim.terminate()
+            sim.wait(timeout=20)
     finally:
-        for b in burners:
-            b.terminate()
-            b.join()
         for sock in (frames_sock, estimates_sock, sink):
             sock.close()
     return _figures(np.array(frame_arrival), np.array(frame_stamp), np.array(estimates).reshape(-1, 5))

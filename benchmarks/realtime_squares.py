@@ -11,7 +11,6 @@ reckoning while the driver adds odometry). This runs ``--runs`` short realtime s
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import subprocess
 import sys
 import tempfile
@@ -19,13 +18,12 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.busy import busy_loops  # noqa: E402
+
 SQUARE = ["square", "--realtime", "--forward-time", "1", "--turn-time", "0.5"]
-
-
-def burn(seconds: float) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        pass
 
 
 def one(k: int, folder: Path) -> tuple[int, bool, str]:
@@ -46,15 +44,12 @@ def main() -> None:
     parser.add_argument("--load", type=int, default=2, help="busy-looping processes beside the runs")
     args = parser.parse_args()
     started = time.monotonic()
-    burners = [multiprocessing.Process(target=burn, args=(3600.0,), daemon=True) for _ in range(args.load)]
-    for burner in burners:
-        burner.start()
-    try:
-        with tempfile.TemporaryDirectory() as scratch, ThreadPoolExecutor(args.parallel) as pool:
-            results = list(pool.map(lambda k: one(k, Path(scratch)), range(args.runs)))
-    finally:
-        for burner in burners:
-            burner.terminate()
+    with (
+        busy_loops(args.load, 3600.0),
+        tempfile.TemporaryDirectory() as scratch,
+        ThreadPoolExecutor(args.parallel) as pool,
+    ):
+        results = list(pool.map(lambda k: one(k, Path(scratch)), range(args.runs)))
     passed = [r for r in results if r[1]]
     for k, ok, detail in results:
         if not ok:
