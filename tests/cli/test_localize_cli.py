@@ -13,6 +13,7 @@ import pytest
 
 from rollo.record import paths
 from rollo.record.reader import read_recording
+from rollo.robot.protocol import STOP, hex_string
 from tests.cli.test_sim_cli import wait_for_line
 from tests.conftest import LISTEN_ANY, port_in, run_rollo, start_rollo
 
@@ -87,7 +88,11 @@ def test_the_square_through_localize_drives_the_square_it_drives_alone(tmp_path:
     first = next(k for k, line in enumerate(lines) if line.startswith("datagram "))
     assert not [line for line in lines[first:] if "emergency" in line.lower()], err
     recording = read_recording(through)
-    driving_from = recording.times_s(paths.DATAGRAM)[0]
+    # driving starts at the square's first command, not at localize's first tick (it sends the
+    # stop at every tick while it waits for one)
+    hexes = [row[0] for row in recording.column(paths.DATAGRAM, "hex")]
+    first_command = next(k for k, hex_text in enumerate(hexes) if hex_text != hex_string(STOP))
+    driving_from = recording.times_s(paths.DATAGRAM)[first_command]
     if recording.rows(paths.EMERGENCY):
         stopped = recording.times_s(paths.EMERGENCY)[recording.scalars(paths.EMERGENCY) == 1.0]
         assert not np.any(stopped > driving_from + 0.05), stopped - driving_from
