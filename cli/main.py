@@ -14,7 +14,7 @@ from rollo import __version__
 from rollo.errors import Interrupted, RolloError
 from rollo.filter import jit
 from rollo.io import console
-from rollo.process import freeze_for_exit, keep_freed_memory
+from rollo.process import freeze_for_exit, keep_freed_memory, without_unused_packages
 from rollo.robot.safety import install_process_handlers, raise_if_signalled
 
 
@@ -162,6 +162,7 @@ def main() -> None:
     # that also stops the robot.
     install_process_handlers()
     keep_freed_memory()
+    without_unused_packages()  # pandas and scipy, which pyarrow and numba import if there (rollo.process.imports)
     # the first filter run after install compiles for seconds: it says so (rollo.filter.jit)
     jit.notice = lambda text: click.echo(f"rollo: {text}", err=True)
     # Rerun warns on stderr for every file written without its footer, which is what a live run

@@ -316,3 +316,55 @@ def test_nothing_is_started_at_start_up_and_the_filter_forks_before_rerun_loads(
     forks = _audited(tmp_path, "replay", "run.rrd", "--format", "rrd", "-o", "out.rrd")
     # the filter's worker first, before Rerun or numba are imported here; then the two readers
     assert forks == [("os.fork", False, False), ("os.fork", True, False), ("os.fork", True, False)]
+
+
+_IMPORTED = """
+import sys
+if sys.argv[1] == "first":
+    import pandas, scipy
+from rollo.cli.main import main
+sys.argv = ["rollo", *sys.argv[2:]]
+try:
+    main()
+finally:
+    print("HELD", *(name in sys.modules for name in ("pandas", "scipy", "numba.np.arraymath")), file=sys.stderr)
+"""
+
+
+def _held(tmp_path: Path, first: str, *args: str, one_process: str = "0") -> str:
+    """Which of pandas, scipy and numba's module that looks for scipy's BLAS the command imported."""
+    done = subprocess.run(
+        [sys.executable, "-c", _IMPORTED, first, *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+        check=False,
+        env={**os.environ, ONE_PROCESS_ENV: one_process},
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stderr.rsplit("HELD ", 1)[1].strip()
+
+
+@pytest.mark.slow
+def test_a_command_runs_without_pandas_and_scipy_as_rollos_install_has_it(tmp_path: Path) -> None:
+    """pyarrow (Rerun's logging of a string) and numba (its BLAS check) import them where they
+    are installed; a command's imports of them fail, as where they are not."""
+    pytest.importorskip("pandas", reason="the test extra installs pandas (evo's)")
+    pytest.importorskip("scipy", reason="the test extra installs scipy (FilterPy's)")
+    assert _held(tmp_path, "none", "square", "--order", "1", "-o", "run.rrd").startswith("False False")
+    assert _held(tmp_path, "none", "eval", "run.rrd", "--no-series") == "False False True"  # numba's kernels here
+    # the switch turns it off, as it turns off every trick; so do the packages imported already
+    assert _held(tmp_path, "none", "eval", "run.rrd", "--no-series", one_process="1") == "True True True"
+    assert _held(tmp_path, "first", "eval", "run.rrd", "--no-series") == "True True True"
+
+
+def _unused_imported(_item: int) -> tuple[bool, bool]:
+    import numba  # noqa: F401  # looks for scipy's BLAS where it has not been imported yet
+
+    return "pandas" in sys.modules, "scipy" in sys.modules
+
+
+def test_a_pool_worker_runs_without_them_too() -> None:
+    with WorkerPool(1) as pool:
+        assert pool.map(_unused_imported, [1]) == [(False, False)]

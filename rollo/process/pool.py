@@ -16,6 +16,7 @@ from typing import TypeVar
 
 from rollo.io.files import remove_open_partials
 from rollo.process.allocator import keep_freed_memory
+from rollo.process.imports import without_unused_packages
 from rollo.process.lifetime import die_with_parent
 from rollo.process.switch import one_process
 
@@ -53,11 +54,13 @@ def _interrupts_left_to_this_process() -> Iterator[None]:
 
 def _start_worker(initializer: Callable[[], object] | None, parent_pid: int) -> None:
     """A spawned worker's start: it dies with the command (:func:`rollo.process.lifetime.die_with_parent`:
-    a SIGKILL of the command leaves no worker holding its outputs), the allocator as in the
-    command (:mod:`rollo.process.allocator`), then the pool's own initializer."""
+    a SIGKILL of the command leaves no worker holding its outputs), the allocator and the imports
+    as in the command (:mod:`rollo.process.allocator`, :mod:`rollo.process.imports`), then the
+    pool's own initializer."""
     die_with_parent(parent_pid)
     signal.signal(signal.SIGTERM, _stopped)
     keep_freed_memory()
+    without_unused_packages()
     if initializer is not None:
         initializer()
 
