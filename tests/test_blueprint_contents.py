@@ -52,7 +52,7 @@ def test_the_simulator_s_square_and_its_eval_show_what_they_hold(tmp_path: Path)
     assert invoke_rollo(["square", "--order", "2", "-o", str(run)]).returncode == 0
     views, empty = _empty_views(run, run.with_suffix(".rbl"))
     assert not empty and {"Map (top-down)", "Commanded level (%)", "Innovation θ (°)", "Summary"} <= set(views)
-    assert run_rollo(["eval", str(run)]).returncode == 0
+    assert invoke_rollo(["eval", str(run)]).returncode == 0
     views, empty = _empty_views(run, tmp_path / "sq.eval.rbl", more=tmp_path / "sq.eval.rrd")
     assert not empty and "Estimate: APE position (mm)" in views
     assert "Smoothed: APE position (mm)" not in views  # no smoother in a square
@@ -91,6 +91,6 @@ def test_a_smoothed_replay_s_eval_tab_plots_the_smoother(tmp_path: Path) -> None
     assert invoke_rollo(args).returncode == 0
     views, empty = _empty_views(run, run.with_suffix(".rbl"))
     assert not empty and "Commanded level (%)" not in views  # a replay has no commands
-    assert run_rollo(["eval", str(run)]).returncode == 0
+    assert invoke_rollo(["eval", str(run)]).returncode == 0
     views, empty = _empty_views(run, tmp_path / "m.eval.rbl", more=tmp_path / "m.eval.rrd")
     assert not empty and {"Smoothed: APE position (mm)", "Estimate: APE position (mm)"} <= set(views)

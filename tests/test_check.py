@@ -162,7 +162,7 @@ def test_an_expectations_file_of_the_wrong_types_is_one_line(tmp_path: Path, tex
 
 @pytest.mark.slow
 def test_the_command_reports_and_exits_non_zero_on_failure(tmp_path: Path) -> None:
-    good = run_rollo(["check", str(write_run(tmp_path / "good.rrd"))])
+    good = invoke_rollo(["check", str(write_run(tmp_path / "good.rrd"))])
     assert good.returncode == 0 and "0 failed" in good.stdout.splitlines()[0]
     bad = invoke_rollo(["check", str(write_run(tmp_path / "nan.rrd", nan_at=3)), "--json"])
     assert bad.returncode == 1
@@ -175,12 +175,12 @@ def test_the_command_reports_and_exits_non_zero_on_failure(tmp_path: Path) -> No
 @pytest.mark.parametrize("args", [["square", "--order", "1"], ["square", "--order", "2", "--mocap-dropout", "0.1"]])
 def test_recordings_the_commands_make_pass(tmp_path: Path, args: list[str]) -> None:
     out = tmp_path / "run.rrd"
-    assert run_rollo([*args, "-o", str(out)]).returncode == 0
-    result = run_rollo(["check", str(out)])
+    assert invoke_rollo([*args, "-o", str(out)]).returncode == 0
+    result = invoke_rollo(["check", str(out)])
     assert result.returncode == 0, result.stdout
     # and the series rollo eval writes beside it: only the checks every recording gets
-    assert run_rollo(["eval", str(out)]).returncode == 0
-    series = run_rollo(["check", str(out.with_suffix(".eval.rrd"))])
+    assert invoke_rollo(["eval", str(out)]).returncode == 0
+    series = invoke_rollo(["check", str(out.with_suffix(".eval.rrd"))])
     assert series.returncode == 0 and series.stdout.startswith(f"{out.with_suffix('.eval.rrd')}: eval series recording")
 
 
@@ -192,7 +192,7 @@ def test_a_replay_whose_bands_end_with_its_data_passes(tmp_path: Path) -> None:
     if not folder.is_dir():
         pytest.skip(f"the MRCLAM dataset is not at {folder}")
     output = tmp_path / "mr.rrd"
-    done = run_rollo(["replay", str(folder), "--format", "mrclam", "--mocap-rate", "5", "-o", str(output)])
+    done = invoke_rollo(["replay", str(folder), "--format", "mrclam", "--mocap-rate", "5", "-o", str(output)])
     assert done.returncode == 0, done.stderr
     bands = read_recording(output).scalar_rows(paths.state_entity("x_m"), 3)
     assert np.isnan(bands[-1, 1]) and np.isfinite(bands[:, 0]).all()  # there are rows past the data
@@ -211,7 +211,7 @@ def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes
     write_run(tmp_path / "sub" / "c_nan.rrd", nan_at=100)
     (tmp_path / "sub" / "c_nan.eval.rrd").write_bytes(good.read_bytes())  # eval's series: not a run
     (tmp_path / "d_text.rrd").write_text("not a recording\n")
-    one = run_rollo(["check", str(tmp_path), "--jobs", "1"])
+    one = invoke_rollo(["check", str(tmp_path), "--jobs", "1"])
     two = run_rollo(["check", str(tmp_path), "--jobs", "2"])
     assert one.returncode == two.returncode == 1  # a failing recording fails the command
     assert one.stdout == two.stdout
@@ -229,10 +229,10 @@ def test_many_recordings_one_row_each_totals_and_the_same_table_on_two_processes
     assert "error: " in rows[str(tmp_path / "d_text.rrd")]
     # off a terminal: the progress once, and the final count (issue 26: it ended on "1 done")
     assert one.stderr.splitlines() == ["checking 4 recordings | 1 done", "checking 4 recordings | 4 done"]
-    report = json.loads(run_rollo(["check", str(tmp_path / "*.rrd"), "--json", "-j", "1"]).stdout)
+    report = json.loads(invoke_rollo(["check", str(tmp_path / "*.rrd"), "--json", "-j", "1"]).stdout)
     assert report["total"] == {"runs": 3, "passed": 1, "failed": 2}
     assert [r["passed"] for r in report["runs"]] == [True, False, False]
-    csv_lines = run_rollo(["check", str(good), str(tmp_path / "sub"), "--csv", "-j", "1"]).stdout.splitlines()
+    csv_lines = invoke_rollo(["check", str(good), str(tmp_path / "sub"), "--csv", "-j", "1"]).stdout.splitlines()
     assert csv_lines[0] == "recording,kind,checks,failed,passed,first_failure"
     assert csv_lines[1] == f"{good},square,46,0,yes,"
     assert csv_lines[2] == (
@@ -258,7 +258,7 @@ def test_a_dask_cluster_on_loopback_gives_the_same_table(tmp_path: Path) -> None
     write_run(tmp_path / "a_good.rrd")
     write_run(tmp_path / "b_back.rrd", reverse_at=300)
     (tmp_path / "c_text.rrd").write_text("not a recording\n")
-    local = run_rollo(["check", str(tmp_path), "--jobs", "1"])
+    local = invoke_rollo(["check", str(tmp_path), "--jobs", "1"])
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as cluster:
@@ -357,8 +357,8 @@ def test_a_default_run_on_the_simulator_is_consistent_and_a_mistuned_one_is_told
     from rollo.run.eval import EvalSettings, evaluate
 
     default, untuned = tmp_path / "default.rrd", tmp_path / "untuned.rrd"
-    assert run_rollo(["square", "-o", str(default)]).returncode == 0
-    assert run_rollo(["square", "--q", "0.1", "--r", "0.1", "-o", str(untuned)]).returncode == 0
+    assert invoke_rollo(["square", "-o", str(default)]).returncode == 0
+    assert invoke_rollo(["square", "--q", "0.1", "--r", "0.1", "-o", str(untuned)]).returncode == 0
     report = evaluate(default, EvalSettings())
     assert report.nees is not None and report.nis is not None
     assert report.nees.inside_fraction > 0.9 and report.nis.inside_fraction > 0.9, (report.nees, report.nis)
@@ -377,7 +377,7 @@ def test_a_default_run_on_the_simulator_is_consistent_and_a_mistuned_one_is_told
 def test_a_recording_made_with_any_valid_rate_passes_its_own_check(tmp_path: Path) -> None:
     """The recording states the rates it was made with; check expects those, not 120 Hz."""
     run = tmp_path / "s240.rrd"
-    assert run_rollo(["square", "--order", "1", "--sim-mocap-rate", "240", "-o", str(run)]).returncode == 0
+    assert invoke_rollo(["square", "--order", "1", "--sim-mocap-rate", "240", "-o", str(run)]).returncode == 0
     recording = read_recording(run)
     assert recording.settings["sim_mocap_rate_hz"] == 240.0
     assert recording.settings["filter_timeout_s"] == 0.5

@@ -25,7 +25,7 @@ from tests.conftest import LISTEN_ANY, invoke_rollo, run_rollo
 @pytest.fixture(scope="module")
 def square_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("eval") / "square.rrd"
-    result = run_rollo(
+    result = invoke_rollo(
         ["square", "--order", "1", "--q", "0.002,0.002,0.004", "--r", "0.001,0.001,0.004", "-o", str(out)]
     )
     assert result.returncode == 0, result.stderr
@@ -76,10 +76,10 @@ def test_eval_outputs(square_run: Path, tmp_path: Path) -> None:
     assert (written.application_id, written.recording_id) == (run.application_id, run.recording_id)
     assert written.rows(f"{paths.EVAL}/ape_mm/estimate") == document["errors"][0]["n"]
     assert written.rows(f"{paths.EVAL}/nees/nees") == document["nees"]["n"]
-    table = run_rollo(["eval", str(square_run), "--csv", "--no-series", "--align", "se2"])
+    table = invoke_rollo(["eval", str(square_run), "--csv", "--no-series", "--align", "se2"])
     rows = list(csv.DictReader(io.StringIO(table.stdout)))
     assert rows[0]["subject"] == "estimate" and rows[0]["metric"] == "ape" and float(rows[0]["rmse"]) > 0
-    text = run_rollo(["eval", str(square_run), "--no-series"])
+    text = invoke_rollo(["eval", str(square_run), "--no-series"])
     assert text.stdout.splitlines()[0].startswith("square: against the recorded truth, alignment none")
     assert "NEES: mean" in text.stdout and "outage drift" in text.stdout
 
@@ -131,7 +131,7 @@ def test_eval_bad_input_is_one_line(square_run: Path, tmp_path: Path, args: list
     (tmp_path / "empty.tum").write_text("")
     names = {"bad": tmp_path / "bad.tum", "empty": tmp_path / "empty.tum", "missing": tmp_path / "missing"}
     names["run"] = square_run
-    result = run_rollo(["eval", str(square_run), *(a.format(**names) for a in args)])
+    result = invoke_rollo(["eval", str(square_run), *(a.format(**names) for a in args)])
     assert result.returncode == code
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message.format(**names) in lines[0], result.stderr
@@ -153,7 +153,7 @@ def test_many_recordings_one_row_each_their_mean_and_the_same_table_on_two_proce
     runs = tmp_path / "runs"
     runs.mkdir()
     for seed in (1, 2):
-        made = run_rollo(
+        made = invoke_rollo(
             [
                 "square",
                 "--forward-time",

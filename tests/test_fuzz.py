@@ -72,15 +72,26 @@ def test_mutated_recordings_read_or_fail_in_one_line(real_rrd: bytes, tmp_path: 
 
 @pytest.mark.slow
 def test_mutated_recordings_through_the_cli(real_rrd: bytes, tmp_path: Path) -> None:
+    """check and eval read all six in one process each (a row per recording: read, or its one-line
+    error), replay one at a time (its error is the command's one line)."""
     rng = random.Random(SEED + 1)
+    mutated = []
     for k, data in enumerate(mutations(real_rrd, 6, rng)):
-        path = tmp_path / f"m{k}.rrd"
-        path.write_bytes(data)
-        for command in (["check", str(path)], ["eval", str(path), "--no-series"], ["replay", str(path)]):
-            result = run_rollo(command, timeout_s=HANG_S)
-            assert result.returncode in (0, 1), (command, result.returncode, result.stderr)
-            assert "Traceback" not in result.stderr and "panicked" not in result.stderr, result.stderr
-            assert len(result.stderr.strip().splitlines()) <= (1 if result.returncode else 8), result.stderr
+        mutated.append(tmp_path / f"m{k}.rrd")
+        mutated[-1].write_bytes(data)
+    names = [str(path) for path in mutated]
+    for command in (["check", *names], ["eval", *names, "--no-series"]):
+        result = run_rollo(command, timeout_s=HANG_S)
+        assert result.returncode in (0, 1), (command, result.returncode, result.stderr)
+        assert "Traceback" not in result.stdout + result.stderr and "panicked" not in result.stderr, result.stderr
+        rows = {line.split()[0]: line for line in result.stdout.splitlines()[1:-1]}
+        assert all(name in rows for name in names), result.stdout  # every recording its row
+        assert all("recordings |" in line for line in result.stderr.splitlines()), result.stderr  # progress only
+    for path in mutated:
+        result = run_rollo(["replay", str(path)], timeout_s=HANG_S)
+        assert result.returncode in (0, 1), (path, result.returncode, result.stderr)
+        assert "Traceback" not in result.stderr and "panicked" not in result.stderr, result.stderr
+        assert len(result.stderr.strip().splitlines()) <= (1 if result.returncode else 8), result.stderr
 
 
 @pytest.mark.skipif(not EKF_RUN.exists(), reason=f"{EKF_RUN} is not here (../shared/datasets)")

@@ -3,6 +3,7 @@ numeric loops do, reuse the memory instead of mapping it fresh (a page fault per
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -25,8 +26,17 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 """
 
 
+#: glibc's threshold held at its default (128 KiB): what a process does until it has freed a large
+#: array, and, after one, depending on what else sits at the heap's top (a module compiled from
+#: source or read from its .pyc made it 4,352 or 47,978 faults here): the baseline made certain.
+_DEFAULT_THRESHOLD = {"MALLOC_MMAP_THRESHOLD_": str(128 * 1024)}
+
+
 def _page_faults(how: str) -> int:
-    done = subprocess.run([sys.executable, "-c", _LOOP, how], capture_output=True, text=True, check=True, timeout=60)
+    env = {**os.environ, **(_DEFAULT_THRESHOLD if how == "plain" else {})}
+    done = subprocess.run(
+        [sys.executable, "-c", _LOOP, how], capture_output=True, text=True, check=True, timeout=60, env=env
+    )
     return int(done.stdout)
 
 
@@ -34,6 +44,6 @@ def _page_faults(how: str) -> int:
 def test_arrays_made_again_reuse_the_memory_freed() -> None:
     assert keep_freed_memory() is True  # this is glibc
     plain, kept = _page_faults("plain"), _page_faults("kept")
-    print(f"page faults over 400 arrays of 512 KiB: {plain} by default, {kept} with rollo's thresholds")
+    print(f"page faults over 400 arrays of 512 KiB: {plain} at glibc's default threshold, {kept} with rollo's")
     assert kept < 2_000  # the first round's, then none: 51,200 pages were asked for
     assert plain > 20 * kept  # the default maps (and faults) each array anew

@@ -28,7 +28,7 @@ from rollo.robot.square import square_plan
 from rollo.run.recording import FRAMING_LEAST_M, FRAMING_MARGIN, Framing, ViewerOptions, framing_of, open_recorder
 from rollo.run.square import plan_footprint
 from rollo.sim.robot import SimConfig, SimSamples
-from tests.conftest import DATASETS, invoke_rollo, run_rollo
+from tests.conftest import DATASETS, invoke_rollo
 
 
 def _field(archetype: object, name: str) -> list[object]:
@@ -94,7 +94,7 @@ def test_the_square_is_framed_on_where_the_plan_takes_the_robot(tmp_path: Path) 
     assert high[1] - low[1] > 3.0  # it does leave the old frame
     # and the recording's true path stays inside it (the simulator follows the same model)
     output = tmp_path / "sq2.rrd"
-    assert run_rollo(["square", "--order", "2", "-o", str(output)]).returncode == 0
+    assert invoke_rollo(["square", "--order", "2", "-o", str(output)]).returncode == 0
     truth = read_recording(output).vectors(paths.TRUTH_POSE, "positions")[:, :2]
     assert np.all(truth.min(axis=0) >= (cx - extent / 2, cy - extent / 2))
     assert np.all(truth.max(axis=0) <= (cx + extent / 2, cy + extent / 2))
@@ -116,7 +116,7 @@ def test_plots_show_the_whole_run_and_the_side_panels_are_out_of_the_way(applica
 @pytest.mark.slow
 def test_the_square_test_draws_its_umbmark_picture(tmp_path: Path) -> None:
     output = tmp_path / "sq2.rrd"
-    assert run_rollo(["square", "--order", "2", "-o", str(output)]).returncode == 0
+    assert invoke_rollo(["square", "--order", "2", "-o", str(output)]).returncode == 0
     recording = read_recording(output)
     summary = recording.static[paths.SUMMARY]
     assert summary.column("TextDocument:media_type").to_pylist() == [["text/markdown"]]
@@ -185,7 +185,7 @@ def test_the_map_has_a_legend_of_what_it_draws(tmp_path: Path) -> None:
     # a dot in each source's colour with its name, at the framing's top left (not on the glyphs,
     # where the truth's and the estimate's names overlapped)
     output = tmp_path / "sq1.rrd"
-    assert run_rollo(["square", "--order", "1", "-o", str(output)]).returncode == 0
+    assert invoke_rollo(["square", "--order", "1", "-o", str(output)]).returncode == 0
     legend = read_recording(output).static[paths.MAP_LEGEND]
     labels = legend.column("Points3D:labels").to_pylist()[0]
     assert labels == ["plan", "truth", "estimate", "mocap", "measurement", "dead reckoning"]
@@ -251,7 +251,9 @@ def test_the_map_draws_history_up_to_the_cursor_on_the_run_timeline(application_
 def test_every_row_is_on_the_run_timeline_from_the_runs_start(tmp_path: Path) -> None:
     output = tmp_path / "sq1.rrd"
     assert (
-        run_rollo(["square", "--order", "1", "--forward-time", "2", "--turn-time", "1", "-o", str(output)]).returncode
+        invoke_rollo(
+            ["square", "--order", "1", "--forward-time", "2", "--turn-time", "1", "-o", str(output)]
+        ).returncode
         == 0
     )
     recording = read_recording(output)
@@ -284,7 +286,7 @@ def test_a_2016_run_clips_its_ellipse_and_says_how_big_it_is(tmp_path: Path) -> 
         pytest.skip(f"the 2016 dataset is not at {runs}")
     run = runs / "07fL12R19-EKF-q100-r10wrttime.csv"  # q 100: its 2σ ellipse is 40 m across
     output = tmp_path / "r.rrd"
-    assert run_rollo(["replay", str(run), "--timing", "seed", "-o", str(output)]).returncode == 0
+    assert invoke_rollo(["replay", str(run), "--timing", "seed", "-o", str(output)]).returncode == 0
     recording = read_recording(output)
     # framed as the replay framed it: the estimate, the measurements, the logged estimate
     shown = [
@@ -305,9 +307,10 @@ def test_a_2016_run_clips_its_ellipse_and_says_how_big_it_is(tmp_path: Path) -> 
 def test_eval_draws_each_error_on_its_own_axis(tmp_path: Path) -> None:
     run = tmp_path / "sq.rrd"
     assert (
-        run_rollo(["square", "--order", "1", "--forward-time", "3", "--turn-time", "2", "-o", str(run)]).returncode == 0
+        invoke_rollo(["square", "--order", "1", "--forward-time", "3", "--turn-time", "2", "-o", str(run)]).returncode
+        == 0
     )
-    assert run_rollo(["eval", str(run)]).returncode == 0
+    assert invoke_rollo(["eval", str(run)]).returncode == 0
     series = read_recording(tmp_path / "sq.eval.rrd")
     for subject in paths.EVAL_SUBJECTS:
         for metric in paths.EVAL_METRICS[:2]:
@@ -361,8 +364,8 @@ def test_an_ellipse_drawn_whole_after_a_clipped_one_has_no_label(tmp_path: Path)
     drawn whole says it has no label, since a row without labels would show the last label logged
     (the viewer's latest-at) on every later ellipse."""
     run, output = tmp_path / "sq.rrd", tmp_path / "r.rrd"
-    assert run_rollo(["square", "--leg-length", "0.4", "-o", str(run)]).returncode == 0
-    assert run_rollo(["replay", str(run), "-o", str(output)]).returncode == 0
+    assert invoke_rollo(["square", "--leg-length", "0.4", "-o", str(run)]).returncode == 0
+    assert invoke_rollo(["replay", str(run), "-o", str(output)]).returncode == 0
     labels = read_recording(output).column(paths.ESTIMATE_ELLIPSE, "labels")
     assert re.fullmatch(r"2σ ellipse 4\.0 m across \(drawn clipped\)", labels[0][0])
     assert all(row is not None for row in labels)  # every row says, labelled or not

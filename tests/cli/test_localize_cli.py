@@ -15,7 +15,7 @@ from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.robot.protocol import STOP, hex_string
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import LISTEN_ANY, port_in, run_rollo, start_rollo
+from tests.conftest import LISTEN_ANY, invoke_rollo, port_in, run_rollo, start_rollo
 
 
 @pytest.mark.slow
@@ -51,7 +51,7 @@ def test_localize_filters_what_it_drives(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_localize_needs_real_mocap_for_a_real_robot(tmp_path: Path) -> None:
-    result = run_rollo(["localize", "--robot", "127.0.0.1:9", "-o", str(tmp_path / "x.rrd")])
+    result = invoke_rollo(["localize", "--robot", "127.0.0.1:9", "-o", str(tmp_path / "x.rrd")])
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "cannot localize a robot it does not simulate" in lines[0]
@@ -97,7 +97,7 @@ def test_the_square_through_localize_drives_the_square_it_drives_alone(tmp_path:
         stopped = recording.times_s(paths.EMERGENCY)[recording.scalars(paths.EMERGENCY) == 1.0]
         assert not np.any(stopped > driving_from + 0.05), stopped - driving_from
     alone = tmp_path / "alone.rrd"
-    assert run_rollo(["square", *plan, "--wheel-noise", "0", "-o", str(alone)]).returncode == 0
+    assert invoke_rollo(["square", *plan, "--wheel-noise", "0", "-o", str(alone)]).returncode == 0
     end_through, end_alone = _end_pose(through), _end_pose(alone)
     print(f"ends: through localize {end_through}, alone {end_alone}")
     # the wall clock's jitter only: 10 ms of a 0.1 m/s leg is 1 mm, of a 0.27 rad/s turn 0.15°

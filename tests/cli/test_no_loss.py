@@ -57,7 +57,7 @@ def test_an_existing_recording_is_refused_without_overwrite(tmp_path: Path) -> N
         result.stderr.strip() == f"rollo square: error: '{run}' exists: give --overwrite to replace it, or another name"
     )
     assert run.read_bytes() == OLD
-    result = run_rollo(["square", *SHORT, "-o", str(run), "--overwrite"])
+    result = invoke_rollo(["square", *SHORT, "-o", str(run), "--overwrite"])
     assert result.returncode == 0, result.stderr
     assert read_recording(run).rows(paths.DATAGRAM) == 34
     only(tmp_path, "run.rrd", "run.rbl")
@@ -84,13 +84,13 @@ def test_every_output_is_refused_when_it_exists(tmp_path: Path, args: list[str],
 @pytest.mark.slow
 def test_an_explicit_eval_series_is_refused_the_default_one_replaced(tmp_path: Path) -> None:
     run = tmp_path / "run.rrd"
-    assert run_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
+    assert invoke_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
     series = old_file(tmp_path, "s.rrd")
     result = invoke_rollo(["eval", str(run), "--series", str(series)])
     assert result.returncode == 1 and "exists: give --overwrite" in result.stderr
     assert series.read_bytes() == OLD
     default = old_file(tmp_path, "run.eval.rrd")  # eval's own, made again from run.rrd
-    assert run_rollo(["eval", str(run)]).returncode == 0
+    assert invoke_rollo(["eval", str(run)]).returncode == 0
     assert read_recording(default).application_id == paths.APP_SQUARE
 
 
@@ -165,7 +165,7 @@ def test_the_run_origin_is_written_before_any_row(tmp_path: Path) -> None:
     from rerun.chunk import RrdReader
 
     run = tmp_path / "run.rrd"
-    assert run_rollo(["square", "--order", "1", *SHORT, "-o", str(run)]).returncode == 0
+    assert invoke_rollo(["square", "--order", "1", *SHORT, "-o", str(run)]).returncode == 0
     chunks = [(str(c.entity_path), c.is_static) for c in RrdReader(str(run)).stream()]
     first_row = next(i for i, (_, static) in enumerate(chunks) if not static)
     assert (f"/__properties/{paths.SETTINGS_PROPERTY}", True) in chunks[:first_row], chunks[: first_row + 1]
@@ -193,7 +193,7 @@ def test_a_full_disk_never_replaces_an_older_recording_with_a_cut_one(small_disk
 @pytest.mark.slow
 def test_a_full_disk_keeps_an_older_eval_series(small_disk: Path, tmp_path: Path) -> None:
     run = tmp_path / "run.rrd"
-    assert run_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
+    assert invoke_rollo(["square", *SHORT, "-o", str(run)]).returncode == 0
     (small_disk / "fill").write_bytes(bytes(2040 * 1024))  # a few KiB left: less than a series
     series = small_disk / "s.rrd"
     series.write_bytes(OLD)
@@ -342,7 +342,7 @@ def test_a_long_file_name_is_written_and_a_non_utf8_one_read_back(tmp_path: Path
     # long); a name that is not UTF-8 was written by replay, and check could not read it
     long_name = "r" * 246 + ".rrd"
     assert len(long_name.encode()) == 250
-    result = run_rollo(["square", *SHORT, "-o", str(tmp_path / long_name)])
+    result = invoke_rollo(["square", *SHORT, "-o", str(tmp_path / long_name)])
     assert result.returncode == 0, result.stderr
     assert run_rollo(["check", str(tmp_path / long_name)]).returncode == 0
     odd = os.fsdecode(b"lauf-\xe9t\xe9.rrd")  # Latin-1 bytes: not UTF-8

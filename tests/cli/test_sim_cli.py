@@ -19,7 +19,7 @@ from rollo.record.reader import read_recording
 from rollo.robot.kinematics import WHEEL_RADIUS_M
 from rollo.robot.model import forward_wheel_speeds
 from rollo.robot.protocol import STOP
-from tests.conftest import LISTEN_ANY, free_udp_port, port_in, run_rollo, start_rollo
+from tests.conftest import LISTEN_ANY, free_udp_port, invoke_rollo, port_in, run_rollo, start_rollo
 from tests.test_square import expected_wire
 
 FORWARD_19 = bytes.fromhex("7C 56 25")
@@ -134,7 +134,7 @@ def test_realtime_simulated_square(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_view_without_display_says_how(tmp_path: Path) -> None:
     output = tmp_path / "v.rrd"
-    assert run_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
+    assert invoke_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
     result = run_rollo(["view", str(output)])
     assert result.returncode == 1
     assert result.stderr.strip() == (
@@ -144,7 +144,7 @@ def test_view_without_display_says_how(tmp_path: Path) -> None:
 
 
 def test_view_missing_file_is_one_line() -> None:
-    result = run_rollo(["view", "/nonexistent/run.rrd"])
+    result = invoke_rollo(["view", "/nonexistent/run.rrd"])
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1
 
@@ -203,7 +203,7 @@ def test_connect_streams_live_to_a_running_viewer_server(tmp_path: Path) -> None
 
 
 def test_view_flag_without_display_is_one_line(tmp_path: Path) -> None:
-    result = run_rollo(["square", "--view", "-o", str(tmp_path / "x.rrd")])
+    result = invoke_rollo(["square", "--view", "-o", str(tmp_path / "x.rrd")])
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
         "rollo square: error: --view needs a display (DISPLAY or WAYLAND_DISPLAY); use --serve-web PORT,"
@@ -217,10 +217,10 @@ def test_viewer_command_prefers_the_blueprint_beside_then_the_shipped_one(tmp_pa
     from rollo.cli.view import viewer_command
 
     output = tmp_path / "b.rrd"
-    assert run_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
+    assert invoke_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
     assert viewer_command([output]) == ["rerun", str(output), str(output.with_suffix(".rbl"))]
     # with its eval series: both recordings, and the eval blueprint (the run's views and an eval tab)
-    assert run_rollo(["eval", str(output)]).returncode == 0
+    assert invoke_rollo(["eval", str(output)]).returncode == 0
     series = output.with_suffix(".eval.rrd")
     assert viewer_command([output, series]) == ["rerun", str(output), str(series), str(series.with_suffix(".rbl"))]
     assert read_recording(series).application_id == paths.APP_SQUARE
@@ -232,7 +232,7 @@ def test_viewer_command_prefers_the_blueprint_beside_then_the_shipped_one(tmp_pa
 def test_view_with_a_display_starts_the_viewer_with_the_blueprint(tmp_path: Path) -> None:
     # A stand-in `rerun` on PATH records how it was started (no window is opened in tests).
     output = tmp_path / "shown.rrd"
-    assert run_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
+    assert invoke_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(output)]).returncode == 0
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
     seen = tmp_path / "argv.txt"

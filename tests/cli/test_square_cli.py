@@ -82,9 +82,8 @@ def test_order_2_on_the_wire_with_timing(receiver: Receiver, tmp_path: Path) -> 
 def simulated_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, float]:
     folder = tmp_path_factory.mktemp("sim")
     started = time.monotonic()
-    result = run_rollo(
-        ["square", "--order", "2", "--radius-ratio", "1.01", "--sim-seed", "5", "-o", str(folder / "run.rrd")],
-        timeout_s=120.0,
+    result = invoke_rollo(
+        ["square", "--order", "2", "--radius-ratio", "1.01", "--sim-seed", "5", "-o", str(folder / "run.rrd")]
     )
     elapsed = time.monotonic() - started
     assert result.returncode == 0, result.stderr
@@ -157,7 +156,7 @@ def test_recording_holds_the_documented_streams(simulated_run: tuple[Path, str, 
 def test_same_seed_same_run(tmp_path: Path) -> None:
     outs = []
     for name in ("a", "b"):
-        result = run_rollo(
+        result = invoke_rollo(
             [
                 "square",
                 "--forward-time",
@@ -194,7 +193,7 @@ def test_same_seed_same_run(tmp_path: Path) -> None:
 def test_bad_input_is_one_line_and_non_zero(args: list[str], message: str, tmp_path: Path) -> None:
     if "-o" not in args:
         args = [*args, "-o", str(tmp_path / "bad.rrd")]
-    result = run_rollo(["square", *args])
+    result = invoke_rollo(["square", *args])
     assert result.returncode != 0
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
@@ -252,7 +251,7 @@ def test_live_filter_options(tmp_path: Path) -> None:
     rows = {}
     for rate in ("25", "50"):
         out = tmp_path / f"f{rate}.rrd"
-        result = run_rollo(
+        result = invoke_rollo(
             [
                 "square",
                 "--forward-time",
@@ -292,7 +291,7 @@ def test_the_umbmark_loop_closes_the_square(tmp_path: Path) -> None:
     square of order 2 on the nominal model, calibrate on it, the same square on the fit."""
     robot = ["--radius-ratio", "1.02", "--axle-length", "0.022", "--sim-seed", "3"]
     square = ["square", "--order", "2", "--leg-length", "1.81", "--turn-angle", "90", *robot]
-    before = run_rollo([*square, "-o", str(tmp_path / "before.rrd")])
+    before = invoke_rollo([*square, "-o", str(tmp_path / "before.rrd")])
     assert before.returncode == 0, before.stderr
     assert "closed loop on the dead reckoning of the nominal wheel model: legs of 1.81 m, turns of 90°" in before.stdout
     # seconds of wall time on the virtual clock: not silent (issue 26), one line a step off a terminal
@@ -302,7 +301,7 @@ def test_the_umbmark_loop_closes_the_square(tmp_path: Path) -> None:
     assert fitted.returncode == 0, fitted.stderr
     ratio, axle_m = read_params(tmp_path / "p.toml").odometry.rollo_wheels()
     assert ratio == pytest.approx(1.02, abs=1e-3) and axle_m == pytest.approx(0.022, abs=1e-4)  # with wheel noise
-    after = run_rollo([*square, "--params", str(tmp_path / "p.toml"), "-o", str(tmp_path / "after.rrd")])
+    after = invoke_rollo([*square, "--params", str(tmp_path / "p.toml"), "-o", str(tmp_path / "after.rrd")])
     assert after.returncode == 0, after.stderr
     assert "closed loop on the dead reckoning of the fitted odometry (--params)" in after.stdout
     e_before, e_after = _e_max_mm(before.stdout), _e_max_mm(after.stdout)

@@ -205,7 +205,7 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
         "--vicon-outage",
         "30,10",
     ]
-    result = run_rollo(["replay", *common, "-o", str(run)])
+    result = invoke_rollo(["replay", *common, "-o", str(run)])
     assert result.returncode == 0, result.stderr
     recording = read_recording(run)
     t_true = read_groundtruth(MRCLAM / "Robot1_Groundtruth.dat").t_s
@@ -228,13 +228,13 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     assert abs(params.odometry.heading_offset_rad) < math.radians(0.3)  # Vicon is the mocap here
     assert params.noise is not None and params.noise.r[0] == pytest.approx(0.01, rel=0.15)
     assert "consistency (NEES), the given Q → fitted: mean" in result.stdout
-    result = run_rollo(["replay", *common, "--params", str(fitted), "-o", str(calibrated)])
+    result = invoke_rollo(["replay", *common, "--params", str(fitted), "-o", str(calibrated)])
     assert result.returncode == 0, result.stderr
     assert "mistuned" not in result.stdout  # calibrated: NEES and NIS inside their bands
     checked = invoke_rollo(["check", str(calibrated)])
     assert checked.returncode == 0 and " 0 failed" in checked.stdout.splitlines()[0], checked.stdout
-    before = run_rollo(["eval", str(run), "--json", "--no-series"])
-    after = run_rollo(["eval", str(calibrated), "--json", "--no-series"])
+    before = invoke_rollo(["eval", str(run), "--json", "--no-series"])
+    after = invoke_rollo(["eval", str(calibrated), "--json", "--no-series"])
     import json
 
     def ape(report: str, part: str) -> float:
@@ -250,7 +250,7 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
 
 def test_calibrate_recovers_rollos_umbmark_errors_from_a_square_run(tmp_path: Path) -> None:
     run, fitted = tmp_path / "square.rrd", tmp_path / "p.toml"
-    made = run_rollo(
+    made = invoke_rollo(
         [
             "square",
             "--order",
@@ -286,7 +286,7 @@ EKF_RUNS = DATASETS / "rollo_2016" / "ekf_runs_280216"
 @pytest.mark.skipif(not EKF_RUNS.is_dir(), reason=f"the 2016 EKF runs not found at {EKF_RUNS}")
 def test_calibrate_on_a_2016_run_where_the_robot_stood_still_is_a_one_line_error(tmp_path: Path) -> None:
     run = tmp_path / "03.rrd"
-    made = run_rollo(["replay", str(EKF_RUNS / "03fL12R19-EKF-q0-1-r100wrttime.csv"), "-o", str(run)])
+    made = invoke_rollo(["replay", str(EKF_RUNS / "03fL12R19-EKF-q0-1-r100wrttime.csv"), "-o", str(run)])
     assert made.returncode == 0, made.stderr
     result = invoke_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml")])
     assert result.returncode == 1
@@ -299,7 +299,7 @@ def test_calibrate_on_a_2016_run_where_the_robot_stood_still_is_a_one_line_error
 
 def test_calibrate_with_a_truth_file_it_cannot_read_is_an_error(tmp_path: Path) -> None:
     run, truth = tmp_path / "square.rrd", tmp_path / "one.tum"
-    assert run_rollo(["square", "--forward-time", "2", "--turn-time", "1", "-o", str(run)]).returncode == 0
+    assert invoke_rollo(["square", "--forward-time", "2", "--turn-time", "1", "-o", str(run)]).returncode == 0
     truth.write_text("1 2 3 4 5 6 7 8\n")
     result = invoke_rollo(["calibrate", str(run), "-o", str(tmp_path / "p.toml"), "--truth", str(truth)])
     assert result.returncode == 1  # not a fit against the mocap instead
@@ -332,7 +332,7 @@ def test_calibrate_without_a_truth_takes_r_from_the_mocap(tmp_path: Path) -> Non
     from rollo.run.calibrate import calibrate_arrays
 
     run = tmp_path / "square.rrd"
-    assert run_rollo(["square", "--order", "1", "-o", str(run)]).returncode == 0
+    assert invoke_rollo(["square", "--order", "1", "-o", str(run)]).returncode == 0
     recording = read_recording(run)
     odometry, mocap = recorded_odometry(recording), recorded_mocap(recording)
     assert odometry is not None and mocap is not None
@@ -347,7 +347,7 @@ def test_calibrate_without_a_truth_takes_r_from_the_mocap(tmp_path: Path) -> Non
 
 def test_calibrate_smooth_refines_q_for_the_smoother_and_writes_it(tmp_path: Path) -> None:
     run, fitted = tmp_path / "gaps.rrd", tmp_path / "p.toml"
-    made = run_rollo(
+    made = invoke_rollo(
         [
             "square",
             "--leg-length",
@@ -404,7 +404,7 @@ def test_calibrate_pools_several_runs_of_one_robot(tmp_path: Path) -> None:
     runs.mkdir()
     for order, seed in ((1, 1), (2, 2)):
         square = ["square", "--order", str(order), "--leg-length", "0.6", *robot, "--sim-seed", str(seed)]
-        made = run_rollo([*square, "-o", str(runs / f"square{order}.rrd")])
+        made = invoke_rollo([*square, "-o", str(runs / f"square{order}.rrd")])
         assert made.returncode == 0, made.stderr
     pooled = run_rollo(["calibrate", str(runs), "-o", str(tmp_path / "pooled.toml")], timeout_s=120.0)
     assert pooled.returncode == 0, pooled.stderr
@@ -430,7 +430,7 @@ def test_a_run_pooled_with_a_copy_of_itself_fits_what_it_fits_alone(tmp_path: Pa
     parameters (MRCLAM robot 1, whose commands excite every term well past its threshold)."""
     run, copy = tmp_path / "r1.rrd", tmp_path / "copy.rrd"
     replay = ["replay", str(MRCLAM), "--format", "mrclam", "--robot-id", "1", "--mocap-rate", "1", "-o", str(run)]
-    assert run_rollo(replay).returncode == 0
+    assert invoke_rollo(replay).returncode == 0
     copy.write_bytes(run.read_bytes())
     alone = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "alone.toml")])
     twice = run_rollo(["calibrate", str(run), str(copy), "-o", str(tmp_path / "twice.toml")])
@@ -445,7 +445,7 @@ def test_a_run_pooled_with_a_copy_of_itself_fits_what_it_fits_alone(tmp_path: Pa
 
 def test_calibrate_on_two_processes_fits_the_same(tmp_path: Path) -> None:
     run = tmp_path / "square.rrd"
-    made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "-o", str(run)])
+    made = invoke_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "-o", str(run)])
     assert made.returncode == 0, made.stderr
     one = invoke_rollo(["calibrate", str(run), "-o", str(tmp_path / "one.toml"), "-j", "1"])  # no worker: in process
     two = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "two.toml"), "--jobs", "2"])
@@ -454,7 +454,9 @@ def test_calibrate_on_two_processes_fits_the_same(tmp_path: Path) -> None:
     assert (tmp_path / "one.toml").read_text() == (tmp_path / "two.toml").read_text()
     # pooled, the grid over both runs: this process and a worker started while the runs are read
     second = tmp_path / "square2.rrd"
-    made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "--sim-seed", "2", "-o", str(second)])
+    made = invoke_rollo(
+        ["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "--sim-seed", "2", "-o", str(second)]
+    )
     assert made.returncode == 0, made.stderr
     pooled_one = invoke_rollo(["calibrate", str(run), str(second), "-o", str(tmp_path / "p1.toml"), "-j", "1"])
     pooled_two = run_rollo(["calibrate", str(run), str(second), "-o", str(tmp_path / "p2.toml"), "--jobs", "2"])
@@ -475,7 +477,7 @@ def test_calibrate_on_a_dask_cluster_on_loopback_fits_the_same(tmp_path: Path) -
     as one process."""
     distributed = pytest.importorskip("distributed", reason="--scheduler needs Dask's distributed (the test extra)")
     run = tmp_path / "square.rrd"
-    made = run_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "-o", str(run)])
+    made = invoke_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "-o", str(run)])
     assert made.returncode == 0, made.stderr
     local = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "local.toml")])
     with distributed.LocalCluster(

@@ -13,7 +13,7 @@ from rollo.formats.tum import read_tum
 from rollo.record import paths
 from rollo.record.pose_log import GLYPH_STEP_S
 from rollo.record.reader import read_recording
-from tests.conftest import DATASETS, invoke_rollo, run_rollo
+from tests.conftest import DATASETS, invoke_rollo
 
 EKF_RUNS = DATASETS / "rollo_2016" / "ekf_runs_280216"
 pytestmark = pytest.mark.skipif(not EKF_RUNS.is_dir(), reason=f"2016 EKF runs not found at {EKF_RUNS}")
@@ -28,7 +28,7 @@ REQUIRED = [  # run, q, r
 
 def replay(run: str, q: str, r: str, tmp_path: Path, *extra: str) -> tuple[str, Path]:
     tum = tmp_path / f"{run}.txt"
-    result = run_rollo(
+    result = invoke_rollo(
         [
             "replay",
             str(EKF_RUNS / f"{run}.csv"),
@@ -94,7 +94,7 @@ def test_the_ambiguous_run_is_reported(tmp_path: Path) -> None:
 def test_replay_recording_holds_the_filter_streams(tmp_path: Path) -> None:
     output = tmp_path / "replay.rrd"
     run = str(EKF_RUNS / f"{REQUIRED[0][0]}.csv")
-    result = run_rollo(["replay", run, "--timing", "seed", "--loop-phase", "0.065", "-o", str(output)])
+    result = invoke_rollo(["replay", run, "--timing", "seed", "--loop-phase", "0.065", "-o", str(output)])
     assert result.returncode == 0, result.stderr
     recording = read_recording(output)
     assert recording.application_id == paths.APP_REPLAY
@@ -138,7 +138,9 @@ def test_replay_bad_input_is_one_line(tmp_path: Path) -> None:
 
 def test_replay_never_writes_over_its_input(tmp_path: Path) -> None:
     run = tmp_path / "r.rrd"
-    assert run_rollo(["replay", str(EKF_RUNS / "05fL19R12-EKF-q-1-0-r10wrttime.csv"), "-o", str(run)]).returncode == 0
+    assert (
+        invoke_rollo(["replay", str(EKF_RUNS / "05fL19R12-EKF-q-1-0-r10wrttime.csv"), "-o", str(run)]).returncode == 0
+    )
     size = run.stat().st_size
     for args in (["-o", str(run)], ["-o", str(tmp_path / "s.rrd"), "--tum", str(run)]):
         result = invoke_rollo(["replay", str(run), "--format", "rrd", *args])

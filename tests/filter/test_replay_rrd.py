@@ -17,10 +17,12 @@ from tests.conftest import invoke_rollo, run_rollo
 @pytest.mark.slow
 def test_replay_of_a_simulated_square_tracks_the_truth(tmp_path: Path) -> None:
     square = tmp_path / "square.rrd"
-    made = run_rollo(["square", "--forward-time", "5", "--turn-time", "5.86", "--speed", "25", "-o", str(square)])
+    made = invoke_rollo(["square", "--forward-time", "5", "--turn-time", "5.86", "--speed", "25", "-o", str(square)])
     assert made.returncode == 0, made.stderr
     out = tmp_path / "replay.rrd"
-    result = run_rollo(["replay", str(square), "--format", "rrd", "-o", str(out), "--tum", str(tmp_path / "est.txt")])
+    result = invoke_rollo(
+        ["replay", str(square), "--format", "rrd", "-o", str(out), "--tum", str(tmp_path / "est.txt")]
+    )
     assert result.returncode == 0, result.stderr
     found = re.search(r"against the simulator truth, estimate: APE RMSE ([\d.]+) mm", result.stdout)
     assert found is not None, result.stdout

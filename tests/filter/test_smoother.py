@@ -19,7 +19,7 @@ from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
 from rollo.record.reader import read_recording
 from rollo.robot.kinematics import control
-from tests.conftest import DATASETS, run_rollo
+from tests.conftest import DATASETS, invoke_rollo
 
 
 def _spd(rng: np.random.Generator, scale: float) -> np.ndarray:
@@ -145,7 +145,7 @@ def test_replay_smooth_records_scores_and_writes_the_smoothed_trajectory(tmp_pat
     if not folder.is_dir():
         pytest.skip(f"the MRCLAM dataset is not at {folder}")
     run, tum = tmp_path / "mr.rrd", tmp_path / "smoothed.tum"
-    done = run_rollo(["replay", str(folder), "--format", "mrclam", "--mocap-rate", "1", "--vicon-outage", "30,10",
+    done = invoke_rollo(["replay", str(folder), "--format", "mrclam", "--mocap-rate", "1", "--vicon-outage", "30,10",
                       "--smooth", "-o", str(run), "--tum", str(tum)])  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "against the Vicon truth, smoothed: APE RMSE" in done.stdout
@@ -156,7 +156,7 @@ def test_replay_smooth_records_scores_and_writes_the_smoothed_trajectory(tmp_pat
     written = read_tum(tum)
     t_tum, x_tum = written.t_s, written.pose[:, 0]  # --tum writes the smoothed trajectory
     assert x_tum == pytest.approx(smoothed_x, abs=1e-6) and len(t_tum) == rows
-    scored = run_rollo(["eval", str(run), "--json"])
+    scored = invoke_rollo(["eval", str(run), "--json"])
     assert scored.returncode == 0, scored.stderr
     report = json.loads(scored.stdout)
     ape = {

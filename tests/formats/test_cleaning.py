@@ -17,7 +17,7 @@ from rollo.formats.tum import read_tum
 from rollo.mocap.preprocess import preprocess
 from rollo.numerics.trajectory import Trajectory
 from rollo.record.reader import read_recording
-from tests.conftest import DATASETS, invoke_rollo, run_rollo
+from tests.conftest import DATASETS, invoke_rollo
 
 EKF_RUN = DATASETS / "rollo_2016" / "ekf_runs_280216" / "01F19-EKF-q0-1-r0-1wrttime.csv"
 START_S = 1.7e9  # a bag's clock: seconds since the epoch
@@ -91,7 +91,7 @@ def test_one_bad_measurement_among_fifty_spoils_no_estimate(tmp_path: Path, spoi
         covariance[20] *= 1e300
     bag = _bag(tmp_path, "b.bag", pose_t, covariance, 20 if spoilt == "nan pose" else None)
     out, tum = tmp_path / "out.rrd", tmp_path / "out.tum"
-    done = run_rollo(
+    done = invoke_rollo(
         ["replay", str(bag), "--control", "/cmd_vel", "--pose", "/pose", "-o", str(out), "--tum", str(tum)]
     )
     assert done.returncode == 0, done.stderr
@@ -116,7 +116,7 @@ def test_one_nan_in_a_2016_run_is_dropped_and_told(tmp_path: Path) -> None:
     spoilt = tmp_path / EKF_RUN.name
     spoilt.write_text("\n".join(lines) + "\n")
     tum = tmp_path / "est.tum"
-    done = run_rollo(["replay", str(spoilt), "--tum", str(tum)])
+    done = invoke_rollo(["replay", str(spoilt), "--tum", str(tum)])
     assert done.returncode == 0, done.stderr
     said = done.stdout + done.stderr
     assert "dropped 1 not finite numbers (NaN, inf, or a covariance that is not one) of 231 measurements" in said
@@ -163,7 +163,7 @@ def test_a_stamp_of_0_in_a_2016_mocap_log_is_dropped_and_told(tmp_path: Path) ->
     lines[50] = ",".join(fields)
     spoilt = tmp_path / MOCAP_LOG.name
     spoilt.write_text("\n".join(lines) + "\n")
-    done = run_rollo(["replay", str(spoilt)])
+    done = invoke_rollo(["replay", str(spoilt)])
     assert done.returncode == 0, done.stderr
     said = done.stdout + done.stderr
     assert "dropped 1 stamped far from the rest (up to 16855 days off) of 1962 measurements" in said
@@ -181,10 +181,10 @@ def test_a_truth_line_a_year_late_is_dropped_by_replay_and_eval(tmp_path: Path) 
     late = f"{float(last[0]) + 365 * 86_400:.3f} \t {' '.join(last[1:])}\n"
     truth.write_text(truth.read_text() + late)
     run = tmp_path / "run.rrd"
-    done = run_rollo(["replay", str(folder), "-o", str(run)])
+    done = invoke_rollo(["replay", str(folder), "-o", str(run)])
     assert done.returncode == 0, done.stderr
     line = "dropped 1 stamped far from the rest (up to 365 days off) of 49242 Vicon truth poses"
     assert line in done.stdout + done.stderr
-    done = run_rollo(["eval", str(run), "--truth", str(truth), "--no-series"])
+    done = invoke_rollo(["eval", str(run), "--truth", str(truth), "--no-series"])
     assert done.returncode == 0, done.stderr
     assert "(dropped 1 stamped far from the rest (up to 365 days off) of 49242 poses)" in done.stdout

@@ -40,10 +40,10 @@ def replayed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path
     """A simulated square (its live estimate, truth, mocap), and its replay with a TUM export."""
     folder = tmp_path_factory.mktemp("export")
     square = folder / "sq.rrd"
-    done = run_rollo(["square", "--order", "1", "--forward-time", "3", "--turn-time", "2", "-o", str(square)])
+    done = invoke_rollo(["square", "--order", "1", "--forward-time", "3", "--turn-time", "2", "-o", str(square)])
     assert done.returncode == 0
     run, tum = folder / "run.rrd", folder / "est.tum"
-    done = run_rollo(["replay", str(square), "--format", "rrd", "-o", str(run), "--tum", str(tum)])
+    done = invoke_rollo(["replay", str(square), "--format", "rrd", "-o", str(run), "--tum", str(tum)])
     assert done.returncode == 0, done.stderr
     return square, run, tum
 

@@ -128,11 +128,11 @@ def test_parse_command() -> None:
 @pytest.mark.slow
 @pytest.mark.skipif(not MOCAP_LOGS.is_dir(), reason=f"2016 mocap logs not found at {MOCAP_LOGS}")
 def test_replay_a_mocap_log(tmp_path: Path) -> None:
-    from tests.conftest import invoke_rollo, run_rollo
+    from tests.conftest import invoke_rollo
 
     log = MOCAP_LOGS / "ros.T02V12.F1.230216.234303.csv"
     tum = tmp_path / "est.txt"
-    result = run_rollo(
+    result = invoke_rollo(
         ["replay", str(log), "--format", "rollo-mocap-log", "--mocap-yaw-offset", "159", "--tum", str(tum)]
     )
     assert result.returncode == 0, result.stderr

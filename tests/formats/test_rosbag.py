@@ -92,11 +92,11 @@ def test_a_bag_of_mrclam_gives_the_mrclam_estimate(tmp_path: Path) -> None:
     _needs(MRCLAM)
     bag = write_mrclam_bag(tmp_path)
     from_bag, from_folder = tmp_path / "bag.rrd", tmp_path / "folder.rrd"
-    done = run_rollo(["replay", str(bag), "--control", "/cmd_vel", "--pose", "/mocap/pose", "--truth", "/vicon/pose",
+    done = invoke_rollo(["replay", str(bag), "--control", "/cmd_vel", "--pose", "/mocap/pose", "--truth", "/vicon/pose",
                       "--mocap-rate", "1", "-o", str(from_bag)])  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "against the truth (/vicon/pose)" in done.stdout
-    done = run_rollo(["replay", str(MRCLAM), "--format", "mrclam", "--mocap-rate", "1", "-o", str(from_folder)])
+    done = invoke_rollo(["replay", str(MRCLAM), "--format", "mrclam", "--mocap-rate", "1", "-o", str(from_folder)])
     assert done.returncode == 0, done.stderr
     rows = read_recording(from_bag).estimate_rows()
     t_bag, x_bag = rows.t_s, rows.pose
@@ -138,7 +138,7 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     assert recording.rows(paths.OUTAGE_BEGAN) == 20  # the 21st was the end's hold, drawn as one more
     assert recording.rows(paths.OUTAGE_ENDED) == 19  # the last runs to the end of the bag
     # eval, check and calibrate work on it
-    scored = run_rollo(["eval", str(output)])
+    scored = invoke_rollo(["eval", str(output)])
     assert scored.returncode == 0, scored.stderr
     assert fused in scored.stdout.splitlines()[0]  # as the replay said
     # one number: replay printed eval's APE, over the same rows (a 1.4 Hz truth is scored between
