@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,7 @@ def write_run(
     *,
     reverse_at: int | None = None,
     nan_at: int | None = None,
+    signalling_nan_at: int | None = None,
     gap: tuple[float, float] | None = None,
     drop: str | None = None,
     bad_covariance_at: int | None = None,
@@ -51,7 +53,10 @@ def write_run(
     if drop != paths.TRUTH_POSE:  # position and heading a row
         truth = [*rr.Points3D.columns(positions=xyz), *rr.Scalars.columns(scalars=heading)]
         rec.send_columns(paths.TRUTH_POSE, indexes=index, columns=truth)
-    rec.send_columns(paths.MOCAP_POSE, indexes=index, columns=rr.Points3D.columns(positions=xyz))
+    mocap = xyz.astype(np.float32)  # as Rerun stores positions
+    if signalling_nan_at is not None:  # a NaN whose cast to float64 raises "invalid" (a flipped bit can make one)
+        mocap.view(np.uint32)[signalling_nan_at, 0] = 0x7F800001
+    rec.send_columns(paths.MOCAP_POSE, indexes=index, columns=rr.Points3D.columns(positions=mocap))
     k = np.arange(0, len(t), 5)
     n = len(k)
     covariance = np.tile(np.diag([1e-4, 1e-4, 1e-4]), (n, 1, 1))
@@ -99,6 +104,13 @@ def test_a_reversed_timestamp_fails(tmp_path: Path) -> None:
 
 def test_a_nan_fails(tmp_path: Path) -> None:
     assert failures(write_run(tmp_path / "nan.rrd", nan_at=42)) == [("finite", paths.TRUTH_POSE)]
+
+
+def test_a_signalling_nan_fails_without_a_warning(tmp_path: Path) -> None:
+    run = write_run(tmp_path / "snan.rrd", signalling_nan_at=7)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's "invalid value encountered in cast" reached the user's stderr
+        assert failures(run) == [("finite", paths.MOCAP_POSE)]
 
 
 def test_a_missing_stream_fails(tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ from rollo.formats.mrclam import read_odometry
 from rollo.formats.rollo2016 import read_ekf_run
 from rollo.mocap.natnet import NatNetError, decode_packet
 from rollo.run.check import check_recording
-from tests.conftest import DATASETS, run_rollo
+from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
 SEED = 11
 #: A mutation that takes longer than this counts as a hang (s).
@@ -53,7 +53,7 @@ def outcome(read: object, path: Path) -> str:
 @pytest.fixture(scope="module")
 def real_rrd(tmp_path_factory: pytest.TempPathFactory) -> bytes:
     path = tmp_path_factory.mktemp("fuzz") / "square.rrd"
-    assert run_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(path)]).returncode == 0
+    assert invoke_rollo(["square", "--forward-time", "1", "--turn-time", "1", "-o", str(path)]).returncode == 0
     return path.read_bytes()
 
 

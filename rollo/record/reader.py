@@ -49,6 +49,13 @@ def numbers(array: pa.Array) -> np.ndarray:
     return values
 
 
+def floats(array: pa.Array) -> np.ndarray:
+    """A numeric arrow array's values as float64. A signalling NaN in a float32 column (a flipped
+    bit in a damaged file) reads as a NaN, without numpy's "invalid value" warning on the cast."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray(numbers(array), dtype=np.float64)
+
+
 def nanoseconds(column: pa.ChunkedArray) -> np.ndarray:
     """A timeline's column (timestamps or durations, ns) as int64 ns."""
     parts = [numbers(chunk).astype(np.int64, copy=False) for chunk in column.chunks]
@@ -117,7 +124,7 @@ class Recording:
     def scalar_rows(self, entity: str, width: int) -> np.ndarray:
         """A Scalars entity with ``width`` values per row, as (rows, width) floats."""
         column = self._arrow_column(entity, "scalars").combine_chunks()
-        values = np.asarray(numbers(column.values), dtype=np.float64)
+        values = floats(column.values)
         if len(values) != width * len(column):
             raise RecordingError(f"{entity}: expected {width} values per row")
         return values.reshape(len(column), width)
@@ -149,7 +156,7 @@ class Recording:
         starts = numbers(column.offsets)[:-1]
         fixed = column.values  # fixed_size_list<float>[dim]
         dim = fixed.type.list_size
-        flat = np.asarray(numbers(fixed.values), dtype=np.float64).reshape(-1, dim)
+        flat = floats(fixed.values).reshape(-1, dim)
         first: np.ndarray = flat[starts]
         return first
 
@@ -354,7 +361,7 @@ def upgraded(tables: dict[str, pa.Table]) -> dict[str, pa.Table]:
 def _first_values(column: pa.ChunkedArray) -> np.ndarray:
     """The first value of each row of a list column (a Scalars column), as floats."""
     rows = column.combine_chunks()
-    first: np.ndarray = np.asarray(numbers(rows.values)[numbers(rows.offsets)[:-1]], dtype=np.float64)
+    first: np.ndarray = floats(rows.values)[numbers(rows.offsets)[:-1]]
     return first
 
 

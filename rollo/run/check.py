@@ -38,7 +38,7 @@ from rollo.metrics.consistency import MISTUNED_INSIDE_FRACTION, Consistency, tun
 from rollo.numerics.chi2 import CHI2_3DOF_97P5
 from rollo.numerics.covariance import covariance_from_upper
 from rollo.record import paths
-from rollo.record.reader import Recording, numbers, read_recording
+from rollo.record.reader import Recording, floats, read_recording
 from rollo.robot.protocol import STOP, STOP_BURST
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"
@@ -352,7 +352,7 @@ def nonfinite_rows(recording: Recording, entity: str) -> tuple[int, np.ndarray]:
             valid = ~np.asarray(current.is_null().to_numpy(zero_copy_only=False), dtype=bool)
         else:
             valid = np.ones(len(current), dtype=bool)
-        values = np.asarray(numbers(current), dtype=np.float64)
+        values = floats(current)
         checked += int(valid.sum())
         bad_rows.append(parents[valid & ~np.isfinite(values)])
     rows = np.unique(np.concatenate(bad_rows)) if bad_rows else np.zeros(0, dtype=np.int64)

@@ -16,7 +16,7 @@ from rollo.record.reader import read_recording
 from rollo.robot.follow import distance_to_path
 from rollo.robot.protocol import STOP, STOP_BURST, hex_string
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import invoke_rollo, run_rollo, start_rollo
+from tests.conftest import invoke_rollo, start_rollo
 from tests.test_blueprint_contents import _empty_views
 
 RESULT = re.compile(
@@ -62,7 +62,7 @@ def _follow_start_s(recording_path: Path) -> float:
 @pytest.mark.slow
 def test_a_square_on_the_fused_estimate_returns_within_20_mm_and_2_degrees(tmp_path: Path) -> None:
     output = tmp_path / "follow.rrd"
-    result = run_rollo(["follow", "--square", "0.5", "-o", str(output)], timeout_s=240)
+    result = invoke_rollo(["follow", "--square", "0.5", "-o", str(output)])
     assert result.returncode == 0, result.stderr
     printed = _result(result.stdout)
     print(result.stdout)
@@ -96,7 +96,7 @@ def test_a_square_on_the_fused_estimate_returns_within_20_mm_and_2_degrees(tmp_p
 @pytest.mark.slow
 def test_through_a_mocap_outage_mid_leg_it_follows_the_prediction_and_says_so(tmp_path: Path) -> None:
     output = tmp_path / "outage.rrd"
-    result = run_rollo(["follow", "--square", "0.5", "--mocap-outage", "3,4", "-o", str(output)], timeout_s=240)
+    result = invoke_rollo(["follow", "--square", "0.5", "--mocap-outage", "3,4", "-o", str(output)])
     assert result.returncode == 0, result.stderr
     assert "follow: no mocap for 0.5 s: following the filter's prediction (odometry)" in result.stderr
     assert re.search(r"follow: mocap back after 3\.\d s on the prediction", result.stderr)
@@ -114,7 +114,7 @@ def test_waypoints_from_a_file(tmp_path: Path) -> None:
     waypoints = tmp_path / "w.csv"
     waypoints.write_text("x,y\n0.3,0\n0.3,0.3\n0,0\n")
     output = tmp_path / "w.rrd"
-    result = run_rollo(["follow", "--waypoints", str(waypoints), "-o", str(output)], timeout_s=240)
+    result = invoke_rollo(["follow", "--waypoints", str(waypoints), "-o", str(output)])
     assert result.returncode == 0, result.stderr
     plan = _plan(output)
     np.testing.assert_allclose(plan[1:], [[0.3, 0.0], [0.3, 0.3], [0.0, 0.0]], atol=1e-6)

@@ -185,15 +185,15 @@ def test_natnet_mocap_without_its_robot_is_refused(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_natnet_options_need_a_natnet_source(tmp_path: Path) -> None:
-    result = run_rollo(["localize", "--rigid-body", "Rollo", "-o", str(tmp_path / "x.rrd")])
+    result = invoke_rollo(["localize", "--rigid-body", "Rollo", "-o", str(tmp_path / "x.rrd")])
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
         "rollo localize: error: --rigid-body needs --mocap natnet://HOST[:PORT] (see --help)"
     ]
-    result = run_rollo(["localize", "--up-axis", "y", "--interface", "127.0.0.1", "-o", str(tmp_path / "x.rrd")])
+    result = invoke_rollo(["localize", "--up-axis", "y", "--interface", "127.0.0.1", "-o", str(tmp_path / "x.rrd")])
     assert result.returncode == 2  # given at the default is given
     assert "--interface, --up-axis need --mocap natnet://HOST[:PORT]" in result.stderr
-    result = run_rollo(
+    result = invoke_rollo(
         ["localize", "--mocap", "natnet://127.0.0.1", "--multicast", "10.0.0.1", "-o", str(tmp_path / "y.rrd")]
     )
     assert result.returncode == 2  # a bad value: a usage error, before anything starts

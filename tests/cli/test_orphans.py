@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import marked_env, processes_marked, rollo_command, run_rollo
+from tests.conftest import invoke_rollo, marked_env, processes_marked, rollo_command
 
 pytestmark = pytest.mark.slow
 
@@ -28,7 +28,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     """Four recordings of a short simulated square (calibrate pools them; eval takes each)."""
     folder = tmp_path_factory.mktemp("orphans")
     first = folder / "run0.rrd"
-    done = run_rollo(["square", "--order", "1", "--forward-time", "5", "--turn-time", "3", "-o", str(first)])
+    done = invoke_rollo(["square", "--order", "1", "--forward-time", "5", "--turn-time", "3", "-o", str(first)])
     assert done.returncode == 0, done.stderr
     copies = [first]
     for k in range(1, 4):

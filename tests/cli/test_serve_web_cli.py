@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import TCP_LISTEN, inet_sockets_of, invoke_rollo, run_rollo, start_rollo
+from tests.conftest import TCP_LISTEN, inet_sockets_of, invoke_rollo, start_rollo
 
 
 def _servers(pid: int) -> list[int]:
@@ -31,7 +31,7 @@ def _servers(pid: int) -> list[int]:
 @pytest.mark.slow
 def test_eval_serves_the_run_and_its_series_until_ctrl_c_on_loopback(tmp_path: Path) -> None:
     run = tmp_path / "sq.rrd"
-    assert run_rollo(["square", "--forward-time", "2", "--turn-time", "2", "-o", str(run)]).returncode == 0
+    assert invoke_rollo(["square", "--forward-time", "2", "--turn-time", "2", "-o", str(run)]).returncode == 0
     process = start_rollo(["eval", str(run), "--serve-web", "0"])
     try:
         line = wait_for_line(process.stderr, r"rollo: web viewer at http://", 120.0)

@@ -14,7 +14,7 @@ import pytest
 
 from tests.cli.test_drive_cli import burst_start
 from tests.cli.test_sim_cli import wait_for_line
-from tests.conftest import LISTEN_ANY, Receiver, port_in, rollo_command, run_rollo, start_rollo
+from tests.conftest import LISTEN_ANY, Receiver, invoke_rollo, port_in, rollo_command, start_rollo
 
 pytestmark = pytest.mark.wallclock
 
@@ -114,7 +114,7 @@ def test_a_ctrl_c_ends_calibrate_and_its_workers_with_one_line(tmp_path: Path) -
     one line (no worker's traceback) and leaves none behind. Four copies of a square run pooled:
     a share of the grid takes the worker more than a second."""
     run = tmp_path / "square.rrd"
-    assert run_rollo(["square", "-o", str(run)]).returncode == 0
+    assert invoke_rollo(["square", "-o", str(run)]).returncode == 0
     runs = [run]
     for k in range(3):
         runs.append(tmp_path / f"copy{k}.rrd")

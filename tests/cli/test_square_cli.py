@@ -297,7 +297,7 @@ def test_the_umbmark_loop_closes_the_square(tmp_path: Path) -> None:
     # seconds of wall time on the virtual clock: not silent (issue 26), one line a step off a terminal
     progress = [line for line in before.stderr.splitlines() if "s left of this step" in line]
     assert len(progress) == 17 and progress[0].startswith("square 1 (cw): leg 1 forward | "), before.stderr
-    fitted = run_rollo(["calibrate", str(tmp_path / "before.rrd"), "-o", str(tmp_path / "p.toml")], timeout_s=120.0)
+    fitted = invoke_rollo(["calibrate", str(tmp_path / "before.rrd"), "-o", str(tmp_path / "p.toml")])
     assert fitted.returncode == 0, fitted.stderr
     ratio, axle_m = read_params(tmp_path / "p.toml").odometry.rollo_wheels()
     assert ratio == pytest.approx(1.02, abs=1e-3) and axle_m == pytest.approx(0.022, abs=1e-4)  # with wheel noise

@@ -219,7 +219,7 @@ def test_mrclam_replay_calibrate_and_replay_with_the_params(tmp_path: Path) -> N
     failed = [line for line in checked.stdout.splitlines() if line.lstrip().startswith("FAIL")]
     assert len(failed) == 1 and failed[0].split()[1:3] == ["nis", "band"], failed
     assert f"fit its noise with `rollo calibrate {run} -o params.toml`" in failed[0]
-    result = run_rollo(["calibrate", str(run), "-o", str(fitted), "--fraction", "0.5"])
+    result = invoke_rollo(["calibrate", str(run), "-o", str(fitted), "--fraction", "0.5"])
     assert result.returncode == 0, result.stderr
     params = read_params(fitted)
     assert 0.15 < params.odometry.lag_s < 0.35  # the robots lag their commands by about 0.2 s
@@ -266,7 +266,7 @@ def test_calibrate_recovers_rollos_umbmark_errors_from_a_square_run(tmp_path: Pa
         ]
     )
     assert made.returncode == 0, made.stderr
-    result = run_rollo(["calibrate", str(run), "-o", str(fitted)])
+    result = invoke_rollo(["calibrate", str(run), "-o", str(fitted)])
     assert result.returncode == 0, result.stderr
     params = read_params(fitted)
     ratio, axle = params.odometry.rollo_wheels()
@@ -363,7 +363,7 @@ def test_calibrate_smooth_refines_q_for_the_smoother_and_writes_it(tmp_path: Pat
         ]
     )
     assert made.returncode == 0, made.stderr
-    result = run_rollo(["calibrate", str(run), "--smooth", "-o", str(fitted)])
+    result = invoke_rollo(["calibrate", str(run), "--smooth", "-o", str(fitted)])
     assert result.returncode == 0, result.stderr
     line = next(x for x in result.stdout.splitlines() if x.startswith("  for the smoother: "))
     found = re.fullmatch(
@@ -406,7 +406,7 @@ def test_calibrate_pools_several_runs_of_one_robot(tmp_path: Path) -> None:
         square = ["square", "--order", str(order), "--leg-length", "0.6", *robot, "--sim-seed", str(seed)]
         made = invoke_rollo([*square, "-o", str(runs / f"square{order}.rrd")])
         assert made.returncode == 0, made.stderr
-    pooled = run_rollo(["calibrate", str(runs), "-o", str(tmp_path / "pooled.toml")], timeout_s=120.0)
+    pooled = invoke_rollo(["calibrate", str(runs), "-o", str(tmp_path / "pooled.toml")])
     assert pooled.returncode == 0, pooled.stderr
     ratio, axle = read_params(tmp_path / "pooled.toml").odometry.rollo_wheels()
     assert ratio == pytest.approx(1.02, abs=2e-4) and axle == pytest.approx(0.022, abs=2e-5)
@@ -432,8 +432,8 @@ def test_a_run_pooled_with_a_copy_of_itself_fits_what_it_fits_alone(tmp_path: Pa
     replay = ["replay", str(MRCLAM), "--format", "mrclam", "--robot-id", "1", "--mocap-rate", "1", "-o", str(run)]
     assert invoke_rollo(replay).returncode == 0
     copy.write_bytes(run.read_bytes())
-    alone = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "alone.toml")])
-    twice = run_rollo(["calibrate", str(run), str(copy), "-o", str(tmp_path / "twice.toml")])
+    alone = invoke_rollo(["calibrate", str(run), "-o", str(tmp_path / "alone.toml")])
+    twice = invoke_rollo(["calibrate", str(run), str(copy), "-o", str(tmp_path / "twice.toml")])
     assert alone.returncode == 0 and twice.returncode == 0, twice.stderr
 
     def values(path: Path) -> list[str]:
@@ -479,7 +479,7 @@ def test_calibrate_on_a_dask_cluster_on_loopback_fits_the_same(tmp_path: Path) -
     run = tmp_path / "square.rrd"
     made = invoke_rollo(["square", "--leg-length", "0.4", "--radius-ratio", "1.02", "-o", str(run)])
     assert made.returncode == 0, made.stderr
-    local = run_rollo(["calibrate", str(run), "-o", str(tmp_path / "local.toml")])
+    local = invoke_rollo(["calibrate", str(run), "-o", str(tmp_path / "local.toml")])
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
     ) as cluster:

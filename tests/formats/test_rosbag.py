@@ -19,7 +19,7 @@ from rollo.formats.rosbag import RosbagError, list_topics, read_control, read_po
 from rollo.mocap.preprocess import preprocess
 from rollo.record import paths
 from rollo.record.reader import read_recording
-from tests.conftest import DATASETS, invoke_rollo, run_rollo
+from tests.conftest import DATASETS, invoke_rollo
 
 BAGS = DATASETS / "ros_bags"
 MRCLAM = DATASETS / "MRCLAM" / "MRCLAM_Dataset6"
@@ -117,7 +117,7 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     assert listed.returncode == 0
     assert "/amcl_pose  geometry_msgs/msg/PoseWithCovarianceStamped  135 messages" in listed.stdout
     output = tmp_path / "tb.rrd"
-    done = run_rollo(["replay", str(bag), "--control", "/odom", "--pose", "/amcl_pose", "--truth", "/amcl_pose",
+    done = invoke_rollo(["replay", str(bag), "--control", "/odom", "--pose", "/amcl_pose", "--truth", "/amcl_pose",
                       "-o", str(output)])  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "r from each pose's covariance" in done.stdout
@@ -156,7 +156,7 @@ def test_the_turtlebot_run_replays_on_its_odometry_and_amcl(tmp_path: Path) -> N
     checked = invoke_rollo(["check", str(output)])  # q 0.1 against AMCL's own R: mistuned, said
     assert checked.returncode == 1 and " 1 failed" in checked.stdout.splitlines()[0], checked.stdout
     assert "FAIL nis band" in checked.stdout and "rollo calibrate" in checked.stdout
-    fitted = run_rollo(["calibrate", str(output), "-o", str(tmp_path / "tb.toml")])
+    fitted = invoke_rollo(["calibrate", str(output), "-o", str(tmp_path / "tb.toml")])
     assert fitted.returncode == 0, fitted.stderr
 
 
