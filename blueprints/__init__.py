@@ -14,7 +14,7 @@ from rollo.blueprints.filter import filter_blueprint
 from rollo.blueprints.follow import follow_blueprint
 from rollo.blueprints.pruned import blueprint_with_data
 from rollo.blueprints.square import square_blueprint
-from rollo.blueprints.teleop import teleop_blueprint
+from rollo.blueprints.teleop import commanded_blueprint, teleop_blueprint
 from rollo.blueprints.views import Focus
 from rollo.record import paths
 
@@ -23,9 +23,9 @@ BLUEPRINTS = {
     paths.APP_SQUARE: square_blueprint,
     paths.APP_SIM: square_blueprint,
     paths.APP_TELEOP: teleop_blueprint,
-    paths.APP_DRIVE: teleop_blueprint,
+    paths.APP_DRIVE: commanded_blueprint,
     paths.APP_REPLAY: filter_blueprint,
-    paths.APP_LOCALIZE: teleop_blueprint,  # it drives too: its commands, wheel speeds, emergency stops
+    paths.APP_LOCALIZE: commanded_blueprint,  # it drives too: its commands, wheel speeds, emergency stops
     paths.APP_FOLLOW: follow_blueprint,
 }
 
@@ -69,6 +69,7 @@ def write_all(folder: Path = RBL_DIR) -> list[Path]:
 __all__ = [
     "BLUEPRINTS",
     "blueprint_for",
+    "commanded_blueprint",
     "eval_blueprint_for",
     "filter_blueprint",
     "follow_blueprint",

@@ -10,7 +10,9 @@ from rollo.blueprints.views import Focus, events_view, filter_tabs, map_view, ma
 from rollo.record import paths
 
 
-def teleop_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
+def teleop_blueprint(focus: Focus | None = None, *, keys: bool = True) -> rrb.Blueprint:
+    """Teleop's layout; ``keys=False`` for drive and localize, which take no keys (their shipped
+    .rbl, which a viewer gets for a recording without its own, then has no empty Keys view)."""
     return rrb.Blueprint(
         rrb.Horizontal(
             map_view(focus=focus),
@@ -25,11 +27,13 @@ def teleop_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
                 ),
                 *filter_tabs(paths.EMERGENCY),
             ),
-            rrb.Vertical(
-                events_view("Keys", paths.KEY),
-                events_view(),
-            ),
+            rrb.Vertical(events_view("Keys", paths.KEY), events_view()) if keys else events_view(),
             column_shares=[3, 2, 2],
         ),
         *panels(),
     )
+
+
+def commanded_blueprint(focus: Focus | None = None) -> rrb.Blueprint:
+    """Drive's and localize's layout: teleop's without its Keys view (their commands come over UDP)."""
+    return teleop_blueprint(focus, keys=False)

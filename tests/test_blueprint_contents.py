@@ -11,7 +11,9 @@ from pathlib import Path
 import pytest
 from rerun.chunk import RrdReader
 
+from rollo.blueprints import rbl_file
 from rollo.blueprints.pruned import selections, selects
+from rollo.record import paths
 from rollo.record.reader import read_recording
 from tests.conftest import DATASETS, invoke_rollo, run_rollo
 
@@ -81,6 +83,15 @@ def test_drive_and_localize_show_their_commands_and_no_keys(tmp_path: Path, comm
     views, empty = _empty_views(run, run.with_suffix(".rbl"))
     assert not empty and "Keys" not in views
     assert "Wheel speeds (rad/s, modelled)" in views and "x (m) with ±2σ" in views
+
+
+def test_the_shipped_layouts_of_drive_and_localize_have_no_keys_view() -> None:
+    """The .rbl a viewer gets for a recording without its own (a late web viewer, ``rollo view``
+    on a file alone): drive and localize take no keys, teleop does."""
+    assert "Keys" in blueprint_views(rbl_file(paths.APP_TELEOP))
+    for application_id in (paths.APP_DRIVE, paths.APP_LOCALIZE):
+        views = blueprint_views(rbl_file(application_id))
+        assert "Keys" not in views and {"Commanded level (%)", "Wheel speeds (rad/s, modelled)"} <= set(views)
 
 
 @pytest.mark.slow
