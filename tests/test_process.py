@@ -19,7 +19,15 @@ from benchmarks.filter_speed import CONFIG, inputs
 from rollo.errors import RecordingError
 from rollo.filter.batch import warm_up
 from rollo.filter.smoother import offline_run
-from rollo.process import ONE_PROCESS_ENV, Child, ChildTraceback, EndedError, Worker, keep_freed_memory
+from rollo.process import (
+    ONE_PROCESS_ENV,
+    Child,
+    ChildTraceback,
+    EndedError,
+    Worker,
+    keep_freed_memory,
+    without_unused_packages,
+)
 from rollo.process import child as forked
 from rollo.process.pool import WorkerPool
 from rollo.run.replay import ReplayError
@@ -320,10 +328,8 @@ def test_nothing_is_started_at_start_up_and_the_filter_forks_before_rerun_loads(
 
 _IMPORTED = """
 import sys
-if sys.argv[1] == "first":
-    import pandas, scipy
 from rollo.cli.main import main
-sys.argv = ["rollo", *sys.argv[2:]]
+sys.argv = ["rollo", *sys.argv[1:]]
 try:
     main()
 finally:
@@ -331,10 +337,10 @@ finally:
 """
 
 
-def _held(tmp_path: Path, first: str, *args: str, one_process: str = "0") -> str:
+def _held(tmp_path: Path, *args: str, one_process: str = "0") -> str:
     """Which of pandas, scipy and numba's module that looks for scipy's BLAS the command imported."""
     done = subprocess.run(
-        [sys.executable, "-c", _IMPORTED, first, *args],
+        [sys.executable, "-c", _IMPORTED, *args],
         capture_output=True,
         text=True,
         timeout=120,
@@ -352,11 +358,28 @@ def test_a_command_runs_without_pandas_and_scipy_as_rollos_install_has_it(tmp_pa
     are installed; a command's imports of them fail, as where they are not."""
     pytest.importorskip("pandas", reason="the test extra installs pandas (evo's)")
     pytest.importorskip("scipy", reason="the test extra installs scipy (FilterPy's)")
-    assert _held(tmp_path, "none", "square", "--order", "1", "-o", "run.rrd").startswith("False False")
-    assert _held(tmp_path, "none", "eval", "run.rrd", "--no-series") == "False False True"  # numba's kernels here
-    # the switch turns it off, as it turns off every trick; so do the packages imported already
-    assert _held(tmp_path, "none", "eval", "run.rrd", "--no-series", one_process="1") == "True True True"
-    assert _held(tmp_path, "first", "eval", "run.rrd", "--no-series") == "True True True"
+    assert _held(tmp_path, "square", "--order", "1", "-o", "run.rrd").startswith("False False")
+    assert _held(tmp_path, "eval", "run.rrd", "--no-series") == "False False True"  # numba's kernels here
+    # the switch turns it off, as it turns off every trick
+    assert _held(tmp_path, "eval", "run.rrd", "--no-series", one_process="1") == "True True True"
+
+
+def test_the_packages_imported_already_or_the_switch_leave_imports_as_they_are(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sys, "meta_path", list(sys.meta_path))  # whatever it adds goes with the test
+    monkeypatch.setenv(ONE_PROCESS_ENV, "1")
+    assert without_unused_packages() is False
+    monkeypatch.setenv(ONE_PROCESS_ENV, "0")
+    monkeypatch.setitem(sys.modules, "pandas", sys.modules.get("pandas", object()))
+    assert without_unused_packages() is False  # imported already: someone uses it
+    monkeypatch.delitem(sys.modules, "pandas")
+    monkeypatch.delitem(sys.modules, "scipy", raising=False)
+    assert without_unused_packages() is True and without_unused_packages() is True
+    finders = [f for f in sys.meta_path if type(f).__name__ == "_NotInstalled"]
+    assert len(finders) == 1  # once, however often it is asked
+    for name in ("pandas", "pandas.core.api", "scipy.linalg"):
+        with pytest.raises(ModuleNotFoundError, match="a rollo command runs without it"):
+            finders[0].find_spec(name, None)
+    assert finders[0].find_spec("pandasx", None) is None and finders[0].find_spec("numpy", None) is None
 
 
 def _unused_imported(_item: int) -> tuple[bool, bool]:
