@@ -49,11 +49,12 @@ def numbers(array: pa.Array) -> np.ndarray:
     return values
 
 
-def floats(array: pa.Array) -> np.ndarray:
-    """A numeric arrow array's values as float64. A signalling NaN in a float32 column (a flipped
-    bit in a damaged file) reads as a NaN, without numpy's "invalid value" warning on the cast."""
+def floats(values: pa.Array | np.ndarray) -> np.ndarray:
+    """Numeric values (an arrow array's, or those :func:`numbers` gave) as float64. A signalling
+    NaN in a float32 column (a flipped bit in a damaged file) reads as a NaN, without numpy's
+    "invalid value" warning on the cast."""
     with np.errstate(invalid="ignore"):
-        return np.asarray(numbers(array), dtype=np.float64)
+        return np.asarray(numbers(values) if isinstance(values, pa.Array) else values, dtype=np.float64)
 
 
 def nanoseconds(column: pa.ChunkedArray) -> np.ndarray:
@@ -361,7 +362,7 @@ def upgraded(tables: dict[str, pa.Table]) -> dict[str, pa.Table]:
 def _first_values(column: pa.ChunkedArray) -> np.ndarray:
     """The first value of each row of a list column (a Scalars column), as floats."""
     rows = column.combine_chunks()
-    first: np.ndarray = floats(rows.values)[numbers(rows.offsets)[:-1]]
+    first: np.ndarray = floats(numbers(rows.values)[numbers(rows.offsets)[:-1]])  # the first ones, then cast
     return first
 
 
