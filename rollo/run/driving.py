@@ -319,11 +319,7 @@ class _Opened:
     intake: CommandIntake | None = None
 
     def end_recording(self, recorder: Recorder) -> None:
-        """Kept once the target opened; else nothing was driven, and an older file stays."""
-        if self.driver is None:
-            recorder.discard()
-        else:
-            recorder.close()
+        recorder.end(kept=self.driver is not None)
 
     def tell_end(self, clock: Clock, report: Report, line: Callable[[str], str], end: RunEnd, output: Path) -> None:
         if self.driver is None or self.intake is None:

@@ -152,10 +152,7 @@ class _FollowRun:
     predicted_s: float = 0.0
 
     def end_recording(self) -> None:
-        if self.target is None:
-            self.recorder.discard()
-        else:
-            self.recorder.close()
+        self.recorder.end(kept=self.target is not None)
 
     def stop(self) -> None:
         """The stop burst on every way out (the driver's, recorded)."""

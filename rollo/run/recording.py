@@ -679,6 +679,14 @@ class Recorder:
         if relay is not None:
             relay.close(self._final_blueprint)
 
+    def end(self, *, kept: bool) -> None:
+        """A live run's end: :meth:`close` once it drove (its target opened), else :meth:`discard`:
+        nothing was driven, and an older file of that name stays as it was."""
+        if kept:
+            self.close()
+        else:
+            self.discard()
+
     def discard(self) -> None:
         """Close without keeping anything: an older file of that name stays as it was."""
         writer, self._writer = self._writer, None

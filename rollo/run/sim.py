@@ -51,7 +51,7 @@ def run_sim(settings: SimSettings, report: Report, on_ready: Callable[[Endpoint]
         recorder = open_recorder(output, paths.APP_SIM, settings.viewer, clock.now_s()) if output is not None else None
         if recorder is not None:
             # nothing was served: an older recording of that name stays
-            closing.callback(lambda: recorder.close() if served else recorder.discard())
+            closing.callback(lambda: recorder.end(kept=bool(served)))
             closing.callback(lambda: recorder.event(clock.now_s(), end.reason) if served else None)
         natnet = (
             None

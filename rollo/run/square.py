@@ -239,11 +239,7 @@ class _SquareRun:
     summary: UmbmarkSummary | None = None
 
     def end_recording(self) -> None:
-        """Kept once the target opened; else nothing was driven, and an older file stays."""
-        if self.target is None:
-            self.recorder.discard()
-        else:
-            self.recorder.close()
+        self.recorder.end(kept=self.target is not None)
 
     def stop_if_early(self) -> None:
         if self.completed or self.target is None:

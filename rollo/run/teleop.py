@@ -174,7 +174,7 @@ def run_teleop(settings: TeleopSettings, report: Report, stdin_fd: int = 0, scre
     # everything opened already registered, to run last to first (the stop goes out first)
     with guard, shutdown(guard) as closing:
         recorder = open_recorder(output, paths.APP_TELEOP, settings.viewer, clock.now_s())
-        closing.callback(lambda: recorder.close() if kept else recorder.discard())
+        closing.callback(lambda: recorder.end(kept=bool(kept)))
         target, sink, where = _open_sink(settings, clock, recorder, guard, report)
         kept.append(True)
         if target is not None:
