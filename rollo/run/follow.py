@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from rollo.errors import Interrupted, PlanError
-from rollo.io.clock import Clock, VirtualClock, WallClock, wall_time_s
+from rollo.io.clock import Clock, VirtualClock
 from rollo.io.files import check_output
 from rollo.numerics.angles import wrap_angle
 from rollo.numerics.trajectory import Trajectory
@@ -33,7 +33,7 @@ from rollo.robot.steering import Pose
 from rollo.run import Report
 from rollo.run.driving import InProcessDriver, shutdown
 from rollo.run.recording import Recorder, ViewerOptions, open_recorder
-from rollo.run.target import LiveFilterSettings, Reference, Target, require_wall_clock
+from rollo.run.target import LiveFilterSettings, Reference, Target, require_wall_clock, run_clock
 from rollo.sim.robot import SimConfig
 
 #: The truth's distance from the path is drawn at most this often (s).
@@ -217,8 +217,8 @@ def _estimate_pose(target: Target, now_s: float, heading_rad: float | None) -> t
 def run_follow(settings: FollowSettings, report: Report, status: Report | None = None) -> FollowOutcome:
     """Follow the path; every way out sends the stop burst and closes the recording."""
     output = check_output(settings.output)
-    virtual = settings.robot is None and not settings.realtime
-    clock: Clock = VirtualClock(start_s=wall_time_s()) if virtual else WallClock()
+    clock = run_clock(settings.robot, settings.realtime)
+    virtual = isinstance(clock, VirtualClock)
     require_wall_clock(settings.live_filter, clock)
     reference = Reference()
     guard = SignalGuard()
@@ -233,8 +233,7 @@ def run_follow(settings: FollowSettings, report: Report, status: Report | None =
             recorder,
             settings.live_filter,
             report,
-            on_truth=reference.add,
-            on_mocap_truth=reference.add_mocap,
+            reference=reference,
         )
         run.target = target
         closing.callback(run.summarise)

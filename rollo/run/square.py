@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from rollo.errors import Interrupted, PlanError
-from rollo.io.clock import Clock, VirtualClock, WallClock, wall_time_s
+from rollo.io.clock import Clock, VirtualClock
 from rollo.io.files import check_output
 from rollo.numerics.trajectory import Trajectory
 from rollo.record import paths
@@ -45,7 +45,7 @@ from rollo.robot.steering import TICK_S, motion_of
 from rollo.run import Report
 from rollo.run.driving import shutdown
 from rollo.run.recording import Recorder, ViewerOptions, framing_of, open_recorder
-from rollo.run.target import LiveFilterSettings, Reference, Target, require_wall_clock, stop_then_record
+from rollo.run.target import LiveFilterSettings, Reference, Target, require_wall_clock, run_clock, stop_then_record
 from rollo.sim.robot import SimConfig
 
 
@@ -142,8 +142,8 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
     """Run a square test; every way out sends the stop datagram and closes the recording."""
     plan = square_plan(settings.order, settings.forward_s, settings.turn_s, settings.speed, settings.closed_loop)
     output = check_output(settings.output)
-    virtual = settings.robot is None and not settings.realtime
-    clock: Clock = VirtualClock(start_s=wall_time_s()) if virtual else WallClock()
+    clock = run_clock(settings.robot, settings.realtime)
+    virtual = isinstance(clock, VirtualClock)
     require_wall_clock(settings.live_filter, clock)  # before a recording exists
     truth = Reference()
     guard = SignalGuard()
@@ -167,8 +167,7 @@ def run_square(settings: SquareSettings, report: Report, status: Report | None =
             recorder,
             settings.live_filter,
             report,
-            on_truth=truth.add,
-            on_mocap_truth=truth.add_mocap,
+            reference=truth,
         )
         run.target = target
         # run last to first, each whatever the one before it did: the stop goes out first

@@ -13,7 +13,7 @@ import numpy as np
 from rollo.filter.live import LiveLocalizer, LivePreprocessor
 from rollo.filter.model import Noise
 from rollo.filter.types import FilterConfig, FilterResult, QMode
-from rollo.io.clock import Clock, VirtualClock
+from rollo.io.clock import Clock, VirtualClock, WallClock, wall_time_s
 from rollo.io.link import LOOPBACK_HOST, Endpoint, UdpLink, parse_endpoint
 from rollo.mocap.client import MocapError, NatNetClient, NatNetSettings
 from rollo.mocap.preprocess import DEFAULT_RATE_HZ
@@ -259,9 +259,15 @@ def require_wall_clock(settings: LiveFilterSettings, clock: Clock) -> None:
         raise MocapError("--mocap natnet://… needs a run on the wall clock: add --realtime (or --robot)")
 
 
+def run_clock(robot: str | None, realtime: bool) -> Clock:
+    """A driven run's clock: the built-in simulator's virtual one (a run of minutes in seconds)
+    unless ``--realtime``; the wall clock for a real robot."""
+    return VirtualClock(start_s=wall_time_s()) if robot is None and not realtime else WallClock()
+
+
 class Reference:
-    """What a run is scored against, collected as it comes: the simulator's truth, or without a
-    simulator the tracked mocap poses (``on_truth`` and ``on_mocap_truth`` of :class:`Target`)."""
+    """What a run is scored against, collected as it comes (:class:`Target`'s ``reference``): the
+    simulator's truth, or without a simulator the tracked mocap poses."""
 
     def __init__(self) -> None:
         self.parts: list[Trajectory] = []
@@ -285,8 +291,8 @@ class Target:
     on loopback the way Motive serves it, or a NatNet server given with ``--mocap natnet://…``; on
     a virtual clock (the square test) the simulator's samples go to the filter directly.
 
-    ``on_truth`` sees the simulator's samples, ``on_mocap_truth`` the tracked poses of a run
-    without a simulator (the reference of the square test's summary)."""
+    ``reference`` (a run that is scored) collects the simulator's truth, or the tracked poses of a
+    run without a simulator."""
 
     def __init__(
         self,
@@ -297,8 +303,7 @@ class Target:
         live_filter: LiveFilterSettings | None = None,
         report: Report | None = None,
         *,
-        on_truth: Callable[[SimSamples], None] | None = None,
-        on_mocap_truth: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None = None,
+        reference: Reference | None = None,
     ) -> None:
         self.server: DatagramServer | None = None
         self.harness: SimHarness | None = None
@@ -339,7 +344,7 @@ class Target:
                 self.harness = SimHarness(
                     SimulatedRollo(sim, clock.now_s()),
                     self.server,
-                    on_samples=self._sim_output(recorder, on_truth, direct=virtual),
+                    on_samples=self._sim_output(recorder, reference, direct=virtual),
                 )
                 if isinstance(clock, VirtualClock):
                     link = self._link
@@ -356,7 +361,7 @@ class Target:
             if mocap is not None:
                 self.localizer = self.localizer or settings.localizer()
                 # without a simulator the mocap is the reference of a run's summary
-                on_poses = on_mocap_truth if self.server is None else None
+                on_poses = reference.add_mocap if reference is not None and self.server is None else None
                 self.feed = NatNetFeed(mocap, clock, recorder, self.localizer, self._report, on_poses, self.publisher)
                 # the simulator's mocap is recorded with its truth already
                 self.feed.record_poses = self.natnet_server is None
@@ -369,16 +374,16 @@ class Target:
             raise
 
     def _sim_output(
-        self, recorder: Recorder, on_truth: Callable[[SimSamples], None] | None, *, direct: bool
+        self, recorder: Recorder, reference: Reference | None, *, direct: bool
     ) -> Callable[[SimSamples], None]:
-        """The simulator's samples: to the recording and its Motive stand-in, to ``on_truth``,
+        """The simulator's samples: to the recording and its Motive stand-in, to ``reference``,
         and (``direct``: a virtual clock, which no NatNet stream can follow) into the filter."""
         served = sim_output(recorder, self.natnet_server)
         localizer, publisher = self.localizer, self.publisher
 
         def on_samples(samples: SimSamples) -> None:
-            if on_truth is not None:
-                on_truth(samples)
+            if reference is not None:
+                reference.add(samples)
             served(samples)
             if direct:
                 localize(localizer, recorder, samples, publisher)
