@@ -11,10 +11,10 @@ import math
 import socket
 import sys
 import urllib.parse
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol, TypeVar
 
 import click
 
@@ -302,6 +302,32 @@ class StatusLine:
         elif final_count and self._last_text is not None and self._last_text != self._printed:
             self._printed = self._last_text
             print(self._last_text, file=sys.stderr, flush=True)
+
+
+class _DrivenOutcome(Protocol):
+    @property
+    def interrupted(self) -> str | None: ...
+
+
+Outcome = TypeVar("Outcome", bound=_DrivenOutcome)
+
+
+def drive_and_tell(
+    run: Callable[[Callable[[str], None], StatusLine], Outcome], lines: Callable[[Outcome], Iterable[str]]
+) -> None:
+    """A command that drives: its output queued (:func:`live_output`), ``run(report, status)``
+    with the status line ended whatever happens, then the outcome's ``lines`` on stdout; exit
+    code 130 after an interruption (the recording is kept)."""
+    live_output()
+    status = StatusLine()
+    try:
+        outcome = run(lambda line: click.echo(line, err=True), status)
+    finally:
+        status.end(final_count=False)
+    for line in lines(outcome):
+        click.echo(line)
+    if outcome.interrupted is not None:
+        raise click.exceptions.Exit(130)
 
 
 def _live_filter(

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from rollo.cli.common import RunOptions, StatusLine, live_output, run_options
+from rollo.cli.common import RunOptions, drive_and_tell, run_options
 from rollo.cli.drive_options import driver_options
 from rollo.cli.main import summary
 from rollo.cli.options import endpoint_syntax
@@ -102,13 +102,4 @@ def follow(
         )
     except PlanError as exc:
         raise click.UsageError(str(exc)) from None
-    live_output()
-    status = StatusLine()
-    try:
-        outcome = run_follow(settings, report=lambda line: click.echo(line, err=True), status=status)
-    finally:
-        status.end(final_count=False)
-    for line in describe_outcome(outcome):
-        click.echo(line)
-    if outcome.interrupted is not None:
-        raise click.exceptions.Exit(130)
+    drive_and_tell(lambda report, status: run_follow(settings, report=report, status=status), describe_outcome)

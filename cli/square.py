@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from rollo.cli.common import RunOptions, StatusLine, live_output, run_options
+from rollo.cli.common import RunOptions, drive_and_tell, run_options
 from rollo.cli.main import summary
 from rollo.cli.options import endpoint_syntax
 from rollo.errors import PlanError
@@ -140,13 +140,7 @@ def square(
         )
     except PlanError as exc:
         raise click.UsageError(str(exc)) from None
-    live_output()
-    status = StatusLine()
-    try:
-        outcome = run_square(settings, report=lambda line: click.echo(line, err=True), status=status)
-    finally:
-        status.end(final_count=False)
-    for line in describe_outcome(outcome, settings.turn_s, settings.closed_loop):
-        click.echo(line)
-    if outcome.interrupted is not None:
-        raise click.exceptions.Exit(130)
+    drive_and_tell(
+        lambda report, status: run_square(settings, report=report, status=status),
+        lambda outcome: describe_outcome(outcome, settings.turn_s, settings.closed_loop),
+    )
