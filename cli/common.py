@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import socket
 import sys
+import threading
 import urllib.parse
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -43,6 +44,7 @@ from rollo.filter.model import DEFAULT_NOISE_STD
 from rollo.io.files import default_output
 from rollo.mocap.client import SIM_SOURCE, UpAxis
 from rollo.mocap.natnet import check_multicast_group
+from rollo.robot.safety import raise_if_signalled
 from rollo.sim.robot import (
     DEFAULT_MOCAP_HEADING_NOISE_DEG,
     DEFAULT_MOCAP_POSITION_NOISE_M,
@@ -282,6 +284,10 @@ class StatusLine:
         self._printed: str | None = None  # the newest printed off a terminal
 
     def __call__(self, text: str) -> None:
+        if threading.current_thread() is threading.main_thread():
+            # a Ctrl-C whose Interrupted Python dropped (it landed in a __del__) ends a long
+            # command at its next step, not after it (rollo.robot.safety latches it)
+            raise_if_signalled()
         self._last_text = text
         if sys.stderr.isatty():
             sys.stderr.write("\r\x1b[2K" + text)

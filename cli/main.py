@@ -83,6 +83,9 @@ class RolloGroup(click.Group):
         try:
             try:
                 result = super().main(*args, **kwargs)
+                # a signal whose Interrupted Python dropped (it landed in a __del__: latched, see
+                # rollo.robot.safety) interrupted the command all the same: not an exit code 0
+                raise_if_signalled()
                 web = sys.modules.get("rollo.run.web_viewer")  # imported by --serve-web, view --web
                 # the run is over (not ended by a signal: an exit code): its viewers may come now
                 if not result and web is not None and web.serving():

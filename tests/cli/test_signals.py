@@ -7,6 +7,7 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -172,3 +173,53 @@ def test_a_signal_python_wrapped_while_making_a_class_is_an_interrupt() -> None:
         type("Made", (), {"t": Landing()})
     assert isinstance(_wrapped_interrupt(raised.value), KeyboardInterrupt)
     assert _wrapped_interrupt(RuntimeError("a real one")) is None
+
+
+_DROPPED = """
+import os, signal, sys
+import rollo.run.check as checking
+from rollo.cli.main import main
+
+class Dropped:
+    def __del__(self) -> None:
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100_000):  # the handler runs here, in __del__: Python drops its Interrupted
+            pass
+
+read = checking.check_recording
+
+def check_recording(*args, **kwargs):
+    Dropped()
+    print("dropped", file=sys.stderr, flush=True)
+    return read(*args, **kwargs)
+
+checking.check_recording = check_recording
+sys.argv = ["rollo", *sys.argv[1:]]
+main()
+"""
+
+
+def test_a_signal_python_dropped_in_a_del_still_ends_the_command_as_interrupted(tmp_path: Path) -> None:
+    """A Ctrl-C that lands while Python runs a __del__ (a file object's, an arrow buffer's) raises
+    where Python drops the exception: it is latched, and a command that then returns exits 130,
+    not 0 (a calibrate under load once ran its whole grid after Ctrl-C and exited 0)."""
+    from tests.test_check import write_run
+
+    run = write_run(tmp_path / "run.rrd")
+    done = subprocess.run(
+        [sys.executable, "-c", _DROPPED, "check", str(run)], capture_output=True, text=True, timeout=60, check=False
+    )
+    assert done.stderr.splitlines() == ["dropped", "rollo check: interrupted by SIGINT"], done.stderr
+    assert done.returncode == 130
+
+
+def test_a_latched_signal_ends_a_long_command_at_its_next_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    from rollo.cli.common import StatusLine
+    from rollo.errors import Interrupted
+    from rollo.robot import safety
+
+    status = StatusLine()
+    status("reading 4 recordings | 1 read")  # nothing latched: a line
+    monkeypatch.setattr(safety, "_early_signals", ["SIGINT"])
+    with pytest.raises(Interrupted, match="SIGINT"):
+        status("reading 4 recordings | 2 read")
