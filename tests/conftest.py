@@ -48,16 +48,29 @@ _private_home()
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
-    """The filter's and the smoother's kernels compiled into numba's cache once, by the
-    controller, before any worker or command starts: on a fresh install the first filter run
-    would compile in whichever test ran it first, and say so on its stderr."""
+    """The clone's bytecode (:func:`_compile_the_tree`) and the filter's and the smoother's kernels
+    compiled into numba's cache once, by the controller, before any worker or command starts: on a
+    fresh install the first filter run would compile in whichever test ran it first, and say so
+    on its stderr."""
     if hasattr(session.config, "workerinput"):  # an xdist worker: the controller did it
         return
+    _compile_the_tree()
     from rollo.filter.batch import warm_up
     from rollo.filter.smoother import warm_up as warm_up_smoother
 
     warm_up()
     warm_up_smoother()
+
+
+def _compile_the_tree() -> None:
+    """The clone's modules compiled to bytecode once, so that the few hundred ``rollo`` processes
+    the suite starts read it: where ``PYTHONDONTWRITEBYTECODE`` is set (this sandbox sets it) no
+    process writes any, and each compiled rollo's modules again (0.15–0.2 s of every command).
+    ``compileall`` writes whatever that variable says; only what changed is compiled."""
+    import compileall
+
+    for folder in ("rollo", "cli", "blueprints", "tests", "benchmarks"):
+        compileall.compile_dir(ROOT / folder, quiet=1)
 
 
 @pytest.fixture(autouse=True)
